@@ -1,0 +1,1 @@
+"""Code-generation backends: leaves of the pipeline that only read a Derivation."""

@@ -1,0 +1,225 @@
+"""The derivation: every quantity of the Chen-Guo design as sympy objects, computed once.
+
+:func:`derive` is the only place that does symbolic work; backends read a :class:`Derivation`
+and never derive again.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import sympy as sp
+
+from .control import composite_law, matching
+from .lie import Graph, distinct_ops, finish
+from .model import ControlAffineSystem
+from .observer import P0, W_HAT, Z, choose_p0, constant_n0, observer, relative_degree
+
+#: JSON and text print an expression in full up to this many operations (as a tree); beyond it
+#: the printed quantities share common subexpressions ``_s1, _s2, ...``
+PRINT_LIMIT = 20_000
+
+
+@dataclass(frozen=True, eq=False)
+class Derivation:
+    """The paper's design for one system.  Attribute names follow the JSON keys."""
+
+    system: ControlAffineSystem
+    relative_degree: int                 # ρ (Assumption 1)
+    lie_derivatives: tuple               # L_f^k h for k = 0..ρ−1
+    output_derivative: sp.Expr           # L_f^(ρ−1) h
+    n: sp.Expr                           # L_g2 L_f^(ρ−1) h
+    n0: sp.Expr                          # min |n(x)|
+    n_sign: int                          # sign of n (Remark 2: the sign p0 must have)
+    n0_method: str                       # how n0 was established
+    p: sp.Expr                           # eq. (6), in terms of the symbol p0
+    l: tuple                             # eq. (5), one entry per state
+    p0: sp.Expr                          # the gain's value
+    p0_source: str
+    z_dot: sp.Expr                       # eq. (3)
+    w_hat: sp.Expr                       # eq. (3)
+    matched: bool                        # eq. (11) has a solution
+    matching_reason: str
+    g0: sp.Expr | None
+    beta: sp.Expr | None                 # −g0 (Theorem 3)
+    alpha: sp.Expr | None
+    control: sp.Expr | None              # eq. (8)
+    disturbance_rate: sp.Expr | None     # wd of eq. (2)
+    estimation_error_bound: sp.Expr | None   # |wd/(p0 n0)|, eq. (7)
+    p0_symbol: sp.Symbol = field(default=P0)
+    z_symbol: sp.Symbol = field(default=Z)
+    w_hat_symbol: sp.Symbol = field(default=W_HAT)
+
+    @property
+    def observer(self) -> dict:
+        """{"z_dot": ż, "w_hat": ŵ} of eq. (3)."""
+        return {"z_dot": self.z_dot, "w_hat": self.w_hat}
+
+    @property
+    def name(self) -> str:
+        return self.system.name
+
+    # ------------------------------------------------------------------ output
+    def expressions(self) -> dict[str, Any]:
+        """The printed symbolic quantities, by JSON key (None where absent)."""
+        return {
+            "output_derivative": self.output_derivative, "n": self.n, "p": self.p,
+            "l": list(self.l), "observer": {"z_dot": self.z_dot, "w_hat": self.w_hat},
+            "g0": self.g0, "beta": self.beta, "alpha": self.alpha, "control": self.control,
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        """What ``dobc-sym derive --json`` prints."""
+        exprs, subexpressions = _printable(self.expressions())
+        sys_ = self.system
+        out: dict[str, Any] = {
+            "name": sys_.name,
+            "states": [s.name for s in sys_.states],
+            "input": sys_.input.name,
+            "disturbance": sys_.disturbance.name,
+            "parameters": {s.name: _num(v) for s, v in sys_.parameters.items()},
+            "references": [r.name for r in sys_.references],
+            "relative_degree": self.relative_degree,
+            "output_derivative": exprs["output_derivative"],
+            "n": exprs["n"],
+            "n0": _num(self.n0),
+            "n_sign": self.n_sign,
+            "n0_method": self.n0_method,
+            "p": exprs["p"],
+            "l": exprs["l"],
+            "p0": _num(self.p0),
+            "p0_source": self.p0_source,
+            "observer": exprs["observer"],
+            "matched": self.matched,
+            "g0": exprs["g0"],
+            "beta": exprs["beta"],
+            "alpha": exprs["alpha"],
+            "control": exprs["control"],
+            "disturbance_rate": _num(self.disturbance_rate),
+            "estimation_error_bound": _num(self.estimation_error_bound),
+        }
+        if subexpressions:
+            out["subexpressions"] = subexpressions
+        return out
+
+    def to_json(self, indent: int | None = 2) -> str:
+        return json.dumps(self.to_dict(), indent=indent)
+
+    def to_text(self) -> str:
+        """A readable derivation, one quantity a line."""
+        d = self.to_dict()
+        lines = [f"model: {d['name']}  states: {', '.join(d['states'])}  input: {d['input']}  "
+                 f"disturbance: {d['disturbance']}"]
+        for s in d.get("subexpressions", []):
+            lines.append(f"  {s[0]} = {s[1]}")
+        rows = [
+            ("relative degree rho (w to h)", d["relative_degree"]),
+            ("L_f^(rho-1) h", d["output_derivative"]),
+            ("n = L_g2 L_f^(rho-1) h", d["n"]),
+            ("n0 = min |n|", f"{d['n0']}  ({d['n0_method']})"),
+            ("p0", f"{d['p0']}  ({d['p0_source']})"),
+            ("p = p0 L_f^(rho-1) h  (6)", d["p"]),
+        ]
+        rows += [(f"l[{i}] = dp/d{s}  (5)", e) for i, (s, e) in enumerate(zip(d["states"], d["l"]))]
+        rows += [
+            ("z_dot  (3)", d["observer"]["z_dot"]),
+            ("w_hat  (3)", d["observer"]["w_hat"]),
+            ("matched  (11)", f"{d['matched']}  ({self.matching_reason})"),
+        ]
+        if d["matched"]:
+            rows += [("g0", d["g0"]), ("beta = -g0  (Theorem 3)", d["beta"])]
+        if d["alpha"] is not None:
+            rows += [("alpha (baseline)", d["alpha"]), ("u = alpha + beta w_hat  (8)", d["control"])]
+        if d["estimation_error_bound"] is not None:
+            rows += [("|w - w_hat| bound wd/(p0 n0)  (7)", d["estimation_error_bound"])]
+        width = max(len(k) for k, _ in rows)
+        lines += [f"{k.ljust(width)} : {v}" for k, v in rows]
+        return "\n".join(lines) + "\n"
+
+
+def _num(v) -> float | int | None:
+    if v is None:
+        return None
+    if isinstance(v, (int, float)):
+        return v
+    if v.is_Integer:
+        return int(v)
+    return float(v)
+
+
+def _flatten(tree: Any, out: list) -> None:
+    if isinstance(tree, dict):
+        for v in tree.values():
+            _flatten(v, out)
+    elif isinstance(tree, list):
+        for v in tree:
+            _flatten(v, out)
+    elif tree is not None:
+        out.append(tree)
+
+
+def _rebuild(tree: Any, values: list) -> Any:
+    if isinstance(tree, dict):
+        return {k: _rebuild(v, values) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_rebuild(v, values) for v in tree]
+    if tree is None:
+        return None
+    return values.pop(0)
+
+
+def _printable(tree: dict) -> tuple[dict, list]:
+    """Strings for every expression; common subexpressions when any of them is large."""
+    flat: list = []
+    _flatten(tree, flat)
+    graph = Graph()
+    if max((graph.tree_ops(e) for e in flat), default=0) <= PRINT_LIMIT:
+        return _rebuild(tree, [sp.sstr(e) for e in flat]), []
+    symbols = sp.numbered_symbols("_s", start=1)
+    replacements, reduced = sp.cse(flat, symbols=symbols, optimizations=None, order="none")
+    subs = [[str(s), sp.sstr(e)] for s, e in replacements]
+    return _rebuild(tree, [sp.sstr(e) for e in reduced]), subs
+
+
+def derive(system: ControlAffineSystem) -> Derivation:
+    """The Chen-Guo design for ``system``: Theorem 1's observer and Theorem 3's composite law."""
+    graph = Graph()
+    rd = relative_degree(system, graph)
+    chain = tuple(finish(e, graph) for e in rd.lie_derivatives)
+    phi = chain[-1]
+    n = finish(rd.n, graph)
+    n0, sign = constant_n0(system, n, graph)
+    p0, p0_source = choose_p0(system, n0, sign)
+    obs = observer(system, phi, n, graph)
+    match = matching(system, graph)
+    beta, control = composite_law(system, match)
+    wd = system.disturbance_rate
+    bound = None if wd is None else abs(wd / (p0 * n0))
+    return Derivation(
+        system=system,
+        relative_degree=rd.rho,
+        lie_derivatives=chain,
+        output_derivative=phi,
+        n=n,
+        n0=n0,
+        n_sign=sign,
+        n0_method="exact: n does not depend on the state",
+        p=obs.p,
+        l=obs.l,
+        p0=p0,
+        p0_source=p0_source,
+        z_dot=obs.z_dot,
+        w_hat=obs.w_hat,
+        matched=match.matched,
+        matching_reason=match.reason,
+        g0=match.g0,
+        beta=beta,
+        alpha=system.alpha,
+        control=control,
+        disturbance_rate=wd,
+        estimation_error_bound=bound,
+    )
+
+
+__all__ = ["Derivation", "derive", "distinct_ops"]

@@ -1,0 +1,33 @@
+"""Errors of dobc-sym.
+
+``DobcError`` is the root; ``ModelError`` is bad input (a model file or the arguments of the
+Python API), ``DerivationError`` is mathematics that fails for a valid model (the relative degree
+is undefined, n(x) vanishes, the matching condition is needed but fails, ...).
+"""
+from __future__ import annotations
+
+
+class DobcError(Exception):
+    """Root of every error dobc-sym raises on purpose."""
+
+
+class ModelError(DobcError, ValueError):
+    """Bad input: carries the source (file), the field and what is wrong."""
+
+    def __init__(self, message: str, *, source: str | None = None, field: str | None = None):
+        self.source = source
+        self.field = field
+        self.message = message
+        super().__init__(self._text())
+
+    def _text(self) -> str:
+        parts = [p for p in (self.source, self.field) if p]
+        return ": ".join(parts + [self.message])
+
+    def located(self, source: str | None = None, field: str | None = None) -> "ModelError":
+        """The same error with the source and/or field filled in where missing."""
+        return ModelError(self.message, source=self.source or source, field=self.field or field)
+
+
+class DerivationError(DobcError):
+    """The model is valid but the Chen-Guo design cannot be derived for it."""

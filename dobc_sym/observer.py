@@ -1,0 +1,103 @@
+"""The nonlinear disturbance observer of Theorem 1 (Chen & Guo 2004, eqs. 3-7)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+from sympy import S
+
+from .errors import DerivationError
+from .lie import Graph, Undecided, finish, gradient, is_identically_zero, lie_derivative
+
+P0 = sp.Symbol("p0", real=True)
+Z = sp.Symbol("z", real=True)
+W_HAT = sp.Symbol("w_hat", real=True)
+
+
+@dataclass(frozen=True)
+class RelativeDegree:
+    rho: int
+    lie_derivatives: tuple      # L_f^k h, k = 0..rho-1
+    n: sp.Expr                  # L_g2 L_f^(rho-1) h
+
+
+def relative_degree(system, graph: Graph) -> RelativeDegree:
+    """ρ from w to h (Assumption 1): L_g2 L_f^k h ≡ 0 for k < ρ−1, L_g2 L_f^(ρ−1) h ≢ 0."""
+    states, f, g2 = system.states, system.f, system.g2
+    phi = system.h
+    chain = []
+    for k in range(len(states)):
+        chain.append(phi)
+        c = lie_derivative(phi, states, g2, graph)
+        what = f"L_g2 L_f^{k} h" if k else "L_g2 h"
+        try:
+            zero = is_identically_zero(c, system, graph, what)
+        except Undecided as exc:
+            raise DerivationError(f"relative degree from {system.disturbance} to h: {exc}") from None
+        if not zero:
+            return RelativeDegree(k + 1, tuple(chain), c)
+        if not (graph.symbols(phi) & set(states)):
+            break
+        phi = lie_derivative(phi, states, f, graph)
+    raise DerivationError(
+        f"the disturbance {system.disturbance} never reaches h: L_g2 L_f^k h is identically zero "
+        f"for every k up to {len(chain) - 1}, so the relative degree from "
+        f"{system.disturbance} to h is not defined (Assumption 1 fails)")
+
+
+def constant_n0(system, n: sp.Expr, graph: Graph) -> tuple[sp.Expr, int]:
+    """n0 = min |n(x)| and the sign of n, exactly, for an n that does not depend on the state."""
+    depends = sorted((s for s in graph.symbols(n) if s in set(system.states)), key=lambda s: s.name)
+    if depends:
+        names = ", ".join(s.name for s in depends)
+        raise DerivationError(
+            f"n(x) = {n if graph.tree_ops(n) < 200 else 'L_g2 L_f^(rho-1) h'} depends on the "
+            f"state ({names}): n0 = min |n(x)| must be certified over a [domain] box, which "
+            "this version of dobc-sym does not do yet")
+    value = n.xreplace(dict(system.parameter_values))
+    if not value.is_number:
+        raise DerivationError(f"n = {n} is not a number once parameter values are substituted")
+    if value == 0:
+        raise DerivationError(f"n = {n} is zero at the model's parameter values (Assumption 1)")
+    sign = 1 if value > 0 else -1
+    return abs(value), sign
+
+
+def choose_p0(system, n0: sp.Expr, sign: int) -> tuple[sp.Expr, str]:
+    """The gain p0: given (checked against Remark 2), or sign(n)·wd/(ε·n0) from the bound (7)."""
+    if system.p0 is not None:
+        p0 = system.p0
+        if (p0 > 0) != (sign > 0):
+            need = "positive" if sign > 0 else "negative"
+            raise DerivationError(
+                f"p0 = {p0} has the wrong sign: n(x) is {need} so p0 must be {need} (Remark 2)")
+        return p0, "given"
+    wd, eps = system.disturbance_rate, system.error_bound
+    return sign * wd / (eps * n0), "chosen from disturbance_rate and error_bound (eq. 7)"
+
+
+@dataclass(frozen=True)
+class Observer:
+    p: sp.Expr          # eq. 6
+    l: tuple            # eq. 5
+    z_dot: sp.Expr      # eq. 3
+    w_hat: sp.Expr      # eq. 3
+
+
+def observer(system, phi: sp.Expr, n: sp.Expr, graph: Graph) -> Observer:
+    """p = p0·L_f^(ρ−1)h (6), l = ∂p/∂x (5), ż = −l g2 (z + p) − l (f + g1 u), ŵ = z + p (3).
+
+    l·g2 is p0·n by definition of n, so the observer is built from n and the gradient of
+    L_f^(ρ−1)h without differentiating again.
+    """
+    states = system.states
+    grad = gradient(phi, states, graph)
+    p = P0 * phi
+    l = tuple(finish(P0 * gi if gi is not S.Zero else S.Zero, graph) for gi in grad)
+    drift = [fi + g1i * system.input for fi, g1i in zip(system.f, system.g1)]
+    l_drift = [sp.Mul(gi, di, evaluate=False) for gi, di in zip(grad, drift)
+               if gi is not S.Zero and di != 0]
+    l_drift_sum = sp.Add(*l_drift, evaluate=False) if len(l_drift) > 1 else (
+        l_drift[0] if l_drift else S.Zero)
+    z_dot = -P0 * n * (Z + p) - P0 * l_drift_sum
+    return Observer(p=finish(p, graph), l=l, z_dot=finish(z_dot, graph), w_hat=finish(Z + p, graph))

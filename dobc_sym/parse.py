@@ -1,0 +1,205 @@
+"""Safe expression parser: text from a model file to a sympy expression, with no eval of any kind.
+
+The text is parsed with :mod:`ast` and the tree is walked against a whitelist: numbers, declared
+names, ``+ - * / **``, unary minus/plus, parentheses and the functions in :data:`FUNCTIONS`.
+Everything else is a :class:`~dobc_sym.errors.ModelError` naming the offending text.  No string
+ever reaches ``eval``, ``exec``, ``sympify``, ``parse_expr`` or ``lambdify``.
+"""
+from __future__ import annotations
+
+import ast
+import keyword
+import math
+import re
+from fractions import Fraction
+from typing import Mapping
+
+import sympy as sp
+
+from .errors import ModelError
+
+#: name -> (sympy function, number of arguments)
+FUNCTIONS: dict[str, tuple[object, int]] = {
+    "sin": (sp.sin, 1), "cos": (sp.cos, 1), "tan": (sp.tan, 1),
+    "exp": (sp.exp, 1), "log": (sp.log, 1), "sqrt": (sp.sqrt, 1),
+    "tanh": (sp.tanh, 1), "sinh": (sp.sinh, 1), "cosh": (sp.cosh, 1),
+    "asin": (sp.asin, 1), "acos": (sp.acos, 1), "atan": (sp.atan, 1),
+    "atan2": (sp.atan2, 2), "Abs": (sp.Abs, 1), "sign": (sp.sign, 1),
+}
+CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi, "E": sp.E}
+
+#: names a model may not declare: the functions and constants above, names that mean something
+#: else in sympy syntax (the JSON output must read back unambiguously), and dobc-sym's own names
+#: in the derived formulas.
+RESERVED = frozenset(FUNCTIONS) | frozenset(CONSTANTS) | frozenset(
+    {"I", "oo", "nan", "zoo", "S", "N", "O", "Q", "p0", "z", "w_hat", "t"}
+)
+
+_IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}\Z")
+
+MAX_TEXT = 20_000          # characters of one expression
+MAX_NODES = 5_000          # ast nodes of one expression
+MAX_DEPTH = 100            # nesting depth of one expression
+MAX_EXPONENT = 1_000       # |integer exponent| of a power
+MAX_DIGITS = 10_000        # digits of a number computed exactly from a numeric power
+
+
+def check_name(name: object, *, what: str) -> str:
+    """Return ``name`` if it may be declared in a model, else raise ModelError."""
+    if not isinstance(name, str):
+        raise ModelError(f"{what} must be a string, not {type(name).__name__}")
+    if not _IDENT.match(name):
+        raise ModelError(
+            f"{what} {name!r} is not a valid name (ASCII letters, digits and _, starting "
+            "with a letter, at most 64 characters)")
+    if keyword.iskeyword(name) or keyword.issoftkeyword(name):
+        raise ModelError(f"{what} {name!r} is a Python keyword and cannot be used in expressions")
+    if name in RESERVED:
+        raise ModelError(f"{what} {name!r} is reserved (a function, a constant or a name "
+                         "dobc-sym uses in its formulas)")
+    return name
+
+
+def number(value: object, *, what: str) -> sp.Expr:
+    """An exact sympy number from a TOML/JSON number (int or finite float, not bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ModelError(f"{what} must be a number, not {type(value).__name__}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ModelError(f"{what} must be finite, not {value!r}")
+    if isinstance(value, int):
+        if abs(value).bit_length() > 1024:
+            raise ModelError(f"{what} is too large")
+        return sp.Integer(value)
+    return sp.Float(value)
+
+
+def _literal(value: object, text: str) -> sp.Expr:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ModelError(f"{text!r}: only real numbers are allowed as constants")
+    if isinstance(value, int):
+        if value.bit_length() > 1024:
+            raise ModelError(f"{text!r}: the integer is too large")
+        return sp.Integer(value)
+    if not math.isfinite(value):
+        raise ModelError(f"{text!r}: the number is not finite")
+    # decimal literals are kept exact: 0.1 is 1/10, not the nearest double
+    frac = Fraction(repr(value))
+    return sp.Rational(frac.numerator, frac.denominator)
+
+
+def _check_power(base: sp.Expr, exp: sp.Expr, text: str) -> None:
+    if exp.is_Integer and abs(int(exp)) > MAX_EXPONENT:
+        raise ModelError(f"{text!r}: exponent {exp} is larger than {MAX_EXPONENT} in size")
+    if exp.is_Rational and base.is_Rational and base != 0:
+        # sympy computes numeric powers exactly: bound the size of the result
+        size = max(abs(sp.Integer(base.p)), abs(sp.Integer(base.q)))
+        digits = abs(float(exp)) * math.log10(float(size)) if size > 1 else 0.0
+        if digits > MAX_DIGITS:
+            raise ModelError(f"{text!r}: the number {base}**{exp} is too large")
+
+
+class _Builder:
+    def __init__(self, names: Mapping[str, sp.Symbol], text: str):
+        self.names = names
+        self.text = text
+        self.depth = 0
+
+    def fail(self, node: ast.AST, why: str) -> ModelError:
+        seg = ast.get_source_segment(self.text, node) or self.text
+        return ModelError(f"{why}: {seg!r}" if seg != self.text else f"{why} in {self.text!r}")
+
+    def build(self, node: ast.AST) -> sp.Expr:
+        self.depth += 1
+        if self.depth > MAX_DEPTH:
+            raise ModelError(f"{self.text[:60]!r}...: nested more than {MAX_DEPTH} levels deep")
+        try:
+            return self._build(node)
+        finally:
+            self.depth -= 1
+
+    def _build(self, node: ast.AST) -> sp.Expr:
+        if isinstance(node, ast.Constant):
+            return _literal(node.value, ast.get_source_segment(self.text, node) or self.text)
+        if isinstance(node, ast.Name):
+            if node.id in self.names:
+                return self.names[node.id]
+            if node.id in CONSTANTS:
+                return CONSTANTS[node.id]
+            if node.id in FUNCTIONS:
+                raise self.fail(node, f"function {node.id!r} used without arguments")
+            raise self.fail(node, f"unknown name {node.id!r}")
+        if isinstance(node, ast.UnaryOp):
+            if isinstance(node.op, ast.USub):
+                return -self.build(node.operand)
+            if isinstance(node.op, ast.UAdd):
+                return self.build(node.operand)
+            raise self.fail(node, "operator not allowed")
+        if isinstance(node, ast.BinOp):
+            a = self.build(node.left)
+            b = self.build(node.right)
+            op = node.op
+            if isinstance(op, ast.Add):
+                return a + b
+            if isinstance(op, ast.Sub):
+                return a - b
+            if isinstance(op, ast.Mult):
+                return a * b
+            if isinstance(op, ast.Div):
+                if b == 0:
+                    raise self.fail(node, "division by zero")
+                return a / b
+            if isinstance(op, ast.Pow):
+                _check_power(a, b, ast.get_source_segment(self.text, node) or self.text)
+                if a == 0 and (b.is_negative or b == 0):
+                    raise self.fail(node, "0 to a non-positive power")
+                return a ** b
+            raise self.fail(node, "operator not allowed (only + - * / **)")
+        if isinstance(node, ast.Call):
+            if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
+                raise self.fail(node, "call of a function that is not allowed (allowed: "
+                                + ", ".join(sorted(FUNCTIONS)) + ")")
+            if node.keywords:
+                raise self.fail(node, "keyword arguments are not allowed")
+            fn, arity = FUNCTIONS[node.func.id]
+            if len(node.args) != arity:
+                raise self.fail(node, f"{node.func.id} takes {arity} argument(s)")
+            if any(isinstance(a, ast.Starred) for a in node.args):
+                raise self.fail(node, "starred arguments are not allowed")
+            return fn(*[self.build(a) for a in node.args])
+        raise self.fail(node, f"{type(node).__name__} is not allowed in an expression")
+
+
+def parse_expression(text: object, names: Mapping[str, sp.Symbol]) -> sp.Expr:
+    """Parse ``text`` into a sympy expression over the declared ``names``.
+
+    ``text`` may also be a TOML number, which is taken exactly.  Raises ModelError (without
+    source or field: the caller adds them) for anything outside the whitelist.
+    """
+    if isinstance(text, (int, float)) and not isinstance(text, bool):
+        return number(text, what="constant")
+    if not isinstance(text, str):
+        raise ModelError(f"expected an expression string, not {type(text).__name__}")
+    if not text.strip():
+        raise ModelError("empty expression")
+    if len(text) > MAX_TEXT:
+        raise ModelError(f"expression longer than {MAX_TEXT} characters")
+    if not text.isascii() or any(ord(ch) < 32 and ch not in "\t" for ch in text):
+        raise ModelError(f"{text[:60]!r}: only printable ASCII is allowed in expressions")
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except (SyntaxError, ValueError, MemoryError, RecursionError) as exc:
+        msg = getattr(exc, "msg", None) or type(exc).__name__
+        raise ModelError(f"{text[:80]!r} is not a valid expression ({msg})") from None
+    count = 0
+    for _ in ast.walk(tree):
+        count += 1
+        if count > MAX_NODES:
+            raise ModelError(f"{text[:60]!r}...: more than {MAX_NODES} terms")
+    builder = _Builder(names, text.strip())
+    try:
+        expr = builder.build(tree.body)
+    except RecursionError:
+        raise ModelError(f"{text[:60]!r}...: nested too deeply") from None
+    if expr.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
+        raise ModelError(f"{text[:60]!r} is not finite (it divides by zero or takes log(0))")
+    return expr
