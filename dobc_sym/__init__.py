@@ -17,7 +17,14 @@ from .model import ControlAffineSystem, load_model
 
 __version__ = "0.1.0"
 
+
+
+def default_params(design: Derivation) -> list[float]:
+    """The parameter vector of ``design``: [parameters] values in file order, then p0."""
+    return design.default_params()
+
+
 __all__ = [
     "ControlAffineSystem", "Derivation", "DerivationError", "DobcError", "ModelError",
-    "derive", "load_model", "__version__",
+    "default_params", "derive", "load_model", "__version__",
 ]

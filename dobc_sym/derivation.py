@@ -60,6 +60,15 @@ class Derivation:
     def name(self) -> str:
         return self.system.name
 
+    @property
+    def param_symbols(self) -> tuple:
+        """The parameter vector's symbols: the model's [parameters] in file order, then p0."""
+        return (*self.system.parameters, self.p0_symbol)
+
+    def default_params(self) -> list[float]:
+        """The parameter vector with the model's values (and the derived p0)."""
+        return [float(v) for v in self.system.parameters.values()] + [float(self.p0)]
+
     # ------------------------------------------------------------------ output
     def expressions(self) -> dict[str, Any]:
         """The printed symbolic quantities, by JSON key (None where absent)."""
@@ -182,6 +191,15 @@ def _printable(tree: dict) -> tuple[dict, list]:
     return _rebuild(tree, [sp.sstr(e) for e in reduced]), subs
 
 
+def _simplest(e: sp.Expr, graph: Graph) -> sp.Expr:
+    """``e`` simplified when it is small enough for sympy's simplify and that makes it shorter
+    (simplify costs a noticeable fraction of a second: only where it can decide something)."""
+    if graph.tree_ops(e) > 400:
+        return e
+    s = sp.simplify(e)
+    return s if sp.count_ops(s) < sp.count_ops(e) else e
+
+
 def derive(system: ControlAffineSystem) -> Derivation:
     """The Chen-Guo design for ``system``: Theorem 1's observer and Theorem 3's composite law."""
     graph = Graph()
@@ -189,6 +207,8 @@ def derive(system: ControlAffineSystem) -> Derivation:
     chain = tuple(finish(e, graph) for e in rd.lie_derivatives)
     phi = chain[-1]
     n = finish(rd.n, graph)
+    if graph.symbols(n) & set(system.states):
+        n = _simplest(n, graph)  # n may be constant in disguise (sin**2 + cos**2)
     n0, sign = constant_n0(system, n, graph)
     p0, p0_source = choose_p0(system, n0, sign)
     obs = observer(system, phi, n, graph)

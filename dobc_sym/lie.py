@@ -145,7 +145,7 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
     of ``vector`` contributes an exact zero, so structure (which states a term depends on) is used
     before any algebra.
     """
-    moved = frozenset(x for x, v in zip(states, vector) if v != 0)
+    moved = frozenset(x for x, v in zip(states, vector) if v.is_zero is not True)
     if not moved:
         return S.Zero
     vmap = dict(zip(states, vector))
@@ -267,7 +267,7 @@ def is_identically_zero(expr: sp.Expr, system, graph: Graph, what: str,
     """
     from .certify import point_enclosure
 
-    if expr is S.Zero or expr == 0:
+    if expr is S.Zero or (expr.is_Number and expr.is_zero):
         return True
     if not (graph.symbols(expr) & (set(system.states) | set(system.parameters))):
         # a constant with no free symbols: sympy decides
@@ -290,7 +290,7 @@ def is_identically_zero(expr: sp.Expr, system, graph: Graph, what: str,
         values = {s: sp.nsimplify(v, rational=True) for s, v in system.parameter_values.items()}
         simp = simplify or sp.simplify
         for candidate in (canonical(expr), canonical(expr).xreplace(values)):
-            if sp.expand(candidate) == 0 or simp(candidate) == 0:
+            if sp.expand(candidate).is_zero is True or simp(candidate).is_zero is True:
                 return True
     raise Undecided(
         f"cannot decide whether {what} is identically zero: it is zero within rounding at "

@@ -60,7 +60,7 @@ def _finite_number(value: Any, what: str, *, positive: bool = False, nonzero: bo
         out = number(value, what=what)
     if positive and not out > 0:
         raise ModelError(f"{what} must be positive, not {out}")
-    if nonzero and out == 0:
+    if nonzero and out.is_zero:
         raise ModelError(f"{what} must not be zero")
     return out
 
@@ -144,7 +144,7 @@ class ControlAffineSystem:
             for i, e in enumerate(vec):
                 _check_symbols(e, allowed, f"dynamics.{key}[{i}]", u, w)
         _check_symbols(h, allowed, "dynamics.h", u, w)
-        if all(e == 0 for e in vectors["g2"]):
+        if all(e.is_zero for e in vectors["g2"]):
             raise ModelError("g2 is zero: the disturbance does not enter the plant",
                              field="dynamics.g2")
 

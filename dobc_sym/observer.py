@@ -57,7 +57,7 @@ def constant_n0(system, n: sp.Expr, graph: Graph) -> tuple[sp.Expr, int]:
     value = n.xreplace(dict(system.parameter_values))
     if not value.is_number:
         raise DerivationError(f"n = {n} is not a number once parameter values are substituted")
-    if value == 0:
+    if value.is_zero:
         raise DerivationError(f"n = {n} is zero at the model's parameter values (Assumption 1)")
     sign = 1 if value > 0 else -1
     return abs(value), sign
@@ -96,7 +96,7 @@ def observer(system, phi: sp.Expr, n: sp.Expr, graph: Graph) -> Observer:
     l = tuple(finish(P0 * gi if gi is not S.Zero else S.Zero, graph) for gi in grad)
     drift = [fi + g1i * system.input for fi, g1i in zip(system.f, system.g1)]
     l_drift = [sp.Mul(gi, di, evaluate=False) for gi, di in zip(grad, drift)
-               if gi is not S.Zero and di != 0]
+               if gi is not S.Zero and di.is_zero is not True]
     l_drift_sum = sp.Add(*l_drift, evaluate=False) if len(l_drift) > 1 else (
         l_drift[0] if l_drift else S.Zero)
     z_dot = -P0 * n * (Z + p) - P0 * l_drift_sum

@@ -61,7 +61,7 @@ def check_name(name: object, *, what: str) -> str:
 
 
 def number(value: object, *, what: str) -> sp.Expr:
-    """An exact sympy number from a TOML/JSON number (int or finite float, not bool)."""
+    """An exact sympy number from a TOML number (int or finite float, not bool)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ModelError(f"{what} must be a number, not {type(value).__name__}")
     if isinstance(value, float) and not math.isfinite(value):
@@ -70,7 +70,13 @@ def number(value: object, *, what: str) -> sp.Expr:
         if abs(value).bit_length() > 1024:
             raise ModelError(f"{what} is too large")
         return sp.Integer(value)
-    return sp.Float(value)
+    return _exact(value)
+
+
+def _exact(value: float) -> sp.Rational:
+    """The decimal a float was written as, exactly: 0.1 is 1/10, 5.0 is 5."""
+    frac = Fraction(repr(value))
+    return sp.Rational(frac.numerator, frac.denominator)
 
 
 def _literal(value: object, text: str) -> sp.Expr:
@@ -82,9 +88,7 @@ def _literal(value: object, text: str) -> sp.Expr:
         return sp.Integer(value)
     if not math.isfinite(value):
         raise ModelError(f"{text!r}: the number is not finite")
-    # decimal literals are kept exact: 0.1 is 1/10, not the nearest double
-    frac = Fraction(repr(value))
-    return sp.Rational(frac.numerator, frac.denominator)
+    return _exact(value)  # decimal literals are kept exact: 0.1 is 1/10, not the nearest double
 
 
 def _check_power(base: sp.Expr, exp: sp.Expr, text: str) -> None:
@@ -134,26 +138,36 @@ class _Builder:
             if isinstance(node.op, ast.UAdd):
                 return self.build(node.operand)
             raise self.fail(node, "operator not allowed")
+        if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub)):
+            # a long sum is a left-nested chain: walk it iteratively, it is not nesting depth
+            terms = []
+            while isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub)):
+                right = self.build(node.right)
+                terms.append(right if isinstance(node.op, ast.Add) else -right)
+                node = node.left
+            terms.append(self.build(node))
+            return sp.Add(*reversed(terms))
+        if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Mult, ast.Div)):
+            factors = []
+            while isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Mult, ast.Div)):
+                right = self.build(node.right)
+                if isinstance(node.op, ast.Div):
+                    if right == 0:
+                        raise self.fail(node, "division by zero")
+                    right = 1 / right
+                factors.append(right)
+                node = node.left
+            factors.append(self.build(node))
+            return sp.Mul(*reversed(factors))
         if isinstance(node, ast.BinOp):
+            if not isinstance(node.op, ast.Pow):
+                raise self.fail(node, "operator not allowed (only + - * / **)")
             a = self.build(node.left)
             b = self.build(node.right)
-            op = node.op
-            if isinstance(op, ast.Add):
-                return a + b
-            if isinstance(op, ast.Sub):
-                return a - b
-            if isinstance(op, ast.Mult):
-                return a * b
-            if isinstance(op, ast.Div):
-                if b == 0:
-                    raise self.fail(node, "division by zero")
-                return a / b
-            if isinstance(op, ast.Pow):
-                _check_power(a, b, ast.get_source_segment(self.text, node) or self.text)
-                if a == 0 and (b.is_negative or b == 0):
-                    raise self.fail(node, "0 to a non-positive power")
-                return a ** b
-            raise self.fail(node, "operator not allowed (only + - * / **)")
+            _check_power(a, b, ast.get_source_segment(self.text, node) or self.text)
+            if a == 0 and (b.is_negative or b == 0):
+                raise self.fail(node, "0 to a non-positive power")
+            return a ** b
         if isinstance(node, ast.Call):
             if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
                 raise self.fail(node, "call of a function that is not allowed (allowed: "
@@ -183,19 +197,20 @@ def parse_expression(text: object, names: Mapping[str, sp.Symbol]) -> sp.Expr:
         raise ModelError("empty expression")
     if len(text) > MAX_TEXT:
         raise ModelError(f"expression longer than {MAX_TEXT} characters")
-    if not text.isascii() or any(ord(ch) < 32 and ch not in "\t" for ch in text):
+    if not text.isascii() or any(ord(ch) < 32 and ch not in "\t\n\r" for ch in text):
         raise ModelError(f"{text[:60]!r}: only printable ASCII is allowed in expressions")
+    text = " ".join(text.split())  # line breaks (TOML multi-line strings) are white space
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        tree = ast.parse(text, mode="eval")
     except (SyntaxError, ValueError, MemoryError, RecursionError) as exc:
-        msg = getattr(exc, "msg", None) or type(exc).__name__
+        msg = getattr(exc, "msg", None) or "too long or nested too deeply to parse"
         raise ModelError(f"{text[:80]!r} is not a valid expression ({msg})") from None
     count = 0
     for _ in ast.walk(tree):
         count += 1
         if count > MAX_NODES:
             raise ModelError(f"{text[:60]!r}...: more than {MAX_NODES} terms")
-    builder = _Builder(names, text.strip())
+    builder = _Builder(names, text)
     try:
         expr = builder.build(tree.body)
     except RecursionError:

@@ -1,0 +1,25 @@
+import os
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+sys.path.insert(0, str(ROOT / "bench"))  # chain.py, shared with the benchmarks
+
+
+@pytest.fixture
+def write_model(tmp_path):
+    """Write a TOML model text (dedented) to a file and return its path."""
+    def write(text: str, name: str = "model.toml") -> Path:
+        path = tmp_path / name
+        path.write_text(textwrap.dedent(text))
+        return path
+    return write
+
+
+@pytest.fixture
+def duffing_path() -> Path:
+    return EXAMPLES / "duffing.toml"

@@ -1,0 +1,77 @@
+"""The dobc-sym command: derive output, JSON contract, errors as one line with exit status 2."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+from dobc_sym.cli import main
+
+KEYS = {"name", "states", "relative_degree", "output_derivative", "n", "n0", "p", "l", "p0",
+        "observer", "matched", "g0", "beta", "control", "estimation_error_bound"}
+
+
+def test_derive_text(duffing_path, capsys):
+    assert main(["derive", str(duffing_path)]) == 0
+    out = capsys.readouterr().out
+    assert "relative degree rho (w to h)      : 2" in out
+    assert "n = L_g2 L_f^(rho-1) h            : 1/m" in out
+    assert "beta = -g0  (Theorem 3)           : -1/kt" in out
+
+
+def test_derive_json_has_every_key(duffing_path, capsys):
+    assert main(["derive", str(duffing_path), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert KEYS <= set(data)
+    assert data["observer"].keys() == {"z_dot", "w_hat"}
+    assert isinstance(data["n0"], (int, float)) and isinstance(data["p0"], (int, float))
+
+
+def test_python_m_and_exit_status(duffing_path, tmp_path):
+    ok = subprocess.run([sys.executable, "-m", "dobc_sym", "derive", str(duffing_path), "--json"],
+                        capture_output=True, text=True, cwd=ROOT)
+    assert ok.returncode == 0 and json.loads(ok.stdout)["relative_degree"] == 2
+    bad = tmp_path / "bad.toml"
+    bad.write_text(duffing_path.read_text().replace('h  = "x1"', 'h  = "x1.__class__"'))
+    res = subprocess.run([sys.executable, "-m", "dobc_sym", "derive", str(bad)],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 2 and res.stdout == ""
+    assert res.stderr.count("\n") == 1
+    assert res.stderr.startswith(f"error: {bad}: dynamics.h: Attribute is not allowed")
+
+
+@pytest.mark.parametrize("edit, words", [
+    (('p0 = 5.0', 'p0 = -5.0'), "wrong sign"),
+    (('g2 = ["0", "1/m"]', 'g2 = ["1", "0"]'), "not matched"),
+    (('h  = "x1"', 'h  = "x1 + q"'), "dynamics.h: unknown name 'q'"),
+    (('states = ["x1", "x2"]', 'states = "x1"'), "states: must be a non-empty list"),
+])
+def test_errors_are_one_line_exit_2(duffing_path, tmp_path, capsys, edit, words):
+    bad = tmp_path / "duffing.toml"
+    bad.write_text(duffing_path.read_text().replace(*edit))
+    assert main(["derive", str(bad), "--json"]) == 2
+    cap = capsys.readouterr()
+    assert cap.out == "" and cap.err.startswith(f"error: {bad}: ") and words in cap.err
+    assert cap.err.count("\n") == 1
+
+
+def test_usage_errors_exit_2(capsys):
+    with pytest.raises(SystemExit) as ex:
+        main(["frobnicate"])
+    assert ex.value.code == 2 and capsys.readouterr().err.startswith("error: ")
+
+
+def test_hostile_model_runs_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    for text in ["__import__('os').system('touch CANARY')",
+                 "(lambda: open('CANARY', 'w'))()",
+                 "[c for c in ().__class__.__base__.__subclasses__()]"]:
+        path = tmp_path / "evil.toml"
+        path.write_text(f'states = ["x"]\n[dynamics]\nf = ["-x"]\ng1 = ["1"]\ng2 = ["1"]\n'
+                        f'h = "{text}"\n[observer]\np0 = 1.0\n')
+        assert main(["derive", str(path)]) == 2
+        assert "dynamics.h" in capsys.readouterr().err
+    assert not (tmp_path / "CANARY").exists()

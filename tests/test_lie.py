@@ -1,0 +1,75 @@
+"""Graph Lie derivatives and exact zero tests, checked against plain sympy and by hand."""
+import sympy as sp
+import pytest
+
+import dobc_sym
+from dobc_sym.lie import (Graph, Undecided, canonical, distinct_ops, gradient,
+                          is_identically_zero, lie_derivative)
+from chain import chain_system
+
+x1, x2, x3, a = sp.symbols("x1 x2 x3 a", real=True)
+X = (x1, x2, x3)
+
+
+def test_lie_derivative_matches_jacobian_times_vector():
+    f = (x2 * sp.sin(x1), x3**3 - sp.exp(x2) / x1, sp.sqrt(x1**2 + 1) * sp.atan2(x2, x1))
+    phi = sp.cos(x1 * x2) + x3**2 / (1 + x1**2) + sp.tanh(x3) * sp.log(x1)
+    g = Graph()
+    got = lie_derivative(phi, X, f, g)
+    want = (sp.Matrix([phi]).jacobian(X) * sp.Matrix(f))[0]
+    assert sp.simplify(canonical(got) - want) == 0
+
+
+def test_gradient_by_hand():
+    g = Graph()
+    grad = gradient(x3 + sp.sin(x1) * x2, X, g)
+    assert [canonical(e) for e in grad] == [sp.cos(x1) * x2, sp.sin(x1), 1]
+
+
+def test_structure_gives_exact_zeros():
+    # h depends on x1 only, the vector moves x2 only: the derivative is an exact zero
+    g = Graph()
+    assert lie_derivative(x1**2 + a, X, (sp.S.Zero, sp.S.One, sp.S.Zero), g) is sp.S.Zero
+
+
+def test_chain_graph_is_small_where_the_tree_is_huge():
+    d = dobc_sym.derive(chain_system(9))
+    graph = Graph()
+    assert d.relative_degree == 9 and d.n == 1
+    assert graph.tree_ops(d.output_derivative) > 100 * distinct_ops([d.output_derivative])
+
+
+def test_chain_small_n_equals_plain_sympy():
+    s = chain_system(5)
+    d = dobc_sym.derive(s)
+    phi = s.h
+    for _ in range(4):
+        phi = (sp.Matrix([phi]).jacobian(s.states) * sp.Matrix(s.f))[0]
+    assert sp.expand(d.output_derivative - phi) == 0
+
+
+def _system(h, g2=(0, 0, 1)):
+    return dobc_sym.ControlAffineSystem(states=X, f=(x2, x3, -x1), g1=(0, 0, 1), g2=g2, h=h,
+                                        parameters={a: 2}, p0=1)
+
+
+def test_zero_tests():
+    s = _system(x1)
+    g = Graph()
+    assert is_identically_zero(sp.S.Zero, s, g, "0")
+    assert not is_identically_zero(x1 - a * x2, s, g, "e")            # witness at a point
+    assert not is_identically_zero(a - 2 + 1e-9 * x1, s, g, "e")      # tiny but not zero
+    hidden = sp.Add._from_args([sp.sin(x1)**2, sp.cos(x1)**2, sp.Integer(-1)])
+    assert is_identically_zero(hidden, s, g, "e")                      # by simplification
+    assert is_identically_zero(a * x1 - 2 * x1, s, g, "e")            # zero at a's value
+    with pytest.raises(Undecided, match="cannot decide whether e is identically zero"):
+        is_identically_zero(hidden, s, g, "e", simplify=lambda e: e)
+
+
+def test_relative_degree_proves_a_hidden_zero():
+    # h = x1 + x3*(sin(x2)**2 + cos(x2)**2 - 1) is x1 in disguise: L_g2 h must be proven zero
+    h = x1 + x3 * (sp.sin(x2)**2 + sp.cos(x2)**2 - 1)
+    assert h != x1
+    d = dobc_sym.derive(_system(h))
+    assert d.relative_degree == 3
+    assert d.n == 1      # L_g2 L_f^2 h, simplified: the disguise cancels

@@ -1,0 +1,131 @@
+"""Model files and the Python API: what a valid model gives, and the errors for broken ones."""
+import sympy as sp
+import pytest
+
+import dobc_sym
+from dobc_sym.errors import ModelError
+
+BASE = """
+name = "plant"
+states = ["x1", "x2"]
+[parameters]
+a = 2.0
+[dynamics]
+f = ["x2", "-a*x1"]
+g1 = ["0", "1"]
+g2 = ["0", "1"]
+h = "x1"
+[observer]
+p0 = 3.0
+"""
+
+
+def test_loads_model_with_symbols_and_values(write_model):
+    s = dobc_sym.load_model(write_model(BASE))
+    x1, x2 = s.states
+    a = sp.Symbol("a", real=True)
+    assert s.name == "plant" and [x.name for x in s.states] == ["x1", "x2"]
+    assert s.f == (x2, -a * x1) and s.g1 == (0, 1) and s.h == x1
+    assert dict(s.parameters) == {a: 2}   # file values are taken exactly
+    assert s.input.name == "u" and s.disturbance.name == "w" and s.p0 == 3
+
+
+def test_name_defaults_to_file_stem(write_model):
+    s = dobc_sym.load_model(write_model(BASE.replace('name = "plant"', ""), name="my_plant.toml"))
+    assert s.name == "my_plant"
+
+
+def test_duffing_example_has_the_papers_values(duffing_path):
+    s = dobc_sym.load_model(duffing_path)
+    values = {k.name: float(v) for k, v in s.parameters.items()}
+    assert values == {"m": 1, "c": 5, "f1": 100, "f3": 500000, "kt": 1, "k0": 16, "k1": 99}
+    assert [r.name for r in s.references] == ["yd"]
+
+
+@pytest.mark.parametrize("change, field, words", [
+    (('name = "plant"', 'name = "my-plant"'), "name", "not a C identifier"),
+    (('name = "plant"', 'name = "int"'), "name", "C keyword"),
+    (('states = ["x1", "x2"]', 'states = ["x1", "x1"]'), "", "declared twice"),
+    (('states = ["x1", "x2"]', 'states = []'), "states", "non-empty"),
+    (('states = ["x1", "x2"]', 'states = ["x1", "sin"]'), "states[1]", "reserved"),
+    (('a = 2.0', 'a = nan'), "parameters.a", "finite"),
+    (('a = 2.0', 'a = inf'), "parameters.a", "finite"),
+    (('a = 2.0', 'a = "2"'), "parameters.a", "must be a number"),
+    (('a = 2.0', 'a = true'), "parameters.a", "must be a number"),
+    (('a = 2.0', 'x1 = 2.0'), "", "declared twice"),
+    (('f = ["x2", "-a*x1"]', 'f = ["x2"]'), "dynamics.f", "expected 2"),
+    (('f = ["x2", "-a*x1"]', 'f = "x2"'), "dynamics.f", "list"),
+    (('f = ["x2", "-a*x1"]', 'f = ["x2", "-b*x1"]'), "dynamics.f[1]", "unknown name 'b'"),
+    (('f = ["x2", "-a*x1"]', 'f = ["x2", "-a*x1 + u"]'), "dynamics.f[1]", "unknown name 'u'"),
+    (('g2 = ["0", "1"]', 'g2 = ["0", "0"]'), "dynamics.g2", "does not enter"),
+    (('h = "x1"', 'h = "x1.real"'), "dynamics.h", "Attribute"),
+    (('h = "x1"', ''), "dynamics.h", "missing"),
+    (('p0 = 3.0', 'p0 = 0.0'), "p0", "must not be zero"),
+    (('p0 = 3.0', ''), "observer", "give p0"),
+    (('p0 = 3.0', 'disturbance_rate = 1.0'), "observer", "give p0"),
+    (('p0 = 3.0', 'p0 = 3.0\nerror_bound = 0.1'), "observer", "not both"),
+    (('p0 = 3.0', 'disturbance_rate = -1.0\nerror_bound = 0.1'), "disturbance_rate", "positive"),
+    (('p0 = 3.0', 'gain = 3.0'), "observer", "unknown key 'gain'"),
+    (('name = "plant"', 'nme = "plant"'), "", "unknown key 'nme'"),
+])
+def test_broken_models_name_file_field_and_problem(write_model, change, field, words):
+    path = write_model(BASE.replace(*change))
+    with pytest.raises(ModelError) as err:
+        dobc_sym.load_model(path)
+    text = str(err.value)
+    assert text.startswith(str(path) + ": ")
+    assert field in text and words in text
+
+
+def test_domain_and_controller_are_validated(write_model):
+    ok = dobc_sym.load_model(write_model(BASE + """
+[domain]
+x1 = [-1.0, 2]
+[controller]
+references = ["r"]
+alpha = "-x1 - x2 + r"
+"""))
+    x1 = ok.states[0]
+    assert ok.domain[x1] == (-1.0, 2.0) and [r.name for r in ok.references] == ["r"]
+    for extra, words in [("[domain]\nx3 = [0, 1]", "not a state"),
+                         ("[domain]\nx1 = [1, 0]", "not below"),
+                         ("[domain]\nx1 = [0]", "[lower, upper]"),
+                         ("[controller]\nalpha = \"x1 + r\"", "unknown name 'r'"),
+                         ("[controller]\nreferences = [\"r\"]", "no alpha"),
+                         ("[controller]\nreferences = [\"x1\"]\nalpha = \"x1\"", "declared twice"),
+                         ("[controller]\nkind = \"magic\"\nalpha = \"x1\"", "unknown kind")]:
+        with pytest.raises(ModelError, match=words.replace("[", r"\[")):
+            dobc_sym.load_model(write_model(BASE + extra))
+
+
+def test_not_toml_and_missing_file(write_model, tmp_path):
+    with pytest.raises(ModelError, match="not valid TOML"):
+        dobc_sym.load_model(write_model("states = [\n"))
+    with pytest.raises(ModelError, match="cannot read"):
+        dobc_sym.load_model(tmp_path / "absent.toml")
+    with pytest.raises(ModelError, match="not UTF-8"):
+        path = tmp_path / "bin.toml"
+        path.write_bytes(b"\xff\xfe")
+        dobc_sym.load_model(path)
+
+
+def test_python_api_builds_the_same_system():
+    x1, x2, a = sp.symbols("x1 x2 a", real=True)
+    s = dobc_sym.ControlAffineSystem(states=[x1, x2], f=[x2, -a * x1], g1=[0, 1], g2=[0, 1],
+                                     h=x1, parameters={a: 2.0}, p0=3)
+    assert s.g2 == (0, 1) and s.p0 == 3 and list(s.parameters) == [a]
+    with pytest.raises(ModelError, match="strings are not parsed"):
+        dobc_sym.ControlAffineSystem(states=[x1, x2], f=["x2", 0], g1=[0, 1], g2=[0, 1], h=x1, p0=1)
+    with pytest.raises(ModelError, match="unknown name"):
+        dobc_sym.ControlAffineSystem(states=[x1, x2], f=[x2, -a * x1], g1=[0, 1], g2=[0, 1],
+                                     h=x1, p0=1)
+    with pytest.raises(ModelError, match="must not contain the input"):
+        u = sp.Symbol("u", real=True)
+        dobc_sym.ControlAffineSystem(states=[x1, x2], f=[x2, u], g1=[0, 1], g2=[0, 1], h=x1, p0=1)
+    with pytest.raises(dataclasses_frozen_error()):
+        s.h = x2
+
+
+def dataclasses_frozen_error():
+    import dataclasses
+    return dataclasses.FrozenInstanceError

@@ -1,0 +1,31 @@
+"""`pip install .` (not only -e) gives a working package with its templates and console script."""
+import os
+import subprocess
+import sys
+
+from conftest import ROOT
+
+
+def test_pip_install_dot_works(tmp_path):
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
+                    "--no-build-isolation", "--target", str(target), str(ROOT)],
+                   check=True, cwd=tmp_path, capture_output=True)
+    code = ("import importlib.resources as r, dobc_sym, sys;"
+            "t = r.files('dobc_sym.templates') / 'c';"
+            "print(dobc_sym.__file__); print(sorted(p.name for p in t.iterdir()))")
+    env = dict(os.environ, PYTHONPATH=str(target))
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                         text=True, cwd=tmp_path, env=env).stdout.splitlines()
+    assert out[0].startswith(str(target))          # the installed copy, not the source tree
+    assert {"NAME_dobc.h.j2", "NAME_dobc.c.j2", "README.md.j2"} <= set(eval_list(out[1]))
+    res = subprocess.run([sys.executable, "-m", "dobc_sym", "derive",
+                          str(ROOT / "examples" / "duffing.toml")],
+                         capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert res.returncode == 0 and "relative degree rho (w to h)      : 2" in res.stdout
+    assert (target / "bin" / "dobc-sym").exists()
+
+
+def eval_list(text):
+    import ast
+    return ast.literal_eval(text)

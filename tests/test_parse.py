@@ -1,0 +1,115 @@
+"""The whitelist expression parser: what it builds, and everything it refuses."""
+import sympy as sp
+import pytest
+
+from dobc_sym.errors import ModelError
+from dobc_sym.parse import check_name, parse_expression
+
+x, y, m = sp.symbols("x y m", real=True)
+NAMES = {"x": x, "y": y, "m": m}
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("x + 2*y", x + 2 * y),
+    ("(-x - y)/m", (-x - y) / m),
+    ("x**3 - -y", x**3 + y),
+    ("+x", x),
+    ("0.1*x", sp.Rational(1, 10) * x),          # decimals are exact
+    ("2.5e3", sp.Integer(2500)),
+    ("sin(x)*cos(y) + tan(x)", sp.sin(x) * sp.cos(y) + sp.tan(x)),
+    ("exp(x) + log(y) + sqrt(m)", sp.exp(x) + sp.log(y) + sp.sqrt(m)),
+    ("tanh(x) + sinh(x) + cosh(x)", sp.tanh(x) + sp.sinh(x) + sp.cosh(x)),
+    ("asin(x) + acos(x) + atan(x) + atan2(y, x)",
+     sp.asin(x) + sp.acos(x) + sp.atan(x) + sp.atan2(y, x)),
+    ("Abs(x) + sign(y)", sp.Abs(x) + sp.sign(y)),
+    ("pi*x + E", sp.pi * x + sp.E),
+])
+def test_builds_exact_sympy(text, expected):
+    assert parse_expression(text, NAMES) == expected
+
+
+def test_numbers_are_taken_exactly():
+    assert parse_expression(3, NAMES) == 3
+    assert parse_expression(0.5, NAMES) == sp.Rational(1, 2)
+    assert parse_expression(0.1, NAMES) == sp.Rational(1, 10)
+
+
+@pytest.mark.parametrize("text, words", [
+    ("__import__('os').system('touch CANARY')", "not allowed"),
+    ("x.__class__", "Attribute"),
+    ("x[0]", "Subscript"),
+    ("(lambda: 1)()", "not allowed"),
+    ("[x for x in y]", "ListComp"),
+    ("x if y else m", "IfExp"),
+    ("x < y", "Compare"),
+    ("x and y", "BoolOp"),
+    ("'text'", "only real numbers"),
+    ("True", "only real numbers"),
+    ("1j", "only real numbers"),
+    ("f'{x}'", "JoinedStr"),
+    ("(a := 1)", "NamedExpr"),
+    ("q + x", "unknown name 'q'"),
+    ("sin(x, y)", "takes 1 argument"),
+    ("atan2(x)", "takes 2 argument"),
+    ("sin", "without arguments"),
+    ("sin(x=1)", "keyword"),
+    ("x // y", "operator not allowed"),
+    ("x % y", "operator not allowed"),
+    ("x @ y", "operator not allowed"),
+    ("~x", "operator not allowed"),
+    ("open('f')", "not allowed"),
+    ("x**99999999", "exponent"),
+    ("2**(10**6)", "exponent"),
+    ("10**300**2", "exponent"),
+    ("1/0", "division by zero"),
+    ("x/(y - y)", "division by zero"),
+    ("log(0)", "not finite"),
+    ("0**-1", "non-positive power"),
+    ("", "empty"),
+    ("x +", "not a valid expression"),
+    ("x\n+y\nimport os", "not a valid expression"),
+    ("x\x00", "ASCII"),
+    ("x°", "ASCII"),
+    ("1e999*x", "not finite"),
+])
+def test_refuses(text, words):
+    with pytest.raises(ModelError) as err:
+        parse_expression(text, NAMES)
+    assert words in str(err.value)
+
+
+def test_deep_nesting_and_size_are_bounded():
+    with pytest.raises(ModelError, match="nested|valid"):
+        parse_expression("(" * 500 + "x" + ")" * 500, NAMES)
+    with pytest.raises(ModelError, match="nested"):
+        parse_expression("sin(" * 150 + "x" + ")" * 150, NAMES)
+    with pytest.raises(ModelError, match="terms|longer|too long"):
+        parse_expression("+".join(["x"] * 6000), NAMES)
+
+
+def test_nothing_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for text in ["__import__('os').system('touch CANARY')",
+                 "exec(\"open('CANARY','w')\")", "eval('1')",
+                 "sin.__globals__['__builtins__']['open']('CANARY','w')",
+                 "().__class__.__base__.__subclasses__()"]:
+        with pytest.raises(ModelError):
+            parse_expression(text, NAMES)
+    assert not (tmp_path / "CANARY").exists()
+
+
+@pytest.mark.parametrize("name, words", [
+    ("sin", "reserved"), ("pi", "reserved"), ("p0", "reserved"), ("w_hat", "reserved"),
+    ("I", "reserved"), ("lambda", "keyword"), ("2x", "not a valid name"), ("x-y", "not a valid name"),
+    ("_x", "not a valid name"), ("é", "not a valid name"), ("a" * 65, "not a valid name"),
+])
+def test_declared_names_are_checked(name, words):
+    with pytest.raises(ModelError, match=words):
+        check_name(name, what="state")
+
+
+def test_long_sums_are_not_nesting():
+    expr = parse_expression(" + ".join(f"{k}*x**{k}" for k in range(1, 400)), NAMES)
+    assert expr == sum(k * x**k for k in range(1, 400))
+    assert parse_expression("x*y/m/2*3", NAMES) == sp.Rational(3, 2) * x * y / m
+    assert parse_expression("x\n + y", NAMES) == x + y      # TOML multi-line strings
