@@ -12,9 +12,10 @@ from typing import Any
 import sympy as sp
 
 from .control import composite_law, matching
+from .certify import check_denominators
 from .lie import Graph, distinct_ops, finish
 from .model import ControlAffineSystem
-from .observer import P0, W_HAT, Z, choose_p0, constant_n0, observer, relative_degree
+from .observer import P0, W_HAT, Z, choose_p0, n_bounds, observer, relative_degree
 
 #: JSON and text print an expression in full up to this many operations (as a tree); beyond it
 #: the printed quantities share common subexpressions ``_s1, _s2, ...``
@@ -33,6 +34,8 @@ class Derivation:
     n0: sp.Expr                          # min |n(x)|
     n_sign: int                          # sign of n (Remark 2: the sign p0 must have)
     n0_method: str                       # how n0 was established
+    n_max: sp.Expr                       # max |n(x)|: the observer's fastest rate is |p0|·n_max
+    n0_certified: bool
     p: sp.Expr                           # eq. (6), in terms of the symbol p0
     l: tuple                             # eq. (5), one entry per state
     p0: sp.Expr                          # the gain's value
@@ -55,6 +58,11 @@ class Derivation:
     def observer(self) -> dict:
         """{"z_dot": ż, "w_hat": ŵ} of eq. (3)."""
         return {"z_dot": self.z_dot, "w_hat": self.w_hat}
+
+    @property
+    def max_euler_step(self) -> sp.Expr:
+        """2/(|p0|·n_max): forward Euler on (3) is stable only for dt below this."""
+        return 2 / (abs(self.p0) * self.n_max)
 
     @property
     def name(self) -> str:
@@ -95,6 +103,9 @@ class Derivation:
             "n0": _num(self.n0),
             "n_sign": self.n_sign,
             "n0_method": self.n0_method,
+            "n_max": _num(self.n_max),
+            "n0_certified": self.n0_certified,
+            "max_euler_step": _num(self.max_euler_step),
             "p": exprs["p"],
             "l": exprs["l"],
             "p0": _num(self.p0),
@@ -191,6 +202,17 @@ def _printable(tree: dict) -> tuple[dict, list]:
     return _rebuild(tree, [sp.sstr(e) for e in reduced]), subs
 
 
+def _model_fields(system: ControlAffineSystem) -> dict[str, sp.Expr]:
+    fields = {}
+    for key in ("f", "g1", "g2"):
+        for i, e in enumerate(getattr(system, key)):
+            fields[f"dynamics.{key}[{i}] = {e}"] = e
+    fields[f"dynamics.h = {system.h}"] = system.h
+    if system.alpha is not None:
+        fields["controller.alpha"] = system.alpha
+    return fields
+
+
 def _simplest(e: sp.Expr, graph: Graph) -> sp.Expr:
     """``e`` simplified when it is small enough for sympy's simplify and that makes it shorter
     (simplify costs a noticeable fraction of a second: only where it can decide something)."""
@@ -200,16 +222,22 @@ def _simplest(e: sp.Expr, graph: Graph) -> sp.Expr:
     return s if sp.count_ops(s) < sp.count_ops(e) else e
 
 
-def derive(system: ControlAffineSystem) -> Derivation:
-    """The Chen-Guo design for ``system``: Theorem 1's observer and Theorem 3's composite law."""
+def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivation:
+    """The Chen-Guo design for ``system``: Theorem 1's observer and Theorem 3's composite law.
+
+    ``time_budget`` (seconds) bounds each certification over the domain; past it the
+    derivation stops with a DerivationError instead of running on.
+    """
     graph = Graph()
+    check_denominators(system, _model_fields(system), seconds=time_budget)
     rd = relative_degree(system, graph)
     chain = tuple(finish(e, graph) for e in rd.lie_derivatives)
     phi = chain[-1]
     n = finish(rd.n, graph)
     if graph.symbols(n) & set(system.states):
         n = _simplest(n, graph)  # n may be constant in disguise (sin**2 + cos**2)
-    n0, sign = constant_n0(system, n, graph)
+    nb = n_bounds(system, n, graph, seconds=time_budget)
+    n0, sign = nb.n0, nb.sign
     p0, p0_source = choose_p0(system, n0, sign)
     obs = observer(system, phi, n, graph)
     match = matching(system, graph)
@@ -224,7 +252,9 @@ def derive(system: ControlAffineSystem) -> Derivation:
         n=n,
         n0=n0,
         n_sign=sign,
-        n0_method="exact: n does not depend on the state",
+        n0_method=nb.method,
+        n_max=nb.n_max,
+        n0_certified=nb.certified,
         p=obs.p,
         l=obs.l,
         p0=p0,

@@ -45,22 +45,49 @@ def relative_degree(system, graph: Graph) -> RelativeDegree:
         f"{system.disturbance} to h is not defined (Assumption 1 fails)")
 
 
-def constant_n0(system, n: sp.Expr, graph: Graph) -> tuple[sp.Expr, int]:
-    """n0 = min |n(x)| and the sign of n, exactly, for an n that does not depend on the state."""
-    depends = sorted((s for s in graph.symbols(n) if s in set(system.states)), key=lambda s: s.name)
-    if depends:
-        names = ", ".join(s.name for s in depends)
+@dataclass(frozen=True)
+class NBounds:
+    n0: sp.Expr         # min |n(x)| (exact) or a certified lower bound of it
+    n_max: sp.Expr      # max |n(x)| (exact) or a certified upper bound of it
+    sign: int
+    certified: bool
+    method: str
+
+
+def n_bounds(system, n: sp.Expr, graph: Graph, seconds: float = 60.0) -> NBounds:
+    """n0 = min |n(x)|, n_max and the sign of n (Assumption 1, Remark 2).
+
+    Exact when n does not depend on the state once parameter values are substituted; otherwise
+    certified over the model's [domain] box by interval branch and bound (tight to 1 %).
+    """
+    from .certify import Vanishes, bound_abs
+
+    states = set(system.states)
+    depends = sorted((s for s in graph.symbols(n) if s in states), key=lambda s: s.name)
+    values = dict(system.parameter_values)
+    if not depends:
+        value = n.xreplace(values)
+        if not value.is_number:
+            raise DerivationError(f"n = {n} is not a number once parameter values are substituted")
+        if value.is_zero:
+            raise DerivationError(f"n = {n} is zero at the model's parameter values (Assumption 1)")
+        sign = 1 if value > 0 else -1
+        return NBounds(abs(value), abs(value), sign, True, "exact: n does not depend on the state")
+    shown = n if graph.tree_ops(n) < 200 else "L_g2 L_f^(rho-1) h"
+    missing = [s.name for s in depends if s not in system.domain]
+    if missing:
         raise DerivationError(
-            f"n(x) = {n if graph.tree_ops(n) < 200 else 'L_g2 L_f^(rho-1) h'} depends on the "
-            f"state ({names}): n0 = min |n(x)| must be certified over a [domain] box, which "
-            "this version of dobc-sym does not do yet")
-    value = n.xreplace(dict(system.parameter_values))
-    if not value.is_number:
-        raise DerivationError(f"n = {n} is not a number once parameter values are substituted")
-    if value.is_zero:
-        raise DerivationError(f"n = {n} is zero at the model's parameter values (Assumption 1)")
-    sign = 1 if value > 0 else -1
-    return abs(value), sign
+            f"n(x) = {shown} depends on the state ({', '.join(s.name for s in depends)}): "
+            f"n0 = min |n(x)| is certified over a box; add a [domain] table with "
+            + ", ".join(f"{m} = [lower, upper]" for m in missing))
+    box = {s: system.domain[s] for s in depends}
+    try:
+        b = bound_abs(n, box, values, what=f"n(x) = {shown}", seconds=seconds)
+    except Vanishes as exc:
+        raise DerivationError(f"{exc} (Assumption 1 needs n(x) != 0)") from None
+    where = ", ".join(f"{s.name} in [{lo:g}, {hi:g}]" for s, (lo, hi) in box.items())
+    return NBounds(sp.Float(b.lower, 15), sp.Float(b.upper, 15), b.sign, True,
+                   f"certified by interval branch and bound over {where} ({b.boxes} boxes)")
 
 
 def choose_p0(system, n0: sp.Expr, sign: int) -> tuple[sp.Expr, str]:

@@ -1,0 +1,84 @@
+"""Certified n0, n_max and sign over a domain box, witnesses of failure, denominators."""
+import math
+
+import sympy as sp
+import pytest
+
+import dobc_sym
+from dobc_sym.certify import bound_abs, enclosure, point_enclosure
+from dobc_sym.errors import DerivationError
+
+R = dict(real=True)
+x1, x2 = sp.symbols("x1 x2", **R)
+
+
+def system(n_expr, domain, p0=1, **kw):
+    # x1' = x2 + n(x) w, x2' = -x1 + u, h = x1: rho = 1 and n = L_g2 h = n_expr
+    return dobc_sym.ControlAffineSystem(states=(x1, x2), f=(x2, -x1), g1=(0, 1),
+                                        g2=(n_expr, 0), h=x1, p0=p0, domain=domain, **kw)
+
+
+def test_enclosures_are_rigorous():
+    box = enclosure(x1**2 - x1, {x1: (0.0, 1.0)})
+    assert float(box.a) <= -0.25 and float(box.b) >= 0.0
+    lo, hi = point_enclosure(sp.sin(x1)**2 + sp.cos(x1)**2, {x1: 0.7})
+    assert lo <= 1 <= hi and hi - lo < 1e-15
+    assert point_enclosure(1 / x1, {x1: 0.0}) is None
+
+
+def test_certified_bounds_by_hand():
+    # n = 2 + cos(x1) on [-pi, pi]: min 1 at the ends, max 3 at 0
+    d = dobc_sym.derive(system(2 + sp.cos(x1), {x1: (-math.pi, math.pi)}))
+    assert d.n0_certified and d.n_sign == 1
+    assert 0.99 <= d.n0 <= 1.0 and 3.0 <= d.n_max <= 3.03
+    assert "branch and bound" in d.n0_method
+    # two states: n = 1/(1 + x1^2 + x2^2) on [-1, 1]^2: min 1/3, max 1
+    d = dobc_sym.derive(system(1 / (1 + x1**2 + x2**2), {x1: (-1, 1), x2: (-1, 1)}))
+    assert 0.99 / 3 <= d.n0 <= 1 / 3 and 1 <= d.n_max <= 1.01
+
+
+def test_negative_n_and_p0_from_certified_n0():
+    # n = -(1 + x1^2) on [-2, 2]: sign -1, n0 = 1, n_max = 5; p0 = -wd/(eps n0) = -10
+    d = dobc_sym.derive(system(-(1 + x1**2), {x1: (-2, 2)}, p0=None, disturbance_rate=1,
+                               error_bound=0.1))
+    assert d.n_sign == -1 and 0.99 <= d.n0 <= 1 and 5 <= d.n_max <= 5.05
+    assert -10.1 <= d.p0 <= -10
+    assert d.max_euler_step == pytest.approx(2 / (abs(d.p0) * d.n_max))
+    j = d.to_dict()
+    assert j["n0_certified"] is True and j["n_sign"] == -1
+    assert j["max_euler_step"] == pytest.approx(2 / (abs(float(d.p0)) * float(d.n_max)))
+
+
+@pytest.mark.parametrize("n_expr, box, words", [
+    (x1, {x1: (-1, 1)}, r"n\(x\) = x1 vanishes at x1 = 0 inside the domain"),
+    (x1 - sp.Rational(3, 10), {x1: (0, 1)}, "vanishes at x1 = 3/10"),
+    (x1**2, {x1: (-1, 1)}, "vanishes at x1 = 0"),
+    (sp.sin(x1) + sp.Rational(1, 2), {x1: (0, 4)}, "changes sign and vanishes near x1 = 3.66519"),
+])
+def test_vanishing_n_names_a_point(n_expr, box, words):
+    with pytest.raises(DerivationError, match=words):
+        dobc_sym.derive(system(n_expr, box))
+
+
+def test_missing_domain_names_the_table_and_states():
+    with pytest.raises(DerivationError, match=r"depends on the state \(x1\).*\[domain\] table "
+                                              r"with x1 = \[lower, upper\]"):
+        dobc_sym.derive(system(2 + sp.cos(x1), {}))
+
+
+def test_denominators_that_vanish_in_the_domain():
+    # a maglev-like 1/x1**2 with x1 in [0, 1]
+    s = dobc_sym.ControlAffineSystem(states=(x1, x2), f=(x2, 1 - 1 / x1**2), g1=(0, 1),
+                                     g2=(0, 1), h=x1, p0=1, domain={x1: (0, 1)})
+    with pytest.raises(DerivationError, match=r"denominator x1 of dynamics.f\[1\] = 1 - 1/x1\*\*2"
+                                              r" vanishes at x1 = 0"):
+        dobc_sym.derive(s)
+    ok = dobc_sym.ControlAffineSystem(states=(x1, x2), f=(x2, 1 - 1 / x1**2), g1=(0, 1),
+                                      g2=(0, 1), h=x1, p0=1, domain={x1: (0.5, 1)})
+    assert dobc_sym.derive(ok).relative_degree == 2
+
+
+def test_time_budget_stops_with_a_clear_error():
+    n = 2 + sp.cos(x1) + sp.cos(x2)
+    with pytest.raises(DerivationError, match="within the budget"):
+        bound_abs(n, {x1: (-3, 3), x2: (-3, 3)}, {}, what="n", seconds=0.0)
