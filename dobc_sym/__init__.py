@@ -19,6 +19,27 @@ __version__ = "0.1.0"
 
 
 
+#: attributes imported on first use: CasADi, numpy and matplotlib cost import time that
+#: `dobc-sym derive` does not need
+_LAZY = {
+    "to_casadi": ("dobc_sym.backends.casadi", "to_casadi"),
+    "simulate": ("dobc_sym.simulate", "simulate"),
+    "simulate_batch": ("dobc_sym.simulate", "simulate_batch"),
+    "to_control": ("dobc_sym.interop", "to_control"),
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        value = getattr(importlib.import_module(module), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'dobc_sym' has no attribute {name!r}")
+
+
 def default_params(design: Derivation) -> list[float]:
     """The parameter vector of ``design``: [parameters] values in file order, then p0."""
     return design.default_params()
@@ -26,5 +47,6 @@ def default_params(design: Derivation) -> list[float]:
 
 __all__ = [
     "ControlAffineSystem", "Derivation", "DerivationError", "DobcError", "ModelError",
-    "default_params", "derive", "load_model", "__version__",
+    "default_params", "derive", "load_model", "simulate", "simulate_batch", "to_casadi",
+    "to_control", "__version__",
 ]

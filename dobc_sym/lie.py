@@ -151,34 +151,33 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
     vmap = dict(zip(states, vector))
     memo: dict[int, tuple[sp.Expr, sp.Basic]] = {}
 
-    def d(e: sp.Basic) -> sp.Expr:
-        hit = memo.get(id(e))
-        if hit is not None:
-            return hit[0]
-        if not (graph.symbols(e) & moved):
-            out = S.Zero
-        elif e.is_Symbol:
-            out = vmap[e]
-        elif e.is_Add:
-            out = _add(graph, [d(a) for a in e.args])
-        elif e.is_Mul:
+    def rule(e: sp.Basic) -> sp.Expr:
+        """L_v e from the memoised derivatives of e's arguments."""
+        def d(a):
+            return memo[id(a)][0]
+        if e.is_Symbol:
+            return vmap[e]
+        if e.is_Add:
+            return _add(graph, [d(a) for a in e.args])
+        if e.is_Mul:
             args = list(e.args)
             terms = []
             for j, a in enumerate(args):
                 da = d(a)
                 if da is not S.Zero:
                     terms.append(_mul(graph, args[:j] + [da] + args[j + 1:]))
-            out = _add(graph, terms)
-        elif e.is_Pow:
+            return _add(graph, terms)
+        if e.is_Pow:
             base, ex = e.args
             if not (graph.symbols(ex) & moved):
-                out = _mul(graph, [ex, graph.adopt(Pow(base, ex - 1)), d(base)])
-            else:  # b**e = exp(e log b)
-                out = _mul(graph, [e, _add(graph, [_mul(graph, [d(ex), graph.adopt(sp.log(base))]),
-                                                   _mul(graph, [ex, d(base), graph.adopt(Pow(base, -1))])])])
-        elif isinstance(e, (sp.sign, sp.Heaviside)):
-            out = S.Zero  # piecewise constant: derivative zero wherever it is defined
-        elif isinstance(e, sp.Function):
+                return _mul(graph, [ex, graph.adopt(Pow(base, ex - 1)), d(base)])
+            # b**e = exp(e log b)
+            return _mul(graph, [e, _add(graph, [_mul(graph, [d(ex), graph.adopt(sp.log(base))]),
+                                                _mul(graph, [ex, d(base),
+                                                             graph.adopt(Pow(base, -1))])])])
+        if isinstance(e, (sp.sign, sp.Heaviside)):
+            return S.Zero  # piecewise constant: derivative zero wherever it is defined
+        if isinstance(e, sp.Function):
             terms = []
             for i, a in enumerate(e.args):
                 da = d(a)
@@ -190,13 +189,23 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
                     if partial.has(sp.Derivative, sp.Subs, sp.DiracDelta):
                         raise DerivationError(f"cannot differentiate {e} in closed form")
                     terms.append(_mul(graph, [graph.adopt(partial), da]))
-            out = _add(graph, terms)
-        else:
-            raise DerivationError(f"cannot differentiate {type(e).__name__} ({e})")
-        memo[id(e)] = (out, e)
-        return out
+            return _add(graph, terms)
+        raise DerivationError(f"cannot differentiate {type(e).__name__} ({e})")
 
-    return d(expr)
+    # post-order walk with an explicit stack: deep graphs need no Python recursion
+    stack = [(expr, False)]
+    while stack:
+        e, ready = stack.pop()
+        if id(e) in memo:
+            continue
+        if not (graph.symbols(e) & moved):
+            memo[id(e)] = (S.Zero, e)
+        elif ready or not e.args:
+            memo[id(e)] = (rule(e), e)
+        else:
+            stack.append((e, True))
+            stack.extend((a, False) for a in e.args if id(a) not in memo)
+    return memo[id(expr)][0]
 
 
 def lie_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[sp.Expr],
@@ -218,16 +227,19 @@ def gradient(expr: sp.Expr, states: Sequence[sp.Symbol], graph: Graph) -> tuple[
 def canonical(expr: sp.Expr) -> sp.Expr:
     """Rebuild ``expr`` bottom-up with sympy's ordinary (evaluating) constructors."""
     memo: dict[int, tuple[sp.Expr, sp.Basic]] = {}
-
-    def go(e: sp.Basic) -> sp.Basic:
-        hit = memo.get(id(e))
-        if hit is not None:
-            return hit[0]
-        out = e.func(*[go(a) for a in e.args]) if e.args else e
-        memo[id(e)] = (out, e)
-        return out
-
-    return go(expr)
+    stack = [(expr, False)]
+    while stack:
+        e, ready = stack.pop()
+        if id(e) in memo:
+            continue
+        if not e.args:
+            memo[id(e)] = (e, e)
+        elif ready:
+            memo[id(e)] = (e.func(*[memo[id(a)][0] for a in e.args]), e)
+        else:
+            stack.append((e, True))
+            stack.extend((a, False) for a in e.args if id(a) not in memo)
+    return memo[id(expr)][0]
 
 
 def finish(expr: sp.Expr, graph: Graph, limit: int = CANONICAL_LIMIT) -> sp.Expr:

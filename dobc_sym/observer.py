@@ -114,17 +114,15 @@ class Observer:
 def observer(system, phi: sp.Expr, n: sp.Expr, graph: Graph) -> Observer:
     """p = p0·L_f^(ρ−1)h (6), l = ∂p/∂x (5), ż = −l g2 (z + p) − l (f + g1 u), ŵ = z + p (3).
 
-    l·g2 is p0·n by definition of n, so the observer is built from n and the gradient of
-    L_f^(ρ−1)h without differentiating again.
+    l·g2 is p0·n by definition of n, and l·(f + g1 u) is p0 times the directional derivative
+    of L_f^(ρ−1)h along f + g1 u: one forward pass on the graph, sharing its nodes with
+    L_f^(ρ−1)h, rather than a sum over the n entries of the gradient.
     """
     states = system.states
     grad = gradient(phi, states, graph)
     p = P0 * phi
     l = tuple(finish(P0 * gi if gi is not S.Zero else S.Zero, graph) for gi in grad)
     drift = [fi + g1i * system.input for fi, g1i in zip(system.f, system.g1)]
-    l_drift = [sp.Mul(gi, di, evaluate=False) for gi, di in zip(grad, drift)
-               if gi is not S.Zero and di.is_zero is not True]
-    l_drift_sum = sp.Add(*l_drift, evaluate=False) if len(l_drift) > 1 else (
-        l_drift[0] if l_drift else S.Zero)
-    z_dot = -P0 * n * (Z + p) - P0 * l_drift_sum
+    l_drift = lie_derivative(phi, states, drift, graph)
+    z_dot = -P0 * n * (Z + p) - P0 * l_drift
     return Observer(p=finish(p, graph), l=l, z_dot=finish(z_dot, graph), w_hat=finish(Z + p, graph))
