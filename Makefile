@@ -16,12 +16,19 @@ $(STAMP): pyproject.toml $(VENV)/bin/python
 
 demo: $(STAMP)
 	$(PY) -m dobc_sym derive examples/duffing.toml
+	mkdir -p out
+	$(PY) -m dobc_sym simulate examples/duffing.toml --plot out/duffing.png --json out/duffing.json
+	cat out/duffing.json
+	@echo "figure: out/duffing.png"
 
 test: $(STAMP)
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
 	$(PY) bench/derive_scaling.py
+	$(PY) bench/certify.py
+	$(PY) bench/casadi_backend.py
+	$(PY) bench/simulate.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

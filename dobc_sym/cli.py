@@ -21,6 +21,32 @@ def _parser() -> argparse.ArgumentParser:
     d = sub.add_parser("derive", help="derive the observer and control law of a model file")
     d.add_argument("model", metavar="MODEL.toml")
     d.add_argument("--json", action="store_true", help="print one JSON object")
+
+    g = sub.add_parser("generate", help="generate code for the observer and controller")
+    g.add_argument("model", metavar="MODEL.toml")
+    g.add_argument("--target", required=True, choices=("c", "casadi", "casadi-c"),
+                   help="c: dobc-sym's own C; casadi: saved CasADi Functions; casadi-c: "
+                        "CasADi's generated C")
+    g.add_argument("--out", required=True, metavar="DIR", help="output folder (written whole)")
+    g.add_argument("--discretization", default=None,
+                   help="observer update of the generated C: euler or rk4")
+    g.add_argument("--force", action="store_true",
+                   help="write into a folder that holds files dobc-sym did not write")
+
+    s = sub.add_parser("simulate", help="simulate the closed loop with and without the observer")
+    s.add_argument("model", metavar="MODEL.toml")
+    s.add_argument("--t-final", type=float, help="end time (overrides [simulation] t_final)")
+    s.add_argument("--dt", type=float, help="output sample time")
+    s.add_argument("--x0", help="initial state, comma-separated")
+    s.add_argument("--csv", metavar="FILE", help="write every sample of both runs")
+    s.add_argument("--json", metavar="FILE", help="write the summary")
+    s.add_argument("--plot", metavar="FILE.png", help="write the figure")
+    s.add_argument("--monte-carlo", type=int, metavar="N",
+                   help="also run N plant-parameter samples (see --vary)")
+    s.add_argument("--vary", action="append", default=[], metavar="NAME=FRACTION",
+                   help="uniform relative spread of a plant parameter for --monte-carlo "
+                        "(repeatable; default every parameter of f, g1, g2 at 0.2)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the Monte-Carlo samples")
     return p
 
 
@@ -33,13 +59,115 @@ def _derive(args) -> int:
     return 0
 
 
+def _generate(args) -> int:
+    from . import __version__
+    from .derivation import derive
+    from .errors import ModelError
+    from .model import load_model
+    from .output import write_directory
+
+    if args.target != "c" and args.discretization is not None:
+        raise ModelError("--discretization applies to --target c only")
+    design = derive(load_model(args.model))
+    if args.target == "c":
+        from .backends.c import generate_files
+        files = generate_files(design, discretization=args.discretization or "euler")
+    else:
+        from .backends.casadi import generate_files
+        files = generate_files(design, args.target)
+    meta = {"model": str(args.model), "target": args.target, "version": __version__}
+    write_directory(args.out, files, force=args.force, meta=meta)
+    print(f"wrote {len(files)} files to {args.out}: {', '.join(sorted(files))}")
+    return 0
+
+
+def _simulate(args) -> int:
+    import json
+
+    from .derivation import derive
+    from .errors import ModelError
+    from .model import load_model
+    from .output import write_files
+    from .simulate import parameter_samples, scenario_from_table, simulate, simulate_batch
+
+    outputs = [p for p in (args.csv, args.json, args.plot) if p]
+    if len(set(outputs)) != len(outputs):
+        raise ModelError("--csv, --json and --plot must name different files")
+    if args.plot and not args.plot.lower().endswith(".png"):
+        raise ModelError("--plot writes a PNG file: give a name ending in .png")
+    design = derive(load_model(args.model))
+    system = design.system
+    scenario = scenario_from_table(system, system.simulation)
+    over = {}
+    if args.t_final is not None:
+        if not args.t_final > 0:
+            raise ModelError(f"--t-final must be positive, not {args.t_final}")
+        over["t_final"] = args.t_final
+    if args.dt is not None:
+        if not args.dt > 0:
+            raise ModelError(f"--dt must be positive, not {args.dt}")
+        over["dt"] = args.dt
+    if args.x0 is not None:
+        try:
+            x0 = tuple(float(v) for v in args.x0.split(","))
+        except ValueError:
+            raise ModelError(f"--x0 must be comma-separated numbers, not {args.x0!r}") from None
+        if len(x0) != len(system.states):
+            raise ModelError(f"--x0 has {len(x0)} values, expected {len(system.states)}")
+        over["x0"] = x0
+    if over:
+        from dataclasses import replace
+        scenario = replace(scenario, **over)
+    result = simulate(design, scenario)
+    summary = result.summary()
+    if args.monte_carlo is not None:
+        if args.monte_carlo < 1:
+            raise ModelError("--monte-carlo needs a positive number of runs")
+        spread = _spread(args.vary, design)
+        samples = parameter_samples(design, args.monte_carlo, spread, seed=args.seed)
+        batch = simulate_batch(design, samples, scenario)
+        summary["monte_carlo"] = {"spread": spread, "seed": args.seed, **batch.spread()}
+    files = {}
+    if args.csv:
+        files[args.csv] = result.to_csv()
+    if args.json:
+        files[args.json] = json.dumps(summary, indent=2) + "\n"
+    if args.plot:
+        from .plot import figure_png
+        files[args.plot] = figure_png(result)
+    write_files(files)
+    if not args.json:
+        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+    return 0
+
+
+def _spread(items: list[str], design) -> dict[str, float]:
+    from .errors import ModelError
+
+    if not items:
+        plant = set()
+        for e in (*design.system.f, *design.system.g1, *design.system.g2):
+            plant |= e.free_symbols
+        return {s.name: 0.2 for s in design.system.parameters if s in plant}
+    out = {}
+    for item in items:
+        name, sep, frac = item.partition("=")
+        try:
+            out[name.strip()] = float(frac)
+        except ValueError:
+            raise ModelError(f"--vary takes NAME=FRACTION, not {item!r}") from None
+        if not sep:
+            raise ModelError(f"--vary takes NAME=FRACTION, not {item!r}")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from .errors import DobcError, ModelError
 
     model = getattr(args, "model", "")
     try:
-        return {"derive": _derive}[args.command](args)
+        return {"derive": _derive, "generate": _generate, "simulate": _simulate}[args.command](args)
     except DobcError as exc:
         located = isinstance(exc, ModelError) and exc.source
         text = str(exc) if located else f"{model}: {exc}"

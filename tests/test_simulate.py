@@ -1,0 +1,204 @@
+"""Closed-loop simulation against the paper's claims (Theorem 3, eq. 7) and by hand."""
+import json
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import dobc_sym
+from dobc_sym.cli import main
+from dobc_sym.errors import ModelError
+from dobc_sym.simulate import Disturbance, Scenario, parameter_samples, simulate, simulate_batch
+
+K1, P0 = 99.0, 5.0
+
+
+@pytest.fixture(scope="module")
+def duffing():
+    from conftest import EXAMPLES
+    return dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "duffing.toml"))
+
+
+@pytest.fixture(scope="module")
+def fig3(duffing):
+    return simulate(duffing)
+
+
+def ramp(rate, top, t_final=30.0):
+    return Disturbance(table_t=(0.0, top / rate, t_final), table_w=(0.0, top, top))
+
+
+def test_fig3_load_and_the_papers_claims(fig3):
+    s = fig3.summary()
+    a, b = fig3.with_observer, fig3.without_observer
+    # during the 4 N/s ramp the error is the ramp rate over p0 k1 (section 4 of the paper)
+    assert s["peak_error_with_observer"] == pytest.approx(4.0 / (P0 * K1), rel=1e-3)
+    # while the load is constant (t in [15, 20]) the error returns to ~0
+    flat = (a.t >= 15) & (a.t <= 20)
+    assert np.max(np.abs(a.error[flat])) < 1e-7
+    # without the observer a constant 40 N load gives b/(m k1) = 0.404 m
+    assert np.abs(b.error[flat]).min() == pytest.approx(40.0 / K1, rel=1e-4)
+    assert s["peak_error_without_observer"] == pytest.approx(40.0 / K1, rel=2e-3)
+    # eq. (7): after five time constants |w - w_hat| <= wd/(p0 n0) = 4/5 (to integration error)
+    assert s["disturbance_rate"] == 4.0 and s["estimation_error_bound"] == pytest.approx(0.8)
+    assert s["peak_estimation_error"] <= 0.8 * (1 + 1e-6)
+    assert s["peak_estimation_error"] > 0.79          # the ramp reaches the bound
+    assert s["final_error_with_observer"] < 1e-6
+    assert s["final_error_without_observer"] == pytest.approx(20.0 / K1, rel=1e-4)
+
+
+def test_theorem_3_rate_not_size(duffing):
+    base = simulate(duffing, disturbance=ramp(4.0, 40.0)).summary()
+    bigger = simulate(duffing, disturbance=ramp(4.0, 80.0)).summary()
+    faster = simulate(duffing, disturbance=ramp(8.0, 80.0)).summary()
+    # twice the size at the same rate: the same peak error; twice the rate: twice the peak
+    assert bigger["peak_error_with_observer"] == pytest.approx(base["peak_error_with_observer"],
+                                                               rel=1e-3)
+    assert faster["peak_error_with_observer"] == pytest.approx(
+        2 * base["peak_error_with_observer"], rel=1e-3)
+    # without the observer the size matters
+    assert bigger["peak_error_without_observer"] == pytest.approx(
+        2 * base["peak_error_without_observer"], rel=0.05)
+
+
+R = dict(real=True)
+x1, x2, x3 = sp.symbols("x1 x2 x3", **R)
+
+
+@pytest.mark.parametrize("kind", ["rho1", "rho3"])
+def test_estimation_error_within_bound_for_other_systems(kind):
+    if kind == "rho1":   # n = 2, matched: x1' = -2 x1 + sin(x2) + 2 u + 2 w
+        s = dobc_sym.ControlAffineSystem(states=(x1, x2), f=(-2 * x1 + sp.sin(x2), x1 - x2),
+                                         g1=(2, 0), g2=(2, 0), h=x1, p0=3, alpha=sp.Integer(0))
+        x0 = (0.3, -0.2)
+    else:                # rho = 3, n = 1
+        s = dobc_sym.ControlAffineSystem(
+            states=(x1, x2, x3), f=(x2, x3, -x1 - 3 * x2 - 3 * x3 - x1**3), g1=(0, 0, 1),
+            g2=(0, 0, 1), h=x1, p0=4, alpha=sp.Integer(0))
+        x0 = (0.1, 0.0, 0.0)
+    d = dobc_sym.derive(s)
+    t = sp.Symbol("t", **R)
+    res = simulate(d, Scenario(t_final=15.0, x0=x0, dt=0.005,
+                               disturbance=Disturbance(expression=2 * sp.sin(t) + 1)))
+    summ = res.summary()
+    # wd = max |2 cos t| = 2, bound = wd/(p0 n0)
+    assert summ["disturbance_rate"] == pytest.approx(2.0, rel=1e-4)
+    bound = 2.0 / (float(d.p0) * float(d.n0))
+    assert summ["estimation_error_bound"] == pytest.approx(bound, rel=1e-4)
+    assert summ["peak_estimation_error"] <= bound * (1 + 1e-6)
+    # and the error follows e' = w' - p0 n e: at late times e ~ 2 cos(t)/(p0 n) (p0 n >> 1)
+    a = res.with_observer
+    late = a.t > 10
+    e = a.w - a.w_hat
+    k = float(d.p0) * float(d.n0)
+    want = 2 * (k * np.cos(a.t) + np.sin(a.t)) / (k**2 + 1)
+    assert np.max(np.abs(e[late] - want[late])) < 1e-6
+
+
+def test_python_control_path_agrees(duffing):
+    ct = pytest.importorskip("control")
+    from dobc_sym.interop import initial_observer_state
+    res = simulate(duffing, t_final=12.0, dt=0.01)
+    blocks = dobc_sym.to_control(duffing)
+    assert set(blocks) == {"plant", "observer", "controller"}
+    assert blocks["observer"].input_labels == ["x1", "x2", "u"]
+    loop = ct.interconnect(list(blocks.values()), inplist=["w", "yd"],
+                           outlist=["x1", "x2", "w_hat", "u"])
+    T = res.with_observer.t
+    U = np.vstack([res.with_observer.w, np.zeros_like(T)])
+    out = ct.input_output_response(loop, T, U, X0=[0, 0, initial_observer_state(duffing, [0, 0])],
+                                   solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12,
+                                                     "method": "LSODA"})
+    a = res.with_observer
+    assert np.max(np.abs(out.outputs[0] - a.x[:, 0])) < 1e-6
+    assert np.max(np.abs(out.outputs[2] - a.w_hat)) < 1e-6
+    assert np.max(np.abs(out.outputs[3] - a.u)) < 1e-6 * np.max(np.abs(a.u))
+
+
+def test_noise_is_seeded(duffing):
+    noisy = Disturbance(table_t=(0.0, 10.0), table_w=(0.0, 40.0), noise_std=0.5, seed=3)
+    a = simulate(duffing, t_final=2.0, disturbance=noisy)
+    b = simulate(duffing, t_final=2.0, disturbance=noisy)
+    assert np.array_equal(a.with_observer.w, b.with_observer.w)
+    assert np.std(a.with_observer.w - 4.0 * a.with_observer.t) == pytest.approx(0.5, rel=0.15)
+
+
+def test_monte_carlo_spread(duffing):
+    samples = parameter_samples(duffing, 12, {"m": 0.2, "c": 0.2}, seed=1)
+    assert samples.shape == (12, 7) and np.all(np.abs(samples[:, 0] - 1) <= 0.2)
+    batch = simulate_batch(duffing, samples, progress=False)
+    spread = batch.spread()
+    assert spread["runs"] == 12
+    # one sample run again on its own gives the same peak
+    one = simulate(duffing, plant_params=samples[5]).summary()
+    assert batch.peak_error_with_observer[5] == pytest.approx(one["peak_error_with_observer"],
+                                                              rel=1e-6)
+    # the observer removes the load whatever m and c are; the baseline's error scales with 1/k1
+    assert spread["peak_error_with_observer"]["max"] < 0.011
+    assert spread["peak_error_without_observer"]["min"] > 0.39
+
+
+SIM = """
+states = ["x1", "x2"]
+[parameters]
+m = 1.0
+[dynamics]
+f = ["x2", "-x1 - x2"]
+g1 = ["0", "1/m"]
+g2 = ["0", "1/m"]
+h = "x1"
+[observer]
+p0 = 4.0
+[controller]
+references = ["r"]
+alpha = "m*(9*(r - x1) - 6*x2) + x1 + x2"   # closed loop (s + 3)^2
+[simulation]
+t_final = 5.0
+dt = 0.01
+x0 = [0.0, 0.0]
+references = { r = "0.1" }
+[simulation.disturbance]
+t = [0.0, 1.0, 5.0]
+w = [0.0, 1.0, 1.0]
+"""
+
+
+def test_cli_writes_csv_json_and_plot(write_model, tmp_path, capsys):
+    path = write_model(SIM)
+    out = {k: tmp_path / f"o.{k}" for k in ("csv", "json", "png")}
+    assert main(["simulate", str(path), "--csv", str(out["csv"]), "--json", str(out["json"]),
+                 "--plot", str(out["png"])]) == 0
+    summary = json.loads(out["json"].read_text())
+    for key in ("peak_error_with_observer", "peak_error_without_observer",
+                "final_error_with_observer", "final_error_without_observer",
+                "peak_estimation_error", "estimation_error_bound"):
+        assert isinstance(summary[key], float)
+    assert summary["estimation_error_bound"] == pytest.approx(1.0 / 4.0)
+    lines = out["csv"].read_text().splitlines()
+    assert lines[0].split(",") == ["t", "w", "x1_dobc", "x2_dobc", "z_dobc", "w_hat_dobc",
+                                   "u_dobc", "error_dobc", "x1_baseline", "x2_baseline",
+                                   "z_baseline", "w_hat_baseline", "u_baseline",
+                                   "error_baseline"]
+    assert len(lines) == 502
+    assert out["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the reference is tracked: the error is h(x) - r
+    last = [float(v) for v in lines[-1].split(",")]
+    assert abs(last[7]) < 1e-4 and last[2] == pytest.approx(0.1, abs=1e-4)
+
+
+@pytest.mark.parametrize("edit, args, words", [
+    (("t_final = 5.0", "t_final = -1.0"), [], "t_final: must be positive"),
+    (("x0 = [0.0, 0.0]", "x0 = [0.0]"), [], "x0: has 1 entries, expected 2"),
+    (("t = [0.0, 1.0, 5.0]", "t = [0.0, 1.0, 1.0]"), [], "not increasing"),
+    (('{ r = "0.1" }', '{ r = "0.1*q" }'), [], "unknown name 'q'"),
+    (("", ""), ["--x0", "1,2,3"], "--x0 has 3 values"),
+    (("", ""), ["--t-final", "-2"], "--t-final must be positive"),
+])
+def test_cli_bad_input_exit_2_and_no_files(write_model, tmp_path, capsys, edit, args, words):
+    path = write_model(SIM.replace(*edit))
+    csv, js = tmp_path / "o.csv", tmp_path / "o.json"
+    assert main(["simulate", str(path), "--csv", str(csv), "--json", str(js), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and words in err and err.count("\n") == 1
+    assert not csv.exists() and not js.exists()
+    assert list(tmp_path.iterdir()) == [path]          # no temporary files left behind
