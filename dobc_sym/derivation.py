@@ -41,6 +41,7 @@ class Derivation:
     p0: sp.Expr                          # the gain's value
     p0_source: str
     z_dot: sp.Expr                       # eq. (3)
+    drift_derivative: sp.Expr            # L_(f + g1 u) L_f^(rho-1) h: z_dot = -p0 n (z + p) - p0 ·this
     w_hat: sp.Expr                       # eq. (3)
     matched: bool                        # eq. (11) has a solution
     matching_reason: str
@@ -260,6 +261,7 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
         p0=p0,
         p0_source=p0_source,
         z_dot=obs.z_dot,
+        drift_derivative=obs.drift,
         w_hat=obs.w_hat,
         matched=match.matched,
         matching_reason=match.reason,

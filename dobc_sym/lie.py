@@ -242,6 +242,32 @@ def canonical(expr: sp.Expr) -> sp.Expr:
     return memo[id(expr)][0]
 
 
+def substitute(expr: sp.Expr, mapping: Mapping[sp.Basic, sp.Expr], graph: Graph) -> sp.Expr:
+    """``expr`` with symbols replaced, rebuilt once per distinct node (sympy's own ``xreplace``
+    walks a shared graph as a tree)."""
+    memo: dict[int, tuple[sp.Expr, sp.Basic]] = {}
+    stack = [(expr, False)]
+    while stack:
+        e, ready = stack.pop()
+        if id(e) in memo:
+            continue
+        if not e.args:
+            memo[id(e)] = (mapping.get(e, e), e)
+        elif not (graph.symbols(e) & mapping.keys()):
+            memo[id(e)] = (e, e)
+        elif ready:
+            args = [memo[id(a)][0] for a in e.args]
+            if e.is_Add or e.is_Mul:
+                out = graph.node(type(e), args)
+            else:
+                out = e.func(*args)
+            memo[id(e)] = (out, e)
+        else:
+            stack.append((e, True))
+            stack.extend((a, False) for a in e.args if id(a) not in memo)
+    return memo[id(expr)][0]
+
+
 def finish(expr: sp.Expr, graph: Graph, limit: int = CANONICAL_LIMIT) -> sp.Expr:
     """Canonical form for a small result; a large one stays a shared graph."""
     if graph.tree_ops(expr) <= limit:

@@ -108,6 +108,7 @@ class Observer:
     p: sp.Expr          # eq. 6
     l: tuple            # eq. 5
     z_dot: sp.Expr      # eq. 3
+    drift: sp.Expr      # L_(f + g1 u) L_f^(rho-1) h, so that z_dot = -p0 n (z + p) - p0 drift
     w_hat: sp.Expr      # eq. 3
 
 
@@ -125,4 +126,5 @@ def observer(system, phi: sp.Expr, n: sp.Expr, graph: Graph) -> Observer:
     drift = [fi + g1i * system.input for fi, g1i in zip(system.f, system.g1)]
     l_drift = lie_derivative(phi, states, drift, graph)
     z_dot = -P0 * n * (Z + p) - P0 * l_drift
-    return Observer(p=finish(p, graph), l=l, z_dot=finish(z_dot, graph), w_hat=finish(Z + p, graph))
+    return Observer(p=finish(p, graph), l=l, z_dot=finish(z_dot, graph),
+                    drift=finish(l_drift, graph), w_hat=finish(Z + p, graph))
