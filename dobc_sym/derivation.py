@@ -15,7 +15,8 @@ from .control import composite_law, matching
 from .certify import check_denominators
 from .lie import Graph, distinct_ops, finish
 from .model import ControlAffineSystem
-from .observer import P0, W_HAT, Z, choose_p0, n_bounds, observer, relative_degree
+from .observer import (P0, W_HAT, Z, OutputChain, choose_p0, disturbance_relative_degree,
+                       n_bounds, observer)
 
 #: JSON and text print an expression in full up to this many operations (as a tree); beyond it
 #: the printed quantities share common subexpressions ``_s1, _s2, ...``
@@ -231,9 +232,10 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
     """
     graph = Graph()
     check_denominators(system, _model_fields(system), seconds=time_budget)
-    rd = relative_degree(system, graph)
-    chain = tuple(finish(e, graph) for e in rd.lie_derivatives)
-    phi = chain[-1]
+    chain = OutputChain(system, graph)
+    rd = disturbance_relative_degree(system, graph, chain)
+    lie_derivatives = tuple(finish(e, graph) for e in rd.lie_derivatives)
+    phi = lie_derivatives[-1]
     n = finish(rd.n, graph)
     if graph.symbols(n) & set(system.states):
         n = _simplest(n, graph)  # n may be constant in disguise (sin**2 + cos**2)
@@ -248,7 +250,7 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
     return Derivation(
         system=system,
         relative_degree=rd.rho,
-        lie_derivatives=chain,
+        lie_derivatives=lie_derivatives,
         output_derivative=phi,
         n=n,
         n0=n0,

@@ -18,31 +18,54 @@ W_HAT = sp.Symbol("w_hat", real=True)
 class RelativeDegree:
     rho: int
     lie_derivatives: tuple      # L_f^k h, k = 0..rho-1
-    n: sp.Expr                  # L_g2 L_f^(rho-1) h
+    n: sp.Expr                  # L_v L_f^(rho-1) h for the vector v (g2: n of Assumption 1)
 
 
-def relative_degree(system, graph: Graph) -> RelativeDegree:
-    """ρ from w to h (Assumption 1): L_g2 L_f^k h ≡ 0 for k < ρ−1, L_g2 L_f^(ρ−1) h ≢ 0."""
-    states, f, g2 = system.states, system.f, system.g2
-    phi = system.h
-    chain = []
+class OutputChain:
+    """L_f^k h for k = 0, 1, ...: each computed once, when first asked for."""
+
+    def __init__(self, system, graph: Graph):
+        self.system, self.graph = system, graph
+        self._items = [system.h]
+
+    def __getitem__(self, k: int) -> sp.Expr:
+        s = self.system
+        while len(self._items) <= k:
+            self._items.append(lie_derivative(self._items[-1], s.states, s.f, self.graph))
+        return self._items[k]
+
+
+def relative_degree(system, graph: Graph, chain: OutputChain, vector=None,
+                    label: str = "g2") -> RelativeDegree | None:
+    """ρ from the signal entering through ``vector`` (default g2, Assumption 1) to h:
+    L_v L_f^k h ≡ 0 for k < ρ−1 and L_v L_f^(ρ−1) h ≢ 0.  None when every L_v L_f^k h,
+    k < n, is identically zero (the signal never reaches h)."""
+    states = system.states
+    vector = system.g2 if vector is None else vector
     for k in range(len(states)):
-        chain.append(phi)
-        c = lie_derivative(phi, states, g2, graph)
-        what = f"L_g2 L_f^{k} h" if k else "L_g2 h"
+        phi = chain[k]
+        c = lie_derivative(phi, states, vector, graph)
+        what = f"L_{label} L_f^{k} h" if k else f"L_{label} h"
         try:
             zero = is_identically_zero(c, system, graph, what)
         except Undecided as exc:
-            raise DerivationError(f"relative degree from {system.disturbance} to h: {exc}") from None
+            raise DerivationError(f"relative degree through {label}: {exc}") from None
         if not zero:
-            return RelativeDegree(k + 1, tuple(chain), c)
+            return RelativeDegree(k + 1, tuple(chain[i] for i in range(k + 1)), c)
         if not (graph.symbols(phi) & set(states)):
             break
-        phi = lie_derivative(phi, states, f, graph)
-    raise DerivationError(
-        f"the disturbance {system.disturbance} never reaches h: L_g2 L_f^k h is identically zero "
-        f"for every k up to {len(chain) - 1}, so the relative degree from "
-        f"{system.disturbance} to h is not defined (Assumption 1 fails)")
+    return None
+
+
+def disturbance_relative_degree(system, graph: Graph, chain: OutputChain) -> RelativeDegree:
+    """ρ from w to h, or the error of Assumption 1."""
+    rd = relative_degree(system, graph, chain)
+    if rd is None:
+        raise DerivationError(
+            f"the disturbance {system.disturbance} never reaches h: L_g2 L_f^k h is "
+            f"identically zero for every k below {len(system.states)}, so the relative degree "
+            f"from {system.disturbance} to h is not defined (Assumption 1 fails)")
+    return rd
 
 
 @dataclass(frozen=True)

@@ -53,6 +53,7 @@ def write_directory(target: str | os.PathLike, files: Mapping[str, str | bytes],
                              "use --force to write into it")
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=parent))
+        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; a folder is not
     except OSError as exc:
         raise ModelError(f"cannot write {target}: {exc.strerror or exc}") from None
     try:
@@ -80,6 +81,12 @@ def write_directory(target: str | os.PathLike, files: Mapping[str, str | bytes],
     return target
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _earlier_output(target: Path) -> dict | None:
     """The marker of an earlier dobc-sym output in ``target`` if it holds nothing else."""
     try:
@@ -102,6 +109,7 @@ def write_files(files: Mapping[str | os.PathLike, str | bytes]) -> None:
                 raise ModelError(f"cannot write {path}: it is a folder")
             fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=parent)
             staged.append((tmp, path))
+            os.chmod(tmp, 0o666 & ~_umask())
             with os.fdopen(fd, "wb") as fh:
                 fh.write(_data(content))
         for tmp, path in staged:
