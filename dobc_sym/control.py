@@ -50,14 +50,188 @@ def matching(system, graph: Graph) -> Matching:
     return Matching(True, g0, f"g0 = g2[{pivot}]/g1[{pivot}] solves g1·g0 = g2")
 
 
-def composite_law(system, match: Matching) -> tuple[sp.Expr | None, sp.Expr | None]:
-    """β = −g0 (Theorem 3) and u = α(x) + β(x)·ŵ (eq. 8), when the model gives α."""
-    beta = -match.g0 if match.matched else None
-    if system.alpha is None:
-        return beta, None
-    if not match.matched:
+def composite_law(system, match: Matching, alpha: sp.Expr | None, beta: sp.Expr | None,
+                  beta_kind: str) -> sp.Expr | None:
+    """u = α(x) + β(x)·ŵ (eq. 8), when there is a baseline α."""
+    if alpha is None:
+        return None
+    if system.controller_kind == "expression" and not match.matched:
         raise DerivationError(
             f"the disturbance is not matched ({match.reason}); a hand-written alpha needs the "
-            "matching condition g1·g0 = g2 (eq. 11) for beta = -g0; an unmatched disturbance "
-            "needs a feedback-linearising baseline designed with it")
-    return beta, system.alpha + beta * W_HAT
+            "matching condition g1·g0 = g2 (eq. 11) for beta = -g0. For an unmatched "
+            "disturbance use [controller] kind = \"feedback_linearization\" with poles or "
+            "coefficients: dobc-sym then designs alpha and the mismatched beta together")
+    return alpha + beta * W_HAT
+
+
+# --------------------------------------------------------------------------- the baseline
+
+@dataclass(frozen=True)
+class InputDegree:
+    r: int | None                    # relative degree from u to h (None: u never reaches h)
+    gain: sp.Expr | None             # L_g1 L_f^(r-1) h
+    certified: bool                  # the gain is proven non-zero (constant, or over the domain)
+    note: str
+
+
+def input_relative_degree(system, graph: Graph, chain, *, required: bool,
+                          seconds: float = 60.0) -> InputDegree:
+    """r from u to h, with L_g1 L_f^(r−1)h shown non-zero like n(x): exactly when it is constant,
+    certified over the [domain] box otherwise.  ``required`` (a feedback-linearising baseline
+    divides by it) turns what cannot be shown into an error."""
+    from .certify import Vanishes, bound_abs
+    from .lie import finish
+    from .observer import relative_degree
+
+    rd = relative_degree(system, graph, chain, system.g1, "g1")
+    if rd is None:
+        if required:
+            raise DerivationError("the input never reaches h (L_g1 L_f^k h is identically zero "
+                                  "for every k): h cannot be feedback-linearised")
+        return InputDegree(None, None, False, "the input does not reach h")
+    gain = finish(rd.n, graph)
+    states = set(system.states)
+    depends = sorted((s for s in graph.symbols(gain) if s in states), key=lambda s: s.name)
+    values = dict(system.parameter_values)
+    shown = gain if graph.tree_ops(gain) < 200 else "L_g1 L_f^(r-1) h"
+    if not depends:
+        value = canonical(gain).xreplace(values)
+        if value.is_zero:
+            raise DerivationError(f"L_g1 L_f^{rd.rho - 1} h = {gain} is zero at the model's "
+                                  "parameter values")
+        return InputDegree(rd.rho, gain, True, "constant")
+    missing = [s.name for s in depends if s not in system.domain]
+    if missing:
+        note = (f"L_g1 L_f^{rd.rho - 1} h = {shown} depends on the state; add a [domain] table "
+                f"with " + ", ".join(f"{m} = [lower, upper]" for m in missing) + " to certify it")
+        if required:
+            raise DerivationError(note)
+        return InputDegree(rd.rho, gain, False, note)
+    try:
+        bound_abs(gain, {s: system.domain[s] for s in depends}, values,
+                  what=f"L_g1 L_f^{rd.rho - 1} h = {shown}", tolerance=1e9, need_upper=False,
+                  seconds=seconds)
+    except Vanishes as exc:
+        if required:
+            raise DerivationError(f"{exc}: the feedback-linearising law divides by it") from None
+        return InputDegree(rd.rho, gain, False, str(exc))
+    return InputDegree(rd.rho, gain, True, "certified non-zero over the domain")
+
+
+def closed_loop_coefficients(system, r: int) -> tuple:
+    """[c0, ..., c(r−1)] of s^r + c(r−1) s^(r−1) + ... + c0: given, or from the poles."""
+    if system.coefficients is not None:
+        c = tuple(system.coefficients)
+        if len(c) != r:
+            raise DerivationError(f"controller.coefficients has {len(c)} entries; the relative "
+                                  f"degree from u to h is {r}, so {r} are needed (c0..c{r - 1})")
+        _check_hurwitz(system, c)
+        return c
+    poles = system.poles
+    if len(poles) != r:
+        raise DerivationError(f"controller.poles has {len(poles)} entries; the relative degree "
+                              f"from u to h is {r}, so {r} poles are needed")
+    s = sp.Symbol("s")
+    poly = sp.Poly(sp.expand(sp.Mul(*[s - p for p in poles])), s)
+    coeffs = poly.all_coeffs()[::-1]          # c0 .. c(r-1), 1: real, conjugates cancel
+    return tuple(sp.re(sp.expand(c)) for c in coeffs[:-1])
+
+
+def _check_hurwitz(system, c) -> None:
+    import numpy as np
+
+    values = dict(system.parameter_values)
+    try:
+        num = [float(ci.xreplace(values)) for ci in c]
+    except TypeError:
+        raise DerivationError("controller.coefficients must be numbers at the parameter "
+                              "values") from None
+    roots = np.roots([1.0, *num[::-1]])
+    if np.any(roots.real >= 0):
+        raise DerivationError(
+            "s^r + c(r-1) s^(r-1) + ... + c0 is not Hurwitz: its roots "
+            + ", ".join(f"{z:.4g}" for z in roots) + " are not all in the open left half-plane")
+
+
+def reference_derivatives(system, r: int) -> list:
+    """y_d, y_d', ..., y_d^(r): the first reference and the references named after its
+    derivatives (yd_dot, yd_ddot, yd_dddot, yd_d4, ...), 0 where not listed."""
+    yd = system.references[0]
+    names = {s.name: s for s in system.references}
+    out = [yd]
+    for i in range(1, r + 1):
+        suffix = "_" + "d" * i + "ot" if i <= 3 else f"_d{i}"
+        out.append(names.get(yd.name + suffix, sp.Integer(0)))
+    return out
+
+
+def feedback_linearization(system, chain, gain: sp.Expr, coeffs: tuple, graph: Graph):
+    """α = (v − L_f^r h)/(L_g1 L_f^(r−1) h),
+    v = y_d^(r) − Σ_(i<r) c_i (L_f^i h − y_d^(i))  (input-output linearisation)."""
+    from .lie import finish
+
+    r = len(coeffs)
+    yd = reference_derivatives(system, r)
+    v = yd[r] - sp.Add(*[coeffs[i] * (chain[i] - yd[i]) for i in range(r)])
+    return finish(sp.Mul(v - chain[r], sp.Pow(gain, -1)), graph)
+
+
+def disturbance_gain(system, chain, rho: int, r: int | None, gain, coeffs, match: Matching,
+                     graph: Graph) -> tuple[sp.Expr | None, str, str]:
+    """β and its kind: −g0 when matched (Theorem 3); for a feedback-linearising baseline with an
+    unmatched disturbance and ρ ≤ r, β = −(Σ_(i=ρ..r) c_i L_g2 L_f^(i−1) h)/(L_g1 L_f^(r−1) h),
+    c_r = 1, which removes the steady output offset of a constant w; 0 when ρ > r."""
+    from .lie import finish, lie_derivative
+
+    if match.matched:
+        return -match.g0, "matched", "g1·g0 = g2 (eq. 11): beta = -g0 (Theorem 3)"
+    if coeffs is None:
+        return None, "none", f"not matched ({match.reason}) and no feedback-linearising baseline"
+    if rho > r:
+        return sp.Integer(0), "none", (
+            f"not matched, and the disturbance reaches h later than the input (rho = {rho} > "
+            f"r = {r}): no static gain beta cancels it at the output, beta = 0")
+    c = list(coeffs) + [sp.Integer(1)]
+    terms = [c[i] * lie_derivative(chain[i - 1], system.states, system.g2, graph)
+             for i in range(rho, r + 1)]
+    beta = finish(-sp.Add(*terms) / gain, graph)
+    return beta, "mismatched", (
+        "not matched: beta = -(sum_{i=rho..r} c_i L_g2 L_f^(i-1) h)/(L_g1 L_f^(r-1) h) removes "
+        "the steady output offset of a constant disturbance (Yang, Chen & Li 2011)")
+
+
+def zero_dynamics(system, r: int) -> dict | None:
+    """The zero dynamics' linearisation at the equilibrium, when r < n: the invariant zeros of
+    the linearised plant (A, B, C) — the finite generalised eigenvalues of the Rosenbrock
+    pencil [[A, B], [C, 0]] − s·[[I, 0], [0, 0]]."""
+    import numpy as np
+    import scipy.linalg
+
+    n = len(system.states)
+    if r >= n:
+        return None
+    values = dict(system.parameter_values)
+    xe = system.equilibrium or tuple(sp.Integer(0) for _ in system.states)
+    at = {**values, **dict(zip(system.states, xe))}
+    X = sp.Matrix(system.states)
+    f = sp.Matrix(system.f)
+    g1 = sp.Matrix(system.g1)
+    f0 = np.array(f.xreplace(at), dtype=float).ravel()
+    b = np.array(g1.xreplace(at), dtype=float).ravel()
+    # the input that holds xe: least squares of g1(xe) u = -f(xe)
+    ue = float(-(b @ f0) / (b @ b)) if b @ b > 0 else 0.0
+    residual = np.abs(f0 + b * ue).max()
+    point = [float(v) for v in xe]
+    if residual > 1e-9 * max(1.0, np.abs(f0).max()):
+        return {"equilibrium": point, "computed": False,
+                "reason": "the point is not an equilibrium (f + g1 u = 0 has no solution u); "
+                          "give [controller] equilibrium"}
+    A = np.array((f + g1 * ue).jacobian(X).xreplace(at), dtype=float)
+    C = np.array(sp.Matrix([system.h]).jacobian(X).xreplace(at), dtype=float)
+    M = np.block([[A, b.reshape(-1, 1)], [C, np.zeros((1, 1))]])
+    N = np.block([[np.eye(n), np.zeros((n, 1))], [np.zeros((1, n + 1))]])
+    ev = scipy.linalg.eigvals(M, N)
+    zeros = sorted((complex(z) for z in ev if np.isfinite(z)), key=lambda z: (z.real, z.imag))
+    return {"equilibrium": point, "input": ue, "computed": True,
+            "eigenvalues": [[z.real, z.imag] for z in zeros],
+            "stable": bool(all(z.real < 0 for z in zeros))}

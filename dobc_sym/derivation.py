@@ -11,7 +11,8 @@ from typing import Any
 
 import sympy as sp
 
-from .control import composite_law, matching
+from .control import (closed_loop_coefficients, composite_law, disturbance_gain,
+                      feedback_linearization, input_relative_degree, matching, zero_dynamics)
 from .certify import check_denominators
 from .lie import Graph, distinct_ops, finish
 from .model import ControlAffineSystem
@@ -47,11 +48,19 @@ class Derivation:
     matched: bool                        # eq. (11) has a solution
     matching_reason: str
     g0: sp.Expr | None
-    beta: sp.Expr | None                 # −g0 (Theorem 3)
+    beta: sp.Expr | None                 # −g0 (Theorem 3), or the mismatched gain
+    beta_kind: str                       # "matched", "mismatched" or "none"
+    beta_reason: str
     alpha: sp.Expr | None
     control: sp.Expr | None              # eq. (8)
     disturbance_rate: sp.Expr | None     # wd of eq. (2)
     estimation_error_bound: sp.Expr | None   # |wd/(p0 n0)|, eq. (7)
+    input_relative_degree: int | None    # r, from u to h
+    input_gain: sp.Expr | None           # L_g1 L_f^(r−1) h
+    input_gain_certified: bool
+    coefficients: tuple | None           # c0..c(r−1) of a feedback-linearising baseline
+    zero_dynamics: dict | None           # linearised at the equilibrium, when r < n
+    warnings: tuple
     p0_symbol: sp.Symbol = field(default=P0)
     z_symbol: sp.Symbol = field(default=Z)
     w_hat_symbol: sp.Symbol = field(default=W_HAT)
@@ -86,6 +95,8 @@ class Derivation:
             "output_derivative": self.output_derivative, "n": self.n, "p": self.p,
             "l": list(self.l), "observer": {"z_dot": self.z_dot, "w_hat": self.w_hat},
             "g0": self.g0, "beta": self.beta, "alpha": self.alpha, "control": self.control,
+            "input_gain": self.input_gain,
+            "coefficients": None if self.coefficients is None else list(self.coefficients),
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -114,6 +125,14 @@ class Derivation:
             "p0_source": self.p0_source,
             "observer": exprs["observer"],
             "matched": self.matched,
+            "input_relative_degree": self.input_relative_degree,
+            "input_gain": exprs["input_gain"],
+            "input_gain_certified": self.input_gain_certified,
+            "beta_kind": self.beta_kind,
+            "controller_kind": sys_.controller_kind,
+            "coefficients": exprs["coefficients"],
+            "zero_dynamics": self.zero_dynamics,
+            "warnings": list(self.warnings),
             "g0": exprs["g0"],
             "beta": exprs["beta"],
             "alpha": exprs["alpha"],
@@ -149,14 +168,26 @@ class Derivation:
             ("w_hat  (3)", d["observer"]["w_hat"]),
             ("matched  (11)", f"{d['matched']}  ({self.matching_reason})"),
         ]
+        if d["input_relative_degree"] is not None:
+            rows += [("relative degree r (u to h)", d["input_relative_degree"]),
+                     ("L_g1 L_f^(r-1) h", d["input_gain"])]
+        if d["zero_dynamics"] is not None:
+            zd = d["zero_dynamics"]
+            rows += [("zero dynamics", ", ".join(f"{complex(a, b):.4g}" for a, b in zd["eigenvalues"])
+                      if zd["computed"] else zd["reason"])]
         if d["matched"]:
             rows += [("g0", d["g0"]), ("beta = -g0  (Theorem 3)", d["beta"])]
+        elif d["beta"] is not None:
+            rows += [(f"beta ({d['beta_kind']})", f"{d['beta']}  ({self.beta_reason})")]
+        if d["coefficients"] is not None:
+            rows += [("closed loop s^r + ... coefficients c0..", ", ".join(d["coefficients"]))]
         if d["alpha"] is not None:
             rows += [("alpha (baseline)", d["alpha"]), ("u = alpha + beta w_hat  (8)", d["control"])]
         if d["estimation_error_bound"] is not None:
             rows += [("|w - w_hat| bound wd/(p0 n0)  (7)", d["estimation_error_bound"])]
         width = max(len(k) for k, _ in rows)
         lines += [f"{k.ljust(width)} : {v}" for k, v in rows]
+        lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines) + "\n"
 
 
@@ -244,7 +275,28 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
     p0, p0_source = choose_p0(system, n0, sign)
     obs = observer(system, phi, n, graph)
     match = matching(system, graph)
-    beta, control = composite_law(system, match)
+    fl = system.controller_kind == "feedback_linearization"
+    inp = input_relative_degree(system, graph, chain, required=fl, seconds=time_budget)
+    coeffs = alpha = None
+    if fl:
+        coeffs = closed_loop_coefficients(system, inp.r)
+        alpha = feedback_linearization(system, chain, inp.gain, coeffs, graph)
+    elif system.alpha is not None:
+        alpha = system.alpha
+    beta, beta_kind, beta_reason = disturbance_gain(system, chain, rd.rho, inp.r, inp.gain,
+                                                    coeffs, match, graph)
+    control = composite_law(system, match, alpha, beta, beta_kind)
+    warnings = []
+    zd = None
+    if inp.r is not None and inp.r < len(system.states):
+        zd = zero_dynamics(system, inp.r)
+        if zd["computed"] and not zd["stable"]:
+            warnings.append("the zero dynamics are not stable at the equilibrium: eigenvalues "
+                            + ", ".join(f"{complex(a, b):.4g}" for a, b in zd["eigenvalues"])
+                            + " (an input-output linearising baseline makes them unobservable "
+                            "and unstable)")
+    if inp.r is not None and not inp.certified:
+        warnings.append(inp.note)
     wd = system.disturbance_rate
     bound = None if wd is None else abs(wd / (p0 * n0))
     return Derivation(
@@ -269,8 +321,16 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
         matching_reason=match.reason,
         g0=match.g0,
         beta=beta,
-        alpha=system.alpha,
+        beta_kind=beta_kind,
+        beta_reason=beta_reason,
+        alpha=alpha,
         control=control,
+        input_relative_degree=inp.r,
+        input_gain=inp.gain,
+        input_gain_certified=inp.certified,
+        coefficients=coeffs,
+        zero_dynamics=zd,
+        warnings=tuple(warnings),
         disturbance_rate=wd,
         estimation_error_bound=bound,
     )

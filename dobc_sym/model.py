@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import tomllib
+from fractions import Fraction
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
@@ -73,7 +75,13 @@ class ControlAffineSystem:
     maps each parameter symbol to its numeric value, in order.  ``p0`` is the observer gain, or
     ``disturbance_rate`` (wd of eq. 2) and ``error_bound`` (the wanted |w − ŵ|) choose it.
     ``domain`` maps states to (lower, upper) bounds.  ``alpha`` is the baseline control law
-    α(x, r) over the states, parameters and ``references``.
+    α(x, r) over the states, parameters and ``references`` (``controller_kind`` "expression");
+    or ``controller_kind="feedback_linearization"`` designs α from ``poles`` (r closed-loop
+    poles, complex ones in conjugate pairs) or ``coefficients`` [c0, ..., c(r-1)] of
+    s^r + c(r-1) s^(r-1) + ... + c0, for tracking the first reference (default ``yd``; its
+    derivatives are the references named ``yd_dot``, ``yd_ddot``, ... where listed, else 0).
+    ``equilibrium`` (one value per state; default the origin) is where the zero dynamics are
+    linearised.
     """
 
     states: Sequence[sp.Symbol]
@@ -90,6 +98,10 @@ class ControlAffineSystem:
     domain: Mapping[sp.Symbol, tuple] = field(default_factory=dict)
     references: Sequence[sp.Symbol] = ()
     alpha: Any = None
+    controller_kind: str | None = None
+    poles: Sequence[Any] | None = None
+    coefficients: Sequence[Any] | None = None
+    equilibrium: Sequence[Any] | None = None
     name: str = "model"
     source: str | None = None
     simulation: Mapping[str, Any] | None = None
@@ -172,12 +184,48 @@ class ControlAffineSystem:
                                  field="domain")
             domain[x] = (lo, hi)
 
-        alpha = None
-        if self.alpha is not None:
+        kind = self.controller_kind
+        if kind is None:
+            kind = "expression" if self.alpha is not None else None
+        if kind not in (None, "expression", "feedback_linearization"):
+            raise ModelError(f"unknown kind {kind!r} (known: 'expression', "
+                             "'feedback_linearization')", field="controller.kind")
+        alpha = poles = coefficients = None
+        if kind == "expression":
+            if self.alpha is None:
+                raise ModelError("kind 'expression' needs alpha", field="controller")
             alpha = _expr(self.alpha, "controller.alpha")
             _check_symbols(alpha, allowed | set(refs), "controller.alpha", u, w)
+        elif kind == "feedback_linearization":
+            if self.alpha is not None:
+                raise ModelError("kind 'feedback_linearization' designs alpha: do not give it",
+                                 field="controller.alpha")
+            if (self.poles is None) == (self.coefficients is None):
+                raise ModelError("give poles or coefficients (one of them)", field="controller")
+            if not refs:
+                refs = (sp.Symbol("yd", real=True),)
+                if refs[0].name in seen:
+                    raise ModelError("the default reference name 'yd' is taken: list the "
+                                     "references", field="controller.references")
+            if self.poles is not None:
+                poles = _poles(self.poles)
+            else:
+                if isinstance(self.coefficients, (str, bytes)) or \
+                        not isinstance(self.coefficients, Sequence) or not self.coefficients:
+                    raise ModelError("must be a list", field="controller.coefficients")
+                coefficients = tuple(_expr(c, f"controller.coefficients[{i}]")
+                                     for i, c in enumerate(self.coefficients))
+                for i, c in enumerate(coefficients):
+                    _check_symbols(c, set(params), f"controller.coefficients[{i}]", u, w)
         elif refs:
-            raise ModelError("references are given but no alpha", field="controller")
+            raise ModelError("references are given but no controller", field="controller")
+        equilibrium = None
+        if self.equilibrium is not None:
+            if isinstance(self.equilibrium, (str, bytes)) or \
+                    not isinstance(self.equilibrium, Sequence) or len(self.equilibrium) != n:
+                raise ModelError(f"must be a list of {n} numbers", field="controller.equilibrium")
+            equilibrium = tuple(_finite_number(v, f"controller.equilibrium[{i}]")
+                                for i, v in enumerate(self.equilibrium))
 
         put("states", states)
         put("parameters", MappingProxyType(params))
@@ -193,6 +241,10 @@ class ControlAffineSystem:
         put("error_bound", eps)
         put("domain", MappingProxyType(domain))
         put("alpha", alpha)
+        put("controller_kind", kind)
+        put("poles", poles)
+        put("coefficients", coefficients)
+        put("equilibrium", equilibrium)
 
     @property
     def parameter_values(self) -> Mapping[sp.Symbol, sp.Expr]:
@@ -206,6 +258,55 @@ class ControlAffineSystem:
     def __repr__(self) -> str:
         return (f"ControlAffineSystem(name={self.name!r}, states={list(self.states)}, "
                 f"parameters={list(self.parameters)})")
+
+
+_COMPLEX = re.compile(r"\s*([+-]?[0-9.]+(?:[eE][+-]?[0-9]+)?)?\s*(?:([+-])\s*([0-9.]+(?:[eE][+-]?"
+                      r"[0-9]+)?)?\s*[jJ])?\s*\Z")
+
+
+def _pole(value: Any, where: str) -> sp.Expr:
+    """A pole: a number, or a string "a+bj" / "a-bj" / "bj" (read exactly, never evaluated)."""
+    if isinstance(value, sp.Basic):
+        re_, im_ = sp.re(value), sp.im(value)
+        if not (re_.is_number and im_.is_number):
+            raise ModelError(f"{value} is not a number", field=where)
+        return value
+    if not isinstance(value, str):
+        return number(value, what=where)
+    m = _COMPLEX.match(value)
+    if not m or not value.strip() or (m.group(1) is None and m.group(2) is None):
+        raise ModelError(f"{value!r} is not a number like -8 or '-8+5.9j'", field=where)
+    real = _decimal(m.group(1) or "0", where)
+    imag = sp.Integer(0)
+    if m.group(2) is not None:
+        imag = _decimal(m.group(3) or "1", where) * (-1 if m.group(2) == "-" else 1)
+    return real + sp.I * imag
+
+
+def _decimal(text: str, where: str) -> sp.Rational:
+    try:
+        return sp.Rational(Fraction(text).numerator, Fraction(text).denominator)
+    except (ValueError, ZeroDivisionError):
+        raise ModelError(f"{text!r} is not a number", field=where) from None
+
+
+def _poles(raw: Any) -> tuple:
+    where = "controller.poles"
+    if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence) or not raw:
+        raise ModelError("must be a non-empty list of poles", field=where)
+    poles = [_pole(p, f"{where}[{i}]") for i, p in enumerate(raw)]
+    for p in poles:
+        if not sp.re(p) < 0:
+            raise ModelError(f"pole {p} is not in the open left half-plane", field=where)
+    rest = list(poles)
+    while rest:
+        p = rest.pop(0)
+        if sp.im(p) != 0:
+            conj = sp.conjugate(p)
+            if conj not in rest:
+                raise ModelError(f"pole {p} needs its complex conjugate {conj}", field=where)
+            rest.remove(conj)
+    return tuple(poles)
 
 
 def _check_symbols(e: sp.Expr, allowed: set, where: str, u: sp.Symbol, w: sp.Symbol) -> None:
@@ -290,14 +391,15 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         except ModelError as exc:
             raise exc.located(field=f"parameters.{k}") from None
     controller = _table(doc, "controller")
-    known_ctrl = ("references", "alpha", "kind")
+    known_ctrl = ("references", "alpha", "kind", "poles", "coefficients", "equilibrium")
     for k in controller:
         if k not in known_ctrl:
             raise ModelError(f"unknown key {k!r} (known: {', '.join(known_ctrl)})",
                              field="controller")
-    kind = controller.get("kind", "expression")
-    if kind != "expression":
-        raise ModelError(f"unknown kind {kind!r} (known: 'expression')", field="controller.kind")
+    kind = controller.get("kind", "expression" if controller else None)
+    if kind not in (None, "expression", "feedback_linearization"):
+        raise ModelError(f"unknown kind {kind!r} (known: 'expression', 'feedback_linearization')",
+                         field="controller.kind")
     refs_raw = controller.get("references", [])
     if not isinstance(refs_raw, list):
         raise ModelError("must be a list of names", field="controller.references")
@@ -352,6 +454,18 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         ctrl_names = dict(plant_names)
         ctrl_names.update({r.name: r for r in refs})
         alpha = _parse(controller["alpha"], "controller.alpha", ctrl_names)
+    fl = {}
+    if "coefficients" in controller:
+        raw = controller["coefficients"]
+        if not isinstance(raw, list):
+            raise ModelError("must be a list", field="controller.coefficients")
+        param_names = {p.name: p for p in params}
+        fl["coefficients"] = [_parse(c, f"controller.coefficients[{i}]", param_names)
+                              for i, c in enumerate(raw)]
+    if "poles" in controller:
+        fl["poles"] = controller["poles"]
+    if "equilibrium" in controller:
+        fl["equilibrium"] = controller["equilibrium"]
     simulation = doc.get("simulation")
     if simulation is not None and not isinstance(simulation, Mapping):
         raise ModelError("must be a table", field="simulation")
@@ -359,7 +473,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     return ControlAffineSystem(
         states=states, f=vecs["f"], g1=vecs["g1"], g2=vecs["g2"], h=h, input=u,
         disturbance=w, parameters=params, domain=domain, references=refs, alpha=alpha,
-        name=name, simulation=simulation, **opts)
+        controller_kind=kind, name=name, simulation=simulation, **fl, **opts)
 
 
 def load_model(path: str | os.PathLike) -> ControlAffineSystem:

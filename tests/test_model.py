@@ -91,7 +91,7 @@ alpha = "-x1 - x2 + r"
                          ("[domain]\nx1 = [1, 0]", "not below"),
                          ("[domain]\nx1 = [0]", "[lower, upper]"),
                          ("[controller]\nalpha = \"x1 + r\"", "unknown name 'r'"),
-                         ("[controller]\nreferences = [\"r\"]", "no alpha"),
+                         ("[controller]\nreferences = [\"r\"]", "needs alpha"),
                          ("[controller]\nreferences = [\"x1\"]\nalpha = \"x1\"", "declared twice"),
                          ("[controller]\nkind = \"magic\"\nalpha = \"x1\"", "unknown kind")]:
         with pytest.raises(ModelError, match=words.replace("[", r"\[")):
