@@ -250,18 +250,21 @@ def _zero_of_polynomial(expr: sp.Expr, box: Mapping, fixed: Mapping) -> dict | N
     if len(box) != 1:
         return None
     (x, (lo, hi)), = box.items()
+    from .budget import BudgetExceeded, time_limit
+
     try:
-        e = sp.together(expr.xreplace({k: sp.Rational(v) if isinstance(v, float) else v
-                                      for k, v in fixed.items()}))
-        num, _ = e.as_numer_denom()
-        if not num.is_polynomial(x):
-            return None
-        poly = sp.Poly(num, x)
-        if poly.degree() > 12 or not all(c.is_Rational for c in poly.coeffs()):
-            return None
-        roots = [r for r in poly.real_roots() if lo <= r <= hi]
-    except (sp.PolynomialError, ValueError, TypeError, NotImplementedError):
-        return None
+        with time_limit(5.0, "finding an exact zero"):
+            e = sp.together(expr.xreplace({k: sp.Rational(v) if isinstance(v, float) else v
+                                          for k, v in fixed.items()}))
+            num, _ = e.as_numer_denom()
+            if not num.is_polynomial(x):
+                return None
+            poly = sp.Poly(num, x)
+            if poly.degree() > 12 or not all(c.is_Rational for c in poly.coeffs()):
+                return None
+            roots = [r for r in poly.real_roots() if lo <= r <= hi]
+    except (sp.PolynomialError, ValueError, TypeError, NotImplementedError, BudgetExceeded):
+        return None  # no exact zero: the numeric witness is reported instead
     return {x: roots[0]} if roots else None
 
 

@@ -18,11 +18,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"dobc-sym {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    d = sub.add_parser("derive", help="derive the observer and control law of a model file")
+    budget = _Parser(add_help=False)
+    budget.add_argument("--time-budget", type=float, default=60.0, metavar="SECONDS",
+                        help="stop a simplification or certification that takes longer "
+                             "(default 60)")
+    d = sub.add_parser("derive", parents=[budget],
+                       help="derive the observer and control law of a model file")
     d.add_argument("model", metavar="MODEL.toml")
     d.add_argument("--json", action="store_true", help="print one JSON object")
 
-    g = sub.add_parser("generate", help="generate code for the observer and controller")
+    g = sub.add_parser("generate", parents=[budget],
+                       help="generate code for the observer and controller")
     g.add_argument("model", metavar="MODEL.toml")
     g.add_argument("--target", required=True, choices=("c", "casadi", "casadi-c"),
                    help="c: dobc-sym's own C; casadi: saved CasADi Functions; casadi-c: "
@@ -33,7 +39,8 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--force", action="store_true",
                    help="write into a folder that holds files dobc-sym did not write")
 
-    s = sub.add_parser("simulate", help="simulate the closed loop with and without the observer")
+    s = sub.add_parser("simulate", parents=[budget],
+                       help="simulate the closed loop with and without the observer")
     s.add_argument("model", metavar="MODEL.toml")
     s.add_argument("--t-final", type=float, help="end time (overrides [simulation] t_final)")
     s.add_argument("--dt", type=float, help="output sample time")
@@ -54,9 +61,17 @@ def _derive(args) -> int:
     from .derivation import derive
     from .model import load_model
 
-    design = derive(load_model(args.model))
+    design = derive(load_model(args.model), time_budget=_budget(args))
     sys.stdout.write(design.to_json() + "\n" if args.json else design.to_text())
     return 0
+
+
+def _budget(args) -> float:
+    from .errors import ModelError
+
+    if not args.time_budget > 0:
+        raise ModelError(f"--time-budget must be positive, not {args.time_budget}")
+    return args.time_budget
 
 
 def _generate(args) -> int:
@@ -68,7 +83,7 @@ def _generate(args) -> int:
 
     if args.target != "c" and args.discretization is not None:
         raise ModelError("--discretization applies to --target c only")
-    design = derive(load_model(args.model))
+    design = derive(load_model(args.model), time_budget=_budget(args))
     if args.target == "c":
         from .backends.c import generate_files
         files = generate_files(design, discretization=args.discretization or "euler")
@@ -95,7 +110,7 @@ def _simulate(args) -> int:
         raise ModelError("--csv, --json and --plot must name different files")
     if args.plot and not args.plot.lower().endswith(".png"):
         raise ModelError("--plot writes a PNG file: give a name ending in .png")
-    design = derive(load_model(args.model))
+    design = derive(load_model(args.model), time_budget=_budget(args))
     system = design.system
     scenario = scenario_from_table(system, system.simulation)
     over = {}
@@ -176,6 +191,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug of ours: still one line, and a distinct exit status
+        print(f"error: {model}: internal error ({type(exc).__name__}: {_one_line(str(exc))[:300]}); "
+              "please report it with the model file", file=sys.stderr)
+        return 1
 
 
 def _one_line(text: str) -> str:

@@ -34,11 +34,15 @@ def matching(system, graph: Graph) -> Matching:
             raise DerivationError(f"matching condition (11): {exc}") from None
     if pivot is None:
         return Matching(False, None, "g1 is zero: the input does not enter the plant")
-    g0 = sp.cancel(g2[pivot] / g1[pivot])
+    from .budget import limited
+
+    with limited("solving the matching condition (11)"):
+        g0 = sp.cancel(g2[pivot] / g1[pivot])
     for j in range(len(g1)):
         if j == pivot:
             continue
-        residual = canonical(sp.cancel(g1[j] * g0 - g2[j]))
+        with limited("solving the matching condition (11)"):
+            residual = canonical(sp.cancel(g1[j] * g0 - g2[j]))
         try:
             zero = is_identically_zero(residual, system, graph, f"g1[{j}]·g0 − g2[{j}]")
         except Undecided as exc:

@@ -251,7 +251,10 @@ def _simplest(e: sp.Expr, graph: Graph) -> sp.Expr:
     (simplify costs a noticeable fraction of a second: only where it can decide something)."""
     if graph.tree_ops(e) > 400:
         return e
-    s = sp.simplify(e)
+    from .budget import limited
+
+    with limited("simplifying n(x)"):
+        s = sp.simplify(e)
     return s if sp.count_ops(s) < sp.count_ops(e) else e
 
 
@@ -261,6 +264,13 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
     ``time_budget`` (seconds) bounds each certification over the domain; past it the
     derivation stops with a DerivationError instead of running on.
     """
+    from .budget import scope
+
+    with scope(time_budget):
+        return _derive(system, time_budget)
+
+
+def _derive(system: ControlAffineSystem, time_budget: float) -> Derivation:
     graph = Graph()
     check_denominators(system, _model_fields(system), seconds=time_budget)
     chain = OutputChain(system, graph)

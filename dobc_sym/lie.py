@@ -324,12 +324,16 @@ def is_identically_zero(expr: sp.Expr, system, graph: Graph, what: str,
             return False
         if evaluated >= 4:
             break
-    if graph.tree_ops(expr) <= 20 * CANONICAL_LIMIT:
-        values = {s: sp.nsimplify(v, rational=True) for s, v in system.parameter_values.items()}
+    if graph.tree_ops(expr) <= CANONICAL_LIMIT:
+        from .budget import limited
+
+        values = {s: sp.Rational(v) if v.is_Float else v
+                  for s, v in system.parameter_values.items()}
         simp = simplify or sp.simplify
-        for candidate in (canonical(expr), canonical(expr).xreplace(values)):
-            if sp.expand(candidate).is_zero is True or simp(candidate).is_zero is True:
-                return True
+        with limited(f"proving {what} identically zero"):
+            for candidate in (canonical(expr), canonical(expr).xreplace(values)):
+                if sp.expand(candidate).is_zero is True or simp(candidate).is_zero is True:
+                    return True
     raise Undecided(
         f"cannot decide whether {what} is identically zero: it is zero within rounding at "
         f"{evaluated} random point(s) but does not simplify to 0")

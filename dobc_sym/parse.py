@@ -11,6 +11,7 @@ import ast
 import keyword
 import math
 import re
+import warnings
 from fractions import Fraction
 from typing import Mapping
 
@@ -167,7 +168,10 @@ class _Builder:
             _check_power(a, b, ast.get_source_segment(self.text, node) or self.text)
             if a == 0 and (b.is_negative or b == 0):
                 raise self.fail(node, "0 to a non-positive power")
-            return a ** b
+            out = a ** b
+            if out.is_number and out.is_extended_real is False:
+                raise self.fail(node, "not a real number")
+            return out
         if isinstance(node, ast.Call):
             if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
                 raise self.fail(node, "call of a function that is not allowed (allowed: "
@@ -179,7 +183,12 @@ class _Builder:
                 raise self.fail(node, f"{node.func.id} takes {arity} argument(s)")
             if any(isinstance(a, ast.Starred) for a in node.args):
                 raise self.fail(node, "starred arguments are not allowed")
-            return fn(*[self.build(a) for a in node.args])
+            out = fn(*[self.build(a) for a in node.args])
+            if out.has(sp.nan, sp.zoo, sp.oo, -sp.oo):
+                raise self.fail(node, "not defined (not a finite number)")
+            if out.is_number and out.is_extended_real is False:
+                raise self.fail(node, "not a real number")
+            return out
         raise self.fail(node, f"{type(node).__name__} is not allowed in an expression")
 
 
@@ -201,7 +210,9 @@ def parse_expression(text: object, names: Mapping[str, sp.Symbol]) -> sp.Expr:
         raise ModelError(f"{text[:60]!r}: only printable ASCII is allowed in expressions")
     text = " ".join(text.split())  # line breaks (TOML multi-line strings) are white space
     try:
-        tree = ast.parse(text, mode="eval")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # SyntaxWarning for text like "1x": an error below
+            tree = ast.parse(text, mode="eval")
     except (SyntaxError, ValueError, MemoryError, RecursionError) as exc:
         msg = getattr(exc, "msg", None) or "too long or nested too deeply to parse"
         raise ModelError(f"{text[:80]!r} is not a valid expression ({msg})") from None
@@ -215,6 +226,13 @@ def parse_expression(text: object, names: Mapping[str, sp.Symbol]) -> sp.Expr:
         expr = builder.build(tree.body)
     except RecursionError:
         raise ModelError(f"{text[:60]!r}...: nested too deeply") from None
+    except ModelError:
+        raise
+    except (TypeError, ValueError, ArithmeticError) as exc:  # sympy refusing a value
+        raise ModelError(f"{text[:60]!r} cannot be evaluated ({exc})") from None
     if expr.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
         raise ModelError(f"{text[:60]!r} is not finite (it divides by zero or takes log(0))")
+    if expr.has(sp.I):
+        raise ModelError(f"{text[:60]!r} is not real (a square root or power of a negative "
+                         "number)")
     return expr
