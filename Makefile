@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench clean tools
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -21,7 +21,19 @@ demo: $(STAMP)
 	cat out/duffing.json
 	@echo "figure: out/duffing.png"
 
-test: $(STAMP)
+# The C tests compile with gcc and clang and run valgrind: install what is missing (as root,
+# from the system packages); where that is not possible the tests skip clang/valgrind and say so.
+tools:
+	@for t in gcc clang valgrind; do \
+	  command -v $$t >/dev/null 2>&1 && continue; \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing $$t"; \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$t >/dev/null) \
+	      || echo "could not install $$t: its tests will be skipped"; \
+	  else echo "$$t is missing and cannot be installed here: its tests will be skipped"; fi; \
+	done
+
+test: $(STAMP) tools
 	$(PY) -m pytest -q
 
 bench: $(STAMP)

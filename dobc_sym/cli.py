@@ -63,6 +63,9 @@ def _derive(args) -> int:
 
     design = derive(load_model(args.model), time_budget=_budget(args))
     sys.stdout.write(design.to_json() + "\n" if args.json else design.to_text())
+    if args.json:  # the text output lists them itself
+        for w in design.warnings:
+            print(f"warning: {args.model}: {w}", file=sys.stderr)
     return 0
 
 
