@@ -157,29 +157,20 @@ def enclosure(expr: sp.Expr, box: Mapping[sp.Symbol, object], precision: int = P
 
     Raises ``_Undefined`` where the expression is not defined or not finite over the box.
     """
-    memo: dict[int, tuple[object, sp.Basic]] = {}
+    from .lie import fold
+
     old = iv.prec
     iv.prec = precision
     try:
         values = {s: _as_interval(v) for s, v in box.items()}
-        stack = [(expr, False)]
-        while stack:
-            node, ready = stack.pop()
-            if id(node) in memo:
-                continue
+
+        def combine(node, args):
             if not node.args:
                 if node.is_Symbol:
                     if node not in values:
                         raise _Undefined(f"no value for {node}")
-                    memo[id(node)] = (values[node], node)
-                else:
-                    memo[id(node)] = (_const(node), node)
-                continue
-            if not ready:
-                stack.append((node, True))
-                stack.extend((a, False) for a in node.args if id(a) not in memo)
-                continue
-            args = [memo[id(a)][0] for a in node.args]
+                    return values[node]
+                return _const(node)
             if node.is_Add:
                 out = args[0]
                 for a in args[1:]:
@@ -194,8 +185,9 @@ def enclosure(expr: sp.Expr, box: Mapping[sp.Symbol, object], precision: int = P
                 out = _function(node, args)
             else:
                 raise _Undefined(f"no interval rule for {type(node).__name__}")
-            memo[id(node)] = (_finite(out), node)
-        return memo[id(expr)][0]
+            return _finite(out)
+
+        return fold(expr, {}, combine)
     finally:
         iv.prec = old
 

@@ -22,6 +22,35 @@ from .errors import DerivationError
 CANONICAL_LIMIT = 3_000
 
 
+def fold(root: sp.Basic, memo: dict, combine, shortcut=None):
+    """Post-order fold over the expression graph under ``root``, once per distinct node.
+
+    ``combine(node, values_of_args)`` gives a node's value; ``shortcut(node)``, when given and
+    not None, gives it without visiting the arguments.  ``memo`` maps id(node) to
+    (value, node) (the node is kept so its id stays unique) and may be shared between calls.
+    An explicit stack: deep graphs need no Python recursion.
+    """
+    hit = memo.get(id(root))
+    if hit is not None:
+        return hit[0]
+    stack = [(root, False)]
+    while stack:
+        node, ready = stack.pop()
+        if id(node) in memo:
+            continue
+        if not ready:
+            quick = shortcut(node) if shortcut is not None else None
+            if quick is not None:
+                memo[id(node)] = (quick, node)
+                continue
+            if node.args:
+                stack.append((node, True))
+                stack.extend((a, False) for a in node.args if id(a) not in memo)
+                continue
+        memo[id(node)] = (combine(node, [memo[id(a)][0] for a in node.args]), node)
+    return memo[id(root)][0]
+
+
 class Graph:
     """Memoised structural facts about expression nodes (keyed by identity, nodes kept alive)."""
 
@@ -58,46 +87,16 @@ class Graph:
 
     def symbols(self, e: sp.Basic) -> frozenset:
         """The free symbols of ``e`` (linear in the number of distinct nodes)."""
-        hit = self._deps.get(id(e))
-        if hit is not None:
-            return hit[0]
-        stack = [(e, False)]
-        while stack:
-            node, ready = stack.pop()
-            if id(node) in self._deps:
-                continue
-            if node.is_Symbol:
-                self._deps[id(node)] = (frozenset((node,)), node)
-            elif not node.args:
-                self._deps[id(node)] = (frozenset(), node)
-            elif ready:
-                out = frozenset().union(*[self._deps[id(a)][0] for a in node.args])
-                self._deps[id(node)] = (out, node)
-            else:
-                stack.append((node, True))
-                stack.extend((a, False) for a in node.args if id(a) not in self._deps)
-        return self._deps[id(e)][0]
+        return fold(e, self._deps, lambda node, args: frozenset((node,)) if node.is_Symbol
+                    else frozenset().union(*args))
 
     def tree_ops(self, e: sp.Basic) -> int:
         """Operations of ``e`` counted as a tree (what printing it would cost)."""
-        hit = self._ops.get(id(e))
-        if hit is not None:
-            return hit[0]
-        stack = [(e, False)]
-        while stack:
-            node, ready = stack.pop()
-            if id(node) in self._ops:
-                continue
+        def combine(node, args):
             if not node.args:
-                self._ops[id(node)] = (0, node)
-            elif ready:
-                own = len(node.args) - 1 if (node.is_Add or node.is_Mul) else 1
-                total = own + sum(self._ops[id(a)][0] for a in node.args)
-                self._ops[id(node)] = (total, node)
-            else:
-                stack.append((node, True))
-                stack.extend((a, False) for a in node.args if id(a) not in self._ops)
-        return self._ops[id(e)][0]
+                return 0
+            return (len(args) - 1 if (node.is_Add or node.is_Mul) else 1) + sum(args)
+        return fold(e, self._ops, combine)
 
 
 def distinct_ops(exprs: Iterable[sp.Basic]) -> int:
@@ -192,20 +191,8 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
             return _add(graph, terms)
         raise DerivationError(f"cannot differentiate {type(e).__name__} ({e})")
 
-    # post-order walk with an explicit stack: deep graphs need no Python recursion
-    stack = [(expr, False)]
-    while stack:
-        e, ready = stack.pop()
-        if id(e) in memo:
-            continue
-        if not (graph.symbols(e) & moved):
-            memo[id(e)] = (S.Zero, e)
-        elif ready or not e.args:
-            memo[id(e)] = (rule(e), e)
-        else:
-            stack.append((e, True))
-            stack.extend((a, False) for a in e.args if id(a) not in memo)
-    return memo[id(expr)][0]
+    return fold(expr, memo, lambda e, _args: rule(e),
+                lambda e: S.Zero if not (graph.symbols(e) & moved) else None)
 
 
 def lie_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[sp.Expr],
@@ -226,46 +213,20 @@ def gradient(expr: sp.Expr, states: Sequence[sp.Symbol], graph: Graph) -> tuple[
 
 def canonical(expr: sp.Expr) -> sp.Expr:
     """Rebuild ``expr`` bottom-up with sympy's ordinary (evaluating) constructors."""
-    memo: dict[int, tuple[sp.Expr, sp.Basic]] = {}
-    stack = [(expr, False)]
-    while stack:
-        e, ready = stack.pop()
-        if id(e) in memo:
-            continue
-        if not e.args:
-            memo[id(e)] = (e, e)
-        elif ready:
-            memo[id(e)] = (e.func(*[memo[id(a)][0] for a in e.args]), e)
-        else:
-            stack.append((e, True))
-            stack.extend((a, False) for a in e.args if id(a) not in memo)
-    return memo[id(expr)][0]
+    return fold(expr, {}, lambda e, args: e.func(*args) if e.args else e)
 
 
 def substitute(expr: sp.Expr, mapping: Mapping[sp.Basic, sp.Expr], graph: Graph) -> sp.Expr:
     """``expr`` with symbols replaced, rebuilt once per distinct node (sympy's own ``xreplace``
     walks a shared graph as a tree)."""
-    memo: dict[int, tuple[sp.Expr, sp.Basic]] = {}
-    stack = [(expr, False)]
-    while stack:
-        e, ready = stack.pop()
-        if id(e) in memo:
-            continue
+    keys = mapping.keys()
+
+    def combine(e, args):
         if not e.args:
-            memo[id(e)] = (mapping.get(e, e), e)
-        elif not (graph.symbols(e) & mapping.keys()):
-            memo[id(e)] = (e, e)
-        elif ready:
-            args = [memo[id(a)][0] for a in e.args]
-            if e.is_Add or e.is_Mul:
-                out = graph.node(type(e), args)
-            else:
-                out = e.func(*args)
-            memo[id(e)] = (out, e)
-        else:
-            stack.append((e, True))
-            stack.extend((a, False) for a in e.args if id(a) not in memo)
-    return memo[id(expr)][0]
+            return mapping.get(e, e)
+        return graph.node(type(e), args) if (e.is_Add or e.is_Mul) else e.func(*args)
+
+    return fold(expr, {}, combine, lambda e: e if not (graph.symbols(e) & keys) else None)
 
 
 def finish(expr: sp.Expr, graph: Graph, limit: int = CANONICAL_LIMIT) -> sp.Expr:
