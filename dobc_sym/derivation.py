@@ -301,10 +301,11 @@ def _derive(system: ControlAffineSystem, time_budget: float) -> Derivation:
     if inp.r is not None and inp.r < len(system.states):
         zd = zero_dynamics(system, inp.r)
         if zd["computed"] and not zd["stable"]:
-            warnings.append("the zero dynamics are not stable at the equilibrium: eigenvalues "
+            warnings.append("the zero dynamics are not asymptotically stable at the "
+                            "equilibrium: eigenvalues "
                             + ", ".join(f"{complex(a, b):.4g}" for a, b in zd["eigenvalues"])
-                            + " (an input-output linearising baseline makes them unobservable "
-                            "and unstable)")
+                            + " are not all in the open left half-plane, and an input-output "
+                            "linearising baseline does not act on them")
     if inp.r is not None and not inp.certified:
         warnings.append(inp.note)
     wd = system.disturbance_rate

@@ -161,7 +161,7 @@ def test_zero_dynamics_at_the_equilibrium():
     d = design(-5)
     assert d.zero_dynamics["eigenvalues"] == [pytest.approx([2.0, 0.0])]
     assert not d.zero_dynamics["stable"]
-    assert "zero dynamics are not stable" in d.warnings[0]
+    assert "zero dynamics are not asymptotically stable" in d.warnings[0]
 
 
 def test_feedback_linearization_errors(write_model, duffing_path):
