@@ -82,3 +82,14 @@ def test_time_budget_stops_with_a_clear_error():
     n = 2 + sp.cos(x1) + sp.cos(x2)
     with pytest.raises(DerivationError, match="within the budget"):
         bound_abs(n, {x1: (-3, 3), x2: (-3, 3)}, {}, what="n", seconds=0.0)
+
+
+def test_two_link_arm_n_is_certified_within_one_percent():
+    # n = (M^-1)_22 = (a + 2b c)/(a d - d^2 - b^2 c^2), c = cos q2, a = 5/3, b = 1/2, d = 1/3:
+    # n(c) = (5/3 + c)/(4/9 - c^2/4); dn/dc = 0 at 9c^2 + 30c + 16 = 0, c = -2/3, n = 3 (the
+    # minimum); the maximum is at c = 1: (8/3)/(7/36) = 96/7
+    from conftest import EXAMPLES
+    d = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "arm2_angles.toml"))
+    assert d.relative_degree == 2 and d.n0_certified
+    assert 0.99 * 3 <= d.n0 <= 3
+    assert 96 / 7 <= d.n_max <= 1.01 * 96 / 7
