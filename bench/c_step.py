@@ -3,7 +3,9 @@
 For the Duffing oscillator and the two-link arm (examples/duffing.toml, examples/arm2.toml) this
 generates, from the same derivation,
 
-* dobc-sym's C (``NAME_dobc_step``, Euler);
+* dobc-sym's C (``NAME_dobc_step``, Euler; its return flags included: the [domain] test and
+  the WSTEP test dt·|p0 n| >= 2), and for information the same step with the default
+  "lowpass" discretization (stable for every dt; not a target, the rivals compute Euler);
 * CasADi-generated C: the sympy expressions translated to casadi SX (memoised, then
   ``casadi.cse``), ``CodeGenerator``;
 * SymForce's C++ (``codegen.CppConfig``), when symforce is installed (else it says so);
@@ -225,9 +227,12 @@ def link(folder: Path, objs, lib: str, cxx=False) -> Path:
     return out
 
 
-def build_dobc(design, folder: Path, x, r) -> Impl:
+def build_dobc(design, folder: Path, x, r, disc: str = "euler",
+               label: str = "dobc-sym") -> Impl:
     name = design.system.name
-    files = cgen.generate_files(design, "euler")
+    folder = folder / disc
+    folder.mkdir(exist_ok=True)
+    files = cgen.generate_files(design, disc)
     for fname, text in files.items():
         (folder / fname).write_text(text)
     src = folder / f"{name}_dobc.c"
@@ -262,7 +267,7 @@ double bench(long iters, double *sink)
     (folder / "drv.c").write_text(driver)
     run([CC, "-std=c99", *CFLAGS, "-I", str(folder), "-c", str(folder / "drv.c"), "-o",
          str(folder / "drv.o")])
-    return Impl("dobc-sym", link(folder, [folder / "dobc.o", folder / "drv.o"], "libdobc.so"),
+    return Impl(label, link(folder, [folder / "dobc.o", folder / "drv.o"], "libdobc.so"),
                 ops, compile_s)
 
 
@@ -493,6 +498,8 @@ def main():
             if not sf_skip:
                 impls.append(build_symforce(fused, folder, vf,
                                             "SymForce, fused (dobc-sym's algorithm)", "fused"))
+            impls.append(build_dobc(design, folder, x, r, "lowpass",
+                                    "dobc-sym lowpass (default; not a target)"))
             time_all(impls, args.runs)
             print(f"\n{name} ({len(design.system.states)} states)")
             print(f"  {'implementation':<40} {'ns/step':>8} {'ops':>5} {'compile s':>10}")

@@ -35,7 +35,8 @@ def _parser() -> argparse.ArgumentParser:
                         "CasADi's generated C")
     g.add_argument("--out", required=True, metavar="DIR", help="output folder (written whole)")
     g.add_argument("--discretization", default=None,
-                   help="observer update of the generated C: euler or rk4")
+                   help="observer update of the generated C: lowpass (default: stable for every "
+                        "dt), euler (forward Euler on eq. 3) or rk4")
     g.add_argument("--force", action="store_true",
                    help="write into a folder that holds files dobc-sym did not write")
 
@@ -89,7 +90,7 @@ def _generate(args) -> int:
     design = derive(load_model(args.model), time_budget=_budget(args))
     if args.target == "c":
         from .backends.c import generate_files
-        files = generate_files(design, discretization=args.discretization or "euler")
+        files = generate_files(design, discretization=args.discretization or "lowpass")
     else:
         from .backends.casadi import generate_files
         files = generate_files(design, args.target)

@@ -1,5 +1,8 @@
 """The C target (dobc_sym.backends.c): the generated code compiles with strict flags, matches a
-Python reference of the same sampled loop to 1e-9, and shows the paper's behaviour."""
+Python reference of the same sampled loop to 1e-9 for every discretization (lowpass, the
+default, against dobc_sym.discrete's formula), and shows the paper's behaviour.  Hardening
+(gcc and clang, sanitizers, valgrind, 1e-12 cross-checks, return flags) is in
+test_c_hardening.py."""
 from __future__ import annotations
 
 import os
@@ -16,6 +19,7 @@ import sympy as sp
 
 import dobc_sym
 from dobc_sym.backends import c as cgen
+from dobc_sym.discrete import observer_update
 from dobc_sym.errors import DerivationError, ModelError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -150,7 +154,8 @@ def duffing_driver(steps: int, dt: float, nsub: int, yd: float) -> str:
 
 def python_loop(design, steps: int, dt: float, nsub: int, yd: float, discretization: str):
     """The same sampled loop in Python: the plant by the same RK4, the observer (eq. 3) by the
-    stated discretization, ŵ and u (eq. 8) from the derivation's expressions (lambdified)."""
+    stated discretization (lowpass: dobc_sym.discrete's z_next, lambdified), ŵ and u (eq. 8)
+    from the derivation's expressions (lambdified)."""
     s = design.system
     values = dict(zip(design.param_symbols, design.default_params()))
     X = sp.Matrix(s.states)
@@ -163,6 +168,10 @@ def python_loop(design, steps: int, dt: float, nsub: int, yd: float, discretizat
     zdot = sp.lambdify([X, z, s.input], design.z_dot.xreplace(values), "math")
     what = sp.lambdify([X, z], design.w_hat.xreplace(values), "math")
     ctrl = sp.lambdify([X, wh, s.references], design.control.xreplace(values), "math")
+    if discretization == "lowpass":
+        upd = observer_update(design, "lowpass")
+        z_next = sp.lambdify([X, upd.previous, z, s.input, upd.dt],
+                             upd.z_next.xreplace(values), "math")
 
     def plant(x, u, t0):
         h = dt / nsub
@@ -187,6 +196,8 @@ def python_loop(design, steps: int, dt: float, nsub: int, yd: float, discretizat
         x = plant(x, u, (k - 1) * dt)
         if discretization == "euler":
             zv = zv + dt * zdot(xp, zv, u)
+        elif discretization == "lowpass":
+            zv = z_next(x, xp, zv, u, dt)
         else:
             xm = [0.5 * (a + b) for a, b in zip(xp, x)]
             k1 = zdot(xp, zv, u)
@@ -205,8 +216,16 @@ def close(a: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> float:
     return float(np.max(np.abs(a - b) / (1.0 + np.abs(b))))
 
 
+def test_default_discretization_is_lowpass():
+    import inspect
+
+    assert cgen.DISCRETIZATIONS == ("lowpass", "euler", "rk4")
+    default = inspect.signature(cgen.generate_files).parameters["discretization"].default
+    assert default == cgen.DEFAULT_DISCRETIZATION == "lowpass"
+
+
 @needs_gcc
-@pytest.mark.parametrize("discretization", ["euler", "rk4"])
+@pytest.mark.parametrize("discretization", cgen.DISCRETIZATIONS)
 def test_duffing_closed_loop_matches_python(duffing, tmp_path, discretization):
     files = cgen.generate_files(duffing, discretization)
     folder = write(files, tmp_path / "gen")
@@ -249,7 +268,7 @@ def test_duffing_paper_behaviour(duffing, tmp_path):
 
 def test_deterministic_and_stable_across_hash_seeds(duffing, arm):
     for design in (duffing, arm):
-        for disc in ("euler", "rk4"):
+        for disc in cgen.DISCRETIZATIONS:
             assert cgen.generate_files(design, disc) == cgen.generate_files(design, disc)
     script = ("import sys, hashlib, dobc_sym; from dobc_sym.backends import c; "
               "d = dobc_sym.derive(dobc_sym.load_model(sys.argv[1])); "
@@ -277,14 +296,44 @@ def test_files_and_header_contract(duffing):
         assert fn + "(" in h and fn + "(" in c
     assert "#include <math.h>" in c and "malloc" not in c and "static double" not in c
     assert "pow(" not in c                           # small powers are multiplications
-    assert len(re.findall(r"/\* Total ops: \d+ \*/", c)) == 6
+    ops = re.findall(r"/\* Total ops: \d+(?:; return flags: (\d+) comparisons)? \*/", c)
+    assert len(ops) == 6
+    assert [n for n in ops if n] == ["4", "4"]       # the domain test of the two int functions
     assert "(3)" in c and "(6)" in c and "(8)" in c  # the paper's equations are named
     step = c.split("int duffing_dobc_step(")[1].split("\n}\n")[0]
-    assert step.count("p0*x2") == 1                  # p(x) once per sample
+    # lowpass: phi = x2 is p/p0; n = 1/m and the drift's 1/m are one division per sample
+    code = re.sub(r"/\*.*?\*/", "", step, flags=re.S)
+    assert code.count("1.0/m") == 1 and code.count(" exp(") == 1 and code.count("expm1(") == 1
+    assert "duffing_WDOMAIN" in step and "duffing_WSTEP" not in step
+    # the flags are documented in the header, with their values
+    assert "#define duffing_EDT (-1)" in h
+    assert "#define duffing_WDOMAIN 1" in h and "#define duffing_WSTEP 2" in h
+    assert "x1 in [-0.5, 0.5], x2 in [-5.0, 5.0]" in h
     readme = files["README.md"]
     assert "dobc-sym " + dobc_sym.__version__ in readme
     assert "examples/duffing.toml" in readme or str(DUFFING) in readme
-    assert "--discretization euler" in readme
+    assert "--discretization lowpass" in readme
+    assert "`duffing_WDOMAIN` (1)" in readme and "`duffing_WSTEP` (2)" in readme
+    assert "n0 = min |n(x)| = 1 and n_max = max |n(x)| = 1" in readme
+    assert "2/(|p0|·n_max) = 0.4 s (`max_euler_step`)" in readme
+    assert float(duffing.max_euler_step) == 0.4
+
+
+def test_euler_and_rk4_structure(duffing):
+    for disc, limit in (("euler", "2.0"), ("rk4", "2.785")):
+        files = cgen.generate_files(duffing, disc)
+        c, h = files["duffing_dobc.c"], files["duffing_dobc.h"]
+        step = c.split("int duffing_dobc_step(")[1].split("\n}\n")[0]
+        assert step.count("p0*x2") == 1              # p(x) once per sample
+        assert f"dt*s->lam >= {limit} ? duffing_WSTEP : 0" in step
+        assert ("dt*lam >= 2.785" in step) == (disc == "rk4")
+        assert f"dt |p0 n(x)| >= {limit}" in h
+        readme = files["README.md"]
+        assert f"--discretization {disc}" in readme and f"dt·\\|p0·n(x)\\| >= {limit}" in readme
+    # the benchmark's function: the flags cost one multiplication and fabs(p0 n) per sample
+    c = cgen.generate_files(duffing, "euler")["duffing_dobc.c"]
+    assert re.search(r"int duffing_dobc_step\(.*?Total ops: 37; return flags: 5 comparisons",
+                     c, re.S)
 
 
 def test_unknown_discretization(duffing):
@@ -346,7 +395,8 @@ def test_keyword_parameter_gets_underscore(tmp_path):
 
 
 @needs_gcc
-def test_model_without_controller(tmp_path):
+@pytest.mark.parametrize("disc", cgen.DISCRETIZATIONS)
+def test_model_without_controller(tmp_path, disc):
     model = _write_model(tmp_path / "obs.toml", """
         name = "obs"
         states = ["x1", "x2"]
@@ -361,7 +411,7 @@ def test_model_without_controller(tmp_path):
         p0 = 3.0
         """)
     design = dobc_sym.derive(dobc_sym.load_model(model))
-    files = cgen.generate_files(design, "rk4")
+    files = cgen.generate_files(design, disc)
     h, c = files["obs_dobc.h"], files["obs_dobc.c"]
     assert "#define obs_NR 0" in h
     assert "dobc_step" not in h and "dobc_step" not in c
@@ -478,7 +528,7 @@ def test_powers_and_numbers():
 
 @needs_gcc
 def test_arm_compiles_and_matches_sympy(arm, tmp_path):
-    for disc in ("euler", "rk4"):
+    for disc in cgen.DISCRETIZATIONS:
         files = cgen.generate_files(arm, disc)
         folder = write(files, tmp_path / disc)
         res = subprocess.run([GCC, *FLAGS, "-c", str(folder / "arm2_dobc.c"), "-o",
@@ -537,7 +587,7 @@ def test_names_that_clash_with_the_generated_code(tmp_path):
         alpha = "u_prev - x - s + w_est*t1"
         """)
     design = dobc_sym.derive(dobc_sym.load_model(model))
-    for disc in ("euler", "rk4"):
+    for disc in cgen.DISCRETIZATIONS:
         folder = write(cgen.generate_files(design, disc), tmp_path / disc)
         res = subprocess.run([GCC, *FLAGS, "-c", str(folder / "nasty_dobc.c"), "-o",
                               str(folder / "n.o")], capture_output=True, text=True)

@@ -4,6 +4,20 @@
 ``README.md`` (a dict, written atomically by the caller).  The generated C is C99, uses only
 <math.h>, allocates nothing and has no globals.
 
+Discretizations of ``NAME_observer_update``/``NAME_dobc_step`` (:mod:`dobc_sym.discrete`):
+
+* ``lowpass`` (the default): ŵ = a·ŵ_prev + (1 − a)·w̃, the model-inverse estimate w̃ from
+  φ = L_f^(ρ−1)h, n and D = L_(f+g1u)φ at both samples, a = exp(−p0·n̄·dt); stable for every
+  dt > 0.  The state keeps ŵ, φ, n and D (split in the input) at the previous sample, so a
+  sample evaluates them at the new x only; (1 − a)/(n̄·dt) uses expm1 (p0 at dt = 0, where z
+  is unchanged).  It equals ``observer_update(design, "lowpass")`` to rounding.
+* ``euler`` and ``rk4`` on eq. (3), with the fused rate below.
+
+Return values of the int functions: ``NAME_EDT`` (−1) for dt < 0, infinite or NaN (nothing
+changes); else 0 or the warning bits ``NAME_WDOMAIN`` (1: x outside the [domain] box, NaN counts
+as outside) and ``NAME_WSTEP`` (2: euler/rk4 with dt·|p0·n(x)| at or past the stability limit,
+:data:`STEP_LIMITS`, at the samples the step used); the results are computed all the same.
+
 How the straight-line code is made (each public function is one block, CSE'd over all of its
 outputs):
 
@@ -15,9 +29,9 @@ outputs):
    ``c*x2 + f1*x1`` share).  Expressions affine in a symbol are split exactly
    (:meth:`_Dag.split`).
 2. **Fusion.**  A sample's whole work is one block: the observer's step over the interval,
-   p(x) (eq. 6), ŵ (eq. 3), u (eq. 8) and the observer's rate for the *next* interval, so
-   sin/cos, divisions and L_f^(ρ−1)h are computed once per sample.  The state carries that rate
-   affine in z and u, ż = rate_z·z + rate_0 + rate_u·(u − s->u); ``dobc_step`` folds its own law
+   p(x) (eq. 6), ŵ (eq. 3), u (eq. 8) and what the *next* interval needs, so sin/cos,
+   divisions and L_f^(ρ−1)h are computed once per sample.  For euler and rk4 the state carries
+   the observer's rate affine in z and u, ż = rate_z·z + rate_0 + rate_u·(u − s->u); ``dobc_step`` folds its own law
    u = α + β(z + p) into it, so z's recurrence is a single multiply-add and, for a matched
    disturbance, rate_z is exactly 0 (Theorem 3: l·g2 = l·g1·g0).
 3. **Lowering** to binary operations: integer powers become multiplications (x³ → x·x·x, shared
@@ -33,7 +47,7 @@ from __future__ import annotations
 import hashlib
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
@@ -41,7 +55,16 @@ import sympy as sp
 
 from ..errors import DerivationError, ModelError
 
-DISCRETIZATIONS = ("euler", "rk4")
+#: how the int functions advance the observer between samples; the first is the default
+DISCRETIZATIONS = ("lowpass", "euler", "rk4")
+DEFAULT_DISCRETIZATION = DISCRETIZATIONS[0]
+
+#: stability limits of dt·|p0·n(x)| for the error dynamics e' = -p0 n e (the test ż = -λz):
+#: |1 - h| < 1 for forward Euler, |1 - h + h²/2 - h³/6 + h⁴/24| < 1 for RK4 (h < 2.7853)
+STEP_LIMITS = {"euler": 2.0, "rk4": 2.785}
+
+#: the return values of the int functions (NAME_EDT is an error, the others are warning bits)
+RETURN_CODES = {"EDT": -1, "WDOMAIN": 1, "WSTEP": 2}
 
 #: sympy.cse is tried on expressions with at most this many operations counted as a tree
 CSE_TREE_LIMIT = 3_000
@@ -72,7 +95,8 @@ math_errhandling errno""".split())
 
 #: names the generated functions use for their own parameters and locals
 FIXED_NAMES = frozenset("""s p x x0 r z z_dot u u_prev dt w_hat z_new u_new w_est p_x
-stage1 stage2 stage3 stage4""".split())
+stage1 stage2 stage3 stage4 flags lam phi_x n_x n_bar neg_q decay decay_m1 gain drift_sum
+innovation drift_0 drift_u""".split())
 FIXED_NAMES = FIXED_NAMES | frozenset("neg_" + n for n in FIXED_NAMES)
 
 _UNARY_C = {
@@ -561,9 +585,27 @@ class Named:
 
 @dataclass
 class Block:
-    """Straight-line C for several outputs of one DAG."""
+    """Straight-line C for several outputs of one DAG.
+
+    ``text`` maps each :class:`Named` quantity's name and each leaf's C lvalue (``x[0]``) to
+    the C text that holds its value after the block (a local, or the lvalue itself), for code
+    printed after it."""
     lines: list[str]
     ops: int
+    text: dict
+
+
+#: call nodes printed as C expressions, not plain libm calls: ``sign(a)``; ``ratio(em, b)`` =
+#: em/b, or 1 where b = 0 (em = expm1(b): the limit of expm1(b)/b); ``decay(em, b)`` = exp(b)
+#: from em = expm1(b) as 1 + em where that is exact to an ulp or two (b > -ln 2, a >= 1/2),
+#: else by exp(b) (so one libm call in the usual case, and a exact to an ulp for any b)
+_SPECIAL_CALLS = {
+    "sign": lambda a: f"(double)(({a[0]} > 0.0) - ({a[0]} < 0.0))",
+    "ratio": lambda a: f"({a[1]} != 0.0 ? {a[0]}/{a[1]} : 1.0)",
+    "decay": lambda a: f"({a[1]} > -0.6931471805599453 ? 1.0 + {a[0]} : exp({a[1]}))",
+}
+#: how often each argument of a special call appears in its text
+_SPECIAL_USES = {"sign": (2,), "ratio": (1, 2), "decay": (1, 2)}
 
 
 def _emit(dag: _Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set[str],
@@ -592,9 +634,9 @@ def _emit(dag: _Dag, outputs: Sequence[Output], named: Sequence[Named], taken: s
     uses: dict[int, int] = {}
     for n in order:
         kids = _low_kids(low, n)
-        mult = 2 if low.op[n] == "call" and low.args[n][0] == "sign" else 1
-        for c in kids:
-            uses[c] = uses.get(c, 0) + mult
+        mults = (_SPECIAL_USES.get(low.args[n][0], ()) if low.op[n] == "call" else ())
+        for i, c in enumerate(kids):
+            uses[c] = uses.get(c, 0) + (mults[i] if i < len(mults) else 1)
     for r in out_roots:
         uses[r] = uses.get(r, 0) + 1
 
@@ -636,9 +678,8 @@ def _emit(dag: _Dag, outputs: Sequence[Output], named: Sequence[Named], taken: s
             continue
         if op == "call":
             name, *args = a
-            if name == "sign":
-                arg = text[args[0]]
-                s = f"(double)(({arg} > 0.0) - ({arg} < 0.0))"
+            if name in _SPECIAL_CALLS:
+                s = _SPECIAL_CALLS[name]([text[x] for x in args])
             else:
                 s = f"{name}({', '.join(text[x] for x in args)})"
             p = 9
@@ -665,7 +706,11 @@ def _emit(dag: _Dag, outputs: Sequence[Output], named: Sequence[Named], taken: s
             lines += _comment(indent, o.comment)
         lines.append(indent + o.stmt.format(text[r]))
     decl = [f"{indent}const double {local} = {cexpr};" for _, local, cexpr in sorted(leaves_used)]
-    return Block(lines=decl + lines, ops=ops)
+    texts = {cexpr: local for _, local, cexpr in leaves_used}
+    for nm, lr in zip(named, low_roots[len(outputs):]):
+        if lr in text:
+            texts[nm.name] = text[lr] if prec.get(lr, 0) >= 9 else f"({text[lr]})"
+    return Block(lines=decl + lines, ops=ops, text=texts)
 
 
 # ============================================================================ the design
@@ -753,11 +798,9 @@ class _Builder:
         return self.dag.from_sympy(expr, names)
 
 
-def _expressions(design, use_cse: bool) -> tuple[dict, list]:
+def _expressions(design, use_cse: bool, discretization: str) -> tuple[dict, list]:
     """The derivation's expressions by key; with ``use_cse`` after sympy.cse."""
-    exprs = {"z_dot": design.z_dot, "w_hat": design.w_hat, "p": design.p}
-    if design.control is not None:
-        exprs["control"] = design.control
+    exprs = _expression_table(design, discretization)
     if not use_cse:
         return exprs, []
     keys = list(exprs)
@@ -766,36 +809,146 @@ def _expressions(design, use_cse: bool) -> tuple[dict, list]:
     return dict(zip(keys, reduced)), replacements
 
 
-def _small(design) -> bool:
+def _expression_table(design, discretization: str) -> dict:
+    exprs = {"z_dot": design.z_dot, "w_hat": design.w_hat, "p": design.p, "n": design.n}
+    if discretization == "lowpass":
+        exprs["phi"] = design.output_derivative
+        exprs["drift"] = design.drift_derivative
+    if design.control is not None:
+        exprs["control"] = design.control
+    return exprs
+
+
+def _small(design, discretization: str) -> bool:
     from ..lie import Graph
 
     g = Graph()
-    exprs = [design.z_dot, design.w_hat] + ([design.control] if design.control is not None else [])
-    return all(g.tree_ops(e) <= CSE_TREE_LIMIT for e in exprs)
+    return all(g.tree_ops(e) <= CSE_TREE_LIMIT
+               for e in _expression_table(design, discretization).values())
 
 
 @dataclass
 class CFunction:
-    """One generated function: its body (lines) and its operation count."""
+    """One generated function: its body (lines) and its operation count; for the int
+    functions also the return-flag code before (``prologue``) and after (``epilogue``) the body,
+    whose arithmetic is included in ``ops`` and whose comparisons are ``comparisons``."""
     body: list
     ops: int
+    prologue: list = field(default_factory=list)
+    epilogue: list = field(default_factory=list)
+    comparisons: int = 0
 
 
 ZDOT_COMMENT = "eq. (3): z_dot = -l(x) g2(x) (z + p(x)) - l(x) (f(x) + g1(x) u)"
 RATE_COMMENT = ("the observer's rate over the next interval, eq. (3) at this sample: "
                 "z_dot = rate_z*z + rate_0 + rate_u*(u_applied - s->u)")
+LAM_COMMENT = ("|p0 n(x)| at this sample: the error of eq. (10) decays at this rate; "
+               "dt times it is checked against the step's stability limit")
+DRIFT_COMMENT = ("D = L_(f+g1 u) L_f^(rho-1) h at this sample, affine in the input: "
+                 "D = drift_0 + drift_u*u")
+LOWPASS_COMMENT = ("w_hat = a w_hat_prev + (1 - a) w_tilde: the model-inverse estimate "
+                   "w_tilde = (phi(x) - phi(x_prev))/(n_bar dt) - (D(x_prev) + D(x))/(2 n_bar) "
+                   "low-passed with the exact pole a of dw_hat/dt = p0 n (w - w_hat) "
+                   "(eqs. 3, 5, 10); stable for every dt > 0")
+
+
+def domain_box(design) -> list[tuple[int, sp.Symbol, float, float]]:
+    """(index, state, lower, upper) for each state with [domain] bounds, in state order."""
+    sys_ = design.system
+    dom = sys_.domain or {}
+    return [(i, x, float(dom[x][0]), float(dom[x][1]))
+            for i, x in enumerate(sys_.states) if x in dom]
+
+
+def _flag_code(design, discretization: str, blk: Block) -> tuple[list, list, int, int]:
+    """The return flags of an int function: (prologue, epilogue, operations, comparisons).
+
+    ``NAME_WSTEP`` for euler and rk4 when dt·|p0 n(x)| reaches the method's stability limit at
+    the samples the step uses (euler: the previous one, kept in ``s->lam``; rk4: the previous
+    and the new one); ``NAME_WDOMAIN`` when x is outside the [domain] box (NaN counts as
+    outside).  The prologue runs before the body, while ``s`` still holds the previous sample.
+    """
+    name = design.system.name
+    pro: list[str] = []
+    epi: list[str] = []
+    ops = comparisons = 0
+    var = False
+    limit = STEP_LIMITS.get(discretization)
+    if limit is not None:
+        lim = c_number(limit)
+        method = "forward Euler" if discretization == "euler" else "RK4"
+        where = ("the previous one, its |p0 n| kept in s->lam" if discretization == "euler" else
+                 "the previous one, its |p0 n| kept in s->lam, and the new one, checked below")
+        text = (f"{name}_WSTEP: {method} on eq. (3) is stable only for dt |p0 n(x)| < {lim} "
+                f"at the samples it uses ({where})")
+        pro += _comment("", text, width=96)
+        pro.append(f"int flags = dt*s->lam >= {lim} ? {name}_WSTEP : 0;")
+        ops += 1
+        comparisons += 1
+        var = True
+        if discretization == "rk4":
+            lam = blk.text["lam"]
+            epi += _comment("", f"{name}_WSTEP at the new sample, the last stage's", width=96)
+            epi += [f"if (dt*{lam} >= {lim}) {{", f"    flags |= {name}_WSTEP;", "}"]
+            ops += 1
+            comparisons += 1
+    box = domain_box(design)
+    if box:
+        conds = []
+        for i, _x, lo, hi in box:
+            v = blk.text.get(f"x[{i}]", f"x[{i}]")
+            conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
+        comparisons += 2 * len(box)
+        where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
+        text = (f"{name}_WDOMAIN: x outside the model's [domain] box ({where}; NaN counts as "
+                "outside); the results above are computed all the same")
+        epi += _comment("", text, width=96)
+        line = "if (" + conds[0]
+        for cond in conds[1:]:
+            if len(line) + len(cond) + 4 > 92:
+                epi.append(line + " ||")
+                line = "    " + cond
+            else:
+                line += " || " + cond
+        epi.append(line + ") {")
+        epi += [f"    flags |= {name}_WDOMAIN;" if var else f"    return {name}_WDOMAIN;", "}"]
+    epi.append("return flags;" if var else "return 0;")
+    return pro, epi, ops, comparisons
+
+
+_STORE = re.compile(r"^\s*s->(\w+)(?:\[\d+\])? = (.*);$")
+
+
+def _check_store_order(lines: Sequence[str]) -> None:
+    """No statement reads a field of s after an earlier statement of the block stored it (the
+    previous sample's values must be read before they are overwritten)."""
+    written: set[str] = set()
+    for line in lines:
+        code = re.sub(r"/\*.*?\*/", "", line)
+        m = _STORE.match(code)
+        rhs = m.group(2) if m else code
+        for f in re.findall(r"s->(\w+)", rhs):
+            if f in written:
+                raise AssertionError(f"generated code reads s->{f} after storing it: {line}")
+        if m:
+            written.add(m.group(1))
 
 
 def _functions(design, discretization: str, names: _Names, variant: int) -> dict[str, CFunction]:
     """Every function body, from the graph alone (variant 0) or after sympy.cse (variant 1).
 
-    The state carries the observer's rate from the previous sample, affine in z and in the
-    input: ż = rate_z·z + rate_0 + rate_u·(u − s->u), where s->u is the input the rate assumes
-    (the last u of dobc_step, 0 after init).  dobc_step folds its own law u = α + β(z + p)
-    into rate_z and rate_0 (eq. 8 into eq. 3), so its next update needs no input at all and z's
-    recurrence is one multiply-add (rate_z is 0 when the disturbance is matched).
+    euler and rk4: the state carries the observer's rate from the previous sample, affine in z
+    and in the input: ż = rate_z·z + rate_0 + rate_u·(u − s->u), where s->u is the input the
+    rate assumes (the last u of dobc_step, 0 after init).  dobc_step folds its own law
+    u = α + β(z + p) into rate_z and rate_0 (eq. 8 into eq. 3), so its next update needs no
+    input at all and z's recurrence is one multiply-add (rate_z is 0 when the disturbance is
+    matched).  ``s->lam`` = |p0 n(x)| at the previous sample, for the WSTEP flag.
+
+    lowpass (:mod:`dobc_sym.discrete`): the state carries ŵ, φ = L_f^(ρ−1)h, n and
+    D = L_(f+g1u)φ (split in the input) at the previous sample, so a sample evaluates them at
+    the new x only.
     """
-    exprs, repl = _expressions(design, variant == 1)
+    exprs, repl = _expressions(design, variant == 1, discretization)
     has_ctrl = design.control is not None
     taken = set(C_KEYWORDS) | set(MATH_H) | set(FIXED_NAMES) | set(names.locals.values())
     out: dict[str, CFunction] = {}
@@ -803,9 +956,19 @@ def _functions(design, discretization: str, names: _Names, variant: int) -> dict
     def make() -> _Builder:
         return _Builder(design, names, exprs, repl)
 
-    def finish(key: str, b: _Builder, outputs: list[Output], named: Sequence[Named] = ()) -> None:
+    def finish(key: str, b: _Builder, outputs: list[Output], named: Sequence[Named] = (),
+               flags: bool = False) -> None:
         blk = _emit(b.dag, outputs, list(named), taken)
-        out[key] = CFunction(blk.lines, blk.ops)
+        _check_store_order(blk.lines)
+        if flags:
+            pro, epi, ops, cmp = _flag_code(design, discretization, blk)
+            out[key] = CFunction(blk.lines, blk.ops + ops, pro, epi, cmp)
+        else:
+            out[key] = CFunction(blk.lines, blk.ops)
+
+    def lam_of(b: _Builder, xs: Sequence[int]) -> int:
+        d = b.dag
+        return d.call("fabs", [d.times(b.params[design.p0_symbol], b.instantiate("n", xs))])
 
     def rates(b: _Builder, xs: list[int], with_control: bool):
         """(p(x), ŵ-independent α, β, rate_z, rate_0, rate_u) at the sample x."""
@@ -830,6 +993,10 @@ def _functions(design, discretization: str, names: _Names, variant: int) -> dict
             rate_0, rate_z = d.split(b.instantiate("z_dot", xs, z=zs, u=b.leaf("s->u")), zs)
         return px, alpha, beta, rate_z, rate_0, rate_u
 
+    def drift_parts(b: _Builder, xs: Sequence[int]) -> tuple[int, int]:
+        us = b.leaf("?u")
+        return b.dag.split(b.instantiate("drift", xs, u=us), us)
+
     b = make()
     xs = b.states()
     zd = b.instantiate("z_dot", xs, z=b.leaf("z[0]"), u=b.leaf("u"))
@@ -848,6 +1015,10 @@ def _functions(design, discretization: str, names: _Names, variant: int) -> dict
         finish("control", b, [Output("return {};", uc, "eq. (8): u = alpha(x, r) + beta(x) w_hat, "
                                                         "beta = -g0 (Theorem 3)")])
 
+    if discretization == "lowpass":
+        _lowpass_functions(design, make, finish, drift_parts, has_ctrl)
+        return out
+
     # init: z = -p(x0) so that w_hat = 0; the rate at x0 assumes u = 0 over the first interval
     b = make()
     d = b.dag
@@ -862,6 +1033,7 @@ def _functions(design, discretization: str, names: _Names, variant: int) -> dict
         Output("s->rate_z = {};", rate_z, RATE_COMMENT + ", with s->u = 0"),
         Output("s->rate_0 = {};", rate_0),
         Output("s->rate_u = {};", rate_u),
+        Output("s->lam = {};", lam_of(b, xs), LAM_COMMENT),
         Output("s->u = {};", d.const(0.0)),
         *(Output(f"s->x[{i}] = {{}};", xi) for i, xi in enumerate(xs)),
     ], [Named("p_x", px, "eq. (6): p(x0) = p0 L_f^(rho-1) h(x0)")])
@@ -907,9 +1079,11 @@ def _functions(design, discretization: str, names: _Names, variant: int) -> dict
                 Named("z_new", z_new, "RK4: z at the new sample"),
             ]
         px, alpha, beta, rate_z, rate_0, rate_u = rates(b, xs, step)
+        lam = lam_of(b, xs)
         w_new = d.add(z_new, px)
         named.insert(0, Named("p_x", px, "eq. (6): p(x) = p0 L_f^(rho-1) h(x), once per sample"))
         named.append(Named("w_est", w_new, "eq. (3): w_hat = z + p(x)"))
+        named.append(Named("lam", lam, LAM_COMMENT))
         outputs = [Output("s->z = {};", z_new)]
         if step:
             u_new = d.add(alpha, d.times(beta, w_new))
@@ -919,13 +1093,90 @@ def _functions(design, discretization: str, names: _Names, variant: int) -> dict
             comment = RATE_COMMENT
         outputs += [Output("s->rate_z = {};", rate_z, comment),
                     Output("s->rate_0 = {};", rate_0),
-                    Output("s->rate_u = {};", rate_u)]
+                    Output("s->rate_u = {};", rate_u),
+                    Output("s->lam = {};", lam)]
         outputs += [Output(f"s->x[{i}] = {{}};", xi) for i, xi in enumerate(xs)]
         if step:
             outputs += [Output("s->u = {};", u_new), Output("*u = {};", u_new)]
         outputs.append(Output("*w_hat = {};", w_new))
-        finish(fn, b, outputs, named)
+        finish(fn, b, outputs, named, flags=True)
     return out
+
+
+def _lowpass_functions(design, make, finish, drift_parts, has_ctrl: bool) -> None:
+    """init, observer_update and dobc_step of the "lowpass" discretization
+    (:func:`dobc_sym.discrete.observer_update`, method "lowpass"):
+
+        n̄ = (n(x_prev) + n(x))/2,  a = exp(−p0·n̄·dt),
+        ŵ = a·ŵ_prev + (1 − a)/(n̄·dt) · [φ(x) − φ(x_prev) − dt·(D(x_prev) + D(x))/2]
+
+    with (1 − a)/(n̄·dt) = p0·expm1(−q)/(−q), q = p0·n̄·dt, which is p0 in the limit dt → 0:
+    at dt = 0 z is unchanged, so ŵ changes only by p0·(φ(x) − φ(x_prev)) (0 at the start-up
+    call with x = x0).
+    """
+    p0_sym = design.p0_symbol
+
+    b = make()
+    d = b.dag
+    xs = b.states("x0")
+    d0, du = drift_parts(b, xs)
+    finish("init", b, [
+        Output("s->w_hat = {};", d.const(0.0), "w_hat starts at 0"),
+        Output("s->phi = {};", b.instantiate("phi", xs), "phi = L_f^(rho-1) h(x0)"),
+        Output("s->n = {};", b.instantiate("n", xs), "n = L_g2 L_f^(rho-1) h(x0)"),
+        Output("s->drift_0 = {};", d0, DRIFT_COMMENT),
+        Output("s->drift_u = {};", du),
+        Output("s->u = {};", d.const(0.0), "the input over the first interval"),
+    ])
+
+    for fn in ("observer_update", "dobc_step") if has_ctrl else ("observer_update",):
+        step = fn == "dobc_step"
+        b = make()
+        d = b.dag
+        xs = b.states()
+        dt = b.leaf("dt")
+        p0 = b.params[p0_sym]
+        u_in = b.leaf("s->u") if step else b.leaf("u_prev")
+        phi = b.instantiate("phi", xs)
+        n = b.instantiate("n", xs)
+        d0, du = drift_parts(b, xs)
+        n_bar = d.scale(d.add(b.leaf("s->n"), n), 0.5)
+        neg_q = d.mul([(p0, 1), (n_bar, 1), (dt, 1)], -1.0)
+        em = d.call("expm1", [neg_q])
+        decay = d.call("decay", [em, neg_q])
+        gain = d.times(p0, d.call("ratio", [em, neg_q]))
+        if d.is_const(du, 0.0):     # the input does not reach phi's rate (rho < r): no u term
+            drift_sum = d.add(b.leaf("s->drift_0"), d0)
+        else:
+            drift_sum = d.add(b.leaf("s->drift_0"), d0,
+                              d.times(d.add(b.leaf("s->drift_u"), du), u_in))
+        innovation = d.lin([(phi, 1.0), (b.leaf("s->phi"), -1.0),
+                            (d.times(dt, drift_sum), -0.5)])
+        w_new = d.add(d.times(decay, b.leaf("s->w_hat")), d.times(gain, innovation))
+        named = [
+            Named("phi_x", phi, "phi = L_f^(rho-1) h at the new sample (p = p0 phi, eq. 6)"),
+            Named("n_x", n, "n = L_g2 L_f^(rho-1) h at the new sample"),
+            Named("neg_q", neg_q, "-p0 n_bar dt, n_bar = (n(x_prev) + n(x))/2"),
+            Named("decay_m1", em, "a - 1 = expm1(-p0 n_bar dt), accurate for tiny dt"),
+            Named("decay", decay, "the low-pass pole a = exp(-p0 n_bar dt), from expm1 "
+                                  "while a >= 1/2 (one libm call), else by exp"),
+            Named("gain", gain, "(1 - a)/(n_bar dt) = p0 expm1(-q)/(-q), q = p0 n_bar dt "
+                                "(p0 at dt = 0)"),
+            Named("drift_sum", drift_sum, "D(x_prev) + D(x), D = L_(f+g1 u) L_f^(rho-1) h, "
+                                          "the input held over the interval"),
+            Named("w_est", w_new, LOWPASS_COMMENT),
+        ]
+        outputs = [Output("s->w_hat = {};", w_new),
+                   Output("s->phi = {};", phi, "the new sample, for the next interval"),
+                   Output("s->n = {};", n),
+                   Output("s->drift_0 = {};", d0, DRIFT_COMMENT),
+                   Output("s->drift_u = {};", du)]
+        if step:
+            u_new = b.instantiate("control", xs, w_hat=w_new)
+            named.append(Named("u_new", u_new, "eq. (8): u = alpha(x, r) + beta(x) w_hat"))
+            outputs += [Output("s->u = {};", u_new), Output("*u = {};", u_new)]
+        outputs.append(Output("*w_hat = {};", w_new))
+        finish(fn, b, outputs, named, flags=True)
 
 
 def _choose(design, discretization: str, names: _Names) -> tuple[dict[str, CFunction], dict]:
@@ -933,7 +1184,7 @@ def _choose(design, discretization: str, names: _Names) -> tuple[dict[str, CFunc
     graph = _functions(design, discretization, names, 0)
     chosen = dict(graph)
     how = {k: "graph" for k in graph}
-    if _small(design):
+    if _small(design, discretization):
         cse = _functions(design, discretization, names, 1)
         for k, fn in cse.items():
             if fn.ops < graph[k].ops:
@@ -982,6 +1233,8 @@ def _source_template(name: str) -> str | None:
 # ============================================================================ the files
 
 _UPDATE_TEXT = {
+    "lowpass": ("the model-inverse estimate of w low-passed with the exact pole "
+                "exp(-p0 n dt), stable for every dt > 0"),
     "euler": "forward Euler with the previous sample's rate",
     "rk4": "classic RK4, x linear between the samples",
 }
@@ -1078,14 +1331,54 @@ def _source_info(design) -> tuple[str, str | None]:
     return src, digest
 
 
-def generate_files(design, discretization: str = "euler", *, version: str | None = None
-                   ) -> dict[str, str]:
+def _finite(value) -> float | None:
+    """A derivation quantity as a finite float, or None (absent, symbolic or infinite)."""
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _state_fields(name: str, discretization: str, has_ctrl: bool) -> list[dict]:
+    """The fields of NAME_state (opaque to users) for the discretization."""
+    if discretization == "lowpass":
+        u_text = ("the input over the next interval: the last u of dobc_step, 0 after init"
+                  if has_ctrl else "unused (no controller)")
+        rows = [("double w_hat;", "w_hat at the last sample (eq. 3)"),
+                ("double phi;", "phi = L_f^(rho-1) h at the last sample (p = p0 phi, eq. 6)"),
+                ("double n;", "n = L_g2 L_f^(rho-1) h at the last sample"),
+                ("double drift_0;", "D = L_(f+g1 u) L_f^(rho-1) h at the last sample,"),
+                ("double drift_u;", "  D = drift_0 + drift_u*u"),
+                ("double u;", u_text)]
+    else:
+        u_text = ("the input the rate assumes: the last u of dobc_step, 0 after init"
+                  if has_ctrl else "the input the rate assumes: 0 (no controller)")
+        rows = [("double z;", "observer state z of eq. (3) at the last sample"),
+                ("double rate_z;", "dz/dt over the interval after the last sample:"),
+                ("double rate_0;", "  rate_z*z + rate_0 + rate_u*(u_applied - u), eq. (3) there"),
+                ("double rate_u;", ""),
+                ("double lam;", f"|p0 n(x)| at the last sample (the {name}_WSTEP test)"),
+                ("double u;", u_text),
+                (f"double x[{name}_NX];", "the last sample")]
+    width = max(len(d) for d, _ in rows) + 2
+    return [{"decl": d, "pad": " " * (width - len(d)), "comment": c} for d, c in rows]
+
+
+def generate_files(design, discretization: str = DEFAULT_DISCRETIZATION, *,
+                   version: str | None = None) -> dict[str, str]:
     """The C target: ``{NAME_dobc.h, NAME_dobc.c, README.md}`` as text, for ``design``.
 
-    ``discretization`` is how :c:func:`NAME_observer_update` integrates eq. (3) between two
-    samples: ``"euler"`` (the previous sample's rate) or ``"rk4"`` (x interpolated linearly
-    between the samples, the input held).  Deterministic: the same design and options give
-    byte-identical files.  Nothing is written here.
+    ``discretization`` is how :c:func:`NAME_observer_update` advances the observer between two
+    samples (:mod:`dobc_sym.discrete`): ``"lowpass"`` (the default: the model-inverse estimate
+    low-passed with the exact pole exp(−p0·n̄·dt), stable for every dt > 0), ``"euler"`` (the
+    previous sample's rate; stable for dt·|p0·n| < 2) or ``"rk4"`` (x interpolated linearly
+    between the samples, the input held; dt·|p0·n| < 2.785).  The int functions return 0,
+    ``NAME_EDT`` for a bad dt, or the warning bits ``NAME_WDOMAIN`` (x outside [domain]) and
+    ``NAME_WSTEP`` (euler/rk4 past the stability limit).  Deterministic: the same design and
+    options give byte-identical files.  Nothing is written here.
     """
     if discretization not in DISCRETIZATIONS:
         raise ModelError(f"unknown discretization {discretization!r} (known: "
@@ -1109,14 +1402,17 @@ def generate_files(design, discretization: str = "euler", *, version: str | None
             continue
         fn = fns[key]
         body = fn.body
-        prologue = [f"(void){prm};" for prm in _PARAMS_OF[key] if not _uses(body, prm)]
-        epilogue = None
+        prologue, epilogue = [], []
         if key in ("observer_update", "dobc_step"):
-            prologue += ["if (!(dt >= 0.0)) {", f"    return {name}_EDT;", "}"]
-            epilogue = "return 0;"
+            prologue = ["if (!(dt >= 0.0 && dt < HUGE_VAL)) {", f"    return {name}_EDT;", "}",
+                        *fn.prologue]
+            epilogue = list(fn.epilogue)
+        code = body + prologue + epilogue
+        prologue = [f"(void){prm};" for prm in _PARAMS_OF[key] if not _uses(code, prm)] + prologue
         functions.append({"name": f"{name}_{key}", "key": key, "signature": sigs[key],
-                          "doc": _DOCS[key], "ops": fn.ops, "prologue": prologue,
-                          "body": body, "epilogue": epilogue, "cse": how[key]})
+                          "doc": _DOCS[key], "ops": fn.ops, "comparisons": fn.comparisons,
+                          "prologue": prologue, "body": body, "epilogue": epilogue,
+                          "cse": how[key]})
 
     params = []
     plist = [*sys_.parameters.items(), (design.p0_symbol, design.p0)]
@@ -1133,11 +1429,32 @@ def generate_files(design, discretization: str = "euler", *, version: str | None
         params.append({"field": field_, "name": sym.name, "value": value_c, "comment": comment,
                        "pad": " " * (width - len(field_) + 2)})
 
-    n0 = float(design.n0) if design.n0 is not None else None
+    p0 = abs(float(design.p0))
+    n0, n_max = _finite(design.n0), _finite(design.n_max)
+    max_euler = _finite(design.max_euler_step) if n_max else None
+    limit = STEP_LIMITS.get(discretization)
     dt_bound = None
-    if n0:
-        limit = 2.0 if discretization == "euler" else 2.785
-        dt_bound = f"{limit / (abs(float(design.p0)) * n0):.6g}"
+    if limit is not None and n_max and p0:
+        dt_bound = f"{limit / (p0 * n_max):.6g}"
+    box = domain_box(design)
+    if box:
+        where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
+        free = [x.name for x in sys_.states if x not in (sys_.domain or {})]
+        wdomain = (f"warning bit: x lies outside the model's [domain] box, over which n0 and "
+                   f"n_max are certified: {where}" + (f" ({', '.join(free)} unbounded)"
+                                                       if free else "")
+                   + "; a NaN counts as outside")
+    else:
+        wdomain = "warning bit: x outside the [domain] box; never set: the model has no [domain]"
+    if limit is not None:
+        used = ("at the previous or the new sample" if discretization == "rk4"
+                else "at the previous sample, whose rate the step takes")
+        wstep = (f"warning bit: dt |p0 n(x)| >= {c_number(limit)}, the stability limit of "
+                 f"{discretization} on the error dynamics (eq. 10), {used}: the estimate may "
+                 f"diverge")
+    else:
+        wstep = (f"warning bit: dt past the discretization's stability limit; never set by "
+                 f"{discretization}, which is stable for every dt > 0")
     source, digest = _source_info(design)
     states = [x.name for x in sys_.states]
     refs = [r.name for r in sys_.references]
@@ -1153,6 +1470,18 @@ def generate_files(design, discretization: str = "euler", *, version: str | None
         "disturbance_name": sys_.disturbance.name, "rho": design.relative_degree,
         "has_control": has_ctrl, "params": params, "renamed": names.renamed,
         "functions": functions, "formulas": _formula_rows(design), "dt_bound": dt_bound,
+        "state_fields": _state_fields(name, discretization, has_ctrl),
+        "codes": RETURN_CODES, "wdomain_doc": _comment("", wdomain),
+        "wstep_doc": _comment("", wstep),
+        "step_limit": c_number(limit) if limit is not None else None,
+        "domain": [{"state": x.name, "index": i, "lo": c_number(lo), "hi": c_number(hi)}
+                   for i, x, lo, hi in box],
+        "unbounded": [x.name for x in sys_.states if x not in (sys_.domain or {})],
+        "n0": f"{n0:.6g}" if n0 is not None else None,
+        "n_max": f"{n_max:.6g}" if n_max is not None else None,
+        "p0_value": c_number(float(design.p0)),
+        "max_euler_step": f"{max_euler:.6g}" if max_euler is not None else None,
+        "n0_method": design.n0_method,
         "update_indent": " " * len(f"int {name}_observer_update("),
         "step_indent": " " * len(f"int {name}_dobc_step("),
         "rhs_indent": " " * len(f"void {name}_observer_rhs("),
@@ -1168,4 +1497,5 @@ def generate_files(design, discretization: str = "euler", *, version: str | None
     }
 
 
-__all__ = ["DISCRETIZATIONS", "c_field_name", "c_number", "count_ops", "generate_files"]
+__all__ = ["DEFAULT_DISCRETIZATION", "DISCRETIZATIONS", "RETURN_CODES", "STEP_LIMITS",
+           "c_field_name", "c_number", "count_ops", "domain_box", "generate_files"]
