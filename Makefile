@@ -41,6 +41,7 @@ bench: $(STAMP)
 	$(PY) bench/certify.py
 	$(PY) bench/casadi_backend.py
 	$(PY) bench/simulate.py
+	$(PY) bench/c_step.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -6,7 +6,6 @@ through the whitelist parser in :mod:`dobc_sym.parse`.
 """
 from __future__ import annotations
 
-import math
 import os
 import re
 import tomllib

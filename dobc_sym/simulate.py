@@ -503,7 +503,6 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
     runs = samples.shape[0]
     chunk = max(1, min(runs, 50))
     peaks = {"dobc": [], "baseline": []}
-    grid = model.grid
     done = 0
     while done < runs:
         part = samples[done:done + chunk]
@@ -581,8 +580,6 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
     tr_ref = Translator({T: t0, **dict(zip(sys_.parameters, ca.vertsplit(pc)[:-1]))})
     ref_fn = ca.Function("r", [t0, pc], [ca.vertcat(*[tr_ref(r) for r in scenario.references])
                                          if scenario.references else ca.SX(0, 1)])
-    y_err = model.error_map  # unused here; the error is computed below at samples
-    del y_err
     steps = max(1, int(round(scenario.t_final / dt)))
     ts = np.arange(steps + 1) * dt
     X = np.zeros((steps + 1, nx))

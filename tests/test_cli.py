@@ -1,6 +1,5 @@
 """The dobc-sym command: derive output, JSON contract, errors as one line with exit status 2."""
 import json
-import os
 import subprocess
 import sys
 
