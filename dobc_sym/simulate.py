@@ -290,6 +290,14 @@ class _Model:
         error_fn = ca.Function(f"{design.name}_error", [t, x, p], [y - y_ref])
         # over the output grid, p shared by all samples
         self.error_map = error_fn.map(f"{design.name}_error_map", "serial", grid.size, [2], [])
+        # one run -> its peak |output error|, all inside CasADi (mapped over threads in a batch)
+        self.peak_fns = {}
+        for tag, integ in self.integrators.items():
+            x0s, ps = ca.MX.sym("x0", nx + 1), ca.MX.sym("p", p.numel())
+            traj = integ(x0=x0s, p=ps)["xf"]
+            err = self.error_map(ca.DM(grid).T, traj[:nx, :], ps)
+            self.peak_fns[tag] = ca.Function(f"{design.name}_{tag}_peak", [x0s, ps],
+                                             [ca.mmax(ca.fabs(err))])
         self.w_fn = ca.Function("w", [t, p_ctrl], [w])
 
     @property
@@ -368,7 +376,7 @@ def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
         res = model.integrators[tag](x0=x0, p=p)
     except RuntimeError as exc:
         raise DerivationError(f"the integrator failed ({str(exc).splitlines()[-1][:200]})") from None
-    traj = np.array(res["xf"])                      # (nx+1, samples)
+    traj = res["xf"].full()                         # (nx+1, samples)
     grid = model.grid
     out = model.outputs[tag].map(grid.size)(grid.reshape(1, -1), traj[:-1], traj[-1:], p)
     w, w_hat, u, e = (np.array(o).ravel() for o in out)
@@ -460,28 +468,21 @@ def _batch_peaks(model: _Model, tag: str, x0: np.ndarray, P: np.ndarray, threads
     """Peak |output error| of each column of P; inf for a run whose integration fails (the
     closed loop diverged: the integrator gives up)."""
     k = P.shape[1]
-    grid = model.grid
-    n = grid.size
-    integ = model.integrators[tag]
+    peak = model.peak_fns[tag]
+    X0 = np.tile(x0.reshape(-1, 1), (1, k))
     with _quiet_native():
         try:
-            traj = np.array(integ.map(k, "thread", threads)(
-                x0=np.tile(x0.reshape(-1, 1), (1, k)), p=P)["xf"])
+            peaks = peak.map(k, "thread", threads)(X0, P).full().ravel()
             ok = np.ones(k, bool)
         except RuntimeError:  # some run failed: run the chunk one by one to find which
-            traj = np.zeros((x0.size, k * n))
+            peaks = np.full(k, np.inf)
             ok = np.zeros(k, bool)
             for j in range(k):
                 try:
-                    traj[:, j * n:(j + 1) * n] = np.array(integ(x0=x0, p=P[:, j])["xf"])
+                    peaks[j] = float(peak(x0, P[:, j]))
                     ok[j] = True
                 except RuntimeError:
                     pass
-    peaks = np.empty(k)
-    err = model.error_map
-    for j in range(k):
-        e = np.array(err(grid.reshape(1, -1), traj[:-1, j * n:(j + 1) * n], P[:, j]))
-        peaks[j] = np.abs(e).max()
     peaks[~ok | ~np.isfinite(peaks)] = np.inf
     return peaks
 
@@ -597,7 +598,7 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
         if k == steps:
             break
         try:
-            x_new = np.array(plant(x0=x, p=np.concatenate([[uk, ts[k]], p]))["xf"]).ravel()
+            x_new = plant(x0=x, p=np.concatenate([[uk, ts[k]], p]))["xf"].full().ravel()
         except RuntimeError:
             raise DerivationError(f"the plant diverged at t = {ts[k]:g}") from None
         zk = float(step(x, x_new, zk, uk, dt, p)[0])
