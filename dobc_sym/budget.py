@@ -56,17 +56,26 @@ def time_limit(seconds: float | None, what: str):
         return
 
     def ring(signum, frame):
-        raise _Alarm()
+        if _active.armed:
+            raise _Alarm()
 
     old = signal.signal(signal.SIGALRM, ring)
-    _active.on = True
-    signal.setitimer(signal.ITIMER_REAL, max(float(seconds), 1e-3))
+    _active.on = _active.armed = True
+    # after the first expiry the timer repeats: an alarm raised where Python discards
+    # exceptions (a garbage-collector callback) is raised again 50 ms later
+    signal.setitimer(signal.ITIMER_REAL, max(float(seconds), 1e-3), 0.05)
+    expired = False
     try:
-        yield
+        try:
+            yield
+        finally:
+            _active.armed = False          # from here on the handler raises nothing
+            signal.setitimer(signal.ITIMER_REAL, 0)
     except _Alarm:
-        raise BudgetExceeded(f"{what} took longer than the time budget of {seconds:g} s "
-                             "(raise it with --time-budget)") from None
+        expired = True
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
         _active.on = False
+    if expired:
+        raise BudgetExceeded(f"{what} took longer than the time budget of {seconds:g} s "
+                             "(raise it with --time-budget)")

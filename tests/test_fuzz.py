@@ -187,3 +187,20 @@ def test_huge_and_deep_models_are_bounded(in_tmp):
     with pytest.raises(ModelError, match="not a valid name"):
         model_from_dict(names, source="m", default_name="m")
     assert math.isfinite(1.0)
+
+
+def test_time_limit_interrupts_and_cleans_up():
+    import signal
+
+    from dobc_sym.budget import BudgetExceeded, time_limit
+
+    t = time.monotonic()
+    with pytest.raises(BudgetExceeded, match="spinning took longer than the time budget"):
+        with time_limit(0.2, "spinning"):
+            while True:
+                sum(range(1000))
+    assert time.monotonic() - t < 2.0
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+    with time_limit(5.0, "quick"):
+        pass
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
