@@ -483,7 +483,8 @@ def _lower(dag: _Dag, roots: Sequence[int]) -> tuple[_Low, list[int], dict[int, 
     return low, [out[r] for r in roots], out
 
 
-def _postorder(dag: _Dag, roots: Sequence[int]) -> list[int]:
+def _order(roots: Sequence[int], kids) -> list[int]:
+    """Post-order of the nodes under ``roots``, each once; ``kids(n)`` lists n's arguments."""
     seen: set[int] = set()
     order: list[int] = []
     for root in roots:
@@ -497,17 +498,23 @@ def _postorder(dag: _Dag, roots: Sequence[int]) -> list[int]:
                 continue
             seen.add(n)
             stack.append((n, True))
-            k = dag.kind[n]
-            if k == "lin":
-                kids = [c for c, _ in dag.data[n][1]]
-            elif k == "mul":
-                kids = [c for c, _ in dag.data[n]]
-            elif k == "call":
-                kids = list(dag.data[n][1])
-            else:
-                kids = []
-            stack.extend((c, False) for c in reversed(kids) if c not in seen)
+            stack.extend((c, False) for c in reversed(kids(n)) if c not in seen)
     return order
+
+
+def _dag_kids(dag: _Dag, n: int) -> list[int]:
+    k = dag.kind[n]
+    if k == "lin":
+        return [c for c, _ in dag.data[n][1]]
+    if k == "mul":
+        return [c for c, _ in dag.data[n]]
+    if k == "call":
+        return list(dag.data[n][1])
+    return []
+
+
+def _postorder(dag: _Dag, roots: Sequence[int]) -> list[int]:
+    return _order(roots, lambda n: _dag_kids(dag, n))
 
 
 def _low_kids(low: _Low, n: int) -> tuple:
@@ -520,21 +527,7 @@ def _low_kids(low: _Low, n: int) -> tuple:
 
 
 def _low_order(low: _Low, roots: Sequence[int]) -> list[int]:
-    seen: set[int] = set()
-    order: list[int] = []
-    for root in roots:
-        stack = [(root, False)]
-        while stack:
-            n, ready = stack.pop()
-            if ready:
-                order.append(n)
-                continue
-            if n in seen:
-                continue
-            seen.add(n)
-            stack.append((n, True))
-            stack.extend((c, False) for c in reversed(_low_kids(low, n)) if c not in seen)
-    return order
+    return _order(roots, lambda n: _low_kids(low, n))
 
 
 def count_ops(low: _Low, roots: Sequence[int]) -> int:
