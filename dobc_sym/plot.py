@@ -7,7 +7,11 @@ import io
 
 def figure_png(result, *, dpi: int = 120) -> bytes:
     """The two-panel figure of ``result`` (a SimulationResult) as PNG bytes."""
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError:
+        from .errors import ModelError
+        raise ModelError("--plot needs matplotlib: pip install 'dobc-sym[plot]'") from None
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
