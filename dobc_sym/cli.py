@@ -65,9 +65,13 @@ def _derive(args) -> int:
     design = derive(load_model(args.model), time_budget=_budget(args))
     sys.stdout.write(design.to_json() + "\n" if args.json else design.to_text())
     if args.json:  # the text output lists them itself
-        for w in design.warnings:
-            print(f"warning: {args.model}: {w}", file=sys.stderr)
+        _warn(args, design)
     return 0
+
+
+def _warn(args, design) -> None:
+    for w in design.warnings:
+        print(f"warning: {args.model}: {w}", file=sys.stderr)
 
 
 def _budget(args) -> float:
@@ -88,6 +92,7 @@ def _generate(args) -> int:
     if args.target != "c" and args.discretization is not None:
         raise ModelError("--discretization applies to --target c only")
     design = derive(load_model(args.model), time_budget=_budget(args))
+    _warn(args, design)
     if args.target == "c":
         from .backends.c import generate_files
         files = generate_files(design, discretization=args.discretization or "lowpass")
@@ -115,6 +120,7 @@ def _simulate(args) -> int:
     if args.plot and not args.plot.lower().endswith(".png"):
         raise ModelError("--plot writes a PNG file: give a name ending in .png")
     design = derive(load_model(args.model), time_budget=_budget(args))
+    _warn(args, design)
     system = design.system
     scenario = scenario_from_table(system, system.simulation)
     over = {}
