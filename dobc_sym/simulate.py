@@ -290,15 +290,22 @@ class _Model:
         error_fn = ca.Function(f"{design.name}_error", [t, x, p], [y - y_ref])
         # over the output grid, p shared by all samples
         self.error_map = error_fn.map(f"{design.name}_error_map", "serial", grid.size, [2], [])
-        # one run -> its peak |output error|, all inside CasADi (mapped over threads in a batch)
-        self.peak_fns = {}
-        for tag, integ in self.integrators.items():
-            x0s, ps = ca.MX.sym("x0", nx + 1), ca.MX.sym("p", p.numel())
-            traj = integ(x0=x0s, p=ps)["xf"]
-            err = self.error_map(ca.DM(grid).T, traj[:nx, :], ps)
-            self.peak_fns[tag] = ca.Function(f"{design.name}_{tag}_peak", [x0s, ps],
-                                             [ca.mmax(ca.fabs(err))])
+        self._peak_fns: dict = {}
+        self._n_params = p.numel()
         self.w_fn = ca.Function("w", [t, p_ctrl], [w])
+
+    def peak_fn(self, tag: str):
+        """One run -> its peak |output error|, all inside CasADi (mapped over threads by a
+        batch); built on first use, so a single simulation does not pay for it."""
+        if tag not in self._peak_fns:
+            import casadi as ca
+
+            x0s, ps = ca.MX.sym("x0", self.nx + 1), ca.MX.sym("p", self._n_params)
+            traj = self.integrators[tag](x0=x0s, p=ps)["xf"]
+            err = self.error_map(ca.DM(self.grid).T, traj[:self.nx, :], ps)
+            self._peak_fns[tag] = ca.Function(f"{self.design.name}_{tag}_peak", [x0s, ps],
+                                              [ca.mmax(ca.fabs(err))])
+        return self._peak_fns[tag]
 
     @property
     def grid(self) -> np.ndarray:
@@ -468,7 +475,7 @@ def _batch_peaks(model: _Model, tag: str, x0: np.ndarray, P: np.ndarray, threads
     """Peak |output error| of each column of P; inf for a run whose integration fails (the
     closed loop diverged: the integrator gives up)."""
     k = P.shape[1]
-    peak = model.peak_fns[tag]
+    peak = model.peak_fn(tag)
     X0 = np.tile(x0.reshape(-1, 1), (1, k))
     with _quiet_native():
         try:
