@@ -8,9 +8,11 @@ ever reaches ``eval``, ``exec``, ``sympify``, ``parse_expr`` or ``lambdify``.
 from __future__ import annotations
 
 import ast
+import io
 import keyword
 import math
 import re
+import tokenize
 import warnings
 from fractions import Fraction
 from typing import Mapping
@@ -103,14 +105,38 @@ def _check_power(base: sp.Expr, exp: sp.Expr, text: str) -> None:
             raise ModelError(f"{text!r}: the number {base}**{exp} is too large")
 
 
+def _enclosed(text: str) -> str:
+    """The text as Python reads an expression inside parentheses: a multi-line TOML string may
+    span lines, and a ``#`` comment ends at the end of its line, never at the end of the text.
+    The closing parenthesis stands on a line of its own so that no comment can swallow it."""
+    return "(" + text + "\n)"
+
+
+def _check_enclosure(source: str) -> None:
+    """Raise SyntaxError when the text closes the added outer parenthesis itself (``a)+(b``):
+    it then parsed only because of the parentheses around it."""
+    depth = 0
+    tokens = list(tokenize.generate_tokens(io.StringIO(source).readline))
+    ops = [t for t in tokens if t.type == tokenize.OP and t.string in "()[]{}"]
+    for i, tok in enumerate(ops):
+        depth += 1 if tok.string in "([{" else -1
+        if depth == 0 and i != len(ops) - 1:
+            raise SyntaxError("unbalanced parentheses")
+
+
 class _Builder:
-    def __init__(self, names: Mapping[str, sp.Symbol], text: str):
+    def __init__(self, names: Mapping[str, sp.Symbol], source: str, text: str):
         self.names = names
-        self.text = text
+        self.source = source    # what was parsed: positions of the ast refer to it
+        self.text = text        # how the expression is quoted in messages
         self.depth = 0
 
+    def segment(self, node: ast.AST) -> str:
+        seg = ast.get_source_segment(self.source, node)
+        return " ".join(seg.split()) if seg else self.text
+
     def fail(self, node: ast.AST, why: str) -> ModelError:
-        seg = ast.get_source_segment(self.text, node) or self.text
+        seg = self.segment(node)
         return ModelError(f"{why}: {seg!r}" if seg != self.text else f"{why} in {self.text!r}")
 
     def build(self, node: ast.AST) -> sp.Expr:
@@ -124,7 +150,7 @@ class _Builder:
 
     def _build(self, node: ast.AST) -> sp.Expr:
         if isinstance(node, ast.Constant):
-            return _literal(node.value, ast.get_source_segment(self.text, node) or self.text)
+            return _literal(node.value, self.segment(node))
         if isinstance(node, ast.Name):
             if node.id in self.names:
                 return self.names[node.id]
@@ -165,7 +191,7 @@ class _Builder:
                 raise self.fail(node, "operator not allowed (only + - * / **)")
             a = self.build(node.left)
             b = self.build(node.right)
-            _check_power(a, b, ast.get_source_segment(self.text, node) or self.text)
+            _check_power(a, b, self.segment(node))
             if a == 0 and (b.is_negative or b == 0):
                 raise self.fail(node, "0 to a non-positive power")
             out = a ** b
@@ -208,20 +234,24 @@ def parse_expression(text: object, names: Mapping[str, sp.Symbol]) -> sp.Expr:
         raise ModelError(f"expression longer than {MAX_TEXT} characters")
     if not text.isascii() or any(ord(ch) < 32 and ch not in "\t\n\r" for ch in text):
         raise ModelError(f"{text[:60]!r}: only printable ASCII is allowed in expressions")
-    text = " ".join(text.split())  # line breaks (TOML multi-line strings) are white space
+    source = _enclosed(text)
+    text = " ".join(text.split())  # how the expression is quoted in messages
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # SyntaxWarning for text like "1x": an error below
-            tree = ast.parse(text, mode="eval")
+            tree = ast.parse(source, mode="eval")
+        _check_enclosure(source)
     except (SyntaxError, ValueError, MemoryError, RecursionError) as exc:
         msg = getattr(exc, "msg", None) or "too long or nested too deeply to parse"
         raise ModelError(f"{text[:80]!r} is not a valid expression ({msg})") from None
+    if isinstance(tree.body, ast.Tuple) and not tree.body.elts:
+        raise ModelError(f"{text[:80]!r} is not a valid expression (nothing but comments)")
     count = 0
     for _ in ast.walk(tree):
         count += 1
         if count > MAX_NODES:
             raise ModelError(f"{text[:60]!r}...: more than {MAX_NODES} terms")
-    builder = _Builder(names, text)
+    builder = _Builder(names, source, text)
     try:
         expr = builder.build(tree.body)
     except RecursionError:

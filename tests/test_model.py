@@ -129,3 +129,36 @@ def test_python_api_builds_the_same_system():
 def dataclasses_frozen_error():
     import dataclasses
     return dataclasses.FrozenInstanceError
+
+
+def test_commented_multiline_dynamics_keep_every_term(write_model):
+    """The attack-round case: with comments on each line, z_dot still holds the spring terms."""
+    from dobc_sym import derive, load_model
+    path = write_model('''
+        name = "duffing_commented"
+        states = ["x1", "x2"]
+        input = "u"
+        disturbance = "w"
+        [parameters]
+        m = 1.0
+        c = 5.0
+        f1 = 100.0
+        f3 = 500000.0
+        [dynamics]
+        f = ["x2", """
+          -c*x2/m       # damping
+          - f1*x1/m     # linear spring
+          - f3*x1**3/m  # cubic spring
+        """]
+        g1 = ["0", "1/m"]
+        g2 = ["0", "1/m"]
+        h = "x1"
+        [observer]
+        p0 = 5.0
+        ''')
+    system = load_model(path)
+    x1, x2 = system.states
+    m, c, f1, f3 = {s.name: s for s in system.parameters}.values()
+    assert sp.simplify(system.f[1] - (-c * x2 - f1 * x1 - f3 * x1**3) / m) == 0
+    d = derive(system)
+    assert d.z_dot.has(f3) and d.z_dot.has(f1)

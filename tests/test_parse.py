@@ -117,3 +117,28 @@ def test_long_sums_are_not_nesting():
     assert expr == sum(k * x**k for k in range(1, 400))
     assert parse_expression("x*y/m/2*3", NAMES) == sp.Rational(3, 2) * x * y / m
     assert parse_expression("x\n + y", NAMES) == x + y      # TOML multi-line strings
+
+
+# A '#' in a multi-line TOML string is a comment to the end of its line, as in Python inside
+# parentheses: it never swallows the lines after it (a silently different expression).
+@pytest.mark.parametrize("text, expected", [
+    ("\n  -x/m      # damping\n  - y*x/m   # spring\n  - x**3/m  # cubic\n",
+     -x / m - x * y / m - x**3 / m),
+    ("x +   \\\n  y", x + y),                            # a line continuation
+    ("x\n\n   + y\n\n", x + y),                          # blank lines
+    ("x  # a trailing comment with ) and ( in it", x),
+    ("(x +  # open bracket, comment\n y) * m", (x + y) * m),
+])
+def test_comments_and_lines_read_as_python_reads_them(text, expected):
+    assert parse_expression(text, NAMES) == expected
+
+
+@pytest.mark.parametrize("text, words", [
+    ("# nothing but a comment", "nothing but comments"),
+    ("x +\n# the rest is missing", "not a valid expression"),
+    ("x)+(y", "unbalanced"),                             # must not parse thanks to our brackets
+    ("x # )\n)", "not a valid expression"),
+])
+def test_comment_forms_that_are_errors(text, words):
+    with pytest.raises(ModelError, match=words):
+        parse_expression(text, NAMES)
