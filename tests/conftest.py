@@ -22,3 +22,13 @@ def write_model(tmp_path):
 @pytest.fixture
 def duffing_path() -> Path:
     return EXAMPLES / "duffing.toml"
+
+
+def pytest_addoption(parser):
+    parser.addoption("--update-golden", action="store_true",
+                     help="rewrite tests/golden/ from what the code generates now")
+
+
+@pytest.fixture
+def update_golden(request) -> bool:
+    return request.config.getoption("--update-golden")
