@@ -15,8 +15,8 @@ import numpy as np  # noqa: E402
 
 import dobc_sym  # noqa: E402
 from arm import arm_system  # noqa: E402
-from dobc_sym.certify import bound_abs  # noqa: E402
-from dobc_sym.lie import canonical  # noqa: E402
+from dobc_sym.symbolic.certify import bound_abs  # noqa: E402
+from dobc_sym.symbolic.graph import canonical  # noqa: E402
 
 
 def main():

@@ -20,7 +20,7 @@ import sympy as sp  # noqa: E402
 
 import dobc_sym  # noqa: E402
 from chain import chain_system  # noqa: E402
-from dobc_sym.lie import Graph, distinct_ops  # noqa: E402
+from dobc_sym.symbolic.graph import Graph, distinct_ops  # noqa: E402
 
 
 def plain_sympy(n):

@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 import dobc_sym  # noqa: E402
-from dobc_sym.simulate import _Model, _param_vectors, _run, parameter_samples, \
+from dobc_sym.sim.core import _Model, _param_vectors, _run, parameter_samples, \
     scenario_from_table, simulate_batch  # noqa: E402
 
 

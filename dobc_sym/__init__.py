@@ -11,9 +11,9 @@ p = p0 L_f^(ρ−1)h and l = ∂p/∂x, and the composite law u = α(x) + β(x)�
 """
 from __future__ import annotations
 
-from .derivation import Derivation, derive
+from .design.derivation import Derivation, derive
 from .errors import DerivationError, DobcError, ModelError
-from .model import ControlAffineSystem, load_model
+from .model.system import ControlAffineSystem, load_model
 
 __version__ = "0.1.0"
 
@@ -23,8 +23,8 @@ __version__ = "0.1.0"
 #: `dobc-sym derive` does not need
 _LAZY = {
     "to_casadi": ("dobc_sym.backends.casadi", "to_casadi"),
-    "simulate": ("dobc_sym.simulate", "simulate"),
-    "simulate_batch": ("dobc_sym.simulate", "simulate_batch"),
+    "simulate": ("dobc_sym.sim.core", "simulate"),
+    "simulate_batch": ("dobc_sym.sim.core", "simulate_batch"),
     "to_control": ("dobc_sym.interop", "to_control"),
 }
 

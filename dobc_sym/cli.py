@@ -59,8 +59,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _derive(args) -> int:
-    from .derivation import derive
-    from .model import load_model
+    from .design.derivation import derive
+    from .model.system import load_model
 
     design = derive(load_model(args.model), time_budget=_budget(args))
     sys.stdout.write(design.to_json() + "\n" if args.json else design.to_text())
@@ -84,9 +84,9 @@ def _budget(args) -> float:
 
 def _generate(args) -> int:
     from . import __version__
-    from .derivation import derive
+    from .design.derivation import derive
     from .errors import ModelError
-    from .model import load_model
+    from .model.system import load_model
     from .output import write_directory
 
     if args.target != "c" and args.discretization is not None:
@@ -108,11 +108,11 @@ def _generate(args) -> int:
 def _simulate(args) -> int:
     import json
 
-    from .derivation import derive
+    from .design.derivation import derive
     from .errors import ModelError
-    from .model import load_model
+    from .model.system import load_model
     from .output import write_files
-    from .simulate import parameter_samples, scenario_from_table, simulate, simulate_batch
+    from .sim.core import parameter_samples, scenario_from_table, simulate, simulate_batch
 
     outputs = [p for p in (args.csv, args.json, args.plot) if p]
     if len(set(outputs)) != len(outputs):

@@ -41,7 +41,7 @@ import sympy as sp
 
 import dobc_sym
 from dobc_sym.backends import c as cgen
-from dobc_sym.discrete import observer_update
+from dobc_sym.design.discrete import observer_update
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = sorted((ROOT / "examples").glob("*.toml"))

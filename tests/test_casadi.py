@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 import dobc_sym
 from dobc_sym import ControlAffineSystem, DerivationError, ModelError
 from dobc_sym.backends.casadi import SIGNATURES, Translator, function, generate_files, to_casadi
-from dobc_sym.parse import CONSTANTS, FUNCTIONS, parse_expression
+from dobc_sym.model.parse import CONSTANTS, FUNCTIONS, parse_expression
 
 ROOT = Path(__file__).resolve().parent.parent
 N_POINTS = 1000

@@ -5,7 +5,7 @@ import sympy as sp
 import pytest
 
 import dobc_sym
-from dobc_sym.certify import bound_abs, enclosure, point_enclosure
+from dobc_sym.symbolic.certify import bound_abs, enclosure, point_enclosure
 from dobc_sym.errors import DerivationError
 
 R = dict(real=True)

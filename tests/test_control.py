@@ -2,8 +2,8 @@
 import sympy as sp
 
 import dobc_sym
-from dobc_sym.control import matching
-from dobc_sym.lie import Graph
+from dobc_sym.design.control import matching
+from dobc_sym.symbolic.graph import Graph
 
 R = dict(real=True)
 x1, x2, a = sp.symbols("x1 x2 a", **R)
@@ -53,7 +53,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from dobc_sym.errors import DerivationError, ModelError  # noqa: E402
-from dobc_sym.simulate import Disturbance, Scenario, simulate  # noqa: E402
+from dobc_sym.sim.core import Disturbance, Scenario, simulate  # noqa: E402
 
 x3, yd = sp.symbols("x3 yd", **R)
 

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 import dobc_sym
 from dobc_sym.errors import DerivationError, ModelError
 from dobc_sym.model import model_from_dict
-from dobc_sym.parse import parse_expression
+from dobc_sym.model.parse import parse_expression
 
 EXAMPLES = int(os.environ.get("DOBC_FUZZ_EXAMPLES", "120"))
 CASE_SECONDS = 8.0

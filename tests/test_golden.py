@@ -5,7 +5,13 @@ CasADi and CasADi C) are compared with tests/golden/EXAMPLE/.  A change that alt
 here; a change that alters output on purpose refreshes the files with
 ``pytest tests/test_golden.py --update-golden`` in a commit of its own, so the diff shows it.
 The model is given by its path relative to the project, as a user in the project folder would.
+Generation runs the command in a fresh process, as a user does: CasADi's serialised Functions
+depend on what the process built before (the same Function, other bytes), so an in-process run
+after other tests is not what a user gets.
 """
+import subprocess
+import sys
+
 import pytest
 
 from conftest import EXAMPLES, ROOT
@@ -44,10 +50,11 @@ def test_derive_output(model, in_root, capsys, update_golden):
 
 @pytest.mark.parametrize("target, flags", TARGETS, ids=[t for t, _ in TARGETS])
 @pytest.mark.parametrize("model", MODELS)
-def test_generated_files(model, target, flags, in_root, tmp_path, capsys, update_golden):
+def test_generated_files(model, target, flags, in_root, tmp_path, update_golden):
     out = tmp_path / "out"
-    assert main(["generate", f"examples/{model}.toml", *flags, "--out", str(out)]) == 0
-    capsys.readouterr()
+    run = subprocess.run([sys.executable, "-m", "dobc_sym", "generate", f"examples/{model}.toml",
+                          *flags, "--out", str(out)], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
     written = sorted(p.name for p in out.iterdir())
     folder = GOLDEN / model / target
     if update_golden:

@@ -3,7 +3,7 @@ import sympy as sp
 import pytest
 
 from dobc_sym.errors import ModelError
-from dobc_sym.parse import check_name, parse_expression
+from dobc_sym.model.parse import check_name, parse_expression
 
 x, y, m = sp.symbols("x y m", real=True)
 NAMES = {"x": x, "y": y, "m": m}

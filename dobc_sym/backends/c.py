@@ -54,6 +54,7 @@ from typing import Iterable, Mapping, Sequence
 import sympy as sp
 
 from ..errors import DerivationError, ModelError
+from ..symbolic.graph import Graph, distinct_ops
 
 #: how the int functions advance the observer between samples; the first is the default
 DISCRETIZATIONS = ("lowpass", "euler", "rk4")
@@ -813,8 +814,6 @@ def _expression_table(design, discretization: str) -> dict:
 
 
 def _small(design, discretization: str) -> bool:
-    from ..lie import Graph
-
     g = Graph()
     return all(g.tree_ops(e) <= CSE_TREE_LIMIT
                for e in _expression_table(design, discretization).values())
@@ -1289,8 +1288,6 @@ def _uses(body: list[str], ident: str) -> bool:
 
 
 def _formula_rows(design) -> list[tuple[str, str]]:
-    from ..lie import Graph, distinct_ops
-
     g = Graph()
 
     def show(e) -> str:

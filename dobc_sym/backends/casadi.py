@@ -338,7 +338,7 @@ def _constant(node: sp.Basic) -> float:
 # --------------------------------------------------------------------------- Functions
 
 def _require(design) -> None:
-    from ..derivation import Derivation
+    from ..design.derivation import Derivation
 
     if not isinstance(design, Derivation):
         raise ModelError(f"expected a Derivation (from dobc_sym.derive), not "

@@ -17,7 +17,9 @@ from typing import Mapping
 import sympy as sp
 from mpmath import iv
 
-from .errors import DerivationError
+from ..budget import BudgetExceeded, time_limit
+from ..errors import DerivationError
+from .graph import fold
 
 PRECISION = 113  # bits (quadruple precision)
 
@@ -157,8 +159,6 @@ def enclosure(expr: sp.Expr, box: Mapping[sp.Symbol, object], precision: int = P
 
     Raises ``_Undefined`` where the expression is not defined or not finite over the box.
     """
-    from .lie import fold
-
     old = iv.prec
     iv.prec = precision
     try:
@@ -242,8 +242,6 @@ def _zero_of_polynomial(expr: sp.Expr, box: Mapping, fixed: Mapping) -> dict | N
     if len(box) != 1:
         return None
     (x, (lo, hi)), = box.items()
-    from .budget import BudgetExceeded, time_limit
-
     try:
         with time_limit(5.0, "finding an exact zero"):
             e = sp.together(expr.xreplace({k: sp.Rational(v) if isinstance(v, float) else v

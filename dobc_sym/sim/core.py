@@ -19,8 +19,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import sympy as sp
 
-from .errors import DerivationError, ModelError
-from .parse import number, parse_expression
+from ..errors import DerivationError, ModelError
+from ..model.parse import number, parse_expression
 
 T = sp.Symbol("t", real=True)
 
@@ -233,7 +233,7 @@ class _Model:
     def __init__(self, design, scenario: Scenario):
         import casadi as ca
 
-        from .backends.casadi import Translator
+        from ..backends.casadi import Translator
 
         if design.control is None:
             raise ModelError("simulation needs a [controller] with alpha (the baseline law)",
@@ -351,7 +351,7 @@ class _Model:
             rate = float(np.max(np.abs(np.diff(wv) / np.diff(tv))))
         elif d.expression is not None:
             import casadi as ca
-            from .backends.casadi import Translator
+            from ..backends.casadi import Translator
             ts = ca.SX.sym("t")
             pc = ca.SX.sym("p", len(p_ctrl))
             tt = Translator({T: ts, **dict(zip(self.design.system.parameters,
@@ -547,8 +547,8 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
 
     import casadi as ca
 
-    from .backends.casadi import Translator, to_casadi
-    from .discrete import observer_update
+    from ..backends.casadi import Translator, to_casadi
+    from ..design.discrete import observer_update
 
     if scenario is None:
         scenario = scenario_from_table(design.system, design.system.simulation)

@@ -5,9 +5,12 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from .errors import DerivationError
-from .lie import Graph, Undecided, canonical, is_identically_zero
-from .observer import W_HAT
+from ..errors import DerivationError
+from ..budget import limited
+from ..symbolic.certify import Vanishes, bound_abs
+from ..symbolic.graph import Graph, canonical, finish
+from ..symbolic.lie import Undecided, is_identically_zero, lie_derivative
+from .observer import W_HAT, relative_degree
 
 
 @dataclass(frozen=True)
@@ -34,8 +37,6 @@ def matching(system, graph: Graph) -> Matching:
             raise DerivationError(f"matching condition (11): {exc}") from None
     if pivot is None:
         return Matching(False, None, "g1 is zero: the input does not enter the plant")
-    from .budget import limited
-
     with limited("solving the matching condition (11)"):
         g0 = sp.cancel(g2[pivot] / g1[pivot])
     for j in range(len(g1)):
@@ -83,10 +84,6 @@ def input_relative_degree(system, graph: Graph, chain, *, required: bool,
     """r from u to h, with L_g1 L_f^(r−1)h shown non-zero like n(x): exactly when it is constant,
     certified over the [domain] box otherwise.  ``required`` (a feedback-linearising baseline
     divides by it) turns what cannot be shown into an error."""
-    from .certify import Vanishes, bound_abs
-    from .lie import finish
-    from .observer import relative_degree
-
     rd = relative_degree(system, graph, chain, system.g1, "g1")
     if rd is None:
         if required:
@@ -142,7 +139,7 @@ def closed_loop_coefficients(system, r: int) -> tuple:
 
 
 def _check_hurwitz(system, c) -> None:
-    import numpy as np
+    import numpy as np  # deferred: `dobc-sym derive` without a baseline needs no numpy
 
     values = dict(system.parameter_values)
     try:
@@ -172,8 +169,6 @@ def reference_derivatives(system, r: int) -> list:
 def feedback_linearization(system, chain, gain: sp.Expr, coeffs: tuple, graph: Graph):
     """α = (v − L_f^r h)/(L_g1 L_f^(r−1) h),
     v = y_d^(r) − Σ_(i<r) c_i (L_f^i h − y_d^(i))  (input-output linearisation)."""
-    from .lie import finish
-
     r = len(coeffs)
     yd = reference_derivatives(system, r)
     v = yd[r] - sp.Add(*[coeffs[i] * (chain[i] - yd[i]) for i in range(r)])
@@ -185,8 +180,6 @@ def disturbance_gain(system, chain, rho: int, r: int | None, gain, coeffs, match
     """β and its kind: −g0 when matched (Theorem 3); for a feedback-linearising baseline with an
     unmatched disturbance and ρ ≤ r, β = −(Σ_(i=ρ..r) c_i L_g2 L_f^(i−1) h)/(L_g1 L_f^(r−1) h),
     c_r = 1, which removes the steady output offset of a constant w; 0 when ρ > r."""
-    from .lie import finish, lie_derivative
-
     if match.matched:
         return -match.g0, "matched", "g1·g0 = g2 (eq. 11): beta = -g0 (Theorem 3)"
     if coeffs is None:
@@ -208,7 +201,7 @@ def zero_dynamics(system, r: int) -> dict | None:
     """The zero dynamics' linearisation at the equilibrium, when r < n: the invariant zeros of
     the linearised plant (A, B, C) — the finite generalised eigenvalues of the Rosenbrock
     pencil [[A, B], [C, 0]] − s·[[I, 0], [0, 0]]."""
-    import numpy as np
+    import numpy as np  # deferred: scipy.linalg costs 0.2 s of import that most models never need
     import scipy.linalg
 
     n = len(system.states)

@@ -19,7 +19,7 @@ from typing import Mapping
 
 import sympy as sp
 
-from .errors import ModelError
+from ..errors import ModelError
 
 #: name -> (sympy function, number of arguments)
 FUNCTIONS: dict[str, tuple[object, int]] = {

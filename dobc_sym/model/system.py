@@ -16,7 +16,7 @@ from typing import Any, Mapping, Sequence
 
 import sympy as sp
 
-from .errors import ModelError
+from ..errors import ModelError
 from .parse import check_name, number, parse_expression
 
 C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern

@@ -13,9 +13,10 @@ import sympy as sp
 
 from .control import (closed_loop_coefficients, composite_law, disturbance_gain,
                       feedback_linearization, input_relative_degree, matching, zero_dynamics)
-from .certify import check_denominators
-from .lie import Graph, distinct_ops, finish
-from .model import ControlAffineSystem
+from ..symbolic.certify import check_denominators
+from ..budget import limited, scope
+from ..symbolic.graph import Graph, distinct_ops, finish
+from ..model.system import ControlAffineSystem
 from .observer import (P0, W_HAT, Z, OutputChain, choose_p0, disturbance_relative_degree,
                        n_bounds, observer)
 
@@ -251,8 +252,6 @@ def _simplest(e: sp.Expr, graph: Graph) -> sp.Expr:
     (simplify costs a noticeable fraction of a second: only where it can decide something)."""
     if graph.tree_ops(e) > 400:
         return e
-    from .budget import limited
-
     with limited("simplifying n(x)"):
         s = sp.simplify(e)
     return s if sp.count_ops(s) < sp.count_ops(e) else e
@@ -264,8 +263,6 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
     ``time_budget`` (seconds) bounds each certification over the domain; past it the
     derivation stops with a DerivationError instead of running on.
     """
-    from .budget import scope
-
     with scope(time_budget):
         return _derive(system, time_budget)
 

@@ -6,8 +6,10 @@ from dataclasses import dataclass
 import sympy as sp
 from sympy import S
 
-from .errors import DerivationError
-from .lie import Graph, Undecided, finish, gradient, is_identically_zero, lie_derivative
+from ..errors import DerivationError
+from ..symbolic.certify import Vanishes, bound_abs
+from ..symbolic.graph import Graph, finish
+from ..symbolic.lie import Undecided, gradient, is_identically_zero, lie_derivative
 
 P0 = sp.Symbol("p0", real=True)
 Z = sp.Symbol("z", real=True)
@@ -83,8 +85,6 @@ def n_bounds(system, n: sp.Expr, graph: Graph, seconds: float = 60.0) -> NBounds
     Exact when n does not depend on the state once parameter values are substituted; otherwise
     certified over the model's [domain] box by interval branch and bound (tight to 1 %).
     """
-    from .certify import Vanishes, bound_abs
-
     states = set(system.states)
     depends = sorted((s for s in graph.symbols(n) if s in states), key=lambda s: s.name)
     values = dict(system.parameter_values)

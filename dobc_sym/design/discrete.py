@@ -28,8 +28,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from .errors import ModelError
-from .lie import Graph, finish, substitute
+from ..errors import ModelError
+from ..symbolic.graph import Graph, finish, substitute
 
 METHODS = ("euler", "rk4", "lowpass")
 

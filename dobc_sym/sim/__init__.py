@@ -1,0 +1,1 @@
+"""Closed-loop simulation: scenarios, continuous and sampled-time runs, Monte-Carlo batches."""

@@ -1,0 +1,158 @@
+"""Shared expression graphs: sympy expressions walked and built as graphs, not trees.
+
+Repeated Lie derivatives of a nonlinear output grow as trees (L_f^9 h of the chain benchmark has
+about 10^6 operations as a tree) but stay small as graphs: the same subexpression object is
+referred to from many places.  Everything here therefore works on sympy expressions *as graphs*:
+results are memoised by node identity, so each distinct node is visited once, and large results
+are built unevaluated (``evaluate=False``) so that sympy does not flatten and re-sort big sums.
+Small results are made canonical again by :func:`finish` so that they read and compare as
+ordinary sympy expressions.
+"""
+from __future__ import annotations
+
+from typing import Iterable, Mapping
+
+import sympy as sp
+from sympy import Add, Mul, S
+
+#: results with at most this many operations (counted as a tree) are made canonical
+CANONICAL_LIMIT = 3_000
+
+
+def fold(root: sp.Basic, memo: dict, combine, shortcut=None):
+    """Post-order fold over the expression graph under ``root``, once per distinct node.
+
+    ``combine(node, values_of_args)`` gives a node's value; ``shortcut(node)``, when given and
+    not None, gives it without visiting the arguments.  ``memo`` maps id(node) to
+    (value, node) (the node is kept so its id stays unique) and may be shared between calls.
+    An explicit stack: deep graphs need no Python recursion.
+    """
+    hit = memo.get(id(root))
+    if hit is not None:
+        return hit[0]
+    stack = [(root, False)]
+    while stack:
+        node, ready = stack.pop()
+        if id(node) in memo:
+            continue
+        if not ready:
+            quick = shortcut(node) if shortcut is not None else None
+            if quick is not None:
+                memo[id(node)] = (quick, node)
+                continue
+            if node.args:
+                stack.append((node, True))
+                stack.extend((a, False) for a in node.args if id(a) not in memo)
+                continue
+        memo[id(node)] = (combine(node, [memo[id(a)][0] for a in node.args]), node)
+    return memo[id(root)][0]
+
+
+class Graph:
+    """Memoised structural facts about expression nodes (keyed by identity, nodes kept alive)."""
+
+    def __init__(self) -> None:
+        self._deps: dict[int, tuple[frozenset, sp.Basic]] = {}
+        self._ops: dict[int, tuple[int, sp.Basic]] = {}
+        self._nodes: dict[tuple, sp.Basic] = {}
+        self._serial: dict[int, tuple[int, sp.Basic]] = {}
+        self._adopted: dict[sp.Basic, sp.Basic] = {}
+
+    def adopt(self, e: sp.Basic) -> sp.Basic:
+        """The graph's own copy of a small expression built by sympy (a partial derivative, a
+        power): equal expressions become one object, so what is built on them is shared too."""
+        return self._adopted.setdefault(e, e)
+
+    def serial(self, e: sp.Basic) -> int:
+        """A number for each distinct node, in the (deterministic) order nodes are first seen."""
+        hit = self._serial.get(id(e))
+        if hit is None:
+            hit = self._serial[id(e)] = (len(self._serial), e)
+        return hit[0]
+
+    def node(self, cls, args: list) -> sp.Basic:
+        """An unevaluated ``cls(*args)``, hash-consed: the same operation on the same argument
+        objects gives the same object, so equal subgraphs stay shared.  Built with
+        ``_from_args`` (no flattening, and no trip through sympy's cache, whose look-ups
+        compare large equal-but-distinct graphs node by node as trees)."""
+        args = sorted(args, key=self.serial)  # Add and Mul commute: one order for one node
+        key = (cls, *map(id, args))
+        hit = self._nodes.get(key)
+        if hit is None:
+            hit = self._nodes[key] = cls._from_args(args)
+        return hit
+
+    def symbols(self, e: sp.Basic) -> frozenset:
+        """The free symbols of ``e`` (linear in the number of distinct nodes)."""
+        return fold(e, self._deps, lambda node, args: frozenset((node,)) if node.is_Symbol
+                    else frozenset().union(*args))
+
+    def tree_ops(self, e: sp.Basic) -> int:
+        """Operations of ``e`` counted as a tree (what printing it would cost)."""
+        def combine(node, args):
+            if not node.args:
+                return 0
+            return (len(args) - 1 if (node.is_Add or node.is_Mul) else 1) + sum(args)
+        return fold(e, self._ops, combine)
+
+
+def distinct_ops(exprs: Iterable[sp.Basic]) -> int:
+    """Operations counted once per distinct node (what a graph evaluation costs)."""
+    seen: set[int] = set()
+    keep = []
+    total = 0
+    stack = list(exprs)
+    while stack:
+        node = stack.pop()
+        if id(node) in seen or not node.args:
+            continue
+        seen.add(id(node))
+        keep.append(node)
+        total += len(node.args) - 1 if (node.is_Add or node.is_Mul) else 1
+        stack.extend(node.args)
+    return total
+
+
+def add(graph: "Graph", terms: list) -> sp.Expr:
+    terms = [t for t in terms if t is not S.Zero]
+    if not terms:
+        return S.Zero
+    if len(terms) == 1:
+        return terms[0]
+    return graph.node(Add, terms)
+
+
+def mul(graph: "Graph", factors: list) -> sp.Expr:
+    if any(f is S.Zero for f in factors):
+        return S.Zero
+    factors = [f for f in factors if f is not S.One]
+    if not factors:
+        return S.One
+    if len(factors) == 1:
+        return factors[0]
+    return graph.node(Mul, factors)
+
+
+def canonical(expr: sp.Expr) -> sp.Expr:
+    """Rebuild ``expr`` bottom-up with sympy's ordinary (evaluating) constructors."""
+    return fold(expr, {}, lambda e, args: e.func(*args) if e.args else e)
+
+
+def substitute(expr: sp.Expr, mapping: Mapping[sp.Basic, sp.Expr], graph: Graph) -> sp.Expr:
+    """``expr`` with symbols replaced, rebuilt once per distinct node (sympy's own ``xreplace``
+    walks a shared graph as a tree)."""
+    keys = mapping.keys()
+
+    def combine(e, args):
+        if not e.args:
+            return mapping.get(e, e)
+        return graph.node(type(e), args) if (e.is_Add or e.is_Mul) else e.func(*args)
+
+    return fold(expr, {}, combine, lambda e: e if not (graph.symbols(e) & keys) else None)
+
+
+def finish(expr: sp.Expr, graph: Graph, limit: int = CANONICAL_LIMIT) -> sp.Expr:
+    """Canonical form for a small result; a large one stays a shared graph."""
+    if graph.tree_ops(expr) <= limit:
+        return canonical(expr)
+    return expr

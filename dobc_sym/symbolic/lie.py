@@ -1,0 +1,147 @@
+"""Lie derivatives (forward mode on the shared expression graph) and exact zero tests."""
+from __future__ import annotations
+
+import random
+from typing import Callable, Sequence
+
+import sympy as sp
+from sympy import Pow, S
+
+from ..budget import limited
+from ..errors import DerivationError
+from .certify import point_enclosure
+from .graph import CANONICAL_LIMIT, Graph, add, canonical, fold, mul
+
+def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[sp.Expr],
+                           graph: Graph) -> sp.Expr:
+    """L_v expr = (d expr/dx)·v, by forward-mode differentiation on the expression graph.
+
+    ``vector`` has one entry per state; a node that depends on no state with a non-zero entry
+    of ``vector`` contributes an exact zero, so structure (which states a term depends on) is used
+    before any algebra.
+    """
+    moved = frozenset(x for x, v in zip(states, vector) if v.is_zero is not True)
+    if not moved:
+        return S.Zero
+    vmap = dict(zip(states, vector))
+    memo: dict[int, tuple[sp.Expr, sp.Basic]] = {}
+
+    def rule(e: sp.Basic) -> sp.Expr:
+        """L_v e from the memoised derivatives of e's arguments."""
+        def d(a):
+            return memo[id(a)][0]
+        if e.is_Symbol:
+            return vmap[e]
+        if e.is_Add:
+            return add(graph, [d(a) for a in e.args])
+        if e.is_Mul:
+            args = list(e.args)
+            terms = []
+            for j, a in enumerate(args):
+                da = d(a)
+                if da is not S.Zero:
+                    terms.append(mul(graph, args[:j] + [da] + args[j + 1:]))
+            return add(graph, terms)
+        if e.is_Pow:
+            base, ex = e.args
+            if not (graph.symbols(ex) & moved):
+                return mul(graph, [ex, graph.adopt(Pow(base, ex - 1)), d(base)])
+            # b**e = exp(e log b)
+            return mul(graph, [e, add(graph, [mul(graph, [d(ex), graph.adopt(sp.log(base))]),
+                                                mul(graph, [ex, d(base),
+                                                             graph.adopt(Pow(base, -1))])])])
+        if isinstance(e, (sp.sign, sp.Heaviside)):
+            return S.Zero  # piecewise constant: derivative zero wherever it is defined
+        if isinstance(e, sp.Function):
+            terms = []
+            for i, a in enumerate(e.args):
+                da = d(a)
+                if da is not S.Zero:
+                    try:
+                        partial = e.fdiff(i + 1)
+                    except Exception:  # sympy raises ArgumentIndexError or others
+                        raise DerivationError(f"cannot differentiate {type(e).__name__}") from None
+                    if partial.has(sp.Derivative, sp.Subs, sp.DiracDelta):
+                        raise DerivationError(f"cannot differentiate {e} in closed form")
+                    terms.append(mul(graph, [graph.adopt(partial), da]))
+            return add(graph, terms)
+        raise DerivationError(f"cannot differentiate {type(e).__name__} ({e})")
+
+    return fold(expr, memo, lambda e, _args: rule(e),
+                lambda e: S.Zero if not (graph.symbols(e) & moved) else None)
+
+
+def lie_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[sp.Expr],
+                   graph: Graph) -> sp.Expr:
+    """L_v expr (the paper's Lie derivative, section 2)."""
+    return directional_derivative(expr, states, vector, graph)
+
+
+def gradient(expr: sp.Expr, states: Sequence[sp.Symbol], graph: Graph) -> tuple[sp.Expr, ...]:
+    """∂expr/∂x as a row, one entry per state."""
+    out = []
+    for i in range(len(states)):
+        unit = [S.Zero] * len(states)
+        unit[i] = S.One
+        out.append(directional_derivative(expr, states, unit, graph))
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------- zero tests
+
+class Undecided(DerivationError):
+    """Neither a numeric witness nor symbolic work settled whether an expression is zero."""
+
+
+def sample_points(system, count: int, seed: int) -> list[dict]:
+    """Random state values inside the domain box (where given), parameters at their values."""
+    rng = random.Random(seed)
+    points = []
+    for _ in range(count):
+        point = dict(system.parameter_values)
+        for x in system.states:
+            lo, hi = system.domain.get(x, (-2.0, 2.0))
+            point[x] = lo + (hi - lo) * (0.05 + 0.9 * rng.random())
+        points.append(point)
+    return points
+
+
+def is_identically_zero(expr: sp.Expr, system, graph: Graph, what: str,
+                        simplify: Callable[[sp.Expr], sp.Expr] | None = None) -> bool:
+    """Decide exactly whether ``expr`` (parameters at their values) is zero for all states.
+
+    * structurally zero: True;
+    * a rigorous interval enclosure at a random point that excludes 0: False (a witness);
+    * otherwise symbolic simplification, with parameter values substituted exactly, must reach
+      0, else :class:`Undecided` is raised rather than guessing.
+    """
+    if expr is S.Zero or (expr.is_Number and expr.is_zero):
+        return True
+    if not (graph.symbols(expr) & (set(system.states) | set(system.parameters))):
+        # a constant with no free symbols: sympy decides
+        value = canonical(expr)
+        if value.is_zero is True:
+            return True
+        if value.is_zero is False:
+            return False
+    evaluated = 0
+    for point in sample_points(system, 24, seed=20040901 + evaluated):
+        box = point_enclosure(expr, point)
+        if box is None:
+            continue  # not defined at this point
+        evaluated += 1
+        if not (box[0] <= 0 <= box[1]):
+            return False
+        if evaluated >= 4:
+            break
+    if graph.tree_ops(expr) <= CANONICAL_LIMIT:
+        values = {s: sp.Rational(v) if v.is_Float else v
+                  for s, v in system.parameter_values.items()}
+        simp = simplify or sp.simplify
+        with limited(f"proving {what} identically zero"):
+            for candidate in (canonical(expr), canonical(expr).xreplace(values)):
+                if sp.expand(candidate).is_zero is True or simp(candidate).is_zero is True:
+                    return True
+    raise Undecided(
+        f"cannot decide whether {what} is identically zero: it is zero within rounding at "
+        f"{evaluated} random point(s) but does not simplify to 0")
