@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 
 import dobc_sym  # noqa: E402
 from chain import chain_system  # noqa: E402
-from dobc_sym.backends.casadi import Translator, to_casadi  # noqa: E402
+from dobc_sym.codegen.casadi import Translator, to_casadi  # noqa: E402
 
 
 def native(n):

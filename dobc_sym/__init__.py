@@ -22,7 +22,7 @@ __version__ = "0.1.0"
 #: attributes imported on first use: CasADi, numpy and matplotlib cost import time that
 #: `dobc-sym derive` does not need
 _LAZY = {
-    "to_casadi": ("dobc_sym.backends.casadi", "to_casadi"),
+    "to_casadi": ("dobc_sym.codegen.casadi", "to_casadi"),
     "simulate": ("dobc_sym.sim.core", "simulate"),
     "simulate_batch": ("dobc_sym.sim.core", "simulate_batch"),
     "to_control": ("dobc_sym.interop", "to_control"),

@@ -36,7 +36,7 @@ def to_control(design, params=None) -> dict:
     ct = _control()
     import casadi as ca
 
-    from .backends.casadi import Translator, to_casadi
+    from .codegen.casadi import Translator, to_casadi
 
     fns = to_casadi(design)
     sys_ = design.system
@@ -89,7 +89,7 @@ def to_control(design, params=None) -> dict:
 
 def initial_observer_state(design, x0, params=None) -> float:
     """z(0) with ŵ(0) = 0: z0 = −p(x0)."""
-    from .backends.casadi import to_casadi
+    from .codegen.casadi import to_casadi
 
     p = design.default_params() if params is None else params
     return -float(to_casadi(design)["disturbance_estimate"](x0, 0.0, p))

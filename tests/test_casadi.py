@@ -24,7 +24,8 @@ from hypothesis import strategies as st
 
 import dobc_sym
 from dobc_sym import ControlAffineSystem, DerivationError, ModelError
-from dobc_sym.backends.casadi import SIGNATURES, Translator, function, generate_files, to_casadi
+from dobc_sym.backends.casadi import generate_files
+from dobc_sym.codegen.casadi import SIGNATURES, Translator, function, to_casadi
 from dobc_sym.model.parse import CONSTANTS, FUNCTIONS, parse_expression
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -429,8 +430,8 @@ def test_every_parser_function_and_constant():
     xs = rng.uniform(0.05, 0.95, 200)   # inside every function's domain (asin, acos, log)
     ys = rng.uniform(-2, 2, 200)
     names = {"x": X, "y": Y}
-    texts = [f"{fn}(x, y)" if arity == 2 else f"{fn}(x)" for fn, (_, arity) in FUNCTIONS.items()]
-    texts += [f"{fn}(-x)" for fn, (_, arity) in FUNCTIONS.items() if arity == 1
+    texts = [f"{fn}(x, y)" if spec.arity == 2 else f"{fn}(x)" for fn, spec in FUNCTIONS.items()]
+    texts += [f"{fn}(-x)" for fn, spec in FUNCTIONS.items() if spec.arity == 1
               and fn not in ("log", "sqrt", "asin", "acos")]
     texts += [f"{c}*x + {c}" for c in CONSTANTS]
     texts += ["x**2", "x**3", "x**-1", "x**-3", "x**0.5", "x**1.5", "x**-0.5", "x**(5/2)",
@@ -444,15 +445,15 @@ def test_every_parser_function_and_constant():
         assert_close(got[None, :], np.asarray(want, float)[None, :], rtol=1e-13)
 
 
-def test_sign_and_heaviside_at_zero():
-    for expr, want in ((sp.sign(X), 0.0), (sp.Abs(X), 0.0), (sp.Heaviside(X), 0.5),
-                       (sp.Heaviside(X, 1), 1.0), (sp.Heaviside(X + 1, 0), 1.0),
-                       (sp.Max(X, Y, -1), 0.5), (sp.Min(X, Y), 0.0)):
+def test_sign_and_abs_at_zero():
+    for expr, want in ((sp.sign(X), 0.0), (sp.Abs(X), 0.0)):
         assert translate_and_eval(expr, np.array([0.0]), np.array([0.5]))[0] == want, expr
 
 
 @pytest.mark.parametrize("expr, kind", [
     (sp.gamma(X), "gamma"),
+    (sp.Heaviside(X), "Heaviside"),        # not in the table of functions: no stage has it
+    (sp.Max(X, 1), "Max"),
     (sp.Function("q", real=True)(X), "q"),
     (sp.I * X, "complex|ImaginaryUnit"),
     (sp.Piecewise((X, X > 0), (0, True)), "Piecewise"),

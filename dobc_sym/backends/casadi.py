@@ -1,422 +1,24 @@
-"""CasADi backend: the observer (eq. 3) and the composite law (eq. 8) as ``casadi.Function``.
-
-:func:`to_casadi` translates a :class:`~dobc_sym.derivation.Derivation` into SX Functions with
-fixed input and output names (the contract other tools rely on):
-
-=====================  ===========================  ================  =======================
-name                   inputs                       outputs           when
-=====================  ===========================  ================  =======================
-observer_rhs           x, z, u, params              z_dot             always (eq. 3)
-disturbance_estimate   x, z, params                 w_hat             always (eq. 3)
-control                x, w_hat, r, params          u                 with a controller (eq. 8)
-closed_loop            x, z, r, w, params           x_dot, z_dot      with a controller
-=====================  ===========================  ================  =======================
-
-``params`` is the model's [parameters] in file order followed by p0
-(:attr:`Derivation.param_symbols`); every input is a column vector.  ``closed_loop`` is the
-plant ẋ = f + g1·u + g2·w (eq. 1) driven by the true w, with u = α + β·ŵ (eq. 8) and
-ŵ = z + p(x) the observer's estimate, next to the observer ż of eq. (3) under that u.
+"""CasADi backend: the files of ``--target casadi`` and ``--target casadi-c``.
 
 :func:`generate_files` returns the files of ``--target casadi`` (``NAME_<function>.casadi`` from
 ``Function.save`` and ``NAME_params.json``) or ``--target casadi-c`` (CasADi's own generated C,
 one ``NAME_casadi.c``/``.h`` pair, and ``NAME_params.json``) as a dict name -> bytes; the caller
 writes them.
-
-The sympy -> CasADi translation walks the expression *graph* (the derivation shares nodes; a
-tree walk would be exponential) iteratively with an explicit stack, memoised by node identity,
-so each distinct sympy node becomes CasADi operations once.  Signs are carried beside each
-node's magnitude, so that ``a + (-1)·b`` becomes ``a - b`` and a product of negated factors
-needs no negation; ``x**k`` uses CasADi's ``constpow`` (which CasADi expands into ``sq`` and
-products for integers), half-integer powers use ``sqrt``.
 """
 from __future__ import annotations
 
 import json
-import math
 import os
 import tempfile
 from typing import Any, Mapping
 
 import casadi as ca
-import sympy as sp
 
-from ..errors import DerivationError, ModelError
+from ..codegen.casadi import require_design, to_casadi
+from ..errors import ModelError
 
-#: the Function names, in the order they are built, saved and generated
-FUNCTION_NAMES = ("observer_rhs", "disturbance_estimate", "control", "closed_loop")
-#: the Functions that exist only when the model has a controller
-CONTROLLER_FUNCTIONS = ("control", "closed_loop")
 #: the targets of :func:`generate_files`
 TARGETS = ("casadi", "casadi-c")
-
-#: input and output names of each Function (the contract)
-SIGNATURES: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "observer_rhs": (("x", "z", "u", "params"), ("z_dot",)),
-    "disturbance_estimate": (("x", "z", "params"), ("w_hat",)),
-    "control": (("x", "w_hat", "r", "params"), ("u",)),
-    "closed_loop": (("x", "z", "r", "w", "params"), ("x_dot", "z_dot")),
-}
-
-
-# --------------------------------------------------------------------------- translation
-
-#: functions f with f(-a) = -f(a): the sign of the argument moves outside
-_ODD = {sp.sin: ca.sin, sp.tan: ca.tan, sp.asin: ca.asin, sp.atan: ca.atan, sp.sinh: ca.sinh,
-        sp.tanh: ca.tanh, sp.sign: ca.sign}
-#: functions f with f(-a) = f(a): the sign of the argument is dropped
-_EVEN = {sp.cos: ca.cos, sp.cosh: ca.cosh, sp.Abs: ca.fabs}
-#: other functions of one argument
-_PLAIN = {sp.exp: ca.exp, sp.log: ca.log, sp.acos: ca.acos}
-
-SUPPORTED = ("Symbol, numbers, pi, E, Add, Mul, Pow, sin, cos, tan, exp, log, sqrt, tanh, sinh, "
-             "cosh, asin, acos, atan, atan2, Abs, sign, Heaviside, Min, Max")
-
-
-def _numeric_exponent(e: sp.Basic) -> bool:
-    return e.is_Rational or e.is_Float
-
-
-def _negative_power(a: sp.Basic) -> bool:
-    """``a`` is base**e with a negative numeric e (a denominator of a product)."""
-    return a.is_Pow and _numeric_exponent(a.args[1]) and a.args[1].is_negative
-
-
-def _describe(node: sp.Basic) -> str:
-    text = sp.sstr(node) if _small(node) else f"{type(node).__name__}(...)"
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
-def _small(node: sp.Basic, limit: int = 50) -> bool:
-    count, stack = 0, [node]
-    while stack:
-        count += 1
-        if count > limit:
-            return False
-        stack.extend(stack.pop().args)
-    return True
-
-
-class Translator:
-    """sympy expressions -> CasADi SX over a fixed map of symbols, one SX per distinct node.
-
-    Each node is stored as ``(negative, magnitude)`` with value ``-magnitude`` when negative;
-    the negation is only built where a value is used outside a sum or a product.  Nodes are
-    memoised by ``id`` and kept alive by the memo, so a translator can be used for several
-    expressions that share nodes.  Symbols may be bound after construction (before they are
-    met); a bound symbol is never rebound.
-    """
-
-    def __init__(self, symbols: Mapping[sp.Symbol, Any] | None = None):
-        self._symbols: dict[sp.Symbol, ca.SX] = {}
-        self._memo: dict[int, tuple[bool, ca.SX, sp.Basic]] = {}
-        self._negated: dict[int, ca.SX] = {}
-        self._powers: dict[tuple, tuple[bool, ca.SX]] = {}
-        for s, v in (symbols or {}).items():
-            self.bind(s, v)
-
-    def bind(self, symbol: sp.Symbol, value: Any) -> None:
-        if symbol in self._symbols:
-            raise ValueError(f"{symbol} is bound already")
-        self._symbols[symbol] = ca.SX(value)
-
-    # -- public
-    def __call__(self, expr: Any, what: str = "expression") -> ca.SX:
-        """The SX of ``expr`` (a sympy expression or a plain number)."""
-        if isinstance(expr, (int, float)) and not isinstance(expr, bool):
-            expr = sp.Float(expr) if isinstance(expr, float) else sp.Integer(expr)
-        if not isinstance(expr, sp.Basic):
-            raise DerivationError(f"{what}: cannot translate a {type(expr).__name__} to CasADi")
-        try:
-            self._walk(expr)
-        except DerivationError as exc:
-            raise DerivationError(f"{what}: {exc}") from None
-        return self._value(expr)
-
-    def vector(self, exprs, what: str = "expression") -> ca.SX:
-        """A column of the SX of each expression."""
-        return ca.vertcat(*[self(e, f"{what}[{i}]") for i, e in enumerate(exprs)])
-
-    # -- the walk
-    def _walk(self, root: sp.Basic) -> None:
-        memo = self._memo
-        stack: list[tuple[sp.Basic, bool]] = [(root, False)]
-        while stack:
-            node, ready = stack.pop()
-            if id(node) in memo:
-                continue
-            if not node.args:
-                memo[id(node)] = (*self._atom(node), node)
-            elif ready:
-                memo[id(node)] = (*self._build(node), node)
-            else:
-                _check_supported(node)  # before the children: name the outermost culprit
-                stack.append((node, True))
-                for a in self._children(node):
-                    if id(a) not in memo:
-                        stack.append((a, False))
-
-    @staticmethod
-    def _children(node: sp.Basic):
-        if node.is_Mul:
-            return [a.args[0] if _negative_power(a) else a for a in node.args]
-        if node.is_Pow and _numeric_exponent(node.args[1]):
-            return [node.args[0]]
-        return node.args
-
-    def _value(self, node: sp.Basic) -> ca.SX:
-        neg, mag, _ = self._memo[id(node)]
-        if not neg:
-            return mag
-        out = self._negated.get(id(node))
-        if out is None:
-            out = self._negated[id(node)] = -mag
-        return out
-
-    def _signed(self, node: sp.Basic) -> tuple[bool, ca.SX]:
-        neg, mag, _ = self._memo[id(node)]
-        return neg, mag
-
-    # -- leaves
-    def _atom(self, node: sp.Basic) -> tuple[bool, ca.SX]:
-        if node.is_Symbol:
-            try:
-                return False, self._symbols[node]
-            except KeyError:
-                raise DerivationError(
-                    f"the symbol {node.name} is not an input of this CasADi Function") from None
-        value = _constant(node)
-        return value < 0, ca.SX(abs(value))
-
-    # -- operations
-    def _build(self, node: sp.Basic) -> tuple[bool, ca.SX]:
-        if node.is_Add:
-            return self._add(node)
-        if node.is_Mul:
-            return self._mul(node)
-        if node.is_Pow:
-            base, ex = node.args
-            if _numeric_exponent(ex):
-                return self._power(base, ex)
-            if base is sp.E:
-                return False, ca.exp(self._value(ex))
-            return False, ca.power(self._value(base), self._value(ex))
-        cls = type(node)
-        if cls in _ODD:
-            neg, mag = self._signed(node.args[0])
-            return neg, _ODD[cls](mag)
-        if cls in _EVEN:
-            return False, _EVEN[cls](self._signed(node.args[0])[1])
-        if cls in _PLAIN:
-            if len(node.args) != 1:
-                raise DerivationError(f"{cls.__name__} with {len(node.args)} arguments "
-                                      f"in {_describe(node)}")
-            return False, _PLAIN[cls](self._value(node.args[0]))
-        if cls is sp.atan2:
-            return False, ca.atan2(self._value(node.args[0]), self._value(node.args[1]))
-        if cls is sp.Heaviside:
-            return False, self._heaviside(node)
-        if cls in (sp.Min, sp.Max):
-            op = ca.fmin if cls is sp.Min else ca.fmax
-            acc = self._value(node.args[0])
-            for a in node.args[1:]:
-                acc = op(acc, self._value(a))
-            return False, acc
-        _check_supported(node)
-        raise AssertionError(f"unhandled {cls.__name__}")  # pragma: no cover
-
-    def _add(self, node: sp.Basic) -> tuple[bool, ca.SX]:
-        plus, minus = [], []
-        for a in node.args:
-            neg, mag = self._signed(a)
-            (minus if neg else plus).append(mag)
-        if plus:
-            acc = plus[0]
-            for t in plus[1:]:
-                acc = acc + t
-            for t in minus:
-                acc = acc - t
-            return False, acc
-        acc = minus[0]
-        for t in minus[1:]:
-            acc = acc + t
-        return True, acc
-
-    def _mul(self, node: sp.Basic) -> tuple[bool, ca.SX]:
-        coeff = 1.0
-        neg = False
-        num, den = [], []
-        for a in node.args:
-            if a.is_Number:
-                coeff *= _constant(a)
-            elif _negative_power(a):
-                s, mag = self._power(a.args[0], -a.args[1])
-                neg ^= s
-                den.append(mag)
-            else:
-                s, mag = self._signed(a)
-                neg ^= s
-                num.append(mag)
-        if coeff < 0:
-            neg, coeff = not neg, -coeff
-        if coeff == 0:
-            return False, ca.SX(0)
-        if num:
-            acc = num[0]
-            for t in num[1:]:
-                acc = acc * t
-            if coeff != 1:
-                acc = coeff * acc
-        else:
-            acc = ca.SX(coeff)
-        if den:
-            d = den[0]
-            for t in den[1:]:
-                d = d * t
-            acc = acc / d
-        return neg, acc
-
-    def _power(self, base: sp.Basic, ex: sp.Basic) -> tuple[bool, ca.SX]:
-        """base**ex for a numeric exponent, memoised by (base node, exponent)."""
-        if ex.is_Float:
-            value = _constant(ex)
-            if value.is_integer():
-                ex = sp.Integer(int(value))
-        key = (id(base), ex.p, ex.q) if ex.is_Rational else (id(base), "f", float(ex))
-        hit = self._powers.get(key)
-        if hit is not None:
-            return hit
-        if ex.is_Integer:
-            k = int(ex)
-            neg, mag = self._signed(base)
-            out = (neg and k % 2 == 1, ca.SX(1) if k == 0 else
-                   mag if k == 1 else ca.constpow(mag, k))
-        elif ex.is_Rational and ex.q == 2:
-            b = self._value(base)
-            k = abs(int(ex.p))
-            root = ca.sqrt(b)
-            mag = root if k == 1 else ca.constpow(b, (k - 1) // 2) * root
-            out = (False, mag if ex.p > 0 else 1 / mag)
-        else:
-            out = (False, ca.constpow(self._value(base), _constant(ex)))
-        self._powers[key] = out
-        return out
-
-    def _heaviside(self, node: sp.Basic) -> ca.SX:
-        x = self._value(node.args[0])
-        h0 = 0.5 if len(node.args) == 1 else _constant(node.args[1])
-        if h0 == 0.5:
-            return ca.heaviside(x)
-        return ca.if_else(x > 0, 1, ca.if_else(x < 0, 0, h0))
-
-
-def _check_supported(node: sp.Basic) -> None:
-    """Raise the error for an operation node the translator does not know."""
-    cls = type(node)
-    if (node.is_Add or node.is_Mul or node.is_Pow or cls in _ODD or cls in _EVEN
-            or cls in _PLAIN or cls in (sp.atan2, sp.Heaviside, sp.Min, sp.Max)):
-        return
-    raise DerivationError(f"cannot translate {cls.__name__} ({_describe(node)}) to CasADi "
-                          f"(supported: {SUPPORTED})")
-
-
-def _constant(node: sp.Basic) -> float:
-    """The float of a real finite number node (Integer, Rational, Float, pi, E, ...)."""
-    if not (node.is_Number or node.is_NumberSymbol):
-        if node.is_number and node.is_real is False:
-            raise DerivationError(f"the complex number {node} cannot be translated to CasADi")
-        raise DerivationError(f"cannot translate {type(node).__name__} ({_describe(node)}) to "
-                              f"CasADi (supported: {SUPPORTED})")
-    try:
-        value = float(node)
-    except (TypeError, ValueError, OverflowError):
-        value = math.nan
-    if not math.isfinite(value):
-        raise DerivationError(f"the number {_describe(node)} is not a finite double")
-    return value
-
-
-# --------------------------------------------------------------------------- Functions
-
-def _require(design) -> None:
-    from ..design.derivation import Derivation
-
-    if not isinstance(design, Derivation):
-        raise ModelError(f"expected a Derivation (from dobc_sym.derive), not "
-                         f"{type(design).__name__}")
-
-
-def _column(name: str, names) -> ca.SX:
-    """A column of scalar symbols, each named after its entry (readable when printed)."""
-    names = list(names)
-    if not names:
-        return ca.SX.sym(name, 0, 1)
-    return ca.vertcat(*[ca.SX.sym(str(n)) for n in names])
-
-
-def has_controller(design) -> bool:
-    return design.control is not None
-
-
-def to_casadi(design) -> dict[str, ca.Function]:
-    """The design as CasADi SX Functions (see the module docstring for names and signatures).
-
-    "observer_rhs" is ż of eq. (3) and "disturbance_estimate" ŵ = z + p(x) of eq. (3);
-    "control" (u = α + β·ŵ, eq. 8) and "closed_loop" are present only when the model has a
-    controller.  Each Function is called ``NAME_<key>``.
-    """
-    _require(design)
-    sys_ = design.system
-    name = design.name
-    x = _column("x", (s.name for s in sys_.states))
-    z = _column("z", [design.z_symbol.name])
-    u = _column("u", [sys_.input.name])
-    w = _column("w", [sys_.disturbance.name])
-    w_hat = _column("w_hat", [design.w_hat_symbol.name])
-    r = _column("r", (s.name for s in sys_.references))
-    params = _column("params", (s.name for s in design.param_symbols))
-
-    base = {**dict(zip(sys_.states, ca.vertsplit(x))),
-            **dict(zip(design.param_symbols, ca.vertsplit(params))),
-            design.z_symbol: z[0]}
-
-    def make(key: str, inputs: list, outputs: list) -> ca.Function:
-        in_names, out_names = SIGNATURES[key]
-        return ca.Function(f"{name}_{key}", inputs, outputs, list(in_names), list(out_names))
-
-    out: dict[str, ca.Function] = {}
-    t = Translator({**base, sys_.input: u[0]})
-    out["observer_rhs"] = make("observer_rhs", [x, z, u, params],
-                                   [t(design.z_dot, "z_dot")])
-    t = Translator(base)
-    out["disturbance_estimate"] = make("disturbance_estimate", [x, z, params],
-                                           [t(design.w_hat, "w_hat")])
-    if has_controller(design):
-        refs = dict(zip(sys_.references, ca.vertsplit(r)))
-        t = Translator({**base, **refs, design.w_hat_symbol: w_hat[0]})
-        out["control"] = make("control", [x, w_hat, r, params],
-                                  [t(design.control, "control")])
-        # the closed loop: u = α + β ŵ with ŵ = z + p(x), plant driven by the true w
-        t = Translator({**base, **refs})
-        t.bind(design.w_hat_symbol, t(design.w_hat, "w_hat"))
-        u_law = t(design.control, "control")
-        t.bind(sys_.input, u_law)
-        f, g1, g2 = (t.vector(getattr(sys_, k), k) for k in ("f", "g1", "g2"))
-        x_dot = f + g1 * u_law + g2 * w[0]
-        out["closed_loop"] = make("closed_loop", [x, z, r, w, params],
-                                      [x_dot, t(design.z_dot, "z_dot")])
-    return out
-
-
-def function(design, name: str) -> ca.Function:
-    """One Function of :func:`to_casadi` by name; a clear error when the model lacks it."""
-    if name not in SIGNATURES:
-        raise ModelError(f"unknown CasADi function {name!r} (known: {', '.join(FUNCTION_NAMES)})")
-    _require(design)
-    if name in CONTROLLER_FUNCTIONS and not has_controller(design):
-        raise DerivationError(
-            f"model has no controller: {name!r} needs a [controller] with alpha "
-            f"(the composite law u = alpha + beta*w_hat, eq. 8)")
-    return to_casadi(design)[name]
 
 
 # --------------------------------------------------------------------------- files
@@ -424,7 +26,7 @@ def function(design, name: str) -> ca.Function:
 def params_json(design, functions: Mapping[str, ca.Function] | None = None) -> dict:
     """What NAME_params.json holds: the parameter vector's names, order and default values,
     and the signature of each Function."""
-    _require(design)
+    require_design(design)
     sys_ = design.system
     names = [s.name for s in design.param_symbols]
     values = design.default_params()
@@ -459,7 +61,7 @@ def generate_files(design, target: str = "casadi") -> dict[str, bytes]:
     """
     if target not in TARGETS:
         raise ModelError(f"unknown target {target!r} (known: {', '.join(TARGETS)})")
-    _require(design)
+    require_design(design)
     functions = to_casadi(design)
     name = design.name
     files: dict[str, bytes] = {}
@@ -484,5 +86,4 @@ def generate_files(design, target: str = "casadi") -> dict[str, bytes]:
     return files
 
 
-__all__ = ["FUNCTION_NAMES", "SIGNATURES", "TARGETS", "Translator", "function",
-           "generate_files", "params_json", "to_casadi"]
+__all__ = ["TARGETS", "generate_files", "params_json"]

@@ -1,7 +1,8 @@
 """Safe expression parser: text from a model file to a sympy expression, with no eval of any kind.
 
 The text is parsed with :mod:`ast` and the tree is walked against a whitelist: numbers, declared
-names, ``+ - * / **``, unary minus/plus, parentheses and the functions in :data:`FUNCTIONS`.
+names, ``+ - * / **``, unary minus/plus, parentheses and the functions of
+:mod:`dobc_sym.functions`.
 Everything else is a :class:`~dobc_sym.errors.ModelError` naming the offending text.  No string
 ever reaches ``eval``, ``exec``, ``sympify``, ``parse_expr`` or ``lambdify``.
 """
@@ -20,16 +21,8 @@ from typing import Mapping
 import sympy as sp
 
 from ..errors import ModelError
+from ..functions import CONSTANTS, FUNCTIONS
 
-#: name -> (sympy function, number of arguments)
-FUNCTIONS: dict[str, tuple[object, int]] = {
-    "sin": (sp.sin, 1), "cos": (sp.cos, 1), "tan": (sp.tan, 1),
-    "exp": (sp.exp, 1), "log": (sp.log, 1), "sqrt": (sp.sqrt, 1),
-    "tanh": (sp.tanh, 1), "sinh": (sp.sinh, 1), "cosh": (sp.cosh, 1),
-    "asin": (sp.asin, 1), "acos": (sp.acos, 1), "atan": (sp.atan, 1),
-    "atan2": (sp.atan2, 2), "Abs": (sp.Abs, 1), "sign": (sp.sign, 1),
-}
-CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi, "E": sp.E}
 
 #: names a model may not declare: the functions and constants above, names that mean something
 #: else in sympy syntax (the JSON output must read back unambiguously), and dobc-sym's own names
@@ -204,7 +197,8 @@ class _Builder:
                                 + ", ".join(sorted(FUNCTIONS)) + ")")
             if node.keywords:
                 raise self.fail(node, "keyword arguments are not allowed")
-            fn, arity = FUNCTIONS[node.func.id]
+            spec = FUNCTIONS[node.func.id]
+            fn, arity = spec.build, spec.arity
             if len(node.args) != arity:
                 raise self.fail(node, f"{node.func.id} takes {arity} argument(s)")
             if any(isinstance(a, ast.Starred) for a in node.args):

@@ -233,7 +233,7 @@ class _Model:
     def __init__(self, design, scenario: Scenario):
         import casadi as ca
 
-        from ..backends.casadi import Translator
+        from ..codegen.casadi import Translator
 
         if design.control is None:
             raise ModelError("simulation needs a [controller] with alpha (the baseline law)",
@@ -351,7 +351,7 @@ class _Model:
             rate = float(np.max(np.abs(np.diff(wv) / np.diff(tv))))
         elif d.expression is not None:
             import casadi as ca
-            from ..backends.casadi import Translator
+            from ..codegen.casadi import Translator
             ts = ca.SX.sym("t")
             pc = ca.SX.sym("p", len(p_ctrl))
             tt = Translator({T: ts, **dict(zip(self.design.system.parameters,
@@ -547,7 +547,7 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
 
     import casadi as ca
 
-    from ..backends.casadi import Translator, to_casadi
+    from ..codegen.casadi import Translator, to_casadi
     from ..design.discrete import observer_update
 
     if scenario is None:

@@ -19,158 +19,30 @@ from mpmath import iv
 
 from ..budget import BudgetExceeded, time_limit
 from ..errors import DerivationError
+from .. import functions
 from .graph import fold
+from .interval import Undefined, as_interval, constant, finite, power
 
 PRECISION = 113  # bits (quadruple precision)
-
-
-class _Undefined(Exception):
-    """The expression is not defined (or not finite) somewhere in the box."""
-
-
-def _const(value: sp.Basic):
-    if value.is_Integer:
-        return iv.mpf(int(value))
-    if value.is_Rational:
-        return iv.mpf(int(value.p)) / iv.mpf(int(value.q))
-    if value.is_Float:
-        return iv.mpf(sp.Rational(value).p) / iv.mpf(sp.Rational(value).q)
-    if value is sp.pi:
-        return iv.pi
-    if value is sp.E:
-        return iv.e
-    raise _Undefined(f"constant {value}")
-
-
-def _as_interval(v):
-    if isinstance(v, tuple):
-        lo, hi = _as_interval(v[0]), _as_interval(v[1])
-        return iv.mpf([lo.a, hi.b])
-    if isinstance(v, sp.Basic):
-        return _const(v)
-    return iv.mpf(v)
-
-
-def _finite(x):
-    lo, hi = float(x.a), float(x.b)
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise _Undefined("not finite")
-    return x
-
-
-def _contains_zero(x) -> bool:
-    return x.a <= 0 <= x.b
-
-
-def _pos(x) -> bool:
-    return x.a > 0
-
-
-def _sqrt(x):
-    if x.a < 0:
-        raise _Undefined("sqrt of a negative number")
-    return iv.sqrt(x)
-
-
-def _log(x):
-    if not _pos(x):
-        raise _Undefined("log of a non-positive number")
-    return iv.log(x)
-
-
-def _div(a, b):
-    if _contains_zero(b):
-        raise _Undefined("division by an interval containing zero")
-    return a / b
-
-
-def _pow(base, ex: sp.Basic, ex_iv):
-    if ex.is_Integer:
-        k = int(ex)
-        if k >= 0:
-            return base ** k
-        return _div(iv.mpf(1), base ** (-k))
-    if ex.is_Rational and ex.q == 2:
-        root = _sqrt(base)
-        return _pow(root, sp.Integer(ex.p), None)
-    if not _pos(base):
-        raise _Undefined("real power of a non-positive number")
-    return iv.exp(ex_iv * iv.log(base))
-
-
-def _sign(x):
-    if x.a > 0:
-        return iv.mpf(1)
-    if x.b < 0:
-        return iv.mpf(-1)
-    if x.a == 0 and x.b == 0:
-        return iv.mpf(0)
-    return iv.mpf([-1, 1])
-
-
-def _asin_acos_arg(x):
-    if x.a < -1 or x.b > 1:
-        raise _Undefined("asin/acos argument outside [-1, 1]")
-    return _sqrt(iv.mpf(1) - x * x)
-
-
-def _function(e: sp.Function, args):
-    (x, *rest) = args
-    if isinstance(e, sp.sin):
-        return iv.sin(x)
-    if isinstance(e, sp.cos):
-        return iv.cos(x)
-    if isinstance(e, sp.tan):
-        c = iv.cos(x)
-        return _div(iv.sin(x), c)
-    if isinstance(e, sp.exp):
-        return iv.exp(x)
-    if isinstance(e, sp.log):
-        return _log(x)
-    if isinstance(e, sp.sinh):
-        return (iv.exp(x) - iv.exp(-x)) / 2
-    if isinstance(e, sp.cosh):
-        return (iv.exp(x) + iv.exp(-x)) / 2
-    if isinstance(e, sp.tanh):
-        # tanh(x) = 1 - 2/(exp(2x)+1), one occurrence of x: tight
-        return iv.mpf(1) - iv.mpf(2) / (iv.exp(2 * x) + 1)
-    if isinstance(e, sp.atan):
-        return iv.atan2(x, iv.mpf(1))
-    if isinstance(e, sp.asin):
-        return iv.atan2(x, _asin_acos_arg(x))
-    if isinstance(e, sp.acos):
-        return iv.atan2(_asin_acos_arg(x), x)
-    if isinstance(e, sp.atan2):
-        y, xx = x, rest[0]
-        if _contains_zero(xx) and _contains_zero(y):
-            raise _Undefined("atan2 at the origin")
-        if xx.a <= 0 and _contains_zero(y):
-            raise _Undefined("atan2 across its branch cut")
-        return iv.atan2(y, xx)
-    if isinstance(e, sp.Abs):
-        return abs(x)
-    if isinstance(e, sp.sign):
-        return _sign(x)
-    raise _Undefined(f"no interval rule for {type(e).__name__}")
 
 
 def enclosure(expr: sp.Expr, box: Mapping[sp.Symbol, object], precision: int = PRECISION):
     """An mpmath interval enclosing ``expr`` over ``box`` (symbol -> number or (lo, hi)).
 
-    Raises ``_Undefined`` where the expression is not defined or not finite over the box.
+    Raises :class:`~dobc_sym.symbolic.interval.Undefined` where the expression is not defined or not finite over the box.
     """
     old = iv.prec
     iv.prec = precision
     try:
-        values = {s: _as_interval(v) for s, v in box.items()}
+        values = {s: as_interval(v) for s, v in box.items()}
 
         def combine(node, args):
             if not node.args:
                 if node.is_Symbol:
                     if node not in values:
-                        raise _Undefined(f"no value for {node}")
+                        raise Undefined(f"no value for {node}")
                     return values[node]
-                return _const(node)
+                return constant(node)
             if node.is_Add:
                 out = args[0]
                 for a in args[1:]:
@@ -180,12 +52,12 @@ def enclosure(expr: sp.Expr, box: Mapping[sp.Symbol, object], precision: int = P
                 for a in args[1:]:
                     out = out * a
             elif node.is_Pow:
-                out = _pow(args[0], node.args[1], args[1])
-            elif isinstance(node, sp.Function):
-                out = _function(node, args)
+                out = power(args[0], node.args[1], args[1])
+            elif (fn := functions.of(node)) is not None and fn.interval is not None:
+                out = fn.interval(*args)
             else:
-                raise _Undefined(f"no interval rule for {type(node).__name__}")
-            return _finite(out)
+                raise Undefined(f"no interval rule for {type(node).__name__}")
+            return finite(out)
 
         return fold(expr, {}, combine)
     finally:
@@ -197,7 +69,7 @@ def point_enclosure(expr: sp.Expr, point: Mapping[sp.Symbol, object],
     """(lo, hi) floats enclosing ``expr`` at a point, or None where it is not defined there."""
     try:
         box = enclosure(expr, point, precision)
-    except (_Undefined, ZeroDivisionError, ValueError, OverflowError):
+    except (Undefined, ZeroDivisionError, ValueError, OverflowError):
         return None
     return float(box.a), float(box.b)
 
@@ -284,7 +156,7 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
         count += 1
         try:
             e = enclosure(expr, {**fixed, **b}, precision=53)
-        except (_Undefined, ZeroDivisionError, ValueError, OverflowError):
+        except (Undefined, ZeroDivisionError, ValueError, OverflowError):
             return None
         return float(e.a), float(e.b)
 

@@ -8,6 +8,7 @@ import sympy as sp
 from sympy import Pow, S
 
 from ..budget import limited
+from .. import functions
 from ..errors import DerivationError
 from .certify import point_enclosure
 from .graph import CANONICAL_LIMIT, Graph, add, canonical, fold, mul
@@ -50,15 +51,14 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
             return mul(graph, [e, add(graph, [mul(graph, [d(ex), graph.adopt(sp.log(base))]),
                                                 mul(graph, [ex, d(base),
                                                              graph.adopt(Pow(base, -1))])])])
-        if isinstance(e, (sp.sign, sp.Heaviside)):
-            return S.Zero  # piecewise constant: derivative zero wherever it is defined
-        if isinstance(e, sp.Function):
+        spec = functions.of(e)
+        if spec is not None:
             terms = []
             for i, a in enumerate(e.args):
                 da = d(a)
                 if da is not S.Zero:
                     try:
-                        partial = e.fdiff(i + 1)
+                        partial = spec.partial(e, i)
                     except Exception:  # sympy raises ArgumentIndexError or others
                         raise DerivationError(f"cannot differentiate {type(e).__name__}") from None
                     if partial.has(sp.Derivative, sp.Subs, sp.DiracDelta):
