@@ -11,9 +11,10 @@ p = p0 L_f^(ρ−1)h and l = ∂p/∂x, and the composite law u = α(x) + β(x)�
 """
 from __future__ import annotations
 
+from .backends.base import generate
 from .design.derivation import Derivation, derive
-from .errors import DerivationError, DobcError, ModelError
-from .model.system import ControlAffineSystem, load_model
+from .errors import CodegenError, DerivationError, DobcError, ModelError, OutputError
+from .model import ControlAffineSystem, load_model
 
 __version__ = "0.1.0"
 
@@ -46,7 +47,7 @@ def default_params(design: Derivation) -> list[float]:
 
 
 __all__ = [
-    "ControlAffineSystem", "Derivation", "DerivationError", "DobcError", "ModelError",
-    "default_params", "derive", "load_model", "simulate", "simulate_batch", "to_casadi",
+    "CodegenError", "ControlAffineSystem", "Derivation", "DerivationError", "DobcError",
+    "ModelError", "OutputError", "default_params", "derive", "generate", "load_model", "simulate", "simulate_batch", "to_casadi",
     "to_control", "__version__",
 ]

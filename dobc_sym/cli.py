@@ -2,7 +2,16 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from dataclasses import replace
+
+from . import __version__
+from .backends.base import BACKENDS, generate
+from .design.derivation import derive
+from .errors import DobcError, ModelError
+from .model import load_model
+from .output import write_files
 
 
 class _Parser(argparse.ArgumentParser):
@@ -11,8 +20,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
-    from . import __version__
-
     p = _Parser(prog="dobc-sym", description="Derive nonlinear disturbance observers and "
                 "DOBC laws (Chen & Guo 2004) from a symbolic plant, and generate code.")
     p.add_argument("--version", action="version", version=f"dobc-sym {__version__}")
@@ -30,9 +37,8 @@ def _parser() -> argparse.ArgumentParser:
     g = sub.add_parser("generate", parents=[budget],
                        help="generate code for the observer and controller")
     g.add_argument("model", metavar="MODEL.toml")
-    g.add_argument("--target", required=True, choices=("c", "casadi", "casadi-c"),
-                   help="c: dobc-sym's own C; casadi: saved CasADi Functions; casadi-c: "
-                        "CasADi's generated C")
+    g.add_argument("--target", required=True, choices=tuple(BACKENDS),
+                   help="; ".join(f"{b.name}: {b.summary}" for b in BACKENDS.values()))
     g.add_argument("--out", required=True, metavar="DIR", help="output folder (written whole)")
     g.add_argument("--discretization", default=None,
                    help="observer update of the generated C: lowpass (default: stable for every "
@@ -59,8 +65,6 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _derive(args) -> int:
-    from .design.derivation import derive
-    from .model.system import load_model
 
     design = derive(load_model(args.model), time_budget=_budget(args))
     sys.stdout.write(design.to_json() + "\n" if args.json else design.to_text())
@@ -75,43 +79,26 @@ def _warn(args, design) -> None:
 
 
 def _budget(args) -> float:
-    from .errors import ModelError
-
     if not args.time_budget > 0:
         raise ModelError(f"--time-budget must be positive, not {args.time_budget}")
     return args.time_budget
 
 
 def _generate(args) -> int:
-    from . import __version__
-    from .design.derivation import derive
-    from .errors import ModelError
-    from .model.system import load_model
-    from .output import write_directory
-
-    if args.target != "c" and args.discretization is not None:
-        raise ModelError("--discretization applies to --target c only")
+    options = {"discretization": args.discretization} if args.discretization is not None else {}
+    for key in options:
+        if key not in BACKENDS[args.target].options:
+            takes = [b.name for b in BACKENDS.values() if key in b.options]
+            raise ModelError(f"--{key} applies to --target {' and '.join(takes)} only")
     design = derive(load_model(args.model), time_budget=_budget(args))
     _warn(args, design)
-    if args.target == "c":
-        from .backends.c import generate_files
-        files = generate_files(design, discretization=args.discretization or "lowpass")
-    else:
-        from .backends.casadi import generate_files
-        files = generate_files(design, args.target)
-    meta = {"model": str(args.model), "target": args.target, "version": __version__}
-    write_directory(args.out, files, force=args.force, meta=meta)
+    files = generate(design, args.target, out=args.out, force=args.force, **options)
     print(f"wrote {len(files)} files to {args.out}: {', '.join(sorted(files))}")
     return 0
 
 
 def _simulate(args) -> int:
-    import json
-
-    from .design.derivation import derive
-    from .errors import ModelError
-    from .model.system import load_model
-    from .output import write_files
+    # deferred: numpy and CasADi cost `derive` and `generate` import time they do not need
     from .sim.core import parameter_samples, scenario_from_table, simulate, simulate_batch
 
     outputs = [p for p in (args.csv, args.json, args.plot) if p]
@@ -141,7 +128,6 @@ def _simulate(args) -> int:
             raise ModelError(f"--x0 has {len(x0)} values, expected {len(system.states)}")
         over["x0"] = x0
     if over:
-        from dataclasses import replace
         scenario = replace(scenario, **over)
     result = simulate(design, scenario)
     summary = result.summary()
@@ -158,7 +144,7 @@ def _simulate(args) -> int:
     if args.json:
         files[args.json] = json.dumps(summary, indent=2) + "\n"
     if args.plot:
-        from .plot import figure_png
+        from .plot import figure_png  # deferred: matplotlib is optional and slow to import
         files[args.plot] = figure_png(result)
     write_files(files)
     if not args.json:
@@ -167,8 +153,6 @@ def _simulate(args) -> int:
 
 
 def _spread(items: list[str], design) -> dict[str, float]:
-    from .errors import ModelError
-
     if not items:
         plant = set()
         for e in (*design.system.f, *design.system.g1, *design.system.g2):
@@ -188,8 +172,6 @@ def _spread(items: list[str], design) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    from .errors import DobcError, ModelError
-
     model = getattr(args, "model", "")
     try:
         return {"derive": _derive, "generate": _generate, "simulate": _simulate}[args.command](args)

@@ -2,7 +2,10 @@
 
 ``DobcError`` is the root; ``ModelError`` is bad input (a model file or the arguments of the
 Python API), ``DerivationError`` is mathematics that fails for a valid model (the relative degree
-is undefined, n(x) vanishes, the matching condition is needed but fails, ...).
+is undefined, n(x) vanishes, the matching condition is needed but fails, ...), ``CodegenError``
+a design that a backend cannot express (an unknown option, a quantity it cannot print), and
+``OutputError`` a place the outputs cannot be written to (a ModelError too: the path is input).
+The command prints each as one line and exits with status 2.
 """
 from __future__ import annotations
 
@@ -31,3 +34,11 @@ class ModelError(DobcError, ValueError):
 
 class DerivationError(DobcError):
     """The model is valid but the Chen-Guo design cannot be derived for it."""
+
+
+class CodegenError(DobcError):
+    """A backend cannot generate code for this design with these options."""
+
+
+class OutputError(ModelError):
+    """An output cannot be written where it was asked for; nothing was half-written."""

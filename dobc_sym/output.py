@@ -16,7 +16,7 @@ import tempfile
 from pathlib import Path
 from typing import Mapping
 
-from .errors import ModelError
+from .errors import OutputError
 
 MARKER = ".dobc-sym.json"
 
@@ -24,9 +24,9 @@ MARKER = ".dobc-sym.json"
 def _check_parent(path: Path) -> Path:
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
-        raise ModelError(f"cannot write {path}: the folder {parent} does not exist")
+        raise OutputError(f"cannot write {path}: the folder {parent} does not exist")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise ModelError(f"cannot write {path}: the folder {parent} is not writable")
+        raise OutputError(f"cannot write {path}: the folder {parent} is not writable")
     return parent
 
 
@@ -42,20 +42,20 @@ def write_directory(target: str | os.PathLike, files: Mapping[str, str | bytes],
     for name in files:
         rel = Path(name)
         if rel.is_absolute() or ".." in rel.parts or len(rel.parts) != 1:
-            raise ModelError(f"refusing to write {name!r} outside {target}")
+            raise OutputError(f"refusing to write {name!r} outside {target}")
     earlier = None
     if target.exists():
         if not target.is_dir():
-            raise ModelError(f"cannot write {target}: it exists and is not a folder")
+            raise OutputError(f"cannot write {target}: it exists and is not a folder")
         earlier = _earlier_output(target)
         if earlier is None and any(target.iterdir()) and not force:
-            raise ModelError(f"{target} holds files that dobc-sym did not write; "
+            raise OutputError(f"{target} holds files that dobc-sym did not write; "
                              "use --force to write into it")
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=parent))
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; a folder is not
     except OSError as exc:
-        raise ModelError(f"cannot write {target}: {exc.strerror or exc}") from None
+        raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from None
     try:
         for name, content in files.items():
             (tmp / name).write_bytes(_data(content))
@@ -74,7 +74,7 @@ def write_directory(target: str | os.PathLike, files: Mapping[str, str | bytes],
             shutil.rmtree(tmp, ignore_errors=True)
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
-        raise ModelError(f"cannot write {target}: {exc.strerror or exc}") from None
+        raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -106,7 +106,7 @@ def write_files(files: Mapping[str | os.PathLike, str | bytes]) -> None:
             path = Path(path)
             parent = _check_parent(path)
             if path.is_dir():
-                raise ModelError(f"cannot write {path}: it is a folder")
+                raise OutputError(f"cannot write {path}: it is a folder")
             fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=parent)
             staged.append((tmp, path))
             os.chmod(tmp, 0o666 & ~_umask())
@@ -116,7 +116,7 @@ def write_files(files: Mapping[str | os.PathLike, str | bytes]) -> None:
             os.replace(tmp, path)
         staged = []
     except OSError as exc:
-        raise ModelError(f"cannot write output: {exc.strerror or exc}") from None
+        raise OutputError(f"cannot write output: {exc.strerror or exc}") from None
     finally:
         for tmp, _ in staged:
             try:

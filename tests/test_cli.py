@@ -74,3 +74,27 @@ def test_hostile_model_runs_nothing(tmp_path, monkeypatch, capsys):
         assert main(["derive", str(path)]) == 2
         assert "dynamics.h" in capsys.readouterr().err
     assert not (tmp_path / "CANARY").exists()
+
+
+def test_generate_from_python_matches_the_command(duffing_path, tmp_path):
+    """dobc_sym.generate gives the command's files, in memory and written, through one registry."""
+    import dobc_sym
+    from dobc_sym.backends.base import BACKENDS
+    from dobc_sym.errors import CodegenError
+
+    design = dobc_sym.derive(dobc_sym.load_model(duffing_path))
+    assert set(BACKENDS) == {"c", "casadi", "casadi-c"}
+    files = dobc_sym.generate(design, "c", discretization="euler")
+    assert sorted(files) == ["README.md", "duffing_dobc.c", "duffing_dobc.h"]
+    assert all(isinstance(v, bytes) for v in files.values())
+    assert b"euler" in files["duffing_dobc.h"]
+    out = tmp_path / "gen"
+    assert main(["generate", str(duffing_path), "--target", "c", "--discretization", "euler",
+                 "--out", str(out)]) == 0
+    assert all((out / k).read_bytes() == v for k, v in files.items())
+    written = dobc_sym.generate(design, "casadi", out=tmp_path / "ca")
+    assert sorted(p.name for p in (tmp_path / "ca").iterdir()) == sorted([*written, ".dobc-sym.json"])
+    with pytest.raises(CodegenError, match="unknown target 'fmu'"):
+        dobc_sym.generate(design, "fmu")
+    with pytest.raises(CodegenError, match="takes no options, not 'discretization'"):
+        dobc_sym.generate(design, "casadi", discretization="euler")

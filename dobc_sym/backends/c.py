@@ -1489,3 +1489,4 @@ def generate_files(design, discretization: str = DEFAULT_DISCRETIZATION, *,
 
 __all__ = ["DEFAULT_DISCRETIZATION", "DISCRETIZATIONS", "RETURN_CODES", "STEP_LIMITS",
            "c_field_name", "c_number", "count_ops", "domain_box", "generate_files"]
+files = generate_files  # the backend protocol entry point (dobc_sym.backends.base)

@@ -86,4 +86,7 @@ def generate_files(design, target: str = "casadi") -> dict[str, bytes]:
     return files
 
 
-__all__ = ["TARGETS", "generate_files", "params_json"]
+#: the backend protocol's entry point (:mod:`dobc_sym.backends.base`)
+files = generate_files
+
+__all__ = ["TARGETS", "files", "generate_files", "params_json"]
