@@ -17,8 +17,9 @@ import numpy as np  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 import dobc_sym  # noqa: E402
-from dobc_sym.sim.core import _Model, _param_vectors, _run, parameter_samples, \
-    scenario_from_table, simulate_batch  # noqa: E402
+from dobc_sym.sim.batch import parameter_samples, simulate_batch  # noqa: E402
+from dobc_sym.sim.continuous import _Model, _param_vectors, _run  # noqa: E402
+from dobc_sym.sim.scenario import scenario_from_table  # noqa: E402
 
 
 def plain_python(rtol=1e-8):

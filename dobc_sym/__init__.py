@@ -23,8 +23,8 @@ __version__ = "0.1.0"
 #: `dobc-sym derive` does not need
 _LAZY = {
     "to_casadi": ("dobc_sym.backends.casadi", "to_casadi"),
-    "simulate": ("dobc_sym.sim.core", "simulate"),
-    "simulate_batch": ("dobc_sym.sim.core", "simulate_batch"),
+    "simulate": ("dobc_sym.sim.continuous", "simulate"),
+    "simulate_batch": ("dobc_sym.sim.batch", "simulate_batch"),
     "to_control": ("dobc_sym.interop", "to_control"),
 }
 

@@ -112,7 +112,7 @@ def _simulate(args) -> int:
     from .errors import ModelError
     from .model.system import load_model
     from .output import write_files
-    from .sim.core import parameter_samples, scenario_from_table, simulate, simulate_batch
+    from .sim import parameter_samples, scenario_from_table, simulate, simulate_batch
 
     outputs = [p for p in (args.csv, args.json, args.plot) if p]
     if len(set(outputs)) != len(outputs):

@@ -53,7 +53,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from dobc_sym.errors import DerivationError, ModelError  # noqa: E402
-from dobc_sym.sim.core import Disturbance, Scenario, simulate  # noqa: E402
+from dobc_sym.sim import Disturbance, Scenario, simulate  # noqa: E402
 
 x3, yd = sp.symbols("x3 yd", **R)
 

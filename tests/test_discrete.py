@@ -8,7 +8,7 @@ import pytest
 import dobc_sym
 from dobc_sym.design.discrete import METHODS, observer_update
 from dobc_sym.errors import ModelError
-from dobc_sym.sim.core import Disturbance, EulerStepWarning, simulate_sampled
+from dobc_sym.sim import Disturbance, EulerStepWarning, simulate_sampled
 
 CONST = Disturbance(table_t=(0.0,), table_w=(10.0,))
 RAMP = Disturbance(table_t=(0.0, 10.0), table_w=(0.0, 40.0))   # 4 N/s

@@ -7,7 +7,7 @@ import sympy as sp
 
 import dobc_sym
 from dobc_sym.cli import main
-from dobc_sym.sim.core import Disturbance, Scenario, parameter_samples, simulate, simulate_batch
+from dobc_sym.sim import Disturbance, Scenario, parameter_samples, simulate, simulate_batch
 
 K1, P0 = 99.0, 5.0
 

@@ -1,0 +1,91 @@
+"""Sampled-time simulation: the observer discretized (lowpass, euler, rk4, …; see
+:mod:`dobc_sym.design.discrete`) and run at a sample time, the plant exact between samples
+under zero-order hold of the input.
+"""
+from __future__ import annotations
+
+import warnings
+
+import casadi as ca
+import numpy as np
+
+from ..backends.casadi import Translator, to_casadi  # the one import of the translator here
+from ..design.discrete import observer_update
+from ..errors import DerivationError, ModelError
+from .continuous import Run, _Model
+from .scenario import T, Scenario, scenario_for
+
+
+class EulerStepWarning(UserWarning):
+    """A forward-Euler observer was asked for a sample time above 2/(|p0|·n_max)."""
+
+
+def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scenario | None = None,
+                     *, feedback: bool = True, params=None, **overrides) -> Run:
+    """The observer run at sample time ``dt`` with ``method`` (see :mod:`dobc_sym.design.discrete`),
+    the plant exact between samples under zero-order hold of u, the control computed at each
+    sample: u_k = α(x_k, r_k) + β(x_k)·ŵ_k with ``feedback``, else α alone (the observer then
+    runs open loop).  ``params`` replaces the design's parameter vector (p0 last)."""
+    scenario = scenario_for(design, scenario, overrides)
+    if not dt > 0:
+        raise ModelError(f"dt must be positive, not {dt}")
+    p = np.asarray(design.default_params() if params is None else params, dtype=float)
+    limit = 2.0 / (abs(p[-1]) * float(design.n_max))
+    if method == "euler" and dt >= limit:
+        warnings.warn(f"forward Euler on the observer is unstable for dt >= 2/(|p0| n_max) = "
+                      f"{limit:.6g}; dt = {dt:g}", EulerStepWarning, stacklevel=2)
+    model = _Model(design, scenario)      # checks the controller and x0
+    sys_ = design.system
+    upd = observer_update(design, method)
+    nx = len(sys_.states)
+    xs, xp = ca.SX.sym("x", nx), ca.SX.sym("x_prev", nx)
+    z, u, h = ca.SX.sym("z"), ca.SX.sym("u"), ca.SX.sym("dt")
+    pc = ca.SX.sym("p", p.size)
+    tr = Translator({**dict(zip(sys_.states, ca.vertsplit(xs))),
+                     **dict(zip(upd.previous, ca.vertsplit(xp))),
+                     **dict(zip(design.param_symbols, ca.vertsplit(pc))),
+                     design.z_symbol: z, sys_.input: u, upd.dt: h})
+    step = ca.Function("step", [xp, xs, z, u, h, pc], [tr(upd.z_next), tr(upd.w_hat_next)])
+    fns = to_casadi(design)
+    law, estimate = fns["control"], fns["disturbance_estimate"]
+    # the plant over one sample interval, u held, w(t0 + tau)
+    tau, t0 = ca.SX.sym("tau"), ca.SX.sym("t0")
+    tp = Translator({**dict(zip(sys_.states, ca.vertsplit(xs))),
+                     **dict(zip(sys_.parameters, ca.vertsplit(pc)[:-1]))})
+    f, g1, g2 = (tp.vector(getattr(sys_, k), k) for k in ("f", "g1", "g2"))
+    w_of_t = model.w_fn(t0 + tau, pc)
+    dae = {"x": xs, "p": ca.vertcat(u, t0, pc), "t": tau, "ode": f + g1 * u + g2 * w_of_t}
+    plant = ca.integrator("plant_step", "cvodes", dae, 0.0, dt,
+                          {"reltol": scenario.rtol, "abstol": scenario.atol,
+                           "disable_internal_warnings": True, "show_eval_warnings": False})
+    tr_ref = Translator({T: t0, **dict(zip(sys_.parameters, ca.vertsplit(pc)[:-1]))})
+    ref_fn = ca.Function("r", [t0, pc], [ca.vertcat(*[tr_ref(r) for r in scenario.references])
+                                         if scenario.references else ca.SX(0, 1)])
+    steps = max(1, int(round(scenario.t_final / dt)))
+    ts = np.arange(steps + 1) * dt
+    X = np.zeros((steps + 1, nx))
+    Z, WH, U, W = (np.zeros(steps + 1) for _ in range(4))
+    x = np.asarray(scenario.x0, float)
+    zk = -float(estimate(x, 0.0, p))
+    P2 = np.concatenate([p[:-1], p])
+    for k in range(steps + 1):
+        X[k], Z[k] = x, zk
+        WH[k] = float(estimate(x, zk, p))
+        W[k] = float(model.w_fn(ts[k], p))
+        r = np.array(ref_fn(ts[k], p)).ravel()
+        uk = float(law(x, WH[k] if feedback else 0.0, r, p))
+        U[k] = uk
+        if k == steps:
+            break
+        try:
+            x_new = plant(x0=x, p=np.concatenate([[uk, ts[k]], p]))["xf"].full().ravel()
+        except RuntimeError:
+            raise DerivationError(f"the plant diverged at t = {ts[k]:g}") from None
+        zk = float(step(x, x_new, zk, uk, dt, p)[0])
+        x = x_new
+        if not (np.all(np.isfinite(x)) and np.isfinite(zk)):
+            raise DerivationError(f"the sampled loop diverged at t = {ts[k + 1]:g}")
+    out = model.outputs["dobc"].map(ts.size)(ts.reshape(1, -1), X.T, Z.reshape(1, -1),
+                                             np.tile(P2.reshape(-1, 1), (1, ts.size)))
+    err = np.array(out[3]).ravel()
+    return Run(t=ts, x=X, z=Z, w=W, w_hat=WH, u=U, error=err)
