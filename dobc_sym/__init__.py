@@ -24,8 +24,9 @@ __version__ = "0.1.0"
 #: `dobc-sym derive` does not need
 _LAZY = {
     "to_casadi": ("dobc_sym.codegen.casadi", "to_casadi"),
-    "simulate": ("dobc_sym.sim.core", "simulate"),
-    "simulate_batch": ("dobc_sym.sim.core", "simulate_batch"),
+    "simulate": ("dobc_sym.sim.continuous", "simulate"),
+    "simulate_batch": ("dobc_sym.sim.batch", "simulate_batch"),
+    "simulate_sampled": ("dobc_sym.sim.sampled", "simulate_sampled"),
     "to_control": ("dobc_sym.interop", "to_control"),
 }
 
@@ -48,6 +49,6 @@ def default_params(design: Derivation) -> list[float]:
 
 __all__ = [
     "CodegenError", "ControlAffineSystem", "Derivation", "DerivationError", "DobcError",
-    "ModelError", "OutputError", "default_params", "derive", "generate", "load_model", "simulate", "simulate_batch", "to_casadi",
-    "to_control", "__version__",
+    "ModelError", "OutputError", "default_params", "derive", "generate", "load_model",
+    "simulate", "simulate_batch", "simulate_sampled", "to_casadi", "to_control", "__version__",
 ]

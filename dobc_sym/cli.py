@@ -99,7 +99,7 @@ def _generate(args) -> int:
 
 def _simulate(args) -> int:
     # deferred: numpy and CasADi cost `derive` and `generate` import time they do not need
-    from .sim.core import parameter_samples, scenario_from_table, simulate, simulate_batch
+    from .sim import parameter_samples, scenario_from_table, simulate, simulate_batch
 
     outputs = [p for p in (args.csv, args.json, args.plot) if p]
     if len(set(outputs)) != len(outputs):

@@ -29,3 +29,19 @@ def test_pip_install_dot_works(tmp_path):
 def eval_list(text):
     import ast
     return ast.literal_eval(text)
+
+
+def test_public_names_are_not_shadowed_by_submodules():
+    """Importing a submodule must not turn a public function into a module (#13 item 1)."""
+    import importlib
+    import pkgutil
+
+    import dobc_sym
+    for info in pkgutil.walk_packages(dobc_sym.__path__, "dobc_sym."):
+        if info.name.endswith("__main__"):
+            continue
+        importlib.import_module(info.name)
+    for name in dobc_sym.__all__:
+        value = getattr(dobc_sym, name)
+        assert not isinstance(value, type(dobc_sym)), f"dobc_sym.{name} is a module"
+    assert callable(dobc_sym.simulate) and callable(dobc_sym.simulate_sampled)
