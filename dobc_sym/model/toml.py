@@ -1,0 +1,196 @@
+"""Model files: a TOML document (untrusted data) to a validated :class:`ControlAffineSystem`.
+
+The file is read as data only: every expression goes through the whitelist parser of
+:mod:`dobc_sym.model.parse`; what the system checks itself (lengths, signs, the controller kind,
+...) is left to :class:`ControlAffineSystem`, so each rule is written once.
+"""
+from __future__ import annotations
+
+import os
+import tomllib
+from typing import Any, Mapping
+
+import sympy as sp
+
+from ..errors import ModelError
+from .parse import check_name, number, parse_expression
+from .system import ControlAffineSystem
+
+MAX_FILE_BYTES = 1_000_000
+
+_TOP_KEYS = ("name", "states", "input", "disturbance", "parameters", "dynamics", "observer",
+             "domain", "controller", "simulation")
+
+
+def _table(doc: Mapping, key: str, *, required: bool = False) -> Mapping:
+    value = doc.get(key)
+    if value is None:
+        if required:
+            raise ModelError("missing table", field=f"[{key}]")
+        return {}
+    if not isinstance(value, Mapping):
+        raise ModelError("must be a table", field=key)
+    return value
+
+
+def _string(value: Any, where: str) -> str:
+    if not isinstance(value, str):
+        raise ModelError(f"must be a string, not {type(value).__name__}", field=where)
+    return value
+
+
+def _expr_list(raw: Any, n: int, where: str, names: Mapping) -> list:
+    if not isinstance(raw, list):
+        raise ModelError(f"must be a list of {n} expressions", field=where)
+    if len(raw) != n:
+        raise ModelError(f"has {len(raw)} entries, expected {n} (one per state)", field=where)
+    return [_parse(item, f"{where}[{i}]", names) for i, item in enumerate(raw)]
+
+
+def _parse(text: Any, where: str, names: Mapping) -> sp.Expr:
+    try:
+        return parse_expression(text, names)
+    except ModelError as exc:
+        raise exc.located(field=where) from None
+
+
+def model_from_dict(doc: Mapping, *, source: str, default_name: str) -> ControlAffineSystem:
+    """Build a system from a parsed TOML document (untrusted data)."""
+    try:
+        return _from_dict(doc, default_name)
+    except ModelError as exc:
+        raise exc.located(source=source) from None
+
+
+def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
+    unknown = [k for k in doc if k not in _TOP_KEYS]
+    if unknown:
+        raise ModelError(f"unknown key {unknown[0]!r} (known: {', '.join(_TOP_KEYS)})")
+    name = _string(doc.get("name", default_name), "name")
+    raw_states = doc.get("states")
+    if not isinstance(raw_states, list) or not raw_states:
+        raise ModelError("must be a non-empty list of names", field="states")
+
+    def declare(nm: Any, what: str, where: str) -> sp.Symbol:
+        try:
+            return sp.Symbol(check_name(nm, what=what), real=True)
+        except ModelError as exc:
+            raise exc.located(field=where) from None
+
+    states = [declare(s, "state", f"states[{i}]") for i, s in enumerate(raw_states)]
+    u = declare(doc.get("input", "u"), "input", "input")
+    w = declare(doc.get("disturbance", "w"), "disturbance", "disturbance")
+    params_raw = _table(doc, "parameters")
+    params = {}
+    for k, v in params_raw.items():
+        sym = declare(k, "parameter", f"parameters.{k}")
+        try:
+            params[sym] = number(v, what="value")
+        except ModelError as exc:
+            raise exc.located(field=f"parameters.{k}") from None
+    controller = _table(doc, "controller")
+    known_ctrl = ("references", "alpha", "kind", "poles", "coefficients", "equilibrium")
+    for k in controller:
+        if k not in known_ctrl:
+            raise ModelError(f"unknown key {k!r} (known: {', '.join(known_ctrl)})",
+                             field="controller")
+    kind = controller.get("kind", "expression" if controller else None)  # checked by the system
+    refs_raw = controller.get("references", [])
+    if not isinstance(refs_raw, list):
+        raise ModelError("must be a list of names", field="controller.references")
+    refs = [declare(r, "reference", f"controller.references[{i}]") for i, r in enumerate(refs_raw)]
+
+    all_syms = [*states, u, w, *params, *refs]
+    seen: dict[str, sp.Symbol] = {}
+    for s in all_syms:
+        if s.name in seen:
+            raise ModelError(f"the name {s.name!r} is declared twice")
+        seen[s.name] = s
+    plant_names = {s.name: s for s in (*states, *params)}
+
+    dyn = _table(doc, "dynamics", required=True)
+    for k in dyn:
+        if k not in ("f", "g1", "g2", "h"):
+            raise ModelError(f"unknown key {k!r} (known: f, g1, g2, h)", field="dynamics")
+    n = len(states)
+    vecs = {}
+    for key in ("f", "g1", "g2"):
+        if key not in dyn:
+            raise ModelError("missing", field=f"dynamics.{key}")
+        vecs[key] = _expr_list(dyn[key], n, f"dynamics.{key}", plant_names)
+    if "h" not in dyn:
+        raise ModelError("missing", field="dynamics.h")
+    h = _parse(dyn["h"], "dynamics.h", plant_names)
+
+    obs = _table(doc, "observer")
+    for k in obs:
+        if k not in ("p0", "disturbance_rate", "error_bound"):
+            raise ModelError(f"unknown key {k!r} (known: p0, disturbance_rate, error_bound)",
+                             field="observer")
+    opts = {}
+    for k in ("p0", "disturbance_rate", "error_bound"):
+        if k in obs:
+            try:
+                opts[k] = number(obs[k], what="value")
+            except ModelError as exc:
+                raise exc.located(field=f"observer.{k}") from None
+
+    domain_raw = _table(doc, "domain")
+    domain = {}
+    for k, v in domain_raw.items():
+        if k not in plant_names or plant_names[k] not in states:
+            raise ModelError(f"{k!r} is not a state", field=f"domain.{k}")
+        if not isinstance(v, list) or len(v) != 2:
+            raise ModelError("must be [lower, upper]", field=f"domain.{k}")
+        domain[plant_names[k]] = tuple(v)
+
+    alpha = None
+    if "alpha" in controller:
+        ctrl_names = dict(plant_names)
+        ctrl_names.update({r.name: r for r in refs})
+        alpha = _parse(controller["alpha"], "controller.alpha", ctrl_names)
+    fl = {}
+    if "coefficients" in controller:
+        raw = controller["coefficients"]
+        if not isinstance(raw, list):
+            raise ModelError("must be a list", field="controller.coefficients")
+        param_names = {p.name: p for p in params}
+        fl["coefficients"] = [_parse(c, f"controller.coefficients[{i}]", param_names)
+                              for i, c in enumerate(raw)]
+    if "poles" in controller:
+        fl["poles"] = controller["poles"]
+    if "equilibrium" in controller:
+        fl["equilibrium"] = controller["equilibrium"]
+    simulation = doc.get("simulation")
+    if simulation is not None and not isinstance(simulation, Mapping):
+        raise ModelError("must be a table", field="simulation")
+
+    return ControlAffineSystem(
+        states=states, f=vecs["f"], g1=vecs["g1"], g2=vecs["g2"], h=h, input=u,
+        disturbance=w, parameters=params, domain=domain, references=refs, alpha=alpha,
+        controller_kind=kind, name=name, simulation=simulation, **fl, **opts)
+
+
+def load_model(path: str | os.PathLike) -> ControlAffineSystem:
+    """Read a TOML model file (see README) into a validated :class:`ControlAffineSystem`."""
+    source = os.fspath(path)
+    try:
+        with open(source, "rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise ModelError(f"cannot read the file ({exc.strerror or exc})", source=source) from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ModelError(f"larger than {MAX_FILE_BYTES} bytes", source=source)
+    try:
+        text = data.decode("utf-8")
+        doc = tomllib.loads(text)
+    except UnicodeDecodeError:
+        raise ModelError("not UTF-8 text", source=source) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(f"not valid TOML ({exc})", source=source) from None
+    except RecursionError:
+        raise ModelError("not valid TOML (nested too deeply)", source=source) from None
+    stem = os.path.splitext(os.path.basename(source))[0]
+    system = model_from_dict(doc, source=source, default_name=stem)
+    object.__setattr__(system, "source", source)
+    return system
