@@ -232,3 +232,51 @@ def zero_dynamics(system, r: int) -> dict | None:
     return {"equilibrium": point, "input": ue, "computed": True,
             "eigenvalues": [[z.real, z.imag] for z in zeros],
             "stable": bool(all(z.real < 0 for z in zeros))}
+
+
+# --------------------------------------------------------------------------- the controller
+
+@dataclass(frozen=True)
+class Controller:
+    """The composite law and what it was built from (eqs. 8, 11, Theorem 3, the baseline)."""
+
+    inp: InputDegree                 # r, L_g1 L_f^(r-1) h and its certificate
+    coefficients: tuple | None       # c0..c(r−1) of a feedback-linearising baseline
+    alpha: sp.Expr | None            # the baseline
+    beta: sp.Expr | None             # −g0 (Theorem 3), or the mismatched gain
+    beta_kind: str                   # "matched", "mismatched" or "none"
+    beta_reason: str
+    control: sp.Expr | None          # eq. (8)
+    zero_dynamics: dict | None       # linearised at the equilibrium, when r < n
+    warnings: tuple
+
+
+def controller(system, graph: Graph, chain, rho: int, match: Matching,
+               seconds: float) -> Controller:
+    """The baseline α (given, or feedback-linearising), β and u = α + β·ŵ (8), with the input
+    relative degree and the zero dynamics they rest on."""
+    fl = system.controller_kind == "feedback_linearization"
+    inp = input_relative_degree(system, graph, chain, required=fl, seconds=seconds)
+    coeffs = alpha = None
+    if fl:
+        coeffs = closed_loop_coefficients(system, inp.r)
+        alpha = feedback_linearization(system, chain, inp.gain, coeffs, graph)
+    elif system.alpha is not None:
+        alpha = system.alpha
+    beta, beta_kind, beta_reason = disturbance_gain(system, chain, rho, inp.r, inp.gain,
+                                                    coeffs, match, graph)
+    control = composite_law(system, match, alpha, beta, beta_kind)
+    warnings = []
+    zd = None
+    if inp.r is not None and inp.r < len(system.states):
+        zd = zero_dynamics(system, inp.r)
+        if zd["computed"] and not zd["stable"]:
+            warnings.append("the zero dynamics are not asymptotically stable at the "
+                            "equilibrium: eigenvalues "
+                            + ", ".join(f"{complex(a, b):.4g}" for a, b in zd["eigenvalues"])
+                            + " are not all in the open left half-plane, and an input-output "
+                            "linearising baseline does not act on them")
+    if inp.r is not None and not inp.certified:
+        warnings.append(inp.note)
+    return Controller(inp, coeffs, alpha, beta, beta_kind, beta_reason, control, zd,
+                      tuple(warnings))

@@ -22,6 +22,11 @@ class RelativeDegree:
     lie_derivatives: tuple      # L_f^k h, k = 0..rho-1
     n: sp.Expr                  # L_v L_f^(rho-1) h for the vector v (g2: n of Assumption 1)
 
+    @property
+    def output_derivative(self) -> sp.Expr:
+        """L_f^(ρ−1) h."""
+        return self.lie_derivatives[-1]
+
 
 class OutputChain:
     """L_f^k h for k = 0, 1, ...: each computed once, when first asked for."""

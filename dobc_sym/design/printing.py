@@ -1,0 +1,159 @@
+"""How a :class:`~dobc_sym.design.derivation.Derivation` is printed: the JSON of
+``dobc-sym derive --json`` and the text of ``dobc-sym derive``.  Data lives in the derivation;
+presentation lives here."""
+from __future__ import annotations
+
+from typing import Any
+
+import sympy as sp
+
+from ..symbolic.graph import Graph
+
+#: JSON and text print an expression in full up to this many operations (as a tree); beyond it
+#: the printed quantities share common subexpressions ``_s1, _s2, ...``
+PRINT_LIMIT = 20_000
+
+
+def expressions(d) -> dict[str, Any]:
+    """The printed symbolic quantities, by JSON key (None where absent)."""
+    return {
+        "output_derivative": d.output_derivative, "n": d.n, "p": d.p,
+        "l": list(d.l), "observer": {"z_dot": d.z_dot, "w_hat": d.w_hat},
+        "g0": d.g0, "beta": d.beta, "alpha": d.alpha, "control": d.control,
+        "input_gain": d.input_gain,
+        "coefficients": None if d.coefficients is None else list(d.coefficients),
+    }
+
+
+def to_dict(d) -> dict[str, Any]:
+    """What ``dobc-sym derive --json`` prints (its keys are a contract: extend, never rename)."""
+    exprs, subexpressions = _printable(expressions(d))
+    sys_ = d.system
+    out: dict[str, Any] = {
+        "name": sys_.name,
+        "states": [s.name for s in sys_.states],
+        "input": sys_.input.name,
+        "disturbance": sys_.disturbance.name,
+        "parameters": {s.name: _num(v) for s, v in sys_.parameters.items()},
+        "references": [r.name for r in sys_.references],
+        "relative_degree": d.relative_degree,
+        "output_derivative": exprs["output_derivative"],
+        "n": exprs["n"],
+        "n0": _num(d.n0),
+        "n_sign": d.n_sign,
+        "n0_method": d.n0_method,
+        "n_max": _num(d.n_max),
+        "n0_certified": d.n0_certified,
+        "max_euler_step": _num(d.max_euler_step),
+        "p": exprs["p"],
+        "l": exprs["l"],
+        "p0": _num(d.p0),
+        "p0_source": d.p0_source,
+        "observer": exprs["observer"],
+        "matched": d.matched,
+        "input_relative_degree": d.input_relative_degree,
+        "input_gain": exprs["input_gain"],
+        "input_gain_certified": d.input_gain_certified,
+        "beta_kind": d.beta_kind,
+        "controller_kind": sys_.controller_kind,
+        "coefficients": exprs["coefficients"],
+        "zero_dynamics": d.zero_dynamics,
+        "warnings": list(d.warnings),
+        "g0": exprs["g0"],
+        "beta": exprs["beta"],
+        "alpha": exprs["alpha"],
+        "control": exprs["control"],
+        "disturbance_rate": _num(d.disturbance_rate),
+        "estimation_error_bound": _num(d.estimation_error_bound),
+    }
+    if subexpressions:
+        out["subexpressions"] = subexpressions
+    return out
+
+
+def to_text(d) -> str:
+    """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints)."""
+    data = to_dict(d)
+    lines = [f"model: {data['name']}  states: {', '.join(data['states'])}  input: {data['input']}  "
+             f"disturbance: {data['disturbance']}"]
+    for s in data.get("subexpressions", []):
+        lines.append(f"  {s[0]} = {s[1]}")
+    rows = [
+        ("relative degree rho (w to h)", data["relative_degree"]),
+        ("L_f^(rho-1) h", data["output_derivative"]),
+        ("n = L_g2 L_f^(rho-1) h", data["n"]),
+        ("n0 = min |n|", f"{data['n0']}  ({data['n0_method']})"),
+        ("p0", f"{data['p0']}  ({data['p0_source']})"),
+        ("p = p0 L_f^(rho-1) h  (6)", data["p"]),
+    ]
+    rows += [(f"l[{i}] = dp/d{s}  (5)", e) for i, (s, e) in enumerate(zip(data["states"], data["l"]))]
+    rows += [
+        ("z_dot  (3)", data["observer"]["z_dot"]),
+        ("w_hat  (3)", data["observer"]["w_hat"]),
+        ("matched  (11)", f"{data['matched']}  ({d.matching_reason})"),
+    ]
+    if data["input_relative_degree"] is not None:
+        rows += [("relative degree r (u to h)", data["input_relative_degree"]),
+                 ("L_g1 L_f^(r-1) h", data["input_gain"])]
+    if data["zero_dynamics"] is not None:
+        zd = data["zero_dynamics"]
+        rows += [("zero dynamics", ", ".join(f"{complex(a, b):.4g}" for a, b in zd["eigenvalues"])
+                  if zd["computed"] else zd["reason"])]
+    if data["matched"]:
+        rows += [("g0", data["g0"]), ("beta = -g0  (Theorem 3)", data["beta"])]
+    elif data["beta"] is not None:
+        rows += [(f"beta ({data['beta_kind']})", f"{data['beta']}  ({d.beta_reason})")]
+    if data["coefficients"] is not None:
+        rows += [("closed loop s^r + ... coefficients c0..", ", ".join(data["coefficients"]))]
+    if data["alpha"] is not None:
+        rows += [("alpha (baseline)", data["alpha"]), ("u = alpha + beta w_hat  (8)", data["control"])]
+    if data["estimation_error_bound"] is not None:
+        rows += [("|w - w_hat| bound wd/(p0 n0)  (7)", data["estimation_error_bound"])]
+    width = max(len(k) for k, _ in rows)
+    lines += [f"{k.ljust(width)} : {v}" for k, v in rows]
+    lines += [f"warning: {w}" for w in d.warnings]
+    return "\n".join(lines) + "\n"
+
+
+def _num(v) -> float | int | None:
+    if v is None:
+        return None
+    if isinstance(v, (int, float)):
+        return v
+    if v.is_Integer:
+        return int(v)
+    return float(v)
+
+
+def _flatten(tree: Any, out: list) -> None:
+    if isinstance(tree, dict):
+        for v in tree.values():
+            _flatten(v, out)
+    elif isinstance(tree, list):
+        for v in tree:
+            _flatten(v, out)
+    elif tree is not None:
+        out.append(tree)
+
+
+def _rebuild(tree: Any, values: list) -> Any:
+    if isinstance(tree, dict):
+        return {k: _rebuild(v, values) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_rebuild(v, values) for v in tree]
+    if tree is None:
+        return None
+    return values.pop(0)
+
+
+def _printable(tree: dict) -> tuple[dict, list]:
+    """Strings for every expression; common subexpressions when any of them is large."""
+    flat: list = []
+    _flatten(tree, flat)
+    graph = Graph()
+    if max((graph.tree_ops(e) for e in flat), default=0) <= PRINT_LIMIT:
+        return _rebuild(tree, [sp.sstr(e) for e in flat]), []
+    symbols = sp.numbered_symbols("_s", start=1)
+    replacements, reduced = sp.cse(flat, symbols=symbols, optimizations=None, order="none")
+    subs = [[str(s), sp.sstr(e)] for s, e in replacements]
+    return _rebuild(tree, [sp.sstr(e) for e in reduced]), subs
