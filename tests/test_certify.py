@@ -50,14 +50,56 @@ def test_negative_n_and_p0_from_certified_n0():
 
 
 @pytest.mark.parametrize("n_expr, box, words", [
-    (x1, {x1: (-1, 1)}, r"n\(x\) = x1 vanishes at x1 = 0 inside the domain"),
-    (x1 - sp.Rational(3, 10), {x1: (0, 1)}, "vanishes at x1 = 3/10"),
-    (x1**2, {x1: (-1, 1)}, "vanishes at x1 = 0"),
-    (sp.sin(x1) + sp.Rational(1, 2), {x1: (0, 4)}, "changes sign and vanishes near x1 = 3.66519"),
+    (x1, {x1: (-1, 1)}, r"n\(x\) = x1 changes sign over the domain: 1 at x1 = 1 and -1 at "
+                        r"x1 = -1; it vanishes at x1 = 0 \(inside the domain\)"),
+    (x1 - sp.Rational(3, 10), {x1: (0, 1)}, r"vanishes at x1 = 3/10 \(inside the domain\)"),
+    (x1**2, {x1: (-1, 1)}, r"= x1\*\*2 vanishes at x1 = 0 \(inside the domain\) \("),
+    # sin(x1) + 1/2 has no exact zero to give: the two points with values of both signs
+    (sp.sin(x1) + sp.Rational(1, 2), {x1: (0, 4)},
+     r"changes sign over the domain: 1.4093 at x1 = 2 and -0.0715613 at x1 = 3.75 \(Assumption"),
 ])
 def test_vanishing_n_names_a_point(n_expr, box, words):
     with pytest.raises(DerivationError, match=words):
         dobc_sym.derive(system(n_expr, box))
+
+
+# Issue #12 item 2: each failure said exactly, never "changes sign" where n does not
+@pytest.mark.parametrize("n_expr, box, words", [
+    # >= 0 and zero only at a corner
+    (sp.sin(x1) + x2**2, {x1: (0, 1), x2: (0, 1)},
+     r"= x2\*\*2 \+ sin\(x1\) vanishes at x1 = 0, x2 = 0 \(a corner of the domain\) \(As"),
+    # zero at an end of the interval
+    (sp.sin(x1), {x1: (0, 1)}, r"= sin\(x1\) vanishes at x1 = 0 \(on the boundary of the "
+                               r"domain\) \(As"),
+    # a polynomial: the exact root, not a bisected point
+    (x1 + x2**2, {x1: (-1, 1), x2: (-1, 1)},
+     r"changes sign over the domain: 1 at x1 = 1, x2 = 0 and -1 at x1 = -1, x2 = 0; it vanishes "
+     r"at x1 = 0, x2 = 0 \(inside the domain\)"),
+])
+def test_failures_are_worded_exactly(n_expr, box, words):
+    with pytest.raises(DerivationError, match=words) as err:
+        dobc_sym.derive(system(n_expr, box))
+    if "changes sign" not in words:
+        assert "changes sign" not in str(err.value)
+
+
+def test_unbounded_at_the_boundary_names_the_square_root():
+    # a tank-like n = 2/sqrt(h1) on h1 in [0, 1.5]: it never vanishes, it grows without bound
+    h1 = sp.Symbol("h1", real=True)
+    s = dobc_sym.ControlAffineSystem(states=(h1,), f=(-h1,), g1=(1,), g2=(2 / sp.sqrt(h1),),
+                                     h=h1, p0=1, domain={h1: (0, 1.5)})
+    with pytest.raises(DerivationError, match=r"dynamics.g2\[0\] = 2/sqrt\(h1\) is unbounded "
+                                              r"near h1 = 0 \(on the boundary of the domain\): "
+                                              r"it divides by sqrt\(h1\), which is 0 there") as e:
+        dobc_sym.derive(s)
+    assert "changes sign" not in str(e.value) and "vanishes" not in str(e.value)
+
+
+def test_a_removable_singularity_is_not_called_unbounded():
+    from dobc_sym.symbolic.zeros import undefined_reason
+    why = undefined_reason(sp.sin(x1) / x1, {x1: (0, 1)})
+    assert why == "is not defined at x1 = 0 (on the boundary of the domain): it divides by x1, " \
+                  "which is 0 there"
 
 
 def test_missing_domain_names_the_table_and_states():
@@ -70,8 +112,9 @@ def test_denominators_that_vanish_in_the_domain():
     # a maglev-like 1/x1**2 with x1 in [0, 1]
     s = dobc_sym.ControlAffineSystem(states=(x1, x2), f=(x2, 1 - 1 / x1**2), g1=(0, 1),
                                      g2=(0, 1), h=x1, p0=1, domain={x1: (0, 1)})
-    with pytest.raises(DerivationError, match=r"denominator x1 of dynamics.f\[1\] = 1 - 1/x1\*\*2"
-                                              r" vanishes at x1 = 0"):
+    with pytest.raises(DerivationError, match=r"dynamics.f\[1\] = 1 - 1/x1\*\*2 is unbounded near "
+                                              r"x1 = 0 \(on the boundary of the domain\): it "
+                                              r"divides by x1\*\*2, which is 0 there"):
         dobc_sym.derive(s)
     ok = dobc_sym.ControlAffineSystem(states=(x1, x2), f=(x2, 1 - 1 / x1**2), g1=(0, 1),
                                       g2=(0, 1), h=x1, p0=1, domain={x1: (0.5, 1)})

@@ -1,9 +1,11 @@
-"""Rigorous interval enclosures of expressions (mpmath's ``iv`` context), memoised on the graph.
+"""Certificates over a box: an expression keeps one sign, with rigorous bounds of its size.
 
-:func:`enclosure` bounds an expression over a box of symbol values; every operation is done in
-outward-rounded interval arithmetic, so the true value set lies inside the result.  It is the
-witness behind the zero tests (an enclosure at a point that excludes 0 proves an expression is
-not identically zero) and the base of domain certification.
+:func:`bound_abs` proves by interval branch and bound (enclosures of
+:mod:`dobc_sym.symbolic.enclosure`) that an expression keeps one sign over the [domain] box and
+bounds its magnitude from below and above.  When it cannot, :class:`Vanishes` says precisely why,
+from the exact witnesses of :mod:`dobc_sym.symbolic.zeros`: the point where it vanishes, two
+points where it has values of both signs, or the denominator, square root or logarithm that
+leaves its domain and where.  :func:`check_denominators` applies it to the model's denominators.
 """
 from __future__ import annotations
 
@@ -15,63 +17,11 @@ from dataclasses import dataclass
 from typing import Mapping
 
 import sympy as sp
-from mpmath import iv
 
-from ..budget import BudgetExceeded, time_limit
 from ..errors import DerivationError
-from .. import functions
-from .graph import fold
-from .interval import Undefined, as_interval, constant, finite, power
-
-PRECISION = 113  # bits (quadruple precision)
-
-
-def enclosure(expr: sp.Expr, box: Mapping[sp.Symbol, object], precision: int = PRECISION):
-    """An mpmath interval enclosing ``expr`` over ``box`` (symbol -> number or (lo, hi)).
-
-    Raises :class:`~dobc_sym.symbolic.interval.Undefined` where the expression is not defined or not finite over the box.
-    """
-    old = iv.prec
-    iv.prec = precision
-    try:
-        values = {s: as_interval(v) for s, v in box.items()}
-
-        def combine(node, args):
-            if not node.args:
-                if node.is_Symbol:
-                    if node not in values:
-                        raise Undefined(f"no value for {node}")
-                    return values[node]
-                return constant(node)
-            if node.is_Add:
-                out = args[0]
-                for a in args[1:]:
-                    out = out + a
-            elif node.is_Mul:
-                out = args[0]
-                for a in args[1:]:
-                    out = out * a
-            elif node.is_Pow:
-                out = power(args[0], node.args[1], args[1])
-            elif (fn := functions.of(node)) is not None and fn.interval is not None:
-                out = fn.interval(*args)
-            else:
-                raise Undefined(f"no interval rule for {type(node).__name__}")
-            return finite(out)
-
-        return fold(expr, {}, combine)
-    finally:
-        iv.prec = old
-
-
-def point_enclosure(expr: sp.Expr, point: Mapping[sp.Symbol, object],
-                    precision: int = PRECISION):
-    """(lo, hi) floats enclosing ``expr`` at a point, or None where it is not defined there."""
-    try:
-        box = enclosure(expr, point, precision)
-    except (Undefined, ZeroDivisionError, ValueError, OverflowError):
-        return None
-    return float(box.a), float(box.b)
+from .enclosure import Undefined, enclosure, point_enclosure
+from .zeros import (certified_sign, exact, exact_zero, format_point, place, segment_zero, short,
+                    sign_change, undefined_reason)
 
 
 # --------------------------------------------------------------------------- branch and bound
@@ -90,44 +40,58 @@ class Bounds:
 
 
 class Vanishes(DerivationError):
-    """The expression is zero, changes sign or is undefined somewhere in the box."""
+    """The expression cannot be certified non-zero over the box; the message says why and
+    ``point`` is the witness (empty when the reason names none)."""
 
     def __init__(self, message: str, point: Mapping):
         super().__init__(message)
         self.point = dict(point)
 
 
-def _fmt_point(point: Mapping) -> str:
-    return ", ".join(f"{s} = {_short(v)}" for s, v in sorted(point.items(), key=lambda kv: str(kv[0])))
+def diagnose(expr: sp.Expr, box: Mapping, fixed: Mapping, what: str,
+             seen: list[Mapping] = ()) -> Vanishes:
+    """Why ``expr`` cannot be certified non-zero over ``box``, each claim backed by a witness:
+    undefined or unbounded (the condition that fails, at an exact point), vanishes (at an exact
+    point), changes sign (two points whose values have certified opposite signs), or — when no
+    witness is found — that it comes too close to zero to be certified."""
+    reason = undefined_reason(expr, box, fixed)
+    if reason is not None:
+        return Vanishes(f"{what} {reason}", {})
+    corners = [{x: exact(lo if i == 0 else hi) for x, (lo, hi), i in zip(box, box.values(), c)}
+               for c in itertools.islice(itertools.product((0, 1), repeat=len(box)), 64)]
+    mid = {x: (exact(lo) + exact(hi)) / 2 for x, (lo, hi) in box.items()}
+    faces = [{**mid, x: exact(end)} for x in box for end in box[x]]
+    candidates = [*seen, mid, *faces, *corners]
+    change = sign_change(expr, candidates, fixed)
+    zero = exact_zero(expr, box, fixed)
+    if zero is None and change is not None:
+        at = segment_zero(expr, *change, fixed)
+        zero = place(at, box) if at is not None else None
+    parts = []
+    if change is not None:
+        pos, neg = change
+        parts.append(f"changes sign over the domain: {_at(expr, pos, fixed)} and "
+                     f"{_at(expr, neg, fixed)}")
+    if zero is not None:
+        parts.append(f"vanishes at {zero.text()}")
+    if parts:
+        return Vanishes(f"{what} " + "; it ".join(parts), zero.point if zero else {})
+    near = min(seen, key=lambda p: _magnitude(expr, p, fixed), default=None)
+    if near is None:
+        return Vanishes(f"{what} could not be certified non-zero over the domain", {})
+    return Vanishes(f"{what} could not be certified non-zero: it comes within "
+                    f"{short(_magnitude(expr, near, fixed))} of zero near {format_point(near)} "
+                    "(no point where it is zero or changes sign was found)", near)
 
 
-def _short(v) -> str:
-    if isinstance(v, sp.Basic) and v.is_Rational:
-        return str(v)
-    if isinstance(v, sp.Basic):
-        return f"{float(v):.6g}"
-    return f"{v:.6g}"
+def _at(expr: sp.Expr, point: Mapping, fixed: Mapping) -> str:
+    got = point_enclosure(expr, {**fixed, **point})
+    return f"{short(0.5 * (got[0] + got[1]))} at {format_point(point)}"
 
 
-def _zero_of_polynomial(expr: sp.Expr, box: Mapping, fixed: Mapping) -> dict | None:
-    """An exact zero of a one-state rational expression inside the box, where sympy finds one."""
-    if len(box) != 1:
-        return None
-    (x, (lo, hi)), = box.items()
-    try:
-        with time_limit(5.0, "finding an exact zero"):
-            e = sp.together(expr.xreplace({k: sp.Rational(v) if isinstance(v, float) else v
-                                          for k, v in fixed.items()}))
-            num, _ = e.as_numer_denom()
-            if not num.is_polynomial(x):
-                return None
-            poly = sp.Poly(num, x)
-            if poly.degree() > 12 or not all(c.is_Rational for c in poly.coeffs()):
-                return None
-            roots = [r for r in poly.real_roots() if lo <= r <= hi]
-    except (sp.PolynomialError, ValueError, TypeError, NotImplementedError, BudgetExceeded):
-        return None  # no exact zero: the numeric witness is reported instead
-    return {x: roots[0]} if roots else None
+def _magnitude(expr: sp.Expr, point: Mapping, fixed: Mapping) -> float:
+    got = point_enclosure(expr, {**fixed, **point}, precision=53)
+    return math.inf if got is None else abs(0.5 * (got[0] + got[1]))
 
 
 def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.Symbol, object],
@@ -135,21 +99,27 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
               seconds: float = 60.0, max_boxes: int = 200_000) -> Bounds:
     """Certify that ``expr`` keeps one sign over ``box`` and bound |expr| from below and above.
 
-    Branch and bound on interval enclosures: the box with the weakest bound is bisected along its
-    widest side until the certified bound is within ``tolerance`` (relative) of the best value
-    sampled at box centres, which brackets the true extremum.  A centre where the expression is
-    zero, has the other sign, or is undefined is a witness of failure and raises
-    :class:`Vanishes` naming the point; so does a box that stays undecided down to a width of
-    1e-9 of the domain.
+    The quick witnesses first (an exact zero at a corner, on an edge or an axis line, a
+    denominator that reaches zero): found in milliseconds, they end the search before it starts.
+    Then branch and bound on interval enclosures: the box with the weakest bound is bisected along
+    its widest side until the certified bound is within ``tolerance`` (relative) of the best
+    value sampled at box centres, which brackets the true extremum.  A centre where the value is
+    not certified to have the sign of the first is a witness of failure; so is a box that stays
+    undecided down to a width of 1e-9 of the domain.  Failures raise :class:`Vanishes` with the
+    words of :func:`diagnose`.
     """
     variables = sorted(box, key=lambda s: s.name)
     widths = {x: float(box[x][1]) - float(box[x][0]) for x in variables}
     deadline = time.monotonic() + seconds
     count = 0
+    seen: list[dict] = []
 
-    def value_at(point: Mapping) -> float | None:
+    def value_at(point: Mapping) -> tuple[float | None, int]:
+        """The value at a point (None where undefined) and its certified sign (0: not sure)."""
         got = point_enclosure(expr, {**fixed, **point}, precision=53)
-        return None if got is None else 0.5 * (got[0] + got[1])
+        if got is None:
+            return None, 0
+        return 0.5 * (got[0] + got[1]), (1 if got[0] > 0 else -1 if got[1] < 0 else 0)
 
     def encl(b: Mapping):
         nonlocal count
@@ -173,38 +143,17 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
         return all((b[v][1] - b[v][0]) <= 1e-9 * widths[v] for v in variables)
 
     root = {x: (float(box[x][0]), float(box[x][1])) for x in variables}
+    if exact_zero(expr, root, fixed) is not None or undefined_reason(expr, root, fixed):
+        raise diagnose(expr, root, fixed, what, [centre(root)])
     c0 = centre(root)
-    v0 = value_at(c0)
-    if v0 is None:
-        raise Vanishes(f"{what} is not defined at {_fmt_point(c0)} inside the domain", c0)
-    if v0 == 0:
-        raise Vanishes(f"{what} vanishes at {_fmt_point(c0)} inside the domain", c0)
-    sign = 1 if v0 > 0 else -1
+    sign = certified_sign(expr, c0, fixed)
+    if sign == 0:
+        raise diagnose(expr, root, fixed, what, [c0])
+    v0, _ = value_at(c0)
 
     def fail(point: Mapping, v: float | None, other: Mapping):
-        exact = _zero_of_polynomial(expr, box, fixed)
-        if exact is not None:
-            raise Vanishes(f"{what} vanishes at {_fmt_point(exact)} inside the domain", exact)
-        if v is None:
-            raise Vanishes(f"{what} is not defined (it divides by zero or leaves its domain) "
-                           f"near {_fmt_point(point)} inside the domain", point)
-        if v == 0:
-            raise Vanishes(f"{what} vanishes at {_fmt_point(point)} inside the domain", point)
-        # locate the sign change between ``other`` (sign) and ``point`` (-sign) by bisection
-        a, b = dict(other), dict(point)
-        for _ in range(60):
-            m = {x: 0.5 * (a[x] + b[x]) for x in variables}
-            vm = value_at(m)
-            if vm is None or vm == 0:
-                b = m
-                break
-            if (vm > 0) == (sign > 0):
-                a = m
-            else:
-                b = m
-        raise Vanishes(f"{what} changes sign and vanishes near {_fmt_point(b)} inside the domain "
-                       f"({_short(sign * abs(v0))} at {_fmt_point(other)}, {_short(v)} at "
-                       f"{_fmt_point(point)})", b)
+        seen.append(dict(point))
+        raise diagnose(expr, root, fixed, what, [other, *seen[-20:]])
 
     def search(lower: bool) -> tuple[float, dict]:
         """lower=True: certified min of sign*e; False: certified max."""
@@ -228,15 +177,15 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
                 return bound, best_p
             if small(b):
                 c = centre(b)
-                fail(c, value_at(c), c0)
+                fail(c, value_at(c)[0], c0)
             if time.monotonic() > deadline or count > max_boxes:
                 raise DerivationError(
                     f"could not certify {what} over the domain within the budget "
                     f"({count} boxes, {seconds:g} s); best bound so far {bound:.6g}")
             for half in split(b):
                 c = centre(half)
-                v = value_at(c)
-                if v is None or v == 0 or (v > 0) != (sign > 0):
+                v, s = value_at(c)
+                if s != sign:
                     fail(c, v, c0)
                 if (lower and abs(v) < best_v) or (not lower and abs(v) > best_v):
                     best_v, best_p = abs(v), c
@@ -276,4 +225,6 @@ def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 6
                 bound_abs(den, box, values, what=f"the denominator {den} of {where}",
                           tolerance=1e9, need_upper=False, seconds=seconds)
             except Vanishes as exc:
-                raise Vanishes(f"{exc}: {where} is not defined there", exc.point) from None
+                reason = undefined_reason(expr, box, values)
+                text = f"{where} {reason}" if reason else f"{exc}: {where} is not defined there"
+                raise Vanishes(text, exc.point) from None
