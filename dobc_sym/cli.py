@@ -85,12 +85,18 @@ def _budget(args) -> float:
 def _generate(args) -> int:
     from . import __version__
     from .design.derivation import derive
+    from .design.discrete import discretization
     from .errors import ModelError
     from .model.system import load_model
     from .output import write_directory
 
     if args.target != "c" and args.discretization is not None:
         raise ModelError("--discretization applies to --target c only")
+    if args.discretization is not None:
+        try:
+            discretization(args.discretization)
+        except ModelError as e:
+            raise e.located(field="--discretization") from None
     design = derive(load_model(args.model), time_budget=_budget(args))
     _warn(args, design)
     if args.target == "c":

@@ -19,6 +19,8 @@ import sympy as sp
 
 import dobc_sym
 from dobc_sym.backends import c as cgen
+from dobc_sym.codegen.cprint import Output, emit
+from dobc_sym.codegen.ir import Dag
 from dobc_sym.design.discrete import observer_update
 from dobc_sym.errors import DerivationError, ModelError
 
@@ -506,13 +508,13 @@ def test_unsupported_function_is_a_derivation_error():
 
 
 def test_powers_and_numbers():
-    d = cgen._Dag()
+    d = Dag()
     x = d.leaf("x[0]", "x1", 0)
     y = d.leaf("x[1]", "x2", 1)
-    blk = cgen._emit(d, [cgen.Output("a = {};", d.mul([(x, 5)])),
-                         cgen.Output("b = {};", d.mul([(x, -2), (y, 1)])),
-                         cgen.Output("c = {};", d.lin([(x, -1.0)])),
-                         cgen.Output("e = {};", d.lin([(x, 0.1), (y, -1.0)], 2.0))], [], set())
+    blk = emit(d, [Output("a = {};", d.mul([(x, 5)])),
+                   Output("b = {};", d.mul([(x, -2), (y, 1)])),
+                   Output("c = {};", d.lin([(x, -1.0)])),
+                   Output("e = {};", d.lin([(x, 0.1), (y, -1.0)], 2.0))], [], set())
     text = "\n".join(blk.lines)
     assert "pow" not in text
     assert "t1 = x1*x1;" in text                    # x^2 shared by x^5 and x^-2
@@ -555,7 +557,7 @@ def test_arm_compiles_and_matches_sympy(arm, tmp_path):
 
 
 def test_templates_are_found():
-    env = cgen._template_env()
+    env = cgen.template_env()
     for name in ("NAME_dobc.h.j2", "NAME_dobc.c.j2", "README.md.j2"):
         assert env.get_template(name) is not None
 

@@ -1,4 +1,4 @@
-"""Sampled-time observer updates, as formulas every backend can print.
+"""Sampled-time observer updates: the one registry of discretizations.
 
 Between two measurements x_k (``previous``) and x_(k+1) (the new one), with the input u_k held
 (zero-order hold), each method advances z_k to z_(k+1); ŵ_(k+1) = z_(k+1) + p(x_(k+1)).
@@ -6,7 +6,8 @@ Between two measurements x_k (``previous``) and x_(k+1) (the new one), with the 
 * ``euler``: z_(k+1) = z_k + dt·ż(x_k, z_k, u_k) — faithful to (3), but with e = w − ŵ it gives
   e_(k+1) ≈ (1 − dt·p0·n) e_k: stable only for dt < 2/(|p0|·n_max).
 * ``rk4``: classical Runge-Kutta on (3) with x interpolated linearly between the samples; its
-  stability limit is larger (dt·|p0|·n < 2.78) but finite.
+  stability limit is larger but finite: on the real axis |1 − h + h²/2 − h³/6 + h⁴/24| < 1 for
+  h = dt·|p0|·n < 2.785293…, tested as 2.785 (the value the generated C uses).
 * ``lowpass``: stable for every dt > 0.  Along the plant, dŵ/dt = p0·n·(w − ŵ) (from 3 and 5),
   so ŵ is a first-order low-pass of w.  The samples give a model-inverse estimate of w over the
   interval, from φ = L_f^(ρ−1)h and dφ/dt = L_(f+g1u)φ + n·w:
@@ -21,17 +22,103 @@ Between two measurements x_k (``previous``) and x_(k+1) (the new one), with the 
   dt > 0 when sign(p0) = sign(n) (Remark 2).  For a ramp w = w0 + r·t, w̃ is the interval mean
   of w up to the quadrature error of D, so e → r·dt/(1 − a) − r·dt/2 → r/(p0·n), the continuous
   steady error (7), as dt → 0.
+
+Each method is one :class:`Discretization` in :data:`DISCRETIZATIONS`: its sympy update (for the
+Python simulation and the tests), its step limit, the state it keeps between samples, its docs
+text and its ``kind``, which the C backend dispatches on (one C builder per kind; an explicit
+Runge-Kutta method is data, its :class:`Tableau`).  Adding a method is one entry here.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from fractions import Fraction
+from typing import Mapping
 
 import sympy as sp
 
 from ..errors import ModelError
 from ..symbolic.graph import Graph, finish, substitute
 
-METHODS = ("euler", "rk4", "lowpass")
+#: the kinds of discretization: how the update is built (the C backend has one builder each)
+RUNGE_KUTTA = "runge_kutta"
+LOWPASS = "lowpass"
+
+
+@dataclass(frozen=True)
+class Tableau:
+    """An explicit Runge-Kutta method on eq. (3), x linear between the samples, the input held.
+
+    Stage i is evaluated at x(t_k + c_i·dt) with z + dt·Σ_j a[i][j]·k_j (``a[i]`` holds the i
+    coefficients of the earlier stages); z_(k+1) = z + dt/``den``·Σ_i b_i·k_i.  The first stage
+    must be at c = 0 (the C code keeps that rate from the previous sample).
+    """
+
+    c: tuple[Fraction, ...]
+    a: tuple[tuple[Fraction, ...], ...]
+    b: tuple[int, ...]
+    den: int = 1
+
+    @property
+    def uses_new_sample(self) -> bool:
+        """Whether a stage is evaluated at the new sample (c = 1)."""
+        return any(c == 1 for c in self.c)
+
+
+@dataclass(frozen=True)
+class Discretization:
+    """One way to advance the observer between two samples."""
+
+    name: str
+    kind: str                         # RUNGE_KUTTA or LOWPASS
+    title: str                        # for comments and warnings: "forward Euler", "RK4", ...
+    summary: str                      # one line for the docs of the update function
+    step_limit: float | None          # stability limit of dt·|p0·n(x)|; None: stable for every dt
+    state: tuple[str, ...]            # what the sampled observer keeps between samples
+    tableau: Tableau | None = None    # for RUNGE_KUTTA
+
+    def update(self, design) -> Update:
+        """The sympy update of this method for ``design``."""
+        return _UPDATES[self.kind](design, self)
+
+
+_RATE_STATE = ("z", "rate_z", "rate_0", "rate_u", "lam", "u", "x")
+_HALF = Fraction(1, 2)
+
+#: name -> method, in the order of :data:`METHODS`
+DISCRETIZATIONS: Mapping[str, Discretization] = {d.name: d for d in (
+    Discretization("euler", RUNGE_KUTTA, "forward Euler",
+                   "forward Euler with the previous sample's rate", 2.0, _RATE_STATE,
+                   Tableau(c=(Fraction(0),), a=((),), b=(1,))),
+    # the real-axis limit of classical RK4 is 2.785293...; the generated C tests against 2.785
+    Discretization("rk4", RUNGE_KUTTA, "RK4", "classic RK4, x linear between the samples",
+                   2.785, _RATE_STATE,
+                   Tableau(c=(Fraction(0), _HALF, _HALF, Fraction(1)),
+                           a=((), (_HALF,), (Fraction(0), _HALF),
+                              (Fraction(0), Fraction(0), Fraction(1))),
+                           b=(1, 2, 2, 1), den=6)),
+    Discretization("lowpass", LOWPASS, "low-pass",
+                   "the model-inverse estimate of w low-passed with the exact pole "
+                   "exp(-p0 n dt), stable for every dt > 0", None,
+                   ("w_hat", "phi", "n", "drift_0", "drift_u", "u")),
+)}
+#: the method a sampled observer uses unless told otherwise
+DEFAULT = "lowpass"
+METHODS = tuple(DISCRETIZATIONS)
+
+
+def discretization(name: str) -> Discretization:
+    """The registry entry of ``name``; a ModelError (no field: the caller knows where the name
+    came from) for an unknown one."""
+    try:
+        return DISCRETIZATIONS[name]
+    except (KeyError, TypeError):
+        raise ModelError(f"unknown discretization {name!r} (known: {', '.join(METHODS)})") \
+            from None
+
+
+def step_limit(name: str) -> float | None:
+    """The stability limit of dt·|p0·n(x)| of the method ``name``, None if it has none."""
+    return discretization(name).step_limit
 
 
 @dataclass(frozen=True)
@@ -52,36 +139,58 @@ def previous_symbols(design) -> tuple:
 
 def observer_update(design, method: str) -> Update:
     """The update of ``method`` (one of :data:`METHODS`) for ``design``."""
-    if method not in METHODS:
-        raise ModelError(f"unknown discretization {method!r} (known: {', '.join(METHODS)})")
+    return discretization(method).update(design)
+
+
+def _interpolated(states, prev, c: Fraction) -> dict:
+    """The substitution that evaluates an expression of x at x(t_k + c·dt), x linear."""
+    if c == 0:
+        return dict(zip(states, prev))
+    if c == 1:
+        return {}
+    if c == _HALF:
+        return {x: (xp + x) / 2 for x, xp in zip(states, prev)}
+    r = sp.Rational(c.numerator, c.denominator)
+    return {x: xp + r * (x - xp) for x, xp in zip(states, prev)}
+
+
+def _runge_kutta(design, method: Discretization) -> Update:
     g = Graph()
     states = design.system.states
     prev = previous_symbols(design)
     dt = sp.Dummy("dt", positive=True)
     z = design.z_symbol
-    at_prev = dict(zip(states, prev))
+    tab = method.tableau
+    stages: list[sp.Expr] = []
+    for c, row in zip(tab.c, tab.a):
+        terms = [dt * sp.Rational(a.numerator, a.denominator) * k  # (dt a) k: a stays off k
+                 for a, k in zip(row, stages) if a]
+        z_arg = z + sum(terms) if terms else z
+        stages.append(substitute(design.z_dot, {**_interpolated(states, prev, c), z: z_arg}, g))
+    z_next = z + dt / tab.den * sum(b * k for b, k in zip(tab.b, stages))
+    return _finished(design, method, prev, dt, z_next, g)
 
-    def rhs(xs: dict, zz: sp.Expr) -> sp.Expr:
-        return substitute(design.z_dot, {**xs, z: zz}, g)
 
-    if method == "euler":
-        z_next = z + dt * rhs(at_prev, z)
-    elif method == "rk4":
-        mid = {x: (xp + x) / 2 for x, xp in zip(states, prev)}
-        k1 = rhs(at_prev, z)
-        k2 = rhs(mid, z + dt / 2 * k1)
-        k3 = rhs(mid, z + dt / 2 * k2)
-        k4 = rhs({}, z + dt * k3)
-        z_next = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    else:
-        phi, n, drift, p = (design.output_derivative, design.n, design.drift_derivative, design.p)
-        n_bar = (substitute(n, at_prev, g) + n) / 2
-        d_bar = (substitute(drift, at_prev, g) + drift) / 2
-        w_tilde = (phi - substitute(phi, at_prev, g)) / (n_bar * dt) - d_bar / n_bar
-        a = sp.exp(-design.p0_symbol * n_bar * dt)
-        w_hat_prev = z + substitute(p, at_prev, g)
-        w_hat_next = a * w_hat_prev + (1 - a) * w_tilde
-        z_next = w_hat_next - p
+def _lowpass(design, method: Discretization) -> Update:
+    g = Graph()
+    prev = previous_symbols(design)
+    dt = sp.Dummy("dt", positive=True)
+    z = design.z_symbol
+    at_prev = dict(zip(design.system.states, prev))
+    phi, n, drift, p = (design.output_derivative, design.n, design.drift_derivative, design.p)
+    n_bar = (substitute(n, at_prev, g) + n) / 2
+    d_bar = (substitute(drift, at_prev, g) + drift) / 2
+    w_tilde = (phi - substitute(phi, at_prev, g)) / (n_bar * dt) - d_bar / n_bar
+    a = sp.exp(-design.p0_symbol * n_bar * dt)
+    w_hat_prev = z + substitute(p, at_prev, g)
+    w_hat_next = a * w_hat_prev + (1 - a) * w_tilde
+    return _finished(design, method, prev, dt, w_hat_next - p, g)
+
+
+def _finished(design, method: Discretization, prev, dt, z_next, g: Graph) -> Update:
     z_next = finish(z_next, g)
-    w_hat_next = finish(substitute(design.w_hat, {z: z_next}, g), g)
-    return Update(method, prev, dt, z_next, w_hat_next)
+    w_hat_next = finish(substitute(design.w_hat, {design.z_symbol: z_next}, g), g)
+    return Update(method.name, prev, dt, z_next, w_hat_next)
+
+
+_UPDATES = {RUNGE_KUTTA: _runge_kutta, LOWPASS: _lowpass}

@@ -1,0 +1,310 @@
+"""The DOBC's functions as straight-line C: the pieces of eqs. (3) and (8), the return flags,
+and the choice between the graph-only and the sympy.cse variant of each function.
+
+The sampled functions (``init``, ``observer_update``, ``dobc_step``) are built by the builder of
+the discretization's kind (:mod:`.steps`), from the :class:`Assembly` of one variant.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import sympy as sp
+
+from ...codegen.cnames import C_KEYWORDS, MATH_H, c_field_name
+from ...codegen.cprint import Named, Output, c_number, comment, emit
+from ...codegen.ir import Dag, NotAffine
+from ...design import discrete
+from ...errors import DerivationError
+from ...symbolic.graph import Graph
+from .config import CConfig
+
+#: names the generated functions use for their own parameters and locals
+#: (``stageN`` for each stage of the longest Runge-Kutta tableau)
+FIXED_NAMES = frozenset("""s p x x0 r z z_dot u u_prev dt w_hat z_new u_new w_est p_x
+flags lam phi_x n_x n_bar neg_q decay decay_m1 gain drift_sum innovation drift_0
+drift_u""".split()) | frozenset(
+    f"stage{i + 1}" for i in range(max(len(m.tableau.c) for m in discrete.DISCRETIZATIONS.values()
+                                       if m.tableau is not None)))
+FIXED_NAMES = FIXED_NAMES | frozenset("neg_" + n for n in FIXED_NAMES)
+
+#: calls the sampled functions print as C expressions (``{i}``: argument i).  ``ratio(em, b)``
+#: = em/b, or 1 where b = 0 (em = expm1(b): the limit of expm1(b)/b); ``decay(em, b)`` = exp(b)
+#: from em = expm1(b) as 1 + em where that is exact to an ulp or two (b > -ln 2, a >= 1/2),
+#: else by exp(b) (so one libm call in the usual case, and a exact to an ulp for any b)
+EXPRESSIONS = {
+    "ratio": "({1} != 0.0 ? {0}/{1} : 1.0)",
+    "decay": "({1} > -0.6931471805599453 ? 1.0 + {0} : exp({1}))",
+}
+
+ZDOT_COMMENT = "eq. (3): z_dot = -l(x) g2(x) (z + p(x)) - l(x) (f(x) + g1(x) u)"
+LAM_COMMENT = ("|p0 n(x)| at this sample: the error of eq. (10) decays at this rate; "
+               "dt times it is checked against the step's stability limit")
+
+
+@dataclass
+class CNames:
+    """C names of the model's symbols: struct fields and function locals."""
+    fields: dict          # parameter Symbol (and p0) -> struct field
+    locals: dict          # Symbol -> local variable name in the generated functions
+    renamed: list         # (model name, C field) for parameters that are C keywords
+
+
+def c_names(design) -> CNames:
+    system = design.system
+    taken = set(C_KEYWORDS) | set(MATH_H) | set(FIXED_NAMES)
+    fields, renamed = {}, []
+    for sym in (*system.parameters, design.p0_symbol):
+        f = c_field_name(sym.name)
+        fields[sym] = f
+        if f != sym.name:
+            renamed.append((sym.name, f))
+    local_names = {}
+    for sym in (*system.states, *system.references, *system.parameters, design.p0_symbol):
+        nm = sym.name
+        while nm in taken or re.fullmatch(r"t[0-9]+", nm):
+            nm += "_"
+        taken.add(nm)
+        local_names[sym] = nm
+    return CNames(fields=fields, locals=local_names, renamed=renamed)
+
+
+class Builder:
+    """The DAG of one function: the model's symbols as leaves, the derivation's expressions
+    instantiated at given values of the state, z, u and ŵ.
+
+    With ``replacements`` (from sympy.cse) the expressions contain the cse symbols, resolved in
+    order at each instantiation.
+    """
+
+    def __init__(self, design, names: CNames, exprs: Mapping[str, sp.Expr],
+                 replacements: Sequence = ()) -> None:
+        self.design = design
+        self.names = names
+        self.exprs = exprs
+        self.replacements = list(replacements)
+        self.dag = Dag()
+        system = design.system
+        nx, nr = len(system.states), len(system.references)
+        self.params = {sym: self.dag.leaf(f"p->{names.fields[sym]}", names.locals[sym],
+                                          nx + nr + i)
+                       for i, sym in enumerate((*system.parameters, design.p0_symbol))}
+        self.refs = {sym: self.dag.leaf(f"r[{i}]", names.locals[sym], nx + i)
+                     for i, sym in enumerate(system.references)}
+
+    def states(self, array: str = "x", local: bool = True) -> list[int]:
+        """The state vector read from the C array ``array`` (into locals if ``local``)."""
+        return [self.dag.leaf(f"{array}[{i}]", self.names.locals[x] if local else None, i)
+                for i, x in enumerate(self.design.system.states)]
+
+    def leaf(self, cexpr: str) -> int:
+        return self.dag.leaf(cexpr)
+
+    def instantiate(self, key: str, xs: Sequence[int], z: int | None = None,
+                    u: int | None = None, w_hat: int | None = None) -> int:
+        """The expression ``key`` of the derivation at the state ``xs`` (and z, u, ŵ)."""
+        d = self.design
+        system = d.system
+        names = dict(self.params)
+        names.update(self.refs)
+        names.update(zip(system.states, xs))
+        if z is not None:
+            names[d.z_symbol] = z
+        if u is not None:
+            names[system.input] = u
+        if w_hat is not None:
+            names[d.w_hat_symbol] = w_hat
+        expr = self.exprs[key]
+        if self.replacements:
+            needed = expr.free_symbols
+            for sym, e in reversed(self.replacements):  # only the replacements this one uses
+                if sym in needed:
+                    needed |= e.free_symbols
+            for sym, e in self.replacements:
+                if sym in needed:
+                    names[sym] = self.dag.from_sympy(e, names)
+        return self.dag.from_sympy(expr, names)
+
+    def split(self, root: int, variable: int) -> tuple[int, int]:
+        """(part free of ``variable``, its coefficient): the observer is affine in z and u."""
+        try:
+            return self.dag.split(root, variable)
+        except NotAffine as e:
+            reason = f" ({e.reason})" if e.reason else ""
+            raise DerivationError(f"the observer is not affine in the input{reason}: the C "
+                                  "backend cannot split it") from None
+
+    def lam(self, xs: Sequence[int]) -> int:
+        """|p0 n(x)|: the rate the error of eq. (10) decays at, at the sample ``xs``."""
+        d = self.dag
+        return d.call("fabs", [d.times(self.params[self.design.p0_symbol],
+                                       self.instantiate("n", xs))])
+
+
+def expression_table(design, method) -> dict:
+    """The derivation's expressions the functions are built from, by key."""
+    exprs = {"z_dot": design.z_dot, "w_hat": design.w_hat, "p": design.p, "n": design.n}
+    if method.kind == discrete.LOWPASS:
+        exprs["phi"] = design.output_derivative
+        exprs["drift"] = design.drift_derivative
+    if design.control is not None:
+        exprs["control"] = design.control
+    return exprs
+
+
+@dataclass
+class CFunction:
+    """One generated function: its body (lines) and its operation count; for the int
+    functions also the return-flag code before (``prologue``) and after (``epilogue``) the body,
+    whose arithmetic is included in ``ops`` and whose comparisons are ``comparisons``."""
+    body: list
+    ops: int
+    prologue: list = field(default_factory=list)
+    epilogue: list = field(default_factory=list)
+    comparisons: int = 0
+
+
+def domain_box(design) -> list[tuple[int, sp.Symbol, float, float]]:
+    """(index, state, lower, upper) for each state with [domain] bounds, in state order."""
+    system = design.system
+    dom = system.domain or {}
+    return [(i, x, float(dom[x][0]), float(dom[x][1]))
+            for i, x in enumerate(system.states) if x in dom]
+
+
+class Assembly:
+    """What the functions of one variant share: the design, the config, the C names, the
+    expressions (after sympy.cse in variant 1) and the names the printer may not take."""
+
+    def __init__(self, design, config: CConfig, names: CNames, use_cse: bool) -> None:
+        self.design = design
+        self.config = config
+        self.method = config.method
+        self.names = names
+        exprs = expression_table(design, self.method)
+        self.replacements: list = []
+        if use_cse:
+            keys = list(exprs)
+            symbols = sp.numbered_symbols("_cse", real=True)
+            self.replacements, reduced = sp.cse([exprs[k] for k in keys], symbols=symbols)
+            exprs = dict(zip(keys, reduced))
+        self.exprs = exprs
+        self.taken = (set(C_KEYWORDS) | set(MATH_H) | set(FIXED_NAMES)
+                      | set(names.locals.values()))
+
+    def builder(self) -> Builder:
+        """A fresh DAG for one function."""
+        return Builder(self.design, self.names, self.exprs, self.replacements)
+
+    def function(self, b: Builder, outputs: list[Output], named: Sequence[Named] = (),
+                 flags: bool = False) -> CFunction:
+        """The printed function of ``b``'s outputs; with ``flags`` the return-flag code."""
+        cfg = self.config
+        blk = emit(b.dag, outputs, list(named), self.taken, inline_limit=cfg.inline_limit,
+                   expressions=EXPRESSIONS, width=cfg.comment_width)
+        check_store_order(blk.lines)
+        if not flags:
+            return CFunction(blk.lines, blk.ops)
+        pro, epi, ops, cmp = flag_code(self.design, self.method, blk.text,
+                                       cfg.flag_comment_width)
+        return CFunction(blk.lines, blk.ops + ops, pro, epi, cmp)
+
+    def pieces(self) -> dict[str, CFunction]:
+        """observer_rhs, disturbance_estimate and control: eqs. (3), (6) and (8) as they are."""
+        out = {}
+        b = self.builder()
+        xs = b.states()
+        zd = b.instantiate("z_dot", xs, z=b.leaf("z[0]"), u=b.leaf("u"))
+        out["observer_rhs"] = self.function(b, [Output("z_dot[0] = {};", zd, ZDOT_COMMENT)])
+        b = self.builder()
+        xs = b.states()
+        w = b.instantiate("w_hat", xs, z=b.leaf("z[0]"))
+        out["disturbance_estimate"] = self.function(b, [
+            Output("return {};", w, "eq. (3): w_hat = z + p(x), p(x) = p0 L_f^(rho-1) h(x) (6)")])
+        if self.design.control is not None:
+            b = self.builder()
+            xs = b.states()
+            uc = b.instantiate("control", xs, w_hat=b.leaf("w_hat"))
+            out["control"] = self.function(b, [Output(
+                "return {};", uc, "eq. (8): u = alpha(x, r) + beta(x) w_hat, beta = -g0 "
+                                  "(Theorem 3)")])
+        return out
+
+
+def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list, list, int, int]:
+    """The return flags of an int function: (prologue, epilogue, operations, comparisons).
+
+    ``NAME_WSTEP`` for a method with a step limit when dt·|p0 n(x)| reaches it at the samples
+    the step uses (the previous one, kept in ``s->lam``, and the new one if a stage is there);
+    ``NAME_WDOMAIN`` when x is outside the [domain] box (NaN counts as outside).  The prologue
+    runs before the body, while ``s`` still holds the previous sample.  ``text`` holds the C
+    text of the body's named values (``lam``, ``x[i]``).
+    """
+    name = design.system.name
+    pro: list[str] = []
+    epi: list[str] = []
+    ops = comparisons = 0
+    var = False
+    if method.step_limit is not None:
+        lim = c_number(method.step_limit)
+        at_new = method.tableau is not None and method.tableau.uses_new_sample
+        where = ("the previous one, its |p0 n| kept in s->lam, and the new one, checked below"
+                 if at_new else "the previous one, its |p0 n| kept in s->lam")
+        pro += comment("", f"{name}_WSTEP: {method.title} on eq. (3) is stable only for dt "
+                           f"|p0 n(x)| < {lim} at the samples it uses ({where})", width)
+        pro.append(f"int flags = dt*s->lam >= {lim} ? {name}_WSTEP : 0;")
+        ops += 1
+        comparisons += 1
+        var = True
+        if at_new:
+            epi += comment("", f"{name}_WSTEP at the new sample, the last stage's", width)
+            epi += [f"if (dt*{text['lam']} >= {lim}) {{", f"    flags |= {name}_WSTEP;", "}"]
+            ops += 1
+            comparisons += 1
+    box = domain_box(design)
+    if box:
+        conds = []
+        for i, _x, lo, hi in box:
+            v = text.get(f"x[{i}]", f"x[{i}]")
+            conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
+        comparisons += 2 * len(box)
+        where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
+        epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}; NaN "
+                           "counts as outside); the results above are computed all the same", width)
+        line = "if (" + conds[0]
+        for cond in conds[1:]:
+            if len(line) + len(cond) + 4 > 92:
+                epi.append(line + " ||")
+                line = "    " + cond
+            else:
+                line += " || " + cond
+        epi.append(line + ") {")
+        epi += [f"    flags |= {name}_WDOMAIN;" if var else f"    return {name}_WDOMAIN;", "}"]
+    epi.append("return flags;" if var else "return 0;")
+    return pro, epi, ops, comparisons
+
+
+_STORE = re.compile(r"^\s*s->(\w+)(?:\[\d+\])? = (.*);$")
+
+
+def check_store_order(lines: Sequence[str]) -> None:
+    """No statement reads a field of s after an earlier statement of the block stored it (the
+    previous sample's values must be read before they are overwritten)."""
+    written: set[str] = set()
+    for line in lines:
+        code = re.sub(r"/\*.*?\*/", "", line)
+        m = _STORE.match(code)
+        rhs = m.group(2) if m else code
+        for f in re.findall(r"s->(\w+)", rhs):
+            if f in written:
+                raise AssertionError(f"generated code reads s->{f} after storing it: {line}")
+        if m:
+            written.add(m.group(1))
+
+
+def small(design, config: CConfig) -> bool:
+    """Whether every expression is small enough for sympy.cse to be tried."""
+    g = Graph()
+    return all(g.tree_ops(e) <= config.cse_tree_limit
+               for e in expression_table(design, config.method).values())

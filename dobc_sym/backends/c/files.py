@@ -1,0 +1,296 @@
+"""The files of the C target: the functions chosen per variant, the template context, and the
+rendering of ``templates/c/*.j2``."""
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+from importlib import resources
+from pathlib import Path
+
+import jinja2
+import sympy as sp
+
+from ...codegen.cnames import is_c_identifier
+from ...codegen.cprint import c_number, comment
+from ...design import discrete
+from ...errors import ModelError
+from ...symbolic.graph import Graph, distinct_ops
+from .assembly import Assembly, CFunction, c_names, domain_box, small
+from .config import CConfig
+from .signatures import FunctionSpec, function_specs
+from .steps import sampled_functions
+
+#: the return values of the int functions (NAME_EDT is an error, the others are warning bits)
+RETURN_CODES = {"EDT": -1, "WDOMAIN": 1, "WSTEP": 2}
+
+#: the functions that return flags and check dt first
+_SAMPLED = ("observer_update", "dobc_step")
+
+
+def _variant(design, config: CConfig, names, use_cse: bool) -> dict[str, CFunction]:
+    asm = Assembly(design, config, names, use_cse)
+    return {**asm.pieces(), **sampled_functions(asm)}
+
+
+def choose(design, config: CConfig, names) -> tuple[dict[str, CFunction], dict]:
+    """Per function, the fewer operations of the graph-only and the sympy.cse variants."""
+    graph = _variant(design, config, names, False)
+    chosen = dict(graph)
+    how = {k: "graph" for k in graph}
+    if small(design, config):
+        cse = _variant(design, config, names, True)
+        for k, fn in cse.items():
+            if fn.ops < graph[k].ops:
+                chosen[k] = fn
+                how[k] = "sympy.cse"
+    return chosen, how
+
+
+# ============================================================================ templates
+
+def _package_template(name: str) -> str | None:
+    try:
+        node = resources.files("dobc_sym.templates").joinpath("c").joinpath(name)
+        if node.is_file():
+            return node.read_text(encoding="utf-8")
+    except (ImportError, OSError, TypeError, ValueError):
+        return None
+    return None
+
+
+def _source_template(name: str) -> str | None:
+    path = Path(__file__).resolve().parents[3] / "templates" / "c" / name
+    if path.is_file():
+        return path.read_text(encoding="utf-8")
+    return None
+
+
+def template_env() -> jinja2.Environment:
+    """Jinja2 for templates/c: from the installed package first, else the source tree."""
+    def load(name: str):
+        for get in (_package_template, _source_template):
+            text = get(name)
+            if text is not None:
+                return text
+        return None
+
+    return jinja2.Environment(loader=jinja2.FunctionLoader(load), trim_blocks=True,
+                              lstrip_blocks=True, undefined=jinja2.StrictUndefined,
+                              keep_trailing_newline=True, autoescape=False)
+
+
+# ============================================================================ the context
+
+def _uses(body: list[str], ident: str) -> bool:
+    pat = re.compile(r"(?<![\w>.])" + re.escape(ident) + r"(?!\w)")
+    for line in body:
+        code = re.sub(r"/\*.*?\*/", "", line)
+        if pat.search(code):
+            return True
+    return False
+
+
+def _formula_rows(design) -> list[tuple[str, str]]:
+    g = Graph()
+
+    def show(e) -> str:
+        if e is None:
+            return "-"
+        if g.tree_ops(e) <= 400:
+            return sp.sstr(e)
+        return f"(a shared graph of {distinct_ops([e])} operations)"
+
+    rows = [("L_f^(rho-1) h", show(design.output_derivative)),
+            ("n = L_g2 L_f^(rho-1) h", show(design.n)),
+            ("p0", c_number(float(design.p0))),
+            ("p = p0 L_f^(rho-1) h (6)", show(design.p))]
+    rows += [(f"l[{i}] = dp/d{x} (5)", show(e)) for i, (x, e) in
+             enumerate(zip(design.system.states, design.l))]
+    rows += [("dz/dt (3)", show(design.z_dot)), ("w_hat (3)", show(design.w_hat))]
+    if design.control is not None:
+        rows += [("alpha", show(design.alpha)), ("beta = -g0 (Theorem 3)", show(design.beta)),
+                 ("u = alpha + beta w_hat (8)", show(design.control))]
+    return [(k, v.replace("|", "\\|")) for k, v in rows]
+
+
+def _source_info(design) -> tuple[str, str | None]:
+    src = design.system.source
+    if not src:
+        return "the Python API", None
+    try:
+        digest = hashlib.sha256(Path(src).read_bytes()).hexdigest()
+    except OSError:
+        digest = None
+    return src, digest
+
+
+def _finite(value) -> float | None:
+    """A derivation quantity as a finite float, or None (absent, symbolic or infinite)."""
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
+    """The fields of NAME_state (opaque to users): what the method keeps between samples."""
+    if method.kind == discrete.LOWPASS:
+        u_text = ("the input over the next interval: the last u of dobc_step, 0 after init"
+                  if has_ctrl else "unused (no controller)")
+        rows = [("w_hat", "double w_hat;", "w_hat at the last sample (eq. 3)"),
+                ("phi", "double phi;",
+                 "phi = L_f^(rho-1) h at the last sample (p = p0 phi, eq. 6)"),
+                ("n", "double n;", "n = L_g2 L_f^(rho-1) h at the last sample"),
+                ("drift_0", "double drift_0;", "D = L_(f+g1 u) L_f^(rho-1) h at the last sample,"),
+                ("drift_u", "double drift_u;", "  D = drift_0 + drift_u*u"),
+                ("u", "double u;", u_text)]
+    else:
+        u_text = ("the input the rate assumes: the last u of dobc_step, 0 after init"
+                  if has_ctrl else "the input the rate assumes: 0 (no controller)")
+        rows = [("z", "double z;", "observer state z of eq. (3) at the last sample"),
+                ("rate_z", "double rate_z;", "dz/dt over the interval after the last sample:"),
+                ("rate_0", "double rate_0;",
+                 "  rate_z*z + rate_0 + rate_u*(u_applied - u), eq. (3) there"),
+                ("rate_u", "double rate_u;", ""),
+                ("lam", "double lam;", f"|p0 n(x)| at the last sample (the {name}_WSTEP test)"),
+                ("u", "double u;", u_text),
+                ("x", f"double x[{name}_NX];", "the last sample")]
+    if tuple(f for f, _, _ in rows) != method.state:
+        raise AssertionError(f"NAME_state of {method.name} does not hold {method.state}")
+    width = max(len(d) for _, d, _ in rows) + 2
+    return [{"decl": d, "pad": " " * (width - len(d)), "comment": c} for _, d, c in rows]
+
+
+def _function_rows(name: str, specs: dict[str, FunctionSpec], fns: dict[str, CFunction],
+                   how: dict) -> list[dict]:
+    """The definitions of the .c, in file order (params_default is the template's own)."""
+    rows = []
+    for key, spec in specs.items():
+        if key not in fns:
+            continue
+        fn = fns[key]
+        prologue, epilogue = [], []
+        if key in _SAMPLED:
+            prologue = ["if (!(dt >= 0.0 && dt < HUGE_VAL)) {", f"    return {name}_EDT;", "}",
+                        *fn.prologue]
+            epilogue = list(fn.epilogue)
+        code = fn.body + prologue + epilogue
+        prologue = [f"(void){prm};" for prm in spec.param_names if not _uses(code, prm)] \
+            + prologue
+        rows.append({"name": spec.c_name, "key": key, "signature": spec.definition,
+                     "doc": spec.doc, "ops": fn.ops, "comparisons": fn.comparisons,
+                     "prologue": prologue, "body": fn.body, "epilogue": epilogue,
+                     "cse": how[key]})
+    return rows
+
+
+def _param_rows(design, names) -> list[dict]:
+    """The fields of NAME_params: the model's parameters in file order, then p0."""
+    rows = []
+    plist = [*design.system.parameters.items(), (design.p0_symbol, design.p0)]
+    width = max(len(names.fields[s]) for s, _ in plist)
+    for sym, value in plist:
+        field_ = names.fields[sym]
+        value_c = c_number(float(value))
+        if sym is design.p0_symbol:
+            text = f"observer gain of eq. (6), default {value_c} ({design.p0_source})"
+        elif field_ != sym.name:
+            text = f"the model's \"{sym.name}\" (a C keyword), default {value_c}"
+        else:
+            text = f"default {value_c}"
+        rows.append({"field": field_, "name": sym.name, "value": value_c, "comment": text,
+                     "pad": " " * (width - len(field_) + 2)})
+    return rows
+
+
+def _warning_docs(design, method) -> tuple[str, str]:
+    """The header's texts of NAME_WDOMAIN and NAME_WSTEP."""
+    system = design.system
+    box = domain_box(design)
+    if box:
+        where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
+        free = [x.name for x in system.states if x not in (system.domain or {})]
+        wdomain = (f"warning bit: x lies outside the model's [domain] box, over which n0 and "
+                   f"n_max are certified: {where}" + (f" ({', '.join(free)} unbounded)"
+                                                       if free else "")
+                   + "; a NaN counts as outside")
+    else:
+        wdomain = "warning bit: x outside the [domain] box; never set: the model has no [domain]"
+    if method.step_limit is not None:
+        used = ("at the previous or the new sample" if method.tableau.uses_new_sample
+                else "at the previous sample, whose rate the step takes")
+        wstep = (f"warning bit: dt |p0 n(x)| >= {c_number(method.step_limit)}, the stability "
+                 f"limit of {method.name} on the error dynamics (eq. 10), {used}: the estimate "
+                 f"may diverge")
+    else:
+        wstep = (f"warning bit: dt past the discretization's stability limit; never set by "
+                 f"{method.name}, which is stable for every dt > 0")
+    return wdomain, wstep
+
+
+def context(design, config: CConfig, version: str) -> dict:
+    """The template variables of the three files."""
+    method = config.method
+    system = design.system
+    name = system.name
+    if not is_c_identifier(name):
+        raise ModelError(f"the model name {name!r} is not a C identifier", field="name")
+    names = c_names(design)
+    fns, how = choose(design, config, names)
+    has_ctrl = design.control is not None
+    n_refs = len(system.references) if has_ctrl else 0
+    specs = function_specs(name, n_refs, has_ctrl, method.summary)
+    p0 = abs(float(design.p0))
+    n0, n_max = _finite(design.n0), _finite(design.n_max)
+    max_euler = _finite(design.max_euler_step) if n_max else None
+    limit = method.step_limit
+    dt_bound = f"{limit / (p0 * n_max):.6g}" if limit is not None and n_max and p0 else None
+    wdomain, wstep = _warning_docs(design, method)
+    source, digest = _source_info(design)
+    states = [x.name for x in system.states]
+    refs = [r.name for r in system.references]
+    return {
+        "name": name, "guard": f"{name.upper()}_DOBC_H", "version": version, "source": source,
+        "source_sha256": digest, "discretization": method.name,
+        "discretization_text": method.summary,
+        "nx": len(states), "nr": n_refs,
+        "state_list": ", ".join(f"x[{i}] = {s}" for i, s in enumerate(states)),
+        "ref_list": ", ".join(f"r[{i}] = {r}" for i, r in enumerate(refs)),
+        "state_names": ", ".join(states), "input_name": system.input.name,
+        "disturbance_name": system.disturbance.name, "rho": design.relative_degree,
+        "has_control": has_ctrl, "params": _param_rows(design, names),
+        "renamed": names.renamed, "specs": specs,
+        "api": [specs[k] for k in ("init", *_SAMPLED) if k in specs],
+        "pieces": [specs[k] for k in ("observer_rhs", "disturbance_estimate", "control")
+                   if k in specs],
+        "functions": _function_rows(name, specs, fns, how), "formulas": _formula_rows(design),
+        "dt_bound": dt_bound, "state_fields": _state_fields(name, method, has_ctrl),
+        "codes": RETURN_CODES, "wdomain_doc": comment("", wdomain),
+        "wstep_doc": comment("", wstep),
+        "step_limit": c_number(limit) if limit is not None else None,
+        "step_at_new_sample": method.tableau is not None and method.tableau.uses_new_sample,
+        "domain": [{"state": x.name, "index": i, "lo": c_number(lo), "hi": c_number(hi)}
+                   for i, x, lo, hi in domain_box(design)],
+        "unbounded": [x.name for x in system.states if x not in (system.domain or {})],
+        "n0": f"{n0:.6g}" if n0 is not None else None,
+        "n_max": f"{n_max:.6g}" if n_max is not None else None,
+        "p0_value": c_number(float(design.p0)),
+        "max_euler_step": f"{max_euler:.6g}" if max_euler is not None else None,
+        "n0_method": design.n0_method,
+    }
+
+
+def render(design, config: CConfig, version: str) -> dict[str, str]:
+    """``{NAME_dobc.h, NAME_dobc.c, README.md}`` as text."""
+    ctx = context(design, config, version)
+    env = template_env()
+    name = ctx["name"]
+    return {
+        f"{name}_dobc.h": env.get_template("NAME_dobc.h.j2").render(**ctx),
+        f"{name}_dobc.c": env.get_template("NAME_dobc.c.j2").render(**ctx),
+        "README.md": env.get_template("README.md.j2").render(**ctx),
+    }

@@ -1,0 +1,194 @@
+"""The C printer: straight-line C99 from the DAG, through the three-address lowering.
+
+It knows C, not what the code computes: the caller names the outputs (:class:`Output`), the
+quantities to print as named locals (:class:`Named`), the names already taken, and any call that
+prints as an expression rather than a libm call.
+"""
+from __future__ import annotations
+
+import math
+import textwrap
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+from ..errors import DerivationError
+from .ir import Dag
+from .lower import low_kids, low_order, lower
+
+_PREC = {"add": 1, "sub": 1, "mul": 2, "div": 2, "neg": 3}
+
+
+def c_number(v: float) -> str:
+    """A double literal that reads back as exactly ``v``."""
+    if not math.isfinite(v):
+        raise DerivationError(f"the C backend met a non-finite number ({v})")
+    text = repr(float(v))
+    if "e" not in text and "." not in text:
+        text += ".0"
+    return text
+
+
+def comment(indent: str, text: str, width: int = 100) -> list[str]:
+    """A C comment, wrapped to ``width`` columns."""
+    first = f"{indent}/* "
+    if len(first) + len(text) + 3 <= width:
+        return [f"{first}{text} */"]
+    body = textwrap.wrap(text, width - len(first) - 3)
+    lines = [first + body[0]] + [f"{indent}   {b}" for b in body[1:]]
+    lines[-1] += " */"
+    return lines
+
+
+@dataclass
+class Output:
+    """One result of a block: ``stmt`` with ``{}`` for the expression (e.g. ``*z_dot = {};``)."""
+    stmt: str
+    node: int
+    comment: str | None = None
+
+
+@dataclass
+class Named:
+    """A quantity printed as its own named local, with a comment (which equation it is)."""
+    name: str
+    node: int
+    comment: str
+
+
+@dataclass
+class Block:
+    """Straight-line C for several outputs of one DAG.
+
+    ``text`` maps each :class:`Named` quantity's name and each leaf's C lvalue (``x[0]``) to
+    the C text that holds its value after the block (a local, or the lvalue itself), for code
+    printed after it."""
+    lines: list[str]
+    ops: int
+    text: dict
+
+
+#: functions of the table whose C spelling is an expression, not a libm call: ``{i}`` is the
+#: text of argument i
+EXPRESSIONS = {"sign": "(double)(({0} > 0.0) - ({0} < 0.0))"}
+
+
+def _uses_of(template: str, nargs: int) -> tuple[int, ...]:
+    """How often each argument appears in an expression template."""
+    return tuple(template.count("{%d}" % i) for i in range(nargs))
+
+
+def emit(dag: Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set[str],
+         indent: str = "    ", inline_limit: int = 72,
+         expressions: Mapping[str, str] | None = None, width: int = 100) -> Block:
+    """Straight-line C for ``outputs`` (and the ``named`` quantities they use) of ``dag``.
+
+    A node used once is printed inline, one used more often (or longer than ``inline_limit``)
+    becomes a ``const double`` temporary ``tN`` (no name in ``taken``), in a deterministic
+    order.  ``expressions`` maps further call names to C expression templates (``{i}`` for
+    argument i; see :data:`EXPRESSIONS`); comments are wrapped to ``width`` columns.
+
+    About 110 lines on purpose: one pass over the lowered code in order, whose steps share the
+    text and precedence of every node printed so far.
+    """
+    templates = dict(EXPRESSIONS)
+    templates.update(expressions or {})
+    roots = [o.node for o in outputs] + [nm.node for nm in named]
+    low, low_roots, ir_to_low = lower(dag, roots)
+    out_roots = low_roots[:len(outputs)]
+    named_low: dict[int, Named] = {}
+    for nm, lr in zip(named, low_roots[len(outputs):]):
+        if low.op[lr] not in ("leaf", "const"):
+            named_low.setdefault(lr, nm)
+    order = low_order(low, out_roots)
+    reach = set(order)
+    for nm, lr in zip(named, low_roots[len(outputs):]):
+        # a named quantity whose sign the parents absorbed (a sum stored as the negation of
+        # its sign-normalised form): name the value that is computed, -quantity
+        sc = dag.scale_of(nm.node)
+        if lr not in reach and sc is not None and sc[1] == -1.0:
+            child = ir_to_low[sc[0]]
+            if child in reach and low.op[child] not in ("leaf", "const"):
+                named_low.setdefault(child, Named("neg_" + nm.name, sc[0],
+                                                  f"{nm.comment} (neg_{nm.name} = -{nm.name})"))
+    named_low = {k: v for k, v in named_low.items() if k in reach}
+    ops = sum(1 for n in order if low.op[n] not in ("leaf", "const"))
+
+    uses: dict[int, int] = {}
+    for n in order:
+        kids = low_kids(low, n)
+        template = templates.get(low.args[n][0]) if low.op[n] == "call" else None
+        mults = _uses_of(template, len(kids)) if template else ()
+        for i, c in enumerate(kids):
+            uses[c] = uses.get(c, 0) + (mults[i] if i < len(mults) else 1)
+    for r in out_roots:
+        uses[r] = uses.get(r, 0) + 1
+
+    text: dict[int, str] = {}
+    prec: dict[int, int] = {}
+    lines: list[str] = []
+    counter = [0]
+    used_names = set(taken)
+
+    def fresh() -> str:
+        while True:
+            counter[0] += 1
+            name = f"t{counter[0]}"
+            if name not in used_names:
+                used_names.add(name)
+                return name
+
+    def wrap(c: int, need: int, right: bool = False) -> str:
+        p = prec[c]
+        if p < need or (right and p == need):
+            return f"({text[c]})"
+        return text[c]
+
+    leaves_used: list[tuple] = []
+    for n in order:
+        op = low.op[n]
+        a = low.args[n]
+        if op == "leaf":
+            cexpr, local, rank = a
+            text[n], prec[n] = (local or cexpr), 9
+            if local:
+                leaves_used.append((rank, local, cexpr))
+            continue
+        if op == "const":
+            text[n] = c_number(a[0])
+            prec[n] = 9 if a[0] >= 0 else 3
+            continue
+        if op == "call":
+            name, *args = a
+            if name in templates:
+                s = templates[name].format(*(text[x] for x in args))
+            else:
+                s = f"{name}({', '.join(text[x] for x in args)})"
+            p = 9
+        elif op == "neg":
+            s = "-" + wrap(a[0], 4)
+            p = 3
+        else:
+            p = _PREC[op]
+            sym = {"add": " + ", "sub": " - ", "mul": "*", "div": "/"}[op]
+            s = wrap(a[0], p) + sym + wrap(a[1], p, right=True)
+        nm = named_low.get(n)
+        if nm is not None:
+            lines += comment(indent, nm.comment, width)
+            lines.append(f"{indent}const double {nm.name} = {s};")
+            text[n], prec[n] = nm.name, 9
+        elif uses.get(n, 0) >= 2 or (len(s) > inline_limit and n not in out_roots):
+            t = fresh()
+            lines.append(f"{indent}const double {t} = {s};")
+            text[n], prec[n] = t, 9
+        else:
+            text[n], prec[n] = s, p
+    for o, r in zip(outputs, out_roots):
+        if o.comment:
+            lines += comment(indent, o.comment, width)
+        lines.append(indent + o.stmt.format(text[r]))
+    decl = [f"{indent}const double {local} = {cexpr};" for _, local, cexpr in sorted(leaves_used)]
+    texts = {cexpr: local for _, local, cexpr in leaves_used}
+    for nm, lr in zip(named, low_roots[len(outputs):]):
+        if lr in text:
+            texts[nm.name] = text[lr] if prec.get(lr, 0) >= 9 else f"({text[lr]})"
+    return Block(lines=decl + lines, ops=ops, text=texts)

@@ -1,0 +1,177 @@
+"""Lowering of the DAG to three-address code (binary operations), and operation counts.
+
+Integer powers become multiplications (x³ → x·x·x, shared squares), a denominator used by
+several products becomes one reciprocal, half-integer powers use sqrt (already in the DAG).
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+from ..errors import DerivationError
+from .ir import Dag
+
+
+class Low:
+    """Binary operations (three-address code) with value numbering."""
+
+    def __init__(self) -> None:
+        self.op: list[str] = []
+        self.args: list[tuple] = []
+        self._table: dict = {}
+
+    def node(self, op: str, args: tuple) -> int:
+        key = (op, args)
+        hit = self._table.get(key)
+        if hit is None:
+            hit = self._table[key] = len(self.op)
+            self.op.append(op)
+            self.args.append(args)
+        return hit
+
+
+def lower(dag: Dag, roots: Sequence[int]) -> tuple[Low, list[int], dict[int, int]]:
+    """Lower the DAG reachable from ``roots`` to binary operations: (the code, the lowered
+    roots, DAG node -> lowered node).
+
+    One function of about 100 lines on purpose: a single post-order pass applies each kind's
+    rule, and the rules share the power cache and the shared reciprocals.
+    """
+    order = postorder(dag, roots)
+    # a denominator used by two or more products becomes one reciprocal
+    den_uses: dict[int, int] = {}
+    for n in order:
+        if dag.kind[n] == "mul":
+            for c, e in dag.data[n]:
+                if e < 0:
+                    den_uses[c] = den_uses.get(c, 0) + 1
+    shared_recip = {c for c, k in den_uses.items() if k >= 2}
+
+    low = Low()
+    out: dict[int, int] = {}
+    powers: dict[tuple[int, int], int] = {}
+    one = low.node("const", (1.0,))
+
+    def power(base_low: int, k: int) -> int:
+        if k == 1:
+            return base_low
+        hit = powers.get((base_low, k))
+        if hit is None:
+            if k % 2 == 0:
+                h = power(base_low, k // 2)
+                hit = low.node("mul", (h, h))
+            else:
+                hit = low.node("mul", (power(base_low, k - 1), base_low))
+            powers[(base_low, k)] = hit
+        return hit
+
+    def product(items: list[int]) -> int:
+        acc = items[0]
+        for it in items[1:]:
+            acc = low.node("mul", (acc, it))
+        return acc
+
+    def const(v: float) -> int:
+        return low.node("const", (v,))
+
+    for n in order:
+        k = dag.kind[n]
+        if k == "leaf":
+            out[n] = low.node("leaf", (dag.data[n], *dag.leaf_local[n]))
+        elif k == "unknown":
+            raise DerivationError(f"the variable {dag.data[n]!r} was to be split off, but it is "
+                                  "left in the code to print")
+        elif k == "const":
+            out[n] = const(dag.data[n])
+        elif k == "call":
+            name, args = dag.data[n]
+            out[n] = low.node("call", (name, *(out[a] for a in args)))
+        elif k == "mul":
+            num, den = [], []
+            for c, e in dag.data[n]:
+                if e > 0:
+                    num.append(power(out[c], e))
+                elif c in shared_recip:
+                    num.append(power(low.node("div", (one, out[c])), -e))
+                else:
+                    den.append(power(out[c], -e))
+            if den:
+                out[n] = low.node("div", (product(num) if num else one, product(den)))
+            else:
+                out[n] = product(num)
+        else:  # lin
+            c0, terms = dag.data[n]
+            parts = []
+            for c, coef in terms:
+                a = abs(coef)
+                t = out[c] if a == 1.0 else low.node("mul", (const(a), out[c]))
+                parts.append((t, coef > 0))
+            if c0 == 0.0 and len(parts) == 1:
+                c, coef = terms[0]
+                if coef == -1.0:
+                    out[n] = low.node("neg", (out[c],))
+                else:
+                    out[n] = low.node("mul", (const(coef), out[c]))
+                continue
+            first = next((i for i, (_, pos) in enumerate(parts) if pos), None)
+            if first is not None:
+                acc = parts[first][0]
+                rest = parts[:first] + parts[first + 1:]
+            elif c0 > 0:
+                acc = const(c0)
+                rest = parts
+                c0 = 0.0
+            else:
+                acc = low.node("neg", (parts[0][0],))
+                rest = parts[1:]
+            for t, pos in rest:
+                acc = low.node("add" if pos else "sub", (acc, t))
+            if c0 > 0:
+                acc = low.node("add", (acc, const(c0)))
+            elif c0 < 0:
+                acc = low.node("sub", (acc, const(-c0)))
+            out[n] = acc
+    return low, [out[r] for r in roots], out
+
+
+def post_order(roots: Sequence[int], kids) -> list[int]:
+    """Post-order of the nodes under ``roots``, each once; ``kids(n)`` lists n's arguments."""
+    seen: set[int] = set()
+    result: list[int] = []
+    for root in roots:
+        stack = [(root, False)]
+        while stack:
+            n, ready = stack.pop()
+            if ready:
+                result.append(n)
+                continue
+            if n in seen:
+                continue
+            seen.add(n)
+            stack.append((n, True))
+            stack.extend((c, False) for c in reversed(kids(n)) if c not in seen)
+    return result
+
+
+def postorder(dag: Dag, roots: Sequence[int]) -> list[int]:
+    """Post-order of the DAG nodes under ``roots``."""
+    return post_order(roots, dag.kids)
+
+
+def low_kids(low: Low, n: int) -> tuple:
+    """The arguments of the lowered node n."""
+    op = low.op[n]
+    if op in ("leaf", "const"):
+        return ()
+    if op == "call":
+        return low.args[n][1:]
+    return low.args[n]
+
+
+def low_order(low: Low, roots: Sequence[int]) -> list[int]:
+    """Post-order of the lowered nodes under ``roots``."""
+    return post_order(roots, lambda n: low_kids(low, n))
+
+
+def count_ops(low: Low, roots: Sequence[int]) -> int:
+    """Arithmetic operations and function calls reachable from ``roots`` (each node once)."""
+    return sum(1 for n in low_order(low, roots) if low.op[n] not in ("leaf", "const"))
