@@ -9,6 +9,7 @@ from dataclasses import replace
 from . import __version__
 from .backends.base import BACKENDS, generate
 from .design.derivation import derive
+from .design.discrete import discretization
 from .errors import DobcError, ModelError
 from .model import load_model
 from .output import write_files
@@ -90,6 +91,11 @@ def _generate(args) -> int:
         if key not in BACKENDS[args.target].options:
             takes = [b.name for b in BACKENDS.values() if key in b.options]
             raise ModelError(f"--{key} applies to --target {' and '.join(takes)} only")
+    if args.discretization is not None:
+        try:
+            discretization(args.discretization)
+        except ModelError as e:
+            raise e.located(field="--discretization") from None
     design = derive(load_model(args.model), time_budget=_budget(args))
     _warn(args, design)
     files = generate(design, args.target, out=args.out, force=args.force, **options)

@@ -20,6 +20,7 @@ from ..symbolic.certify import check_denominators
 from ..symbolic.graph import Graph, distinct_ops, finish
 from . import printing
 from .control import Controller, Matching, controller, matching
+from .discrete import step_limit
 from .observer import (P0, W_HAT, Z, NBounds, Observer, OutputChain, RelativeDegree, choose_p0,
                        disturbance_relative_degree, n_bounds, observer)
 
@@ -105,8 +106,9 @@ class Derivation:
 
     @property
     def max_euler_step(self) -> sp.Expr:
-        """2/(|p0|·n_max): forward Euler on (3) is stable only for dt below this."""
-        return 2 / (abs(self.p0) * self.n_max)
+        """c/(|p0|·n_max), c = 2 the step limit of the euler entry of the registry: forward Euler
+        on (3) is stable only for dt below this."""
+        return sp.Rational(str(step_limit("euler"))) / (abs(self.p0) * self.n_max)
 
     @property
     def name(self) -> str:

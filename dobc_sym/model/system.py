@@ -13,13 +13,10 @@ from typing import Any, Mapping, Sequence
 
 import sympy as sp
 
+from ..codegen.cnames import C_KEYWORDS
 from ..errors import ModelError
 from .parse import check_name, number
 
-C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern
-float for goto if inline int long register restrict return short signed sizeof static struct
-switch typedef union unsigned void volatile while _Bool _Complex _Imaginary bool true false
-NULL main""".split())
 
 MAX_STATES = 200
 

@@ -10,14 +10,15 @@ import casadi as ca
 import numpy as np
 
 from ..codegen.casadi import Translator, to_casadi
-from ..design.discrete import observer_update
+from ..design.discrete import observer_update, step_limit
 from ..errors import DerivationError, ModelError
 from .continuous import Run, _Model
 from .scenario import T, Scenario, scenario_for
 
 
 class EulerStepWarning(UserWarning):
-    """A forward-Euler observer was asked for a sample time above 2/(|p0|·n_max)."""
+    """A forward-Euler observer was asked for a sample time above its stability limit
+    c/(|p0|·n_max) (c = 2, the euler entry's step limit in the registry)."""
 
 
 def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scenario | None = None,
@@ -30,9 +31,10 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
     if not dt > 0:
         raise ModelError(f"dt must be positive, not {dt}")
     p = np.asarray(design.default_params() if params is None else params, dtype=float)
-    limit = 2.0 / (abs(p[-1]) * float(design.n_max))
+    c = step_limit("euler")
+    limit = c / (abs(p[-1]) * float(design.n_max))
     if method == "euler" and dt >= limit:
-        warnings.warn(f"forward Euler on the observer is unstable for dt >= 2/(|p0| n_max) = "
+        warnings.warn(f"forward Euler on the observer is unstable for dt >= {c:g}/(|p0| n_max) = "
                       f"{limit:.6g}; dt = {dt:g}", EulerStepWarning, stacklevel=2)
     model = _Model(design, scenario)      # checks the controller and x0
     sys_ = design.system
