@@ -1,17 +1,38 @@
-"""Atomic outputs: everything is written to a temporary place beside the target and renamed into
-place only when complete, so an error leaves the target as it was.
+"""Atomic, recoverable outputs: everything is written to a temporary place beside the target and
+renamed into place only when complete, so an error leaves the target as it was, and a process
+killed at any instant leaves either the old or the new output, or a journal from which the next
+run finishes the replacement.
 
 * :func:`write_directory` — a generated folder (``generate --out DIR``).  A folder that holds an
-  earlier dobc-sym output (it has the marker file) is replaced whole; a folder that holds other
-  files is written into only with ``force=True``, file by file (each file atomically).
+  earlier dobc-sym output of the same target (it has the marker file) is replaced whole; a folder
+  that holds other files (another target's output counts as other files) is written into only
+  with ``force=True``, file by file.  A symlink is written through: the folder it points to is
+  replaced and the link kept.
 * :func:`write_files` — several single files (``simulate --csv/--json/--plot``): all are written
   to temporary files first, then each is renamed into place.
+* :func:`check_directory` — the rules of write_directory, without writing the output.
+
+Replacing the folder DIR (its real path) is a journalled swap in DIR's parent folder:
+
+1. the new folder is written whole as ``.DIR.tmp-XXXX/`` (its marker file last);
+2. the journal ``.DIR.dobc-swap`` (JSON naming that folder and an ``.DIR.old-XXXX/``) is renamed
+   into place: from here on the new output is committed;
+3. DIR is renamed to ``.DIR.old-XXXX/d``; 4. ``.DIR.tmp-XXXX`` to DIR;
+5. the journal is removed; 6. ``.DIR.old-XXXX`` is deleted.
+
+With ``force`` into a folder with other files, steps 3 and 4 are one rename per file into DIR
+(the marker last) and there is no old folder.  Every run for DIR first finishes a journal it
+finds (whichever of steps 3 to 6 are left; the steps are idempotent) and deletes the leftovers no
+journal names (an unfinished step 1, an old folder of step 6).  Two runs writing the same DIR at
+the same time are not supported.
 """
 from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
+import signal
 import tempfile
 from pathlib import Path
 from typing import Mapping
@@ -19,66 +40,232 @@ from typing import Mapping
 from .errors import OutputError
 
 MARKER = ".dobc-sym.json"
+_STAGED_JOURNAL = ".dobc-sym.swap"    # the journal's name inside the new folder until step 2
+_CRASH_AT = "_DOBC_SYM_CRASH_AT"      # tests only: SIGKILL the process at this named step
 
 
-def _check_parent(path: Path) -> Path:
-    parent = path.parent if str(path.parent) else Path(".")
+def _step(name: str) -> None:
+    """A named instant of a replacement; tests/test_output.py kills the process at each."""
+    if os.environ.get(_CRASH_AT) == name:
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _real(path: Path) -> Path:
+    """The real path of ``path`` (symlinks resolved: outputs are written through them)."""
+    real = Path(os.path.realpath(path))
+    if not real.name:
+        raise OutputError(f"cannot write {path}: it is the root folder")
+    return real
+
+
+def _check_parent(path: Path, real: Path) -> None:
+    parent = real.parent
+    shown = path.parent if os.path.realpath(path.parent) == str(parent) else parent
     if not parent.is_dir():
-        raise OutputError(f"cannot write {path}: the folder {parent} does not exist")
+        raise OutputError(f"cannot write {path}: the folder {shown} does not exist")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"cannot write {path}: the folder {parent} is not writable")
-    return parent
+        raise OutputError(f"cannot write {path}: the folder {shown} is not writable")
 
 
 def _data(content: str | bytes) -> bytes:
     return content.encode("utf-8") if isinstance(content, str) else content
 
 
+def _failed(path, exc: OSError) -> OutputError:
+    return OutputError(f"cannot write {path}: {exc.strerror or exc}")
+
+
+def check_directory(target: str | os.PathLike, *, force: bool = False,
+                    backend: str | None = None) -> None:
+    """Raise OutputError unless the folder ``target`` can take the output of ``backend``
+    (``generate --out``): its parent exists and is writable, and it is new, empty or an earlier
+    output of the same backend, or ``force`` is given.  A replacement an earlier run left
+    half-done there is finished first (see the module's notes), so what is judged is complete."""
+    _prepare(Path(target), force, backend)
+
+
 def write_directory(target: str | os.PathLike, files: Mapping[str, str | bytes], *,
                     force: bool = False, meta: Mapping | None = None) -> Path:
     """Write ``files`` (relative name -> content) as the folder ``target``, atomically."""
     target = Path(target)
-    parent = _check_parent(target)
     for name in files:
         rel = Path(name)
         if rel.is_absolute() or ".." in rel.parts or len(rel.parts) != 1:
             raise OutputError(f"refusing to write {name!r} outside {target}")
-    earlier = None
-    if target.exists():
-        if not target.is_dir():
-            raise OutputError(f"cannot write {target}: it exists and is not a folder")
-        earlier = _earlier_output(target)
-        if earlier is None and any(target.iterdir()) and not force:
-            raise OutputError(f"{target} holds files that dobc-sym did not write; "
-                             "use --force to write into it")
+        if name in (MARKER, _STAGED_JOURNAL):
+            raise OutputError(f"refusing to write {name!r}: the name is dobc-sym's own")
+    real, mode = _prepare(target, force, (meta or {}).get("target"))
+    if mode == "into":  # every destination, before anything is replaced
+        for name in (*files, MARKER):
+            if (real / name).is_dir() and not (real / name).is_symlink():
+                raise OutputError(f"cannot write {target / name}: it is a folder")
+    tmp = _stage(real, target, files, meta)
     try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=parent))
+        if mode == "new":
+            try:
+                os.rename(tmp, real)
+            except BaseException:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise
+        else:  # cleans up after itself, or leaves a journal for the next run
+            _swap(real, tmp, whole=mode == "replace", names=[*files, MARKER])
+    except OSError as exc:
+        raise _failed(target, exc) from None
+    return target
+
+
+def _prepare(target: Path, force: bool, backend: str | None) -> tuple[Path, str]:
+    """The real folder to write and how: "new", "replace" (whole) or "into" (file by file)."""
+    real = _real(target)
+    _check_parent(target, real)
+    _recover(real, target)
+    if not os.path.lexists(real):
+        return real, "new"
+    if not real.is_dir():
+        raise OutputError(f"cannot write {target}: it exists and is not a folder")
+    if real.stat().st_dev != real.parent.stat().st_dev:
+        raise OutputError(f"cannot write {target}: it is a mount point (outputs are written "
+                          "beside the folder and renamed into it); give a folder inside it")
+    earlier = _earlier_output(real)
+    if earlier is None and any(real.iterdir()):
+        if not force:
+            raise OutputError(f"{target} holds files that dobc-sym did not write; "
+                              "use --force to write into it")
+        return real, "into"
+    if _holds_cwd(real):
+        # Refused rather than replaced: renaming the folder the command runs in would leave the
+        # user's shell in a deleted folder.  With --force the files are written into it one by
+        # one (each atomically, recoverable as any --force), and the folder itself stays.
+        if not force:
+            raise OutputError(f"cannot replace {target}: it is the current folder or holds it; "
+                              "run from another folder, or use --force to write the files into "
+                              "it one by one")
+        return real, "into"
+    return real, "replace"
+
+
+def _holds_cwd(real: Path) -> bool:
+    try:
+        cwd = Path(os.path.realpath(os.getcwd()))
+    except OSError:  # the current folder was deleted: it is not inside anything
+        return False
+    return cwd == real or real in cwd.parents
+
+
+def _stage(real: Path, target: Path, files: Mapping[str, str | bytes], meta) -> Path:
+    """Step 1: the complete new folder beside ``real``, marker last."""
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{real.name}.tmp-", dir=real.parent))
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; a folder is not
     except OSError as exc:
-        raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from None
+        raise _failed(target, exc) from None
     try:
         for name, content in files.items():
             (tmp / name).write_bytes(_data(content))
         marker = {"written_by": "dobc-sym", "files": sorted(files), **(meta or {})}
         (tmp / MARKER).write_text(json.dumps(marker, indent=2, sort_keys=True) + "\n")
-        if not target.exists():
-            os.rename(tmp, target)
-        elif earlier is not None or not any(target.iterdir()):
-            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=parent))
-            os.rename(target, old / "d")
-            os.rename(tmp, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:  # --force into a folder with other files: replace our files one by one
-            for name in (*files, MARKER):
-                os.replace(tmp / name, target / name)
-            shutil.rmtree(tmp, ignore_errors=True)
-    except OSError as exc:
+    except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
-        raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from None
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if isinstance(exc, OSError):
+            raise _failed(target, exc) from None
         raise
-    return target
+    return tmp
+
+
+def _journal(real: Path) -> Path:
+    return real.parent / f".{real.name}.dobc-swap"
+
+
+def _swap(real: Path, tmp: Path, *, whole: bool, names: list[str]) -> None:
+    """Steps 2 to 6; a failure before the swap is done puts the old folder back."""
+    info = {"new": tmp.name, "old": None, "files": names}
+    try:
+        if whole:
+            info["old"] = tempfile.mkdtemp(prefix=f".{real.name}.old-", dir=real.parent)
+            info["old"] = Path(info["old"]).name
+        (tmp / _STAGED_JOURNAL).write_text(json.dumps(info) + "\n")
+        _step("staged")
+        os.rename(tmp / _STAGED_JOURNAL, _journal(real))
+        _step("journal")
+        _finish(real, info)
+    except BaseException:
+        _undo(real, info)
+        raise
+
+
+def _finish(real: Path, info: dict) -> None:
+    """Steps 3 to 6 of the swap ``info`` names, whichever are left."""
+    new = real.parent / info["new"]
+    old = real.parent / info["old"] if info["old"] else None
+    if old is None:  # into a folder with other files: one file after another, the marker last
+        for name in info["files"]:
+            if os.path.lexists(new / name):
+                os.replace(new / name, real / name)
+                _step(f"replaced {name}")
+        shutil.rmtree(new, ignore_errors=True)
+    elif new.is_dir():
+        if os.path.lexists(real):
+            if os.path.lexists(old / "d"):
+                raise OutputError(f"cannot finish replacing {real}: both it and {old}/d exist; "
+                                  f"keep one, delete the other and {_journal(real)}")
+            old.mkdir(exist_ok=True)
+            os.rename(real, old / "d")
+            _step("moved-old")
+        os.rename(new, real)
+        _step("moved-new")
+    elif not os.path.lexists(real) and os.path.lexists(old / "d"):
+        os.rename(old / "d", real)  # the new folder is gone: the old one is better than none
+    os.unlink(_journal(real))
+    _step("journal-removed")
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _undo(real: Path, info: dict) -> None:
+    """After a failure in :func:`_finish`: the old folder back if it can be; else the journal
+    stays and the next run finishes the swap."""
+    new = real.parent / info["new"]
+    old = real.parent / info["old"] if info["old"] else None
+    try:
+        if old is None and not all(os.path.lexists(new / n) for n in info["files"]):
+            return  # some files are replaced already: forward is the only way
+        if old is not None and new.is_dir() and not os.path.lexists(real):
+            os.rename(old / "d", real)
+        shutil.rmtree(new, ignore_errors=True)
+        if os.path.lexists(_journal(real)):
+            os.unlink(_journal(real))
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except OSError:
+        pass  # the journal stays
+
+
+def _recover(real: Path, target: Path) -> None:
+    """Finish the swap a journal beside ``real`` names; delete leftovers no journal names."""
+    journal = _journal(real)
+    try:
+        if os.path.lexists(journal):
+            try:
+                info = json.loads(journal.read_text())
+                info = {"new": str(info["new"]), "old": info["old"], "files": info["files"]}
+            except (ValueError, KeyError, TypeError):
+                raise OutputError(f"cannot write {target}: {journal} is not a journal of "
+                                  "dobc-sym's; remove it") from None
+            _finish(real, info)
+        pattern = re.escape(f".{real.name}.") + r"(tmp|old)-[a-z0-9_]+"
+        for entry in os.listdir(real.parent):
+            if re.fullmatch(pattern, entry):
+                _remove(real.parent / entry)
+    except OSError as exc:
+        raise OutputError(f"cannot write {target}: finishing what an earlier run left beside it "
+                          f"failed: {exc.strerror or exc}") from None
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    else:
+        path.unlink()
 
 
 def _umask() -> int:
@@ -98,22 +285,28 @@ def _earlier_output(target: Path) -> dict | None:
     return marker if present <= ours else None
 
 
+def _check_file(path: Path) -> Path:
+    real = _real(path)
+    _check_parent(path, real)
+    if real.is_dir():
+        raise OutputError(f"cannot write {path}: it is a folder")
+    return real
+
+
 def write_files(files: Mapping[str | os.PathLike, str | bytes]) -> None:
-    """Write several files; none is touched unless all could be written to temporary files."""
+    """Write several files; none is touched unless all could be written to temporary files.
+    A symlink is written through (the file it points to is replaced, the link kept)."""
     staged: list[tuple[str, Path]] = []
     try:
         for path, content in files.items():
-            path = Path(path)
-            parent = _check_parent(path)
-            if path.is_dir():
-                raise OutputError(f"cannot write {path}: it is a folder")
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=parent)
-            staged.append((tmp, path))
+            real = _check_file(Path(path))
+            fd, tmp = tempfile.mkstemp(prefix=f".{real.name}.tmp-", dir=real.parent)
+            staged.append((tmp, real))
             os.chmod(tmp, 0o666 & ~_umask())
             with os.fdopen(fd, "wb") as fh:
                 fh.write(_data(content))
-        for tmp, path in staged:
-            os.replace(tmp, path)
+        for tmp, real in staged:
+            os.replace(tmp, real)
         staged = []
     except OSError as exc:
         raise OutputError(f"cannot write output: {exc.strerror or exc}") from None

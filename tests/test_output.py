@@ -1,12 +1,19 @@
 """Atomic outputs: a generated folder or a set of files appears whole or not at all."""
+import errno
 import json
 import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
+from conftest import ROOT
+
 from dobc_sym.cli import main
-from dobc_sym.errors import ModelError
-from dobc_sym.output import MARKER, write_directory, write_files
+from dobc_sym.errors import ModelError, OutputError
+from dobc_sym.output import MARKER, check_directory, write_directory, write_files
 
 
 def test_new_folder_and_regeneration(tmp_path):
@@ -98,3 +105,142 @@ def test_cli_generate_is_atomic(duffing_path, tmp_path, capsys):
     assert main(["generate", str(duffing_path), "--target", "c", "--out", str(again)]) == 0
     assert {p.name: p.read_bytes() for p in again.iterdir() if p.name != MARKER} == {
         k: v for k, v in before.items() if k != MARKER}
+
+
+# --- replacement is recoverable at every instant (#12 item 15) --------------------------------
+
+CHILD = """
+import sys
+from dobc_sym.output import write_directory
+write_directory(sys.argv[1], {"a.c": "new a", "README.md": "new readme"},
+                force=sys.argv[2] == "force")
+"""
+
+
+def _crash_at(step, out, force=False):
+    """Run write_directory in a child process that is killed (SIGKILL) at ``step``."""
+    env = {**os.environ, "_DOBC_SYM_CRASH_AT": step}
+    run = subprocess.run([sys.executable, "-c", CHILD, str(out), "force" if force else "-"],
+                         env=env, cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == -signal.SIGKILL, (step, run.returncode, run.stderr)
+
+
+def _contents(folder):
+    return {p.name: p.read_text() for p in folder.iterdir() if p.name != MARKER}
+
+
+def test_kill_between_the_two_renames_is_finished_by_the_next_run(tmp_path):
+    out = tmp_path / "gen"
+    write_directory(out, {"a.c": "old a", "a.h": "old h"})
+    _crash_at("moved-old", out)
+    # the moment of the crash: no gen, the old output aside, a journal naming the swap
+    assert not out.exists()
+    beside = sorted(p.name for p in tmp_path.iterdir())
+    assert ".gen.dobc-swap" in beside and any(n.startswith(".gen.old-") for n in beside)
+    check_directory(out)                     # what every run does first: finish the swap
+    assert _contents(out) == {"a.c": "new a", "README.md": "new readme"}
+    assert json.loads((out / MARKER).read_text())["files"] == ["README.md", "a.c"]
+    assert [p.name for p in tmp_path.iterdir()] == ["gen"]
+
+
+@pytest.mark.parametrize("step, done", [("staged", False), ("journal", True),
+                                        ("moved-old", True), ("moved-new", True),
+                                        ("journal-removed", True)])
+def test_kill_at_any_step_of_a_replacement_leaves_old_or_new(tmp_path, step, done):
+    out = tmp_path / "gen"
+    write_directory(out, {"a.c": "old a", "a.h": "old h"})
+    _crash_at(step, out)
+    write_directory(out, {"b.c": "third"}) if step == "staged" else None
+    if not done:
+        assert _contents(out) == {"b.c": "third"}
+    else:
+        check_directory(out)
+        assert _contents(out) == {"a.c": "new a", "README.md": "new readme"}
+    assert [p.name for p in tmp_path.iterdir()] == ["gen"]
+    write_directory(out, {"c.c": "again"})   # and the next run is not refused
+    assert _contents(out) == {"c.c": "again"}
+
+
+@pytest.mark.parametrize("step", ["staged", "journal", "replaced a.c", "replaced README.md"])
+def test_kill_while_writing_into_a_foreign_folder(tmp_path, step):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    (out / "README.md").write_text("theirs")
+    _crash_at(step, out, force=True)
+    check_directory(out, force=True)
+    expect = {"notes.txt": "keep me", "README.md": "theirs"} if step == "staged" else {
+        "notes.txt": "keep me", "a.c": "new a", "README.md": "new readme"}
+    assert _contents(out) == expect
+    assert [p.name for p in tmp_path.iterdir()] == ["mine"]
+
+
+def test_a_failing_rename_puts_the_old_folder_back(tmp_path, monkeypatch):
+    out = tmp_path / "gen"
+    write_directory(out, {"a.c": "old"})
+    real_rename = os.rename
+
+    def rename(src, dst):
+        if Path(src).name.startswith(".gen.tmp-") and Path(dst) == out:  # step 4
+            raise OSError(errno.EIO, "I/O error")
+        real_rename(src, dst)
+
+    monkeypatch.setattr(os, "rename", rename)
+    with pytest.raises(OutputError, match="I/O error"):
+        write_directory(out, {"b.c": "new"})
+    assert _contents(out) == {"a.c": "old"}
+    assert [p.name for p in tmp_path.iterdir()] == ["gen"]
+
+
+def test_force_checks_every_destination_before_replacing_any(tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    (out / "a.c").write_text("theirs")
+    (out / "README.md").mkdir()
+    with pytest.raises(OutputError, match=r"README.md: it is a folder"):
+        write_directory(out, {"a.c": "new", "README.md": "new"}, force=True)
+    assert (out / "a.c").read_text() == "theirs" and not (out / MARKER).exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["mine"]
+
+
+@pytest.mark.parametrize("how", [".", "absolute"])
+def test_the_current_folder_is_not_replaced_whole(tmp_path, monkeypatch, how):
+    out = tmp_path / "gen"
+    write_directory(out, {"a.c": "old"})
+    monkeypatch.chdir(out)
+    where = "." if how == "." else out
+    with pytest.raises(OutputError, match="current folder"):
+        write_directory(where, {"b.c": "new"})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["gen"]
+    assert _contents(out) == {"a.c": "old"}
+    # --force writes the files into it one by one; the folder stays (the shell is still in it)
+    write_directory(where, {"b.c": "new"}, force=True)
+    assert _contents(out) == {"a.c": "old", "b.c": "new"}
+    assert os.path.samefile(os.getcwd(), out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["gen"]
+    write_directory(where, {"b.c": "newer"}, force=True)   # nothing left makes it refuse
+    assert _contents(out)["b.c"] == "newer"
+
+
+def test_a_symlink_to_an_earlier_output_is_written_through(tmp_path):
+    real = tmp_path / "real" / "gen"
+    real.parent.mkdir()
+    write_directory(real, {"a.c": "old"})
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    write_directory(link, {"b.c": "new"})
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    assert _contents(real) == {"b.c": "new"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]
+    assert [p.name for p in real.parent.iterdir()] == ["gen"]
+
+
+def test_a_symlinked_output_file_is_written_through(tmp_path):
+    (tmp_path / "runs").mkdir()
+    real = tmp_path / "runs" / "summary.json"
+    real.write_text("old")
+    link = tmp_path / "summary.json"
+    link.symlink_to(real)
+    write_files({link: "new"})
+    assert link.is_symlink() and real.read_text() == "new"
