@@ -127,6 +127,11 @@ def _prepare(target: Path, force: bool, backend: str | None) -> tuple[Path, str]
         raise OutputError(f"cannot write {target}: it is a mount point (outputs are written "
                           "beside the folder and renamed into it); give a folder inside it")
     earlier = _earlier_output(real)
+    if earlier is not None and backend is not None and earlier.get("target") != backend:
+        if not force:
+            raise OutputError(f"{target} holds the output of --target {earlier.get('target')}, "
+                              f"not {backend}; use --force to write beside it")
+        return real, "into"
     if earlier is None and any(real.iterdir()):
         if not force:
             raise OutputError(f"{target} holds files that dobc-sym did not write; "

@@ -236,6 +236,22 @@ def test_a_symlink_to_an_earlier_output_is_written_through(tmp_path):
     assert [p.name for p in real.parent.iterdir()] == ["gen"]
 
 
+# --- another target's output is foreign; (#13 item 6) --
+
+def test_another_targets_output_needs_force(tmp_path):
+    out = tmp_path / "gen_c"
+    write_directory(out, {"m_dobc.c": "c"}, meta={"target": "c"})
+    with pytest.raises(OutputError, match="output of --target c, not casadi; use --force"):
+        check_directory(out, backend="casadi")
+    with pytest.raises(OutputError, match="use --force"):
+        write_directory(out, {"m_f.casadi": "ca"}, meta={"target": "casadi"})
+    assert _contents(out) == {"m_dobc.c": "c"}
+    write_directory(out, {"m_dobc.c": "c2"}, meta={"target": "c"})   # the same target: replaced
+    assert _contents(out) == {"m_dobc.c": "c2"}
+    write_directory(out, {"m_f.casadi": "ca"}, force=True, meta={"target": "casadi"})
+    assert _contents(out) == {"m_dobc.c": "c2", "m_f.casadi": "ca"}   # beside, kept
+
+
 def test_a_symlinked_output_file_is_written_through(tmp_path):
     (tmp_path / "runs").mkdir()
     real = tmp_path / "runs" / "summary.json"
