@@ -11,7 +11,7 @@ from .backends.base import BACKENDS, generate
 from .design.derivation import derive
 from .errors import DobcError, ModelError
 from .model import load_model
-from .output import write_files
+from .output import check_directory, check_files, write_files
 
 
 class _Parser(argparse.ArgumentParser):
@@ -85,6 +85,7 @@ def _budget(args) -> float:
 
 
 def _generate(args) -> int:
+    check_directory(args.out, force=args.force, backend=args.target)  # before the work
     options = {"discretization": args.discretization} if args.discretization is not None else {}
     for key in options:
         if key not in BACKENDS[args.target].options:
@@ -98,14 +99,10 @@ def _generate(args) -> int:
 
 
 def _simulate(args) -> int:
+    check_files({"csv": args.csv, "json": args.json, "plot": args.plot})  # before the work
     # deferred: numpy and CasADi cost `derive` and `generate` import time they do not need
     from .sim import parameter_samples, scenario_from_table, simulate, simulate_batch
 
-    outputs = [p for p in (args.csv, args.json, args.plot) if p]
-    if len(set(outputs)) != len(outputs):
-        raise ModelError("--csv, --json and --plot must name different files")
-    if args.plot and not args.plot.lower().endswith(".png"):
-        raise ModelError("--plot writes a PNG file: give a name ending in .png")
     design = derive(load_model(args.model), time_budget=_budget(args))
     _warn(args, design)
     system = design.system

@@ -10,7 +10,8 @@ run finishes the replacement.
   replaced and the link kept.
 * :func:`write_files` — several single files (``simulate --csv/--json/--plot``): all are written
   to temporary files first, then each is renamed into place.
-* :func:`check_directory` — the rules of write_directory, without writing the output.
+* :func:`check_directory`, :func:`check_files` — the rules of those two, run by the command before
+  any derivation or simulation, so a bad output path is refused before the work, not after it.
 
 Replacing the folder DIR (its real path) is a journalled swap in DIR's parent folder:
 
@@ -42,6 +43,11 @@ from .errors import OutputError
 MARKER = ".dobc-sym.json"
 _STAGED_JOURNAL = ".dobc-sym.swap"    # the journal's name inside the new folder until step 2
 _CRASH_AT = "_DOBC_SYM_CRASH_AT"      # tests only: SIGKILL the process at this named step
+
+#: what each kind of output file of ``simulate`` holds and the endings its name must have
+#: (none: any name, as --csv and --json have always taken)
+FILE_KINDS: Mapping[str, tuple[str, tuple[str, ...]]] = {
+    "csv": ("every sample", ()), "json": ("the summary", ()), "plot": ("a PNG file", (".png",))}
 
 
 def _step(name: str) -> None:
@@ -288,6 +294,24 @@ def _earlier_output(target: Path) -> dict | None:
         return None
     present = {p.name for p in target.iterdir()}
     return marker if present <= ours else None
+
+
+def check_files(paths: Mapping[str, str | os.PathLike | None]) -> None:
+    """Raise OutputError unless every output file ``{kind: path}`` (kinds of
+    :data:`FILE_KINDS`; a None path is not asked for) can be written: its name ends as its kind
+    needs, its folder exists and is writable, it is not a folder, and no two are one file."""
+    seen: dict[str, str] = {}
+    for kind, path in paths.items():
+        if not path:
+            continue
+        what, endings = FILE_KINDS[kind]
+        if endings and not Path(path).name.lower().endswith(endings):
+            raise OutputError(f"--{kind} writes {what}: give a name ending in "
+                              f"{' or '.join(endings)}")
+        real = str(_check_file(Path(path)))
+        if real in seen:
+            raise OutputError(f"--{seen[real]} and --{kind} must name different files")
+        seen[real] = kind
 
 
 def _check_file(path: Path) -> Path:

@@ -13,7 +13,7 @@ from conftest import ROOT
 
 from dobc_sym.cli import main
 from dobc_sym.errors import ModelError, OutputError
-from dobc_sym.output import MARKER, check_directory, write_directory, write_files
+from dobc_sym.output import MARKER, check_directory, check_files, write_directory, write_files
 
 
 def test_new_folder_and_regeneration(tmp_path):
@@ -236,7 +236,7 @@ def test_a_symlink_to_an_earlier_output_is_written_through(tmp_path):
     assert [p.name for p in real.parent.iterdir()] == ["gen"]
 
 
-# --- another target's output is foreign; (#13 item 6) --
+# --- another target's output is foreign; outputs are checked before the work (#13 items 6, 7) --
 
 def test_another_targets_output_needs_force(tmp_path):
     out = tmp_path / "gen_c"
@@ -250,6 +250,56 @@ def test_another_targets_output_needs_force(tmp_path):
     assert _contents(out) == {"m_dobc.c": "c2"}
     write_directory(out, {"m_f.casadi": "ca"}, force=True, meta={"target": "casadi"})
     assert _contents(out) == {"m_dobc.c": "c2", "m_f.casadi": "ca"}   # beside, kept
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """The model is never read: an output check that comes after the work fails the test."""
+    def load_model(*args, **kwargs):
+        raise AssertionError("the work started before the outputs were checked")
+    monkeypatch.setattr("dobc_sym.cli.load_model", load_model)
+
+
+@pytest.mark.parametrize("flags, words", [
+    (["--plot", "{tmp}/out/x.png"], "the folder {tmp}/out does not exist"),
+    (["--csv", "{tmp}/no/x.csv"], "the folder {tmp}/no does not exist"),
+    (["--plot", "{tmp}/x.jpg"], "--plot writes a PNG file: give a name ending in .png"),
+    (["--json", "{tmp}"], "it is a folder"),
+    (["--csv", "{tmp}/a", "--json", "{tmp}/./a"], "--csv and --json must name different files"),
+])
+def test_simulate_checks_outputs_before_the_work(duffing_path, tmp_path, capsys, no_work,
+                                                 flags, words):
+    flags = [f.format(tmp=tmp_path) for f in flags]
+    assert main(["simulate", str(duffing_path), *flags]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and words.format(tmp=tmp_path) in err
+    assert err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_keeps_accepting_any_csv_and_json_name(tmp_path):
+    check_files({"csv": tmp_path / "run.txt", "json": tmp_path / "summary", "plot": None})
+    check_files({"plot": tmp_path / "FIG.PNG"})
+
+
+def test_generate_checks_the_folder_before_the_work(duffing_path, tmp_path, capsys, no_work):
+    def run(out, *more):
+        code = main(["generate", str(duffing_path), "--target", "casadi", "--out", str(out),
+                     *more])
+        return code, capsys.readouterr().err
+
+    code, err = run(tmp_path / "no" / "gen")
+    assert code == 2 and "does not exist" in err
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "keep").write_text("1")
+    code, err = run(mine)
+    assert code == 2 and "use --force" in err
+    gen_c = tmp_path / "gen_c"
+    write_directory(gen_c, {"duffing_dobc.c": "c"}, meta={"target": "c"})
+    code, err = run(gen_c)
+    assert code == 2 and "--target c, not casadi" in err
+    assert _contents(gen_c) == {"duffing_dobc.c": "c"}
 
 
 def test_a_symlinked_output_file_is_written_through(tmp_path):
