@@ -1,12 +1,19 @@
 """Atomic outputs: a generated folder or a set of files appears whole or not at all."""
+import errno
 import json
 import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
+from conftest import ROOT
+
 from dobc_sym.cli import main
-from dobc_sym.errors import ModelError
-from dobc_sym.output import MARKER, write_directory, write_files
+from dobc_sym.errors import ModelError, OutputError
+from dobc_sym.output import MARKER, check_directory, check_files, write_directory, write_files
 
 
 def test_new_folder_and_regeneration(tmp_path):
@@ -98,3 +105,208 @@ def test_cli_generate_is_atomic(duffing_path, tmp_path, capsys):
     assert main(["generate", str(duffing_path), "--target", "c", "--out", str(again)]) == 0
     assert {p.name: p.read_bytes() for p in again.iterdir() if p.name != MARKER} == {
         k: v for k, v in before.items() if k != MARKER}
+
+
+# --- replacement is recoverable at every instant (#12 item 15) --------------------------------
+
+CHILD = """
+import sys
+from dobc_sym.output import write_directory
+write_directory(sys.argv[1], {"a.c": "new a", "README.md": "new readme"},
+                force=sys.argv[2] == "force")
+"""
+
+
+def _crash_at(step, out, force=False):
+    """Run write_directory in a child process that is killed (SIGKILL) at ``step``."""
+    env = {**os.environ, "_DOBC_SYM_CRASH_AT": step}
+    run = subprocess.run([sys.executable, "-c", CHILD, str(out), "force" if force else "-"],
+                         env=env, cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == -signal.SIGKILL, (step, run.returncode, run.stderr)
+
+
+def _contents(folder):
+    return {p.name: p.read_text() for p in folder.iterdir() if p.name != MARKER}
+
+
+def test_kill_between_the_two_renames_is_finished_by_the_next_run(tmp_path):
+    out = tmp_path / "gen"
+    write_directory(out, {"a.c": "old a", "a.h": "old h"})
+    _crash_at("moved-old", out)
+    # the moment of the crash: no gen, the old output aside, a journal naming the swap
+    assert not out.exists()
+    beside = sorted(p.name for p in tmp_path.iterdir())
+    assert ".gen.dobc-swap" in beside and any(n.startswith(".gen.old-") for n in beside)
+    check_directory(out)                     # what every run does first: finish the swap
+    assert _contents(out) == {"a.c": "new a", "README.md": "new readme"}
+    assert json.loads((out / MARKER).read_text())["files"] == ["README.md", "a.c"]
+    assert [p.name for p in tmp_path.iterdir()] == ["gen"]
+
+
+@pytest.mark.parametrize("step, done", [("staged", False), ("journal", True),
+                                        ("moved-old", True), ("moved-new", True),
+                                        ("journal-removed", True)])
+def test_kill_at_any_step_of_a_replacement_leaves_old_or_new(tmp_path, step, done):
+    out = tmp_path / "gen"
+    write_directory(out, {"a.c": "old a", "a.h": "old h"})
+    _crash_at(step, out)
+    write_directory(out, {"b.c": "third"}) if step == "staged" else None
+    if not done:
+        assert _contents(out) == {"b.c": "third"}
+    else:
+        check_directory(out)
+        assert _contents(out) == {"a.c": "new a", "README.md": "new readme"}
+    assert [p.name for p in tmp_path.iterdir()] == ["gen"]
+    write_directory(out, {"c.c": "again"})   # and the next run is not refused
+    assert _contents(out) == {"c.c": "again"}
+
+
+@pytest.mark.parametrize("step", ["staged", "journal", "replaced a.c", "replaced README.md"])
+def test_kill_while_writing_into_a_foreign_folder(tmp_path, step):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    (out / "README.md").write_text("theirs")
+    _crash_at(step, out, force=True)
+    check_directory(out, force=True)
+    expect = {"notes.txt": "keep me", "README.md": "theirs"} if step == "staged" else {
+        "notes.txt": "keep me", "a.c": "new a", "README.md": "new readme"}
+    assert _contents(out) == expect
+    assert [p.name for p in tmp_path.iterdir()] == ["mine"]
+
+
+def test_a_failing_rename_puts_the_old_folder_back(tmp_path, monkeypatch):
+    out = tmp_path / "gen"
+    write_directory(out, {"a.c": "old"})
+    real_rename = os.rename
+
+    def rename(src, dst):
+        if Path(src).name.startswith(".gen.tmp-") and Path(dst) == out:  # step 4
+            raise OSError(errno.EIO, "I/O error")
+        real_rename(src, dst)
+
+    monkeypatch.setattr(os, "rename", rename)
+    with pytest.raises(OutputError, match="I/O error"):
+        write_directory(out, {"b.c": "new"})
+    assert _contents(out) == {"a.c": "old"}
+    assert [p.name for p in tmp_path.iterdir()] == ["gen"]
+
+
+def test_force_checks_every_destination_before_replacing_any(tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    (out / "a.c").write_text("theirs")
+    (out / "README.md").mkdir()
+    with pytest.raises(OutputError, match=r"README.md: it is a folder"):
+        write_directory(out, {"a.c": "new", "README.md": "new"}, force=True)
+    assert (out / "a.c").read_text() == "theirs" and not (out / MARKER).exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["mine"]
+
+
+@pytest.mark.parametrize("how", [".", "absolute"])
+def test_the_current_folder_is_not_replaced_whole(tmp_path, monkeypatch, how):
+    out = tmp_path / "gen"
+    write_directory(out, {"a.c": "old"})
+    monkeypatch.chdir(out)
+    where = "." if how == "." else out
+    with pytest.raises(OutputError, match="current folder"):
+        write_directory(where, {"b.c": "new"})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["gen"]
+    assert _contents(out) == {"a.c": "old"}
+    # --force writes the files into it one by one; the folder stays (the shell is still in it)
+    write_directory(where, {"b.c": "new"}, force=True)
+    assert _contents(out) == {"a.c": "old", "b.c": "new"}
+    assert os.path.samefile(os.getcwd(), out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["gen"]
+    write_directory(where, {"b.c": "newer"}, force=True)   # nothing left makes it refuse
+    assert _contents(out)["b.c"] == "newer"
+
+
+def test_a_symlink_to_an_earlier_output_is_written_through(tmp_path):
+    real = tmp_path / "real" / "gen"
+    real.parent.mkdir()
+    write_directory(real, {"a.c": "old"})
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    write_directory(link, {"b.c": "new"})
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    assert _contents(real) == {"b.c": "new"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]
+    assert [p.name for p in real.parent.iterdir()] == ["gen"]
+
+
+# --- another target's output is foreign; outputs are checked before the work (#13 items 6, 7) --
+
+def test_another_targets_output_needs_force(tmp_path):
+    out = tmp_path / "gen_c"
+    write_directory(out, {"m_dobc.c": "c"}, meta={"target": "c"})
+    with pytest.raises(OutputError, match="output of --target c, not casadi; use --force"):
+        check_directory(out, backend="casadi")
+    with pytest.raises(OutputError, match="use --force"):
+        write_directory(out, {"m_f.casadi": "ca"}, meta={"target": "casadi"})
+    assert _contents(out) == {"m_dobc.c": "c"}
+    write_directory(out, {"m_dobc.c": "c2"}, meta={"target": "c"})   # the same target: replaced
+    assert _contents(out) == {"m_dobc.c": "c2"}
+    write_directory(out, {"m_f.casadi": "ca"}, force=True, meta={"target": "casadi"})
+    assert _contents(out) == {"m_dobc.c": "c2", "m_f.casadi": "ca"}   # beside, kept
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """The model is never read: an output check that comes after the work fails the test."""
+    def load_model(*args, **kwargs):
+        raise AssertionError("the work started before the outputs were checked")
+    monkeypatch.setattr("dobc_sym.cli.load_model", load_model)
+
+
+@pytest.mark.parametrize("flags, words", [
+    (["--plot", "{tmp}/out/x.png"], "the folder {tmp}/out does not exist"),
+    (["--csv", "{tmp}/no/x.csv"], "the folder {tmp}/no does not exist"),
+    (["--plot", "{tmp}/x.jpg"], "--plot writes a PNG file: give a name ending in .png"),
+    (["--json", "{tmp}"], "it is a folder"),
+    (["--csv", "{tmp}/a", "--json", "{tmp}/./a"], "--csv and --json must name different files"),
+])
+def test_simulate_checks_outputs_before_the_work(duffing_path, tmp_path, capsys, no_work,
+                                                 flags, words):
+    flags = [f.format(tmp=tmp_path) for f in flags]
+    assert main(["simulate", str(duffing_path), *flags]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and words.format(tmp=tmp_path) in err
+    assert err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_keeps_accepting_any_csv_and_json_name(tmp_path):
+    check_files({"csv": tmp_path / "run.txt", "json": tmp_path / "summary", "plot": None})
+    check_files({"plot": tmp_path / "FIG.PNG"})
+
+
+def test_generate_checks_the_folder_before_the_work(duffing_path, tmp_path, capsys, no_work):
+    def run(out, *more):
+        code = main(["generate", str(duffing_path), "--target", "casadi", "--out", str(out),
+                     *more])
+        return code, capsys.readouterr().err
+
+    code, err = run(tmp_path / "no" / "gen")
+    assert code == 2 and "does not exist" in err
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "keep").write_text("1")
+    code, err = run(mine)
+    assert code == 2 and "use --force" in err
+    gen_c = tmp_path / "gen_c"
+    write_directory(gen_c, {"duffing_dobc.c": "c"}, meta={"target": "c"})
+    code, err = run(gen_c)
+    assert code == 2 and "--target c, not casadi" in err
+    assert _contents(gen_c) == {"duffing_dobc.c": "c"}
+
+
+def test_a_symlinked_output_file_is_written_through(tmp_path):
+    (tmp_path / "runs").mkdir()
+    real = tmp_path / "runs" / "summary.json"
+    real.write_text("old")
+    link = tmp_path / "summary.json"
+    link.symlink_to(real)
+    write_files({link: "new"})
+    assert link.is_symlink() and real.read_text() == "new"
