@@ -92,7 +92,8 @@ class ControlAffineSystem:
     coefficients: Sequence[Any] | None = None
     equilibrium: Sequence[Any] | None = None
     name: str = "model"
-    source: str | None = None
+    source: str | None = None             # the model file's path as given (never printed into outputs)
+    source_sha256: str | None = None      # SHA-256 of the bytes the model was read from
     simulation: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:

@@ -6,6 +6,7 @@ The file is read as data only: every expression goes through the whitelist parse
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import tomllib
 from typing import Any, Mapping
@@ -193,4 +194,5 @@ def load_model(path: str | os.PathLike) -> ControlAffineSystem:
     stem = os.path.splitext(os.path.basename(source))[0]
     system = model_from_dict(doc, source=source, default_name=stem)
     object.__setattr__(system, "source", source)
+    object.__setattr__(system, "source_sha256", hashlib.sha256(data).hexdigest())
     return system
