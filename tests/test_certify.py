@@ -136,3 +136,67 @@ def test_two_link_arm_n_is_certified_within_one_percent():
     assert d.relative_degree == 2 and d.n0_certified
     assert 0.99 * 3 <= d.n0 <= 3
     assert 96 / 7 <= d.n_max <= 1.01 * 96 / 7
+
+
+# Issue #12 item 1: state dependence decided at the parameter values, by the zero test
+def test_disguised_constants_are_constants(write_model):
+    # an input gain k - sin^2 - cos^2 + 1 (identically k) needs no [domain] for the baseline
+    d = dobc_sym.derive(dobc_sym.load_model(write_model("""
+        states = ["x1", "x2"]
+        [parameters]
+        k = 2.0
+        [dynamics]
+        f = ["x2", "-x1"]
+        g1 = ["0", "k - sin(x1)**2 - cos(x1)**2 + 1"]
+        g2 = ["0", "1"]
+        h = "x1"
+        [observer]
+        p0 = 3.0
+        [controller]
+        kind = "feedback_linearization"
+        poles = [-2, -2]
+        """)))
+    assert d.input_relative_degree == 2 and d.input_gain_certified and d.alpha is not None
+    assert d.warnings == ()
+    # n = a*x1 + 1 with a = 0: n is 1 at the parameter values, exactly
+    d = dobc_sym.derive(dobc_sym.load_model(write_model("""
+        states = ["x1", "x2"]
+        [parameters]
+        a = 0
+        [dynamics]
+        f = ["x2", "-x1"]
+        g1 = ["0", "1"]
+        g2 = ["0", "1 + a*x1"]
+        h = "x1"
+        [observer]
+        p0 = 3.0
+        """, "a0.toml")))
+    assert d.n0 == 1 and d.n_max == 1 and d.n_sign == 1
+    assert d.n0_method == "exact: n does not depend on the state at the model's parameter values"
+
+
+# Issue #12 item 3: a zero on the boundary is found at once; an optional certificate warns
+def test_boundary_zero_of_an_optional_gain_is_a_warning(write_model):
+    import time
+    from conftest import EXAMPLES
+    text = (EXAMPLES / "maglev.toml").read_text().replace("x3 = [0.2, 4.0]", "x3 = [0.0, 3.0]")
+    text = text[:text.index("[controller]")] + text[text.index("[simulation]"):]
+    text = text.replace('references = { yd = "0.01" }\n', "")
+    start = time.monotonic()
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(text, "maglev0.toml")))
+    assert time.monotonic() - start < 10           # was 60 s and a failed derivation
+    assert d.z_dot is not None and d.n0 == 20       # n = 1/m, m = 0.05
+    assert not d.input_gain_certified
+    assert any("L_g1 L_f^2 h = -2*k*x3/(L*m*x1**2) vanishes at" in w and "x3 = 0 (on the "
+               "boundary of the domain)" in w for w in d.warnings), d.warnings
+
+
+# Issue #12 item 4: a matched g0 that is undefined inside the domain is said, with the point
+def test_matched_g0_undefined_inside_the_domain_warns():
+    s = dobc_sym.ControlAffineSystem(states=(x1, x2), f=(x2, -x1), g1=(0, x1), g2=(0, 1), h=x1,
+                                     p0=1, domain={x1: (-1, 1)}, alpha=-x2)
+    d = dobc_sym.derive(s)
+    assert d.matched and d.g0 == 1 / x1 and d.beta == -1 / x1
+    assert ("beta = -1/x1 is not defined at x1 = 0 (inside the domain) and unbounded near it: "
+            "it divides by x1, which is 0 there; the composite law u = alpha + beta w_hat (8) "
+            "is not defined there") in d.warnings

@@ -7,9 +7,10 @@ import sympy as sp
 
 from ..errors import DerivationError
 from ..budget import limited
-from ..symbolic.certify import Vanishes, bound_abs
+from ..symbolic.certify import Vanishes, bound_abs, check_denominators, denominators
 from ..symbolic.graph import Graph, canonical, finish
-from ..symbolic.lie import Undecided, is_identically_zero, lie_derivative
+from ..symbolic.lie import (Undecided, constant_value, is_identically_zero, lie_derivative,
+                             state_dependence)
 from .observer import W_HAT, relative_degree
 
 
@@ -91,31 +92,33 @@ def input_relative_degree(system, graph: Graph, chain, *, required: bool,
                                   "for every k): h cannot be feedback-linearised")
         return InputDegree(None, None, False, "the input does not reach h")
     gain = finish(rd.n, graph)
-    states = set(system.states)
-    depends = sorted((s for s in graph.symbols(gain) if s in states), key=lambda s: s.name)
-    values = dict(system.parameter_values)
-    shown = gain if graph.tree_ops(gain) < 200 else "L_g1 L_f^(r-1) h"
-    if not depends:
-        value = canonical(gain).xreplace(values)
-        if value.is_zero:
-            raise DerivationError(f"L_g1 L_f^{rd.rho - 1} h = {gain} is zero at the model's "
-                                  "parameter values")
-        return InputDegree(rd.rho, gain, True, "constant")
-    missing = [s.name for s in depends if s not in system.domain]
-    if missing:
-        note = (f"L_g1 L_f^{rd.rho - 1} h = {shown} depends on the state; add a [domain] table "
-                f"with " + ", ".join(f"{m} = [lower, upper]" for m in missing) + " to certify it")
+    what = f"L_g1 L_f^{rd.rho - 1} h"
+    shown = f"{what} = {gain if graph.tree_ops(gain) < 200 else 'L_g1 L_f^(r-1) h'}"
+
+    def uncertified(note: str, why: str = "") -> InputDegree:
+        """Only a feedback-linearising law needs the gain: for anything else, a warning."""
         if required:
-            raise DerivationError(note)
-        return InputDegree(rd.rho, gain, False, note)
+            raise DerivationError(note + why)
+        return InputDegree(rd.rho, gain, False, f"{note} (so the input relative degree is not "
+                                                "certified; only a feedback-linearising "
+                                                "baseline needs it)")
     try:
-        bound_abs(gain, {s: system.domain[s] for s in depends}, values,
-                  what=f"L_g1 L_f^{rd.rho - 1} h = {shown}", tolerance=1e9, need_upper=False,
-                  seconds=seconds)
+        depends = sorted(state_dependence(gain, system, graph, what), key=lambda s: s.name)
+        if not depends:
+            if constant_value(gain, system, graph, what).is_zero:
+                return uncertified(f"{shown} is zero at the model's parameter values")
+            return InputDegree(rd.rho, gain, True, "constant")
+        missing = [s.name for s in depends if s not in system.domain]
+        if missing:
+            return uncertified(f"{shown} depends on the state; add a [domain] table with "
+                               + ", ".join(f"{m} = [lower, upper]" for m in missing)
+                               + " to certify it")
+        bound_abs(gain, {s: system.domain[s] for s in depends}, dict(system.parameter_values),
+                  what=shown, tolerance=1e9, need_upper=False, seconds=seconds)
     except Vanishes as exc:
-        if required:
-            raise DerivationError(f"{exc}: the feedback-linearising law divides by it") from None
-        return InputDegree(rd.rho, gain, False, str(exc))
+        return uncertified(str(exc), ": the feedback-linearising law divides by it")
+    except DerivationError as exc:   # undecided, or past the time budget
+        return uncertified(str(exc))
     return InputDegree(rd.rho, gain, True, "certified non-zero over the domain")
 
 
@@ -236,6 +239,29 @@ def zero_dynamics(system, r: int) -> dict | None:
 
 # --------------------------------------------------------------------------- the controller
 
+def _defined_over_domain(system, graph: Graph, label: str, expr, seconds: float) -> str | None:
+    """None when ``expr`` (g0 or beta) is certified defined over the [domain] box, or does not
+    depend on the state; else what is wrong, with the point (a warning: the observer stands)."""
+    if expr is None or not denominators(expr):
+        return None
+    try:
+        depends = state_dependence(expr, system, graph, label)
+        if not depends:
+            return None
+        missing = [x.name for x in depends if x not in system.domain]
+        if missing:
+            return (f"{label} = {expr} depends on the state and divides by an expression of it; "
+                    f"add a [domain] table with " + ", ".join(f"{m} = [lower, upper]"
+                                                            for m in missing)
+                    + " to certify that it is defined")
+        check_denominators(system, {f"{label} = {expr}": expr}, seconds=seconds)
+    except Vanishes as exc:
+        return str(exc)
+    except DerivationError as exc:
+        return f"{label} = {expr} could not be certified defined over the domain: {exc}"
+    return None
+
+
 @dataclass(frozen=True)
 class Controller:
     """The composite law and what it was built from (eqs. 8, 11, Theorem 3, the baseline)."""
@@ -278,5 +304,10 @@ def controller(system, graph: Graph, chain, rho: int, match: Matching,
                             "linearising baseline does not act on them")
     if inp.r is not None and not inp.certified:
         warnings.append(inp.note)
+    for label, gain in (("g0", match.g0), ("beta", beta)):
+        note = _defined_over_domain(system, graph, label, gain, seconds)
+        if note:
+            warnings.append(note + ("; the composite law u = alpha + beta w_hat (8) is not "
+                                    "defined there" if control is not None else ""))
     return Controller(inp, coeffs, alpha, beta, beta_kind, beta_reason, control, zd,
                       tuple(warnings))

@@ -9,7 +9,8 @@ from sympy import S
 from ..errors import DerivationError
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.graph import Graph, finish
-from ..symbolic.lie import Undecided, gradient, is_identically_zero, lie_derivative
+from ..symbolic.lie import (Undecided, constant_value, gradient, is_identically_zero,
+                             lie_derivative, state_dependence)
 
 P0 = sp.Symbol("p0", real=True)
 Z = sp.Symbol("z", real=True)
@@ -90,18 +91,18 @@ def n_bounds(system, n: sp.Expr, graph: Graph, seconds: float = 60.0) -> NBounds
     Exact when n does not depend on the state once parameter values are substituted; otherwise
     certified over the model's [domain] box by interval branch and bound (tight to 1 %).
     """
-    states = set(system.states)
-    depends = sorted((s for s in graph.symbols(n) if s in states), key=lambda s: s.name)
+    shown = n if graph.tree_ops(n) < 200 else "L_g2 L_f^(rho-1) h"
+    depends = sorted(state_dependence(n, system, graph, "n"), key=lambda s: s.name)
     values = dict(system.parameter_values)
     if not depends:
-        value = n.xreplace(values)
-        if not value.is_number:
-            raise DerivationError(f"n = {n} is not a number once parameter values are substituted")
+        value = constant_value(n, system, graph, "n")
         if value.is_zero:
-            raise DerivationError(f"n = {n} is zero at the model's parameter values (Assumption 1)")
+            raise DerivationError(f"n = {shown} is zero at the model's parameter values "
+                                  "(Assumption 1 needs n(x) != 0)")
         sign = 1 if value > 0 else -1
-        return NBounds(abs(value), abs(value), sign, True, "exact: n does not depend on the state")
-    shown = n if graph.tree_ops(n) < 200 else "L_g2 L_f^(rho-1) h"
+        method = ("exact: n does not depend on the state" if not (graph.symbols(n) & set(system.states))
+                  else "exact: n does not depend on the state at the model's parameter values")
+        return NBounds(abs(value), abs(value), sign, True, method)
     missing = [s.name for s in depends if s not in system.domain]
     if missing:
         raise DerivationError(

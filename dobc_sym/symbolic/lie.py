@@ -11,7 +11,7 @@ from ..budget import limited
 from .. import functions
 from ..errors import DerivationError
 from .certify import point_enclosure
-from .graph import CANONICAL_LIMIT, Graph, add, canonical, fold, mul
+from .graph import CANONICAL_LIMIT, Graph, add, canonical, fold, mul, substitute
 
 def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[sp.Expr],
                            graph: Graph) -> sp.Expr:
@@ -135,8 +135,7 @@ def is_identically_zero(expr: sp.Expr, system, graph: Graph, what: str,
         if evaluated >= 4:
             break
     if graph.tree_ops(expr) <= CANONICAL_LIMIT:
-        values = {s: sp.Rational(v) if v.is_Float else v
-                  for s, v in system.parameter_values.items()}
+        values = exact_parameter_values(system)
         simp = simplify or sp.simplify
         with limited(f"proving {what} identically zero"):
             for candidate in (canonical(expr), canonical(expr).xreplace(values)):
@@ -145,3 +144,52 @@ def is_identically_zero(expr: sp.Expr, system, graph: Graph, what: str,
     raise Undecided(
         f"cannot decide whether {what} is identically zero: it is zero within rounding at "
         f"{evaluated} random point(s) but does not simplify to 0")
+
+
+def exact_parameter_values(system) -> dict:
+    """The parameter values as exact numbers (a Float becomes the rational it holds)."""
+    return {s: sp.Rational(v) if v.is_Float else v for s, v in system.parameter_values.items()}
+
+
+def state_dependence(expr: sp.Expr, system, graph: Graph, what: str) -> list:
+    """The states ``expr`` depends on once the parameters take their values, decided by the zero
+    test that decides ρ (structure, an interval witness, simplify) on each partial derivative:
+    k − sin(x)² − cos(x)² + 1, or a·x + 1 with a = 0, depend on no state.  An undecided partial
+    is a DerivationError, never a guess."""
+    present = graph.symbols(expr)
+    candidates = [x for x in system.states if x in present]
+    if not candidates:
+        return []
+    e = substitute(expr, exact_parameter_values(system), graph)
+    present = graph.symbols(e)
+    out = []
+    for i, x in enumerate(system.states):
+        if x not in candidates or x not in present:
+            continue
+        unit = [S.Zero] * len(system.states)
+        unit[i] = S.One
+        partial = directional_derivative(e, system.states, unit, graph)
+        try:
+            if not is_identically_zero(partial, system, graph, f"d({what})/d{x}"):
+                out.append(x)
+        except Undecided as exc:
+            raise DerivationError(f"cannot decide whether {what} depends on {x}: {exc}") from None
+    return out
+
+
+def constant_value(expr: sp.Expr, system, graph: Graph, what: str) -> sp.Expr:
+    """The exact value of ``expr`` that :func:`state_dependence` found to depend on no state,
+    at the model's parameter values."""
+    e = canonical(substitute(expr, exact_parameter_values(system), graph))
+    if e.free_symbols & set(system.states):
+        with limited(f"simplifying {what}"):
+            simpler = sp.simplify(e)
+        if simpler.free_symbols & set(system.states):
+            # constant but not simplified away: its value at any point is the value
+            point = {x: sp.Rational(sum(system.domain.get(x, (0, 0))), 2) for x in system.states}
+            simpler = sp.simplify(e.xreplace(point))
+        e = simpler
+    if not e.is_number:
+        raise DerivationError(f"{what} = {expr} is not a number once parameter values are "
+                              "substituted")
+    return e

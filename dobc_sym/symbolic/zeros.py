@@ -214,9 +214,13 @@ def undefined_reason(expr: sp.Expr, box: Mapping, fixed: Mapping = ()) -> str | 
         if zero is None:
             continue
         if verb == "divides by":
-            kind = "unbounded near" if _blows_up(expr, arg, zero.point, values) else \
-                "not defined at"
-            return (f"is {kind} {zero.text()}: it divides by {sp.sstr(arg)}, which is 0 there")
+            grows = _blows_up(expr, arg, zero.point, values)
+            if grows and zero.where != "inside":
+                kind = f"is unbounded near {zero.text()}"
+            else:
+                kind = f"is not defined at {zero.text()}" + (" and unbounded near it" if grows
+                                                             else "")
+            return f"{kind}: it divides by {sp.sstr(arg)}, which is 0 there"
         if verb == "takes the logarithm of":
             return (f"is not defined at {zero.text()}: it takes the logarithm of {sp.sstr(arg)}, "
                     "which is 0 there")
