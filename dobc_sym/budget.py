@@ -1,14 +1,20 @@
-"""Time budgets for symbolic work that can run long (sympy's simplify) and for certification.
+"""Time budgets for symbolic work: one wall-clock budget bounds everything a command does.
 
-:func:`time_limit` interrupts the work inside it after ``seconds`` with :class:`BudgetExceeded`
-(a DerivationError).  It uses SIGALRM, so it acts only in the main thread of a Unix process;
-elsewhere the work runs unlimited, and the size limits in front of every simplify still bound it.
+:func:`scope` opens a budget (``--time-budget``): every stage inside it — Lie derivatives,
+simplification, certification, printing, code generation — runs under one deadline, and the work
+that passes it stops with :class:`BudgetExceeded` (a DerivationError) naming the stage it was in
+(:func:`stage`).  :func:`time_limit` nests: an inner limit (an exact-zero search of a few seconds)
+ends only its own work, while the outer deadline still holds.  It uses SIGALRM, so it acts only in
+the main thread of a Unix process; elsewhere the work runs unlimited, and the size limits in front
+of every simplify and on the expression graph still bound it.
 """
 from __future__ import annotations
 
 import contextvars
+import itertools
 import signal
 import threading
+import time
 from contextlib import contextmanager
 
 from .errors import DerivationError
@@ -19,63 +25,125 @@ class BudgetExceeded(DerivationError):
 
 
 class _Alarm(BaseException):
-    """Raised by the timer; a BaseException so that no ``except Exception`` in sympy eats it."""
+    """Raised by the timer; a BaseException so that no ``except Exception`` in sympy eats it.
+    ``token`` names the limit whose deadline passed."""
+
+    def __init__(self, token: int, stage: str):
+        super().__init__(token)
+        self.token, self.stage = token, stage     # the stage is read when the alarm rings
 
 
-_active = threading.local()
+_state = threading.local()           # .limits: [(deadline, token)], innermost last
+_tokens = itertools.count(1)
 _budget = contextvars.ContextVar("dobc_sym_time_budget", default=60.0)
+_stage = contextvars.ContextVar("dobc_sym_stage", default="the derivation")
 
 
 def current() -> float | None:
-    """The time budget (seconds) of the derivation under way."""
+    """The time budget (seconds) of the command under way."""
     return _budget.get()
 
 
+def current_stage() -> str:
+    """The stage the work is in (see :func:`stage`)."""
+    return _stage.get()
+
+
+def remaining() -> float | None:
+    """Seconds left before the innermost deadline, None when no limit is armed."""
+    limits = getattr(_state, "limits", None)
+    if not limits:
+        return None
+    return max(0.0, min(d for d, _ in limits) - time.monotonic())
+
+
 @contextmanager
-def scope(seconds: float | None):
-    """Run a derivation with this time budget for each long step."""
+def scope(seconds: float | None, what: str = "the derivation"):
+    """Run a command's work with this budget, all of it under one deadline."""
     token = _budget.set(seconds)
     try:
-        yield
+        with time_limit(seconds, what, stage_names=True), stage(what):
+            yield
     finally:
         _budget.reset(token)
 
 
+@contextmanager
+def stage(what: str):
+    """Name the stage that the work inside is in (for the message if the budget runs out)."""
+    token = _stage.set(what)
+    try:
+        yield
+    finally:
+        _stage.reset(token)
+
+
 def limited(what: str):
-    """:func:`time_limit` with the current budget."""
+    """A stage of the current budget: inside :func:`scope` the scope's deadline bounds it; alone
+    (a Python API call outside any scope) it gets a budget of its own."""
+    if getattr(_state, "limits", None):
+        return stage(what)
     return time_limit(current(), what)
 
 
-@contextmanager
-def time_limit(seconds: float | None, what: str):
-    usable = (seconds is not None and hasattr(signal, "setitimer")
-              and threading.current_thread() is threading.main_thread()
-              and not getattr(_active, "on", False))
-    if not usable:
-        yield
+def _usable() -> bool:
+    return hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
+
+
+def _arm() -> None:
+    limits = getattr(_state, "limits", [])
+    if not limits:
+        signal.setitimer(signal.ITIMER_REAL, 0)
         return
-
-    def ring(signum, frame):
-        if _active.armed:
-            raise _Alarm()
-
-    old = signal.signal(signal.SIGALRM, ring)
-    _active.on = _active.armed = True
+    left = min(d for d, _ in limits) - time.monotonic()
     # after the first expiry the timer repeats: an alarm raised where Python discards
     # exceptions (a garbage-collector callback) is raised again 50 ms later
-    signal.setitimer(signal.ITIMER_REAL, max(float(seconds), 1e-3), 0.05)
-    expired = False
-    try:
-        try:
-            yield
-        finally:
-            _active.armed = False          # from here on the handler raises nothing
-            signal.setitimer(signal.ITIMER_REAL, 0)
-    except _Alarm:
-        expired = True
-    finally:
-        signal.signal(signal.SIGALRM, old)
-        _active.on = False
+    signal.setitimer(signal.ITIMER_REAL, max(left, 1e-3), 0.05)
+
+
+def _ring(signum, frame):
+    limits = getattr(_state, "limits", [])
+    if not getattr(_state, "armed", False) or not limits:
+        return
+    now = time.monotonic()
+    expired = [tok for d, tok in limits if d <= now]
     if expired:
-        raise BudgetExceeded(f"{what} took longer than the time budget of {seconds:g} s "
+        raise _Alarm(expired[0], _stage.get())   # the outermost expired limit ends all inside it
+
+
+@contextmanager
+def time_limit(seconds: float | None, what: str, *, stage_names: bool = False):
+    """Interrupt the work inside after ``seconds`` with BudgetExceeded naming ``what`` (or, with
+    ``stage_names``, the :func:`stage` the work was in)."""
+    if seconds is None or not _usable():
+        yield
+        return
+    token = next(_tokens)
+    outermost = not getattr(_state, "limits", None)
+    if outermost:
+        _state.limits = []
+        _state.old = signal.signal(signal.SIGALRM, _ring)
+    _state.limits.append((time.monotonic() + max(float(seconds), 0.0), token))
+    _state.armed = True
+    _arm()
+    caught = None
+    try:
+        yield
+    except _Alarm as alarm:
+        caught = alarm
+    finally:
+        _state.armed = False               # from here on the handler raises nothing
+        _state.limits = [lim for lim in _state.limits if lim[1] != token]
+        if outermost:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, _state.old)
+            _state.limits = []
+        elif caught is None or caught.token == token:
+            _state.armed = True            # the outer limits go on
+            _arm()
+    if caught is not None:
+        if caught.token != token:
+            raise caught                   # an outer limit's deadline: it is theirs to report
+        at = caught.stage if stage_names else what
+        raise BudgetExceeded(f"{at} took longer than the time budget of {seconds:g} s "
                              "(raise it with --time-budget)")

@@ -8,6 +8,7 @@ from dataclasses import replace
 
 from . import __version__
 from .backends.base import BACKENDS, generate
+from .budget import scope
 from .design.derivation import derive
 from .design.discrete import discretization
 from .errors import DobcError, ModelError
@@ -28,8 +29,9 @@ def _parser() -> argparse.ArgumentParser:
     sub.required = True
     budget = _Parser(add_help=False)
     budget.add_argument("--time-budget", type=float, default=60.0, metavar="SECONDS",
-                        help="stop a simplification or certification that takes longer "
-                             "(default 60)")
+                        help="wall-clock budget of the symbolic work (derivation, certification, "
+                             "printing, code generation; not the simulation itself): past it the "
+                             "command stops with an error naming the stage (default 60)")
     d = sub.add_parser("derive", parents=[budget],
                        help="derive the observer and control law of a model file")
     d.add_argument("model", metavar="MODEL.toml")
@@ -176,8 +178,12 @@ def _spread(items: list[str], design) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     model = getattr(args, "model", "")
+    run = {"derive": _derive, "generate": _generate, "simulate": _simulate}[args.command]
     try:
-        return {"derive": _derive, "generate": _generate, "simulate": _simulate}[args.command](args)
+        if args.command == "simulate":      # the budget bounds symbolic work, not the run
+            return run(args)
+        with scope(_budget(args), f"dobc-sym {args.command}"):
+            return run(args)                # derivation, printing, generation: one deadline
     except DobcError as exc:
         located = isinstance(exc, ModelError) and exc.source
         text = str(exc) if located else f"{model}: {exc}"

@@ -204,3 +204,64 @@ def test_time_limit_interrupts_and_cleans_up():
     with time_limit(5.0, "quick"):
         pass
     assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+
+
+# Issue #12 item 9: one budget bounds every symbolic stage of a command, and memory is bounded
+def _big_model(n: int) -> str:
+    f = [f"x{i + 1} + sin(x{i})*x{min(i + 2, n)}" for i in range(1, n)] + ["-x1 - x2*cos(x3)"]
+    unit = ["0"] * (n - 1) + ["1"]
+    q = lambda items: "[" + ", ".join(f'"{s}"' for s in items) + "]"  # noqa: E731
+    return (f"states = {q(f'x{i}' for i in range(1, n + 1))}\n[dynamics]\nf = {q(f)}\n"
+            f"g1 = {q(unit)}\ng2 = {q(unit)}\nh = \"x1\"\n[observer]\np0 = 1.0\n")
+
+
+def test_the_budget_bounds_the_whole_command(in_tmp):
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+    path = in_tmp / "big50.toml"
+    path.write_text(_big_model(50))       # L_f^49 h of 50 coupled states: minutes of work
+    start = time.monotonic()
+    run = subprocess.run([sys.executable, "-m", "dobc_sym", "derive", str(path),
+                          "--time-budget", "2"], capture_output=True, text=True, cwd=ROOT)
+    wall = time.monotonic() - start
+    assert run.returncode == 2 and wall < 2 + 5, (wall, run.stderr)
+    assert "computing L_f^" in run.stderr and "took longer than the time budget of 2 s" \
+        in run.stderr
+
+
+def test_printing_is_inside_the_budget():
+    from chain import chain_system
+
+    from dobc_sym.budget import BudgetExceeded, scope
+    design = dobc_sym.derive(chain_system(10))   # printed over common subexpressions
+    with pytest.raises(BudgetExceeded, match="printing the derivation took longer"):
+        with scope(0.01):
+            design.to_json()
+
+
+def test_the_graph_has_a_size_limit(monkeypatch):
+    from chain import chain_system
+
+    from dobc_sym.symbolic import graph
+    monkeypatch.setattr(graph, "MAX_NODES", 500)
+    with pytest.raises(DerivationError, match=r"computing L_f\^\d+ h: the expressions grew past "
+                                              r"500 distinct operations"):
+        dobc_sym.derive(chain_system(12))
+
+
+def test_nested_time_limits_end_only_their_own_work():
+    from dobc_sym.budget import BudgetExceeded, time_limit
+    with time_limit(30.0, "outermost"):
+        with pytest.raises(BudgetExceeded, match="inner took longer"):
+            with time_limit(0.1, "inner"):
+                while True:
+                    sum(range(1000))
+        t = time.monotonic()
+        with pytest.raises(BudgetExceeded, match="middle took longer"):
+            with time_limit(0.3, "middle"):
+                with time_limit(60.0, "long inner"):
+                    while time.monotonic() - t < 20:
+                        sum(range(1000))
+        assert time.monotonic() - t < 2

@@ -103,7 +103,7 @@ def input_relative_degree(system, graph: Graph, chain, *, required: bool,
                                                 "certified; only a feedback-linearising "
                                                 "baseline needs it)")
     try:
-        depends = sorted(state_dependence(gain, system, graph, what), key=lambda s: s.name)
+        depends = state_dependence(gain, system, graph, what)
         if not depends:
             if constant_value(gain, system, graph, what).is_zero:
                 return uncertified(f"{shown} is zero at the model's parameter values")

@@ -14,7 +14,7 @@ from typing import Any
 
 import sympy as sp
 
-from ..budget import limited, scope
+from ..budget import limited, scope, stage
 from ..model.system import ControlAffineSystem
 from ..symbolic.certify import check_denominators
 from ..symbolic.graph import Graph, distinct_ops, finish
@@ -163,8 +163,8 @@ def _simplest(e: sp.Expr, graph: Graph) -> sp.Expr:
 def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivation:
     """The Chen-Guo design for ``system``: Theorem 1's observer and Theorem 3's composite law.
 
-    ``time_budget`` (seconds) bounds each certification over the domain; past it the
-    derivation stops with a DerivationError instead of running on.
+    ``time_budget`` (seconds) bounds the whole derivation (one deadline for every stage); past
+    it the derivation stops with a BudgetExceeded (a DerivationError) naming the stage.
     """
     with scope(time_budget):
         return _derive(system, time_budget)
@@ -172,19 +172,24 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
 
 def _derive(system: ControlAffineSystem, time_budget: float) -> Derivation:
     graph = Graph()
-    check_denominators(system, _model_fields(system), seconds=time_budget)
+    with stage("checking the model's denominators over the domain"):
+        check_denominators(system, _model_fields(system), seconds=time_budget)
     chain = OutputChain(system, graph)
-    rd = disturbance_relative_degree(system, graph, chain)
-    lie_derivatives = tuple(finish(e, graph) for e in rd.lie_derivatives)
-    n = finish(rd.n, graph)
+    with stage("the relative degree from the disturbance (L_g2 L_f^k h)"):
+        rd = disturbance_relative_degree(system, graph, chain)
+        lie_derivatives = tuple(finish(e, graph) for e in rd.lie_derivatives)
+        n = finish(rd.n, graph)
     if graph.symbols(n) & set(system.states):
         n = _simplest(n, graph)  # n may be constant in disguise (sin**2 + cos**2)
     rd = RelativeDegree(rd.rho, lie_derivatives, n)
-    nb = n_bounds(system, n, graph, seconds=time_budget)
+    with stage("certifying n(x) over the domain"):
+        nb = n_bounds(system, n, graph, seconds=time_budget)
     p0, p0_source = choose_p0(system, nb.n0, nb.sign)
-    obs = observer(system, rd.output_derivative, n, graph)
+    with stage("the observer (eqs. 3, 5, 6)"):
+        obs = observer(system, rd.output_derivative, n, graph)
     match = matching(system, graph)
-    ctrl = controller(system, graph, chain, rd.rho, match, time_budget)
+    with stage("the controller (eq. 8)"):
+        ctrl = controller(system, graph, chain, rd.rho, match, time_budget)
     wd = system.disturbance_rate
     bound = None if wd is None else abs(wd / (p0 * nb.n0))
     return Derivation(system=system, chain=rd, bounds=nb, p0=p0, p0_source=p0_source,

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import sympy as sp
 from sympy import S
 
+from ..budget import stage
 from ..errors import DerivationError
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.graph import Graph, finish
@@ -39,7 +40,8 @@ class OutputChain:
     def __getitem__(self, k: int) -> sp.Expr:
         s = self.system
         while len(self._items) <= k:
-            self._items.append(lie_derivative(self._items[-1], s.states, s.f, self.graph))
+            with stage(f"computing L_f^{len(self._items)} h"):
+                self._items.append(lie_derivative(self._items[-1], s.states, s.f, self.graph))
         return self._items[k]
 
 
@@ -92,7 +94,7 @@ def n_bounds(system, n: sp.Expr, graph: Graph, seconds: float = 60.0) -> NBounds
     certified over the model's [domain] box by interval branch and bound (tight to 1 %).
     """
     shown = n if graph.tree_ops(n) < 200 else "L_g2 L_f^(rho-1) h"
-    depends = sorted(state_dependence(n, system, graph, "n"), key=lambda s: s.name)
+    depends = state_dependence(n, system, graph, "n")   # in the order of the states
     values = dict(system.parameter_values)
     if not depends:
         value = constant_value(n, system, graph, "n")

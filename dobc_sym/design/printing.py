@@ -7,6 +7,7 @@ from typing import Any
 
 import sympy as sp
 
+from ..budget import limited
 from ..symbolic.graph import Graph
 
 #: JSON and text print an expression in full up to this many operations (as a tree); beyond it
@@ -27,7 +28,8 @@ def expressions(d) -> dict[str, Any]:
 
 def to_dict(d) -> dict[str, Any]:
     """What ``dobc-sym derive --json`` prints (its keys are a contract: extend, never rename)."""
-    exprs, subexpressions = _printable(expressions(d))
+    with limited("printing the derivation"):
+        exprs, subexpressions = _printable(expressions(d))
     sys_ = d.system
     out: dict[str, Any] = {
         "name": sys_.name,

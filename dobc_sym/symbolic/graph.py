@@ -15,8 +15,18 @@ from typing import Iterable, Mapping
 import sympy as sp
 from sympy import Add, Mul, S
 
+from ..budget import current_stage
+from ..errors import DerivationError
+
 #: results with at most this many operations (counted as a tree) are made canonical
 CANONICAL_LIMIT = 3_000
+#: a graph holds at most this many distinct operations (about 1 kB each): past it the work stops
+#: with a clear error instead of exhausting the machine's memory
+MAX_NODES = 2_000_000
+
+
+class GraphTooLarge(DerivationError):
+    """The expressions of a stage grew past :data:`MAX_NODES` distinct operations."""
 
 
 def fold(root: sp.Basic, memo: dict, combine, shortcut=None):
@@ -79,6 +89,11 @@ class Graph:
         key = (cls, *map(id, args))
         hit = self._nodes.get(key)
         if hit is None:
+            if len(self._nodes) >= MAX_NODES:
+                raise GraphTooLarge(
+                    f"{current_stage()}: the expressions grew past {MAX_NODES:,} distinct "
+                    "operations; the model is too large for an exact symbolic design (fewer "
+                    "states, or a lower relative degree, keep it in bounds)")
             hit = self._nodes[key] = cls._from_args(args)
         return hit
 
