@@ -67,9 +67,19 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _derive(args) -> int:
+def _load(args):
+    """The model, with its [simulation] table checked too: a broken table is found by every
+    command, not only by simulate."""
+    system = load_model(args.model)
+    if system.simulation is not None:
+        # deferred: dobc_sym.sim pulls in numpy and CasADi, which derive does not otherwise need
+        from .sim import scenario_from_table
+        scenario_from_table(system, system.simulation)
+    return system
 
-    design = derive(load_model(args.model), time_budget=_budget(args))
+
+def _derive(args) -> int:
+    design = derive(_load(args), time_budget=_budget(args))
     sys.stdout.write(design.to_json() + "\n" if args.json else design.to_text())
     if args.json:  # the text output lists them itself
         _warn(args, design)
@@ -99,7 +109,7 @@ def _generate(args) -> int:
             discretization(args.discretization)
         except ModelError as e:
             raise e.located(field="--discretization") from None
-    design = derive(load_model(args.model), time_budget=_budget(args))
+    design = derive(_load(args), time_budget=_budget(args))
     _warn(args, design)
     files = generate(design, args.target, out=args.out, force=args.force, **options)
     print(f"wrote {len(files)} files to {args.out}: {', '.join(sorted(files))}")
@@ -198,5 +208,12 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
+#: an error line repeats at most this many characters of what it quotes
+MAX_ERROR = 1_000
+
+
 def _one_line(text: str) -> str:
-    return " ".join(text.split())
+    line = " ".join(text.split())
+    if len(line) > MAX_ERROR:
+        line = line[:MAX_ERROR - 40] + f" ... ({len(line) - MAX_ERROR + 40} more characters)"
+    return line

@@ -162,3 +162,75 @@ def test_commented_multiline_dynamics_keep_every_term(write_model):
     assert sp.simplify(system.f[1] - (-c * x2 - f1 * x1 - f3 * x1**3) / m) == 0
     d = derive(system)
     assert d.z_dot.has(f3) and d.z_dot.has(f1)
+
+
+# Issue #12 items 12, 13, 16, 17: one rule for non-finite constants, valid JSON, clear errors
+@pytest.mark.parametrize("h, words", [
+    ("x1**(1e300 + 0.5)", r"'x1\*\*\(1e300 \+ 0.5\)': exponent 1e\+300 is larger than 1000"),
+    ("x1**10**297", r"exponent 1e\+297 is larger than 1000 in size"),
+    ("exp(710)*x1", r"'exp\(710\)': the constant is not a finite double \(it overflows\)"),
+    ("sinh(1000) + x1", r"'sinh\(1000\)': the constant is not a finite double"),
+    ("exp(exp(10))*x1", r"'exp\(exp\(10\)\)': the constant is not a finite double"),
+    ("x1 + 5" + "0" * 19000 + "*x2", r"a number with more than 4300 digits"),
+])
+def test_constants_that_are_not_finite_doubles(write_model, h, words):
+    with pytest.raises(ModelError, match=r"dynamics\.h: .*" + words):
+        dobc_sym.load_model(write_model(BASE.replace('h = "x1"', f'h = "{h}"')))
+
+
+def test_a_parameter_beyond_a_double_is_refused(write_model):
+    with pytest.raises(ModelError, match=r"parameters.a: value is too large \(it must be a "
+                                         r"finite double"):
+        dobc_sym.load_model(write_model(BASE.replace("a = 2.0", f"a = {2**1024 - 1}")))
+
+
+def test_json_is_valid_when_a_derived_number_overflows(write_model, capsys):
+    import json
+
+    from dobc_sym.cli import main
+    path = write_model(BASE.replace("p0 = 3.0", "p0 = 3e-320\ndisturbance_rate = 1.0"))
+    assert main(["derive", str(path), "--json"]) == 0
+    text = capsys.readouterr().out
+    data = json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in the JSON"))
+    assert data["max_euler_step"] is None and data["estimation_error_bound"] is None
+    # 2/(p0 n_max) = 2/3e-320 and wd/(p0 n0) = 1/3e-320, said in the warnings
+    assert "max_euler_step = 6.67E+319 is beyond the range of a double" in data["warnings"][0]
+    assert "estimation_error_bound = 3.33E+319" in data["warnings"][1]
+
+
+@pytest.mark.parametrize("value", ["0.0", "-0.0", "0"])
+def test_a_zero_parameter_in_a_denominator_is_named(write_model, value):
+    text = BASE.replace('f = ["x2", "-a*x1"]', 'f = ["x2", "-x1/a"]').replace("a = 2.0",
+                                                                            f"a = {value}")
+    with pytest.raises(dobc_sym.DerivationError, match=r"dynamics.f\[1\] = -x1/a divides by a, "
+                                                       r"which is 0 at the model's parameter "
+                                                       r"values \(a = 0\)"):
+        dobc_sym.derive(dobc_sym.load_model(write_model(text)))
+
+
+def test_errors_stay_short_and_plain(write_model, capsys):
+    from dobc_sym.cli import main
+    long_name = "k" * 5000
+    path = write_model(BASE.replace("a = 2.0", f"a = 2.0\n{long_name} = 1.0"))
+    assert main(["derive", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert len(err) < 400 and "... (5000 characters)" in err and "not a valid name" in err
+    bom = write_model("\ufeff" + BASE, "bom.toml")           # a byte-order mark is accepted
+    assert dobc_sym.load_model(bom).name == "plant"
+    digits = write_model(BASE.replace("a = 2.0", "a = 1" + "0" * 19000), "digits.toml")
+    assert main(["derive", str(digits)]) == 2
+    assert capsys.readouterr().err.strip().endswith("not valid TOML (a number with more than "
+                                                    "4300 digits)")
+
+
+def test_unused_parameters_and_the_simulation_table_are_checked_by_derive(write_model, capsys):
+    from dobc_sym.cli import main
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(BASE.replace("a = 2.0",
+                                                                     "a = 2.0\nk_1 = 3.0"))))
+    assert d.warnings == ("parameter k_1 is not used by f, g1, g2, h or the controller "
+                          "(a typo?)",)
+    broken = write_model(BASE + "[simulation]\nt_final = -1.0\n", "sim.toml")
+    for cmd in (["derive", str(broken)], ["generate", str(broken), "--target", "c", "--out",
+                                          str(broken.parent / "out")]):
+        assert main(cmd) == 2
+        assert "simulation.t_final" in capsys.readouterr().err

@@ -9,7 +9,8 @@ JSON keys.  How it is printed is :mod:`dobc_sym.design.printing`.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import sympy as sp
@@ -132,7 +133,8 @@ class Derivation:
         return printing.to_dict(self)
 
     def to_json(self, indent: int | None = 2) -> str:
-        return json.dumps(self.to_dict(), indent=indent)
+        """The JSON text of :meth:`to_dict`: always valid JSON (no NaN or Infinity)."""
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     def to_text(self) -> str:
         """A readable derivation, one quantity a line."""
@@ -192,9 +194,32 @@ def _derive(system: ControlAffineSystem, time_budget: float) -> Derivation:
         ctrl = controller(system, graph, chain, rd.rho, match, time_budget)
     wd = system.disturbance_rate
     bound = None if wd is None else abs(wd / (p0 * nb.n0))
-    return Derivation(system=system, chain=rd, bounds=nb, p0=p0, p0_source=p0_source,
-                      estimator=obs, matching=match, controller=ctrl, disturbance_rate=wd,
-                      estimation_error_bound=bound, warnings=ctrl.warnings)
+    design = Derivation(system=system, chain=rd, bounds=nb, p0=p0, p0_source=p0_source,
+                        estimator=obs, matching=match, controller=ctrl, disturbance_rate=wd,
+                        estimation_error_bound=bound, warnings=ctrl.warnings)
+    notes = _unused_parameters(system) + _unrepresentable(design)
+    return replace(design, warnings=design.warnings + notes) if notes else design
+
+
+def _unused_parameters(system: ControlAffineSystem) -> tuple:
+    """A warning for each parameter that no expression of the plant or controller uses (often a
+    typo: k_1 for k1)."""
+    used = set().union(*(e.free_symbols for e in _model_fields(system).values()))
+    for c in system.coefficients or ():
+        used |= c.free_symbols
+    return tuple(f"parameter {p} is not used by f, g1, g2, h or the controller (a typo?)"
+                 for p in system.parameters if p not in used)
+
+
+def _unrepresentable(d: Derivation) -> tuple:
+    """Warnings for the derived numbers that no double holds (printed as null in the JSON)."""
+    out = []
+    for key in ("n0", "n_max", "p0", "max_euler_step", "estimation_error_bound"):
+        value = getattr(d, key)
+        if value is not None and not math.isfinite(float(value)):
+            out.append(f"{key} = {sp.N(value, 3)} is beyond the range of a double: the JSON "
+                       "prints it as null (check p0 and the model's scale)")
+    return tuple(out)
 
 
 __all__ = ["Derivation", "derive", "distinct_ops"]

@@ -3,6 +3,7 @@
 presentation lives here."""
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import sympy as sp
@@ -118,13 +119,15 @@ def to_text(d) -> str:
 
 
 def _num(v) -> float | int | None:
+    """A number for the JSON: null where absent or beyond a double (the derivation warns)."""
     if v is None:
         return None
     if isinstance(v, (int, float)):
-        return v
+        return v if math.isfinite(v) else None
     if v.is_Integer:
         return int(v)
-    return float(v)
+    out = float(v)
+    return out if math.isfinite(out) else None
 
 
 def _flatten(tree: Any, out: list) -> None:

@@ -45,8 +45,9 @@ def check_name(name: object, *, what: str) -> str:
     if not isinstance(name, str):
         raise ModelError(f"{what} must be a string, not {type(name).__name__}")
     if not _IDENT.match(name):
+        shown = name if len(name) <= 70 else name[:64] + f"... ({len(name)} characters)"
         raise ModelError(
-            f"{what} {name!r} is not a valid name (ASCII letters, digits and _, starting "
+            f"{what} {shown!r} is not a valid name (ASCII letters, digits and _, starting "
             "with a letter, at most 64 characters)")
     if keyword.iskeyword(name) or keyword.issoftkeyword(name):
         raise ModelError(f"{what} {name!r} is a Python keyword and cannot be used in expressions")
@@ -63,10 +64,27 @@ def number(value: object, *, what: str) -> sp.Expr:
     if isinstance(value, float) and not math.isfinite(value):
         raise ModelError(f"{what} must be finite, not {value!r}")
     if isinstance(value, int):
-        if abs(value).bit_length() > 1024:
-            raise ModelError(f"{what} is too large")
+        if abs(value).bit_length() > 1023 or not math.isfinite(float(value)):
+            raise ModelError(f"{what} is too large (it must be a finite double, below 1.8e308)")
         return sp.Integer(value)
     return _exact(value)
+
+
+def _shown(value: sp.Expr) -> str:
+    """A number as an error message shows it: short, whatever its size."""
+    text = str(value)
+    return text if len(text) <= 24 else f"{float(value):.6g}" if value.is_finite else text[:24]
+
+
+def _finite_constant(value: sp.Expr, text: str) -> None:
+    """One rule for every constant subexpression: it must be a finite double, as the generated
+    code will compute it (exp(710) and sinh(1000) overflow to inf there)."""
+    try:
+        ok = math.isfinite(float(value))
+    except (OverflowError, TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ModelError(f"{text!r}: the constant is not a finite double (it overflows)")
 
 
 def _exact(value: float) -> sp.Rational:
@@ -79,8 +97,9 @@ def _literal(value: object, text: str) -> sp.Expr:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ModelError(f"{text!r}: only real numbers are allowed as constants")
     if isinstance(value, int):
-        if value.bit_length() > 1024:
-            raise ModelError(f"{text!r}: the integer is too large")
+        if value.bit_length() > 1023 or not math.isfinite(float(value)):
+            raise ModelError(f"{text[:40]!r}: the integer is too large (it must be a finite "
+                             "double, below 1.8e308)")
         return sp.Integer(value)
     if not math.isfinite(value):
         raise ModelError(f"{text!r}: the number is not finite")
@@ -88,8 +107,9 @@ def _literal(value: object, text: str) -> sp.Expr:
 
 
 def _check_power(base: sp.Expr, exp: sp.Expr, text: str) -> None:
-    if exp.is_Integer and abs(int(exp)) > MAX_EXPONENT:
-        raise ModelError(f"{text!r}: exponent {exp} is larger than {MAX_EXPONENT} in size")
+    if exp.is_number and exp.is_real and not exp.free_symbols and abs(exp) > MAX_EXPONENT:
+        raise ModelError(f"{text[:60]!r}: exponent {_shown(exp)} is larger than {MAX_EXPONENT} "
+                         "in size")
     if exp.is_Rational and base.is_Rational and base != 0:
         # sympy computes numeric powers exactly: bound the size of the result
         size = max(abs(sp.Integer(base.p)), abs(sp.Integer(base.q)))
@@ -137,9 +157,12 @@ class _Builder:
         if self.depth > MAX_DEPTH:
             raise ModelError(f"{self.text[:60]!r}...: nested more than {MAX_DEPTH} levels deep")
         try:
-            return self._build(node)
+            out = self._build(node)
         finally:
             self.depth -= 1
+        if out.is_number and not isinstance(node, ast.Constant):
+            _finite_constant(out, self.segment(node))
+        return out
 
     def _build(self, node: ast.AST) -> sp.Expr:
         if isinstance(node, ast.Constant):
@@ -237,6 +260,8 @@ def parse_expression(text: object, names: Mapping[str, sp.Symbol]) -> sp.Expr:
         _check_enclosure(source)
     except (SyntaxError, ValueError, MemoryError, RecursionError) as exc:
         msg = getattr(exc, "msg", None) or "too long or nested too deeply to parse"
+        if "Exceeds the limit" in str(exc):
+            msg = "a number with more than 4300 digits"
         raise ModelError(f"{text[:80]!r} is not a valid expression ({msg})") from None
     if isinstance(tree.body, ast.Tuple) and not tree.body.elts:
         raise ModelError(f"{text[:80]!r} is not a valid expression (nothing but comments)")

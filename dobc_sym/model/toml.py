@@ -23,6 +23,12 @@ _TOP_KEYS = ("name", "states", "input", "disturbance", "parameters", "dynamics",
              "domain", "controller", "simulation")
 
 
+def _key(key: Any) -> str:
+    """A table key as an error names it: long ones shortened (the message stays one line)."""
+    text = str(key)
+    return text if len(text) <= 70 else text[:64] + f"... ({len(text)} characters)"
+
+
 def _table(doc: Mapping, key: str, *, required: bool = False) -> Mapping:
     value = doc.get(key)
     if value is None:
@@ -66,7 +72,7 @@ def model_from_dict(doc: Mapping, *, source: str, default_name: str) -> ControlA
 def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     unknown = [k for k in doc if k not in _TOP_KEYS]
     if unknown:
-        raise ModelError(f"unknown key {unknown[0]!r} (known: {', '.join(_TOP_KEYS)})")
+        raise ModelError(f"unknown key {_key(unknown[0])!r} (known: {', '.join(_TOP_KEYS)})")
     name = _string(doc.get("name", default_name), "name")
     raw_states = doc.get("states")
     if not isinstance(raw_states, list) or not raw_states:
@@ -84,16 +90,16 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     params_raw = _table(doc, "parameters")
     params = {}
     for k, v in params_raw.items():
-        sym = declare(k, "parameter", f"parameters.{k}")
+        sym = declare(k, "parameter", f"parameters.{_key(k)}")
         try:
             params[sym] = number(v, what="value")
         except ModelError as exc:
-            raise exc.located(field=f"parameters.{k}") from None
+            raise exc.located(field=f"parameters.{_key(k)}") from None
     controller = _table(doc, "controller")
     known_ctrl = ("references", "alpha", "kind", "poles", "coefficients", "equilibrium")
     for k in controller:
         if k not in known_ctrl:
-            raise ModelError(f"unknown key {k!r} (known: {', '.join(known_ctrl)})",
+            raise ModelError(f"unknown key {_key(k)!r} (known: {', '.join(known_ctrl)})",
                              field="controller")
     kind = controller.get("kind", "expression" if controller else None)  # checked by the system
     refs_raw = controller.get("references", [])
@@ -112,7 +118,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     dyn = _table(doc, "dynamics", required=True)
     for k in dyn:
         if k not in ("f", "g1", "g2", "h"):
-            raise ModelError(f"unknown key {k!r} (known: f, g1, g2, h)", field="dynamics")
+            raise ModelError(f"unknown key {_key(k)!r} (known: f, g1, g2, h)", field="dynamics")
     n = len(states)
     vecs = {}
     for key in ("f", "g1", "g2"):
@@ -126,7 +132,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     obs = _table(doc, "observer")
     for k in obs:
         if k not in ("p0", "disturbance_rate", "error_bound"):
-            raise ModelError(f"unknown key {k!r} (known: p0, disturbance_rate, error_bound)",
+            raise ModelError(f"unknown key {_key(k)!r} (known: p0, disturbance_rate, error_bound)",
                              field="observer")
     opts = {}
     for k in ("p0", "disturbance_rate", "error_bound"):
@@ -140,9 +146,9 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     domain = {}
     for k, v in domain_raw.items():
         if k not in plant_names or plant_names[k] not in states:
-            raise ModelError(f"{k!r} is not a state", field=f"domain.{k}")
+            raise ModelError(f"{k!r} is not a state", field=f"domain.{_key(k)}")
         if not isinstance(v, list) or len(v) != 2:
-            raise ModelError("must be [lower, upper]", field=f"domain.{k}")
+            raise ModelError("must be [lower, upper]", field=f"domain.{_key(k)}")
         domain[plant_names[k]] = tuple(v)
 
     alpha = None
@@ -183,12 +189,16 @@ def load_model(path: str | os.PathLike) -> ControlAffineSystem:
     if len(data) > MAX_FILE_BYTES:
         raise ModelError(f"larger than {MAX_FILE_BYTES} bytes", source=source)
     try:
-        text = data.decode("utf-8")
+        text = data.decode("utf-8-sig")       # a byte-order mark, as some editors write, is fine
         doc = tomllib.loads(text)
     except UnicodeDecodeError:
         raise ModelError("not UTF-8 text", source=source) from None
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"not valid TOML ({exc})", source=source) from None
+    except ValueError as exc:               # an integer too long for Python to convert
+        raise ModelError("not valid TOML (a number with more than 4300 digits)"
+                         if "digits" in str(exc) else f"not valid TOML ({exc})",
+                         source=source) from None
     except RecursionError:
         raise ModelError("not valid TOML (nested too deeply)", source=source) from None
     stem = os.path.splitext(os.path.basename(source))[0]

@@ -208,7 +208,8 @@ def denominators(expr: sp.Expr) -> list[sp.Expr]:
 
 
 def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 60.0) -> None:
-    """Every denominator of the model's expressions is non-zero over the [domain] box.
+    """Every denominator of the model's expressions is non-zero over the [domain] box, and one
+    that depends on no state is non-zero at the parameter values (m = 0 in 1/m).
 
     A denominator over states without a domain is not checked (nothing to check it over).
     Raises :class:`Vanishes` naming the field, the expression and a point where it is zero.
@@ -218,7 +219,13 @@ def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 6
     for where, expr in fields.items():
         for den in denominators(expr):
             over = sorted((s for s in den.free_symbols if s in states), key=lambda s: s.name)
-            if not over or any(s not in system.domain for s in over):
+            if not over:
+                at = {k: exact(v) for k, v in values.items() if k in den.free_symbols}
+                if sp.simplify(den.xreplace(at)) == 0:
+                    raise Vanishes(f"{where} divides by {den}, which is 0 at the model's "
+                                   f"parameter values ({format_point(at)})", {})
+                continue
+            if any(s not in system.domain for s in over):
                 continue
             box = {s: system.domain[s] for s in over}
             try:

@@ -141,6 +141,11 @@ def is_identically_zero(expr: sp.Expr, system, graph: Graph, what: str,
             for candidate in (canonical(expr), canonical(expr).xreplace(values)):
                 if sp.expand(candidate).is_zero is True or simp(candidate).is_zero is True:
                     return True
+    if not evaluated:
+        raise Undecided(
+            f"cannot decide whether {what} is identically zero: it is not defined at any of the "
+            f"24 points sampled in the domain (at the model's parameter values) and does not "
+            f"simplify to 0")
     raise Undecided(
         f"cannot decide whether {what} is identically zero: it is zero within rounding at "
         f"{evaluated} random point(s) but does not simplify to 0")
