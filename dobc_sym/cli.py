@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
+from contextlib import contextmanager
 from dataclasses import replace
 
 from . import __version__
@@ -61,6 +63,14 @@ def _parser() -> argparse.ArgumentParser:
                    help="uniform relative spread of a plant parameter for --monte-carlo "
                         "(repeatable; default every parameter of f, g1, g2 at 0.2)")
     s.add_argument("--seed", type=int, default=0, help="seed of the Monte-Carlo samples")
+    s.add_argument("--settle-time", type=float, metavar="SECONDS",
+                   help="measure the output error after this time too (default: when the "
+                        "disturbance first changes)")
+    s.add_argument("--max-samples", type=int, metavar="N",
+                   help="refuse a run of more output samples (default 200000; the CSV holds "
+                        "one row per sample)")
+    s.add_argument("--max-runs", type=int, metavar="N",
+                   help="refuse --monte-carlo above this many runs (default 10000)")
     return p
 
 
@@ -129,15 +139,19 @@ def _simulate(args) -> int:
         over["x0"] = x0
     if over:
         scenario = replace(scenario, **over)
-    result = simulate(design, scenario)
-    summary = result.summary()
-    if args.monte_carlo is not None:
-        if args.monte_carlo < 1:
-            raise ModelError("--monte-carlo needs a positive number of runs")
-        spread = _spread(args.vary, design)
-        samples = parameter_samples(design, args.monte_carlo, spread, seed=args.seed)
-        batch = simulate_batch(design, samples, scenario)
-        summary["monte_carlo"] = {"spread": spread, "seed": args.seed, **batch.spread()}
+    limits = _limits(args, scenario)     # before anything is allocated
+    with _warnings_to_stderr(args):
+        result = simulate(design, scenario, settle_time=args.settle_time,
+                          max_samples=limits["max_samples"])
+        summary = result.summary()
+        batch = None
+        if args.monte_carlo is not None:
+            spread = _spread(args.vary, design)
+            samples = parameter_samples(design, args.monte_carlo, spread, seed=args.seed,
+                                        max_runs=limits["max_runs"])
+            batch = simulate_batch(design, samples, scenario, settle_time=args.settle_time,
+                                   **limits)
+            summary["monte_carlo"] = {"spread": spread, "seed": args.seed, **batch.spread()}
     files = {}
     if args.csv:
         files[args.csv] = result.to_csv()
@@ -145,11 +159,52 @@ def _simulate(args) -> int:
         files[args.json] = json.dumps(summary, indent=2) + "\n"
     if args.plot:
         from .plot import figure_png  # deferred: matplotlib is optional and slow to import
-        files[args.plot] = figure_png(result)
+        files[args.plot] = figure_png(result, batch)
     write_files(files)
     if not args.json:
         sys.stdout.write(json.dumps(summary, indent=2) + "\n")
     return 0
+
+
+def _limits(args, scenario) -> dict:
+    """--max-samples and --max-runs (library defaults when not given), checked with the grid
+    and --monte-carlo before any simulation."""
+    # deferred, as in _simulate: numpy and CasADi
+    from .sim import DEFAULT_MAX_RUNS, DEFAULT_MAX_SAMPLES
+    from .sim.batch import check_runs
+    from .sim.scenario import check_size
+
+    out = {"max_samples": DEFAULT_MAX_SAMPLES, "max_runs": DEFAULT_MAX_RUNS}
+    for key, flag in (("max_samples", "--max-samples"), ("max_runs", "--max-runs")):
+        value = getattr(args, key)
+        if value is not None:
+            if value < (2 if key == "max_samples" else 1):
+                raise ModelError(f"{flag} must be a positive number, not {value}")
+            out[key] = value
+    if args.settle_time is not None and not 0 <= args.settle_time < scenario.t_final:
+        raise ModelError(f"--settle-time must be in [0, t_final = {scenario.t_final:g}), "
+                         f"not {args.settle_time}")
+    check_size(scenario, out["max_samples"])
+    if args.monte_carlo is not None:
+        if args.monte_carlo < 1:
+            raise ModelError("--monte-carlo needs a positive number of runs")
+        check_runs(args.monte_carlo, out["max_runs"])
+    return out
+
+
+@contextmanager
+def _warnings_to_stderr(args):
+    """The simulation's warnings (a run diverged, left the domain) as `warning: FILE: …`."""
+    from .sim import SimulationWarning  # deferred, as in _simulate: numpy and CasADi
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", SimulationWarning)
+        yield
+    for w in caught:
+        if issubclass(w.category, SimulationWarning):
+            print(f"warning: {args.model}: {_one_line(str(w.message))}", file=sys.stderr)
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
 
 
 def _spread(items: list[str], design) -> dict[str, float]:

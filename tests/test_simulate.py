@@ -39,7 +39,11 @@ def test_fig3_load_and_the_papers_claims(fig3):
     assert np.abs(b.error[flat]).min() == pytest.approx(40.0 / K1, rel=1e-4)
     assert s["peak_error_without_observer"] == pytest.approx(40.0 / K1, rel=2e-3)
     # eq. (7): after five time constants |w - w_hat| <= wd/(p0 n0) = 4/5 (to integration error)
+    assert s["scenario_max_disturbance_rate"] == 4.0
+    assert s["scenario_error_bound"] == pytest.approx(0.8)
+    # the model's wd = 4 (its [observer] disturbance_rate) gives the same bound 4/5
     assert s["disturbance_rate"] == 4.0 and s["estimation_error_bound"] == pytest.approx(0.8)
+    assert s["within_estimation_error_bound"] is True
     assert s["peak_estimation_error"] <= 0.8 * (1 + 1e-6)
     assert s["peak_estimation_error"] > 0.79          # the ramp reaches the bound
     assert s["final_error_with_observer"] < 1e-6
@@ -81,9 +85,11 @@ def test_estimation_error_within_bound_for_other_systems(kind):
                                disturbance=Disturbance(expression=2 * sp.sin(t) + 1)))
     summ = res.summary()
     # wd = max |2 cos t| = 2, bound = wd/(p0 n0)
-    assert summ["disturbance_rate"] == pytest.approx(2.0, rel=1e-4)
+    assert summ["scenario_max_disturbance_rate"] == pytest.approx(2.0, rel=1e-4)
     bound = 2.0 / (float(d.p0) * float(d.n0))
-    assert summ["estimation_error_bound"] == pytest.approx(bound, rel=1e-4)
+    assert summ["scenario_error_bound"] == pytest.approx(bound, rel=1e-4)
+    # the model states no disturbance_rate: no bound of its own
+    assert summ["disturbance_rate"] is None and summ["estimation_error_bound"] is None
     assert summ["peak_estimation_error"] <= bound * (1 + 1e-6)
     # and the error follows e' = w' - p0 n e: at late times e ~ 2 cos(t)/(p0 n) (p0 n >> 1)
     a = res.with_observer
@@ -170,9 +176,11 @@ def test_cli_writes_csv_json_and_plot(write_model, tmp_path, capsys):
     summary = json.loads(out["json"].read_text())
     for key in ("peak_error_with_observer", "peak_error_without_observer",
                 "final_error_with_observer", "final_error_without_observer",
-                "peak_estimation_error", "estimation_error_bound"):
+                "peak_estimation_error", "scenario_error_bound"):
         assert isinstance(summary[key], float)
-    assert summary["estimation_error_bound"] == pytest.approx(1.0 / 4.0)
+    # the scenario's w ramps 1 per second: wd/(p0 n0) = 1/(4*1); the model states no wd
+    assert summary["scenario_error_bound"] == pytest.approx(1.0 / 4.0)
+    assert summary["estimation_error_bound"] is None
     lines = out["csv"].read_text().splitlines()
     assert lines[0].split(",") == ["t", "w", "x1_dobc", "x2_dobc", "z_dobc", "w_hat_dobc",
                                    "u_dobc", "error_dobc", "x1_baseline", "x2_baseline",

@@ -6,40 +6,88 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
 
 from ..errors import ModelError
-from .continuous import _Model, _param_vectors
-from .scenario import Scenario, scenario_for
+from .continuous import _Model, _param_vectors, nominal_peaks
+from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, STATS, DivergenceWarning,
+                      check_factor, diverged, divergence_scale, envelope_index)
+from .scenario import DEFAULT_MAX_SAMPLES, Scenario, check_size, scenario_for
+
+
+DEFAULT_MAX_RUNS = 10_000      # refused above this before anything is allocated
+LISTED = 100                   # diverged (or out-of-domain) runs listed by sample, at most
+CONFIGS = {"dobc": "with_observer", "baseline": "without_observer"}
 
 
 @dataclass(frozen=True)
 class BatchResult:
-    """Peak output errors of many runs (one per row of the plant-parameter samples)."""
+    """Peak output errors of many runs (one per row of the plant-parameter samples), and per
+    configuration ("dobc", "baseline") the measures of :mod:`.measure` of every run."""
 
     plant_params: np.ndarray
     peak_error_with_observer: np.ndarray
     peak_error_without_observer: np.ndarray
+    parameter_names: tuple = ()
+    settle_time: float = 0.0
+    estimation_error_bound: float | None = None     # the model's bound (7), if it has wd
+    divergence_factor: float = DEFAULT_DIVERGENCE_FACTOR
+    measures: Mapping = field(default_factory=dict)  # tag -> {STATS name: array over runs}
+    diverged: Mapping = field(default_factory=dict)  # tag -> bool array
+    left_domain: Mapping = field(default_factory=dict)  # tag -> bool array, None: no box
+    envelope: Mapping = field(default_factory=dict)  # tag -> {"t", "min", "median", "max"}
 
     def spread(self) -> dict:
-        def stats(v):
-            fin = v[np.isfinite(v)]
-            out = {"diverged": int(v.size - fin.size)}
+        """The summary: per configuration, the divergent and out-of-domain runs (counted and
+        listed by sample), and the spread of each measure over the runs that did not diverge."""
+        def stats(v, ok, count=False):
+            fin = v[ok & np.isfinite(v)]
+            out = {"diverged": int(v.size - fin.size)} if count else {}
             if fin.size:
                 out.update(min=float(fin.min()), median=float(np.median(fin)),
                            p95=float(np.percentile(fin, 95)), max=float(fin.max()))
             return out
-        return {"runs": int(self.plant_params.shape[0]),
-                "peak_error_with_observer": stats(self.peak_error_with_observer),
-                "peak_error_without_observer": stats(self.peak_error_without_observer)}
+
+        runs = int(self.plant_params.shape[0])
+        out = {"runs": runs}
+        for tag, which in CONFIGS.items():
+            ok = ~self.diverged.get(tag, np.zeros(runs, bool))
+            out[f"peak_error_{which}"] = stats(getattr(self, f"peak_error_{which}"), ok, True)
+        out.update(settle_time=self.settle_time, divergence_factor=self.divergence_factor,
+                   estimation_error_bound=self.estimation_error_bound)
+        for tag, which in CONFIGS.items():
+            if tag in self.measures:
+                out[which] = self._config(tag, stats)
+        return out
+
+    def _config(self, tag: str, stats) -> dict:
+        m, div, left = self.measures[tag], self.diverged[tag], self.left_domain[tag]
+        ok = ~div
+        est, bound = m["peak_estimation_error"], self.estimation_error_bound
+        within = None if bound is None or est is None else float(
+            np.mean(ok & (est <= bound * (1 + BOUND_TOLERANCE))))
+        return {"diverged": int(div.sum()), "diverged_runs": self._listed(div),
+                "left_domain": None if left is None else int(left.sum()),
+                "left_domain_runs": None if left is None else self._listed(left),
+                **{k: None if m[k] is None else stats(m[k], ok) for k in STATS[:4]},
+                "within_estimation_error_bound": within}
+
+    def _listed(self, which: np.ndarray) -> list[dict]:
+        rows = np.flatnonzero(which)[:LISTED]
+        return [{"run": int(i), **dict(zip(self.parameter_names,
+                                           map(float, self.plant_params[i])))} for i in rows]
 
 
-def parameter_samples(design, runs: int, spread: Mapping[str, float], seed: int = 0) -> np.ndarray:
-    """``runs`` plant-parameter vectors, each named parameter uniform within ±spread (relative)."""
+def parameter_samples(design, runs: int, spread: Mapping[str, float], seed: int = 0, *,
+                      max_runs: int = DEFAULT_MAX_RUNS) -> np.ndarray:
+    """``runs`` plant-parameter vectors, each named parameter uniform within ±spread (relative);
+    more than ``max_runs`` is refused before anything is allocated."""
+    check_runs(runs, max_runs)
     names = [s.name for s in design.system.parameters]
     for k, v in spread.items():
         if k not in names:
@@ -74,55 +122,71 @@ def _quiet_native():
             os.close(fd)
 
 
-def _batch_peaks(model: _Model, tag: str, x0: np.ndarray, P: np.ndarray, threads: int):
-    """Peak |output error| of each column of P; inf for a run whose integration fails (the
-    closed loop diverged: the integrator gives up)."""
+def check_runs(runs, max_runs: int) -> int:
+    for what, v in (("the number of runs", runs), ("max_runs", max_runs)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ModelError(f"{what} must be a positive integer, not {v!r}")
+    if runs > max_runs:
+        raise ModelError(f"{runs} runs are more than the limit of {max_runs} (raise it with "
+                         "max_runs= or --max-runs)")
+    return int(runs)
+
+
+def _batch_runs(fn, x0: np.ndarray, P: np.ndarray, threads: int) -> list[np.ndarray]:
+    """The measures of each column of P (stats, envelope samples, state peaks: one column per
+    run); NaN for a run whose integration fails (the closed loop diverged: the integrator gives
+    up), so it counts as diverged."""
     k = P.shape[1]
-    peak = model.peak_fn(tag)
     X0 = np.tile(x0.reshape(-1, 1), (1, k))
     with _quiet_native():
         try:
-            peaks = peak.map(k, "thread", threads)(X0, P).full().ravel()
-            ok = np.ones(k, bool)
+            return [np.array(o) for o in fn.map(k, "thread", threads)(X0, P)]
         except RuntimeError:  # some run failed: run the chunk one by one to find which
-            peaks = np.full(k, np.inf)
-            ok = np.zeros(k, bool)
+            cols = []
             for j in range(k):
                 try:
-                    peaks[j] = float(peak(x0, P[:, j]))
-                    ok[j] = True
+                    cols.append([np.array(o) for o in fn(x0, P[:, j])])
                 except RuntimeError:
-                    pass
-    peaks[~ok | ~np.isfinite(peaks)] = np.inf
-    return peaks
+                    cols.append([np.full(fn.size_out(i), np.nan) for i in range(fn.n_out())])
+            return [np.hstack([c[i] for c in cols])
+                    for i in range(fn.n_out())]
 
 
 def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
-                   threads: int = 2, progress: bool | None = None) -> BatchResult:
+                   threads: int = 2, progress: bool | None = None,
+                   settle_time: float | None = None, max_runs: int = DEFAULT_MAX_RUNS,
+                   max_samples: int = DEFAULT_MAX_SAMPLES,
+                   divergence_factor: float = DEFAULT_DIVERGENCE_FACTOR) -> BatchResult:
     """Many runs at once: one per row of ``params_samples`` (plant parameters; the observer and
     controller keep the design's values), with and without the observer, in threaded CasADi
-    maps.  ``progress`` shows a bar on stderr (default: when stderr is a terminal)."""
+    maps, each reduced to its measures (:mod:`.measure`) there.  ``progress`` shows a bar on
+    stderr (default: when stderr is a terminal).  Runs that diverge are counted and listed, and
+    a :class:`~dobc_sym.sim.measure.DivergenceWarning` says how many."""
     samples = np.atleast_2d(np.asarray(params_samples, dtype=float))
+    check_runs(samples.shape[0], max_runs)
     scenario = scenario_for(design, scenario)
+    check_size(scenario, max_samples)
+    factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
     _, p_ctrl = _param_vectors(design, None)
     if samples.shape[1] != p_ctrl.size - 1:
         raise ModelError(f"each sample needs {p_ctrl.size - 1} plant parameters")
     if progress is None:
         progress = sys.stderr.isatty()
+    settle, est_settle = model.settle_times(p_ctrl, settle_time)
+    nominal = np.concatenate([p_ctrl[:-1], p_ctrl])
+    scale = divergence_scale(nominal_peaks(model, nominal))
+    x0 = model.initial_state(nominal)          # z0 = -p(x0) at the design's parameters
     runs = samples.shape[0]
     chunk = max(1, min(runs, 50))
-    peaks = {"dobc": [], "baseline": []}
+    parts: dict = {tag: [] for tag in CONFIGS}
     done = 0
     while done < runs:
         part = samples[done:done + chunk]
         k = part.shape[0]
         P = np.vstack([part.T, np.tile(p_ctrl.reshape(-1, 1), (1, k))])
-        for tag in peaks:
-            x0 = np.concatenate([np.asarray(scenario.x0, float), [0.0]])
-            z0 = -float(model.outputs[tag](0.0, x0[:-1], 0.0, P[:, 0])[1])
-            x0[-1] = z0
-            peaks[tag].append(_batch_peaks(model, tag, x0, P, threads))
+        for tag in CONFIGS:
+            parts[tag].append(_batch_runs(model.run_fn(tag, settle, est_settle), x0, P, threads))
         done += k
         if progress:
             bar = int(30 * done / runs)
@@ -130,4 +194,31 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
             sys.stderr.flush()
     if progress:
         sys.stderr.write("\n")
-    return BatchResult(samples, np.concatenate(peaks["dobc"]), np.concatenate(peaks["baseline"]))
+    return _result(design, samples, parts, scale, factor, settle,
+                   est_settle > scenario.t_final, model.grid)
+
+
+def _result(design, samples, parts, scale, factor, settle, unsettled, grid) -> BatchResult:
+    """The BatchResult of the chunks' measures; warns when runs diverged."""
+    measures, div, left, env = {}, {}, {}, {}
+    t_env = grid[envelope_index(grid.size)]
+    for tag in CONFIGS:
+        stats, errs, peaks = (np.hstack([c[i] for c in parts[tag]]).T for i in range(3))
+        div[tag] = diverged(stats, peaks, scale, factor)
+        m = {k: stats[:, i] for i, k in enumerate(STATS)}
+        if unsettled:
+            m["peak_estimation_error"] = None
+        measures[tag] = m
+        with np.errstate(invalid="ignore"):
+            left[tag] = ~(m["domain_excess"] <= 0) if design.system.domain else None
+        good = errs[~div[tag]]
+        env[tag] = {"t": t_env, **({"min": good.min(axis=0), "median": np.median(good, axis=0),
+                                    "max": good.max(axis=0)} if good.size else {})}
+    if any(d.any() for d in div.values()):
+        warnings.warn(f"of {samples.shape[0]} runs, {int(div['dobc'].sum())} diverged with the "
+                      f"observer and {int(div['baseline'].sum())} under the baseline alone "
+                      "(listed in the summary by sample)", DivergenceWarning, stacklevel=3)
+    bound = design.estimation_error_bound
+    return BatchResult(samples, measures["dobc"]["peak_error"], measures["baseline"]["peak_error"],
+                       tuple(s.name for s in design.system.parameters), settle,
+                       None if bound is None else float(bound), factor, measures, div, left, env)

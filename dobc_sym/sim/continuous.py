@@ -11,7 +11,7 @@ design keeps its nominal values (a robustness study).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import casadi as ca
 import numpy as np
@@ -19,7 +19,10 @@ import sympy as sp
 
 from ..codegen.casadi import Translator
 from ..errors import DerivationError, ModelError
-from .scenario import T, Scenario, scenario_for
+from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
+                      check_settle_time, default_settle_time, divergence_scale, measures,
+                      reduce_fn, warn_run)
+from .scenario import DEFAULT_MAX_SAMPLES, T, Scenario, check_size, scenario_for
 
 
 @dataclass(frozen=True)
@@ -36,35 +39,61 @@ class Run:
 
 
 @dataclass(frozen=True)
+class Measures:
+    """What one run is measured by (:mod:`.measure`): the :data:`~.measure.STATS`, max |x_i|
+    per state, and whether it diverged or left the [domain] box (None: the model has none)."""
+
+    stats: dict
+    state_peaks: np.ndarray
+    diverged: bool
+    left_domain: bool | None
+
+
+@dataclass(frozen=True)
 class SimulationResult:
     design: Any
     scenario: Scenario
     with_observer: Run
     without_observer: Run
-    disturbance_rate: float          # wd: the largest |dw/dt| of the simulated disturbance
-    settle_time: float               # five time constants 5/(|p0| n0)
+    scenario_max_disturbance_rate: float   # the largest |dw/dt| of the simulated disturbance
+    estimation_settle_time: float          # five time constants 5/(|p0| n0)
+    settle_time: float = 0.0               # the output error is measured after it too
+    measures: Mapping | None = None        # "dobc" and "baseline": Measures
 
     def summary(self) -> dict:
         """The --json summary (output errors are |h(x) − reference|)."""
         a, b = self.with_observer, self.without_observer
-        after = a.t >= self.settle_time
-        est = np.abs(a.w - a.w_hat)
         p0, n0 = float(self.design.p0), float(self.design.n0)
-        return {
+        m = self.measures
+        est = m["dobc"].stats["peak_estimation_error"]
+        model_bound = _num(self.design.estimation_error_bound)
+        out = {
             "model": self.design.name,
             "t_final": self.scenario.t_final,
             "samples": int(a.t.size),
-            "peak_error_with_observer": float(np.max(np.abs(a.error))),
-            "peak_error_without_observer": float(np.max(np.abs(b.error))),
+            "peak_error_with_observer": m["dobc"].stats["peak_error"],
+            "peak_error_without_observer": m["baseline"].stats["peak_error"],
             "final_error_with_observer": float(abs(a.error[-1])),
             "final_error_without_observer": float(abs(b.error[-1])),
-            "peak_estimation_error": float(np.max(est[after])) if after.any() else None,
-            "estimation_error_bound": abs(self.disturbance_rate / (p0 * n0)),
-            "disturbance_rate": self.disturbance_rate,
-            "estimation_settle_time": self.settle_time,
+            "peak_estimation_error": est,
+            "estimation_error_bound": model_bound,
+            "disturbance_rate": _num(self.design.disturbance_rate),
+            "estimation_settle_time": self.estimation_settle_time,
             "p0": p0,
             "n0": n0,
+            "scenario_max_disturbance_rate": self.scenario_max_disturbance_rate,
+            "scenario_error_bound": abs(self.scenario_max_disturbance_rate / (p0 * n0)),
+            "within_estimation_error_bound": None if model_bound is None or est is None
+            else bool(est <= model_bound * (1 + BOUND_TOLERANCE)),
+            "settle_time": self.settle_time,
         }
+        for tag, which in (("dobc", "with_observer"), ("baseline", "without_observer")):
+            for key in ("peak_error_after_settle", "rms_error_after_settle"):
+                out[f"{key}_{which}"] = m[tag].stats[key]
+        for tag, which in (("dobc", "with_observer"), ("baseline", "without_observer")):
+            out[f"diverged_{which}"] = m[tag].diverged
+            out[f"left_domain_{which}"] = m[tag].left_domain
+        return out
 
     def columns(self) -> dict[str, np.ndarray]:
         """Every column of the CSV, by header name."""
@@ -79,15 +108,25 @@ class SimulationResult:
             cols[f"error_{tag}"] = run.error
         return cols
 
-    def to_csv(self) -> str:
+    def to_csv(self) -> bytes:
+        """The CSV as bytes, built a block of rows at a time (no list of every row's text)."""
         cols = self.columns()
         data = np.column_stack(list(cols.values()))
-        lines = [",".join(cols)]
-        lines += [",".join(repr(float(v)) for v in row) for row in data]
-        return "\n".join(lines) + "\n"
+        out = bytearray((",".join(cols) + "\n").encode())
+        for start in range(0, data.shape[0], 4096):
+            block = data[start:start + 4096].tolist()
+            out += "".join(",".join(map(repr, row)) + "\n" for row in block).encode()
+        return bytes(out)
+
+
+def _num(value) -> float | None:
+    return None if value is None else float(value)
 
 
 # --------------------------------------------------------------------------- building
+
+FINE_POINTS = 10_000_000   # the grid on which an expression's |dw/dt| is maximised, at most
+EXPAND_SAMPLES = 20_000    # the measures of a run on a grid up to this long are one SX Function
 
 class _Model:
     """The CasADi pieces of a design for simulation, built once."""
@@ -145,23 +184,68 @@ class _Model:
             outputs[tag] = ca.Function(f"{design.name}_{tag}_out", [t, x, z, p],
                                        [w, w_hat, u, y - y_ref])
         self.outputs = outputs
-        error_fn = ca.Function(f"{design.name}_error", [t, x, p], [y - y_ref])
-        # over the output grid, p shared by all samples
-        self.error_map = error_fn.map(f"{design.name}_error_map", "serial", grid.size, [2], [])
-        self._peak_fns: dict = {}
-        self._n_params = p.numel()
+        # h(x) and w_hat over the output grid, p shared by all samples; the signals of t (the
+        # reference and w, at the design's parameters) are the same for every run
+        self.observed = ca.Function(f"{design.name}_observed", [x, z, p], [y, w_hat])
+        self.signals_fn = ca.Function(f"{design.name}_signals", [t, p_ctrl], [y_ref, w])
+        self._fns: dict = {}
+        self.n_params = p.numel()
         self.w_fn = ca.Function("w", [t, p_ctrl], [w])
 
-    def peak_fn(self, tag: str):
-        """One run -> its peak |output error|, all inside CasADi (mapped over threads by a
-        batch); built on first use, so a single simulation does not pay for it."""
-        if tag not in self._peak_fns:
-            x0s, ps = ca.MX.sym("x0", self.nx + 1), ca.MX.sym("p", self._n_params)
+    def initial_state(self, p: np.ndarray) -> np.ndarray:
+        """[x0, z0] with z0 = -p(x0): the observer starts with w_hat = 0."""
+        x0 = np.concatenate([np.asarray(self.scenario.x0, float), [0.0]])
+        x0[-1] = -float(self.outputs["dobc"](0.0, x0[:-1], 0.0, p)[1])
+        return x0
+
+    def observed_map(self) -> ca.Function:
+        """h(x) and w_hat over the output grid (X: nx×N, Z: 1×N, p shared), for the batch's
+        measures; built on first use."""
+        if "observed" not in self._fns:
+            N = self.grid.size
+            mapped = self.observed.map(f"{self.design.name}_observed_map", "serial", N, [2], [])
+            if N <= EXPAND_SAMPLES:
+                # expanded into one SX Function: a serial map's per-call cost is most of its time
+                X, Z, p = (ca.SX.sym(k, *shape) for k, shape in
+                           (("X", (self.nx, N)), ("Z", (1, N)), ("p", (self.n_params, 1))))
+                mapped = ca.Function(mapped.name(), [X, Z, p], mapped(X, Z, p))
+            self._fns["observed"] = mapped   # else a long grid: expanding costs more than it saves
+        return self._fns["observed"]
+
+    def signals(self) -> tuple[np.ndarray, np.ndarray]:
+        """The reference y_ref(t) and w(t) on the output grid, at the design's parameters (as
+        in every run: the plant's parameters do not enter them)."""
+        if "signals" not in self._fns:
+            p_ctrl = np.array(self.design.default_params(), dtype=float)
+            out = self.signals_fn.map(self.grid.size)(self.grid.reshape(1, -1), p_ctrl)
+            self._fns["signals"] = tuple(np.array(v).ravel() for v in out)
+        return self._fns["signals"]
+
+    def measure_fn(self, settle: float, est_settle: float) -> ca.Function:
+        key = ("measure", settle, est_settle)
+        if key not in self._fns:
+            self._fns[key] = reduce_fn(self, settle, est_settle)
+        return self._fns[key]
+
+    def run_fn(self, tag: str, settle: float, est_settle: float) -> ca.Function:
+        """(x0, p) -> the measures of one run (:func:`.measure.reduce_fn`), all inside CasADi
+        (mapped over threads by a batch); built on first use."""
+        key = (tag, settle, est_settle)
+        if key not in self._fns:
+            x0s, ps = ca.MX.sym("x0", self.nx + 1), ca.MX.sym("p", self.n_params)
             traj = self.integrators[tag](x0=x0s, p=ps)["xf"]
-            err = self.error_map(ca.DM(self.grid).T, traj[:self.nx, :], ps)
-            self._peak_fns[tag] = ca.Function(f"{self.design.name}_{tag}_peak", [x0s, ps],
-                                              [ca.mmax(ca.fabs(err))])
-        return self._peak_fns[tag]
+            out = self.measure_fn(settle, est_settle)(traj[:self.nx, :], traj[self.nx, :], ps)
+            self._fns[key] = ca.Function(f"{self.design.name}_{tag}_run", [x0s, ps], out)
+        return self._fns[key]
+
+    def settle_times(self, p_ctrl: np.ndarray, settle: float | None) -> tuple[float, float]:
+        """(the output error's settling time: ``settle`` or when w first changes; the
+        estimate's: five time constants 5/(|p0| n0))."""
+        if settle is None:
+            settle = default_settle_time(self.grid, self.signals()[1])
+        else:
+            settle = check_settle_time(settle, self.scenario.t_final)
+        return settle, 5.0 / (abs(float(self.design.p0)) * float(self.design.n0))
 
     @property
     def grid(self) -> np.ndarray:
@@ -199,7 +283,7 @@ class _Model:
 
     def disturbance_rate(self, p_ctrl: np.ndarray) -> float:
         """wd = max |dw/dt| of the simulated disturbance (exact for tables and noise; on a grid
-        100 times finer than the output for an expression)."""
+        100 times finer than the output, at most FINE_POINTS points, for an expression)."""
         d = self.scenario.disturbance
         rate = 0.0
         if d.table_t and len(d.table_t) > 1:
@@ -211,8 +295,12 @@ class _Model:
             tt = Translator({T: ts, **dict(zip(self.design.system.parameters,
                                                 ca.vertsplit(pc)[:len(p_ctrl) - 1]))})
             dw = ca.Function("dw", [ts, pc], [tt(sp.diff(d.expression, T), "dw/dt")])
-            fine = np.linspace(0.0, self.scenario.t_final, 100 * (self.grid.size - 1) + 1)
-            rate = float(np.max(np.abs(np.array(dw.map(fine.size)(fine.reshape(1, -1), p_ctrl)))))
+            steps = self.grid.size - 1
+            fine = np.linspace(0.0, self.scenario.t_final,
+                               max(1, min(100, FINE_POINTS // steps)) * steps + 1)
+            for part in np.array_split(fine, -(-fine.size // 1_000_000)):  # bounded memory
+                val = np.array(dw.map(part.size)(part.reshape(1, -1), p_ctrl))
+                rate = max(rate, float(np.max(np.abs(val))))
         noise = self._noise()
         if noise is not None:
             rate += float(np.max(np.abs(np.diff(noise[1]) / np.diff(noise[0]))))
@@ -229,10 +317,7 @@ def _param_vectors(design, plant: Sequence[float] | None):
 
 
 def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
-    x0 = np.concatenate([np.asarray(model.scenario.x0, float), [0.0]])
-    # z(0) = -p(x0): the observer starts with w_hat = 0
-    z0 = -float(model.outputs[tag](0.0, x0[:-1], 0.0, p)[1])
-    x0[-1] = z0
+    x0 = model.initial_state(p)
     try:
         res = model.integrators[tag](x0=x0, p=p)
     except RuntimeError as exc:
@@ -244,22 +329,59 @@ def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
     return Run(t=grid, x=traj[:-1].T.copy(), z=traj[-1].copy(), w=w, w_hat=w_hat, u=u, error=e)
 
 
+LABELS = {"dobc": "with the observer", "baseline": "under the baseline alone"}
+
+
+def nominal_peaks(model: _Model, p_nominal: np.ndarray) -> np.ndarray:
+    """max_t |x_i| of the nominal runs (rows: with and without the observer), the scale a
+    perturbed run is said to diverge against."""
+    return np.array([np.max(np.abs(_run(model, tag, p_nominal).x), axis=0) for tag in LABELS])
+
+
+def _measured(model: _Model, run: Run, settle: float, est_settle: float):
+    """(stats, state peaks) of one run, from its arrays (:func:`.measure.measures`)."""
+    stats, peaks = measures(NUMPY, model.design, run.t, run.error, run.w - run.w_hat, run.x.T,
+                            settle, est_settle)
+    return np.array(stats, dtype=float), np.array(peaks, dtype=float)
+
+
 def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
-             **overrides) -> SimulationResult:
+             settle_time: float | None = None, max_samples: int = DEFAULT_MAX_SAMPLES,
+             divergence_factor: float = DEFAULT_DIVERGENCE_FACTOR, **overrides
+             ) -> SimulationResult:
     """Simulate ``design`` with and without the observer in the loop.
 
     ``scenario`` defaults to the model's [simulation] table; keyword ``overrides`` (t_final,
-    x0, dt, references, disturbance, rtol, atol) replace single fields.  ``plant_params``
-    (the model's [parameters] order) perturbs the true plant while the design keeps its values.
+    x0, dt, references, disturbance, rtol, atol) replace single fields, in the forms that table
+    takes.  ``plant_params`` (the model's [parameters] order) perturbs the true plant while the
+    design keeps its values.  ``settle_time`` (default: when the disturbance first changes)
+    starts the after-settling error measures; a grid above ``max_samples`` is refused before
+    anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
+    its nominal peak) or leaves the [domain] box is returned with a
+    :class:`~dobc_sym.sim.measure.DivergenceWarning` or ``DomainWarning``.
     """
     scenario = scenario_for(design, scenario, overrides)
     if scenario.t_final <= 0:
         raise ModelError(f"t_final must be positive, not {scenario.t_final}")
+    check_size(scenario, max_samples)
+    factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
     p_plant, p_ctrl = _param_vectors(design, plant_params)
     p = np.concatenate([p_plant, p_ctrl])
-    with_obs = _run(model, "dobc", p)
-    without = _run(model, "baseline", p)
-    settle = 5.0 / (abs(float(design.p0)) * float(design.n0))
-    return SimulationResult(design, scenario, with_obs, without, model.disturbance_rate(p_ctrl),
-                            settle)
+    runs = {"dobc": _run(model, "dobc", p), "baseline": _run(model, "baseline", p)}
+    settle, est_settle = model.settle_times(p_ctrl, settle_time)
+    out = {tag: _measured(model, r, settle, est_settle) for tag, r in runs.items()}
+    stats = {tag: o[0] for tag, o in out.items()}
+    peaks = {tag: o[1] for tag, o in out.items()}
+    nominal = np.array_equal(p_plant, p_ctrl[:-1])
+    scale = divergence_scale(np.array(list(peaks.values())) if nominal else
+                             nominal_peaks(model, np.concatenate([p_ctrl[:-1], p_ctrl])))
+    per_run = {}
+    for tag in runs:
+        div, left = warn_run(design, LABELS[tag], stats[tag], peaks[tag], scale, factor)
+        values = dict(zip(STATS, map(float, stats[tag])))
+        if est_settle > scenario.t_final:
+            values["peak_estimation_error"] = None     # no sample after the estimate settled
+        per_run[tag] = Measures(values, peaks[tag], div, left)
+    return SimulationResult(design, scenario, runs["dobc"], runs["baseline"],
+                            model.disturbance_rate(p_ctrl), est_settle, settle, per_run)

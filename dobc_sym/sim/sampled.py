@@ -13,22 +13,27 @@ from ..codegen.casadi import Translator, to_casadi
 from ..design.discrete import observer_update
 from ..errors import DerivationError, ModelError
 from .continuous import Run, _Model
-from .scenario import T, Scenario, scenario_for
+from .measure import SimulationWarning
+from .scenario import DEFAULT_MAX_SAMPLES, T, Scenario, check_size, scenario_for
 
 
-class EulerStepWarning(UserWarning):
+class EulerStepWarning(SimulationWarning):
     """A forward-Euler observer was asked for a sample time above 2/(|p0|·n_max)."""
 
 
 def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scenario | None = None,
-                     *, feedback: bool = True, params=None, **overrides) -> Run:
+                     *, feedback: bool = True, params=None,
+                     max_samples: int = DEFAULT_MAX_SAMPLES, **overrides) -> Run:
     """The observer run at sample time ``dt`` with ``method`` (see :mod:`dobc_sym.design.discrete`),
     the plant exact between samples under zero-order hold of u, the control computed at each
     sample: u_k = α(x_k, r_k) + β(x_k)·ŵ_k with ``feedback``, else α alone (the observer then
-    runs open loop).  ``params`` replaces the design's parameter vector (p0 last)."""
+    runs open loop).  ``params`` replaces the design's parameter vector (p0 last).  A run of
+    more than ``max_samples`` samples (at ``dt``, or at the scenario's output dt) is refused."""
     scenario = scenario_for(design, scenario, overrides)
     if not dt > 0:
         raise ModelError(f"dt must be positive, not {dt}")
+    check_size(scenario, max_samples, dt=dt)
+    check_size(scenario, max_samples)
     p = np.asarray(design.default_params() if params is None else params, dtype=float)
     limit = 2.0 / (abs(p[-1]) * float(design.n_max))
     if method == "euler" and dt >= limit:

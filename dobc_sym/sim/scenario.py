@@ -41,6 +41,33 @@ class Scenario:
     atol: float = 1e-10
 
 
+# the grid of a run is held whole (states, estimate, input, error of both runs, and the CSV):
+# refuse a scenario above this many samples before anything is allocated
+DEFAULT_MAX_SAMPLES = 200_000
+
+FIELDS = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol")
+
+
+class _Where:
+    """How a field is named in errors: ``simulation.disturbance.t`` for a model file's table,
+    ``disturbance['t']`` for an argument of the Python API (``disturbance=`` at the top)."""
+
+    def __init__(self, api: bool):
+        self.api = api
+
+    def top(self, key: str) -> str:
+        return f"{key}=" if self.api else f"simulation.{key}"
+
+    def sub(self, where: str, key) -> str:
+        base = where.rstrip("=")
+        if isinstance(key, int):
+            return f"{base}[{key}]"
+        return f"{base}[{key!r}]" if self.api else f"{base}.{key}"
+
+
+TABLE, API = _Where(False), _Where(True)
+
+
 def _positive(value: Any, where: str) -> float:
     v = float(number(value, what=where))
     if not v > 0:
@@ -51,12 +78,11 @@ def _positive(value: Any, where: str) -> float:
 def scenario_from_table(system, table: Mapping | None) -> Scenario:
     """Validate a model's [simulation] table (untrusted data) into a :class:`Scenario`."""
     table = dict(table or {})
-    known = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol")
     for k in table:
-        if k not in known:
-            raise ModelError(f"unknown key {k!r} (known: {', '.join(known)})", field="simulation")
+        if k not in FIELDS:
+            raise ModelError(f"unknown key {k!r} (known: {', '.join(FIELDS)})", field="simulation")
     try:
-        return _scenario(system, table)
+        return Scenario(**_fields(system, table, TABLE, defaults=True))
     except ModelError as exc:
         raise exc.located(source=system.source) from None
 
@@ -64,61 +90,105 @@ def scenario_from_table(system, table: Mapping | None) -> Scenario:
 def scenario_for(design, scenario: Scenario | None = None, overrides: Mapping | None = None
                  ) -> Scenario:
     """``scenario``, else the model's [simulation] table, with single fields replaced by
-    ``overrides`` (t_final, x0, dt, references, disturbance, rtol, atol)."""
+    ``overrides`` (t_final, x0, dt, references, disturbance, rtol, atol), each in a form the
+    [simulation] table takes (``disturbance`` also a :class:`Disturbance`, expressions also
+    sympy expressions of ``t``) and validated like it; errors name the argument (``x0=``)."""
     if scenario is None:
         scenario = scenario_from_table(design.system, design.system.simulation)
     if overrides:
-        scenario = replace(scenario, **overrides)
+        for k in overrides:
+            if k not in FIELDS:
+                raise ModelError(f"unknown argument {k}= (known: {', '.join(FIELDS)})")
+        scenario = replace(scenario, **_fields(design.system, overrides, API, defaults=False))
     return scenario
 
 
-def _scenario(system, table: Mapping) -> Scenario:
+def check_size(scenario: Scenario, max_samples: int, *, dt: float | None = None) -> int:
+    """The number of samples of ``scenario``'s grid (at ``dt`` if given, else its own), checked
+    against ``max_samples`` before anything is allocated; the disturbance's noise grid too."""
+    if isinstance(max_samples, bool) or not isinstance(max_samples, int) or max_samples < 2:
+        raise ModelError(f"max_samples must be an integer of at least 2, not {max_samples!r}")
+    grids = [("t_final/dt", scenario.dt if dt is None else dt)]
+    noise = scenario.disturbance
+    if noise.noise_std > 0:
+        grids.append(("t_final/noise_dt", noise.noise_dt or scenario.dt))
+    count = 0
+    for what, step in grids:
+        ratio = scenario.t_final / step
+        if not ratio + 1 <= max_samples:  # also catches inf and nan
+            raise ModelError(f"{what} = {scenario.t_final:g}/{step:g} gives {ratio + 1:.4g} "
+                             f"samples, more than the limit of {max_samples} (raise it with "
+                             "max_samples= or --max-samples)")
+        count = count or max(1, int(round(ratio))) + 1
+    return count
+
+
+def _fields(system, table: Mapping, where: _Where, *, defaults: bool) -> dict:
+    """The Scenario fields of ``table`` (untrusted); ``defaults`` fills x0, the references and
+    the disturbance when absent (a model file), else only the given fields are returned."""
     n = len(system.states)
     names = {s.name: s for s in system.parameters}
     names["t"] = T
     kw: dict[str, Any] = {}
-    if "t_final" in table:
-        kw["t_final"] = _positive(table["t_final"], "simulation.t_final")
-    if "dt" in table:
-        kw["dt"] = _positive(table["dt"], "simulation.dt")
-    for k in ("rtol", "atol"):
+    for k in ("t_final", "dt", "rtol", "atol"):
         if k in table:
-            kw[k] = _positive(table[k], f"simulation.{k}")
-    x0 = table.get("x0", [0.0] * n)
-    kw["x0"] = _x0(x0, n, "simulation.x0")
-    refs_raw = table.get("references", {})
-    if not isinstance(refs_raw, Mapping):
-        raise ModelError("must be a table: reference name = expression of t",
-                         field="simulation.references")
+            kw[k] = _positive(_plain(table[k]), where.top(k))
+    if "x0" in table or defaults:
+        kw["x0"] = _x0(table.get("x0", [0.0] * n), n, where.top("x0"))
+    if "references" in table or defaults:
+        kw["references"] = _references(system, table.get("references", {}), names, where)
+    if "disturbance" in table or defaults:
+        raw = table.get("disturbance", {})
+        kw["disturbance"] = raw if isinstance(raw, Disturbance) else _disturbance(raw, names,
+                                                                                 where)
+    return kw
+
+
+def _plain(value: Any) -> Any:
+    """A numpy scalar or array as the Python number or list it holds (the API takes them)."""
+    return value.tolist() if hasattr(value, "tolist") and hasattr(value, "dtype") else value
+
+
+def _references(system, raw: Any, names: Mapping, where: _Where) -> tuple:
+    top = where.top("references")
+    if not isinstance(raw, Mapping):
+        raise ModelError("must be a table: reference name = expression of t", field=top)
     ref_names = [r.name for r in system.references]
-    for k in refs_raw:
+    for k in raw:
         if k not in ref_names:
-            raise ModelError(f"{k!r} is not a reference of the controller",
-                             field="simulation.references")
-    kw["references"] = tuple(
-        _time_expr(refs_raw.get(r, 0), names, f"simulation.references.{r}") for r in ref_names)
-    kw["disturbance"] = _disturbance(table.get("disturbance", {}), names)
-    return Scenario(**kw)
+            known = ", ".join(ref_names) or "none"
+            raise ModelError(f"{k!r} is not a reference of the controller (references: {known})",
+                             field=top)
+    return tuple(_time_expr(raw.get(r, 0), names, where.sub(top, r)) for r in ref_names)
 
 
 def _x0(raw: Any, n: int, where: str) -> tuple:
+    raw = _plain(raw)
     if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence):
         raise ModelError(f"must be a list of {n} numbers", field=where)
     if len(raw) != n:
         raise ModelError(f"has {len(raw)} entries, expected {n} (one per state)", field=where)
-    return tuple(float(number(v, what=f"{where}[{i}]")) for i, v in enumerate(raw))
+    return tuple(float(number(_plain(v), what=f"{where.rstrip('=')}[{i}]"))
+                 for i, v in enumerate(raw))
 
 
 def _time_expr(raw: Any, names: Mapping, where: str) -> sp.Expr:
+    if isinstance(raw, sp.Basic):  # from the Python API: through the same whitelist, by name
+        raw = str(raw)
     try:
-        return parse_expression(raw, names)
+        return parse_expression(_plain(raw), names)
     except ModelError as exc:
         raise exc.located(field=where) from None
 
 
-def _disturbance(raw: Any, names: Mapping) -> Disturbance:
-    where = "simulation.disturbance"
-    if isinstance(raw, (int, float, str)) and not isinstance(raw, bool):
+def _numbers(raw: Any, where: str) -> list[float]:
+    return [float(number(_plain(v), what=f"{where}[{i}]")) for i, v in enumerate(raw)]
+
+
+def _disturbance(raw: Any, names: Mapping, at: _Where) -> Disturbance:
+    where = at.top("disturbance")
+    raw = _plain(raw)
+    if isinstance(raw, (int, float, str, sp.Basic)) and not isinstance(raw, bool):
         return Disturbance(expression=_time_expr(raw, names, where))
     if not isinstance(raw, Mapping):
         raise ModelError("must be a table (t, w) or (expression), or an expression", field=where)
@@ -130,30 +200,29 @@ def _disturbance(raw: Any, names: Mapping) -> Disturbance:
     if "expression" in raw:
         if "t" in raw or "w" in raw:
             raise ModelError("give a table (t, w) or an expression, not both", field=where)
-        kw["expression"] = _time_expr(raw["expression"], names, f"{where}.expression")
+        kw["expression"] = _time_expr(raw["expression"], names, at.sub(where, "expression"))
     elif "t" in raw or "w" in raw:
-        ts, ws = raw.get("t"), raw.get("w")
-        if not isinstance(ts, list) or not isinstance(ws, list) or not ts:
+        ts, ws = _plain(raw.get("t")), _plain(raw.get("w"))
+        if not isinstance(ts, (list, tuple)) or not isinstance(ws, (list, tuple)) or not ts:
             raise ModelError("t and w must be non-empty lists of numbers", field=where)
         if len(ts) != len(ws):
             raise ModelError(f"t has {len(ts)} entries and w {len(ws)}", field=where)
-        tv = [float(number(v, what=f"{where}.t[{i}]")) for i, v in enumerate(ts)]
-        wv = [float(number(v, what=f"{where}.w[{i}]")) for i, v in enumerate(ws)]
+        tv, wv = _numbers(ts, at.sub(where, "t")), _numbers(ws, at.sub(where, "w"))
         for i in range(1, len(tv)):
             if not tv[i] > tv[i - 1]:
                 raise ModelError(f"t is not increasing at entry {i} ({tv[i - 1]} then {tv[i]})",
-                                 field=f"{where}.t")
+                                 field=at.sub(where, "t"))
         kw["table_t"], kw["table_w"] = tuple(tv), tuple(wv)
     if "noise_std" in raw:
-        v = float(number(raw["noise_std"], what=f"{where}.noise_std"))
+        v = float(number(_plain(raw["noise_std"]), what=at.sub(where, "noise_std")))
         if v < 0:
-            raise ModelError("must not be negative", field=f"{where}.noise_std")
+            raise ModelError("must not be negative", field=at.sub(where, "noise_std"))
         kw["noise_std"] = v
     if "noise_dt" in raw:
-        kw["noise_dt"] = _positive(raw["noise_dt"], f"{where}.noise_dt")
+        kw["noise_dt"] = _positive(_plain(raw["noise_dt"]), at.sub(where, "noise_dt"))
     if "seed" in raw:
-        seed = raw["seed"]
+        seed = _plain(raw["seed"])
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ModelError("must be a non-negative integer", field=f"{where}.seed")
+            raise ModelError("must be a non-negative integer", field=at.sub(where, "seed"))
         kw["seed"] = seed
     return Disturbance(**kw)

@@ -1,0 +1,158 @@
+"""What a run is measured by, one definition for a single simulation and a Monte-Carlo batch:
+the output error (peak, peak and RMS after a settling time), the estimation error |w − ŵ|
+against the bound (7), the largest |x_i| (divergence) and how far the states left the model's
+[domain] box.  The reductions are one CasADi Function over a run's trajectory, so a batch
+evaluates them inside its threaded map and a single run calls the same Function once.
+"""
+from __future__ import annotations
+
+import warnings
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ModelError
+
+# a run diverged when its integration failed, a value is not finite, or some |x_i| grew beyond
+# this many times the largest |x_i| of the nominal runs (with and without the observer)
+DEFAULT_DIVERGENCE_FACTOR = 100.0
+ENVELOPE_POINTS = 301          # samples of the error kept per run for the envelope (figure)
+BOUND_TOLERANCE = 1e-6         # relative: the integration error allowed on the bound (7)
+
+# the entries of the first output of :func:`reduce_fn`, in order
+STATS = ("peak_error", "peak_error_after_settle", "rms_error_after_settle",
+         "peak_estimation_error", "domain_excess")
+
+
+class SimulationWarning(UserWarning):
+    """Something about a simulated run the caller should see (it still returned)."""
+
+
+class DivergenceWarning(SimulationWarning):
+    """A closed loop diverged: a state grew far beyond what the nominal runs reach."""
+
+
+class DomainWarning(SimulationWarning):
+    """A run left the [domain] box over which n0 (and so the bound (7)) is certified."""
+
+
+def default_settle_time(grid: np.ndarray, w: np.ndarray) -> float:
+    """The time the disturbance first changes (the last sample at its initial value), 0 if it
+    never does: the output error is measured after it, past the initial transient."""
+    moved = np.flatnonzero(w != w[0])
+    return float(grid[moved[0] - 1]) if moved.size else 0.0
+
+
+def check_settle_time(value, t_final: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ModelError(f"settle_time must be a number, not {type(value).__name__}")
+    if not 0 <= value < t_final:
+        raise ModelError(f"settle_time must be in [0, t_final = {t_final:g}), not {value}")
+    return float(value)
+
+
+def envelope_index(samples: int) -> np.ndarray:
+    return np.unique(np.linspace(0, samples - 1, min(samples, ENVELOPE_POINTS)).round()
+                     ).astype(int)
+
+
+class _Ops:
+    """The few array operations the measures need, for CasADi (a batch, inside its map) and
+    for numpy (a single run, from its arrays): one definition of each measure serves both."""
+
+    def __init__(self, max, abs, sqrt, sumsqr, maximum, row):
+        self.max, self.abs, self.sqrt, self.sumsqr, self.maximum, self.row = (
+            max, abs, sqrt, sumsqr, maximum, row)
+
+
+CASADI = _Ops(ca.mmax, ca.fabs, ca.sqrt, ca.sumsqr, ca.fmax, lambda v: ca.DM(v).T)
+NUMPY = _Ops(np.max, np.abs, np.sqrt, lambda v: np.sum(np.square(v)), np.maximum,
+             lambda v: v)
+
+
+def measures(ops: _Ops, design, grid: np.ndarray, err, est, X, settle_time: float,
+             estimation_settle_time: float) -> tuple[list, list]:
+    """(the :data:`STATS`, max_t |x_i| per state) of one run: ``err`` = h(x) − reference and
+    ``est`` = w − ŵ on ``grid``, ``X`` the states (nx × samples).  domain_excess is the largest
+    distance outside the [domain] box (≤ 0 inside it; −1 when the model has no box)."""
+    after = ops.row((grid >= settle_time).astype(float))
+    settled = ops.row((grid >= estimation_settle_time).astype(float))
+    count = max(1.0, float(np.sum(grid >= settle_time)))
+    stats = [ops.max(ops.abs(err)), ops.max(ops.abs(err) * after),
+             ops.sqrt(ops.sumsqr(err * after) / count), ops.max(ops.abs(est) * settled)]
+    dom = design.system.domain
+    excess = -1.0
+    for i, s in enumerate(design.system.states):
+        if s in dom:
+            lo, hi = (float(v) for v in dom[s])
+            excess = ops.maximum(excess, ops.max(ops.maximum(lo - X[i, :], X[i, :] - hi)))
+    stats.append(excess)
+    return stats, [ops.max(ops.abs(X[i, :])) for i in range(X.shape[0])]
+
+
+def reduce_fn(model, settle_time: float, estimation_settle_time: float) -> ca.Function:
+    """(X: nx×N states, Z: 1×N observer state, p) -> (the :data:`STATS` of the run, its output
+    error at :func:`envelope_index` (a column), max_t |x_i| per state), in CasADi."""
+    grid, nx = model.grid, model.nx
+    X, Z = ca.MX.sym("X", nx, grid.size), ca.MX.sym("Z", 1, grid.size)
+    p = ca.MX.sym("p", model.n_params)
+    y_ref, w = (ca.DM(v).T for v in model.signals())
+    y, w_hat = model.observed_map()(X, Z, p)
+    err = y - y_ref
+    stats, peaks = measures(CASADI, model.design, grid, err, w - w_hat, X, settle_time,
+                            estimation_settle_time)
+    env = err[:, list(envelope_index(grid.size))].T   # a column: a map stacks runs side by side
+    return ca.Function(f"{model.design.name}_measure", [X, Z, p],
+                       [ca.vertcat(*stats), env, ca.vertcat(*peaks)])
+
+
+def divergence_scale(peaks: np.ndarray) -> np.ndarray:
+    """Per state, the largest |x_i| of the nominal runs (``peaks``: runs × states); a state
+    that stays at 0 there takes the largest of the others (1 if all stay at 0)."""
+    scale = np.max(np.atleast_2d(peaks), axis=0)
+    top = float(scale.max()) if scale.size and np.isfinite(scale).all() else 0.0
+    return np.where(scale > 0, scale, top if top > 0 else 1.0)
+
+
+def diverged(stats: np.ndarray, peaks: np.ndarray, scale: np.ndarray, factor: float
+             ) -> np.ndarray:
+    """Per run (rows of ``stats`` and ``peaks``): failed (non-finite), or some |x_i| above
+    ``factor`` times its ``scale``."""
+    stats, peaks = np.atleast_2d(stats), np.atleast_2d(peaks)
+    bad = ~np.isfinite(stats).all(axis=1) | ~np.isfinite(peaks).all(axis=1)
+    with np.errstate(invalid="ignore"):
+        return bad | (peaks > factor * scale).any(axis=1)
+
+
+def check_factor(value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 1:
+        raise ModelError(f"divergence_factor must be a number above 1, not {value!r}")
+    return float(value)
+
+
+def warn_run(design, label: str, stats: np.ndarray, peaks: np.ndarray, scale: np.ndarray,
+             factor: float, *, stacklevel: int = 3) -> tuple[bool, bool | None]:
+    """Warn when one run diverged or left the domain; return (diverged, left_domain)."""
+    names = [s.name for s in design.system.states]
+    div = bool(diverged(stats, peaks, scale, factor)[0])
+    if div:
+        i = int(np.nanargmax(np.where(np.isfinite(peaks), peaks / scale, np.inf)))
+        warnings.warn(f"the closed loop {label} diverged: |{names[i]}| reached {peaks[i]:.3g}, "
+                      f"more than {factor:g} times its nominal peak {scale[i]:.3g}",
+                      DivergenceWarning, stacklevel=stacklevel)
+    if not design.system.domain:
+        return div, None
+    excess = float(stats[STATS.index("domain_excess")])
+    left = not excess <= 0          # nan (a failed run) counts as having left
+    if left and not div and domain_matters(design):
+        warnings.warn(f"the run {label} left the [domain] box by {excess:.3g} (the design is "
+                      "certified only inside it)", DomainWarning, stacklevel=stacklevel)
+    return div, left
+
+
+def domain_matters(design) -> bool:
+    """Whether a certificate of the design holds only over the [domain] box: n(x) (n0, and so
+    the bound (7)) or the input gain of the baseline depends on the state."""
+    states = set(design.system.states)
+    gains = [g for g in (design.n, design.input_gain) if g is not None]
+    return any(getattr(g, "free_symbols", set()) & states for g in gains)
