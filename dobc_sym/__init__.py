@@ -27,6 +27,10 @@ _LAZY = {
     "simulate": ("dobc_sym.sim.continuous", "simulate"),
     "simulate_batch": ("dobc_sym.sim.batch", "simulate_batch"),
     "simulate_sampled": ("dobc_sym.sim.sampled", "simulate_sampled"),
+    "SimulationWarning": ("dobc_sym.sim.measure", "SimulationWarning"),
+    "DivergenceWarning": ("dobc_sym.sim.measure", "DivergenceWarning"),
+    "DomainWarning": ("dobc_sym.sim.measure", "DomainWarning"),
+    "EulerStepWarning": ("dobc_sym.sim.sampled", "EulerStepWarning"),
     "to_control": ("dobc_sym.interop", "to_control"),
 }
 
@@ -48,7 +52,8 @@ def default_params(design: Derivation) -> list[float]:
 
 
 __all__ = [
-    "CodegenError", "ControlAffineSystem", "Derivation", "DerivationError", "DobcError",
-    "ModelError", "OutputError", "default_params", "derive", "generate", "load_model",
+    "CodegenError", "ControlAffineSystem", "Derivation", "DerivationError", "DivergenceWarning",
+    "DobcError", "DomainWarning", "EulerStepWarning", "ModelError", "OutputError",
+    "SimulationWarning", "default_params", "derive", "generate", "load_model",
     "simulate", "simulate_batch", "simulate_sampled", "to_casadi", "to_control", "__version__",
 ]

@@ -16,6 +16,8 @@ from .design.discrete import discretization
 from .errors import DobcError, ModelError
 from .model import load_model
 from .output import check_directory, check_files, write_files
+from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
+from .sim.scenario import check_size, scenario_from_table
 
 
 class _Parser(argparse.ArgumentParser):
@@ -82,8 +84,6 @@ def _load(args):
     command, not only by simulate."""
     system = load_model(args.model)
     if system.simulation is not None:
-        # deferred: dobc_sym.sim pulls in numpy and CasADi, which derive does not otherwise need
-        from .sim import scenario_from_table
         scenario_from_table(system, system.simulation)
     return system
 
@@ -128,9 +128,6 @@ def _generate(args) -> int:
 
 def _simulate(args) -> int:
     check_files({"csv": args.csv, "json": args.json, "plot": args.plot})  # before the work
-    # deferred: numpy and CasADi cost `derive` and `generate` import time they do not need
-    from .sim import parameter_samples, scenario_from_table, simulate, simulate_batch
-
     design = derive(load_model(args.model), time_budget=_budget(args))
     _warn(args, design)
     system = design.system
@@ -156,15 +153,15 @@ def _simulate(args) -> int:
         scenario = replace(scenario, **over)
     limits = _limits(args, scenario)     # before anything is allocated
     with _warnings_to_stderr(args):
-        result = simulate(design, scenario, settle_time=args.settle_time,
+        result = sim.simulate(design, scenario, settle_time=args.settle_time,
                           max_samples=limits["max_samples"])
         summary = result.summary()
         batch = None
         if args.monte_carlo is not None:
             spread = _spread(args.vary, design)
-            samples = parameter_samples(design, args.monte_carlo, spread, seed=args.seed,
+            samples = sim.parameter_samples(design, args.monte_carlo, spread, seed=args.seed,
                                         max_runs=limits["max_runs"])
-            batch = simulate_batch(design, samples, scenario, settle_time=args.settle_time,
+            batch = sim.simulate_batch(design, samples, scenario, settle_time=args.settle_time,
                                    **limits)
             summary["monte_carlo"] = {"spread": spread, "seed": args.seed, **batch.spread()}
     files = {}
@@ -184,12 +181,7 @@ def _simulate(args) -> int:
 def _limits(args, scenario) -> dict:
     """--max-samples and --max-runs (library defaults when not given), checked with the grid
     and --monte-carlo before any simulation."""
-    # deferred, as in _simulate: numpy and CasADi
-    from .sim import DEFAULT_MAX_RUNS, DEFAULT_MAX_SAMPLES
-    from .sim.batch import check_runs
-    from .sim.scenario import check_size
-
-    out = {"max_samples": DEFAULT_MAX_SAMPLES, "max_runs": DEFAULT_MAX_RUNS}
+    out = {"max_samples": sim.DEFAULT_MAX_SAMPLES, "max_runs": sim.DEFAULT_MAX_RUNS}
     for key, flag in (("max_samples", "--max-samples"), ("max_runs", "--max-runs")):
         value = getattr(args, key)
         if value is not None:
@@ -203,20 +195,18 @@ def _limits(args, scenario) -> dict:
     if args.monte_carlo is not None:
         if args.monte_carlo < 1:
             raise ModelError("--monte-carlo needs a positive number of runs")
-        check_runs(args.monte_carlo, out["max_runs"])
+        sim.check_runs(args.monte_carlo, out["max_runs"])
     return out
 
 
 @contextmanager
 def _warnings_to_stderr(args):
     """The simulation's warnings (a run diverged, left the domain) as `warning: FILE: …`."""
-    from .sim import SimulationWarning  # deferred, as in _simulate: numpy and CasADi
-
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", SimulationWarning)
+        warnings.simplefilter("always", sim.SimulationWarning)
         yield
     for w in caught:
-        if issubclass(w.category, SimulationWarning):
+        if issubclass(w.category, sim.SimulationWarning):
             print(f"warning: {args.model}: {_one_line(str(w.message))}", file=sys.stderr)
         else:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)

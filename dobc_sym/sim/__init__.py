@@ -6,13 +6,27 @@
 - :mod:`.measure`: what a run is measured by (errors, divergence, the domain), for both;
 - :mod:`.sampled`: the observer discretized and run at a sample time.
 """
-from .batch import DEFAULT_MAX_RUNS, BatchResult, parameter_samples, simulate_batch
-from .continuous import SimulationResult, simulate
-from .measure import DivergenceWarning, DomainWarning, SimulationWarning
-from .sampled import EulerStepWarning, simulate_sampled
-from .scenario import DEFAULT_MAX_SAMPLES, Disturbance, Scenario, scenario_from_table
+import importlib
 
-__all__ = ["DEFAULT_MAX_RUNS", "DEFAULT_MAX_SAMPLES", "BatchResult", "Disturbance",
-           "DivergenceWarning", "DomainWarning", "EulerStepWarning", "Scenario",
-           "SimulationResult", "SimulationWarning", "parameter_samples", "scenario_from_table",
-           "simulate", "simulate_batch", "simulate_sampled"]
+#: public name -> its module; imported on first use, so that reading a [simulation] table
+#: (scenario, cheap) does not load numpy and CasADi (the simulators)
+_WHERE = {
+    "DEFAULT_MAX_RUNS": "batch", "BatchResult": "batch", "check_runs": "batch",
+    "parameter_samples": "batch",
+    "simulate_batch": "batch", "SimulationResult": "continuous", "simulate": "continuous",
+    "DivergenceWarning": "measure", "DomainWarning": "measure", "SimulationWarning": "measure",
+    "EulerStepWarning": "sampled", "simulate_sampled": "sampled",
+    "DEFAULT_MAX_SAMPLES": "scenario", "Disturbance": "scenario", "Scenario": "scenario",
+    "scenario_from_table": "scenario",
+}
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = sorted(_WHERE)
