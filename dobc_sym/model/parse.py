@@ -12,6 +12,7 @@ import ast
 import io
 import keyword
 import math
+import numbers
 import re
 import tokenize
 import warnings
@@ -58,7 +59,16 @@ def check_name(name: object, *, what: str) -> str:
 
 
 def number(value: object, *, what: str) -> sp.Expr:
-    """An exact sympy number from a TOML number (int or finite float, not bool)."""
+    """An exact sympy number from a number: a TOML int or float, or from Python any integer, real
+    (numpy scalars included) or Fraction; not a bool."""
+    if isinstance(value, Fraction):
+        return sp.Rational(value.numerator, value.denominator)
+    if isinstance(value, sp.Basic) and value.is_Number and value.is_finite:
+        return value
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        value = int(value)                       # numpy integers too
+    elif isinstance(value, numbers.Real) and not isinstance(value, bool):
+        value = float(value)                     # numpy floats: repr is then the plain decimal
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ModelError(f"{what} must be a number, not {type(value).__name__}")
     if isinstance(value, float) and not math.isfinite(value):
@@ -204,7 +214,8 @@ class _Builder:
             return sp.Mul(*reversed(factors))
         if isinstance(node, ast.BinOp):
             if not isinstance(node.op, ast.Pow):
-                raise self.fail(node, "operator not allowed (only + - * / **)")
+                hint = " (a power is written **, not ^)" if isinstance(node.op, ast.BitXor) else ""
+                raise self.fail(node, "operator not allowed (only + - * / **)" + hint)
             a = self.build(node.left)
             b = self.build(node.right)
             _check_power(a, b, self.segment(node))

@@ -5,6 +5,7 @@ model file by :func:`dobc_sym.model.toml.load_model`; either way it is validated
 """
 from __future__ import annotations
 
+import numbers
 import re
 from fractions import Fraction
 from dataclasses import dataclass, field
@@ -21,13 +22,33 @@ from .parse import check_name, number
 MAX_STATES = 200
 
 
+def _sequence(raw: Any, what: str, n: int | None = None, kind: str = "expressions") -> list:
+    """The entries of a list argument: a list, a tuple or any sequence, a sympy Matrix (a row or
+    a column) or a numpy array; a string or a scalar is a ModelError."""
+    if isinstance(raw, sp.MatrixBase):
+        if min(raw.shape) > 1:
+            raise ModelError(f"must be a vector, not a {raw.rows}x{raw.cols} matrix", field=what)
+        raw = list(raw)
+    elif hasattr(raw, "tolist") and hasattr(raw, "ndim"):       # a numpy array
+        if raw.ndim != 1:
+            raise ModelError(f"must be a vector, not an array of shape {raw.shape}", field=what)
+        raw = raw.tolist()
+    if isinstance(raw, (str, bytes, sp.Basic)) or not isinstance(raw, Sequence):
+        raise ModelError(f"must be a list of {n} {kind}" if n is not None else
+                         f"must be a list of {kind}", field=what)
+    raw = list(raw)
+    if n is not None and len(raw) != n:
+        raise ModelError(f"has {len(raw)} entries, expected {n} (one per state)", field=what)
+    return raw
+
+
 def _expr(value: Any, what: str) -> sp.Expr:
     """A sympy expression from a Python API argument (sympy object or plain number)."""
     if isinstance(value, sp.Basic):
         if not isinstance(value, sp.Expr):
             raise ModelError(f"{what} must be a sympy expression, not {type(value).__name__}")
         return value
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
+    if isinstance(value, (numbers.Real, Fraction)) and not isinstance(value, bool):
         return number(value, what=what)
     if isinstance(value, str):
         raise ModelError(f"{what}: strings are not parsed here; give sympy objects, or use "
@@ -112,7 +133,8 @@ class ControlAffineSystem:
         if len(self.name) > 48:
             raise ModelError(f"{self.name!r} is longer than 48 characters", field="name")
 
-        states = tuple(_symbol(x, "state") for x in self.states)
+        states = tuple(_symbol(x, "state") for x in _sequence(self.states, "states",
+                                                              kind="symbols"))
         if not states:
             raise ModelError("at least one state is needed", field="states")
         if len(states) > MAX_STATES:
@@ -121,7 +143,9 @@ class ControlAffineSystem:
                   for k, v in dict(self.parameters).items()}
         u = _symbol(self.input, "input")
         w = _symbol(self.disturbance, "disturbance")
-        refs = tuple(_symbol(r, "reference") for r in self.references)
+        refs = tuple(_symbol(r, "reference") for r in _sequence(self.references,
+                                                                 "controller.references",
+                                                                 kind="symbols"))
         names = [s.name for s in (*states, u, w, *params, *refs)]
         seen: set[str] = set()
         for nm in names:
@@ -132,12 +156,7 @@ class ControlAffineSystem:
         n = len(states)
         vectors = {}
         for key in ("f", "g1", "g2"):
-            raw = getattr(self, key)
-            if isinstance(raw, (str, sp.Basic)) or not isinstance(raw, Sequence):
-                raise ModelError(f"must be a list of {n} expressions", field=f"dynamics.{key}")
-            if len(raw) != n:
-                raise ModelError(f"has {len(raw)} entries, expected {n} (one per state)",
-                                 field=f"dynamics.{key}")
+            raw = _sequence(getattr(self, key), f"dynamics.{key}", n)
             vectors[key] = tuple(_expr(e, f"dynamics.{key}[{i}]") for i, e in enumerate(raw))
         h = _expr(self.h, "dynamics.h")
 
@@ -166,6 +185,8 @@ class ControlAffineSystem:
         for x, bounds in dict(self.domain).items():
             if x not in states:
                 raise ModelError(f"{x} is not a state", field="domain")
+            if hasattr(bounds, "tolist"):
+                bounds = bounds.tolist()
             if isinstance(bounds, (str, bytes)) or not isinstance(bounds, Sequence) or len(bounds) != 2:
                 raise ModelError(f"{x} must be [lower, upper]", field="domain")
             lo, hi = (float(_finite_number(b, f"domain.{x}")) for b in bounds)
