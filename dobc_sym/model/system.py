@@ -16,6 +16,7 @@ import sympy as sp
 from ..codegen.cnames import C_KEYWORDS
 from ..errors import ModelError
 from .parse import check_name, number
+from .write import to_toml as _to_toml
 
 
 MAX_STATES = 200
@@ -244,6 +245,11 @@ class ControlAffineSystem:
     @property
     def parameter_symbols(self) -> tuple[sp.Symbol, ...]:
         return tuple(self.parameters)
+
+    def to_toml(self) -> str:
+        """This system as a model file (:mod:`dobc_sym.model.write`): ``load_model`` reads the
+        text back as the same system; a ModelError names what cannot be written exactly."""
+        return _to_toml(self)
 
     def __repr__(self) -> str:
         return (f"ControlAffineSystem(name={self.name!r}, states={list(self.states)}, "

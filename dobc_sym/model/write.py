@@ -1,0 +1,197 @@
+"""A system back to a model file: :func:`to_toml`, the inverse of :func:`dobc_sym.load_model`.
+
+What is written reads back as the same system, or :func:`to_toml` says why it cannot:
+
+* every expression is printed in sympy syntax and parsed back at once with the model's own
+  whitelist parser over the names the file declares; one that does not read back as the same
+  expression (a sympy ``Float``, an unsupported function, an unevaluated form) is a ModelError
+  naming the field;
+* numbers are exact: a model file reads a decimal as the decimal it is (0.1 is 1/10), so an
+  integer is written as an integer and a rational as the shortest decimal that reads back as
+  exactly that rational; one that has none (1/3) is a ModelError naming the field;
+* strings are TOML basic strings with every character TOML requires escaped.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import re
+from fractions import Fraction
+from typing import Any, Mapping
+
+import sympy as sp
+
+from ..errors import ModelError
+from .parse import parse_expression
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+\Z")
+_ESCAPES = {"\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r", '"': '\\"',
+            "\\": "\\\\"}
+_LINE = 96   # an array longer than this is written one item a line
+
+
+def toml_string(text: str) -> str:
+    """``text`` as a TOML basic string: quotes, backslashes and control characters escaped."""
+    out = []
+    for ch in text:
+        if ch in _ESCAPES:
+            out.append(_ESCAPES[ch])
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _key(key: Any) -> str:
+    if not isinstance(key, str):
+        raise ModelError(f"a table key must be a string, not {type(key).__name__}")
+    return key if _BARE_KEY.match(key) else toml_string(key)
+
+
+def exact_number(value: Any, where: str) -> str:
+    """A sympy integer or rational (or a Python int) as TOML text that reads back exactly."""
+    if isinstance(value, bool):
+        raise ModelError(f"must be a number, not a bool", field=where)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, sp.Integer):
+        return str(int(value))
+    if isinstance(value, sp.Rational):
+        exact = Fraction(int(value.p), int(value.q))
+        as_float = float(exact)
+        if math.isfinite(as_float) and Fraction(repr(as_float)) == exact:
+            return repr(as_float)
+        raise ModelError(f"{value} has no decimal that a model file reads back exactly",
+                         field=where)
+    if isinstance(value, sp.Float):
+        raise ModelError(f"{value} is a sympy Float (binary, inexact); a model file holds exact "
+                         "decimals: give sp.Rational('...') or a Python number", field=where)
+    raise ModelError(f"{value!r} is not a number that can be written exactly", field=where)
+
+
+def _value(value: Any, where: str) -> str:
+    """A TOML value (inline) of a plain-data value (a [simulation] table's contents)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, sp.Integer, sp.Rational, sp.Float)):
+        return exact_number(value, where)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        return repr(value) if math.isfinite(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, str):
+        return toml_string(value)
+    if isinstance(value, (_dt.datetime, _dt.date, _dt.time)):
+        return value.isoformat()
+    if isinstance(value, (list, tuple)):
+        return _array([_value(v, f"{where}[{i}]") for i, v in enumerate(value)])
+    if isinstance(value, Mapping):
+        items = [f"{_key(k)} = {_value(v, f'{where}.{k}')}" for k, v in value.items()]
+        return "{ " + ", ".join(items) + " }" if items else "{}"
+    raise ModelError(f"{type(value).__name__} cannot be written to a model file", field=where)
+
+
+def _array(items: list[str]) -> str:
+    one_line = "[" + ", ".join(items) + "]"
+    if len(one_line) <= _LINE:
+        return one_line
+    return "[\n" + "".join(f"  {item},\n" for item in items) + "]"
+
+
+def _expression(e: sp.Expr, names: Mapping[str, sp.Symbol], where: str) -> str:
+    """``e`` in sympy syntax, checked to read back as ``e`` through the model parser."""
+    if e.has(sp.Float):
+        raise ModelError(f"{e} holds a sympy Float (binary, inexact); a model file holds exact "
+                         "decimals: use sp.Rational('...')", field=where)
+    text = sp.sstr(e)
+    try:
+        back = parse_expression(text, names)
+    except ModelError as exc:
+        raise ModelError(f"{e} cannot be written to a model file ({exc.message})",
+                         field=where) from None
+    if back != e:
+        raise ModelError(f"{e} does not read back as the same expression (it reads as {back})",
+                         field=where)
+    return toml_string(text)
+
+
+def _table(lines: list[str], name: str, table: Mapping, where: str) -> None:
+    """``[name]`` with its plain values, then its sub-tables as ``[name.key]``."""
+    plain = {k: v for k, v in table.items() if not isinstance(v, Mapping)}
+    subtables = {k: v for k, v in table.items() if isinstance(v, Mapping)}
+    lines += ["", f"[{name}]"]
+    lines += [f"{_key(k)} = {_value(v, f'{where}.{k}')}" for k, v in plain.items()]
+    for k, v in subtables.items():
+        _table(lines, f"{name}.{_key(k)}", v, f"{where}.{k}")
+
+
+def _pole(value: sp.Expr, where: str) -> str:
+    """A pole as a model file writes it: an integer, or a string "a", "a+bj", "a-bj"."""
+    re_, im_ = sp.re(value), sp.im(value)
+    if im_ == 0 and re_.is_Integer:
+        return str(int(re_))
+    real = exact_number(re_, where)
+    if im_ == 0:
+        return toml_string(real)
+    imag = exact_number(abs(im_), where)
+    return toml_string(f"{real}{'-' if im_ < 0 else '+'}{imag}j")
+
+
+def to_toml(system) -> str:
+    """The model file of ``system`` (see the module docstring); ``load_model`` reads it back
+    as the same system."""
+    names = {s.name: s for s in (*system.states, *system.parameters)}
+    expr_list = lambda key: _array([_expression(e, names, f"dynamics.{key}[{i}]")  # noqa: E731
+                                    for i, e in enumerate(getattr(system, key))])
+    lines = [f"name = {toml_string(system.name)}",
+             f"states = {_array([toml_string(s.name) for s in system.states])}",
+             f"input = {toml_string(system.input.name)}",
+             f"disturbance = {toml_string(system.disturbance.name)}"]
+    if system.parameters:
+        lines += ["", "[parameters]"]
+        lines += [f"{s.name} = {exact_number(v, f'parameters.{s.name}')}"
+                  for s, v in system.parameters.items()]
+    lines += ["", "[dynamics]"] + [f"{k} = {expr_list(k)}" for k in ("f", "g1", "g2")]
+    lines.append(f"h = {_expression(system.h, names, 'dynamics.h')}")
+    lines += ["", "[observer]"]
+    for key in ("p0", "disturbance_rate", "error_bound"):
+        if getattr(system, key) is not None:
+            lines.append(f"{key} = {exact_number(getattr(system, key), f'observer.{key}')}")
+    if system.domain:
+        lines += ["", "[domain]"]
+        lines += [f"{x.name} = [{_value(lo, 'domain')}, {_value(hi, 'domain')}]"
+                  for x, (lo, hi) in system.domain.items()]
+    if system.controller_kind is not None:
+        lines += ["", "[controller]"] + _controller(system, names)
+    if system.simulation is not None:
+        _table(lines, "simulation", system.simulation, "simulation")
+    return "\n".join(lines) + "\n"
+
+
+def _controller(system, names: Mapping[str, sp.Symbol]) -> list[str]:
+    lines = []
+    if system.references:
+        lines.append(f"references = {_array([toml_string(r.name) for r in system.references])}")
+    if system.controller_kind == "expression":
+        with_refs = {**names, **{r.name: r for r in system.references}}
+        lines.append(f"alpha = {_expression(system.alpha, with_refs, 'controller.alpha')}")
+        return lines + _equilibrium(system)
+    lines.append(f"kind = {toml_string(system.controller_kind)}")
+    if system.poles is not None:
+        poles = [_pole(p, f"controller.poles[{i}]") for i, p in enumerate(system.poles)]
+        lines.append(f"poles = {_array(poles)}")
+    if system.coefficients is not None:
+        params = {p.name: p for p in system.parameters}
+        coeffs = [_expression(c, params, f"controller.coefficients[{i}]")
+                  for i, c in enumerate(system.coefficients)]
+        lines.append(f"coefficients = {_array(coeffs)}")
+    return lines + _equilibrium(system)
+
+
+def _equilibrium(system) -> list[str]:
+    if system.equilibrium is None:
+        return []
+    values = [exact_number(v, f"controller.equilibrium[{i}]")
+              for i, v in enumerate(system.equilibrium)]
+    return [f"equilibrium = {_array(values)}"]
