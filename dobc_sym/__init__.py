@@ -28,6 +28,7 @@ _LAZY = {
     "simulate_batch": ("dobc_sym.sim.batch", "simulate_batch"),
     "simulate_sampled": ("dobc_sym.sim.sampled", "simulate_sampled"),
     "to_control": ("dobc_sym.interop", "to_control"),
+    "load_design": ("dobc_sym.design.cache", "load_design"),
 }
 
 
@@ -49,6 +50,7 @@ def default_params(design: Derivation) -> list[float]:
 
 __all__ = [
     "CodegenError", "ControlAffineSystem", "Derivation", "DerivationError", "DobcError",
-    "ModelError", "OutputError", "default_params", "derive", "generate", "load_model",
-    "simulate", "simulate_batch", "simulate_sampled", "to_casadi", "to_control", "__version__",
+    "ModelError", "OutputError", "default_params", "derive", "generate", "load_design",
+    "load_model", "simulate", "simulate_batch", "simulate_sampled", "to_casadi", "to_control",
+    "__version__",
 ]

@@ -138,6 +138,17 @@ class Derivation:
         """A readable derivation, one quantity a line."""
         return printing.to_text(self)
 
+    def to_cache(self) -> str:
+        """The design as a cache text (:mod:`dobc_sym.design.cache`), for ``load_design``."""
+        from . import cache  # cache.py builds Derivations: imported here, not at the top
+        return cache.to_cache(self)
+
+    def save(self, path) -> None:
+        """Write the design's cache to ``path``; ``dobc_sym.load_design(model, path)`` reads it
+        back without deriving again (:mod:`dobc_sym.design.cache`)."""
+        from . import cache  # cache.py builds Derivations: imported here, not at the top
+        cache.save_design(self, path)
+
 
 def _model_fields(system: ControlAffineSystem) -> dict[str, sp.Expr]:
     fields = {}
