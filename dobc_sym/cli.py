@@ -4,12 +4,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import textwrap
 from dataclasses import replace
 
 from . import __version__
 from .backends.base import BACKENDS, generate
 from .design.derivation import derive
-from .design.discrete import discretization
+from .design.discrete import DEFAULT as DEFAULT_DISCRETIZATION
+from .design.discrete import DISCRETIZATIONS, discretization
 from .errors import DobcError, ModelError
 from .model import load_model
 from .output import check_directory, check_files, write_files
@@ -20,41 +22,109 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {message}\n")
 
 
+def _paragraphs(*texts: str) -> str:
+    """Help text in paragraphs, each filled to the terminal-friendly 79 columns."""
+    return "\n\n".join(textwrap.fill(" ".join(t.split()), 79, break_on_hyphens=False)
+                       for t in texts)
+
+
+_DESCRIPTION = ("Derive nonlinear disturbance observers and DOBC laws (Chen & Guo 2004) from a "
+                "symbolic plant, and generate code.")
+_MODEL_FILE = """
+    MODEL.toml is a TOML model file: `name` (optional), `states` (names, in order), `input`
+    and `disturbance` (optional names, default u and w); [parameters] name = number; [dynamics]
+    f, g1, g2 (one expression per state) and h (one expression) of x' = f + g1 u + g2 w,
+    y = h; [observer] p0, or disturbance_rate and error_bound to choose it; [domain] (optional)
+    state = [lower, upper]; [controller] (optional) references and alpha, or kind =
+    "feedback_linearization" with poles or coefficients; [simulation] (optional) the scenario
+    of `simulate`. Expressions use + - * / **, numbers (decimals are exact) and the declared
+    names; the file is data, never evaluated. Details: README.md, section "The model file".
+"""
+_EXIT = """
+    Exit status: 0 success; 2 bad input (a model file, an option or an output path; one line
+    `error: FILE: field: what is wrong` on stderr, nothing written); 1 an internal error (a bug
+    of dobc-sym: please report it with the model file); 130 interrupted. `python -m dobc_sym`
+    is the same command.
+"""
+_BUDGET = "stop a simplification or certification that takes longer (default 60)"
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="dobc-sym", description="Derive nonlinear disturbance observers and "
-                "DOBC laws (Chen & Guo 2004) from a symbolic plant, and generate code.")
+    raw = argparse.RawDescriptionHelpFormatter
+    p = _Parser(prog="dobc-sym", formatter_class=raw, description=_paragraphs(_DESCRIPTION),
+                epilog=_paragraphs(_MODEL_FILE, _EXIT))
     p.add_argument("--version", action="version", version=f"dobc-sym {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    budget = _Parser(add_help=False)
-    budget.add_argument("--time-budget", type=float, default=60.0, metavar="SECONDS",
-                        help="stop a simplification or certification that takes longer "
-                             "(default 60)")
-    d = sub.add_parser("derive", parents=[budget],
-                       help="derive the observer and control law of a model file")
-    d.add_argument("model", metavar="MODEL.toml")
+    common = _Parser(add_help=False)
+    common.add_argument("--time-budget", type=float, default=60.0, metavar="SECONDS",
+                        help=_BUDGET)
+    common.add_argument("model", metavar="MODEL.toml", help="the model file (see below)")
+    for name, add in (("derive", _derive_options), ("generate", _generate_options),
+                      ("simulate", _simulate_options)):
+        summary, what = _COMMANDS[name]
+        add(sub.add_parser(name, parents=[common], help=summary, formatter_class=raw,
+                           description=_paragraphs(summary[0].upper() + summary[1:] + ".", what),
+                           epilog=_paragraphs(_MODEL_FILE, _EXIT)))
+    return p
+
+
+#: each command: its one-line summary and what it prints or writes
+_COMMANDS = {
+    "derive": ("derive the observer and control law of a model file", """
+        Prints every quantity of the design, one a line (relative degree, L_f^(rho-1) h, n, n0,
+        p0, p, l, z_dot, w_hat, the matching condition, g0, beta, alpha, u, the bound (7)), or
+        with --json one JSON object (README: "A worked example")."""),
+    "generate": ("generate code for the observer and controller", """
+        Writes the files of --target into the folder --out (replaced whole when it holds an
+        earlier dobc-sym output of the same target; other files need --force) and prints one
+        line: `wrote N files to DIR: FILE, ...`."""),
+    "simulate": ("simulate the closed loop with and without the observer", """
+        Runs the model's [simulation] scenario with the observer and the composite law (8) and
+        with the baseline alone. Without --json it prints the summary as one JSON object on
+        stdout: the peak and final output errors with and without the observer, the peak
+        estimation error |w - w_hat| and the bound (7), p0 and n0 (and monte_carlo with
+        --monte-carlo); with --json FILE it writes the summary there and prints nothing. --csv and --plot write every sample and the figure."""),
+}
+
+
+def _derive_options(d: argparse.ArgumentParser) -> None:
     d.add_argument("--json", action="store_true", help="print one JSON object")
 
-    g = sub.add_parser("generate", parents=[budget],
-                       help="generate code for the observer and controller")
-    g.add_argument("model", metavar="MODEL.toml")
+
+#: the --discretization choices, the registry's, its default first
+_DISCRETIZATIONS = (DEFAULT_DISCRETIZATION,
+                    *(m for m in DISCRETIZATIONS if m != DEFAULT_DISCRETIZATION))
+
+
+def _discretization_name(name: str) -> str:
+    """A name of the registry, or the registry's one-line error (argparse exits 2 with it)."""
+    try:
+        return discretization(name).name
+    except ModelError as e:
+        raise argparse.ArgumentTypeError(e.message) from None
+
+
+def _generate_options(g: argparse.ArgumentParser) -> None:
     g.add_argument("--target", required=True, choices=tuple(BACKENDS),
                    help="; ".join(f"{b.name}: {b.summary}" for b in BACKENDS.values()))
     g.add_argument("--out", required=True, metavar="DIR", help="output folder (written whole)")
-    g.add_argument("--discretization", default=None,
-                   help="observer update of the generated C: lowpass (default: stable for every "
-                        "dt), euler (forward Euler on eq. 3) or rk4")
+    g.add_argument("--discretization", default=None, choices=_DISCRETIZATIONS,
+                   type=_discretization_name,
+                   help=f"observer update of the generated C (--target c; default "
+                        f"{DEFAULT_DISCRETIZATION}): " + "; ".join(
+                            f"{d.name}: {d.summary}" for d in
+                            (DISCRETIZATIONS[m] for m in _DISCRETIZATIONS)))
     g.add_argument("--force", action="store_true",
                    help="write into a folder that holds files dobc-sym did not write")
 
-    s = sub.add_parser("simulate", parents=[budget],
-                       help="simulate the closed loop with and without the observer")
-    s.add_argument("model", metavar="MODEL.toml")
+
+def _simulate_options(s: argparse.ArgumentParser) -> None:
     s.add_argument("--t-final", type=float, help="end time (overrides [simulation] t_final)")
     s.add_argument("--dt", type=float, help="output sample time")
     s.add_argument("--x0", help="initial state, comma-separated")
     s.add_argument("--csv", metavar="FILE", help="write every sample of both runs")
-    s.add_argument("--json", metavar="FILE", help="write the summary")
+    s.add_argument("--json", metavar="FILE", help="write the summary (else it is printed)")
     s.add_argument("--plot", metavar="FILE.png", help="write the figure")
     s.add_argument("--monte-carlo", type=int, metavar="N",
                    help="also run N plant-parameter samples (see --vary)")
@@ -62,7 +132,6 @@ def _parser() -> argparse.ArgumentParser:
                    help="uniform relative spread of a plant parameter for --monte-carlo "
                         "(repeatable; default every parameter of f, g1, g2 at 0.2)")
     s.add_argument("--seed", type=int, default=0, help="seed of the Monte-Carlo samples")
-    return p
 
 
 def _derive(args) -> int:
@@ -92,11 +161,6 @@ def _generate(args) -> int:
         if key not in BACKENDS[args.target].options:
             takes = [b.name for b in BACKENDS.values() if key in b.options]
             raise ModelError(f"--{key} applies to --target {' and '.join(takes)} only")
-    if args.discretization is not None:
-        try:
-            discretization(args.discretization)
-        except ModelError as e:
-            raise e.located(field="--discretization") from None
     design = derive(load_model(args.model), time_budget=_budget(args))
     _warn(args, design)
     files = generate(design, args.target, out=args.out, force=args.force, **options)

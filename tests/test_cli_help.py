@@ -1,0 +1,71 @@
+"""`dobc-sym --help` and each command's help stand alone (issue #13, item 13)."""
+import re
+
+import pytest
+
+from conftest import ROOT
+from dobc_sym.cli import _DISCRETIZATIONS, main
+from dobc_sym.design.discrete import DEFAULT, DISCRETIZATIONS
+
+
+@pytest.fixture(autouse=True)
+def terminal(monkeypatch):
+    monkeypatch.setenv("COLUMNS", "80")  # argparse fills the options to the terminal's width
+
+
+def help_text(capsys, *args) -> str:
+    with pytest.raises(SystemExit) as info:
+        main([*args, "--help"])
+    assert info.value.code == 0
+    return capsys.readouterr().out
+
+
+@pytest.mark.parametrize("command", [[], ["derive"], ["generate"], ["simulate"]])
+def test_help_names_the_model_file_and_the_exit_statuses(capsys, command):
+    text = help_text(capsys, *command)
+    paragraphs = text.split("\n\n")
+    model = next(p for p in paragraphs if p.startswith("MODEL.toml is a TOML model file"))
+    for table in ("[parameters]", "[dynamics]", "[observer]", "[domain]", "[controller]",
+                  "[simulation]", "`states`", "`input`", "`disturbance`"):
+        assert table in model
+    assert 'README.md, section "The model file"' in " ".join(model.split())
+    assert "## The model file\n" in (ROOT / "README.md").read_text()
+    status = " ".join(next(p for p in paragraphs if p.startswith("Exit status")).split())
+    assert "0 success; 2 bad input" in status and "1 an internal error" in status
+    assert "`python -m dobc_sym` is the same command" in status
+    assert all(len(line) <= 79 for line in text.splitlines())
+
+
+def test_each_command_says_what_it_prints(capsys):
+    assert "Prints every quantity of the design, one a line" in help_text(capsys, "derive")
+    gen = " ".join(help_text(capsys, "generate").split())
+    assert "prints one line: `wrote N files to DIR: FILE, ...`" in gen
+    sim = " ".join(help_text(capsys, "simulate").split())
+    assert "Without --json it prints the summary as one JSON object on stdout" in sim
+    assert "with --json FILE it writes the summary there and prints nothing" in sim
+
+
+def test_discretization_choices_are_the_registry(capsys):
+    assert _DISCRETIZATIONS[0] == DEFAULT and set(_DISCRETIZATIONS) == set(DISCRETIZATIONS)
+    text = help_text(capsys, "generate")
+    assert "[--discretization {lowpass,euler,rk4}]" in text
+    for d in DISCRETIZATIONS.values():  # each method's summary, from its registry entry
+        assert f"{d.name}: {d.summary}" in " ".join(text.split())
+
+
+def test_unknown_discretization_is_one_line_exit_2(capsys, duffing_path, tmp_path):
+    with pytest.raises(SystemExit) as info:
+        main(["generate", str(duffing_path), "--target", "c", "--out", str(tmp_path / "o"),
+              "--discretization", "bogus"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err == ("error: argument --discretization: unknown discretization 'bogus' "
+                   "(known: euler, rk4, lowpass)\n")
+    assert not (tmp_path / "o").exists()
+
+
+def test_discretization_for_another_target_is_still_refused(capsys, duffing_path, tmp_path):
+    assert main(["generate", str(duffing_path), "--target", "casadi", "--out",
+                 str(tmp_path / "o"), "--discretization", "euler"]) == 2
+    assert re.fullmatch(r"error: .*duffing.toml: --discretization applies to --target c only\n",
+                        capsys.readouterr().err)
