@@ -97,20 +97,14 @@ _DISCRETIZATIONS = (DEFAULT_DISCRETIZATION,
                     *(m for m in DISCRETIZATIONS if m != DEFAULT_DISCRETIZATION))
 
 
-def _discretization_name(name: str) -> str:
-    """A name of the registry, or the registry's one-line error (argparse exits 2 with it)."""
-    try:
-        return discretization(name).name
-    except ModelError as e:
-        raise argparse.ArgumentTypeError(e.message) from None
-
-
 def _generate_options(g: argparse.ArgumentParser) -> None:
     g.add_argument("--target", required=True, choices=tuple(BACKENDS),
                    help="; ".join(f"{b.name}: {b.summary}" for b in BACKENDS.values()))
     g.add_argument("--out", required=True, metavar="DIR", help="output folder (written whole)")
-    g.add_argument("--discretization", default=None, choices=_DISCRETIZATIONS,
-                   type=_discretization_name,
+    # the choices are shown, and checked by the command against the registry (its error text,
+    # and main() returns 2 rather than argparse exiting)
+    g.add_argument("--discretization", default=None,
+                   metavar="{" + ",".join(_DISCRETIZATIONS) + "}",
                    help=f"observer update of the generated C (--target c; default "
                         f"{DEFAULT_DISCRETIZATION}): " + "; ".join(
                             f"{d.name}: {d.summary}" for d in
@@ -161,6 +155,11 @@ def _generate(args) -> int:
         if key not in BACKENDS[args.target].options:
             takes = [b.name for b in BACKENDS.values() if key in b.options]
             raise ModelError(f"--{key} applies to --target {' and '.join(takes)} only")
+    if args.discretization is not None:
+        try:
+            discretization(args.discretization)
+        except ModelError as e:
+            raise e.located(field="--discretization") from None
     design = derive(load_model(args.model), time_budget=_budget(args))
     _warn(args, design)
     files = generate(design, args.target, out=args.out, force=args.force, **options)

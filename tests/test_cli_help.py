@@ -54,13 +54,11 @@ def test_discretization_choices_are_the_registry(capsys):
 
 
 def test_unknown_discretization_is_one_line_exit_2(capsys, duffing_path, tmp_path):
-    with pytest.raises(SystemExit) as info:
-        main(["generate", str(duffing_path), "--target", "c", "--out", str(tmp_path / "o"),
-              "--discretization", "bogus"])
-    assert info.value.code == 2
-    err = capsys.readouterr().err
-    assert err == ("error: argument --discretization: unknown discretization 'bogus' "
-                   "(known: euler, rk4, lowpass)\n")
+    assert main(["generate", str(duffing_path), "--target", "c", "--out", str(tmp_path / "o"),
+                 "--discretization", "bogus"]) == 2
+    assert capsys.readouterr().err == (
+        f"error: {duffing_path}: --discretization: unknown discretization 'bogus' "
+        "(known: euler, rk4, lowpass)\n")
     assert not (tmp_path / "o").exists()
 
 
