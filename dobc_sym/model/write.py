@@ -52,7 +52,7 @@ def _key(key: Any) -> str:
 def exact_number(value: Any, where: str) -> str:
     """A sympy integer or rational (or a Python int) as TOML text that reads back exactly."""
     if isinstance(value, bool):
-        raise ModelError(f"must be a number, not a bool", field=where)
+        raise ModelError("must be a number, not a bool", field=where)
     if isinstance(value, int):
         return str(value)
     if isinstance(value, sp.Integer):
