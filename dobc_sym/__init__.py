@@ -32,6 +32,7 @@ _LAZY = {
     "DomainWarning": ("dobc_sym.sim.measure", "DomainWarning"),
     "EulerStepWarning": ("dobc_sym.sim.sampled", "EulerStepWarning"),
     "to_control": ("dobc_sym.interop", "to_control"),
+    "load_design": ("dobc_sym.design.cache", "load_design"),
 }
 
 
@@ -54,6 +55,6 @@ def default_params(design: Derivation) -> list[float]:
 __all__ = [
     "CodegenError", "ControlAffineSystem", "Derivation", "DerivationError", "DivergenceWarning",
     "DobcError", "DomainWarning", "EulerStepWarning", "ModelError", "OutputError",
-    "SimulationWarning", "default_params", "derive", "generate", "load_model",
+    "SimulationWarning", "default_params", "derive", "generate", "load_design", "load_model",
     "simulate", "simulate_batch", "simulate_sampled", "to_casadi", "to_control", "__version__",
 ]
