@@ -23,7 +23,7 @@ def test_rho_1_negative_n_mismatched():
     d = dobc_sym.derive(system(g2=(-b, 0), p0=-4))
     assert d.relative_degree == 1 and d.output_derivative == x1
     assert d.n == -b and d.n0 == 3 and d.n_sign == -1
-    assert d.p == p0 * x1 and d.l == (p0, 0)
+    assert d.p == p0 * x1 and d.l == sp.Matrix([[p0, 0]])
     # z' = -p0 n (z + p) - p0 (f1 + g1_1 u) = p0 b (z + p0 x1) - p0 (x2 - a x1)
     assert sp.expand(d.z_dot - (p0 * b * (z + p0 * x1) - p0 * (x2 - a * x1))) == 0
     # g1 = (0, 1) cannot produce g2 = (-b, 0): not matched
@@ -53,7 +53,7 @@ def test_rho_3_with_matched_gain():
     assert d.relative_degree == 3
     assert d.lie_derivatives == (x1, x2, x3 + sp.sin(x1))
     assert d.n == k and d.n0 == 2
-    assert d.l == (p0 * sp.cos(x1), 0, p0)
+    assert d.l == sp.Matrix([[p0 * sp.cos(x1), 0, p0]])
     # l (f + g1 u) = p0 (cos(x1) x2 - x3 + k u)
     u = s.input
     want = -p0 * k * (z + p0 * (x3 + sp.sin(x1))) - p0 * (sp.cos(x1) * x2 - x3 + k * u)

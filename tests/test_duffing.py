@@ -17,7 +17,7 @@ def test_hand_results(duffing_path):
     assert d.n == 1 / m                                 # n = L_g2 L_f h = 1/m
     assert d.n0 == 1 and d.n_sign == 1                  # n0 = 1/m with m = 1
     assert d.p == p0 * x2                               # eq. (6)
-    assert d.l == (0, p0)                               # eq. (5)
+    assert d.l == sp.Matrix([[0, p0]])                  # eq. (5), a 1x2 row
     assert d.p0 == 5 and d.p0_source == "given"
     assert d.matched and d.g0 == 1 / kt                 # eq. (11)
     assert d.beta == -1 / kt                            # Theorem 3

@@ -234,3 +234,77 @@ def test_unused_parameters_and_the_simulation_table_are_checked_by_derive(write_
                                           str(broken.parent / "out")]):
         assert main(cmd) == 2
         assert "simulation.t_final" in capsys.readouterr().err
+
+
+# Issue #13 items 2, 3, 14: the Python API takes what sympy and numpy users hand it
+def test_numpy_numbers_matrices_and_arrays_are_accepted():
+    import numpy as np
+    from fractions import Fraction
+    x1, x2, a, b = sp.symbols("x1 x2 a b", real=True)
+    s = dobc_sym.ControlAffineSystem(
+        states=sp.Matrix([x1, x2]), f=sp.Matrix([x2, -a * x1]), g1=np.array([0, 1]),
+        g2=(0, 1), h=x1, parameters={a: np.float64(9.81), b: Fraction(1, 3)},
+        p0=np.int64(3), domain={x1: np.array([-1.0, 1.0])})
+    assert s.parameters == {a: sp.Rational(981, 100), b: sp.Rational(1, 3)}
+    assert s.p0 == 3 and s.f == (x2, -a * x1) and s.g1 == (0, 1)
+    assert s.domain == {x1: (-1.0, 1.0)}
+    d = dobc_sym.derive(s)
+    assert d.l == sp.Matrix([[0, sp.Symbol("p0", real=True)]]) and d.l.shape == (1, 2)
+    assert d.to_dict()["l"] == ["0", "p0"]                      # the JSON stays as it was
+
+
+@pytest.mark.parametrize("change, words", [
+    (dict(domain={"x1": (1, 0)}), "domain=: x1 is not a state"),
+    (dict(f=["x2"]), r"f=: has 1 entries, expected 2"),
+    (dict(alpha="x1"), "alpha=: strings are not parsed here"),
+    (dict(p0=None), "p0=, bandwidth=, disturbance_rate=, error_bound=: give p0"),
+    (dict(disturbance=["d1", "d2"]), "disturbance=: only a scalar disturbance is supported yet"),
+    (dict(g2=sp.Matrix([[0, 1], [1, 0]])), "g2=: must be a vector, not a 2x2 matrix"),
+])
+def test_api_errors_name_the_argument(change, words):
+    x1, x2 = sp.symbols("x1 x2", real=True)
+    kw = dict(states=(x1, x2), f=(x2, -x1), g1=(0, 1), g2=(0, 1), h=x1, p0=1)
+    kw.update(change)
+    with pytest.raises(ModelError, match=words):
+        dobc_sym.ControlAffineSystem(**kw)
+
+
+def test_file_errors_name_the_tables(write_model):
+    with pytest.raises(ModelError, match=r"model.toml: disturbance: only a scalar disturbance is "
+                                         r"supported yet"):
+        dobc_sym.load_model(write_model('disturbance = ["d1", "d2"]\n' + BASE))
+    with pytest.raises(ModelError, match=r"disturbances: only a scalar disturbance"):
+        dobc_sym.load_model(write_model('disturbances = ["d1", "d2"]\n' + BASE, "m2.toml"))
+    with pytest.raises(ModelError, match=r"dynamics.h: operator not allowed \(only \+ - \* / \*\*\) "
+                                         r"\(a power is written \*\*, not \^\) in 'x1\^2'"):
+        dobc_sym.load_model(write_model(BASE.replace('h = "x1"', 'h = "x1^2"'), "m3.toml"))
+
+
+# Issue #13 item 10: p0 from a wanted convergence rate
+def test_bandwidth_chooses_p0_for_a_guaranteed_rate(write_model):
+    # n = 2 + cos(x1) on [-pi/2, pi/2]: n0 = 2, n_max = 3; bandwidth 10 gives p0 = 10/2 = 5, the
+    # slowest rate p0 n0 = 10 and the fastest p0 n_max = 15
+    d = dobc_sym.derive(dobc_sym.load_model(write_model("""
+        states = ["x1", "x2"]
+        [dynamics]
+        f = ["x2", "-x1"]
+        g1 = ["0", "1"]
+        g2 = ["0", "2 + cos(x1)"]
+        h = "x2"
+        [observer]
+        bandwidth = 10.0
+        [domain]
+        x1 = [-1.5707963267948966, 1.5707963267948966]
+        """)))
+    assert 0.999 * 2 <= d.n0 <= 2 and 3 <= d.n_max <= 1.01 * 3
+    assert d.p0 == pytest.approx(10 / float(d.n0)) and d.p0 * d.n0 == pytest.approx(10)
+    assert d.p0_source.startswith("chosen from bandwidth = 10: the error of eq. (10) decays at "
+                                  "least at |p0| n0 = 10 1/s over the domain, at most at "
+                                  "|p0| n_max = 15")
+    negative = dobc_sym.ControlAffineSystem(
+        states=sp.symbols("x1 x2", real=True), f=(0, 0), g1=(0, 1), g2=(0, -4), h=sp.Symbol(
+            "x2", real=True), bandwidth=8)
+    assert dobc_sym.derive(negative).p0 == -2                   # sign(n) λ/n0 = -8/4
+    with pytest.raises(ModelError, match="give only one of p0, bandwidth and error_bound"):
+        dobc_sym.ControlAffineSystem(states=sp.symbols("x1 x2", real=True), f=(0, 0), g1=(0, 1),
+                                     g2=(0, 1), h=sp.Symbol("x2", real=True), p0=1, bandwidth=8)

@@ -71,7 +71,6 @@ class Derivation:
     n0_method = _From("bounds", "method")
     n0_certified = _From("bounds", "certified")
     p = _From("estimator")                           # eq. (6), in terms of the symbol p0
-    l = _From("estimator")                           # eq. (5), one entry per state
     z_dot = _From("estimator")                       # eq. (3)
     drift_derivative = _From("estimator", "drift")   # L_(f+g1 u) L_f^(ρ−1) h
     w_hat = _From("estimator")                       # eq. (3)
@@ -85,6 +84,11 @@ class Derivation:
     control = _From("controller")
     coefficients = _From("controller")
     zero_dynamics = _From("controller")
+
+    @property
+    def l(self) -> sp.ImmutableMatrix:
+        """l(x) = ∂p/∂x of eq. (5): a 1×n row (sympy Matrix), one entry per state."""
+        return sp.ImmutableMatrix([list(self.estimator.l)])
 
     @property
     def input_relative_degree(self) -> int | None:
@@ -197,7 +201,7 @@ def _derive(system: ControlAffineSystem, time_budget: float) -> Derivation:
     rd = RelativeDegree(rd.rho, lie_derivatives, n)
     with stage("certifying n(x) over the domain"):
         nb = n_bounds(system, n, graph, seconds=time_budget)
-    p0, p0_source = choose_p0(system, nb.n0, nb.sign)
+    p0, p0_source = choose_p0(system, nb.n0, nb.sign, nb.n_max)
     with stage("the observer (eqs. 3, 5, 6)"):
         obs = observer(system, rd.output_derivative, n, graph)
     match = matching(system, graph)

@@ -121,8 +121,9 @@ def n_bounds(system, n: sp.Expr, graph: Graph, seconds: float = 60.0) -> NBounds
                    f"certified by interval branch and bound over {where} ({b.boxes} boxes)")
 
 
-def choose_p0(system, n0: sp.Expr, sign: int) -> tuple[sp.Expr, str]:
-    """The gain p0: given (checked against Remark 2), or sign(n)·wd/(ε·n0) from the bound (7)."""
+def choose_p0(system, n0: sp.Expr, sign: int, n_max: sp.Expr) -> tuple[sp.Expr, str]:
+    """The gain p0: given (checked against Remark 2), sign(n)·λ/n0 from a wanted rate λ (the
+    error of eq. 10 decays at p0·n(x) ≥ λ), or sign(n)·wd/(ε·n0) from the bound (7)."""
     if system.p0 is not None:
         p0 = system.p0
         if (p0 > 0) != (sign > 0):
@@ -130,6 +131,12 @@ def choose_p0(system, n0: sp.Expr, sign: int) -> tuple[sp.Expr, str]:
             raise DerivationError(
                 f"p0 = {p0} has the wrong sign: n(x) is {need} so p0 must be {need} (Remark 2)")
         return p0, "given"
+    if system.bandwidth is not None:
+        lam = system.bandwidth
+        p0 = sign * lam / n0
+        return p0, (f"chosen from bandwidth = {lam}: the error of eq. (10) decays at least at "
+                    f"|p0| n0 = {lam} 1/s over the domain, at most at |p0| n_max = "
+                    f"{float(abs(p0) * n_max):.6g} 1/s")
     wd, eps = system.disturbance_rate, system.error_bound
     return sign * wd / (eps * n0), "chosen from disturbance_rate and error_bound (eq. 7)"
 

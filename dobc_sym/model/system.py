@@ -5,6 +5,8 @@ model file by :func:`dobc_sym.model.toml.load_model`; either way it is validated
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import numbers
 import re
 from fractions import Fraction
@@ -21,6 +23,43 @@ from .write import to_toml as _to_toml
 
 
 MAX_STATES = 200
+
+#: set while a model file is being read: errors then name the file's tables and keys
+_FROM_FILE = contextvars.ContextVar("dobc_sym_from_file", default=False)
+
+#: a model file's field -> the ControlAffineSystem argument that carries it
+_ARGUMENTS = {
+    "name": "name", "states": "states", "input": "input", "disturbance": "disturbance", "dynamics.f": "f", "dynamics.g1": "g1",
+    "dynamics.g2": "g2", "dynamics.h": "h", "domain": "domain",
+    "observer": "p0=, bandwidth=, disturbance_rate=, error_bound",
+    "controller": "alpha=, controller_kind=, poles=, coefficients=, references",
+    "controller.alpha": "alpha", "controller.kind": "controller_kind",
+    "controller.poles": "poles", "controller.coefficients": "coefficients",
+    "controller.equilibrium": "equilibrium", "controller.references": "references",
+}
+
+
+def argument_of(field: str | None) -> str | None:
+    """The Python argument for a model-file field: "dynamics.f[1]" -> "f[1]", "domain" ->
+    "domain=" (the Python API's errors name what the caller wrote)."""
+    if not field:
+        return field
+    for key in sorted(_ARGUMENTS, key=len, reverse=True):
+        if field == key:
+            return _ARGUMENTS[key] + "="
+        if field.startswith(key + "["):
+            return _ARGUMENTS[key] + field[len(key):]
+    return field
+
+
+@contextlib.contextmanager
+def reading_file():
+    """Inside, a system's errors name the model file's fields (used by the TOML reader)."""
+    token = _FROM_FILE.set(True)
+    try:
+        yield
+    finally:
+        _FROM_FILE.reset(token)
 
 
 def _sequence(raw: Any, what: str, n: int | None = None, kind: str = "expressions") -> list:
@@ -47,14 +86,18 @@ def _expr(value: Any, what: str) -> sp.Expr:
     """A sympy expression from a Python API argument (sympy object or plain number)."""
     if isinstance(value, sp.Basic):
         if not isinstance(value, sp.Expr):
-            raise ModelError(f"{what} must be a sympy expression, not {type(value).__name__}")
+            raise ModelError(f"must be a sympy expression, not {type(value).__name__}", field=what)
         return value
     if isinstance(value, (numbers.Real, Fraction)) and not isinstance(value, bool):
-        return number(value, what=what)
+        try:
+            return number(value, what="the value")
+        except ModelError as exc:
+            raise exc.located(field=what) from None
     if isinstance(value, str):
-        raise ModelError(f"{what}: strings are not parsed here; give sympy objects, or use "
-                         "load_model for a model file")
-    raise ModelError(f"{what} must be a sympy expression or a number, not {type(value).__name__}")
+        raise ModelError("strings are not parsed here; give sympy objects, or use load_model for "
+                         "a model file", field=what)
+    raise ModelError(f"must be a sympy expression or a number, not {type(value).__name__}",
+                     field=what)
 
 
 def _symbol(value: Any, what: str) -> sp.Symbol:
@@ -84,7 +127,8 @@ class ControlAffineSystem:
 
     Arguments are sympy objects (numbers are accepted where a constant is meant).  ``parameters``
     maps each parameter symbol to its numeric value, in order.  ``p0`` is the observer gain, or
-    ``disturbance_rate`` (wd of eq. 2) and ``error_bound`` (the wanted |w − ŵ|) choose it.
+    ``disturbance_rate`` (wd of eq. 2) and ``error_bound`` (the wanted |w − ŵ|) choose it, or
+    ``bandwidth`` λ (1/s): p0 = sign(n)·λ/n0, so the error decays at least at λ over the domain.
     ``domain`` maps states to (lower, upper) bounds.  ``alpha`` is the baseline control law
     α(x, r) over the states, parameters and ``references`` (``controller_kind`` "expression");
     or ``controller_kind="feedback_linearization"`` designs α from ``poles`` (r closed-loop
@@ -106,6 +150,7 @@ class ControlAffineSystem:
     p0: Any = None
     disturbance_rate: Any = None
     error_bound: Any = None
+    bandwidth: Any = None
     domain: Mapping[sp.Symbol, tuple] = field(default_factory=dict)
     references: Sequence[sp.Symbol] = ()
     alpha: Any = None
@@ -122,6 +167,8 @@ class ControlAffineSystem:
         try:
             self._validate()
         except ModelError as exc:
+            if not _FROM_FILE.get():     # built in Python: name the argument, not the table
+                exc = ModelError(exc.message, source=exc.source, field=argument_of(exc.field))
             raise exc.located(source=self.source) from None
 
     # -- validation: normalises every field in place (the dataclass is frozen afterwards)
@@ -142,6 +189,10 @@ class ControlAffineSystem:
             raise ModelError(f"more than {MAX_STATES} states", field="states")
         params = {_symbol(k, "parameter"): _finite_number(v, f"parameter {k}")
                   for k, v in dict(self.parameters).items()}
+        for key in ("input", "disturbance"):
+            if isinstance(getattr(self, key), (list, tuple, sp.MatrixBase)):
+                raise ModelError(f"only a scalar {key} is supported yet: give one Symbol (several "
+                                 f"{key}s, the vector observer, are planned)", field=key)
         u = _symbol(self.input, "input")
         w = _symbol(self.disturbance, "disturbance")
         refs = tuple(_symbol(r, "reference") for r in _sequence(self.references,
@@ -175,11 +226,16 @@ class ControlAffineSystem:
             self.disturbance_rate, "disturbance_rate", positive=True)
         eps = None if self.error_bound is None else _finite_number(
             self.error_bound, "error_bound", positive=True)
-        if p0 is None and (wd is None or eps is None):
-            raise ModelError("give p0, or disturbance_rate and error_bound to choose it",
-                             field="observer")
-        if p0 is not None and eps is not None:
-            raise ModelError("give either p0 or error_bound, not both (error_bound chooses p0)",
+        lam = None if self.bandwidth is None else _finite_number(
+            self.bandwidth, "bandwidth", positive=True)
+        chosen = [k for k, v in (("p0", p0), ("error_bound", eps), ("bandwidth", lam))
+                  if v is not None]
+        if not chosen or chosen == ["error_bound"] and wd is None:
+            raise ModelError("give p0, or bandwidth (the slowest error rate, 1/s), or "
+                             "disturbance_rate and error_bound to choose it", field="observer")
+        if len(chosen) > 1:
+            raise ModelError("give only one of p0, bandwidth and error_bound (bandwidth and "
+                             f"error_bound each choose p0), not both {' and '.join(chosen)}",
                              field="observer")
 
         domain = {}
@@ -251,6 +307,7 @@ class ControlAffineSystem:
         put("p0", p0)
         put("disturbance_rate", wd)
         put("error_bound", eps)
+        put("bandwidth", lam)
         put("domain", MappingProxyType(domain))
         put("alpha", alpha)
         put("controller_kind", kind)

@@ -15,12 +15,11 @@ import sympy as sp
 
 from ..errors import ModelError
 from .parse import check_name, number, parse_expression
-from .system import ControlAffineSystem
+from .keys import OBSERVER_KEYS, TOP_KEYS
+from .system import ControlAffineSystem, reading_file
 
 MAX_FILE_BYTES = 1_000_000
 
-_TOP_KEYS = ("name", "states", "input", "disturbance", "parameters", "dynamics", "observer",
-             "domain", "controller", "simulation")
 
 
 def _key(key: Any) -> str:
@@ -70,9 +69,14 @@ def model_from_dict(doc: Mapping, *, source: str, default_name: str) -> ControlA
 
 
 def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
-    unknown = [k for k in doc if k not in _TOP_KEYS]
+    for key, one in (("disturbances", "disturbance"), ("inputs", "input")):
+        if key in doc or isinstance(doc.get(one), list):
+            raise ModelError(f"only a scalar {one} is supported yet: give `{one} = \"name\"` "
+                             f"(several {one}s, the vector observer, are planned)",
+                             field=key if key in doc else one)
+    unknown = [k for k in doc if k not in TOP_KEYS]
     if unknown:
-        raise ModelError(f"unknown key {_key(unknown[0])!r} (known: {', '.join(_TOP_KEYS)})")
+        raise ModelError(f"unknown key {_key(unknown[0])!r} (known: {', '.join(TOP_KEYS)})")
     name = _string(doc.get("name", default_name), "name")
     raw_states = doc.get("states")
     if not isinstance(raw_states, list) or not raw_states:
@@ -131,11 +135,11 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
 
     obs = _table(doc, "observer")
     for k in obs:
-        if k not in ("p0", "disturbance_rate", "error_bound"):
-            raise ModelError(f"unknown key {_key(k)!r} (known: p0, disturbance_rate, error_bound)",
+        if k not in OBSERVER_KEYS:
+            raise ModelError(f"unknown key {_key(k)!r} (known: {', '.join(OBSERVER_KEYS)})",
                              field="observer")
     opts = {}
-    for k in ("p0", "disturbance_rate", "error_bound"):
+    for k in OBSERVER_KEYS:
         if k in obs:
             try:
                 opts[k] = number(obs[k], what="value")
@@ -172,10 +176,11 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     if simulation is not None and not isinstance(simulation, Mapping):
         raise ModelError("must be a table", field="simulation")
 
-    return ControlAffineSystem(
-        states=states, f=vecs["f"], g1=vecs["g1"], g2=vecs["g2"], h=h, input=u,
-        disturbance=w, parameters=params, domain=domain, references=refs, alpha=alpha,
-        controller_kind=kind, name=name, simulation=simulation, **fl, **opts)
+    with reading_file():
+        return ControlAffineSystem(
+            states=states, f=vecs["f"], g1=vecs["g1"], g2=vecs["g2"], h=h, input=u,
+            disturbance=w, parameters=params, domain=domain, references=refs, alpha=alpha,
+            controller_kind=kind, name=name, simulation=simulation, **fl, **opts)
 
 
 def load_model(path: str | os.PathLike) -> ControlAffineSystem:

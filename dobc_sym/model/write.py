@@ -23,6 +23,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from .parse import parse_expression
+from .keys import OBSERVER_KEYS
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+\Z")
 _ESCAPES = {"\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r", '"': '\\"',
@@ -155,7 +156,7 @@ def to_toml(system) -> str:
     lines += ["", "[dynamics]"] + [f"{k} = {expr_list(k)}" for k in ("f", "g1", "g2")]
     lines.append(f"h = {_expression(system.h, names, 'dynamics.h')}")
     lines += ["", "[observer]"]
-    for key in ("p0", "disturbance_rate", "error_bound"):
+    for key in OBSERVER_KEYS:
         if getattr(system, key) is not None:
             lines.append(f"{key} = {exact_number(getattr(system, key), f'observer.{key}')}")
     if system.domain:
