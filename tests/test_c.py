@@ -313,7 +313,8 @@ def test_files_and_header_contract(duffing):
     assert "x1 in [-0.5, 0.5], x2 in [-5.0, 5.0]" in h
     readme = files["README.md"]
     assert "dobc-sym " + dobc_sym.__version__ in readme
-    assert "examples/duffing.toml" in readme or str(DUFFING) in readme
+    # the model's base name and digest, never its path (issue #12 item 6)
+    assert "from `duffing.toml` (SHA-256 `" in readme and "examples/" not in readme
     assert "--discretization lowpass" in readme
     assert "`duffing_WDOMAIN` (1)" in readme and "`duffing_WSTEP` (2)" in readme
     assert "n0 = min |n(x)| = 1 and n_max = max |n(x)| = 1" in readme

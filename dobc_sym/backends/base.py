@@ -16,6 +16,7 @@ from typing import Any, Mapping
 
 from ..errors import CodegenError
 from ..output import write_directory
+from ..provenance import provenance
 
 
 @dataclass(frozen=True)
@@ -61,8 +62,9 @@ def generate(design, target: str, out=None, *, force: bool = False,
     if out is not None:
         from .. import __version__  # here: the package's __init__ imports this module
 
-        meta = {"model": design.system.source or design.name, "target": target,
-                "version": __version__}
+        origin = provenance(design.system)
+        meta = {"model": origin.file or design.name, "model_sha256": origin.sha256,
+                "target": target, "version": __version__}
         write_directory(out, files, force=force, meta=meta)
     return files
 

@@ -2,7 +2,6 @@
 rendering of ``templates/c/*.j2``."""
 from __future__ import annotations
 
-import hashlib
 import math
 import re
 from importlib import resources
@@ -15,6 +14,7 @@ from ...codegen.cnames import is_c_identifier
 from ...codegen.cprint import c_number, comment
 from ...design import discrete
 from ...errors import ModelError
+from ...provenance import provenance
 from ...symbolic.graph import Graph, distinct_ops
 from .assembly import Assembly, CFunction, c_names, domain_box, small
 from .config import CConfig
@@ -112,17 +112,6 @@ def _formula_rows(design) -> list[tuple[str, str]]:
         rows += [("alpha", show(design.alpha)), ("beta = -g0 (Theorem 3)", show(design.beta)),
                  ("u = alpha + beta w_hat (8)", show(design.control))]
     return [(k, v.replace("|", "\\|")) for k, v in rows]
-
-
-def _source_info(design) -> tuple[str, str | None]:
-    src = design.system.source
-    if not src:
-        return "the Python API", None
-    try:
-        digest = hashlib.sha256(Path(src).read_bytes()).hexdigest()
-    except OSError:
-        digest = None
-    return src, digest
 
 
 def _finite(value) -> float | None:
@@ -250,12 +239,12 @@ def context(design, config: CConfig, version: str) -> dict:
     limit = method.step_limit
     dt_bound = f"{limit / (p0 * n_max):.6g}" if limit is not None and n_max and p0 else None
     wdomain, wstep = _warning_docs(design, method)
-    source, digest = _source_info(design)
+    origin = provenance(design.system)
     states = [x.name for x in system.states]
     refs = [r.name for r in system.references]
     return {
-        "name": name, "guard": f"{name.upper()}_DOBC_H", "version": version, "source": source,
-        "source_sha256": digest, "discretization": method.name,
+        "name": name, "guard": f"{name.upper()}_DOBC_H", "version": version,
+        "source": origin.text, "source_sha256": origin.sha256, "discretization": method.name,
         "discretization_text": method.summary,
         "nx": len(states), "nr": n_refs,
         "state_list": ", ".join(f"x[{i}] = {s}" for i, s in enumerate(states)),
