@@ -28,8 +28,31 @@ def c_number(v: float) -> str:
     return text
 
 
+#: the non-ASCII characters the derivation's texts use, spelled in ASCII for C comments
+_ASCII = {"\u00b7": "*", "\u2212": "-", "\u2013": "-", "\u2014": "-", "\u00d7": "*"}
+
+
+def comment_text(text: str) -> str:
+    """``text`` as it may stand inside a C comment: ASCII (:data:`_ASCII`, any other character
+    as the %XX of its UTF-8 bytes), one line, and no ``*/`` or ``/*`` (split by a space)."""
+    out = []
+    for ch in str(text):
+        if ch in _ASCII:
+            ch = _ASCII[ch]
+        elif ch in "\r\n\t\f\v":
+            ch = " "
+        elif not (" " <= ch <= "~"):
+            ch = "".join(f"%{b:02X}" for b in ch.encode("utf-8", "surrogatepass"))
+        out.append(ch)
+    text = "".join(out)
+    while "*/" in text or "/*" in text:
+        text = text.replace("*/", "* /").replace("/*", "/ *")
+    return text
+
+
 def comment(indent: str, text: str, width: int = 100) -> list[str]:
-    """A C comment, wrapped to ``width`` columns."""
+    """A C comment, wrapped to ``width`` columns (its text through :func:`comment_text`)."""
+    text = comment_text(text)
     first = f"{indent}/* "
     if len(first) + len(text) + 3 <= width:
         return [f"{first}{text} */"]

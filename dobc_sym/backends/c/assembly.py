@@ -227,9 +227,15 @@ class Assembly:
             xs = b.states()
             uc = b.instantiate("control", xs, w_hat=b.leaf("w_hat"))
             out["control"] = self.function(b, [Output(
-                "return {};", uc, "eq. (8): u = alpha(x, r) + beta(x) w_hat, beta = -g0 "
-                                  "(Theorem 3)")])
+                "return {};", uc, f"eq. (8): u = alpha(x, r) + beta(x) w_hat; "
+                                  f"{beta_text(self.design)}")])
         return out
+
+
+def beta_text(design) -> str:
+    """What beta is and where it comes from: ``beta (matched): g1·g0 = g2 (eq. 11): beta = -g0
+    (Theorem 3)``, from the derivation's ``beta_kind`` and ``beta_reason``."""
+    return f"beta ({design.beta_kind}): {design.beta_reason}"
 
 
 def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list, list, int, int]:

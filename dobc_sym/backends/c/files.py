@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+import textwrap
 from importlib import resources
 from pathlib import Path
 
@@ -11,12 +12,12 @@ import jinja2
 import sympy as sp
 
 from ...codegen.cnames import is_c_identifier
-from ...codegen.cprint import c_number, comment
+from ...codegen.cprint import c_number, comment, comment_text
 from ...design import discrete
 from ...errors import ModelError
 from ...provenance import provenance
 from ...symbolic.graph import Graph, distinct_ops
-from .assembly import Assembly, CFunction, c_names, domain_box, small
+from .assembly import Assembly, CFunction, beta_text, c_names, domain_box, small
 from .config import CConfig
 from .signatures import FunctionSpec, function_specs
 from .steps import sampled_functions
@@ -83,12 +84,11 @@ def template_env() -> jinja2.Environment:
 # ============================================================================ the context
 
 def _uses(body: list[str], ident: str) -> bool:
+    """Whether the code of ``body`` (its comments, which may span lines, left out) reads
+    ``ident``."""
     pat = re.compile(r"(?<![\w>.])" + re.escape(ident) + r"(?!\w)")
-    for line in body:
-        code = re.sub(r"/\*.*?\*/", "", line)
-        if pat.search(code):
-            return True
-    return False
+    code = re.sub(r"/\*.*?\*/", "", "\n".join(body), flags=re.S)
+    return pat.search(code) is not None
 
 
 def _formula_rows(design) -> list[tuple[str, str]]:
@@ -109,9 +109,22 @@ def _formula_rows(design) -> list[tuple[str, str]]:
              enumerate(zip(design.system.states, design.l))]
     rows += [("dz/dt (3)", show(design.z_dot)), ("w_hat (3)", show(design.w_hat))]
     if design.control is not None:
-        rows += [("alpha", show(design.alpha)), ("beta = -g0 (Theorem 3)", show(design.beta)),
+        rows += [("alpha", show(design.alpha)),
+                 (f"beta ({design.beta_kind})", show(design.beta)),
                  ("u = alpha + beta w_hat (8)", show(design.control))]
-    return [(k, v.replace("|", "\\|")) for k, v in rows]
+    return [(k, _code_span(v, cell=True)) for k, v in rows]
+
+
+def _header_lines(text: str, width: int = 96) -> list[str]:
+    """``text`` as indented lines of the header's opening comment (C-comment safe)."""
+    return [f" *     {line}" for line in textwrap.wrap(comment_text(text), width - 7)]
+
+
+def _code_span(text: str, cell: bool = False) -> str:
+    """``text`` inside a Markdown code span: one line, no backtick (it would end the span);
+    in a table ``cell``, ``|`` escaped (it would end the cell)."""
+    text = " ".join(str(text).split()).replace("`", "'")
+    return text.replace("|", "\\|") if cell else text
 
 
 def _finite(value) -> float | None:
@@ -257,6 +270,8 @@ def context(design, config: CConfig, version: str) -> dict:
         "pieces": [specs[k] for k in ("observer_rhs", "disturbance_estimate", "control")
                    if k in specs],
         "functions": _function_rows(name, specs, fns, how), "formulas": _formula_rows(design),
+        "beta_doc": _header_lines(beta_text(design)) if has_ctrl else [],
+        "beta_md": _code_span(beta_text(design)) if has_ctrl else None,
         "dt_bound": dt_bound, "state_fields": _state_fields(name, method, has_ctrl),
         "codes": RETURN_CODES, "wdomain_doc": comment("", wdomain),
         "wstep_doc": comment("", wstep),
