@@ -243,6 +243,7 @@ double arm2_control(const double x[restrict arm2_NX], double w_hat,
     const double t1 = cos(q2);
     const double t2 = b*t1;
     const double t3 = w_hat + kd2*(p1*(d + t2) - p2*(a + 2.0*t2))*(1.0/(b*b*(t1*t1) - a*d + d*d));
-    /* eq. (8): u = alpha(x, r) + beta(x) w_hat, beta = -g0 (Theorem 3) */
+    /* eq. (8): u = alpha(x, r) + beta(x) w_hat; beta (matched): g1*g0 = g2 (eq. 11): beta = -g0
+       (Theorem 3) */
     return -(t3 - kp2*(q2d - q2) - gb*cos(q1 + q2));
 }

@@ -295,6 +295,7 @@ double arm2_angles_control(const double x[restrict arm2_angles_NX], double w_hat
     const double t4 = b*t1;
     const double t5 = a + 2.0*t4;
     const double t6 = 36.0*yd - 36.0*q2 - 12.0*q2d - (b*(q1d*q1d)*t3*t5 + b*t3*(d + t4)*(2.0*(q1d*q2d) + q2d*q2d))*(1.0/t2);
-    /* eq. (8): u = alpha(x, r) + beta(x) w_hat, beta = -g0 (Theorem 3) */
+    /* eq. (8): u = alpha(x, r) + beta(x) w_hat; beta (matched): g1*g0 = g2 (eq. 11): beta = -g0
+       (Theorem 3) */
     return -(w_hat + t2*t6/t5);
 }

@@ -210,6 +210,7 @@ double duffing_control(const double x[restrict duffing_NX], double w_hat,
     const double k1 = p->k1;
     const double t1 = 1.0/kt;
     const double t2 = m*t1*(k0*x2 - k1*(yd - x1)) + t1*w_hat - t1*(f3*(x1*x1*x1) + f1*x1 + c*x2);
-    /* eq. (8): u = alpha(x, r) + beta(x) w_hat, beta = -g0 (Theorem 3) */
+    /* eq. (8): u = alpha(x, r) + beta(x) w_hat; beta (matched): g1*g0 = g2 (eq. 11): beta = -g0
+       (Theorem 3) */
     return -t2;
 }

@@ -12,7 +12,8 @@
  *     states x1, x2; input u; disturbance w
  * Observer (eq. 3):  dz/dt = -l(x) g2(x) (z + p(x)) - l(x) (f(x) + g1(x) u),  w_hat = z + p(x)
  *     with p(x) = p0 L_f^(rho-1) h(x) (eq. 6), l(x) = dp/dx (eq. 5), rho = 2.
- * Composite law (eq. 8):  u = alpha(x, r) + beta(x) w_hat,  beta = -g0 (Theorem 3).
+ * Composite law (eq. 8):  u = alpha(x, r) + beta(x) w_hat, where
+ *     beta (matched): g1*g0 = g2 (eq. 11): beta = -g0 (Theorem 3)
  *
  * C99, <math.h> only, no heap, no globals: every function is reentrant.  The caller owns all
  * memory.  The int functions return duffing_EDT (-1) for a dt that is negative, infinite or

@@ -224,6 +224,8 @@ double maglev_control(const double x[restrict maglev_NX], double w_hat,
     const double t7 = x3*x3;
     const double t8 = t4*t7;
     const double t9 = 90.0*g - 30000.0*yd + 30000.0*x1 + 2800.0*x2 - 90.0*(t4*t6*t7) + 2.0*(t6*t5*x2*t8);
-    /* eq. (8): u = alpha(x, r) + beta(x) w_hat, beta = -g0 (Theorem 3) */
+    /* eq. (8): u = alpha(x, r) + beta(x) w_hat; beta (mismatched): not matched: beta =
+       -(sum_{i=rho..r} c_i L_g2 L_f^(i-1) h)/(L_g1 L_f^(r-1) h) removes the steady output offset
+       of a constant disturbance (Yang, Chen & Li 2011) */
     return 0.5*(m*t1*L*t2*t3*(t9 + 2.0*(R*(t6*t8)/L))) + 45.0*(t1*L*t2*t3*w_hat);
 }
