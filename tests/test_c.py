@@ -373,7 +373,7 @@ def test_keyword_parameter_gets_underscore(tmp_path):
     h = files["kw_dobc.h"]
     assert "double double_;" in h and "double register_;" in h
     assert "p->double_" in files["kw_dobc.c"] and "p->register_" in files["kw_dobc.c"]
-    assert "`double_`" in files["README.md"] and "C keyword" in files["README.md"]
+    assert "`double_`" in files["README.md"] and "a name C or C++ reserves" in files["README.md"]
     folder = write(files, tmp_path / "gen")
     exe = build(folder, "kw", textwrap.dedent("""
         #include <stdio.h>

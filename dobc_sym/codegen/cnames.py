@@ -1,8 +1,12 @@
-"""Names C reserves: its keywords and the identifiers of <math.h>.
+"""Names C reserves: its keywords and the identifiers of <math.h>, and the one function that
+makes a model's names into C identifiers (:func:`c_identifiers`).
 
 No import of the C backend: the model's validation may read :data:`C_KEYWORDS` from here.
 """
 from __future__ import annotations
+
+import re
+from typing import Collection, Iterable
 
 #: C99 keywords, a few C++/stdbool words, NULL and main: no model name or C field may be one
 C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern
@@ -30,9 +34,59 @@ FP_FAST_FMA FP_FAST_FMAF FP_FAST_FMAL FP_ILOGB0 FP_ILOGBNAN MATH_ERRNO MATH_ERRE
 math_errhandling errno""".split())
 
 
+#: C++ keywords (to C++20) and alternative tokens: the header is included by C++ too
+CXX_KEYWORDS = frozenset("""alignas alignof and and_eq asm bitand bitor catch char8_t char16_t
+char32_t class compl concept consteval constexpr constinit const_cast co_await co_return
+co_yield decltype delete dynamic_cast explicit export friend mutable namespace new noexcept not
+not_eq nullptr operator or or_eq private protected public reinterpret_cast requires
+static_assert static_cast template this thread_local throw try typeid typename using virtual
+wchar_t xor xor_eq""".split())
+
+#: keywords of C11, C23 and GNU C (-std=gnu17: asm, typeof) not among :data:`C_KEYWORDS`
+C_EXTRA_KEYWORDS = frozenset("""asm typeof typeof_unqual alignas alignof constexpr nullptr
+static_assert thread_local""".split())
+
+#: object-like macros a translation unit with <math.h> may see: C99's, POSIX's M_* (on by
+#: default under -std=gnu17), glibc's with _GNU_SOURCE and the compilers' own (gnu modes)
+MACROS = frozenset("""HUGE_VAL HUGE_VALF HUGE_VALL INFINITY NAN SNAN SNANF SNANL FP_INFINITE
+FP_NAN FP_NORMAL FP_SUBNORMAL FP_ZERO FP_FAST_FMA FP_FAST_FMAF FP_FAST_FMAL FP_ILOGB0
+FP_ILOGBNAN FP_LLOGB0 FP_LLOGBNAN FP_INT_UPWARD FP_INT_DOWNWARD FP_INT_TOWARDZERO
+FP_INT_TONEARESTFROMZERO FP_INT_TONEAREST MATH_ERRNO MATH_ERREXCEPT math_errhandling errno
+M_E M_LOG2E M_LOG10E M_LN2 M_LN10 M_PI M_PI_2 M_PI_4 M_1_PI M_2_PI M_2_SQRTPI M_SQRT2
+M_SQRT1_2 M_El M_LOG2El M_LOG10El M_LN2l M_LN10l M_PIl M_PI_2l M_PI_4l M_1_PIl M_2_PIl
+M_2_SQRTPIl M_SQRT2l M_SQRT1_2l MAXFLOAT HUGE DOMAIN SING OVERFLOW UNDERFLOW TLOSS PLOSS
+X_TLOSS linux unix i386 NULL""".split())
+
+#: every name that breaks C or C++ as an identifier of its own (a struct field, a typedef):
+#: keywords and object-like macros; a function's local must avoid <math.h>'s functions too
+RESERVED = C_KEYWORDS | CXX_KEYWORDS | C_EXTRA_KEYWORDS | MACROS
+
+
+def c_identifiers(names: Iterable[str], reserved: Collection[str] = RESERVED,
+                  pattern: str | None = None) -> dict[str, str]:
+    """Each of ``names`` as a C identifier, distinct from the others: the name itself, or with
+    underscores appended until it is not ``reserved``, does not match ``pattern`` (a regular
+    expression of names the caller makes itself, such as ``t[0-9]+``) and is not the result of
+    an earlier name (``int`` and ``int_`` give ``int_`` and ``int__``).
+
+    The one place the C target mangles a model's names: struct fields and locals alike (with
+    :data:`RESERVED` and the names the target generates; locals add <math.h> and their own).
+    """
+    taken = set(reserved)
+    pat = re.compile(pattern) if pattern else None
+    out: dict[str, str] = {}
+    for name in names:
+        c = name
+        while c in taken or (pat is not None and pat.fullmatch(c)):
+            c += "_"
+        taken.add(c)
+        out[name] = c
+    return out
+
+
 def c_field_name(name: str) -> str:
-    """A model name as a C struct field: a C keyword gets a trailing underscore."""
-    return name + "_" if name in C_KEYWORDS else name
+    """A model name alone as a C struct field (:func:`c_identifiers` of it)."""
+    return c_identifiers([name])[name]
 
 
 def is_c_identifier(name) -> bool:

@@ -50,7 +50,7 @@ The package: :mod:`.assembly` (the functions of one variant, the return flags), 
 from __future__ import annotations
 
 from ... import __version__
-from ...codegen.cnames import C_KEYWORDS, MATH_H, c_field_name
+from ...codegen.cnames import C_KEYWORDS, MATH_H, RESERVED, c_field_name, c_identifiers
 from ...codegen.cprint import Block, Named, Output, c_number, emit
 from ...codegen.ir import Dag
 from ...codegen.lower import count_ops
@@ -100,6 +100,6 @@ files = generate_files
 
 __all__ = ["C_KEYWORDS", "CConfig", "DEFAULT_DISCRETIZATION",
            "DISCRETIZATIONS", "FIXED_NAMES", "FunctionSpec", "MATH_H", "Param", "RETURN_CODES",
-           "STEP_LIMITS", "Block", "Dag", "Named", "Output", "c_field_name", "c_number",
-           "count_ops", "domain_box", "emit", "files", "function_specs", "generate_files",
+           "RESERVED", "STEP_LIMITS", "Block", "Dag", "Named", "Output", "c_field_name",
+           "c_identifiers", "c_number", "count_ops", "domain_box", "emit", "files", "function_specs", "generate_files",
            "template_env"]

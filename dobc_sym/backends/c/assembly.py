@@ -12,13 +12,17 @@ from typing import Mapping, Sequence
 
 import sympy as sp
 
-from ...codegen.cnames import C_KEYWORDS, MATH_H, c_field_name
+from ...codegen.cnames import MATH_H, RESERVED, c_identifiers
 from ...codegen.cprint import Named, Output, c_number, comment, emit
 from ...codegen.ir import Dag, NotAffine
 from ...design import discrete
 from ...errors import DerivationError
 from ...symbolic.graph import Graph
 from .config import CConfig
+from .signatures import function_specs
+
+#: the return values of the int functions (NAME_EDT is an error, the others are warning bits)
+RETURN_CODES = {"EDT": -1, "WDOMAIN": 1, "WSTEP": 2}
 
 #: names the generated functions use for their own parameters and locals
 #: (``stageN`` for each stage of the longest Runge-Kutta tableau)
@@ -48,26 +52,33 @@ class CNames:
     """C names of the model's symbols: struct fields and function locals."""
     fields: dict          # parameter Symbol (and p0) -> struct field
     locals: dict          # Symbol -> local variable name in the generated functions
-    renamed: list         # (model name, C field) for parameters that are C keywords
+    renamed: list         # (model name, C field) for parameters whose names C or C++ reserves
+
+
+def generated_names(name: str) -> frozenset[str]:
+    """Every identifier the C target declares for the model ``name``: its macros (sizes, return
+    codes, the include guard), its types and its functions."""
+    macros = ("NX", "NR", *RETURN_CODES)
+    specs = function_specs(name, 1, True, "")
+    return frozenset({f"{name}_{m}" for m in macros} | {f"{name}_params", f"{name}_state"}
+                     | {spec.c_name for spec in specs.values()} | {f"{name.upper()}_DOBC_H"})
 
 
 def c_names(design) -> CNames:
+    """The C names of the model's symbols, through :func:`~dobc_sym.codegen.cnames.c_identifiers`:
+    fields avoid C and C++ keywords, object-like macros and the generated names; locals also
+    <math.h>, the functions' own names and the temporaries ``tN``."""
     system = design.system
-    taken = set(C_KEYWORDS) | set(MATH_H) | set(FIXED_NAMES)
-    fields, renamed = {}, []
-    for sym in (*system.parameters, design.p0_symbol):
-        f = c_field_name(sym.name)
-        fields[sym] = f
-        if f != sym.name:
-            renamed.append((sym.name, f))
-    local_names = {}
-    for sym in (*system.states, *system.references, *system.parameters, design.p0_symbol):
-        nm = sym.name
-        while nm in taken or re.fullmatch(r"t[0-9]+", nm):
-            nm += "_"
-        taken.add(nm)
-        local_names[sym] = nm
-    return CNames(fields=fields, locals=local_names, renamed=renamed)
+    generated = generated_names(system.name)
+    params = (*system.parameters, design.p0_symbol)
+    by_name = c_identifiers([sym.name for sym in params], RESERVED | generated)
+    fields = {sym: by_name[sym.name] for sym in params}
+    renamed = [(sym.name, f) for sym, f in fields.items() if f != sym.name]
+    symbols = (*system.states, *system.references, *system.parameters, design.p0_symbol)
+    by_name = c_identifiers([sym.name for sym in symbols],
+                            RESERVED | generated | MATH_H | FIXED_NAMES, pattern=r"t[0-9]+")
+    return CNames(fields=fields, locals={sym: by_name[sym.name] for sym in symbols},
+                  renamed=renamed)
 
 
 class Builder:
@@ -190,7 +201,7 @@ class Assembly:
             self.replacements, reduced = sp.cse([exprs[k] for k in keys], symbols=symbols)
             exprs = dict(zip(keys, reduced))
         self.exprs = exprs
-        self.taken = (set(C_KEYWORDS) | set(MATH_H) | set(FIXED_NAMES)
+        self.taken = (RESERVED | generated_names(design.system.name) | MATH_H | FIXED_NAMES
                       | set(names.locals.values()))
 
     def builder(self) -> Builder:

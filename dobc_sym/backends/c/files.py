@@ -17,13 +17,11 @@ from ...design import discrete
 from ...errors import ModelError
 from ...provenance import provenance
 from ...symbolic.graph import Graph, distinct_ops
-from .assembly import Assembly, CFunction, beta_text, c_names, domain_box, small
+from .assembly import (RETURN_CODES, Assembly, CFunction, beta_text, c_names, domain_box,
+                       small)
 from .config import CConfig
 from .signatures import FunctionSpec, function_specs
 from .steps import sampled_functions
-
-#: the return values of the int functions (NAME_EDT is an error, the others are warning bits)
-RETURN_CODES = {"EDT": -1, "WDOMAIN": 1, "WSTEP": 2}
 
 #: the functions that return flags and check dt first
 _SAMPLED = ("observer_update", "dobc_step")
@@ -201,7 +199,7 @@ def _param_rows(design, names) -> list[dict]:
         if sym is design.p0_symbol:
             text = f"observer gain of eq. (6), default {value_c} ({design.p0_source})"
         elif field_ != sym.name:
-            text = f"the model's \"{sym.name}\" (a C keyword), default {value_c}"
+            text = f"the model's \"{sym.name}\" (a name C or C++ reserves), default {value_c}"
         else:
             text = f"default {value_c}"
         rows.append({"field": field_, "name": sym.name, "value": value_c, "comment": text,
