@@ -300,7 +300,10 @@ def test_files_and_header_contract(duffing):
     assert "pow(" not in c                           # small powers are multiplications
     ops = re.findall(r"/\* Total ops: \d+(?:; return flags: (\d+) comparisons)? \*/", c)
     assert len(ops) == 6
-    assert [n for n in ops if n] == ["4", "4"]       # the domain test of the two int functions
+    # the int functions: the domain test (4), the inputs' isfinite (x and u_prev or r: 3) and
+    # the new values' before the stores (observer_update: w_est, n_x, D split in u: 4;
+    # dobc_step: those and u_new: 5)
+    assert [n for n in ops if n] == ["11", "12"]
     assert "(3)" in c and "(6)" in c and "(8)" in c  # the paper's equations are named
     step = c.split("int duffing_dobc_step(")[1].split("\n}\n")[0]
     # lowpass: phi = x2 is p/p0; n = 1/m and the drift's 1/m are one division per sample
@@ -335,7 +338,9 @@ def test_euler_and_rk4_structure(duffing):
         assert f"--discretization {disc}" in readme and f"dt·\\|p0·n(x)\\| >= {limit}" in readme
     # the benchmark's function: the flags cost one multiplication and fabs(p0 n) per sample
     c = cgen.generate_files(duffing, "euler")["duffing_dobc.c"]
-    assert re.search(r"int duffing_dobc_step\(.*?Total ops: 37; return flags: 5 comparisons",
+    # comparisons: WSTEP 1, domain 4, isfinite of x and r 3 and of the six new values
+    # (z_new, rate_0, rate_u, lam, u_new, w_est) before the stores 6
+    assert re.search(r"int duffing_dobc_step\(.*?Total ops: 37; return flags: 14 comparisons",
                      c, re.S)
 
 

@@ -15,7 +15,8 @@
   w_hat_next, evaluated in 40-digit mpmath) to 1e-12 relative to the magnitude of its terms, over
   dt·p0·n from 1e-9 to 30;
 * outside the domain a step returns finite numbers wherever the formulas are finite, with the
-  WDOMAIN bit; inside it does not; a bad dt is NAME_EDT with the state untouched;
+  WDOMAIN bit; inside it does not; a bad dt is NAME_EDT and a NaN in x NAME_EINPUT, with the
+  state untouched (tests/test_c_nonfinite.py has the rest of issue #12 item 11);
 * the Duffing closed loop runs clean under -fsanitize=address,undefined,float-divide-by-zero and
   under valgrind for all three discretizations, and the euler WSTEP bit is set at dt·p0·n = 2.1
   and not at 1.9.
@@ -540,26 +541,35 @@ def test_domain_flag_and_finite_outside(model, disc):
     for x in inside["x"][1:]:
         rows.append((x0, x, r, 0.5, dt))
         expect.append(0)
+    einput, erange = cgen.RETURN_CODES["EINPUT"], cgen.RETURN_CODES["ERANGE"]
     for i, s in enumerate(design.system.states):
         lo, hi = bx[i]
         for v in (hi + 0.5 * (hi - lo), lo - 0.5 * (hi - lo), float("nan")):
             x = x0.copy()
             x[i] = v
             rows.append((x0, x, r, 0.5, dt))
-            expect.append(cgen.RETURN_CODES["WDOMAIN"] if s in dom else 0)
+            # a NaN is an error before any work (issue #12 item 11), no longer "outside"
+            expect.append(einput if v != v else cgen.RETURN_CODES["WDOMAIN"] if s in dom else 0)
     out = run_steps(model, disc, rows)
     wdomain = cgen.RETURN_CODES["WDOMAIN"]
     for (_x0, x, *_), want, row in zip(rows, expect, out):
-        rc1, w1, _, rc2, u2, w2, _ = row
+        rc1, w1, same1, rc2, u2, w2, same2 = row
+        if want == einput:
+            assert int(rc1) == einput and same1 == 1 and w1 == 0.0, (disc, x, row)
+            if model.has_ctrl:
+                assert int(rc2) == einput and same2 == 1 and u2 == w2 == 0.0, (disc, x, row)
+            continue
+        if not formulas_finite(design, x):   # nothing is stored rather than an inf or a NaN
+            assert int(rc1) in (erange, want, want | 2), (disc, x, row)
+            continue
         # (outside the domain n(x) may exceed n_max: rk4 may add WSTEP there)
         assert int(rc1) >= 0 and int(rc1) & wdomain == want, (disc, x, row)
         if model.has_ctrl:
             assert int(rc2) >= 0 and int(rc2) & wdomain == want, (disc, x, row)
-        if want == 0 and np.all(np.isfinite(x)):
+        if want == 0:
             assert int(rc1) == 0 == int(rc2), (disc, x, row)
-        if np.all(np.isfinite(x)) and formulas_finite(design, x):
-            finite = np.isfinite(w1) and (not model.has_ctrl or np.isfinite([u2, w2]).all())
-            assert finite, (disc, x, row)
+        finite = np.isfinite(w1) and (not model.has_ctrl or np.isfinite([u2, w2]).all())
+        assert finite, (disc, x, row)
 
 
 @pytest.mark.parametrize("disc", cgen.DISCRETIZATIONS)

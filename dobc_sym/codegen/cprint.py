@@ -88,6 +88,8 @@ class Block:
     lines: list[str]
     ops: int
     text: dict
+    held: list = None       # with ``hold``: the locals that hold the outputs' computed values
+    stores: int = 0         # with ``hold``: the index in ``lines`` where the stores begin
 
 
 #: functions of the table whose C spelling is an expression, not a libm call: ``{i}`` is the
@@ -102,13 +104,17 @@ def _uses_of(template: str, nargs: int) -> tuple[int, ...]:
 
 def emit(dag: Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set[str],
          indent: str = "    ", inline_limit: int = 72,
-         expressions: Mapping[str, str] | None = None, width: int = 100) -> Block:
+         expressions: Mapping[str, str] | None = None, width: int = 100,
+         hold: bool = False) -> Block:
     """Straight-line C for ``outputs`` (and the ``named`` quantities they use) of ``dag``.
 
     A node used once is printed inline, one used more often (or longer than ``inline_limit``)
     becomes a ``const double`` temporary ``tN`` (no name in ``taken``), in a deterministic
     order.  ``expressions`` maps further call names to C expression templates (``{i}`` for
-    argument i; see :data:`EXPRESSIONS`); comments are wrapped to ``width`` columns.
+    argument i; see :data:`EXPRESSIONS`); comments are wrapped to ``width`` columns.  With
+    ``hold`` every computed output is held in a local before the stores, which come last
+    (``Block.held`` names those locals, ``Block.stores`` says where the stores begin), so the
+    caller can check the values before anything is stored.
 
     About 110 lines on purpose: one pass over the lowered code in order, whose steps share the
     text and precedence of every node printed so far.
@@ -166,6 +172,7 @@ def emit(dag: Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set
             return f"({text[c]})"
         return text[c]
 
+    held_roots = set(out_roots) if hold else set()
     leaves_used: list[tuple] = []
     for n in order:
         op = low.op[n]
@@ -199,12 +206,14 @@ def emit(dag: Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set
             lines += comment(indent, nm.comment, width)
             lines.append(f"{indent}const double {nm.name} = {s};")
             text[n], prec[n] = nm.name, 9
-        elif uses.get(n, 0) >= 2 or (len(s) > inline_limit and n not in out_roots):
+        elif (uses.get(n, 0) >= 2 or (len(s) > inline_limit and n not in out_roots)
+              or (hold and n in held_roots and not (op == "neg" and prec[a[0]] >= 9))):
             t = fresh()
             lines.append(f"{indent}const double {t} = {s};")
             text[n], prec[n] = t, 9
         else:
             text[n], prec[n] = s, p
+    stores = len(lines)
     for o, r in zip(outputs, out_roots):
         if o.comment:
             lines += comment(indent, o.comment, width)
@@ -214,4 +223,11 @@ def emit(dag: Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set
     for nm, lr in zip(named, low_roots[len(outputs):]):
         if lr in text:
             texts[nm.name] = text[lr] if prec.get(lr, 0) >= 9 else f"({text[lr]})"
-    return Block(lines=decl + lines, ops=ops, text=texts)
+    held: list[str] = []
+    for r in out_roots if hold else ():
+        if low.op[r] == "neg" and prec[low.args[r][0]] >= 9:   # -t is finite where t is
+            r = low.args[r][0]
+        if low.op[r] not in ("leaf", "const") and text[r] not in held:
+            held.append(text[r])
+    return Block(lines=decl + lines, ops=ops, text=texts, held=held,
+                 stores=len(decl) + stores)

@@ -14,10 +14,13 @@ Discretizations of ``NAME_observer_update``/``NAME_dobc_step``
   is unchanged).  It equals ``observer_update(design, "lowpass")`` to rounding.
 * ``euler`` and ``rk4`` on eq. (3), with the fused rate below.
 
-Return values of the int functions: ``NAME_EDT`` (−1) for dt < 0, infinite or NaN (nothing
-changes); else 0 or the warning bits ``NAME_WDOMAIN`` (1: x outside the [domain] box, NaN counts
-as outside) and ``NAME_WSTEP`` (2: euler/rk4 with dt·|p0·n(x)| at or past the stability limit,
-:data:`STEP_LIMITS`, at the samples the step used); the results are computed all the same.
+Return values of the int functions: the errors ``NAME_EDT`` (−1: dt < 0, infinite or NaN),
+``NAME_EINPUT`` (−2: x, r or u_prev not finite, checked before any work) and ``NAME_ERANGE``
+(−3: a new value not finite, checked after the work and before any store: the new state is
+computed into locals and stored only when every value is finite), with which nothing changes;
+else 0 or the warning bits ``NAME_WDOMAIN`` (1: x outside the [domain] box) and ``NAME_WSTEP``
+(2: euler/rk4 with dt·|p0·n(x)| at or past the stability limit, :data:`STEP_LIMITS`, at the
+samples the step used); the results are computed and stored all the same.
 
 How the straight-line code is made (each public function is one block, CSE'd over all of its
 outputs):

@@ -21,8 +21,9 @@ from ...symbolic.graph import Graph
 from .config import CConfig
 from .signatures import function_specs
 
-#: the return values of the int functions (NAME_EDT is an error, the others are warning bits)
-RETURN_CODES = {"EDT": -1, "WDOMAIN": 1, "WSTEP": 2}
+#: the return values of the int functions: the negative ones are errors (nothing changed), the
+#: others warning bits
+RETURN_CODES = {"EDT": -1, "EINPUT": -2, "ERANGE": -3, "WDOMAIN": 1, "WSTEP": 2}
 
 #: names the generated functions use for their own parameters and locals
 #: (``stageN`` for each stage of the longest Runge-Kutta tableau)
@@ -208,18 +209,37 @@ class Assembly:
         """A fresh DAG for one function."""
         return Builder(self.design, self.names, self.exprs, self.replacements)
 
+    def inputs(self, step: bool) -> list[str]:
+        """The caller's values an int function checks first: x, and r (dobc_step) or u_prev."""
+        xs = [f"x[{i}]" for i in range(len(self.design.system.states))]
+        if not step:
+            return [*xs, "u_prev"]
+        return [*xs, *(f"r[{i}]" for i in range(len(self.design.system.references)))]
+
     def function(self, b: Builder, outputs: list[Output], named: Sequence[Named] = (),
-                 flags: bool = False) -> CFunction:
-        """The printed function of ``b``'s outputs; with ``flags`` the return-flag code."""
+                 flags: bool = False, inputs: Sequence[str] = ()) -> CFunction:
+        """The printed function of ``b``'s outputs; with ``flags`` the return-flag code, which
+        checks ``inputs`` first and the new values before they are stored."""
         cfg = self.config
         blk = emit(b.dag, outputs, list(named), self.taken, inline_limit=cfg.inline_limit,
-                   expressions=EXPRESSIONS, width=cfg.comment_width)
+                   expressions=EXPRESSIONS, width=cfg.comment_width, hold=flags)
         check_store_order(blk.lines)
         if not flags:
             return CFunction(blk.lines, blk.ops)
-        pro, epi, ops, cmp = flag_code(self.design, self.method, blk.text,
-                                       cfg.flag_comment_width)
-        return CFunction(blk.lines, blk.ops + ops, pro, epi, cmp)
+        name = self.design.system.name
+        pro = comment("", f"{name}_EINPUT: a NaN or an infinity in {_listed(inputs)}; nothing "
+                          "is computed or changed", cfg.flag_comment_width)
+        pro += condition([f"!isfinite({v})" for v in inputs], f"return {name}_EINPUT;")
+        check = comment("    ", f"{name}_ERANGE: a new value is not finite (a dt so large "
+                               "that the update overflows, or an x where the formulas are "
+                               "not finite); nothing is stored", cfg.comment_width)
+        check += ["    " + line for line in condition([f"!isfinite({v})" for v in blk.held],
+                                                      f"return {name}_ERANGE;", 88)]
+        more, epi, ops, cmp = flag_code(self.design, self.method, blk.text,
+                                        cfg.flag_comment_width)
+        body = blk.lines[:blk.stores] + check + blk.lines[blk.stores:]
+        return CFunction(body, blk.ops + ops, pro + more, epi,
+                         cmp + len(inputs) + len(blk.held))
 
     def pieces(self) -> dict[str, CFunction]:
         """observer_rhs, disturbance_estimate and control: eqs. (3), (6) and (8) as they are."""
@@ -249,12 +269,29 @@ def beta_text(design) -> str:
     return f"beta ({design.beta_kind}): {design.beta_reason}"
 
 
+def _listed(items: Sequence[str]) -> str:
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
+
+
+def condition(conds: Sequence[str], then: str, width: int = 92) -> list[str]:
+    """``if (c1 || c2 || ...) { then }``, the conditions wrapped at ``width`` columns."""
+    line = "if (" + conds[0]
+    lines = []
+    for cond in conds[1:]:
+        if len(line) + len(cond) + 4 > width:
+            lines.append(line + " ||")
+            line = "    " + cond
+        else:
+            line += " || " + cond
+    return [*lines, line + ") {", f"    {then}", "}"]
+
+
 def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list, list, int, int]:
     """The return flags of an int function: (prologue, epilogue, operations, comparisons).
 
     ``NAME_WSTEP`` for a method with a step limit when dt·|p0 n(x)| reaches it at the samples
     the step uses (the previous one, kept in ``s->lam``, and the new one if a stage is there);
-    ``NAME_WDOMAIN`` when x is outside the [domain] box (NaN counts as outside).  The prologue
+    ``NAME_WDOMAIN`` when x is outside the [domain] box (x is finite here).  The prologue
     runs before the body, while ``s`` still holds the previous sample.  ``text`` holds the C
     text of the body's named values (``lam``, ``x[i]``).
     """
@@ -287,17 +324,10 @@ def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list
             conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
         comparisons += 2 * len(box)
         where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
-        epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}; NaN "
-                           "counts as outside); the results above are computed all the same", width)
-        line = "if (" + conds[0]
-        for cond in conds[1:]:
-            if len(line) + len(cond) + 4 > 92:
-                epi.append(line + " ||")
-                line = "    " + cond
-            else:
-                line += " || " + cond
-        epi.append(line + ") {")
-        epi += [f"    flags |= {name}_WDOMAIN;" if var else f"    return {name}_WDOMAIN;", "}"]
+        epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}); the "
+                           "results above are computed and stored all the same", width)
+        epi += condition(conds, f"flags |= {name}_WDOMAIN;" if var
+                         else f"return {name}_WDOMAIN;")
     epi.append("return flags;" if var else "return 0;")
     return pro, epi, ops, comparisons
 

@@ -216,8 +216,7 @@ def _warning_docs(design, method) -> tuple[str, str]:
         free = [x.name for x in system.states if x not in (system.domain or {})]
         wdomain = (f"warning bit: x lies outside the model's [domain] box, over which n0 and "
                    f"n_max are certified: {where}" + (f" ({', '.join(free)} unbounded)"
-                                                       if free else "")
-                   + "; a NaN counts as outside")
+                                                       if free else ""))
     else:
         wdomain = "warning bit: x outside the [domain] box; never set: the model has no [domain]"
     if method.step_limit is not None:

@@ -181,7 +181,7 @@ def _rk_step(asm: Assembly, step: bool) -> CFunction:
     if step:
         outputs += [Output("s->u = {};", u_new), Output("*u = {};", u_new)]
     outputs.append(Output("*w_hat = {};", w_new))
-    return asm.function(b, outputs, named, flags=True)
+    return asm.function(b, outputs, named, flags=True, inputs=asm.inputs(step))
 
 
 def _runge_kutta(asm: Assembly) -> dict[str, CFunction]:
@@ -266,7 +266,7 @@ def _lowpass_step(asm: Assembly, step: bool) -> CFunction:
         named.append(Named("u_new", u_new, U_COMMENT))
         outputs += [Output("s->u = {};", u_new), Output("*u = {};", u_new)]
     outputs.append(Output("*w_hat = {};", w_new))
-    return asm.function(b, outputs, named, flags=True)
+    return asm.function(b, outputs, named, flags=True, inputs=asm.inputs(step))
 
 
 def _lowpass(asm: Assembly) -> dict[str, CFunction]:
