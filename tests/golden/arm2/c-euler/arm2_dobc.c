@@ -68,9 +68,15 @@ int arm2_observer_update(arm2_state *restrict s,
     const double x[restrict arm2_NX], double u_prev, double dt,
     const arm2_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 53; return flags: 9 comparisons */
+    /* Total ops: 53; return flags: 18 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
+    }
+    /* arm2_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or u_prev; nothing is computed
+       or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
+        !isfinite(u_prev)) {
+        return arm2_EINPUT;
     }
     /* arm2_WSTEP: forward Euler on eq. (3) is stable only for dt |p0 n(x)| < 2.0 at the samples
        it uses (the previous one, its |p0 n| kept in s->lam) */
@@ -94,16 +100,22 @@ int arm2_observer_update(arm2_state *restrict s,
     const double t5 = t3*(2.0*(p1*p2*(d + t3)) - p2*p2*(a + 2.0*t3) - d*(p1*p1)) - p2*t4*(p1 - p2);
     /* eq. (6): p(x) = p0 L_f^(rho-1) h(x), once per sample */
     const double p_x = p0*p2;
+    const double t6 = -(p0*(s->u - b*sin(q2)*t5/(t4*t4) - gb*cos(q1 + q2)) + p0*p_x);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(p0);
     /* eq. (3): w_hat = z + p(x) */
     const double w_est = z_new + p_x;
+    /* arm2_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
+       where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t6) || !isfinite(lam) || !isfinite(w_est)) {
+        return arm2_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u) */
     s->rate_z = t1;
-    s->rate_0 = -(p0*(s->u - b*sin(q2)*t5/(t4*t4) - gb*cos(q1 + q2)) + p0*p_x);
+    s->rate_0 = t6;
     s->rate_u = t1;
     s->lam = lam;
     s->x[0] = q1;
@@ -112,8 +124,7 @@ int arm2_observer_update(arm2_state *restrict s,
     s->x[3] = p2;
     *w_hat = w_est;
     /* arm2_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2, 3.2], p1
-       in [-5.0, 5.0], p2 in [-5.0, 5.0]; NaN counts as outside); the results above are computed
-       all the same */
+       in [-5.0, 5.0], p2 in [-5.0, 5.0]); the results above are computed and stored all the same */
     if (!(q1 >= -3.2 && q1 <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) || !(p1 >= -5.0 && p1 <= 5.0) ||
         !(p2 >= -5.0 && p2 <= 5.0)) {
         flags |= arm2_WDOMAIN;
@@ -126,9 +137,15 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double r[restrict arm2_NR], double dt, const arm2_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 57; return flags: 9 comparisons */
+    /* Total ops: 57; return flags: 19 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
+    }
+    /* arm2_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or r[0]; nothing is computed
+       or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
+        !isfinite(r[0])) {
+        return arm2_EINPUT;
     }
     /* arm2_WSTEP: forward Euler on eq. (3) is stable only for dt |p0 n(x)| < 2.0 at the samples
        it uses (the previous one, its |p0 n| kept in s->lam) */
@@ -157,6 +174,7 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double t7 = a + 2.0*t5;
     const double t8 = b*(t4*t4)*sin(q2)*(p2*t3*(p1 - p2) - t5*(2.0*(p2*t6) - d*(p1*p1) - p2*p2*t7));
     const double t9 = t1 - kd2*(t6 - p2*t7)*t4 + kp2*(q2d - q2);
+    const double t10 = p0*(t1 - t8 - t9);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(p0);
@@ -166,11 +184,17 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double w_est = z_new + p_x;
     /* eq. (8): u = alpha(x, r) + beta(x) w_hat */
     const double u_new = t9 - w_est;
+    /* arm2_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
+       where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t10) || !isfinite(lam) || !isfinite(u_new) ||
+        !isfinite(w_est)) {
+        return arm2_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u), with this u = alpha + beta (z + p) folded in (eq. 8) */
     s->rate_z = 0.0;
-    s->rate_0 = p0*(t1 - t8 - t9);
+    s->rate_0 = t10;
     s->rate_u = -p0;
     s->lam = lam;
     s->x[0] = q1;
@@ -181,8 +205,7 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     *u = u_new;
     *w_hat = w_est;
     /* arm2_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2, 3.2], p1
-       in [-5.0, 5.0], p2 in [-5.0, 5.0]; NaN counts as outside); the results above are computed
-       all the same */
+       in [-5.0, 5.0], p2 in [-5.0, 5.0]); the results above are computed and stored all the same */
     if (!(q1 >= -3.2 && q1 <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) || !(p1 >= -5.0 && p1 <= 5.0) ||
         !(p2 >= -5.0 && p2 <= 5.0)) {
         flags |= arm2_WDOMAIN;

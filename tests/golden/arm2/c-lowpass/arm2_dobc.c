@@ -60,9 +60,15 @@ int arm2_observer_update(arm2_state *restrict s,
     const double x[restrict arm2_NX], double u_prev, double dt,
     const arm2_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 55; return flags: 8 comparisons */
+    /* Total ops: 55; return flags: 15 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
+    }
+    /* arm2_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or u_prev; nothing is computed
+       or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
+        !isfinite(u_prev)) {
+        return arm2_EINPUT;
     }
     const double q1 = x[0];
     const double q2 = x[1];
@@ -94,6 +100,11 @@ int arm2_observer_update(arm2_state *restrict s,
        phi(x_prev))/(n_bar dt) - (D(x_prev) + D(x))/(2 n_bar) low-passed with the exact pole a of
        dw_hat/dt = p0 n (w - w_hat) (eqs. 3, 5, 10); stable for every dt > 0 */
     const double w_est = decay*s->w_hat + gain*(p2 - s->phi + 0.5*(dt*neg_drift_sum));
+    /* arm2_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
+       where the formulas are not finite); nothing is stored */
+    if (!isfinite(w_est) || !isfinite(t5)) {
+        return arm2_ERANGE;
+    }
     s->w_hat = w_est;
     /* the new sample, for the next interval */
     s->phi = p2;
@@ -103,8 +114,7 @@ int arm2_observer_update(arm2_state *restrict s,
     s->drift_u = 1.0;
     *w_hat = w_est;
     /* arm2_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2, 3.2], p1
-       in [-5.0, 5.0], p2 in [-5.0, 5.0]; NaN counts as outside); the results above are computed
-       all the same */
+       in [-5.0, 5.0], p2 in [-5.0, 5.0]); the results above are computed and stored all the same */
     if (!(q1 >= -3.2 && q1 <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) || !(p1 >= -5.0 && p1 <= 5.0) ||
         !(p2 >= -5.0 && p2 <= 5.0)) {
         return arm2_WDOMAIN;
@@ -117,9 +127,15 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double r[restrict arm2_NR], double dt, const arm2_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 65; return flags: 8 comparisons */
+    /* Total ops: 65; return flags: 16 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
+    }
+    /* arm2_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or r[0]; nothing is computed
+       or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
+        !isfinite(r[0])) {
+        return arm2_EINPUT;
     }
     const double q1 = x[0];
     const double q2 = x[1];
@@ -160,6 +176,11 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double w_est = decay*s->w_hat + gain*(p2 - s->phi + 0.5*(dt*neg_drift_sum));
     /* eq. (8): u = alpha(x, r) + beta(x) w_hat */
     const double u_new = t1 - w_est - kd2*(t6 - p2*t7)*t4 + kp2*(q2d - q2);
+    /* arm2_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
+       where the formulas are not finite); nothing is stored */
+    if (!isfinite(w_est) || !isfinite(t9) || !isfinite(u_new)) {
+        return arm2_ERANGE;
+    }
     s->w_hat = w_est;
     /* the new sample, for the next interval */
     s->phi = p2;
@@ -171,8 +192,7 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     *u = u_new;
     *w_hat = w_est;
     /* arm2_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2, 3.2], p1
-       in [-5.0, 5.0], p2 in [-5.0, 5.0]; NaN counts as outside); the results above are computed
-       all the same */
+       in [-5.0, 5.0], p2 in [-5.0, 5.0]); the results above are computed and stored all the same */
     if (!(q1 >= -3.2 && q1 <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) || !(p1 >= -5.0 && p1 <= 5.0) ||
         !(p2 >= -5.0 && p2 <= 5.0)) {
         return arm2_WDOMAIN;

@@ -68,9 +68,15 @@ int arm2_observer_update(arm2_state *restrict s,
     const double x[restrict arm2_NX], double u_prev, double dt,
     const arm2_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 126; return flags: 10 comparisons */
+    /* Total ops: 126; return flags: 19 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
+    }
+    /* arm2_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or u_prev; nothing is computed
+       or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
+        !isfinite(u_prev)) {
+        return arm2_EINPUT;
     }
     /* arm2_WSTEP: RK4 on eq. (3) is stable only for dt |p0 n(x)| < 2.785 at the samples it uses
        (the previous one, its |p0 n| kept in s->lam, and the new one, checked below) */
@@ -118,16 +124,22 @@ int arm2_observer_update(arm2_state *restrict s,
     /* RK4: z at the new sample */
     const double z_new = s->z + t20;
     const double t21 = -p0;
+    const double t22 = -(p0*(s->u - t18 - t19) + p0*p_x);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(p0);
     /* eq. (3): w_hat = z + p(x) */
     const double w_est = p_x + z_new;
+    /* arm2_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
+       where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t22) || !isfinite(lam) || !isfinite(w_est)) {
+        return arm2_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u) */
     s->rate_z = t21;
-    s->rate_0 = -(p0*(s->u - t18 - t19) + p0*p_x);
+    s->rate_0 = t22;
     s->rate_u = t21;
     s->lam = lam;
     s->x[0] = q1;
@@ -140,8 +152,7 @@ int arm2_observer_update(arm2_state *restrict s,
         flags |= arm2_WSTEP;
     }
     /* arm2_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2, 3.2], p1
-       in [-5.0, 5.0], p2 in [-5.0, 5.0]; NaN counts as outside); the results above are computed
-       all the same */
+       in [-5.0, 5.0], p2 in [-5.0, 5.0]); the results above are computed and stored all the same */
     if (!(q1 >= -3.2 && q1 <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) || !(p1 >= -5.0 && p1 <= 5.0) ||
         !(p2 >= -5.0 && p2 <= 5.0)) {
         flags |= arm2_WDOMAIN;
@@ -154,9 +165,15 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double r[restrict arm2_NR], double dt, const arm2_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 130; return flags: 10 comparisons */
+    /* Total ops: 130; return flags: 20 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
+    }
+    /* arm2_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or r[0]; nothing is computed
+       or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
+        !isfinite(r[0])) {
+        return arm2_EINPUT;
     }
     /* arm2_WSTEP: RK4 on eq. (3) is stable only for dt |p0 n(x)| < 2.785 at the samples it uses
        (the previous one, its |p0 n| kept in s->lam, and the new one, checked below) */
@@ -209,6 +226,7 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     /* RK4: z at the new sample */
     const double z_new = s->z + t22;
     const double t23 = t14 + kd2*t17*(t19 - p2*t20) + kp2*(q2d - q2);
+    const double t24 = p0*(t14 + t21 - t23);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(p0);
@@ -216,11 +234,17 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double w_est = p_x + z_new;
     /* eq. (8): u = alpha(x, r) + beta(x) w_hat */
     const double u_new = t23 - w_est;
+    /* arm2_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
+       where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t24) || !isfinite(lam) || !isfinite(u_new) ||
+        !isfinite(w_est)) {
+        return arm2_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u), with this u = alpha + beta (z + p) folded in (eq. 8) */
     s->rate_z = 0.0;
-    s->rate_0 = p0*(t14 + t21 - t23);
+    s->rate_0 = t24;
     s->rate_u = -p0;
     s->lam = lam;
     s->x[0] = q1;
@@ -235,8 +259,7 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
         flags |= arm2_WSTEP;
     }
     /* arm2_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2, 3.2], p1
-       in [-5.0, 5.0], p2 in [-5.0, 5.0]; NaN counts as outside); the results above are computed
-       all the same */
+       in [-5.0, 5.0], p2 in [-5.0, 5.0]); the results above are computed and stored all the same */
     if (!(q1 >= -3.2 && q1 <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) || !(p1 >= -5.0 && p1 <= 5.0) ||
         !(p2 >= -5.0 && p2 <= 5.0)) {
         flags |= arm2_WDOMAIN;

@@ -16,10 +16,13 @@
  *     beta (matched): g1*g0 = g2 (eq. 11): beta = -g0 (Theorem 3)
  *
  * C99, <math.h> only, no heap, no globals: every function is reentrant.  The caller owns all
- * memory.  The int functions return arm2_EDT (-1) for a dt that is negative, infinite or
- * not a number, leaving the state unchanged.  Otherwise they advance the observer and return 0,
- * or a bitwise OR of the warning bits arm2_WDOMAIN and arm2_WSTEP: the results are
- * computed all the same (finite wherever the formulas are) and the state is advanced.
+ * memory.  The int functions return a negative error and change nothing (neither the state nor
+ * the outputs) for a dt that is negative, infinite or not a number (arm2_EDT), an input
+ * that holds a NaN or an infinity (arm2_EINPUT), or a new state that would not be finite
+ * (arm2_ERANGE: a dt so large that the update overflows, or an x where the formulas are
+ * not finite).  Otherwise they advance the observer and return 0, or a bitwise OR of the
+ * warning bits arm2_WDOMAIN and arm2_WSTEP: the results are computed and stored all
+ * the same, and they are finite.
  */
 #ifndef ARM2_DOBC_H
 #define ARM2_DOBC_H
@@ -31,9 +34,14 @@ extern "C" {
 #define arm2_NX 4  /* states: x[0] = q1, x[1] = q2, x[2] = p1, x[3] = p2 */
 #define arm2_NR 1  /* references of the controller: r[0] = q2d */
 #define arm2_EDT (-1)  /* return value: dt < 0, infinite or not a number (nothing changed) */
+/* return value: x, r (dobc_step) or u_prev (observer_update) holds a NaN or an infinity (nothing
+   changed) */
+#define arm2_EINPUT (-2)
+/* return value: a value of the new state or an output is not finite: dt so large that the update
+   overflows, or x where the formulas are not finite (nothing changed) */
+#define arm2_ERANGE (-3)
 /* warning bit: x lies outside the model's [domain] box, over which n0 and n_max are certified:
-   q1 in [-3.2, 3.2], q2 in [-3.2, 3.2], p1 in [-5.0, 5.0], p2 in [-5.0, 5.0]; a NaN counts as
-   outside */
+   q1 in [-3.2, 3.2], q2 in [-3.2, 3.2], p1 in [-5.0, 5.0], p2 in [-5.0, 5.0] */
 #define arm2_WDOMAIN 1
 /* warning bit: dt |p0 n(x)| >= 2.785, the stability limit of rk4 on the error dynamics (eq. 10),
    at the previous or the new sample: the estimate may diverge */

@@ -63,9 +63,15 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
     const double x[restrict arm2_angles_NX], double u_prev, double dt,
     const arm2_angles_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 49; return flags: 9 comparisons */
+    /* Total ops: 49; return flags: 19 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_angles_EDT;
+    }
+    /* arm2_angles_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or u_prev; nothing is
+       computed or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
+        !isfinite(u_prev)) {
+        return arm2_angles_EINPUT;
     }
     /* arm2_angles_WSTEP: forward Euler on eq. (3) is stable only for dt |p0 n(x)| < 2.0 at the
        samples it uses (the previous one, its |p0 n| kept in s->lam) */
@@ -91,16 +97,23 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
     const double t8 = t4*(b*(q1d*q1d)*t3*t7 + b*t7*(d + t2)*(2.0*(q1d*q2d) + q2d*q2d)) - s->u*t5;
     /* eq. (6): p(x) = p0 L_f^(rho-1) h(x), once per sample */
     const double p_x = p0*q2d;
+    const double t9 = -(p0*t8 - p0*p_x*t5);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(-t6);
     /* eq. (3): w_hat = z + p(x) */
     const double w_est = z_new + p_x;
+    /* arm2_angles_ERANGE: a new value is not finite (a dt so large that the update overflows, or
+       an x where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t6) || !isfinite(t9) || !isfinite(lam) ||
+        !isfinite(w_est)) {
+        return arm2_angles_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u) */
     s->rate_z = t6;
-    s->rate_0 = -(p0*t8 - p0*p_x*t5);
+    s->rate_0 = t9;
     s->rate_u = t6;
     s->lam = lam;
     s->x[0] = q1;
@@ -109,8 +122,8 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
     s->x[3] = q2d;
     *w_hat = w_est;
     /* arm2_angles_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2,
-       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]; NaN counts as outside); the results above
-       are computed all the same */
+       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and stored
+       all the same */
     if (!(q1 >= -3.2 && q1 <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) || !(q1d >= -5.0 && q1d <= 5.0) ||
         !(q2d >= -5.0 && q2d <= 5.0)) {
         flags |= arm2_angles_WDOMAIN;
@@ -123,9 +136,15 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
     const double r[restrict arm2_angles_NR], double dt, const arm2_angles_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 53; return flags: 9 comparisons */
+    /* Total ops: 53; return flags: 20 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_angles_EDT;
+    }
+    /* arm2_angles_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or r[0]; nothing is
+       computed or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
+        !isfinite(r[0])) {
+        return arm2_angles_EINPUT;
     }
     /* arm2_angles_WSTEP: forward Euler on eq. (3) is stable only for dt |p0 n(x)| < 2.0 at the
        samples it uses (the previous one, its |p0 n| kept in s->lam) */
@@ -151,22 +170,29 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
     const double t7 = t3*(b*(q1d*q1d)*t5*t6 + b*t6*(d + t4)*(2.0*(q1d*q2d) + q2d*q2d));
     const double t8 = t5*t3;
     const double t9 = t2*(36.0*yd - 36.0*q2 - 12.0*q2d - t7)/t5;
-    const double t10 = p0*t8;
+    const double t10 = -(p0*(t7 + t8*t9));
+    const double t11 = p0*t8;
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
-    const double lam = fabs(-t10);
+    const double lam = fabs(-t11);
     /* eq. (6): p(x) = p0 L_f^(rho-1) h(x), once per sample */
     const double p_x = p0*q2d;
     /* eq. (3): w_hat = z + p(x) */
     const double w_est = z_new + p_x;
     /* eq. (8): u = alpha(x, r) + beta(x) w_hat */
     const double u_new = -(t9 + w_est);
+    /* arm2_angles_ERANGE: a new value is not finite (a dt so large that the update overflows, or
+       an x where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t10) || !isfinite(t11) || !isfinite(lam) ||
+        !isfinite(u_new) || !isfinite(w_est)) {
+        return arm2_angles_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u), with this u = alpha + beta (z + p) folded in (eq. 8) */
     s->rate_z = 0.0;
-    s->rate_0 = -(p0*(t7 + t8*t9));
-    s->rate_u = t10;
+    s->rate_0 = t10;
+    s->rate_u = t11;
     s->lam = lam;
     s->x[0] = q1;
     s->x[1] = q2;
@@ -176,8 +202,8 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
     *u = u_new;
     *w_hat = w_est;
     /* arm2_angles_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2,
-       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]; NaN counts as outside); the results above
-       are computed all the same */
+       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and stored
+       all the same */
     if (!(q1 >= -3.2 && q1 <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) || !(q1d >= -5.0 && q1d <= 5.0) ||
         !(q2d >= -5.0 && q2d <= 5.0)) {
         flags |= arm2_angles_WDOMAIN;

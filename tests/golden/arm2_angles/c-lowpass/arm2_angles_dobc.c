@@ -53,9 +53,15 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
     const double x[restrict arm2_angles_NX], double u_prev, double dt,
     const arm2_angles_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 48; return flags: 8 comparisons */
+    /* Total ops: 48; return flags: 16 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_angles_EDT;
+    }
+    /* arm2_angles_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or u_prev; nothing is
+       computed or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
+        !isfinite(u_prev)) {
+        return arm2_angles_EINPUT;
     }
     const double q2 = x[1];
     const double q1d = x[2];
@@ -88,6 +94,11 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
     const double w_est = decay*s->w_hat + gain*(q2d - s->phi - 0.5*(dt*drift_sum));
     /* n = L_g2 L_f^(rho-1) h at the new sample */
     const double n_x = -t5;
+    /* arm2_angles_ERANGE: a new value is not finite (a dt so large that the update overflows, or
+       an x where the formulas are not finite); nothing is stored */
+    if (!isfinite(w_est) || !isfinite(t5) || !isfinite(t7)) {
+        return arm2_angles_ERANGE;
+    }
     s->w_hat = w_est;
     /* the new sample, for the next interval */
     s->phi = q2d;
@@ -97,8 +108,8 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
     s->drift_u = n_x;
     *w_hat = w_est;
     /* arm2_angles_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2,
-       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]; NaN counts as outside); the results above
-       are computed all the same */
+       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and stored
+       all the same */
     if (!(x[0] >= -3.2 && x[0] <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) ||
         !(q1d >= -5.0 && q1d <= 5.0) || !(q2d >= -5.0 && q2d <= 5.0)) {
         return arm2_angles_WDOMAIN;
@@ -111,9 +122,15 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
     const double r[restrict arm2_angles_NR], double dt, const arm2_angles_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 58; return flags: 8 comparisons */
+    /* Total ops: 58; return flags: 17 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_angles_EDT;
+    }
+    /* arm2_angles_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or r[0]; nothing is
+       computed or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
+        !isfinite(r[0])) {
+        return arm2_angles_EINPUT;
     }
     const double q2 = x[1];
     const double q1d = x[2];
@@ -150,6 +167,11 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
     const double n_x = -t6;
     /* eq. (8): u = alpha(x, r) + beta(x) w_hat */
     const double u_new = -(w_est + t4*(36.0*yd - 36.0*q2 - 12.0*q2d - t8)/t3);
+    /* arm2_angles_ERANGE: a new value is not finite (a dt so large that the update overflows, or
+       an x where the formulas are not finite); nothing is stored */
+    if (!isfinite(w_est) || !isfinite(t6) || !isfinite(t8) || !isfinite(u_new)) {
+        return arm2_angles_ERANGE;
+    }
     s->w_hat = w_est;
     /* the new sample, for the next interval */
     s->phi = q2d;
@@ -161,8 +183,8 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
     *u = u_new;
     *w_hat = w_est;
     /* arm2_angles_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2,
-       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]; NaN counts as outside); the results above
-       are computed all the same */
+       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and stored
+       all the same */
     if (!(x[0] >= -3.2 && x[0] <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) ||
         !(q1d >= -5.0 && q1d <= 5.0) || !(q2d >= -5.0 && q2d <= 5.0)) {
         return arm2_angles_WDOMAIN;

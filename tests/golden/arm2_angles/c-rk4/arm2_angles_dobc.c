@@ -63,9 +63,15 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
     const double x[restrict arm2_angles_NX], double u_prev, double dt,
     const arm2_angles_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 113; return flags: 10 comparisons */
+    /* Total ops: 113; return flags: 20 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_angles_EDT;
+    }
+    /* arm2_angles_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or u_prev; nothing is
+       computed or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
+        !isfinite(u_prev)) {
+        return arm2_angles_EINPUT;
     }
     /* arm2_angles_WSTEP: RK4 on eq. (3) is stable only for dt |p0 n(x)| < 2.785 at the samples
        it uses (the previous one, its |p0 n| kept in s->lam, and the new one, checked below) */
@@ -116,16 +122,23 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
     const double z_new = s->z + t23;
     const double t24 = p0*t20;
     const double t25 = -t24;
+    const double t26 = p0*(t22 - s->u*t20) - p0*p_x*t20;
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(t24);
     /* eq. (3): w_hat = z + p(x) */
     const double w_est = p_x + z_new;
+    /* arm2_angles_ERANGE: a new value is not finite (a dt so large that the update overflows, or
+       an x where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t24) || !isfinite(t26) || !isfinite(lam) ||
+        !isfinite(w_est)) {
+        return arm2_angles_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u) */
     s->rate_z = t25;
-    s->rate_0 = p0*(t22 - s->u*t20) - p0*p_x*t20;
+    s->rate_0 = t26;
     s->rate_u = t25;
     s->lam = lam;
     s->x[0] = q1;
@@ -138,8 +151,8 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
         flags |= arm2_angles_WSTEP;
     }
     /* arm2_angles_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2,
-       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]; NaN counts as outside); the results above
-       are computed all the same */
+       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and stored
+       all the same */
     if (!(q1 >= -3.2 && q1 <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) || !(q1d >= -5.0 && q1d <= 5.0) ||
         !(q2d >= -5.0 && q2d <= 5.0)) {
         flags |= arm2_angles_WDOMAIN;
@@ -152,9 +165,15 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
     const double r[restrict arm2_angles_NR], double dt, const arm2_angles_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 116; return flags: 10 comparisons */
+    /* Total ops: 116; return flags: 21 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_angles_EDT;
+    }
+    /* arm2_angles_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or r[0]; nothing is
+       computed or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
+        !isfinite(r[0])) {
+        return arm2_angles_EINPUT;
     }
     /* arm2_angles_WSTEP: RK4 on eq. (3) is stable only for dt |p0 n(x)| < 2.785 at the samples
        it uses (the previous one, its |p0 n| kept in s->lam, and the new one, checked below) */
@@ -206,20 +225,27 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
     /* RK4: z at the new sample */
     const double z_new = s->z + t24;
     const double t25 = t19*(36.0*yd - 36.0*q2 - 12.0*q2d + t23)/t18;
-    const double t26 = p0*t21;
+    const double t26 = p0*(t23 - t21*t25);
+    const double t27 = p0*t21;
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
-    const double lam = fabs(t26);
+    const double lam = fabs(t27);
     /* eq. (3): w_hat = z + p(x) */
     const double w_est = p_x + z_new;
     /* eq. (8): u = alpha(x, r) + beta(x) w_hat */
     const double u_new = t25 - w_est;
+    /* arm2_angles_ERANGE: a new value is not finite (a dt so large that the update overflows, or
+       an x where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t26) || !isfinite(t27) || !isfinite(lam) ||
+        !isfinite(u_new) || !isfinite(w_est)) {
+        return arm2_angles_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u), with this u = alpha + beta (z + p) folded in (eq. 8) */
     s->rate_z = 0.0;
-    s->rate_0 = p0*(t23 - t21*t25);
-    s->rate_u = -t26;
+    s->rate_0 = t26;
+    s->rate_u = -t27;
     s->lam = lam;
     s->x[0] = q1;
     s->x[1] = q2;
@@ -233,8 +259,8 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
         flags |= arm2_angles_WSTEP;
     }
     /* arm2_angles_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2,
-       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]; NaN counts as outside); the results above
-       are computed all the same */
+       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and stored
+       all the same */
     if (!(q1 >= -3.2 && q1 <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) || !(q1d >= -5.0 && q1d <= 5.0) ||
         !(q2d >= -5.0 && q2d <= 5.0)) {
         flags |= arm2_angles_WDOMAIN;

@@ -59,9 +59,14 @@ int duffing_observer_update(duffing_state *restrict s,
     const double x[restrict duffing_NX], double u_prev, double dt,
     const duffing_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 31; return flags: 5 comparisons */
+    /* Total ops: 31; return flags: 14 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_EDT;
+    }
+    /* duffing_EINPUT: a NaN or an infinity in x[0], x[1] or u_prev; nothing is computed or
+       changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(u_prev)) {
+        return duffing_EINPUT;
     }
     /* duffing_WSTEP: forward Euler on eq. (3) is stable only for dt |p0 n(x)| < 2.0 at the
        samples it uses (the previous one, its |p0 n| kept in s->lam) */
@@ -82,23 +87,31 @@ int duffing_observer_update(duffing_state *restrict s,
     const double t3 = t1*kt;
     /* eq. (6): p(x) = p0 L_f^(rho-1) h(x), once per sample */
     const double p_x = p0*x2;
+    const double t4 = p0*(t1*(f3*(x1*x1*x1) + f1*x1 + c*x2) - t3*s->u) - t2*p_x;
+    const double t5 = -(p0*t3);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(t2);
     /* eq. (3): w_hat = z + p(x) */
     const double w_est = z_new + p_x;
+    /* duffing_ERANGE: a new value is not finite (a dt so large that the update overflows, or an
+       x where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t2) || !isfinite(t4) || !isfinite(t5) ||
+        !isfinite(lam) || !isfinite(w_est)) {
+        return duffing_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u) */
     s->rate_z = -t2;
-    s->rate_0 = p0*(t1*(f3*(x1*x1*x1) + f1*x1 + c*x2) - t3*s->u) - t2*p_x;
-    s->rate_u = -(p0*t3);
+    s->rate_0 = t4;
+    s->rate_u = t5;
     s->lam = lam;
     s->x[0] = x1;
     s->x[1] = x2;
     *w_hat = w_est;
-    /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0, 5.0];
-       NaN counts as outside); the results above are computed all the same */
+    /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0,
+       5.0]); the results above are computed and stored all the same */
     if (!(x1 >= -0.5 && x1 <= 0.5) || !(x2 >= -5.0 && x2 <= 5.0)) {
         flags |= duffing_WDOMAIN;
     }
@@ -110,9 +123,13 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double r[restrict duffing_NR], double dt, const duffing_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 37; return flags: 5 comparisons */
+    /* Total ops: 37; return flags: 14 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_EDT;
+    }
+    /* duffing_EINPUT: a NaN or an infinity in x[0], x[1] or r[0]; nothing is computed or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(r[0])) {
+        return duffing_EINPUT;
     }
     /* duffing_WSTEP: forward Euler on eq. (3) is stable only for dt |p0 n(x)| < 2.0 at the
        samples it uses (the previous one, its |p0 n| kept in s->lam) */
@@ -136,6 +153,8 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double t3 = t1*kt;
     const double t4 = 1.0/kt;
     const double t5 = m*t4*(k0*x2 - k1*(yd - x1)) - t4*t2;
+    const double t6 = p0*(t1*t2 + t3*t5);
+    const double t7 = -(p0*t3);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(t1*p0);
@@ -145,20 +164,26 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double w_est = z_new + p_x;
     /* eq. (8): u = alpha(x, r) + beta(x) w_hat */
     const double u_new = -(t5 + t4*w_est);
+    /* duffing_ERANGE: a new value is not finite (a dt so large that the update overflows, or an
+       x where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t6) || !isfinite(t7) || !isfinite(lam) ||
+        !isfinite(u_new) || !isfinite(w_est)) {
+        return duffing_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u), with this u = alpha + beta (z + p) folded in (eq. 8) */
     s->rate_z = 0.0;
-    s->rate_0 = p0*(t1*t2 + t3*t5);
-    s->rate_u = -(p0*t3);
+    s->rate_0 = t6;
+    s->rate_u = t7;
     s->lam = lam;
     s->x[0] = x1;
     s->x[1] = x2;
     s->u = u_new;
     *u = u_new;
     *w_hat = w_est;
-    /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0, 5.0];
-       NaN counts as outside); the results above are computed all the same */
+    /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0,
+       5.0]); the results above are computed and stored all the same */
     if (!(x1 >= -0.5 && x1 <= 0.5) || !(x2 >= -5.0 && x2 <= 5.0)) {
         flags |= duffing_WDOMAIN;
     }

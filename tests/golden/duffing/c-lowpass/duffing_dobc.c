@@ -53,9 +53,14 @@ int duffing_observer_update(duffing_state *restrict s,
     const double x[restrict duffing_NX], double u_prev, double dt,
     const duffing_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 30; return flags: 4 comparisons */
+    /* Total ops: 30; return flags: 11 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_EDT;
+    }
+    /* duffing_EINPUT: a NaN or an infinity in x[0], x[1] or u_prev; nothing is computed or
+       changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(u_prev)) {
+        return duffing_EINPUT;
     }
     const double x1 = x[0];
     const double x2 = x[1];
@@ -85,6 +90,11 @@ int duffing_observer_update(duffing_state *restrict s,
        phi(x_prev))/(n_bar dt) - (D(x_prev) + D(x))/(2 n_bar) low-passed with the exact pole a of
        dw_hat/dt = p0 n (w - w_hat) (eqs. 3, 5, 10); stable for every dt > 0 */
     const double w_est = decay*s->w_hat + gain*(x2 - s->phi + 0.5*(dt*neg_drift_sum));
+    /* duffing_ERANGE: a new value is not finite (a dt so large that the update overflows, or an
+       x where the formulas are not finite); nothing is stored */
+    if (!isfinite(w_est) || !isfinite(n_x) || !isfinite(t1) || !isfinite(t2)) {
+        return duffing_ERANGE;
+    }
     s->w_hat = w_est;
     /* the new sample, for the next interval */
     s->phi = x2;
@@ -93,8 +103,8 @@ int duffing_observer_update(duffing_state *restrict s,
     s->drift_0 = -t1;
     s->drift_u = t2;
     *w_hat = w_est;
-    /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0, 5.0];
-       NaN counts as outside); the results above are computed all the same */
+    /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0,
+       5.0]); the results above are computed and stored all the same */
     if (!(x1 >= -0.5 && x1 <= 0.5) || !(x2 >= -5.0 && x2 <= 5.0)) {
         return duffing_WDOMAIN;
     }
@@ -106,9 +116,13 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double r[restrict duffing_NR], double dt, const duffing_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 42; return flags: 4 comparisons */
+    /* Total ops: 42; return flags: 12 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_EDT;
+    }
+    /* duffing_EINPUT: a NaN or an infinity in x[0], x[1] or r[0]; nothing is computed or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(r[0])) {
+        return duffing_EINPUT;
     }
     const double x1 = x[0];
     const double x2 = x[1];
@@ -145,6 +159,12 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double t4 = 1.0/kt;
     /* eq. (8): u = alpha(x, r) + beta(x) w_hat */
     const double u_new = -(m*t4*(k0*x2 - k1*(yd - x1)) + t4*w_est - t4*t1);
+    /* duffing_ERANGE: a new value is not finite (a dt so large that the update overflows, or an
+       x where the formulas are not finite); nothing is stored */
+    if (!isfinite(w_est) || !isfinite(n_x) || !isfinite(t2) || !isfinite(t3) ||
+        !isfinite(u_new)) {
+        return duffing_ERANGE;
+    }
     s->w_hat = w_est;
     /* the new sample, for the next interval */
     s->phi = x2;
@@ -155,8 +175,8 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     s->u = u_new;
     *u = u_new;
     *w_hat = w_est;
-    /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0, 5.0];
-       NaN counts as outside); the results above are computed all the same */
+    /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0,
+       5.0]); the results above are computed and stored all the same */
     if (!(x1 >= -0.5 && x1 <= 0.5) || !(x2 >= -5.0 && x2 <= 5.0)) {
         return duffing_WDOMAIN;
     }

@@ -16,10 +16,13 @@
  *     beta (matched): g1*g0 = g2 (eq. 11): beta = -g0 (Theorem 3)
  *
  * C99, <math.h> only, no heap, no globals: every function is reentrant.  The caller owns all
- * memory.  The int functions return duffing_EDT (-1) for a dt that is negative, infinite or
- * not a number, leaving the state unchanged.  Otherwise they advance the observer and return 0,
- * or a bitwise OR of the warning bits duffing_WDOMAIN and duffing_WSTEP: the results are
- * computed all the same (finite wherever the formulas are) and the state is advanced.
+ * memory.  The int functions return a negative error and change nothing (neither the state nor
+ * the outputs) for a dt that is negative, infinite or not a number (duffing_EDT), an input
+ * that holds a NaN or an infinity (duffing_EINPUT), or a new state that would not be finite
+ * (duffing_ERANGE: a dt so large that the update overflows, or an x where the formulas are
+ * not finite).  Otherwise they advance the observer and return 0, or a bitwise OR of the
+ * warning bits duffing_WDOMAIN and duffing_WSTEP: the results are computed and stored all
+ * the same, and they are finite.
  */
 #ifndef DUFFING_DOBC_H
 #define DUFFING_DOBC_H
@@ -31,8 +34,14 @@ extern "C" {
 #define duffing_NX 2  /* states: x[0] = x1, x[1] = x2 */
 #define duffing_NR 1  /* references of the controller: r[0] = yd */
 #define duffing_EDT (-1)  /* return value: dt < 0, infinite or not a number (nothing changed) */
+/* return value: x, r (dobc_step) or u_prev (observer_update) holds a NaN or an infinity (nothing
+   changed) */
+#define duffing_EINPUT (-2)
+/* return value: a value of the new state or an output is not finite: dt so large that the update
+   overflows, or x where the formulas are not finite (nothing changed) */
+#define duffing_ERANGE (-3)
 /* warning bit: x lies outside the model's [domain] box, over which n0 and n_max are certified:
-   x1 in [-0.5, 0.5], x2 in [-5.0, 5.0]; a NaN counts as outside */
+   x1 in [-0.5, 0.5], x2 in [-5.0, 5.0] */
 #define duffing_WDOMAIN 1
 /* warning bit: dt past the discretization's stability limit; never set by lowpass, which is
    stable for every dt > 0 */

@@ -59,9 +59,14 @@ int duffing_observer_update(duffing_state *restrict s,
     const double x[restrict duffing_NX], double u_prev, double dt,
     const duffing_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 74; return flags: 6 comparisons */
+    /* Total ops: 74; return flags: 15 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_EDT;
+    }
+    /* duffing_EINPUT: a NaN or an infinity in x[0], x[1] or u_prev; nothing is computed or
+       changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(u_prev)) {
+        return duffing_EINPUT;
     }
     /* duffing_WSTEP: RK4 on eq. (3) is stable only for dt |p0 n(x)| < 2.785 at the samples it
        uses (the previous one, its |p0 n| kept in s->lam, and the new one, checked below) */
@@ -97,17 +102,25 @@ int duffing_observer_update(duffing_state *restrict s,
     const double t10 = 0.16666666666666666*(dt*(stage1 - 2.0*neg_stage2 - 2.0*neg_stage3 - neg_stage4));
     /* RK4: z at the new sample */
     const double z_new = s->z + t10;
+    const double t11 = p0*(t9 - t5*s->u) - t2*p_x;
+    const double t12 = -(p0*t5);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(t2);
     /* eq. (3): w_hat = z + p(x) */
     const double w_est = p_x + z_new;
+    /* duffing_ERANGE: a new value is not finite (a dt so large that the update overflows, or an
+       x where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t2) || !isfinite(t11) || !isfinite(t12) ||
+        !isfinite(lam) || !isfinite(w_est)) {
+        return duffing_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u) */
     s->rate_z = -t2;
-    s->rate_0 = p0*(t9 - t5*s->u) - t2*p_x;
-    s->rate_u = -(p0*t5);
+    s->rate_0 = t11;
+    s->rate_u = t12;
     s->lam = lam;
     s->x[0] = x1;
     s->x[1] = x2;
@@ -116,8 +129,8 @@ int duffing_observer_update(duffing_state *restrict s,
     if (dt*lam >= 2.785) {
         flags |= duffing_WSTEP;
     }
-    /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0, 5.0];
-       NaN counts as outside); the results above are computed all the same */
+    /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0,
+       5.0]); the results above are computed and stored all the same */
     if (!(x1 >= -0.5 && x1 <= 0.5) || !(x2 >= -5.0 && x2 <= 5.0)) {
         flags |= duffing_WDOMAIN;
     }
@@ -129,9 +142,13 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double r[restrict duffing_NR], double dt, const duffing_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 80; return flags: 6 comparisons */
+    /* Total ops: 80; return flags: 15 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_EDT;
+    }
+    /* duffing_EINPUT: a NaN or an infinity in x[0], x[1] or r[0]; nothing is computed or changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(r[0])) {
+        return duffing_EINPUT;
     }
     /* duffing_WSTEP: RK4 on eq. (3) is stable only for dt |p0 n(x)| < 2.785 at the samples it
        uses (the previous one, its |p0 n| kept in s->lam, and the new one, checked below) */
@@ -173,6 +190,8 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double z_new = s->z + t11;
     const double t12 = 1.0/kt;
     const double t13 = m*t12*(k0*x2 - k1*(yd - x1)) - t12*t9;
+    const double t14 = p0*(t10 + t5*t13);
+    const double t15 = -(p0*t5);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(t2);
@@ -180,12 +199,18 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double w_est = p_x + z_new;
     /* eq. (8): u = alpha(x, r) + beta(x) w_hat */
     const double u_new = -(t13 + t12*w_est);
+    /* duffing_ERANGE: a new value is not finite (a dt so large that the update overflows, or an
+       x where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t14) || !isfinite(t15) || !isfinite(lam) ||
+        !isfinite(u_new) || !isfinite(w_est)) {
+        return duffing_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u), with this u = alpha + beta (z + p) folded in (eq. 8) */
     s->rate_z = 0.0;
-    s->rate_0 = p0*(t10 + t5*t13);
-    s->rate_u = -(p0*t5);
+    s->rate_0 = t14;
+    s->rate_u = t15;
     s->lam = lam;
     s->x[0] = x1;
     s->x[1] = x2;
@@ -196,8 +221,8 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     if (dt*lam >= 2.785) {
         flags |= duffing_WSTEP;
     }
-    /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0, 5.0];
-       NaN counts as outside); the results above are computed all the same */
+    /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0,
+       5.0]); the results above are computed and stored all the same */
     if (!(x1 >= -0.5 && x1 <= 0.5) || !(x2 >= -5.0 && x2 <= 5.0)) {
         flags |= duffing_WDOMAIN;
     }

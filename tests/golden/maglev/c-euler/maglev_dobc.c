@@ -57,9 +57,14 @@ int maglev_observer_update(maglev_state *restrict s,
     const double x[restrict maglev_NX], double u_prev, double dt,
     const maglev_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 25; return flags: 7 comparisons */
+    /* Total ops: 25; return flags: 16 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
+    }
+    /* maglev_EINPUT: a NaN or an infinity in x[0], x[1], x[2] or u_prev; nothing is computed or
+       changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(u_prev)) {
+        return maglev_EINPUT;
     }
     /* maglev_WSTEP: forward Euler on eq. (3) is stable only for dt |p0 n(x)| < 2.0 at the
        samples it uses (the previous one, its |p0 n| kept in s->lam) */
@@ -78,16 +83,23 @@ int maglev_observer_update(maglev_state *restrict s,
     const double t2 = t1*p0;
     /* eq. (6): p(x) = p0 L_f^(rho-1) h(x), once per sample */
     const double p_x = p0*x2;
+    const double t3 = -(p0*(g - t1*k*(x3*x3)/(x1*x1)) + t2*p_x);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(t2);
     /* eq. (3): w_hat = z + p(x) */
     const double w_est = z_new + p_x;
+    /* maglev_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
+       where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t2) || !isfinite(t3) || !isfinite(lam) ||
+        !isfinite(w_est)) {
+        return maglev_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u) */
     s->rate_z = -t2;
-    s->rate_0 = -(p0*(g - t1*k*(x3*x3)/(x1*x1)) + t2*p_x);
+    s->rate_0 = t3;
     s->rate_u = 0.0;
     s->lam = lam;
     s->x[0] = x1;
@@ -95,8 +107,7 @@ int maglev_observer_update(maglev_state *restrict s,
     s->x[2] = x3;
     *w_hat = w_est;
     /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
-       1.0], x3 in [0.2, 4.0]; NaN counts as outside); the results above are computed all the
-       same */
+       1.0], x3 in [0.2, 4.0]); the results above are computed and stored all the same */
     if (!(x1 >= 0.004 && x1 <= 0.03) || !(x2 >= -1.0 && x2 <= 1.0) || !(x3 >= 0.2 && x3 <= 4.0)) {
         flags |= maglev_WDOMAIN;
     }
@@ -108,9 +119,14 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double r[restrict maglev_NR], double dt, const maglev_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 58; return flags: 7 comparisons */
+    /* Total ops: 58; return flags: 17 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
+    }
+    /* maglev_EINPUT: a NaN or an infinity in x[0], x[1], x[2] or r[0]; nothing is computed or
+       changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(r[0])) {
+        return maglev_EINPUT;
     }
     /* maglev_WSTEP: forward Euler on eq. (3) is stable only for dt |p0 n(x)| < 2.0 at the
        samples it uses (the previous one, its |p0 n| kept in s->lam) */
@@ -138,22 +154,29 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double t8 = t4*t7;
     /* eq. (6): p(x) = p0 L_f^(rho-1) h(x), once per sample */
     const double p_x = p0*x2;
+    const double t9 = -(p0*(g - t8) + p_x*t2);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(t2);
-    const double t9 = 1.0/k;
-    const double t10 = x1*x1;
-    const double t11 = 1.0/x3;
-    const double t12 = 90.0*g - 30000.0*yd + 30000.0*x1 + 2800.0*x2 - 90.0*(t5*t4*t6) + 2.0*(t4*t3*x2*t7);
+    const double t10 = 1.0/k;
+    const double t11 = x1*x1;
+    const double t12 = 1.0/x3;
+    const double t13 = 90.0*g - 30000.0*yd + 30000.0*x1 + 2800.0*x2 - 90.0*(t5*t4*t6) + 2.0*(t4*t3*x2*t7);
     /* eq. (3): w_hat = z + p(x) */
     const double w_est = z_new + p_x;
     /* eq. (8): u = alpha(x, r) + beta(x) w_hat */
-    const double u_new = 0.5*(m*t9*L*t10*t11*(t12 + 2.0*(R*t8/L))) + 45.0*(t9*L*t10*t11*w_est);
+    const double u_new = 0.5*(m*t10*L*t11*t12*(t13 + 2.0*(R*t8/L))) + 45.0*(t10*L*t11*t12*w_est);
+    /* maglev_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
+       where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t2) || !isfinite(t9) || !isfinite(lam) ||
+        !isfinite(u_new) || !isfinite(w_est)) {
+        return maglev_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u), with this u = alpha + beta (z + p) folded in (eq. 8) */
     s->rate_z = -t2;
-    s->rate_0 = -(p0*(g - t8) + p_x*t2);
+    s->rate_0 = t9;
     s->rate_u = 0.0;
     s->lam = lam;
     s->x[0] = x1;
@@ -163,8 +186,7 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     *u = u_new;
     *w_hat = w_est;
     /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
-       1.0], x3 in [0.2, 4.0]; NaN counts as outside); the results above are computed all the
-       same */
+       1.0], x3 in [0.2, 4.0]); the results above are computed and stored all the same */
     if (!(x1 >= 0.004 && x1 <= 0.03) || !(x2 >= -1.0 && x2 <= 1.0) || !(x3 >= 0.2 && x3 <= 4.0)) {
         flags |= maglev_WDOMAIN;
     }

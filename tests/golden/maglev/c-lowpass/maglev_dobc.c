@@ -50,10 +50,14 @@ int maglev_observer_update(maglev_state *restrict s,
     const double x[restrict maglev_NX], double u_prev, double dt,
     const maglev_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 23; return flags: 6 comparisons */
-    (void)u_prev;
+    /* Total ops: 23; return flags: 13 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
+    }
+    /* maglev_EINPUT: a NaN or an infinity in x[0], x[1], x[2] or u_prev; nothing is computed or
+       changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(u_prev)) {
+        return maglev_EINPUT;
     }
     const double x1 = x[0];
     const double x2 = x[1];
@@ -80,6 +84,11 @@ int maglev_observer_update(maglev_state *restrict s,
        phi(x_prev))/(n_bar dt) - (D(x_prev) + D(x))/(2 n_bar) low-passed with the exact pole a of
        dw_hat/dt = p0 n (w - w_hat) (eqs. 3, 5, 10); stable for every dt > 0 */
     const double w_est = decay*s->w_hat + gain*(x2 - s->phi - 0.5*(dt*drift_sum));
+    /* maglev_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
+       where the formulas are not finite); nothing is stored */
+    if (!isfinite(w_est) || !isfinite(n_x) || !isfinite(t1)) {
+        return maglev_ERANGE;
+    }
     s->w_hat = w_est;
     /* the new sample, for the next interval */
     s->phi = x2;
@@ -89,8 +98,7 @@ int maglev_observer_update(maglev_state *restrict s,
     s->drift_u = 0.0;
     *w_hat = w_est;
     /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
-       1.0], x3 in [0.2, 4.0]; NaN counts as outside); the results above are computed all the
-       same */
+       1.0], x3 in [0.2, 4.0]); the results above are computed and stored all the same */
     if (!(x1 >= 0.004 && x1 <= 0.03) || !(x2 >= -1.0 && x2 <= 1.0) || !(x3 >= 0.2 && x3 <= 4.0)) {
         return maglev_WDOMAIN;
     }
@@ -102,9 +110,14 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double r[restrict maglev_NR], double dt, const maglev_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 59; return flags: 6 comparisons */
+    /* Total ops: 59; return flags: 14 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
+    }
+    /* maglev_EINPUT: a NaN or an infinity in x[0], x[1], x[2] or r[0]; nothing is computed or
+       changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(r[0])) {
+        return maglev_EINPUT;
     }
     const double x1 = x[0];
     const double x2 = x[1];
@@ -146,6 +159,11 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double t11 = 90.0*g - 30000.0*yd + 30000.0*x1 + 2800.0*x2 - 90.0*(t3*t2*t4) + 2.0*(t2*t1*x2*t5);
     /* eq. (8): u = alpha(x, r) + beta(x) w_hat */
     const double u_new = 0.5*(m*t8*L*t9*t10*(t11 + 2.0*(R*t6/L))) + 45.0*(t8*L*t9*t10*w_est);
+    /* maglev_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
+       where the formulas are not finite); nothing is stored */
+    if (!isfinite(w_est) || !isfinite(n_x) || !isfinite(t7) || !isfinite(u_new)) {
+        return maglev_ERANGE;
+    }
     s->w_hat = w_est;
     /* the new sample, for the next interval */
     s->phi = x2;
@@ -157,8 +175,7 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     *u = u_new;
     *w_hat = w_est;
     /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
-       1.0], x3 in [0.2, 4.0]; NaN counts as outside); the results above are computed all the
-       same */
+       1.0], x3 in [0.2, 4.0]); the results above are computed and stored all the same */
     if (!(x1 >= 0.004 && x1 <= 0.03) || !(x2 >= -1.0 && x2 <= 1.0) || !(x3 >= 0.2 && x3 <= 4.0)) {
         return maglev_WDOMAIN;
     }

@@ -57,9 +57,14 @@ int maglev_observer_update(maglev_state *restrict s,
     const double x[restrict maglev_NX], double u_prev, double dt,
     const maglev_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 60; return flags: 8 comparisons */
+    /* Total ops: 60; return flags: 17 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
+    }
+    /* maglev_EINPUT: a NaN or an infinity in x[0], x[1], x[2] or u_prev; nothing is computed or
+       changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(u_prev)) {
+        return maglev_EINPUT;
     }
     /* maglev_WSTEP: RK4 on eq. (3) is stable only for dt |p0 n(x)| < 2.785 at the samples it
        uses (the previous one, its |p0 n| kept in s->lam, and the new one, checked below) */
@@ -93,16 +98,23 @@ int maglev_observer_update(maglev_state *restrict s,
     const double t9 = 0.16666666666666666*(dt*(stage1 - 2.0*neg_stage2 - 2.0*neg_stage3 - neg_stage4));
     /* RK4: z at the new sample */
     const double z_new = s->z + t9;
+    const double t10 = -(t8 + t2*p_x);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(t2);
     /* eq. (3): w_hat = z + p(x) */
     const double w_est = p_x + z_new;
+    /* maglev_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
+       where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t2) || !isfinite(t10) || !isfinite(lam) ||
+        !isfinite(w_est)) {
+        return maglev_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u) */
     s->rate_z = -t2;
-    s->rate_0 = -(t8 + t2*p_x);
+    s->rate_0 = t10;
     s->rate_u = 0.0;
     s->lam = lam;
     s->x[0] = x1;
@@ -114,8 +126,7 @@ int maglev_observer_update(maglev_state *restrict s,
         flags |= maglev_WSTEP;
     }
     /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
-       1.0], x3 in [0.2, 4.0]; NaN counts as outside); the results above are computed all the
-       same */
+       1.0], x3 in [0.2, 4.0]); the results above are computed and stored all the same */
     if (!(x1 >= 0.004 && x1 <= 0.03) || !(x2 >= -1.0 && x2 <= 1.0) || !(x3 >= 0.2 && x3 <= 4.0)) {
         flags |= maglev_WDOMAIN;
     }
@@ -127,9 +138,14 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double r[restrict maglev_NR], double dt, const maglev_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 93; return flags: 8 comparisons */
+    /* Total ops: 93; return flags: 18 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
+    }
+    /* maglev_EINPUT: a NaN or an infinity in x[0], x[1], x[2] or r[0]; nothing is computed or
+       changed */
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(r[0])) {
+        return maglev_EINPUT;
     }
     /* maglev_WSTEP: RK4 on eq. (3) is stable only for dt |p0 n(x)| < 2.785 at the samples it
        uses (the previous one, its |p0 n| kept in s->lam, and the new one, checked below) */
@@ -171,22 +187,29 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double t14 = 0.16666666666666666*(dt*(stage1 - 2.0*neg_stage2 - 2.0*neg_stage3 - neg_stage4));
     /* RK4: z at the new sample */
     const double z_new = s->z + t14;
+    const double t15 = -(t13 + p_x*t2);
     /* |p0 n(x)| at this sample: the error of eq. (10) decays at this rate; dt times it is
        checked against the step's stability limit */
     const double lam = fabs(t2);
-    const double t15 = 1.0/k;
-    const double t16 = x1*x1;
-    const double t17 = 1.0/x3;
-    const double t18 = 90.0*g - 30000.0*yd + 30000.0*x1 + 2800.0*x2 - 90.0*(t5*t9*t10) + 2.0*(t9*t8*x2*t11);
+    const double t16 = 1.0/k;
+    const double t17 = x1*x1;
+    const double t18 = 1.0/x3;
+    const double t19 = 90.0*g - 30000.0*yd + 30000.0*x1 + 2800.0*x2 - 90.0*(t5*t9*t10) + 2.0*(t9*t8*x2*t11);
     /* eq. (3): w_hat = z + p(x) */
     const double w_est = p_x + z_new;
     /* eq. (8): u = alpha(x, r) + beta(x) w_hat */
-    const double u_new = 0.5*(m*t15*L*t16*t17*(t18 + 2.0*(R*t12/L))) + 45.0*(t15*L*t16*t17*w_est);
+    const double u_new = 0.5*(m*t16*L*t17*t18*(t19 + 2.0*(R*t12/L))) + 45.0*(t16*L*t17*t18*w_est);
+    /* maglev_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
+       where the formulas are not finite); nothing is stored */
+    if (!isfinite(z_new) || !isfinite(t2) || !isfinite(t15) || !isfinite(lam) ||
+        !isfinite(u_new) || !isfinite(w_est)) {
+        return maglev_ERANGE;
+    }
     s->z = z_new;
     /* the observer's rate over the next interval, eq. (3) at this sample: z_dot = rate_z*z +
        rate_0 + rate_u*(u_applied - s->u), with this u = alpha + beta (z + p) folded in (eq. 8) */
     s->rate_z = -t2;
-    s->rate_0 = -(t13 + p_x*t2);
+    s->rate_0 = t15;
     s->rate_u = 0.0;
     s->lam = lam;
     s->x[0] = x1;
@@ -200,8 +223,7 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
         flags |= maglev_WSTEP;
     }
     /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
-       1.0], x3 in [0.2, 4.0]; NaN counts as outside); the results above are computed all the
-       same */
+       1.0], x3 in [0.2, 4.0]); the results above are computed and stored all the same */
     if (!(x1 >= 0.004 && x1 <= 0.03) || !(x2 >= -1.0 && x2 <= 1.0) || !(x3 >= 0.2 && x3 <= 4.0)) {
         flags |= maglev_WDOMAIN;
     }
