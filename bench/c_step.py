@@ -3,9 +3,11 @@
 For the Duffing oscillator and the two-link arm (examples/duffing.toml, examples/arm2.toml) this
 generates, from the same derivation,
 
-* dobc-sym's C (``NAME_dobc_step``, Euler; its return flags included: the [domain] test and
-  the WSTEP test dt·|p0 n| >= 2), and for information the same step with the default
-  "lowpass" discretization (stable for every dt; not a target, the rivals compute Euler);
+* dobc-sym's C (``NAME_dobc_step``, Euler; its return flags included: the [domain] test, the
+  WSTEP test dt·|p0 n| >= 2 and the isfinite tests of the inputs and the new values), and the
+  same step with the default "lowpass" discretization (stable for every dt; the rivals compute
+  Euler; its pole is kept from the previous sample while p0 n_bar dt is unchanged, as in this
+  loop's constant dt and x), with its ratios to dobc-sym's and CasADi's Euler step;
 * CasADi-generated C: the sympy expressions translated to casadi SX (memoised, then
   ``casadi.cse``), ``CodeGenerator``;
 * SymForce's C++ (``codegen.CppConfig``), when symforce is installed (else it says so);
@@ -519,6 +521,11 @@ def main():
             print(f"  operations: dobc-sym {ours.ops}, CasADi {cas.ops}  (target: no more)")
             print(f"  dobc-sym compile (whole design, gcc -O2 -c): {ours.compile_s:.3f} s  "
                   f"(target < 0.2 s)")
+            low = impls[-1]
+            print(f"  lowpass (default) / dobc-sym Euler: {low.ns / ours.ns:.2f}  "
+                  f"(target <= 1.15 on Duffing)")
+            print(f"  lowpass (default) / CasADi SX codegen (Euler): {low.ns / cas.ns:.2f}  "
+                  f"(target <= 0.70 on Duffing)")
             summary.append((name, ratio <= 0.9, ours.ops <= cas.ops, ours.compile_s < 0.2))
     finally:
         if not args.keep:

@@ -301,9 +301,9 @@ def test_files_and_header_contract(duffing):
     ops = re.findall(r"/\* Total ops: \d+(?:; return flags: (\d+) comparisons)? \*/", c)
     assert len(ops) == 6
     # the int functions: the domain test (4), the inputs' isfinite (x and u_prev or r: 3) and
-    # the new values' before the stores (observer_update: w_est, n_x, D split in u: 4;
-    # dobc_step: those and u_new: 5)
-    assert [n for n in ops if n] == ["11", "12"]
+    # the new values' before the stores (observer_update: w_est, the pole's neg_q, decay and
+    # ratio, n_x, D split in u: 7; dobc_step: those and u_new: 8)
+    assert [n for n in ops if n] == ["14", "15"]
     assert "(3)" in c and "(6)" in c and "(8)" in c  # the paper's equations are named
     step = c.split("int duffing_dobc_step(")[1].split("\n}\n")[0]
     # lowpass: phi = x2 is p/p0; n = 1/m and the drift's 1/m are one division per sample

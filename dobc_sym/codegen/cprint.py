@@ -206,8 +206,9 @@ def emit(dag: Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set
             lines += comment(indent, nm.comment, width)
             lines.append(f"{indent}const double {nm.name} = {s};")
             text[n], prec[n] = nm.name, 9
-        elif (uses.get(n, 0) >= 2 or (len(s) > inline_limit and n not in out_roots)
-              or (hold and n in held_roots and not (op == "neg" and prec[a[0]] >= 9))):
+        elif not s.isidentifier() and (    # (a call printed as a name is one already)
+                uses.get(n, 0) >= 2 or (len(s) > inline_limit and n not in out_roots)
+                or (hold and n in held_roots and not (op == "neg" and prec[a[0]] >= 9))):
             t = fresh()
             lines.append(f"{indent}const double {t} = {s};")
             text[n], prec[n] = t, 9

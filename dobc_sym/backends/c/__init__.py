@@ -11,7 +11,8 @@ Discretizations of ``NAME_observer_update``/``NAME_dobc_step``
   φ = L_f^(ρ−1)h, n and D = L_(f+g1u)φ at both samples, a = exp(−p0·n̄·dt); stable for every
   dt > 0.  The state keeps ŵ, φ, n and D (split in the input) at the previous sample, so a
   sample evaluates them at the new x only; (1 − a)/(n̄·dt) uses expm1 (p0 at dt = 0, where z
-  is unchanged).  It equals ``observer_update(design, "lowpass")`` to rounding.
+  is unchanged), and a and expm1(−q)/(−q) are kept in the state while −q = −p0·n̄·dt is the
+  same as at the previous sample (:data:`.steps.POLE_BLOCK`: no libm call then, the same bits).  It equals ``observer_update(design, "lowpass")`` to rounding.
 * ``euler`` and ``rk4`` on eq. (3), with the fused rate below.
 
 Return values of the int functions: the errors ``NAME_EDT`` (−1: dt < 0, infinite or NaN),

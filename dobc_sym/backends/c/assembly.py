@@ -28,20 +28,17 @@ RETURN_CODES = {"EDT": -1, "EINPUT": -2, "ERANGE": -3, "WDOMAIN": 1, "WSTEP": 2}
 #: names the generated functions use for their own parameters and locals
 #: (``stageN`` for each stage of the longest Runge-Kutta tableau)
 FIXED_NAMES = frozenset("""s p x x0 r z z_dot u u_prev dt w_hat z_new u_new w_est p_x
-flags lam phi_x n_x n_bar neg_q decay decay_m1 gain drift_sum innovation drift_0
+flags lam phi_x n_x n_bar neg_q decay decay_m1 ratio gain drift_sum innovation drift_0
 drift_u""".split()) | frozenset(
     f"stage{i + 1}" for i in range(max(len(m.tableau.c) for m in discrete.DISCRETIZATIONS.values()
                                        if m.tableau is not None)))
 FIXED_NAMES = FIXED_NAMES | frozenset("neg_" + n for n in FIXED_NAMES)
 
-#: calls the sampled functions print as C expressions (``{i}``: argument i).  ``ratio(em, b)``
-#: = em/b, or 1 where b = 0 (em = expm1(b): the limit of expm1(b)/b); ``decay(em, b)`` = exp(b)
-#: from em = expm1(b) as 1 + em where that is exact to an ulp or two (b > -ln 2, a >= 1/2),
-#: else by exp(b) (so one libm call in the usual case, and a exact to an ulp for any b)
-EXPRESSIONS = {
-    "ratio": "({1} != 0.0 ? {0}/{1} : 1.0)",
-    "decay": "({1} > -0.6931471805599453 ? 1.0 + {0} : exp({1}))",
-}
+#: calls the sampled functions print as C expressions (``{i}``: argument i).  ``cached_decay``
+#: and ``cached_ratio`` of b = -p0 n_bar dt are the locals ``decay`` = exp(b) and ``ratio`` =
+#: expm1(b)/b that the lowpass step sets before (:data:`~.steps.POLE_BLOCK`): b is their
+#: argument so that they are printed after it
+EXPRESSIONS = {"cached_decay": "decay", "cached_ratio": "ratio"}
 
 ZDOT_COMMENT = "eq. (3): z_dot = -l(x) g2(x) (z + p(x)) - l(x) (f(x) + g1(x) u)"
 LAM_COMMENT = ("|p0 n(x)| at this sample: the error of eq. (10) decays at this rate; "

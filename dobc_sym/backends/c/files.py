@@ -142,6 +142,9 @@ def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
         u_text = ("the input over the next interval: the last u of dobc_step, 0 after init"
                   if has_ctrl else "unused (no controller)")
         rows = [("w_hat", "double w_hat;", "w_hat at the last sample (eq. 3)"),
+                ("neg_q", "double neg_q;", "-p0 n_bar dt of the last interval, and for it"),
+                ("decay", "double decay;", "  the pole a = exp(-p0 n_bar dt) and"),
+                ("ratio", "double ratio;", "  expm1(-p0 n_bar dt)/(-p0 n_bar dt) (a cache)"),
                 ("phi", "double phi;",
                  "phi = L_f^(rho-1) h at the last sample (p = p0 phi, eq. 6)"),
                 ("n", "double n;", "n = L_g2 L_f^(rho-1) h at the last sample"),
@@ -159,7 +162,9 @@ def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
                 ("lam", "double lam;", f"|p0 n(x)| at the last sample (the {name}_WSTEP test)"),
                 ("u", "double u;", u_text),
                 ("x", f"double x[{name}_NX];", "the last sample")]
-    if tuple(f for f, _, _ in rows) != method.state:
+    #: what the C keeps beyond the method's state: the lowpass pole's cache
+    cache = ("neg_q", "decay", "ratio")
+    if tuple(f for f, _, _ in rows if f not in cache) != method.state:
         raise AssertionError(f"NAME_state of {method.name} does not hold {method.state}")
     width = max(len(d) for _, d, _ in rows) + 2
     return [{"decl": d, "pad": " " * (width - len(d)), "comment": c} for _, d, c in rows]

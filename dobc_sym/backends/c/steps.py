@@ -13,10 +13,11 @@ the previous sample, so a sample evaluates them at the new x only.
 """
 from __future__ import annotations
 
+import re
 from fractions import Fraction
 from typing import Sequence
 
-from ...codegen.cprint import Named, Output
+from ...codegen.cprint import Named, Output, comment
 from ...design import discrete
 from .assembly import LAM_COMMENT, Assembly, Builder, CFunction
 
@@ -203,6 +204,9 @@ def _lowpass_init(asm: Assembly) -> CFunction:
     d0, du = _drift_parts(b, xs)
     return asm.function(b, [
         Output("s->w_hat = {};", d.const(0.0), "w_hat starts at 0"),
+        Output("s->neg_q = {};", d.const(0.0), "the pole at -p0 n_bar dt = 0: a = 1, ratio = 1"),
+        Output("s->decay = {};", d.const(1.0)),
+        Output("s->ratio = {};", d.const(1.0)),
         Output("s->phi = {};", b.instantiate("phi", xs), "phi = L_f^(rho-1) h(x0)"),
         Output("s->n = {};", b.instantiate("n", xs), "n = L_g2 L_f^(rho-1) h(x0)"),
         Output("s->drift_0 = {};", d0, DRIFT_COMMENT),
@@ -233,9 +237,8 @@ def _lowpass_step(asm: Assembly, step: bool) -> CFunction:
     d0, du = _drift_parts(b, xs)
     n_bar = d.scale(d.add(b.leaf("s->n"), n), 0.5)
     neg_q = d.mul([(p0, 1), (n_bar, 1), (dt, 1)], -1.0)
-    em = d.call("expm1", [neg_q])
-    decay = d.call("decay", [em, neg_q])
-    gain = d.times(p0, d.call("ratio", [em, neg_q]))
+    decay = d.call("cached_decay", [neg_q])       # set by POLE_BLOCK, after neg_q
+    gain = d.times(p0, d.call("cached_ratio", [neg_q]))
     if d.is_const(du, 0.0):     # the input does not reach phi's rate (rho < r): no u term
         drift_sum = d.add(b.leaf("s->drift_0"), d0)
     else:
@@ -247,9 +250,6 @@ def _lowpass_step(asm: Assembly, step: bool) -> CFunction:
         Named("phi_x", phi, "phi = L_f^(rho-1) h at the new sample (p = p0 phi, eq. 6)"),
         Named("n_x", n, "n = L_g2 L_f^(rho-1) h at the new sample"),
         Named("neg_q", neg_q, "-p0 n_bar dt, n_bar = (n(x_prev) + n(x))/2"),
-        Named("decay_m1", em, "a - 1 = expm1(-p0 n_bar dt), accurate for tiny dt"),
-        Named("decay", decay, "the low-pass pole a = exp(-p0 n_bar dt), from expm1 "
-                              "while a >= 1/2 (one libm call), else by exp"),
         Named("gain", gain, "(1 - a)/(n_bar dt) = p0 expm1(-q)/(-q), q = p0 n_bar dt "
                             "(p0 at dt = 0)"),
         Named("drift_sum", drift_sum, "D(x_prev) + D(x), D = L_(f+g1 u) L_f^(rho-1) h, "
@@ -257,6 +257,10 @@ def _lowpass_step(asm: Assembly, step: bool) -> CFunction:
         Named("w_est", w_new, LOWPASS_COMMENT),
     ]
     outputs = [Output("s->w_hat = {};", w_new),
+               Output("s->neg_q = {};", neg_q, "the pole's argument and values, for the next "
+                                               "interval"),
+               Output("s->decay = {};", decay),
+               Output("s->ratio = {};", d.call("cached_ratio", [neg_q])),
                Output("s->phi = {};", phi, "the new sample, for the next interval"),
                Output("s->n = {};", n),
                Output("s->drift_0 = {};", d0, DRIFT_COMMENT),
@@ -266,7 +270,43 @@ def _lowpass_step(asm: Assembly, step: bool) -> CFunction:
         named.append(Named("u_new", u_new, U_COMMENT))
         outputs += [Output("s->u = {};", u_new), Output("*u = {};", u_new)]
     outputs.append(Output("*w_hat = {};", w_new))
-    return asm.function(b, outputs, named, flags=True, inputs=asm.inputs(step))
+    return with_pole_block(asm.function(b, outputs, named, flags=True,
+                                        inputs=asm.inputs(step)))
+
+
+#: the low-pass pole and gain, after the line that defines neg_q: kept from the previous
+#: sample while -p0 n_bar dt is the same (a constant n and a fixed period), else computed.
+#: ``!=`` is exact here: it differs from a bitwise comparison only for -0.0 against 0.0, which
+#: give the same a and ratio, and for NaN, which is never stored (NAME_ERANGE).
+POLE_BLOCK = (
+    "the pole a = exp(-q) and ratio = expm1(-q)/(-q), q = p0 n_bar dt (1 at dt = 0): kept "
+    "from the previous sample while -q is the same (a constant n and a fixed period), else "
+    "from expm1, accurate for tiny dt, and a from it while a >= 1/2 (one libm call), else "
+    "by exp",
+    "double decay = s->decay;",
+    "double ratio = s->ratio;",
+    "if (neg_q != s->neg_q) {",
+    "    const double decay_m1 = expm1(neg_q);",
+    "    decay = neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q);",
+    "    ratio = neg_q != 0.0 ? decay_m1/neg_q : 1.0;",
+    "}",
+)
+#: the operations of POLE_BLOCK beyond the two calls on neg_q the DAG counts (decay, ratio):
+#: expm1, as the discretization counted it before the cache
+POLE_OPS = 1
+
+
+def with_pole_block(fn: CFunction) -> CFunction:
+    """``fn`` with :data:`POLE_BLOCK` after the definition of neg_q (the DAG prints every use
+    of ``decay`` and ``ratio`` after it: they are calls on neg_q)."""
+    at = [i for i, line in enumerate(fn.body) if line.startswith("    const double neg_q = ")]
+    if len(at) != 1 or any(re.search(r"\b(decay|ratio)\b", re.sub(r"/\*.*?\*/", "", line))
+                           for line in fn.body[:at[0]]):
+        raise AssertionError("the lowpass step does not define neg_q once before its pole")
+    block = [line for text in POLE_BLOCK[:1] for line in comment("    ", text)]
+    block += ["    " + line for line in POLE_BLOCK[1:]]
+    body = fn.body[:at[0] + 1] + block + fn.body[at[0] + 1:]
+    return CFunction(body, fn.ops + POLE_OPS, fn.prologue, fn.epilogue, fn.comparisons)
 
 
 def _lowpass(asm: Assembly) -> dict[str, CFunction]:
