@@ -44,6 +44,10 @@ void arm2_init(arm2_state *restrict s, const double x0[restrict arm2_NX],
     const double t4 = t2*(2.0*(p1*p2*(d + t2)) - p2*p2*(a + 2.0*t2) - d*(p1*p1)) - p2*t3*(p1 - p2);
     /* w_hat starts at 0 */
     s->w_hat = 0.0;
+    /* the pole at -p0 n_bar dt = 0: a = 1, ratio = 1 */
+    s->neg_q = 0.0;
+    s->decay = 1.0;
+    s->ratio = 1.0;
     /* phi = L_f^(rho-1) h(x0) */
     s->phi = p2;
     /* n = L_g2 L_f^(rho-1) h(x0) */
@@ -60,7 +64,7 @@ int arm2_observer_update(arm2_state *restrict s,
     const double x[restrict arm2_NX], double u_prev, double dt,
     const arm2_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 55; return flags: 15 comparisons */
+    /* Total ops: 55; return flags: 18 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
     }
@@ -81,13 +85,18 @@ int arm2_observer_update(arm2_state *restrict s,
     const double p0 = p->p0;
     /* -p0 n_bar dt, n_bar = (n(x_prev) + n(x))/2 */
     const double neg_q = -0.5*(p0*dt*(s->n + 1.0));
-    /* a - 1 = expm1(-p0 n_bar dt), accurate for tiny dt */
-    const double decay_m1 = expm1(neg_q);
-    /* the low-pass pole a = exp(-p0 n_bar dt), from expm1 while a >= 1/2 (one libm call), else
-       by exp */
-    const double decay = (neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q));
+    /* the pole a = exp(-q) and ratio = expm1(-q)/(-q), q = p0 n_bar dt (1 at dt = 0): kept from
+       the previous sample while -q is the same (a constant n and a fixed period), else from
+       expm1, accurate for tiny dt, and a from it while a >= 1/2 (one libm call), else by exp */
+    double decay = s->decay;
+    double ratio = s->ratio;
+    if (neg_q != s->neg_q) {
+        const double decay_m1 = expm1(neg_q);
+        decay = neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q);
+        ratio = neg_q != 0.0 ? decay_m1/neg_q : 1.0;
+    }
     /* (1 - a)/(n_bar dt) = p0 expm1(-q)/(-q), q = p0 n_bar dt (p0 at dt = 0) */
-    const double gain = p0*(neg_q != 0.0 ? decay_m1/neg_q : 1.0);
+    const double gain = p0*ratio;
     const double t1 = cos(q2);
     const double t2 = b*t1;
     const double t3 = b*b*(t1*t1) - a*d + d*d;
@@ -102,10 +111,15 @@ int arm2_observer_update(arm2_state *restrict s,
     const double w_est = decay*s->w_hat + gain*(p2 - s->phi + 0.5*(dt*neg_drift_sum));
     /* arm2_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
        where the formulas are not finite); nothing is stored */
-    if (!isfinite(w_est) || !isfinite(t5)) {
+    if (!isfinite(w_est) || !isfinite(neg_q) || !isfinite(decay) || !isfinite(ratio) ||
+        !isfinite(t5)) {
         return arm2_ERANGE;
     }
     s->w_hat = w_est;
+    /* the pole's argument and values, for the next interval */
+    s->neg_q = neg_q;
+    s->decay = decay;
+    s->ratio = ratio;
     /* the new sample, for the next interval */
     s->phi = p2;
     s->n = 1.0;
@@ -127,7 +141,7 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double r[restrict arm2_NR], double dt, const arm2_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 65; return flags: 16 comparisons */
+    /* Total ops: 65; return flags: 19 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
     }
@@ -151,13 +165,18 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double p0 = p->p0;
     /* -p0 n_bar dt, n_bar = (n(x_prev) + n(x))/2 */
     const double neg_q = -0.5*(p0*dt*(s->n + 1.0));
-    /* a - 1 = expm1(-p0 n_bar dt), accurate for tiny dt */
-    const double decay_m1 = expm1(neg_q);
-    /* the low-pass pole a = exp(-p0 n_bar dt), from expm1 while a >= 1/2 (one libm call), else
-       by exp */
-    const double decay = (neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q));
+    /* the pole a = exp(-q) and ratio = expm1(-q)/(-q), q = p0 n_bar dt (1 at dt = 0): kept from
+       the previous sample while -q is the same (a constant n and a fixed period), else from
+       expm1, accurate for tiny dt, and a from it while a >= 1/2 (one libm call), else by exp */
+    double decay = s->decay;
+    double ratio = s->ratio;
+    if (neg_q != s->neg_q) {
+        const double decay_m1 = expm1(neg_q);
+        decay = neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q);
+        ratio = neg_q != 0.0 ? decay_m1/neg_q : 1.0;
+    }
     /* (1 - a)/(n_bar dt) = p0 expm1(-q)/(-q), q = p0 n_bar dt (p0 at dt = 0) */
-    const double gain = p0*(neg_q != 0.0 ? decay_m1/neg_q : 1.0);
+    const double gain = p0*ratio;
     const double t1 = gb*cos(q1 + q2);
     const double t2 = cos(q2);
     const double t3 = b*b*(t2*t2) - a*d + d*d;
@@ -178,10 +197,15 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double u_new = t1 - w_est - kd2*(t6 - p2*t7)*t4 + kp2*(q2d - q2);
     /* arm2_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
        where the formulas are not finite); nothing is stored */
-    if (!isfinite(w_est) || !isfinite(t9) || !isfinite(u_new)) {
+    if (!isfinite(w_est) || !isfinite(neg_q) || !isfinite(decay) || !isfinite(ratio) ||
+        !isfinite(t9) || !isfinite(u_new)) {
         return arm2_ERANGE;
     }
     s->w_hat = w_est;
+    /* the pole's argument and values, for the next interval */
+    s->neg_q = neg_q;
+    s->decay = decay;
+    s->ratio = ratio;
     /* the new sample, for the next interval */
     s->phi = p2;
     s->n = 1.0;

@@ -68,6 +68,9 @@ void arm2_params_default(arm2_params *p);
 /* Observer state: opaque to users (allocate it, do not read it). */
 typedef struct {
     double w_hat;    /* w_hat at the last sample (eq. 3) */
+    double neg_q;    /* -p0 n_bar dt of the last interval, and for it */
+    double decay;    /*   the pole a = exp(-p0 n_bar dt) and */
+    double ratio;    /*   expm1(-p0 n_bar dt)/(-p0 n_bar dt) (a cache) */
     double phi;      /* phi = L_f^(rho-1) h at the last sample (p = p0 phi, eq. 6) */
     double n;        /* n = L_g2 L_f^(rho-1) h at the last sample */
     double drift_0;  /* D = L_(f+g1 u) L_f^(rho-1) h at the last sample, */

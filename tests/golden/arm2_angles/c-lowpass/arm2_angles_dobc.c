@@ -37,6 +37,10 @@ void arm2_angles_init(arm2_angles_state *restrict s, const double x0[restrict ar
     const double t6 = sin(q2);
     /* w_hat starts at 0 */
     s->w_hat = 0.0;
+    /* the pole at -p0 n_bar dt = 0: a = 1, ratio = 1 */
+    s->neg_q = 0.0;
+    s->decay = 1.0;
+    s->ratio = 1.0;
     /* phi = L_f^(rho-1) h(x0) */
     s->phi = q2d;
     /* n = L_g2 L_f^(rho-1) h(x0) */
@@ -53,7 +57,7 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
     const double x[restrict arm2_angles_NX], double u_prev, double dt,
     const arm2_angles_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 48; return flags: 16 comparisons */
+    /* Total ops: 48; return flags: 19 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_angles_EDT;
     }
@@ -77,13 +81,18 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
     const double t5 = t3*t4;
     /* -p0 n_bar dt, n_bar = (n(x_prev) + n(x))/2 */
     const double neg_q = 0.5*(p0*dt*(t5 - s->n));
-    /* a - 1 = expm1(-p0 n_bar dt), accurate for tiny dt */
-    const double decay_m1 = expm1(neg_q);
-    /* the low-pass pole a = exp(-p0 n_bar dt), from expm1 while a >= 1/2 (one libm call), else
-       by exp */
-    const double decay = (neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q));
+    /* the pole a = exp(-q) and ratio = expm1(-q)/(-q), q = p0 n_bar dt (1 at dt = 0): kept from
+       the previous sample while -q is the same (a constant n and a fixed period), else from
+       expm1, accurate for tiny dt, and a from it while a >= 1/2 (one libm call), else by exp */
+    double decay = s->decay;
+    double ratio = s->ratio;
+    if (neg_q != s->neg_q) {
+        const double decay_m1 = expm1(neg_q);
+        decay = neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q);
+        ratio = neg_q != 0.0 ? decay_m1/neg_q : 1.0;
+    }
     /* (1 - a)/(n_bar dt) = p0 expm1(-q)/(-q), q = p0 n_bar dt (p0 at dt = 0) */
-    const double gain = p0*(neg_q != 0.0 ? decay_m1/neg_q : 1.0);
+    const double gain = p0*ratio;
     const double t6 = sin(q2);
     const double t7 = t4*(b*(q1d*q1d)*t3*t6 + b*t6*(d + t2)*(2.0*(q1d*q2d) + q2d*q2d));
     /* D(x_prev) + D(x), D = L_(f+g1 u) L_f^(rho-1) h, the input held over the interval */
@@ -96,10 +105,15 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
     const double n_x = -t5;
     /* arm2_angles_ERANGE: a new value is not finite (a dt so large that the update overflows, or
        an x where the formulas are not finite); nothing is stored */
-    if (!isfinite(w_est) || !isfinite(t5) || !isfinite(t7)) {
+    if (!isfinite(w_est) || !isfinite(neg_q) || !isfinite(decay) || !isfinite(ratio) ||
+        !isfinite(t5) || !isfinite(t7)) {
         return arm2_angles_ERANGE;
     }
     s->w_hat = w_est;
+    /* the pole's argument and values, for the next interval */
+    s->neg_q = neg_q;
+    s->decay = decay;
+    s->ratio = ratio;
     /* the new sample, for the next interval */
     s->phi = q2d;
     s->n = n_x;
@@ -122,7 +136,7 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
     const double r[restrict arm2_angles_NR], double dt, const arm2_angles_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 58; return flags: 17 comparisons */
+    /* Total ops: 58; return flags: 20 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_angles_EDT;
     }
@@ -148,13 +162,18 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
     const double t6 = t3*t5;
     /* -p0 n_bar dt, n_bar = (n(x_prev) + n(x))/2 */
     const double neg_q = 0.5*(p0*dt*(t6 - s->n));
-    /* a - 1 = expm1(-p0 n_bar dt), accurate for tiny dt */
-    const double decay_m1 = expm1(neg_q);
-    /* the low-pass pole a = exp(-p0 n_bar dt), from expm1 while a >= 1/2 (one libm call), else
-       by exp */
-    const double decay = (neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q));
+    /* the pole a = exp(-q) and ratio = expm1(-q)/(-q), q = p0 n_bar dt (1 at dt = 0): kept from
+       the previous sample while -q is the same (a constant n and a fixed period), else from
+       expm1, accurate for tiny dt, and a from it while a >= 1/2 (one libm call), else by exp */
+    double decay = s->decay;
+    double ratio = s->ratio;
+    if (neg_q != s->neg_q) {
+        const double decay_m1 = expm1(neg_q);
+        decay = neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q);
+        ratio = neg_q != 0.0 ? decay_m1/neg_q : 1.0;
+    }
     /* (1 - a)/(n_bar dt) = p0 expm1(-q)/(-q), q = p0 n_bar dt (p0 at dt = 0) */
-    const double gain = p0*(neg_q != 0.0 ? decay_m1/neg_q : 1.0);
+    const double gain = p0*ratio;
     const double t7 = sin(q2);
     const double t8 = t5*(b*(q1d*q1d)*t3*t7 + b*t7*(d + t2)*(2.0*(q1d*q2d) + q2d*q2d));
     /* D(x_prev) + D(x), D = L_(f+g1 u) L_f^(rho-1) h, the input held over the interval */
@@ -169,10 +188,15 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
     const double u_new = -(w_est + t4*(36.0*yd - 36.0*q2 - 12.0*q2d - t8)/t3);
     /* arm2_angles_ERANGE: a new value is not finite (a dt so large that the update overflows, or
        an x where the formulas are not finite); nothing is stored */
-    if (!isfinite(w_est) || !isfinite(t6) || !isfinite(t8) || !isfinite(u_new)) {
+    if (!isfinite(w_est) || !isfinite(neg_q) || !isfinite(decay) || !isfinite(ratio) ||
+        !isfinite(t6) || !isfinite(t8) || !isfinite(u_new)) {
         return arm2_angles_ERANGE;
     }
     s->w_hat = w_est;
+    /* the pole's argument and values, for the next interval */
+    s->neg_q = neg_q;
+    s->decay = decay;
+    s->ratio = ratio;
     /* the new sample, for the next interval */
     s->phi = q2d;
     s->n = n_x;

@@ -37,6 +37,10 @@ void duffing_init(duffing_state *restrict s, const double x0[restrict duffing_NX
     const double t1 = 1.0/m;
     /* w_hat starts at 0 */
     s->w_hat = 0.0;
+    /* the pole at -p0 n_bar dt = 0: a = 1, ratio = 1 */
+    s->neg_q = 0.0;
+    s->decay = 1.0;
+    s->ratio = 1.0;
     /* phi = L_f^(rho-1) h(x0) */
     s->phi = x2;
     /* n = L_g2 L_f^(rho-1) h(x0) */
@@ -53,7 +57,7 @@ int duffing_observer_update(duffing_state *restrict s,
     const double x[restrict duffing_NX], double u_prev, double dt,
     const duffing_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 30; return flags: 11 comparisons */
+    /* Total ops: 30; return flags: 14 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_EDT;
     }
@@ -74,13 +78,18 @@ int duffing_observer_update(duffing_state *restrict s,
     const double n_x = 1.0/m;
     /* -p0 n_bar dt, n_bar = (n(x_prev) + n(x))/2 */
     const double neg_q = -0.5*(p0*dt*(n_x + s->n));
-    /* a - 1 = expm1(-p0 n_bar dt), accurate for tiny dt */
-    const double decay_m1 = expm1(neg_q);
-    /* the low-pass pole a = exp(-p0 n_bar dt), from expm1 while a >= 1/2 (one libm call), else
-       by exp */
-    const double decay = (neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q));
+    /* the pole a = exp(-q) and ratio = expm1(-q)/(-q), q = p0 n_bar dt (1 at dt = 0): kept from
+       the previous sample while -q is the same (a constant n and a fixed period), else from
+       expm1, accurate for tiny dt, and a from it while a >= 1/2 (one libm call), else by exp */
+    double decay = s->decay;
+    double ratio = s->ratio;
+    if (neg_q != s->neg_q) {
+        const double decay_m1 = expm1(neg_q);
+        decay = neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q);
+        ratio = neg_q != 0.0 ? decay_m1/neg_q : 1.0;
+    }
     /* (1 - a)/(n_bar dt) = p0 expm1(-q)/(-q), q = p0 n_bar dt (p0 at dt = 0) */
-    const double gain = p0*(neg_q != 0.0 ? decay_m1/neg_q : 1.0);
+    const double gain = p0*ratio;
     const double t1 = n_x*(f3*(x1*x1*x1) + f1*x1 + c*x2);
     const double t2 = n_x*kt;
     /* D(x_prev) + D(x), D = L_(f+g1 u) L_f^(rho-1) h, the input held over the interval
@@ -92,10 +101,15 @@ int duffing_observer_update(duffing_state *restrict s,
     const double w_est = decay*s->w_hat + gain*(x2 - s->phi + 0.5*(dt*neg_drift_sum));
     /* duffing_ERANGE: a new value is not finite (a dt so large that the update overflows, or an
        x where the formulas are not finite); nothing is stored */
-    if (!isfinite(w_est) || !isfinite(n_x) || !isfinite(t1) || !isfinite(t2)) {
+    if (!isfinite(w_est) || !isfinite(neg_q) || !isfinite(decay) || !isfinite(ratio) ||
+        !isfinite(n_x) || !isfinite(t1) || !isfinite(t2)) {
         return duffing_ERANGE;
     }
     s->w_hat = w_est;
+    /* the pole's argument and values, for the next interval */
+    s->neg_q = neg_q;
+    s->decay = decay;
+    s->ratio = ratio;
     /* the new sample, for the next interval */
     s->phi = x2;
     s->n = n_x;
@@ -116,7 +130,7 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double r[restrict duffing_NR], double dt, const duffing_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 42; return flags: 12 comparisons */
+    /* Total ops: 42; return flags: 15 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_EDT;
     }
@@ -139,13 +153,18 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double n_x = 1.0/m;
     /* -p0 n_bar dt, n_bar = (n(x_prev) + n(x))/2 */
     const double neg_q = -0.5*(p0*dt*(n_x + s->n));
-    /* a - 1 = expm1(-p0 n_bar dt), accurate for tiny dt */
-    const double decay_m1 = expm1(neg_q);
-    /* the low-pass pole a = exp(-p0 n_bar dt), from expm1 while a >= 1/2 (one libm call), else
-       by exp */
-    const double decay = (neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q));
+    /* the pole a = exp(-q) and ratio = expm1(-q)/(-q), q = p0 n_bar dt (1 at dt = 0): kept from
+       the previous sample while -q is the same (a constant n and a fixed period), else from
+       expm1, accurate for tiny dt, and a from it while a >= 1/2 (one libm call), else by exp */
+    double decay = s->decay;
+    double ratio = s->ratio;
+    if (neg_q != s->neg_q) {
+        const double decay_m1 = expm1(neg_q);
+        decay = neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q);
+        ratio = neg_q != 0.0 ? decay_m1/neg_q : 1.0;
+    }
     /* (1 - a)/(n_bar dt) = p0 expm1(-q)/(-q), q = p0 n_bar dt (p0 at dt = 0) */
-    const double gain = p0*(neg_q != 0.0 ? decay_m1/neg_q : 1.0);
+    const double gain = p0*ratio;
     const double t1 = f3*(x1*x1*x1) + f1*x1 + c*x2;
     const double t2 = n_x*t1;
     const double t3 = n_x*kt;
@@ -161,11 +180,15 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double u_new = -(m*t4*(k0*x2 - k1*(yd - x1)) + t4*w_est - t4*t1);
     /* duffing_ERANGE: a new value is not finite (a dt so large that the update overflows, or an
        x where the formulas are not finite); nothing is stored */
-    if (!isfinite(w_est) || !isfinite(n_x) || !isfinite(t2) || !isfinite(t3) ||
-        !isfinite(u_new)) {
+    if (!isfinite(w_est) || !isfinite(neg_q) || !isfinite(decay) || !isfinite(ratio) ||
+        !isfinite(n_x) || !isfinite(t2) || !isfinite(t3) || !isfinite(u_new)) {
         return duffing_ERANGE;
     }
     s->w_hat = w_est;
+    /* the pole's argument and values, for the next interval */
+    s->neg_q = neg_q;
+    s->decay = decay;
+    s->ratio = ratio;
     /* the new sample, for the next interval */
     s->phi = x2;
     s->n = n_x;

@@ -34,6 +34,10 @@ void maglev_init(maglev_state *restrict s, const double x0[restrict maglev_NX],
     const double t1 = 1.0/m;
     /* w_hat starts at 0 */
     s->w_hat = 0.0;
+    /* the pole at -p0 n_bar dt = 0: a = 1, ratio = 1 */
+    s->neg_q = 0.0;
+    s->decay = 1.0;
+    s->ratio = 1.0;
     /* phi = L_f^(rho-1) h(x0) */
     s->phi = x2;
     /* n = L_g2 L_f^(rho-1) h(x0) */
@@ -50,7 +54,7 @@ int maglev_observer_update(maglev_state *restrict s,
     const double x[restrict maglev_NX], double u_prev, double dt,
     const maglev_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 23; return flags: 13 comparisons */
+    /* Total ops: 23; return flags: 16 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
     }
@@ -70,13 +74,18 @@ int maglev_observer_update(maglev_state *restrict s,
     const double n_x = 1.0/m;
     /* -p0 n_bar dt, n_bar = (n(x_prev) + n(x))/2 */
     const double neg_q = -0.5*(p0*dt*(n_x + s->n));
-    /* a - 1 = expm1(-p0 n_bar dt), accurate for tiny dt */
-    const double decay_m1 = expm1(neg_q);
-    /* the low-pass pole a = exp(-p0 n_bar dt), from expm1 while a >= 1/2 (one libm call), else
-       by exp */
-    const double decay = (neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q));
+    /* the pole a = exp(-q) and ratio = expm1(-q)/(-q), q = p0 n_bar dt (1 at dt = 0): kept from
+       the previous sample while -q is the same (a constant n and a fixed period), else from
+       expm1, accurate for tiny dt, and a from it while a >= 1/2 (one libm call), else by exp */
+    double decay = s->decay;
+    double ratio = s->ratio;
+    if (neg_q != s->neg_q) {
+        const double decay_m1 = expm1(neg_q);
+        decay = neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q);
+        ratio = neg_q != 0.0 ? decay_m1/neg_q : 1.0;
+    }
     /* (1 - a)/(n_bar dt) = p0 expm1(-q)/(-q), q = p0 n_bar dt (p0 at dt = 0) */
-    const double gain = p0*(neg_q != 0.0 ? decay_m1/neg_q : 1.0);
+    const double gain = p0*ratio;
     const double t1 = g - n_x*k*(x3*x3)/(x1*x1);
     /* D(x_prev) + D(x), D = L_(f+g1 u) L_f^(rho-1) h, the input held over the interval */
     const double drift_sum = t1 + s->drift_0;
@@ -86,10 +95,15 @@ int maglev_observer_update(maglev_state *restrict s,
     const double w_est = decay*s->w_hat + gain*(x2 - s->phi - 0.5*(dt*drift_sum));
     /* maglev_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
        where the formulas are not finite); nothing is stored */
-    if (!isfinite(w_est) || !isfinite(n_x) || !isfinite(t1)) {
+    if (!isfinite(w_est) || !isfinite(neg_q) || !isfinite(decay) || !isfinite(ratio) ||
+        !isfinite(n_x) || !isfinite(t1)) {
         return maglev_ERANGE;
     }
     s->w_hat = w_est;
+    /* the pole's argument and values, for the next interval */
+    s->neg_q = neg_q;
+    s->decay = decay;
+    s->ratio = ratio;
     /* the new sample, for the next interval */
     s->phi = x2;
     s->n = n_x;
@@ -110,7 +124,7 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double r[restrict maglev_NR], double dt, const maglev_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 59; return flags: 14 comparisons */
+    /* Total ops: 59; return flags: 17 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
     }
@@ -133,13 +147,18 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double n_x = 1.0/m;
     /* -p0 n_bar dt, n_bar = (n(x_prev) + n(x))/2 */
     const double neg_q = -0.5*(p0*dt*(n_x + s->n));
-    /* a - 1 = expm1(-p0 n_bar dt), accurate for tiny dt */
-    const double decay_m1 = expm1(neg_q);
-    /* the low-pass pole a = exp(-p0 n_bar dt), from expm1 while a >= 1/2 (one libm call), else
-       by exp */
-    const double decay = (neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q));
+    /* the pole a = exp(-q) and ratio = expm1(-q)/(-q), q = p0 n_bar dt (1 at dt = 0): kept from
+       the previous sample while -q is the same (a constant n and a fixed period), else from
+       expm1, accurate for tiny dt, and a from it while a >= 1/2 (one libm call), else by exp */
+    double decay = s->decay;
+    double ratio = s->ratio;
+    if (neg_q != s->neg_q) {
+        const double decay_m1 = expm1(neg_q);
+        decay = neg_q > -0.6931471805599453 ? 1.0 + decay_m1 : exp(neg_q);
+        ratio = neg_q != 0.0 ? decay_m1/neg_q : 1.0;
+    }
     /* (1 - a)/(n_bar dt) = p0 expm1(-q)/(-q), q = p0 n_bar dt (p0 at dt = 0) */
-    const double gain = p0*(neg_q != 0.0 ? decay_m1/neg_q : 1.0);
+    const double gain = p0*ratio;
     const double t1 = 1.0/x1;
     const double t2 = t1*t1;
     const double t3 = n_x*k;
@@ -161,10 +180,15 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double u_new = 0.5*(m*t8*L*t9*t10*(t11 + 2.0*(R*t6/L))) + 45.0*(t8*L*t9*t10*w_est);
     /* maglev_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
        where the formulas are not finite); nothing is stored */
-    if (!isfinite(w_est) || !isfinite(n_x) || !isfinite(t7) || !isfinite(u_new)) {
+    if (!isfinite(w_est) || !isfinite(neg_q) || !isfinite(decay) || !isfinite(ratio) ||
+        !isfinite(n_x) || !isfinite(t7) || !isfinite(u_new)) {
         return maglev_ERANGE;
     }
     s->w_hat = w_est;
+    /* the pole's argument and values, for the next interval */
+    s->neg_q = neg_q;
+    s->decay = decay;
+    s->ratio = ratio;
     /* the new sample, for the next interval */
     s->phi = x2;
     s->n = n_x;
