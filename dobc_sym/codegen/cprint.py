@@ -116,7 +116,7 @@ def emit(dag: Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set
     (``Block.held`` names those locals, ``Block.stores`` says where the stores begin), so the
     caller can check the values before anything is stored.
 
-    About 110 lines on purpose: one pass over the lowered code in order, whose steps share the
+    About 130 lines on purpose: one pass over the lowered code in order, whose steps share the
     text and precedence of every node printed so far.
     """
     templates = dict(EXPRESSIONS)
