@@ -300,7 +300,10 @@ def test_files_and_header_contract(duffing):
     assert "pow(" not in c                           # small powers are multiplications
     ops = re.findall(r"/\* Total ops: \d+(?:; return flags: (\d+) comparisons)? \*/", c)
     assert len(ops) == 6
-    assert [n for n in ops if n] == ["4", "4"]       # the domain test of the two int functions
+    # the int functions: the domain test (4), the inputs' isfinite (x and u_prev or r: 3) and
+    # the new values' before the stores (observer_update: w_est, the pole's neg_q, decay and
+    # ratio, n_x, D split in u: 7; dobc_step: those and u_new: 8)
+    assert [n for n in ops if n] == ["14", "15"]
     assert "(3)" in c and "(6)" in c and "(8)" in c  # the paper's equations are named
     step = c.split("int duffing_dobc_step(")[1].split("\n}\n")[0]
     # lowpass: phi = x2 is p/p0; n = 1/m and the drift's 1/m are one division per sample
@@ -313,7 +316,8 @@ def test_files_and_header_contract(duffing):
     assert "x1 in [-0.5, 0.5], x2 in [-5.0, 5.0]" in h
     readme = files["README.md"]
     assert "dobc-sym " + dobc_sym.__version__ in readme
-    assert "examples/duffing.toml" in readme or str(DUFFING) in readme
+    # the model's base name and digest, never its path (issue #12 item 6)
+    assert "from `duffing.toml` (SHA-256 `" in readme and "examples/" not in readme
     assert "--discretization lowpass" in readme
     assert "`duffing_WDOMAIN` (1)" in readme and "`duffing_WSTEP` (2)" in readme
     assert "n0 = min |n(x)| = 1 and n_max = max |n(x)| = 1" in readme
@@ -334,7 +338,9 @@ def test_euler_and_rk4_structure(duffing):
         assert f"--discretization {disc}" in readme and f"dt·\\|p0·n(x)\\| >= {limit}" in readme
     # the benchmark's function: the flags cost one multiplication and fabs(p0 n) per sample
     c = cgen.generate_files(duffing, "euler")["duffing_dobc.c"]
-    assert re.search(r"int duffing_dobc_step\(.*?Total ops: 37; return flags: 5 comparisons",
+    # comparisons: WSTEP 1, domain 4, isfinite of x and r 3 and of the six new values
+    # (z_new, rate_0, rate_u, lam, u_new, w_est) before the stores 6
+    assert re.search(r"int duffing_dobc_step\(.*?Total ops: 37; return flags: 14 comparisons",
                      c, re.S)
 
 
@@ -372,7 +378,7 @@ def test_keyword_parameter_gets_underscore(tmp_path):
     h = files["kw_dobc.h"]
     assert "double double_;" in h and "double register_;" in h
     assert "p->double_" in files["kw_dobc.c"] and "p->register_" in files["kw_dobc.c"]
-    assert "`double_`" in files["README.md"] and "C keyword" in files["README.md"]
+    assert "`double_`" in files["README.md"] and "a name C or C++ reserves" in files["README.md"]
     folder = write(files, tmp_path / "gen")
     exe = build(folder, "kw", textwrap.dedent("""
         #include <stdio.h>

@@ -11,13 +11,17 @@ Discretizations of ``NAME_observer_update``/``NAME_dobc_step``
   φ = L_f^(ρ−1)h, n and D = L_(f+g1u)φ at both samples, a = exp(−p0·n̄·dt); stable for every
   dt > 0.  The state keeps ŵ, φ, n and D (split in the input) at the previous sample, so a
   sample evaluates them at the new x only; (1 − a)/(n̄·dt) uses expm1 (p0 at dt = 0, where z
-  is unchanged).  It equals ``observer_update(design, "lowpass")`` to rounding.
+  is unchanged), and a and expm1(−q)/(−q) are kept in the state while −q = −p0·n̄·dt is the
+  same as at the previous sample (:data:`.steps.POLE_BLOCK`: no libm call then, the same bits).  It equals ``observer_update(design, "lowpass")`` to rounding.
 * ``euler`` and ``rk4`` on eq. (3), with the fused rate below.
 
-Return values of the int functions: ``NAME_EDT`` (−1) for dt < 0, infinite or NaN (nothing
-changes); else 0 or the warning bits ``NAME_WDOMAIN`` (1: x outside the [domain] box, NaN counts
-as outside) and ``NAME_WSTEP`` (2: euler/rk4 with dt·|p0·n(x)| at or past the stability limit,
-:data:`STEP_LIMITS`, at the samples the step used); the results are computed all the same.
+Return values of the int functions: the errors ``NAME_EDT`` (−1: dt < 0, infinite or NaN),
+``NAME_EINPUT`` (−2: x, r or u_prev not finite, checked before any work) and ``NAME_ERANGE``
+(−3: a new value not finite, checked after the work and before any store: the new state is
+computed into locals and stored only when every value is finite), with which nothing changes;
+else 0 or the warning bits ``NAME_WDOMAIN`` (1: x outside the [domain] box) and ``NAME_WSTEP``
+(2: euler/rk4 with dt·|p0·n(x)| at or past the stability limit, :data:`STEP_LIMITS`, at the
+samples the step used); the results are computed and stored all the same.
 
 How the straight-line code is made (each public function is one block, CSE'd over all of its
 outputs):
@@ -50,7 +54,7 @@ The package: :mod:`.assembly` (the functions of one variant, the return flags), 
 from __future__ import annotations
 
 from ... import __version__
-from ...codegen.cnames import C_KEYWORDS, MATH_H, c_field_name
+from ...codegen.cnames import C_KEYWORDS, MATH_H, RESERVED, c_field_name, c_identifiers
 from ...codegen.cprint import Block, Named, Output, c_number, emit
 from ...codegen.ir import Dag
 from ...codegen.lower import count_ops
@@ -100,6 +104,6 @@ files = generate_files
 
 __all__ = ["C_KEYWORDS", "CConfig", "DEFAULT_DISCRETIZATION",
            "DISCRETIZATIONS", "FIXED_NAMES", "FunctionSpec", "MATH_H", "Param", "RETURN_CODES",
-           "STEP_LIMITS", "Block", "Dag", "Named", "Output", "c_field_name", "c_number",
-           "count_ops", "domain_box", "emit", "files", "function_specs", "generate_files",
+           "RESERVED", "STEP_LIMITS", "Block", "Dag", "Named", "Output", "c_field_name",
+           "c_identifiers", "c_number", "count_ops", "domain_box", "emit", "files", "function_specs", "generate_files",
            "template_env"]

@@ -12,31 +12,33 @@ from typing import Mapping, Sequence
 
 import sympy as sp
 
-from ...codegen.cnames import C_KEYWORDS, MATH_H, c_field_name
+from ...codegen.cnames import MATH_H, RESERVED, c_identifiers
 from ...codegen.cprint import Named, Output, c_number, comment, emit
 from ...codegen.ir import Dag, NotAffine
 from ...design import discrete
 from ...errors import DerivationError
 from ...symbolic.graph import Graph
 from .config import CConfig
+from .signatures import function_specs
+
+#: the return values of the int functions: the negative ones are errors (nothing changed), the
+#: others warning bits
+RETURN_CODES = {"EDT": -1, "EINPUT": -2, "ERANGE": -3, "WDOMAIN": 1, "WSTEP": 2}
 
 #: names the generated functions use for their own parameters and locals
 #: (``stageN`` for each stage of the longest Runge-Kutta tableau)
 FIXED_NAMES = frozenset("""s p x x0 r z z_dot u u_prev dt w_hat z_new u_new w_est p_x
-flags lam phi_x n_x n_bar neg_q decay decay_m1 gain drift_sum innovation drift_0
+flags lam phi_x n_x n_bar neg_q decay decay_m1 ratio gain drift_sum innovation drift_0
 drift_u""".split()) | frozenset(
     f"stage{i + 1}" for i in range(max(len(m.tableau.c) for m in discrete.DISCRETIZATIONS.values()
                                        if m.tableau is not None)))
 FIXED_NAMES = FIXED_NAMES | frozenset("neg_" + n for n in FIXED_NAMES)
 
-#: calls the sampled functions print as C expressions (``{i}``: argument i).  ``ratio(em, b)``
-#: = em/b, or 1 where b = 0 (em = expm1(b): the limit of expm1(b)/b); ``decay(em, b)`` = exp(b)
-#: from em = expm1(b) as 1 + em where that is exact to an ulp or two (b > -ln 2, a >= 1/2),
-#: else by exp(b) (so one libm call in the usual case, and a exact to an ulp for any b)
-EXPRESSIONS = {
-    "ratio": "({1} != 0.0 ? {0}/{1} : 1.0)",
-    "decay": "({1} > -0.6931471805599453 ? 1.0 + {0} : exp({1}))",
-}
+#: calls the sampled functions print as C expressions (``{i}``: argument i).  ``cached_decay``
+#: and ``cached_ratio`` of b = -p0 n_bar dt are the locals ``decay`` = exp(b) and ``ratio`` =
+#: expm1(b)/b that the lowpass step sets before (:data:`~.steps.POLE_BLOCK`): b is their
+#: argument so that they are printed after it
+EXPRESSIONS = {"cached_decay": "decay", "cached_ratio": "ratio"}
 
 ZDOT_COMMENT = "eq. (3): z_dot = -l(x) g2(x) (z + p(x)) - l(x) (f(x) + g1(x) u)"
 LAM_COMMENT = ("|p0 n(x)| at this sample: the error of eq. (10) decays at this rate; "
@@ -48,26 +50,33 @@ class CNames:
     """C names of the model's symbols: struct fields and function locals."""
     fields: dict          # parameter Symbol (and p0) -> struct field
     locals: dict          # Symbol -> local variable name in the generated functions
-    renamed: list         # (model name, C field) for parameters that are C keywords
+    renamed: list         # (model name, C field) for parameters whose names C or C++ reserves
+
+
+def generated_names(name: str) -> frozenset[str]:
+    """Every identifier the C target declares for the model ``name``: its macros (sizes, return
+    codes, the include guard), its types and its functions."""
+    macros = ("NX", "NR", *RETURN_CODES)
+    specs = function_specs(name, 1, True, "")
+    return frozenset({f"{name}_{m}" for m in macros} | {f"{name}_params", f"{name}_state"}
+                     | {spec.c_name for spec in specs.values()} | {f"{name.upper()}_DOBC_H"})
 
 
 def c_names(design) -> CNames:
+    """The C names of the model's symbols, through :func:`~dobc_sym.codegen.cnames.c_identifiers`:
+    fields avoid C and C++ keywords, object-like macros and the generated names; locals also
+    <math.h>, the functions' own names and the temporaries ``tN``."""
     system = design.system
-    taken = set(C_KEYWORDS) | set(MATH_H) | set(FIXED_NAMES)
-    fields, renamed = {}, []
-    for sym in (*system.parameters, design.p0_symbol):
-        f = c_field_name(sym.name)
-        fields[sym] = f
-        if f != sym.name:
-            renamed.append((sym.name, f))
-    local_names = {}
-    for sym in (*system.states, *system.references, *system.parameters, design.p0_symbol):
-        nm = sym.name
-        while nm in taken or re.fullmatch(r"t[0-9]+", nm):
-            nm += "_"
-        taken.add(nm)
-        local_names[sym] = nm
-    return CNames(fields=fields, locals=local_names, renamed=renamed)
+    generated = generated_names(system.name)
+    params = (*system.parameters, design.p0_symbol)
+    by_name = c_identifiers([sym.name for sym in params], RESERVED | generated)
+    fields = {sym: by_name[sym.name] for sym in params}
+    renamed = [(sym.name, f) for sym, f in fields.items() if f != sym.name]
+    symbols = (*system.states, *system.references, *system.parameters, design.p0_symbol)
+    by_name = c_identifiers([sym.name for sym in symbols],
+                            RESERVED | generated | MATH_H | FIXED_NAMES, pattern=r"t[0-9]+")
+    return CNames(fields=fields, locals={sym: by_name[sym.name] for sym in symbols},
+                  renamed=renamed)
 
 
 class Builder:
@@ -190,25 +199,44 @@ class Assembly:
             self.replacements, reduced = sp.cse([exprs[k] for k in keys], symbols=symbols)
             exprs = dict(zip(keys, reduced))
         self.exprs = exprs
-        self.taken = (set(C_KEYWORDS) | set(MATH_H) | set(FIXED_NAMES)
+        self.taken = (RESERVED | generated_names(design.system.name) | MATH_H | FIXED_NAMES
                       | set(names.locals.values()))
 
     def builder(self) -> Builder:
         """A fresh DAG for one function."""
         return Builder(self.design, self.names, self.exprs, self.replacements)
 
+    def inputs(self, step: bool) -> list[str]:
+        """The caller's values an int function checks first: x, and r (dobc_step) or u_prev."""
+        xs = [f"x[{i}]" for i in range(len(self.design.system.states))]
+        if not step:
+            return [*xs, "u_prev"]
+        return [*xs, *(f"r[{i}]" for i in range(len(self.design.system.references)))]
+
     def function(self, b: Builder, outputs: list[Output], named: Sequence[Named] = (),
-                 flags: bool = False) -> CFunction:
-        """The printed function of ``b``'s outputs; with ``flags`` the return-flag code."""
+                 flags: bool = False, inputs: Sequence[str] = ()) -> CFunction:
+        """The printed function of ``b``'s outputs; with ``flags`` the return-flag code, which
+        checks ``inputs`` first and the new values before they are stored."""
         cfg = self.config
         blk = emit(b.dag, outputs, list(named), self.taken, inline_limit=cfg.inline_limit,
-                   expressions=EXPRESSIONS, width=cfg.comment_width)
+                   expressions=EXPRESSIONS, width=cfg.comment_width, hold=flags)
         check_store_order(blk.lines)
         if not flags:
             return CFunction(blk.lines, blk.ops)
-        pro, epi, ops, cmp = flag_code(self.design, self.method, blk.text,
-                                       cfg.flag_comment_width)
-        return CFunction(blk.lines, blk.ops + ops, pro, epi, cmp)
+        name = self.design.system.name
+        pro = comment("", f"{name}_EINPUT: a NaN or an infinity in {_listed(inputs)}; nothing "
+                          "is computed or changed", cfg.flag_comment_width)
+        pro += condition([f"!isfinite({v})" for v in inputs], f"return {name}_EINPUT;")
+        check = comment("    ", f"{name}_ERANGE: a new value is not finite (a dt so large "
+                               "that the update overflows, or an x where the formulas are "
+                               "not finite); nothing is stored", cfg.comment_width)
+        check += ["    " + line for line in condition([f"!isfinite({v})" for v in blk.held],
+                                                      f"return {name}_ERANGE;", 88)]
+        more, epi, ops, cmp = flag_code(self.design, self.method, blk.text,
+                                        cfg.flag_comment_width)
+        body = blk.lines[:blk.stores] + check + blk.lines[blk.stores:]
+        return CFunction(body, blk.ops + ops, pro + more, epi,
+                         cmp + len(inputs) + len(blk.held))
 
     def pieces(self) -> dict[str, CFunction]:
         """observer_rhs, disturbance_estimate and control: eqs. (3), (6) and (8) as they are."""
@@ -227,9 +255,32 @@ class Assembly:
             xs = b.states()
             uc = b.instantiate("control", xs, w_hat=b.leaf("w_hat"))
             out["control"] = self.function(b, [Output(
-                "return {};", uc, "eq. (8): u = alpha(x, r) + beta(x) w_hat, beta = -g0 "
-                                  "(Theorem 3)")])
+                "return {};", uc, f"eq. (8): u = alpha(x, r) + beta(x) w_hat; "
+                                  f"{beta_text(self.design)}")])
         return out
+
+
+def beta_text(design) -> str:
+    """What beta is and where it comes from: ``beta (matched): g1·g0 = g2 (eq. 11): beta = -g0
+    (Theorem 3)``, from the derivation's ``beta_kind`` and ``beta_reason``."""
+    return f"beta ({design.beta_kind}): {design.beta_reason}"
+
+
+def _listed(items: Sequence[str]) -> str:
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
+
+
+def condition(conds: Sequence[str], then: str, width: int = 92) -> list[str]:
+    """``if (c1 || c2 || ...) { then }``, the conditions wrapped at ``width`` columns."""
+    line = "if (" + conds[0]
+    lines = []
+    for cond in conds[1:]:
+        if len(line) + len(cond) + 4 > width:
+            lines.append(line + " ||")
+            line = "    " + cond
+        else:
+            line += " || " + cond
+    return [*lines, line + ") {", f"    {then}", "}"]
 
 
 def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list, list, int, int]:
@@ -237,7 +288,7 @@ def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list
 
     ``NAME_WSTEP`` for a method with a step limit when dt·|p0 n(x)| reaches it at the samples
     the step uses (the previous one, kept in ``s->lam``, and the new one if a stage is there);
-    ``NAME_WDOMAIN`` when x is outside the [domain] box (NaN counts as outside).  The prologue
+    ``NAME_WDOMAIN`` when x is outside the [domain] box (x is finite here).  The prologue
     runs before the body, while ``s`` still holds the previous sample.  ``text`` holds the C
     text of the body's named values (``lam``, ``x[i]``).
     """
@@ -270,17 +321,10 @@ def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list
             conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
         comparisons += 2 * len(box)
         where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
-        epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}; NaN "
-                           "counts as outside); the results above are computed all the same", width)
-        line = "if (" + conds[0]
-        for cond in conds[1:]:
-            if len(line) + len(cond) + 4 > 92:
-                epi.append(line + " ||")
-                line = "    " + cond
-            else:
-                line += " || " + cond
-        epi.append(line + ") {")
-        epi += [f"    flags |= {name}_WDOMAIN;" if var else f"    return {name}_WDOMAIN;", "}"]
+        epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}); the "
+                           "results above are computed and stored all the same", width)
+        epi += condition(conds, f"flags |= {name}_WDOMAIN;" if var
+                         else f"return {name}_WDOMAIN;")
     epi.append("return flags;" if var else "return 0;")
     return pro, epi, ops, comparisons
 

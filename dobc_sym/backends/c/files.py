@@ -2,9 +2,9 @@
 rendering of ``templates/c/*.j2``."""
 from __future__ import annotations
 
-import hashlib
 import math
 import re
+import textwrap
 from importlib import resources
 from pathlib import Path
 
@@ -12,17 +12,16 @@ import jinja2
 import sympy as sp
 
 from ...codegen.cnames import is_c_identifier
-from ...codegen.cprint import c_number, comment
+from ...codegen.cprint import c_number, comment, comment_text
 from ...design import discrete
 from ...errors import ModelError
+from ...provenance import provenance
 from ...symbolic.graph import Graph, distinct_ops
-from .assembly import Assembly, CFunction, c_names, domain_box, small
+from .assembly import (RETURN_CODES, Assembly, CFunction, beta_text, c_names, domain_box,
+                       small)
 from .config import CConfig
 from .signatures import FunctionSpec, function_specs
 from .steps import sampled_functions
-
-#: the return values of the int functions (NAME_EDT is an error, the others are warning bits)
-RETURN_CODES = {"EDT": -1, "WDOMAIN": 1, "WSTEP": 2}
 
 #: the functions that return flags and check dt first
 _SAMPLED = ("observer_update", "dobc_step")
@@ -83,12 +82,11 @@ def template_env() -> jinja2.Environment:
 # ============================================================================ the context
 
 def _uses(body: list[str], ident: str) -> bool:
+    """Whether the code of ``body`` (its comments, which may span lines, left out) reads
+    ``ident``."""
     pat = re.compile(r"(?<![\w>.])" + re.escape(ident) + r"(?!\w)")
-    for line in body:
-        code = re.sub(r"/\*.*?\*/", "", line)
-        if pat.search(code):
-            return True
-    return False
+    code = re.sub(r"/\*.*?\*/", "", "\n".join(body), flags=re.S)
+    return pat.search(code) is not None
 
 
 def _formula_rows(design) -> list[tuple[str, str]]:
@@ -109,20 +107,22 @@ def _formula_rows(design) -> list[tuple[str, str]]:
              enumerate(zip(design.system.states, design.l))]
     rows += [("dz/dt (3)", show(design.z_dot)), ("w_hat (3)", show(design.w_hat))]
     if design.control is not None:
-        rows += [("alpha", show(design.alpha)), ("beta = -g0 (Theorem 3)", show(design.beta)),
+        rows += [("alpha", show(design.alpha)),
+                 (f"beta ({design.beta_kind})", show(design.beta)),
                  ("u = alpha + beta w_hat (8)", show(design.control))]
-    return [(k, v.replace("|", "\\|")) for k, v in rows]
+    return [(k, _code_span(v, cell=True)) for k, v in rows]
 
 
-def _source_info(design) -> tuple[str, str | None]:
-    src = design.system.source
-    if not src:
-        return "the Python API", None
-    try:
-        digest = hashlib.sha256(Path(src).read_bytes()).hexdigest()
-    except OSError:
-        digest = None
-    return src, digest
+def _header_lines(text: str, width: int = 96) -> list[str]:
+    """``text`` as indented lines of the header's opening comment (C-comment safe)."""
+    return [f" *     {line}" for line in textwrap.wrap(comment_text(text), width - 7)]
+
+
+def _code_span(text: str, cell: bool = False) -> str:
+    """``text`` inside a Markdown code span: one line, no backtick (it would end the span);
+    in a table ``cell``, ``|`` escaped (it would end the cell)."""
+    text = " ".join(str(text).split()).replace("`", "'")
+    return text.replace("|", "\\|") if cell else text
 
 
 def _finite(value) -> float | None:
@@ -142,6 +142,9 @@ def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
         u_text = ("the input over the next interval: the last u of dobc_step, 0 after init"
                   if has_ctrl else "unused (no controller)")
         rows = [("w_hat", "double w_hat;", "w_hat at the last sample (eq. 3)"),
+                ("neg_q", "double neg_q;", "-p0 n_bar dt of the last interval, and for it"),
+                ("decay", "double decay;", "  the pole a = exp(-p0 n_bar dt) and"),
+                ("ratio", "double ratio;", "  expm1(-p0 n_bar dt)/(-p0 n_bar dt) (a cache)"),
                 ("phi", "double phi;",
                  "phi = L_f^(rho-1) h at the last sample (p = p0 phi, eq. 6)"),
                 ("n", "double n;", "n = L_g2 L_f^(rho-1) h at the last sample"),
@@ -159,7 +162,9 @@ def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
                 ("lam", "double lam;", f"|p0 n(x)| at the last sample (the {name}_WSTEP test)"),
                 ("u", "double u;", u_text),
                 ("x", f"double x[{name}_NX];", "the last sample")]
-    if tuple(f for f, _, _ in rows) != method.state:
+    #: what the C keeps beyond the method's state: the lowpass pole's cache
+    cache = ("neg_q", "decay", "ratio")
+    if tuple(f for f, _, _ in rows if f not in cache) != method.state:
         raise AssertionError(f"NAME_state of {method.name} does not hold {method.state}")
     width = max(len(d) for _, d, _ in rows) + 2
     return [{"decl": d, "pad": " " * (width - len(d)), "comment": c} for _, d, c in rows]
@@ -199,7 +204,7 @@ def _param_rows(design, names) -> list[dict]:
         if sym is design.p0_symbol:
             text = f"observer gain of eq. (6), default {value_c} ({design.p0_source})"
         elif field_ != sym.name:
-            text = f"the model's \"{sym.name}\" (a C keyword), default {value_c}"
+            text = f"the model's \"{sym.name}\" (a name C or C++ reserves), default {value_c}"
         else:
             text = f"default {value_c}"
         rows.append({"field": field_, "name": sym.name, "value": value_c, "comment": text,
@@ -216,8 +221,7 @@ def _warning_docs(design, method) -> tuple[str, str]:
         free = [x.name for x in system.states if x not in (system.domain or {})]
         wdomain = (f"warning bit: x lies outside the model's [domain] box, over which n0 and "
                    f"n_max are certified: {where}" + (f" ({', '.join(free)} unbounded)"
-                                                       if free else "")
-                   + "; a NaN counts as outside")
+                                                       if free else ""))
     else:
         wdomain = "warning bit: x outside the [domain] box; never set: the model has no [domain]"
     if method.step_limit is not None:
@@ -250,12 +254,12 @@ def context(design, config: CConfig, version: str) -> dict:
     limit = method.step_limit
     dt_bound = f"{limit / (p0 * n_max):.6g}" if limit is not None and n_max and p0 else None
     wdomain, wstep = _warning_docs(design, method)
-    source, digest = _source_info(design)
+    origin = provenance(design.system)
     states = [x.name for x in system.states]
     refs = [r.name for r in system.references]
     return {
-        "name": name, "guard": f"{name.upper()}_DOBC_H", "version": version, "source": source,
-        "source_sha256": digest, "discretization": method.name,
+        "name": name, "guard": f"{name.upper()}_DOBC_H", "version": version,
+        "source": origin.text, "source_sha256": origin.sha256, "discretization": method.name,
         "discretization_text": method.summary,
         "nx": len(states), "nr": n_refs,
         "state_list": ", ".join(f"x[{i}] = {s}" for i, s in enumerate(states)),
@@ -268,6 +272,8 @@ def context(design, config: CConfig, version: str) -> dict:
         "pieces": [specs[k] for k in ("observer_rhs", "disturbance_estimate", "control")
                    if k in specs],
         "functions": _function_rows(name, specs, fns, how), "formulas": _formula_rows(design),
+        "beta_doc": _header_lines(beta_text(design)) if has_ctrl else [],
+        "beta_md": _code_span(beta_text(design)) if has_ctrl else None,
         "dt_bound": dt_bound, "state_fields": _state_fields(name, method, has_ctrl),
         "codes": RETURN_CODES, "wdomain_doc": comment("", wdomain),
         "wstep_doc": comment("", wstep),
