@@ -173,7 +173,20 @@ class ControlAffineSystem:
 
     # -- validation: normalises every field in place (the dataclass is frozen afterwards)
     def _validate(self) -> None:
-        put = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        """Each step checks and normalises its fields in place (the dataclass is frozen
+        afterwards); later steps read the normalised fields of earlier ones."""
+        self._check_name()
+        seen = self._declarations()
+        self._dynamics()
+        self._observer()
+        self._domain()
+        self._controller(seen)
+
+    def _put(self, **fields) -> None:
+        for key, value in fields.items():
+            object.__setattr__(self, key, value)
+
+    def _check_name(self) -> None:
         if not isinstance(self.name, str) or not self.name.isidentifier() or not self.name.isascii():
             raise ModelError(f"{self.name!r} is not a C identifier", field="name")
         if self.name in C_KEYWORDS:
@@ -181,6 +194,8 @@ class ControlAffineSystem:
         if len(self.name) > 48:
             raise ModelError(f"{self.name!r} is longer than 48 characters", field="name")
 
+    def _declarations(self) -> set[str]:
+        """States, parameters, input, disturbance and references; every name declared once."""
         states = tuple(_symbol(x, "state") for x in _sequence(self.states, "states",
                                                               kind="symbols"))
         if not states:
@@ -198,29 +213,35 @@ class ControlAffineSystem:
         refs = tuple(_symbol(r, "reference") for r in _sequence(self.references,
                                                                  "controller.references",
                                                                  kind="symbols"))
-        names = [s.name for s in (*states, u, w, *params, *refs)]
         seen: set[str] = set()
-        for nm in names:
+        for nm in (s.name for s in (*states, u, w, *params, *refs)):
             if nm in seen:
                 raise ModelError(f"the name {nm!r} is declared twice")
             seen.add(nm)
+        self._put(states=states, parameters=MappingProxyType(params), input=u, disturbance=w,
+                  references=refs)
+        return seen
 
-        n = len(states)
+    def _dynamics(self) -> None:
+        """f, g1, g2 (one entry per state) and h, over the states and parameters only."""
+        n = len(self.states)
         vectors = {}
         for key in ("f", "g1", "g2"):
             raw = _sequence(getattr(self, key), f"dynamics.{key}", n)
             vectors[key] = tuple(_expr(e, f"dynamics.{key}[{i}]") for i, e in enumerate(raw))
         h = _expr(self.h, "dynamics.h")
-
-        allowed = set(states) | set(params)
+        allowed = set(self.states) | set(self.parameters)
         for key, vec in vectors.items():
             for i, e in enumerate(vec):
-                _check_symbols(e, allowed, f"dynamics.{key}[{i}]", u, w)
-        _check_symbols(h, allowed, "dynamics.h", u, w)
+                _check_symbols(e, allowed, f"dynamics.{key}[{i}]", self.input, self.disturbance)
+        _check_symbols(h, allowed, "dynamics.h", self.input, self.disturbance)
         if all(e.is_zero for e in vectors["g2"]):
             raise ModelError("g2 is zero: the disturbance does not enter the plant",
                              field="dynamics.g2")
+        self._put(h=h, **vectors)
 
+    def _observer(self) -> None:
+        """p0, or what chooses it: bandwidth, or disturbance_rate with error_bound."""
         p0 = None if self.p0 is None else _finite_number(self.p0, "p0", nonzero=True)
         wd = None if self.disturbance_rate is None else _finite_number(
             self.disturbance_rate, "disturbance_rate", positive=True)
@@ -237,10 +258,12 @@ class ControlAffineSystem:
             raise ModelError("give only one of p0, bandwidth and error_bound (bandwidth and "
                              f"error_bound each choose p0), not both {' and '.join(chosen)}",
                              field="observer")
+        self._put(p0=p0, disturbance_rate=wd, error_bound=eps, bandwidth=lam)
 
+    def _domain(self) -> None:
         domain = {}
         for x, bounds in dict(self.domain).items():
-            if x not in states:
+            if x not in self.states:
                 raise ModelError(f"{x} is not a state", field="domain")
             if hasattr(bounds, "tolist"):
                 bounds = bounds.tolist()
@@ -251,7 +274,12 @@ class ControlAffineSystem:
                 raise ModelError(f"{x}: lower bound {lo} is not below upper bound {hi}",
                                  field="domain")
             domain[x] = (lo, hi)
+        self._put(domain=MappingProxyType(domain))
 
+    def _controller(self, seen: set[str]) -> None:
+        """The baseline: alpha given ("expression"), or designed ("feedback_linearization")
+        from poles or coefficients; the references; the equilibrium of the zero dynamics."""
+        refs, u, w = self.references, self.input, self.disturbance
         kind = self.controller_kind
         if kind is None:
             kind = "expression" if self.alpha is not None else None
@@ -263,7 +291,8 @@ class ControlAffineSystem:
             if self.alpha is None:
                 raise ModelError("kind 'expression' needs alpha", field="controller")
             alpha = _expr(self.alpha, "controller.alpha")
-            _check_symbols(alpha, allowed | set(refs), "controller.alpha", u, w)
+            _check_symbols(alpha, set(self.states) | set(self.parameters) | set(refs),
+                           "controller.alpha", u, w)
         elif kind == "feedback_linearization":
             if self.alpha is not None:
                 raise ModelError("kind 'feedback_linearization' designs alpha: do not give it",
@@ -278,42 +307,23 @@ class ControlAffineSystem:
             if self.poles is not None:
                 poles = _poles(self.poles)
             else:
-                if isinstance(self.coefficients, (str, bytes)) or \
-                        not isinstance(self.coefficients, Sequence) or not self.coefficients:
+                raw = _sequence(self.coefficients, "controller.coefficients", kind="numbers")
+                if not raw:
                     raise ModelError("must be a list", field="controller.coefficients")
                 coefficients = tuple(_expr(c, f"controller.coefficients[{i}]")
-                                     for i, c in enumerate(self.coefficients))
+                                     for i, c in enumerate(raw))
                 for i, c in enumerate(coefficients):
-                    _check_symbols(c, set(params), f"controller.coefficients[{i}]", u, w)
+                    _check_symbols(c, set(self.parameters), f"controller.coefficients[{i}]", u, w)
         elif refs:
             raise ModelError("references are given but no controller", field="controller")
         equilibrium = None
         if self.equilibrium is not None:
-            if isinstance(self.equilibrium, (str, bytes)) or \
-                    not isinstance(self.equilibrium, Sequence) or len(self.equilibrium) != n:
-                raise ModelError(f"must be a list of {n} numbers", field="controller.equilibrium")
+            n = len(self.states)
+            raw = _sequence(self.equilibrium, "controller.equilibrium", n, kind="numbers")
             equilibrium = tuple(_finite_number(v, f"controller.equilibrium[{i}]")
-                                for i, v in enumerate(self.equilibrium))
-
-        put("states", states)
-        put("parameters", MappingProxyType(params))
-        put("input", u)
-        put("disturbance", w)
-        put("references", refs)
-        put("f", vectors["f"])
-        put("g1", vectors["g1"])
-        put("g2", vectors["g2"])
-        put("h", h)
-        put("p0", p0)
-        put("disturbance_rate", wd)
-        put("error_bound", eps)
-        put("bandwidth", lam)
-        put("domain", MappingProxyType(domain))
-        put("alpha", alpha)
-        put("controller_kind", kind)
-        put("poles", poles)
-        put("coefficients", coefficients)
-        put("equilibrium", equilibrium)
+                                for i, v in enumerate(raw))
+        self._put(references=refs, alpha=alpha, controller_kind=kind, poles=poles,
+                  coefficients=coefficients, equilibrium=equilibrium)
 
     @property
     def parameter_values(self) -> Mapping[sp.Symbol, sp.Expr]:

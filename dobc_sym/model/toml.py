@@ -69,6 +69,8 @@ def model_from_dict(doc: Mapping, *, source: str, default_name: str) -> ControlA
 
 
 def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
+    # One pass over the tables in the file's order (about 110 lines, on purpose): the names each
+    # table declares are what the expressions of the tables after it may use.
     for key, one in (("disturbances", "disturbance"), ("inputs", "input")):
         if key in doc or isinstance(doc.get(one), list):
             raise ModelError(f"only a scalar {one} is supported yet: give `{one} = \"name\"` "

@@ -108,6 +108,8 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
     undecided down to a width of 1e-9 of the domain.  Failures raise :class:`Vanishes` with the
     words of :func:`diagnose`.
     """
+    # about 100 lines on purpose: the closures below share the box, the counters and the
+    # witnesses of one search; split apart they would pass all of it around
     variables = sorted(box, key=lambda s: s.name)
     widths = {x: float(box[x][1]) - float(box[x][0]) for x in variables}
     deadline = time.monotonic() + seconds
