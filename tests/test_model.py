@@ -308,3 +308,48 @@ def test_bandwidth_chooses_p0_for_a_guaranteed_rate(write_model):
     with pytest.raises(ModelError, match="give only one of p0, bandwidth and error_bound"):
         dobc_sym.ControlAffineSystem(states=sp.symbols("x1 x2", real=True), f=(0, 0), g1=(0, 1),
                                      g2=(0, 1), h=sp.Symbol("x2", real=True), p0=1, bandwidth=8)
+
+
+# Issue #14's [definitions] (a pure addition for scalar models): named subexpressions, in order
+DEFS = """
+states = ["x1", "x2"]
+[parameters]
+m = 2.0
+c = 0.5
+[definitions]
+damping = "c*x2"
+accel = "(-x1 - damping)/m"
+[dynamics]
+f = ["x2", "accel"]
+g1 = ["0", "1/m"]
+g2 = ["0", "1/m"]
+h = "x1"
+[observer]
+p0 = 3.0
+"""
+
+
+def test_definitions_stand_for_their_expressions(write_model):
+    s = dobc_sym.load_model(write_model(DEFS))
+    x1, x2 = s.states
+    m, c = s.parameters
+    assert s.f == (x2, (-x1 - c * x2) / m)
+    assert dict(s.definitions) == {"damping": c * x2, "accel": (-x1 - c * x2) / m}
+    assert dobc_sym.derive(s).warnings == ()
+    spare = write_model(DEFS.replace('accel = "', 'spare = "x1**2"\naccel = "'), "spare.toml")
+    assert dobc_sym.derive(dobc_sym.load_model(spare)).warnings == (
+        "the definition spare is not used by any expression",)
+
+
+@pytest.mark.parametrize("change, words", [
+    (('damping = "c*x2"', 'damping = "c*accel"'),
+     r"definitions.damping: uses the definition 'accel' before it is defined"),
+    (('damping = "c*x2"', 'damping = "c*damping"'),
+     r"definitions.damping: uses the definition 'damping' before it is defined"),
+    (('damping = "c*x2"', 'm = "c*x2"'), r"definitions.m: the definition 'm' shadows"),
+    (('damping = "c*x2"', 'sin = "c*x2"'), r"definitions.sin: definition 'sin' is reserved"),
+    (('damping = "c*x2"', 'damping = "c*x2 + u"'), r"definitions.damping: unknown name 'u'"),
+])
+def test_broken_definitions_are_named(write_model, change, words):
+    with pytest.raises(ModelError, match=words):
+        dobc_sym.load_model(write_model(DEFS.replace(*change)))

@@ -212,7 +212,7 @@ def _derive(system: ControlAffineSystem, time_budget: float) -> Derivation:
     design = Derivation(system=system, chain=rd, bounds=nb, p0=p0, p0_source=p0_source,
                         estimator=obs, matching=match, controller=ctrl, disturbance_rate=wd,
                         estimation_error_bound=bound, warnings=ctrl.warnings)
-    notes = _unused_parameters(system) + _unrepresentable(design)
+    notes = tuple(system.warnings) + _unused_parameters(system) + _unrepresentable(design)
     return replace(design, warnings=design.warnings + notes) if notes else design
 
 

@@ -29,7 +29,8 @@ _FROM_FILE = contextvars.ContextVar("dobc_sym_from_file", default=False)
 
 #: a model file's field -> the ControlAffineSystem argument that carries it
 _ARGUMENTS = {
-    "name": "name", "states": "states", "input": "input", "disturbance": "disturbance", "dynamics.f": "f", "dynamics.g1": "g1",
+    "name": "name", "states": "states", "input": "input", "disturbance": "disturbance",
+    "definitions": "definitions", "dynamics.f": "f", "dynamics.g1": "g1",
     "dynamics.g2": "g2", "dynamics.h": "h", "domain": "domain",
     "observer": "p0=, bandwidth=, disturbance_rate=, error_bound",
     "controller": "alpha=, controller_kind=, poles=, coefficients=, references",
@@ -159,6 +160,8 @@ class ControlAffineSystem:
     coefficients: Sequence[Any] | None = None
     equilibrium: Sequence[Any] | None = None
     name: str = "model"
+    definitions: Mapping[str, Any] = field(default_factory=dict)   # [definitions], by name
+    warnings: tuple = ()                  # what reading the model found worth saying
     source: str | None = None             # the model file's path as given (never printed into outputs)
     source_sha256: str | None = None      # SHA-256 of the bytes the model was read from
     simulation: Mapping[str, Any] | None = None
@@ -177,6 +180,7 @@ class ControlAffineSystem:
         afterwards); later steps read the normalised fields of earlier ones."""
         self._check_name()
         seen = self._declarations()
+        self._definitions(seen)
         self._dynamics()
         self._observer()
         self._domain()
@@ -221,6 +225,22 @@ class ControlAffineSystem:
         self._put(states=states, parameters=MappingProxyType(params), input=u, disturbance=w,
                   references=refs)
         return seen
+
+    def _definitions(self, seen: set[str]) -> None:
+        """Named subexpressions (shown in reports; the fields hold them substituted)."""
+        out = {}
+        for name, expr in dict(self.definitions).items():
+            check_name(name, what="definition")
+            if name in seen:
+                raise ModelError(f"the definition {name!r} shadows the declared name {name!r}",
+                                 field="definitions")
+            e = _expr(expr, f"definitions.{name}")
+            _check_symbols(e, set(self.states) | set(self.parameters), f"definitions.{name}",
+                           self.input, self.disturbance)
+            out[name] = e
+        if isinstance(self.warnings, str) or not all(isinstance(w, str) for w in self.warnings):
+            raise ModelError("must be a tuple of strings", field="warnings")
+        self._put(definitions=MappingProxyType(out), warnings=tuple(self.warnings))
 
     def _dynamics(self) -> None:
         """f, g1, g2 (one entry per state) and h, over the states and parameters only."""

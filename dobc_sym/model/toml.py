@@ -9,7 +9,8 @@ from __future__ import annotations
 import hashlib
 import os
 import tomllib
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import sympy as sp
 
@@ -20,6 +21,59 @@ from .system import ControlAffineSystem, reading_file
 
 MAX_FILE_BYTES = 1_000_000
 
+
+
+class _Names(Mapping):
+    """The names an expression may use: declared symbols, and the [definitions] (each name
+    stands for its expression); records which definitions were used."""
+
+    def __init__(self, symbols: Mapping, definitions: Mapping, used: set):
+        self.symbols, self.definitions, self.used = dict(symbols), definitions, used
+
+    def plus(self, symbols: Mapping) -> "_Names":
+        return _Names({**self.symbols, **symbols}, self.definitions, self.used)
+
+    def __getitem__(self, key: str):
+        if key in self.definitions:
+            self.used.add(key)
+            return self.definitions[key]
+        return self.symbols[key]
+
+    def __contains__(self, key) -> bool:
+        return key in self.definitions or key in self.symbols
+
+    def __iter__(self):
+        return iter({**self.symbols, **self.definitions})
+
+    def __len__(self) -> int:
+        return len(set(self.symbols) | set(self.definitions))
+
+
+def _definitions(table: Mapping, symbols: Mapping, seen: Mapping) -> tuple[dict, set]:
+    """[definitions]: named subexpressions, in order, over the states, the parameters and the
+    definitions before them; each name stands for its expression in every later field."""
+    definitions: dict = {}
+    used: set = set()
+    names = list(table)
+    for i, (name, text) in enumerate(table.items()):
+        where = f"definitions.{_key(name)}"
+        try:
+            check_name(name, what="definition")
+        except ModelError as exc:
+            raise exc.located(field=where) from None
+        if name in seen:
+            raise ModelError(f"the definition {name!r} shadows the declared name {name!r}",
+                             field=where)
+        try:
+            definitions[name] = parse_expression(text, _Names(symbols, definitions, used))
+        except ModelError as exc:
+            later = [n for n in names[i:] if f"unknown name {n!r}" in exc.message]
+            if later:
+                raise ModelError(f"uses the definition {later[0]!r} before it is defined "
+                                 "(definitions are read in order, so none can refer to itself or "
+                                 "to a later one)", field=where) from None
+            raise exc.located(field=where) from None
+    return definitions, used
 
 
 def _key(key: Any) -> str:
@@ -119,7 +173,9 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         if s.name in seen:
             raise ModelError(f"the name {s.name!r} is declared twice")
         seen[s.name] = s
-    plant_names = {s.name: s for s in (*states, *params)}
+    definitions, used = _definitions(_table(doc, "definitions"), {s.name: s for s in
+                                                                  (*states, *params)}, seen)
+    plant_names = _Names({s.name: s for s in (*states, *params)}, definitions, used)
 
     dyn = _table(doc, "dynamics", required=True)
     for k in dyn:
@@ -159,15 +215,14 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
 
     alpha = None
     if "alpha" in controller:
-        ctrl_names = dict(plant_names)
-        ctrl_names.update({r.name: r for r in refs})
+        ctrl_names = plant_names.plus({r.name: r for r in refs})
         alpha = _parse(controller["alpha"], "controller.alpha", ctrl_names)
     fl = {}
     if "coefficients" in controller:
         raw = controller["coefficients"]
         if not isinstance(raw, list):
             raise ModelError("must be a list", field="controller.coefficients")
-        param_names = {p.name: p for p in params}
+        param_names = _Names({p.name: p for p in params}, definitions, used)
         fl["coefficients"] = [_parse(c, f"controller.coefficients[{i}]", param_names)
                               for i, c in enumerate(raw)]
     if "poles" in controller:
@@ -182,7 +237,9 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         return ControlAffineSystem(
             states=states, f=vecs["f"], g1=vecs["g1"], g2=vecs["g2"], h=h, input=u,
             disturbance=w, parameters=params, domain=domain, references=refs, alpha=alpha,
-            controller_kind=kind, name=name, simulation=simulation, **fl, **opts)
+            controller_kind=kind, name=name, simulation=simulation, definitions=definitions,
+                warnings=tuple(f"the definition {k} is not used by any expression"
+                               for k in definitions if k not in used), **fl, **opts)
 
 
 def load_model(path: str | os.PathLike) -> ControlAffineSystem:
