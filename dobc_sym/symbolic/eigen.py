@@ -1,0 +1,171 @@
+"""A certified lower bound of the smallest eigenvalue of a symmetric matrix function over a box.
+
+For the vector observer the error dynamics are ė = ẇ − P0·D(x)·e, and the estimate converges at
+least at λ0 = min over the box of λ_min(½(P0 D(x) + (P0 D(x))ᵀ)).  :func:`min_eigenvalue` gives a
+rigorous λ0 by branch and bound, not by sampling:
+
+* on a box B with centre c, Weyl's inequality gives λ_min(S(x)) ≥ λ_min(S(c)) − ‖S(x) − S(c)‖₂ for
+  every x in B, and ‖S(x) − S(c)‖₂ ≤ ‖R‖₂ ≤ max row sum of R, where R bounds |S_ij(x) − S_ij(c)|
+  entrywise over B (from the interval enclosure of each entry, :mod:`.enclosure`); λ_min(S(c)) is
+  computed in floating point with a margin for its rounding;
+* the box with the weakest bound is bisected until the certified bound is within ``tolerance``
+  (relative) of the smallest eigenvalue seen at a box centre, which brackets the true minimum.
+
+When the minimum is not positive the search stops at a point where λ_min is certified ≤ 0 (the
+enclosure of S at that point bounds the eigenvalue) and says whether the matrix is singular there.
+The scalar case (1×1) is n(x)·p0, certified the same way as :func:`.certify.bound_abs` does.
+"""
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+import time
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+import sympy as sp
+
+from ..errors import DerivationError
+from .enclosure import Undefined, enclosure
+from .zeros import format_point
+
+#: relative rounding margin of a floating-point eigenvalue (LAPACK's backward error is a small
+#: multiple of machine epsilon times the norm; this is far above it)
+_EIG_MARGIN = 1e-12
+
+
+@dataclass(frozen=True)
+class EigenBound:
+    """λ_min(S(x)) ≥ lower over the box (rigorous); ``best`` is the smallest value seen at a point
+    (``best_at``), so the true minimum lies in [lower, best]."""
+
+    lower: float
+    best: float
+    best_at: dict
+    boxes: int
+
+
+class NotPositive(DerivationError):
+    """λ_min(S(x)) is not positive somewhere in the box; ``point`` is the witness."""
+
+    def __init__(self, message: str, point: Mapping):
+        super().__init__(message)
+        self.point = dict(point)
+
+
+def _entries(matrix: sp.Matrix) -> list[tuple[int, int, sp.Expr]]:
+    return [(i, j, matrix[i, j]) for i in range(matrix.rows) for j in range(i, matrix.cols)]
+
+
+def _box_matrices(entries, q: int, box: Mapping, fixed: Mapping):
+    """The centre matrix (floats) and the entrywise radius R over the box, or None where an
+    entry is not defined over it."""
+    centre = {x: 0.5 * (lo + hi) for x, (lo, hi) in box.items()}
+    c = np.zeros((q, q))
+    r = np.zeros((q, q))
+    try:
+        for i, j, e in entries:
+            at = enclosure(e, {**fixed, **centre}, precision=53)
+            over = enclosure(e, {**fixed, **box}, precision=53)
+            mid = 0.5 * (float(at.a) + float(at.b))
+            rad = max(mid - float(over.a), float(over.b) - mid, float(at.b) - mid)
+            c[i, j] = c[j, i] = mid
+            r[i, j] = r[j, i] = rad
+    except (Undefined, ZeroDivisionError, ValueError, OverflowError):
+        return None
+    return centre, c, r
+
+
+def _lower(c: np.ndarray, r: np.ndarray) -> tuple[float, float]:
+    """(a rigorous lower bound of λ_min over the box, λ_min at its centre)."""
+    at_centre = float(np.linalg.eigvalsh(c)[0])
+    # the row sums of R rounded up: each sum of q non-negative doubles is within q ulps
+    spread = float(np.max(np.sum(r, axis=1))) * (1 + 4e-16 * c.shape[0])
+    margin = _EIG_MARGIN * (float(np.max(np.abs(c))) + 1.0) * c.shape[0]
+    return at_centre - spread - margin, at_centre
+
+
+def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Mapping, *,
+                   what: str, tolerance: float = 0.005, seconds: float = 60.0,
+                   max_boxes: int = 200_000, singular: sp.Matrix | None = None) -> EigenBound:
+    """Certify λ_min(½(M + Mᵀ)) > 0 over ``box`` for the square ``matrix`` M(x) (``fixed``
+    symbols at their values) and bound it from below within ``tolerance``.  ``singular``, when
+    given, is the matrix whose singularity a failure also reports (D(x) for P0·D(x))."""
+    q = matrix.rows
+    sym = (matrix + matrix.T) / 2
+    entries = _entries(sym)
+    variables = sorted(box, key=lambda s: s.name)
+    root = {x: (float(box[x][0]), float(box[x][1])) for x in variables}
+    widths = {x: hi - lo for x, (lo, hi) in root.items()}
+    deadline = time.monotonic() + seconds
+    tick = itertools.count()
+    heap: list = []
+    best, best_at, count = math.inf, {}, 0
+
+    def push(b: dict) -> None:
+        nonlocal best, best_at, count
+        count += 1
+        got = _box_matrices(entries, q, b, fixed)
+        if got is None:
+            raise NotPositive(f"{what} is not defined everywhere in the box {format_point(b)}", b)
+        centre, c, r = got
+        lower, at_centre = _lower(c, r)
+        if at_centre < best:
+            best, best_at = at_centre, centre
+        if at_centre <= 0:
+            raise _failure(sym, singular, centre, fixed, what)
+        heapq.heappush(heap, (lower, next(tick), b))
+
+    push(root)
+    while True:
+        lower, _, b = heapq.heappop(heap)
+        if lower > 0 and best - lower <= tolerance * best:
+            return EigenBound(lower, best, best_at, count)
+        if all((b[x][1] - b[x][0]) <= 1e-9 * widths[x] for x in variables):
+            raise _failure(sym, singular, {x: 0.5 * (lo + hi) for x, (lo, hi) in b.items()},
+                           fixed, what)
+        if time.monotonic() > deadline or count > max_boxes:
+            raise DerivationError(f"could not certify {what} over the domain within the budget "
+                                  f"({count} boxes, {seconds:g} s); best bound so far "
+                                  f"{lower:.6g}")
+        x = max(variables, key=lambda v: (b[v][1] - b[v][0]) / widths[v])
+        lo, hi = b[x]
+        mid = 0.5 * (lo + hi)
+        push({**b, x: (lo, mid)})
+        push({**b, x: (mid, hi)})
+
+
+def _failure(sym: sp.Matrix, singular: sp.Matrix | None, point: Mapping, fixed: Mapping,
+             what: str) -> NotPositive:
+    """The witness: λ_min at ``point``, certified ≤ 0 when the enclosure says so, and whether the
+    matrix ``singular`` is singular there."""
+    got = _box_matrices(_entries(sym), sym.rows, {x: (v, v) for x, v in point.items()}, fixed)
+    where = format_point(point)
+    if got is None:
+        return NotPositive(f"{what} is not defined at {where}", point)
+    _, c, r = got
+    lower, value = _lower(c, r)
+    upper = value + float(np.max(np.sum(r, axis=1))) + _EIG_MARGIN * (np.max(np.abs(c)) + 1)
+    claim = "is not positive" if upper <= 0 else "comes within rounding of zero"
+    text = f"{what} {claim} at {where}: its smallest eigenvalue is {value:.6g}"
+    if singular is not None:
+        d = np.array([[_float(singular[i, j], point, fixed) for j in range(singular.cols)]
+                      for i in range(singular.rows)])
+        if np.all(np.isfinite(d)):
+            cond = np.linalg.cond(d)
+            if not math.isfinite(cond) or cond > 1e12:
+                text += "; D(x) is singular there"
+    return NotPositive(text, point)
+
+
+def _float(e: sp.Expr, point: Mapping, fixed: Mapping) -> float:
+    try:
+        got = enclosure(e, {**fixed, **point}, precision=53)
+        return 0.5 * (float(got.a) + float(got.b))
+    except (Undefined, ZeroDivisionError, ValueError, OverflowError):
+        return math.nan
+
+
+__all__ = ["EigenBound", "NotPositive", "min_eigenvalue"]
