@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from typing import Any, Callable, Mapping
 
@@ -244,8 +245,25 @@ _CHECKS: Mapping[str, tuple[Callable[[Any], bool], str]] = {
              "a list of strings"),
     "exprs": (lambda v: isinstance(v, list), "a list of node numbers"),
     "part": (lambda v: isinstance(v, dict), "an object"),
-    "data": (lambda v: isinstance(v, dict), "an object"),
+    "data": (lambda v: _zero_dynamics(v), "the zero dynamics' object (equilibrium, input, computed, "
+             "eigenvalues, stable, reason)"),
 }
+
+
+def _numbers(v: Any) -> bool:
+    return isinstance(v, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                       and math.isfinite(x) for x in v)
+
+
+def _zero_dynamics(v: Any) -> bool:
+    """The zero dynamics as control.zero_dynamics gives them: numbers, flags, one reason."""
+    if not isinstance(v, dict) or not set(v) <= {"equilibrium", "input", "computed",
+                                                 "eigenvalues", "stable", "reason"}:
+        return False
+    return (isinstance(v.get("computed"), bool) and _numbers(v.get("equilibrium", []))
+            and (v.get("input") is None or _numbers([v["input"]]))
+            and all(_numbers(e) and len(e) == 2 for e in v.get("eigenvalues", []))
+            and isinstance(v.get("stable", False), bool) and isinstance(v.get("reason", ""), str))
 
 
 @_optional

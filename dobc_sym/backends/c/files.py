@@ -125,6 +125,15 @@ def _code_span(text: str, cell: bool = False) -> str:
     return text.replace("|", "\\|") if cell else text
 
 
+def _markdown_text(text: str | None) -> str | None:
+    """Free text in running Markdown: one line, no code span, no HTML (a saved design is read back
+    from a file, so its words are untrusted); our own wording passes through unchanged."""
+    if text is None:
+        return None
+    line = " ".join(str(text).split()).replace("`", "'")
+    return line.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
 def _finite(value) -> float | None:
     """A derivation quantity as a finite float, or None (absent, symbolic or infinite)."""
     if value is None:
@@ -207,7 +216,10 @@ def _param_rows(design, names) -> list[dict]:
             text = f"the model's \"{sym.name}\" (a name C or C++ reserves), default {value_c}"
         else:
             text = f"default {value_c}"
-        rows.append({"field": field_, "name": sym.name, "value": value_c, "comment": text,
+        # the text a design carries is free text (a saved design is read back from a file):
+        # in a C comment it is made comment-safe like every other comment
+        rows.append({"field": field_, "name": sym.name, "value": value_c,
+                     "comment": comment_text(text),
                      "pad": " " * (width - len(field_) + 2)})
     return rows
 
@@ -286,7 +298,7 @@ def context(design, config: CConfig, version: str) -> dict:
         "n_max": f"{n_max:.6g}" if n_max is not None else None,
         "p0_value": c_number(float(design.p0)),
         "max_euler_step": f"{max_euler:.6g}" if max_euler is not None else None,
-        "n0_method": design.n0_method,
+        "n0_method": _markdown_text(design.n0_method),
     }
 
 
