@@ -33,6 +33,7 @@ _LAZY = {
     "EulerStepWarning": ("dobc_sym.sim.sampled", "EulerStepWarning"),
     "to_control": ("dobc_sym.interop", "to_control"),
     "load_design": ("dobc_sym.design.cache", "load_design"),
+    "report": ("dobc_sym.report", "report"),
 }
 
 
@@ -56,5 +57,5 @@ __all__ = [
     "CodegenError", "ControlAffineSystem", "Derivation", "DerivationError", "DivergenceWarning",
     "DobcError", "DomainWarning", "EulerStepWarning", "ModelError", "OutputError",
     "SimulationWarning", "default_params", "derive", "generate", "load_design", "load_model",
-    "simulate", "simulate_batch", "simulate_sampled", "to_casadi", "to_control", "__version__",
+    "report", "simulate", "simulate_batch", "simulate_sampled", "to_casadi", "to_control", "__version__",
 ]

@@ -68,7 +68,7 @@ def _parser() -> argparse.ArgumentParser:
                         help=_BUDGET)
     common.add_argument("model", metavar="MODEL.toml", help="the model file (see below)")
     for name, add in (("derive", _derive_options), ("generate", _generate_options),
-                      ("simulate", _simulate_options)):
+                      ("simulate", _simulate_options), ("report", _report_options)):
         summary, what = _COMMANDS[name]
         add(sub.add_parser(name, parents=[common], help=summary, formatter_class=raw,
                            description=_paragraphs(summary[0].upper() + summary[1:] + ".", what),
@@ -92,6 +92,13 @@ _COMMANDS = {
         stdout: the peak and final output errors with and without the observer, the peak
         estimation error |w - w_hat| and the bound (7), p0 and n0 (and monte_carlo with
         --monte-carlo); with --json FILE it writes the summary there and prints nothing. --csv and --plot write every sample and the figure."""),
+    "report": ("write the design as a document (Markdown, LaTeX or one HTML page)", """
+        Writes -o FILE, a .md, .tex or .html report: the model, every derived quantity with the
+        paper's equation number, the sampled-time limits, the warnings and, with a
+        [simulation] table, the closed-loop figure and its summary (beside a .md or .tex as
+        NAME-figure.png; embedded in the .html). It names the model file (base name) and its
+        SHA-256, the dobc-sym version and the date (SOURCE_DATE_EPOCH fixes the date). Prints
+        one line: `wrote FILE`."""),
 }
 
 
@@ -141,6 +148,28 @@ def _simulate_options(s: argparse.ArgumentParser) -> None:
                         "one row per sample)")
     s.add_argument("--max-runs", type=int, metavar="N",
                    help="refuse --monte-carlo above this many runs (default 10000)")
+
+
+def _report_options(r: argparse.ArgumentParser) -> None:
+    r.add_argument("-o", "--output", required=True, metavar="FILE",
+                   help="the report: FILE.md, FILE.tex or FILE.html")
+    r.add_argument("--code", metavar="DIR",
+                   help="list the files of this generated folder with their SHA-256")
+    r.add_argument("--no-simulation", action="store_true",
+                   help="skip the [simulation] table (no figure, no summary)")
+
+
+def _report(args) -> int:
+    # imported here, not at the top: this change of cli.py is only the report command's parser
+    # entry, handler and dispatch (other parts of the file are edited elsewhere at the same time)
+    from .report import format_of, report
+    format_of(args.output)                 # the output is checked before the work
+    check_files({"report": args.output})
+    design = derive(_load(args), time_budget=_budget(args))
+    _warn(args, design)
+    report(design, args.output, simulation=not args.no_simulation, code=args.code)
+    print(f"wrote {args.output}")
+    return 0
 
 
 def _load(args):
@@ -297,7 +326,8 @@ def _spread(items: list[str], design) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     model = getattr(args, "model", "")
-    run = {"derive": _derive, "generate": _generate, "simulate": _simulate}[args.command]
+    run = {"derive": _derive, "generate": _generate, "simulate": _simulate,
+           "report": _report}[args.command]
     try:
         if args.command == "simulate":      # the budget bounds symbolic work, not the run
             return run(args)

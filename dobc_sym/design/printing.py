@@ -151,14 +151,22 @@ def _rebuild(tree: Any, values: list) -> Any:
     return values.pop(0)
 
 
+def shared(flat: list, limit: int = PRINT_LIMIT) -> tuple[list, list]:
+    """``flat`` unchanged and no subexpressions when every expression has at most ``limit``
+    operations (as a tree); else the expressions over common subexpressions ``_s1, _s2, ...``
+    and those subexpressions, in order, as (symbol, expression) pairs."""
+    graph = Graph()
+    if max((graph.tree_ops(e) for e in flat), default=0) <= limit:
+        return list(flat), []
+    symbols = sp.numbered_symbols("_s", start=1)
+    replacements, reduced = sp.cse(flat, symbols=symbols, optimizations=None, order="none")
+    return list(reduced), list(replacements)
+
+
 def _printable(tree: dict) -> tuple[dict, list]:
     """Strings for every expression; common subexpressions when any of them is large."""
     flat: list = []
     _flatten(tree, flat)
-    graph = Graph()
-    if max((graph.tree_ops(e) for e in flat), default=0) <= PRINT_LIMIT:
-        return _rebuild(tree, [sp.sstr(e) for e in flat]), []
-    symbols = sp.numbered_symbols("_s", start=1)
-    replacements, reduced = sp.cse(flat, symbols=symbols, optimizations=None, order="none")
+    reduced, replacements = shared(flat)
     subs = [[str(s), sp.sstr(e)] for s, e in replacements]
     return _rebuild(tree, [sp.sstr(e) for e in reduced]), subs

@@ -1,0 +1,72 @@
+"""The design as a document: Markdown, LaTeX or one offline HTML page (``dobc-sym report``), and
+the notebook display of a Derivation and a ControlAffineSystem (:mod:`.display`).
+
+* :mod:`.document` — what a report says (format-independent);
+* :mod:`.math` — formulas: sympy's LaTeX and MathML (presentation) printers;
+* :mod:`.escape` — every other string, escaped for the format;
+* :mod:`.render` — the Jinja templates of templates/report/.
+
+A report depends on the model's content, the options and the date only (never on the path the
+model was read from: it names the file's base name and SHA-256).  ``SOURCE_DATE_EPOCH`` fixes the
+date, as reproducible-build tools do.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from ..errors import OutputError
+from ..output import check_files, write_files
+from . import document, render
+from .math import SIZE_LIMIT, printer_for
+from .render import FORMATS
+
+
+def format_of(path: str | os.PathLike) -> str:
+    """The format a report path asks for, by its ending (.md, .tex, .html)."""
+    suffix = Path(path).suffix.lower().lstrip(".")
+    fmt = {"htm": "html", "markdown": "md"}.get(suffix, suffix)
+    if fmt not in FORMATS:
+        raise OutputError(f"cannot write the report {path}: the name must end in "
+                          + ", ".join(f".{k}" for k in FORMATS))
+    return fmt
+
+
+def report_files(design, fmt: str, *, simulation: bool = True, code=None,
+                 name: str | None = None, limit: int = SIZE_LIMIT) -> dict[str, bytes]:
+    """{file name: bytes} of the report of ``design`` in ``fmt`` ("md", "tex", "html"): the
+    report as ``name`` (default ``NAME-report.EXT``) and, beside a .md or .tex with a figure,
+    the figure's PNG (the HTML page embeds it)."""
+    if fmt not in FORMATS:
+        raise OutputError(f"unknown report format {fmt!r} (known: {', '.join(FORMATS)})")
+    from .. import __version__
+    doc = document.build(design, version=__version__, simulation=simulation, code=code,
+                         limit=limit)
+    printer = printer_for(design, doc.subexpressions)
+    return render.files(doc, fmt, printer, name or f"{design.name}-report.{fmt}")
+
+
+def report(design, path_or_format: str | os.PathLike, *, simulation: bool = True, code=None,
+           limit: int = SIZE_LIMIT) -> str | None:
+    """The report of ``design``: for a format name ("md", "tex", "html") its text is returned
+    (a .md or .tex names its figure ``NAME-figure.png``, which :func:`report_files` returns);
+    for a path ending in .md, .tex or .html it is written there (with the figure beside a
+    .md or .tex), atomically, and None is returned.
+
+    ``simulation=False`` skips the [simulation] table (no figure, no summary); ``code`` is a
+    folder of generated files to list with their SHA-256.
+    """
+    if isinstance(path_or_format, str) and path_or_format in FORMATS:
+        files = report_files(design, path_or_format, simulation=simulation, code=code,
+                             limit=limit)
+        return next(iter(files.values())).decode("utf-8")
+    path = Path(path_or_format)
+    fmt = format_of(path)
+    check_files({"report": path})
+    files = report_files(design, fmt, simulation=simulation, code=code, name=path.name,
+                         limit=limit)
+    write_files({path.with_name(n): data for n, data in files.items()})
+    return None
+
+
+__all__ = ["FORMATS", "format_of", "report", "report_files"]

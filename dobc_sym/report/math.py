@@ -1,0 +1,98 @@
+"""Formulas of a report: sympy's LaTeX printer (Markdown, .tex, ``_repr_latex_``) and its MathML
+printer, presentation form (HTML), with the design's own symbols shown as the paper writes them
+(ŵ for ``w_hat``, σ_k for the common subexpressions of a large design).
+
+Symbol names in a model are ASCII identifiers and numbers are numbers, so what sympy prints
+holds no markup of the model's making; the MathML is still parsed before it is used, and a
+formula that does not parse is shown as escaped text instead.
+"""
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import sympy as sp
+from markupsafe import escape
+
+from ..budget import limited
+from ..design.printing import PRINT_LIMIT, shared
+
+#: a report shows an expression in full up to this many operations (as a tree); beyond it the
+#: quantities are shown over common subexpressions σ_1, σ_2, … (the JSON's limit)
+SIZE_LIMIT = PRINT_LIMIT
+
+
+@dataclass(frozen=True)
+class Shown:
+    """How one symbol is printed instead of its name: LaTeX and MathML."""
+
+    latex: str
+    mathml: str
+
+
+class Printer:
+    """Prints the formulas of one design: its display symbols, in each language."""
+
+    def __init__(self, shown: dict[sp.Symbol, Shown] | None = None):
+        self.shown = dict(shown or {})
+        # MathML: each shown symbol is printed as a placeholder name, then replaced
+        self._slots = {s: sp.Symbol(f"DobcSlot{i}X") for i, s in enumerate(self.shown)}
+        self._markup = {f"<mi>{p.name}</mi>": self.shown[s].mathml for s, p in self._slots.items()}
+
+    def latex(self, e: sp.Basic) -> str:
+        with limited("printing the report's formulas"):
+            return sp.latex(e, symbol_names={s: v.latex for s, v in self.shown.items()})
+
+    def mathml(self, e: sp.Basic, display: bool = False) -> str:
+        """A complete ``<math>`` element; escaped text in ``<mtext>`` if sympy's output is not
+        well-formed XML."""
+        with limited("printing the report's formulas"):
+            body = sp.mathml(e.xreplace(self._slots) if self._slots else e,
+                             printer="presentation")
+        for slot, markup in self._markup.items():
+            body = body.replace(slot, markup)
+        if not _well_formed(body):
+            body = f"<mtext>{escape(sp.sstr(e))}</mtext>"
+        block = ' display="block"' if display else ""
+        return f'<math xmlns="http://www.w3.org/1998/Math/MathML"{block}>{body}</math>'
+
+
+def _well_formed(body: str) -> bool:
+    # the one named entity sympy prints, as a character reference for the XML parser
+    text = body.replace("&InvisibleTimes;", "&#x2062;")
+    try:
+        ET.fromstring(f"<math>{text}</math>")
+    except ET.ParseError:
+        return False
+    return True
+
+
+def printer_for(design, subexpressions=()) -> Printer:
+    """The printer of ``design``: ŵ for its w_hat symbol, σ_k for each subexpression symbol."""
+    w = design.system.disturbance
+    wm = sp.mathml(w, printer="presentation")
+    shown = {design.w_hat_symbol: Shown(rf"\hat{{{sp.latex(w)}}}",
+                                        f'<mover accent="true">{wm}<mo>^</mo></mover>')}
+    for k, (s, _) in enumerate(subexpressions, start=1):
+        shown[s] = Shown(rf"\sigma_{{{k}}}", f"<msub><mi>&#963;</mi><mn>{k}</mn></msub>")
+    return Printer(shown)
+
+
+def over_subexpressions(exprs: dict, limit: int = SIZE_LIMIT) -> tuple[dict, list]:
+    """``exprs`` (key -> expression or None) unchanged when every one is within ``limit``
+    operations; else over common subexpressions: (the reduced expressions, [(symbol, value)])."""
+    keys = [k for k, e in exprs.items() if e is not None]
+    with limited("finding the common subexpressions of the report"):
+        reduced, subs = shared([exprs[k] for k in keys], limit)
+    out = dict(exprs)
+    out.update(zip(keys, reduced))
+    return out, subs
+
+
+_SPACES = re.compile(r"\s+")
+
+
+def one_line(latex: str) -> str:
+    """LaTeX on one line (Markdown's ``$…$`` must not span a blank line)."""
+    return _SPACES.sub(" ", latex).strip()

@@ -1,0 +1,99 @@
+"""A :class:`~.document.Document` as Markdown, LaTeX or one offline HTML page, from the Jinja
+templates in templates/report/.
+
+Every ``{{ … }}`` of a template is escaped for its format — HTML by Jinja's autoescape, LaTeX and
+Markdown by the environment's ``finalize`` — except the formulas this module printed, which are
+:class:`~.escape.Raw` (``Markup`` in HTML).  ``StrictUndefined``: a missing name is an error,
+not a blank.
+"""
+from __future__ import annotations
+
+import base64
+import re
+from importlib import resources
+from pathlib import Path
+
+import jinja2
+from markupsafe import Markup
+
+from .escape import ESCAPES, Raw
+from .math import Printer, one_line
+
+#: format name -> (template, what it is)
+FORMATS = {"md": ("report.md.j2", "Markdown with $…$ formulas"),
+           "tex": ("report.tex.j2", "a LaTeX article (pdflatex)"),
+           "html": ("report.html.j2", "one HTML page, MathML formulas, works offline")}
+
+
+def _templates():
+    """templates/report: the installed package's, else the source tree's."""
+    try:
+        return resources.files("dobc_sym.templates").joinpath("report")
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parents[2] / "templates" / "report"
+
+
+def environment(fmt: str) -> jinja2.Environment:
+    folder = _templates()
+
+    def load(name: str):
+        node = folder.joinpath(name)
+        return node.read_text(encoding="utf-8") if node.is_file() else None
+
+    html = fmt == "html"
+    return jinja2.Environment(loader=jinja2.FunctionLoader(load), trim_blocks=True,
+                              lstrip_blocks=True, undefined=jinja2.StrictUndefined,
+                              keep_trailing_newline=True, autoescape=html,
+                              finalize=None if html else ESCAPES[fmt])
+
+
+class _Formulas:
+    """The formula of a sympy object in one format, ready for a template."""
+
+    def __init__(self, fmt: str, printer: Printer):
+        self.fmt, self.printer = fmt, printer
+
+    def __call__(self, e, display: bool = True):
+        if e is None:
+            return None
+        if self.fmt == "html":
+            return Markup(self.printer.mathml(e, display))
+        return Raw(one_line(self.printer.latex(e)))
+
+
+def context(doc, fmt: str, printer: Printer) -> dict:
+    """The template's variables: text as it is (the template escapes it), formulas printed."""
+    math = _Formulas(fmt, printer)
+    sections = [{"title": s.title, "intro": s.intro, "figure": s.figure,
+                 "items": [{"key": i.key, "label": i.label, "ref": i.ref, "text": i.text,
+                            "math": math(i.expr)} for i in s.items]}
+                for s in doc.sections]
+    figure = None
+    if doc.figure is not None:
+        src = (Markup("data:image/png;base64," + base64.b64encode(doc.figure.png).decode())
+               if fmt == "html" else Raw(_safe_name(doc.figure.name)))
+        figure = {"src": src, "caption": doc.figure.caption}
+    return {"title": doc.title, "provenance": doc.provenance, "sections": sections,
+            "subexpressions": [{"symbol": math(s, False), "math": math(e)}
+                               for s, e in doc.subexpressions],
+            "notes": doc.notes, "figure": figure}
+
+
+def _safe_name(name: str) -> str:
+    if not re.fullmatch(r"[A-Za-z0-9-]+\.png", name):
+        raise ValueError(f"unsafe figure name {name!r}")  # document.py builds it from the name
+    return name
+
+
+def render(doc, fmt: str, printer: Printer) -> str:
+    """The report's text."""
+    template = environment(fmt).get_template(FORMATS[fmt][0])
+    return template.render(**context(doc, fmt, printer))
+
+
+def files(doc, fmt: str, printer: Printer, name: str) -> dict[str, bytes]:
+    """{file name: bytes}: the report as ``name``, and beside a .md or .tex its figure."""
+    out = {name: render(doc, fmt, printer).encode("utf-8")}
+    if doc.figure is not None and fmt != "html":
+        out[doc.figure.name] = doc.figure.png
+    return out
