@@ -33,7 +33,7 @@ _LAZY = {
     "EulerStepWarning": ("dobc_sym.sim.sampled", "EulerStepWarning"),
     "to_control": ("dobc_sym.interop", "to_control"),
     "load_design": ("dobc_sym.design.cache", "load_design"),
-    "report": ("dobc_sym.report", "report"),
+    "report": ("dobc_sym.reporting", "report"),
 }
 
 

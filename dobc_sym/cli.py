@@ -162,7 +162,7 @@ def _report_options(r: argparse.ArgumentParser) -> None:
 def _report(args) -> int:
     # imported here, not at the top: this change of cli.py is only the report command's parser
     # entry, handler and dispatch (other parts of the file are edited elsewhere at the same time)
-    from .report import format_of, report
+    from .reporting import format_of, report
     format_of(args.output)                 # the output is checked before the work
     check_files({"report": args.output})
     design = derive(_load(args), time_budget=_budget(args))

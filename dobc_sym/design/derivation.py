@@ -149,6 +149,20 @@ class Derivation:
         from . import cache  # cache.py builds Derivations: imported here, not at the top
         return cache.to_cache(self)
 
+    # notebook display (as sympy objects have): thin calls into dobc_sym.reporting.display,
+    # imported here, not at the top (reporting reads the design package)
+    def __repr__(self) -> str:
+        from ..reporting import display
+        return display.derivation_repr(self)
+
+    def _repr_html_(self) -> str:
+        from ..reporting import display
+        return display.derivation_html(self)
+
+    def _repr_latex_(self) -> str:
+        from ..reporting import display
+        return display.derivation_latex(self)
+
     def save(self, path) -> None:
         """Write the design's cache to ``path``; ``dobc_sym.load_design(model, path)`` reads it
         back without deriving again (:mod:`dobc_sym.design.cache`)."""

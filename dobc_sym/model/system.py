@@ -333,6 +333,14 @@ class ControlAffineSystem:
         return (f"ControlAffineSystem(name={self.name!r}, states={list(self.states)}, "
                 f"parameters={list(self.parameters)})")
 
+    def _repr_html_(self) -> str:  # notebook display: a thin call into dobc_sym.reporting
+        from ..reporting import display
+        return display.system_html(self)
+
+    def _repr_latex_(self) -> str:
+        from ..reporting import display
+        return display.system_latex(self)
+
 
 _COMPLEX = re.compile(r"\s*([+-]?[0-9.]+(?:[eE][+-]?[0-9]+)?)?\s*(?:([+-])\s*([0-9.]+(?:[eE][+-]?"
                       r"[0-9]+)?)?\s*[jJ])?\s*\Z")

@@ -9,6 +9,9 @@ the notebook display of a Derivation and a ControlAffineSystem (:mod:`.display`)
 A report depends on the model's content, the options and the date only (never on the path the
 model was read from: it names the file's base name and SHA-256).  ``SOURCE_DATE_EPOCH`` fixes the
 date, as reproducible-build tools do.
+
+The package is ``reporting``, not ``report``: a submodule dobc_sym.report, once imported, would
+replace the public function ``dobc_sym.report`` by itself.
 """
 from __future__ import annotations
 

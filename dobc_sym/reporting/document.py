@@ -154,7 +154,8 @@ def _observer(design, exprs) -> Section:
     if design.estimation_error_bound is not None:
         items.append(Item("estimation_error_bound", "bound on |w − ŵ|: |wd/(p0·n0)|", "eq. 7",
                           design.estimation_error_bound,
-                          f"with the disturbance rate wd = {design.disturbance_rate}: the "
+                          f"= {float(design.estimation_error_bound):.6g}, with the disturbance "
+                          f"rate wd = {design.disturbance_rate}: the "
                           "steady estimation error is at most this (e = w − ŵ obeys "
                           "ė = ẇ − p0·n(x)·e, eq. 10)"))
     else:

@@ -26,12 +26,13 @@ _TEX_SPECIAL = {
 }
 #: the non-ASCII characters dobc-sym's own texts use, for pdflatex without Unicode fonts
 _TEX_UNICODE = {
-    "ρ": r"$\rho$", "ŵ": r"$\hat{w}$", "ż": r"$\dot{z}$", "ẋ": r"$\dot{x}$", "·": r"$\cdot$",
+    "ρ": r"$\rho$", "ŵ": r"$\hat{w}$", "ż": r"$\dot{z}$", "ẋ": r"$\dot{x}$", "ė": r"$\dot{e}$", "ẇ": r"$\dot{w}$", "·": r"$\cdot$",
     "−": "-", "–": "--", "—": "---", "≤": r"$\le$", "≥": r"$\ge$", "≡": r"$\equiv$",
     "≢": r"$\not\equiv$", "≠": r"$\ne$", "→": r"$\to$", "∂": r"$\partial$", "λ": r"$\lambda$",
     "ε": r"$\varepsilon$", "α": r"$\alpha$", "β": r"$\beta$", "×": r"$\times$", "∈": r"$\in$",
     "±": r"$\pm$", "…": r"\dots{}", "’": "'", "‘": "`", "“": "``", "”": "''", "²": r"$^2$",
-    "³": r"$^3$", "√": r"$\surd$", "∞": r"$\infty$", "Σ": r"$\Sigma$", "σ": r"$\sigma$",
+    "³": r"$^3$", "√": r"$\surd$", "∞": r"$\infty$", "Σ": r"$\Sigma$", "σ": r"$\sigma$", "φ": r"$\varphi$",
+    "⁴": r"$^4$", "≈": r"$\approx$",
 }
 _TEX_RE = re.compile("[" + re.escape("".join(_TEX_SPECIAL)) + r"]|[^\x20-\x7e]")
 
@@ -58,7 +59,7 @@ def tex(text: object) -> str:
 #: start inline markup (emphasis, code, links, HTML, entities, tables, GitHub's $ formulas)
 _MD_INLINE = re.compile(r"([\\`*_\[\]<>&$|~{}!])")
 #: and what starts a block at the beginning of a line (a heading, a list, a quote, a rule)
-_MD_BLOCK = re.compile(r"^(\s*\d*)([#+\-=>.)])")
+_MD_BLOCK = re.compile(r"^(\s*)([#+\-=>])|^(\s*\d{1,9})([.)])(?=\s|$)")
 
 
 def md(text: object) -> str:
@@ -66,7 +67,12 @@ def md(text: object) -> str:
     if isinstance(text, Raw):
         return text
     line = _MD_INLINE.sub(r"\\\1", " ".join(str(text).split()))
-    return _MD_BLOCK.sub(lambda m: m.group(1) + "\\" + m.group(2), line)
+    return _MD_BLOCK.sub(_md_block, line)
+
+
+def _md_block(m: re.Match) -> str:
+    lead, mark = (m.group(1), m.group(2)) if m.group(2) is not None else (m.group(3), m.group(4))
+    return f"{lead}\\{mark}"
 
 
 def markup(text: object) -> Markup:
