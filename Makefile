@@ -21,17 +21,31 @@ demo: $(STAMP)
 	cat out/duffing.json
 	@echo "figure: out/duffing.png"
 
-# The C tests compile with gcc and clang and run valgrind: install what is missing (as root,
-# from the system packages); where that is not possible the tests skip clang/valgrind and say so.
+# The C tests compile with gcc and clang and run valgrind; the report tests open the HTML page
+# in headless chromium and compile the .tex with pdflatex (texlive-latex-base, ~25 s to install,
+# without its recommends). Install what is missing (as root, from the system packages); where
+# that is not possible the tests skip those checks and say so.  Each entry: COMMAND:PACKAGE.
+TOOLS := gcc:gcc clang:clang valgrind:valgrind chromium:chromium pdflatex:texlive-latex-base
+NO_RECOMMENDS := texlive-latex-base
+
 tools:
-	@for t in gcc clang valgrind; do \
+	@for tp in $(TOOLS); do \
+	  t=$${tp%%:*}; p=$${tp#*:}; opt=; \
+	  case " $(NO_RECOMMENDS) " in *" $$p "*) opt=--no-install-recommends;; esac; \
 	  command -v $$t >/dev/null 2>&1 && continue; \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-	    echo "installing $$t"; \
-	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$t >/dev/null) \
-	      || echo "could not install $$t: its tests will be skipped"; \
+	    echo "installing $$p (for $$t)"; \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	      $$opt $$p >/dev/null) \
+	      || echo "could not install $$p: the tests that need $$t will be skipped"; \
 	  else echo "$$t is missing and cannot be installed here: its tests will be skipped"; fi; \
 	done
+
+# The README's screenshot: the Duffing report as headless chromium shows it
+docs/report.png: $(STAMP) tools templates/report/report.html.j2 templates/report/report.css
+	mkdir -p out
+	SOURCE_DATE_EPOCH=1700000000 $(PY) -m dobc_sym report examples/duffing.toml -o out/duffing-report.html
+	$(PY) tests/chromium.py out/duffing-report.html docs/report.png 900 1400
 
 test: $(STAMP) tools
 	$(PY) -m pytest -q
@@ -42,6 +56,7 @@ bench: $(STAMP)
 	$(PY) bench/casadi_backend.py
 	$(PY) bench/simulate.py
 	$(PY) bench/c_step.py
+	$(PY) bench/report.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -127,7 +127,8 @@ class Browser:
     def open(self, url: str, width: int, height: int = 900) -> dict:
         """Load ``url`` in a window ``width`` × ``height`` CSS pixels and return what it shows:
         the probe's values, ``console`` (error messages), ``requests`` (URLs other than the
-        page and data: URIs), ``layout`` (Page.getLayoutMetrics) and ``png`` (a screenshot)."""
+        page and data: URIs), ``layout`` (Page.getLayoutMetrics), ``png`` (a screenshot of the
+        window) and ``pdf`` (the page printed on A4)."""
         target = self.send("Target.createTarget", {"url": "about:blank"})["targetId"]
         s = self.send("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
         self.events.clear()
@@ -143,6 +144,9 @@ class Browser:
                           session=s)["result"]["value"]
         png = base64.b64decode(self.send("Page.captureScreenshot", {"format": "png"},
                                          session=s)["data"])
+        pdf = base64.b64decode(self.send("Page.printToPDF", {"paperWidth": 8.27,
+                                                             "paperHeight": 11.69},
+                                         session=s)["data"])   # the print stylesheet, A4
         self.send("Target.closeTarget", {"targetId": target})
         out = json.loads(probe)
         mine = [e for e in self.events if e.get("sessionId") == s]
@@ -151,7 +155,7 @@ class Browser:
                            if e.get("method") == "Network.requestWillBeSent"
                            and e["params"]["request"]["url"] != url
                            and not e["params"]["request"]["url"].startswith("data:")]
-        out["layout"], out["png"] = layout, png
+        out["layout"], out["png"], out["pdf"] = layout, png, pdf
         return out
 
     def close(self) -> None:

@@ -102,13 +102,14 @@ def _model(design, exprs) -> Section:
              Item("g1", "g1(x)", "eq. 1", _vector(s.g1)),
              Item("g2", "g2(x)", "eq. 1", _vector(s.g2)),
              Item("h", "h(x)", "eq. 1", s.h)]
-    for sym, value in s.parameters.items():
-        items.append(Item(f"parameter.{sym.name}", f"parameter {sym.name}", "",
-                          sp.Eq(sym, value, evaluate=False)))
-    for x, (lo, hi) in s.domain.items():
-        items.append(Item(f"domain.{x.name}", f"domain of {x.name}", "",
-                          sp.Contains(x, sp.Interval(sp.Float(lo, 15), sp.Float(hi, 15)),
-                                      evaluate=False)))
+    if s.parameters:
+        items.append(Item("parameters", "parameters", "", sp.Tuple(
+            *(sp.Eq(sym, value, evaluate=False) for sym, value in s.parameters.items()))))
+    if s.domain:
+        items.append(Item("domain", "domain", "", sp.Tuple(
+            *(sp.Contains(x, sp.Interval(sp.Float(lo, 15), sp.Float(hi, 15)), evaluate=False)
+              for x, (lo, hi) in s.domain.items())),
+            "the box over which n0 and the denominators are certified"))
     for name, value in dict(getattr(s, "definitions", None) or {}).items():
         items.append(Item(f"definition.{name}", f"definition {name}", "", value))
     if s.alpha is not None:
