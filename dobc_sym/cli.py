@@ -162,9 +162,10 @@ def _report_options(r: argparse.ArgumentParser) -> None:
 def _report(args) -> int:
     # imported here, not at the top: this change of cli.py is only the report command's parser
     # entry, handler and dispatch (other parts of the file are edited elsewhere at the same time)
-    from .reporting import format_of, report
-    format_of(args.output)                 # the output is checked before the work
+    from .reporting import check_code, format_of, report
+    format_of(args.output)                 # the output and --code are checked before the work
     check_files({"report": args.output})
+    check_code(args.code)
     design = derive(_load(args), time_budget=_budget(args))
     _warn(args, design)
     report(design, args.output, simulation=not args.no_simulation, code=args.code)

@@ -35,6 +35,12 @@ def format_of(path: str | os.PathLike) -> str:
     return fmt
 
 
+def check_code(folder) -> None:
+    """Raise OutputError unless ``folder`` (``--code``) is a folder whose files can be listed."""
+    if folder is not None:
+        document.code_listing(folder)
+
+
 def report_files(design, fmt: str, *, simulation: bool = True, code=None,
                  name: str | None = None, limit: int = SIZE_LIMIT) -> dict[str, bytes]:
     """{file name: bytes} of the report of ``design`` in ``fmt`` ("md", "tex", "html"): the
@@ -72,4 +78,4 @@ def report(design, path_or_format: str | os.PathLike, *, simulation: bool = True
     return None
 
 
-__all__ = ["FORMATS", "format_of", "report", "report_files"]
+__all__ = ["FORMATS", "check_code", "format_of", "report", "report_files"]
