@@ -33,7 +33,8 @@ def test_a_matrix_that_loses_definiteness_names_the_point():
     # singular exactly at the centre: said, and not claimed negative
     D = sp.Matrix([[x1, 0], [0, 1]])
     with pytest.raises(NotPositive, match=r"comes within rounding of zero at x1 = 0: its "
-                                          r"smallest eigenvalue is 0; D\(x\) is singular there"):
+                                          r"smallest eigenvalue is 0; D\(x\) is singular or "
+                                          r"nearly so there"):
         min_eigenvalue(D, {x1: (-1, 1)}, {}, what="P0 D(x)", singular=D)
 
 

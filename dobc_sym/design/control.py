@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from ..errors import DerivationError
-from ..budget import limited
+from ..budget import BudgetExceeded, limited
 from ..symbolic.certify import Vanishes, bound_abs, check_denominators, denominators
 from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.lie import (Undecided, constant_value, is_identically_zero, lie_derivative,
@@ -56,8 +56,8 @@ def matching(system, graph: Graph) -> Matching:
     return Matching(True, g0, f"g0 = g2[{pivot}]/g1[{pivot}] solves g1·g0 = g2")
 
 
-def composite_law(system, match: Matching, alpha: sp.Expr | None, beta: sp.Expr | None,
-                  beta_kind: str) -> sp.Expr | None:
+def composite_law(system, match: Matching, alpha: sp.Expr | None,
+                  beta: sp.Expr | None) -> sp.Expr | None:
     """u = α(x) + β(x)·ŵ (eq. 8), when there is a baseline α."""
     if alpha is None:
         return None
@@ -117,7 +117,9 @@ def input_relative_degree(system, graph: Graph, chain, *, required: bool,
                   what=shown, tolerance=1e9, need_upper=False, seconds=seconds)
     except Vanishes as exc:
         return uncertified(str(exc), ": the feedback-linearising law divides by it")
-    except DerivationError as exc:   # undecided, or past the time budget
+    except BudgetExceeded:           # the command's budget is spent: that stops everything
+        raise
+    except DerivationError as exc:   # undecided, or past this certificate's own time limit
         return uncertified(str(exc))
     return InputDegree(rd.rho, gain, True, "certified non-zero over the domain")
 
@@ -240,23 +242,26 @@ def zero_dynamics(system, r: int) -> dict | None:
 # --------------------------------------------------------------------------- the controller
 
 def _defined_over_domain(system, graph: Graph, label: str, expr, seconds: float) -> str | None:
-    """None when ``expr`` (g0 or beta) is certified defined over the [domain] box, or does not
-    depend on the state; else what is wrong, with the point (a warning: the observer stands)."""
-    if expr is None or not denominators(expr):
+    """None when ``expr`` (g0 or beta) is certified defined over the [domain] box, or none of its
+    denominators depends on the state; else what is wrong, with the point (a warning: the
+    observer stands)."""
+    if expr is None:
         return None
     try:
-        depends = state_dependence(expr, system, graph, label)
-        if not depends:
+        over = {x for den in denominators(expr)
+                for x in state_dependence(den, system, graph, f"a denominator of {label}")}
+        if not over:
             return None
-        missing = [x.name for x in depends if x not in system.domain]
+        missing = [x.name for x in system.states if x in over and x not in system.domain]
         if missing:
-            return (f"{label} = {expr} depends on the state and divides by an expression of it; "
-                    f"add a [domain] table with " + ", ".join(f"{m} = [lower, upper]"
-                                                            for m in missing)
+            return (f"{label} = {expr} divides by an expression of the state; add a [domain] "
+                    "table with " + ", ".join(f"{m} = [lower, upper]" for m in missing)
                     + " to certify that it is defined")
         check_denominators(system, {f"{label} = {expr}": expr}, seconds=seconds)
     except Vanishes as exc:
         return str(exc)
+    except BudgetExceeded:
+        raise
     except DerivationError as exc:
         return f"{label} = {expr} could not be certified defined over the domain: {exc}"
     return None
@@ -291,7 +296,7 @@ def controller(system, graph: Graph, chain, rho: int, match: Matching,
         alpha = system.alpha
     beta, beta_kind, beta_reason = disturbance_gain(system, chain, rho, inp.r, inp.gain,
                                                     coeffs, match, graph)
-    control = composite_law(system, match, alpha, beta, beta_kind)
+    control = composite_law(system, match, alpha, beta)
     warnings = []
     zd = None
     if inp.r is not None and inp.r < len(system.states):

@@ -153,7 +153,7 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
         raise diagnose(expr, root, fixed, what, [c0])
     v0, _ = value_at(c0)
 
-    def fail(point: Mapping, v: float | None, other: Mapping):
+    def fail(point: Mapping, other: Mapping):
         seen.append(dict(point))
         raise diagnose(expr, root, fixed, what, [other, *seen[-20:]])
 
@@ -179,7 +179,7 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
                 return bound, best_p
             if small(b):
                 c = centre(b)
-                fail(c, value_at(c)[0], c0)
+                fail(c, c0)
             if time.monotonic() > deadline or count > max_boxes:
                 raise DerivationError(
                     f"could not certify {what} over the domain within the budget "
@@ -188,7 +188,7 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
                 c = centre(half)
                 v, s = value_at(c)
                 if s != sign:
-                    fail(c, v, c0)
+                    fail(c, c0)
                 if (lower and abs(v) < best_v) or (not lower and abs(v) > best_v):
                     best_v, best_p = abs(v), c
                 push(half)
@@ -235,5 +235,10 @@ def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 6
                           tolerance=1e9, need_upper=False, seconds=seconds)
             except Vanishes as exc:
                 reason = undefined_reason(expr, box, values)
-                text = f"{where} {reason}" if reason else f"{exc}: {where} is not defined there"
+                if reason:
+                    text = f"{where} {reason}"
+                elif exc.point:        # a point where the denominator is zero, found exactly
+                    text = f"{exc}: {where} is not defined there"
+                else:
+                    text = f"{exc} ({where} divides by it)"
                 raise Vanishes(text, exc.point) from None

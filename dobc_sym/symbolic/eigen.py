@@ -109,7 +109,8 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
         count += 1
         got = _box_matrices(entries, q, b, fixed)
         if got is None:
-            raise NotPositive(f"{what} is not defined everywhere in the box {format_point(b)}", b)
+            raise NotPositive(f"{what} could not be enclosed over the box {format_point(b)} (an "
+                              "entry is undefined there, or its interval overestimates)", b)
         centre, c, r = got
         lower, at_centre = _lower(c, r)
         if at_centre < best:
@@ -156,7 +157,7 @@ def _failure(sym: sp.Matrix, singular: sp.Matrix | None, point: Mapping, fixed: 
         if np.all(np.isfinite(d)):
             cond = np.linalg.cond(d)
             if not math.isfinite(cond) or cond > 1e12:
-                text += "; D(x) is singular there"
+                text += f"; D(x) is singular or nearly so there (condition number {cond:.3g})"
     return NotPositive(text, point)
 
 

@@ -10,7 +10,7 @@ from sympy import Pow, S
 from ..budget import limited
 from .. import functions
 from ..errors import DerivationError
-from .certify import point_enclosure
+from .enclosure import point_enclosure
 from .graph import CANONICAL_LIMIT, Graph, add, canonical, fold, mul, substitute
 
 def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[sp.Expr],
@@ -59,7 +59,7 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
                 if da is not S.Zero:
                     try:
                         partial = spec.partial(e, i)
-                    except Exception:  # sympy raises ArgumentIndexError or others
+                    except (sp.ArgumentIndexError, NotImplementedError, TypeError, ValueError):
                         raise DerivationError(f"cannot differentiate {type(e).__name__}") from None
                     if partial.has(sp.Derivative, sp.Subs, sp.DiracDelta):
                         raise DerivationError(f"cannot differentiate {e} in closed form")
@@ -125,7 +125,7 @@ def is_identically_zero(expr: sp.Expr, system, graph: Graph, what: str,
         if value.is_zero is False:
             return False
     evaluated = 0
-    for point in sample_points(system, 24, seed=20040901 + evaluated):
+    for point in sample_points(system, 24, seed=20040901):
         box = point_enclosure(expr, point)
         if box is None:
             continue  # not defined at this point
@@ -138,7 +138,8 @@ def is_identically_zero(expr: sp.Expr, system, graph: Graph, what: str,
         values = exact_parameter_values(system)
         simp = simplify or sp.simplify
         with limited(f"proving {what} identically zero"):
-            for candidate in (canonical(expr), canonical(expr).xreplace(values)):
+            rebuilt = canonical(expr)
+            for candidate in (rebuilt, rebuilt.xreplace(values)):
                 if sp.expand(candidate).is_zero is True or simp(candidate).is_zero is True:
                     return True
     if not evaluated:
@@ -147,8 +148,8 @@ def is_identically_zero(expr: sp.Expr, system, graph: Graph, what: str,
             f"24 points sampled in the domain (at the model's parameter values) and does not "
             f"simplify to 0")
     raise Undecided(
-        f"cannot decide whether {what} is identically zero: it is zero within rounding at "
-        f"{evaluated} random point(s) but does not simplify to 0")
+        f"cannot decide whether {what} is identically zero: its interval enclosure contains 0 "
+        f"at {evaluated} random point(s) and it does not simplify to 0")
 
 
 def exact_parameter_values(system) -> dict:
