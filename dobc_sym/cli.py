@@ -14,7 +14,7 @@ from .backends.base import BACKENDS, generate
 from .budget import scope
 from .design.derivation import derive
 from .design.discrete import DEFAULT as DEFAULT_DISCRETIZATION
-from .design.discrete import DISCRETIZATIONS, discretization
+from .design.discrete import CHOICES, DISCRETIZATIONS, discretization
 from .errors import DobcError, ModelError
 from .model import load_model
 from .output import check_directory, check_files, write_files
@@ -107,8 +107,7 @@ def _derive_options(d: argparse.ArgumentParser) -> None:
 
 
 #: the --discretization choices, the registry's, its default first
-_DISCRETIZATIONS = (DEFAULT_DISCRETIZATION,
-                    *(m for m in DISCRETIZATIONS if m != DEFAULT_DISCRETIZATION))
+_DISCRETIZATIONS = CHOICES
 
 
 def _generate_options(g: argparse.ArgumentParser) -> None:

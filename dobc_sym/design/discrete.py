@@ -104,6 +104,8 @@ DISCRETIZATIONS: Mapping[str, Discretization] = {d.name: d for d in (
 #: the method a sampled observer uses unless told otherwise
 DEFAULT = "lowpass"
 METHODS = tuple(DISCRETIZATIONS)
+#: the names as choices are offered: the default first
+CHOICES = (DEFAULT, *(m for m in METHODS if m != DEFAULT))
 
 
 def discretization(name: str) -> Discretization:

@@ -20,8 +20,8 @@ Return values of the int functions: the errors ``NAME_EDT`` (−1: dt < 0, infin
 (−3: a new value not finite, checked after the work and before any store: the new state is
 computed into locals and stored only when every value is finite), with which nothing changes;
 else 0 or the warning bits ``NAME_WDOMAIN`` (1: x outside the [domain] box) and ``NAME_WSTEP``
-(2: euler/rk4 with dt·|p0·n(x)| at or past the stability limit, :data:`STEP_LIMITS`, at the
-samples the step used); the results are computed and stored all the same.
+(2: euler/rk4 with dt·|p0·n(x)| at or past the stability limit of the registry,
+:mod:`dobc_sym.design.discrete`, at the samples the step used); the results are computed and stored all the same.
 
 How the straight-line code is made (each public function is one block, CSE'd over all of its
 outputs):
@@ -64,16 +64,10 @@ from .config import CConfig
 from .files import RETURN_CODES, render, template_env
 from .signatures import FunctionSpec, Param, function_specs
 
-#: how the int functions advance the observer between samples; the first is the default
-DISCRETIZATIONS = (discrete.DEFAULT, *(m for m in discrete.DISCRETIZATIONS
-                                       if m != discrete.DEFAULT))
+#: how the int functions advance the observer between samples (the registry's); the first is
+#: the default
+DISCRETIZATIONS = discrete.CHOICES
 DEFAULT_DISCRETIZATION = discrete.DEFAULT
-
-#: stability limits of dt·|p0·n(x)| for the error dynamics e' = -p0 n e (the test ż = -λz):
-#: |1 - h| < 1 for forward Euler, |1 - h + h²/2 - h³/6 + h⁴/24| < 1 for RK4 (h < 2.785293...,
-#: tested as 2.785); from the registry
-STEP_LIMITS = {m.name: m.step_limit for m in discrete.DISCRETIZATIONS.values()
-               if m.step_limit is not None}
 
 
 
@@ -104,6 +98,6 @@ files = generate_files
 
 __all__ = ["C_KEYWORDS", "CConfig", "DEFAULT_DISCRETIZATION",
            "DISCRETIZATIONS", "FIXED_NAMES", "FunctionSpec", "MATH_H", "Param", "RETURN_CODES",
-           "RESERVED", "STEP_LIMITS", "Block", "Dag", "Named", "Output", "c_field_name",
+           "RESERVED", "Block", "Dag", "Named", "Output", "c_field_name",
            "c_identifiers", "c_number", "count_ops", "domain_box", "emit", "files", "function_specs", "generate_files",
            "template_env"]
