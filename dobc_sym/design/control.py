@@ -257,7 +257,7 @@ def _defined_over_domain(system, graph: Graph, label: str, expr, seconds: float)
             return (f"{label} = {expr} divides by an expression of the state; add a [domain] "
                     "table with " + ", ".join(f"{m} = [lower, upper]" for m in missing)
                     + " to certify that it is defined")
-        check_denominators(system, {f"{label} = {expr}": expr}, seconds=seconds)
+        check_denominators(system, {label: expr}, seconds=seconds)
     except Vanishes as exc:
         return str(exc)
     except BudgetExceeded:

@@ -174,8 +174,8 @@ def _model_fields(system: ControlAffineSystem) -> dict[str, sp.Expr]:
     fields = {}
     for key in ("f", "g1", "g2"):
         for i, e in enumerate(getattr(system, key)):
-            fields[f"dynamics.{key}[{i}] = {e}"] = e
-    fields[f"dynamics.h = {system.h}"] = system.h
+            fields[f"dynamics.{key}[{i}]"] = e
+    fields["dynamics.h"] = system.h
     if system.alpha is not None:
         fields["controller.alpha"] = system.alpha
     return fields

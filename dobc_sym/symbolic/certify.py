@@ -218,8 +218,10 @@ def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 6
     """
     states = set(system.states)
     values = dict(system.parameter_values)
-    for where, expr in fields.items():
+    for name, expr in fields.items():
+        where = None                     # "field = expression", printed only for a message
         for den in denominators(expr):
+            where = where or f"{name} = {expr}"
             over = sorted((s for s in den.free_symbols if s in states), key=lambda s: s.name)
             if not over:
                 at = {k: exact(v) for k, v in values.items() if k in den.free_symbols}
