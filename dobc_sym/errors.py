@@ -42,3 +42,8 @@ class CodegenError(DobcError):
 
 class OutputError(ModelError):
     """An output cannot be written where it was asked for; nothing was half-written."""
+
+
+class CodegenWarning(UserWarning):
+    """A backend wrote its output but left something out (a binary it could not build); the
+    command prints it as ``warning: FILE: …`` and exits 0."""

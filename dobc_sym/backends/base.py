@@ -49,15 +49,19 @@ BACKENDS: Mapping[str, Backend] = {b.name: b for b in (
             fixed={"target": "casadi"}),
     Backend("casadi-c", "CasADi's generated C", "dobc_sym.backends.casadi",
             fixed={"target": "casadi-c"}),
+    Backend("fmu", "an FMI 2.0 co-simulation FMU of the C (NAME.fmu, with a binary built here "
+            "unless --source-only)", "dobc_sym.backends.fmu",
+            options=("discretization", "source_only")),
 )}
 
 
 def generate(design, target: str, out=None, *, force: bool = False,
              **options) -> dict[str, bytes]:
-    """The files of ``target`` ("c", "casadi", "casadi-c") for ``design`` as {name: bytes};
+    """The files of ``target`` ("c", "casadi", "casadi-c", "fmu") for ``design`` as {name: bytes};
     with ``out`` (a folder), also written there atomically, as ``dobc-sym generate --out`` does
     (an earlier dobc-sym output is replaced whole; a folder with other files needs ``force``).
-    ``options`` are the target's (``discretization=`` for "c")."""
+    ``options`` are the target's (``discretization=`` for "c" and "fmu", ``source_only=`` for
+    "fmu")."""
     files = backend(target).files(design, **options)
     if out is not None:
         from .. import __version__  # here: the package's __init__ imports this module

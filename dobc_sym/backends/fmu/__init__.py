@@ -1,0 +1,182 @@
+"""The observer and controller as an FMU: ``dobc-sym generate MODEL --target fmu``.
+
+:func:`generate_files` returns ``{NAME.fmu: bytes}``: a zip (FMI 2.0, co-simulation) with
+
+* ``modelDescription.xml`` (``templates/fmu/modelDescription.xml.j2``): the variables of
+  :mod:`.variables`, named as in the model file: the measured states and the references as
+  inputs, the control input and ``w_hat`` as outputs, every parameter and p0 as tunable
+  parameters with the model's values, and ``status``, ``domain_warning``, ``step_warning``;
+* ``sources/``: the C target's files (:func:`dobc_sym.backends.c.generate_files`, the same
+  bytes as ``--target c``) and ``NAME_fmi2.c`` (``templates/fmu/NAME_fmi2.c.j2``), the FMI
+  functions around ``NAME_dobc_step``, listed in ``<SourceFiles>``;
+* ``binaries/linux64/NAME.so`` (``darwin64``/``.dylib`` on a Mac): built here with the
+  system C compiler against FMPy's FMI 2.0 headers, unless ``source_only``; where that is not
+  possible (no compiler, no FMPy, a platform FMI 2.0 does not name) a
+  :class:`~dobc_sym.errors.CodegenWarning` says why and the FMU has sources only.
+
+The output is deterministic: the GUID is a UUID (version 5) of the SHA-256 of the sources and
+the model description, the zip entries have a fixed order, time stamp and mode.  Nothing from a
+path reaches the FMU (:mod:`dobc_sym.provenance`).
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import math
+import uuid
+import warnings
+import zipfile
+from pathlib import Path
+from xml.sax.saxutils import escape
+
+import jinja2
+
+from ... import __version__
+from ...errors import CodegenWarning
+from ...provenance import provenance
+from .. import c as c_target
+from . import build
+from .variables import W_HAT, structure, variables
+
+#: the namespace of the GUIDs (a UUID of its own, so no other tool's names collide)
+NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "urn:dobc-sym:fmu")
+
+#: every zip entry's time stamp (the earliest a zip can hold) and Unix mode
+ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+ZIP_MODE = 0o644
+
+
+def template_env() -> jinja2.Environment:
+    """Jinja2 for templates/fmu: from the installed package first, else the source tree."""
+    loaders: list[jinja2.BaseLoader] = []
+    try:
+        loaders.append(jinja2.PackageLoader("dobc_sym.templates", "fmu"))
+    except (ImportError, ValueError):   # the source tree: dobc_sym.templates is not a package
+        pass
+    loaders.append(jinja2.FileSystemLoader(
+        str(Path(__file__).resolve().parents[3] / "templates" / "fmu")))
+    env = jinja2.Environment(loader=jinja2.ChoiceLoader(loaders), trim_blocks=True,
+                             lstrip_blocks=True, undefined=jinja2.StrictUndefined,
+                             keep_trailing_newline=True, autoescape=False)
+    env.filters["x"] = lambda text: escape(str(text), {'"': "&quot;"})
+    return env
+
+
+def _experiment(system) -> list[tuple[str, str]]:
+    """DefaultExperiment from the model's [simulation] t_final and dt, where it gives them."""
+    table = system.simulation or {}
+    out = [("startTime", "0.0")]
+    for key, attr in (("t_final", "stopTime"), ("dt", "stepSize")):
+        value = table.get(key)
+        if isinstance(value, (int, float)) and not isinstance(value, bool) \
+                and math.isfinite(value) and value > 0:
+            out.append((attr, repr(float(value))))
+    return out if len(out) > 1 else []
+
+
+def _context(design, csources: dict[str, str], discretization: str) -> dict:
+    system = design.system
+    name = system.name
+    rows = variables(design, csources[f"{name}_dobc.h"])
+    origin = provenance(system)
+    has_ctrl = design.control is not None
+
+    def macro(v):
+        if v.causality == "parameter":
+            return f"P_{v.name}"
+        if v.name == W_HAT:
+            return "W_HAT"
+        if v.name == system.input.name:
+            return "U"
+        kind = "X" if v.vr < len(system.states) else "R"
+        return f"{kind}_{v.name}"
+
+    reals = [{**v.__dict__, "macro": macro(v)} for v in rows if v.type == "Real"]
+    refs = [v for v in reals if v["macro"].startswith("R_")]
+    by_name = {v.name: v for v in rows}
+    sha = f", model file SHA-256 {origin.sha256}" if origin.sha256 else ""
+    return {
+        "name": name, "version": __version__, "source": origin.text,
+        "source_sha256": origin.sha256, "discretization": discretization,
+        "has_control": has_ctrl, "variables": rows, "reals": reals,
+        "params": [v for v in reals if v["causality"] == "parameter"],
+        "outputs": [v for v in reals if v["causality"] == "output"],
+        "refs_arg": f"&d->real[VR_{refs[0]['macro']}]" if refs else "NULL",
+        "u_macro": "U", "status_vr": by_name["status"].vr,
+        "domain_vr": by_name["domain_warning"].vr, "step_vr": by_name["step_warning"].vr,
+        "structure": structure(rows), "experiment": _experiment(system),
+        "sources": [f"{name}_dobc.c", f"{name}_fmi2.c"],
+        "description": (f"Nonlinear disturbance observer (Chen and Guo 2004){' and DOBC law' if has_ctrl else ''} "
+                        f"of the model {name}, from {origin.text}{sha}; discretization "
+                        f"{discretization}; one communication point is one sample"),
+    }
+
+
+def _render(ctx: dict, guid: str) -> tuple[str, str]:
+    env = template_env()
+    ctx = {**ctx, "guid": guid}
+    return (env.get_template("modelDescription.xml.j2").render(**ctx),
+            env.get_template("NAME_fmi2.c.j2").render(**ctx))
+
+
+def guid_of(texts: dict[str, str]) -> str:
+    """``{UUID}``: version 5 in :data:`NAMESPACE` of the SHA-256 of ``texts`` (names and
+    contents, in name order)."""
+    digest = hashlib.sha256()
+    for key in sorted(texts):
+        for part in (key, texts[key]):
+            data = part.encode("utf-8")
+            digest.update(len(data).to_bytes(8, "big") + data)
+    return "{" + str(uuid.uuid5(NAMESPACE, digest.hexdigest())) + "}"
+
+
+def archive(entries: dict[str, bytes]) -> bytes:
+    """The zip of ``entries`` in their order, each with :data:`ZIP_TIME` and :data:`ZIP_MODE`:
+    the same entries give the same bytes."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        for name, data in entries.items():
+            info = zipfile.ZipInfo(name, date_time=ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.create_system = 3
+            info.external_attr = ZIP_MODE << 16
+            zf.writestr(info, data, compresslevel=9)
+    return buf.getvalue()
+
+
+def generate_files(design, discretization: str = c_target.DEFAULT_DISCRETIZATION, *,
+                   source_only: bool = False) -> dict[str, bytes]:
+    """The FMU target: ``{NAME.fmu: bytes}`` for ``design`` (see the module's text).
+
+    ``discretization`` is the C target's (how the observer advances between samples);
+    ``source_only`` leaves the binary out.  Without it, a binary that cannot be built here
+    (:func:`.build.missing`) is a CodegenWarning and the FMU has sources only; a compiler that
+    fails is a CodegenError.  Nothing is written here.
+    """
+    csources = c_target.generate_files(design, discretization)
+    name = design.system.name
+    ctx = _context(design, csources, discretization)
+    draft = _render(ctx, "")
+    guid = guid_of({**csources, "modelDescription.xml": draft[0], f"{name}_fmi2.c": draft[1]})
+    xml, wrapper = _render(ctx, guid)
+    sources = {f"{name}_dobc.h": csources[f"{name}_dobc.h"],
+               f"{name}_dobc.c": csources[f"{name}_dobc.c"], f"{name}_fmi2.c": wrapper}
+    entries = {"modelDescription.xml": xml.encode("utf-8"),
+               **{f"sources/{k}": v.encode("utf-8") for k, v in sources.items()},
+               "sources/README.md": csources["README.md"].encode("utf-8")}
+    if not source_only:
+        why = build.missing()
+        if why is None:
+            folder, suffix = build.fmi_platform()
+            entries[f"binaries/{folder}/{name}{suffix}"] = build.build(sources, name)
+        else:
+            warnings.warn(f"{why}: {name}.fmu has sources only (an importing tool can build "
+                          f"them; --source-only says so without this warning)", CodegenWarning,
+                          stacklevel=2)
+    return {f"{name}.fmu": archive(entries)}
+
+
+#: the backend protocol's entry point (:mod:`dobc_sym.backends.base`)
+files = generate_files
+
+__all__ = ["NAMESPACE", "archive", "files", "generate_files", "guid_of", "template_env"]
