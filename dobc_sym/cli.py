@@ -15,7 +15,7 @@ from .budget import scope
 from .design.derivation import derive
 from .design.discrete import DEFAULT as DEFAULT_DISCRETIZATION
 from .design.discrete import DISCRETIZATIONS, discretization
-from .errors import DobcError, ModelError
+from .errors import CodegenWarning, DobcError, ModelError
 from .model import load_model
 from .output import check_directory, check_files, write_files
 from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
@@ -112,12 +112,22 @@ def _generate_options(g: argparse.ArgumentParser) -> None:
     # and main() returns 2 rather than argparse exiting)
     g.add_argument("--discretization", default=None,
                    metavar="{" + ",".join(_DISCRETIZATIONS) + "}",
-                   help=f"observer update of the generated C (--target c; default "
+                   help=f"observer update of the generated C (--target "
+                        f"{_targets_taking('discretization')}; default "
                         f"{DEFAULT_DISCRETIZATION}): " + "; ".join(
                             f"{d.name}: {d.summary}" for d in
                             (DISCRETIZATIONS[m] for m in _DISCRETIZATIONS)))
+    g.add_argument("--source-only", action="store_true", default=None,
+                   help=f"--target {_targets_taking('source_only')}: leave the binary out (an "
+                        f"importing tool builds the sources); without it a binary is built "
+                        f"with the system C compiler, and a missing compiler is a warning")
     g.add_argument("--force", action="store_true",
                    help="write into a folder that holds files dobc-sym did not write")
+
+
+def _targets_taking(option: str) -> str:
+    """The targets whose registry entry takes ``option``: "c and fmu"."""
+    return " and ".join(b.name for b in BACKENDS.values() if option in b.options)
 
 
 def _simulate_options(s: argparse.ArgumentParser) -> None:
@@ -173,11 +183,13 @@ def _budget(args) -> float:
 
 def _generate(args) -> int:
     check_directory(args.out, force=args.force, backend=args.target)  # before the work
-    options = {"discretization": args.discretization} if args.discretization is not None else {}
+    options = {key: value for key, value in (("discretization", args.discretization),
+                                             ("source_only", args.source_only))
+               if value is not None}
     for key in options:
         if key not in BACKENDS[args.target].options:
-            takes = [b.name for b in BACKENDS.values() if key in b.options]
-            raise ModelError(f"--{key} applies to --target {' and '.join(takes)} only")
+            flag = "--" + key.replace("_", "-")
+            raise ModelError(f"{flag} applies to --target {_targets_taking(key)} only")
     if args.discretization is not None:
         try:
             discretization(args.discretization)
@@ -185,7 +197,8 @@ def _generate(args) -> int:
             raise e.located(field="--discretization") from None
     design = derive(_load(args), time_budget=_budget(args))
     _warn(args, design)
-    files = generate(design, args.target, out=args.out, force=args.force, **options)
+    with _warnings_to_stderr(args, CodegenWarning):
+        files = generate(design, args.target, out=args.out, force=args.force, **options)
     print(f"wrote {len(files)} files to {args.out}: {', '.join(sorted(files))}")
     return 0
 
@@ -264,13 +277,15 @@ def _limits(args, scenario) -> dict:
 
 
 @contextmanager
-def _warnings_to_stderr(args):
-    """The simulation's warnings (a run diverged, left the domain) as `warning: FILE: …`."""
+def _warnings_to_stderr(args, category=None):
+    """The simulation's warnings (a run diverged, left the domain), or those of ``category``
+    (a backend's), as `warning: FILE: …`."""
+    category = category or sim.SimulationWarning
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", sim.SimulationWarning)
+        warnings.simplefilter("always", category)
         yield
     for w in caught:
-        if issubclass(w.category, sim.SimulationWarning):
+        if issubclass(w.category, category):
             print(f"warning: {args.model}: {_one_line(str(w.message))}", file=sys.stderr)
         else:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)

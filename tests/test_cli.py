@@ -83,7 +83,7 @@ def test_generate_from_python_matches_the_command(duffing_path, tmp_path):
     from dobc_sym.errors import CodegenError
 
     design = dobc_sym.derive(dobc_sym.load_model(duffing_path))
-    assert set(BACKENDS) == {"c", "casadi", "casadi-c"}
+    assert set(BACKENDS) == {"c", "casadi", "casadi-c", "fmu"}
     files = dobc_sym.generate(design, "c", discretization="euler")
     assert sorted(files) == ["README.md", "duffing_dobc.c", "duffing_dobc.h"]
     assert all(isinstance(v, bytes) for v in files.values())
@@ -94,7 +94,7 @@ def test_generate_from_python_matches_the_command(duffing_path, tmp_path):
     assert all((out / k).read_bytes() == v for k, v in files.items())
     written = dobc_sym.generate(design, "casadi", out=tmp_path / "ca")
     assert sorted(p.name for p in (tmp_path / "ca").iterdir()) == sorted([*written, ".dobc-sym.json"])
-    with pytest.raises(CodegenError, match="unknown target 'fmu'"):
-        dobc_sym.generate(design, "fmu")
+    with pytest.raises(CodegenError, match="unknown target 'fmi'"):
+        dobc_sym.generate(design, "fmi")
     with pytest.raises(CodegenError, match="takes no options, not 'discretization'"):
         dobc_sym.generate(design, "casadi", discretization="euler")

@@ -65,5 +65,5 @@ def test_unknown_discretization_is_one_line_exit_2(capsys, duffing_path, tmp_pat
 def test_discretization_for_another_target_is_still_refused(capsys, duffing_path, tmp_path):
     assert main(["generate", str(duffing_path), "--target", "casadi", "--out",
                  str(tmp_path / "o"), "--discretization", "euler"]) == 2
-    assert re.fullmatch(r"error: .*duffing.toml: --discretization applies to --target c only\n",
+    assert re.fullmatch(r"error: .*duffing.toml: --discretization applies to --target c and fmu only\n",
                         capsys.readouterr().err)
