@@ -24,6 +24,12 @@ def test_pip_install_dot_works(tmp_path):
                          capture_output=True, text=True, cwd=tmp_path, env=env)
     assert res.returncode == 0 and "relative degree rho (w to h)      : 2" in res.stdout
     assert (target / "bin" / "dobc-sym").exists()
+    res = subprocess.run([sys.executable, "-m", "dobc_sym", "generate",
+                          str(ROOT / "examples" / "duffing.toml"), "--target", "fmu",
+                          "--source-only", "--out", str(tmp_path / "fmu")],
+                         capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert res.returncode == 0, res.stderr       # templates/fmu came with the package
+    assert (tmp_path / "fmu" / "duffing.fmu").is_file()
 
 
 def eval_list(text):

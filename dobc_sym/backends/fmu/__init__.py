@@ -100,7 +100,7 @@ def _context(design, csources: dict[str, str], discretization: str) -> dict:
         "source_sha256": origin.sha256, "discretization": discretization,
         "has_control": has_ctrl, "variables": rows, "reals": reals,
         "params": [v for v in reals if v["causality"] == "parameter"],
-        "outputs": [v for v in reals if v["causality"] == "output"],
+        "outputs": [v for v in rows if v.causality == "output"],
         "refs_arg": f"&d->real[VR_{refs[0]['macro']}]" if refs else "NULL",
         "u_macro": "U", "status_vr": by_name["status"].vr,
         "domain_vr": by_name["domain_warning"].vr, "step_vr": by_name["step_warning"].vr,
