@@ -155,18 +155,13 @@ def test_fmpy_builds_the_source_fmu(duffing, source_fmu, tmp_path):
     assert np.max(np.abs(a[:, 1:3] - b[:, 1:3])) <= 1e-12
 
 
+# a damped pendulum observed from its angle, no [controller]
 OBSERVER_ONLY = """
 name = "obs"
-states = ["x1", "x2"]
-[parameters]
-k = 2.0
-[dynamics]
-f = ["x2", "-k*sin(x1)"]
-g1 = ["0", "1"]
-g2 = ["0", "1"]
-h = "x1"
-[observer]
-p0 = 3.0
+states = ["q", "v"]
+parameters = {k = 2.0, b = 0.3}
+dynamics = {f = ["v", "-k*sin(q) - b*v"], g1 = ["0", "1"], g2 = ["0", "1"], h = "q"}
+observer = {p0 = 3.0}
 """
 
 
@@ -194,13 +189,13 @@ def test_observer_without_controller(tmp_path):
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    x, h, w, u = np.array([0.1, 0.0]), 0.01, 0.5, 0.2
+    x, h, w, u = np.array([0.1, 0.0]), 0.01, 0.5, 0.2   # q, v; the step; the load; the input
     for k in range(400):          # 4 s: exp(-12) of the initial error is left
-        fmu.setReal([v["x1"].valueReference, v["x2"].valueReference, v["u"].valueReference],
+        fmu.setReal([v["q"].valueReference, v["v"].valueReference, v["u"].valueReference],
                     [x[0], x[1], u])
         w_hat = fmu.getReal([v["w_hat"].valueReference])[0]
         for _ in range(10):       # the plant: 10 Euler substeps
-            x = x + h / 10 * np.array([x[1], -2.0 * math.sin(x[0]) + u + w])
+            x = x + h / 10 * np.array([x[1], -2.0 * math.sin(x[0]) - 0.3 * x[1] + u + w])
         fmu.doStep(k * h, h)
     assert w_hat == pytest.approx(w, abs=1e-3)
     fmu.terminate()

@@ -106,9 +106,11 @@ def _context(design, csources: dict[str, str], discretization: str) -> dict:
         "domain_vr": by_name["domain_warning"].vr, "step_vr": by_name["step_warning"].vr,
         "structure": structure(rows), "experiment": _experiment(system),
         "sources": [f"{name}_dobc.c", f"{name}_fmi2.c"],
-        "description": (f"Nonlinear disturbance observer (Chen and Guo 2004){' and DOBC law' if has_ctrl else ''} "
-                        f"of the model {name}, from {origin.text}{sha}; discretization "
-                        f"{discretization}; one communication point is one sample"),
+        "step_function": f"{name}_dobc_step" if has_ctrl else f"{name}_observer_update",
+        "description": (f"Nonlinear disturbance observer (Chen and Guo 2004)"
+                        f"{' and DOBC law' if has_ctrl else ''} of the model {name}, from "
+                        f"{origin.text}{sha}; discretization {discretization}; one "
+                        f"communication point is one sample"),
     }
 
 
