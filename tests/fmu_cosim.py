@@ -140,7 +140,8 @@ def ramp_error(rows: np.ndarray, lo: float, hi: float) -> tuple[float, float]:
 def exercise(unzipdir) -> dict:
     """Every other path of the FMI functions, with what each gave: FMU states (get, set,
     serialise) replay a step exactly; an input that is not finite, a state outside [domain],
-    calls the FMU refuses, a wrong GUID, a reset."""
+    calls the FMU refuses, a wrong GUID, a reset.  One function of about 85 lines on purpose:
+    it walks one instance through the FMI state machine in order, each step needing the last."""
     from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
     from fmpy.fmi1 import FMICallException
