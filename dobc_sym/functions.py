@@ -41,6 +41,9 @@ class Function:
     casadi: str | None                           # attribute of the casadi module
     parity: str | None = None                    # "odd": f(-a) = -f(a), "even": f(-a) = f(a)
     partial: Callable[[sp.Function, int], sp.Expr] = _partial   # ∂f/∂(argument i)
+    #: what the function needs of its arguments to be defined: ("divides by", d) (d ≠ 0) or
+    #: ("takes the logarithm of", a) (a > 0), for the certificates' witnesses
+    requires: Callable[..., list] = lambda *args: []
 
 
 def _tan(x):
@@ -62,9 +65,11 @@ def _atan2(y, x):
 _ENTRIES = (
     Function("sin", sp.sin, 1, sp.sin, iv.sin, "sin", "sin", "odd"),
     Function("cos", sp.cos, 1, sp.cos, iv.cos, "cos", "cos", "even"),
-    Function("tan", sp.tan, 1, sp.tan, _tan, "tan", "tan", "odd"),
+    Function("tan", sp.tan, 1, sp.tan, _tan, "tan", "tan", "odd",
+             requires=lambda a: [("divides by", sp.cos(a))]),
     Function("exp", sp.exp, 1, sp.exp, iv.exp, "exp", "exp"),
-    Function("log", sp.log, 1, sp.log, I.log, "log", "log"),
+    Function("log", sp.log, 1, sp.log, I.log, "log", "log",
+             requires=lambda a: [("takes the logarithm of", a)]),
     Function("sqrt", sp.sqrt, 1, None, None, None, None),
     Function("tanh", sp.tanh, 1, sp.tanh, _tanh, "tanh", "tanh", "odd"),
     Function("sinh", sp.sinh, 1, sp.sinh, lambda x: (iv.exp(x) - iv.exp(-x)) / 2, "sinh", "sinh",

@@ -16,7 +16,7 @@ import pytest
 
 import dobc_sym
 from dobc_sym.backends import c as cgen
-from dobc_sym.codegen.cnames import RESERVED, c_identifiers
+from dobc_sym.cnames import RESERVED, c_identifiers
 
 GCC, CLANG, GXX = shutil.which("gcc"), shutil.which("clang"), shutil.which("g++")
 WARN = ["-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion", "-Wshadow"]

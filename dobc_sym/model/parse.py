@@ -77,7 +77,7 @@ def number(value: object, *, what: str) -> sp.Expr:
         if abs(value).bit_length() > 1023 or not math.isfinite(float(value)):
             raise ModelError(f"{what} is too large (it must be a finite double, below 1.8e308)")
         return sp.Integer(value)
-    return _exact(value)
+    return exact_decimal(value)
 
 
 def _shown(value: sp.Expr) -> str:
@@ -97,7 +97,7 @@ def _finite_constant(value: sp.Expr, text: str) -> None:
         raise ModelError(f"{text!r}: the constant is not a finite double (it overflows)")
 
 
-def _exact(value: float) -> sp.Rational:
+def exact_decimal(value: float) -> sp.Rational:
     """The decimal a float was written as, exactly: 0.1 is 1/10, 5.0 is 5."""
     frac = Fraction(repr(value))
     return sp.Rational(frac.numerator, frac.denominator)
@@ -113,7 +113,7 @@ def _literal(value: object, text: str) -> sp.Expr:
         return sp.Integer(value)
     if not math.isfinite(value):
         raise ModelError(f"{text!r}: the number is not finite")
-    return _exact(value)  # decimal literals are kept exact: 0.1 is 1/10, not the nearest double
+    return exact_decimal(value)  # decimal literals are kept exact: 0.1 is 1/10, not the nearest double
 
 
 def _check_power(base: sp.Expr, exp: sp.Expr, text: str) -> None:

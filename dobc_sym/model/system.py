@@ -16,7 +16,7 @@ from typing import Any, Mapping, Sequence
 
 import sympy as sp
 
-from ..codegen.cnames import C_KEYWORDS
+from ..cnames import C_KEYWORDS, is_c_identifier
 from ..errors import ModelError
 from .parse import check_name, number
 from .write import to_toml as _to_toml
@@ -51,6 +51,15 @@ def argument_of(field: str | None) -> str | None:
         if field.startswith(key + "["):
             return _ARGUMENTS[key] + field[len(key):]
     return field
+
+
+def check_definition_name(name: Any, declared) -> str:
+    """A definition's name: a valid name that no state, parameter, input, disturbance or
+    reference already has (one rule for model files and the Python API)."""
+    check_name(name, what="definition")
+    if name in declared:
+        raise ModelError(f"the definition {name!r} shadows the declared name {name!r}")
+    return name
 
 
 @contextlib.contextmanager
@@ -191,10 +200,9 @@ class ControlAffineSystem:
             object.__setattr__(self, key, value)
 
     def _check_name(self) -> None:
-        if not isinstance(self.name, str) or not self.name.isidentifier() or not self.name.isascii():
-            raise ModelError(f"{self.name!r} is not a C identifier", field="name")
-        if self.name in C_KEYWORDS:
-            raise ModelError(f"{self.name!r} is a C keyword", field="name")
+        if not is_c_identifier(self.name):
+            what = "is a C keyword" if self.name in C_KEYWORDS else "is not a C identifier"
+            raise ModelError(f"{self.name!r} {what}", field="name")
         if len(self.name) > 48:
             raise ModelError(f"{self.name!r} is longer than 48 characters", field="name")
 
@@ -230,10 +238,10 @@ class ControlAffineSystem:
         """Named subexpressions (shown in reports; the fields hold them substituted)."""
         out = {}
         for name, expr in dict(self.definitions).items():
-            check_name(name, what="definition")
-            if name in seen:
-                raise ModelError(f"the definition {name!r} shadows the declared name {name!r}",
-                                 field="definitions")
+            try:
+                check_definition_name(name, seen)
+            except ModelError as exc:
+                raise exc.located(field="definitions") from None
             e = _expr(expr, f"definitions.{name}")
             _check_symbols(e, set(self.states) | set(self.parameters), f"definitions.{name}",
                            self.input, self.disturbance)

@@ -17,7 +17,7 @@ import sympy as sp
 from ..errors import ModelError
 from .parse import check_name, number, parse_expression
 from .keys import OBSERVER_KEYS, TOP_KEYS
-from .system import ControlAffineSystem, reading_file
+from .system import ControlAffineSystem, check_definition_name, reading_file
 
 MAX_FILE_BYTES = 1_000_000
 
@@ -58,12 +58,9 @@ def _definitions(table: Mapping, symbols: Mapping, seen: Mapping) -> tuple[dict,
     for i, (name, text) in enumerate(table.items()):
         where = f"definitions.{_key(name)}"
         try:
-            check_name(name, what="definition")
+            check_definition_name(name, seen)
         except ModelError as exc:
             raise exc.located(field=where) from None
-        if name in seen:
-            raise ModelError(f"the definition {name!r} shadows the declared name {name!r}",
-                             field=where)
         try:
             definitions[name] = parse_expression(text, _Names(symbols, definitions, used))
         except ModelError as exc:

@@ -18,6 +18,7 @@ from typing import Mapping
 
 import sympy as sp
 
+from .. import functions
 from ..errors import DerivationError
 from .enclosure import Undefined, enclosure, point_enclosure
 from .zeros import (certified_sign, exact, exact_zero, format_point, place, segment_zero, short,
@@ -199,13 +200,14 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
 
 
 def denominators(expr: sp.Expr) -> list[sp.Expr]:
-    """The expressions ``expr`` divides by: bases of negative powers, cos of a tan."""
+    """The expressions ``expr`` divides by: bases of negative powers, and what a function of the
+    table divides by (cos of a tan)."""
     out: list[sp.Expr] = []
     for node in sp.preorder_traversal(expr):
         if node.is_Pow and node.exp.is_negative:
             out.append(node.base)
-        elif isinstance(node, sp.tan):
-            out.append(sp.cos(node.args[0]))
+        elif (spec := functions.of(node)) is not None:
+            out.extend(e for verb, e in spec.requires(*node.args) if verb == "divides by")
     return list(dict.fromkeys(out))
 
 

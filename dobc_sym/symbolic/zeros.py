@@ -13,12 +13,13 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
-from fractions import Fraction
 from typing import Iterable, Mapping, Sequence
 
 import sympy as sp
 
 from ..budget import BudgetExceeded, time_limit
+from .. import functions
+from ..model.parse import exact_decimal
 from .enclosure import point_enclosure
 
 #: at most this many variables get the corner and edge search (2^k corners, k·2^(k−1) edges)
@@ -34,7 +35,7 @@ def exact(value) -> sp.Rational | sp.Expr:
     if isinstance(value, sp.Basic):
         return value
     if isinstance(value, float):
-        return sp.Rational(Fraction(repr(value)).numerator, Fraction(repr(value)).denominator)
+        return exact_decimal(value)
     return sp.Integer(value)
 
 
@@ -198,10 +199,8 @@ def domain_conditions(expr: sp.Expr) -> list[tuple[str, sp.Expr]]:
                             node.base ** -node.exp))
             if node.exp.q == 2:
                 out.append(("takes the square root of", node.base))
-        elif isinstance(node, sp.tan):
-            out.append(("divides by", sp.cos(node.args[0])))
-        elif isinstance(node, sp.log):
-            out.append(("takes the logarithm of", node.args[0]))
+        elif (spec := functions.of(node)) is not None:
+            out.extend(spec.requires(*node.args))      # the table says what each one needs
     return list(dict.fromkeys(out))
 
 

@@ -54,7 +54,7 @@ The package: :mod:`.assembly` (the functions of one variant, the return flags), 
 from __future__ import annotations
 
 from ... import __version__
-from ...codegen.cnames import C_KEYWORDS, MATH_H, RESERVED, c_field_name, c_identifiers
+from ...cnames import C_KEYWORDS, MATH_H, RESERVED, c_field_name, c_identifiers
 from ...codegen.cprint import Block, Named, Output, c_number, emit
 from ...codegen.ir import Dag
 from ...codegen.lower import count_ops

@@ -12,7 +12,7 @@ from typing import Mapping, Sequence
 
 import sympy as sp
 
-from ...codegen.cnames import MATH_H, RESERVED, c_identifiers
+from ...cnames import MATH_H, RESERVED, c_identifiers
 from ...codegen.cprint import Named, Output, c_number, comment, emit
 from ...codegen.ir import Dag, NotAffine
 from ...design import discrete
@@ -63,7 +63,7 @@ def generated_names(name: str) -> frozenset[str]:
 
 
 def c_names(design) -> CNames:
-    """The C names of the model's symbols, through :func:`~dobc_sym.codegen.cnames.c_identifiers`:
+    """The C names of the model's symbols, through :func:`~dobc_sym.cnames.c_identifiers`:
     fields avoid C and C++ keywords, object-like macros and the generated names; locals also
     <math.h>, the functions' own names and the temporaries ``tN``."""
     system = design.system

@@ -11,7 +11,7 @@ from pathlib import Path
 import jinja2
 import sympy as sp
 
-from ...codegen.cnames import is_c_identifier
+from ...cnames import is_c_identifier
 from ...codegen.cprint import c_number, comment, comment_text
 from ...design import discrete
 from ...errors import ModelError

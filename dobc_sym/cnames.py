@@ -1,7 +1,7 @@
 """Names C reserves: its keywords and the identifiers of <math.h>, and the one function that
 makes a model's names into C identifiers (:func:`c_identifiers`).
 
-No import of the C backend: the model's validation may read :data:`C_KEYWORDS` from here.
+A leaf like functions.py: the model's name check and the C backend both read it.
 """
 from __future__ import annotations
 
