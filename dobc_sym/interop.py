@@ -39,6 +39,7 @@ import numpy as np
 
 from .codegen.casadi import Translator, to_casadi
 from .errors import ModelError
+from .model.vector import refuse_vector
 
 
 def _control():
@@ -112,6 +113,7 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
     (python-control's default ``X0``) is ŵ(0) = 0; default the model's ``[simulation] x0``,
     else the origin.  :func:`initial_observer_state` gives z(0) = −p(x0) of eq. (3) itself.
     """
+    refuse_vector(design.system, "the python-control export")
     ct = _control()
     fns = to_casadi(design)
     sys_ = design.system

@@ -258,7 +258,7 @@ def test_numpy_numbers_matrices_and_arrays_are_accepted():
     (dict(f=["x2"]), r"f=: has 1 entries, expected 2"),
     (dict(alpha="x1"), "alpha=: strings are not parsed here"),
     (dict(p0=None), "p0=, bandwidth=, disturbance_rate=, error_bound=: give p0"),
-    (dict(disturbance=["d1", "d2"]), "disturbance=: only a scalar disturbance is supported yet"),
+    (dict(disturbance=list(sp.symbols("d1 d2"))), r"g2=: row 0 must have 2 entries"),
     (dict(g2=sp.Matrix([[0, 1], [1, 0]])), "g2=: must be a vector, not a 2x2 matrix"),
 ])
 def test_api_errors_name_the_argument(change, words):
@@ -270,10 +270,9 @@ def test_api_errors_name_the_argument(change, words):
 
 
 def test_file_errors_name_the_tables(write_model):
-    with pytest.raises(ModelError, match=r"model.toml: disturbance: only a scalar disturbance is "
-                                         r"supported yet"):
+    with pytest.raises(ModelError, match=r"model.toml: dynamics.g2: row 0 must have 2 entries"):
         dobc_sym.load_model(write_model('disturbance = ["d1", "d2"]\n' + BASE))
-    with pytest.raises(ModelError, match=r"disturbances: only a scalar disturbance"):
+    with pytest.raises(ModelError, match=r"dynamics.g2: row 0 must have 2 entries"):
         dobc_sym.load_model(write_model('disturbances = ["d1", "d2"]\n' + BASE, "m2.toml"))
     with pytest.raises(ModelError, match=r"dynamics.h: operator not allowed \(only \+ - \* / \*\*\) "
                                          r"\(a power is written \*\*, not \^\) in 'x1\^2'"):

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from ..errors import CodegenError
+from ..model.vector import refuse_vector
 from ..output import write_directory
 from ..provenance import provenance
 
@@ -31,6 +32,7 @@ class Backend:
 
     def files(self, design, **options) -> dict[str, bytes]:
         """The files of this target for ``design``, as bytes."""
+        refuse_vector(design.system, f"the {self.name} target")
         for key in options:
             if key not in self.options:
                 takes = ", ".join(self.options) or "no options"

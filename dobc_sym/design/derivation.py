@@ -15,15 +15,16 @@ from typing import Any
 
 import sympy as sp
 
-from ..budget import limited, scope, stage
+from ..budget import scope, stage
 from ..model.system import ControlAffineSystem
 from ..symbolic.certify import check_denominators
 from ..symbolic.graph import Graph, distinct_ops, finish
 from . import printing
 from .control import Controller, Matching, controller, matching
 from .discrete import step_limit
+from .vector import derive_vector
 from .observer import (P0, W_HAT, Z, NBounds, Observer, OutputChain, RelativeDegree, choose_p0,
-                       disturbance_relative_degree, n_bounds, observer)
+                       disturbance_relative_degree, n_bounds, observer, simplest)
 
 
 class _From:
@@ -173,22 +174,21 @@ class Derivation:
 def _model_fields(system: ControlAffineSystem) -> dict[str, sp.Expr]:
     fields = {}
     for key in ("f", "g1", "g2"):
-        for i, e in enumerate(getattr(system, key)):
+        value = getattr(system, key)
+        if isinstance(value, sp.MatrixBase):     # g1, g2 of a vector model
+            for i in range(value.rows):
+                for j in range(value.cols):
+                    fields[f"dynamics.{key}[{i}][{j}]"] = value[i, j]
+            continue
+        for i, e in enumerate(value):
             fields[f"dynamics.{key}[{i}]"] = e
-    fields["dynamics.h"] = system.h
+    if system.is_vector:
+        fields.update({f"dynamics.h[{j}]": e for j, e in enumerate(system.h)})
+    else:
+        fields["dynamics.h"] = system.h
     if system.alpha is not None:
         fields["controller.alpha"] = system.alpha
     return fields
-
-
-def _simplest(e: sp.Expr, graph: Graph) -> sp.Expr:
-    """``e`` simplified when it is small enough for sympy's simplify and that makes it shorter
-    (simplify costs a noticeable fraction of a second: only where it can decide something)."""
-    if graph.tree_ops(e) > 400:
-        return e
-    with limited("simplifying n(x)"):
-        s = sp.simplify(e)
-    return s if sp.count_ops(s) < sp.count_ops(e) else e
 
 
 def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivation:
@@ -198,20 +198,21 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
     it the derivation stops with a BudgetExceeded (a DerivationError) naming the stage.
     """
     with scope(time_budget):
-        return _derive(system, time_budget)
+        with stage("checking the model's denominators over the domain"):
+            check_denominators(system, _model_fields(system), seconds=time_budget)
+        # several inputs or disturbances: the vector observer (#14)
+        return (derive_vector if system.is_vector else _derive)(system, time_budget)
 
 
 def _derive(system: ControlAffineSystem, time_budget: float) -> Derivation:
     graph = Graph()
-    with stage("checking the model's denominators over the domain"):
-        check_denominators(system, _model_fields(system), seconds=time_budget)
     chain = OutputChain(system, graph)
     with stage("the relative degree from the disturbance (L_g2 L_f^k h)"):
         rd = disturbance_relative_degree(system, graph, chain)
         lie_derivatives = tuple(finish(e, graph) for e in rd.lie_derivatives)
         n = finish(rd.n, graph)
     if graph.symbols(n) & set(system.states):
-        n = _simplest(n, graph)  # n may be constant in disguise (sin**2 + cos**2)
+        n = simplest(n, graph)  # n may be constant in disguise (sin**2 + cos**2)
     rd = RelativeDegree(rd.rho, lie_derivatives, n)
     with stage("certifying n(x) over the domain"):
         nb = n_bounds(system, n, graph, seconds=time_budget)

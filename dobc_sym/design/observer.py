@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import sympy as sp
 from sympy import S
 
-from ..budget import stage
+from ..budget import limited, stage
 from ..errors import DerivationError
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.graph import Graph, finish
@@ -31,16 +31,17 @@ class RelativeDegree:
 
 
 class OutputChain:
-    """L_f^k h for k = 0, 1, ...: each computed once, when first asked for."""
+    """L_f^k h for k = 0, 1, ...: each computed once, when first asked for.  ``output`` is one
+    of a vector model's outputs (default h itself), ``name`` how messages call it."""
 
-    def __init__(self, system, graph: Graph):
-        self.system, self.graph = system, graph
-        self._items = [system.h]
+    def __init__(self, system, graph: Graph, output: sp.Expr | None = None, name: str = "h"):
+        self.system, self.graph, self.name = system, graph, name
+        self._items = [system.h if output is None else output]
 
     def __getitem__(self, k: int) -> sp.Expr:
         s = self.system
         while len(self._items) <= k:
-            with stage(f"computing L_f^{len(self._items)} h"):
+            with stage(f"computing L_f^{len(self._items)} {self.name}"):
                 self._items.append(lie_derivative(self._items[-1], s.states, s.f, self.graph))
         return self._items[k]
 
@@ -49,19 +50,33 @@ def relative_degree(system, graph: Graph, chain: OutputChain, vector=None,
                     label: str = "g2") -> RelativeDegree | None:
     """ρ from the signal entering through ``vector`` (default g2, Assumption 1) to h:
     L_v L_f^k h ≡ 0 for k < ρ−1 and L_v L_f^(ρ−1) h ≢ 0.  None when every L_v L_f^k h,
-    k < n, is identically zero (the signal never reaches h)."""
+    k < n, is identically zero (the signal never reaches h).  The one-column case of
+    :func:`column_degree`."""
+    got = column_degree(system, graph, chain, [system.g2 if vector is None else vector],
+                        [label])
+    return None if got is None else RelativeDegree(got.rho, got.lie_derivatives, got.n[0])
+
+
+def column_degree(system, graph: Graph, chain: OutputChain, columns, labels,
+                  what: str = "relative degree through") -> RelativeDegree | None:
+    """ρ from the signals entering through ``columns`` to the chain's output: the smallest k
+    with L_(v_c) L_f^(k−1) h ≢ 0 for some column v_c; ``n`` is then the row of those
+    coefficients, one per column (the output's row of D(x)).  None when the signals never
+    reach the output."""
     states = system.states
-    vector = system.g2 if vector is None else vector
     for k in range(len(states)):
         phi = chain[k]
-        c = lie_derivative(phi, states, vector, graph)
-        what = f"L_{label} L_f^{k} h" if k else f"L_{label} h"
-        try:
-            zero = is_identically_zero(c, system, graph, what)
-        except Undecided as exc:
-            raise DerivationError(f"relative degree through {label}: {exc}") from None
-        if not zero:
-            return RelativeDegree(k + 1, tuple(chain[i] for i in range(k + 1)), c)
+        row = []
+        for vector, label in zip(columns, labels):
+            c = lie_derivative(phi, states, vector, graph)
+            name = f"L_{label} L_f^{k} {chain.name}" if k else f"L_{label} {chain.name}"
+            try:
+                zero = is_identically_zero(c, system, graph, name)
+            except Undecided as exc:
+                raise DerivationError(f"{what} {', '.join(labels)}: {exc}") from None
+            row.append(S.Zero if zero else c)
+        if any(c is not S.Zero for c in row):
+            return RelativeDegree(k + 1, tuple(chain[i] for i in range(k + 1)), tuple(row))
         if not (graph.symbols(phi) & set(states)):
             break
     return None
@@ -166,3 +181,13 @@ def observer(system, phi: sp.Expr, n: sp.Expr, graph: Graph) -> Observer:
     z_dot = -P0 * n * (Z + p) - P0 * l_drift
     return Observer(p=finish(p, graph), l=l, z_dot=finish(z_dot, graph),
                     drift=finish(l_drift, graph), w_hat=finish(Z + p, graph))
+
+
+def simplest(e: sp.Expr, graph: Graph, what: str = "n(x)") -> sp.Expr:
+    """``e`` simplified when it is small enough for sympy's simplify and that makes it shorter
+    (simplify costs a noticeable fraction of a second: only where it can decide something)."""
+    if graph.tree_ops(e) > 400:
+        return e
+    with limited(f"simplifying {what}"):
+        s = sp.simplify(e)
+    return s if sp.count_ops(s) < sp.count_ops(e) else e

@@ -66,12 +66,8 @@ def to_dict(d) -> dict[str, Any]:
         "beta": exprs["beta"],
         "alpha": exprs["alpha"],
         "control": exprs["control"],
-        "disturbance_rate": _num(d.disturbance_rate),
-        "estimation_error_bound": _num(d.estimation_error_bound),
     }
-    if subexpressions:
-        out["subexpressions"] = subexpressions
-    return out
+    return _closing(out, d, subexpressions)
 
 
 def to_text(d) -> str:
@@ -112,9 +108,93 @@ def to_text(d) -> str:
         rows += [("alpha (baseline)", data["alpha"]), ("u = alpha + beta w_hat  (8)", data["control"])]
     if data["estimation_error_bound"] is not None:
         rows += [("|w - w_hat| bound wd/(p0 n0)  (7)", data["estimation_error_bound"])]
+    return _layout(lines, rows, d.warnings)
+
+
+# A vector model (issue #14) is printed by the two functions below: lists where the scalar JSON
+# has one expression, lists of rows where it has a row or a number.  The branch is here, in the
+# presentation, so that the scalar JSON stays exactly as it is.
+
+def _rows(matrix) -> list | None:
+    return None if matrix is None else [list(matrix.row(i)) for i in range(matrix.rows)]
+
+
+def vector_to_dict(d) -> dict[str, Any]:
+    """What ``dobc-sym derive --json`` prints for a vector model."""
+    tree = {"output_derivative": list(d.output_derivative), "n": _rows(d.n), "p": list(d.p),
+            "l": _rows(d.l), "observer": d.observer, "g0": _rows(d.g0),
+            "beta": _rows(d.beta)}
+    with limited("printing the derivation"):
+        exprs, subexpressions = _printable(tree)
+    sys_ = d.system
+    out: dict[str, Any] = {
+        "name": sys_.name,
+        "states": [s.name for s in sys_.states],
+        "inputs": [s.name for s in sys_.inputs],
+        "disturbances": [s.name for s in sys_.disturbances],
+        "parameters": {s.name: _num(v) for s, v in sys_.parameters.items()},
+        "relative_degree": d.relative_degree,
+        "output_derivative": exprs["output_derivative"],
+        "n": exprs["n"],
+        "lambda0": _num(d.lambda0),
+        "lambda0_method": d.lambda0_method,
+        "p": exprs["p"],
+        "l": exprs["l"],
+        "p0": [[_num(v) if v.is_number else sp.sstr(v) for v in row] for row in _rows(d.p0)],
+        "p0_symbols": [[str(v) for v in row] for row in _rows(d.p0_symbol)],
+        "observer": exprs["observer"],
+        "matched": d.matched,
+        "matching_reason": d.matching_reason,
+        "beta_kind": d.beta_kind,
+        "warnings": list(d.warnings),
+        "g0": exprs["g0"],
+        "beta": exprs["beta"],
+        "alpha": None,
+        "control": None,
+    }
+    return _closing(out, d, subexpressions)
+
+
+def vector_to_text(d) -> str:
+    """A readable vector derivation, one quantity a line (an output's or a row's)."""
+    data = vector_to_dict(d)
+    lines = [f"model: {data['name']}  states: {', '.join(data['states'])}  inputs: "
+             f"{', '.join(data['inputs'])}  disturbances: {', '.join(data['disturbances'])}"]
+    lines += [f"  {s[0]} = {s[1]}" for s in data.get("subexpressions", [])]
+    rows = []
+    for j, (rho, phi) in enumerate(zip(data["relative_degree"], data["output_derivative"])):
+        rows += [(f"rho_{j + 1} (w to h_{j + 1})", rho), (f"L_f^(rho-1) h_{j + 1}", phi)]
+    rows += [(f"D row {j + 1}", ", ".join(r)) for j, r in enumerate(data["n"])]
+    rows += [(f"P0 row {j + 1}", ", ".join(map(str, r))) for j, r in enumerate(data["p0"])]
+    rows += [("lambda0 = min lambda_min(sym(P0 D))", f"{data['lambda0']}  "
+                                                     f"({data['lambda0_method']})")]
+    rows += [(f"p_{j + 1} = (P0 phi)_{j + 1}", e) for j, e in enumerate(data["p"])]
+    rows += [(f"l row {j + 1} = dp_{j + 1}/dx", ", ".join(r)) for j, r in enumerate(data["l"])]
+    rows += [(f"z_dot_{j + 1}", e) for j, e in enumerate(data["observer"]["z_dot"])]
+    rows += [(f"w_hat_{j + 1}", e) for j, e in enumerate(data["observer"]["w_hat"])]
+    rows += [("matched  (11)", f"{data['matched']}  ({data['matching_reason']})")]
+    if data["matched"]:
+        rows += [(f"G0 row {j + 1}", ", ".join(r)) for j, r in enumerate(data["g0"])]
+        rows += [(f"beta = -G0 row {j + 1}", ", ".join(r)) for j, r in enumerate(data["beta"])]
+    if data["estimation_error_bound"] is not None:
+        rows += [("|w - w_hat| bound wd/lambda0", data["estimation_error_bound"])]
+    return _layout(lines, rows, d.warnings)
+
+
+def _closing(out: dict, d, subexpressions: list) -> dict:
+    """The JSON's last keys: wd, the error bound and the shared subexpressions (if any)."""
+    out["disturbance_rate"] = _num(d.disturbance_rate)
+    out["estimation_error_bound"] = _num(d.estimation_error_bound)
+    if subexpressions:
+        out["subexpressions"] = subexpressions
+    return out
+
+
+def _layout(lines: list, rows: list, warnings) -> str:
+    """The text: the header ``lines``, then one ``name : value`` row a line, then warnings."""
     width = max(len(k) for k, _ in rows)
-    lines += [f"{k.ljust(width)} : {v}" for k, v in rows]
-    lines += [f"warning: {w}" for w in d.warnings]
+    lines = lines + [f"{k.ljust(width)} : {v}" for k, v in rows]
+    lines += [f"warning: {w}" for w in warnings]
     return "\n".join(lines) + "\n"
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import numbers
-import re
 from fractions import Fraction
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -19,6 +18,8 @@ import sympy as sp
 from ..cnames import C_KEYWORDS, is_c_identifier
 from ..errors import ModelError
 from .parse import check_name, number
+from .poles import poles as _poles
+from .vector import gain_matrix, matrix_rows, signal_list
 from .write import to_toml as _to_toml
 
 
@@ -174,6 +175,8 @@ class ControlAffineSystem:
     source: str | None = None             # the model file's path as given (never printed into outputs)
     source_sha256: str | None = None      # SHA-256 of the bytes the model was read from
     simulation: Mapping[str, Any] | None = None
+    inputs: Any = None          # the m inputs (a tuple after validation; (input,) when m = 1)
+    disturbances: Any = None    # the q disturbances ((disturbance,) when q = 1)
 
     def __post_init__(self) -> None:
         try:
@@ -216,23 +219,43 @@ class ControlAffineSystem:
             raise ModelError(f"more than {MAX_STATES} states", field="states")
         params = {_symbol(k, "parameter"): _finite_number(v, f"parameter {k}")
                   for k, v in dict(self.parameters).items()}
-        for key in ("input", "disturbance"):
-            if isinstance(getattr(self, key), (list, tuple, sp.MatrixBase)):
-                raise ModelError(f"only a scalar {key} is supported yet: give one Symbol (several "
-                                 f"{key}s, the vector observer, are planned)", field=key)
-        u = _symbol(self.input, "input")
-        w = _symbol(self.disturbance, "disturbance")
+        us = self._signals("input", "inputs")
+        ws = self._signals("disturbance", "disturbances")
         refs = tuple(_symbol(r, "reference") for r in _sequence(self.references,
                                                                  "controller.references",
                                                                  kind="symbols"))
         seen: set[str] = set()
-        for nm in (s.name for s in (*states, u, w, *params, *refs)):
+        for nm in (s.name for s in (*states, *us, *ws, *params, *refs)):
             if nm in seen:
                 raise ModelError(f"the name {nm!r} is declared twice")
             seen.add(nm)
+        scalar = len(us) == len(ws) == 1       # the 1×1 case: represented as it always was
+        u, w = (us[0], ws[0]) if scalar else (us, ws)
         self._put(states=states, parameters=MappingProxyType(params), input=u, disturbance=w,
-                  references=refs)
+                  references=refs, inputs=us, disturbances=ws)
         return seen
+
+    def _signals(self, one: str, many: str) -> tuple:
+        """The inputs (or disturbances): ``inputs=[...]``, a list-valued ``input``, or one
+        symbol."""
+        raw = getattr(self, many)
+        if raw is not None and signal_list(getattr(self, one)) is not None:
+            raise ModelError(f"give {one} or {many}, not both", field=many)
+        where = many if raw is not None else one
+        items = signal_list(getattr(self, one) if raw is None else raw)
+        if items is None:
+            return (_symbol(getattr(self, one), one),)
+        if not items:
+            raise ModelError(f"at least one {one} is needed", field=where)
+        return tuple(_symbol(s, one) for s in items)
+
+    @property
+    def is_vector(self) -> bool:
+        """Several inputs or disturbances (m or q above 1): the vector observer of #14."""
+        return len(self.inputs) > 1 or len(self.disturbances) > 1
+
+    def _signal_set(self) -> set:
+        return {*self.inputs, *self.disturbances}
 
     def _definitions(self, seen: set[str]) -> None:
         """Named subexpressions (shown in reports; the fields hold them substituted)."""
@@ -244,35 +267,70 @@ class ControlAffineSystem:
                 raise exc.located(field="definitions") from None
             e = _expr(expr, f"definitions.{name}")
             _check_symbols(e, set(self.states) | set(self.parameters), f"definitions.{name}",
-                           self.input, self.disturbance)
+                           self._signal_set())
             out[name] = e
         if isinstance(self.warnings, str) or not all(isinstance(w, str) for w in self.warnings):
             raise ModelError("must be a tuple of strings", field="warnings")
         self._put(definitions=MappingProxyType(out), warnings=tuple(self.warnings))
 
     def _dynamics(self) -> None:
-        """f, g1, g2 (one entry per state) and h, over the states and parameters only."""
-        n = len(self.states)
+        """f, g1 (n×m), g2 (n×q) and h (q outputs), over the states and parameters only; the
+        scalar model (m = q = 1) keeps g1, g2 as vectors and h as one expression."""
+        n, m, q = len(self.states), len(self.inputs), len(self.disturbances)
+        raw = {"f": self.f, "g1": self.g1, "g2": self.g2}
+        if not self.is_vector:       # the 1×1 case given as matrices: its single column
+            for key in ("g1", "g2"):
+                if _rows(raw[key]):
+                    raw[key] = list(matrix_rows(raw[key], n, 1, f"dynamics.{key}", _expr))
         vectors = {}
-        for key in ("f", "g1", "g2"):
-            raw = _sequence(getattr(self, key), f"dynamics.{key}", n)
-            vectors[key] = tuple(_expr(e, f"dynamics.{key}[{i}]") for i, e in enumerate(raw))
-        h = _expr(self.h, "dynamics.h")
+        for key, cols in (("f", None), ("g1", m), ("g2", q)):
+            if cols is not None and self.is_vector:
+                vectors[key] = matrix_rows(raw[key], n, cols, f"dynamics.{key}", _expr)
+                continue
+            entries = _sequence(raw[key], f"dynamics.{key}", n)
+            vectors[key] = tuple(_expr(e, f"dynamics.{key}[{i}]") for i, e in enumerate(entries))
+        h = self._outputs(q)
         allowed = set(self.states) | set(self.parameters)
         for key, vec in vectors.items():
             for i, e in enumerate(vec):
-                _check_symbols(e, allowed, f"dynamics.{key}[{i}]", self.input, self.disturbance)
-        _check_symbols(h, allowed, "dynamics.h", self.input, self.disturbance)
-        if all(e.is_zero for e in vectors["g2"]):
-            raise ModelError("g2 is zero: the disturbance does not enter the plant",
-                             field="dynamics.g2")
+                _check_symbols(e, allowed, f"dynamics.{key}[{i}]", self._signal_set())
+        for j, e in enumerate(h if self.is_vector else (h,)):
+            _check_symbols(e, allowed, f"dynamics.h[{j}]" if self.is_vector else "dynamics.h",
+                           self._signal_set())
+        g2 = vectors["g2"]
+        for k, wk in enumerate(self.disturbances):
+            column = g2[:, k] if self.is_vector else g2
+            if all(e.is_zero for e in column):
+                raise ModelError(f"g2 is zero{f' in column {k}' if self.is_vector else ''}: the "
+                                 f"disturbance{f' {wk}' if self.is_vector else ''} does not "
+                                 "enter the plant", field="dynamics.g2")
         self._put(h=h, **vectors)
+
+    def _outputs(self, q: int):
+        """h: one expression, or (vector models) a list of q, one per disturbance."""
+        listed = isinstance(self.h, (list, tuple, sp.MatrixBase))
+        if not self.is_vector:
+            if listed:
+                entries = _sequence(self.h, "dynamics.h", kind="expressions")
+                if len(entries) != 1:
+                    raise ModelError(f"has {len(entries)} outputs, expected 1 (one per "
+                                     "disturbance)", field="dynamics.h")
+                return _expr(entries[0], "dynamics.h[0]")
+            return _expr(self.h, "dynamics.h")
+        entries = _sequence(self.h, "dynamics.h", kind="expressions") if listed else [self.h]
+        if len(entries) != q:
+            raise ModelError(f"has {len(entries)} outputs, expected {q} (one per disturbance)",
+                             field="dynamics.h")
+        return tuple(_expr(e, f"dynamics.h[{j}]") for j, e in enumerate(entries))
 
     def _observer(self) -> None:
         """p0, or what chooses it: bandwidth, or disturbance_rate with error_bound."""
-        p0 = None if self.p0 is None else _finite_number(self.p0, "p0", nonzero=True)
         wd = None if self.disturbance_rate is None else _finite_number(
             self.disturbance_rate, "disturbance_rate", positive=True)
+        if self.is_vector:
+            self._put(p0=self._gain(), disturbance_rate=wd)
+            return
+        p0 = None if self.p0 is None else _finite_number(self.p0, "p0", nonzero=True)
         eps = None if self.error_bound is None else _finite_number(
             self.error_bound, "error_bound", positive=True)
         lam = None if self.bandwidth is None else _finite_number(
@@ -287,6 +345,23 @@ class ControlAffineSystem:
                              f"error_bound each choose p0), not both {' and '.join(chosen)}",
                              field="observer")
         self._put(p0=p0, disturbance_rate=wd, error_bound=eps, bandwidth=lam)
+
+    def _gain(self) -> sp.ImmutableMatrix:
+        """P0 of a vector model: given, q×q, over the parameters (bandwidth and error_bound,
+        which choose it, are planned)."""
+        for key in ("bandwidth", "error_bound"):
+            if getattr(self, key) is not None:
+                raise ModelError(f"{key} for vector models is not supported yet: give p0 (a "
+                                 "q×q matrix, or a number for that multiple of I)",
+                                 field=f"observer.{key}")
+        if self.p0 is None:
+            raise ModelError("give p0 (a q×q matrix, or a number for that multiple of I)",
+                             field="observer")
+        p0 = gain_matrix(self.p0, len(self.disturbances), _expr)
+        for i, e in enumerate(p0):
+            _check_symbols(e, set(self.parameters), f"observer.p0[{i // p0.cols}][{i % p0.cols}]",
+                           self._signal_set())
+        return p0
 
     def _domain(self) -> None:
         domain = {}
@@ -307,8 +382,12 @@ class ControlAffineSystem:
     def _controller(self, seen: set[str]) -> None:
         """The baseline: alpha given ("expression"), or designed ("feedback_linearization")
         from poles or coefficients; the references; the equilibrium of the zero dynamics."""
-        refs, u, w = self.references, self.input, self.disturbance
+        refs = self.references
         kind = self.controller_kind
+        if self.is_vector and (kind is not None or self.alpha is not None or refs):
+            raise ModelError("the controller for vector models is not supported yet (the "
+                             "observer is: leave out the [controller] table)",
+                             field="controller")
         if kind is None:
             kind = "expression" if self.alpha is not None else None
         if kind not in (None, "expression", "feedback_linearization"):
@@ -320,7 +399,7 @@ class ControlAffineSystem:
                 raise ModelError("kind 'expression' needs alpha", field="controller")
             alpha = _expr(self.alpha, "controller.alpha")
             _check_symbols(alpha, set(self.states) | set(self.parameters) | set(refs),
-                           "controller.alpha", u, w)
+                           "controller.alpha", self._signal_set())
         elif kind == "feedback_linearization":
             if self.alpha is not None:
                 raise ModelError("kind 'feedback_linearization' designs alpha: do not give it",
@@ -341,7 +420,8 @@ class ControlAffineSystem:
                 coefficients = tuple(_expr(c, f"controller.coefficients[{i}]")
                                      for i, c in enumerate(raw))
                 for i, c in enumerate(coefficients):
-                    _check_symbols(c, set(self.parameters), f"controller.coefficients[{i}]", u, w)
+                    _check_symbols(c, set(self.parameters), f"controller.coefficients[{i}]",
+                                   self._signal_set())
         elif refs:
             raise ModelError("references are given but no controller", field="controller")
         equilibrium = None
@@ -380,61 +460,18 @@ class ControlAffineSystem:
         return display.system_latex(self)
 
 
-_COMPLEX = re.compile(r"\s*([+-]?[0-9.]+(?:[eE][+-]?[0-9]+)?)?\s*(?:([+-])\s*([0-9.]+(?:[eE][+-]?"
-                      r"[0-9]+)?)?\s*[jJ])?\s*\Z")
+def _rows(raw: Any) -> bool:
+    """A list of rows (each itself a list), as a matrix is written in a model file."""
+    return (isinstance(raw, Sequence) and not isinstance(raw, (str, bytes)) and bool(raw)
+            and all(isinstance(r, (list, tuple)) for r in raw))
 
 
-def _pole(value: Any, where: str) -> sp.Expr:
-    """A pole: a number, or a string "a+bj" / "a-bj" / "bj" (read exactly, never evaluated)."""
-    if isinstance(value, sp.Basic):
-        re_, im_ = sp.re(value), sp.im(value)
-        if not (re_.is_number and im_.is_number):
-            raise ModelError(f"{value} is not a number", field=where)
-        return value
-    if not isinstance(value, str):
-        return number(value, what=where)
-    m = _COMPLEX.match(value)
-    if not m or not value.strip() or (m.group(1) is None and m.group(2) is None):
-        raise ModelError(f"{value!r} is not a number like -8 or '-8+5.9j'", field=where)
-    real = _decimal(m.group(1) or "0", where)
-    imag = sp.Integer(0)
-    if m.group(2) is not None:
-        imag = _decimal(m.group(3) or "1", where) * (-1 if m.group(2) == "-" else 1)
-    return real + sp.I * imag
-
-
-def _decimal(text: str, where: str) -> sp.Rational:
-    try:
-        return sp.Rational(Fraction(text).numerator, Fraction(text).denominator)
-    except (ValueError, ZeroDivisionError):
-        raise ModelError(f"{text!r} is not a number", field=where) from None
-
-
-def _poles(raw: Any) -> tuple:
-    where = "controller.poles"
-    if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence) or not raw:
-        raise ModelError("must be a non-empty list of poles", field=where)
-    poles = [_pole(p, f"{where}[{i}]") for i, p in enumerate(raw)]
-    for p in poles:
-        if not sp.re(p) < 0:
-            raise ModelError(f"pole {p} is not in the open left half-plane", field=where)
-    rest = list(poles)
-    while rest:
-        p = rest.pop(0)
-        if sp.im(p) != 0:
-            conj = sp.conjugate(p)
-            if conj not in rest:
-                raise ModelError(f"pole {p} needs its complex conjugate {conj}", field=where)
-            rest.remove(conj)
-    return tuple(poles)
-
-
-def _check_symbols(e: sp.Expr, allowed: set, where: str, u: sp.Symbol, w: sp.Symbol) -> None:
+def _check_symbols(e: sp.Expr, allowed: set, where: str, signals: set) -> None:
     extra = e.free_symbols - allowed
     if not extra:
         return
     names = ", ".join(sorted(s.name for s in extra))
-    if u in extra or w in extra:
+    if extra & signals:
         raise ModelError(f"must not contain the input or the disturbance ({names}): the plant "
                          "is affine in them, give their coefficients in g1 and g2", field=where)
     raise ModelError(f"unknown name(s) {names}", field=where)

@@ -97,11 +97,29 @@ def _string(value: Any, where: str) -> str:
 
 
 def _expr_list(raw: Any, n: int, where: str, names: Mapping) -> list:
+    """n expressions, or n rows of expressions (a matrix: g1, g2 and P0 of a vector model; the
+    system checks the rows' lengths)."""
     if not isinstance(raw, list):
         raise ModelError(f"must be a list of {n} expressions", field=where)
     if len(raw) != n:
         raise ModelError(f"has {len(raw)} entries, expected {n} (one per state)", field=where)
-    return [_parse(item, f"{where}[{i}]", names) for i, item in enumerate(raw)]
+    return [[_parse(e, f"{where}[{i}][{j}]", names) for j, e in enumerate(item)]
+            if isinstance(item, list) else _parse(item, f"{where}[{i}]", names)
+            for i, item in enumerate(raw)]
+
+
+def _signals(doc: Mapping, one: str, many: str, declare) -> list:
+    """The inputs (or disturbances): `inputs = [...]`, a list-valued `input`, or one name
+    (default u, w); a single one is the scalar model."""
+    if many in doc and one in doc:
+        raise ModelError(f"give {one} or {many}, not both", field=many)
+    where = many if many in doc else one
+    raw = doc.get(many, doc.get(one, "u" if one == "input" else "w"))
+    if not isinstance(raw, list):
+        return [declare(raw, one, where)]
+    if not raw:
+        raise ModelError("must be a non-empty list of names", field=where)
+    return [declare(nm, one, f"{where}[{i}]") for i, nm in enumerate(raw)]
 
 
 def _parse(text: Any, where: str, names: Mapping) -> sp.Expr:
@@ -122,11 +140,6 @@ def model_from_dict(doc: Mapping, *, source: str, default_name: str) -> ControlA
 def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     # One pass over the tables in the file's order (about 110 lines, on purpose): the names each
     # table declares are what the expressions of the tables after it may use.
-    for key, one in (("disturbances", "disturbance"), ("inputs", "input")):
-        if key in doc or isinstance(doc.get(one), list):
-            raise ModelError(f"only a scalar {one} is supported yet: give `{one} = \"name\"` "
-                             f"(several {one}s, the vector observer, are planned)",
-                             field=key if key in doc else one)
     unknown = [k for k in doc if k not in TOP_KEYS]
     if unknown:
         raise ModelError(f"unknown key {_key(unknown[0])!r} (known: {', '.join(TOP_KEYS)})")
@@ -142,8 +155,8 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
             raise exc.located(field=where) from None
 
     states = [declare(s, "state", f"states[{i}]") for i, s in enumerate(raw_states)]
-    u = declare(doc.get("input", "u"), "input", "input")
-    w = declare(doc.get("disturbance", "w"), "disturbance", "disturbance")
+    signals = {one: _signals(doc, one, many, declare) for one, many in
+               (("input", "inputs"), ("disturbance", "disturbances"))}
     params_raw = _table(doc, "parameters")
     params = {}
     for k, v in params_raw.items():
@@ -164,7 +177,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         raise ModelError("must be a list of names", field="controller.references")
     refs = [declare(r, "reference", f"controller.references[{i}]") for i, r in enumerate(refs_raw)]
 
-    all_syms = [*states, u, w, *params, *refs]
+    all_syms = [*states, *(s for group in signals.values() for s in group), *params, *refs]
     seen: dict[str, sp.Symbol] = {}
     for s in all_syms:
         if s.name in seen:
@@ -186,9 +199,14 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         vecs[key] = _expr_list(dyn[key], n, f"dynamics.{key}", plant_names)
     if "h" not in dyn:
         raise ModelError("missing", field="dynamics.h")
-    h = _parse(dyn["h"], "dynamics.h", plant_names)
+    h = (_expr_list(dyn["h"], len(dyn["h"]), "dynamics.h", plant_names)
+         if isinstance(dyn["h"], list) else _parse(dyn["h"], "dynamics.h", plant_names))
 
     obs = _table(doc, "observer")
+    if "P0" in obs:          # the matrix gain of a vector model, as the paper writes it
+        if "p0" in obs:
+            raise ModelError("give p0 or P0, not both", field="observer")
+        obs = {("p0" if k == "P0" else k): v for k, v in obs.items()}
     for k in obs:
         if k not in OBSERVER_KEYS:
             raise ModelError(f"unknown key {_key(k)!r} (known: {', '.join(OBSERVER_KEYS)})",
@@ -197,7 +215,10 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     for k in OBSERVER_KEYS:
         if k in obs:
             try:
-                opts[k] = number(obs[k], what="value")
+                opts[k] = (_expr_list(obs[k], len(obs[k]), "observer.p0",
+                                      _Names({p.name: p for p in params}, definitions, used))
+                           if k == "p0" and isinstance(obs[k], list) else
+                           number(obs[k], what="value"))
             except ModelError as exc:
                 raise exc.located(field=f"observer.{k}") from None
 
@@ -232,8 +253,10 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
 
     with reading_file():
         return ControlAffineSystem(
-            states=states, f=vecs["f"], g1=vecs["g1"], g2=vecs["g2"], h=h, input=u,
-            disturbance=w, parameters=params, domain=domain, references=refs, alpha=alpha,
+            states=states, f=vecs["f"], g1=vecs["g1"], g2=vecs["g2"], h=h,
+            **{one if len(group) == 1 else one + "s": group[0] if len(group) == 1 else group
+               for one, group in signals.items()},
+            parameters=params, domain=domain, references=refs, alpha=alpha,
             controller_kind=kind, name=name, simulation=simulation, definitions=definitions,
                 warnings=tuple(f"the definition {k} is not used by any expression"
                                for k in definitions if k not in used), **fl, **opts)

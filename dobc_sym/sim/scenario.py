@@ -12,6 +12,7 @@ from typing import Any, Mapping, Sequence
 import sympy as sp
 
 from ..errors import ModelError
+from ..model.vector import refuse_vector
 from ..model.parse import number, parse_expression
 
 T = sp.Symbol("t", real=True)
@@ -77,6 +78,7 @@ def _positive(value: Any, where: str) -> float:
 
 def scenario_from_table(system, table: Mapping | None) -> Scenario:
     """Validate a model's [simulation] table (untrusted data) into a :class:`Scenario`."""
+    refuse_vector(system, "the simulation")
     table = dict(table or {})
     for k in table:
         if k not in FIELDS:
@@ -93,6 +95,7 @@ def scenario_for(design, scenario: Scenario | None = None, overrides: Mapping | 
     ``overrides`` (t_final, x0, dt, references, disturbance, rtol, atol), each in a form the
     [simulation] table takes (``disturbance`` also a :class:`Disturbance`, expressions also
     sympy expressions of ``t``) and validated like it; errors name the argument (``x0=``)."""
+    refuse_vector(design.system, "the simulation")
     if scenario is None:
         scenario = scenario_from_table(design.system, design.system.simulation)
     if overrides:

@@ -1,0 +1,216 @@
+"""The vector observer (issue #14): q disturbances, m inputs, q outputs.
+
+For ẋ = f(x) + g1(x)·u + g2(x)·w with u ∈ ℝ^m, w ∈ ℝ^q and y = h(x) ∈ ℝ^q:
+
+* for each output j, ρ_j is the relative degree from the disturbances to h_j, the smallest k
+  with L_(g2,c) L_f^(k−1) h_j ≢ 0 for some column c of g2, and φ_j = L_f^(ρ_j−1) h_j;
+* the decoupling matrix D(x) (q×q) has D_jc = L_(g2,c) L_f^(ρ_j−1) h_j; the scalar n(x) of
+  Assumption 1 is its 1×1 case;
+* with a constant gain P0 (q×q), p(x) = P0·φ(x) and l(x) = ∂p/∂x = P0·∂φ/∂x (q×n):
+      ż = −l g2 (z + p) − l (f + g1 u) = −P0 D(x) (z + p) − P0 L_(f+g1 u) φ,   ŵ = z + p,
+  so the error e = w − ŵ obeys ė = ẇ − P0 D(x) e;
+* convergence: λ0 ≤ min over the domain of λ_min(½(P0 D + (P0 D)ᵀ)) > 0 (certified by
+  :func:`dobc_sym.symbolic.eigen.min_eigenvalue`, exact when D does not depend on the state)
+  gives d‖e‖²/dt ≤ −2λ0‖e‖² + 2‖ẇ‖‖e‖, so ‖w − ŵ‖₂ ≤ wd/λ0 in steady state for ‖ẇ‖₂ ≤ wd;
+* matching: G0(x) (m×q) with g1 G0 = g2 (eq. 11 with a matrix), β = −G0 (Theorem 3).
+
+The per-output chains are the scalar design's :class:`~.observer.OutputChain` and
+:func:`~.observer.column_degree` (its one-output, one-column case is ρ and n).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any
+
+import sympy as sp
+from sympy import S
+
+from ..budget import limited, stage
+from ..errors import CodegenError, DerivationError
+from ..model.vector import unsupported
+from ..symbolic.eigen import min_eigenvalue
+from ..symbolic.graph import Graph, canonical, finish
+from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
+                            is_identically_zero, lie_derivative, state_dependence)
+from . import printing
+from .observer import OutputChain, RelativeDegree, column_degree, simplest
+
+
+def gain_symbols(q: int) -> sp.ImmutableMatrix:
+    """P0 in formulas: p0_11, p0_12, ... (row, column, from 1), as the scalar formulas use p0."""
+    return sp.ImmutableMatrix(q, q, lambda i, j: sp.Symbol(f"p0_{i + 1}{j + 1}", real=True))
+
+
+def state_symbols(q: int) -> sp.ImmutableMatrix:
+    """The observer's states z_1, ..., z_q."""
+    return sp.ImmutableMatrix([sp.Symbol(f"z_{k + 1}", real=True) for k in range(q)])
+
+
+@dataclass(frozen=True)
+class VectorMatching:
+    matched: bool
+    g0: sp.ImmutableMatrix | None      # m×q, g1·G0 = g2
+    reason: str
+
+
+@dataclass(frozen=True, eq=False)
+class VectorDerivation:
+    """The design of a vector model; attribute names follow the JSON keys."""
+
+    system: Any
+    chains: tuple                       # one RelativeDegree per output (n: its row of D)
+    n: sp.ImmutableMatrix               # D(x), q×q
+    p0: sp.ImmutableMatrix              # P0's values
+    p0_symbol: sp.ImmutableMatrix       # p0_11, p0_12, ...
+    z_symbol: sp.ImmutableMatrix        # z_1, ..., z_q
+    lambda0: sp.Expr                    # ≤ min λ_min(½(P0 D + (P0 D)ᵀ)) over the domain
+    lambda0_method: str
+    p: tuple                            # P0·φ
+    l: sp.ImmutableMatrix               # ∂p/∂x, q×n
+    z_dot: tuple
+    w_hat: tuple
+    matching: VectorMatching
+    disturbance_rate: sp.Expr | None
+    estimation_error_bound: sp.Expr | None   # wd/λ0
+    warnings: tuple
+
+    relative_degree = property(lambda self: [c.rho for c in self.chains])
+    output_derivative = property(lambda self: [c.output_derivative for c in self.chains])
+    matched = property(lambda self: self.matching.matched)
+    matching_reason = property(lambda self: self.matching.reason)
+    g0 = property(lambda self: self.matching.g0)
+    beta = property(lambda self: None if self.g0 is None else -self.g0)
+    beta_kind = property(lambda self: "matched" if self.matched else "none")
+    beta_reason = property(lambda self: self.matching.reason)
+    alpha = control = None              # the controller of vector models is planned
+    name = property(lambda self: self.system.name)
+
+    @property
+    def observer(self) -> dict:
+        return {"z_dot": list(self.z_dot), "w_hat": list(self.w_hat)}
+
+    to_dict = printing.vector_to_dict     # what `dobc-sym derive --json` prints
+    to_text = printing.vector_to_text     # what `dobc-sym derive` prints
+
+    def to_json(self, indent: int | None = 2) -> str:
+        """The JSON text of :meth:`to_dict`: always valid JSON (no NaN or Infinity)."""
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    def save(self, path) -> None:
+        raise CodegenError(unsupported(self.system, "saved designs"))
+
+    def to_cache(self) -> str:
+        raise CodegenError(unsupported(self.system, "saved designs"))
+
+
+def derive_vector(system, seconds: float) -> VectorDerivation:
+    """The vector design (module docstring) for a validated vector ``system``."""
+    graph = Graph()
+    q = len(system.disturbances)
+    columns = [list(system.g2[:, c]) for c in range(q)]
+    labels = [f"g2_{c + 1}" for c in range(q)]
+    chains = []
+    with stage("the relative degrees from the disturbances (L_g2 L_f^k h_j)"):
+        for j, h in enumerate(system.h):
+            name = f"h_{j + 1}"
+            rd = column_degree(system, graph, OutputChain(system, graph, h, name), columns,
+                               labels)
+            if rd is None:
+                raise DerivationError(
+                    f"no disturbance reaches {name} = {h}: L_g2 L_f^k {name} is identically "
+                    f"zero for every k below {len(system.states)} (Assumption 1 fails)")
+            row = tuple(simplest(finish(c, graph), graph, "D(x)") for c in rd.n)
+            chains.append(RelativeDegree(rd.rho, tuple(finish(e, graph)
+                                                       for e in rd.lie_derivatives), row))
+    D = sp.ImmutableMatrix([list(c.n) for c in chains])
+    with stage("certifying the rate λ0 of P0·D(x) over the domain"):
+        lam0, method = rate(system, D, graph, seconds)
+    P0s, Zs = gain_symbols(q), state_symbols(q)
+    with stage("the vector observer"):
+        p, l, z_dot, w_hat = _observer(system, chains, D, P0s, Zs, graph)
+    match = vector_matching(system, graph)
+    wd = system.disturbance_rate
+    return VectorDerivation(system, tuple(chains), D, system.p0, P0s, Zs, lam0, method, p, l,
+                            z_dot, w_hat, match, wd, None if wd is None else wd / lam0,
+                            tuple(system.warnings))
+
+
+def _observer(system, chains, D, P0s, Zs, graph):
+    """p = P0 φ, l = P0 ∂φ/∂x, ż = −P0 D (z + p) − P0 L_(f+g1 u) φ, ŵ = z + p (l g2 = P0 D by
+    the definition of D; l (f + g1 u) is one directional derivative per output)."""
+    states = system.states
+    phi = sp.Matrix([c.output_derivative for c in chains])
+    drift = [fi + sum((system.g1[i, k] * u for k, u in enumerate(system.inputs)), S.Zero)
+             for i, fi in enumerate(system.f)]
+    grads = sp.Matrix([list(gradient(e, states, graph)) for e in phi])
+    l_drift = sp.Matrix([lie_derivative(e, states, drift, graph) for e in phi])
+    p = P0s * phi
+    z_dot = -P0s * D * (Zs + p) - P0s * l_drift
+    l = sp.ImmutableMatrix((P0s * grads).applyfunc(lambda e: finish(e, graph)))
+    return (tuple(finish(e, graph) for e in p), l, tuple(finish(e, graph) for e in z_dot),
+            tuple(finish(e, graph) for e in Zs + p))
+
+
+def rate(system, D: sp.ImmutableMatrix, graph: Graph, seconds: float) -> tuple[sp.Expr, str]:
+    """λ0: exact when P0·D depends on no state (at the parameter values), else a certified
+    lower bound of min λ_min(½(P0 D + (P0 D)ᵀ)) over the [domain] box."""
+    M = sp.ImmutableMatrix(system.p0 * D)
+    what = "the symmetric part of P0·D(x)"
+    depends = []
+    for i, e in enumerate(M):
+        for x in state_dependence(e, system, graph, f"(P0·D)[{i // M.cols}][{i % M.cols}]"):
+            if x not in depends:
+                depends.append(x)
+    if not depends:
+        values = exact_parameter_values(system)
+        A = sp.Matrix(M.shape[0], M.shape[1], lambda i, j: constant_value(
+            M[i, j], system, graph, "P0·D"))
+        with limited("the eigenvalues of P0·D"):
+            eigs = sp.Matrix((A + A.T) / 2).eigenvals()
+            lam0 = sp.nsimplify(min(eigs, key=lambda v: float(sp.re(v))))
+        if not lam0 > 0:
+            singular = sp.Matrix(D.xreplace(values)).det() == 0
+            raise DerivationError(f"{what} has smallest eigenvalue {lam0}, not positive: the "
+                                  "observer error does not converge"
+                                  + ("; D is singular" if singular else ""))
+        return lam0, "exact: P0·D does not depend on the state at the model's parameter values"
+    missing = [s.name for s in depends if s not in system.domain]
+    if missing:
+        raise DerivationError(
+            f"P0·D(x) depends on the state ({', '.join(s.name for s in depends)}): λ0 is "
+            "certified over a box; add a [domain] table with "
+            + ", ".join(f"{m} = [lower, upper]" for m in missing))
+    box = {s: system.domain[s] for s in depends}
+    b = min_eigenvalue(M, box, dict(system.parameter_values), what=what, seconds=seconds,
+                       singular=D)
+    where = ", ".join(f"{s.name} in [{lo:g}, {hi:g}]" for s, (lo, hi) in box.items())
+    return sp.Float(b.lower, 15), (f"certified by branch and bound (Weyl's inequality on "
+                                   f"interval enclosures) over {where} ({b.boxes} boxes)")
+
+
+def vector_matching(system, graph: Graph) -> VectorMatching:
+    """G0 (m×q) with g1·G0 = g2, solved exactly (free entries set to 0) and checked with the
+    zero test on every entry of g1·G0 − g2."""
+    g1, g2 = sp.Matrix(system.g1), sp.Matrix(system.g2)
+    if g1.rows != g2.rows or g1.cols == 0:
+        return VectorMatching(False, None, "g1 has no columns")
+    try:
+        with limited("solving the matching condition g1·G0 = g2"):
+            sol, free = g1.gauss_jordan_solve(g2)
+            G0 = sol.xreplace({t: 0 for t in free}).applyfunc(lambda e: sp.factor(sp.cancel(e)))
+    except ValueError:
+        return VectorMatching(False, None, "g1·G0 = g2 has no solution: g2 is not in the span "
+                                           "of g1's columns")
+    residual = (g1 * G0 - g2).applyfunc(lambda e: canonical(sp.cancel(e)))
+    for i in range(residual.rows):
+        for j in range(residual.cols):
+            try:
+                zero = is_identically_zero(residual[i, j], system, graph,
+                                           f"(g1·G0 − g2)[{i}][{j}]")
+            except Undecided as exc:
+                raise DerivationError(f"matching condition (11): {exc}") from None
+            if not zero:
+                return VectorMatching(False, None, f"g1·G0 = g2 has no solution: entry "
+                                                   f"[{i}][{j}] leaves {residual[i, j]}")
+    return VectorMatching(True, sp.ImmutableMatrix(G0), "G0 solves g1·G0 = g2 exactly")

@@ -1,0 +1,206 @@
+"""Several disturbances and inputs: the vector observer (issue #14), model and derivation.
+
+The values asserted here were worked out by hand (in the comments)."""
+import json
+import math
+
+import pytest
+import sympy as sp
+
+import dobc_sym
+from conftest import EXAMPLES
+from dobc_sym.cli import main
+from dobc_sym.errors import DerivationError, ModelError
+
+ARM = EXAMPLES / "vector" / "arm2_torques.toml"
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return dobc_sym.derive(dobc_sym.load_model(ARM))
+
+
+def test_the_arm_model_is_read_as_vectors():
+    s = dobc_sym.load_model(ARM)
+    assert s.is_vector and [u.name for u in s.inputs] == ["tau1", "tau2"]
+    assert [w.name for w in s.disturbances] == ["d1", "d2"]
+    assert s.g1.shape == s.g2.shape == (4, 2) and s.g1 == s.g2
+    assert s.h == tuple(sp.Symbol(n, real=True) for n in ("q1", "q2"))
+    assert s.p0 == 20 * sp.eye(2) and s.disturbance_rate == 2
+
+
+def test_the_arm_rate_is_c_over_the_largest_inertia_eigenvalue(arm):
+    # D = M(q2)^-1 and P0 = 20 I: P0 D is symmetric, λ_min(20 M^-1) = 20 / λ_max(M).
+    # M = [[a + 2b cos q2, d + b cos q2], [d + b cos q2, d]], a = 5/3, b = 1/2, d = 1/3:
+    # tr M = a + d + 2b cos q2 and det M = ad − d² − b² cos² q2, so λ_max = tr/2 + sqrt(tr²/4 −
+    # det) grows with cos q2 on [0, 1] (and is smaller for cos q2 < 0): the largest is at
+    # cos q2 = 1 (q2 = 0, inside the domain), M = [[8/3, 5/6], [5/6, 1/3]]:
+    # λ_max = (3 + sqrt((7/3)² + 4 (5/6)²)) / 2 = (3 + sqrt(74/9)) / 2 = 2.93374...,
+    # λ0 = 20 / 2.93374 = 6.8172...
+    hand = 20 / ((3 + math.sqrt(74 / 9)) / 2)
+    assert abs(hand - 6.8172) < 1e-3
+    assert arm.relative_degree == [2, 2]
+    assert 0 < float(arm.lambda0) <= hand and float(arm.lambda0) == pytest.approx(hand, rel=0.01)
+    assert float(arm.estimation_error_bound) == pytest.approx(2 / float(arm.lambda0))
+    a, b, d, q2 = sp.symbols("a b d q2", real=True)
+    M = sp.Matrix([[a + 2 * b * sp.cos(q2), d + b * sp.cos(q2)], [d + b * sp.cos(q2), d]])
+    assert sp.simplify(arm.n - M.inv()) == sp.zeros(2, 2)      # D = M(q)^-1
+    assert arm.matched and arm.g0 == sp.eye(2) and arm.beta == -sp.eye(2)
+
+
+def test_the_arm_json_has_lists_and_rows(arm, capsys):
+    assert main(["derive", str(ARM), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["relative_degree"] == [2, 2] and data["output_derivative"] == ["q1d", "q2d"]
+    assert data["p"] == ["p0_11*q1d + p0_12*q2d", "p0_21*q1d + p0_22*q2d"]
+    assert data["l"] == [["0", "0", "p0_11", "p0_12"], ["0", "0", "p0_21", "p0_22"]]
+    assert data["observer"]["w_hat"] == ["p0_11*q1d + p0_12*q2d + z_1",
+                                         "p0_21*q1d + p0_22*q2d + z_2"]
+    assert len(data["observer"]["z_dot"]) == 2 and len(data["n"]) == 2
+    assert data["p0"] == [[20, 0], [0, 20]] and data["g0"] == [["1", "0"], ["0", "1"]]
+    assert data["beta"] == [["-1", "0"], ["0", "-1"]] and data["control"] is None
+    assert data["lambda0"] == pytest.approx(float(arm.lambda0))
+    assert data["estimation_error_bound"] == pytest.approx(2 / data["lambda0"])
+    assert main(["derive", str(ARM)]) == 0
+    text = capsys.readouterr().out
+    assert "lambda0" in text and "G0 row 1" in text and "w_hat_2" in text
+
+
+def test_the_observer_error_obeys_e_dot_minus_p0_d_e(arm):
+    # ŵ = z + p, ż as derived: d/dt ŵ = ż + (∂p/∂x)(f + g1 u + g2 w) must equal P0 D (w − ŵ).
+    s = arm.system
+    P0s, Zs = arm.p0_symbol, arm.z_symbol
+    w = sp.Matrix(s.disturbances)
+    xdot = sp.Matrix(s.f) + s.g1 * sp.Matrix(s.inputs) + s.g2 * w
+    w_hat = sp.Matrix(arm.w_hat)
+    what_dot = sp.Matrix(arm.z_dot) + arm.l * xdot
+    residual = what_dot - P0s * arm.n * (w - w_hat)
+    point = {sp.Symbol(k, real=True): v for k, v in
+             dict(q1=0.3, q2=0.7, q1d=-0.4, q2d=1.1, tau1=0.5, tau2=-2.0, d1=0.2, d2=-0.9,
+                  z_1=0.1, z_2=0.4, p0_11=20, p0_12=1, p0_21=-2, p0_22=15).items()}
+    point.update(s.parameter_values)
+    assert all(abs(float(e.xreplace(point))) < 1e-9 for e in residual)
+
+
+SINGULAR = """
+states = ["x1", "x2"]
+inputs = ["u1", "u2"]
+disturbances = ["w1", "w2"]
+[dynamics]
+f = ["0", "-x2"]
+g1 = [["1", "0"], ["0", "1"]]
+g2 = [["1", "0"], ["0", "x1"]]
+h = ["x1", "x2"]
+[observer]
+p0 = 5.0
+[domain]
+x1 = [-1.0, 1.0]
+x2 = [-1.0, 1.0]
+"""
+
+
+def test_a_singular_d_names_the_point(write_model):
+    # D = diag(1, x1) is singular at x1 = 0, the centre of [-1, 1]
+    with pytest.raises(DerivationError, match=r"x1 = 0.*singular") as err:
+        dobc_sym.derive(dobc_sym.load_model(write_model(SINGULAR)))
+    assert "not positive" in str(err.value) or "within rounding of zero" in str(err.value)
+
+
+def test_a_constant_d_needs_no_domain_and_is_exact(write_model):
+    model = SINGULAR.replace('"x1"]]', '"3"]]').split("[domain]")[0]
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(model)))
+    # P0 D = 5 diag(1, 3): λ0 = 5 exactly
+    assert d.lambda0 == 5 and d.lambda0_method.startswith("exact")
+
+
+THREE_INPUTS = """
+states = ["x1", "x2", "x3", "x4"]
+inputs = ["u1", "u2", "u3"]
+disturbances = ["w1", "w2"]
+[parameters]
+k = 2.0
+[dynamics]
+f = ["x2", "-x1", "x4", "-x3"]
+g1 = [["0", "0", "0"], ["1", "0", "1"], ["0", "0", "0"], ["0", "1", "0"]]
+g2 = G2
+h = ["x1", "x3"]
+[observer]
+P0 = [[4.0, 0.0], [0.0, "k"]]
+"""
+
+
+def test_three_inputs_two_disturbances_matched(write_model):
+    # g1 G0 = g2 with g2 = [[0, 0], [k, 0], [0, 0], [0, x1]]: row 2 gives G0[0] + G0[2] = (k, 0),
+    # row 4 gives G0[1] = (0, x1); G0[2] is free and set to 0: G0 = [[k, 0], [0, x1], [0, 0]].
+    # Both outputs have ρ = 2 and D = [[k, 0], [0, x1]]... x1 enters D: use x1 -> 1 here
+    g2 = '[["0", "0"], ["k", "0"], ["0", "0"], ["0", "1"]]'
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(THREE_INPUTS.replace("G2", g2))))
+    k = sp.Symbol("k", real=True)
+    assert d.relative_degree == [2, 2] and d.n == sp.Matrix([[k, 0], [0, 1]])
+    assert d.matched and d.g0 == sp.Matrix([[k, 0], [0, 1], [0, 0]])
+    assert d.beta == -d.g0
+    # P0 D = diag(4 k, k) = diag(8, 2): λ0 = 2 exactly, the bound needs no domain
+    assert d.lambda0 == 2
+    assert d.system.p0 == sp.Matrix([[4, 0], [0, k]])
+
+
+def test_three_inputs_two_disturbances_mismatched(write_model):
+    # w1 enters ẋ1, where no input does: g1 G0 = g2 has no solution (row 1: 0 = (1, 0))
+    # ρ1 = 1 (L_g2 x1 = (1, 0)), ρ2 = 2 (L_g2 L_f x3 = (0, 1)), D = I, λ0 = min(4, 2) = 2
+    g2 = '[["1", "0"], ["0", "0"], ["0", "0"], ["0", "1"]]'
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(THREE_INPUTS.replace("G2", g2))))
+    assert d.relative_degree == [1, 2] and d.n == sp.eye(2)
+    assert not d.matched and d.beta is None and "no solution" in d.matching_reason
+    assert d.lambda0 == 2 and len(d.z_dot) == 2           # the observer is still produced
+    assert d.to_dict()["beta"] is None
+
+
+def test_python_api_takes_matrices_and_a_scalar_stays_scalar():
+    x1, x2, u1, u2, w1, w2 = sp.symbols("x1 x2 u1 u2 w1 w2", real=True)
+    s = dobc_sym.ControlAffineSystem(
+        states=[x1, x2], f=[x2, -x1], g1=sp.eye(2), g2=[[1, 0], [0, 2]], h=[x1, x2],
+        inputs=[u1, u2], disturbances=[w1, w2], p0=[[3, 0], [0, 3]])
+    assert s.is_vector and s.g2 == sp.Matrix([[1, 0], [0, 2]])
+    d = dobc_sym.derive(s)
+    assert d.lambda0 == 3 and d.matched and d.g0 == sp.Matrix([[1, 0], [0, 2]])
+    one = dobc_sym.ControlAffineSystem(states=[x1, x2], f=[x2, -x1], g1=[[0], [1]],
+                                       g2=[0, 1], h=[x1], inputs=[u1], disturbances=[w1], p0=3)
+    assert not one.is_vector and one.input == u1 and one.g1 == (0, 1) and one.h == x1
+
+
+@pytest.mark.parametrize("command", [["generate", "--target", "c", "--out", "OUT"],
+                                     ["generate", "--target", "casadi", "--out", "OUT"],
+                                     ["simulate"], ["report", "-o", "OUT.md"]])
+def test_backends_simulation_and_report_refuse_vector_models(command, tmp_path, capsys):
+    args = [a.replace("OUT", str(tmp_path / "out")) for a in command]
+    assert main([args[0], str(ARM), *args[1:]]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "internal error" not in err
+    assert "vector models (2 disturbances, 2 inputs) are not supported by" in err
+    if command[0] == "generate" and "c" in command:
+        assert err.endswith("are not supported by the c target yet")
+
+
+@pytest.mark.parametrize("extra, words", [
+    ('[controller]\nalpha = "x1"\n', "the controller for vector models is not supported yet"),
+    ("", None),
+])
+def test_a_vector_controller_is_refused(write_model, extra, words):
+    text = SINGULAR.replace('"x1"]]', '"3"]]').split("[domain]")[0] + extra
+    if words is None:
+        assert dobc_sym.load_model(write_model(text)).is_vector
+    else:
+        with pytest.raises(ModelError, match=words):
+            dobc_sym.load_model(write_model(text))
+
+
+def test_vector_model_errors(write_model):
+    base = SINGULAR.split("[domain]")[0]
+    with pytest.raises(ModelError, match=r"dynamics.h: has 1 outputs, expected 2"):
+        dobc_sym.load_model(write_model(base.replace('h = ["x1", "x2"]', 'h = "x1"')))
+    with pytest.raises(ModelError, match=r"bandwidth for vector models is not supported yet"):
+        dobc_sym.load_model(write_model(base.replace("p0 = 5.0", "bandwidth = 5.0")))
+    with pytest.raises(ModelError, match=r"g2 is zero in column 1: the disturbance w2"):
+        dobc_sym.load_model(write_model(base.replace('["0", "x1"]]', '["0", "0"]]')))
+    with pytest.raises(DerivationError, match=r"add a \[domain\] table with x1"):
+        dobc_sym.derive(dobc_sym.load_model(write_model(base)))
