@@ -11,6 +11,7 @@ import dobc_sym
 from conftest import EXAMPLES
 from dobc_sym.cli import main
 from dobc_sym.errors import DerivationError, ModelError
+from dobc_sym.interop import to_control
 
 ARM = EXAMPLES / "vector" / "arm2_torques.toml"
 
@@ -202,5 +203,20 @@ def test_vector_model_errors(write_model):
         dobc_sym.load_model(write_model(base.replace("p0 = 5.0", "bandwidth = 5.0")))
     with pytest.raises(ModelError, match=r"g2 is zero in column 1: the disturbance w2"):
         dobc_sym.load_model(write_model(base.replace('["0", "x1"]]', '["0", "0"]]')))
+    with pytest.raises(ModelError, match=r"the name 'z_1' is dobc-sym's own"):
+        dobc_sym.load_model(write_model(base.replace('"x1", "x2"]', '"z_1", "x2"]')
+                                        .replace('"x1"', '"z_1"')))
     with pytest.raises(DerivationError, match=r"add a \[domain\] table with x1"):
         dobc_sym.derive(dobc_sym.load_model(write_model(base)))
+
+
+def test_writing_and_saving_refuse_vector_models(arm, tmp_path):
+    with pytest.raises(ModelError, match=r"vector models \(2 disturbances, 2 inputs\) are not "
+                                         r"supported by writing model files yet"):
+        arm.system.to_toml()
+    with pytest.raises(dobc_sym.CodegenError, match="not supported by saved designs yet"):
+        arm.save(tmp_path / "arm.design")
+    with pytest.raises(ModelError, match="not supported by saved designs yet"):
+        dobc_sym.load_design(ARM, tmp_path / "arm.design")
+    with pytest.raises(dobc_sym.CodegenError, match="python-control export"):
+        to_control(arm)

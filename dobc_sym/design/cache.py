@@ -43,6 +43,7 @@ from ..functions import BY_CLASS, FUNCTIONS
 from ..model.parse import parse_expression
 from ..model.system import ControlAffineSystem
 from ..model.toml import load_model
+from ..model.vector import refuse_vector
 from ..output import write_files
 from ..symbolic.graph import fold
 from .control import Controller, InputDegree, Matching
@@ -321,6 +322,7 @@ def load_design(model: ControlAffineSystem | str | os.PathLike,
     system or a model file's path), without deriving it again.  A ModelError when the cache was
     written for other model content or by another cache format version: derive it again."""
     system = model if isinstance(model, ControlAffineSystem) else load_model(model)
+    refuse_vector(system, "saved designs", ModelError)
     source = os.fspath(cache)
     try:
         with open(source, "rb") as fh:

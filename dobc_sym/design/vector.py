@@ -168,7 +168,7 @@ def rate(system, D: sp.ImmutableMatrix, graph: Graph, seconds: float) -> tuple[s
             M[i, j], system, graph, "P0·D"))
         with limited("the eigenvalues of P0·D"):
             eigs = sp.Matrix((A + A.T) / 2).eigenvals()
-            lam0 = sp.nsimplify(min(eigs, key=lambda v: float(sp.re(v))))
+            lam0 = min(eigs, key=lambda v: float(sp.re(v)))
         if not lam0 > 0:
             singular = sp.Matrix(D.xreplace(values)).det() == 0
             raise DerivationError(f"{what} has smallest eigenvalue {lam0}, not positive: the "

@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import numbers
+import re
 from fractions import Fraction
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -357,7 +358,14 @@ class ControlAffineSystem:
         if self.p0 is None:
             raise ModelError("give p0 (a q×q matrix, or a number for that multiple of I)",
                              field="observer")
-        p0 = gain_matrix(self.p0, len(self.disturbances), _expr)
+        q = len(self.disturbances)
+        taken = [s.name for s in (*self.states, *self.parameters, *self.inputs,
+                                  *self.disturbances)
+                 if re.fullmatch(rf"p0_[1-{min(q, 9)}][1-{min(q, 9)}]|z_[0-9]+", s.name)]
+        if taken:
+            raise ModelError(f"the name {taken[0]!r} is dobc-sym's own in a vector model (P0 is "
+                             "p0_11, p0_12, ..., the observer's states z_1, z_2, ...)")
+        p0 = gain_matrix(self.p0, q, _expr)
         for i, e in enumerate(p0):
             _check_symbols(e, set(self.parameters), f"observer.p0[{i // p0.cols}][{i % p0.cols}]",
                            self._signal_set())

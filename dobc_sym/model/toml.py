@@ -138,7 +138,7 @@ def model_from_dict(doc: Mapping, *, source: str, default_name: str) -> ControlA
 
 
 def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
-    # One pass over the tables in the file's order (about 110 lines, on purpose): the names each
+    # One pass over the tables in the file's order (about 120 lines, on purpose): the names each
     # table declares are what the expressions of the tables after it may use.
     unknown = [k for k in doc if k not in TOP_KEYS]
     if unknown:

@@ -24,6 +24,7 @@ import sympy as sp
 from ..errors import ModelError
 from .parse import parse_expression
 from .keys import OBSERVER_KEYS
+from .vector import refuse_vector
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+\Z")
 _ESCAPES = {"\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r", '"': '\\"',
@@ -142,6 +143,7 @@ def _pole(value: sp.Expr, where: str) -> str:
 def to_toml(system) -> str:
     """The model file of ``system`` (see the module docstring); ``load_model`` reads it back
     as the same system."""
+    refuse_vector(system, "writing model files", ModelError)
     names = {s.name: s for s in (*system.states, *system.parameters)}
     expr_list = lambda key: _array([_expression(e, names, f"dynamics.{key}[{i}]")  # noqa: E731
                                     for i, e in enumerate(getattr(system, key))])
