@@ -97,6 +97,10 @@ class VectorDerivation:
         """The JSON text of :meth:`to_dict`: always valid JSON (no NaN or Infinity)."""
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
+    def __repr__(self) -> str:
+        return (f"VectorDerivation(name={self.name!r}, relative_degree={self.relative_degree}, "
+                f"lambda0={float(self.lambda0):.6g}, matched={self.matched})")
+
     def save(self, path) -> None:
         raise CodegenError(unsupported(self.system, "saved designs"))
 

@@ -459,13 +459,15 @@ class ControlAffineSystem:
         return (f"ControlAffineSystem(name={self.name!r}, states={list(self.states)}, "
                 f"parameters={list(self.parameters)})")
 
-    def _repr_html_(self) -> str:  # notebook display: a thin call into dobc_sym.reporting
+    # notebook display: thin calls into dobc_sym.reporting; None (the plain repr) for a vector
+    # model, which the reports do not show yet
+    def _repr_html_(self) -> str | None:
         from ..reporting import display
-        return display.system_html(self)
+        return None if self.is_vector else display.system_html(self)
 
-    def _repr_latex_(self) -> str:
+    def _repr_latex_(self) -> str | None:
         from ..reporting import display
-        return display.system_latex(self)
+        return None if self.is_vector else display.system_latex(self)
 
 
 def _rows(raw: Any) -> bool:
