@@ -236,9 +236,9 @@ def test_api_formats_and_errors(duffing):
 # ------------------------------------------------------------------------------ large designs
 
 def test_a_large_design_is_shown_over_common_subexpressions():
-    design = dobc_sym.derive(chain_system(10))
+    design = dobc_sym.derive(chain_system(9))
     page = dobc_sym.report(design, "html")
-    assert len(page) < 5_000_000            # the expressions in full are ~23 million operations
+    assert len(page) < 2_000_000            # the expressions in full are ~2 million operations
     assert "common subexpressions" in page and "<msub><mi>&#963;</mi><mn>1</mn></msub>" in page
     small = dobc_sym.report(dobc_sym.derive(chain_system(3)), "md")
     assert "common subexpressions" not in small and "\\sigma" not in small

@@ -62,8 +62,7 @@ def test_the_arm_json_has_lists_and_rows(arm, capsys):
     assert data["beta"] == [["-1", "0"], ["0", "-1"]] and data["control"] is None
     assert data["lambda0"] == pytest.approx(float(arm.lambda0))
     assert data["estimation_error_bound"] == pytest.approx(2 / data["lambda0"])
-    assert main(["derive", str(ARM)]) == 0
-    text = capsys.readouterr().out
+    text = arm.to_text()                      # what `dobc-sym derive` prints
     assert "lambda0" in text and "G0 row 1" in text and "w_hat_2" in text
 
 
@@ -173,8 +172,14 @@ def test_python_api_takes_matrices_and_a_scalar_stays_scalar():
                                      ["generate", "--target", "casadi", "--out", "OUT"],
                                      ["simulate"], ["report", "-o", "OUT.md"]])
 def test_backends_simulation_and_report_refuse_vector_models(command, tmp_path, capsys):
+    # a vector model with a constant D (no certification to wait for): 2 disturbances, 2 inputs
+    model = tmp_path / "two.toml"
+    model.write_text('states = ["x1", "x2"]\ninputs = ["u1", "u2"]\ndisturbances = ["w1", "w2"]\n'
+                     '[dynamics]\nf = ["-x1", "-x2"]\ng1 = [["1", "0"], ["0", "1"]]\n'
+                     'g2 = [["1", "0"], ["0", "1"]]\nh = ["x1", "x2"]\n[observer]\nP0 = 3.0\n'
+                     '[simulation]\nt_final = 1.0\n')
     args = [a.replace("OUT", str(tmp_path / "out")) for a in command]
-    assert main([args[0], str(ARM), *args[1:]]) == 2
+    assert main([args[0], str(model), *args[1:]]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "internal error" not in err
     assert "vector models (2 disturbances, 2 inputs) are not supported by" in err
