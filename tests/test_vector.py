@@ -204,8 +204,8 @@ def test_vector_model_errors(write_model):
     base = SINGULAR.split("[domain]")[0]
     with pytest.raises(ModelError, match=r"dynamics.h: has 1 outputs, expected 2"):
         dobc_sym.load_model(write_model(base.replace('h = ["x1", "x2"]', 'h = "x1"')))
-    with pytest.raises(ModelError, match=r"bandwidth for vector models is not supported yet"):
-        dobc_sym.load_model(write_model(base.replace("p0 = 5.0", "bandwidth = 5.0")))
+    with pytest.raises(ModelError, match=r"nominal is the point where bandwidth designs P0"):
+        dobc_sym.load_model(write_model(base.replace("p0 = 5.0", "p0 = 5.0\nnominal = [0, 0]")))
     with pytest.raises(ModelError, match=r"g2 is zero in column 1: the disturbance w2"):
         dobc_sym.load_model(write_model(base.replace('["0", "x1"]]', '["0", "0"]]')))
     with pytest.raises(ModelError, match=r"the name 'z_1' is dobc-sym's own"):
@@ -227,3 +227,29 @@ def test_writing_and_saving_refuse_vector_models(arm, tmp_path):
         dobc_sym.load_design(ARM, tmp_path / "arm.design")
     with pytest.raises(dobc_sym.CodegenError, match="python-control export"):
         to_control(arm)
+
+
+def test_bandwidth_designs_p0_at_the_nominal_point(write_model):
+    # the arm with bandwidth 10 at the domain's centre (q2 = 0, cos q2 = 1): P0 = 10 M(0), since
+    # D = M^-1; with a = 5/3, b = 1/2, d = 1/3, M(0) = [[8/3, 5/6], [5/6, 1/3]], so
+    # P0 = [[80/3, 25/3], [25/3, 10/3]] and P0 D(0) = 10 I: lambda0 <= 10, certified over q2 in
+    # [-1, 1]; over the whole turn P0 D(x) loses definiteness, and the error names the point
+    text = ARM.read_text().replace("P0 = [[20.0, 0.0], [0.0, 20.0]]", "bandwidth = 10.0")
+    near = text.replace("q2 = [-3.2, 3.2]", "q2 = [-1.0, 1.0]")
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(near, "bw.toml")))
+    want = sp.Matrix([[sp.Rational(80, 3), sp.Rational(25, 3)], [sp.Rational(25, 3),
+                                                                 sp.Rational(10, 3)]])
+    assert all(abs(float(a - b)) < 1e-12 for a, b in zip(d.p0, want))
+    assert 0 < d.lambda0 <= 10
+    assert any("below half the bandwidth 10" in w for w in d.warnings) == (d.lambda0 < 5)
+    with pytest.raises(DerivationError, match=r"the symmetric part of P0·D\(x\) is not positive "
+                                              r"at q2 = "):
+        dobc_sym.derive(dobc_sym.load_model(write_model(text, "bw_all.toml")))
+    # at a nominal q2 = pi, cos q2 = -1: M = [[2/3, -1/6], [-1/6, 1/3]] and P0 = 10 M there
+    off = near.replace("q2 = [-1.0, 1.0]", "q2 = [2.9, 3.3]").replace(
+        "bandwidth = 10.0", "bandwidth = 10.0\nnominal = [0, 3.141592653589793, 0, 0]")
+    d2 = dobc_sym.derive(dobc_sym.load_model(write_model(off, "bw2.toml")))
+    want2 = sp.Matrix([[sp.Rational(20, 3), -sp.Rational(5, 3)], [-sp.Rational(5, 3),
+                                                                   sp.Rational(10, 3)]])
+    assert all(abs(float(a - b)) < 1e-9 for a, b in zip(d2.p0, want2))
+    assert 0 < d2.lambda0 <= 10

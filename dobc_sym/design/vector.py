@@ -128,16 +128,44 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
             chains.append(RelativeDegree(rd.rho, tuple(finish(e, graph)
                                                        for e in rd.lie_derivatives), row))
     D = sp.ImmutableMatrix([list(c.n) for c in chains])
+    warnings = list(system.warnings)
+    P0 = system.p0 if system.p0 is not None else designed_gain(system, D)
     with stage("certifying the rate λ0 of P0·D(x) over the domain"):
-        lam0, method = rate(system, D, graph, seconds)
+        lam0, method = rate(system, D, P0, graph, seconds)
+    if system.bandwidth is not None and lam0 < system.bandwidth / 2:
+        warnings.append(f"the certified rate lambda0 = {float(lam0):.6g} 1/s is below half the "
+                        f"bandwidth {system.bandwidth} 1/s that designed P0 at the nominal point: "
+                        "D(x) varies strongly over the domain")
     P0s, Zs = gain_symbols(q), state_symbols(q)
     with stage("the vector observer"):
         p, l, z_dot, w_hat = _observer(system, chains, D, P0s, Zs, graph)
     match = vector_matching(system, graph)
     wd = system.disturbance_rate
-    return VectorDerivation(system, tuple(chains), D, system.p0, P0s, Zs, lam0, method, p, l,
+    return VectorDerivation(system, tuple(chains), D, P0, P0s, Zs, lam0, method, p, l,
                             z_dot, w_hat, match, wd, None if wd is None else wd / lam0,
-                            tuple(system.warnings))
+                            tuple(warnings))
+
+
+def designed_gain(system, D: sp.ImmutableMatrix) -> sp.ImmutableMatrix:
+    """P0 = λ·D(x̄)⁻¹ for ``bandwidth`` λ: P0·D(x̄) = λ·I, so the error decays at λ in every
+    direction at the nominal point x̄ (``nominal``, default the domain's centre, 0 for a state
+    without a domain); rate() then certifies what holds over the whole domain."""
+    values = exact_parameter_values(system)
+    if system.nominal is not None:
+        at = dict(zip(system.states, system.nominal))
+    else:
+        at = {x: (sp.Rational(repr(system.domain[x][0])) + sp.Rational(repr(system.domain[x][1])))
+              / 2 if x in system.domain else sp.Integer(0) for x in system.states}
+    with limited("designing P0 from the bandwidth"):
+        Dbar = sp.Matrix(D.xreplace({**values, **at}))          # exact numbers
+        scale = max((abs(float(e)) for e in Dbar), default=1.0) or 1.0
+        if abs(float(Dbar.det())) <= 1e-12 * scale ** Dbar.rows:
+            raise DerivationError("D(x) is singular at the nominal point "
+                                  + ", ".join(f"{x} = {v}" for x, v in at.items())
+                                  + ": bandwidth cannot design P0 = bandwidth·D⁻¹ there (give "
+                                  "[observer] nominal = [...] elsewhere, or P0)")
+        P0 = (system.bandwidth * Dbar.inv()).applyfunc(lambda e: sp.Float(sp.N(e, 30), 15))
+    return sp.ImmutableMatrix(P0)
 
 
 def _observer(system, chains, D, P0s, Zs, graph):
@@ -156,10 +184,11 @@ def _observer(system, chains, D, P0s, Zs, graph):
             tuple(finish(e, graph) for e in Zs + p))
 
 
-def rate(system, D: sp.ImmutableMatrix, graph: Graph, seconds: float) -> tuple[sp.Expr, str]:
+def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
+         seconds: float) -> tuple[sp.Expr, str]:
     """λ0: exact when P0·D depends on no state (at the parameter values), else a certified
     lower bound of min λ_min(½(P0 D + (P0 D)ᵀ)) over the [domain] box."""
-    M = sp.ImmutableMatrix(system.p0 * D)
+    M = sp.ImmutableMatrix(P0 * D)
     what = "the symmetric part of P0·D(x)"
     depends = []
     for i, e in enumerate(M):

@@ -163,6 +163,7 @@ class ControlAffineSystem:
     disturbance_rate: Any = None
     error_bound: Any = None
     bandwidth: Any = None
+    nominal: Sequence[Any] | None = None  # vector models: x̄ where bandwidth designs P0
     domain: Mapping[sp.Symbol, tuple] = field(default_factory=dict)
     references: Sequence[sp.Symbol] = ()
     alpha: Any = None
@@ -329,8 +330,11 @@ class ControlAffineSystem:
         wd = None if self.disturbance_rate is None else _finite_number(
             self.disturbance_rate, "disturbance_rate", positive=True)
         if self.is_vector:
-            self._put(p0=self._gain(), disturbance_rate=wd)
+            self._put(p0=self._gain(), disturbance_rate=wd, bandwidth=self._vector_bandwidth())
             return
+        if self.nominal is not None:
+            raise ModelError("nominal is for vector models (the point where bandwidth designs "
+                             "P0); a scalar bandwidth needs none", field="observer.nominal")
         p0 = None if self.p0 is None else _finite_number(self.p0, "p0", nonzero=True)
         eps = None if self.error_bound is None else _finite_number(
             self.error_bound, "error_bound", positive=True)
@@ -347,17 +351,31 @@ class ControlAffineSystem:
                              field="observer")
         self._put(p0=p0, disturbance_rate=wd, error_bound=eps, bandwidth=lam)
 
-    def _gain(self) -> sp.ImmutableMatrix:
-        """P0 of a vector model: given, q×q, over the parameters (bandwidth and error_bound,
-        which choose it, are planned)."""
-        for key in ("bandwidth", "error_bound"):
-            if getattr(self, key) is not None:
-                raise ModelError(f"{key} for vector models is not supported yet: give p0 (a "
-                                 "q×q matrix, or a number for that multiple of I)",
-                                 field=f"observer.{key}")
-        if self.p0 is None:
-            raise ModelError("give p0 (a q×q matrix, or a number for that multiple of I)",
-                             field="observer")
+    def _vector_bandwidth(self):
+        """bandwidth λ of a vector model (P0 = λ·D(x̄)⁻¹ at ``nominal``, designed by derive), and
+        the nominal point checked: one number per state."""
+        if self.bandwidth is None:
+            if self.nominal is not None:
+                raise ModelError("nominal is the point where bandwidth designs P0: give "
+                                 "bandwidth too", field="observer.nominal")
+            return None
+        lam = _finite_number(self.bandwidth, "bandwidth", positive=True)
+        if self.nominal is not None:
+            raw = _sequence(self.nominal, "observer.nominal", len(self.states), kind="numbers")
+            self._put(nominal=tuple(_finite_number(v, f"observer.nominal[{i}]")
+                                    for i, v in enumerate(raw)))
+        return lam
+
+    def _gain(self) -> sp.ImmutableMatrix | None:
+        """P0 of a vector model: given, q×q, over the parameters; None when bandwidth designs it
+        (error_bound, which would choose it from the bound, is planned)."""
+        if self.error_bound is not None:
+            raise ModelError("error_bound for vector models is not supported yet: give p0 (a "
+                             "q×q matrix, or a number for that multiple of I) or bandwidth",
+                             field="observer.error_bound")
+        if (self.p0 is None) == (self.bandwidth is None):
+            raise ModelError("give p0 (a q×q matrix, or a number for that multiple of I) or "
+                             "bandwidth (P0 = bandwidth·D(x̄)⁻¹), one of them", field="observer")
         q = len(self.disturbances)
         taken = [s.name for s in (*self.states, *self.parameters, *self.inputs,
                                   *self.disturbances)
@@ -365,6 +383,8 @@ class ControlAffineSystem:
         if taken:
             raise ModelError(f"the name {taken[0]!r} is dobc-sym's own in a vector model (P0 is "
                              "p0_11, p0_12, ..., the observer's states z_1, z_2, ...)")
+        if self.p0 is None:
+            return None
         p0 = gain_matrix(self.p0, q, _expr)
         for i, e in enumerate(p0):
             _check_symbols(e, set(self.parameters), f"observer.p0[{i // p0.cols}][{i % p0.cols}]",

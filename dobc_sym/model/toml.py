@@ -215,6 +215,11 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     for k in OBSERVER_KEYS:
         if k in obs:
             try:
+                if k == "nominal":
+                    if not isinstance(obs[k], list):
+                        raise ModelError("must be a list of numbers, one per state")
+                    opts[k] = [number(v, what=f"entry {i}") for i, v in enumerate(obs[k])]
+                    continue
                 opts[k] = (_expr_list(obs[k], len(obs[k]), "observer.p0",
                                       _Names({p.name: p for p in params}, definitions, used))
                            if k == "p0" and isinstance(obs[k], list) else
