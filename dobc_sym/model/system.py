@@ -5,8 +5,6 @@ model file by :func:`dobc_sym.model.toml.load_model`; either way it is validated
 """
 from __future__ import annotations
 
-import contextlib
-import contextvars
 import numbers
 import re
 from fractions import Fraction
@@ -18,6 +16,7 @@ import sympy as sp
 
 from ..cnames import C_KEYWORDS, is_c_identifier
 from ..errors import ModelError
+from .keys import argument_of, from_file
 from .parse import check_name, number
 from .poles import poles as _poles
 from .vector import gain_matrix, matrix_rows, signal_list
@@ -26,35 +25,6 @@ from .write import to_toml as _to_toml
 
 MAX_STATES = 200
 
-#: set while a model file is being read: errors then name the file's tables and keys
-_FROM_FILE = contextvars.ContextVar("dobc_sym_from_file", default=False)
-
-#: a model file's field -> the ControlAffineSystem argument that carries it
-_ARGUMENTS = {
-    "name": "name", "states": "states", "input": "input", "disturbance": "disturbance",
-    "definitions": "definitions", "dynamics.f": "f", "dynamics.g1": "g1",
-    "dynamics.g2": "g2", "dynamics.h": "h", "domain": "domain",
-    "observer": "p0=, bandwidth=, disturbance_rate=, error_bound",
-    "controller": "alpha=, controller_kind=, poles=, coefficients=, references",
-    "controller.alpha": "alpha", "controller.kind": "controller_kind",
-    "controller.poles": "poles", "controller.coefficients": "coefficients",
-    "controller.equilibrium": "equilibrium", "controller.references": "references",
-}
-
-
-def argument_of(field: str | None) -> str | None:
-    """The Python argument for a model-file field: "dynamics.f[1]" -> "f[1]", "domain" ->
-    "domain=" (the Python API's errors name what the caller wrote)."""
-    if not field:
-        return field
-    for key in sorted(_ARGUMENTS, key=len, reverse=True):
-        if field == key:
-            return _ARGUMENTS[key] + "="
-        if field.startswith(key + "["):
-            return _ARGUMENTS[key] + field[len(key):]
-    return field
-
-
 def check_definition_name(name: Any, declared) -> str:
     """A definition's name: a valid name that no state, parameter, input, disturbance or
     reference already has (one rule for model files and the Python API)."""
@@ -62,16 +32,6 @@ def check_definition_name(name: Any, declared) -> str:
     if name in declared:
         raise ModelError(f"the definition {name!r} shadows the declared name {name!r}")
     return name
-
-
-@contextlib.contextmanager
-def reading_file():
-    """Inside, a system's errors name the model file's fields (used by the TOML reader)."""
-    token = _FROM_FILE.set(True)
-    try:
-        yield
-    finally:
-        _FROM_FILE.reset(token)
 
 
 def _sequence(raw: Any, what: str, n: int | None = None, kind: str = "expressions") -> list:
@@ -184,7 +144,7 @@ class ControlAffineSystem:
         try:
             self._validate()
         except ModelError as exc:
-            if not _FROM_FILE.get():     # built in Python: name the argument, not the table
+            if not from_file():          # built in Python: name the argument, not the table
                 exc = ModelError(exc.message, source=exc.source, field=argument_of(exc.field))
             raise exc.located(source=self.source) from None
 

@@ -16,8 +16,8 @@ import sympy as sp
 
 from ..errors import ModelError
 from .parse import check_name, number, parse_expression
-from .keys import OBSERVER_KEYS, TOP_KEYS
-from .system import ControlAffineSystem, check_definition_name, reading_file
+from .keys import OBSERVER_KEYS, TOP_KEYS, reading_file
+from .system import ControlAffineSystem, check_definition_name
 
 MAX_FILE_BYTES = 1_000_000
 
