@@ -29,7 +29,7 @@ from sympy import S
 from ..budget import limited, stage
 from ..errors import CodegenError, DerivationError
 from ..model.vector import unsupported
-from ..symbolic.eigen import min_eigenvalue
+from ..symbolic.eigen import max_norm, min_eigenvalue
 from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
                             is_identically_zero, lie_derivative, state_dependence)
@@ -45,6 +45,11 @@ def gain_symbols(q: int) -> sp.ImmutableMatrix:
 def state_symbols(q: int) -> sp.ImmutableMatrix:
     """The observer's states z_1, ..., z_q."""
     return sp.ImmutableMatrix([sp.Symbol(f"z_{k + 1}", real=True) for k in range(q)])
+
+
+def estimate_symbols(q: int) -> sp.ImmutableMatrix:
+    """The estimate ŵ in the control law: w_hat_1, ..., w_hat_q (the scalar law uses w_hat)."""
+    return sp.ImmutableMatrix([sp.Symbol(f"w_hat_{k + 1}", real=True) for k in range(q)])
 
 
 @dataclass(frozen=True)
@@ -66,6 +71,7 @@ class VectorDerivation:
     z_symbol: sp.ImmutableMatrix        # z_1, ..., z_q
     lambda0: sp.Expr                    # ≤ min λ_min(½(P0 D + (P0 D)ᵀ)) over the domain
     lambda0_method: str
+    rate_max: sp.Expr                   # ≥ max ‖P0 D(x)‖₂ over the domain (the fastest rate)
     p: tuple                            # P0·φ
     l: sp.ImmutableMatrix               # ∂p/∂x, q×n
     z_dot: tuple
@@ -74,6 +80,11 @@ class VectorDerivation:
     disturbance_rate: sp.Expr | None
     estimation_error_bound: sp.Expr | None   # wd/λ0
     warnings: tuple
+    w_hat_symbol: sp.ImmutableMatrix = None   # w_hat_1, ..., w_hat_q (set in __post_init__)
+
+    def __post_init__(self):
+        if self.w_hat_symbol is None:
+            object.__setattr__(self, "w_hat_symbol", estimate_symbols(len(self.z_symbol)))
 
     relative_degree = property(lambda self: [c.rho for c in self.chains])
     output_derivative = property(lambda self: [c.output_derivative for c in self.chains])
@@ -89,6 +100,25 @@ class VectorDerivation:
     @property
     def observer(self) -> dict:
         return {"z_dot": list(self.z_dot), "w_hat": list(self.w_hat)}
+
+    @property
+    def param_symbols(self) -> tuple:
+        """The parameter vector's symbols: the model's [parameters] in file order, then P0's
+        entries row by row (p0_11, p0_12, ..., p0_qq)."""
+        return (*self.system.parameters, *self.p0_symbol)
+
+    def default_params(self) -> list[float]:
+        """The parameter vector with the model's values and P0's (given or designed)."""
+        values = exact_parameter_values(self.system)
+        return ([float(v) for v in self.system.parameters.values()]
+                + [float(sp.sympify(v).xreplace(values)) for v in self.p0])
+
+    @property
+    def max_euler_step(self) -> sp.Expr:
+        """2·λ0/ν², ν = rate_max: forward Euler on ė = −P0 D e contracts for dt below it, since
+        ‖I − dt M‖² ≤ 1 − 2 dt λ0 + dt² ν² (vᵀ M v ≥ λ0 ‖v‖², ‖M v‖ ≤ ν ‖v‖) — the scalar
+        2/(|p0| n_max) when q = 1."""
+        return 2 * self.lambda0 / self.rate_max ** 2
 
     to_dict = printing.vector_to_dict     # what `dobc-sym derive --json` prints
     to_text = printing.vector_to_text     # what `dobc-sym derive` prints
@@ -132,6 +162,8 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
     P0 = system.p0 if system.p0 is not None else designed_gain(system, D)
     with stage("certifying the rate λ0 of P0·D(x) over the domain"):
         lam0, method = rate(system, D, P0, graph, seconds)
+    with stage("bounding the fastest rate max ‖P0·D(x)‖₂ over the domain"):
+        nu = fastest_rate(system, D, P0, graph, seconds)
     if system.bandwidth is not None and lam0 < system.bandwidth / 2:
         warnings.append(f"the certified rate lambda0 = {float(lam0):.6g} 1/s is below half the "
                         f"bandwidth {system.bandwidth} 1/s that designed P0 at the nominal point: "
@@ -141,7 +173,7 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
         p, l, z_dot, w_hat = _observer(system, chains, D, P0s, Zs, graph)
     match = vector_matching(system, graph)
     wd = system.disturbance_rate
-    return VectorDerivation(system, tuple(chains), D, P0, P0s, Zs, lam0, method, p, l,
+    return VectorDerivation(system, tuple(chains), D, P0, P0s, Zs, lam0, method, nu, p, l,
                             z_dot, w_hat, match, wd, None if wd is None else wd / lam0,
                             tuple(warnings))
 
@@ -220,6 +252,26 @@ def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
     where = ", ".join(f"{s.name} in [{lo:g}, {hi:g}]" for s, (lo, hi) in box.items())
     return sp.Float(b.lower, 15), (f"certified by branch and bound (Weyl's inequality on "
                                    f"interval enclosures) over {where} ({b.boxes} boxes)")
+
+
+def fastest_rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
+                 seconds: float) -> sp.Expr:
+    """ν ≥ max over the domain of ‖P0 D(x)‖₂: exact (rounded up) when P0·D depends on no state,
+    else certified by :func:`~dobc_sym.symbolic.eigen.max_norm` over the [domain] box."""
+    M = sp.ImmutableMatrix(P0 * D)
+    depends = []
+    for i, e in enumerate(M):
+        for x in state_dependence(e, system, graph, f"(P0·D)[{i // M.cols}][{i % M.cols}]"):
+            if x not in depends:
+                depends.append(x)
+    values = dict(system.parameter_values)
+    if not depends:
+        import numpy as np
+        A = np.array([[float(constant_value(M[i, j], system, graph, "P0·D"))
+                       for j in range(M.cols)] for i in range(M.rows)])
+        return sp.Float(float(np.linalg.norm(A, 2)) * (1 + 1e-12), 15)
+    box = {s: system.domain[s] for s in depends}
+    return sp.Float(max_norm(M, box, values, what="P0·D(x)", seconds=min(seconds, 30.0)), 15)
 
 
 def vector_matching(system, graph: Graph) -> VectorMatching:

@@ -169,4 +169,59 @@ def _float(e: sp.Expr, point: Mapping, fixed: Mapping) -> float:
         return math.nan
 
 
-__all__ = ["EigenBound", "NotPositive", "min_eigenvalue"]
+def max_norm(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Mapping, *, what: str,
+             tolerance: float = 0.01, seconds: float = 30.0, max_boxes: int = 20_000) -> float:
+    """A rigorous upper bound of max over ``box`` of the spectral norm ‖M(x)‖₂ (the fastest rate
+    of ė = −M e, which bounds the explicit step sizes).
+
+    On a box with centre c, ‖M(x)‖₂ ≤ ‖M(c)‖₂ + ‖R‖₂ ≤ ‖M(c)‖₂ + ‖R‖_F, R the entrywise radius of
+    the interval enclosures around M(c); ‖M(c)‖₂ is computed in floating point with a margin.  The
+    box with the largest bound is bisected until the bound is within ``tolerance`` of the largest
+    norm seen at a centre, or the box or time limit is reached (the bound then holds, looser)."""
+    rows, cols = matrix.shape
+    entries = [(i, j, matrix[i, j]) for i in range(rows) for j in range(cols)]
+    variables = sorted(box, key=lambda s: s.name)
+    root = {x: (float(box[x][0]), float(box[x][1])) for x in variables}
+    widths = {x: (hi - lo) or 1.0 for x, (lo, hi) in root.items()}
+    deadline = time.monotonic() + seconds
+    tick = itertools.count()
+    heap: list = []
+    best, count = 0.0, 0
+
+    def push(b: dict) -> None:
+        nonlocal best, count
+        count += 1
+        centre = {x: 0.5 * (lo + hi) for x, (lo, hi) in b.items()}
+        c, r = np.zeros((rows, cols)), np.zeros((rows, cols))
+        try:
+            for i, j, e in entries:
+                at = enclosure(e, {**fixed, **centre}, precision=53)
+                over = enclosure(e, {**fixed, **b}, precision=53)
+                mid = 0.5 * (float(at.a) + float(at.b))
+                c[i, j] = mid
+                r[i, j] = max(mid - float(over.a), float(over.b) - mid, float(at.b) - mid)
+        except (Undefined, ZeroDivisionError, ValueError, OverflowError):
+            raise DerivationError(f"{what} could not be enclosed over the box "
+                                  f"{format_point(b)}") from None
+        norm = float(np.linalg.norm(c, 2))
+        best = max(best, norm)
+        upper = (norm * (1 + _EIG_MARGIN) + float(np.sqrt(np.sum(r * r))) * (1 + _EIG_MARGIN)
+                 + 1e-300)
+        heapq.heappush(heap, (-upper, next(tick), b))
+
+    push(root)
+    while True:
+        upper = -heap[0][0]
+        if upper - best <= tolerance * best or not variables:
+            return upper
+        if time.monotonic() > deadline or count > max_boxes:
+            return upper
+        _, _, b = heapq.heappop(heap)
+        x = max(variables, key=lambda v: (b[v][1] - b[v][0]) / widths[v])
+        lo, hi = b[x]
+        mid = 0.5 * (lo + hi)
+        push({**b, x: (lo, mid)})
+        push({**b, x: (mid, hi)})
+
+
+__all__ = ["EigenBound", "NotPositive", "max_norm", "min_eigenvalue"]
