@@ -19,7 +19,6 @@ import os
 from pathlib import Path
 
 from ..errors import OutputError
-from ..model.vector import refuse_vector
 from ..output import check_files, write_files
 from . import document, render
 from .math import SIZE_LIMIT, printer_for
@@ -47,7 +46,6 @@ def report_files(design, fmt: str, *, simulation: bool = True, code=None,
     """{file name: bytes} of the report of ``design`` in ``fmt`` ("md", "tex", "html"): the
     report as ``name`` (default ``NAME-report.EXT``) and, beside a .md or .tex with a figure,
     the figure's PNG (the HTML page embeds it)."""
-    refuse_vector(design.system, "the report")
     if fmt not in FORMATS:
         raise OutputError(f"unknown report format {fmt!r} (known: {', '.join(FORMATS)})")
     from .. import __version__

@@ -79,7 +79,7 @@ def code_listing(folder) -> tuple:
     return tuple(out)
 
 
-def _provenance(design, version: str) -> tuple:
+def provenance(design, version: str) -> tuple:
     s = design.system
     source = PurePath(s.source).name if s.source else "(built in Python, no model file)"
     return (("model", s.name), ("model file", source),
@@ -223,7 +223,7 @@ def _sampled(design) -> Section:
                    "The observer (3) run at a sample time dt (dobc-sym generate --discretization).")
 
 
-def _warning_section(design, extra) -> Section:
+def warning_section(design, extra) -> Section:
     texts = (*design.warnings, *extra)
     items = tuple(Item(f"warning[{i}]", "warning", "", None, w) for i, w in enumerate(texts))
     return Section("Warnings", items or (Item("warnings", "warnings", "", None, "none"),))
@@ -300,7 +300,12 @@ _EXPRESSIONS = ("output_derivative", "n", "p", "z_dot", "w_hat", "g0", "beta", "
 def build(design, *, version: str, simulation: bool = True, code=None,
           limit: int = SIZE_LIMIT) -> Document:
     """The document of ``design``: ``simulation`` runs the model's [simulation] table (if any)
-    for the figure and the summary; ``code`` lists the files of a generated folder."""
+    for the figure and the summary; ``code`` lists the files of a generated folder.  A vector
+    model's document is :func:`.vector.build`'s."""
+    if getattr(design.system, "is_vector", False):
+        from . import vector
+        return vector.build(design, version=version, simulation=simulation, code=code,
+                            limit=limit)
     exprs = {k: getattr(design, k) for k in _EXPRESSIONS}
     exprs.update({f"l[{i}]": e for i, e in enumerate(design.l)})
     exprs.update({f"lie[{k}]": e for k, e in enumerate(design.lie_derivatives)})
@@ -314,14 +319,23 @@ def build(design, *, version: str, simulation: bool = True, code=None,
     if simulation and design.system.simulation is not None:
         sim_section, figure, notes = _simulation(design, True)
         sections.append(sim_section)
-    sections.append(_warning_section(design, notes))
+    sections.append(warning_section(design, notes))
     if code is not None:
-        files = code_listing(code)
-        sections.append(Section("Generated code", tuple(
-            Item(f"code.{name}", name, "", None, f"SHA-256 {digest}, {size} bytes")
-            for name, digest, size in files) or (Item("code", "files", "", None, "none"),)))
-    large = ((f"The design's expressions exceed {limit} operations: they are shown over the "
-              f"{len(subs)} common subexpressions σ_k listed first (as the JSON does).",)
-             if subs else ())
-    return Document(f"DOBC design: {design.name}", _provenance(design, version),
-                    tuple(sections), tuple(subs), figure, large)
+        sections.append(code_section(code))
+    return Document(f"DOBC design: {design.name}", provenance(design, version),
+                    tuple(sections), tuple(subs), figure, large_note(subs, limit))
+
+
+def code_section(code) -> Section:
+    """The files of the generated folder ``code``, each with its SHA-256 and size."""
+    files = code_listing(code)
+    return Section("Generated code", tuple(
+        Item(f"code.{name}", name, "", None, f"SHA-256 {digest}, {size} bytes")
+        for name, digest, size in files) or (Item("code", "files", "", None, "none"),))
+
+
+def large_note(subs, limit: int) -> tuple:
+    """The note of a design shown over common subexpressions (none otherwise)."""
+    return ((f"The design's expressions exceed {limit} operations: they are shown over the "
+             f"{len(subs)} common subexpressions σ_k listed first (as the JSON does).",)
+            if subs else ())

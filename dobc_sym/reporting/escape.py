@@ -32,13 +32,19 @@ _TEX_UNICODE = {
     "ε": r"$\varepsilon$", "α": r"$\alpha$", "β": r"$\beta$", "×": r"$\times$", "∈": r"$\in$",
     "±": r"$\pm$", "…": r"\dots{}", "’": "'", "‘": "`", "“": "``", "”": "''", "²": r"$^2$",
     "³": r"$^3$", "√": r"$\surd$", "∞": r"$\infty$", "Σ": r"$\Sigma$", "σ": r"$\sigma$", "φ": r"$\varphi$",
-    "⁴": r"$^4$", "≈": r"$\approx$",
+    "⁴": r"$^4$", "≈": r"$\approx$", "‖": r"$\|$", "₂": r"$_2$", "ᵀ": r"$^{\top}$",
+    "½": r"$\frac{1}{2}$", "ν": r"$\nu$", "⁻": r"$^{-}$", "¹": r"$^{1}$",
 }
-_TEX_RE = re.compile("[" + re.escape("".join(_TEX_SPECIAL)) + r"]|[^\x20-\x7e]")
+#: a letter with a combining macron (x̄, the nominal point), as pdflatex writes it
+_MACRON = "\u0304"
+_TEX_RE = re.compile("[A-Za-z]" + _MACRON + "|[" + re.escape("".join(_TEX_SPECIAL))
+                     + r"]|[^\x20-\x7e]")
 
 
 def _tex_char(m: re.Match) -> str:
     ch = m.group(0)
+    if len(ch) == 2:                   # a letter and its macron
+        return rf"$\bar{{{ch[0]}}}$"
     if ch in _TEX_SPECIAL:
         return _TEX_SPECIAL[ch]
     if ch in _TEX_UNICODE:

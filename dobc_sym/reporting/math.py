@@ -68,12 +68,29 @@ def _well_formed(body: str) -> bool:
     return True
 
 
-def printer_for(design, subexpressions=()) -> Printer:
-    """The printer of ``design``: ŵ for its w_hat symbol, σ_k for each subexpression symbol."""
-    w = design.system.disturbance
+def _hat(w: sp.Symbol) -> Shown:
     wm = sp.mathml(w, printer="presentation")
-    shown = {design.w_hat_symbol: Shown(rf"\hat{{{sp.latex(w)}}}",
-                                        f'<mover accent="true">{wm}<mo>^</mo></mover>')}
+    return Shown(rf"\hat{{{sp.latex(w)}}}", f'<mover accent="true">{wm}<mo>^</mo></mover>')
+
+
+def _vector_symbols(design) -> dict[sp.Symbol, Shown]:
+    """A vector design's own symbols: the estimates w_hat_k as each disturbance with a hat, P0's
+    entries p0_jk as p_{0,jk} (sympy would print "p_{0 11}")."""
+    shown = {e: _hat(w) for e, w in zip(design.w_hat_symbol, design.system.disturbances)}
+    for s in design.p0_symbol:
+        jk = s.name[len("p0_"):]
+        shown[s] = Shown(rf"p_{{0,{jk}}}",
+                         f"<msub><mi>p</mi><mrow><mn>0</mn><mo>,</mo><mn>{jk}</mn></mrow></msub>")
+    return shown
+
+
+def printer_for(design, subexpressions=()) -> Printer:
+    """The printer of ``design``: ŵ for its w_hat symbol (each disturbance with a hat for a
+    vector design, and P0's entries as p_{0,jk}), σ_k for each subexpression symbol."""
+    if getattr(design.system, "is_vector", False):
+        shown = _vector_symbols(design)
+    else:
+        shown = {design.w_hat_symbol: _hat(design.system.disturbance)}
     for k, (s, _) in enumerate(subexpressions, start=1):
         shown[s] = Shown(rf"\sigma_{{{k}}}", f"<msub><mi>&#963;</mi><mn>{k}</mn></msub>")
     return Printer(shown)

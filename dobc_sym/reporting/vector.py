@@ -1,0 +1,248 @@
+"""What the report of a vector model says (issue #14): m inputs, q disturbances, q outputs.
+
+The same kinds of :class:`~.document.Item` and :class:`~.document.Section` as the scalar
+document (the templates print both), over a :class:`~dobc_sym.design.vector.VectorDerivation`:
+the model with g1 (n×m) and g2 (n×q), each output's relative degree ρ_j and φ_j, the decoupling
+matrix D(x), P0 (given, or designed from the bandwidth), the certified rate λ0 and the fastest
+rate ν, the observer p, l, ż, ŵ, the bound wd/λ0, matching G0 and β, the controller when the
+design has one, forward Euler's step limit and the warnings.  docs/vector.md states the design.
+"""
+from __future__ import annotations
+
+import sympy as sp
+
+from .document import (Document, Item, Section, code_section, large_note, provenance,
+                       warning_section)
+from .math import SIZE_LIMIT, over_subexpressions
+
+
+def _column(v) -> sp.ImmutableMatrix:
+    return sp.ImmutableMatrix(list(v))
+
+
+def _names(symbols) -> str:
+    return ", ".join(x.name for x in symbols)
+
+
+def _size(m) -> str:
+    return f"{m.rows}×{m.cols}"
+
+
+def _model(design, ex) -> Section:
+    s = design.system
+    n, m, q = len(s.states), len(s.inputs), len(s.disturbances)
+    items = [Item("states", "state x", "eq. 1", _column(s.states), f"n = {n}"),
+             Item("inputs", "inputs u", "eq. 1", _column(s.inputs), f"m = {m}"),
+             Item("disturbances", "disturbances w", "eq. 2", _column(s.disturbances),
+                  f"q = {q}, of bounded variation ‖dw/dt‖₂ ≤ wd"),
+             Item("f", "f(x)", "eq. 1", _column(s.f)),
+             Item("g1", f"g1(x), {_size(s.g1)}", "eq. 1", s.g1,
+                  "column k multiplies the input u_k: " + _names(s.inputs)),
+             Item("g2", f"g2(x), {_size(s.g2)}", "eq. 1", s.g2,
+                  "column k multiplies the disturbance w_k: " + _names(s.disturbances)),
+             Item("h", "h(x), one output per disturbance", "eq. 1", _column(s.h))]
+    if s.parameters:
+        items.append(Item("parameters", "parameters", "", sp.Tuple(
+            *(sp.Eq(sym, value, evaluate=False) for sym, value in s.parameters.items()))))
+    if s.domain:
+        items.append(Item("domain", "domain", "", sp.Tuple(
+            *(sp.Contains(x, sp.Interval(sp.Float(lo, 15), sp.Float(hi, 15)), evaluate=False)
+              for x, (lo, hi) in s.domain.items())),
+            "the box over which λ0 and ν are certified"))
+    for name, value in dict(s.definitions).items():
+        items.append(Item(f"definition.{name}", f"definition {name}", "", value))
+    if ex.get("alpha_given") is not None:
+        items.append(Item("alpha_given", "baseline α (given)", "eq. 8", ex["alpha_given"]))
+    elif s.controller_kind == "feedback_linearization":
+        items.append(Item("controller_kind", "baseline α", "", None,
+                          "feedback linearisation (computed torque for a robot arm): "
+                          "α = A(x)⁻¹(v − b(x))" + _poles(s)))
+    return Section("The model", tuple(items),
+                   "ẋ = f(x) + g1(x)·u + g2(x)·w, y = h(x) (eq. 1) with m inputs, q "
+                   "disturbances and q outputs, as read from the model file; the definitions "
+                   "are substituted in the fields.")
+
+
+def _poles(s) -> str:
+    if s.poles is not None:
+        return ", poles " + ", ".join(str(p) for p in s.poles)
+    if s.coefficients is not None:
+        return ", coefficients " + ", ".join(str(c) for c in s.coefficients)
+    return ""
+
+
+def _chain(design, ex) -> Section:
+    items = []
+    for j, chain in enumerate(design.chains):
+        out = f"h_{j + 1}"
+        items += [Item(f"lie_derivatives[{j}][{k}]", f"L_f^{k} {out}", "", e)
+                  for k, e in enumerate(ex[f"lie[{j}][{k}]"] for k in range(chain.rho))]
+        zeros = ", ".join(f"L_g2 L_f^{k} {out} ≡ 0" for k in range(chain.rho - 1))
+        items += [
+            Item(f"relative_degree[{j}]", f"relative degree ρ_{j + 1} from w to {out}",
+                 "Assumption 1", sp.Integer(chain.rho),
+                 (zeros + " (every column of g2); " if zeros else "")
+                 + f"L_g2 L_f^{chain.rho - 1} {out} ≢ 0 (some column)"),
+            Item(f"output_derivative[{j}]", f"φ_{j + 1} = L_f^(ρ_{j + 1}−1) {out}",
+                 "eqs. 5, 6", ex[f"phi[{j}]"])]
+    items.append(Item("n", f"decoupling matrix D(x), {_size(design.n)}", "Assumption 1",
+                      ex["n"], "D_jk = L_(g2,k) L_f^(ρ_j−1) h_j: row j is output j, column k "
+                      "disturbance k; the scalar n(x) is its 1×1 case"))
+    return Section("Relative degrees and the decoupling matrix D(x)", tuple(items),
+                   "For each output h_j the Lie-derivative chain L_f^k h_j, k = 0 … ρ_j−1, and "
+                   "the first L_g2 L_f^k h_j that is not identically zero.")
+
+
+def _nominal(s) -> str:
+    """x̄ where bandwidth designed P0: ``nominal``, else the domain's centre (0 outside it)."""
+    if s.nominal is not None:
+        at = [float(v) for v in s.nominal]
+    else:
+        at = [(s.domain[x][0] + s.domain[x][1]) / 2 if x in s.domain else 0.0
+              for x in s.states]
+    where = "nominal" if s.nominal is not None else "the domain's centre"
+    return ", ".join(f"{x.name} = {v:g}" for x, v in zip(s.states, at)) + f" ({where})"
+
+
+def _gain(design) -> list:
+    s = design.system
+    if s.bandwidth is not None:
+        source = (f"designed: P0 = λ·D(x̄)⁻¹ with the bandwidth λ = {s.bandwidth:g} 1/s at the "
+                  f"nominal point x̄: {_nominal(s)}, so that P0·D(x̄) = λ·I")
+    else:
+        source = "given in the model file ([observer] P0)"
+    q = design.p0.rows
+    names = ", ".join(str(e) for e in list(design.p0_symbol)[:min(2, q * q)])
+    return [Item("p0", f"P0, the observer gain, {_size(design.p0)}", "Remark 2", design.p0,
+                 f"{source}; in the formulas its entries are {names}, … (row, column)")]
+
+
+def _rates(design) -> list:
+    lam = float(design.lambda0)
+    beside = (f"; the bandwidth that designed P0 is {design.system.bandwidth:g} 1/s"
+              if design.system.bandwidth is not None else "")
+    return [
+        Item("lambda0", "λ0 ≤ min over the domain of λ_min(½(P0·D(x) + (P0·D(x))ᵀ))",
+             "eq. 10", design.lambda0,
+             f"= {lam:.6g} 1/s, {design.lambda0_method}: the error e = w − ŵ obeys "
+             "ė = ẇ − P0·D(x)·e, so d‖e‖²/dt ≤ −2λ0‖e‖² + 2‖ẇ‖‖e‖ and e decays at least at "
+             f"the rate λ0{beside}"),
+        Item("rate_max", "ν ≥ max over the domain of ‖P0·D(x)‖₂", "", design.rate_max,
+             f"= {float(design.rate_max):.6g} 1/s, the fastest error rate (it limits the "
+             "sample time)")]
+
+
+def _observer(design, ex) -> Section:
+    items = _gain(design) + _rates(design) + [
+        Item("p", "p(x) = P0·φ(x)", "eq. 6", ex["p"]),
+        Item("l", f"l(x) = ∂p/∂x, {_size(design.l)}", "eq. 5", ex["l"]),
+        Item("z_dot", "ż = −l g2 (z + p) − l (f + g1 u)", "eq. 3", ex["z_dot"],
+             "l·g2 = P0·D(x): ż = −P0·D(x)·(z + p) − P0·L_(f+g1 u) φ"),
+        Item("w_hat", "ŵ = z + p", "eq. 3", ex["w_hat"])]
+    bound = design.estimation_error_bound
+    if bound is not None:
+        items.append(Item("estimation_error_bound", "bound on ‖w − ŵ‖₂: wd/λ0", "eq. 7", bound,
+                          f"= {float(bound):.6g}, with the disturbance rate wd = "
+                          f"{design.disturbance_rate}: the steady estimation error is at most "
+                          "this (from d‖e‖/dt ≤ −λ0‖e‖ + ‖ẇ‖)"))
+    else:
+        items.append(Item("estimation_error_bound", "bound on ‖w − ŵ‖₂", "eq. 7", None,
+                          "no disturbance_rate given: wd/λ0 for a rate bound ‖ẇ‖₂ ≤ wd"))
+    return Section("The disturbance observer", tuple(items),
+                   "Theorem 1 with vectors: z and ŵ have q entries, P0 is q×q.")
+
+
+def _control(design, ex) -> Section:
+    m, q = len(design.system.inputs), len(design.system.disturbances)
+    items = [Item("matched", f"matching condition g1·G0 = g2, G0 {m}×{q}", "eq. 11", None,
+                  f"{'holds' if design.matched else 'does not hold'}: {design.matching_reason}")]
+    if design.g0 is not None:
+        items.append(Item("g0", "G0(x)", "eq. 11", ex["g0"]))
+    if ex.get("beta") is not None:
+        kind = design.beta_kind
+        ref = "Theorem 3" if kind == "matched" else ""
+        items.append(Item("beta", f"β(x) ({kind}), {m}×{q}", ref, ex["beta"],
+                          "β = −G0, so ẋ = f + g1 α + g2 e (eq. 12)" if kind == "matched"
+                          else design.beta_reason))
+    else:
+        items.append(Item("beta", "β(x)", "", None, f"none: {design.beta_reason}"))
+    if ex.get("alpha") is not None:
+        items += [Item("alpha", f"baseline α(x), {m} entries", "eq. 8", ex["alpha"]),
+                  Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", ex["control"],
+                       "over the states, the parameters, the references and ŵ")]
+    else:
+        items.append(Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", None,
+                          "no [controller]: the observer only"))
+    return Section("The composite control law", tuple(items), "Eq. (8), Theorem 3.")
+
+
+def _sampled(design) -> Section:
+    step = design.max_euler_step
+    return Section("Sampled-time limits", (
+        Item("max_step.euler", "largest dt, forward Euler", "", sp.Float(step, 6),
+             f"= 2·λ0/ν²: forward Euler on ė = −P0·D·e contracts for dt below it, since "
+             "‖I − dt·P0·D‖² ≤ 1 − 2·dt·λ0 + dt²·ν² (the scalar 2/(|p0|·n_max) when q = 1)"),),
+        "The observer (3) run at a sample time dt.")
+
+
+def _simulation_note() -> Section:
+    return Section("Closed-loop simulation", (Item(
+        "simulation", "not run", "", None,
+        "the simulation does not take vector models yet, so this report has no "
+        "[simulation] summary and no figure"),))
+
+
+def _expressions(design) -> dict:
+    """Every formula the document shows, entry by entry (so that a large design is shown over
+    common subexpressions of them all)."""
+    out = {}
+
+    def put(key, value):
+        if value is None:
+            return
+        entries = list(value) if isinstance(value, (tuple, list, sp.MatrixBase)) else None
+        if entries is None:
+            out[key] = value
+        else:
+            out.update({f"{key}.{i}": e for i, e in enumerate(entries)})
+
+    for j, chain in enumerate(design.chains):
+        for k in range(chain.rho):
+            out[f"lie[{j}][{k}]"] = chain.lie_derivatives[k]
+        out[f"phi[{j}]"] = chain.output_derivative
+    for key in ("n", "p", "l", "z_dot", "w_hat", "g0", "beta", "alpha", "control"):
+        put(key, getattr(design, key, None))
+    put("alpha_given", getattr(design.system, "alpha", None))
+    return out
+
+
+def _rebuild(design, flat: dict) -> dict:
+    """The reduced expressions back in their shapes: matrices as matrices, vectors as columns."""
+    ex = {k: v for k, v in flat.items() if "." not in k}
+    for key in ("n", "p", "l", "z_dot", "w_hat", "g0", "beta", "alpha", "control",
+                "alpha_given"):
+        value = (getattr(design.system, "alpha", None) if key == "alpha_given"
+                 else getattr(design, key, None))
+        if value is None:
+            continue
+        entries = [flat[f"{key}.{i}"] for i in range(len(list(value)))]
+        shape = value.shape if isinstance(value, sp.MatrixBase) else (len(entries), 1)
+        ex[key] = sp.ImmutableMatrix(*shape, entries)
+    return ex
+
+
+def build(design, *, version: str, simulation: bool = True, code=None,
+          limit: int = SIZE_LIMIT) -> Document:
+    """The document of the vector design ``design`` (the scalar :func:`.document.build`'s
+    arguments); the [simulation] table is named but not run (see :func:`_simulation_note`)."""
+    flat, subs = over_subexpressions(_expressions(design), limit)
+    ex = _rebuild(design, flat)
+    sections = [_model(design, ex), _chain(design, ex), _observer(design, ex),
+                _control(design, ex), _sampled(design)]
+    if simulation and design.system.simulation is not None:
+        sections.append(_simulation_note())
+    sections.append(warning_section(design, ()))
+    if code is not None:
+        sections.append(code_section(code))
+    return Document(f"DOBC design: {design.name}", provenance(design, version),
+                    tuple(sections), tuple(subs), None, large_note(subs, limit))
