@@ -439,15 +439,14 @@ class ControlAffineSystem:
         return (f"ControlAffineSystem(name={self.name!r}, states={list(self.states)}, "
                 f"parameters={list(self.parameters)})")
 
-    # notebook display: thin calls into dobc_sym.reporting; None (the plain repr) for a vector
-    # model, which the reports do not show yet
-    def _repr_html_(self) -> str | None:
+    # notebook display: thin calls into dobc_sym.reporting
+    def _repr_html_(self) -> str:
         from ..reporting import display
-        return None if self.is_vector else display.system_html(self)
+        return display.system_html(self)
 
-    def _repr_latex_(self) -> str | None:
+    def _repr_latex_(self) -> str:
         from ..reporting import display
-        return None if self.is_vector else display.system_latex(self)
+        return display.system_latex(self)
 
 
 def _rows(raw: Any) -> bool:

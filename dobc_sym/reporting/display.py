@@ -43,12 +43,51 @@ def _rows_derivation(d) -> list[tuple[str, str, str, object]]:
     return rows
 
 
+def _rows_vector_derivation(d) -> list[tuple[str, str, str, object]]:
+    """The rows of a vector design (issue #14), kept short: ρ_j and φ_j, D, P0, the rates, p and
+    ŵ (ż, one long formula per output, is in the report), matching and the law."""
+    column = sp.ImmutableMatrix
+    exact = d.lambda0_method.startswith("exact")
+    rows = [(r"\rho", "ρ (per output)", "Assumption 1",
+             column([list(d.relative_degree)])),
+            (r"\varphi(x)", "φ = L_f^(ρ_j−1) h_j", "eqs. 5, 6", column(d.output_derivative)),
+            (r"D(x)", "D(x)", "decoupling matrix", d.n),
+            (r"P_0", "P0", "designed from the bandwidth" if d.system.bandwidth is not None
+             else "given", d.p0),
+            (r"\lambda_0", "λ0", "exact" if exact else "certified over the domain",
+             d.lambda0),
+            (r"\nu", "ν ≥ max ‖P0 D‖₂", "the fastest rate", d.rate_max),
+            (r"p(x)", "p(x) = P0 φ", "eq. 6", column(d.p)),
+            (r"\hat w", "ŵ = z + p", "eq. 3", column(d.w_hat))]
+    if d.g0 is not None:
+        rows.append((r"G_0", "G0", "eq. 11", d.g0))
+    if d.beta is not None:
+        rows.append((r"\beta", "β", "Theorem 3" if d.beta_kind == "matched" else d.beta_kind,
+                     d.beta))
+    if d.control is not None:
+        rows.append((r"u", "u = α + βŵ", "eq. 8", column(list(d.control))))
+    if d.estimation_error_bound is not None:
+        rows.append((r"\|w - \hat w\|_2 \le", "bound on ‖w − ŵ‖₂", "wd/λ0",
+                     d.estimation_error_bound))
+    return rows
+
+
 def _rows_system(s) -> list[tuple[str, str, str, object]]:
-    rows = [(r"x", "x", "states", sp.ImmutableMatrix(list(s.states))),
-            (r"f(x)", "f(x)", "eq. 1", sp.ImmutableMatrix(list(s.f))),
-            (r"g_1(x)", "g1(x)", "eq. 1", sp.ImmutableMatrix(list(s.g1))),
-            (r"g_2(x)", "g2(x)", "eq. 1", sp.ImmutableMatrix(list(s.g2))),
-            (r"h(x)", "h(x)", "eq. 1", s.h)]
+    column = sp.ImmutableMatrix
+    if s.is_vector:        # g1 (n×m) and g2 (n×q) are matrices, h a list of q outputs
+        rows = [(r"x", "x", "states", column(list(s.states))),
+                (r"u", "u", "inputs", column(list(s.inputs))),
+                (r"w", "w", "disturbances", column(list(s.disturbances))),
+                (r"f(x)", "f(x)", "eq. 1", column(list(s.f))),
+                (r"g_1(x)", "g1(x)", "eq. 1", s.g1),
+                (r"g_2(x)", "g2(x)", "eq. 1", s.g2),
+                (r"h(x)", "h(x)", "eq. 1", column(list(s.h)))]
+    else:
+        rows = [(r"x", "x", "states", column(list(s.states))),
+                (r"f(x)", "f(x)", "eq. 1", column(list(s.f))),
+                (r"g_1(x)", "g1(x)", "eq. 1", column(list(s.g1))),
+                (r"g_2(x)", "g2(x)", "eq. 1", column(list(s.g2))),
+                (r"h(x)", "h(x)", "eq. 1", s.h)]
     rows += [(sp.latex(p), p.name, "parameter", v) for p, v in s.parameters.items()]
     return rows
 
@@ -87,15 +126,26 @@ def derivation_repr(d) -> str:
             f"p0={sp.sstr(d.p0)}, matched={d.matched})")
 
 
+def _rows(d) -> list:
+    vector = getattr(d.system, "is_vector", False)
+    return _rows_vector_derivation(d) if vector else _rows_derivation(d)
+
+
 def derivation_html(d) -> str:
-    return _html(f"DOBC design {d.name} (Chen & Guo 2004)", _rows_derivation(d), printer_for(d))
+    """A Derivation's, or a VectorDerivation's, table."""
+    return _html(f"DOBC design {d.name} (Chen & Guo 2004)", _rows(d), printer_for(d))
 
 
 def derivation_latex(d) -> str:
-    return _latex(_rows_derivation(d), printer_for(d))
+    return _latex(_rows(d), printer_for(d))
 
 
 def system_html(s) -> str:
+    if s.is_vector:
+        signals = (f"u = ({', '.join(u.name for u in s.inputs)}), "
+                   f"w = ({', '.join(w.name for w in s.disturbances)})")
+        return _html(f"{s.name}: ẋ = f(x) + g1(x)·u + g2(x)·w, {signals}, y = h(x)",
+                     _rows_system(s), Printer())
     return _html(f"{s.name}: ẋ = f(x) + g1(x)·{s.input.name} + g2(x)·{s.disturbance.name}, "
                  "y = h(x)", _rows_system(s), Printer())
 
