@@ -107,7 +107,7 @@ def _nominal(s) -> str:
 def _gain(design) -> list:
     s = design.system
     if s.bandwidth is not None:
-        source = (f"designed: P0 = λ·D(x̄)⁻¹ with the bandwidth λ = {s.bandwidth:g} 1/s at the "
+        source = (f"designed: P0 = λ·D(x̄)⁻¹ with the bandwidth λ = {float(s.bandwidth):g} 1/s at the "
                   f"nominal point x̄: {_nominal(s)}, so that P0·D(x̄) = λ·I")
     else:
         source = "given in the model file ([observer] P0)"
@@ -119,7 +119,7 @@ def _gain(design) -> list:
 
 def _rates(design) -> list:
     lam = float(design.lambda0)
-    beside = (f"; the bandwidth that designed P0 is {design.system.bandwidth:g} 1/s"
+    beside = (f"; the bandwidth that designed P0 is {float(design.system.bandwidth):g} 1/s"
               if design.system.bandwidth is not None else "")
     return [
         Item("lambda0", "λ0 ≤ min over the domain of λ_min(½(P0·D(x) + (P0·D(x))ᵀ))",
