@@ -187,17 +187,105 @@ def test_backends_simulation_and_report_refuse_vector_models(command, tmp_path, 
         assert err.endswith("are not supported by the c target yet")
 
 
+MISMATCHED = """
+states = ["x1", "x2", "x3"]
+inputs = ["u1", "u2"]
+disturbances = ["w1", "w2"]
+[dynamics]
+f = ["x2", "0", "0"]
+g1 = [["0", "0"], ["1", "0"], ["0", "1"]]
+g2 = [["1", "0"], ["0", "0"], ["0", "1"]]
+h = ["x1", "x3"]
+[observer]
+P0 = 3.0
+"""
+
+
+def test_computed_torque_for_the_arm(write_model):
+    # poles -8, -8 for each joint: s^2 + 16 s + 64, so v_j = yd_j'' - 16 (qd_j - yd_j') -
+    # 64 (q_j - yd_j) with the default references yd_1, yd_2 (their derivatives 0 when not
+    # listed, here yd_1_ddot is listed). A = M(q2)^-1 (g1 = M^-1, r = (2, 2)), so
+    # alpha = A^-1 (v - b) = M v - (c1, c2), c the -(C qd + G) of the model's definitions, and
+    # beta = -I (g1 = g2): u = M v + C qd + G - w_hat.
+    text = ARM.read_text().replace("[domain]", '[controller]\nkind = "feedback_linearization"\n'
+                                   'poles = [[-8, -8], [-8, -8]]\nreferences = ["yd_1", "yd_2", '
+                                   '"yd_1_ddot"]\n\n[domain]')
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(text, "ct.toml")))
+    a, b, dd, ga, gb, q1, q2, q1d, q2d = sp.symbols("a b d ga gb q1 q2 q1d q2d", real=True)
+    yd1, yd2, ydd1, w1, w2 = sp.symbols("yd_1 yd_2 yd_1_ddot w_hat_1 w_hat_2", real=True)
+    M = sp.Matrix([[a + 2 * b * sp.cos(q2), dd + b * sp.cos(q2)], [dd + b * sp.cos(q2), dd]])
+    c = sp.Matrix([b * sp.sin(q2) * (2 * q1d * q2d + q2d ** 2) - ga * sp.cos(q1)
+                   - gb * sp.cos(q1 + q2), -b * sp.sin(q2) * q1d ** 2 - gb * sp.cos(q1 + q2)])
+    v = sp.Matrix([ydd1 - 16 * q1d - 64 * (q1 - yd1), -16 * q2d - 64 * (q2 - yd2)])
+    want = M * v - c
+    assert d.input_relative_degree == (2, 2) and d.coefficients == ((64, 16), (64, 16))
+    assert all(sp.simplify(x - y) == 0 for x, y in zip(d.alpha, want))
+    assert d.beta == -sp.eye(2) and d.beta_kind == "matched"
+    assert all(sp.simplify(u - (x - wh)) == 0 for u, x, wh in zip(d.control, want, (w1, w2)))
+    assert sp.simplify(d.input_gain - M.inv()) == sp.zeros(2, 2)
+    # det A = 1/det M, det M = ad - d^2 - b^2 cos^2 q2 <= 5/9 - 1/9 = 4/9: |det A| >= 9/4
+    assert "|det A(x)| >= 2.25" in d.controller.decoupling_method
+    data = d.to_dict()
+    assert data["controller_kind"] == "feedback_linearization"
+    assert data["references"] == ["yd_1", "yd_2", "yd_1_ddot"]
+    assert data["input_relative_degree"] == [2, 2] and len(data["control"]) == 2
+    assert data["coefficients"] == [["64", "16"], ["64", "16"]]
+    assert data["beta"] == [["-1", "0"], ["0", "-1"]]
+
+
+def test_a_mismatched_disturbance_gets_beta_row_by_row(write_model):
+    # y1 = x1: y1' = x2 + w1, y1'' = u1 (rho_1 = 1, r_1 = 2); y2 = x3: y2' = u2 + w2
+    # (rho_2 = r_2 = 1); A = I; g2's first column is not in g1's range: not matched.
+    # Poles (-2, -3) give c_1 = (6, 5), pole -4 gives c_2 = (4,). E row 1 =
+    # c_11 L_g2 h1 + 1·L_g2 L_f h1 = 5 (1, 0) + (0, 0); row 2 = 1·L_g2 h2 = (0, 1):
+    # beta = -E = [[-5, 0], [0, -1]]. Check: y1'' = -5 x2 - 6 e1 - 5 w1 = -5 y1' - 6 e1.
+    text = MISMATCHED + ('[controller]\nkind = "feedback_linearization"\n'
+                         'poles = [[-2, -3], [-4]]\n')
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(text)))
+    assert not d.matched and d.beta_kind == "mismatched"
+    assert d.beta == sp.Matrix([[-5, 0], [0, -1]])
+    x1, x2, x3, y1, y2 = sp.symbols("x1 x2 x3 yd_1 yd_2", real=True)
+    assert d.alpha == (-5 * x2 - 6 * (x1 - y1), -4 * (x3 - y2))
+    # a given alpha and no matching: beta = none, the law is alpha alone, with a warning
+    given = dobc_sym.derive(dobc_sym.load_model(write_model(
+        MISMATCHED + '[controller]\nalpha = ["-x1 - x2", "-x3"]\n', "given.toml")))
+    assert given.beta is None and given.beta_kind == "none"
+    assert given.control == (-x1 - x2, -x3) and len(given.z_dot) == 2
+    assert any("beta = none" in w for w in given.warnings)
+
+
+def test_a_given_vector_alpha_with_matching(write_model):
+    text = SINGULAR.replace('"x1"]]', '"3"]]').split("[domain]")[0]
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(
+        text + '[controller]\nalpha = ["-x1", "-2*x2"]\n')))
+    x1, x2, w1, w2 = sp.symbols("x1 x2 w_hat_1 w_hat_2", real=True)
+    # g1 = I, g2 = diag(1, 3): G0 = diag(1, 3), u = alpha - G0 w_hat
+    assert d.g0 == sp.diag(1, 3) and d.control == (-x1 - w1, -2 * x2 - 3 * w2)
+    with pytest.raises(ModelError, match=r"controller.alpha: must be a list of 2 expressions"):
+        dobc_sym.load_model(write_model(text + '[controller]\nalpha = ["-x1"]\n', "one.toml"))
+
+
 @pytest.mark.parametrize("extra, words", [
-    ('[controller]\nalpha = "x1"\n', "the controller for vector models is not supported yet"),
-    ("", None),
+    ('kind = "feedback_linearization"\npoles = [[-1], [-1], [-1]]\n',
+     r"controller.poles: has 3 lists; the model has 2 outputs"),
+    ('kind = "feedback_linearization"\ncoefficients = [1, 2]\n',
+     r"controller.coefficients: must be a list of 2 lists"),
+    ('kind = "feedback_linearization"\npoles = [-1]\nreferences = ["r1"]\n',
+     r"needs one reference per output \(2\)"),
 ])
-def test_a_vector_controller_is_refused(write_model, extra, words):
-    text = SINGULAR.replace('"x1"]]', '"3"]]').split("[domain]")[0] + extra
-    if words is None:
-        assert dobc_sym.load_model(write_model(text)).is_vector
-    else:
-        with pytest.raises(ModelError, match=words):
-            dobc_sym.load_model(write_model(text))
+def test_vector_controller_errors(write_model, extra, words):
+    text = SINGULAR.replace('"x1"]]', '"3"]]').split("[domain]")[0] + "[controller]\n" + extra
+    with pytest.raises(ModelError, match=words):
+        dobc_sym.load_model(write_model(text))
+
+
+def test_a_decoupling_matrix_singular_inside_the_domain_is_an_error_with_the_point(write_model):
+    # g1 = diag(x1, 1): A = diag(x1, 1), det A = x1 vanishes at x1 = 0 inside [-1, 1]
+    text = SINGULAR.replace('g1 = [["1", "0"], ["0", "1"]]', 'g1 = [["x1", "0"], ["0", "1"]]')
+    text = text.replace('"x1"]]', '"1"]]') + ('[controller]\nkind = "feedback_linearization"\n'
+                                               "poles = [-1]\n")
+    with pytest.raises(DerivationError, match=r"A\(x\) is singular inside the domain: .*x1 = 0"):
+        dobc_sym.derive(dobc_sym.load_model(write_model(text)))
 
 
 def test_vector_model_errors(write_model):

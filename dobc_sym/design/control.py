@@ -126,17 +126,22 @@ def input_relative_degree(system, graph: Graph, chain, *, required: bool,
 
 def closed_loop_coefficients(system, r: int) -> tuple:
     """[c0, ..., c(r−1)] of s^r + c(r−1) s^(r−1) + ... + c0: given, or from the poles."""
-    if system.coefficients is not None:
-        c = tuple(system.coefficients)
+    return coefficients_for(system, system.poles, system.coefficients, r)
+
+
+def coefficients_for(system, poles, coefficients, r: int, which: str = "") -> tuple:
+    """The coefficients of one output's closed loop (``which`` names the output in errors)."""
+    if coefficients is not None:
+        c = tuple(coefficients)
         if len(c) != r:
-            raise DerivationError(f"controller.coefficients has {len(c)} entries; the relative "
-                                  f"degree from u to h is {r}, so {r} are needed (c0..c{r - 1})")
+            raise DerivationError(f"controller.coefficients{which} has {len(c)} entries; the "
+                                  f"relative degree from u to h{which} is {r}, so {r} are "
+                                  f"needed (c0..c{r - 1})")
         _check_hurwitz(system, c)
         return c
-    poles = system.poles
     if len(poles) != r:
-        raise DerivationError(f"controller.poles has {len(poles)} entries; the relative degree "
-                              f"from u to h is {r}, so {r} poles are needed")
+        raise DerivationError(f"controller.poles{which} has {len(poles)} entries; the relative "
+                              f"degree from u to h{which} is {r}, so {r} poles are needed")
     s = sp.Symbol("s")
     poly = sp.Poly(sp.expand(sp.Mul(*[s - p for p in poles])), s)
     coeffs = poly.all_coeffs()[::-1]          # c0 .. c(r-1), 1: real, conjugates cancel
@@ -159,10 +164,10 @@ def _check_hurwitz(system, c) -> None:
             + ", ".join(f"{z:.4g}" for z in roots) + " are not all in the open left half-plane")
 
 
-def reference_derivatives(system, r: int) -> list:
-    """y_d, y_d', ..., y_d^(r): the first reference and the references named after its
-    derivatives (yd_dot, yd_ddot, yd_dddot, yd_d4, ...), 0 where not listed."""
-    yd = system.references[0]
+def reference_derivatives(system, r: int, yd: sp.Symbol | None = None) -> list:
+    """y_d, y_d', ..., y_d^(r): the reference ``yd`` (default the first) and the references
+    named after its derivatives (yd_dot, yd_ddot, yd_dddot, yd_d4, ...), 0 where not listed."""
+    yd = system.references[0] if yd is None else yd
     names = {s.name: s for s in system.references}
     out = [yd]
     for i in range(1, r + 1):
@@ -217,21 +222,32 @@ def zero_dynamics(system, r: int) -> dict | None:
     at = {**values, **dict(zip(system.states, xe))}
     X = sp.Matrix(system.states)
     f = sp.Matrix(system.f)
-    g1 = sp.Matrix(system.g1)
+    g1 = sp.Matrix(system.g1)                  # n×1, or n×m for a vector model
     f0 = np.array(f.xreplace(at), dtype=float).ravel()
-    b = np.array(g1.xreplace(at), dtype=float).ravel()
+    B = np.array(g1.xreplace(at), dtype=float).reshape(n, -1)
+    m = B.shape[1]
     # the input that holds xe: least squares of g1(xe) u = -f(xe)
-    ue = float(-(b @ f0) / (b @ b)) if b @ b > 0 else 0.0
-    residual = np.abs(f0 + b * ue).max()
+    if m == 1:
+        b = B.ravel()
+        ue = float(-(b @ f0) / (b @ b)) if b @ b > 0 else 0.0
+        residual = np.abs(f0 + b * ue).max()
+    else:
+        ue = np.linalg.lstsq(B, -f0, rcond=None)[0]
+        residual = np.abs(f0 + B @ ue).max()
     point = [float(v) for v in xe]
     if residual > 1e-9 * max(1.0, np.abs(f0).max()):
         return {"equilibrium": point, "computed": False,
                 "reason": "the point is not an equilibrium (f + g1 u = 0 has no solution u); "
                           "give [controller] equilibrium"}
-    A = np.array((f + g1 * ue).jacobian(X).xreplace(at), dtype=float)
-    C = np.array(sp.Matrix([system.h]).jacobian(X).xreplace(at), dtype=float)
-    M = np.block([[A, b.reshape(-1, 1)], [C, np.zeros((1, 1))]])
-    N = np.block([[np.eye(n), np.zeros((n, 1))], [np.zeros((1, n + 1))]])
+    A = np.array((f + g1 * (ue if m == 1 else sp.Matrix(ue))).jacobian(X).xreplace(at),
+                 dtype=float)
+    outputs = list(system.h) if isinstance(system.h, (tuple, list)) else [system.h]
+    C = np.array(sp.Matrix(outputs).jacobian(X).xreplace(at), dtype=float)
+    q = C.shape[0]
+    M = np.block([[A, B], [C, np.zeros((q, m))]])
+    N = np.block([[np.eye(n), np.zeros((n, m))], [np.zeros((q, n + m))]])
+    if m != 1:
+        ue = [float(v) for v in ue]
     ev = scipy.linalg.eigvals(M, N)
     zeros = sorted((complex(z) for z in ev if np.isfinite(z)), key=lambda z: (z.real, z.imag))
     return {"equilibrium": point, "input": ue, "computed": True,

@@ -186,7 +186,9 @@ def _model_fields(system: ControlAffineSystem) -> dict[str, sp.Expr]:
         fields.update({f"dynamics.h[{j}]": e for j, e in enumerate(system.h)})
     else:
         fields["dynamics.h"] = system.h
-    if system.alpha is not None:
+    if isinstance(system.alpha, tuple):          # a vector model's: one per input
+        fields.update({f"controller.alpha[{k}]": a for k, a in enumerate(system.alpha)})
+    elif system.alpha is not None:
         fields["controller.alpha"] = system.alpha
     return fields
 
@@ -201,7 +203,11 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
         with stage("checking the model's denominators over the domain"):
             check_denominators(system, _model_fields(system), seconds=time_budget)
         # several inputs or disturbances: the vector observer (#14)
-        return (derive_vector if system.is_vector else _derive)(system, time_budget)
+        if not system.is_vector:
+            return _derive(system, time_budget)
+        design = derive_vector(system, time_budget)
+        notes = _unused_parameters(system)
+        return replace(design, warnings=design.warnings + notes) if notes else design
 
 
 def _derive(system: ControlAffineSystem, time_budget: float) -> Derivation:
@@ -236,7 +242,7 @@ def _unused_parameters(system: ControlAffineSystem) -> tuple:
     typo: k_1 for k1)."""
     used = set().union(*(e.free_symbols for e in _model_fields(system).values()))
     for c in system.coefficients or ():
-        used |= c.free_symbols
+        used |= set().union(*(e.free_symbols for e in c)) if isinstance(c, tuple) else c.free_symbols
     return tuple(f"parameter {p} is not used by f, g1, g2, h or the controller (a typo?)"
                  for p in system.parameters if p not in used)
 

@@ -119,11 +119,18 @@ def _rows(matrix) -> list | None:
     return None if matrix is None else [list(matrix.row(i)) for i in range(matrix.rows)]
 
 
+def _list(items) -> list | None:
+    return None if items is None else list(items)
+
+
 def vector_to_dict(d) -> dict[str, Any]:
     """What ``dobc-sym derive --json`` prints for a vector model."""
     tree = {"output_derivative": list(d.output_derivative), "n": _rows(d.n), "p": list(d.p),
             "l": _rows(d.l), "observer": d.observer, "g0": _rows(d.g0),
-            "beta": _rows(d.beta)}
+            "beta": _rows(d.beta), "alpha": _list(d.alpha), "control": _list(d.control),
+            "input_gain": _rows(d.input_gain),
+            "coefficients": None if d.coefficients is None else [list(c) for c in
+                                                                 d.coefficients]}
     with limited("printing the derivation"):
         exprs, subexpressions = _printable(tree)
     sys_ = d.system
@@ -143,14 +150,25 @@ def vector_to_dict(d) -> dict[str, Any]:
         "p0": [[_num(v) if v.is_number else sp.sstr(v) for v in row] for row in _rows(d.p0)],
         "p0_symbols": [[str(v) for v in row] for row in _rows(d.p0_symbol)],
         "observer": exprs["observer"],
+        "rate_max": _num(d.rate_max),
+        "max_euler_step": _num(d.max_euler_step),
         "matched": d.matched,
         "matching_reason": d.matching_reason,
+        "references": [r.name for r in sys_.references],
+        "controller_kind": sys_.controller_kind,
+        "input_relative_degree": (None if d.input_relative_degree is None
+                                  else list(d.input_relative_degree)),
+        "input_gain": exprs["input_gain"],
+        "input_gain_method": d.controller.decoupling_method,
+        "coefficients": exprs["coefficients"],
+        "zero_dynamics": d.zero_dynamics,
         "beta_kind": d.beta_kind,
+        "beta_reason": d.beta_reason,
         "warnings": list(d.warnings),
         "g0": exprs["g0"],
         "beta": exprs["beta"],
-        "alpha": None,
-        "control": None,
+        "alpha": exprs["alpha"],
+        "control": exprs["control"],
     }
     return _closing(out, d, subexpressions)
 
@@ -176,6 +194,18 @@ def vector_to_text(d) -> str:
     if data["matched"]:
         rows += [(f"G0 row {j + 1}", ", ".join(r)) for j, r in enumerate(data["g0"])]
         rows += [(f"beta = -G0 row {j + 1}", ", ".join(r)) for j, r in enumerate(data["beta"])]
+    elif data["beta"] is not None:
+        rows += [(f"beta ({data['beta_kind']}) row {j + 1}", ", ".join(r))
+                 for j, r in enumerate(data["beta"])]
+    if data["input_relative_degree"] is not None:
+        rows += [("relative degrees r_j (u to h_j)", data["input_relative_degree"])]
+        rows += [(f"A row {j + 1} = L_g1 L_f^(r_j-1) h_{j + 1}", ", ".join(r))
+                 for j, r in enumerate(data["input_gain"])]
+        rows += [("det A(x) != 0", data["input_gain_method"])]
+    if data["alpha"] is not None:
+        rows += [(f"alpha_{k + 1} (baseline)", e) for k, e in enumerate(data["alpha"])]
+        rows += [(f"u_{k + 1} = (alpha + beta w_hat)_{k + 1}  (8)", e)
+                 for k, e in enumerate(data["control"])]
     if data["estimation_error_bound"] is not None:
         rows += [("|w - w_hat| bound wd/lambda0", data["estimation_error_bound"])]
     return _layout(lines, rows, d.warnings)

@@ -34,6 +34,7 @@ from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
                             is_identically_zero, lie_derivative, state_dependence)
 from . import printing
+from .vector_control import vector_controller
 from .observer import OutputChain, RelativeDegree, column_degree, simplest
 
 
@@ -77,6 +78,7 @@ class VectorDerivation:
     z_dot: tuple
     w_hat: tuple
     matching: VectorMatching
+    controller: Any                     # VectorController: α, β and u = α + β ŵ
     disturbance_rate: sp.Expr | None
     estimation_error_bound: sp.Expr | None   # wd/λ0
     warnings: tuple
@@ -91,10 +93,15 @@ class VectorDerivation:
     matched = property(lambda self: self.matching.matched)
     matching_reason = property(lambda self: self.matching.reason)
     g0 = property(lambda self: self.matching.g0)
-    beta = property(lambda self: None if self.g0 is None else -self.g0)
-    beta_kind = property(lambda self: "matched" if self.matched else "none")
-    beta_reason = property(lambda self: self.matching.reason)
-    alpha = control = None              # the controller of vector models is planned
+    beta = property(lambda self: self.controller.beta)                 # m×q
+    beta_kind = property(lambda self: self.controller.beta_kind)
+    beta_reason = property(lambda self: self.controller.beta_reason)
+    alpha = property(lambda self: self.controller.alpha)               # m expressions
+    control = property(lambda self: self.controller.control)           # u = α + β ŵ
+    coefficients = property(lambda self: self.controller.coefficients)
+    input_relative_degree = property(lambda self: self.controller.input_degrees)
+    input_gain = property(lambda self: self.controller.decoupling)     # A(x)
+    zero_dynamics = property(lambda self: self.controller.zero_dynamics)
     name = property(lambda self: self.system.name)
 
     @property
@@ -172,9 +179,12 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
     with stage("the vector observer"):
         p, l, z_dot, w_hat = _observer(system, chains, D, P0s, Zs, graph)
     match = vector_matching(system, graph)
+    with stage("the controller (eq. 8)"):
+        ctrl = vector_controller(system, graph, chains, match, estimate_symbols(q), seconds)
+    warnings += ctrl.warnings
     wd = system.disturbance_rate
     return VectorDerivation(system, tuple(chains), D, P0, P0s, Zs, lam0, method, nu, p, l,
-                            z_dot, w_hat, match, wd, None if wd is None else wd / lam0,
+                            z_dot, w_hat, match, ctrl, wd, None if wd is None else wd / lam0,
                             tuple(warnings))
 
 

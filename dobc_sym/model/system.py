@@ -19,7 +19,7 @@ from ..errors import ModelError
 from .keys import argument_of, from_file
 from .parse import check_name, number
 from .poles import poles as _poles
-from .vector import gain_matrix, matrix_rows, signal_list
+from .vector import controller_fields, gain_matrix, matrix_rows, signal_list
 from .write import to_toml as _to_toml
 
 
@@ -372,10 +372,12 @@ class ControlAffineSystem:
         from poles or coefficients; the references; the equilibrium of the zero dynamics."""
         refs = self.references
         kind = self.controller_kind
-        if self.is_vector and (kind is not None or self.alpha is not None or refs):
-            raise ModelError("the controller for vector models is not supported yet (the "
-                             "observer is: leave out the [controller] table)",
-                             field="controller")
+        if self.is_vector:
+            self._put(**controller_fields(
+                self, seen, refs, _expr,
+                lambda e, allowed, where: _check_symbols(e, allowed, where, self._signal_set()),
+                _poles), equilibrium=self._equilibrium())
+            return
         if kind is None:
             kind = "expression" if self.alpha is not None else None
         if kind not in (None, "expression", "feedback_linearization"):
@@ -412,14 +414,17 @@ class ControlAffineSystem:
                                    self._signal_set())
         elif refs:
             raise ModelError("references are given but no controller", field="controller")
-        equilibrium = None
-        if self.equilibrium is not None:
-            n = len(self.states)
-            raw = _sequence(self.equilibrium, "controller.equilibrium", n, kind="numbers")
-            equilibrium = tuple(_finite_number(v, f"controller.equilibrium[{i}]")
-                                for i, v in enumerate(raw))
         self._put(references=refs, alpha=alpha, controller_kind=kind, poles=poles,
-                  coefficients=coefficients, equilibrium=equilibrium)
+                  coefficients=coefficients, equilibrium=self._equilibrium())
+
+    def _equilibrium(self) -> tuple | None:
+        """Where the zero dynamics are linearised (one value per state), or None (the origin)."""
+        if self.equilibrium is None:
+            return None
+        raw = _sequence(self.equilibrium, "controller.equilibrium", len(self.states),
+                        kind="numbers")
+        return tuple(_finite_number(v, f"controller.equilibrium[{i}]")
+                     for i, v in enumerate(raw))
 
     @property
     def parameter_values(self) -> Mapping[sp.Symbol, sp.Expr]:

@@ -239,15 +239,20 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     alpha = None
     if "alpha" in controller:
         ctrl_names = plant_names.plus({r.name: r for r in refs})
-        alpha = _parse(controller["alpha"], "controller.alpha", ctrl_names)
+        raw = controller["alpha"]
+        alpha = ([_parse(a, f"controller.alpha[{i}]", ctrl_names) for i, a in enumerate(raw)]
+                 if isinstance(raw, list) else _parse(raw, "controller.alpha", ctrl_names))
     fl = {}
     if "coefficients" in controller:
         raw = controller["coefficients"]
         if not isinstance(raw, list):
             raise ModelError("must be a list", field="controller.coefficients")
         param_names = _Names({p.name: p for p in params}, definitions, used)
-        fl["coefficients"] = [_parse(c, f"controller.coefficients[{i}]", param_names)
-                              for i, c in enumerate(raw)]
+        fl["coefficients"] = [   # a vector model's: one list per output
+            [_parse(c, f"controller.coefficients[{i}][{k}]", param_names)
+             for k, c in enumerate(row)] if isinstance(row, list) else
+            _parse(row, f"controller.coefficients[{i}]", param_names)
+            for i, row in enumerate(raw)]
     if "poles" in controller:
         fl["poles"] = controller["poles"]
     if "equilibrium" in controller:
