@@ -341,3 +341,20 @@ def test_bandwidth_designs_p0_at_the_nominal_point(write_model):
                                                                    sp.Rational(10, 3)]])
     assert all(abs(float(a - b)) < 1e-9 for a, b in zip(d2.p0, want2))
     assert 0 < d2.lambda0 <= 10
+
+
+def test_error_bound_designs_p0_for_the_arm(write_model):
+    # error_bound 0.1 with wd = 2: P0 = c·M(0) (D(x̄)^-1 at the centre q2 = 0) scaled so that
+    # wd/lambda0 <= 0.1, i.e. lambda0 >= 20; lambda0 = c·lambda_1 with lambda_1 the certified
+    # rate of M(0)·M(q2)^-1, so the bound is met within rounding
+    text = ARM.read_text().replace("P0 = [[20.0, 0.0], [0.0, 20.0]]", "error_bound = 0.1")
+    text = text.replace("q2 = [-3.2, 3.2]", "q2 = [-1.0, 1.0]")
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(text, "eb.toml")))
+    assert float(d.estimation_error_bound) <= 0.1 and float(d.lambda0) >= 20
+    assert float(d.estimation_error_bound) == pytest.approx(0.1, rel=1e-9)
+    assert "scaled by c" in d.lambda0_method
+    # P0 is a multiple of M(0) = [[8/3, 5/6], [5/6, 1/3]]
+    assert float(d.p0[0, 1] / d.p0[1, 1]) == pytest.approx(2.5, rel=1e-12)
+    assert float(d.p0[0, 0] / d.p0[1, 1]) == pytest.approx(8, rel=1e-12)
+    with pytest.raises(ModelError, match="error_bound chooses P0 from disturbance_rate"):
+        dobc_sym.load_model(write_model(text.replace("disturbance_rate = 2.0", ""), "no.toml"))

@@ -166,9 +166,12 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
                                                        for e in rd.lie_derivatives), row))
     D = sp.ImmutableMatrix([list(c.n) for c in chains])
     warnings = list(system.warnings)
-    P0 = system.p0 if system.p0 is not None else designed_gain(system, D)
+    P0 = system.p0 if system.p0 is not None else designed_gain(
+        system, D, 1 if system.bandwidth is None else system.bandwidth)
     with stage("certifying the rate λ0 of P0·D(x) over the domain"):
         lam0, method = rate(system, D, P0, graph, seconds)
+    if system.error_bound is not None:
+        P0, lam0, method = _scaled_for_bound(system, P0, lam0, method)
     with stage("bounding the fastest rate max ‖P0·D(x)‖₂ over the domain"):
         nu = fastest_rate(system, D, P0, graph, seconds)
     if system.bandwidth is not None and lam0 < system.bandwidth / 2:
@@ -188,8 +191,20 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
                             tuple(warnings))
 
 
-def designed_gain(system, D: sp.ImmutableMatrix) -> sp.ImmutableMatrix:
-    """P0 = λ·D(x̄)⁻¹ for ``bandwidth`` λ: P0·D(x̄) = λ·I, so the error decays at λ in every
+def _scaled_for_bound(system, P, lam1, method):
+    """P0 = c·P for error_bound ε: λ_min(sym(c P D)) = c·λ_min(sym(P D)) ≥ c·λ1 for c > 0, so
+    c = wd/(ε λ1) (rounded up) gives wd/λ0 ≤ ε.  P0 is kept exact (the rationals of P's binary
+    entries times c), so the certificate of P holds for it exactly."""
+    wd, eps = system.disturbance_rate, system.error_bound
+    c = sp.Rational(float(wd) / (float(eps) * float(lam1)) * (1 + 1e-12))
+    P0 = sp.ImmutableMatrix(P.applyfunc(lambda e: c * sp.Rational(e)))
+    lam0 = sp.Float(float(c * sp.Rational(lam1)) * (1 - 1e-14), 15)
+    return P0, lam0, (f"{method}; P0 = c·D(x̄)⁻¹ scaled by c = {float(c):.6g} so that "
+                      f"wd/lambda0 <= error_bound = {float(eps):g}")
+
+
+def designed_gain(system, D: sp.ImmutableMatrix, lam=None) -> sp.ImmutableMatrix:
+    """P0 = λ·D(x̄)⁻¹ for ``bandwidth`` λ (or ``lam``): P0·D(x̄) = λ·I, so the error decays at λ in every
     direction at the nominal point x̄ (``nominal``, default the domain's centre, 0 for a state
     without a domain); rate() then certifies what holds over the whole domain."""
     values = exact_parameter_values(system)
@@ -206,7 +221,8 @@ def designed_gain(system, D: sp.ImmutableMatrix) -> sp.ImmutableMatrix:
                                   + ", ".join(f"{x} = {v}" for x, v in at.items())
                                   + ": bandwidth cannot design P0 = bandwidth·D⁻¹ there (give "
                                   "[observer] nominal = [...] elsewhere, or P0)")
-        P0 = (system.bandwidth * Dbar.inv()).applyfunc(lambda e: sp.Float(sp.N(e, 30), 15))
+        lam = system.bandwidth if lam is None else lam
+        P0 = (lam * Dbar.inv()).applyfunc(lambda e: sp.Float(sp.N(e, 30), 15))
     return sp.ImmutableMatrix(P0)
 
 

@@ -313,13 +313,14 @@ class ControlAffineSystem:
 
     def _vector_bandwidth(self):
         """bandwidth λ of a vector model (P0 = λ·D(x̄)⁻¹ at ``nominal``, designed by derive), and
-        the nominal point checked: one number per state."""
-        if self.bandwidth is None:
+        the nominal point checked: one number per state (error_bound designs P0 there too)."""
+        if self.bandwidth is None and self.error_bound is None:
             if self.nominal is not None:
                 raise ModelError("nominal is the point where bandwidth designs P0: give "
                                  "bandwidth too", field="observer.nominal")
             return None
-        lam = _finite_number(self.bandwidth, "bandwidth", positive=True)
+        lam = None if self.bandwidth is None else _finite_number(self.bandwidth, "bandwidth",
+                                                                 positive=True)
         if self.nominal is not None:
             raw = _sequence(self.nominal, "observer.nominal", len(self.states), kind="numbers")
             self._put(nominal=tuple(_finite_number(v, f"observer.nominal[{i}]")
@@ -328,14 +329,19 @@ class ControlAffineSystem:
 
     def _gain(self) -> sp.ImmutableMatrix | None:
         """P0 of a vector model: given, q×q, over the parameters; None when bandwidth designs it
-        (error_bound, which would choose it from the bound, is planned)."""
+        or error_bound choose it (P0 = c·D(x̄)⁻¹, the scale c from the certified rate)."""
+        chosen = [k for k in ("p0", "bandwidth", "error_bound") if getattr(self, k) is not None]
+        if len(chosen) != 1:
+            raise ModelError("give p0 (a q×q matrix, or a number for that multiple of I), or "
+                             "bandwidth (P0 = bandwidth·D(x̄)⁻¹), or disturbance_rate and "
+                             "error_bound (P0 = c·D(x̄)⁻¹ with wd/lambda0 = error_bound), one of "
+                             "them", field="observer")
         if self.error_bound is not None:
-            raise ModelError("error_bound for vector models is not supported yet: give p0 (a "
-                             "q×q matrix, or a number for that multiple of I) or bandwidth",
-                             field="observer.error_bound")
-        if (self.p0 is None) == (self.bandwidth is None):
-            raise ModelError("give p0 (a q×q matrix, or a number for that multiple of I) or "
-                             "bandwidth (P0 = bandwidth·D(x̄)⁻¹), one of them", field="observer")
+            eps = _finite_number(self.error_bound, "error_bound", positive=True)
+            if self.disturbance_rate is None:
+                raise ModelError("error_bound chooses P0 from disturbance_rate: give it too",
+                                 field="observer.error_bound")
+            self._put(error_bound=eps)
         q = len(self.disturbances)
         taken = [s.name for s in (*self.states, *self.parameters, *self.inputs,
                                   *self.disturbances)
