@@ -35,9 +35,16 @@ def fixed_date(monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
 
 
+#: the arm with computed torque: poles -8, -8 for each joint (tests/test_vector.py checks α)
+CONTROLLER = ('[controller]\nkind = "feedback_linearization"\npoles = [[-8, -8], [-8, -8]]\n'
+              'references = ["yd_1", "yd_2", "yd_1_ddot"]\n\n')
+
+
 @pytest.fixture(scope="module")
-def arm():
-    return dobc_sym.derive(dobc_sym.load_model(ARM))
+def arm(tmp_path_factory):
+    path = tmp_path_factory.mktemp("arm") / "arm2_torques.toml"
+    path.write_text(ARM.read_text().replace("[domain]", CONTROLLER + "[domain]"))
+    return dobc_sym.derive(dobc_sym.load_model(path))
 
 
 @pytest.fixture(scope="module")
@@ -74,6 +81,7 @@ def test_markdown_shows_every_quantity_of_the_vector_design(arm, arm_md):
             "definition.det", "definition.i22", "relative_degree[0]", "relative_degree[1]",
             "output_derivative[0]", "output_derivative[1]", "n", "p0", "lambda0", "rate_max",
             "p", "l", "z_dot", "w_hat", "estimation_error_bound", "g0", "beta",
+            "input_relative_degree[0]", "input_gain", "coefficients[1]", "alpha", "control",
             "max_step.euler"} <= keys
     by_key = {i.key: i for i in items}
     assert by_key["g1"].expr.shape == (4, 2) and by_key["g2"].expr.shape == (4, 2)
@@ -86,7 +94,20 @@ def test_markdown_shows_every_quantity_of_the_vector_design(arm, arm_md):
     assert "w_hat" not in text and "**3" not in text
     assert "given in the model file (\\[observer\\] P0)" in text
     assert "holds: G0 solves g1·G0 = g2 exactly" in text
-    assert "no \\[controller\\]: the observer only" in text
+    # computed torque: A = M⁻¹ (= D here), certified non-singular; u = α − ŵ
+    assert by_key["input_gain"].expr == arm.n.xreplace({}) or sp.simplify(
+        by_key["input_gain"].expr - arm.n) == sp.zeros(2, 2)
+    assert "certified: \\|det A(x)\\| \\>= 2.25 over q2" in text
+    assert ("feedback linearisation (computed torque for a robot arm) with the poles -8, -8 "
+            "(output 1); -8, -8 (output 2)") in text
+    assert "**references**: yd\\_1, yd\\_2, yd\\_1\\_ddot" in text
+    assert by_key["coefficients[0]"].expr == sp.Matrix([[64, 16]])
+    control = by_key["control"].expr
+    w1, w2 = arm.w_hat_symbol
+    assert control.shape == (2, 1) and sp.expand(control - sp.Matrix(arm.alpha)) == \
+        sp.Matrix([-w1, -w2])
+    assert r"\hat{d_{1}}" in text and r"\hat{d_{2}}" in text
+    assert "**zero dynamics**: none: Σ r\\_j = n" in text
 
 
 def test_the_numbers_are_the_hand_results(arm, arm_md):
@@ -146,10 +167,11 @@ def test_a_mismatched_model_says_why_and_names_the_simulation(write_model, tmp_p
     assert list(files) == ["m.md"]                  # no figure beside it
     text = files["m.md"].decode()
     assert "(eq. 11): does not hold: g1·G0 = g2 has no solution" in text
-    assert "**β(x)**: none: g1·G0 = g2 has no solution" in text
+    assert "**β(x)**: none: not matched (g1·G0 = g2 has no solution" in text
     assert "matching condition g1·G0 = g2, G0 3×2" in text and "**G0(x)**" not in text
     assert "relative degree ρ\\_1 from w to h\\_1** (Assumption 1)\n\n$$1$$" in text
     assert "exact: P0·D does not depend on the state" in text and "\\= 2 1/s" in text
+    assert "no \\[controller\\]: the observer only" in text and "zero dynamics" not in text
     assert "## Closed-loop simulation" in text
     assert "the simulation does not take vector models yet" in text and "figure" in text
     assert "Closed-loop simulation" not in dobc_sym.report(design, "md", simulation=False)
@@ -269,14 +291,14 @@ def test_notebook_display_of_a_vector_system_and_design(arm):
     latex = s._repr_latex_()
     assert latex.startswith("$$\\begin{aligned}x &= ") and sp.latex(s.g1) in latex
     page = display.derivation_html(arm)
-    assert page.count("<math") == 11 and len(page) < 40_000
+    assert page.count("<math") == 12 and len(page) < 60_000
     for name in ("ρ (per output)", "D(x)", "P0", "λ0", "ν ≥ max ‖P0 D‖₂", "ŵ = z + p", "G0",
-                 "bound on ‖w − ŵ‖₂"):
+                 "u = α + βŵ", "bound on ‖w − ŵ‖₂"):
         assert f"<th>{name}</th>" in page, name
     assert "certified over the domain" in page
     tex_ = display.derivation_latex(arm)
     assert tex_.startswith(r"$$\begin{aligned}\rho &= \left[\begin{matrix}2 & 2\end{matrix}")
-    assert "p_{0,11}" in tex_ and r"\|w - \hat w\|_2 \le" in tex_
+    assert "p_{0,11}" in tex_ and r"\|w - \hat w\|_2 \le" in tex_ and r"\hat{d_{2}}" in tex_
     # the estimates in a control law are each disturbance with a hat
     printer = printer_for(arm)
     assert printer.latex(arm.w_hat_symbol) == sp.latex(sp.Matrix(
@@ -315,7 +337,8 @@ def test_the_page_in_chromium(shown, arm, width):
     assert s["math"] == len(items) and s["mathDisplay"] == ["block math"]
     has_math = dict(s["keys"])
     for key in ("g1", "g2", "n", "p0", "lambda0", "rate_max", "p", "l", "z_dot", "w_hat",
-                "g0", "beta", "estimation_error_bound", "max_step.euler"):
+                "g0", "beta", "input_gain", "alpha", "control", "estimation_error_bound",
+                "max_step.euler"):
         assert has_math[key], key
     for words in ("decoupling matrix D(x), 2×2", "λ0 ≤ min over the domain of λ_min",
                   "bound on ‖w − ŵ‖₂: wd/λ0", "matching condition g1·G0 = g2, G0 2×2",

@@ -189,11 +189,11 @@ def _control(design, exprs) -> Section:
     else:
         items.append(Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", None,
                           "no [controller]: the observer only"))
-    items.append(_zero_dynamics(design))
+    items.append(zero_dynamics_item(design))
     return Section("The composite control law", tuple(items), "Eq. (8), Theorem 3.")
 
 
-def _zero_dynamics(design) -> Item:
+def zero_dynamics_item(design) -> Item:
     zd = design.zero_dynamics
     if zd is None:
         why = ("none: r = n" if design.input_relative_degree is not None

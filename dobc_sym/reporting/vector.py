@@ -12,7 +12,7 @@ from __future__ import annotations
 import sympy as sp
 
 from .document import (Document, Item, Section, code_section, large_note, provenance,
-                       warning_section)
+                       warning_section, zero_dynamics_item)
 from .math import SIZE_LIMIT, over_subexpressions
 
 
@@ -52,11 +52,14 @@ def _model(design, ex) -> Section:
     for name, value in dict(s.definitions).items():
         items.append(Item(f"definition.{name}", f"definition {name}", "", value))
     if ex.get("alpha_given") is not None:
-        items.append(Item("alpha_given", "baseline α (given)", "eq. 8", ex["alpha_given"]))
+        items.append(Item("alpha_given", f"baseline α (given), {m} entries", "eq. 8",
+                          ex["alpha_given"]))
     elif s.controller_kind == "feedback_linearization":
         items.append(Item("controller_kind", "baseline α", "", None,
-                          "feedback linearisation (computed torque for a robot arm): "
-                          "α = A(x)⁻¹(v − b(x))" + _poles(s)))
+                          "feedback linearisation (computed torque for a robot arm) with "
+                          + _poles(s)))
+    if s.references:
+        items.append(Item("references", "references", "", None, _names(s.references)))
     return Section("The model", tuple(items),
                    "ẋ = f(x) + g1(x)·u + g2(x)·w, y = h(x) (eq. 1) with m inputs, q "
                    "disturbances and q outputs, as read from the model file; the definitions "
@@ -64,11 +67,11 @@ def _model(design, ex) -> Section:
 
 
 def _poles(s) -> str:
-    if s.poles is not None:
-        return ", poles " + ", ".join(str(p) for p in s.poles)
-    if s.coefficients is not None:
-        return ", coefficients " + ", ".join(str(c) for c in s.coefficients)
-    return ""
+    """The closed loop of each output: its poles or its coefficients c_j0, c_j1, ..."""
+    what, rows = (("poles", s.poles) if s.poles is not None
+                  else ("coefficients", s.coefficients))
+    return f"the {what} " + "; ".join(", ".join(str(v) for v in row) + f" (output {j + 1})"
+                                       for j, row in enumerate(rows))
 
 
 def _chain(design, ex) -> Section:
@@ -107,8 +110,12 @@ def _nominal(s) -> str:
 def _gain(design) -> list:
     s = design.system
     if s.bandwidth is not None:
-        source = (f"designed: P0 = λ·D(x̄)⁻¹ with the bandwidth λ = {float(s.bandwidth):g} 1/s at the "
-                  f"nominal point x̄: {_nominal(s)}, so that P0·D(x̄) = λ·I")
+        source = (f"designed: P0 = λ·D(x̄)⁻¹ with the bandwidth λ = {float(s.bandwidth):g} 1/s "
+                  f"at the nominal point x̄: {_nominal(s)}, so that P0·D(x̄) = λ·I")
+    elif s.error_bound is not None:
+        source = (f"designed: P0 = c·D(x̄)⁻¹ at the nominal point x̄: {_nominal(s)}, the scale "
+                  f"c chosen from the certified rate so that wd/λ0 ≤ error_bound = "
+                  f"{float(s.error_bound):g}")
     else:
         source = "given in the model file ([observer] P0)"
     q = design.p0.rows
@@ -158,12 +165,12 @@ def _control(design, ex) -> Section:
                   f"{'holds' if design.matched else 'does not hold'}: {design.matching_reason}")]
     if design.g0 is not None:
         items.append(Item("g0", "G0(x)", "eq. 11", ex["g0"]))
+    items += _linearisation(design, ex)
     if ex.get("beta") is not None:
         kind = design.beta_kind
-        ref = "Theorem 3" if kind == "matched" else ""
+        ref = "Theorem 3" if kind == "matched" else "Yang, Chen & Li 2011, row by row"
         items.append(Item("beta", f"β(x) ({kind}), {m}×{q}", ref, ex["beta"],
-                          "β = −G0, so ẋ = f + g1 α + g2 e (eq. 12)" if kind == "matched"
-                          else design.beta_reason))
+                          design.beta_reason))
     else:
         items.append(Item("beta", "β(x)", "", None, f"none: {design.beta_reason}"))
     if ex.get("alpha") is not None:
@@ -173,7 +180,32 @@ def _control(design, ex) -> Section:
     else:
         items.append(Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", None,
                           "no [controller]: the observer only"))
+    if design.input_relative_degree is not None:
+        items.append(_zero_dynamics(design))
     return Section("The composite control law", tuple(items), "Eq. (8), Theorem 3.")
+
+
+def _linearisation(design, ex) -> list:
+    """The computed-torque baseline's parts: r_j, A(x) and its certificate, the coefficients."""
+    degrees = design.input_relative_degree
+    if degrees is None:
+        return []
+    items = [Item(f"input_relative_degree[{j}]", f"relative degree r_{j + 1} from u to h_{j + 1}",
+                  "", sp.Integer(r)) for j, r in enumerate(degrees)]
+    method = getattr(design.controller, "decoupling_method", None) or ""
+    items.append(Item("input_gain", f"input decoupling matrix A(x), {_size(ex['input_gain'])}",
+                      "", ex["input_gain"], "A_jk = L_(g1,k) L_f^(r_j−1) h_j; α = A(x)⁻¹(v − b), "
+                      f"b_j = L_f^(r_j) h_j; det A(x) ≠ 0: {method}"))
+    for j, c in enumerate(design.coefficients or ()):
+        items.append(Item(f"coefficients[{j}]", f"closed-loop coefficients of output {j + 1} "
+                          f"(c_{j + 1},0, c_{j + 1},1, …)", "", sp.ImmutableMatrix([list(c)])))
+    return items
+
+
+def _zero_dynamics(design) -> Item:
+    if design.zero_dynamics is None:
+        return Item("zero_dynamics", "zero dynamics", "", None, "none: Σ r_j = n")
+    return zero_dynamics_item(design)
 
 
 def _sampled(design) -> Section:
@@ -190,6 +222,11 @@ def _simulation_note() -> Section:
         "simulation", "not run", "", None,
         "the simulation does not take vector models yet, so this report has no "
         "[simulation] summary and no figure"),))
+
+
+#: the vectors and matrices a document shows (the last is the model's given α)
+_SHAPED = ("n", "p", "l", "z_dot", "w_hat", "g0", "input_gain", "beta", "alpha", "control",
+           "alpha_given")
 
 
 def _expressions(design) -> dict:
@@ -210,7 +247,7 @@ def _expressions(design) -> dict:
         for k in range(chain.rho):
             out[f"lie[{j}][{k}]"] = chain.lie_derivatives[k]
         out[f"phi[{j}]"] = chain.output_derivative
-    for key in ("n", "p", "l", "z_dot", "w_hat", "g0", "beta", "alpha", "control"):
+    for key in _SHAPED[:-1]:
         put(key, getattr(design, key, None))
     put("alpha_given", getattr(design.system, "alpha", None))
     return out
@@ -219,8 +256,7 @@ def _expressions(design) -> dict:
 def _rebuild(design, flat: dict) -> dict:
     """The reduced expressions back in their shapes: matrices as matrices, vectors as columns."""
     ex = {k: v for k, v in flat.items() if "." not in k}
-    for key in ("n", "p", "l", "z_dot", "w_hat", "g0", "beta", "alpha", "control",
-                "alpha_given"):
+    for key in _SHAPED:
         value = (getattr(design.system, "alpha", None) if key == "alpha_given"
                  else getattr(design, key, None))
         if value is None:
