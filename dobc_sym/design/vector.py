@@ -276,7 +276,7 @@ def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
     b = min_eigenvalue(M, box, dict(system.parameter_values), what=what, seconds=seconds,
                        singular=D)
     where = ", ".join(f"{s.name} in [{lo:g}, {hi:g}]" for s, (lo, hi) in box.items())
-    return sp.Float(b.lower, 15), (f"certified by branch and bound (Weyl's inequality on "
+    return sp.Float(b.lower, 15), (f"certified by branch and bound (second-order Taylor bounds and Weyl's inequality on "
                                    f"interval enclosures) over {where} ({b.boxes} boxes)")
 
 
@@ -301,19 +301,25 @@ def fastest_rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: G
 
 
 def vector_matching(system, graph: Graph) -> VectorMatching:
-    """G0 (m×q) with g1·G0 = g2, solved exactly (free entries set to 0) and checked with the
-    zero test on every entry of g1·G0 − g2."""
+    """G0 (m×q) with g1·G0 = g2: G0 = g1_S⁻¹ g2_S on the first set S of m rows where g1 is
+    non-singular (its determinant not identically zero, by the zero test), then every entry of
+    g1·G0 − g2 checked with the zero test.  When g1's columns are dependent (no such S) the
+    system is solved by Gauss-Jordan elimination with the free entries set to 0."""
     g1, g2 = sp.Matrix(system.g1), sp.Matrix(system.g2)
     if g1.rows != g2.rows or g1.cols == 0:
         return VectorMatching(False, None, "g1 has no columns")
-    try:
-        with limited("solving the matching condition g1·G0 = g2"):
-            sol, free = g1.gauss_jordan_solve(g2)
-            G0 = sol.xreplace({t: 0 for t in free}).applyfunc(lambda e: sp.factor(sp.cancel(e)))
-    except ValueError:
-        return VectorMatching(False, None, "g1·G0 = g2 has no solution: g2 is not in the span "
-                                           "of g1's columns")
-    residual = (g1 * G0 - g2).applyfunc(lambda e: canonical(sp.cancel(e)))
+    G0 = _square_solve(system, graph, g1, g2)
+    if G0 is None:
+        try:
+            with limited("solving the matching condition g1·G0 = g2"):
+                sol, free = g1.gauss_jordan_solve(g2)
+                G0 = sol.xreplace({t: 0 for t in free})
+        except ValueError:
+            return VectorMatching(False, None, "g1·G0 = g2 has no solution: g2 is not in the "
+                                               "span of g1's columns")
+    with limited("solving the matching condition g1·G0 = g2"):
+        G0 = G0.applyfunc(lambda e: sp.factor(sp.cancel(e)))
+        residual = (g1 * G0 - g2).applyfunc(lambda e: canonical(sp.cancel(e)))
     for i in range(residual.rows):
         for j in range(residual.cols):
             try:
@@ -325,3 +331,25 @@ def vector_matching(system, graph: Graph) -> VectorMatching:
                 return VectorMatching(False, None, f"g1·G0 = g2 has no solution: entry "
                                                    f"[{i}][{j}] leaves {residual[i, j]}")
     return VectorMatching(True, sp.ImmutableMatrix(G0), "G0 solves g1·G0 = g2 exactly")
+
+
+def _square_solve(system, graph: Graph, g1: sp.Matrix, g2: sp.Matrix) -> sp.Matrix | None:
+    """g1_S⁻¹ g2_S for the first m rows S (in order, rows of zeros skipped) where det g1_S is
+    not identically zero; None when no set of rows is tried successfully (at most 200)."""
+    import itertools
+    m = g1.cols
+    rows = [i for i in range(g1.rows) if any(e != 0 for e in g1.row(i))]
+    for k, S in enumerate(itertools.combinations(rows, m)):
+        if k >= 200:
+            return None
+        sub = g1.extract(list(S), list(range(m)))
+        with limited("solving the matching condition g1·G0 = g2"):
+            det = sp.cancel(sub.det(method="berkowitz"))
+        try:
+            if is_identically_zero(det, system, graph, "a determinant of g1's rows"):
+                continue
+        except Undecided:
+            continue
+        with limited("solving the matching condition g1·G0 = g2"):
+            return sub.adjugate() * g2.extract(list(S), list(range(g2.cols))) / det
+    return None

@@ -8,6 +8,8 @@ rigorous λ0 by branch and bound, not by sampling:
   every x in B, and ‖S(x) − S(c)‖₂ ≤ ‖R‖₂ ≤ max row sum of R, where R bounds |S_ij(x) − S_ij(c)|
   entrywise over B (from the interval enclosure of each entry, :mod:`.enclosure`); λ_min(S(c)) is
   computed in floating point with a margin for its rounding;
+* where at most 6 states vary, the second-order bound of :class:`_Taylor` (error quadratic in the
+  width) is used too, whichever is higher;
 * the box with the weakest bound is bisected until the certified bound is within ``tolerance``
   (relative) of the smallest eigenvalue seen at a box centre, which brackets the true minimum.
 
@@ -87,6 +89,68 @@ def _lower(c: np.ndarray, r: np.ndarray) -> tuple[float, float]:
     return at_centre - spread - margin, at_centre
 
 
+#: the second-order bound evaluates λ_min at the 2^d corners of the linearised box: up to d = 6
+_MAX_TAYLOR_VARIABLES = 6
+
+
+class _Taylor:
+    """The second-order bound on a box (tighter than Weyl's where S varies smoothly: its error is
+    quadratic in the width, so far fewer boxes are needed near the minimum).
+
+    On a box with centre c and half-widths h, S(c + t) = S(c) + Σ_k S_k(c) t_k + ½ Σ_kl
+    H_kl(ξ) t_k t_l for |t| ≤ h (Taylor with the Lagrange remainder, entrywise), so by Weyl's
+    inequality λ_min(S(c + t)) ≥ λ_min(S(c) + Σ_k S_k(c) t_k) − ‖R‖₂, R bounding the
+    remainder (and the rounding of S(c), S_k(c)) entrywise.  λ_min is concave on symmetric
+    matrices (a minimum of linear functions vᵀAv), so over the box of t it is smallest at a
+    corner: the bound is the least λ_min over the 2^d corners, minus the row sums of R."""
+
+    def __init__(self, entries, variables):
+        self.variables = variables
+        self.first = [[sp.diff(e, x) for x in variables] for _, _, e in entries]
+        self.second = [[[sp.diff(g, y) for y in variables[:k + 1]] for k, g in enumerate(row)]
+                       for row in self.first]
+        d = len(variables)
+        self.corners = np.array(list(itertools.product((-1.0, 1.0), repeat=d)))
+
+    def lower(self, entries, q: int, b: Mapping, fixed: Mapping) -> float | None:
+        """The second-order lower bound on box ``b``, or None where an enclosure fails."""
+        xs = self.variables
+        centre = {x: 0.5 * (b[x][0] + b[x][1]) for x in xs}
+        h = np.array([0.5 * (b[x][1] - b[x][0]) for x in xs])
+        d = len(xs)
+        c0, r = np.zeros((q, q)), np.zeros((q, q))
+        ck = np.zeros((d, q, q))
+        try:
+            for n, (i, j, e) in enumerate(entries):
+                mid, rad = _mid_rad(enclosure(e, {**fixed, **centre}, precision=53))
+                c0[i, j] = c0[j, i] = mid
+                rem = rad
+                for k in range(d):
+                    mid, rad = _mid_rad(enclosure(self.first[n][k], {**fixed, **centre},
+                                                  precision=53))
+                    ck[k, i, j] = ck[k, j, i] = mid
+                    rem += rad * h[k]
+                for k in range(d):
+                    for m in range(k + 1):
+                        got = enclosure(self.second[n][k][m], {**fixed, **b}, precision=53)
+                        mag = max(abs(float(got.a)), abs(float(got.b)))
+                        rem += (0.5 if k == m else 1.0) * mag * h[k] * h[m]
+                r[i, j] = r[j, i] = rem * (1 + 1e-12)
+        except (Undefined, ZeroDivisionError, ValueError, OverflowError):
+            return None
+        least = min(float(np.linalg.eigvalsh(c0 + np.tensordot(t * h, ck, axes=1))[0])
+                    for t in self.corners)
+        spread = float(np.max(np.sum(r, axis=1))) * (1 + 4e-16 * q)
+        scale = float(np.max(np.abs(c0))) + float(np.sum(np.abs(ck).max(axis=(1, 2)) * h)) + 1.0
+        return least - spread - _EIG_MARGIN * scale * q
+
+
+def _mid_rad(got) -> tuple[float, float]:
+    a, b = float(got.a), float(got.b)
+    mid = 0.5 * (a + b)
+    return mid, max(mid - a, b - mid)
+
+
 def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Mapping, *,
                    what: str, tolerance: float = 0.005, seconds: float = 60.0,
                    max_boxes: int = 200_000, singular: sp.Matrix | None = None) -> EigenBound:
@@ -103,6 +167,8 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
     tick = itertools.count()
     heap: list = []
     best, best_at, count = math.inf, {}, 0
+    taylor = (_Taylor(entries, variables)
+              if 0 < len(variables) <= _MAX_TAYLOR_VARIABLES else None)
 
     def push(b: dict) -> None:
         nonlocal best, best_at, count
@@ -113,6 +179,10 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
                               "entry is undefined there, or its interval overestimates)", b)
         centre, c, r = got
         lower, at_centre = _lower(c, r)
+        if taylor is not None:
+            second = taylor.lower(entries, q, b, fixed)
+            if second is not None:
+                lower = max(lower, second)
         if at_centre < best:
             best, best_at = at_centre, centre
         if at_centre <= 0:
