@@ -43,3 +43,24 @@ def test_a_non_symmetric_product_is_symmetrised():
     # eigenvalues
     got = min_eigenvalue(sp.Matrix([[2, 3 + 0 * x1], [-3, 2]]), {x1: (0, 1)}, {}, what="M")
     assert 0.99 * 2 <= got.lower <= 2 == got.best
+
+
+def test_the_second_order_bound_never_exceeds_the_true_minimum_on_a_box():
+    # S(x1, q2) = [[2 + sin(3 x1) q2, x1 q2], [x1 q2, 1 + x1^2]] on small and large boxes: the
+    # Taylor bound of each box is at most the least eigenvalue sampled densely over it
+    import itertools
+    import numpy as np
+    from dobc_sym.symbolic.eigen import _Taylor, _entries
+    S = sp.Matrix([[2 + sp.sin(3 * x1) * q2, x1 * q2], [x1 * q2, 1 + x1 ** 2]])
+    entries, xs = _entries(S), [q2, x1]
+    taylor = _Taylor(entries, xs)
+    f = sp.lambdify((q2, x1), S, "numpy")
+    for (a, b), w in itertools.product([(-0.3, 0.2), (0.5, -0.7), (0.0, 0.0)], [0.05, 0.4, 1.0]):
+        box = {q2: (a - w, a + w), x1: (b - w, b + w)}
+        low = taylor.lower(entries, 2, box, {})
+        grid = np.linspace(-w, w, 41)
+        least = min(np.linalg.eigvalsh(np.array(f(a + s, b + t), dtype=float))[0]
+                    for s in grid for t in grid)
+        assert low <= least + 1e-12
+        if w == 0.05:
+            assert least - low < 0.02        # quadratic in the width: tight on small boxes
