@@ -306,9 +306,6 @@ def test_vector_model_errors(write_model):
 def test_writing_and_saving_refuse_vector_models(arm, tmp_path):
     assert arm.system._repr_html_() is None and arm.system._repr_latex_() is None
     assert repr(arm).startswith("VectorDerivation(name='arm2_torques', relative_degree=[2, 2]")
-    with pytest.raises(ModelError, match=r"vector models \(2 disturbances, 2 inputs\) are not "
-                                         r"supported by writing model files yet"):
-        arm.system.to_toml()
     with pytest.raises(dobc_sym.CodegenError, match="not supported by saved designs yet"):
         arm.save(tmp_path / "arm.design")
     with pytest.raises(ModelError, match="not supported by saved designs yet"):

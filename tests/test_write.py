@@ -161,3 +161,24 @@ def test_simulation_strings_and_keys_are_escaped(tmp_path, duffing_path):
     written = dobc_sym.ControlAffineSystem(**{k: getattr(system, k) for k in FIELDS
                                               if k != "simulation"}, simulation=odd)
     assert tomllib.loads(written.to_toml())["simulation"] == odd
+
+
+@pytest.mark.parametrize("controller", [
+    "",
+    '[controller]\nkind = "feedback_linearization"\npoles = [[-8, "-2+1j", "-2-1j"], [-3]]\n',
+    '[controller]\nkind = "feedback_linearization"\ncoefficients = [[6, 5, 1], ["k"]]\n',
+    '[controller]\nreferences = ["r"]\nalpha = ["-x1 + r", "-k*x3"]\n'])
+def test_vector_model_round_trip(tmp_path, controller):
+    # inputs/disturbances lists, g1 and g2 as rows, h as a list, P0 with a parameter entry, a
+    # nominal point, and each kind of vector controller (poles and coefficients per output)
+    text = ('name = "two"\nstates = ["x1", "x2", "x3", "x4"]\ninputs = ["u1", "u2"]\n'
+            'disturbances = ["w1", "w2"]\n[parameters]\nk = 2.5\n[definitions]\ns = "1 + x3**2"\n'
+            '[dynamics]\nf = ["x2", "x3", "-x1", "-k*x4"]\n'
+            'g1 = [["0", "0"], ["0", "0"], ["1", "0"], ["0", "s"]]\n'
+            'g2 = [["0", "0"], ["0", "0"], ["1", "0"], ["0", "1"]]\nh = ["x1", "x4"]\n'
+            '[observer]\nP0 = [[3, 0], ["k", 4]]\ndisturbance_rate = 0.5\n' + controller)
+    system = reload(tmp_path, text, "vector.toml")
+    written = system.to_toml()
+    assert "inputs = [\"u1\", \"u2\"]" in written and "P0 = [[3, 0], [\"k\", 4]]" in written
+    again = reload(tmp_path, written)
+    assert fields(again) == fields(system) and again.to_toml() == written

@@ -24,7 +24,6 @@ import sympy as sp
 from ..errors import ModelError
 from .parse import parse_expression
 from .keys import OBSERVER_KEYS
-from .vector import refuse_vector
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+\Z")
 _ESCAPES = {"\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r", '"': '\\"',
@@ -143,24 +142,41 @@ def _pole(value: sp.Expr, where: str) -> str:
 def to_toml(system) -> str:
     """The model file of ``system`` (see the module docstring); ``load_model`` reads it back
     as the same system."""
-    refuse_vector(system, "writing model files", ModelError)
     names = {s.name: s for s in (*system.states, *system.parameters)}
     expr_list = lambda key: _array([_expression(e, names, f"dynamics.{key}[{i}]")  # noqa: E731
                                     for i, e in enumerate(getattr(system, key))])
-    lines = [f"name = {toml_string(system.name)}",
-             f"states = {_array([toml_string(s.name) for s in system.states])}",
-             f"input = {toml_string(system.input.name)}",
-             f"disturbance = {toml_string(system.disturbance.name)}"]
+    strings = lambda symbols: _array([toml_string(s.name) for s in symbols])  # noqa: E731
+    lines = [f"name = {toml_string(system.name)}", f"states = {strings(system.states)}"]
+    if system.is_vector:
+        lines += [f"inputs = {strings(system.inputs)}",
+                  f"disturbances = {strings(system.disturbances)}"]
+    else:
+        lines += [f"input = {toml_string(system.input.name)}",
+                  f"disturbance = {toml_string(system.disturbance.name)}"]
     if system.parameters:
         lines += ["", "[parameters]"]
         lines += [f"{s.name} = {exact_number(v, f'parameters.{s.name}')}"
                   for s, v in system.parameters.items()]
-    lines += ["", "[dynamics]"] + [f"{k} = {expr_list(k)}" for k in ("f", "g1", "g2")]
-    lines.append(f"h = {_expression(system.h, names, 'dynamics.h')}")
+    lines += ["", "[dynamics]", f"f = {expr_list('f')}"]
+    if system.is_vector:      # g1, g2 as rows, h and P0 as lists (definitions substituted)
+        for key in ("g1", "g2"):
+            lines.append(f"{key} = {_matrix(getattr(system, key), names, f'dynamics.{key}')}")
+        lines.append(f"h = {_array([_expression(e, names, f'dynamics.h[{j}]') for j, e in enumerate(system.h)])}")
+    else:
+        lines += [f"{k} = {expr_list(k)}" for k in ("g1", "g2")]
+        lines.append(f"h = {_expression(system.h, names, 'dynamics.h')}")
     lines += ["", "[observer]"]
     for key in OBSERVER_KEYS:
-        if getattr(system, key) is not None:
-            lines.append(f"{key} = {exact_number(getattr(system, key), f'observer.{key}')}")
+        value = getattr(system, key)
+        if value is None:
+            continue
+        if key == "p0" and system.is_vector:
+            params = {p.name: p for p in system.parameters}
+            lines.append(f"P0 = {_matrix(value, params, 'observer.p0', numbers=True)}")
+        elif key == "nominal":
+            lines.append(f"nominal = {_array([exact_number(v, f'observer.nominal[{i}]') for i, v in enumerate(value)])}")
+        else:
+            lines.append(f"{key} = {exact_number(value, f'observer.{key}')}")
     if system.domain:
         lines += ["", "[domain]"]
         lines += [f"{x.name} = [{_value(lo, 'domain')}, {_value(hi, 'domain')}]"
@@ -172,23 +188,41 @@ def to_toml(system) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _matrix(m: sp.MatrixBase, names: Mapping[str, sp.Symbol], where: str,
+            numbers: bool = False) -> str:
+    """A matrix as rows of expressions (``numbers``: a number as a TOML number)."""
+    def entry(e, at):
+        return exact_number(e, at) if numbers and e.is_number else _expression(e, names, at)
+    return _array([_array([entry(m[i, j], f"{where}[{i}][{j}]") for j in range(m.cols)])
+                   for i in range(m.rows)])
+
+
 def _controller(system, names: Mapping[str, sp.Symbol]) -> list[str]:
     lines = []
     if system.references:
         lines.append(f"references = {_array([toml_string(r.name) for r in system.references])}")
     if system.controller_kind == "expression":
         with_refs = {**names, **{r.name: r for r in system.references}}
-        lines.append(f"alpha = {_expression(system.alpha, with_refs, 'controller.alpha')}")
+        if isinstance(system.alpha, tuple):          # a vector model's: one per input
+            lines.append("alpha = " + _array([_expression(a, with_refs, f"controller.alpha[{k}]")
+                                              for k, a in enumerate(system.alpha)]))
+        else:
+            lines.append(f"alpha = {_expression(system.alpha, with_refs, 'controller.alpha')}")
         return lines + _equilibrium(system)
     lines.append(f"kind = {toml_string(system.controller_kind)}")
+    per_output = system.is_vector       # poles and coefficients: one list per output
     if system.poles is not None:
-        poles = [_pole(p, f"controller.poles[{i}]") for i, p in enumerate(system.poles)]
-        lines.append(f"poles = {_array(poles)}")
+        rows = system.poles if per_output else (system.poles,)
+        poles = [_array([_pole(p, f"controller.poles{f'[{j}]' if per_output else ''}[{i}]")
+                         for i, p in enumerate(row)]) for j, row in enumerate(rows)]
+        lines.append(f"poles = {_array(poles) if per_output else poles[0]}")
     if system.coefficients is not None:
         params = {p.name: p for p in system.parameters}
-        coeffs = [_expression(c, params, f"controller.coefficients[{i}]")
-                  for i, c in enumerate(system.coefficients)]
-        lines.append(f"coefficients = {_array(coeffs)}")
+        rows = system.coefficients if per_output else (system.coefficients,)
+        coeffs = [_array([_expression(c, params, f"controller.coefficients"
+                                                 f"{f'[{j}]' if per_output else ''}[{i}]")
+                          for i, c in enumerate(row)]) for j, row in enumerate(rows)]
+        lines.append(f"coefficients = {_array(coeffs) if per_output else coeffs[0]}")
     return lines + _equilibrium(system)
 
 
