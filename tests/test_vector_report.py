@@ -351,3 +351,23 @@ def test_the_page_in_chromium(shown, arm, width):
     colours = image.getcolors(maxcolors=1 << 20)
     assert len(colours) > 50 and max(colours)[0] < 0.97 * width * 900
     assert s["pdf"][:5] == b"%PDF-"
+
+
+def test_a_given_vector_alpha_is_shown_with_its_law():
+    # g1 = I, g2 = diag(1, 3): G0 = diag(1, 3), β = −G0, u = α − G0 ŵ; P0 D = diag(5, 15)
+    x1, x2 = sp.symbols("x1 x2", real=True)
+    system = dobc_sym.ControlAffineSystem(
+        states=[x1, x2], f=[0, -x2], g1=sp.eye(2), g2=sp.diag(1, 3), h=[x1, x2],
+        inputs=sp.symbols("u1 u2", real=True), disturbances=sp.symbols("w1 w2", real=True),
+        p0=5, alpha=[-x1, -2 * x2], name="given")
+    design = dobc_sym.derive(system)
+    doc, items = formula_items(design)
+    shown = {i.key: i.expr for i in items}
+    assert shown["alpha_given"] == sp.Matrix([-x1, -2 * x2]) == shown["alpha"]
+    w1, w2 = design.w_hat_symbol
+    assert shown["control"] == sp.Matrix([-x1 - w1, -2 * x2 - 3 * w2])
+    assert shown["beta"] == -sp.diag(1, 3) and "input_gain" not in shown
+    text = dobc_sym.report(design, "md")
+    assert "**baseline α (given), 2 entries** (eq. 8)" in text
+    assert "(built in Python, no model file)" in text and "zero dynamics" not in text
+    assert r"- 3 \hat{w_{2}}" in text and "\\= 5 1/s, exact" in text

@@ -31,15 +31,23 @@ def _rows_derivation(d) -> list[tuple[str, str, str, object]]:
             (r"l(x)", "l(x)", "eq. 5", d.l),
             (r"\dot z", "ż", "eq. 3", d.z_dot),
             (r"\hat w", "ŵ", "eq. 3", d.w_hat)]
+    return rows + _law_rows(d, (r"g_0", "g0"), d.control,
+                            (r"|w - \hat w| \le", "bound on |w − ŵ|", "eq. 7"))
+
+
+def _law_rows(d, g0: tuple, control, bound: tuple) -> list:
+    """g0 (named ``g0``), β, the law ``control`` and the bound (named ``bound``) where the design
+    has them."""
+    rows = []
     if d.g0 is not None:
-        rows.append((r"g_0", "g0", "eq. 11", d.g0))
+        rows.append((*g0, "eq. 11", d.g0))
     if d.beta is not None:
         rows.append((r"\beta", "β", "Theorem 3" if d.beta_kind == "matched" else d.beta_kind,
                      d.beta))
     if d.control is not None:
-        rows.append((r"u", "u = α + βŵ", "eq. 8", d.control))
+        rows.append((r"u", "u = α + βŵ", "eq. 8", control))
     if d.estimation_error_bound is not None:
-        rows.append((r"|w - \hat w| \le", "bound on |w − ŵ|", "eq. 7", d.estimation_error_bound))
+        rows.append((*bound, d.estimation_error_bound))
     return rows
 
 
@@ -59,17 +67,9 @@ def _rows_vector_derivation(d) -> list[tuple[str, str, str, object]]:
             (r"\nu", "ν ≥ max ‖P0 D‖₂", "the fastest rate", d.rate_max),
             (r"p(x)", "p(x) = P0 φ", "eq. 6", column(d.p)),
             (r"\hat w", "ŵ = z + p", "eq. 3", column(d.w_hat))]
-    if d.g0 is not None:
-        rows.append((r"G_0", "G0", "eq. 11", d.g0))
-    if d.beta is not None:
-        rows.append((r"\beta", "β", "Theorem 3" if d.beta_kind == "matched" else d.beta_kind,
-                     d.beta))
-    if d.control is not None:
-        rows.append((r"u", "u = α + βŵ", "eq. 8", column(list(d.control))))
-    if d.estimation_error_bound is not None:
-        rows.append((r"\|w - \hat w\|_2 \le", "bound on ‖w − ŵ‖₂", "wd/λ0",
-                     d.estimation_error_bound))
-    return rows
+    control = None if d.control is None else column(list(d.control))
+    return rows + _law_rows(d, (r"G_0", "G0"), control,
+                            (r"\|w - \hat w\|_2 \le", "bound on ‖w − ŵ‖₂", "wd/λ0"))
 
 
 def _rows_system(s) -> list[tuple[str, str, str, object]]:

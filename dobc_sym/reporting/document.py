@@ -92,6 +92,22 @@ def _vector(v) -> sp.ImmutableMatrix:
     return sp.ImmutableMatrix(list(v))
 
 
+def model_data(s, certified: str) -> list:
+    """The parameters, the domain (``certified`` says what is certified over it) and the
+    definitions of the system ``s``."""
+    items = []
+    if s.parameters:
+        items.append(Item("parameters", "parameters", "", sp.Tuple(
+            *(sp.Eq(sym, value, evaluate=False) for sym, value in s.parameters.items()))))
+    if s.domain:
+        items.append(Item("domain", "domain", "", sp.Tuple(
+            *(sp.Contains(x, sp.Interval(sp.Float(lo, 15), sp.Float(hi, 15)), evaluate=False)
+              for x, (lo, hi) in s.domain.items())), certified))
+    for name, value in dict(getattr(s, "definitions", None) or {}).items():
+        items.append(Item(f"definition.{name}", f"definition {name}", "", value))
+    return items
+
+
 def _model(design, exprs) -> Section:
     s = design.system
     items = [Item("states", "state x", "eq. 1", _vector(s.states)),
@@ -102,16 +118,7 @@ def _model(design, exprs) -> Section:
              Item("g1", "g1(x)", "eq. 1", _vector(s.g1)),
              Item("g2", "g2(x)", "eq. 1", _vector(s.g2)),
              Item("h", "h(x)", "eq. 1", s.h)]
-    if s.parameters:
-        items.append(Item("parameters", "parameters", "", sp.Tuple(
-            *(sp.Eq(sym, value, evaluate=False) for sym, value in s.parameters.items()))))
-    if s.domain:
-        items.append(Item("domain", "domain", "", sp.Tuple(
-            *(sp.Contains(x, sp.Interval(sp.Float(lo, 15), sp.Float(hi, 15)), evaluate=False)
-              for x, (lo, hi) in s.domain.items())),
-            "the box over which n0 and the denominators are certified"))
-    for name, value in dict(getattr(s, "definitions", None) or {}).items():
-        items.append(Item(f"definition.{name}", f"definition {name}", "", value))
+    items += model_data(s, "the box over which n0 and the denominators are certified")
     if s.alpha is not None:
         items.append(Item("alpha_given", "baseline α (given)", "eq. 8", s.alpha))
     elif s.controller_kind == "feedback_linearization":

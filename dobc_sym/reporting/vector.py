@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .document import (Document, Item, Section, code_section, large_note, provenance,
-                       warning_section, zero_dynamics_item)
+from .document import (Document, Item, Section, code_section, large_note, model_data,
+                       provenance, warning_section, zero_dynamics_item)
 from .math import SIZE_LIMIT, over_subexpressions
 
 
@@ -41,16 +41,7 @@ def _model(design, ex) -> Section:
              Item("g2", f"g2(x), {_size(s.g2)}", "eq. 1", s.g2,
                   "column k multiplies the disturbance w_k: " + _names(s.disturbances)),
              Item("h", "h(x), one output per disturbance", "eq. 1", _column(s.h))]
-    if s.parameters:
-        items.append(Item("parameters", "parameters", "", sp.Tuple(
-            *(sp.Eq(sym, value, evaluate=False) for sym, value in s.parameters.items()))))
-    if s.domain:
-        items.append(Item("domain", "domain", "", sp.Tuple(
-            *(sp.Contains(x, sp.Interval(sp.Float(lo, 15), sp.Float(hi, 15)), evaluate=False)
-              for x, (lo, hi) in s.domain.items())),
-            "the box over which λ0 and ν are certified"))
-    for name, value in dict(s.definitions).items():
-        items.append(Item(f"definition.{name}", f"definition {name}", "", value))
+    items += model_data(s, "the box over which λ0, ν (and det A(x)) are certified")
     if ex.get("alpha_given") is not None:
         items.append(Item("alpha_given", f"baseline α (given), {m} entries", "eq. 8",
                           ex["alpha_given"]))
@@ -224,44 +215,36 @@ def _simulation_note() -> Section:
         "[simulation] summary and no figure"),))
 
 
-#: the vectors and matrices a document shows (the last is the model's given α)
-_SHAPED = ("n", "p", "l", "z_dot", "w_hat", "g0", "input_gain", "beta", "alpha", "control",
-           "alpha_given")
+#: the vectors and matrices a document shows, by attribute of the design
+_SHAPED = ("n", "p", "l", "z_dot", "w_hat", "g0", "input_gain", "beta", "alpha", "control")
+
+
+def _shaped(design) -> dict:
+    """key -> the vector (tuple) or matrix of each shaped quantity the design has, and the
+    model's given α as ``alpha_given``."""
+    out = {key: getattr(design, key, None) for key in _SHAPED}
+    out["alpha_given"] = design.system.alpha
+    return {k: v for k, v in out.items() if v is not None}
 
 
 def _expressions(design) -> dict:
     """Every formula the document shows, entry by entry (so that a large design is shown over
     common subexpressions of them all)."""
     out = {}
-
-    def put(key, value):
-        if value is None:
-            return
-        entries = list(value) if isinstance(value, (tuple, list, sp.MatrixBase)) else None
-        if entries is None:
-            out[key] = value
-        else:
-            out.update({f"{key}.{i}": e for i, e in enumerate(entries)})
-
     for j, chain in enumerate(design.chains):
         for k in range(chain.rho):
             out[f"lie[{j}][{k}]"] = chain.lie_derivatives[k]
         out[f"phi[{j}]"] = chain.output_derivative
-    for key in _SHAPED[:-1]:
-        put(key, getattr(design, key, None))
-    put("alpha_given", getattr(design.system, "alpha", None))
+    for key, value in _shaped(design).items():
+        out.update({f"{key}.{i}": e for i, e in enumerate(value)})
     return out
 
 
 def _rebuild(design, flat: dict) -> dict:
     """The reduced expressions back in their shapes: matrices as matrices, vectors as columns."""
     ex = {k: v for k, v in flat.items() if "." not in k}
-    for key in _SHAPED:
-        value = (getattr(design.system, "alpha", None) if key == "alpha_given"
-                 else getattr(design, key, None))
-        if value is None:
-            continue
-        entries = [flat[f"{key}.{i}"] for i in range(len(list(value)))]
+    for key, value in _shaped(design).items():
+        entries = [flat[f"{key}.{i}"] for i in range(len(value))]
         shape = value.shape if isinstance(value, sp.MatrixBase) else (len(entries), 1)
         ex[key] = sp.ImmutableMatrix(*shape, entries)
     return ex
