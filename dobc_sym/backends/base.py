@@ -29,10 +29,12 @@ class Backend:
     module: str                                      # imported on first use (see below)
     options: tuple[str, ...] = ()                    # names of the options it accepts
     fixed: Mapping[str, Any] = field(default_factory=dict)   # options set by the target
+    vectors: bool = False                            # takes vector models (#14)
 
     def files(self, design, **options) -> dict[str, bytes]:
         """The files of this target for ``design``, as bytes."""
-        refuse_vector(design.system, f"the {self.name} target")
+        if not self.vectors:
+            refuse_vector(design.system, f"the {self.name} target")
         for key in options:
             if key not in self.options:
                 takes = ", ".join(self.options) or "no options"
@@ -48,9 +50,9 @@ class Backend:
 BACKENDS: Mapping[str, Backend] = {b.name: b for b in (
     Backend("c", "dobc-sym's own C", "dobc_sym.backends.c", options=("discretization",)),
     Backend("casadi", "saved CasADi Functions", "dobc_sym.backends.casadi",
-            fixed={"target": "casadi"}),
+            fixed={"target": "casadi"}, vectors=True),
     Backend("casadi-c", "CasADi's generated C", "dobc_sym.backends.casadi",
-            fixed={"target": "casadi-c"}),
+            fixed={"target": "casadi-c"}, vectors=True),
     Backend("fmu", "an FMI 2.0 co-simulation FMU of the C (NAME.fmu, with a binary built here "
             "unless --source-only)", "dobc_sym.backends.fmu",
             options=("discretization", "source_only")),

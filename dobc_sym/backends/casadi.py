@@ -35,10 +35,14 @@ def params_json(design, functions: Mapping[str, ca.Function] | None = None) -> d
         "params": names,
         "default_params": values,
         "states": [s.name for s in sys_.states],
-        "input": sys_.input.name,
-        "disturbance": sys_.disturbance.name,
-        "references": [s.name for s in sys_.references],
     }
+    if sys_.is_vector:     # the sizes of u, w, z and w_hat; a scalar model's file is as before
+        doc["inputs"] = [s.name for s in sys_.inputs]
+        doc["disturbances"] = [s.name for s in sys_.disturbances]
+    else:
+        doc["input"] = sys_.input.name
+        doc["disturbance"] = sys_.disturbance.name
+    doc["references"] = [s.name for s in sys_.references]
     if functions is not None:
         doc["functions"] = {
             key: {"name": fn.name(),

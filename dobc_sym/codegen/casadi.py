@@ -13,7 +13,10 @@ closed_loop            x, z, r, w, params           x_dot, z_dot      with a con
 =====================  ===========================  ================  =======================
 
 ``params`` is the model's [parameters] in file order followed by p0
-(:attr:`Derivation.param_symbols`); every input is a column vector.  ``closed_loop`` is the
+(:attr:`Derivation.param_symbols`); every input is a column vector.  For a vector model (#14:
+m inputs, q disturbances) x has n entries, z, w_hat and w q, u m, and ``params`` ends with P0's
+entries row by row (p0_11, p0_12, ...; :attr:`VectorDerivation.param_symbols`); a scalar model
+is the 1×1 case, its Functions unchanged.  ``closed_loop`` is the
 plant ẋ = f + g1·u + g2·w (eq. 1) driven by the true w, with u = α + β·ŵ (eq. 8) and
 ŵ = z + p(x) the observer's estimate, next to the observer ż of eq. (3) under that u.
 
@@ -34,6 +37,8 @@ import sympy as sp
 
 from .. import functions
 from ..design.derivation import Derivation
+from ..design.signals import Signals, signals
+from ..design.vector import VectorDerivation
 from ..errors import DerivationError, ModelError
 
 #: the Function names, in the order they are built, saved and generated
@@ -301,7 +306,7 @@ def _constant(node: sp.Basic) -> float:
 # --------------------------------------------------------------------------- Functions
 
 def require_design(design) -> None:
-    if not isinstance(design, Derivation):
+    if not isinstance(design, (Derivation, VectorDerivation)):
         raise ModelError(f"expected a Derivation (from dobc_sym.derive), not "
                          f"{type(design).__name__}")
 
@@ -323,49 +328,75 @@ def to_casadi(design) -> dict[str, ca.Function]:
 
     "observer_rhs" is ż of eq. (3) and "disturbance_estimate" ŵ = z + p(x) of eq. (3);
     "control" (u = α + β·ŵ, eq. 8) and "closed_loop" are present only when the model has a
-    controller.  Each Function is called ``NAME_<key>``.
+    controller.  Each Function is called ``NAME_<key>``.  A vector model (#14) has the same
+    Functions with z, w_hat and w of size q and u of size m; a scalar model is its 1×1 case.
     """
     require_design(design)
     sys_ = design.system
+    sig = signals(design)
     name = design.name
     x = _column("x", (s.name for s in sys_.states))
-    z = _column("z", [design.z_symbol.name])
-    u = _column("u", [sys_.input.name])
-    w = _column("w", [sys_.disturbance.name])
-    w_hat = _column("w_hat", [design.w_hat_symbol.name])
+    z = _column("z", (s.name for s in sig.z))
+    u = _column("u", (s.name for s in sig.inputs))
+    w = _column("w", (s.name for s in sig.disturbances))
+    w_hat = _column("w_hat", (s.name for s in sig.w_hat_symbols))
     r = _column("r", (s.name for s in sys_.references))
     params = _column("params", (s.name for s in design.param_symbols))
 
     base = {**dict(zip(sys_.states, ca.vertsplit(x))),
             **dict(zip(design.param_symbols, ca.vertsplit(params))),
-            design.z_symbol: z[0]}
+            **dict(zip(sig.z, ca.vertsplit(z)))}
 
     def make(key: str, inputs: list, outputs: list) -> ca.Function:
         in_names, out_names = SIGNATURES[key]
         return ca.Function(f"{name}_{key}", inputs, outputs, list(in_names), list(out_names))
 
     out: dict[str, ca.Function] = {}
-    t = Translator({**base, sys_.input: u[0]})
+    t = Translator({**base, **dict(zip(sig.inputs, ca.vertsplit(u)))})
     out["observer_rhs"] = make("observer_rhs", [x, z, u, params],
-                                   [t(design.z_dot, "z_dot")])
+                               [translate(t, sig, sig.z_dot, "z_dot")])
     t = Translator(base)
     out["disturbance_estimate"] = make("disturbance_estimate", [x, z, params],
-                                           [t(design.w_hat, "w_hat")])
+                                       [translate(t, sig, sig.w_hat, "w_hat")])
     if has_controller(design):
         refs = dict(zip(sys_.references, ca.vertsplit(r)))
-        t = Translator({**base, **refs, design.w_hat_symbol: w_hat[0]})
+        t = Translator({**base, **refs, **dict(zip(sig.w_hat_symbols, ca.vertsplit(w_hat)))})
         out["control"] = make("control", [x, w_hat, r, params],
-                                  [t(design.control, "control")])
+                              [translate(t, sig, sig.control, "control")])
         # the closed loop: u = α + β ŵ with ŵ = z + p(x), plant driven by the true w
         t = Translator({**base, **refs})
-        t.bind(design.w_hat_symbol, t(design.w_hat, "w_hat"))
-        u_law = t(design.control, "control")
-        t.bind(sys_.input, u_law)
-        f, g1, g2 = (t.vector(getattr(sys_, k), k) for k in ("f", "g1", "g2"))
-        x_dot = f + g1 * u_law + g2 * w[0]
+        bind_all(t, sig.w_hat_symbols, translate(t, sig, sig.w_hat, "w_hat"))
+        u_law = translate(t, sig, sig.control, "control")
+        bind_all(t, sig.inputs, u_law)
+        x_dot = plant_rhs(t, sys_, sig, u_law, w)
         out["closed_loop"] = make("closed_loop", [x, z, r, w, params],
-                                      [x_dot, t(design.z_dot, "z_dot")])
+                                  [x_dot, translate(t, sig, sig.z_dot, "z_dot")])
     return out
+
+
+def translate(t: Translator, sig: Signals, exprs: tuple, what: str) -> ca.SX:
+    """The column of ``exprs`` (one of the design's signals); a scalar model's single entry
+    is translated as one expression (its errors name ``what`` alone)."""
+    return t.vector(exprs, what) if sig.vector else t(exprs[0], what)
+
+
+def bind_all(t: Translator, symbols: tuple, column: ca.SX) -> None:
+    """Bind each symbol to its entry of ``column`` (a 1×1 SX binds the one symbol)."""
+    for s, v in zip(symbols, ca.vertsplit(column) if column.numel() > 1 else [column]):
+        t.bind(s, v)
+
+
+def plant_rhs(t: Translator, sys_, sig: Signals, u: ca.SX, w: ca.SX) -> ca.SX:
+    """ẋ = f + Σ_k g1_k·u_k + Σ_k g2_k·w_k (eq. 1), the columns of g1 and g2 over ``t``'s
+    symbols; for a scalar model f + g1·u + g2·w as before."""
+    if not sig.vector:
+        f, g1, g2 = (t.vector(getattr(sys_, k), k) for k in ("f", "g1", "g2"))
+        return f + g1 * u + g2 * w[0]
+    acc = t.vector(sys_.f, "f")
+    for key, cols, v in (("g1", sig.g1, u), ("g2", sig.g2, w)):
+        for k, (col, vk) in enumerate(zip(cols, ca.vertsplit(v))):
+            acc = acc + t.vector(col, f"{key} column {k + 1}") * vk
+    return acc
 
 
 def function(design, name: str) -> ca.Function:
@@ -380,5 +411,6 @@ def function(design, name: str) -> ca.Function:
     return to_casadi(design)[name]
 
 
-__all__ = ["CONTROLLER_FUNCTIONS", "FUNCTION_NAMES", "SIGNATURES", "SUPPORTED", "Translator", "function",
-           "has_controller", "require_design", "to_casadi"]
+__all__ = ["CONTROLLER_FUNCTIONS", "FUNCTION_NAMES", "SIGNATURES", "SUPPORTED", "Translator",
+           "bind_all", "function", "has_controller", "plant_rhs", "require_design", "to_casadi",
+           "translate"]

@@ -1,0 +1,76 @@
+"""A design's signals as vectors: the scalar design is the 1×1 case of the vector one (#14).
+
+:func:`signals` reads a :class:`~.derivation.Derivation` or a :class:`~.vector.VectorDerivation`
+as the same shapes: m inputs, q disturbances, q observer states, q estimates and q outputs, the
+columns of g1 (n×m) and g2 (n×q), ż, ŵ and the control law as tuples.  The code generators,
+the simulation and the python-control export read it, so that one code path serves both and a
+scalar model builds exactly the expressions it built before.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+
+@dataclass(frozen=True)
+class Signals:
+    vector: bool              # a vector model (m > 1 or q > 1)
+    inputs: tuple             # u_1..u_m (symbols)
+    disturbances: tuple       # w_1..w_q (symbols)
+    z: tuple                  # the observer's states z_1..z_q (symbols)
+    w_hat_symbols: tuple      # ŵ in the control law (symbols)
+    z_dot: tuple              # ż (q expressions)
+    w_hat: tuple              # ŵ = z + p (q expressions)
+    control: tuple | None     # u = α + β·ŵ (m expressions), None without a controller
+    alpha: tuple | None       # the baseline α (m expressions)
+    g1: tuple                 # its m columns, each n expressions
+    g2: tuple                 # its q columns
+    h: tuple                  # the q outputs
+
+    @property
+    def m(self) -> int:
+        return len(self.inputs)
+
+    @property
+    def q(self) -> int:
+        return len(self.disturbances)
+
+    def estimate_names(self) -> list[str]:
+        """The estimates' names: ``w_hat`` for a scalar model, ``d1_hat``, ... (after each
+        disturbance) for a vector one."""
+        if not self.vector:
+            return ["w_hat"]
+        return [f"{w.name}_hat" for w in self.disturbances]
+
+
+def _columns(matrix, count: int) -> tuple:
+    if isinstance(matrix, sp.MatrixBase):
+        return tuple(tuple(matrix[:, k]) for k in range(matrix.cols))
+    assert count == 1
+    return (tuple(matrix),)
+
+
+def _tuple(value) -> tuple | None:
+    if value is None:
+        return None
+    if isinstance(value, sp.MatrixBase):
+        return tuple(value)
+    return tuple(value) if isinstance(value, (tuple, list)) else (value,)
+
+
+def signals(design) -> Signals:
+    """The design's signals as vectors (the module docstring)."""
+    sys_ = design.system
+    vector = bool(getattr(sys_, "is_vector", False))
+    inputs, disturbances = tuple(sys_.inputs), tuple(sys_.disturbances)
+    return Signals(
+        vector=vector, inputs=inputs, disturbances=disturbances,
+        z=_tuple(design.z_symbol), w_hat_symbols=_tuple(design.w_hat_symbol),
+        z_dot=_tuple(design.z_dot), w_hat=_tuple(design.w_hat),
+        control=_tuple(design.control), alpha=_tuple(design.alpha),
+        g1=_columns(sys_.g1, len(inputs)), g2=_columns(sys_.g2, len(disturbances)),
+        h=tuple(sys_.h) if vector else (sys_.h,))
+
+
+__all__ = ["Signals", "signals"]
