@@ -186,7 +186,7 @@ def _load(args):
     """The model, with its [simulation] table checked too: a broken table is found by every
     command, not only by simulate."""
     system = load_model(args.model)
-    if system.simulation is not None and not system.is_vector:   # vector: simulate refuses
+    if system.simulation is not None:
         scenario_from_table(system, system.simulation)
     return system
 

@@ -94,7 +94,7 @@ def parameter_samples(design, runs: int, spread: Mapping[str, float], seed: int 
             raise ModelError(f"{k!r} is not a parameter of the model")
         if not 0 <= v < 1:
             raise ModelError(f"the spread of {k} must be in [0, 1), not {v}")
-    nominal = np.array(design.default_params()[:-1], dtype=float)
+    nominal = np.array(design.default_params()[:len(names)], dtype=float)
     rng = np.random.default_rng(seed)
     out = np.tile(nominal, (runs, 1))
     for k, v in spread.items():
@@ -169,12 +169,13 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
     factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
     _, p_ctrl = _param_vectors(design, None)
-    if samples.shape[1] != p_ctrl.size - 1:
-        raise ModelError(f"each sample needs {p_ctrl.size - 1} plant parameters")
+    n_par = model.n_par
+    if samples.shape[1] != n_par:
+        raise ModelError(f"each sample needs {n_par} plant parameters")
     if progress is None:
         progress = sys.stderr.isatty()
     settle, est_settle = model.settle_times(p_ctrl, settle_time)
-    nominal = np.concatenate([p_ctrl[:-1], p_ctrl])
+    nominal = np.concatenate([p_ctrl[:n_par], p_ctrl])
     scale = divergence_scale(nominal_peaks(model, nominal))
     x0 = model.initial_state(nominal)          # z0 = -p(x0) at the design's parameters
     runs = samples.shape[0]

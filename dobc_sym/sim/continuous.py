@@ -17,17 +17,21 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from ..codegen.casadi import Translator
+from ..codegen.casadi import Translator, bind_all, plant_rhs, translate
+from ..design.signals import signals
 from ..errors import DerivationError, ModelError
 from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
                       check_settle_time, default_settle_time, divergence_scale, measures,
                       reduce_fn, warn_run)
-from .scenario import DEFAULT_MAX_SAMPLES, T, Scenario, check_size, scenario_for
+from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
+                       scenario_for)
+from .vectors import certified_rate, tracked, vector_columns, vector_summary
 
 
 @dataclass(frozen=True)
 class Run:
-    """One simulated run: samples at ``t``; ``u`` the input applied, ``error`` = h(x) − y_ref."""
+    """One simulated run: samples at ``t``; ``u`` the input applied, ``error`` = h(x) − y_ref.
+    For a vector model z, w, w_hat, u and error have a column per signal (samples × q or m)."""
 
     t: np.ndarray
     x: np.ndarray          # (samples, states)
@@ -61,7 +65,10 @@ class SimulationResult:
     measures: Mapping | None = None        # "dobc" and "baseline": Measures
 
     def summary(self) -> dict:
-        """The --json summary (output errors are |h(x) − reference|)."""
+        """The --json summary (output errors are |h(x) − reference|); a vector model's is
+        :func:`.vectors.vector_summary`."""
+        if signals(self.design).vector:
+            return vector_summary(self)
         a, b = self.with_observer, self.without_observer
         p0, n0 = float(self.design.p0), float(self.design.n0)
         m = self.measures
@@ -96,7 +103,10 @@ class SimulationResult:
         return out
 
     def columns(self) -> dict[str, np.ndarray]:
-        """Every column of the CSV, by header name."""
+        """Every column of the CSV, by header name (:func:`.vectors.vector_columns` for a
+        vector model)."""
+        if signals(self.design).vector:
+            return vector_columns(self)
         names = [s.name for s in self.design.system.states]
         cols: dict[str, np.ndarray] = {"t": self.with_observer.t, "w": self.with_observer.w}
         for tag, run in (("dobc", self.with_observer), ("baseline", self.without_observer)):
@@ -129,7 +139,8 @@ FINE_POINTS = 10_000_000   # the grid on which an expression's |dw/dt| is maximi
 EXPAND_SAMPLES = 20_000    # the measures of a run on a grid up to this long are one SX Function
 
 class _Model:
-    """The CasADi pieces of a design for simulation, built once."""
+    """The CasADi pieces of a design for simulation, built once.  A vector model (#14) has z, w,
+    ŵ and the outputs of size q and u of size m; a scalar model builds what it built before."""
 
     def __init__(self, design, scenario: Scenario):
         if design.control is None:
@@ -137,37 +148,36 @@ class _Model:
                              source=design.system.source, field="controller")
         sys_ = design.system
         self.design, self.scenario = design, scenario
-        nx = len(sys_.states)
+        self.sig = sig = signals(design)
+        nx, self.q, self.n_par = len(sys_.states), sig.q, len(sys_.parameters)
         if len(scenario.x0) != nx:
             raise ModelError(f"x0 has {len(scenario.x0)} entries, expected {nx}",
                              field="simulation.x0")
-        t = ca.SX.sym("t")
-        x = ca.SX.sym("x", nx)
-        z = ca.SX.sym("z")
-        n_par = len(sys_.parameters)
-        p_plant = ca.SX.sym("p_plant", n_par)
-        p_ctrl = ca.SX.sym("p_ctrl", n_par + 1)
+        t, x = ca.SX.sym("t"), ca.SX.sym("x", nx)
+        z = ca.SX.sym("z", self.q) if sig.vector else ca.SX.sym("z")
+        p_plant = ca.SX.sym("p_plant", self.n_par)
+        p_ctrl = ca.SX.sym("p_ctrl", len(design.param_symbols))
         xs = dict(zip(sys_.states, ca.vertsplit(x)))
-        tt = Translator({T: t, **dict(zip(sys_.parameters, ca.vertsplit(p_ctrl)[:n_par]))})
+        design_params = dict(zip(design.param_symbols, ca.vertsplit(p_ctrl)))
+        zs = dict(zip(sig.z, ca.vertsplit(z)))
+        tt = Translator({T: t, **dict(zip(sys_.parameters, ca.vertsplit(p_ctrl)[:self.n_par]))})
         refs = [tt(r, "simulation.references") for r in scenario.references]
         w = self._disturbance(t, tt)
         # observer and controller at the design's (nominal) parameters
-        tc = Translator({**xs, **dict(zip(design.param_symbols, ca.vertsplit(p_ctrl))),
-                         design.z_symbol: z, **dict(zip(sys_.references, refs))})
-        w_hat = tc(design.w_hat, "w_hat")
-        alpha = tc(design.alpha, "alpha")
-        tc.bind(design.w_hat_symbol, w_hat)
-        u_dobc = tc(design.control, "control")
+        tc = Translator({**xs, **design_params, **zs, **dict(zip(sys_.references, refs))})
+        w_hat = translate(tc, sig, sig.w_hat, "w_hat")
+        alpha = translate(tc, sig, sig.alpha, "alpha")
+        bind_all(tc, sig.w_hat_symbols, w_hat)
+        u_dobc = translate(tc, sig, sig.control, "control")
         # the true plant at its own parameters
         tp = Translator({**xs, **dict(zip(sys_.parameters, ca.vertsplit(p_plant)))})
-        f, g1, g2 = (tp.vector(getattr(sys_, k), k) for k in ("f", "g1", "g2"))
-        y = tp(sys_.h, "h")
-        y_ref = refs[0] if refs else ca.SX(0)
+        y = translate(tp, sig, sig.h, "h")
+        y_ref = tracked(design, refs)
 
         def zdot(u):
-            tz = Translator({**xs, **dict(zip(design.param_symbols, ca.vertsplit(p_ctrl))),
-                             design.z_symbol: z, sys_.input: u})
-            return tz(design.z_dot, "z_dot")
+            tz = Translator({**xs, **design_params, **zs})
+            bind_all(tz, sig.inputs, u)
+            return translate(tz, sig, sig.z_dot, "z_dot")
 
         self.nx = nx
         self.integrators = {}
@@ -177,7 +187,7 @@ class _Model:
                 "disable_internal_warnings": True, "show_eval_warnings": False}
         outputs = {}
         for tag, u in (("dobc", u_dobc), ("baseline", alpha)):
-            ode = ca.vertcat(f + g1 * u + g2 * w, zdot(u))
+            ode = ca.vertcat(plant_rhs(tp, sys_, sig, u, w), zdot(u))
             dae = {"x": ca.vertcat(x, z), "p": p, "t": t, "ode": ode}
             self.integrators[tag] = ca.integrator(f"{design.name}_{tag}", "cvodes", dae,
                                                   float(grid[0]), grid, opts)
@@ -194,8 +204,9 @@ class _Model:
 
     def initial_state(self, p: np.ndarray) -> np.ndarray:
         """[x0, z0] with z0 = -p(x0): the observer starts with w_hat = 0."""
-        x0 = np.concatenate([np.asarray(self.scenario.x0, float), [0.0]])
-        x0[-1] = -float(self.outputs["dobc"](0.0, x0[:-1], 0.0, p)[1])
+        x0 = np.concatenate([np.asarray(self.scenario.x0, float), np.zeros(self.q)])
+        x0[self.nx:] = -np.array(self.outputs["dobc"](0.0, x0[:self.nx], np.zeros(self.q),
+                                                      p)[1]).ravel()
         return x0
 
     def observed_map(self) -> ca.Function:
@@ -207,7 +218,8 @@ class _Model:
             if N <= EXPAND_SAMPLES:
                 # expanded into one SX Function: a serial map's per-call cost is most of its time
                 X, Z, p = (ca.SX.sym(k, *shape) for k, shape in
-                           (("X", (self.nx, N)), ("Z", (1, N)), ("p", (self.n_params, 1))))
+                           (("X", (self.nx, N)), ("Z", (self.q, N)),
+                            ("p", (self.n_params, 1))))
                 mapped = ca.Function(mapped.name(), [X, Z, p], mapped(X, Z, p))
             self._fns["observed"] = mapped   # else a long grid: expanding costs more than it saves
         return self._fns["observed"]
@@ -218,7 +230,8 @@ class _Model:
         if "signals" not in self._fns:
             p_ctrl = np.array(self.design.default_params(), dtype=float)
             out = self.signals_fn.map(self.grid.size)(self.grid.reshape(1, -1), p_ctrl)
-            self._fns["signals"] = tuple(np.array(v).ravel() for v in out)
+            self._fns["signals"] = tuple(np.array(v) if self.sig.vector else np.array(v).ravel()
+                                         for v in out)
         return self._fns["signals"]
 
     def measure_fn(self, settle: float, est_settle: float) -> ca.Function:
@@ -234,18 +247,18 @@ class _Model:
         if key not in self._fns:
             x0s, ps = ca.MX.sym("x0", self.nx + 1), ca.MX.sym("p", self.n_params)
             traj = self.integrators[tag](x0=x0s, p=ps)["xf"]
-            out = self.measure_fn(settle, est_settle)(traj[:self.nx, :], traj[self.nx, :], ps)
+            out = self.measure_fn(settle, est_settle)(traj[:self.nx, :], traj[self.nx:, :], ps)
             self._fns[key] = ca.Function(f"{self.design.name}_{tag}_run", [x0s, ps], out)
         return self._fns[key]
 
     def settle_times(self, p_ctrl: np.ndarray, settle: float | None) -> tuple[float, float]:
         """(the output error's settling time: ``settle`` or when w first changes; the
-        estimate's: five time constants 5/(|p0| n0))."""
+        estimate's: five time constants 5/(|p0| n0), 5/λ0 for a vector model)."""
         if settle is None:
             settle = default_settle_time(self.grid, self.signals()[1])
         else:
             settle = check_settle_time(settle, self.scenario.t_final)
-        return settle, 5.0 / (abs(float(self.design.p0)) * float(self.design.n0))
+        return settle, 5.0 / certified_rate(self.design)
 
     @property
     def grid(self) -> np.ndarray:
@@ -253,19 +266,24 @@ class _Model:
         steps = max(1, int(round(s.t_final / s.dt)))
         return np.linspace(0.0, s.t_final, steps + 1)
 
-    def _noise(self):
-        d = self.scenario.disturbance
+    def _noise(self, d: Disturbance):
         if d.noise_std <= 0:
             return None
         ndt = d.noise_dt or self.scenario.dt
         tn = np.arange(0.0, self.scenario.t_final + ndt, ndt)
-        rng = np.random.default_rng(d.seed)
+        rng = np.random.default_rng(d.seed if d.stream is None else [d.seed, d.stream])
         return tn, rng.normal(0.0, d.noise_std, tn.size)
 
     def _disturbance(self, t, tt):
-        d = self.scenario.disturbance
+        """w(t): the scalar's SX, or the column of a vector model's disturbances."""
+        if not self.sig.vector:
+            return self._component(self.scenario.disturbance, t, tt, "simulation.disturbance")
+        return ca.vertcat(*[self._component(d, t, tt, f"simulation.disturbance.{w.name}")
+                            for d, w in zip(components(self.scenario), self.sig.disturbances)])
+
+    def _component(self, d: Disturbance, t, tt, where: str):
         if d.expression is not None:
-            w = tt(d.expression, "simulation.disturbance")
+            w = tt(d.expression, where)
         elif d.table_t:
             ts, ws = list(d.table_t), list(d.table_w)
             if len(ts) == 1:
@@ -276,15 +294,29 @@ class _Model:
                 w = ca.pw_lin(t, ts, ws)
         else:
             w = ca.SX(0)
-        noise = self._noise()
+        noise = self._noise(d)
         if noise is not None:
             w = w + ca.pw_lin(t, list(noise[0]), list(noise[1]))
         return w
 
     def disturbance_rate(self, p_ctrl: np.ndarray) -> float:
         """wd = max |dw/dt| of the simulated disturbance (exact for tables and noise; on a grid
-        100 times finer than the output, at most FINE_POINTS points, for an expression)."""
-        d = self.scenario.disturbance
+        100 times finer than the output, at most FINE_POINTS points, for an expression).  For a
+        vector model max ‖dw/dt‖₂: exact when the disturbances are tables (they share t) without
+        noise, else the 2-norm of the per-disturbance maxima (an upper bound)."""
+        comps = components(self.scenario)
+        rates = [self._rate(d, p_ctrl) for d in comps]
+        if not self.sig.vector:
+            return rates[0]
+        tables = [d for d in comps if d.table_t]
+        if all(d.expression is None and d.noise_std <= 0 for d in comps) and tables:
+            tv = np.diff(np.array(tables[0].table_t))
+            if tv.size:
+                slopes = np.array([np.diff(np.array(d.table_w)) / tv for d in tables])
+                return float(np.max(np.linalg.norm(slopes, axis=0)))
+        return float(np.linalg.norm(rates))
+
+    def _rate(self, d: Disturbance, p_ctrl: np.ndarray) -> float:
         rate = 0.0
         if d.table_t and len(d.table_t) > 1:
             tv, wv = np.array(d.table_t), np.array(d.table_w)
@@ -293,7 +325,7 @@ class _Model:
             ts = ca.SX.sym("t")
             pc = ca.SX.sym("p", len(p_ctrl))
             tt = Translator({T: ts, **dict(zip(self.design.system.parameters,
-                                                ca.vertsplit(pc)[:len(p_ctrl) - 1]))})
+                                                ca.vertsplit(pc)[:self.n_par]))})
             dw = ca.Function("dw", [ts, pc], [tt(sp.diff(d.expression, T), "dw/dt")])
             steps = self.grid.size - 1
             fine = np.linspace(0.0, self.scenario.t_final,
@@ -301,18 +333,19 @@ class _Model:
             for part in np.array_split(fine, -(-fine.size // 1_000_000)):  # bounded memory
                 val = np.array(dw.map(part.size)(part.reshape(1, -1), p_ctrl))
                 rate = max(rate, float(np.max(np.abs(val))))
-        noise = self._noise()
+        noise = self._noise(d)
         if noise is not None:
             rate += float(np.max(np.abs(np.diff(noise[1]) / np.diff(noise[0]))))
         return rate
 
 
 def _param_vectors(design, plant: Sequence[float] | None):
+    """(the plant's parameters: ``plant`` or the model's, the design's whole vector)."""
     nominal = np.array(design.default_params(), dtype=float)
-    p_plant = nominal[:-1] if plant is None else np.asarray(plant, dtype=float)
-    if p_plant.shape != nominal[:-1].shape:
-        raise ModelError(f"plant parameters: expected {nominal.size - 1} values, got "
-                         f"{p_plant.size}")
+    n_par = len(design.system.parameters)
+    p_plant = nominal[:n_par] if plant is None else np.asarray(plant, dtype=float)
+    if p_plant.shape != nominal[:n_par].shape:
+        raise ModelError(f"plant parameters: expected {n_par} values, got {p_plant.size}")
     return p_plant, nominal
 
 
@@ -322,11 +355,16 @@ def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
         res = model.integrators[tag](x0=x0, p=p)
     except RuntimeError as exc:
         raise DerivationError(f"the integrator failed ({str(exc).splitlines()[-1][:200]})") from None
-    traj = res["xf"].full()                         # (nx+1, samples)
-    grid = model.grid
-    out = model.outputs[tag].map(grid.size)(grid.reshape(1, -1), traj[:-1], traj[-1:], p)
-    w, w_hat, u, e = (np.array(o).ravel() for o in out)
-    return Run(t=grid, x=traj[:-1].T.copy(), z=traj[-1].copy(), w=w, w_hat=w_hat, u=u, error=e)
+    traj = res["xf"].full()                         # (nx+q, samples)
+    grid, nx = model.grid, model.nx
+    out = model.outputs[tag].map(grid.size)(grid.reshape(1, -1), traj[:nx], traj[nx:], p)
+    if model.sig.vector:     # a column per signal: (samples, q) and (samples, m)
+        w, w_hat, u, e = (np.array(o).T.copy() for o in out)
+        z = traj[nx:].T.copy()
+    else:
+        w, w_hat, u, e = (np.array(o).ravel() for o in out)
+        z = traj[-1].copy()
+    return Run(t=grid, x=traj[:nx].T.copy(), z=z, w=w, w_hat=w_hat, u=u, error=e)
 
 
 LABELS = {"dobc": "with the observer", "baseline": "under the baseline alone"}
@@ -340,8 +378,10 @@ def nominal_peaks(model: _Model, p_nominal: np.ndarray) -> np.ndarray:
 
 def _measured(model: _Model, run: Run, settle: float, est_settle: float):
     """(stats, state peaks) of one run, from its arrays (:func:`.measure.measures`)."""
-    stats, peaks = measures(NUMPY, model.design, run.t, run.error, run.w - run.w_hat, run.x.T,
-                            settle, est_settle)
+    err, est = run.error, run.w - run.w_hat
+    if model.sig.vector:      # outputs as rows; the estimation error ‖w − ŵ‖₂ per sample
+        err, est = err.T, np.sqrt(np.sum(np.square(est), axis=1))
+    stats, peaks = measures(NUMPY, model.design, run.t, err, est, run.x.T, settle, est_settle)
     return np.array(stats, dtype=float), np.array(peaks, dtype=float)
 
 
@@ -373,9 +413,10 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     out = {tag: _measured(model, r, settle, est_settle) for tag, r in runs.items()}
     stats = {tag: o[0] for tag, o in out.items()}
     peaks = {tag: o[1] for tag, o in out.items()}
-    nominal = np.array_equal(p_plant, p_ctrl[:-1])
+    n_par = model.n_par
+    nominal = np.array_equal(p_plant, p_ctrl[:n_par])
     scale = divergence_scale(np.array(list(peaks.values())) if nominal else
-                             nominal_peaks(model, np.concatenate([p_ctrl[:-1], p_ctrl])))
+                             nominal_peaks(model, np.concatenate([p_ctrl[:n_par], p_ctrl])))
     per_run = {}
     for tag in runs:
         div, left = warn_run(design, LABELS[tag], stats[tag], peaks[tag], scale, factor)

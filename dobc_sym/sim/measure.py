@@ -38,8 +38,11 @@ class DomainWarning(SimulationWarning):
 
 def default_settle_time(grid: np.ndarray, w: np.ndarray) -> float:
     """The time the disturbance first changes (the last sample at its initial value), 0 if it
-    never does: the output error is measured after it, past the initial transient."""
-    moved = np.flatnonzero(w != w[0])
+    never does: the output error is measured after it, past the initial transient.  ``w`` is
+    one row of samples, or (a vector model) one row per disturbance."""
+    w = np.asarray(w)
+    moved = np.flatnonzero(w != w[0]) if w.ndim == 1 else np.flatnonzero(
+        (w != w[:, :1]).any(axis=0))
     return float(grid[moved[0] - 1]) if moved.size else 0.0
 
 
@@ -60,22 +63,29 @@ class _Ops:
     """The few array operations the measures need, for CasADi (a batch, inside its map) and
     for numpy (a single run, from its arrays): one definition of each measure serves both."""
 
-    def __init__(self, max, abs, sqrt, sumsqr, maximum, row):
+    def __init__(self, max, abs, sqrt, sumsqr, maximum, row, rows):
         self.max, self.abs, self.sqrt, self.sumsqr, self.maximum, self.row = (
             max, abs, sqrt, sumsqr, maximum, row)
+        self.rows = rows      # a row repeated k times (numpy broadcasts it instead)
 
 
-CASADI = _Ops(ca.mmax, ca.fabs, ca.sqrt, ca.sumsqr, ca.fmax, lambda v: ca.DM(v).T)
+CASADI = _Ops(ca.mmax, ca.fabs, ca.sqrt, ca.sumsqr, ca.fmax, lambda v: ca.DM(v).T,
+              lambda v, k: ca.repmat(v, k, 1))
 NUMPY = _Ops(np.max, np.abs, np.sqrt, lambda v: np.sum(np.square(v)), np.maximum,
-             lambda v: v)
+             lambda v: v, lambda v, k: v)
 
 
 def measures(ops: _Ops, design, grid: np.ndarray, err, est, X, settle_time: float,
              estimation_settle_time: float) -> tuple[list, list]:
     """(the :data:`STATS`, max_t |x_i| per state) of one run: ``err`` = h(x) − reference and
     ``est`` = w − ŵ on ``grid``, ``X`` the states (nx × samples).  domain_excess is the largest
-    distance outside the [domain] box (≤ 0 inside it; −1 when the model has no box)."""
+    distance outside the [domain] box (≤ 0 inside it; −1 when the model has no box).  For a
+    vector model ``err`` has a row per output (the peaks are over all of them, the RMS is that
+    of ‖err‖₂) and ``est`` is ‖w − ŵ‖₂ per sample."""
     after = ops.row((grid >= settle_time).astype(float))
+    outputs = err.shape[0] if len(err.shape) == 2 and err.shape[0] > 1 else 1
+    if outputs > 1:
+        after = ops.rows(after, outputs)
     settled = ops.row((grid >= estimation_settle_time).astype(float))
     count = max(1.0, float(np.sum(grid >= settle_time)))
     stats = [ops.max(ops.abs(err)), ops.max(ops.abs(err) * after),
@@ -91,17 +101,24 @@ def measures(ops: _Ops, design, grid: np.ndarray, err, est, X, settle_time: floa
 
 
 def reduce_fn(model, settle_time: float, estimation_settle_time: float) -> ca.Function:
-    """(X: nx×N states, Z: 1×N observer state, p) -> (the :data:`STATS` of the run, its output
-    error at :func:`envelope_index` (a column), max_t |x_i| per state), in CasADi."""
+    """(X: nx×N states, Z: q×N observer state, p) -> (the :data:`STATS` of the run, its output
+    error at :func:`envelope_index` (a column; a vector model's ‖h(x) − r‖₂ per sample),
+    max_t |x_i| per state), in CasADi."""
     grid, nx = model.grid, model.nx
-    X, Z = ca.MX.sym("X", nx, grid.size), ca.MX.sym("Z", 1, grid.size)
+    X, Z = ca.MX.sym("X", nx, grid.size), ca.MX.sym("Z", model.q, grid.size)
     p = ca.MX.sym("p", model.n_params)
-    y_ref, w = (ca.DM(v).T for v in model.signals())
+    y_ref, w = (ca.DM(v) if model.sig.vector else ca.DM(v).T for v in model.signals())
     y, w_hat = model.observed_map()(X, Z, p)
     err = y - y_ref
-    stats, peaks = measures(CASADI, model.design, grid, err, w - w_hat, X, settle_time,
+    est = w - w_hat
+    if model.sig.vector:
+        est = ca.sqrt(ca.sum1(est ** 2))        # ‖w − ŵ‖₂ per sample
+    stats, peaks = measures(CASADI, model.design, grid, err, est, X, settle_time,
                             estimation_settle_time)
-    env = err[:, list(envelope_index(grid.size))].T   # a column: a map stacks runs side by side
+    env = err[:, list(envelope_index(grid.size))]
+    if model.sig.vector:
+        env = ca.sqrt(ca.sum1(env ** 2))         # ‖h(x) − r‖₂ per sample
+    env = env.T   # a column: a map stacks runs side by side
     return ca.Function(f"{model.design.name}_measure", [X, Z, p],
                        [ca.vertcat(*stats), env, ca.vertcat(*peaks)])
 
@@ -154,5 +171,5 @@ def domain_matters(design) -> bool:
     """Whether a certificate of the design holds only over the [domain] box: n(x) (n0, and so
     the bound (7)) or the input gain of the baseline depends on the state."""
     states = set(design.system.states)
-    gains = [g for g in (design.n, design.input_gain) if g is not None]
+    gains = [g for g in (design.n, getattr(design, "input_gain", None)) if g is not None]
     return any(getattr(g, "free_symbols", set()) & states for g in gains)

@@ -12,6 +12,7 @@ import numpy as np
 from ..codegen.casadi import Translator, to_casadi
 from ..design.discrete import observer_update, step_limit
 from ..errors import DerivationError, ModelError
+from ..model.vector import refuse_vector
 from .continuous import Run, _Model
 from .measure import SimulationWarning
 from .scenario import DEFAULT_MAX_SAMPLES, T, Scenario, check_size, scenario_for
@@ -30,6 +31,8 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
     sample: u_k = α(x_k, r_k) + β(x_k)·ŵ_k with ``feedback``, else α alone (the observer then
     runs open loop).  ``params`` replaces the design's parameter vector (p0 last).  A run of
     more than ``max_samples`` samples (at ``dt``, or at the scenario's output dt) is refused."""
+    refuse_vector(design.system, "the sampled-time simulation (continuous-time simulate() "
+                  "takes them)")
     scenario = scenario_for(design, scenario, overrides)
     if not dt > 0:
         raise ModelError(f"dt must be positive, not {dt}")

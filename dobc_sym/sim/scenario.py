@@ -12,7 +12,6 @@ from typing import Any, Mapping, Sequence
 import sympy as sp
 
 from ..errors import ModelError
-from ..model.vector import refuse_vector
 from ..model.parse import number, parse_expression
 
 T = sp.Symbol("t", real=True)
@@ -21,7 +20,9 @@ T = sp.Symbol("t", real=True)
 @dataclass(frozen=True)
 class Disturbance:
     """w(t): a piecewise-linear table (held constant beyond its ends) or an expression of t,
-    plus optional seeded Gaussian noise (sampled every ``noise_dt``, interpolated linearly)."""
+    plus optional seeded Gaussian noise (sampled every ``noise_dt``, interpolated linearly).
+    A vector model's scenario holds one per disturbance; ``stream`` (its index) then draws
+    each disturbance's noise from its own generator, seeded (seed, stream)."""
 
     table_t: tuple = ()
     table_w: tuple = ()
@@ -29,6 +30,7 @@ class Disturbance:
     noise_std: float = 0.0
     noise_dt: float | None = None
     seed: int = 0
+    stream: int | None = None
 
 
 @dataclass(frozen=True)
@@ -37,7 +39,7 @@ class Scenario:
     x0: tuple = ()
     dt: float = 0.01
     references: tuple = ()                 # one expression of t per controller reference
-    disturbance: Disturbance = field(default_factory=Disturbance)
+    disturbance: Any = field(default_factory=Disturbance)   # a tuple of q for vector models
     rtol: float = 1e-8
     atol: float = 1e-10
 
@@ -78,7 +80,6 @@ def _positive(value: Any, where: str) -> float:
 
 def scenario_from_table(system, table: Mapping | None) -> Scenario:
     """Validate a model's [simulation] table (untrusted data) into a :class:`Scenario`."""
-    refuse_vector(system, "the simulation")
     table = dict(table or {})
     for k in table:
         if k not in FIELDS:
@@ -94,8 +95,9 @@ def scenario_for(design, scenario: Scenario | None = None, overrides: Mapping | 
     """``scenario``, else the model's [simulation] table, with single fields replaced by
     ``overrides`` (t_final, x0, dt, references, disturbance, rtol, atol), each in a form the
     [simulation] table takes (``disturbance`` also a :class:`Disturbance`, expressions also
-    sympy expressions of ``t``) and validated like it; errors name the argument (``x0=``)."""
-    refuse_vector(design.system, "the simulation")
+    sympy expressions of ``t``) and validated like it; errors name the argument (``x0=``).
+    A vector model's ``disturbance`` is a table {t, one list or expression per disturbance
+    name, noise_std, noise_dt, seed} or a tuple of one :class:`Disturbance` per disturbance."""
     if scenario is None:
         scenario = scenario_from_table(design.system, design.system.simulation)
     if overrides:
@@ -112,9 +114,9 @@ def check_size(scenario: Scenario, max_samples: int, *, dt: float | None = None)
     if isinstance(max_samples, bool) or not isinstance(max_samples, int) or max_samples < 2:
         raise ModelError(f"max_samples must be an integer of at least 2, not {max_samples!r}")
     grids = [("t_final/dt", scenario.dt if dt is None else dt)]
-    noise = scenario.disturbance
-    if noise.noise_std > 0:
-        grids.append(("t_final/noise_dt", noise.noise_dt or scenario.dt))
+    for noise in components(scenario):
+        if noise.noise_std > 0:
+            grids.append(("t_final/noise_dt", noise.noise_dt or scenario.dt))
     count = 0
     for what, step in grids:
         ratio = scenario.t_final / step
@@ -142,9 +144,18 @@ def _fields(system, table: Mapping, where: _Where, *, defaults: bool) -> dict:
         kw["references"] = _references(system, table.get("references", {}), names, where)
     if "disturbance" in table or defaults:
         raw = table.get("disturbance", {})
-        kw["disturbance"] = raw if isinstance(raw, Disturbance) else _disturbance(raw, names,
-                                                                                 where)
+        if system.is_vector:
+            kw["disturbance"] = _vector_disturbance(system, raw, names, where)
+        else:
+            kw["disturbance"] = raw if isinstance(raw, Disturbance) else _disturbance(
+                raw, names, where)
     return kw
+
+
+def components(scenario: Scenario) -> tuple:
+    """The scenario's disturbances, one :class:`Disturbance` each (one for a scalar model)."""
+    d = scenario.disturbance
+    return d if isinstance(d, tuple) else (d,)
 
 
 def _plain(value: Any) -> Any:
@@ -205,17 +216,29 @@ def _disturbance(raw: Any, names: Mapping, at: _Where) -> Disturbance:
             raise ModelError("give a table (t, w) or an expression, not both", field=where)
         kw["expression"] = _time_expr(raw["expression"], names, at.sub(where, "expression"))
     elif "t" in raw or "w" in raw:
-        ts, ws = _plain(raw.get("t")), _plain(raw.get("w"))
-        if not isinstance(ts, (list, tuple)) or not isinstance(ws, (list, tuple)) or not ts:
-            raise ModelError("t and w must be non-empty lists of numbers", field=where)
-        if len(ts) != len(ws):
-            raise ModelError(f"t has {len(ts)} entries and w {len(ws)}", field=where)
-        tv, wv = _numbers(ts, at.sub(where, "t")), _numbers(ws, at.sub(where, "w"))
-        for i in range(1, len(tv)):
-            if not tv[i] > tv[i - 1]:
-                raise ModelError(f"t is not increasing at entry {i} ({tv[i - 1]} then {tv[i]})",
-                                 field=at.sub(where, "t"))
-        kw["table_t"], kw["table_w"] = tuple(tv), tuple(wv)
+        kw["table_t"], kw["table_w"] = _table(raw.get("t"), raw.get("w"), "w", where, at)
+    kw.update(_noise(raw, where, at))
+    return Disturbance(**kw)
+
+
+def _table(ts: Any, ws: Any, key: str, where: str, at: _Where) -> tuple[tuple, tuple]:
+    """(t, w) of a piecewise-linear table: non-empty lists of numbers, as long, t increasing."""
+    ts, ws = _plain(ts), _plain(ws)
+    if not isinstance(ts, (list, tuple)) or not isinstance(ws, (list, tuple)) or not ts:
+        raise ModelError(f"t and {key} must be non-empty lists of numbers", field=where)
+    if len(ts) != len(ws):
+        raise ModelError(f"t has {len(ts)} entries and {key} {len(ws)}", field=where)
+    tv, wv = _numbers(ts, at.sub(where, "t")), _numbers(ws, at.sub(where, key))
+    for i in range(1, len(tv)):
+        if not tv[i] > tv[i - 1]:
+            raise ModelError(f"t is not increasing at entry {i} ({tv[i - 1]} then {tv[i]})",
+                             field=at.sub(where, "t"))
+    return tuple(tv), tuple(wv)
+
+
+def _noise(raw: Mapping, where: str, at: _Where) -> dict:
+    """noise_std, noise_dt and seed of a disturbance table, those given."""
+    kw: dict[str, Any] = {}
     if "noise_std" in raw:
         v = float(number(_plain(raw["noise_std"]), what=at.sub(where, "noise_std")))
         if v < 0:
@@ -228,4 +251,45 @@ def _disturbance(raw: Any, names: Mapping, at: _Where) -> Disturbance:
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ModelError("must be a non-negative integer", field=at.sub(where, "seed"))
         kw["seed"] = seed
-    return Disturbance(**kw)
+    return kw
+
+
+def _vector_disturbance(system, raw: Any, names: Mapping, at: _Where) -> tuple:
+    """One :class:`Disturbance` per disturbance of a vector model from a table {t: [...], and
+    per disturbance name a list (one entry per t) or an expression of t; noise_std, noise_dt,
+    seed for all}; a disturbance not named is 0.  ``raw`` may also be that tuple already."""
+    where = at.top("disturbance")
+    ws = [w.name for w in system.disturbances]
+    if isinstance(raw, tuple) and all(isinstance(d, Disturbance) for d in raw):
+        if len(raw) != len(ws):
+            raise ModelError(f"has {len(raw)} disturbances, expected {len(ws)} "
+                             f"({', '.join(ws)})", field=where)
+        return raw
+    raw = _plain(raw)
+    if not isinstance(raw, Mapping):
+        raise ModelError(f"must be a table: t = [...] and one list or expression of t per "
+                         f"disturbance ({', '.join(ws)})", field=where)
+    known = ("t", *ws, "noise_std", "noise_dt", "seed")
+    for k in raw:
+        if k not in known:
+            raise ModelError(f"unknown key {k!r} (known: {', '.join(known)})", field=where)
+    lists = [k for k in ws if isinstance(_plain(raw.get(k)), (list, tuple))]
+    if "t" in raw and not lists:
+        raise ModelError(f"t is given but no disturbance has a list ({', '.join(ws)})",
+                         field=where)
+    if lists and "t" not in raw:
+        raise ModelError(f"{lists[0]} is a list: give t = [...] too", field=where)
+    noise = _noise(raw, where, at)
+    out = []
+    for k, name in enumerate(ws):
+        kw: dict[str, Any] = {"stream": k, **noise}
+        if name in lists:
+            kw["table_t"], kw["table_w"] = _table(raw["t"], raw[name], name, where, at)
+        elif name in raw:
+            value = _plain(raw[name])
+            if isinstance(value, bool) or not isinstance(value, (int, float, str, sp.Basic)):
+                raise ModelError("must be a list of numbers (one per t) or an expression of t",
+                                 field=at.sub(where, name))
+            kw["expression"] = _time_expr(value, names, at.sub(where, name))
+        out.append(Disturbance(**kw))
+    return tuple(out)
