@@ -169,7 +169,7 @@ def test_python_api_takes_matrices_and_a_scalar_stays_scalar():
 
 
 @pytest.mark.parametrize("command", [["generate", "--target", "c", "--out", "OUT"],
-                                     ["simulate"], ["report", "-o", "OUT.md"]])
+                                     ["report", "-o", "OUT.md"]])
 def test_backends_simulation_and_report_refuse_vector_models(command, tmp_path, capsys):
     # a vector model with a constant D (no certification to wait for): 2 disturbances, 2 inputs
     model = tmp_path / "two.toml"

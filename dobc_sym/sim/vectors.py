@@ -11,17 +11,22 @@ import casadi as ca
 import numpy as np
 
 from ..design.signals import signals
+from ..model.vector import base_references
 from .measure import BOUND_TOLERANCE
 
 
 def tracked(design, refs: list) -> ca.SX:
-    """The reference each output is compared with (the error is h(x) − it): a scalar model's
-    first reference (0 without one); for a vector model with q outputs, its first q references
-    in order (outputs beyond the references compare with 0)."""
+    """The reference each output is compared with (the error is h(x) − it), ``refs`` the SX of
+    the controller's references in order: a scalar model's first reference (0 without one); for
+    a vector model the j-th of the references that are not derivatives of another
+    (:func:`~dobc_sym.model.vector.base_references`: yd_1, yd_2 of yd_1, yd_1_dot, yd_2),
+    0 for an output beyond them."""
     sig = signals(design)
     if not sig.vector:
         return refs[0] if refs else ca.SX(0)
-    return ca.vertcat(*[refs[j] if j < len(refs) else ca.SX(0) for j in range(sig.q)])
+    listed = list(design.system.references)
+    base = [refs[listed.index(r)] for r in base_references(listed)]
+    return ca.vertcat(*[base[j] if j < len(base) else ca.SX(0) for j in range(sig.q)])
 
 
 def certified_rate(design) -> float:
