@@ -14,6 +14,12 @@ model, and ``control.interconnect`` connects equal names:
 
 The output ``y`` is called ``y_`` (``y__``, ...) when a model name is ``y``.
 
+**Vector models** (#14: m inputs, q disturbances and outputs) have the same blocks with vector
+signals named as python-control names them: the inputs and disturbances after the model
+(``tau1``, ``tau2``, ``d1``, ``d2``), the outputs ``y[0]`` ... ``y[q-1]`` = h(x), the estimate
+``w_hat[0]`` ... (ŵ_k estimates the k-th disturbance) and the observer's states ``zeta[0]`` ...;
+``control.interconnect`` also matches a base name (``outlist=["w_hat"]``) to all of them.
+
 **Initial state.**  python-control starts every state at 0 unless told otherwise (``X0``
 defaults to 0, and a short ``X0`` is padded with zeros).  The observer's state is therefore not
 z of eq. (3) but ζ = z + p(x0), shifted by the plant's start ``x0`` given to :func:`to_control`
@@ -37,9 +43,9 @@ from typing import Iterator, Sequence
 import casadi as ca
 import numpy as np
 
-from .codegen.casadi import Translator, to_casadi
+from .codegen.casadi import Translator, plant_rhs, to_casadi
+from .design.signals import signals
 from .errors import ModelError
-from .model.vector import refuse_vector
 
 
 def _control():
@@ -82,17 +88,20 @@ class ControlBlocks(Mapping):
     def __len__(self) -> int:
         return len(self._blocks())
 
-    def observer_state(self, x0: Sequence[float], params: Mapping | None = None) -> float:
+    def observer_state(self, x0: Sequence[float], params: Mapping | None = None):
         """The observer's state that gives ŵ(0) = 0 when the plant starts at ``x0``:
-        p(x0_built) − p(x0), 0 at the ``x0`` the blocks were built for."""
-        return self._p_at(self.x0, params) - self._p_at([float(v) for v in x0], params)
+        p(x0_built) − p(x0), 0 at the ``x0`` the blocks were built for (a list of q for a
+        vector model)."""
+        out = self._p_at(self.x0, params) - self._p_at([float(v) for v in x0], params)
+        return [float(v) for v in out] if isinstance(out, np.ndarray) else out
 
     def initial_state(self, x0: Sequence[float] | None = None,
                       params: Mapping | None = None) -> list[float]:
         """``X0`` of ``closed_loop`` for the plant at ``x0`` (default the built-for start) and
         ŵ(0) = 0: the states, then the observer's state."""
         x0 = self.x0 if x0 is None else [float(v) for v in x0]
-        return [*x0, self.observer_state(x0, params)]
+        zeta = self.observer_state(x0, params)
+        return [*x0, *(zeta if isinstance(zeta, list) else [zeta])]
 
     def __repr__(self) -> str:
         return f"ControlBlocks({', '.join(self)}, closed_loop={self.closed_loop is not None})"
@@ -108,15 +117,16 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
     """The design as python-control systems: see the module docstring for the signals, the
     observer's initial state and the parameters.
 
-    ``params`` (a vector: [parameters] in file order, then p0) sets each block's default
-    python-control ``params``.  ``x0`` is the plant start at which the observer's zero state
-    (python-control's default ``X0``) is ŵ(0) = 0; default the model's ``[simulation] x0``,
-    else the origin.  :func:`initial_observer_state` gives z(0) = −p(x0) of eq. (3) itself.
+    ``params`` (a vector: [parameters] in file order, then p0, or P0's entries row by row for a
+    vector model) sets each block's default python-control ``params``.  ``x0`` is the plant
+    start at which the observer's zero state (python-control's default ``X0``) is ŵ(0) = 0;
+    default the model's ``[simulation] x0``, else the origin.  :func:`initial_observer_state`
+    gives z(0) = −p(x0) of eq. (3) itself.
     """
-    refuse_vector(design.system, "the python-control export")
     ct = _control()
     fns = to_casadi(design)
     sys_ = design.system
+    sig = signals(design)
     p = np.asarray(design.default_params() if params is None else params, dtype=float)
     if p.size != len(design.param_symbols):
         raise ModelError(f"params: expected {len(design.param_symbols)} values, got {p.size}")
@@ -133,23 +143,38 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
         return np.array([float(run.get(k, v)) for k, v in defaults.items()])
 
     estimate = fns["disturbance_estimate"]
+    z_zero = np.zeros(sig.q) if sig.vector else 0.0
 
-    def p_at(x, run) -> float:   # p(x) = ŵ at z = 0
-        return float(estimate(x, 0.0, vector(run)))
+    def p_at(x, run):   # p(x) = ŵ at z = 0: a float, an array of q for a vector model
+        value = np.array(estimate(x, z_zero, vector(run))).ravel()
+        return value if sig.vector else float(value[0])
 
-    y_name = _free_name("y", {s.name for s in (*sys_.states, *sys_.parameters, sys_.input,
-                                               sys_.disturbance, *sys_.references)})
-    plant = _plant(ct, design, vector, y_name, defaults)
-    observer = _observer(ct, design, fns, vector, lambda run: p_at(x0, run), defaults)
+    names = _names(design, sig)
+    plant = _plant(ct, design, vector, names, defaults)
+    observer = _observer(ct, design, fns, vector, lambda run: p_at(x0, run), defaults, names)
     controller = loop = None
     if "control" in fns:
-        controller = _controller(ct, design, fns["control"], vector, defaults)
-        inputs = [sys_.disturbance.name, *(r.name for r in sys_.references)]
-        outputs = [y_name, *states, "w_hat", sys_.input.name]
+        controller = _controller(ct, design, fns["control"], vector, defaults, names)
+        inputs = [*names["w"], *(r.name for r in sys_.references)]
+        outputs = [*names["y"], *states, *names["w_hat"], *names["u"]]
         loop = ct.interconnect([plant, observer, controller], name="closed_loop",
                                inplist=inputs, inputs=inputs, outlist=outputs, outputs=outputs,
                                params=dict(defaults))
     return ControlBlocks(plant, observer, controller, loop, x0=x0, p_at=p_at)
+
+
+def _names(design, sig) -> dict[str, list[str]]:
+    """The signal names: u and w after the model's inputs and disturbances; y = h(x) (``y``,
+    or ``y_`` ... when a model name is y), the estimate ``w_hat`` and the observer's state
+    ``zeta``, each with python-control's ``[k]`` suffixes for a vector model."""
+    sys_ = design.system
+    y = _free_name("y", {s.name for s in (*sys_.states, *sys_.parameters, *sig.inputs,
+                                          *sig.disturbances, *sys_.references)})
+
+    def indexed(base: str) -> list[str]:
+        return [f"{base}[{k}]" for k in range(sig.q)] if sig.vector else [base]
+    return {"u": [s.name for s in sig.inputs], "w": [s.name for s in sig.disturbances],
+            "y": indexed(y), "w_hat": indexed("w_hat"), "zeta": indexed("zeta")}
 
 
 def _start(system, x0) -> list[float]:
@@ -166,67 +191,74 @@ def _start(system, x0) -> list[float]:
     return out
 
 
-def _plant(ct, design, vector, y_name: str, defaults: dict):
+def _plant(ct, design, vector, names: dict, defaults: dict):
     """x' = f + g1 u + g2 w, outputs y = h(x) and x, built once in CasADi."""
     sys_ = design.system
-    nx = len(sys_.states)
-    x, u, w = ca.SX.sym("x", nx), ca.SX.sym("u"), ca.SX.sym("w")
+    sig = signals(design)
+    nx, m = len(sys_.states), sig.m
+    x = ca.SX.sym("x", nx)
+    u, w = (ca.SX.sym("u", m), ca.SX.sym("w", sig.q)) if sig.vector else (ca.SX.sym("u"),
+                                                                          ca.SX.sym("w"))
     pp = ca.SX.sym("p", len(design.param_symbols))
     t = Translator({**dict(zip(sys_.states, ca.vertsplit(x))),
                     **dict(zip(design.param_symbols, ca.vertsplit(pp)))})
-    f, g1, g2 = (t.vector(getattr(sys_, k), k) for k in ("f", "g1", "g2"))
-    rhs = ca.Function("plant", [x, u, w, pp], [f + g1 * u + g2 * w])
-    out = ca.Function("plant_output", [x, pp], [ca.vertcat(t.vector([sys_.h], "h"), x)])
+    rhs = ca.Function("plant", [x, u, w, pp], [plant_rhs(t, sys_, sig, u, w)])
+    out = ca.Function("plant_output", [x, pp], [ca.vertcat(t.vector(sig.h, "h"), x)])
 
     def update(_t, xs, us, params):
-        return np.array(rhs(xs, us[0], us[1], vector(params))).ravel()
+        return np.array(rhs(xs, us[:m], us[m:], vector(params))).ravel()
 
     def output(_t, xs, _us, params):
         return np.array(out(xs, vector(params))).ravel()
 
     states = [s.name for s in sys_.states]
-    return ct.nlsys(update, output, inputs=[sys_.input.name, sys_.disturbance.name],
-                    outputs=[y_name, *states], states=states, name="plant",
+    return ct.nlsys(update, output, inputs=[*names["u"], *names["w"]],
+                    outputs=[*names["y"], *states], states=states, name="plant",
                     params=dict(defaults))
 
 
-def _observer(ct, design, fns, vector, offset, defaults: dict):
+def _observer(ct, design, fns, vector, offset, defaults: dict, names: dict):
     """Eq. (3) in the state ζ = z + p(x0): z = ζ − p(x0) (``offset`` gives p(x0))."""
     sys_ = design.system
-    nx = len(sys_.states)
+    nx, q = len(sys_.states), len(names["zeta"])
     rhs, estimate = fns["observer_rhs"], fns["disturbance_estimate"]
 
     def update(_t, zs, us, params):
-        z = zs[0] - offset(params)
-        return np.array(rhs(us[:nx], z, us[nx], vector(params))).ravel()
+        z = zs[:q] - offset(params) if q > 1 else zs[0] - offset(params)
+        return np.array(rhs(us[:nx], z, us[nx:], vector(params))).ravel()
 
     def output(_t, zs, us, params):
-        z = zs[0] - offset(params)
+        z = zs[:q] - offset(params) if q > 1 else zs[0] - offset(params)
         return np.array(estimate(us[:nx], z, vector(params))).ravel()
 
-    return ct.nlsys(update, output, inputs=[*(s.name for s in sys_.states), sys_.input.name],
-                    outputs=["w_hat"], states=["zeta"], name="observer", params=dict(defaults))
+    return ct.nlsys(update, output, inputs=[*(s.name for s in sys_.states), *names["u"]],
+                    outputs=names["w_hat"], states=names["zeta"], name="observer",
+                    params=dict(defaults))
 
 
-def _controller(ct, design, law, vector, defaults: dict):
+def _controller(ct, design, law, vector, defaults: dict, names: dict):
     """The static law u = α + β ŵ (eq. 8)."""
     sys_ = design.system
-    nx = len(sys_.states)
+    nx, q = len(sys_.states), len(names["w_hat"])
 
     def output(_t, _x, us, params):
-        return np.array(law(us[:nx], us[nx], us[nx + 1:], vector(params))).ravel()
+        w_hat = us[nx:nx + q] if q > 1 else us[nx]
+        return np.array(law(us[:nx], w_hat, us[nx + q:], vector(params))).ravel()
 
     return ct.nlsys(None, output,
-                    inputs=[*(s.name for s in sys_.states), "w_hat",
+                    inputs=[*(s.name for s in sys_.states), *names["w_hat"],
                             *(r.name for r in sys_.references)],
-                    outputs=[sys_.input.name], name="controller", params=dict(defaults))
+                    outputs=names["u"], name="controller", params=dict(defaults))
 
 
-def initial_observer_state(design, x0, params=None) -> float:
-    """z(0) of eq. (3) with ŵ(0) = 0: z0 = −p(x0) (``params`` a vector, default the design's).
+def initial_observer_state(design, x0, params=None):
+    """z(0) of eq. (3) with ŵ(0) = 0: z0 = −p(x0) (``params`` a vector, default the design's);
+    a list of q for a vector model.
 
     This is the z of :func:`dobc_sym.simulate` and of the C ``NAME_init``; the observer block of
     :func:`to_control` is shifted (see the module docstring): use
     :meth:`ControlBlocks.observer_state` for it."""
     p = design.default_params() if params is None else params
-    return -float(to_casadi(design)["disturbance_estimate"](x0, 0.0, p))
+    q = len(design.system.disturbances)
+    value = -np.array(to_casadi(design)["disturbance_estimate"](x0, np.zeros(q), p)).ravel()
+    return [float(v) for v in value] if design.system.is_vector else float(value[0])

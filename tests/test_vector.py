@@ -11,7 +11,6 @@ import dobc_sym
 from conftest import EXAMPLES
 from dobc_sym.cli import main
 from dobc_sym.errors import DerivationError, ModelError
-from dobc_sym.interop import to_control
 
 ARM = EXAMPLES / "vector" / "arm2_torques.toml"
 
@@ -312,8 +311,6 @@ def test_writing_and_saving_refuse_vector_models(arm, tmp_path):
         arm.save(tmp_path / "arm.design")
     with pytest.raises(ModelError, match="not supported by saved designs yet"):
         dobc_sym.load_design(ARM, tmp_path / "arm.design")
-    with pytest.raises(dobc_sym.CodegenError, match="python-control export"):
-        to_control(arm)
 
 
 def test_bandwidth_designs_p0_at_the_nominal_point(write_model):

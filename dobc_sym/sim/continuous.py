@@ -245,7 +245,7 @@ class _Model:
         (mapped over threads by a batch); built on first use."""
         key = (tag, settle, est_settle)
         if key not in self._fns:
-            x0s, ps = ca.MX.sym("x0", self.nx + 1), ca.MX.sym("p", self.n_params)
+            x0s, ps = ca.MX.sym("x0", self.nx + self.q), ca.MX.sym("p", self.n_params)
             traj = self.integrators[tag](x0=x0s, p=ps)["xf"]
             out = self.measure_fn(settle, est_settle)(traj[:self.nx, :], traj[self.nx:, :], ps)
             self._fns[key] = ca.Function(f"{self.design.name}_{tag}_run", [x0s, ps], out)
