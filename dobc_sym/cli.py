@@ -234,7 +234,7 @@ def _generate(args) -> int:
 
 def _simulate(args) -> int:
     check_files({"csv": args.csv, "json": args.json, "plot": args.plot})  # before the work
-    design = derive(load_model(args.model), time_budget=_budget(args))
+    design = derive(_load(args), time_budget=_budget(args))   # a bad table: before deriving
     _warn(args, design)
     system = design.system
     scenario = scenario_from_table(system, system.simulation)
