@@ -11,7 +11,6 @@ import dobc_sym
 from conftest import EXAMPLES
 from dobc_sym.cli import main
 from dobc_sym.errors import DerivationError, ModelError
-from dobc_sym.interop import to_control
 
 ARM = EXAMPLES / "vector" / "arm2_torques.toml"
 
@@ -169,9 +168,8 @@ def test_python_api_takes_matrices_and_a_scalar_stays_scalar():
 
 
 @pytest.mark.parametrize("command", [["generate", "--target", "c", "--out", "OUT"],
-                                     ["generate", "--target", "casadi", "--out", "OUT"],
-                                     ["simulate"]])
-def test_backends_and_simulation_refuse_vector_models(command, tmp_path, capsys):
+                                     ["generate", "--target", "fmu", "--out", "OUT"]])
+def test_the_c_and_fmu_targets_refuse_vector_models(command, tmp_path, capsys):
     # a vector model with a constant D (no certification to wait for): 2 disturbances, 2 inputs
     model = tmp_path / "two.toml"
     model.write_text('states = ["x1", "x2"]\ninputs = ["u1", "u2"]\ndisturbances = ["w1", "w2"]\n'
@@ -309,8 +307,6 @@ def test_writing_and_saving_refuse_vector_models(arm, tmp_path):
         arm.save(tmp_path / "arm.design")
     with pytest.raises(ModelError, match="not supported by saved designs yet"):
         dobc_sym.load_design(ARM, tmp_path / "arm.design")
-    with pytest.raises(dobc_sym.CodegenError, match="python-control export"):
-        to_control(arm)
 
 
 def test_bandwidth_designs_p0_at_the_nominal_point(write_model):
