@@ -155,26 +155,55 @@ g2 = [["1", "0"], ["0", "0"], ["0", "0"], ["0", "1"]]
 h = ["x1", "x3"]
 [observer]
 P0 = [[4.0, 0.0], [0.0, 2.0]]
-[simulation]
-t_final = 1.0
 """
 
 
-def test_a_mismatched_model_says_why_and_names_the_simulation(write_model, tmp_path):
+def test_a_mismatched_model_says_why(write_model, tmp_path):
     # 3 inputs, 2 disturbances; w1 enters ẋ1, where no input does: no G0, no β
     design = dobc_sym.derive(dobc_sym.load_model(write_model(MISMATCHED)))
-    files = report_files(design, "md", name="m.md")
-    assert list(files) == ["m.md"]                  # no figure beside it
-    text = files["m.md"].decode()
+    text = dobc_sym.report(design, "md", simulation=False)
     assert "(eq. 11): does not hold: g1·G0 = g2 has no solution" in text
     assert "**β(x)**: none: not matched (g1·G0 = g2 has no solution" in text
     assert "matching condition g1·G0 = g2, G0 3×2" in text and "**G0(x)**" not in text
     assert "relative degree ρ\\_1 from w to h\\_1** (Assumption 1)\n\n$$1$$" in text
     assert "exact: P0·D does not depend on the state" in text and "\\= 2 1/s" in text
     assert "no \\[controller\\]: the observer only" in text and "zero dynamics" not in text
-    assert "## Closed-loop simulation" in text
-    assert "the simulation does not take vector models yet" in text and "figure" in text
-    assert "Closed-loop simulation" not in dobc_sym.report(design, "md", simulation=False)
+    assert "Closed-loop simulation" not in text
+
+
+SIMULATED = EXAMPLES / "vector" / "arm2_computed_torque.toml"
+
+
+@pytest.fixture(scope="module")
+def simulated():
+    return dobc_sym.derive(dobc_sym.load_model(SIMULATED))
+
+
+def test_the_simulation_of_a_vector_model_and_its_figure(simulated, tmp_path):
+    # the example's step of 2 N m on joint 1 at t = 1 s and ramp of 0.5 N m/s on joint 2 from 4
+    # to 6 s, against computed torque with β = −I: both outputs end at their set points
+    files = report_files(simulated, "md", name="s.md")
+    assert list(files) == ["s.md", "arm2-computed-torque-figure.png"]
+    assert files["arm2-computed-torque-figure.png"][:4] == b"\x89PNG"
+    text = files["s.md"].decode()
+    section = text[text.index("## Closed-loop simulation"):text.index("## Warnings")]
+    assert "**disturbance d1(t)**: piecewise linear through (t, d1) = (0, 0), (1, 0), " \
+        "(1.001, 2)" in section
+    assert "**disturbance d2(t)**: piecewise linear" in section
+    final = re.search(r"final \\\|h\\_j\(x\) − reference\\_j\\\| with the observer\*\*: "
+                      r"\(([0-9.e+-]+), ([0-9.e+-]+)\)", section)
+    assert final and max(float(final.group(1)), float(final.group(2))) < 1e-6
+    settle = number_after(section.replace("**: ", "**= "), "estimation settle time 5/λ0")
+    assert settle == pytest.approx(5 / float(simulated.lambda0), rel=1e-6)
+    assert "Each disturbance and its estimate; each output's error" in section
+    page = dobc_sym.report(simulated, "html")
+    assert page.count("data:image/png;base64,") == 1
+    dobc_sym.report(simulated, tmp_path / "s.tex")
+    assert (tmp_path / "arm2-computed-torque-figure.png").exists()
+    assert r"\includegraphics[width=\linewidth]{arm2-computed-torque-figure.png}" in \
+        (tmp_path / "s.tex").read_text()
+    if PDFLATEX:
+        assert compile_tex(tmp_path, "s.tex")[:5] == b"%PDF-"
 
 
 def test_a_large_vector_design_is_shown_over_common_subexpressions(arm):
@@ -315,25 +344,26 @@ chromium = pytest.mark.skipif(binary() is None, reason="chromium is not installe
 
 
 @pytest.fixture(scope="module")
-def shown(tmp_path_factory, arm):
+def shown(tmp_path_factory, simulated):
+    """The computed-torque arm's page, with its simulation figure, at 400 and 1200 px."""
     path = tmp_path_factory.mktemp("vhtml") / "arm.html"
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("SOURCE_DATE_EPOCH", "1700000000")
-        dobc_sym.report(arm, path)
+        dobc_sym.report(simulated, path)
     with Browser() as b:
         return {w: b.open(path.as_uri(), w) for w in (400, 1200)}
 
 
 @chromium
 @pytest.mark.parametrize("width", [400, 1200])
-def test_the_page_in_chromium(shown, arm, width):
+def test_the_page_in_chromium(shown, simulated, width):
     s = shown[width]
     assert s["console"] == [] and s["requests"] == [] and s["scripts"] == 0
     layout = s["layout"]
     assert layout["cssLayoutViewport"]["clientWidth"] == width == s["clientWidth"]
     assert layout["cssContentSize"]["width"] <= width and s["scrollWidth"] <= width
     assert s["wider"] == []
-    _, items = formula_items(arm)
+    _, items = formula_items(simulated)
     assert s["math"] == len(items) and s["mathDisplay"] == ["block math"]
     has_math = dict(s["keys"])
     for key in ("g1", "g2", "n", "p0", "lambda0", "rate_max", "p", "l", "z_dot", "w_hat",
@@ -342,7 +372,8 @@ def test_the_page_in_chromium(shown, arm, width):
         assert has_math[key], key
     for words in ("decoupling matrix D(x), 2×2", "λ0 ≤ min over the domain of λ_min",
                   "bound on ‖w − ŵ‖₂: wd/λ0", "matching condition g1·G0 = g2, G0 2×2",
-                  "largest dt, forward Euler"):
+                  "largest dt, forward Euler", "Closed-loop simulation",
+                  "Each disturbance and its estimate"):
         assert words in s["text"], words
     lam0 = float(re.search(r"= ([0-9.]+) 1/s, certified", s["text"]).group(1))
     assert lam0 == pytest.approx(LAMBDA0, rel=0.01)

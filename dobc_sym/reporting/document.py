@@ -238,40 +238,61 @@ def warning_section(design, extra) -> Section:
 
 def _simulation(design, with_figure: bool):
     """The section and the figure of the [simulation] table, and the simulation's warnings."""
-    from ..sim import SimulationWarning, simulate  # lazy: numpy and CasADi
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", SimulationWarning)
-        result = simulate(design)
-    notes = tuple(" ".join(str(w.message).split()) for w in caught
-                  if issubclass(w.category, SimulationWarning))
+    result, notes = run_simulation(design)
     sc, summary = result.scenario, result.summary()
     s = design.system
-    items = [Item("scenario", "scenario", "", None,
-                  f"t from 0 to {sc.t_final:g}, output every {sc.dt:g}, x0 = "
-                  f"({', '.join(f'{v:g}' for v in sc.x0)})")]
-    for r, e in zip(s.references, sc.references):
-        items.append(Item(f"reference.{r.name}", f"reference {r.name}(t)", "", e))
-    dist = sc.disturbance
-    if dist.expression is not None:
-        items.append(Item("disturbance", f"disturbance {s.disturbance.name}(t)", "",
-                          dist.expression))
-    else:
-        pts = ", ".join(f"({t:g}, {w:g})" for t, w in zip(dist.table_t, dist.table_w))
-        items.append(Item("disturbance", f"disturbance {s.disturbance.name}(t)", "", None,
-                          f"piecewise linear through (t, {s.disturbance.name}) = {pts}"))
+    items = scenario_items(s, sc)
+    items.append(disturbance_item("disturbance", s.disturbance.name, sc.disturbance))
     for key, label in _SUMMARY:
         value = summary.get(key)
         if value is not None:
             items.append(Item(f"summary.{key}", label, "", None,
                               f"{value:.6g}" if isinstance(value, float) else str(value)))
-    figure = None
-    if with_figure:
-        figure = _figure(result, design)
-        if figure is None:
-            notes += ("no figure: matplotlib is not installed (pip install 'dobc-sym[plot]')",)
+    figure, more = simulation_figure(result, design) if with_figure else (None, ())
     return Section("Closed-loop simulation", tuple(items),
                    "The plant (1) with the observer (3) and the law (8), and with the baseline α "
-                   "alone, over the model's [simulation] scenario.", figure=True), figure, notes
+                   "alone, over the model's [simulation] scenario.", figure=True), figure, \
+        notes + more
+
+
+def scenario_items(s, sc) -> list:
+    """The scenario ``sc`` of the system ``s``: its times, x0 and the references."""
+    items = [Item("scenario", "scenario", "", None,
+                  f"t from 0 to {sc.t_final:g}, output every {sc.dt:g}, x0 = "
+                  f"({', '.join(f'{v:g}' for v in sc.x0)})")]
+    for r, e in zip(s.references, sc.references):
+        items.append(Item(f"reference.{r.name}", f"reference {r.name}(t)", "", e))
+    return items
+
+
+_CAPTION = "The disturbance and its estimate ŵ; the output error with and without the observer."
+
+
+def run_simulation(design):
+    """The run of the model's [simulation] table and the simulation's warnings, one line each."""
+    from ..sim import SimulationWarning, simulate  # lazy: numpy and CasADi
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", SimulationWarning)
+        result = simulate(design)
+    return result, tuple(" ".join(str(w.message).split()) for w in caught
+                         if issubclass(w.category, SimulationWarning))
+
+
+def disturbance_item(key: str, name: str, dist) -> Item:
+    """A scenario's disturbance ``name``: its expression of t, or the table it interpolates."""
+    if dist.expression is not None:
+        return Item(key, f"disturbance {name}(t)", "", dist.expression)
+    pts = ", ".join(f"({t:g}, {w:g})" for t, w in zip(dist.table_t, dist.table_w))
+    return Item(key, f"disturbance {name}(t)", "", None,
+                f"piecewise linear through (t, {name}) = {pts}")
+
+
+def simulation_figure(result, design, caption: str = _CAPTION) -> tuple:
+    """The run's figure (None without matplotlib) and the note that says why there is none."""
+    figure = _figure(result, design, caption)
+    if figure is None:
+        return None, ("no figure: matplotlib is not installed (pip install 'dobc-sym[plot]')",)
+    return figure, ()
 
 
 _SUMMARY = (
@@ -288,15 +309,14 @@ _SUMMARY = (
 )
 
 
-def _figure(result, design) -> Figure | None:
+def _figure(result, design, caption: str) -> Figure | None:
     import importlib.util
     if importlib.util.find_spec("matplotlib") is None:
         return None
     from ..plot import figure_png  # deferred: matplotlib is optional and slow to import
     # the name holds only letters, digits and "-": safe in a LaTeX or Markdown file name
     return Figure(figure_png(result, dpi=96), design.name.replace("_", "-") + "-figure.png",
-                  "The disturbance and its estimate ŵ; the output error with and without the "
-                  "observer.")
+                  caption)
 
 
 #: the derived expressions a report shows (with l and L_f^k h, entry by entry)

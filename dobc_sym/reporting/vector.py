@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .document import (Document, Item, Section, code_section, large_note, model_data,
-                       provenance, warning_section, zero_dynamics_item)
+from .document import (Document, Item, Section, code_section, disturbance_item, large_note,
+                       model_data, provenance, run_simulation, scenario_items,
+                       simulation_figure, warning_section, zero_dynamics_item)
 from .math import SIZE_LIMIT, over_subexpressions
 
 
@@ -208,11 +209,45 @@ def _sampled(design) -> Section:
         "The observer (3) run at a sample time dt.")
 
 
-def _simulation_note() -> Section:
-    return Section("Closed-loop simulation", (Item(
-        "simulation", "not run", "", None,
-        "the simulation does not take vector models yet, so this report has no "
-        "[simulation] summary and no figure"),))
+#: the summary a vector run reports: key, label (lists are per output or per disturbance)
+_SUMMARY = (
+    ("peak_error_with_observer", "peak |h_j(x) − reference_j| with the observer, per output"),
+    ("peak_error_without_observer", "peak |h_j(x) − reference_j| without the observer"),
+    ("final_error_with_observer", "final |h_j(x) − reference_j| with the observer"),
+    ("final_error_without_observer", "final |h_j(x) − reference_j| without the observer"),
+    ("peak_estimation_error", "peak ‖w − ŵ‖₂ after the estimation settle time"),
+    ("peak_estimation_error_per_disturbance", "peak |w_k − ŵ_k|, per disturbance"),
+    ("estimation_error_bound", "bound (7) wd/λ0"),
+    ("scenario_max_disturbance_rate", "largest ‖dw/dt‖₂ of the scenario"),
+    ("scenario_error_bound", "bound (7) at the scenario's rate"),
+    ("within_estimation_error_bound", "peak ‖w − ŵ‖₂ within the bound (7)"),
+    ("estimation_settle_time", "estimation settle time 5/λ0"),
+)
+
+
+def _value(v) -> str:
+    if isinstance(v, list):
+        return "(" + ", ".join(_value(x) for x in v) + ")"
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+def _simulation(design):
+    """The section and the figure of the [simulation] table (one panel per disturbance and per
+    output), and the simulation's warnings."""
+    from ..sim.scenario import components
+    result, notes = run_simulation(design)
+    sc, summary, s = result.scenario, result.summary(), design.system
+    items = scenario_items(s, sc)
+    items += [disturbance_item(f"disturbance.{w.name}", w.name, dist)
+              for w, dist in zip(s.disturbances, components(sc))]
+    items += [Item(f"summary.{key}", label, "", None, _value(summary[key]))
+              for key, label in _SUMMARY if summary.get(key) is not None]
+    figure, more = simulation_figure(result, design, "Each disturbance and its estimate; each "
+                                     "output's error with and without the observer.")
+    return Section("Closed-loop simulation", tuple(items),
+                   "The plant (1) with the observer (3) and the law (8), and with the baseline α "
+                   "alone, over the model's [simulation] scenario.", figure=True), figure, \
+        notes + more
 
 
 #: the vectors and matrices a document shows, by attribute of the design
@@ -253,15 +288,17 @@ def _rebuild(design, flat: dict) -> dict:
 def build(design, *, version: str, simulation: bool = True, code=None,
           limit: int = SIZE_LIMIT) -> Document:
     """The document of the vector design ``design`` (the scalar :func:`.document.build`'s
-    arguments); the [simulation] table is named but not run (see :func:`_simulation_note`)."""
+    arguments)."""
     flat, subs = over_subexpressions(_expressions(design), limit)
     ex = _rebuild(design, flat)
     sections = [_model(design, ex), _chain(design, ex), _observer(design, ex),
                 _control(design, ex), _sampled(design)]
+    figure, notes = None, ()
     if simulation and design.system.simulation is not None:
-        sections.append(_simulation_note())
-    sections.append(warning_section(design, ()))
+        section, figure, notes = _simulation(design)
+        sections.append(section)
+    sections.append(warning_section(design, notes))
     if code is not None:
         sections.append(code_section(code))
     return Document(f"DOBC design: {design.name}", provenance(design, version),
-                    tuple(sections), tuple(subs), None, large_note(subs, limit))
+                    tuple(sections), tuple(subs), figure, large_note(subs, limit))
