@@ -342,11 +342,21 @@ def build(design, *, version: str, simulation: bool = True, code=None,
                                 for k in range(len(design.lie_derivatives))]
     sections = [_model(design, exprs), _chain(design, exprs), _observer(design, exprs),
                 _control(design, exprs), _sampled(design)]
+    simulated = (_simulation(design, True) if simulation and design.system.simulation is not None
+                 else None)
+    return assemble(design, sections, simulated, version=version, code=code, subs=subs,
+                    limit=limit)
+
+
+def assemble(design, sections: list, simulated, *, version: str, code, subs,
+             limit: int) -> Document:
+    """The document: the design's ``sections``, the simulation's (``simulated``: None, or its
+    section, figure and warnings), the warnings, the listing of ``code`` and the provenance."""
     figure, notes = None, ()
-    if simulation and design.system.simulation is not None:
-        sim_section, figure, notes = _simulation(design, True)
-        sections.append(sim_section)
-    sections.append(warning_section(design, notes))
+    if simulated is not None:
+        section, figure, notes = simulated
+        sections = [*sections, section]
+    sections = [*sections, warning_section(design, notes)]
     if code is not None:
         sections.append(code_section(code))
     return Document(f"DOBC design: {design.name}", provenance(design, version),

@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .document import (Document, Item, Section, code_section, disturbance_item, large_note,
-                       model_data, provenance, run_simulation, scenario_items,
-                       simulation_figure, warning_section, zero_dynamics_item)
+from .document import (Document, Item, Section, assemble, disturbance_item, model_data,
+                       run_simulation, scenario_items, simulation_figure, zero_dynamics_item)
 from .math import SIZE_LIMIT, over_subexpressions
 
 
@@ -293,12 +292,7 @@ def build(design, *, version: str, simulation: bool = True, code=None,
     ex = _rebuild(design, flat)
     sections = [_model(design, ex), _chain(design, ex), _observer(design, ex),
                 _control(design, ex), _sampled(design)]
-    figure, notes = None, ()
-    if simulation and design.system.simulation is not None:
-        section, figure, notes = _simulation(design)
-        sections.append(section)
-    sections.append(warning_section(design, notes))
-    if code is not None:
-        sections.append(code_section(code))
-    return Document(f"DOBC design: {design.name}", provenance(design, version),
-                    tuple(sections), tuple(subs), figure, large_note(subs, limit))
+    simulated = (_simulation(design) if simulation and design.system.simulation is not None
+                 else None)
+    return assemble(design, sections, simulated, version=version, code=code, subs=subs,
+                    limit=limit)
