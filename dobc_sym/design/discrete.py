@@ -23,6 +23,11 @@ Between two measurements x_k (``previous``) and x_(k+1) (the new one), with the 
   of w up to the quadrature error of D, so e → r·dt/(1 − a) − r·dt/2 → r/(p0·n), the continuous
   steady error (7), as dt → 0.
 
+A vector design (#14) takes the same entries: :mod:`.discrete_vector` builds the q-vector
+updates (lowpass as the backward-Euler low-pass ŵ_(k+1) = (I + dt·P0·D̄)⁻¹(ŵ_k + dt·P0·D̄·w̃),
+a contraction for every dt when λ0 > 0), and the Runge-Kutta step limits become
+``disc_radius``·2λ0/ν² from the certified bounds.
+
 Each method is one :class:`Discretization` in :data:`DISCRETIZATIONS`: its sympy update (for the
 Python simulation and the tests), its step limit, the state it keeps between samples, its docs
 text and its ``kind``, which the C backend dispatches on (one C builder per kind; an explicit
@@ -75,9 +80,19 @@ class Discretization:
     step_limit: float | None          # stability limit of dt·|p0·n(x)|; None: stable for every dt
     state: tuple[str, ...]            # what the sampled observer keeps between samples
     tableau: Tableau | None = None    # for RUNGE_KUTTA
+    #: r of the largest disc D(-r, r) inside the method's stability region (with a margin):
+    #: the vector step limit is r·2λ0/ν² (:func:`.discrete_vector.vector_step_limit`); None:
+    #: stable for every dt
+    disc_radius: float | None = None
 
-    def update(self, design) -> Update:
-        """The sympy update of this method for ``design``."""
+    def update(self, design):
+        """The sympy update of this method for ``design``: an :class:`Update`, or for a vector
+        design a :class:`~.discrete_vector.VectorUpdate`."""
+        if getattr(design.system, "is_vector", False):
+            from . import discrete_vector
+            prev = previous_symbols(design)
+            dt = sp.Dummy("dt", positive=True)
+            return _VECTOR_UPDATES[self.kind](discrete_vector)(design, self, prev, dt)
         return _UPDATES[self.kind](design, self)
 
 
@@ -88,14 +103,17 @@ _HALF = Fraction(1, 2)
 DISCRETIZATIONS: Mapping[str, Discretization] = {d.name: d for d in (
     Discretization("euler", RUNGE_KUTTA, "forward Euler",
                    "forward Euler with the previous sample's rate", 2.0, _RATE_STATE,
-                   Tableau(c=(Fraction(0),), a=((),), b=(1,))),
+                   Tableau(c=(Fraction(0),), a=((),), b=(1,)), disc_radius=1.0),
     # the real-axis limit of classical RK4 is 2.785293...; the generated C tests against 2.785
     Discretization("rk4", RUNGE_KUTTA, "RK4", "classic RK4, x linear between the samples",
                    2.785, _RATE_STATE,
                    Tableau(c=(Fraction(0), _HALF, _HALF, Fraction(1)),
                            a=((), (_HALF,), (Fraction(0), _HALF),
                               (Fraction(0), Fraction(0), Fraction(1))),
-                           b=(1, 2, 2, 1), den=6)),
+                           b=(1, 2, 2, 1), den=6),
+                   # the largest disc D(-r, r) in RK4's region has r = 1.3926467817 (it
+                   # touches the real-axis limit -2.785293...); tested in tests/test_vector_c.py
+                   disc_radius=1.39),
     Discretization("lowpass", LOWPASS, "low-pass",
                    "the model-inverse estimate of w low-passed with the exact pole "
                    "exp(-p0 n dt), stable for every dt > 0", None,
@@ -196,3 +214,6 @@ def _finished(design, method: Discretization, prev, dt, z_next, g: Graph) -> Upd
 
 
 _UPDATES = {RUNGE_KUTTA: _runge_kutta, LOWPASS: _lowpass}
+#: the same kinds for a vector design (:mod:`.discrete_vector`, imported on first use)
+_VECTOR_UPDATES = {RUNGE_KUTTA: lambda m: m.vector_runge_kutta,
+                   LOWPASS: lambda m: m.vector_lowpass}
