@@ -29,10 +29,12 @@ class Backend:
     module: str                                      # imported on first use (see below)
     options: tuple[str, ...] = ()                    # names of the options it accepts
     fixed: Mapping[str, Any] = field(default_factory=dict)   # options set by the target
+    vector: bool = False                             # whether it takes vector models (#14)
 
     def files(self, design, **options) -> dict[str, bytes]:
         """The files of this target for ``design``, as bytes."""
-        refuse_vector(design.system, f"the {self.name} target")
+        if not self.vector:
+            refuse_vector(design.system, f"the {self.name} target")
         for key in options:
             if key not in self.options:
                 takes = ", ".join(self.options) or "no options"
@@ -46,7 +48,8 @@ class Backend:
 
 #: every target, by its ``--target`` name
 BACKENDS: Mapping[str, Backend] = {b.name: b for b in (
-    Backend("c", "dobc-sym's own C", "dobc_sym.backends.c", options=("discretization",)),
+    Backend("c", "dobc-sym's own C", "dobc_sym.backends.c", options=("discretization",),
+            vector=True),
     Backend("casadi", "saved CasADi Functions", "dobc_sym.backends.casadi",
             fixed={"target": "casadi"}),
     Backend("casadi-c", "CasADi's generated C", "dobc_sym.backends.casadi",

@@ -89,6 +89,9 @@ def generate_files(design, discretization: str = DEFAULT_DISCRETIZATION, *,
     if config is None:
         config = CConfig(discretization=discretization)
     config.method  # an unknown discretization fails here, before any work
+    if getattr(design.system, "is_vector", False):
+        from .vector_files import render_vector
+        return render_vector(design, config, __version__ if version is None else version)
     return render(design, config, __version__ if version is None else version)
 
 

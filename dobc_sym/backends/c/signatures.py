@@ -9,6 +9,7 @@ parameters that start a new line), so the files read as they always have.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 
@@ -46,13 +47,22 @@ class FunctionSpec:
     header_doc: tuple[str, ...] = ()   # the comment above the prototype in the header
     header_breaks: frozenset = frozenset()
     source_breaks: frozenset = frozenset()
+    wrap: int | None = None    # break greedily before this column instead (vector models)
 
     def _render(self, restrict: bool, breaks: frozenset, indent: str) -> str:
         text = f"{self.returns} {self.c_name}("
+        line = len(text)
         for i, prm in enumerate(self.params):
+            decl = prm.decl(restrict)
             if i:
-                text += ",\n" + indent if prm.name in breaks else ", "
-            text += prm.decl(restrict)
+                if self.wrap is not None:
+                    brk = line + len(decl) + 4 > self.wrap
+                else:
+                    brk = prm.name in breaks
+                text += ",\n" + indent if brk else ", "
+                line = len(indent) if brk else line + 2
+            text += decl
+            line += len(decl)
         return text + ")"
 
     @property
@@ -78,17 +88,35 @@ class FunctionSpec:
 
 
 def function_specs(name: str, n_refs: int, has_control: bool,
-                   update_text: str) -> dict[str, FunctionSpec]:
+                   update_text: str, vector: bool = False) -> dict[str, FunctionSpec]:
     """The functions of the model ``name`` (``n_refs`` references), by key, in file order.
 
-    ``update_text`` says in a line how observer_update advances the observer.
+    ``update_text`` says in a line how observer_update advances the observer.  For a
+    ``vector`` model (#14) u, u_prev, z, z_dot and w_hat are arrays of ``NAME_NU`` and
+    ``NAME_NW`` entries, and disturbance_estimate and control write their array results.
     """
     nx, nr, prm, st = f"{name}_NX", f"{name}_NR", f"{name}_params", f"{name}_state"
+    nu, nw = f"{name}_NU", f"{name}_NW"
     s = Param("s", st, "the observer state (opaque)", pointer=True)
     p = Param("p", f"const {prm}", "the parameters", pointer=True)
     x = Param("x", "const double", "the measured state", size=nx)
     dt = Param("dt", "double", "the time since the previous sample")
-    w_hat = Param("w_hat", "double", "out: the disturbance estimate at x", pointer=True, out=True)
+    if vector:
+        w_hat = Param("w_hat", "double", "out: the disturbance estimates at x", size=nw)
+        u_prev = Param("u_prev", "const double", "the inputs held since the previous sample",
+                       size=nu)
+        u_out = Param("u", "double", "out: the inputs to apply", size=nu)
+        z = Param("z", "const double", "the observer state z", size=nw)
+        u_rhs = Param("u", "const double", "the inputs", size=nu)
+        z_dot = Param("z_dot", "double", "out: dz/dt", size=nw)
+    else:
+        w_hat = Param("w_hat", "double", "out: the disturbance estimate at x", pointer=True,
+                      out=True)
+        u_prev = Param("u_prev", "double", "the input held since the previous sample")
+        u_out = Param("u", "double", "out: the input to apply", pointer=True, out=True)
+        z = Param("z", "const double", "the observer state z of eq. (3)", pointer=True)
+        u_rhs = Param("u", "double", "the input")
+        z_dot = Param("z_dot", "double", "out: dz/dt", pointer=True, out=True)
     # a controller without references takes r as a pointer (never a zero-length array)
     r = (Param("r", "const double", "the references", size=nr) if n_refs else
          Param("r", "const double", "unused (no references; may be NULL)", pointer=True,
@@ -96,6 +124,7 @@ def function_specs(name: str, n_refs: int, has_control: bool,
     specs = [
         FunctionSpec("params_default", f"{name}_params_default", "void",
                      (Param("p", prm, "out: the model file's values", pointer=True),),
+                     "the model file's values (and P0)" if vector else
                      "the model file's values (and the derived p0)"),
         FunctionSpec(
             "init", f"{name}_init", "void",
@@ -109,8 +138,7 @@ def function_specs(name: str, n_refs: int, has_control: bool,
             frozenset({"p"}), frozenset({"p"})),
         FunctionSpec(
             "observer_update", f"{name}_observer_update", "int",
-            (s, x, Param("u_prev", "double", "the input held since the previous sample"), dt, p,
-             w_hat),
+            (s, x, u_prev, dt, p, w_hat),
             "one sample of the observer: from the previous sample to x under u_prev",
             ("/* One sample: advance the observer over dt from the previous sample to the new "
              "measurement x",
@@ -122,32 +150,34 @@ def function_specs(name: str, n_refs: int, has_control: bool,
     if has_control:
         specs.append(FunctionSpec(
             "dobc_step", f"{name}_dobc_step", "int",
-            (s, x, r, dt, p, Param("u", "double", "out: the input to apply", pointer=True,
-                                   out=True), w_hat),
+            (s, x, r, dt, p, u_out, w_hat),
             "one control period: the observer update with the last u, then eq. (8)",
             (f"/* One control period: {name}_observer_update with the last u this function "
              "returned",
              "   (0 after init), then u = alpha(x, r) + beta(x) w_hat (eq. 8).  The same return "
              "values. */"),
             frozenset({"r", "u"}), frozenset({"r", "u"})))
-    z = Param("z", "const double", "the observer state z of eq. (3)", pointer=True)
     specs += [
         FunctionSpec(
             "observer_rhs", f"{name}_observer_rhs", "void",
-            (x, z, Param("u", "double", "the input"), p,
-             Param("z_dot", "double", "out: dz/dt", pointer=True, out=True)),
+            (x, z, u_rhs, p, z_dot),
             "dz/dt of the observer, eq. (3)", ("/* dz/dt of eq. (3) */",),
             frozenset({"p"}), frozenset({"z", "z_dot"})),
         FunctionSpec(
-            "disturbance_estimate", f"{name}_disturbance_estimate", "double", (x, z, p),
+            "disturbance_estimate", f"{name}_disturbance_estimate", "void" if vector else
+            "double", (x, z, p, w_hat) if vector else (x, z, p),
             "the disturbance estimate w_hat = z + p(x), eqs. (3) and (6)",
             ("/* w_hat = z + p(x), eq. (3) */",), frozenset({"p"}), frozenset({"z"})),
     ]
     if has_control:
+        w_in = (Param("w_hat", "const double", "the disturbance estimates", size=nw) if vector
+                else Param("w_hat", "double", "the disturbance estimate"))
         specs.append(FunctionSpec(
-            "control", f"{name}_control", "double",
-            (x, Param("w_hat", "double", "the disturbance estimate"), r, p),
+            "control", f"{name}_control", "void" if vector else "double",
+            (x, w_in, r, p, u_out) if vector else (x, w_in, r, p),
             "the composite law u = alpha(x, r) + beta(x) w_hat, eq. (8)",
             ("/* u = alpha(x, r) + beta(x) w_hat, eq. (8) */",),
             frozenset({"p"}), frozenset({"r"})))
+    if vector:
+        specs = [dataclasses.replace(spec, wrap=100) for spec in specs]
     return {spec.key: spec for spec in specs}

@@ -1,0 +1,280 @@
+"""The C functions of a vector design (#14): q disturbances, m inputs, the observer
+ż = −P0 D(x) (z + p) − P0 L_(f+g1 u) φ, ŵ = z + p (:mod:`dobc_sym.design.vector`).
+
+The expressions are the scalar target's machinery (:class:`~.assembly.Builder`, the DAG, the
+printer) over a table flattened to one expression per key (``z_dot.0``, ``n.0.1``, ...); the
+sampled functions follow the registry's vector updates (:mod:`dobc_sym.design.discrete_vector`):
+
+* ``lowpass``: each sample assembles the q×q system (I + dt·P0·D̄) ŵ = ŵ_prev + P0·(φ(x) −
+  φ(x_prev) − dt·(L(x_prev) + L(x))/2) into stack arrays and solves it by Gaussian elimination
+  with partial pivoting (:data:`SOLVE`); a zero or non-finite pivot returns NAME_ERANGE with
+  nothing stored.  The state keeps ŵ, φ, D and L (split in the inputs) at the last sample.
+* Runge-Kutta (euler, rk4): the state keeps z and the rate at the last sample, affine in z and
+  u: ż = rate_z·z + rate_0 + rate_u·(u_applied − s->u); stages after the first evaluate ż at
+  x interpolated linearly.  NAME_WSTEP: dt at or past the certified limit r·2λ0/ν².
+
+The new values are computed into locals and local arrays, checked finite, and only then stored.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+from ...cnames import MATH_H, RESERVED, c_identifiers
+from ...codegen.cprint import Output, c_number, comment, emit
+from ...codegen.ir import Dag
+from ...design import discrete
+from ...design.discrete_vector import drift_derivatives, vector_step_limit
+from ...symbolic.graph import Graph
+from .assembly import (EXPRESSIONS, FIXED_NAMES, CFunction, CNames, Builder, condition,
+                       domain_box)
+from .signatures import function_specs
+
+#: the locals, arrays and loop counters the vector functions declare
+VECTOR_NAMES = frozenset("""sys w_new z_new u_new phi_new n_new lie0_new lieu_new rate_z_new
+rate_0_new rate_u_new piv row col k i j f acc swap w0""".split())
+
+#: the q×q solve of the lowpass step, on ``sys`` and ``w_new`` (NW is replaced by the size
+#: macro, ERANGE by the return code)
+SOLVE = (
+    "for (int k = 0; k < NW; ++k) {",
+    "    int piv = k;",
+    "    for (int row = k + 1; row < NW; ++row) {",
+    "        if (fabs(sys[row][k]) > fabs(sys[piv][k])) {",
+    "            piv = row;",
+    "        }",
+    "    }",
+    "    if (!(fabs(sys[piv][k]) > 0.0 && isfinite(sys[piv][k]))) {",
+    "        return ERANGE;",
+    "    }",
+    "    if (piv != k) {",
+    "        for (int col = k; col < NW; ++col) {",
+    "            const double swap = sys[k][col];",
+    "            sys[k][col] = sys[piv][col];",
+    "            sys[piv][col] = swap;",
+    "        }",
+    "        const double swap = w_new[k];",
+    "        w_new[k] = w_new[piv];",
+    "        w_new[piv] = swap;",
+    "    }",
+    "    for (int row = k + 1; row < NW; ++row) {",
+    "        const double f = sys[row][k]/sys[k][k];",
+    "        for (int col = k + 1; col < NW; ++col) {",
+    "            sys[row][col] -= f*sys[k][col];",
+    "        }",
+    "        w_new[row] -= f*w_new[k];",
+    "    }",
+    "}",
+    "for (int k = NW - 1; k >= 0; --k) {",
+    "    double acc = w_new[k];",
+    "    for (int col = k + 1; col < NW; ++col) {",
+    "        acc -= sys[k][col]*w_new[col];",
+    "    }",
+    "    w_new[k] = acc/sys[k][k];",
+    "}",
+)
+
+
+def solve_ops(q: int) -> int:
+    """The arithmetic of :data:`SOLVE` for q unknowns (a division and 2 per multiply-subtract
+    in the elimination, 2 per term and a division in the back substitution; fabs and the pivot
+    comparisons not counted)."""
+    elim = sum((q - k - 1) * (1 + 2 * (q - k - 1) + 2) for k in range(q))
+    back = sum(2 * (q - k - 1) + 1 for k in range(q))
+    return elim + back
+
+
+def vector_names(design) -> CNames:
+    """C names of a vector design's symbols: fields for the parameters and P0's entries, locals
+    for the states, references and parameters (avoiding every generated name)."""
+    system = design.system
+    generated = vector_generated_names(system.name)
+    params = design.param_symbols
+    by_name = c_identifiers([sym.name for sym in params], RESERVED | generated)
+    fields = {sym: by_name[sym.name] for sym in params}
+    renamed = [(sym.name, f) for sym, f in fields.items() if f != sym.name]
+    symbols = (*system.states, *system.references, *params)
+    by_name = c_identifiers([sym.name for sym in symbols],
+                            RESERVED | generated | MATH_H | FIXED_NAMES | VECTOR_NAMES,
+                            pattern=r"t[0-9]+")
+    return CNames(fields=fields, locals={sym: by_name[sym.name] for sym in symbols},
+                  renamed=renamed)
+
+
+def vector_generated_names(name: str) -> frozenset[str]:
+    """The macros, types and functions of a vector model ``name``."""
+    from .assembly import RETURN_CODES
+    macros = ("NX", "NR", "NU", "NW", *RETURN_CODES)
+    specs = function_specs(name, 1, True, "", vector=True)
+    return frozenset({f"{name}_{m}" for m in macros} | {f"{name}_params", f"{name}_state"}
+                     | {spec.c_name for spec in specs.values()} | {f"{name.upper()}_DOBC_H"})
+
+
+def expression_table(design) -> dict:
+    """Every expression the vector functions use, one per key (matrices row by row)."""
+    q = len(design.z_symbol)
+    g = Graph()
+    exprs = {}
+    for key, seq in (("z_dot", design.z_dot), ("w_hat", design.w_hat), ("p", design.p),
+                     ("phi", design.output_derivative), ("lie", drift_derivatives(design, g))):
+        exprs.update({f"{key}.{i}": e for i, e in enumerate(seq)})
+    exprs.update({f"n.{i}.{j}": design.n[i, j] for i in range(q) for j in range(q)})
+    if design.control is not None:
+        exprs.update({f"control.{k}": e for k, e in enumerate(design.control)})
+    return exprs
+
+
+class VectorBuilder(Builder):
+    """The DAG of one function of a vector design: the parameters and P0's entries as leaves,
+    z, u and ŵ as vectors of nodes."""
+
+    def __init__(self, design, names: CNames, exprs) -> None:     # noqa: super() is scalar
+        self.design = design
+        self.names = names
+        self.exprs = exprs
+        self.replacements = []
+        self.dag = Dag()
+        system = design.system
+        nx, nr = len(system.states), len(system.references)
+        self.params = {sym: self.dag.leaf(f"p->{names.fields[sym]}", names.locals[sym],
+                                          nx + nr + i)
+                       for i, sym in enumerate(design.param_symbols)}
+        self.refs = {sym: self.dag.leaf(f"r[{i}]", names.locals[sym], nx + i)
+                     for i, sym in enumerate(system.references)}
+
+    def instantiate(self, key: str, xs: Sequence[int], z: Sequence[int] | None = None,
+                    u: Sequence[int] | None = None, w_hat: Sequence[int] | None = None) -> int:
+        d = self.design
+        names = dict(self.params)
+        names.update(self.refs)
+        names.update(zip(d.system.states, xs))
+        for syms, nodes in ((d.z_symbol, z), (d.system.inputs, u), (d.w_hat_symbol, w_hat)):
+            if nodes is not None:
+                names.update(zip(syms, nodes))
+        return self.dag.from_sympy(self.exprs[key], names)
+
+    def vector(self, key: str, count: int, xs, **kw) -> list[int]:
+        return [self.instantiate(f"{key}.{i}", xs, **kw) for i in range(count)]
+
+
+class VectorAssembly:
+    """What the functions of a vector design share (the graph variant only)."""
+
+    def __init__(self, design, config, names: CNames) -> None:
+        self.design = design
+        self.config = config
+        self.method = config.method
+        self.names = names
+        self.q = len(design.z_symbol)
+        self.m = len(design.system.inputs)
+        self.nx = len(design.system.states)
+        self.exprs = expression_table(design)
+        self.taken = (RESERVED | vector_generated_names(design.system.name) | MATH_H
+                      | FIXED_NAMES | VECTOR_NAMES | set(names.locals.values()))
+        self.limit = vector_step_limit(design, self.method)
+
+    def builder(self) -> VectorBuilder:
+        return VectorBuilder(self.design, self.names, self.exprs)
+
+    def emit(self, b: Builder, outputs: list[Output], named=()):
+        cfg = self.config
+        return emit(b.dag, outputs, list(named), self.taken, inline_limit=cfg.inline_limit,
+                    expressions=EXPRESSIONS, width=cfg.comment_width)
+
+    def macro(self, what: str) -> str:
+        return f"{self.design.system.name}_{what}"
+
+    def input_check(self, step: bool) -> list[str]:
+        """NAME_EINPUT on x and u_prev (observer_update) or r (dobc_step)."""
+        system = self.design.system
+        cfg = self.config
+        name = system.name
+        pro = comment("", f"{name}_EINPUT: a NaN or an infinity in x or "
+                          f"{'r' if step else 'u_prev'}; nothing is computed or changed",
+                      cfg.flag_comment_width)
+        conds = [f"!isfinite(x[{i}])" for i in range(self.nx)]
+        if step:
+            conds += [f"!isfinite(r[{i}])" for i in range(len(system.references))]
+        else:
+            conds += [f"!isfinite(u_prev[{k}])" for k in range(self.m)]
+        return pro + condition(conds, f"return {name}_EINPUT;"), len(conds)
+
+    def finite_check(self, arrays: Sequence[tuple[str, str]]) -> list[str]:
+        """NAME_ERANGE unless every entry of the local ``arrays`` ((name, size macro or
+        ``A*B`` for a matrix)) is finite."""
+        name = self.design.system.name
+        lines = comment("    ", f"{name}_ERANGE: a new value is not finite (a dt so large that "
+                               "the update overflows, or an x where the formulas are not "
+                               "finite); nothing is stored", self.config.comment_width)
+        for arr, size in arrays:
+            if "*" in size:
+                rows, cols = size.split("*")
+                lines += [f"    for (int i = 0; i < {rows}; ++i) {{",
+                          f"        for (int j = 0; j < {cols}; ++j) {{",
+                          f"            if (!isfinite({arr}[i][j])) {{",
+                          f"                return {name}_ERANGE;", "            }",
+                          "        }", "    }"]
+            else:
+                lines += [f"    for (int i = 0; i < {size}; ++i) {{",
+                          f"        if (!isfinite({arr}[i])) {{",
+                          f"            return {name}_ERANGE;", "        }", "    }"]
+        return lines
+
+    def flags(self, text) -> tuple[list[str], list[str], int]:
+        """(prologue, epilogue, comparisons) of NAME_WSTEP (a constant certified limit) and
+        NAME_WDOMAIN; ``text`` maps ``x[i]`` to the local that holds it."""
+        name = self.design.system.name
+        width = self.config.flag_comment_width
+        pro, epi = [], []
+        cmp = 0
+        var = self.limit is not None
+        if var:
+            lim = c_number(self.limit)
+            r = c_number(self.method.disc_radius)
+            pro += comment("", f"{name}_WSTEP: {self.method.title} on the vector observer "
+                               f"contracts for dt < {r}*2*lambda0/nu^2 = {lim} s (lambda0, nu: "
+                               "the certified bounds of P0 D(x) over the domain, for the model "
+                               "file's P0)", width)
+            pro.append(f"int flags = dt >= {lim} ? {name}_WSTEP : 0;")
+            cmp += 1
+        box = domain_box(self.design)
+        if box:
+            conds = []
+            for i, _x, lo, hi in box:
+                v = text.get(f"x[{i}]", f"x[{i}]")
+                conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
+            cmp += 2 * len(box)
+            where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]"
+                              for _, x, lo, hi in box)
+            epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}); "
+                               "the results above are computed and stored all the same", width)
+            epi += condition(conds, f"flags |= {name}_WDOMAIN;" if var
+                             else f"return {name}_WDOMAIN;")
+        epi.append("return flags;" if var else "return 0;")
+        return pro, epi, cmp
+
+    def sampled(self, block, step: bool, before: list[str], after: list[str],
+                extra_ops: int = 0, arrays=()) -> CFunction:
+        """An int function: the input check, the block's lines, ``before`` (the solve), the
+        finite check of ``arrays``, ``after`` (the stores), the flags."""
+        pro, n_in = self.input_check(step)
+        fpro, epi, cmp = self.flags(block.text)
+        body = block.lines + before + self.finite_check(arrays) + after
+        return CFunction(body, block.ops + extra_ops, pro + fpro, epi, cmp + n_in)
+
+    def functions(self) -> dict[str, CFunction]:
+        from .vector_steps import pieces, sampled_functions
+        return {**pieces(self), **sampled_functions(self)}
+
+
+def copy(dst: str, src: str, size: str, cols: str | None = None) -> list[str]:
+    """``dst`` = ``src`` entry by entry (a loop; a matrix with ``cols``)."""
+    if cols is None:
+        return [f"    for (int i = 0; i < {size}; ++i) {{", f"        {dst}[i] = {src}[i];",
+                "    }"]
+    return [f"    for (int i = 0; i < {size}; ++i) {{",
+            f"        for (int j = 0; j < {cols}; ++j) {{",
+            f"            {dst}[i][j] = {src}[i][j];", "        }", "    }"]
+
+
+def method_kind(method) -> str:
+    return "lowpass" if method.kind == discrete.LOWPASS else "runge_kutta"
