@@ -34,6 +34,7 @@ from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
                             is_identically_zero, lie_derivative, state_dependence)
 from . import printing
+from .vector_control import vector_controller
 from .observer import OutputChain, RelativeDegree, column_degree, simplest
 
 
@@ -77,6 +78,7 @@ class VectorDerivation:
     z_dot: tuple
     w_hat: tuple
     matching: VectorMatching
+    controller: Any                     # VectorController: α, β and u = α + β ŵ
     disturbance_rate: sp.Expr | None
     estimation_error_bound: sp.Expr | None   # wd/λ0
     warnings: tuple
@@ -91,10 +93,15 @@ class VectorDerivation:
     matched = property(lambda self: self.matching.matched)
     matching_reason = property(lambda self: self.matching.reason)
     g0 = property(lambda self: self.matching.g0)
-    beta = property(lambda self: None if self.g0 is None else -self.g0)
-    beta_kind = property(lambda self: "matched" if self.matched else "none")
-    beta_reason = property(lambda self: self.matching.reason)
-    alpha = control = None              # the controller of vector models is planned
+    beta = property(lambda self: self.controller.beta)                 # m×q
+    beta_kind = property(lambda self: self.controller.beta_kind)
+    beta_reason = property(lambda self: self.controller.beta_reason)
+    alpha = property(lambda self: self.controller.alpha)               # m expressions
+    control = property(lambda self: self.controller.control)           # u = α + β ŵ
+    coefficients = property(lambda self: self.controller.coefficients)
+    input_relative_degree = property(lambda self: self.controller.input_degrees)
+    input_gain = property(lambda self: self.controller.decoupling)     # A(x)
+    zero_dynamics = property(lambda self: self.controller.zero_dynamics)
     name = property(lambda self: self.system.name)
 
     @property
@@ -159,9 +166,12 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
                                                        for e in rd.lie_derivatives), row))
     D = sp.ImmutableMatrix([list(c.n) for c in chains])
     warnings = list(system.warnings)
-    P0 = system.p0 if system.p0 is not None else designed_gain(system, D)
+    P0 = system.p0 if system.p0 is not None else designed_gain(
+        system, D, 1 if system.bandwidth is None else system.bandwidth)
     with stage("certifying the rate λ0 of P0·D(x) over the domain"):
         lam0, method = rate(system, D, P0, graph, seconds)
+    if system.error_bound is not None:
+        P0, lam0, method = _scaled_for_bound(system, P0, lam0, method)
     with stage("bounding the fastest rate max ‖P0·D(x)‖₂ over the domain"):
         nu = fastest_rate(system, D, P0, graph, seconds)
     if system.bandwidth is not None and lam0 < system.bandwidth / 2:
@@ -172,14 +182,29 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
     with stage("the vector observer"):
         p, l, z_dot, w_hat = _observer(system, chains, D, P0s, Zs, graph)
     match = vector_matching(system, graph)
+    with stage("the controller (eq. 8)"):
+        ctrl = vector_controller(system, graph, chains, match, estimate_symbols(q), seconds)
+    warnings += ctrl.warnings
     wd = system.disturbance_rate
     return VectorDerivation(system, tuple(chains), D, P0, P0s, Zs, lam0, method, nu, p, l,
-                            z_dot, w_hat, match, wd, None if wd is None else wd / lam0,
+                            z_dot, w_hat, match, ctrl, wd, None if wd is None else wd / lam0,
                             tuple(warnings))
 
 
-def designed_gain(system, D: sp.ImmutableMatrix) -> sp.ImmutableMatrix:
-    """P0 = λ·D(x̄)⁻¹ for ``bandwidth`` λ: P0·D(x̄) = λ·I, so the error decays at λ in every
+def _scaled_for_bound(system, P, lam1, method):
+    """P0 = c·P for error_bound ε: λ_min(sym(c P D)) = c·λ_min(sym(P D)) ≥ c·λ1 for c > 0, so
+    c = wd/(ε λ1) (rounded up) gives wd/λ0 ≤ ε.  P0 is kept exact (the rationals of P's binary
+    entries times c), so the certificate of P holds for it exactly."""
+    wd, eps = system.disturbance_rate, system.error_bound
+    c = sp.Rational(float(wd) / (float(eps) * float(lam1)) * (1 + 1e-12))
+    P0 = sp.ImmutableMatrix(P.applyfunc(lambda e: c * sp.Rational(e)))
+    lam0 = sp.Float(float(c * sp.Rational(lam1)) * (1 - 1e-14), 15)
+    return P0, lam0, (f"{method}; P0 = c·D(x̄)⁻¹ scaled by c = {float(c):.6g} so that "
+                      f"wd/lambda0 <= error_bound = {float(eps):g}")
+
+
+def designed_gain(system, D: sp.ImmutableMatrix, lam=None) -> sp.ImmutableMatrix:
+    """P0 = λ·D(x̄)⁻¹ for ``bandwidth`` λ (or ``lam``): P0·D(x̄) = λ·I, so the error decays at λ in every
     direction at the nominal point x̄ (``nominal``, default the domain's centre, 0 for a state
     without a domain); rate() then certifies what holds over the whole domain."""
     values = exact_parameter_values(system)
@@ -196,7 +221,8 @@ def designed_gain(system, D: sp.ImmutableMatrix) -> sp.ImmutableMatrix:
                                   + ", ".join(f"{x} = {v}" for x, v in at.items())
                                   + ": bandwidth cannot design P0 = bandwidth·D⁻¹ there (give "
                                   "[observer] nominal = [...] elsewhere, or P0)")
-        P0 = (system.bandwidth * Dbar.inv()).applyfunc(lambda e: sp.Float(sp.N(e, 30), 15))
+        lam = system.bandwidth if lam is None else lam
+        P0 = (lam * Dbar.inv()).applyfunc(lambda e: sp.Float(sp.N(e, 30), 15))
     return sp.ImmutableMatrix(P0)
 
 
@@ -250,7 +276,7 @@ def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
     b = min_eigenvalue(M, box, dict(system.parameter_values), what=what, seconds=seconds,
                        singular=D)
     where = ", ".join(f"{s.name} in [{lo:g}, {hi:g}]" for s, (lo, hi) in box.items())
-    return sp.Float(b.lower, 15), (f"certified by branch and bound (Weyl's inequality on "
+    return sp.Float(b.lower, 15), (f"certified by branch and bound (second-order Taylor bounds and Weyl's inequality on "
                                    f"interval enclosures) over {where} ({b.boxes} boxes)")
 
 
@@ -275,19 +301,25 @@ def fastest_rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: G
 
 
 def vector_matching(system, graph: Graph) -> VectorMatching:
-    """G0 (m×q) with g1·G0 = g2, solved exactly (free entries set to 0) and checked with the
-    zero test on every entry of g1·G0 − g2."""
+    """G0 (m×q) with g1·G0 = g2: G0 = g1_S⁻¹ g2_S on the first set S of m rows where g1 is
+    non-singular (its determinant not identically zero, by the zero test), then every entry of
+    g1·G0 − g2 checked with the zero test.  When g1's columns are dependent (no such S) the
+    system is solved by Gauss-Jordan elimination with the free entries set to 0."""
     g1, g2 = sp.Matrix(system.g1), sp.Matrix(system.g2)
     if g1.rows != g2.rows or g1.cols == 0:
         return VectorMatching(False, None, "g1 has no columns")
-    try:
-        with limited("solving the matching condition g1·G0 = g2"):
-            sol, free = g1.gauss_jordan_solve(g2)
-            G0 = sol.xreplace({t: 0 for t in free}).applyfunc(lambda e: sp.factor(sp.cancel(e)))
-    except ValueError:
-        return VectorMatching(False, None, "g1·G0 = g2 has no solution: g2 is not in the span "
-                                           "of g1's columns")
-    residual = (g1 * G0 - g2).applyfunc(lambda e: canonical(sp.cancel(e)))
+    G0 = _square_solve(system, graph, g1, g2)
+    if G0 is None:
+        try:
+            with limited("solving the matching condition g1·G0 = g2"):
+                sol, free = g1.gauss_jordan_solve(g2)
+                G0 = sol.xreplace({t: 0 for t in free})
+        except ValueError:
+            return VectorMatching(False, None, "g1·G0 = g2 has no solution: g2 is not in the "
+                                               "span of g1's columns")
+    with limited("solving the matching condition g1·G0 = g2"):
+        G0 = G0.applyfunc(lambda e: sp.factor(sp.cancel(e)))
+        residual = (g1 * G0 - g2).applyfunc(lambda e: canonical(sp.cancel(e)))
     for i in range(residual.rows):
         for j in range(residual.cols):
             try:
@@ -299,3 +331,25 @@ def vector_matching(system, graph: Graph) -> VectorMatching:
                 return VectorMatching(False, None, f"g1·G0 = g2 has no solution: entry "
                                                    f"[{i}][{j}] leaves {residual[i, j]}")
     return VectorMatching(True, sp.ImmutableMatrix(G0), "G0 solves g1·G0 = g2 exactly")
+
+
+def _square_solve(system, graph: Graph, g1: sp.Matrix, g2: sp.Matrix) -> sp.Matrix | None:
+    """g1_S⁻¹ g2_S for the first m rows S (in order, rows of zeros skipped) where det g1_S is
+    not identically zero; None when no set of rows is tried successfully (at most 200)."""
+    import itertools
+    m = g1.cols
+    rows = [i for i in range(g1.rows) if any(e != 0 for e in g1.row(i))]
+    for k, S in enumerate(itertools.combinations(rows, m)):
+        if k >= 200:
+            return None
+        sub = g1.extract(list(S), list(range(m)))
+        with limited("solving the matching condition g1·G0 = g2"):
+            det = sp.cancel(sub.det(method="berkowitz"))
+        try:
+            if is_identically_zero(det, system, graph, "a determinant of g1's rows"):
+                continue
+        except Undecided:
+            continue
+        with limited("solving the matching condition g1·G0 = g2"):
+            return sub.adjugate() * g2.extract(list(S), list(range(g2.cols))) / det
+    return None

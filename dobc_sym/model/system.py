@@ -19,7 +19,7 @@ from ..errors import ModelError
 from .keys import argument_of, from_file
 from .parse import check_name, number
 from .poles import poles as _poles
-from .vector import gain_matrix, matrix_rows, signal_list
+from .vector import controller_fields, gain_matrix, matrix_rows, signal_list
 from .write import to_toml as _to_toml
 
 
@@ -313,13 +313,14 @@ class ControlAffineSystem:
 
     def _vector_bandwidth(self):
         """bandwidth λ of a vector model (P0 = λ·D(x̄)⁻¹ at ``nominal``, designed by derive), and
-        the nominal point checked: one number per state."""
-        if self.bandwidth is None:
+        the nominal point checked: one number per state (error_bound designs P0 there too)."""
+        if self.bandwidth is None and self.error_bound is None:
             if self.nominal is not None:
                 raise ModelError("nominal is the point where bandwidth designs P0: give "
                                  "bandwidth too", field="observer.nominal")
             return None
-        lam = _finite_number(self.bandwidth, "bandwidth", positive=True)
+        lam = None if self.bandwidth is None else _finite_number(self.bandwidth, "bandwidth",
+                                                                 positive=True)
         if self.nominal is not None:
             raw = _sequence(self.nominal, "observer.nominal", len(self.states), kind="numbers")
             self._put(nominal=tuple(_finite_number(v, f"observer.nominal[{i}]")
@@ -328,14 +329,19 @@ class ControlAffineSystem:
 
     def _gain(self) -> sp.ImmutableMatrix | None:
         """P0 of a vector model: given, q×q, over the parameters; None when bandwidth designs it
-        (error_bound, which would choose it from the bound, is planned)."""
+        or error_bound choose it (P0 = c·D(x̄)⁻¹, the scale c from the certified rate)."""
+        chosen = [k for k in ("p0", "bandwidth", "error_bound") if getattr(self, k) is not None]
+        if len(chosen) != 1:
+            raise ModelError("give p0 (a q×q matrix, or a number for that multiple of I), or "
+                             "bandwidth (P0 = bandwidth·D(x̄)⁻¹), or disturbance_rate and "
+                             "error_bound (P0 = c·D(x̄)⁻¹ with wd/lambda0 = error_bound), one of "
+                             "them", field="observer")
         if self.error_bound is not None:
-            raise ModelError("error_bound for vector models is not supported yet: give p0 (a "
-                             "q×q matrix, or a number for that multiple of I) or bandwidth",
-                             field="observer.error_bound")
-        if (self.p0 is None) == (self.bandwidth is None):
-            raise ModelError("give p0 (a q×q matrix, or a number for that multiple of I) or "
-                             "bandwidth (P0 = bandwidth·D(x̄)⁻¹), one of them", field="observer")
+            eps = _finite_number(self.error_bound, "error_bound", positive=True)
+            if self.disturbance_rate is None:
+                raise ModelError("error_bound chooses P0 from disturbance_rate: give it too",
+                                 field="observer.error_bound")
+            self._put(error_bound=eps)
         q = len(self.disturbances)
         taken = [s.name for s in (*self.states, *self.parameters, *self.inputs,
                                   *self.disturbances)
@@ -372,10 +378,12 @@ class ControlAffineSystem:
         from poles or coefficients; the references; the equilibrium of the zero dynamics."""
         refs = self.references
         kind = self.controller_kind
-        if self.is_vector and (kind is not None or self.alpha is not None or refs):
-            raise ModelError("the controller for vector models is not supported yet (the "
-                             "observer is: leave out the [controller] table)",
-                             field="controller")
+        if self.is_vector:
+            self._put(**controller_fields(
+                self, seen, refs, _expr,
+                lambda e, allowed, where: _check_symbols(e, allowed, where, self._signal_set()),
+                _poles), equilibrium=self._equilibrium())
+            return
         if kind is None:
             kind = "expression" if self.alpha is not None else None
         if kind not in (None, "expression", "feedback_linearization"):
@@ -412,14 +420,17 @@ class ControlAffineSystem:
                                    self._signal_set())
         elif refs:
             raise ModelError("references are given but no controller", field="controller")
-        equilibrium = None
-        if self.equilibrium is not None:
-            n = len(self.states)
-            raw = _sequence(self.equilibrium, "controller.equilibrium", n, kind="numbers")
-            equilibrium = tuple(_finite_number(v, f"controller.equilibrium[{i}]")
-                                for i, v in enumerate(raw))
         self._put(references=refs, alpha=alpha, controller_kind=kind, poles=poles,
-                  coefficients=coefficients, equilibrium=equilibrium)
+                  coefficients=coefficients, equilibrium=self._equilibrium())
+
+    def _equilibrium(self) -> tuple | None:
+        """Where the zero dynamics are linearised (one value per state), or None (the origin)."""
+        if self.equilibrium is None:
+            return None
+        raw = _sequence(self.equilibrium, "controller.equilibrium", len(self.states),
+                        kind="numbers")
+        return tuple(_finite_number(v, f"controller.equilibrium[{i}]")
+                     for i, v in enumerate(raw))
 
     @property
     def parameter_values(self) -> Mapping[sp.Symbol, sp.Expr]:
