@@ -236,14 +236,17 @@ def test_the_low_pass_is_a_contraction_at_dt_lambda_max_10(arm, drivers):
 # ------------------------------------------------------------------ return flags
 
 @needs_gcc
-@pytest.mark.parametrize("method, hand", [("euler", 1.48368e-4), ("rk4", 1.39 * 1.48368e-4)])
-def test_euler_and_rk4_flag_a_dt_past_their_certified_limit(arm, drivers, method, hand):
-    # lambda0 = 6.7835 (certified; 20/2.93374 = 6.8172 by hand, test_vector.py) and nu =
+@pytest.mark.parametrize("method, radius", [("euler", 1.0), ("rk4", 1.39)])
+def test_euler_and_rk4_flag_a_dt_past_their_certified_limit(arm, drivers, method, radius):
+    # lambda0 = 20/2.93374 = 6.8172 by hand (test_vector.py), certified a little below; nu =
     # 20/min lambda_min(M) = 20/0.066276 = 301.77 by hand at q2 = 0 (tr M = 3, det M = 7/36,
-    # lambda_min = 1.5 - sqrt(2.25 - 7/36)), certified 302.39: Euler's limit 2 lambda0/nu^2 =
-    # 1.4837e-4 s, RK4's 1.39 times it
+    # lambda_min = 1.5 - sqrt(2.25 - 7/36)), certified a little above: Euler's limit
+    # 2 lambda0/nu^2 = 1.4972e-4 s by hand, the certified one at most that and within 2 %;
+    # RK4's is 1.39 times it
+    hand = radius * 2 * (20 / 2.93374) / (20 / 0.066276) ** 2
+    assert hand == pytest.approx(radius * 1.4972e-4, rel=1e-4)
     limit = vector_step_limit(arm, discrete.discretization(method))
-    assert limit == pytest.approx(hand, rel=1e-4)
+    assert 0.98 * hand <= limit <= hand
     x = [0.2, -0.4, 0.1, 0.3]
     got = steps(drivers[method], x, [[*x, 0.5, -0.5, 0.99 * limit],
                                       [*x, 0.5, -0.5, 1.01 * limit],
