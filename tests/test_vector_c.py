@@ -288,3 +288,75 @@ def test_the_command_writes_the_vector_c(tmp_path, capsys):
     assert main(["generate", str(ARM), "--target", "c", "--discretization", "euler",
                  "--out", str(out)]) == 0
     assert (out / f"{N}_dobc.h").is_file() and "WSTEP" in (out / "README.md").read_text()
+
+
+# ------------------------------------------------------------------ with the controller
+
+CT_DRIVER = textwrap.dedent("""
+    #include <stdio.h>
+    #include "arm2_torques_dobc.h"
+    int main(void)
+    {
+        arm2_torques_params p;
+        arm2_torques_state s;
+        double x[arm2_torques_NX], r[arm2_torques_NR], u[arm2_torques_NU], w[arm2_torques_NW];
+        double dt, uc[arm2_torques_NU];
+        arm2_torques_params_default(&p);
+        if (scanf("%lf %lf %lf %lf", &x[0], &x[1], &x[2], &x[3]) != 4) {
+            return 1;
+        }
+        arm2_torques_init(&s, x, &p);
+        while (scanf("%lf %lf %lf %lf %lf %lf %lf", &x[0], &x[1], &x[2], &x[3], &r[0], &r[1],
+                     &dt) == 7) {
+            const int rc = arm2_torques_dobc_step(&s, x, r, dt, &p, u, w);
+            arm2_torques_control(x, w, r, &p, uc);
+            printf("%d %.17g %.17g %.17g %.17g %.17g %.17g\\n", rc, w[0], w[1], u[0], u[1],
+                   uc[0], uc[1]);
+        }
+        return 0;
+    }
+""")
+
+
+@pytest.fixture(scope="module")
+def computed_torque(tmp_path_factory):
+    # the computed-torque arm of test_vector.py: poles -8, -8 per joint, references yd_1, yd_2
+    text = ARM.read_text().replace("[domain]", '[controller]\nkind = "feedback_linearization"\n'
+                                   'poles = [[-8, -8], [-8, -8]]\nreferences = ["yd_1", "yd_2"]'
+                                   '\n\n[domain]')
+    path = tmp_path_factory.mktemp("ct") / "ct.toml"
+    path.write_text(text)
+    return dobc_sym.derive(dobc_sym.load_model(path))
+
+
+@needs_gcc
+@pytest.mark.parametrize("method", discrete.METHODS)
+def test_dobc_step_is_the_update_then_the_law(computed_torque, method, tmp_path):
+    # dobc_step = the registry's update under the last u it returned (0 after init), then
+    # u = alpha(x, r) + beta w_hat at the new sample (beta = -I: u = alpha - w_hat); control()
+    # gives the same u from w_hat
+    d = computed_torque
+    for name, text in cgen.generate_files(d, method).items():
+        (tmp_path / name).write_text(text)
+    (tmp_path / "ct.c").write_text(CT_DRIVER)
+    _run([GCC, "-std=c99", *FLAGS, "-I", tmp_path, tmp_path / f"{N}_dobc.c", tmp_path / "ct.c",
+          "-o", tmp_path / "ct", "-lm"])
+    w_next, p_of = _numeric(d, method)
+    params = dict(zip(d.param_symbols, d.default_params()))
+    law = sp.lambdify([*d.system.states, *d.system.references, *d.w_hat_symbol],
+                      [e.xreplace(params) for e in d.control], "numpy")
+    rng = np.random.default_rng(8)
+    limit = vector_step_limit(d, discrete.discretization(method)) or 0.02
+    xs = [rng.uniform([-1, -1, -2, -2], [1, 1, 2, 2]) for _ in range(4)]
+    rows = [[*xs[k + 1], *rng.uniform(-1, 1, 2), rng.uniform(0.2, 0.9) * limit]
+            for k in range(3)]
+    got = steps(tmp_path / "ct", xs[0], rows)
+    z, u = -p_of(xs[0]), np.zeros(2)
+    for k, row in enumerate(rows):
+        w = w_next(*row[:4], *xs[k], *z, *u, row[6])
+        u = np.array(law(*row[:4], *row[4:6], *w), float)
+        assert got[k][0] == 0
+        assert np.allclose(got[k][1:3], w, rtol=1e-10, atol=1e-10)
+        assert np.allclose(got[k][3:5], u, rtol=1e-10, atol=1e-9)
+        assert np.allclose(got[k][5:7], got[k][3:5], rtol=1e-14, atol=1e-12)
+        z = w - p_of(row[:4])

@@ -127,7 +127,8 @@ class VectorBuilder(Builder):
     """The DAG of one function of a vector design: the parameters and P0's entries as leaves,
     z, u and ŵ as vectors of nodes."""
 
-    def __init__(self, design, names: CNames, exprs) -> None:     # noqa: super() is scalar
+    def __init__(self, design, names: CNames, exprs, locals_: bool = True) -> None:
+        # not super().__init__: the scalar Builder's parameters end with the one p0
         self.design = design
         self.names = names
         self.exprs = exprs
@@ -135,10 +136,12 @@ class VectorBuilder(Builder):
         self.dag = Dag()
         system = design.system
         nx, nr = len(system.states), len(system.references)
-        self.params = {sym: self.dag.leaf(f"p->{names.fields[sym]}", names.locals[sym],
-                                          nx + nr + i)
+        # without ``locals_`` the leaves are read in place (a block after another one)
+        self.params = {sym: self.dag.leaf(f"p->{names.fields[sym]}",
+                                          names.locals[sym] if locals_ else None, nx + nr + i)
                        for i, sym in enumerate(design.param_symbols)}
-        self.refs = {sym: self.dag.leaf(f"r[{i}]", names.locals[sym], nx + i)
+        self.refs = {sym: self.dag.leaf(f"r[{i}]", names.locals[sym] if locals_ else None,
+                                        nx + i)
                      for i, sym in enumerate(system.references)}
 
     def instantiate(self, key: str, xs: Sequence[int], z: Sequence[int] | None = None,
@@ -172,13 +175,14 @@ class VectorAssembly:
                       | FIXED_NAMES | VECTOR_NAMES | set(names.locals.values()))
         self.limit = vector_step_limit(design, self.method)
 
-    def builder(self) -> VectorBuilder:
-        return VectorBuilder(self.design, self.names, self.exprs)
+    def builder(self, locals_: bool = True) -> VectorBuilder:
+        return VectorBuilder(self.design, self.names, self.exprs, locals_)
 
-    def emit(self, b: Builder, outputs: list[Output], named=()):
+    def emit(self, b: Builder, outputs: list[Output], named=(), taken=frozenset()):
         cfg = self.config
-        return emit(b.dag, outputs, list(named), self.taken, inline_limit=cfg.inline_limit,
-                    expressions=EXPRESSIONS, width=cfg.comment_width)
+        return emit(b.dag, outputs, list(named), self.taken | taken,
+                    inline_limit=cfg.inline_limit, expressions=EXPRESSIONS,
+                    width=cfg.comment_width)
 
     def macro(self, what: str) -> str:
         return f"{self.design.system.name}_{what}"

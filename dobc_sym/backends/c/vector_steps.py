@@ -3,6 +3,7 @@ sampled functions of each kind of discretization (lowpass: the assembled q×q sy
 solve; Runge-Kutta: the rate kept from the previous sample and the tableau's stages)."""
 from __future__ import annotations
 
+import re
 from fractions import Fraction
 
 from ...codegen.cprint import Output
@@ -84,18 +85,17 @@ def _u_input(asm, b, step: bool) -> list[int]:
     return [b.leaf(f"s->u[{k}]" if step else f"u_prev[{k}]") for k in range(asm.m)]
 
 
-def _control_block(asm, w_leaves: str, step: bool):
-    """The law u = alpha + beta w_hat at the new sample, after the solve (leaves without
-    locals: the first block declared them)."""
-    b = asm.builder()
-    b.params = {s: b.dag.leaf(f"p->{asm.names.fields[s]}") for s in asm.design.param_symbols}
-    b.refs = {s: b.dag.leaf(f"r[{i}]") for i, s in enumerate(asm.design.system.references)}
+def _control_block(asm, w_leaves: str, first):
+    """The law u = alpha + beta w_hat at the new sample, after the solve: its leaves are read
+    in place and its temporaries avoid the names of the ``first`` block."""
+    b = asm.builder(locals_=False)
     xs = b.states(local=False)
     w = [b.leaf(f"{w_leaves}[{i}]") for i in range(asm.q)]
     uc = b.vector("control", asm.m, xs, w_hat=w)
+    declared = set(re.findall(r"\bconst double (\w+) =", "\n".join(first.lines)))
     return asm.emit(b, [Output(f"u_new[{k}] = {{}};", e, None if k else
                                "u = alpha(x, r) + beta(x) w_hat at the new sample")
-                        for k, e in enumerate(uc)])
+                        for k, e in enumerate(uc)], taken=frozenset(declared))
 
 
 # ============================================================================ low-pass
@@ -180,7 +180,7 @@ def _lowpass_step(asm: VectorAssembly, step: bool) -> CFunction:
                ("drift_u_new", f"{name}_NW*{name}_NU")]
     stores = []
     if step:
-        ctl = _control_block(asm, "w_new", step)
+        ctl = _control_block(asm, "w_new", blk)
         arrays.append(("u_new", ("NU",)))
         solve += ctl.lines
         ops += ctl.ops
