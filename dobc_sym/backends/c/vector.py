@@ -9,9 +9,9 @@ sampled functions follow the registry's vector updates (:mod:`dobc_sym.design.di
   φ(x_prev) − dt·(L(x_prev) + L(x))/2) into stack arrays and solves it by Gaussian elimination
   with partial pivoting (:data:`SOLVE`); a zero or non-finite pivot returns NAME_ERANGE with
   nothing stored.  The state keeps ŵ, φ, D and L (split in the inputs) at the last sample.
-* Runge-Kutta (euler, rk4): the state keeps z and the rate at the last sample, affine in z and
-  u: ż = rate_z·z + rate_0 + rate_u·(u_applied − s->u); stages after the first evaluate ż at
-  x interpolated linearly.  NAME_WSTEP: dt at or past the certified limit r·2λ0/ν².
+* Runge-Kutta (euler, rk4): the state keeps z and the rate at the last sample and that z,
+  affine in the input: ż = rate_0 + rate_u·(u_applied − s->u); stages after the first
+  evaluate ż at x interpolated linearly.  NAME_WSTEP: dt at or past the certified limit r·2λ0/ν².
 
 The new values are computed into locals and local arrays, checked finite, and only then stored.
 """

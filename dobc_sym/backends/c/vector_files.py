@@ -33,15 +33,14 @@ def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
         expected = method.state
     else:
         rows = [("z", f"double z[{nw}];", "observer state z at the last sample"),
-                ("rate_z", f"double rate_z[{nw}][{nw}];",
-                 "dz/dt over the interval after the last sample:"),
                 ("rate_0", f"double rate_0[{nw}];",
-                 "  rate_z z + rate_0 + rate_u (u_applied - u)"),
+                 "dz/dt at the last sample and z: rate_0 + rate_u (u_applied - u)"),
                 ("rate_u", f"double rate_u[{nw}][{nu}];", ""),
                 ("u", f"double u[{nu}];", u_text),
                 ("x", f"double x[{nx}];", "the last sample")]
-        # the scalar keeps |p0 n| for its WSTEP test; the vector test is a constant
-        expected = tuple(f for f in method.state if f != "lam")
+        # the scalar keeps |p0 n| for its WSTEP test (the vector test is a constant) and the
+        # rate's z coefficient (dobc_step folds its law into it); z is known at the sample here
+        expected = tuple(f for f in method.state if f not in ("lam", "rate_z"))
     if tuple(f for f, _, _ in rows) != expected:
         raise AssertionError(f"NAME_state of {method.name} does not hold {expected}")
     width = max(len(d) for _, d, _ in rows) + 2

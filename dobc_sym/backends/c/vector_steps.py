@@ -197,35 +197,30 @@ def _lowpass_step(asm: VectorAssembly, step: bool) -> CFunction:
 
 # ============================================================================ Runge-Kutta
 
-def _rates(asm, b, xs):
-    """(rate_z[i][j], rate_0 free of u, rate_u[i][k]) of z_dot at ``xs``."""
+def _rates(asm, b, xs, z):
+    """(rate_0[i], rate_u[i][k]): z_dot at ``xs`` and the new z, split in the inputs (z is
+    known at the sample; only the input over the next interval is not)."""
     d = b.dag
-    Z = [d.unknown(f"z{j}") for j in range(asm.q)]
     U = [d.unknown(f"u{k}") for k in range(asm.m)]
-    rz, r0, ru = [], [], []
-    for i in range(asm.q):
-        root = b.instantiate(f"z_dot.{i}", xs, z=Z, u=U)
-        root, cz = _split_inputs(asm, b, root, Z)
-        root, cu = _split_inputs(asm, b, root, U)
-        rz.append(cz)
-        r0.append(root)
-        ru.append(cu)
-    return rz, r0, ru
+    parts = [_split_inputs(asm, b, b.instantiate(f"z_dot.{i}", xs, z=z, u=U), U)
+             for i in range(asm.q)]
+    return [p[0] for p in parts], [p[1] for p in parts]
 
 
 def _rk_init(asm: VectorAssembly) -> CFunction:
-    """z = -p(x0), so that w_hat = 0; the rate at x0 with u = 0 over the first interval."""
+    """z = -p(x0), so that w_hat = 0; the rate at x0 and that z, with u = 0 over the first
+    interval."""
     q, m = asm.q, asm.m
     b = asm.builder()
     d = b.dag
     xs = b.states("x0")
-    rz, r0, ru = _rates(asm, b, xs)
-    outs = [Output(f"s->z[{i}] = {{}};", d.scale(b.instantiate(f"p.{i}", xs), -1.0),
-                   None if i else "w_hat = z + p(x0) = 0: z = -p(x0)") for i in range(q)]
-    outs += [Output(f"s->rate_z[{i}][{j}] = {{}};", rz[i][j], None if i or j else
-                    "the rate at x0: z_dot = rate_z z + rate_0 + rate_u (u - s->u), s->u = 0")
-             for i in range(q) for j in range(q)]
-    outs += [Output(f"s->rate_0[{i}] = {{}};", r0[i]) for i in range(q)]
+    z0 = [d.scale(b.instantiate(f"p.{i}", xs), -1.0) for i in range(q)]
+    r0, ru = _rates(asm, b, xs, z0)
+    outs = [Output(f"s->z[{i}] = {{}};", z0[i], None if i else "w_hat = z + p(x0) = 0: "
+                   "z = -p(x0)") for i in range(q)]
+    outs += [Output(f"s->rate_0[{i}] = {{}};", r0[i], None if i else
+                    "the rate at x0 and z: z_dot = rate_0 + rate_u (u - s->u), s->u = 0")
+             for i in range(q)]
     outs += [Output(f"s->rate_u[{i}][{k}] = {{}};", ru[i][k]) for i in range(q)
              for k in range(m)]
     outs += [Output(f"s->u[{k}] = {{}};", d.const(0.0)) for k in range(m)]
@@ -252,8 +247,7 @@ def _rk_z_new(asm, b, xs, z, dt, u_in, step: bool) -> list[int]:
     tab = asm.method.tableau
     k1 = []
     for i in range(q):
-        terms = [d.times(b.leaf(f"s->rate_z[{i}][{j}]"), z[j]) for j in range(q)]
-        terms.append(b.leaf(f"s->rate_0[{i}]"))
+        terms = [b.leaf(f"s->rate_0[{i}]")]
         if not step:
             terms += [d.times(b.leaf(f"s->rate_u[{i}][{k}]"),
                               d.sub(u_in[k], b.leaf(f"s->u[{k}]"))) for k in range(m)]
@@ -286,23 +280,21 @@ def _rk_step(asm: VectorAssembly, step: bool) -> CFunction:
     w_new = [d.add(zn, b.instantiate(f"p.{i}", xs)) for i, zn in enumerate(z_new)]
     u_next = ([b.instantiate(f"control.{k}", xs, w_hat=w_new) for k in range(m)] if step
               else [b.leaf(f"s->u[{k}]") for k in range(m)])
-    rz, r0, ru = _rates(asm, b, xs)
+    r0, ru = _rates(asm, b, xs, z_new)
     r0 = [d.add(r0[i], *(d.times(ru[i][k], u_next[k]) for k in range(m))) for i in range(q)]
     outs = [Output(f"z_new[{i}] = {{}};", z_new[i], None if i else
                    f"{asm.method.title} on z_dot, x linear between the samples, the input held; "
                    "stage 1 from the previous sample's rate (kept in s)") for i in range(q)]
     outs += [Output(f"w_new[{i}] = {{}};", w_new[i], None if i else W_COMMENT)
              for i in range(q)]
-    outs += [Output(f"rate_z_new[{i}][{j}] = {{}};", rz[i][j], None if i or j else
-                    "the rate over the next interval: z_dot = rate_z z + rate_0 + rate_u "
-                    "(u_applied - s->u)") for i in range(q) for j in range(q)]
-    outs += [Output(f"rate_0_new[{i}] = {{}};", r0[i]) for i in range(q)]
+    outs += [Output(f"rate_0_new[{i}] = {{}};", r0[i], None if i else
+                    "the rate at this sample and z for the next interval: z_dot = rate_0 + "
+                    "rate_u (u_applied - s->u)") for i in range(q)]
     outs += [Output(f"rate_u_new[{i}][{k}] = {{}};", ru[i][k]) for i in range(q)
              for k in range(m)]
-    arrays = [("z_new", ("NW",)), ("w_new", ("NW",)), ("rate_z_new", ("NW", "NW")),
-              ("rate_0_new", ("NW",)), ("rate_u_new", ("NW", "NU"))]
-    checked = [("z_new", f"{name}_NW"), ("w_new", f"{name}_NW"),
-               ("rate_z_new", f"{name}_NW*{name}_NW"), ("rate_0_new", f"{name}_NW"),
+    arrays = [("z_new", ("NW",)), ("w_new", ("NW",)), ("rate_0_new", ("NW",)),
+              ("rate_u_new", ("NW", "NU"))]
+    checked = [("z_new", f"{name}_NW"), ("w_new", f"{name}_NW"), ("rate_0_new", f"{name}_NW"),
                ("rate_u_new", f"{name}_NW*{name}_NU")]
     extra = []
     if step:
@@ -313,8 +305,7 @@ def _rk_step(asm: VectorAssembly, step: bool) -> CFunction:
         extra = copy("s->u", "u_new", f"{name}_NU") + copy("u", "u_new", f"{name}_NU")
     blk = asm.emit(b, outs)
     nw, nu = f"{name}_NW", f"{name}_NU"
-    stores = (copy("s->z", "z_new", nw) + copy("s->rate_z", "rate_z_new", nw, nw)
-              + copy("s->rate_0", "rate_0_new", nw) + copy("s->rate_u", "rate_u_new", nw, nu)
+    stores = (copy("s->z", "z_new", nw) + copy("s->rate_0", "rate_0_new", nw) + copy("s->rate_u", "rate_u_new", nw, nu)
               + copy("s->x", "x", f"{name}_NX") + extra + copy("w_hat", "w_new", nw))
     blk.lines = _decl(asm, arrays) + blk.lines
     return asm.sampled(blk, step, [], stores, 0, checked)
