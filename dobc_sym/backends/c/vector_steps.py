@@ -4,11 +4,11 @@ solve; Runge-Kutta: the rate kept from the previous sample and the tableau's sta
 from __future__ import annotations
 
 import re
-from fractions import Fraction
 
 from ...codegen.cprint import Output
 from ...design import discrete
 from .assembly import CFunction
+from .steps import _at  # x(t_prev + c dt), x linear: the scalar target's
 from .vector import SOLVE, VectorAssembly, copy, solve_ops
 
 P_COMMENT = "p(x) = P0 L_f^(rho-1) h(x) at the new sample"
@@ -227,17 +227,6 @@ def _rk_init(asm: VectorAssembly) -> CFunction:
     outs += [Output(f"s->x[{i}] = {{}};", x) for i, x in enumerate(xs)]
     blk = asm.emit(b, outs)
     return CFunction(blk.lines, blk.ops)
-
-
-def _at(b, previous, new, c: Fraction):
-    d = b.dag
-    if c == 0:
-        return previous
-    if c == 1:
-        return new
-    if c == Fraction(1, 2):
-        return [d.scale(d.add(a, n), 0.5) for a, n in zip(previous, new)]
-    return [d.lin([(a, float(1 - c)), (n, float(c))]) for a, n in zip(previous, new)]
 
 
 def _rk_z_new(asm, b, xs, z, dt, u_in, step: bool) -> list[int]:
