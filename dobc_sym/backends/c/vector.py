@@ -22,7 +22,6 @@ from typing import Sequence
 from ...cnames import MATH_H, RESERVED, c_identifiers
 from ...codegen.cprint import Output, c_number, comment, emit
 from ...codegen.ir import Dag
-from ...design import discrete
 from ...design.discrete_vector import drift_derivatives, vector_step_limit
 from ...symbolic.graph import Graph
 from .assembly import (EXPRESSIONS, FIXED_NAMES, CFunction, CNames, Builder, condition,
@@ -278,7 +277,3 @@ def copy(dst: str, src: str, size: str, cols: str | None = None) -> list[str]:
     return [f"    for (int i = 0; i < {size}; ++i) {{",
             f"        for (int j = 0; j < {cols}; ++j) {{",
             f"            {dst}[i][j] = {src}[i][j];", "        }", "    }"]
-
-
-def method_kind(method) -> str:
-    return "lowpass" if method.kind == discrete.LOWPASS else "runge_kutta"
