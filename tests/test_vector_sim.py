@@ -148,8 +148,28 @@ def test_simulate_writes_csv_figure_and_summary(tmp_path, capsys):
 def test_a_vector_model_without_controller_and_the_sampled_simulation(arm, tmp_path, capsys):
     assert main(["simulate", str(EXAMPLES / "vector" / "arm2_torques.toml")]) == 2
     assert "simulation needs a [controller]" in capsys.readouterr().err
-    with pytest.raises(CodegenError, match=r"not supported by the sampled-time simulation"):
-        simulate_sampled(arm, 0.01)
+    observer_only = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "vector" /
+                                                        "arm2_torques.toml"))
+    with pytest.raises(ModelError, match=r"simulation needs a \[controller\]"):
+        simulate_sampled(observer_only, 0.01)
+
+
+def test_the_sampled_vector_loop_with_the_low_pass_at_a_long_period():
+    # computed torque on the arm, the default backward-Euler low-pass at dt = 0.05 s: dt times
+    # the fastest rate (nu ~ 302 1/s) is ~15, seventy times forward Euler's limit 2 lambda0/nu^2
+    # = 1.5e-4 s, yet the low-pass contracts (by 1/(1 + dt lambda0) at least) and the estimate
+    # settles on the 2 N m step of d1 (d2 is 0 up to t = 3 s); the joints stay on their set
+    # points within the transient of the step
+    from dobc_sym.sim.sampled import EulerStepWarning
+    d = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "vector" / "arm2_computed_torque.toml"))
+    run = simulate_sampled(d, 0.05, t_final=3.0)
+    assert run.w_hat.shape == (61, 2) and run.u.shape == (61, 2)
+    assert abs(run.w_hat[-1, 0] - 2.0) < 1e-3 and abs(run.w_hat[-1, 1]) < 1e-3
+    assert np.abs(run.error[-1]).max() < 1e-3 and np.abs(run.error).max() < 0.05
+    limit = 2 * float(d.lambda0) / float(d.rate_max) ** 2
+    with pytest.warns(EulerStepWarning, match=r"forward Euler on the vector observer is "
+                                              r"certified to contract only for dt < 1·2"):
+        simulate_sampled(d, 1.5 * limit, "euler", t_final=20 * limit)
 
 
 def test_monte_carlo_of_a_vector_model(arm):

@@ -9,10 +9,9 @@ import warnings
 import casadi as ca
 import numpy as np
 
-from ..codegen.casadi import Translator, to_casadi
-from ..design.discrete import observer_update, step_limit
+from ..codegen.casadi import Translator, bind_all, plant_rhs, to_casadi
+from ..design.discrete import discretization, observer_update, step_limit
 from ..errors import DerivationError, ModelError
-from ..model.vector import refuse_vector
 from .continuous import Run, _Model
 from .measure import SimulationWarning
 from .scenario import DEFAULT_MAX_SAMPLES, T, Scenario, check_size, scenario_for
@@ -31,14 +30,14 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
     sample: u_k = α(x_k, r_k) + β(x_k)·ŵ_k with ``feedback``, else α alone (the observer then
     runs open loop).  ``params`` replaces the design's parameter vector (p0 last).  A run of
     more than ``max_samples`` samples (at ``dt``, or at the scenario's output dt) is refused."""
-    refuse_vector(design.system, "the sampled-time simulation (continuous-time simulate() "
-                  "takes them)")
     scenario = scenario_for(design, scenario, overrides)
     if not dt > 0:
         raise ModelError(f"dt must be positive, not {dt}")
     check_size(scenario, max_samples, dt=dt)
     check_size(scenario, max_samples)
     p = np.asarray(design.default_params() if params is None else params, dtype=float)
+    if getattr(design.system, "is_vector", False):
+        return _vector(design, dt, method, scenario, feedback, p)
     c = step_limit("euler")
     limit = c / (abs(p[-1]) * float(design.n_max))
     if method == "euler" and dt >= limit:
@@ -98,4 +97,79 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
     out = model.outputs["dobc"].map(ts.size)(ts.reshape(1, -1), X.T, Z.reshape(1, -1),
                                              np.tile(P2.reshape(-1, 1), (1, ts.size)))
     err = np.array(out[3]).ravel()
+    return Run(t=ts, x=X, z=Z, w=W, w_hat=WH, u=U, error=err)
+
+
+def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
+            p: np.ndarray) -> Run:
+    """:func:`simulate_sampled` for a vector design (#14): z, ŵ, w of size q, u of size m, the
+    registry's vector update (lowpass: (I + dt·P0·D̄) ŵ_next = rhs solved at each sample)."""
+    from ..design.discrete_vector import vector_step_limit
+    entry = discretization(method)
+    limit = vector_step_limit(design, entry)
+    if limit is not None and dt >= limit:
+        warnings.warn(f"{entry.title} on the vector observer is certified to contract only for "
+                      f"dt < {entry.disc_radius:g}·2·lambda0/nu^2 = {limit:.6g}; dt = {dt:g}",
+                      EulerStepWarning, stacklevel=3)
+    model = _Model(design, scenario)      # checks the controller and x0
+    sys_, sig = design.system, model.sig
+    upd = observer_update(design, method)
+    nx, q, m = len(sys_.states), sig.q, sig.m
+    xs, xp = ca.SX.sym("x", nx), ca.SX.sym("x_prev", nx)
+    z, u, h = ca.SX.sym("z", q), ca.SX.sym("u", m), ca.SX.sym("dt")
+    pc = ca.SX.sym("p", p.size)
+    tr = Translator({**dict(zip(sys_.states, ca.vertsplit(xs))),
+                     **dict(zip(upd.previous, ca.vertsplit(xp))),
+                     **dict(zip(design.param_symbols, ca.vertsplit(pc))),
+                     **dict(zip(sig.z, ca.vertsplit(z))), upd.dt: h})
+    bind_all(tr, sig.inputs, u)
+    if upd.matrix is not None:           # lowpass: solve (I + dt M) w_hat_next = rhs
+        A = ca.vertcat(*[ca.horzcat(*[tr(upd.matrix[i, j]) for j in range(q)])
+                         for i in range(q)])
+        w_next = ca.solve(A, tr.vector(tuple(upd.rhs), "the low-pass right-hand side"))
+        z_next = w_next - tr.vector(tuple(design.p), "p")
+    else:
+        z_next = tr.vector(upd.z_next, "z_next")
+    step = ca.Function("step", [xp, xs, z, u, h, pc], [z_next])
+    fns = to_casadi(design)
+    law, estimate = fns["control"], fns["disturbance_estimate"]
+    n_par = len(sys_.parameters)
+    tau, t0 = ca.SX.sym("tau"), ca.SX.sym("t0")
+    tp = Translator({**dict(zip(sys_.states, ca.vertsplit(xs))),
+                     **dict(zip(sys_.parameters, ca.vertsplit(pc)[:n_par]))})
+    w_of_t = model.w_fn(t0 + tau, pc)
+    dae = {"x": xs, "p": ca.vertcat(u, t0, pc), "t": tau,
+           "ode": plant_rhs(tp, sys_, sig, u, w_of_t)}
+    plant = ca.integrator("plant_step", "cvodes", dae, 0.0, dt,
+                          {"reltol": scenario.rtol, "abstol": scenario.atol,
+                           "disable_internal_warnings": True, "show_eval_warnings": False})
+    tr_ref = Translator({T: t0, **dict(zip(sys_.parameters, ca.vertsplit(pc)[:n_par]))})
+    ref_fn = ca.Function("r", [t0, pc], [ca.vertcat(*[tr_ref(r) for r in scenario.references])
+                                         if scenario.references else ca.SX(0, 1)])
+    steps = max(1, int(round(scenario.t_final / dt)))
+    ts = np.arange(steps + 1) * dt
+    X, Z, WH = np.zeros((steps + 1, nx)), np.zeros((steps + 1, q)), np.zeros((steps + 1, q))
+    W, U = np.zeros((steps + 1, q)), np.zeros((steps + 1, m))
+    x = np.asarray(scenario.x0, float)
+    zk = -np.array(estimate(x, np.zeros(q), p)).ravel()
+    for k in range(steps + 1):
+        X[k], Z[k] = x, zk
+        WH[k] = np.array(estimate(x, zk, p)).ravel()
+        W[k] = np.array(model.w_fn(ts[k], p)).ravel()
+        r = np.array(ref_fn(ts[k], p)).ravel()
+        U[k] = np.array(law(x, WH[k] if feedback else np.zeros(q), r, p)).ravel()
+        if k == steps:
+            break
+        try:
+            x_new = plant(x0=x, p=np.concatenate([U[k], [ts[k]], p]))["xf"].full().ravel()
+        except RuntimeError:
+            raise DerivationError(f"the plant diverged at t = {ts[k]:g}") from None
+        zk = np.array(step(x, x_new, zk, U[k], dt, p)).ravel()
+        x = x_new
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(zk))):
+            raise DerivationError(f"the sampled loop diverged at t = {ts[k + 1]:g}")
+    P2 = np.concatenate([p[:n_par], p])
+    out = model.outputs["dobc"].map(ts.size)(ts.reshape(1, -1), X.T, Z.T,
+                                             np.tile(P2.reshape(-1, 1), (1, ts.size)))
+    err = np.array(out[3]).T
     return Run(t=ts, x=X, z=Z, w=W, w_hat=WH, u=U, error=err)
