@@ -16,7 +16,7 @@ import dobc_sym
 from conftest import EXAMPLES
 from dobc_sym.cli import main
 from dobc_sym.codegen.casadi import to_casadi
-from dobc_sym.errors import CodegenError, ModelError
+from dobc_sym.errors import ModelError
 from dobc_sym.sim.continuous import simulate
 from dobc_sym.sim.sampled import simulate_sampled
 from dobc_sym.sim.scenario import Disturbance, scenario_for
