@@ -304,10 +304,6 @@ def test_vector_model_errors(write_model):
 def test_writing_and_saving_refuse_vector_models(arm, tmp_path):
     assert arm.system._repr_html_() is None and arm.system._repr_latex_() is None
     assert repr(arm).startswith("VectorDerivation(name='arm2_torques', relative_degree=[2, 2]")
-    with pytest.raises(dobc_sym.CodegenError, match="not supported by saved designs yet"):
-        arm.save(tmp_path / "arm.design")
-    with pytest.raises(ModelError, match="not supported by saved designs yet"):
-        dobc_sym.load_design(ARM, tmp_path / "arm.design")
 
 
 def test_bandwidth_designs_p0_at_the_nominal_point(write_model):
@@ -351,3 +347,21 @@ def test_error_bound_designs_p0_for_the_arm(write_model):
     assert float(d.p0[0, 0] / d.p0[1, 1]) == pytest.approx(8, rel=1e-12)
     with pytest.raises(ModelError, match="error_bound chooses P0 from disturbance_rate"):
         dobc_sym.load_model(write_model(text.replace("disturbance_rate = 2.0", ""), "no.toml"))
+
+
+def test_a_vector_design_is_saved_and_loaded_without_deriving(tmp_path):
+    # the arm with computed torque: every part (chains, D, P0, lambda0, l, the controller with A,
+    # its certificate, the coefficients, alpha, beta and u) read back equal, and the C generated
+    # from the loaded design is byte for byte the C of the derived one
+    model = EXAMPLES / "vector" / "arm2_computed_torque.toml"
+    d = dobc_sym.derive(dobc_sym.load_model(model))
+    d.save(tmp_path / "arm.design")
+    again = dobc_sym.load_design(model, tmp_path / "arm.design")
+    assert again.to_json() == d.to_json()
+    assert again.control == d.control and again.input_gain == d.input_gain
+    assert dobc_sym.generate(again, "c") == dobc_sym.generate(d, "c")
+    text = (tmp_path / "arm.design").read_text()
+    bad = text.replace('"chains":[', '"chains":[{"rho":1},', 1)
+    (tmp_path / "bad.design").write_text(bad)
+    with pytest.raises(ModelError, match=r"design.chains: must have the keys"):
+        dobc_sym.load_design(model, tmp_path / "bad.design")

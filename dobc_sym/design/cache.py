@@ -43,12 +43,14 @@ from ..functions import BY_CLASS, FUNCTIONS
 from ..model.parse import parse_expression
 from ..model.system import ControlAffineSystem
 from ..model.toml import load_model
-from ..model.vector import refuse_vector
 from ..output import write_files
 from ..symbolic.graph import fold
 from .control import Controller, InputDegree, Matching
 from .derivation import Derivation
 from .observer import P0, W_HAT, Z, NBounds, Observer, RelativeDegree
+from .vector import (VectorDerivation, VectorMatching, estimate_symbols, gain_symbols,
+                     state_symbols)
+from .vector_control import VectorController
 
 FORMAT = "dobc-sym design cache"
 VERSION = 1
@@ -74,6 +76,23 @@ TOP: Mapping[str, str] = {"chain": "part", "bounds": "part", "p0": "expr", "p0_s
                           "estimator": "part", "matching": "part", "controller": "part",
                           "estimation_error_bound": "expr?", "warnings": "strs"}
 
+#: a vector design's parts (#14): matrices are lists of rows of node numbers
+VECTOR_PARTS: Mapping[str, tuple[type, Mapping[str, str]]] = {
+    "chains": (RelativeDegree, {"rho": "int", "lie_derivatives": "exprs", "n": "exprs"}),
+    "matching": (VectorMatching, {"matched": "bool", "g0": "matrix?", "reason": "str"}),
+    "controller": (VectorController, {
+        "input_degrees": "ints?", "decoupling": "matrix?", "decoupling_method": "str?",
+        "coefficients": "rows?", "alpha": "exprs?", "beta": "matrix?", "beta_kind": "str",
+        "beta_reason": "str", "control": "exprs?", "zero_dynamics": "data?",
+        "warnings": "strs"}),
+}
+#: a VectorDerivation's own fields (its symbols follow from q; disturbance_rate is the system's)
+VECTOR_TOP: Mapping[str, str] = {
+    "chains": "parts", "n": "matrix", "p0": "matrix", "lambda0": "expr", "lambda0_method": "str",
+    "rate_max": "expr", "p": "exprs", "l": "matrix", "z_dot": "exprs", "w_hat": "exprs",
+    "matching": "part", "controller": "part", "estimation_error_bound": "expr?",
+    "warnings": "strs"}
+
 
 def model_sha256(system: ControlAffineSystem) -> str:
     """The SHA-256 a cache is keyed by: of the model file's bytes, or of ``system.to_toml()``."""
@@ -83,8 +102,17 @@ def model_sha256(system: ControlAffineSystem) -> str:
 
 
 def _names(system: ControlAffineSystem, design_symbols) -> dict[str, sp.Symbol]:
-    return {s.name: s for s in (*system.states, *system.parameters, system.input,
-                                system.disturbance, *system.references, *design_symbols)}
+    return {s.name: s for s in (*system.states, *system.parameters, *system.inputs,
+                                *system.disturbances, *system.references, *design_symbols)}
+
+
+def _vector_symbols(q: int) -> tuple:
+    """A vector design's own symbols: P0's entries, z_1..z_q, w_hat_1..w_hat_q."""
+    return (*gain_symbols(q), *state_symbols(q), *estimate_symbols(q))
+
+
+def _schema(vector: bool):
+    return (VECTOR_PARTS, VECTOR_TOP) if vector else (PARTS, TOP)
 
 
 # --------------------------------------------------------------------------- writing
@@ -92,8 +120,8 @@ def _names(system: ControlAffineSystem, design_symbols) -> dict[str, sp.Symbol]:
 class _Encoder:
     """The node table of the expressions, one entry per distinct node (memoised by identity)."""
 
-    def __init__(self, names: Mapping[str, sp.Symbol]):
-        self.names = names
+    def __init__(self, names: Mapping[str, sp.Symbol], parts=PARTS):
+        self.names, self.parts = names, parts
         self.nodes: list = []
         self.memo: dict = {}
 
@@ -149,18 +177,29 @@ def _encode(value: Any, kind: str, enc: _Encoder, where: str) -> Any:
     if kind == "exprs":
         return [enc.expr(e, f"{where}[{i}]") for i, e in enumerate(value)]
     if kind == "part":
-        cls, fields = PARTS[where.rsplit(".", 1)[-1]]
+        cls, fields = enc.parts[where.rsplit(".", 1)[-1]]
         return {k: _encode(getattr(value, k), kk, enc, f"{where}.{k}") for k, kk in fields.items()}
-    if kind == "strs":
+    if kind == "parts":
+        return [_encode(v, "part", enc, where) for v in value]
+    if kind == "matrix":
+        return [[enc.expr(value[i, j], f"{where}[{i}][{j}]") for j in range(value.cols)]
+                for i in range(value.rows)]
+    if kind == "rows":
+        return [[enc.expr(e, f"{where}[{i}][{j}]") for j, e in enumerate(row)]
+                for i, row in enumerate(value)]
+    if kind in ("strs", "ints"):
         return list(value)
     return value  # int, bool, str, data: JSON as they are
 
 
 def to_cache(design: Derivation) -> str:
     """The cache text of ``design`` (see the module docstring)."""
-    enc = _Encoder(_names(design.system, (design.p0_symbol, design.z_symbol,
-                                          design.w_hat_symbol)))
-    body = {k: _encode(getattr(design, k), kind, enc, f"design.{k}") for k, kind in TOP.items()}
+    vector = isinstance(design, VectorDerivation)
+    parts, top = _schema(vector)
+    symbols = (_vector_symbols(len(design.z_symbol)) if vector else
+               (design.p0_symbol, design.z_symbol, design.w_hat_symbol))
+    enc = _Encoder(_names(design.system, symbols), parts)
+    body = {k: _encode(getattr(design, k), kind, enc, f"design.{k}") for k, kind in top.items()}
     doc = {"format": FORMAT, "version": VERSION, "dobc_sym": __version__,
            "model": design.system.name, "model_sha256": model_sha256(design.system),
            "nodes": enc.nodes, "design": body}
@@ -179,8 +218,8 @@ def _fail(message: str, source: str | None, where: str | None = None) -> ModelEr
 
 
 class _Decoder:
-    def __init__(self, names: Mapping[str, sp.Symbol], source: str | None):
-        self.names, self.source = names, source
+    def __init__(self, names: Mapping[str, sp.Symbol], source: str | None, parts=PARTS):
+        self.names, self.source, self.parts = names, source, parts
         self.nodes: list[sp.Expr] = []
 
     def read(self, raw: Any) -> None:
@@ -245,10 +284,21 @@ _CHECKS: Mapping[str, tuple[Callable[[Any], bool], str]] = {
     "strs": (lambda v: isinstance(v, list) and all(isinstance(s, str) for s in v),
              "a list of strings"),
     "exprs": (lambda v: isinstance(v, list), "a list of node numbers"),
+    "ints": (lambda v: isinstance(v, list) and all(isinstance(i, int) and not isinstance(i, bool)
+                                                   for i in v), "a list of integers"),
+    "matrix": (lambda v: _rows(v) and len({len(r) for r in v}) == 1,
+               "a non-empty list of rows of node numbers, all of one length"),
+    "rows": (lambda v: _rows(v), "a non-empty list of lists of node numbers"),
     "part": (lambda v: isinstance(v, dict), "an object"),
+    "parts": (lambda v: isinstance(v, list) and v and all(isinstance(p, dict) for p in v),
+              "a non-empty list of objects"),
     "data": (lambda v: _zero_dynamics(v), "the zero dynamics' object (equilibrium, input, computed, "
              "eigenvalues, stable, reason)"),
 }
+
+
+def _rows(v: Any) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(r, list) and r for r in v)
 
 
 def _numbers(v: Any) -> bool:
@@ -262,7 +312,8 @@ def _zero_dynamics(v: Any) -> bool:
                                                  "eigenvalues", "stable", "reason"}:
         return False
     return (isinstance(v.get("computed"), bool) and _numbers(v.get("equilibrium", []))
-            and (v.get("input") is None or _numbers([v["input"]]))
+            and (v.get("input") is None or _numbers(v["input"] if isinstance(v["input"], list)
+                                                    else [v["input"]]))
             and all(_numbers(e) and len(e) == 2 for e in v.get("eigenvalues", []))
             and isinstance(v.get("stable", False), bool) and isinstance(v.get("reason", ""), str))
 
@@ -276,10 +327,18 @@ def _decode(raw: Any, kind: str, dec: _Decoder, where: str) -> Any:
         raise _fail(f"must be {what}", dec.source, where)
     if kind == "exprs":
         return tuple(dec.expr(a, f"{where}[{i}]") for i, a in enumerate(raw))
-    if kind == "strs":
+    if kind in ("strs", "ints"):
         return tuple(raw)
+    if kind == "matrix":
+        return sp.ImmutableMatrix([[dec.expr(a, f"{where}[{i}][{j}]") for j, a in enumerate(r)]
+                                   for i, r in enumerate(raw)])
+    if kind == "rows":
+        return tuple(tuple(dec.expr(a, f"{where}[{i}][{j}]") for j, a in enumerate(r))
+                     for i, r in enumerate(raw))
+    if kind == "parts":
+        return tuple(_decode(p, "part", dec, where) for p in raw)
     if kind == "part":
-        cls, fields = PARTS[where.rsplit(".", 1)[-1]]
+        cls, fields = dec.parts[where.rsplit(".", 1)[-1]]
         if set(raw) != set(fields):
             raise _fail(f"must have the keys {', '.join(fields)}", dec.source, where)
         return cls(**{k: _decode(raw[k], kk, dec, f"{where}.{k}") for k, kk in fields.items()})
@@ -303,13 +362,27 @@ def from_cache(system: ControlAffineSystem, text: str | bytes, *,
     if doc.get("model_sha256") != want:
         raise _fail(f"derived from other model content (SHA-256 {doc.get('model_sha256')!r}; "
                     f"the model's is {want}): derive the design again", source)
-    dec = _Decoder(_names(system, (P0, Z, W_HAT)), source)
+    vector = system.is_vector
+    q = len(system.disturbances)
+    schema, top = _schema(vector)
+    dec = _Decoder(_names(system, _vector_symbols(q) if vector else (P0, Z, W_HAT)), source,
+                   schema)
     dec.read(doc.get("nodes"))
     body = doc.get("design")
-    if not isinstance(body, dict) or set(body) != set(TOP):
-        raise _fail(f"must be an object with the keys {', '.join(TOP)}", source, "design")
-    parts = {k: _decode(body[k], kind, dec, f"design.{k}") for k, kind in TOP.items()}
-    return Derivation(system=system, disturbance_rate=system.disturbance_rate, **parts)
+    if not isinstance(body, dict) or set(body) != set(top):
+        raise _fail(f"must be an object with the keys {', '.join(top)}", source, "design")
+    parts = {k: _decode(body[k], kind, dec, f"design.{k}") for k, kind in top.items()}
+    if not vector:
+        return Derivation(system=system, disturbance_rate=system.disturbance_rate, **parts)
+    shapes = {"n": (q, q), "p0": (q, q), "l": (q, len(system.states))}
+    for key, shape in shapes.items():
+        if parts[key].shape != shape:
+            raise _fail(f"must be a {shape[0]}x{shape[1]} matrix", source, f"design.{key}")
+    for key in ("p", "z_dot", "w_hat", "chains"):
+        if len(parts[key]) != q:
+            raise _fail(f"must have {q} entries, one per disturbance", source, f"design.{key}")
+    return VectorDerivation(system=system, p0_symbol=gain_symbols(q), z_symbol=state_symbols(q),
+                            disturbance_rate=system.disturbance_rate, **parts)
 
 
 def _no_constant(name: str):
@@ -322,7 +395,6 @@ def load_design(model: ControlAffineSystem | str | os.PathLike,
     system or a model file's path), without deriving it again.  A ModelError when the cache was
     written for other model content or by another cache format version: derive it again."""
     system = model if isinstance(model, ControlAffineSystem) else load_model(model)
-    refuse_vector(system, "saved designs", ModelError)
     source = os.fspath(cache)
     try:
         with open(source, "rb") as fh:

@@ -27,8 +27,7 @@ import sympy as sp
 from sympy import S
 
 from ..budget import limited, stage
-from ..errors import CodegenError, DerivationError
-from ..model.vector import unsupported
+from ..errors import DerivationError
 from ..symbolic.eigen import max_norm, min_eigenvalue
 from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
@@ -139,10 +138,14 @@ class VectorDerivation:
                 f"lambda0={float(self.lambda0):.6g}, matched={self.matched})")
 
     def save(self, path) -> None:
-        raise CodegenError(unsupported(self.system, "saved designs"))
+        """Write the design's cache to ``path`` (:mod:`dobc_sym.design.cache`)."""
+        from . import cache  # cache.py builds designs: imported here, not at the top
+        cache.save_design(self, path)
 
     def to_cache(self) -> str:
-        raise CodegenError(unsupported(self.system, "saved designs"))
+        """The design as a cache text, for ``load_design``."""
+        from . import cache
+        return cache.to_cache(self)
 
 
 def derive_vector(system, seconds: float) -> VectorDerivation:
