@@ -48,7 +48,8 @@ class Backend:
 
 #: every target, by its ``--target`` name
 BACKENDS: Mapping[str, Backend] = {b.name: b for b in (
-    Backend("c", "dobc-sym's own C", "dobc_sym.backends.c", options=("discretization",)),
+    Backend("c", "dobc-sym's own C", "dobc_sym.backends.c", options=("discretization",),
+            vectors=True),
     Backend("casadi", "saved CasADi Functions", "dobc_sym.backends.casadi",
             fixed={"target": "casadi"}, vectors=True),
     Backend("casadi-c", "CasADi's generated C", "dobc_sym.backends.casadi",
