@@ -137,6 +137,15 @@ class VectorDerivation:
         return (f"VectorDerivation(name={self.name!r}, relative_degree={self.relative_degree}, "
                 f"lambda0={float(self.lambda0):.6g}, matched={self.matched})")
 
+    # notebook display, as Derivation has (dobc_sym.reporting.display, imported on first use)
+    def _repr_html_(self) -> str:
+        from ..reporting import display
+        return display.derivation_html(self)
+
+    def _repr_latex_(self) -> str:
+        from ..reporting import display
+        return display.derivation_latex(self)
+
     def save(self, path) -> None:
         """Write the design's cache to ``path`` (:mod:`dobc_sym.design.cache`)."""
         from . import cache  # cache.py builds designs: imported here, not at the top
@@ -206,16 +215,21 @@ def _scaled_for_bound(system, P, lam1, method):
                       f"wd/lambda0 <= error_bound = {float(eps):g}")
 
 
+def nominal_point(system) -> dict:
+    """x̄, where bandwidth or error_bound design P0: ``nominal``, else the domain's centre (0 for
+    a state without a domain), exact."""
+    if system.nominal is not None:
+        return dict(zip(system.states, system.nominal))
+    return {x: (sp.Rational(repr(system.domain[x][0])) + sp.Rational(repr(system.domain[x][1])))
+            / 2 if x in system.domain else sp.Integer(0) for x in system.states}
+
+
 def designed_gain(system, D: sp.ImmutableMatrix, lam=None) -> sp.ImmutableMatrix:
     """P0 = λ·D(x̄)⁻¹ for ``bandwidth`` λ (or ``lam``): P0·D(x̄) = λ·I, so the error decays at λ in every
     direction at the nominal point x̄ (``nominal``, default the domain's centre, 0 for a state
     without a domain); rate() then certifies what holds over the whole domain."""
     values = exact_parameter_values(system)
-    if system.nominal is not None:
-        at = dict(zip(system.states, system.nominal))
-    else:
-        at = {x: (sp.Rational(repr(system.domain[x][0])) + sp.Rational(repr(system.domain[x][1])))
-              / 2 if x in system.domain else sp.Integer(0) for x in system.states}
+    at = nominal_point(system)
     with limited("designing P0 from the bandwidth"):
         Dbar = sp.Matrix(D.xreplace({**values, **at}))          # exact numbers
         scale = max((abs(float(e)) for e in Dbar), default=1.0) or 1.0

@@ -5,12 +5,15 @@ document (the templates print both), over a :class:`~dobc_sym.design.vector.Vect
 the model with g1 (n×m) and g2 (n×q), each output's relative degree ρ_j and φ_j, the decoupling
 matrix D(x), P0 (given, or designed from the bandwidth), the certified rate λ0 and the fastest
 rate ν, the observer p, l, ż, ŵ, the bound wd/λ0, matching G0 and β, the controller when the
-design has one, forward Euler's step limit and the warnings.  docs/vector.md states the design.
+design has one, the step limits of the registry's methods and the warnings.  docs/vector.md states the design.
 """
 from __future__ import annotations
 
 import sympy as sp
 
+from ..design.discrete import DISCRETIZATIONS
+from ..design.discrete_vector import vector_step_limit
+from ..design.vector import nominal_point
 from .document import (Document, Item, Section, assemble, disturbance_item, model_data,
                        run_simulation, scenario_items, simulation_figure, zero_dynamics_item)
 from .math import SIZE_LIMIT, over_subexpressions
@@ -88,14 +91,10 @@ def _chain(design, ex) -> Section:
 
 
 def _nominal(s) -> str:
-    """x̄ where bandwidth designed P0: ``nominal``, else the domain's centre (0 outside it)."""
-    if s.nominal is not None:
-        at = [float(v) for v in s.nominal]
-    else:
-        at = [(s.domain[x][0] + s.domain[x][1]) / 2 if x in s.domain else 0.0
-              for x in s.states]
+    """x̄ where bandwidth or error_bound designed P0 (:func:`~dobc_sym.design.vector.nominal_point`)."""
+    at = nominal_point(s)
     where = "nominal" if s.nominal is not None else "the domain's centre"
-    return ", ".join(f"{x.name} = {v:g}" for x, v in zip(s.states, at)) + f" ({where})"
+    return ", ".join(f"{x.name} = {float(v):g}" for x, v in at.items()) + f" ({where})"
 
 
 def _gain(design) -> list:
@@ -200,12 +199,31 @@ def _zero_dynamics(design) -> Item:
 
 
 def _sampled(design) -> Section:
-    step = design.max_euler_step
-    return Section("Sampled-time limits", (
-        Item("max_step.euler", "largest dt, forward Euler", "", sp.Float(step, 6),
-             f"= 2·λ0/ν²: forward Euler on ė = −P0·D·e contracts for dt below it, since "
-             "‖I − dt·P0·D‖² ≤ 1 − 2·dt·λ0 + dt²·ν² (the scalar 2/(|p0|·n_max) when q = 1)"),),
-        "The observer (3) run at a sample time dt.")
+    """The largest dt of each method of the registry that has one (r·2λ0/ν², r the radius of
+    the largest disc D(−r, r) in its stability region), and those stable for every dt."""
+    items = []
+    for method in DISCRETIZATIONS.values():
+        limit = vector_step_limit(design, method)
+        if limit is None:
+            items.append(Item(f"max_step.{method.name}", f"largest dt, {method.title}", "", None,
+                              "none: a contraction for every dt > 0 (‖(I + dt·P0·D̄)⁻¹‖₂ ≤ "
+                              "1/(1 + dt·λ0))"))
+        elif method.disc_radius == 1:
+            items.append(Item(f"max_step.{method.name}", f"largest dt, {method.title}", "",
+                              sp.Float(limit, 6),
+                              "= 2·λ0/ν²: forward Euler on ė = −P0·D·e contracts for dt below "
+                              "it, since ‖I − dt·P0·D‖² ≤ 1 − 2·dt·λ0 + dt²·ν² (the scalar "
+                              "2/(|p0|·n_max) when q = 1)"))
+        else:
+            items.append(Item(f"max_step.{method.name}", f"largest dt, {method.title}", "",
+                              sp.Float(limit, 6),
+                              f"= {method.disc_radius:g}·2·λ0/ν²: the disc D(−r, r), r = "
+                              f"{method.disc_radius:g}, lies in the method's stability region, "
+                              "so by von Neumann's inequality it contracts while ‖I − "
+                              "(dt/r)·P0·D‖ ≤ 1"))
+    return Section("Sampled-time limits", tuple(items),
+                   "The observer (3) run at a sample time dt (docs/vector.md, sampled-time "
+                   "update).")
 
 
 #: the summary a vector run reports: key, label (lists are per output or per disturbance)
