@@ -167,8 +167,7 @@ def test_python_api_takes_matrices_and_a_scalar_stays_scalar():
     assert not one.is_vector and one.input == u1 and one.g1 == (0, 1) and one.h == x1
 
 
-@pytest.mark.parametrize("command", [["generate", "--target", "fmu", "--out", "OUT"],
-                                     ["report", "-o", "OUT.md"]])
+@pytest.mark.parametrize("command", [["report", "-o", "OUT.md"]])
 def test_backends_simulation_and_report_refuse_vector_models(command, tmp_path, capsys):
     # a vector model with a constant D (no certification to wait for): 2 disturbances, 2 inputs
     model = tmp_path / "two.toml"
@@ -181,8 +180,6 @@ def test_backends_simulation_and_report_refuse_vector_models(command, tmp_path, 
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "internal error" not in err
     assert "vector models (2 disturbances, 2 inputs) are not supported by" in err
-    if command[0] == "generate" and "fmu" in command:
-        assert err.endswith("are not supported by the fmu target yet")
 
 
 MISMATCHED = """

@@ -56,7 +56,7 @@ BACKENDS: Mapping[str, Backend] = {b.name: b for b in (
             fixed={"target": "casadi-c"}, vectors=True),
     Backend("fmu", "an FMI 2.0 co-simulation FMU of the C (NAME.fmu, with a binary built here "
             "unless --source-only)", "dobc_sym.backends.fmu",
-            options=("discretization", "source_only")),
+            options=("discretization", "source_only"), vectors=True),
 )}
 
 

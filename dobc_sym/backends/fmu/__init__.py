@@ -6,9 +6,16 @@
   :mod:`.variables`, named as in the model file: the measured states and the references as
   inputs, the control input and ``w_hat`` as outputs, every parameter and p0 as tunable
   parameters with the model's values, and ``status``, ``domain_warning``, ``step_warning``;
+  without a [controller] the applied input is an input and the estimate the only signal
+  output.  A vector model (#14) has the same with one variable per signal: each input by its
+  name (``tau1``, ``tau2``), each estimate named after its disturbance (``d1_hat``,
+  ``d2_hat``: the scalar's ``w_hat`` is the paper's one name, q of them need the model's,
+  and a clash with a model name is an error, as for ``w_hat``), and P0's entries ``p0_11``,
+  ``p0_12``, ... as parameters; the wrapper passes the C's arrays (:mod:`.variables`);
 * ``sources/``: the C target's files (:func:`dobc_sym.backends.c.generate_files`, the same
   bytes as ``--target c``) and ``NAME_fmi2.c`` (``templates/fmu/NAME_fmi2.c.j2``), the FMI
-  functions around ``NAME_dobc_step``, listed in ``<SourceFiles>``;
+  functions around ``NAME_dobc_step`` (``NAME_observer_update`` without a controller), listed
+  in ``<SourceFiles>``;
 * ``binaries/linux64/NAME.so`` (``darwin64``/``.dylib`` on a Mac): built here with the
   system C compiler against FMPy's FMI 2.0 headers, unless ``source_only``; where that is not
   possible (no compiler, no FMPy, a platform FMI 2.0 does not name) a
@@ -36,7 +43,7 @@ from ...errors import CodegenWarning
 from ...provenance import provenance
 from .. import c as c_target
 from . import build
-from .variables import W_HAT, structure, variables
+from .variables import HAT, structure, variables
 
 #: the namespace of the GUIDs (a UUID of its own, so no other tool's names collide)
 NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "urn:dobc-sym:fmu")
@@ -74,25 +81,47 @@ def _experiment(system) -> list[tuple[str, str]]:
     return out if len(out) > 1 else []
 
 
+#: the wrapper's macro prefix of each kind of Real (``VR_X_q1``, ``VR_P_a``, ...)
+PREFIX = {"state": "X", "reference": "R", "input": "U", "estimate": "W", "parameter": "P"}
+
+
+def _macro(v, vector: bool) -> str:
+    """``VR_`` + this of a Real: the scalar FMU's ``U`` and ``W_HAT`` for its one input and
+    estimate, else the kind's prefix and the model's name (a vector model's ``U_tau1``,
+    ``W_d1`` for d1_hat: no two alike, as the names within a kind are distinct)."""
+    if not vector and v.role in ("input", "estimate"):
+        return "U" if v.role == "input" else "W_HAT"
+    name = v.name[:-len(HAT)] if v.role == "estimate" else v.name
+    return f"{PREFIX[v.role]}_{name}"
+
+
+def _sample_code(reals: list[dict], vector: bool, has_ctrl: bool) -> dict:
+    """What sample() in NAME_fmi2.c.j2 differs in: the C arguments of u and w_hat (a scalar's
+    address, a vector's array), the outputs it stores and the inputs it holds for the next
+    interval (no controller: the applied input)."""
+    def ref(kind, k):
+        return kind if not vector else f"{kind}[{k}]"
+
+    inputs = [v for v in reals if v["role"] == "input"]
+    estimates = [v for v in reals if v["role"] == "estimate"]
+    stores = [(v["macro"], ref("u", k)) for k, v in enumerate(inputs) if has_ctrl]
+    stores += [(v["macro"], ref("w_hat", k)) for k, v in enumerate(estimates)]
+    holds = [] if has_ctrl else [(ref("u_held", k), v["macro"]) for k, v in enumerate(inputs)]
+    return {
+        "vector": vector, "stores": stores, "holds": holds,
+        "u_arg": "u" if vector else "&u", "w_arg": "w_hat" if vector else "&w_hat",
+    }
+
+
 def _context(design, csources: dict[str, str], discretization: str) -> dict:
     system = design.system
     name = system.name
+    vector = bool(getattr(system, "is_vector", False))
     rows = variables(design, csources[f"{name}_dobc.h"])
     origin = provenance(system)
     has_ctrl = design.control is not None
-
-    def macro(v):
-        if v.causality == "parameter":
-            return f"P_{v.name}"
-        if v.name == W_HAT:
-            return "W_HAT"
-        if v.name == system.input.name:
-            return "U"
-        kind = "X" if v.vr < len(system.states) else "R"
-        return f"{kind}_{v.name}"
-
-    reals = [{**v.__dict__, "macro": macro(v)} for v in rows if v.type == "Real"]
-    refs = [v for v in reals if v["macro"].startswith("R_")]
+    reals = [{**v.__dict__, "macro": _macro(v, vector)} for v in rows if v.type == "Real"]
+    refs = [v for v in reals if v["role"] == "reference"]
     by_name = {v.name: v for v in rows}
     sha = f", model file SHA-256 {origin.sha256}" if origin.sha256 else ""
     return {
@@ -102,7 +131,7 @@ def _context(design, csources: dict[str, str], discretization: str) -> dict:
         "params": [v for v in reals if v["causality"] == "parameter"],
         "outputs": [v for v in rows if v.causality == "output"],
         "refs_arg": f"&d->real[VR_{refs[0]['macro']}]" if refs else "NULL",
-        "u_macro": "U", "status_vr": by_name["status"].vr,
+        "status_vr": by_name["status"].vr,
         "domain_vr": by_name["domain_warning"].vr, "step_vr": by_name["step_warning"].vr,
         "structure": structure(rows), "experiment": _experiment(system),
         "sources": [f"{name}_dobc.c", f"{name}_fmi2.c"],
@@ -111,6 +140,7 @@ def _context(design, csources: dict[str, str], discretization: str) -> dict:
                         f"{' and DOBC law' if has_ctrl else ''} of the model {name}, from "
                         f"{origin.text}{sha}; discretization {discretization}; one "
                         f"communication point is one sample"),
+        **_sample_code(reals, vector, has_ctrl),
     }
 
 

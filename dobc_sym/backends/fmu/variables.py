@@ -1,9 +1,17 @@
 """The FMU's variables: one table read by modelDescription.xml and by the C wrapper.
 
 Value references are unique over all types (some importers key them without the type): the
-Reals first, in the order of the ``real`` array of the wrapper (measured states, references or
-the applied input, the outputs u and w_hat, the parameters), then the Integer ``status`` and the
-two Booleans of the warning bits.
+Reals first, in the order of the ``real`` array of the wrapper (measured states, references, the
+inputs, the estimates, the parameters), then the Integer ``status`` and the two Booleans of the
+warning bits.  With a [controller] the inputs are outputs (u = alpha + beta w_hat); without
+one they are inputs (the input applied, which the observer needs).
+
+A scalar model's estimate is ``w_hat``, the paper's name, whatever its disturbance is called.
+A vector model has q of them, and the FMU's variables are named as in the model file, so each
+is named after its disturbance: ``d1_hat``, ``d2_hat``, ... (``NAME_hat``, :data:`HAT`), in
+the order of the C's ``w_hat`` array.  As for ``w_hat``, a model name that is also one of
+these outputs (a parameter ``d1_hat``, a state ``status``) is a CodegenError naming it: the
+model is renamed, the FMU never renames.
 """
 from __future__ import annotations
 
@@ -15,6 +23,8 @@ from ...errors import CodegenError
 
 #: the FMU's own outputs besides the control input, and what they say
 W_HAT = "w_hat"
+#: a vector model's estimate of the disturbance d is the output d + HAT (d1_hat, d2_hat, ...)
+HAT = "_hat"
 FLAGS = ("status", "domain_warning", "step_warning")
 
 
@@ -31,6 +41,7 @@ class Variable:
     initial: str | None = None
     start: str | None = None  # xs:double text (repr of a float)
     field: str | None = None  # parameters: the field of NAME_params
+    role: str = ""            # state, reference, input, estimate, parameter or flag
 
 
 def param_fields(header: str, name: str) -> list[str]:
@@ -51,67 +62,103 @@ def _number(value) -> str:
     return repr(v)
 
 
+def estimate_names(system) -> list[str]:
+    """The FMU's names of the disturbance estimates: ``w_hat`` for a scalar model (the paper's
+    name, whatever the disturbance is called), ``NAME_hat`` for each disturbance of a vector
+    model (d1_hat, d2_hat, ...), in the order of the C's ``w_hat`` array."""
+    if not getattr(system, "is_vector", False):
+        return [W_HAT]
+    return [f"{w.name}{HAT}" for w in system.disturbances]
+
+
+def _signals(design, add) -> None:
+    """The states, the references or the applied inputs, the control inputs and the estimates,
+    in the order of the ``real`` array (the wrapper passes the states, the references and, for
+    a vector model without a controller, the inputs as slices of it)."""
+    system = design.system
+    vector = getattr(system, "is_vector", False)
+    has_ctrl = design.control is not None
+    inputs = system.inputs if vector else (system.input,)
+    dists = system.disturbances if vector else (system.disturbance,)
+    for i, x in enumerate(system.states):
+        add(x.name, "Real", "input", "continuous",
+            f"measured state {x.name} (x[{i}]) at this communication point", start="0.0",
+            role="state")
+    if has_ctrl:
+        for i, r in enumerate(system.references):
+            add(r.name, "Real", "input", "continuous",
+                f"reference {r.name} (r[{i}]) of the controller at this communication point",
+                start="0.0", role="reference")
+    for k, u in enumerate(inputs):
+        which = f" (u[{k}])" if vector else ""
+        if has_ctrl:
+            add(u.name, "Real", "output", "discrete",
+                f"control input {u.name}{which} = alpha + beta w_hat (eq. 8) from this "
+                f"communication point on (held)", initial="calculated", role="input")
+        else:
+            add(u.name, "Real", "input", "continuous",
+                f"input {u.name}{which} applied from this communication point on (held over "
+                f"the step)", start="0.0", role="input")
+    for k, (w, est) in enumerate(zip(dists, estimate_names(system))):
+        which = f" (w_hat[{k}] = z[{k}] + p[{k}])" if vector else " (eq. 3)"
+        add(est, "Real", "output", "discrete",
+            f"estimate of the disturbance {w.name}{which} at this communication point",
+            initial="calculated", role="estimate")
+
+
+def _gain_text(design, index: int) -> str:
+    """The description of the observer gain's entry at ``index`` of the parameter vector."""
+    if not getattr(design.system, "is_vector", False):
+        return f"observer gain p0 of eqs. (5)-(6), {design.p0_source}"
+    q = len(design.p0_symbol.tolist())
+    i, j = divmod(index - len(design.system.parameters), q)
+    return (f"entry P0[{i}][{j}] of the observer gain: dz/dt = -P0 D(x) (z + p) - P0 "
+            f"L_(f+g1 u) phi, p = P0 phi (the design's value, certified with lambda0)")
+
+
 def variables(design, header: str) -> list[Variable]:
     """Every variable of the FMU of ``design``, in modelDescription order (the wrapper's
     ``real`` array is the Reals in this order)."""
     system = design.system
-    has_ctrl = design.control is not None
-    u_name = system.input.name
-    w_name = system.disturbance.name
     rows: list[Variable] = []
 
     def add(name, type_, causality, variability, text, **kw):
         rows.append(Variable(name, len(rows), type_, causality, variability, text, **kw))
 
-    for i, x in enumerate(system.states):
-        add(x.name, "Real", "input", "continuous",
-            f"measured state {x.name} (x[{i}]) at this communication point", start="0.0")
-    if has_ctrl:
-        for i, r in enumerate(system.references):
-            add(r.name, "Real", "input", "continuous",
-                f"reference {r.name} (r[{i}]) of the controller at this communication point",
-                start="0.0")
-        add(u_name, "Real", "output", "discrete",
-            f"control input {u_name} = alpha + beta w_hat (eq. 8) from this communication "
-            f"point on (held)", initial="calculated")
-    else:
-        add(u_name, "Real", "input", "continuous",
-            f"input {u_name} applied from this communication point on (held over the step)",
-            start="0.0")
-    add(W_HAT, "Real", "output", "discrete",
-        f"estimate of the disturbance {w_name} (eq. 3) at this communication point",
-        initial="calculated")
+    _signals(design, add)
     fields = param_fields(header, system.name)
-    params = [*system.parameters.items(), (design.p0_symbol, design.p0)]
+    params = list(zip(design.param_symbols, design.default_params()))
     if len(fields) != len(params):
         raise CodegenError(f"the C header has {len(fields)} parameters, the design "
                            f"{len(params)}")
-    for (sym, value), field_ in zip(params, fields):
-        text = ("observer gain p0 of eqs. (5)-(6), "
-                f"{design.p0_source}" if sym is design.p0_symbol else
-                f"model parameter {sym.name}")
+    n_file = len(system.parameters)
+    for index, ((sym, value), field_) in enumerate(zip(params, fields)):
+        text = (f"model parameter {sym.name}" if index < n_file else
+                _gain_text(design, index))
         add(sym.name, "Real", "parameter", "tunable", text, initial="exact",
-            start=_number(value), field=field_)
+            start=_number(value), field=field_, role="parameter")
     add(FLAGS[0], "Integer", "output", "discrete",
         f"return value of the last sample: 0, or the warning bits 1 (domain) and 2 (step); "
         f"-1 bad step, -2 input not finite, -3 result not finite (outputs held)",
-        initial="calculated")
+        initial="calculated", role="flag")
     add(FLAGS[1], "Boolean", "output", "discrete",
         "the measured state lies outside the model's [domain] box (warning bit 1)",
-        initial="calculated")
+        initial="calculated", role="flag")
     add(FLAGS[2], "Boolean", "output", "discrete",
         "the step is past the discretization's stability limit (warning bit 2)",
-        initial="calculated")
-    _check_unique(rows)
+        initial="calculated", role="flag")
+    _check_unique(rows, estimate_names(system))
     return rows
 
 
-def _check_unique(rows: list[Variable]) -> None:
+def _check_unique(rows: list[Variable], estimates: list[str]) -> None:
+    """Each name once: a model name (state, reference, input, parameter) that is also one of
+    the FMU's own outputs (the estimates, the flags) is an error naming it."""
     seen: set[str] = set()
     for v in rows:
         if v.name in seen:
             raise CodegenError(f"the model's name {v.name!r} is also an output of the FMU "
-                               f"({', '.join((W_HAT, *FLAGS))}): rename it in the model")
+                               f"({', '.join((*estimates, *FLAGS))}): rename it in the model")
         seen.add(v.name)
 
 
@@ -123,4 +170,5 @@ def structure(rows: list[Variable]) -> dict:
     return {"outputs": outputs, "dependencies": " ".join(map(str, inputs))}
 
 
-__all__ = ["FLAGS", "W_HAT", "Variable", "param_fields", "structure", "variables"]
+__all__ = ["FLAGS", "HAT", "W_HAT", "Variable", "estimate_names", "param_fields", "structure",
+           "variables"]
