@@ -5,20 +5,23 @@ torque FMU gives the generated C's u and w_hat to 1e-12, its estimates converge 
 disturbance and its torques to G(yd) - d (computed torque minus the estimate, by hand); the
 observer FMU (no [controller]: tau1, tau2 are its inputs) estimates the disturbance under a
 torque it is told; the wrapper compiles with the strict flags, FMU states replay and a NaN
-holds the outputs; hostile names (C keywords as parameters, names that clash with the FMU's
-outputs)."""
+holds the outputs, and it runs clean under AddressSanitizer and UndefinedBehaviorSanitizer in
+FMPy; hostile names (C keywords as parameters, names that clash with the FMU's outputs)."""
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import subprocess
+import sys
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import dobc_sym
-from conftest import EXAMPLES
+from conftest import EXAMPLES, ROOT
 from dobc_sym.backends import fmu as fmu_target
 from dobc_sym.backends.base import generate
 from fmu_cosim import callbacks
@@ -31,6 +34,8 @@ from fmpy.validation import validate_fmu  # noqa: E402
 CC = shutil.which("gcc") or shutil.which("cc")
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion", "-Wshadow",
           "-Wdouble-promotion", "-Wstrict-prototypes", "-Wmissing-prototypes"]
+SANITIZE = ["-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
+            "-fsanitize=float-divide-by-zero", "-fno-sanitize-recover=all"]
 VECTOR = EXAMPLES / "vector"
 CT, OBS = "arm2_computed_torque", "arm2_torques"
 #: the arm's parameters (both example files): a, b, d [kg m^2], ga, gb [N m]
@@ -402,3 +407,40 @@ def test_a_name_that_clashes_with_an_output(tmp_path, old, new, name):
     assert str(err.value) == (f"the model's name {name!r} is also an output of the FMU (w1_hat, "
                               f"w2_hat, status, domain_warning, step_warning): rename it in the "
                               f"model")
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None or not sys.platform.startswith("linux"),
+                    reason="gcc and LD_PRELOAD of libasan")
+def test_under_sanitizers_in_fmpy(designs, tmp_path):
+    """The computed-torque FMU's wrapper and C built with -fsanitize=address,undefined and run
+    in a fresh Python with libasan preloaded (as test_fmu_hardening does for Duffing): the
+    co-simulation of this file's __main__, clean, and the C's numbers."""
+    libasan = subprocess.run(["gcc", "-print-file-name=libasan.so"], capture_output=True,
+                             text=True).stdout.strip()
+    if not os.path.isfile(libasan):
+        pytest.skip("libasan is not installed")
+    folder = unzip(generate(designs[CT], "fmu", source_only=True)[f"{CT}.fmu"], tmp_path)
+    src, binaries = folder / "sources", folder / "binaries" / "linux64"
+    binaries.mkdir(parents=True)
+    subprocess.run(["gcc", "-std=c99", *SANITIZE, "-fPIC", "-shared", "-I",
+                    str(fmu_target.build.fmi_headers()), "-I", str(src), str(src / f"{CT}_dobc.c"),
+                    str(src / f"{CT}_fmi2.c"), "-o", str(binaries / f"{CT}.so"), "-lm"],
+                   check=True)
+    lib = tmp_path / f"lib{CT}.so"
+    subprocess.run(["gcc", "-std=c99", "-O1", "-fPIC", "-shared", str(src / f"{CT}_dobc.c"),
+                    "-o", str(lib), "-lm"], check=True)
+    env = dict(os.environ, LD_PRELOAD=libasan, PYTHONPATH=os.pathsep.join(
+        [str(ROOT), str(ROOT / "tests")]), ASAN_OPTIONS="detect_leaks=0:abort_on_error=1",
+        UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1")
+    res = subprocess.run([sys.executable, __file__, str(folder), str(lib)], capture_output=True,
+                         text=True, env=env, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "ERROR: AddressSanitizer" not in res.stderr and "runtime error" not in res.stderr
+    assert res.stdout.split() == ["0.0", "0"]       # FMU - C, and the blocks left allocated
+
+
+if __name__ == "__main__":      # the sanitizer run: FMU folder, C library
+    from fmu_cosim import LIVE
+
+    run = run_ct({CT: {"unzip": Path(sys.argv[1]), "lib": Path(sys.argv[2])}}, 200)
+    print(float(np.max(np.abs(run["fmu"] - run["c"]))), len(LIVE))
