@@ -167,23 +167,6 @@ def test_python_api_takes_matrices_and_a_scalar_stays_scalar():
     assert not one.is_vector and one.input == u1 and one.g1 == (0, 1) and one.h == x1
 
 
-@pytest.mark.parametrize("command", [["generate", "--target", "fmu", "--out", "OUT"]])
-def test_the_fmu_target_refuses_vector_models(command, tmp_path, capsys):
-    # a vector model with a constant D (no certification to wait for): 2 disturbances, 2 inputs
-    model = tmp_path / "two.toml"
-    model.write_text('states = ["x1", "x2"]\ninputs = ["u1", "u2"]\ndisturbances = ["w1", "w2"]\n'
-                     '[dynamics]\nf = ["-x1", "-x2"]\ng1 = [["1", "0"], ["0", "1"]]\n'
-                     'g2 = [["1", "0"], ["0", "1"]]\nh = ["x1", "x2"]\n[observer]\nP0 = 3.0\n'
-                     '[simulation]\nt_final = 1.0\n')
-    args = [a.replace("OUT", str(tmp_path / "out")) for a in command]
-    assert main([args[0], str(model), *args[1:]]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "internal error" not in err
-    assert "vector models (2 disturbances, 2 inputs) are not supported by" in err
-    if command[0] == "generate" and "fmu" in command:
-        assert err.endswith("are not supported by the fmu target yet")
-
-
 MISMATCHED = """
 states = ["x1", "x2", "x3"]
 inputs = ["u1", "u2"]
@@ -300,8 +283,10 @@ def test_vector_model_errors(write_model):
         dobc_sym.derive(dobc_sym.load_model(write_model(base)))
 
 
-def test_writing_and_saving_refuse_vector_models(arm, tmp_path):
+def test_the_vector_design_in_a_notebook(arm):
     assert repr(arm).startswith("VectorDerivation(name='arm2_torques', relative_degree=[2, 2]")
+    html, latex = arm._repr_html_(), arm._repr_latex_()
+    assert "<table" in html and "6.796" in html and latex.startswith("$")
 
 
 def test_bandwidth_designs_p0_at_the_nominal_point(write_model):
