@@ -9,9 +9,10 @@ sampled functions follow the registry's vector updates (:mod:`dobc_sym.design.di
   φ(x_prev) − dt·(L(x_prev) + L(x))/2) into stack arrays and solves it by Gaussian elimination
   with partial pivoting (:data:`SOLVE`); a zero or non-finite pivot returns NAME_ERANGE with
   nothing stored.  The state keeps ŵ, φ, D and L (split in the inputs) at the last sample.
-* Runge-Kutta (euler, rk4): the state keeps z and the rate at the last sample and that z,
-  affine in the input: ż = rate_0 + rate_u·(u_applied − s->u); stages after the first
-  evaluate ż at x interpolated linearly.  NAME_WSTEP: dt at or past the certified limit r·2λ0/ν².
+* Runge-Kutta (euler, rk4): ż = −P0·(D(x)(z + p) + L_(f+g1 u) φ) with P0 kept outside; the
+  state keeps z and, at the last sample and that z, rate_0 = D ŵ + L_f φ and drift_u = L_g1 φ,
+  so stage 1 is −P0·(rate_0 + drift_u·u_applied) with the input applied over the interval;
+  stages after the first evaluate ż at x interpolated linearly (only then is x kept).  NAME_WSTEP: dt at or past the certified limit r·2λ0/ν².
 
 The new values are computed into locals and local arrays, checked finite, and only then stored.
 """
@@ -30,7 +31,7 @@ from .signatures import function_specs
 
 #: the locals, arrays and loop counters the vector functions declare
 VECTOR_NAMES = frozenset("""sys w_new z_new u_new phi_new n_new lie0_new lieu_new rate_z_new
-rate_0_new rate_u_new piv row col k i j f acc swap w0""".split())
+rate_0_new rate_u_new drift_0_new drift_u_new piv row col k i j f acc swap w0""".split())
 
 #: the q×q solve of the lowpass step, on ``sys`` and ``w_new`` (NW is replaced by the size
 #: macro, ERANGE by the return code)

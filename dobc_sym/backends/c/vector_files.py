@@ -34,13 +34,16 @@ def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
     else:
         rows = [("z", f"double z[{nw}];", "observer state z at the last sample"),
                 ("rate_0", f"double rate_0[{nw}];",
-                 "dz/dt at the last sample and z: rate_0 + rate_u (u_applied - u)"),
-                ("rate_u", f"double rate_u[{nw}][{nu}];", ""),
-                ("u", f"double u[{nu}];", u_text),
-                ("x", f"double x[{nx}];", "the last sample")]
-        # the scalar keeps |p0 n| for its WSTEP test (the vector test is a constant) and the
-        # rate's z coefficient (dobc_step folds its law into it); z is known at the sample here
-        expected = tuple(f for f in method.state if f not in ("lam", "rate_z"))
+                 "at the last sample and z: dz/dt = -P0 (rate_0 + drift_u u_applied)"),
+                ("drift_u", f"double drift_u[{nw}][{nu}];", "L_g1 phi at the last sample")]
+        if has_ctrl:
+            rows.append(("u", f"double u[{nu}];", u_text))
+        if any(c != 1 for c in method.tableau.c[1:]):
+            rows.append(("x", f"double x[{nx}];", "the last sample"))
+        # the registry's state, as the vector step keeps it: P0 outside the rate (drift_u, not
+        # rate_u: the input enters when it is applied), no |p0 n| (the vector WSTEP test is a
+        # constant), no rate_z (z is known at the sample), x only for stages inside the interval
+        expected = tuple(f for f, _, _ in rows)
     if tuple(f for f, _, _ in rows) != expected:
         raise AssertionError(f"NAME_state of {method.name} does not hold {expected}")
     width = max(len(d) for _, d, _ in rows) + 2

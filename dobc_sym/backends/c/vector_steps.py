@@ -196,60 +196,90 @@ def _lowpass_step(asm: VectorAssembly, step: bool) -> CFunction:
 
 
 # ============================================================================ Runge-Kutta
+#
+# z_dot = -P0 (D(x) (z + p(x)) + L_(f+g1 u) phi(x)) (docs/vector.md), evaluated with P0 kept
+# outside (the sympy z_dot distributes it).  The state keeps, at the last sample and its z,
+# rate_0 = D (z + p) + L_f phi = D w_hat + drift_0 and drift_u = L_g1 phi, so that stage 1
+# with the input u applied over the interval is -P0 (rate_0 + drift_u u): the input enters
+# when it is known, nothing is folded in for an input guessed at the sample.
 
-def _rates(asm, b, xs, z):
-    """(rate_0[i], rate_u[i][k]): z_dot at ``xs`` and the new z, split in the inputs (z is
-    known at the sample; only the input over the next interval is not)."""
+
+def _inner(asm, b, xs, w, u) -> list[int]:
+    """D(xs) w + L_(f+g1 u) phi(xs), the rate before -P0 (``w`` = z + p(xs)); ``u`` None:
+    (part free of the input, coefficient of each input), as the state keeps them."""
+    q, m = asm.q, asm.m
     d = b.dag
-    U = [d.unknown(f"u{k}") for k in range(asm.m)]
-    parts = [_split_inputs(asm, b, b.instantiate(f"z_dot.{i}", xs, z=z, u=U), U)
-             for i in range(asm.q)]
-    return [p[0] for p in parts], [p[1] for p in parts]
+    d0, du = _drift(asm, b, xs)
+    D = [[b.instantiate(f"n.{i}.{j}", xs) for j in range(q)] for i in range(q)]
+    free = [d.add(d0[i], *(d.times(D[i][j], w[j]) for j in range(q))) for i in range(q)]
+    if u is None:
+        return free, du
+    return [d.add(free[i], *(d.times(du[i][k], u[k]) for k in range(m)
+                             if not d.is_const(du[i][k], 0.0))) for i in range(q)]
+
+
+def _minus_p0(asm, b, v) -> list[int]:
+    """-P0 v."""
+    q = asm.q
+    d = b.dag
+    P0 = [[b.params[asm.design.p0_symbol[i, j]] for j in range(q)] for i in range(q)]
+    return [d.scale(d.add(*(d.times(P0[i][j], v[j]) for j in range(q))), -1.0)
+            for i in range(q)]
+
+
+def _p(asm, b, xs) -> list[int]:
+    return [b.instantiate(f"p.{i}", xs) for i in range(asm.q)]
 
 
 def _rk_init(asm: VectorAssembly) -> CFunction:
-    """z = -p(x0), so that w_hat = 0; the rate at x0 and that z, with u = 0 over the first
-    interval."""
+    """z = -p(x0), so that w_hat = 0 and rate_0 = drift_0(x0) (D w_hat = 0)."""
     q, m = asm.q, asm.m
     b = asm.builder()
     d = b.dag
     xs = b.states("x0")
-    z0 = [d.scale(b.instantiate(f"p.{i}", xs), -1.0) for i in range(q)]
-    r0, ru = _rates(asm, b, xs, z0)
+    z0 = [d.scale(p, -1.0) for p in _p(asm, b, xs)]
+    r0, du = _inner(asm, b, xs, [d.const(0.0)] * q, None)
     outs = [Output(f"s->z[{i}] = {{}};", z0[i], None if i else "w_hat = z + p(x0) = 0: "
                    "z = -p(x0)") for i in range(q)]
     outs += [Output(f"s->rate_0[{i}] = {{}};", r0[i], None if i else
-                    "the rate at x0 and z: z_dot = rate_0 + rate_u (u - s->u), s->u = 0")
-             for i in range(q)]
-    outs += [Output(f"s->rate_u[{i}][{k}] = {{}};", ru[i][k]) for i in range(q)
+                    "the rate at x0 and z: z_dot = -P0 (rate_0 + drift_u u), rate_0 = "
+                    "D(x0) w_hat + L_f phi(x0) = L_f phi(x0)") for i in range(q)]
+    outs += [Output(f"s->drift_u[{i}][{k}] = {{}};", du[i][k]) for i in range(q)
              for k in range(m)]
-    outs += [Output(f"s->u[{k}] = {{}};", d.const(0.0)) for k in range(m)]
-    outs += [Output(f"s->x[{i}] = {{}};", x) for i, x in enumerate(xs)]
+    if asm.design.control is not None:
+        outs += [Output(f"s->u[{k}] = {{}};", d.const(0.0)) for k in range(m)]
+    if _keeps_x(asm):
+        outs += [Output(f"s->x[{i}] = {{}};", x) for i, x in enumerate(xs)]
     blk = asm.emit(b, outs)
     return CFunction(blk.lines, blk.ops)
 
 
-def _rk_z_new(asm, b, xs, z, dt, u_in, step: bool) -> list[int]:
+def _keeps_x(asm) -> bool:
+    """Whether a stage after the first is not at the new sample (x interpolated, or the previous
+    x): only then does the state keep x (Euler does not)."""
+    return any(c != 1 for c in asm.method.tableau.c[1:])
+
+
+def _rk_z_new(asm, b, xs, z, dt, u_in) -> list[int]:
     """z at the new sample: stage 1 from the rate kept in s, the others at x interpolated."""
     q, m = asm.q, asm.m
     d = b.dag
     tab = asm.method.tableau
-    k1 = []
-    for i in range(q):
-        terms = [b.leaf(f"s->rate_0[{i}]")]
-        if not step:
-            terms += [d.times(b.leaf(f"s->rate_u[{i}][{k}]"),
-                              d.sub(u_in[k], b.leaf(f"s->u[{k}]"))) for k in range(m)]
-        k1.append(d.add(*terms))
+    k1 = _minus_p0(asm, b, [d.add(b.leaf(f"s->rate_0[{i}]"),
+                                  *(d.times(b.leaf(f"s->drift_u[{i}][{k}]"), u_in[k])
+                                    for k in range(m))) for i in range(q)])
     stages = [k1]
-    previous = b.states("s->x", local=False) if len(tab.c) > 1 else []
+    previous = b.states("s->x", local=False) if _keeps_x(asm) else []
     for c, row in zip(tab.c[1:], tab.a[1:]):
         x_c = _at(b, previous, xs, c)
-        z_arg = []
+        p_c = _p(asm, b, x_c)
+        w_arg = []
         for i in range(q):
             terms = [(k[i], float(a)) for a, k in zip(row, stages) if a]
-            z_arg.append(d.add(z[i], d.times(dt, d.lin(terms))))
-        stages.append(b.vector("z_dot", q, x_c, z=z_arg, u=u_in))
+            w_arg.append(d.add(z[i], p_c[i], d.times(dt, d.lin(terms))))
+        stages.append(_minus_p0(asm, b, _inner(asm, b, x_c, w_arg, u_in)))
+    if len(stages) == 1:
+        return [d.add(z[i], d.times(dt, k1[i])) for i in range(q)]
     return [d.add(z[i], d.mul([(dt, 1), (d.lin([(k[i], float(w)) for k, w in
                                                  zip(stages, tab.b)]), 1)], 1.0 / tab.den))
             for i in range(q)]
@@ -265,28 +295,28 @@ def _rk_step(asm: VectorAssembly, step: bool) -> CFunction:
     dt = b.leaf("dt")
     u_in = _u_input(asm, b, step)
     z = [b.leaf(f"s->z[{i}]") for i in range(q)]
-    z_new = _rk_z_new(asm, b, xs, z, dt, u_in, step)
-    w_new = [d.add(zn, b.instantiate(f"p.{i}", xs)) for i, zn in enumerate(z_new)]
-    u_next = ([b.instantiate(f"control.{k}", xs, w_hat=w_new) for k in range(m)] if step
-              else [b.leaf(f"s->u[{k}]") for k in range(m)])
-    r0, ru = _rates(asm, b, xs, z_new)
-    r0 = [d.add(r0[i], *(d.times(ru[i][k], u_next[k]) for k in range(m))) for i in range(q)]
+    z_new = _rk_z_new(asm, b, xs, z, dt, u_in)
+    w_new = [d.add(zn, p) for zn, p in zip(z_new, _p(asm, b, xs))]
+    r0, du = _inner(asm, b, xs, w_new, None)
     outs = [Output(f"z_new[{i}] = {{}};", z_new[i], None if i else
-                   f"{asm.method.title} on z_dot, x linear between the samples, the input held; "
-                   "stage 1 from the previous sample's rate (kept in s)") for i in range(q)]
+                   f"{asm.method.title} on z_dot = -P0 (D(x) (z + p(x)) + L_(f+g1 u) phi(x)), "
+                   "x linear between the samples, the input held; stage 1 from the previous "
+                   "sample's rate (kept in s)") for i in range(q)]
     outs += [Output(f"w_new[{i}] = {{}};", w_new[i], None if i else W_COMMENT)
              for i in range(q)]
     outs += [Output(f"rate_0_new[{i}] = {{}};", r0[i], None if i else
-                    "the rate at this sample and z for the next interval: z_dot = rate_0 + "
-                    "rate_u (u_applied - s->u)") for i in range(q)]
-    outs += [Output(f"rate_u_new[{i}][{k}] = {{}};", ru[i][k]) for i in range(q)
+                    "the rate at this sample and z for the next interval: z_dot = -P0 (rate_0 "
+                    "+ drift_u u_applied), rate_0 = D(x) w_hat + L_f phi(x), drift_u = L_g1 "
+                    "phi(x)") for i in range(q)]
+    outs += [Output(f"drift_u_new[{i}][{k}] = {{}};", du[i][k]) for i in range(q)
              for k in range(m)]
     arrays = [("z_new", ("NW",)), ("w_new", ("NW",)), ("rate_0_new", ("NW",)),
-              ("rate_u_new", ("NW", "NU"))]
+              ("drift_u_new", ("NW", "NU"))]
     checked = [("z_new", f"{name}_NW"), ("w_new", f"{name}_NW"), ("rate_0_new", f"{name}_NW"),
-               ("rate_u_new", f"{name}_NW*{name}_NU")]
+               ("drift_u_new", f"{name}_NW*{name}_NU")]
     extra = []
     if step:
+        u_next = [b.instantiate(f"control.{k}", xs, w_hat=w_new) for k in range(m)]
         outs += [Output(f"u_new[{k}] = {{}};", u_next[k], None if k else
                         "u = alpha(x, r) + beta(x) w_hat") for k in range(m)]
         arrays.append(("u_new", ("NU",)))
@@ -294,7 +324,9 @@ def _rk_step(asm: VectorAssembly, step: bool) -> CFunction:
         extra = copy("s->u", "u_new", f"{name}_NU") + copy("u", "u_new", f"{name}_NU")
     blk = asm.emit(b, outs)
     nw, nu = f"{name}_NW", f"{name}_NU"
-    stores = (copy("s->z", "z_new", nw) + copy("s->rate_0", "rate_0_new", nw) + copy("s->rate_u", "rate_u_new", nw, nu)
-              + copy("s->x", "x", f"{name}_NX") + extra + copy("w_hat", "w_new", nw))
+    stores = (copy("s->z", "z_new", nw) + copy("s->rate_0", "rate_0_new", nw)
+              + copy("s->drift_u", "drift_u_new", nw, nu)
+              + (copy("s->x", "x", f"{name}_NX") if _keeps_x(asm) else [])
+              + extra + copy("w_hat", "w_new", nw))
     blk.lines = _decl(asm, arrays) + blk.lines
     return asm.sampled(blk, step, [], stores, 0, checked)
