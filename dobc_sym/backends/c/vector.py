@@ -178,11 +178,12 @@ class VectorAssembly:
     def builder(self, locals_: bool = True) -> VectorBuilder:
         return VectorBuilder(self.design, self.names, self.exprs, locals_)
 
-    def emit(self, b: Builder, outputs: list[Output], named=(), taken=frozenset()):
+    def emit(self, b: Builder, outputs: list[Output], named=(), taken=frozenset(),
+             hold: bool = False):
         cfg = self.config
         return emit(b.dag, outputs, list(named), self.taken | taken,
                     inline_limit=cfg.inline_limit, expressions=EXPRESSIONS,
-                    width=cfg.comment_width)
+                    width=cfg.comment_width, hold=hold)
 
     def macro(self, what: str) -> str:
         return f"{self.design.system.name}_{what}"
@@ -195,12 +196,13 @@ class VectorAssembly:
         pro = comment("", f"{name}_EINPUT: a NaN or an infinity in x or "
                           f"{'r' if step else 'u_prev'}; nothing is computed or changed",
                       cfg.flag_comment_width)
-        conds = [f"!isfinite(x[{i}])" for i in range(self.nx)]
+        values = [f"x[{i}]" for i in range(self.nx)]
         if step:
-            conds += [f"!isfinite(r[{i}])" for i in range(len(system.references))]
+            values += [f"r[{i}]" for i in range(len(system.references))]
         else:
-            conds += [f"!isfinite(u_prev[{k}])" for k in range(self.m)]
-        return pro + condition(conds, f"return {name}_EINPUT;"), len(conds)
+            values += [f"u_prev[{k}]" for k in range(self.m)]
+        lines, ops = all_finite(values, f"return {name}_EINPUT;")
+        return pro + lines, ops
 
     def finite_check(self, arrays: Sequence[tuple[str, str]]) -> list[str]:
         """NAME_ERANGE unless every entry of the local ``arrays`` ((name, size macro or
@@ -245,8 +247,12 @@ class VectorAssembly:
             conds = []
             for i, _x, lo, hi in box:
                 v = text.get(f"x[{i}]", f"x[{i}]")
-                conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
-            cmp += 2 * len(box)
+                if lo == -hi:       # fabs is exact: the same test, one comparison
+                    conds.append(f"!(fabs({v}) <= {c_number(hi)})")
+                    cmp += 1
+                else:
+                    conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
+                    cmp += 2
             where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]"
                               for _, x, lo, hi in box)
             epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}); "
@@ -260,14 +266,50 @@ class VectorAssembly:
                 extra_ops: int = 0, arrays=()) -> CFunction:
         """An int function: the input check, the block's lines, ``before`` (the solve), the
         finite check of ``arrays``, ``after`` (the stores), the flags."""
-        pro, n_in = self.input_check(step)
+        pro, in_ops = self.input_check(step)
         fpro, epi, cmp = self.flags(block.text)
         body = block.lines + before + self.finite_check(arrays) + after
-        return CFunction(body, block.ops + extra_ops, pro + fpro, epi, cmp + n_in)
+        return CFunction(body, block.ops + extra_ops + in_ops, pro + fpro, epi, cmp + 1)
+
+    def held(self, block, step: bool) -> CFunction:
+        """An int function of a block printed with ``hold``: the input check, the block's
+        values, one check that every held value is finite, the stores, the flags."""
+        name = self.design.system.name
+        pro, in_ops = self.input_check(step)
+        fpro, epi, cmp = self.flags(block.text)
+        check = comment("    ", f"{name}_ERANGE: a new value is not finite (a dt so large that "
+                               "the update overflows, or an x where the formulas are not "
+                               "finite); nothing is stored", self.config.comment_width)
+        lines, ops = all_finite(block.held, f"return {name}_ERANGE;")
+        check += ["    " + line for line in lines]
+        body = block.lines[:block.stores] + check + block.lines[block.stores:]
+        return CFunction(body, block.ops + in_ops + ops, pro + fpro, epi, cmp + 2)
 
     def functions(self) -> dict[str, CFunction]:
         from .vector_steps import pieces, sampled_functions
         return {**pieces(self), **sampled_functions(self)}
+
+
+def all_finite(values: Sequence[str], then: str) -> tuple[list[str], int]:
+    """``if (!isfinite(0.0*v1 + 0.0*v2 + ...)) { then }`` and its operations: one test for all
+    of ``values``, exactly ``!isfinite(v1) || !isfinite(v2) || ...``: 0.0*v is a zero (+0 or
+    -0) for a finite v and NaN for an infinity or a NaN, a sum of zeros is a zero, and a NaN
+    term makes the sum NaN (no overflow: every term is 0 or NaN; an fma contracted from
+    0.0*v + w is exact too)."""
+    if len(values) == 1:
+        return condition([f"!isfinite({values[0]})"], then), 0
+    terms = [f"0.0*{v}" for v in values]
+    text = " + ".join(terms)
+    if len(text) <= 70:
+        return [f"if (!isfinite({text})) {{", f"    {then}", "}"], 2 * len(values) - 1
+    lines, line = [], "if (!isfinite(" + terms[0]
+    for t in terms[1:]:
+        if len(line) + len(t) + 3 > 88:
+            lines.append(line + " +")
+            line = "        " + t
+        else:
+            line += " + " + t
+    return [*lines, line + ")) {", f"    {then}", "}"], 2 * len(values) - 1
 
 
 def copy(dst: str, src: str, size: str, cols: str | None = None) -> list[str]:

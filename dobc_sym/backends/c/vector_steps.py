@@ -4,10 +4,9 @@ solve; Runge-Kutta: the rate kept from the previous sample and the tableau's sta
 from __future__ import annotations
 
 import re
-
 from ...codegen.cprint import Output
 from ...design import discrete
-from .assembly import CFunction
+from .assembly import CFunction, check_store_order
 from .steps import _at  # x(t_prev + c dt), x linear: the scalar target's
 from .vector import SOLVE, VectorAssembly, copy, solve_ops
 
@@ -286,11 +285,11 @@ def _rk_z_new(asm, b, xs, z, dt, u_in) -> list[int]:
 
 
 def _rk_step(asm: VectorAssembly, step: bool) -> CFunction:
-    """observer_update (``step`` False) or dobc_step of a Runge-Kutta method on the vector ż."""
+    """observer_update (``step`` False) or dobc_step of a Runge-Kutta method on the vector ż:
+    every new value held in a local, one finite check of them all, then the stores."""
     q, m = asm.q, asm.m
     b = asm.builder()
     d = b.dag
-    name = asm.design.system.name
     xs = b.states()
     dt = b.leaf("dt")
     u_in = _u_input(asm, b, step)
@@ -298,35 +297,26 @@ def _rk_step(asm: VectorAssembly, step: bool) -> CFunction:
     z_new = _rk_z_new(asm, b, xs, z, dt, u_in)
     w_new = [d.add(zn, p) for zn, p in zip(z_new, _p(asm, b, xs))]
     r0, du = _inner(asm, b, xs, w_new, None)
-    outs = [Output(f"z_new[{i}] = {{}};", z_new[i], None if i else
+    outs = [Output(f"s->z[{i}] = {{}};", z_new[i], None if i else
                    f"{asm.method.title} on z_dot = -P0 (D(x) (z + p(x)) + L_(f+g1 u) phi(x)), "
                    "x linear between the samples, the input held; stage 1 from the previous "
                    "sample's rate (kept in s)") for i in range(q)]
-    outs += [Output(f"w_new[{i}] = {{}};", w_new[i], None if i else W_COMMENT)
-             for i in range(q)]
-    outs += [Output(f"rate_0_new[{i}] = {{}};", r0[i], None if i else
+    outs += [Output(f"s->rate_0[{i}] = {{}};", r0[i], None if i else
                     "the rate at this sample and z for the next interval: z_dot = -P0 (rate_0 "
                     "+ drift_u u_applied), rate_0 = D(x) w_hat + L_f phi(x), drift_u = L_g1 "
                     "phi(x)") for i in range(q)]
-    outs += [Output(f"drift_u_new[{i}][{k}] = {{}};", du[i][k]) for i in range(q)
+    outs += [Output(f"s->drift_u[{i}][{k}] = {{}};", du[i][k]) for i in range(q)
              for k in range(m)]
-    arrays = [("z_new", ("NW",)), ("w_new", ("NW",)), ("rate_0_new", ("NW",)),
-              ("drift_u_new", ("NW", "NU"))]
-    checked = [("z_new", f"{name}_NW"), ("w_new", f"{name}_NW"), ("rate_0_new", f"{name}_NW"),
-               ("drift_u_new", f"{name}_NW*{name}_NU")]
-    extra = []
+    if _keeps_x(asm):
+        outs += [Output(f"s->x[{i}] = {{}};", x) for i, x in enumerate(xs)]
     if step:
         u_next = [b.instantiate(f"control.{k}", xs, w_hat=w_new) for k in range(m)]
-        outs += [Output(f"u_new[{k}] = {{}};", u_next[k], None if k else
+        outs += [Output(f"s->u[{k}] = {{}};", u_next[k], None if k else
                         "u = alpha(x, r) + beta(x) w_hat") for k in range(m)]
-        arrays.append(("u_new", ("NU",)))
-        checked.append(("u_new", f"{name}_NU"))
-        extra = copy("s->u", "u_new", f"{name}_NU") + copy("u", "u_new", f"{name}_NU")
-    blk = asm.emit(b, outs)
-    nw, nu = f"{name}_NW", f"{name}_NU"
-    stores = (copy("s->z", "z_new", nw) + copy("s->rate_0", "rate_0_new", nw)
-              + copy("s->drift_u", "drift_u_new", nw, nu)
-              + (copy("s->x", "x", f"{name}_NX") if _keeps_x(asm) else [])
-              + extra + copy("w_hat", "w_new", nw))
-    blk.lines = _decl(asm, arrays) + blk.lines
-    return asm.sampled(blk, step, [], stores, 0, checked)
+        outs += [Output(f"u[{k}] = {{}};", u_next[k]) for k in range(m)]
+    outs += [Output(f"w_hat[{i}] = {{}};", w_new[i], None if i else W_COMMENT)
+             for i in range(q)]
+    blk = asm.emit(b, outs, hold=True)
+    check_store_order(blk.lines)
+    return asm.held(blk, step)
+
