@@ -4,8 +4,12 @@ solve; Runge-Kutta: the rate kept from the previous sample and the tableau's sta
 from __future__ import annotations
 
 import re
-from ...codegen.cprint import Output
+from types import SimpleNamespace
+
+from ...codegen.cprint import Block, Output
+from ...codegen.lower import postorder
 from ...design import discrete
+from ...codegen.ir import Dag
 from .assembly import CFunction, check_store_order
 from .steps import _at  # x(t_prev + c dt), x linear: the scalar target's
 from .vector import SOLVE, VectorAssembly, copy, solve_ops
@@ -316,7 +320,60 @@ def _rk_step(asm: VectorAssembly, step: bool) -> CFunction:
         outs += [Output(f"u[{k}] = {{}};", u_next[k]) for k in range(m)]
     outs += [Output(f"w_hat[{i}] = {{}};", w_new[i], None if i else W_COMMENT)
              for i in range(q)]
-    blk = asm.emit(b, outs, hold=True)
+    blk = _calls_first(asm, b, outs)
     check_store_order(blk.lines)
     return asm.held(blk, step)
 
+
+def _calls_first(asm, b, outs) -> Block:
+    """``outs`` printed with ``hold``, their libm calls first, one after the other, before any
+    other value: every xmm register is the caller's to save (SysV), so a value computed before
+    a call is spilled to the stack and reloaded; with the calls first only their results are.
+    Two blocks: the calls (``const double tN = cos(q2);``), then the rest over a copy of the
+    DAG in which each call is a leaf read from its local."""
+    dag = b.dag
+    order = postorder(dag, [o.node for o in outs])
+    calls = [n for n in order if dag.kind[n] == "call"]
+    if not calls:
+        return asm.emit(b, outs, hold=True)
+    first = asm.emit(b, [Output(f"const double c{i} = {{}};", c) for i, c in enumerate(calls)])
+    code = "\n".join(first.lines)
+    declared = set(re.findall(r"\bconst double (\w+) =", code))
+    names = [re.search(rf"const double (\w+) = .*;$", line).group(1)
+             for line in first.lines[-len(calls):]]
+    # the calls' locals c0, c1, ... renamed to fresh temporaries: after the block, c<i> is taken
+    fresh = iter(f"t{k}" for k in range(1, 10 ** 6) if f"t{k}" not in declared
+                 and f"t{k}" not in asm.taken)
+    renamed = {nm: next(fresh) for nm in names}
+    lines = [re.sub(r"\bconst double (c\d+) =", lambda m: f"const double {renamed[m.group(1)]} =",
+                    line) for line in first.lines]
+    declared |= set(renamed.values())
+    new = Dag()
+    memo: dict[int, int] = {}
+    call_at = dict(zip(calls, renamed.values()))
+    for n in order:
+        k = dag.kind[n]
+        if n in call_at:
+            memo[n] = new.leaf(call_at[n])
+        elif k == "leaf":
+            cexpr = dag.data[n]
+            local, rank = dag.leaf_local[n]
+            if local is not None and local in declared:   # read from the first block's local
+                memo[n] = new.leaf(local)
+            else:
+                memo[n] = new.leaf(cexpr, local, rank)
+        elif k == "const":
+            memo[n] = new.const(dag.data[n])
+        elif k == "lin":
+            c0, terms = dag.data[n]
+            memo[n] = new.lin([(memo[c], coef) for c, coef in terms], c0)
+        elif k == "mul":
+            memo[n] = new.mul([(memo[c], e) for c, e in dag.data[n]])
+        else:
+            raise AssertionError(f"a {k} node in a sampled function")
+    rest = asm.emit(SimpleNamespace(dag=new),
+                    [Output(o.stmt, memo[o.node], o.comment) for o in outs],
+                    taken=frozenset(declared), hold=True)
+    text = {**rest.text, **first.text}
+    return Block(lines=lines + rest.lines, ops=first.ops + rest.ops, text=text,
+                 held=rest.held, stores=len(lines) + rest.stores)
