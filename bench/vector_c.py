@@ -126,7 +126,7 @@ def main():
     try:
         design = dobc_sym.derive(dobc_sym.load_model(MODEL))
         impls = []
-        for disc in ("lowpass", "euler"):
+        for disc in ("lowpass", "euler", "rk4"):
             impls.append(build_dobc(design, work, disc))
             step = casadi_step(design, disc)
             impls.append(c_step.build_casadi(step, work, values(design, step),
