@@ -291,25 +291,26 @@ class VectorAssembly:
 
 
 def all_finite(values: Sequence[str], then: str) -> tuple[list[str], int]:
-    """``if (!isfinite(0.0*v1 + 0.0*v2 + ...)) { then }`` and its operations: one test for all
-    of ``values``, exactly ``!isfinite(v1) || !isfinite(v2) || ...``: 0.0*v is a zero (+0 or
-    -0) for a finite v and NaN for an infinity or a NaN, a sum of zeros is a zero, and a NaN
-    term makes the sum NaN (no overflow: every term is 0 or NaN; an fma contracted from
-    0.0*v + w is exact too)."""
+    """``if (!isfinite((v1 - v1) + (v2 - v2) + ...)) { then }`` and its operations: one test
+    for all of ``values``, exactly ``!isfinite(v1) || !isfinite(v2) || ...``: v - v is a zero
+    for a finite v (in every rounding mode) and NaN for an infinity or a NaN, a sum of zeros is
+    a zero and a NaN term makes the sum NaN (no term can overflow).  The sum is a balanced tree
+    (its depth log2 of the count: measured faster than a chain, or than 0.0*v terms)."""
     if len(values) == 1:
         return condition([f"!isfinite({values[0]})"], then), 0
-    terms = [f"0.0*{v}" for v in values]
-    text = " + ".join(terms)
-    if len(text) <= 70:
-        return [f"if (!isfinite({text})) {{", f"    {then}", "}"], 2 * len(values) - 1
-    lines, line = [], "if (!isfinite(" + terms[0]
-    for t in terms[1:]:
-        if len(line) + len(t) + 3 > 88:
+    terms = [f"({v} - {v})" for v in values]
+    while len(terms) > 2:
+        terms = [f"({terms[i]} + {terms[i + 1]})" if i + 1 < len(terms) else terms[i]
+                 for i in range(0, len(terms), 2)]
+    pieces = f"!isfinite({terms[0]} + {terms[1]})".split(" + ")
+    lines, line = [], "if (" + pieces[0]
+    for piece in pieces[1:]:
+        if len(line) + len(piece) + 5 > 92:
             lines.append(line + " +")
-            line = "        " + t
+            line = "        " + piece
         else:
-            line += " + " + t
-    return [*lines, line + ")) {", f"    {then}", "}"], 2 * len(values) - 1
+            line += " + " + piece
+    return [*lines, line + ") {", f"    {then}", "}"], 2 * len(values) - 1
 
 
 def copy(dst: str, src: str, size: str, cols: str | None = None) -> list[str]:
