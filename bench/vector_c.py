@@ -5,12 +5,14 @@ From the same derivation this generates
 
 * dobc-sym's C ``NAME_observer_update`` with the default ``lowpass`` (the backward-Euler
   low-pass, a 2×2 solve by Gaussian elimination with partial pivoting; the state keeps φ, D and
-  L at the previous sample) and with ``euler`` (the rate kept from the previous sample); their
-  return flags included (the isfinite tests, the [domain] box, WSTEP);
+  L at the previous sample), with ``euler`` and with ``rk4`` (stage 1 from the rate kept at the
+  previous sample before P0 and the input, -P0 (rate_0 + drift_u u), the input entering when it
+  is applied); their return flags included (the finite tests, the [domain] box, WSTEP);
 * CasADi-generated C of the same steps, the sympy expressions translated to casadi SX
   (memoised, then ``casadi.cse``), ``CodeGenerator``: for euler the textbook step
-  z_new = z + dt·ż(x_prev, z, u_prev), ŵ = z_new + p(x); for lowpass the registry's update
-  (dobc_sym.design.discrete, solved symbolically) from x_prev, x, z, u_prev and dt,
+  z_new = z + dt·ż(x_prev, z, u_prev), ŵ = z_new + p(x); for lowpass and rk4 the registry's
+  update (dobc_sym.design.discrete, the low-pass solved symbolically) from x_prev, x, z, u_prev
+  and dt,
 
 compiles each with gcc -O2 (the same flags; each function in its own translation unit, called
 from a C driver), times the step in a loop that feeds z back (best of several interleaved runs,
@@ -41,7 +43,7 @@ from dobc_sym.design import discrete  # noqa: E402
 MODEL = ROOT / "examples" / "vector" / "arm2_torques.toml"
 X = [0.4, -0.3, 0.2, -0.1]
 U = [0.5, -0.2]
-DT = 1e-4          # below Euler's certified limit 1.49e-4 s, so that both steps return 0
+DT = 1e-4          # below the certified limits (Euler 1.49e-4 s, rk4 2.07e-4 s): all return 0
 
 
 def casadi_step(design, method: str) -> c_step.Step:

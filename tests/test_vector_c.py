@@ -282,6 +282,40 @@ def test_a_non_finite_or_singular_solve_is_erange_and_changes_nothing(drivers):
     assert got[0][:2].tolist() == [ERANGE, 1]
 
 
+@needs_gcc
+@pytest.mark.parametrize("method", ["euler", "rk4"])
+def test_a_non_finite_runge_kutta_update_is_erange_and_changes_nothing(drivers, method):
+    # dt = 1e308 overflows z + dt*z_dot (WSTEP is a warning, the update is computed): ERANGE
+    # with nothing stored, and the next update goes on from the kept state; a NaN parameter
+    # makes every new value NaN
+    x = [0.2, -0.4, 0.1, 0.3]
+    got = steps(drivers[method], x, [[*x, 0.5, -0.5, 1e308], [0.21, -0.4, 0.1, 0.3, 0.5, -0.5,
+                                                               1e-4]])
+    assert got[0][:2].tolist() == [ERANGE, 1] and got[1][:2].tolist() == [0, 0]
+    assert np.isfinite(got[1]).all()
+    got = steps(drivers[method], x, [[*x, 0.5, -0.5, 1e-4]], "nan")
+    assert got[0][:2].tolist() == [ERANGE, 1]
+
+
+def test_the_one_finite_test_is_the_test_of_each_value():
+    # isfinite((v1 - v1) + (v2 - v2) + ...) == isfinite(v1) && isfinite(v2) && ..., in doubles
+    # (numpy float64, round to nearest), for the values where a sum could go wrong
+    from itertools import product
+
+    from dobc_sym.backends.c.vector import all_finite
+    big = np.finfo(float).max
+    special = [0.0, -0.0, 1.0, -3.5, big, -big, 5e-324, math.inf, -math.inf, math.nan]
+    lines, ops = all_finite(["v0", "v1", "v2"], "return 1;")
+    test = " ".join(lines)
+    assert test.startswith("if (!isfinite(") and ops == 5
+    expr = test[test.index("isfinite(") + 9:test.rindex(")) {")]
+    with np.errstate(all="ignore"):
+        for vals in product(special, repeat=3):
+            env = {f"v{i}": np.float64(v) for i, v in enumerate(vals)}
+            got = bool(np.isfinite(eval(expr.replace("    ", ""), {}, env)))
+            assert got == all(math.isfinite(v) for v in vals), vals
+
+
 def test_the_command_writes_the_vector_c(tmp_path, capsys):
     from dobc_sym.cli import main
     out = tmp_path / "c"

@@ -34,7 +34,7 @@ def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
     else:
         rows = [("z", f"double z[{nw}];", "observer state z at the last sample"),
                 ("rate_0", f"double rate_0[{nw}];",
-                 "at the last sample and z: dz/dt = -P0 (rate_0 + drift_u u_applied)"),
+                 "D(x) w_hat + L_f phi(x) at the last sample: dz/dt = -P0 (rate_0 + drift_u u)"),
                 ("drift_u", f"double drift_u[{nw}][{nu}];", "L_g1 phi at the last sample")]
         if has_ctrl:
             rows.append(("u", f"double u[{nu}];", u_text))
