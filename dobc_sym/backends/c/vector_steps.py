@@ -355,18 +355,17 @@ def _calls_first(asm, b, outs) -> Block:
     calls = [n for n in order if dag.kind[n] == "call"]
     if not calls:
         return asm.emit(b, outs, hold=True)
-    first = asm.emit(b, [Output(f"const double c{i} = {{}};", c) for i, c in enumerate(calls)])
-    code = "\n".join(first.lines)
-    declared = set(re.findall(r"\bconst double (\w+) =", code))
-    names = [re.search(rf"const double (\w+) = .*;$", line).group(1)
-             for line in first.lines[-len(calls):]]
-    # the calls' locals c0, c1, ... renamed to fresh temporaries: after the block, c<i> is taken
+    # placeholders no C name of the model can be (a double underscore is reserved), renamed
+    # below to temporaries the first block does not use
+    first = asm.emit(b, [Output(f"const double __call{i} = {{}};", c)
+                         for i, c in enumerate(calls)])
+    declared = set(re.findall(r"\bconst double (\w+) =", "\n".join(first.lines)))
     fresh = iter(f"t{k}" for k in range(1, 10 ** 6) if f"t{k}" not in declared
                  and f"t{k}" not in asm.taken)
-    renamed = {nm: next(fresh) for nm in names}
-    lines = [re.sub(r"\bconst double (c\d+) =", lambda m: f"const double {renamed[m.group(1)]} =",
-                    line) for line in first.lines]
-    declared |= set(renamed.values())
+    renamed = {f"__call{i}": next(fresh) for i in range(len(calls))}
+    lines = [re.sub(r"\b__call\d+\b", lambda m: renamed[m.group(0)], line)
+             for line in first.lines]
+    declared = (declared - set(renamed)) | set(renamed.values())
     new = Dag()
     memo: dict[int, int] = {}
     call_at = dict(zip(calls, renamed.values()))
