@@ -9,9 +9,10 @@ sampled functions follow the registry's vector updates (:mod:`dobc_sym.design.di
   φ(x_prev) − dt·(L(x_prev) + L(x))/2) into stack arrays and solves it by Gaussian elimination
   with partial pivoting (:data:`SOLVE`); a zero or non-finite pivot returns NAME_ERANGE with
   nothing stored.  The state keeps ŵ, φ, D and L (split in the inputs) at the last sample.
-* Runge-Kutta (euler, rk4): the state keeps z and the rate at the last sample and that z,
-  affine in the input: ż = rate_0 + rate_u·(u_applied − s->u); stages after the first
-  evaluate ż at x interpolated linearly.  NAME_WSTEP: dt at or past the certified limit r·2λ0/ν².
+* Runge-Kutta (euler, rk4): ż = −P0·(D(x)(z + p) + L_(f+g1 u) φ) with P0 kept outside; the
+  state keeps z and, at the last sample and that z, rate_0 = D ŵ + L_f φ and drift_u = L_g1 φ,
+  so stage 1 is −P0·(rate_0 + drift_u·u_applied) with the input applied over the interval;
+  stages after the first evaluate ż at x interpolated linearly (only then is x kept).  NAME_WSTEP: dt at or past the certified limit r·2λ0/ν².
 
 The new values are computed into locals and local arrays, checked finite, and only then stored.
 """
@@ -30,7 +31,7 @@ from .signatures import function_specs
 
 #: the locals, arrays and loop counters the vector functions declare
 VECTOR_NAMES = frozenset("""sys w_new z_new u_new phi_new n_new lie0_new lieu_new rate_z_new
-rate_0_new rate_u_new piv row col k i j f acc swap w0""".split())
+rate_0_new rate_u_new drift_0_new drift_u_new piv row col k i j f acc swap w0""".split())
 
 #: the q×q solve of the lowpass step, on ``sys`` and ``w_new`` (NW is replaced by the size
 #: macro, ERANGE by the return code)
@@ -177,11 +178,12 @@ class VectorAssembly:
     def builder(self, locals_: bool = True) -> VectorBuilder:
         return VectorBuilder(self.design, self.names, self.exprs, locals_)
 
-    def emit(self, b: Builder, outputs: list[Output], named=(), taken=frozenset()):
+    def emit(self, b: Builder, outputs: list[Output], named=(), taken=frozenset(),
+             hold: bool = False):
         cfg = self.config
         return emit(b.dag, outputs, list(named), self.taken | taken,
                     inline_limit=cfg.inline_limit, expressions=EXPRESSIONS,
-                    width=cfg.comment_width)
+                    width=cfg.comment_width, hold=hold)
 
     def macro(self, what: str) -> str:
         return f"{self.design.system.name}_{what}"
@@ -194,12 +196,13 @@ class VectorAssembly:
         pro = comment("", f"{name}_EINPUT: a NaN or an infinity in x or "
                           f"{'r' if step else 'u_prev'}; nothing is computed or changed",
                       cfg.flag_comment_width)
-        conds = [f"!isfinite(x[{i}])" for i in range(self.nx)]
+        values = [f"x[{i}]" for i in range(self.nx)]
         if step:
-            conds += [f"!isfinite(r[{i}])" for i in range(len(system.references))]
+            values += [f"r[{i}]" for i in range(len(system.references))]
         else:
-            conds += [f"!isfinite(u_prev[{k}])" for k in range(self.m)]
-        return pro + condition(conds, f"return {name}_EINPUT;"), len(conds)
+            values += [f"u_prev[{k}]" for k in range(self.m)]
+        lines, ops = all_finite(values, f"return {name}_EINPUT;")
+        return pro + lines, ops
 
     def finite_check(self, arrays: Sequence[tuple[str, str]]) -> list[str]:
         """NAME_ERANGE unless every entry of the local ``arrays`` ((name, size macro or
@@ -244,8 +247,12 @@ class VectorAssembly:
             conds = []
             for i, _x, lo, hi in box:
                 v = text.get(f"x[{i}]", f"x[{i}]")
-                conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
-            cmp += 2 * len(box)
+                if lo == -hi:       # fabs is exact: the same test, one comparison
+                    conds.append(f"!(fabs({v}) <= {c_number(hi)})")
+                    cmp += 1
+                else:
+                    conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
+                    cmp += 2
             where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]"
                               for _, x, lo, hi in box)
             epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}); "
@@ -259,14 +266,51 @@ class VectorAssembly:
                 extra_ops: int = 0, arrays=()) -> CFunction:
         """An int function: the input check, the block's lines, ``before`` (the solve), the
         finite check of ``arrays``, ``after`` (the stores), the flags."""
-        pro, n_in = self.input_check(step)
+        pro, in_ops = self.input_check(step)
         fpro, epi, cmp = self.flags(block.text)
         body = block.lines + before + self.finite_check(arrays) + after
-        return CFunction(body, block.ops + extra_ops, pro + fpro, epi, cmp + n_in)
+        return CFunction(body, block.ops + extra_ops + in_ops, pro + fpro, epi, cmp + 1)
+
+    def held(self, block, step: bool) -> CFunction:
+        """An int function of a block printed with ``hold``: the input check, the block's
+        values, one check that every held value is finite, the stores, the flags."""
+        name = self.design.system.name
+        pro, in_ops = self.input_check(step)
+        fpro, epi, cmp = self.flags(block.text)
+        check = comment("    ", f"{name}_ERANGE: a new value is not finite (a dt so large that "
+                               "the update overflows, or an x where the formulas are not "
+                               "finite); nothing is stored", self.config.comment_width)
+        lines, ops = all_finite(block.held, f"return {name}_ERANGE;")
+        check += ["    " + line for line in lines]
+        body = block.lines[:block.stores] + check + block.lines[block.stores:]
+        return CFunction(body, block.ops + in_ops + ops, pro + fpro, epi, cmp + 2)
 
     def functions(self) -> dict[str, CFunction]:
         from .vector_steps import pieces, sampled_functions
         return {**pieces(self), **sampled_functions(self)}
+
+
+def all_finite(values: Sequence[str], then: str) -> tuple[list[str], int]:
+    """``if (!isfinite((v1 - v1) + (v2 - v2) + ...)) { then }`` and its operations: one test
+    for all of ``values``, exactly ``!isfinite(v1) || !isfinite(v2) || ...``: v - v is a zero
+    for a finite v (in every rounding mode) and NaN for an infinity or a NaN, a sum of zeros is
+    a zero and a NaN term makes the sum NaN (no term can overflow).  The sum is a balanced tree
+    (its depth log2 of the count: measured faster than a chain, or than 0.0*v terms)."""
+    if len(values) == 1:
+        return condition([f"!isfinite({values[0]})"], then), 0
+    terms = [f"({v} - {v})" for v in values]
+    while len(terms) > 2:
+        terms = [f"({terms[i]} + {terms[i + 1]})" if i + 1 < len(terms) else terms[i]
+                 for i in range(0, len(terms), 2)]
+    pieces = f"!isfinite({terms[0]} + {terms[1]})".split(" + ")
+    lines, line = [], "if (" + pieces[0]
+    for piece in pieces[1:]:
+        if len(line) + len(piece) + 5 > 92:
+            lines.append(line + " +")
+            line = "        " + piece
+        else:
+            line += " + " + piece
+    return [*lines, line + ") {", f"    {then}", "}"], 2 * len(values) - 1
 
 
 def copy(dst: str, src: str, size: str, cols: str | None = None) -> list[str]:

@@ -4,10 +4,13 @@ solve; Runge-Kutta: the rate kept from the previous sample and the tableau's sta
 from __future__ import annotations
 
 import re
+from types import SimpleNamespace
 
-from ...codegen.cprint import Output
+from ...codegen.cprint import Block, Output
+from ...codegen.lower import postorder
 from ...design import discrete
-from .assembly import CFunction
+from ...codegen.ir import Dag
+from .assembly import CFunction, check_store_order
 from .steps import _at  # x(t_prev + c dt), x linear: the scalar target's
 from .vector import SOLVE, VectorAssembly, copy, solve_ops
 
@@ -196,105 +199,199 @@ def _lowpass_step(asm: VectorAssembly, step: bool) -> CFunction:
 
 
 # ============================================================================ Runge-Kutta
+#
+# z_dot = -P0 (D(x) (z + p(x)) + L_(f+g1 u) phi(x)) (docs/vector.md), evaluated with P0 kept
+# outside (the sympy z_dot distributes it).  The state keeps, at the last sample and its z,
+# rate_0 = D (z + p) + L_f phi = D w_hat + drift_0 and drift_u = L_g1 phi, so that stage 1
+# with the input u applied over the interval is -P0 (rate_0 + drift_u u): the input enters
+# when it is known, nothing is folded in for an input guessed at the sample.
 
-def _rates(asm, b, xs, z):
-    """(rate_0[i], rate_u[i][k]): z_dot at ``xs`` and the new z, split in the inputs (z is
-    known at the sample; only the input over the next interval is not)."""
+
+def _inner(asm, b, xs, w, u) -> list[int]:
+    """D(xs) w + L_(f+g1 u) phi(xs), the rate before -P0 (``w`` = z + p(xs)); ``u`` None:
+    (part free of the input, coefficient of each input), as the state keeps them."""
+    q, m = asm.q, asm.m
     d = b.dag
-    U = [d.unknown(f"u{k}") for k in range(asm.m)]
-    parts = [_split_inputs(asm, b, b.instantiate(f"z_dot.{i}", xs, z=z, u=U), U)
-             for i in range(asm.q)]
-    return [p[0] for p in parts], [p[1] for p in parts]
+    d0, du = _drift(asm, b, xs)
+    D = [[b.instantiate(f"n.{i}.{j}", xs) for j in range(q)] for i in range(q)]
+    free = [d.add(d0[i], *(d.times(D[i][j], w[j]) for j in range(q))) for i in range(q)]
+    if u is None:
+        return free, du
+    return [d.add(free[i], *(d.times(du[i][k], u[k]) for k in range(m)
+                             if not d.is_const(du[i][k], 0.0))) for i in range(q)]
+
+
+def _minus_p0(asm, b, v) -> list[int]:
+    """-P0 v."""
+    q = asm.q
+    d = b.dag
+    P0 = [[b.params[asm.design.p0_symbol[i, j]] for j in range(q)] for i in range(q)]
+    return [d.scale(d.add(*(d.times(P0[i][j], v[j]) for j in range(q))), -1.0)
+            for i in range(q)]
+
+
+def _stage(asm, b, xs, w, u) -> list[int]:
+    """-(P0 D(xs)) w - P0 L_(f+g1 u) phi(xs): a stage after the first, with P0 D and P0 L
+    formed apart from w, whose value comes from the stage before (more operations than
+    -P0 (D w + L), about 1 % faster for the arm's rk4 at gcc -O2)."""
+    q, m = asm.q, asm.m
+    d = b.dag
+    d0, du = _drift(asm, b, xs)
+    D = [[b.instantiate(f"n.{i}.{j}", xs) for j in range(q)] for i in range(q)]
+    P0 = [[b.params[asm.design.p0_symbol[i, j]] for j in range(q)] for i in range(q)]
+    lie = [d.add(d0[i], *(d.times(du[i][k], u[k]) for k in range(m)
+                          if not d.is_const(du[i][k], 0.0))) for i in range(q)]
+    out = []
+    for i in range(q):
+        pd = [d.add(*(d.times(P0[i][k], D[k][j]) for k in range(q))) for j in range(q)]
+        pl = d.add(*(d.times(P0[i][k], lie[k]) for k in range(q)))
+        out.append(d.scale(d.add(pl, *(d.times(pd[j], w[j]) for j in range(q))), -1.0))
+    return out
+
+
+def _p(asm, b, xs) -> list[int]:
+    return [b.instantiate(f"p.{i}", xs) for i in range(asm.q)]
 
 
 def _rk_init(asm: VectorAssembly) -> CFunction:
-    """z = -p(x0), so that w_hat = 0; the rate at x0 and that z, with u = 0 over the first
-    interval."""
+    """z = -p(x0), so that w_hat = 0 and rate_0 = drift_0(x0) (D w_hat = 0)."""
     q, m = asm.q, asm.m
     b = asm.builder()
     d = b.dag
     xs = b.states("x0")
-    z0 = [d.scale(b.instantiate(f"p.{i}", xs), -1.0) for i in range(q)]
-    r0, ru = _rates(asm, b, xs, z0)
+    z0 = [d.scale(p, -1.0) for p in _p(asm, b, xs)]
+    r0, du = _inner(asm, b, xs, [d.const(0.0)] * q, None)
     outs = [Output(f"s->z[{i}] = {{}};", z0[i], None if i else "w_hat = z + p(x0) = 0: "
                    "z = -p(x0)") for i in range(q)]
     outs += [Output(f"s->rate_0[{i}] = {{}};", r0[i], None if i else
-                    "the rate at x0 and z: z_dot = rate_0 + rate_u (u - s->u), s->u = 0")
-             for i in range(q)]
-    outs += [Output(f"s->rate_u[{i}][{k}] = {{}};", ru[i][k]) for i in range(q)
+                    "the rate at x0 and z: z_dot = -P0 (rate_0 + drift_u u), rate_0 = "
+                    "D(x0) w_hat + L_f phi(x0) = L_f phi(x0)") for i in range(q)]
+    outs += [Output(f"s->drift_u[{i}][{k}] = {{}};", du[i][k]) for i in range(q)
              for k in range(m)]
-    outs += [Output(f"s->u[{k}] = {{}};", d.const(0.0)) for k in range(m)]
-    outs += [Output(f"s->x[{i}] = {{}};", x) for i, x in enumerate(xs)]
+    if asm.design.control is not None:
+        outs += [Output(f"s->u[{k}] = {{}};", d.const(0.0)) for k in range(m)]
+    if _keeps_x(asm):
+        outs += [Output(f"s->x[{i}] = {{}};", x) for i, x in enumerate(xs)]
     blk = asm.emit(b, outs)
     return CFunction(blk.lines, blk.ops)
 
 
-def _rk_z_new(asm, b, xs, z, dt, u_in, step: bool) -> list[int]:
+def _keeps_x(asm) -> bool:
+    """Whether a stage after the first is not at the new sample (x interpolated, or the previous
+    x): only then does the state keep x (Euler does not)."""
+    return any(c != 1 for c in asm.method.tableau.c[1:])
+
+
+def _rk_z_new(asm, b, xs, z, dt, u_in) -> list[int]:
     """z at the new sample: stage 1 from the rate kept in s, the others at x interpolated."""
     q, m = asm.q, asm.m
     d = b.dag
     tab = asm.method.tableau
-    k1 = []
-    for i in range(q):
-        terms = [b.leaf(f"s->rate_0[{i}]")]
-        if not step:
-            terms += [d.times(b.leaf(f"s->rate_u[{i}][{k}]"),
-                              d.sub(u_in[k], b.leaf(f"s->u[{k}]"))) for k in range(m)]
-        k1.append(d.add(*terms))
+    k1 = _minus_p0(asm, b, [d.add(b.leaf(f"s->rate_0[{i}]"),
+                                  *(d.times(b.leaf(f"s->drift_u[{i}][{k}]"), u_in[k])
+                                    for k in range(m))) for i in range(q)])
     stages = [k1]
-    previous = b.states("s->x", local=False) if len(tab.c) > 1 else []
+    previous = b.states("s->x", local=False) if _keeps_x(asm) else []
     for c, row in zip(tab.c[1:], tab.a[1:]):
         x_c = _at(b, previous, xs, c)
-        z_arg = []
+        p_c = _p(asm, b, x_c)
+        w_arg = []
         for i in range(q):
             terms = [(k[i], float(a)) for a, k in zip(row, stages) if a]
-            z_arg.append(d.add(z[i], d.times(dt, d.lin(terms))))
-        stages.append(b.vector("z_dot", q, x_c, z=z_arg, u=u_in))
+            w_arg.append(d.add(z[i], p_c[i], d.times(dt, d.lin(terms))))
+        stages.append(_stage(asm, b, x_c, w_arg, u_in))
+    if len(stages) == 1:
+        return [d.add(z[i], d.times(dt, k1[i])) for i in range(q)]
     return [d.add(z[i], d.mul([(dt, 1), (d.lin([(k[i], float(w)) for k, w in
                                                  zip(stages, tab.b)]), 1)], 1.0 / tab.den))
             for i in range(q)]
 
 
 def _rk_step(asm: VectorAssembly, step: bool) -> CFunction:
-    """observer_update (``step`` False) or dobc_step of a Runge-Kutta method on the vector ż."""
+    """observer_update (``step`` False) or dobc_step of a Runge-Kutta method on the vector ż:
+    every new value held in a local, one finite check of them all, then the stores."""
     q, m = asm.q, asm.m
     b = asm.builder()
     d = b.dag
-    name = asm.design.system.name
     xs = b.states()
     dt = b.leaf("dt")
     u_in = _u_input(asm, b, step)
     z = [b.leaf(f"s->z[{i}]") for i in range(q)]
-    z_new = _rk_z_new(asm, b, xs, z, dt, u_in, step)
-    w_new = [d.add(zn, b.instantiate(f"p.{i}", xs)) for i, zn in enumerate(z_new)]
-    u_next = ([b.instantiate(f"control.{k}", xs, w_hat=w_new) for k in range(m)] if step
-              else [b.leaf(f"s->u[{k}]") for k in range(m)])
-    r0, ru = _rates(asm, b, xs, z_new)
-    r0 = [d.add(r0[i], *(d.times(ru[i][k], u_next[k]) for k in range(m))) for i in range(q)]
-    outs = [Output(f"z_new[{i}] = {{}};", z_new[i], None if i else
-                   f"{asm.method.title} on z_dot, x linear between the samples, the input held; "
-                   "stage 1 from the previous sample's rate (kept in s)") for i in range(q)]
-    outs += [Output(f"w_new[{i}] = {{}};", w_new[i], None if i else W_COMMENT)
-             for i in range(q)]
-    outs += [Output(f"rate_0_new[{i}] = {{}};", r0[i], None if i else
-                    "the rate at this sample and z for the next interval: z_dot = rate_0 + "
-                    "rate_u (u_applied - s->u)") for i in range(q)]
-    outs += [Output(f"rate_u_new[{i}][{k}] = {{}};", ru[i][k]) for i in range(q)
+    z_new = _rk_z_new(asm, b, xs, z, dt, u_in)
+    w_new = [d.add(zn, p) for zn, p in zip(z_new, _p(asm, b, xs))]
+    r0, du = _inner(asm, b, xs, w_new, None)
+    outs = [Output(f"s->z[{i}] = {{}};", z_new[i], None if i else
+                   f"{asm.method.title} on z_dot = -P0 (D(x) (z + p(x)) + L_(f+g1 u) phi(x)), "
+                   "x linear between the samples, the input held; stage 1 from the previous "
+                   "sample's rate (kept in s)") for i in range(q)]
+    outs += [Output(f"s->rate_0[{i}] = {{}};", r0[i], None if i else
+                    "the rate at this sample and z for the next interval: z_dot = -P0 (rate_0 "
+                    "+ drift_u u_applied), rate_0 = D(x) w_hat + L_f phi(x), drift_u = L_g1 "
+                    "phi(x)") for i in range(q)]
+    outs += [Output(f"s->drift_u[{i}][{k}] = {{}};", du[i][k]) for i in range(q)
              for k in range(m)]
-    arrays = [("z_new", ("NW",)), ("w_new", ("NW",)), ("rate_0_new", ("NW",)),
-              ("rate_u_new", ("NW", "NU"))]
-    checked = [("z_new", f"{name}_NW"), ("w_new", f"{name}_NW"), ("rate_0_new", f"{name}_NW"),
-               ("rate_u_new", f"{name}_NW*{name}_NU")]
-    extra = []
+    if _keeps_x(asm):
+        outs += [Output(f"s->x[{i}] = {{}};", x) for i, x in enumerate(xs)]
     if step:
-        outs += [Output(f"u_new[{k}] = {{}};", u_next[k], None if k else
+        u_next = [b.instantiate(f"control.{k}", xs, w_hat=w_new) for k in range(m)]
+        outs += [Output(f"s->u[{k}] = {{}};", u_next[k], None if k else
                         "u = alpha(x, r) + beta(x) w_hat") for k in range(m)]
-        arrays.append(("u_new", ("NU",)))
-        checked.append(("u_new", f"{name}_NU"))
-        extra = copy("s->u", "u_new", f"{name}_NU") + copy("u", "u_new", f"{name}_NU")
-    blk = asm.emit(b, outs)
-    nw, nu = f"{name}_NW", f"{name}_NU"
-    stores = (copy("s->z", "z_new", nw) + copy("s->rate_0", "rate_0_new", nw) + copy("s->rate_u", "rate_u_new", nw, nu)
-              + copy("s->x", "x", f"{name}_NX") + extra + copy("w_hat", "w_new", nw))
-    blk.lines = _decl(asm, arrays) + blk.lines
-    return asm.sampled(blk, step, [], stores, 0, checked)
+        outs += [Output(f"u[{k}] = {{}};", u_next[k]) for k in range(m)]
+    outs += [Output(f"w_hat[{i}] = {{}};", w_new[i], None if i else W_COMMENT)
+             for i in range(q)]
+    blk = _calls_first(asm, b, outs)
+    check_store_order(blk.lines)
+    return asm.held(blk, step)
+
+
+def _calls_first(asm, b, outs) -> Block:
+    """``outs`` printed with ``hold``, their libm calls first, one after the other, before any
+    other value: every xmm register is the caller's to save (SysV), so a value computed before
+    a call is spilled to the stack and reloaded; with the calls first only their results are.
+    Two blocks: the calls (``const double tN = cos(q2);``), then the rest over a copy of the
+    DAG in which each call is a leaf read from its local."""
+    dag = b.dag
+    order = postorder(dag, [o.node for o in outs])
+    calls = [n for n in order if dag.kind[n] == "call"]
+    if not calls:
+        return asm.emit(b, outs, hold=True)
+    # placeholders no C name of the model can be (a double underscore is reserved), renamed
+    # below to temporaries the first block does not use
+    first = asm.emit(b, [Output(f"const double __call{i} = {{}};", c)
+                         for i, c in enumerate(calls)])
+    declared = set(re.findall(r"\bconst double (\w+) =", "\n".join(first.lines)))
+    fresh = iter(f"t{k}" for k in range(1, 10 ** 6) if f"t{k}" not in declared
+                 and f"t{k}" not in asm.taken)
+    renamed = {f"__call{i}": next(fresh) for i in range(len(calls))}
+    lines = [re.sub(r"\b__call\d+\b", lambda m: renamed[m.group(0)], line)
+             for line in first.lines]
+    declared = (declared - set(renamed)) | set(renamed.values())
+    new = Dag()
+    memo: dict[int, int] = {}
+    call_at = dict(zip(calls, renamed.values()))
+    for n in order:
+        k = dag.kind[n]
+        if n in call_at:
+            memo[n] = new.leaf(call_at[n])
+        elif k == "leaf":
+            cexpr = dag.data[n]
+            local, rank = dag.leaf_local[n]
+            if local is not None and local in declared:   # read from the first block's local
+                memo[n] = new.leaf(local)
+            else:
+                memo[n] = new.leaf(cexpr, local, rank)
+        elif k == "const":
+            memo[n] = new.const(dag.data[n])
+        elif k == "lin":
+            c0, terms = dag.data[n]
+            memo[n] = new.lin([(memo[c], coef) for c, coef in terms], c0)
+        elif k == "mul":
+            memo[n] = new.mul([(memo[c], e) for c, e in dag.data[n]])
+        else:
+            raise AssertionError(f"a {k} node in a sampled function")
+    rest = asm.emit(SimpleNamespace(dag=new),
+                    [Output(o.stmt, memo[o.node], o.comment) for o in outs],
+                    taken=frozenset(declared), hold=True)
+    text = {**rest.text, **first.text}
+    return Block(lines=lines + rest.lines, ops=first.ops + rest.ops, text=text,
+                 held=rest.held, stores=len(lines) + rest.stores)
