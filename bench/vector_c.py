@@ -1,5 +1,5 @@
 """Speed of the generated C for a vector model (#14): one observer step of the two-link arm with
-torques on both joints (examples/vector/arm2_torques.toml), dobc-sym's C against CasADi's.
+torques on both joints (examples/arm2_torques.toml), dobc-sym's C against CasADi's.
 
 From the same derivation this generates
 
@@ -40,7 +40,7 @@ import dobc_sym  # noqa: E402
 from dobc_sym.backends import c as cgen  # noqa: E402
 from dobc_sym.design import discrete  # noqa: E402
 
-MODEL = ROOT / "examples" / "vector" / "arm2_torques.toml"
+MODEL = ROOT / "examples" / "arm2_torques.toml"
 X = [0.4, -0.3, 0.2, -0.1]
 U = [0.5, -0.2]
 DT = 1e-4          # below the certified limits (Euler 1.49e-4 s, rk4 2.07e-4 s): all return 0

@@ -12,7 +12,7 @@ from conftest import EXAMPLES
 from dobc_sym.cli import main
 from dobc_sym.errors import DerivationError, ModelError
 
-ARM = EXAMPLES / "vector" / "arm2_torques.toml"
+ARM = EXAMPLES / "arm2_torques.toml"
 
 
 @pytest.fixture(scope="module")
@@ -336,7 +336,7 @@ def test_a_vector_design_is_saved_and_loaded_without_deriving(tmp_path):
     # the arm with computed torque: every part (chains, D, P0, lambda0, l, the controller with A,
     # its certificate, the coefficients, alpha, beta and u) read back equal, and the C generated
     # from the loaded design is byte for byte the C of the derived one
-    model = EXAMPLES / "vector" / "arm2_computed_torque.toml"
+    model = EXAMPLES / "arm2_computed_torque.toml"
     d = dobc_sym.derive(dobc_sym.load_model(model))
     d.save(tmp_path / "arm.design")
     again = dobc_sym.load_design(model, tmp_path / "arm.design")

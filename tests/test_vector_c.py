@@ -20,7 +20,7 @@ from dobc_sym.design import discrete
 from dobc_sym.design.discrete_vector import vector_step_limit
 
 ROOT = Path(__file__).resolve().parents[1]
-ARM = ROOT / "examples" / "vector" / "arm2_torques.toml"
+ARM = ROOT / "examples" / "arm2_torques.toml"
 GCC, CLANG, GXX = shutil.which("gcc"), shutil.which("clang"), shutil.which("g++")
 FLAGS = ["-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion",
          "-Wshadow", "-Wdouble-promotion", "-Wstrict-prototypes", "-Wmissing-prototypes"]

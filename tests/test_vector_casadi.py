@@ -13,7 +13,7 @@ from dobc_sym.backends.casadi import generate_files
 from dobc_sym.cli import main
 from dobc_sym.codegen.casadi import to_casadi
 
-ARM = EXAMPLES / "vector" / "arm2_torques.toml"
+ARM = EXAMPLES / "arm2_torques.toml"
 S = lambda name: sp.Symbol(name, real=True)          # noqa: E731
 POINT = dict(q1=0.3, q2=0.7, q1d=-0.4, q2d=1.1)
 

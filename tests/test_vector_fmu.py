@@ -36,7 +36,7 @@ STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion
           "-Wdouble-promotion", "-Wstrict-prototypes", "-Wmissing-prototypes"]
 SANITIZE = ["-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
             "-fsanitize=float-divide-by-zero", "-fno-sanitize-recover=all"]
-VECTOR = EXAMPLES / "vector"
+VECTOR = EXAMPLES
 CT, OBS = "arm2_computed_torque", "arm2_torques"
 #: the arm's parameters (both example files): a, b, d [kg m^2], ga, gb [N m]
 A, B, D, GA, GB = 1.6666666666666667, 0.5, 0.3333333333333333, 14.715, 4.905

@@ -25,7 +25,7 @@ from dobc_sym.reporting.escape import md, tex
 from dobc_sym.reporting.math import one_line, printer_for
 from test_report import HOSTILE, PDFLATEX, compile_tex
 
-ARM = EXAMPLES / "vector" / "arm2_torques.toml"
+ARM = EXAMPLES / "arm2_torques.toml"
 LAMBDA0 = 20 / ((3 + math.sqrt(74 / 9)) / 2)                     # 6.8172
 NU = 20 * ((3 + math.sqrt(74 / 9)) / 2) / (7 / 36)                # 301.75
 
@@ -171,7 +171,7 @@ def test_a_mismatched_model_says_why(write_model, tmp_path):
     assert "Closed-loop simulation" not in text
 
 
-SIMULATED = EXAMPLES / "vector" / "arm2_computed_torque.toml"
+SIMULATED = EXAMPLES / "arm2_computed_torque.toml"
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """The simulation, the controller Functions and the python-control blocks of vector models (#14).
 
-The arm of examples/vector/arm2_computed_torque.toml: computed torque (poles -8, -8 per joint),
+The arm of examples/arm2_computed_torque.toml: computed torque (poles -8, -8 per joint),
 beta = -I, P0 = 20 I, lambda0 = 20/max lambda_max(M) = 6.78 (tests/test_vector.py works it out).
 With w constant the observer error obeys e' = -P0 D(x) e, so |e(t)| <= |e(0)| exp(-lambda0 t);
 with |w'| <= wd it stays below wd/lambda0 once the start has decayed.
@@ -21,7 +21,7 @@ from dobc_sym.sim.continuous import simulate
 from dobc_sym.sim.sampled import simulate_sampled
 from dobc_sym.sim.scenario import Disturbance, scenario_for
 
-CT = EXAMPLES / "vector" / "arm2_computed_torque.toml"
+CT = EXAMPLES / "arm2_computed_torque.toml"
 S = lambda name: sp.Symbol(name, real=True)          # noqa: E731
 
 
@@ -146,9 +146,9 @@ def test_simulate_writes_csv_figure_and_summary(tmp_path, capsys):
 
 
 def test_a_vector_model_without_controller_and_the_sampled_simulation(arm, tmp_path, capsys):
-    assert main(["simulate", str(EXAMPLES / "vector" / "arm2_torques.toml")]) == 2
+    assert main(["simulate", str(EXAMPLES / "arm2_torques.toml")]) == 2
     assert "simulation needs a [controller]" in capsys.readouterr().err
-    observer_only = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "vector" /
+    observer_only = dobc_sym.derive(dobc_sym.load_model(EXAMPLES /
                                                         "arm2_torques.toml"))
     with pytest.raises(ModelError, match=r"simulation needs a \[controller\]"):
         simulate_sampled(observer_only, 0.01)
@@ -161,7 +161,7 @@ def test_the_sampled_vector_loop_with_the_low_pass_at_a_long_period():
     # settles on the 2 N m step of d1 (d2 is 0 up to t = 3 s); the joints stay on their set
     # points within the transient of the step
     from dobc_sym.sim.sampled import EulerStepWarning
-    d = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "vector" / "arm2_computed_torque.toml"))
+    d = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "arm2_computed_torque.toml"))
     run = simulate_sampled(d, 0.05, t_final=3.0)
     assert run.w_hat.shape == (61, 2) and run.u.shape == (61, 2)
     assert abs(run.w_hat[-1, 0] - 2.0) < 1e-3 and abs(run.w_hat[-1, 1]) < 1e-3
