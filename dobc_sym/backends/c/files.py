@@ -89,16 +89,17 @@ def _uses(body: list[str], ident: str) -> bool:
     return pat.search(code) is not None
 
 
+def formula_text(e) -> str:
+    """A formula of the README's table: in full up to 400 operations (as a tree), else its size."""
+    if e is None:
+        return "-"
+    if Graph().tree_ops(e) <= 400:
+        return sp.sstr(e)
+    return f"(a shared graph of {distinct_ops([e])} operations)"
+
+
 def _formula_rows(design) -> list[tuple[str, str]]:
-    g = Graph()
-
-    def show(e) -> str:
-        if e is None:
-            return "-"
-        if g.tree_ops(e) <= 400:
-            return sp.sstr(e)
-        return f"(a shared graph of {distinct_ops([e])} operations)"
-
+    show = formula_text
     rows = [("L_f^(rho-1) h", show(design.output_derivative)),
             ("n = L_g2 L_f^(rho-1) h", show(design.n)),
             ("p0", c_number(float(design.p0))),
@@ -202,16 +203,19 @@ def _function_rows(name: str, specs: dict[str, FunctionSpec], fns: dict[str, CFu
     return rows
 
 
-def _param_rows(design, names) -> list[dict]:
-    """The fields of NAME_params: the model's parameters in file order, then p0."""
+def param_rows(design, names, gain) -> list[dict]:
+    """The fields of NAME_params: the model's parameters in file order, then the observer gain's
+    entries (``design.param_symbols``); ``gain(k, value)`` is the comment of the gain's k-th
+    entry (p0 of a scalar design, P0's entries row by row of a vector one)."""
     rows = []
-    plist = [*design.system.parameters.items(), (design.p0_symbol, design.p0)]
-    width = max(len(names.fields[s]) for s, _ in plist)
-    for sym, value in plist:
+    syms, values = design.param_symbols, design.default_params()
+    n_file = len(design.system.parameters)
+    width = max(len(names.fields[s]) for s in syms)
+    for idx, (sym, value) in enumerate(zip(syms, values)):
         field_ = names.fields[sym]
         value_c = c_number(float(value))
-        if sym is design.p0_symbol:
-            text = f"observer gain of eq. (6), default {value_c} ({design.p0_source})"
+        if idx >= n_file:
+            text = gain(idx - n_file, value_c)
         elif field_ != sym.name:
             text = f"the model's \"{sym.name}\" (a name C or C++ reserves), default {value_c}"
         else:
@@ -224,18 +228,21 @@ def _param_rows(design, names) -> list[dict]:
     return rows
 
 
-def _warning_docs(design, method) -> tuple[str, str]:
-    """The header's texts of NAME_WDOMAIN and NAME_WSTEP."""
+def domain_doc(design, certified: str) -> str:
+    """The header's text of NAME_WDOMAIN: the [domain] box over which ``certified`` holds."""
     system = design.system
     box = domain_box(design)
-    if box:
-        where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
-        free = [x.name for x in system.states if x not in (system.domain or {})]
-        wdomain = (f"warning bit: x lies outside the model's [domain] box, over which n0 and "
-                   f"n_max are certified: {where}" + (f" ({', '.join(free)} unbounded)"
-                                                       if free else ""))
-    else:
-        wdomain = "warning bit: x outside the [domain] box; never set: the model has no [domain]"
+    if not box:
+        return "warning bit: x outside the [domain] box; never set: the model has no [domain]"
+    where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
+    free = [x.name for x in system.states if x not in (system.domain or {})]
+    return (f"warning bit: x lies outside the model's [domain] box, over which {certified} "
+            f"are certified: {where}" + (f" ({', '.join(free)} unbounded)" if free else ""))
+
+
+def _warning_docs(design, method) -> tuple[str, str]:
+    """The header's texts of NAME_WDOMAIN and NAME_WSTEP."""
+    wdomain = domain_doc(design, "n0 and n_max")
     if method.step_limit is not None:
         used = ("at the previous or the new sample" if method.tableau.uses_new_sample
                 else "at the previous sample, whose rate the step takes")
@@ -278,7 +285,8 @@ def context(design, config: CConfig, version: str) -> dict:
         "ref_list": ", ".join(f"r[{i}] = {r}" for i, r in enumerate(refs)),
         "state_names": ", ".join(states), "input_name": system.input.name,
         "disturbance_name": system.disturbance.name, "rho": design.relative_degree,
-        "has_control": has_ctrl, "params": _param_rows(design, names),
+        "has_control": has_ctrl, "params": param_rows(design, names, lambda k, v: (
+            f"observer gain of eq. (6), default {v} ({design.p0_source})")),
         "renamed": names.renamed, "specs": specs,
         "api": [specs[k] for k in ("init", *_SAMPLED) if k in specs],
         "pieces": [specs[k] for k in ("observer_rhs", "disturbance_estimate", "control")

@@ -3,16 +3,14 @@
 ``README_vector.md.j2``."""
 from __future__ import annotations
 
-import sympy as sp
-
 from ...cnames import is_c_identifier
 from ...codegen.cprint import c_number, comment, comment_text
 from ...design import discrete
 from ...errors import ModelError
 from ...provenance import provenance
-from ...symbolic.graph import Graph, distinct_ops
 from .assembly import RETURN_CODES, beta_text, domain_box
-from .files import _code_span, _function_rows, _header_lines, _markdown_text, template_env
+from .files import (_code_span, _function_rows, _header_lines, _markdown_text, domain_doc,
+                    formula_text, param_rows, template_env)
 from .signatures import function_specs
 from .vector import VectorAssembly, vector_names
 
@@ -50,40 +48,15 @@ def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
     return [{"decl": d, "pad": " " * (width - len(d)), "comment": c} for _, d, c in rows]
 
 
-def _param_rows(design, names) -> list[dict]:
-    """NAME_params: the model's parameters in file order, then P0's entries row by row."""
-    values = design.default_params()
-    syms = design.param_symbols
-    n_file = len(design.system.parameters)
-    width = max(len(names.fields[s]) for s in syms)
-    rows = []
+def _gain_text(design):
+    """The comment of P0's k-th entry in NAME_params (row by row)."""
     q = len(design.z_symbol)
-    for idx, (sym, value) in enumerate(zip(syms, values)):
-        field_ = names.fields[sym]
-        value_c = c_number(float(value))
-        if idx >= n_file:
-            i, j = divmod(idx - n_file, q)
-            text = f"P0[{i}][{j}] of the observer gain, default {value_c}"
-        elif field_ != sym.name:
-            text = f"the model's \"{sym.name}\" (a name C or C++ reserves), default {value_c}"
-        else:
-            text = f"default {value_c}"
-        rows.append({"field": field_, "name": sym.name, "value": value_c,
-                     "comment": comment_text(text), "pad": " " * (width - len(field_) + 2)})
-    return rows
+    return lambda k, v: f"P0[{k // q}][{k % q}] of the observer gain, default {v}"
 
 
 def _warning_docs(design, method, limit) -> tuple[str, str]:
-    system = design.system
-    box = domain_box(design)
-    if box:
-        where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
-        free = [x.name for x in system.states if x not in (system.domain or {})]
-        wdomain = (f"warning bit: x lies outside the model's [domain] box, over which lambda0 "
-                   f"and nu are certified: {where}" + (f" ({', '.join(free)} unbounded)"
-                                                       if free else ""))
-    else:
-        wdomain = "warning bit: x outside the [domain] box; never set: the model has no [domain]"
+    """The header's texts of NAME_WDOMAIN and NAME_WSTEP."""
+    wdomain = domain_doc(design, "lambda0 and nu")
     if limit is not None:
         wstep = (f"warning bit: dt >= {c_number(limit)} s = {c_number(method.disc_radius)}"
                  f"*2*lambda0/nu^2, the certified stability limit of {method.name} for the "
@@ -95,15 +68,7 @@ def _warning_docs(design, method, limit) -> tuple[str, str]:
 
 
 def _formula_rows(design) -> list[tuple[str, str]]:
-    g = Graph()
-
-    def show(e) -> str:
-        if e is None:
-            return "-"
-        if g.tree_ops(e) <= 400:
-            return sp.sstr(e)
-        return f"(a shared graph of {distinct_ops([e])} operations)"
-
+    show = formula_text
     q = len(design.z_symbol)
     rows = [(f"phi[{j}] = L_f^(rho-1) h[{j}]", show(e))
             for j, e in enumerate(design.output_derivative)]
@@ -147,7 +112,7 @@ def vector_context(design, config, version: str) -> dict:
         "disturbance_list": ", ".join(f"w_hat[{i}] = {w}" for i, w in enumerate(dists)),
         "state_names": ", ".join(states), "input_names": ", ".join(inputs),
         "disturbance_names": ", ".join(dists), "rho": list(design.relative_degree),
-        "has_control": has_ctrl, "params": _param_rows(design, names),
+        "has_control": has_ctrl, "params": param_rows(design, names, _gain_text(design)),
         "renamed": names.renamed, "specs": specs,
         "api": [specs[k] for k in ("init", "observer_update", "dobc_step") if k in specs],
         "pieces": [specs[k] for k in ("observer_rhs", "disturbance_estimate", "control")
