@@ -117,7 +117,7 @@ class VectorDerivation:
         """The parameter vector with the model's values and P0's (given or designed)."""
         values = exact_parameter_values(self.system)
         return ([float(v) for v in self.system.parameters.values()]
-                + [float(sp.sympify(v).xreplace(values)) for v in self.p0])
+                + [float(v.xreplace(values)) for v in self.p0])
 
     @property
     def max_euler_step(self) -> sp.Expr:
