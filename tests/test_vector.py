@@ -348,3 +348,21 @@ def test_a_vector_design_is_saved_and_loaded_without_deriving(tmp_path):
     (tmp_path / "bad.design").write_text(bad)
     with pytest.raises(ModelError, match=r"design.chains: must have the keys"):
         dobc_sym.load_design(model, tmp_path / "bad.design")
+
+
+def test_zero_dynamics_of_a_square_system_with_fewer_relative_degrees_than_states(write_model):
+    # MISMATCHED with a fourth state x4' = -2 x4 + x1 that no output sees: r = (2, 1), so
+    # sum r_j = 3 < n = 4 and the zero dynamics are x4' = -2 x4 (x1 = 0 on the zero set): the
+    # one invariant zero of the linearisation at the origin is -2, stable
+    text = MISMATCHED.replace('states = ["x1", "x2", "x3"]', 'states = ["x1", "x2", "x3", "x4"]')
+    text = text.replace('f = ["x2", "0", "0"]', 'f = ["x2", "0", "0", "-2*x4 + x1"]')
+    text = text.replace('g1 = [["0", "0"], ["1", "0"], ["0", "1"]]',
+                        'g1 = [["0", "0"], ["1", "0"], ["0", "1"], ["0", "0"]]')
+    text = text.replace('g2 = [["1", "0"], ["0", "0"], ["0", "1"]]',
+                        'g2 = [["1", "0"], ["0", "0"], ["0", "1"], ["0", "0"]]')
+    text += '[controller]\nkind = "feedback_linearization"\npoles = [[-2, -3], [-4]]\n'
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(text)))
+    zd = d.zero_dynamics
+    assert d.input_relative_degree == (2, 1) and zd["computed"] and zd["stable"]
+    assert len(zd["eigenvalues"]) == 1 and zd["eigenvalues"][0] == pytest.approx([-2.0, 0.0])
+    assert zd["input"] == [0.0, 0.0]
