@@ -38,6 +38,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import scalar_examples
 import sympy as sp
 
 import dobc_sym
@@ -45,7 +47,7 @@ from dobc_sym.backends import c as cgen
 from dobc_sym.design.discrete import observer_update
 
 ROOT = Path(__file__).resolve().parents[1]
-MODELS = sorted((ROOT / "examples").glob("*.toml"))
+MODELS = scalar_examples()       # the scalar C API (the vector C: tests/test_vector_c.py)
 DUFFING = ROOT / "examples" / "duffing.toml"
 GCC, CLANG = shutil.which("gcc"), shutil.which("clang")
 NM, VALGRIND = shutil.which("nm"), shutil.which("valgrind")

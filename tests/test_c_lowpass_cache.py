@@ -19,14 +19,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import EXAMPLES, ROOT
+from conftest import EXAMPLES, ROOT, scalar_examples
 from test_c_hardening import GCC, STRICT, box, run
 
 import dobc_sym
 from dobc_sym.backends import c as cgen
 
 BEFORE = ROOT / "tests" / "data" / "lowpass_before"
-MODELS = sorted(EXAMPLES.glob("*.toml"))
+MODELS = scalar_examples()       # the scalar low-pass (the vector one: tests/test_vector_c.py)
 
 DRIVER = """
 #include <stdio.h>

@@ -17,12 +17,13 @@ import os
 import numpy as np
 import pytest
 
+from conftest import scalar_examples
+
 from test_c_hardening import VALGRIND, prepared, random_points, run
 from dobc_sym.backends import c as cgen
 
 EINPUT, ERANGE = cgen.RETURN_CODES["EINPUT"], cgen.RETURN_CODES["ERANGE"]
-MODELS = sorted((p for p in (__import__("conftest").EXAMPLES).glob("*.toml")),
-                key=lambda p: p.stem)
+MODELS = scalar_examples()       # the scalar C API (the vector C: tests/test_vector_c.py)
 
 DRIVER = """
 #include <math.h>
