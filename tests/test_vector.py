@@ -366,3 +366,15 @@ def test_zero_dynamics_of_a_square_system_with_fewer_relative_degrees_than_state
     assert d.input_relative_degree == (2, 1) and zd["computed"] and zd["stable"]
     assert len(zd["eigenvalues"]) == 1 and zd["eigenvalues"][0] == pytest.approx([-2.0, 0.0])
     assert zd["input"] == [0.0, 0.0]
+
+
+def test_a_matched_gain_undefined_inside_the_domain_is_a_warning(write_model):
+    # g1 = diag(x1, 1), g2 = I: G0 = diag(1/x1, 1), beta = -G0 has no value at x1 = 0 inside
+    # x1 in [-1, 1]: the observer and the law stand, with a warning naming the point
+    text = SINGULAR.replace('g1 = [["1", "0"], ["0", "1"]]', 'g1 = [["x1", "0"], ["0", "1"]]')
+    text = text.replace('"x1"]]', '"1"]]') + '[controller]\nalpha = ["-x1", "-x2"]\n'
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(text)))
+    x1 = sp.Symbol("x1", real=True)
+    assert d.matched and d.beta[0, 0] == -1 / x1
+    assert any("beta[0][0]" in w and "x1 = 0" in w and "not defined there" in w
+               for w in d.warnings)

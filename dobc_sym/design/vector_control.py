@@ -14,6 +14,7 @@
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import sympy as sp
@@ -25,7 +26,8 @@ from ..model.vector import base_references
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.graph import Graph, finish
 from ..symbolic.lie import constant_value, lie_derivative, state_dependence
-from .control import coefficients_for, reference_derivatives, zero_dynamics
+from .control import (_defined_over_domain, coefficients_for, reference_derivatives,
+                      zero_dynamics)
 from .observer import OutputChain, column_degree
 
 
@@ -91,6 +93,13 @@ def vector_controller(system, graph: Graph, chains, matching, w_hat: sp.Immutabl
         warnings.append(f"the disturbances are not matched ({matching.reason}): beta = none, "
                         "so the control law is the baseline alpha alone and w_hat is not used; "
                         "use kind = \"feedback_linearization\" for a mismatched beta")
+    if beta is not None:           # β divides by the state: certified defined, as the scalar's
+        for (k, j), e in ((kj, beta[kj]) for kj in itertools.product(range(beta.rows),
+                                                                     range(beta.cols))):
+            note = _defined_over_domain(system, graph, f"beta[{k}][{j}]", e, seconds)
+            if note:
+                warnings.append(note + "; the composite law u = alpha + beta w_hat (8) is not "
+                                       "defined there")
     control = alpha if beta is None else tuple(
         finish(a + sum((beta[k, j] * w_hat[j] for j in range(len(w_hat))), S.Zero), graph)
         for k, a in enumerate(alpha))
