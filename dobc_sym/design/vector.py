@@ -164,11 +164,12 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
     columns = [list(system.g2[:, c]) for c in range(q)]
     labels = [f"g2_{c + 1}" for c in range(q)]
     chains = []
+    # each output's L_f^k h_j, computed once: the controller reads the same chains
+    outputs = [OutputChain(system, graph, h, f"h_{j + 1}") for j, h in enumerate(system.h)]
     with stage("the relative degrees from the disturbances (L_g2 L_f^k h_j)"):
         for j, h in enumerate(system.h):
             name = f"h_{j + 1}"
-            rd = column_degree(system, graph, OutputChain(system, graph, h, name), columns,
-                               labels)
+            rd = column_degree(system, graph, outputs[j], columns, labels)
             if rd is None:
                 raise DerivationError(
                     f"no disturbance reaches {name} = {h}: L_g2 L_f^k {name} is identically "
@@ -181,11 +182,12 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
     P0 = system.p0 if system.p0 is not None else designed_gain(
         system, D, 1 if system.bandwidth is None else system.bandwidth)
     with stage("certifying the rate λ0 of P0·D(x) over the domain"):
-        lam0, method = rate(system, D, P0, graph, seconds)
-    if system.error_bound is not None:
+        depends = gain_dependence(system, sp.ImmutableMatrix(P0 * D), graph)
+        lam0, method = rate(system, D, P0, graph, seconds, depends)
+    if system.error_bound is not None:   # P0 scaled by c > 0: P0·D depends on the same states
         P0, lam0, method = _scaled_for_bound(system, P0, lam0, method)
     with stage("bounding the fastest rate max ‖P0·D(x)‖₂ over the domain"):
-        nu = fastest_rate(system, D, P0, graph, seconds)
+        nu = fastest_rate(system, D, P0, graph, seconds, depends)
     if system.bandwidth is not None and lam0 < system.bandwidth / 2:
         warnings.append(f"the certified rate lambda0 = {float(lam0):.6g} 1/s is below half the "
                         f"bandwidth {system.bandwidth} 1/s that designed P0 at the nominal point: "
@@ -195,7 +197,8 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
         p, l, z_dot, w_hat = _observer(system, chains, D, P0s, Zs, graph)
     match = vector_matching(system, graph)
     with stage("the controller (eq. 8)"):
-        ctrl = vector_controller(system, graph, chains, match, estimate_symbols(q), seconds)
+        ctrl = vector_controller(system, graph, chains, outputs, match, estimate_symbols(q),
+                                 seconds)
     warnings += ctrl.warnings
     wd = system.disturbance_rate
     return VectorDerivation(system, tuple(chains), D, P0, P0s, Zs, lam0, method, nu, p, l,
@@ -259,17 +262,26 @@ def _observer(system, chains, D, P0s, Zs, graph):
             tuple(finish(e, graph) for e in Zs + p))
 
 
-def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
-         seconds: float) -> tuple[sp.Expr, str]:
-    """λ0: exact when P0·D depends on no state (at the parameter values), else a certified
-    lower bound of min λ_min(½(P0 D + (P0 D)ᵀ)) over the [domain] box."""
-    M = sp.ImmutableMatrix(P0 * D)
-    what = "the symmetric part of P0·D(x)"
+def gain_dependence(system, M: sp.ImmutableMatrix, graph: Graph) -> list:
+    """The states P0·D (``M``) depends on at the parameter values, in the order found (the zero
+    test of :func:`~dobc_sym.symbolic.lie.state_dependence` on every entry)."""
     depends = []
     for i, e in enumerate(M):
         for x in state_dependence(e, system, graph, f"(P0·D)[{i // M.cols}][{i % M.cols}]"):
             if x not in depends:
                 depends.append(x)
+    return depends
+
+
+def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
+         seconds: float, depends: list | None = None) -> tuple[sp.Expr, str]:
+    """λ0: exact when P0·D depends on no state (at the parameter values), else a certified
+    lower bound of min λ_min(½(P0 D + (P0 D)ᵀ)) over the [domain] box.  ``depends``: the
+    states of :func:`gain_dependence`, when known."""
+    M = sp.ImmutableMatrix(P0 * D)
+    what = "the symmetric part of P0·D(x)"
+    if depends is None:
+        depends = gain_dependence(system, M, graph)
     if not depends:
         values = exact_parameter_values(system)
         A = sp.Matrix(M.shape[0], M.shape[1], lambda i, j: constant_value(
@@ -293,20 +305,18 @@ def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
     b = min_eigenvalue(M, box, dict(system.parameter_values), what=what, seconds=seconds,
                        singular=D)
     where = ", ".join(f"{s.name} in [{lo:g}, {hi:g}]" for s, (lo, hi) in box.items())
-    return sp.Float(b.lower, 15), (f"certified by branch and bound (second-order Taylor bounds and Weyl's inequality on "
-                                   f"interval enclosures) over {where} ({b.boxes} boxes)")
+    return sp.Float(b.lower, 15), (f"certified by branch and bound (second-order Taylor bounds "
+                                   f"and Weyl's inequality on interval enclosures) over {where} "
+                                   f"({b.boxes} boxes)")
 
 
 def fastest_rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
-                 seconds: float) -> sp.Expr:
+                 seconds: float, depends: list | None = None) -> sp.Expr:
     """ν ≥ max over the domain of ‖P0 D(x)‖₂: exact (rounded up) when P0·D depends on no state,
     else certified by :func:`~dobc_sym.symbolic.eigen.max_norm` over the [domain] box."""
     M = sp.ImmutableMatrix(P0 * D)
-    depends = []
-    for i, e in enumerate(M):
-        for x in state_dependence(e, system, graph, f"(P0·D)[{i // M.cols}][{i % M.cols}]"):
-            if x not in depends:
-                depends.append(x)
+    if depends is None:
+        depends = gain_dependence(system, M, graph)
     values = dict(system.parameter_values)
     if not depends:
         import numpy as np

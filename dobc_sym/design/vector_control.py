@@ -28,7 +28,7 @@ from ..symbolic.graph import Graph, finish
 from ..symbolic.lie import constant_value, lie_derivative, state_dependence
 from .control import (_defined_over_domain, coefficients_for, reference_derivatives,
                       zero_dynamics)
-from .observer import OutputChain, column_degree
+from .observer import column_degree
 
 
 @dataclass(frozen=True)
@@ -57,16 +57,17 @@ def no_controller(matching) -> VectorController:
                             f"not matched ({matching.reason}) and no baseline", None, None, ())
 
 
-def vector_controller(system, graph: Graph, chains, matching, w_hat: sp.ImmutableMatrix,
-                      seconds: float) -> VectorController:
-    """α (given or computed torque), β and u = α + β ŵ (module docstring)."""
+def vector_controller(system, graph: Graph, chains, outputs, matching,
+                      w_hat: sp.ImmutableMatrix, seconds: float) -> VectorController:
+    """α (given or computed torque), β and u = α + β ŵ (module docstring); ``outputs`` are the
+    observer's :class:`~.observer.OutputChain` of each h_j (their L_f^k h_j are reused)."""
     if system.controller_kind is None:
         return no_controller(matching)
     warnings: list[str] = []
     degrees = A = method = coeffs = None
     if system.controller_kind == "feedback_linearization":
         with stage("the input relative degrees and the decoupling matrix A(x)"):
-            degrees, A, b, outs = _decoupling(system, graph)
+            degrees, A, b, outs = _decoupling(system, graph, outputs)
             method = _certify_decoupling(system, graph, A, seconds)
         coeffs = tuple(coefficients_for(system, system.poles and system.poles[j],
                                         system.coefficients and system.coefficients[j], r,
@@ -114,14 +115,14 @@ def vector_controller(system, graph: Graph, chains, matching, w_hat: sp.Immutabl
                             tuple(warnings))
 
 
-def _decoupling(system, graph: Graph):
-    """r_j, A(x) (rows L_g1 L_f^(r_j−1) h_j) and b_j = L_f^(r_j) h_j, with each output's chain."""
+def _decoupling(system, graph: Graph, outputs):
+    """r_j, A(x) (rows L_g1 L_f^(r_j−1) h_j) and b_j = L_f^(r_j) h_j, with each output's chain
+    (``outputs``, extended where r_j goes past the observer's ρ_j)."""
     m = len(system.inputs)
     columns = [list(system.g1[:, k]) for k in range(m)]
     labels = [f"g1_{k + 1}" for k in range(m)]
     degrees, rows, b, outs = [], [], [], []
-    for j, h in enumerate(system.h):
-        chain = OutputChain(system, graph, h, f"h_{j + 1}")
+    for j, (h, chain) in enumerate(zip(system.h, outputs)):
         rd = column_degree(system, graph, chain, columns, labels,
                            what="relative degree from the inputs through")
         if rd is None:
