@@ -3,7 +3,8 @@
 ``DobcError`` is the root; ``ModelError`` is bad input (a model file or the arguments of the
 Python API), ``DerivationError`` is mathematics that fails for a valid model (the relative degree
 is undefined, n(x) vanishes, the matching condition is needed but fails, ...), ``CodegenError``
-a design that a backend cannot express (an unknown option, a quantity it cannot print), and
+a design that a backend cannot express (an unknown option, a quantity it cannot print or
+translate: ``TranslationError``), and
 ``OutputError`` a place the outputs cannot be written to (a ModelError too: the path is input).
 The command prints each as one line and exits with status 2.
 """
@@ -38,6 +39,13 @@ class DerivationError(DobcError):
 
 class CodegenError(DobcError):
     """A backend cannot generate code for this design with these options."""
+
+
+class TranslationError(CodegenError, DerivationError):
+    """A backend cannot translate an expression of the design (a function it has no counterpart
+    for, a complex or non-finite number, an observer not affine in the input).  A CodegenError;
+    also a DerivationError for one release, as these failures were before (#21), so that an
+    existing ``except DerivationError`` keeps catching them."""
 
 
 class OutputError(ModelError):

@@ -22,7 +22,7 @@ from dobc_sym.backends import c as cgen
 from dobc_sym.codegen.cprint import Output, emit
 from dobc_sym.codegen.ir import Dag
 from dobc_sym.design.discrete import observer_update
-from dobc_sym.errors import DerivationError, ModelError
+from dobc_sym.errors import CodegenError, DerivationError, ModelError
 
 ROOT = Path(__file__).resolve().parents[1]
 DUFFING = ROOT / "examples" / "duffing.toml"
@@ -504,14 +504,30 @@ def test_printer_covers_the_functions(tmp_path):
         assert np.allclose(row, expect, rtol=1e-12, atol=1e-12), (row, expect)
 
 
-def test_unsupported_function_is_a_derivation_error():
+def test_unsupported_function_is_a_codegen_error():
+    """The C backend cannot print erf: a CodegenError (#21 item 6), the CLI's exit 2."""
     x1, x2 = sp.symbols("x1 x2", real=True)
     system = dobc_sym.ControlAffineSystem(states=[x1, x2], f=[x2, -sp.erf(x1)], g1=[0, 1],
                                           g2=[0, 1], h=x1, p0=1.0, name="erfy")
     design = dobc_sym.derive(system)
-    with pytest.raises(DerivationError, match="erf"):
+    with pytest.raises(CodegenError, match="erf"):
         cgen.generate_files(design)
 
+
+@pytest.mark.parametrize("build, reason", [
+    (lambda d, x, u: d.call("sin", [u]), "a function of it appears"),
+    (lambda d, x, u: d.mul([(u, 2)]), "not affine in the variable"),
+    (lambda d, x, u: d.mul([(x, 1), (u, -1)]), "not affine in the variable"),
+])
+def test_split_of_a_non_affine_expression_is_a_codegen_error(build, reason):
+    """sin(u), u^2 and x/u are not affine in u: splitting them off is a CodegenError (#21
+    item 6), while x + 3u splits into (x, 3)."""
+    d = Dag()
+    x, u = d.leaf("x[0]", "x1", 0), d.unknown("u")
+    with pytest.raises(CodegenError, match=reason):
+        d.split(build(d, x, u), u)
+    free, slope = d.split(d.lin([(x, 1.0), (u, 3.0)]), u)
+    assert free == x and slope == d.const(3.0)
 
 def test_powers_and_numbers():
     d = Dag()

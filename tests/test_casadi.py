@@ -23,7 +23,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import dobc_sym
-from dobc_sym import ControlAffineSystem, DerivationError, ModelError
+from dobc_sym import CodegenError, ControlAffineSystem, DerivationError, ModelError
 from dobc_sym.backends.casadi import generate_files
 from dobc_sym.codegen.casadi import SIGNATURES, Translator, function, to_casadi
 from dobc_sym.model.parse import CONSTANTS, FUNCTIONS, parse_expression
@@ -463,11 +463,14 @@ def test_sign_and_abs_at_zero():
     (X + sp.Symbol("other"), "symbol other is not an input"),
 ])
 def test_untranslatable_nodes_raise(expr, kind):
-    with pytest.raises(DerivationError, match=kind):
+    """A translation failure is a CodegenError (#21 item 6); for one release it is still a
+    DerivationError too, as it was before, so that old ``except DerivationError`` catches it."""
+    with pytest.raises(CodegenError, match=kind):
         Translator({X: ca.SX.sym("x")})(expr, "test quantity")
     try:
         Translator({X: ca.SX.sym("x")})(expr, "test quantity")
     except DerivationError as exc:
+        assert isinstance(exc, CodegenError)
         assert str(exc).startswith("test quantity: ")
         assert "\n" not in str(exc)
 

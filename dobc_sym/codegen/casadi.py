@@ -39,7 +39,7 @@ from .. import functions
 from ..design.derivation import Derivation
 from ..design.signals import Signals, signals
 from ..design.vector import VectorDerivation
-from ..errors import DerivationError, ModelError
+from ..errors import DerivationError, ModelError, TranslationError
 
 #: the Function names, in the order they are built, saved and generated
 FUNCTION_NAMES = ("observer_rhs", "disturbance_estimate", "control", "closed_loop")
@@ -113,11 +113,11 @@ class Translator:
         if isinstance(expr, (int, float)) and not isinstance(expr, bool):
             expr = sp.Float(expr) if isinstance(expr, float) else sp.Integer(expr)
         if not isinstance(expr, sp.Basic):
-            raise DerivationError(f"{what}: cannot translate a {type(expr).__name__} to CasADi")
+            raise TranslationError(f"{what}: cannot translate a {type(expr).__name__} to CasADi")
         try:
             self._walk(expr)
-        except DerivationError as exc:
-            raise DerivationError(f"{what}: {exc}") from None
+        except TranslationError as exc:
+            raise TranslationError(f"{what}: {exc}") from None
         return self._value(expr)
 
     def vector(self, exprs, what: str = "expression") -> ca.SX:
@@ -170,7 +170,7 @@ class Translator:
             try:
                 return False, self._symbols[node]
             except KeyError:
-                raise DerivationError(
+                raise TranslationError(
                     f"the symbol {node.name} is not an input of this CasADi Function") from None
         value = _constant(node)
         return value < 0, ca.SX(abs(value))
@@ -283,7 +283,7 @@ def _check_supported(node: sp.Basic) -> None:
     spec = functions.of(node)
     if node.is_Add or node.is_Mul or node.is_Pow or (spec is not None and spec.casadi):
         return
-    raise DerivationError(f"cannot translate {type(node).__name__} ({_describe(node)}) to "
+    raise TranslationError(f"cannot translate {type(node).__name__} ({_describe(node)}) to "
                           f"CasADi (supported: {SUPPORTED})")
 
 
@@ -291,15 +291,15 @@ def _constant(node: sp.Basic) -> float:
     """The float of a real finite number node (Integer, Rational, Float, pi, E, ...)."""
     if not (node.is_Number or node.is_NumberSymbol):
         if node.is_number and node.is_real is False:
-            raise DerivationError(f"the complex number {node} cannot be translated to CasADi")
-        raise DerivationError(f"cannot translate {type(node).__name__} ({_describe(node)}) to "
+            raise TranslationError(f"the complex number {node} cannot be translated to CasADi")
+        raise TranslationError(f"cannot translate {type(node).__name__} ({_describe(node)}) to "
                               f"CasADi (supported: {SUPPORTED})")
     try:
         value = float(node)
     except (TypeError, ValueError, OverflowError):
         value = math.nan
     if not math.isfinite(value):
-        raise DerivationError(f"the number {_describe(node)} is not a finite double")
+        raise TranslationError(f"the number {_describe(node)} is not a finite double")
     return value
 
 

@@ -11,7 +11,7 @@ import textwrap
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
-from ..errors import DerivationError
+from ..errors import TranslationError
 from .ir import Dag
 from .lower import low_kids, low_order, lower
 
@@ -21,7 +21,7 @@ _PREC = {"add": 1, "sub": 1, "mul": 2, "div": 2, "neg": 3}
 def c_number(v: float) -> str:
     """A double literal that reads back as exactly ``v``."""
     if not math.isfinite(v):
-        raise DerivationError(f"the C backend met a non-finite number ({v})")
+        raise TranslationError(f"the C backend met a non-finite number ({v})")
     text = repr(float(v))
     if "e" not in text and "." not in text:
         text += ".0"

@@ -13,10 +13,10 @@ from typing import Iterable, Mapping, Sequence
 import sympy as sp
 
 from .. import functions
-from ..errors import DerivationError
+from ..errors import TranslationError
 
 
-class NotAffine(DerivationError):
+class NotAffine(TranslationError):
     """:meth:`Dag.split` met an expression that is not affine in the leaf; ``reason`` says how."""
 
     def __init__(self, reason: str | None = None) -> None:
@@ -81,7 +81,7 @@ class Dag:
     def const(self, value: float) -> int:
         v = float(value)
         if not math.isfinite(v):
-            raise DerivationError(f"the C backend met a non-finite number ({value})")
+            raise TranslationError(f"the C backend met a non-finite number ({value})")
         if v == 0.0:
             v = 0.0
         return self._intern("const", v, 0)
@@ -144,7 +144,7 @@ class Dag:
             if k == "const":
                 v = self.data[n]
                 if v == 0.0 and e < 0:
-                    raise DerivationError("the C backend met a division by zero")
+                    raise TranslationError("the C backend met a division by zero")
                 coef *= v ** e
                 continue
             sc = self.scale_of(n)
@@ -157,7 +157,7 @@ class Dag:
         if coef == 0.0:
             return self.const(0.0)
         if not math.isfinite(coef):
-            raise DerivationError("the C backend met a non-finite coefficient")
+            raise TranslationError("the C backend met a non-finite coefficient")
         items = tuple(sorted((n, e) for n, e in acc.items() if e != 0))
         if not items:
             return self.const(coef)
@@ -264,13 +264,13 @@ class Dag:
         if e.is_Symbol:
             node = names.get(e)
             if node is None:
-                raise DerivationError(f"the C backend met the unknown symbol {e}")
+                raise TranslationError(f"the C backend met the unknown symbol {e}")
             return node
         if e.is_Number or e.is_NumberSymbol:
             if not (e.is_real and e.is_finite):
-                raise DerivationError(f"the C backend cannot print the number {e}")
+                raise TranslationError(f"the C backend cannot print the number {e}")
             return self.const(float(e))
-        raise DerivationError(f"the C backend cannot print {type(e).__name__} ({e})")
+        raise TranslationError(f"the C backend cannot print {type(e).__name__} ({e})")
 
     def _compound(self, e: sp.Basic, args: list[int]) -> int:
         if e.is_Add:
@@ -290,6 +290,6 @@ class Dag:
         text = str(e)
         if len(text) > 60:
             text = text[:57] + "..."
-        raise DerivationError(f"the C backend cannot print {type(e).__name__} ({text}); "
+        raise TranslationError(f"the C backend cannot print {type(e).__name__} ({text}); "
                               f"supported: + - * / powers, {functions.supported()}, "
                               f"{', '.join(functions.CONSTANTS)}")

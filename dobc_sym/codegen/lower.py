@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from ..errors import DerivationError
+from ..errors import TranslationError
 from .ir import Dag
 
 
@@ -78,7 +78,7 @@ def lower(dag: Dag, roots: Sequence[int]) -> tuple[Low, list[int], dict[int, int
         if k == "leaf":
             out[n] = low.node("leaf", (dag.data[n], *dag.leaf_local[n]))
         elif k == "unknown":
-            raise DerivationError(f"the variable {dag.data[n]!r} was to be split off, but it is "
+            raise TranslationError(f"the variable {dag.data[n]!r} was to be split off, but it is "
                                   "left in the code to print")
         elif k == "const":
             out[n] = const(dag.data[n])

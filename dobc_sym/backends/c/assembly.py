@@ -16,7 +16,7 @@ from ...cnames import MATH_H, RESERVED, c_identifiers
 from ...codegen.cprint import Named, Output, c_number, comment, emit
 from ...codegen.ir import Dag, NotAffine
 from ...design import discrete
-from ...errors import DerivationError
+from ...errors import TranslationError
 from ...symbolic.graph import Graph
 from .config import CConfig
 from .signatures import function_specs
@@ -141,7 +141,7 @@ class Builder:
             return self.dag.split(root, variable)
         except NotAffine as e:
             reason = f" ({e.reason})" if e.reason else ""
-            raise DerivationError(f"the observer is not affine in the input{reason}: the C "
+            raise TranslationError(f"the observer is not affine in the input{reason}: the C "
                                   "backend cannot split it") from None
 
     def lam(self, xs: Sequence[int]) -> int:
