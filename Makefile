@@ -45,7 +45,7 @@ tools:
 docs/report.png: $(STAMP) tools templates/report/report.html.j2 templates/report/report.css
 	mkdir -p out
 	SOURCE_DATE_EPOCH=1700000000 $(PY) -m dobc_sym report examples/duffing.toml -o out/duffing-report.html
-	$(PY) tests/chromium.py out/duffing-report.html docs/report.png 900 1400
+	$(PY) tests/support/chromium.py out/duffing-report.html docs/report.png 900 1400
 
 test: $(STAMP) tools
 	$(PY) -m pytest -q

@@ -18,13 +18,13 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-sys.path[:0] = [ROOT, HERE]
+sys.path[:0] = [ROOT, HERE, os.path.join(ROOT, "tests")]  # tests/support/chain.py
 
 import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
 
 import dobc_sym  # noqa: E402
-from chain import chain_system  # noqa: E402
+from support.chain import chain_system  # noqa: E402
 from dobc_sym.codegen.casadi import Translator, to_casadi  # noqa: E402
 
 

@@ -14,12 +14,12 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-sys.path[:0] = [ROOT, HERE]
+sys.path[:0] = [ROOT, HERE, os.path.join(ROOT, "tests")]  # tests/support/chain.py
 
 import sympy as sp  # noqa: E402
 
 import dobc_sym  # noqa: E402
-from chain import chain_system  # noqa: E402
+from support.chain import chain_system  # noqa: E402
 from dobc_sym.symbolic.graph import Graph, distinct_ops  # noqa: E402
 
 

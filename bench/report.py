@@ -11,10 +11,10 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-sys.path[:0] = [ROOT, HERE]
+sys.path[:0] = [ROOT, HERE, os.path.join(ROOT, "tests")]  # tests/support/chain.py
 
 import dobc_sym  # noqa: E402
-from chain import chain_system  # noqa: E402
+from support.chain import chain_system  # noqa: E402
 
 DUFFING = os.path.join(ROOT, "examples", "duffing.toml")
 

@@ -1,4 +1,3 @@
-import sys
 import textwrap
 from pathlib import Path
 
@@ -14,7 +13,6 @@ def scalar_examples() -> list:
     import tomllib
     return sorted(p for p in EXAMPLES.glob("*.toml")
                   if not {"inputs", "disturbances"} & set(tomllib.loads(p.read_text())))
-sys.path.insert(0, str(ROOT / "bench"))  # chain.py, shared with the benchmarks
 
 
 @pytest.fixture

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -16,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
+
+from support.compilers import GCC, STRICT_PROTOTYPES, needs_gcc
 
 import dobc_sym
 from dobc_sym.backends import c as cgen
@@ -27,10 +28,7 @@ from dobc_sym.errors import CodegenError, DerivationError, ModelError
 ROOT = Path(__file__).resolve().parents[1]
 DUFFING = ROOT / "examples" / "duffing.toml"
 ARM = ROOT / "examples" / "arm2.toml"
-GCC = shutil.which("gcc")
-FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion",
-         "-Wshadow", "-Wdouble-promotion", "-Wstrict-prototypes", "-Wmissing-prototypes"]
-needs_gcc = pytest.mark.skipif(GCC is None, reason="gcc is not installed")
+FLAGS = [*STRICT_PROTOTYPES, "-O2"]
 
 # the reconstructed load of the paper's Fig. 3: a 4 N/s ramp to 40 N, flat from 10 s to 20 s, back
 LOAD_C = """

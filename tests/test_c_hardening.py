@@ -28,9 +28,7 @@ from __future__ import annotations
 import functools
 import math
 import operator
-import os
 import shutil
-import subprocess
 import textwrap
 import zlib
 from dataclasses import dataclass, field
@@ -41,6 +39,7 @@ import pytest
 
 from conftest import scalar_examples
 import sympy as sp
+from support.compilers import GCC, SANITIZE, STRICT, compiler, needs_gcc, run, sanitizer_env
 
 import dobc_sym
 from dobc_sym.backends import c as cgen
@@ -49,29 +48,14 @@ from dobc_sym.design.discrete import observer_update
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = scalar_examples()       # the scalar C API (the vector C: tests/test_vector_c.py)
 DUFFING = ROOT / "examples" / "duffing.toml"
-GCC, CLANG = shutil.which("gcc"), shutil.which("clang")
 NM, VALGRIND = shutil.which("nm"), shutil.which("valgrind")
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion", "-Wshadow"]
 N_POINTS = 10_000
 TOL = 1e-12
 HEAP = {"malloc", "calloc", "realloc", "free", "aligned_alloc", "posix_memalign", "strdup"}
 #: libm functions the compiler itself calls (gcc fuses sin(a) and cos(a) into sincos)
 COMPILER_LIBM = {"sincos"}
 
-pytestmark = pytest.mark.skipif(GCC is None, reason="gcc is not installed")
-
-
-def compiler(name: str) -> str:
-    path = GCC if name == "gcc" else CLANG
-    if path is None:
-        pytest.skip(f"{name} is not on PATH (install it, e.g. apt-get install -y {name}); "
-                    f"the {name} checks are skipped")
-    return path
-
-
-def run(cmd, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([str(c) for c in cmd], capture_output=True, text=True, check=False,
-                          **kw)
+pytestmark = needs_gcc
 
 
 # ----------------------------------------------------------------------------- the models
@@ -691,11 +675,8 @@ LOOP_DRIVER = textwrap.dedent("""
 
 @pytest.mark.parametrize("disc", cgen.DISCRETIZATIONS)
 def test_duffing_loop_under_sanitizers(duffing, disc):
-    exe = duffing.program("loop_asan", disc, "gcc", LOOP_DRIVER, flags=(
-        "-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
-        "-fsanitize=float-divide-by-zero", "-fno-sanitize-recover=all"))
-    env = dict(os.environ, UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1",
-               ASAN_OPTIONS="detect_leaks=0:abort_on_error=0")
+    exe = duffing.program("loop_asan", disc, "gcc", LOOP_DRIVER, flags=SANITIZE)
+    env = sanitizer_env()
     res = run([exe], env=env)
     assert res.returncode == 0 and "runtime error" not in res.stderr, \
         f"exit {res.returncode}\n{res.stderr}"

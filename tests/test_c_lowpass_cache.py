@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from conftest import EXAMPLES, ROOT, scalar_examples
-from test_c_hardening import GCC, STRICT, box, run
+from support.compilers import GCC, STRICT, needs_gcc, run
+from test_c_hardening import box
 
 import dobc_sym
 from dobc_sym.backends import c as cgen
@@ -87,7 +88,7 @@ def build(folder: Path, name: str, has_ctrl: bool) -> Path:
     return exe
 
 
-@pytest.mark.skipif(GCC is None, reason="gcc is not installed")
+@needs_gcc
 @pytest.mark.parametrize("path", MODELS, ids=lambda p: p.stem)
 def test_cached_pole_gives_the_same_bits(path, tmp_path):
     design = dobc_sym.derive(dobc_sym.load_model(path))

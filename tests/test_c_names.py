@@ -9,17 +9,17 @@ C++ program linked with the C reads every default back under its mangled field.
 """
 from __future__ import annotations
 
-import shutil
 import subprocess
 
 import pytest
+
+from support.compilers import CLANG, GCC, GXX, WARNINGS
 
 import dobc_sym
 from dobc_sym.backends import c as cgen
 from dobc_sym.cnames import RESERVED, c_identifiers
 
-GCC, CLANG, GXX = shutil.which("gcc"), shutil.which("clang"), shutil.which("g++")
-WARN = ["-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion", "-Wshadow"]
+WARN = WARNINGS
 
 #: parameter -> its default; every one of them is used by the dynamics
 PARAMS = {"HUGE_VAL": 1.5, "INFINITY": 2.0, "NAN": 3.0, "M_PI": 4.0, "M_E": 5.0, "asm": 6.0,

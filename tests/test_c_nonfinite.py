@@ -12,14 +12,14 @@ Duffing under -fsanitize=address,undefined,float-divide-by-zero and under valgri
 """
 from __future__ import annotations
 
-import os
 
 import numpy as np
 import pytest
 
 from conftest import scalar_examples
 
-from test_c_hardening import VALGRIND, prepared, random_points, run
+from support.compilers import SANITIZE, run, sanitizer_env
+from test_c_hardening import VALGRIND, prepared, random_points
 from dobc_sym.backends import c as cgen
 
 EINPUT, ERANGE = cgen.RETURN_CODES["EINPUT"], cgen.RETURN_CODES["ERANGE"]
@@ -190,11 +190,8 @@ def test_duffing_huge_dt_is_an_error(tmp_path_factory, disc, huge):
 
 @pytest.mark.parametrize("disc", cgen.DISCRETIZATIONS)
 def test_duffing_non_finite_under_sanitizers(tmp_path_factory, disc):
-    m, exe = _duffing_codes(tmp_path_factory, disc, flags=(
-        "-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
-        "-fsanitize=float-divide-by-zero", "-fno-sanitize-recover=all"))
-    env = dict(os.environ, UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1",
-               ASAN_OPTIONS="detect_leaks=0:abort_on_error=0")
+    m, exe = _duffing_codes(tmp_path_factory, disc, flags=SANITIZE)
+    env = sanitizer_env()
     res = run([exe], env=env)
     assert res.returncode == 0 and "runtime error" not in res.stderr, res.stderr
 

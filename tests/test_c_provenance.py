@@ -17,11 +17,10 @@ import sys
 import pytest
 
 from conftest import EXAMPLES, ROOT
+from support.compilers import CLANG, GCC, STRICT
 
 from dobc_sym.provenance import SAFE, provenance, safe_text
 
-GCC, CLANG = shutil.which("gcc"), shutil.which("clang")
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion", "-Wshadow"]
 #: a folder name with a comment terminator and a line of C, quotes, a backslash, Jinja and HTML
 HOSTILE = 'x*/\nint injected = 1; /* "q\' \\ {{ name }} <script>alert(1)</script> %s'
 FRAGMENTS = ["injected", "<script>", "alert(1)", "{{ name }}", "\"q'", "%s"]

@@ -12,21 +12,19 @@
 from __future__ import annotations
 
 import re
-import shutil
 import subprocess
 import textwrap
 
 import pytest
 
 from conftest import EXAMPLES
+from support.compilers import GCC, STRICT
 
 import dobc_sym
 from dobc_sym.backends import c as cgen
 from dobc_sym.codegen.cprint import comment, comment_text
 from dobc_sym.errors import ModelError
 
-GCC = shutil.which("gcc")
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion", "-Wshadow"]
 
 #: rho = 2 > r = 1 and not matched: beta = 0, kind "none"
 LATE = """

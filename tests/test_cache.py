@@ -11,7 +11,7 @@ from dobc_sym.design.control import Controller, InputDegree, Matching
 from dobc_sym.design.observer import NBounds, Observer, RelativeDegree
 from dobc_sym.symbolic.graph import CANONICAL_LIMIT, Graph
 
-from chain import chain_system  # bench/chain.py, on the path by conftest
+from support.chain import chain_system
 
 EXAMPLE_NAMES = ["duffing", "maglev", "arm2", "arm2_angles"]
 

@@ -535,7 +535,7 @@ def test_chain_benchmark_translates_fast_and_matches_native_jtimes():
 
     sys.path.insert(0, str(ROOT / "bench"))
     try:
-        from chain import chain_system
+        from support.chain import chain_system
     finally:
         sys.path.pop(0)
     n = 8

@@ -6,7 +6,6 @@ errors.  Hardening (strict flags, sanitizers, FMI call errors, FMU states) is in
 test_fmu_hardening.py."""
 from __future__ import annotations
 
-import shutil
 import subprocess
 import zipfile
 from pathlib import Path
@@ -19,14 +18,14 @@ from conftest import EXAMPLES
 from dobc_sym.backends import fmu as fmu_target
 from dobc_sym.backends.base import generate
 from dobc_sym.cli import main
-from fmu_cosim import plant_step, ramp_error, run_c, run_fmu  # noqa: F401  (plant_step: docs)
+from support.compilers import GCC, needs_gcc
+from support.fmu_cosim import (  # noqa: F401  (plant_step: docs)
+    plant_step, ramp_error, run_c, run_fmu)
 
 fmpy = pytest.importorskip("fmpy")
 from fmpy import read_model_description  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
-GCC = shutil.which("gcc")
-needs_gcc = pytest.mark.skipif(GCC is None, reason="gcc is not installed")
 DUFFING = EXAMPLES / "duffing.toml"
 
 # the hand value of eqs. (7)/(10) for examples/duffing.toml: n = L_g2 L_f h = 1/m = 1, the

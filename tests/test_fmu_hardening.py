@@ -19,17 +19,13 @@ import dobc_sym
 from conftest import EXAMPLES, ROOT
 from dobc_sym.backends import fmu as fmu_target
 from dobc_sym.backends.base import generate
-from fmu_cosim import exercise, run_fmu
+from support.compilers import GCC, SANITIZE, STRICT_PROTOTYPES, needs_gcc
+from support.fmu_cosim import exercise, run_fmu
 
 fmpy = pytest.importorskip("fmpy")
 from fmpy.validation import validate_fmu  # noqa: E402
 
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion", "-Wshadow",
-          "-Wdouble-promotion", "-Wstrict-prototypes", "-Wmissing-prototypes"]
-SANITIZE = ["-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
-            "-fsanitize=float-divide-by-zero", "-fno-sanitize-recover=all"]
-GCC = shutil.which("gcc")
-needs_gcc = pytest.mark.skipif(GCC is None, reason="gcc is not installed")
+STRICT = STRICT_PROTOTYPES          # the name this module exported before tests/support/
 HEADERS = fmu_target.build.fmi_headers()
 
 
@@ -107,8 +103,9 @@ def sanitized_run(source_fmu: Path, tmp_path: Path, patch=None) -> subprocess.Co
         [str(ROOT), str(ROOT / "tests")]),
         ASAN_OPTIONS="detect_leaks=0:abort_on_error=1",
         UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1")
-    return subprocess.run([sys.executable, str(ROOT / "tests" / "fmu_cosim.py"), str(fmu_dir),
-                           str(lib)], capture_output=True, text=True, env=env, timeout=300)
+    return subprocess.run([sys.executable, str(ROOT / "tests" / "support" / "fmu_cosim.py"),
+                           str(fmu_dir), str(lib)], capture_output=True, text=True, env=env,
+                          timeout=300)
 
 
 linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"),

@@ -232,7 +232,7 @@ def test_the_budget_bounds_the_whole_command(in_tmp):
 
 
 def test_printing_is_inside_the_budget():
-    from chain import chain_system
+    from support.chain import chain_system
 
     from dobc_sym.budget import BudgetExceeded, scope
     design = dobc_sym.derive(chain_system(10))   # printed over common subexpressions
@@ -242,7 +242,7 @@ def test_printing_is_inside_the_budget():
 
 
 def test_the_graph_has_a_size_limit(monkeypatch):
-    from chain import chain_system
+    from support.chain import chain_system
 
     from dobc_sym.symbolic import graph
     monkeypatch.setattr(graph, "MAX_NODES", 500)

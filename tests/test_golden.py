@@ -9,6 +9,7 @@ Generation runs the command in a fresh process, as a user does: CasADi's seriali
 depend on what the process built before (the same Function, other bytes), so an in-process run
 after other tests is not what a user gets.
 """
+import difflib
 import subprocess
 import sys
 
@@ -32,8 +33,31 @@ def _check(path, data: bytes, update: bool) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(data)
         return
-    assert path.exists(), f"no golden file {path.relative_to(ROOT)}: run with --update-golden"
-    assert data == path.read_bytes(), f"{path.relative_to(ROOT)} differs from the golden file"
+    name = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+    assert path.exists(), f"no golden file {name}: run with --update-golden"
+    expected = path.read_bytes()
+    if data != expected:     # raised, not asserted: pytest would re-indent the diff
+        raise AssertionError(f"{name} differs from the golden file:\n"
+                             + unified_diff(expected, data, str(name)))
+
+
+#: at most this many lines of a diff are shown (a wholly different file is not printed whole)
+DIFF_LINES = 200
+
+
+def unified_diff(expected: bytes, actual: bytes, name: str) -> str:
+    """The unified diff (3 lines of context) from the golden bytes to the generated ones, at most
+    :data:`DIFF_LINES` lines; bytes that are not UTF-8 are shown as escapes.  A difference in
+    line endings alone or in the final newline shows as a changed line."""
+    def lines(data: bytes) -> list[str]:
+        return data.decode("utf-8", errors="backslashreplace").splitlines(keepends=True)
+
+    out = list(difflib.unified_diff(lines(expected), lines(actual), f"{name} (golden)",
+                                    f"{name} (generated)"))
+    if len(out) > DIFF_LINES:
+        out = out[:DIFF_LINES] + [f"... ({len(out) - DIFF_LINES} more lines of diff)\n"]
+    return "".join(line if line.endswith("\n") else line + "\n\\ No newline at end of file\n"
+                   for line in out)
 
 
 @pytest.fixture
@@ -76,3 +100,22 @@ def test_simulation_summary(model, in_root, tmp_path, update_golden):
     out = tmp_path / "summary.json"
     assert main(["simulate", f"examples/{model}.toml", "--json", str(out)]) == 0
     _check(GOLDEN / model / "simulate.json", out.read_bytes(), update_golden)
+
+
+def test_a_mismatch_shows_a_unified_diff(tmp_path):
+    """The failure names the file and shows the changed line as -/+ with its context."""
+    golden = tmp_path / "x.c"
+    golden.write_bytes(b"int a;\nint b;\nint c;\n")
+    with pytest.raises(AssertionError) as err:
+        _check(golden, b"int a;\nint B;\nint c;\n", update=False)
+    text = str(err.value)
+    assert "differs from the golden file" in text
+    assert ("@@ -1,3 +1,3 @@\n int a;\n-int b;\n+int B;\n int c;\n") in text
+    _check(golden, b"int a;\nint b;\nint c;\n", update=False)     # equal bytes pass
+
+
+def test_the_diff_of_a_whole_file_is_cut_and_odd_bytes_are_escaped():
+    many = unified_diff(b"".join(b"%d\n" % k for k in range(500)), b"", "f")
+    assert many.count("\n") == DIFF_LINES + 1 and many.endswith("more lines of diff)\n")
+    odd = unified_diff(b"a\n", b"a\xff", "f")
+    assert "-a\n" in odd and "+a\\xff\n\\ No newline at end of file\n" in odd

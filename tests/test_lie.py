@@ -5,7 +5,7 @@ import pytest
 import dobc_sym
 from dobc_sym.symbolic.graph import Graph, canonical, distinct_ops
 from dobc_sym.symbolic.lie import Undecided, gradient, is_identically_zero, lie_derivative
-from chain import chain_system
+from support.chain import chain_system
 
 x1, x2, x3, a = sp.symbols("x1 x2 x3 a", real=True)
 X = (x1, x2, x3)

@@ -12,7 +12,7 @@ import pytest
 import sympy as sp
 
 import dobc_sym
-from chain import chain_system
+from support.chain import chain_system
 from conftest import EXAMPLES
 from dobc_sym.cli import main
 from dobc_sym.errors import OutputError

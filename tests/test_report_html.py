@@ -1,5 +1,5 @@
 """The HTML report in a real browser: Debian's headless Chromium, driven over the DevTools
-protocol on a pipe (tests/chromium.py).  At 400 and 1200 CSS pixels wide: no console error, no
+protocol on a pipe (support/chromium.py).  At 400 and 1200 CSS pixels wide: no console error, no
 network request, no horizontal scroll (the layout's content width against the viewport's, from
 Page.getLayoutMetrics and the root element's scrollWidth, and no element past the right edge
 outside a formula's own scrolling box), MathML laid out as MathML for every formula, the text
@@ -11,7 +11,7 @@ import re
 import pytest
 
 import dobc_sym
-from chromium import Browser, binary
+from support.chromium import Browser, binary
 from conftest import EXAMPLES
 from dobc_sym.reporting import document
 

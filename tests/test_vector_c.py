@@ -5,7 +5,6 @@ g++); the C steps are compared with the registry's sympy update (dobc_sym.design
 evaluated with numpy at random points.  Values checked by hand are in the comments.
 """
 import math
-import shutil
 import subprocess
 import textwrap
 from pathlib import Path
@@ -14,6 +13,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from support.compilers import CLANG, GCC, GXX, PROTOTYPES, WARNINGS, needs_gcc
+
 import dobc_sym
 from dobc_sym.backends import c as cgen
 from dobc_sym.design import discrete
@@ -21,10 +22,7 @@ from dobc_sym.design.discrete_vector import vector_step_limit
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "examples" / "arm2_torques.toml"
-GCC, CLANG, GXX = shutil.which("gcc"), shutil.which("clang"), shutil.which("g++")
-FLAGS = ["-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion",
-         "-Wshadow", "-Wdouble-promotion", "-Wstrict-prototypes", "-Wmissing-prototypes"]
-needs_gcc = pytest.mark.skipif(GCC is None, reason="gcc is not installed")
+FLAGS = ["-O2", *WARNINGS, *PROTOTYPES]     # -std= given by each command
 N = "arm2_torques"
 EINPUT, ERANGE, WDOMAIN, WSTEP = -2, -3, 1, 2
 

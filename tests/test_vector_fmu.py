@@ -24,18 +24,15 @@ import dobc_sym
 from conftest import EXAMPLES, ROOT
 from dobc_sym.backends import fmu as fmu_target
 from dobc_sym.backends.base import generate
-from fmu_cosim import callbacks
+from support.compilers import CC, SANITIZE, STRICT_PROTOTYPES
+from support.fmu_cosim import callbacks
 
 fmpy = pytest.importorskip("fmpy")
 from fmpy import read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
-CC = shutil.which("gcc") or shutil.which("cc")
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion", "-Wshadow",
-          "-Wdouble-promotion", "-Wstrict-prototypes", "-Wmissing-prototypes"]
-SANITIZE = ["-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
-            "-fsanitize=float-divide-by-zero", "-fno-sanitize-recover=all"]
+STRICT = STRICT_PROTOTYPES          # the name this module exported before tests/support/
 VECTOR = EXAMPLES
 CT, OBS = "arm2_computed_torque", "arm2_torques"
 #: the arm's parameters (both example files): a, b, d [kg m^2], ga, gb [N m]
@@ -440,7 +437,7 @@ def test_under_sanitizers_in_fmpy(designs, tmp_path):
 
 
 if __name__ == "__main__":      # the sanitizer run: FMU folder, C library
-    from fmu_cosim import LIVE
+    from support.fmu_cosim import LIVE
 
     run = run_ct({CT: {"unzip": Path(sys.argv[1]), "lib": Path(sys.argv[2])}}, 200)
     print(float(np.max(np.abs(run["fmu"] - run["c"]))), len(LIVE))

@@ -17,7 +17,7 @@ import pytest
 import sympy as sp
 
 import dobc_sym
-from chromium import Browser, binary
+from support.chromium import Browser, binary
 from conftest import EXAMPLES
 from dobc_sym.cli import main
 from dobc_sym.reporting import document, report_files
