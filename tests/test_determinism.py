@@ -3,9 +3,14 @@
 Every example is derived and generated for every target in this process (whatever the tests
 before left in sympy's cache), then again after the other examples were derived (sympy's cache
 now hands back objects of the earlier derivations), then again after
-``sympy.core.cache.clear_cache()``: the three rounds give the same bytes, file by file.  The
-CasADi targets are not in the list yet: their bytes still depend on which equal subexpressions
-sympy's cache made one object (the report of #21 item 7 says why and what fixing it changes).
+``sympy.core.cache.clear_cache()``: the three rounds give the same bytes, file by file.
+
+The CasADi targets are not in that list yet: codegen/casadi.py shares a subexpression only when
+sympy made it one object, which depends on sympy's cache (arm2_angles' closed_loop: 88 CasADi
+instructions in a fresh process, 92 when derived a second time).  Sharing by structure makes
+them deterministic but removes duplicates the golden files hold (arm2, arm2_angles,
+arm2_computed_torque, arm2_torques: 1 to 32 instructions fewer), so it waits for the golden
+refresh it needs.  One design generated twice is deterministic for every target already.
 """
 import hashlib
 
