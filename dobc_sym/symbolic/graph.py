@@ -17,6 +17,7 @@ from sympy import Add, Mul, S
 
 from ..budget import current_stage
 from ..errors import DerivationError
+from .trig import pythagorean
 
 #: results with at most this many operations (counted as a tree) are made canonical
 CANONICAL_LIMIT = 3_000
@@ -167,7 +168,9 @@ def substitute(expr: sp.Expr, mapping: Mapping[sp.Basic, sp.Expr], graph: Graph)
 
 
 def finish(expr: sp.Expr, graph: Graph, limit: int = CANONICAL_LIMIT) -> sp.Expr:
-    """Canonical form for a small result; a large one stays a shared graph."""
+    """Canonical form for a small result, with sin(a)² + cos(a)² = 1 applied where a sum holds
+    the pair (:func:`~.trig.pythagorean`: a rotation's det R); a large one stays a shared
+    graph."""
     if graph.tree_ops(expr) <= limit:
-        return canonical(expr)
+        return fold(expr, {}, lambda e, args: pythagorean(e.func(*args)) if e.args else e)
     return expr
