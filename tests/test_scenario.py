@@ -1,6 +1,8 @@
 """The scenario of a simulation: the overrides of simulate() take the [simulation] table's forms
 and are validated like it (errors name the argument); the grid size is checked before anything
 is allocated (#12 item 10, #13 item 4)."""
+import re
+
 import numpy as np
 import pytest
 import sympy as sp
@@ -111,3 +113,79 @@ def test_cli_raised_limit_runs(tmp_path, capsys, duffing_path):
     assert main(["simulate", str(duffing_path), "--t-final", "3", "--dt", "1e-4",
                  "--max-samples", "40000", "--json", str(js)]) == 0
     assert '"samples": 30001' in js.read_text()
+
+
+PENDULUM = """\
+name = "pendulum"
+states = ["th", "om"]
+input = "u"
+disturbance = "w"
+
+[parameters]
+g = 9.81
+l = 1.0
+m = 1.0
+b = 0.2
+
+[dynamics]
+f = ["om", "-g/l*sin(th) - b*om"]
+g1 = ["0", "1/(m*l**2)"]
+g2 = ["0", "1/(m*l**2)"]
+h = "th"
+
+[observer]
+p0 = 10.0
+
+[controller]
+kind = "feedback_linearization"
+poles = [-3, -3]
+references = ["yd", "yd_dot", "yd_ddot"]
+
+[simulation]
+t_final = 10.0
+dt = 0.01
+x0 = [0.0, 0.5]
+references = { yd = "0.5*sin(t)" }
+
+[simulation.disturbance]
+t = [0.0, 4.0, 4.001, 10.0]
+w = [0.0, 0.0, 1.0, 1.0]
+"""
+
+
+def test_reference_derivatives_not_given_are_the_references_own(write_model):
+    # (#20 item 1) alpha = m l^2 (yd'' - 6 (om - yd') - 9 (th - yd) + g/l sin th + b om): with
+    # x0 = (yd(0), yd'(0)) = (0, 0.5) the error e = th - yd obeys e'' + 6 e' + 9 e = 0 from
+    # e(0) = e'(0) = 0 until the step load at 4 s, which the observer removes: e -> 0.  With the
+    # derivatives taken as 0 (the old default) th'' + 6 th' + 9 th = 9 yd instead: at s = j the
+    # error yd - th is (1 - 9/(8 + 6j)) yd, an amplitude of |-1 + 6j|/|8 + 6j| * 0.5 = 0.304 rad.
+    model = dobc_sym.load_model(write_model(PENDULUM))
+    d = dobc_sym.derive(model)
+    s = scenario_for(d)
+    t = sp.Symbol("t", real=True)
+    assert s.references == (sp.sin(t) / 2, sp.cos(t) / 2, -sp.sin(t) / 2)
+    derived = simulate(d)
+    by_hand = simulate(d, references={"yd": "0.5*sin(t)", "yd_dot": "0.5*cos(t)",
+                                      "yd_ddot": "-0.5*sin(t)"})
+    assert np.max(np.abs(derived.with_observer.x - by_hand.with_observer.x)) < 1e-9
+    assert derived.summary()["final_error_with_observer"] < 1e-4
+    assert simulate(d, references={"yd": "0.5*sin(t)", "yd_dot": "0", "yd_ddot": "0"}
+                    ).summary()["peak_error_after_settle_with_observer"] == pytest.approx(
+                        0.5 * 37**0.5 / 10, rel=0.02)
+
+
+def test_a_reference_that_cannot_be_derived_is_an_error(write_model):
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(PENDULUM)))
+    t = sp.Symbol("t", real=True)
+    # from the nearest one given: yd_ddot = d/dt yd_dot, not d^2/dt^2 yd
+    s = scenario_for(d, None, {"references": {"yd": "sin(t)", "yd_dot": "2*t"}})
+    assert s.references == (sp.sin(t), 2 * t, sp.Integer(2))
+    assert scenario_for(d, None, {"references": {}}).references == (0, 0, 0)
+    cases = [({"yd_dot": "1"}, "gives yd_dot but not yd: give yd"),
+             ({"yd": "sign(t - 1)"}, "yd_dot is not given, and the derivative of yd = sign(t - 1)"),
+             ({"yd": [0.0, 1.0]}, "expected an expression string, not list")]
+    for refs, words in cases:
+        with pytest.raises(ModelError, match=re.escape(words)):
+            scenario_for(d, None, {"references": refs})
+    path = write_model(PENDULUM.replace('yd = "0.5*sin(t)"', 'yd = [0.0, 0.5]'))
+    assert main(["simulate", str(path)]) == 2

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from ..errors import DerivationError
+from ..model.vector import derivative_name
 from ..budget import BudgetExceeded, limited
 from ..symbolic.certify import Vanishes, bound_abs, check_denominators, denominators
 from ..symbolic.graph import Graph, canonical, finish
@@ -169,11 +170,7 @@ def reference_derivatives(system, r: int, yd: sp.Symbol | None = None) -> list:
     named after its derivatives (yd_dot, yd_ddot, yd_dddot, yd_d4, ...), 0 where not listed."""
     yd = system.references[0] if yd is None else yd
     names = {s.name: s for s in system.references}
-    out = [yd]
-    for i in range(1, r + 1):
-        suffix = "_" + "d" * i + "ot" if i <= 3 else f"_d{i}"
-        out.append(names.get(yd.name + suffix, sp.Integer(0)))
-    return out
+    return [yd] + [names.get(derivative_name(yd.name, i), sp.Integer(0)) for i in range(1, r + 1)]
 
 
 def feedback_linearization(system, chain, gain: sp.Expr, coeffs: tuple, graph: Graph):

@@ -68,18 +68,29 @@ def gain_matrix(raw: Any, q: int, expr: Callable) -> sp.ImmutableMatrix:
     return sp.ImmutableMatrix(sp.eye(q) * expr(raw, "observer.p0"))
 
 
+def derivative_name(base: str, order: int) -> str:
+    """The name of a reference's ``order``-th derivative: yd_dot, yd_ddot, yd_dddot, yd_d4, ..."""
+    return f"{base}_{'d' * order}ot" if order <= 3 else f"{base}_d{order}"
+
+
+def reference_order(name: str, names) -> tuple[str, int] | None:
+    """(base, k) when ``name`` is the k-th derivative of the reference ``base`` in ``names``
+    (:func:`derivative_name`), else None."""
+    for k in (1, 2, 3):
+        suffix = derivative_name("", k)
+        if name.endswith(suffix) and name[:-len(suffix)] in names:
+            return name[:-len(suffix)], k
+    head, _, tail = name.rpartition("_d")
+    if head and tail.isdigit() and head in names:
+        return head, int(tail)
+    return None
+
+
 def base_references(refs) -> list:
     """The references that are not derivatives of another listed one (``yd_1`` of ``yd_1``,
     ``yd_1_dot``, ``yd_1_ddot``, ...): one per output, in order."""
     names = {r.name for r in refs}
-
-    def derivative(name: str) -> bool:
-        for suffix in ("_dot", "_ddot", "_dddot"):
-            if name.endswith(suffix) and name[:-len(suffix)] in names:
-                return True
-        head, _, tail = name.rpartition("_d")
-        return bool(head) and tail.isdigit() and head in names
-    return [r for r in refs if not derivative(r.name)]
+    return [r for r in refs if reference_order(r.name, names) is None]
 
 
 def controller_fields(system, seen: set[str], refs: tuple, expr, check, poles) -> dict:

@@ -13,6 +13,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..model.parse import number, parse_expression
+from ..model.vector import derivative_name, reference_order
 
 T = sp.Symbol("t", real=True)
 
@@ -173,7 +174,33 @@ def _references(system, raw: Any, names: Mapping, where: _Where) -> tuple:
             known = ", ".join(ref_names) or "none"
             raise ModelError(f"{k!r} is not a reference of the controller (references: {known})",
                              field=top)
-    return tuple(_time_expr(raw.get(r, 0), names, where.sub(top, r)) for r in ref_names)
+    given = {r: _time_expr(raw[r], names, where.sub(top, r)) for r in ref_names if r in raw}
+    orders = {r: reference_order(r, set(ref_names)) or (r, 0) for r in ref_names}
+    return tuple(given[r] if r in given else _derived_reference(r, given, orders, top)
+                 for r in ref_names)
+
+
+def _derived_reference(name: str, given: Mapping, orders: Mapping, top: str) -> sp.Expr:
+    """A reference the scenario does not give (``orders``: each reference's (base, k), k-th
+    derivative of base).  A derivative (yd_dot, yd_ddot, ... of yd) is the exact time derivative
+    of the nearest lower one given — never a silent 0 under a given reference (#20).  With none
+    of its lower ones given the reference is 0, and so are the ones above it, consistently —
+    unless one of those is given, which a 0 here would contradict: an error."""
+    base, order = orders[name]
+    for k in range(order - 1, -1, -1):
+        lower = derivative_name(base, k) if k else base
+        if lower in given:
+            derived = sp.diff(given[lower], T, order - k)
+            if derived.has(sp.DiracDelta):
+                raise ModelError(f"{name} is not given, and the derivative of {lower} = "
+                                 f"{given[lower]} jumps (a Dirac impulse where it has a step): "
+                                 f"give {name}", field=top)
+            return derived
+    higher = [r for r in given if orders[r][0] == base and orders[r][1] > order]
+    if higher:
+        raise ModelError(f"gives {', '.join(higher)} but not {name}: give {name} (the "
+                         "derivatives not given are then derived from it)", field=top)
+    return sp.Integer(0)
 
 
 def _x0(raw: Any, n: int, where: str) -> tuple:
