@@ -293,7 +293,7 @@ _CHECKS: Mapping[str, tuple[Callable[[Any], bool], str]] = {
     "parts": (lambda v: isinstance(v, list) and v and all(isinstance(p, dict) for p in v),
               "a non-empty list of objects"),
     "data": (lambda v: _zero_dynamics(v), "the zero dynamics' object (equilibrium, input, computed, "
-             "eigenvalues, stable, reason)"),
+             "eigenvalues, stable, stability, reason)"),
 }
 
 
@@ -309,7 +309,10 @@ def _numbers(v: Any) -> bool:
 def _zero_dynamics(v: Any) -> bool:
     """The zero dynamics as control.zero_dynamics gives them: numbers, flags, one reason."""
     if not isinstance(v, dict) or not set(v) <= {"equilibrium", "input", "computed",
-                                                 "eigenvalues", "stable", "reason"}:
+                                                 "eigenvalues", "stable", "stability",
+                                                 "reason"}:
+        return False
+    if v.get("stability", "marginal") not in ("marginal", "undecided"):
         return False
     return (isinstance(v.get("computed"), bool) and _numbers(v.get("equilibrium", []))
             and (v.get("input") is None or _numbers(v["input"] if isinstance(v["input"], list)

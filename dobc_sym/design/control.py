@@ -13,6 +13,7 @@ from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.lie import (Undecided, constant_value, is_identically_zero, lie_derivative,
                              state_dependence)
 from .observer import W_HAT, relative_degree
+from .zero_stability import exact_verdict
 
 
 @dataclass(frozen=True)
@@ -204,15 +205,19 @@ def disturbance_gain(system, chain, rho: int, r: int | None, gain, coeffs, match
         "the steady output offset of a constant disturbance (Yang, Chen & Li 2011)")
 
 
-def zero_dynamics(system, r: int) -> dict | None:
-    """The zero dynamics' linearisation at the equilibrium, when r < n: the invariant zeros of
-    the linearised plant (A, B, C) — the finite generalised eigenvalues of the Rosenbrock
-    pencil [[A, B], [C, 0]] − s·[[I, 0], [0, 0]]."""
+def zero_dynamics(system, degrees) -> dict | None:
+    """The zero dynamics' linearisation at the equilibrium, when r < n (``degrees``: r, or one
+    r_j per output): the invariant zeros of the linearised plant (A, B, C) — the finite
+    generalised eigenvalues of the Rosenbrock pencil [[A, B], [C, 0]] − s·[[I, 0], [0, 0]] —
+    and whether they are stable, decided exactly (:mod:`.zero_stability`): ``stable`` only when
+    that is certified; ``stability`` ("marginal" or "undecided") and ``reason`` when ``stable``
+    alone would not say it (absent, ``stable`` false means unstable)."""
     import numpy as np  # deferred: scipy.linalg costs 0.2 s of import that most models never need
     import scipy.linalg
 
+    degrees = (degrees,) if isinstance(degrees, int) else tuple(degrees)
     n = len(system.states)
-    if r >= n:
+    if sum(degrees) >= n:
         return None
     values = dict(system.parameter_values)
     xe = system.equilibrium or tuple(sp.Integer(0) for _ in system.states)
@@ -246,10 +251,41 @@ def zero_dynamics(system, r: int) -> dict | None:
     if m != 1:
         ue = [float(v) for v in ue]
     ev = scipy.linalg.eigvals(M, N)
-    zeros = sorted((complex(z) for z in ev if np.isfinite(z)), key=lambda z: (z.real, z.imag))
-    return {"equilibrium": point, "input": ue, "computed": True,
-            "eigenvalues": [[z.real, z.imag] for z in zeros],
-            "stable": bool(all(z.real < 0 for z in zeros))}
+    verdict = exact_verdict(system, degrees)
+    zeros = sorted((_on_axis(complex(z), verdict.axis) for z in ev if np.isfinite(z)),
+                   key=lambda z: (z.real, z.imag))
+    out = {"equilibrium": point, "input": ue, "computed": True,
+           "eigenvalues": [[z.real, z.imag] for z in zeros],
+           "stable": verdict.stability == "stable"}
+    if verdict.stability in ("marginal", "undecided"):
+        out.update(stability=verdict.stability, reason=verdict.reason)
+    return out
+
+
+def _on_axis(z: complex, axis: tuple) -> complex:
+    """``z`` with a real part of exactly 0 when it is the rounded image of a root jω that the
+    exact test put on the imaginary axis (the nearest such root, within rounding)."""
+    for w in axis:
+        if abs(z - complex(0.0, w)) <= 1e-6 * max(1.0, abs(w)):
+            return complex(0.0, z.imag)
+    return z
+
+
+def zero_dynamics_warning(zd: dict | None) -> str | None:
+    """The warning when the zero dynamics are not certified asymptotically stable."""
+    if zd is None or not zd["computed"] or zd["stable"]:
+        return None
+    shown = ", ".join(f"{complex(a, b):.4g}" for a, b in zd["eigenvalues"])
+    kind = zd.get("stability")
+    if kind == "marginal":
+        return (f"the zero dynamics are only marginally stable at the equilibrium: eigenvalues "
+                f"{shown}; {zd['reason']}, and an input-output linearising baseline does not "
+                "act on them")
+    if kind == "undecided":
+        return f"{zd['reason']} (eigenvalues {shown} in floating point)"
+    return ("the zero dynamics are not asymptotically stable at the equilibrium: eigenvalues "
+            f"{shown} are not all in the open left half-plane, and an input-output "
+            "linearising baseline does not act on them")
 
 
 # --------------------------------------------------------------------------- the controller
@@ -311,15 +347,9 @@ def controller(system, graph: Graph, chain, rho: int, match: Matching,
                                                     coeffs, match, graph)
     control = composite_law(system, match, alpha, beta)
     warnings = []
-    zd = None
-    if inp.r is not None and inp.r < len(system.states):
-        zd = zero_dynamics(system, inp.r)
-        if zd["computed"] and not zd["stable"]:
-            warnings.append("the zero dynamics are not asymptotically stable at the "
-                            "equilibrium: eigenvalues "
-                            + ", ".join(f"{complex(a, b):.4g}" for a, b in zd["eigenvalues"])
-                            + " are not all in the open left half-plane, and an input-output "
-                            "linearising baseline does not act on them")
+    zd = zero_dynamics(system, inp.r) if inp.r is not None else None
+    if zero_dynamics_warning(zd):
+        warnings.append(zero_dynamics_warning(zd))
     if inp.r is not None and not inp.certified:
         warnings.append(inp.note)
     for label, gain in (("g0", match.g0), ("beta", beta)):

@@ -27,7 +27,7 @@ from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.graph import Graph, finish
 from ..symbolic.lie import constant_value, lie_derivative, state_dependence
 from .control import (_defined_over_domain, coefficients_for, reference_derivatives,
-                      zero_dynamics)
+                      zero_dynamics, zero_dynamics_warning)
 from .observer import column_degree
 
 
@@ -104,13 +104,9 @@ def vector_controller(system, graph: Graph, chains, outputs, matching,
     control = alpha if beta is None else tuple(
         finish(a + sum((beta[k, j] * w_hat[j] for j in range(len(w_hat))), S.Zero), graph)
         for k, a in enumerate(alpha))
-    zd = None
-    if degrees is not None and sum(degrees) < len(system.states):
-        zd = zero_dynamics(system, sum(degrees))
-        if zd["computed"] and not zd["stable"]:
-            warnings.append("the zero dynamics are not asymptotically stable at the "
-                            "equilibrium: eigenvalues " + ", ".join(
-                                f"{complex(a, b):.4g}" for a, b in zd["eigenvalues"]))
+    zd = zero_dynamics(system, degrees) if degrees is not None else None
+    if zero_dynamics_warning(zd):
+        warnings.append(zero_dynamics_warning(zd))
     return VectorController(degrees, A, method, coeffs, alpha, beta, kind, reason, control, zd,
                             tuple(warnings))
 

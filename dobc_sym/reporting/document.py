@@ -211,7 +211,16 @@ def zero_dynamics_item(design) -> Item:
     values = ", ".join(f"{complex(a, b):.4g}" for a, b in zd["eigenvalues"]) or "none"
     return Item("zero_dynamics", "zero dynamics (linearised)", "", None,
                 f"at x = {zd['equilibrium']}: eigenvalues {values} "
-                f"({'asymptotically stable' if zd['stable'] else 'not asymptotically stable'})")
+                f"({_stability_words(zd)})")
+
+
+def _stability_words(zd: dict) -> str:
+    """How the report names the exact verdict (design.zero_stability)."""
+    if zd.get("stability") == "marginal":
+        return f"marginally stable: {zd['reason']}"
+    if zd.get("stability") == "undecided":
+        return zd["reason"]
+    return "asymptotically stable" if zd["stable"] else "not asymptotically stable"
 
 
 def _sampled(design) -> Section:
