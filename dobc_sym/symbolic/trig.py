@@ -12,31 +12,29 @@ import sympy as sp
 
 
 def pythagorean(total: sp.Expr) -> sp.Expr:
-    """One sum with its pairs c·X·sin(a)² + c·X·cos(a)² merged into c·X (repeated until none is
-    left); anything else unchanged.  :func:`~.graph.finish` applies it to every sum, bottom-up."""
+    """One sum with its pairs c·X·sin(a)² + c·X·cos(a)² merged into c·X (again while a merge
+    makes a new pair); anything else unchanged.  :func:`~.graph.finish` applies it to every
+    sum, bottom-up.  One pass looks each term's partner up in a dict: linear in the terms."""
     if not total.is_Add:
         return total
-    terms = list(total.args)
-    changed = True
-    while changed:
-        changed = False
-        for i, term in enumerate(terms):
-            merged = _partner(term, terms, i)
-            if merged is not None:
-                j, rest = merged
-                terms = [t for k, t in enumerate(terms) if k not in (i, j)] + [rest]
-                changed = True
+    pending = dict.fromkeys(total.args)
+    merged = []
+    for term in total.args:
+        if term not in pending:
+            continue
+        for rest, partner in _partners(term):
+            if partner in pending and partner != term:
+                del pending[term], pending[partner]
+                merged.append(rest)
                 break
-    return sp.Add(*terms) if changed or len(terms) != len(total.args) else total
+    if not merged:
+        return total
+    return pythagorean(sp.Add(*pending, *merged))
 
 
-def _partner(term: sp.Expr, terms: list, i: int):
-    """(index of c·X·cos(a)², c·X) when ``term`` is c·X·sin(a)² and the partner is in ``terms``."""
+def _partners(term: sp.Expr):
+    """(c·X, c·X·cos(a)²) for each way of writing ``term`` as c·X·sin(a)²."""
     for base, power in term.as_powers_dict().items():
         if isinstance(base, sp.sin) and power.is_Integer and power >= 2:
             rest = term / base**2
-            partner = rest * sp.cos(base.args[0])**2
-            for j, other in enumerate(terms):
-                if j != i and other == partner:
-                    return j, rest
-    return None
+            yield rest, rest * sp.cos(base.args[0])**2
