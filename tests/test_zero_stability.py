@@ -144,3 +144,20 @@ def test_the_routh_test_is_exact():
     # a margin far below double precision is still decided
     tiny = sp.Rational(1, 10**30)
     assert _hurwitz(sp.Poly([1, tiny, 1], S_)) and not _hurwitz(sp.Poly([1, -tiny, 1], S_))
+
+
+def test_an_exact_equilibrium_from_python_is_decided():
+    # x1' = x2, x2' = u, x3' = sin(x3) + x1, h = x1: r = 2 < 3 and the zero dynamics are
+    # x3' = sin(x3); linearised at x3 = pi the eigenvalue is cos(pi) = -1 (stable), at 0 it is
+    # cos(0) = 1 (unstable); at the double nearest pi, sin and cos are not rational: undecided
+    x1, x2, x3 = sp.symbols("x1 x2 x3", real=True)
+
+    def zd(x3e):
+        s = dobc_sym.ControlAffineSystem(states=(x1, x2, x3), f=(x2, 0, sp.sin(x3) + x1),
+                                         g1=(0, 1, 0), g2=(0, 1, 0), h=x1, p0=1,
+                                         equilibrium=(0, 0, x3e))
+        return dobc_sym.derive(s).zero_dynamics
+    assert zd(sp.pi)["stable"] and "stability" not in zd(sp.pi)
+    assert zd(sp.pi)["eigenvalues"] == [pytest.approx([-1.0, 0.0])]
+    assert not zd(0)["stable"] and "stability" not in zd(0)
+    assert zd(math.pi)["stability"] == "undecided" and "sympy.pi" in zd(math.pi)["reason"]

@@ -58,7 +58,11 @@ def exact_verdict(system, degrees: tuple) -> Verdict:
 def _rational(value: sp.Expr, what: str) -> sp.Rational:
     value = sp.Rational(value) if value.is_Float else value
     if not value.is_Rational:
-        raise _Undecided(f"{what} = {value} is not a rational number at the equilibrium")
+        shown = sp.sstr(value)
+        shown = shown if len(shown) <= 120 else shown[:117] + "..."
+        raise _Undecided(f"{what} = {shown} is not a rational number at the equilibrium (the "
+                         "test is exact in rational arithmetic; from Python an equilibrium "
+                         "can be given exactly, e.g. sympy.pi)")
     return value
 
 
