@@ -475,6 +475,18 @@ def test_untranslatable_nodes_raise(expr, kind):
         assert "\n" not in str(exc)
 
 
+def test_equal_subexpressions_are_translated_once_whatever_their_identity():
+    """(xy + 1)·(xy + 1) with the two sums distinct but equal objects (sympy's cache hands back
+    one object or two depending on what the process built before) is the Function of one
+    shared sum: x, y, x·y, 1, +, sq, the output = 7 instructions either way (#21 item 7)."""
+    a, b = (sp.Add._from_args([sp.Mul._from_args([X, Y]), sp.S.One]) for _ in range(2))
+    assert a == b and a is not b
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    for e in (sp.Mul._from_args([a, b]), sp.Mul._from_args([a, a])):
+        fn = ca.Function("f", [x, y], [Translator({X: x, Y: y})(e)])
+        assert fn.n_instructions() == 7
+        assert float(fn(2.0, 3.0)) == 49.0
+
 def test_shared_graph_is_built_once():
     """A graph of 60 distinct nodes that is 2^60 nodes as a tree; and a 20 000 deep chain."""
     e = X

@@ -5,12 +5,9 @@ before left in sympy's cache), then again after the other examples were derived 
 now hands back objects of the earlier derivations), then again after
 ``sympy.core.cache.clear_cache()``: the three rounds give the same bytes, file by file.
 
-The CasADi targets are not in that list yet: codegen/casadi.py shares a subexpression only when
-sympy made it one object, which depends on sympy's cache (arm2_angles' closed_loop: 88 CasADi
-instructions in a fresh process, 92 when derived a second time).  Sharing by structure makes
-them deterministic but removes duplicates the golden files hold (arm2, arm2_angles,
-arm2_computed_torque, arm2_torques: 1 to 32 instructions fewer), so it waits for the golden
-refresh it needs.  One design generated twice is deterministic for every target already.
+The CasADi translation shares equal subexpressions by structure (codegen/casadi.py), so its
+bytes no longer depend on which of them sympy's cache made one object (arm2_angles' closed_loop
+was 88 CasADi instructions in a fresh process and 92 when derived a second time; now 85 always).
 """
 import hashlib
 
@@ -23,10 +20,11 @@ import dobc_sym
 from dobc_sym.backends.c import DISCRETIZATIONS
 
 MODELS = sorted(p.stem for p in EXAMPLES.glob("*.toml"))
-#: (label, target, options): the C for each discretization and the FMU's sources
+#: (label, target, options): the C for each discretization, the FMU's sources, both CasADi forms
 TARGETS = ([(f"c-{d}", "c", {"discretization": d}) for d in DISCRETIZATIONS]
            + [(f"fmu-{d}", "fmu", {"discretization": d, "source_only": True})
-              for d in DISCRETIZATIONS])
+              for d in DISCRETIZATIONS]
+           + [("casadi", "casadi", {}), ("casadi-c", "casadi-c", {})])
 
 
 def _round() -> dict:
@@ -60,9 +58,9 @@ def test_the_same_bytes_in_any_process_state(rounds, model, label):
 
 @pytest.mark.parametrize("model", MODELS)
 def test_one_design_generated_twice_gives_the_same_bytes(model):
-    """One Derivation object generated twice, for every target the CasADi ones included (the
-    notebook that re-runs its generate cell)."""
+    """One Derivation object generated twice, for every target (the notebook that re-runs its
+    generate cell)."""
     design = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / f"{model}.toml"))
-    for target, options in [*((t, o) for _, t, o in TARGETS), ("casadi", {}), ("casadi-c", {})]:
+    for _, target, options in TARGETS:
         assert dobc_sym.generate(design, target, **options) == \
             dobc_sym.generate(design, target, **options), target

@@ -21,8 +21,11 @@ plant ẋ = f + g1·u + g2·w (eq. 1) driven by the true w, with u = α + β·ŵ
 ŵ = z + p(x) the observer's estimate, next to the observer ż of eq. (3) under that u.
 
 The sympy -> CasADi translation walks the expression *graph* (the derivation shares nodes; a
-tree walk would be exponential) iteratively with an explicit stack, memoised by node identity,
-so each distinct sympy node becomes CasADi operations once.  Signs are carried beside each
+tree walk would be exponential) iteratively with an explicit stack, memoised by *structure*: each
+node gets a number from its class and its arguments' numbers (hash-consing, linear in the
+distinct objects), so equal subexpressions become CasADi operations once whether or not sympy's
+cache made them one object, and the Functions' bytes depend on the expressions alone, not on
+what the process derived before (#21 item 7).  Signs are carried beside each
 node's magnitude, so that ``a + (-1)·b`` becomes ``a - b`` and a product of negated factors
 needs no negation; ``x**k`` uses CasADi's ``constpow`` (which CasADi expands into ``sq`` and
 products for integers), half-integer powers use ``sqrt``.
@@ -89,14 +92,17 @@ class Translator:
 
     Each node is stored as ``(negative, magnitude)`` with value ``-magnitude`` when negative;
     the negation is only built where a value is used outside a sum or a product.  Nodes are
-    memoised by ``id`` and kept alive by the memo, so a translator can be used for several
-    expressions that share nodes.  Symbols may be bound after construction (before they are
-    met); a bound symbol is never rebound.
+    memoised by their structural number (:meth:`_number`), so a translator can be used for
+    several expressions that share subexpressions, as objects or only as equal structures.
+    Symbols may be bound after construction (before they are met); a bound symbol is never
+    rebound.
     """
 
     def __init__(self, symbols: Mapping[sp.Symbol, Any] | None = None):
         self._symbols: dict[sp.Symbol, ca.SX] = {}
-        self._memo: dict[int, tuple[bool, ca.SX, sp.Basic]] = {}
+        self._numbers: dict[int, tuple[int, sp.Basic]] = {}   # id -> (number, node kept alive)
+        self._table: dict[tuple, int] = {}                   # structure -> number
+        self._memo: dict[int, tuple[bool, ca.SX]] = {}        # number -> (negative, magnitude)
         self._negated: dict[int, ca.SX] = {}
         self._powers: dict[tuple, tuple[bool, ca.SX]] = {}
         for s, v in (symbols or {}).items():
@@ -124,23 +130,45 @@ class Translator:
         """A column of the SX of each expression."""
         return ca.vertcat(*[self(e, f"{what}[{i}]") for i, e in enumerate(exprs)])
 
-    # -- the walk
-    def _walk(self, root: sp.Basic) -> None:
-        memo = self._memo
+    # -- structural numbers
+    def _number(self, root: sp.Basic) -> int:
+        """The number of ``root``'s structure: one number for equal expressions, computed once
+        per distinct object (an atom by its class and value, an operation by its class and its
+        arguments' numbers), so comparing large equal graphs never walks them as trees."""
+        numbers = self._numbers
         stack: list[tuple[sp.Basic, bool]] = [(root, False)]
         while stack:
             node, ready = stack.pop()
-            if id(node) in memo:
+            if id(node) in numbers:
+                continue
+            if node.args and not ready:
+                stack.append((node, True))
+                stack.extend((a, False) for a in node.args if id(a) not in numbers)
+                continue
+            key = ((type(node), node) if not node.args else
+                   (node.func, *(numbers[id(a)][0] for a in node.args)))
+            numbers[id(node)] = (self._table.setdefault(key, len(self._table)), node)
+        return numbers[id(root)][0]
+
+    # -- the walk
+    def _walk(self, root: sp.Basic) -> None:
+        memo, number = self._memo, self._number
+        number(root)
+        stack: list[tuple[sp.Basic, bool]] = [(root, False)]
+        while stack:
+            node, ready = stack.pop()
+            k = number(node)
+            if k in memo:
                 continue
             if not node.args:
-                memo[id(node)] = (*self._atom(node), node)
+                memo[k] = self._atom(node)
             elif ready:
-                memo[id(node)] = (*self._build(node), node)
+                memo[k] = self._build(node)
             else:
                 _check_supported(node)  # before the children: name the outermost culprit
                 stack.append((node, True))
                 for a in self._children(node):
-                    if id(a) not in memo:
+                    if number(a) not in memo:
                         stack.append((a, False))
 
     @staticmethod
@@ -152,17 +180,17 @@ class Translator:
         return node.args
 
     def _value(self, node: sp.Basic) -> ca.SX:
-        neg, mag, _ = self._memo[id(node)]
+        k = self._number(node)
+        neg, mag = self._memo[k]
         if not neg:
             return mag
-        out = self._negated.get(id(node))
+        out = self._negated.get(k)
         if out is None:
-            out = self._negated[id(node)] = -mag
+            out = self._negated[k] = -mag
         return out
 
     def _signed(self, node: sp.Basic) -> tuple[bool, ca.SX]:
-        neg, mag, _ = self._memo[id(node)]
-        return neg, mag
+        return self._memo[self._number(node)]
 
     # -- leaves
     def _atom(self, node: sp.Basic) -> tuple[bool, ca.SX]:
@@ -252,12 +280,13 @@ class Translator:
         return neg, acc
 
     def _power(self, base: sp.Basic, ex: sp.Basic) -> tuple[bool, ca.SX]:
-        """base**ex for a numeric exponent, memoised by (base node, exponent)."""
+        """base**ex for a numeric exponent, memoised by (base's number, exponent)."""
         if ex.is_Float:
             value = _constant(ex)
             if value.is_integer():
                 ex = sp.Integer(int(value))
-        key = (id(base), ex.p, ex.q) if ex.is_Rational else (id(base), "f", float(ex))
+        b = self._number(base)
+        key = (b, ex.p, ex.q) if ex.is_Rational else (b, "f", float(ex))
         hit = self._powers.get(key)
         if hit is not None:
             return hit
