@@ -10,12 +10,14 @@ from ..budget import limited, stage
 from ..errors import DerivationError
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.graph import Graph, finish
+from ..symbolic.internal import Internal
 from ..symbolic.lie import (Undecided, constant_value, gradient, is_identically_zero,
                              lie_derivative, state_dependence)
 
-P0 = sp.Symbol("p0", real=True)
-Z = sp.Symbol("z", real=True)
-W_HAT = sp.Symbol("w_hat", real=True)
+#: the scalar design's own quantities: objects no model name can equal (:mod:`..symbolic.internal`)
+P0 = Internal("p0", real=True)
+Z = Internal("z", real=True)
+W_HAT = Internal("w_hat", real=True)
 
 
 @dataclass(frozen=True)

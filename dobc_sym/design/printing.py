@@ -10,6 +10,7 @@ import sympy as sp
 
 from ..budget import limited
 from ..symbolic.graph import Graph
+from ..symbolic.internal import design_spellings, printed_subs, renamed, shown
 
 #: JSON and text print an expression in full up to this many operations (as a tree); beyond it
 #: the printed quantities share common subexpressions ``_s1, _s2, ...``
@@ -30,7 +31,7 @@ def expressions(d) -> dict[str, Any]:
 def to_dict(d) -> dict[str, Any]:
     """What ``dobc-sym derive --json`` prints (its keys are a contract: extend, never rename)."""
     with limited("printing the derivation"):
-        exprs, subexpressions = _printable(expressions(d))
+        exprs, subexpressions = _printable(expressions(d), d)
     sys_ = d.system
     out: dict[str, Any] = {
         "name": sys_.name,
@@ -108,7 +109,7 @@ def to_text(d) -> str:
         rows += [("alpha (baseline)", data["alpha"]), ("u = alpha + beta w_hat  (8)", data["control"])]
     if data["estimation_error_bound"] is not None:
         rows += [("|w - w_hat| bound wd/(p0 n0)  (7)", data["estimation_error_bound"])]
-    return _layout(lines, rows, d.warnings)
+    return _layout(lines, rows, d.warnings, data)
 
 
 # A vector model (issue #14) is printed by the two functions below: lists where the scalar JSON
@@ -132,7 +133,7 @@ def vector_to_dict(d) -> dict[str, Any]:
             "coefficients": None if d.coefficients is None else [list(c) for c in
                                                                  d.coefficients]}
     with limited("printing the derivation"):
-        exprs, subexpressions = _printable(tree)
+        exprs, subexpressions = _printable(tree, d)
     sys_ = d.system
     out: dict[str, Any] = {
         "name": sys_.name,
@@ -148,7 +149,8 @@ def vector_to_dict(d) -> dict[str, Any]:
         "p": exprs["p"],
         "l": exprs["l"],
         "p0": [[_num(v) if v.is_number else sp.sstr(v) for v in row] for row in _rows(d.p0)],
-        "p0_symbols": [[str(v) for v in row] for row in _rows(d.p0_symbol)],
+        "p0_symbols": [[str(v) for v in row] for row in _rows(shown(d.p0_symbol,
+                                                                  renamed(design_spellings(d))))],
         "observer": exprs["observer"],
         "rate_max": _num(d.rate_max),
         "max_euler_step": _num(d.max_euler_step),
@@ -208,22 +210,28 @@ def vector_to_text(d) -> str:
                  for k, e in enumerate(data["control"])]
     if data["estimation_error_bound"] is not None:
         rows += [("|w - w_hat| bound wd/lambda0", data["estimation_error_bound"])]
-    return _layout(lines, rows, d.warnings)
+    return _layout(lines, rows, d.warnings, data)
 
 
 def _closing(out: dict, d, subexpressions: list) -> dict:
     """The JSON's last keys: wd, the error bound and the shared subexpressions (if any)."""
     out["disturbance_rate"] = _num(d.disturbance_rate)
     out["estimation_error_bound"] = _num(d.estimation_error_bound)
+    moved = {s.name: n for s, n in design_spellings(d).items() if n != s.name}
+    if moved:   # only when a model name took an internal quantity's spelling
+        out["internal_names"] = moved
     if subexpressions:
         out["subexpressions"] = subexpressions
     return out
 
 
-def _layout(lines: list, rows: list, warnings) -> str:
-    """The text: the header ``lines``, then one ``name : value`` row a line, then warnings."""
+def _layout(lines: list, rows: list, warnings, data: dict) -> str:
+    """The text: the header ``lines``, the internal quantities printed under another name,
+    then one ``name : value`` row a line, then warnings."""
     width = max(len(k) for k, _ in rows)
-    lines = lines + [f"{k.ljust(width)} : {v}" for k, v in rows]
+    lines = lines + [f"  {new} is dobc-sym's {old} (the model declares {old})"
+                     for old, new in data.get("internal_names", {}).items()]
+    lines += [f"{k.ljust(width)} : {v}" for k, v in rows]
     lines += [f"warning: {w}" for w in warnings]
     return "\n".join(lines) + "\n"
 
@@ -273,10 +281,14 @@ def shared(flat: list, limit: int = PRINT_LIMIT) -> tuple[list, list]:
     return list(reduced), list(replacements)
 
 
-def _printable(tree: dict) -> tuple[dict, list]:
-    """Strings for every expression; common subexpressions when any of them is large."""
+def _printable(tree: dict, d) -> tuple[dict, list]:
+    """Strings for every expression; common subexpressions when any of them is large.  The
+    design's internal symbols are printed under their spellings (``w_hat_1_`` in a model that
+    names a state ``w_hat_1``: :func:`~..symbolic.internal.spellings`)."""
     flat: list = []
     _flatten(tree, flat)
+    subs = printed_subs(d)
+    flat = [shown(e, subs) for e in flat]
     reduced, replacements = shared(flat)
     subs = [[str(s), sp.sstr(e)] for s, e in replacements]
     return _rebuild(tree, [sp.sstr(e) for e in reduced]), subs

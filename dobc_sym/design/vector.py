@@ -30,6 +30,7 @@ from ..budget import limited, stage
 from ..errors import DerivationError
 from ..symbolic.eigen import max_norm, min_eigenvalue
 from ..symbolic.graph import Graph, canonical, finish
+from ..symbolic.internal import Internal
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
                             is_identically_zero, lie_derivative, state_dependence)
 from . import printing
@@ -38,18 +39,19 @@ from .observer import OutputChain, RelativeDegree, column_degree, simplest
 
 
 def gain_symbols(q: int) -> sp.ImmutableMatrix:
-    """P0 in formulas: p0_11, p0_12, ... (row, column, from 1), as the scalar formulas use p0."""
-    return sp.ImmutableMatrix(q, q, lambda i, j: sp.Symbol(f"p0_{i + 1}{j + 1}", real=True))
+    """P0 in formulas: p0_11, p0_12, ... (row, column, from 1), as the scalar formulas use p0;
+    like z_k and w_hat_k, :class:`~..symbolic.internal.Internal` symbols, never a model's."""
+    return sp.ImmutableMatrix(q, q, lambda i, j: Internal(f"p0_{i + 1}{j + 1}", real=True))
 
 
 def state_symbols(q: int) -> sp.ImmutableMatrix:
     """The observer's states z_1, ..., z_q."""
-    return sp.ImmutableMatrix([sp.Symbol(f"z_{k + 1}", real=True) for k in range(q)])
+    return sp.ImmutableMatrix([Internal(f"z_{k + 1}", real=True) for k in range(q)])
 
 
 def estimate_symbols(q: int) -> sp.ImmutableMatrix:
     """The estimate ŵ in the control law: w_hat_1, ..., w_hat_q (the scalar law uses w_hat)."""
-    return sp.ImmutableMatrix([sp.Symbol(f"w_hat_{k + 1}", real=True) for k in range(q)])
+    return sp.ImmutableMatrix([Internal(f"w_hat_{k + 1}", real=True) for k in range(q)])
 
 
 @dataclass(frozen=True)

@@ -25,12 +25,13 @@ from ..errors import ModelError
 from ..functions import CONSTANTS, FUNCTIONS
 
 
-#: names a model may not declare: the functions and constants above, names that mean something
-#: else in sympy syntax (the JSON output must read back unambiguously), and dobc-sym's own names
-#: in the derived formulas.
-RESERVED = frozenset(FUNCTIONS) | frozenset(CONSTANTS) | frozenset(
-    {"I", "oo", "nan", "zoo", "S", "N", "O", "Q", "p0", "z", "w_hat", "t"}
-)
+#: names a model may not declare: the functions, because a declared ``sin`` would be
+#: ambiguous in the model's own expressions.  Nothing else is reserved: a model's names belong
+#: to the model.  dobc-sym's own quantities (z, w_hat, p0, p0_jk, t, ...) are objects no
+#: model name can equal (:mod:`dobc_sym.symbolic.internal`), renamed where they are printed;
+#: a declared ``E`` or ``pi`` is the model's own and shadows the constant in its expressions
+#: (:func:`shadowed_constants`); sympy's one-letter objects (I, S, N, O, Q) are never looked up.
+RESERVED = frozenset(FUNCTIONS)
 
 _IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}\Z")
 
@@ -53,9 +54,17 @@ def check_name(name: object, *, what: str) -> str:
     if keyword.iskeyword(name) or keyword.issoftkeyword(name):
         raise ModelError(f"{what} {name!r} is a Python keyword and cannot be used in expressions")
     if name in RESERVED:
-        raise ModelError(f"{what} {name!r} is reserved (a function, a constant or a name "
-                         "dobc-sym uses in its formulas)")
+        raise ModelError(f"{what} {name!r} is the name of a function ({name}(...)) in "
+                         "expressions: a declared name would be ambiguous there")
     return name
+
+
+def shadowed_constants(names) -> dict:
+    """The constants a model's ``names`` shadow (a parameter ``E``, Young's modulus), each to
+    the form text prints it in so that it cannot read as the model's name: e as ``exp(1)``,
+    π as ``acos(-1)`` (both read back through the parser as the constant)."""
+    forms = {"E": "exp(1)", "pi": "acos(-1)"}   # printed as written: symbols of that spelling
+    return {CONSTANTS[k]: sp.Symbol(form) for k, form in forms.items() if k in names}
 
 
 def number(value: object, *, what: str) -> sp.Expr:

@@ -22,7 +22,7 @@ from typing import Any, Mapping
 import sympy as sp
 
 from ..errors import ModelError
-from .parse import parse_expression
+from .parse import parse_expression, shadowed_constants
 from .keys import OBSERVER_KEYS
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+\Z")
@@ -105,7 +105,7 @@ def _expression(e: sp.Expr, names: Mapping[str, sp.Symbol], where: str) -> str:
     if e.has(sp.Float):
         raise ModelError(f"{e} holds a sympy Float (binary, inexact); a model file holds exact "
                          "decimals: use sp.Rational('...')", field=where)
-    text = sp.sstr(e)
+    text = sp.sstr(e.xreplace(shadowed_constants(names)))
     try:
         back = parse_expression(text, names)
     except ModelError as exc:

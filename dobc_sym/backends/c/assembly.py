@@ -18,6 +18,7 @@ from ...codegen.ir import Dag, NotAffine
 from ...design import discrete
 from ...errors import DerivationError
 from ...symbolic.graph import Graph
+from ...symbolic.internal import design_spellings
 from .config import CConfig
 from .signatures import function_specs
 
@@ -67,15 +68,26 @@ def c_names(design) -> CNames:
     fields avoid C and C++ keywords, object-like macros and the generated names; locals also
     <math.h>, the functions' own names and the temporaries ``tN``."""
     system = design.system
-    generated = generated_names(system.name)
-    params = (*system.parameters, design.p0_symbol)
-    by_name = c_identifiers([sym.name for sym in params], RESERVED | generated)
-    fields = {sym: by_name[sym.name] for sym in params}
-    renamed = [(sym.name, f) for sym, f in fields.items() if f != sym.name]
-    symbols = (*system.states, *system.references, *system.parameters, design.p0_symbol)
-    by_name = c_identifiers([sym.name for sym in symbols],
-                            RESERVED | generated | MATH_H | FIXED_NAMES, pattern=r"t[0-9]+")
-    return CNames(fields=fields, locals={sym: by_name[sym.name] for sym in symbols},
+    return symbol_names(design, (*system.parameters, design.p0_symbol),
+                        generated_names(system.name), FIXED_NAMES)
+
+
+def symbol_names(design, params: Sequence, generated: frozenset, fixed: frozenset) -> CNames:
+    """The fields of ``params`` and the locals of the states, references and ``params``, by
+    object: each symbol under its printed spelling first (p0 is ``p0_`` in a model with a
+    parameter ``p0``, :func:`~dobc_sym.symbolic.internal.spellings`), then through
+    :func:`~dobc_sym.cnames.c_identifiers`, which keeps them off ``fixed``, the generated
+    functions' own parameters and locals."""
+    system = design.system
+    spelled = design_spellings(design)
+    label = lambda sym: spelled.get(sym, sym.name)  # noqa: E731
+    by_name = c_identifiers([label(sym) for sym in params], RESERVED | generated)
+    fields = {sym: by_name[label(sym)] for sym in params}
+    renamed = [(label(sym), f) for sym, f in fields.items() if f != label(sym)]
+    symbols = (*system.states, *system.references, *params)
+    by_name = c_identifiers([label(sym) for sym in symbols],
+                            RESERVED | generated | MATH_H | fixed, pattern=r"t[0-9]+")
+    return CNames(fields=fields, locals={sym: by_name[label(sym)] for sym in symbols},
                   renamed=renamed)
 
 

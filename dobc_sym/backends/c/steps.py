@@ -296,11 +296,18 @@ POLE_BLOCK = (
 POLE_OPS = 1
 
 
+def _code(line: str) -> str:
+    """A C line without its comments: what declares or reads locals (``p->decay``, a model
+    parameter named decay, is a struct field, never the local, and the lookbehind above skips
+    it)."""
+    return re.sub(r"/\*.*?\*/", "", line)
+
+
 def with_pole_block(fn: CFunction) -> CFunction:
     """``fn`` with :data:`POLE_BLOCK` after the definition of neg_q (the DAG prints every use
     of ``decay`` and ``ratio`` after it: they are calls on neg_q)."""
     at = [i for i, line in enumerate(fn.body) if line.startswith("    const double neg_q = ")]
-    if len(at) != 1 or any(re.search(r"\b(decay|ratio)\b", re.sub(r"/\*.*?\*/", "", line))
+    if len(at) != 1 or any(re.search(r"(?<!->)\b(decay|ratio)\b", _code(line))
                            for line in fn.body[:at[0]]):
         raise AssertionError("the lowpass step does not define neg_q once before its pole")
     block = [line for text in POLE_BLOCK[:1] for line in comment("    ", text)]

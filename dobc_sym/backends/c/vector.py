@@ -20,13 +20,13 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from ...cnames import MATH_H, RESERVED, c_identifiers
+from ...cnames import MATH_H, RESERVED
 from ...codegen.cprint import Output, c_number, comment, emit
 from ...codegen.ir import Dag
 from ...design.discrete_vector import drift_derivatives, vector_step_limit
 from ...symbolic.graph import Graph
 from .assembly import (EXPRESSIONS, FIXED_NAMES, CFunction, CNames, Builder, condition,
-                       domain_box)
+                       domain_box, symbol_names)
 from .signatures import function_specs
 
 #: the locals, arrays and loop counters the vector functions declare
@@ -86,18 +86,8 @@ def solve_ops(q: int) -> int:
 def vector_names(design) -> CNames:
     """C names of a vector design's symbols: fields for the parameters and P0's entries, locals
     for the states, references and parameters (avoiding every generated name)."""
-    system = design.system
-    generated = vector_generated_names(system.name)
-    params = design.param_symbols
-    by_name = c_identifiers([sym.name for sym in params], RESERVED | generated)
-    fields = {sym: by_name[sym.name] for sym in params}
-    renamed = [(sym.name, f) for sym, f in fields.items() if f != sym.name]
-    symbols = (*system.states, *system.references, *params)
-    by_name = c_identifiers([sym.name for sym in symbols],
-                            RESERVED | generated | MATH_H | FIXED_NAMES | VECTOR_NAMES,
-                            pattern=r"t[0-9]+")
-    return CNames(fields=fields, locals={sym: by_name[sym.name] for sym in symbols},
-                  renamed=renamed)
+    return symbol_names(design, design.param_symbols, vector_generated_names(design.system.name),
+                        FIXED_NAMES | VECTOR_NAMES)
 
 
 def vector_generated_names(name: str) -> frozenset[str]:
