@@ -46,6 +46,7 @@ import numpy as np
 from .codegen.casadi import Translator, plant_rhs, to_casadi
 from .design.signals import signals
 from .errors import ModelError
+from .symbolic.internal import design_spellings, model_names, spelling
 
 
 def _control():
@@ -107,12 +108,6 @@ class ControlBlocks(Mapping):
         return f"ControlBlocks({', '.join(self)}, closed_loop={self.closed_loop is not None})"
 
 
-def _free_name(base: str, taken: set) -> str:
-    while base in taken:
-        base += "_"
-    return base
-
-
 def to_control(design, params=None, x0: Sequence[float] | None = None) -> ControlBlocks:
     """The design as python-control systems: see the module docstring for the signals, the
     observer's initial state and the parameters.
@@ -130,7 +125,8 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
     p = np.asarray(design.default_params() if params is None else params, dtype=float)
     if p.size != len(design.param_symbols):
         raise ModelError(f"params: expected {len(design.param_symbols)} values, got {p.size}")
-    defaults = {s.name: float(v) for s, v in zip(design.param_symbols, p)}
+    spelled = design_spellings(design)    # p0 is p0_ in a model with a parameter p0
+    defaults = {spelled.get(s, s.name): float(v) for s, v in zip(design.param_symbols, p)}
     states = [s.name for s in sys_.states]
     x0 = _start(sys_, x0)
 
@@ -164,17 +160,17 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
 
 
 def _names(design, sig) -> dict[str, list[str]]:
-    """The signal names: u and w after the model's inputs and disturbances; y = h(x) (``y``,
-    or ``y_`` ... when a model name is y), the estimate ``w_hat`` and the observer's state
-    ``zeta``, each with python-control's ``[k]`` suffixes for a vector model."""
-    sys_ = design.system
-    y = _free_name("y", {s.name for s in (*sys_.states, *sys_.parameters, *sig.inputs,
-                                          *sig.disturbances, *sys_.references)})
+    """The signal names: u and w after the model's inputs and disturbances; y = h(x), the
+    estimate ``w_hat`` and the observer's state ``zeta`` (each with ``_`` appended while a
+    model name is spelled so: ``y_`` when a state is y), with python-control's ``[k]``
+    suffixes for a vector model."""
+    taken = set(model_names(design.system))
+    y, w_hat, zeta = (spelling(base, taken) for base in ("y", "w_hat", "zeta"))
 
     def indexed(base: str) -> list[str]:
         return [f"{base}[{k}]" for k in range(sig.q)] if sig.vector else [base]
     return {"u": [s.name for s in sig.inputs], "w": [s.name for s in sig.disturbances],
-            "y": indexed(y), "w_hat": indexed("w_hat"), "zeta": indexed("zeta")}
+            "y": indexed(y), "w_hat": indexed(w_hat), "zeta": indexed(zeta)}
 
 
 def _start(system, x0) -> list[float]:

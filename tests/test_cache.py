@@ -88,10 +88,10 @@ def _load(tmp_path, duffing_path, doc):
 
 def test_other_format_version_is_refused(tmp_path, duffing_path):
     doc = _doc(tmp_path, duffing_path)
-    assert doc["format"] == "dobc-sym design cache" and doc["version"] == 1
-    doc["version"] = 2
-    with pytest.raises(dobc_sym.ModelError, match="cache format version 2; this dobc-sym "
-                                                  "reads version 1"):
+    assert doc["format"] == "dobc-sym design cache" and doc["version"] == 2
+    doc["version"] = 1
+    with pytest.raises(dobc_sym.ModelError, match="cache format version 1; this dobc-sym "
+                                                  "reads version 2"):
         _load(tmp_path, duffing_path, doc)
 
 

@@ -40,6 +40,7 @@ from ..design.derivation import Derivation
 from ..design.signals import Signals, signals
 from ..design.vector import VectorDerivation
 from ..errors import DerivationError, ModelError
+from ..symbolic.internal import design_spellings
 
 #: the Function names, in the order they are built, saved and generated
 FUNCTION_NAMES = ("observer_rhs", "disturbance_estimate", "control", "closed_loop")
@@ -335,13 +336,15 @@ def to_casadi(design) -> dict[str, ca.Function]:
     sys_ = design.system
     sig = signals(design)
     name = design.name
-    x = _column("x", (s.name for s in sys_.states))
-    z = _column("z", (s.name for s in sig.z))
-    u = _column("u", (s.name for s in sig.inputs))
-    w = _column("w", (s.name for s in sig.disturbances))
-    w_hat = _column("w_hat", (s.name for s in sig.w_hat_symbols))
-    r = _column("r", (s.name for s in sys_.references))
-    params = _column("params", (s.name for s in design.param_symbols))
+    spelled = design_spellings(design)   # SX names as derive prints them (w_hat_1_, ...)
+    label = lambda syms: (spelled.get(s, s.name) for s in syms)  # noqa: E731
+    x = _column("x", label(sys_.states))
+    z = _column("z", label(sig.z))
+    u = _column("u", label(sig.inputs))
+    w = _column("w", label(sig.disturbances))
+    w_hat = _column("w_hat", label(sig.w_hat_symbols))
+    r = _column("r", label(sys_.references))
+    params = _column("params", label(design.param_symbols))
 
     base = {**dict(zip(sys_.states, ca.vertsplit(x))),
             **dict(zip(design.param_symbols, ca.vertsplit(params))),

@@ -16,9 +16,13 @@ the nodes it uses, so that a loaded design shares its subexpressions exactly as 
 did and generates byte-identical code (large results are kept unevaluated, as graphs: printing
 them as text and parsing them back would rebuild them another way).  An entry is
 
-* a string: a number (``"-3/4"``), a constant (``"pi"``) or a name, read by the model's
-  whitelist parser :func:`dobc_sym.model.parse.parse_expression` over the declared names (the
-  states, parameters, input, disturbance and references, and ``p0``, ``z``, ``w_hat``);
+* a string: a number (``"-3/4"``) or a model's name, read by the model's whitelist parser
+  :func:`dobc_sym.model.parse.parse_expression` over the declared names (the states,
+  parameters, inputs, disturbances and references);
+* ``["internal", name]``: one of the design's own quantities (``p0``, ``z``, ``w_hat``, P0's
+  entries ``p0_jk``, ``z_k``, ``w_hat_k``), never a model's name even when spelled alike
+  (:mod:`dobc_sym.symbolic.internal`); ``["constant", "pi"]`` or ``["constant", "E"]``: the
+  number, never a model's parameter ``pi`` or ``E``;
 * ``["+", i, j, …]``, ``["*", i, j, …]``, ``["**", base, exponent]`` or ``[function, i, …]``
   (a name of :data:`dobc_sym.functions.FUNCTIONS`): that operation on earlier entries;
 * ``["Float", sign, mantissa, exponent, precision]``: a sympy Float, exactly (certified bounds).
@@ -39,7 +43,7 @@ import sympy as sp
 
 from .. import __version__
 from ..errors import CodegenError, ModelError
-from ..functions import BY_CLASS, FUNCTIONS
+from ..functions import BY_CLASS, CONSTANTS, FUNCTIONS
 from ..model.parse import parse_expression
 from ..model.system import ControlAffineSystem
 from ..model.toml import load_model
@@ -53,7 +57,7 @@ from .vector import (VectorDerivation, VectorMatching, estimate_symbols, gain_sy
 from .vector_control import VectorController
 
 FORMAT = "dobc-sym design cache"
-VERSION = 1
+VERSION = 2      # 2: internal symbols and constants tagged (a model may name a state z)
 MAX_CACHE_BYTES = 256_000_000
 MAX_NODES = 10_000_000
 
@@ -101,9 +105,10 @@ def model_sha256(system: ControlAffineSystem) -> str:
     return hashlib.sha256(system.to_toml().encode("utf-8")).hexdigest()
 
 
-def _names(system: ControlAffineSystem, design_symbols) -> dict[str, sp.Symbol]:
+def _names(system: ControlAffineSystem) -> dict[str, sp.Symbol]:
+    """The model's names (what a string entry may name)."""
     return {s.name: s for s in (*system.states, *system.parameters, *system.inputs,
-                                *system.disturbances, *system.references, *design_symbols)}
+                                *system.disturbances, *system.references)}
 
 
 def _vector_symbols(q: int) -> tuple:
@@ -120,8 +125,9 @@ def _schema(vector: bool):
 class _Encoder:
     """The node table of the expressions, one entry per distinct node (memoised by identity)."""
 
-    def __init__(self, names: Mapping[str, sp.Symbol], parts=PARTS):
+    def __init__(self, names: Mapping[str, sp.Symbol], internals, parts=PARTS):
         self.names, self.parts = names, parts
+        self.internals = {s: s.name for s in internals}
         self.nodes: list = []
         self.memo: dict = {}
 
@@ -138,6 +144,8 @@ class _Encoder:
         return len(self.nodes) - 1
 
     def _entry(self, node: sp.Basic, args: list[int]):
+        if node in self.internals:
+            return ["internal", self.internals[node]]
         if node.is_Symbol:
             if self.names.get(node.name) != node:
                 raise CodegenError(f"the symbol {node.name} is not one the model declares")
@@ -150,7 +158,7 @@ class _Encoder:
                 raise CodegenError(f"the number {node} is too large")
             return str(node)
         if node in (sp.pi, sp.E):
-            return str(node)
+            return ["constant", str(node)]
         if node.is_Add or node.is_Mul:
             return ["+" if node.is_Add else "*", *args]
         if node.is_Pow:
@@ -198,7 +206,7 @@ def to_cache(design: Derivation) -> str:
     parts, top = _schema(vector)
     symbols = (_vector_symbols(len(design.z_symbol)) if vector else
                (design.p0_symbol, design.z_symbol, design.w_hat_symbol))
-    enc = _Encoder(_names(design.system, symbols), parts)
+    enc = _Encoder(_names(design.system), symbols, parts)
     body = {k: _encode(getattr(design, k), kind, enc, f"design.{k}") for k, kind in top.items()}
     doc = {"format": FORMAT, "version": VERSION, "dobc_sym": __version__,
            "model": design.system.name, "model_sha256": model_sha256(design.system),
@@ -218,8 +226,10 @@ def _fail(message: str, source: str | None, where: str | None = None) -> ModelEr
 
 
 class _Decoder:
-    def __init__(self, names: Mapping[str, sp.Symbol], source: str | None, parts=PARTS):
+    def __init__(self, names: Mapping[str, sp.Symbol], internals, source: str | None,
+                 parts=PARTS):
         self.names, self.source, self.parts = names, source, parts
+        self.internals = {s.name: s for s in internals}
         self.nodes: list[sp.Expr] = []
 
     def read(self, raw: Any) -> None:
@@ -239,6 +249,11 @@ class _Decoder:
         op, rest = entry[0], entry[1:]
         if op == "Float":
             return _float(rest)
+        if op in ("internal", "constant"):
+            table = self.internals if op == "internal" else CONSTANTS
+            if len(rest) != 1 or not isinstance(rest[0], str) or rest[0] not in table:
+                raise ModelError(f"{op!r} takes one of the names {', '.join(table)}")
+            return table[rest[0]]
         args = [self._arg(a) for a in rest]
         if op in ("+", "*"):
             if len(args) < 2:
@@ -365,7 +380,7 @@ def from_cache(system: ControlAffineSystem, text: str | bytes, *,
     vector = system.is_vector
     q = len(system.disturbances)
     schema, top = _schema(vector)
-    dec = _Decoder(_names(system, _vector_symbols(q) if vector else (P0, Z, W_HAT)), source,
+    dec = _Decoder(_names(system), _vector_symbols(q) if vector else (P0, Z, W_HAT), source,
                    schema)
     dec.read(doc.get("nodes"))
     body = doc.get("design")

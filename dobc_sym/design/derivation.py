@@ -18,6 +18,7 @@ import sympy as sp
 from ..budget import scope, stage
 from ..model.system import ControlAffineSystem
 from ..symbolic.certify import check_denominators
+from ..symbolic import internal
 from ..symbolic.graph import Graph, distinct_ops, finish
 from . import printing
 from .control import Controller, Matching, controller, matching
@@ -119,6 +120,10 @@ class Derivation:
     @property
     def name(self) -> str:
         return self.system.name
+
+    #: every name printed in the formulas -> its sympy object (the model's names, and p0, z,
+    #: w_hat under their printed spellings): ``d.z_dot.subs(d.symbols["p0"], 3)``
+    symbols = property(internal.symbols)
 
     @property
     def param_symbols(self) -> tuple:

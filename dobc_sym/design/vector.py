@@ -29,6 +29,7 @@ from sympy import S
 from ..budget import limited, stage
 from ..errors import DerivationError
 from ..symbolic.eigen import max_norm, min_eigenvalue
+from ..symbolic import internal
 from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.internal import Internal
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
@@ -108,6 +109,10 @@ class VectorDerivation:
     @property
     def observer(self) -> dict:
         return {"z_dot": list(self.z_dot), "w_hat": list(self.w_hat)}
+
+    #: every name printed in the formulas -> its sympy object (the model's names, and p0, z,
+    #: w_hat under their printed spellings): ``d.z_dot.subs(d.symbols["p0"], 3)``
+    symbols = property(internal.symbols)
 
     @property
     def param_symbols(self) -> tuple:

@@ -6,7 +6,6 @@ model file by :func:`dobc_sym.model.toml.load_model`; either way it is validated
 from __future__ import annotations
 
 import numbers
-import re
 from fractions import Fraction
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -17,6 +16,7 @@ import sympy as sp
 from ..cnames import C_KEYWORDS, is_c_identifier
 from ..errors import ModelError
 from .keys import argument_of, from_file
+from ..symbolic.internal import Internal
 from .parse import check_name, number
 from .poles import poles as _poles
 from .vector import controller_fields, gain_matrix, matrix_rows, signal_list
@@ -75,6 +75,9 @@ def _expr(value: Any, what: str) -> sp.Expr:
 def _symbol(value: Any, what: str) -> sp.Symbol:
     if not isinstance(value, sp.Symbol):
         raise ModelError(f"{what} must be a sympy Symbol, not {type(value).__name__}")
+    if isinstance(value, Internal):
+        raise ModelError(f"{what} {value.name} is a quantity of a dobc-sym design (from "
+                         "d.symbols), not a model's own Symbol: use sp.Symbol")
     check_name(value.name, what=what)
     return value
 
@@ -343,12 +346,6 @@ class ControlAffineSystem:
                                  field="observer.error_bound")
             self._put(error_bound=eps)
         q = len(self.disturbances)
-        taken = [s.name for s in (*self.states, *self.parameters, *self.inputs,
-                                  *self.disturbances)
-                 if re.fullmatch(rf"p0_[1-{min(q, 9)}][1-{min(q, 9)}]|z_[0-9]+", s.name)]
-        if taken:
-            raise ModelError(f"the name {taken[0]!r} is dobc-sym's own in a vector model (P0 is "
-                             "p0_11, p0_12, ..., the observer's states z_1, z_2, ...)")
         if self.p0 is None:
             return None
         p0 = gain_matrix(self.p0, q, _expr)

@@ -17,6 +17,7 @@ from markupsafe import escape
 
 from ..budget import limited
 from ..design.printing import PRINT_LIMIT, shared
+from ..symbolic.internal import design_spellings
 
 #: a report shows an expression in full up to this many operations (as a tree); beyond it the
 #: quantities are shown over common subexpressions σ_1, σ_2, … (the JSON's limit)
@@ -84,6 +85,11 @@ def _vector_symbols(design) -> dict[sp.Symbol, Shown]:
     return shown
 
 
+def renamed_internals(design) -> list:
+    """The design's internal symbols whose spelling a model name took (printed renamed)."""
+    return [s for s, n in design_spellings(design).items() if n != s.name]
+
+
 def printer_for(design, subexpressions=()) -> Printer:
     """The printer of ``design``: ŵ for its w_hat symbol (each disturbance with a hat for a
     vector design, and P0's entries as p_{0,jk}), σ_k for each subexpression symbol."""
@@ -91,6 +97,10 @@ def printer_for(design, subexpressions=()) -> Printer:
         shown = _vector_symbols(design)
     else:
         shown = {design.w_hat_symbol: _hat(design.system.disturbance)}
+    for s in renamed_internals(design):   # a model name took its spelling: primed, z′
+        base = shown.get(s) or Shown(sp.latex(s), sp.mathml(s, printer="presentation"))
+        shown[s] = Shown(f"{{{base.latex}}}'", f"<msup><mrow>{base.mathml}</mrow><mo>&#8242;</mo>"
+                                              "</msup>")
     for k, (s, _) in enumerate(subexpressions, start=1):
         shown[s] = Shown(rf"\sigma_{{{k}}}", f"<msub><mi>&#963;</mi><mn>{k}</mn></msub>")
     return Printer(shown)

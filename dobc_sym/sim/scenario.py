@@ -13,8 +13,10 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..model.parse import number, parse_expression
+from ..symbolic.internal import Internal
 
-T = sp.Symbol("t", real=True)
+#: the time of scenario expressions: dobc-sym's own symbol, never a model's name t
+T = Internal("t", real=True)
 
 
 @dataclass(frozen=True)
@@ -132,8 +134,7 @@ def _fields(system, table: Mapping, where: _Where, *, defaults: bool) -> dict:
     """The Scenario fields of ``table`` (untrusted); ``defaults`` fills x0, the references and
     the disturbance when absent (a model file), else only the given fields are returned."""
     n = len(system.states)
-    names = {s.name: s for s in system.parameters}
-    names["t"] = T
+    names = _TimeNames({s.name: s for s in system.parameters})
     kw: dict[str, Any] = {}
     for k in ("t_final", "dt", "rtol", "atol"):
         if k in table:
@@ -150,6 +151,24 @@ def _fields(system, table: Mapping, where: _Where, *, defaults: bool) -> dict:
             kw["disturbance"] = raw if isinstance(raw, Disturbance) else _disturbance(
                 raw, names, where)
     return kw
+
+
+class _TimeNames(dict):
+    """The names of a scenario expression: the model's parameters and the time ``t``.  A model
+    whose parameter is named ``t`` keeps it, and ``t`` is then ambiguous in these expressions:
+    using it is an error that says so, never a silent choice of one of the two."""
+
+    def __init__(self, params: Mapping):
+        super().__init__(params)
+        self.clash = "t" in params
+        self["t"] = T
+
+    def __getitem__(self, name: str):
+        if name == "t" and self.clash:
+            raise ModelError("'t' is ambiguous: it is the time in a scenario expression and "
+                             "the model declares a parameter named t (rename the parameter "
+                             "to use the time)")
+        return super().__getitem__(name)
 
 
 def components(scenario: Scenario) -> tuple:

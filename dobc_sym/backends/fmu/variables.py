@@ -20,6 +20,7 @@ import re
 from dataclasses import dataclass
 
 from ...errors import CodegenError
+from ...symbolic.internal import design_spellings
 
 #: the FMU's own outputs besides the control input, and what they say
 W_HAT = "w_hat"
@@ -132,10 +133,11 @@ def variables(design, header: str) -> list[Variable]:
         raise CodegenError(f"the C header has {len(fields)} parameters, the design "
                            f"{len(params)}")
     n_file = len(system.parameters)
+    spelled = design_spellings(design)     # the gain p0 is p0_ in a model with a parameter p0
     for index, ((sym, value), field_) in enumerate(zip(params, fields)):
         text = (f"model parameter {sym.name}" if index < n_file else
                 _gain_text(design, index))
-        add(sym.name, "Real", "parameter", "tunable", text, initial="exact",
+        add(spelled.get(sym, sym.name), "Real", "parameter", "tunable", text, initial="exact",
             start=_number(value), field=field_, role="parameter")
     add(FLAGS[0], "Integer", "output", "discrete",
         f"return value of the last sample: 0, or the warning bits 1 (domain) and 2 (step); "
