@@ -47,7 +47,7 @@ def test_duffing_example_has_the_papers_values(duffing_path):
     (('name = "plant"', 'name = "int"'), "name", "C keyword"),
     (('states = ["x1", "x2"]', 'states = ["x1", "x1"]'), "", "declared twice"),
     (('states = ["x1", "x2"]', 'states = []'), "states", "non-empty"),
-    (('states = ["x1", "x2"]', 'states = ["x1", "sin"]'), "states[1]", "reserved"),
+    (('states = ["x1", "x2"]', 'states = ["x1", "sin"]'), "states[1]", "would be ambiguous"),
     (('a = 2.0', 'a = nan'), "parameters.a", "finite"),
     (('a = 2.0', 'a = inf'), "parameters.a", "finite"),
     (('a = 2.0', 'a = "2"'), "parameters.a", "must be a number"),
@@ -249,7 +249,7 @@ def test_numpy_numbers_matrices_and_arrays_are_accepted():
     assert s.p0 == 3 and s.f == (x2, -a * x1) and s.g1 == (0, 1)
     assert s.domain == {x1: (-1.0, 1.0)}
     d = dobc_sym.derive(s)
-    assert d.l == sp.Matrix([[0, sp.Symbol("p0", real=True)]]) and d.l.shape == (1, 2)
+    assert d.l == sp.Matrix([[0, d.symbols["p0"]]]) and d.l.shape == (1, 2)
     assert d.to_dict()["l"] == ["0", "p0"]                      # the JSON stays as it was
 
 
@@ -346,7 +346,7 @@ def test_definitions_stand_for_their_expressions(write_model):
     (('damping = "c*x2"', 'damping = "c*damping"'),
      r"definitions.damping: uses the definition 'damping' before it is defined"),
     (('damping = "c*x2"', 'm = "c*x2"'), r"definitions.m: the definition 'm' shadows"),
-    (('damping = "c*x2"', 'sin = "c*x2"'), r"definitions.sin: definition 'sin' is reserved"),
+    (('damping = "c*x2"', 'sin = "c*x2"'), r"definitions.sin: definition 'sin' is the name of a function"),
     (('damping = "c*x2"', 'damping = "c*x2 + u"'), r"definitions.damping: unknown name 'u'"),
 ])
 def test_broken_definitions_are_named(write_model, change, words):

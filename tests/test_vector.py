@@ -74,7 +74,7 @@ def test_the_observer_error_obeys_e_dot_minus_p0_d_e(arm):
     w_hat = sp.Matrix(arm.w_hat)
     what_dot = sp.Matrix(arm.z_dot) + arm.l * xdot
     residual = what_dot - P0s * arm.n * (w - w_hat)
-    point = {sp.Symbol(k, real=True): v for k, v in
+    point = {arm.symbols[k]: v for k, v in       # z_k, p0_jk: the design's own (d.symbols)
              dict(q1=0.3, q2=0.7, q1d=-0.4, q2d=1.1, tau1=0.5, tau2=-2.0, d1=0.2, d2=-0.9,
                   z_1=0.1, z_2=0.4, p0_11=20, p0_12=1, p0_21=-2, p0_22=15).items()}
     point.update(s.parameter_values)
@@ -192,7 +192,8 @@ def test_computed_torque_for_the_arm(write_model):
                                    '"yd_1_ddot"]\n\n[domain]')
     d = dobc_sym.derive(dobc_sym.load_model(write_model(text, "ct.toml")))
     a, b, dd, ga, gb, q1, q2, q1d, q2d = sp.symbols("a b d ga gb q1 q2 q1d q2d", real=True)
-    yd1, yd2, ydd1, w1, w2 = sp.symbols("yd_1 yd_2 yd_1_ddot w_hat_1 w_hat_2", real=True)
+    yd1, yd2, ydd1 = sp.symbols("yd_1 yd_2 yd_1_ddot", real=True)
+    w1, w2 = d.symbols["w_hat_1"], d.symbols["w_hat_2"]     # the estimates: the design's own
     M = sp.Matrix([[a + 2 * b * sp.cos(q2), dd + b * sp.cos(q2)], [dd + b * sp.cos(q2), dd]])
     c = sp.Matrix([b * sp.sin(q2) * (2 * q1d * q2d + q2d ** 2) - ga * sp.cos(q1)
                    - gb * sp.cos(q1 + q2), -b * sp.sin(q2) * q1d ** 2 - gb * sp.cos(q1 + q2)])
@@ -238,7 +239,8 @@ def test_a_given_vector_alpha_with_matching(write_model):
     text = SINGULAR.replace('"x1"]]', '"3"]]').split("[domain]")[0]
     d = dobc_sym.derive(dobc_sym.load_model(write_model(
         text + '[controller]\nalpha = ["-x1", "-2*x2"]\n')))
-    x1, x2, w1, w2 = sp.symbols("x1 x2 w_hat_1 w_hat_2", real=True)
+    x1, x2 = sp.symbols("x1 x2", real=True)
+    w1, w2 = d.w_hat_symbol
     # g1 = I, g2 = diag(1, 3): G0 = diag(1, 3), u = alpha - G0 w_hat
     assert d.g0 == sp.diag(1, 3) and d.control == (-x1 - w1, -2 * x2 - 3 * w2)
     with pytest.raises(ModelError, match=r"controller.alpha: must be a list of 2 expressions"):
@@ -276,9 +278,6 @@ def test_vector_model_errors(write_model):
         dobc_sym.load_model(write_model(base.replace("p0 = 5.0", "p0 = 5.0\nnominal = [0, 0]")))
     with pytest.raises(ModelError, match=r"g2 is zero in column 1: the disturbance w2"):
         dobc_sym.load_model(write_model(base.replace('["0", "x1"]]', '["0", "0"]]')))
-    with pytest.raises(ModelError, match=r"the name 'z_1' is dobc-sym's own"):
-        dobc_sym.load_model(write_model(base.replace('"x1", "x2"]', '"z_1", "x2"]')
-                                        .replace('"x1"', '"z_1"')))
     with pytest.raises(DerivationError, match=r"add a \[domain\] table with x1"):
         dobc_sym.derive(dobc_sym.load_model(write_model(base)))
 

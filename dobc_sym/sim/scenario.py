@@ -13,10 +13,10 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..model.parse import number, parse_expression
-from ..symbolic.internal import Internal
 
-#: the time of scenario expressions: dobc-sym's own symbol, never a model's name t
-T = Internal("t", real=True)
+#: the time of scenario expressions, whose only other names are the model's parameters: a
+#: parameter named t makes t ambiguous there (:class:`_TimeNames`), never silently one of them
+T = sp.Symbol("t", real=True)
 
 
 @dataclass(frozen=True)
