@@ -564,3 +564,22 @@ def test_python_control_keeps_a_parameter_p0_apart(write_model):
     d = dobc_sym.derive(dobc_sym.load_model(write_model(text)))
     blocks = dobc_sym.to_control(d)
     assert blocks.plant.params["p0"] == 0.3 and blocks.plant.params["p0_"] == P0_GIVEN
+
+
+@needs_gcc
+def test_the_fmu_names_the_model_parameters_and_its_own_apart(write_model):
+    # the model's p0 = 0.3 (the third weight) and the observer gain p0 = 5, renamed p0_
+    import io
+    import xml.etree.ElementTree as ET
+    import zipfile
+    text, _ = scalar_model("parameter")
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(text)))
+    fmu = dobc_sym.generate(d, "fmu")
+    blob = next(v for k, v in fmu.items() if k.endswith(".fmu"))
+    xml = zipfile.ZipFile(io.BytesIO(blob)).read("modelDescription.xml")
+    rows = list(ET.fromstring(xml).iter("ScalarVariable"))
+    starts = {v.get("name"): float(v[0].get("start")) for v in rows
+              if v.get("causality") == "parameter"}
+    # the model's parameter w_hat stays a parameter; the estimate output is w_hat_
+    assert [v.get("name") for v in rows if v.get("causality") == "output"][:1] == ["w_hat_"]
+    assert starts["p0"] == 0.3 and starts["p0_"] == P0_GIVEN and starts["decay"] == 1.4

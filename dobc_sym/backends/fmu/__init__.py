@@ -91,7 +91,7 @@ def _macro(v, vector: bool) -> str:
     ``W_d1`` for d1_hat: no two alike, as the names within a kind are distinct)."""
     if not vector and v.role in ("input", "estimate"):
         return "U" if v.role == "input" else "W_HAT"
-    name = v.name[:-len(HAT)] if v.role == "estimate" else v.name
+    name = v.name[:-len(HAT)] if v.role == "estimate" and v.name.endswith(HAT) else v.name
     return f"{PREFIX[v.role]}_{name}"
 
 

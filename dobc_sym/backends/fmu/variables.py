@@ -20,7 +20,7 @@ import re
 from dataclasses import dataclass
 
 from ...errors import CodegenError
-from ...symbolic.internal import design_spellings
+from ...symbolic.internal import design_spellings, model_names, spelling
 
 #: the FMU's own outputs besides the control input, and what they say
 W_HAT = "w_hat"
@@ -66,10 +66,12 @@ def _number(value) -> str:
 def estimate_names(system) -> list[str]:
     """The FMU's names of the disturbance estimates: ``w_hat`` for a scalar model (the paper's
     name, whatever the disturbance is called), ``NAME_hat`` for each disturbance of a vector
-    model (d1_hat, d2_hat, ...), in the order of the C's ``w_hat`` array."""
-    if not getattr(system, "is_vector", False):
-        return [W_HAT]
-    return [f"{w.name}{HAT}" for w in system.disturbances]
+    model (d1_hat, d2_hat, ...), in the order of the C's ``w_hat`` array; each with ``_``
+    appended while it is a model's name (a state named w_hat leaves the estimate ``w_hat_``)."""
+    names = ([W_HAT] if not getattr(system, "is_vector", False)
+             else [f"{w.name}{HAT}" for w in system.disturbances])
+    taken = set(model_names(system))
+    return [spelling(n, taken) for n in names]
 
 
 def _signals(design, add) -> None:
