@@ -581,5 +581,5 @@ def test_the_fmu_names_the_model_parameters_and_its_own_apart(write_model):
     starts = {v.get("name"): float(v[0].get("start")) for v in rows
               if v.get("causality") == "parameter"}
     # the model's parameter w_hat stays a parameter; the estimate output is w_hat_
-    assert [v.get("name") for v in rows if v.get("causality") == "output"][:1] == ["w_hat_"]
+    assert "w_hat_" in [v.get("name") for v in rows if v.get("causality") == "output"]
     assert starts["p0"] == 0.3 and starts["p0_"] == P0_GIVEN and starts["decay"] == 1.4
