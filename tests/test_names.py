@@ -466,6 +466,12 @@ def test_symbols_reach_the_internal_quantities_by_name():
     x2 = d.symbols["x2"]
     assert d.p.subs(d.symbols["p0"], 3) == 3 * x2
     assert d.p.subs({d.symbols["p0"]: 3}) == 3 * x2
+    # the README's second line: z_dot = -p0 n (z + p) - p0 drift with n = 1/m (Duffing:
+    # x2' = (-c x2 - f1 x1 - f3 x1^3 + kt u + w)/m): at p0 = 3, z = 0 it is
+    # -3 (3 x2)/m - 3 (-c x2 - f1 x1 - f3 x1^3 + kt u)/m
+    m, c, f1, f3, kt, x1, u = (d.symbols[k] for k in ("m", "c", "f1", "f3", "kt", "x1", "u"))
+    want = -3 * (3 * x2) / m - 3 * (-c * x2 - f1 * x1 - f3 * x1 ** 3 + kt * u) / m
+    assert sp.simplify(d.z_dot.subs({d.symbols["p0"]: 3, d.symbols["z"]: 0}) - want) == 0
     assert d.symbols["z"] is d.z_symbol and d.symbols["w_hat"] is d.w_hat_symbol
     # a plain Symbol named p0 is another object: it reaches nothing
     assert d.p.subs(sp.Symbol("p0", real=True), 3) == d.p
