@@ -8,7 +8,7 @@ from dobc_sym.errors import DerivationError
 
 R = dict(real=True)
 x1, x2, x3, a, b, k = sp.symbols("x1 x2 x3 a b k", **R)
-p0, z, w_hat = sp.symbols("p0 z w_hat", **R)
+from dobc_sym.design.observer import P0 as p0, W_HAT as w_hat, Z as z  # noqa: E402 (the design's own)
 
 
 def system(**kw):

@@ -7,7 +7,9 @@ import dobc_sym
 
 R = dict(real=True)
 x1, x2, m, c, f1, f3, kt, k0, k1, yd = sp.symbols("x1 x2 m c f1 f3 kt k0 k1 yd", **R)
-p0, z, w_hat, u = sp.symbols("p0 z w_hat u", **R)
+u = sp.Symbol("u", **R)
+# the design's own p0, z and w_hat: objects no model name equals (d.symbols has them)
+from dobc_sym.design.observer import P0 as p0, W_HAT as w_hat, Z as z  # noqa: E402
 
 
 def test_hand_results(duffing_path):

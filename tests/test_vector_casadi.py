@@ -14,7 +14,6 @@ from dobc_sym.cli import main
 from dobc_sym.codegen.casadi import to_casadi
 
 ARM = EXAMPLES / "arm2_torques.toml"
-S = lambda name: sp.Symbol(name, real=True)          # noqa: E731
 POINT = dict(q1=0.3, q2=0.7, q1d=-0.4, q2d=1.1)
 
 
@@ -27,7 +26,7 @@ def _at(design, values):
     """The substitution of the design's parameters, P0's entries and ``values`` (by name)."""
     sub = dict(design.system.parameter_values)
     sub.update(zip(design.p0_symbol, design.p0))
-    sub.update({S(k): v for k, v in values.items()})
+    sub.update({design.symbols[k]: v for k, v in values.items()})   # z_k: the design's own
     return sub
 
 
