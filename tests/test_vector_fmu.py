@@ -10,6 +10,7 @@ FMPy; hostile names (C keywords as parameters, names that clash with the FMU's o
 from __future__ import annotations
 
 import ctypes
+import io
 import os
 import shutil
 import subprocess
@@ -394,8 +395,18 @@ def test_c_keywords_as_parameters(tmp_path):
     assert w_hat == pytest.approx([w[0] + 0.5 * x1, w[1]], abs=1e-6)
 
 
+def test_a_parameter_named_like_an_estimate_keeps_its_name(tmp_path):
+    # #20 item 5: the model's name is the model's; the FMU's estimate is renamed w1_hat_
+    model = tmp_path / "two.toml"
+    model.write_text(HOSTILE.replace("switch", "w1_hat"))
+    design = dobc_sym.derive(dobc_sym.load_model(model))
+    blob = next(iter(generate(design, "fmu", source_only=True).values()))
+    text = zipfile.ZipFile(io.BytesIO(blob)).read("modelDescription.xml").decode()
+    assert 'name="w1_hat"\n' in text and 'name="w1_hat_"\n' in text
+    assert 'description="model parameter w1_hat"' in text
+
+
 @pytest.mark.parametrize("old, new, name", [
-    ("switch", "w1_hat", "w1_hat"),                     # a parameter named like an estimate
     ("x2", "status", "status"),                         # a state named like a flag
 ])
 def test_a_name_that_clashes_with_an_output(tmp_path, old, new, name):
