@@ -589,3 +589,60 @@ def test_the_fmu_names_the_model_parameters_and_its_own_apart(write_model):
     # the model's parameter w_hat stays a parameter; the estimate output is w_hat_
     assert "w_hat_" in [v.get("name") for v in rows if v.get("causality") == "output"]
     assert starts["p0"] == 0.3 and starts["p0_"] == P0_GIVEN and starts["decay"] == 1.4
+
+
+SMALL_SCALAR = """
+name = "sz"
+states = ["z", "w_hat"]
+input = "u"
+disturbance = "w"
+[dynamics]
+f = ["w_hat", "-z - w_hat"]
+g1 = ["0", "1"]
+g2 = ["0", "1"]
+h = "z"
+[observer]
+p0 = 4.0
+[controller]
+references = ["r"]
+alpha = "r - z"
+"""
+
+
+def test_the_csv_keeps_states_named_z_and_w_hat_apart(write_model):
+    # the states' columns keep their names; the observer's z and w_hat take z_ and w_hat_.
+    # The observer starts at w_hat(0) = 0 (z(0) = -p(x0) = -4 w_hat(x0)), the state w_hat at 0.5
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(SMALL_SCALAR)))
+    res = dobc_sym.simulate(d, t_final=0.1, dt=0.05, x0=[0.0, 0.5], disturbance="0")
+    cols = res.columns()
+    assert list(cols)[:8] == ["t", "w", "z_dobc", "w_hat_dobc", "z__dobc", "w_hat__dobc",
+                              "u_dobc", "error_dobc"]
+    assert cols["w_hat_dobc"][0] == 0.5 and cols["w_hat__dobc"][0] == 0.0
+    assert cols["z__dobc"][0] == pytest.approx(-4 * 0.5)
+
+
+SMALL_VECTOR = """
+name = "vz"
+states = ["z_1", "x2"]
+inputs = ["u1", "u2"]
+disturbances = ["t", "w2"]
+[dynamics]
+f = ["-z_1", "-x2"]
+g1 = [["1", "0"], ["0", "1"]]
+g2 = [["1", "0"], ["0", "1"]]
+h = ["z_1", "x2"]
+[observer]
+p0 = [[10.0, 0.0], [0.0, 10.0]]
+[controller]
+alpha = ["-z_1", "-x2"]
+"""
+
+
+def test_the_vector_csv_keeps_a_disturbance_named_t_and_a_state_z_1(write_model):
+    # time is t_ beside the disturbance t; the observer's z_1 is z_1_ beside the state z_1
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(SMALL_VECTOR)))
+    cols = dobc_sym.simulate(d, t_final=0.1, dt=0.05, x0=[0.25, 0.0]).columns()
+    assert list(cols)[:3] == ["t_", "t", "w2"]
+    assert cols["t_"].tolist() == [0.0, 0.05, 0.1]
+    assert cols["z_1_dobc"][0] == 0.25 and cols["z_1__dobc"][0] == pytest.approx(-10 * 0.25)
+    assert "t_hat_dobc" in cols and "error_1_dobc" in cols

@@ -87,7 +87,8 @@ def test_the_control_and_closed_loop_functions_equal_the_sympy_design(arm):
     sub = dict(arm.system.parameter_values)
     sub.update(zip(arm.p0_symbol, arm.p0))
     sub.update({S(k): v for k, v in zip(("q1", "q2", "q1d", "q2d"), x)})
-    sub.update({S("w_hat_1"): 0.2, S("w_hat_2"): -0.5, S("yd_1"): 0.5, S("yd_2"): -0.3})
+    sub.update({arm.symbols["w_hat_1"]: 0.2, arm.symbols["w_hat_2"]: -0.5,   # the design's
+                S("yd_1"): 0.5, S("yd_2"): -0.3})
     want = [float(e.xreplace(sub)) for e in arm.control]
     assert np.allclose(np.array(ctl(x, wh, ref, p)).ravel(), want, rtol=1e-12, atol=1e-10)
     # closed_loop at z with z + p(x) = w_hat: x' = f + g1 u + g2 w, and q1' = q1d, q2' = q2d

@@ -25,7 +25,7 @@ from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, 
                       reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
-from .vectors import certified_rate, tracked, vector_columns, vector_summary
+from .vectors import certified_rate, own_names, tracked, vector_columns, vector_summary
 
 
 @dataclass(frozen=True)
@@ -108,14 +108,16 @@ class SimulationResult:
         if signals(self.design).vector:
             return vector_columns(self)
         names = [s.name for s in self.design.system.states]
+        # dobc-sym's own columns, each with _ appended while a state takes its name
+        z, w_hat, u, error = own_names(set(names), ("z", "w_hat", "u", "error"))
         cols: dict[str, np.ndarray] = {"t": self.with_observer.t, "w": self.with_observer.w}
         for tag, run in (("dobc", self.with_observer), ("baseline", self.without_observer)):
             for i, nm in enumerate(names):
                 cols[f"{nm}_{tag}"] = run.x[:, i]
-            cols[f"z_{tag}"] = run.z
-            cols[f"w_hat_{tag}"] = run.w_hat
-            cols[f"u_{tag}"] = run.u
-            cols[f"error_{tag}"] = run.error
+            cols[f"{z}_{tag}"] = run.z
+            cols[f"{w_hat}_{tag}"] = run.w_hat
+            cols[f"{u}_{tag}"] = run.u
+            cols[f"{error}_{tag}"] = run.error
         return cols
 
     def to_csv(self) -> bytes:

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..design.signals import signals
 from ..model.vector import base_references
+from ..symbolic.internal import spelling
 from .measure import BOUND_TOLERANCE
 
 
@@ -103,22 +104,42 @@ def vector_columns(result) -> dict[str, np.ndarray]:
     and the output errors error_1..error_q, each suffixed with the run."""
     design, sig = result.design, signals(result.design)
     a = result.with_observer
-    cols: dict[str, np.ndarray] = {"t": a.t}
+    q = sig.q
+    # dobc-sym's own columns, each with _ appended while a model's column takes it: t beside
+    # the disturbances, the rest beside the states and inputs (all suffixed with the run)
+    t = own_names({w.name for w in sig.disturbances}, ["t"])[0]
+    own = own_names({s.name for s in (*design.system.states, *sig.inputs)},
+                    [*(zk.name for zk in sig.z), *sig.estimate_names(),
+                     *(f"error_{j + 1}" for j in range(q))])
+    zs, est_names, errors = own[:q], own[q:2 * q], own[2 * q:]
+    cols: dict[str, np.ndarray] = {t: a.t}
     for k, w in enumerate(sig.disturbances):
         cols[w.name] = a.w[:, k]
-    est_names = sig.estimate_names()
     for tag, run in (("dobc", a), ("baseline", result.without_observer)):
         for i, s in enumerate(design.system.states):
             cols[f"{s.name}_{tag}"] = run.x[:, i]
-        for k, zk in enumerate(sig.z):
-            cols[f"{zk.name}_{tag}"] = run.z[:, k]
+        for k, zk in enumerate(zs):
+            cols[f"{zk}_{tag}"] = run.z[:, k]
         for k, nm in enumerate(est_names):
             cols[f"{nm}_{tag}"] = run.w_hat[:, k]
         for k, u in enumerate(sig.inputs):
             cols[f"{u.name}_{tag}"] = run.u[:, k]
-        for j in range(sig.q):
-            cols[f"error_{j + 1}_{tag}"] = run.error[:, j]
+        for j, err in enumerate(errors):
+            cols[f"{err}_{tag}"] = run.error[:, j]
     return cols
 
 
-__all__ = ["certified_rate", "tracked", "vector_columns", "vector_summary"]
+def own_names(taken: set, bases) -> list[str]:
+    """The CSV's own column names ``bases``, each spelled by the one renaming rule
+    (:func:`~dobc_sym.symbolic.internal.spelling`): with ``_`` appended while it is in
+    ``taken`` (the model's names that make columns of the same form), so a state named z or a
+    disturbance named t never shares a column with dobc-sym's own."""
+    taken = set(taken)
+    out = []
+    for b in bases:
+        out.append(spelling(b, taken))
+        taken.add(out[-1])
+    return out
+
+
+__all__ = ["certified_rate", "own_names", "tracked", "vector_columns", "vector_summary"]
