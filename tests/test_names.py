@@ -153,17 +153,35 @@ int main(void) {
 """
 
 
-def _compile_and_run(files: dict, folder: Path, name: str, driver: str) -> list:
+def _compile_run_text(files: dict, folder: Path, name: str, driver: str,
+                      flags=FLAGS) -> str:
+    """What ``driver`` prints, compiled with the generated C (strict flags by default)."""
     folder.mkdir(parents=True, exist_ok=True)
     for fname, text in files.items():
         (folder / fname).write_bytes(text if isinstance(text, bytes) else text.encode())
     (folder / "driver.c").write_text(driver)
-    res = subprocess.run([GCC, *FLAGS, "-I", str(folder), str(folder / f"{name}_dobc.c"),
+    res = subprocess.run([GCC, *flags, "-I", str(folder), str(folder / f"{name}_dobc.c"),
                           str(folder / "driver.c"), "-o", str(folder / "driver"), "-lm"],
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
-    out = subprocess.run([str(folder / "driver")], capture_output=True, text=True, check=True)
-    return [[float(v) for v in line.split()] for line in out.stdout.splitlines()]
+    return subprocess.run([str(folder / "driver")], capture_output=True, text=True,
+                          check=True).stdout
+
+
+def _compile_and_run(files: dict, folder: Path, name: str, driver: str) -> list:
+    """The driver's output as rows of numbers."""
+    out = _compile_run_text(files, folder, name, driver)
+    return [[float(v) for v in line.split()] for line in out.splitlines()]
+
+
+def _c_rows(path: Path, name: str, driver: str, discretization: str, tmp_path: Path):
+    """The driver's output rows for the model at ``path``, and the x and r it evaluates at
+    (x_i = 0.1 i, r_i = 0.01 i, from 1)."""
+    d = dobc_sym.derive(dobc_sym.load_model(path))
+    files = dobc_sym.generate(d, "c", discretization=discretization)
+    rows = _compile_and_run(files, tmp_path / "c", name, driver)
+    x = [0.1 * (i + 1) for i in range(len(d.system.states))]
+    return rows, x, [0.01 * (i + 1) for i in range(len(d.system.references))]
 
 
 @needs_gcc
@@ -171,12 +189,7 @@ def _compile_and_run(files: dict, folder: Path, name: str, driver: str) -> list:
 @pytest.mark.parametrize("role", ["state", "parameter", "reference", "definition"])
 def test_scalar_internal_names_in_every_role(role, discretization, write_model, tmp_path):
     text, info = scalar_model(role)
-    d = dobc_sym.derive(dobc_sym.load_model(write_model(text)))
-    files = dobc_sym.generate(d, "c", discretization=discretization)
-    rows = _compile_and_run(files, tmp_path / "c", "sn", SCALAR_DRIVER)
-    nx, nr = len(info["states"]), len(d.system.references)
-    x = [0.1 * (i + 1) for i in range(nx)]
-    r = [0.01 * (i + 1) for i in range(nr)]
+    rows, x, r = _c_rows(write_model(text), "sn", SCALAR_DRIVER, discretization, tmp_path)
     want = _scalar_expected(role, info, x, 0.125, 0.25, 0.5, r)
     assert rows[0] == pytest.approx(want, rel=1e-12, abs=1e-12)
     assert rows[1][0] == 0 and all(abs(v) < 1e6 for v in rows[1][1:])   # the step ran cleanly
@@ -326,11 +339,7 @@ def _vector_expected(role: str, info: dict, x: list, r: list) -> list:
 @pytest.mark.parametrize("role", ["state", "parameter", "reference", "definition"])
 def test_vector_internal_names_in_every_role(role, discretization, write_model, tmp_path):
     text, info = vector_model(role)
-    d = dobc_sym.derive(dobc_sym.load_model(write_model(text)))
-    files = dobc_sym.generate(d, "c", discretization=discretization)
-    rows = _compile_and_run(files, tmp_path / "c", "vn", VECTOR_DRIVER)
-    x = [0.1 * (i + 1) for i in range(len(d.system.states))]
-    r = [0.01 * (i + 1) for i in range(len(d.system.references))]
+    rows, x, r = _c_rows(write_model(text), "vn", VECTOR_DRIVER, discretization, tmp_path)
     assert rows[0] == pytest.approx(_vector_expected(role, info, x, r), rel=1e-12, abs=1e-12)
     assert rows[1][0] == 0 and all(abs(v) < 1e6 for v in rows[1][1:])
 
@@ -389,20 +398,10 @@ def test_a_state_named_w_hat_1_in_the_c(write_model, tmp_path):
         else None
     if driver is None:
         pytest.skip("the reproducer driver is not available")
-    out = _compile_run_text(dobc_sym.generate(d, "c"), tmp_path, "v2", driver)
+    # the reproducer's driver, as its author compiled it (not for the strict flags)
+    out = _compile_run_text(dobc_sym.generate(d, "c"), tmp_path, "v2", driver,
+                            flags=["-std=c99", "-Wall", "-Werror"])
     assert "u = (-0.2, " in out and "x1=0 w_hat=(1,0): u = (-1, " in out
-
-
-def _compile_run_text(files, folder: Path, name: str, driver: str) -> str:
-    for fname, text in files.items():
-        (folder / fname).write_bytes(text if isinstance(text, bytes) else text.encode())
-    (folder / "driver.c").write_text(driver)
-    res = subprocess.run([GCC, "-std=c99", "-Wall", "-Werror", "-I", str(folder),
-                          str(folder / f"{name}_dobc.c"), str(folder / "driver.c"), "-o",
-                          str(folder / "driver"), "-lm"], capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
-    return subprocess.run([str(folder / "driver")], capture_output=True, text=True,
-                          check=True).stdout
 
 
 @pytest.mark.parametrize("name", ["decay", "ratio"])
