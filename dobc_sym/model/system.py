@@ -16,6 +16,7 @@ import sympy as sp
 
 from ..cnames import C_KEYWORDS, is_c_identifier
 from ..errors import ModelError
+from . import mechanics
 from .keys import argument_of, from_file
 from .parse import check_name, number
 from .poles import poles as _poles
@@ -152,6 +153,7 @@ class ControlAffineSystem:
     def _validate(self) -> None:
         """Each step checks and normalises its fields in place (the dataclass is frozen
         afterwards); later steps read the normalised fields of earlier ones."""
+        self._put(**mechanics.plain_fields(self))     # dynamicsymbols q(t) -> q
         self._check_name()
         seen = self._declarations()
         self._definitions(seen)
@@ -210,6 +212,15 @@ class ControlAffineSystem:
         if not items:
             raise ModelError(f"at least one {one} is needed", field=where)
         return tuple(_symbol(s, one) for s in items)
+
+    @classmethod
+    def from_mechanics(cls, method, inputs, disturbances, *, h=None, **options):
+        """The plant of a sympy.physics.mechanics ``KanesMethod`` or ``LagrangesMethod`` (its
+        equations formed): states (q, speeds), f, g1, g2 from M⁻¹ and the forcing, which must be
+        affine in ``inputs`` and ``disturbances`` (names, Symbols or dynamicsymbols); ``h``
+        defaults to the coordinates; ``options`` are the other arguments (parameters, p0,
+        domain, ...).  See :mod:`dobc_sym.model.mechanics`."""
+        return mechanics.from_mechanics(cls, method, inputs, disturbances, h=h, **options)
 
     @property
     def is_vector(self) -> bool:
