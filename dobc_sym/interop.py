@@ -20,6 +20,13 @@ signals named as python-control names them: the inputs and disturbances after th
 ``w_hat[0]`` ... (ŵ_k estimates the k-th disturbance) and the observer's states ``zeta[0]`` ...;
 ``control.interconnect`` also matches a base name (``outlist=["w_hat"]``) to all of them.
 
+**The model's names for the estimates.**  A python-control signal has one name, and the
+estimates keep theirs (``w_hat``, ``w_hat[k]``: the base-name match above needs them);
+:attr:`ControlBlocks.estimate_signals` maps the names the CSV and the FMU give them, each
+disturbance's name + ``_hat`` (``d1_hat``, or ``F_hat`` for a scalar disturbance ``F``), to the
+signal (``{"d1_hat": "w_hat[0]", "d2_hat": "w_hat[1]"}``), e.g.
+``closed_loop.output_labels.index(blocks.estimate_signals["d1_hat"])``.
+
 **Initial state.**  python-control starts every state at 0 unless told otherwise (``X0``
 defaults to 0, and a short ``X0`` is padded with zeros).  The observer's state is therefore not
 z of eq. (3) but ζ = z + p(x0), shifted by the plant's start ``x0`` given to :func:`to_control`
@@ -67,9 +74,12 @@ class ControlBlocks(Mapping):
     ``control.interconnect(list(blocks.values()), ...)`` still work.
     """
 
-    def __init__(self, plant, observer, controller, closed_loop, *, x0, p_at):
+    def __init__(self, plant, observer, controller, closed_loop, *, x0, p_at,
+                 estimate_signals=None):
         self.plant, self.observer = plant, observer
         self.controller, self.closed_loop = controller, closed_loop
+        #: each disturbance's name + "_hat" (the CSV's and the FMU's) -> the estimate's signal
+        self.estimate_signals = dict(estimate_signals or {})
         self.x0 = x0                # the plant start at which ζ = 0 means ŵ(0) = 0
         self._p_at = p_at           # p(x) at python-control's run-time params
 
@@ -160,7 +170,8 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
         loop = ct.interconnect([plant, observer, controller], name="closed_loop",
                                inplist=inputs, inputs=inputs, outlist=outputs, outputs=outputs,
                                params=dict(defaults))
-    return ControlBlocks(plant, observer, controller, loop, x0=x0, p_at=p_at)
+    return ControlBlocks(plant, observer, controller, loop, x0=x0, p_at=p_at,
+                         estimate_signals=dict(zip(sig.named_estimates(), names["w_hat"])))
 
 
 def _names(design, sig) -> dict[str, list[str]]:

@@ -41,7 +41,8 @@ def _scalar_figure(Figure, result, batch, dpi: int):
     ax1, ax2 = axes[:2]
     w_name = design.system.disturbance.name
     ax1.plot(a.t, a.w, color="0.2", lw=2.0, label=f"{w_name} (true disturbance)")
-    ax1.plot(a.t, a.w_hat, color="tab:orange", lw=1.2, ls="--", label="ŵ (observer estimate)")
+    hat = "ŵ" if w_name == "w" else f"{w_name}_hat"        # the CSV's name for it
+    ax1.plot(a.t, a.w_hat, color="tab:orange", lw=1.2, ls="--", label=f"{hat} (observer estimate)")
     ax1.set_ylabel(w_name)
     ax1.set_title(f"{design.name}: disturbance and its estimate (p0 = {float(design.p0):g})")
     ax1.legend(loc="best")

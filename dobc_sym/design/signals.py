@@ -41,6 +41,12 @@ class Signals:
         disturbance) for a vector one."""
         if not self.vector:
             return ["w_hat"]
+        return self.named_estimates()
+
+    def named_estimates(self) -> list[str]:
+        """The estimates under the model's names, each disturbance's + ``_hat`` (``F_hat`` for
+        a scalar disturbance ``F``; ``w_hat`` for one named ``w``): the name every output that
+        names signals gives them (#20 item 12), beside a scalar's legacy ``w_hat``."""
         return [f"{w.name}_hat" for w in self.disturbances]
 
 

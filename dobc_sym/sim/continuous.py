@@ -116,7 +116,7 @@ class SimulationResult:
             cols[f"w_hat_{tag}"] = run.w_hat
             cols[f"u_{tag}"] = run.u
             cols[f"error_{tag}"] = run.error
-        return cols
+        return _named_columns(self, cols)
 
     def to_csv(self) -> bytes:
         """The CSV as bytes, built a block of rows at a time (no list of every row's text)."""
@@ -127,6 +127,23 @@ class SimulationResult:
             block = data[start:start + 4096].tolist()
             out += "".join(",".join(map(repr, row)) + "\n" for row in block).encode()
         return bytes(out)
+
+
+def _named_columns(result, cols: dict) -> dict:
+    """A scalar run's columns with, after today's (``w``, ``w_hat_<run>``, ``u_<run>``), the
+    same signals under the model's names where those differ: the disturbance ``F``, its
+    estimate ``F_hat_<run>`` (the FMU's and the vector CSV's form) and the input ``<u>_<run>``.
+    A header a column already has (a state named ``F_hat``) is not repeated."""
+    system = result.design.system
+    w, u = system.disturbance.name, system.input.name
+    hat = signals(result.design).named_estimates()[0]
+    extra = {} if w == "w" else {w: cols["w"]}
+    for tag in ("dobc", "baseline"):
+        if w != "w":
+            extra[f"{hat}_{tag}"] = cols[f"w_hat_{tag}"]
+        if u != "u":
+            extra[f"{u}_{tag}"] = cols[f"u_{tag}"]
+    return {**cols, **{k: v for k, v in extra.items() if k not in cols}}
 
 
 def _num(value) -> float | None:

@@ -148,7 +148,7 @@ def _fields(system, table: Mapping, where: _Where, *, defaults: bool) -> dict:
             kw["disturbance"] = _vector_disturbance(system, raw, names, where)
         else:
             kw["disturbance"] = raw if isinstance(raw, Disturbance) else _disturbance(
-                raw, names, where)
+                raw, names, where, system.disturbance.name)
     return kw
 
 
@@ -199,24 +199,48 @@ def _numbers(raw: Any, where: str) -> list[float]:
     return [float(number(_plain(v), what=f"{where}[{i}]")) for i, v in enumerate(raw)]
 
 
-def _disturbance(raw: Any, names: Mapping, at: _Where) -> Disturbance:
+def _value_key(raw: Mapping, name: str, where: str) -> str:
+    """The key of a scalar table's values: ``w`` (the paper's name) or the model's name for
+    the disturbance (``F = [...]``, as a vector model's table names each one), not both; a
+    disturbance named like one of the table's own keys (``seed``, ...) uses ``w``."""
+    if name not in ("w", "expression", "noise_std", "noise_dt", "seed") and name in raw:
+        for other in ("w", "expression"):
+            if other in raw:
+                raise ModelError(f"give {name} or {other}, not both ({name} is the model's "
+                                 "name for w)", field=where)
+        return name
+    return "w"
+
+
+def _disturbance(raw: Any, names: Mapping, at: _Where, name: str = "w") -> Disturbance:
+    """w(t) of a scalar model: an expression, or a table with t and the values under ``w`` or
+    the model's disturbance name ``name`` (a list with t, or an expression of t), or
+    ``expression``; noise_std, noise_dt and seed."""
     where = at.top("disturbance")
     raw = _plain(raw)
     if isinstance(raw, (int, float, str, sp.Basic)) and not isinstance(raw, bool):
         return Disturbance(expression=_time_expr(raw, names, where))
     if not isinstance(raw, Mapping):
-        raise ModelError("must be a table (t, w) or (expression), or an expression", field=where)
-    known = ("t", "w", "expression", "noise_std", "noise_dt", "seed")
+        raise ModelError(f"must be a table (t, {name}) or (expression), or an expression",
+                         field=where)
+    known = tuple(dict.fromkeys(("t", "w", name, "expression", "noise_std", "noise_dt",
+                                 "seed")))
     for k in raw:
         if k not in known:
             raise ModelError(f"unknown key {k!r} (known: {', '.join(known)})", field=where)
+    key = _value_key(raw, name, where)
     kw: dict[str, Any] = {}
-    if "expression" in raw:
+    value = _plain(raw.get(key))
+    if key != "w" and not isinstance(value, (list, tuple)):     # F = "expression of t"
+        if "t" in raw:
+            raise ModelError(f"t is given but {key} is not a list", field=where)
+        kw["expression"] = _time_expr(value, names, at.sub(where, key))
+    elif "expression" in raw:
         if "t" in raw or "w" in raw:
             raise ModelError("give a table (t, w) or an expression, not both", field=where)
         kw["expression"] = _time_expr(raw["expression"], names, at.sub(where, "expression"))
-    elif "t" in raw or "w" in raw:
-        kw["table_t"], kw["table_w"] = _table(raw.get("t"), raw.get("w"), "w", where, at)
+    elif "t" in raw or key in raw:
+        kw["table_t"], kw["table_w"] = _table(raw.get("t"), raw.get(key), key, where, at)
     kw.update(_noise(raw, where, at))
     return Disturbance(**kw)
 

@@ -4,7 +4,8 @@
 
 * ``modelDescription.xml`` (``templates/fmu/modelDescription.xml.j2``): the variables of
   :mod:`.variables`, named as in the model file: the measured states and the references as
-  inputs, the control input and ``w_hat`` as outputs, every parameter and p0 as tunable
+  inputs, the control input and ``w_hat`` (also ``F_hat`` for a disturbance named ``F``) as
+  outputs, every parameter and p0 as tunable
   parameters with the model's values, and ``status``, ``domain_warning``, ``step_warning``;
   without a [controller] the applied input is an input and the estimate the only signal
   output.  A vector model (#14) has the same with one variable per signal: each input by its
@@ -43,7 +44,7 @@ from ...errors import CodegenWarning
 from ...provenance import provenance
 from .. import c as c_target
 from . import build
-from .variables import HAT, structure, variables
+from .variables import HAT, W_HAT, structure, variables
 
 #: the namespace of the GUIDs (a UUID of its own, so no other tool's names collide)
 NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "urn:dobc-sym:fmu")
@@ -88,8 +89,9 @@ PREFIX = {"state": "X", "reference": "R", "input": "U", "estimate": "W", "parame
 def _macro(v, vector: bool) -> str:
     """``VR_`` + this of a Real: the scalar FMU's ``U`` and ``W_HAT`` for its one input and
     estimate, else the kind's prefix and the model's name (a vector model's ``U_tau1``,
-    ``W_d1`` for d1_hat: no two alike, as the names within a kind are distinct)."""
-    if not vector and v.role in ("input", "estimate"):
+    ``W_d1`` for d1_hat, a scalar's ``W_F`` for F_hat: no two alike, as the names within a
+    kind are distinct)."""
+    if not vector and (v.role == "input" or v.role == "estimate" and v.name == W_HAT):
         return "U" if v.role == "input" else "W_HAT"
     name = v.name[:-len(HAT)] if v.role == "estimate" else v.name
     return f"{PREFIX[v.role]}_{name}"

@@ -6,7 +6,9 @@ inputs, the estimates, the parameters), then the Integer ``status`` and the two 
 warning bits.  With a [controller] the inputs are outputs (u = alpha + beta w_hat); without
 one they are inputs (the input applied, which the observer needs).
 
-A scalar model's estimate is ``w_hat``, the paper's name, whatever its disturbance is called.
+A scalar model's estimate is ``w_hat``, the paper's name, whatever its disturbance is called;
+when the disturbance has another name (``F``) the same estimate is also the output ``F_hat``
+(the name the CSV and a vector model's FMU give it), unless a model name is already ``F_hat``.
 A vector model has q of them, and the FMU's variables are named as in the model file, so each
 is named after its disturbance: ``d1_hat``, ``d2_hat``, ... (``NAME_hat``, :data:`HAT`), in
 the order of the C's ``w_hat`` array.  As for ``w_hat``, a model name that is also one of
@@ -67,7 +69,10 @@ def estimate_names(system) -> list[str]:
     name, whatever the disturbance is called), ``NAME_hat`` for each disturbance of a vector
     model (d1_hat, d2_hat, ...), in the order of the C's ``w_hat`` array."""
     if not getattr(system, "is_vector", False):
-        return [W_HAT]
+        named = f"{system.disturbance.name}{HAT}"
+        taken = {s.name for s in (*system.states, *system.parameters, *system.references,
+                                  system.input)}
+        return [W_HAT] if named == W_HAT or named in taken else [W_HAT, named]
     return [f"{w.name}{HAT}" for w in system.disturbances]
 
 
@@ -99,8 +104,10 @@ def _signals(design, add) -> None:
             add(u.name, "Real", "input", "continuous",
                 f"input {u.name}{which} applied from this communication point on (held over "
                 f"the step)", start="0.0", role="input")
-    for k, (w, est) in enumerate(zip(dists, estimate_names(system))):
-        which = f" (w_hat[{k}] = z[{k}] + p[{k}])" if vector else " (eq. 3)"
+    names = estimate_names(system)
+    for k, (w, est) in enumerate(zip(dists * len(names) if not vector else dists, names)):
+        which = (f" (w_hat[{k}] = z[{k}] + p[{k}])" if vector else " (eq. 3)" if k == 0 else
+                 f" (eq. 3; the output {W_HAT} under the disturbance's name)")
         add(est, "Real", "output", "discrete",
             f"estimate of the disturbance {w.name}{which} at this communication point",
             initial="calculated", role="estimate")
