@@ -25,6 +25,7 @@ import sympy as sp
 from sympy.core.function import AppliedUndef
 
 from ..errors import ModelError
+from .keys import from_file
 
 #: the ControlAffineSystem arguments that may hold sympy objects
 FIELDS = ("states", "f", "g1", "g2", "h", "input", "disturbance", "inputs", "disturbances",
@@ -49,21 +50,25 @@ def plain_name(e: Any) -> str:
 
 
 def _atoms(value: Any, found: dict) -> None:
-    """Collect the time functions and their rates in ``value`` (nested containers too)."""
-    if isinstance(value, sp.MatrixBase):
-        for e in value:
-            _atoms(e, found)
-    elif isinstance(value, sp.Basic):
-        for e in sp.preorder_traversal(value):
-            if _is_rate(e) or _is_time_function(e):
-                found.setdefault(e, None)
-    elif isinstance(value, Mapping):
-        for k, v in value.items():
-            _atoms(k, found)
-            _atoms(v, found)
-    elif isinstance(value, (list, tuple)):
-        for v in value:
-            _atoms(v, found)
+    """Collect the time functions and their rates in ``value`` (nested containers too), each
+    shared subexpression visited once (linear in the expression graph, not its tree)."""
+    stack, seen = [value], set()
+    while stack:
+        item = stack.pop()
+        if isinstance(item, sp.MatrixBase):
+            stack.extend(item)
+        elif isinstance(item, sp.Basic):
+            if item in seen:
+                continue
+            seen.add(item)
+            if _is_rate(item) or _is_time_function(item):
+                found.setdefault(item, None)
+            else:
+                stack.extend(item.args)
+        elif isinstance(item, Mapping):
+            stack.extend((*item.keys(), *item.values()))
+        elif isinstance(item, (list, tuple)):
+            stack.extend(item)
 
 
 def plain_symbols(objects) -> dict:
@@ -95,12 +100,13 @@ def replaced(value: Any, mapping: dict) -> Any:
 def plain_fields(system) -> dict:
     """The arguments of ``system`` that hold time functions, each with them replaced by plain
     symbols (:func:`plain_symbols`); empty when there are none (nothing else is touched)."""
+    if from_file():                   # a model file's parser makes plain symbols only
+        return {}
     found: dict = {}
-    for key in FIELDS:
-        _atoms(getattr(system, key), found)
+    _atoms([getattr(system, key) for key in FIELDS], found)
     if not found:
         return {}
-    mapping = plain_symbols(found)
+    mapping = plain_symbols(sorted(found, key=sp.default_sort_key))
     out = {}
     for key in FIELDS:
         value = getattr(system, key)
@@ -141,8 +147,12 @@ def _signals(given, pool: dict, what: str) -> tuple:
         given = [given]
     out = []
     for g in given:
-        name = g if isinstance(g, str) else plain_name(g) if (
-            _is_time_function(g) or _is_rate(g)) else getattr(g, "name", None)
+        if isinstance(g, str):
+            name = g
+        elif _is_time_function(g) or _is_rate(g):
+            name = plain_name(g)
+        else:
+            name = getattr(g, "name", None)
         if name not in pool:
             raise ModelError(f"the {what} {name!r} does not appear in the forcing (it has: "
                              f"{', '.join(sorted(pool)) or 'no symbols'})")
@@ -185,7 +195,7 @@ def mechanics_fields(method, inputs, disturbances, h=None) -> dict:
             pass
     found: dict = {}
     _atoms([mass, forcing, *q, *u], found)
-    mapping = plain_symbols(found)
+    mapping = plain_symbols(sorted(found, key=sp.default_sort_key))
     mass, forcing = mass.xreplace(mapping), forcing.xreplace(mapping)
     states = [mapping[s] for s in (*q, *u)]
     pool = {s.name: s for s in forcing.free_symbols if isinstance(s, sp.Symbol)}
