@@ -188,6 +188,9 @@ def test_unformed_equations_and_unknown_signals_are_one_line_errors():
     lm.form_lagranges_equations()
     with pytest.raises(ModelError, match="the disturbance 'v' does not appear in the forcing"):
         ControlAffineSystem.from_mechanics(lm, ["T"], ["v"], parameters=params, p0=1)
+    with pytest.raises(ModelError, match="derives f, states from the method"):
+        ControlAffineSystem.from_mechanics(lm, ["T"], ["w"], parameters=params, p0=1,
+                                           states=[], f=[])
     with pytest.raises(ModelError, match="expected a KanesMethod or LagrangesMethod"):
         ControlAffineSystem.from_mechanics(object(), ["T"], ["w"], parameters=params, p0=1)
 

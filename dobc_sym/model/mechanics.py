@@ -228,4 +228,9 @@ def from_mechanics(cls, method, inputs, disturbances, *, h=None, **options):
     """``cls`` (ControlAffineSystem) from a KanesMethod or LagrangesMethod: see the module
     docstring; ``options`` are the other ControlAffineSystem arguments (parameters, p0, domain,
     controller, ...), where dynamicsymbols are accepted as everywhere."""
-    return cls(**mechanics_fields(method, inputs, disturbances, h), **options)
+    fields = mechanics_fields(method, inputs, disturbances, h)
+    given = sorted(set(options) & {*fields, "input", "disturbance"})
+    if given:
+        raise ModelError(f"from_mechanics derives {', '.join(given)} from the method: do not "
+                         "give them")
+    return cls(**fields, **options)
