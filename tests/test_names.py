@@ -645,3 +645,14 @@ def test_the_vector_csv_keeps_a_disturbance_named_t_and_a_state_z_1(write_model)
     assert cols["t_"].tolist() == [0.0, 0.05, 0.1]
     assert cols["z_1_dobc"][0] == 0.25 and cols["z_1__dobc"][0] == pytest.approx(-10 * 0.25)
     assert "t_hat_dobc" in cols and "error_1_dobc" in cols
+
+
+def test_inputs_named_like_p0_jk_and_z_k(write_model):
+    # #20 item 16: inputs named p0_11 and z_1 were refused. With g1 = I, h = x and P0 given,
+    # z_dot_1 = -(P0 (z + P0 x))_1 - (P0 (f + u))_1: it reads the input p0_11 and P0's p0_11
+    text = SMALL_VECTOR.replace('inputs = ["u1", "u2"]', 'inputs = ["p0_11", "z_2"]')
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(text)))
+    u1, u2 = d.system.inputs
+    P11 = d.p0_symbol[0, 0]
+    assert u1 != P11 and {u1, P11} <= d.z_dot[0].free_symbols
+    assert {u2, d.z_symbol[1]} <= d.z_dot[1].free_symbols and u2 != d.z_symbol[1]
