@@ -17,6 +17,7 @@ from markupsafe import escape
 
 from ..budget import limited
 from ..design.printing import PRINT_LIMIT, shared
+from .mathml import operators
 
 #: a report shows an expression in full up to this many operations (as a tree); beyond it the
 #: quantities are shown over common subexpressions σ_1, σ_2, … (the JSON's limit)
@@ -44,8 +45,9 @@ class Printer:
         with limited("printing the report's formulas"):
             return sp.latex(e, symbol_names={s: v.latex for s, v in self.shown.items()})
 
-    def mathml(self, e: sp.Basic, display: bool = False) -> str:
-        """A complete ``<math>`` element; escaped text in ``<mtext>`` if sympy's output is not
+    def mathml_body(self, e: sp.Basic) -> str:
+        """The presentation MathML of ``e`` (minus as U+2212, products spaced:
+        :func:`.mathml.operators`); escaped text in ``<mtext>`` if sympy's output is not
         well-formed XML."""
         with limited("printing the report's formulas"):
             body = sp.mathml(e.xreplace(self._slots) if self._slots else e,
@@ -53,9 +55,14 @@ class Printer:
         for slot, markup in self._markup.items():
             body = body.replace(slot, markup)
         if not _well_formed(body):
-            body = f"<mtext>{escape(sp.sstr(e))}</mtext>"
+            return f"<mtext>{escape(sp.sstr(e))}</mtext>"
+        return operators(body)
+
+    def mathml(self, e: sp.Basic, display: bool = False) -> str:
+        """A complete ``<math>`` element of ``e`` on one line."""
         block = ' display="block"' if display else ""
-        return f'<math xmlns="http://www.w3.org/1998/Math/MathML"{block}>{body}</math>'
+        return (f'<math xmlns="http://www.w3.org/1998/Math/MathML"{block}>'
+                f"{self.mathml_body(e)}</math>")
 
 
 def _well_formed(body: str) -> bool:

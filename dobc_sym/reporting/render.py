@@ -17,6 +17,7 @@ import jinja2
 from markupsafe import Markup
 
 from .escape import ESCAPES, Raw
+from .layout import mathml_display, tex_display
 from .math import Printer, one_line
 
 #: format name -> (template, what it is)
@@ -48,16 +49,22 @@ def environment(fmt: str) -> jinja2.Environment:
 
 
 class _Formulas:
-    """The formula of a sympy object in one format, ready for a template."""
+    """The formula of a sympy object in one format, ready for a template: a displayed one of
+    the .tex and the HTML page on as many lines as the page needs (:mod:`.layout`), the
+    Markdown's on one line."""
 
     def __init__(self, fmt: str, printer: Printer):
         self.fmt, self.printer = fmt, printer
 
-    def __call__(self, e, display: bool = True):
+    def __call__(self, e, display: bool = True, lhs=None):
         if e is None:
             return None
         if self.fmt == "html":
-            return Markup(self.printer.mathml(e, display))
+            return Markup(mathml_display(self.printer, e) if display
+                          else self.printer.mathml(e, display))
+        if self.fmt == "tex" and display:
+            return Raw(tex_display(self.printer, e, None if lhs is None
+                                   else one_line(self.printer.latex(lhs))))
         return Raw(one_line(self.printer.latex(e)))
 
 
@@ -74,7 +81,7 @@ def context(doc, fmt: str, printer: Printer) -> dict:
                if fmt == "html" else Raw(_safe_name(doc.figure.name)))
         figure = {"src": src, "caption": doc.figure.caption}
     return {"title": doc.title, "provenance": doc.provenance, "sections": sections,
-            "subexpressions": [{"symbol": math(s, False), "math": math(e)}
+            "subexpressions": [{"symbol": math(s, False), "math": math(e, lhs=s)}
                                for s, e in doc.subexpressions],
             "notes": doc.notes, "figure": figure}
 
