@@ -96,7 +96,9 @@ def test_tex_source_holds_every_quantity(duffing):
     for item in items:
         assert f"\\[ {one_line(printer.latex(item.expr))} \\]" in text, item.key
     assert text.startswith("% DOBC design") and text.rstrip().endswith(r"\end{document}")
-    assert r"\includegraphics[width=\linewidth]{duffing-figure.png}" in text
+    # as wide as the line, and no taller than 0.8 of the page: every panel on the page
+    assert (r"\includegraphics[width=\linewidth,height=0.8\textheight,keepaspectratio]"
+            r"{duffing-figure.png}") in text
 
 
 PDFLATEX = shutil.which("pdflatex") or shutil.which("lualatex")

@@ -200,8 +200,8 @@ def test_the_simulation_of_a_vector_model_and_its_figure(simulated, tmp_path):
     assert page.count("data:image/png;base64,") == 1
     dobc_sym.report(simulated, tmp_path / "s.tex")
     assert (tmp_path / "arm2-computed-torque-figure.png").exists()
-    assert r"\includegraphics[width=\linewidth]{arm2-computed-torque-figure.png}" in \
-        (tmp_path / "s.tex").read_text()
+    assert (r"\includegraphics[width=\linewidth,height=0.8\textheight,keepaspectratio]"
+            r"{arm2-computed-torque-figure.png}") in (tmp_path / "s.tex").read_text()
     if PDFLATEX:
         assert compile_tex(tmp_path, "s.tex")[:5] == b"%PDF-"
 
@@ -229,13 +229,20 @@ def test_tex_holds_every_quantity_and_compiles(arm, tmp_path):
     text = (tmp_path / "r.tex").read_text()
     _, items = formula_items(arm)
     printer = printer_for(arm)
+    # f (42.8 em by pdflatex, of a 44.7 em line: within the width estimate's margin), ż
+    # (180 em), α (109 em) and u (111 em) are set entry by entry over several lines; every other
+    # formula as it always was
+    wide = {"f", "z_dot", "alpha", "control"}
     for item in items:
-        assert f"\\[ {one_line(printer.latex(item.expr))} \\]" in text, item.key
+        one = f"\\[ {one_line(printer.latex(item.expr))} \\]"
+        assert (one in text) == (item.key not in wide), item.key
+    assert text.count("\\begin{align*}") == len(wide) and "\\text{(4)}\\quad & " in text
     assert "[U+" not in text and "includegraphics" not in text
     assert r"$\lambda$0 $\le$ min over the domain of $\lambda$\_min($\frac{1}{2}$(P0" in text
     assert list(tmp_path.iterdir()) == [tmp_path / "r.tex"]
     if PDFLATEX:
         assert compile_tex(tmp_path)[:5] == b"%PDF-"
+        assert "Overfull" not in (tmp_path / "r.log").read_text()
 
 
 # ------------------------------------------------------------------------------ hostile text

@@ -60,7 +60,10 @@ class Layout:
         return self._widths[e]
 
     def _matrix_width(self, m) -> float:
-        columns = [max((self.width(m[j, k]) for j in range(m.rows)), default=0.0)
+        """The columns' widths (the entries in text style) and the spaces between them."""
+        def inline(e) -> float:
+            return tex_width(self.printer.latex(e), inline=True)
+        columns = [max((inline(m[j, k]) for j in range(m.rows)), default=0.0)
                    for k in range(m.cols)]
         return sum(columns) + 1.0 * max(m.cols - 1, 0) + 1.2
 
@@ -151,11 +154,10 @@ class Layout:
         if len(units) == 1 and self.width(outer) + self.width(inner) + 1.0 > self.room:
             units = self.units(inner, split=True)      # the rest and the sum: too wide
         if isinstance(inner, sp.Add):
-            units[0] = [*head, ("open",), *units[0]]
+            head.append(("open",))
             units[-1] = [*units[-1], ("close",)]
-        else:
-            units[0] = [*head, *units[0]]
-        return units
+        # a line may break after the rest and its parenthesis
+        return [head, *units] if head else units
 
     def unit_width(self, unit) -> float:
         sizes = {"op": 1.3, "open": 0.6, "close": 0.6, "sep": 0.6}

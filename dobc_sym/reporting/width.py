@@ -29,51 +29,55 @@ _ROMAN_WORDS = {r"\sin", r"\cos", r"\tan", r"\cot", r"\sec", r"\csc", r"\log", r
                 r"\operatorname", r"\min", r"\max", r"\det", r"\sign"}
 
 
-def tex_width(tex: str) -> float:
-    """The estimated width of the math-mode LaTeX ``tex``, in em."""
+def tex_width(tex: str, inline: bool = False) -> float:
+    """The estimated width of the math-mode LaTeX ``tex``, in em: displayed, or ``inline`` (text
+    style, as the entries of a matrix are set: a fraction's parts in the smaller script size)."""
     tokens = _TOKENS.findall(tex)
-    width, _ = _group(tokens, 0)
+    width, _ = _group(tokens, 0, frac=_INLINE_FRACTION if inline else 1.0)
     return width
 
 
-def _group(tokens: list[str], i: int, until: str | None = None) -> tuple[float, int]:
-    """The width of tokens[i:] up to the closing ``until`` (or the end), and where it ended."""
+#: how much narrower the parts of a fraction in text style are than displayed
+_INLINE_FRACTION = 0.72
+
+
+def _group(tokens: list[str], i: int, until: str | None = None,
+           frac: float = 1.0) -> tuple[float, int]:
+    """The width of tokens[i:] up to the closing ``until`` (or the end), and where it ended;
+    ``frac`` scales the parts of each fraction."""
     width = 0.0
     while i < len(tokens):
         t = tokens[i]
         if t == until:
             return width, i + 1
-        w, i = _item(tokens, i)
+        w, i = _item(tokens, i, frac)
         width += w
     return width, i
 
 
-def _argument(tokens: list[str], i: int) -> tuple[float, int]:
+def _argument(tokens: list[str], i: int, frac: float = 1.0) -> tuple[float, int]:
     """The width of one argument: a ``{…}`` group or a single token."""
     if i < len(tokens) and tokens[i] == "{":
-        return _group(tokens, i + 1, "}")
+        return _group(tokens, i + 1, "}", frac)
     if i < len(tokens):
-        return _item(tokens, i)
+        return _item(tokens, i, frac)
     return 0.0, i
 
 
-def _item(tokens: list[str], i: int) -> tuple[float, int]:
+def _item(tokens: list[str], i: int, frac: float = 1.0) -> tuple[float, int]:
     t = tokens[i]
     if t == "{":
-        return _group(tokens, i + 1, "}")
+        return _group(tokens, i + 1, "}", frac)
     if t in ("^", "_"):
-        w, j = _argument(tokens, i + 1)
+        w, j = _argument(tokens, i + 1, frac)
         return 0.7 * w, j
     if t == r"\frac":
-        top, j = _argument(tokens, i + 1)
-        bottom, j = _argument(tokens, j)
-        return max(top, bottom) + 0.3, j
-    if t == r"\sqrt":
-        w, j = _argument(tokens, i + 1)
-        return w + 1.0, j
-    if t == r"\text":
-        w, j = _argument(tokens, i + 1)
-        return w, j
+        top, j = _argument(tokens, i + 1, frac)
+        bottom, j = _argument(tokens, j, frac)
+        return frac * max(top, bottom) + 0.3, j
+    if t in (r"\sqrt", r"\text"):
+        w, j = _argument(tokens, i + 1, frac)
+        return w + (1.0 if t == r"\sqrt" else 0.0), j
     if t in (r"\left", r"\right", r"\Bigl", r"\Bigr", r"\bigl", r"\bigr"):
         if i + 1 < len(tokens) and tokens[i + 1] == ".":
             return 0.0, i + 2
@@ -84,7 +88,7 @@ def _item(tokens: list[str], i: int) -> tuple[float, int]:
     if t in _ROMAN_WORDS and t != r"\operatorname":
         return _ROMAN * (len(t) - 1) + 0.2, i + 1
     if t in _ARGUMENT:
-        w, j = _argument(tokens, i + 1)
+        w, j = _argument(tokens, i + 1, frac)
         return (w * 0.9 if t == r"\operatorname" else w), j
     if t in _FIXED:
         return _FIXED[t], i + 1
