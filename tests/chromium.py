@@ -2,8 +2,9 @@
 JSON messages separated by NUL on file descriptors 3 and 4; no websocket, no network port).
 
 Used by tests/test_report_html.py to open a report page at a given window width and read what
-the browser did with it: the layout's width against the viewport's (horizontal scroll), the
-page's text, its MathML elements, console errors, network requests and a screenshot.  The page
+the browser did with it: the layout's width against the viewport's (horizontal scroll), each
+formula's width against its box's, the space between the factors of each product, the page's
+text, its MathML elements, console errors, network requests and a screenshot.  The page
 needs no JavaScript; the one expression evaluated is the test's own, after the page has loaded.
 
     python tests/chromium.py PAGE.html OUT.png [WIDTH HEIGHT]   # a screenshot (docs/report.png)
@@ -42,6 +43,14 @@ _PROBE = """JSON.stringify({
   wider: [...document.querySelectorAll('body *')].filter(
       e => e.getBoundingClientRect().right > document.documentElement.clientWidth + 0.5
            && !e.closest('.formula')).map(e => e.tagName + '.' + e.className).slice(0, 5),
+  formulas: [...document.querySelectorAll('.formula')].map(f => [
+      f.closest('[data-key]') ? f.closest('[data-key]').dataset.key : '',
+      f.scrollWidth, f.clientWidth]),
+  products: [...document.querySelectorAll('mo')].filter(
+      mo => mo.textContent === '\u2062' && mo.previousElementSibling && mo.nextElementSibling
+  ).map(mo => [mo.previousElementSibling.textContent, mo.nextElementSibling.textContent,
+               mo.nextElementSibling.getBoundingClientRect().left
+               - mo.previousElementSibling.getBoundingClientRect().right]).slice(0, 5000),
 })"""
 
 

@@ -54,6 +54,8 @@ class Layout:
         self._widths: dict = {}
 
     def width(self, e) -> float:
+        if isinstance(e, sp.MatrixBase):
+            e = sp.ImmutableMatrix(e)
         if e not in self._widths:
             self._widths[e] = (self._matrix_width(e) if isinstance(e, sp.MatrixBase)
                                else tex_width(self.printer.latex(e)))
