@@ -11,6 +11,7 @@ import sympy as sp
 from markupsafe import Markup, escape
 
 from ..symbolic.graph import Graph
+from . import names
 from .math import Printer, printer_for
 
 #: a notebook shows an expression in full up to this many operations (as a tree)
@@ -88,7 +89,7 @@ def _rows_system(s) -> list[tuple[str, str, str, object]]:
                 (r"g_1(x)", "g1(x)", "eq. 1", column(list(s.g1))),
                 (r"g_2(x)", "g2(x)", "eq. 1", column(list(s.g2))),
                 (r"h(x)", "h(x)", "eq. 1", s.h)]
-    rows += [(sp.latex(p), p.name, "parameter", v) for p, v in s.parameters.items()]
+    rows += [(names.latex(p.name), p.name, "parameter", v) for p, v in s.parameters.items()]
     return rows
 
 

@@ -17,7 +17,8 @@ from markupsafe import escape
 
 from ..budget import limited
 from ..design.printing import PRINT_LIMIT, shared
-from .mathml import operators
+from . import names
+from .mathml import operators, presentation
 
 #: a report shows an expression in full up to this many operations (as a tree); beyond it the
 #: quantities are shown over common subexpressions σ_1, σ_2, … (the JSON's limit)
@@ -42,16 +43,19 @@ class Printer:
         self._markup = {f"<mi>{p.name}</mi>": self.shown[s].mathml for s, p in self._slots.items()}
 
     def latex(self, e: sp.Basic) -> str:
+        """The LaTeX of ``e``: the model's names as :mod:`.names` shows them."""
+        shown = {s: names.latex(s.name) for s in e.free_symbols
+                 if isinstance(s, sp.Symbol) and s not in self.shown}
+        shown.update((s, v.latex) for s, v in self.shown.items())
         with limited("printing the report's formulas"):
-            return sp.latex(e, symbol_names={s: v.latex for s, v in self.shown.items()})
+            return sp.latex(e, symbol_names=shown)
 
     def mathml_body(self, e: sp.Basic) -> str:
         """The presentation MathML of ``e`` (minus as U+2212, products spaced:
         :func:`.mathml.operators`); escaped text in ``<mtext>`` if sympy's output is not
         well-formed XML."""
         with limited("printing the report's formulas"):
-            body = sp.mathml(e.xreplace(self._slots) if self._slots else e,
-                             printer="presentation")
+            body = presentation(e.xreplace(self._slots) if self._slots else e)
         for slot, markup in self._markup.items():
             body = body.replace(slot, markup)
         if not _well_formed(body):
@@ -76,8 +80,8 @@ def _well_formed(body: str) -> bool:
 
 
 def _hat(w: sp.Symbol) -> Shown:
-    wm = sp.mathml(w, printer="presentation")
-    return Shown(rf"\hat{{{sp.latex(w)}}}", f'<mover accent="true">{wm}<mo>^</mo></mover>')
+    wm = presentation(w)
+    return Shown(rf"\hat{{{names.latex(w.name)}}}", f'<mover accent="true">{wm}<mo>^</mo></mover>')
 
 
 def _vector_symbols(design) -> dict[sp.Symbol, Shown]:

@@ -11,6 +11,10 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
+from sympy.printing.mathml import MathMLPresentationPrinter
+
+from . import names
+
 MINUS = "\u2212"
 INVISIBLE_TIMES = "\u2062"
 #: the space beside a factor that is a word, as LaTeX puts beside an operator name (\,)
@@ -64,3 +68,18 @@ def _word(node: ET.Element | None) -> bool:
     if node.tag in ("msub", "msup", "msubsup", "mrow") and len(node):
         return _word(node[0])
     return False
+
+
+class _Presentation(MathMLPresentationPrinter):
+    """sympy's presentation printer, with a model's names shown by :mod:`.names`' rules."""
+
+    def _print_Symbol(self, sym, style="plain"):
+        x = names.mathml(self.dom, sym.name)
+        if style == "bold":
+            x.setAttribute("mathvariant", "bold")
+        return x
+
+
+def presentation(e) -> str:
+    """sympy's presentation MathML of ``e``, the names as :mod:`.names` shows them."""
+    return _Presentation().doprint(e)
