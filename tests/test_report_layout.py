@@ -1,5 +1,5 @@
-"""Reports of models whose formulas are wider than the page (issue #20 item 14): a 3-DOF ship
-and a three-link arm (tests/data/models/).
+"""Reports of models whose formulas are wider than the page (issue #20 item 14): a 3-DOF ship,
+a three-link arm and, for the scalar track, a cart-pole (tests/data/models/).
 
 The .tex compiles with pdflatex without an overfull line and with the whole figure (all six
 panels) inside the page; the HTML page's formulas fit their box in Chromium at 1200 px; the
@@ -27,7 +27,7 @@ MODELS = Path(__file__).parent / "data" / "models"
 PDFLATEX = shutil.which("pdflatex")
 
 
-@pytest.fixture(scope="module", params=["ship3", "arm3"])
+@pytest.fixture(scope="module", params=["ship3", "arm3", "cartpole"])
 def design(request):
     return dobc_sym.derive(dobc_sym.load_model(MODELS / f"{request.param}.toml"))
 
@@ -168,6 +168,8 @@ def test_the_tex_fits_the_page(design, tmp_path):
     assert "Float too large" not in log
     text = (tmp_path / "r.tex").read_text()
     assert text.count("\\begin{align*}") >= 3                 # ż, α and u at least
+    if design.system.simulation is None:                      # the scalar cart-pole
+        return
     # the figure, 2 × 3 panels of 8 × 2.6 in: drawn whole (its own aspect ratio) inside the
     # page's margins (letter, 612 × 792 bp, 2.2 cm = 62.4 bp)
     [(x, y, w, h)] = pdf_images((tmp_path / "r.pdf").read_bytes())

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import sympy as sp
 from sympy.simplify.radsimp import fraction
 
+from .math import one_line
 from .width import tex_width
 
 #: the .tex report's line, em: its text width is 44.7 em (11 pt, 2.2 cm margins); the estimate
@@ -212,7 +213,6 @@ def tex_display(printer, e, lhs: str | None = None) -> str:
     """``e`` as a displayed formula of the .tex report: ``\\[ … \\]`` (with ``lhs``, an
     ``align*`` of ``lhs = e``) as always when it fits the line, else an ``align*`` of its
     lines (a page break may fall between them)."""
-    from .math import one_line
     rows = Layout(printer, TEX_LINE).rows(e)
     if len(rows) == 1 and rows[0].label is None:
         body = one_line(printer.latex(e))
