@@ -184,18 +184,15 @@ def test_a_parameter_beyond_a_double_is_refused(write_model):
         dobc_sym.load_model(write_model(BASE.replace("a = 2.0", f"a = {2**1024 - 1}")))
 
 
-def test_json_is_valid_when_a_derived_number_overflows(write_model, capsys):
-    import json
-
+def test_a_derived_number_beyond_a_double_is_refused_at_derive(write_model, capsys):
+    # was: derive printed null for 2/(p0 n_max) = 6.67e319 and warned, generate then failed;
+    # now the subnormal p0 itself is refused at derive, with exit 2 and nothing on stdout
+    # (issue 20 item 7: tests/test_numbers.py has the other fields)
     from dobc_sym.cli import main
     path = write_model(BASE.replace("p0 = 3.0", "p0 = 3e-320\ndisturbance_rate = 1.0"))
-    assert main(["derive", str(path), "--json"]) == 0
-    text = capsys.readouterr().out
-    data = json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in the JSON"))
-    assert data["max_euler_step"] is None and data["estimation_error_bound"] is None
-    # 2/(p0 n_max) = 2/3e-320 and wd/(p0 n0) = 1/3e-320, said in the warnings
-    assert "max_euler_step = 6.67E+319 is beyond the range of a double" in data["warnings"][0]
-    assert "estimation_error_bound = 3.33E+319" in data["warnings"][1]
+    assert main(["derive", str(path), "--json"]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "p0 = 3.000e-320 is not a normal double" in err
 
 
 @pytest.mark.parametrize("value", ["0.0", "-0.0", "0"])

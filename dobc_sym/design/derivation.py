@@ -9,7 +9,6 @@ JSON keys.  How it is printed is :mod:`dobc_sym.design.printing`.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -22,6 +21,7 @@ from ..symbolic.graph import Graph, distinct_ops, finish
 from . import printing
 from .control import Controller, Matching, controller, matching
 from .discrete import step_limit
+from .numbers import check_design
 from .vector import derive_vector
 from .observer import (P0, W_HAT, Z, NBounds, Observer, OutputChain, RelativeDegree, choose_p0,
                        disturbance_relative_degree, n_bounds, observer, simplest)
@@ -204,10 +204,13 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
             check_denominators(system, _model_fields(system), seconds=time_budget)
         # several inputs or disturbances: the vector observer (#14)
         if not system.is_vector:
-            return _derive(system, time_budget)
-        design = derive_vector(system, time_budget)
-        notes = _unused_parameters(system)
-        return replace(design, warnings=design.warnings + notes) if notes else design
+            design = _derive(system, time_budget)
+        else:
+            design = derive_vector(system, time_budget)
+            notes = _unused_parameters(system)
+            design = replace(design, warnings=design.warnings + notes) if notes else design
+    check_design(design)   # every number the backends use is a normal double (#20 item 7)
+    return design
 
 
 def _derive(system: ControlAffineSystem, time_budget: float) -> Derivation:
@@ -233,7 +236,7 @@ def _derive(system: ControlAffineSystem, time_budget: float) -> Derivation:
     design = Derivation(system=system, chain=rd, bounds=nb, p0=p0, p0_source=p0_source,
                         estimator=obs, matching=match, controller=ctrl, disturbance_rate=wd,
                         estimation_error_bound=bound, warnings=ctrl.warnings)
-    notes = tuple(system.warnings) + _unused_parameters(system) + _unrepresentable(design)
+    notes = tuple(system.warnings) + _unused_parameters(system)
     return replace(design, warnings=design.warnings + notes) if notes else design
 
 
@@ -245,17 +248,6 @@ def _unused_parameters(system: ControlAffineSystem) -> tuple:
         used |= set().union(*(e.free_symbols for e in c)) if isinstance(c, tuple) else c.free_symbols
     return tuple(f"parameter {p} is not used by f, g1, g2, h or the controller (a typo?)"
                  for p in system.parameters if p not in used)
-
-
-def _unrepresentable(d: Derivation) -> tuple:
-    """Warnings for the derived numbers that no double holds (printed as null in the JSON)."""
-    out = []
-    for key in ("n0", "n_max", "p0", "max_euler_step", "estimation_error_bound"):
-        value = getattr(d, key)
-        if value is not None and not math.isfinite(float(value)):
-            out.append(f"{key} = {sp.N(value, 3)} is beyond the range of a double: the JSON "
-                       "prints it as null (check p0 and the model's scale)")
-    return tuple(out)
 
 
 __all__ = ["Derivation", "derive", "distinct_ops"]

@@ -20,11 +20,13 @@ The per-output chains are the scalar design's :class:`~.observer.OutputChain` an
 from __future__ import annotations
 
 import json
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
 import sympy as sp
 from sympy import S
+from sympy.core.evalf import PrecisionExhausted
 
 from ..budget import limited, stage
 from ..errors import DerivationError
@@ -33,6 +35,7 @@ from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
                             is_identically_zero, lie_derivative, state_dependence)
 from . import printing
+from .numbers import check_gain, require_double
 from .vector_control import vector_controller
 from .observer import OutputChain, RelativeDegree, column_degree, simplest
 
@@ -181,12 +184,13 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
     warnings = list(system.warnings)
     P0 = system.p0 if system.p0 is not None else designed_gain(
         system, D, 1 if system.bandwidth is None else system.bandwidth)
-    with stage("certifying the rate λ0 of P0·D(x) over the domain"):
+    check_gain(P0, "given" if system.p0 is not None else "bandwidth·D(x̄)⁻¹")
+    with stage("certifying the rate λ0 of P0·D(x) over the domain"), _in_range(P0):
         depends = gain_dependence(system, sp.ImmutableMatrix(P0 * D), graph)
         lam0, method = rate(system, D, P0, graph, seconds, depends)
     if system.error_bound is not None:   # P0 scaled by c > 0: P0·D depends on the same states
         P0, lam0, method = _scaled_for_bound(system, P0, lam0, method)
-    with stage("bounding the fastest rate max ‖P0·D(x)‖₂ over the domain"):
+    with stage("bounding the fastest rate max ‖P0·D(x)‖₂ over the domain"), _in_range(P0):
         nu = fastest_rate(system, D, P0, graph, seconds, depends)
     if system.bandwidth is not None and lam0 < system.bandwidth / 2:
         warnings.append(f"the certified rate lambda0 = {float(lam0):.6g} 1/s is below half the "
@@ -211,11 +215,29 @@ def _scaled_for_bound(system, P, lam1, method):
     c = wd/(ε λ1) (rounded up) gives wd/λ0 ≤ ε.  P0 is kept exact (the rationals of P's binary
     entries times c), so the certificate of P holds for it exactly."""
     wd, eps = system.disturbance_rate, system.error_bound
-    c = sp.Rational(float(wd) / (float(eps) * float(lam1)) * (1 + 1e-12))
+    exact = sp.Rational(repr(float(wd))) / (sp.Rational(repr(float(eps))) * sp.Rational(lam1))
+    require_double("the scale c = wd/(error_bound·lambda0) of P0", exact)
+    c = sp.Rational(float(exact) * (1 + 1e-12))
     P0 = sp.ImmutableMatrix(P.applyfunc(lambda e: c * sp.Rational(e)))
+    check_gain(P0, "scaled for error_bound")
     lam0 = sp.Float(float(c * sp.Rational(lam1)) * (1 - 1e-14), 15)
     return P0, lam0, (f"{method}; P0 = c·D(x̄)⁻¹ scaled by c = {float(c):.6g} so that "
                       f"wd/lambda0 <= error_bound = {float(eps):g}")
+
+
+@contextmanager
+def _in_range(P0):
+    """The rate computations with P0 in the range of doubles but its products beyond it
+    (P0 = 1e308·I): a one-line DerivationError naming P0 rather than mpmath's or Python's
+    arithmetic error."""
+    try:
+        yield
+    except (PrecisionExhausted, OverflowError, ZeroDivisionError) as exc:
+        largest = max((abs(float(e)) for e in P0), default=0.0)
+        raise DerivationError(f"P0 (entries up to {largest:.4g} in magnitude) is beyond the "
+                              f"range where the rate of P0·D(x) can be computed in doubles "
+                              f"({type(exc).__name__}): use a smaller gain or bandwidth") \
+            from None
 
 
 def nominal_point(system) -> dict:
