@@ -185,14 +185,14 @@ def test_a_parameter_beyond_a_double_is_refused(write_model):
 
 
 def test_a_derived_number_beyond_a_double_is_refused_at_derive(write_model, capsys):
-    # was: derive printed null for 2/(p0 n_max) = 6.67e319 and warned, generate then failed;
-    # now the subnormal p0 itself is refused at derive, with exit 2 and nothing on stdout
+    # was: derive printed null for a number beyond a double and warned, generate then failed;
+    # now derive refuses it with exit 2 and nothing on stdout: wd/(p0 n0) = 1e10/1e-300
     # (issue 20 item 7: tests/test_numbers.py has the other fields)
     from dobc_sym.cli import main
-    path = write_model(BASE.replace("p0 = 3.0", "p0 = 3e-320\ndisturbance_rate = 1.0"))
+    path = write_model(BASE.replace("p0 = 3.0", "p0 = 1e-300\ndisturbance_rate = 1e10"))
     assert main(["derive", str(path), "--json"]) == 2
     out, err = capsys.readouterr()
-    assert out == "" and "p0 = 3.000e-320 is not a normal double" in err
+    assert out == "" and "estimation_error_bound = 1.000e+310" in err
 
 
 @pytest.mark.parametrize("value", ["0.0", "-0.0", "0"])

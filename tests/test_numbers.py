@@ -44,8 +44,9 @@ x4 = [-2.0, 2.0]
 
 
 @pytest.mark.parametrize("observer, words", [
-    # p0 itself is subnormal
-    ("p0 = 3e-320", r"p0 = 3\.000e-320 is not a normal double"),
+    # |p0| n_max = 1e-300 is normal, its Euler limit 2/1e-300 = 2e300 too, the bound
+    # wd/(p0 n0) = 1e10/1e-300 = 1e310 is not
+    ("p0 = 1e-300\ndisturbance_rate = 1e10", r"estimation_error_bound = 1\.000e\+310"),
     # n = 1: the Euler limit 2/(|p0| n_max) = 2e-308 is below 2.2251e-308
     ("p0 = 1e308", r"the euler step limit = 2\.000e-308 \(2\.0/\(\|p0\| n_max\)\) is not a normal"),
     # wd/(p0 n0) = 1e-307/100 = 1e-309
@@ -59,15 +60,16 @@ def test_scalar_numbers_beyond_a_normal_double_are_refused(write_model, observer
 
 @pytest.mark.parametrize("observer, words", [
     # P0 = bandwidth·D⁻¹, D⁻¹ = [[1, 0], [-0.5, 1]]: P0[0][0] = bandwidth
-    ("bandwidth = 1e-308", r"P0\[0\]\[0\] = 1\.000e-308 \(bandwidth·D\(x̄\)⁻¹\) is not a normal"),
-    ("bandwidth = 5e-324", r"P0\[0\]\[0\] = 5\.000e-324 \(bandwidth·D\(x̄\)⁻¹\)"),
+    # (bandwidth = 1e-308 or 5e-324 is refused by the file already: tests below)
+    ("bandwidth = 3e-308", r"P0\[1\]\[0\] = -1\.500e-308 \(bandwidth·D\(x̄\)⁻¹\) is not a "
+                           "normal double"),
     # P0 = 1e-300·I: nu = 1e-300·‖D‖₂ = 1e-300·1.2808 (D^T D has eigenvalues
     # (2.25 ± sqrt(1.0625))/2), nu² = 1.640e-600
     ("P0 = [[1e-300, 0.0], [0.0, 1e-300]]", r"nu² = 1\.640e-600"),
     ("P0 = [[1e308, 0.0], [0.0, 1e308]]", r"nu² = 1\.640e\+616"),
-    # P0 = D⁻¹ gives P0·D = I, lambda1 = 1; c = wd/(error_bound·1) = 1e308/1e-308
-    ("disturbance_rate = 1e308\nerror_bound = 1e-308",
-     r"the scale c = wd/\(error_bound·lambda0\) of P0 = 1\.000e\+616 is not a normal double"),
+    # P0 = D⁻¹ gives P0·D = I, lambda1 = 1; c = wd/(error_bound·1) = 1e308/1e-300
+    ("disturbance_rate = 1e308\nerror_bound = 1e-300",
+     r"the scale c = wd/\(error_bound·lambda0\) of P0 = 1\.000e\+608 is not a normal double"),
     # c = 1/1e-300, P0·D = 1e300·I, nu = 1e300, nu² = 1e600
     ("disturbance_rate = 1.0\nerror_bound = 1e-300", r"nu² = 1\.000e\+600"),
     # P0 = 1e308·D⁻¹ is in range, its rate is not
@@ -89,3 +91,16 @@ def test_gains_within_range_still_derive(write_model):
     d = dobc_sym.derive(dobc_sym.load_model(write_model(
         VECTOR + "P0 = [[2.0, 0.0], [0.0, 2.0]]")))
     assert float(d.lambda0) == 1.5
+
+
+@pytest.mark.parametrize("observer, field", [
+    ("bandwidth = 1e-308", "observer.bandwidth: value = 1e-308"),
+    ("bandwidth = 5e-324", "observer.bandwidth: value = 5e-324"),
+    ("p0 = 3e-320", "observer.p0: value = 3e-320"),
+    ("disturbance_rate = 1e308\nerror_bound = 1e-308", "observer.error_bound: value = 1e-308"),
+])
+def test_subnormal_numbers_in_the_file_are_refused(write_model, observer, field):
+    text = (VECTOR if "bandwidth" in observer else SCALAR) + observer
+    with pytest.raises(dobc_sym.ModelError, match=field + " is below the range of a normal "
+                                                          "double"):
+        dobc_sym.load_model(write_model(text))

@@ -142,3 +142,38 @@ def test_comments_and_lines_read_as_python_reads_them(text, expected):
 def test_comment_forms_that_are_errors(text, words):
     with pytest.raises(ModelError, match=words):
         parse_expression(text, NAMES)
+
+
+# Issue 20, items 16 and 17: one rule for numbers, a literal or a folded constant that is not a
+# normal double (|v| in [2.2250738585072014e-308, 1.7976931348623157e308], or 0) is an error.
+@pytest.mark.parametrize("text, words", [
+    ("1e-400*x", r"'1e-400': the number is below the range of a normal double .*lost as 0"),
+    ("5e-324*x", r"'5e-324': the number is below the range .*a subnormal"),
+    ("x + 1e-310", r"'1e-310': the number is below the range"),
+    ("1e308*10*x", r"'1e308\*10\*x': the constant is not a finite double"),
+    ("x*1e308*10", r"'x\*1e308\*10': the constant is not a finite double"),
+    ("1e308 + 1e308 + x", r"the constant is not a finite double"),
+    ("1e-200*1e-200*x", r"the constant 1\.000e-400 is below the range of a normal double"),
+    ("x/1e308/10", r"the constant 1\.000e-309 is below the range"),
+])
+def test_numbers_that_are_not_normal_doubles_are_refused(text, words):
+    with pytest.raises(ModelError, match=words):
+        parse_expression(text, NAMES)
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("2.5e-308*x", sp.Rational(1, 4 * 10**307) * x),  # just above the smallest normal double
+    ("0.0*x + 0e5", sp.Integer(0)),                   # zero written as zero is fine
+    ("1e154*1e154*x", sp.Integer(10)**308 * x),       # 1e308: in range
+])
+def test_normal_doubles_at_the_edges_are_kept_exactly(text, expected):
+    assert parse_expression(text, NAMES) == expected
+
+
+def test_a_folded_overflow_names_the_field(write_model):
+    import dobc_sym
+    text = ('name = "p"\nstates = ["x1", "x2"]\n[dynamics]\nf = ["x2", "1e308*10*x1"]\n'
+            'g1 = ["0", "1"]\ng2 = ["0", "1"]\nh = "x1"\n[observer]\np0 = 1.0\n')
+    with pytest.raises(ModelError, match=r"dynamics\.f\[1\]: '1e308\*10\*x1': the constant is "
+                                         r"not a finite double"):
+        dobc_sym.load_model(write_model(text))

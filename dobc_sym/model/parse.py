@@ -14,6 +14,7 @@ import keyword
 import math
 import numbers
 import re
+import sys
 import tokenize
 import warnings
 from fractions import Fraction
@@ -77,6 +78,9 @@ def number(value: object, *, what: str) -> sp.Expr:
         if abs(value).bit_length() > 1023 or not math.isfinite(float(value)):
             raise ModelError(f"{what} is too large (it must be a finite double, below 1.8e308)")
         return sp.Integer(value)
+    if value != 0 and abs(value) < sys.float_info.min:
+        raise ModelError(f"{what} = {value!r} is below the range of a normal double "
+                         f"({sys.float_info.min:.4g} in magnitude)")
     return exact_decimal(value)
 
 
@@ -88,13 +92,28 @@ def _shown(value: sp.Expr) -> str:
 
 def _finite_constant(value: sp.Expr, text: str) -> None:
     """One rule for every constant subexpression: it must be a finite double, as the generated
-    code will compute it (exp(710) and sinh(1000) overflow to inf there)."""
+    code will compute it (exp(710) and sinh(1000) overflow to inf there), and not one that
+    underflows below the normal range (1e-200*1e-200 would be 0 there)."""
     try:
-        ok = math.isfinite(float(value))
+        as_float = float(value)
+        ok = math.isfinite(as_float)
     except (OverflowError, TypeError, ValueError):
         ok = False
     if not ok:
         raise ModelError(f"{text!r}: the constant is not a finite double (it overflows)")
+    if as_float != 0 and abs(as_float) < sys.float_info.min or as_float == 0 and value != 0:
+        raise ModelError(f"{text!r}: the constant {sp.sstr(sp.N(value, 4))} is below the range of a "
+                         f"normal double ({sys.float_info.min:.4g} in magnitude): the "
+                         "generated code would compute 0 or a subnormal that loses digits")
+
+
+def _folded(out: sp.Expr, text: str) -> sp.Expr:
+    """``out``, a sum or product sympy built, with its folded numeric coefficient checked by
+    the constant rule (1e308*10*x1 folds to 1e309·x1, which no double holds)."""
+    coeff = out.as_coeff_Add()[0] if out.is_Add else out.as_coeff_Mul()[0]
+    if coeff.is_Number and not out.is_number:
+        _finite_constant(coeff, text)
+    return out
 
 
 def exact_decimal(value: float) -> sp.Rational:
@@ -113,7 +132,21 @@ def _literal(value: object, text: str) -> sp.Expr:
         return sp.Integer(value)
     if not math.isfinite(value):
         raise ModelError(f"{text!r}: the number is not finite")
+    _normal_literal(value, text)
     return exact_decimal(value)  # decimal literals are kept exact: 0.1 is 1/10, not the nearest double
+
+
+def _normal_literal(value: float, text: str) -> None:
+    """A decimal literal must be a normal double: 1e-400 reads as 0.0 and 5e-324 as a
+    subnormal, both silently different from what was written (as 1e309 is refused)."""
+    try:
+        written = Fraction(text)
+    except (ValueError, ZeroDivisionError):
+        written = Fraction(repr(value))
+    if written != 0 and abs(value) < sys.float_info.min:
+        raise ModelError(f"{text!r}: the number is below the range of a normal double "
+                         f"({sys.float_info.min:.4g} in magnitude): it would be "
+                         + ("lost as 0" if value == 0 else "a subnormal that loses digits"))
 
 
 def _check_power(base: sp.Expr, exp: sp.Expr, text: str) -> None:
@@ -193,15 +226,15 @@ class _Builder:
             raise self.fail(node, "operator not allowed")
         if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub)):
             # a long sum is a left-nested chain: walk it iteratively, it is not nesting depth
-            terms = []
+            terms, whole = [], node
             while isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub)):
                 right = self.build(node.right)
                 terms.append(right if isinstance(node.op, ast.Add) else -right)
                 node = node.left
             terms.append(self.build(node))
-            return sp.Add(*reversed(terms))
+            return _folded(sp.Add(*reversed(terms)), self.segment(whole))
         if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Mult, ast.Div)):
-            factors = []
+            factors, whole = [], node
             while isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Mult, ast.Div)):
                 right = self.build(node.right)
                 if isinstance(node.op, ast.Div):
@@ -211,7 +244,7 @@ class _Builder:
                 factors.append(right)
                 node = node.left
             factors.append(self.build(node))
-            return sp.Mul(*reversed(factors))
+            return _folded(sp.Mul(*reversed(factors)), self.segment(whole))
         if isinstance(node, ast.BinOp):
             if not isinstance(node.op, ast.Pow):
                 hint = " (a power is written **, not ^)" if isinstance(node.op, ast.BitXor) else ""
