@@ -5,10 +5,16 @@ several products becomes one reciprocal, half-integer powers use sqrt (already i
 """
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 from ..errors import DerivationError
 from .ir import Dag
+
+
+#: integer powers up to this exponent become multiplications (x³ → x·x·x, at most 2·log2(64)
+#: of them); higher ones a call of pow (whose binary expansion would be long and deep)
+MAX_MULTIPLIED_POWER = 64
 
 
 class Low:
@@ -56,13 +62,29 @@ def lower(dag: Dag, roots: Sequence[int]) -> tuple[Low, list[int], dict[int, int
             return base_low
         hit = powers.get((base_low, k))
         if hit is None:
-            if k % 2 == 0:
+            if k > MAX_MULTIPLIED_POWER:
+                hit = large_power(base_low, k)
+            elif k % 2 == 0:
                 h = power(base_low, k // 2)
                 hit = low.node("mul", (h, h))
             else:
                 hit = low.node("mul", (power(base_low, k - 1), base_low))
             powers[(base_low, k)] = hit
         return hit
+
+    def large_power(base_low: int, k: int) -> int:
+        """x^k for k above MAX_MULTIPLIED_POWER: pow(x, k) for even k, x·pow(x, k − 1) for odd
+        k, so that the sign is right even where the double nearest k is even (k > 2^53)."""
+        if k % 2:
+            return low.node("mul", (large_power(base_low, k - 1), base_low))
+        try:
+            exponent = float(k)
+        except OverflowError:
+            exponent = math.inf
+        if not math.isfinite(exponent):
+            raise DerivationError(f"the C backend met a power x^k with k of {len(str(k))} "
+                                  "digits, beyond the range of a double")
+        return low.node("call", ("pow", base_low, const(exponent)))
 
     def product(items: list[int]) -> int:
         acc = items[0]
