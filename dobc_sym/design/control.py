@@ -8,6 +8,7 @@ import sympy as sp
 from ..errors import DerivationError
 from ..budget import BudgetExceeded, limited
 from ..symbolic.certify import Vanishes, bound_abs, check_denominators, denominators
+from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.lie import (Undecided, constant_value, is_identically_zero, lie_derivative,
                              state_dependence)
@@ -39,12 +40,12 @@ def matching(system, graph: Graph) -> Matching:
     if pivot is None:
         return Matching(False, None, "g1 is zero: the input does not enter the plant")
     with limited("solving the matching condition (11)"):
-        g0 = sp.cancel(g2[pivot] / g1[pivot])
+        g0 = sp.cancel(bounded(g2[pivot] / g1[pivot]))
     for j in range(len(g1)):
         if j == pivot:
             continue
         with limited("solving the matching condition (11)"):
-            residual = canonical(sp.cancel(g1[j] * g0 - g2[j]))
+            residual = canonical(sp.cancel(bounded(g1[j] * g0 - g2[j])))
         try:
             zero = is_identically_zero(residual, system, graph, f"g1[{j}]·g0 − g2[{j}]")
         except Undecided as exc:

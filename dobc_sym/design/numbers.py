@@ -15,6 +15,7 @@ import sys
 import sympy as sp
 
 from ..errors import DerivationError
+from ..symbolic.lie import exact_parameter_values
 from .discrete import DISCRETIZATIONS
 
 #: the smallest positive normal double, 2.2250738585072014e-308
@@ -71,17 +72,19 @@ def check_scalar(design) -> None:
                        why="wd/(p0 n0), eq. 7")
 
 
-def check_gain(P0, why: str = "") -> None:
-    """Each entry of a vector gain P0 is zero or a normal double (``why``: how P0 was
-    obtained, for the message)."""
+def check_gain(P0, system, why: str = "") -> None:
+    """Each entry of a vector gain P0, at the model's parameter values, is zero or a normal
+    double (``why``: how P0 was obtained, for the message)."""
+    values = exact_parameter_values(system)
     for k, e in enumerate(P0):
-        require_double(f"P0[{k // P0.cols}][{k % P0.cols}]", e, zero=True, why=why)
+        require_double(f"P0[{k // P0.cols}][{k % P0.cols}]", e.xreplace(values), zero=True,
+                       why=why)
 
 
 def check_vector(design) -> None:
     """The rule on a vector design: P0's entries, λ0, ν, ν², each step limit r·2λ0/ν² and
     wd/λ0."""
-    check_gain(design.p0)
+    check_gain(design.p0, design.system)
     lam0, nu = design.lambda0, design.rate_max
     require_double("lambda0", lam0, why="the certified rate of P0·D(x)")
     require_double("nu", nu, why="the bound of max ‖P0·D(x)‖₂")

@@ -9,6 +9,7 @@ from sympy import S
 from ..budget import limited, stage
 from ..errors import DerivationError
 from ..symbolic.certify import Vanishes, bound_abs
+from ..symbolic.expansion import MAX_TERMS, expanded_terms
 from ..symbolic.graph import Graph, finish
 from ..symbolic.lie import (Undecided, constant_value, gradient, is_identically_zero,
                              lie_derivative, state_dependence)
@@ -186,8 +187,8 @@ def observer(system, phi: sp.Expr, n: sp.Expr, graph: Graph) -> Observer:
 def simplest(e: sp.Expr, graph: Graph, what: str = "n(x)") -> sp.Expr:
     """``e`` simplified when it is small enough for sympy's simplify and that makes it shorter
     (simplify costs a noticeable fraction of a second: only where it can decide something)."""
-    if graph.tree_ops(e) > 400:
-        return e
+    if graph.tree_ops(e) > 400 or expanded_terms([e]) > MAX_TERMS:
+        return e    # simplify would multiply a power of a sum out (symbolic/expansion.py)
     with limited(f"simplifying {what}"):
         s = sp.simplify(e)
     return s if sp.count_ops(s) < sp.count_ops(e) else e

@@ -31,6 +31,7 @@ from sympy.core.evalf import PrecisionExhausted
 from ..budget import limited, stage
 from ..errors import DerivationError
 from ..symbolic.eigen import max_norm, min_eigenvalue
+from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
                             is_identically_zero, lie_derivative, state_dependence)
@@ -184,13 +185,15 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
     warnings = list(system.warnings)
     P0 = system.p0 if system.p0 is not None else designed_gain(
         system, D, 1 if system.bandwidth is None else system.bandwidth)
-    check_gain(P0, "given" if system.p0 is not None else "bandwidth·D(x̄)⁻¹")
-    with stage("certifying the rate λ0 of P0·D(x) over the domain"), _in_range(P0):
+    check_gain(P0, system, "given" if system.p0 is not None else "bandwidth·D(x̄)⁻¹")
+    in_range = _in_range(P0, system)
+    with stage("certifying the rate λ0 of P0·D(x) over the domain"), in_range:
         depends = gain_dependence(system, sp.ImmutableMatrix(P0 * D), graph)
         lam0, method = rate(system, D, P0, graph, seconds, depends)
     if system.error_bound is not None:   # P0 scaled by c > 0: P0·D depends on the same states
         P0, lam0, method = _scaled_for_bound(system, P0, lam0, method)
-    with stage("bounding the fastest rate max ‖P0·D(x)‖₂ over the domain"), _in_range(P0):
+    with stage("bounding the fastest rate max ‖P0·D(x)‖₂ over the domain"), \
+            _in_range(P0, system):
         nu = fastest_rate(system, D, P0, graph, seconds, depends)
     if system.bandwidth is not None and lam0 < system.bandwidth / 2:
         warnings.append(f"the certified rate lambda0 = {float(lam0):.6g} 1/s is below half the "
@@ -219,21 +222,22 @@ def _scaled_for_bound(system, P, lam1, method):
     require_double("the scale c = wd/(error_bound·lambda0) of P0", exact)
     c = sp.Rational(float(exact) * (1 + 1e-12))
     P0 = sp.ImmutableMatrix(P.applyfunc(lambda e: c * sp.Rational(e)))
-    check_gain(P0, "scaled for error_bound")
+    check_gain(P0, system, "scaled for error_bound")
     lam0 = sp.Float(float(c * sp.Rational(lam1)) * (1 - 1e-14), 15)
     return P0, lam0, (f"{method}; P0 = c·D(x̄)⁻¹ scaled by c = {float(c):.6g} so that "
                       f"wd/lambda0 <= error_bound = {float(eps):g}")
 
 
 @contextmanager
-def _in_range(P0):
+def _in_range(P0, system):
     """The rate computations with P0 in the range of doubles but its products beyond it
     (P0 = 1e308·I): a one-line DerivationError naming P0 rather than mpmath's or Python's
     arithmetic error."""
     try:
         yield
     except (PrecisionExhausted, OverflowError, ZeroDivisionError) as exc:
-        largest = max((abs(float(e)) for e in P0), default=0.0)
+        values = exact_parameter_values(system)
+        largest = max((abs(float(e.xreplace(values))) for e in P0), default=0.0)
         raise DerivationError(f"P0 (entries up to {largest:.4g} in magnitude) is beyond the "
                               f"range where the rate of P0·D(x) can be computed in doubles "
                               f"({type(exc).__name__}): use a smaller gain or bandwidth") \
@@ -367,8 +371,8 @@ def vector_matching(system, graph: Graph) -> VectorMatching:
             return VectorMatching(False, None, "g1·G0 = g2 has no solution: g2 is not in the "
                                                "span of g1's columns")
     with limited("solving the matching condition g1·G0 = g2"):
-        G0 = G0.applyfunc(lambda e: sp.factor(sp.cancel(e)))
-        residual = (g1 * G0 - g2).applyfunc(lambda e: canonical(sp.cancel(e)))
+        G0 = G0.applyfunc(lambda e: sp.factor(sp.cancel(bounded(e))))
+        residual = (g1 * G0 - g2).applyfunc(lambda e: canonical(sp.cancel(bounded(e))))
     for i in range(residual.rows):
         for j in range(residual.cols):
             try:
@@ -393,7 +397,7 @@ def _square_solve(system, graph: Graph, g1: sp.Matrix, g2: sp.Matrix) -> sp.Matr
             return None
         sub = g1.extract(list(S), list(range(m)))
         with limited("solving the matching condition g1·G0 = g2"):
-            det = sp.cancel(sub.det(method="berkowitz"))
+            det = sp.cancel(bounded(sub.det(method="berkowitz")))
         try:
             if is_identically_zero(det, system, graph, "a determinant of g1's rows"):
                 continue

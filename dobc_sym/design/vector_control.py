@@ -24,6 +24,7 @@ from ..budget import BudgetExceeded, limited, stage
 from ..errors import DerivationError
 from ..model.vector import base_references
 from ..symbolic.certify import Vanishes, bound_abs
+from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, finish
 from ..symbolic.lie import constant_value, lie_derivative, state_dependence
 from .control import (_defined_over_domain, coefficients_for, reference_derivatives,
@@ -139,7 +140,7 @@ def _decoupling(system, graph: Graph, outputs):
 def _certify_decoupling(system, graph: Graph, A: sp.ImmutableMatrix, seconds: float) -> str:
     """det A(x) ≠ 0: exactly when it depends on no state, else certified over the [domain]."""
     with limited("the determinant of the decoupling matrix A(x)"):
-        det = sp.factor(sp.cancel(A.det()))
+        det = sp.factor(sp.cancel(bounded(A.det())))
     shown = det if graph.tree_ops(det) < 200 else "det A(x)"
     depends = state_dependence(det, system, graph, "det A(x)")
     if not depends:
@@ -175,9 +176,9 @@ def _linearising_law(system, A, b, outs, coeffs, graph: Graph) -> tuple:
         yd = reference_derivatives(system, r, refs[j])
         v.append(yd[r] - sp.Add(*[c[i] * (chain[i] - yd[i]) for i in range(r)]))
     with limited("solving A(x) alpha = v - b"):
-        inverse = A.inv(method="ADJ").applyfunc(lambda e: sp.factor(sp.cancel(e)))
+        inverse = A.inv(method="ADJ").applyfunc(lambda e: sp.factor(sp.cancel(bounded(e))))
         rhs = sp.Matrix([vj - bj for vj, bj in zip(v, b)])
-        alpha = (inverse * rhs).applyfunc(lambda e: sp.expand(sp.cancel(e)))
+        alpha = (inverse * rhs).applyfunc(lambda e: sp.expand(sp.cancel(bounded(e))))
     return tuple(finish(e, graph) for e in alpha)
 
 
@@ -194,5 +195,5 @@ def _mismatched_gain(system, graph, chains, degrees, A, outs, coeffs) -> sp.Immu
             E[j, k] = sp.Add(*[c[i] * lie_derivative(outs[j][i - 1], system.states, col, graph)
                                for i in range(rho, r + 1)])
     with limited("solving A(x) beta = -E"):
-        beta = (-A.inv(method="ADJ") * E).applyfunc(lambda e: sp.factor(sp.cancel(e)))
+        beta = (-A.inv(method="ADJ") * E).applyfunc(lambda e: sp.factor(sp.cancel(bounded(e))))
     return sp.ImmutableMatrix(beta.applyfunc(lambda e: finish(e, graph)))

@@ -11,6 +11,7 @@ from ..budget import limited
 from .. import functions
 from ..errors import DerivationError
 from .enclosure import point_enclosure
+from .expansion import MAX_TERMS, expanded_terms
 from .graph import CANONICAL_LIMIT, Graph, add, canonical, fold, mul, substitute
 
 def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[sp.Expr],
@@ -134,7 +135,8 @@ def is_identically_zero(expr: sp.Expr, system, graph: Graph, what: str,
             return False
         if evaluated >= 4:
             break
-    if graph.tree_ops(expr) <= CANONICAL_LIMIT:
+    # simplify multiplies out: only where the expansion is bounded (symbolic/expansion.py)
+    if graph.tree_ops(expr) <= CANONICAL_LIMIT and expanded_terms([expr]) <= MAX_TERMS:
         values = exact_parameter_values(system)
         simp = simplify or sp.simplify
         with limited(f"proving {what} identically zero"):

@@ -1,0 +1,85 @@
+"""Issue 20, item 8 (b): sympy's expand/cancel/factor run only on expressions whose expansion
+is bounded by the graph's cap (2 million terms); a [definitions] squaring chain 40 deep,
+(x1 + x2)^(2^39), stops at once with a one-line error instead of taking 8.9 GB."""
+import time
+
+import pytest
+import sympy as sp
+
+from dobc_sym.cli import main
+from dobc_sym.symbolic.expansion import MAX_TERMS, expanded_terms, require_expandable
+from dobc_sym.symbolic.graph import GraphTooLarge
+
+x, y, z = sp.symbols("x y z", real=True)
+
+
+@pytest.mark.parametrize("expr, terms", [
+    (x, 1),
+    (x + y, 2),
+    ((x + y) ** 3, 4),                     # x³ + 3x²y + 3xy² + y³
+    ((x + y + z) ** 2, 6),                 # C(4, 2): x², y², z², xy, xz, yz
+    (sp.Mul(x + y, x + z, evaluate=False), 4),   # an upper bound: 2·2
+    ((x + y) ** -2, 3),                    # the denominator x² + 2xy + y²
+    (sp.sin((x + y) ** 2) + x, 1 + 1 + 3),  # sin(…) and x at the top, 3 terms inside sin
+])
+def test_expanded_terms_by_hand(expr, terms):
+    assert expanded_terms([expr]) == terms
+
+
+def test_a_power_of_a_sum_with_a_huge_exponent_is_refused():
+    e = (x + y) ** (2 ** 39)               # 2^39 + 1 terms
+    assert expanded_terms([e]) == MAX_TERMS + 1
+    with pytest.raises(GraphTooLarge, match="more than 2,000,000 terms"):
+        require_expandable([e], "a stage")
+    require_expandable([(x + y) ** (MAX_TERMS - 1)])    # exactly MAX_TERMS terms: allowed
+
+
+SQUARES = """
+name = "v2"
+states = ["x1", "x2", "x3", "x4"]
+inputs = ["u1", "u2"]
+disturbances = ["d1", "d2"]
+[parameters]
+a = 2.0
+b = 0.5
+[definitions]
+e0 = "x1 + x2"
+{definitions}
+[dynamics]
+f = ["x3", "x4", "-a*x1 + b*x3*x4 + e{last}", "-a*x2 - sin(x1)"]
+g1 = [["0", "0"], ["0", "0"], ["1", "0"], ["b", "1"]]
+g2 = [["0", "0"], ["0", "0"], ["1", "0"], ["b", "1"]]
+h = ["x1", "x2"]
+[observer]
+P0 = [[10.0, 0.0], [0.0, 10.0]]
+disturbance_rate = 1.0
+[domain]
+x1 = [-1.0, 1.0]
+x2 = [-1.0, 1.0]
+x3 = [-2.0, 2.0]
+x4 = [-2.0, 2.0]
+[controller]
+kind = "feedback_linearization"
+poles = [-5, -5]
+"""
+
+
+def _squares(depth: int) -> str:
+    return SQUARES.format(definitions="\n".join(f'e{k} = "e{k - 1}*e{k - 1}"'
+                                                for k in range(1, depth + 1)), last=depth)
+
+
+def test_a_squaring_chain_of_definitions_fails_fast(write_model, capsys):
+    path = write_model(_squares(40))
+    start = time.monotonic()
+    assert main(["derive", str(path)]) == 2
+    assert time.monotonic() - start < 30       # was: 8.9 GB and no end in sight
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "solving A(x) alpha = v - b: multiplying the expressions out could give more than " \
+           "2,000,000 terms" in err
+
+
+def test_a_short_squaring_chain_still_derives(write_model, capsys):
+    # (x1 + x2)^8: alpha has 9 terms from it, well inside the bound
+    assert main(["derive", str(write_model(_squares(3)))]) == 0
