@@ -4,12 +4,19 @@
 The cache is one JSON object::
 
     {"format": "dobc-sym design cache", "version": 1, "dobc_sym": "0.1.0",
-     "model": "duffing", "model_sha256": "…", "nodes": [...], "design": {...}}
+     "model": "duffing", "model_sha256": "…", "design_sha256": "…",
+     "nodes": [...], "design": {...}}
 
 ``model_sha256`` is the SHA-256 of the model the design was derived from: of the file's bytes
 when the system was read from a file (``source_sha256``), else of its
 :meth:`~dobc_sym.ControlAffineSystem.to_toml` text.  A cache is refused (ModelError) when it was
-written for other model content or in another cache format version.
+written for other model content or in another cache format version.  ``design_sha256`` is the
+SHA-256 of the content itself (:func:`.cache_checks.content_sha256`): an edited or damaged
+cache is refused.  Whatever the checksum says, reading bounds the work (each entry's depth at
+most :data:`MAX_DEPTH`, every numeric entry computed in doubles and refused unless it is zero or
+a normal double, the whole read under the time budget), and the loaded design must be
+consistent (1 ≤ ρ ≤ n, the Lie chain from h, ρ entries long) and pass the number checks of
+derive (:mod:`.numbers`).
 
 ``nodes`` is the expression graph of every quantity, one entry per distinct node, each after
 the nodes it uses, so that a loaded design shares its subexpressions exactly as the derived one
@@ -38,15 +45,18 @@ from typing import Any, Callable, Mapping
 import sympy as sp
 
 from .. import __version__
-from ..errors import CodegenError, ModelError
+from ..errors import CodegenError, DerivationError, ModelError
 from ..functions import BY_CLASS, FUNCTIONS
 from ..model.parse import parse_expression
 from ..model.system import ControlAffineSystem
 from ..model.toml import load_model
 from ..output import write_files
-from ..symbolic.graph import fold
+from ..budget import limited
+from ..symbolic.graph import MAX_NODES as GRAPH_MAX_NODES, fold
 from .control import Controller, InputDegree, Matching
 from .derivation import Derivation
+from .cache_checks import LARGEST, NORMAL, consistent, content_sha256, double_value
+from .numbers import check_design
 from .observer import P0, W_HAT, Z, NBounds, Observer, RelativeDegree
 from .vector import (VectorDerivation, VectorMatching, estimate_symbols, gain_symbols,
                      state_symbols)
@@ -55,7 +65,11 @@ from .vector_control import VectorController
 FORMAT = "dobc-sym design cache"
 VERSION = 1
 MAX_CACHE_BYTES = 256_000_000
-MAX_NODES = 10_000_000
+#: a cache holds at most the graph's cap of distinct operations (what a derivation can build)
+MAX_NODES = GRAPH_MAX_NODES
+#: the deepest expression a cache may hold: derived designs are far shallower (the 12-state
+#: chain benchmark's is 136 levels) and sympy's printers recurse once per level
+MAX_DEPTH = 200
 
 #: each part of a Derivation: its class and the kind of each field (what the JSON holds)
 PARTS: Mapping[str, tuple[type, Mapping[str, str]]] = {
@@ -202,7 +216,7 @@ def to_cache(design: Derivation) -> str:
     body = {k: _encode(getattr(design, k), kind, enc, f"design.{k}") for k, kind in top.items()}
     doc = {"format": FORMAT, "version": VERSION, "dobc_sym": __version__,
            "model": design.system.name, "model_sha256": model_sha256(design.system),
-           "nodes": enc.nodes, "design": body}
+           "design_sha256": content_sha256(enc.nodes, body), "nodes": enc.nodes, "design": body}
     return json.dumps(doc, separators=(",", ":")) + "\n"
 
 
@@ -218,18 +232,44 @@ def _fail(message: str, source: str | None, where: str | None = None) -> ModelEr
 
 
 class _Decoder:
+    """The node table read back, each entry checked as it is built: its arguments earlier
+    entries, its depth at most MAX_DEPTH, and a numeric entry's value (computed in doubles
+    beside it: ``values``, None for an entry over a symbol) zero or a normal double, so that no
+    later evaluation meets 1000^(1000^1000) or a 3000-level product."""
+
     def __init__(self, names: Mapping[str, sp.Symbol], source: str | None, parts=PARTS):
         self.names, self.source, self.parts = names, source, parts
         self.nodes: list[sp.Expr] = []
+        self.depths: list[int] = []
+        self.values: list[float | None] = []
 
     def read(self, raw: Any) -> None:
         if not isinstance(raw, list) or len(raw) > MAX_NODES:
             raise _fail(f"must be a list of at most {MAX_NODES} entries", self.source, "nodes")
         for i, entry in enumerate(raw):
             try:
-                self.nodes.append(self._node(entry))
+                node = self._node(entry)
+                self._measure(entry, node)
             except ModelError as exc:
                 raise exc.located(source=self.source, field=f"nodes[{i}]") from None
+            self.nodes.append(node)
+
+    def _measure(self, entry: Any, node: sp.Expr) -> None:
+        """The depth and the double value of a new entry (see the class), or a ModelError."""
+        args = entry[1:] if isinstance(entry, list) and entry[0] != "Float" else []
+        depth = 1 + max((self.depths[a] for a in args), default=-1)
+        if depth > MAX_DEPTH:
+            raise ModelError(f"nested deeper than {MAX_DEPTH} levels")
+        self.depths.append(depth)
+        values = [self.values[a] for a in args]
+        value = None
+        if not args:
+            value = float(node) if node.is_number else None
+        elif None not in values:
+            value = double_value(entry[0], node, values)
+        if value is not None and not (value == 0 or NORMAL <= abs(value) <= LARGEST):
+            raise ModelError(f"the constant {value!r} is not a normal double")
+        self.values.append(value)
 
     def _node(self, entry: Any) -> sp.Expr:
         if isinstance(entry, str):
@@ -362,6 +402,18 @@ def from_cache(system: ControlAffineSystem, text: str | bytes, *,
     if doc.get("model_sha256") != want:
         raise _fail(f"derived from other model content (SHA-256 {doc.get('model_sha256')!r}; "
                     f"the model's is {want}): derive the design again", source)
+    with limited("loading the design cache"):
+        design = _from_doc(system, doc, source)
+    try:
+        consistent(design)
+        check_design(design)        # the numbers the backends use, as derive checks them
+    except DerivationError as exc:
+        raise _fail(f"the saved design does not hold: {exc}", source) from None
+    return design
+
+
+def _from_doc(system: ControlAffineSystem, doc: dict, source: str | None):
+    """The design of a cache document whose format, version and model were checked."""
     vector = system.is_vector
     q = len(system.disturbances)
     schema, top = _schema(vector)
@@ -372,6 +424,10 @@ def from_cache(system: ControlAffineSystem, text: str | bytes, *,
     if not isinstance(body, dict) or set(body) != set(top):
         raise _fail(f"must be an object with the keys {', '.join(top)}", source, "design")
     parts = {k: _decode(body[k], kind, dec, f"design.{k}") for k, kind in top.items()}
+    if doc.get("design_sha256") != content_sha256(doc["nodes"], body):
+        raise _fail("the design's content does not match its design_sha256 (the cache was "
+                    "edited or damaged, or written without one): derive the design again",
+                    source)
     if not vector:
         return Derivation(system=system, disturbance_rate=system.disturbance_rate, **parts)
     shapes = {"n": (q, q), "p0": (q, q), "l": (q, len(system.states))}

@@ -40,7 +40,7 @@ def require_double(field: str, value, *, zero: bool = False, why: str = "") -> N
     v = sp.sympify(value)
     if v.is_zero and zero:
         return
-    ok = bool(v.is_real and v.is_finite)
+    ok = bool(v.is_number and v.is_real and v.is_finite)
     if ok:
         magnitude = abs(v)
         ok = bool(magnitude >= SMALLEST) and bool(magnitude <= LARGEST)
