@@ -57,9 +57,27 @@ M_SQRT1_2 M_El M_LOG2El M_LOG10El M_LN2l M_LN10l M_PIl M_PI_2l M_PI_4l M_1_PIl M
 M_2_SQRTPIl M_SQRT2l M_SQRT1_2l MAXFLOAT HUGE DOMAIN SING OVERFLOW UNDERFLOW TLOSS PLOSS
 X_TLOSS linux unix i386 NULL""".split())
 
+#: the macros of the FMI 2.0 headers (fmi2Functions.h, fmi2FunctionTypes.h,
+#: fmi2TypesPlatform.h) and of the FMU's wrapper NAME_fmi2.c: the FMU compiles the C target's
+#: files beside them, so a field named fmi2True or GUID would be macro-expanded there
+FMI2_MACROS = frozenset("""FMI2_Export FMI2_FUNCTION_PREFIX fmi2CancelStep
+fmi2CompletedIntegratorStep fmi2DeSerializeFMUstate fmi2DoStep fmi2EnterContinuousTimeMode
+fmi2EnterEventMode fmi2EnterInitializationMode fmi2ExitInitializationMode fmi2False
+fmi2FreeFMUstate fmi2FreeInstance fmi2FullName fmi2FunctionTypes_h fmi2Functions_h
+fmi2GetBoolean fmi2GetBooleanStatus fmi2GetContinuousStates fmi2GetDerivatives
+fmi2GetDirectionalDerivative fmi2GetEventIndicators fmi2GetFMUstate fmi2GetInteger
+fmi2GetIntegerStatus fmi2GetNominalsOfContinuousStates fmi2GetReal fmi2GetRealOutputDerivatives
+fmi2GetRealStatus fmi2GetStatus fmi2GetString fmi2GetStringStatus fmi2GetTypesPlatform
+fmi2GetVersion fmi2Instantiate fmi2NewDiscreteStates fmi2Reset fmi2SerializeFMUstate
+fmi2SerializedFMUstateSize fmi2SetBoolean fmi2SetContinuousStates fmi2SetDebugLogging
+fmi2SetFMUstate fmi2SetInteger fmi2SetReal fmi2SetRealInputDerivatives fmi2SetString
+fmi2SetTime fmi2SetupExperiment fmi2Terminate fmi2True fmi2TypesPlatform fmi2TypesPlatform_h
+fmi2Version GUID N_REAL ANY GETTABLE SETTABLE""".split())
+
 #: every name that breaks C or C++ as an identifier of its own (a struct field, a typedef):
-#: keywords and object-like macros; a function's local must avoid <math.h>'s functions too
-RESERVED = C_KEYWORDS | CXX_KEYWORDS | C_EXTRA_KEYWORDS | MACROS
+#: keywords and object-like macros (the FMU's included); a function's local must avoid
+#: <math.h>'s functions too
+RESERVED = C_KEYWORDS | CXX_KEYWORDS | C_EXTRA_KEYWORDS | MACROS | FMI2_MACROS
 
 
 def c_identifiers(names: Iterable[str], reserved: Collection[str] = RESERVED,

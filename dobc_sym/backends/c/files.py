@@ -11,7 +11,7 @@ from pathlib import Path
 import jinja2
 import sympy as sp
 
-from ...cnames import is_c_identifier
+from ...cnames import FMI2_MACROS, is_c_identifier
 from ...codegen.cprint import c_number, comment, comment_text
 from ...design import discrete
 from ...errors import ModelError
@@ -203,6 +203,13 @@ def _function_rows(name: str, specs: dict[str, FunctionSpec], fns: dict[str, CFu
     return rows
 
 
+def _why_renamed(name: str) -> str:
+    """Why the field of the model's parameter ``name`` is not ``name`` itself."""
+    if name in FMI2_MACROS:
+        return "a macro of the FMI 2.0 headers or of the FMU's wrapper"
+    return "a name C or C++ reserves"
+
+
 def param_rows(design, names, gain) -> list[dict]:
     """The fields of NAME_params: the model's parameters in file order, then the observer gain's
     entries (``design.param_symbols``); ``gain(k, value)`` is the comment of the gain's k-th
@@ -217,7 +224,7 @@ def param_rows(design, names, gain) -> list[dict]:
         if idx >= n_file:
             text = gain(idx - n_file, value_c)
         elif field_ != sym.name:
-            text = f"the model's \"{sym.name}\" (a name C or C++ reserves), default {value_c}"
+            text = f"the model's \"{sym.name}\" ({_why_renamed(sym.name)}), default {value_c}"
         else:
             text = f"default {value_c}"
         # the text a design carries is free text (a saved design is read back from a file):
