@@ -17,6 +17,7 @@ import sympy as sp
 from ..budget import scope, stage
 from ..model.system import ControlAffineSystem
 from ..symbolic.certify import check_denominators
+from ..symbolic.domains import domain_warnings
 from ..symbolic.graph import Graph, distinct_ops, finish
 from . import printing
 from .control import Controller, Matching, controller, matching
@@ -202,13 +203,16 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
     with scope(time_budget):
         with stage("checking the model's denominators over the domain"):
             check_denominators(system, _model_fields(system), seconds=time_budget)
+        with stage("checking the domains of the model's functions (sqrt, log, ...)"):
+            domains = domain_warnings(system, _model_fields(system))
         # several inputs or disturbances: the vector observer (#14)
         if not system.is_vector:
             design = _derive(system, time_budget)
         else:
             design = derive_vector(system, time_budget)
-            notes = _unused_parameters(system)
-            design = replace(design, warnings=design.warnings + notes) if notes else design
+            domains += _unused_parameters(system)
+        if domains:
+            design = replace(design, warnings=design.warnings + domains)
     check_design(design)   # every number the backends use is a normal double (#20 item 7)
     return design
 
