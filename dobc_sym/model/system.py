@@ -58,7 +58,7 @@ def _expr(value: Any, what: str) -> sp.Expr:
     """A sympy expression from a Python API argument (sympy object or plain number)."""
     if isinstance(value, sp.Basic):
         if not isinstance(value, sp.Expr):
-            raise ModelError(f"must be a sympy expression, not {type(value).__name__}", field=what)
+            raise ModelError(f"must be {_AN_EXPRESSION}, not {type(value).__name__}", field=what)
         return value
     if isinstance(value, (numbers.Real, Fraction)) and not isinstance(value, bool):
         try:
@@ -68,8 +68,18 @@ def _expr(value: Any, what: str) -> sp.Expr:
     if isinstance(value, str):
         raise ModelError("strings are not parsed here; give sympy objects, or use load_model for "
                          "a model file", field=what)
-    raise ModelError(f"must be a sympy expression or a number, not {type(value).__name__}",
-                     field=what)
+    raise ModelError(f"must be {_AN_EXPRESSION}, not {_kind(value)}", field=what)
+
+
+#: what an expression may be, in words for both kinds of user
+_AN_EXPRESSION = ("one expression (a string in a model file; a sympy expression or a number "
+                  "from Python)")
+
+
+def _kind(value: Any) -> str:
+    """A value's kind as a model-file user reads it (a TOML array is a list of entries)."""
+    return "a list (one entry too deep?)" if isinstance(value, (list, tuple)) else \
+        type(value).__name__
 
 
 def _symbol(value: Any, what: str) -> sp.Symbol:

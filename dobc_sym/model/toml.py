@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import tomllib
 from collections.abc import Mapping
 from typing import Any
@@ -20,18 +21,43 @@ from .keys import OBSERVER_KEYS, TOP_KEYS, reading_file
 from .system import ControlAffineSystem, check_definition_name
 
 MAX_FILE_BYTES = 1_000_000
+#: what the plant's fields (f, g1, g2, h, [definitions]) may use, for the messages
+PLANT_SCOPE = "the states, the parameters and the definitions"
+CONTROLLER_SCOPE = PLANT_SCOPE + ", and the references"
+PARAMETER_SCOPE = "the parameters and the definitions over them"
+_UNKNOWN = re.compile(r"unknown name '([A-Za-z][A-Za-z0-9_]*)'")
+
+
+def _not_here(exc: ModelError, names: Mapping) -> ModelError | None:
+    """For an "unknown name" error about a name the model declares (an input in h, a
+    reference in f): the error saying what it is and what the field may use; else None."""
+    m = _UNKNOWN.search(exc.message)
+    role = m and getattr(names, "roles", {}).get(m[1])
+    if not role:
+        return None
+    return ModelError(f"{m[1]!r} is the model's {role}, which this field may not use (it may "
+                      f"use {names.scope})")
 
 
 
 class _Names(Mapping):
     """The names an expression may use: declared symbols, and the [definitions] (each name
-    stands for its expression); records which definitions were used."""
+    stands for its expression); records which definitions were used.  ``roles`` (name -> what
+    the model declared it as, for every declared name) and ``scope`` (what this field may use)
+    let a declared name that the field may not use be named as such, not as unknown."""
 
-    def __init__(self, symbols: Mapping, definitions: Mapping, used: set):
+    def __init__(self, symbols: Mapping, definitions: Mapping, used: set,
+                 roles: Mapping | None = None, scope: str = PLANT_SCOPE):
         self.symbols, self.definitions, self.used = dict(symbols), definitions, used
+        self.roles, self.scope = roles or {}, scope
 
-    def plus(self, symbols: Mapping) -> "_Names":
-        return _Names({**self.symbols, **symbols}, self.definitions, self.used)
+    def plus(self, symbols: Mapping, scope: str) -> "_Names":
+        return _Names({**self.symbols, **symbols}, self.definitions, self.used, self.roles,
+                      scope)
+
+    def only(self, symbols: Mapping, scope: str) -> "_Names":
+        """The same definitions and roles over other ``symbols`` (the parameters of P0)."""
+        return _Names(symbols, self.definitions, self.used, self.roles, scope)
 
     def __getitem__(self, key: str):
         if key in self.definitions:
@@ -49,7 +75,17 @@ class _Names(Mapping):
         return len(set(self.symbols) | set(self.definitions))
 
 
-def _definitions(table: Mapping, symbols: Mapping, seen: Mapping) -> tuple[dict, set]:
+def _roles(states, signals: Mapping, params, refs) -> dict[str, str]:
+    """What the model declared each name as (for :func:`_not_here`)."""
+    roles = {s.name: "state" for s in states}
+    roles.update({s.name: one for one, group in signals.items() for s in group})
+    roles.update({p.name: "parameter" for p in params})
+    roles.update({r.name: "reference" for r in refs})
+    return roles
+
+
+def _definitions(table: Mapping, symbols: Mapping, seen: Mapping,
+                 roles: Mapping) -> tuple[dict, set]:
     """[definitions]: named subexpressions, in order, over the states, the parameters and the
     definitions before them; each name stands for its expression in every later field."""
     definitions: dict = {}
@@ -62,14 +98,15 @@ def _definitions(table: Mapping, symbols: Mapping, seen: Mapping) -> tuple[dict,
         except ModelError as exc:
             raise exc.located(field=where) from None
         try:
-            definitions[name] = parse_expression(text, _Names(symbols, definitions, used))
+            scope = _Names(symbols, definitions, used, roles)
+            definitions[name] = parse_expression(text, scope)
         except ModelError as exc:
             later = [n for n in names[i:] if f"unknown name {n!r}" in exc.message]
             if later:
                 raise ModelError(f"uses the definition {later[0]!r} before it is defined "
                                  "(definitions are read in order, so none can refer to itself or "
                                  "to a later one)", field=where) from None
-            raise exc.located(field=where) from None
+            raise (_not_here(exc, scope) or exc).located(field=where) from None
     return definitions, used
 
 
@@ -126,7 +163,7 @@ def _parse(text: Any, where: str, names: Mapping) -> sp.Expr:
     try:
         return parse_expression(text, names)
     except ModelError as exc:
-        raise exc.located(field=where) from None
+        raise (_not_here(exc, names) or exc).located(field=where) from None
 
 
 def model_from_dict(doc: Mapping, *, source: str, default_name: str) -> ControlAffineSystem:
@@ -183,9 +220,10 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         if s.name in seen:
             raise ModelError(f"the name {s.name!r} is declared twice")
         seen[s.name] = s
+    roles = _roles(states, signals, params, refs)
     definitions, used = _definitions(_table(doc, "definitions"), {s.name: s for s in
-                                                                  (*states, *params)}, seen)
-    plant_names = _Names({s.name: s for s in (*states, *params)}, definitions, used)
+                                                                  (*states, *params)}, seen, roles)
+    plant_names = _Names({s.name: s for s in (*states, *params)}, definitions, used, roles)
 
     dyn = _table(doc, "dynamics", required=True)
     for k in dyn:
@@ -221,7 +259,8 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
                     opts[k] = [number(v, what=f"entry {i}") for i, v in enumerate(obs[k])]
                     continue
                 opts[k] = (_expr_list(obs[k], len(obs[k]), "observer.p0",
-                                      _Names({p.name: p for p in params}, definitions, used))
+                                      plant_names.only({p.name: p for p in params},
+                                                       PARAMETER_SCOPE))
                            if k == "p0" and isinstance(obs[k], list) else
                            number(obs[k], what="value"))
             except ModelError as exc:
@@ -238,7 +277,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
 
     alpha = None
     if "alpha" in controller:
-        ctrl_names = plant_names.plus({r.name: r for r in refs})
+        ctrl_names = plant_names.plus({r.name: r for r in refs}, CONTROLLER_SCOPE)
         raw = controller["alpha"]
         alpha = ([_parse(a, f"controller.alpha[{i}]", ctrl_names) for i, a in enumerate(raw)]
                  if isinstance(raw, list) else _parse(raw, "controller.alpha", ctrl_names))
@@ -247,7 +286,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         raw = controller["coefficients"]
         if not isinstance(raw, list):
             raise ModelError("must be a list", field="controller.coefficients")
-        param_names = _Names({p.name: p for p in params}, definitions, used)
+        param_names = plant_names.only({p.name: p for p in params}, PARAMETER_SCOPE)
         fl["coefficients"] = [   # a vector model's: one list per output
             [_parse(c, f"controller.coefficients[{i}][{k}]", param_names)
              for k, c in enumerate(row)] if isinstance(row, list) else
