@@ -56,7 +56,9 @@ def test_duffing_example_has_the_papers_values(duffing_path):
     (('f = ["x2", "-a*x1"]', 'f = ["x2"]'), "dynamics.f", "expected 2"),
     (('f = ["x2", "-a*x1"]', 'f = "x2"'), "dynamics.f", "list"),
     (('f = ["x2", "-a*x1"]', 'f = ["x2", "-b*x1"]'), "dynamics.f[1]", "unknown name 'b'"),
-    (('f = ["x2", "-a*x1"]', 'f = ["x2", "-a*x1 + u"]'), "dynamics.f[1]", "unknown name 'u'"),
+    # the input is declared: named as such, not as unknown (issue 20 item 17)
+    (('f = ["x2", "-a*x1"]', 'f = ["x2", "-a*x1 + u"]'), "dynamics.f[1]",
+     "'u' is the model's input, which this field may not use"),
     (('g2 = ["0", "1"]', 'g2 = ["0", "0"]'), "dynamics.g2", "does not enter"),
     (('h = "x1"', 'h = "x1.real"'), "dynamics.h", "Attribute"),
     (('h = "x1"', ''), "dynamics.h", "missing"),
@@ -344,7 +346,8 @@ def test_definitions_stand_for_their_expressions(write_model):
      r"definitions.damping: uses the definition 'damping' before it is defined"),
     (('damping = "c*x2"', 'm = "c*x2"'), r"definitions.m: the definition 'm' shadows"),
     (('damping = "c*x2"', 'sin = "c*x2"'), r"definitions.sin: definition 'sin' is reserved"),
-    (('damping = "c*x2"', 'damping = "c*x2 + u"'), r"definitions.damping: unknown name 'u'"),
+    (('damping = "c*x2"', 'damping = "c*x2 + u"'),
+     r"definitions.damping: 'u' is the model's input, which this field may not use"),
 ])
 def test_broken_definitions_are_named(write_model, change, words):
     with pytest.raises(ModelError, match=words):
