@@ -9,6 +9,7 @@ import sympy as sp
 from dobc_sym.cli import main
 from dobc_sym.symbolic.expansion import MAX_TERMS, expanded_terms, require_expandable
 from dobc_sym.symbolic.graph import GraphTooLarge
+from test_numbers import VECTOR
 
 x, y, z = sp.symbols("x y z", real=True)
 
@@ -34,30 +35,9 @@ def test_a_power_of_a_sum_with_a_huge_exponent_is_refused():
     require_expandable([(x + y) ** (MAX_TERMS - 1)])    # exactly MAX_TERMS terms: allowed
 
 
-SQUARES = """
-name = "v2"
-states = ["x1", "x2", "x3", "x4"]
-inputs = ["u1", "u2"]
-disturbances = ["d1", "d2"]
-[parameters]
-a = 2.0
-b = 0.5
-[definitions]
-e0 = "x1 + x2"
-{definitions}
-[dynamics]
-f = ["x3", "x4", "-a*x1 + b*x3*x4 + e{last}", "-a*x2 - sin(x1)"]
-g1 = [["0", "0"], ["0", "0"], ["1", "0"], ["b", "1"]]
-g2 = [["0", "0"], ["0", "0"], ["1", "0"], ["b", "1"]]
-h = ["x1", "x2"]
-[observer]
-P0 = [[10.0, 0.0], [0.0, 10.0]]
+# test_numbers' vector plant (D constant), its third state driven by e_depth = (x1 + x2)^(2^depth)
+SQUARES_OBSERVER = """P0 = [[10.0, 0.0], [0.0, 10.0]]
 disturbance_rate = 1.0
-[domain]
-x1 = [-1.0, 1.0]
-x2 = [-1.0, 1.0]
-x3 = [-2.0, 2.0]
-x4 = [-2.0, 2.0]
 [controller]
 kind = "feedback_linearization"
 poles = [-5, -5]
@@ -65,8 +45,10 @@ poles = [-5, -5]
 
 
 def _squares(depth: int) -> str:
-    return SQUARES.format(definitions="\n".join(f'e{k} = "e{k - 1}*e{k - 1}"'
-                                                for k in range(1, depth + 1)), last=depth)
+    definitions = "\n".join(['[definitions]', 'e0 = "x1 + x2"',
+                             *(f'e{k} = "e{k - 1}*e{k - 1}"' for k in range(1, depth + 1))])
+    text = VECTOR.replace("[dynamics]", definitions + "\n[dynamics]")
+    return text.replace('"-a*x1 + b*x3*x4"', f'"-a*x1 + b*x3*x4 + e{depth}"') + SQUARES_OBSERVER
 
 
 def test_a_squaring_chain_of_definitions_fails_fast(write_model, capsys):
