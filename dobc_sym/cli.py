@@ -18,6 +18,7 @@ from .design.discrete import CHOICES, DISCRETIZATIONS, discretization
 from .errors import CodegenWarning, DobcError, ModelError
 from .model import load_model
 from .output import check_directory, check_files, write_files
+from .ownership import inputs
 from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
 from .sim.scenario import check_size, scenario_from_table
 
@@ -85,7 +86,7 @@ _COMMANDS = {
     "generate": ("generate code for the observer and controller", """
         Writes the files of --target into the folder --out (replaced whole when it holds an
         earlier dobc-sym output of the same target; other files need --force) and prints one
-        line: `wrote N files to DIR: FILE, ...`."""),
+        line: `wrote N files to DIR: FILE, ...` (`1 file` for one)."""),
     "simulate": ("simulate the closed loop with and without the observer", """
         Runs the model's [simulation] scenario with the observer and the composite law (8) and
         with the baseline alone. Without --json it prints the summary as one JSON object on
@@ -173,9 +174,11 @@ def _report(args) -> int:
     # entry, handler and dispatch (other parts of the file are edited elsewhere at the same time)
     from .reporting import check_code, format_of, report
     format_of(args.output)                 # the output and --code are checked before the work
-    check_files({"report": args.output})
+    check_files({"report": args.output}, inputs=inputs(args.model, args.code))
     check_code(args.code)
-    design = derive(_load(args), time_budget=_budget(args))
+    system = _load(args)
+    check_code(args.code, system)          # generated from this model, before the derivation
+    design = derive(system, time_budget=_budget(args))
     _warn(args, design)
     report(design, args.output, simulation=not args.no_simulation, code=args.code)
     print(f"wrote {args.output}")
@@ -211,7 +214,8 @@ def _budget(args) -> float:
 
 
 def _generate(args) -> int:
-    check_directory(args.out, force=args.force, backend=args.target)  # before the work
+    check_directory(args.out, force=args.force, backend=args.target,  # before the work
+                    inputs=inputs(args.model))
     options = {key: value for key, value in (("discretization", args.discretization),
                                              ("source_only", args.source_only))
                if value is not None}
@@ -228,12 +232,15 @@ def _generate(args) -> int:
     _warn(args, design)
     with _warnings_to_stderr(args, CodegenWarning):
         files = generate(design, args.target, out=args.out, force=args.force, **options)
-    print(f"wrote {len(files)} files to {args.out}: {', '.join(sorted(files))}")
+    count = f"{len(files)} file{'s' if len(files) != 1 else ''}"
+    print(f"wrote {count} to {args.out}: {', '.join(sorted(files))}")
     return 0
 
 
 def _simulate(args) -> int:
-    check_files({"csv": args.csv, "json": args.json, "plot": args.plot})  # before the work
+    read = inputs(args.model)
+    check_files({"csv": args.csv, "json": args.json, "plot": args.plot},  # before the work
+                inputs=read)
     design = derive(_load(args), time_budget=_budget(args))   # a bad table: before deriving
     _warn(args, design)
     system = design.system
@@ -278,7 +285,7 @@ def _simulate(args) -> int:
     if args.plot:
         from .plot import figure_png  # deferred: matplotlib is optional and slow to import
         files[args.plot] = figure_png(result, batch)
-    write_files(files)
+    write_files(files, inputs=read)
     if not args.json:
         sys.stdout.write(json.dumps(summary, indent=2) + "\n")
     return 0

@@ -3,15 +3,28 @@ renamed into place only when complete, so an error leaves the target as it was, 
 killed at any instant leaves either the old or the new output, or a journal from which the next
 run finishes the replacement.
 
-* :func:`write_directory` — a generated folder (``generate --out DIR``).  A folder that holds an
-  earlier dobc-sym output of the same target (it has the marker file) is replaced whole; a folder
-  that holds other files (another target's output counts as other files) is written into only
-  with ``force=True``, file by file.  A symlink is written through: the folder it points to is
-  replaced and the link kept.
+* :func:`write_directory` — a generated folder (``generate --out DIR``; missing parent folders
+  are created).  A folder that holds an earlier dobc-sym output of the same target and nothing
+  else is replaced whole; a folder that holds other files (another target's output counts as
+  other files) is written into only with ``force=True``, file by file, and never over a file
+  dobc-sym did not write.  A symlink is written through: the folder it points to is replaced and
+  the link kept.
 * :func:`write_files` — several single files (``simulate --csv/--json/--plot``): all are written
   to temporary files first, then each is renamed into place.
 * :func:`check_directory`, :func:`check_files` — the rules of those two, run by the command before
   any derivation or simulation, so a bad output path is refused before the work, not after it.
+
+**What dobc-sym owns.**  The marker ``.dobc-sym.json`` of a generated folder lists the files of
+its run (``files``) and the SHA-256 of every file dobc-sym wrote into the folder (``sha256``, the
+files of an earlier run beside them included).  A file counts as dobc-sym's only while its content
+still has that hash: a file the user wrote, edited since, or that a hand-made marker lists with a
+wrong or no hash is the user's, and is never replaced or deleted (a one-line OutputError names
+it).  A marker without hashes (an older dobc-sym's) owns nothing.
+
+**Inputs are never outputs.**  Every writer takes ``inputs`` (:func:`inputs`: the model file, the
+files of ``report --code DIR``, ...) and refuses, before anything is written, an output that is
+one of them: the same real path (symlinks resolved) or the same file (device and inode: a hard
+link), and for a folder replaced whole, any input inside it.
 
 Replacing the folder DIR (its real path) is a journalled swap in DIR's parent folder:
 
@@ -35,10 +48,12 @@ import re
 import shutil
 import signal
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
 
 from .errors import OutputError
+from .ownership import Ownership, ownership, refuse_inputs, sha256_of
 
 MARKER = ".dobc-sym.json"
 _STAGED_JOURNAL = ".dobc-sym.swap"    # the journal's name inside the new folder until step 2
@@ -65,13 +80,37 @@ def _real(path: Path) -> Path:
     return real
 
 
-def _check_parent(path: Path, real: Path) -> None:
+def _check_parent(path: Path, real: Path, *, create: bool = False) -> None:
+    """The folder ``real`` is written in exists and is writable; with ``create`` it may be
+    missing (and its missing ancestors) when the nearest existing one is a writable folder:
+    :func:`_make_parents` makes them when the output is written."""
     parent = real.parent
     shown = path.parent if os.path.realpath(path.parent) == str(parent) else parent
+    if create:
+        while not os.path.lexists(parent) and parent != parent.parent:
+            parent = parent.parent
+        if parent != real.parent:
+            shown = parent
     if not parent.is_dir():
-        raise OutputError(f"cannot write {path}: the folder {shown} does not exist")
+        what = "is not a folder" if os.path.lexists(parent) else "does not exist"
+        raise OutputError(f"cannot write {path}: the folder {shown} {what}")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputError(f"cannot write {path}: the folder {shown} is not writable")
+
+
+def _make_parents(target: Path, real: Path) -> None:
+    try:
+        os.makedirs(real.parent, exist_ok=True)
+    except OSError as exc:
+        raise _failed(target, exc) from None
+
+
+def _named(target) -> Path:
+    """``target`` as a Path; an empty name is refused (``Path("")`` would be the current
+    folder)."""
+    if os.fspath(target) in ("", b""):
+        raise OutputError("an output needs a name: an empty path is not the current folder")
+    return Path(target)
 
 
 def _data(content: str | bytes) -> bytes:
@@ -83,67 +122,111 @@ def _failed(path, exc: OSError) -> OutputError:
 
 
 def check_directory(target: str | os.PathLike, *, force: bool = False,
-                    backend: str | None = None) -> None:
+                    backend: str | None = None, inputs: Mapping[str, str] | None = None) -> None:
     """Raise OutputError unless the folder ``target`` can take the output of ``backend``
-    (``generate --out``): its parent exists and is writable, and it is new, empty or an earlier
-    output of the same backend, or ``force`` is given.  A replacement an earlier run left
-    half-done there is finished first (see the module's notes), so what is judged is complete."""
-    _prepare(Path(target), force, backend)
+    (``generate --out``): its nearest existing ancestor is a writable folder, and it is new,
+    empty or an earlier output of the same backend, or ``force`` is given; and nothing it would
+    replace is one of ``inputs`` (:func:`~dobc_sym.ownership.inputs`).  A replacement an earlier
+    run left half-done there is finished first (see the module's notes), so what is judged is
+    complete."""
+    _prepare(_named(target), force, backend, inputs)
 
 
 def write_directory(target: str | os.PathLike, files: Mapping[str, str | bytes], *,
-                    force: bool = False, meta: Mapping | None = None) -> Path:
-    """Write ``files`` (relative name -> content) as the folder ``target``, atomically."""
-    target = Path(target)
+                    force: bool = False, meta: Mapping | None = None,
+                    inputs: Mapping[str, str] | None = None) -> Path:
+    """Write ``files`` (relative name -> content) as the folder ``target``, atomically; with
+    ``force``, into a folder of other files, never over one that is not dobc-sym's (see the
+    module's notes) nor over one of ``inputs``."""
+    target = _named(target)
     for name in files:
         rel = Path(name)
         if rel.is_absolute() or ".." in rel.parts or len(rel.parts) != 1:
             raise OutputError(f"refusing to write {name!r} outside {target}")
         if name in (MARKER, _STAGED_JOURNAL):
             raise OutputError(f"refusing to write {name!r}: the name is dobc-sym's own")
-    real, mode = _prepare(target, force, (meta or {}).get("target"))
-    if mode == "into":  # every destination, before anything is replaced
+    plan = _prepare(target, force, (meta or {}).get("target"), inputs)
+    real = plan.real
+    if plan.mode == "into":  # every destination, before anything is replaced
         for name in (*files, MARKER):
             if (real / name).is_dir() and not (real / name).is_symlink():
                 raise OutputError(f"cannot write {target / name}: it is a folder")
-    tmp = _stage(real, target, files, meta)
+        for name in files:
+            if name in plan.own.foreign:
+                raise OutputError(f"cannot write {target / name}: a file of that name is there "
+                                  f"and {plan.own.foreign[name]}; move it away or choose "
+                                  "another folder")
+    refuse_inputs([real / name for name in files], inputs)
+    hashes = {**(plan.own.owned if plan.mode == "into" else {}),
+              **{name: sha256_of(_data(content)) for name, content in files.items()}}
+    if plan.mode == "new":
+        _make_parents(target, real)
+    tmp = _stage(real, target, files, {**(meta or {}), "sha256": hashes})
     try:
-        if mode == "new":
+        if plan.mode == "new":
             try:
                 os.rename(tmp, real)
             except BaseException:
                 shutil.rmtree(tmp, ignore_errors=True)
                 raise
         else:  # cleans up after itself, or leaves a journal for the next run
-            _swap(real, tmp, whole=mode == "replace", names=[*files, MARKER])
+            _swap(real, tmp, whole=plan.mode == "replace", names=[*files, MARKER])
     except OSError as exc:
         raise _failed(target, exc) from None
     return target
 
 
-def _prepare(target: Path, force: bool, backend: str | None) -> tuple[Path, str]:
-    """The real folder to write and how: "new", "replace" (whole) or "into" (file by file)."""
+@dataclass(frozen=True)
+class _Plan:
+    real: Path                 # the folder's real path
+    mode: str                  # "new", "replace" (whole) or "into" (file by file)
+    own: Ownership = Ownership()
+
+
+def _prepare(target: Path, force: bool, backend: str | None,
+             given: Mapping[str, str] | None) -> _Plan:
+    """How to write the folder ``target``; OutputError if it may not be."""
     real = _real(target)
-    _check_parent(target, real)
+    _check_parent(target, real, create=True)
+    if not real.parent.is_dir():
+        return _Plan(real, "new")       # its parents are made when it is written
     _recover(real, target)
     if not os.path.lexists(real):
-        return real, "new"
+        return _Plan(real, "new")
     if not real.is_dir():
         raise OutputError(f"cannot write {target}: it exists and is not a folder")
     if real.stat().st_dev != real.parent.stat().st_dev:
         raise OutputError(f"cannot write {target}: it is a mount point (outputs are written "
                           "beside the folder and renamed into it); give a folder inside it")
-    earlier = _earlier_output(real)
-    if earlier is not None and backend is not None and earlier.get("target") != backend:
-        if not force:
+    own = ownership(real, MARKER)
+    mode = _mode(target, real, own, force, backend)
+    if mode == "into" and MARKER in own.foreign:
+        raise OutputError(f"cannot write {target / MARKER}: a file of that name is there and "
+                          f"{own.foreign[MARKER]}; move it away or choose another folder")
+    # a whole replacement deletes every entry; file by file, only dobc-sym's own can be replaced
+    touched = os.listdir(real) if mode == "replace" else [*own.owned, MARKER]
+    refuse_inputs([real / name for name in touched], given)
+    return _Plan(real, mode, own)
+
+
+def _mode(target: Path, real: Path, own: Ownership, force: bool, backend: str | None) -> str:
+    """"replace" when the folder holds exactly one earlier output of ``backend`` (every file
+    dobc-sym's, unchanged), "into" with ``force`` when it holds anything else."""
+    earlier = own.marker
+    listed = set(earlier["files"]) if earlier is not None else set()
+    others = set(own.owned) - listed
+    if own.foreign or others or (earlier is not None and backend is not None
+                                 and earlier.get("target") != backend):
+        if force:
+            return "into"
+        if own.foreign:
+            raise OutputError(f"{target} holds files that dobc-sym did not write "
+                              f"({own.describe()}); use --force to write into it")
+        if earlier.get("target") != backend and backend is not None:
             raise OutputError(f"{target} holds the output of --target {earlier.get('target')}, "
                               f"not {backend}; use --force to write beside it")
-        return real, "into"
-    if earlier is None and any(real.iterdir()):
-        if not force:
-            raise OutputError(f"{target} holds files that dobc-sym did not write; "
-                              "use --force to write into it")
-        return real, "into"
+        raise OutputError(f"{target} holds other dobc-sym outputs beside the last one "
+                          f"({', '.join(sorted(others))}); use --force to write into it")
     if _holds_cwd(real):
         # Refused rather than replaced: renaming the folder the command runs in would leave the
         # user's shell in a deleted folder.  With --force the files are written into it one by
@@ -152,8 +235,8 @@ def _prepare(target: Path, force: bool, backend: str | None) -> tuple[Path, str]
             raise OutputError(f"cannot replace {target}: it is the current folder or holds it; "
                               "run from another folder, or use --force to write the files into "
                               "it one by one")
-        return real, "into"
-    return real, "replace"
+        return "into"
+    return "replace"
 
 
 def _holds_cwd(real: Path) -> bool:
@@ -286,25 +369,18 @@ def _umask() -> int:
     return mask
 
 
-def _earlier_output(target: Path) -> dict | None:
-    """The marker of an earlier dobc-sym output in ``target`` if it holds nothing else."""
-    try:
-        marker = json.loads((target / MARKER).read_text())
-        ours = set(marker["files"]) | {MARKER}
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-    present = {p.name for p in target.iterdir()}
-    return marker if present <= ours else None
-
-
-def check_files(paths: Mapping[str, str | os.PathLike | None]) -> None:
+def check_files(paths: Mapping[str, str | os.PathLike | None], *,
+                inputs: Mapping[str, str] | None = None) -> None:
     """Raise OutputError unless every output file ``{kind: path}`` (kinds of
-    :data:`FILE_KINDS`; a None path is not asked for) can be written: its name ends as its kind
-    needs, its folder exists and is writable, it is not a folder, and no two are one file."""
+    :data:`FILE_KINDS`; a None path is not asked for) can be written: its name is not empty and
+    ends as its kind needs, its folder exists and is writable, it is not a folder, no two are
+    one file and none is one of ``inputs`` (:func:`~dobc_sym.ownership.inputs`)."""
     seen: dict[str, str] = {}
     for kind, path in paths.items():
-        if not path:
+        if path is None:
             continue
+        if os.fspath(path) == "":
+            raise OutputError(f"--{kind} needs a file name, not an empty one")
         what, endings = FILE_KINDS[kind]
         if endings and not Path(path).name.lower().endswith(endings):
             raise OutputError(f"--{kind} writes {what}: give a name ending in "
@@ -313,6 +389,7 @@ def check_files(paths: Mapping[str, str | os.PathLike | None]) -> None:
         if real in seen:
             raise OutputError(f"--{seen[real]} and --{kind} must name different files")
         seen[real] = kind
+    refuse_inputs([p for p in paths.values() if p is not None], inputs)
 
 
 def _check_file(path: Path) -> Path:
@@ -323,13 +400,16 @@ def _check_file(path: Path) -> Path:
     return real
 
 
-def write_files(files: Mapping[str | os.PathLike, str | bytes]) -> None:
-    """Write several files; none is touched unless all could be written to temporary files.
+def write_files(files: Mapping[str | os.PathLike, str | bytes], *,
+                inputs: Mapping[str, str] | None = None) -> None:
+    """Write several files; none is touched unless all could be written to temporary files,
+    nor when one of them is one of ``inputs`` (:func:`~dobc_sym.ownership.inputs`).
     A symlink is written through (the file it points to is replaced, the link kept)."""
+    refuse_inputs(list(files), inputs)
     staged: list[tuple[str, Path]] = []
     try:
         for path, content in files.items():
-            real = _check_file(Path(path))
+            real = _check_file(_named(path))
             fd, tmp = tempfile.mkstemp(prefix=f".{real.name}.tmp-", dir=real.parent)
             staged.append((tmp, real))
             os.chmod(tmp, 0o666 & ~_umask())

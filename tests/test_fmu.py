@@ -177,7 +177,7 @@ def test_cli_writes_the_fmu(tmp_path, capsys):
     out = tmp_path / "gen"
     assert main(["generate", str(DUFFING), "--target", "fmu", "--out", str(out),
                  "--source-only", "--discretization", "euler"]) == 0
-    assert capsys.readouterr().out == f"wrote 1 files to {out}: duffing.fmu\n"
+    assert capsys.readouterr().out == f"wrote 1 file to {out}: duffing.fmu\n"
     with zipfile.ZipFile(out / "duffing.fmu") as zf:
         assert b"discretization: euler" in zf.read("sources/duffing_dobc.c")
         assert not any(n.startswith("binaries/") for n in zf.namelist())

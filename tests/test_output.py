@@ -58,8 +58,13 @@ def test_failure_midway_leaves_the_target_untouched(tmp_path):
 
 
 def test_unwritable_and_missing_parents(tmp_path):
-    with pytest.raises(ModelError, match="does not exist"):
-        write_directory(tmp_path / "no" / "such", {"a": "x"})
+    # missing parents of a folder are made (#20 item 15), but not through a file
+    write_directory(tmp_path / "no" / "such", {"a": "x"})
+    assert (tmp_path / "no" / "such" / "a").read_text() == "x"
+    (tmp_path / "file").write_text("keep")
+    with pytest.raises(ModelError, match="the folder .*file is not a folder"):
+        write_directory(tmp_path / "file" / "sub" / "gen", {"a": "x"})
+    assert (tmp_path / "file").read_text() == "keep"
     with pytest.raises(ModelError, match="refusing"):
         write_directory(tmp_path / "gen", {"../evil": "x"})
     ro = tmp_path / "ro"
@@ -164,12 +169,11 @@ def test_kill_at_any_step_of_a_replacement_leaves_old_or_new(tmp_path, step, don
 @pytest.mark.parametrize("step", ["staged", "journal", "replaced a.c", "replaced README.md"])
 def test_kill_while_writing_into_a_foreign_folder(tmp_path, step):
     out = tmp_path / "mine"
-    out.mkdir()
+    write_directory(out, {"README.md": "old readme"})   # dobc-sym's: it may be replaced
     (out / "notes.txt").write_text("keep me")
-    (out / "README.md").write_text("theirs")
     _crash_at(step, out, force=True)
     check_directory(out, force=True)
-    expect = {"notes.txt": "keep me", "README.md": "theirs"} if step == "staged" else {
+    expect = {"notes.txt": "keep me", "README.md": "old readme"} if step == "staged" else {
         "notes.txt": "keep me", "a.c": "new a", "README.md": "new readme"}
     assert _contents(out) == expect
     assert [p.name for p in tmp_path.iterdir()] == ["mine"]
@@ -288,8 +292,9 @@ def test_generate_checks_the_folder_before_the_work(duffing_path, tmp_path, caps
                      *more])
         return code, capsys.readouterr().err
 
-    code, err = run(tmp_path / "no" / "gen")
-    assert code == 2 and "does not exist" in err
+    (tmp_path / "plain").write_text("1")
+    code, err = run(tmp_path / "plain" / "gen")
+    assert code == 2 and "is not a folder" in err
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "keep").write_text("1")
@@ -310,3 +315,160 @@ def test_a_symlinked_output_file_is_written_through(tmp_path):
     link.symlink_to(real)
     write_files({link: "new"})
     assert link.is_symlink() and real.read_text() == "new"
+
+
+# --- no output is an input of the command (#20 item 6) ---------------------------------------
+
+def _model_copy(tmp_path, name="m.toml"):
+    model = tmp_path / name
+    model.write_bytes((ROOT / "examples" / "duffing.toml").read_bytes())
+    return model, model.read_bytes()
+
+
+@pytest.mark.parametrize("flag, name", [("--json", "m.toml"), ("--csv", "m.toml"),
+                                        ("--plot", "m.png")])
+@pytest.mark.parametrize("how", ["same path", "symlink", "hard link", "./ spelling"])
+def test_simulate_never_writes_over_its_model(tmp_path, capsys, no_work, flag, name, how):
+    model, before = _model_copy(tmp_path, name)
+    out = {"same path": model, "./ spelling": tmp_path / "." / name,
+           "symlink": tmp_path / f"link-{name}", "hard link": tmp_path / f"hard-{name}"}[how]
+    if how == "symlink":
+        out.symlink_to(model)
+    elif how == "hard link":
+        os.link(model, out)
+    assert main(["simulate", str(model), flag, str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is the model file" in err and str(model) in err
+    assert model.read_bytes() == before
+
+
+def test_write_files_refuses_an_input_even_when_checked_late(tmp_path):
+    model, before = _model_copy(tmp_path)
+    other = tmp_path / "other.json"
+    with pytest.raises(OutputError, match="is the model file"):
+        write_files({other: "x", model: "y"}, inputs={str(model): "the model file"})
+    assert model.read_bytes() == before and not other.exists()     # nothing written
+
+
+def test_generate_never_replaces_its_model(tmp_path):
+    out = tmp_path / "gen"
+    write_directory(out, {"a.c": "int a;\n"})
+    for link in ("hard", "sym"):
+        model = tmp_path / f"{link}.toml"     # the model is the same file as one to replace
+        os.link(out / "a.c", model) if link == "hard" else model.symlink_to(out / "a.c")
+        given = {str(model): "the model file"}
+        with pytest.raises(OutputError, match="is the model file"):
+            check_directory(out, inputs=given)
+        for force in (False, True):
+            with pytest.raises(OutputError, match="is the model file"):
+                write_directory(out, {"a.c": "new"}, force=force, inputs=given)
+        assert (out / "a.c").read_text() == "int a;\n"
+        model.unlink()
+
+
+def test_report_never_writes_over_its_model_or_the_listed_code(tmp_path, capsys):
+    model, before = _model_copy(tmp_path, "duffing.md")
+    assert main(["report", str(model), "-o", str(model), "--no-simulation"]) == 2
+    assert "is the model file" in capsys.readouterr().err and model.read_bytes() == before
+    code = tmp_path / "gen"
+    assert main(["generate", str(model), "--target", "c", "--out", str(code)]) == 0
+    listed = {p.name: p.read_bytes() for p in code.iterdir()}
+    assert main(["report", str(model), "-o", str(code / "README.md"), "--code", str(code),
+                 "--no-simulation"]) == 2
+    err = capsys.readouterr().err
+    assert f"is a file of --code {code}" in err and err.count("\n") == 1
+    assert {p.name: p.read_bytes() for p in code.iterdir()} == listed
+
+
+def test_save_design_never_writes_over_its_model(tmp_path):
+    import dobc_sym
+    model, before = _model_copy(tmp_path)
+    design = dobc_sym.derive(dobc_sym.load_model(model))
+    with pytest.raises(OutputError, match="is the model file"):
+        design.save(model)
+    assert model.read_bytes() == before
+
+
+# --- only files dobc-sym wrote are replaced (#20 item 3) -------------------------------------
+
+def test_force_never_overwrites_a_users_file_of_a_generated_name(duffing_path, tmp_path, capsys):
+    out = tmp_path / "proj"
+    out.mkdir()
+    (out / "README.md").write_text("my own notes")
+    assert main(["generate", str(duffing_path), "--target", "c", "--out", str(out),
+                 "--force"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "README.md" in err and "dobc-sym did not write it" in err
+    assert [p.name for p in out.iterdir()] == ["README.md"]        # nothing written
+    assert (out / "README.md").read_text() == "my own notes"
+
+
+def test_a_generated_file_edited_by_the_user_is_theirs(duffing_path, tmp_path, capsys):
+    out = tmp_path / "gen"
+    assert main(["generate", str(duffing_path), "--target", "c", "--out", str(out)]) == 0
+    (out / "duffing_dobc.c").write_text("/* my fix */\n")
+    for more in ([], ["--force"]):
+        assert main(["generate", str(duffing_path), "--target", "c", "--out", str(out),
+                     *more]) == 2
+        err = capsys.readouterr().err
+        assert "duffing_dobc.c" in err and "changed since dobc-sym wrote it" in err
+        assert (out / "duffing_dobc.c").read_text() == "/* my fix */\n"
+
+
+@pytest.mark.parametrize("marker", [
+    {"written_by": "dobc-sym", "files": ["README.md"], "target": "c"},     # an older marker
+    {"written_by": "dobc-sym", "files": ["README.md"], "target": "c",
+     "sha256": {"README.md": "0" * 64}},                                  # a wrong hash
+])
+def test_a_marker_does_not_make_a_users_file_dobc_syms(tmp_path, marker):
+    out = tmp_path / "gen"
+    out.mkdir()
+    (out / "README.md").write_text("mine")
+    (out / MARKER).write_text(json.dumps(marker))
+    with pytest.raises(OutputError, match="did not write.*README.md"):
+        write_directory(out, {"README.md": "generated"}, meta={"target": "c"})   # not whole
+    with pytest.raises(OutputError, match="cannot write .*README.md"):
+        write_directory(out, {"README.md": "generated"}, force=True, meta={"target": "c"})
+    assert (out / "README.md").read_text() == "mine"
+    assert json.loads((out / MARKER).read_text()) == marker
+
+
+def test_a_users_file_named_like_the_marker_is_kept(tmp_path):
+    out = tmp_path / "gen"
+    out.mkdir()
+    (out / MARKER).write_text("my settings")
+    with pytest.raises(OutputError, match="not a marker of dobc-sym's"):
+        write_directory(out, {"a.c": "x"}, force=True)
+    assert [p.name for p in out.iterdir()] == [MARKER]
+
+
+def test_the_marker_records_what_dobc_sym_owns(tmp_path):
+    out = tmp_path / "gen"
+    write_directory(out, {"a.c": "int a;\n"}, meta={"target": "c"})
+    marker = json.loads((out / MARKER).read_text())
+    # the SHA-256 of "int a;\n", by `printf 'int a;\n' | sha256sum`
+    assert marker["sha256"] == {
+        "a.c": "386593f1475dc210d45a5f3d4b6bb11c065fc6fe2e08ebdd00ab4cf3a0848744"}
+    write_directory(out, {"b.casadi": "ca"}, force=True, meta={"target": "casadi"})
+    marker = json.loads((out / MARKER).read_text())
+    assert marker["files"] == ["b.casadi"] and sorted(marker["sha256"]) == ["a.c", "b.casadi"]
+    # the other target's file stays dobc-sym's: regenerating it beside is allowed
+    write_directory(out, {"a.c": "int a2;\n"}, force=True, meta={"target": "c"})
+    assert _contents(out) == {"a.c": "int a2;\n", "b.casadi": "ca"}
+
+
+# --- small things of outputs (#20 items 15, 17) ----------------------------------------------
+
+def test_generate_makes_missing_parent_folders(duffing_path, tmp_path, capsys):
+    out = tmp_path / "gen" / "deep" / "x"
+    assert main(["generate", str(duffing_path), "--target", "casadi-c", "--out", str(out)]) == 0
+    assert (out / MARKER).exists()
+
+
+def test_an_empty_output_name_is_refused(duffing_path, tmp_path, capsys, monkeypatch, no_work):
+    monkeypatch.chdir(tmp_path)
+    assert main(["generate", str(duffing_path), "--target", "c", "--out", ""]) == 2
+    assert "empty" in capsys.readouterr().err
+    assert main(["simulate", str(duffing_path), "--json", ""]) == 2
+    assert "empty" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

@@ -257,3 +257,60 @@ def test_notebook_display(duffing):
     assert sp.latex(sp.Matrix(s.f)) in s._repr_latex_()
     big = dobc_sym.derive(chain_system(10))
     assert len(big._repr_html_()) < 20_000 and "operations" in big._repr_latex_()
+
+
+# --- the listed code is the design's; small things (#20 items 4, 7, 15) -----------------------
+
+def test_code_of_another_model_is_refused(tmp_path, capsys):
+    code = tmp_path / "gen"
+    assert main(["generate", str(EXAMPLES / "maglev.toml"), "--target", "c", "--out",
+                 str(code)]) == 0
+    capsys.readouterr()
+    out = tmp_path / "r.md"
+    assert main(["report", str(EXAMPLES / "duffing.toml"), "-o", str(out), "--code", str(code),
+                 "--no-simulation"]) == 2
+    err = capsys.readouterr().err
+    maglev = hashlib.sha256((EXAMPLES / "maglev.toml").read_bytes()).hexdigest()
+    duffing = hashlib.sha256((EXAMPLES / "duffing.toml").read_bytes()).hexdigest()
+    assert err.count("\n") == 1 and "maglev.toml" in err and "duffing.toml" in err
+    assert maglev in err and duffing in err
+    assert not out.exists()
+    design = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "duffing.toml"))
+    with pytest.raises(OutputError, match="generated from the model maglev.toml"):
+        dobc_sym.report(design, "md", code=code)
+
+
+def test_code_of_an_edited_model_is_refused(tmp_path, capsys):
+    model = tmp_path / "duffing.toml"
+    model.write_bytes((EXAMPLES / "duffing.toml").read_bytes())
+    code = tmp_path / "gen"
+    assert main(["generate", str(model), "--target", "c", "--out", str(code)]) == 0
+    model.write_text(model.read_text().replace("c = 5", "c = 6"))   # same name, other content
+    assert main(["report", str(model), "-o", str(tmp_path / "r.md"), "--code", str(code),
+                 "--no-simulation"]) == 2
+    assert "was generated from the model duffing.toml" in capsys.readouterr().err
+
+
+def test_a_folder_dobc_sym_did_not_generate_is_not_listed(tmp_path, capsys):
+    code = tmp_path / "mine"
+    code.mkdir()
+    (code / "a.c").write_text("x")
+    assert main(["report", str(EXAMPLES / "duffing.toml"), "-o", str(tmp_path / "r.md"),
+                 "--code", str(code), "--no-simulation"]) == 2
+    assert "not a folder dobc-sym generated" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]
+
+
+def test_report_to_a_file_returns_its_path(tmp_path, duffing):
+    path = tmp_path / "x.md"
+    assert dobc_sym.report(duffing, path, simulation=False) == path and path.exists()
+
+
+@pytest.mark.parametrize("epoch", ["99999999999999999", "-99999999999999999"])
+def test_a_huge_source_date_epoch_is_a_one_line_error(tmp_path, capsys, monkeypatch, epoch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", epoch)
+    assert main(["report", str(EXAMPLES / "duffing.toml"), "-o", str(tmp_path / "r.md"),
+                 "--no-simulation"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "SOURCE_DATE_EPOCH" in err
+    assert list(tmp_path.iterdir()) == []

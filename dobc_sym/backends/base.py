@@ -17,6 +17,7 @@ from typing import Any, Mapping
 from ..errors import CodegenError
 from ..model.vector import refuse_vector
 from ..output import write_directory
+from ..ownership import inputs
 from ..provenance import provenance
 
 
@@ -64,7 +65,8 @@ def generate(design, target: str, out=None, *, force: bool = False,
              **options) -> dict[str, bytes]:
     """The files of ``target`` ("c", "casadi", "casadi-c", "fmu") for ``design`` as {name: bytes};
     with ``out`` (a folder), also written there atomically, as ``dobc-sym generate --out`` does
-    (an earlier dobc-sym output is replaced whole; a folder with other files needs ``force``).
+    (an earlier dobc-sym output is replaced whole; a folder with other files needs ``force``,
+    and no file dobc-sym did not write nor the model file is ever replaced).
     ``options`` are the target's (``discretization=`` for "c" and "fmu", ``source_only=`` for
     "fmu")."""
     files = backend(target).files(design, **options)
@@ -74,7 +76,7 @@ def generate(design, target: str, out=None, *, force: bool = False,
         origin = provenance(design.system)
         meta = {"model": origin.file or design.name, "model_sha256": origin.sha256,
                 "target": target, "version": __version__}
-        write_directory(out, files, force=force, meta=meta)
+        write_directory(out, files, force=force, meta=meta, inputs=inputs(design.system))
     return files
 
 

@@ -44,6 +44,7 @@ from ..model.parse import parse_expression
 from ..model.system import ControlAffineSystem
 from ..model.toml import load_model
 from ..output import write_files
+from ..ownership import inputs
 from ..symbolic.graph import fold
 from .control import Controller, InputDegree, Matching
 from .derivation import Derivation
@@ -207,8 +208,9 @@ def to_cache(design: Derivation) -> str:
 
 
 def save_design(design: Derivation, path: str | os.PathLike) -> None:
-    """Write the cache of ``design`` to ``path`` (atomically: all or nothing)."""
-    write_files({os.fspath(path): to_cache(design)})
+    """Write the cache of ``design`` to ``path`` (atomically: all or nothing; never over the
+    model file the design was derived from)."""
+    write_files({os.fspath(path): to_cache(design)}, inputs=inputs(design.system))
 
 
 # --------------------------------------------------------------------------- reading

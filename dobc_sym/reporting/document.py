@@ -63,7 +63,11 @@ def _date() -> str:
         t = int(epoch) if epoch is not None else time.time()
     except ValueError:
         raise OutputError(f"SOURCE_DATE_EPOCH must be an integer, not {epoch!r}") from None
-    return time.strftime("%Y-%m-%d", time.gmtime(t))
+    try:
+        return time.strftime("%Y-%m-%d", time.gmtime(t))
+    except (OverflowError, OSError, ValueError):   # past what the C library's dates hold
+        raise OutputError(f"SOURCE_DATE_EPOCH {epoch} is not a date this system can print "
+                          "(seconds since 1970, within the year 9999)") from None
 
 
 def code_listing(folder) -> tuple:

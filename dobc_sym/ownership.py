@@ -1,0 +1,164 @@
+"""Which files an output may replace: the files dobc-sym wrote into a generated folder (its
+marker ``.dobc-sym.json`` records each one's SHA-256) and never a file a command reads.
+
+:mod:`dobc_sym.output` asks two questions here before it writes anything:
+
+* :func:`ownership` — which files of a folder are dobc-sym's: listed in the marker's ``sha256``
+  with their content unchanged.  Anything else (a user's file, a generated file the user edited,
+  a file a hand-made or older marker lists without a matching hash) is the user's.  Trusting the
+  marker's list alone would let an edited or forged marker make dobc-sym delete or overwrite
+  files it never wrote; checking the content makes the marker a claim that is verified.
+* :func:`refuse_inputs` — is an output one of the command's inputs (:func:`inputs`): the same
+  real path or the same file (device and inode, so a hard link is caught too).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import stat
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping
+
+from .errors import OutputError
+
+
+def sha256_of(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _file_sha256(path: Path) -> str | None:
+    """The SHA-256 of the regular file ``path`` (not followed if a symlink); None otherwise."""
+    try:
+        if not stat.S_ISREG(os.lstat(path).st_mode):
+            return None
+        digest = hashlib.sha256()
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                digest.update(block)
+        return digest.hexdigest()
+    except OSError:
+        return None
+
+
+@dataclass(frozen=True)
+class Ownership:
+    """What a folder holds, as dobc-sym judges it."""
+
+    marker: dict | None = None                         # its marker, when it is dobc-sym's
+    owned: dict = field(default_factory=dict)          # name -> SHA-256: dobc-sym's, unchanged
+    foreign: dict = field(default_factory=dict)        # name -> why it is not dobc-sym's
+
+    def describe(self, limit: int = 3) -> str:
+        """``a.c (changed since dobc-sym wrote it), notes.txt, …`` for an error message."""
+        names = sorted(self.foreign)
+        shown = [n if self.foreign[n] == _NOT_WRITTEN else f"{n} ({self.foreign[n]})"
+                 for n in names[:limit]]
+        return ", ".join(shown) + (f" and {len(names) - limit} more" if len(names) > limit
+                                   else "")
+
+
+_NOT_WRITTEN = "dobc-sym did not write it"
+_CHANGED = "changed since dobc-sym wrote it"
+_NO_HASH = "its marker records no SHA-256 for it, as an older dobc-sym's did"
+
+
+def read_marker(path: Path) -> dict | None:
+    """The marker at ``path`` if it is one of dobc-sym's (``written_by`` and a list of
+    ``files``, plain names), else None."""
+    try:
+        marker = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not (isinstance(marker, dict) and marker.get("written_by") == "dobc-sym"
+            and isinstance(marker.get("files"), list)
+            and all(isinstance(n, str) and _plain(n) for n in marker["files"])):
+        return None
+    hashes = marker.get("sha256")
+    if hashes is not None and not (isinstance(hashes, dict) and all(
+            isinstance(k, str) and _plain(k) and isinstance(v, str) for k, v in hashes.items())):
+        return None
+    return marker
+
+
+def _plain(name: str) -> bool:
+    return bool(name) and name not in (".", "..") and "/" not in name and "\0" not in name
+
+
+def ownership(real: Path, marker_name: str) -> Ownership:
+    """Which entries of the folder ``real`` are dobc-sym's (:class:`Ownership`); the marker
+    itself is foreign when it is not a marker of dobc-sym's."""
+    try:
+        present = sorted(os.listdir(real))
+    except OSError:
+        return Ownership()
+    marker = read_marker(real / marker_name) if marker_name in present else None
+    hashes = (marker or {}).get("sha256") or {}
+    owned, foreign = {}, {}
+    for name in present:
+        if name == marker_name:
+            if marker is None:
+                foreign[name] = "it is not a marker of dobc-sym's"
+            continue
+        digest = _file_sha256(real / name) if name in hashes else None
+        if digest is not None and digest == hashes[name]:
+            owned[name] = digest
+        elif name in hashes:
+            foreign[name] = _CHANGED
+        elif marker is not None and "sha256" not in marker and name in marker["files"]:
+            foreign[name] = _NO_HASH
+        else:
+            foreign[name] = _NOT_WRITTEN
+    return Ownership(marker, owned, foreign)
+
+
+# --------------------------------------------------------------------------- inputs
+
+def inputs(model=None, code=None) -> dict[str, str]:
+    """The files a command reads, {path: what it is}, for the writers' ``inputs``: the model
+    file ``model`` (a path, or a ControlAffineSystem: its ``source``, if it has one) and the
+    files of the generated folder ``code`` (``report --code DIR``)."""
+    out: dict[str, str] = {}
+    source = getattr(model, "source", model)
+    if source:
+        out[os.fspath(source)] = "the model file"
+    if code is not None and os.path.isdir(code):
+        for entry in sorted(os.listdir(code)):
+            if os.path.isfile(os.path.join(code, entry)):
+                out[os.path.join(os.fspath(code), entry)] = f"a file of --code {code}"
+    return out
+
+
+def _identities(path) -> set:
+    """How a path is recognised as a file: its real path, and its (device, inode) if it
+    exists (a hard link has another path but the same inode)."""
+    ids: set = {os.path.realpath(path)}
+    try:
+        st = os.stat(path)
+    except OSError:
+        return ids
+    if stat.S_ISREG(st.st_mode):
+        ids.add((st.st_dev, st.st_ino))
+    return ids
+
+
+def refuse_inputs(outputs: Iterable, given: Mapping[str, str] | None) -> None:
+    """Raise OutputError when one of ``outputs`` (paths about to be written or replaced) is
+    one of the inputs ``given`` ({path: what it is}, see :func:`inputs`), by real path or by
+    same file."""
+    if not given:
+        return
+    known = {}
+    for path, what in given.items():
+        for ident in _identities(path):
+            known.setdefault(ident, (path, what))
+    for out in outputs:
+        for ident in _identities(out):
+            if ident in known:
+                path, what = known[ident]
+                raise OutputError(f"cannot write {out}: it is {what} {path}, which this command "
+                                  "reads; name another output")
+
+
+__all__ = ["Ownership", "inputs", "ownership", "read_marker", "refuse_inputs", "sha256_of"]
