@@ -90,6 +90,11 @@ def _usable() -> bool:
     return hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
 
 
+#: the longest the interval timer is set for at once (the C library's time_t and timeval
+#: hold no more): a budget beyond it (1e308 s, inf: no limit in practice) re-arms it on expiry
+MAX_TIMER = 1e8
+
+
 def _arm() -> None:
     limits = getattr(_state, "limits", [])
     if not limits:
@@ -98,7 +103,7 @@ def _arm() -> None:
     left = min(d for d, _ in limits) - time.monotonic()
     # after the first expiry the timer repeats: an alarm raised where Python discards
     # exceptions (a garbage-collector callback) is raised again 50 ms later
-    signal.setitimer(signal.ITIMER_REAL, max(left, 1e-3), 0.05)
+    signal.setitimer(signal.ITIMER_REAL, min(max(left, 1e-3), MAX_TIMER), 0.05)
 
 
 def _ring(signum, frame):
@@ -109,6 +114,7 @@ def _ring(signum, frame):
     expired = [tok for d, tok in limits if d <= now]
     if expired:
         raise _Alarm(expired[0], _stage.get())   # the outermost expired limit ends all inside it
+    _arm()                                       # a deadline beyond MAX_TIMER: wait on
 
 
 @contextmanager

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import textwrap
 import warnings
@@ -261,6 +262,8 @@ def _simulate(args) -> int:
             raise ModelError(f"--x0 must be comma-separated numbers, not {args.x0!r}") from None
         if len(x0) != len(system.states):
             raise ModelError(f"--x0 has {len(x0)} values, expected {len(system.states)}")
+        if not all(math.isfinite(v) for v in x0):
+            raise ModelError(f"--x0 must be finite numbers, not {args.x0!r}")
         over["x0"] = x0
     if over:
         scenario = replace(scenario, **over)
@@ -309,6 +312,10 @@ def _limits(args, scenario) -> dict:
         if args.monte_carlo < 1:
             raise ModelError("--monte-carlo needs a positive number of runs")
         sim.check_runs(args.monte_carlo, out["max_runs"])
+        sim.check_seed(args.seed, "--seed")
+    elif args.vary:
+        raise ModelError("--vary spreads the parameters of --monte-carlo runs: give "
+                         "--monte-carlo N too")
     return out
 
 

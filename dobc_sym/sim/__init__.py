@@ -12,6 +12,7 @@ import importlib
 #: (scenario, cheap) does not load numpy and CasADi (the simulators)
 _WHERE = {
     "DEFAULT_MAX_RUNS": "batch", "BatchResult": "batch", "check_runs": "batch",
+    "check_seed": "batch",
     "parameter_samples": "batch",
     "simulate_batch": "batch", "SimulationResult": "continuous", "simulate": "continuous",
     "DivergenceWarning": "measure", "DomainWarning": "measure", "SimulationWarning": "measure",

@@ -14,7 +14,7 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import ModelError
-from .continuous import _Model, _param_vectors, nominal_peaks
+from .continuous import _Model, _param_vectors, check_output_step, nominal_peaks, plant_vector
 from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, STATS, DivergenceWarning,
                       check_factor, diverged, divergence_scale, envelope_index)
 from .scenario import DEFAULT_MAX_SAMPLES, Scenario, check_size, scenario_for
@@ -88,6 +88,7 @@ def parameter_samples(design, runs: int, spread: Mapping[str, float], seed: int 
     """``runs`` plant-parameter vectors, each named parameter uniform within ±spread (relative);
     more than ``max_runs`` is refused before anything is allocated."""
     check_runs(runs, max_runs)
+    check_seed(seed)
     names = [s.name for s in design.system.parameters]
     for k, v in spread.items():
         if k not in names:
@@ -120,6 +121,13 @@ def _quiet_native():
         os.dup2(saved[1], 2)
         for fd in saved:
             os.close(fd)
+
+
+def check_seed(seed, what: str = "the seed") -> int:
+    """A Monte-Carlo seed: a non-negative integer (what numpy's generators take)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ModelError(f"{what} must be a non-negative integer, not {seed!r}")
+    return int(seed)
 
 
 def check_runs(runs, max_runs: int) -> int:
@@ -156,16 +164,21 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
                    threads: int = 2, progress: bool | None = None,
                    settle_time: float | None = None, max_runs: int = DEFAULT_MAX_RUNS,
                    max_samples: int = DEFAULT_MAX_SAMPLES,
-                   divergence_factor: float = DEFAULT_DIVERGENCE_FACTOR) -> BatchResult:
+                   divergence_factor: float = DEFAULT_DIVERGENCE_FACTOR,
+                   **overrides) -> BatchResult:
     """Many runs at once: one per row of ``params_samples`` (plant parameters; the observer and
     controller keep the design's values), with and without the observer, in threaded CasADi
-    maps, each reduced to its measures (:mod:`.measure`) there.  ``progress`` shows a bar on
+    maps, each reduced to its measures (:mod:`.measure`) there.  A row is every plant
+    parameter in the model's order, or a mapping {name: value} of those that differ.  The
+    scenario and its keyword ``overrides`` (t_final, x0, dt, references, disturbance, rtol,
+    atol) are :func:`~dobc_sym.sim.continuous.simulate`'s.  ``progress`` shows a bar on
     stderr (default: when stderr is a terminal).  Runs that diverge are counted and listed, and
     a :class:`~dobc_sym.sim.measure.DivergenceWarning` says how many."""
-    samples = np.atleast_2d(np.asarray(params_samples, dtype=float))
+    samples = _rows(design, params_samples)
     check_runs(samples.shape[0], max_runs)
-    scenario = scenario_for(design, scenario)
+    scenario = scenario_for(design, scenario, overrides)
     check_size(scenario, max_samples)
+    check_output_step(design, scenario)
     factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
     _, p_ctrl = _param_vectors(design, None)
@@ -176,7 +189,7 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
         progress = sys.stderr.isatty()
     settle, est_settle = model.settle_times(p_ctrl, settle_time)
     nominal = np.concatenate([p_ctrl[:n_par], p_ctrl])
-    scale = divergence_scale(nominal_peaks(model, nominal))
+    scale = divergence_scale(nominal_peaks(model, nominal), design)
     x0 = model.initial_state(nominal)          # z0 = -p(x0) at the design's parameters
     runs = samples.shape[0]
     chunk = max(1, min(runs, 50))
@@ -197,6 +210,21 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
         sys.stderr.write("\n")
     return _result(design, samples, parts, scale, factor, settle,
                    est_settle > scenario.t_final, model.grid)
+
+
+def _rows(design, params_samples) -> np.ndarray:
+    """The plant-parameter samples as a runs × parameters array: rows of numbers (one row
+    alone is one run), or mappings {name: value} as
+    :func:`~dobc_sym.sim.continuous.plant_vector` takes them."""
+    if isinstance(params_samples, Mapping):
+        params_samples = [params_samples]
+    try:
+        rows = list(np.atleast_2d(np.asarray(params_samples, dtype=float)))
+    except (TypeError, ValueError):       # mappings, or not numbers: row by row
+        rows = list(params_samples)
+    if not rows or np.size(rows[0]) == 0:
+        raise ModelError("the number of runs must be a positive integer, not 0")
+    return np.vstack([plant_vector(design, r) for r in rows])
 
 
 def _result(design, samples, parts, scale, factor, settle, unsettled, grid) -> BatchResult:

@@ -339,14 +339,51 @@ class _Model:
         return rate
 
 
-def _param_vectors(design, plant: Sequence[float] | None):
+def _param_vectors(design, plant: Sequence[float] | Mapping[str, float] | None):
     """(the plant's parameters: ``plant`` or the model's, the design's whole vector)."""
     nominal = np.array(design.default_params(), dtype=float)
     n_par = len(design.system.parameters)
-    p_plant = nominal[:n_par] if plant is None else np.asarray(plant, dtype=float)
-    if p_plant.shape != nominal[:n_par].shape:
-        raise ModelError(f"plant parameters: expected {n_par} values, got {p_plant.size}")
-    return p_plant, nominal
+    return (nominal[:n_par] if plant is None else plant_vector(design, plant)), nominal
+
+
+def plant_vector(design, plant: Sequence[float] | Mapping[str, float]) -> np.ndarray:
+    """The plant's parameter vector (the model's [parameters] order) from ``plant``: a
+    sequence of every value, or a mapping {name: value} of those that differ from the model's
+    (the others keep theirs).  Each value a finite number."""
+    names = [s.name for s in design.system.parameters]
+    if isinstance(plant, Mapping):
+        unknown = [k for k in plant if k not in names]
+        if unknown:
+            raise ModelError(f"plant parameters: {unknown[0]!r} is not a parameter of the model "
+                             f"(its parameters: {', '.join(names) or 'none'})")
+        given = dict(zip(names, design.default_params()[:len(names)]))
+        given.update(plant)
+        plant = [given[k] for k in names]
+    try:
+        out = np.asarray(plant, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError("plant parameters must be numbers: a sequence in the model's "
+                         "[parameters] order or a mapping {name: value}") from None
+    if out.shape != (len(names),):
+        raise ModelError(f"plant parameters: expected {len(names)} values, got {out.size}")
+    if not np.isfinite(out).all():
+        raise ModelError("plant parameters must be finite numbers")
+    return out
+
+
+def check_output_step(design, scenario: Scenario) -> None:
+    """Refuse an output step that undersamples the run.  Every measure of a run (the peak
+    errors, the peak |w − ŵ| against the bound (7), divergence) is taken at the output samples,
+    so ``dt`` must be at most the estimate's settling time 5/(|p0|·n0) (5/λ0 for a vector
+    model): at least one sample falls while the estimate settles, and a coarser grid cannot
+    step over the whole transient (at dt = 100 s a 30 s run has two samples, and a peak error of
+    1e-11 would be reported where the true one is 0.008)."""
+    settle = 5.0 / certified_rate(design)
+    if not scenario.dt <= settle:
+        rate = "λ0" if signals(design).vector else "(|p0| n0)"
+        raise ModelError(f"the output step dt = {scenario.dt:g} undersamples the run: its "
+                         f"measures are taken at the samples, and the estimate settles in "
+                         f"5/{rate} = {settle:.4g}; give dt <= {settle:.4g}")
 
 
 def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
@@ -393,17 +430,21 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
 
     ``scenario`` defaults to the model's [simulation] table; keyword ``overrides`` (t_final,
     x0, dt, references, disturbance, rtol, atol) replace single fields, in the forms that table
-    takes.  ``plant_params`` (the model's [parameters] order) perturbs the true plant while the
-    design keeps its values.  ``settle_time`` (default: when the disturbance first changes)
+    takes; an output step dt above the estimate's time constant is refused
+    (:func:`check_output_step`).  ``plant_params`` (every value in the model's [parameters]
+    order, or a mapping {name: value}) perturbs the true plant while the design keeps its
+    values.  ``settle_time`` (default: when the disturbance first changes)
     starts the after-settling error measures; a grid above ``max_samples`` is refused before
     anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
     its nominal peak) or leaves the [domain] box is returned with a
-    :class:`~dobc_sym.sim.measure.DivergenceWarning` or ``DomainWarning``.
+    :class:`~dobc_sym.sim.measure.DivergenceWarning` or ``DomainWarning``
+    (:func:`~dobc_sym.sim.measure.divergence_scale` says what the peak is judged against).
     """
     scenario = scenario_for(design, scenario, overrides)
     if scenario.t_final <= 0:
         raise ModelError(f"t_final must be positive, not {scenario.t_final}")
     check_size(scenario, max_samples)
+    check_output_step(design, scenario)
     factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
     p_plant, p_ctrl = _param_vectors(design, plant_params)
@@ -416,7 +457,8 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     n_par = model.n_par
     nominal = np.array_equal(p_plant, p_ctrl[:n_par])
     scale = divergence_scale(np.array(list(peaks.values())) if nominal else
-                             nominal_peaks(model, np.concatenate([p_ctrl[:n_par], p_ctrl])))
+                             nominal_peaks(model, np.concatenate([p_ctrl[:n_par], p_ctrl])),
+                             design)
     per_run = {}
     for tag in runs:
         div, left = warn_run(design, LABELS[tag], stats[tag], peaks[tag], scale, factor)

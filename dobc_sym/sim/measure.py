@@ -14,8 +14,10 @@ import numpy as np
 from ..errors import ModelError
 
 # a run diverged when its integration failed, a value is not finite, or some |x_i| grew beyond
-# this many times the largest |x_i| of the nominal runs (with and without the observer)
+# this many times its scale (:func:`divergence_scale`: its nominal peak, or a floor)
 DEFAULT_DIVERGENCE_FACTOR = 100.0
+RELATIVE_FLOOR = 0.01          # a state without a [domain] is judged against at least this
+                               # fraction of the largest nominal peak (:func:`divergence_scale`)
 ENVELOPE_POINTS = 301          # samples of the error kept per run for the envelope (figure)
 BOUND_TOLERANCE = 1e-6         # relative: the integration error allowed on the bound (7)
 
@@ -123,12 +125,27 @@ def reduce_fn(model, settle_time: float, estimation_settle_time: float) -> ca.Fu
                        [ca.vertcat(*stats), env, ca.vertcat(*peaks)])
 
 
-def divergence_scale(peaks: np.ndarray) -> np.ndarray:
-    """Per state, the largest |x_i| of the nominal runs (``peaks``: runs × states); a state
-    that stays at 0 there takes the largest of the others (1 if all stay at 0)."""
+def divergence_scale(peaks: np.ndarray, design=None) -> np.ndarray:
+    """Per state, the size its |x_i| is judged against (a run diverged above ``factor`` times
+    it): the larger of its nominal peak (``peaks``: the nominal runs × states) and a floor from
+    the state's own scale — the extent max(|lower|, |upper|) of its [domain] interval, or, for a
+    state without one, :data:`RELATIVE_FLOOR` times the largest nominal peak of all states (1 if
+    every state stays at 0), so that with the default factor 100 no state is said to diverge
+    while it stays within the largest nominal peak.
+
+    The floor keeps the test meaningful at any scale: a state that barely moves in the nominal
+    run (the joint rates of an arm held at rest, peaks of 1e-9 rad/s) would otherwise make every
+    perturbed run "diverge" at a fraction of a rad/s."""
     scale = np.max(np.atleast_2d(peaks), axis=0)
     top = float(scale.max()) if scale.size and np.isfinite(scale).all() else 0.0
-    return np.where(scale > 0, scale, top if top > 0 else 1.0)
+    floor = np.full(scale.shape, RELATIVE_FLOOR * top if top > 0 else 1.0)
+    system = getattr(design, "system", None)
+    domain = getattr(system, "domain", None) or {}
+    for i, x in enumerate(getattr(system, "states", ())):
+        extent = max(abs(float(b)) for b in domain[x]) if x in domain else 0.0
+        if np.isfinite(extent) and extent > 0:
+            floor[i] = extent
+    return np.where(np.isfinite(scale), np.maximum(scale, floor), floor)
 
 
 def diverged(stats: np.ndarray, peaks: np.ndarray, scale: np.ndarray, factor: float
@@ -155,7 +172,8 @@ def warn_run(design, label: str, stats: np.ndarray, peaks: np.ndarray, scale: np
     if div:
         i = int(np.nanargmax(np.where(np.isfinite(peaks), peaks / scale, np.inf)))
         warnings.warn(f"the closed loop {label} diverged: |{names[i]}| reached {peaks[i]:.3g}, "
-                      f"more than {factor:g} times its nominal peak {scale[i]:.3g}",
+                      f"more than {factor:g} times its scale {scale[i]:.3g} (its nominal peak, or "
+                      "its floor: see divergence_scale)",
                       DivergenceWarning, stacklevel=stacklevel)
     if not design.system.domain:
         return div, None
