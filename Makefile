@@ -2,19 +2,24 @@
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.installed
+
+# What each target installs: the demo needs only the figure's matplotlib; the tests need
+# every optional part (python-control, fmpy, matplotlib) and pytest with hypothesis.
+EXTRAS_demo := plot
+EXTRAS_test := test,plot,control
 
 .PHONY: demo test bench clean tools
+.PRECIOUS: $(VENV)/.installed-%
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 
-$(STAMP): pyproject.toml $(VENV)/bin/python
+$(VENV)/.installed-%: pyproject.toml $(VENV)/bin/python
 	$(PY) -m pip install --quiet --upgrade pip setuptools wheel
-	$(PY) -m pip install --quiet ".[test,plot,control]"
-	touch $(STAMP)
+	$(PY) -m pip install --quiet ".[$(EXTRAS_$*)]"
+	touch $@
 
-demo: $(STAMP)
+demo: $(VENV)/.installed-demo
 	$(PY) -m dobc_sym derive examples/duffing.toml
 	mkdir -p out
 	$(PY) -m dobc_sym simulate examples/duffing.toml --plot out/duffing.png --json out/duffing.json
@@ -42,15 +47,15 @@ tools:
 	done
 
 # The README's screenshot: the Duffing report as headless chromium shows it
-docs/report.png: $(STAMP) tools templates/report/report.html.j2 templates/report/report.css
+docs/report.png: $(VENV)/.installed-demo tools templates/report/report.html.j2 templates/report/report.css
 	mkdir -p out
 	SOURCE_DATE_EPOCH=1700000000 $(PY) -m dobc_sym report examples/duffing.toml -o out/duffing-report.html
 	$(PY) tests/chromium.py out/duffing-report.html docs/report.png 900 1400
 
-test: $(STAMP) tools
+test: $(VENV)/.installed-test tools
 	$(PY) -m pytest -q
 
-bench: $(STAMP)
+bench: $(VENV)/.installed-test
 	$(PY) bench/derive_scaling.py
 	$(PY) bench/certify.py
 	$(PY) bench/casadi_backend.py

@@ -53,8 +53,8 @@ def _control():
     try:
         import control
     except ImportError:
-        raise ModelError("python-control is not installed: pip install 'dobc-sym[control]'") \
-            from None
+        raise ImportError("to_control needs python-control, which is not installed: "
+                          "pip install 'dobc-sym[control]'") from None
     return control
 
 

@@ -226,6 +226,16 @@ def test_default_discretization_is_lowpass():
     assert default == cgen.DEFAULT_DISCRETIZATION == "lowpass"
 
 
+
+@pytest.mark.parametrize("target", ["c", "fmu"])
+def test_an_unknown_discretization_is_a_codegen_error(duffing, target):
+    """#20 item 15: the README says an unknown option of generate is a CodegenError."""
+    from dobc_sym.errors import CodegenError
+    with pytest.raises(CodegenError, match="unknown discretization 'tustin'"):
+        dobc_sym.generate(duffing, target, discretization="tustin", **(
+            {"source_only": True} if target == "fmu" else {}))
+
+
 @needs_gcc
 @pytest.mark.parametrize("discretization", cgen.DISCRETIZATIONS)
 def test_duffing_closed_loop_matches_python(duffing, tmp_path, discretization):
@@ -345,7 +355,8 @@ def test_euler_and_rk4_structure(duffing):
 
 
 def test_unknown_discretization(duffing):
-    with pytest.raises(ModelError, match="discretization"):
+    from dobc_sym.errors import CodegenError   # the README's contract (#20 item 15)
+    with pytest.raises(CodegenError, match="discretization"):
         cgen.generate_files(duffing, "trapezoid")
 
 

@@ -215,7 +215,8 @@ def test_cli_bad_options(tmp_path, capsys, args, message):
 
 def test_cli_unwritable_folder_and_bad_name(tmp_path, capsys):
     (tmp_path / "file").write_text("x")
-    for out in (tmp_path / "no" / "gen", tmp_path / "file" / "gen"):
+    # missing parent folders are made (#20 item 15), but not through a file
+    for out in (tmp_path / "file" / "sub" / "gen", tmp_path / "file" / "gen"):
         assert main(["generate", str(DUFFING), "--target", "fmu", "--out", str(out)]) == 2
         err = capsys.readouterr().err
         assert err.startswith("error: ") and "cannot write" in err and err.count("\n") == 1

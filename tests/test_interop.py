@@ -122,3 +122,15 @@ def test_observer_start_defaults_to_the_simulation_x0():
     assert b.closed_loop.input_labels == ["F", "yd"]
     with pytest.raises(dobc_sym.ModelError, match="x0 has 2 values, expected 3"):
         dobc_sym.to_control(design, x0=[0.0, 0.0])
+
+
+def test_without_python_control_to_control_raises_import_error(monkeypatch):
+    """#20 item 15: a missing optional package is an ImportError, not bad input."""
+    import sys
+
+    from dobc_sym.errors import ModelError
+    design = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "duffing.toml"))
+    monkeypatch.setitem(sys.modules, "control", None)      # `import control` now fails
+    with pytest.raises(ImportError, match=r"pip install 'dobc-sym\[control\]'") as info:
+        dobc_sym.to_control(design)
+    assert not isinstance(info.value, ModelError) and "\n" not in str(info.value)

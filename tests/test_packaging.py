@@ -56,3 +56,33 @@ def test_public_names_are_not_shadowed_by_submodules():
         value = getattr(dobc_sym, name)
         assert not isinstance(value, type(dobc_sym)), f"dobc_sym.{name} is a module"
     assert callable(dobc_sym.simulate) and callable(dobc_sym.simulate_sampled)
+
+
+def test_the_license_is_an_spdx_string_setuptools_takes_without_a_warning():
+    """#20 item 15: `project.license` as a TOML table is deprecated (setuptools warns)."""
+    import tomllib
+    import warnings
+
+    from setuptools.config.pyprojecttoml import apply_configuration
+    from setuptools.dist import Distribution
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert meta["project"]["license"] == "MIT"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        apply_configuration(Distribution(), ROOT / "pyproject.toml")
+
+
+def test_make_demo_installs_only_what_it_needs():
+    """#20 item 15: the demo needs matplotlib (its figure), not the test extras."""
+    import shutil
+
+    import pytest
+    if shutil.which("make") is None:
+        pytest.skip("make is not installed")
+
+    def installs(target):
+        out = subprocess.run(["make", "-n", "-B", target], cwd=ROOT, capture_output=True,
+                             text=True, check=True).stdout
+        return [line for line in out.splitlines() if "pip install" in line and '".[' in line]
+    assert installs("demo") == ['.venv/bin/python -m pip install --quiet ".[plot]"']
+    assert installs("test") == ['.venv/bin/python -m pip install --quiet ".[test,plot,control]"']

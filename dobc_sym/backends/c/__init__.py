@@ -84,7 +84,7 @@ def generate_files(design, discretization: str = DEFAULT_DISCRETIZATION, *,
     ``NAME_EDT`` for a bad dt, or the warning bits ``NAME_WDOMAIN`` (x outside [domain]) and
     ``NAME_WSTEP`` (euler/rk4 past the stability limit).  Deterministic: the same design and
     options give byte-identical files.  Nothing is written here.  An unknown discretization is
-    a ModelError without a field (the caller says where the name came from).
+    a CodegenError without a field (the caller says where the name came from).
     """
     if config is None:
         config = CConfig(discretization=discretization)

@@ -4,6 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ...design import discrete
+from ...errors import CodegenError, ModelError
 
 
 @dataclass(frozen=True)
@@ -25,5 +26,9 @@ class CConfig:
 
     @property
     def method(self) -> discrete.Discretization:
-        """The registry entry of the discretization (a ModelError if it is unknown)."""
-        return discrete.discretization(self.discretization)
+        """The registry entry of the discretization: an unknown one is an option the C
+        backends cannot take, a CodegenError (as every unknown option of ``generate`` is)."""
+        try:
+            return discrete.discretization(self.discretization)
+        except ModelError as exc:
+            raise CodegenError(exc.message) from None
