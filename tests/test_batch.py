@@ -223,3 +223,44 @@ def test_after_settling_the_configurations_differ():
     assert spread["settle_time"] == 1.0
     assert obs["peak_error"]["max"] == base["peak_error"]["min"] == 0.5
     assert obs["peak_error_after_settle"]["max"] * 10 < base["peak_error_after_settle"]["min"]
+
+
+# --- the divergence scale, simulate's overrides, parameters by name (#20 items 15, 16) ----------
+
+def test_divergence_scale_has_a_floor_by_hand():
+    from dobc_sym.sim.measure import divergence_scale
+    # no design (no domain): a state that barely moves is judged against 1 % of the largest
+    # nominal peak, 0.01 * 0.5 = 0.005; the others against their own peak
+    peaks = np.array([[0.5, 1e-9, 0.2], [0.4, 2e-9, 0.3]])
+    assert divergence_scale(peaks).tolist() == [0.5, 0.005, 0.3]
+    assert divergence_scale(np.zeros((2, 2))).tolist() == [1.0, 1.0]
+
+
+def test_a_short_monte_carlo_of_the_arm_does_not_call_every_run_diverged():
+    from conftest import EXAMPLES
+    from dobc_sym.sim.measure import divergence_scale
+    arm = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "arm2_computed_torque.toml"))
+    # held at rest the joint rates' nominal peaks are ~0: their scale is the domain's 5 rad/s,
+    # the angles' the domain's 3.2 rad (above their peaks 0.5 and 0.3)
+    assert divergence_scale(np.array([[0.5, 0.3, 1e-12, 1e-12]]), arm).tolist() == [
+        3.2, 3.2, 5.0, 5.0]
+    samples = parameter_samples(arm, 4, {"a": 0.2, "ga": 0.2}, seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DivergenceWarning)
+        batch = simulate_batch(arm, samples, progress=False, t_final=0.5)
+    # every run stayed inside the [domain] box: none can have diverged
+    for tag in ("dobc", "baseline"):
+        assert not batch.left_domain[tag].any() and not batch.diverged[tag].any()
+    assert batch.envelope["dobc"]["t"][-1] == 0.5          # the override reached the runs
+
+
+def test_plant_parameters_by_name(motor):
+    by_name = simulate(motor, plant_params={"R": 0.8}, t_final=2.0)
+    by_order = simulate(motor, plant_params=[0.8, *NOMINAL[1:]], t_final=2.0)
+    assert np.array_equal(by_name.without_observer.x, by_order.without_observer.x)
+    rows = simulate_batch(motor, [{"R": 0.8}, {}], progress=False, t_final=2.0)
+    assert rows.plant_params.tolist() == [[0.8, *NOMINAL[1:]], NOMINAL]
+    with pytest.raises(dobc_sym.ModelError, match="'Rx' is not a parameter of the model"):
+        simulate(motor, plant_params={"Rx": 0.8})
+    with pytest.raises(dobc_sym.ModelError, match="plant parameters must be numbers"):
+        simulate(motor, plant_params={"R": "big"})

@@ -98,3 +98,10 @@ def test_generate_from_python_matches_the_command(duffing_path, tmp_path):
         dobc_sym.generate(design, "fmi")
     with pytest.raises(CodegenError, match="takes no options, not 'discretization'"):
         dobc_sym.generate(design, "casadi", discretization="euler")
+
+
+@pytest.mark.parametrize("budget", ["inf", "1e308", "1e12"])
+def test_a_huge_time_budget_is_no_limit_in_practice(duffing_path, capsys, budget):
+    """#20 item 7: --time-budget inf or 1e308 raised OverflowError from the interval timer."""
+    assert main(["derive", str(duffing_path), "--time-budget", budget]) == 0
+    assert "relative degree rho (w to h)      : 2" in capsys.readouterr().out

@@ -209,3 +209,46 @@ def test_cli_bad_input_exit_2_and_no_files(write_model, tmp_path, capsys, edit, 
     assert err.startswith("error: ") and words in err and err.count("\n") == 1
     assert not csv.exists() and not js.exists()
     assert list(tmp_path.iterdir()) == [path]          # no temporary files left behind
+
+
+# --- outputs that cannot be trusted are refused (#20 items 16, 17) ---------------------------
+
+@pytest.mark.parametrize("dt", [100.0, 1e300, 1.01])
+def test_an_output_step_that_undersamples_the_run_is_refused(duffing, dt):
+    # p0 n0 = 5 (p0 = 5, n = 1/m = 1): the estimate settles in 5/(p0 n0) = 1 s; at dt = 100 the
+    # 30 s run had 2 samples and a peak |h − yd| of 1e-11 where the true one is 0.008
+    with pytest.raises(dobc_sym.ModelError, match=r"undersamples the run.*give dt <= 1\b"):
+        simulate(duffing, dt=dt)
+
+
+def test_an_output_step_at_the_settling_time_still_sees_the_peak(duffing):
+    # dt = 1 s (= 5/(p0 n0), the largest step taken) is not refused, and on this slow ramp it
+    # still sees the peak |h − yd| with the observer that a 1000 times finer grid sees
+    coarse = simulate(duffing, dt=1.0).summary()["peak_error_with_observer"]
+    fine = simulate(duffing, dt=0.001).summary()["peak_error_with_observer"]
+    assert coarse == pytest.approx(fine, rel=1e-6)
+
+
+@pytest.mark.parametrize("x0", ["nan,0", "0,inf", "-inf,1"])
+def test_cli_non_finite_x0_is_named(duffing_path, capsys, x0):
+    assert main(["simulate", str(duffing_path), f"--x0={x0}"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--x0 must be finite numbers" in err
+
+
+def test_cli_vary_without_monte_carlo_and_a_negative_seed_are_errors(duffing_path, capsys):
+    assert main(["simulate", str(duffing_path), "--vary", "m=0.1"]) == 2
+    assert "give --monte-carlo N too" in capsys.readouterr().err
+    assert main(["simulate", str(duffing_path), "--monte-carlo", "2", "--seed", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--seed must be a non-negative integer, not -1" in err
+    with pytest.raises(dobc_sym.ModelError, match="the seed must be a non-negative integer"):
+        parameter_samples(dobc_sym.derive(dobc_sym.load_model(duffing_path)), 2, {}, seed=-1)
+
+
+@pytest.mark.parametrize("dt", ["inf", "1e300", "100"])
+def test_cli_an_undersampling_dt_is_refused(duffing_path, capsys, dt):
+    # (dt= inf in the API is refused as not finite; the command's --dt inf reaches this check)
+    assert main(["simulate", str(duffing_path), "--dt", dt]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "undersamples the run" in err
