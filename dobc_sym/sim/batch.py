@@ -219,10 +219,10 @@ def _rows(design, params_samples) -> np.ndarray:
     if isinstance(params_samples, Mapping):
         params_samples = [params_samples]
     try:
-        rows = list(np.atleast_2d(np.asarray(params_samples, dtype=float)))
+        return np.atleast_2d(np.asarray(params_samples, dtype=float))   # numbers: as they are
     except (TypeError, ValueError):       # mappings, or not numbers: row by row
         rows = list(params_samples)
-    if not rows or np.size(rows[0]) == 0:
+    if not rows:
         raise ModelError("the number of runs must be a positive integer, not 0")
     return np.vstack([plant_vector(design, r) for r in rows])
 
