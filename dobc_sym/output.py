@@ -343,6 +343,7 @@ def _recover(real: Path, target: Path) -> None:
             try:
                 info = json.loads(journal.read_text())
                 info = {"new": str(info["new"]), "old": info["old"], "files": info["files"]}
+                _check_journal(real, info)
             except (ValueError, KeyError, TypeError):
                 raise OutputError(f"cannot write {target}: {journal} is not a journal of "
                                   "dobc-sym's; remove it") from None
@@ -354,6 +355,22 @@ def _recover(real: Path, target: Path) -> None:
     except OSError as exc:
         raise OutputError(f"cannot write {target}: finishing what an earlier run left beside it "
                           f"failed: {exc.strerror or exc}") from None
+
+
+def _check_journal(real: Path, info: dict) -> None:
+    """ValueError unless ``info`` names what a swap of :func:`_swap` for ``real`` names: its
+    staged and old folders beside it, and plain file names (an edited journal must not move
+    files from or into anywhere else)."""
+    stem = re.escape(f".{real.name}.")
+    if not re.fullmatch(stem + r"tmp-[a-z0-9_]+", info["new"]):
+        raise ValueError("new")
+    if info["old"] is not None and not (isinstance(info["old"], str) and re.fullmatch(
+            stem + r"old-[a-z0-9_]+", info["old"])):
+        raise ValueError("old")
+    if not isinstance(info["files"], list) or not all(
+            isinstance(n, str) and n and "/" not in n and n not in (".", "..")
+            for n in info["files"]):
+        raise ValueError("files")
 
 
 def _remove(path: Path) -> None:

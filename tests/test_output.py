@@ -472,3 +472,16 @@ def test_an_empty_output_name_is_refused(duffing_path, tmp_path, capsys, monkeyp
     assert main(["simulate", str(duffing_path), "--json", ""]) == 2
     assert "empty" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_edited_journal_moves_nothing(tmp_path):
+    out = tmp_path / "gen"
+    write_directory(out, {"a.c": "int a;\n"})
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "elsewhere" / "a.c").write_text("from elsewhere")
+    (tmp_path / ".gen.dobc-swap").write_text(json.dumps(
+        {"new": "elsewhere", "old": None, "files": ["a.c"]}))
+    with pytest.raises(OutputError, match="is not a journal of dobc-sym's"):
+        check_directory(out)
+    assert (out / "a.c").read_text() == "int a;\n"
+    assert (tmp_path / "elsewhere" / "a.c").read_text() == "from elsewhere"
