@@ -21,10 +21,11 @@ still has that hash: a file the user wrote, edited since, or that a hand-made ma
 wrong or no hash is the user's, and is never replaced or deleted (a one-line OutputError names
 it).  A marker without hashes (an older dobc-sym's) owns nothing.
 
-**Inputs are never outputs.**  Every writer takes ``inputs`` (:func:`inputs`: the model file, the
-files of ``report --code DIR``, ...) and refuses, before anything is written, an output that is
-one of them: the same real path (symlinks resolved) or the same file (device and inode: a hard
-link), and for a folder replaced whole, any input inside it.
+**Inputs are never outputs.**  Every writer takes ``inputs`` ({path: what it is}, made by
+:func:`dobc_sym.ownership.inputs`: the model file, the files of ``report --code DIR``, ...) and
+refuses, before anything is written, an output that is one of them: the same real path
+(symlinks resolved) or the same file (device and inode: a hard link), and for a folder replaced
+whole, any input inside it.  (:mod:`dobc_sym.ownership` holds both checks.)
 
 Replacing the folder DIR (its real path) is a journalled swap in DIR's parent folder:
 
