@@ -255,10 +255,11 @@ def test_a_short_monte_carlo_of_the_arm_does_not_call_every_run_diverged():
 
 
 def test_plant_parameters_by_name(motor):
-    by_name = simulate(motor, plant_params={"R": 0.8}, t_final=2.0)
-    by_order = simulate(motor, plant_params=[0.8, *NOMINAL[1:]], t_final=2.0)
+    with pytest.warns(DivergenceWarning):        # R = 0.8: the baseline loses stability
+        by_name = simulate(motor, plant_params={"R": 0.8}, t_final=2.0)
+        by_order = simulate(motor, plant_params=[0.8, *NOMINAL[1:]], t_final=2.0)
+        rows = simulate_batch(motor, [{"R": 0.8}, {}], progress=False, t_final=2.0)
     assert np.array_equal(by_name.without_observer.x, by_order.without_observer.x)
-    rows = simulate_batch(motor, [{"R": 0.8}, {}], progress=False, t_final=2.0)
     assert rows.plant_params.tolist() == [[0.8, *NOMINAL[1:]], NOMINAL]
     with pytest.raises(dobc_sym.ModelError, match="'Rx' is not a parameter of the model"):
         simulate(motor, plant_params={"Rx": 0.8})
