@@ -176,7 +176,7 @@ def test_cli_writes_the_fmu(tmp_path, capsys):
     out = tmp_path / "gen"
     assert main(["generate", str(DUFFING), "--target", "fmu", "--out", str(out),
                  "--source-only", "--discretization", "euler"]) == 0
-    assert capsys.readouterr().out == f"wrote 1 files to {out}: duffing.fmu\n"
+    assert capsys.readouterr().out == f"wrote 1 file to {out}: duffing.fmu\n"
     with zipfile.ZipFile(out / "duffing.fmu") as zf:
         assert b"discretization: euler" in zf.read("sources/duffing_dobc.c")
         assert not any(n.startswith("binaries/") for n in zf.namelist())
@@ -214,7 +214,8 @@ def test_cli_bad_options(tmp_path, capsys, args, message):
 
 def test_cli_unwritable_folder_and_bad_name(tmp_path, capsys):
     (tmp_path / "file").write_text("x")
-    for out in (tmp_path / "no" / "gen", tmp_path / "file" / "gen"):
+    # missing parent folders are made (#20 item 15), but not through a file
+    for out in (tmp_path / "file" / "sub" / "gen", tmp_path / "file" / "gen"):
         assert main(["generate", str(DUFFING), "--target", "fmu", "--out", str(out)]) == 2
         err = capsys.readouterr().err
         assert err.startswith("error: ") and "cannot write" in err and err.count("\n") == 1

@@ -52,6 +52,7 @@ from ..model.system import ControlAffineSystem
 from ..model.toml import load_model
 from ..output import write_files
 from ..budget import limited
+from ..ownership import inputs
 from ..symbolic.graph import MAX_NODES as GRAPH_MAX_NODES, fold
 from .control import Controller, InputDegree, Matching
 from .derivation import Derivation
@@ -221,8 +222,9 @@ def to_cache(design: Derivation) -> str:
 
 
 def save_design(design: Derivation, path: str | os.PathLike) -> None:
-    """Write the cache of ``design`` to ``path`` (atomically: all or nothing)."""
-    write_files({os.fspath(path): to_cache(design)})
+    """Write the cache of ``design`` to ``path`` (atomically: all or nothing; never over the
+    model file the design was derived from)."""
+    write_files({os.fspath(path): to_cache(design)}, inputs=inputs(design.system))
 
 
 # --------------------------------------------------------------------------- reading
