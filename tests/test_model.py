@@ -56,7 +56,9 @@ def test_duffing_example_has_the_papers_values(duffing_path):
     (('f = ["x2", "-a*x1"]', 'f = ["x2"]'), "dynamics.f", "expected 2"),
     (('f = ["x2", "-a*x1"]', 'f = "x2"'), "dynamics.f", "list"),
     (('f = ["x2", "-a*x1"]', 'f = ["x2", "-b*x1"]'), "dynamics.f[1]", "unknown name 'b'"),
-    (('f = ["x2", "-a*x1"]', 'f = ["x2", "-a*x1 + u"]'), "dynamics.f[1]", "unknown name 'u'"),
+    # the input is declared: named as such, not as unknown (issue 20 item 17)
+    (('f = ["x2", "-a*x1"]', 'f = ["x2", "-a*x1 + u"]'), "dynamics.f[1]",
+     "'u' is the model's input, which this field may not use"),
     (('g2 = ["0", "1"]', 'g2 = ["0", "0"]'), "dynamics.g2", "does not enter"),
     (('h = "x1"', 'h = "x1.real"'), "dynamics.h", "Attribute"),
     (('h = "x1"', ''), "dynamics.h", "missing"),
@@ -184,18 +186,15 @@ def test_a_parameter_beyond_a_double_is_refused(write_model):
         dobc_sym.load_model(write_model(BASE.replace("a = 2.0", f"a = {2**1024 - 1}")))
 
 
-def test_json_is_valid_when_a_derived_number_overflows(write_model, capsys):
-    import json
-
+def test_a_derived_number_beyond_a_double_is_refused_at_derive(write_model, capsys):
+    # was: derive printed null for a number beyond a double and warned, generate then failed;
+    # now derive refuses it with exit 2 and nothing on stdout: wd/(p0 n0) = 1e10/1e-300
+    # (issue 20 item 7: tests/test_numbers.py has the other fields)
     from dobc_sym.cli import main
-    path = write_model(BASE.replace("p0 = 3.0", "p0 = 3e-320\ndisturbance_rate = 1.0"))
-    assert main(["derive", str(path), "--json"]) == 0
-    text = capsys.readouterr().out
-    data = json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in the JSON"))
-    assert data["max_euler_step"] is None and data["estimation_error_bound"] is None
-    # 2/(p0 n_max) = 2/3e-320 and wd/(p0 n0) = 1/3e-320, said in the warnings
-    assert "max_euler_step = 6.67E+319 is beyond the range of a double" in data["warnings"][0]
-    assert "estimation_error_bound = 3.33E+319" in data["warnings"][1]
+    path = write_model(BASE.replace("p0 = 3.0", "p0 = 1e-300\ndisturbance_rate = 1e10"))
+    assert main(["derive", str(path), "--json"]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "estimation_error_bound = 1.000e+310" in err
 
 
 @pytest.mark.parametrize("value", ["0.0", "-0.0", "0"])
@@ -347,7 +346,8 @@ def test_definitions_stand_for_their_expressions(write_model):
      r"definitions.damping: uses the definition 'damping' before it is defined"),
     (('damping = "c*x2"', 'm = "c*x2"'), r"definitions.m: the definition 'm' shadows"),
     (('damping = "c*x2"', 'sin = "c*x2"'), r"definitions.sin: definition 'sin' is the name of a function"),
-    (('damping = "c*x2"', 'damping = "c*x2 + u"'), r"definitions.damping: unknown name 'u'"),
+    (('damping = "c*x2"', 'damping = "c*x2 + u"'),
+     r"definitions.damping: 'u' is the model's input, which this field may not use"),
 ])
 def test_broken_definitions_are_named(write_model, change, words):
     with pytest.raises(ModelError, match=words):
