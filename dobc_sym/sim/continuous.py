@@ -25,7 +25,7 @@ from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, 
                       reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
-from .vectors import certified_rate, tracked, vector_columns, vector_summary
+from .vectors import certified_rate, own_names, tracked, vector_columns, vector_summary
 
 
 @dataclass(frozen=True)
@@ -108,15 +108,17 @@ class SimulationResult:
         if signals(self.design).vector:
             return vector_columns(self)
         names = [s.name for s in self.design.system.states]
+        # dobc-sym's own columns, each with _ appended while a state takes its name
+        z, w_hat, u, error = own_names(set(names), ("z", "w_hat", "u", "error"))
         cols: dict[str, np.ndarray] = {"t": self.with_observer.t, "w": self.with_observer.w}
         for tag, run in (("dobc", self.with_observer), ("baseline", self.without_observer)):
             for i, nm in enumerate(names):
                 cols[f"{nm}_{tag}"] = run.x[:, i]
-            cols[f"z_{tag}"] = run.z
-            cols[f"w_hat_{tag}"] = run.w_hat
-            cols[f"u_{tag}"] = run.u
-            cols[f"error_{tag}"] = run.error
-        return _named_columns(self, cols)
+            cols[f"{z}_{tag}"] = run.z
+            cols[f"{w_hat}_{tag}"] = run.w_hat
+            cols[f"{u}_{tag}"] = run.u
+            cols[f"{error}_{tag}"] = run.error
+        return _named_columns(self, cols, w_hat, u)
 
     def to_csv(self) -> bytes:
         """The CSV as bytes, built a block of rows at a time (no list of every row's text)."""
@@ -129,20 +131,22 @@ class SimulationResult:
         return bytes(out)
 
 
-def _named_columns(result, cols: dict) -> dict:
+def _named_columns(result, cols: dict, w_hat: str = "w_hat", u_col: str = "u") -> dict:
     """A scalar run's columns with, after today's (``w``, ``w_hat_<run>``, ``u_<run>``), the
     same signals under the model's names where those differ: the disturbance ``F``, its
     estimate ``F_hat_<run>`` (the FMU's and the vector CSV's form) and the input ``<u>_<run>``.
-    A header a column already has (a state named ``F_hat``) is not repeated."""
+    A header a column already has (a state named ``F_hat``) is not repeated.  ``w_hat`` and
+    ``u_col`` are the estimate's and the input's columns as :func:`.vectors.own_names` spelled
+    them (``w_hat_`` beside a state named w_hat)."""
     system = result.design.system
     w, u = system.disturbance.name, system.input.name
     hat = signals(result.design).named_estimates()[0]
     extra = {} if w == "w" else {w: cols["w"]}
     for tag in ("dobc", "baseline"):
         if w != "w":
-            extra[f"{hat}_{tag}"] = cols[f"w_hat_{tag}"]
+            extra[f"{hat}_{tag}"] = cols[f"{w_hat}_{tag}"]
         if u != "u":
-            extra[f"{u}_{tag}"] = cols[f"u_{tag}"]
+            extra[f"{u}_{tag}"] = cols[f"{u_col}_{tag}"]
     return {**cols, **{k: v for k, v in extra.items() if k not in cols}}
 
 

@@ -93,7 +93,7 @@ def _macro(v, vector: bool) -> str:
     kind are distinct)."""
     if not vector and (v.role == "input" or v.role == "estimate" and v.name == W_HAT):
         return "U" if v.role == "input" else "W_HAT"
-    name = v.name[:-len(HAT)] if v.role == "estimate" else v.name
+    name = v.name[:-len(HAT)] if v.role == "estimate" and v.name.endswith(HAT) else v.name
     return f"{PREFIX[v.role]}_{name}"
 
 

@@ -22,6 +22,7 @@ import re
 from dataclasses import dataclass
 
 from ...errors import CodegenError
+from ...symbolic.internal import design_spellings, model_names, spelling
 
 #: the FMU's own outputs besides the control input, and what they say
 W_HAT = "w_hat"
@@ -67,13 +68,21 @@ def _number(value) -> str:
 def estimate_names(system) -> list[str]:
     """The FMU's names of the disturbance estimates: ``w_hat`` for a scalar model (the paper's
     name, whatever the disturbance is called), ``NAME_hat`` for each disturbance of a vector
-    model (d1_hat, d2_hat, ...), in the order of the C's ``w_hat`` array."""
+    model (d1_hat, d2_hat, ...), in the order of the C's ``w_hat`` array; each with ``_``
+    appended while it is a model's name (a state named w_hat leaves the estimate ``w_hat_``)."""
     if not getattr(system, "is_vector", False):
         named = f"{system.disturbance.name}{HAT}"
         taken = {s.name for s in (*system.states, *system.parameters, *system.references,
                                   system.input)}
-        return [W_HAT] if named == W_HAT or named in taken else [W_HAT, named]
-    return [f"{w.name}{HAT}" for w in system.disturbances]
+        names = [W_HAT] if named == W_HAT or named in taken else [W_HAT, named]
+    else:
+        names = [f"{w.name}{HAT}" for w in system.disturbances]
+    taken = set(model_names(system))
+    out = []
+    for n in names:
+        out.append(spelling(n, taken))
+        taken.add(out[-1])
+    return out
 
 
 def _signals(design, add) -> None:
@@ -139,10 +148,11 @@ def variables(design, header: str) -> list[Variable]:
         raise CodegenError(f"the C header has {len(fields)} parameters, the design "
                            f"{len(params)}")
     n_file = len(system.parameters)
+    spelled = design_spellings(design)     # the gain p0 is p0_ in a model with a parameter p0
     for index, ((sym, value), field_) in enumerate(zip(params, fields)):
         text = (f"model parameter {sym.name}" if index < n_file else
                 _gain_text(design, index))
-        add(sym.name, "Real", "parameter", "tunable", text, initial="exact",
+        add(spelled.get(sym, sym.name), "Real", "parameter", "tunable", text, initial="exact",
             start=_number(value), field=field_, role="parameter")
     add(FLAGS[0], "Integer", "output", "discrete",
         f"return value of the last sample: 0, or the warning bits 1 (domain) and 2 (step); "
