@@ -20,6 +20,13 @@ signals named as python-control names them: the inputs and disturbances after th
 ``w_hat[0]`` ... (ŵ_k estimates the k-th disturbance) and the observer's states ``zeta[0]`` ...;
 ``control.interconnect`` also matches a base name (``outlist=["w_hat"]``) to all of them.
 
+**The model's names for the estimates.**  A python-control signal has one name, and the
+estimates keep theirs (``w_hat``, ``w_hat[k]``: the base-name match above needs them);
+:attr:`ControlBlocks.estimate_signals` maps the names the CSV and the FMU give them, each
+disturbance's name + ``_hat`` (``d1_hat``, or ``F_hat`` for a scalar disturbance ``F``), to the
+signal (``{"d1_hat": "w_hat[0]", "d2_hat": "w_hat[1]"}``), e.g.
+``closed_loop.output_labels.index(blocks.estimate_signals["d1_hat"])``.
+
 **Initial state.**  python-control starts every state at 0 unless told otherwise (``X0``
 defaults to 0, and a short ``X0`` is padded with zeros).  The observer's state is therefore not
 z of eq. (3) but ζ = z + p(x0), shifted by the plant's start ``x0`` given to :func:`to_control`
@@ -46,6 +53,7 @@ import numpy as np
 from .codegen.casadi import Translator, plant_rhs, to_casadi
 from .design.signals import signals
 from .errors import ModelError
+from .symbolic.internal import design_spellings, model_names, spelling
 
 
 def _control():
@@ -53,8 +61,8 @@ def _control():
     try:
         import control
     except ImportError:
-        raise ModelError("python-control is not installed: pip install 'dobc-sym[control]'") \
-            from None
+        raise ImportError("to_control needs python-control, which is not installed: "
+                          "pip install 'dobc-sym[control]'") from None
     return control
 
 
@@ -67,9 +75,12 @@ class ControlBlocks(Mapping):
     ``control.interconnect(list(blocks.values()), ...)`` still work.
     """
 
-    def __init__(self, plant, observer, controller, closed_loop, *, x0, p_at):
+    def __init__(self, plant, observer, controller, closed_loop, *, x0, p_at,
+                 estimate_signals=None):
         self.plant, self.observer = plant, observer
         self.controller, self.closed_loop = controller, closed_loop
+        #: each disturbance's name + "_hat" (the CSV's and the FMU's) -> the estimate's signal
+        self.estimate_signals = dict(estimate_signals or {})
         self.x0 = x0                # the plant start at which ζ = 0 means ŵ(0) = 0
         self._p_at = p_at           # p(x) at python-control's run-time params
 
@@ -107,12 +118,6 @@ class ControlBlocks(Mapping):
         return f"ControlBlocks({', '.join(self)}, closed_loop={self.closed_loop is not None})"
 
 
-def _free_name(base: str, taken: set) -> str:
-    while base in taken:
-        base += "_"
-    return base
-
-
 def to_control(design, params=None, x0: Sequence[float] | None = None) -> ControlBlocks:
     """The design as python-control systems: see the module docstring for the signals, the
     observer's initial state and the parameters.
@@ -130,7 +135,8 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
     p = np.asarray(design.default_params() if params is None else params, dtype=float)
     if p.size != len(design.param_symbols):
         raise ModelError(f"params: expected {len(design.param_symbols)} values, got {p.size}")
-    defaults = {s.name: float(v) for s, v in zip(design.param_symbols, p)}
+    spelled = design_spellings(design)    # p0 is p0_ in a model with a parameter p0
+    defaults = {spelled.get(s, s.name): float(v) for s, v in zip(design.param_symbols, p)}
     states = [s.name for s in sys_.states]
     x0 = _start(sys_, x0)
 
@@ -160,21 +166,22 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
         loop = ct.interconnect([plant, observer, controller], name="closed_loop",
                                inplist=inputs, inputs=inputs, outlist=outputs, outputs=outputs,
                                params=dict(defaults))
-    return ControlBlocks(plant, observer, controller, loop, x0=x0, p_at=p_at)
+    return ControlBlocks(plant, observer, controller, loop, x0=x0, p_at=p_at,
+                         estimate_signals=dict(zip(sig.named_estimates(), names["w_hat"])))
 
 
 def _names(design, sig) -> dict[str, list[str]]:
-    """The signal names: u and w after the model's inputs and disturbances; y = h(x) (``y``,
-    or ``y_`` ... when a model name is y), the estimate ``w_hat`` and the observer's state
-    ``zeta``, each with python-control's ``[k]`` suffixes for a vector model."""
-    sys_ = design.system
-    y = _free_name("y", {s.name for s in (*sys_.states, *sys_.parameters, *sig.inputs,
-                                          *sig.disturbances, *sys_.references)})
+    """The signal names: u and w after the model's inputs and disturbances; y = h(x), the
+    estimate ``w_hat`` and the observer's state ``zeta`` (each with ``_`` appended while a
+    model name is spelled so: ``y_`` when a state is y), with python-control's ``[k]``
+    suffixes for a vector model."""
+    taken = set(model_names(design.system))
+    y, w_hat, zeta = (spelling(base, taken) for base in ("y", "w_hat", "zeta"))
 
     def indexed(base: str) -> list[str]:
         return [f"{base}[{k}]" for k in range(sig.q)] if sig.vector else [base]
     return {"u": [s.name for s in sig.inputs], "w": [s.name for s in sig.disturbances],
-            "y": indexed(y), "w_hat": indexed("w_hat"), "zeta": indexed("zeta")}
+            "y": indexed(y), "w_hat": indexed(w_hat), "zeta": indexed(zeta)}
 
 
 def _start(system, x0) -> list[float]:

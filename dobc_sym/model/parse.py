@@ -14,6 +14,7 @@ import keyword
 import math
 import numbers
 import re
+import sys
 import tokenize
 import warnings
 from fractions import Fraction
@@ -25,12 +26,13 @@ from ..errors import ModelError
 from ..functions import CONSTANTS, FUNCTIONS
 
 
-#: names a model may not declare: the functions and constants above, names that mean something
-#: else in sympy syntax (the JSON output must read back unambiguously), and dobc-sym's own names
-#: in the derived formulas.
-RESERVED = frozenset(FUNCTIONS) | frozenset(CONSTANTS) | frozenset(
-    {"I", "oo", "nan", "zoo", "S", "N", "O", "Q", "p0", "z", "w_hat", "t"}
-)
+#: names a model may not declare: the functions, because a declared ``sin`` would be
+#: ambiguous in the model's own expressions.  Nothing else is reserved: a model's names belong
+#: to the model.  dobc-sym's own quantities (z, w_hat, p0, p0_jk, t, ...) are objects no
+#: model name can equal (:mod:`dobc_sym.symbolic.internal`), renamed where they are printed;
+#: a declared ``E`` or ``pi`` is the model's own and shadows the constant in its expressions
+#: (:func:`shadowed_constants`); sympy's one-letter objects (I, S, N, O, Q) are never looked up.
+RESERVED = frozenset(FUNCTIONS)
 
 _IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}\Z")
 
@@ -53,9 +55,17 @@ def check_name(name: object, *, what: str) -> str:
     if keyword.iskeyword(name) or keyword.issoftkeyword(name):
         raise ModelError(f"{what} {name!r} is a Python keyword and cannot be used in expressions")
     if name in RESERVED:
-        raise ModelError(f"{what} {name!r} is reserved (a function, a constant or a name "
-                         "dobc-sym uses in its formulas)")
+        raise ModelError(f"{what} {name!r} is the name of a function ({name}(...)) in "
+                         "expressions: a declared name would be ambiguous there")
     return name
+
+
+def shadowed_constants(names) -> dict:
+    """The constants a model's ``names`` shadow (a parameter ``E``, Young's modulus), each to
+    the form text prints it in so that it cannot read as the model's name: e as ``exp(1)``,
+    π as ``acos(-1)`` (both read back through the parser as the constant)."""
+    forms = {"E": "exp(1)", "pi": "acos(-1)"}   # printed as written: symbols of that spelling
+    return {CONSTANTS[k]: sp.Symbol(form) for k, form in forms.items() if k in names}
 
 
 def number(value: object, *, what: str) -> sp.Expr:
@@ -77,6 +87,9 @@ def number(value: object, *, what: str) -> sp.Expr:
         if abs(value).bit_length() > 1023 or not math.isfinite(float(value)):
             raise ModelError(f"{what} is too large (it must be a finite double, below 1.8e308)")
         return sp.Integer(value)
+    if value != 0 and abs(value) < sys.float_info.min:
+        raise ModelError(f"{what} = {value!r} is below the range of a normal double "
+                         f"({sys.float_info.min:.4g} in magnitude)")
     return exact_decimal(value)
 
 
@@ -88,13 +101,28 @@ def _shown(value: sp.Expr) -> str:
 
 def _finite_constant(value: sp.Expr, text: str) -> None:
     """One rule for every constant subexpression: it must be a finite double, as the generated
-    code will compute it (exp(710) and sinh(1000) overflow to inf there)."""
+    code will compute it (exp(710) and sinh(1000) overflow to inf there), and not one that
+    underflows below the normal range (1e-200*1e-200 would be 0 there)."""
     try:
-        ok = math.isfinite(float(value))
+        as_float = float(value)
+        ok = math.isfinite(as_float)
     except (OverflowError, TypeError, ValueError):
         ok = False
     if not ok:
         raise ModelError(f"{text!r}: the constant is not a finite double (it overflows)")
+    if as_float != 0 and abs(as_float) < sys.float_info.min or as_float == 0 and value != 0:
+        raise ModelError(f"{text!r}: the constant {sp.sstr(sp.N(value, 4))} is below the range of a "
+                         f"normal double ({sys.float_info.min:.4g} in magnitude): the "
+                         "generated code would compute 0 or a subnormal that loses digits")
+
+
+def _folded(out: sp.Expr, text: str) -> sp.Expr:
+    """``out``, a sum or product sympy built, with its folded numeric coefficient checked by
+    the constant rule (1e308*10*x1 folds to 1e309·x1, which no double holds)."""
+    coeff = out.as_coeff_Add()[0] if out.is_Add else out.as_coeff_Mul()[0]
+    if coeff.is_Number and not out.is_number:
+        _finite_constant(coeff, text)
+    return out
 
 
 def exact_decimal(value: float) -> sp.Rational:
@@ -113,7 +141,21 @@ def _literal(value: object, text: str) -> sp.Expr:
         return sp.Integer(value)
     if not math.isfinite(value):
         raise ModelError(f"{text!r}: the number is not finite")
+    _normal_literal(value, text)
     return exact_decimal(value)  # decimal literals are kept exact: 0.1 is 1/10, not the nearest double
+
+
+def _normal_literal(value: float, text: str) -> None:
+    """A decimal literal must be a normal double: 1e-400 reads as 0.0 and 5e-324 as a
+    subnormal, both silently different from what was written (as 1e309 is refused)."""
+    try:
+        written = Fraction(text)
+    except (ValueError, ZeroDivisionError):
+        written = Fraction(repr(value))
+    if written != 0 and abs(value) < sys.float_info.min:
+        raise ModelError(f"{text!r}: the number is below the range of a normal double "
+                         f"({sys.float_info.min:.4g} in magnitude): it would be "
+                         + ("lost as 0" if value == 0 else "a subnormal that loses digits"))
 
 
 def _check_power(base: sp.Expr, exp: sp.Expr, text: str) -> None:
@@ -193,15 +235,15 @@ class _Builder:
             raise self.fail(node, "operator not allowed")
         if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub)):
             # a long sum is a left-nested chain: walk it iteratively, it is not nesting depth
-            terms = []
+            terms, whole = [], node
             while isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub)):
                 right = self.build(node.right)
                 terms.append(right if isinstance(node.op, ast.Add) else -right)
                 node = node.left
             terms.append(self.build(node))
-            return sp.Add(*reversed(terms))
+            return _folded(sp.Add(*reversed(terms)), self.segment(whole))
         if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Mult, ast.Div)):
-            factors = []
+            factors, whole = [], node
             while isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Mult, ast.Div)):
                 right = self.build(node.right)
                 if isinstance(node.op, ast.Div):
@@ -211,7 +253,7 @@ class _Builder:
                 factors.append(right)
                 node = node.left
             factors.append(self.build(node))
-            return sp.Mul(*reversed(factors))
+            return _folded(sp.Mul(*reversed(factors)), self.segment(whole))
         if isinstance(node, ast.BinOp):
             if not isinstance(node.op, ast.Pow):
                 hint = " (a power is written **, not ^)" if isinstance(node.op, ast.BitXor) else ""

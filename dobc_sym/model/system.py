@@ -6,7 +6,6 @@ model file by :func:`dobc_sym.model.toml.load_model`; either way it is validated
 from __future__ import annotations
 
 import numbers
-import re
 from fractions import Fraction
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -16,7 +15,9 @@ import sympy as sp
 
 from ..cnames import C_KEYWORDS, is_c_identifier
 from ..errors import ModelError
+from . import mechanics
 from .keys import argument_of, from_file
+from ..symbolic.internal import Internal
 from .parse import check_name, number
 from .poles import poles as _poles
 from .vector import controller_fields, gain_matrix, matrix_rows, signal_list
@@ -58,7 +59,7 @@ def _expr(value: Any, what: str) -> sp.Expr:
     """A sympy expression from a Python API argument (sympy object or plain number)."""
     if isinstance(value, sp.Basic):
         if not isinstance(value, sp.Expr):
-            raise ModelError(f"must be a sympy expression, not {type(value).__name__}", field=what)
+            raise ModelError(f"must be {_AN_EXPRESSION}, not {type(value).__name__}", field=what)
         return value
     if isinstance(value, (numbers.Real, Fraction)) and not isinstance(value, bool):
         try:
@@ -68,13 +69,26 @@ def _expr(value: Any, what: str) -> sp.Expr:
     if isinstance(value, str):
         raise ModelError("strings are not parsed here; give sympy objects, or use load_model for "
                          "a model file", field=what)
-    raise ModelError(f"must be a sympy expression or a number, not {type(value).__name__}",
-                     field=what)
+    raise ModelError(f"must be {_AN_EXPRESSION}, not {_kind(value)}", field=what)
+
+
+#: what an expression may be, in words for both kinds of user
+_AN_EXPRESSION = ("one expression (a string in a model file; a sympy expression or a number "
+                  "from Python)")
+
+
+def _kind(value: Any) -> str:
+    """A value's kind as a model-file user reads it (a TOML array is a list of entries)."""
+    return "a list (one entry too deep?)" if isinstance(value, (list, tuple)) else \
+        type(value).__name__
 
 
 def _symbol(value: Any, what: str) -> sp.Symbol:
     if not isinstance(value, sp.Symbol):
         raise ModelError(f"{what} must be a sympy Symbol, not {type(value).__name__}")
+    if isinstance(value, Internal):
+        raise ModelError(f"{what} {value.name} is a quantity of a dobc-sym design (from "
+                         "d.symbols), not a model's own Symbol: use sp.Symbol")
     check_name(value.name, what=what)
     return value
 
@@ -152,6 +166,7 @@ class ControlAffineSystem:
     def _validate(self) -> None:
         """Each step checks and normalises its fields in place (the dataclass is frozen
         afterwards); later steps read the normalised fields of earlier ones."""
+        self._put(**mechanics.plain_fields(self))     # dynamicsymbols q(t) -> q
         self._check_name()
         seen = self._declarations()
         self._definitions(seen)
@@ -210,6 +225,15 @@ class ControlAffineSystem:
         if not items:
             raise ModelError(f"at least one {one} is needed", field=where)
         return tuple(_symbol(s, one) for s in items)
+
+    @classmethod
+    def from_mechanics(cls, method, inputs, disturbances, *, h=None, **options):
+        """The plant of a sympy.physics.mechanics ``KanesMethod`` or ``LagrangesMethod`` (its
+        equations formed): states (q, speeds), f, g1, g2 from M⁻¹ and the forcing, which must be
+        affine in ``inputs`` and ``disturbances`` (names, Symbols or dynamicsymbols); ``h``
+        defaults to the coordinates; ``options`` are the other arguments (parameters, p0,
+        domain, ...).  See :mod:`dobc_sym.model.mechanics`."""
+        return mechanics.from_mechanics(cls, method, inputs, disturbances, h=h, **options)
 
     @property
     def is_vector(self) -> bool:
@@ -343,12 +367,6 @@ class ControlAffineSystem:
                                  field="observer.error_bound")
             self._put(error_bound=eps)
         q = len(self.disturbances)
-        taken = [s.name for s in (*self.states, *self.parameters, *self.inputs,
-                                  *self.disturbances)
-                 if re.fullmatch(rf"p0_[1-{min(q, 9)}][1-{min(q, 9)}]|z_[0-9]+", s.name)]
-        if taken:
-            raise ModelError(f"the name {taken[0]!r} is dobc-sym's own in a vector model (P0 is "
-                             "p0_11, p0_12, ..., the observer's states z_1, z_2, ...)")
         if self.p0 is None:
             return None
         p0 = gain_matrix(self.p0, q, _expr)

@@ -17,6 +17,9 @@ from markupsafe import escape
 
 from ..budget import limited
 from ..design.printing import PRINT_LIMIT, shared
+from ..symbolic.internal import design_spellings
+from . import names
+from .mathml import operators, presentation
 
 #: a report shows an expression in full up to this many operations (as a tree); beyond it the
 #: quantities are shown over common subexpressions σ_1, σ_2, … (the JSON's limit)
@@ -41,21 +44,30 @@ class Printer:
         self._markup = {f"<mi>{p.name}</mi>": self.shown[s].mathml for s, p in self._slots.items()}
 
     def latex(self, e: sp.Basic) -> str:
+        """The LaTeX of ``e``: the model's names as :mod:`.names` shows them."""
+        shown = {s: names.latex(s.name) for s in e.free_symbols
+                 if isinstance(s, sp.Symbol) and s not in self.shown}
+        shown.update((s, v.latex) for s, v in self.shown.items())
         with limited("printing the report's formulas"):
-            return sp.latex(e, symbol_names={s: v.latex for s, v in self.shown.items()})
+            return sp.latex(e, symbol_names=shown)
 
-    def mathml(self, e: sp.Basic, display: bool = False) -> str:
-        """A complete ``<math>`` element; escaped text in ``<mtext>`` if sympy's output is not
+    def mathml_body(self, e: sp.Basic) -> str:
+        """The presentation MathML of ``e`` (minus as U+2212, products spaced:
+        :func:`.mathml.operators`); escaped text in ``<mtext>`` if sympy's output is not
         well-formed XML."""
         with limited("printing the report's formulas"):
-            body = sp.mathml(e.xreplace(self._slots) if self._slots else e,
-                             printer="presentation")
+            body = presentation(e.xreplace(self._slots) if self._slots else e)
         for slot, markup in self._markup.items():
             body = body.replace(slot, markup)
         if not _well_formed(body):
-            body = f"<mtext>{escape(sp.sstr(e))}</mtext>"
+            return f"<mtext>{escape(sp.sstr(e))}</mtext>"
+        return operators(body)
+
+    def mathml(self, e: sp.Basic, display: bool = False) -> str:
+        """A complete ``<math>`` element of ``e`` on one line."""
         block = ' display="block"' if display else ""
-        return f'<math xmlns="http://www.w3.org/1998/Math/MathML"{block}>{body}</math>'
+        return (f'<math xmlns="http://www.w3.org/1998/Math/MathML"{block}>'
+                f"{self.mathml_body(e)}</math>")
 
 
 def _well_formed(body: str) -> bool:
@@ -69,8 +81,8 @@ def _well_formed(body: str) -> bool:
 
 
 def _hat(w: sp.Symbol) -> Shown:
-    wm = sp.mathml(w, printer="presentation")
-    return Shown(rf"\hat{{{sp.latex(w)}}}", f'<mover accent="true">{wm}<mo>^</mo></mover>')
+    wm = presentation(w)
+    return Shown(rf"\hat{{{names.latex(w.name)}}}", f'<mover accent="true">{wm}<mo>^</mo></mover>')
 
 
 def _vector_symbols(design) -> dict[sp.Symbol, Shown]:
@@ -84,6 +96,11 @@ def _vector_symbols(design) -> dict[sp.Symbol, Shown]:
     return shown
 
 
+def renamed_internals(design) -> list:
+    """The design's internal symbols whose spelling a model name took (printed renamed)."""
+    return [s for s, n in design_spellings(design).items() if n != s.name]
+
+
 def printer_for(design, subexpressions=()) -> Printer:
     """The printer of ``design``: ŵ for its w_hat symbol (each disturbance with a hat for a
     vector design, and P0's entries as p_{0,jk}), σ_k for each subexpression symbol."""
@@ -91,6 +108,10 @@ def printer_for(design, subexpressions=()) -> Printer:
         shown = _vector_symbols(design)
     else:
         shown = {design.w_hat_symbol: _hat(design.system.disturbance)}
+    for s in renamed_internals(design):   # a model name took its spelling: primed, z′
+        base = shown.get(s) or Shown(sp.latex(s), sp.mathml(s, printer="presentation"))
+        shown[s] = Shown(f"{{{base.latex}}}'", f"<msup><mrow>{base.mathml}</mrow><mo>&#8242;</mo>"
+                                              "</msup>")
     for k, (s, _) in enumerate(subexpressions, start=1):
         shown[s] = Shown(rf"\sigma_{{{k}}}", f"<msub><mi>&#963;</mi><mn>{k}</mn></msub>")
     return Printer(shown)

@@ -6,7 +6,9 @@ inputs, the estimates, the parameters), then the Integer ``status`` and the two 
 warning bits.  With a [controller] the inputs are outputs (u = alpha + beta w_hat); without
 one they are inputs (the input applied, which the observer needs).
 
-A scalar model's estimate is ``w_hat``, the paper's name, whatever its disturbance is called.
+A scalar model's estimate is ``w_hat``, the paper's name, whatever its disturbance is called;
+when the disturbance has another name (``F``) the same estimate is also the output ``F_hat``
+(the name the CSV and a vector model's FMU give it), unless a model name is already ``F_hat``.
 A vector model has q of them, and the FMU's variables are named as in the model file, so each
 is named after its disturbance: ``d1_hat``, ``d2_hat``, ... (``NAME_hat``, :data:`HAT`), in
 the order of the C's ``w_hat`` array.  As for ``w_hat``, a model name that is also one of
@@ -20,6 +22,7 @@ import re
 from dataclasses import dataclass
 
 from ...errors import CodegenError
+from ...symbolic.internal import design_spellings, model_names, spelling
 
 #: the FMU's own outputs besides the control input, and what they say
 W_HAT = "w_hat"
@@ -65,10 +68,21 @@ def _number(value) -> str:
 def estimate_names(system) -> list[str]:
     """The FMU's names of the disturbance estimates: ``w_hat`` for a scalar model (the paper's
     name, whatever the disturbance is called), ``NAME_hat`` for each disturbance of a vector
-    model (d1_hat, d2_hat, ...), in the order of the C's ``w_hat`` array."""
+    model (d1_hat, d2_hat, ...), in the order of the C's ``w_hat`` array; each with ``_``
+    appended while it is a model's name (a state named w_hat leaves the estimate ``w_hat_``)."""
     if not getattr(system, "is_vector", False):
-        return [W_HAT]
-    return [f"{w.name}{HAT}" for w in system.disturbances]
+        named = f"{system.disturbance.name}{HAT}"
+        taken = {s.name for s in (*system.states, *system.parameters, *system.references,
+                                  system.input)}
+        names = [W_HAT] if named == W_HAT or named in taken else [W_HAT, named]
+    else:
+        names = [f"{w.name}{HAT}" for w in system.disturbances]
+    taken = set(model_names(system))
+    out = []
+    for n in names:
+        out.append(spelling(n, taken))
+        taken.add(out[-1])
+    return out
 
 
 def _signals(design, add) -> None:
@@ -99,8 +113,10 @@ def _signals(design, add) -> None:
             add(u.name, "Real", "input", "continuous",
                 f"input {u.name}{which} applied from this communication point on (held over "
                 f"the step)", start="0.0", role="input")
-    for k, (w, est) in enumerate(zip(dists, estimate_names(system))):
-        which = f" (w_hat[{k}] = z[{k}] + p[{k}])" if vector else " (eq. 3)"
+    names = estimate_names(system)
+    for k, (w, est) in enumerate(zip(dists * len(names) if not vector else dists, names)):
+        which = (f" (w_hat[{k}] = z[{k}] + p[{k}])" if vector else " (eq. 3)" if k == 0 else
+                 f" (eq. 3; the output {W_HAT} under the disturbance's name)")
         add(est, "Real", "output", "discrete",
             f"estimate of the disturbance {w.name}{which} at this communication point",
             initial="calculated", role="estimate")
@@ -132,10 +148,11 @@ def variables(design, header: str) -> list[Variable]:
         raise CodegenError(f"the C header has {len(fields)} parameters, the design "
                            f"{len(params)}")
     n_file = len(system.parameters)
+    spelled = design_spellings(design)     # the gain p0 is p0_ in a model with a parameter p0
     for index, ((sym, value), field_) in enumerate(zip(params, fields)):
         text = (f"model parameter {sym.name}" if index < n_file else
                 _gain_text(design, index))
-        add(sym.name, "Real", "parameter", "tunable", text, initial="exact",
+        add(spelled.get(sym, sym.name), "Real", "parameter", "tunable", text, initial="exact",
             start=_number(value), field=field_, role="parameter")
     add(FLAGS[0], "Integer", "output", "discrete",
         f"return value of the last sample: 0, or the warning bits 1 (domain) and 2 (step); "
