@@ -78,3 +78,15 @@ def test_the_fmu_builds_with_its_binary(design):
     import io
     with zipfile.ZipFile(io.BytesIO(data)) as zf:
         assert any(n.startswith("binaries/") for n in zf.namelist())
+
+
+def test_the_fmu_fields_come_from_the_c_naming_function(design):
+    """The FMU's parameter fields are the C target's names of the parameters (issue 21,
+    item 4), from the design alone: no generated header is read back.  The fields checked by
+    hand: fmi2True, fmi2DoStep and GUID are macros, so they get a trailing underscore; VR_P_c
+    and c are not; p0 is the observer gain's field."""
+    from dobc_sym.backends.fmu.variables import variables
+    rows = [v for v in variables(design) if v.role == "parameter"]
+    assert [(v.name, v.field) for v in rows] == [
+        ("fmi2True", "fmi2True_"), ("fmi2DoStep", "fmi2DoStep_"), ("GUID", "GUID_"),
+        ("VR_P_c", "VR_P_c"), ("c", "c"), ("p0", "p0")]

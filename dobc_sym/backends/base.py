@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from ..errors import CodegenError
-from ..model.vector import refuse_vector
 from ..output import write_directory
 from ..ownership import inputs
 from ..provenance import provenance
@@ -30,12 +29,9 @@ class Backend:
     module: str                                      # imported on first use (see below)
     options: tuple[str, ...] = ()                    # names of the options it accepts
     fixed: Mapping[str, Any] = field(default_factory=dict)   # options set by the target
-    vectors: bool = False                            # takes vector models (#14)
 
     def files(self, design, **options) -> dict[str, bytes]:
         """The files of this target for ``design``, as bytes."""
-        if not self.vectors:
-            refuse_vector(design.system, f"the {self.name} target")
         for key in options:
             if key not in self.options:
                 takes = ", ".join(self.options) or "no options"
@@ -49,15 +45,14 @@ class Backend:
 
 #: every target, by its ``--target`` name
 BACKENDS: Mapping[str, Backend] = {b.name: b for b in (
-    Backend("c", "dobc-sym's own C", "dobc_sym.backends.c", options=("discretization",),
-            vectors=True),
+    Backend("c", "dobc-sym's own C", "dobc_sym.backends.c", options=("discretization",)),
     Backend("casadi", "saved CasADi Functions", "dobc_sym.backends.casadi",
-            fixed={"target": "casadi"}, vectors=True),
+            fixed={"target": "casadi"}),
     Backend("casadi-c", "CasADi's generated C", "dobc_sym.backends.casadi",
-            fixed={"target": "casadi-c"}, vectors=True),
+            fixed={"target": "casadi-c"}),
     Backend("fmu", "an FMI 2.0 co-simulation FMU of the C (NAME.fmu, with a binary built here "
             "unless --source-only)", "dobc_sym.backends.fmu",
-            options=("discretization", "source_only"), vectors=True),
+            options=("discretization", "source_only")),
 )}
 
 

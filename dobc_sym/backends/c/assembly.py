@@ -54,22 +54,56 @@ class CNames:
     renamed: list         # (model name, C field) for parameters whose names C or C++ reserves
 
 
-def generated_names(name: str) -> frozenset[str]:
+#: the locals, arrays and loop counters the functions of a vector design declare besides
+#: :data:`FIXED_NAMES` (its solve, its local arrays of new values, its loops)
+VECTOR_NAMES = frozenset("""sys w_new z_new u_new phi_new n_new lie0_new lieu_new rate_z_new
+rate_0_new rate_u_new drift_0_new drift_u_new piv row col k i j f acc swap w0""".split())
+
+
+def is_vector(design) -> bool:
+    """The shape of ``design``'s C: arrays of NAME_NU inputs and NAME_NW estimates (a vector
+    model, #14), or the scalar's single values."""
+    return bool(getattr(design.system, "is_vector", False))
+
+
+def generated_names(name: str, vector: bool = False) -> frozenset[str]:
     """Every identifier the C target declares for the model ``name``: its macros (sizes, return
-    codes, the include guard), its types and its functions."""
-    macros = ("NX", "NR", *RETURN_CODES)
-    specs = function_specs(name, 1, True, "")
+    codes, the include guard), its types and its functions (a ``vector`` model's also the sizes
+    NU and NW)."""
+    macros = ("NX", "NR", *(("NU", "NW") if vector else ()), *RETURN_CODES)
+    specs = function_specs(name, 1, True, "", vector=vector)
     return frozenset({f"{name}_{m}" for m in macros} | {f"{name}_params", f"{name}_state"}
                      | {spec.c_name for spec in specs.values()} | {f"{name.upper()}_DOBC_H"})
 
 
+def fixed_names(vector: bool) -> frozenset[str]:
+    """The generated functions' own parameters and locals, for the shape ``vector``."""
+    return FIXED_NAMES | VECTOR_NAMES if vector else FIXED_NAMES
+
+
+def taken_names(design, names: "CNames") -> frozenset[str]:
+    """What the printer may not name a temporary: C's and the generated names, <math.h>, the
+    functions' own names and the model's locals."""
+    vector = is_vector(design)
+    return (RESERVED | generated_names(design.system.name, vector) | MATH_H
+            | fixed_names(vector) | frozenset(names.locals.values()))
+
+
 def c_names(design) -> CNames:
-    """The C names of the model's symbols, through :func:`~dobc_sym.cnames.c_identifiers`:
-    fields avoid C and C++ keywords, object-like macros and the generated names; locals also
-    <math.h>, the functions' own names and the temporaries ``tN``."""
-    system = design.system
-    return symbol_names(design, (*system.parameters, design.p0_symbol),
-                        generated_names(system.name), FIXED_NAMES)
+    """The C names of the model's symbols (every shape), through
+    :func:`~dobc_sym.cnames.c_identifiers`: the fields of the parameter vector
+    (``design.param_symbols``: the model's parameters, then p0 or P0's entries) avoid C and C++
+    keywords, object-like macros and the generated names; locals also <math.h>, the functions'
+    own names and the temporaries ``tN``.  The FMU names its parameters' fields by this too."""
+    vector = is_vector(design)
+    return symbol_names(design, design.param_symbols,
+                        generated_names(design.system.name, vector), fixed_names(vector))
+
+
+def param_fields(design) -> list[str]:
+    """The fields of ``NAME_params`` in order (the parameter vector's): what the FMU sets."""
+    fields = c_names(design).fields
+    return [fields[sym] for sym in design.param_symbols]
 
 
 def symbol_names(design, params: Sequence, generated: frozenset, fixed: frozenset) -> CNames:
@@ -211,8 +245,7 @@ class Assembly:
             self.replacements, reduced = sp.cse([exprs[k] for k in keys], symbols=symbols)
             exprs = dict(zip(keys, reduced))
         self.exprs = exprs
-        self.taken = (RESERVED | generated_names(design.system.name) | MATH_H | FIXED_NAMES
-                      | set(names.locals.values()))
+        self.taken = taken_names(design, names)
 
     def builder(self) -> Builder:
         """A fresh DAG for one function."""

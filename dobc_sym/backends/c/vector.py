@@ -20,18 +20,12 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from ...cnames import MATH_H, RESERVED
 from ...codegen.cprint import Output, c_number, comment, emit
 from ...codegen.ir import Dag
 from ...design.discrete_vector import drift_derivatives, vector_step_limit
 from ...symbolic.graph import Graph
-from .assembly import (EXPRESSIONS, FIXED_NAMES, CFunction, CNames, Builder, condition,
-                       domain_box, symbol_names)
-from .signatures import function_specs
-
-#: the locals, arrays and loop counters the vector functions declare
-VECTOR_NAMES = frozenset("""sys w_new z_new u_new phi_new n_new lie0_new lieu_new rate_z_new
-rate_0_new rate_u_new drift_0_new drift_u_new piv row col k i j f acc swap w0""".split())
+from .assembly import (EXPRESSIONS, CFunction, CNames, Builder, condition, domain_box,
+                       taken_names)
 
 #: the q×q solve of the lowpass step, on ``sys`` and ``w_new`` (NW is replaced by the size
 #: macro, ERANGE by the return code)
@@ -81,22 +75,6 @@ def solve_ops(q: int) -> int:
     elim = sum((q - k - 1) * (1 + 2 * (q - k - 1) + 2) for k in range(q))
     back = sum(2 * (q - k - 1) + 1 for k in range(q))
     return elim + back
-
-
-def vector_names(design) -> CNames:
-    """C names of a vector design's symbols: fields for the parameters and P0's entries, locals
-    for the states, references and parameters (avoiding every generated name)."""
-    return symbol_names(design, design.param_symbols, vector_generated_names(design.system.name),
-                        FIXED_NAMES | VECTOR_NAMES)
-
-
-def vector_generated_names(name: str) -> frozenset[str]:
-    """The macros, types and functions of a vector model ``name``."""
-    from .assembly import RETURN_CODES
-    macros = ("NX", "NR", "NU", "NW", *RETURN_CODES)
-    specs = function_specs(name, 1, True, "", vector=True)
-    return frozenset({f"{name}_{m}" for m in macros} | {f"{name}_params", f"{name}_state"}
-                     | {spec.c_name for spec in specs.values()} | {f"{name.upper()}_DOBC_H"})
 
 
 def expression_table(design) -> dict:
@@ -161,8 +139,7 @@ class VectorAssembly:
         self.m = len(design.system.inputs)
         self.nx = len(design.system.states)
         self.exprs = expression_table(design)
-        self.taken = (RESERVED | vector_generated_names(design.system.name) | MATH_H
-                      | FIXED_NAMES | VECTOR_NAMES | set(names.locals.values()))
+        self.taken = taken_names(design, names)
         self.limit = vector_step_limit(design, self.method)
 
     def builder(self, locals_: bool = True) -> VectorBuilder:

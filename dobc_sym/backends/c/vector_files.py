@@ -8,11 +8,11 @@ from ...codegen.cprint import c_number, comment, comment_text
 from ...design import discrete
 from ...errors import ModelError
 from ...provenance import provenance
-from .assembly import RETURN_CODES, beta_text, domain_box
+from .assembly import RETURN_CODES, beta_text, c_names, domain_box
 from .files import (_code_span, _function_rows, _header_lines, _markdown_text, domain_doc,
                     formula_text, param_rows, template_env)
 from .signatures import function_specs
-from .vector import VectorAssembly, vector_names
+from .vector import VectorAssembly
 
 
 def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
@@ -87,7 +87,7 @@ def vector_context(design, config, version: str) -> dict:
     name = system.name
     if not is_c_identifier(name):
         raise ModelError(f"the model name {name!r} is not a C identifier", field="name")
-    names = vector_names(design)
+    names = c_names(design)
     asm = VectorAssembly(design, config, names)
     fns = asm.functions()
     has_ctrl = design.control is not None

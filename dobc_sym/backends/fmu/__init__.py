@@ -115,11 +115,11 @@ def _sample_code(reals: list[dict], vector: bool, has_ctrl: bool) -> dict:
     }
 
 
-def _context(design, csources: dict[str, str], discretization: str) -> dict:
+def _context(design, discretization: str) -> dict:
     system = design.system
     name = system.name
     vector = bool(getattr(system, "is_vector", False))
-    rows = variables(design, csources[f"{name}_dobc.h"])
+    rows = variables(design)
     origin = provenance(system)
     has_ctrl = design.control is not None
     reals = [{**v.__dict__, "macro": _macro(v, vector)} for v in rows if v.type == "Real"]
@@ -189,7 +189,7 @@ def generate_files(design, discretization: str = c_target.DEFAULT_DISCRETIZATION
     """
     csources = c_target.generate_files(design, discretization)
     name = design.system.name
-    ctx = _context(design, csources, discretization)
+    ctx = _context(design, discretization)
     draft = _render(ctx, "")
     guid = guid_of({**csources, "modelDescription.xml": draft[0], f"{name}_fmi2.c": draft[1]})
     xml, wrapper = _render(ctx, guid)

@@ -18,11 +18,11 @@ model is renamed, the FMU never renames.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 
 from ...errors import CodegenError
 from ...symbolic.internal import design_spellings, model_names, spelling
+from ..c.assembly import param_fields
 
 #: the FMU's own outputs besides the control input, and what they say
 W_HAT = "w_hat"
@@ -45,17 +45,6 @@ class Variable:
     start: str | None = None  # xs:double text (repr of a float)
     field: str | None = None  # parameters: the field of NAME_params
     role: str = ""            # state, reference, input, estimate, parameter or flag
-
-
-def param_fields(header: str, name: str) -> list[str]:
-    """The fields of ``NAME_params`` in the C header, in order (the model's parameters in file
-    order, then p0, as the header documents).  Read from the generated header, which is the C
-    target's contract, so that a parameter the C target renames (a C keyword) is set right."""
-    block = re.search(r"typedef struct \{\n(.*?)\n\} " + re.escape(name) + r"_params;", header,
-                      flags=re.S)
-    if block is None:
-        raise CodegenError(f"the C header declares no {name}_params")
-    return re.findall(r"^\s*double (\w+);", block.group(1), flags=re.M)
 
 
 def _number(value) -> str:
@@ -132,9 +121,11 @@ def _gain_text(design, index: int) -> str:
             f"L_(f+g1 u) phi, p = P0 phi (the design's value, certified with lambda0)")
 
 
-def variables(design, header: str) -> list[Variable]:
+def variables(design) -> list[Variable]:
     """Every variable of the FMU of ``design``, in modelDescription order (the wrapper's
-    ``real`` array is the Reals in this order)."""
+    ``real`` array is the Reals in this order); a parameter's field of NAME_params is the one
+    the C target names it (:func:`~dobc_sym.backends.c.assembly.param_fields`), so that a
+    parameter the C target renames (a C keyword) is set right."""
     system = design.system
     rows: list[Variable] = []
 
@@ -142,11 +133,8 @@ def variables(design, header: str) -> list[Variable]:
         rows.append(Variable(name, len(rows), type_, causality, variability, text, **kw))
 
     _signals(design, add)
-    fields = param_fields(header, system.name)
+    fields = param_fields(design)
     params = list(zip(design.param_symbols, design.default_params()))
-    if len(fields) != len(params):
-        raise CodegenError(f"the C header has {len(fields)} parameters, the design "
-                           f"{len(params)}")
     n_file = len(system.parameters)
     spelled = design_spellings(design)     # the gain p0 is p0_ in a model with a parameter p0
     for index, ((sym, value), field_) in enumerate(zip(params, fields)):
@@ -187,5 +175,5 @@ def structure(rows: list[Variable]) -> dict:
     return {"outputs": outputs, "dependencies": " ".join(map(str, inputs))}
 
 
-__all__ = ["FLAGS", "HAT", "W_HAT", "Variable", "estimate_names", "param_fields", "structure",
+__all__ = ["FLAGS", "HAT", "W_HAT", "Variable", "estimate_names", "structure",
            "variables"]
