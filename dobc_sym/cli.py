@@ -12,10 +12,10 @@ from dataclasses import replace
 
 from . import __version__
 from .backends.base import BACKENDS, generate
+from .backends.base import options as backend_options
 from .budget import scope
 from .design.derivation import derive
-from .design.discrete import DEFAULT as DEFAULT_DISCRETIZATION
-from .design.discrete import CHOICES, DISCRETIZATIONS, discretization
+from .design.discrete import CHOICES, discretization
 from .errors import CodegenWarning, DobcError, ModelError
 from .model import load_model
 from .output import check_directory, check_files, write_files
@@ -116,19 +116,11 @@ def _generate_options(g: argparse.ArgumentParser) -> None:
     g.add_argument("--target", required=True, choices=tuple(BACKENDS),
                    help="; ".join(f"{b.name}: {b.summary}" for b in BACKENDS.values()))
     g.add_argument("--out", required=True, metavar="DIR", help="output folder (written whole)")
-    # the choices are shown, and checked by the command against the registry (its error text,
-    # and main() returns 2 rather than argparse exiting)
-    g.add_argument("--discretization", default=None,
-                   metavar="{" + ",".join(_DISCRETIZATIONS) + "}",
-                   help=f"observer update of the generated C (--target "
-                        f"{_targets_taking('discretization')}; default "
-                        f"{DEFAULT_DISCRETIZATION}): " + "; ".join(
-                            f"{d.name}: {d.summary}" for d in
-                            (DISCRETIZATIONS[m] for m in _DISCRETIZATIONS)))
-    g.add_argument("--source-only", action="store_true", default=None,
-                   help=f"--target {_targets_taking('source_only')}: leave the binary out (an "
-                        f"importing tool builds the sources); without it a binary is built "
-                        f"with the system C compiler, and a missing compiler is a warning")
+    # one flag per public option of the targets' configs (:mod:`dobc_sym.backends.options`)
+    for key, spec in backend_options().items():
+        settings = {k: v for k, v in spec.items() if k != "help"}
+        g.add_argument("--" + key.replace("_", "-"), default=None,
+                       help=spec["help"](_targets_taking(key)), **settings)
     g.add_argument("--force", action="store_true",
                    help="write into a folder that holds files dobc-sym did not write")
 
@@ -217,9 +209,8 @@ def _budget(args) -> float:
 def _generate(args) -> int:
     check_directory(args.out, force=args.force, backend=args.target,  # before the work
                     inputs=inputs(args.model))
-    options = {key: value for key, value in (("discretization", args.discretization),
-                                             ("source_only", args.source_only))
-               if value is not None}
+    options = {key: getattr(args, key) for key in backend_options()
+               if getattr(args, key) is not None}
     for key in options:
         if key not in BACKENDS[args.target].options:
             flag = "--" + key.replace("_", "-")

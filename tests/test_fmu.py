@@ -233,3 +233,20 @@ def test_registry_and_api(duffing):
     with pytest.raises(dobc_sym.CodegenError, match="takes discretization, source_only"):
         generate(duffing, "fmu", bogus=1)
     assert Path(fmu_target.__file__).parent.name == "fmu"
+
+
+def test_typed_options(duffing):
+    """#21 item 6: each target's options are a frozen dataclass that generate() builds; an
+    ill-typed option is a CodegenError naming it, and the FMU takes the C target's CConfig."""
+    from dobc_sym.backends.c import CConfig
+    with pytest.raises(dobc_sym.CodegenError, match="option source_only is a bool, not 'no'"):
+        generate(duffing, "fmu", source_only="no")
+    with pytest.raises(dobc_sym.CodegenError, match="option discretization is a str, not 3"):
+        generate(duffing, "c", discretization=3)
+    with pytest.raises(dobc_sym.CodegenError, match="takes a CasadiConfig, not CConfig"):
+        generate(duffing, "casadi", config=CConfig())
+    by_config = generate(duffing, "fmu", config=CConfig(discretization="euler"),
+                         source_only=True)
+    assert by_config == generate(duffing, "fmu", discretization="euler", source_only=True)
+    assert generate(duffing, "c", config=CConfig(discretization="rk4")) == \
+        generate(duffing, "c", discretization="rk4")

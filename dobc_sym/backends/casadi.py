@@ -54,14 +54,16 @@ def params_json(design, functions: Mapping[str, ca.Function] | None = None) -> d
     return doc
 
 
-def generate_files(design, target: str = "casadi") -> dict[str, bytes]:
+def generate_files(design, target: str = "casadi", *, config=None) -> dict[str, bytes]:
     """The files of ``--target casadi`` or ``--target casadi-c`` as {file name: content}.
 
     "casadi": NAME_<function>.casadi (``casadi.Function.save``; ``casadi.Function.load`` reads
     it without dobc-sym) for each Function, and NAME_params.json.
     "casadi-c": NAME_casadi.c and NAME_casadi.h from ``casadi.CodeGenerator`` (with_header)
     holding every Function (C names NAME_<function>), and NAME_params.json.
-    Nothing is written to the user's folders: the caller writes the dict.
+    Nothing is written to the user's folders: the caller writes the dict.  ``config`` (a
+    :class:`~dobc_sym.backends.options.CasadiConfig`) has no fields: these targets take no
+    options.
     """
     if target not in TARGETS:
         raise ModelError(f"unknown target {target!r} (known: {', '.join(TARGETS)})")

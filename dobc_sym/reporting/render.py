@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import base64
 import re
-from importlib import resources
-from pathlib import Path
 
 import jinja2
 from markupsafe import Markup
+
+from .. import templating
 
 from .escape import ESCAPES, Raw
 from .layout import mathml_display, tex_display
@@ -26,26 +26,11 @@ FORMATS = {"md": ("report.md.j2", "Markdown with $…$ formulas"),
            "html": ("report.html.j2", "one HTML page, MathML formulas, works offline")}
 
 
-def _templates():
-    """templates/report: the installed package's, else the source tree's."""
-    try:
-        return resources.files("dobc_sym.templates").joinpath("report")
-    except ModuleNotFoundError:
-        return Path(__file__).resolve().parents[2] / "templates" / "report"
-
-
 def environment(fmt: str) -> jinja2.Environment:
-    folder = _templates()
-
-    def load(name: str):
-        node = folder.joinpath(name)
-        return node.read_text(encoding="utf-8") if node.is_file() else None
-
+    """The (cached) environment of templates/report for ``fmt``."""
     html = fmt == "html"
-    return jinja2.Environment(loader=jinja2.FunctionLoader(load), trim_blocks=True,
-                              lstrip_blocks=True, undefined=jinja2.StrictUndefined,
-                              keep_trailing_newline=True, autoescape=html,
-                              finalize=None if html else ESCAPES[fmt])
+    return templating.environment("report", autoescape=html,
+                                  finalize=None if html else ESCAPES[fmt])
 
 
 class _Formulas:

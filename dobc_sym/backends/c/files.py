@@ -5,10 +5,6 @@ from __future__ import annotations
 import math
 import re
 import textwrap
-from importlib import resources
-from pathlib import Path
-
-import jinja2
 import sympy as sp
 
 from ...cnames import FMI2_MACROS, is_c_identifier
@@ -17,6 +13,7 @@ from ...design import discrete
 from ...errors import ModelError
 from ...provenance import provenance
 from ...symbolic.graph import Graph, distinct_ops
+from ...templating import environment
 from .assembly import (RETURN_CODES, Assembly, CFunction, beta_text, c_names, domain_box,
                        small)
 from .config import CConfig
@@ -46,37 +43,9 @@ def choose(design, config: CConfig, names) -> tuple[dict[str, CFunction], dict]:
     return chosen, how
 
 
-# ============================================================================ templates
-
-def _package_template(name: str) -> str | None:
-    try:
-        node = resources.files("dobc_sym.templates").joinpath("c").joinpath(name)
-        if node.is_file():
-            return node.read_text(encoding="utf-8")
-    except (ImportError, OSError, TypeError, ValueError):
-        return None
-    return None
-
-
-def _source_template(name: str) -> str | None:
-    path = Path(__file__).resolve().parents[3] / "templates" / "c" / name
-    if path.is_file():
-        return path.read_text(encoding="utf-8")
-    return None
-
-
-def template_env() -> jinja2.Environment:
-    """Jinja2 for templates/c: from the installed package first, else the source tree."""
-    def load(name: str):
-        for get in (_package_template, _source_template):
-            text = get(name)
-            if text is not None:
-                return text
-        return None
-
-    return jinja2.Environment(loader=jinja2.FunctionLoader(load), trim_blocks=True,
-                              lstrip_blocks=True, undefined=jinja2.StrictUndefined,
-                              keep_trailing_newline=True, autoescape=False)
+def template_env():
+    """The Jinja2 environment of templates/c (:func:`dobc_sym.templating.environment`)."""
+    return environment("c")
 
 
 # ============================================================================ the context

@@ -34,14 +34,12 @@ import math
 import uuid
 import warnings
 import zipfile
-from pathlib import Path
-from xml.sax.saxutils import escape
-
-import jinja2
 
 from ... import __version__
 from ...errors import CodegenWarning
 from ...provenance import provenance
+from ...templating import environment
+from ..options import FmuConfig
 from .. import c as c_target
 from . import build
 from .variables import HAT, W_HAT, structure, variables
@@ -54,20 +52,9 @@ ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 ZIP_MODE = 0o644
 
 
-def template_env() -> jinja2.Environment:
-    """Jinja2 for templates/fmu: from the installed package first, else the source tree."""
-    loaders: list[jinja2.BaseLoader] = []
-    try:
-        loaders.append(jinja2.PackageLoader("dobc_sym.templates", "fmu"))
-    except (ImportError, ValueError):   # the source tree: dobc_sym.templates is not a package
-        pass
-    loaders.append(jinja2.FileSystemLoader(
-        str(Path(__file__).resolve().parents[3] / "templates" / "fmu")))
-    env = jinja2.Environment(loader=jinja2.ChoiceLoader(loaders), trim_blocks=True,
-                             lstrip_blocks=True, undefined=jinja2.StrictUndefined,
-                             keep_trailing_newline=True, autoescape=False)
-    env.filters["x"] = lambda text: escape(str(text), {'"': "&quot;"})
-    return env
+def template_env():
+    """The Jinja2 environment of templates/fmu (:func:`dobc_sym.templating.environment`)."""
+    return environment("fmu")
 
 
 def _experiment(system) -> list[tuple[str, str]]:
@@ -179,15 +166,20 @@ def archive(entries: dict[str, bytes]) -> bytes:
 
 
 def generate_files(design, discretization: str = c_target.DEFAULT_DISCRETIZATION, *,
-                   source_only: bool = False) -> dict[str, bytes]:
+                   source_only: bool = False, config: FmuConfig | None = None
+                   ) -> dict[str, bytes]:
     """The FMU target: ``{NAME.fmu: bytes}`` for ``design`` (see the module's text).
 
     ``discretization`` is the C target's (how the observer advances between samples);
-    ``source_only`` leaves the binary out.  Without it, a binary that cannot be built here
-    (:func:`.build.missing`) is a CodegenWarning and the FMU has sources only; a compiler that
-    fails is a CodegenError.  Nothing is written here.
+    ``source_only`` leaves the binary out; ``config`` gives both and the C target's printing
+    options at once (it then wins).  Without ``source_only``, a binary that cannot be built
+    here (:func:`.build.missing`) is a CodegenWarning and the FMU has sources only; a compiler
+    that fails is a CodegenError.  Nothing is written here.
     """
-    csources = c_target.generate_files(design, discretization)
+    if config is None:
+        config = FmuConfig(discretization=discretization, source_only=source_only)
+    discretization, source_only = config.discretization, config.source_only
+    csources = c_target.generate_files(design, config=config)
     name = design.system.name
     ctx = _context(design, discretization)
     draft = _render(ctx, "")
