@@ -392,3 +392,13 @@ def test_dobc_step_is_the_update_then_the_law(computed_torque, method, tmp_path)
         assert np.allclose(got[k][3:5], u, rtol=1e-10, atol=1e-9)
         assert np.allclose(got[k][5:7], got[k][3:5], rtol=1e-14, atol=1e-12)
         z = w - p_of(row[:4])
+
+
+def test_one_table_of_step_builders_covers_every_kind_and_shape():
+    """#21 item 3: the C step builders are registered by (kind, shape) in one table, and
+    every kind of the discretization registry has a builder for the scalar and the vector
+    shape."""
+    from dobc_sym.backends.c.steps import BUILDERS
+    from dobc_sym.design.discrete import DISCRETIZATIONS
+    kinds = {m.kind for m in DISCRETIZATIONS.values()}
+    assert set(BUILDERS) == {(k, vector) for k in kinds for vector in (False, True)}

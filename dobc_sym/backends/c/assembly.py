@@ -7,6 +7,7 @@ the discretization's kind (:mod:`.steps`), from the :class:`Assembly` of one var
 from __future__ import annotations
 
 import re
+from fractions import Fraction
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
@@ -218,6 +219,27 @@ class CFunction:
     prologue: list = field(default_factory=list)
     epilogue: list = field(default_factory=list)
     comparisons: int = 0
+
+
+def sampled(asm, init, step) -> dict[str, CFunction]:
+    """``init(asm)``, then ``step(asm, False)`` as observer_update and, with a controller,
+    ``step(asm, True)`` as dobc_step."""
+    out = {"init": init(asm), "observer_update": step(asm, False)}
+    if asm.design.control is not None:
+        out["dobc_step"] = step(asm, True)
+    return out
+
+
+def at_fraction(b: Builder, previous: list[int], new: list[int], c: Fraction) -> list[int]:
+    """x(t_prev + c·dt), x linear between the samples (the midpoint printed as 0.5*(a + b))."""
+    d = b.dag
+    if c == 0:
+        return previous
+    if c == 1:
+        return new
+    if c == Fraction(1, 2):
+        return [d.scale(d.add(a, n), 0.5) for a, n in zip(previous, new)]
+    return [d.lin([(a, float(1 - c)), (n, float(c))]) for a, n in zip(previous, new)]
 
 
 def domain_box(design) -> list[tuple[int, sp.Symbol, float, float]]:

@@ -1,5 +1,6 @@
-"""The sampled functions ``init``, ``observer_update`` and ``dobc_step``: one builder per kind
-of discretization (:mod:`dobc_sym.design.discrete`).
+"""The sampled functions ``init``, ``observer_update`` and ``dobc_step``: one builder per
+(kind of discretization, shape) in :data:`BUILDERS` (:mod:`dobc_sym.design.discrete`; the
+vector builders are :mod:`.vector_steps`'s).  The scalar ones:
 
 ``runge_kutta`` (euler, rk4, any explicit tableau): the state carries the observer's rate from
 the previous sample, affine in z and in the input: ż = rate_z·z + rate_0 + rate_u·(u − s->u),
@@ -19,7 +20,9 @@ from typing import Sequence
 
 from ...codegen.cprint import Named, Output, comment
 from ...design import discrete
-from .assembly import LAM_COMMENT, Assembly, Builder, CFunction
+from . import vector_steps
+from .assembly import (LAM_COMMENT, Assembly, Builder, CFunction, at_fraction, is_vector,
+                       sampled)
 
 RATE_COMMENT = ("the observer's rate over the next interval, eq. (3) at this sample: "
                 "z_dot = rate_z*z + rate_0 + rate_u*(u_applied - s->u)")
@@ -33,18 +36,10 @@ P_COMMENT = "eq. (6): p(x) = p0 L_f^(rho-1) h(x), once per sample"
 U_COMMENT = "eq. (8): u = alpha(x, r) + beta(x) w_hat"
 
 
-def sampled_functions(asm: Assembly) -> dict[str, CFunction]:
-    """init, observer_update and (with a controller) dobc_step of ``asm``'s discretization."""
-    return _BUILDERS[asm.method.kind](asm)
-
-
-def _sampled(asm: Assembly, init, step) -> dict[str, CFunction]:
-    """``init(asm)``, then ``step(asm, False)`` as observer_update and, with a controller,
-    ``step(asm, True)`` as dobc_step."""
-    out = {"init": init(asm), "observer_update": step(asm, False)}
-    if asm.design.control is not None:
-        out["dobc_step"] = step(asm, True)
-    return out
+def sampled_functions(asm) -> dict[str, CFunction]:
+    """init, observer_update and (with a controller) dobc_step of ``asm``'s discretization,
+    by the builder of its (kind, shape) in :data:`BUILDERS`."""
+    return BUILDERS[(asm.method.kind, is_vector(asm.design))](asm)
 
 
 # ============================================================================ Runge-Kutta
@@ -100,18 +95,6 @@ def _where(c: Fraction) -> str:
     return f"at t_prev + {c} dt"
 
 
-def _at(b: Builder, previous: list[int], new: list[int], c: Fraction) -> list[int]:
-    """x(t_prev + c·dt), x linear between the samples (the midpoint printed as 0.5*(a + b))."""
-    d = b.dag
-    if c == 0:
-        return previous
-    if c == 1:
-        return new
-    if c == Fraction(1, 2):
-        return [d.scale(d.add(a, n), 0.5) for a, n in zip(previous, new)]
-    return [d.lin([(a, float(1 - c)), (n, float(c))]) for a, n in zip(previous, new)]
-
-
 def _rk_z_new(b: Builder, method, z: int, dt: int, rz: int, r0: int, du: int | None,
               u_in: int, xs: list[int]) -> tuple[int, list[Named]]:
     """z at the new sample and the named stages: stage 1 is the rate kept from the previous
@@ -133,7 +116,7 @@ def _rk_z_new(b: Builder, method, z: int, dt: int, rz: int, r0: int, du: int | N
     for j, (c, row) in enumerate(zip(tab.c[1:], tab.a[1:]), start=2):
         if c != 1 and not previous:
             previous = b.states("s->x", local=False)
-        x_c = _at(b, previous, xs, c)
+        x_c = at_fraction(b, previous, xs, c)
         terms = [(k, float(a)) for a, k in zip(row, stages) if a]
         if len(terms) == 1:
             z_arg = d.add(z, d.times(d.scale(dt, terms[0][1]), terms[0][0]))
@@ -186,7 +169,7 @@ def _rk_step(asm: Assembly, step: bool) -> CFunction:
 
 
 def _runge_kutta(asm: Assembly) -> dict[str, CFunction]:
-    return _sampled(asm, _rk_init, _rk_step)
+    return sampled(asm, _rk_init, _rk_step)
 
 
 # ============================================================================ low-pass
@@ -317,8 +300,12 @@ def with_pole_block(fn: CFunction) -> CFunction:
 
 
 def _lowpass(asm: Assembly) -> dict[str, CFunction]:
-    return _sampled(asm, _lowpass_init, _lowpass_step)
+    return sampled(asm, _lowpass_init, _lowpass_step)
 
 
-#: kind of discretization -> its builder; a new kind needs one entry here
-_BUILDERS = {discrete.RUNGE_KUTTA: _runge_kutta, discrete.LOWPASS: _lowpass}
+#: (kind of discretization, vector shape) -> its builder of the sampled functions: the one
+#: table of the C step strategies (the scalar exact pole and folded-u recurrence, the vector
+#: solve and P0 kept outside); a new kind needs one entry per shape here
+BUILDERS = {(discrete.RUNGE_KUTTA, False): _runge_kutta, (discrete.LOWPASS, False): _lowpass,
+            (discrete.RUNGE_KUTTA, True): vector_steps.runge_kutta,
+            (discrete.LOWPASS, True): vector_steps.lowpass}

@@ -252,10 +252,6 @@ class VectorAssembly:
         body = block.lines[:block.stores] + check + block.lines[block.stores:]
         return CFunction(body, block.ops + in_ops + ops, pro + fpro, epi, cmp + 2)
 
-    def functions(self) -> dict[str, CFunction]:
-        from .vector_steps import pieces, sampled_functions
-        return {**pieces(self), **sampled_functions(self)}
-
 
 def all_finite(values: Sequence[str], then: str) -> tuple[list[str], int]:
     """``if (!isfinite((v1 - v1) + (v2 - v2) + ...)) { then }`` and its operations: one test

@@ -12,7 +12,9 @@ from .assembly import RETURN_CODES, beta_text, c_names, domain_box
 from .files import (_code_span, _function_rows, _header_lines, _markdown_text, domain_doc,
                     formula_text, param_rows, template_env)
 from .signatures import function_specs
+from .steps import sampled_functions
 from .vector import VectorAssembly
+from .vector_steps import pieces
 
 
 def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
@@ -89,7 +91,7 @@ def vector_context(design, config, version: str) -> dict:
         raise ModelError(f"the model name {name!r} is not a C identifier", field="name")
     names = c_names(design)
     asm = VectorAssembly(design, config, names)
-    fns = asm.functions()
+    fns = {**pieces(asm), **sampled_functions(asm)}
     has_ctrl = design.control is not None
     n_refs = len(system.references) if has_ctrl else 0
     summary = (VECTOR_LOWPASS_SUMMARY if method.kind == discrete.LOWPASS else method.summary)

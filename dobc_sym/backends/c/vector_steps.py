@@ -8,10 +8,8 @@ from types import SimpleNamespace
 
 from ...codegen.cprint import Block, Output
 from ...codegen.lower import postorder
-from ...design import discrete
 from ...codegen.ir import Dag
-from .assembly import CFunction, check_store_order
-from .steps import _at  # x(t_prev + c dt), x linear: the scalar target's
+from .assembly import CFunction, at_fraction, check_store_order, sampled
 from .vector import SOLVE, VectorAssembly, copy, solve_ops
 
 P_COMMENT = "p(x) = P0 L_f^(rho-1) h(x) at the new sample"
@@ -49,13 +47,14 @@ def pieces(asm: VectorAssembly) -> dict[str, CFunction]:
     return out
 
 
-def sampled_functions(asm: VectorAssembly) -> dict[str, CFunction]:
-    init, step = ((_lowpass_init, _lowpass_step) if asm.method.kind == discrete.LOWPASS
-                  else (_rk_init, _rk_step))
-    out = {"init": init(asm), "observer_update": step(asm, False)}
-    if asm.design.control is not None:
-        out["dobc_step"] = step(asm, True)
-    return out
+def lowpass(asm: VectorAssembly) -> dict[str, CFunction]:
+    """The sampled functions of the vector low-pass (:data:`.steps.BUILDERS`)."""
+    return sampled(asm, _lowpass_init, _lowpass_step)
+
+
+def runge_kutta(asm: VectorAssembly) -> dict[str, CFunction]:
+    """The sampled functions of a Runge-Kutta method on the vector observer."""
+    return sampled(asm, _rk_init, _rk_step)
 
 
 def _split_inputs(asm, b, root: int, inputs: list[int]) -> tuple[int, list[int]]:
@@ -293,7 +292,7 @@ def _rk_z_new(asm, b, xs, z, dt, u_in) -> list[int]:
     stages = [k1]
     previous = b.states("s->x", local=False) if _keeps_x(asm) else []
     for c, row in zip(tab.c[1:], tab.a[1:]):
-        x_c = _at(b, previous, xs, c)
+        x_c = at_fraction(b, previous, xs, c)
         p_c = _p(asm, b, x_c)
         w_arg = []
         for i in range(q):
