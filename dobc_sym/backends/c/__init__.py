@@ -47,9 +47,11 @@ outputs):
    ``const double`` temporary, in a deterministic order (byte-identical output on regeneration);
    the paper's quantities get their own names and a comment with the equation.
 
-The package: :mod:`.assembly` (the functions of one variant, the return flags), :mod:`.steps`
-(one builder per kind of discretization), :mod:`.signatures` (the C function contract),
-:mod:`.files` (the template context and the rendering), :mod:`.config` (:class:`CConfig`).
+The package, for every shape: :mod:`.assembly` (the C names, the functions of one variant,
+the return flags), :mod:`.steps` (the step builders by (kind, shape); the vector strategies in
+:mod:`.vector_steps` over :mod:`.vector`), :mod:`.signatures` (the C function contract),
+:mod:`.files` (the template context of both shapes, the (template, output) pairs, the
+rendering), :mod:`.config` (:class:`CConfig`).
 """
 from __future__ import annotations
 
@@ -59,9 +61,9 @@ from ...codegen.cprint import Block, Named, Output, c_number, emit
 from ...codegen.ir import Dag
 from ...codegen.lower import count_ops
 from ...design import discrete
-from .assembly import FIXED_NAMES, domain_box
+from .assembly import FIXED_NAMES, domain_box, is_vector
 from .config import CConfig
-from .files import RETURN_CODES, render, template_env
+from .files import RETURN_CODES, context, render, template_env, vector_context
 from .signatures import FunctionSpec, Param, function_specs
 
 #: how the int functions advance the observer between samples (the registry's); the first is
@@ -89,10 +91,8 @@ def generate_files(design, discretization: str = DEFAULT_DISCRETIZATION, *,
     if config is None:
         config = CConfig(discretization=discretization)
     config.method  # an unknown discretization fails here, before any work
-    if getattr(design.system, "is_vector", False):
-        from .vector_files import render_vector
-        return render_vector(design, config, __version__ if version is None else version)
-    return render(design, config, __version__ if version is None else version)
+    make = vector_context if is_vector(design) else context
+    return render(make(design, config, __version__ if version is None else version))
 
 
 #: the backend protocol's entry point (:mod:`dobc_sym.backends.base`)
