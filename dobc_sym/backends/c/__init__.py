@@ -61,9 +61,9 @@ from ...codegen.cprint import Block, Named, Output, c_number, emit
 from ...codegen.ir import Dag
 from ...codegen.lower import count_ops
 from ...design import discrete
-from .assembly import FIXED_NAMES, domain_box, is_vector
+from .assembly import FIXED_NAMES, domain_box
 from .config import CConfig
-from .files import RETURN_CODES, context, render, template_env, vector_context
+from .files import RETURN_CODES, context, render, template_env
 from .signatures import FunctionSpec, Param, function_specs
 
 #: how the int functions advance the observer between samples (the registry's); the first is
@@ -91,8 +91,7 @@ def generate_files(design, discretization: str = DEFAULT_DISCRETIZATION, *,
     if config is None:
         config = CConfig(discretization=discretization)
     config.method  # an unknown discretization fails here, before any work
-    make = vector_context if is_vector(design) else context
-    return render(make(design, config, __version__ if version is None else version))
+    return render(context(design, config, __version__ if version is None else version))
 
 
 #: the backend protocol's entry point (:mod:`dobc_sym.backends.base`)

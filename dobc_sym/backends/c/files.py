@@ -11,12 +11,13 @@ import sympy as sp
 from ...cnames import FMI2_MACROS, is_c_identifier
 from ...codegen.cprint import c_number, comment, comment_text
 from ...design import discrete
+from ...design.discrete_vector import vector_step_limit
 from ...errors import ModelError
 from ...provenance import provenance
 from ...symbolic.graph import Graph, distinct_ops
 from ...templating import environment
 from .assembly import (RETURN_CODES, Assembly, CFunction, beta_text, c_names, domain_box,
-                       small)
+                       is_vector, small)
 from .config import CConfig
 from .signatures import FunctionSpec, function_specs
 from .steps import sampled_functions
@@ -33,7 +34,12 @@ def _variant(design, config: CConfig, names, use_cse: bool) -> dict[str, CFuncti
 
 
 def choose(design, config: CConfig, names) -> tuple[dict[str, CFunction], dict]:
-    """Per function, the fewer operations of the graph-only and the sympy.cse variants."""
+    """Per function, the fewer operations of the graph-only and the sympy.cse variants (a
+    vector design: the graph variant of its builder)."""
+    if is_vector(design):
+        asm = VectorAssembly(design, config, names)
+        fns = {**pieces(asm), **sampled_functions(asm)}
+        return fns, {k: "graph" for k in fns}
     graph = _variant(design, config, names, False)
     chosen = dict(graph)
     how = {k: "graph" for k in graph}
@@ -234,63 +240,6 @@ def _warning_docs(design, method) -> tuple[str, str]:
     return wdomain, wstep
 
 
-def context(design, config: CConfig, version: str) -> dict:
-    """The template variables of the three files."""
-    method = config.method
-    system = design.system
-    name = system.name
-    if not is_c_identifier(name):
-        raise ModelError(f"the model name {name!r} is not a C identifier", field="name")
-    names = c_names(design)
-    fns, how = choose(design, config, names)
-    has_ctrl = design.control is not None
-    n_refs = len(system.references) if has_ctrl else 0
-    specs = function_specs(name, n_refs, has_ctrl, method.summary)
-    p0 = abs(float(design.p0))
-    n0, n_max = _finite(design.n0), _finite(design.n_max)
-    max_euler = _finite(design.max_euler_step) if n_max else None
-    limit = method.step_limit
-    dt_bound = f"{limit / (p0 * n_max):.6g}" if limit is not None and n_max and p0 else None
-    wdomain, wstep = _warning_docs(design, method)
-    origin = provenance(design.system)
-    states = [x.name for x in system.states]
-    refs = [r.name for r in system.references]
-    return {
-        "name": name, "vector": False, "guard": f"{name.upper()}_DOBC_H", "version": version,
-        "source": origin.text, "source_sha256": origin.sha256, "discretization": method.name,
-        "discretization_text": method.summary,
-        "nx": len(states), "nr": n_refs,
-        "state_list": ", ".join(f"x[{i}] = {s}" for i, s in enumerate(states)),
-        "ref_list": ", ".join(f"r[{i}] = {r}" for i, r in enumerate(refs)),
-        "state_names": ", ".join(states), "input_name": system.input.name,
-        "disturbance_name": system.disturbance.name, "rho": design.relative_degree,
-        "has_control": has_ctrl, "params": param_rows(design, names, lambda k, v: (
-            f"observer gain of eq. (6), default {v} ({design.p0_source})")),
-        "renamed": names.renamed, "specs": specs,
-        "api": [specs[k] for k in ("init", *_SAMPLED) if k in specs],
-        "pieces": [specs[k] for k in ("observer_rhs", "disturbance_estimate", "control")
-                   if k in specs],
-        "functions": _function_rows(name, specs, fns, how), "formulas": _formula_rows(design),
-        "beta_doc": _header_lines(beta_text(design)) if has_ctrl else [],
-        "beta_md": _code_span(beta_text(design)) if has_ctrl else None,
-        "dt_bound": dt_bound, "state_fields": _state_fields(name, method, has_ctrl),
-        "codes": RETURN_CODES, "wdomain_doc": comment("", wdomain),
-        "wstep_doc": comment("", wstep),
-        "step_limit": c_number(limit) if limit is not None else None,
-        "step_at_new_sample": method.tableau is not None and method.tableau.uses_new_sample,
-        "domain": [{"state": x.name, "index": i, "lo": c_number(lo), "hi": c_number(hi)}
-                   for i, x, lo, hi in domain_box(design)],
-        "unbounded": [x.name for x in system.states if x not in (system.domain or {})],
-        "n0": f"{n0:.6g}" if n0 is not None else None,
-        "n_max": f"{n_max:.6g}" if n_max is not None else None,
-        "p0_value": c_number(float(design.p0)),
-        "max_euler_step": f"{max_euler:.6g}" if max_euler is not None else None,
-        "n0_method": _markdown_text(design.n0_method),
-    }
-
-
-# ============================================================================ vector designs
-
 def _vector_state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
     """NAME_state: what the method keeps between samples (the registry's state, as arrays)."""
     nw, nu, nx = f"{name}_NW", f"{name}_NU", f"{name}_NX"
@@ -357,63 +306,105 @@ def _vector_formula_rows(design) -> list[tuple[str, str]]:
     return [(k, _code_span(v, cell=True)) for k, v in rows]
 
 
-def vector_context(design, config, version: str) -> dict:
-    method = config.method
+#: observer_update's line for the vector low-pass (the registry's summary names the scalar pole)
+VECTOR_LOWPASS_SUMMARY = ("the backward-Euler low-pass (I + dt P0 D_bar) w_hat = w_hat_prev + "
+                          "dt P0 D_bar w_tilde, stable for every dt > 0")
+
+
+def _scalar_keys(design, method) -> dict:
+    """The template variables of a scalar design: its one input and disturbance, p0, n0 and
+    n_max, the step limit in dt·|p0 n|."""
     system = design.system
-    name = system.name
-    if not is_c_identifier(name):
-        raise ModelError(f"the model name {name!r} is not a C identifier", field="name")
-    names = c_names(design)
-    asm = VectorAssembly(design, config, names)
-    fns = {**pieces(asm), **sampled_functions(asm)}
-    has_ctrl = design.control is not None
-    n_refs = len(system.references) if has_ctrl else 0
-    summary = (VECTOR_LOWPASS_SUMMARY if method.kind == discrete.LOWPASS else method.summary)
-    specs = function_specs(name, n_refs, has_ctrl, summary, vector=True)
-    wdomain, wstep = _vector_warning_docs(design, method, asm.limit)
-    origin = provenance(system)
-    states = [x.name for x in system.states]
-    refs = [r.name for r in system.references]
+    p0 = abs(float(design.p0))
+    n0, n_max = _finite(design.n0), _finite(design.n_max)
+    max_euler = _finite(design.max_euler_step) if n_max else None
+    limit = method.step_limit
+    wdomain, wstep = _warning_docs(design, method)
+    return {
+        "discretization_text": method.summary, "limit": limit,
+        "gain": lambda k, v: f"observer gain of eq. (6), default {v} ({design.p0_source})",
+        "wdomain": wdomain, "wstep": wstep,
+        "input_name": system.input.name, "disturbance_name": system.disturbance.name,
+        "rho": design.relative_degree, "formulas": _formula_rows(design),
+        "dt_bound": (f"{limit / (p0 * n_max):.6g}" if limit is not None and n_max and p0
+                     else None),
+        "state_fields": _state_fields(system.name, method, design.control is not None),
+        "step_at_new_sample": method.tableau is not None and method.tableau.uses_new_sample,
+        "n0": f"{n0:.6g}" if n0 is not None else None,
+        "n_max": f"{n_max:.6g}" if n_max is not None else None,
+        "p0_value": c_number(float(design.p0)),
+        "max_euler_step": f"{max_euler:.6g}" if max_euler is not None else None,
+        "n0_method": _markdown_text(design.n0_method),
+    }
+
+
+def _vector_keys(design, method) -> dict:
+    """The template variables of a vector design: the sizes and names of its inputs and
+    disturbances, P0, lambda0 and nu, the certified step limit in dt."""
+    system = design.system
+    limit = vector_step_limit(design, method)
+    wdomain, wstep = _vector_warning_docs(design, method, limit)
     inputs = [u.name for u in system.inputs]
     dists = [w.name for w in system.disturbances]
     lam0, nu = float(design.lambda0), float(design.rate_max)
     return {
-        "name": name, "vector": True, "guard": f"{name.upper()}_DOBC_H", "version": version,
-        "source": origin.text, "source_sha256": origin.sha256, "discretization": method.name,
-        "discretization_text": summary,
-        "nx": len(states), "nr": n_refs, "nu": len(inputs), "nw": len(dists),
-        "state_list": ", ".join(f"x[{i}] = {s}" for i, s in enumerate(states)),
-        "ref_list": ", ".join(f"r[{i}] = {r}" for i, r in enumerate(refs)),
+        "discretization_text": (VECTOR_LOWPASS_SUMMARY if method.kind == discrete.LOWPASS
+                                else method.summary), "limit": limit,
+        "gain": _vector_gain_text(design), "wdomain": wdomain, "wstep": wstep,
+        "nu": len(inputs), "nw": len(dists),
         "input_list": ", ".join(f"u[{i}] = {u}" for i, u in enumerate(inputs)),
         "disturbance_list": ", ".join(f"w_hat[{i}] = {w}" for i, w in enumerate(dists)),
-        "state_names": ", ".join(states), "input_names": ", ".join(inputs),
-        "disturbance_names": ", ".join(dists), "rho": list(design.relative_degree),
-        "has_control": has_ctrl, "params": param_rows(design, names, _vector_gain_text(design)),
-        "renamed": names.renamed, "specs": specs,
-        "api": [specs[k] for k in ("init", "observer_update", "dobc_step") if k in specs],
-        "pieces": [specs[k] for k in ("observer_rhs", "disturbance_estimate", "control")
-                   if k in specs],
-        "functions": _function_rows(name, specs, fns, {k: "graph" for k in fns}),
-        "formulas": _vector_formula_rows(design),
-        "beta_doc": _header_lines(beta_text(design)) if has_ctrl else [],
-        "beta_md": _code_span(beta_text(design)) if has_ctrl else None,
-        "state_fields": _vector_state_fields(name, method, has_ctrl),
-        "codes": RETURN_CODES, "wdomain_doc": comment("", wdomain),
-        "wstep_doc": comment("", wstep),
-        "step_limit": c_number(asm.limit) if asm.limit is not None else None,
+        "input_names": ", ".join(inputs), "disturbance_names": ", ".join(dists),
+        "rho": list(design.relative_degree), "formulas": _vector_formula_rows(design),
+        "state_fields": _vector_state_fields(system.name, method, design.control is not None),
         "disc_radius": c_number(method.disc_radius) if method.disc_radius else None,
-        "domain": [{"state": x.name, "index": i, "lo": c_number(lo), "hi": c_number(hi)}
-                   for i, x, lo, hi in domain_box(design)],
-        "unbounded": [x.name for x in system.states if x not in (system.domain or {})],
         "lambda0": f"{lam0:.6g}", "rate_max": f"{nu:.6g}",
         "lambda0_method": _markdown_text(design.lambda0_method),
         "max_euler_step": f"{2 * lam0 / nu ** 2:.6g}",
     }
 
 
-#: observer_update's line for the vector low-pass (the registry's summary names the scalar pole)
-VECTOR_LOWPASS_SUMMARY = ("the backward-Euler low-pass (I + dt P0 D_bar) w_hat = w_hat_prev + "
-                          "dt P0 D_bar w_tilde, stable for every dt > 0")
+def context(design, config: CConfig, version: str) -> dict:
+    """The template variables of the three files, for every shape: what both shapes share,
+    and the shape's own (``vector``: :func:`_vector_keys`, else :func:`_scalar_keys`)."""
+    method = config.method
+    system = design.system
+    name = system.name
+    if not is_c_identifier(name):
+        raise ModelError(f"the model name {name!r} is not a C identifier", field="name")
+    vector = is_vector(design)
+    names = c_names(design)
+    fns, how = choose(design, config, names)
+    has_ctrl = design.control is not None
+    n_refs = len(system.references) if has_ctrl else 0
+    own = (_vector_keys if vector else _scalar_keys)(design, method)
+    limit, gain = own.pop("limit"), own.pop("gain")
+    specs = function_specs(name, n_refs, has_ctrl, own["discretization_text"], vector=vector)
+    origin = provenance(system)
+    states = [x.name for x in system.states]
+    refs = [r.name for r in system.references]
+    return {
+        "name": name, "vector": vector, "guard": f"{name.upper()}_DOBC_H", "version": version,
+        "source": origin.text, "source_sha256": origin.sha256, "discretization": method.name,
+        "nx": len(states), "nr": n_refs,
+        "state_list": ", ".join(f"x[{i}] = {s}" for i, s in enumerate(states)),
+        "ref_list": ", ".join(f"r[{i}] = {r}" for i, r in enumerate(refs)),
+        "state_names": ", ".join(states), "has_control": has_ctrl,
+        "params": param_rows(design, names, gain), "renamed": names.renamed, "specs": specs,
+        "api": [specs[k] for k in ("init", *_SAMPLED) if k in specs],
+        "pieces": [specs[k] for k in ("observer_rhs", "disturbance_estimate", "control")
+                   if k in specs],
+        "functions": _function_rows(name, specs, fns, how),
+        "beta_doc": _header_lines(beta_text(design)) if has_ctrl else [],
+        "beta_md": _code_span(beta_text(design)) if has_ctrl else None,
+        "codes": RETURN_CODES, "wdomain_doc": comment("", own.pop("wdomain")),
+        "wstep_doc": comment("", own.pop("wstep")),
+        "step_limit": c_number(limit) if limit is not None else None,
+        "domain": [{"state": x.name, "index": i, "lo": c_number(lo), "hi": c_number(hi)}
+                   for i, x, lo, hi in domain_box(design)],
+        "unbounded": [x.name for x in system.states if x not in (system.domain or {})],
+        **own,
+    }
 
 
 #: the C target's (template, output) pairs, the output a format of the model's name: one set
