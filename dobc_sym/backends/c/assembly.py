@@ -380,20 +380,38 @@ def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list
             epi += [f"if (dt*{text['lam']} >= {lim}) {{", f"    flags |= {name}_WSTEP;", "}"]
             ops += 1
             comparisons += 1
+    epi_domain, cmp_domain = domain_flag(design, text, width, var)
+    return pro, epi + epi_domain, ops, comparisons + cmp_domain
+
+
+def domain_flag(design, text: Mapping[str, str], width: int, var: bool,
+                fabs_symmetric: bool = False) -> tuple[list[str], int]:
+    """The end of an int function, for every shape: ``NAME_WDOMAIN`` when x is outside the
+    [domain] box (``text`` maps ``x[i]`` to the local holding it), OR-ed into ``flags`` if
+    ``var`` (a WSTEP test declared it) or returned, then the return; and its comparisons.
+    With ``fabs_symmetric`` a box [-c, c] is tested as ``!(fabs(v) <= c)``, one comparison
+    (the same test: fabs is exact)."""
+    name = design.system.name
+    epi: list[str] = []
+    cmp = 0
     box = domain_box(design)
     if box:
         conds = []
         for i, _x, lo, hi in box:
             v = text.get(f"x[{i}]", f"x[{i}]")
-            conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
-        comparisons += 2 * len(box)
+            if fabs_symmetric and lo == -hi:
+                conds.append(f"!(fabs({v}) <= {c_number(hi)})")
+                cmp += 1
+            else:
+                conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
+                cmp += 2
         where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
         epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}); the "
                            "results above are computed and stored all the same", width)
         epi += condition(conds, f"flags |= {name}_WDOMAIN;" if var
                          else f"return {name}_WDOMAIN;")
     epi.append("return flags;" if var else "return 0;")
-    return pro, epi, ops, comparisons
+    return epi, cmp
 
 
 _STORE = re.compile(r"^\s*s->(\w+)(?:\[\d+\])? = (.*);$")

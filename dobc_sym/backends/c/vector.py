@@ -24,7 +24,7 @@ from ...codegen.cprint import Output, c_number, comment, emit
 from ...codegen.ir import Dag
 from ...design.discrete_vector import drift_derivatives, vector_step_limit
 from ...symbolic.graph import Graph
-from .assembly import (EXPRESSIONS, CFunction, CNames, Builder, condition, domain_box,
+from .assembly import (EXPRESSIONS, CFunction, CNames, Builder, condition, domain_flag,
                        taken_names)
 
 #: the q×q solve of the lowpass step, on ``sys`` and ``w_new`` (NW is replaced by the size
@@ -197,7 +197,7 @@ class VectorAssembly:
         NAME_WDOMAIN; ``text`` maps ``x[i]`` to the local that holds it."""
         name = self.design.system.name
         width = self.config.flag_comment_width
-        pro, epi = [], []
+        pro = []
         cmp = 0
         var = self.limit is not None
         if var:
@@ -209,25 +209,8 @@ class VectorAssembly:
                                "file's P0)", width)
             pro.append(f"int flags = dt >= {lim} ? {name}_WSTEP : 0;")
             cmp += 1
-        box = domain_box(self.design)
-        if box:
-            conds = []
-            for i, _x, lo, hi in box:
-                v = text.get(f"x[{i}]", f"x[{i}]")
-                if lo == -hi:       # fabs is exact: the same test, one comparison
-                    conds.append(f"!(fabs({v}) <= {c_number(hi)})")
-                    cmp += 1
-                else:
-                    conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
-                    cmp += 2
-            where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]"
-                              for _, x, lo, hi in box)
-            epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}); "
-                               "the results above are computed and stored all the same", width)
-            epi += condition(conds, f"flags |= {name}_WDOMAIN;" if var
-                             else f"return {name}_WDOMAIN;")
-        epi.append("return flags;" if var else "return 0;")
-        return pro, epi, cmp
+        epi, box_cmp = domain_flag(self.design, text, width, var, fabs_symmetric=True)
+        return pro, epi, cmp + box_cmp
 
     def sampled(self, block, step: bool, before: list[str], after: list[str],
                 extra_ops: int = 0, arrays=()) -> CFunction:
