@@ -127,15 +127,18 @@ def symbol_names(design, params: Sequence, generated: frozenset, fixed: frozense
 
 
 class Builder:
-    """The DAG of one function: the model's symbols as leaves, the derivation's expressions
-    instantiated at given values of the state, z, u and ŵ.
+    """The DAG of one function, for every shape: the model's symbols as leaves (the parameters
+    and p0 or P0's entries, ``design.param_symbols``), the derivation's expressions
+    instantiated at given values of the state, z, u and ŵ (a vector design's as sequences of
+    nodes, its expressions one per key ``z_dot.0``, ``n.0.1``, ...).
 
     With ``replacements`` (from sympy.cse) the expressions contain the cse symbols, resolved in
-    order at each instantiation.
+    order at each instantiation.  Without ``locals_`` the leaves are read in place (a block
+    printed after another one).
     """
 
     def __init__(self, design, names: CNames, exprs: Mapping[str, sp.Expr],
-                 replacements: Sequence = ()) -> None:
+                 replacements: Sequence = (), locals_: bool = True) -> None:
         self.design = design
         self.names = names
         self.exprs = exprs
@@ -143,10 +146,11 @@ class Builder:
         self.dag = Dag()
         system = design.system
         nx, nr = len(system.states), len(system.references)
-        self.params = {sym: self.dag.leaf(f"p->{names.fields[sym]}", names.locals[sym],
-                                          nx + nr + i)
-                       for i, sym in enumerate((*system.parameters, design.p0_symbol))}
-        self.refs = {sym: self.dag.leaf(f"r[{i}]", names.locals[sym], nx + i)
+        self.params = {sym: self.dag.leaf(f"p->{names.fields[sym]}",
+                                          names.locals[sym] if locals_ else None, nx + nr + i)
+                       for i, sym in enumerate(design.param_symbols)}
+        self.refs = {sym: self.dag.leaf(f"r[{i}]", names.locals[sym] if locals_ else None,
+                                        nx + i)
                      for i, sym in enumerate(system.references)}
 
     def states(self, array: str = "x", local: bool = True) -> list[int]:
@@ -157,20 +161,19 @@ class Builder:
     def leaf(self, cexpr: str) -> int:
         return self.dag.leaf(cexpr)
 
-    def instantiate(self, key: str, xs: Sequence[int], z: int | None = None,
-                    u: int | None = None, w_hat: int | None = None) -> int:
-        """The expression ``key`` of the derivation at the state ``xs`` (and z, u, ŵ)."""
+    def instantiate(self, key: str, xs: Sequence[int], z=None, u=None, w_hat=None) -> int:
+        """The expression ``key`` of the derivation at the state ``xs`` (and z, u, ŵ: one
+        node each for a scalar design, a sequence for a vector one)."""
         d = self.design
         system = d.system
         names = dict(self.params)
         names.update(self.refs)
         names.update(zip(system.states, xs))
-        if z is not None:
-            names[d.z_symbol] = z
-        if u is not None:
-            names[system.input] = u
-        if w_hat is not None:
-            names[d.w_hat_symbol] = w_hat
+        vector = is_vector(d)
+        for syms, nodes in ((d.z_symbol, z), (system.inputs, u), (d.w_hat_symbol, w_hat)):
+            if nodes is not None:
+                names.update(zip(syms, nodes) if vector else
+                             [(syms[0] if isinstance(syms, tuple) else syms, nodes)])
         expr = self.exprs[key]
         if self.replacements:
             needed = expr.free_symbols
@@ -181,6 +184,10 @@ class Builder:
                 if sym in needed:
                     names[sym] = self.dag.from_sympy(e, names)
         return self.dag.from_sympy(expr, names)
+
+    def vector(self, key: str, count: int, xs, **kw) -> list[int]:
+        """The entries ``key.0`` ... of a vector design's expression ``key`` at ``xs``."""
+        return [self.instantiate(f"{key}.{i}", xs, **kw) for i in range(count)]
 
     def split(self, root: int, variable: int) -> tuple[int, int]:
         """(part free of ``variable``, its coefficient): the observer is affine in z and u."""

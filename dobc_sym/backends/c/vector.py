@@ -21,7 +21,6 @@ from __future__ import annotations
 from typing import Sequence
 
 from ...codegen.cprint import Output, c_number, comment, emit
-from ...codegen.ir import Dag
 from ...design.discrete_vector import drift_derivatives, vector_step_limit
 from ...symbolic.graph import Graph
 from .assembly import (EXPRESSIONS, CFunction, CNames, Builder, condition, domain_flag,
@@ -91,42 +90,6 @@ def expression_table(design) -> dict:
     return exprs
 
 
-class VectorBuilder(Builder):
-    """The DAG of one function of a vector design: the parameters and P0's entries as leaves,
-    z, u and ŵ as vectors of nodes."""
-
-    def __init__(self, design, names: CNames, exprs, locals_: bool = True) -> None:
-        # not super().__init__: the scalar Builder's parameters end with the one p0
-        self.design = design
-        self.names = names
-        self.exprs = exprs
-        self.replacements = []
-        self.dag = Dag()
-        system = design.system
-        nx, nr = len(system.states), len(system.references)
-        # without ``locals_`` the leaves are read in place (a block after another one)
-        self.params = {sym: self.dag.leaf(f"p->{names.fields[sym]}",
-                                          names.locals[sym] if locals_ else None, nx + nr + i)
-                       for i, sym in enumerate(design.param_symbols)}
-        self.refs = {sym: self.dag.leaf(f"r[{i}]", names.locals[sym] if locals_ else None,
-                                        nx + i)
-                     for i, sym in enumerate(system.references)}
-
-    def instantiate(self, key: str, xs: Sequence[int], z: Sequence[int] | None = None,
-                    u: Sequence[int] | None = None, w_hat: Sequence[int] | None = None) -> int:
-        d = self.design
-        names = dict(self.params)
-        names.update(self.refs)
-        names.update(zip(d.system.states, xs))
-        for syms, nodes in ((d.z_symbol, z), (d.system.inputs, u), (d.w_hat_symbol, w_hat)):
-            if nodes is not None:
-                names.update(zip(syms, nodes))
-        return self.dag.from_sympy(self.exprs[key], names)
-
-    def vector(self, key: str, count: int, xs, **kw) -> list[int]:
-        return [self.instantiate(f"{key}.{i}", xs, **kw) for i in range(count)]
-
-
 class VectorAssembly:
     """What the functions of a vector design share (the graph variant only)."""
 
@@ -142,8 +105,8 @@ class VectorAssembly:
         self.taken = taken_names(design, names)
         self.limit = vector_step_limit(design, self.method)
 
-    def builder(self, locals_: bool = True) -> VectorBuilder:
-        return VectorBuilder(self.design, self.names, self.exprs, locals_)
+    def builder(self, locals_: bool = True) -> Builder:
+        return Builder(self.design, self.names, self.exprs, locals_=locals_)
 
     def emit(self, b: Builder, outputs: list[Output], named=(), taken=frozenset(),
              hold: bool = False):
