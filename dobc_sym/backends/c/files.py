@@ -10,7 +10,6 @@ import sympy as sp
 
 from ...cnames import FMI2_MACROS, is_c_identifier
 from ...codegen.cprint import c_number, comment, comment_text
-from ...design import discrete
 from ...design.discrete_vector import vector_step_limit
 from ...errors import ModelError
 from ...provenance import provenance
@@ -20,7 +19,7 @@ from .assembly import (RETURN_CODES, Assembly, CFunction, beta_text, c_names, do
                        is_vector, small)
 from .config import CConfig
 from .signatures import FunctionSpec, function_specs
-from .steps import sampled_functions
+from .steps import BUILDERS, POLE_CACHE, sampled_functions
 from .vector import VectorAssembly
 from .vector_steps import pieces
 
@@ -124,35 +123,21 @@ def _finite(value) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
-    """The fields of NAME_state (opaque to users): what the method keeps between samples."""
-    if method.kind == discrete.LOWPASS:
-        u_text = ("the input over the next interval: the last u of dobc_step, 0 after init"
-                  if has_ctrl else "unused (no controller)")
-        rows = [("w_hat", "double w_hat;", "w_hat at the last sample (eq. 3)"),
-                ("neg_q", "double neg_q;", "-p0 n_bar dt of the last interval, and for it"),
-                ("decay", "double decay;", "  the pole a = exp(-p0 n_bar dt) and"),
-                ("ratio", "double ratio;", "  expm1(-p0 n_bar dt)/(-p0 n_bar dt) (a cache)"),
-                ("phi", "double phi;",
-                 "phi = L_f^(rho-1) h at the last sample (p = p0 phi, eq. 6)"),
-                ("n", "double n;", "n = L_g2 L_f^(rho-1) h at the last sample"),
-                ("drift_0", "double drift_0;", "D = L_(f+g1 u) L_f^(rho-1) h at the last sample,"),
-                ("drift_u", "double drift_u;", "  D = drift_0 + drift_u*u"),
-                ("u", "double u;", u_text)]
-    else:
-        u_text = ("the input the rate assumes: the last u of dobc_step, 0 after init"
-                  if has_ctrl else "the input the rate assumes: 0 (no controller)")
-        rows = [("z", "double z;", "observer state z of eq. (3) at the last sample"),
-                ("rate_z", "double rate_z;", "dz/dt over the interval after the last sample:"),
-                ("rate_0", "double rate_0;",
-                 "  rate_z*z + rate_0 + rate_u*(u_applied - u), eq. (3) there"),
-                ("rate_u", "double rate_u;", ""),
-                ("lam", "double lam;", f"|p0 n(x)| at the last sample (the {name}_WSTEP test)"),
-                ("u", "double u;", u_text),
-                ("x", f"double x[{name}_NX];", "the last sample")]
-    #: what the C keeps beyond the method's state: the lowpass pole's cache
-    cache = ("neg_q", "decay", "ratio")
-    if tuple(f for f, _, _ in rows if f not in cache) != method.state:
+def _summary(design, method) -> str:
+    """observer_update's line on the discretization: the step strategy's own, else the
+    registry's (whose lowpass summary names the scalar pole)."""
+    return BUILDERS[(method.kind, is_vector(design))].summary or method.summary
+
+
+def _state_fields(design, method) -> list[dict]:
+    """The fields of NAME_state (opaque to users): what the step strategy of the method's kind
+    and the design's shape keeps between samples (:data:`.steps.BUILDERS`), checked against
+    the registry's state where the strategy keeps exactly that (less the lowpass pole's
+    cache)."""
+    strategy = BUILDERS[(method.kind, is_vector(design))]
+    rows = strategy.state(design.system.name, method, design.control is not None)
+    kept = tuple(f for f, _, _ in rows if f not in POLE_CACHE)
+    if strategy.registry_state and kept != method.state:
         raise AssertionError(f"NAME_state of {method.name} does not hold {method.state}")
     width = max(len(d) for _, d, _ in rows) + 2
     return [{"decl": d, "pad": " " * (width - len(d)), "comment": c} for _, d, c in rows]
@@ -240,39 +225,6 @@ def _warning_docs(design, method) -> tuple[str, str]:
     return wdomain, wstep
 
 
-def _vector_state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
-    """NAME_state: what the method keeps between samples (the registry's state, as arrays)."""
-    nw, nu, nx = f"{name}_NW", f"{name}_NU", f"{name}_NX"
-    u_text = ("the inputs over the next interval: the last u of dobc_step, 0 after init"
-              if has_ctrl else "the inputs the stored values assume: 0 (no controller)")
-    if method.kind == discrete.LOWPASS:
-        rows = [("w_hat", f"double w_hat[{nw}];", "w_hat at the last sample"),
-                ("phi", f"double phi[{nw}];", "phi = L_f^(rho-1) h at the last sample"),
-                ("n", f"double n[{nw}][{nw}];", "D(x) at the last sample"),
-                ("drift_0", f"double drift_0[{nw}];",
-                 "L_(f+g1 u) phi at the last sample = drift_0 + drift_u u"),
-                ("drift_u", f"double drift_u[{nw}][{nu}];", ""),
-                ("u", f"double u[{nu}];", u_text)]
-        expected = method.state
-    else:
-        rows = [("z", f"double z[{nw}];", "observer state z at the last sample"),
-                ("rate_0", f"double rate_0[{nw}];",
-                 "D(x) w_hat + L_f phi(x) at the last sample: dz/dt = -P0 (rate_0 + drift_u u)"),
-                ("drift_u", f"double drift_u[{nw}][{nu}];", "L_g1 phi at the last sample")]
-        if has_ctrl:
-            rows.append(("u", f"double u[{nu}];", u_text))
-        if any(c != 1 for c in method.tableau.c[1:]):
-            rows.append(("x", f"double x[{nx}];", "the last sample"))
-        # the registry's state, as the vector step keeps it: P0 outside the rate (drift_u, not
-        # rate_u: the input enters when it is applied), no |p0 n| (the vector WSTEP test is a
-        # constant), no rate_z (z is known at the sample), x only for stages inside the interval
-        expected = tuple(f for f, _, _ in rows)
-    if tuple(f for f, _, _ in rows) != expected:
-        raise AssertionError(f"NAME_state of {method.name} does not hold {expected}")
-    width = max(len(d) for _, d, _ in rows) + 2
-    return [{"decl": d, "pad": " " * (width - len(d)), "comment": c} for _, d, c in rows]
-
-
 def _vector_gain_text(design):
     """The comment of P0's k-th entry in NAME_params (row by row)."""
     q = len(design.z_symbol)
@@ -306,11 +258,6 @@ def _vector_formula_rows(design) -> list[tuple[str, str]]:
     return [(k, _code_span(v, cell=True)) for k, v in rows]
 
 
-#: observer_update's line for the vector low-pass (the registry's summary names the scalar pole)
-VECTOR_LOWPASS_SUMMARY = ("the backward-Euler low-pass (I + dt P0 D_bar) w_hat = w_hat_prev + "
-                          "dt P0 D_bar w_tilde, stable for every dt > 0")
-
-
 def _scalar_keys(design, method) -> dict:
     """The template variables of a scalar design: its one input and disturbance, p0, n0 and
     n_max, the step limit in dt·|p0 n|."""
@@ -321,14 +268,14 @@ def _scalar_keys(design, method) -> dict:
     limit = method.step_limit
     wdomain, wstep = _warning_docs(design, method)
     return {
-        "discretization_text": method.summary, "limit": limit,
+        "discretization_text": _summary(design, method), "limit": limit,
         "gain": lambda k, v: f"observer gain of eq. (6), default {v} ({design.p0_source})",
         "wdomain": wdomain, "wstep": wstep,
         "input_name": system.input.name, "disturbance_name": system.disturbance.name,
         "rho": design.relative_degree, "formulas": _formula_rows(design),
         "dt_bound": (f"{limit / (p0 * n_max):.6g}" if limit is not None and n_max and p0
                      else None),
-        "state_fields": _state_fields(system.name, method, design.control is not None),
+        "state_fields": _state_fields(design, method),
         "step_at_new_sample": method.tableau is not None and method.tableau.uses_new_sample,
         "n0": f"{n0:.6g}" if n0 is not None else None,
         "n_max": f"{n_max:.6g}" if n_max is not None else None,
@@ -348,15 +295,14 @@ def _vector_keys(design, method) -> dict:
     dists = [w.name for w in system.disturbances]
     lam0, nu = float(design.lambda0), float(design.rate_max)
     return {
-        "discretization_text": (VECTOR_LOWPASS_SUMMARY if method.kind == discrete.LOWPASS
-                                else method.summary), "limit": limit,
+        "discretization_text": _summary(design, method), "limit": limit,
         "gain": _vector_gain_text(design), "wdomain": wdomain, "wstep": wstep,
         "nu": len(inputs), "nw": len(dists),
         "input_list": ", ".join(f"u[{i}] = {u}" for i, u in enumerate(inputs)),
         "disturbance_list": ", ".join(f"w_hat[{i}] = {w}" for i, w in enumerate(dists)),
         "input_names": ", ".join(inputs), "disturbance_names": ", ".join(dists),
         "rho": list(design.relative_degree), "formulas": _vector_formula_rows(design),
-        "state_fields": _vector_state_fields(system.name, method, design.control is not None),
+        "state_fields": _state_fields(design, method),
         "disc_radius": c_number(method.disc_radius) if method.disc_radius else None,
         "lambda0": f"{lam0:.6g}", "rate_max": f"{nu:.6g}",
         "lambda0_method": _markdown_text(design.lambda0_method),

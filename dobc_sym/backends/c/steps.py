@@ -15,8 +15,9 @@ the previous sample, so a sample evaluates them at the new x only.
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from fractions import Fraction
-from typing import Sequence
+from typing import Callable, Sequence
 
 from ...codegen.cprint import Named, Output, comment
 from ...design import discrete
@@ -39,7 +40,7 @@ U_COMMENT = "eq. (8): u = alpha(x, r) + beta(x) w_hat"
 def sampled_functions(asm) -> dict[str, CFunction]:
     """init, observer_update and (with a controller) dobc_step of ``asm``'s discretization,
     by the builder of its (kind, shape) in :data:`BUILDERS`."""
-    return BUILDERS[(asm.method.kind, is_vector(asm.design))](asm)
+    return BUILDERS[(asm.method.kind, is_vector(asm.design))].functions(asm)
 
 
 # ============================================================================ Runge-Kutta
@@ -303,9 +304,63 @@ def _lowpass(asm: Assembly) -> dict[str, CFunction]:
     return sampled(asm, _lowpass_init, _lowpass_step)
 
 
-#: (kind of discretization, vector shape) -> its builder of the sampled functions: the one
+def _rk_state(name: str, method, has_ctrl: bool) -> list[tuple[str, str, str]]:
+    """NAME_state of a Runge-Kutta method: (field, declaration, comment) rows."""
+    u_text = ("the input the rate assumes: the last u of dobc_step, 0 after init"
+              if has_ctrl else "the input the rate assumes: 0 (no controller)")
+    return [("z", "double z;", "observer state z of eq. (3) at the last sample"),
+            ("rate_z", "double rate_z;", "dz/dt over the interval after the last sample:"),
+            ("rate_0", "double rate_0;",
+             "  rate_z*z + rate_0 + rate_u*(u_applied - u), eq. (3) there"),
+            ("rate_u", "double rate_u;", ""),
+            ("lam", "double lam;", f"|p0 n(x)| at the last sample (the {name}_WSTEP test)"),
+            ("u", "double u;", u_text),
+            ("x", f"double x[{name}_NX];", "the last sample")]
+
+
+def _lowpass_state(name: str, method, has_ctrl: bool) -> list[tuple[str, str, str]]:
+    """NAME_state of the low-pass: the registry's state and the pole's cache
+    (:data:`POLE_CACHE`)."""
+    u_text = ("the input over the next interval: the last u of dobc_step, 0 after init"
+              if has_ctrl else "unused (no controller)")
+    return [("w_hat", "double w_hat;", "w_hat at the last sample (eq. 3)"),
+            ("neg_q", "double neg_q;", "-p0 n_bar dt of the last interval, and for it"),
+            ("decay", "double decay;", "  the pole a = exp(-p0 n_bar dt) and"),
+            ("ratio", "double ratio;", "  expm1(-p0 n_bar dt)/(-p0 n_bar dt) (a cache)"),
+            ("phi", "double phi;",
+             "phi = L_f^(rho-1) h at the last sample (p = p0 phi, eq. 6)"),
+            ("n", "double n;", "n = L_g2 L_f^(rho-1) h at the last sample"),
+            ("drift_0", "double drift_0;", "D = L_(f+g1 u) L_f^(rho-1) h at the last sample,"),
+            ("drift_u", "double drift_u;", "  D = drift_0 + drift_u*u"),
+            ("u", "double u;", u_text)]
+
+
+#: what the scalar low-pass keeps beyond the registry's state: the pole's cache
+POLE_CACHE = ("neg_q", "decay", "ratio")
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """The C of one (kind, shape): its sampled functions, the rows of NAME_state, and whether
+    those rows (less :data:`POLE_CACHE`) are the registry's state of the method."""
+
+    functions: Callable
+    state: Callable
+    registry_state: bool = True
+    summary: str | None = None      # observer_update's line, where not the registry's
+
+
+#: (kind of discretization, vector shape) -> its strategy (sampled functions, state): the one
 #: table of the C step strategies (the scalar exact pole and folded-u recurrence, the vector
 #: solve and P0 kept outside); a new kind needs one entry per shape here
-BUILDERS = {(discrete.RUNGE_KUTTA, False): _runge_kutta, (discrete.LOWPASS, False): _lowpass,
-            (discrete.RUNGE_KUTTA, True): vector_steps.runge_kutta,
-            (discrete.LOWPASS, True): vector_steps.lowpass}
+BUILDERS = {
+    (discrete.RUNGE_KUTTA, False): Strategy(_runge_kutta, _rk_state),
+    (discrete.LOWPASS, False): Strategy(_lowpass, _lowpass_state),
+    # the vector Runge-Kutta state keeps P0 outside the rate (drift_u, not rate_u: the input
+    # enters when it is applied), no |p0 n| (its WSTEP test is a constant), no rate_z (z is
+    # known at the sample), x only for stages inside the interval: not the registry's state
+    (discrete.RUNGE_KUTTA, True): Strategy(vector_steps.runge_kutta, vector_steps.rk_state,
+                                           registry_state=False),
+    (discrete.LOWPASS, True): Strategy(vector_steps.lowpass, vector_steps.lowpass_state,
+                                       summary=vector_steps.LOWPASS_SUMMARY),
+}

@@ -57,6 +57,43 @@ def runge_kutta(asm: VectorAssembly) -> dict[str, CFunction]:
     return sampled(asm, _rk_init, _rk_step)
 
 
+#: observer_update's line for the vector low-pass (the registry's summary names the scalar pole)
+LOWPASS_SUMMARY = ("the backward-Euler low-pass (I + dt P0 D_bar) w_hat = w_hat_prev + "
+                   "dt P0 D_bar w_tilde, stable for every dt > 0")
+
+
+def lowpass_state(name: str, method, has_ctrl: bool) -> list[tuple[str, str, str]]:
+    """NAME_state of the vector low-pass: the registry's state, as arrays."""
+    nw, nu = f"{name}_NW", f"{name}_NU"
+    return [("w_hat", f"double w_hat[{nw}];", "w_hat at the last sample"),
+            ("phi", f"double phi[{nw}];", "phi = L_f^(rho-1) h at the last sample"),
+            ("n", f"double n[{nw}][{nw}];", "D(x) at the last sample"),
+            ("drift_0", f"double drift_0[{nw}];",
+             "L_(f+g1 u) phi at the last sample = drift_0 + drift_u u"),
+            ("drift_u", f"double drift_u[{nw}][{nu}];", ""),
+            ("u", f"double u[{nu}];", _u_text(has_ctrl))]
+
+
+def rk_state(name: str, method, has_ctrl: bool) -> list[tuple[str, str, str]]:
+    """NAME_state of a Runge-Kutta method on the vector observer (u with a controller, x only
+    for a stage inside the interval)."""
+    nw, nu, nx = f"{name}_NW", f"{name}_NU", f"{name}_NX"
+    rows = [("z", f"double z[{nw}];", "observer state z at the last sample"),
+            ("rate_0", f"double rate_0[{nw}];",
+             "D(x) w_hat + L_f phi(x) at the last sample: dz/dt = -P0 (rate_0 + drift_u u)"),
+            ("drift_u", f"double drift_u[{nw}][{nu}];", "L_g1 phi at the last sample")]
+    if has_ctrl:
+        rows.append(("u", f"double u[{nu}];", _u_text(has_ctrl)))
+    if any(c != 1 for c in method.tableau.c[1:]):
+        rows.append(("x", f"double x[{nx}];", "the last sample"))
+    return rows
+
+
+def _u_text(has_ctrl: bool) -> str:
+    return ("the inputs over the next interval: the last u of dobc_step, 0 after init"
+            if has_ctrl else "the inputs the stored values assume: 0 (no controller)")
+
+
 def _split_inputs(asm, b, root: int, inputs: list[int]) -> tuple[int, list[int]]:
     """(part free of the inputs, coefficient of each): the observer is affine in u."""
     coefs = []
