@@ -16,34 +16,31 @@ P_COMMENT = "p(x) = P0 L_f^(rho-1) h(x) at the new sample"
 W_COMMENT = "w_hat = z + p(x)"
 
 
+#: the pieces: (function, the array it writes, its size, what it evaluates with which
+#: arrays of the caller bound, the comment); control only with a controller
+_PIECES = (
+    ("observer_rhs", "z_dot", "q", "z_dot", {"z": "z", "u": "u"},
+     "z_dot = -P0 D(x) (z + p(x)) - P0 L_(f+g1 u) L_f^(rho-1) h(x)"),
+    ("disturbance_estimate", "w_hat", "q", "w_hat", {"z": "z"},
+     "w_hat = z + p(x), p(x) = P0 L_f^(rho-1) h(x)"),
+    ("control", "u", "m", "control", {"w_hat": "w_hat"}, "u = alpha(x, r) + beta(x) w_hat"),
+)
+
+
 def pieces(asm: VectorAssembly) -> dict[str, CFunction]:
     """observer_rhs, disturbance_estimate and (with a controller) control, as they are."""
-    q, m = asm.q, asm.m
+    sizes = {"q": asm.q, "m": asm.m, "z": asm.q, "u": asm.m, "w_hat": asm.q}
     out = {}
-    b = asm.builder()
-    xs = b.states()
-    z = [b.leaf(f"z[{i}]") for i in range(q)]
-    u = [b.leaf(f"u[{k}]") for k in range(m)]
-    zd = b.vector("z_dot", q, xs, z=z, u=u)
-    blk = asm.emit(b, [Output(f"z_dot[{i}] = {{}};", e, None if i else
-                              "z_dot = -P0 D(x) (z + p(x)) - P0 L_(f+g1 u) L_f^(rho-1) h(x)")
-                       for i, e in enumerate(zd)])
-    out["observer_rhs"] = CFunction(blk.lines, blk.ops)
-    b = asm.builder()
-    xs = b.states()
-    w = b.vector("w_hat", q, xs, z=[b.leaf(f"z[{i}]") for i in range(q)])
-    blk = asm.emit(b, [Output(f"w_hat[{i}] = {{}};", e, None if i else
-                              "w_hat = z + p(x), p(x) = P0 L_f^(rho-1) h(x)")
-                       for i, e in enumerate(w)])
-    out["disturbance_estimate"] = CFunction(blk.lines, blk.ops)
-    if asm.design.control is not None:
+    for key, array, size, expr, bound, text in _PIECES:
+        if key == "control" and asm.design.control is None:
+            continue
         b = asm.builder()
         xs = b.states()
-        uc = b.vector("control", m, xs, w_hat=[b.leaf(f"w_hat[{i}]") for i in range(q)])
-        blk = asm.emit(b, [Output(f"u[{k}] = {{}};", e, None if k else
-                                  "u = alpha(x, r) + beta(x) w_hat")
-                           for k, e in enumerate(uc)])
-        out["control"] = CFunction(blk.lines, blk.ops)
+        args = {arg: [b.leaf(f"{c}[{i}]") for i in range(sizes[c])] for arg, c in bound.items()}
+        values = b.vector(expr, sizes[size], xs, **args)
+        blk = asm.emit(b, [Output(f"{array}[{i}] = {{}};", e, None if i else text)
+                           for i, e in enumerate(values)])
+        out[key] = CFunction(blk.lines, blk.ops)
     return out
 
 
