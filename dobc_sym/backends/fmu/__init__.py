@@ -133,11 +133,18 @@ def _context(design, discretization: str) -> dict:
     }
 
 
-def _render(ctx: dict, guid: str) -> tuple[str, str]:
+#: the FMU's own (template, output) pairs, the output a format of the model's name (the
+#: sources are the C target's files and the wrapper)
+OUTPUTS = (("modelDescription.xml.j2", "modelDescription.xml"),
+           ("NAME_fmi2.c.j2", "{name}_fmi2.c"))
+
+
+def _render(ctx: dict, guid: str) -> dict[str, str]:
+    """The files of :data:`OUTPUTS` with the GUID ``guid``, by output name."""
     env = template_env()
     ctx = {**ctx, "guid": guid}
-    return (env.get_template("modelDescription.xml.j2").render(**ctx),
-            env.get_template("NAME_fmi2.c.j2").render(**ctx))
+    return {out.format(name=ctx["name"]): env.get_template(template).render(**ctx)
+            for template, out in OUTPUTS}
 
 
 def guid_of(texts: dict[str, str]) -> str:
@@ -182,9 +189,9 @@ def generate_files(design, discretization: str = c_target.DEFAULT_DISCRETIZATION
     csources = c_target.generate_files(design, config=config)
     name = design.system.name
     ctx = _context(design, discretization)
-    draft = _render(ctx, "")
-    guid = guid_of({**csources, "modelDescription.xml": draft[0], f"{name}_fmi2.c": draft[1]})
-    xml, wrapper = _render(ctx, guid)
+    guid = guid_of({**csources, **_render(ctx, "")})
+    own = _render(ctx, guid)
+    xml, wrapper = own["modelDescription.xml"], own[f"{name}_fmi2.c"]
     sources = {f"{name}_dobc.h": csources[f"{name}_dobc.h"],
                f"{name}_dobc.c": csources[f"{name}_dobc.c"], f"{name}_fmi2.c": wrapper}
     entries = {"modelDescription.xml": xml.encode("utf-8"),
