@@ -593,6 +593,21 @@ def test_templates_are_found():
         assert env.get_template(name) is not None
 
 
+def test_one_cached_jinja_environment():
+    """#21 item 6: the C target, the FMU and the report render through one cached environment
+    function (built once per template folder and escaping, not per file)."""
+    from dobc_sym import templating
+    from dobc_sym.backends import fmu
+    from dobc_sym.reporting.render import environment
+    assert cgen.template_env() is templating.environment("c") is cgen.template_env()
+    assert fmu.template_env() is templating.environment("fmu")
+    assert environment("html") is environment("html")
+    assert environment("html").autoescape and not environment("md").autoescape
+    # the C target's outputs, one set for every shape (no vector template any more)
+    from dobc_sym.backends.c.files import OUTPUTS
+    assert [t for t, _ in OUTPUTS] == ["NAME_dobc.h.j2", "NAME_dobc.c.j2", "README.md.j2"]
+
+
 @needs_gcc
 def test_names_that_clash_with_the_generated_code(tmp_path):
     """States, parameters and references named like the functions' own parameters, locals,
