@@ -67,3 +67,17 @@ def test_discretization_for_another_target_is_still_refused(capsys, duffing_path
                  str(tmp_path / "o"), "--discretization", "euler"]) == 2
     assert re.fullmatch(r"error: .*duffing.toml: --discretization applies to --target c and fmu only\n",
                         capsys.readouterr().err)
+
+
+def test_generate_flags_are_the_option_fields_of_the_targets(capsys):
+    """#21 item 6: `generate`'s option flags are built from the targets' config fields: the
+    public fields are discretization (CConfig, FmuConfig) and source_only (FmuConfig), and the
+    help shows exactly those flags besides --target, --out and --force."""
+    from dobc_sym.backends.base import BACKENDS, options
+    assert list(options()) == ["discretization", "source_only"]
+    assert BACKENDS["c"].options == ("discretization",)
+    assert BACKENDS["casadi"].options == ()
+    text = help_text(capsys, "generate")
+    flags = set(re.findall(r"^  (?:-h, )?(--[a-z-]+)", text, flags=re.M))
+    assert flags == {"--help", "--time-budget", "--target", "--out", "--discretization",
+                     "--source-only", "--force"}
