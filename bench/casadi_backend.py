@@ -25,7 +25,8 @@ import numpy as np  # noqa: E402
 
 import dobc_sym  # noqa: E402
 from support.chain import chain_system  # noqa: E402
-from dobc_sym.codegen.casadi import Translator, to_casadi  # noqa: E402
+from dobc_sym.casadi_design import to_casadi  # noqa: E402
+from dobc_sym.codegen.casadi import Translator  # noqa: E402
 
 
 def native(n):

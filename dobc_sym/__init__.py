@@ -23,7 +23,7 @@ __version__ = "0.1.0"
 #: attributes imported on first use: CasADi, numpy and matplotlib cost import time that
 #: `dobc-sym derive` does not need
 _LAZY = {
-    "to_casadi": ("dobc_sym.codegen.casadi", "to_casadi"),
+    "to_casadi": ("dobc_sym.casadi_design", "to_casadi"),
     "simulate": ("dobc_sym.sim.continuous", "simulate"),
     "simulate_batch": ("dobc_sym.sim.batch", "simulate_batch"),
     "simulate_sampled": ("dobc_sym.sim.sampled", "simulate_sampled"),

@@ -50,7 +50,8 @@ from typing import Iterator, Sequence
 import casadi as ca
 import numpy as np
 
-from .codegen.casadi import Translator, plant_rhs, to_casadi
+from .casadi_design import plant_rhs, to_casadi
+from .codegen.casadi import Translator
 from .design.signals import signals
 from .errors import ModelError
 from .symbolic.internal import design_spellings, model_names, spelling

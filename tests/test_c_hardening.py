@@ -268,7 +268,7 @@ int main(void)
 @functools.cache
 def _reference(path: Path):
     """Points, and at them CasADi's and lambdify's values and the magnitudes, per function."""
-    from dobc_sym.codegen.casadi import to_casadi
+    from dobc_sym.casadi_design import to_casadi
 
     design = _CACHE[path].design
     sys_ = design.system

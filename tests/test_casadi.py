@@ -25,7 +25,8 @@ from hypothesis import strategies as st
 import dobc_sym
 from dobc_sym import CodegenError, ControlAffineSystem, DerivationError, ModelError
 from dobc_sym.backends.casadi import generate_files
-from dobc_sym.codegen.casadi import SIGNATURES, Translator, function, to_casadi
+from dobc_sym.casadi_design import SIGNATURES, function, to_casadi
+from dobc_sym.codegen.casadi import Translator
 from dobc_sym.model.parse import CONSTANTS, FUNCTIONS, parse_expression
 
 ROOT = Path(__file__).resolve().parent.parent

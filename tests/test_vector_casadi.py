@@ -11,7 +11,7 @@ import dobc_sym
 from conftest import EXAMPLES
 from dobc_sym.backends.casadi import generate_files
 from dobc_sym.cli import main
-from dobc_sym.codegen.casadi import to_casadi
+from dobc_sym.casadi_design import to_casadi
 
 ARM = EXAMPLES / "arm2_torques.toml"
 POINT = dict(q1=0.3, q2=0.7, q1d=-0.4, q2d=1.1)

@@ -15,7 +15,7 @@ import sympy as sp
 import dobc_sym
 from conftest import EXAMPLES
 from dobc_sym.cli import main
-from dobc_sym.codegen.casadi import to_casadi
+from dobc_sym.casadi_design import to_casadi
 from dobc_sym.errors import ModelError
 from dobc_sym.sim.continuous import simulate
 from dobc_sym.sim.sampled import simulate_sampled

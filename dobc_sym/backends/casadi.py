@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 import casadi as ca
 
-from ..codegen.casadi import require_design, to_casadi
+from ..casadi_design import require_design, to_casadi
 from ..errors import ModelError
 
 #: the targets of :func:`generate_files`

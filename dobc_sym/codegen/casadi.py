@@ -1,26 +1,10 @@
-"""The design as CasADi Functions: the observer (eq. 3) and the composite law (eq. 8).
+"""sympy expressions -> CasADi SX: the generic translator, which knows no designs.
 
-:func:`to_casadi` translates a :class:`~dobc_sym.derivation.Derivation` into SX Functions with
-fixed input and output names (the contract other tools rely on):
+:class:`Translator` maps sympy expressions over a fixed map of symbols to CasADi SX; the
+design's Functions built with it (the observer, the composite law, the closed loop) are
+:mod:`dobc_sym.casadi_design`'s, above design/ (#21 item 4).
 
-=====================  ===========================  ================  =======================
-name                   inputs                       outputs           when
-=====================  ===========================  ================  =======================
-observer_rhs           x, z, u, params              z_dot             always (eq. 3)
-disturbance_estimate   x, z, params                 w_hat             always (eq. 3)
-control                x, w_hat, r, params          u                 with a controller (eq. 8)
-closed_loop            x, z, r, w, params           x_dot, z_dot      with a controller
-=====================  ===========================  ================  =======================
-
-``params`` is the model's [parameters] in file order followed by p0
-(:attr:`Derivation.param_symbols`); every input is a column vector.  For a vector model (#14:
-m inputs, q disturbances) x has n entries, z, w_hat and w q, u m, and ``params`` ends with P0's
-entries row by row (p0_11, p0_12, ...; :attr:`VectorDerivation.param_symbols`); a scalar model
-is the 1×1 case, its Functions unchanged.  ``closed_loop`` is the
-plant ẋ = f + g1·u + g2·w (eq. 1) driven by the true w, with u = α + β·ŵ (eq. 8) and
-ŵ = z + p(x) the observer's estimate, next to the observer ż of eq. (3) under that u.
-
-The sympy -> CasADi translation walks the expression *graph* (the derivation shares nodes; a
+The translation walks the expression *graph* (the derivation shares nodes; a
 tree walk would be exponential) iteratively with an explicit stack, memoised by *structure*: each
 node gets a number from its class and its arguments' numbers (hash-consing, linear in the
 distinct objects), so equal subexpressions become CasADi operations once whether or not sympy's
@@ -39,26 +23,7 @@ import casadi as ca
 import sympy as sp
 
 from .. import functions
-from ..design.derivation import Derivation
-from ..design.signals import Signals, signals
-from ..design.vector import VectorDerivation
-from ..errors import DerivationError, ModelError, TranslationError
-from ..symbolic.internal import design_spellings
-
-#: the Function names, in the order they are built, saved and generated
-FUNCTION_NAMES = ("observer_rhs", "disturbance_estimate", "control", "closed_loop")
-#: the Functions that exist only when the model has a controller
-CONTROLLER_FUNCTIONS = ("control", "closed_loop")
-#: input and output names of each Function (the contract)
-SIGNATURES: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "observer_rhs": (("x", "z", "u", "params"), ("z_dot",)),
-    "disturbance_estimate": (("x", "z", "params"), ("w_hat",)),
-    "control": (("x", "w_hat", "r", "params"), ("u",)),
-    "closed_loop": (("x", "z", "r", "w", "params"), ("x_dot", "z_dot")),
-}
-
-
-# --------------------------------------------------------------------------- translation
+from ..errors import TranslationError
 
 #: what the translator accepts, for its errors
 SUPPORTED = "Symbol, numbers, pi, E, Add, Mul, Pow, " + ", ".join(
@@ -333,116 +298,10 @@ def _constant(node: sp.Basic) -> float:
     return value
 
 
-# --------------------------------------------------------------------------- Functions
-
-def require_design(design) -> None:
-    if not isinstance(design, (Derivation, VectorDerivation)):
-        raise ModelError(f"expected a Derivation (from dobc_sym.derive), not "
-                         f"{type(design).__name__}")
-
-
-def _column(name: str, names) -> ca.SX:
-    """A column of scalar symbols, each named after its entry (readable when printed)."""
-    names = list(names)
-    if not names:
-        return ca.SX.sym(name, 0, 1)
-    return ca.vertcat(*[ca.SX.sym(str(n)) for n in names])
-
-
-def has_controller(design) -> bool:
-    return design.control is not None
-
-
-def to_casadi(design) -> dict[str, ca.Function]:
-    """The design as CasADi SX Functions (see the module docstring for names and signatures).
-
-    "observer_rhs" is ż of eq. (3) and "disturbance_estimate" ŵ = z + p(x) of eq. (3);
-    "control" (u = α + β·ŵ, eq. 8) and "closed_loop" are present only when the model has a
-    controller.  Each Function is called ``NAME_<key>``.  A vector model (#14) has the same
-    Functions with z, w_hat and w of size q and u of size m; a scalar model is its 1×1 case.
-    """
-    require_design(design)
-    sys_ = design.system
-    sig = signals(design)
-    name = design.name
-    spelled = design_spellings(design)   # SX names as derive prints them (w_hat_1_, ...)
-    label = lambda syms: (spelled.get(s, s.name) for s in syms)  # noqa: E731
-    x = _column("x", label(sys_.states))
-    z = _column("z", label(sig.z))
-    u = _column("u", label(sig.inputs))
-    w = _column("w", label(sig.disturbances))
-    w_hat = _column("w_hat", label(sig.w_hat_symbols))
-    r = _column("r", label(sys_.references))
-    params = _column("params", label(design.param_symbols))
-
-    base = {**dict(zip(sys_.states, ca.vertsplit(x))),
-            **dict(zip(design.param_symbols, ca.vertsplit(params))),
-            **dict(zip(sig.z, ca.vertsplit(z)))}
-
-    def make(key: str, inputs: list, outputs: list) -> ca.Function:
-        in_names, out_names = SIGNATURES[key]
-        return ca.Function(f"{name}_{key}", inputs, outputs, list(in_names), list(out_names))
-
-    out: dict[str, ca.Function] = {}
-    t = Translator({**base, **dict(zip(sig.inputs, ca.vertsplit(u)))})
-    out["observer_rhs"] = make("observer_rhs", [x, z, u, params],
-                               [translate(t, sig, sig.z_dot, "z_dot")])
-    t = Translator(base)
-    out["disturbance_estimate"] = make("disturbance_estimate", [x, z, params],
-                                       [translate(t, sig, sig.w_hat, "w_hat")])
-    if has_controller(design):
-        refs = dict(zip(sys_.references, ca.vertsplit(r)))
-        t = Translator({**base, **refs, **dict(zip(sig.w_hat_symbols, ca.vertsplit(w_hat)))})
-        out["control"] = make("control", [x, w_hat, r, params],
-                              [translate(t, sig, sig.control, "control")])
-        # the closed loop: u = α + β ŵ with ŵ = z + p(x), plant driven by the true w
-        t = Translator({**base, **refs})
-        bind_all(t, sig.w_hat_symbols, translate(t, sig, sig.w_hat, "w_hat"))
-        u_law = translate(t, sig, sig.control, "control")
-        bind_all(t, sig.inputs, u_law)
-        x_dot = plant_rhs(t, sys_, sig, u_law, w)
-        out["closed_loop"] = make("closed_loop", [x, z, r, w, params],
-                                  [x_dot, translate(t, sig, sig.z_dot, "z_dot")])
-    return out
-
-
-def translate(t: Translator, sig: Signals, exprs: tuple, what: str) -> ca.SX:
-    """The column of ``exprs`` (one of the design's signals); a scalar model's single entry
-    is translated as one expression (its errors name ``what`` alone)."""
-    return t.vector(exprs, what) if sig.vector else t(exprs[0], what)
-
-
 def bind_all(t: Translator, symbols: tuple, column: ca.SX) -> None:
     """Bind each symbol to its entry of ``column`` (a 1×1 SX binds the one symbol)."""
     for s, v in zip(symbols, ca.vertsplit(column) if column.numel() > 1 else [column]):
         t.bind(s, v)
 
 
-def plant_rhs(t: Translator, sys_, sig: Signals, u: ca.SX, w: ca.SX) -> ca.SX:
-    """ẋ = f + Σ_k g1_k·u_k + Σ_k g2_k·w_k (eq. 1), the columns of g1 and g2 over ``t``'s
-    symbols; for a scalar model f + g1·u + g2·w as before."""
-    if not sig.vector:
-        f, g1, g2 = (t.vector(getattr(sys_, k), k) for k in ("f", "g1", "g2"))
-        return f + g1 * u + g2 * w[0]
-    acc = t.vector(sys_.f, "f")
-    for key, cols, v in (("g1", sig.g1, u), ("g2", sig.g2, w)):
-        for k, (col, vk) in enumerate(zip(cols, ca.vertsplit(v))):
-            acc = acc + t.vector(col, f"{key} column {k + 1}") * vk
-    return acc
-
-
-def function(design, name: str) -> ca.Function:
-    """One Function of :func:`to_casadi` by name; a clear error when the model lacks it."""
-    if name not in SIGNATURES:
-        raise ModelError(f"unknown CasADi function {name!r} (known: {', '.join(FUNCTION_NAMES)})")
-    require_design(design)
-    if name in CONTROLLER_FUNCTIONS and not has_controller(design):
-        raise DerivationError(
-            f"model has no controller: {name!r} needs a [controller] with alpha "
-            f"(the composite law u = alpha + beta*w_hat, eq. 8)")
-    return to_casadi(design)[name]
-
-
-__all__ = ["CONTROLLER_FUNCTIONS", "FUNCTION_NAMES", "SIGNATURES", "SUPPORTED", "Translator",
-           "bind_all", "function", "has_controller", "plant_rhs", "require_design", "to_casadi",
-           "translate"]
+__all__ = ["SUPPORTED", "Translator", "bind_all"]

@@ -17,7 +17,8 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from ..codegen.casadi import Translator, bind_all, plant_rhs, translate
+from ..casadi_design import plant_rhs, translate
+from ..codegen.casadi import Translator, bind_all
 from ..design.signals import signals
 from ..errors import DerivationError, ModelError
 from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,

@@ -9,7 +9,8 @@ import warnings
 import casadi as ca
 import numpy as np
 
-from ..codegen.casadi import Translator, bind_all, plant_rhs, to_casadi
+from ..casadi_design import plant_rhs, to_casadi
+from ..codegen.casadi import Translator, bind_all
 from ..design.discrete import discretization, observer_update, step_limit
 from ..errors import DerivationError, ModelError
 from .continuous import Run, _Model
