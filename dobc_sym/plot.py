@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import io
 
+from .design.signals import signals
 from .errors import ModelError
 
 
@@ -21,38 +22,60 @@ def figure_png(result, batch=None, *, dpi: int = 120) -> bytes:
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    design = result.design
-    if getattr(design.system, "is_vector", False):
-        fig = _vector_figure(Figure, result, batch, dpi)
-    else:
-        fig = _scalar_figure(Figure, result, batch, dpi)
+    fig = _figure(Figure, result, batch, dpi)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", metadata={"Software": None})
     return buf.getvalue()
 
 
-def _scalar_figure(Figure, result, batch, dpi: int):
-    """The paper's Fig. 3 (the load and its estimate) and Fig. 4 (the output errors)."""
+def _figure(Figure, result, batch, dpi: int):
+    """The paper's Fig. 3 and Fig. 4 for every shape: one panel per disturbance (w_k and its
+    estimate), one per output (its error with and without the observer), and the batch's
+    envelopes; the words come from :func:`_texts`."""
     a, b = result.with_observer, result.without_observer
-    design = result.design
-    rows = 2 if batch is None else 4
-    fig = Figure(figsize=(8, 3.25 * rows), dpi=dpi, layout="constrained")
+    sig = signals(result.design)
+    text = _texts(result.design, sig)
+    w, w_hat, error = (v.reshape(v.shape[0], -1) for v in (a.w, a.w_hat, a.error))
+    base_error = b.error.reshape(b.error.shape[0], -1)
+    rows = 2 * sig.q + (0 if batch is None else 2)
+    fig = Figure(figsize=(8, text["height"] * rows), dpi=dpi, layout="constrained")
     axes = fig.subplots(rows, 1, sharex=True)
-    ax1, ax2 = axes[:2]
-    w_name = design.system.disturbance.name
-    ax1.plot(a.t, a.w, color="0.2", lw=2.0, label=f"{w_name} (true disturbance)")
-    hat = "ŵ" if w_name == "w" else f"{w_name}_hat"        # the CSV's name for it
-    ax1.plot(a.t, a.w_hat, color="tab:orange", lw=1.2, ls="--", label=f"{hat} (observer estimate)")
-    ax1.set_ylabel(w_name)
-    ax1.set_title(f"{design.name}: disturbance and its estimate (p0 = {float(design.p0):g})")
-    ax1.legend(loc="best")
-    ax1.grid(alpha=0.3)
-    _errors(ax2, a.t, b.error, a.error)
-    ax2.set_title("output error h(x) − reference, with and without the observer")
+    for k, (name, hat, title) in enumerate(text["disturbances"]):
+        ax = axes[k]
+        ax.plot(a.t, w[:, k], color="0.2", lw=2.0, label=f"{name} (true disturbance)")
+        ax.plot(a.t, w_hat[:, k], color="tab:orange", lw=1.2, ls="--",
+                label=f"{hat} (observer estimate)")
+        ax.set_ylabel(name)
+        ax.set_title(title)
+        ax.legend(loc="best")
+        ax.grid(alpha=0.3)
+    for j, title in enumerate(text["outputs"]):
+        ax = axes[sig.q + j]
+        _errors(ax, a.t, base_error[:, j], error[:, j])
+        ax.set_title(title)
     axes[-1].set_xlabel("t")
     if batch is not None:
-        _envelopes(axes[2:], batch)
+        _envelopes(axes[2 * sig.q:], batch, text["envelope"])
     return fig
+
+
+def _texts(design, sig) -> dict:
+    """The figure's words and panel height by shape: a scalar model's are the paper's (its
+    estimate ŵ, the gain p0), a vector model's name each disturbance and output (its rate λ0,
+    the envelope of ‖h(x) − r‖₂)."""
+    if not sig.vector:
+        (w,) = sig.disturbances
+        hat = "ŵ" if w.name == "w" else f"{w.name}_hat"        # the CSV's name for it
+        return {"height": 3.25, "envelope": "error",
+                "disturbances": [(w.name, hat, f"{design.name}: disturbance and its estimate "
+                                               f"(p0 = {float(design.p0):g})")],
+                "outputs": ["output error h(x) − reference, with and without the observer"]}
+    rate = f"lambda0 = {float(design.lambda0):.4g}"
+    return {"height": 2.6, "envelope": "‖h(x) − r‖₂",
+            "disturbances": [(w.name, f"{w.name}_hat", f"{design.name}: disturbance {w.name} "
+                              f"and its estimate ({rate})") for w in sig.disturbances],
+            "outputs": [f"output {j + 1} ({h}): error h_{j + 1}(x) − reference, with and "
+                        "without the observer" for j, h in enumerate(sig.h)]}
 
 
 def _errors(ax, t, baseline, dobc) -> None:
@@ -67,38 +90,6 @@ def _errors(ax, t, baseline, dobc) -> None:
     lines = ax.get_lines() + twin.get_lines()
     ax.legend(lines, [ln.get_label() for ln in lines], loc="best")
     ax.grid(alpha=0.3)
-
-
-def _vector_figure(Figure, result, batch, dpi: int):
-    """A vector model (#14): one panel per disturbance (w_k and ŵ_k), one per output (its error
-    with and without the observer), and the batch's envelopes of ‖h(x) − r‖₂."""
-    from .design.signals import signals
-
-    a, b = result.with_observer, result.without_observer
-    design = result.design
-    sig = signals(design)
-    rows = 2 * sig.q + (0 if batch is None else 2)
-    fig = Figure(figsize=(8, 2.6 * rows), dpi=dpi, layout="constrained")
-    axes = fig.subplots(rows, 1, sharex=True)
-    for k, w in enumerate(sig.disturbances):
-        ax = axes[k]
-        ax.plot(a.t, a.w[:, k], color="0.2", lw=2.0, label=f"{w.name} (true disturbance)")
-        ax.plot(a.t, a.w_hat[:, k], color="tab:orange", lw=1.2, ls="--",
-                label=f"{w.name}_hat (observer estimate)")
-        ax.set_ylabel(w.name)
-        ax.set_title(f"{design.name}: disturbance {w.name} and its estimate "
-                     f"(lambda0 = {float(design.lambda0):.4g})")
-        ax.legend(loc="best")
-        ax.grid(alpha=0.3)
-    for j, h in enumerate(sig.h):
-        ax = axes[sig.q + j]
-        _errors(ax, a.t, b.error[:, j], a.error[:, j])
-        ax.set_title(f"output {j + 1} ({h}): error h_{j + 1}(x) − reference, with and without "
-                     "the observer")
-    axes[-1].set_xlabel("t")
-    if batch is not None:
-        _envelopes(axes[2 * sig.q:], batch, "‖h(x) − r‖₂")
-    return fig
 
 
 def _envelopes(axes, batch, what: str = "error") -> None:

@@ -112,3 +112,9 @@ def test_the_cycle_finder_finds_a_cycle():
 ])
 def test_no_import_cycles_above_the_design(area):
     assert _cycles(_graph(), area) == []
+
+
+@pytest.mark.parametrize("package", ["sim", "codegen"])
+def test_no_vector_twin_modules(package):
+    """One module per stage for every shape: no ``vector`` module beside a scalar one."""
+    assert sorted(p.name for p in (PACKAGE / package).glob("*vector*")) == []

@@ -4,6 +4,7 @@
 - :mod:`.continuous`: the closed loop with and without the observer, integrated by CVODES;
 - :mod:`.batch`: many plant-parameter samples at once (a robustness study);
 - :mod:`.measure`: what a run is measured by (errors, divergence, the domain), for both;
+- :mod:`.result`: a run's arrays, its summary and CSV, one path for every shape;
 - :mod:`.sampled`: the observer discretized and run at a sample time.
 """
 import importlib
@@ -14,7 +15,7 @@ _WHERE = {
     "DEFAULT_MAX_RUNS": "batch", "BatchResult": "batch", "check_runs": "batch",
     "check_seed": "batch",
     "parameter_samples": "batch",
-    "simulate_batch": "batch", "SimulationResult": "continuous", "simulate": "continuous",
+    "simulate_batch": "batch", "SimulationResult": "result", "simulate": "continuous",
     "DivergenceWarning": "measure", "DomainWarning": "measure", "SimulationWarning": "measure",
     "EulerStepWarning": "sampled", "simulate_sampled": "sampled",
     "DEFAULT_MAX_SAMPLES": "scenario", "Disturbance": "scenario", "Scenario": "scenario",

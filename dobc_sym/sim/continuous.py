@@ -10,8 +10,7 @@ design keeps its nominal values (a robustness study).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import casadi as ca
 import numpy as np
@@ -21,138 +20,27 @@ from ..casadi_design import plant_rhs, translate
 from ..codegen.casadi import Translator, bind_all
 from ..design.signals import signals
 from ..errors import DerivationError, ModelError
-from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
+from ..model.vector import base_references
+from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
                       check_settle_time, default_settle_time, divergence_scale, measures,
                       reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
-from .vectors import certified_rate, own_names, tracked, vector_columns, vector_summary
+from .result import Measures, Run, SimulationResult, certified_rate
 
 
-@dataclass(frozen=True)
-class Run:
-    """One simulated run: samples at ``t``; ``u`` the input applied, ``error`` = h(x) − y_ref.
-    For a vector model z, w, w_hat, u and error have a column per signal (samples × q or m)."""
-
-    t: np.ndarray
-    x: np.ndarray          # (samples, states)
-    z: np.ndarray
-    w: np.ndarray
-    w_hat: np.ndarray
-    u: np.ndarray
-    error: np.ndarray
-
-
-@dataclass(frozen=True)
-class Measures:
-    """What one run is measured by (:mod:`.measure`): the :data:`~.measure.STATS`, max |x_i|
-    per state, and whether it diverged or left the [domain] box (None: the model has none)."""
-
-    stats: dict
-    state_peaks: np.ndarray
-    diverged: bool
-    left_domain: bool | None
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    design: Any
-    scenario: Scenario
-    with_observer: Run
-    without_observer: Run
-    scenario_max_disturbance_rate: float   # the largest |dw/dt| of the simulated disturbance
-    estimation_settle_time: float          # five time constants 5/(|p0| n0)
-    settle_time: float = 0.0               # the output error is measured after it too
-    measures: Mapping | None = None        # "dobc" and "baseline": Measures
-
-    def summary(self) -> dict:
-        """The --json summary (output errors are |h(x) − reference|); a vector model's is
-        :func:`.vectors.vector_summary`."""
-        if signals(self.design).vector:
-            return vector_summary(self)
-        a, b = self.with_observer, self.without_observer
-        p0, n0 = float(self.design.p0), float(self.design.n0)
-        m = self.measures
-        est = m["dobc"].stats["peak_estimation_error"]
-        model_bound = _num(self.design.estimation_error_bound)
-        out = {
-            "model": self.design.name,
-            "t_final": self.scenario.t_final,
-            "samples": int(a.t.size),
-            "peak_error_with_observer": m["dobc"].stats["peak_error"],
-            "peak_error_without_observer": m["baseline"].stats["peak_error"],
-            "final_error_with_observer": float(abs(a.error[-1])),
-            "final_error_without_observer": float(abs(b.error[-1])),
-            "peak_estimation_error": est,
-            "estimation_error_bound": model_bound,
-            "disturbance_rate": _num(self.design.disturbance_rate),
-            "estimation_settle_time": self.estimation_settle_time,
-            "p0": p0,
-            "n0": n0,
-            "scenario_max_disturbance_rate": self.scenario_max_disturbance_rate,
-            "scenario_error_bound": abs(self.scenario_max_disturbance_rate / (p0 * n0)),
-            "within_estimation_error_bound": None if model_bound is None or est is None
-            else bool(est <= model_bound * (1 + BOUND_TOLERANCE)),
-            "settle_time": self.settle_time,
-        }
-        for tag, which in (("dobc", "with_observer"), ("baseline", "without_observer")):
-            for key in ("peak_error_after_settle", "rms_error_after_settle"):
-                out[f"{key}_{which}"] = m[tag].stats[key]
-        for tag, which in (("dobc", "with_observer"), ("baseline", "without_observer")):
-            out[f"diverged_{which}"] = m[tag].diverged
-            out[f"left_domain_{which}"] = m[tag].left_domain
-        return out
-
-    def columns(self) -> dict[str, np.ndarray]:
-        """Every column of the CSV, by header name (:func:`.vectors.vector_columns` for a
-        vector model)."""
-        if signals(self.design).vector:
-            return vector_columns(self)
-        names = [s.name for s in self.design.system.states]
-        # dobc-sym's own columns, each with _ appended while a state takes its name
-        z, w_hat, u, error = own_names(set(names), ("z", "w_hat", "u", "error"))
-        cols: dict[str, np.ndarray] = {"t": self.with_observer.t, "w": self.with_observer.w}
-        for tag, run in (("dobc", self.with_observer), ("baseline", self.without_observer)):
-            for i, nm in enumerate(names):
-                cols[f"{nm}_{tag}"] = run.x[:, i]
-            cols[f"{z}_{tag}"] = run.z
-            cols[f"{w_hat}_{tag}"] = run.w_hat
-            cols[f"{u}_{tag}"] = run.u
-            cols[f"{error}_{tag}"] = run.error
-        return _named_columns(self, cols, w_hat, u)
-
-    def to_csv(self) -> bytes:
-        """The CSV as bytes, built a block of rows at a time (no list of every row's text)."""
-        cols = self.columns()
-        data = np.column_stack(list(cols.values()))
-        out = bytearray((",".join(cols) + "\n").encode())
-        for start in range(0, data.shape[0], 4096):
-            block = data[start:start + 4096].tolist()
-            out += "".join(",".join(map(repr, row)) + "\n" for row in block).encode()
-        return bytes(out)
-
-
-def _named_columns(result, cols: dict, w_hat: str = "w_hat", u_col: str = "u") -> dict:
-    """A scalar run's columns with, after today's (``w``, ``w_hat_<run>``, ``u_<run>``), the
-    same signals under the model's names where those differ: the disturbance ``F``, its
-    estimate ``F_hat_<run>`` (the FMU's and the vector CSV's form) and the input ``<u>_<run>``.
-    A header a column already has (a state named ``F_hat``) is not repeated.  ``w_hat`` and
-    ``u_col`` are the estimate's and the input's columns as :func:`.vectors.own_names` spelled
-    them (``w_hat_`` beside a state named w_hat)."""
-    system = result.design.system
-    w, u = system.disturbance.name, system.input.name
-    hat = signals(result.design).named_estimates()[0]
-    extra = {} if w == "w" else {w: cols["w"]}
-    for tag in ("dobc", "baseline"):
-        if w != "w":
-            extra[f"{hat}_{tag}"] = cols[f"{w_hat}_{tag}"]
-        if u != "u":
-            extra[f"{u}_{tag}"] = cols[f"{u_col}_{tag}"]
-    return {**cols, **{k: v for k, v in extra.items() if k not in cols}}
-
-
-def _num(value) -> float | None:
-    return None if value is None else float(value)
+def tracked(design, refs: list) -> ca.SX:
+    """The reference each output is compared with (the error is h(x) − it), ``refs`` the SX of
+    the controller's references in order: a scalar model's first reference (0 without one); for
+    a vector model the j-th of the references that are not derivatives of another
+    (:func:`~dobc_sym.model.vector.base_references`: yd_1, yd_2 of yd_1, yd_1_dot, yd_2),
+    0 for an output beyond them."""
+    sig = signals(design)
+    if not sig.vector:
+        return refs[0] if refs else ca.SX(0)
+    listed = list(design.system.references)
+    base = [refs[listed.index(r)] for r in base_references(listed)]
+    return ca.vertcat(*[base[j] if j < len(base) else ca.SX(0) for j in range(sig.q)])
 
 
 # --------------------------------------------------------------------------- building
