@@ -108,13 +108,14 @@ def test_the_cycle_finder_finds_a_cycle():
 
 @pytest.mark.parametrize("area", [
     ("dobc_sym.codegen",),
+    ("dobc_sym.reporting",),
     ("dobc_sym.sim", "dobc_sym.casadi_design", "dobc_sym.interop", "dobc_sym.plot"),
 ])
 def test_no_import_cycles_above_the_design(area):
     assert _cycles(_graph(), area) == []
 
 
-@pytest.mark.parametrize("package", ["sim", "codegen"])
+@pytest.mark.parametrize("package", ["sim", "codegen", "reporting"])
 def test_no_vector_twin_modules(package):
     """One module per stage for every shape: no ``vector`` module beside a scalar one."""
     assert sorted(p.name for p in (PACKAGE / package).glob("*vector*")) == []

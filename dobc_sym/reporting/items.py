@@ -1,0 +1,167 @@
+"""The pieces every report is made of, whatever the model's shape: the document's types
+(:class:`Item`, :class:`Section`, :class:`Figure`, :class:`Document`), where it comes from
+(the provenance, the listing of generated code), the model's data, the zero dynamics and the
+warnings, and :func:`assemble`, which puts the sections together.
+
+Items hold sympy objects (formulas) and plain text; :mod:`.render` prints the formulas and
+escapes the text for each format.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path, PurePath
+
+import sympy as sp
+
+from ..errors import OutputError
+
+
+
+@dataclass(frozen=True)
+class Item:
+    """One quantity: what it is, the paper's reference, its value as a formula and/or text."""
+
+    key: str                  # stable name (the JSON key where there is one)
+    label: str                # plain text
+    ref: str = ""             # "eq. 6", "Theorem 3", "Assumption 1"
+    expr: object = None       # a sympy object, shown as a formula
+    text: str = ""            # plain text: how it was found, why
+
+
+@dataclass(frozen=True)
+class Section:
+    title: str
+    items: tuple
+    intro: str = ""
+    figure: bool = False      # the figure goes at the end of this section
+
+
+@dataclass(frozen=True)
+class Figure:
+    png: bytes
+    name: str                 # the file name beside a .md or .tex report
+    caption: str
+
+
+@dataclass(frozen=True)
+class Document:
+    title: str
+    provenance: tuple         # (label, text) pairs
+    sections: tuple
+    subexpressions: tuple = ()     # (symbol, expression): the large design's shared parts
+    figure: Figure | None = None
+    notes: tuple = field(default_factory=tuple)
+
+
+def _date() -> str:
+    """Today (UTC), or the day of ``SOURCE_DATE_EPOCH`` when set (reproducible builds)."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    try:
+        t = int(epoch) if epoch is not None else time.time()
+    except ValueError:
+        raise OutputError(f"SOURCE_DATE_EPOCH must be an integer, not {epoch!r}") from None
+    try:
+        return time.strftime("%Y-%m-%d", time.gmtime(t))
+    except (OverflowError, OSError, ValueError):   # past what the C library's dates hold
+        raise OutputError(f"SOURCE_DATE_EPOCH {epoch} is not a date this system can print "
+                          "(seconds since 1970, within the year 9999)") from None
+
+
+def code_listing(folder) -> tuple:
+    """(name, SHA-256, size) of each file of a generated folder, by name."""
+    path = Path(folder)
+    if not path.is_dir():
+        raise OutputError(f"--code {folder}: not a folder")
+    out = []
+    for p in sorted(path.iterdir(), key=lambda p: p.name):
+        if p.is_file():
+            data = p.read_bytes()
+            out.append((p.name, hashlib.sha256(data).hexdigest(), len(data)))
+    return tuple(out)
+
+
+def provenance(design, version: str) -> tuple:
+    s = design.system
+    source = PurePath(s.source).name if s.source else "(built in Python, no model file)"
+    return (("model", s.name), ("model file", source),
+            ("SHA-256 of the model file", s.source_sha256 or "(none: no model file)"),
+            ("dobc-sym", version),
+            ("date", _date() + " (UTC; SOURCE_DATE_EPOCH fixes it for reproducible reports)"))
+
+
+def model_data(s, certified: str) -> list:
+    """The parameters, the domain (``certified`` says what is certified over it) and the
+    definitions of the system ``s``."""
+    items = []
+    if s.parameters:
+        items.append(Item("parameters", "parameters", "", sp.Tuple(
+            *(sp.Eq(sym, value, evaluate=False) for sym, value in s.parameters.items()))))
+    if s.domain:
+        items.append(Item("domain", "domain", "", sp.Tuple(
+            *(sp.Contains(x, sp.Interval(sp.Float(lo, 15), sp.Float(hi, 15)), evaluate=False)
+              for x, (lo, hi) in s.domain.items())), certified))
+    for name, value in dict(getattr(s, "definitions", None) or {}).items():
+        items.append(Item(f"definition.{name}", f"definition {name}", "", value))
+    return items
+
+
+def zero_dynamics_item(design) -> Item:
+    zd = design.zero_dynamics
+    if zd is None:
+        why = ("none: r = n" if design.input_relative_degree is not None
+               else "not computed: no input relative degree")
+        return Item("zero_dynamics", "zero dynamics", "", None, why)
+    if not zd["computed"]:
+        return Item("zero_dynamics", "zero dynamics", "", None, zd["reason"])
+    values = ", ".join(f"{complex(a, b):.4g}" for a, b in zd["eigenvalues"]) or "none"
+    return Item("zero_dynamics", "zero dynamics (linearised)", "", None,
+                f"at x = {zd['equilibrium']}: eigenvalues {values} "
+                f"({_stability_words(zd)})")
+
+
+def _stability_words(zd: dict) -> str:
+    """How the report names the exact verdict (design.zero_stability)."""
+    if zd.get("stability") == "marginal":
+        return f"marginally stable: {zd['reason']}"
+    if zd.get("stability") == "undecided":
+        return zd["reason"]
+    return "asymptotically stable" if zd["stable"] else "not asymptotically stable"
+
+
+def warning_section(design, extra) -> Section:
+    texts = (*design.warnings, *extra)
+    items = tuple(Item(f"warning[{i}]", "warning", "", None, w) for i, w in enumerate(texts))
+    return Section("Warnings", items or (Item("warnings", "warnings", "", None, "none"),))
+
+
+def assemble(design, sections: list, simulated, *, version: str, code, subs,
+             limit: int) -> Document:
+    """The document: the design's ``sections``, the simulation's (``simulated``: None, or its
+    section, figure and warnings), the warnings, the listing of ``code`` and the provenance."""
+    figure, notes = None, ()
+    if simulated is not None:
+        section, figure, notes = simulated
+        sections = [*sections, section]
+    sections = [*sections, warning_section(design, notes)]
+    if code is not None:
+        sections.append(code_section(code))
+    return Document(f"DOBC design: {design.name}", provenance(design, version),
+                    tuple(sections), tuple(subs), figure, large_note(subs, limit))
+
+
+def code_section(code) -> Section:
+    """The files of the generated folder ``code``, each with its SHA-256 and size."""
+    files = code_listing(code)
+    return Section("Generated code", tuple(
+        Item(f"code.{name}", name, "", None, f"SHA-256 {digest}, {size} bytes")
+        for name, digest, size in files) or (Item("code", "files", "", None, "none"),))
+
+
+def large_note(subs, limit: int) -> tuple:
+    """The note of a design shown over common subexpressions (none otherwise)."""
+    return ((f"The design's expressions exceed {limit} operations: they are shown over the "
+             f"{len(subs)} common subexpressions σ_k listed first (as the JSON does).",)
+            if subs else ())
