@@ -150,7 +150,7 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
         return np.array([float(run.get(k, v)) for k, v in defaults.items()])
 
     estimate = fns["disturbance_estimate"]
-    z_zero = np.zeros(sig.q) if sig.vector else 0.0
+    z_zero = np.zeros(sig.q)
 
     def p_at(x, run):   # p(x) = ŵ at z = 0: a float, an array of q for a vector model
         value = np.array(estimate(x, z_zero, vector(run))).ravel()
@@ -205,8 +205,7 @@ def _plant(ct, design, vector, names: dict, defaults: dict):
     sig = signals(design)
     nx, m = len(sys_.states), sig.m
     x = ca.SX.sym("x", nx)
-    u, w = (ca.SX.sym("u", m), ca.SX.sym("w", sig.q)) if sig.vector else (ca.SX.sym("u"),
-                                                                          ca.SX.sym("w"))
+    u, w = ca.SX.sym("u", m), ca.SX.sym("w", sig.q)
     pp = ca.SX.sym("p", len(design.param_symbols))
     t = Translator({**dict(zip(sys_.states, ca.vertsplit(x))),
                     **dict(zip(design.param_symbols, ca.vertsplit(pp)))})
@@ -232,11 +231,11 @@ def _observer(ct, design, fns, vector, offset, defaults: dict, names: dict):
     rhs, estimate = fns["observer_rhs"], fns["disturbance_estimate"]
 
     def update(_t, zs, us, params):
-        z = zs[:q] - offset(params) if q > 1 else zs[0] - offset(params)
+        z = zs[:q] - offset(params)
         return np.array(rhs(us[:nx], z, us[nx:], vector(params))).ravel()
 
     def output(_t, zs, us, params):
-        z = zs[:q] - offset(params) if q > 1 else zs[0] - offset(params)
+        z = zs[:q] - offset(params)
         return np.array(estimate(us[:nx], z, vector(params))).ravel()
 
     return ct.nlsys(update, output, inputs=[*(s.name for s in sys_.states), *names["u"]],
@@ -250,8 +249,7 @@ def _controller(ct, design, law, vector, defaults: dict, names: dict):
     nx, q = len(sys_.states), len(names["w_hat"])
 
     def output(_t, _x, us, params):
-        w_hat = us[nx:nx + q] if q > 1 else us[nx]
-        return np.array(law(us[:nx], w_hat, us[nx + q:], vector(params))).ravel()
+        return np.array(law(us[:nx], us[nx:nx + q], us[nx + q:], vector(params))).ravel()
 
     return ct.nlsys(None, output,
                     inputs=[*(s.name for s in sys_.states), *names["w_hat"],
