@@ -5,23 +5,23 @@ from __future__ import annotations
 import math
 import re
 import textwrap
-from importlib import resources
-from pathlib import Path
 
-import jinja2
 import sympy as sp
 
 from ...cnames import FMI2_MACROS, is_c_identifier
 from ...codegen.cprint import c_number, comment, comment_text
-from ...design import discrete
+from ...design.discrete_vector import vector_step_limit
 from ...errors import ModelError
 from ...provenance import provenance
 from ...symbolic.graph import Graph, distinct_ops
+from ...templating import environment
 from .assembly import (RETURN_CODES, Assembly, CFunction, beta_text, c_names, domain_box,
-                       small)
+                       is_vector, small)
 from .config import CConfig
 from .signatures import FunctionSpec, function_specs
-from .steps import sampled_functions
+from .steps import BUILDERS, POLE_CACHE, sampled_functions
+from .vector import VectorAssembly
+from .vector_steps import pieces
 
 #: the functions that return flags and check dt first
 _SAMPLED = ("observer_update", "dobc_step")
@@ -33,7 +33,12 @@ def _variant(design, config: CConfig, names, use_cse: bool) -> dict[str, CFuncti
 
 
 def choose(design, config: CConfig, names) -> tuple[dict[str, CFunction], dict]:
-    """Per function, the fewer operations of the graph-only and the sympy.cse variants."""
+    """Per function, the fewer operations of the graph-only and the sympy.cse variants (a
+    vector design: the graph variant of its builder)."""
+    if is_vector(design):
+        asm = VectorAssembly(design, config, names)
+        fns = {**pieces(asm), **sampled_functions(asm)}
+        return fns, {k: "graph" for k in fns}
     graph = _variant(design, config, names, False)
     chosen = dict(graph)
     how = {k: "graph" for k in graph}
@@ -46,37 +51,9 @@ def choose(design, config: CConfig, names) -> tuple[dict[str, CFunction], dict]:
     return chosen, how
 
 
-# ============================================================================ templates
-
-def _package_template(name: str) -> str | None:
-    try:
-        node = resources.files("dobc_sym.templates").joinpath("c").joinpath(name)
-        if node.is_file():
-            return node.read_text(encoding="utf-8")
-    except (ImportError, OSError, TypeError, ValueError):
-        return None
-    return None
-
-
-def _source_template(name: str) -> str | None:
-    path = Path(__file__).resolve().parents[3] / "templates" / "c" / name
-    if path.is_file():
-        return path.read_text(encoding="utf-8")
-    return None
-
-
-def template_env() -> jinja2.Environment:
-    """Jinja2 for templates/c: from the installed package first, else the source tree."""
-    def load(name: str):
-        for get in (_package_template, _source_template):
-            text = get(name)
-            if text is not None:
-                return text
-        return None
-
-    return jinja2.Environment(loader=jinja2.FunctionLoader(load), trim_blocks=True,
-                              lstrip_blocks=True, undefined=jinja2.StrictUndefined,
-                              keep_trailing_newline=True, autoescape=False)
+def template_env():
+    """The Jinja2 environment of templates/c (:func:`dobc_sym.templating.environment`)."""
+    return environment("c")
 
 
 # ============================================================================ the context
@@ -146,35 +123,21 @@ def _finite(value) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def _state_fields(name: str, method, has_ctrl: bool) -> list[dict]:
-    """The fields of NAME_state (opaque to users): what the method keeps between samples."""
-    if method.kind == discrete.LOWPASS:
-        u_text = ("the input over the next interval: the last u of dobc_step, 0 after init"
-                  if has_ctrl else "unused (no controller)")
-        rows = [("w_hat", "double w_hat;", "w_hat at the last sample (eq. 3)"),
-                ("neg_q", "double neg_q;", "-p0 n_bar dt of the last interval, and for it"),
-                ("decay", "double decay;", "  the pole a = exp(-p0 n_bar dt) and"),
-                ("ratio", "double ratio;", "  expm1(-p0 n_bar dt)/(-p0 n_bar dt) (a cache)"),
-                ("phi", "double phi;",
-                 "phi = L_f^(rho-1) h at the last sample (p = p0 phi, eq. 6)"),
-                ("n", "double n;", "n = L_g2 L_f^(rho-1) h at the last sample"),
-                ("drift_0", "double drift_0;", "D = L_(f+g1 u) L_f^(rho-1) h at the last sample,"),
-                ("drift_u", "double drift_u;", "  D = drift_0 + drift_u*u"),
-                ("u", "double u;", u_text)]
-    else:
-        u_text = ("the input the rate assumes: the last u of dobc_step, 0 after init"
-                  if has_ctrl else "the input the rate assumes: 0 (no controller)")
-        rows = [("z", "double z;", "observer state z of eq. (3) at the last sample"),
-                ("rate_z", "double rate_z;", "dz/dt over the interval after the last sample:"),
-                ("rate_0", "double rate_0;",
-                 "  rate_z*z + rate_0 + rate_u*(u_applied - u), eq. (3) there"),
-                ("rate_u", "double rate_u;", ""),
-                ("lam", "double lam;", f"|p0 n(x)| at the last sample (the {name}_WSTEP test)"),
-                ("u", "double u;", u_text),
-                ("x", f"double x[{name}_NX];", "the last sample")]
-    #: what the C keeps beyond the method's state: the lowpass pole's cache
-    cache = ("neg_q", "decay", "ratio")
-    if tuple(f for f, _, _ in rows if f not in cache) != method.state:
+def _summary(design, method) -> str:
+    """observer_update's line on the discretization: the step strategy's own, else the
+    registry's (whose lowpass summary names the scalar pole)."""
+    return BUILDERS[(method.kind, is_vector(design))].summary or method.summary
+
+
+def _state_fields(design, method) -> list[dict]:
+    """The fields of NAME_state (opaque to users): what the step strategy of the method's kind
+    and the design's shape keeps between samples (:data:`.steps.BUILDERS`), checked against
+    the registry's state where the strategy keeps exactly that (less the lowpass pole's
+    cache)."""
+    strategy = BUILDERS[(method.kind, is_vector(design))]
+    rows = strategy.state(design.system.name, method, design.control is not None)
+    kept = tuple(f for f, _, _ in rows if f not in POLE_CACHE)
+    if strategy.registry_state and kept != method.state:
         raise AssertionError(f"NAME_state of {method.name} does not hold {method.state}")
     width = max(len(d) for _, d, _ in rows) + 2
     return [{"decl": d, "pad": " " * (width - len(d)), "comment": c} for _, d, c in rows]
@@ -262,53 +225,58 @@ def _warning_docs(design, method) -> tuple[str, str]:
     return wdomain, wstep
 
 
-def context(design, config: CConfig, version: str) -> dict:
-    """The template variables of the three files."""
-    method = config.method
+def _vector_gain_text(design):
+    """The comment of P0's k-th entry in NAME_params (row by row)."""
+    q = len(design.z_symbol)
+    return lambda k, v: f"P0[{k // q}][{k % q}] of the observer gain, default {v}"
+
+
+def _vector_warning_docs(design, method, limit) -> tuple[str, str]:
+    """The header's texts of NAME_WDOMAIN and NAME_WSTEP."""
+    wdomain = domain_doc(design, "lambda0 and nu")
+    if limit is not None:
+        wstep = (f"warning bit: dt >= {c_number(limit)} s = {c_number(method.disc_radius)}"
+                 f"*2*lambda0/nu^2, the certified stability limit of {method.name} for the "
+                 "model file's P0: the estimate may diverge")
+    else:
+        wstep = (f"warning bit: dt past the discretization's stability limit; never set by "
+                 f"{method.name}, which is stable for every dt > 0")
+    return wdomain, wstep
+
+
+def _vector_formula_rows(design) -> list[tuple[str, str]]:
+    show = formula_text
+    q = len(design.z_symbol)
+    rows = [(f"phi[{j}] = L_f^(rho-1) h[{j}]", show(e))
+            for j, e in enumerate(design.output_derivative)]
+    rows += [(f"D[{i}][{j}]", show(design.n[i, j])) for i in range(q) for j in range(q)]
+    rows += [(f"p[{j}] = (P0 phi)[{j}]", show(e)) for j, e in enumerate(design.p)]
+    rows += [(f"dz/dt[{j}]", show(e)) for j, e in enumerate(design.z_dot)]
+    rows += [(f"w_hat[{j}]", show(e)) for j, e in enumerate(design.w_hat)]
+    if design.control is not None:
+        rows += [(f"u[{k}]", show(e)) for k, e in enumerate(design.control)]
+    return [(k, _code_span(v, cell=True)) for k, v in rows]
+
+
+def _scalar_keys(design, method) -> dict:
+    """The template variables of a scalar design: its one input and disturbance, p0, n0 and
+    n_max, the step limit in dt·|p0 n|."""
     system = design.system
-    name = system.name
-    if not is_c_identifier(name):
-        raise ModelError(f"the model name {name!r} is not a C identifier", field="name")
-    names = c_names(design)
-    fns, how = choose(design, config, names)
-    has_ctrl = design.control is not None
-    n_refs = len(system.references) if has_ctrl else 0
-    specs = function_specs(name, n_refs, has_ctrl, method.summary)
     p0 = abs(float(design.p0))
     n0, n_max = _finite(design.n0), _finite(design.n_max)
     max_euler = _finite(design.max_euler_step) if n_max else None
     limit = method.step_limit
-    dt_bound = f"{limit / (p0 * n_max):.6g}" if limit is not None and n_max and p0 else None
     wdomain, wstep = _warning_docs(design, method)
-    origin = provenance(design.system)
-    states = [x.name for x in system.states]
-    refs = [r.name for r in system.references]
     return {
-        "name": name, "guard": f"{name.upper()}_DOBC_H", "version": version,
-        "source": origin.text, "source_sha256": origin.sha256, "discretization": method.name,
-        "discretization_text": method.summary,
-        "nx": len(states), "nr": n_refs,
-        "state_list": ", ".join(f"x[{i}] = {s}" for i, s in enumerate(states)),
-        "ref_list": ", ".join(f"r[{i}] = {r}" for i, r in enumerate(refs)),
-        "state_names": ", ".join(states), "input_name": system.input.name,
-        "disturbance_name": system.disturbance.name, "rho": design.relative_degree,
-        "has_control": has_ctrl, "params": param_rows(design, names, lambda k, v: (
-            f"observer gain of eq. (6), default {v} ({design.p0_source})")),
-        "renamed": names.renamed, "specs": specs,
-        "api": [specs[k] for k in ("init", *_SAMPLED) if k in specs],
-        "pieces": [specs[k] for k in ("observer_rhs", "disturbance_estimate", "control")
-                   if k in specs],
-        "functions": _function_rows(name, specs, fns, how), "formulas": _formula_rows(design),
-        "beta_doc": _header_lines(beta_text(design)) if has_ctrl else [],
-        "beta_md": _code_span(beta_text(design)) if has_ctrl else None,
-        "dt_bound": dt_bound, "state_fields": _state_fields(name, method, has_ctrl),
-        "codes": RETURN_CODES, "wdomain_doc": comment("", wdomain),
-        "wstep_doc": comment("", wstep),
-        "step_limit": c_number(limit) if limit is not None else None,
+        "discretization_text": _summary(design, method), "limit": limit,
+        "gain": lambda k, v: f"observer gain of eq. (6), default {v} ({design.p0_source})",
+        "wdomain": wdomain, "wstep": wstep,
+        "input_name": system.input.name, "disturbance_name": system.disturbance.name,
+        "rho": design.relative_degree, "formulas": _formula_rows(design),
+        "dt_bound": (f"{limit / (p0 * n_max):.6g}" if limit is not None and n_max and p0
+                     else None),
+        "state_fields": _state_fields(design, method),
         "step_at_new_sample": method.tableau is not None and method.tableau.uses_new_sample,
-        "domain": [{"state": x.name, "index": i, "lo": c_number(lo), "hi": c_number(hi)}
-                   for i, x, lo, hi in domain_box(design)],
-        "unbounded": [x.name for x in system.states if x not in (system.domain or {})],
         "n0": f"{n0:.6g}" if n0 is not None else None,
         "n_max": f"{n_max:.6g}" if n_max is not None else None,
         "p0_value": c_number(float(design.p0)),
@@ -317,13 +285,82 @@ def context(design, config: CConfig, version: str) -> dict:
     }
 
 
-def render(design, config: CConfig, version: str) -> dict[str, str]:
-    """``{NAME_dobc.h, NAME_dobc.c, README.md}`` as text."""
-    ctx = context(design, config, version)
-    env = template_env()
-    name = ctx["name"]
+def _vector_keys(design, method) -> dict:
+    """The template variables of a vector design: the sizes and names of its inputs and
+    disturbances, P0, lambda0 and nu, the certified step limit in dt."""
+    system = design.system
+    limit = vector_step_limit(design, method)
+    wdomain, wstep = _vector_warning_docs(design, method, limit)
+    inputs = [u.name for u in system.inputs]
+    dists = [w.name for w in system.disturbances]
+    lam0, nu = float(design.lambda0), float(design.rate_max)
     return {
-        f"{name}_dobc.h": env.get_template("NAME_dobc.h.j2").render(**ctx),
-        f"{name}_dobc.c": env.get_template("NAME_dobc.c.j2").render(**ctx),
-        "README.md": env.get_template("README.md.j2").render(**ctx),
+        "discretization_text": _summary(design, method), "limit": limit,
+        "gain": _vector_gain_text(design), "wdomain": wdomain, "wstep": wstep,
+        "nu": len(inputs), "nw": len(dists),
+        "input_list": ", ".join(f"u[{i}] = {u}" for i, u in enumerate(inputs)),
+        "disturbance_list": ", ".join(f"w_hat[{i}] = {w}" for i, w in enumerate(dists)),
+        "input_names": ", ".join(inputs), "disturbance_names": ", ".join(dists),
+        "rho": list(design.relative_degree), "formulas": _vector_formula_rows(design),
+        "state_fields": _state_fields(design, method),
+        "disc_radius": c_number(method.disc_radius) if method.disc_radius else None,
+        "lambda0": f"{lam0:.6g}", "rate_max": f"{nu:.6g}",
+        "lambda0_method": _markdown_text(design.lambda0_method),
+        "max_euler_step": f"{2 * lam0 / nu ** 2:.6g}",
     }
+
+
+def context(design, config: CConfig, version: str) -> dict:
+    """The template variables of the three files, for every shape: what both shapes share,
+    and the shape's own (``vector``: :func:`_vector_keys`, else :func:`_scalar_keys`)."""
+    method = config.method
+    system = design.system
+    name = system.name
+    if not is_c_identifier(name):
+        raise ModelError(f"the model name {name!r} is not a C identifier", field="name")
+    vector = is_vector(design)
+    names = c_names(design)
+    fns, how = choose(design, config, names)
+    has_ctrl = design.control is not None
+    n_refs = len(system.references) if has_ctrl else 0
+    own = (_vector_keys if vector else _scalar_keys)(design, method)
+    limit, gain = own.pop("limit"), own.pop("gain")
+    specs = function_specs(name, n_refs, has_ctrl, own["discretization_text"], vector=vector)
+    origin = provenance(system)
+    states = [x.name for x in system.states]
+    refs = [r.name for r in system.references]
+    return {
+        "name": name, "vector": vector, "guard": f"{name.upper()}_DOBC_H", "version": version,
+        "source": origin.text, "source_sha256": origin.sha256, "discretization": method.name,
+        "nx": len(states), "nr": n_refs,
+        "state_list": ", ".join(f"x[{i}] = {s}" for i, s in enumerate(states)),
+        "ref_list": ", ".join(f"r[{i}] = {r}" for i, r in enumerate(refs)),
+        "state_names": ", ".join(states), "has_control": has_ctrl,
+        "params": param_rows(design, names, gain), "renamed": names.renamed, "specs": specs,
+        "api": [specs[k] for k in ("init", *_SAMPLED) if k in specs],
+        "pieces": [specs[k] for k in ("observer_rhs", "disturbance_estimate", "control")
+                   if k in specs],
+        "functions": _function_rows(name, specs, fns, how),
+        "beta_doc": _header_lines(beta_text(design)) if has_ctrl else [],
+        "beta_md": _code_span(beta_text(design)) if has_ctrl else None,
+        "codes": RETURN_CODES, "wdomain_doc": comment("", own.pop("wdomain")),
+        "wstep_doc": comment("", own.pop("wstep")),
+        "step_limit": c_number(limit) if limit is not None else None,
+        "domain": [{"state": x.name, "index": i, "lo": c_number(lo), "hi": c_number(hi)}
+                   for i, x, lo, hi in domain_box(design)],
+        "unbounded": [x.name for x in system.states if x not in (system.domain or {})],
+        **own,
+    }
+
+
+#: the C target's (template, output) pairs, the output a format of the model's name: one set
+#: of templates for every shape (a vector model's context has ``vector`` true)
+OUTPUTS = (("NAME_dobc.h.j2", "{name}_dobc.h"), ("NAME_dobc.c.j2", "{name}_dobc.c"),
+           ("README.md.j2", "README.md"))
+
+
+def render(ctx: dict) -> dict[str, str]:
+    """The files of :data:`OUTPUTS` for the template context ``ctx``, as text."""
+    env = template_env()
+    return {out.format(name=ctx["name"]): env.get_template(template).render(**ctx)
+            for template, out in OUTPUTS}

@@ -20,18 +20,11 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from ...cnames import MATH_H, RESERVED
 from ...codegen.cprint import Output, c_number, comment, emit
-from ...codegen.ir import Dag
 from ...design.discrete_vector import drift_derivatives, vector_step_limit
 from ...symbolic.graph import Graph
-from .assembly import (EXPRESSIONS, FIXED_NAMES, CFunction, CNames, Builder, condition,
-                       domain_box, symbol_names)
-from .signatures import function_specs
-
-#: the locals, arrays and loop counters the vector functions declare
-VECTOR_NAMES = frozenset("""sys w_new z_new u_new phi_new n_new lie0_new lieu_new rate_z_new
-rate_0_new rate_u_new drift_0_new drift_u_new piv row col k i j f acc swap w0""".split())
+from .assembly import (EXPRESSIONS, CFunction, CNames, Builder, condition, domain_flag,
+                       taken_names)
 
 #: the q×q solve of the lowpass step, on ``sys`` and ``w_new`` (NW is replaced by the size
 #: macro, ERANGE by the return code)
@@ -83,22 +76,6 @@ def solve_ops(q: int) -> int:
     return elim + back
 
 
-def vector_names(design) -> CNames:
-    """C names of a vector design's symbols: fields for the parameters and P0's entries, locals
-    for the states, references and parameters (avoiding every generated name)."""
-    return symbol_names(design, design.param_symbols, vector_generated_names(design.system.name),
-                        FIXED_NAMES | VECTOR_NAMES)
-
-
-def vector_generated_names(name: str) -> frozenset[str]:
-    """The macros, types and functions of a vector model ``name``."""
-    from .assembly import RETURN_CODES
-    macros = ("NX", "NR", "NU", "NW", *RETURN_CODES)
-    specs = function_specs(name, 1, True, "", vector=True)
-    return frozenset({f"{name}_{m}" for m in macros} | {f"{name}_params", f"{name}_state"}
-                     | {spec.c_name for spec in specs.values()} | {f"{name.upper()}_DOBC_H"})
-
-
 def expression_table(design) -> dict:
     """Every expression the vector functions use, one per key (matrices row by row)."""
     q = len(design.z_symbol)
@@ -113,42 +90,6 @@ def expression_table(design) -> dict:
     return exprs
 
 
-class VectorBuilder(Builder):
-    """The DAG of one function of a vector design: the parameters and P0's entries as leaves,
-    z, u and ŵ as vectors of nodes."""
-
-    def __init__(self, design, names: CNames, exprs, locals_: bool = True) -> None:
-        # not super().__init__: the scalar Builder's parameters end with the one p0
-        self.design = design
-        self.names = names
-        self.exprs = exprs
-        self.replacements = []
-        self.dag = Dag()
-        system = design.system
-        nx, nr = len(system.states), len(system.references)
-        # without ``locals_`` the leaves are read in place (a block after another one)
-        self.params = {sym: self.dag.leaf(f"p->{names.fields[sym]}",
-                                          names.locals[sym] if locals_ else None, nx + nr + i)
-                       for i, sym in enumerate(design.param_symbols)}
-        self.refs = {sym: self.dag.leaf(f"r[{i}]", names.locals[sym] if locals_ else None,
-                                        nx + i)
-                     for i, sym in enumerate(system.references)}
-
-    def instantiate(self, key: str, xs: Sequence[int], z: Sequence[int] | None = None,
-                    u: Sequence[int] | None = None, w_hat: Sequence[int] | None = None) -> int:
-        d = self.design
-        names = dict(self.params)
-        names.update(self.refs)
-        names.update(zip(d.system.states, xs))
-        for syms, nodes in ((d.z_symbol, z), (d.system.inputs, u), (d.w_hat_symbol, w_hat)):
-            if nodes is not None:
-                names.update(zip(syms, nodes))
-        return self.dag.from_sympy(self.exprs[key], names)
-
-    def vector(self, key: str, count: int, xs, **kw) -> list[int]:
-        return [self.instantiate(f"{key}.{i}", xs, **kw) for i in range(count)]
-
-
 class VectorAssembly:
     """What the functions of a vector design share (the graph variant only)."""
 
@@ -161,12 +102,11 @@ class VectorAssembly:
         self.m = len(design.system.inputs)
         self.nx = len(design.system.states)
         self.exprs = expression_table(design)
-        self.taken = (RESERVED | vector_generated_names(design.system.name) | MATH_H
-                      | FIXED_NAMES | VECTOR_NAMES | set(names.locals.values()))
+        self.taken = taken_names(design, names)
         self.limit = vector_step_limit(design, self.method)
 
-    def builder(self, locals_: bool = True) -> VectorBuilder:
-        return VectorBuilder(self.design, self.names, self.exprs, locals_)
+    def builder(self, locals_: bool = True) -> Builder:
+        return Builder(self.design, self.names, self.exprs, locals_=locals_)
 
     def emit(self, b: Builder, outputs: list[Output], named=(), taken=frozenset(),
              hold: bool = False):
@@ -220,7 +160,7 @@ class VectorAssembly:
         NAME_WDOMAIN; ``text`` maps ``x[i]`` to the local that holds it."""
         name = self.design.system.name
         width = self.config.flag_comment_width
-        pro, epi = [], []
+        pro = []
         cmp = 0
         var = self.limit is not None
         if var:
@@ -232,25 +172,8 @@ class VectorAssembly:
                                "file's P0)", width)
             pro.append(f"int flags = dt >= {lim} ? {name}_WSTEP : 0;")
             cmp += 1
-        box = domain_box(self.design)
-        if box:
-            conds = []
-            for i, _x, lo, hi in box:
-                v = text.get(f"x[{i}]", f"x[{i}]")
-                if lo == -hi:       # fabs is exact: the same test, one comparison
-                    conds.append(f"!(fabs({v}) <= {c_number(hi)})")
-                    cmp += 1
-                else:
-                    conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
-                    cmp += 2
-            where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]"
-                              for _, x, lo, hi in box)
-            epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}); "
-                               "the results above are computed and stored all the same", width)
-            epi += condition(conds, f"flags |= {name}_WDOMAIN;" if var
-                             else f"return {name}_WDOMAIN;")
-        epi.append("return flags;" if var else "return 0;")
-        return pro, epi, cmp
+        epi, box_cmp = domain_flag(self.design, text, width, var, fabs_symmetric=True)
+        return pro, epi, cmp + box_cmp
 
     def sampled(self, block, step: bool, before: list[str], after: list[str],
                 extra_ops: int = 0, arrays=()) -> CFunction:
@@ -274,10 +197,6 @@ class VectorAssembly:
         check += ["    " + line for line in lines]
         body = block.lines[:block.stores] + check + block.lines[block.stores:]
         return CFunction(body, block.ops + in_ops + ops, pro + fpro, epi, cmp + 2)
-
-    def functions(self) -> dict[str, CFunction]:
-        from .vector_steps import pieces, sampled_functions
-        return {**pieces(self), **sampled_functions(self)}
 
 
 def all_finite(values: Sequence[str], then: str) -> tuple[list[str], int]:

@@ -8,54 +8,87 @@ from types import SimpleNamespace
 
 from ...codegen.cprint import Block, Output
 from ...codegen.lower import postorder
-from ...design import discrete
 from ...codegen.ir import Dag
-from .assembly import CFunction, check_store_order
-from .steps import _at  # x(t_prev + c dt), x linear: the scalar target's
+from .assembly import CFunction, at_fraction, check_store_order, sampled
 from .vector import SOLVE, VectorAssembly, copy, solve_ops
 
 P_COMMENT = "p(x) = P0 L_f^(rho-1) h(x) at the new sample"
 W_COMMENT = "w_hat = z + p(x)"
 
 
+#: the pieces: (function, the array it writes, its size, what it evaluates with which
+#: arrays of the caller bound, the comment); control only with a controller
+_PIECES = (
+    ("observer_rhs", "z_dot", "q", "z_dot", {"z": "z", "u": "u"},
+     "z_dot = -P0 D(x) (z + p(x)) - P0 L_(f+g1 u) L_f^(rho-1) h(x)"),
+    ("disturbance_estimate", "w_hat", "q", "w_hat", {"z": "z"},
+     "w_hat = z + p(x), p(x) = P0 L_f^(rho-1) h(x)"),
+    ("control", "u", "m", "control", {"w_hat": "w_hat"}, "u = alpha(x, r) + beta(x) w_hat"),
+)
+
+
 def pieces(asm: VectorAssembly) -> dict[str, CFunction]:
     """observer_rhs, disturbance_estimate and (with a controller) control, as they are."""
-    q, m = asm.q, asm.m
+    sizes = {"q": asm.q, "m": asm.m, "z": asm.q, "u": asm.m, "w_hat": asm.q}
     out = {}
-    b = asm.builder()
-    xs = b.states()
-    z = [b.leaf(f"z[{i}]") for i in range(q)]
-    u = [b.leaf(f"u[{k}]") for k in range(m)]
-    zd = b.vector("z_dot", q, xs, z=z, u=u)
-    blk = asm.emit(b, [Output(f"z_dot[{i}] = {{}};", e, None if i else
-                              "z_dot = -P0 D(x) (z + p(x)) - P0 L_(f+g1 u) L_f^(rho-1) h(x)")
-                       for i, e in enumerate(zd)])
-    out["observer_rhs"] = CFunction(blk.lines, blk.ops)
-    b = asm.builder()
-    xs = b.states()
-    w = b.vector("w_hat", q, xs, z=[b.leaf(f"z[{i}]") for i in range(q)])
-    blk = asm.emit(b, [Output(f"w_hat[{i}] = {{}};", e, None if i else
-                              "w_hat = z + p(x), p(x) = P0 L_f^(rho-1) h(x)")
-                       for i, e in enumerate(w)])
-    out["disturbance_estimate"] = CFunction(blk.lines, blk.ops)
-    if asm.design.control is not None:
+    for key, array, size, expr, bound, text in _PIECES:
+        if key == "control" and asm.design.control is None:
+            continue
         b = asm.builder()
         xs = b.states()
-        uc = b.vector("control", m, xs, w_hat=[b.leaf(f"w_hat[{i}]") for i in range(q)])
-        blk = asm.emit(b, [Output(f"u[{k}] = {{}};", e, None if k else
-                                  "u = alpha(x, r) + beta(x) w_hat")
-                           for k, e in enumerate(uc)])
-        out["control"] = CFunction(blk.lines, blk.ops)
+        args = {arg: [b.leaf(f"{c}[{i}]") for i in range(sizes[c])] for arg, c in bound.items()}
+        values = b.vector(expr, sizes[size], xs, **args)
+        blk = asm.emit(b, [Output(f"{array}[{i}] = {{}};", e, None if i else text)
+                           for i, e in enumerate(values)])
+        out[key] = CFunction(blk.lines, blk.ops)
     return out
 
 
-def sampled_functions(asm: VectorAssembly) -> dict[str, CFunction]:
-    init, step = ((_lowpass_init, _lowpass_step) if asm.method.kind == discrete.LOWPASS
-                  else (_rk_init, _rk_step))
-    out = {"init": init(asm), "observer_update": step(asm, False)}
-    if asm.design.control is not None:
-        out["dobc_step"] = step(asm, True)
-    return out
+def lowpass(asm: VectorAssembly) -> dict[str, CFunction]:
+    """The sampled functions of the vector low-pass (:data:`.steps.BUILDERS`)."""
+    return sampled(asm, _lowpass_init, _lowpass_step)
+
+
+def runge_kutta(asm: VectorAssembly) -> dict[str, CFunction]:
+    """The sampled functions of a Runge-Kutta method on the vector observer."""
+    return sampled(asm, _rk_init, _rk_step)
+
+
+#: observer_update's line for the vector low-pass (the registry's summary names the scalar pole)
+LOWPASS_SUMMARY = ("the backward-Euler low-pass (I + dt P0 D_bar) w_hat = w_hat_prev + "
+                   "dt P0 D_bar w_tilde, stable for every dt > 0")
+
+
+def lowpass_state(name: str, method, has_ctrl: bool) -> list[tuple[str, str, str]]:
+    """NAME_state of the vector low-pass: the registry's state, as arrays."""
+    nw, nu = f"{name}_NW", f"{name}_NU"
+    return [("w_hat", f"double w_hat[{nw}];", "w_hat at the last sample"),
+            ("phi", f"double phi[{nw}];", "phi = L_f^(rho-1) h at the last sample"),
+            ("n", f"double n[{nw}][{nw}];", "D(x) at the last sample"),
+            ("drift_0", f"double drift_0[{nw}];",
+             "L_(f+g1 u) phi at the last sample = drift_0 + drift_u u"),
+            ("drift_u", f"double drift_u[{nw}][{nu}];", ""),
+            ("u", f"double u[{nu}];", _u_text(has_ctrl))]
+
+
+def rk_state(name: str, method, has_ctrl: bool) -> list[tuple[str, str, str]]:
+    """NAME_state of a Runge-Kutta method on the vector observer (u with a controller, x only
+    for a stage inside the interval)."""
+    nw, nu, nx = f"{name}_NW", f"{name}_NU", f"{name}_NX"
+    rows = [("z", f"double z[{nw}];", "observer state z at the last sample"),
+            ("rate_0", f"double rate_0[{nw}];",
+             "D(x) w_hat + L_f phi(x) at the last sample: dz/dt = -P0 (rate_0 + drift_u u)"),
+            ("drift_u", f"double drift_u[{nw}][{nu}];", "L_g1 phi at the last sample")]
+    if has_ctrl:
+        rows.append(("u", f"double u[{nu}];", _u_text(has_ctrl)))
+    if any(c != 1 for c in method.tableau.c[1:]):
+        rows.append(("x", f"double x[{nx}];", "the last sample"))
+    return rows
+
+
+def _u_text(has_ctrl: bool) -> str:
+    return ("the inputs over the next interval: the last u of dobc_step, 0 after init"
+            if has_ctrl else "the inputs the stored values assume: 0 (no controller)")
 
 
 def _split_inputs(asm, b, root: int, inputs: list[int]) -> tuple[int, list[int]]:
@@ -293,7 +326,7 @@ def _rk_z_new(asm, b, xs, z, dt, u_in) -> list[int]:
     stages = [k1]
     previous = b.states("s->x", local=False) if _keeps_x(asm) else []
     for c, row in zip(tab.c[1:], tab.a[1:]):
-        x_c = _at(b, previous, xs, c)
+        x_c = at_fraction(b, previous, xs, c)
         p_c = _p(asm, b, x_c)
         w_arg = []
         for i in range(q):
