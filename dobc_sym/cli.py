@@ -20,6 +20,7 @@ from .errors import CodegenWarning, DobcError, ModelError
 from .model import load_model
 from .output import check_directory, check_files, write_files
 from .ownership import inputs
+from .provenance import source_date_epoch
 from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
 from .sim.scenario import check_size, scenario_from_table
 
@@ -349,6 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     run = {"derive": _derive, "generate": _generate, "simulate": _simulate,
            "report": _report}[args.command]
     try:
+        source_date_epoch()                 # before scipy's import reads it (numpy's f2py)
         if args.command == "simulate":      # the budget bounds symbolic work, not the run
             return run(args)
         with scope(_budget(args), f"dobc-sym {args.command}"):

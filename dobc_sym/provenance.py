@@ -11,10 +11,35 @@ from __future__ import annotations
 
 import os
 import string
+import time
 from dataclasses import dataclass
+
+from .errors import OutputError
 
 #: characters printed as they are; every other one is escaped
 SAFE = frozenset(string.ascii_letters + string.digits + "._-")
+
+
+def source_date_epoch() -> int | None:
+    """``SOURCE_DATE_EPOCH`` as an integer timestamp, or None when unset (reproducible builds).
+
+    Checked once, by the command before anything imports scipy: numpy's f2py reads the variable
+    when it is imported and fails with an OverflowError/ValueError on one it cannot use, so a
+    bad value must be refused (one line, exit 2) before that, not only where a report prints it.
+    """
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is None:
+        return None
+    try:
+        t = int(epoch)
+    except ValueError:
+        raise OutputError(f"SOURCE_DATE_EPOCH must be an integer, not {epoch!r}") from None
+    try:
+        time.gmtime(t)
+    except (OverflowError, OSError, ValueError):   # past what the C library's dates hold
+        raise OutputError(f"SOURCE_DATE_EPOCH {epoch} is not a date this system can print "
+                          "(seconds since 1970, within the year 9999)") from None
+    return t
 
 
 def safe_text(text: str) -> str:

@@ -1,5 +1,6 @@
 """The dobc-sym command: derive output, JSON contract, errors as one line with exit status 2."""
 import json
+import os
 import subprocess
 import sys
 
@@ -105,3 +106,22 @@ def test_a_huge_time_budget_is_no_limit_in_practice(duffing_path, capsys, budget
     """#20 item 7: --time-budget inf or 1e308 raised OverflowError from the interval timer."""
     assert main(["derive", str(duffing_path), "--time-budget", budget]) == 0
     assert "relative degree rho (w to h)      : 2" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("command, epoch", [
+    (["derive"], "99999999999999999999"), (["derive"], "1e30"), (["derive"], "abc"),
+    (["simulate", "--json", "{out}/s.json"], "1e30"),
+    (["generate", "--target", "c", "--out", "{out}/c"], "99999999999999999999"),
+    (["report", "-o", "{out}/r.md", "--no-simulation"], "99999999999999999999")])
+def test_a_bad_source_date_epoch_is_refused_before_scipy_reads_it(duffing_path, tmp_path,
+                                                                   command, epoch):
+    """numpy's f2py reads SOURCE_DATE_EPOCH when scipy is imported: in a fresh process (scipy
+    not yet loaded) a bad value was an internal error (exit 1); it is one line, exit 2 (#20 item 1)."""
+    out = tmp_path / "out"
+    args = [command[0], str(duffing_path)] + [a.format(out=out) for a in command[1:]]
+    res = subprocess.run([sys.executable, "-m", "dobc_sym", *args], capture_output=True,
+                         text=True, cwd=ROOT, env={**os.environ,
+                                                   "SOURCE_DATE_EPOCH": epoch})
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.count("\n") == 1 and "SOURCE_DATE_EPOCH" in res.stderr
+    assert "internal error" not in res.stderr and not out.exists()

@@ -9,7 +9,6 @@ escapes the text for each format.
 from __future__ import annotations
 
 import hashlib
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path, PurePath
@@ -17,6 +16,7 @@ from pathlib import Path, PurePath
 import sympy as sp
 
 from ..errors import OutputError
+from ..provenance import source_date_epoch
 
 
 
@@ -58,16 +58,8 @@ class Document:
 
 def _date() -> str:
     """Today (UTC), or the day of ``SOURCE_DATE_EPOCH`` when set (reproducible builds)."""
-    epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    try:
-        t = int(epoch) if epoch is not None else time.time()
-    except ValueError:
-        raise OutputError(f"SOURCE_DATE_EPOCH must be an integer, not {epoch!r}") from None
-    try:
-        return time.strftime("%Y-%m-%d", time.gmtime(t))
-    except (OverflowError, OSError, ValueError):   # past what the C library's dates hold
-        raise OutputError(f"SOURCE_DATE_EPOCH {epoch} is not a date this system can print "
-                          "(seconds since 1970, within the year 9999)") from None
+    epoch = source_date_epoch()
+    return time.strftime("%Y-%m-%d", time.gmtime(time.time() if epoch is None else epoch))
 
 
 def code_listing(folder) -> tuple:
