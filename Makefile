@@ -8,14 +8,19 @@ PY     := $(VENV)/bin/python
 EXTRAS_demo := plot
 EXTRAS_test := test,plot,control
 
+# The install is not editable: the stamp depends on every file pip copies into the venv (the
+# package's sources and templates, not their __pycache__), so a changed source reinstalls.
+SOURCES := pyproject.toml $(shell find dobc_sym templates -name __pycache__ -prune -o -type f -print)
+
 .PHONY: demo test bench clean tools
 .PRECIOUS: $(VENV)/.installed-%
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 
-$(VENV)/.installed-%: pyproject.toml $(VENV)/bin/python
+$(VENV)/.installed-%: $(SOURCES) $(VENV)/bin/python
 	$(PY) -m pip install --quiet --upgrade pip setuptools wheel
+	rm -rf build    # setuptools' in-tree build/lib would keep a module the sources deleted
 	$(PY) -m pip install --quiet ".[$(EXTRAS_$*)]"
 	touch $@
 

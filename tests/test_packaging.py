@@ -86,3 +86,40 @@ def test_make_demo_installs_only_what_it_needs():
         return [line for line in out.splitlines() if "pip install" in line and '".[' in line]
     assert installs("demo") == ['.venv/bin/python -m pip install --quiet ".[plot]"']
     assert installs("test") == ['.venv/bin/python -m pip install --quiet ".[test,plot,control]"']
+
+
+def test_make_reinstalls_when_a_source_or_template_changes(tmp_path):
+    """#20 item 2: the venv's install is a copy (not editable): its stamp was older than a changed
+    source without make noticing, and `.venv/bin/dobc-sym` ran the old code."""
+    import shutil
+    import time
+
+    import pytest
+    if shutil.which("make") is None:
+        pytest.skip("make is not installed")
+    for name in ("Makefile", "pyproject.toml"):
+        shutil.copy(ROOT / name, tmp_path / name)
+    for name in ("dobc_sym", "templates"):
+        shutil.copytree(ROOT / name, tmp_path / name,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    (tmp_path / ".venv" / "bin").mkdir(parents=True)
+    stamp = tmp_path / ".venv" / ".installed-test"
+    for path in (tmp_path / ".venv" / "bin" / "python", stamp):
+        path.touch()
+    past, now = time.time() - 100, time.time()
+    for path in tmp_path.rglob("*"):
+        os.utime(path, (past, past))
+    os.utime(stamp, (now, now))
+
+    def up_to_date():
+        return subprocess.run(["make", "-q", ".venv/.installed-test"], cwd=tmp_path,
+                              capture_output=True).returncode == 0
+    assert up_to_date()
+    (tmp_path / "dobc_sym" / "__pycache__").mkdir()     # bytecode is not a source
+    (tmp_path / "dobc_sym" / "__pycache__" / "cli.cpython-311.pyc").touch()
+    assert up_to_date()
+    for changed in (tmp_path / "dobc_sym" / "design" / "observer.py",
+                    tmp_path / "templates" / "report" / "report.css"):
+        os.utime(changed, (now + 10, now + 10))
+        assert not up_to_date(), changed
+        os.utime(changed, (past, past))
