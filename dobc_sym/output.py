@@ -54,7 +54,7 @@ from pathlib import Path
 from typing import Mapping
 
 from .errors import OutputError
-from .ownership import Ownership, ownership, refuse_inputs, sha256_of
+from .ownership import Ownership, ownership, refuse_inputs, refuse_unowned, sha256_of
 
 MARKER = ".dobc-sym.json"
 _STAGED_JOURNAL = ".dobc-sym.swap"    # the journal's name inside the new folder until step 2
@@ -419,11 +419,14 @@ def _check_file(path: Path) -> Path:
 
 
 def write_files(files: Mapping[str | os.PathLike, str | bytes], *,
-                inputs: Mapping[str, str] | None = None) -> None:
+                inputs: Mapping[str, str] | None = None, unnamed: tuple = ()) -> None:
     """Write several files; none is touched unless all could be written to temporary files,
-    nor when one of them is one of ``inputs`` (:func:`~dobc_sym.ownership.inputs`).
+    nor when one of them is one of ``inputs`` (:func:`~dobc_sym.ownership.inputs`), nor when
+    one of ``unnamed`` (those of ``files`` the user did not name, as the figure beside a report)
+    holds a file dobc-sym did not write (:func:`~dobc_sym.ownership.refuse_unowned`).
     A symlink is written through (the file it points to is replaced, the link kept)."""
     refuse_inputs(list(files), inputs)
+    refuse_unowned({path: _data(files[path]) for path in unnamed})
     staged: list[tuple[str, Path]] = []
     try:
         for path, content in files.items():

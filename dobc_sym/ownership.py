@@ -8,6 +8,10 @@ marker ``.dobc-sym.json`` records each one's SHA-256) and never a file a command
   a file a hand-made or older marker lists without a matching hash) is the user's.  Trusting the
   marker's list alone would let an edited or forged marker make dobc-sym delete or overwrite
   files it never wrote; checking the content makes the marker a claim that is verified.
+* :func:`refuse_unowned` — may a file the user did not name (the figure beside a report) be
+  replaced: only when missing, holding the very bytes to be written, or a PNG dobc-sym wrote
+  (its ``Software`` text chunk is :data:`FIGURE_SOFTWARE`, which :func:`dobc_sym.plot.figure_png`
+  writes into every figure).
 * :func:`refuse_inputs` — is an output one of the command's inputs (:func:`inputs`): the same
   real path or the same file (device and inode, so a hard link is caught too).
 """
@@ -113,6 +117,54 @@ def ownership(real: Path, marker_name: str) -> Ownership:
     return Ownership(marker, owned, foreign)
 
 
+# --------------------------------------------------------------------------- unnamed files
+
+#: the ``Software`` text chunk of every PNG dobc-sym writes: how a later run recognises it
+FIGURE_SOFTWARE = "dobc-sym"
+_PNG = b"\x89PNG\r\n\x1a\n"
+_TEXT = b"Software\0" + FIGURE_SOFTWARE.encode("ascii")
+
+
+def _png_is_ours(data: bytes) -> bool:
+    """True when ``data`` is a PNG whose chunks before the image data hold dobc-sym's
+    ``tEXt`` chunk ``Software`` = :data:`FIGURE_SOFTWARE`."""
+    if not data.startswith(_PNG):
+        return False
+    at = len(_PNG)
+    while at + 8 <= len(data):
+        size, kind = int.from_bytes(data[at:at + 4], "big"), data[at + 4:at + 8]
+        if kind == b"tEXt" and data[at + 8:at + 8 + size] == _TEXT:
+            return True
+        if kind in (b"IDAT", b"IEND"):
+            return False
+        at += 12 + size
+    return False
+
+
+def replaceable(path, content: bytes) -> bool:
+    """May ``path``, a file the user did not name, be replaced by ``content``: it is missing,
+    holds ``content`` already, or is a figure dobc-sym wrote (:func:`_png_is_ours`)."""
+    try:
+        if not os.path.lexists(path):
+            return True
+        if not stat.S_ISREG(os.lstat(path).st_mode):
+            return False
+        with open(path, "rb") as fh:
+            data = fh.read(len(content) + 1)
+    except OSError:
+        return False
+    return data == content or _png_is_ours(data)
+
+
+def refuse_unowned(files: Mapping) -> None:
+    """Raise OutputError when one of ``files`` ({path: content}, files the command writes
+    beside the one the user named) holds something dobc-sym did not write."""
+    for path, content in files.items():
+        if not replaceable(path, content):
+            raise OutputError(f"cannot write {path}: a file of that name is there and "
+                              f"{_NOT_WRITTEN}; move it away or choose another folder")
+
+
 # --------------------------------------------------------------------------- inputs
 
 def inputs(model=None, code=None) -> dict[str, str]:
@@ -161,4 +213,5 @@ def refuse_inputs(outputs: Iterable, given: Mapping[str, str] | None) -> None:
                                   "reads; name another output")
 
 
-__all__ = ["Ownership", "inputs", "ownership", "read_marker", "refuse_inputs", "sha256_of"]
+__all__ = ["FIGURE_SOFTWARE", "Ownership", "inputs", "ownership", "read_marker", "refuse_inputs",
+           "refuse_unowned", "replaceable", "sha256_of"]

@@ -8,6 +8,7 @@ import io
 
 from .design.signals import signals
 from .errors import ModelError
+from .ownership import FIGURE_SOFTWARE
 
 
 def figure_png(result, batch=None, *, dpi: int = 120) -> bytes:
@@ -24,7 +25,9 @@ def figure_png(result, batch=None, *, dpi: int = 120) -> bytes:
 
     fig = _figure(Figure, result, batch, dpi)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
+    # no matplotlib version (the bytes depend on the model and options only); dobc-sym's mark,
+    # by which a later run knows it may replace the file (dobc_sym.ownership.refuse_unowned)
+    fig.savefig(buf, format="png", metadata={"Software": FIGURE_SOFTWARE})
     return buf.getvalue()
 
 

@@ -316,3 +316,47 @@ def test_a_huge_source_date_epoch_is_a_one_line_error(tmp_path, capsys, monkeypa
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "SOURCE_DATE_EPOCH" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def _png_of_another_program():
+    """A real PNG a user made with matplotlib (its own Software chunk), not dobc-sym's figure."""
+    import io
+
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(1, 1))
+    fig.subplots().plot([0, 1])
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize("mine", [b"mine\n", "matplotlib"])
+def test_report_never_replaces_a_figure_the_user_wrote(tmp_path, capsys, mine):
+    """#20 item 3: the figure beside a .md is not a name the user gave; a file of that name that
+    dobc-sym did not write is refused (one line, exit 2) and nothing is written."""
+    mine = _png_of_another_program() if mine == "matplotlib" else mine
+    (tmp_path / "duffing-figure.png").write_bytes(mine)
+    assert main(["report", str(EXAMPLES / "duffing.toml"), "-o", str(tmp_path / "r.md")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "duffing-figure.png" in err and "did not write" in err
+    assert (tmp_path / "duffing-figure.png").read_bytes() == mine
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["duffing-figure.png"]
+
+
+def test_report_replaces_the_figure_it_wrote(tmp_path, capsys):
+    """A figure dobc-sym wrote (its PNG carries dobc-sym's Software chunk) is replaced by the
+    next run, also when the figure changed (another end time)."""
+    model = tmp_path / "m.toml"
+    model.write_text((EXAMPLES / "duffing.toml").read_text())
+    out = tmp_path / "out"
+    out.mkdir()
+    assert main(["report", str(model), "-o", str(out / "r.md")]) == 0
+    first = (out / "duffing-figure.png").read_bytes()
+    assert b"tEXtSoftware\0dobc-sym" in first[:200]
+    text = model.read_text()
+    assert "t_final" in text
+    model.write_text(re.sub(r"t_final\s*=\s*[0-9.]+", "t_final = 3.0", text))
+    assert main(["report", str(model), "-o", str(out / "r.md")]) == 0, capsys.readouterr().err
+    assert (out / "duffing-figure.png").read_bytes() != first

@@ -104,7 +104,9 @@ def report(design, path_or_format: str | os.PathLike, *, simulation: bool = True
     check_files({"report": path}, inputs=read)
     files = report_files(design, fmt, simulation=simulation, code=code, name=path.name,
                          limit=limit)
-    write_files({path.with_name(n): data for n, data in files.items()}, inputs=read)
+    beside = tuple(path.with_name(n) for n in files if n != path.name)   # the figure
+    write_files({path.with_name(n): data for n, data in files.items()}, inputs=read,
+                unnamed=beside)
     return path
 
 
