@@ -234,6 +234,7 @@ def _simulate(args) -> int:
     read = inputs(args.model)
     check_files({"csv": args.csv, "json": args.json, "plot": args.plot},  # before the work
                 inputs=read)
+    sim.check_seed(args.seed, "--seed")          # with or without --monte-carlo (#20 item 4)
     design = derive(_load(args), time_budget=_budget(args))   # a bad table: before deriving
     _warn(args, design)
     system = design.system
@@ -304,7 +305,6 @@ def _limits(args, scenario) -> dict:
         if args.monte_carlo < 1:
             raise ModelError("--monte-carlo needs a positive number of runs")
         sim.check_runs(args.monte_carlo, out["max_runs"])
-        sim.check_seed(args.seed, "--seed")
     elif args.vary:
         raise ModelError("--vary spreads the parameters of --monte-carlo runs: give "
                          "--monte-carlo N too")

@@ -246,6 +246,16 @@ def test_cli_vary_without_monte_carlo_and_a_negative_seed_are_errors(duffing_pat
         parameter_samples(dobc_sym.derive(dobc_sym.load_model(duffing_path)), 2, {}, seed=-1)
 
 
+def test_cli_a_negative_seed_is_an_error_without_monte_carlo_too(duffing_path, tmp_path, capsys):
+    """#20 item 4: `--seed -1` alone was accepted (exit 0) while with --monte-carlo it is an
+    error; it is refused before any work, and nothing is written."""
+    out = tmp_path / "s.json"
+    assert main(["simulate", str(duffing_path), "--seed", "-1", "--json", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--seed must be a non-negative integer, not -1" in err
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("dt", ["inf", "1e300", "100"])
 def test_cli_an_undersampling_dt_is_refused(duffing_path, capsys, dt):
     # (dt= inf in the API is refused as not finite; the command's --dt inf reaches this check)
