@@ -16,7 +16,7 @@ from .backends.base import options as backend_options
 from .budget import scope
 from .design.derivation import derive
 from .design.discrete import CHOICES, discretization
-from .errors import CodegenWarning, DobcError, ModelError
+from .errors import CodegenWarning, DobcError, ModelError, ReportWarning
 from .model import load_model
 from .output import check_directory, check_files, write_files
 from .ownership import inputs
@@ -174,7 +174,8 @@ def _report(args) -> int:
     check_code(args.code, system)          # generated from this model, before the derivation
     design = derive(system, time_budget=_budget(args))
     _warn(args, design)
-    report(design, args.output, simulation=not args.no_simulation, code=args.code)
+    with _warnings_to_stderr(args, ReportWarning):   # a --code file edited since generated
+        report(design, args.output, simulation=not args.no_simulation, code=args.code)
     print(f"wrote {args.output}")
     return 0
 

@@ -55,3 +55,9 @@ class OutputError(ModelError):
 class CodegenWarning(UserWarning):
     """A backend wrote its output but left something out (a binary it could not build); the
     command prints it as ``warning: FILE: …`` and exits 0."""
+
+
+class ReportWarning(UserWarning):
+    """A report was written but lists something that is not what dobc-sym wrote (a file of
+    ``--code DIR`` edited since it was generated); the command prints it as
+    ``warning: FILE: …`` and exits 0."""

@@ -216,6 +216,27 @@ def test_cli_lists_the_generated_code(tmp_path, duffing_path):
         assert f"**{md(f)}**: SHA-256 {digest}" in text
 
 
+def test_cli_warns_of_a_generated_file_edited_since(tmp_path, duffing_path, capsys):
+    """#20 item 5: a file of --code DIR changed after dobc-sym generated it was listed with its
+    new hash as if it were the generated code; the report and stderr name it (exit 0)."""
+    code = tmp_path / "c"
+    assert main(["generate", str(duffing_path), "--target", "c", "--out", str(code)]) == 0
+    with open(code / "duffing_dobc.c", "a") as fh:
+        fh.write("/* my edit */\n")
+    capsys.readouterr()
+    assert main(["report", str(duffing_path), "-o", str(tmp_path / "r.md"), "--code",
+                 str(code), "--no-simulation"]) == 0
+    err = capsys.readouterr().err
+    warned = [line for line in err.splitlines() if line.startswith("warning:")]
+    assert len(warned) == 1 and "duffing_dobc.c edited since dobc-sym generated it" in warned[0]
+    text = (tmp_path / "r.md").read_text()
+    edited = hashlib.sha256((code / "duffing_dobc.c").read_bytes()).hexdigest()
+    line = next(li for li in text.splitlines() if f"SHA-256 {edited}" in li)
+    assert "edited since dobc-sym generated it" in line
+    header = next(li for li in text.splitlines() if md("duffing_dobc.h") + "**" in li)
+    assert "edited" not in header          # the untouched files are listed as before
+
+
 def test_cli_refuses_a_bad_output_before_the_work(tmp_path, duffing_path, capsys):
     assert main(["report", str(duffing_path), "-o", str(tmp_path / "r.pdf")]) == 2
     assert "must end in .md, .tex, .html" in capsys.readouterr().err

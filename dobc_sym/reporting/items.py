@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import hashlib
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path, PurePath
 
 import sympy as sp
 
-from ..errors import OutputError
+from ..errors import OutputError, ReportWarning
+from ..output import MARKER
+from ..ownership import changed
 from ..provenance import source_date_epoch
 
 
@@ -144,11 +147,22 @@ def assemble(design, sections: list, simulated, *, version: str, code, subs,
                     tuple(sections), tuple(subs), figure, large_note(subs, limit))
 
 
+#: what the code section says of a generated file edited since dobc-sym wrote it
+EDITED = ("edited since dobc-sym generated it (its marker records another SHA-256): this is "
+          "not the generated code")
+
+
 def code_section(code) -> Section:
-    """The files of the generated folder ``code``, each with its SHA-256 and size."""
+    """The files of the generated folder ``code``, each with its SHA-256 and size; a file
+    edited since it was generated (its content no longer has the SHA-256 the folder's marker
+    records) is marked so, and a :class:`~dobc_sym.errors.ReportWarning` names it."""
     files = code_listing(code)
+    edited = changed(Path(code), MARKER)
+    for name in edited:
+        warnings.warn(f"--code {code}: {name} {EDITED}", ReportWarning, stacklevel=2)
     return Section("Generated code", tuple(
-        Item(f"code.{name}", name, "", None, f"SHA-256 {digest}, {size} bytes")
+        Item(f"code.{name}", name, "", None, f"SHA-256 {digest}, {size} bytes"
+             + (f"; {EDITED}" if name in edited else ""))
         for name, digest, size in files) or (Item("code", "files", "", None, "none"),))
 
 
