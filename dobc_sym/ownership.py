@@ -216,8 +216,10 @@ def refuse_inputs(outputs: Iterable, given: Mapping[str, str] | None) -> None:
         for ident in _identities(out):
             if ident in known:
                 path, what = known[ident]
-                raise OutputError(f"cannot write {out}: it is {what} {path}, which this command "
-                                  "reads; name another output")
+                same = os.fspath(out) == os.fspath(path)     # else a link or another spelling
+                raise OutputError(f"cannot write {out}: it is {what}"
+                                  + ("" if same else f" ({path})")
+                                  + ", which this command reads; name another output")
 
 
 __all__ = ["FIGURE_SOFTWARE", "Ownership", "changed", "inputs", "ownership", "read_marker", "refuse_inputs",

@@ -376,7 +376,14 @@ def test_report_never_writes_over_its_model_or_the_listed_code(tmp_path, capsys)
     assert main(["report", str(model), "-o", str(code / "README.md"), "--code", str(code),
                  "--no-simulation"]) == 2
     err = capsys.readouterr().err
-    assert f"is a file of --code {code}" in err and err.count("\n") == 1
+    # #20 item 6: the path was repeated ("it is a file of --code DIR DIR/README.md")
+    assert err == (f"error: {model}: cannot write {code / 'README.md'}: it is a file of --code "
+                   f"{code}, which this command reads; name another output\n")
+    (tmp_path / "link.md").symlink_to(code / "README.md")
+    assert main(["report", str(model), "-o", str(tmp_path / "link.md"), "--code", str(code),
+                 "--no-simulation"]) == 2
+    assert (f"cannot write {tmp_path / 'link.md'}: it is a file of --code {code} "
+            f"({code / 'README.md'}), which" in capsys.readouterr().err)
     assert {p.name: p.read_bytes() for p in code.iterdir()} == listed
 
 
