@@ -193,6 +193,10 @@ def test_unformed_equations_and_unknown_signals_are_one_line_errors():
                                            states=[], f=[])
     with pytest.raises(ModelError, match="expected a KanesMethod or LagrangesMethod"):
         ControlAffineSystem.from_mechanics(object(), ["T"], ["w"], parameters=params, p0=1)
+    # #20 item 8: a misspelt argument was a raw TypeError from the constructor
+    with pytest.raises(ModelError, match=r"from_mechanics: 'P0' is not an argument of "
+                                         r"ControlAffineSystem \(its arguments: .*\bp0\b"):
+        ControlAffineSystem.from_mechanics(lm, ["T"], ["w"], parameters=params, P0=1)
 
 
 def test_the_readme_mechanics_example_runs(capsys):

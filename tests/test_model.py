@@ -253,7 +253,10 @@ def test_numpy_numbers_matrices_and_arrays_are_accepted():
 
 
 @pytest.mark.parametrize("change, words", [
-    (dict(domain={"x1": (1, 0)}), "domain=: x1 is not a state"),
+    # #20 item 8: x1 is a state; the message told the user it was not
+    (dict(domain={"x1": (-1, 1)}), "domain=: give the state's Symbol, not the string 'x1'"),
+    (dict(domain={sp.Symbol("x3"): (-1, 1)}), "domain=: x3 is not a state"),
+    (dict(domain={"x3": (-1, 1)}), "domain=: x3 is not a state"),
     (dict(f=["x2"]), r"f=: has 1 entries, expected 2"),
     (dict(alpha="x1"), "alpha=: strings are not parsed here"),
     (dict(p0=None), "p0=, bandwidth=, disturbance_rate=, error_bound=: give p0"),

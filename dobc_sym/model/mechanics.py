@@ -18,6 +18,7 @@ public attributes (``q``, ``u``, ``mass_matrix_full``, ``forcing_full``).
 """
 from __future__ import annotations
 
+import dataclasses
 from types import MappingProxyType
 from typing import Any, Mapping
 
@@ -224,10 +225,21 @@ def mechanics_fields(method, inputs, disturbances, h=None) -> dict:
     }
 
 
+def _check_options(cls, options) -> None:
+    """A one-line ModelError naming an option ``cls`` does not take (not a raw TypeError from
+    the constructor)."""
+    known = {f.name for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise ModelError(f"from_mechanics: {unknown[0]!r} is not an argument of "
+                         f"{cls.__name__} (its arguments: {', '.join(sorted(known))})")
+
+
 def from_mechanics(cls, method, inputs, disturbances, *, h=None, **options):
     """``cls`` (ControlAffineSystem) from a KanesMethod or LagrangesMethod: see the module
     docstring; ``options`` are the other ControlAffineSystem arguments (parameters, p0, domain,
     controller, ...), where dynamicsymbols are accepted as everywhere."""
+    _check_options(cls, options)
     fields = mechanics_fields(method, inputs, disturbances, h)
     given = sorted(set(options) & {*fields, "input", "disturbance"})
     if given:

@@ -379,7 +379,9 @@ class ControlAffineSystem:
         domain = {}
         for x, bounds in dict(self.domain).items():
             if x not in self.states:
-                raise ModelError(f"{x} is not a state", field="domain")
+                named = isinstance(x, str) and x in {s.name for s in self.states}
+                raise ModelError(f"give the state's Symbol, not the string {x!r}" if named
+                                 else f"{x} is not a state", field="domain")
             if hasattr(bounds, "tolist"):
                 bounds = bounds.tolist()
             if isinstance(bounds, (str, bytes)) or not isinstance(bounds, Sequence) or len(bounds) != 2:
