@@ -262,3 +262,27 @@ def test_cli_an_undersampling_dt_is_refused(duffing_path, capsys, dt):
     assert main(["simulate", str(duffing_path), "--dt", dt]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "undersamples the run" in err
+
+
+def test_a_run_whose_integration_failed_is_returned_as_diverged(duffing):
+    """#20 item 7, README "A run diverged when its integration failed": with the plant's cubic
+    stiffness f3 = 422307 (the design keeps f3's model value) the baseline loop escapes and
+    CVODES gives up (CV_TOO_MUCH_WORK); the run was a DerivationError.  It is returned with a
+    DivergenceWarning: the samples up to the last one reached, NaN after, its figures null."""
+    from dobc_sym.sim import DivergenceWarning
+    with pytest.warns(DivergenceWarning, match="under the baseline alone diverged: its "
+                                               "integration failed"):
+        r = simulate(duffing, plant_params={"f3": 422307}, t_final=2)
+    s = r.summary()
+    assert s["diverged_without_observer"] is True and s["diverged_with_observer"] is False
+    assert s["peak_error_without_observer"] is None and s["final_error_without_observer"] is None
+    json.dumps(s, allow_nan=False)                              # valid JSON: no NaN
+    x = r.without_observer.x
+    reached = np.isfinite(x).all(axis=1)
+    k = int(reached.sum())
+    assert 1 < k < x.shape[0] and reached[:k].all() and np.isnan(x[k:]).all()
+    # the samples reached are the run itself: the same as a run that stops at the last of them
+    last = float(r.with_observer.t[k - 1])
+    short = simulate(duffing, plant_params={"f3": 422307}, t_final=last)
+    np.testing.assert_allclose(short.without_observer.x, x[:k], rtol=1e-6, atol=1e-9)
+    assert np.isfinite(r.with_observer.x).all()                 # the DOBC loop holds

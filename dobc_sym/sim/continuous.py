@@ -19,7 +19,7 @@ import sympy as sp
 from ..casadi_design import plant_rhs, translate
 from ..codegen.casadi import Translator, bind_all
 from ..design.signals import signals
-from ..errors import DerivationError, ModelError
+from ..errors import ModelError
 from ..model.vector import base_references
 from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
                       check_settle_time, default_settle_time, divergence_scale, measures,
@@ -91,6 +91,7 @@ class _Model:
 
         self.nx = nx
         self.integrators = {}
+        self._daes = {}
         grid = self.grid
         p = ca.vertcat(p_plant, p_ctrl)
         opts = {"reltol": scenario.rtol, "abstol": scenario.atol, "max_num_steps": 5000,
@@ -101,6 +102,7 @@ class _Model:
             dae = {"x": ca.vertcat(x, z), "p": p, "t": t, "ode": ode}
             self.integrators[tag] = ca.integrator(f"{design.name}_{tag}", "cvodes", dae,
                                                   float(grid[0]), grid, opts)
+            self._daes[tag] = (dae, opts)
             outputs[tag] = ca.Function(f"{design.name}_{tag}_out", [t, x, z, p],
                                        [w, w_hat, u, y - y_ref])
         self.outputs = outputs
@@ -111,6 +113,25 @@ class _Model:
         self._fns: dict = {}
         self.n_params = p.numel()
         self.w_fn = ca.Function("w", [t, p_ctrl], [w])
+
+    def reached(self, tag: str, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The trajectory (nx+q, samples) of a run whose integration over the whole grid failed:
+        the samples up to the last one the integrator reaches (found by bisection over the
+        grid's length, each try a new integrator on the first samples), NaN after it."""
+        dae, opts = self._daes[tag]
+        grid, good = self.grid, x0.reshape(-1, 1)
+        lo, hi = 1, self.grid.size              # grid[:lo] is reached, grid[:hi] is not
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            try:
+                good = ca.integrator("reach", "cvodes", dae, float(grid[0]), grid[:mid],
+                                     opts)(x0=x0, p=p)["xf"].full()
+                lo = mid
+            except RuntimeError:
+                hi = mid
+        out = np.full((x0.size, grid.size), np.nan)
+        out[:, :lo] = good[:, :lo]
+        return out
 
     def initial_state(self, p: np.ndarray) -> np.ndarray:
         """[x0, z0] with z0 = -p(x0): the observer starts with w_hat = 0."""
@@ -299,10 +320,9 @@ def check_output_step(design, scenario: Scenario) -> None:
 def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
     x0 = model.initial_state(p)
     try:
-        res = model.integrators[tag](x0=x0, p=p)
-    except RuntimeError as exc:
-        raise DerivationError(f"the integrator failed ({str(exc).splitlines()[-1][:200]})") from None
-    traj = res["xf"].full()                         # (nx+q, samples)
+        traj = model.integrators[tag](x0=x0, p=p)["xf"].full()      # (nx+q, samples)
+    except RuntimeError:     # the closed loop diverged (README): the samples up to it, then NaN
+        traj = model.reached(tag, x0, p)
     grid, nx = model.grid, model.nx
     out = model.outputs[tag].map(grid.size)(grid.reshape(1, -1), traj[:nx], traj[nx:], p)
     if model.sig.vector:     # a column per signal: (samples, q) and (samples, m)

@@ -169,8 +169,12 @@ def warn_run(design, label: str, stats: np.ndarray, peaks: np.ndarray, scale: np
     """Warn when one run diverged or left the domain; return (diverged, left_domain)."""
     names = [s.name for s in design.system.states]
     div = bool(diverged(stats, peaks, scale, factor)[0])
-    if div:
-        i = int(np.nanargmax(np.where(np.isfinite(peaks), peaks / scale, np.inf)))
+    if div and not np.isfinite(peaks).all():     # its integration failed, or a value is not finite
+        warnings.warn(f"the closed loop {label} diverged: its integration failed or a value is "
+                      "not finite (the run's samples after the last one reached are NaN)",
+                      DivergenceWarning, stacklevel=stacklevel)
+    elif div:
+        i = int(np.argmax(peaks / scale))
         warnings.warn(f"the closed loop {label} diverged: |{names[i]}| reached {peaks[i]:.3g}, "
                       f"more than {factor:g} times its scale {scale[i]:.3g} (its nominal peak, or "
                       "its floor: see divergence_scale)",

@@ -71,6 +71,15 @@ def _columns(values: np.ndarray) -> np.ndarray:
     return values.reshape(values.shape[0], -1)
 
 
+def _finite(value):
+    """``value`` with every non-finite number None (a diverged run's figures; JSON has no NaN)."""
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
 def _num(value) -> float | None:
     return None if value is None else float(value)
 
@@ -124,7 +133,7 @@ class SimulationResult:
         for tag, which in RUNS:
             out[f"diverged_{which}"] = self.measures[tag].diverged
             out[f"left_domain_{which}"] = self.measures[tag].left_domain
-        return out
+        return {k: _finite(v) for k, v in out.items()}
 
     def _per_output(self, *keys: str, runs=RUNS) -> dict:
         """``key_with_observer`` and ``key_without_observer`` of each of ``keys`` (of the
