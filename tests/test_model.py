@@ -352,3 +352,24 @@ def test_definitions_stand_for_their_expressions(write_model):
 def test_broken_definitions_are_named(write_model, change, words):
     with pytest.raises(ModelError, match=words):
         dobc_sym.load_model(write_model(DEFS.replace(*change)))
+
+
+def test_an_empty_coefficient_list_names_what_is_missing(write_model):
+    # one [controller] validator for every shape (#21 item 2): the scalar model's empty list
+    # gets the message the vector model's empty row gets, "a non-empty list of c0, c1, ..."
+    text = BASE + '[controller]\nkind = "feedback_linearization"\ncoefficients = []\n'
+    with pytest.raises(ModelError,
+                       match=r"controller.coefficients: must be a non-empty list of coefficients"):
+        dobc_sym.load_model(write_model(text))
+
+
+def test_a_vector_models_empty_coefficient_row_gets_the_same_message(write_model):
+    text = BASE.replace('g1 = ["0", "1"]', 'g1 = [["1", "0"], ["0", "1"]]').replace(
+        'g2 = ["0", "1"]', 'g2 = [["1", "0"], ["0", "1"]]').replace(
+        'h = "x1"', 'h = ["x1", "x2"]').replace("p0 = 3.0", "p0 = [[3, 0], [0, 3]]")
+    text = text.replace('name = "plant"', 'name = "plant"\ninputs = ["u1", "u2"]\n'
+                        'disturbances = ["w1", "w2"]')
+    text += '[controller]\nkind = "feedback_linearization"\ncoefficients = [[1], []]\n'
+    with pytest.raises(ModelError,
+                       match=r"controller.coefficients\[1\]: must be a non-empty list of coeff"):
+        dobc_sym.load_model(write_model(text))

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from ..errors import CodegenError
-from ..model.vector import refuse_vector
 from ..output import write_directory
 from ..ownership import inputs
 from ..provenance import provenance
@@ -34,8 +33,6 @@ class Backend:
 
     def files(self, design, **options) -> dict[str, bytes]:
         """The files of this target for ``design``, as bytes."""
-        if not self.vectors:
-            refuse_vector(design.system, f"the {self.name} target")
         for key in options:
             if key not in self.options:
                 takes = ", ".join(self.options) or "no options"

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from ..errors import DerivationError
-from ..model.vector import derivative_name
+from ..model.controller import derivative_name
 from ..budget import BudgetExceeded, limited
 from ..symbolic.certify import Vanishes, bound_abs, check_denominators, denominators
 from ..symbolic.expansion import bounded

@@ -22,7 +22,7 @@ from sympy import S
 
 from ..budget import BudgetExceeded, limited, stage
 from ..errors import DerivationError
-from ..model.vector import base_references
+from ..model.controller import base_references
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, finish

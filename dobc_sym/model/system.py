@@ -5,8 +5,6 @@ model file by :func:`dobc_sym.model.toml.load_model`; either way it is validated
 """
 from __future__ import annotations
 
-import numbers
-from fractions import Fraction
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
@@ -17,10 +15,11 @@ from ..cnames import C_KEYWORDS, is_c_identifier
 from ..errors import ModelError
 from . import mechanics
 from .keys import argument_of, from_file
-from ..symbolic.internal import Internal
-from .parse import check_name, number
-from .poles import poles as _poles
-from .vector import controller_fields, gain_matrix, matrix_rows, signal_list
+from .controller import controller_fields
+from .fields import (check_symbols as _check_symbols, expr as _expr,
+                     finite_number as _finite_number, gain_matrix, listed_rows, matrix_rows,
+                     sequence as _sequence, signal_list, symbol as _symbol)
+from .parse import check_name
 from .write import to_toml as _to_toml
 
 
@@ -33,78 +32,6 @@ def check_definition_name(name: Any, declared) -> str:
     if name in declared:
         raise ModelError(f"the definition {name!r} shadows the declared name {name!r}")
     return name
-
-
-def _sequence(raw: Any, what: str, n: int | None = None, kind: str = "expressions") -> list:
-    """The entries of a list argument: a list, a tuple or any sequence, a sympy Matrix (a row or
-    a column) or a numpy array; a string or a scalar is a ModelError."""
-    if isinstance(raw, sp.MatrixBase):
-        if min(raw.shape) > 1:
-            raise ModelError(f"must be a vector, not a {raw.rows}x{raw.cols} matrix", field=what)
-        raw = list(raw)
-    elif hasattr(raw, "tolist") and hasattr(raw, "ndim"):       # a numpy array
-        if raw.ndim != 1:
-            raise ModelError(f"must be a vector, not an array of shape {raw.shape}", field=what)
-        raw = raw.tolist()
-    if isinstance(raw, (str, bytes, sp.Basic)) or not isinstance(raw, Sequence):
-        raise ModelError(f"must be a list of {n} {kind}" if n is not None else
-                         f"must be a list of {kind}", field=what)
-    raw = list(raw)
-    if n is not None and len(raw) != n:
-        raise ModelError(f"has {len(raw)} entries, expected {n} (one per state)", field=what)
-    return raw
-
-
-def _expr(value: Any, what: str) -> sp.Expr:
-    """A sympy expression from a Python API argument (sympy object or plain number)."""
-    if isinstance(value, sp.Basic):
-        if not isinstance(value, sp.Expr):
-            raise ModelError(f"must be {_AN_EXPRESSION}, not {type(value).__name__}", field=what)
-        return value
-    if isinstance(value, (numbers.Real, Fraction)) and not isinstance(value, bool):
-        try:
-            return number(value, what="the value")
-        except ModelError as exc:
-            raise exc.located(field=what) from None
-    if isinstance(value, str):
-        raise ModelError("strings are not parsed here; give sympy objects, or use load_model for "
-                         "a model file", field=what)
-    raise ModelError(f"must be {_AN_EXPRESSION}, not {_kind(value)}", field=what)
-
-
-#: what an expression may be, in words for both kinds of user
-_AN_EXPRESSION = ("one expression (a string in a model file; a sympy expression or a number "
-                  "from Python)")
-
-
-def _kind(value: Any) -> str:
-    """A value's kind as a model-file user reads it (a TOML array is a list of entries)."""
-    return "a list (one entry too deep?)" if isinstance(value, (list, tuple)) else \
-        type(value).__name__
-
-
-def _symbol(value: Any, what: str) -> sp.Symbol:
-    if not isinstance(value, sp.Symbol):
-        raise ModelError(f"{what} must be a sympy Symbol, not {type(value).__name__}")
-    if isinstance(value, Internal):
-        raise ModelError(f"{what} {value.name} is a quantity of a dobc-sym design (from "
-                         "d.symbols), not a model's own Symbol: use sp.Symbol")
-    check_name(value.name, what=what)
-    return value
-
-
-def _finite_number(value: Any, what: str, *, positive: bool = False, nonzero: bool = False):
-    if isinstance(value, sp.Basic):
-        if not (value.is_number and value.is_real and value.is_finite):
-            raise ModelError(f"{what} must be a finite real number, not {value}")
-        out = value
-    else:
-        out = number(value, what=what)
-    if positive and not out > 0:
-        raise ModelError(f"{what} must be positive, not {out}")
-    if nonzero and out.is_zero:
-        raise ModelError(f"{what} must not be zero")
-    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -266,12 +193,12 @@ class ControlAffineSystem:
         raw = {"f": self.f, "g1": self.g1, "g2": self.g2}
         if not self.is_vector:       # the 1×1 case given as matrices: its single column
             for key in ("g1", "g2"):
-                if _rows(raw[key]):
-                    raw[key] = list(matrix_rows(raw[key], n, 1, f"dynamics.{key}", _expr))
+                if listed_rows(raw[key]):
+                    raw[key] = list(matrix_rows(raw[key], n, 1, f"dynamics.{key}"))
         vectors = {}
         for key, cols in (("f", None), ("g1", m), ("g2", q)):
             if cols is not None and self.is_vector:
-                vectors[key] = matrix_rows(raw[key], n, cols, f"dynamics.{key}", _expr)
+                vectors[key] = matrix_rows(raw[key], n, cols, f"dynamics.{key}")
                 continue
             entries = _sequence(raw[key], f"dynamics.{key}", n)
             vectors[key] = tuple(_expr(e, f"dynamics.{key}[{i}]") for i, e in enumerate(entries))
@@ -369,7 +296,7 @@ class ControlAffineSystem:
         q = len(self.disturbances)
         if self.p0 is None:
             return None
-        p0 = gain_matrix(self.p0, q, _expr)
+        p0 = gain_matrix(self.p0, q)
         for i, e in enumerate(p0):
             _check_symbols(e, set(self.parameters), f"observer.p0[{i // p0.cols}][{i % p0.cols}]",
                            self._signal_set())
@@ -392,54 +319,9 @@ class ControlAffineSystem:
         self._put(domain=MappingProxyType(domain))
 
     def _controller(self, seen: set[str]) -> None:
-        """The baseline: alpha given ("expression"), or designed ("feedback_linearization")
-        from poles or coefficients; the references; the equilibrium of the zero dynamics."""
-        refs = self.references
-        kind = self.controller_kind
-        if self.is_vector:
-            self._put(**controller_fields(
-                self, seen, refs, _expr,
-                lambda e, allowed, where: _check_symbols(e, allowed, where, self._signal_set()),
-                _poles), equilibrium=self._equilibrium())
-            return
-        if kind is None:
-            kind = "expression" if self.alpha is not None else None
-        if kind not in (None, "expression", "feedback_linearization"):
-            raise ModelError(f"unknown kind {kind!r} (known: 'expression', "
-                             "'feedback_linearization')", field="controller.kind")
-        alpha = poles = coefficients = None
-        if kind == "expression":
-            if self.alpha is None:
-                raise ModelError("kind 'expression' needs alpha", field="controller")
-            alpha = _expr(self.alpha, "controller.alpha")
-            _check_symbols(alpha, set(self.states) | set(self.parameters) | set(refs),
-                           "controller.alpha", self._signal_set())
-        elif kind == "feedback_linearization":
-            if self.alpha is not None:
-                raise ModelError("kind 'feedback_linearization' designs alpha: do not give it",
-                                 field="controller.alpha")
-            if (self.poles is None) == (self.coefficients is None):
-                raise ModelError("give poles or coefficients (one of them)", field="controller")
-            if not refs:
-                refs = (sp.Symbol("yd", real=True),)
-                if refs[0].name in seen:
-                    raise ModelError("the default reference name 'yd' is taken: list the "
-                                     "references", field="controller.references")
-            if self.poles is not None:
-                poles = _poles(self.poles)
-            else:
-                raw = _sequence(self.coefficients, "controller.coefficients", kind="numbers")
-                if not raw:
-                    raise ModelError("must be a list", field="controller.coefficients")
-                coefficients = tuple(_expr(c, f"controller.coefficients[{i}]")
-                                     for i, c in enumerate(raw))
-                for i, c in enumerate(coefficients):
-                    _check_symbols(c, set(self.parameters), f"controller.coefficients[{i}]",
-                                   self._signal_set())
-        elif refs:
-            raise ModelError("references are given but no controller", field="controller")
-        self._put(references=refs, alpha=alpha, controller_kind=kind, poles=poles,
-                  coefficients=coefficients, equilibrium=self._equilibrium())
+        """The baseline (:mod:`dobc_sym.model.controller`: alpha given, or designed from poles
+        or coefficients; the references) and the equilibrium of the zero dynamics."""
+        self._put(**controller_fields(self, seen), equilibrium=self._equilibrium())
 
     def _equilibrium(self) -> tuple | None:
         """Where the zero dynamics are linearised (one value per state), or None (the origin)."""
@@ -476,20 +358,3 @@ class ControlAffineSystem:
     def _repr_latex_(self) -> str:
         from ..reporting import display
         return display.system_latex(self)
-
-
-def _rows(raw: Any) -> bool:
-    """A list of rows (each itself a list), as a matrix is written in a model file."""
-    return (isinstance(raw, Sequence) and not isinstance(raw, (str, bytes)) and bool(raw)
-            and all(isinstance(r, (list, tuple)) for r in raw))
-
-
-def _check_symbols(e: sp.Expr, allowed: set, where: str, signals: set) -> None:
-    extra = e.free_symbols - allowed
-    if not extra:
-        return
-    names = ", ".join(sorted(s.name for s in extra))
-    if extra & signals:
-        raise ModelError(f"must not contain the input or the disturbance ({names}): the plant "
-                         "is affine in them, give their coefficients in g1 and g2", field=where)
-    raise ModelError(f"unknown name(s) {names}", field=where)

@@ -13,7 +13,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..model.parse import number, parse_expression
-from ..model.vector import derivative_name, reference_order
+from ..model.controller import derivative_name, reference_order
 
 #: the time of scenario expressions, whose only other names are the model's parameters: a
 #: parameter named t makes t ambiguous there (:class:`_TimeNames`), never silently one of them

@@ -11,7 +11,7 @@ import casadi as ca
 import numpy as np
 
 from ..design.signals import signals
-from ..model.vector import base_references
+from ..model.controller import base_references
 from ..symbolic.internal import spelling
 from .measure import BOUND_TOLERANCE
 
@@ -20,7 +20,7 @@ def tracked(design, refs: list) -> ca.SX:
     """The reference each output is compared with (the error is h(x) − it), ``refs`` the SX of
     the controller's references in order: a scalar model's first reference (0 without one); for
     a vector model the j-th of the references that are not derivatives of another
-    (:func:`~dobc_sym.model.vector.base_references`: yd_1, yd_2 of yd_1, yd_1_dot, yd_2),
+    (:func:`~dobc_sym.model.controller.base_references`: yd_1, yd_2 of yd_1, yd_1_dot, yd_2),
     0 for an output beyond them."""
     sig = signals(design)
     if not sig.vector:

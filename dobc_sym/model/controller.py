@@ -1,0 +1,165 @@
+"""The ``[controller]`` of every model, validated by one set of rules for every shape.
+
+``alpha`` is given (kind "expression": one expression per input) or designed (kind
+"feedback_linearization", a square system m = q: ``poles`` or ``coefficients``, one list per
+output, and one reference per output with its derivatives named ``<ref>_dot``, ``<ref>_ddot``,
+...).  The scalar model (m = q = 1) is the 1×1 case, kept in its own shape for its readers:
+alpha one expression, poles and coefficients one list, the default reference ``yd`` (``yd_1``,
+..., ``yd_q`` otherwise).  Read by :class:`~dobc_sym.model.system.ControlAffineSystem`.
+"""
+from __future__ import annotations
+
+import sympy as sp
+
+from ..errors import ModelError
+from .fields import check_symbols, expr, sequence
+from .poles import poles as read_poles
+
+_KINDS = (None, "expression", "feedback_linearization")
+
+
+def derivative_name(base: str, order: int) -> str:
+    """The name of a reference's ``order``-th derivative: yd_dot, yd_ddot, yd_dddot, yd_d4, ..."""
+    return f"{base}_{'d' * order}ot" if order <= 3 else f"{base}_d{order}"
+
+
+def reference_order(name: str, names) -> tuple[str, int] | None:
+    """(base, k) when ``name`` is the k-th derivative of the reference ``base`` in ``names``
+    (:func:`derivative_name`), else None."""
+    for k in (1, 2, 3):
+        suffix = derivative_name("", k)
+        if name.endswith(suffix) and name[:-len(suffix)] in names:
+            return name[:-len(suffix)], k
+    head, _, tail = name.rpartition("_d")
+    if head and tail.isdigit() and head in names:
+        return head, int(tail)
+    return None
+
+
+def base_references(refs) -> list:
+    """The references that are not derivatives of another listed one (``yd_1`` of ``yd_1``,
+    ``yd_1_dot``, ``yd_1_ddot``, ...): one per output, in order."""
+    names = {r.name for r in refs}
+    return [r for r in refs if reference_order(r.name, names) is None]
+
+
+def controller_fields(system, seen: set[str]) -> dict:
+    """The [controller] of ``system`` (its states, parameters, signals and references already
+    validated), normalised: the fields controller_kind, alpha, poles, coefficients, references.
+    ``seen`` holds every declared name (a default reference must not take one)."""
+    kind = system.controller_kind
+    if kind is None:
+        kind = "expression" if system.alpha is not None else None
+    if kind not in _KINDS:
+        raise ModelError(f"unknown kind {kind!r} (known: 'expression', "
+                         "'feedback_linearization')", field="controller.kind")
+    refs = system.references
+    out = {"controller_kind": kind, "alpha": None, "poles": None, "coefficients": None,
+           "references": refs}
+    if kind == "expression":
+        out["alpha"] = _alpha(system, refs)
+    elif kind == "feedback_linearization":
+        out.update(_linearization(system, seen))
+    elif refs:
+        raise ModelError("references are given but no controller", field="controller")
+    return out
+
+
+def _allowed(system) -> set:
+    return set(system.states) | set(system.parameters)
+
+
+def _check(system, e, allowed: set, where: str) -> None:
+    check_symbols(e, allowed, where, {*system.inputs, *system.disturbances})
+
+
+def _alpha(system, refs):
+    """alpha of kind "expression": one expression per input over the states, parameters and
+    references (the scalar model: one expression)."""
+    raw, m = system.alpha, len(system.inputs)
+    if raw is None:
+        raise ModelError("kind 'expression' needs alpha", field="controller")
+    if not system.is_vector:
+        entries, where = [raw], ["controller.alpha"]
+    else:
+        entries = list(raw) if isinstance(raw, (sp.MatrixBase, list, tuple)) else [raw]
+        if len(entries) != m:
+            raise ModelError(f"must be a list of {m} expressions, one per input "
+                             f"({', '.join(u.name for u in system.inputs)})",
+                             field="controller.alpha")
+        where = [f"controller.alpha[{k}]" for k in range(m)]
+    alpha = tuple(expr(a, w) for a, w in zip(entries, where))
+    for a, w in zip(alpha, where):
+        _check(system, a, _allowed(system) | set(refs), w)
+    return alpha if system.is_vector else alpha[0]
+
+
+def _linearization(system, seen: set[str]) -> dict:
+    """poles or coefficients (one list per output) and the references of kind
+    "feedback_linearization", which designs alpha for a square system."""
+    m, q = len(system.inputs), len(system.disturbances)
+    if system.alpha is not None:
+        raise ModelError("kind 'feedback_linearization' designs alpha: do not give it",
+                         field="controller.alpha")
+    if m != q:
+        raise ModelError(f"feedback linearisation needs as many inputs as outputs (the "
+                         f"model has {m} inputs and {q} outputs)", field="controller.kind")
+    if (system.poles is None) == (system.coefficients is None):
+        raise ModelError("give poles or coefficients (one of them)", field="controller")
+    refs = _references(system, seen, q)
+    if system.poles is not None:
+        return {"references": refs, "poles": _rows(
+            system, system.poles, "controller.poles", lambda row, where: read_poles(row))}
+    return {"references": refs, "coefficients": _rows(
+        system, system.coefficients, "controller.coefficients",
+        lambda row, where: _coefficients(system, row, where), flat=False)}
+
+
+def _references(system, seen: set[str], q: int) -> tuple:
+    """The listed references, or the default ones (yd; yd_1, ..., yd_q): one per output, plus
+    derivatives."""
+    refs = system.references
+    if not refs:
+        names = ["yd"] if not system.is_vector else [f"yd_{j + 1}" for j in range(q)]
+        refs = tuple(sp.Symbol(nm, real=True) for nm in names)
+        taken = [r.name for r in refs if r.name in seen]
+        if taken:
+            raise ModelError(f"the default reference name {taken[0]!r} is taken: list the "
+                             "references", field="controller.references")
+    if system.is_vector:
+        base = base_references(refs)
+        if len(base) != q:
+            raise ModelError(f"needs one reference per output ({q}), plus their derivatives "
+                             f"named <ref>_dot, <ref>_ddot, ...; found {len(base)}: "
+                             + ", ".join(r.name for r in base), field="controller.references")
+    return refs
+
+
+def _coefficients(system, row, where: str) -> tuple:
+    """One output's c0, c1, ...: a non-empty list of expressions over the parameters."""
+    raw = sequence(row, where, kind="numbers")
+    if not raw:
+        raise ModelError("must be a non-empty list of coefficients c0, c1, ...", field=where)
+    got = tuple(expr(c, f"{where}[{k}]") for k, c in enumerate(raw))
+    for k, c in enumerate(got):
+        _check(system, c, set(system.parameters), f"{where}[{k}]")
+    return got
+
+
+def _rows(system, raw, where: str, read, flat: bool = True) -> tuple:
+    """One entry per output: a list of q lists, or (``flat``) one list for every output; the
+    scalar model's one list as it is."""
+    if not system.is_vector:
+        return read(raw, where)
+    q = len(system.disturbances)
+    if isinstance(raw, (str, bytes)) or not isinstance(raw, (list, tuple)) or not raw:
+        raise ModelError(f"must be a list of {q} lists, one per output", field=where)
+    if all(isinstance(r, (list, tuple)) for r in raw):
+        if len(raw) != q:
+            raise ModelError(f"has {len(raw)} lists; the model has {q} outputs, one list each",
+                             field=where)
+        return tuple(read(r, f"{where}[{j}]") for j, r in enumerate(raw))
+    if not flat:
+        raise ModelError(f"must be a list of {q} lists, one per output", field=where)
+    one = read(raw, where)
+    return tuple(one for _ in range(q))
