@@ -377,3 +377,76 @@ def test_a_matched_gain_undefined_inside_the_domain_is_a_warning(write_model):
     assert d.matched and d.beta[0, 0] == -1 / x1
     assert any("beta[0][0]" in w and "x1 = 0" in w and "not defined there" in w
                for w in d.warnings)
+
+
+#: ρ = 1 for both outputs (h = x), D = L_g2 h = I, P0 = 3·I: λ0 = ν = 3 exactly; by hand the
+#: drift L_(f+g1 u) φ = f + u = (−a·x1 + u1, x1·x2 + u2)
+DRIFT_MODEL = """
+name = "drift"
+states = ["x1", "x2"]
+inputs = ["u1", "u2"]
+disturbances = ["w1", "w2"]
+[parameters]
+a = 2.0
+[dynamics]
+f = ["-a*x1", "x1*x2"]
+g1 = [["1", "0"], ["0", "1"]]
+g2 = [["1", "0"], ["0", "1"]]
+h = ["x1", "x2"]
+[observer]
+p0 = [[3, 0], [0, 3]]
+"""
+
+
+@pytest.fixture
+def drift_design(write_model):
+    return dobc_sym.derive(dobc_sym.load_model(write_model(DRIFT_MODEL)))
+
+
+def test_a_vector_design_stores_its_drift(drift_design):
+    # the drift is derived with the design (#21 item 4), not at generation time
+    x1, x2, a, u1, u2 = sp.symbols("x1 x2 a u1 u2", real=True)
+    assert drift_design.drift_derivative == (-a * x1 + u1, x1 * x2 + u2)
+
+
+def test_the_registry_gives_the_vector_step_limits(drift_design):
+    # one step-limit rule (#21 item 3): r·2λ0/ν² with λ0 = ν = 3: Euler (r = 1) 2/3, RK4
+    # 1.39·2/3; ν is a certified upper bound (a hair above 3), so each limit is at most that
+    from dobc_sym.design.discrete import DISCRETIZATIONS
+    for name, radius in (("euler", 1), ("rk4", 1.39)):
+        limit = float(DISCRETIZATIONS[name].dt_limit(drift_design))
+        assert limit == pytest.approx(radius * 2 / 3, rel=1e-9) and limit <= radius * 2 / 3
+    assert DISCRETIZATIONS["lowpass"].dt_limit(drift_design) is None
+    assert drift_design.max_euler_step == DISCRETIZATIONS["euler"].dt_limit(drift_design)
+
+
+def test_generation_and_the_sampled_update_do_no_lie_differentiation(drift_design,
+                                                                   monkeypatch):
+    # data flows one way (#21 item 4): with Lie differentiation made to fail after derive, the
+    # C of every discretization and the registry's sympy updates are still built
+    from dobc_sym.design.discrete import METHODS, observer_update
+    from dobc_sym.symbolic import lie
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("Lie differentiation after derive")
+    monkeypatch.setattr(lie, "directional_derivative", refuse)
+    for method in METHODS:
+        assert dobc_sym.generate(drift_design, "c", discretization=method)
+        assert len(observer_update(drift_design, method).w_hat_next) == 2
+
+
+def test_the_cache_keeps_the_drift_and_reads_an_older_cache_without_it(drift_design,
+                                                                      write_model, tmp_path):
+    import json
+    from dobc_sym.design.cache_checks import content_sha256
+    path = write_model(DRIFT_MODEL)
+    drift_design.save(tmp_path / "d.json")
+    assert dobc_sym.load_design(path, tmp_path / "d.json").drift_derivative == \
+        drift_design.drift_derivative
+    doc = json.loads((tmp_path / "d.json").read_text())
+    del doc["design"]["drift_derivative"]      # as a cache of an earlier dobc-sym
+    doc["design_sha256"] = content_sha256(doc["nodes"], doc["design"])
+    (tmp_path / "old.json").write_text(json.dumps(doc))
+    x1, x2, a, u1, u2 = sp.symbols("x1 x2 a u1 u2", real=True)
+    assert dobc_sym.load_design(path, tmp_path / "old.json").drift_derivative == \
+        (-a * x1 + u1, x1 * x2 + u2)

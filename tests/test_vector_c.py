@@ -18,7 +18,7 @@ from support.compilers import CLANG, GCC, GXX, PROTOTYPES, WARNINGS, needs_gcc
 import dobc_sym
 from dobc_sym.backends import c as cgen
 from dobc_sym.design import discrete
-from dobc_sym.design.discrete_vector import vector_step_limit
+from dobc_sym.design.discrete import vector_step_limit
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "examples" / "arm2_torques.toml"

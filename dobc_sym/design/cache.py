@@ -110,7 +110,9 @@ VECTOR_TOP: Mapping[str, str] = {
     "chains": "parts", "n": "matrix", "p0": "matrix", "lambda0": "expr", "lambda0_method": "str",
     "rate_max": "expr", "p": "exprs", "l": "matrix", "z_dot": "exprs", "w_hat": "exprs",
     "matching": "part", "controller": "part", "estimation_error_bound": "expr?",
-    "warnings": "strs"}
+    "warnings": "strs", "drift_derivative": "exprs"}
+#: keys a cache written by an earlier dobc-sym may lack (the design computes them then)
+OPTIONAL_TOP = frozenset({"drift_derivative"})
 
 
 def model_sha256(system: ControlAffineSystem) -> str:
@@ -442,9 +444,10 @@ def _from_doc(system: ControlAffineSystem, doc: dict, source: str | None):
                    schema)
     dec.read(doc.get("nodes"))
     body = doc.get("design")
-    if not isinstance(body, dict) or set(body) != set(top):
+    if not isinstance(body, dict) or not set(top) - OPTIONAL_TOP <= set(body) <= set(top):
         raise _fail(f"must be an object with the keys {', '.join(top)}", source, "design")
-    parts = {k: _decode(body[k], kind, dec, f"design.{k}") for k, kind in top.items()}
+    parts = {k: _decode(body[k], kind, dec, f"design.{k}") for k, kind in top.items()
+             if k in body}
     if doc.get("design_sha256") != content_sha256(doc["nodes"], body):
         raise _fail("the design's content does not match its design_sha256 (the cache was "
                     "edited or damaged, or written without one): derive the design again",
@@ -455,8 +458,8 @@ def _from_doc(system: ControlAffineSystem, doc: dict, source: str | None):
     for key, shape in shapes.items():
         if parts[key].shape != shape:
             raise _fail(f"must be a {shape[0]}x{shape[1]} matrix", source, f"design.{key}")
-    for key in ("p", "z_dot", "w_hat", "chains"):
-        if len(parts[key]) != q:
+    for key in ("p", "z_dot", "w_hat", "chains", "drift_derivative"):
+        if key in parts and len(parts[key]) != q:
             raise _fail(f"must have {q} entries, one per disturbance", source, f"design.{key}")
     return VectorDerivation(system=system, p0_symbol=gain_symbols(q), z_symbol=state_symbols(q),
                             disturbance_rate=system.disturbance_rate, **parts)

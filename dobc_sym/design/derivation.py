@@ -22,7 +22,7 @@ from ..symbolic.domains import domain_warnings
 from ..symbolic.graph import Graph, distinct_ops, finish
 from . import printing
 from .control import Controller, Matching, controller, matching
-from .discrete import step_limit
+from .discrete import discretization
 from .numbers import check_design
 from .vector import derive_vector
 from .observer import (P0, W_HAT, Z, NBounds, Observer, OutputChain, RelativeDegree, choose_p0,
@@ -116,7 +116,7 @@ class Derivation:
     def max_euler_step(self) -> sp.Expr:
         """c/(|p0|·n_max), c = 2 the step limit of the euler entry of the registry: forward Euler
         on (3) is stable only for dt below this."""
-        return sp.Rational(str(step_limit("euler"))) / (abs(self.p0) * self.n_max)
+        return discretization("euler").dt_limit(self)
 
     @property
     def name(self) -> str:

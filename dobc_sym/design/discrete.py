@@ -23,10 +23,24 @@ Between two measurements x_k (``previous``) and x_(k+1) (the new one), with the 
   of w up to the quadrature error of D, so e → r·dt/(1 − a) − r·dt/2 → r/(p0·n), the continuous
   steady error (7), as dt → 0.
 
-A vector design (#14) takes the same entries: :mod:`.discrete_vector` builds the q-vector
-updates (lowpass as the backward-Euler low-pass ŵ_(k+1) = (I + dt·P0·D̄)⁻¹(ŵ_k + dt·P0·D̄·w̃),
-a contraction for every dt when λ0 > 0), and the Runge-Kutta step limits become
-``disc_radius``·2λ0/ν² from the certified bounds.
+A vector design (#14: q disturbances, m inputs, ż = −P0 D(x) (z + p) − P0 L_(f+g1 u) φ,
+ŵ = z + p) takes the same entries, each kind answering for both shapes:
+
+* ``lowpass``, the backward-Euler low-pass.  Along the plant dφ/dt = L_(f+g1 u) φ + D(x) w, so
+  with D̄ = (D(x_k) + D(x_(k+1)))/2, the trapezoid for the drift L (stored in the design) and
+  M = P0·D̄
+
+      (I + dt·M) ŵ_(k+1) = ŵ_k + P0·[φ(x_(k+1)) − φ(x_k) − dt (L(x_k) + L(x_(k+1)))/2],
+
+  so nothing is inverted but I + dt·M.  For q = 1 this is the scalar low-pass with its pole
+  exp(−q) replaced by 1/(1 + q); it contracts for every dt > 0 when λ0 > 0 (docs/vector.md):
+  ‖(I + dt·M)⁻¹‖₂ ≤ 1/(1 + dt·λ0).
+* ``euler``, ``rk4``: the same tableau on the vector ż.  Their step limit is
+  ``disc_radius``·2λ0/ν² (λ0, ν the certified bounds of the design): for Euler (radius 1)
+  ‖I − dt·M‖² ≤ 1 − 2 dt λ0 + dt² ν²; for a method whose stability region holds the disc
+  D(−r, r), von Neumann's inequality applied to the contraction I − (dt/r)·M bounds its
+  amplification by the maximum of |R| over that disc.  :meth:`Discretization.dt_limit` is the
+  one rule for both shapes.
 
 Each method is one :class:`Discretization` in :data:`DISCRETIZATIONS`: its sympy update (for the
 Python simulation and the tests), its step limit, the state it keeps between samples, its docs
@@ -81,19 +95,25 @@ class Discretization:
     state: tuple[str, ...]            # what the sampled observer keeps between samples
     tableau: Tableau | None = None    # for RUNGE_KUTTA
     #: r of the largest disc D(-r, r) inside the method's stability region (with a margin):
-    #: the vector step limit is r·2λ0/ν² (:func:`.discrete_vector.vector_step_limit`); None:
-    #: stable for every dt
+    #: the vector step limit is r·2λ0/ν² (:meth:`dt_limit`); None: stable for every dt
     disc_radius: float | None = None
 
     def update(self, design):
         """The sympy update of this method for ``design``: an :class:`Update`, or for a vector
-        design a :class:`~.discrete_vector.VectorUpdate`."""
-        if getattr(design.system, "is_vector", False):
-            from . import discrete_vector
-            prev = previous_symbols(design)
-            dt = sp.Dummy("dt", positive=True)
-            return _VECTOR_UPDATES[self.kind](discrete_vector)(design, self, prev, dt)
-        return _UPDATES[self.kind](design, self)
+        design a :class:`VectorUpdate`."""
+        return _UPDATES[self.kind, design.system.is_vector](design, self)
+
+    def dt_limit(self, design) -> sp.Expr | None:
+        """The largest dt for which this method contracts the observer error of ``design``,
+        exact (None: stable for every dt): ``step_limit``/(|p0|·n_max) for a scalar design,
+        ``disc_radius``·2λ0/ν² (ν = rate_max) for a vector one."""
+        if design.system.is_vector:
+            if self.disc_radius is None:
+                return None
+            return sp.Rational(repr(self.disc_radius)) * 2 * design.lambda0 / design.rate_max ** 2
+        if self.step_limit is None:
+            return None
+        return sp.Rational(repr(self.step_limit)) / (abs(design.p0) * design.n_max)
 
 
 _RATE_STATE = ("z", "rate_z", "rate_0", "rate_u", "lam", "u", "x")
@@ -174,20 +194,30 @@ def _interpolated(states, prev, c: Fraction) -> dict:
     return {x: xp + r * (x - xp) for x, xp in zip(states, prev)}
 
 
+def _stepped(design, method: Discretization, prev, dt, g: Graph) -> tuple:
+    """z_(k+1) of the tableau of ``method`` on ż, one entry per disturbance (each stage a
+    vector; the scalar design's z its one entry)."""
+    states = design.system.states
+    vector = design.system.is_vector
+    z = tuple(design.z_symbol) if vector else (design.z_symbol,)
+    z_dot = tuple(design.z_dot) if vector else (design.z_dot,)
+    tab = method.tableau
+    stages: list[list] = []
+    for c, row in zip(tab.c, tab.a):
+        z_arg = [zi + sum((dt * sp.Rational(a.numerator, a.denominator) * k[i]  # a stays off k
+                           for a, k in zip(row, stages) if a), sp.S.Zero)
+                 for i, zi in enumerate(z)]
+        at = {**_interpolated(states, prev, c), **dict(zip(z, z_arg))}
+        stages.append([substitute(e, at, g) for e in z_dot])
+    return tuple(zi + dt / tab.den * sum(b * k[i] for b, k in zip(tab.b, stages))
+                 for i, zi in enumerate(z))
+
+
 def _runge_kutta(design, method: Discretization) -> Update:
     g = Graph()
-    states = design.system.states
     prev = previous_symbols(design)
     dt = sp.Dummy("dt", positive=True)
-    z = design.z_symbol
-    tab = method.tableau
-    stages: list[sp.Expr] = []
-    for c, row in zip(tab.c, tab.a):
-        terms = [dt * sp.Rational(a.numerator, a.denominator) * k  # (dt a) k: a stays off k
-                 for a, k in zip(row, stages) if a]
-        z_arg = z + sum(terms) if terms else z
-        stages.append(substitute(design.z_dot, {**_interpolated(states, prev, c), z: z_arg}, g))
-    z_next = z + dt / tab.den * sum(b * k for b, k in zip(tab.b, stages))
+    z_next, = _stepped(design, method, prev, dt, g)
     return _finished(design, method, prev, dt, z_next, g)
 
 
@@ -213,7 +243,62 @@ def _finished(design, method: Discretization, prev, dt, z_next, g: Graph) -> Upd
     return Update(method.name, prev, dt, z_next, w_hat_next)
 
 
-_UPDATES = {RUNGE_KUTTA: _runge_kutta, LOWPASS: _lowpass}
-#: the same kinds for a vector design (:mod:`.discrete_vector`, imported on first use)
-_VECTOR_UPDATES = {RUNGE_KUTTA: lambda m: m.vector_runge_kutta,
-                   LOWPASS: lambda m: m.vector_lowpass}
+@dataclass(frozen=True)
+class VectorUpdate:
+    """z_next and ŵ_next (tuples of q) over the states (the new sample), ``previous``, the
+    design's z_symbol, its inputs, ``dt`` and the parameters with P0's entries.  For lowpass
+    ``matrix`` (I + dt·M) and ``rhs`` give ŵ_next as the solution of matrix·ŵ_next = rhs (a
+    numeric caller solves that; ``w_hat_next`` is the symbolic solution)."""
+
+    method: str
+    previous: tuple
+    dt: sp.Symbol
+    z_next: tuple
+    w_hat_next: tuple
+    matrix: sp.ImmutableMatrix | None = None
+    rhs: sp.ImmutableMatrix | None = None
+
+
+def _vector_runge_kutta(design, method: Discretization) -> VectorUpdate:
+    """The tableau of ``method`` on the vector ż (each stage a q-vector)."""
+    g = Graph()
+    prev = previous_symbols(design)
+    dt = sp.Dummy("dt", positive=True)
+    z_next = tuple(finish(zi, g) for zi in _stepped(design, method, prev, dt, g))
+    w_hat_next = tuple(finish(zn + p, g) for zn, p in zip(z_next, design.p))
+    return VectorUpdate(method.name, prev, dt, z_next, w_hat_next)
+
+
+def _vector_lowpass(design, method: Discretization) -> VectorUpdate:
+    """The backward-Euler low-pass of the module docstring, over the design's stored drift."""
+    g = Graph()
+    prev = previous_symbols(design)
+    dt = sp.Dummy("dt", positive=True)
+    at_prev = dict(zip(design.system.states, prev))
+    q = len(design.z_symbol)
+    P0 = sp.Matrix(design.p0_symbol)
+    D = sp.Matrix(design.n)
+    d_bar = (D.applyfunc(lambda e: substitute(e, at_prev, g)) + D) / 2
+    phi, lie = design.output_derivative, design.drift_derivative
+    innovation = sp.Matrix([phi[j] - substitute(phi[j], at_prev, g)
+                            - dt * (substitute(lie[j], at_prev, g) + lie[j]) / 2
+                            for j in range(q)])
+    w_hat_prev = sp.Matrix([z + substitute(p, at_prev, g)
+                            for z, p in zip(design.z_symbol, design.p)])
+    A = sp.ImmutableMatrix(sp.eye(q) + dt * P0 * d_bar)
+    rhs = sp.ImmutableMatrix(w_hat_prev + P0 * innovation)
+    w_hat_next = tuple(A.LUsolve(rhs))
+    z_next = tuple(w - p for w, p in zip(w_hat_next, design.p))
+    return VectorUpdate(method.name, prev, dt, z_next, w_hat_next, A, rhs)
+
+
+def vector_step_limit(design, method: Discretization) -> float | None:
+    """:meth:`Discretization.dt_limit` of a vector design as a float (what the C and the
+    sampled simulation compare dt with)."""
+    limit = method.dt_limit(design)
+    return None if limit is None else float(limit)
+
+
+#: each kind's sympy update by shape (vector: several inputs or disturbances)
+_UPDATES = {(RUNGE_KUTTA, False): _runge_kutta, (LOWPASS, False): _lowpass,
+            (RUNGE_KUTTA, True): _vector_runge_kutta, (LOWPASS, True): _vector_lowpass}

@@ -64,8 +64,7 @@ def check_scalar(design) -> None:
     require_double("|p0| n_max", rate, why="the fastest rate of the observer error")
     for method in DISCRETIZATIONS.values():
         if method.step_limit is not None:
-            limit = sp.Rational(repr(method.step_limit)) / rate
-            require_double(f"the {method.name} step limit", limit,
+            require_double(f"the {method.name} step limit", method.dt_limit(design),
                            why=f"{method.step_limit}/(|p0| n_max)")
     if design.estimation_error_bound is not None:
         require_double("estimation_error_bound", design.estimation_error_bound,
@@ -91,8 +90,7 @@ def check_vector(design) -> None:
     require_double("nu²", nu ** 2, why="in the step limit 2·lambda0/nu²")
     for method in DISCRETIZATIONS.values():
         if method.disc_radius is not None:
-            limit = sp.Rational(repr(method.disc_radius)) * 2 * lam0 / nu ** 2
-            require_double(f"the {method.name} step limit", limit,
+            require_double(f"the {method.name} step limit", method.dt_limit(design),
                            why=f"{method.disc_radius}·2·lambda0/nu²")
     if design.estimation_error_bound is not None:
         require_double("estimation_error_bound", design.estimation_error_bound,

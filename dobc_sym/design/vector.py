@@ -38,6 +38,7 @@ from ..symbolic.internal import Internal
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
                             is_identically_zero, lie_derivative, state_dependence)
 from . import printing
+from .discrete import discretization
 from .numbers import check_gain, require_double
 from .vector_control import vector_controller
 from .observer import OutputChain, RelativeDegree, column_degree, simplest
@@ -89,10 +90,17 @@ class VectorDerivation:
     estimation_error_bound: sp.Expr | None   # wd/λ0
     warnings: tuple
     w_hat_symbol: sp.ImmutableMatrix = None   # w_hat_1, ..., w_hat_q (set in __post_init__)
+    #: L_(f+g1 u) φ_j per output (ż = −P0 D (z + p) − P0·drift): what the sampled low-pass and
+    #: the C read; derived with the design (computed here only for a cache written without it)
+    drift_derivative: tuple = None
 
     def __post_init__(self):
         if self.w_hat_symbol is None:
             object.__setattr__(self, "w_hat_symbol", estimate_symbols(len(self.z_symbol)))
+        if self.drift_derivative is None:
+            object.__setattr__(self, "drift_derivative",
+                               tuple(drift_derivatives(self.system, self.output_derivative,
+                                                       Graph())))
 
     relative_degree = property(lambda self: [c.rho for c in self.chains])
     output_derivative = property(lambda self: [c.output_derivative for c in self.chains])
@@ -132,10 +140,10 @@ class VectorDerivation:
 
     @property
     def max_euler_step(self) -> sp.Expr:
-        """2·λ0/ν², ν = rate_max: forward Euler on ė = −P0 D e contracts for dt below it, since
-        ‖I − dt M‖² ≤ 1 − 2 dt λ0 + dt² ν² (vᵀ M v ≥ λ0 ‖v‖², ‖M v‖ ≤ ν ‖v‖) — the scalar
+        """2·λ0/ν², ν = rate_max, the euler entry's limit (:meth:`~.discrete.Discretization.
+        dt_limit`): forward Euler on ė = −P0 D e contracts for dt below it — the scalar
         2/(|p0| n_max) when q = 1."""
-        return 2 * self.lambda0 / self.rate_max ** 2
+        return discretization("euler").dt_limit(self)
 
     to_dict = printing.vector_to_dict     # what `dobc-sym derive --json` prints
     to_text = printing.vector_to_text     # what `dobc-sym derive` prints
@@ -208,7 +216,7 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
                         "D(x) varies strongly over the domain")
     P0s, Zs = gain_symbols(q), state_symbols(q)
     with stage("the vector observer"):
-        p, l, z_dot, w_hat = _observer(system, chains, D, P0s, Zs, graph)
+        p, l, z_dot, w_hat, drift = _observer(system, chains, D, P0s, Zs, graph)
     match = vector_matching(system, graph)
     with stage("the controller (eq. 8)"):
         ctrl = vector_controller(system, graph, chains, outputs, match, estimate_symbols(q),
@@ -217,7 +225,7 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
     wd = system.disturbance_rate
     return VectorDerivation(system, tuple(chains), D, P0, P0s, Zs, lam0, method, nu, p, l,
                             z_dot, w_hat, match, ctrl, wd, None if wd is None else wd / lam0,
-                            tuple(warnings))
+                            tuple(warnings), drift_derivative=drift)
 
 
 def _scaled_for_bound(system, P, lam1, method):
@@ -279,20 +287,25 @@ def designed_gain(system, D: sp.ImmutableMatrix, lam=None) -> sp.ImmutableMatrix
     return sp.ImmutableMatrix(P0)
 
 
-def _observer(system, chains, D, P0s, Zs, graph):
-    """p = P0 φ, l = P0 ∂φ/∂x, ż = −P0 D (z + p) − P0 L_(f+g1 u) φ, ŵ = z + p (l g2 = P0 D by
-    the definition of D; l (f + g1 u) is one directional derivative per output)."""
-    states = system.states
-    phi = sp.Matrix([c.output_derivative for c in chains])
+def drift_derivatives(system, phi, graph: Graph) -> list:
+    """L_(f+g1 u) φ_j for each output j: φ's rate along the plant without the disturbance."""
     drift = [fi + sum((system.g1[i, k] * u for k, u in enumerate(system.inputs)), S.Zero)
              for i, fi in enumerate(system.f)]
-    grads = sp.Matrix([list(gradient(e, states, graph)) for e in phi])
-    l_drift = sp.Matrix([lie_derivative(e, states, drift, graph) for e in phi])
+    return [lie_derivative(e, system.states, drift, graph) for e in phi]
+
+
+def _observer(system, chains, D, P0s, Zs, graph):
+    """p = P0 φ, l = P0 ∂φ/∂x, ż = −P0 D (z + p) − P0 L_(f+g1 u) φ, ŵ = z + p (l g2 = P0 D by
+    the definition of D; l (f + g1 u) is one directional derivative per output), and the
+    drift L_(f+g1 u) φ itself."""
+    phi = sp.Matrix([c.output_derivative for c in chains])
+    grads = sp.Matrix([list(gradient(e, system.states, graph)) for e in phi])
+    l_drift = sp.Matrix(drift_derivatives(system, phi, graph))
     p = P0s * phi
     z_dot = -P0s * D * (Zs + p) - P0s * l_drift
     l = sp.ImmutableMatrix((P0s * grads).applyfunc(lambda e: finish(e, graph)))
     return (tuple(finish(e, graph) for e in p), l, tuple(finish(e, graph) for e in z_dot),
-            tuple(finish(e, graph) for e in Zs + p))
+            tuple(finish(e, graph) for e in Zs + p), tuple(l_drift))
 
 
 def gain_dependence(system, M: sp.ImmutableMatrix, graph: Graph) -> list:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import sympy as sp
 
 from ..design.discrete import DISCRETIZATIONS
-from ..design.discrete_vector import vector_step_limit
+from ..design.discrete import vector_step_limit
 from ..design.vector import nominal_point
 from .document import (Document, Item, Section, assemble, disturbance_item, model_data,
                        run_simulation, scenario_items, simulation_figure, zero_dynamics_item)

@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 
 from ..codegen.casadi import Translator, bind_all, plant_rhs, to_casadi
-from ..design.discrete import discretization, observer_update, step_limit
+from ..design.discrete import discretization, observer_update, step_limit, vector_step_limit
 from ..errors import DerivationError, ModelError
 from .continuous import Run, _Model
 from .measure import SimulationWarning
@@ -104,7 +104,6 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
             p: np.ndarray) -> Run:
     """:func:`simulate_sampled` for a vector design (#14): z, ŵ, w of size q, u of size m, the
     registry's vector update (lowpass: (I + dt·P0·D̄) ŵ_next = rhs solved at each sample)."""
-    from ..design.discrete_vector import vector_step_limit
     entry = discretization(method)
     limit = vector_step_limit(design, entry)
     if limit is not None and dt >= limit:

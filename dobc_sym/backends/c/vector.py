@@ -3,7 +3,7 @@
 
 The expressions are the scalar target's machinery (:class:`~.assembly.Builder`, the DAG, the
 printer) over a table flattened to one expression per key (``z_dot.0``, ``n.0.1``, ...); the
-sampled functions follow the registry's vector updates (:mod:`dobc_sym.design.discrete_vector`):
+sampled functions follow the registry's vector updates (:mod:`dobc_sym.design.discrete`):
 
 * ``lowpass``: each sample assembles the q×q system (I + dt·P0·D̄) ŵ = ŵ_prev + P0·(φ(x) −
   φ(x_prev) − dt·(L(x_prev) + L(x))/2) into stack arrays and solves it by Gaussian elimination
@@ -23,8 +23,7 @@ from typing import Sequence
 from ...cnames import MATH_H, RESERVED
 from ...codegen.cprint import Output, c_number, comment, emit
 from ...codegen.ir import Dag
-from ...design.discrete_vector import drift_derivatives, vector_step_limit
-from ...symbolic.graph import Graph
+from ...design.discrete import vector_step_limit
 from .assembly import (EXPRESSIONS, FIXED_NAMES, CFunction, CNames, Builder, condition,
                        domain_box, symbol_names)
 from .signatures import function_specs
@@ -102,10 +101,9 @@ def vector_generated_names(name: str) -> frozenset[str]:
 def expression_table(design) -> dict:
     """Every expression the vector functions use, one per key (matrices row by row)."""
     q = len(design.z_symbol)
-    g = Graph()
     exprs = {}
     for key, seq in (("z_dot", design.z_dot), ("w_hat", design.w_hat), ("p", design.p),
-                     ("phi", design.output_derivative), ("lie", drift_derivatives(design, g))):
+                     ("phi", design.output_derivative), ("lie", design.drift_derivative)):
         exprs.update({f"{key}.{i}": e for i, e in enumerate(seq)})
     exprs.update({f"n.{i}.{j}": design.n[i, j] for i in range(q) for j in range(q)})
     if design.control is not None:

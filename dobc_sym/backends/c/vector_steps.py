@@ -128,7 +128,7 @@ def _lowpass_init(asm: VectorAssembly) -> CFunction:
 
 def _lowpass_step(asm: VectorAssembly, step: bool) -> CFunction:
     """(I + dt P0 D_bar) w_hat = w_hat_prev + P0 (phi(x) - phi(x_prev) - dt (L(x_prev) + L(x))/2),
-    D_bar = (D(x_prev) + D(x))/2 (:func:`dobc_sym.design.discrete_vector.vector_lowpass`)."""
+    D_bar = (D(x_prev) + D(x))/2 (:mod:`dobc_sym.design.discrete`)."""
     q, m = asm.q, asm.m
     design = asm.design
     b = asm.builder()
