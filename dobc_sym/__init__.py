@@ -16,7 +16,7 @@ from .design.derivation import Derivation, derive
 from .errors import CodegenError, DerivationError, DobcError, ModelError, OutputError
 from .model import ControlAffineSystem, load_model
 
-__version__ = "0.1.0"
+from .version import __version__
 
 
 

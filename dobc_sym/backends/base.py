@@ -68,7 +68,7 @@ def generate(design, target: str, out=None, *, force: bool = False,
     "fmu")."""
     files = backend(target).files(design, **options)
     if out is not None:
-        from .. import __version__  # here: the package's __init__ imports this module
+        from ..version import __version__
 
         origin = provenance(design.system)
         meta = {"model": origin.file or design.name, "model_sha256": origin.sha256,

@@ -40,7 +40,6 @@ reaches eval, exec, sympify, parse_expr or lambdify; every value is type-checked
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -48,194 +47,23 @@ from typing import Any, Callable, Mapping
 
 import sympy as sp
 
-from .. import __version__
-from ..errors import CodegenError, DerivationError, ModelError
-from ..functions import BY_CLASS, CONSTANTS, FUNCTIONS
+from ..errors import DerivationError, ModelError
+from ..functions import CONSTANTS, FUNCTIONS
 from ..model.parse import parse_expression
 from ..model.system import ControlAffineSystem
 from ..model.toml import load_model
-from ..output import write_files
 from ..budget import limited
-from ..ownership import inputs
-from ..symbolic.graph import MAX_NODES as GRAPH_MAX_NODES, fold
-from .control import Controller, InputDegree, Matching
 from .derivation import Derivation
 from .cache_checks import LARGEST, NORMAL, consistent, content_sha256, double_value
+from .cache_format import (FORMAT, MAX_CACHE_BYTES, MAX_DEPTH, MAX_NODES, OPTIONAL_TOP, PARTS,
+                           TOP, VECTOR_PARTS, VECTOR_TOP, VERSION, _names, _optional, _schema,
+                           _vector_symbols, model_sha256, save_design, to_cache)
 from .numbers import check_design
-from .observer import P0, W_HAT, Z, NBounds, Observer, RelativeDegree
-from .vector import (VectorDerivation, VectorMatching, estimate_symbols, gain_symbols,
-                     state_symbols)
-from .vector_control import VectorController
+from .observer import P0, W_HAT, Z, gain_symbols, state_symbols
+from .vector import VectorDerivation
 
-FORMAT = "dobc-sym design cache"
-VERSION = 2      # 2: internal symbols and constants tagged (a model may name a state z)
-MAX_CACHE_BYTES = 256_000_000
-#: a cache holds at most the graph's cap of distinct operations (what a derivation can build)
-MAX_NODES = GRAPH_MAX_NODES
-#: the deepest expression a cache may hold: derived designs are far shallower (the 12-state
-#: chain benchmark's is 136 levels) and sympy's printers recurse once per level
-MAX_DEPTH = 200
-
-#: each part of a Derivation: its class and the kind of each field (what the JSON holds)
-PARTS: Mapping[str, tuple[type, Mapping[str, str]]] = {
-    "chain": (RelativeDegree, {"rho": "int", "lie_derivatives": "exprs", "n": "expr"}),
-    "bounds": (NBounds, {"n0": "expr", "n_max": "expr", "sign": "int", "certified": "bool",
-                         "method": "str"}),
-    "estimator": (Observer, {"p": "expr", "l": "exprs", "z_dot": "expr", "drift": "expr",
-                             "w_hat": "expr"}),
-    "matching": (Matching, {"matched": "bool", "g0": "expr?", "reason": "str"}),
-    "inp": (InputDegree, {"r": "int?", "gain": "expr?", "certified": "bool", "note": "str"}),
-    "controller": (Controller, {"inp": "part", "coefficients": "exprs?", "alpha": "expr?",
-                                "beta": "expr?", "beta_kind": "str", "beta_reason": "str",
-                                "control": "expr?", "zero_dynamics": "data?",
-                                "warnings": "strs"}),
-}
-#: the Derivation's own fields in the cache (disturbance_rate is the system's)
-TOP: Mapping[str, str] = {"chain": "part", "bounds": "part", "p0": "expr", "p0_source": "str",
-                          "estimator": "part", "matching": "part", "controller": "part",
-                          "estimation_error_bound": "expr?", "warnings": "strs"}
-
-#: a vector design's parts (#14): matrices are lists of rows of node numbers
-VECTOR_PARTS: Mapping[str, tuple[type, Mapping[str, str]]] = {
-    "chains": (RelativeDegree, {"rho": "int", "lie_derivatives": "exprs", "n": "exprs"}),
-    "matching": (VectorMatching, {"matched": "bool", "g0": "matrix?", "reason": "str"}),
-    "controller": (VectorController, {
-        "input_degrees": "ints?", "decoupling": "matrix?", "decoupling_method": "str?",
-        "coefficients": "rows?", "alpha": "exprs?", "beta": "matrix?", "beta_kind": "str",
-        "beta_reason": "str", "control": "exprs?", "zero_dynamics": "data?",
-        "warnings": "strs"}),
-}
-#: a VectorDerivation's own fields (its symbols follow from q; disturbance_rate is the system's)
-VECTOR_TOP: Mapping[str, str] = {
-    "chains": "parts", "n": "matrix", "p0": "matrix", "lambda0": "expr", "lambda0_method": "str",
-    "rate_max": "expr", "p": "exprs", "l": "matrix", "z_dot": "exprs", "w_hat": "exprs",
-    "matching": "part", "controller": "part", "estimation_error_bound": "expr?",
-    "warnings": "strs", "drift_derivative": "exprs"}
-#: keys a cache written by an earlier dobc-sym may lack (the design computes them then)
-OPTIONAL_TOP = frozenset({"drift_derivative"})
-
-
-def model_sha256(system: ControlAffineSystem) -> str:
-    """The SHA-256 a cache is keyed by: of the model file's bytes, or of ``system.to_toml()``."""
-    if system.source_sha256 is not None:
-        return system.source_sha256
-    return hashlib.sha256(system.to_toml().encode("utf-8")).hexdigest()
-
-
-def _names(system: ControlAffineSystem) -> dict[str, sp.Symbol]:
-    """The model's names (what a string entry may name)."""
-    return {s.name: s for s in (*system.states, *system.parameters, *system.inputs,
-                                *system.disturbances, *system.references)}
-
-
-def _vector_symbols(q: int) -> tuple:
-    """A vector design's own symbols: P0's entries, z_1..z_q, w_hat_1..w_hat_q."""
-    return (*gain_symbols(q), *state_symbols(q), *estimate_symbols(q))
-
-
-def _schema(vector: bool):
-    return (VECTOR_PARTS, VECTOR_TOP) if vector else (PARTS, TOP)
-
-
-# --------------------------------------------------------------------------- writing
-
-class _Encoder:
-    """The node table of the expressions, one entry per distinct node (memoised by identity)."""
-
-    def __init__(self, names: Mapping[str, sp.Symbol], internals, parts=PARTS):
-        self.names, self.parts = names, parts
-        self.internals = {s: s.name for s in internals}
-        self.nodes: list = []
-        self.memo: dict = {}
-
-    def expr(self, e: Any, where: str) -> int:
-        if not isinstance(e, sp.Basic):
-            raise CodegenError(f"the design cannot be cached: {where} is not an expression")
-        try:
-            return fold(e, self.memo, self._node)
-        except CodegenError as exc:
-            raise CodegenError(f"the design cannot be cached: {where}: {exc}") from None
-
-    def _node(self, node: sp.Basic, args: list[int]) -> int:
-        self.nodes.append(self._entry(node, args))
-        return len(self.nodes) - 1
-
-    def _entry(self, node: sp.Basic, args: list[int]):
-        if node in self.internals:
-            return ["internal", self.internals[node]]
-        if node.is_Symbol:
-            if self.names.get(node.name) != node:
-                raise CodegenError(f"the symbol {node.name} is not one the model declares")
-            return node.name
-        if node.is_Float:
-            sign, man, exp, _ = node._mpf_
-            return ["Float", sign, man, exp, node._prec]
-        if node.is_Rational:
-            if max(abs(node.p), node.q).bit_length() > 1024:
-                raise CodegenError(f"the number {node} is too large")
-            return str(node)
-        if node in (sp.pi, sp.E):
-            return ["constant", str(node)]
-        if node.is_Add or node.is_Mul:
-            return ["+" if node.is_Add else "*", *args]
-        if node.is_Pow:
-            return ["**", *args]
-        spec = BY_CLASS.get(type(node))
-        if spec is None:
-            raise CodegenError(f"{type(node).__name__} is not an operation a cache holds")
-        return [spec.name, *args]
-
-
-def _optional(fn):
-    """An encoder or decoder of one field kind, where a kind ending in "?" may be None."""
-    def field(value: Any, kind: str, coder, where: str) -> Any:
-        if value is None and kind.endswith("?"):
-            return None
-        return fn(value, kind.rstrip("?"), coder, where)
-    return field
-
-
-@_optional
-def _encode(value: Any, kind: str, enc: _Encoder, where: str) -> Any:
-    if kind == "expr":
-        return enc.expr(value, where)
-    if kind == "exprs":
-        return [enc.expr(e, f"{where}[{i}]") for i, e in enumerate(value)]
-    if kind == "part":
-        cls, fields = enc.parts[where.rsplit(".", 1)[-1]]
-        return {k: _encode(getattr(value, k), kk, enc, f"{where}.{k}") for k, kk in fields.items()}
-    if kind == "parts":
-        return [_encode(v, "part", enc, where) for v in value]
-    if kind == "matrix":
-        return [[enc.expr(value[i, j], f"{where}[{i}][{j}]") for j in range(value.cols)]
-                for i in range(value.rows)]
-    if kind == "rows":
-        return [[enc.expr(e, f"{where}[{i}][{j}]") for j, e in enumerate(row)]
-                for i, row in enumerate(value)]
-    if kind in ("strs", "ints"):
-        return list(value)
-    return value  # int, bool, str, data: JSON as they are
-
-
-def to_cache(design: Derivation) -> str:
-    """The cache text of ``design`` (see the module docstring)."""
-    vector = isinstance(design, VectorDerivation)
-    parts, top = _schema(vector)
-    symbols = (_vector_symbols(len(design.z_symbol)) if vector else
-               (design.p0_symbol, design.z_symbol, design.w_hat_symbol))
-    enc = _Encoder(_names(design.system), symbols, parts)
-    body = {k: _encode(getattr(design, k), kind, enc, f"design.{k}") for k, kind in top.items()}
-    doc = {"format": FORMAT, "version": VERSION, "dobc_sym": __version__,
-           "model": design.system.name, "model_sha256": model_sha256(design.system),
-           "design_sha256": content_sha256(enc.nodes, body), "nodes": enc.nodes, "design": body}
-    return json.dumps(doc, separators=(",", ":")) + "\n"
-
-
-def save_design(design: Derivation, path: str | os.PathLike) -> None:
-    """Write the cache of ``design`` to ``path`` (atomically: all or nothing; never over the
-    model file the design was derived from)."""
-    write_files({os.fspath(path): to_cache(design)}, inputs=inputs(design.system))
-
+__all__ = ["FORMAT", "VERSION", "PARTS", "TOP", "VECTOR_PARTS", "VECTOR_TOP", "model_sha256",
+           "to_cache", "save_design", "from_cache", "load_design"]
 
 # --------------------------------------------------------------------------- reading
 

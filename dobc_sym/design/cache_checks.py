@@ -13,7 +13,6 @@ import sys
 import sympy as sp
 
 from ..errors import DerivationError, ModelError
-from .vector import VectorDerivation
 
 
 def content_sha256(nodes: list, design: dict) -> str:
@@ -55,7 +54,7 @@ def consistent(design) -> None:
     at that output, holds ρ derivatives with 1 ≤ ρ ≤ n, and l has one entry per state."""
     system = design.system
     n = len(system.states)
-    vector = isinstance(design, VectorDerivation)
+    vector = system.is_vector
     chains = design.chains if vector else (design.chain,)
     outputs = system.h if vector else (system.h,)
     for j, (chain, h) in enumerate(zip(chains, outputs)):

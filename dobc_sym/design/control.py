@@ -360,3 +360,10 @@ def controller(system, graph: Graph, chain, rho: int, match: Matching,
                                     "defined there" if control is not None else ""))
     return Controller(inp, coeffs, alpha, beta, beta_kind, beta_reason, control, zd,
                       tuple(warnings))
+
+
+@dataclass(frozen=True)
+class VectorMatching:
+    matched: bool
+    g0: sp.ImmutableMatrix | None      # m×q, g1·G0 = g2
+    reason: str

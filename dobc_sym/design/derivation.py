@@ -20,7 +20,7 @@ from ..symbolic.certify import check_denominators
 from ..symbolic import internal
 from ..symbolic.domains import domain_warnings
 from ..symbolic.graph import Graph, distinct_ops, finish
-from . import printing
+from . import cache_format, printing
 from .control import Controller, Matching, controller, matching
 from .discrete import discretization
 from .numbers import check_design
@@ -153,8 +153,7 @@ class Derivation:
 
     def to_cache(self) -> str:
         """The design as a cache text (:mod:`dobc_sym.design.cache`), for ``load_design``."""
-        from . import cache  # cache.py builds Derivations: imported here, not at the top
-        return cache.to_cache(self)
+        return cache_format.to_cache(self)
 
     # notebook display (as sympy objects have): thin calls into dobc_sym.reporting.display,
     # imported here, not at the top (reporting reads the design package)
@@ -173,8 +172,7 @@ class Derivation:
     def save(self, path) -> None:
         """Write the design's cache to ``path``; ``dobc_sym.load_design(model, path)`` reads it
         back without deriving again (:mod:`dobc_sym.design.cache`)."""
-        from . import cache  # cache.py builds Derivations: imported here, not at the top
-        cache.save_design(self, path)
+        cache_format.save_design(self, path)
 
 
 def _model_fields(system: ControlAffineSystem) -> dict[str, sp.Expr]:

@@ -194,3 +194,21 @@ def simplest(e: sp.Expr, graph: Graph, what: str = "n(x)") -> sp.Expr:
     with limited(f"simplifying {what}"):
         s = sp.simplify(e)
     return s if sp.count_ops(s) < sp.count_ops(e) else e
+
+
+# the vector design's own quantities (#14), as the scalar one's are P0, Z and W_HAT
+
+def gain_symbols(q: int) -> sp.ImmutableMatrix:
+    """P0 in formulas: p0_11, p0_12, ... (row, column, from 1), as the scalar formulas use p0;
+    like z_k and w_hat_k, :class:`~..symbolic.internal.Internal` symbols, never a model's."""
+    return sp.ImmutableMatrix(q, q, lambda i, j: Internal(f"p0_{i + 1}{j + 1}", real=True))
+
+
+def state_symbols(q: int) -> sp.ImmutableMatrix:
+    """The observer's states z_1, ..., z_q."""
+    return sp.ImmutableMatrix([Internal(f"z_{k + 1}", real=True) for k in range(q)])
+
+
+def estimate_symbols(q: int) -> sp.ImmutableMatrix:
+    """The estimate ŵ in the control law: w_hat_1, ..., w_hat_q (the scalar law uses w_hat)."""
+    return sp.ImmutableMatrix([Internal(f"w_hat_{k + 1}", real=True) for k in range(q)])

@@ -34,37 +34,15 @@ from ..symbolic.eigen import max_norm, min_eigenvalue
 from ..symbolic import internal
 from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, canonical, finish
-from ..symbolic.internal import Internal
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
                             is_identically_zero, lie_derivative, state_dependence)
-from . import printing
+from . import cache_format, printing
 from .discrete import discretization
 from .numbers import check_gain, require_double
 from .vector_control import vector_controller
-from .observer import OutputChain, RelativeDegree, column_degree, simplest
-
-
-def gain_symbols(q: int) -> sp.ImmutableMatrix:
-    """P0 in formulas: p0_11, p0_12, ... (row, column, from 1), as the scalar formulas use p0;
-    like z_k and w_hat_k, :class:`~..symbolic.internal.Internal` symbols, never a model's."""
-    return sp.ImmutableMatrix(q, q, lambda i, j: Internal(f"p0_{i + 1}{j + 1}", real=True))
-
-
-def state_symbols(q: int) -> sp.ImmutableMatrix:
-    """The observer's states z_1, ..., z_q."""
-    return sp.ImmutableMatrix([Internal(f"z_{k + 1}", real=True) for k in range(q)])
-
-
-def estimate_symbols(q: int) -> sp.ImmutableMatrix:
-    """The estimate ŵ in the control law: w_hat_1, ..., w_hat_q (the scalar law uses w_hat)."""
-    return sp.ImmutableMatrix([Internal(f"w_hat_{k + 1}", real=True) for k in range(q)])
-
-
-@dataclass(frozen=True)
-class VectorMatching:
-    matched: bool
-    g0: sp.ImmutableMatrix | None      # m×q, g1·G0 = g2
-    reason: str
+from .control import VectorMatching
+from .observer import (OutputChain, RelativeDegree, column_degree, estimate_symbols,
+                       gain_symbols, simplest, state_symbols)
 
 
 @dataclass(frozen=True, eq=False)
@@ -167,13 +145,11 @@ class VectorDerivation:
 
     def save(self, path) -> None:
         """Write the design's cache to ``path`` (:mod:`dobc_sym.design.cache`)."""
-        from . import cache  # cache.py builds designs: imported here, not at the top
-        cache.save_design(self, path)
+        cache_format.save_design(self, path)
 
     def to_cache(self) -> str:
         """The design as a cache text, for ``load_design``."""
-        from . import cache
-        return cache.to_cache(self)
+        return cache_format.to_cache(self)
 
 
 def derive_vector(system, seconds: float) -> VectorDerivation:
