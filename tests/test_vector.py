@@ -450,3 +450,15 @@ def test_the_cache_keeps_the_drift_and_reads_an_older_cache_without_it(drift_des
     x1, x2, a, u1, u2 = sp.symbols("x1 x2 a u1 u2", real=True)
     assert dobc_sym.load_design(path, tmp_path / "old.json").drift_derivative == \
         (-a * x1 + u1, x1 * x2 + u2)
+
+
+def test_one_printer_serves_every_shape(drift_design, duffing_path):
+    # one entry point in design/printing.py (#21 item 1), the shape read from the data: a vector
+    # design's JSON has its lists (λ0 = 3 exactly, P0 = 3·I) and a scalar one its scalar keys
+    from dobc_sym.design import printing
+    data = printing.to_dict(drift_design)
+    assert data == drift_design.to_dict() and data["lambda0"] == 3
+    assert data["p0"] == [[3, 0], [0, 3]] and data["inputs"] == ["u1", "u2"]
+    assert printing.to_text(drift_design) == drift_design.to_text()
+    duffing = dobc_sym.derive(dobc_sym.load_model(duffing_path))
+    assert printing.to_dict(duffing)["input"] == "u" and "lambda0" not in printing.to_dict(duffing)

@@ -8,7 +8,6 @@ JSON keys.  How it is printed is :mod:`dobc_sym.design.printing`.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -17,12 +16,11 @@ import sympy as sp
 from ..budget import scope, stage
 from ..model.system import ControlAffineSystem
 from ..symbolic.certify import check_denominators
-from ..symbolic import internal
 from ..symbolic.domains import domain_warnings
 from ..symbolic.graph import Graph, distinct_ops, finish
-from . import cache_format, printing
+from . import printing
+from .common import Design
 from .control import Controller, Matching, controller, matching
-from .discrete import discretization
 from .numbers import check_design
 from .vector import derive_vector
 from .observer import (P0, W_HAT, Z, NBounds, Observer, OutputChain, RelativeDegree, choose_p0,
@@ -46,7 +44,7 @@ class _From:
 
 
 @dataclass(frozen=True, eq=False)
-class Derivation:
+class Derivation(Design):
     """The paper's design for one system.  Attribute names follow the JSON keys."""
 
     system: ControlAffineSystem
@@ -113,20 +111,6 @@ class Derivation:
         return {"z_dot": self.z_dot, "w_hat": self.w_hat}
 
     @property
-    def max_euler_step(self) -> sp.Expr:
-        """c/(|p0|·n_max), c = 2 the step limit of the euler entry of the registry: forward Euler
-        on (3) is stable only for dt below this."""
-        return discretization("euler").dt_limit(self)
-
-    @property
-    def name(self) -> str:
-        return self.system.name
-
-    #: every name printed in the formulas -> its sympy object (the model's names, and p0, z,
-    #: w_hat under their printed spellings): ``d.z_dot.subs(d.symbols["p0"], 3)``
-    symbols = property(internal.symbols)
-
-    @property
     def param_symbols(self) -> tuple:
         """The parameter vector's symbols: the model's [parameters] in file order, then p0."""
         return (*self.system.parameters, self.p0_symbol)
@@ -139,40 +123,9 @@ class Derivation:
         """The printed symbolic quantities, by JSON key (None where absent)."""
         return printing.expressions(self)
 
-    def to_dict(self) -> dict[str, Any]:
-        """What ``dobc-sym derive --json`` prints."""
-        return printing.to_dict(self)
-
-    def to_json(self, indent: int | None = 2) -> str:
-        """The JSON text of :meth:`to_dict`: always valid JSON (no NaN or Infinity)."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
-
-    def to_text(self) -> str:
-        """A readable derivation, one quantity a line."""
-        return printing.to_text(self)
-
-    def to_cache(self) -> str:
-        """The design as a cache text (:mod:`dobc_sym.design.cache`), for ``load_design``."""
-        return cache_format.to_cache(self)
-
-    # notebook display (as sympy objects have): thin calls into dobc_sym.reporting.display,
-    # imported here, not at the top (reporting reads the design package)
     def __repr__(self) -> str:
         from ..reporting import display
         return display.derivation_repr(self)
-
-    def _repr_html_(self) -> str:
-        from ..reporting import display
-        return display.derivation_html(self)
-
-    def _repr_latex_(self) -> str:
-        from ..reporting import display
-        return display.derivation_latex(self)
-
-    def save(self, path) -> None:
-        """Write the design's cache to ``path``; ``dobc_sym.load_design(model, path)`` reads it
-        back without deriving again (:mod:`dobc_sym.design.cache`)."""
-        cache_format.save_design(self, path)
 
 
 def _model_fields(system: ControlAffineSystem) -> dict[str, sp.Expr]:

@@ -62,10 +62,7 @@ def check_scalar(design) -> None:
     require_double("n_max", n_max)
     rate = abs(p0) * n_max
     require_double("|p0| n_max", rate, why="the fastest rate of the observer error")
-    for method in DISCRETIZATIONS.values():
-        if method.step_limit is not None:
-            require_double(f"the {method.name} step limit", method.dt_limit(design),
-                           why=f"{method.step_limit}/(|p0| n_max)")
+    _step_limits(design, lambda method: f"{method.step_limit}/(|p0| n_max)")
     if design.estimation_error_bound is not None:
         require_double("estimation_error_bound", design.estimation_error_bound,
                        why="wd/(p0 n0), eq. 7")
@@ -88,13 +85,19 @@ def check_vector(design) -> None:
     require_double("lambda0", lam0, why="the certified rate of P0·D(x)")
     require_double("nu", nu, why="the bound of max ‖P0·D(x)‖₂")
     require_double("nu²", nu ** 2, why="in the step limit 2·lambda0/nu²")
-    for method in DISCRETIZATIONS.values():
-        if method.disc_radius is not None:
-            require_double(f"the {method.name} step limit", method.dt_limit(design),
-                           why=f"{method.disc_radius}·2·lambda0/nu²")
+    _step_limits(design, lambda method: f"{method.disc_radius}·2·lambda0/nu²")
     if design.estimation_error_bound is not None:
         require_double("estimation_error_bound", design.estimation_error_bound,
                        why="wd/lambda0")
+
+
+def _step_limits(design, rule) -> None:
+    """Each finite step limit of the registry (:meth:`~.discrete.Discretization.dt_limit`) is a
+    normal double; ``rule(method)`` says how it is computed, for the message."""
+    for method in DISCRETIZATIONS.values():
+        limit = method.dt_limit(design)
+        if limit is not None:
+            require_double(f"the {method.name} step limit", limit, why=rule(method))
 
 
 def check_design(design) -> None:

@@ -29,7 +29,18 @@ def expressions(d) -> dict[str, Any]:
 
 
 def to_dict(d) -> dict[str, Any]:
-    """What ``dobc-sym derive --json`` prints (its keys are a contract: extend, never rename)."""
+    """What ``dobc-sym derive --json`` prints for any design (its keys are a contract: extend,
+    never rename): the scalar model's keys, or a vector model's lists and rows."""
+    return _vector_dict(d) if d.system.is_vector else _scalar_dict(d)
+
+
+def to_text(d) -> str:
+    """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints)."""
+    return _vector_text(d) if d.system.is_vector else _scalar_text(d)
+
+
+def _scalar_dict(d) -> dict[str, Any]:
+    """The JSON of a scalar design: one expression a key."""
     with limited("printing the derivation"):
         exprs, subexpressions = _printable(expressions(d), d)
     sys_ = d.system
@@ -62,18 +73,13 @@ def to_dict(d) -> dict[str, Any]:
         "controller_kind": sys_.controller_kind,
         "coefficients": exprs["coefficients"],
         "zero_dynamics": d.zero_dynamics,
-        "warnings": list(d.warnings),
-        "g0": exprs["g0"],
-        "beta": exprs["beta"],
-        "alpha": exprs["alpha"],
-        "control": exprs["control"],
     }
-    return _closing(out, d, subexpressions)
+    return _closing(out, d, exprs, subexpressions)
 
 
-def to_text(d) -> str:
-    """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints)."""
-    data = to_dict(d)
+def _scalar_text(d) -> str:
+    """The text of a scalar design."""
+    data = _scalar_dict(d)
     lines = [f"model: {data['name']}  states: {', '.join(data['states'])}  input: {data['input']}  "
              f"disturbance: {data['disturbance']}"]
     for s in data.get("subexpressions", []):
@@ -114,7 +120,7 @@ def to_text(d) -> str:
 
 # A vector model (issue #14) is printed by the two functions below: lists where the scalar JSON
 # has one expression, lists of rows where it has a row or a number.  The branch is here, in the
-# presentation, so that the scalar JSON stays exactly as it is.
+# presentation (:func:`to_dict`), so that the scalar JSON stays exactly as it is.
 
 def _rows(matrix) -> list | None:
     return None if matrix is None else [list(matrix.row(i)) for i in range(matrix.rows)]
@@ -124,8 +130,8 @@ def _list(items) -> list | None:
     return None if items is None else list(items)
 
 
-def vector_to_dict(d) -> dict[str, Any]:
-    """What ``dobc-sym derive --json`` prints for a vector model."""
+def _vector_dict(d) -> dict[str, Any]:
+    """The JSON of a vector design."""
     tree = {"output_derivative": list(d.output_derivative), "n": _rows(d.n), "p": list(d.p),
             "l": _rows(d.l), "observer": d.observer, "g0": _rows(d.g0),
             "beta": _rows(d.beta), "alpha": _list(d.alpha), "control": _list(d.control),
@@ -166,18 +172,13 @@ def vector_to_dict(d) -> dict[str, Any]:
         "zero_dynamics": d.zero_dynamics,
         "beta_kind": d.beta_kind,
         "beta_reason": d.beta_reason,
-        "warnings": list(d.warnings),
-        "g0": exprs["g0"],
-        "beta": exprs["beta"],
-        "alpha": exprs["alpha"],
-        "control": exprs["control"],
     }
-    return _closing(out, d, subexpressions)
+    return _closing(out, d, exprs, subexpressions)
 
 
-def vector_to_text(d) -> str:
-    """A readable vector derivation, one quantity a line (an output's or a row's)."""
-    data = vector_to_dict(d)
+def _vector_text(d) -> str:
+    """The text of a vector design, one quantity a line (an output's or a row's)."""
+    data = _vector_dict(d)
     lines = [f"model: {data['name']}  states: {', '.join(data['states'])}  inputs: "
              f"{', '.join(data['inputs'])}  disturbances: {', '.join(data['disturbances'])}"]
     lines += [f"  {s[0]} = {s[1]}" for s in data.get("subexpressions", [])]
@@ -213,8 +214,11 @@ def vector_to_text(d) -> str:
     return _layout(lines, rows, d.warnings, data)
 
 
-def _closing(out: dict, d, subexpressions: list) -> dict:
-    """The JSON's last keys: wd, the error bound and the shared subexpressions (if any)."""
+def _closing(out: dict, d, exprs: dict, subexpressions: list) -> dict:
+    """The JSON's last keys, the same for every shape: the warnings, g0, β, α and u, wd, the
+    error bound and the shared subexpressions (if any)."""
+    out["warnings"] = list(d.warnings)
+    out.update({key: exprs[key] for key in ("g0", "beta", "alpha", "control")})
     out["disturbance_rate"] = _num(d.disturbance_rate)
     out["estimation_error_bound"] = _num(d.estimation_error_bound)
     moved = {s.name: n for s, n in design_spellings(d).items() if n != s.name}

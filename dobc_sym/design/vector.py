@@ -19,7 +19,6 @@ The per-output chains are the scalar design's :class:`~.observer.OutputChain` an
 """
 from __future__ import annotations
 
-import json
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -31,13 +30,11 @@ from sympy.core.evalf import PrecisionExhausted
 from ..budget import limited, stage
 from ..errors import DerivationError
 from ..symbolic.eigen import max_norm, min_eigenvalue
-from ..symbolic import internal
 from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
                             is_identically_zero, lie_derivative, state_dependence)
-from . import cache_format, printing
-from .discrete import discretization
+from .common import Design
 from .numbers import check_gain, require_double
 from .vector_control import vector_controller
 from .control import VectorMatching
@@ -46,7 +43,7 @@ from .observer import (OutputChain, RelativeDegree, column_degree, estimate_symb
 
 
 @dataclass(frozen=True, eq=False)
-class VectorDerivation:
+class VectorDerivation(Design):
     """The design of a vector model; attribute names follow the JSON keys."""
 
     system: Any
@@ -94,15 +91,10 @@ class VectorDerivation:
     input_relative_degree = property(lambda self: self.controller.input_degrees)
     input_gain = property(lambda self: self.controller.decoupling)     # A(x)
     zero_dynamics = property(lambda self: self.controller.zero_dynamics)
-    name = property(lambda self: self.system.name)
 
     @property
     def observer(self) -> dict:
         return {"z_dot": list(self.z_dot), "w_hat": list(self.w_hat)}
-
-    #: every name printed in the formulas -> its sympy object (the model's names, and p0, z,
-    #: w_hat under their printed spellings): ``d.z_dot.subs(d.symbols["p0"], 3)``
-    symbols = property(internal.symbols)
 
     @property
     def param_symbols(self) -> tuple:
@@ -116,40 +108,9 @@ class VectorDerivation:
         return ([float(v) for v in self.system.parameters.values()]
                 + [float(v.xreplace(values)) for v in self.p0])
 
-    @property
-    def max_euler_step(self) -> sp.Expr:
-        """2·λ0/ν², ν = rate_max, the euler entry's limit (:meth:`~.discrete.Discretization.
-        dt_limit`): forward Euler on ė = −P0 D e contracts for dt below it — the scalar
-        2/(|p0| n_max) when q = 1."""
-        return discretization("euler").dt_limit(self)
-
-    to_dict = printing.vector_to_dict     # what `dobc-sym derive --json` prints
-    to_text = printing.vector_to_text     # what `dobc-sym derive` prints
-
-    def to_json(self, indent: int | None = 2) -> str:
-        """The JSON text of :meth:`to_dict`: always valid JSON (no NaN or Infinity)."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
-
     def __repr__(self) -> str:
         return (f"VectorDerivation(name={self.name!r}, relative_degree={self.relative_degree}, "
                 f"lambda0={float(self.lambda0):.6g}, matched={self.matched})")
-
-    # notebook display, as Derivation has (dobc_sym.reporting.display, imported on first use)
-    def _repr_html_(self) -> str:
-        from ..reporting import display
-        return display.derivation_html(self)
-
-    def _repr_latex_(self) -> str:
-        from ..reporting import display
-        return display.derivation_latex(self)
-
-    def save(self, path) -> None:
-        """Write the design's cache to ``path`` (:mod:`dobc_sym.design.cache`)."""
-        cache_format.save_design(self, path)
-
-    def to_cache(self) -> str:
-        """The design as a cache text, for ``load_design``."""
-        return cache_format.to_cache(self)
 
 
 def derive_vector(system, seconds: float) -> VectorDerivation:
