@@ -110,12 +110,15 @@ def test_the_cycle_finder_finds_a_cycle():
     ("dobc_sym.codegen",),
     ("dobc_sym.reporting",),
     ("dobc_sym.sim", "dobc_sym.casadi_design", "dobc_sym.interop", "dobc_sym.plot"),
+    # design/cache <-> derivation <-> vector was one: the cache's writer (cache_format.py)
+    # imports no design class
+    ("dobc_sym.design", "dobc_sym.model"),
 ])
-def test_no_import_cycles_above_the_design(area):
+def test_no_import_cycles_within_a_layer(area):
     assert _cycles(_graph(), area) == []
 
 
-@pytest.mark.parametrize("package", ["sim", "codegen", "reporting"])
+@pytest.mark.parametrize("package", ["sim", "codegen", "reporting", "model"])
 def test_no_vector_twin_modules(package):
     """One module per stage for every shape: no ``vector`` module beside a scalar one."""
     assert sorted(p.name for p in (PACKAGE / package).glob("*vector*")) == []
