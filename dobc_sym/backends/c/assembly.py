@@ -7,6 +7,7 @@ the discretization's kind (:mod:`.steps`), from the :class:`Assembly` of one var
 from __future__ import annotations
 
 import re
+from fractions import Fraction
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
@@ -54,22 +55,56 @@ class CNames:
     renamed: list         # (model name, C field) for parameters whose names C or C++ reserves
 
 
-def generated_names(name: str) -> frozenset[str]:
+#: the locals, arrays and loop counters the functions of a vector design declare besides
+#: :data:`FIXED_NAMES` (its solve, its local arrays of new values, its loops)
+VECTOR_NAMES = frozenset("""sys w_new z_new u_new phi_new n_new lie0_new lieu_new rate_z_new
+rate_0_new rate_u_new drift_0_new drift_u_new piv row col k i j f acc swap w0""".split())
+
+
+def is_vector(design) -> bool:
+    """The shape of ``design``'s C: arrays of NAME_NU inputs and NAME_NW estimates (a vector
+    model, #14), or the scalar's single values."""
+    return bool(getattr(design.system, "is_vector", False))
+
+
+def generated_names(name: str, vector: bool = False) -> frozenset[str]:
     """Every identifier the C target declares for the model ``name``: its macros (sizes, return
-    codes, the include guard), its types and its functions."""
-    macros = ("NX", "NR", *RETURN_CODES)
-    specs = function_specs(name, 1, True, "")
+    codes, the include guard), its types and its functions (a ``vector`` model's also the sizes
+    NU and NW)."""
+    macros = ("NX", "NR", *(("NU", "NW") if vector else ()), *RETURN_CODES)
+    specs = function_specs(name, 1, True, "", vector=vector)
     return frozenset({f"{name}_{m}" for m in macros} | {f"{name}_params", f"{name}_state"}
                      | {spec.c_name for spec in specs.values()} | {f"{name.upper()}_DOBC_H"})
 
 
+def fixed_names(vector: bool) -> frozenset[str]:
+    """The generated functions' own parameters and locals, for the shape ``vector``."""
+    return FIXED_NAMES | VECTOR_NAMES if vector else FIXED_NAMES
+
+
+def taken_names(design, names: "CNames") -> frozenset[str]:
+    """What the printer may not name a temporary: C's and the generated names, <math.h>, the
+    functions' own names and the model's locals."""
+    vector = is_vector(design)
+    return (RESERVED | generated_names(design.system.name, vector) | MATH_H
+            | fixed_names(vector) | frozenset(names.locals.values()))
+
+
 def c_names(design) -> CNames:
-    """The C names of the model's symbols, through :func:`~dobc_sym.cnames.c_identifiers`:
-    fields avoid C and C++ keywords, object-like macros and the generated names; locals also
-    <math.h>, the functions' own names and the temporaries ``tN``."""
-    system = design.system
-    return symbol_names(design, (*system.parameters, design.p0_symbol),
-                        generated_names(system.name), FIXED_NAMES)
+    """The C names of the model's symbols (every shape), through
+    :func:`~dobc_sym.cnames.c_identifiers`: the fields of the parameter vector
+    (``design.param_symbols``: the model's parameters, then p0 or P0's entries) avoid C and C++
+    keywords, object-like macros and the generated names; locals also <math.h>, the functions'
+    own names and the temporaries ``tN``.  The FMU names its parameters' fields by this too."""
+    vector = is_vector(design)
+    return symbol_names(design, design.param_symbols,
+                        generated_names(design.system.name, vector), fixed_names(vector))
+
+
+def param_fields(design) -> list[str]:
+    """The fields of ``NAME_params`` in order (the parameter vector's): what the FMU sets."""
+    fields = c_names(design).fields
+    return [fields[sym] for sym in design.param_symbols]
 
 
 def symbol_names(design, params: Sequence, generated: frozenset, fixed: frozenset) -> CNames:
@@ -92,15 +127,18 @@ def symbol_names(design, params: Sequence, generated: frozenset, fixed: frozense
 
 
 class Builder:
-    """The DAG of one function: the model's symbols as leaves, the derivation's expressions
-    instantiated at given values of the state, z, u and ŵ.
+    """The DAG of one function, for every shape: the model's symbols as leaves (the parameters
+    and p0 or P0's entries, ``design.param_symbols``), the derivation's expressions
+    instantiated at given values of the state, z, u and ŵ (a vector design's as sequences of
+    nodes, its expressions one per key ``z_dot.0``, ``n.0.1``, ...).
 
     With ``replacements`` (from sympy.cse) the expressions contain the cse symbols, resolved in
-    order at each instantiation.
+    order at each instantiation.  Without ``locals_`` the leaves are read in place (a block
+    printed after another one).
     """
 
     def __init__(self, design, names: CNames, exprs: Mapping[str, sp.Expr],
-                 replacements: Sequence = ()) -> None:
+                 replacements: Sequence = (), locals_: bool = True) -> None:
         self.design = design
         self.names = names
         self.exprs = exprs
@@ -108,10 +146,11 @@ class Builder:
         self.dag = Dag()
         system = design.system
         nx, nr = len(system.states), len(system.references)
-        self.params = {sym: self.dag.leaf(f"p->{names.fields[sym]}", names.locals[sym],
-                                          nx + nr + i)
-                       for i, sym in enumerate((*system.parameters, design.p0_symbol))}
-        self.refs = {sym: self.dag.leaf(f"r[{i}]", names.locals[sym], nx + i)
+        self.params = {sym: self.dag.leaf(f"p->{names.fields[sym]}",
+                                          names.locals[sym] if locals_ else None, nx + nr + i)
+                       for i, sym in enumerate(design.param_symbols)}
+        self.refs = {sym: self.dag.leaf(f"r[{i}]", names.locals[sym] if locals_ else None,
+                                        nx + i)
                      for i, sym in enumerate(system.references)}
 
     def states(self, array: str = "x", local: bool = True) -> list[int]:
@@ -122,20 +161,19 @@ class Builder:
     def leaf(self, cexpr: str) -> int:
         return self.dag.leaf(cexpr)
 
-    def instantiate(self, key: str, xs: Sequence[int], z: int | None = None,
-                    u: int | None = None, w_hat: int | None = None) -> int:
-        """The expression ``key`` of the derivation at the state ``xs`` (and z, u, ŵ)."""
+    def instantiate(self, key: str, xs: Sequence[int], z=None, u=None, w_hat=None) -> int:
+        """The expression ``key`` of the derivation at the state ``xs`` (and z, u, ŵ: one
+        node each for a scalar design, a sequence for a vector one)."""
         d = self.design
         system = d.system
         names = dict(self.params)
         names.update(self.refs)
         names.update(zip(system.states, xs))
-        if z is not None:
-            names[d.z_symbol] = z
-        if u is not None:
-            names[system.input] = u
-        if w_hat is not None:
-            names[d.w_hat_symbol] = w_hat
+        vector = is_vector(d)
+        for syms, nodes in ((d.z_symbol, z), (system.inputs, u), (d.w_hat_symbol, w_hat)):
+            if nodes is not None:
+                names.update(zip(syms, nodes) if vector else
+                             [(syms[0] if isinstance(syms, tuple) else syms, nodes)])
         expr = self.exprs[key]
         if self.replacements:
             needed = expr.free_symbols
@@ -146,6 +184,10 @@ class Builder:
                 if sym in needed:
                     names[sym] = self.dag.from_sympy(e, names)
         return self.dag.from_sympy(expr, names)
+
+    def vector(self, key: str, count: int, xs, **kw) -> list[int]:
+        """The entries ``key.0`` ... of a vector design's expression ``key`` at ``xs``."""
+        return [self.instantiate(f"{key}.{i}", xs, **kw) for i in range(count)]
 
     def split(self, root: int, variable: int) -> tuple[int, int]:
         """(part free of ``variable``, its coefficient): the observer is affine in z and u."""
@@ -186,6 +228,27 @@ class CFunction:
     comparisons: int = 0
 
 
+def sampled(asm, init, step) -> dict[str, CFunction]:
+    """``init(asm)``, then ``step(asm, False)`` as observer_update and, with a controller,
+    ``step(asm, True)`` as dobc_step."""
+    out = {"init": init(asm), "observer_update": step(asm, False)}
+    if asm.design.control is not None:
+        out["dobc_step"] = step(asm, True)
+    return out
+
+
+def at_fraction(b: Builder, previous: list[int], new: list[int], c: Fraction) -> list[int]:
+    """x(t_prev + c·dt), x linear between the samples (the midpoint printed as 0.5*(a + b))."""
+    d = b.dag
+    if c == 0:
+        return previous
+    if c == 1:
+        return new
+    if c == Fraction(1, 2):
+        return [d.scale(d.add(a, n), 0.5) for a, n in zip(previous, new)]
+    return [d.lin([(a, float(1 - c)), (n, float(c))]) for a, n in zip(previous, new)]
+
+
 def domain_box(design) -> list[tuple[int, sp.Symbol, float, float]]:
     """(index, state, lower, upper) for each state with [domain] bounds, in state order."""
     system = design.system
@@ -211,8 +274,7 @@ class Assembly:
             self.replacements, reduced = sp.cse([exprs[k] for k in keys], symbols=symbols)
             exprs = dict(zip(keys, reduced))
         self.exprs = exprs
-        self.taken = (RESERVED | generated_names(design.system.name) | MATH_H | FIXED_NAMES
-                      | set(names.locals.values()))
+        self.taken = taken_names(design, names)
 
     def builder(self) -> Builder:
         """A fresh DAG for one function."""
@@ -325,20 +387,38 @@ def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list
             epi += [f"if (dt*{text['lam']} >= {lim}) {{", f"    flags |= {name}_WSTEP;", "}"]
             ops += 1
             comparisons += 1
+    epi_domain, cmp_domain = domain_flag(design, text, width, var)
+    return pro, epi + epi_domain, ops, comparisons + cmp_domain
+
+
+def domain_flag(design, text: Mapping[str, str], width: int, var: bool,
+                fabs_symmetric: bool = False) -> tuple[list[str], int]:
+    """The end of an int function, for every shape: ``NAME_WDOMAIN`` when x is outside the
+    [domain] box (``text`` maps ``x[i]`` to the local holding it), OR-ed into ``flags`` if
+    ``var`` (a WSTEP test declared it) or returned, then the return; and its comparisons.
+    With ``fabs_symmetric`` a box [-c, c] is tested as ``!(fabs(v) <= c)``, one comparison
+    (the same test: fabs is exact)."""
+    name = design.system.name
+    epi: list[str] = []
+    cmp = 0
     box = domain_box(design)
     if box:
         conds = []
         for i, _x, lo, hi in box:
             v = text.get(f"x[{i}]", f"x[{i}]")
-            conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
-        comparisons += 2 * len(box)
+            if fabs_symmetric and lo == -hi:
+                conds.append(f"!(fabs({v}) <= {c_number(hi)})")
+                cmp += 1
+            else:
+                conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
+                cmp += 2
         where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
         epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}); the "
                            "results above are computed and stored all the same", width)
         epi += condition(conds, f"flags |= {name}_WDOMAIN;" if var
                          else f"return {name}_WDOMAIN;")
     epi.append("return flags;" if var else "return 0;")
-    return pro, epi, ops, comparisons
+    return epi, cmp
 
 
 _STORE = re.compile(r"^\s*s->(\w+)(?:\[\d+\])? = (.*);$")

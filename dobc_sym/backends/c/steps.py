@@ -1,5 +1,6 @@
-"""The sampled functions ``init``, ``observer_update`` and ``dobc_step``: one builder per kind
-of discretization (:mod:`dobc_sym.design.discrete`).
+"""The sampled functions ``init``, ``observer_update`` and ``dobc_step``: one builder per
+(kind of discretization, shape) in :data:`BUILDERS` (:mod:`dobc_sym.design.discrete`; the
+vector builders are :mod:`.vector_steps`'s).  The scalar ones:
 
 ``runge_kutta`` (euler, rk4, any explicit tableau): the state carries the observer's rate from
 the previous sample, affine in z and in the input: ż = rate_z·z + rate_0 + rate_u·(u − s->u),
@@ -14,12 +15,15 @@ the previous sample, so a sample evaluates them at the new x only.
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from fractions import Fraction
-from typing import Sequence
+from typing import Callable, Sequence
 
 from ...codegen.cprint import Named, Output, comment
 from ...design import discrete
-from .assembly import LAM_COMMENT, Assembly, Builder, CFunction
+from . import vector_steps
+from .assembly import (LAM_COMMENT, Assembly, Builder, CFunction, at_fraction, is_vector,
+                       sampled)
 
 RATE_COMMENT = ("the observer's rate over the next interval, eq. (3) at this sample: "
                 "z_dot = rate_z*z + rate_0 + rate_u*(u_applied - s->u)")
@@ -33,18 +37,10 @@ P_COMMENT = "eq. (6): p(x) = p0 L_f^(rho-1) h(x), once per sample"
 U_COMMENT = "eq. (8): u = alpha(x, r) + beta(x) w_hat"
 
 
-def sampled_functions(asm: Assembly) -> dict[str, CFunction]:
-    """init, observer_update and (with a controller) dobc_step of ``asm``'s discretization."""
-    return _BUILDERS[asm.method.kind](asm)
-
-
-def _sampled(asm: Assembly, init, step) -> dict[str, CFunction]:
-    """``init(asm)``, then ``step(asm, False)`` as observer_update and, with a controller,
-    ``step(asm, True)`` as dobc_step."""
-    out = {"init": init(asm), "observer_update": step(asm, False)}
-    if asm.design.control is not None:
-        out["dobc_step"] = step(asm, True)
-    return out
+def sampled_functions(asm) -> dict[str, CFunction]:
+    """init, observer_update and (with a controller) dobc_step of ``asm``'s discretization,
+    by the builder of its (kind, shape) in :data:`BUILDERS`."""
+    return BUILDERS[(asm.method.kind, is_vector(asm.design))].functions(asm)
 
 
 # ============================================================================ Runge-Kutta
@@ -100,18 +96,6 @@ def _where(c: Fraction) -> str:
     return f"at t_prev + {c} dt"
 
 
-def _at(b: Builder, previous: list[int], new: list[int], c: Fraction) -> list[int]:
-    """x(t_prev + c·dt), x linear between the samples (the midpoint printed as 0.5*(a + b))."""
-    d = b.dag
-    if c == 0:
-        return previous
-    if c == 1:
-        return new
-    if c == Fraction(1, 2):
-        return [d.scale(d.add(a, n), 0.5) for a, n in zip(previous, new)]
-    return [d.lin([(a, float(1 - c)), (n, float(c))]) for a, n in zip(previous, new)]
-
-
 def _rk_z_new(b: Builder, method, z: int, dt: int, rz: int, r0: int, du: int | None,
               u_in: int, xs: list[int]) -> tuple[int, list[Named]]:
     """z at the new sample and the named stages: stage 1 is the rate kept from the previous
@@ -133,7 +117,7 @@ def _rk_z_new(b: Builder, method, z: int, dt: int, rz: int, r0: int, du: int | N
     for j, (c, row) in enumerate(zip(tab.c[1:], tab.a[1:]), start=2):
         if c != 1 and not previous:
             previous = b.states("s->x", local=False)
-        x_c = _at(b, previous, xs, c)
+        x_c = at_fraction(b, previous, xs, c)
         terms = [(k, float(a)) for a, k in zip(row, stages) if a]
         if len(terms) == 1:
             z_arg = d.add(z, d.times(d.scale(dt, terms[0][1]), terms[0][0]))
@@ -186,7 +170,7 @@ def _rk_step(asm: Assembly, step: bool) -> CFunction:
 
 
 def _runge_kutta(asm: Assembly) -> dict[str, CFunction]:
-    return _sampled(asm, _rk_init, _rk_step)
+    return sampled(asm, _rk_init, _rk_step)
 
 
 # ============================================================================ low-pass
@@ -317,8 +301,66 @@ def with_pole_block(fn: CFunction) -> CFunction:
 
 
 def _lowpass(asm: Assembly) -> dict[str, CFunction]:
-    return _sampled(asm, _lowpass_init, _lowpass_step)
+    return sampled(asm, _lowpass_init, _lowpass_step)
 
 
-#: kind of discretization -> its builder; a new kind needs one entry here
-_BUILDERS = {discrete.RUNGE_KUTTA: _runge_kutta, discrete.LOWPASS: _lowpass}
+def _rk_state(name: str, method, has_ctrl: bool) -> list[tuple[str, str, str]]:
+    """NAME_state of a Runge-Kutta method: (field, declaration, comment) rows."""
+    u_text = ("the input the rate assumes: the last u of dobc_step, 0 after init"
+              if has_ctrl else "the input the rate assumes: 0 (no controller)")
+    return [("z", "double z;", "observer state z of eq. (3) at the last sample"),
+            ("rate_z", "double rate_z;", "dz/dt over the interval after the last sample:"),
+            ("rate_0", "double rate_0;",
+             "  rate_z*z + rate_0 + rate_u*(u_applied - u), eq. (3) there"),
+            ("rate_u", "double rate_u;", ""),
+            ("lam", "double lam;", f"|p0 n(x)| at the last sample (the {name}_WSTEP test)"),
+            ("u", "double u;", u_text),
+            ("x", f"double x[{name}_NX];", "the last sample")]
+
+
+def _lowpass_state(name: str, method, has_ctrl: bool) -> list[tuple[str, str, str]]:
+    """NAME_state of the low-pass: the registry's state and the pole's cache
+    (:data:`POLE_CACHE`)."""
+    u_text = ("the input over the next interval: the last u of dobc_step, 0 after init"
+              if has_ctrl else "unused (no controller)")
+    return [("w_hat", "double w_hat;", "w_hat at the last sample (eq. 3)"),
+            ("neg_q", "double neg_q;", "-p0 n_bar dt of the last interval, and for it"),
+            ("decay", "double decay;", "  the pole a = exp(-p0 n_bar dt) and"),
+            ("ratio", "double ratio;", "  expm1(-p0 n_bar dt)/(-p0 n_bar dt) (a cache)"),
+            ("phi", "double phi;",
+             "phi = L_f^(rho-1) h at the last sample (p = p0 phi, eq. 6)"),
+            ("n", "double n;", "n = L_g2 L_f^(rho-1) h at the last sample"),
+            ("drift_0", "double drift_0;", "D = L_(f+g1 u) L_f^(rho-1) h at the last sample,"),
+            ("drift_u", "double drift_u;", "  D = drift_0 + drift_u*u"),
+            ("u", "double u;", u_text)]
+
+
+#: what the scalar low-pass keeps beyond the registry's state: the pole's cache
+POLE_CACHE = ("neg_q", "decay", "ratio")
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """The C of one (kind, shape): its sampled functions, the rows of NAME_state, and whether
+    those rows (less :data:`POLE_CACHE`) are the registry's state of the method."""
+
+    functions: Callable
+    state: Callable
+    registry_state: bool = True
+    summary: str | None = None      # observer_update's line, where not the registry's
+
+
+#: (kind of discretization, vector shape) -> its strategy (sampled functions, state): the one
+#: table of the C step strategies (the scalar exact pole and folded-u recurrence, the vector
+#: solve and P0 kept outside); a new kind needs one entry per shape here
+BUILDERS = {
+    (discrete.RUNGE_KUTTA, False): Strategy(_runge_kutta, _rk_state),
+    (discrete.LOWPASS, False): Strategy(_lowpass, _lowpass_state),
+    # the vector Runge-Kutta state keeps P0 outside the rate (drift_u, not rate_u: the input
+    # enters when it is applied), no |p0 n| (its WSTEP test is a constant), no rate_z (z is
+    # known at the sample), x only for stages inside the interval: not the registry's state
+    (discrete.RUNGE_KUTTA, True): Strategy(vector_steps.runge_kutta, vector_steps.rk_state,
+                                           registry_state=False),
+    (discrete.LOWPASS, True): Strategy(vector_steps.lowpass, vector_steps.lowpass_state,
+                                       summary=vector_steps.LOWPASS_SUMMARY),
+}
