@@ -13,8 +13,7 @@ from typing import Callable
 
 import sympy as sp
 
-from ..design.discrete import DEFAULT, DISCRETIZATIONS
-from ..design.discrete_vector import vector_step_limit
+from ..design.discrete import DEFAULT, DISCRETIZATIONS, vector_step_limit
 from ..design.vector import nominal_point
 from .items import Item, Section, model_data, zero_dynamics_item
 
