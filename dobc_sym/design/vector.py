@@ -19,7 +19,6 @@ The per-output chains are the scalar design's :class:`~.observer.OutputChain` an
 """
 from __future__ import annotations
 
-import json
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -31,43 +30,20 @@ from sympy.core.evalf import PrecisionExhausted
 from ..budget import limited, stage
 from ..errors import DerivationError
 from ..symbolic.eigen import max_norm, min_eigenvalue
-from ..symbolic import internal
 from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, canonical, finish
-from ..symbolic.internal import Internal
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
                             is_identically_zero, lie_derivative, state_dependence)
-from . import printing
+from .common import Design
 from .numbers import check_gain, require_double
 from .vector_control import vector_controller
-from .observer import OutputChain, RelativeDegree, column_degree, simplest
-
-
-def gain_symbols(q: int) -> sp.ImmutableMatrix:
-    """P0 in formulas: p0_11, p0_12, ... (row, column, from 1), as the scalar formulas use p0;
-    like z_k and w_hat_k, :class:`~..symbolic.internal.Internal` symbols, never a model's."""
-    return sp.ImmutableMatrix(q, q, lambda i, j: Internal(f"p0_{i + 1}{j + 1}", real=True))
-
-
-def state_symbols(q: int) -> sp.ImmutableMatrix:
-    """The observer's states z_1, ..., z_q."""
-    return sp.ImmutableMatrix([Internal(f"z_{k + 1}", real=True) for k in range(q)])
-
-
-def estimate_symbols(q: int) -> sp.ImmutableMatrix:
-    """The estimate ŵ in the control law: w_hat_1, ..., w_hat_q (the scalar law uses w_hat)."""
-    return sp.ImmutableMatrix([Internal(f"w_hat_{k + 1}", real=True) for k in range(q)])
-
-
-@dataclass(frozen=True)
-class VectorMatching:
-    matched: bool
-    g0: sp.ImmutableMatrix | None      # m×q, g1·G0 = g2
-    reason: str
+from .control import VectorMatching
+from .observer import (OutputChain, RelativeDegree, column_degree, estimate_symbols,
+                       gain_symbols, simplest, state_symbols)
 
 
 @dataclass(frozen=True, eq=False)
-class VectorDerivation:
+class VectorDerivation(Design):
     """The design of a vector model; attribute names follow the JSON keys."""
 
     system: Any
@@ -89,10 +65,17 @@ class VectorDerivation:
     estimation_error_bound: sp.Expr | None   # wd/λ0
     warnings: tuple
     w_hat_symbol: sp.ImmutableMatrix = None   # w_hat_1, ..., w_hat_q (set in __post_init__)
+    #: L_(f+g1 u) φ_j per output (ż = −P0 D (z + p) − P0·drift): what the sampled low-pass and
+    #: the C read; derived with the design (computed here only for a cache written without it)
+    drift_derivative: tuple = None
 
     def __post_init__(self):
         if self.w_hat_symbol is None:
             object.__setattr__(self, "w_hat_symbol", estimate_symbols(len(self.z_symbol)))
+        if self.drift_derivative is None:
+            object.__setattr__(self, "drift_derivative",
+                               tuple(drift_derivatives(self.system, self.output_derivative,
+                                                       Graph())))
 
     relative_degree = property(lambda self: [c.rho for c in self.chains])
     output_derivative = property(lambda self: [c.output_derivative for c in self.chains])
@@ -108,15 +91,10 @@ class VectorDerivation:
     input_relative_degree = property(lambda self: self.controller.input_degrees)
     input_gain = property(lambda self: self.controller.decoupling)     # A(x)
     zero_dynamics = property(lambda self: self.controller.zero_dynamics)
-    name = property(lambda self: self.system.name)
 
     @property
     def observer(self) -> dict:
         return {"z_dot": list(self.z_dot), "w_hat": list(self.w_hat)}
-
-    #: every name printed in the formulas -> its sympy object (the model's names, and p0, z,
-    #: w_hat under their printed spellings): ``d.z_dot.subs(d.symbols["p0"], 3)``
-    symbols = property(internal.symbols)
 
     @property
     def param_symbols(self) -> tuple:
@@ -130,42 +108,9 @@ class VectorDerivation:
         return ([float(v) for v in self.system.parameters.values()]
                 + [float(v.xreplace(values)) for v in self.p0])
 
-    @property
-    def max_euler_step(self) -> sp.Expr:
-        """2·λ0/ν², ν = rate_max: forward Euler on ė = −P0 D e contracts for dt below it, since
-        ‖I − dt M‖² ≤ 1 − 2 dt λ0 + dt² ν² (vᵀ M v ≥ λ0 ‖v‖², ‖M v‖ ≤ ν ‖v‖) — the scalar
-        2/(|p0| n_max) when q = 1."""
-        return 2 * self.lambda0 / self.rate_max ** 2
-
-    to_dict = printing.vector_to_dict     # what `dobc-sym derive --json` prints
-    to_text = printing.vector_to_text     # what `dobc-sym derive` prints
-
-    def to_json(self, indent: int | None = 2) -> str:
-        """The JSON text of :meth:`to_dict`: always valid JSON (no NaN or Infinity)."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
-
     def __repr__(self) -> str:
         return (f"VectorDerivation(name={self.name!r}, relative_degree={self.relative_degree}, "
                 f"lambda0={float(self.lambda0):.6g}, matched={self.matched})")
-
-    # notebook display, as Derivation has (dobc_sym.reporting.display, imported on first use)
-    def _repr_html_(self) -> str:
-        from ..reporting import display
-        return display.derivation_html(self)
-
-    def _repr_latex_(self) -> str:
-        from ..reporting import display
-        return display.derivation_latex(self)
-
-    def save(self, path) -> None:
-        """Write the design's cache to ``path`` (:mod:`dobc_sym.design.cache`)."""
-        from . import cache  # cache.py builds designs: imported here, not at the top
-        cache.save_design(self, path)
-
-    def to_cache(self) -> str:
-        """The design as a cache text, for ``load_design``."""
-        from . import cache
-        return cache.to_cache(self)
 
 
 def derive_vector(system, seconds: float) -> VectorDerivation:
@@ -208,7 +153,7 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
                         "D(x) varies strongly over the domain")
     P0s, Zs = gain_symbols(q), state_symbols(q)
     with stage("the vector observer"):
-        p, l, z_dot, w_hat = _observer(system, chains, D, P0s, Zs, graph)
+        p, l, z_dot, w_hat, drift = _observer(system, chains, D, P0s, Zs, graph)
     match = vector_matching(system, graph)
     with stage("the controller (eq. 8)"):
         ctrl = vector_controller(system, graph, chains, outputs, match, estimate_symbols(q),
@@ -217,7 +162,7 @@ def derive_vector(system, seconds: float) -> VectorDerivation:
     wd = system.disturbance_rate
     return VectorDerivation(system, tuple(chains), D, P0, P0s, Zs, lam0, method, nu, p, l,
                             z_dot, w_hat, match, ctrl, wd, None if wd is None else wd / lam0,
-                            tuple(warnings))
+                            tuple(warnings), drift_derivative=drift)
 
 
 def _scaled_for_bound(system, P, lam1, method):
@@ -279,20 +224,25 @@ def designed_gain(system, D: sp.ImmutableMatrix, lam=None) -> sp.ImmutableMatrix
     return sp.ImmutableMatrix(P0)
 
 
-def _observer(system, chains, D, P0s, Zs, graph):
-    """p = P0 φ, l = P0 ∂φ/∂x, ż = −P0 D (z + p) − P0 L_(f+g1 u) φ, ŵ = z + p (l g2 = P0 D by
-    the definition of D; l (f + g1 u) is one directional derivative per output)."""
-    states = system.states
-    phi = sp.Matrix([c.output_derivative for c in chains])
+def drift_derivatives(system, phi, graph: Graph) -> list:
+    """L_(f+g1 u) φ_j for each output j: φ's rate along the plant without the disturbance."""
     drift = [fi + sum((system.g1[i, k] * u for k, u in enumerate(system.inputs)), S.Zero)
              for i, fi in enumerate(system.f)]
-    grads = sp.Matrix([list(gradient(e, states, graph)) for e in phi])
-    l_drift = sp.Matrix([lie_derivative(e, states, drift, graph) for e in phi])
+    return [lie_derivative(e, system.states, drift, graph) for e in phi]
+
+
+def _observer(system, chains, D, P0s, Zs, graph):
+    """p = P0 φ, l = P0 ∂φ/∂x, ż = −P0 D (z + p) − P0 L_(f+g1 u) φ, ŵ = z + p (l g2 = P0 D by
+    the definition of D; l (f + g1 u) is one directional derivative per output), and the
+    drift L_(f+g1 u) φ itself."""
+    phi = sp.Matrix([c.output_derivative for c in chains])
+    grads = sp.Matrix([list(gradient(e, system.states, graph)) for e in phi])
+    l_drift = sp.Matrix(drift_derivatives(system, phi, graph))
     p = P0s * phi
     z_dot = -P0s * D * (Zs + p) - P0s * l_drift
     l = sp.ImmutableMatrix((P0s * grads).applyfunc(lambda e: finish(e, graph)))
     return (tuple(finish(e, graph) for e in p), l, tuple(finish(e, graph) for e in z_dot),
-            tuple(finish(e, graph) for e in Zs + p))
+            tuple(finish(e, graph) for e in Zs + p), tuple(l_drift))
 
 
 def gain_dependence(system, M: sp.ImmutableMatrix, graph: Graph) -> list:

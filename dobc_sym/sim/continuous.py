@@ -20,7 +20,7 @@ from ..casadi_design import plant_rhs, translate
 from ..codegen.casadi import Translator, bind_all
 from ..design.signals import signals
 from ..errors import ModelError
-from ..model.vector import base_references
+from ..model.controller import base_references
 from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
                       check_settle_time, default_settle_time, divergence_scale, measures,
                       reduce_fn, warn_run)
@@ -33,7 +33,7 @@ def tracked(design, refs: list) -> ca.SX:
     """The reference each output is compared with (the error is h(x) − it), ``refs`` the SX of
     the controller's references in order: a scalar model's first reference (0 without one); for
     a vector model the j-th of the references that are not derivatives of another
-    (:func:`~dobc_sym.model.vector.base_references`: yd_1, yd_2 of yd_1, yd_1_dot, yd_2),
+    (:func:`~dobc_sym.model.controller.base_references`: yd_1, yd_2 of yd_1, yd_1_dot, yd_2),
     0 for an output beyond them."""
     sig = signals(design)
     if not sig.vector:

@@ -10,7 +10,7 @@ import sympy as sp
 
 from ...cnames import FMI2_MACROS, is_c_identifier
 from ...codegen.cprint import c_number, comment, comment_text
-from ...design.discrete_vector import vector_step_limit
+from ...design.discrete import vector_step_limit
 from ...errors import ModelError
 from ...provenance import provenance
 from ...symbolic.graph import Graph, distinct_ops
