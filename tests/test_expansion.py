@@ -32,7 +32,23 @@ def test_a_power_of_a_sum_with_a_huge_exponent_is_refused():
     assert expanded_terms([e]) == MAX_TERMS + 1
     with pytest.raises(GraphTooLarge, match="more than 2,000,000 terms"):
         require_expandable([e], "a stage")
-    require_expandable([(x + y) ** (MAX_TERMS - 1)])    # exactly MAX_TERMS terms: allowed
+    xs, ys = sp.symbols("p:1000"), sp.symbols("q:2000")
+    require_expandable([sp.Mul(sp.Add(*xs), sp.Add(*ys))])   # exactly MAX_TERMS terms: allowed
+
+
+@pytest.mark.parametrize("n, size", [
+    (2 ** 12, 2 ** 12 + 1),                # coefficients below 2^4096: 1 kB each at most
+    (2 ** 16, (2 ** 16 + 1) * 9),          # C(2^16, k) < 2^(2^16): 8 kB more per term
+    (2 ** 17, MAX_TERMS + 1),              # 2^17 + 1 terms of 16 kB more: 2.2 million
+])
+def test_large_binomial_coefficients_count(n, size):
+    """(x + y)^n has only n + 1 terms but coefficients of up to n bits (C(n, n/2) ~ 2^n/√n):
+    (x + y)^(2^18) multiplied out is 262145 terms and 8.6 GB of integers (issue 20 item 8(b),
+    the 15.5 GB of a squaring chain 20 deep)."""
+    assert expanded_terms([(x + y) ** n]) == size
+    if size > MAX_TERMS:
+        with pytest.raises(GraphTooLarge, match="more than 2,000,000 terms"):
+            require_expandable([(x + y) ** n], "a stage")
 
 
 # test_numbers' vector plant (D constant), its third state driven by e_depth = (x1 + x2)^(2^depth)
@@ -51,11 +67,14 @@ def _squares(depth: int) -> str:
     return text.replace('"-a*x1 + b*x3*x4"', f'"-a*x1 + b*x3*x4 + e{depth}"') + SQUARES_OBSERVER
 
 
-def test_a_squaring_chain_of_definitions_fails_fast(write_model, capsys):
-    path = write_model(_squares(40))
+@pytest.mark.parametrize("depth", [18, 20, 40])
+def test_a_squaring_chain_of_definitions_fails_fast(write_model, capsys, depth):
+    """40 deep was 8.9 GB and no end in sight; 20 deep 15.5 GB and the 60 s budget, 18 deep
+    3.4 GB in 20 s: few terms, (x1 + x2)^(2^18) has 2^18 + 1, but 2^18-bit coefficients."""
+    path = write_model(_squares(depth))
     start = time.monotonic()
     assert main(["derive", str(path)]) == 2
-    assert time.monotonic() - start < 30       # was: 8.9 GB and no end in sight
+    assert time.monotonic() - start < 30
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert "solving A(x) alpha = v - b: multiplying the expressions out could give more than " \
