@@ -82,7 +82,7 @@ def generate(design, target: str, out=None, *, force: bool = False, config=None,
     fields.  An unknown or ill-typed option is a CodegenError naming it."""
     files = backend(target).files(design, config, **options)
     if out is not None:
-        from .. import __version__  # here: the package's __init__ imports this module
+        from ..version import __version__
 
         origin = provenance(design.system)
         meta = {"model": origin.file or design.name, "model_sha256": origin.sha256,
