@@ -16,10 +16,11 @@ from .backends.base import options as backend_options
 from .budget import scope
 from .design.derivation import derive
 from .design.discrete import CHOICES, discretization
-from .errors import CodegenWarning, DobcError, ModelError
+from .errors import CodegenWarning, DobcError, ModelError, ReportWarning
 from .model import load_model
 from .output import check_directory, check_files, write_files
 from .ownership import inputs
+from .provenance import source_date_epoch
 from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
 from .sim.scenario import check_size, scenario_from_table
 
@@ -173,7 +174,8 @@ def _report(args) -> int:
     check_code(args.code, system)          # generated from this model, before the derivation
     design = derive(system, time_budget=_budget(args))
     _warn(args, design)
-    report(design, args.output, simulation=not args.no_simulation, code=args.code)
+    with _warnings_to_stderr(args, ReportWarning):   # a --code file edited since generated
+        report(design, args.output, simulation=not args.no_simulation, code=args.code)
     print(f"wrote {args.output}")
     return 0
 
@@ -233,6 +235,7 @@ def _simulate(args) -> int:
     read = inputs(args.model)
     check_files({"csv": args.csv, "json": args.json, "plot": args.plot},  # before the work
                 inputs=read)
+    sim.check_seed(args.seed, "--seed")          # with or without --monte-carlo (#20 item 4)
     design = derive(_load(args), time_budget=_budget(args))   # a bad table: before deriving
     _warn(args, design)
     system = design.system
@@ -303,7 +306,6 @@ def _limits(args, scenario) -> dict:
         if args.monte_carlo < 1:
             raise ModelError("--monte-carlo needs a positive number of runs")
         sim.check_runs(args.monte_carlo, out["max_runs"])
-        sim.check_seed(args.seed, "--seed")
     elif args.vary:
         raise ModelError("--vary spreads the parameters of --monte-carlo runs: give "
                          "--monte-carlo N too")
@@ -349,6 +351,7 @@ def main(argv: list[str] | None = None) -> int:
     run = {"derive": _derive, "generate": _generate, "simulate": _simulate,
            "report": _report}[args.command]
     try:
+        source_date_epoch()                 # before scipy's import reads it (numpy's f2py)
         if args.command == "simulate":      # the budget bounds symbolic work, not the run
             return run(args)
         with scope(_budget(args), f"dobc-sym {args.command}"):

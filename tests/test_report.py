@@ -216,6 +216,27 @@ def test_cli_lists_the_generated_code(tmp_path, duffing_path):
         assert f"**{md(f)}**: SHA-256 {digest}" in text
 
 
+def test_cli_warns_of_a_generated_file_edited_since(tmp_path, duffing_path, capsys):
+    """#20 item 5: a file of --code DIR changed after dobc-sym generated it was listed with its
+    new hash as if it were the generated code; the report and stderr name it (exit 0)."""
+    code = tmp_path / "c"
+    assert main(["generate", str(duffing_path), "--target", "c", "--out", str(code)]) == 0
+    with open(code / "duffing_dobc.c", "a") as fh:
+        fh.write("/* my edit */\n")
+    capsys.readouterr()
+    assert main(["report", str(duffing_path), "-o", str(tmp_path / "r.md"), "--code",
+                 str(code), "--no-simulation"]) == 0
+    err = capsys.readouterr().err
+    warned = [line for line in err.splitlines() if line.startswith("warning:")]
+    assert len(warned) == 1 and "duffing_dobc.c edited since dobc-sym generated it" in warned[0]
+    text = (tmp_path / "r.md").read_text()
+    edited = hashlib.sha256((code / "duffing_dobc.c").read_bytes()).hexdigest()
+    line = next(li for li in text.splitlines() if f"SHA-256 {edited}" in li)
+    assert "edited since dobc-sym generated it" in line
+    header = next(li for li in text.splitlines() if md("duffing_dobc.h") + "**" in li)
+    assert "edited" not in header          # the untouched files are listed as before
+
+
 def test_cli_refuses_a_bad_output_before_the_work(tmp_path, duffing_path, capsys):
     assert main(["report", str(duffing_path), "-o", str(tmp_path / "r.pdf")]) == 2
     assert "must end in .md, .tex, .html" in capsys.readouterr().err
@@ -316,3 +337,47 @@ def test_a_huge_source_date_epoch_is_a_one_line_error(tmp_path, capsys, monkeypa
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "SOURCE_DATE_EPOCH" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def _png_of_another_program():
+    """A real PNG a user made with matplotlib (its own Software chunk), not dobc-sym's figure."""
+    import io
+
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(1, 1))
+    fig.subplots().plot([0, 1])
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize("mine", [b"mine\n", "matplotlib"])
+def test_report_never_replaces_a_figure_the_user_wrote(tmp_path, capsys, mine):
+    """#20 item 3: the figure beside a .md is not a name the user gave; a file of that name that
+    dobc-sym did not write is refused (one line, exit 2) and nothing is written."""
+    mine = _png_of_another_program() if mine == "matplotlib" else mine
+    (tmp_path / "duffing-figure.png").write_bytes(mine)
+    assert main(["report", str(EXAMPLES / "duffing.toml"), "-o", str(tmp_path / "r.md")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "duffing-figure.png" in err and "did not write" in err
+    assert (tmp_path / "duffing-figure.png").read_bytes() == mine
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["duffing-figure.png"]
+
+
+def test_report_replaces_the_figure_it_wrote(tmp_path, capsys):
+    """A figure dobc-sym wrote (its PNG carries dobc-sym's Software chunk) is replaced by the
+    next run, also when the figure changed (another end time)."""
+    model = tmp_path / "m.toml"
+    model.write_text((EXAMPLES / "duffing.toml").read_text())
+    out = tmp_path / "out"
+    out.mkdir()
+    assert main(["report", str(model), "-o", str(out / "r.md")]) == 0
+    first = (out / "duffing-figure.png").read_bytes()
+    assert b"tEXtSoftware\0dobc-sym" in first[:200]
+    text = model.read_text()
+    assert "t_final" in text
+    model.write_text(re.sub(r"t_final\s*=\s*[0-9.]+", "t_final = 3.0", text))
+    assert main(["report", str(model), "-o", str(out / "r.md")]) == 0, capsys.readouterr().err
+    assert (out / "duffing-figure.png").read_bytes() != first
