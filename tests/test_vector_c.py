@@ -300,7 +300,7 @@ def test_the_one_finite_test_is_the_test_of_each_value():
     # (numpy float64, round to nearest), for the values where a sum could go wrong
     from itertools import product
 
-    from dobc_sym.backends.c.vector import all_finite
+    from dobc_sym.backends.c.flags import all_finite
     big = np.finfo(float).max
     special = [0.0, -0.0, 1.0, -3.5, big, -big, 5e-324, math.inf, -math.inf, math.nan]
     lines, ops = all_finite(["v0", "v1", "v2"], "return 1;")

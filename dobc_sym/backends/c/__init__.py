@@ -61,7 +61,8 @@ from ...codegen.cprint import Block, Named, Output, c_number, emit
 from ...codegen.ir import Dag
 from ...codegen.lower import count_ops
 from ...design import discrete
-from .assembly import FIXED_NAMES, domain_box
+from .assembly import FIXED_NAMES
+from .flags import domain_box
 from .config import CConfig
 from .files import RETURN_CODES, context, render, template_env
 from .signatures import FunctionSpec, Param, function_specs

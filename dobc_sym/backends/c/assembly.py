@@ -14,13 +14,16 @@ from typing import Mapping, Sequence
 import sympy as sp
 
 from ...cnames import MATH_H, RESERVED, c_identifiers
-from ...codegen.cprint import Named, Output, c_number, comment, emit
+from ...codegen.cprint import Named, Output, comment, emit
 from ...codegen.ir import Dag, NotAffine
 from ...design import discrete
+from ...design.discrete import vector_step_limit
 from ...errors import TranslationError
 from ...symbolic.graph import Graph
 from ...symbolic.internal import design_spellings
 from .config import CConfig
+from .flags import (all_finite, array_input_check, condition, erange_comment, finite_arrays,
+                    flag_code, limit_flags, listed)
 from .signatures import function_specs
 
 #: the return values of the int functions: the negative ones are errors (nothing changed), the
@@ -206,13 +209,29 @@ class Builder:
 
 
 def expression_table(design, method) -> dict:
-    """The derivation's expressions the functions are built from, by key."""
+    """The derivation's expressions the functions are built from, by key (a vector design's
+    one per key, matrices row by row: ``z_dot.0``, ``n.0.1``, ...)."""
+    if is_vector(design):
+        return _vector_table(design)
     exprs = {"z_dot": design.z_dot, "w_hat": design.w_hat, "p": design.p, "n": design.n}
     if method.kind == discrete.LOWPASS:
         exprs["phi"] = design.output_derivative
         exprs["drift"] = design.drift_derivative
     if design.control is not None:
         exprs["control"] = design.control
+    return exprs
+
+
+def _vector_table(design) -> dict:
+    """Every expression the functions of a vector design use, one per key."""
+    q = len(design.z_symbol)
+    exprs = {}
+    for key, seq in (("z_dot", design.z_dot), ("w_hat", design.w_hat), ("p", design.p),
+                     ("phi", design.output_derivative), ("lie", design.drift_derivative)):
+        exprs.update({f"{key}.{i}": e for i, e in enumerate(seq)})
+    exprs.update({f"n.{i}.{j}": design.n[i, j] for i in range(q) for j in range(q)})
+    if design.control is not None:
+        exprs.update({f"control.{k}": e for k, e in enumerate(design.control)})
     return exprs
 
 
@@ -249,23 +268,21 @@ def at_fraction(b: Builder, previous: list[int], new: list[int], c: Fraction) ->
     return [d.lin([(a, float(1 - c)), (n, float(c))]) for a, n in zip(previous, new)]
 
 
-def domain_box(design) -> list[tuple[int, sp.Symbol, float, float]]:
-    """(index, state, lower, upper) for each state with [domain] bounds, in state order."""
-    system = design.system
-    dom = system.domain or {}
-    return [(i, x, float(dom[x][0]), float(dom[x][1]))
-            for i, x in enumerate(system.states) if x in dom]
-
-
 class Assembly:
-    """What the functions of one variant share: the design, the config, the C names, the
-    expressions (after sympy.cse in variant 1) and the names the printer may not take."""
+    """What the functions of one variant share, for every shape: the design, the config, the C
+    names, the expressions (after sympy.cse in variant 1; a vector design has the graph variant
+    only), the names the printer may not take, and the shape's data (q estimates, m inputs, nx
+    states; a vector design's constant step limit, :func:`~dobc_sym.design.discrete.vector_step_limit`)."""
 
-    def __init__(self, design, config: CConfig, names: CNames, use_cse: bool) -> None:
+    def __init__(self, design, config: CConfig, names: CNames, use_cse: bool = False) -> None:
         self.design = design
         self.config = config
         self.method = config.method
         self.names = names
+        self.vector = is_vector(design)
+        self.q = len(design.z_symbol) if self.vector else 1
+        self.m = len(design.system.inputs)
+        self.nx = len(design.system.states)
         exprs = expression_table(design, self.method)
         self.replacements: list = []
         if use_cse:
@@ -275,11 +292,19 @@ class Assembly:
             exprs = dict(zip(keys, reduced))
         self.exprs = exprs
         self.taken = taken_names(design, names)
+        self.limit = vector_step_limit(design, self.method) if self.vector else None
 
-    def builder(self) -> Builder:
-        """A fresh DAG for one function."""
-        return Builder(self.design, self.names, self.exprs, self.replacements)
+    def builder(self, locals_: bool = True) -> Builder:
+        """A fresh DAG for one function (without ``locals_`` its leaves are read in place)."""
+        return Builder(self.design, self.names, self.exprs, self.replacements, locals_=locals_)
 
+    def emit(self, b: Builder, outputs: list[Output], named=(), taken=frozenset(),
+             hold: bool = False):
+        """``b``'s outputs printed as one block, off the taken names and ``taken``."""
+        cfg = self.config
+        return emit(b.dag, outputs, list(named), self.taken | taken,
+                    inline_limit=cfg.inline_limit, expressions=EXPRESSIONS,
+                    width=cfg.comment_width, hold=hold)
     def inputs(self, step: bool) -> list[str]:
         """The caller's values an int function checks first: x, and r (dobc_step) or u_prev."""
         xs = [f"x[{i}]" for i in range(len(self.design.system.states))]
@@ -292,19 +317,15 @@ class Assembly:
         """The printed function of ``b``'s outputs; with ``flags`` the return-flag code, which
         checks ``inputs`` first and the new values before they are stored."""
         cfg = self.config
-        blk = emit(b.dag, outputs, list(named), self.taken, inline_limit=cfg.inline_limit,
-                   expressions=EXPRESSIONS, width=cfg.comment_width, hold=flags)
+        blk = self.emit(b, outputs, named, hold=flags)
         check_store_order(blk.lines)
         if not flags:
             return CFunction(blk.lines, blk.ops)
         name = self.design.system.name
-        pro = comment("", f"{name}_EINPUT: a NaN or an infinity in {_listed(inputs)}; nothing "
+        pro = comment("", f"{name}_EINPUT: a NaN or an infinity in {listed(inputs)}; nothing "
                           "is computed or changed", cfg.flag_comment_width)
         pro += condition([f"!isfinite({v})" for v in inputs], f"return {name}_EINPUT;")
-        check = comment("    ", f"{name}_ERANGE: a new value is not finite (a dt so large "
-                               "that the update overflows, or an x where the formulas are "
-                               "not finite); nothing is stored", cfg.comment_width)
-        check += ["    " + line for line in condition([f"!isfinite({v})" for v in blk.held],
+        check = erange_comment(self) + ["    " + line for line in condition([f"!isfinite({v})" for v in blk.held],
                                                       f"return {name}_ERANGE;", 88)]
         more, epi, ops, cmp = flag_code(self.design, self.method, blk.text,
                                         cfg.flag_comment_width)
@@ -312,8 +333,31 @@ class Assembly:
         return CFunction(body, blk.ops + ops, pro + more, epi,
                          cmp + len(inputs) + len(blk.held))
 
+    def sampled(self, block, step: bool, before: list[str], after: list[str],
+                extra_ops: int = 0, arrays=()) -> CFunction:
+        """An int function of a vector design: the input check, the block's lines, ``before``
+        (the solve), the finite check of ``arrays``, ``after`` (the stores), the flags."""
+        pro, in_ops = array_input_check(self, step)
+        fpro, epi, cmp = limit_flags(self, block.text)
+        body = block.lines + before + finite_arrays(self, arrays) + after
+        return CFunction(body, block.ops + extra_ops + in_ops, pro + fpro, epi, cmp + 1)
+
+    def held(self, block, step: bool) -> CFunction:
+        """An int function of a vector design's block printed with ``hold``: the input check,
+        the block's values, one check that every held value is finite, the stores, the flags."""
+        pro, in_ops = array_input_check(self, step)
+        fpro, epi, cmp = limit_flags(self, block.text)
+        lines, ops = all_finite(block.held, f"return {self.design.system.name}_ERANGE;")
+        check = erange_comment(self) + ["    " + line for line in lines]
+        body = block.lines[:block.stores] + check + block.lines[block.stores:]
+        return CFunction(body, block.ops + in_ops + ops, pro + fpro, epi, cmp + 2)
+
     def pieces(self) -> dict[str, CFunction]:
-        """observer_rhs, disturbance_estimate and control: eqs. (3), (6) and (8) as they are."""
+        """observer_rhs, disturbance_estimate and (with a controller) control, as they are:
+        eqs. (3), (6) and (8), a vector design's as arrays."""
+        return self._array_pieces() if self.vector else self._scalar_pieces()
+
+    def _scalar_pieces(self) -> dict[str, CFunction]:
         out = {}
         b = self.builder()
         xs = b.states()
@@ -333,92 +377,38 @@ class Assembly:
                                   f"{beta_text(self.design)}")])
         return out
 
+    def _array_pieces(self) -> dict[str, CFunction]:
+        sizes = {"q": self.q, "m": self.m, "z": self.q, "u": self.m, "w_hat": self.q}
+        out = {}
+        for key, array, size, expr, bound, text in ARRAY_PIECES:
+            if key == "control" and self.design.control is None:
+                continue
+            b = self.builder()
+            xs = b.states()
+            args = {arg: [b.leaf(f"{c}[{i}]") for i in range(sizes[c])]
+                    for arg, c in bound.items()}
+            values = b.vector(expr, sizes[size], xs, **args)
+            blk = self.emit(b, [Output(f"{array}[{i}] = {{}};", e, None if i else text)
+                                for i, e in enumerate(values)])
+            out[key] = CFunction(blk.lines, blk.ops)
+        return out
+
+
+#: a vector design's pieces: (function, the array it writes, its size, what it evaluates with
+#: which arrays of the caller bound, the comment); control only with a controller
+ARRAY_PIECES = (
+    ("observer_rhs", "z_dot", "q", "z_dot", {"z": "z", "u": "u"},
+     "z_dot = -P0 D(x) (z + p(x)) - P0 L_(f+g1 u) L_f^(rho-1) h(x)"),
+    ("disturbance_estimate", "w_hat", "q", "w_hat", {"z": "z"},
+     "w_hat = z + p(x), p(x) = P0 L_f^(rho-1) h(x)"),
+    ("control", "u", "m", "control", {"w_hat": "w_hat"}, "u = alpha(x, r) + beta(x) w_hat"),
+)
+
 
 def beta_text(design) -> str:
     """What beta is and where it comes from: ``beta (matched): g1·g0 = g2 (eq. 11): beta = -g0
     (Theorem 3)``, from the derivation's ``beta_kind`` and ``beta_reason``."""
     return f"beta ({design.beta_kind}): {design.beta_reason}"
-
-
-def _listed(items: Sequence[str]) -> str:
-    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
-
-
-def condition(conds: Sequence[str], then: str, width: int = 92) -> list[str]:
-    """``if (c1 || c2 || ...) { then }``, the conditions wrapped at ``width`` columns."""
-    line = "if (" + conds[0]
-    lines = []
-    for cond in conds[1:]:
-        if len(line) + len(cond) + 4 > width:
-            lines.append(line + " ||")
-            line = "    " + cond
-        else:
-            line += " || " + cond
-    return [*lines, line + ") {", f"    {then}", "}"]
-
-
-def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list, list, int, int]:
-    """The return flags of an int function: (prologue, epilogue, operations, comparisons).
-
-    ``NAME_WSTEP`` for a method with a step limit when dt·|p0 n(x)| reaches it at the samples
-    the step uses (the previous one, kept in ``s->lam``, and the new one if a stage is there);
-    ``NAME_WDOMAIN`` when x is outside the [domain] box (x is finite here).  The prologue
-    runs before the body, while ``s`` still holds the previous sample.  ``text`` holds the C
-    text of the body's named values (``lam``, ``x[i]``).
-    """
-    name = design.system.name
-    pro: list[str] = []
-    epi: list[str] = []
-    ops = comparisons = 0
-    var = False
-    if method.step_limit is not None:
-        lim = c_number(method.step_limit)
-        at_new = method.tableau is not None and method.tableau.uses_new_sample
-        where = ("the previous one, its |p0 n| kept in s->lam, and the new one, checked below"
-                 if at_new else "the previous one, its |p0 n| kept in s->lam")
-        pro += comment("", f"{name}_WSTEP: {method.title} on eq. (3) is stable only for dt "
-                           f"|p0 n(x)| < {lim} at the samples it uses ({where})", width)
-        pro.append(f"int flags = dt*s->lam >= {lim} ? {name}_WSTEP : 0;")
-        ops += 1
-        comparisons += 1
-        var = True
-        if at_new:
-            epi += comment("", f"{name}_WSTEP at the new sample, the last stage's", width)
-            epi += [f"if (dt*{text['lam']} >= {lim}) {{", f"    flags |= {name}_WSTEP;", "}"]
-            ops += 1
-            comparisons += 1
-    epi_domain, cmp_domain = domain_flag(design, text, width, var)
-    return pro, epi + epi_domain, ops, comparisons + cmp_domain
-
-
-def domain_flag(design, text: Mapping[str, str], width: int, var: bool,
-                fabs_symmetric: bool = False) -> tuple[list[str], int]:
-    """The end of an int function, for every shape: ``NAME_WDOMAIN`` when x is outside the
-    [domain] box (``text`` maps ``x[i]`` to the local holding it), OR-ed into ``flags`` if
-    ``var`` (a WSTEP test declared it) or returned, then the return; and its comparisons.
-    With ``fabs_symmetric`` a box [-c, c] is tested as ``!(fabs(v) <= c)``, one comparison
-    (the same test: fabs is exact)."""
-    name = design.system.name
-    epi: list[str] = []
-    cmp = 0
-    box = domain_box(design)
-    if box:
-        conds = []
-        for i, _x, lo, hi in box:
-            v = text.get(f"x[{i}]", f"x[{i}]")
-            if fabs_symmetric and lo == -hi:
-                conds.append(f"!(fabs({v}) <= {c_number(hi)})")
-                cmp += 1
-            else:
-                conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
-                cmp += 2
-        where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
-        epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}); the "
-                           "results above are computed and stored all the same", width)
-        epi += condition(conds, f"flags |= {name}_WDOMAIN;" if var
-                         else f"return {name}_WDOMAIN;")
-    epi.append("return flags;" if var else "return 0;")
-    return epi, cmp
 
 
 _STORE = re.compile(r"^\s*s->(\w+)(?:\[\d+\])? = (.*);$")

@@ -15,13 +15,11 @@ from ...errors import ModelError
 from ...provenance import provenance
 from ...symbolic.graph import Graph, distinct_ops
 from ...templating import environment
-from .assembly import (RETURN_CODES, Assembly, CFunction, beta_text, c_names, domain_box,
-                       is_vector, small)
+from .assembly import RETURN_CODES, Assembly, CFunction, beta_text, c_names, is_vector, small
 from .config import CConfig
+from .flags import domain_box
 from .signatures import FunctionSpec, function_specs
 from .steps import BUILDERS, POLE_CACHE, sampled_functions
-from .vector import VectorAssembly
-from .vector_steps import pieces
 
 #: the functions that return flags and check dt first
 _SAMPLED = ("observer_update", "dobc_step")
@@ -36,8 +34,8 @@ def choose(design, config: CConfig, names) -> tuple[dict[str, CFunction], dict]:
     """Per function, the fewer operations of the graph-only and the sympy.cse variants (a
     vector design: the graph variant of its builder)."""
     if is_vector(design):
-        asm = VectorAssembly(design, config, names)
-        fns = {**pieces(asm), **sampled_functions(asm)}
+        asm = Assembly(design, config, names)
+        fns = {**asm.pieces(), **sampled_functions(asm)}
         return fns, {k: "graph" for k in fns}
     graph = _variant(design, config, names, False)
     chosen = dict(graph)

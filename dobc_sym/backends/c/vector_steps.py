@@ -9,8 +9,7 @@ from types import SimpleNamespace
 from ...codegen.cprint import Block, Output
 from ...codegen.lower import postorder
 from ...codegen.ir import Dag
-from .assembly import CFunction, at_fraction, check_store_order, sampled
-from .vector import SOLVE, VectorAssembly, copy, solve_ops
+from .assembly import Assembly, CFunction, at_fraction, check_store_order, sampled
 
 P_COMMENT = "p(x) = P0 L_f^(rho-1) h(x) at the new sample"
 W_COMMENT = "w_hat = z + p(x)"
@@ -27,29 +26,74 @@ _PIECES = (
 )
 
 
-def pieces(asm: VectorAssembly) -> dict[str, CFunction]:
-    """observer_rhs, disturbance_estimate and (with a controller) control, as they are."""
-    sizes = {"q": asm.q, "m": asm.m, "z": asm.q, "u": asm.m, "w_hat": asm.q}
-    out = {}
-    for key, array, size, expr, bound, text in _PIECES:
-        if key == "control" and asm.design.control is None:
-            continue
-        b = asm.builder()
-        xs = b.states()
-        args = {arg: [b.leaf(f"{c}[{i}]") for i in range(sizes[c])] for arg, c in bound.items()}
-        values = b.vector(expr, sizes[size], xs, **args)
-        blk = asm.emit(b, [Output(f"{array}[{i}] = {{}};", e, None if i else text)
-                           for i, e in enumerate(values)])
-        out[key] = CFunction(blk.lines, blk.ops)
-    return out
+#: the q×q solve of the lowpass step, on ``sys`` and ``w_new`` (NW is replaced by the size
+#: macro, ERANGE by the return code)
+SOLVE = (
+    "for (int k = 0; k < NW; ++k) {",
+    "    int piv = k;",
+    "    for (int row = k + 1; row < NW; ++row) {",
+    "        if (fabs(sys[row][k]) > fabs(sys[piv][k])) {",
+    "            piv = row;",
+    "        }",
+    "    }",
+    "    if (!(fabs(sys[piv][k]) > 0.0 && isfinite(sys[piv][k]))) {",
+    "        return ERANGE;",
+    "    }",
+    "    if (piv != k) {",
+    "        for (int col = k; col < NW; ++col) {",
+    "            const double swap = sys[k][col];",
+    "            sys[k][col] = sys[piv][col];",
+    "            sys[piv][col] = swap;",
+    "        }",
+    "        const double swap = w_new[k];",
+    "        w_new[k] = w_new[piv];",
+    "        w_new[piv] = swap;",
+    "    }",
+    "    for (int row = k + 1; row < NW; ++row) {",
+    "        const double f = sys[row][k]/sys[k][k];",
+    "        for (int col = k + 1; col < NW; ++col) {",
+    "            sys[row][col] -= f*sys[k][col];",
+    "        }",
+    "        w_new[row] -= f*w_new[k];",
+    "    }",
+    "}",
+    "for (int k = NW - 1; k >= 0; --k) {",
+    "    double acc = w_new[k];",
+    "    for (int col = k + 1; col < NW; ++col) {",
+    "        acc -= sys[k][col]*w_new[col];",
+    "    }",
+    "    w_new[k] = acc/sys[k][k];",
+    "}",
+)
 
 
-def lowpass(asm: VectorAssembly) -> dict[str, CFunction]:
+
+def solve_ops(q: int) -> int:
+    """The arithmetic of :data:`SOLVE` for q unknowns (a division and 2 per multiply-subtract
+    in the elimination, 2 per term and a division in the back substitution; fabs and the pivot
+    comparisons not counted)."""
+    elim = sum((q - k - 1) * (1 + 2 * (q - k - 1) + 2) for k in range(q))
+    back = sum(2 * (q - k - 1) + 1 for k in range(q))
+    return elim + back
+
+
+
+def copy(dst: str, src: str, size: str, cols: str | None = None) -> list[str]:
+    """``dst`` = ``src`` entry by entry (a loop; a matrix with ``cols``)."""
+    if cols is None:
+        return [f"    for (int i = 0; i < {size}; ++i) {{", f"        {dst}[i] = {src}[i];",
+                "    }"]
+    return [f"    for (int i = 0; i < {size}; ++i) {{",
+            f"        for (int j = 0; j < {cols}; ++j) {{",
+            f"            {dst}[i][j] = {src}[i][j];", "        }", "    }"]
+
+
+def lowpass(asm: Assembly) -> dict[str, CFunction]:
     """The sampled functions of the vector low-pass (:data:`.steps.BUILDERS`)."""
     return sampled(asm, _lowpass_init, _lowpass_step)
 
 
-def runge_kutta(asm: VectorAssembly) -> dict[str, CFunction]:
+def runge_kutta(asm: Assembly) -> dict[str, CFunction]:
     """The sampled functions of a Runge-Kutta method on the vector observer."""
     return sampled(asm, _rk_init, _rk_step)
 
@@ -136,7 +180,7 @@ def _control_block(asm, w_leaves: str, first):
 
 # ============================================================================ low-pass
 
-def _lowpass_init(asm: VectorAssembly) -> CFunction:
+def _lowpass_init(asm: Assembly) -> CFunction:
     q, m = asm.q, asm.m
     b = asm.builder()
     d = b.dag
@@ -159,7 +203,7 @@ def _lowpass_init(asm: VectorAssembly) -> CFunction:
     return CFunction(blk.lines, blk.ops)
 
 
-def _lowpass_step(asm: VectorAssembly, step: bool) -> CFunction:
+def _lowpass_step(asm: Assembly, step: bool) -> CFunction:
     """(I + dt P0 D_bar) w_hat = w_hat_prev + P0 (phi(x) - phi(x_prev) - dt (L(x_prev) + L(x))/2),
     D_bar = (D(x_prev) + D(x))/2 (:mod:`dobc_sym.design.discrete`)."""
     q, m = asm.q, asm.m
@@ -286,7 +330,7 @@ def _p(asm, b, xs) -> list[int]:
     return [b.instantiate(f"p.{i}", xs) for i in range(asm.q)]
 
 
-def _rk_init(asm: VectorAssembly) -> CFunction:
+def _rk_init(asm: Assembly) -> CFunction:
     """z = -p(x0), so that w_hat = 0 and rate_0 = drift_0(x0) (D w_hat = 0)."""
     q, m = asm.q, asm.m
     b = asm.builder()
@@ -340,7 +384,7 @@ def _rk_z_new(asm, b, xs, z, dt, u_in) -> list[int]:
             for i in range(q)]
 
 
-def _rk_step(asm: VectorAssembly, step: bool) -> CFunction:
+def _rk_step(asm: Assembly, step: bool) -> CFunction:
     """observer_update (``step`` False) or dobc_step of a Runge-Kutta method on the vector ż:
     every new value held in a local, one finite check of them all, then the stores."""
     q, m = asm.q, asm.m

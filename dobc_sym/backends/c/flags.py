@@ -1,0 +1,190 @@
+"""The return flags of the int functions, for every shape: NAME_EINPUT on the caller's
+values, NAME_ERANGE on the new values before they are stored, NAME_WSTEP past the step's
+stability limit (dt·|p0 n(x)| at the samples for a scalar design, a constant certified limit
+r·2λ0/ν² for a vector one) and NAME_WDOMAIN outside the model's [domain] box."""
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import sympy as sp
+
+from ...codegen.cprint import c_number, comment
+
+def domain_box(design) -> list[tuple[int, sp.Symbol, float, float]]:
+    """(index, state, lower, upper) for each state with [domain] bounds, in state order."""
+    system = design.system
+    dom = system.domain or {}
+    return [(i, x, float(dom[x][0]), float(dom[x][1]))
+            for i, x in enumerate(system.states) if x in dom]
+
+
+def listed(items: Sequence[str]) -> str:
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
+
+
+def condition(conds: Sequence[str], then: str, width: int = 92) -> list[str]:
+    """``if (c1 || c2 || ...) { then }``, the conditions wrapped at ``width`` columns."""
+    line = "if (" + conds[0]
+    lines = []
+    for cond in conds[1:]:
+        if len(line) + len(cond) + 4 > width:
+            lines.append(line + " ||")
+            line = "    " + cond
+        else:
+            line += " || " + cond
+    return [*lines, line + ") {", f"    {then}", "}"]
+
+
+def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list, list, int, int]:
+    """The return flags of an int function: (prologue, epilogue, operations, comparisons).
+
+    ``NAME_WSTEP`` for a method with a step limit when dt·|p0 n(x)| reaches it at the samples
+    the step uses (the previous one, kept in ``s->lam``, and the new one if a stage is there);
+    ``NAME_WDOMAIN`` when x is outside the [domain] box (x is finite here).  The prologue
+    runs before the body, while ``s`` still holds the previous sample.  ``text`` holds the C
+    text of the body's named values (``lam``, ``x[i]``).
+    """
+    name = design.system.name
+    pro: list[str] = []
+    epi: list[str] = []
+    ops = comparisons = 0
+    var = False
+    if method.step_limit is not None:
+        lim = c_number(method.step_limit)
+        at_new = method.tableau is not None and method.tableau.uses_new_sample
+        where = ("the previous one, its |p0 n| kept in s->lam, and the new one, checked below"
+                 if at_new else "the previous one, its |p0 n| kept in s->lam")
+        pro += comment("", f"{name}_WSTEP: {method.title} on eq. (3) is stable only for dt "
+                           f"|p0 n(x)| < {lim} at the samples it uses ({where})", width)
+        pro.append(f"int flags = dt*s->lam >= {lim} ? {name}_WSTEP : 0;")
+        ops += 1
+        comparisons += 1
+        var = True
+        if at_new:
+            epi += comment("", f"{name}_WSTEP at the new sample, the last stage's", width)
+            epi += [f"if (dt*{text['lam']} >= {lim}) {{", f"    flags |= {name}_WSTEP;", "}"]
+            ops += 1
+            comparisons += 1
+    epi_domain, cmp_domain = domain_flag(design, text, width, var)
+    return pro, epi + epi_domain, ops, comparisons + cmp_domain
+
+
+def domain_flag(design, text: Mapping[str, str], width: int, var: bool,
+                fabs_symmetric: bool = False) -> tuple[list[str], int]:
+    """The end of an int function, for every shape: ``NAME_WDOMAIN`` when x is outside the
+    [domain] box (``text`` maps ``x[i]`` to the local holding it), OR-ed into ``flags`` if
+    ``var`` (a WSTEP test declared it) or returned, then the return; and its comparisons.
+    With ``fabs_symmetric`` a box [-c, c] is tested as ``!(fabs(v) <= c)``, one comparison
+    (the same test: fabs is exact)."""
+    name = design.system.name
+    epi: list[str] = []
+    cmp = 0
+    box = domain_box(design)
+    if box:
+        conds = []
+        for i, _x, lo, hi in box:
+            v = text.get(f"x[{i}]", f"x[{i}]")
+            if fabs_symmetric and lo == -hi:
+                conds.append(f"!(fabs({v}) <= {c_number(hi)})")
+                cmp += 1
+            else:
+                conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
+                cmp += 2
+        where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
+        epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}); the "
+                           "results above are computed and stored all the same", width)
+        epi += condition(conds, f"flags |= {name}_WDOMAIN;" if var
+                         else f"return {name}_WDOMAIN;")
+    epi.append("return flags;" if var else "return 0;")
+    return epi, cmp
+
+
+def all_finite(values: Sequence[str], then: str) -> tuple[list[str], int]:
+    """``if (!isfinite((v1 - v1) + (v2 - v2) + ...)) { then }`` and its operations: one test
+    for all of ``values``, exactly ``!isfinite(v1) || !isfinite(v2) || ...``: v - v is a zero
+    for a finite v (in every rounding mode) and NaN for an infinity or a NaN, a sum of zeros is
+    a zero and a NaN term makes the sum NaN (no term can overflow).  The sum is a balanced tree
+    (its depth log2 of the count: measured faster than a chain, or than 0.0*v terms)."""
+    if len(values) == 1:
+        return condition([f"!isfinite({values[0]})"], then), 0
+    terms = [f"({v} - {v})" for v in values]
+    while len(terms) > 2:
+        terms = [f"({terms[i]} + {terms[i + 1]})" if i + 1 < len(terms) else terms[i]
+                 for i in range(0, len(terms), 2)]
+    pieces = f"!isfinite({terms[0]} + {terms[1]})".split(" + ")
+    lines, line = [], "if (" + pieces[0]
+    for piece in pieces[1:]:
+        if len(line) + len(piece) + 5 > 92:
+            lines.append(line + " +")
+            line = "        " + piece
+        else:
+            line += " + " + piece
+    return [*lines, line + ") {", f"    {then}", "}"], 2 * len(values) - 1
+
+
+def array_input_check(asm, step: bool) -> tuple[list[str], int]:
+    """NAME_EINPUT on x and u_prev (observer_update) or r (dobc_step) of a vector design, one
+    test for all (:func:`all_finite`)."""
+    system = asm.design.system
+    name = system.name
+    pro = comment("", f"{name}_EINPUT: a NaN or an infinity in x or "
+                      f"{'r' if step else 'u_prev'}; nothing is computed or changed",
+                  asm.config.flag_comment_width)
+    values = [f"x[{i}]" for i in range(asm.nx)]
+    if step:
+        values += [f"r[{i}]" for i in range(len(system.references))]
+    else:
+        values += [f"u_prev[{k}]" for k in range(asm.m)]
+    lines, ops = all_finite(values, f"return {name}_EINPUT;")
+    return pro + lines, ops
+
+
+def erange_comment(asm) -> list[str]:
+    """The comment of the NAME_ERANGE test of the new values."""
+    return comment("    ", f"{asm.design.system.name}_ERANGE: a new value is not finite (a dt so "
+                           "large that the update overflows, or an x where the formulas are "
+                           "not finite); nothing is stored", asm.config.comment_width)
+
+
+def finite_arrays(asm, arrays: Sequence[tuple[str, str]]) -> list[str]:
+    """NAME_ERANGE unless every entry of the local ``arrays`` ((name, size macro or ``A*B``
+    for a matrix)) is finite."""
+    name = asm.design.system.name
+    lines = erange_comment(asm)
+    for arr, size in arrays:
+        if "*" in size:
+            rows, cols = size.split("*")
+            lines += [f"    for (int i = 0; i < {rows}; ++i) {{",
+                      f"        for (int j = 0; j < {cols}; ++j) {{",
+                      f"            if (!isfinite({arr}[i][j])) {{",
+                      f"                return {name}_ERANGE;", "            }",
+                      "        }", "    }"]
+        else:
+            lines += [f"    for (int i = 0; i < {size}; ++i) {{",
+                      f"        if (!isfinite({arr}[i])) {{",
+                      f"            return {name}_ERANGE;", "        }", "    }"]
+    return lines
+
+
+def limit_flags(asm, text) -> tuple[list[str], list[str], int]:
+    """(prologue, epilogue, comparisons) of NAME_WSTEP against the vector observer's constant
+    certified limit (``asm.limit``) and NAME_WDOMAIN; ``text`` maps ``x[i]`` to the local that
+    holds it."""
+    name = asm.design.system.name
+    width = asm.config.flag_comment_width
+    method = asm.method
+    pro = []
+    cmp = 0
+    var = asm.limit is not None
+    if var:
+        lim = c_number(asm.limit)
+        r = c_number(method.disc_radius)
+        pro += comment("", f"{name}_WSTEP: {method.title} on the vector observer "
+                           f"contracts for dt < {r}*2*lambda0/nu^2 = {lim} s (lambda0, nu: "
+                           "the certified bounds of P0 D(x) over the domain, for the model "
+                           "file's P0)", width)
+        pro.append(f"int flags = dt >= {lim} ? {name}_WSTEP : 0;")
+        cmp += 1
+    epi, box_cmp = domain_flag(asm.design, text, width, var, fabs_symmetric=True)
+    return pro, epi, cmp + box_cmp
+
