@@ -113,12 +113,15 @@ def test_the_cycle_finder_finds_a_cycle():
     # design/cache <-> derivation <-> vector was one: the cache's writer (cache_format.py)
     # imports no design class
     ("dobc_sym.design", "dobc_sym.model"),
+    # the C backend's assembly and its return flags, the step strategies by kind (#21 item 5)
+    ("dobc_sym.backends",),
 ])
 def test_no_import_cycles_within_a_layer(area):
     assert _cycles(_graph(), area) == []
 
 
-@pytest.mark.parametrize("package", ["sim", "codegen", "reporting", "model"])
+@pytest.mark.parametrize("package", ["sim", "codegen", "reporting", "model", "backends/c",
+                                     "../templates/c"])
 def test_no_vector_twin_modules(package):
     """One module per stage for every shape: no ``vector`` module beside a scalar one."""
     assert sorted(p.name for p in (PACKAGE / package).glob("*vector*")) == []

@@ -12,7 +12,7 @@ Discretizations of ``NAME_observer_update``/``NAME_dobc_step``
   dt > 0.  The state keeps ŵ, φ, n and D (split in the input) at the previous sample, so a
   sample evaluates them at the new x only; (1 − a)/(n̄·dt) uses expm1 (p0 at dt = 0, where z
   is unchanged), and a and expm1(−q)/(−q) are kept in the state while −q = −p0·n̄·dt is the
-  same as at the previous sample (:data:`.steps.POLE_BLOCK`: no libm call then, the same bits).  It equals ``observer_update(design, "lowpass")`` to rounding.
+  same as at the previous sample (:data:`.lowpass.POLE_BLOCK`: no libm call then, the same bits).  It equals ``observer_update(design, "lowpass")`` to rounding.
 * ``euler`` and ``rk4`` on eq. (3), with the fused rate below.
 
 Return values of the int functions: the errors ``NAME_EDT`` (−1: dt < 0, infinite or NaN),
@@ -47,9 +47,9 @@ outputs):
    ``const double`` temporary, in a deterministic order (byte-identical output on regeneration);
    the paper's quantities get their own names and a comment with the equation.
 
-The package, for every shape: :mod:`.assembly` (the C names, the functions of one variant,
-the return flags), :mod:`.steps` (the step builders by (kind, shape); the vector strategies in
-:mod:`.vector_steps` over :mod:`.vector`), :mod:`.signatures` (the C function contract),
+The package, for every shape: :mod:`.assembly` (the C names, the functions of one variant),
+:mod:`.flags` (the return flags), :mod:`.steps` (the step strategies by (kind, shape), written
+by kind in :mod:`.runge_kutta` and :mod:`.lowpass`), :mod:`.signatures` (the C function contract),
 :mod:`.files` (the template context of both shapes, the (template, output) pairs, the
 rendering), :mod:`.config` (:class:`CConfig`).
 """

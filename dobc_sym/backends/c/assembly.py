@@ -41,11 +41,12 @@ FIXED_NAMES = FIXED_NAMES | frozenset("neg_" + n for n in FIXED_NAMES)
 
 #: calls the sampled functions print as C expressions (``{i}``: argument i).  ``cached_decay``
 #: and ``cached_ratio`` of b = -p0 n_bar dt are the locals ``decay`` = exp(b) and ``ratio`` =
-#: expm1(b)/b that the lowpass step sets before (:data:`~.steps.POLE_BLOCK`): b is their
+#: expm1(b)/b that the lowpass step sets before (:data:`~.lowpass.POLE_BLOCK`): b is their
 #: argument so that they are printed after it
 EXPRESSIONS = {"cached_decay": "decay", "cached_ratio": "ratio"}
 
 ZDOT_COMMENT = "eq. (3): z_dot = -l(x) g2(x) (z + p(x)) - l(x) (f(x) + g1(x) u)"
+U_COMMENT = "eq. (8): u = alpha(x, r) + beta(x) w_hat"
 LAM_COMMENT = ("|p0 n(x)| at this sample: the error of eq. (10) decays at this rate; "
                "dt times it is checked against the step's stability limit")
 
@@ -352,6 +353,25 @@ class Assembly:
         body = block.lines[:block.stores] + check + block.lines[block.stores:]
         return CFunction(body, block.ops + in_ops + ops, pro + fpro, epi, cmp + 2)
 
+    def drift(self, b: Builder, xs) -> tuple[list[int], list[list[int]]]:
+        """A vector design's L_(f+g1 u) phi_j at ``xs`` split in the inputs: (drift_0[j],
+        drift_u[j][k]); the observer is affine in u."""
+        unknown = [b.dag.unknown(f"u{k}") for k in range(self.m)]
+        free, coefs = [], []
+        for j in range(self.q):
+            root = b.instantiate(f"lie.{j}", xs, u=unknown)
+            row = []
+            for u in unknown:
+                root, c = b.split(root, u)
+                row.append(c)
+            free.append(root)
+            coefs.append(row)
+        return free, coefs
+
+    def input_leaves(self, b: Builder, step: bool) -> list[int]:
+        """A vector design's input over the interval: s->u (dobc_step) or u_prev."""
+        return [b.leaf(f"s->u[{k}]" if step else f"u_prev[{k}]") for k in range(self.m)]
+
     def pieces(self) -> dict[str, CFunction]:
         """observer_rhs, disturbance_estimate and (with a controller) control, as they are:
         eqs. (3), (6) and (8), a vector design's as arrays."""
@@ -434,3 +454,9 @@ def small(design, config: CConfig) -> bool:
     g = Graph()
     return all(g.tree_ops(e) <= config.cse_tree_limit
                for e in expression_table(design, config.method).values())
+
+
+def array_input_text(has_ctrl: bool) -> str:
+    """The comment of a vector design's NAME_state field u."""
+    return ("the inputs over the next interval: the last u of dobc_step, 0 after init"
+            if has_ctrl else "the inputs the stored values assume: 0 (no controller)")

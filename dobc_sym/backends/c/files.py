@@ -19,7 +19,8 @@ from .assembly import RETURN_CODES, Assembly, CFunction, beta_text, c_names, is_
 from .config import CConfig
 from .flags import domain_box
 from .signatures import FunctionSpec, function_specs
-from .steps import BUILDERS, POLE_CACHE, sampled_functions
+from .lowpass import POLE_CACHE
+from .steps import BUILDERS, sampled_functions
 
 #: the functions that return flags and check dt first
 _SAMPLED = ("observer_update", "dobc_step")

@@ -10,6 +10,7 @@ import sympy as sp
 
 from ...codegen.cprint import c_number, comment
 
+
 def domain_box(design) -> list[tuple[int, sp.Symbol, float, float]]:
     """(index, state, lower, upper) for each state with [domain] bounds, in state order."""
     system = design.system
@@ -19,6 +20,7 @@ def domain_box(design) -> list[tuple[int, sp.Symbol, float, float]]:
 
 
 def listed(items: Sequence[str]) -> str:
+    """``a``, ``a or b``, ``a, b or c``: the values an EINPUT comment names."""
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
 
 
