@@ -37,7 +37,8 @@ def require_double(field: str, value, *, zero: bool = False, why: str = "") -> N
     """A DerivationError unless ``value`` (a real sympy number or a float) is a finite, normal
     double: SMALLEST <= |value| <= LARGEST (exactly zero is accepted when ``zero``).  ``why``
     says how the value was obtained, for the message."""
-    v = sp.sympify(value)
+    v = value if isinstance(value, sp.Basic) else (
+        sp.Integer(value) if isinstance(value, int) else sp.Float(value))   # never a string
     if v.is_zero and zero:
         return
     ok = bool(v.is_number and v.is_real and v.is_finite)

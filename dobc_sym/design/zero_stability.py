@@ -71,14 +71,15 @@ def _linearisation(system):
     xe = system.equilibrium or tuple(sp.Integer(0) for _ in system.states)
     at = {**exact_parameter_values(system),
           **{x: sp.Rational(v) if getattr(v, "is_Float", False) or isinstance(v, float)
-             else sp.sympify(v) for x, v in zip(system.states, xe)}}
+             else v if isinstance(v, sp.Basic) else sp.Integer(v)
+             for x, v in zip(system.states, xe)}}
     X = sp.Matrix(system.states)
     f, g1 = sp.Matrix(system.f), sp.Matrix(system.g1)
     n = len(system.states)
     outputs = sp.Matrix(list(system.h) if isinstance(system.h, (tuple, list)) else [system.h])
 
     def value(M, what):
-        return M.xreplace(at).applyfunc(lambda e: _rational(sp.sympify(e), what))
+        return M.xreplace(at).applyfunc(lambda e: _rational(e, what))
     f0, B = value(f, "f"), value(g1, "g1")
     ue = (B.T * B).pinv() * B.T * (-f0)
     if f0 + B * ue != sp.zeros(n, 1):
