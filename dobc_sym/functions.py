@@ -7,7 +7,16 @@ spelling (the C backend) and its CasADi operation (the CasADi backend and the si
 Adding a function is one new entry here; nothing else lists functions.
 
 ``sqrt`` builds a power (sympy writes sqrt(x) as x**(1/2)), so it has no class of its own: powers
-are handled by every stage as an operation, not as a function.
+are handled by every stage as an operation, not as a function.  Likewise ``step`` builds
+``Heaviside`` (its alias) and ``sat(x, lo, hi)`` builds ``Min(Max(x, lo), hi)``.
+
+The step-like functions (#24 item 2) have a stated value at their jumps and no derivative where
+they jump or kink: ``Heaviside(x)`` (= ``step(x)``) is 0 for x < 0, 1 for x > 0 and 1/2 at
+x = 0 (sympy's, NumPy's ``heaviside(x, 0.5)`` and CasADi's ``heaviside``); ``Min``/``Max`` take
+two or more arguments; ``sat(x, lo, hi)`` is ``min(max(x, lo), hi)`` (so ``hi`` when
+``lo > hi``, which a model may not write with numbers).  Their partial derivatives raise
+:class:`NoDerivative`: a Lie derivative through them does not exist everywhere, and the design
+says where it met one rather than differentiating a step into a Dirac impulse.
 """
 from __future__ import annotations
 
@@ -17,7 +26,26 @@ from typing import Callable, Mapping
 import sympy as sp
 from mpmath import iv
 
+from .errors import DerivationError, ModelError
 from .symbolic import interval as I
+
+
+class NoDerivative(DerivationError):
+    """A Lie derivative would need the derivative of a step or a kink (``node``), which does
+    not exist everywhere; ``why`` says so in words.  :meth:`within` names where it appears."""
+
+    def __init__(self, node: sp.Basic, why: str, where: str = "the design") -> None:
+        self.node, self.why = node, why
+        super().__init__(f"{where} differentiates {_shown(node)}: {why}; use it in a "
+                         "disturbance or reference only, or in a part that is not differentiated")
+
+    def within(self, where: str) -> "NoDerivative":
+        return NoDerivative(self.node, self.why, where)
+
+
+def _shown(node: sp.Basic) -> str:
+    text = sp.sstr(node)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def _partial(e: sp.Function, i: int) -> sp.Expr:
@@ -28,13 +56,19 @@ def _zero_partial(e: sp.Function, i: int) -> sp.Expr:
     return sp.S.Zero  # piecewise constant: the derivative is zero wherever it is defined
 
 
+def _no_partial(why: str) -> Callable[[sp.Function, int], sp.Expr]:
+    def partial(e: sp.Function, i: int) -> sp.Expr:
+        raise NoDerivative(e, why)
+    return partial
+
+
 @dataclass(frozen=True)
 class Function:
     """One supported function (see the module's text for what each stage reads)."""
 
     name: str                                    # as written in a model file
     build: Callable[..., sp.Expr]                # the sympy constructor the parser calls
-    arity: int
+    arity: int                                   # arguments a model writes (the least, if variadic)
     cls: type | None                             # the sympy class of what ``build`` makes
     interval: Callable | None                    # mpmath intervals of the arguments -> interval
     c: str | None                                # C spelling (a libm function or our helper)
@@ -44,6 +78,27 @@ class Function:
     #: what the function needs of its arguments to be defined: ("divides by", d) (d ≠ 0) or
     #: ("takes the logarithm of", a) (a > 0), for the certificates' witnesses
     requires: Callable[..., list] = lambda *args: []
+    variadic: bool = False                       # any number of arguments from ``arity`` on
+    #: sympy's trailing arguments a model does not write (Heaviside's value at 0, 1/2): every
+    #: stage reads the written ones (:meth:`operands`) and this value as part of the function
+    fixed: tuple = ()
+
+    def takes(self, count: int) -> bool:
+        """Whether a model may call the function with ``count`` arguments."""
+        return count >= self.arity if self.variadic else count == self.arity
+
+    def arguments(self) -> str:
+        """How many arguments it takes, in words (for messages)."""
+        return f"{self.arity} or more arguments" if self.variadic else f"{self.arity} argument(s)"
+
+    def operands(self, node: sp.Basic) -> tuple | None:
+        """The arguments of ``node`` that the backends' operation takes (sympy's without the
+        fixed tail), or None when ``node`` is not of the table's form (a count it does not
+        take, a different fixed value: no stage has a rule for it)."""
+        args, k = node.args, len(node.args) - len(self.fixed)
+        if k < 0 or tuple(args[k:]) != self.fixed or not self.takes(k):
+            return None
+        return args[:k]
 
 
 def _tan(x):
@@ -61,6 +116,37 @@ def _atan2(y, x):
         raise I.Undefined("atan2 across its branch cut")
     return iv.atan2(y, x)
 
+
+def _heaviside(x, at_zero):
+    """0 below 0, 1 above, ``at_zero`` at 0 (exact values: the bounds need no rounding)."""
+    if x.a > 0:
+        return iv.mpf(1)
+    if x.b < 0:
+        return iv.mpf(0)
+    lo = iv.mpf(0) if x.a < 0 else at_zero
+    hi = iv.mpf(1) if x.b > 0 else at_zero
+    return iv.mpf([lo.a, hi.b])
+
+
+def _min(*xs):
+    """[min of the lower bounds, min of the upper bounds]: exact, no rounding needed."""
+    return iv.mpf([min(x.a for x in xs), min(x.b for x in xs)])
+
+
+def _max(*xs):
+    return iv.mpf([max(x.a for x in xs), max(x.b for x in xs)])
+
+
+def _sat(x, lo, hi):
+    """sat(x, lo, hi) = min(max(x, lo), hi); numeric bounds must have lo <= hi."""
+    if lo.is_number and hi.is_number and bool(lo > hi):
+        raise ModelError(f"sat(x, lo, hi) needs lo <= hi, not lo = {lo}, hi = {hi}")
+    return sp.Min(sp.Max(x, lo), hi)
+
+
+_STEP = "a step has no derivative"
+_KINK = ("{} has no derivative where its arguments are equal (a kink; sat(x, lo, hi) is "
+         "Min(Max(x, lo), hi))")
 
 _ENTRIES = (
     Function("sin", sp.sin, 1, sp.sin, iv.sin, "sin", "sin", "odd"),
@@ -84,6 +170,14 @@ _ENTRIES = (
     Function("atan2", sp.atan2, 2, sp.atan2, _atan2, "atan2", "atan2"),
     Function("Abs", sp.Abs, 1, sp.Abs, abs, "fabs", "fabs", "even"),
     Function("sign", sp.sign, 1, sp.sign, I.sign, "sign", "sign", "odd", _zero_partial),
+    Function("Heaviside", sp.Heaviside, 1, sp.Heaviside, _heaviside, "heaviside", "heaviside",
+             partial=_no_partial(_STEP), fixed=(sp.S.Half,)),
+    Function("step", sp.Heaviside, 1, None, None, None, None),
+    Function("Min", sp.Min, 2, sp.Min, _min, "fmin", "fmin",
+             partial=_no_partial(_KINK.format("Min")), variadic=True),
+    Function("Max", sp.Max, 2, sp.Max, _max, "fmax", "fmax",
+             partial=_no_partial(_KINK.format("Max")), variadic=True),
+    Function("sat", _sat, 3, None, None, None, None),
 )
 
 #: name in a model file -> entry
@@ -97,6 +191,31 @@ CONSTANTS: Mapping[str, sp.Expr] = {"pi": sp.pi, "E": sp.E}
 def of(e: sp.Basic) -> Function | None:
     """The entry of a function node of a sympy expression, None for anything else."""
     return BY_CLASS.get(type(e))
+
+
+def kink_at(exprs, point: Mapping[sp.Symbol, sp.Expr], states) -> sp.Basic | None:
+    """The first step or kink of ``exprs`` that depends on ``states`` and sits exactly at
+    ``point`` (a Heaviside whose argument is 0 there, a Min/Max with two arguments tied at the
+    extreme), or None: where the Jacobian of ``exprs`` does not exist at ``point``, which a
+    linearisation there must say rather than take sympy's DiracDelta or average slope."""
+    moved = set(states)
+    for e in exprs:
+        for node in sp.preorder_traversal(sp.sympify(e)):
+            if not isinstance(node, (sp.Heaviside, sp.Min, sp.Max)) or not (
+                    node.free_symbols & moved):
+                continue
+            values = [a.xreplace(point) for a in
+                      (node.args[:1] if isinstance(node, sp.Heaviside) else node.args)]
+            if not all(v.is_number for v in values):
+                continue
+            if isinstance(node, sp.Heaviside):
+                if values[0] == 0:
+                    return node
+            else:
+                extreme = min(values) if isinstance(node, sp.Min) else max(values)
+                if sum(1 for v in values if v == extreme) >= 2:
+                    return node
+    return None
 
 
 def supported() -> str:

@@ -431,7 +431,8 @@ def test_every_parser_function_and_constant():
     xs = rng.uniform(0.05, 0.95, 200)   # inside every function's domain (asin, acos, log)
     ys = rng.uniform(-2, 2, 200)
     names = {"x": X, "y": Y}
-    texts = [f"{fn}(x, y)" if spec.arity == 2 else f"{fn}(x)" for fn, spec in FUNCTIONS.items()]
+    arguments = {1: "(x)", 2: "(x, y)", 3: "(y, -0.5, 0.5)"}
+    texts = [fn + arguments[spec.arity] for fn, spec in FUNCTIONS.items()]
     texts += [f"{fn}(-x)" for fn, spec in FUNCTIONS.items() if spec.arity == 1
               and fn not in ("log", "sqrt", "asin", "acos")]
     texts += [f"{c}*x + {c}" for c in CONSTANTS]
@@ -453,8 +454,8 @@ def test_sign_and_abs_at_zero():
 
 @pytest.mark.parametrize("expr, kind", [
     (sp.gamma(X), "gamma"),
-    (sp.Heaviside(X), "Heaviside"),        # not in the table of functions: no stage has it
-    (sp.Max(X, 1), "Max"),
+    (sp.Heaviside(X, 1), "Heaviside"),     # a value at 0 the table does not state
+    (sp.floor(X), "floor"),                # not in the table of functions: no stage has it
     (sp.Function("q", real=True)(X), "q"),
     (sp.I * X, "complex|ImaginaryUnit"),
     (sp.Piecewise((X, X > 0), (0, True)), "Piecewise"),

@@ -47,7 +47,7 @@ def test_overrides_take_the_tables_forms(duffing):
     ({"disturbance": {"t": [1, 0], "w": [0, 1]}}, "disturbance['t']: t is not increasing"),
     ({"disturbance": {"noise_std": -1}}, "disturbance['noise_std']: must not be negative"),
     ({"disturbance": [0, 1]}, "disturbance=: must be a table (t, w) or (expression)"),
-    ({"disturbance": "Heaviside(t)"}, "disturbance=: "),
+    ({"disturbance": "gamma(t)"}, "disturbance=: "),   # not a function of the table
     ({"x0": [0.0]}, "x0=: has 1 entries, expected 2 (one per state)"),
     ({"x0": "0,0"}, "x0=: must be a list of 2 numbers"),
     ({"t_final": -1}, "t_final=: must be positive, not -1"),

@@ -120,7 +120,7 @@ def test_vector_disturbance_tables_through_the_api(arm):
     ("t = [0.0, 1.0]\nw = [0.0, 1.0]\n", "unknown key 'w' (known: t, d1, d2, noise_std"),
     ("t = [0.0, 1.0]\n", "t is given but no disturbance has a list"),
     ("t = [1.0, 0.0]\nd2 = [0.0, 1.0]\n", "simulation.disturbance.t: t is not increasing"),
-    ('d1 = "Heaviside(t)"\n', "simulation.disturbance.d1"),
+    ('d1 = "gamma(t)"\n', "simulation.disturbance.d1"),   # not in the table
     ("d1 = true\n", "simulation.disturbance.d1: must be a list of numbers"),
 ])
 def test_bad_vector_tables_are_one_line_errors(tmp_path, capsys, table, words):

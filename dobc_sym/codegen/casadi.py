@@ -183,7 +183,8 @@ class Translator:
                 return False, ca.exp(self._value(ex))
             return False, ca.power(self._value(base), self._value(ex))
         spec = functions.of(node)
-        if spec is None or spec.casadi is None or len(node.args) != spec.arity:
+        written = spec.operands(node) if spec is not None and spec.casadi else None
+        if written is None:
             _check_supported(node)
             raise AssertionError(f"unhandled {type(node).__name__}")  # pragma: no cover
         op = getattr(ca, spec.casadi)
@@ -192,7 +193,11 @@ class Translator:
             return neg, op(mag)
         if spec.parity == "even":      # f(-a) = f(a): the sign of the argument is dropped
             return False, op(self._signed(node.args[0])[1])
-        return False, op(*[self._value(a) for a in node.args])
+        values = [self._value(a) for a in written]   # Heaviside's value at 0 is CasADi's (1/2)
+        out = op(*values[:spec.arity])
+        for v in values[spec.arity:]:                # Min/Max of more: fmin(fmin(a, b), c)
+            out = op(out, v)
+        return False, out
 
     def _add(self, node: sp.Basic) -> tuple[bool, ca.SX]:
         plus, minus = [], []
@@ -276,7 +281,8 @@ class Translator:
 def _check_supported(node: sp.Basic) -> None:
     """Raise the error for an operation node the translator does not know."""
     spec = functions.of(node)
-    if node.is_Add or node.is_Mul or node.is_Pow or (spec is not None and spec.casadi):
+    if node.is_Add or node.is_Mul or node.is_Pow or (
+            spec is not None and spec.casadi and spec.operands(node) is not None):
         return
     raise TranslationError(f"cannot translate {type(node).__name__} ({_describe(node)}) to "
                           f"CasADi (supported: {SUPPORTED})")

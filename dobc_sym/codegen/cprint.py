@@ -94,7 +94,8 @@ class Block:
 
 #: functions of the table whose C spelling is an expression, not a libm call: ``{i}`` is the
 #: text of argument i
-EXPRESSIONS = {"sign": "(double)(({0} > 0.0) - ({0} < 0.0))"}
+EXPRESSIONS = {"sign": "(double)(({0} > 0.0) - ({0} < 0.0))",
+               "heaviside": "(0.5*(double)(({0} >= 0.0) + ({0} > 0.0)))"}   # 1/2 at 0
 
 
 def _uses_of(template: str, nargs: int) -> tuple[int, ...]:

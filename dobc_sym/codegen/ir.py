@@ -285,8 +285,13 @@ class Dag:
                 return self.mul([(self.call("sqrt", [args[0]]), int(ex.p))])
             return self.call("pow", [args[0], args[1]])
         entry = functions.of(e)
-        if entry is not None and entry.c is not None and len(args) == entry.arity:
-            return self.call(entry.c, args)
+        written = entry.operands(e) if entry is not None and entry.c is not None else None
+        if written is not None:
+            args = args[:len(written)]          # Heaviside's value at 0 is its C spelling's
+            out = self.call(entry.c, args[:entry.arity])
+            for a in args[entry.arity:]:        # Min/Max of more: fmin(fmin(a, b), c)
+                out = self.call(entry.c, [out, a])
+            return out
         text = str(e)
         if len(text) > 60:
             text = text[:57] + "..."

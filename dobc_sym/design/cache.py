@@ -139,8 +139,8 @@ class _Decoder:
         spec = FUNCTIONS.get(op)
         if spec is None or spec.cls is None:
             raise ModelError(f"unknown operation {op!r}")
-        if len(args) != spec.arity:
-            raise ModelError(f"{op} takes {spec.arity} argument(s)")
+        if not spec.takes(len(args)):
+            raise ModelError(f"{op} takes {spec.arguments()}")
         return spec.cls(*args, evaluate=False)
 
     def _arg(self, a: Any) -> sp.Expr:

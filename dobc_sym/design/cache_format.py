@@ -144,7 +144,11 @@ class _Encoder:
         spec = BY_CLASS.get(type(node))
         if spec is None:
             raise CodegenError(f"{type(node).__name__} is not an operation a cache holds")
-        return [spec.name, *args]
+        written = spec.operands(node)      # Heaviside's value at 0 is the function's own
+        if written is None:
+            raise CodegenError(f"{type(node).__name__} with arguments {node.args} is not an "
+                               "operation a cache holds")
+        return [spec.name, *args[:len(written)]]
 
 
 def _optional(fn):

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from .. import functions
 from ..errors import DerivationError
 from ..model.controller import derivative_name
 from ..budget import BudgetExceeded, limited
@@ -242,9 +243,14 @@ def zero_dynamics(system, degrees) -> dict | None:
         return {"equilibrium": point, "computed": False,
                 "reason": "the point is not an equilibrium (f + g1 u = 0 has no solution u); "
                           "give [controller] equilibrium"}
+    outputs = list(system.h) if isinstance(system.h, (tuple, list)) else [system.h]
+    kink = functions.kink_at([*f, *outputs], at, system.states)
+    if kink is not None:
+        return {"equilibrium": point, "computed": False,
+                "reason": f"the model has no linearisation at the equilibrium ({kink} jumps or "
+                          "kinks there)"}
     A = np.array((f + g1 * (ue if m == 1 else sp.Matrix(ue))).jacobian(X).xreplace(at),
                  dtype=float)
-    outputs = list(system.h) if isinstance(system.h, (tuple, list)) else [system.h]
     C = np.array(sp.Matrix(outputs).jacobian(X).xreplace(at), dtype=float)
     q = C.shape[0]
     M = np.block([[A, B], [C, np.zeros((q, m))]])

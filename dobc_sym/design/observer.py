@@ -8,6 +8,7 @@ from sympy import S
 
 from ..budget import limited, stage
 from ..errors import DerivationError
+from ..functions import NoDerivative
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.expansion import MAX_TERMS, expanded_terms
 from ..symbolic.graph import Graph, finish
@@ -45,8 +46,16 @@ class OutputChain:
         s = self.system
         while len(self._items) <= k:
             with stage(f"computing L_f^{len(self._items)} {self.name}"):
-                self._items.append(lie_derivative(self._items[-1], s.states, s.f, self.graph))
+                self._items.append(self.along(self._items[-1], s.f))
         return self._items[k]
+
+    def along(self, phi: sp.Expr, vector, graph: Graph | None = None) -> sp.Expr:
+        """L_vector phi for an entry phi of the chain; a step or kink it would differentiate
+        (:class:`~dobc_sym.functions.NoDerivative`) is named as this chain's."""
+        try:
+            return lie_derivative(phi, self.system.states, vector, graph or self.graph)
+        except NoDerivative as exc:
+            raise exc.within(f"{self.name}'s chain") from None
 
 
 def relative_degree(system, graph: Graph, chain: OutputChain, vector=None,
@@ -71,7 +80,7 @@ def column_degree(system, graph: Graph, chain: OutputChain, columns, labels,
         phi = chain[k]
         row = []
         for vector, label in zip(columns, labels):
-            c = lie_derivative(phi, states, vector, graph)
+            c = chain.along(phi, vector, graph)
             name = f"L_{label} L_f^{k} {chain.name}" if k else f"L_{label} {chain.name}"
             try:
                 zero = is_identically_zero(c, system, graph, name)

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from .. import functions
+
 from ..budget import limited
 from ..symbolic.lie import exact_parameter_values
 
@@ -85,6 +87,10 @@ def _linearisation(system):
     if f0 + B * ue != sp.zeros(n, 1):
         raise _Undecided("the point is not exactly an equilibrium (f + g1 u = 0 has no exact "
                          "solution u)")
+    kink = functions.kink_at([*f, *outputs], at, system.states)
+    if kink is not None:
+        raise _Undecided(f"the model has no linearisation at the equilibrium: {kink} jumps "
+                         "or kinks there")
     A = value((f + g1 * ue).jacobian(X), "the Jacobian of f + g1 u")
     C = value(outputs.jacobian(X), "the Jacobian of h")
     return A, B, C

@@ -274,12 +274,15 @@ class _Builder:
             if node.keywords:
                 raise self.fail(node, "keyword arguments are not allowed")
             spec = FUNCTIONS[node.func.id]
-            fn, arity = spec.build, spec.arity
-            if len(node.args) != arity:
-                raise self.fail(node, f"{node.func.id} takes {arity} argument(s)")
+            if not spec.takes(len(node.args)):
+                raise self.fail(node, f"{node.func.id} takes {spec.arguments()}")
             if any(isinstance(a, ast.Starred) for a in node.args):
                 raise self.fail(node, "starred arguments are not allowed")
-            out = fn(*[self.build(a) for a in node.args])
+            args = [self.build(a) for a in node.args]
+            try:
+                out = spec.build(*args)
+            except ModelError as exc:           # what the function needs of its arguments
+                raise self.fail(node, exc.message) from None
             if out.has(sp.nan, sp.zoo, sp.oo, -sp.oo):
                 raise self.fail(node, "not defined (not a finite number)")
             if out.is_number and out.is_extended_real is False:
