@@ -252,6 +252,8 @@ class _Model:
         if d.table_t and len(d.table_t) > 1:
             tv, wv = np.array(d.table_t), np.array(d.table_w)
             rate = float(np.max(np.abs(np.diff(wv) / np.diff(tv))))
+        elif d.expression is not None and sp.diff(d.expression, T).has(sp.DiracDelta):
+            return float("inf")      # a step (Heaviside): a jump has no finite rate
         elif d.expression is not None:
             ts = ca.SX.sym("t")
             pc = ca.SX.sym("p", len(p_ctrl))
