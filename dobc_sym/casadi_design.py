@@ -18,7 +18,10 @@ m inputs, q disturbances) x has n entries, z, w_hat and w q, u m, and ``params``
 entries row by row (p0_11, p0_12, ...; :attr:`VectorDerivation.param_symbols`); a scalar model
 is the 1×1 case, its Functions unchanged.  ``closed_loop`` is the
 plant ẋ = f + g1·u + g2·w (eq. 1) driven by the true w, with u = α + β·ŵ (eq. 8) and
-ŵ = z + p(x) the observer's estimate, next to the observer ż of eq. (3) under that u.
+ŵ = z + p(x) the observer's estimate, next to the observer ż of eq. (3) under that u.  With
+actuator limits (``[controller] u_min``/``u_max``, #24 item 4) "control" returns the applied
+input min(max(u, u_min), u_max), and "closed_loop" feeds that applied u to the plant and to
+the observer (so that ŵ stays right while the input saturates).
 
 The expressions are translated by the generic :class:`~dobc_sym.codegen.casadi.Translator`
 (codegen/ knows no designs); this module, above design/, is the one that reads a design
@@ -35,6 +38,7 @@ from .design.derivation import Derivation
 from .design.signals import Signals, signals
 from .design.vector import VectorDerivation
 from .errors import DerivationError, ModelError
+from .model.controller import saturated
 from .symbolic.internal import design_spellings
 
 #: the Function names, in the order they are built, saved and generated
@@ -108,12 +112,13 @@ def to_casadi(design) -> dict[str, ca.Function]:
     if has_controller(design):
         refs = dict(zip(sys_.references, ca.vertsplit(r)))
         t = Translator({**base, **refs, **dict(zip(sig.w_hat_symbols, ca.vertsplit(w_hat)))})
+        applied = saturated(sys_, sig.control)       # the actuator limits, if any
         out["control"] = make("control", [x, w_hat, r, params],
-                              [translate(t, sig, sig.control, "control")])
+                              [translate(t, sig, applied, "control")])
         # the closed loop: u = α + β ŵ with ŵ = z + p(x), plant driven by the true w
         t = Translator({**base, **refs})
         bind_all(t, sig.w_hat_symbols, translate(t, sig, sig.w_hat, "w_hat"))
-        u_law = translate(t, sig, sig.control, "control")
+        u_law = translate(t, sig, applied, "control")
         bind_all(t, sig.inputs, u_law)
         x_dot = plant_rhs(t, sys_, sig, u_law, w)
         out["closed_loop"] = make("closed_loop", [x, z, r, w, params],

@@ -113,6 +113,7 @@ def _scalar_text(d) -> str:
         rows += [("closed loop s^r + ... coefficients c0..", ", ".join(data["coefficients"]))]
     if data["alpha"] is not None:
         rows += [("alpha (baseline)", data["alpha"]), ("u = alpha + beta w_hat  (8)", data["control"])]
+    rows += _limit_rows(data, [data["input"]])
     if data["estimation_error_bound"] is not None:
         rows += [("|w - w_hat| bound wd/(p0 n0)  (7)", data["estimation_error_bound"])]
     return _layout(lines, rows, d.warnings, data)
@@ -209,6 +210,7 @@ def _vector_text(d) -> str:
         rows += [(f"alpha_{k + 1} (baseline)", e) for k, e in enumerate(data["alpha"])]
         rows += [(f"u_{k + 1} = (alpha + beta w_hat)_{k + 1}  (8)", e)
                  for k, e in enumerate(data["control"])]
+    rows += _limit_rows(data, data["inputs"])
     if data["estimation_error_bound"] is not None:
         rows += [("|w - w_hat| bound wd/lambda0", data["estimation_error_bound"])]
     return _layout(lines, rows, d.warnings, data)
@@ -221,12 +223,39 @@ def _closing(out: dict, d, exprs: dict, subexpressions: list) -> dict:
     out.update({key: exprs[key] for key in ("g0", "beta", "alpha", "control")})
     out["disturbance_rate"] = _num(d.disturbance_rate)
     out["estimation_error_bound"] = _num(d.estimation_error_bound)
+    out.update(_limits(d.system))
     moved = {s.name: n for s, n in design_spellings(d).items() if n != s.name}
     if moved:   # only when a model name took an internal quantity's spelling
         out["internal_names"] = moved
     if subexpressions:
         out["subexpressions"] = subexpressions
     return out
+
+
+def _limits(system) -> dict:
+    """u_min/u_max when the model gives them (#24 item 4): a number for a scalar model, one
+    entry per input for a vector one, null for an unbounded side."""
+    out = {}
+    for key in ("u_min", "u_max"):
+        values = getattr(system, key)
+        if values is not None:
+            shown = [v if math.isfinite(v) else None for v in values]
+            out[key] = shown if system.is_vector else shown[0]
+    return out
+
+
+def _limit_rows(data: dict, inputs: list) -> list:
+    """The text's rows of the actuator limits: the interval each input is clamped to."""
+    if "u_min" not in data and "u_max" not in data:
+        return []
+
+    def side(key, k, default):
+        v = data.get(key)
+        v = v[k] if isinstance(v, list) else v
+        return default if v is None else f"{v:g}"
+    return [(f"{u} applied: clamped to", f"[{side('u_min', k, '-inf')}, "
+             f"{side('u_max', k, 'inf')}]  (actuator limits; the observer is fed the applied "
+             "input)") for k, u in enumerate(inputs)]
 
 
 def _layout(lines: list, rows: list, warnings, data: dict) -> str:

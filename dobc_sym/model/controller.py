@@ -6,13 +6,21 @@ output, and one reference per output with its derivatives named ``<ref>_dot``, `
 ...).  The scalar model (m = q = 1) is the 1×1 case, kept in its own shape for its readers:
 alpha one expression, poles and coefficients one list, the default reference ``yd`` (``yd_1``,
 ..., ``yd_q`` otherwise).  Read by :class:`~dobc_sym.model.system.ControlAffineSystem`.
+
+The actuator limits ``u_min``/``u_max`` (#24 item 4) bound the input the plant receives: a
+number (a scalar model), a list of one number per input (a vector model; a number applies to
+every input), either may be absent, and an entry may be -inf/inf (no bound on that side).
+Validated to a tuple of m floats each (None when absent), every u_min below its u_max;
+:func:`saturated` is the applied input min(max(u, u_min), u_max) that every backend uses.
 """
 from __future__ import annotations
+
+import math
 
 import sympy as sp
 
 from ..errors import ModelError
-from .fields import check_symbols, expr, sequence
+from .fields import check_symbols, expr, finite_number, sequence
 from .poles import poles as read_poles
 
 _KINDS = (None, "expression", "feedback_linearization")
@@ -55,7 +63,7 @@ def controller_fields(system, seen: set[str]) -> dict:
                          "'feedback_linearization')", field="controller.kind")
     refs = system.references
     out = {"controller_kind": kind, "alpha": None, "poles": None, "coefficients": None,
-           "references": refs}
+           "references": refs, **_limits(system, kind)}
     if kind == "expression":
         out["alpha"] = _alpha(system, refs)
     elif kind == "feedback_linearization":
@@ -163,3 +171,70 @@ def _rows(system, raw, where: str, read, flat: bool = True) -> tuple:
         raise ModelError(f"must be a list of {q} lists, one per output", field=where)
     one = read(raw, where)
     return tuple(one for _ in range(q))
+
+
+# --------------------------------------------------------------------------- actuator limits
+
+LIMITS = ("u_min", "u_max")
+
+
+def _limits(system, kind) -> dict:
+    """u_min and u_max normalised (module docstring), each None when not given."""
+    m = len(system.inputs)
+    out = {key: _limit(getattr(system, key), key, m, system.is_vector) for key in LIMITS}
+    given = [key for key in LIMITS if out[key] is not None]
+    if given and kind is None:
+        raise ModelError(f"{' and '.join(given)} limit the controller's input, but there is "
+                         "no controller", field=f"controller.{given[0]}")
+    if len(given) == 2:
+        for k, (lo, hi) in enumerate(zip(out["u_min"], out["u_max"])):
+            if not lo < hi:
+                which = f"[{k}]" if system.is_vector else ""
+                raise ModelError(f"u_min{which} = {lo:g} is not below u_max{which} = {hi:g}",
+                                 field=f"controller.u_min{which}")
+    return out
+
+
+def _limit(raw, key: str, m: int, vector: bool) -> tuple | None:
+    """One limit: a number (every input) or, for a vector model, a list of m numbers."""
+    if raw is None:
+        return None
+    where = f"controller.{key}"
+    is_list = isinstance(raw, (list, tuple)) or getattr(raw, "ndim", 0) == 1
+    if vector and is_list:
+        entries = sequence(raw, where, kind="numbers")
+        if len(entries) != m:
+            raise ModelError(f"has {len(entries)} entries; the model has {m} inputs, one "
+                             "limit each", field=where)
+        return tuple(_bound(v, key, f"{where}[{k}]") for k, v in enumerate(entries))
+    if is_list:
+        raise ModelError("must be a number (the model has one input)", field=where)
+    return (_bound(raw, key, where),) * m
+
+
+def _bound(value, key: str, where: str) -> float:
+    """A finite number, or the infinity of its side (-inf for u_min, inf for u_max: no bound)."""
+    side = -math.inf if key == "u_min" else math.inf
+    if isinstance(value, (int, float, sp.Number)) and not isinstance(value, bool) and (
+            float(value) == side):
+        return side
+    return float(finite_number(value, where))
+
+
+def saturated(system, inputs) -> tuple:
+    """The applied inputs: each of ``inputs`` (sympy expressions, one per input) clamped to
+    [u_min, u_max] as Min(Max(u, u_min), u_max), an infinite or absent side left out; the
+    inputs unchanged for a model without limits."""
+    lows, highs = (getattr(system, key) or (None,) * len(inputs) for key in LIMITS)
+    out = []
+    for u, lo, hi in zip(inputs, lows, highs):
+        if lo is not None and math.isfinite(lo):
+            u = sp.Max(u, sp.Float(lo))
+        if hi is not None and math.isfinite(hi):
+            u = sp.Min(u, sp.Float(hi))
+        out.append(u)
+    return tuple(out)
+
+
+def has_limits(system) -> bool:
+    return any(getattr(system, key) is not None for key in LIMITS)

@@ -26,6 +26,7 @@ _ARGUMENTS = {
     "controller.alpha": "alpha", "controller.kind": "controller_kind",
     "controller.poles": "poles", "controller.coefficients": "coefficients",
     "controller.equilibrium": "equilibrium", "controller.references": "references",
+    "controller.u_min": "u_min", "controller.u_max": "u_max",
 }
 
 

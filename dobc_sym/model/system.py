@@ -49,7 +49,9 @@ class ControlAffineSystem:
     s^r + c(r-1) s^(r-1) + ... + c0, for tracking the first reference (default ``yd``; its
     derivatives are the references named ``yd_dot``, ``yd_ddot``, ... where listed, else 0).
     ``equilibrium`` (one value per state; default the origin) is where the zero dynamics are
-    linearised.
+    linearised.  ``u_min``/``u_max`` (a number, or one per input; either may be absent) are the
+    actuator limits the simulations and the generated code apply to u, the observer fed the
+    applied input (:mod:`dobc_sym.model.controller`).
     """
 
     states: Sequence[sp.Symbol]
@@ -72,6 +74,8 @@ class ControlAffineSystem:
     poles: Sequence[Any] | None = None
     coefficients: Sequence[Any] | None = None
     equilibrium: Sequence[Any] | None = None
+    u_min: Any = None           # actuator limits: a number, or one per input (#24 item 4)
+    u_max: Any = None
     name: str = "model"
     definitions: Mapping[str, Any] = field(default_factory=dict)   # [definitions], by name
     warnings: tuple = ()                  # what reading the model found worth saying

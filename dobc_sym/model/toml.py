@@ -203,7 +203,8 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         except ModelError as exc:
             raise exc.located(field=f"parameters.{_key(k)}") from None
     controller = _table(doc, "controller")
-    known_ctrl = ("references", "alpha", "kind", "poles", "coefficients", "equilibrium")
+    known_ctrl = ("references", "alpha", "kind", "poles", "coefficients", "equilibrium",
+                  "u_min", "u_max")
     for k in controller:
         if k not in known_ctrl:
             raise ModelError(f"unknown key {_key(k)!r} (known: {', '.join(known_ctrl)})",
@@ -296,6 +297,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         fl["poles"] = controller["poles"]
     if "equilibrium" in controller:
         fl["equilibrium"] = controller["equilibrium"]
+    fl.update({k: controller[k] for k in ("u_min", "u_max") if k in controller})
     simulation = doc.get("simulation")
     if simulation is not None and not isinstance(simulation, Mapping):
         raise ModelError("must be a table", field="simulation")

@@ -208,7 +208,7 @@ def _controller(system, names: Mapping[str, sp.Symbol]) -> list[str]:
                                               for k, a in enumerate(system.alpha)]))
         else:
             lines.append(f"alpha = {_expression(system.alpha, with_refs, 'controller.alpha')}")
-        return lines + _equilibrium(system)
+        return lines + _equilibrium(system) + _limits(system)
     lines.append(f"kind = {toml_string(system.controller_kind)}")
     per_output = system.is_vector       # poles and coefficients: one list per output
     if system.poles is not None:
@@ -223,7 +223,20 @@ def _controller(system, names: Mapping[str, sp.Symbol]) -> list[str]:
                                                  f"{f'[{j}]' if per_output else ''}[{i}]")
                           for i, c in enumerate(row)]) for j, row in enumerate(rows)]
         lines.append(f"coefficients = {_array(coeffs) if per_output else coeffs[0]}")
-    return lines + _equilibrium(system)
+    return lines + _equilibrium(system) + _limits(system)
+
+
+def _limits(system) -> list[str]:
+    """u_min/u_max as given (#24 item 4): a number for a scalar model, a list per input."""
+    def text(v: float) -> str:
+        return repr(v) if math.isfinite(v) else ("inf" if v > 0 else "-inf")
+    lines = []
+    for key in ("u_min", "u_max"):
+        values = getattr(system, key)
+        if values is not None:
+            shown = _array([text(v) for v in values]) if system.is_vector else text(values[0])
+            lines.append(f"{key} = {shown}")
+    return lines
 
 
 def _equilibrium(system) -> list[str]:

@@ -20,7 +20,7 @@ from ..casadi_design import plant_rhs, translate
 from ..codegen.casadi import Translator, bind_all
 from ..design.signals import signals
 from ..errors import ModelError
-from ..model.controller import base_references
+from ..model.controller import base_references, saturated
 from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
                       check_settle_time, default_settle_time, divergence_scale, measures,
                       reduce_fn, warn_run)
@@ -76,9 +76,10 @@ class _Model:
         # observer and controller at the design's (nominal) parameters
         tc = Translator({**xs, **design_params, **zs, **dict(zip(sys_.references, refs))})
         w_hat = translate(tc, sig, sig.w_hat, "w_hat")
-        alpha = translate(tc, sig, sig.alpha, "alpha")
+        # the applied inputs (the actuator limits, if any): plant and observer get the same u
+        alpha = translate(tc, sig, saturated(sys_, sig.alpha), "alpha")
         bind_all(tc, sig.w_hat_symbols, w_hat)
-        u_dobc = translate(tc, sig, sig.control, "control")
+        u_dobc = translate(tc, sig, saturated(sys_, sig.control), "control")
         # the true plant at its own parameters
         tp = Translator({**xs, **dict(zip(sys_.parameters, ca.vertsplit(p_plant)))})
         y = translate(tp, sig, sig.h, "h")

@@ -19,6 +19,7 @@ from ...codegen.ir import Dag, NotAffine
 from ...design import discrete
 from ...design.discrete import vector_step_limit
 from ...errors import TranslationError
+from ...model.controller import saturated
 from ...symbolic.graph import Graph
 from ...symbolic.internal import design_spellings
 from .config import CConfig
@@ -28,7 +29,7 @@ from .signatures import function_specs
 
 #: the return values of the int functions: the negative ones are errors (nothing changed), the
 #: others warning bits
-RETURN_CODES = {"EDT": -1, "EINPUT": -2, "ERANGE": -3, "WDOMAIN": 1, "WSTEP": 2}
+RETURN_CODES = {"EDT": -1, "EINPUT": -2, "ERANGE": -3, "WDOMAIN": 1, "WSTEP": 2, "WSAT": 4}
 
 #: names the generated functions use for their own parameters and locals
 #: (``stageN`` for each stage of the longest Runge-Kutta tableau)
@@ -218,8 +219,8 @@ def expression_table(design, method) -> dict:
     if method.kind == discrete.LOWPASS:
         exprs["phi"] = design.output_derivative
         exprs["drift"] = design.drift_derivative
-    if design.control is not None:
-        exprs["control"] = design.control
+    if design.control is not None:     # the applied input: clamped to any actuator limits
+        exprs["control"] = saturated(design.system, (design.control,))[0]
     return exprs
 
 
@@ -232,7 +233,8 @@ def _vector_table(design) -> dict:
         exprs.update({f"{key}.{i}": e for i, e in enumerate(seq)})
     exprs.update({f"n.{i}.{j}": design.n[i, j] for i in range(q) for j in range(q)})
     if design.control is not None:
-        exprs.update({f"control.{k}": e for k, e in enumerate(design.control)})
+        exprs.update({f"control.{k}": e
+                      for k, e in enumerate(saturated(design.system, design.control))})
     return exprs
 
 
@@ -314,9 +316,11 @@ class Assembly:
         return [*xs, *(f"r[{i}]" for i in range(len(self.design.system.references)))]
 
     def function(self, b: Builder, outputs: list[Output], named: Sequence[Named] = (),
-                 flags: bool = False, inputs: Sequence[str] = ()) -> CFunction:
+                 flags: bool = False, inputs: Sequence[str] = (), step: bool = False
+                 ) -> CFunction:
         """The printed function of ``b``'s outputs; with ``flags`` the return-flag code, which
-        checks ``inputs`` first and the new values before they are stored."""
+        checks ``inputs`` first and the new values before they are stored (and, for dobc_step
+        (``step``), whether the stored input is at an actuator limit)."""
         cfg = self.config
         blk = self.emit(b, outputs, named, hold=flags)
         check_store_order(blk.lines)
@@ -329,17 +333,23 @@ class Assembly:
         check = erange_comment(self) + ["    " + line for line in condition([f"!isfinite({v})" for v in blk.held],
                                                       f"return {name}_ERANGE;", 88)]
         more, epi, ops, cmp = flag_code(self.design, self.method, blk.text,
-                                        cfg.flag_comment_width)
+                                        cfg.flag_comment_width, self.applied(step))
         body = blk.lines[:blk.stores] + check + blk.lines[blk.stores:]
         return CFunction(body, blk.ops + ops, pro + more, epi,
                          cmp + len(inputs) + len(blk.held))
+
+    def applied(self, step: bool) -> list[str]:
+        """The C lvalues dobc_step stores the applied inputs in (none for observer_update)."""
+        if not step:
+            return []
+        return [f"u[{k}]" for k in range(self.m)] if self.vector else ["*u"]
 
     def sampled(self, block, step: bool, before: list[str], after: list[str],
                 extra_ops: int = 0, arrays=()) -> CFunction:
         """An int function of a vector design: the input check, the block's lines, ``before``
         (the solve), the finite check of ``arrays``, ``after`` (the stores), the flags."""
         pro, in_ops = array_input_check(self, step)
-        fpro, epi, cmp = limit_flags(self, block.text)
+        fpro, epi, cmp = limit_flags(self, block.text, self.applied(step))
         body = block.lines + before + finite_arrays(self, arrays) + after
         return CFunction(body, block.ops + extra_ops + in_ops, pro + fpro, epi, cmp + 1)
 
@@ -347,7 +357,7 @@ class Assembly:
         """An int function of a vector design's block printed with ``hold``: the input check,
         the block's values, one check that every held value is finite, the stores, the flags."""
         pro, in_ops = array_input_check(self, step)
-        fpro, epi, cmp = limit_flags(self, block.text)
+        fpro, epi, cmp = limit_flags(self, block.text, self.applied(step))
         lines, ops = all_finite(block.held, f"return {self.design.system.name}_ERANGE;")
         check = erange_comment(self) + ["    " + line for line in lines]
         body = block.lines[:block.stores] + check + block.lines[block.stores:]

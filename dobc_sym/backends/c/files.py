@@ -2,6 +2,7 @@
 rendering of ``templates/c/*.j2``."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import textwrap
@@ -325,6 +326,8 @@ def context(design, config: CConfig, version: str) -> dict:
     own = (_vector_keys if vector else _scalar_keys)(design, method)
     limit, gain = own.pop("limit"), own.pop("gain")
     specs = function_specs(name, n_refs, has_ctrl, own["discretization_text"], vector=vector)
+    if has_ctrl and limits_text(system):
+        specs = clamped(specs, limits_text(system))
     origin = provenance(system)
     states = [x.name for x in system.states]
     refs = [r.name for r in system.references]
@@ -348,8 +351,41 @@ def context(design, config: CConfig, version: str) -> dict:
         "domain": [{"state": x.name, "index": i, "lo": c_number(lo), "hi": c_number(hi)}
                    for i, x, lo, hi in domain_box(design)],
         "unbounded": [x.name for x in system.states if x not in (system.domain or {})],
+        "limits": limits_text(system) if has_ctrl else None,
+        "wsat_doc": comment("", f"warning bit (dobc_step): the input applied is at an actuator "
+                                f"limit ({limits_text(system)}): the law was clamped, and the "
+                                "observer is fed the applied input"),
         **own,
     }
+
+
+def limits_text(system) -> str | None:
+    """The actuator limits as the C's comments say them (``u in [-30, 30]``), None without."""
+    if system.u_min is None and system.u_max is None:
+        return None
+    lows, highs = (v or (None,) * len(system.inputs) for v in (system.u_min, system.u_max))
+    def shown(v, default):
+        return default if v is None or not math.isfinite(v) else c_number(v)
+    return ", ".join(f"{u.name} in [{shown(lo, '-inf')}, {shown(hi, 'inf')}]"
+                     for u, lo, hi in zip(system.inputs, lows, highs))
+
+
+def clamped(specs: dict, limits: str) -> dict:
+    """The function specs with control and dobc_step saying that they clamp u to ``limits``."""
+    out = dict(specs)
+    law = out["control"]
+    out["control"] = dataclasses.replace(
+        law, doc=law.doc + ", clamped to the actuator limits",
+        header_doc=(f"/* u = alpha(x, r) + beta(x) w_hat, eq. (8), clamped to the actuator "
+                    "limits:", f"   {limits} */"))
+    step = out["dobc_step"]
+    name = step.c_name[:-len("dobc_step")]
+    out["dobc_step"] = dataclasses.replace(step, header_doc=(
+        step.header_doc[0],
+        "   (0 after init), then u = alpha(x, r) + beta(x) w_hat (eq. 8) clamped to the actuator",
+        "   limits: the applied input, which the observer is fed next.  The same return values,",
+        f"   and {name}WSAT when u is at a limit. */"))
+    return out
 
 
 #: the C target's (template, output) pairs, the output a format of the model's name: one set

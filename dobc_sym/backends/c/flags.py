@@ -1,9 +1,11 @@
 """The return flags of the int functions, for every shape: NAME_EINPUT on the caller's
 values, NAME_ERANGE on the new values before they are stored, NAME_WSTEP past the step's
 stability limit (dt·|p0 n(x)| at the samples for a scalar design, a constant certified limit
-r·2λ0/ν² for a vector one) and NAME_WDOMAIN outside the model's [domain] box."""
+r·2λ0/ν² for a vector one), NAME_WDOMAIN outside the model's [domain] box and, with actuator
+limits, NAME_WSAT when dobc_step's applied input is at one."""
 from __future__ import annotations
 
+import math
 from typing import Mapping, Sequence
 
 import sympy as sp
@@ -37,7 +39,8 @@ def condition(conds: Sequence[str], then: str, width: int = 92) -> list[str]:
     return [*lines, line + ") {", f"    {then}", "}"]
 
 
-def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list, list, int, int]:
+def flag_code(design, method, text: Mapping[str, str], width: int,
+              applied: Sequence[str] = ()) -> tuple[list, list, int, int]:
     """The return flags of an int function: (prologue, epilogue, operations, comparisons).
 
     ``NAME_WSTEP`` for a method with a step limit when dt·|p0 n(x)| reaches it at the samples
@@ -67,20 +70,21 @@ def flag_code(design, method, text: Mapping[str, str], width: int) -> tuple[list
             epi += [f"if (dt*{text['lam']} >= {lim}) {{", f"    flags |= {name}_WSTEP;", "}"]
             ops += 1
             comparisons += 1
-    epi_domain, cmp_domain = domain_flag(design, text, width, var)
+    epi_domain, cmp_domain = domain_flag(design, text, width, var, applied=applied)
     return pro, epi + epi_domain, ops, comparisons + cmp_domain
 
 
 def domain_flag(design, text: Mapping[str, str], width: int, var: bool,
-                fabs_symmetric: bool = False) -> tuple[list[str], int]:
-    """The end of an int function, for every shape: ``NAME_WDOMAIN`` when x is outside the
-    [domain] box (``text`` maps ``x[i]`` to the local holding it), OR-ed into ``flags`` if
-    ``var`` (a WSTEP test declared it) or returned, then the return; and its comparisons.
-    With ``fabs_symmetric`` a box [-c, c] is tested as ``!(fabs(v) <= c)``, one comparison
-    (the same test: fabs is exact)."""
+                fabs_symmetric: bool = False, applied: Sequence[str] = ()) -> tuple[list[str], int]:
+    """The end of an int function, for every shape: ``NAME_WSAT`` when an input just stored in
+    ``applied`` (dobc_step's ``*u`` or ``u[k]``) is at an actuator limit, then ``NAME_WDOMAIN``
+    when x is outside the [domain] box (``text`` maps ``x[i]`` to the local holding it), OR-ed
+    into ``flags`` if ``var`` (a WSTEP test declared it) or returned, then the return; and its
+    comparisons.  With ``fabs_symmetric`` a box [-c, c] is tested as ``!(fabs(v) <= c)``, one
+    comparison (the same test: fabs is exact)."""
     name = design.system.name
-    epi: list[str] = []
-    cmp = 0
+    epi, cmp = saturation_flag(design, applied, width, var)
+    var = var or bool(epi)
     box = domain_box(design)
     if box:
         conds = []
@@ -99,6 +103,35 @@ def domain_flag(design, text: Mapping[str, str], width: int, var: bool,
                          else f"return {name}_WDOMAIN;")
     epi.append("return flags;" if var else "return 0;")
     return epi, cmp
+
+
+def saturation_flag(design, applied: Sequence[str], width: int,
+                    var: bool) -> tuple[list[str], int]:
+    """``NAME_WSAT`` when an applied input (the C lvalues ``applied``, one per input) is at its
+    actuator limit u_min or u_max (the law asked for more: dobc_step clamped it, and the
+    observer is fed the clamped value), OR-ed into ``flags`` (declared here unless ``var``);
+    and its comparisons.  Nothing without limits."""
+    system = design.system
+    lows, highs = (getattr(system, key) or (None,) * len(applied) for key in ("u_min", "u_max"))
+    conds, shown = [], []
+    for v, lo, hi, u in zip(applied, lows, highs, system.inputs):
+        sides = [f"{v} > {c_number(lo)}" if lo is not None and math.isfinite(lo) else None,
+                 f"{v} < {c_number(hi)}" if hi is not None and math.isfinite(hi) else None]
+        sides = [c for c in sides if c]
+        if sides:
+            conds.append(f"!({' && '.join(sides)})")
+            shown.append(f"{u.name} in [{'-inf' if lo is None else c_number(lo)}, "
+                         f"{'inf' if hi is None else c_number(hi)}]")
+    if not conds:
+        return [], 0
+    name = system.name
+    lines = comment("", f"{name}_WSAT: the input applied is at an actuator limit ("
+                        f"{', '.join(shown)}): the law was clamped, and the observer is fed "
+                        "the applied value", width)
+    if not var:
+        lines.append("int flags = 0;")
+    lines += condition(conds, f"flags |= {name}_WSAT;")
+    return lines, sum(c.count("&&") + 1 for c in conds)
 
 
 def all_finite(values: Sequence[str], then: str) -> tuple[list[str], int]:
@@ -168,7 +201,7 @@ def finite_arrays(asm, arrays: Sequence[tuple[str, str]]) -> list[str]:
     return lines
 
 
-def limit_flags(asm, text) -> tuple[list[str], list[str], int]:
+def limit_flags(asm, text, applied: Sequence[str] = ()) -> tuple[list[str], list[str], int]:
     """(prologue, epilogue, comparisons) of NAME_WSTEP against the vector observer's constant
     certified limit (``asm.limit``) and NAME_WDOMAIN; ``text`` maps ``x[i]`` to the local that
     holds it."""
@@ -187,6 +220,7 @@ def limit_flags(asm, text) -> tuple[list[str], list[str], int]:
                            "file's P0)", width)
         pro.append(f"int flags = dt >= {lim} ? {name}_WSTEP : 0;")
         cmp += 1
-    epi, box_cmp = domain_flag(asm.design, text, width, var, fabs_symmetric=True)
+    epi, box_cmp = domain_flag(asm.design, text, width, var, fabs_symmetric=True,
+                               applied=applied)
     return pro, epi, cmp + box_cmp
 

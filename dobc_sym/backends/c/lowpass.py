@@ -110,7 +110,7 @@ def _lowpass_step(asm: Assembly, step: bool) -> CFunction:
         outputs += [Output("s->u = {};", u_new), Output("*u = {};", u_new)]
     outputs.append(Output("*w_hat = {};", w_new))
     return with_pole_block(asm.function(b, outputs, named, flags=True,
-                                        inputs=asm.inputs(step)))
+                                        inputs=asm.inputs(step), step=step))
 
 
 #: the low-pass pole and gain, after the line that defines neg_q: kept from the previous

@@ -157,7 +157,7 @@ def _rk_step(asm: Assembly, step: bool) -> CFunction:
     if step:
         outputs += [Output("s->u = {};", u_new), Output("*u = {};", u_new)]
     outputs.append(Output("*w_hat = {};", w_new))
-    return asm.function(b, outputs, named, flags=True, inputs=asm.inputs(step))
+    return asm.function(b, outputs, named, flags=True, inputs=asm.inputs(step), step=step)
 
 
 def scalar_functions(asm: Assembly) -> dict[str, CFunction]:
