@@ -18,7 +18,7 @@ from ...symbolic.graph import Graph, distinct_ops
 from ...templating import environment
 from .assembly import RETURN_CODES, Assembly, CFunction, beta_text, c_names, is_vector, small
 from .config import CConfig
-from .flags import domain_box
+from .flags import domain_box, limits_text
 from .signatures import FunctionSpec, function_specs
 from .lowpass import POLE_CACHE
 from .steps import BUILDERS, sampled_functions
@@ -357,17 +357,6 @@ def context(design, config: CConfig, version: str) -> dict:
                                 "observer is fed the applied input"),
         **own,
     }
-
-
-def limits_text(system) -> str | None:
-    """The actuator limits as the C's comments say them (``u in [-30, 30]``), None without."""
-    if system.u_min is None and system.u_max is None:
-        return None
-    lows, highs = (v or (None,) * len(system.inputs) for v in (system.u_min, system.u_max))
-    def shown(v, default):
-        return default if v is None or not math.isfinite(v) else c_number(v)
-    return ", ".join(f"{u.name} in [{shown(lo, '-inf')}, {shown(hi, 'inf')}]"
-                     for u, lo, hi in zip(system.inputs, lows, highs))
 
 
 def clamped(specs: dict, limits: str) -> dict:

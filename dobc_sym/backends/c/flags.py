@@ -105,6 +105,17 @@ def domain_flag(design, text: Mapping[str, str], width: int, var: bool,
     return epi, cmp
 
 
+def limits_text(system) -> str | None:
+    """The actuator limits as the C's comments say them (``u in [-30, 30]``), None without."""
+    if system.u_min is None and system.u_max is None:
+        return None
+    lows, highs = (v or (None,) * len(system.inputs) for v in (system.u_min, system.u_max))
+    def shown(v, default):
+        return default if v is None or not math.isfinite(v) else c_number(v)
+    return ", ".join(f"{u.name} in [{shown(lo, '-inf')}, {shown(hi, 'inf')}]"
+                     for u, lo, hi in zip(system.inputs, lows, highs))
+
+
 def saturation_flag(design, applied: Sequence[str], width: int,
                     var: bool) -> tuple[list[str], int]:
     """``NAME_WSAT`` when an applied input (the C lvalues ``applied``, one per input) is at its
@@ -113,20 +124,18 @@ def saturation_flag(design, applied: Sequence[str], width: int,
     and its comparisons.  Nothing without limits."""
     system = design.system
     lows, highs = (getattr(system, key) or (None,) * len(applied) for key in ("u_min", "u_max"))
-    conds, shown = [], []
-    for v, lo, hi, u in zip(applied, lows, highs, system.inputs):
+    conds = []
+    for v, lo, hi in zip(applied, lows, highs):
         sides = [f"{v} > {c_number(lo)}" if lo is not None and math.isfinite(lo) else None,
                  f"{v} < {c_number(hi)}" if hi is not None and math.isfinite(hi) else None]
         sides = [c for c in sides if c]
         if sides:
             conds.append(f"!({' && '.join(sides)})")
-            shown.append(f"{u.name} in [{'-inf' if lo is None else c_number(lo)}, "
-                         f"{'inf' if hi is None else c_number(hi)}]")
     if not conds:
         return [], 0
     name = system.name
     lines = comment("", f"{name}_WSAT: the input applied is at an actuator limit ("
-                        f"{', '.join(shown)}): the law was clamped, and the observer is fed "
+                        f"{limits_text(system)}): the law was clamped, and the observer is fed "
                         "the applied value", width)
     if not var:
         lines.append("int flags = 0;")

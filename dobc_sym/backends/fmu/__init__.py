@@ -42,7 +42,7 @@ from ...templating import environment
 from ..options import FmuConfig
 from .. import c as c_target
 from . import build
-from .variables import HAT, W_HAT, structure, variables
+from .variables import HAT, SATURATION, W_HAT, structure, variables
 
 #: the namespace of the GUIDs (a UUID of its own, so no other tool's names collide)
 NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "urn:dobc-sym:fmu")
@@ -122,6 +122,7 @@ def _context(design, discretization: str) -> dict:
         "refs_arg": f"&d->real[VR_{refs[0]['macro']}]" if refs else "NULL",
         "status_vr": by_name["status"].vr,
         "domain_vr": by_name["domain_warning"].vr, "step_vr": by_name["step_warning"].vr,
+        "sat_vr": by_name[SATURATION].vr if SATURATION in by_name else None,
         "structure": structure(rows), "experiment": _experiment(system),
         "sources": [f"{name}_dobc.c", f"{name}_fmi2.c"],
         "step_function": f"{name}_dobc_step" if has_ctrl else f"{name}_observer_update",

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 from ...errors import CodegenError
 from ...symbolic.internal import design_spellings, model_names, spelling
+from ...model.controller import has_limits
 from ..c.assembly import param_fields
 
 #: the FMU's own outputs besides the control input, and what they say
@@ -29,6 +30,8 @@ W_HAT = "w_hat"
 #: a vector model's estimate of the disturbance d is the output d + HAT (d1_hat, d2_hat, ...)
 HAT = "_hat"
 FLAGS = ("status", "domain_warning", "step_warning")
+#: the Boolean of the saturation bit, with actuator limits only
+SATURATION = "saturation_warning"
 
 
 @dataclass(frozen=True)
@@ -142,8 +145,10 @@ def variables(design) -> list[Variable]:
                 _gain_text(design, index))
         add(spelled.get(sym, sym.name), "Real", "parameter", "tunable", text, initial="exact",
             start=_number(value), field=field_, role="parameter")
+    limited = design.control is not None and has_limits(system)
+    bits = "1 (domain), 2 (step) and 4 (saturation)" if limited else "1 (domain) and 2 (step)"
     add(FLAGS[0], "Integer", "output", "discrete",
-        f"return value of the last sample: 0, or the warning bits 1 (domain) and 2 (step); "
+        f"return value of the last sample: 0, or the warning bits {bits}; "
         f"-1 bad step, -2 input not finite, -3 result not finite (outputs held)",
         initial="calculated", role="flag")
     add(FLAGS[1], "Boolean", "output", "discrete",
@@ -152,6 +157,10 @@ def variables(design) -> list[Variable]:
     add(FLAGS[2], "Boolean", "output", "discrete",
         "the step is past the discretization's stability limit (warning bit 2)",
         initial="calculated", role="flag")
+    if limited:          # the actuator limits (#24 item 4): u is the applied, clamped input
+        add(SATURATION, "Boolean", "output", "discrete",
+            "the input applied is at an actuator limit u_min/u_max (warning bit 4)",
+            initial="calculated", role="flag")
     _check_unique(rows, estimate_names(system))
     return rows
 
@@ -175,5 +184,5 @@ def structure(rows: list[Variable]) -> dict:
     return {"outputs": outputs, "dependencies": " ".join(map(str, inputs))}
 
 
-__all__ = ["FLAGS", "HAT", "W_HAT", "Variable", "estimate_names", "structure",
+__all__ = ["FLAGS", "HAT", "SATURATION", "W_HAT", "Variable", "estimate_names", "structure",
            "variables"]
