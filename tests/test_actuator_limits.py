@@ -283,3 +283,46 @@ def test_vector_c_clamps_each_input(tmp_path):
     # u = (-x1 - w1, -2 x2 - w2) = (-2.5, 4) clamped to (-1, 2); at init w_hat = 0: (-0.5, -1)
     assert [float(v) for v in out[:2]] == [-1.0, 2.0]
     assert int(out[2]) == 0 and [float(v) for v in out[3:]] == [-0.5, -1.0]
+
+
+# ----------------------------------------------------------------- FMU
+
+def test_fmu_applies_the_limits_and_flags_saturation(tmp_path):
+    pytest.importorskip("fmpy")
+    import zipfile
+    from fmpy import read_model_description
+    from dobc_sym.backends import fmu as fmu_target
+    from support.fmu_cosim import run_fmu
+    if fmu_target.build.missing() is not None:
+        pytest.skip(f"no binary can be built here: {fmu_target.build.missing()}")
+    design = dobc_sym.derive(duffing_with("u_min = -30.0\nu_max = 30.0\n", tmp_path))
+    path = tmp_path / "duffing.fmu"
+    path.write_bytes(dobc_sym.generate(design, "fmu")["duffing.fmu"])
+    unzip = tmp_path / "unzipped"
+    with zipfile.ZipFile(path) as zf:
+        zf.extractall(unzip)
+    names = {v.name: v for v in read_model_description(unzip).modelVariables}
+    assert names["saturation_warning"].type == "Boolean"
+    rows = run_fmu(unzip)       # the example's 40 N plateau against the -30 V limit
+    u, status = rows[:, 1], rows[:, 5].astype(int)
+    assert np.all(np.abs(u) <= 30.0) and np.sum(u == -30.0) > 100
+    # the status read at a communication point is that of the sample that computed its u
+    assert np.array_equal((status & 4) != 0, np.abs(u) == 30.0)
+    # the Boolean: at x = (0.05, 0) alpha = -99*0.05 + 100*0.05 + 5e5*0.05**3 = 62.55 > 30
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(unzip)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip), instanceName="sat",
+                    modelIdentifier=md.coSimulation.modelIdentifier)
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    vr = {k: v.valueReference for k, v in names.items()}
+    flags = [vr["saturation_warning"], vr["domain_warning"]]
+    fmu.setReal([vr["x1"], vr["x2"], vr["yd"]], [0.0, 0.0, 0.0])
+    assert fmu.getReal([vr["u"]]) == [0.0] and fmu.getBoolean(flags) == [False, False]
+    fmu.doStep(0.0, 0.01)
+    fmu.setReal([vr["x1"], vr["x2"]], [0.05, 0.0])
+    assert fmu.getReal([vr["u"]]) == [30.0] and fmu.getBoolean(flags) == [True, False]
+    fmu.terminate()
+    fmu.freeInstance()
