@@ -24,31 +24,28 @@ from conftest import EXAMPLES
 
 DUFFING = (EXAMPLES / "duffing.toml").read_text()
 ALPHA = 'alpha = "m*(k1*(yd - x1) - k0*x2)/kt + (c*x2 + f1*x1 + f3*x1**3)/kt"\n'
-TWO = """name = "two"
-states = ["x1", "x2"]
-inputs = ["u1", "u2"]
-disturbances = ["d1", "d2"]
-[dynamics]
-f = ["-x1", "-x2"]
-g1 = [["1", "0"], ["0", "1"]]
-g2 = [["1", "0"], ["0", "1"]]
-h = ["x1", "x2"]
-[observer]
-P0 = [[2.0, 0.0], [0.0, 3.0]]
-[controller]
-alpha = ["-x1", "-2*x2"]
-"""
-
-
 def duffing_with(limits: str, tmp_path, name: str = "duffing.toml"):
     path = tmp_path / name
     path.write_text(DUFFING.replace(ALPHA, ALPHA + limits))
     return dobc_sym.load_model(path)
 
 
-def two_with(limits: str, tmp_path):
-    path = tmp_path / "two.toml"
-    path.write_text(TWO + limits)
+def two(**limits):
+    """x' = -x + u + d with two inputs and two disturbances, y = x, P0 = diag(2, 3) and
+    alpha = (-x1, -2 x2): beta = -I, so u = (-x1 - w1, -2 x2 - w2) before the limits."""
+    x1, x2, u1, u2, d1, d2 = sp.symbols("x1 x2 u1 u2 d1 d2", real=True)
+    return dobc_sym.ControlAffineSystem(
+        states=[x1, x2], f=[-x1, -x2], g1=sp.eye(2), g2=sp.eye(2), h=[x1, x2],
+        inputs=[u1, u2], disturbances=[d1, d2], p0=sp.Matrix([[2, 0], [0, 3]]),
+        alpha=[-x1, -2 * x2], name="two", **limits)
+
+
+def arm_with(limits: str, tmp_path):
+    """The two-joint arm of the examples (inputs tau1, tau2) with ``limits`` in [controller]."""
+    text = (EXAMPLES / "arm2_computed_torque.toml").read_text()
+    kind = 'kind = "feedback_linearization"\n'
+    path = tmp_path / "arm.toml"
+    path.write_text(text.replace(kind, kind + limits, 1))
     return dobc_sym.load_model(path)
 
 
@@ -63,12 +60,13 @@ def test_scalar_limits_are_read_and_written_back(tmp_path):
 
 
 def test_vector_limits_per_input_with_an_open_side(tmp_path):
-    system = two_with("u_min = [-1.0, -inf]\nu_max = [1.0, 2.0]\n", tmp_path)
+    system = arm_with("u_min = [-1.0, -inf]\nu_max = [1.0, 2.0]\n", tmp_path)
     assert system.u_min == (-1.0, -np.inf) and system.u_max == (1.0, 2.0)
     again = dobc_sym.load_model(_write(tmp_path / "again.toml", system.to_toml()))
     assert again.u_min == system.u_min and again.u_max == system.u_max
-    every = two_with("u_max = 3.0\n", tmp_path)                 # a number: every input
+    every = arm_with("u_max = 3.0\n", tmp_path)                 # a number: every input
     assert every.u_max == (3.0, 3.0)
+    assert two(u_min=np.array([-1.0, -2.0])).u_min == (-1.0, -2.0)   # from Python
 
 
 def _write(path, text):
@@ -99,7 +97,7 @@ def test_bad_scalar_limits_are_one_line_errors(tmp_path, capsys, limits, words):
 ])
 def test_bad_vector_limits_are_one_line_errors(tmp_path, limits, words):
     with pytest.raises(ModelError, match=words.replace("[", r"\[").replace("]", r"\]")):
-        two_with(limits, tmp_path)
+        arm_with(limits, tmp_path)
 
 
 def test_limits_without_a_controller_are_refused():
@@ -120,10 +118,7 @@ def test_derive_shows_the_limits_only_when_given(tmp_path, capsys):
     assert "u applied: clamped to" in capsys.readouterr().out
     assert main(["derive", "--json", str(EXAMPLES / "duffing.toml")]) == 0
     assert "u_min" not in json.loads(capsys.readouterr().out)
-    two = tmp_path / "two.toml"
-    two.write_text(TWO + "u_min = [-1.0, -inf]\nu_max = [1.0, 2.0]\n")
-    assert main(["derive", "--json", str(two)]) == 0
-    data = json.loads(capsys.readouterr().out)
+    data = dobc_sym.derive(two(u_min=[-1.0, -np.inf], u_max=[1.0, 2.0])).to_dict()
     assert data["u_min"] == [-1.0, None] and data["u_max"] == [1.0, 2.0]
 
 
@@ -152,7 +147,7 @@ def test_casadi_control_clamps_and_closed_loop_feeds_the_applied_input(tmp_path,
 
 
 def test_vector_casadi_control_clamps_each_input(tmp_path):
-    design = dobc_sym.derive(two_with("u_min = [-1.0, -inf]\nu_max = [1.0, 2.0]\n", tmp_path))
+    design = dobc_sym.derive(two(u_min=[-1.0, -np.inf], u_max=[1.0, 2.0]))
     control = dobc_sym.to_casadi(design)["control"]
     # u = alpha - w_hat = (-x1 - w1, -2 x2 - w2), clamped to [-1, 1] and (-inf, 2]
     for x, w, want in (([0.5, 0.5], [2.0, -5.0], [-1.0, 2.0]),
@@ -265,7 +260,7 @@ def test_c_clamps_flags_and_feeds_the_observer_the_applied_input(tmp_path):
 
 @needs_gcc
 def test_vector_c_clamps_each_input(tmp_path):
-    design = dobc_sym.derive(two_with("u_min = [-1.0, -inf]\nu_max = [1.0, 2.0]\n", tmp_path))
+    design = dobc_sym.derive(two(u_min=[-1.0, -np.inf], u_max=[1.0, 2.0]))
     folder = tmp_path / "c"
     dobc_sym.generate(design, "c", out=folder)
     (folder / "main.c").write_text(
@@ -292,7 +287,7 @@ def test_fmu_applies_the_limits_and_flags_saturation(tmp_path):
     import zipfile
     from fmpy import read_model_description
     from dobc_sym.backends import fmu as fmu_target
-    from support.fmu_cosim import run_fmu
+    from support.fmu_cosim import run_fmu, started
     if fmu_target.build.missing() is not None:
         pytest.skip(f"no binary can be built here: {fmu_target.build.missing()}")
     design = dobc_sym.derive(duffing_with("u_min = -30.0\nu_max = 30.0\n", tmp_path))
@@ -309,15 +304,7 @@ def test_fmu_applies_the_limits_and_flags_saturation(tmp_path):
     # the status read at a communication point is that of the sample that computed its u
     assert np.array_equal((status & 4) != 0, np.abs(u) == 30.0)
     # the Boolean: at x = (0.05, 0) alpha = -99*0.05 + 100*0.05 + 5e5*0.05**3 = 62.55 > 30
-    from fmpy.fmi2 import FMU2Slave
-    md = read_model_description(unzip)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip), instanceName="sat",
-                    modelIdentifier=md.coSimulation.modelIdentifier)
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    vr = {k: v.valueReference for k, v in names.items()}
+    fmu, vr = started(unzip, "sat")
     flags = [vr["saturation_warning"], vr["domain_warning"]]
     fmu.setReal([vr["x1"], vr["x2"], vr["yd"]], [0.0, 0.0, 0.0])
     assert fmu.getReal([vr["u"]]) == [0.0] and fmu.getBoolean(flags) == [False, False]

@@ -136,20 +136,14 @@ def motor_fmu(write_model, tmp_path):
 
 def test_the_fmu_gives_the_estimate_the_model_name_too(motor_fmu):
     from fmpy import read_model_description
-    from fmpy.fmi2 import FMU2Slave
+    from support.fmu_cosim import started
     from fmpy.validation import validate_fmu
     path, unzipped = motor_fmu
     assert validate_fmu(str(path)) == []
     md = read_model_description(str(unzipped))
     outputs = [v.name for v in md.modelVariables if v.causality == "output"]
     assert outputs == ["V", "w_hat", "TL_hat", "status", "domain_warning", "step_warning"]
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped), instanceName="m",
-                    modelIdentifier=md.coSimulation.modelIdentifier)
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
+    fmu, vr = started(unzipped, "m")
     seen = []
     for k, om in enumerate((0.0, 0.1, 0.3, 0.2)):
         fmu.setReal([vr["th"], vr["om"], vr["r"]], [0.0, om, 0.1])

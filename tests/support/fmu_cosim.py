@@ -72,6 +72,22 @@ def callbacks():
     return cb
 
 
+def started(unzipdir, name: str = "dobc"):
+    """(the FMU of ``unzipdir`` instantiated and initialised at t = 0, its value references by
+    name): the start every co-simulation below makes."""
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(unzipdir))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir), instanceName=name,
+                    modelIdentifier=md.coSimulation.modelIdentifier)
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    return fmu, {v.name: v.valueReference for v in md.modelVariables}
+
+
 def run_fmu(unzipdir, p0: float | None = None, steps: int = STEPS) -> np.ndarray:
     """Rows (t, u, w_hat, w, x1, status): at each communication point the measured state is set,
     u and w_hat read (direct feedthrough), the plant advanced with u held, then fmi2DoStep."""
