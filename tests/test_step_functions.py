@@ -242,3 +242,23 @@ def test_duffing_step_load_via_heaviside_equals_a_table_step(duffing_path):
     # a jump has no finite rate: the scenario's rate and bound are not numbers
     assert a.summary()["scenario_max_disturbance_rate"] is None
     assert a.summary()["scenario_error_bound"] is None
+
+
+def test_a_saturated_ramp_reference_needs_its_derivatives_given_where_they_jump():
+    """yd = sat(t, 0, 1): yd_dot = Heaviside(t)·Heaviside(1 - t) (piecewise, 1/2 at the kinks),
+    but yd_ddot would be a Dirac impulse at t = 0 and 1: a one-line error asking for it."""
+    yd, yd_dot, yd_ddot = sp.symbols("yd yd_dot yd_ddot", real=True)
+    design = dobc_sym.derive(_system(controller_kind="feedback_linearization", poles=[-2, -3],
+                                     references=[yd, yd_dot, yd_ddot], p0=5.0))
+    with pytest.raises(ModelError, match=r"yd_ddot is not given, and the derivative of yd = "
+                                         r"Min\(1, Max\(0, t\)\) jumps .*: give yd_ddot"):
+        dobc_sym.simulate(design, references={"yd": "sat(t, 0, 1)"}, t_final=2.0)
+    # given as the piecewise values with yd_ddot = 0, the error e = x1 - yd obeys
+    # e'' + 5 e' + 6 e = 0 between the kinks, e' jumping by -1 at t = 0 and by +1 at t = 1
+    # (the impulses of the true yd_ddot): e(t) = -(e^-2t - e^-3t) + (e^-2(t-1) - e^-3(t-1))
+    run = dobc_sym.simulate(design, references={"yd": "sat(t, 0, 1)",
+                                                "yd_dot": "step(t)*step(1 - t)",
+                                                "yd_ddot": "0"}, t_final=4.0, dt=0.01,
+                            rtol=1e-10, atol=1e-12)
+    hand = -(np.exp(-8.0) - np.exp(-12.0)) + (np.exp(-6.0) - np.exp(-9.0))
+    assert run.with_observer.error[-1] == pytest.approx(hand, rel=1e-5)
