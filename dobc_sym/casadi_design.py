@@ -15,7 +15,7 @@ closed_loop            x, z, r, w, params           x_dot, z_dot      with a con
 ``params`` is the model's [parameters] in file order followed by p0
 (:attr:`Derivation.param_symbols`); every input is a column vector.  For a vector model (#14:
 m inputs, q disturbances) x has n entries, z, w_hat and w q, u m, and ``params`` ends with P0's
-entries row by row (p0_11, p0_12, ...; :attr:`VectorDerivation.param_symbols`); a scalar model
+entries row by row (p0_11, p0_12, ...; :attr:`Derivation.param_symbols`); a scalar model
 is the 1×1 case, its Functions unchanged.  ``closed_loop`` is the
 plant ẋ = f + g1·u + g2·w (eq. 1) driven by the true w, with u = α + β·ŵ (eq. 8) and
 ŵ = z + p(x) the observer's estimate, next to the observer ż of eq. (3) under that u.
@@ -33,7 +33,6 @@ import casadi as ca
 from .codegen.casadi import Translator, bind_all
 from .design.derivation import Derivation
 from .design.signals import Signals, signals
-from .design.vector import VectorDerivation
 from .errors import DerivationError, ModelError
 from .symbolic.internal import design_spellings
 
@@ -51,7 +50,7 @@ SIGNATURES: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 
 
 def require_design(design) -> None:
-    if not isinstance(design, (Derivation, VectorDerivation)):
+    if not isinstance(design, Derivation):
         raise ModelError(f"expected a Derivation (from dobc_sym.derive), not "
                          f"{type(design).__name__}")
 

@@ -33,6 +33,10 @@ def test_loaded_design_equals_the_derived_one(tmp_path, example):
     assert_same_design(loaded, fresh)
     assert loaded.relative_degree == fresh.relative_degree
     assert loaded.z_dot == fresh.z_dot and loaded.control == fresh.control
+    # every field of the one design type (#21 item 1) survives the cache, for both shapes (the
+    # system is the one load_design is given, its content checked by the model's SHA-256)
+    for field in set(dobc_sym.Derivation.__dataclass_fields__) - {"system"}:
+        assert getattr(loaded, field) == getattr(fresh, field), field
 
 
 def test_large_design_keeps_its_graph(tmp_path):
@@ -131,9 +135,12 @@ def test_malformed_caches_are_refused(tmp_path, duffing_path):
 
 
 def test_the_schema_names_every_field():
-    for cls in (RelativeDegree, NBounds, Observer, Matching, InputDegree, Controller):
-        name = next(k for k, (c, _) in cache.PARTS.items() if c is cls)
-        assert list(cache.PARTS[name][1]) == list(cls.__dataclass_fields__)
-    own = set(dobc_sym.Derivation.__dataclass_fields__)
-    assert own - set(cache.TOP) == {"system", "disturbance_rate", "p0_symbol", "z_symbol",
-                                    "w_hat_symbol"}
+    # each part's schema names every field of its class, in both shapes' schemas (that every
+    # field of the design itself is stored is test_loaded_design_equals_the_derived_one's)
+    from dobc_sym.design.decoupling import VectorController
+    for parts, classes in ((cache.PARTS, (RelativeDegree, NBounds, Observer, Matching,
+                                          InputDegree, Controller)),
+                           (cache.VECTOR_PARTS, (RelativeDegree, Matching, VectorController))):
+        for cls in classes:
+            name = next(k for k, (c, _) in parts.items() if c is cls)
+            assert list(parts[name][1]) == list(cls.__dataclass_fields__)

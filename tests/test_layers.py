@@ -120,8 +120,8 @@ def test_no_import_cycles_within_a_layer(area):
     assert _cycles(_graph(), area) == []
 
 
-@pytest.mark.parametrize("package", ["sim", "codegen", "reporting", "model", "backends/c",
-                                     "../templates/c"])
+@pytest.mark.parametrize("package", ["sim", "codegen", "reporting", "model", "design",
+                                     "backends/c", "../templates/c"])
 def test_no_vector_twin_modules(package):
     """One module per stage for every shape: no ``vector`` module beside a scalar one."""
     assert sorted(p.name for p in (PACKAGE / package).glob("*vector*")) == []

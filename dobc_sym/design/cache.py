@@ -53,14 +53,15 @@ from ..model.parse import parse_expression
 from ..model.system import ControlAffineSystem
 from ..model.toml import load_model
 from ..budget import limited
+from ..symbolic.graph import Graph
 from .derivation import Derivation
 from .cache_checks import LARGEST, NORMAL, consistent, content_sha256, double_value
 from .cache_format import (FORMAT, MAX_CACHE_BYTES, MAX_DEPTH, MAX_NODES, OPTIONAL_TOP, PARTS,
                            TOP, VECTOR_PARTS, VECTOR_TOP, VERSION, _names, _optional, _schema,
-                           _vector_symbols, model_sha256, save_design, to_cache)
+                           model_sha256, save_design, to_cache)
+from .gain import MatrixGain, ScalarGain
 from .numbers import check_design
-from .observer import P0, W_HAT, Z, gain_symbols, state_symbols
-from .vector import VectorDerivation
+from .observer import Observer, RelativeDegree, drift_derivatives
 
 __all__ = ["FORMAT", "VERSION", "PARTS", "TOP", "VECTOR_PARTS", "VECTOR_TOP", "model_sha256",
            "to_cache", "save_design", "from_cache", "load_design"]
@@ -265,10 +266,10 @@ def from_cache(system: ControlAffineSystem, text: str | bytes, *,
 
 def _from_doc(system: ControlAffineSystem, doc: dict, source: str | None):
     """The design of a cache document whose format, version and model were checked."""
-    vector = system.is_vector
     q = len(system.disturbances)
-    schema, top = _schema(vector)
-    dec = _Decoder(_names(system), _vector_symbols(q) if vector else (P0, Z, W_HAT), source,
+    shape = MatrixGain if system.is_vector else ScalarGain
+    schema, top = _schema(system)
+    dec = _Decoder(_names(system), [s for group in shape.symbols(q) for s in group], source,
                    schema)
     dec.read(doc.get("nodes"))
     body = doc.get("design")
@@ -280,8 +281,21 @@ def _from_doc(system: ControlAffineSystem, doc: dict, source: str | None):
         raise _fail("the design's content does not match its design_sha256 (the cache was "
                     "edited or damaged, or written without one): derive the design again",
                     source)
-    if not vector:
-        return Derivation(system=system, disturbance_rate=system.disturbance_rate, **parts)
+    common = {k: parts[k] for k in ("matching", "controller", "estimation_error_bound",
+                                    "warnings")}
+    if not system.is_vector:
+        chain, e = parts["chain"], parts["estimator"]
+        return Derivation(system, (RelativeDegree(chain.rho, chain.lie_derivatives, (chain.n,)),),
+                          ScalarGain(parts["bounds"], parts["p0"], parts["p0_source"]),
+                          Observer((e.p,), sp.ImmutableMatrix([list(e.l)]), (e.z_dot,),
+                                   (e.drift,), (e.w_hat,)),
+                          disturbance_rate=system.disturbance_rate, **common)
+    return _vector_design(system, parts, common, source)
+
+
+def _vector_design(system, parts: dict, common: dict, source: str | None) -> Derivation:
+    """A vector design from its cache parts, their shapes checked (D the rows of the chains)."""
+    q = len(system.disturbances)
     shapes = {"n": (q, q), "p0": (q, q), "l": (q, len(system.states))}
     for key, shape in shapes.items():
         if parts[key].shape != shape:
@@ -289,8 +303,17 @@ def _from_doc(system: ControlAffineSystem, doc: dict, source: str | None):
     for key in ("p", "z_dot", "w_hat", "chains", "drift_derivative"):
         if key in parts and len(parts[key]) != q:
             raise _fail(f"must have {q} entries, one per disturbance", source, f"design.{key}")
-    return VectorDerivation(system=system, p0_symbol=gain_symbols(q), z_symbol=state_symbols(q),
-                            disturbance_rate=system.disturbance_rate, **parts)
+    chains = parts["chains"]
+    if any(len(c.n) != q for c in chains) or parts["n"] != sp.ImmutableMatrix(
+            [list(c.n) for c in chains]):
+        raise _fail("must be the matrix of the chains' rows n", source, "design.n")
+    drift = parts.get("drift_derivative")
+    if drift is None:       # a cache written before the design stored its drift
+        drift = tuple(drift_derivatives(system, [c.output_derivative for c in chains], Graph()))
+    return Derivation(system, chains, MatrixGain(parts["p0"], parts["lambda0"],
+                                                 parts["lambda0_method"], parts["rate_max"]),
+                      Observer(parts["p"], parts["l"], parts["z_dot"], drift, parts["w_hat"]),
+                      disturbance_rate=system.disturbance_rate, **common)
 
 
 def _no_constant(name: str):

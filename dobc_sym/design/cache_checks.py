@@ -55,14 +55,13 @@ def consistent(design) -> None:
     system = design.system
     n = len(system.states)
     vector = system.is_vector
-    chains = design.chains if vector else (design.chain,)
     outputs = system.h if vector else (system.h,)
-    for j, (chain, h) in enumerate(zip(chains, outputs)):
+    for j, (chain, h) in enumerate(zip(design.chains, outputs)):
         where = f"design.chains[{j}]" if vector else "design.chain"
         if not 1 <= chain.rho <= n:
             raise DerivationError(f"{where}.rho = {chain.rho} is not between 1 and {n}")
         if len(chain.lie_derivatives) != chain.rho or chain.lie_derivatives[0] != h:
             raise DerivationError(f"{where}.lie_derivatives must be L_f^k h for k = 0.."
                                   f"{chain.rho - 1}, starting at h = {h}")
-    if len(design.l if vector else design.estimator.l) != n * (len(chains) if vector else 1):
+    if design.l.shape != (len(design.chains), n):
         raise DerivationError(f"l must have one entry per state ({n})")

@@ -21,12 +21,12 @@ from ..model.system import ControlAffineSystem
 from ..output import write_files
 from ..ownership import inputs
 from ..symbolic.graph import MAX_NODES as GRAPH_MAX_NODES, fold
+from ..symbolic.internal import internal_symbols
 from ..version import __version__
 from .cache_checks import content_sha256
-from .control import Controller, InputDegree, Matching, VectorMatching
-from .observer import (NBounds, Observer, RelativeDegree, estimate_symbols, gain_symbols,
-                       state_symbols)
-from .vector_control import VectorController
+from .control import Controller, InputDegree, Matching
+from .decoupling import VectorController
+from .observer import NBounds, Observer, RelativeDegree
 
 FORMAT = "dobc-sym design cache"
 VERSION = 2      # 2: internal symbols and constants tagged (a model may name a state z)
@@ -59,14 +59,14 @@ TOP: Mapping[str, str] = {"chain": "part", "bounds": "part", "p0": "expr", "p0_s
 #: a vector design's parts (#14): matrices are lists of rows of node numbers
 VECTOR_PARTS: Mapping[str, tuple[type, Mapping[str, str]]] = {
     "chains": (RelativeDegree, {"rho": "int", "lie_derivatives": "exprs", "n": "exprs"}),
-    "matching": (VectorMatching, {"matched": "bool", "g0": "matrix?", "reason": "str"}),
+    "matching": (Matching, {"matched": "bool", "g0": "matrix?", "reason": "str"}),
     "controller": (VectorController, {
         "input_degrees": "ints?", "decoupling": "matrix?", "decoupling_method": "str?",
         "coefficients": "rows?", "alpha": "exprs?", "beta": "matrix?", "beta_kind": "str",
         "beta_reason": "str", "control": "exprs?", "zero_dynamics": "data?",
         "warnings": "strs"}),
 }
-#: a VectorDerivation's own fields (its symbols follow from q; disturbance_rate is the system's)
+#: a vector design's own fields (its symbols follow from q; disturbance_rate is the system's)
 VECTOR_TOP: Mapping[str, str] = {
     "chains": "parts", "n": "matrix", "p0": "matrix", "lambda0": "expr", "lambda0_method": "str",
     "rate_max": "expr", "p": "exprs", "l": "matrix", "z_dot": "exprs", "w_hat": "exprs",
@@ -89,13 +89,21 @@ def _names(system: ControlAffineSystem) -> dict[str, sp.Symbol]:
                                 *system.disturbances, *system.references)}
 
 
-def _vector_symbols(q: int) -> tuple:
-    """A vector design's own symbols: P0's entries, z_1..z_q, w_hat_1..w_hat_q."""
-    return (*gain_symbols(q), *state_symbols(q), *estimate_symbols(q))
+def _schema(system):
+    """The parts and top-level keys of the cache of a design of ``system``'s shape."""
+    return (VECTOR_PARTS, VECTOR_TOP) if system.is_vector else (PARTS, TOP)
 
 
-def _schema(vector: bool):
-    return (VECTOR_PARTS, VECTOR_TOP) if vector else (PARTS, TOP)
+def _part(design, key: str):
+    """The design's part stored under ``key``: each shape's schema is the one of the caches
+    written before #21, so a scalar design's chain, bounds and observer are stored squeezed to
+    its scalars."""
+    if not design.gain.scalar or key not in ("chain", "bounds", "estimator"):
+        return getattr(design, key)
+    chain, e = design.chains[0], design.estimator
+    return {"chain": RelativeDegree(chain.rho, chain.lie_derivatives, chain.n[0]),
+            "bounds": design.gain.bounds,
+            "estimator": Observer(e.p[0], tuple(e.l), e.z_dot[0], e.drift[0], e.w_hat[0])}[key]
 
 
 # --------------------------------------------------------------------------- writing
@@ -180,12 +188,9 @@ def _encode(value: Any, kind: str, enc: _Encoder, where: str) -> Any:
 
 def to_cache(design) -> str:
     """The cache text of ``design`` (see the module docstring)."""
-    vector = design.system.is_vector
-    parts, top = _schema(vector)
-    symbols = (_vector_symbols(len(design.z_symbol)) if vector else
-               (design.p0_symbol, design.z_symbol, design.w_hat_symbol))
-    enc = _Encoder(_names(design.system), symbols, parts)
-    body = {k: _encode(getattr(design, k), kind, enc, f"design.{k}") for k, kind in top.items()}
+    parts, top = _schema(design.system)
+    enc = _Encoder(_names(design.system), internal_symbols(design), parts)
+    body = {k: _encode(_part(design, k), kind, enc, f"design.{k}") for k, kind in top.items()}
     doc = {"format": FORMAT, "version": VERSION, "dobc_sym": __version__,
            "model": design.system.name, "model_sha256": model_sha256(design.system),
            "design_sha256": content_sha256(enc.nodes, body), "nodes": enc.nodes, "design": body}

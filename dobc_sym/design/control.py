@@ -1,6 +1,7 @@
 """The composite control law of the paper: matching (11), β = −g0 (Theorem 3), u = α + βŵ (8)."""
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import sympy as sp
@@ -20,8 +21,11 @@ from .zero_stability import exact_verdict
 @dataclass(frozen=True)
 class Matching:
     matched: bool
-    g0: sp.Expr | None
+    g0: sp.Expr | sp.ImmutableMatrix | None    # a scalar model's g0; G0 (m×q) of a vector one
     reason: str
+
+
+VectorMatching = Matching      # the name of a vector model's matching before #21 (one release)
 
 
 def matching(system, graph: Graph) -> Matching:
@@ -57,6 +61,60 @@ def matching(system, graph: Graph) -> Matching:
                             f"g1·g0 = g2 has no solution: with g0 = {g0} from entry {pivot}, "
                             f"entry {j} leaves {residual}")
     return Matching(True, g0, f"g0 = g2[{pivot}]/g1[{pivot}] solves g1·g0 = g2")
+
+
+def vector_matching(system, graph: Graph) -> Matching:
+    """G0 (m×q) with g1·G0 = g2: G0 = g1_S⁻¹ g2_S on the first set S of m rows where g1 is
+    non-singular (its determinant not identically zero, by the zero test), then every entry of
+    g1·G0 − g2 checked with the zero test.  When g1's columns are dependent (no such S) the
+    system is solved by Gauss-Jordan elimination with the free entries set to 0."""
+    g1, g2 = sp.Matrix(system.g1), sp.Matrix(system.g2)
+    if g1.rows != g2.rows or g1.cols == 0:
+        return Matching(False, None, "g1 has no columns")
+    G0 = _square_solve(system, graph, g1, g2)
+    if G0 is None:
+        try:
+            with limited("solving the matching condition g1·G0 = g2"):
+                sol, free = g1.gauss_jordan_solve(g2)
+                G0 = sol.xreplace({t: 0 for t in free})
+        except ValueError:
+            return Matching(False, None, "g1·G0 = g2 has no solution: g2 is not in the "
+                                               "span of g1's columns")
+    with limited("solving the matching condition g1·G0 = g2"):
+        G0 = G0.applyfunc(lambda e: sp.factor(sp.cancel(bounded(e))))
+        residual = (g1 * G0 - g2).applyfunc(lambda e: canonical(sp.cancel(bounded(e))))
+    for i in range(residual.rows):
+        for j in range(residual.cols):
+            try:
+                zero = is_identically_zero(residual[i, j], system, graph,
+                                           f"(g1·G0 − g2)[{i}][{j}]")
+            except Undecided as exc:
+                raise DerivationError(f"matching condition (11): {exc}") from None
+            if not zero:
+                return Matching(False, None, f"g1·G0 = g2 has no solution: entry "
+                                                   f"[{i}][{j}] leaves {residual[i, j]}")
+    return Matching(True, sp.ImmutableMatrix(G0), "G0 solves g1·G0 = g2 exactly")
+
+
+def _square_solve(system, graph: Graph, g1: sp.Matrix, g2: sp.Matrix) -> sp.Matrix | None:
+    """g1_S⁻¹ g2_S for the first m rows S (in order, rows of zeros skipped) where det g1_S is
+    not identically zero; None when no set of rows is tried successfully (at most 200)."""
+    m = g1.cols
+    rows = [i for i in range(g1.rows) if any(e != 0 for e in g1.row(i))]
+    for k, S in enumerate(itertools.combinations(rows, m)):
+        if k >= 200:
+            return None
+        sub = g1.extract(list(S), list(range(m)))
+        with limited("solving the matching condition g1·G0 = g2"):
+            det = sp.cancel(bounded(sub.det(method="berkowitz")))
+        try:
+            if is_identically_zero(det, system, graph, "a determinant of g1's rows"):
+                continue
+        except Undecided:
+            continue
+        with limited("solving the matching condition g1·G0 = g2"):
+            return sub.adjugate() * g2.extract(list(S), list(range(g2.cols))) / det
+    return None
 
 
 def composite_law(system, match: Matching, alpha: sp.Expr | None,
@@ -331,6 +389,16 @@ class Controller:
     zero_dynamics: dict | None       # linearised at the equilibrium, when r < n
     warnings: tuple
 
+    @property
+    def input_relative_degree(self) -> int | None:
+        """r, from u to h."""
+        return self.inp.r
+
+    @property
+    def input_gain(self) -> sp.Expr | None:
+        """L_g1 L_f^(r−1) h."""
+        return self.inp.gain
+
 
 def controller(system, graph: Graph, chain, rho: int, match: Matching,
                seconds: float) -> Controller:
@@ -362,8 +430,3 @@ def controller(system, graph: Graph, chain, rho: int, match: Matching,
                       tuple(warnings))
 
 
-@dataclass(frozen=True)
-class VectorMatching:
-    matched: bool
-    g0: sp.ImmutableMatrix | None      # m×q, g1·G0 = g2
-    reason: str

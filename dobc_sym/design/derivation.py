@@ -1,35 +1,42 @@
 """The derivation: every quantity of the Chen-Guo design as sympy objects, computed once.
 
 :func:`derive` is the only place that does symbolic work; backends read a :class:`Derivation`
-and never derive again.  A derivation is composed of the results of each step — the output chain
-(ρ, L_f^k h, n), the certified bounds of n, the gain p0, the observer (Theorem 1), the matching
-condition (11) and the controller (eq. 8, Theorem 3) — and reads them under the names of the
-JSON keys.  How it is printed is :mod:`dobc_sym.design.printing`.
+and never derive again.  One pipeline serves every model: the output chains (ρ_j, L_f^k h_j and
+the rows of D(x); the scalar model's ρ, L_f^k h and n are the 1×1 case), the gain (the shape's
+strategy, :mod:`.gain`: p0 with the certified n0, or P0 with the certified λ0), the observer
+(Theorem 1), the matching condition (11) and the controller (eq. 8, Theorem 3).  A design holds
+shapes (tuples and matrices) and shows them as users read them: a scalar model's quantities as
+scalars (``relative_degree`` an int, ``z_dot`` an expression), as python-control squeezes a SISO
+system.  How it is printed is :mod:`dobc_sym.design.printing`, how it is saved
+:mod:`dobc_sym.design.cache_format`.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import json
+from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import sympy as sp
 
 from ..budget import scope, stage
 from ..model.system import ControlAffineSystem
+from ..symbolic import internal
 from ..symbolic.certify import check_denominators
 from ..symbolic.domains import domain_warnings
-from ..symbolic.graph import Graph, distinct_ops, finish
-from . import printing
-from .common import Design
-from .control import Controller, Matching, controller, matching
+from ..symbolic.graph import Graph, distinct_ops
+from ..symbolic.lie import exact_parameter_values
+from . import cache_format, printing
+from .control import Matching
+from .discrete import discretization
+from .gain import MatrixGain, ScalarGain
 from .numbers import check_design
-from .vector import derive_vector
-from .observer import (P0, W_HAT, Z, NBounds, Observer, OutputChain, RelativeDegree, choose_p0,
-                       disturbance_relative_degree, n_bounds, observer, simplest)
+from .observer import Observer
 
 
 class _From:
-    """An attribute of the derivation read from one of its parts: ``n0 = _From("bounds")``
-    reads ``self.bounds.n0`` (``attr`` when the part names it otherwise)."""
+    """An attribute of the derivation read from one of its parts: ``g0 = _From("matching")``
+    reads ``self.matching.g0`` (``attr`` when the part names it otherwise)."""
 
     def __init__(self, part: str, attr: str | None = None):
         self.part, self.attr = part, attr
@@ -43,38 +50,66 @@ class _From:
         return getattr(getattr(obj, self.part), self.attr)
 
 
+def _shaped(entries, vector=tuple) -> property:
+    """A quantity with one entry per output or disturbance (``entries(design)``), as users read
+    it: the entry itself for a scalar model, ``vector(entries)`` for a vector one."""
+    return property(lambda self: self._view(entries(self), vector))
+
+
 @dataclass(frozen=True, eq=False)
-class Derivation(Design):
-    """The paper's design for one system.  Attribute names follow the JSON keys."""
+class Derivation:
+    """The paper's design for one system, of every shape.  Attribute names follow the JSON
+    keys; a scalar model's read as scalars, a vector model's as lists, tuples and matrices."""
 
     system: ControlAffineSystem
-    chain: RelativeDegree                # ρ, L_f^k h for k < ρ, n (Assumption 1)
-    bounds: NBounds                      # n0, n_max, the sign of n and how they were certified
-    p0: sp.Expr                          # the gain's value (eq. 6)
-    p0_source: str
-    estimator: Observer                  # p, l, ż, ŵ of Theorem 1 (eqs. 3, 5, 6)
+    chains: tuple                        # one RelativeDegree per output (n: its row of D)
+    gain: ScalarGain | MatrixGain        # p0 or P0 and the certificate of the error's rate
+    estimator: Observer                  # p, l, ż, the drift, ŵ (eqs. 3, 5, 6), q entries each
     matching: Matching                   # eq. (11)
-    controller: Controller               # α, β and u = α + β·ŵ (eq. 8)
+    controller: Any                      # Controller or VectorController: α, β, u (eq. 8)
     disturbance_rate: sp.Expr | None     # wd of eq. (2)
-    estimation_error_bound: sp.Expr | None   # |wd/(p0 n0)|, eq. (7)
+    estimation_error_bound: sp.Expr | None   # |wd/(p0 n0)| (eq. 7), or wd/λ0
     warnings: tuple
-    p0_symbol: sp.Symbol = field(default=P0)
-    z_symbol: sp.Symbol = field(default=Z)
-    w_hat_symbol: sp.Symbol = field(default=W_HAT)
 
-    relative_degree = _From("chain", "rho")          # ρ
-    lie_derivatives = _From("chain")                 # L_f^k h for k = 0..ρ−1
-    output_derivative = _From("chain")               # L_f^(ρ−1) h
-    n = _From("chain")                               # L_g2 L_f^(ρ−1) h
-    n0 = _From("bounds")                             # min |n(x)|
-    n_max = _From("bounds")                          # max |n(x)|: the fastest rate is |p0|·n_max
-    n_sign = _From("bounds", "sign")                 # the sign p0 must have (Remark 2)
-    n0_method = _From("bounds", "method")
-    n0_certified = _From("bounds", "certified")
-    p = _From("estimator")                           # eq. (6), in terms of the symbol p0
-    z_dot = _From("estimator")                       # eq. (3)
-    drift_derivative = _From("estimator", "drift")   # L_(f+g1 u) L_f^(ρ−1) h
-    w_hat = _From("estimator")                       # eq. (3)
+    #: every name printed in the formulas -> its sympy object (the model's names, and p0, z,
+    #: w_hat under their printed spellings): ``d.z_dot.subs(d.symbols["p0"], 3)``
+    symbols = property(internal.symbols)
+
+    @cached_property
+    def _symbols(self) -> tuple:
+        """P0 (q×q), z and ŵ (q each) of the formulas: the shape's internal symbols."""
+        return self.gain.symbols(len(self.chains))
+
+    @property
+    def name(self) -> str:
+        return self.system.name
+
+    @property
+    def D(self) -> sp.ImmutableMatrix:
+        """D(x), q×q: row j is L_g2 L_f^(ρ_j−1) h_j (a scalar model's 1×1 n(x))."""
+        return sp.ImmutableMatrix([list(c.n) for c in self.chains])
+
+    @property
+    def n(self) -> sp.Expr | sp.ImmutableMatrix:
+        """n(x) = L_g2 L_f^(ρ−1) h (Assumption 1); D(x) for a vector model."""
+        return self.D[0, 0] if self.gain.scalar else self.D
+
+    relative_degree = _shaped(lambda self: [c.rho for c in self.chains], list)
+    output_derivative = _shaped(lambda self: [c.output_derivative for c in self.chains], list)
+    lie_derivatives = _shaped(lambda self: [c.lie_derivatives for c in self.chains])
+    p = _shaped(lambda self: self.estimator.p)                 # eq. (6): P0·φ
+    z_dot = _shaped(lambda self: self.estimator.z_dot)         # eq. (3)
+    w_hat = _shaped(lambda self: self.estimator.w_hat)         # eq. (3)
+    drift_derivative = _shaped(lambda self: self.estimator.drift)  # L_(f+g1 u) φ
+    p0_symbol = _shaped(lambda self: self._symbols[0], lambda m: m)  # p0, or p0_11, ...
+    z_symbol = _shaped(lambda self: self._symbols[1], sp.ImmutableMatrix)
+    w_hat_symbol = _shaped(lambda self: self._symbols[2], sp.ImmutableMatrix)
+    l = _From("estimator")               # ∂p/∂x (eq. 5): q×n (a scalar model's 1×n row)
+    p0 = _From("gain")                   # the gain's value: a number, or P0 (q×q)
+    p0_source = _From("gain")            # scalar models: how p0 was chosen
+    lambda0 = _From("gain")              # vector models: the certified rate of P0·D
+    lambda0_method = _From("gain")
+    rate_max = _From("gain")             # vector models: ν ≥ max ‖P0·D(x)‖₂
     matched = _From("matching")
     matching_reason = _From("matching", "reason")
     g0 = _From("matching")
@@ -85,47 +120,87 @@ class Derivation(Design):
     control = _From("controller")
     coefficients = _From("controller")
     zero_dynamics = _From("controller")
+    input_relative_degree = _From("controller")   # r, or r_j per output
+    input_gain = _From("controller")              # L_g1 L_f^(r−1) h, or A(x)
 
-    @property
-    def l(self) -> sp.ImmutableMatrix:
-        """l(x) = ∂p/∂x of eq. (5): a 1×n row (sympy Matrix), one entry per state."""
-        return sp.ImmutableMatrix([list(self.estimator.l)])
-
-    @property
-    def input_relative_degree(self) -> int | None:
-        """r, from u to h."""
-        return self.controller.inp.r
-
-    @property
-    def input_gain(self) -> sp.Expr | None:
-        """L_g1 L_f^(r−1) h."""
-        return self.controller.inp.gain
-
-    @property
-    def input_gain_certified(self) -> bool:
-        return self.controller.inp.certified
+    # a scalar model's certified bounds of n(x) (Assumption 1, Remark 2)
+    n0 = property(lambda self: self.gain.bounds.n0)            # min |n(x)|
+    n_max = property(lambda self: self.gain.bounds.n_max)      # max |n(x)|: rate |p0|·n_max
+    n_sign = property(lambda self: self.gain.bounds.sign)      # the sign p0 must have
+    n0_method = property(lambda self: self.gain.bounds.method)
+    n0_certified = property(lambda self: self.gain.bounds.certified)
+    input_gain_certified = property(lambda self: self.controller.inp.certified)
 
     @property
     def observer(self) -> dict:
         """{"z_dot": ż, "w_hat": ŵ} of eq. (3)."""
-        return {"z_dot": self.z_dot, "w_hat": self.w_hat}
+        return {"z_dot": self._view(self.estimator.z_dot, list),
+                "w_hat": self._view(self.estimator.w_hat, list)}
+
+    def _view(self, values, vector=tuple):
+        """``values`` (one per output or disturbance) as users read them (:func:`_shaped`)."""
+        return values[0] if self.gain.scalar else vector(values)
 
     @property
     def param_symbols(self) -> tuple:
-        """The parameter vector's symbols: the model's [parameters] in file order, then p0."""
-        return (*self.system.parameters, self.p0_symbol)
+        """The parameter vector's symbols: the model's [parameters] in file order, then p0 (P0's
+        entries row by row, p0_11, p0_12, ..., p0_qq)."""
+        return (*self.system.parameters, *self._symbols[0])
 
     def default_params(self) -> list[float]:
-        """The parameter vector with the model's values (and the derived p0)."""
-        return [float(v) for v in self.system.parameters.values()] + [float(self.p0)]
+        """The parameter vector with the model's values and p0's (given or designed)."""
+        values = exact_parameter_values(self.system)
+        return ([float(v) for v in self.system.parameters.values()]
+                + [float(sp.sympify(v).xreplace(values)) for v in self.gain.matrix])
+
+    @property
+    def max_euler_step(self) -> sp.Expr:
+        """The euler entry's step limit (:meth:`~.discrete.Discretization.dt_limit`): forward
+        Euler on (3) is stable only for dt below c/(|p0|·n_max), c = 2, or for a vector design
+        contracts only for dt below 2·λ0/ν² (the scalar limit when q = 1)."""
+        return discretization("euler").dt_limit(self)
 
     def expressions(self) -> dict[str, Any]:
         """The printed symbolic quantities, by JSON key (None where absent)."""
         return printing.expressions(self)
 
-    def __repr__(self) -> str:
+    def to_dict(self) -> dict[str, Any]:
+        """What ``dobc-sym derive --json`` prints."""
+        return printing.to_dict(self)
+
+    def to_json(self, indent: int | None = 2) -> str:
+        """The JSON text of :meth:`to_dict`: always valid JSON (no NaN or Infinity)."""
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    def to_text(self) -> str:
+        """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints)."""
+        return printing.to_text(self)
+
+    def to_cache(self) -> str:
+        """The design as a cache text (:mod:`dobc_sym.design.cache`), for ``load_design``."""
+        return cache_format.to_cache(self)
+
+    def save(self, path) -> None:
+        """Write the design's cache to ``path``; ``dobc_sym.load_design(model, path)`` reads it
+        back without deriving again (:mod:`dobc_sym.design.cache`)."""
+        cache_format.save_design(self, path)
+
+    # notebook display (as sympy objects have): thin calls into dobc_sym.reporting.display,
+    # imported here, not at the top (reporting reads the design package)
+    def _repr_html_(self) -> str:
         from ..reporting import display
-        return display.derivation_repr(self)
+        return display.derivation_html(self)
+
+    def _repr_latex_(self) -> str:
+        from ..reporting import display
+        return display.derivation_latex(self)
+
+    def __repr__(self) -> str:
+        return self.gain.describe(self)
+
+
+#: the name of a vector model's design before #21 (one type for every shape): kept one release
+VectorDerivation = Derivation
 
 
 def _model_fields(system: ControlAffineSystem) -> dict[str, sp.Expr]:
@@ -157,47 +232,36 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
     it the derivation stops with a BudgetExceeded (a DerivationError) naming the stage.
     """
     with scope(time_budget):
+        fields = _model_fields(system)
         with stage("checking the model's denominators over the domain"):
-            check_denominators(system, _model_fields(system), seconds=time_budget)
+            check_denominators(system, fields, seconds=time_budget)
         with stage("checking the domains of the model's functions (sqrt, log, ...)"):
-            domains = domain_warnings(system, _model_fields(system))
-        # several inputs or disturbances: the vector observer (#14)
-        if not system.is_vector:
-            design = _derive(system, time_budget)
-        else:
-            design = derive_vector(system, time_budget)
-            domains += _unused_parameters(system)
-        if domains:
-            design = replace(design, warnings=design.warnings + domains)
+            domains = tuple(domain_warnings(system, fields))
+        shape = MatrixGain if system.is_vector else ScalarGain
+        design = _derive(system, shape, domains, time_budget)
     check_design(design)   # every number the backends use is a normal double (#20 item 7)
     return design
 
 
-def _derive(system: ControlAffineSystem, time_budget: float) -> Derivation:
+def _derive(system: ControlAffineSystem, shape, domains: tuple, seconds: float) -> Derivation:
+    """The one pipeline; ``shape`` (:class:`ScalarGain` or :class:`MatrixGain`) names the steps
+    whose algorithm differs by shape."""
     graph = Graph()
-    chain = OutputChain(system, graph)
-    with stage("the relative degree from the disturbance (L_g2 L_f^k h)"):
-        rd = disturbance_relative_degree(system, graph, chain)
-        lie_derivatives = tuple(finish(e, graph) for e in rd.lie_derivatives)
-        n = finish(rd.n, graph)
-    if graph.symbols(n) & set(system.states):
-        n = simplest(n, graph)  # n may be constant in disguise (sin**2 + cos**2)
-    rd = RelativeDegree(rd.rho, lie_derivatives, n)
-    with stage("certifying n(x) over the domain"):
-        nb = n_bounds(system, n, graph, seconds=time_budget)
-    p0, p0_source = choose_p0(system, nb.n0, nb.sign, nb.n_max)
-    with stage("the observer (eqs. 3, 5, 6)"):
-        obs = observer(system, rd.output_derivative, n, graph)
-    match = matching(system, graph)
+    outputs = shape.outputs(system, graph)
+    with stage(shape.chain_stage):
+        chains = shape.chains(system, graph, outputs)
+    D = sp.ImmutableMatrix([list(c.n) for c in chains])
+    gain, notes = shape.design(system, D, graph, seconds)
+    symbols = gain.symbols(len(chains))
+    with stage(shape.observer_stage):
+        estimator = shape.observer(system, chains, D, symbols, graph)
+    match = shape.matching(system, graph)
     with stage("the controller (eq. 8)"):
-        ctrl = controller(system, graph, chain, rd.rho, match, time_budget)
+        ctrl = shape.controller(system, graph, chains, outputs, match, symbols, seconds)
     wd = system.disturbance_rate
-    bound = None if wd is None else abs(wd / (p0 * nb.n0))
-    design = Derivation(system=system, chain=rd, bounds=nb, p0=p0, p0_source=p0_source,
-                        estimator=obs, matching=match, controller=ctrl, disturbance_rate=wd,
-                        estimation_error_bound=bound, warnings=ctrl.warnings)
-    notes = tuple(system.warnings) + _unused_parameters(system)
-    return replace(design, warnings=design.warnings + notes) if notes else design
+    warnings = shape.warnings(system, notes, ctrl.warnings, _unused_parameters(system), domains)
+    return Derivation(system, chains, gain, estimator, match, ctrl, wd,
+                      None if wd is None else gain.error_bound(wd), warnings)
 
 
 def _unused_parameters(system: ControlAffineSystem) -> tuple:
@@ -210,4 +274,4 @@ def _unused_parameters(system: ControlAffineSystem) -> tuple:
                  for p in system.parameters if p not in used)
 
 
-__all__ = ["Derivation", "derive", "distinct_ops"]
+__all__ = ["Derivation", "VectorDerivation", "derive", "distinct_ops"]

@@ -1,4 +1,17 @@
-"""The nonlinear disturbance observer of Theorem 1 (Chen & Guo 2004, eqs. 3-7)."""
+"""The nonlinear disturbance observer of Theorem 1 (Chen & Guo 2004, eqs. 3-7), for every shape.
+
+For ẋ = f(x) + g1(x)·u + g2(x)·w with u ∈ ℝ^m, w ∈ ℝ^q and y = h(x) ∈ ℝ^q (the scalar model is
+m = q = 1):
+
+* for each output j, ρ_j is the relative degree from the disturbances to h_j, the smallest k
+  with L_(g2,c) L_f^(k−1) h_j ≢ 0 for some column c of g2, and φ_j = L_f^(ρ_j−1) h_j;
+* the decoupling matrix D(x) (q×q) has D_jc = L_(g2,c) L_f^(ρ_j−1) h_j; the scalar n(x) of
+  Assumption 1 is its 1×1 case;
+* with a constant gain P0 (q×q; p0 for a scalar model, :mod:`.gain`), p(x) = P0·φ(x) and
+  l(x) = ∂p/∂x = P0·∂φ/∂x (q×n):
+      ż = −l g2 (z + p) − l (f + g1 u) = −P0 D(x) (z + p) − P0 L_(f+g1 u) φ,   ŵ = z + p,
+  so the error e = w − ŵ obeys ė = ẇ − P0 D(x) e.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -25,7 +38,9 @@ W_HAT = Internal("w_hat", real=True)
 class RelativeDegree:
     rho: int
     lie_derivatives: tuple      # L_f^k h, k = 0..rho-1
-    n: sp.Expr                  # L_v L_f^(rho-1) h for the vector v (g2: n of Assumption 1)
+    #: L_v L_f^(rho-1) h: for one vector v an expression (g2: n of Assumption 1); for the
+    #: columns of g2 the output's row of D(x), a tuple (a design's chains hold rows)
+    n: sp.Expr | tuple
 
     @property
     def output_derivative(self) -> sp.Expr:
@@ -96,6 +111,37 @@ def disturbance_relative_degree(system, graph: Graph, chain: OutputChain) -> Rel
     return rd
 
 
+def scalar_chain(system, graph: Graph, outputs) -> tuple:
+    """ρ, L_f^k h and n of a scalar model (Assumption 1) as the one chain of every shape (n: its
+    1-entry row of D); n simplified when it depends on the state (it may be constant in disguise,
+    sin² + cos²)."""
+    rd = disturbance_relative_degree(system, graph, outputs[0])
+    lie_derivatives = tuple(finish(e, graph) for e in rd.lie_derivatives)
+    n = finish(rd.n, graph)
+    if graph.symbols(n) & set(system.states):
+        n = simplest(n, graph)
+    return (RelativeDegree(rd.rho, lie_derivatives, (n,)),)
+
+
+def output_chains(system, graph: Graph, outputs) -> tuple:
+    """ρ_j, L_f^k h_j and the row of D(x) for each output of a vector model (``outputs``: their
+    :class:`OutputChain`, shared with the controller)."""
+    q = len(system.disturbances)
+    columns = [list(system.g2[:, c]) for c in range(q)]
+    labels = [f"g2_{c + 1}" for c in range(q)]
+    chains = []
+    for j, h in enumerate(system.h):
+        rd = column_degree(system, graph, outputs[j], columns, labels)
+        if rd is None:
+            raise DerivationError(
+                f"no disturbance reaches h_{j + 1} = {h}: L_g2 L_f^k h_{j + 1} is identically "
+                f"zero for every k below {len(system.states)} (Assumption 1 fails)")
+        row = tuple(simplest(finish(c, graph), graph, "D(x)") for c in rd.n)
+        chains.append(RelativeDegree(rd.rho, tuple(finish(e, graph)
+                                                   for e in rd.lie_derivatives), row))
+    return tuple(chains)
+
+
 @dataclass(frozen=True)
 class NBounds:
     n0: sp.Expr         # min |n(x)| (exact) or a certified lower bound of it
@@ -161,29 +207,54 @@ def choose_p0(system, n0: sp.Expr, sign: int, n_max: sp.Expr) -> tuple[sp.Expr, 
 
 @dataclass(frozen=True)
 class Observer:
-    p: sp.Expr          # eq. 6
-    l: tuple            # eq. 5
-    z_dot: sp.Expr      # eq. 3
-    drift: sp.Expr      # L_(f + g1 u) L_f^(rho-1) h, so that z_dot = -p0 n (z + p) - p0 drift
-    w_hat: sp.Expr      # eq. 3
+    """The observer of every shape (q estimates; the scalar one's q = 1)."""
+
+    p: tuple                    # P0·φ (eq. 6), q expressions
+    l: sp.ImmutableMatrix       # ∂p/∂x (eq. 5), q×n
+    z_dot: tuple                # eq. 3
+    drift: tuple                # L_(f + g1 u) φ_j, so that ż = −P0 D (z + p) − P0·drift
+    w_hat: tuple                # ŵ = z + p (eq. 3)
 
 
-def observer(system, phi: sp.Expr, n: sp.Expr, graph: Graph) -> Observer:
+def scalar_observer(system, chains, D, symbols, graph: Graph) -> Observer:
     """p = p0·L_f^(ρ−1)h (6), l = ∂p/∂x (5), ż = −l g2 (z + p) − l (f + g1 u), ŵ = z + p (3).
 
     l·g2 is p0·n by definition of n, and l·(f + g1 u) is p0 times the directional derivative
     of L_f^(ρ−1)h along f + g1 u: one forward pass on the graph, sharing its nodes with
     L_f^(ρ−1)h, rather than a sum over the n entries of the gradient.
     """
-    states = system.states
+    states, phi, n = system.states, chains[0].output_derivative, D[0, 0]
     grad = gradient(phi, states, graph)
     p = P0 * phi
     l = tuple(finish(P0 * gi if gi is not S.Zero else S.Zero, graph) for gi in grad)
     drift = [fi + g1i * system.input for fi, g1i in zip(system.f, system.g1)]
     l_drift = lie_derivative(phi, states, drift, graph)
     z_dot = -P0 * n * (Z + p) - P0 * l_drift
-    return Observer(p=finish(p, graph), l=l, z_dot=finish(z_dot, graph),
-                    drift=finish(l_drift, graph), w_hat=finish(Z + p, graph))
+    return Observer(p=(finish(p, graph),), l=sp.ImmutableMatrix([l]),
+                    z_dot=(finish(z_dot, graph),), drift=(finish(l_drift, graph),),
+                    w_hat=(finish(Z + p, graph),))
+
+
+def drift_derivatives(system, phi, graph: Graph) -> list:
+    """L_(f+g1 u) φ_j for each output j: φ's rate along the plant without the disturbance."""
+    drift = [fi + sum((system.g1[i, k] * u for k, u in enumerate(system.inputs)), S.Zero)
+             for i, fi in enumerate(system.f)]
+    return [lie_derivative(e, system.states, drift, graph) for e in phi]
+
+
+def vector_observer(system, chains, D, symbols, graph: Graph) -> Observer:
+    """p = P0 φ, l = P0 ∂φ/∂x, ż = −P0 D (z + p) − P0 L_(f+g1 u) φ, ŵ = z + p (l g2 = P0 D by
+    the definition of D; l (f + g1 u) is one directional derivative per output), and the
+    drift L_(f+g1 u) φ itself."""
+    P0s, Zs = sp.Matrix(symbols[0]), sp.Matrix(symbols[1])
+    phi = sp.Matrix([c.output_derivative for c in chains])
+    grads = sp.Matrix([list(gradient(e, system.states, graph)) for e in phi])
+    l_drift = sp.Matrix(drift_derivatives(system, phi, graph))
+    p = P0s * phi
+    z_dot = -P0s * D * (Zs + p) - P0s * l_drift
+    l = sp.ImmutableMatrix((P0s * grads).applyfunc(lambda e: finish(e, graph)))
+    return Observer(tuple(finish(e, graph) for e in p), l, tuple(finish(e, graph) for e in z_dot),
+                    tuple(l_drift), tuple(finish(e, graph) for e in Zs + p))
 
 
 def simplest(e: sp.Expr, graph: Graph, what: str = "n(x)") -> sp.Expr:

@@ -1,7 +1,6 @@
 """A design's signals as vectors: the scalar design is the 1×1 case of the vector one (#14).
 
-:func:`signals` reads a :class:`~.derivation.Derivation` or a :class:`~.vector.VectorDerivation`
-as the same shapes: m inputs, q disturbances, q observer states, q estimates and q outputs, the
+:func:`signals` reads a :class:`~.derivation.Derivation` of either shape as the same shapes: m inputs, q disturbances, q observer states, q estimates and q outputs, the
 columns of g1 (n×m) and g2 (n×q), ż, ŵ and the control law as tuples.  The code generators,
 the simulation and the python-control export read it, so that one code path serves both and a
 scalar model builds exactly the expressions it built before.

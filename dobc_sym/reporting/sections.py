@@ -14,7 +14,7 @@ from typing import Callable
 import sympy as sp
 
 from ..design.discrete import DEFAULT, DISCRETIZATIONS, vector_step_limit
-from ..design.vector import nominal_point
+from ..design.gain import nominal_point
 from .items import Item, Section, model_data, zero_dynamics_item
 
 
@@ -231,7 +231,7 @@ def _vector_chain(design, ex) -> Section:
 
 def _vector_nominal(s) -> str:
     """x̄ where bandwidth or error_bound designed P0
-    (:func:`~dobc_sym.design.vector.nominal_point`)."""
+    (:func:`~dobc_sym.design.gain.nominal_point`)."""
     at = nominal_point(s)
     where = "nominal" if s.nominal is not None else "the domain's centre"
     return ", ".join(f"{x.name} = {float(v):g}" for x, v in at.items()) + f" ({where})"

@@ -1,4 +1,5 @@
-"""The composite law of vector models (issue #14): u = α(x) + β(x)·ŵ with u ∈ ℝ^m, ŵ ∈ ℝ^q.
+"""The composite law of vector models (issue #14), by input decoupling: u = α(x) + β(x)·ŵ
+with u ∈ ℝ^m, ŵ ∈ ℝ^q.
 
 * α is given (``[controller] alpha = [...]``, m expressions), or designed for a square system
   (m = q outputs) by input-output linearisation, ``kind = "feedback_linearization"``: for each
@@ -47,6 +48,9 @@ class VectorController:
     control: tuple | None             # u = α + β ŵ, m expressions over w_hat_1..q
     zero_dynamics: dict | None
     warnings: tuple
+
+    input_relative_degree = property(lambda self: self.input_degrees)
+    input_gain = property(lambda self: self.decoupling)      # A(x)
 
 
 def no_controller(matching) -> VectorController:
