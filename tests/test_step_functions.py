@@ -262,3 +262,16 @@ def test_a_saturated_ramp_reference_needs_its_derivatives_given_where_they_jump(
                             rtol=1e-10, atol=1e-12)
     hand = -(np.exp(-8.0) - np.exp(-12.0)) + (np.exp(-6.0) - np.exp(-9.0))
     assert run.with_observer.error[-1] == pytest.approx(hand, rel=1e-5)
+
+
+def test_a_saved_design_keeps_the_step_functions():
+    """The cache writes Heaviside with its one written argument (its value at 0 is the
+    function's) and Min/Max with all of theirs; read back, every expression is the same."""
+    from dobc_sym.design.cache import from_cache
+    system = _kinky_system()
+    design = dobc_sym.derive(system)
+    text = design.to_cache()
+    back = from_cache(system, text)
+    assert back.z_dot == design.z_dot and back.control == design.control
+    assert back.z_dot.has(sp.Heaviside, sp.Min, sp.Max)
+    assert back.to_cache() == text
