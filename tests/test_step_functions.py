@@ -45,7 +45,8 @@ def test_heaviside_is_one_half_at_zero():
     ("Min(x)", "Min takes 2 or more arguments in 'Min(x)'"),
     ("Heaviside(x, 1)", "Heaviside takes 1 argument(s)"),
     ("sat(x, 1)", "sat takes 3 argument(s)"),
-    ("x*(x > 1)", "Compare is not allowed"),
+    ("x*(x > 1)", "Compare is not allowed in an expression (a step is step(x) or Heaviside(x)"),
+    ("x if x > 0 else 0", "IfExp is not allowed in an expression (a step is step(x)"),
 ])
 def test_parser_refuses_wrong_calls(text, words):
     with pytest.raises(ModelError, match=words.replace("(", r"\(").replace(")", r"\)")

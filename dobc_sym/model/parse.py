@@ -288,7 +288,9 @@ class _Builder:
             if out.is_number and out.is_extended_real is False:
                 raise self.fail(node, "not a real number")
             return out
-        raise self.fail(node, f"{type(node).__name__} is not allowed in an expression")
+        hint = (" (a step is step(x) or Heaviside(x); a limit Min, Max or sat(x, lo, hi))"
+                if isinstance(node, (ast.Compare, ast.IfExp, ast.BoolOp)) else "")
+        raise self.fail(node, f"{type(node).__name__} is not allowed in an expression{hint}")
 
 
 def parse_expression(text: object, names: Mapping[str, sp.Symbol]) -> sp.Expr:
