@@ -276,3 +276,11 @@ def test_a_saved_design_keeps_the_step_functions():
     assert back.z_dot == design.z_dot and back.control == design.control
     assert back.z_dot.has(sp.Heaviside, sp.Min, sp.Max)
     assert back.to_cache() == text
+
+
+def test_the_report_shows_a_step_as_theta_of_its_argument():
+    """LaTeX (sympy's) and MathML both print θ(x): the value 1/2 at 0 is not an argument."""
+    from dobc_sym.reporting.mathml import presentation
+    assert sp.latex(sp.Heaviside(X)) == r"\theta\left(x\right)"
+    assert presentation(sp.Heaviside(X)) == presentation(sp.Function("\u03b8")(X))
+    assert "&#952;" in presentation(sp.Heaviside(X))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
+import sympy as sp
 from sympy.printing.mathml import MathMLPresentationPrinter
 
 from . import names
@@ -78,6 +79,10 @@ class _Presentation(MathMLPresentationPrinter):
         if style == "bold":
             x.setAttribute("mathvariant", "bold")
         return x
+
+    def _print_Heaviside(self, e):
+        """θ(x), as the LaTeX shows it: the value 1/2 at 0 is the function's, not an argument."""
+        return self._print_Function(sp.Function("\u03b8")(e.args[0]))
 
 
 def presentation(e) -> str:
