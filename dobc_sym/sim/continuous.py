@@ -26,6 +26,7 @@ from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
                       reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
+from .references import feedforward
 from .result import Measures, Run, SimulationResult, certified_rate
 
 
@@ -79,6 +80,10 @@ class _Model:
         alpha = translate(tc, sig, sig.alpha, "alpha")
         bind_all(tc, sig.w_hat_symbols, w_hat)
         u_dobc = translate(tc, sig, sig.control, "control")
+        ff = feedforward(design, scenario, tt, tc)      # reference derivatives not listed
+        if ff is not None:
+            alpha, u_dobc = alpha + ff, u_dobc + ff
+        self.feedforward = None if ff is None else ca.Function("ff", [t, x, p_ctrl], [ff])
         # the true plant at its own parameters
         tp = Translator({**xs, **dict(zip(sys_.parameters, ca.vertsplit(p_plant)))})
         y = translate(tp, sig, sig.h, "h")

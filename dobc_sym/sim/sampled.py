@@ -83,7 +83,7 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
         WH[k] = float(estimate(x, zk, p))
         W[k] = float(model.w_fn(ts[k], p))
         r = np.array(ref_fn(ts[k], p)).ravel()
-        uk = float(law(x, WH[k] if feedback else 0.0, r, p))
+        uk = float(law(x, WH[k] if feedback else 0.0, r, p)) + _ff(model, ts[k], x, p)
         U[k] = uk
         if k == steps:
             break
@@ -157,7 +157,8 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
         WH[k] = np.array(estimate(x, zk, p)).ravel()
         W[k] = np.array(model.w_fn(ts[k], p)).ravel()
         r = np.array(ref_fn(ts[k], p)).ravel()
-        U[k] = np.array(law(x, WH[k] if feedback else np.zeros(q), r, p)).ravel()
+        U[k] = np.array(law(x, WH[k] if feedback else np.zeros(q), r, p)).ravel() + _ff(
+            model, ts[k], x, p)
         if k == steps:
             break
         try:
@@ -173,3 +174,12 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
                                              np.tile(P2.reshape(-1, 1), (1, ts.size)))
     err = np.array(out[3]).T
     return Run(t=ts, x=X, z=Z, w=W, w_hat=WH, u=U, error=err)
+
+
+def _ff(model: _Model, t: float, x: np.ndarray, p: np.ndarray):
+    """What the reference derivatives the model does not list add to the law at (t, x)
+    (:mod:`.references`), 0 when none is missing."""
+    if model.feedforward is None:
+        return 0.0
+    return np.array(model.feedforward(t, x, p)).ravel() if model.sig.vector else float(
+        model.feedforward(t, x, p))

@@ -193,10 +193,25 @@ def _references(system, raw: Any, names: Mapping, where: _Where) -> tuple:
             known = ", ".join(ref_names) or "none"
             raise ModelError(f"{k!r} is not a reference of the controller (references: {known})",
                              field=top)
-    given = {r: _time_expr(raw[r], names, where.sub(top, r)) for r in ref_names if r in raw}
+    given = {r: _time_expr(_not_table(raw[r], where.sub(top, r)), names, where.sub(top, r))
+             for r in ref_names if r in raw}
     orders = {r: reference_order(r, set(ref_names)) or (r, 0) for r in ref_names}
     return tuple(given[r] if r in given else _derived_reference(r, given, orders, top)
                  for r in ref_names)
+
+
+def _not_table(raw: Any, where: str) -> Any:
+    """A reference is an expression of t, never a table (#24 item 1): a tracking law needs its
+    derivatives, and a piecewise-linear table's are steps (its slopes) and impulses, which
+    would be taken as zero at every order above the first — refused, never a silent zero."""
+    value = _plain(raw)
+    if isinstance(value, (Mapping, list, tuple)):
+        raise ModelError(f"expected an expression string, not {type(value).__name__}: a "
+                         "reference is an expression of t, not a table: a tracking law "
+                         "needs its derivatives, and a piecewise-linear table has none above "
+                         "its slopes (write it as an expression of t; its derivatives are "
+                         "then exact)", field=where)
+    return raw
 
 
 def _derived_reference(name: str, given: Mapping, orders: Mapping, top: str) -> sp.Expr:
