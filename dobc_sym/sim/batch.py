@@ -8,7 +8,7 @@ import os
 import sys
 import warnings
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Mapping
 
 import numpy as np
@@ -17,12 +17,14 @@ from ..errors import ModelError
 from .continuous import _Model, _param_vectors, check_output_step, nominal_peaks, plant_vector
 from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, STATS, DivergenceWarning,
                       check_factor, diverged, divergence_scale, envelope_index)
+from .metrics import windows
 from .scenario import DEFAULT_MAX_SAMPLES, Scenario, check_size, scenario_for
 
 
 DEFAULT_MAX_RUNS = 10_000      # refused above this before anything is allocated
 LISTED = 100                   # diverged (or out-of-domain) runs listed by sample, at most
 CONFIGS = {"dobc": "with_observer", "baseline": "without_observer"}
+SPREAD = tuple(k for k in STATS if k != "domain_excess")    # the measures spread() reports
 
 
 @dataclass(frozen=True)
@@ -41,6 +43,7 @@ class BatchResult:
     diverged: Mapping = field(default_factory=dict)  # tag -> bool array
     left_domain: Mapping = field(default_factory=dict)  # tag -> bool array, None: no box
     envelope: Mapping = field(default_factory=dict)  # tag -> {"t", "min", "median", "max"}
+    windows: Mapping = field(default_factory=dict)   # measure -> [start, end] (as simulate's)
 
     def spread(self) -> dict:
         """The summary: per configuration, the divergent and out-of-domain runs (counted and
@@ -60,6 +63,8 @@ class BatchResult:
             out[f"peak_error_{which}"] = stats(getattr(self, f"peak_error_{which}"), ok, True)
         out.update(settle_time=self.settle_time, divergence_factor=self.divergence_factor,
                    estimation_error_bound=self.estimation_error_bound)
+        if self.windows:
+            out["windows"] = dict(self.windows)
         for tag, which in CONFIGS.items():
             if tag in self.measures:
                 out[which] = self._config(tag, stats)
@@ -74,7 +79,7 @@ class BatchResult:
         return {"diverged": int(div.sum()), "diverged_runs": self._listed(div),
                 "left_domain": None if left is None else int(left.sum()),
                 "left_domain_runs": None if left is None else self._listed(left),
-                **{k: None if m[k] is None else stats(m[k], ok) for k in STATS[:4]},
+                **{k: None if m[k] is None else stats(m[k], ok) for k in SPREAD},
                 "within_estimation_error_bound": within}
 
     def _listed(self, which: np.ndarray) -> list[dict]:
@@ -208,8 +213,11 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
             sys.stderr.flush()
     if progress:
         sys.stderr.write("\n")
-    return _result(design, samples, parts, scale, factor, settle,
-                   est_settle > scenario.t_final, model.grid)
+    result = _result(design, samples, parts, scale, factor, settle,
+                     est_settle > scenario.t_final, model.grid)
+    win = {k: v for k, v in windows(scenario.t_final, settle, est_settle, model.grid).items()
+           if k in SPREAD or k == "peak_error"}
+    return replace(result, windows=win)
 
 
 def _rows(design, params_samples) -> np.ndarray:

@@ -26,6 +26,7 @@ from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
                       reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
+from .metrics import transient
 from .references import feedforward
 from .result import Measures, Run, SimulationResult, certified_rate
 
@@ -195,6 +196,14 @@ class _Model:
         else:
             settle = check_settle_time(settle, self.scenario.t_final)
         return settle, 5.0 / certified_rate(self.design)
+
+    def settle_rule(self, p_ctrl: np.ndarray, given: float | None) -> dict:
+        """Where the settle time comes from (:func:`.metrics.transient`), for the summary."""
+        if given is not None:
+            return {"source": "given (settle_time= or --settle-time)"}
+        n = self.n_par
+        rule = transient(self, np.concatenate([p_ctrl[:n], p_ctrl]), certified_rate(self.design))
+        return {"source": "when the disturbance first changes", **rule}
 
     @property
     def grid(self) -> np.ndarray:
@@ -402,4 +411,5 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
             values["peak_estimation_error"] = None     # no sample after the estimate settled
         per_run[tag] = Measures(values, peaks[tag], div, left)
     return SimulationResult(design, scenario, runs["dobc"], runs["baseline"],
-                            model.disturbance_rate(p_ctrl), est_settle, settle, per_run)
+                            model.disturbance_rate(p_ctrl), est_settle, settle, per_run,
+                            model.settle_rule(p_ctrl, settle_time))

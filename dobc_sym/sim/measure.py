@@ -12,6 +12,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ModelError
+from .metrics import error_figures
 
 # a run diverged when its integration failed, a value is not finite, or some |x_i| grew beyond
 # this many times its scale (:func:`divergence_scale`: its nominal peak, or a floor)
@@ -23,7 +24,8 @@ BOUND_TOLERANCE = 1e-6         # relative: the integration error allowed on the 
 
 # the entries of the first output of :func:`reduce_fn`, in order
 STATS = ("peak_error", "peak_error_after_settle", "rms_error_after_settle",
-         "peak_estimation_error", "domain_excess")
+         "peak_estimation_error", "domain_excess", "iae_after_settle", "ise_after_settle",
+         "steady_state_error")
 
 
 class SimulationWarning(UserWarning):
@@ -65,16 +67,18 @@ class _Ops:
     """The few array operations the measures need, for CasADi (a batch, inside its map) and
     for numpy (a single run, from its arrays): one definition of each measure serves both."""
 
-    def __init__(self, max, abs, sqrt, sumsqr, maximum, row, rows):
+    def __init__(self, max, abs, sqrt, sumsqr, maximum, row, rows, sum, colnorm):
         self.max, self.abs, self.sqrt, self.sumsqr, self.maximum, self.row = (
             max, abs, sqrt, sumsqr, maximum, row)
         self.rows = rows      # a row repeated k times (numpy broadcasts it instead)
+        self.sum, self.colnorm = sum, colnorm     # colnorm: ‖column‖₂ per sample (a row)
 
 
 CASADI = _Ops(ca.mmax, ca.fabs, ca.sqrt, ca.sumsqr, ca.fmax, lambda v: ca.DM(v).T,
-              lambda v, k: ca.repmat(v, k, 1))
+              lambda v, k: ca.repmat(v, k, 1), ca.sum2, lambda v: ca.sqrt(ca.sum1(v ** 2)))
 NUMPY = _Ops(np.max, np.abs, np.sqrt, lambda v: np.sum(np.square(v)), np.maximum,
-             lambda v: v, lambda v, k: v)
+             lambda v: v, lambda v, k: v, np.sum,
+             lambda v: np.sqrt(np.sum(np.square(np.atleast_2d(v)), axis=0)))
 
 
 def measures(ops: _Ops, design, grid: np.ndarray, err, est, X, settle_time: float,
@@ -82,8 +86,9 @@ def measures(ops: _Ops, design, grid: np.ndarray, err, est, X, settle_time: floa
     """(the :data:`STATS`, max_t |x_i| per state) of one run: ``err`` = h(x) − reference and
     ``est`` = w − ŵ on ``grid``, ``X`` the states (nx × samples).  domain_excess is the largest
     distance outside the [domain] box (≤ 0 inside it; −1 when the model has no box).  For a
-    vector model ``err`` has a row per output (the peaks are over all of them, the RMS is that
-    of ‖err‖₂) and ``est`` is ‖w − ŵ‖₂ per sample."""
+    vector model ``err`` has a row per output (the peaks are over all of them, the RMS, IAE,
+    ISE and steady-state error are those of ‖err‖₂: :func:`.metrics.error_figures`) and
+    ``est`` is ‖w − ŵ‖₂ per sample."""
     after = ops.row((grid >= settle_time).astype(float))
     outputs = err.shape[0] if len(err.shape) == 2 and err.shape[0] > 1 else 1
     if outputs > 1:
@@ -99,6 +104,7 @@ def measures(ops: _Ops, design, grid: np.ndarray, err, est, X, settle_time: floa
             lo, hi = (float(v) for v in dom[s])
             excess = ops.maximum(excess, ops.max(ops.maximum(lo - X[i, :], X[i, :] - hi)))
     stats.append(excess)
+    stats.extend(error_figures(ops, grid, err, settle_time))
     return stats, [ops.max(ops.abs(X[i, :])) for i in range(X.shape[0])]
 
 

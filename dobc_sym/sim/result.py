@@ -17,11 +17,14 @@ import numpy as np
 
 from ..design.signals import signals
 from ..symbolic.internal import spelling
-from .measure import BOUND_TOLERANCE
+from .measure import BOUND_TOLERANCE, NUMPY
+from .metrics import error_figures, peak_input, windows
 from .scenario import Scenario
 
 #: the runs of a simulation: tag -> the summary's and the CSV's suffix
 RUNS = (("dobc", "with_observer"), ("baseline", "without_observer"))
+#: the output error's figures after settling added by #24 item 5 (:mod:`.metrics`)
+AFTER_SETTLE = ("iae_after_settle", "ise_after_settle", "steady_state_error")
 
 
 @dataclass(frozen=True)
@@ -94,6 +97,7 @@ class SimulationResult:
     estimation_settle_time: float          # five time constants 5/(|p0| n0)
     settle_time: float = 0.0               # the output error is measured after it too
     measures: Mapping | None = None        # "dobc" and "baseline": Measures
+    settle_rule: Mapping | None = None     # how the default settle time was found (metrics)
 
     def summary(self) -> dict:
         """The --json summary (output errors are |h(x) − reference|): a vector model's output
@@ -133,7 +137,21 @@ class SimulationResult:
         for tag, which in RUNS:
             out[f"diverged_{which}"] = self.measures[tag].diverged
             out[f"left_domain_{which}"] = self.measures[tag].left_domain
+        out.update(self._windowed())
         return {k: _finite(v) for k, v in out.items()}
+
+    def _windowed(self) -> dict:
+        """The figures of #24 item 5 (IAE, ISE and steady-state error of the output error, the
+        peak |u|), where the settle time comes from, and every figure's window."""
+        out = self._per_output(*AFTER_SETTLE)
+        for tag, which in RUNS:
+            run = self.with_observer if tag == "dobc" else self.without_observer
+            peaks = peak_input(run.u)
+            out[f"peak_input_{which}"] = peaks if signals(self.design).vector else peaks[0]
+        out["settle_time_rule"] = dict(self.settle_rule or {"source": "settle_time (given)"})
+        out["windows"] = windows(self.scenario.t_final, self.settle_time,
+                                 self.estimation_settle_time, self.with_observer.t)
+        return out
 
     def _per_output(self, *keys: str, runs=RUNS) -> dict:
         """``key_with_observer`` and ``key_without_observer`` of each of ``keys`` (of the
@@ -154,16 +172,18 @@ class SimulationResult:
             stats = self.measures[tag].stats
             return {"peak_error": [stats["peak_error"]],
                     "final_error": [float(abs(run.error[-1]))],
-                    "peak_error_after_settle": [stats["peak_error_after_settle"]],
-                    "rms_error_after_settle": [stats["rms_error_after_settle"]]}
+                    **{k: [stats[k]] for k in ("peak_error_after_settle",
+                                               "rms_error_after_settle", *AFTER_SETTLE)}}
         e = np.abs(_columns(run.error))
         after = run.t >= self.settle_time
         late = e[after] if after.any() else np.zeros((1, e.shape[1]))
+        each = [error_figures(NUMPY, run.t, e[:, j], self.settle_time) for j in range(e.shape[1])]
         return {"peak_error": [float(v) for v in e.max(axis=0)],
                 "final_error": [float(v) for v in e[-1]],
                 "peak_error_after_settle": [float(v) for v in late.max(axis=0)],
                 "rms_error_after_settle": [float(v) for v in
-                                           np.sqrt(np.mean(np.square(late), axis=0))]}
+                                           np.sqrt(np.mean(np.square(late), axis=0))],
+                **{k: [float(f[i]) for f in each] for i, k in enumerate(AFTER_SETTLE)}}
 
     def _per_disturbance(self, est) -> list | None:
         """peak |w_k − ŵ_k| after the estimate settled, per disturbance (None when it never

@@ -1,0 +1,92 @@
+"""The windows a run is measured over, stated (#24 item 5): when the initial-condition transient
+is over, and the figures of the output error and of the input over those windows.
+
+The transient rule: the estimation error decays at least at the certified rate |p0|·n0 (λ0 for
+a vector model), and the baseline closed loop's own transient at σ, the slowest decay rate
+among the poles of the plant under α linearised at x0 (references and w at t = 0; a pole with
+Re ≥ 0 does not decay and is listed, not counted).  Both are over after
+``SETTLE_FACTOR``/min(rate, σ) = 4 time constants of the slower one (e^−4 ≈ 1.8 % of the
+initial error): the default settle time.  The steady-state error is the peak error over the
+last ``STEADY_FRACTION`` of the run (never before the settle time).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+SETTLE_FACTOR = 4.0
+STEADY_FRACTION = 0.1
+DECAYING = 1e-9          # a pole decays when Re < -DECAYING·(1 + |λ|)
+
+
+def closed_loop_poles(model, p: np.ndarray) -> np.ndarray:
+    """The poles of the baseline closed loop x' = f + g1 α + g2 w linearised at (x0, t = 0):
+    the eigenvalues of its Jacobian at the parameters ``p`` (plant's, then the design's)."""
+    dae = model._daes["baseline"][0]
+    jac = ca.Function("closed_loop_jacobian", [dae["t"], dae["x"], dae["p"]],
+                      [ca.jacobian(dae["ode"], dae["x"])])
+    x0 = model.initial_state(p)
+    full = np.array(jac(0.0, x0, p))
+    return np.linalg.eigvals(full[:model.nx, :model.nx])
+
+
+def transient(model, p: np.ndarray, observer_rate: float) -> dict:
+    """The default settle time and where it comes from (the summary's ``settle_time_rule``)."""
+    poles = closed_loop_poles(model, p)
+    decaying = poles[poles.real < -DECAYING * (1 + np.abs(poles))]
+    sigma = float(np.min(-decaying.real)) if decaying.size else None
+    rates = [observer_rate] + ([sigma] if sigma is not None else [])
+    return {"settle_time": SETTLE_FACTOR / min(rates),
+            "rule": f"{SETTLE_FACTOR:g}/min(observer rate, slowest closed-loop decay rate): "
+                    "the initial-condition transient over, e^-4 of it left",
+            "observer_rate": float(observer_rate),
+            "closed_loop_rate": sigma,
+            "closed_loop_poles": [[float(v.real), float(v.imag)] for v in
+                                  sorted(poles, key=lambda v: (v.real, v.imag))],
+            "closed_loop_poles_at": "the baseline alpha alone, linearised at x0 and t = 0",
+            "not_decaying": int(poles.size - decaying.size)}
+
+
+def steady_start(grid: np.ndarray, settle_time: float) -> float:
+    """Where the steady-state window starts: the last tenth of the run, not before settling."""
+    return max(float(settle_time), float(grid[-1]) * (1.0 - STEADY_FRACTION))
+
+
+def trapezoid_weights(grid: np.ndarray, start: float) -> np.ndarray:
+    """The weights of the trapezoid rule over the samples at t ≥ ``start`` (0 before it)."""
+    w = np.zeros(grid.size)
+    idx = np.flatnonzero(grid >= start)
+    if idx.size > 1:
+        d = np.diff(grid[idx])
+        w[idx] = np.r_[d, 0.0] / 2 + np.r_[0.0, d] / 2
+    return w
+
+
+def error_figures(ops, grid: np.ndarray, err, settle_time: float) -> list:
+    """(IAE, ISE, the steady-state error) of the output error ``err`` (a row per output: its
+    norm ‖e‖₂ per sample): ∫|e| dt and ∫e² dt over t ≥ ``settle_time`` (trapezoids), and the
+    peak |e| over the steady window (:func:`steady_start`)."""
+    norm = ops.colnorm(err)
+    w = ops.row(trapezoid_weights(grid, settle_time))
+    steady = ops.row((grid >= steady_start(grid, settle_time)).astype(float))
+    return [ops.sum(norm * w), ops.sum(norm * norm * w), ops.max(norm * steady)]
+
+
+def windows(t_final: float, settle_time: float, estimation_settle_time: float,
+            grid: np.ndarray) -> dict:
+    """Every figure's window [start, end] in seconds (None: no sample falls in it)."""
+    end = float(t_final)
+    after = [float(settle_time), end]
+    est = [float(estimation_settle_time), end] if estimation_settle_time <= end else None
+    return {"peak_error": [0.0, end], "final_error": [end, end],
+            "peak_error_after_settle": after, "rms_error_after_settle": after,
+            "iae_after_settle": after, "ise_after_settle": after,
+            "steady_state_error": [steady_start(grid, settle_time), end],
+            "peak_estimation_error": est, "peak_input": [0.0, end]}
+
+
+def peak_input(u: np.ndarray) -> list:
+    """max_t |u_i| per input over the whole run (the start's kick included: what an actuator
+    must deliver)."""
+    u = u.reshape(u.shape[0], -1)
+    return [float(v) for v in np.max(np.abs(u), axis=0)]
