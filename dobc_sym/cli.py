@@ -145,8 +145,9 @@ def _simulate_options(s: argparse.ArgumentParser) -> None:
                         "(repeatable; default every parameter of f, g1, g2 at 0.2)")
     s.add_argument("--seed", type=int, default=0, help="seed of the Monte-Carlo samples")
     s.add_argument("--settle-time", type=float, metavar="SECONDS",
-                   help="measure the output error after this time too (default: when the "
-                        "disturbance first changes)")
+                   help="measure the output error after this time too (default: the 2 %% "
+                        "settling time of the slowest mode, the observer's certified rate or "
+                        "the baseline loop's poles at x0; the summary's settle_time_rule)")
     s.add_argument("--max-samples", type=int, metavar="N",
                    help="refuse a run of more output samples (default 200000; the CSV holds "
                         "one row per sample)")

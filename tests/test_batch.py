@@ -101,9 +101,18 @@ def test_steady_states_by_hand(motor):
     s = simulate(motor).summary()
     assert s["final_error_with_observer"] == pytest.approx(10 - 5 / 0.552, rel=1e-6)
     assert s["final_error_without_observer"] == pytest.approx(10 - 5.5 / 0.552, rel=1e-6)
-    assert s["settle_time"] == 1.0                     # the disturbance first changes at 1 s
+    # the default settle time (#24 item 5) is the 2 % settling time of the slowest mode: the
+    # observer's p0 n = 0.05*5000 = 250 per second, the baseline loop A = [[-10, -55], [50, -1]]
+    # (module docstring, nominal) has trace -11, det 2760: poles -5.5 +- 52.3j, a single mode
+    # of rate 5.5, settled when e^(-5.5 t) = 0.02: t = ln(50)/5.5
+    assert s["settle_time"] == pytest.approx(np.log(50) / 5.5, rel=1e-9)
+    assert s["settle_time_rule"]["closed_loop_poles"] == [
+        [pytest.approx(-5.5), pytest.approx(-(2760 - 5.5**2) ** 0.5)],
+        [pytest.approx(-5.5), pytest.approx((2760 - 5.5**2) ** 0.5)]]
     assert s["peak_error_with_observer"] == 10.0       # the start, before the motor moves
-    assert s["peak_error_after_settle_with_observer"] < 1.0
+    # after it the error is the steady 10 - 5/0.552 = 0.942 plus at most 2 % of the initial
+    # deviation 10 - 0.942 (times |lambda|/omega_d = 52.6/52.3 for the oscillation's envelope)
+    assert 0.942 < s["peak_error_after_settle_with_observer"] < 0.942 + 0.02 * 9.058 * 1.006
     # the model's wd and bound (7), and the scenario's (a 0.5 V step over 0.1 s: 5 V/s)
     assert (s["disturbance_rate"], s["estimation_error_bound"]) == (5.0, pytest.approx(0.02))
     assert s["scenario_max_disturbance_rate"] == pytest.approx(5.0)
@@ -215,12 +224,16 @@ def test_leaving_the_domain_is_counted_and_warned_when_the_design_relies_on_it(w
 
 def test_after_settling_the_configurations_differ():
     # arm2_angles: a 0.5 rad reference step at t = 0 gives both configurations the same peak
-    # (0.5, the start); after the load first changes (t = 1 s) they differ by an order
+    # (0.5, the start); after the transient they differ by an order.  The transient (#24 item
+    # 5): the double pole -6 of the model's [controller] and the observer's |p0| n0 = 5.97 are
+    # within 5 %, one mode of rate 5.97 repeated three times, settled (2 %) when
+    # (1 + s + s^2/2) e^(-s) = 0.02, s = 7.5166 (checked: 36.77 * e^-7.5166 = 0.0200)
     from conftest import EXAMPLES
     d = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "arm2_angles.toml"))
     spread = simulate_batch(d, parameter_samples(d, 3, {"a": 0.2, "b": 0.2}), progress=False).spread()
     obs, base = spread["with_observer"], spread["without_observer"]
-    assert spread["settle_time"] == 1.0
+    assert spread["settle_time"] == pytest.approx(7.5166 / (abs(float(d.p0)) * float(d.n0)),
+                                                  rel=1e-4)
     assert obs["peak_error"]["max"] == base["peak_error"]["min"] == 0.5
     assert obs["peak_error_after_settle"]["max"] * 10 < base["peak_error_after_settle"]["min"]
 

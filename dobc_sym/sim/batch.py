@@ -17,7 +17,7 @@ from ..errors import ModelError
 from .continuous import _Model, _param_vectors, check_output_step, nominal_peaks, plant_vector
 from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, STATS, DivergenceWarning,
                       check_factor, diverged, divergence_scale, envelope_index)
-from .metrics import windows
+from .metrics import AFTER_SETTLE_STATS, windows
 from .scenario import DEFAULT_MAX_SAMPLES, Scenario, check_size, scenario_for
 
 
@@ -217,6 +217,9 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
                      est_settle > scenario.t_final, model.grid)
     win = {k: v for k, v in windows(scenario.t_final, settle, est_settle, model.grid).items()
            if k in SPREAD or k == "peak_error"}
+    if not settle < scenario.t_final:          # the transient outlasts the run
+        for m in result.measures.values():
+            m.update(dict.fromkeys(AFTER_SETTLE_STATS))
     return replace(result, windows=win)
 
 

@@ -22,11 +22,10 @@ from ..design.signals import signals
 from ..errors import ModelError
 from ..model.controller import base_references
 from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
-                      check_settle_time, default_settle_time, divergence_scale, measures,
-                      reduce_fn, warn_run)
+                      check_settle_time, divergence_scale, measures, reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
-from .metrics import transient
+from .metrics import AFTER_SETTLE_STATS, transient
 from .references import feedforward
 from .result import Measures, Run, SimulationResult, certified_rate
 
@@ -189,10 +188,11 @@ class _Model:
         return self._fns[key]
 
     def settle_times(self, p_ctrl: np.ndarray, settle: float | None) -> tuple[float, float]:
-        """(the output error's settling time: ``settle`` or when w first changes; the
-        estimate's: five time constants 5/(|p0| n0), 5/λ0 for a vector model)."""
+        """(the output error's settling time: ``settle``, else when the initial-condition
+        transient is over (:func:`.metrics.transient`, #24 item 5); the estimate's: five time
+        constants 5/(|p0| n0), 5/λ0 for a vector model)."""
         if settle is None:
-            settle = default_settle_time(self.grid, self.signals()[1])
+            settle = self.settle_rule(p_ctrl, None)["settle_time"]
         else:
             settle = check_settle_time(settle, self.scenario.t_final)
         return settle, 5.0 / certified_rate(self.design)
@@ -201,9 +201,13 @@ class _Model:
         """Where the settle time comes from (:func:`.metrics.transient`), for the summary."""
         if given is not None:
             return {"source": "given (settle_time= or --settle-time)"}
-        n = self.n_par
-        rule = transient(self, np.concatenate([p_ctrl[:n], p_ctrl]), certified_rate(self.design))
-        return {"source": "when the disturbance first changes", **rule}
+        if "settle_rule" not in self._fns:
+            n = self.n_par
+            rule = transient(self, np.concatenate([p_ctrl[:n], p_ctrl]),
+                             certified_rate(self.design))
+            self._fns["settle_rule"] = {"source": "default: the initial-condition transient",
+                                        **rule}
+        return self._fns["settle_rule"]
 
     @property
     def grid(self) -> np.ndarray:
@@ -377,8 +381,8 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     takes; an output step dt above the estimate's time constant is refused
     (:func:`check_output_step`).  ``plant_params`` (every value in the model's [parameters]
     order, or a mapping {name: value}) perturbs the true plant while the design keeps its
-    values.  ``settle_time`` (default: when the disturbance first changes)
-    starts the after-settling error measures; a grid above ``max_samples`` is refused before
+    values.  ``settle_time`` (default: the initial-condition transient's 2 % settling time,
+    :func:`~dobc_sym.sim.metrics.transient`) starts the after-settling error measures; a grid above ``max_samples`` is refused before
     anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
     its nominal peak) or leaves the [domain] box is returned with a
     :class:`~dobc_sym.sim.measure.DivergenceWarning` or ``DomainWarning``
@@ -409,6 +413,8 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
         values = dict(zip(STATS, map(float, stats[tag])))
         if est_settle > scenario.t_final:
             values["peak_estimation_error"] = None     # no sample after the estimate settled
+        if settle >= scenario.t_final:                 # the transient outlasts the run
+            values.update(dict.fromkeys(AFTER_SETTLE_STATS))
         per_run[tag] = Measures(values, peaks[tag], div, left)
     return SimulationResult(design, scenario, runs["dobc"], runs["baseline"],
                             model.disturbance_rate(p_ctrl), est_settle, settle, per_run,

@@ -40,16 +40,6 @@ class DomainWarning(SimulationWarning):
     """A run left the [domain] box over which n0 (and so the bound (7)) is certified."""
 
 
-def default_settle_time(grid: np.ndarray, w: np.ndarray) -> float:
-    """The time the disturbance first changes (the last sample at its initial value), 0 if it
-    never does: the output error is measured after it, past the initial transient.  ``w`` is
-    one row of samples, or (a vector model) one row per disturbance."""
-    w = np.asarray(w)
-    moved = np.flatnonzero(w != w[0]) if w.ndim == 1 else np.flatnonzero(
-        (w != w[:, :1]).any(axis=0))
-    return float(grid[moved[0] - 1]) if moved.size else 0.0
-
-
 def check_settle_time(value, t_final: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ModelError(f"settle_time must be a number, not {type(value).__name__}")

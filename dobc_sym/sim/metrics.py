@@ -2,21 +2,42 @@
 is over, and the figures of the output error and of the input over those windows.
 
 The transient rule: the estimation error decays at least at the certified rate |p0|·n0 (λ0 for
-a vector model), and the baseline closed loop's own transient at σ, the slowest decay rate
-among the poles of the plant under α linearised at x0 (references and w at t = 0; a pole with
-Re ≥ 0 does not decay and is listed, not counted).  Both are over after
-``SETTLE_FACTOR``/min(rate, σ) = 4 time constants of the slower one (e^−4 ≈ 1.8 % of the
-initial error): the default settle time.  The steady-state error is the peak error over the
-last ``STEADY_FRACTION`` of the run (never before the settle time).
+a vector model), a real mode −rate; the baseline closed loop's modes are the poles of the plant
+under α linearised at x0 (references and w at t = 0; a pole with Re ≥ 0 does not decay and is
+listed, not counted).  The slowest of these modes, decay rate σ, repeated k times (the modes
+within ``COINCIDE`` of it, the observer's included: a cascade of equal rates responds as
+t^(k−1)·e^(−σt)), sets the default settle time: the 2 % settling time of that response, the s
+with e^(−s)·Σ_(i<k) s^i/i! = ``SETTLED`` over σ (s = ln 50 = 3.91 for a single mode, 5.83 for
+two, 7.52 for three).  The steady-state error is the peak error over the last
+``STEADY_FRACTION`` of the run (never before the settle time).
 """
 from __future__ import annotations
+
+import math
 
 import casadi as ca
 import numpy as np
 
-SETTLE_FACTOR = 4.0
+SETTLED = 0.02           # the settling band: 2 % of the initial deviation
+COINCIDE = 0.05          # modes within 5 % (of |λ| of the slowest) count as one repeated mode
+#: the measures over t ≥ the settle time (None when the transient outlasts the run)
+AFTER_SETTLE_STATS = ("peak_error_after_settle", "rms_error_after_settle", "iae_after_settle",
+                      "ise_after_settle", "steady_state_error")
 STEADY_FRACTION = 0.1
 DECAYING = 1e-9          # a pole decays when Re < -DECAYING·(1 + |λ|)
+
+
+def settling_multiple(k: int, level: float = SETTLED) -> float:
+    """The s > k − 1 where e^(−s)·Σ_(i<k) s^i/i! (decreasing there) falls to ``level``."""
+    def tail(s):
+        return math.exp(-s) * sum(s ** i / math.factorial(i) for i in range(k))
+    lo, hi = float(k - 1), float(k - 1) + 1.0
+    while tail(hi) > level:
+        lo, hi = hi, 2 * hi
+    for _ in range(100):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if tail(mid) > level else (lo, mid)
+    return hi
 
 
 def closed_loop_poles(model, p: np.ndarray) -> np.ndarray:
@@ -34,13 +55,15 @@ def transient(model, p: np.ndarray, observer_rate: float) -> dict:
     """The default settle time and where it comes from (the summary's ``settle_time_rule``)."""
     poles = closed_loop_poles(model, p)
     decaying = poles[poles.real < -DECAYING * (1 + np.abs(poles))]
-    sigma = float(np.min(-decaying.real)) if decaying.size else None
-    rates = [observer_rate] + ([sigma] if sigma is not None else [])
-    return {"settle_time": SETTLE_FACTOR / min(rates),
-            "rule": f"{SETTLE_FACTOR:g}/min(observer rate, slowest closed-loop decay rate): "
-                    "the initial-condition transient over, e^-4 of it left",
+    modes = np.concatenate([decaying, [-float(observer_rate)]])
+    slowest = modes[np.argmax(modes.real)]
+    k = int(np.sum(np.abs(modes - slowest) <= COINCIDE * abs(slowest)))
+    sigma = float(-slowest.real)
+    return {"settle_time": settling_multiple(k) / sigma,
+            "rule": "the 2 % settling time of the slowest mode (decay rate sigma, repeated k "
+                    "times): s/sigma with exp(-s)*sum(s^i/i!, i < k) = 0.02",
             "observer_rate": float(observer_rate),
-            "closed_loop_rate": sigma,
+            "slowest_rate": sigma, "slowest_multiplicity": k,
             "closed_loop_poles": [[float(v.real), float(v.imag)] for v in
                                   sorted(poles, key=lambda v: (v.real, v.imag))],
             "closed_loop_poles_at": "the baseline alpha alone, linearised at x0 and t = 0",
@@ -76,12 +99,12 @@ def windows(t_final: float, settle_time: float, estimation_settle_time: float,
             grid: np.ndarray) -> dict:
     """Every figure's window [start, end] in seconds (None: no sample falls in it)."""
     end = float(t_final)
-    after = [float(settle_time), end]
+    after = [float(settle_time), end] if settle_time < end else None
     est = [float(estimation_settle_time), end] if estimation_settle_time <= end else None
     return {"peak_error": [0.0, end], "final_error": [end, end],
             "peak_error_after_settle": after, "rms_error_after_settle": after,
             "iae_after_settle": after, "ise_after_settle": after,
-            "steady_state_error": [steady_start(grid, settle_time), end],
+            "steady_state_error": after and [steady_start(grid, settle_time), end],
             "peak_estimation_error": est, "peak_input": [0.0, end]}
 
 

@@ -178,6 +178,8 @@ class SimulationResult:
         after = run.t >= self.settle_time
         late = e[after] if after.any() else np.zeros((1, e.shape[1]))
         each = [error_figures(NUMPY, run.t, e[:, j], self.settle_time) for j in range(e.shape[1])]
+        if not self.settle_time < self.scenario.t_final:    # the transient outlasts the run
+            late, each = np.full((1, e.shape[1]), np.nan), [[np.nan] * 3] * e.shape[1]
         return {"peak_error": [float(v) for v in e.max(axis=0)],
                 "final_error": [float(v) for v in e[-1]],
                 "peak_error_after_settle": [float(v) for v in late.max(axis=0)],
