@@ -10,6 +10,8 @@ design keeps its nominal values (a robustness study).
 """
 from __future__ import annotations
 
+import warnings
+from dataclasses import replace
 from typing import Mapping, Sequence
 
 import casadi as ca
@@ -21,10 +23,11 @@ from ..codegen.casadi import Translator, bind_all
 from ..design.signals import signals
 from ..errors import ModelError
 from ..model.controller import base_references
-from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
+from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, SimulationWarning, check_factor,
                       check_settle_time, divergence_scale, measures, reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
+from . import noise
 from .metrics import AFTER_SETTLE_STATS, transient
 from .references import feedforward
 from .result import Measures, Run, SimulationResult, certified_rate
@@ -65,17 +68,22 @@ class _Model:
             raise ModelError(f"x0 has {len(scenario.x0)} entries, expected {nx}",
                              field="simulation.x0")
         t, x = ca.SX.sym("t"), ca.SX.sym("x", nx)
+        self._fns: dict = {}
+        #: the measurement noise at the output samples (samples × states), zeros without
+        self.noise_values = noise.samples(scenario, self.grid.size, nx)
         z = ca.SX.sym("z", self.q) if sig.vector else ca.SX.sym("z")
         p_plant = ca.SX.sym("p_plant", self.n_par)
         p_ctrl = ca.SX.sym("p_ctrl", len(design.param_symbols))
         xs = dict(zip(sys_.states, ca.vertsplit(x)))
+        nz = ca.SX.sym("n", nx)            # the measurement noise: the observer and law read
+        xm = dict(zip(sys_.states, ca.vertsplit(x + nz))) if scenario.noise else xs  # x + n
         design_params = dict(zip(design.param_symbols, ca.vertsplit(p_ctrl)))
         zs = dict(zip(sig.z, ca.vertsplit(z)))
         tt = Translator({T: t, **dict(zip(sys_.parameters, ca.vertsplit(p_ctrl)[:self.n_par]))})
         refs = [tt(r, "simulation.references") for r in scenario.references]
         w = self._disturbance(t, tt)
         # observer and controller at the design's (nominal) parameters
-        tc = Translator({**xs, **design_params, **zs, **dict(zip(sys_.references, refs))})
+        tc = Translator({**xm, **design_params, **zs, **dict(zip(sys_.references, refs))})
         w_hat = translate(tc, sig, sig.w_hat, "w_hat")
         alpha = translate(tc, sig, sig.alpha, "alpha")
         bind_all(tc, sig.w_hat_symbols, w_hat)
@@ -90,7 +98,7 @@ class _Model:
         y_ref = tracked(design, refs)
 
         def zdot(u):
-            tz = Translator({**xs, **design_params, **zs})
+            tz = Translator({**xm, **design_params, **zs})
             bind_all(tz, sig.inputs, u)
             return translate(tz, sig, sig.z_dot, "z_dot")
 
@@ -105,17 +113,20 @@ class _Model:
         for tag, u in (("dobc", u_dobc), ("baseline", alpha)):
             ode = ca.vertcat(plant_rhs(tp, sys_, sig, u, w), zdot(u))
             dae = {"x": ca.vertcat(x, z), "p": p, "t": t, "ode": ode}
-            self.integrators[tag] = ca.integrator(f"{design.name}_{tag}", "cvodes", dae,
-                                                  float(grid[0]), grid, opts)
+            if scenario.noise:       # held noise: one integration per sample interval
+                self.integrators[tag], self._fns[("step", tag)] = noise.held_integrator(
+                    f"{design.name}_{tag}", dae, nz, grid, opts, self.noise_values)
+            else:
+                self.integrators[tag] = ca.integrator(f"{design.name}_{tag}", "cvodes", dae,
+                                                      float(grid[0]), grid, opts)
             self._daes[tag] = (dae, opts)
-            outputs[tag] = ca.Function(f"{design.name}_{tag}_out", [t, x, z, p],
+            outputs[tag] = ca.Function(f"{design.name}_{tag}_out", [t, x, z, p, nz],
                                        [w, w_hat, u, y - y_ref])
         self.outputs = outputs
         # h(x) and w_hat over the output grid, p shared by all samples; the signals of t (the
         # reference and w, at the design's parameters) are the same for every run
-        self.observed = ca.Function(f"{design.name}_observed", [x, z, p], [y, w_hat])
+        self.observed = ca.Function(f"{design.name}_observed", [x, z, p, nz], [y, w_hat])
         self.signals_fn = ca.Function(f"{design.name}_signals", [t, p_ctrl], [y_ref, w])
-        self._fns: dict = {}
         self.n_params = p.numel()
         self.w_fn = ca.Function("w", [t, p_ctrl], [w])
 
@@ -123,6 +134,8 @@ class _Model:
         """The trajectory (nx+q, samples) of a run whose integration over the whole grid failed:
         the samples up to the last one the integrator reaches (found by bisection over the
         grid's length, each try a new integrator on the first samples), NaN after it."""
+        if self.scenario.noise:
+            return noise.reached(self._fns[("step", tag)], x0, p, self.grid, self.noise_values)
         dae, opts = self._daes[tag]
         grid, good = self.grid, x0.reshape(-1, 1)
         lo, hi = 1, self.grid.size              # grid[:lo] is reached, grid[:hi] is not
@@ -142,21 +155,26 @@ class _Model:
         """[x0, z0] with z0 = -p(x0): the observer starts with w_hat = 0."""
         x0 = np.concatenate([np.asarray(self.scenario.x0, float), np.zeros(self.q)])
         x0[self.nx:] = -np.array(self.outputs["dobc"](0.0, x0[:self.nx], np.zeros(self.q),
-                                                      p)[1]).ravel()
+                                                      p, self.noise_values[0])[1]).ravel()
         return x0
 
     def observed_map(self) -> ca.Function:
-        """h(x) and w_hat over the output grid (X: nx×N, Z: 1×N, p shared), for the batch's
-        measures; built on first use."""
+        """h(x) and w_hat over the output grid (X: nx×N, Z: 1×N, p shared; w_hat reads the
+        measured states, the noise a constant), for the batch's measures; built on first use."""
         if "observed" not in self._fns:
             N = self.grid.size
             mapped = self.observed.map(f"{self.design.name}_observed_map", "serial", N, [2], [])
+            noise_dm = ca.DM(self.noise_values.T)
             if N <= EXPAND_SAMPLES:
                 # expanded into one SX Function: a serial map's per-call cost is most of its time
                 X, Z, p = (ca.SX.sym(k, *shape) for k, shape in
                            (("X", (self.nx, N)), ("Z", (self.q, N)),
                             ("p", (self.n_params, 1))))
-                mapped = ca.Function(mapped.name(), [X, Z, p], mapped(X, Z, p))
+            else:
+                X, Z, p = (ca.MX.sym(k, *shape) for k, shape in
+                           (("X", (self.nx, N)), ("Z", (self.q, N)),
+                            ("p", (self.n_params, 1))))
+            mapped = ca.Function(mapped.name(), [X, Z, p], mapped(X, Z, p, noise_dm))
             self._fns["observed"] = mapped   # else a long grid: expanding costs more than it saves
         return self._fns["observed"]
 
@@ -201,6 +219,8 @@ class _Model:
         """Where the settle time comes from (:func:`.metrics.transient`), for the summary."""
         if given is not None:
             return {"source": "given (settle_time= or --settle-time)"}
+        if self.scenario.noise:          # the loop's own transient, without the noise
+            return self.clean().settle_rule(p_ctrl, None)
         if "settle_rule" not in self._fns:
             n = self.n_par
             rule = transient(self, np.concatenate([p_ctrl[:n], p_ctrl]),
@@ -208,6 +228,15 @@ class _Model:
             self._fns["settle_rule"] = {"source": "default: the initial-condition transient",
                                         **rule}
         return self._fns["settle_rule"]
+
+    def clean(self) -> "_Model":
+        """The same model without measurement noise (what the noise costs is measured against
+        it); built on first use, its warnings already given by this one."""
+        if "clean" not in self._fns:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", SimulationWarning)
+                self._fns["clean"] = _Model(self.design, replace(self.scenario, noise=()))
+        return self._fns["clean"]
 
     @property
     def grid(self) -> np.ndarray:
@@ -342,7 +371,8 @@ def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
     except RuntimeError:     # the closed loop diverged (README): the samples up to it, then NaN
         traj = model.reached(tag, x0, p)
     grid, nx = model.grid, model.nx
-    out = model.outputs[tag].map(grid.size)(grid.reshape(1, -1), traj[:nx], traj[nx:], p)
+    out = model.outputs[tag].map(grid.size)(grid.reshape(1, -1), traj[:nx], traj[nx:], p,
+                                            model.noise_values.T)
     if model.sig.vector:     # a column per signal: (samples, q) and (samples, m)
         w, w_hat, u, e = (np.array(o).T.copy() for o in out)
         z = traj[nx:].T.copy()
@@ -416,6 +446,11 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
         if settle >= scenario.t_final:                 # the transient outlasts the run
             values.update(dict.fromkeys(AFTER_SETTLE_STATS))
         per_run[tag] = Measures(values, peaks[tag], div, left)
+    noisy = None
+    if scenario.noise:
+        clean = {tag: _run(model.clean(), tag, p) for tag in runs}
+        noisy = noise.figures(scenario, [s.name for s in design.system.states], runs, clean,
+                              settle, model.sig.vector)
     return SimulationResult(design, scenario, runs["dobc"], runs["baseline"],
                             model.disturbance_rate(p_ctrl), est_settle, settle, per_run,
-                            model.settle_rule(p_ctrl, settle_time))
+                            model.settle_rule(p_ctrl, settle_time), noisy)

@@ -98,6 +98,13 @@ class SimulationResult:
     settle_time: float = 0.0               # the output error is measured after it too
     measures: Mapping | None = None        # "dobc" and "baseline": Measures
     settle_rule: Mapping | None = None     # how the default settle time was found (metrics)
+    measurement_noise: Mapping | None = None   # what the noise costs (:func:`.noise.figures`)
+
+    def plot(self, batch=None, *, dpi: int = 120):
+        """The figure (a matplotlib ``Figure``: one panel per disturbance with its estimate,
+        one per output error, and ``batch``'s envelopes when given); needs dobc-sym[plot]."""
+        from ..plot import figure       # deferred: matplotlib is optional and slow to import
+        return figure(self, batch, dpi=dpi)
 
     def summary(self) -> dict:
         """The --json summary (output errors are |h(x) − reference|): a vector model's output
@@ -151,6 +158,8 @@ class SimulationResult:
         out["settle_time_rule"] = dict(self.settle_rule or {"source": "settle_time (given)"})
         out["windows"] = windows(self.scenario.t_final, self.settle_time,
                                  self.estimation_settle_time, self.with_observer.t)
+        if self.measurement_noise is not None:
+            out["measurement_noise"] = dict(self.measurement_noise)
         return out
 
     def _per_output(self, *keys: str, runs=RUNS) -> dict:

@@ -14,6 +14,7 @@ from ..codegen.casadi import Translator, bind_all
 from ..design.discrete import discretization, observer_update, step_limit, vector_step_limit
 from ..errors import DerivationError, ModelError
 from .continuous import Run, _Model
+from . import noise
 from .measure import SimulationWarning
 from .scenario import DEFAULT_MAX_SAMPLES, T, Scenario, check_size, scenario_for
 
@@ -76,14 +77,16 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
     X = np.zeros((steps + 1, nx))
     Z, WH, U, W = (np.zeros(steps + 1) for _ in range(4))
     x = np.asarray(scenario.x0, float)
-    zk = -float(estimate(x, 0.0, p))
+    N = noise.samples(scenario, steps + 1, nx)     # what the observer and the law read: x + N
+    zk = -float(estimate(x + N[0], 0.0, p))
     P2 = np.concatenate([p[:-1], p])
     for k in range(steps + 1):
         X[k], Z[k] = x, zk
-        WH[k] = float(estimate(x, zk, p))
+        xm = x + N[k]
+        WH[k] = float(estimate(xm, zk, p))
         W[k] = float(model.w_fn(ts[k], p))
         r = np.array(ref_fn(ts[k], p)).ravel()
-        uk = float(law(x, WH[k] if feedback else 0.0, r, p)) + _ff(model, ts[k], x, p)
+        uk = float(law(xm, WH[k] if feedback else 0.0, r, p)) + _ff(model, ts[k], xm, p)
         U[k] = uk
         if k == steps:
             break
@@ -91,12 +94,12 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
             x_new = plant(x0=x, p=np.concatenate([[uk, ts[k]], p]))["xf"].full().ravel()
         except RuntimeError:
             raise DerivationError(f"the plant diverged at t = {ts[k]:g}") from None
-        zk = float(step(x, x_new, zk, uk, dt, p)[0])
+        zk = float(step(xm, x_new + N[k + 1], zk, uk, dt, p)[0])
         x = x_new
         if not (np.all(np.isfinite(x)) and np.isfinite(zk)):
             raise DerivationError(f"the sampled loop diverged at t = {ts[k + 1]:g}")
     out = model.outputs["dobc"].map(ts.size)(ts.reshape(1, -1), X.T, Z.reshape(1, -1),
-                                             np.tile(P2.reshape(-1, 1), (1, ts.size)))
+                                             np.tile(P2.reshape(-1, 1), (1, ts.size)), N.T)
     err = np.array(out[3]).ravel()
     return Run(t=ts, x=X, z=Z, w=W, w_hat=WH, u=U, error=err)
 
@@ -151,27 +154,29 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
     X, Z, WH = np.zeros((steps + 1, nx)), np.zeros((steps + 1, q)), np.zeros((steps + 1, q))
     W, U = np.zeros((steps + 1, q)), np.zeros((steps + 1, m))
     x = np.asarray(scenario.x0, float)
-    zk = -np.array(estimate(x, np.zeros(q), p)).ravel()
+    N = noise.samples(scenario, steps + 1, nx)     # what the observer and the law read: x + N
+    zk = -np.array(estimate(x + N[0], np.zeros(q), p)).ravel()
     for k in range(steps + 1):
         X[k], Z[k] = x, zk
-        WH[k] = np.array(estimate(x, zk, p)).ravel()
+        xm = x + N[k]
+        WH[k] = np.array(estimate(xm, zk, p)).ravel()
         W[k] = np.array(model.w_fn(ts[k], p)).ravel()
         r = np.array(ref_fn(ts[k], p)).ravel()
-        U[k] = np.array(law(x, WH[k] if feedback else np.zeros(q), r, p)).ravel() + _ff(
-            model, ts[k], x, p)
+        U[k] = np.array(law(xm, WH[k] if feedback else np.zeros(q), r, p)).ravel() + _ff(
+            model, ts[k], xm, p)
         if k == steps:
             break
         try:
             x_new = plant(x0=x, p=np.concatenate([U[k], [ts[k]], p]))["xf"].full().ravel()
         except RuntimeError:
             raise DerivationError(f"the plant diverged at t = {ts[k]:g}") from None
-        zk = np.array(step(x, x_new, zk, U[k], dt, p)).ravel()
+        zk = np.array(step(xm, x_new + N[k + 1], zk, U[k], dt, p)).ravel()
         x = x_new
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(zk))):
             raise DerivationError(f"the sampled loop diverged at t = {ts[k + 1]:g}")
     P2 = np.concatenate([p[:n_par], p])
     out = model.outputs["dobc"].map(ts.size)(ts.reshape(1, -1), X.T, Z.T,
-                                             np.tile(P2.reshape(-1, 1), (1, ts.size)))
+                                             np.tile(P2.reshape(-1, 1), (1, ts.size)), N.T)
     err = np.array(out[3]).T
     return Run(t=ts, x=X, z=Z, w=W, w_hat=WH, u=U, error=err)
 

@@ -45,13 +45,15 @@ class Scenario:
     disturbance: Any = field(default_factory=Disturbance)   # a tuple of q for vector models
     rtol: float = 1e-8
     atol: float = 1e-10
+    noise: tuple = ()                      # measurement noise: one std per state, () for none
+    seed: int = 0                          # the measurement noise's seed (:mod:`.noise`)
 
 
 # the grid of a run is held whole (states, estimate, input, error of both runs, and the CSV):
 # refuse a scenario above this many samples before anything is allocated
 DEFAULT_MAX_SAMPLES = 200_000
 
-FIELDS = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol")
+FIELDS = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol", "noise", "seed")
 
 
 class _Where:
@@ -144,6 +146,10 @@ def _fields(system, table: Mapping, where: _Where, *, defaults: bool) -> dict:
         kw["x0"] = _x0(table.get("x0", [0.0] * n), n, where.top("x0"))
     if "references" in table or defaults:
         kw["references"] = _references(system, table.get("references", {}), names, where)
+    if "noise" in table:
+        kw["noise"] = _measurement_noise(system, table["noise"], where.top("noise"))
+    if "seed" in table:
+        kw["seed"] = _seed(table["seed"], where.top("seed"))
     if "disturbance" in table or defaults:
         raw = table.get("disturbance", {})
         if system.is_vector:
@@ -321,6 +327,35 @@ def _table(ts: Any, ws: Any, key: str, where: str, at: _Where) -> tuple[tuple, t
     return tuple(tv), tuple(wv)
 
 
+def _measurement_noise(system, raw: Any, where: str) -> tuple:
+    """``noise = { x1 = 1e-3, ... }``: the standard deviation of the noise on each measured
+    signal (the states the observer and the controller read), one per state, 0 where not
+    named; () when every one is 0 (no noise: the run is today's exactly)."""
+    raw = _plain(raw)
+    names = [s.name for s in system.states]
+    if not isinstance(raw, Mapping):
+        raise ModelError("must be a table: measured state = standard deviation", field=where)
+    for k in raw:
+        if k not in names:
+            raise ModelError(f"{k!r} is not a measured signal (the observer and the controller "
+                             f"read the states: {', '.join(names)})", field=where)
+    std = []
+    for name in names:
+        v = float(number(_plain(raw.get(name, 0.0)), what=f"{where.rstrip('=')}.{name}"))
+        if not v >= 0:
+            raise ModelError(f"the standard deviation of {name} must not be negative, not {v}",
+                             field=where)
+        std.append(v)
+    return tuple(std) if any(std) else ()
+
+
+def _seed(raw: Any, where: str) -> int:
+    seed = _plain(raw)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ModelError("must be a non-negative integer", field=where)
+    return seed
+
+
 def _noise(raw: Mapping, where: str, at: _Where) -> dict:
     """noise_std, noise_dt and seed of a disturbance table, those given."""
     kw: dict[str, Any] = {}
@@ -332,10 +367,7 @@ def _noise(raw: Mapping, where: str, at: _Where) -> dict:
     if "noise_dt" in raw:
         kw["noise_dt"] = _positive(_plain(raw["noise_dt"]), at.sub(where, "noise_dt"))
     if "seed" in raw:
-        seed = _plain(raw["seed"])
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ModelError("must be a non-negative integer", field=at.sub(where, "seed"))
-        kw["seed"] = seed
+        kw["seed"] = _seed(raw["seed"], at.sub(where, "seed"))
     return kw
 
 
