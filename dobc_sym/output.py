@@ -63,7 +63,7 @@ _CRASH_AT = "_DOBC_SYM_CRASH_AT"      # tests only: SIGKILL the process at this 
 #: what each kind of output file of ``simulate`` holds and the endings its name must have
 #: (none: any name, as --csv and --json have always taken)
 FILE_KINDS: Mapping[str, tuple[str, tuple[str, ...]]] = {
-    "csv": ("every sample", ()), "json": ("the summary", ()), "plot": ("a PNG file", (".png",)),
+    "csv": ("every sample", ()), "json": ("the summary", ()), "plot": ("a PNG, SVG or PDF file", (".png", ".svg", ".pdf")),
     "report": ("a report", (".md", ".markdown", ".tex", ".html", ".htm"))}
 
 

@@ -267,7 +267,8 @@ def no_work(monkeypatch):
 @pytest.mark.parametrize("flags, words", [
     (["--plot", "{tmp}/out/x.png"], "the folder {tmp}/out does not exist"),
     (["--csv", "{tmp}/no/x.csv"], "the folder {tmp}/no does not exist"),
-    (["--plot", "{tmp}/x.jpg"], "--plot writes a PNG file: give a name ending in .png"),
+    (["--plot", "{tmp}/x.jpg"], "--plot writes a PNG, SVG or PDF file: give a name ending in "
+                                ".png or .svg or .pdf"),
     (["--json", "{tmp}"], "it is a folder"),
     (["--csv", "{tmp}/a", "--json", "{tmp}/./a"], "--csv and --json must name different files"),
 ])

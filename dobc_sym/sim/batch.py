@@ -45,6 +45,12 @@ class BatchResult:
     envelope: Mapping = field(default_factory=dict)  # tag -> {"t", "min", "median", "max"}
     windows: Mapping = field(default_factory=dict)   # measure -> [start, end] (as simulate's)
 
+    def plot(self, design=None, *, dpi: int = 120):
+        """The envelopes of the output error over the runs, one panel per configuration (a
+        matplotlib ``Figure``; ``design`` names a vector model's norm); needs dobc-sym[plot]."""
+        from ..plot import batch_figure     # deferred: matplotlib is optional
+        return batch_figure(self, design, dpi=dpi)
+
     def spread(self) -> dict:
         """The summary: per configuration, the divergent and out-of-domain runs (counted and
         listed by sample), and the spread of each measure over the runs that did not diverge."""
