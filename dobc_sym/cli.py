@@ -18,11 +18,13 @@ from .design.derivation import derive
 from .design.discrete import CHOICES, discretization
 from .errors import CodegenWarning, DobcError, ModelError, ReportWarning
 from .model import load_model
+from .functions import CONSTANTS, FUNCTIONS
+from .model.keys import MODEL_FILE
 from .output import check_directory, check_files, write_files
 from .ownership import inputs
 from .provenance import source_date_epoch
 from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
-from .sim.scenario import check_size, scenario_from_table
+from .sim.scenario import check_size, defaults_note, scenario_from_table
 
 
 class _Parser(argparse.ArgumentParser):
@@ -38,15 +40,32 @@ def _paragraphs(*texts: str) -> str:
 
 _DESCRIPTION = ("Derive nonlinear disturbance observers and DOBC laws (Chen & Guo 2004) from a "
                 "symbolic plant, and generate code.")
-_MODEL_FILE = """
-    MODEL.toml is a TOML model file: `name` (optional), `states` (names, in order), `input`
-    and `disturbance` (optional names, default u and w); [parameters] name = number; [dynamics]
-    f, g1, g2 (one expression per state) and h (one expression) of x' = f + g1 u + g2 w,
-    y = h; [observer] p0, or disturbance_rate and error_bound to choose it; [domain] (optional)
-    state = [lower, upper]; [controller] (optional) references and alpha, or kind =
-    "feedback_linearization" with poles or coefficients; [simulation] (optional) the scenario
-    of `simulate`. Expressions use + - * / **, numbers (decimals are exact) and the declared
-    names; the file is data, never evaluated. Details: README.md, section "The model file".
+def _model_file_summary() -> str:
+    """The epilog's paragraph on the model file: every table and key, from
+    :data:`~dobc_sym.model.keys.MODEL_FILE` (one list for the help, the page and the tests)."""
+    parts = [f"{table} {', '.join(keys)}" if keys else table for table, keys, _ in MODEL_FILE]
+    return ("MODEL.toml is a TOML model file: " + "; ".join(parts) + ". Expressions use + - * "
+            "/ **, numbers (decimals are exact), the declared names and the functions "
+            "listed by `dobc-sym help model`; the file is data, never evaluated. What each key means: `dobc-sym help "
+            "model`.")
+
+
+def _model_file_page() -> str:
+    """``dobc-sym help model``: each table and key of a model file with what it holds."""
+    out = ["The model file (TOML): its tables and keys.", ""]
+    for table, keys, meaning in MODEL_FILE:
+        head = f"{table}: {', '.join(keys)}" if keys else table
+        out.append(textwrap.fill(f"{head} -- {meaning}", 79, subsequent_indent="    ",
+                                 break_on_hyphens=False))
+    out += ["", textwrap.fill(_paragraphs(_EXPRESSIONS), 79)]
+    return "\n".join(out) + "\n"
+
+
+_EXPRESSIONS = f"""
+    Expressions use numbers (decimals are exact: 0.1 is 1/10), the declared names, + - * / **,
+    parentheses, the functions {' '.join(FUNCTIONS)} and the constants {' '.join(CONSTANTS)}; a
+    # starts a comment to the end of its line. The file is data: expressions are parsed
+    against this whitelist, never evaluated.
 """
 _EXIT = """
     Exit status: 0 success; 2 bad input (a model file, an option or an output path; one line
@@ -62,7 +81,7 @@ _BUDGET = ("wall-clock budget of the symbolic work (derivation, certification, p
 def _parser() -> argparse.ArgumentParser:
     raw = argparse.RawDescriptionHelpFormatter
     p = _Parser(prog="dobc-sym", formatter_class=raw, description=_paragraphs(_DESCRIPTION),
-                epilog=_paragraphs(_MODEL_FILE, _EXIT))
+                epilog=_paragraphs(_model_file_summary(), _EXIT))
     p.add_argument("--version", action="version", version=f"dobc-sym {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
@@ -75,7 +94,11 @@ def _parser() -> argparse.ArgumentParser:
         summary, what = _COMMANDS[name]
         add(sub.add_parser(name, parents=[common], help=summary, formatter_class=raw,
                            description=_paragraphs(summary[0].upper() + summary[1:] + ".", what),
-                           epilog=_paragraphs(_MODEL_FILE, _EXIT)))
+                           epilog=_paragraphs(_model_file_summary(), _EXIT)))
+    topics = sub.add_parser("help", help="print a help page: `dobc-sym help model`, every "
+                            "table and key of a model file", formatter_class=raw)
+    topics.add_argument("topic", choices=("model",), help="model: the model file's tables "
+                        "and keys")
     return p
 
 
@@ -84,7 +107,7 @@ _COMMANDS = {
     "derive": ("derive the observer and control law of a model file", """
         Prints every quantity of the design, one a line (relative degree, L_f^(rho-1) h, n, n0,
         p0, p, l, z_dot, w_hat, the matching condition, g0, beta, alpha, u, the bound (7)), or
-        with --json one JSON object (README: "A worked example")."""),
+        with --json one JSON object of the same quantities."""),
     "generate": ("generate code for the observer and controller", """
         Writes the files of --target into the folder --out (replaced whole when it holds an
         earlier dobc-sym output of the same target; other files need --force) and prints one
@@ -137,7 +160,8 @@ def _simulate_options(s: argparse.ArgumentParser) -> None:
     s.add_argument("--x0", help="initial state, comma-separated")
     s.add_argument("--csv", metavar="FILE", help="write every sample of both runs")
     s.add_argument("--json", metavar="FILE", help="write the summary (else it is printed)")
-    s.add_argument("--plot", metavar="FILE.png", help="write the figure")
+    s.add_argument("--plot", metavar="FILE.png|.svg|.pdf",
+                   help="write the figure (PNG, SVG or PDF by the name's ending)")
     s.add_argument("--monte-carlo", type=int, metavar="N",
                    help="also run N plant-parameter samples (see --vary)")
     s.add_argument("--vary", action="append", default=[], metavar="NAME=FRACTION",
@@ -241,6 +265,10 @@ def _simulate(args) -> int:
     _warn(args, design)
     system = design.system
     scenario = scenario_from_table(system, system.simulation)
+    note = defaults_note(system, {k for k in ("t_final", "dt", "x0")
+                                  if getattr(args, k) is not None}, _FLAGS)
+    if note:                               # the run's defaults, said (#24 item 8)
+        print(f"warning: {args.model}: {note}", file=sys.stderr)
     over = {}
     if args.t_final is not None:
         if not args.t_final > 0:
@@ -281,12 +309,16 @@ def _simulate(args) -> int:
     if args.json:
         files[args.json] = json.dumps(summary, indent=2) + "\n"
     if args.plot:
-        from .plot import figure_png  # deferred: matplotlib is optional and slow to import
-        files[args.plot] = figure_png(result, batch)
+        from .plot import figure_file  # deferred: matplotlib is optional and slow to import
+        files[args.plot] = figure_file(result, batch, str(args.plot))
     write_files(files, inputs=read)
     if not args.json:
         sys.stdout.write(json.dumps(summary, indent=2) + "\n")
     return 0
+
+
+#: the scenario's fields the command sets by flag (the others only a [simulation] table)
+_FLAGS = {"t_final": "--t-final", "dt": "--dt", "x0": "--x0"}
 
 
 def _limits(args, scenario) -> dict:
@@ -348,6 +380,9 @@ def _spread(items: list[str], design) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.command == "help":
+        sys.stdout.write(_model_file_page())
+        return 0
     model = getattr(args, "model", "")
     run = {"derive": _derive, "generate": _generate, "simulate": _simulate,
            "report": _report}[args.command]

@@ -3,7 +3,6 @@ import re
 
 import pytest
 
-from conftest import ROOT
 from dobc_sym.cli import _DISCRETIZATIONS, main
 from dobc_sym.design.discrete import DEFAULT, DISCRETIZATIONS
 
@@ -28,8 +27,9 @@ def test_help_names_the_model_file_and_the_exit_statuses(capsys, command):
     for table in ("[parameters]", "[dynamics]", "[observer]", "[domain]", "[controller]",
                   "[simulation]", "`states`", "`input`", "`disturbance`"):
         assert table in model
-    assert 'README.md, section "The model file"' in " ".join(model.split())
-    assert "## The model file\n" in (ROOT / "README.md").read_text()
+    # #24 item 8: the help stands alone for a pip user (no README there): it names the page
+    # with every key's meaning instead
+    assert "README" not in text and "`dobc-sym help model`" in " ".join(model.split())
     status = " ".join(next(p for p in paragraphs if p.startswith("Exit status")).split())
     assert "0 success; 2 bad input" in status and "1 an internal error" in status
     assert "`python -m dobc_sym` is the same command" in status
@@ -81,3 +81,68 @@ def test_generate_flags_are_the_option_fields_of_the_targets(capsys):
     flags = set(re.findall(r"^  (?:-h, )?(--[a-z-]+)", text, flags=re.M))
     assert flags == {"--help", "--time-budget", "--target", "--out", "--discretization",
                      "--source-only", "--force"}
+
+
+def _mentions(text: str, key: str) -> bool:
+    return re.search(rf"(?<![A-Za-z0-9_]){re.escape(key)}(?![A-Za-z0-9_])", text) is not None
+
+
+def test_help_lists_every_table_and_key(capsys):
+    """#24 item 8: every table and key a model file takes is in each command's help and on
+    `dobc-sym help model`, from the one list (model/keys.py): the top-level tables, [observer],
+    [controller], [simulation] (the scenario's fields) and its disturbance table, and the keys
+    of this wave (noise, seed, u_min/u_max, compare, ladrc, disturbance_model, ranges)."""
+    from dobc_sym.model.keys import OBSERVER_KEYS, TOP_KEYS
+    from dobc_sym.sim.scenario import FIELDS
+    keys = {*TOP_KEYS, *OBSERVER_KEYS, "P0", *FIELDS, "references", "alpha", "kind", "poles",
+            "coefficients", "equilibrium", "u_min", "u_max", "noise", "seed", "compare",
+            "ladrc", "range", "bandwidth", "noise_std", "noise_dt", "expression", "f", "g1",
+            "g2", "h"}
+    summary = " ".join(help_text(capsys, "derive").split())
+    assert main(["help", "model"]) == 0
+    page = capsys.readouterr().out
+    for text in (summary, " ".join(page.split())):
+        missing = sorted(k for k in keys if not _mentions(text, k))
+        assert missing == []
+        for table in ("[parameters]", "[definitions]", "[dynamics]", "[observer]",
+                      "[disturbance_model]", "[domain]", "[controller]", "[simulation]",
+                      "[simulation.disturbance]"):
+            assert table in text
+    assert "README" not in page
+    assert all(len(line) <= 79 for line in page.splitlines())
+    # the page says what a key means, not only its name: the run's defaults, the noise
+    flat = " ".join(page.split())
+    assert "default 10 s from x0 = 0, every reference 0, no disturbance" in flat
+    assert "`noise` = { STATE = standard deviation }" in flat
+
+
+def test_help_topic_is_checked(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["help", "models"])
+    assert info.value.code == 2
+    assert "invalid choice: 'models'" in capsys.readouterr().err
+
+
+def test_simulate_says_what_it_runs_without_a_scenario(capsys, tmp_path):
+    import warnings
+    import dobc_sym
+    from dobc_sym.sim import DefaultScenarioWarning
+    path = tmp_path / "bare.toml"
+    path.write_text('states = ["x"]\n[dynamics]\nf = ["0"]\ng1 = ["1"]\ng2 = ["1"]\n'
+                    'h = "x"\n[observer]\np0 = 10\n[controller]\nalpha = "-2*x"\n')
+    d = dobc_sym.derive(dobc_sym.load_model(path))
+    with pytest.warns(DefaultScenarioWarning) as got:
+        dobc_sym.simulate(d, dt=0.1)
+    (w,) = got
+    assert str(w.message) == (
+        "the model has no [simulation] table: simulating for t_final = 10 s, from x0 = 0, "
+        "with every reference 0, with no disturbance (w = 0) (give a [simulation] table, a "
+        "scenario, t_final=, x0=, references=, disturbance=)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DefaultScenarioWarning)
+        dobc_sym.simulate(d, scenario=dobc_sym.sim.Scenario(x0=(0.0,), t_final=1.0))
+    assert main(["simulate", str(path), "--t-final", "1", "--x0", "0.5",
+                 "--json", str(tmp_path / "s.json")]) == 0
+    assert capsys.readouterr().err == (
+        f"warning: {path}: the model has no [simulation] table: simulating at dt = 0.01 s, with "
+        "every reference 0, with no disturbance (w = 0) (give a [simulation] table, --dt)\n")

@@ -55,3 +55,59 @@ def reading_file():
         yield
     finally:
         _FROM_FILE.reset(token)
+
+
+#: every table and key of a model file and what it holds, in the order files write them: the
+#: command's model-file help (``dobc-sym help model`` and each command's epilog) is generated
+#: from it, so a key added here is documented there (#24 item 8)
+MODEL_FILE = (
+    ("`name`", (), "optional, default the file stem; a C identifier (it names generated code)"),
+    ("`states`", (), "the state names, in order"),
+    ("`input`, `disturbance`", (), "optional names of a scalar model's input and disturbance "
+     "(default u and w)"),
+    ("`inputs`, `disturbances`", (), "several inputs (m) and disturbances (q), the vector "
+     "observer and controller: g1 and g2 are then n rows of m and q entries, h a list of q "
+     "outputs, [observer] P0 a q×q matrix (or a number for that multiple of I)"),
+    ("[parameters]", ("NAME = number", "NAME = { value, range = [lower, upper] }"),
+     "usable in every expression, kept as symbols in the formulas; a range makes the "
+     "parameter uncertain (the true plant may differ from the value the design uses: "
+     "`dobc-sym robust`)"),
+    ("[definitions]", ("NAME = expression",), "optional named subexpressions, read in order, "
+     "each standing for its expression in every later field"),
+    ("[dynamics]", ("f", "g1", "g2", "h"), "x' = f + g1 u + g2 w, y = h: one expression per "
+     "state (g1, g2 rows of m and q for a vector model), h one expression (q for a vector "
+     "model)"),
+    ("[observer]", ("p0", "P0", "bandwidth", "nominal", "disturbance_rate", "error_bound",
+                    "poles", "K"),
+     "the gain p0 (P0); or `bandwidth` lambda (1/s), the certified decay rate (a vector "
+     "model's P0 = lambda·D(x̄)⁻¹ at `nominal`, default the domain's centre); or "
+     "`disturbance_rate` wd with `error_bound` eps, chosen so that wd/rate <= eps; "
+     "`disturbance_rate` with p0 or bandwidth gives the bound (7); `poles` or `K`: the gain "
+     "of an exosystem observer"),
+    ("[disturbance_model]", ("kind", "order", "frequencies", "constant", "A", "C"),
+     "optional: what the observer assumes of w, `kind` = bounded_rate (default), polynomial "
+     "(`order`), harmonic (`frequencies`, `constant`) or exosystem (`A`, `C`); one "
+     "[disturbance_model.NAME] per disturbance of a vector model"),
+    ("[domain]", ("STATE = [lower, upper]",), "optional box over which n0 (lambda0) and "
+     "every certificate are proved"),
+    ("[controller]", ("references", "alpha", "kind", "poles", "coefficients", "equilibrium",
+                      "u_min", "u_max"),
+     "optional: `references` (names; a tracking law's derivatives NAME_dot, NAME_ddot, ... "
+     "where listed) and the baseline `alpha` (one per input); or `kind` = "
+     "\"feedback_linearization\" with `poles` or `coefficients` (and `equilibrium`); "
+     "`u_min`, `u_max`: actuator limits (one per input), applied by the simulation and the "
+     "generated code, the observer fed the applied input"),
+    ("[simulation]", ("t_final", "dt", "x0", "references", "disturbance", "rtol", "atol",
+                      "noise", "seed", "compare", "ladrc"),
+     "optional scenario of `simulate` (default 10 s from x0 = 0, every reference 0, no "
+     "disturbance): end time, output step, start, `references` NAME = expression of t (a "
+     "law's derivatives not listed are differentiated exactly), the integrator's "
+     "tolerances, `noise` = { STATE = standard deviation } measurement noise held at the "
+     "sample period (seeded by `seed`), `compare` = [\"baseline\", \"pid\", \"ladrc\"] the "
+     "laws run beside the DOBC (`ladrc` its tuning)"),
+    ("[simulation.disturbance]", ("t", "w (or the disturbance's name)", "expression",
+                                  "noise_std", "noise_dt", "seed"),
+     "w(t): a piecewise-linear table t = [...], w = [...] (held beyond its ends) or an "
+     "expression of t; seeded Gaussian noise on it; a vector model names each disturbance "
+     "(a list per t or an expression)"),
+)

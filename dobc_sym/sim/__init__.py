@@ -19,6 +19,7 @@ _WHERE = {
     "DivergenceWarning": "measure", "DomainWarning": "measure", "SimulationWarning": "measure",
     "EulerStepWarning": "sampled", "simulate_sampled": "sampled",
     "DEFAULT_MAX_SAMPLES": "scenario", "Disturbance": "scenario", "Scenario": "scenario",
+    "DefaultScenarioWarning": "scenario",
     "scenario_from_table": "scenario",
 }
 

@@ -6,6 +6,7 @@ here evaluates a string.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
 
@@ -105,12 +106,39 @@ def scenario_for(design, scenario: Scenario | None = None, overrides: Mapping | 
     name, noise_std, noise_dt, seed} or a tuple of one :class:`Disturbance` per disturbance."""
     if scenario is None:
         scenario = scenario_from_table(design.system, design.system.simulation)
+        note = defaults_note(design.system, set(overrides or ()))
+        if note:
+            warnings.warn(note, DefaultScenarioWarning, stacklevel=3)
     if overrides:
         for k in overrides:
             if k not in FIELDS:
                 raise ModelError(f"unknown argument {k}= (known: {', '.join(FIELDS)})")
         scenario = replace(scenario, **_fields(design.system, overrides, API, defaults=False))
     return scenario
+
+
+class DefaultScenarioWarning(UserWarning):
+    """A simulation ran defaults the caller did not choose: the model has no [simulation]
+    table and the call gave no scenario (#24 item 8)."""
+
+
+def defaults_note(system, given: set, spelled: Mapping | None = None) -> str | None:
+    """What a run of ``system`` without a [simulation] table takes by default, the fields in
+    ``given`` excepted (None when the model has the table or every default is overridden);
+    ``spelled`` names how the caller sets a field (the command's flags), else ``field=``."""
+    if system.simulation is not None:
+        return None
+    d = Scenario()
+    parts = [(k, text) for k, text in (
+        ("t_final", f"for t_final = {d.t_final:g} s"), ("x0", "from x0 = 0"),
+        ("dt", f"at dt = {d.dt:g} s"), ("references", "with every reference 0"),
+        ("disturbance", "with no disturbance (w = 0)")) if k not in given]
+    if not parts:
+        return None
+    ways = [(spelled or {}).get(k, f"{k}=") for k, _ in parts if spelled is None or k in spelled]
+    return ("the model has no [simulation] table: simulating " + ", ".join(t for _, t in parts)
+            + " (give a [simulation] table" + ("" if spelled is not None else ", a scenario")
+            + "".join(f", {w}" for w in ways) + ")")
 
 
 def check_size(scenario: Scenario, max_samples: int, *, dt: float | None = None) -> int:
