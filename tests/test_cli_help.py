@@ -127,10 +127,9 @@ def test_simulate_says_what_it_runs_without_a_scenario(capsys, tmp_path):
     import warnings
     import dobc_sym
     from dobc_sym.sim import DefaultScenarioWarning
+    from support.integrator import INTEGRATOR, derive_text
+    d = derive_text(tmp_path, INTEGRATOR + '[controller]\nalpha = "-2*x"\n', "bare.toml")
     path = tmp_path / "bare.toml"
-    path.write_text('states = ["x"]\n[dynamics]\nf = ["0"]\ng1 = ["1"]\ng2 = ["1"]\n'
-                    'h = "x"\n[observer]\np0 = 10\n[controller]\nalpha = "-2*x"\n')
-    d = dobc_sym.derive(dobc_sym.load_model(path))
     with pytest.warns(DefaultScenarioWarning) as got:
         dobc_sym.simulate(d, dt=0.1)
     (w,) = got

@@ -9,19 +9,11 @@ import pytest
 import dobc_sym
 from dobc_sym.sim import parameter_samples, simulate_batch
 from dobc_sym.sim.metrics import settling_multiple
+from support.integrator import INTEGRATOR, derive_text
 
-FIRST_ORDER = """\
-name = "first"
-states = ["x"]
+FIRST_ORDER = 'name = "first"\n' + INTEGRATOR + """\
 [parameters]
 k = 2.0
-[dynamics]
-f = ["0"]
-g1 = ["1"]
-g2 = ["1"]
-h = "x"
-[observer]
-p0 = 10
 [controller]
 references = ["r"]
 alpha = "-k*(x - r)"
@@ -37,9 +29,7 @@ expression = "0"
 
 @pytest.fixture(scope="module")
 def first(tmp_path_factory):
-    path = tmp_path_factory.mktemp("metrics") / "first.toml"
-    path.write_text(FIRST_ORDER)
-    return dobc_sym.derive(dobc_sym.load_model(path))
+    return derive_text(tmp_path_factory.mktemp("metrics"), FIRST_ORDER)
 
 
 def test_the_settling_multiples_by_hand():
@@ -79,8 +69,7 @@ def test_figures_of_a_first_order_loop_by_hand(first):
 def test_a_double_mode_settles_later(tmp_path):
     # k = 10 makes the loop's pole -10, the observer's rate: one mode repeated twice, settled
     # when (1 + 10 t) e^(-10 t) = 0.02
-    d = dobc_sym.derive(dobc_sym.load_model(_write(tmp_path, FIRST_ORDER.replace(
-        "k = 2.0", "k = 10.0"))))
+    d = derive_text(tmp_path, FIRST_ORDER.replace("k = 2.0", "k = 10.0"))
     s = dobc_sym.simulate(d).summary()
     assert s["settle_time_rule"]["slowest_multiplicity"] == 2
     assert s["settle_time"] == pytest.approx(settling_multiple(2) / 10, rel=1e-9)
@@ -111,8 +100,3 @@ def test_monte_carlo_uses_the_same_windows(first):
     assert spread["with_observer"]["iae_after_settle"]["max"] == pytest.approx(
         single["iae_after_settle_with_observer"], rel=1e-6)
 
-
-def _write(tmp_path, text):
-    path = tmp_path / "m.toml"
-    path.write_text(text)
-    return path

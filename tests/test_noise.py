@@ -9,18 +9,10 @@ import dobc_sym
 from dobc_sym.cli import main
 from dobc_sym.errors import ModelError
 from dobc_sym.sim import simulate_batch
+from support.integrator import INTEGRATOR, derive_text
 
 # x' = u + w, y = x, p0 = P = 10 (n = 1), alpha = 0 (so the baseline's x never sees the noise)
-LINEAR = """\
-name = "lin"
-states = ["x"]
-[dynamics]
-f = ["0"]
-g1 = ["1"]
-g2 = ["1"]
-h = "x"
-[observer]
-p0 = 10
+LINEAR = 'name = "lin"\n' + INTEGRATOR + """\
 [controller]
 alpha = "0"
 [simulation]
@@ -33,9 +25,7 @@ noise = { x = 1e-3 }
 
 @pytest.fixture(scope="module")
 def linear(tmp_path_factory):
-    path = tmp_path_factory.mktemp("noise") / "lin.toml"
-    path.write_text(LINEAR)
-    return dobc_sym.derive(dobc_sym.load_model(path))
+    return derive_text(tmp_path_factory.mktemp("noise"), LINEAR)
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,7 @@ import dobc_sym  # noqa: E402
 from dobc_sym.cli import main  # noqa: E402
 from dobc_sym.plot import align_zeros, to_bytes  # noqa: E402
 from dobc_sym.sim import parameter_samples, simulate_batch  # noqa: E402
+from support.integrator import INTEGRATOR, derive_text  # noqa: E402
 
 THREE = """\
 name = "three"
@@ -93,11 +94,9 @@ def test_align_zeros_by_hand():
 
 def test_errors_of_the_same_size_share_one_axis(tmp_path):
     # x' = u + w with w = 0: both runs are e = e^(-2t), identical: one axis, two curves
-    path = tmp_path / "first.toml"
-    path.write_text('states = ["x"]\n[dynamics]\nf = ["0"]\ng1 = ["1"]\ng2 = ["1"]\nh = "x"\n'
-                    '[observer]\np0 = 10\n[controller]\nalpha = "-2*x"\n[simulation]\n'
+    d = derive_text(tmp_path, INTEGRATOR + '[controller]\nalpha = "-2*x"\n[simulation]\n'
                     't_final = 3.0\nx0 = [1.0]\n')
-    fig = dobc_sym.simulate(dobc_sym.derive(dobc_sym.load_model(path))).plot()
+    fig = dobc_sym.simulate(d).plot()
     assert len(fig.axes) == 2
     assert fig.axes[1].get_ylabel() == "error x − reference"
     assert len(fig.axes[1].get_lines()) == 2

@@ -11,73 +11,47 @@ from dobc_sym.cli import main
 from dobc_sym.errors import ModelError
 from dobc_sym.sim.references import ReferenceDerivativeWarning, missing_terms
 from dobc_sym.sim.scenario import scenario_for
+from support.integrator import derive_text
+from test_scenario import PENDULUM as LISTED
 
-# th'' = -a sin th + b u + w, tracked with poles (-2, -2): c0 = 4, c1 = 4; only theta_ref listed
-PENDULUM = """\
-name = "pend"
-states = ["th", "om"]
-[parameters]
-a = 9.81
-b = 2.0
-[dynamics]
-f = ["om", "-a*sin(th)"]
-g1 = ["0", "b"]
-g2 = ["0", "1"]
-h = "th"
-[observer]
-p0 = 10
-[controller]
-kind = "feedback_linearization"
-poles = [-2, -2]
-references = ["theta_ref"]
-[simulation]
-t_final = 10.0
-dt = 0.01
-x0 = [0.0, 0.5]
-references = { theta_ref = "0.5*sin(t)" }
-[simulation.disturbance]
-expression = "0.3"
-"""
+# test_scenario's pendulum (th'' = -g/l sin th - b om + (u + w)/(m l^2), poles (-3, -3): c0 = 9,
+# c1 = 6, p0 = 10, yd = 0.5 sin t, x0 = (0, 0.5), a 1 N m step load at 4 s) with only yd listed
+PENDULUM = LISTED.replace('references = ["yd", "yd_dot", "yd_ddot"]', 'references = ["yd"]')
+assert PENDULUM != LISTED
 
 
 @pytest.fixture(scope="module")
 def pendulum(tmp_path_factory):
-    path = tmp_path_factory.mktemp("ref") / "pend.toml"
-    path.write_text(PENDULUM)
-    return dobc_sym.derive(dobc_sym.load_model(path))
+    return derive_text(tmp_path_factory.mktemp("ref"), PENDULUM, "pend.toml")
 
 
 def test_the_law_gets_the_exact_derivatives_the_model_does_not_list(pendulum):
-    # the missing terms: Δv = c1·yd' + yd'' = 4·0.5 cos t − 0.5 sin t
+    # the missing terms: Δv = c1·yd' + yd'' = 6·0.5 cos t − 0.5 sin t
     (base, dv, names), = missing_terms(pendulum, scenario_for(pendulum))
-    assert (base, names) == ("theta_ref", ["theta_ref_dot", "theta_ref_ddot"])
+    assert (base, names) == ("yd", ["yd_dot", "yd_ddot"])
     t = next(iter(dv.free_symbols))
-    assert float(dv.subs(t, 0.7)) == pytest.approx(2 * np.cos(0.7) - 0.5 * np.sin(0.7))
-    with pytest.warns(ReferenceDerivativeWarning, match="theta_ref_dot, theta_ref_ddot of "
-                                                        "theta_ref"):
+    assert float(dv.subs(t, 0.7)) == pytest.approx(3 * np.cos(0.7) - 0.5 * np.sin(0.7))
+    with pytest.warns(ReferenceDerivativeWarning, match="yd_dot, yd_ddot of yd"):
         s = dobc_sym.simulate(pendulum).summary()
-    # with exact derivatives e = th − yd obeys e'' + 4e' + 4e = w − ŵ from e(0) = e'(0) = 0:
-    # the observer (|p0| n0 = 10) removes w = 0.3, so e -> 0.  Taken as 0 (before), the
-    # forcing −(yd'' + c1 yd') = 0.5 sin t − 2 cos t left a steady amplitude of
-    # 0.5·√17/|4 − 1 + 4j| = 0.412 rad.
+    # with exact derivatives e = th − yd obeys e'' + 6e' + 9e = (w − ŵ)/(m l²) from
+    # e(0) = e'(0) = 0: the observer (|p0| n0 = 10) removes the step, so e -> 0.  Taken as 0
+    # (before), the error kept an amplitude of 0.5·|−1 + 6j|/|8 + 6j| = 0.304 rad (test_scenario)
     assert s["final_error_with_observer"] < 1e-6
-    # without the observer the constant load stays: e_ss = w/c0 = 0.3/4 (the sine is tracked)
-    assert s["final_error_without_observer"] == pytest.approx(0.075, rel=1e-4)
+    # without the observer the 1 N m load stays: e_ss = w/(m l² c0) = 1/9 (the sine is tracked)
+    assert s["final_error_without_observer"] == pytest.approx(1 / 9, rel=1e-4)
 
 
 def test_derivatives_listed_and_given_by_hand_give_the_same_run(pendulum, tmp_path):
-    listed = tmp_path / "listed.toml"
-    listed.write_text(PENDULUM.replace('references = ["theta_ref"]', 'references = ["theta_ref",'
-                                       ' "theta_ref_dot", "theta_ref_ddot"]'))
-    d = dobc_sym.derive(dobc_sym.load_model(listed))
+    d = derive_text(tmp_path, LISTED)
     assert missing_terms(d, scenario_for(d)) == []
-    by_hand = dobc_sym.simulate(d, references={"theta_ref": "0.5*sin(t)",
-                                               "theta_ref_dot": "0.5*cos(t)",
-                                               "theta_ref_ddot": "-0.5*sin(t)"})
+    by_hand = dobc_sym.simulate(d, references={"yd": "0.5*sin(t)", "yd_dot": "0.5*cos(t)",
+                                               "yd_ddot": "-0.5*sin(t)"})
     with pytest.warns(ReferenceDerivativeWarning):
         derived = dobc_sym.simulate(pendulum)
-    assert np.max(np.abs(derived.with_observer.x - by_hand.with_observer.x)) < 1e-8
-    assert np.max(np.abs(derived.without_observer.u - by_hand.without_observer.u)) < 1e-7
+    # the same law written two ways: equal to the integrator's tolerance (rtol 1e-8; the step
+    # load at 4 s restarts its steps), far below the 0.3 rad the derivatives taken as 0 cost
+    assert np.max(np.abs(derived.with_observer.x - by_hand.with_observer.x)) < 1e-6
+    assert np.max(np.abs(derived.without_observer.u - by_hand.without_observer.u)) < 1e-5
 
 
 def test_sampled_run_gets_them_too(pendulum):
@@ -89,20 +63,19 @@ def test_sampled_run_gets_them_too(pendulum):
 
 
 def test_a_constant_reference_adds_nothing(pendulum):
-    s = scenario_for(pendulum, None, {"references": {"theta_ref": "0.2"}})
+    s = scenario_for(pendulum, None, {"references": {"yd": "0.2"}})
     assert missing_terms(pendulum, s) == []
 
 
 def test_a_table_reference_is_refused_with_the_reason(pendulum, tmp_path, capsys):
     with pytest.raises(ModelError, match=re.escape("a reference is an expression of t, not a "
                                                    "table: a tracking law needs its derivatives")):
-        scenario_for(pendulum, None, {"references": {"theta_ref": {"t": [0, 1]}}})
+        scenario_for(pendulum, None, {"references": {"yd": {"t": [0, 1]}}})
     path = tmp_path / "table.toml"
-    path.write_text(PENDULUM.replace('{ theta_ref = "0.5*sin(t)" }',
-                                     '{ theta_ref = [0.0, 1.0] }'))
+    path.write_text(PENDULUM.replace('{ yd = "0.5*sin(t)" }', '{ yd = [0.0, 1.0] }'))
     assert main(["simulate", str(path)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "simulation.references.theta_ref" in err and "table" in err
+    assert err.count("\n") == 1 and "simulation.references.yd" in err and "table" in err
 
 
 def test_a_vector_law_gets_them_through_the_decoupling_matrix():

@@ -17,10 +17,9 @@ import warnings
 import casadi as ca
 import sympy as sp
 
-from ..errors import ModelError
 from ..model.controller import base_references, derivative_name
 from .measure import SimulationWarning
-from .scenario import T
+from .scenario import nearest_derivative
 
 
 class ReferenceDerivativeWarning(SimulationWarning):
@@ -48,29 +47,13 @@ def missing_terms(design, scenario) -> list[tuple]:
             name = derivative_name(base.name, i)
             if name in given:
                 continue
-            value = _derivative(base.name, i, given)
-            if value != 0:
+            value = nearest_derivative(base.name, i, given, "simulation.references")
+            if value is not None and value != 0:
                 terms.append(c[i] * value)
                 names.append(name)
         if terms:
             out.append((base.name, sp.Add(*terms), names))
     return out
-
-
-def _derivative(base: str, order: int, given: dict) -> sp.Expr:
-    """The ``order``-th derivative of ``base``: the exact time derivative of the nearest lower
-    one listed (``base`` itself at worst); an impulse (a step's derivative) is refused."""
-    for k in range(order - 1, -1, -1):
-        lower = derivative_name(base, k) if k else base
-        if lower in given:
-            value = sp.diff(given[lower], T, order - k)
-            if value.has(sp.DiracDelta):
-                raise ModelError(f"the law needs {derivative_name(base, order)}, and the "
-                                 f"derivative of {lower} = {given[lower]} jumps (a Dirac "
-                                 "impulse where it has a step): give a smooth reference",
-                                 field="simulation.references")
-            return value
-    return sp.Integer(0)
 
 
 def feedforward(design, scenario, tt, tx) -> ca.SX | None:

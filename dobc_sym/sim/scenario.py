@@ -248,13 +248,11 @@ def _not_table(raw: Any, where: str) -> Any:
     return raw
 
 
-def _derived_reference(name: str, given: Mapping, orders: Mapping, top: str) -> sp.Expr:
-    """A reference the scenario does not give (``orders``: each reference's (base, k), k-th
-    derivative of base).  A derivative (yd_dot, yd_ddot, ... of yd) is the exact time derivative
-    of the nearest lower one given — never a silent 0 under a given reference (#20).  With none
-    of its lower ones given the reference is 0, and so are the ones above it, consistently —
-    unless one of those is given, which a 0 here would contradict: an error."""
-    base, order = orders[name]
+def nearest_derivative(base: str, order: int, given: Mapping, field: str) -> sp.Expr | None:
+    """The ``order``-th derivative of the reference ``base``: the exact time derivative of the
+    nearest lower one in ``given`` (``base`` itself at worst), None when none is; a derivative
+    that jumps (a Dirac impulse where a lower one steps) is an error located at ``field``."""
+    name = derivative_name(base, order)
     for k in range(order - 1, -1, -1):
         lower = derivative_name(base, k) if k else base
         if lower in given:
@@ -262,8 +260,21 @@ def _derived_reference(name: str, given: Mapping, orders: Mapping, top: str) -> 
             if derived.has(sp.DiracDelta):
                 raise ModelError(f"{name} is not given, and the derivative of {lower} = "
                                  f"{given[lower]} jumps (a Dirac impulse where it has a step): "
-                                 f"give {name}", field=top)
+                                 f"give {name}", field=field)
             return derived
+    return None
+
+
+def _derived_reference(name: str, given: Mapping, orders: Mapping, top: str) -> sp.Expr:
+    """A reference the scenario does not give (``orders``: each reference's (base, k), k-th
+    derivative of base).  A derivative (yd_dot, yd_ddot, ... of yd) is the exact time derivative
+    of the nearest lower one given — never a silent 0 under a given reference (#20).  With none
+    of its lower ones given the reference is 0, and so are the ones above it, consistently —
+    unless one of those is given, which a 0 here would contradict: an error."""
+    base, order = orders[name]
+    derived = nearest_derivative(base, order, given, top)
+    if derived is not None:
+        return derived
     higher = [r for r in given if orders[r][0] == base and orders[r][1] > order]
     if higher:
         raise ModelError(f"gives {', '.join(higher)} but not {name}: give {name} (the "
