@@ -47,8 +47,10 @@ def closed_loop_poles(model, p: np.ndarray) -> np.ndarray:
     jac = ca.Function("closed_loop_jacobian", [dae["t"], dae["x"], dae["p"]],
                       [ca.jacobian(dae["ode"], dae["x"])])
     x0 = model.initial_state(p)
-    full = np.array(jac(0.0, x0, p))
-    return np.linalg.eigvals(full[:model.nx, :model.nx])
+    full = np.array(jac(0.0, x0, p))[:model.nx, :model.nx]
+    if not np.isfinite(full).all():      # not defined at x0: the observer's rate alone rules
+        return np.zeros(0, complex)
+    return np.linalg.eigvals(full)
 
 
 def transient(model, p: np.ndarray, observer_rate: float) -> dict:
