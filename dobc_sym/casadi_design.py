@@ -29,6 +29,7 @@ The expressions are translated by the generic :class:`~dobc_sym.codegen.casadi.T
 """
 from __future__ import annotations
 
+import math
 from typing import Mapping
 
 import casadi as ca
@@ -37,7 +38,7 @@ from .codegen.casadi import Translator, bind_all
 from .design.derivation import Derivation
 from .design.signals import Signals, signals
 from .errors import DerivationError, ModelError
-from .model.controller import saturated
+from .model.controller import bounds, saturated
 from .symbolic.internal import design_spellings
 
 #: the Function names, in the order they are built, saved and generated
@@ -71,13 +72,15 @@ def has_controller(design) -> bool:
     return design.control is not None
 
 
-def to_casadi(design) -> dict[str, ca.Function]:
+def to_casadi(design, *, applied: bool = True) -> dict[str, ca.Function]:
     """The design as CasADi SX Functions (see the module docstring for names and signatures).
 
     "observer_rhs" is ż of eq. (3) and "disturbance_estimate" ŵ = z + p(x) of eq. (3);
     "control" (u = α + β·ŵ, eq. 8) and "closed_loop" are present only when the model has a
     controller.  Each Function is called ``NAME_<key>``.  A vector model (#14) has the same
     Functions with z, w_hat and w of size q and u of size m; a scalar model is its 1×1 case.
+    With actuator limits, ``applied=False`` gives "control" and "closed_loop" the law as
+    commanded, unclamped (what a loop that adds to the law clamps afterwards).
     """
     require_design(design)
     sys_ = design.system
@@ -111,18 +114,33 @@ def to_casadi(design) -> dict[str, ca.Function]:
     if has_controller(design):
         refs = dict(zip(sys_.references, ca.vertsplit(r)))
         t = Translator({**base, **refs, **dict(zip(sig.w_hat_symbols, ca.vertsplit(w_hat)))})
-        applied = saturated(sys_, sig.control)       # the actuator limits, if any
+        law = saturated(sys_, sig.control) if applied else sig.control   # the actuator limits
         out["control"] = make("control", [x, w_hat, r, params],
-                              [translate(t, sig, applied, "control")])
+                              [translate(t, sig, law, "control")])
         # the closed loop: u = α + β ŵ with ŵ = z + p(x), plant driven by the true w
         t = Translator({**base, **refs})
         bind_all(t, sig.w_hat_symbols, translate(t, sig, sig.w_hat, "w_hat"))
-        u_law = translate(t, sig, applied, "control")
+        u_law = translate(t, sig, law, "control")
         bind_all(t, sig.inputs, u_law)
         x_dot = plant_rhs(t, sys_, sig, u_law, w)
         out["closed_loop"] = make("closed_loop", [x, z, r, w, params],
                                   [x_dot, translate(t, sig, sig.z_dot, "z_dot")])
     return out
+
+
+def clamp(system, u: ca.SX) -> ca.SX:
+    """``u`` (a column of the inputs) clamped to the actuator limits entry by entry, as
+    :func:`~dobc_sym.model.controller.saturated` does in sympy; ``u`` itself without limits."""
+    limits = bounds(system)
+    if not limits:
+        return u
+    parts = ca.vertsplit(u) if u.numel() > 1 else [u]
+    for k, (lo, hi) in enumerate(limits):
+        if math.isfinite(lo):
+            parts[k] = ca.fmax(parts[k], lo)
+        if math.isfinite(hi):
+            parts[k] = ca.fmin(parts[k], hi)
+    return ca.vertcat(*parts)
 
 
 def translate(t: Translator, sig: Signals, exprs: tuple, what: str) -> ca.SX:
@@ -157,5 +175,6 @@ def function(design, name: str) -> ca.Function:
     return to_casadi(design)[name]
 
 
-__all__ = ["CONTROLLER_FUNCTIONS", "FUNCTION_NAMES", "SIGNATURES", "function", "has_controller",
+__all__ = ["CONTROLLER_FUNCTIONS", "FUNCTION_NAMES", "SIGNATURES", "clamp", "function",
+           "has_controller",
            "plant_rhs", "require_design", "to_casadi", "translate"]

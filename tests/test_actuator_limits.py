@@ -313,3 +313,20 @@ def test_fmu_applies_the_limits_and_flags_saturation(tmp_path):
     assert fmu.getReal([vr["u"]]) == [30.0] and fmu.getBoolean(flags) == [True, False]
     fmu.terminate()
     fmu.freeInstance()
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_the_limits_hold_when_the_simulation_feeds_reference_derivatives():
+    """A feedback-linearising law that lists only yd: the simulation adds the exact derivatives
+    of yd = sin(t) to the law (a feedforward), and the limit applies to the sum."""
+    x1, x2, yd = sp.symbols("x1 x2 yd", real=True)
+    system = dobc_sym.ControlAffineSystem(
+        states=[x1, x2], f=[x2, -x1], g1=[0, 1], g2=[0, 1], h=x1, p0=5.0,
+        controller_kind="feedback_linearization", poles=[-2, -3], references=[yd],
+        u_max=0.5, name="fl")
+    design = dobc_sym.derive(system)
+    run = dobc_sym.simulate(design, references={"yd": "sin(t)"}, t_final=6.0,
+                            dt=0.01).with_observer
+    assert run.u.max() == 0.5 and np.sum(run.u == 0.5) > 10
+    sampled = dobc_sym.simulate_sampled(design, 0.01, references={"yd": "sin(t)"}, t_final=6.0)
+    assert sampled.u.max() == 0.5 and np.sum(sampled.u == 0.5) > 10

@@ -221,19 +221,38 @@ def _bound(value, key: str, where: str) -> float:
     return float(finite_number(value, where))
 
 
+def bounds(system) -> list[tuple[float, float]]:
+    """(u_min, u_max) of each input, -inf/inf for an open or absent side; [] without limits."""
+    if not has_limits(system):
+        return []
+    m = len(system.inputs)
+    lows, highs = ((getattr(system, key) or (side,) * m) for key, side in
+                   (("u_min", -math.inf), ("u_max", math.inf)))
+    return list(zip(lows, highs))
+
+
 def saturated(system, inputs) -> tuple:
     """The applied inputs: each of ``inputs`` (sympy expressions, one per input) clamped to
-    [u_min, u_max] as Min(Max(u, u_min), u_max), an infinite or absent side left out; the
-    inputs unchanged for a model without limits."""
-    lows, highs = (getattr(system, key) or (None,) * len(inputs) for key in LIMITS)
-    out = []
-    for u, lo, hi in zip(inputs, lows, highs):
-        if lo is not None and math.isfinite(lo):
-            u = sp.Max(u, sp.Float(lo))
-        if hi is not None and math.isfinite(hi):
-            u = sp.Min(u, sp.Float(hi))
-        out.append(u)
+    [u_min, u_max] as Min(Max(u, u_min), u_max), an open side left out; the inputs unchanged
+    for a model without limits."""
+    out = list(inputs)
+    for k, (lo, hi) in enumerate(bounds(system)):
+        if math.isfinite(lo):
+            out[k] = sp.Max(out[k], sp.Float(lo))
+        if math.isfinite(hi):
+            out[k] = sp.Min(out[k], sp.Float(hi))
     return tuple(out)
+
+
+def clipped(system, u):
+    """``u`` (a number, or one per input) clamped to the limits in NumPy, as :func:`saturated`."""
+    import numpy as np  # deferred: the model layer needs NumPy only here
+    limits = bounds(system)
+    if not limits:
+        return u
+    lows, highs = zip(*limits)
+    out = np.clip(u, lows, highs)
+    return float(out[0]) if np.ndim(u) == 0 else out
 
 
 def has_limits(system) -> bool:

@@ -11,6 +11,7 @@ from typing import Mapping, Sequence
 import sympy as sp
 
 from ...codegen.cprint import c_number, comment
+from ...model.controller import bounds
 
 
 def domain_box(design) -> list[tuple[int, sp.Symbol, float, float]]:
@@ -107,13 +108,10 @@ def domain_flag(design, text: Mapping[str, str], width: int, var: bool,
 
 def limits_text(system) -> str | None:
     """The actuator limits as the C's comments say them (``u in [-30, 30]``), None without."""
-    if system.u_min is None and system.u_max is None:
-        return None
-    lows, highs = (v or (None,) * len(system.inputs) for v in (system.u_min, system.u_max))
-    def shown(v, default):
-        return default if v is None or not math.isfinite(v) else c_number(v)
-    return ", ".join(f"{u.name} in [{shown(lo, '-inf')}, {shown(hi, 'inf')}]"
-                     for u, lo, hi in zip(system.inputs, lows, highs))
+    def shown(v: float) -> str:
+        return c_number(v) if math.isfinite(v) else ("inf" if v > 0 else "-inf")
+    return ", ".join(f"{u.name} in [{shown(lo)}, {shown(hi)}]" for u, (lo, hi) in
+                     zip(system.inputs, bounds(system))) or None
 
 
 def saturation_flag(design, applied: Sequence[str], width: int,
@@ -123,12 +121,10 @@ def saturation_flag(design, applied: Sequence[str], width: int,
     observer is fed the clamped value), OR-ed into ``flags`` (declared here unless ``var``);
     and its comparisons.  Nothing without limits."""
     system = design.system
-    lows, highs = (getattr(system, key) or (None,) * len(applied) for key in ("u_min", "u_max"))
     conds = []
-    for v, lo, hi in zip(applied, lows, highs):
-        sides = [f"{v} > {c_number(lo)}" if lo is not None and math.isfinite(lo) else None,
-                 f"{v} < {c_number(hi)}" if hi is not None and math.isfinite(hi) else None]
-        sides = [c for c in sides if c]
+    for v, (lo, hi) in zip(applied, bounds(system)):
+        sides = [f"{v} > {c_number(lo)}"] if math.isfinite(lo) else []
+        sides += [f"{v} < {c_number(hi)}"] if math.isfinite(hi) else []
         if sides:
             conds.append(f"!({' && '.join(sides)})")
     if not conds:
