@@ -67,9 +67,8 @@ _EXPRESSIONS = f"""
     (Heaviside, or step, is 0 below 0, 1/2 at 0 and 1 above; Min and Max take two or more
     arguments; sat(x, lo, hi) is Min(Max(x, lo), hi); the design never differentiates a step
     or a kink: use them in disturbances, references, alpha or parts of f it does not
-    differentiate); a
-    # starts a comment to the end of its line. The file is data: expressions are parsed
-    against this whitelist, never evaluated.
+    differentiate); a # starts a comment to the end of its line. The file is data:
+    expressions are parsed against this whitelist, never evaluated.
 """
 _EXIT = """
     Exit status: 0 success; 2 bad input (a model file, an option or an output path; one line
