@@ -200,7 +200,7 @@ def kink_at(exprs, point: Mapping[sp.Symbol, sp.Expr], states) -> sp.Basic | Non
     linearisation there must say rather than take sympy's DiracDelta or average slope."""
     moved = set(states)
     for e in exprs:
-        for node in sp.preorder_traversal(sp.sympify(e)):
+        for node in sp.preorder_traversal(e) if isinstance(e, sp.Basic) else ():
             if not isinstance(node, (sp.Heaviside, sp.Min, sp.Max)) or not (
                     node.free_symbols & moved):
                 continue
