@@ -285,3 +285,33 @@ def test_the_report_shows_a_step_as_theta_of_its_argument():
     assert sp.latex(sp.Heaviside(X)) == r"\theta\left(x\right)"
     assert presentation(sp.Heaviside(X)) == presentation(sp.Function("\u03b8")(X))
     assert "&#952;" in presentation(sp.Heaviside(X))
+
+
+@pytest.mark.parametrize("g2, n0, n_max", [
+    # n = g2[1]: 1 + H(x1)/2 takes 1, 5/4 and 3/2 over x1 in [-1, 1]
+    ([0, 1 + sp.Heaviside(X1) / 2], 1.0, 1.5),
+    # 1 + sat(x1, -1, 1)/4 spans [3/4, 5/4]; 2 + max(x1, x2) spans [1, 3]
+    ([0, 1 + sp.Min(sp.Max(X1, -1), 1) / 4], 0.75, 1.25),
+    ([0, 2 + sp.Max(X1, X2)], 1.0, 3.0),
+])
+def test_a_step_in_n_is_certified_by_intervals(g2, n0, n_max):
+    """n = L_g2 h' is not differentiated: whether it depends on a state is decided without a
+    derivative through the step, and n0, n_max are certified over the box by intervals."""
+    design = dobc_sym.derive(_system(g2=g2, p0=None, bandwidth=2.0, alpha=-X1 - X2,
+                                     domain={X1: (-1, 1), X2: (-1, 1)}))
+    assert float(design.n0) == pytest.approx(n0, rel=0.01) and float(design.n0) <= n0
+    assert float(design.n_max) == pytest.approx(n_max, rel=0.01)
+    assert float(design.n_max) >= n_max
+
+
+def test_a_step_in_the_vector_decoupling_matrix_is_certified():
+    """D(x) = diag(1 + H(x1)/2, 1); bandwidth 2 at the nominal x̄ = 0 (H(0) = 1/2) gives
+    P0 = 2 D(0)⁻¹ = diag(1.6, 2), so P0 D(x) = diag(1.6 (1 + H(x1)/2), 2): lambda0 = 1.6,
+    the value for x1 < 0 (the bound about each entry's enclosure reaches it at the jump)."""
+    u1, u2, d1, d2 = sp.symbols("u1 u2 d1 d2", real=True)
+    design = dobc_sym.derive(dobc_sym.ControlAffineSystem(
+        states=[X1, X2], f=[-X1, -X2], g1=sp.eye(2),
+        g2=sp.Matrix([[1 + sp.Heaviside(X1) / 2, 0], [0, 1]]), h=[X1, X2],
+        inputs=[u1, u2], disturbances=[d1, d2], bandwidth=2.0,
+        domain={X1: (-1, 1), X2: (-1, 1)}, alpha=[-X1, -X2], name="v"))
+    assert float(design.lambda0) == pytest.approx(1.6, rel=1e-9) and float(design.lambda0) <= 1.6

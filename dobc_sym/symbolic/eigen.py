@@ -80,6 +80,24 @@ def _box_matrices(entries, q: int, box: Mapping, fixed: Mapping):
     return centre, c, r
 
 
+def _interval_lower(entries, q: int, box: Mapping, fixed: Mapping) -> float | None:
+    """Weyl's bound about the midpoint of each entry's enclosure over the box (not its value at
+    the centre): λ_min(mid) − max row sum of the half-widths, or None where an entry is not
+    defined.  Used where an entry jumps (a step, Min, Max): there the value at the centre can
+    sit at one end of the enclosure on every box that touches the jump, so the centred bound
+    never tightens, while this one reaches the smaller side's value."""
+    mid, half = np.zeros((q, q)), np.zeros((q, q))
+    try:
+        for i, j, e in entries:
+            over = enclosure(e, {**fixed, **box}, precision=53)
+            lo, hi = float(over.a), float(over.b)
+            mid[i, j] = mid[j, i] = 0.5 * (lo + hi)
+            half[i, j] = half[j, i] = max(mid[i, j] - lo, hi - mid[i, j])
+    except (Undefined, ZeroDivisionError, ValueError, OverflowError):
+        return None
+    return _lower(mid, half)[0]
+
+
 def _lower(c: np.ndarray, r: np.ndarray) -> tuple[float, float]:
     """(a rigorous lower bound of λ_min over the box, λ_min at its centre)."""
     at_centre = float(np.linalg.eigvalsh(c)[0])
@@ -169,6 +187,7 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
     best, best_at, count = math.inf, {}, 0
     taylor = (_Taylor(entries, variables)
               if 0 < len(variables) <= _MAX_TAYLOR_VARIABLES else None)
+    jumps = any(e.has(sp.Heaviside, sp.Min, sp.Max) for _, _, e in entries)
 
     def push(b: dict) -> None:
         nonlocal best, best_at, count
@@ -179,6 +198,8 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
                               "entry is undefined there, or its interval overestimates)", b)
         centre, c, r = got
         lower, at_centre = _lower(c, r)
+        if jumps and (other := _interval_lower(entries, q, b, fixed)) is not None:
+            lower = max(lower, other)
         if taylor is not None:
             second = taylor.lower(entries, q, b, fixed)
             if second is not None:

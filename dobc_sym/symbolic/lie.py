@@ -177,7 +177,11 @@ def state_dependence(expr: sp.Expr, system, graph: Graph, what: str) -> list:
             continue
         unit = [S.Zero] * len(system.states)
         unit[i] = S.One
-        partial = directional_derivative(e, system.states, unit, graph)
+        try:
+            partial = directional_derivative(e, system.states, unit, graph)
+        except functions.NoDerivative:      # a step or kink in x: it depends on x (the
+            out.append(x)                   # interval certificates need no derivative)
+            continue
         try:
             if not is_identically_zero(partial, system, graph, f"d({what})/d{x}"):
                 out.append(x)
