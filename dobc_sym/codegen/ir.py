@@ -25,6 +25,17 @@ class NotAffine(TranslationError):
                          + (f" ({reason})" if reason else ""))
 
 
+def intern(table: dict, key, columns: Sequence[list], row: tuple) -> int:
+    """Value numbering: the index of ``key`` in ``table``, a new index (``row`` appended to the
+    parallel ``columns``) the first time ``key`` is seen.  The DAG and its lowering share it."""
+    hit = table.get(key)
+    if hit is None:
+        hit = table[key] = len(columns[0])
+        for column, value in zip(columns, row):
+            column.append(value)
+    return hit
+
+
 class Dag:
     """A hash-consed expression DAG (value numbering).
 
@@ -47,14 +58,22 @@ class Dag:
 
     # -- construction
     def _intern(self, kind: str, data, deps: int) -> int:
-        key = (kind, data)
-        hit = self._table.get(key)
-        if hit is None:
-            hit = self._table[key] = len(self.kind)
-            self.kind.append(kind)
-            self.data.append(data)
-            self.deps.append(deps)
-        return hit
+        return intern(self._table, (kind, data), (self.kind, self.data, self.deps),
+                      (kind, data, deps))
+
+    def _deps_of(self, nodes: Iterable[int]) -> int:
+        """The leaf bits any of ``nodes`` depends on."""
+        deps = 0
+        for n in nodes:
+            deps |= self.deps[n]
+        return deps
+
+    def _weighted(self, pairs: Iterable[tuple[int, float]]):
+        """The (node, weight, constant value or None) of a sum's terms or a product's factors
+        in order, zero weights dropped: the constants folded by :meth:`lin` and :meth:`mul`."""
+        for n, w in pairs:
+            if w != 0:
+                yield n, w, (self.data[n] if self.kind[n] == "const" else None)
 
     def _variable(self, kind: str, data) -> tuple[int, bool]:
         """(node, new?) of a leaf or an unknown, each with a bit of its own in ``deps``."""
@@ -99,12 +118,9 @@ class Dag:
 
     def lin(self, terms: Iterable[tuple[int, float]], c0: float = 0.0) -> int:
         acc: dict[int, float] = {}
-        for n, c in terms:
-            if c == 0.0:
-                continue
-            k = self.kind[n]
-            if k == "const":
-                c0 += c * self.data[n]
+        for n, c, value in self._weighted(terms):
+            if value is not None:
+                c0 += c * value
                 continue
             sc = self.scale_of(n)
             if sc is not None:
@@ -113,9 +129,7 @@ class Dag:
         items = tuple(sorted((n, c) for n, c in acc.items() if c != 0.0))
         if not items:
             return self.const(c0)
-        deps = 0
-        for n, _ in items:
-            deps |= self.deps[n]
+        deps = self._deps_of(n for n, _ in items)
         if c0 == 0.0 and len(items) == 1:
             n, c = items[0]
             if c == 1.0:
@@ -137,21 +151,17 @@ class Dag:
 
     def mul(self, factors: Iterable[tuple[int, int]], coef: float = 1.0) -> int:
         acc: dict[int, int] = {}
-        for n, e in factors:
-            if e == 0:
-                continue
-            k = self.kind[n]
-            if k == "const":
-                v = self.data[n]
-                if v == 0.0 and e < 0:
+        for n, e, value in self._weighted(factors):
+            if value is not None:
+                if value == 0.0 and e < 0:
                     raise TranslationError("the C backend met a division by zero")
-                coef *= v ** e
+                coef *= value ** e
                 continue
             sc = self.scale_of(n)
             if sc is not None:
                 coef *= sc[1] ** e
                 n = sc[0]
-            elif k == "mul" and len(self.data[n]) == 1:  # a power or a reciprocal: merge
+            elif self.kind[n] == "mul" and len(self.data[n]) == 1:  # a power or a reciprocal: merge
                 n, e = self.data[n][0][0], self.data[n][0][1] * e
             acc[n] = acc.get(n, 0) + e
         if coef == 0.0:
@@ -164,20 +174,14 @@ class Dag:
         if len(items) == 1 and items[0][1] == 1:
             m = items[0][0]
         else:
-            deps = 0
-            for n, _ in items:
-                deps |= self.deps[n]
-            m = self._intern("mul", items, deps)
+            m = self._intern("mul", items, self._deps_of(n for n, _ in items))
         return m if coef == 1.0 else self.lin([(m, coef)])
 
     def times(self, *nodes: int) -> int:
         return self.mul([(n, 1) for n in nodes])
 
     def call(self, name: str, args: Sequence[int]) -> int:
-        deps = 0
-        for a in args:
-            deps |= self.deps[a]
-        return self._intern("call", (name, tuple(args)), deps)
+        return self._intern("call", (name, tuple(args)), self._deps_of(args))
 
     def kids(self, n: int) -> list[int]:
         """The children of node n."""

@@ -9,7 +9,7 @@ import math
 from typing import Sequence
 
 from ..errors import TranslationError
-from .ir import Dag
+from .ir import Dag, intern
 
 
 #: integer powers up to this exponent become multiplications (x³ → x·x·x, at most 2·log2(64)
@@ -26,13 +26,7 @@ class Low:
         self._table: dict = {}
 
     def node(self, op: str, args: tuple) -> int:
-        key = (op, args)
-        hit = self._table.get(key)
-        if hit is None:
-            hit = self._table[key] = len(self.op)
-            self.op.append(op)
-            self.args.append(args)
-        return hit
+        return intern(self._table, (op, args), (self.op, self.args), (op, args))
 
 
 def lower(dag: Dag, roots: Sequence[int]) -> tuple[Low, list[int], dict[int, int]]:

@@ -129,24 +129,27 @@ def distinct_ops(exprs: Iterable[sp.Basic]) -> int:
     return total
 
 
+def _gather(graph: "Graph", op, items: list, unit, absorbing=None) -> sp.Expr:
+    """``op`` of ``items`` as one graph node, with the identity ``unit`` dropped, an
+    ``absorbing`` element deciding the result, and zero or one item left needing no node."""
+    if absorbing is not None and any(f is absorbing for f in items):
+        return absorbing
+    items = [f for f in items if f is not unit]
+    if not items:
+        return unit
+    if len(items) == 1:
+        return items[0]
+    return graph.node(op, items)
+
+
 def add(graph: "Graph", terms: list) -> sp.Expr:
-    terms = [t for t in terms if t is not S.Zero]
-    if not terms:
-        return S.Zero
-    if len(terms) == 1:
-        return terms[0]
-    return graph.node(Add, terms)
+    """The sum of ``terms`` as one graph node (zeros dropped)."""
+    return _gather(graph, Add, terms, S.Zero)
 
 
 def mul(graph: "Graph", factors: list) -> sp.Expr:
-    if any(f is S.Zero for f in factors):
-        return S.Zero
-    factors = [f for f in factors if f is not S.One]
-    if not factors:
-        return S.One
-    if len(factors) == 1:
-        return factors[0]
-    return graph.node(Mul, factors)
+    """The product of ``factors`` as one graph node (ones dropped; a zero factor gives 0)."""
+    return _gather(graph, Mul, factors, S.One, S.Zero)
 
 
 def canonical(expr: sp.Expr) -> sp.Expr:
