@@ -75,3 +75,17 @@ def test_large_odd_powers_keep_their_sign(write_model, tmp_path, depth, x1, u):
     folder = write(cgen.generate_files(design), tmp_path / "gen")
     out = run(build(folder, "pw", DRIVER), x1)[0]
     assert out[1] == 0.0 and out[0] == u       # w_hat = 0 at the first sample: u = alpha
+
+
+def test_a_power_beyond_the_range_of_a_double_is_a_translation_error():
+    # (x^(10^200))^(10^200) folds to x^(10^400) in the DAG; 10^400 > 1.8e308, the largest
+    # double, so no C pow call can hold it; the lowering said so with an error class it had not
+    # imported (a NameError, an internal error)
+    from dobc_sym.codegen.cprint import Output, emit
+    from dobc_sym.codegen.ir import Dag
+    from dobc_sym.errors import TranslationError
+
+    dag = Dag()
+    node = dag.mul([(dag.mul([(dag.leaf("x[0]"), 10 ** 200)]), 10 ** 200)])
+    with pytest.raises(TranslationError, match="k of 401 digits, beyond the range of a double"):
+        emit(dag, [Output("*y = {};", node)], [], set())

@@ -115,22 +115,49 @@ def emit(dag: Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set
     ``hold`` every computed output is held in a local before the stores, which come last
     (``Block.held`` names those locals, ``Block.stores`` says where the stores begin), so the
     caller can check the values before anything is stored.
-
-    About 130 lines on purpose: one pass over the lowered code in order, whose steps share the
-    text and precedence of every node printed so far.
     """
     templates = dict(EXPRESSIONS)
     templates.update(expressions or {})
     roots = [o.node for o in outputs] + [nm.node for nm in named]
     low, low_roots, ir_to_low = lower(dag, roots)
     out_roots = low_roots[:len(outputs)]
+    named_roots = low_roots[len(outputs):]
+    order = low_order(low, out_roots)
+    printer = _Printer(low, templates, taken, indent, width)
+    printer.body(order, _named_nodes(dag, low, named, named_roots, ir_to_low, set(order)),
+                 _use_counts(low, order, templates, out_roots), out_roots, inline_limit, hold)
+    text, prec, lines = printer.text, printer.prec, printer.lines
+    stores = len(lines)
+    for o, r in zip(outputs, out_roots):
+        if o.comment:
+            lines += comment(indent, o.comment, width)
+        lines.append(indent + o.stmt.format(text[r]))
+    leaves_used = printer.leaves_used
+    decl = [f"{indent}const double {local} = {cexpr};" for _, local, cexpr in sorted(leaves_used)]
+    texts = {cexpr: local for _, local, cexpr in leaves_used}
+    for nm, lr in zip(named, named_roots):
+        if lr in text:
+            texts[nm.name] = text[lr] if prec.get(lr, 0) >= 9 else f"({text[lr]})"
+    held: list[str] = []
+    for r in out_roots if hold else ():
+        if low.op[r] == "neg" and prec[low.args[r][0]] >= 9:   # -t is finite where t is
+            r = low.args[r][0]
+        if low.op[r] not in ("leaf", "const") and text[r] not in held:
+            held.append(text[r])
+    ops = sum(1 for n in order if low.op[n] not in ("leaf", "const"))
+    return Block(lines=decl + lines, ops=ops, text=texts, held=held,
+                 stores=len(decl) + stores)
+
+
+def _named_nodes(dag: Dag, low, named: Sequence[Named], named_roots: Sequence[int],
+                 ir_to_low: Mapping[int, int], reach: set[int]) -> dict[int, Named]:
+    """The lowered node each :class:`Named` quantity prints as (the first name of a node wins),
+    among the nodes the outputs reach."""
     named_low: dict[int, Named] = {}
-    for nm, lr in zip(named, low_roots[len(outputs):]):
+    for nm, lr in zip(named, named_roots):
         if low.op[lr] not in ("leaf", "const"):
             named_low.setdefault(lr, nm)
-    order = low_order(low, out_roots)
-    reach = set(order)
-    for nm, lr in zip(named, low_roots[len(outputs):]):
+    for nm, lr in zip(named, named_roots):
         # a named quantity whose sign the parents absorbed (a sum stored as the negation of
         # its sign-normalised form): name the value that is computed, -quantity
         sc = dag.scale_of(nm.node)
@@ -139,9 +166,13 @@ def emit(dag: Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set
             if child in reach and low.op[child] not in ("leaf", "const"):
                 named_low.setdefault(child, Named("neg_" + nm.name, sc[0],
                                                   f"{nm.comment} (neg_{nm.name} = -{nm.name})"))
-    named_low = {k: v for k, v in named_low.items() if k in reach}
-    ops = sum(1 for n in order if low.op[n] not in ("leaf", "const"))
+    return {k: v for k, v in named_low.items() if k in reach}
 
+
+def _use_counts(low, order: Sequence[int], templates: Mapping[str, str],
+                out_roots: Sequence[int]) -> dict[int, int]:
+    """How often each lowered node's text is used: by its parents (an expression template may
+    use an argument several times) and once by each output that stores it."""
     uses: dict[int, int] = {}
     for n in order:
         kids = low_kids(low, n)
@@ -151,84 +182,89 @@ def emit(dag: Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set
             uses[c] = uses.get(c, 0) + (mults[i] if i < len(mults) else 1)
     for r in out_roots:
         uses[r] = uses.get(r, 0) + 1
+    return uses
 
-    text: dict[int, str] = {}
-    prec: dict[int, int] = {}
-    lines: list[str] = []
-    counter = [0]
-    used_names = set(taken)
 
-    def fresh() -> str:
+_OPERATORS = {"add": " + ", "sub": " - ", "mul": "*", "div": "/"}
+
+
+class _Printer:
+    """One pass over the lowered code in order: the C text and precedence of every node printed
+    so far (``text``, ``prec``), the lines of the temporaries and named locals, the leaves read."""
+
+    def __init__(self, low, templates: Mapping[str, str], taken: set[str], indent: str,
+                 width: int) -> None:
+        self.low = low
+        self.templates = templates
+        self.indent = indent
+        self.width = width
+        self.text: dict[int, str] = {}
+        self.prec: dict[int, int] = {}
+        self.lines: list[str] = []
+        self.leaves_used: list[tuple] = []
+        self.counter = 0
+        self.used_names = set(taken)
+
+    def fresh(self) -> str:
+        """A temporary's name ``tN`` that no taken name spells."""
         while True:
-            counter[0] += 1
-            name = f"t{counter[0]}"
-            if name not in used_names:
-                used_names.add(name)
+            self.counter += 1
+            name = f"t{self.counter}"
+            if name not in self.used_names:
+                self.used_names.add(name)
                 return name
 
-    def wrap(c: int, need: int, right: bool = False) -> str:
-        p = prec[c]
+    def wrap(self, c: int, need: int, right: bool = False) -> str:
+        """The text of node c, in parentheses where its precedence is below ``need``."""
+        p = self.prec[c]
         if p < need or (right and p == need):
-            return f"({text[c]})"
-        return text[c]
+            return f"({self.text[c]})"
+        return self.text[c]
 
-    held_roots = set(out_roots) if hold else set()
-    leaves_used: list[tuple] = []
-    for n in order:
-        op = low.op[n]
-        a = low.args[n]
-        if op == "leaf":
-            cexpr, local, rank = a
-            text[n], prec[n] = (local or cexpr), 9
-            if local:
-                leaves_used.append((rank, local, cexpr))
-            continue
-        if op == "const":
-            text[n] = c_number(a[0])
-            prec[n] = 9 if a[0] >= 0 else 3
-            continue
+    def expression(self, op: str, a: tuple) -> tuple[str, int]:
+        """(C text, precedence) of an operation or call over the texts printed so far."""
         if op == "call":
             name, *args = a
-            if name in templates:
-                s = templates[name].format(*(text[x] for x in args))
+            if name in self.templates:
+                return self.templates[name].format(*(self.text[x] for x in args)), 9
+            return f"{name}({', '.join(self.text[x] for x in args)})", 9
+        if op == "neg":
+            return "-" + self.wrap(a[0], 4), 3
+        p = _PREC[op]
+        return self.wrap(a[0], p) + _OPERATORS[op] + self.wrap(a[1], p, right=True), p
+
+    def body(self, order: Sequence[int], named_low: Mapping[int, Named],
+             uses: Mapping[int, int], out_roots: Sequence[int], inline_limit: int,
+             hold: bool) -> None:
+        """Print every node of ``order``: a leaf as its local or lvalue, a constant as a
+        literal, a named quantity as its local, a node used twice or long (or an output held)
+        as a temporary, any other inline."""
+        low, text, prec, lines, indent = self.low, self.text, self.prec, self.lines, self.indent
+        held_roots = set(out_roots) if hold else set()
+        for n in order:
+            op = low.op[n]
+            a = low.args[n]
+            if op == "leaf":
+                cexpr, local, rank = a
+                text[n], prec[n] = (local or cexpr), 9
+                if local:
+                    self.leaves_used.append((rank, local, cexpr))
+                continue
+            if op == "const":
+                text[n] = c_number(a[0])
+                prec[n] = 9 if a[0] >= 0 else 3
+                continue
+            s, p = self.expression(op, a)
+            nm = named_low.get(n)
+            if nm is not None:
+                lines += comment(indent, nm.comment, self.width)
+                lines.append(f"{indent}const double {nm.name} = {s};")
+                text[n], prec[n] = nm.name, 9
+            elif not s.isidentifier() and (    # (a call printed as a name is one already)
+                    uses.get(n, 0) >= 2 or (len(s) > inline_limit and n not in out_roots)
+                    or (hold and n in held_roots and not (op == "neg" and prec[a[0]] >= 9))):
+                t = self.fresh()
+                lines.append(f"{indent}const double {t} = {s};")
+                text[n], prec[n] = t, 9
             else:
-                s = f"{name}({', '.join(text[x] for x in args)})"
-            p = 9
-        elif op == "neg":
-            s = "-" + wrap(a[0], 4)
-            p = 3
-        else:
-            p = _PREC[op]
-            sym = {"add": " + ", "sub": " - ", "mul": "*", "div": "/"}[op]
-            s = wrap(a[0], p) + sym + wrap(a[1], p, right=True)
-        nm = named_low.get(n)
-        if nm is not None:
-            lines += comment(indent, nm.comment, width)
-            lines.append(f"{indent}const double {nm.name} = {s};")
-            text[n], prec[n] = nm.name, 9
-        elif not s.isidentifier() and (    # (a call printed as a name is one already)
-                uses.get(n, 0) >= 2 or (len(s) > inline_limit and n not in out_roots)
-                or (hold and n in held_roots and not (op == "neg" and prec[a[0]] >= 9))):
-            t = fresh()
-            lines.append(f"{indent}const double {t} = {s};")
-            text[n], prec[n] = t, 9
-        else:
-            text[n], prec[n] = s, p
-    stores = len(lines)
-    for o, r in zip(outputs, out_roots):
-        if o.comment:
-            lines += comment(indent, o.comment, width)
-        lines.append(indent + o.stmt.format(text[r]))
-    decl = [f"{indent}const double {local} = {cexpr};" for _, local, cexpr in sorted(leaves_used)]
-    texts = {cexpr: local for _, local, cexpr in leaves_used}
-    for nm, lr in zip(named, low_roots[len(outputs):]):
-        if lr in text:
-            texts[nm.name] = text[lr] if prec.get(lr, 0) >= 9 else f"({text[lr]})"
-    held: list[str] = []
-    for r in out_roots if hold else ():
-        if low.op[r] == "neg" and prec[low.args[r][0]] >= 9:   # -t is finite where t is
-            r = low.args[r][0]
-        if low.op[r] not in ("leaf", "const") and text[r] not in held:
-            held.append(text[r])
-    return Block(lines=decl + lines, ops=ops, text=texts, held=held,
-                 stores=len(decl) + stores)
+                text[n], prec[n] = s, p

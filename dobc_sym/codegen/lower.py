@@ -33,120 +33,143 @@ def lower(dag: Dag, roots: Sequence[int]) -> tuple[Low, list[int], dict[int, int
     """Lower the DAG reachable from ``roots`` to binary operations: (the code, the lowered
     roots, DAG node -> lowered node).
 
-    One function of about 100 lines on purpose: a single post-order pass applies each kind's
-    rule, and the rules share the power cache and the shared reciprocals.
+    A single post-order pass applies each kind's rule (:class:`_Lowering`); the rules share the
+    power cache and the shared reciprocals.
     """
     order = postorder(dag, roots)
-    # a denominator used by two or more products becomes one reciprocal
+    lowering = _Lowering(dag, _shared_denominators(dag, order))
+    rules = {"leaf": lowering.leaf, "unknown": lowering.unknown, "const": lowering.constant,
+             "call": lowering.call, "mul": lowering.mul, "lin": lowering.lin}
+    out = lowering.out
+    for n in order:
+        out[n] = rules[dag.kind[n]](n)
+    return lowering.low, [out[r] for r in roots], out
+
+
+def _shared_denominators(dag: Dag, order: Sequence[int]) -> set[int]:
+    """The denominators used by two or more products: each becomes one reciprocal."""
     den_uses: dict[int, int] = {}
     for n in order:
         if dag.kind[n] == "mul":
             for c, e in dag.data[n]:
                 if e < 0:
                     den_uses[c] = den_uses.get(c, 0) + 1
-    shared_recip = {c for c, k in den_uses.items() if k >= 2}
+    return {c for c, k in den_uses.items() if k >= 2}
 
-    low = Low()
-    out: dict[int, int] = {}
-    powers: dict[tuple[int, int], int] = {}
-    one = low.node("const", (1.0,))
 
-    def power(base_low: int, k: int) -> int:
+class _Lowering:
+    """The rule of each DAG kind, applied in post-order (``out`` holds the lowered children)."""
+
+    def __init__(self, dag: Dag, shared_recip: set[int]) -> None:
+        self.dag = dag
+        self.shared_recip = shared_recip
+        self.low = Low()
+        self.out: dict[int, int] = {}
+        self.powers: dict[tuple[int, int], int] = {}
+        self.one = self.low.node("const", (1.0,))
+
+    def const(self, v: float) -> int:
+        return self.low.node("const", (v,))
+
+    def power(self, base_low: int, k: int) -> int:
+        """x^k as multiplications (shared squares), cached per (x, k)."""
         if k == 1:
             return base_low
-        hit = powers.get((base_low, k))
+        hit = self.powers.get((base_low, k))
         if hit is None:
             if k > MAX_MULTIPLIED_POWER:
-                hit = large_power(base_low, k)
+                hit = self.large_power(base_low, k)
             elif k % 2 == 0:
-                h = power(base_low, k // 2)
-                hit = low.node("mul", (h, h))
+                h = self.power(base_low, k // 2)
+                hit = self.low.node("mul", (h, h))
             else:
-                hit = low.node("mul", (power(base_low, k - 1), base_low))
-            powers[(base_low, k)] = hit
+                hit = self.low.node("mul", (self.power(base_low, k - 1), base_low))
+            self.powers[(base_low, k)] = hit
         return hit
 
-    def large_power(base_low: int, k: int) -> int:
+    def large_power(self, base_low: int, k: int) -> int:
         """x^k for k above MAX_MULTIPLIED_POWER: pow(x, k) for even k, x·pow(x, k − 1) for odd
         k, so that the sign is right even where the double nearest k is even (k > 2^53)."""
         if k % 2:
-            return low.node("mul", (large_power(base_low, k - 1), base_low))
+            return self.low.node("mul", (self.large_power(base_low, k - 1), base_low))
         try:
             exponent = float(k)
         except OverflowError:
             exponent = math.inf
         if not math.isfinite(exponent):
-            raise DerivationError(f"the C backend met a power x^k with k of {len(str(k))} "
-                                  "digits, beyond the range of a double")
-        return low.node("call", ("pow", base_low, const(exponent)))
+            raise TranslationError(f"the C backend met a power x^k with k of {len(str(k))} "
+                                   "digits, beyond the range of a double")
+        return self.low.node("call", ("pow", base_low, self.const(exponent)))
 
-    def product(items: list[int]) -> int:
+    def product(self, items: list[int]) -> int:
         acc = items[0]
         for it in items[1:]:
-            acc = low.node("mul", (acc, it))
+            acc = self.low.node("mul", (acc, it))
         return acc
 
-    def const(v: float) -> int:
-        return low.node("const", (v,))
+    def leaf(self, n: int) -> int:
+        return self.low.node("leaf", (self.dag.data[n], *self.dag.leaf_local[n]))
 
-    for n in order:
-        k = dag.kind[n]
-        if k == "leaf":
-            out[n] = low.node("leaf", (dag.data[n], *dag.leaf_local[n]))
-        elif k == "unknown":
-            raise TranslationError(f"the variable {dag.data[n]!r} was to be split off, but it is "
-                                  "left in the code to print")
-        elif k == "const":
-            out[n] = const(dag.data[n])
-        elif k == "call":
-            name, args = dag.data[n]
-            out[n] = low.node("call", (name, *(out[a] for a in args)))
-        elif k == "mul":
-            num, den = [], []
-            for c, e in dag.data[n]:
-                if e > 0:
-                    num.append(power(out[c], e))
-                elif c in shared_recip:
-                    num.append(power(low.node("div", (one, out[c])), -e))
-                else:
-                    den.append(power(out[c], -e))
-            if den:
-                out[n] = low.node("div", (product(num) if num else one, product(den)))
+    def unknown(self, n: int) -> int:
+        raise TranslationError(f"the variable {self.dag.data[n]!r} was to be split off, but it "
+                               "is left in the code to print")
+
+    def constant(self, n: int) -> int:
+        return self.const(self.dag.data[n])
+
+    def call(self, n: int) -> int:
+        name, args = self.dag.data[n]
+        return self.low.node("call", (name, *(self.out[a] for a in args)))
+
+    def mul(self, n: int) -> int:
+        """Π child^e: the positive powers over the negative ones (a shared denominator as its
+        reciprocal's power)."""
+        out, low = self.out, self.low
+        num, den = [], []
+        for c, e in self.dag.data[n]:
+            if e > 0:
+                num.append(self.power(out[c], e))
+            elif c in self.shared_recip:
+                num.append(self.power(low.node("div", (self.one, out[c])), -e))
             else:
-                out[n] = product(num)
-        else:  # lin
-            c0, terms = dag.data[n]
-            parts = []
-            for c, coef in terms:
-                a = abs(coef)
-                t = out[c] if a == 1.0 else low.node("mul", (const(a), out[c]))
-                parts.append((t, coef > 0))
-            if c0 == 0.0 and len(parts) == 1:
-                c, coef = terms[0]
-                if coef == -1.0:
-                    out[n] = low.node("neg", (out[c],))
-                else:
-                    out[n] = low.node("mul", (const(coef), out[c]))
-                continue
-            first = next((i for i, (_, pos) in enumerate(parts) if pos), None)
-            if first is not None:
-                acc = parts[first][0]
-                rest = parts[:first] + parts[first + 1:]
-            elif c0 > 0:
-                acc = const(c0)
-                rest = parts
-                c0 = 0.0
-            else:
-                acc = low.node("neg", (parts[0][0],))
-                rest = parts[1:]
-            for t, pos in rest:
-                acc = low.node("add" if pos else "sub", (acc, t))
-            if c0 > 0:
-                acc = low.node("add", (acc, const(c0)))
-            elif c0 < 0:
-                acc = low.node("sub", (acc, const(-c0)))
-            out[n] = acc
-    return low, [out[r] for r in roots], out
+                den.append(self.power(out[c], -e))
+        if den:
+            return low.node("div", (self.product(num) if num else self.one, self.product(den)))
+        return self.product(num)
+
+    def lin(self, n: int) -> int:
+        """c0 + Σ coef·child as additions and subtractions of |coef|·child, starting from a
+        positive term (a scale is one multiplication or a negation)."""
+        out, low = self.out, self.low
+        c0, terms = self.dag.data[n]
+        parts = []
+        for c, coef in terms:
+            a = abs(coef)
+            t = out[c] if a == 1.0 else low.node("mul", (self.const(a), out[c]))
+            parts.append((t, coef > 0))
+        if c0 == 0.0 and len(parts) == 1:
+            c, coef = terms[0]
+            if coef == -1.0:
+                return low.node("neg", (out[c],))
+            return low.node("mul", (self.const(coef), out[c]))
+        first = next((i for i, (_, pos) in enumerate(parts) if pos), None)
+        if first is not None:
+            acc = parts[first][0]
+            rest = parts[:first] + parts[first + 1:]
+        elif c0 > 0:
+            acc = self.const(c0)
+            rest = parts
+            c0 = 0.0
+        else:
+            acc = low.node("neg", (parts[0][0],))
+            rest = parts[1:]
+        for t, pos in rest:
+            acc = low.node("add" if pos else "sub", (acc, t))
+        if c0 > 0:
+            acc = low.node("add", (acc, self.const(c0)))
+        elif c0 < 0:
+            acc = low.node("sub", (acc, self.const(-c0)))
+        return acc
 
 
 def post_order(roots: Sequence[int], kids) -> list[int]:

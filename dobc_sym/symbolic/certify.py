@@ -95,6 +95,11 @@ def _magnitude(expr: sp.Expr, point: Mapping, fixed: Mapping) -> float:
     return math.inf if got is None else abs(0.5 * (got[0] + got[1]))
 
 
+def _centre(b: Mapping) -> dict:
+    """The centre of the box ``b``."""
+    return {x: 0.5 * (lo + hi) for x, (lo, hi) in b.items()}
+
+
 def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.Symbol, object],
               *, what: str, tolerance: float = 0.005, need_upper: bool = True,
               seconds: float = 60.0, max_boxes: int = 200_000) -> Bounds:
@@ -109,8 +114,7 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
     undecided down to a width of 1e-9 of the domain.  Failures raise :class:`Vanishes` with the
     words of :func:`diagnose`.
     """
-    # about 100 lines on purpose: the closures below share the box, the counters and the
-    # witnesses of one search; split apart they would pass all of it around
+    # the closures below share the box, the counters and the witnesses of one search
     variables = sorted(box, key=lambda s: s.name)
     widths = {x: float(box[x][1]) - float(box[x][0]) for x in variables}
     deadline = time.monotonic() + seconds
@@ -133,9 +137,6 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
             return None
         return float(e.a), float(e.b)
 
-    def centre(b: Mapping) -> dict:
-        return {x: 0.5 * (lo + hi) for x, (lo, hi) in b.items()}
-
     def split(b: Mapping):
         x = max(variables, key=lambda v: (b[v][1] - b[v][0]) / widths[v])
         lo, hi = b[x]
@@ -147,8 +148,8 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
 
     root = {x: (float(box[x][0]), float(box[x][1])) for x in variables}
     if exact_zero(expr, root, fixed) is not None or undefined_reason(expr, root, fixed):
-        raise diagnose(expr, root, fixed, what, [centre(root)])
-    c0 = centre(root)
+        raise diagnose(expr, root, fixed, what, [_centre(root)])
+    c0 = _centre(root)
     sign = certified_sign(expr, c0, fixed)
     if sign == 0:
         raise diagnose(expr, root, fixed, what, [c0])
@@ -179,14 +180,14 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
                (not lower and math.isfinite(bound) and bound - best_v <= tolerance * best_v):
                 return bound, best_p
             if small(b):
-                c = centre(b)
+                c = _centre(b)
                 fail(c, c0)
             if time.monotonic() > deadline or count > max_boxes:
                 raise DerivationError(
                     f"could not certify {what} over the domain within the budget "
                     f"({count} boxes, {seconds:g} s); best bound so far {bound:.6g}")
             for half in split(b):
-                c = centre(half)
+                c = _centre(half)
                 v, s = value_at(c)
                 if s != sign:
                     fail(c, c0)
