@@ -17,6 +17,8 @@ products for integers), half-integer powers use ``sqrt``.
 from __future__ import annotations
 
 import math
+import operator
+from functools import reduce
 from typing import Any, Mapping
 
 import casadi as ca
@@ -199,17 +201,9 @@ class Translator:
         for a in node.args:
             neg, mag = self._signed(a)
             (minus if neg else plus).append(mag)
-        if plus:
-            acc = plus[0]
-            for t in plus[1:]:
-                acc = acc + t
-            for t in minus:
-                acc = acc - t
-            return False, acc
-        acc = minus[0]
-        for t in minus[1:]:
-            acc = acc + t
-        return True, acc
+        if plus:     # left to right: ((p1 + p2) + ...) - m1 - ...
+            return False, reduce(operator.sub, minus, reduce(operator.add, plus))
+        return True, reduce(operator.add, minus)
 
     def _mul(self, node: sp.Basic) -> tuple[bool, ca.SX]:
         coeff = 1.0
@@ -230,19 +224,14 @@ class Translator:
             neg, coeff = not neg, -coeff
         if coeff == 0:
             return False, ca.SX(0)
-        if num:
-            acc = num[0]
-            for t in num[1:]:
-                acc = acc * t
+        if num:      # left to right: (n1·n2·...), then the coefficient, over (d1·d2·...)
+            acc = reduce(operator.mul, num)
             if coeff != 1:
                 acc = coeff * acc
         else:
             acc = ca.SX(coeff)
         if den:
-            d = den[0]
-            for t in den[1:]:
-                d = d * t
-            acc = acc / d
+            acc = acc / reduce(operator.mul, den)
         return neg, acc
 
     def _power(self, base: sp.Basic, ex: sp.Basic) -> tuple[bool, ca.SX]:

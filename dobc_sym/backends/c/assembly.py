@@ -193,6 +193,16 @@ class Builder:
         """The entries ``key.0`` ... of a vector design's expression ``key`` at ``xs``."""
         return [self.instantiate(f"{key}.{i}", xs, **kw) for i in range(count)]
 
+    def matrix(self, key: str, size: int, xs) -> list[list[int]]:
+        """The rows of a vector design's size×size matrix ``key`` (``key.i.j``) at ``xs``."""
+        return [[self.instantiate(f"{key}.{i}.{j}", xs) for j in range(size)]
+                for i in range(size)]
+
+    def gain(self) -> list[list[int]]:
+        """The rows of a vector design's observer gain P0, its entries' leaves."""
+        p0 = self.design.p0_symbol
+        return [[self.params[p0[i, j]] for j in range(p0.cols)] for i in range(p0.rows)]
+
     def split(self, root: int, variable: int) -> tuple[int, int]:
         """(part free of ``variable``, its coefficient): the observer is affine in z and u."""
         try:
@@ -246,6 +256,17 @@ class CFunction:
     prologue: list = field(default_factory=list)
     epilogue: list = field(default_factory=list)
     comparisons: int = 0
+
+
+def entries(target: str, values: Sequence, comment: str | None = None) -> list[Output]:
+    """``target[i] = value`` for each entry of ``values`` in order (``target[i][j]`` for a
+    list of rows), with ``comment`` above the first: a vector design's array stores."""
+    if values and isinstance(values[0], (list, tuple)):
+        cells = [(f"[{i}][{j}]", e) for i, row in enumerate(values) for j, e in enumerate(row)]
+    else:
+        cells = [(f"[{i}]", e) for i, e in enumerate(values)]
+    return [Output(f"{target}{index} = {{}};", e, None if k else comment)
+            for k, (index, e) in enumerate(cells)]
 
 
 def sampled(asm, init, step) -> dict[str, CFunction]:
@@ -407,9 +428,7 @@ class Assembly:
             xs = b.states()
             args = {arg: [b.leaf(f"{c}[{i}]") for i in range(sizes[c])]
                     for arg, c in bound.items()}
-            values = b.vector(expr, sizes[size], xs, **args)
-            blk = self.emit(b, [Output(f"{array}[{i}] = {{}};", e, None if i else text)
-                                for i, e in enumerate(values)])
+            blk = self.emit(b, entries(array, b.vector(expr, sizes[size], xs, **args), text))
             out[key] = CFunction(blk.lines, blk.ops)
         return out
 

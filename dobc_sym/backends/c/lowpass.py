@@ -17,7 +17,8 @@ import re
 from typing import Sequence
 
 from ...codegen.cprint import Named, Output, comment
-from .assembly import U_COMMENT, Assembly, Builder, CFunction, array_input_text, sampled
+from .assembly import (U_COMMENT, Assembly, Builder, CFunction, array_input_text, entries,
+                       sampled)
 
 DRIFT_COMMENT = ("D = L_(f+g1 u) L_f^(rho-1) h at this sample, affine in the input: "
                  "D = drift_0 + drift_u*u")
@@ -284,9 +285,8 @@ def _control_block(asm, w_leaves: str, first):
     w = [b.leaf(f"{w_leaves}[{i}]") for i in range(asm.q)]
     uc = b.vector("control", asm.m, xs, w_hat=w)
     declared = set(re.findall(r"\bconst double (\w+) =", "\n".join(first.lines)))
-    return asm.emit(b, [Output(f"u_new[{k}] = {{}};", e, None if k else
-                               "u = alpha(x, r) + beta(x) w_hat at the new sample")
-                        for k, e in enumerate(uc)], taken=frozenset(declared))
+    return asm.emit(b, entries("u_new", uc, "u = alpha(x, r) + beta(x) w_hat at the new sample"),
+                    taken=frozenset(declared))
 
 
 def _vector_init(asm: Assembly) -> CFunction:
@@ -295,19 +295,13 @@ def _vector_init(asm: Assembly) -> CFunction:
     d = b.dag
     xs = b.states("x0")
     d0, du = asm.drift(b, xs)
-    outs = [Output(f"s->w_hat[{i}] = {{}};", d.const(0.0), None if i else "w_hat starts at 0")
-            for i in range(q)]
-    outs += [Output(f"s->phi[{i}] = {{}};", b.instantiate(f"phi.{i}", xs),
-                    None if i else "phi = L_f^(rho-1) h(x0)") for i in range(q)]
-    outs += [Output(f"s->n[{i}][{j}] = {{}};", b.instantiate(f"n.{i}.{j}", xs),
-                    None if i or j else "D(x0), the decoupling matrix")
-             for i in range(q) for j in range(q)]
-    outs += [Output(f"s->drift_0[{i}] = {{}};", d0[i], None if i else
-                    "L_(f+g1 u) phi at x0 = drift_0 + drift_u u") for i in range(q)]
-    outs += [Output(f"s->drift_u[{i}][{k}] = {{}};", du[i][k]) for i in range(q)
-             for k in range(m)]
-    outs += [Output(f"s->u[{k}] = {{}};", d.const(0.0), None if k else
-                    "the input over the first interval") for k in range(m)]
+    zero = d.const(0.0)
+    outs = (entries("s->w_hat", [zero] * q, "w_hat starts at 0")
+            + entries("s->phi", b.vector("phi", q, xs), "phi = L_f^(rho-1) h(x0)")
+            + entries("s->n", b.matrix("n", q, xs), "D(x0), the decoupling matrix")
+            + entries("s->drift_0", d0, "L_(f+g1 u) phi at x0 = drift_0 + drift_u u")
+            + entries("s->drift_u", du)
+            + entries("s->u", [zero] * m, "the input over the first interval"))
     blk = asm.emit(b, outs)
     return CFunction(blk.lines, blk.ops)
 
@@ -322,8 +316,8 @@ def _vector_step(asm: Assembly, step: bool) -> CFunction:
     xs = b.states()
     dt = b.leaf("dt")
     u_in = asm.input_leaves(b, step)
-    phi = [b.instantiate(f"phi.{i}", xs) for i in range(q)]
-    D = [[b.instantiate(f"n.{i}.{j}", xs) for j in range(q)] for i in range(q)]
+    phi = b.vector("phi", q, xs)
+    D = b.matrix("n", q, xs)
     d0, du = asm.drift(b, xs)
     innovation = []
     for j in range(q):
@@ -332,29 +326,19 @@ def _vector_step(asm: Assembly, step: bool) -> CFunction:
                   for k in range(m) if not d.is_const(du[j][k], 0.0)]
         innovation.append(d.lin([(phi[j], 1.0), (b.leaf(f"s->phi[{j}]"), -1.0),
                                  (d.times(dt, d.add(*terms)), -0.5)]))
-    P0 = [[b.params[design.p0_symbol[i, j]] for j in range(q)] for i in range(q)]
+    P0 = b.gain()
     d_bar = [[d.scale(d.add(b.leaf(f"s->n[{i}][{j}]"), D[i][j]), 0.5) for j in range(q)]
              for i in range(q)]
-    outs = []
-    for i in range(q):
-        for j in range(q):
-            pd = d.add(*(d.times(P0[i][k], d_bar[k][j]) for k in range(q)))
-            outs.append(Output(f"sys[{i}][{j}] = {{}};", d.lin([(d.times(dt, pd), 1.0)],
-                                                                 1.0 if i == j else 0.0),
-                               None if i or j else "the system (I + dt P0 D_bar) w_hat = rhs, "
-                               "D_bar = (D(x_prev) + D(x))/2"))
-    for i in range(q):
-        rhs = d.add(b.leaf(f"s->w_hat[{i}]"),
-                    *(d.times(P0[i][j], innovation[j]) for j in range(q)))
-        outs.append(Output(f"w_new[{i}] = {{}};", rhs, None if i else
-                           "rhs = w_hat_prev + P0 (phi(x) - phi(x_prev) - dt (L(x_prev) + "
-                           "L(x))/2), L = L_(f+g1 u) phi, the input held"))
-    outs += [Output(f"phi_new[{i}] = {{}};", phi[i], None if i else
-                    "phi, D and L at the new sample, for the next interval") for i in range(q)]
-    outs += [Output(f"n_new[{i}][{j}] = {{}};", D[i][j]) for i in range(q) for j in range(q)]
-    outs += [Output(f"drift_0_new[{i}] = {{}};", d0[i]) for i in range(q)]
-    outs += [Output(f"drift_u_new[{i}][{k}] = {{}};", du[i][k]) for i in range(q)
-             for k in range(m)]
+    system = [[d.lin([(d.times(dt, d.add(*(d.times(P0[i][k], d_bar[k][j]) for k in range(q)))),
+                       1.0)], 1.0 if i == j else 0.0) for j in range(q)] for i in range(q)]
+    rhs = [d.add(b.leaf(f"s->w_hat[{i}]"), *(d.times(P0[i][j], innovation[j]) for j in range(q)))
+           for i in range(q)]
+    outs = (entries("sys", system, "the system (I + dt P0 D_bar) w_hat = rhs, "
+                                   "D_bar = (D(x_prev) + D(x))/2")
+            + entries("w_new", rhs, "rhs = w_hat_prev + P0 (phi(x) - phi(x_prev) - dt "
+                                    "(L(x_prev) + L(x))/2), L = L_(f+g1 u) phi, the input held")
+            + entries("phi_new", phi, "phi, D and L at the new sample, for the next interval")
+            + entries("n_new", D) + entries("drift_0_new", d0) + entries("drift_u_new", du))
     arrays = [("sys", ("NW", "NW")), ("w_new", ("NW",)), ("phi_new", ("NW",)),
               ("n_new", ("NW", "NW")), ("drift_0_new", ("NW",)), ("drift_u_new", ("NW", "NU"))]
     blk = asm.emit(b, outs)

@@ -24,7 +24,7 @@ from ...codegen.cprint import Block, Named, Output
 from ...codegen.ir import Dag
 from ...codegen.lower import postorder
 from .assembly import (LAM_COMMENT, U_COMMENT, Assembly, Builder, CFunction, array_input_text,
-                       at_fraction, check_store_order, sampled)
+                       at_fraction, check_store_order, entries, sampled)
 
 RATE_COMMENT = ("the observer's rate over the next interval, eq. (3) at this sample: "
                 "z_dot = rate_z*z + rate_0 + rate_u*(u_applied - s->u)")
@@ -214,7 +214,7 @@ def _inner(asm, b, xs, w, u) -> list[int]:
     q, m = asm.q, asm.m
     d = b.dag
     d0, du = asm.drift(b, xs)
-    D = [[b.instantiate(f"n.{i}.{j}", xs) for j in range(q)] for i in range(q)]
+    D = b.matrix("n", q, xs)
     free = [d.add(d0[i], *(d.times(D[i][j], w[j]) for j in range(q))) for i in range(q)]
     if u is None:
         return free, du
@@ -226,7 +226,7 @@ def _minus_p0(asm, b, v) -> list[int]:
     """-P0 v."""
     q = asm.q
     d = b.dag
-    P0 = [[b.params[asm.design.p0_symbol[i, j]] for j in range(q)] for i in range(q)]
+    P0 = b.gain()
     return [d.scale(d.add(*(d.times(P0[i][j], v[j]) for j in range(q))), -1.0)
             for i in range(q)]
 
@@ -238,8 +238,8 @@ def _stage(asm, b, xs, w, u) -> list[int]:
     q, m = asm.q, asm.m
     d = b.dag
     d0, du = asm.drift(b, xs)
-    D = [[b.instantiate(f"n.{i}.{j}", xs) for j in range(q)] for i in range(q)]
-    P0 = [[b.params[asm.design.p0_symbol[i, j]] for j in range(q)] for i in range(q)]
+    D = b.matrix("n", q, xs)
+    P0 = b.gain()
     lie = [d.add(d0[i], *(d.times(du[i][k], u[k]) for k in range(m)
                           if not d.is_const(du[i][k], 0.0))) for i in range(q)]
     out = []
@@ -250,29 +250,22 @@ def _stage(asm, b, xs, w, u) -> list[int]:
     return out
 
 
-def _p(asm, b, xs) -> list[int]:
-    return [b.instantiate(f"p.{i}", xs) for i in range(asm.q)]
-
-
 def _vector_init(asm: Assembly) -> CFunction:
     """z = -p(x0), so that w_hat = 0 and rate_0 = drift_0(x0) (D w_hat = 0)."""
     q, m = asm.q, asm.m
     b = asm.builder()
     d = b.dag
     xs = b.states("x0")
-    z0 = [d.scale(p, -1.0) for p in _p(asm, b, xs)]
+    z0 = [d.scale(p, -1.0) for p in b.vector("p", asm.q, xs)]
     r0, du = _inner(asm, b, xs, [d.const(0.0)] * q, None)
-    outs = [Output(f"s->z[{i}] = {{}};", z0[i], None if i else "w_hat = z + p(x0) = 0: "
-                   "z = -p(x0)") for i in range(q)]
-    outs += [Output(f"s->rate_0[{i}] = {{}};", r0[i], None if i else
-                    "the rate at x0 and z: z_dot = -P0 (rate_0 + drift_u u), rate_0 = "
-                    "D(x0) w_hat + L_f phi(x0) = L_f phi(x0)") for i in range(q)]
-    outs += [Output(f"s->drift_u[{i}][{k}] = {{}};", du[i][k]) for i in range(q)
-             for k in range(m)]
+    outs = (entries("s->z", z0, "w_hat = z + p(x0) = 0: z = -p(x0)")
+            + entries("s->rate_0", r0, "the rate at x0 and z: z_dot = -P0 (rate_0 + drift_u u), "
+                                       "rate_0 = D(x0) w_hat + L_f phi(x0) = L_f phi(x0)")
+            + entries("s->drift_u", du))
     if asm.design.control is not None:
-        outs += [Output(f"s->u[{k}] = {{}};", d.const(0.0)) for k in range(m)]
+        outs += entries("s->u", [d.const(0.0)] * m)
     if _keeps_x(asm):
-        outs += [Output(f"s->x[{i}] = {{}};", x) for i, x in enumerate(xs)]
+        outs += entries("s->x", xs)
     blk = asm.emit(b, outs)
     return CFunction(blk.lines, blk.ops)
 
@@ -295,7 +288,7 @@ def _vector_z_new(asm, b, xs, z, dt, u_in) -> list[int]:
     previous = b.states("s->x", local=False) if _keeps_x(asm) else []
     for c, row in zip(tab.c[1:], tab.a[1:]):
         x_c = at_fraction(b, previous, xs, c)
-        p_c = _p(asm, b, x_c)
+        p_c = b.vector("p", q, x_c)
         w_arg = []
         for i in range(q):
             terms = [(k[i], float(a)) for a, k in zip(row, stages) if a]
@@ -319,27 +312,21 @@ def _vector_step(asm: Assembly, step: bool) -> CFunction:
     u_in = asm.input_leaves(b, step)
     z = [b.leaf(f"s->z[{i}]") for i in range(q)]
     z_new = _vector_z_new(asm, b, xs, z, dt, u_in)
-    w_new = [d.add(zn, p) for zn, p in zip(z_new, _p(asm, b, xs))]
+    w_new = [d.add(zn, p) for zn, p in zip(z_new, b.vector("p", asm.q, xs))]
     r0, du = _inner(asm, b, xs, w_new, None)
-    outs = [Output(f"s->z[{i}] = {{}};", z_new[i], None if i else
-                   f"{asm.method.title} on z_dot = -P0 (D(x) (z + p(x)) + L_(f+g1 u) phi(x)), "
-                   "x linear between the samples, the input held; stage 1 from the previous "
-                   "sample's rate (kept in s)") for i in range(q)]
-    outs += [Output(f"s->rate_0[{i}] = {{}};", r0[i], None if i else
-                    "the rate at this sample and z for the next interval: z_dot = -P0 (rate_0 "
-                    "+ drift_u u_applied), rate_0 = D(x) w_hat + L_f phi(x), drift_u = L_g1 "
-                    "phi(x)") for i in range(q)]
-    outs += [Output(f"s->drift_u[{i}][{k}] = {{}};", du[i][k]) for i in range(q)
-             for k in range(m)]
+    outs = (entries("s->z", z_new, f"{asm.method.title} on z_dot = -P0 (D(x) (z + p(x)) + "
+                                   "L_(f+g1 u) phi(x)), x linear between the samples, the input "
+                                   "held; stage 1 from the previous sample's rate (kept in s)")
+            + entries("s->rate_0", r0, "the rate at this sample and z for the next interval: "
+                                       "z_dot = -P0 (rate_0 + drift_u u_applied), rate_0 = D(x) "
+                                       "w_hat + L_f phi(x), drift_u = L_g1 phi(x)")
+            + entries("s->drift_u", du))
     if _keeps_x(asm):
-        outs += [Output(f"s->x[{i}] = {{}};", x) for i, x in enumerate(xs)]
+        outs += entries("s->x", xs)
     if step:
-        u_next = [b.instantiate(f"control.{k}", xs, w_hat=w_new) for k in range(m)]
-        outs += [Output(f"s->u[{k}] = {{}};", u_next[k], None if k else
-                        "u = alpha(x, r) + beta(x) w_hat") for k in range(m)]
-        outs += [Output(f"u[{k}] = {{}};", u_next[k]) for k in range(m)]
-    outs += [Output(f"w_hat[{i}] = {{}};", w_new[i], None if i else W_COMMENT)
-             for i in range(q)]
+        u_next = b.vector("control", m, xs, w_hat=w_new)
+        outs += entries("s->u", u_next, "u = alpha(x, r) + beta(x) w_hat") + entries("u", u_next)
+    outs += entries("w_hat", w_new, W_COMMENT)
     blk = _calls_first(asm, b, outs)
     check_store_order(blk.lines)
     return asm.held(blk, step)
