@@ -22,6 +22,7 @@ from .items import Item, Section, model_data, zero_dynamics_item
 
 
 def _entries(v) -> sp.ImmutableMatrix:
+    """The entries of ``v`` as a column."""
     return sp.ImmutableMatrix(list(v))
 
 
@@ -158,10 +159,6 @@ def _scalar_rebuild(design, exprs: dict) -> dict:
 # --------------------------------------------------------------------------- a vector model
 
 
-def _column(v) -> sp.ImmutableMatrix:
-    return sp.ImmutableMatrix(list(v))
-
-
 def _names(symbols) -> str:
     return ", ".join(x.name for x in symbols)
 
@@ -173,16 +170,16 @@ def _size(m) -> str:
 def _vector_model(design, ex) -> Section:
     s = design.system
     n, m, q = len(s.states), len(s.inputs), len(s.disturbances)
-    items = [Item("states", "state x", "eq. 1", _column(s.states), f"n = {n}"),
-             Item("inputs", "inputs u", "eq. 1", _column(s.inputs), f"m = {m}"),
-             Item("disturbances", "disturbances w", "eq. 2", _column(s.disturbances),
+    items = [Item("states", "state x", "eq. 1", _entries(s.states), f"n = {n}"),
+             Item("inputs", "inputs u", "eq. 1", _entries(s.inputs), f"m = {m}"),
+             Item("disturbances", "disturbances w", "eq. 2", _entries(s.disturbances),
                   f"q = {q}, of bounded variation ‖dw/dt‖₂ ≤ wd"),
-             Item("f", "f(x)", "eq. 1", _column(s.f)),
+             Item("f", "f(x)", "eq. 1", _entries(s.f)),
              Item("g1", f"g1(x), {_size(s.g1)}", "eq. 1", s.g1,
                   "column k multiplies the input u_k: " + _names(s.inputs)),
              Item("g2", f"g2(x), {_size(s.g2)}", "eq. 1", s.g2,
                   "column k multiplies the disturbance w_k: " + _names(s.disturbances)),
-             Item("h", "h(x), one output per disturbance", "eq. 1", _column(s.h))]
+             Item("h", "h(x), one output per disturbance", "eq. 1", _entries(s.h))]
     items += model_data(s, "the box over which λ0, ν (and det A(x)) are certified")
     if ex.get("alpha_given") is not None:
         items.append(Item("alpha_given", f"baseline α (given), {m} entries", "eq. 8",

@@ -209,18 +209,23 @@ def domain_doc(design, certified: str) -> str:
             f"are certified: {where}" + (f" ({', '.join(free)} unbounded)" if free else ""))
 
 
-def _warning_docs(design, method) -> tuple[str, str]:
-    """The header's texts of NAME_WDOMAIN and NAME_WSTEP."""
-    wdomain = domain_doc(design, "n0 and n_max")
-    if method.step_limit is not None:
-        used = ("at the previous or the new sample" if method.tableau.uses_new_sample
-                else "at the previous sample, whose rate the step takes")
-        wstep = (f"warning bit: dt |p0 n(x)| >= {c_number(method.step_limit)}, the stability "
-                 f"limit of {method.name} on the error dynamics (eq. 10), {used}: the estimate "
-                 f"may diverge")
-    else:
+def _warning_docs(design, method, limit, vector: bool) -> tuple[str, str]:
+    """The header's texts of NAME_WDOMAIN and NAME_WSTEP: the scalar's limit on dt·|p0 n(x)|
+    at the samples, the vector's certified limit on dt (``limit``, None: stable for every dt)."""
+    wdomain = domain_doc(design, "lambda0 and nu" if vector else "n0 and n_max")
+    if limit is None:
         wstep = (f"warning bit: dt past the discretization's stability limit; never set by "
                  f"{method.name}, which is stable for every dt > 0")
+    elif vector:
+        wstep = (f"warning bit: dt >= {c_number(limit)} s = {c_number(method.disc_radius)}"
+                 f"*2*lambda0/nu^2, the certified stability limit of {method.name} for the "
+                 "model file's P0: the estimate may diverge")
+    else:
+        used = ("at the previous or the new sample" if method.tableau.uses_new_sample
+                else "at the previous sample, whose rate the step takes")
+        wstep = (f"warning bit: dt |p0 n(x)| >= {c_number(limit)}, the stability "
+                 f"limit of {method.name} on the error dynamics (eq. 10), {used}: the estimate "
+                 f"may diverge")
     return wdomain, wstep
 
 
@@ -228,19 +233,6 @@ def _vector_gain_text(design):
     """The comment of P0's k-th entry in NAME_params (row by row)."""
     q = len(design.z_symbol)
     return lambda k, v: f"P0[{k // q}][{k % q}] of the observer gain, default {v}"
-
-
-def _vector_warning_docs(design, method, limit) -> tuple[str, str]:
-    """The header's texts of NAME_WDOMAIN and NAME_WSTEP."""
-    wdomain = domain_doc(design, "lambda0 and nu")
-    if limit is not None:
-        wstep = (f"warning bit: dt >= {c_number(limit)} s = {c_number(method.disc_radius)}"
-                 f"*2*lambda0/nu^2, the certified stability limit of {method.name} for the "
-                 "model file's P0: the estimate may diverge")
-    else:
-        wstep = (f"warning bit: dt past the discretization's stability limit; never set by "
-                 f"{method.name}, which is stable for every dt > 0")
-    return wdomain, wstep
 
 
 def _vector_formula_rows(design) -> list[tuple[str, str]]:
@@ -265,7 +257,7 @@ def _scalar_keys(design, method) -> dict:
     n0, n_max = _finite(design.n0), _finite(design.n_max)
     max_euler = _finite(design.max_euler_step) if n_max else None
     limit = method.step_limit
-    wdomain, wstep = _warning_docs(design, method)
+    wdomain, wstep = _warning_docs(design, method, limit, vector=False)
     return {
         "discretization_text": _summary(design, method), "limit": limit,
         "gain": lambda k, v: f"observer gain of eq. (6), default {v} ({design.p0_source})",
@@ -289,7 +281,7 @@ def _vector_keys(design, method) -> dict:
     disturbances, P0, lambda0 and nu, the certified step limit in dt."""
     system = design.system
     limit = vector_step_limit(design, method)
-    wdomain, wstep = _vector_warning_docs(design, method, limit)
+    wdomain, wstep = _warning_docs(design, method, limit, vector=True)
     inputs = [u.name for u in system.inputs]
     dists = [w.name for w in system.disturbances]
     lam0, nu = float(design.lambda0), float(design.rate_max)
