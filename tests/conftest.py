@@ -9,7 +9,7 @@ EXAMPLES = ROOT / "examples"
 
 def scalar_examples() -> list:
     """The examples with one input and one disturbance, sorted: what the tests of the scalar C
-    API run over (tests/test_vector_c.py checks the vector C the same ways)."""
+    API run over (tests/test_c.py checks the vector C the same ways)."""
     import tomllib
     return sorted(p for p in EXAMPLES.glob("*.toml")
                   if not {"inputs", "disturbances"} & set(tomllib.loads(p.read_text())))

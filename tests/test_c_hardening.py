@@ -46,7 +46,7 @@ from dobc_sym.backends import c as cgen
 from dobc_sym.design.discrete import observer_update
 
 ROOT = Path(__file__).resolve().parents[1]
-MODELS = scalar_examples()       # the scalar C API (the vector C: tests/test_vector_c.py)
+MODELS = scalar_examples()       # the scalar C API (the vector C: tests/test_c.py)
 DUFFING = ROOT / "examples" / "duffing.toml"
 NM, VALGRIND = shutil.which("nm"), shutil.which("valgrind")
 N_POINTS = 10_000

@@ -27,7 +27,7 @@ import dobc_sym
 from dobc_sym.backends import c as cgen
 
 BEFORE = ROOT / "tests" / "data" / "lowpass_before"
-MODELS = scalar_examples()       # the scalar low-pass (the vector one: tests/test_vector_c.py)
+MODELS = scalar_examples()       # the scalar low-pass (the vector one: tests/test_c.py)
 
 DRIVER = """
 #include <stdio.h>

@@ -23,7 +23,7 @@ from test_c_hardening import VALGRIND, prepared, random_points
 from dobc_sym.backends import c as cgen
 
 EINPUT, ERANGE = cgen.RETURN_CODES["EINPUT"], cgen.RETURN_CODES["ERANGE"]
-MODELS = scalar_examples()       # the scalar C API (the vector C: tests/test_vector_c.py)
+MODELS = scalar_examples()       # the scalar C API (the vector C: tests/test_c.py)
 
 DRIVER = """
 #include <math.h>

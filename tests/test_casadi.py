@@ -659,7 +659,7 @@ def test_a_non_diagonal_p0_is_read_from_params(arm):
 
 
 def test_three_inputs_and_two_disturbances(write_model):
-    # m = 3 inputs, q = 2 disturbances: u has 3 entries, z and w_hat 2 (test_vector's model)
+    # m = 3 inputs, q = 2 disturbances: u has 3 entries, z and w_hat 2 (test_derivation.py's model)
     text = """
     states = ["x1", "x2", "x3", "x4"]
     inputs = ["u1", "u2", "u3"]

@@ -422,7 +422,7 @@ LAMBDA0 = 20 / ((3 + math.sqrt(74 / 9)) / 2)                     # 6.8172
 NU = 20 * ((3 + math.sqrt(74 / 9)) / 2) / (7 / 36)                # 301.75
 
 
-#: the arm with computed torque: poles -8, -8 for each joint (tests/test_vector.py checks α)
+#: the arm with computed torque: poles -8, -8 for each joint (tests/test_derivation.py checks α)
 CONTROLLER = ('[controller]\nkind = "feedback_linearization"\npoles = [[-8, -8], [-8, -8]]\n'
               'references = ["yd_1", "yd_2", "yd_1_ddot"]\n\n')
 

@@ -297,9 +297,9 @@ def test_a_run_whose_integration_failed_is_returned_as_diverged(duffing):
 # ================================================================================ vector models
 # The simulation, the controller Functions and the python-control blocks of vector models (#14).
 # The arm of examples/arm2_computed_torque.toml: computed torque (poles -8, -8 per joint), beta =
-# -I, P0 = 20 I, lambda0 = 20/max lambda_max(M) = 6.78 (tests/test_vector.py works it out). With w
-# constant the observer error obeys e' = -P0 D(x) e, so |e(t)| <= |e(0)| exp(-lambda0 t); with
-# |w'| <= wd it stays below wd/lambda0 once the start has decayed.
+# -I, P0 = 20 I, lambda0 = 20/max lambda_max(M) = 6.78 (tests/test_derivation.py works it out).
+# With w constant the observer error obeys e' = -P0 D(x) e, so |e(t)| <= |e(0)| exp(-lambda0 t);
+# with |w'| <= wd it stays below wd/lambda0 once the start has decayed.
 
 CT = EXAMPLES / "arm2_computed_torque.toml"
 S = lambda name: sp.Symbol(name, real=True)          # noqa: E731

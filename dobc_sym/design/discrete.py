@@ -132,7 +132,7 @@ DISCRETIZATIONS: Mapping[str, Discretization] = {d.name: d for d in (
                               (Fraction(0), Fraction(0), Fraction(1))),
                            b=(1, 2, 2, 1), den=6),
                    # the largest disc D(-r, r) in RK4's region has r = 1.3926467817 (it
-                   # touches the real-axis limit -2.785293...); tested in tests/test_vector_c.py
+                   # touches the real-axis limit -2.785293...); tested in tests/test_c.py
                    disc_radius=1.39),
     Discretization("lowpass", LOWPASS, "low-pass",
                    "the model-inverse estimate of w low-passed with the exact pole "
