@@ -942,8 +942,10 @@ def test_a_non_finite_x_leaves_the_state_unchanged(drivers, method):
 @needs_gcc
 def test_a_non_finite_or_singular_solve_is_erange_and_changes_nothing(drivers):
     # dt = 1e300 is fine (the low-pass is stable for every dt: ŵ → the model-inverse
-    # estimate); dt = 1e308 makes dt*20*D(x) (|D| about 5 here) overflow to infinity, the pivot
-    # is not finite; a NaN parameter makes every pivot NaN; both are ERANGE with nothing stored
+    # estimate; the 2×2 system, of entries about dt*20*|D(x)| = 1e302 here, is scaled by
+    # 1/(1 + dt) before Cramer's rule, whose products would overflow without); dt = 1e308 makes
+    # dt*L(x) (gravity torques through D, |L| > 2) overflow to infinity in the right-hand side; a
+    # NaN parameter makes the system NaN; both are ERANGE with nothing stored
     x = [0.2, -0.4, 0.1, 0.3]
     got = steps(drivers["lowpass"], x, [[*x, 0.5, -0.5, 1e300], [*x, 0.5, -0.5, 1e308],
                                         [0.21, -0.4, 0.1, 0.3, 0.5, -0.5, 1e-3]])
@@ -1076,3 +1078,65 @@ def test_one_table_of_step_builders_covers_every_kind_and_shape():
     from dobc_sym.design.discrete import DISCRETIZATIONS
     kinds = {m.kind for m in DISCRETIZATIONS.values()}
     assert set(BUILDERS) == {(k, vector) for k in kinds for vector in (False, True)}
+
+
+DIAGONAL = """
+name = "diag{q}"
+states = [{states}]
+inputs = [{inputs}]
+disturbances = [{dists}]
+[dynamics]
+f = [{f}]
+g1 = [{eye}]
+g2 = [{eye}]
+h = [{states}]
+[observer]
+P0 = [{p0}]
+"""
+
+
+@needs_gcc
+@pytest.mark.parametrize("q", [2, 3])
+def test_the_low_pass_solve_of_each_size_by_hand(write_model, tmp_path, q):
+    # x' = -x + u + w, h = x (q states, inputs, disturbances): rho = 1, phi = x, D = I,
+    # L = L_(f+g1 u) phi = -x + u, P0 = diag(4, 5, 6)[:q]; from init at x0 = 0 (w_hat = 0) one
+    # update to x under u: (1 + dt p_i) w_i = p_i (x_i - dt (-x0_i + u_i - x_i + u_i)/2), so
+    # w_i = p_i (x_i (1 + dt/2) - dt u_i)/(1 + dt p_i): w_1 = 4 (1.05 - 0.05)/1.4 = 2.857142...
+    # q = 2: Cramer's rule on the scaled system; q = 3: the pivoting solve on stack arrays
+    names = [f"x{i + 1}" for i in range(q)]
+    rows = ", ".join("[" + ", ".join('"1"' if i == j else '"0"' for j in range(q)) + "]"
+                     for i in range(q))
+    p0 = ", ".join("[" + ", ".join(str(4.0 + i) if i == j else "0.0" for j in range(q)) + "]"
+                   for i in range(q))
+    text = DIAGONAL.format(q=q, states=", ".join(f'"{n}"' for n in names),
+                           inputs=", ".join(f'"u{i + 1}"' for i in range(q)),
+                           dists=", ".join(f'"w{i + 1}"' for i in range(q)),
+                           f=", ".join(f'"-{n}"' for n in names), eye=rows, p0=p0)
+    design = dobc_sym.derive(dobc_sym.load_model(write_model(text, f"diag{q}.toml")))
+    folder = write(cgen.generate_files(design, "lowpass"), tmp_path / "gen")
+    name = f"diag{q}"
+    x, u, dt = [1.0, 2.0, 3.0][:q], [0.5, -0.5, 0.25][:q], 0.1
+    values = lambda v: ", ".join(repr(e) for e in v)  # noqa: E731
+    driver = textwrap.dedent(f"""
+        #include <stdio.h>
+        #include "{name}_dobc.h"
+        int main(void)
+        {{
+            {name}_params p;
+            {name}_state s;
+            const double x0[{q}] = {{0.0}}, x[{q}] = {{{values(x)}}}, u[{q}] = {{{values(u)}}};
+            double w[{q}];
+            int i;
+            {name}_params_default(&p);
+            {name}_init(&s, x0, &p);
+            if ({name}_observer_update(&s, x, u, {dt!r}, &p, w) != 0) return 1;
+            for (i = 0; i < {q}; ++i) printf("%.17g\\n", w[i]);
+            return 0;
+        }}
+        """)
+    got = run(build(folder, name, driver)).ravel()
+    want = [(4.0 + i) * (x[i] * (1 + dt / 2) - dt * u[i]) / (1 + dt * (4.0 + i)) for i in range(q)]
+    assert want[0] == pytest.approx(4 / 1.4, rel=1e-15)
+    assert np.allclose(got, want, rtol=1e-14, atol=0)
+    c = folder / f"{name}_dobc.c"
+    assert ("Gaussian elimination" in c.read_text()) == (q == 3)

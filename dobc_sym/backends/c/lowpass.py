@@ -17,8 +17,9 @@ import re
 from typing import Sequence
 
 from ...codegen.cprint import Named, Output, comment
-from .assembly import (U_COMMENT, Assembly, Builder, CFunction, array_input_text, entries,
-                       sampled)
+from .assembly import (U_COMMENT, Assembly, Builder, CFunction, array_input_text,
+                       check_store_order, entries, sampled)
+from .runge_kutta import calls_first
 
 DRIFT_COMMENT = ("D = L_(f+g1 u) L_f^(rho-1) h at this sample, affine in the input: "
                  "D = drift_0 + drift_u*u")
@@ -306,12 +307,13 @@ def _vector_init(asm: Assembly) -> CFunction:
     return CFunction(blk.lines, blk.ops)
 
 
-def _vector_step(asm: Assembly, step: bool) -> CFunction:
-    """(I + dt P0 D_bar) w_hat = w_hat_prev + P0 (phi(x) - phi(x_prev) - dt (L(x_prev) + L(x))/2),
-    D_bar = (D(x_prev) + D(x))/2 (:mod:`dobc_sym.design.discrete`)."""
+def _system(asm: Assembly, b: Builder, step: bool, scale: int | None = None):
+    """(xs, φ(x), D(x), drift_0(x), drift_u(x), the rows of the system, its right-hand side) of
+    (I + dt P0 D_bar) w_hat = w_hat_prev + P0 (phi(x) - phi(x_prev) - dt (L(x_prev) + L(x))/2),
+    D_bar = (D(x_prev) + D(x))/2 (:mod:`dobc_sym.design.discrete`); with ``scale`` (a node s)
+    the system multiplied by s: the entries s·δ_ij + (dt·s/2)·(P0 (D(x_prev) + D(x)))_ij (the
+    right-hand side is not: :func:`_solve_small` divides by s)."""
     q, m = asm.q, asm.m
-    design = asm.design
-    b = asm.builder()
     d = b.dag
     xs = b.states()
     dt = b.leaf("dt")
@@ -327,12 +329,77 @@ def _vector_step(asm: Assembly, step: bool) -> CFunction:
         innovation.append(d.lin([(phi[j], 1.0), (b.leaf(f"s->phi[{j}]"), -1.0),
                                  (d.times(dt, d.add(*terms)), -0.5)]))
     P0 = b.gain()
-    d_bar = [[d.scale(d.add(b.leaf(f"s->n[{i}][{j}]"), D[i][j]), 0.5) for j in range(q)]
+    half = 0.5 if scale is None else 1.0     # scaled: the 1/2 of D_bar goes into dt·s/2
+    d_bar = [[d.scale(d.add(b.leaf(f"s->n[{i}][{j}]"), D[i][j]), half) for j in range(q)]
              for i in range(q)]
-    system = [[d.lin([(d.times(dt, d.add(*(d.times(P0[i][k], d_bar[k][j]) for k in range(q)))),
-                       1.0)], 1.0 if i == j else 0.0) for j in range(q)] for i in range(q)]
+    pd = [[d.add(*(d.times(P0[i][k], d_bar[k][j]) for k in range(q))) for j in range(q)]
+          for i in range(q)]
+    if scale is None:
+        system = [[d.lin([(d.times(dt, e), 1.0)], 1.0 if i == j else 0.0)
+                   for j, e in enumerate(row)] for i, row in enumerate(pd)]
+    else:
+        rate = d.scale(d.times(dt, scale), 0.5)
+        system = [[d.add(d.times(rate, e), scale) if i == j else d.times(rate, e)
+                   for j, e in enumerate(row)] for i, row in enumerate(pd)]
     rhs = [d.add(b.leaf(f"s->w_hat[{i}]"), *(d.times(P0[i][j], innovation[j]) for j in range(q)))
            for i in range(q)]
+    return xs, phi, D, d0, du, system, rhs
+
+
+def _solve_small(d, system, rhs, scale: int | None = None) -> list[int]:
+    """The solution of a 1×1 system, r/a, or of the 2×2 system s·A w = r·s given as s·A
+    (``system``), r (``rhs``) and s (``scale``) by Cramer's rule: w_i = (s/det(s·A))·adj(s·A)_i r,
+    s/det one division (the products of entries of s·A cannot overflow for any dt)."""
+    if len(rhs) == 1:
+        return [d.mul([(rhs[0], 1), (system[0][0], -1)])]
+    (a00, a01), (a10, a11) = system
+    r0, r1 = rhs
+    factor = d.mul([(scale, 1), (d.sub(d.times(a00, a11), d.times(a01, a10)), -1)])
+    return [d.times(d.sub(d.times(r0, a11), d.times(a01, r1)), factor),
+            d.times(d.sub(d.times(a00, r1), d.times(a10, r0)), factor)]
+
+
+#: the comment of the new w_hat of the vector low-pass (q ≤ 2)
+W_SOLVED = ("w_hat of the backward-Euler low-pass, (I + dt P0 D_bar) w_hat = w_hat_prev + P0 "
+            "(phi(x) - phi(x_prev) - dt (L(x_prev) + L(x))/2), D_bar = (D(x_prev) + D(x))/2, "
+            "L = L_(f+g1 u) phi, the input held")
+
+
+def _vector_step(asm: Assembly, step: bool) -> CFunction:
+    """observer_update (``step`` False) or dobc_step of the vector low-pass (:func:`_system`):
+    for q ≤ 2 solved in the DAG (:func:`_solve_small`), every new value held in a local and
+    tested finite at once (a singular system gives a non-finite w_hat), then stored; for q ≥ 3
+    by :func:`_vector_step_pivoting`."""
+    q, m = asm.q, asm.m
+    if q > 2:
+        return _vector_step_pivoting(asm, step)
+    b = asm.builder()
+    d = b.dag
+    # a 2×2 system scaled by s = 1/(1 + dt): its entries s + (dt·s)·(P0 D_bar)_ij stay of the
+    # size of P0 D_bar for every dt, so that Cramer's products cannot overflow (w_hat is the same)
+    scale = d.mul([(d.lin([(b.leaf("dt"), 1.0)], 1.0), -1)]) if q == 2 else None
+    xs, phi, D, d0, du, system, rhs = _system(asm, b, step, scale)
+    w_new = _solve_small(d, system, rhs, scale)
+    solved = ", scaled by 1/(1 + dt) and solved by Cramer's rule" if q == 2 else ""
+    outs = (entries("s->w_hat", w_new, W_SOLVED + solved)
+            + entries("s->phi", phi, "phi, D and L at the new sample, for the next interval")
+            + entries("s->n", D) + entries("s->drift_0", d0) + entries("s->drift_u", du))
+    if step:
+        u_new = b.vector("control", m, xs, w_hat=w_new)
+        outs += entries("s->u", u_new, U_COMMENT) + entries("u", u_new)
+    outs += entries("w_hat", w_new)
+    blk = calls_first(asm, b, outs)
+    check_store_order(blk.lines)
+    return asm.held(blk, step)
+
+
+def _vector_step_pivoting(asm: Assembly, step: bool) -> CFunction:
+    """The vector low-pass for q ≥ 3: the system in stack arrays, solved by :data:`SOLVE`, the
+    local arrays checked finite, then copied into the state."""
+    q = asm.q
+    design = asm.design
+    b = asm.builder()
+    xs, phi, D, d0, du, system, rhs = _system(asm, b, step)
     outs = (entries("sys", system, "the system (I + dt P0 D_bar) w_hat = rhs, "
                                    "D_bar = (D(x_prev) + D(x))/2")
             + entries("w_new", rhs, "rhs = w_hat_prev + P0 (phi(x) - phi(x_prev) - dt "

@@ -327,12 +327,12 @@ def _vector_step(asm: Assembly, step: bool) -> CFunction:
         u_next = b.vector("control", m, xs, w_hat=w_new)
         outs += entries("s->u", u_next, "u = alpha(x, r) + beta(x) w_hat") + entries("u", u_next)
     outs += entries("w_hat", w_new, W_COMMENT)
-    blk = _calls_first(asm, b, outs)
+    blk = calls_first(asm, b, outs)
     check_store_order(blk.lines)
     return asm.held(blk, step)
 
 
-def _calls_first(asm, b, outs) -> Block:
+def calls_first(asm, b, outs) -> Block:
     """``outs`` printed with ``hold``, their libm calls first, one after the other, before any
     other value: every xmm register is the caller's to save (SysV), so a value computed before
     a call is spilled to the stack and reloaded; with the calls first only their results are.

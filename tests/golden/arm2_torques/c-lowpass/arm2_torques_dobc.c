@@ -78,7 +78,7 @@ int arm2_torques_observer_update(arm2_torques_state *restrict s,
     const double x[restrict arm2_torques_NX], const double u_prev[restrict arm2_torques_NU],
     double dt, const arm2_torques_params *restrict p, double w_hat[restrict arm2_torques_NW])
 {
-    /* Total ops: 126; return flags: 5 comparisons */
+    /* Total ops: 140; return flags: 6 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_torques_EDT;
     }
@@ -87,14 +87,12 @@ int arm2_torques_observer_update(arm2_torques_state *restrict s,
             ((u_prev[0] - u_prev[0]) + (u_prev[1] - u_prev[1])))) {
         return arm2_torques_EINPUT;
     }
-    double sys[arm2_torques_NW][arm2_torques_NW];
-    double w_new[arm2_torques_NW];
-    double phi_new[arm2_torques_NW];
-    double n_new[arm2_torques_NW][arm2_torques_NW];
-    double drift_0_new[arm2_torques_NW];
-    double drift_u_new[arm2_torques_NW][arm2_torques_NU];
     const double q1 = x[0];
     const double q2 = x[1];
+    const double t1 = cos(q2);
+    const double t2 = sin(q2);
+    const double t3 = cos(q1 + q2);
+    const double t4 = cos(q1);
     const double q1d = x[2];
     const double q2d = x[3];
     const double a = p->a;
@@ -106,139 +104,63 @@ int arm2_torques_observer_update(arm2_torques_state *restrict s,
     const double p0_12 = p->p0_12;
     const double p0_21 = p->p0_21;
     const double p0_22 = p->p0_22;
-    const double t1 = cos(q2);
-    const double t2 = 1.0/(b*b*(t1*t1) - a*d + d*d);
-    const double t3 = d*t2;
-    const double t4 = t3 - s->n[0][0];
-    const double t5 = b*t1;
-    const double t6 = t2*(d + t5);
-    const double t7 = t6 + s->n[1][0];
-    const double t8 = t6 + s->n[0][1];
-    const double t9 = t2*(a + 2.0*t5);
-    const double t10 = t9 - s->n[1][1];
-    const double t11 = sin(q2);
-    const double t12 = gb*cos(q1 + q2);
-    const double t13 = b*(q1d*q1d)*t11 + t12;
-    const double t14 = t12 - b*t11*(2.0*(q1d*q2d) + q2d*q2d) + ga*cos(q1);
-    const double t15 = t6*t13 - t3*t14;
-    const double t16 = t15 - s->drift_0[0] + u_prev[0]*(t3 - s->drift_u[0][0]) - u_prev[1]*(t6 + s->drift_u[0][1]);
-    const double t17 = q1d - s->phi[0] + 0.5*(dt*t16);
-    const double t18 = t6*t14 - t9*t13;
-    const double t19 = t18 - s->drift_0[1] - u_prev[0]*(t6 + s->drift_u[1][0]) + u_prev[1]*(t9 - s->drift_u[1][1]);
-    const double t20 = q2d - s->phi[1] + 0.5*(dt*t19);
-    const double t21 = -t3;
-    const double t22 = -t9;
-    /* the system (I + dt P0 D_bar) w_hat = rhs, D_bar = (D(x_prev) + D(x))/2 */
-    sys[0][0] = -(dt*(0.5*(p0_11*t4) - 0.5*(p0_12*t7)) - 1.0);
-    sys[0][1] = dt*(0.5*(p0_11*t8) - 0.5*(p0_12*t10));
-    sys[1][0] = -(dt*(0.5*(p0_21*t4) - 0.5*(p0_22*t7)));
-    sys[1][1] = dt*(0.5*(p0_21*t8) - 0.5*(p0_22*t10)) + 1.0;
-    /* rhs = w_hat_prev + P0 (phi(x) - phi(x_prev) - dt (L(x_prev) + L(x))/2), L = L_(f+g1 u)
-       phi, the input held */
-    w_new[0] = s->w_hat[0] + p0_11*t17 + p0_12*t20;
-    w_new[1] = s->w_hat[1] + p0_21*t17 + p0_22*t20;
-    /* phi, D and L at the new sample, for the next interval */
-    phi_new[0] = q1d;
-    phi_new[1] = q2d;
-    n_new[0][0] = t21;
-    n_new[0][1] = t6;
-    n_new[1][0] = t6;
-    n_new[1][1] = t22;
-    drift_0_new[0] = -t15;
-    drift_0_new[1] = -t18;
-    drift_u_new[0][0] = t21;
-    drift_u_new[0][1] = t6;
-    drift_u_new[1][0] = t6;
-    drift_u_new[1][1] = t22;
-    /* solve by Gaussian elimination with partial pivoting, in place; a zero or non-finite pivot is arm2_torques_ERANGE */
-    for (int k = 0; k < arm2_torques_NW; ++k) {
-        int piv = k;
-        for (int row = k + 1; row < arm2_torques_NW; ++row) {
-            if (fabs(sys[row][k]) > fabs(sys[piv][k])) {
-                piv = row;
-            }
-        }
-        if (!(fabs(sys[piv][k]) > 0.0 && isfinite(sys[piv][k]))) {
-            return arm2_torques_ERANGE;
-        }
-        if (piv != k) {
-            for (int col = k; col < arm2_torques_NW; ++col) {
-                const double swap = sys[k][col];
-                sys[k][col] = sys[piv][col];
-                sys[piv][col] = swap;
-            }
-            const double swap = w_new[k];
-            w_new[k] = w_new[piv];
-            w_new[piv] = swap;
-        }
-        for (int row = k + 1; row < arm2_torques_NW; ++row) {
-            const double f = sys[row][k]/sys[k][k];
-            for (int col = k + 1; col < arm2_torques_NW; ++col) {
-                sys[row][col] -= f*sys[k][col];
-            }
-            w_new[row] -= f*w_new[k];
-        }
-    }
-    for (int k = arm2_torques_NW - 1; k >= 0; --k) {
-        double acc = w_new[k];
-        for (int col = k + 1; col < arm2_torques_NW; ++col) {
-            acc -= sys[k][col]*w_new[col];
-        }
-        w_new[k] = acc/sys[k][k];
-    }
+    const double t5 = 1.0/(dt + 1.0);
+    const double t6 = 1.0/(b*b*(t1*t1) - d*a + d*d);
+    const double t7 = d*t6;
+    const double t8 = t7 - s->n[0][0];
+    const double t9 = b*t1;
+    const double t10 = t6*(d + t9);
+    const double t11 = t10 + s->n[1][0];
+    const double t12 = dt*t5;
+    const double t13 = t5 - 0.5*((p0_11*t8 - p0_12*t11)*t12);
+    const double t14 = t10 + s->n[0][1];
+    const double t15 = t6*(a + 2.0*t9);
+    const double t16 = t15 - s->n[1][1];
+    const double t17 = t5 + 0.5*(t12*(p0_21*t14 - p0_22*t16));
+    const double t18 = t12*(p0_11*t14 - p0_12*t16);
+    const double t19 = t12*(t8*p0_21 - t11*p0_22);
+    const double t20 = t5/(t13*t17 + 0.25*(t18*t19));
+    const double t21 = gb*t3;
+    const double t22 = b*(q1d*q1d)*t2 + t21;
+    const double t23 = t21 - b*t2*(2.0*(q1d*q2d) + q2d*q2d) + ga*t4;
+    const double t24 = t10*t22 - t7*t23;
+    const double t25 = t24 - s->drift_0[0] + u_prev[0]*(t7 - s->drift_u[0][0]) - u_prev[1]*(t10 + s->drift_u[0][1]);
+    const double t26 = q1d - s->phi[0] + 0.5*(dt*t25);
+    const double t27 = t10*t23 - t15*t22;
+    const double t28 = t27 - s->drift_0[1] - u_prev[0]*(t10 + s->drift_u[1][0]) + u_prev[1]*(t15 - s->drift_u[1][1]);
+    const double t29 = q2d - s->phi[1] + 0.5*(dt*t28);
+    const double t30 = s->w_hat[0] + p0_11*t26 + p0_12*t29;
+    const double t31 = s->w_hat[1] + p0_21*t26 + p0_22*t29;
+    const double t32 = t20*(t17*t30 - 0.5*(t18*t31));
+    const double t33 = t20*(t13*t31 + 0.5*(t19*t30));
+    const double t34 = -t7;
+    const double t35 = -t15;
     /* arm2_torques_ERANGE: a new value is not finite (a dt so large that the update overflows,
        or an x where the formulas are not finite); nothing is stored */
-    for (int i = 0; i < arm2_torques_NW; ++i) {
-        if (!isfinite(w_new[i])) {
-            return arm2_torques_ERANGE;
-        }
+    if (!isfinite((((t32 - t32) + (t33 - t33)) + ((t7 - t7) + (t10 - t10))) + (((t15 - t15) +
+            (t24 - t24)) + (t27 - t27)))) {
+        return arm2_torques_ERANGE;
     }
-    for (int i = 0; i < arm2_torques_NW; ++i) {
-        if (!isfinite(phi_new[i])) {
-            return arm2_torques_ERANGE;
-        }
-    }
-    for (int i = 0; i < arm2_torques_NW; ++i) {
-        for (int j = 0; j < arm2_torques_NW; ++j) {
-            if (!isfinite(n_new[i][j])) {
-                return arm2_torques_ERANGE;
-            }
-        }
-    }
-    for (int i = 0; i < arm2_torques_NW; ++i) {
-        if (!isfinite(drift_0_new[i])) {
-            return arm2_torques_ERANGE;
-        }
-    }
-    for (int i = 0; i < arm2_torques_NW; ++i) {
-        for (int j = 0; j < arm2_torques_NU; ++j) {
-            if (!isfinite(drift_u_new[i][j])) {
-                return arm2_torques_ERANGE;
-            }
-        }
-    }
-    for (int i = 0; i < arm2_torques_NW; ++i) {
-        s->w_hat[i] = w_new[i];
-    }
-    for (int i = 0; i < arm2_torques_NW; ++i) {
-        s->phi[i] = phi_new[i];
-    }
-    for (int i = 0; i < arm2_torques_NW; ++i) {
-        for (int j = 0; j < arm2_torques_NW; ++j) {
-            s->n[i][j] = n_new[i][j];
-        }
-    }
-    for (int i = 0; i < arm2_torques_NW; ++i) {
-        s->drift_0[i] = drift_0_new[i];
-    }
-    for (int i = 0; i < arm2_torques_NW; ++i) {
-        for (int j = 0; j < arm2_torques_NU; ++j) {
-            s->drift_u[i][j] = drift_u_new[i][j];
-        }
-    }
-    for (int i = 0; i < arm2_torques_NW; ++i) {
-        w_hat[i] = w_new[i];
-    }
+    /* w_hat of the backward-Euler low-pass, (I + dt P0 D_bar) w_hat = w_hat_prev + P0 (phi(x) -
+       phi(x_prev) - dt (L(x_prev) + L(x))/2), D_bar = (D(x_prev) + D(x))/2, L = L_(f+g1 u) phi,
+       the input held, scaled by 1/(1 + dt) and solved by Cramer's rule */
+    s->w_hat[0] = t32;
+    s->w_hat[1] = t33;
+    /* phi, D and L at the new sample, for the next interval */
+    s->phi[0] = q1d;
+    s->phi[1] = q2d;
+    s->n[0][0] = t34;
+    s->n[0][1] = t10;
+    s->n[1][0] = t10;
+    s->n[1][1] = t35;
+    s->drift_0[0] = -t24;
+    s->drift_0[1] = -t27;
+    s->drift_u[0][0] = t34;
+    s->drift_u[0][1] = t10;
+    s->drift_u[1][0] = t10;
+    s->drift_u[1][1] = t35;
+    w_hat[0] = t32;
+    w_hat[1] = t33;
     /* arm2_torques_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2,
        3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and stored
        all the same */
