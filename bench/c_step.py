@@ -110,6 +110,72 @@ def fused_step(design) -> Step:
     return Step(inputs, outputs, {"z_new": "z", "rate_z_new": "rate_z", "rate_0_new": "rate_0"})
 
 
+def _sym(name: str) -> sp.Symbol:
+    return sp.Symbol(name, real=True)
+
+
+def lowpass_step(design) -> Step:
+    """dobc-sym's scalar low-pass in sympy, with the pole kept: the state carries w_hat, phi, n,
+    D = drift_0 + drift_u u and the input u at the previous sample, and the pole a and
+    ratio = expm1(-q)/(-q) kept from it (dobc-sym's cache, which every sample of this loop of
+    constant x and dt hits): w_hat = a w_prev + p0 ratio (phi - phi_prev - dt (D_prev + D)/2),
+    then u = alpha + beta w_hat; neg_q = -p0 n_bar dt for the next sample's cache test."""
+    s = design.system
+    xs, u, wh = list(s.states), s.input, design.w_hat_symbol
+    dt, w0, phi0, n0, d00, du0, a, ratio = map(_sym, (
+        "dt", "w_prev", "phi_prev", "n_prev", "drift_0_prev", "drift_u_prev", "decay", "ratio"))
+    phi, n, drift = design.output_derivative, design.n, design.drift_derivative
+    d0, du = drift.xreplace({u: 0}), sp.diff(drift, u)
+    innovation = phi - phi0 - dt * (d00 + d0 + (du0 + du) * u) / 2
+    w = a * w0 + design.p0_symbol * ratio * innovation
+    neg_q = -design.p0_symbol * (n0 + n) / 2 * dt
+    inputs = [("x", xs), ("r", list(s.references)), ("w_prev", [w0]), ("phi_prev", [phi0]),
+              ("n_prev", [n0]), ("drift_0_prev", [d00]), ("drift_u_prev", [du0]), ("u", [u]),
+              ("decay", [a]), ("ratio", [ratio]), ("dt", [dt]), ("p", list(design.param_symbols))]
+    outputs = [("w_hat", w), ("u_new", design.control.xreplace({wh: w})), ("phi", phi),
+               ("n", n), ("drift_0", d0), ("drift_u", du), ("neg_q", neg_q)]
+    return Step(inputs, outputs, {"w_hat": "w_prev", "phi": "phi_prev", "n": "n_prev",
+                                  "drift_0": "drift_0_prev", "drift_u": "drift_u_prev",
+                                  "u_new": "u"})
+
+
+def rk4_fused_step(design) -> Step:
+    """dobc-sym's scalar RK4 in sympy: stage 1 from the rate kept at the previous sample
+    (rate_z z + rate_0, the input the rate assumes held), stages 2-4 at x linear between the
+    samples; then, at the new sample, the rates with u = alpha + beta w_hat folded in, |p0 n|
+    (the WSTEP test) and x kept."""
+    s = design.system
+    xs = list(s.states)
+    xp = [_sym(f"{x.name}_prev") for x in xs]
+    z, u, wh = design.z_symbol, s.input, design.w_hat_symbol
+    dt, rz, r0 = map(_sym, ("dt", "rate_z", "rate_0"))
+    p = design.p
+    mid = {x: (a + x) / 2 for x, a in zip(xs, xp)}
+
+    def z_dot(at, zz):
+        return design.z_dot.xreplace({**at, z: zz})
+
+    k1 = rz * z + r0
+    k2 = z_dot(mid, z + dt / 2 * k1)
+    k3 = z_dot(mid, z + dt / 2 * k2)
+    k4 = z_dot({}, z + dt * k3)
+    z_new = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    zc, zu = sp.diff(design.z_dot, z), sp.diff(design.z_dot, u)
+    alpha, beta = design.control.xreplace({wh: 0}), sp.diff(design.control, wh)
+    rate_z = zc + zu * beta
+    rate_0 = design.z_dot.xreplace({z: -p, u: alpha}) + rate_z * p
+    w = z_new + p
+    lam = sp.Abs(design.p0_symbol * design.n)
+    inputs = [("x", xs), ("x_prev", xp), ("r", list(s.references)), ("z", [z]), ("u", [u]),
+              ("rate_z", [rz]), ("rate_0", [r0]), ("dt", [dt]),
+              ("p", list(design.param_symbols))]
+    outputs = [("z_new", z_new), ("w_hat", w), ("u_new", alpha + beta * w),
+               ("rate_z_new", rate_z), ("rate_0_new", rate_0), ("rate_u_new", zu), ("lam", lam)]
+    outputs += [(f"x_new_{i}", x) for i, x in enumerate(xs)]
+    return Step(inputs, outputs, {"z_new": "z", "rate_z_new": "rate_z", "rate_0_new": "rate_0",
+                                  "u_new": "u"})
+
+
 def translate(expr, leaf, number, ops):
     """sympy -> another symbolic library, memoised by node (iterative)."""
     memo = {}
@@ -207,8 +273,9 @@ static double now(void)
 
 def values_for(step: Step, design, x, r) -> dict:
     vals = {"x_prev": x, "x": x, "z": [0.0], "u_prev": [0.5], "r": r, "dt": [DT],
-            "p": design.default_params(), "rate_z": [0.0], "rate_0": [0.0]}
-    return vals
+            "p": design.default_params(), "rate_z": [0.0], "rate_0": [0.0], "u": [0.0],
+            "decay": [0.99], "ratio": [0.995]}
+    return {**{name: [0.0] * max(len(syms), 1) for name, syms in step.inputs}, **vals}
 
 
 class Impl:
@@ -500,8 +567,14 @@ def main():
             if not sf_skip:
                 impls.append(build_symforce(fused, folder, vf,
                                             "SymForce, fused (dobc-sym's algorithm)", "fused"))
-            impls.append(build_dobc(design, folder, x, r, "lowpass",
-                                    "dobc-sym lowpass (default; not a target)"))
+            impls.append(build_dobc(design, folder, x, r, "lowpass", "dobc-sym lowpass"))
+            low = lowpass_step(design)
+            impls.append(build_casadi(low, folder, values_for(low, design, x, r),
+                                      "CasADi lowpass, the pole kept", "low"))
+            impls.append(build_dobc(design, folder, x, r, "rk4", "dobc-sym rk4"))
+            rk4 = rk4_fused_step(design)
+            impls.append(build_casadi(rk4, folder, values_for(rk4, design, x, r),
+                                      "CasADi rk4, fused", "rk4"))
             time_all(impls, args.runs)
             print(f"\n{name} ({len(design.system.states)} states)")
             print(f"  {'implementation':<40} {'ns/step':>8} {'ops':>5} {'compile s':>10}")
@@ -521,11 +594,15 @@ def main():
             print(f"  operations: dobc-sym {ours.ops}, CasADi {cas.ops}  (target: no more)")
             print(f"  dobc-sym compile (whole design, gcc -O2 -c): {ours.compile_s:.3f} s  "
                   f"(target < 0.2 s)")
-            low = impls[-1]
-            print(f"  lowpass (default) / dobc-sym Euler: {low.ns / ours.ns:.2f}  "
-                  f"(target <= 1.15 on Duffing)")
-            print(f"  lowpass (default) / CasADi SX codegen (Euler): {low.ns / cas.ns:.2f}  "
-                  f"(target <= 0.70 on Duffing)")
+            by = {im.label: im for im in impls}
+            print("  like for like (#25 item 3: each at most 0.80 of CasADi's C of the same "
+                  "update):")
+            for mine, theirs in (("dobc-sym lowpass", "CasADi lowpass, the pole kept"),
+                                 ("dobc-sym", "CasADi, fused (dobc-sym's algorithm)"),
+                                 ("dobc-sym rk4", "CasADi rk4, fused")):
+                ratio_ = by[mine].ns / by[theirs].ns
+                print(f"    {mine} / {theirs}: {ratio_:.2f}  "
+                      f"({'met' if ratio_ <= 0.8 else 'MISSED'})")
             summary.append((name, ratio <= 0.9, ours.ops <= cas.ops, ours.compile_s < 0.2))
     finally:
         if not args.keep:
