@@ -125,3 +125,25 @@ def test_no_import_cycles_within_a_layer(area):
 def test_no_vector_twin_modules(package):
     """One module per stage for every shape: no ``vector`` module beside a scalar one."""
     assert sorted(p.name for p in (PACKAGE / package).glob("*vector*")) == []
+
+
+#: the size limit of docs/ARCHITECTURE.md (#21): no module of the package, and no template, over
+#: 500 lines
+MODULE_LINES = 500
+
+
+def _too_long(paths, limit: int, root: Path) -> dict[str, int]:
+    """{path relative to ``root``: its number of lines} of the files of ``paths`` over ``limit``."""
+    return {p.relative_to(root).as_posix(): n for p in paths
+            if (n := len(p.read_text(encoding="utf-8").splitlines())) > limit}
+
+
+def test_the_size_check_sees_a_long_file(tmp_path):
+    (tmp_path / "long.py").write_text("x = 1\n" * 501)      # one line over
+    (tmp_path / "fits.py").write_text("x = 1\n" * 500)
+    assert _too_long(sorted(tmp_path.glob("*.py")), MODULE_LINES, tmp_path) == {"long.py": 501}
+
+
+def test_no_module_or_template_over_500_lines():
+    files = [*PACKAGE.rglob("*.py"), *(PACKAGE.parent / "templates").rglob("*.j2")]
+    assert _too_long(files, MODULE_LINES, PACKAGE.parent) == {}
