@@ -259,10 +259,13 @@ def test_c_clamps_flags_and_feeds_the_observer_the_applied_input(tmp_path):
 
 
 @needs_gcc
-def test_vector_c_clamps_each_input(tmp_path):
+@pytest.mark.parametrize("discretization", ["lowpass", "euler", "rk4"])
+def test_vector_c_clamps_each_input(tmp_path, discretization):
+    """Each step strategy: the clamp is printed where u is computed, after the new estimate it
+    reads (not hoisted with the libm calls), and the C compiles clean."""
     design = dobc_sym.derive(two(u_min=[-1.0, -np.inf], u_max=[1.0, 2.0]))
     folder = tmp_path / "c"
-    dobc_sym.generate(design, "c", out=folder)
+    dobc_sym.generate(design, "c", out=folder, discretization=discretization)
     (folder / "main.c").write_text(
         '#include <stdio.h>\n#include "two_dobc.h"\nint main(void)\n{\n'
         "    two_params p;\n    two_state s;\n    two_params_default(&p);\n"

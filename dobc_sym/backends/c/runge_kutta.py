@@ -332,6 +332,29 @@ def _vector_step(asm: Assembly, step: bool) -> CFunction:
     return asm.held(blk, step)
 
 
+#: the function table's comparisons (Min, Max, sign, Heaviside): cheap, not libm calls that
+#: spill registers, and a clamp of u reads the new estimate, so they stay where they are used
+_IN_PLACE = frozenset({"fmin", "fmax", "sign", "heaviside"})
+
+
+def _hoisted(dag: Dag, order) -> list[int]:
+    """The calls :func:`calls_first` prints first: every libm call but those of ``_IN_PLACE``
+    and those whose arguments read one (hoisting them would compute the values they read in
+    the first block and again in the second)."""
+    stays: set[int] = set()
+    out = []
+    for n in order:
+        reads = any(k in stays for k in dag.kids(n))
+        if dag.kind[n] == "call":
+            if reads or dag.data[n][0] in _IN_PLACE:
+                stays.add(n)
+            else:
+                out.append(n)
+        elif reads:
+            stays.add(n)
+    return out
+
+
 def calls_first(asm, b, outs) -> Block:
     """``outs`` printed with ``hold``, their libm calls first, one after the other, before any
     other value: every xmm register is the caller's to save (SysV), so a value computed before
@@ -340,7 +363,7 @@ def calls_first(asm, b, outs) -> Block:
     DAG in which each call is a leaf read from its local."""
     dag = b.dag
     order = postorder(dag, [o.node for o in outs])
-    calls = [n for n in order if dag.kind[n] == "call"]
+    calls = _hoisted(dag, order)
     if not calls:
         return asm.emit(b, outs, hold=True)
     # placeholders no C name of the model can be (a double underscore is reserved), renamed
@@ -375,6 +398,9 @@ def calls_first(asm, b, outs) -> Block:
             memo[n] = new.lin([(memo[c], coef) for c, coef in terms], c0)
         elif k == "mul":
             memo[n] = new.mul([(memo[c], e) for c, e in dag.data[n]])
+        elif k == "call":                # one that stays where it is used (:func:`_hoisted`)
+            name, args = dag.data[n]
+            memo[n] = new.call(name, [memo[a] for a in args])
         else:
             raise AssertionError(f"a {k} node in a sampled function")
     rest = asm.emit(SimpleNamespace(dag=new),
