@@ -54,10 +54,8 @@ def consistent(design) -> None:
     at that output, holds ρ derivatives with 1 ≤ ρ ≤ n, and l has one entry per state."""
     system = design.system
     n = len(system.states)
-    vector = system.is_vector
-    outputs = system.h if vector else (system.h,)
-    for j, (chain, h) in enumerate(zip(design.chains, outputs)):
-        where = f"design.chains[{j}]" if vector else "design.chain"
+    for j, (chain, h) in enumerate(zip(design.chains, system.outputs)):
+        where = "design.chain" if design.gain.scalar else f"design.chains[{j}]"
         if not 1 <= chain.rho <= n:
             raise DerivationError(f"{where}.rho = {chain.rho} is not between 1 and {n}")
         if len(chain.lie_derivatives) != chain.rho or chain.lie_derivatives[0] != h:

@@ -31,7 +31,7 @@ from .control import Matching
 from .discrete import discretization
 from .gain import MatrixGain, ScalarGain
 from .numbers import check_design
-from .observer import Observer
+from .observer import Observer, observer
 
 
 class _From:
@@ -76,8 +76,9 @@ class Derivation:
     symbols = property(internal.symbols)
 
     @cached_property
-    def _symbols(self) -> tuple:
-        """P0 (q×q), z and ŵ (q each) of the formulas: the shape's internal symbols."""
+    def internals(self) -> tuple:
+        """The design's own symbols as shapes: P0 (q×q: p0_11, ...), z and ŵ (q-tuples); the
+        scalar model's are p0, z and w_hat."""
         return self.gain.symbols(len(self.chains))
 
     @property
@@ -101,9 +102,9 @@ class Derivation:
     z_dot = _shaped(lambda self: self.estimator.z_dot)         # eq. (3)
     w_hat = _shaped(lambda self: self.estimator.w_hat)         # eq. (3)
     drift_derivative = _shaped(lambda self: self.estimator.drift)  # L_(f+g1 u) φ
-    p0_symbol = _shaped(lambda self: self._symbols[0], lambda m: m)  # p0, or p0_11, ...
-    z_symbol = _shaped(lambda self: self._symbols[1], sp.ImmutableMatrix)
-    w_hat_symbol = _shaped(lambda self: self._symbols[2], sp.ImmutableMatrix)
+    p0_symbol = _shaped(lambda self: self.internals[0], lambda m: m)  # p0, or p0_11, ...
+    z_symbol = _shaped(lambda self: self.internals[1], sp.ImmutableMatrix)
+    w_hat_symbol = _shaped(lambda self: self.internals[2], sp.ImmutableMatrix)
     l = _From("estimator")               # ∂p/∂x (eq. 5): q×n (a scalar model's 1×n row)
     p0 = _From("gain")                   # the gain's value: a number, or P0 (q×q)
     p0_source = _From("gain")            # scalar models: how p0 was chosen
@@ -145,7 +146,7 @@ class Derivation:
     def param_symbols(self) -> tuple:
         """The parameter vector's symbols: the model's [parameters] in file order, then p0 (P0's
         entries row by row, p0_11, p0_12, ..., p0_qq)."""
-        return (*self.system.parameters, *self._symbols[0])
+        return (*self.system.parameters, *self.internals[0])
 
     def default_params(self) -> list[float]:
         """The parameter vector with the model's values and p0's (given or designed)."""
@@ -254,7 +255,7 @@ def _derive(system: ControlAffineSystem, shape, domains: tuple, seconds: float) 
     gain, notes = shape.design(system, D, graph, seconds)
     symbols = gain.symbols(len(chains))
     with stage(shape.observer_stage):
-        estimator = shape.observer(system, chains, D, symbols, graph)
+        estimator = observer(system, chains, D, symbols, graph)
     match = shape.matching(system, graph)
     with stage("the controller (eq. 8)"):
         ctrl = shape.controller(system, graph, chains, outputs, match, symbols, seconds)

@@ -107,13 +107,7 @@ class Discretization:
         """The largest dt for which this method contracts the observer error of ``design``,
         exact (None: stable for every dt): ``step_limit``/(|p0|·n_max) for a scalar design,
         ``disc_radius``·2λ0/ν² (ν = rate_max) for a vector one."""
-        if design.system.is_vector:
-            if self.disc_radius is None:
-                return None
-            return sp.Rational(repr(self.disc_radius)) * 2 * design.lambda0 / design.rate_max ** 2
-        if self.step_limit is None:
-            return None
-        return sp.Rational(repr(self.step_limit)) / (abs(design.p0) * design.n_max)
+        return design.gain.dt_limit(self)
 
 
 _RATE_STATE = ("z", "rate_z", "rate_0", "rate_u", "lam", "u", "x")
@@ -198,9 +192,7 @@ def _stepped(design, method: Discretization, prev, dt, g: Graph) -> tuple:
     """z_(k+1) of the tableau of ``method`` on ż, one entry per disturbance (each stage a
     vector; the scalar design's z its one entry)."""
     states = design.system.states
-    vector = design.system.is_vector
-    z = tuple(design.z_symbol) if vector else (design.z_symbol,)
-    z_dot = tuple(design.z_dot) if vector else (design.z_dot,)
+    z, z_dot = design.internals[1], design.estimator.z_dot
     tab = method.tableau
     stages: list[list] = []
     for c, row in zip(tab.c, tab.a):

@@ -29,7 +29,7 @@ from ..symbolic.eigen import max_norm, min_eigenvalue
 from ..symbolic.graph import Graph
 from ..symbolic.lie import constant_value, exact_parameter_values, state_dependence
 from . import control, decoupling, observer as obs
-from .numbers import check_gain, require_double
+from .numbers import check_gain, check_scalar, check_vector, require_double
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,6 @@ class ScalarGain:
         return sp.ImmutableMatrix([[obs.P0]]), (obs.Z,), (obs.W_HAT,)
 
     chains = staticmethod(obs.scalar_chain)
-    observer = staticmethod(obs.scalar_observer)
     matching = staticmethod(control.matching)
 
     @staticmethod
@@ -78,6 +77,14 @@ class ScalarGain:
     def error_bound(self, wd: sp.Expr) -> sp.Expr:
         """|wd/(p0 n0)| (eq. 7)."""
         return abs(wd / (self.p0 * self.bounds.n0))
+
+    def dt_limit(self, method) -> sp.Expr | None:
+        """``step_limit``/(|p0|·n_max): below it ``method`` contracts the error (None: every dt)."""
+        if method.step_limit is None:
+            return None
+        return sp.Rational(repr(method.step_limit)) / (abs(self.p0) * self.bounds.n_max)
+
+    check = staticmethod(check_scalar)
 
     @staticmethod
     def warnings(system, gain: tuple, ctrl: tuple, unused: tuple, domains: tuple) -> tuple:
@@ -113,7 +120,6 @@ class MatrixGain:
                 tuple(obs.estimate_symbols(q)))
 
     chains = staticmethod(obs.output_chains)
-    observer = staticmethod(obs.vector_observer)
     matching = staticmethod(control.vector_matching)
 
     @staticmethod
@@ -152,6 +158,14 @@ class MatrixGain:
     def error_bound(self, wd: sp.Expr) -> sp.Expr:
         """wd/λ0."""
         return wd / self.lambda0
+
+    def dt_limit(self, method) -> sp.Expr | None:
+        """``disc_radius``·2λ0/ν² (ν = rate_max): the scalar limit when q = 1 (None: every dt)."""
+        if method.disc_radius is None:
+            return None
+        return sp.Rational(repr(method.disc_radius)) * 2 * self.lambda0 / self.rate_max ** 2
+
+    check = staticmethod(check_vector)
 
     @staticmethod
     def warnings(system, gain: tuple, ctrl: tuple, unused: tuple, domains: tuple) -> tuple:

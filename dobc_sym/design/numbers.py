@@ -102,8 +102,5 @@ def _step_limits(design, rule) -> None:
 
 
 def check_design(design) -> None:
-    """The rule on every number of ``design`` (scalar or vector) the backends use."""
-    if getattr(design, "lambda0", None) is not None:
-        check_vector(design)
-    else:
-        check_scalar(design)
+    """The rule on every number of ``design`` the backends use (its gain's rule)."""
+    design.gain.check(design)

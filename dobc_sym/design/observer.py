@@ -216,36 +216,22 @@ class Observer:
     w_hat: tuple                # ŵ = z + p (eq. 3)
 
 
-def scalar_observer(system, chains, D, symbols, graph: Graph) -> Observer:
-    """p = p0·L_f^(ρ−1)h (6), l = ∂p/∂x (5), ż = −l g2 (z + p) − l (f + g1 u), ŵ = z + p (3).
-
-    l·g2 is p0·n by definition of n, and l·(f + g1 u) is p0 times the directional derivative
-    of L_f^(ρ−1)h along f + g1 u: one forward pass on the graph, sharing its nodes with
-    L_f^(ρ−1)h, rather than a sum over the n entries of the gradient.
-    """
-    states, phi, n = system.states, chains[0].output_derivative, D[0, 0]
-    grad = gradient(phi, states, graph)
-    p = P0 * phi
-    l = tuple(finish(P0 * gi if gi is not S.Zero else S.Zero, graph) for gi in grad)
-    drift = [fi + g1i * system.input for fi, g1i in zip(system.f, system.g1)]
-    l_drift = lie_derivative(phi, states, drift, graph)
-    z_dot = -P0 * n * (Z + p) - P0 * l_drift
-    return Observer(p=(finish(p, graph),), l=sp.ImmutableMatrix([l]),
-                    z_dot=(finish(z_dot, graph),), drift=(finish(l_drift, graph),),
-                    w_hat=(finish(Z + p, graph),))
-
-
 def drift_derivatives(system, phi, graph: Graph) -> list:
     """L_(f+g1 u) φ_j for each output j: φ's rate along the plant without the disturbance."""
-    drift = [fi + sum((system.g1[i, k] * u for k, u in enumerate(system.inputs)), S.Zero)
+    g1 = sp.Matrix(system.g1)                  # n×m (a scalar model's g1 its one column)
+    drift = [fi + sum((g1[i, k] * u for k, u in enumerate(system.inputs)), S.Zero)
              for i, fi in enumerate(system.f)]
     return [lie_derivative(e, system.states, drift, graph) for e in phi]
 
 
-def vector_observer(system, chains, D, symbols, graph: Graph) -> Observer:
-    """p = P0 φ, l = P0 ∂φ/∂x, ż = −P0 D (z + p) − P0 L_(f+g1 u) φ, ŵ = z + p (l g2 = P0 D by
-    the definition of D; l (f + g1 u) is one directional derivative per output), and the
-    drift L_(f+g1 u) φ itself."""
+def observer(system, chains, D, symbols, graph: Graph) -> Observer:
+    """Theorem 1: p = P0 φ (6), l = P0 ∂φ/∂x (5), ż = −P0 D (z + p) − P0 L_(f+g1 u) φ,
+    ŵ = z + p (3), and the drift L_(f+g1 u) φ itself (``symbols``: P0, z and ŵ).
+
+    l·g2 is P0·D by the definition of D, and l·(f + g1 u) is P0 times the directional
+    derivative of φ along f + g1 u: one forward pass on the graph per output, sharing its nodes
+    with φ, rather than a sum over the n entries of the gradient.
+    """
     P0s, Zs = sp.Matrix(symbols[0]), sp.Matrix(symbols[1])
     phi = sp.Matrix([c.output_derivative for c in chains])
     grads = sp.Matrix([list(gradient(e, system.states, graph)) for e in phi])
@@ -253,8 +239,9 @@ def vector_observer(system, chains, D, symbols, graph: Graph) -> Observer:
     p = P0s * phi
     z_dot = -P0s * D * (Zs + p) - P0s * l_drift
     l = sp.ImmutableMatrix((P0s * grads).applyfunc(lambda e: finish(e, graph)))
-    return Observer(tuple(finish(e, graph) for e in p), l, tuple(finish(e, graph) for e in z_dot),
-                    tuple(l_drift), tuple(finish(e, graph) for e in Zs + p))
+    p, z_dot, drift, w_hat = (tuple(finish(e, graph) for e in v)
+                              for v in (p, z_dot, l_drift, Zs + p))
+    return Observer(p, l, z_dot, drift, w_hat)
 
 
 def simplest(e: sp.Expr, graph: Graph, what: str = "n(x)") -> sp.Expr:

@@ -17,69 +17,88 @@ from ..symbolic.internal import design_spellings, printed_subs, renamed, shown
 PRINT_LIMIT = 20_000
 
 
+#: the keys of ``derive --json`` of each shape, in their order (a contract: extend, never
+#: rename), before the closing keys (:func:`_closing`) that every shape shares
+SCALAR_KEYS = ("name", "states", "input", "disturbance", "parameters", "references",
+               "relative_degree", "output_derivative", "n", "n0", "n_sign", "n0_method",
+               "n_max", "n0_certified", "max_euler_step", "p", "l", "p0", "p0_source",
+               "observer", "matched", "input_relative_degree", "input_gain",
+               "input_gain_certified", "beta_kind", "controller_kind", "coefficients",
+               "zero_dynamics")
+VECTOR_KEYS = ("name", "states", "inputs", "disturbances", "parameters", "relative_degree",
+               "output_derivative", "n", "lambda0", "lambda0_method", "p", "l", "p0",
+               "p0_symbols", "observer", "rate_max", "max_euler_step", "matched",
+               "matching_reason", "references", "controller_kind", "input_relative_degree",
+               "input_gain", "input_gain_method", "coefficients", "zero_dynamics", "beta_kind",
+               "beta_reason")
+#: the printed symbolic quantities, in the order their common subexpressions are numbered
+EXPRESSIONS = ("output_derivative", "n", "p", "l", "observer", "g0", "beta", "alpha",
+               "control", "input_gain", "coefficients")
+
+
+def _tree(value) -> Any:
+    """A quantity as the JSON holds it: a matrix as a list of rows, a tuple as a list."""
+    if isinstance(value, sp.MatrixBase):
+        return [list(value.row(i)) for i in range(value.rows)]
+    if isinstance(value, (tuple, list)):
+        return [_tree(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _tree(v) for k, v in value.items()}
+    return value
+
+
 def expressions(d) -> dict[str, Any]:
-    """The printed symbolic quantities, by JSON key (None where absent)."""
-    return {
-        "output_derivative": d.output_derivative, "n": d.n, "p": d.p,
-        "l": list(d.l), "observer": {"z_dot": d.z_dot, "w_hat": d.w_hat},
-        "g0": d.g0, "beta": d.beta, "alpha": d.alpha, "control": d.control,
-        "input_gain": d.input_gain,
-        "coefficients": None if d.coefficients is None else list(d.coefficients),
-    }
+    """The printed symbolic quantities, by JSON key (None where absent): a scalar design's as
+    expressions (l a list, one entry per state), a vector design's as lists and rows."""
+    tree = {key: _tree(getattr(d, key)) for key in EXPRESSIONS}
+    if d.gain.scalar:
+        tree["l"] = list(d.l)
+    return tree
+
+
+#: each key's value from the design ``d`` and its printed expressions ``e`` (what is not here
+#: is an attribute of the design or, for an expression, its printed form)
+_VALUES = {
+    "name": lambda d, e: d.system.name,
+    "states": lambda d, e: [s.name for s in d.system.states],
+    "input": lambda d, e: d.system.input.name,
+    "disturbance": lambda d, e: d.system.disturbance.name,
+    "inputs": lambda d, e: [s.name for s in d.system.inputs],
+    "disturbances": lambda d, e: [s.name for s in d.system.disturbances],
+    "parameters": lambda d, e: {s.name: _num(v) for s, v in d.system.parameters.items()},
+    "references": lambda d, e: [r.name for r in d.system.references],
+    "controller_kind": lambda d, e: d.system.controller_kind,
+    "p0": lambda d, e: _num(d.p0) if d.gain.scalar else [
+        [_num(v) if v.is_number else sp.sstr(v) for v in row] for row in _tree(d.p0)],
+    "p0_symbols": lambda d, e: [[str(v) for v in row] for row in _tree(
+        shown(d.p0_symbol, renamed(design_spellings(d))))],
+    "input_relative_degree": lambda d, e: _tree(d.input_relative_degree),
+    "input_gain_method": lambda d, e: d.controller.decoupling_method,
+    **{key: (lambda key: lambda d, e: _num(getattr(d, key)))(key)
+       for key in ("n0", "n_max", "max_euler_step", "lambda0", "rate_max")},
+}
 
 
 def to_dict(d) -> dict[str, Any]:
     """What ``dobc-sym derive --json`` prints for any design (its keys are a contract: extend,
-    never rename): the scalar model's keys, or a vector model's lists and rows."""
-    return _vector_dict(d) if d.system.is_vector else _scalar_dict(d)
+    never rename): the shape's keys (:data:`SCALAR_KEYS` or :data:`VECTOR_KEYS`), then the
+    closing keys every shape shares."""
+    with limited("printing the derivation"):
+        exprs, subexpressions = _printable(expressions(d), d)
+    keys = SCALAR_KEYS if d.gain.scalar else VECTOR_KEYS
+    out = {key: exprs[key] if key in exprs else
+           _VALUES[key](d, exprs) if key in _VALUES else getattr(d, key) for key in keys}
+    return _closing(out, d, exprs, subexpressions)
 
 
 def to_text(d) -> str:
     """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints)."""
-    return _vector_text(d) if d.system.is_vector else _scalar_text(d)
-
-
-def _scalar_dict(d) -> dict[str, Any]:
-    """The JSON of a scalar design: one expression a key."""
-    with limited("printing the derivation"):
-        exprs, subexpressions = _printable(expressions(d), d)
-    sys_ = d.system
-    out: dict[str, Any] = {
-        "name": sys_.name,
-        "states": [s.name for s in sys_.states],
-        "input": sys_.input.name,
-        "disturbance": sys_.disturbance.name,
-        "parameters": {s.name: _num(v) for s, v in sys_.parameters.items()},
-        "references": [r.name for r in sys_.references],
-        "relative_degree": d.relative_degree,
-        "output_derivative": exprs["output_derivative"],
-        "n": exprs["n"],
-        "n0": _num(d.n0),
-        "n_sign": d.n_sign,
-        "n0_method": d.n0_method,
-        "n_max": _num(d.n_max),
-        "n0_certified": d.n0_certified,
-        "max_euler_step": _num(d.max_euler_step),
-        "p": exprs["p"],
-        "l": exprs["l"],
-        "p0": _num(d.p0),
-        "p0_source": d.p0_source,
-        "observer": exprs["observer"],
-        "matched": d.matched,
-        "input_relative_degree": d.input_relative_degree,
-        "input_gain": exprs["input_gain"],
-        "input_gain_certified": d.input_gain_certified,
-        "beta_kind": d.beta_kind,
-        "controller_kind": sys_.controller_kind,
-        "coefficients": exprs["coefficients"],
-        "zero_dynamics": d.zero_dynamics,
-    }
-    return _closing(out, d, exprs, subexpressions)
+    return _scalar_text(d) if d.gain.scalar else _vector_text(d)
 
 
 def _scalar_text(d) -> str:
     """The text of a scalar design."""
-    data = _scalar_dict(d)
+    data = to_dict(d)
     lines = [f"model: {data['name']}  states: {', '.join(data['states'])}  input: {data['input']}  "
              f"disturbance: {data['disturbance']}"]
     for s in data.get("subexpressions", []):
@@ -118,67 +137,9 @@ def _scalar_text(d) -> str:
     return _layout(lines, rows, d.warnings, data)
 
 
-# A vector model (issue #14) is printed by the two functions below: lists where the scalar JSON
-# has one expression, lists of rows where it has a row or a number.  The branch is here, in the
-# presentation (:func:`to_dict`), so that the scalar JSON stays exactly as it is.
-
-def _rows(matrix) -> list | None:
-    return None if matrix is None else [list(matrix.row(i)) for i in range(matrix.rows)]
-
-
-def _list(items) -> list | None:
-    return None if items is None else list(items)
-
-
-def _vector_dict(d) -> dict[str, Any]:
-    """The JSON of a vector design."""
-    tree = {"output_derivative": list(d.output_derivative), "n": _rows(d.n), "p": list(d.p),
-            "l": _rows(d.l), "observer": d.observer, "g0": _rows(d.g0),
-            "beta": _rows(d.beta), "alpha": _list(d.alpha), "control": _list(d.control),
-            "input_gain": _rows(d.input_gain),
-            "coefficients": None if d.coefficients is None else [list(c) for c in
-                                                                 d.coefficients]}
-    with limited("printing the derivation"):
-        exprs, subexpressions = _printable(tree, d)
-    sys_ = d.system
-    out: dict[str, Any] = {
-        "name": sys_.name,
-        "states": [s.name for s in sys_.states],
-        "inputs": [s.name for s in sys_.inputs],
-        "disturbances": [s.name for s in sys_.disturbances],
-        "parameters": {s.name: _num(v) for s, v in sys_.parameters.items()},
-        "relative_degree": d.relative_degree,
-        "output_derivative": exprs["output_derivative"],
-        "n": exprs["n"],
-        "lambda0": _num(d.lambda0),
-        "lambda0_method": d.lambda0_method,
-        "p": exprs["p"],
-        "l": exprs["l"],
-        "p0": [[_num(v) if v.is_number else sp.sstr(v) for v in row] for row in _rows(d.p0)],
-        "p0_symbols": [[str(v) for v in row] for row in _rows(shown(d.p0_symbol,
-                                                                  renamed(design_spellings(d))))],
-        "observer": exprs["observer"],
-        "rate_max": _num(d.rate_max),
-        "max_euler_step": _num(d.max_euler_step),
-        "matched": d.matched,
-        "matching_reason": d.matching_reason,
-        "references": [r.name for r in sys_.references],
-        "controller_kind": sys_.controller_kind,
-        "input_relative_degree": (None if d.input_relative_degree is None
-                                  else list(d.input_relative_degree)),
-        "input_gain": exprs["input_gain"],
-        "input_gain_method": d.controller.decoupling_method,
-        "coefficients": exprs["coefficients"],
-        "zero_dynamics": d.zero_dynamics,
-        "beta_kind": d.beta_kind,
-        "beta_reason": d.beta_reason,
-    }
-    return _closing(out, d, exprs, subexpressions)
-
-
 def _vector_text(d) -> str:
     """The text of a vector design, one quantity a line (an output's or a row's)."""
-    data = _vector_dict(d)
+    data = to_dict(d)
     lines = [f"model: {data['name']}  states: {', '.join(data['states'])}  inputs: "
              f"{', '.join(data['inputs'])}  disturbances: {', '.join(data['disturbances'])}"]
     lines += [f"  {s[0]} = {s[1]}" for s in data.get("subexpressions", [])]

@@ -66,16 +66,14 @@ def _tuple(value) -> tuple | None:
 
 def signals(design) -> Signals:
     """The design's signals as vectors (the module docstring)."""
-    sys_ = design.system
-    vector = bool(getattr(sys_, "is_vector", False))
+    sys_, (_, z, w_hat_symbols) = design.system, design.internals
     inputs, disturbances = tuple(sys_.inputs), tuple(sys_.disturbances)
     return Signals(
-        vector=vector, inputs=inputs, disturbances=disturbances,
-        z=_tuple(design.z_symbol), w_hat_symbols=_tuple(design.w_hat_symbol),
-        z_dot=_tuple(design.z_dot), w_hat=_tuple(design.w_hat),
-        control=_tuple(design.control), alpha=_tuple(design.alpha),
+        vector=not design.gain.scalar, inputs=inputs, disturbances=disturbances,
+        z=z, w_hat_symbols=w_hat_symbols, z_dot=design.estimator.z_dot,
+        w_hat=design.estimator.w_hat, control=_tuple(design.control), alpha=_tuple(design.alpha),
         g1=_columns(sys_.g1, len(inputs)), g2=_columns(sys_.g2, len(disturbances)),
-        h=tuple(sys_.h) if vector else (sys_.h,))
+        h=sys_.outputs)
 
 
 __all__ = ["Signals", "signals"]

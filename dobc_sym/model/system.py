@@ -167,6 +167,11 @@ class ControlAffineSystem:
         """Several inputs or disturbances (m or q above 1): the vector observer of #14."""
         return len(self.inputs) > 1 or len(self.disturbances) > 1
 
+    @property
+    def outputs(self) -> tuple:
+        """h as a tuple, one output per disturbance (a scalar model's h its one entry)."""
+        return self.h if isinstance(self.h, tuple) else (self.h,)
+
     def _signal_set(self) -> set:
         return {*self.inputs, *self.disturbances}
 
