@@ -34,8 +34,9 @@ them as text and parsing them back would rebuild them another way).  An entry is
   (a name of :data:`dobc_sym.functions.FUNCTIONS`): that operation on earlier entries;
 * ``["Float", sign, mantissa, exponent, precision]``: a sympy Float, exactly (certified bounds).
 
-``design`` holds each part of the :class:`~dobc_sym.design.derivation.Derivation` by field
-name (:data:`PARTS`), with expressions as node numbers.  A cache is untrusted data: nothing in it
+``design`` holds each part of the :class:`~dobc_sym.design.derivation.Derivation` under the
+names of its shape's schema (:data:`TOP` and :data:`PARTS`, or :data:`VECTOR_TOP` and
+:data:`VECTOR_PARTS`), with expressions as node numbers.  A cache is untrusted data: nothing in it
 reaches eval, exec, sympify, parse_expr or lambdify; every value is type-checked.
 """
 from __future__ import annotations
@@ -59,7 +60,7 @@ from .cache_checks import LARGEST, NORMAL, consistent, content_sha256, double_va
 from .cache_format import (FORMAT, MAX_CACHE_BYTES, MAX_DEPTH, MAX_NODES, OPTIONAL_TOP, PARTS,
                            TOP, VECTOR_PARTS, VECTOR_TOP, VERSION, _names, _optional, _schema,
                            model_sha256, save_design, to_cache)
-from .gain import MatrixGain, ScalarGain
+from .gain import MatrixGain, ScalarGain, shape_of
 from .numbers import check_design
 from .observer import Observer, RelativeDegree, drift_derivatives
 
@@ -267,8 +268,8 @@ def from_cache(system: ControlAffineSystem, text: str | bytes, *,
 def _from_doc(system: ControlAffineSystem, doc: dict, source: str | None):
     """The design of a cache document whose format, version and model were checked."""
     q = len(system.disturbances)
-    shape = MatrixGain if system.is_vector else ScalarGain
-    schema, top = _schema(system)
+    shape = shape_of(system)
+    schema, top = _schema(shape)
     dec = _Decoder(_names(system), [s for group in shape.symbols(q) for s in group], source,
                    schema)
     dec.read(doc.get("nodes"))
@@ -283,7 +284,7 @@ def _from_doc(system: ControlAffineSystem, doc: dict, source: str | None):
                     source)
     common = {k: parts[k] for k in ("matching", "controller", "estimation_error_bound",
                                     "warnings")}
-    if not system.is_vector:
+    if shape.scalar:
         chain, e = parts["chain"], parts["estimator"]
         return Derivation(system, (RelativeDegree(chain.rho, chain.lie_derivatives, (chain.n,)),),
                           ScalarGain(parts["bounds"], parts["p0"], parts["p0_source"]),

@@ -89,9 +89,10 @@ def _names(system: ControlAffineSystem) -> dict[str, sp.Symbol]:
                                 *system.disturbances, *system.references)}
 
 
-def _schema(system):
-    """The parts and top-level keys of the cache of a design of ``system``'s shape."""
-    return (VECTOR_PARTS, VECTOR_TOP) if system.is_vector else (PARTS, TOP)
+def _schema(shape):
+    """The parts and top-level keys of the cache of a design of ``shape`` (its gain or the
+    gain's class)."""
+    return (PARTS, TOP) if shape.scalar else (VECTOR_PARTS, VECTOR_TOP)
 
 
 def _part(design, key: str):
@@ -188,7 +189,7 @@ def _encode(value: Any, kind: str, enc: _Encoder, where: str) -> Any:
 
 def to_cache(design) -> str:
     """The cache text of ``design`` (see the module docstring)."""
-    parts, top = _schema(design.system)
+    parts, top = _schema(design.gain)
     enc = _Encoder(_names(design.system), internal_symbols(design), parts)
     body = {k: _encode(_part(design, k), kind, enc, f"design.{k}") for k, kind in top.items()}
     doc = {"format": FORMAT, "version": VERSION, "dobc_sym": __version__,

@@ -29,7 +29,7 @@ from ..symbolic.lie import exact_parameter_values
 from . import cache_format, printing
 from .control import Matching
 from .discrete import discretization
-from .gain import MatrixGain, ScalarGain
+from .gain import MatrixGain, ScalarGain, shape_of
 from .numbers import check_design
 from .observer import Observer, observer
 
@@ -238,8 +238,7 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
             check_denominators(system, fields, seconds=time_budget)
         with stage("checking the domains of the model's functions (sqrt, log, ...)"):
             domains = tuple(domain_warnings(system, fields))
-        shape = MatrixGain if system.is_vector else ScalarGain
-        design = _derive(system, shape, domains, time_budget)
+        design = _derive(system, shape_of(system), domains, time_budget)
     check_design(design)   # every number the backends use is a normal double (#20 item 7)
     return design
 

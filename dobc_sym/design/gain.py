@@ -178,6 +178,12 @@ class MatrixGain:
                 f"matched={design.matched})")
 
 
+def shape_of(system) -> type:
+    """The gain strategy of ``system``'s shape: :class:`MatrixGain` for several inputs or
+    disturbances, else :class:`ScalarGain` (the one place the shape is decided for a design)."""
+    return MatrixGain if system.is_vector else ScalarGain
+
+
 # --------------------------------------------------------------------------- P0 and its rates
 
 def _scaled_for_bound(system, P, lam1, method):
