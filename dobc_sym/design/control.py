@@ -400,10 +400,12 @@ class Controller:
         return self.inp.gain
 
 
-def controller(system, graph: Graph, chain, rho: int, match: Matching,
+def controller(system, graph: Graph, chains, outputs, match: Matching, symbols,
                seconds: float) -> Controller:
     """The baseline α (given, or feedback-linearising), β and u = α + β·ŵ (8), with the input
-    relative degree and the zero dynamics they rest on."""
+    relative degree and the zero dynamics they rest on (``outputs``: h's one chain, shared with
+    the observer's ``chains``; ``symbols``: the design's P0, z and ŵ, the scalar W_HAT)."""
+    chain, rho = outputs[0], chains[0].rho
     fl = system.controller_kind == "feedback_linearization"
     inp = input_relative_degree(system, graph, chain, required=fl, seconds=seconds)
     coeffs = alpha = None

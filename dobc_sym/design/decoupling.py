@@ -62,10 +62,12 @@ def no_controller(matching) -> VectorController:
                             f"not matched ({matching.reason}) and no baseline", None, None, ())
 
 
-def vector_controller(system, graph: Graph, chains, outputs, matching,
-                      w_hat: sp.ImmutableMatrix, seconds: float) -> VectorController:
+def vector_controller(system, graph: Graph, chains, outputs, matching, symbols,
+                      seconds: float) -> VectorController:
     """α (given or computed torque), β and u = α + β ŵ (module docstring); ``outputs`` are the
-    observer's :class:`~.observer.OutputChain` of each h_j (their L_f^k h_j are reused)."""
+    observer's :class:`~.observer.OutputChain` of each h_j (their L_f^k h_j are reused),
+    ``symbols`` the design's P0, z and ŵ."""
+    w_hat = symbols[2]
     if system.controller_kind is None:
         return no_controller(matching)
     warnings: list[str] = []

@@ -152,7 +152,7 @@ class Derivation:
         """The parameter vector with the model's values and p0's (given or designed)."""
         values = exact_parameter_values(self.system)
         return ([float(v) for v in self.system.parameters.values()]
-                + [float(sp.sympify(v).xreplace(values)) for v in self.gain.matrix])
+                + [float(v.xreplace(values)) for v in self.gain.matrix])
 
     @property
     def max_euler_step(self) -> sp.Expr:

@@ -70,9 +70,7 @@ class ScalarGain:
         p0, source = obs.choose_p0(system, nb.n0, nb.sign, nb.n_max)
         return cls(nb, p0, source), ()
 
-    @staticmethod
-    def controller(system, graph, chains, outputs, match, symbols, seconds):
-        return control.controller(system, graph, outputs[0], chains[0].rho, match, seconds)
+    controller = staticmethod(control.controller)
 
     def error_bound(self, wd: sp.Expr) -> sp.Expr:
         """|wd/(p0 n0)| (eq. 7)."""
@@ -150,10 +148,7 @@ class MatrixGain:
                      "D(x) varies strongly over the domain",)
         return cls(P0, lam0, method, nu), notes
 
-    @staticmethod
-    def controller(system, graph, chains, outputs, match, symbols, seconds):
-        return decoupling.vector_controller(system, graph, chains, outputs, match,
-                                            sp.ImmutableMatrix(symbols[2]), seconds)
+    controller = staticmethod(decoupling.vector_controller)
 
     def error_bound(self, wd: sp.Expr) -> sp.Expr:
         """wd/λ0."""
