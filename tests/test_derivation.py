@@ -83,3 +83,40 @@ def test_derivation_is_frozen():
     d = dobc_sym.derive(system())
     with pytest.raises(dataclasses.FrozenInstanceError):
         d.n = 1
+
+
+def test_one_design_type_holds_shapes_and_shows_a_scalar_model_as_scalars():
+    # #21 item 1: derive() returns one type for every shape.  By hand for system(): h = x1,
+    # L_g2 h = 0, L_f h = x2 - a*x1, n = L_g2 L_f h = 1, so ρ = 2, D = [[1]], p0 = 4 (given),
+    # p = p0 (x2 - a x1) and ŵ = z + p
+    d = dobc_sym.derive(system())
+    assert type(d) is dobc_sym.Derivation and dobc_sym.design.derivation.VectorDerivation is \
+        dobc_sym.Derivation
+    assert d.relative_degree == 2 and type(d.relative_degree) is int
+    assert d.n == 1 and d.D == sp.ImmutableMatrix([[1]]) and d.p0 == 4
+    assert d.p0_symbol is p0 and d.z_symbol is z and d.w_hat_symbol is w_hat
+    assert sp.expand(d.p - p0 * (x2 - a * x1)) == 0 and d.w_hat == z + d.p
+    assert d.estimator.w_hat == (d.w_hat,) and d.estimator.z_dot == (d.z_dot,)
+    assert [c.rho for c in d.chains] == [2] and d.internals[1:] == ((z,), (w_hat,))
+    assert d.l.shape == (1, 2) and d.observer == {"z_dot": d.z_dot, "w_hat": d.w_hat}
+    assert d.param_symbols == (a, b, p0) and d.default_params() == [2.0, 3.0, 4.0]
+
+
+def test_one_design_type_shows_a_vector_model_as_lists_and_matrices():
+    # two inputs, two disturbances, h = x: by hand ρ = (1, 1), D = L_g2 h = I, and with P0 = 3·I
+    # λ0 = 3 exactly; the same type as a scalar design, with the vector attributes
+    u1, u2, w1, w2 = sp.symbols("u1 u2 w1 w2", **R)
+    s = dobc_sym.ControlAffineSystem(
+        states=(x1, x2), f=(-a * x1, x1 * x2), g1=sp.eye(2), g2=sp.eye(2), h=(x1, x2),
+        inputs=(u1, u2), disturbances=(w1, w2), parameters={a: 2}, p0=3)
+    d = dobc_sym.derive(s)
+    assert type(d) is dobc_sym.Derivation
+    assert d.relative_degree == [1, 1] and d.D == sp.eye(2) and d.n == sp.eye(2)
+    assert d.p0 == 3 * sp.eye(2) and d.lambda0 == 3
+    assert isinstance(d.z_dot, tuple) and len(d.z_dot) == 2 and d.l.shape == (2, 2)
+    assert d.z_symbol.shape == (2, 1) and d.p0_symbol.shape == (2, 2)
+    assert d.drift_derivative == (-a * x1 + u1, x1 * x2 + u2)
+    assert repr(d).startswith("VectorDerivation(name='model', relative_degree=[1, 1], "
+                              "lambda0=3,")
+    with pytest.raises(AttributeError):
+        d.n0                   # a vector design has no scalar bound of n(x)
