@@ -25,8 +25,6 @@ class Matching:
     reason: str
 
 
-VectorMatching = Matching      # the name of a vector model's matching before #21 (one release)
-
 
 def matching(system, graph: Graph) -> Matching:
     """Solve g1(x)·g0(x) = g2(x) (eq. 11) for a scalar g0, exactly.

@@ -253,7 +253,7 @@ def _derive(system: ControlAffineSystem, shape, domains: tuple, seconds: float) 
     D = sp.ImmutableMatrix([list(c.n) for c in chains])
     gain, notes = shape.design(system, D, graph, seconds)
     symbols = gain.symbols(len(chains))
-    with stage(shape.observer_stage):
+    with stage("the observer (eqs. 3, 5, 6)"):
         estimator = observer(system, chains, D, symbols, graph)
     match = shape.matching(system, graph)
     with stage("the controller (eq. 8)"):

@@ -42,7 +42,6 @@ class ScalarGain:
 
     scalar: ClassVar[bool] = True
     chain_stage: ClassVar[str] = "the relative degree from the disturbance (L_g2 L_f^k h)"
-    observer_stage: ClassVar[str] = "the observer (eqs. 3, 5, 6)"
 
     @property
     def matrix(self) -> sp.ImmutableMatrix:
@@ -105,7 +104,6 @@ class MatrixGain:
 
     scalar: ClassVar[bool] = False
     chain_stage: ClassVar[str] = "the relative degrees from the disturbances (L_g2 L_f^k h_j)"
-    observer_stage: ClassVar[str] = "the vector observer"
 
     @property
     def matrix(self) -> sp.ImmutableMatrix:
