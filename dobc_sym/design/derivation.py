@@ -53,7 +53,7 @@ class _From:
 def _shaped(entries, vector=tuple) -> property:
     """A quantity with one entry per output or disturbance (``entries(design)``), as users read
     it: the entry itself for a scalar model, ``vector(entries)`` for a vector one."""
-    return property(lambda self: self._view(entries(self), vector))
+    return property(lambda self: self.squeezed(entries(self), vector))
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,11 +135,12 @@ class Derivation:
     @property
     def observer(self) -> dict:
         """{"z_dot": ż, "w_hat": ŵ} of eq. (3)."""
-        return {"z_dot": self._view(self.estimator.z_dot, list),
-                "w_hat": self._view(self.estimator.w_hat, list)}
+        return {"z_dot": self.squeezed(self.estimator.z_dot, list),
+                "w_hat": self.squeezed(self.estimator.w_hat, list)}
 
-    def _view(self, values, vector=tuple):
-        """``values`` (one per output or disturbance) as users read them (:func:`_shaped`)."""
+    def squeezed(self, values, vector=tuple):
+        """``values`` (one per output or disturbance) as users read them: the entry itself for
+        a scalar model, ``vector(values)`` for a vector one."""
         return values[0] if self.gain.scalar else vector(values)
 
     @property

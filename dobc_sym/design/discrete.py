@@ -99,9 +99,8 @@ class Discretization:
     disc_radius: float | None = None
 
     def update(self, design):
-        """The sympy update of this method for ``design``: an :class:`Update`, or for a vector
-        design a :class:`VectorUpdate`."""
-        return _UPDATES[self.kind, design.system.is_vector](design, self)
+        """The sympy update of this method for ``design``: an :class:`Update`."""
+        return _UPDATES[self.kind, design.gain.scalar](design, self)
 
     def dt_limit(self, design) -> sp.Expr | None:
         """The largest dt for which this method contracts the observer error of ``design``,
@@ -157,14 +156,24 @@ def step_limit(name: str) -> float | None:
 
 @dataclass(frozen=True)
 class Update:
-    """z_next (and w_hat_next) over the symbols: states (new sample), ``previous`` (x_k),
-    the design's z (z_k), the input (u_k), ``dt`` and the parameters with p0."""
+    """z_next and w_hat_next over the symbols: the states (the new sample), ``previous``
+    (x_k), the design's z (z_k), its inputs (u_k), ``dt`` and the parameters with p0 (P0's
+    entries): expressions for a scalar design, tuples of q for a vector one.  For the vector
+    lowpass ``matrix`` (I + dt·M) and ``rhs`` give ŵ_next as the solution of
+    matrix·ŵ_next = rhs (a numeric caller solves that; ``w_hat_next`` is the symbolic
+    solution)."""
 
     method: str
     previous: tuple          # symbols of x_k, one per state
     dt: sp.Symbol
-    z_next: sp.Expr
-    w_hat_next: sp.Expr
+    z_next: sp.Expr | tuple
+    w_hat_next: sp.Expr | tuple
+    matrix: sp.ImmutableMatrix | None = None
+    rhs: sp.ImmutableMatrix | None = None
+
+
+#: the update of a vector design before #21 (one type for every shape): kept one release
+VectorUpdate = Update
 
 
 def previous_symbols(design) -> tuple:
@@ -206,11 +215,11 @@ def _stepped(design, method: Discretization, prev, dt, g: Graph) -> tuple:
 
 
 def _runge_kutta(design, method: Discretization) -> Update:
+    """The tableau of ``method`` on ż (each stage a q-vector; the scalar design's q = 1)."""
     g = Graph()
     prev = previous_symbols(design)
     dt = sp.Dummy("dt", positive=True)
-    z_next, = _stepped(design, method, prev, dt, g)
-    return _finished(design, method, prev, dt, z_next, g)
+    return _finished(design, method, prev, dt, _stepped(design, method, prev, dt, g), g)
 
 
 def _lowpass(design, method: Discretization) -> Update:
@@ -226,42 +235,18 @@ def _lowpass(design, method: Discretization) -> Update:
     a = sp.exp(-design.p0_symbol * n_bar * dt)
     w_hat_prev = z + substitute(p, at_prev, g)
     w_hat_next = a * w_hat_prev + (1 - a) * w_tilde
-    return _finished(design, method, prev, dt, w_hat_next - p, g)
+    return _finished(design, method, prev, dt, (w_hat_next - p,), g)
 
 
-def _finished(design, method: Discretization, prev, dt, z_next, g: Graph) -> Update:
-    z_next = finish(z_next, g)
-    w_hat_next = finish(substitute(design.w_hat, {design.z_symbol: z_next}, g), g)
-    return Update(method.name, prev, dt, z_next, w_hat_next)
+def _finished(design, method: Discretization, prev, dt, z_next: tuple, g: Graph) -> Update:
+    """The update of ``z_next`` (one entry per disturbance) with ŵ_next = z_next + p, each
+    made canonical, as the design shows its shape (expressions for a scalar design)."""
+    z_next = tuple(finish(zi, g) for zi in z_next)
+    w_hat_next = tuple(finish(zn + p, g) for zn, p in zip(z_next, design.estimator.p))
+    return Update(method.name, prev, dt, design.squeezed(z_next), design.squeezed(w_hat_next))
 
 
-@dataclass(frozen=True)
-class VectorUpdate:
-    """z_next and ŵ_next (tuples of q) over the states (the new sample), ``previous``, the
-    design's z_symbol, its inputs, ``dt`` and the parameters with P0's entries.  For lowpass
-    ``matrix`` (I + dt·M) and ``rhs`` give ŵ_next as the solution of matrix·ŵ_next = rhs (a
-    numeric caller solves that; ``w_hat_next`` is the symbolic solution)."""
-
-    method: str
-    previous: tuple
-    dt: sp.Symbol
-    z_next: tuple
-    w_hat_next: tuple
-    matrix: sp.ImmutableMatrix | None = None
-    rhs: sp.ImmutableMatrix | None = None
-
-
-def _vector_runge_kutta(design, method: Discretization) -> VectorUpdate:
-    """The tableau of ``method`` on the vector ż (each stage a q-vector)."""
-    g = Graph()
-    prev = previous_symbols(design)
-    dt = sp.Dummy("dt", positive=True)
-    z_next = tuple(finish(zi, g) for zi in _stepped(design, method, prev, dt, g))
-    w_hat_next = tuple(finish(zn + p, g) for zn, p in zip(z_next, design.p))
-    return VectorUpdate(method.name, prev, dt, z_next, w_hat_next)
-
-
-def _vector_lowpass(design, method: Discretization) -> VectorUpdate:
+def _vector_lowpass(design, method: Discretization) -> Update:
     """The backward-Euler low-pass of the module docstring, over the design's stored drift."""
     g = Graph()
     prev = previous_symbols(design)
@@ -281,7 +266,7 @@ def _vector_lowpass(design, method: Discretization) -> VectorUpdate:
     rhs = sp.ImmutableMatrix(w_hat_prev + P0 * innovation)
     w_hat_next = tuple(A.LUsolve(rhs))
     z_next = tuple(w - p for w, p in zip(w_hat_next, design.p))
-    return VectorUpdate(method.name, prev, dt, z_next, w_hat_next, A, rhs)
+    return Update(method.name, prev, dt, z_next, w_hat_next, A, rhs)
 
 
 def vector_step_limit(design, method: Discretization) -> float | None:
@@ -291,6 +276,7 @@ def vector_step_limit(design, method: Discretization) -> float | None:
     return None if limit is None else float(limit)
 
 
-#: each kind's sympy update by shape (vector: several inputs or disturbances)
-_UPDATES = {(RUNGE_KUTTA, False): _runge_kutta, (LOWPASS, False): _lowpass,
-            (RUNGE_KUTTA, True): _vector_runge_kutta, (LOWPASS, True): _vector_lowpass}
+#: each kind's sympy update by (kind, scalar): one Runge-Kutta stepper, the scalar exact pole
+#: and the vector backward-Euler low-pass
+_UPDATES = {(RUNGE_KUTTA, True): _runge_kutta, (RUNGE_KUTTA, False): _runge_kutta,
+            (LOWPASS, True): _lowpass, (LOWPASS, False): _vector_lowpass}
