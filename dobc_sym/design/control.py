@@ -300,8 +300,7 @@ def zero_dynamics(system, degrees) -> dict | None:
                           "give [controller] equilibrium"}
     A = np.array((f + g1 * (ue if m == 1 else sp.Matrix(ue))).jacobian(X).xreplace(at),
                  dtype=float)
-    outputs = list(system.h) if isinstance(system.h, (tuple, list)) else [system.h]
-    C = np.array(sp.Matrix(outputs).jacobian(X).xreplace(at), dtype=float)
+    C = np.array(sp.Matrix(system.outputs).jacobian(X).xreplace(at), dtype=float)
     q = C.shape[0]
     M = np.block([[A, B], [C, np.zeros((q, m))]])
     N = np.block([[np.eye(n), np.zeros((n, m))], [np.zeros((q, n + m))]])

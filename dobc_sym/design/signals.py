@@ -49,11 +49,10 @@ class Signals:
         return [f"{w.name}_hat" for w in self.disturbances]
 
 
-def _columns(matrix, count: int) -> tuple:
-    if isinstance(matrix, sp.MatrixBase):
-        return tuple(tuple(matrix[:, k]) for k in range(matrix.cols))
-    assert count == 1
-    return (tuple(matrix),)
+def _columns(matrix) -> tuple:
+    """The columns of g1 or g2 (a scalar model's vector is its one column)."""
+    matrix = sp.Matrix(matrix)
+    return tuple(tuple(matrix[:, k]) for k in range(matrix.cols))
 
 
 def _tuple(value) -> tuple | None:
@@ -72,7 +71,7 @@ def signals(design) -> Signals:
         vector=not design.gain.scalar, inputs=inputs, disturbances=disturbances,
         z=z, w_hat_symbols=w_hat_symbols, z_dot=design.estimator.z_dot,
         w_hat=design.estimator.w_hat, control=_tuple(design.control), alpha=_tuple(design.alpha),
-        g1=_columns(sys_.g1, len(inputs)), g2=_columns(sys_.g2, len(disturbances)),
+        g1=_columns(sys_.g1), g2=_columns(sys_.g2),
         h=sys_.outputs)
 
 

@@ -76,7 +76,7 @@ def _linearisation(system):
     X = sp.Matrix(system.states)
     f, g1 = sp.Matrix(system.f), sp.Matrix(system.g1)
     n = len(system.states)
-    outputs = sp.Matrix(list(system.h) if isinstance(system.h, (tuple, list)) else [system.h])
+    outputs = sp.Matrix(system.outputs)
 
     def value(M, what):
         return M.xreplace(at).applyfunc(lambda e: _rational(e, what))
