@@ -6,6 +6,7 @@ here evaluates a string.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
 
@@ -45,13 +46,15 @@ class Scenario:
     disturbance: Any = field(default_factory=Disturbance)   # a tuple of q for vector models
     rtol: float = 1e-8
     atol: float = 1e-10
+    noise: tuple = ()                      # measurement noise: one std per state, () for none
+    seed: int = 0                          # the measurement noise's seed (:mod:`.noise`)
 
 
 # the grid of a run is held whole (states, estimate, input, error of both runs, and the CSV):
 # refuse a scenario above this many samples before anything is allocated
 DEFAULT_MAX_SAMPLES = 200_000
 
-FIELDS = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol")
+FIELDS = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol", "noise", "seed")
 
 
 class _Where:
@@ -103,12 +106,39 @@ def scenario_for(design, scenario: Scenario | None = None, overrides: Mapping | 
     name, noise_std, noise_dt, seed} or a tuple of one :class:`Disturbance` per disturbance."""
     if scenario is None:
         scenario = scenario_from_table(design.system, design.system.simulation)
+        note = defaults_note(design.system, set(overrides or ()))
+        if note:
+            warnings.warn(note, DefaultScenarioWarning, stacklevel=3)
     if overrides:
         for k in overrides:
             if k not in FIELDS:
                 raise ModelError(f"unknown argument {k}= (known: {', '.join(FIELDS)})")
         scenario = replace(scenario, **_fields(design.system, overrides, API, defaults=False))
     return scenario
+
+
+class DefaultScenarioWarning(UserWarning):
+    """A simulation ran defaults the caller did not choose: the model has no [simulation]
+    table and the call gave no scenario (#24 item 8)."""
+
+
+def defaults_note(system, given: set, spelled: Mapping | None = None) -> str | None:
+    """What a run of ``system`` without a [simulation] table takes by default, the fields in
+    ``given`` excepted (None when the model has the table or every default is overridden);
+    ``spelled`` names how the caller sets a field (the command's flags), else ``field=``."""
+    if system.simulation is not None:
+        return None
+    d = Scenario()
+    parts = [(k, text) for k, text in (
+        ("t_final", f"for t_final = {d.t_final:g} s"), ("x0", "from x0 = 0"),
+        ("dt", f"at dt = {d.dt:g} s"), ("references", "with every reference 0"),
+        ("disturbance", "with no disturbance (w = 0)")) if k not in given]
+    if not parts:
+        return None
+    ways = [(spelled or {}).get(k, f"{k}=") for k, _ in parts if spelled is None or k in spelled]
+    return ("the model has no [simulation] table: simulating " + ", ".join(t for _, t in parts)
+            + " (give a [simulation] table" + ("" if spelled is not None else ", a scenario")
+            + "".join(f", {w}" for w in ways) + ")")
 
 
 def check_size(scenario: Scenario, max_samples: int, *, dt: float | None = None) -> int:
@@ -144,6 +174,10 @@ def _fields(system, table: Mapping, where: _Where, *, defaults: bool) -> dict:
         kw["x0"] = _x0(table.get("x0", [0.0] * n), n, where.top("x0"))
     if "references" in table or defaults:
         kw["references"] = _references(system, table.get("references", {}), names, where)
+    if "noise" in table:
+        kw["noise"] = _measurement_noise(system, table["noise"], where.top("noise"))
+    if "seed" in table:
+        kw["seed"] = _seed(table["seed"], where.top("seed"))
     if "disturbance" in table or defaults:
         raw = table.get("disturbance", {})
         if system.is_vector:
@@ -193,10 +227,42 @@ def _references(system, raw: Any, names: Mapping, where: _Where) -> tuple:
             known = ", ".join(ref_names) or "none"
             raise ModelError(f"{k!r} is not a reference of the controller (references: {known})",
                              field=top)
-    given = {r: _time_expr(raw[r], names, where.sub(top, r)) for r in ref_names if r in raw}
+    given = {r: _time_expr(_not_table(raw[r], where.sub(top, r)), names, where.sub(top, r))
+             for r in ref_names if r in raw}
     orders = {r: reference_order(r, set(ref_names)) or (r, 0) for r in ref_names}
     return tuple(given[r] if r in given else _derived_reference(r, given, orders, top)
                  for r in ref_names)
+
+
+def _not_table(raw: Any, where: str) -> Any:
+    """A reference is an expression of t, never a table (#24 item 1): a tracking law needs its
+    derivatives, and a piecewise-linear table's are steps (its slopes) and impulses, which
+    would be taken as zero at every order above the first — refused, never a silent zero."""
+    value = _plain(raw)
+    if isinstance(value, (Mapping, list, tuple)):
+        raise ModelError(f"expected an expression string, not {type(value).__name__}: a "
+                         "reference is an expression of t, not a table: a tracking law "
+                         "needs its derivatives, and a piecewise-linear table has none above "
+                         "its slopes (write it as an expression of t; its derivatives are "
+                         "then exact)", field=where)
+    return raw
+
+
+def nearest_derivative(base: str, order: int, given: Mapping, field: str) -> sp.Expr | None:
+    """The ``order``-th derivative of the reference ``base``: the exact time derivative of the
+    nearest lower one in ``given`` (``base`` itself at worst), None when none is; a derivative
+    that jumps (a Dirac impulse where a lower one steps) is an error located at ``field``."""
+    name = derivative_name(base, order)
+    for k in range(order - 1, -1, -1):
+        lower = derivative_name(base, k) if k else base
+        if lower in given:
+            derived = sp.diff(given[lower], T, order - k)
+            if derived.has(sp.DiracDelta):
+                raise ModelError(f"{name} is not given, and the derivative of {lower} = "
+                                 f"{given[lower]} jumps (a Dirac impulse where it has a step): "
+                                 f"give {name}", field=field)
+            return derived
+    return None
 
 
 def _derived_reference(name: str, given: Mapping, orders: Mapping, top: str) -> sp.Expr:
@@ -206,15 +272,9 @@ def _derived_reference(name: str, given: Mapping, orders: Mapping, top: str) -> 
     of its lower ones given the reference is 0, and so are the ones above it, consistently —
     unless one of those is given, which a 0 here would contradict: an error."""
     base, order = orders[name]
-    for k in range(order - 1, -1, -1):
-        lower = derivative_name(base, k) if k else base
-        if lower in given:
-            derived = sp.diff(given[lower], T, order - k)
-            if derived.has(sp.DiracDelta):
-                raise ModelError(f"{name} is not given, and the derivative of {lower} = "
-                                 f"{given[lower]} jumps (a Dirac impulse where it has a step): "
-                                 f"give {name}", field=top)
-            return derived
+    derived = nearest_derivative(base, order, given, top)
+    if derived is not None:
+        return derived
     higher = [r for r in given if orders[r][0] == base and orders[r][1] > order]
     if higher:
         raise ModelError(f"gives {', '.join(higher)} but not {name}: give {name} (the "
@@ -306,6 +366,35 @@ def _table(ts: Any, ws: Any, key: str, where: str, at: _Where) -> tuple[tuple, t
     return tuple(tv), tuple(wv)
 
 
+def _measurement_noise(system, raw: Any, where: str) -> tuple:
+    """``noise = { x1 = 1e-3, ... }``: the standard deviation of the noise on each measured
+    signal (the states the observer and the controller read), one per state, 0 where not
+    named; () when every one is 0 (no noise: the run is today's exactly)."""
+    raw = _plain(raw)
+    names = [s.name for s in system.states]
+    if not isinstance(raw, Mapping):
+        raise ModelError("must be a table: measured state = standard deviation", field=where)
+    for k in raw:
+        if k not in names:
+            raise ModelError(f"{k!r} is not a measured signal (the observer and the controller "
+                             f"read the states: {', '.join(names)})", field=where)
+    std = []
+    for name in names:
+        v = float(number(_plain(raw.get(name, 0.0)), what=f"{where.rstrip('=')}.{name}"))
+        if not v >= 0:
+            raise ModelError(f"the standard deviation of {name} must not be negative, not {v}",
+                             field=where)
+        std.append(v)
+    return tuple(std) if any(std) else ()
+
+
+def _seed(raw: Any, where: str) -> int:
+    seed = _plain(raw)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ModelError("must be a non-negative integer", field=where)
+    return seed
+
+
 def _noise(raw: Mapping, where: str, at: _Where) -> dict:
     """noise_std, noise_dt and seed of a disturbance table, those given."""
     kw: dict[str, Any] = {}
@@ -317,10 +406,7 @@ def _noise(raw: Mapping, where: str, at: _Where) -> dict:
     if "noise_dt" in raw:
         kw["noise_dt"] = _positive(_plain(raw["noise_dt"]), at.sub(where, "noise_dt"))
     if "seed" in raw:
-        seed = _plain(raw["seed"])
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ModelError("must be a non-negative integer", field=at.sub(where, "seed"))
-        kw["seed"] = seed
+        kw["seed"] = _seed(raw["seed"], at.sub(where, "seed"))
     return kw
 
 
