@@ -54,7 +54,7 @@ def _figure(Figure, result, batch, dpi: int):
         ax.grid(alpha=0.3)
     for j, title in enumerate(text["outputs"]):
         ax = axes[sig.q + j]
-        _errors(ax, a.t, base_error[:, j], error[:, j])
+        _errors(ax, a.t, base_error[:, j], error[:, j], _compared(result))
         ax.set_title(title)
     axes[-1].set_xlabel("t")
     if batch is not None:
@@ -81,10 +81,23 @@ def _texts(design, sig) -> dict:
                         "without the observer" for j, h in enumerate(sig.h)]}
 
 
-def _errors(ax, t, baseline, dobc) -> None:
-    """The two errors differ by orders of magnitude: each gets its own axis, coloured like it."""
+def _compared(result) -> list:
+    """(label, colour, error) of each law of the scenario's ``compare`` beyond α alone (a
+    model with one output: :mod:`.sim.baselines`), drawn on the baseline's axis."""
+    from .sim.baselines import LABELS   # deferred: the simulation loads CasADi
+    colours = {"pid": "tab:green", "ladrc": "tab:purple"}
+    return [(f"{LABELS[tag]} (left axis)", colours[tag], c.run.error)
+            for tag, c in (result.compared or {}).items()]
+
+
+def _errors(ax, t, baseline, dobc, others=()) -> None:
+    """The two errors differ by orders of magnitude: each gets its own axis, coloured like it;
+    ``others`` (label, colour, error) go on the baseline's axis."""
     ax.plot(t, baseline, color="tab:blue", lw=1.2, ls="--", label="baseline α alone (left axis)")
-    ax.set_ylabel("error without observer", color="tab:blue")
+    for label, colour, error in others:
+        ax.plot(t, error, color=colour, lw=1.2, ls="-.", label=label)
+    ax.set_ylabel("error without observer" + (" (and compared laws)" if others else ""),
+                  color="tab:blue")
     ax.tick_params(axis="y", colors="tab:blue")
     twin = ax.twinx()
     twin.plot(t, dobc, color="tab:red", lw=1.5, label="DOBC α + βŵ (right axis)")

@@ -48,11 +48,32 @@ def _simulation(design, shape: Shape):
               for w, dist in zip(s.disturbances, components(sc))]
     items += [Item(f"summary.{key}", label, "", None, _value(summary[key]))
               for key, label in shape.summary if summary.get(key) is not None]
+    items += compared_items(summary)
     figure, more = simulation_figure(result, design, shape.caption)
+    also = ", and with each law of [simulation] compare" if summary.get("compare") else ""
     return Section("Closed-loop simulation", tuple(items),
                    "The plant (1) with the observer (3) and the law (8), and with the baseline α "
-                   "alone, over the model's [simulation] scenario.", figure=True), figure, \
+                   f"alone{also}, over the model's [simulation] scenario.", figure=True), figure, \
         notes + more
+
+
+def compared_items(summary: dict) -> list:
+    """One item per law of the scenario's ``compare`` (#24 item 7): its output error's figures,
+    its peak |u| and how it was tuned (the rule is in the JSON)."""
+    def g(v):
+        return "n/a" if v is None else f"{v:.4g}"
+    out = []
+    for tag, c in (summary.get("compare") or {}).items():
+        tuned = (f"kp = {g(c['kp'])}, ki = {g(c['ki'])}" + (f", kd = {g(c['kd'])}" if "kd" in c
+                                                          else "") if tag == "pid" else
+                 f"omega_c = {g(c['controller_bandwidth'])}, omega_o = "
+                 f"{g(c['observer_bandwidth'])}, b0 = {g(c['b0'])}")
+        out.append(Item(f"summary.compare.{tag}", f"compared: {c['label']}", "", None,
+                        f"peak error {g(c['peak_error'])}, final error {g(c['final_error'])}, "
+                        f"after the settle time peak {g(c['peak_error_after_settle'])} and RMS "
+                        f"{g(c['rms_error_after_settle'])}, peak |u| {g(c['peak_input'])}"
+                        f"{' (diverged)' if c['diverged'] else ''}; {tuned}"))
+    return out
 
 
 def scenario_items(s, sc) -> list:
@@ -103,6 +124,6 @@ def _figure(result, design, caption: str) -> Figure | None:
 
 
 __all__ = ["Document", "Figure", "Item", "Section", "assemble", "build", "code_listing",
-           "code_section", "disturbance_item", "large_note", "model_data", "provenance",
+           "code_section", "compared_items", "disturbance_item", "large_note", "model_data", "provenance",
            "run_simulation", "scenario_items", "simulation_figure", "warning_section",
            "zero_dynamics_item"]

@@ -27,6 +27,7 @@ from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
 from .result import Measures, Run, SimulationResult, certified_rate
+from .baselines import compare_runs, compared, laws as baseline_laws
 
 
 def tracked(design, refs: list) -> ca.SX:
@@ -90,12 +91,16 @@ class _Model:
             return translate(tz, sig, sig.z_dot, "z_dot")
 
         self.nx = nx
+        # the symbols a compared law (:mod:`.baselines`) closes its own loop over
+        self.sx = {"t": t, "x": x, "p_plant": p_plant, "p_ctrl": p_ctrl, "w": w, "y": y,
+                   "y_ref": y_ref}
         self.integrators = {}
         self._daes = {}
         grid = self.grid
         p = ca.vertcat(p_plant, p_ctrl)
         opts = {"reltol": scenario.rtol, "abstol": scenario.atol, "max_num_steps": 5000,
                 "disable_internal_warnings": True, "show_eval_warnings": False}
+        self.sx["opts"] = opts
         outputs = {}
         for tag, u in (("dobc", u_dobc), ("baseline", alpha)):
             ode = ca.vertcat(plant_rhs(tp, sys_, sig, u, w), zdot(u))
@@ -363,7 +368,10 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     takes; an output step dt above the estimate's time constant is refused
     (:func:`check_output_step`).  ``plant_params`` (every value in the model's [parameters]
     order, or a mapping {name: value}) perturbs the true plant while the design keeps its
-    values.  ``settle_time`` (default: when the disturbance first changes)
+    values.  ``compare`` (a list of "baseline", "pid", "ladrc") adds the runs of a PID and of a
+    linear ADRC tuned to the baseline's bandwidth (:mod:`.baselines`), and ``ladrc`` (a
+    table: observer_bandwidth, controller_bandwidth, b0) the ADRC's tuning.
+    ``settle_time`` (default: when the disturbance first changes)
     starts the after-settling error measures; a grid above ``max_samples`` is refused before
     anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
     its nominal peak) or leaves the [domain] box is returned with a
@@ -377,6 +385,7 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     check_output_step(design, scenario)
     factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
+    laws = _laws(model)          # the compared laws, tuned (or refused) before any run
     p_plant, p_ctrl = _param_vectors(design, plant_params)
     p = np.concatenate([p_plant, p_ctrl])
     runs = {"dobc": _run(model, "dobc", p), "baseline": _run(model, "baseline", p)}
@@ -397,4 +406,14 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
             values["peak_estimation_error"] = None     # no sample after the estimate settled
         per_run[tag] = Measures(values, peaks[tag], div, left)
     return SimulationResult(design, scenario, runs["dobc"], runs["baseline"],
-                            model.disturbance_rate(p_ctrl), est_settle, settle, per_run)
+                            model.disturbance_rate(p_ctrl), est_settle, settle, per_run,
+                            compare_runs(model, laws, p, settle, est_settle, scale, factor)
+                            if laws else None)
+
+
+def _laws(model: _Model) -> list:
+    """The scenario's ``compare`` laws beyond α alone (:mod:`.baselines`), tuned; none when
+    it lists none (the summary is then what it always was)."""
+    if not compared(model.scenario):
+        return []
+    return baseline_laws(model.design, model.scenario)

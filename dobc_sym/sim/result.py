@@ -94,6 +94,7 @@ class SimulationResult:
     estimation_settle_time: float          # five time constants 5/(|p0| n0)
     settle_time: float = 0.0               # the output error is measured after it too
     measures: Mapping | None = None        # "dobc" and "baseline": Measures
+    compared: Mapping | None = None        # the ``compare`` laws: tag -> baselines.Compared
 
     def summary(self) -> dict:
         """The --json summary (output errors are |h(x) − reference|): a vector model's output
@@ -133,7 +134,10 @@ class SimulationResult:
         for tag, which in RUNS:
             out[f"diverged_{which}"] = self.measures[tag].diverged
             out[f"left_domain_{which}"] = self.measures[tag].left_domain
-        return {k: _finite(v) for k, v in out.items()}
+        out = {k: _finite(v) for k, v in out.items()}
+        if self.compared:      # the compared laws (#24 item 7): a key of its own, only then
+            out["compare"] = {tag: c.record() for tag, c in self.compared.items()}
+        return out
 
     def _per_output(self, *keys: str, runs=RUNS) -> dict:
         """``key_with_observer`` and ``key_without_observer`` of each of ``keys`` (of the

@@ -25,18 +25,23 @@ class EulerStepWarning(SimulationWarning):
 
 def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scenario | None = None,
                      *, feedback: bool = True, params=None,
-                     max_samples: int = DEFAULT_MAX_SAMPLES, **overrides) -> Run:
+                     max_samples: int = DEFAULT_MAX_SAMPLES, law: str | None = None,
+                     **overrides) -> Run:
     """The observer run at sample time ``dt`` with ``method`` (see :mod:`dobc_sym.design.discrete`),
     the plant exact between samples under zero-order hold of u, the control computed at each
     sample: u_k = α(x_k, r_k) + β(x_k)·ŵ_k with ``feedback``, else α alone (the observer then
     runs open loop).  ``params`` replaces the design's parameter vector (p0 last).  A run of
-    more than ``max_samples`` samples (at ``dt``, or at the scenario's output dt) is refused."""
+    more than ``max_samples`` samples (at ``dt``, or at the scenario's output dt) is refused.
+    ``law`` = "pid" or "ladrc" runs that compared law instead (:mod:`.baselines`: its state
+    by its exact zero-order-hold discretization; ``method`` and ``feedback`` then unused)."""
     scenario = scenario_for(design, scenario, overrides)
     if not dt > 0:
         raise ModelError(f"dt must be positive, not {dt}")
     check_size(scenario, max_samples, dt=dt)
     check_size(scenario, max_samples)
     p = np.asarray(design.default_params() if params is None else params, dtype=float)
+    if law is not None:
+        return _compared(design, dt, law, scenario, p)
     if getattr(design.system, "is_vector", False):
         return _vector(design, dt, method, scenario, feedback, p)
     c = step_limit("euler")
@@ -101,6 +106,29 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
     return Run(t=ts, x=X, z=Z, w=W, w_hat=WH, u=U, error=err)
 
 
+def _plant_step(model: _Model, dt: float, n_params: int) -> ca.Function:
+    """The true plant over one sample interval, u held and w(t0 + tau): an integrator of x
+    with p = [u, t0, the design's parameter vector] (the plant at its first entries)."""
+    sys_, sig = model.design.system, model.sig
+    xs, u = ca.SX.sym("x", len(sys_.states)), ca.SX.sym("u", sig.m)
+    tau, t0, pc = ca.SX.sym("tau"), ca.SX.sym("t0"), ca.SX.sym("p", n_params)
+    tp = Translator({**dict(zip(sys_.states, ca.vertsplit(xs))),
+                     **dict(zip(sys_.parameters, ca.vertsplit(pc)[:model.n_par]))})
+    dae = {"x": xs, "p": ca.vertcat(u, t0, pc), "t": tau,
+           "ode": plant_rhs(tp, sys_, sig, u, model.w_fn(t0 + tau, pc))}
+    return ca.integrator("plant_step", "cvodes", dae, 0.0, dt,
+                         {"reltol": model.scenario.rtol, "abstol": model.scenario.atol,
+                          "disable_internal_warnings": True, "show_eval_warnings": False})
+
+
+def _compared(design, dt: float, tag: str, scenario: Scenario, p: np.ndarray) -> Run:
+    """:func:`simulate_sampled` of the compared law ``tag`` (:func:`.baselines.sampled_run`)."""
+    from .baselines import law_named, sampled_run
+    model = _Model(design, scenario)      # checks the controller and x0
+    law = law_named(design, scenario, tag)
+    return sampled_run(model, law, dt, _plant_step(model, dt, p.size), p)
+
+
 def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
             p: np.ndarray) -> Run:
     """:func:`simulate_sampled` for a vector design (#14): z, ŵ, w of size q, u of size m, the
@@ -134,15 +162,8 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
     fns = to_casadi(design)
     law, estimate = fns["control"], fns["disturbance_estimate"]
     n_par = len(sys_.parameters)
-    tau, t0 = ca.SX.sym("tau"), ca.SX.sym("t0")
-    tp = Translator({**dict(zip(sys_.states, ca.vertsplit(xs))),
-                     **dict(zip(sys_.parameters, ca.vertsplit(pc)[:n_par]))})
-    w_of_t = model.w_fn(t0 + tau, pc)
-    dae = {"x": xs, "p": ca.vertcat(u, t0, pc), "t": tau,
-           "ode": plant_rhs(tp, sys_, sig, u, w_of_t)}
-    plant = ca.integrator("plant_step", "cvodes", dae, 0.0, dt,
-                          {"reltol": scenario.rtol, "abstol": scenario.atol,
-                           "disable_internal_warnings": True, "show_eval_warnings": False})
+    t0 = ca.SX.sym("t0")
+    plant = _plant_step(model, dt, p.size)
     tr_ref = Translator({T: t0, **dict(zip(sys_.parameters, ca.vertsplit(pc)[:n_par]))})
     ref_fn = ca.Function("r", [t0, pc], [ca.vertcat(*[tr_ref(r) for r in scenario.references])
                                          if scenario.references else ca.SX(0, 1)])

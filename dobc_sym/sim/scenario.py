@@ -37,6 +37,16 @@ class Disturbance:
 
 
 @dataclass(frozen=True)
+class LadrcOptions:
+    """[simulation] ladrc: the linear ADRC's tuning (None: the default of
+    :mod:`~.baselines`: ω_c from the baseline's poles, ω_o = 4·ω_c, b0 from the model)."""
+
+    observer_bandwidth: float | None = None
+    controller_bandwidth: float | None = None
+    b0: float | None = None
+
+
+@dataclass(frozen=True)
 class Scenario:
     t_final: float = 10.0
     x0: tuple = ()
@@ -45,6 +55,8 @@ class Scenario:
     disturbance: Any = field(default_factory=Disturbance)   # a tuple of q for vector models
     rtol: float = 1e-8
     atol: float = 1e-10
+    compare: tuple = ()                    # the laws compared with the DOBC (#24 item 7)
+    ladrc: LadrcOptions = field(default_factory=LadrcOptions)
 
 
 # the grid of a run is held whole (states, estimate, input, error of both runs, and the CSV):
@@ -52,6 +64,9 @@ class Scenario:
 DEFAULT_MAX_SAMPLES = 200_000
 
 FIELDS = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol")
+FIELDS += ("compare", "ladrc")             # the baselines of #24 item 7 (:func:`_compare`)
+#: the laws ``compare`` may list (α alone is always run: the summary's *_without_observer)
+LAWS = ("baseline", "pid", "ladrc")
 
 
 class _Where:
@@ -151,6 +166,43 @@ def _fields(system, table: Mapping, where: _Where, *, defaults: bool) -> dict:
         else:
             kw["disturbance"] = raw if isinstance(raw, Disturbance) else _disturbance(
                 raw, names, where, system.disturbance.name)
+    kw.update(_compare(table, where))
+    return kw
+
+
+def _compare(table: Mapping, where: _Where) -> dict:
+    """``compare`` (a list of :data:`LAWS`, each once) and ``ladrc`` (a table of positive
+    observer_bandwidth and controller_bandwidth, a non-zero b0), those given."""
+    kw: dict[str, Any] = {}
+    if "compare" in table:
+        at, raw = where.top("compare"), _plain(table["compare"])
+        if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence):
+            raise ModelError(f"must be a list of laws ({', '.join(LAWS)})", field=at)
+        for i, law in enumerate(raw):
+            if not isinstance(law, str) or law not in LAWS:
+                raise ModelError(f"{law!r} is not a law to compare (known: {', '.join(LAWS)})",
+                                 field=where.sub(at, i))
+            if law in raw[:i]:
+                raise ModelError(f"{law!r} is listed twice", field=where.sub(at, i))
+        kw["compare"] = tuple(raw)
+    if "ladrc" in table:
+        at, raw = where.top("ladrc"), _plain(table["ladrc"])
+        if isinstance(raw, LadrcOptions):
+            return {**kw, "ladrc": raw}
+        keys = ("observer_bandwidth", "controller_bandwidth", "b0")
+        if not isinstance(raw, Mapping):
+            raise ModelError(f"must be a table with {', '.join(keys)}", field=at)
+        for k in raw:
+            if k not in keys:
+                raise ModelError(f"unknown key {k!r} (known: {', '.join(keys)})", field=at)
+        opts = {k: _positive(_plain(raw[k]), where.sub(at, k)) for k in keys[:2] if k in raw}
+        if "b0" in raw:
+            b0 = float(number(_plain(raw["b0"]), what=where.sub(at, "b0")))
+            if b0 == 0:
+                raise ModelError("must not be zero (u = (u0 - z_last)/b0)",
+                                 field=where.sub(at, "b0"))
+            opts["b0"] = b0
+        kw["ladrc"] = LadrcOptions(**opts)
     return kw
 
 
