@@ -25,56 +25,29 @@ def _model(tmp_path, name: str, text: str):
     return path
 
 
+def _plant(states, parameters: dict, f, g1, g2, poles, simulation: str) -> str:
+    """A model of one input, one disturbance and output the first state, with a
+    feedback-linearising baseline of ``poles`` and the [simulation] table ``simulation``."""
+    def lst(v):
+        return "[" + ", ".join(f'"{e}"' for e in v) + "]"
+    params = "\n".join(f"{k} = {v!r}" for k, v in parameters.items())
+    return (f'states = {lst(states)}\ninput = "u"\ndisturbance = "w"\n[parameters]\n{params}\n'
+            f'[dynamics]\nf = {lst(f)}\ng1 = {lst(g1)}\ng2 = {lst(g2)}\nh = "{states[0]}"\n'
+            f'[observer]\np0 = 5.0\n[controller]\nkind = "feedback_linearization"\n'
+            f"poles = {poles}\n[simulation]\n{simulation}\nx0 = {[0.0] * len(states)}\n")
+
+
 # ÿ = b·u + w with b = 2 (b0 = 2): the plant of Gao's check; its baseline's poles (−3, −3) give
 # ω_c = c0^(1/r) = √9 = 3 and the default ω_o = 4·ω_c = 12
-DOUBLE_INTEGRATOR = """
-states = ["y", "v"]
-input = "u"
-disturbance = "w"
-[parameters]
-b = 2.0
-[dynamics]
-f = ["v", "0"]
-g1 = ["0", "b"]
-g2 = ["0", "1"]
-h = "y"
-[observer]
-p0 = 5.0
-[controller]
-kind = "feedback_linearization"
-poles = [-3, -3]
-[simulation]
-t_final = 6.0
-dt = 0.01
-x0 = [0.0, 0.0]
-disturbance = { expression = "1" }
-"""
-
+DOUBLE_INTEGRATOR = _plant(["y", "v"], {"b": 2.0}, ["v", "0"], ["0", "b"], ["0", "1"],
+                           [-3, -3], 't_final = 6.0\ndt = 0.01\ndisturbance = "1"')
+# y''' = b·u + w: r = 3 (no PID; the ADRC's observer is of order 4)
+TRIPLE_INTEGRATOR = _plant(["y", "v", "a"], {"b": 2.0}, ["v", "a", "0"], ["0", "0", "b"],
+                           ["0", "0", "1"], [-3, -3, -3], "t_final = 1.0")
 # m ẍ + c ẋ + k x = u + w with m = 2, c = 3, k = 4: ẍ = −2x − 1.5ẋ + 0.5u, so a = (−2, −1.5),
 # b0 = 0.5; the baseline's poles −2, −3 (c = (6, 5), ω_c = √6)
-SPRING = """
-states = ["x", "v"]
-input = "u"
-disturbance = "w"
-[parameters]
-m = 2.0
-c = 3.0
-k = 4.0
-[dynamics]
-f = ["v", "(-c*v - k*x)/m"]
-g1 = ["0", "1/m"]
-g2 = ["0", "1/m"]
-h = "x"
-[observer]
-p0 = 5.0
-[controller]
-kind = "feedback_linearization"
-poles = [-2, -3]
-[simulation]
-t_final = 1.0
-dt = 0.01
-x0 = [0.0, 0.0]
-"""
+SPRING = _plant(["x", "v"], {"m": 2.0, "c": 3.0, "k": 4.0}, ["v", "(-c*v - k*x)/m"],
+                ["0", "1/m"], ["0", "1/m"], [-2, -3], "t_final = 1.0")
 
 
 def _closed_loop_matrix(design, tag: str, **overrides) -> np.ndarray:
@@ -231,12 +204,7 @@ def test_refusals_are_one_line(tmp_path):
             simulate(design, **over)
         assert "\n" not in str(exc.value)
     # a triple integrator: r = 3, no PID (ADRC takes it)
-    triple = DOUBLE_INTEGRATOR.replace('states = ["y", "v"]', 'states = ["y", "v", "a"]') \
-        .replace('f = ["v", "0"]', 'f = ["v", "a", "0"]').replace('g1 = ["0", "b"]',
-                                                                   'g1 = ["0", "0", "b"]') \
-        .replace('g2 = ["0", "1"]', 'g2 = ["0", "0", "1"]').replace("poles = [-3, -3]",
-                                                                   "poles = [-3, -3, -3]") \
-        .replace("x0 = [0.0, 0.0]", "x0 = [0.0, 0.0, 0.0]")
+    triple = TRIPLE_INTEGRATOR
     d3 = dobc_sym.derive(dobc_sym.load_model(_model(tmp_path, "triple", triple)))
     with pytest.raises(ModelError, match="compare: pid: the input relative degree is 3"):
         simulate(d3, compare=["pid"])
