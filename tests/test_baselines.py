@@ -228,6 +228,11 @@ def test_the_model_file_key_and_the_command(tmp_path, capsys):
     assert main(["simulate", str(path), "--json", str(out), "--t-final", "2"]) == 0
     s = json.loads(out.read_text())
     assert s["compare"]["ladrc"]["observer_bandwidth"] == 15.0
+    csv = tmp_path / "s.csv"
+    assert main(["simulate", str(path), "--csv", str(csv), "--t-final", "2"]) == 0
+    header = csv.read_text().splitlines()[0].split(",")
+    assert header[-8:] == ["y_pid", "v_pid", "u_pid", "error_pid",
+                           "y_ladrc", "v_ladrc", "u_ladrc", "error_ladrc"]
     assert s["compare"]["pid"]["rule"].startswith("the linearised plant's output chain")
     bad = _model(tmp_path, "bad", DOUBLE_INTEGRATOR.replace(
         "[simulation]\n", '[simulation]\ncompare = ["pid", "h_inf"]\n'))

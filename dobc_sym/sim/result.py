@@ -182,7 +182,8 @@ class SimulationResult:
         """Every column of the CSV, by header name: t, each disturbance, then per run
         ("dobc", "baseline") the states, the observer's states, the estimates, the inputs and
         the output errors, each suffixed with the run; a scalar model's legacy columns are
-        followed by the model's names of its signals (:func:`_named_columns`)."""
+        followed by the model's names of its signals (:func:`_named_columns`), then those of
+        the ``compare`` laws (:meth:`_compared_columns`)."""
         design = self.design
         t, dist, zs, ests, inputs, errors = _csv_names(design)
         a = self.with_observer
@@ -194,7 +195,19 @@ class SimulationResult:
             for names, values in ((zs, run.z), (ests, run.w_hat), (inputs, run.u),
                                   (errors, run.error)):
                 cols.update((f"{n}_{tag}", v) for n, v in zip(names, _columns(values).T))
-        return _named_columns(self, cols) if not signals(design).vector else cols
+        cols = _named_columns(self, cols) if not signals(design).vector else cols
+        return {**cols, **{k: v for k, v in self._compared_columns().items() if k not in cols}}
+
+    def _compared_columns(self) -> dict:
+        """Per law of the scenario's ``compare`` (#24 item 7; one input and one output): its
+        states, input and output error, suffixed with the law (``x1_pid``, ``u_ladrc``)."""
+        states = self.design.system.states
+        _, _, _, _, (u,), (error,) = _csv_names(self.design)
+        cols = {}
+        for tag, c in (self.compared or {}).items():
+            cols.update((f"{s.name}_{tag}", c.run.x[:, i]) for i, s in enumerate(states))
+            cols.update({f"{u}_{tag}": c.run.u, f"{error}_{tag}": c.run.error})
+        return cols
 
     def to_csv(self) -> bytes:
         """The CSV as bytes, built a block of rows at a time (no list of every row's text)."""
