@@ -256,3 +256,17 @@ def test_figure_and_report_show_each_law(tmp_path):
     items = {i.key: i.text for i in compared_items(result.summary())}
     assert set(items) == {"summary.compare.pid", "summary.compare.ladrc"}
     assert "omega_c = 3, omega_o = 12, b0 = 2" in items["summary.compare.ladrc"]
+
+
+def test_tracking_a_sine_with_and_without_the_reference_chain(tmp_path):
+    design = dobc_sym.derive(dobc_sym.load_model(_model(tmp_path, "dint", DOUBLE_INTEGRATOR)))
+    result = simulate(design, compare=["pid", "ladrc"], t_final=12.0,
+                      references={"yd": "sin(t)"})
+    late = result.with_observer.t >= 12.0 - 2 * math.pi      # the last period
+    # the ADRC feeds y_d'' = −sin t forward (the reference's derivatives, taken exactly): its
+    # error vanishes (the loop's poles −3, −12; e^(−3·5.7)·(a polynomial) < 1e-5)
+    assert np.max(np.abs(result.compared["ladrc"].run.error[late])) < 1e-5
+    # the PID has none: E/R = (s³ + b0 kd s²)/(s³ + b0 kd s² + b0 kp s + b0 ki) with
+    # (s + 3)³ = s³ + 9s² + 27s + 27, at s = j: |−9 − j|/|18 + 26j| = √82/√1000 = 0.28636
+    assert np.max(np.abs(result.compared["pid"].run.error[late])) == pytest.approx(
+        math.sqrt(82 / 1000), rel=2e-3)

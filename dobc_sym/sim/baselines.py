@@ -15,8 +15,8 @@ pick instead, each tuned to the same closed-loop bandwidth as the design's basel
   controller's poles all at −ω_c; defaults ω_c = c0^(1/r), ω_o = 4·ω_c, b0 = L_g1 L_f^(r−1) h
   at the operating point.
 
-The operating point is the controller's ``equilibrium`` (else the origin), with the input ū that
-holds it, as for the zero dynamics.  Each law's own state ξ obeys ξ̇ = F ξ + G v (v its
+The operating point is the controller's ``equilibrium`` (else the scenario's x0, which must then
+be an equilibrium), with the input ū that holds it.  Each law's own state ξ obeys ξ̇ = F ξ + G v (v its
 measured signals); the sampled simulation runs it by its exact zero-order-hold discretization
 (ξ_(k+1) = Φ ξ_k + Γ v_k, [Φ Γ] from one matrix exponential), never Euler.  Only models with one
 input and one output are compared (a vector model is refused).
@@ -42,6 +42,7 @@ from .scenario import T, LadrcOptions
 
 #: the laws ``compare`` may name, with the words of the figure and the report
 LABELS = {"baseline": "baseline α alone", "pid": "PID", "ladrc": "linear ADRC"}
+EQUILIBRIUM_TOLERANCE = 1e-6   # |f + g1 ū| at the operating point, relative: a rounded x0 holds
 OBSERVER_FACTOR = 4.0      # the default ω_o = OBSERVER_FACTOR·ω_c (Gao 2003: 3 to 5)
 PID_RULE = ("the linearised plant's output chain y^(r) = a·(y, ..., y^(r-1)) + b0·u with the PID "
             "has its poles at the baseline's r poles and at -omega_c for the integrator, "
@@ -82,12 +83,15 @@ class Operating:
 
 
 def _refuse(law: str, why: str) -> ModelError:
+    """The one-line error of a law that cannot be tuned for this model."""
     return ModelError(f"compare: {law}: {why}", field="simulation.compare")
 
 
-def operating(design, law: str) -> Operating:
-    """The plant's output chain and the baseline's closed loop at the operating point (one
-    input and one output only: the message says so for a vector model)."""
+def operating(design, law: str, x0=None) -> Operating:
+    """The plant's output chain and the baseline's closed loop at the operating point: the
+    controller's ``equilibrium``, else ``x0`` (the scenario's start), else the origin — an
+    equilibrium, with the input that holds it.  One input and one output only (the message
+    says so for a vector model)."""
     sys_ = design.system
     if signals(design).vector:
         raise _refuse(law, "pid/ladrc need one input and one output (this model has "
@@ -99,13 +103,14 @@ def operating(design, law: str) -> Operating:
     lie = [sys_.h]
     for _ in range(r):
         lie.append((sp.Matrix([lie[-1]]).jacobian(X) * f)[0])
-    point = tuple(sys_.equilibrium or [sp.Integer(0)] * len(sys_.states))
+    point = tuple(sys_.equilibrium or (x0 if x0 is not None else [0] * len(sys_.states)))
     at = {**dict(sys_.parameter_values), **dict(zip(sys_.states, point))}
     f0, b = (np.array(v.xreplace(at), dtype=float).ravel() for v in (f, g1))
     u_bar = float(-(b @ f0) / (b @ b))
-    if np.abs(f0 + b * u_bar).max() > 1e-9 * max(1.0, np.abs(f0).max()):
-        raise _refuse(law, "the operating point (the controller's equilibrium, else the origin) "
-                           "is not an equilibrium; give [controller] equilibrium")
+    if np.abs(f0 + b * u_bar).max() > EQUILIBRIUM_TOLERANCE * max(1.0, np.abs(f0).max()):
+        raise _refuse(law, f"the operating point x = ({', '.join(f'{float(v):g}' for v in point)})"
+                           " (the controller's equilibrium, else the scenario's x0) is not an "
+                           "equilibrium: no input holds it; give [controller] equilibrium")
     b0 = float(gain.xreplace(at))
     if not (math.isfinite(b0) and b0 != 0):
         raise _refuse(law, f"the input gain L_g1 L_f^{r - 1} h is {b0:g} at the operating point")
@@ -237,7 +242,7 @@ def ladrc(op: Operating, options: LadrcOptions) -> Law:
               **_shared(op)}
     return Law("ladrc", op.chain, np.array(F, dtype=float), np.array(G, dtype=float),
                lambda y, u, e: ca.vertcat(y, u), control,
-               lambda chain0: np.append(chain0, 0.0), tuning)
+               lambda chain0: np.append(chain0, -b0 * op.u_bar), tuning)
 
 
 def _pairs(values) -> list:
@@ -295,8 +300,9 @@ class Loop:
         self.out_fn = ca.Function("out", [t, x, self.xi, p], [sx["w"], u, e])
 
     def start(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """The law's initial state from the output chain at x0 (ξ0 = 0 for the PID; the ESO
-        starts on the chain with its extended state 0, as ŵ starts at 0)."""
+        """The law's initial state from the output chain at x0: ξ0 = 0 for the PID (its ū
+        holds the operating point); the ESO starts on the chain with its extended state at
+        −b0·ū, the total disturbance while ū holds the operating point (u(0) = ū at rest)."""
         return self.law.start(np.array(self.chain_fn(x0, p)).ravel())
 
 
@@ -384,7 +390,7 @@ def law_named(design, scenario, tag: str) -> Law:
     """The compared law ``tag`` ("pid" or "ladrc") for ``design``, tuned as in :func:`laws`."""
     if tag not in ("pid", "ladrc"):
         raise ModelError(f"law must be 'pid' or 'ladrc', not {tag!r}")
-    op = operating(design, tag)
+    op = operating(design, tag, scenario.x0 or None)
     return pid(op) if tag == "pid" else ladrc(op, scenario.ladrc)
 
 
