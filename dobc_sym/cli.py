@@ -94,7 +94,10 @@ _COMMANDS = {
         with the baseline alone. Without --json it prints the summary as one JSON object on
         stdout: the peak and final output errors with and without the observer, the peak
         estimation error |w - w_hat| and the bound (7), p0 and n0 (and monte_carlo with
-        --monte-carlo); with --json FILE it writes the summary there and prints nothing. --csv and --plot write every sample and the figure."""),
+        --monte-carlo); with --json FILE it writes the summary there and prints nothing. --csv and --plot write every sample and the figure.
+        [simulation] compare = ["baseline", "pid", "ladrc"] adds a PID and a linear ADRC tuned
+        to the baseline's bandwidth on the same scenario (the summary's "compare"; [simulation]
+        ladrc = {observer_bandwidth, controller_bandwidth, b0} tunes the ADRC)."""),
     "report": ("write the design as a document (Markdown, LaTeX or one HTML page)", """
         Writes -o FILE, a .md, .tex or .html report: the model, every derived quantity with the
         paper's equation number, the sampled-time limits, the warnings and, with a
