@@ -124,6 +124,6 @@ def _figure(result, design, caption: str) -> Figure | None:
 
 
 __all__ = ["Document", "Figure", "Item", "Section", "assemble", "build", "code_listing",
-           "code_section", "compared_items", "disturbance_item", "large_note", "model_data", "provenance",
-           "run_simulation", "scenario_items", "simulation_figure", "warning_section",
+           "code_section", "compared_items", "disturbance_item", "large_note", "model_data",
+           "provenance", "run_simulation", "scenario_items", "simulation_figure", "warning_section",
            "zero_dynamics_item"]

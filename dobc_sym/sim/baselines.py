@@ -16,10 +16,11 @@ pick instead, each tuned to the same closed-loop bandwidth as the design's basel
   at the operating point.
 
 The operating point is the controller's ``equilibrium`` (else the scenario's x0, which must then
-be an equilibrium), with the input ū that holds it.  Each law's own state ξ obeys ξ̇ = F ξ + G v (v its
-measured signals); the sampled simulation runs it by its exact zero-order-hold discretization
-(ξ_(k+1) = Φ ξ_k + Γ v_k, [Φ Γ] from one matrix exponential), never Euler.  Only models with one
-input and one output are compared (a vector model is refused).
+be an equilibrium), with the input ū that holds it.  Each law's own state ξ obeys
+ξ̇ = F ξ + G v (v its measured signals); the sampled simulation runs it by its exact
+zero-order-hold discretization (ξ_(k+1) = Φ ξ_k + Γ v_k, [Φ Γ] from one matrix exponential),
+never Euler.  Only models with one input and one output are compared (a vector model is
+refused).
 """
 from __future__ import annotations
 
@@ -69,7 +70,7 @@ class Operating:
     point: tuple                # the operating point x̄
     u_bar: float                # the input that holds it
     b0: float                   # L_g1 L_f^(r−1) h at x̄
-    a: np.ndarray               # y^(r) ≈ a·(chain − chain(x̄)) + b0·(u − ū) near x̄
+    a: np.ndarray | None        # y^(r) ≈ a·(chain − chain(x̄)) + b0·(u − ū) near x̄ (a PID's)
     c: np.ndarray               # the baseline's closed loop: c0 .. c(r−1)
 
     @property
@@ -99,6 +100,8 @@ def operating(design, law: str, x0=None) -> Operating:
     r, gain = design.input_relative_degree, design.input_gain
     if r is None or gain is None:
         raise _refuse(law, "the input does not reach the output h")
+    if law == "pid" and r > 2:
+        raise _refuse(law, f"the input relative degree is {r}: a PID needs 1 or 2 (use ladrc)")
     X, f, g1 = sp.Matrix(sys_.states), sp.Matrix(sys_.f), sp.Matrix(sys_.g1)
     lie = [sys_.h]
     for _ in range(r):
@@ -106,8 +109,9 @@ def operating(design, law: str, x0=None) -> Operating:
     point = tuple(sys_.equilibrium or (x0 if x0 is not None else [0] * len(sys_.states)))
     at = {**dict(sys_.parameter_values), **dict(zip(sys_.states, point))}
     f0, b = (np.array(v.xreplace(at), dtype=float).ravel() for v in (f, g1))
-    u_bar = float(-(b @ f0) / (b @ b))
-    if np.abs(f0 + b * u_bar).max() > EQUILIBRIUM_TOLERANCE * max(1.0, np.abs(f0).max()):
+    u_bar = float(-(b @ f0) / (b @ b)) if b @ b > 0 else 0.0
+    if not (np.isfinite(f0).all() and np.isfinite(b).all()) or np.abs(f0 + b * u_bar).max() > \
+            EQUILIBRIUM_TOLERANCE * max(1.0, np.abs(f0).max()):
         raise _refuse(law, f"the operating point x = ({', '.join(f'{float(v):g}' for v in point)})"
                            " (the controller's equilibrium, else the scenario's x0) is not an "
                            "equilibrium: no input holds it; give [controller] equilibrium")
@@ -115,8 +119,10 @@ def operating(design, law: str, x0=None) -> Operating:
     if not (math.isfinite(b0) and b0 != 0):
         raise _refuse(law, f"the input gain L_g1 L_f^{r - 1} h is {b0:g} at the operating point")
     chain_rows = np.array(sp.Matrix(lie[:r]).jacobian(X).xreplace(at), dtype=float)
-    top = lie[r] + gain * sp.Float(u_bar)
-    a = _on_chain(law, chain_rows, _gradient(top, X, at), "the plant's y^(r)")
+    a = None
+    if law == "pid":          # the PID's gains need the plant's chain; the ADRC's only b0
+        a = _on_chain(law, chain_rows, _gradient(lie[r] + gain * sp.Float(u_bar), X, at),
+                      "the plant's y^(r)")
     return Operating(r, tuple(lie[:r]), tuple(float(v) for v in point), u_bar, b0, a,
                      _baseline_coefficients(design, law, lie, gain, X, at, chain_rows))
 
@@ -131,8 +137,8 @@ def _on_chain(law: str, rows: np.ndarray, grad: np.ndarray, what: str) -> np.nda
     a, *_ = np.linalg.lstsq(rows.T, grad, rcond=None)
     if np.abs(rows.T @ a - grad).max() > 1e-9 * max(1.0, np.abs(grad).max()):
         raise _refuse(law, f"{what} depends at the operating point on states outside the output "
-                           "chain (h, L_f h, ...): the zero dynamics; a PID cannot be tuned "
-                           "on the chain alone")
+                           "chain (h, L_f h, ...), the zero dynamics': it cannot be tuned on "
+                           "the chain alone")
     return a
 
 
@@ -190,9 +196,7 @@ def pid_gains(a, b0: float, poles) -> dict:
 
 
 def pid(op: Operating) -> Law:
-    if op.r > 2:
-        raise _refuse("pid", f"the input relative degree is {op.r}: a PID needs 1 or 2 "
-                             "(use ladrc)")
+    """The PID of :data:`PID_RULE` (r = 1 or 2: :func:`operating` refuses more)."""
     poles = np.append(op.poles, -op.bandwidth)
     g = pid_gains(op.a, op.b0, poles)
 
@@ -225,6 +229,7 @@ def eso_matrices(r: int, l: list, b0) -> tuple[list, list]:
 
 
 def ladrc(op: Operating, options: LadrcOptions) -> Law:
+    """The linear ADRC of :data:`LADRC_RULE`, ``options`` replacing its defaults."""
     r = op.r
     wc = options.controller_bandwidth or op.bandwidth
     wo = options.observer_bandwidth or OBSERVER_FACTOR * wc
@@ -251,7 +256,8 @@ def _pairs(values) -> list:
 
 def _shared(op: Operating) -> dict:
     return {"input_relative_degree": op.r, "operating_point": [v + 0.0 for v in op.point],
-            "operating_input": op.u_bar + 0.0, "plant_b0": op.b0, "baseline_poles": _pairs(op.poles)}
+            "operating_input": op.u_bar + 0.0, "plant_b0": op.b0,
+            "baseline_poles": _pairs(op.poles)}
 
 
 def laws(design, scenario) -> list[Law]:
@@ -424,6 +430,7 @@ def measured(run: Run, settle: float, diverged: bool, left: bool | None) -> dict
     return {**out, "diverged": bool(diverged), "left_domain": left}
 
 
-__all__ = ["Compared", "LABELS", "Law", "Operating", "compare_runs", "compared", "continuous_run",
-           "eso_matrices", "ladrc", "ladrc_gains", "law_named", "laws", "operating", "pid", "pid_gains",
-           "polynomial", "reference_chain", "sampled_run", "zero_order_hold"]
+__all__ = ["Compared", "LABELS", "Law", "Loop", "Operating", "compare_runs", "compared",
+           "continuous_run", "eso_matrices", "ladrc", "ladrc_gains", "law_named", "laws",
+           "operating", "pid", "pid_gains", "polynomial", "reference_chain", "sampled_run",
+           "zero_order_hold"]
