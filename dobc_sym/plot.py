@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import io
 
+import numpy as np
+
 from .design.signals import signals
 from .errors import ModelError
 from .ownership import FIGURE_SOFTWARE
@@ -54,8 +56,9 @@ def _figure(Figure, result, batch, dpi: int):
         ax.grid(alpha=0.3)
     for j, title in enumerate(text["outputs"]):
         ax = axes[sig.q + j]
-        _errors(ax, a.t, base_error[:, j], error[:, j], _compared(result))
-        ax.set_title(title)
+        others = _compared(result)
+        _errors(ax, a.t, base_error[:, j], error[:, j], others)
+        ax.set_title(title + "".join(f", under the {o[0]}" for o in others))
     axes[-1].set_xlabel("t")
     if batch is not None:
         _envelopes(axes[2 * sig.q:], batch, text["envelope"])
@@ -83,23 +86,32 @@ def _texts(design, sig) -> dict:
 
 def _compared(result) -> list:
     """(label, colour, error) of each law of the scenario's ``compare`` beyond α alone (a
-    model with one output: :mod:`.sim.baselines`), drawn on the baseline's axis."""
+    model with one output: :mod:`.sim.baselines`)."""
     from .sim.baselines import LABELS   # deferred: the simulation loads CasADi
     colours = {"pid": "tab:green", "ladrc": "tab:purple"}
-    return [(f"{LABELS[tag]} (left axis)", colours[tag], c.run.error)
+    return [(LABELS[tag], colours[tag], c.run.error)
             for tag, c in (result.compared or {}).items()]
+
+
+def _nearer_baseline(error, baseline, dobc) -> bool:
+    """Whether ``error``'s peak is nearer (in ratio) the baseline's than the DOBC's: the axis
+    it is drawn on, so that it is not flattened on an axis a hundred times its size."""
+    e, b, d = (np.log(max(float(np.nanmax(np.abs(v))) if np.isfinite(v).any() else 0.0,
+                          1e-300)) for v in (error, baseline, dobc))
+    return abs(e - b) <= abs(e - d)
 
 
 def _errors(ax, t, baseline, dobc, others=()) -> None:
     """The two errors differ by orders of magnitude: each gets its own axis, coloured like it;
-    ``others`` (label, colour, error) go on the baseline's axis."""
+    each of ``others`` (label, colour, error) goes on the axis nearer its size, so labelled."""
     ax.plot(t, baseline, color="tab:blue", lw=1.2, ls="--", label="baseline α alone (left axis)")
-    for label, colour, error in others:
-        ax.plot(t, error, color=colour, lw=1.2, ls="-.", label=label)
-    ax.set_ylabel("error without observer" + (" (and compared laws)" if others else ""),
-                  color="tab:blue")
-    ax.tick_params(axis="y", colors="tab:blue")
     twin = ax.twinx()
+    for label, colour, error in others:
+        left = _nearer_baseline(error, baseline, dobc)
+        (ax if left else twin).plot(t, error, color=colour, lw=1.2, ls="-.",
+                                    label=f"{label} ({'left' if left else 'right'} axis)")
+    ax.set_ylabel("error without observer", color="tab:blue")
+    ax.tick_params(axis="y", colors="tab:blue")
     twin.plot(t, dobc, color="tab:red", lw=1.5, label="DOBC α + βŵ (right axis)")
     twin.set_ylabel("error with observer", color="tab:red")
     twin.tick_params(axis="y", colors="tab:red")

@@ -245,14 +245,23 @@ def test_the_model_file_key_and_the_command(tmp_path, capsys):
 def test_figure_and_report_show_each_law(tmp_path):
     pytest.importorskip("matplotlib")
     from matplotlib.figure import Figure
-    from dobc_sym.plot import _figure
+    from dobc_sym.plot import _figure, _nearer_baseline
     from dobc_sym.reporting.document import compared_items
     design = dobc_sym.derive(dobc_sym.load_model(_model(tmp_path, "dint", DOUBLE_INTEGRATOR)))
     result = simulate(design, compare=["pid", "ladrc"], t_final=2.0)
     fig = _figure(Figure, result, None, 72)
     labels = [t.get_text() for ax in fig.axes if ax.get_legend() for t in
               ax.get_legend().get_texts()]
-    assert "PID (left axis)" in labels and "linear ADRC (left axis)" in labels
+    # each on the axis whose curve's peak is nearer its own (in ratio): 0.5 is nearer 1 than
+    # 0.01 (a factor 2 against 50), 0.02 nearer 0.01 than 1 (2 against 50)
+    side = {law: ("left" if _nearer_baseline(result.compared[law].run.error,
+                                              result.without_observer.error,
+                                              result.with_observer.error) else "right")
+            for law in ("pid", "ladrc")}
+    assert f"PID ({side['pid']} axis)" in labels
+    assert f"linear ADRC ({side['ladrc']} axis)" in labels
+    assert _nearer_baseline(np.array([0.5]), np.array([1.0]), np.array([0.01]))
+    assert not _nearer_baseline(np.array([0.02]), np.array([1.0]), np.array([0.01]))
     items = {i.key: i.text for i in compared_items(result.summary())}
     assert set(items) == {"summary.compare.pid", "summary.compare.ladrc"}
     assert "omega_c = 3, omega_o = 12, b0 = 2" in items["summary.compare.ladrc"]
