@@ -120,6 +120,17 @@ def test_pid_poles_where_the_rule_puts_them(tmp_path):
     assert pid_gains([-2.0], 2.0, [-1, -4]) == pytest.approx({"kp": 1.5, "ki": 2.0})
 
 
+def test_a_first_order_plant_gets_a_pi(tmp_path):
+    # ẋ = −x + 2u + w, the baseline's pole −4 (c0 = 4, ω_c = 4): the PI's poles −4, −4, i.e.
+    # s² + 8s + 16 = s² + (b0 kp − a0)s + b0 ki with a0 = −1, b0 = 2: kp = 7/2, ki = 8; the loop
+    # ẋ = −x + 2(−3.5x + 8σ), σ' = −x: [[−8, 16], [−1, 0]], eigenvalues −4 twice
+    text = _plant(["x"], {"b": 2.0}, ["-x"], ["b"], ["1"], [-4], "t_final = 1.0")
+    design = dobc_sym.derive(dobc_sym.load_model(_model(tmp_path, "first", text)))
+    g = law_named(design, scenario_for(design), "pid").tuning
+    assert (g["kp"], g["ki"]) == pytest.approx((3.5, 8.0)) and "kd" not in g
+    assert _closed_loop_matrix(design, "pid") == pytest.approx(np.array([[-8, 16], [-1, 0]]))
+
+
 @pytest.fixture(scope="module")
 def duffing():
     from conftest import EXAMPLES
@@ -228,6 +239,9 @@ def test_the_model_file_key_and_the_command(tmp_path, capsys):
     assert main(["simulate", str(path), "--json", str(out), "--t-final", "2"]) == 0
     s = json.loads(out.read_text())
     assert s["compare"]["ladrc"]["observer_bandwidth"] == 15.0
+    # α alone is always run (the *_without_observer keys): listing it alone adds nothing
+    design = dobc_sym.derive(dobc_sym.load_model(path))
+    assert "compare" not in simulate(design, compare=["baseline"], t_final=0.5).summary()
     csv = tmp_path / "s.csv"
     assert main(["simulate", str(path), "--csv", str(csv), "--t-final", "2"]) == 0
     header = csv.read_text().splitlines()[0].split(",")

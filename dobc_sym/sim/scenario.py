@@ -111,9 +111,10 @@ def scenario_from_table(system, table: Mapping | None) -> Scenario:
 def scenario_for(design, scenario: Scenario | None = None, overrides: Mapping | None = None
                  ) -> Scenario:
     """``scenario``, else the model's [simulation] table, with single fields replaced by
-    ``overrides`` (t_final, x0, dt, references, disturbance, rtol, atol), each in a form the
-    [simulation] table takes (``disturbance`` also a :class:`Disturbance`, expressions also
-    sympy expressions of ``t``) and validated like it; errors name the argument (``x0=``).
+    ``overrides`` (t_final, x0, dt, references, disturbance, rtol, atol, compare, ladrc), each
+    in a form the [simulation] table takes (``disturbance`` also a :class:`Disturbance`,
+    expressions also sympy expressions of ``t``) and validated like it; errors name the
+    argument (``x0=``).
     A vector model's ``disturbance`` is a table {t, one list or expression per disturbance
     name, noise_std, noise_dt, seed} or a tuple of one :class:`Disturbance` per disturbance."""
     if scenario is None:
