@@ -407,8 +407,12 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
         per_run[tag] = Measures(values, peaks[tag], div, left)
     return SimulationResult(design, scenario, runs["dobc"], runs["baseline"],
                             model.disturbance_rate(p_ctrl), est_settle, settle, per_run,
-                            compare_runs(model, laws, p, settle, est_settle, scale, factor)
-                            if laws else None)
+                            compared=_compare(model, laws, p, settle, est_settle, scale, factor))
+
+
+def _compare(model: _Model, laws: list, *args) -> dict | None:
+    """The runs of ``laws`` (:func:`.baselines.compare_runs`), None without any."""
+    return compare_runs(model, laws, *args) if laws else None
 
 
 def _laws(model: _Model) -> list:
