@@ -37,7 +37,7 @@ from ..codegen.casadi import Translator
 from ..design.signals import signals
 from ..errors import ModelError
 from ..model.controller import derivative_name
-from .measure import NUMPY, measures, warn_run
+from .measure import NUMPY, STATS, measures, warn_run
 from .result import Run
 from .scenario import T, LadrcOptions
 
@@ -353,9 +353,11 @@ def compare_runs(model, laws: list, p: np.ndarray, settle: float, est_settle: fl
         run = continuous_run(model, law, p)
         stats, peaks = measures(NUMPY, design, run.t, run.error, np.zeros(run.t.size),
                                 run.x.T, settle, est_settle)
-        div, left = warn_run(design, f"under the {LABELS[law.tag]}", np.array(stats, float),
-                             np.array(peaks, float), scale, factor, stacklevel=4)
-        out[law.tag] = Compared(law.tag, run, law.tuning, measured(run, settle, div, left))
+        stats, peaks = np.array(stats, float), np.array(peaks, float)
+        div, left = warn_run(design, f"under the {LABELS[law.tag]}", stats, peaks, scale,
+                             factor, stacklevel=4)
+        out[law.tag] = Compared(law.tag, run, law.tuning, measured(run, stats, settle, div,
+                                                                    left))
     return out
 
 
@@ -416,17 +418,17 @@ class Compared:
         return {"label": LABELS[self.tag], **self.tuning, **self.measures}
 
 
-def measured(run: Run, settle: float, diverged: bool, left: bool | None) -> dict:
-    """The output error's figures (as the DOBC's: peak, final, after the settle time peak and
-    RMS), the peak |u|, and whether the run diverged or left the [domain] box."""
-    e = np.abs(run.error)
-    late = e[run.t >= settle]
-    late = late if late.size else np.zeros(1)
-    values = {"peak_error": np.max(e), "final_error": e[-1],
-              "peak_error_after_settle": np.max(late),
-              "rms_error_after_settle": np.sqrt(np.mean(np.square(late))),
-              "peak_input": np.max(np.abs(run.u))}
-    out = {k: float(v) if np.isfinite(v) else None for k, v in values.items()}
+def measured(run: Run, stats, settle: float, diverged: bool, left: bool | None) -> dict:
+    """The output error's figures of ``stats`` (the DOBC's :data:`~.measure.STATS`, over the
+    same windows; those after the settle time None when it is past the run), the final error,
+    the peak |u|, and whether the run diverged or left the [domain] box."""
+    values = {k: v for k, v in zip(STATS, map(float, stats))
+              if k not in ("peak_estimation_error", "domain_excess")}
+    if not settle < run.t[-1]:
+        values.update({k: None for k in values if k != "peak_error"})
+    values.update(final_error=float(abs(run.error[-1])),
+                  peak_input=float(np.max(np.abs(run.u))))
+    out = {k: v if v is None or np.isfinite(v) else None for k, v in values.items()}
     return {**out, "diverged": bool(diverged), "left_domain": left}
 
 
