@@ -35,7 +35,7 @@ import sympy as sp
 from ..casadi_design import plant_rhs
 from ..codegen.casadi import Translator
 from ..design.signals import signals
-from ..errors import ModelError
+from ..errors import DerivationError, ModelError
 from ..model.controller import derivative_name
 from .measure import NUMPY, STATS, measures, warn_run
 from .result import Run
@@ -366,8 +366,6 @@ def sampled_run(model, law: Law, dt: float, plant, p: np.ndarray) -> Run:
     ``plant`` (an integrator over one sample: x, p = [u, t0, the design's parameters]) moves
     the true plant, ξ_(k+1) = Φ ξ_k + Γ v_k (:func:`zero_order_hold`: exact, not Euler).
     ``p`` is the design's parameter vector (the plant's parameters first)."""
-    from ..errors import DerivationError
-
     loop = Loop(model, law)
     both = np.concatenate([p[:model.n_par], p])
     phi, gamma = zero_order_hold(law.F, law.G, dt)
