@@ -223,6 +223,23 @@ def test_refusals_are_one_line(tmp_path):
         pytest.approx([48.0, 864.0, 6912.0, 20736.0])      # (s + 12)⁴: 4·12, 6·144, 4·1728, 12⁴
 
 
+def test_what_the_chain_does_not_see_is_refused_for_the_pid(tmp_path):
+    # x' = v, v' = −x + z + u, z' = −z: y'' = −x + z + u depends on z, outside the chain (x, v),
+    # so no PID is tuned on the chain; the ADRC needs only b0 = 1 and takes it
+    text = _plant(["x", "v", "z"], {"b": 1.0}, ["v", "-x + z", "-z"], ["0", "b", "0"],
+                  ["0", "1", "0"], [-2, -2], "t_final = 1.0")
+    design = dobc_sym.derive(dobc_sym.load_model(_model(tmp_path, "zd", text)))
+    with pytest.raises(ModelError, match="compare: pid: the plant's y\\^\\(r\\) depends at the "
+                                         "operating point on states outside the output chain"):
+        simulate(design, compare=["pid"])
+    assert law_named(design, scenario_for(design), "ladrc").tuning["b0"] == 1.0
+    # an operating point no input holds: at x0 = (0, 1) the double integrator moves (y' = 1)
+    dint = dobc_sym.derive(dobc_sym.load_model(_model(tmp_path, "dint", DOUBLE_INTEGRATOR)))
+    with pytest.raises(ModelError, match=r"the operating point x = \(0, 1\) .* is not an "
+                                         "equilibrium"):
+        simulate(dint, compare=["ladrc"], x0=[0.0, 1.0])
+
+
 def test_vector_models_are_refused():
     from conftest import EXAMPLES
     design = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "arm2_computed_torque.toml"))
