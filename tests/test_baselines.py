@@ -55,9 +55,11 @@ def _closed_loop_matrix(design, tag: str, **overrides) -> np.ndarray:
     model = _Model(design, scenario_for(design, None, overrides))
     loop = Loop(model, law_named(design, model.scenario, tag))
     state = ca.vertcat(model.sx["x"], loop.xi)
-    jac = ca.Function("J", [model.sx["t"], state, loop.p], [ca.jacobian(loop.rhs, state)])
+    jac = ca.Function("J", [model.sx["t"], state, loop.p, model.sx["nz"]],
+                      [ca.jacobian(loop.rhs, state)])
     p = np.array(design.default_params())
-    return np.array(jac(0.0, np.zeros(state.numel()), np.concatenate([p[:-1], p])))
+    return np.array(jac(0.0, np.zeros(state.numel()), np.concatenate([p[:-1], p]),
+                        np.zeros(model.nx)))
 
 
 def test_ladrc_poles_are_omega_c_twice_and_omega_o_three_times():
@@ -276,7 +278,7 @@ def test_the_model_file_key_and_the_command(tmp_path, capsys):
 def test_figure_and_report_show_each_law(tmp_path):
     pytest.importorskip("matplotlib")
     from matplotlib.figure import Figure
-    from dobc_sym.plot import _figure, _nearer_baseline
+    from dobc_sym.plot import SHARED_RATIO, _figure, _nearer_baseline
     from dobc_sym.reporting.document import compared_items
     design = dobc_sym.derive(dobc_sym.load_model(_model(tmp_path, "dint", DOUBLE_INTEGRATOR)))
     result = simulate(design, compare=["pid", "ladrc"], t_final=2.0)
@@ -285,12 +287,15 @@ def test_figure_and_report_show_each_law(tmp_path):
               ax.get_legend().get_texts()]
     # each on the axis whose curve's peak is nearer its own (in ratio): 0.5 is nearer 1 than
     # 0.01 (a factor 2 against 50), 0.02 nearer 0.01 than 1 (2 against 50)
-    side = {law: ("left" if _nearer_baseline(result.compared[law].run.error,
-                                              result.without_observer.error,
-                                              result.with_observer.error) else "right")
+    # (one axis for all when the baseline's and the DOBC's peaks are within SHARED_RATIO)
+    peaks = sorted(float(np.max(np.abs(r.error))) for r in (result.with_observer,
+                                                            result.without_observer))
+    side = {law: "" if peaks[1] <= SHARED_RATIO * peaks[0] else
+            " (left axis)" if _nearer_baseline(result.compared[law].run.error,
+                                               result.without_observer.error,
+                                               result.with_observer.error) else " (right axis)"
             for law in ("pid", "ladrc")}
-    assert f"PID ({side['pid']} axis)" in labels
-    assert f"linear ADRC ({side['ladrc']} axis)" in labels
+    assert f"PID{side['pid']}" in labels and f"linear ADRC{side['ladrc']}" in labels
     assert _nearer_baseline(np.array([0.5]), np.array([1.0]), np.array([0.01]))
     assert not _nearer_baseline(np.array([0.02]), np.array([1.0]), np.array([0.01]))
     items = {i.key: i.text for i in compared_items(result.summary())}
@@ -300,8 +305,10 @@ def test_figure_and_report_show_each_law(tmp_path):
 
 def test_tracking_a_sine_with_and_without_the_reference_chain(tmp_path):
     design = dobc_sym.derive(dobc_sym.load_model(_model(tmp_path, "dint", DOUBLE_INTEGRATOR)))
-    result = simulate(design, compare=["pid", "ladrc"], t_final=12.0,
-                      references={"yd": "sin(t)"})
+    from dobc_sym.sim.references import ReferenceDerivativeWarning
+    with pytest.warns(ReferenceDerivativeWarning):      # the DOBC's law: yd'' fed, not listed
+        result = simulate(design, compare=["pid", "ladrc"], t_final=12.0,
+                          references={"yd": "sin(t)"})
     late = result.with_observer.t >= 12.0 - 2 * math.pi      # the last period
     # the ADRC feeds y_d'' = −sin t forward (the reference's derivatives, taken exactly): its
     # error vanishes (the loop's poles −3, −12; e^(−3·5.7)·(a polynomial) < 1e-5)
@@ -310,3 +317,19 @@ def test_tracking_a_sine_with_and_without_the_reference_chain(tmp_path):
     # (s + 3)³ = s³ + 9s² + 27s + 27, at s = j: |−9 − j|/|18 + 26j| = √82/√1000 = 0.28636
     assert np.max(np.abs(result.compared["pid"].run.error[late])) == pytest.approx(
         math.sqrt(82 / 1000), rel=2e-3)
+
+
+def test_the_figure_puts_each_law_on_the_nearer_axis(duffing):
+    pytest.importorskip("matplotlib")
+    from matplotlib.figure import Figure
+    from dobc_sym.plot import _figure
+    # the Fig. 3 load: α alone errs by up to 40/99 = 0.404 m, the DOBC by 4/(5·99) = 0.0081 m
+    # (50 times less: two axes); a law whose peak is within a factor 7 of 0.0081 (√50 ≈ 7.1)
+    # is nearer the DOBC's in ratio, so on its axis, the right one
+    result = simulate(duffing, compare=["pid", "ladrc"])
+    labels = {t.get_text() for ax in _figure(Figure, result, None, 72).axes if ax.get_legend()
+              for t in ax.get_legend().get_texts()}
+    for law, label in (("pid", "PID"), ("ladrc", "linear ADRC")):
+        peak = result.summary()["compare"][law]["peak_error"]
+        expected = "right" if 0.0081 / 7.1 < peak < 0.0081 * 7.1 else "left"
+        assert f"{label} ({expected} axis)" in labels

@@ -39,7 +39,8 @@ from ..errors import DerivationError, ModelError
 from ..model.controller import derivative_name
 from .measure import NUMPY, STATS, measures, warn_run
 from .result import Run
-from .scenario import T, LadrcOptions
+from . import noise
+from .scenario import T, LadrcOptions, nearest_derivative
 
 #: the laws ``compare`` may name, with the words of the figure and the report
 LABELS = {"baseline": "baseline α alone", "pid": "PID", "ladrc": "linear ADRC"}
@@ -282,64 +283,77 @@ def zero_order_hold(F: np.ndarray, G: np.ndarray, dt: float) -> tuple[np.ndarray
 class Loop:
     """A law closed around the true plant in CasADi, over the scenario of ``model`` (a
     :class:`~.continuous._Model`, whose symbols ``model.sx`` it shares): the input
-    u(t, x, ξ, p), the law's signals v(t, x, u, p), the right-hand side of [x, ξ]."""
+    u(t, x, ξ, p, n), the law's signals v(t, x, u, p, n), the right-hand side of [x, ξ].  The
+    law reads the measured state x + n (n the scenario's measurement noise, 0 without): its
+    output chain and y = h(x + n); the error it is judged by is the true h(x) − y_d."""
 
     def __init__(self, model, law: Law):
         sys_, sig, sx = model.design.system, model.sig, model.sx
-        t, x, p_ctrl = sx["t"], sx["x"], sx["p_ctrl"]
+        t, x, p_ctrl, nz = sx["t"], sx["x"], sx["p_ctrl"], sx["nz"]
         self.law, self.xi = law, ca.SX.sym("xi", law.F.shape[0])
-        xs = dict(zip(sys_.states, ca.vertsplit(x)))
+        measured = dict(zip(sys_.states, ca.vertsplit(x + nz if model.scenario.noise else x)))
         nominal = dict(zip(sys_.parameters, ca.vertsplit(p_ctrl)[:model.n_par]))
-        chain = [Translator({**xs, **nominal})(c, "the output chain") for c in law.chain]
+        tm = Translator({**measured, **nominal})
+        chain = [tm(c, "the output chain") for c in law.chain]
         refs = [Translator({T: t, **nominal})(e, "simulation.references")
                 for e in reference_chain(model.design, model.scenario, len(law.chain) + 1)]
         u = law.control(ca.vertsplit(self.xi), chain, refs)
-        y, e, u_in = sx["y"], sx["y"] - sx["y_ref"], ca.SX.sym("u_in")
-        plant = Translator({**xs, **dict(zip(sys_.parameters, ca.vertsplit(sx["p_plant"])))})
+        y, u_in = tm(sys_.h, "h"), ca.SX.sym("u_in")
+        e = y - sx["y_ref"]
+        plant = Translator({**dict(zip(sys_.states, ca.vertsplit(x))),
+                            **dict(zip(sys_.parameters, ca.vertsplit(sx["p_plant"])))})
         self.p = p = ca.vertcat(sx["p_plant"], p_ctrl)
         self.rhs = ca.vertcat(plant_rhs(plant, sys_, sig, u, sx["w"]),
                               ca.mtimes(ca.DM(law.F), self.xi)
                               + ca.mtimes(ca.DM(law.G), law.measured(y, u, e)))
-        self.u_fn = ca.Function("u", [t, x, self.xi, p], [u])
-        self.v_fn = ca.Function("v", [t, x, u_in, p], [law.measured(y, u_in, e)])
-        self.chain_fn = ca.Function("chain", [x, p], [ca.vertcat(*chain)])
-        self.out_fn = ca.Function("out", [t, x, self.xi, p], [sx["w"], u, e])
+        self.u_fn = ca.Function("u", [t, x, self.xi, p, nz], [u])
+        self.v_fn = ca.Function("v", [t, x, u_in, p, nz], [law.measured(y, u_in, e)])
+        self.chain_fn = ca.Function("chain", [x, p, nz], [ca.vertcat(*chain)])
+        self.out_fn = ca.Function("out", [t, x, self.xi, p, nz],
+                                  [sx["w"], u, sx["y"] - sx["y_ref"]])
 
-    def start(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """The law's initial state from the output chain at x0: ξ0 = 0 for the PID (its ū
-        holds the operating point); the ESO starts on the chain with its extended state at
-        −b0·ū, the total disturbance while ū holds the operating point (u(0) = ū at rest)."""
-        return self.law.start(np.array(self.chain_fn(x0, p)).ravel())
+    def start(self, x0: np.ndarray, p: np.ndarray, n0: np.ndarray) -> np.ndarray:
+        """The law's initial state from the output chain it reads at x0 (noise ``n0``): ξ0 = 0
+        for the PID (its ū holds the operating point); the ESO starts on the chain with its
+        extended state at −b0·ū, the total disturbance while ū holds the operating point."""
+        return self.law.start(np.array(self.chain_fn(x0, p, n0)).ravel())
 
 
 def reference_chain(design, scenario, count: int) -> list:
     """y_d, y_d', …: ``count`` expressions of t for the tracked reference (the first; 0
     without one): a listed derivative (yd_dot, …) as the scenario gives it, else the exact
-    time derivative of the reference."""
+    time derivative of the nearest lower one (:func:`~.scenario.nearest_derivative`)."""
     names = [r.name for r in design.system.references]
     if not names:
         return [sp.Integer(0)] * count
     given = dict(zip(names, scenario.references))
-    base = given[names[0]]
-    return [base] + [given.get(derivative_name(names[0], i), sp.diff(base, T, i))
-                     for i in range(1, count)]
+    return [given[names[0]]] + [
+        given[derivative_name(names[0], i)] if derivative_name(names[0], i) in given
+        else nearest_derivative(names[0], i, given, "simulation.references")
+        for i in range(1, count)]
 
 
 def continuous_run(model, law: Law, p: np.ndarray) -> Run:
-    """One closed loop of ``law`` over the model's grid (CVODES, the DOBC's tolerances); a run
-    whose integration fails keeps its samples up to the failure, NaN after it."""
+    """One closed loop of ``law`` over the model's grid (CVODES, the DOBC's tolerances; with
+    measurement noise one integration per held interval, as the DOBC's); a run whose
+    integration fails keeps its samples up to the failure, NaN after it."""
     sx, loop, grid, nx = model.sx, Loop(model, law), model.grid, model.nx
     dae = {"x": ca.vertcat(sx["x"], loop.xi), "p": loop.p, "t": sx["t"], "ode": loop.rhs}
     model._daes[law.tag] = (dae, sx["opts"])
+    name, noisy = f"{model.design.name}_{law.tag}", model.noise_values
+    if model.scenario.noise:
+        integrate, model._fns[("step", law.tag)] = noise.held_integrator(
+            name, dae, sx["nz"], grid, sx["opts"], noisy)
+    else:
+        integrate = ca.integrator(name, "cvodes", dae, float(grid[0]), grid, sx["opts"])
     x_start = np.asarray(model.scenario.x0, float)
-    x0 = np.concatenate([x_start, loop.start(x_start, p)])
+    x0 = np.concatenate([x_start, loop.start(x_start, p, noisy[0])])
     try:
-        traj = ca.integrator(f"{model.design.name}_{law.tag}", "cvodes", dae, float(grid[0]),
-                             grid, sx["opts"])(x0=x0, p=p)["xf"].full()
+        traj = integrate(x0=x0, p=p)["xf"].full()
     except RuntimeError:
         traj = model.reached(law.tag, x0, p)
-    w, u, e = (np.array(o).ravel() for o in
-               loop.out_fn.map(grid.size)(grid.reshape(1, -1), traj[:nx], traj[nx:], p))
+    w, u, e = (np.array(o).ravel() for o in loop.out_fn.map(grid.size)(
+        grid.reshape(1, -1), traj[:nx], traj[nx:], p, noisy.T))
     return Run(t=grid, x=traj[:nx].T.copy(), z=traj[nx:].T.copy(), w=w,
                w_hat=np.full(grid.size, np.nan), u=u, error=e)
 
@@ -372,14 +386,15 @@ def sampled_run(model, law: Law, dt: float, plant, p: np.ndarray) -> Run:
     steps = max(1, int(round(model.scenario.t_final / dt)))
     ts = np.arange(steps + 1) * dt
     x = np.asarray(model.scenario.x0, float)
-    xi = loop.start(x, both)
+    N = noise.samples(model.scenario, steps + 1, x.size)   # the law reads x + N, as the DOBC
+    xi = loop.start(x, both, N[0])
     X, XI, U = np.zeros((steps + 1, x.size)), np.zeros((steps + 1, xi.size)), np.zeros(steps + 1)
     for k in range(steps + 1):
         X[k], XI[k] = x, xi
-        U[k] = float(loop.u_fn(ts[k], x, xi, both))
+        U[k] = float(loop.u_fn(ts[k], x, xi, both, N[k]))
         if k == steps:
             break
-        v = np.array(loop.v_fn(ts[k], x, U[k], both)).ravel()
+        v = np.array(loop.v_fn(ts[k], x, U[k], both, N[k])).ravel()
         try:
             x = plant(x0=x, p=np.concatenate([[U[k], ts[k]], p]))["xf"].full().ravel()
         except RuntimeError:
@@ -388,7 +403,7 @@ def sampled_run(model, law: Law, dt: float, plant, p: np.ndarray) -> Run:
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(xi))):
             raise DerivationError(f"the sampled loop diverged at t = {ts[k + 1]:g}")
     w, _, e = (np.array(o).ravel() for o in loop.out_fn.map(ts.size)(
-        ts.reshape(1, -1), X.T, XI.T, np.tile(both.reshape(-1, 1), (1, ts.size))))
+        ts.reshape(1, -1), X.T, XI.T, np.tile(both.reshape(-1, 1), (1, ts.size)), N.T))
     return Run(t=ts, x=X, z=XI, w=w, w_hat=np.full(ts.size, np.nan), u=U, error=e)
 
 
@@ -411,9 +426,14 @@ class Compared:
     tuning: dict
     measures: dict
 
+    @property
+    def label(self) -> str:
+        """The law's name in the figure, the report and the summary."""
+        return LABELS[self.tag]
+
     def record(self) -> dict:
         """The summary's ``compare`` entry of this law: its label, tuning and measures."""
-        return {"label": LABELS[self.tag], **self.tuning, **self.measures}
+        return {"label": self.label, **self.tuning, **self.measures}
 
 
 def measured(run: Run, stats, settle: float, diverged: bool, left: bool | None) -> dict:
