@@ -333,3 +333,17 @@ def test_the_figure_puts_each_law_on_the_nearer_axis(duffing):
         peak = result.summary()["compare"][law]["peak_error"]
         expected = "right" if 0.0081 / 7.1 < peak < 0.0081 * 7.1 else "left"
         assert f"{label} ({expected} axis)" in labels
+
+
+def test_the_laws_read_the_measured_state(tmp_path):
+    # noise on v alone: the ADRC reads only y = h(x + n) = y (n_y = 0); the noise enters it
+    # once, through its start on the measured chain (ẑ2(0) = v(0) + n_v(0)), and that offset
+    # decays with the linear loop's poles −3 (×2), −12 (×3): after 6 s e^(−18)·(a polynomial)
+    # of 0.01, below 1e-6; the PID reads v + n_v through kd = 9/2 at every sample, so its input
+    # keeps differing by about 4.5·0.01
+    design = dobc_sym.derive(dobc_sym.load_model(_model(tmp_path, "dint", DOUBLE_INTEGRATOR)))
+    clean = simulate(design, compare=["pid", "ladrc"]).compared
+    noisy = simulate(design, compare=["pid", "ladrc"], noise={"v": 0.01}).compared
+    assert abs(noisy["ladrc"].run.u[-1] - clean["ladrc"].run.u[-1]) < 1e-6
+    last = clean["pid"].run.t >= 5.0
+    assert np.max(np.abs(noisy["pid"].run.u - clean["pid"].run.u)[last]) > 1e-2
