@@ -297,7 +297,7 @@ class Loop:
         chain = [tm(c, "the output chain") for c in law.chain]
         refs = [Translator({T: t, **nominal})(e, "simulation.references")
                 for e in reference_chain(model.design, model.scenario, len(law.chain) + 1)]
-        u = law.control(ca.vertsplit(self.xi), chain, refs)
+        u = applied(sys_, law.control(ca.vertsplit(self.xi), chain, refs))
         y, u_in = tm(sys_.h, "h"), ca.SX.sym("u_in")
         e = y - sx["y_ref"]
         plant = Translator({**dict(zip(sys_.states, ca.vertsplit(x))),
@@ -317,6 +317,17 @@ class Loop:
         for the PID (its ū holds the operating point); the ESO starts on the chain with its
         extended state at −b0·ū, the total disturbance while ū holds the operating point."""
         return self.law.start(np.array(self.chain_fn(x0, p, n0)).ravel())
+
+
+def applied(system, u: ca.SX) -> ca.SX:
+    """The input the actuator applies: ``u`` clamped to the model's limits ([controller]
+    u_min/u_max, #24 item 4; none, or infinite, leaves it as it is), so that the plant and the
+    ESO get the same u.  (The PID has no anti-windup: its integral keeps the error's.)"""
+    for key, clamp in (("u_min", ca.fmax), ("u_max", ca.fmin)):
+        limit = (getattr(system, key, None) or (None,))[0]
+        if limit is not None and math.isfinite(limit):
+            u = clamp(u, float(limit))
+    return u
 
 
 def reference_chain(design, scenario, count: int) -> list:
