@@ -232,6 +232,8 @@ class SimulationResult:
     def _compared_columns(self) -> dict:
         """Per law of the scenario's ``compare`` (#24 item 7; one input and one output): its
         states, input and output error, suffixed with the law (``x1_pid``, ``u_ladrc``)."""
+        if not self.compared:
+            return {}
         states = self.design.system.states
         _, _, _, _, (u,), (error,) = _csv_names(self.design)
         cols = {}
