@@ -213,13 +213,12 @@ def zero_dynamics(system, degrees) -> dict | None:
     and whether they are stable, decided exactly (:mod:`.zero_stability`): ``stable`` only when
     that is certified; ``stability`` ("marginal" or "undecided") and ``reason`` when ``stable``
     alone would not say it (absent, ``stable`` false means unstable)."""
-    import numpy as np  # deferred: scipy.linalg costs 0.2 s of import that most models never need
-    import scipy.linalg
-
     degrees = (degrees,) if isinstance(degrees, int) else tuple(degrees)
     n = len(system.states)
     if sum(degrees) >= n:
         return None
+    import numpy as np  # deferred (after the return above): scipy.linalg costs 0.2 s of import
+    import scipy.linalg  # that a model without zero dynamics never needs
     values = dict(system.parameter_values)
     xe = system.equilibrium or tuple(sp.Integer(0) for _ in system.states)
     at = {**values, **dict(zip(system.states, xe))}

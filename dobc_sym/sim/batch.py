@@ -1,28 +1,34 @@
 """Monte-Carlo robustness runs: many plant-parameter samples (the observer and controller keep
-the design's nominal values), with and without the observer, in threaded CasADi maps; each run
-reduced to its peak output error inside CasADi.
+the design's nominal values, or are re-bound to design samples: :mod:`.vary` says what may
+vary), with and without the observer, each run reduced to its measures inside CasADi; the runs
+go to worker processes or a Dask cluster in chunks (:mod:`.parallel`) and come back in run
+order, into preallocated arrays (the envelope samples on disk for a long batch) and an
+optional CSV stream.
 """
 from __future__ import annotations
 
 import os
 import sys
 import warnings
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
 
 from ..errors import ModelError
+from . import vary
 from .continuous import _Model, _param_vectors, check_output_step, nominal_peaks, plant_vector
 from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, STATS, DivergenceWarning,
                       check_factor, diverged, divergence_scale, envelope_index)
+from .parallel import CHUNK, Progress, check_jobs, executor, ordered
 from .scenario import DEFAULT_MAX_SAMPLES, Scenario, check_size, scenario_for
 
 
 DEFAULT_MAX_RUNS = 10_000      # refused above this before anything is allocated
 LISTED = 100                   # diverged (or out-of-domain) runs listed by sample, at most
 CONFIGS = {"dobc": "with_observer", "baseline": "without_observer"}
+DESIGN_STREAM = 1              # the design samples' generator: default_rng([seed, this])
+IN_MEMORY = 256 * 2 ** 20      # bytes of envelope samples kept in memory; beyond, on disk
 
 
 @dataclass(frozen=True)
@@ -41,6 +47,7 @@ class BatchResult:
     diverged: Mapping = field(default_factory=dict)  # tag -> bool array
     left_domain: Mapping = field(default_factory=dict)  # tag -> bool array, None: no box
     envelope: Mapping = field(default_factory=dict)  # tag -> {"t", "min", "median", "max"}
+    design_params: np.ndarray | None = None   # the design's vector per run, when it varied
 
     def spread(self) -> dict:
         """The summary: per configuration, the divergent and out-of-domain runs (counted and
@@ -79,22 +86,24 @@ class BatchResult:
 
     def _listed(self, which: np.ndarray) -> list[dict]:
         rows = np.flatnonzero(which)[:LISTED]
+        d = self.design_params
+        varied = [] if d is None else [j for j, _ in enumerate(self.parameter_names)
+                                        if np.ptp(d[:, j]) > 0]     # the design's that vary
         return [{"run": int(i), **dict(zip(self.parameter_names,
-                                           map(float, self.plant_params[i])))} for i in rows]
+                                           map(float, self.plant_params[i]))),
+                 **{f"design.{self.parameter_names[j]}": float(d[i, j]) for j in varied}}
+                for i in rows]
 
 
 def parameter_samples(design, runs: int, spread: Mapping[str, float], seed: int = 0, *,
                       max_runs: int = DEFAULT_MAX_RUNS) -> np.ndarray:
     """``runs`` plant-parameter vectors, each named parameter uniform within ±spread (relative);
-    more than ``max_runs`` is refused before anything is allocated."""
+    more than ``max_runs`` is refused before anything is allocated, and so is a name the true
+    plant (f, g1, g2, h) does not use (varying it would change nothing: :mod:`.vary`)."""
     check_runs(runs, max_runs)
     check_seed(seed)
     names = [s.name for s in design.system.parameters]
-    for k, v in spread.items():
-        if k not in names:
-            raise ModelError(f"{k!r} is not a parameter of the model")
-        if not 0 <= v < 1:
-            raise ModelError(f"the spread of {k} must be in [0, 1), not {v}")
+    spread = vary.check_spread(design, spread, vary.PLANT)
     nominal = np.array(design.default_params()[:len(names)], dtype=float)
     rng = np.random.default_rng(seed)
     out = np.tile(nominal, (runs, 1))
@@ -102,25 +111,6 @@ def parameter_samples(design, runs: int, spread: Mapping[str, float], seed: int 
         i = names.index(k)
         out[:, i] *= 1.0 + rng.uniform(-v, v, runs)
     return out
-
-
-@contextmanager
-def _quiet_native():
-    """Silence what CasADi and CVODES print from C when a run fails (the failure itself is
-    recorded: the run counts as diverged)."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = [os.dup(1), os.dup(2)]
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            os.dup2(null.fileno(), 2)
-            yield
-    finally:
-        os.dup2(saved[0], 1)
-        os.dup2(saved[1], 2)
-        for fd in saved:
-            os.close(fd)
 
 
 def check_seed(seed, what: str = "the seed") -> int:
@@ -140,77 +130,191 @@ def check_runs(runs, max_runs: int) -> int:
     return int(runs)
 
 
-def _batch_runs(fn, x0: np.ndarray, P: np.ndarray, threads: int) -> list[np.ndarray]:
-    """The measures of each column of P (stats, envelope samples, state peaks: one column per
-    run); NaN for a run whose integration fails (the closed loop diverged: the integrator gives
-    up), so it counts as diverged."""
-    k = P.shape[1]
-    X0 = np.tile(x0.reshape(-1, 1), (1, k))
-    with _quiet_native():
-        try:
-            return [np.array(o) for o in fn.map(k, "thread", threads)(X0, P)]
-        except RuntimeError:  # some run failed: run the chunk one by one to find which
-            cols = []
-            for j in range(k):
-                try:
-                    cols.append([np.array(o) for o in fn(x0, P[:, j])])
-                except RuntimeError:
-                    cols.append([np.full(fn.size_out(i), np.nan) for i in range(fn.n_out())])
-            return [np.hstack([c[i] for c in cols])
-                    for i in range(fn.n_out())]
+def design_parameter_samples(design, runs: int, spread: Mapping[str, float], seed: int = 0, *,
+                             max_runs: int = DEFAULT_MAX_RUNS, scenario=None) -> np.ndarray:
+    """``runs`` design-parameter vectors (the design's whole vector, :meth:`default_params`
+    order), each named parameter uniform within ±spread (relative) of its design value, for
+    ``simulate_batch(design_samples=)``: the observer and controller are re-bound to them per
+    run (:mod:`.vary`).  Drawn from their own stream of ``seed`` (the plant's samples of the
+    same seed are unchanged by asking for these)."""
+    check_runs(runs, max_runs)
+    check_seed(seed)
+    spread = vary.check_spread(design, spread, vary.DESIGN, scenario)
+    names = [s.name for s in design.system.parameters]
+    rng = np.random.default_rng([seed, DESIGN_STREAM])
+    out = np.tile(np.array(design.default_params(), dtype=float), (runs, 1))
+    for k, v in spread.items():
+        out[:, names.index(k)] *= 1.0 + rng.uniform(-v, v, runs)
+    return out
+
+
+def _threads(threads) -> int:
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ModelError(f"threads must be a positive integer, not {threads!r}")
+    return int(threads)
 
 
 def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
-                   threads: int = 2, progress: bool | None = None,
+                   threads: int = 1, jobs: int | None = None, scheduler=None,
+                   progress: bool | None = None, design_samples=None, runs_csv=None,
                    settle_time: float | None = None, max_runs: int = DEFAULT_MAX_RUNS,
                    max_samples: int = DEFAULT_MAX_SAMPLES,
                    divergence_factor: float = DEFAULT_DIVERGENCE_FACTOR,
                    **overrides) -> BatchResult:
-    """Many runs at once: one per row of ``params_samples`` (plant parameters; the observer and
-    controller keep the design's values), with and without the observer, in threaded CasADi
-    maps, each reduced to its measures (:mod:`.measure`) there.  A row is every plant
-    parameter in the model's order, or a mapping {name: value} of those that differ.  The
-    scenario and its keyword ``overrides`` (t_final, x0, dt, references, disturbance, rtol,
-    atol) are :func:`~dobc_sym.sim.continuous.simulate`'s.  ``progress`` shows a bar on
-    stderr (default: when stderr is a terminal).  Runs that diverge are counted and listed, and
-    a :class:`~dobc_sym.sim.measure.DivergenceWarning` says how many."""
+    """Many runs: one per row of ``params_samples`` (plant parameters; the observer and
+    controller keep the design's values, or those of the same row of ``design_samples``: the
+    design's whole parameter vector per run, :func:`design_parameter_samples`), with and
+    without the observer, each reduced to its measures (:mod:`.measure`) inside CasADi.
+    A row is every plant parameter in the model's order, or a mapping {name: value} of those
+    that differ.  The scenario and its keyword ``overrides`` (t_final, x0, dt, references,
+    disturbance, rtol, atol) are :func:`~dobc_sym.sim.continuous.simulate`'s.
+
+    Where the runs go (:mod:`.parallel`): ``jobs`` worker processes (default: every core;
+    1: this process), or the Dask cluster of ``scheduler`` (an address or a
+    ``dask.distributed.Client``); ``threads`` CasADi threads per worker.  The results are the
+    same bytes whichever: each run depends on its own row only.  ``progress`` shows a bar with
+    the time left on stderr (default: when stderr is a terminal); ``runs_csv`` (a text stream)
+    receives one line per run in run order as the chunks finish.  Runs that diverge are counted
+    and listed, and a :class:`~dobc_sym.sim.measure.DivergenceWarning` says how many."""
     samples = _rows(design, params_samples)
-    check_runs(samples.shape[0], max_runs)
+    runs = check_runs(samples.shape[0], max_runs)
     scenario = scenario_for(design, scenario, overrides)
     check_size(scenario, max_samples)
     check_output_step(design, scenario)
     factor = check_factor(divergence_factor)
+    jobs, threads = check_jobs(jobs), _threads(threads)
     model = _Model(design, scenario)
     _, p_ctrl = _param_vectors(design, None)
     n_par = model.n_par
     if samples.shape[1] != n_par:
         raise ModelError(f"each sample needs {n_par} plant parameters")
+    designs = _design_rows(design_samples, runs, p_ctrl)
     if progress is None:
         progress = sys.stderr.isatty()
     settle, est_settle = model.settle_times(p_ctrl, settle_time)
     nominal = np.concatenate([p_ctrl[:n_par], p_ctrl])
     scale = divergence_scale(nominal_peaks(model, nominal), design)
     x0 = model.initial_state(nominal)          # z0 = -p(x0) at the design's parameters
-    runs = samples.shape[0]
-    chunk = max(1, min(runs, 50))
-    parts: dict = {tag: [] for tag in CONFIGS}
-    done = 0
-    while done < runs:
-        part = samples[done:done + chunk]
-        k = part.shape[0]
-        P = np.vstack([part.T, np.tile(p_ctrl.reshape(-1, 1), (1, k))])
-        for tag in CONFIGS:
-            parts[tag].append(_batch_runs(model.run_fn(tag, settle, est_settle), x0, P, threads))
-        done += k
-        if progress:
-            bar = int(30 * done / runs)
-            sys.stderr.write(f"\r[{'#' * bar}{'.' * (30 - bar)}] {done}/{runs} runs")
-            sys.stderr.flush()
-    if progress:
-        sys.stderr.write("\n")
-    return _result(design, samples, parts, scale, factor, settle,
-                   est_settle > scenario.t_final, model.grid)
+    fns = {tag: model.run_fn(tag, settle, est_settle) for tag in CONFIGS}
+    chunk = max(1, min(CHUNK, -(-runs // jobs)))
+    starts = range(0, runs, chunk)
 
+    def task(i):
+        part = samples[i:i + chunk]
+        ctrl = np.tile(p_ctrl, (part.shape[0], 1)) if designs is None else designs[i:i + chunk]
+        X0 = np.column_stack([x0 if designs is None else
+                              model.initial_state(np.concatenate([p_ctrl[:n_par], c]))
+                              for c in ctrl])
+        return X0, np.vstack([part.T, ctrl.T])
+
+    store = _Store(runs, model.nx, model.grid.size, scale, factor, design.system.domain)
+    csv = None if runs_csv is None else _RunsCsv(runs_csv, design, designs is not None)
+    bar = Progress(runs, progress)
+    try:
+        with executor(fns, jobs=jobs, chunks=len(starts), scheduler=scheduler,
+                      threads=threads) as (submit, width):
+            for i, out in zip(starts, ordered(submit, map(task, starts), width)):
+                k = store.put(i, out)
+                if csv is not None:
+                    csv.write(i, samples[i:i + k], None if designs is None else
+                              designs[i:i + k], store)
+                bar.update(i + k)
+    finally:
+        bar.close()
+    return _result(design, samples, designs, store, settle, est_settle > scenario.t_final,
+                   model.grid)
+
+
+def _design_rows(design_samples, runs: int, p_ctrl: np.ndarray) -> np.ndarray | None:
+    """The design's parameter vector per run (runs × its length), or None (nominal)."""
+    if design_samples is None:
+        return None
+    try:
+        rows = np.atleast_2d(np.asarray(design_samples, dtype=float))
+    except (TypeError, ValueError):
+        raise ModelError("design_samples must be rows of numbers (the design's parameter "
+                         "vector, default_params() order)") from None
+    if rows.shape != (runs, p_ctrl.size):
+        raise ModelError(f"design_samples must be {runs} rows of {p_ctrl.size} values, not "
+                         f"{rows.shape[0]} of {rows.shape[1]}")
+    if not np.isfinite(rows).all():
+        raise ModelError("design_samples must be finite numbers")
+    return rows
+
+
+class _Store:
+    """The measures of every run, filled chunk by chunk: per configuration the stats and state
+    peaks (a row per run) and the envelope samples (a column per run; on disk beyond
+    :data:`IN_MEMORY` bytes, so a long batch holds a few chunks in memory, not every run)."""
+
+    def __init__(self, runs, nx, samples, scale, factor, domain):
+        self.scale, self.factor, self.domain = scale, factor, domain
+        points = envelope_index(samples).size
+        self._tmp = None
+        if 2 * runs * points * 8 > IN_MEMORY:
+            import tempfile
+            self._tmp = tempfile.TemporaryDirectory(prefix="dobc-sym-batch-")
+        self.stats, self.peaks, self.env, self.div = {}, {}, {}, {}
+        for tag in CONFIGS:
+            self.stats[tag] = np.empty((runs, len(STATS)))
+            self.peaks[tag] = np.empty((runs, nx))
+            self.div[tag] = np.empty(runs, bool)
+            self.env[tag] = (np.empty((points, runs)) if self._tmp is None else np.lib.format
+                             .open_memmap(os.path.join(self._tmp.name, f"{tag}.npy"), "w+",
+                                          float, (points, runs)))
+
+    def put(self, i: int, out: dict) -> int:
+        """Store a chunk's outputs (starting at run ``i``); return its number of runs."""
+        for tag in CONFIGS:
+            stats, env, peaks = out[tag]
+            k = stats.shape[1]
+            self.stats[tag][i:i + k] = stats.T
+            self.peaks[tag][i:i + k] = peaks.T
+            self.env[tag][:, i:i + k] = env
+            self.div[tag][i:i + k] = diverged(stats.T, peaks.T, self.scale, self.factor)
+        return k
+
+    def envelope(self, tag: str, keep: np.ndarray) -> dict:
+        """min, median and max of the kept runs' envelope samples, a block of times at once."""
+        env, rows = self.env[tag], []
+        for r in range(0, env.shape[0], 16):
+            block = np.asarray(env[r:r + 16])[:, keep]
+            rows.append((block.min(axis=1), np.median(block, axis=1), block.max(axis=1)))
+        return {k: np.concatenate([r[j] for r in rows]) for j, k in
+                enumerate(("min", "median", "max"))}
+
+
+class _RunsCsv:
+    """One CSV line per run, written in run order: the run, its plant parameters
+    (``plant.NAME``; a model's names cannot contain a dot, so no column of ours can take
+    one), the design's when they vary (``design.NAME``), and per configuration the
+    :data:`STATS`, whether it diverged and whether it left the [domain] box."""
+
+    def __init__(self, stream, design, varied_design: bool):
+        self.stream = stream
+        names = [s.name for s in design.system.parameters]
+        self.n_design = len(names) if varied_design else 0
+        cols = ["run", *(f"plant.{n}" for n in names),
+                *(f"design.{n}" for n in names[:self.n_design])]
+        for which in CONFIGS.values():
+            cols += [*(f"{k}_{which}" for k in STATS), f"diverged_{which}",
+                     f"left_domain_{which}"]
+        stream.write(",".join(cols) + "\n")
+
+    def write(self, i: int, plant: np.ndarray, design_rows, store: _Store) -> None:
+        lines = []
+        for j in range(plant.shape[0]):
+            r = i + j
+            cells = [str(r), *map(repr, plant[j].tolist())]
+            if self.n_design:
+                cells += map(repr, design_rows[j][:self.n_design].tolist())
+            for tag in CONFIGS:
+                stats = store.stats[tag][r]
+                excess = stats[STATS.index("domain_excess")]
+                left = "" if not store.domain else str(int(not excess <= 0))
+                cells += [*map(repr, stats.tolist()), str(int(store.div[tag][r])), left]
+            lines.append(",".join(cells) + "\n")
+        self.stream.write("".join(lines))
 
 def _rows(design, params_samples) -> np.ndarray:
     """The plant-parameter samples as a runs × parameters array: rows of numbers (one row
@@ -227,22 +331,21 @@ def _rows(design, params_samples) -> np.ndarray:
     return np.vstack([plant_vector(design, r) for r in rows])
 
 
-def _result(design, samples, parts, scale, factor, settle, unsettled, grid) -> BatchResult:
-    """The BatchResult of the chunks' measures; warns when runs diverged."""
-    measures, div, left, env = {}, {}, {}, {}
+def _result(design, samples, designs, store: _Store, settle, unsettled, grid) -> BatchResult:
+    """The BatchResult of the stored measures; warns when runs diverged."""
+    measures, left, env = {}, {}, {}
     t_env = grid[envelope_index(grid.size)]
     for tag in CONFIGS:
-        stats, errs, peaks = (np.hstack([c[i] for c in parts[tag]]).T for i in range(3))
-        div[tag] = diverged(stats, peaks, scale, factor)
+        stats = store.stats[tag]
         m = {k: stats[:, i] for i, k in enumerate(STATS)}
         if unsettled:
             m["peak_estimation_error"] = None
         measures[tag] = m
         with np.errstate(invalid="ignore"):
             left[tag] = ~(m["domain_excess"] <= 0) if design.system.domain else None
-        good = errs[~div[tag]]
-        env[tag] = {"t": t_env, **({"min": good.min(axis=0), "median": np.median(good, axis=0),
-                                    "max": good.max(axis=0)} if good.size else {})}
+        keep = ~store.div[tag]
+        env[tag] = {"t": t_env, **(store.envelope(tag, keep) if keep.any() else {})}
+    div = store.div
     if any(d.any() for d in div.values()):
         warnings.warn(f"of {samples.shape[0]} runs, {int(div['dobc'].sum())} diverged with the "
                       f"observer and {int(div['baseline'].sum())} under the baseline alone "
@@ -250,4 +353,5 @@ def _result(design, samples, parts, scale, factor, settle, unsettled, grid) -> B
     bound = design.estimation_error_bound
     return BatchResult(samples, measures["dobc"]["peak_error"], measures["baseline"]["peak_error"],
                        tuple(s.name for s in design.system.parameters), settle,
-                       None if bound is None else float(bound), factor, measures, div, left, env)
+                       None if bound is None else float(bound), store.factor, measures,
+                       dict(div), left, env, designs)

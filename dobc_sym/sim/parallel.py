@@ -1,0 +1,244 @@
+"""Where the runs of a batch are computed: in this process, in worker processes (every core
+by default) or on a Dask cluster, always chunk by chunk in run order.
+
+A chunk is a block of columns (x0, p) of the batch; its result depends on those columns only,
+so the same runs give the same numbers whatever executes them and in whatever order the chunks
+finish (:func:`ordered` hands them back in run order).  The run Functions travel as CasADi's
+serialised bytes, deserialised once per worker process (:func:`_function`).  Each run of a
+chunk is one call: a run whose integration fails (the closed loop diverged) costs its own call
+and gives NaN, the others of its chunk are not computed again.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import threading
+import time
+from collections import deque
+from contextlib import contextmanager
+from itertools import islice
+from typing import Callable, Iterable, Iterator
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ModelError
+
+CHUNK = 16            # runs per task at most (a task is one submission to a pool or cluster)
+IN_FLIGHT = 4         # tasks per worker submitted ahead of the one awaited
+
+_FUNCTIONS: dict = {}     # digest -> Function, per process
+_PAYLOAD: dict = {}       # what a pool worker was started with (its run Functions)
+_QUIET = threading.Lock()
+_quiet_depth = [0, None]  # (nesting, saved descriptors) of :func:`quiet_native`
+
+
+def cores() -> int:
+    """The cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:        # not Linux
+        return os.cpu_count() or 1
+
+
+def check_jobs(jobs) -> int:
+    """``jobs``: a positive integer, or None for every core."""
+    if jobs is None:
+        return cores()
+    if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs < 1:
+        raise ModelError(f"jobs must be a positive integer, not {jobs!r}")
+    return int(jobs)
+
+
+def payload(fns: dict) -> dict:
+    """{tag: (digest, serialised Function)}: what a worker needs to compute a chunk."""
+    out = {}
+    for tag, fn in fns.items():
+        blob = fn.serialize()
+        out[tag] = (hashlib.sha256(blob.encode()).hexdigest(), blob)
+    return out
+
+
+def _function(digest: str, blob: str) -> ca.Function:
+    fn = _FUNCTIONS.get(digest)
+    if fn is None:
+        fn = _FUNCTIONS[digest] = ca.Function.deserialize(blob)
+    return fn
+
+
+@contextmanager
+def quiet_native():
+    """Silence what CasADi and CVODES print from C while runs fail (the failure itself is
+    recorded: the run counts as diverged).  Nested and concurrent uses (threads of one
+    process, as a Dask worker's) share one redirection: the first in redirects, the last out
+    restores."""
+    with _QUIET:
+        if _quiet_depth[0] == 0:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            saved = [os.dup(1), os.dup(2)]
+            with open(os.devnull, "w") as null:
+                os.dup2(null.fileno(), 1)
+                os.dup2(null.fileno(), 2)
+            _quiet_depth[1] = saved
+        _quiet_depth[0] += 1
+    try:
+        yield
+    finally:
+        with _QUIET:
+            _quiet_depth[0] -= 1
+            if _quiet_depth[0] == 0:
+                saved = _quiet_depth[1]
+                os.dup2(saved[0], 1)
+                os.dup2(saved[1], 2)
+                for fd in saved:
+                    os.close(fd)
+
+
+def evaluate(fn: ca.Function, X0: np.ndarray, P: np.ndarray, threads: int = 1
+             ) -> list[np.ndarray]:
+    """The outputs of ``fn`` for each column of (X0, P), side by side (a column per run); NaN
+    for a run whose integration fails.  ``threads`` > 1 maps the chunk over CasADi threads; a
+    failing map is split in halves, so a failed run costs about log2(chunk) extra maps, not a
+    rerun of its chunk run by run."""
+    k = P.shape[1]
+    with quiet_native():
+        if threads > 1 and k > 1:
+            try:
+                return [np.array(o) for o in fn.map(k, "thread", threads)(X0, P)]
+            except RuntimeError:
+                h = k // 2
+                halves = (evaluate(fn, X0[:, :h], P[:, :h], threads),
+                          evaluate(fn, X0[:, h:], P[:, h:], threads))
+                return [np.hstack(pair) for pair in zip(*halves)]
+        cols = []
+        for j in range(k):
+            try:
+                cols.append([np.array(o) for o in fn(X0[:, j], P[:, j])])
+            except RuntimeError:
+                cols.append([np.full(fn.size_out(i), np.nan) for i in range(fn.n_out())])
+    return [np.hstack([c[i] for c in cols]) for i in range(fn.n_out())]
+
+
+def run_chunk(fns: dict, X0: np.ndarray, P: np.ndarray, threads: int = 1) -> dict:
+    """{tag: outputs} of one chunk; ``fns`` {tag: Function or (digest, serialised)}."""
+    out = {}
+    for tag, fn in fns.items():
+        if isinstance(fn, tuple):
+            fn = _function(*fn)
+        out[tag] = evaluate(fn, X0, P, threads)
+    return out
+
+
+def _start_worker(data: dict) -> None:
+    _PAYLOAD.clear()
+    _PAYLOAD.update(data)
+
+
+def _pool_chunk(X0: np.ndarray, P: np.ndarray, threads: int) -> dict:
+    return run_chunk(_PAYLOAD, X0, P, threads)
+
+
+class _Done:
+    """A computed result with the interface of a future (the in-process executor)."""
+
+    def __init__(self, value):
+        self._value = value
+
+    def result(self):
+        return self._value
+
+
+def ordered(submit: Callable, tasks: Iterable, width: int) -> Iterator:
+    """The results of ``submit(task)`` in the order of ``tasks``, at most ``width`` submitted
+    ahead: what finishes early waits for its turn, so memory holds about ``width`` chunks."""
+    tasks = iter(tasks)
+    pending = deque(submit(t) for t in islice(tasks, width))
+    while pending:
+        value = pending.popleft().result()
+        for t in islice(tasks, 1):
+            pending.append(submit(t))
+        yield value
+
+
+@contextmanager
+def executor(fns: dict, *, jobs: int, chunks: int, scheduler=None, threads: int = 1):
+    """A ``submit((X0, P)) -> future`` for the chunks, and how many to keep in flight: on the
+    Dask cluster of ``scheduler`` (an address, or a ``dask.distributed.Client``), else in
+    ``jobs`` worker processes, else (one job, or one chunk) in this process."""
+    if scheduler is not None:
+        with _dask(scheduler) as client:
+            shared = client.scatter(payload(fns), broadcast=True)
+            width = IN_FLIGHT * max(1, sum(client.nthreads().values()))
+            yield (lambda t: client.submit(run_chunk, shared, *t, threads, pure=False)), width
+        return
+    if jobs <= 1 or chunks <= 1:
+        yield (lambda t: _Done(run_chunk(fns, *t, threads))), 1
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else None)
+    with ProcessPoolExecutor(min(jobs, chunks), mp_context=context, initializer=_start_worker,
+                             initargs=(payload(fns),)) as pool:
+        yield (lambda t: pool.submit(_pool_chunk, *t, threads)), IN_FLIGHT * jobs
+
+
+@contextmanager
+def _dask(scheduler):
+    """The client of ``scheduler``: a ``dask.distributed.Client`` as given, or one connected
+    to an address (closed after)."""
+    if not isinstance(scheduler, str):
+        yield scheduler
+        return
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise ModelError("--scheduler needs dask[distributed] (pip install "
+                         "'dobc-sym[dask]')") from None
+    try:
+        client = Client(scheduler, timeout=10)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ModelError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
+    try:
+        yield client
+    finally:
+        client.close()
+
+
+class Progress:
+    """A bar with the runs done and an estimate of the time left, on stderr; redrawn at most
+    ten times a second."""
+
+    def __init__(self, total: int, enabled: bool, stream=None):
+        self.total, self.enabled = total, enabled
+        self.stream = stream or sys.stderr
+        self.start = self.last = time.monotonic()
+
+    def update(self, done: int) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if done < self.total and now - self.last < 0.1:
+            return
+        self.last = now
+        bar = int(30 * done / self.total)
+        rate = done / (now - self.start) if now > self.start else 0.0
+        left = f", {_duration((self.total - done) / rate)} left" if rate > 0 and done < self.total \
+            else ""
+        self.stream.write(f"\r[{'#' * bar}{'.' * (30 - bar)}] {done}/{self.total} runs{left}  ")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 60:
+        return f"{seconds:.0f} s"
+    if seconds < 3600:
+        return f"{seconds // 60:.0f} min {seconds % 60:02.0f} s"
+    return f"{seconds // 3600:.0f} h {seconds % 3600 // 60:02.0f} min"
