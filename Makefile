@@ -4,7 +4,8 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 
 # What each target installs: the demo needs only the figure's matplotlib; the tests need
-# every optional part (python-control, fmpy, matplotlib) and pytest with hypothesis.
+# every optional part (python-control, fmpy, matplotlib, dask[distributed]) and pytest with
+# hypothesis.
 EXTRAS_demo := plot
 EXTRAS_test := test,plot,control
 
@@ -67,6 +68,8 @@ bench: $(VENV)/.installed-test
 	$(PY) bench/simulate.py
 	$(PY) bench/c_step.py
 	$(PY) bench/report.py
+	$(PY) bench/sweep.py
+	$(PY) bench/cold_start.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -18,7 +18,7 @@ from .design.derivation import derive
 from .design.discrete import CHOICES, discretization
 from .errors import CodegenWarning, DobcError, ModelError, ReportWarning
 from .model import load_model
-from .output import check_directory, check_files, write_files
+from .output import check_directory, check_files, streamed_file, write_files
 from .ownership import inputs
 from .provenance import source_date_epoch
 from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
@@ -152,6 +152,26 @@ def _simulate_options(s: argparse.ArgumentParser) -> None:
                         "one row per sample)")
     s.add_argument("--max-runs", type=int, metavar="N",
                    help="refuse --monte-carlo above this many runs (default 10000)")
+    _sweep_options(s)
+
+
+def _sweep_options(s: argparse.ArgumentParser) -> None:
+    """The Monte-Carlo flags of #23 items 3 and 6: what the design varies, where runs go."""
+    s.add_argument("--vary-design", action="append", default=[], metavar="NAME=FRACTION",
+                   help="uniform relative spread of a design parameter (a controller gain, a "
+                        "parameter of the observer's model) for --monte-carlo: the observer "
+                        "and controller are re-bound to the sampled value in each run "
+                        "(repeatable; by default the design keeps its nominal values)")
+    s.add_argument("--jobs", type=int, metavar="N",
+                   help="worker processes for --monte-carlo (default: every core)")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run --monte-carlo on this Dask scheduler (needs dask[distributed])")
+    s.add_argument("--progress", action="store_true",
+                   help="show a progress bar with the time left on stderr (default: when "
+                        "stderr is a terminal)")
+    s.add_argument("--runs-csv", metavar="FILE",
+                   help="write one line per --monte-carlo run (its parameters and measures), "
+                        "streamed in run order")
 
 
 def _report_options(r: argparse.ArgumentParser) -> None:
@@ -233,8 +253,8 @@ def _generate(args) -> int:
 
 def _simulate(args) -> int:
     read = inputs(args.model)
-    check_files({"csv": args.csv, "json": args.json, "plot": args.plot},  # before the work
-                inputs=read)
+    check_files({"csv": args.csv, "json": args.json, "plot": args.plot,  # before the work
+                 "runs-csv": args.runs_csv}, inputs=read)
     sim.check_seed(args.seed, "--seed")          # with or without --monte-carlo (#20 item 4)
     design = derive(_load(args), time_budget=_budget(args))   # a bad table: before deriving
     _warn(args, design)
@@ -262,18 +282,46 @@ def _simulate(args) -> int:
     if over:
         scenario = replace(scenario, **over)
     limits = _limits(args, scenario)     # before anything is allocated
-    with _warnings_to_stderr(args):
+    with _warnings_to_stderr(args), streamed_file(args.runs_csv, inputs=read) as runs_csv:
+        monte_carlo = _monte_carlo(args, design, scenario, limits)   # checked before any run
         result = sim.simulate(design, scenario, settle_time=args.settle_time,
-                          max_samples=limits["max_samples"])
+                              max_samples=limits["max_samples"])
         summary = result.summary()
         batch = None
-        if args.monte_carlo is not None:
-            spread = _spread(args.vary, design)
-            samples = sim.parameter_samples(design, args.monte_carlo, spread, seed=args.seed,
-                                        max_runs=limits["max_runs"])
-            batch = sim.simulate_batch(design, samples, scenario, settle_time=args.settle_time,
-                                   **limits)
-            summary["monte_carlo"] = {"spread": spread, "seed": args.seed, **batch.spread()}
+        if monte_carlo is not None:
+            batch, summary["monte_carlo"] = monte_carlo(runs_csv)
+        _write_simulation(args, result, summary, batch, read)
+    if not args.json:
+        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+    return 0
+
+
+def _monte_carlo(args, design, scenario, limits):
+    """None without --monte-carlo; else the samples of --vary and --vary-design (checked now:
+    a name no part of the run uses is an error before anything runs) and the call that runs
+    them, streaming to a CSV stream, and returns (the batch, its summary)."""
+    if args.monte_carlo is None:
+        return None
+    spread = _spread(args.vary, design)
+    design_spread = _spread(args.vary_design, design, default={}, flag="--vary-design")
+    samples = sim.parameter_samples(design, args.monte_carlo, spread, seed=args.seed,
+                                    max_runs=limits["max_runs"])
+    designs = sim.design_parameter_samples(
+        design, args.monte_carlo, design_spread, seed=args.seed, max_runs=limits["max_runs"],
+        scenario=scenario) if design_spread else None
+
+    def run(runs_csv):
+        batch = sim.simulate_batch(design, samples, scenario, settle_time=args.settle_time,
+                                   design_samples=designs, jobs=args.jobs,
+                                   scheduler=args.scheduler, progress=args.progress or None,
+                                   runs_csv=runs_csv, **limits)
+        from .sim.vary import described
+        return batch, {"spread": spread, "seed": args.seed, **batch.spread(),
+                       "varied": described(design, spread, design_spread)}
+    return run
+
+
+def _write_simulation(args, result, summary, batch, read) -> None:
     files = {}
     if args.csv:
         files[args.csv] = result.to_csv()
@@ -283,9 +331,6 @@ def _simulate(args) -> int:
         from .plot import figure_png  # deferred: matplotlib is optional and slow to import
         files[args.plot] = figure_png(result, batch)
     write_files(files, inputs=read)
-    if not args.json:
-        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
-    return 0
 
 
 def _limits(args, scenario) -> dict:
@@ -306,9 +351,15 @@ def _limits(args, scenario) -> dict:
         if args.monte_carlo < 1:
             raise ModelError("--monte-carlo needs a positive number of runs")
         sim.check_runs(args.monte_carlo, out["max_runs"])
-    elif args.vary:
-        raise ModelError("--vary spreads the parameters of --monte-carlo runs: give "
-                         "--monte-carlo N too")
+        if args.jobs is not None and args.jobs < 1:
+            raise ModelError(f"--jobs must be a positive number, not {args.jobs}")
+    else:
+        for flag, given in (("--vary", args.vary), ("--vary-design", args.vary_design),
+                            ("--jobs", args.jobs), ("--scheduler", args.scheduler),
+                            ("--runs-csv", args.runs_csv)):
+            if given:
+                raise ModelError(f"{flag} applies to --monte-carlo runs: give --monte-carlo N "
+                                 "too")
     return out
 
 
@@ -327,7 +378,11 @@ def _warnings_to_stderr(args, category=None):
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
 
 
-def _spread(items: list[str], design) -> dict[str, float]:
+def _spread(items: list[str], design, default=None, flag="--vary") -> dict[str, float]:
+    """NAME=FRACTION items as {name: fraction}; without any, ``default`` (None: every
+    parameter of f, g1, g2 at 0.2)."""
+    if not items and default is not None:
+        return default
     if not items:
         plant = set()
         for e in (*design.system.f, *design.system.g1, *design.system.g2):
@@ -339,9 +394,9 @@ def _spread(items: list[str], design) -> dict[str, float]:
         try:
             out[name.strip()] = float(frac)
         except ValueError:
-            raise ModelError(f"--vary takes NAME=FRACTION, not {item!r}") from None
+            raise ModelError(f"{flag} takes NAME=FRACTION, not {item!r}") from None
         if not sep:
-            raise ModelError(f"--vary takes NAME=FRACTION, not {item!r}")
+            raise ModelError(f"{flag} takes NAME=FRACTION, not {item!r}")
     return out
 
 

@@ -49,9 +49,10 @@ import re
 import shutil
 import signal
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
+from typing import Iterator, Mapping, TextIO
 
 from .errors import OutputError
 from .ownership import Ownership, ownership, refuse_inputs, refuse_unowned, sha256_of
@@ -64,7 +65,8 @@ _CRASH_AT = "_DOBC_SYM_CRASH_AT"      # tests only: SIGKILL the process at this 
 #: (none: any name, as --csv and --json have always taken)
 FILE_KINDS: Mapping[str, tuple[str, tuple[str, ...]]] = {
     "csv": ("every sample", ()), "json": ("the summary", ()), "plot": ("a PNG file", (".png",)),
-    "report": ("a report", (".md", ".markdown", ".tex", ".html", ".htm"))}
+    "report": ("a report", (".md", ".markdown", ".tex", ".html", ".htm")),
+    "runs-csv": ("one line per run", ())}
 
 
 def _step(name: str) -> None:
@@ -447,3 +449,39 @@ def write_files(files: Mapping[str | os.PathLike, str | bytes], *,
                 os.unlink(tmp)
             except OSError:
                 pass
+
+
+@contextmanager
+def streamed_file(path: str | os.PathLike | None, *,
+                  inputs: Mapping[str, str] | None = None) -> Iterator[TextIO | None]:
+    """A text stream to ``path`` (None: no file, the block gets None) written to a temporary
+    file beside it and moved into place only when the block ends without an error: a long
+    output (a Monte-Carlo batch's lines) is streamed, never held whole, and a failed or
+    interrupted command leaves neither a half-written file nor the old one changed."""
+    if path is None:
+        yield None
+        return
+    refuse_inputs([path], inputs)
+    real = _check_file(_named(path))
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{real.name}.tmp-", dir=real.parent)
+        os.chmod(tmp, 0o666 & ~_umask())
+    except OSError as exc:
+        raise OutputError(f"cannot write output: {exc.strerror or exc}") from None
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            yield fh
+        os.replace(tmp, real)
+    except OSError as exc:
+        _unlink(tmp)
+        raise OutputError(f"cannot write output: {exc.strerror or exc}") from None
+    except BaseException:
+        _unlink(tmp)
+        raise
+
+
+def _unlink(path: str) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass

@@ -14,7 +14,7 @@ import importlib
 _WHERE = {
     "DEFAULT_MAX_RUNS": "batch", "BatchResult": "batch", "check_runs": "batch",
     "check_seed": "batch",
-    "parameter_samples": "batch",
+    "parameter_samples": "batch", "design_parameter_samples": "batch",
     "simulate_batch": "batch", "SimulationResult": "result", "simulate": "continuous",
     "DivergenceWarning": "measure", "DomainWarning": "measure", "SimulationWarning": "measure",
     "EulerStepWarning": "sampled", "simulate_sampled": "sampled",

@@ -215,6 +215,7 @@ class Progress:
         self.total, self.enabled = total, enabled
         self.stream = stream or sys.stderr
         self.start = self.last = time.monotonic()
+        self.width = 0
 
     def update(self, done: int) -> None:
         if not self.enabled:
@@ -227,7 +228,9 @@ class Progress:
         rate = done / (now - self.start) if now > self.start else 0.0
         left = f", {_duration((self.total - done) / rate)} left" if rate > 0 and done < self.total \
             else ""
-        self.stream.write(f"\r[{'#' * bar}{'.' * (30 - bar)}] {done}/{self.total} runs{left}  ")
+        line = f"[{'#' * bar}{'.' * (30 - bar)}] {done}/{self.total} runs{left}"
+        self.stream.write("\r" + line.ljust(self.width))
+        self.width = max(self.width, len(line))   # a shorter line blanks the longer one
         self.stream.flush()
 
     def close(self) -> None:

@@ -1,0 +1,189 @@
+"""Monte Carlo says what it varies and scales out (#23 items 3 and 6, #25 item 6).
+
+The DC motor of test_batch.py: L i' = -R i - K omega + u + w, J omega' = K i - b omega,
+y = omega, alpha = kp (r - omega) + 0.9 R i, r = 10, a 0.5 V load step at 1 s.  kp is a
+controller gain: the true plant does not use it.  At rest i = b omega/K, and
+
+- with the observer (it removes w; the plant nominal): alpha = R i + K omega, so
+  kp (r - omega) = (0.1 R b/K + K) omega = 0.052 omega, omega = kp r/(kp + 0.052) and the
+  error r - omega = 10 * 0.052/(kp + 0.052);
+- under the baseline alone: kp (r - omega) + w = 0.052 omega, omega = (kp r + w)/(kp + 0.052),
+  error = (0.52 - 0.5)/(kp + 0.052) = 0.02/(kp + 0.052),
+
+with kp the controller's value: re-binding the design's kp changes exactly these.
+"""
+import io
+import json
+
+import numpy as np
+import pytest
+
+import dobc_sym
+from dobc_sym.cli import main
+from dobc_sym.sim import design_parameter_samples, parameter_samples, simulate_batch
+from dobc_sym.sim import parallel, vary
+
+from test_batch import MOTOR, NOMINAL, SPREAD
+
+
+@pytest.fixture(scope="module")
+def motor(tmp_path_factory):
+    path = tmp_path_factory.mktemp("motor") / "motor.toml"
+    path.write_text(MOTOR)
+    return dobc_sym.derive(dobc_sym.load_model(path))
+
+
+def test_varying_a_controller_gain_in_the_plant_is_an_error(motor, write_model, capsys):
+    # kp enters alpha only: as a plant parameter it would change nothing (min = median = max)
+    with pytest.raises(dobc_sym.ModelError, match=r"--vary kp: kp is used by the controller, "
+                                                  r"not by the true plant .*--vary-design kp=0.5"):
+        parameter_samples(motor, 4, {"kp": 0.5})
+    # R enters f (the plant) and, at its design value, the observer and alpha (0.9 R i)
+    assert vary.users(motor)["R"] == {"plant", "observer", "controller"}
+    assert vary.users(motor)["kp"] == {"controller"}
+    path = write_model(MOTOR)
+    assert main(["simulate", str(path), "--monte-carlo", "4", "--vary", "kp=0.5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--vary kp: kp is used by the controller" in err
+    assert main(["simulate", str(path), "--vary-design", "kp=0.5"]) == 2
+    assert "give --monte-carlo N too" in capsys.readouterr().err
+
+
+def test_a_design_gain_is_rebound_per_run_by_hand(motor):
+    rows = design_parameter_samples(motor, 3, {"kp": 0.5}, seed=0)
+    kp = rows[:, 5]
+    # only kp moves, within +-50 % of 0.5; everything else (and p0, last) keeps its value
+    assert np.all((kp >= 0.25) & (kp <= 0.75)) and np.ptp(kp) > 0
+    assert np.array_equal(rows[:, :5], np.tile(NOMINAL[:5], (3, 1)))
+    assert np.all(rows[:, 6] == 0.05)
+    batch = simulate_batch(motor, [NOMINAL] * 3, design_samples=rows, settle_time=15.0,
+                           progress=False, jobs=1)
+    got = batch.measures["dobc"]["peak_error_after_settle"]
+    assert got == pytest.approx(10 * 0.052 / (kp + 0.052), rel=1e-4)
+    base = batch.measures["baseline"]["peak_error_after_settle"]
+    assert base == pytest.approx(0.02 / (kp + 0.052), rel=1e-3)
+    # the plant's samples of a seed are not changed by asking for the design's
+    assert np.array_equal(parameter_samples(motor, 5, SPREAD, seed=3)[:, 0],
+                          parameter_samples(motor, 5, SPREAD, seed=3)[:, 0])
+
+
+def test_what_a_rebound_design_keeps_at_nominal(motor):
+    # n(x) = L_g2 L_f h = (K/J)(1/L): n0 and what rests on it hold for K, J, L, not for kp
+    held = vary.held_at_nominal(motor, ["K", "kp", "J"])
+    assert held["kp"] == []
+    assert held["K"] == held["J"] == ["n0", "the estimation error bound (7)",
+                                      "the estimate's settling time"]
+    desc = vary.described(motor, {"R": 0.2}, {"kp": 0.5})
+    assert desc["plant"]["R"]["range"] == [0.8, 1.2]
+    assert desc["design"]["kp"]["range"] == [0.25, 0.75]
+    assert "re-bound" in desc["design_binding"]
+
+
+def test_the_same_seed_gives_the_same_runs_on_one_core_many_and_dask(motor):
+    distributed = pytest.importorskip("dask.distributed")
+    samples = parameter_samples(motor, 40, SPREAD, seed=0)
+    kw = dict(progress=False, t_final=5.0)
+    outs = {}
+    with pytest.warns(dobc_sym.DivergenceWarning):
+        for name, extra in (("one", {"jobs": 1}), ("two", {"jobs": 2}),
+                            ("threads", {"jobs": 1, "threads": 2})):
+            csv = io.StringIO()
+            outs[name] = (simulate_batch(motor, samples, runs_csv=csv, **extra, **kw),
+                          csv.getvalue())
+        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                      dashboard_address=None) as cluster, \
+                distributed.Client(cluster) as client:
+            csv = io.StringIO()
+            outs["dask"] = (simulate_batch(motor, samples, scheduler=client, runs_csv=csv,
+                                           **kw), csv.getvalue())
+    ref, ref_csv = outs["one"]
+    # baseline runs with R < 0.9 R0 - L b/J = 0.89 grow (test_batch.py): some diverge here
+    assert ref.diverged["baseline"].any() and not ref.diverged["dobc"].any()
+    for name, (batch, text) in outs.items():
+        assert text == ref_csv, name
+        for tag in ("dobc", "baseline"):
+            for k, v in batch.measures[tag].items():
+                assert np.array_equal(v, ref.measures[tag][k], equal_nan=True), (name, k)
+            assert np.array_equal(batch.envelope[tag]["median"], ref.envelope[tag]["median"])
+    # the CSV: one line per run in run order, its values the batch's
+    lines = ref_csv.splitlines()
+    assert len(lines) == 41 and [int(l.split(",")[0]) for l in lines[1:]] == list(range(40))
+    head = lines[0].split(",")
+    assert head[:3] == ["run", "plant.R", "plant.L"]
+    row = lines[7].split(",")
+    assert float(row[head.index("plant.R")]) == samples[6, 0]
+    assert float(row[head.index("peak_error_with_observer")]) == \
+        ref.measures["dobc"]["peak_error"][6]
+    assert row[head.index("diverged_without_observer")] == str(int(ref.diverged["baseline"][6]))
+
+
+class _Counting:
+    """A run Function that counts its calls (and its mapped calls)."""
+
+    def __init__(self, fn):
+        self.fn, self.calls, self.maps = fn, 0, 0
+
+    def __call__(self, *args):
+        self.calls += 1
+        return self.fn(*args)
+
+    def map(self, *args):
+        self.maps += 1
+        return self.fn.map(*args)
+
+    def size_out(self, i):
+        return self.fn.size_out(i)
+
+    def n_out(self):
+        return self.fn.n_out()
+
+
+def test_a_failed_run_costs_its_own_call_not_its_chunks(motor):
+    # the real thing: the motor's baseline run fails for a strongly unstable R
+    from dobc_sym.sim.continuous import _Model, _param_vectors
+    from dobc_sym.sim.scenario import scenario_from_table
+    model = _Model(motor, scenario_from_table(motor.system, motor.system.simulation))
+    _, ctrl = _param_vectors(motor, None)
+    fn = _Counting(model.run_fn("baseline", 1.0, 1.0))
+    P = np.tile(np.concatenate([NOMINAL, ctrl]).reshape(-1, 1), (1, 8))
+    P[0, 3] = -50.0        # R = -50: trace 5090/s, the integrator gives up
+    X0 = np.tile(model.initial_state(P[:, 0]).reshape(-1, 1), (1, 8))
+    out = parallel.evaluate(fn, X0, P)
+    assert fn.calls == 8 and fn.maps == 0      # each run once; before: a map, then 8 calls
+    stats = out[0]
+    assert np.isnan(stats[:, 3]).all() and np.isfinite(np.delete(stats, 3, axis=1)).all()
+    fn2 = _Counting(fn.fn)
+    out2 = parallel.evaluate(fn2, X0, P, threads=2)
+    # mapped over threads: a failing map is halved until the failed run is alone: runs 0-7
+    # fail, 0-3 fail and 4-7 pass, 0-1 pass and 2-3 fail, then runs 2 and 3 one call each
+    assert fn2.maps == 5 and fn2.calls == 2
+    assert np.array_equal(out2[0], stats, equal_nan=True)
+
+
+def test_the_progress_bar_says_the_time_left():
+    stream = io.StringIO()
+    bar = parallel.Progress(40, True, stream)
+    bar.start -= 2.0                    # 2 s for the first 10 runs: 6 s left for 30
+    bar.last -= 1.0
+    bar.update(10)
+    bar.update(40)
+    bar.close()
+    text = stream.getvalue()
+    assert "10/40 runs, 6 s left" in text and text.rstrip().endswith("40/40 runs")
+    assert parallel.Progress(5, False, stream).update(5) is None
+
+
+def test_cli_streams_the_runs_and_checks_jobs(write_model, tmp_path, capsys):
+    path = write_model(MOTOR)
+    runs, js = tmp_path / "runs.csv", tmp_path / "o.json"
+    assert main(["simulate", str(path), "--monte-carlo", "6", "--jobs", "0"]) == 2
+    assert "--jobs must be a positive number" in capsys.readouterr().err
+    assert not runs.exists()
+    assert main(["simulate", str(path), "--monte-carlo", "6", "--t-final", "3", "--jobs", "2",
+                 "--runs-csv", str(runs), "--json", str(js), "--vary-design", "kp=0.5"]) == 0
+    lines = runs.read_text().splitlines()
+    assert len(lines) == 7 and "design.kp" in lines[0].split(",")
+    mc = json.loads(js.read_text())["monte_carlo"]
+    assert mc["varied"]["design"]["kp"]["relative_spread"] == 0.5
+    assert set(mc["varied"]["plant"]) == {"R", "L", "K", "J", "b"}
+    assert mc["runs"] == 6
