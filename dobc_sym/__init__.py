@@ -11,18 +11,19 @@ p = p0 L_f^(ρ−1)h and l = ∂p/∂x, and the composite law u = α(x) + β(x)�
 """
 from __future__ import annotations
 
-from .backends.base import generate
-from .design.derivation import Derivation, derive
 from .errors import CodegenError, DerivationError, DobcError, ModelError, OutputError
-from .model import ControlAffineSystem, load_model
-
 from .version import __version__
 
 
-
-#: attributes imported on first use: CasADi, numpy and matplotlib cost import time that
-#: `dobc-sym derive` does not need
+#: every other public name, imported on first use (PEP 562): a command imports only what it
+#: needs (`dobc-sym derive` neither the backends' registry nor the output machinery, CasADi,
+#: numpy or matplotlib), and `import dobc_sym` costs little beyond the errors
 _LAZY = {
+    "derive": ("dobc_sym.design.derivation", "derive"),
+    "Derivation": ("dobc_sym.design.derivation", "Derivation"),
+    "ControlAffineSystem": ("dobc_sym.model", "ControlAffineSystem"),
+    "load_model": ("dobc_sym.model", "load_model"),
+    "generate": ("dobc_sym.backends.base", "generate"),
     "to_casadi": ("dobc_sym.casadi_design", "to_casadi"),
     "simulate": ("dobc_sym.sim.continuous", "simulate"),
     "simulate_batch": ("dobc_sym.sim.batch", "simulate_batch"),
@@ -48,7 +49,11 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'dobc_sym' has no attribute {name!r}")
 
 
-def default_params(design: Derivation) -> list[float]:
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
+
+def default_params(design: "Derivation") -> list[float]:
     """The parameter vector of ``design``: [parameters] values in file order, then p0."""
     return design.default_params()
 

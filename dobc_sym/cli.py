@@ -11,16 +11,14 @@ from contextlib import contextmanager
 from dataclasses import replace
 
 from . import __version__
-from .backends.base import BACKENDS, generate
-from .backends.base import options as backend_options
 from .budget import scope
 from .design.derivation import derive
 from .design.discrete import CHOICES, discretization
 from .errors import CodegenWarning, DobcError, ModelError, ReportWarning
 from .model import load_model
-from .output import check_directory, check_files, streamed_file, write_files
-from .ownership import inputs
 from .provenance import source_date_epoch
+# the backends' registry, the output machinery and the ownership rules are imported by the
+# commands that write files, not by `derive` (cold start, #25 item 5)
 from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
 from .sim.scenario import check_size, scenario_from_table
 
@@ -59,7 +57,10 @@ _BUDGET = ("wall-clock budget of the symbolic work (derivation, certification, p
            "naming the stage (default 60)")
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command's parser; given the ``command`` about to run, the options of the others
+    are left out where building them would import what it does not need (generate's flags
+    come from the backends' registry)."""
     raw = argparse.RawDescriptionHelpFormatter
     p = _Parser(prog="dobc-sym", formatter_class=raw, description=_paragraphs(_DESCRIPTION),
                 epilog=_paragraphs(_MODEL_FILE, _EXIT))
@@ -73,6 +74,8 @@ def _parser() -> argparse.ArgumentParser:
     for name, add in (("derive", _derive_options), ("generate", _generate_options),
                       ("simulate", _simulate_options), ("report", _report_options)):
         summary, what = _COMMANDS[name]
+        if command not in (None, name) and name == "generate":
+            add = _no_options
         add(sub.add_parser(name, parents=[common], help=summary, formatter_class=raw,
                            description=_paragraphs(summary[0].upper() + summary[1:] + ".", what),
                            epilog=_paragraphs(_MODEL_FILE, _EXIT)))
@@ -105,6 +108,16 @@ _COMMANDS = {
 }
 
 
+def _no_options(parser: argparse.ArgumentParser) -> None:
+    """A command that will not run: its summary is listed, its flags are not built."""
+
+
+def _command(argv: list[str] | None) -> str | None:
+    """The command ``argv`` names (its first word that is one), None if none."""
+    words = sys.argv[1:] if argv is None else argv
+    return next((w for w in words if w in _COMMANDS), None)
+
+
 def _derive_options(d: argparse.ArgumentParser) -> None:
     d.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -114,6 +127,7 @@ _DISCRETIZATIONS = CHOICES
 
 
 def _generate_options(g: argparse.ArgumentParser) -> None:
+    from .backends.base import BACKENDS, options as backend_options
     g.add_argument("--target", required=True, choices=tuple(BACKENDS),
                    help="; ".join(f"{b.name}: {b.summary}" for b in BACKENDS.values()))
     g.add_argument("--out", required=True, metavar="DIR", help="output folder (written whole)")
@@ -128,6 +142,7 @@ def _generate_options(g: argparse.ArgumentParser) -> None:
 
 def _targets_taking(option: str) -> str:
     """The targets whose registry entry takes ``option``: "c and fmu"."""
+    from .backends.base import BACKENDS
     return " and ".join(b.name for b in BACKENDS.values() if option in b.options)
 
 
@@ -186,6 +201,8 @@ def _report_options(r: argparse.ArgumentParser) -> None:
 def _report(args) -> int:
     # imported here, not at the top: this change of cli.py is only the report command's parser
     # entry, handler and dispatch (other parts of the file are edited elsewhere at the same time)
+    from .output import check_files
+    from .ownership import inputs
     from .reporting import check_code, format_of, report
     format_of(args.output)                 # the output and --code are checked before the work
     check_files({"report": args.output}, inputs=inputs(args.model, args.code))
@@ -229,6 +246,9 @@ def _budget(args) -> float:
 
 
 def _generate(args) -> int:
+    from .backends.base import BACKENDS, generate, options as backend_options
+    from .output import check_directory
+    from .ownership import inputs
     check_directory(args.out, force=args.force, backend=args.target,  # before the work
                     inputs=inputs(args.model))
     options = {key: getattr(args, key) for key in backend_options()
@@ -252,6 +272,8 @@ def _generate(args) -> int:
 
 
 def _simulate(args) -> int:
+    from .output import check_files, streamed_file
+    from .ownership import inputs
     read = inputs(args.model)
     check_files({"csv": args.csv, "json": args.json, "plot": args.plot,  # before the work
                  "runs-csv": args.runs_csv}, inputs=read)
@@ -322,6 +344,7 @@ def _monte_carlo(args, design, scenario, limits):
 
 
 def _write_simulation(args, result, summary, batch, read) -> None:
+    from .output import write_files
     files = {}
     if args.csv:
         files[args.csv] = result.to_csv()
@@ -401,7 +424,7 @@ def _spread(items: list[str], design, default=None, flag="--vary") -> dict[str, 
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    args = _parser(_command(argv)).parse_args(argv)
     model = getattr(args, "model", "")
     run = {"derive": _derive, "generate": _generate, "simulate": _simulate,
            "report": _report}[args.command]

@@ -18,8 +18,6 @@ import sympy as sp
 from ..errors import CodegenError
 from ..functions import BY_CLASS
 from ..model.system import ControlAffineSystem
-from ..output import write_files
-from ..ownership import inputs
 from ..symbolic.graph import MAX_NODES as GRAPH_MAX_NODES, fold
 from ..version import __version__
 from .cache_checks import content_sha256
@@ -195,4 +193,6 @@ def to_cache(design) -> str:
 def save_design(design, path: str | os.PathLike) -> None:
     """Write the cache of ``design`` to ``path`` (atomically: all or nothing; never over the
     model file the design was derived from)."""
+    from ..output import write_files   # deferred: `derive` alone writes no file
+    from ..ownership import inputs
     write_files({os.fspath(path): to_cache(design)}, inputs=inputs(design.system))

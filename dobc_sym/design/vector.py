@@ -29,7 +29,6 @@ from sympy.core.evalf import PrecisionExhausted
 
 from ..budget import limited, stage
 from ..errors import DerivationError
-from ..symbolic.eigen import max_norm, min_eigenvalue
 from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.lie import (Undecided, constant_value, exact_parameter_values, gradient,
@@ -285,6 +284,7 @@ def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
             "certified over a box; add a [domain] table with "
             + ", ".join(f"{m} = [lower, upper]" for m in missing))
     box = {s: system.domain[s] for s in depends}
+    from ..symbolic.eigen import min_eigenvalue  # deferred: numpy, which a scalar derive skips
     b = min_eigenvalue(M, box, dict(system.parameter_values), what=what, seconds=seconds,
                        singular=D)
     where = ", ".join(f"{s.name} in [{lo:g}, {hi:g}]" for s, (lo, hi) in box.items())
@@ -307,6 +307,7 @@ def fastest_rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: G
                        for j in range(M.cols)] for i in range(M.rows)])
         return sp.Float(float(np.linalg.norm(A, 2)) * (1 + 1e-12), 15)
     box = {s: system.domain[s] for s in depends}
+    from ..symbolic.eigen import max_norm         # deferred: numpy (as min_eigenvalue)
     return sp.Float(max_norm(M, box, values, what="P0·D(x)", seconds=min(seconds, 30.0)), 15)
 
 
