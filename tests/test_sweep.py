@@ -187,3 +187,24 @@ def test_cli_streams_the_runs_and_checks_jobs(write_model, tmp_path, capsys):
     assert mc["varied"]["design"]["kp"]["relative_spread"] == 0.5
     assert set(mc["varied"]["plant"]) == {"R", "L", "K", "J", "b"}
     assert mc["runs"] == 6
+
+
+def test_stopping_a_diverged_run_changes_no_summary(motor, monkeypatch):
+    """A run is stopped once some |x_i| passes STOP times its divergence limit (#25 item 6:
+    a diverging run cost CVODES its step limit); the runs below it give the same bytes, and
+    the summary is the same as without stopping."""
+    import dobc_sym.sim.batch as batch_module
+    samples = parameter_samples(motor, 40, SPREAD, seed=0)
+    with pytest.warns(dobc_sym.DivergenceWarning):
+        stopped = simulate_batch(motor, samples, progress=False, jobs=1)
+        monkeypatch.setattr(batch_module, "STOP", np.inf)
+        grinding = simulate_batch(motor, samples, progress=False, jobs=1)
+    assert json.dumps(stopped.spread()) == json.dumps(grinding.spread())
+    for tag in ("dobc", "baseline"):
+        assert np.array_equal(stopped.diverged[tag], grinding.diverged[tag])
+        keep = ~grinding.diverged[tag]
+        for k, v in stopped.measures[tag].items():
+            assert np.array_equal(v[keep], grinding.measures[tag][k][keep])
+    # the baseline's diverging runs (R < 0.89: test_batch.py's closed form) were stopped
+    assert stopped.diverged["baseline"].sum() > 0
+    assert np.isnan(stopped.measures["baseline"]["peak_error"][stopped.diverged["baseline"]]).all()

@@ -29,6 +29,7 @@ LISTED = 100                   # diverged (or out-of-domain) runs listed by samp
 CONFIGS = {"dobc": "with_observer", "baseline": "without_observer"}
 DESIGN_STREAM = 1              # the design samples' generator: default_rng([seed, this])
 IN_MEMORY = 256 * 2 ** 20      # bytes of envelope samples kept in memory; beyond, on disk
+STOP = 10.0                    # a run stops at this many times the divergence limit (below)
 
 
 @dataclass(frozen=True)
@@ -195,7 +196,11 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
     nominal = np.concatenate([p_ctrl[:n_par], p_ctrl])
     scale = divergence_scale(nominal_peaks(model, nominal), design)
     x0 = model.initial_state(nominal)          # z0 = -p(x0) at the design's parameters
-    fns = {tag: model.run_fn(tag, settle, est_settle) for tag in CONFIGS}
+    # a run is stopped (its right-hand side set to 0) once some |x_i| passes STOP times the
+    # size it is said to diverge at: it has diverged by then, and grinding on would cost
+    # CVODES its step limit (continuous._Model.stopping)
+    stop = STOP * factor * scale
+    fns = {tag: model.run_fn(tag, settle, est_settle, stop) for tag in CONFIGS}
     chunk = max(1, min(CHUNK, -(-runs // jobs)))
     starts = range(0, runs, chunk)
 
@@ -207,7 +212,7 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
                               for c in ctrl])
         return X0, np.vstack([part.T, ctrl.T])
 
-    store = _Store(runs, model.nx, model.grid.size, scale, factor, design.system.domain)
+    store = _Store(runs, model.nx, model.grid.size, scale, factor, design.system.domain, stop)
     csv = None if runs_csv is None else _RunsCsv(runs_csv, design, designs is not None)
     bar = Progress(runs, progress)
     try:
@@ -247,8 +252,8 @@ class _Store:
     peaks (a row per run) and the envelope samples (a column per run; on disk beyond
     :data:`IN_MEMORY` bytes, so a long batch holds a few chunks in memory, not every run)."""
 
-    def __init__(self, runs, nx, samples, scale, factor, domain):
-        self.scale, self.factor, self.domain = scale, factor, domain
+    def __init__(self, runs, nx, samples, scale, factor, domain, stop):
+        self.scale, self.factor, self.domain, self.stop = scale, factor, domain, stop
         points = envelope_index(samples).size
         self._tmp = None
         if 2 * runs * points * 8 > IN_MEMORY:
@@ -268,6 +273,9 @@ class _Store:
         for tag in CONFIGS:
             stats, env, peaks = out[tag]
             k = stats.shape[1]
+            with np.errstate(invalid="ignore"):
+                stopped = (peaks.T > self.stop).any(axis=1)
+            stats[:, stopped] = np.nan        # stopped, as a failed run: not measured
             self.stats[tag][i:i + k] = stats.T
             self.peaks[tag][i:i + k] = peaks.T
             self.env[tag][:, i:i + k] = env

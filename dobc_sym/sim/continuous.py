@@ -171,16 +171,31 @@ class _Model:
             self._fns[key] = reduce_fn(self, settle, est_settle)
         return self._fns[key]
 
-    def run_fn(self, tag: str, settle: float, est_settle: float) -> ca.Function:
+    def run_fn(self, tag: str, settle: float, est_settle: float, stop=None) -> ca.Function:
         """(x0, p) -> the measures of one run (:func:`.measure.reduce_fn`), all inside CasADi
-        (mapped over threads by a batch); built on first use."""
-        key = (tag, settle, est_settle)
+        (mapped over threads by a batch); built on first use.  ``stop`` (one bound per state,
+        or None) freezes a run once some |x_i| passes its bound (:meth:`stopping`)."""
+        key = (tag, settle, est_settle, None if stop is None else tuple(stop))
         if key not in self._fns:
             x0s, ps = ca.MX.sym("x0", self.nx + self.q), ca.MX.sym("p", self.n_params)
-            traj = self.integrators[tag](x0=x0s, p=ps)["xf"]
+            integrator = self.integrators[tag] if stop is None else self.stopping(tag, stop)
+            traj = integrator(x0=x0s, p=ps)["xf"]
             out = self.measure_fn(settle, est_settle)(traj[:self.nx, :], traj[self.nx:, :], ps)
             self._fns[key] = ca.Function(f"{self.design.name}_{tag}_run", [x0s, ps], out)
         return self._fns[key]
+
+    def stopping(self, tag: str, stop) -> ca.Function:
+        """The integrator of ``tag`` whose right-hand side is 0 once some |x_i| > stop_i: a
+        diverging run of a batch stops growing there (CVODES would otherwise grind to its
+        step limit: 30 ms against 2.5 ms a run on Duffing) and then costs next to nothing.
+        Below the bounds the right-hand side is the same expression, so a run that stays
+        below them gives the same numbers."""
+        dae, opts = self._daes[tag]
+        x = dae["x"][:self.nx]
+        beyond = ca.mmax(ca.fabs(x) / ca.DM(list(stop))) > 1
+        frozen = dict(dae, ode=ca.if_else(beyond, ca.SX.zeros(dae["ode"].shape), dae["ode"]))
+        return ca.integrator(f"{self.design.name}_{tag}_stopping", "cvodes", frozen,
+                             float(self.grid[0]), self.grid, opts)
 
     def settle_times(self, p_ctrl: np.ndarray, settle: float | None) -> tuple[float, float]:
         """(the output error's settling time: ``settle`` or when w first changes; the
