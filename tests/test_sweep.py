@@ -208,3 +208,17 @@ def test_stopping_a_diverged_run_changes_no_summary(motor, monkeypatch):
     # the baseline's diverging runs (R < 0.89: test_batch.py's closed form) were stopped
     assert stopped.diverged["baseline"].sum() > 0
     assert np.isnan(stopped.measures["baseline"]["peak_error"][stopped.diverged["baseline"]]).all()
+
+
+def test_a_long_batch_keeps_its_envelope_samples_on_disk_with_the_same_result(motor,
+                                                                               monkeypatch):
+    import dobc_sym.sim.batch as batch_module
+    samples = parameter_samples(motor, 6, {"R": 0.05}, seed=1)   # R >= 0.95: none diverges
+    memory = simulate_batch(motor, samples, progress=False, jobs=1, t_final=3.0)
+    monkeypatch.setattr(batch_module, "IN_MEMORY", 0)            # every batch "long"
+    disk = simulate_batch(motor, samples, progress=False, jobs=1, t_final=3.0)
+    for tag in ("dobc", "baseline"):
+        for k in ("min", "median", "max"):
+            assert np.array_equal(disk.envelope[tag][k], memory.envelope[tag][k])
+    # the envelope is over the runs: at t = 0 every run starts at the error h - r = 0 - 10
+    assert memory.envelope["dobc"]["max"][0] == memory.envelope["dobc"]["min"][0] == -10.0
