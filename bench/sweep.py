@@ -19,6 +19,7 @@ Run: python bench/sweep.py [--large]
 from __future__ import annotations
 
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -100,10 +101,11 @@ int main(int argc, char **argv) {   /* samples.bin start count: peak errors of b
 """
 
 
-def timed_batch(design, samples, **kw) -> tuple[float, object]:
-    t = time.perf_counter()
+def timed_batch(design, samples, **kw) -> tuple[float, float, object]:
+    """(wall seconds, CPU seconds of this process, the batch)."""
+    t, c = time.perf_counter(), time.process_time()
     batch = simulate_batch(design, samples, progress=False, **kw)
-    return time.perf_counter() - t, batch
+    return time.perf_counter() - t, time.process_time() - c, batch
 
 
 def monte_carlo(design, sizes: list[int]) -> dict:
@@ -115,7 +117,7 @@ def monte_carlo(design, sizes: list[int]) -> dict:
                            dashboard_address=None)
     client = Client(cluster)
     startup = time.perf_counter() - t
-    out, batches = {}, {}
+    out, cpu, batches = {}, {}, {}
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")          # the diverging baselines are expected
@@ -123,11 +125,11 @@ def monte_carlo(design, sizes: list[int]) -> dict:
             samples = parameter_samples(design, runs, SPREAD, seed=0, max_runs=runs)
             for name, kw in (("1 core", {"jobs": 1}), (f"{n} cores", {}),
                              (f"Dask LocalCluster ({n} workers)", {"scheduler": client})):
-                out[name, runs], batches[name] = timed_batch(design, samples, max_runs=runs,
-                                                             **kw)
+                out[name, runs], cpu[name, runs], batches[name] = timed_batch(
+                    design, samples, max_runs=runs, **kw)
     client.close()
     cluster.close()
-    return {"times": out, "startup": startup, "batch": batches["1 core"],
+    return {"times": out, "cpu": cpu, "startup": startup, "batch": batches["1 core"],
             "samples": samples}
 
 
@@ -146,21 +148,25 @@ def reference(design, samples: np.ndarray, tmp: Path) -> dict | None:
     path = tmp / "samples.bin"
     np.ascontiguousarray(samples, dtype=np.float64).tofile(path)
     runs, n = samples.shape[0], cores()
+    cpu_s = {}
 
     def go(parts: int) -> tuple[float, np.ndarray]:
         bounds = np.linspace(0, runs, parts + 1).astype(int)
+        cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t = time.perf_counter()
         procs = [subprocess.Popen([str(exe), str(path), str(a), str(b - a)],
                                   stdout=subprocess.PIPE, text=True)
                  for a, b in zip(bounds[:-1], bounds[1:])]
         outs = [p.communicate()[0] for p in procs]
         dt = time.perf_counter() - t
+        cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu_s[parts] = cpu1.ru_utime + cpu1.ru_stime - cpu0.ru_utime - cpu0.ru_stime
         return dt, np.array([[float(v) for v in line.split()]
                              for o in outs for line in o.splitlines()])
 
     one, peaks = go(1)
     many, _ = go(n)
-    return {"1 core": one, f"{n} cores": many, "peaks": peaks}
+    return {"1 core": one, f"{n} cores": many, "peaks": peaks, "cpu": cpu_s[1]}
 
 
 def main() -> None:
@@ -196,6 +202,11 @@ def main() -> None:
     limit = big / ref[f"{n} cores"]
     print(f"  Monte Carlo on {n} cores / reference on {n} cores: {ours / limit:.3f} "
           f"(target >= 0.5)")
+    cpu = mc["cpu"]      # CPU time, not wall: what the load of other processes does not change
+    marginal = (cpu["1 core", big] - cpu["1 core", sizes[0]]) / (big - sizes[0])
+    per_ref = ref["cpu"] / big
+    print(f"  CPU per run on 1 core: Monte Carlo {marginal * 1e3:.2f} ms (beyond the set-up), "
+          f"reference {per_ref * 1e3:.2f} ms: ratio of throughputs {per_ref / marginal:.3f}")
     b = mc["batch"]
     ok = ~b.diverged["dobc"] & np.isfinite(ref["peaks"][:, 0])
     rel = np.abs(ref["peaks"][ok, 0] / b.measures["dobc"]["peak_error"][ok] - 1)

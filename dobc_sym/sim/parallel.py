@@ -182,7 +182,11 @@ def executor(fns: dict, *, jobs: int, chunks: int, scheduler=None, threads: int 
     context = multiprocessing.get_context("fork" if "fork" in methods else None)
     with ProcessPoolExecutor(min(jobs, chunks), mp_context=context, initializer=_start_worker,
                              initargs=(payload(fns),)) as pool:
-        yield (lambda t: pool.submit(_pool_chunk, *t, threads)), IN_FLIGHT * jobs
+        try:
+            yield (lambda t: pool.submit(_pool_chunk, *t, threads)), IN_FLIGHT * jobs
+        except BaseException:        # an error or Ctrl-C: the chunks not started are dropped
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
 
 
 @contextmanager
