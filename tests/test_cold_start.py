@@ -1,0 +1,41 @@
+"""Cold start (#25 item 5): a command imports only what it needs.  Not timed (bench/cold_start.py
+measures it): what is checked is which modules a fresh process loads, which is what the time
+is made of (`dobc_sym.backends.base` cost 343 ms cumulative, numpy and scipy.linalg another
+0.2 s, in `dobc-sym derive examples/duffing.toml` before)."""
+import json
+import subprocess
+import sys
+
+from conftest import EXAMPLES, ROOT
+
+HEAVY = ("numpy", "scipy", "casadi", "jinja2", "matplotlib", "dobc_sym.backends",
+         "dobc_sym.output", "dobc_sym.ownership", "dobc_sym.sim.batch", "dobc_sym.reporting")
+
+
+def loaded(code: str) -> set[str]:
+    out = subprocess.run([sys.executable, "-c", code + "\nimport sys, json\n"
+                          "print(json.dumps(sorted(sys.modules)))"], cwd=ROOT, check=True,
+                         capture_output=True, text=True).stdout.splitlines()[-1]
+    return set(json.loads(out))
+
+
+def test_import_dobc_sym_loads_neither_sympy_nor_the_machinery():
+    mods = loaded("import dobc_sym")
+    assert "sympy" not in mods and not any(m.startswith(HEAVY) for m in mods)
+
+
+def test_derive_loads_no_backend_numpy_or_output_machinery():
+    # Duffing: rho = n = 2 (no zero dynamics: no scipy), a scalar gain (no eigenvalue bound:
+    # no numpy), nothing written (no output or ownership rules), no code generated
+    mods = loaded("import io, contextlib\nfrom dobc_sym.cli import main\n"
+                  "with contextlib.redirect_stdout(io.StringIO()):\n"
+                  f"    assert main(['derive', {str(EXAMPLES / 'duffing.toml')!r}]) == 0")
+    assert "dobc_sym.design.derivation" in mods
+    assert sorted(m for m in mods if m.startswith(HEAVY)) == []
+
+
+def test_every_public_name_is_there_on_first_use():
+    mods = loaded("import dobc_sym\nfor n in dobc_sym.__all__: getattr(dobc_sym, n)\n"
+                  "assert sorted(dobc_sym.__all__) == sorted(n for n in dir(dobc_sym) "
+                  "if n in dobc_sym.__all__)")
+    assert "dobc_sym.backends.base" in mods and "dobc_sym.sim.batch" in mods
