@@ -189,7 +189,7 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
     n_par = model.n_par
     if samples.shape[1] != n_par:
         raise ModelError(f"each sample needs {n_par} plant parameters")
-    designs = _design_rows(design_samples, runs, p_ctrl)
+    designs = _design_rows(design, scenario, design_samples, runs, p_ctrl)
     if progress is None:
         progress = sys.stderr.isatty()
     settle, est_settle = model.settle_times(p_ctrl, settle_time)
@@ -230,8 +230,10 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
                    model.grid)
 
 
-def _design_rows(design_samples, runs: int, p_ctrl: np.ndarray) -> np.ndarray | None:
-    """The design's parameter vector per run (runs × its length), or None (nominal)."""
+def _design_rows(design, scenario, design_samples, runs: int, p_ctrl: np.ndarray
+                 ) -> np.ndarray | None:
+    """The design's parameter vector per run (runs × its length), or None (nominal); a
+    parameter the scenario's signals use keeps its value (they are computed once)."""
     if design_samples is None:
         return None
     try:
@@ -244,6 +246,11 @@ def _design_rows(design_samples, runs: int, p_ctrl: np.ndarray) -> np.ndarray | 
                          f"{rows.shape[0]} of {rows.shape[1]}")
     if not np.isfinite(rows).all():
         raise ModelError("design_samples must be finite numbers")
+    used = vary.users(design, scenario)
+    for j, s in enumerate(design.system.parameters):
+        if "scenario" in used[s.name] and np.any(rows[:, j] != p_ctrl[j]):
+            raise ModelError(f"design_samples vary {s.name}, which the scenario's references "
+                             "or disturbance use too (they keep the model's values)")
     return rows
 
 

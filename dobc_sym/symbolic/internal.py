@@ -18,8 +18,6 @@ from typing import Iterable, Mapping
 
 import sympy as sp
 
-from ..model.parse import shadowed_constants
-
 
 class Internal(sp.Symbol):
     """A symbol of dobc-sym's own: equal only to an Internal of the same name and assumptions.
@@ -91,6 +89,9 @@ def printed_subs(design) -> dict:
     """What text prints in place of an object whose spelling a model name took: the internal
     symbols renamed (:func:`spellings`), and e and π as ``exp(1)`` and ``acos(-1)`` in a model
     that declares ``E`` or ``pi``."""
+    # imported here: model/ imports this module (its fields are Internal-aware), so a
+    # module-level import of model/ would be a cycle whenever this module is imported first
+    from ..model.parse import shadowed_constants
     return {**renamed(design_spellings(design)),
             **shadowed_constants(set(model_names(design.system)))}
 
