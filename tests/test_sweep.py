@@ -222,3 +222,17 @@ def test_a_long_batch_keeps_its_envelope_samples_on_disk_with_the_same_result(mo
             assert np.array_equal(disk.envelope[tag][k], memory.envelope[tag][k])
     # the envelope is over the runs: at t = 0 every run starts at the error h - r = 0 - 10
     assert memory.envelope["dobc"]["max"][0] == memory.envelope["dobc"]["min"][0] == -10.0
+
+
+def test_a_design_parameter_the_scenario_uses_is_not_varied_alone(motor):
+    # the disturbance 0.1*kp is computed once at the model's kp: varying the design's kp
+    # would change the loop's w but not the w the runs are measured against
+    from dobc_sym.sim.scenario import scenario_for
+    scenario = scenario_for(motor, None, {"disturbance": {"expression": "0.1*kp"}})
+    assert vary.users(motor, scenario)["kp"] == {"controller", "scenario"}
+    with pytest.raises(dobc_sym.ModelError, match="--vary-design kp: kp is used by the "
+                                                  "scenario's references or disturbance too"):
+        design_parameter_samples(motor, 3, {"kp": 0.5}, scenario=scenario)
+    rows = design_parameter_samples(motor, 3, {"kp": 0.5})
+    with pytest.raises(dobc_sym.ModelError, match="design_samples vary kp, which the scenario"):
+        simulate_batch(motor, [NOMINAL] * 3, scenario, design_samples=rows, progress=False)
