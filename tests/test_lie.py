@@ -73,3 +73,22 @@ def test_relative_degree_proves_a_hidden_zero():
     d = dobc_sym.derive(_system(h))
     assert d.relative_degree == 3
     assert d.n == 1      # L_g2 L_f^2 h, simplified: the disguise cancels
+
+
+def test_a_function_without_a_partial_is_a_derivation_error(monkeypatch):
+    # sympy has no top-level ArgumentIndexError: naming it as sp.ArgumentIndexError in the
+    # except clause turned every exception reaching it (this one, or the command's budget
+    # expiring there) into an AttributeError, an internal error of the command
+    from dobc_sym import functions
+    from sympy.core.function import ArgumentIndexError
+    x = sp.Symbol("x")
+    spec = functions.of(sp.sin(x))
+
+    class NoPartial:
+        def partial(self, e, i):
+            raise ArgumentIndexError(e, i + 1)
+
+    monkeypatch.setattr(functions, "of", lambda e: NoPartial() if e.func is sp.sin else None)
+    with pytest.raises(dobc_sym.DerivationError, match="cannot differentiate sin"):
+        lie_derivative(sp.sin(x), [x], [sp.Integer(1)], Graph())
+    assert spec is not None

@@ -236,3 +236,19 @@ def test_a_design_parameter_the_scenario_uses_is_not_varied_alone(motor):
     rows = design_parameter_samples(motor, 3, {"kp": 0.5})
     with pytest.raises(dobc_sym.ModelError, match="design_samples vary kp, which the scenario"):
         simulate_batch(motor, [NOMINAL] * 3, scenario, design_samples=rows, progress=False)
+
+
+def test_a_measure_without_a_sample_in_its_window_is_an_empty_cell(motor):
+    # t_final = 0.01 s: the estimate settles in 5/(p0 n0) = 5/250 = 0.02 s and the loop's
+    # transient (its slowest pole decays at 5.5/s) lasts longer still: neither window has a
+    # sample, the summary says null and the CSV leaves the cells empty
+    csv = io.StringIO()
+    batch = simulate_batch(motor, [NOMINAL] * 2, progress=False, jobs=1, t_final=0.01,
+                           dt=0.005, runs_csv=csv)
+    assert batch.measures["dobc"]["peak_estimation_error"] is None
+    assert batch.measures["dobc"]["peak_error_after_settle"] is None
+    head, row = (line.split(",") for line in csv.getvalue().splitlines()[:2])
+    cell = dict(zip(head, row))
+    assert cell["peak_estimation_error_with_observer"] == ""
+    assert cell["peak_error_after_settle_without_observer"] == ""
+    assert float(cell["peak_error_with_observer"]) == 10.0     # r - 0 at the start

@@ -224,7 +224,10 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
         return X0, np.vstack([part.T, ctrl.T])
 
     store = _Store(runs, model.nx, model.grid.size, scale, factor, design.system.domain, stop)
-    csv = None if runs_csv is None else _RunsCsv(runs_csv, design, designs is not None)
+    unmeasured = ({"peak_estimation_error"} if est_settle > scenario.t_final else set()) | (
+        set(AFTER_SETTLE_STATS) if not settle < scenario.t_final else set())
+    csv = None if runs_csv is None else _RunsCsv(runs_csv, design, designs is not None,
+                                                 unmeasured)
     bar = Progress(runs, progress)
     try:
         with executor(fns, jobs=jobs, chunks=len(starts), scheduler=scheduler,
@@ -320,10 +323,12 @@ class _RunsCsv:
     """One CSV line per run, written in run order: the run, its plant parameters
     (``plant.NAME``; a model's names cannot contain a dot, so no column of ours can take
     one), the design's when they vary (``design.NAME``), and per configuration the
-    :data:`STATS`, whether it diverged and whether it left the [domain] box."""
+    :data:`STATS`, whether it diverged and whether it left the [domain] box.  A measure with
+    no sample in its window (``unmeasured``: the summary's null) is an empty cell."""
 
-    def __init__(self, stream, design, varied_design: bool):
+    def __init__(self, stream, design, varied_design: bool, unmeasured=frozenset()):
         self.stream = stream
+        self.blank = [k in unmeasured for k in STATS]
         names = [s.name for s in design.system.parameters]
         self.n_design = len(names) if varied_design else 0
         cols = ["run", *(f"plant.{n}" for n in names),
@@ -344,7 +349,8 @@ class _RunsCsv:
                 stats = store.stats[tag][r]
                 excess = stats[STATS.index("domain_excess")]
                 left = "" if not store.domain else str(int(not excess <= 0))
-                cells += [*map(repr, stats.tolist()), str(int(store.div[tag][r])), left]
+                cells += [*("" if b else repr(v) for b, v in zip(self.blank, stats.tolist())),
+                          str(int(store.div[tag][r])), left]
             lines.append(",".join(cells) + "\n")
         self.stream.write("".join(lines))
 

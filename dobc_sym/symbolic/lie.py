@@ -6,6 +6,7 @@ from typing import Callable, Sequence
 
 import sympy as sp
 from sympy import Pow, S
+from sympy.core.function import ArgumentIndexError
 
 from ..budget import limited
 from .. import functions
@@ -60,7 +61,7 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
                 if da is not S.Zero:
                     try:
                         partial = spec.partial(e, i)
-                    except (sp.ArgumentIndexError, NotImplementedError, TypeError, ValueError):
+                    except (ArgumentIndexError, NotImplementedError, TypeError, ValueError):
                         raise DerivationError(f"cannot differentiate {type(e).__name__}") from None
                     if partial.has(sp.Derivative, sp.Subs, sp.DiracDelta):
                         raise DerivationError(f"cannot differentiate {e} in closed form")
