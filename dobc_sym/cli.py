@@ -11,8 +11,6 @@ from contextlib import contextmanager
 from dataclasses import replace
 
 from . import __version__
-from .backends.base import BACKENDS, generate
-from .backends.base import options as backend_options
 from .budget import scope
 from .design.derivation import derive
 from .design.discrete import CHOICES, discretization
@@ -20,9 +18,9 @@ from .errors import CodegenWarning, DobcError, ModelError, ReportWarning
 from .model import load_model
 from .functions import CONSTANTS, FUNCTIONS
 from .model.keys import MODEL_FILE
-from .output import check_directory, check_files, write_files
-from .ownership import inputs
 from .provenance import source_date_epoch
+# the backends' registry, the output machinery and the ownership rules are imported by the
+# commands that write files, not by `derive` (cold start, #25 item 5)
 from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
 from .sim.scenario import check_size, defaults_note, scenario_from_table
 
@@ -78,7 +76,10 @@ _BUDGET = ("wall-clock budget of the symbolic work (derivation, certification, p
            "naming the stage (default 60)")
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command's parser; given the ``command`` about to run, the options of the others
+    are left out where building them would import what it does not need (generate's flags
+    come from the backends' registry)."""
     raw = argparse.RawDescriptionHelpFormatter
     p = _Parser(prog="dobc-sym", formatter_class=raw, description=_paragraphs(_DESCRIPTION),
                 epilog=_paragraphs(_model_file_summary(), _EXIT))
@@ -92,6 +93,8 @@ def _parser() -> argparse.ArgumentParser:
     for name, add in (("derive", _derive_options), ("generate", _generate_options),
                       ("simulate", _simulate_options), ("report", _report_options)):
         summary, what = _COMMANDS[name]
+        if command not in (None, name) and name == "generate":
+            add = _no_options
         add(sub.add_parser(name, parents=[common], help=summary, formatter_class=raw,
                            description=_paragraphs(summary[0].upper() + summary[1:] + ".", what),
                            epilog=_paragraphs(_model_file_summary(), _EXIT)))
@@ -128,6 +131,16 @@ _COMMANDS = {
 }
 
 
+def _no_options(parser: argparse.ArgumentParser) -> None:
+    """A command that will not run: its summary is listed, its flags are not built."""
+
+
+def _command(argv: list[str] | None) -> str | None:
+    """The command ``argv`` names (its first word that is one), None if none."""
+    words = sys.argv[1:] if argv is None else argv
+    return next((w for w in words if w in _COMMANDS), None)
+
+
 def _derive_options(d: argparse.ArgumentParser) -> None:
     d.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -137,6 +150,7 @@ _DISCRETIZATIONS = CHOICES
 
 
 def _generate_options(g: argparse.ArgumentParser) -> None:
+    from .backends.base import BACKENDS, options as backend_options
     g.add_argument("--target", required=True, choices=tuple(BACKENDS),
                    help="; ".join(f"{b.name}: {b.summary}" for b in BACKENDS.values()))
     g.add_argument("--out", required=True, metavar="DIR", help="output folder (written whole)")
@@ -151,6 +165,7 @@ def _generate_options(g: argparse.ArgumentParser) -> None:
 
 def _targets_taking(option: str) -> str:
     """The targets whose registry entry takes ``option``: "c and fmu"."""
+    from .backends.base import BACKENDS
     return " and ".join(b.name for b in BACKENDS.values() if option in b.options)
 
 
@@ -177,6 +192,26 @@ def _simulate_options(s: argparse.ArgumentParser) -> None:
                         "one row per sample)")
     s.add_argument("--max-runs", type=int, metavar="N",
                    help="refuse --monte-carlo above this many runs (default 10000)")
+    _sweep_options(s)
+
+
+def _sweep_options(s: argparse.ArgumentParser) -> None:
+    """The Monte-Carlo flags of #23 items 3 and 6: what the design varies, where runs go."""
+    s.add_argument("--vary-design", action="append", default=[], metavar="NAME=FRACTION",
+                   help="uniform relative spread of a design parameter (a controller gain, a "
+                        "parameter of the observer's model) for --monte-carlo: the observer "
+                        "and controller are re-bound to the sampled value in each run "
+                        "(repeatable; by default the design keeps its nominal values)")
+    s.add_argument("--jobs", type=int, metavar="N",
+                   help="worker processes for --monte-carlo (default: every core)")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run --monte-carlo on this Dask scheduler (needs dask[distributed])")
+    s.add_argument("--progress", action="store_true",
+                   help="show a progress bar with the time left on stderr (default: when "
+                        "stderr is a terminal)")
+    s.add_argument("--runs-csv", metavar="FILE",
+                   help="write one line per --monte-carlo run (its parameters and measures), "
+                        "streamed in run order")
 
 
 def _report_options(r: argparse.ArgumentParser) -> None:
@@ -191,6 +226,8 @@ def _report_options(r: argparse.ArgumentParser) -> None:
 def _report(args) -> int:
     # imported here, not at the top: this change of cli.py is only the report command's parser
     # entry, handler and dispatch (other parts of the file are edited elsewhere at the same time)
+    from .output import check_files
+    from .ownership import inputs
     from .reporting import check_code, format_of, report
     format_of(args.output)                 # the output and --code are checked before the work
     check_files({"report": args.output}, inputs=inputs(args.model, args.code))
@@ -234,6 +271,9 @@ def _budget(args) -> float:
 
 
 def _generate(args) -> int:
+    from .backends.base import BACKENDS, generate, options as backend_options
+    from .output import check_directory
+    from .ownership import inputs
     check_directory(args.out, force=args.force, backend=args.target,  # before the work
                     inputs=inputs(args.model))
     options = {key: getattr(args, key) for key in backend_options()
@@ -257,9 +297,11 @@ def _generate(args) -> int:
 
 
 def _simulate(args) -> int:
+    from .output import check_files, streamed_file
+    from .ownership import inputs
     read = inputs(args.model)
-    check_files({"csv": args.csv, "json": args.json, "plot": args.plot},  # before the work
-                inputs=read)
+    check_files({"csv": args.csv, "json": args.json, "plot": args.plot,  # before the work
+                 "runs-csv": args.runs_csv}, inputs=read)
     sim.check_seed(args.seed, "--seed")          # with or without --monte-carlo (#20 item 4)
     design = derive(_load(args), time_budget=_budget(args))   # a bad table: before deriving
     _warn(args, design)
@@ -291,18 +333,47 @@ def _simulate(args) -> int:
     if over:
         scenario = replace(scenario, **over)
     limits = _limits(args, scenario)     # before anything is allocated
-    with _warnings_to_stderr(args):
+    with _warnings_to_stderr(args), streamed_file(args.runs_csv, inputs=read) as runs_csv:
+        monte_carlo = _monte_carlo(args, design, scenario, limits)   # checked before any run
         result = sim.simulate(design, scenario, settle_time=args.settle_time,
-                          max_samples=limits["max_samples"])
+                              max_samples=limits["max_samples"])
         summary = result.summary()
         batch = None
-        if args.monte_carlo is not None:
-            spread = _spread(args.vary, design)
-            samples = sim.parameter_samples(design, args.monte_carlo, spread, seed=args.seed,
-                                        max_runs=limits["max_runs"])
-            batch = sim.simulate_batch(design, samples, scenario, settle_time=args.settle_time,
-                                   **limits)
-            summary["monte_carlo"] = {"spread": spread, "seed": args.seed, **batch.spread()}
+        if monte_carlo is not None:
+            batch, summary["monte_carlo"] = monte_carlo(runs_csv)
+        _write_simulation(args, result, summary, batch, read)
+    if not args.json:
+        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+    return 0
+
+
+def _monte_carlo(args, design, scenario, limits):
+    """None without --monte-carlo; else the samples of --vary and --vary-design (checked now:
+    a name no part of the run uses is an error before anything runs) and the call that runs
+    them, streaming to a CSV stream, and returns (the batch, its summary)."""
+    if args.monte_carlo is None:
+        return None
+    spread = _spread(args.vary, design)
+    design_spread = _spread(args.vary_design, design, default={}, flag="--vary-design")
+    samples = sim.parameter_samples(design, args.monte_carlo, spread, seed=args.seed,
+                                    max_runs=limits["max_runs"])
+    designs = sim.design_parameter_samples(
+        design, args.monte_carlo, design_spread, seed=args.seed, max_runs=limits["max_runs"],
+        scenario=scenario) if design_spread else None
+
+    def run(runs_csv):
+        batch = sim.simulate_batch(design, samples, scenario, settle_time=args.settle_time,
+                                   design_samples=designs, jobs=args.jobs,
+                                   scheduler=args.scheduler, progress=args.progress or None,
+                                   runs_csv=runs_csv, **limits)
+        from .sim.vary import described
+        return batch, {"spread": spread, "seed": args.seed, **batch.spread(),
+                       "varied": described(design, spread, design_spread)}
+    return run
+
+
+def _write_simulation(args, result, summary, batch, read) -> None:
+    from .output import write_files
     files = {}
     if args.csv:
         files[args.csv] = result.to_csv()
@@ -312,9 +383,6 @@ def _simulate(args) -> int:
         from .plot import figure_file  # deferred: matplotlib is optional and slow to import
         files[args.plot] = figure_file(result, batch, str(args.plot))
     write_files(files, inputs=read)
-    if not args.json:
-        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
-    return 0
 
 
 #: the scenario's fields the command sets by flag (the others only a [simulation] table)
@@ -339,9 +407,15 @@ def _limits(args, scenario) -> dict:
         if args.monte_carlo < 1:
             raise ModelError("--monte-carlo needs a positive number of runs")
         sim.check_runs(args.monte_carlo, out["max_runs"])
-    elif args.vary:
-        raise ModelError("--vary spreads the parameters of --monte-carlo runs: give "
-                         "--monte-carlo N too")
+        if args.jobs is not None and args.jobs < 1:
+            raise ModelError(f"--jobs must be a positive number, not {args.jobs}")
+    else:
+        for flag, given in (("--vary", args.vary), ("--vary-design", args.vary_design),
+                            ("--jobs", args.jobs), ("--scheduler", args.scheduler),
+                            ("--runs-csv", args.runs_csv)):
+            if given:
+                raise ModelError(f"{flag} applies to --monte-carlo runs: give --monte-carlo N "
+                                 "too")
     return out
 
 
@@ -360,7 +434,11 @@ def _warnings_to_stderr(args, category=None):
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
 
 
-def _spread(items: list[str], design) -> dict[str, float]:
+def _spread(items: list[str], design, default=None, flag="--vary") -> dict[str, float]:
+    """NAME=FRACTION items as {name: fraction}; without any, ``default`` (None: every
+    parameter of f, g1, g2 at 0.2)."""
+    if not items and default is not None:
+        return default
     if not items:
         plant = set()
         for e in (*design.system.f, *design.system.g1, *design.system.g2):
@@ -372,14 +450,14 @@ def _spread(items: list[str], design) -> dict[str, float]:
         try:
             out[name.strip()] = float(frac)
         except ValueError:
-            raise ModelError(f"--vary takes NAME=FRACTION, not {item!r}") from None
+            raise ModelError(f"{flag} takes NAME=FRACTION, not {item!r}") from None
         if not sep:
-            raise ModelError(f"--vary takes NAME=FRACTION, not {item!r}")
+            raise ModelError(f"{flag} takes NAME=FRACTION, not {item!r}")
     return out
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    args = _parser(_command(argv)).parse_args(argv)
     if args.command == "help":
         sys.stdout.write(_model_file_page())
         return 0

@@ -93,7 +93,8 @@ def test_a_given_settle_time_is_said_so(first):
 
 def test_monte_carlo_uses_the_same_windows(first):
     single = dobc_sym.simulate(first).summary()
-    spread = simulate_batch(first, parameter_samples(first, 2, {"k": 0.0}), progress=False
+    # two nominal runs (k, a controller gain, is no plant parameter to spread: #23 item 3)
+    spread = simulate_batch(first, parameter_samples(first, 2, {}), progress=False
                             ).spread()
     assert spread["settle_time"] == single["settle_time"]
     assert spread["windows"]["iae_after_settle"] == single["windows"]["iae_after_settle"]
