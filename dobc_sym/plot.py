@@ -111,8 +111,9 @@ def _figure(Figure, result, batch, dpi: int):
             ax.set_ylim(-0.05 * scale, 0.05 * scale)    # not magnified into a signal
     for j, (title, label) in enumerate(zip(text["outputs"], text["errors"])):
         ax = axes[sig.q + j]
-        _errors(ax, a.t, base_error[:, j], error[:, j], label)
-        ax.set_title(title)
+        others = _compared(result)
+        _errors(ax, a.t, base_error[:, j], error[:, j], label, others)
+        ax.set_title(title + "".join(f", under the {o[0]}" for o in others))
     for ax in axes[:2 * sig.q]:
         ax.set_xlabel(TIME_LABEL)
         ax.label_outer()
@@ -142,18 +143,36 @@ def _texts(design, sig) -> dict:
                         "without the observer" for j, h in enumerate(sig.h)]}
 
 
+def _compared(result) -> list:
+    """(label, colour, error) of each law of the scenario's ``compare`` beyond α alone (a
+    model with one output: :mod:`.sim.baselines`)."""
+    colours = {"pid": "tab:green", "ladrc": "tab:purple"}
+    return [(c.label, colours[tag], c.run.error) for tag, c in (result.compared or {}).items()]
+
+
+def _nearer_baseline(error, baseline, dobc) -> bool:
+    """Whether ``error``'s peak is nearer (in ratio) the baseline's than the DOBC's: the axis
+    it is drawn on, so that it is not flattened on an axis a hundred times its size."""
+    e, b, d = (np.log(max(_peak(v), 1e-300)) for v in (error, baseline, dobc))
+    return abs(e - b) <= abs(e - d)
+
+
 def _peak(values) -> float:
     finite = np.abs(values[np.isfinite(values)])
     return float(finite.max()) if finite.size else 0.0
 
 
-def _errors(ax, t, baseline, dobc, label: str) -> None:
+def _errors(ax, t, baseline, dobc, label: str, others=()) -> None:
     """The two errors on one axis when their peaks are within :data:`SHARED_RATIO`; else each
-    on its own, coloured like it, with the two zeros at the same height (:func:`align_zeros`)."""
+    on its own, coloured like it, with the two zeros at the same height (:func:`align_zeros`).
+    Each of ``others`` (label, colour, error: the compared laws) goes on the axis whose
+    curve's peak is nearer its own, so labelled."""
     lo, hi = sorted((_peak(baseline), _peak(dobc)))
     ax.grid(alpha=0.3)
     if hi <= SHARED_RATIO * lo or hi == 0:
         ax.plot(t, baseline, color="tab:blue", lw=1.2, ls="--", label="baseline α alone")
+        for name, colour, error in others:
+            ax.plot(t, error, color=colour, lw=1.2, ls="-.", label=name)
         ax.plot(t, dobc, color="tab:red", lw=1.5, label="DOBC α + βŵ")
         ax.set_ylabel(f"error {label}")
         ax.legend(loc="best", fontsize="small")
@@ -162,6 +181,10 @@ def _errors(ax, t, baseline, dobc, label: str) -> None:
     ax.set_ylabel(f"{label} without observer", color="tab:blue")
     ax.tick_params(axis="y", colors="tab:blue")
     twin = ax.twinx()
+    for name, colour, error in others:
+        left = _nearer_baseline(error, baseline, dobc)
+        (ax if left else twin).plot(t, error, color=colour, lw=1.2, ls="-.",
+                                    label=f"{name} ({'left' if left else 'right'} axis)")
     twin.plot(t, dobc, color="tab:red", lw=1.5, label="DOBC α + βŵ (right axis)")
     twin.set_ylabel(f"{label} with observer", color="tab:red")
     twin.tick_params(axis="y", colors="tab:red")

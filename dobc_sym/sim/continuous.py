@@ -31,6 +31,7 @@ from . import noise
 from .metrics import AFTER_SETTLE_STATS, transient
 from .references import feedforward
 from .result import Measures, Run, SimulationResult, certified_rate
+from .baselines import compare_runs, compared, laws as baseline_laws
 
 
 def tracked(design, refs: list) -> ca.SX:
@@ -104,12 +105,16 @@ class _Model:
             return translate(tz, sig, sig.z_dot, "z_dot")
 
         self.nx = nx
+        # the symbols a compared law (:mod:`.baselines`) closes its own loop over
+        self.sx = {"t": t, "x": x, "p_plant": p_plant, "p_ctrl": p_ctrl, "w": w, "y": y,
+                   "y_ref": y_ref, "nz": nz}
         self.integrators = {}
         self._daes = {}
         grid = self.grid
         p = ca.vertcat(p_plant, p_ctrl)
         opts = {"reltol": scenario.rtol, "abstol": scenario.atol, "max_num_steps": 5000,
                 "disable_internal_warnings": True, "show_eval_warnings": False}
+        self.sx["opts"] = opts
         outputs = {}
         for tag, u in (("dobc", u_dobc), ("baseline", alpha)):
             ode = ca.vertcat(plant_rhs(tp, sys_, sig, u, w), zdot(u))
@@ -431,9 +436,12 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     takes; an output step dt above the estimate's time constant is refused
     (:func:`check_output_step`).  ``plant_params`` (every value in the model's [parameters]
     order, or a mapping {name: value}) perturbs the true plant while the design keeps its
-    values.  ``settle_time`` (default: the initial-condition transient's 2 % settling time,
-    :func:`~dobc_sym.sim.metrics.transient`) starts the after-settling error measures; a grid above ``max_samples`` is refused before
-    anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
+    values.  ``compare`` (a list of "baseline", "pid", "ladrc") adds the runs of a PID and of a
+    linear ADRC tuned to the baseline's bandwidth (:mod:`.baselines`), and ``ladrc`` (a
+    table: observer_bandwidth, controller_bandwidth, b0) the ADRC's tuning.
+    ``settle_time`` (default: the initial-condition transient's 2 % settling time,
+    :func:`~dobc_sym.sim.metrics.transient`) starts the after-settling error measures; a grid
+    above ``max_samples`` is refused before anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
     its nominal peak) or leaves the [domain] box is returned with a
     :class:`~dobc_sym.sim.measure.DivergenceWarning` or ``DomainWarning``
     (:func:`~dobc_sym.sim.measure.divergence_scale` says what the peak is judged against).
@@ -445,6 +453,7 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     check_output_step(design, scenario)
     factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
+    laws = _laws(model)          # the compared laws, tuned (or refused) before any run
     p_plant, p_ctrl = _param_vectors(design, plant_params)
     p = np.concatenate([p_plant, p_ctrl])
     runs = {"dobc": _run(model, "dobc", p), "baseline": _run(model, "baseline", p)}
@@ -473,4 +482,18 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
                               settle, model.sig.vector)
     return SimulationResult(design, scenario, runs["dobc"], runs["baseline"],
                             model.disturbance_rate(p_ctrl), est_settle, settle, per_run,
-                            model.settle_rule(p_ctrl, settle_time), noisy)
+                            model.settle_rule(p_ctrl, settle_time), noisy,
+                            compared=_compare(model, laws, p, settle, est_settle, scale, factor))
+
+
+def _compare(model: _Model, laws: list, *args) -> dict | None:
+    """The runs of ``laws`` (:func:`.baselines.compare_runs`), None without any."""
+    return compare_runs(model, laws, *args) if laws else None
+
+
+def _laws(model: _Model) -> list:
+    """The scenario's ``compare`` laws beyond α alone (:mod:`.baselines`), tuned; none when
+    it lists none (the summary is then what it always was)."""
+    if not compared(model.scenario):
+        return []
+    return baseline_laws(model.design, model.scenario)
