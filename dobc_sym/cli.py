@@ -62,11 +62,10 @@ def _model_file_page() -> str:
 _EXPRESSIONS = f"""
     Expressions use numbers (decimals are exact: 0.1 is 1/10), the declared names, + - * / **,
     parentheses, the functions {' '.join(FUNCTIONS)} and the constants {' '.join(CONSTANTS)}
-    (Heaviside, or step, is 0 below 0, 1/2 at 0 and 1 above; Min and Max take two or more
-    arguments; sat(x, lo, hi) is Min(Max(x, lo), hi); the design never differentiates a step
-    or a kink: use them in disturbances, references, alpha or parts of f it does not
-    differentiate); a # starts a comment to the end of its line. The file is data:
-    expressions are parsed against this whitelist, never evaluated.
+    (step = Heaviside: 0 below 0, 1/2 at 0, 1 above; Min, Max: two or more arguments; sat(x,
+    lo, hi) = Min(Max(x, lo), hi); never differentiated: a step or kink where the design would
+    differentiate is an error); a # starts a comment to the end of its line. The file is
+    data: expressions are parsed against this whitelist, never evaluated.
 """
 _EXIT = """
     Exit status: 0 success; 2 bad input (a model file, an option or an output path; one line

@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from ..casadi_design import plant_rhs
+from ..casadi_design import clamp, plant_rhs
 from ..codegen.casadi import Translator
 from ..design.signals import signals
 from ..errors import DerivationError, ModelError
@@ -323,11 +323,7 @@ def applied(system, u: ca.SX) -> ca.SX:
     """The input the actuator applies: ``u`` clamped to the model's limits ([controller]
     u_min/u_max, #24 item 4; none, or infinite, leaves it as it is), so that the plant and the
     ESO get the same u.  (The PID has no anti-windup: its integral keeps the error's.)"""
-    for key, clamp in (("u_min", ca.fmax), ("u_max", ca.fmin)):
-        limit = (getattr(system, key, None) or (None,))[0]
-        if limit is not None and math.isfinite(limit):
-            u = clamp(u, float(limit))
-    return u
+    return clamp(system, u)
 
 
 def reference_chain(design, scenario, count: int) -> list:

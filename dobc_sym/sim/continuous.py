@@ -94,8 +94,7 @@ class _Model:
         if ff is not None:
             alpha, u_dobc = alpha + ff, u_dobc + ff
         self.feedforward = None if ff is None else ca.Function("ff", [t, x, p_ctrl], [ff])
-        # the applied inputs (the actuator limits, if any): plant and observer get the same u
-        alpha, u_dobc = clamp(sys_, alpha), clamp(sys_, u_dobc)
+        alpha, u_dobc = clamp(sys_, alpha), clamp(sys_, u_dobc)   # the applied u (limits)
         # the true plant at its own parameters
         tp = Translator({**xs, **dict(zip(sys_.parameters, ca.vertsplit(p_plant)))})
         y = translate(tp, sig, sig.h, "h")
@@ -324,13 +323,11 @@ class _Model:
     def _rate(self, d: Disturbance, p_ctrl: np.ndarray) -> float:
         rate = 0.0
         if d.table_t and len(d.table_t) > 1:
-            tv, wv = np.array(d.table_t), np.array(d.table_w)
-            rate = float(np.max(np.abs(np.diff(wv) / np.diff(tv))))
+            rate = float(np.max(np.abs(np.diff(d.table_w) / np.diff(d.table_t))))
         elif d.expression is not None and sp.diff(d.expression, T).has(sp.DiracDelta):
             return float("inf")      # a step (Heaviside): a jump has no finite rate
         elif d.expression is not None:
-            ts = ca.SX.sym("t")
-            pc = ca.SX.sym("p", len(p_ctrl))
+            ts, pc = ca.SX.sym("t"), ca.SX.sym("p", len(p_ctrl))
             tt = Translator({T: ts, **dict(zip(self.design.system.parameters,
                                                 ca.vertsplit(pc)[:self.n_par]))})
             dw = ca.Function("dw", [ts, pc], [tt(sp.diff(d.expression, T), "dw/dt")])
