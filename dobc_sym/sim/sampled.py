@@ -13,6 +13,7 @@ from ..casadi_design import plant_rhs, to_casadi
 from ..codegen.casadi import Translator, bind_all
 from ..design.discrete import discretization, observer_update, step_limit, vector_step_limit
 from ..errors import DerivationError, ModelError
+from ..model.controller import clipped
 from .continuous import Run, _Model
 from . import noise
 from .measure import SimulationWarning
@@ -62,7 +63,7 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
                      **dict(zip(design.param_symbols, ca.vertsplit(pc))),
                      design.z_symbol: z, sys_.input: u, upd.dt: h})
     step = ca.Function("step", [xp, xs, z, u, h, pc], [tr(upd.z_next), tr(upd.w_hat_next)])
-    fns = to_casadi(design)
+    fns = to_casadi(design, applied=False)    # the law as commanded: clamped below, after ff
     law, estimate = fns["control"], fns["disturbance_estimate"]
     # the plant over one sample interval, u held, w(t0 + tau)
     tau, t0 = ca.SX.sym("tau"), ca.SX.sym("t0")
@@ -91,7 +92,8 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
         WH[k] = float(estimate(xm, zk, p))
         W[k] = float(model.w_fn(ts[k], p))
         r = np.array(ref_fn(ts[k], p)).ravel()
-        uk = float(law(xm, WH[k] if feedback else 0.0, r, p)) + _ff(model, ts[k], xm, p)
+        uk = clipped(sys_, float(law(xm, WH[k] if feedback else 0.0, r, p))
+                     + _ff(model, ts[k], xm, p))
         U[k] = uk
         if k == steps:
             break
@@ -162,7 +164,7 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
     else:
         z_next = tr.vector(upd.z_next, "z_next")
     step = ca.Function("step", [xp, xs, z, u, h, pc], [z_next])
-    fns = to_casadi(design)
+    fns = to_casadi(design, applied=False)    # the law as commanded: clamped below, after ff
     law, estimate = fns["control"], fns["disturbance_estimate"]
     n_par = len(sys_.parameters)
     t0 = ca.SX.sym("t0")
@@ -183,8 +185,8 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
         WH[k] = np.array(estimate(xm, zk, p)).ravel()
         W[k] = np.array(model.w_fn(ts[k], p)).ravel()
         r = np.array(ref_fn(ts[k], p)).ravel()
-        U[k] = np.array(law(xm, WH[k] if feedback else np.zeros(q), r, p)).ravel() + _ff(
-            model, ts[k], xm, p)
+        U[k] = clipped(sys_, np.array(law(xm, WH[k] if feedback else np.zeros(q), r, p)).ravel()
+                       + _ff(model, ts[k], xm, p))
         if k == steps:
             break
         try:
