@@ -333,3 +333,25 @@ def test_the_limits_hold_when_the_simulation_feeds_reference_derivatives():
     assert run.u.max() == 0.5 and np.sum(run.u == 0.5) > 10
     sampled = dobc_sym.simulate_sampled(design, 0.01, references={"yd": "sin(t)"}, t_final=6.0)
     assert sampled.u.max() == 0.5 and np.sum(sampled.u == 0.5) > 10
+
+
+@needs_gcc
+def test_a_nan_law_stays_nan_through_the_clamp(tmp_path):
+    # C's fmin(NaN, 30) is 30: a clamp printed as fmin/fmax would turn a NaN law (a NaN
+    # estimate) into the limit 30 and hide it behind WSAT.  The clamp keeps NaN a NaN, and a
+    # finite law is clamped as before (60 N estimate: the law asks for about -60 V -> -30)
+    design = dobc_sym.derive(duffing_with("u_min = -30.0\nu_max = 30.0\n", tmp_path))
+    folder = tmp_path / "c"
+    dobc_sym.generate(design, "c", out=folder)
+    lib = folder / "libduffing.so"
+    subprocess.run([GCC, *STRICT, "-fPIC", "-shared", str(folder / "duffing_dobc.c"),
+                    "-o", str(lib), "-lm"], check=True)
+    c_lib = ctypes.CDLL(str(lib))
+    c_lib.duffing_control.restype = ctypes.c_double
+    c_lib.duffing_control.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p,
+                                      ctypes.c_void_p]
+    params = (ctypes.c_double * 8)()
+    c_lib.duffing_params_default(params)
+    xs, r = (ctypes.c_double * 2)(0.0, 0.0), (ctypes.c_double * 1)(0.0)
+    assert np.isnan(c_lib.duffing_control(xs, float("nan"), r, params))
+    assert c_lib.duffing_control(xs, 60.0, r, params) == -30.0

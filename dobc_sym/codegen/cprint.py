@@ -93,9 +93,13 @@ class Block:
 
 
 #: functions of the table whose C spelling is an expression, not a libm call: ``{i}`` is the
-#: text of argument i
+#: text of argument i.  Min, Max and Heaviside keep a NaN a NaN (C's fmin/fmax return the other
+#: argument, and a comparison with NaN is false): an actuator limit must not turn a NaN law
+#: into a limit, which would hide it from the ERANGE check
 EXPRESSIONS = {"sign": "(double)(({0} > 0.0) - ({0} < 0.0))",
-               "heaviside": "(0.5*(double)(({0} >= 0.0) + ({0} > 0.0)))"}   # 1/2 at 0
+               "heaviside": "(isnan({0}) ? {0} : 0.5*(double)(({0} >= 0.0) + ({0} > 0.0)))",
+               "fmin": "(isnan({0}) || isnan({1}) ? {0} + {1} : fmin({0}, {1}))",
+               "fmax": "(isnan({0}) || isnan({1}) ? {0} + {1} : fmax({0}, {1}))"}
 
 
 def _uses_of(template: str, nargs: int) -> tuple[int, ...]:
