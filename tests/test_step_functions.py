@@ -54,11 +54,13 @@ def test_parser_refuses_wrong_calls(text, words):
         parse_expression(text, NAMES)
 
 
-def test_the_names_are_functions_a_model_cannot_declare():
+def test_the_names_are_functions_a_model_may_still_declare():
+    # they came after models that may use the names (see the test of such a model below); an
+    # older function name stays refused
     for name in ("Heaviside", "step", "Min", "Max", "sat"):
-        assert name in FUNCTIONS
-        with pytest.raises(ModelError, match="is the name of a function"):
-            check_name(name, what="parameter")
+        assert name in FUNCTIONS and check_name(name, what="parameter") == name
+    with pytest.raises(ModelError, match="is the name of a function"):
+        check_name("sin", what="parameter")
 
 
 @pytest.mark.parametrize("expr, box, lo, hi", [
@@ -315,3 +317,23 @@ def test_a_step_in_the_vector_decoupling_matrix_is_certified():
         inputs=[u1, u2], disturbances=[d1, d2], bandwidth=2.0,
         domain={X1: (-1, 1), X2: (-1, 1)}, alpha=[-X1, -X2], name="v"))
     assert float(design.lambda0) == pytest.approx(1.6, rel=1e-9) and float(design.lambda0) <= 1.6
+
+
+def test_a_model_written_before_the_step_functions_keeps_its_names(tmp_path):
+    # parameters named step and sat (valid before #24 item 2) stay the model's: the bare name
+    # is the parameter, the call the function.  By hand: x' = -step*x + u + w, h = x, so
+    # n = 1, p0 = 3, z' = -p0 (p0 x + z) - p0 (-step x + u); the load step*step(t - 1) is
+    # 2 for t > 1 and 0 before
+    path = tmp_path / "m.toml"
+    path.write_text('name = "m"\nstates = ["x"]\n[parameters]\nstep = 2.0\nsat = 0.5\n'
+                    '[dynamics]\nf = ["-step*x"]\ng1 = ["1"]\ng2 = ["1"]\nh = "x"\n'
+                    '[observer]\np0 = 3\n[controller]\nalpha = "-sat*x"\n'
+                    '[simulation]\nt_final = 3.0\ndisturbance = "step*step(t - 1)"\n')
+    design = dobc_sym.derive(dobc_sym.load_model(path))
+    step, sat = design.symbols["step"], design.symbols["sat"]
+    x, u, z, p0 = (design.symbols[k] for k in ("x", "u", "z", "p0"))
+    assert sp.expand(design.z_dot - (-p0 * (p0 * x + z) - p0 * (-step * x + u))) == 0
+    assert design.alpha == -sat * x
+    run = dobc_sym.simulate(design).with_observer
+    before, after = run.t < 0.999, run.t > 1.001
+    assert np.all(run.w[before] == 0.0) and np.all(run.w[after] == 2.0)

@@ -32,7 +32,12 @@ from ..functions import CONSTANTS, FUNCTIONS
 #: model name can equal (:mod:`dobc_sym.symbolic.internal`), renamed where they are printed;
 #: a declared ``E`` or ``pi`` is the model's own and shadows the constant in its expressions
 #: (:func:`shadowed_constants`); sympy's one-letter objects (I, S, N, O, Q) are never looked up.
-RESERVED = frozenset(FUNCTIONS)
+#: the function names a model may not declare.  The step-like functions came later (#24 item 2):
+#: a model written before them may name a parameter or state ``step``, ``sat``, ``Min``, ``Max``
+#: or ``Heaviside``, and keeps it — the declared name is the bare name, the call stays the
+#: function (``step*step(t - 1)``), and every printed form reads back the same way
+LATER = frozenset({"Heaviside", "step", "Min", "Max", "sat"})
+RESERVED = frozenset(FUNCTIONS) - LATER
 
 _IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}\Z")
 
