@@ -7,8 +7,11 @@ import contextvars
 
 #: the keys of [observer], in the order files write them
 OBSERVER_KEYS = ("p0", "bandwidth", "nominal", "disturbance_rate", "error_bound")
+#: the keys of [observer] for an exosystem observer (#22): the Python arguments that carry them
+EXO_OBSERVER_KEYS = {"poles": "observer_poles", "K": "observer_gain"}
 TOP_KEYS = ("name", "states", "input", "disturbance", "inputs", "disturbances", "parameters",
-            "definitions", "dynamics", "observer", "domain", "controller", "simulation")
+            "definitions", "dynamics", "observer", "domain", "controller", "simulation",
+            "disturbance_model")
 
 
 #: set while a model file is being read: errors then name the file's tables and keys
@@ -21,7 +24,8 @@ _ARGUMENTS = {
     "dynamics.g2": "g2", "dynamics.h": "h", "domain": "domain",
     "observer": "p0=, bandwidth=, disturbance_rate=, error_bound",
     "observer.p0": "p0", "observer.bandwidth": "bandwidth", "observer.nominal": "nominal",
-    "observer.error_bound": "error_bound",
+    "observer.error_bound": "error_bound", "observer.poles": "observer_poles",
+    "observer.K": "observer_gain", "disturbance_model": "disturbance_model",
     "controller": "alpha=, controller_kind=, poles=, coefficients=, references",
     "controller.alpha": "alpha", "controller.kind": "controller_kind",
     "controller.poles": "poles", "controller.coefficients": "coefficients",

@@ -42,8 +42,8 @@ def _decimal(text: str, where: str) -> sp.Rational:
         raise ModelError(f"{text!r} is not a number", field=where) from None
 
 
-def poles(raw: Any) -> tuple:
-    where = "controller.poles"
+def poles(raw: Any, where: str = "controller.poles") -> tuple:
+    """The poles of ``raw`` (one list), checked: open left half-plane, conjugate pairs."""
     if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence) or not raw:
         raise ModelError("must be a non-empty list of poles", field=where)
     poles = [_pole(p, f"{where}[{i}]") for i, p in enumerate(raw)]

@@ -16,6 +16,7 @@ from ..errors import ModelError
 from . import mechanics
 from .keys import argument_of, from_file
 from .controller import controller_fields
+from .disturbance_model import observer_fields
 from .fields import (check_symbols as _check_symbols, expr as _expr,
                      finite_number as _finite_number, gain_matrix, listed_rows, matrix_rows,
                      sequence as _sequence, signal_list, symbol as _symbol)
@@ -80,6 +81,10 @@ class ControlAffineSystem:
     simulation: Mapping[str, Any] | None = None
     inputs: Any = None          # the m inputs (a tuple after validation; (input,) when m = 1)
     disturbances: Any = None    # the q disturbances ((disturbance,) when q = 1)
+    #: #22: the exosystem of each disturbance (model/disturbance_model.py; None: bounded rate)
+    disturbance_model: Any = None
+    observer_poles: Any = None  # the exosystem observer's poles (one list per disturbance)
+    observer_gain: Any = None   # or its gain K (S×q)
 
     def __post_init__(self) -> None:
         try:
@@ -237,7 +242,17 @@ class ControlAffineSystem:
         return tuple(_expr(e, f"dynamics.h[{j}]") for j, e in enumerate(entries))
 
     def _observer(self) -> None:
-        """p0, or what chooses it: bandwidth, or disturbance_rate with error_bound."""
+        """p0, or what chooses it: bandwidth, or disturbance_rate with error_bound; or the
+        exosystem observer of a disturbance model (:mod:`.disturbance_model`)."""
+        self._put(**observer_fields(self, self.disturbance_model))
+        if self.disturbance_model is not None:
+            self._put(disturbance_rate=None if self.disturbance_rate is None else
+                      _finite_number(self.disturbance_rate, "disturbance_rate", positive=True))
+            if self.is_vector:
+                self._vector_bandwidth()
+            elif self.nominal is not None:
+                raise ModelError("nominal is for vector models", field="observer.nominal")
+            return
         wd = None if self.disturbance_rate is None else _finite_number(
             self.disturbance_rate, "disturbance_rate", positive=True)
         if self.is_vector:

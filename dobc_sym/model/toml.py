@@ -17,7 +17,8 @@ import sympy as sp
 
 from ..errors import ModelError
 from .parse import check_name, number, parse_expression
-from .keys import OBSERVER_KEYS, TOP_KEYS, reading_file
+from .disturbance_model import parsed_tables
+from .keys import EXO_OBSERVER_KEYS, OBSERVER_KEYS, TOP_KEYS, reading_file
 from .system import ControlAffineSystem, check_definition_name
 
 MAX_FILE_BYTES = 1_000_000
@@ -246,10 +247,16 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
             raise ModelError("give p0 or P0, not both", field="observer")
         obs = {("p0" if k == "P0" else k): v for k, v in obs.items()}
     for k in obs:
-        if k not in OBSERVER_KEYS:
-            raise ModelError(f"unknown key {_key(k)!r} (known: {', '.join(OBSERVER_KEYS)})",
+        if k not in OBSERVER_KEYS and k not in EXO_OBSERVER_KEYS:
+            raise ModelError(f"unknown key {_key(k)!r} (known: "
+                             f"{', '.join((*OBSERVER_KEYS, *EXO_OBSERVER_KEYS))})",
                              field="observer")
-    opts = {}
+    opts = {arg: obs[k] for k, arg in EXO_OBSERVER_KEYS.items() if k in obs}  # checked later
+    raw_model = _table(doc, "disturbance_model")
+    if raw_model:
+        param_names = plant_names.only({p.name: p for p in params}, PARAMETER_SCOPE)
+        opts["disturbance_model"] = parsed_tables(
+            raw_model, lambda text, where: _parse(text, where, param_names))
     for k in OBSERVER_KEYS:
         if k in obs:
             try:

@@ -177,6 +177,8 @@ def to_toml(system) -> str:
             lines.append(f"nominal = {_array([exact_number(v, f'observer.nominal[{i}]') for i, v in enumerate(value)])}")
         else:
             lines.append(f"{key} = {exact_number(value, f'observer.{key}')}")
+    if system.disturbance_model is not None:
+        lines += _disturbance_models(system)
     if system.domain:
         lines += ["", "[domain]"]
         lines += [f"{x.name} = [{_value(lo, 'domain')}, {_value(hi, 'domain')}]"
@@ -186,6 +188,33 @@ def to_toml(system) -> str:
     if system.simulation is not None:
         _table(lines, "simulation", system.simulation, "simulation")
     return "\n".join(lines) + "\n"
+
+
+def _disturbance_models(system) -> list[str]:
+    """The exosystem observer's poles or K (the end of [observer]), then [disturbance_model]
+    (a scalar model) or one [disturbance_model.NAME] per modelled disturbance (#22)."""
+    vector = system.is_vector
+    lines = []
+    if system.observer_poles is not None:
+        rows = [_array([_pole(p, f"observer.poles[{k}][{i}]") for i, p in enumerate(row)])
+                for k, row in enumerate(system.observer_poles)]
+        lines.append(f"poles = {_array(rows) if vector else rows[0]}")
+    if system.observer_gain is not None:
+        K = system.observer_gain
+        lines.append(f"K = {_matrix(K, {}, 'observer.K', numbers=True)}" if vector else
+                     "K = " + _array([exact_number(v, f'observer.K[{i}]') for i, v in enumerate(K)]))
+    params = {p.name: p for p in system.parameters}
+    for w, model in zip(system.disturbances, system.disturbance_model):
+        if model.kind == "bounded_rate":
+            continue
+        name = f"disturbance_model.{_key(w.name)}" if vector else "disturbance_model"
+        lines += ["", f"[{name}]"]
+        for key, value in model.table().items():
+            if isinstance(value, sp.MatrixBase):
+                lines.append(f"{key} = {_matrix(value, params, f'{name}.{key}', numbers=True)}")
+            else:
+                lines.append(f"{key} = {_value(value, f'{name}.{key}')}")
+    return lines
 
 
 def _matrix(m: sp.MatrixBase, names: Mapping[str, sp.Symbol], where: str,
