@@ -235,3 +235,46 @@ def test_python_api():
     assert system.observer_gain == sp.Matrix([10, 25])
     with pytest.raises(ModelError, match=r"disturbance_model.frequencies\[0\]: must be positive"):
         dobc_sym.ControlAffineSystem(**common, bandwidth=5, disturbance_model=harmonic([-1]))
+
+
+def test_vector_certificate_by_branch_and_bound():
+    # two disturbances: a harmonic one (w = 2) and a bounded-rate one; D(x) = [[1 + x1^2/4,
+    # 1/5], [0, 2]], K from D(0): A - K D(0) C = blockdiag(A_1 - K_1 C_1, -5) has every pole at
+    # -5; over x1 in [-1, 1] the certificate holds (checked here at points, in floats)
+    x1 = sp.Symbol("x1", real=True)
+    D = sp.Matrix([[1 + x1 ** 2 / 4, sp.Rational(1, 5)], [0, 2]])
+    exo = ex.exosystem([harmonic([2], constant=False), DisturbanceModel()], {})
+    nominal = D.subs(x1, 0)
+    K = ex.design_gain(exo, nominal, bandwidth=5)
+    assert ex.exact_poles(ex.error_matrix(exo, K, nominal)) == [-5, -5, -5]
+    cert = ex.certify_over_box(exo, K, nominal, D, {x1: (-1, 1)}, {},
+                               [{x1: -1.0}, {x1: 0.0}, {x1: 1.0}], seconds=20)
+    assert 0 < cert.lambda0 < 5
+    for v in np.linspace(-1, 1, 9):
+        assert _holds(cert, ex.error_matrix(exo, K, D.subs(x1, sp.Rational(v))))
+    # D_11 = 1 + 3 x1 is -2 at x1 = -1: the estimate of d1 diverges there, no P exists
+    bad = sp.Matrix([[1 + 3 * x1, sp.Rational(1, 5)], [0, 2]])
+    with pytest.raises(DerivationError, match=r"no Lyapunov certificate exists.*x1 = -1"):
+        ex.certify_over_box(exo, K, nominal, bad, {x1: (-1, 1)}, {},
+                            [{x1: -1.0}, {x1: 0.0}, {x1: 1.0}], seconds=20)
+
+
+def test_vector_model_file_per_disturbance(tmp_path):
+    # [disturbance_model.d1] for one of arm2_torques' two disturbances; d2 keeps bounded rate
+    text = (EXAMPLES / "arm2_torques.toml").read_text().replace(
+        "P0 = [[20.0, 0.0], [0.0, 20.0]]", "poles = [[-5, -6], [-7]]")
+    text += '\n[disturbance_model.d1]\nkind = "harmonic"\nfrequencies = [2.0]\nconstant = false\n'
+    system = model_from_dict(tomllib.loads(text), source="v.toml", default_name="v")
+    assert system.disturbance_model == (harmonic([2], constant=False), DisturbanceModel())
+    assert system.observer_poles == ((-5, -6), (-7,))
+    path = tmp_path / "again.toml"
+    path.write_text(system.to_toml())
+    again = dobc_sym.load_model(path)
+    assert again.disturbance_model == system.disturbance_model
+    assert again.observer_poles == system.observer_poles
+    with pytest.raises(ModelError, match=r"v.toml: observer.poles\[1\]: has 2 poles, expected 1"):
+        model_from_dict(tomllib.loads(text.replace("[[-5, -6], [-7]]", "[[-5, -6], [-7, -8]]")),
+                        source="v.toml", default_name="v")
+    with pytest.raises(ModelError, match=r"v.toml: disturbance_model: 'd3' is not a disturbance"):
+        model_from_dict(tomllib.loads(text + '[disturbance_model.d3]\nkind = "polynomial"\n'),
+                        source="v.toml", default_name="v")

@@ -121,23 +121,36 @@ def read_models(raw: Any, disturbances: tuple, parameters: Mapping) -> tuple | N
         if len(raw) != len(disturbances):      # a validated system's own models, by position
             raise ModelError(f"has {len(raw)} models, expected {len(disturbances)} (one per "
                              "disturbance)", field="disturbance_model")
-        raw = dict(zip(disturbances, raw))
-    elif len(disturbances) == 1 and (isinstance(raw, DisturbanceModel) or "kind" in raw):
+        models = _per_disturbance(dict(zip(disturbances, raw)), disturbances, parameters)
+    elif len(disturbances) == 1 and _one_table(raw):
         models = (read_model(raw, "disturbance_model", parameters),)
     else:
-        if not isinstance(raw, Mapping):
-            raise ModelError("must be a table of one disturbance model per disturbance "
-                             "([disturbance_model.NAME])", field="disturbance_model")
-        by_name = {w.name: w for w in disturbances}
-        given = {}
-        for key, table in raw.items():
-            name = key.name if isinstance(key, sp.Symbol) else key
-            if name not in by_name:
-                raise ModelError(f"{str(name)!r} is not a disturbance (known: "
-                                 f"{', '.join(by_name)})", field="disturbance_model")
-            given[name] = read_model(table, f"disturbance_model.{name}", parameters)
-        models = tuple(given.get(w.name, DisturbanceModel()) for w in disturbances)
+        models = _per_disturbance(raw, disturbances, parameters)
     return None if all(m.classic for m in models) else models
+
+
+def _one_table(raw: Any) -> bool:
+    """A single model (a scalar model's table), not one table per disturbance."""
+    return isinstance(raw, DisturbanceModel) or isinstance(raw, Mapping) and (
+        "kind" in raw or not any(isinstance(v, (Mapping, DisturbanceModel))
+                                 for v in raw.values()))
+
+
+def _per_disturbance(raw: Any, disturbances: tuple, parameters: Mapping) -> tuple:
+    """One model per disturbance from a mapping name or Symbol -> model or table (the
+    disturbances it leaves out keep the bounded-rate observer)."""
+    if not isinstance(raw, Mapping):
+        raise ModelError("must be a table of one disturbance model per disturbance "
+                         "([disturbance_model.NAME])", field="disturbance_model")
+    by_name = {w.name: w for w in disturbances}
+    given = {}
+    for key, table in raw.items():
+        name = key.name if isinstance(key, sp.Symbol) else key
+        if name not in by_name:
+            raise ModelError(f"{str(name)!r} is not a disturbance (known: "
+                             f"{', '.join(by_name)})", field="disturbance_model")
+        given[name] = read_model(table, f"disturbance_model.{name}", parameters)
+    return tuple(given.get(w.name, DisturbanceModel()) for w in disturbances)
 
 
 def read_model(raw: Any, where: str, parameters: Mapping) -> DisturbanceModel:
@@ -274,7 +287,7 @@ def parsed_tables(raw: Mapping, parse) -> Mapping:
                 out[key] = [[parse(e, f"{where}.{key}[{i}][{j}]") for j, e in enumerate(r)]
                             for i, r in enumerate(rows)]
         return out
-    if "kind" in raw or not any(isinstance(v, Mapping) for v in raw.values()):
+    if _one_table(raw):
         return one(raw, "disturbance_model")
     return {k: one(v, f"disturbance_model.{k}") for k, v in raw.items()}
 
