@@ -76,7 +76,7 @@ def test_harmonic_model_zero_at_its_frequency_and_residual_off_frequency():
     exo = ex.exosystem([harmonic([2], constant=False)], {})
     K = ex.design_gain(exo, ONE, bandwidth=5)
     (row,) = ex.frequency_response(exo, K, ONE, error=0.1)
-    assert row["frequency"] == 2 and row["residual"] < 1e-12
+    assert row["frequency"] == 2 and row["residual"] == 0
     assert row["residual_high"] == pytest.approx(0.84 / 29.84, rel=1e-12)
     assert row["residual_low"] == pytest.approx(0.76 / 28.24, rel=1e-12)
 

@@ -77,8 +77,8 @@ class DisturbanceModel:
         """The modelled frequencies (rad/s), 0 for a constant mode (harmonic models; the
         others: the constant mode of a polynomial, none for a general exosystem)."""
         if self.kind == "harmonic":
-            return ((0,) if self.constant else ()) + tuple(self.frequencies)
-        return () if self.kind == "exosystem" else (0,)
+            return ((sp.Integer(0),) if self.constant else ()) + tuple(self.frequencies)
+        return () if self.kind == "exosystem" else (sp.Integer(0),)
 
     def table(self) -> dict:
         """The model file's table of this model (A and C as matrices: model/write.py prints
