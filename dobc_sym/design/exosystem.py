@@ -340,7 +340,8 @@ def _column_norm(exo, K, D, omega, k: int) -> float:
     """‖S(jω) e_k‖₂; exactly 0 when jω is a mode of disturbance k's model (det(jωI − A_k) = 0):
     that mode is then estimated with no steady error (the error dynamics are Hurwitz)."""
     A_k = list(exo.blocks())[k][0]
-    if isinstance(omega, sp.Basic) and (sp.I * omega * sp.eye(A_k.rows) - A_k).det() == 0:
+    exact = sp.Rational(omega) if isinstance(omega, (int, sp.Rational)) else None
+    if exact is not None and (sp.I * exact * sp.eye(A_k.rows) - A_k).det() == 0:
         return 0.0
     S = sensitivity(exo, K, D, 1j * float(omega))
     return float(np.linalg.norm(S[:, k]))
