@@ -57,6 +57,10 @@ docs/report.png: $(VENV)/.installed-demo tools templates/report/report.html.j2 t
 	SOURCE_DATE_EPOCH=1700000000 $(PY) -m dobc_sym report examples/duffing.toml -o out/duffing-report.html
 	$(PY) tests/support/chromium.py out/duffing-report.html docs/report.png 900 1400
 
+# The README's figure of the disturbance models (#22): both observers on the same loads
+docs/disturbance_models.png: $(VENV)/.installed-demo docs/disturbance_models.py
+	$(PY) docs/disturbance_models.py docs/disturbance_models.png
+
 test: $(VENV)/.installed-test tools
 	$(PY) -m pytest -q
 
