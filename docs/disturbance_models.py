@@ -2,7 +2,8 @@
 bounded-rate observer (examples/duffing.toml, p0 = 5) and by the exosystem observer
 (examples/disturbance_models/, poles at −5), on a sinusoid and on the Fig. 3 ramps.
 
-    python docs/disturbance_models.py docs/disturbance_models.png     (make docs/disturbance_models.png)
+    python docs/disturbance_models.py docs/disturbance_models.png
+    (or: make docs/disturbance_models.png)
 """
 import sys
 from pathlib import Path

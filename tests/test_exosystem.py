@@ -40,7 +40,8 @@ def test_ramp_gain_by_hand():
     exo = ex.exosystem([polynomial(2)], {})
     assert ex.design_gain(exo, ONE, bandwidth=5) == sp.Matrix([10, 25])
     # n = -2 (sign(n) n0 = -2): K = [10, 25]/(-2)
-    assert ex.design_gain(exo, sp.Matrix([[-2]]), bandwidth=5) == sp.Matrix([-5, -sp.Rational(25, 2)])
+    assert ex.design_gain(exo, sp.Matrix([[-2]]), bandwidth=5) == sp.Matrix(
+        [-5, -sp.Rational(25, 2)])
 
 
 def test_harmonic_with_constant_mode_gain_by_hand():
@@ -278,3 +279,10 @@ def test_vector_model_file_per_disturbance(tmp_path):
     with pytest.raises(ModelError, match=r"v.toml: disturbance_model: 'd3' is not a disturbance"):
         model_from_dict(tomllib.loads(text + '[disturbance_model.d3]\nkind = "polynomial"\n'),
                         source="v.toml", default_name="v")
+
+
+def test_order_one_takes_one_gain():
+    # K = [5] is p0 = 5: giving p0 too is two gains
+    with pytest.raises(ModelError, match=r"observer: give one of p0, bandwidth, poles and K, "
+                                         r"not p0 and K"):
+        duffing("p0 = 5.0\nK = [5.0]", 'kind = "polynomial"\norder = 1')

@@ -109,7 +109,7 @@ def design_gain(exo: Exosystem, nominal: sp.MatrixBase, *, bandwidth=None,
         raise DerivationError("give bandwidth or poles")
     columns = []
     for k, (A_k, C_k) in enumerate(exo.blocks()):
-        wanted = [-sp.nsimplify(bandwidth)] * A_k.rows if poles is None else list(poles[k])
+        wanted = [-_rational(bandwidth)] * A_k.rows if poles is None else list(poles[k])
         columns.append(place(A_k, C_k, wanted))
     blocks = sp.diag(*columns)                          # S×q, one column per disturbance
     N = sp.Matrix(nominal).applyfunc(_rational)
@@ -120,9 +120,13 @@ def design_gain(exo: Exosystem, nominal: sp.MatrixBase, *, bandwidth=None,
 
 
 def _rational(v) -> sp.Rational:
-    """A number as the exact rational it is (a Float: its binary value)."""
-    v = sp.nsimplify(v) if isinstance(v, (int, Fraction)) else sp.sympify(v)
-    return v if v.is_Rational else sp.Rational(float(v))
+    """A number (never a string) as the exact rational it is (a Float, or an irrational value
+    such as cos(1/2) at a nominal point: the binary value of its double)."""
+    if isinstance(v, (int, Fraction)):
+        return sp.Rational(v)
+    if isinstance(v, sp.Basic) and v.is_Rational:
+        return v
+    return sp.Rational(float(v))
 
 
 def error_matrix(exo: Exosystem, K: sp.MatrixBase, D: sp.MatrixBase) -> sp.Matrix:

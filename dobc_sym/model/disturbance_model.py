@@ -41,7 +41,8 @@ MAX_SIZE = 17          # the largest exosystem: 8 frequencies and a constant mod
 @dataclass(frozen=True)
 class DisturbanceModel:
     """One disturbance's exosystem ξ̇ = A ξ, w = C ξ (module docstring); build it with
-    :func:`polynomial`, :func:`harmonic`, :func:`exosystem` or ``DisturbanceModel("bounded_rate")``."""
+    :func:`polynomial`, :func:`harmonic`, :func:`exosystem` or
+    ``DisturbanceModel("bounded_rate")``."""
 
     kind: str = "bounded_rate"
     order: int | None = None            # polynomial
@@ -333,10 +334,10 @@ def observer_fields(system, raw_model: Any) -> dict:
 
 def _classic_gain(system, given_poles, given_k) -> dict:
     """Order 1 of a scalar model: poles [−λ] is bandwidth λ, K [k] is p0 = k."""
-    chosen = [k for k in ("p0", "bandwidth", "error_bound") if getattr(system, k) is not None]
-    if chosen or given_poles is not None and given_k is not None:
-        raise ModelError(f"give one of p0, bandwidth, poles and K, not {chosen[0] if chosen else 'poles'} "
-                         f"and {'poles' if given_poles is not None and chosen else 'K'}",
+    given = [k for k in ("p0", "bandwidth", "error_bound") if getattr(system, k) is not None]
+    given += [k for k, v in (("poles", given_poles), ("K", given_k)) if v is not None]
+    if len(given) > 1:
+        raise ModelError(f"give one of p0, bandwidth, poles and K, not {' and '.join(given)}",
                          field="observer")
     cleared = {"disturbance_model": None, "observer_poles": None, "observer_gain": None}
     if given_k is not None:

@@ -201,8 +201,9 @@ def _disturbance_models(system) -> list[str]:
         lines.append(f"poles = {_array(rows) if vector else rows[0]}")
     if system.observer_gain is not None:
         K = system.observer_gain
+        entries = [exact_number(v, f"observer.K[{i}]") for i, v in enumerate(K)]
         lines.append(f"K = {_matrix(K, {}, 'observer.K', numbers=True)}" if vector else
-                     "K = " + _array([exact_number(v, f'observer.K[{i}]') for i, v in enumerate(K)]))
+                     f"K = {_array(entries)}")
     params = {p.name: p for p in system.parameters}
     for w, model in zip(system.disturbances, system.disturbance_model):
         if model.kind == "bounded_rate":
