@@ -123,7 +123,7 @@ def to_casadi(design) -> dict[str, ca.Function]:
 def translate(t: Translator, sig: Signals, exprs: tuple, what: str) -> ca.SX:
     """The column of ``exprs`` (one of the design's signals); a scalar model's single entry
     is translated as one expression (its errors name ``what`` alone)."""
-    return t.vector(exprs, what) if sig.vector else t(exprs[0], what)
+    return t.vector(exprs, what) if sig.vector or len(exprs) != 1 else t(exprs[0], what)
 
 
 
@@ -140,6 +140,17 @@ def plant_rhs(t: Translator, sys_, sig: Signals, u: ca.SX, w: ca.SX) -> ca.SX:
     return acc
 
 
+def offset_function(design) -> ca.Function:
+    """p(x) of the observer, (x, params) -> p: z = −p(x0) starts it at ŵ = 0 (an exosystem
+    observer's p = K φ has S entries, its ŵ = C (z + p): #22)."""
+    sys_, sig = design.system, signals(design)
+    x = _column("x", (s.name for s in sys_.states))
+    params = _column("params", (s.name for s in design.param_symbols))
+    t = Translator({**dict(zip(sys_.states, ca.vertsplit(x))),
+                    **dict(zip(design.param_symbols, ca.vertsplit(params)))})
+    return ca.Function(f"{design.name}_p", [x, params], [translate(t, sig, sig.p, "p")])
+
+
 def function(design, name: str) -> ca.Function:
     """One Function of :func:`to_casadi` by name; a clear error when the model lacks it."""
     if name not in SIGNATURES:
@@ -153,4 +164,5 @@ def function(design, name: str) -> ca.Function:
 
 
 __all__ = ["CONTROLLER_FUNCTIONS", "FUNCTION_NAMES", "SIGNATURES", "function", "has_controller",
+           "offset_function",
            "plant_rhs", "require_design", "to_casadi", "translate"]

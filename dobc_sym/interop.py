@@ -50,7 +50,7 @@ from typing import Iterator, Sequence
 import casadi as ca
 import numpy as np
 
-from .casadi_design import plant_rhs, to_casadi
+from .casadi_design import offset_function, plant_rhs, to_casadi
 from .codegen.casadi import Translator
 from .design.signals import signals
 from .errors import ModelError
@@ -149,12 +149,13 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
             return p
         return np.array([float(run.get(k, v)) for k, v in defaults.items()])
 
-    estimate = fns["disturbance_estimate"]
+    estimate = fns["disturbance_estimate"] if sig.nz == sig.q else offset_function(design)
     z_zero = np.zeros(sig.q)
 
     def p_at(x, run):   # p(x) = ŵ at z = 0: a float, an array of q for a vector model
-        value = np.array(estimate(x, z_zero, vector(run))).ravel()
-        return value if sig.vector else float(value[0])
+        value = np.array(estimate(x, z_zero, vector(run)) if sig.nz == sig.q else
+                         estimate(x, vector(run))).ravel()     # #22: p (S entries)
+        return value if sig.vector or sig.nz != 1 else float(value[0])
 
     names = _names(design, sig)
     plant = _plant(ct, design, vector, names, defaults)
@@ -179,10 +180,10 @@ def _names(design, sig) -> dict[str, list[str]]:
     taken = set(model_names(design.system))
     y, w_hat, zeta = (spelling(base, taken) for base in ("y", "w_hat", "zeta"))
 
-    def indexed(base: str) -> list[str]:
-        return [f"{base}[{k}]" for k in range(sig.q)] if sig.vector else [base]
+    def indexed(base: str, size: int = sig.q) -> list[str]:
+        return [f"{base}[{k}]" for k in range(size)] if sig.vector or size != 1 else [base]
     return {"u": [s.name for s in sig.inputs], "w": [s.name for s in sig.disturbances],
-            "y": indexed(y), "w_hat": indexed(w_hat), "zeta": indexed(zeta)}
+            "y": indexed(y), "w_hat": indexed(w_hat), "zeta": indexed(zeta, sig.nz)}
 
 
 def _start(system, x0) -> list[float]:
@@ -265,6 +266,8 @@ def initial_observer_state(design, x0, params=None):
     :func:`to_control` is shifted (see the module docstring): use
     :meth:`ControlBlocks.observer_state` for it."""
     p = design.default_params() if params is None else params
-    q = len(design.system.disturbances)
+    q, sig = len(design.system.disturbances), signals(design)
+    if sig.nz != q:                      # an exosystem observer (#22): z0 = −p(x0), S entries
+        return [-float(v) for v in np.array(offset_function(design)(x0, p)).ravel()]
     value = -np.array(to_casadi(design)["disturbance_estimate"](x0, np.zeros(q), p)).ravel()
     return [float(v) for v in value] if design.system.is_vector else float(value[0])

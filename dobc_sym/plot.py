@@ -130,9 +130,11 @@ def _texts(design, sig) -> dict:
     if not sig.vector:
         (w,) = sig.disturbances
         hat = "ŵ" if w.name == "w" else f"{w.name}_hat"        # the CSV's name for it
+        gain = (f"p0 = {float(design.p0):g}" if design.exosystem is None else
+                f"exosystem observer, lambda0 = {float(design.lambda0):.4g}")     # #22
         return {"height": 3.25, "envelope": "error", "errors": errors,
                 "disturbances": [(w.name, hat, f"{design.name}: disturbance and its estimate "
-                                               f"(p0 = {float(design.p0):g})")],
+                                               f"({gain})")],
                 "outputs": ["output error h(x) − reference, with and without the observer"]}
     rate = f"lambda0 = {float(design.lambda0):.4g}"
     return {"height": 2.6, "envelope": "‖h(x) − r‖₂", "errors": errors,

@@ -24,6 +24,7 @@ from ..symbolic.graph import MAX_NODES as GRAPH_MAX_NODES, fold
 from ..symbolic.internal import internal_symbols
 from ..version import __version__
 from .cache_checks import content_sha256
+from .exo_gain import require_bounded_rate
 from .control import Controller, InputDegree, Matching
 from .decoupling import VectorController
 from .observer import NBounds, Observer, RelativeDegree
@@ -188,6 +189,8 @@ def _encode(value: Any, kind: str, enc: _Encoder, where: str) -> Any:
 
 def to_cache(design) -> str:
     """The cache text of ``design`` (see the module docstring)."""
+    require_bounded_rate(design, "saving the design", CodegenError,
+                         "derive it again from the model file")      # #22
     parts, top = _schema(design.system)
     enc = _Encoder(_names(design.system), internal_symbols(design), parts)
     body = {k: _encode(_part(design, k), kind, enc, f"design.{k}") for k, kind in top.items()}

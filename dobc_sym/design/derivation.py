@@ -29,6 +29,7 @@ from ..symbolic.lie import exact_parameter_values
 from . import cache_format, printing
 from .control import Matching
 from .discrete import discretization
+from .exo_gain import ExosystemGain, ExosystemShape
 from .gain import MatrixGain, ScalarGain
 from .numbers import check_design
 from .observer import Observer
@@ -79,6 +80,12 @@ class Derivation:
     def _symbols(self) -> tuple:
         """P0 (q×q), z and ŵ (q each) of the formulas: the shape's internal symbols."""
         return self.gain.symbols(len(self.chains))
+
+    @property
+    def exosystem(self) -> ExosystemGain | None:
+        """The exosystem observer's gain and certificate (#22), None for today's bounded-rate
+        observer."""
+        return self.gain if isinstance(self.gain, ExosystemGain) else None
 
     @property
     def name(self) -> str:
@@ -138,8 +145,9 @@ class Derivation:
                 "w_hat": self._view(self.estimator.w_hat, list)}
 
     def _view(self, values, vector=tuple):
-        """``values`` (one per output or disturbance) as users read them (:func:`_shaped`)."""
-        return values[0] if self.gain.scalar else vector(values)
+        """``values`` (one per output or disturbance) as users read them (:func:`_shaped`); an
+        exosystem observer's S states of a scalar model (#22) stay a vector."""
+        return values[0] if self.gain.scalar and len(values) == 1 else vector(values)
 
     @property
     def param_symbols(self) -> tuple:
@@ -238,6 +246,8 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
         with stage("checking the domains of the model's functions (sqrt, log, ...)"):
             domains = tuple(domain_warnings(system, fields))
         shape = MatrixGain if system.is_vector else ScalarGain
+        if system.disturbance_model is not None:      # #22: the exosystem observer
+            shape = ExosystemShape(shape)
         design = _derive(system, shape, domains, time_budget)
     check_design(design)   # every number the backends use is a normal double (#20 item 7)
     return design

@@ -107,6 +107,8 @@ class Discretization:
         """The largest dt for which this method contracts the observer error of ``design``,
         exact (None: stable for every dt): ``step_limit``/(|p0|·n_max) for a scalar design,
         ``disc_radius``·2λ0/ν² (ν = rate_max) for a vector one."""
+        if getattr(design, "exosystem", None) is not None:    # #22: from A − K D C's poles
+            return design.exosystem.dt_limit(self)
         if design.system.is_vector:
             if self.disc_radius is None:
                 return None

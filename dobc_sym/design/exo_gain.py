@@ -23,9 +23,11 @@ import sympy as sp
 from ..budget import stage
 from ..errors import DerivationError
 from ..symbolic.graph import Graph, finish
-from ..symbolic.lie import exact_parameter_values, gradient
+from ..symbolic.lie import exact_parameter_values, gradient, lie_derivative
 from . import exosystem as ex
 from . import observer as obs
+from .gain import gain_dependence, nominal_point
+from .numbers import require_double
 
 #: corners of the box sampled for λ0 before the branch and bound (beyond, centre and axes only)
 _MAX_CORNER_STATES = 4
@@ -61,6 +63,24 @@ class ExosystemGain:
         return self.certificate.method
 
     @property
+    def euler_limit(self) -> sp.Expr | None:
+        """Forward Euler on ė = M e is stable for dt < min over the poles μ of −2 Re μ/|μ|²
+        (|1 + dt μ| < 1), exact; None when D depends on the state (not computed)."""
+        if self.poles is None:
+            return None
+        return min((-2 * sp.re(p) / (sp.re(p) ** 2 + sp.im(p) ** 2) for p in self.poles),
+                   key=float)
+
+    def dt_limit(self, method) -> sp.Expr | None:
+        """``disc_radius`` times the forward-Euler limit: dt·μ then lies in the disc D(−r, r) for
+        every pole μ (|1 + dt μ/r| ≤ 1), inside the method's stability region; None when the
+        method has no such disc or D depends on the state (not computed: the sampled stages
+        refuse an exosystem design)."""
+        if method.disc_radius is None or self.euler_limit is None:
+            return None
+        return sp.Rational(repr(method.disc_radius)) * self.euler_limit
+
+    @property
     def matrix(self) -> sp.ImmutableMatrix:
         """No gain symbol enters the formulas: K's exact values do."""
         return sp.ImmutableMatrix(0, 0, [])
@@ -73,6 +93,15 @@ class ExosystemGain:
     def error_bound(self, wd: sp.Expr) -> sp.Expr:
         """‖w − ŵ‖₂ ≤ ‖C‖₂·√κ(P)·sup‖δ‖/λ0 with sup‖δ‖ = wd (|w^(r)| for order r)."""
         return sp.Float(self.certificate.error_bound(wd, self.exo.C), 15)
+
+    def check(self, design) -> None:
+        """Every number the backends read is a normal double: K's entries, λ0, the bound."""
+        for k, e in enumerate(self.K):
+            require_double(f"K[{k // self.K.cols}][{k % self.K.cols}]", e, zero=True)
+        require_double("lambda0", self.lambda0, why="the certified rate of A - K D C")
+        if design.estimation_error_bound is not None:
+            require_double("estimation_error_bound", design.estimation_error_bound,
+                           why="|C| sqrt(kappa(P)) wd/lambda0")
 
     def describe(self, design) -> str:
         return (f"Derivation(name={design.name!r}, disturbance_model="
@@ -149,13 +178,15 @@ class ExosystemShape:
         z_dot = A * xi - K * (sp.Matrix(D) * C * xi + drift)
         l = sp.ImmutableMatrix((K * grads).applyfunc(lambda e: finish(e, graph)))
         done = lambda m: tuple(finish(e, graph) for e in m)  # noqa: E731
-        return obs.Observer(done(p), l, done(z_dot), tuple(drift), done(C * xi))
+        return obs.Observer(done(p), l, done(z_dot), done(drift), done(C * xi))
 
 
-def _drift(system, phi, graph):
-    """L_(f+g1 u) φ_j per output (the shape's own rule)."""
-    from .vector import drift_derivatives
-    return drift_derivatives(system, phi, graph)
+def _drift(system, phi, graph) -> list:
+    """L_(f+g1 u) φ_j per output (g1 n×m, a scalar model's its one column)."""
+    g1 = sp.Matrix(system.g1)
+    drift = [fi + sum((g1[i, k] * u for k, u in enumerate(system.inputs)), sp.S.Zero)
+             for i, fi in enumerate(system.f)]
+    return [lie_derivative(e, system.states, drift, graph) for e in phi]
 
 
 def _scalar_range(bounds: obs.NBounds):
@@ -169,7 +200,6 @@ def _scalar_range(bounds: obs.NBounds):
 
 def _vector_nominal(system, D, graph, values):
     """D(x̄) at the nominal point, exact, and the states D depends on."""
-    from .vector import gain_dependence, nominal_point
     at = nominal_point(system)
     nominal = sp.Matrix(D.xreplace({**values, **at}))
     return nominal, gain_dependence(system, D, graph)
@@ -205,4 +235,16 @@ def _box_certificate(system, exo, K, nominal, D, depends, values, seconds):
                                seconds)
 
 
-__all__ = ["ExosystemGain", "ExosystemShape"]
+def require_bounded_rate(design, what: str, error=DerivationError,
+                         instead: str = "use the casadi or casadi-c target, or the continuous "
+                                        "simulation") -> None:
+    """The stages that build today's bounded-rate observer only (the C, the FMU, the sampled
+    simulation, the design cache): an exosystem design is a one-line ``error`` there, never
+    code or data for another observer (#22: the exact e^{A dt} of a sampled update is
+    :func:`.exosystem.transition`)."""
+    if getattr(design, "exosystem", None) is not None:
+        raise error(f"{what} of an exosystem observer ([disturbance_model]) is not implemented "
+                    f"yet: {instead}")
+
+
+__all__ = ["ExosystemGain", "ExosystemShape", "require_bounded_rate"]

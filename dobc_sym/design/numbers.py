@@ -103,6 +103,8 @@ def _step_limits(design, rule) -> None:
 
 def check_design(design) -> None:
     """The rule on every number of ``design`` (scalar or vector) the backends use."""
+    if hasattr(design.gain, "check"):        # the exosystem observer's own numbers (#22)
+        return design.gain.check(design)
     if getattr(design, "lambda0", None) is not None:
         check_vector(design)
     else:

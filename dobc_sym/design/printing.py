@@ -11,6 +11,7 @@ import sympy as sp
 from ..budget import limited
 from ..symbolic.graph import Graph
 from ..symbolic.internal import design_spellings, printed_subs, renamed, shown
+from . import exo_printing
 
 #: JSON and text print an expression in full up to this many operations (as a tree); beyond it
 #: the printed quantities share common subexpressions ``_s1, _s2, ...``
@@ -36,7 +37,32 @@ def to_dict(d) -> dict[str, Any]:
 
 def to_text(d) -> str:
     """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints)."""
+    if d.exosystem is not None:
+        return _exo_text(d)
     return _vector_text(d) if d.system.is_vector else _scalar_text(d)
+
+
+def _exo_text(d) -> str:
+    """The text of an exosystem observer (#22): the output chain, the observer's rows
+    (:func:`.exo_printing.text_rows`), then the shape's rows after the observer."""
+    data = to_dict(d)
+    scalar = not d.system.is_vector
+    signals = ((f"input: {data['input']}  disturbance: {data['disturbance']}") if scalar
+               else (f"inputs: {', '.join(data['inputs'])}  disturbances: "
+                     f"{', '.join(data['disturbances'])}"))
+    lines = [f"model: {data['name']}  states: {', '.join(data['states'])}  {signals}"]
+    lines += [f"  {s[0]} = {s[1]}" for s in data.get("subexpressions", [])]
+    rhos, phis = (([data["relative_degree"]], [data["output_derivative"]]) if scalar
+                  else (data["relative_degree"], data["output_derivative"]))
+    rows = []
+    for j, (rho, phi) in enumerate(zip(rhos, phis)):
+        rows += [(f"rho_{j + 1} (w to h_{j + 1})", rho), (f"L_f^(rho-1) h_{j + 1}", phi)]
+    rows += ([("n = L_g2 L_f^(rho-1) h", data["n"]),
+              ("n0 = min |n|", f"{data['n0']}  ({data['n0_method']})")] if scalar else
+             [(f"D row {j + 1}", ", ".join(r)) for j, r in enumerate(data["n"])])
+    rows += exo_printing.text_rows(d, data)
+    tail = _scalar_tail(d, data) if scalar else _vector_tail(d, data)
+    return _layout(lines, rows + tail, d.warnings, data)
 
 
 def _scalar_dict(d) -> dict[str, Any]:
@@ -96,8 +122,13 @@ def _scalar_text(d) -> str:
     rows += [
         ("z_dot  (3)", data["observer"]["z_dot"]),
         ("w_hat  (3)", data["observer"]["w_hat"]),
-        ("matched  (11)", f"{data['matched']}  ({d.matching_reason})"),
     ]
+    return _layout(lines, rows + _scalar_tail(d, data), d.warnings, data)
+
+
+def _scalar_tail(d, data: dict) -> list:
+    """The scalar text's rows after the observer: matching, the controller, the bound."""
+    rows = [("matched  (11)", f"{data['matched']}  ({d.matching_reason})")]
     if data["input_relative_degree"] is not None:
         rows += [("relative degree r (u to h)", data["input_relative_degree"]),
                  ("L_g1 L_f^(r-1) h", data["input_gain"])]
@@ -114,8 +145,9 @@ def _scalar_text(d) -> str:
     if data["alpha"] is not None:
         rows += [("alpha (baseline)", data["alpha"]), ("u = alpha + beta w_hat  (8)", data["control"])]
     if data["estimation_error_bound"] is not None:
-        rows += [("|w - w_hat| bound wd/(p0 n0)  (7)", data["estimation_error_bound"])]
-    return _layout(lines, rows, d.warnings, data)
+        rows += [(_bound_label(d, "|w - w_hat| bound wd/(p0 n0)  (7)"),
+                  data["estimation_error_bound"])]
+    return rows
 
 
 # A vector model (issue #14) is printed by the two functions below: lists where the scalar JSON
@@ -154,9 +186,10 @@ def _vector_dict(d) -> dict[str, Any]:
         "lambda0_method": d.lambda0_method,
         "p": exprs["p"],
         "l": exprs["l"],
-        "p0": [[_num(v) if v.is_number else sp.sstr(v) for v in row] for row in _rows(d.p0)],
-        "p0_symbols": [[str(v) for v in row] for row in _rows(shown(d.p0_symbol,
-                                                                  renamed(design_spellings(d))))],
+        "p0": None if d.p0 is None else    # (an exosystem observer has no P0: #22)
+        [[_num(v) if v.is_number else sp.sstr(v) for v in row] for row in _rows(d.p0)],
+        "p0_symbols": None if d.p0 is None else
+        [[str(v) for v in row] for row in _rows(shown(d.p0_symbol, renamed(design_spellings(d))))],
         "observer": exprs["observer"],
         "rate_max": _num(d.rate_max),
         "max_euler_step": _num(d.max_euler_step),
@@ -193,7 +226,12 @@ def _vector_text(d) -> str:
     rows += [(f"l row {j + 1} = dp_{j + 1}/dx", ", ".join(r)) for j, r in enumerate(data["l"])]
     rows += [(f"z_dot_{j + 1}", e) for j, e in enumerate(data["observer"]["z_dot"])]
     rows += [(f"w_hat_{j + 1}", e) for j, e in enumerate(data["observer"]["w_hat"])]
-    rows += [("matched  (11)", f"{data['matched']}  ({data['matching_reason']})")]
+    return _layout(lines, rows + _vector_tail(d, data), d.warnings, data)
+
+
+def _vector_tail(d, data: dict) -> list:
+    """The vector text's rows after the observer: matching, the controller, the bound."""
+    rows = [("matched  (11)", f"{data['matched']}  ({data['matching_reason']})")]
     if data["matched"]:
         rows += [(f"G0 row {j + 1}", ", ".join(r)) for j, r in enumerate(data["g0"])]
         rows += [(f"beta = -G0 row {j + 1}", ", ".join(r)) for j, r in enumerate(data["beta"])]
@@ -210,13 +248,22 @@ def _vector_text(d) -> str:
         rows += [(f"u_{k + 1} = (alpha + beta w_hat)_{k + 1}  (8)", e)
                  for k, e in enumerate(data["control"])]
     if data["estimation_error_bound"] is not None:
-        rows += [("|w - w_hat| bound wd/lambda0", data["estimation_error_bound"])]
-    return _layout(lines, rows, d.warnings, data)
+        rows += [(_bound_label(d, "|w - w_hat| bound wd/lambda0"),
+                  data["estimation_error_bound"])]
+    return rows
+
+
+def _bound_label(d, label: str) -> str:
+    """The bound's row: ``label``, or the exosystem observer's bound (#22)."""
+    return label if d.exosystem is None else "|w - w_hat| bound |C| sqrt(kappa(P)) wd/lambda0"
 
 
 def _closing(out: dict, d, exprs: dict, subexpressions: list) -> dict:
     """The JSON's last keys, the same for every shape: the warnings, g0, β, α and u, wd, the
-    error bound and the shared subexpressions (if any)."""
+    error bound and the shared subexpressions (if any); before them an exosystem observer's own
+    keys (#22)."""
+    if d.exosystem is not None:
+        out.update(exo_printing.json_keys(d, exprs))
     out["warnings"] = list(d.warnings)
     out.update({key: exprs[key] for key in ("g0", "beta", "alpha", "control")})
     out["disturbance_rate"] = _num(d.disturbance_rate)
@@ -289,6 +336,8 @@ def _printable(tree: dict, d) -> tuple[dict, list]:
     """Strings for every expression; common subexpressions when any of them is large.  The
     design's internal symbols are printed under their spellings (``w_hat_1_`` in a model that
     names a state ``w_hat_1``: :func:`~..symbolic.internal.spellings`)."""
+    if d.exosystem is not None:          # #22: p, l, ż as lists, ξ̂ and A − K D C
+        tree = {**tree, **exo_printing.expressions(d)}
     flat: list = []
     _flatten(tree, flat)
     subs = printed_subs(d)

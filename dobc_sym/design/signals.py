@@ -26,6 +26,7 @@ class Signals:
     g1: tuple                 # its m columns, each n expressions
     g2: tuple                 # its q columns
     h: tuple                  # the q outputs
+    p: tuple = ()             # p(x) = P0 φ (q), or K φ of an exosystem observer (#22: S)
 
     @property
     def m(self) -> int:
@@ -34,6 +35,11 @@ class Signals:
     @property
     def q(self) -> int:
         return len(self.disturbances)
+
+    @property
+    def nz(self) -> int:
+        """The observer's states: q, or S for an exosystem observer (#22)."""
+        return len(self.z)
 
     def estimate_names(self) -> list[str]:
         """The estimates' names: ``w_hat`` for a scalar model, ``d1_hat``, ... (after each
@@ -75,7 +81,7 @@ def signals(design) -> Signals:
         z_dot=_tuple(design.z_dot), w_hat=_tuple(design.w_hat),
         control=_tuple(design.control), alpha=_tuple(design.alpha),
         g1=_columns(sys_.g1, len(inputs)), g2=_columns(sys_.g2, len(disturbances)),
-        h=tuple(sys_.h) if vector else (sys_.h,))
+        h=tuple(sys_.h) if vector else (sys_.h,), p=_tuple(design.p))
 
 
 __all__ = ["Signals", "signals"]

@@ -128,6 +128,12 @@ def derivation_repr(d) -> str:
 
 
 def _rows(d) -> list:
+    if getattr(d, "exosystem", None) is not None:       # #22
+        from .exo_section import notebook_rows
+        control = None if d.control is None else sp.ImmutableMatrix(
+            list(d.control) if isinstance(d.control, tuple) else [d.control])
+        return notebook_rows(d) + _law_rows(d, (r"g_0", "g0"), control, (
+            r"\|w - \hat w\|_2 \le", "bound on ‖w − ŵ‖₂", "‖C‖·√κ(P)·wd/λ0"))
     vector = getattr(d.system, "is_vector", False)
     return _rows_vector_derivation(d) if vector else _rows_derivation(d)
 

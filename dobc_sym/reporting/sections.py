@@ -452,8 +452,13 @@ VECTOR = Shape(_vector_expressions, _vector_rebuild,
 
 
 def shape_of(design) -> Shape:
-    """The :class:`Shape` of ``design``'s document (a scalar or a vector model)."""
-    return VECTOR if getattr(design.system, "is_vector", False) else SCALAR
+    """The :class:`Shape` of ``design``'s document (a scalar or a vector model; an exosystem
+    observer's, #22, is that shape with its own observer section)."""
+    shape = VECTOR if getattr(design.system, "is_vector", False) else SCALAR
+    if getattr(design, "exosystem", None) is not None:
+        from .exo_section import exo_shape
+        return exo_shape(shape)
+    return shape
 
 
 __all__ = ["Shape", "SCALAR", "VECTOR", "shape_of"]

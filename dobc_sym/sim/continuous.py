@@ -71,7 +71,8 @@ class _Model:
         self._fns: dict = {}
         #: the measurement noise at the output samples (samples × states), zeros without
         self.noise_values = noise.samples(scenario, self.grid.size, nx)
-        z = ca.SX.sym("z", self.q) if sig.vector else ca.SX.sym("z")
+        self.nz = sig.nz               # q, or S for an exosystem observer (#22)
+        z = ca.SX.sym("z", self.nz) if sig.vector or self.nz != 1 else ca.SX.sym("z")
         p_plant = ca.SX.sym("p_plant", self.n_par)
         p_ctrl = ca.SX.sym("p_ctrl", len(design.param_symbols))
         xs = dict(zip(sys_.states, ca.vertsplit(x)))
@@ -129,6 +130,8 @@ class _Model:
         self.signals_fn = ca.Function(f"{design.name}_signals", [t, p_ctrl], [y_ref, w])
         self.n_params = p.numel()
         self.w_fn = ca.Function("w", [t, p_ctrl], [w])
+        # ξ̂ = 0 at the start of an exosystem observer: z0 = −p(x0) (#22)
+        self.p_fn = ca.Function("p", [x, p_ctrl, nz], [translate(tc, sig, sig.p, "p")])
 
     def reached(self, tag: str, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The trajectory (nx+q, samples) of a run whose integration over the whole grid failed:
@@ -153,7 +156,11 @@ class _Model:
 
     def initial_state(self, p: np.ndarray) -> np.ndarray:
         """[x0, z0] with z0 = -p(x0): the observer starts with w_hat = 0."""
-        x0 = np.concatenate([np.asarray(self.scenario.x0, float), np.zeros(self.q)])
+        x0 = np.concatenate([np.asarray(self.scenario.x0, float), np.zeros(self.nz)])
+        if self.nz != self.q:     # an exosystem observer (#22): ξ̂ = z + p = 0
+            x0[self.nx:] = -np.array(self.p_fn(x0[:self.nx], p[self.n_par:],
+                                               self.noise_values[0])).ravel()
+            return x0
         x0[self.nx:] = -np.array(self.outputs["dobc"](0.0, x0[:self.nx], np.zeros(self.q),
                                                       p, self.noise_values[0])[1]).ravel()
         return x0
@@ -168,11 +175,11 @@ class _Model:
             if N <= EXPAND_SAMPLES:
                 # expanded into one SX Function: a serial map's per-call cost is most of its time
                 X, Z, p = (ca.SX.sym(k, *shape) for k, shape in
-                           (("X", (self.nx, N)), ("Z", (self.q, N)),
+                           (("X", (self.nx, N)), ("Z", (self.nz, N)),
                             ("p", (self.n_params, 1))))
             else:
                 X, Z, p = (ca.MX.sym(k, *shape) for k, shape in
-                           (("X", (self.nx, N)), ("Z", (self.q, N)),
+                           (("X", (self.nx, N)), ("Z", (self.nz, N)),
                             ("p", (self.n_params, 1))))
             mapped = ca.Function(mapped.name(), [X, Z, p], mapped(X, Z, p, noise_dm))
             self._fns["observed"] = mapped   # else a long grid: expanding costs more than it saves
@@ -199,7 +206,7 @@ class _Model:
         (mapped over threads by a batch); built on first use."""
         key = (tag, settle, est_settle)
         if key not in self._fns:
-            x0s, ps = ca.MX.sym("x0", self.nx + self.q), ca.MX.sym("p", self.n_params)
+            x0s, ps = ca.MX.sym("x0", self.nx + self.nz), ca.MX.sym("p", self.n_params)
             traj = self.integrators[tag](x0=x0s, p=ps)["xf"]
             out = self.measure_fn(settle, est_settle)(traj[:self.nx, :], traj[self.nx:, :], ps)
             self._fns[key] = ca.Function(f"{self.design.name}_{tag}_run", [x0s, ps], out)
@@ -358,7 +365,7 @@ def check_output_step(design, scenario: Scenario) -> None:
     1e-11 would be reported where the true one is 0.008)."""
     settle = 5.0 / certified_rate(design)
     if not scenario.dt <= settle:
-        rate = "λ0" if signals(design).vector else "(|p0| n0)"
+        rate = "λ0" if signals(design).vector or design.exosystem is not None else "(|p0| n0)"
         raise ModelError(f"the output step dt = {scenario.dt:g} undersamples the run: its "
                          f"measures are taken at the samples, and the estimate settles in "
                          f"5/{rate} = {settle:.4g}; give dt <= {settle:.4g}")
@@ -378,7 +385,7 @@ def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
         z = traj[nx:].T.copy()
     else:
         w, w_hat, u, e = (np.array(o).ravel() for o in out)
-        z = traj[-1].copy()
+        z = traj[-1].copy() if model.nz == 1 else traj[nx:].T.copy()
     return Run(t=grid, x=traj[:nx].T.copy(), z=z, w=w, w_hat=w_hat, u=u, error=e)
 
 

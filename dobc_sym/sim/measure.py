@@ -99,11 +99,11 @@ def measures(ops: _Ops, design, grid: np.ndarray, err, est, X, settle_time: floa
 
 
 def reduce_fn(model, settle_time: float, estimation_settle_time: float) -> ca.Function:
-    """(X: nx×N states, Z: q×N observer state, p) -> (the :data:`STATS` of the run, its output
-    error at :func:`envelope_index` (a column; a vector model's ‖h(x) − r‖₂ per sample),
-    max_t |x_i| per state), in CasADi."""
+    """(X: nx×N states, Z: nz×N observer state (q, or S of an exosystem observer: #22), p)
+    -> (the :data:`STATS` of the run, its output error at :func:`envelope_index` (a column; a
+    vector model's ‖h(x) − r‖₂ per sample), max_t |x_i| per state), in CasADi."""
     grid, nx = model.grid, model.nx
-    X, Z = ca.MX.sym("X", nx, grid.size), ca.MX.sym("Z", model.q, grid.size)
+    X, Z = ca.MX.sym("X", nx, grid.size), ca.MX.sym("Z", model.nz, grid.size)   # nz: #22
     p = ca.MX.sym("p", model.n_params)
     y_ref, w = (ca.DM(v) if model.sig.vector else ca.DM(v).T for v in model.signals())
     y, w_hat = model.observed_map()(X, Z, p)

@@ -55,14 +55,18 @@ class Measures:
 def certified_rate(design) -> float:
     """The rate the estimation error is certified to decay at: |p0|·n0 (eq. 7), λ0 for a vector
     model (the smallest eigenvalue of the symmetric part of P0·D over the domain)."""
-    if signals(design).vector:
-        return float(design.lambda0)
+    if signals(design).vector or design.exosystem is not None:
+        return float(design.lambda0)       # (#22: of A − K D C)
     return abs(float(design.p0)) * float(design.n0)
 
 
 def _certificate(design) -> dict:
     """The summary's gain and certified rate: p0 and n0, or P0 as rows and λ0."""
     sig = signals(design)
+    if design.exosystem is not None:       # #22: K and λ0 of A − K D C in place of p0
+        return {"p0": None, "K": [[float(v) for v in design.exosystem.K.row(i)]
+                                  for i in range(design.exosystem.K.rows)],
+                "lambda0": float(design.lambda0)}
     if not sig.vector:
         return {"p0": float(design.p0), "n0": float(design.n0)}
     return {"p0": [[float(design.p0[i, j]) for j in range(sig.q)] for i in range(sig.q)],
@@ -128,7 +132,8 @@ class SimulationResult:
             "estimation_settle_time": self.estimation_settle_time,
             **_certificate(design),
             "scenario_max_disturbance_rate": self.scenario_max_disturbance_rate,
-            "scenario_error_bound": self.scenario_max_disturbance_rate / certified_rate(design),
+            "scenario_error_bound": None if design.exosystem is not None else   # (#22: δ ≠ ẇ)
+            self.scenario_max_disturbance_rate / certified_rate(design),
             "within_estimation_error_bound": None if bound is None or est is None
             else bool(est <= bound * (1 + BOUND_TOLERANCE)),
             "settle_time": self.settle_time,
@@ -242,8 +247,9 @@ def _csv_names(design) -> tuple:
     sig = signals(design)
     states = {s.name for s in design.system.states}
     if not sig.vector:
-        z, w_hat, u, error = own_names(states, ("z", "w_hat", "u", "error"))
-        return "t", ["w"], [z], [w_hat], [u], [error]
+        zs = ["z"] if sig.nz == 1 else [zk.name for zk in sig.z]   # z_1..z_S (#22)
+        *z, w_hat, u, error = own_names(states, (*zs, "w_hat", "u", "error"))
+        return "t", ["w"], z, [w_hat], [u], [error]
     q = sig.q
     t = own_names({w.name for w in sig.disturbances}, ["t"])[0]
     own = own_names(states | {u.name for u in sig.inputs},

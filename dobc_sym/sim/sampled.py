@@ -12,6 +12,7 @@ import numpy as np
 from ..casadi_design import plant_rhs, to_casadi
 from ..codegen.casadi import Translator, bind_all
 from ..design.discrete import discretization, observer_update, step_limit, vector_step_limit
+from ..design.exo_gain import require_bounded_rate
 from ..errors import DerivationError, ModelError
 from .continuous import Run, _Model
 from . import noise
@@ -32,6 +33,7 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
     sample: u_k = α(x_k, r_k) + β(x_k)·ŵ_k with ``feedback``, else α alone (the observer then
     runs open loop).  ``params`` replaces the design's parameter vector (p0 last).  A run of
     more than ``max_samples`` samples (at ``dt``, or at the scenario's output dt) is refused."""
+    require_bounded_rate(design, "the sampled simulation")       # #22
     scenario = scenario_for(design, scenario, overrides)
     if not dt > 0:
         raise ModelError(f"dt must be positive, not {dt}")

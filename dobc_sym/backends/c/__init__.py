@@ -61,6 +61,8 @@ from ...codegen.cprint import Block, Named, Output, c_number, emit
 from ...codegen.ir import Dag
 from ...codegen.lower import count_ops
 from ...design import discrete
+from ...design.exo_gain import require_bounded_rate
+from ...errors import CodegenError
 from .assembly import FIXED_NAMES
 from .flags import domain_box
 from .config import CConfig
@@ -89,6 +91,7 @@ def generate_files(design, discretization: str = DEFAULT_DISCRETIZATION, *,
     options give byte-identical files.  Nothing is written here.  An unknown discretization is
     a CodegenError without a field (the caller says where the name came from).
     """
+    require_bounded_rate(design, "the C target", CodegenError)   # #22
     if config is None:
         config = CConfig(discretization=discretization)
     config.method  # an unknown discretization fails here, before any work
