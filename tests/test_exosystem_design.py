@@ -202,3 +202,14 @@ def test_monte_carlo_runs_the_exosystem_observer(harmonic):
     assert not batch.diverged["dobc"].any()
     assert np.allclose(batch.measures["dobc"]["peak_estimation_error"],
                        single["peak_estimation_error"], rtol=1e-6)
+
+
+def test_vector_model_needs_the_domain_of_the_states_d_depends_on():
+    text = (EXAMPLES / "arm2_torques.toml").read_text().replace(
+        "P0 = [[20.0, 0.0], [0.0, 20.0]]", "bandwidth = 5.0")
+    text = re.sub(r"q2 = \[[^\]]*\]\n", "", text)
+    text += '\n[disturbance_model.d1]\nkind = "polynomial"\norder = 2\n'
+    with pytest.raises(DerivationError, match=r"D\(x\) depends on the state \(q2\): the "
+                                              r"exosystem observer is certified over a box; "
+                                              r"add a \[domain\] table with q2 = \[lower, upper\]"):
+        dobc_sym.derive(model_from_dict(tomllib.loads(text), source="v", default_name="v"))

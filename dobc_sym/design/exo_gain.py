@@ -26,7 +26,7 @@ from ..symbolic.graph import Graph, finish
 from ..symbolic.lie import exact_parameter_values, gradient, lie_derivative
 from . import exosystem as ex
 from . import observer as obs
-from .gain import gain_dependence, nominal_point
+from .gain import gain_dependence, nominal_point, state_box
 from .numbers import require_double
 
 #: corners of the box sampled for λ0 before the branch and bound (beyond, centre and axes only)
@@ -219,13 +219,7 @@ def _gain(system, exo: ex.Exosystem, nominal) -> tuple:
 
 def _box_certificate(system, exo, K, nominal, D, depends, values, seconds):
     """The branch-and-bound certificate over the domain's box of the states D depends on."""
-    missing = [s.name for s in depends if s not in system.domain]
-    if missing:
-        raise DerivationError(
-            f"D(x) depends on the state ({', '.join(s.name for s in depends)}): the exosystem "
-            "observer is certified over a box; add a [domain] table with "
-            + ", ".join(f"{m} = [lower, upper]" for m in missing))
-    box = {s: system.domain[s] for s in depends}
+    box = state_box(system, depends, "D(x)", "the exosystem observer")
     centre = {s: 0.5 * (lo + hi) for s, (lo, hi) in box.items()}
     if len(depends) <= _MAX_CORNER_STATES:
         samples = [dict(zip(depends, c)) for c in itertools.product(*box.values())]

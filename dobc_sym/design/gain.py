@@ -236,6 +236,18 @@ def gain_dependence(system, M: sp.ImmutableMatrix, graph: Graph) -> list:
     return depends
 
 
+def state_box(system, depends, what: str, certified: str) -> dict:
+    """The [domain] box of the states ``depends`` that ``what`` depends on (``certified`` is
+    certified over it), or the error naming the states the model gives no bounds for."""
+    missing = [s.name for s in depends if s not in system.domain]
+    if missing:
+        raise DerivationError(
+            f"{what} depends on the state ({', '.join(s.name for s in depends)}): {certified} "
+            "is certified over a box; add a [domain] table with "
+            + ", ".join(f"{m} = [lower, upper]" for m in missing))
+    return {s: system.domain[s] for s in depends}
+
+
 def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
          seconds: float, depends: list | None = None) -> tuple[sp.Expr, str]:
     """λ0: exact when P0·D depends on no state (at the parameter values), else a certified
@@ -258,13 +270,7 @@ def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
                                   "observer error does not converge"
                                   + ("; D is singular" if singular else ""))
         return lam0, "exact: P0·D does not depend on the state at the model's parameter values"
-    missing = [s.name for s in depends if s not in system.domain]
-    if missing:
-        raise DerivationError(
-            f"P0·D(x) depends on the state ({', '.join(s.name for s in depends)}): λ0 is "
-            "certified over a box; add a [domain] table with "
-            + ", ".join(f"{m} = [lower, upper]" for m in missing))
-    box = {s: system.domain[s] for s in depends}
+    box = state_box(system, depends, "P0·D(x)", "λ0")
     b = min_eigenvalue(M, box, dict(system.parameter_values), what=what, seconds=seconds,
                        singular=D)
     where = ", ".join(f"{s.name} in [{lo:g}, {hi:g}]" for s, (lo, hi) in box.items())
