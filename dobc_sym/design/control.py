@@ -25,8 +25,6 @@ class Matching:
     reason: str
 
 
-VectorMatching = Matching      # the name of a vector model's matching before #21 (one release)
-
 
 def matching(system, graph: Graph) -> Matching:
     """Solve g1(x)·g0(x) = g2(x) (eq. 11) for a scalar g0, exactly.
@@ -302,8 +300,7 @@ def zero_dynamics(system, degrees) -> dict | None:
                           "give [controller] equilibrium"}
     A = np.array((f + g1 * (ue if m == 1 else sp.Matrix(ue))).jacobian(X).xreplace(at),
                  dtype=float)
-    outputs = list(system.h) if isinstance(system.h, (tuple, list)) else [system.h]
-    C = np.array(sp.Matrix(outputs).jacobian(X).xreplace(at), dtype=float)
+    C = np.array(sp.Matrix(system.outputs).jacobian(X).xreplace(at), dtype=float)
     q = C.shape[0]
     M = np.block([[A, B], [C, np.zeros((q, m))]])
     N = np.block([[np.eye(n), np.zeros((n, m))], [np.zeros((q, n + m))]])
@@ -400,10 +397,12 @@ class Controller:
         return self.inp.gain
 
 
-def controller(system, graph: Graph, chain, rho: int, match: Matching,
+def controller(system, graph: Graph, chains, outputs, match: Matching, symbols,
                seconds: float) -> Controller:
     """The baseline α (given, or feedback-linearising), β and u = α + β·ŵ (8), with the input
-    relative degree and the zero dynamics they rest on."""
+    relative degree and the zero dynamics they rest on (``outputs``: h's one chain, shared with
+    the observer's ``chains``; ``symbols``: the design's P0, z and ŵ, the scalar W_HAT)."""
+    chain, rho = outputs[0], chains[0].rho
     fl = system.controller_kind == "feedback_linearization"
     inp = input_relative_degree(system, graph, chain, required=fl, seconds=seconds)
     coeffs = alpha = None

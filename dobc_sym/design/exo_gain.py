@@ -23,7 +23,7 @@ import sympy as sp
 from ..budget import stage
 from ..errors import DerivationError
 from ..symbolic.graph import Graph, finish
-from ..symbolic.lie import exact_parameter_values, gradient, lie_derivative
+from ..symbolic.lie import exact_parameter_values, gradient
 from . import exosystem as ex
 from . import observer as obs
 from .gain import gain_dependence, nominal_point, state_box
@@ -172,21 +172,13 @@ class ExosystemShape:
         Z = sp.Matrix(symbols[1])
         phi = sp.Matrix([c.output_derivative for c in chains])
         grads = sp.Matrix([list(gradient(e, system.states, graph)) for e in phi])
-        drift = sp.Matrix(_drift(system, phi, graph))
+        drift = sp.Matrix(obs.drift_derivatives(system, phi, graph))
         p = K * phi
         xi = Z + p
         z_dot = A * xi - K * (sp.Matrix(D) * C * xi + drift)
         l = sp.ImmutableMatrix((K * grads).applyfunc(lambda e: finish(e, graph)))
         done = lambda m: tuple(finish(e, graph) for e in m)  # noqa: E731
         return obs.Observer(done(p), l, done(z_dot), done(drift), done(C * xi))
-
-
-def _drift(system, phi, graph) -> list:
-    """L_(f+g1 u) φ_j per output (g1 n×m, a scalar model's its one column)."""
-    g1 = sp.Matrix(system.g1)
-    drift = [fi + sum((g1[i, k] * u for k, u in enumerate(system.inputs)), sp.S.Zero)
-             for i, fi in enumerate(system.f)]
-    return [lie_derivative(e, system.states, drift, graph) for e in phi]
 
 
 def _scalar_range(bounds: obs.NBounds):
