@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import Any
 
 import sympy as sp
 
@@ -24,10 +25,16 @@ from ..budget import stage
 from ..errors import DerivationError
 from ..symbolic.graph import Graph, finish
 from ..symbolic.lie import exact_parameter_values, gradient
-from . import exosystem as ex
 from . import observer as obs
 from .gain import gain_dependence, nominal_point, state_box
 from .numbers import require_double
+
+def _ex():
+    """:mod:`.exosystem`, imported when an exosystem design is derived (numpy and scipy, which
+    a bounded-rate derive does not load)."""
+    from . import exosystem
+    return exosystem
+
 
 #: corners of the box sampled for λ0 before the branch and bound (beyond, centre and axes only)
 _MAX_CORNER_STATES = 4
@@ -38,11 +45,11 @@ class ExosystemGain:
     """K and what certifies it (the module docstring); read by the derivation and the
     printers under the names of their JSON keys."""
 
-    exo: ex.Exosystem
+    exo: Any                         # exosystem.Exosystem
     K: sp.ImmutableMatrix            # S×q, exact
     K_source: str
     nominal: sp.ImmutableMatrix      # D̄, q×q
-    certificate: ex.Certificate
+    certificate: Any                 # exosystem.Certificate
     constant: bool                   # D does not depend on the state (at the parameter values)
     poles: tuple | None              # the exact poles of A − K D C for a constant D
     response: tuple | None           # ex.frequency_response rows, for a constant D
@@ -137,7 +144,7 @@ class ExosystemShape:
     def design(self, system, D: sp.ImmutableMatrix, graph: Graph, seconds: float):
         """K and its certificate (no warnings of its own)."""
         values = exact_parameter_values(system)
-        exo = ex.exosystem(system.disturbance_model, values)
+        exo = _ex().exosystem(system.disturbance_model, values)
         scalar = not system.is_vector
         with stage("the exosystem observer's nominal D and its range over the domain"):
             if scalar:
@@ -152,12 +159,13 @@ class ExosystemShape:
             if scalar or not depends:
                 if not scalar:
                     ends, labels = [nominal], ["the constant D"]
-                cert = ex.certify(exo, K, nominal, ends, labels)
+                cert = _ex().certify(exo, K, nominal, ends, labels)
             else:
                 cert = _box_certificate(system, exo, K, nominal, D, depends, values, seconds)
         constant = len(ends) == 1 if scalar else not depends
         poles = response = None
         if constant:
+            ex = _ex()
             M = ex.error_matrix(exo, K, nominal)
             poles, response = tuple(ex.exact_poles(M)), tuple(ex.frequency_response(exo, K,
                                                                                     nominal))
@@ -197,15 +205,15 @@ def _vector_nominal(system, D, graph, values):
     return nominal, gain_dependence(system, D, graph)
 
 
-def _gain(system, exo: ex.Exosystem, nominal) -> tuple:
+def _gain(system, exo, nominal) -> tuple:
     """K given, or placed at D̄ from bandwidth or poles, and how it was chosen."""
     if system.observer_gain is not None:
         return sp.ImmutableMatrix(system.observer_gain), "given"
     if system.bandwidth is not None:
-        K = ex.design_gain(exo, nominal, bandwidth=system.bandwidth)
+        K = _ex().design_gain(exo, nominal, bandwidth=system.bandwidth)
         return K, (f"placed from bandwidth = {system.bandwidth}: every pole of A - K D C at "
                    f"-{system.bandwidth} 1/s at the nominal D")
-    K = ex.design_gain(exo, nominal, poles=system.observer_poles)
+    K = _ex().design_gain(exo, nominal, poles=system.observer_poles)
     return K, "placed at the given poles at the nominal D"
 
 
@@ -217,7 +225,7 @@ def _box_certificate(system, exo, K, nominal, D, depends, values, seconds):
         samples = [dict(zip(depends, c)) for c in itertools.product(*box.values())]
     else:
         samples = [{**centre, s: v} for s in depends for v in box[s]]
-    return ex.certify_over_box(exo, K, nominal, D, box, dict(values), [centre, *samples],
+    return _ex().certify_over_box(exo, K, nominal, D, box, dict(values), [centre, *samples],
                                seconds)
 
 

@@ -8,16 +8,16 @@ from typing import Any
 
 import sympy as sp
 
-from . import exosystem as ex
 
 
 def expressions(d) -> dict:
     """The exosystem observer's printed expressions: p and ż as lists (S entries), l as rows
     (S×n), ξ̂ = z + p, and the error matrix A − K D(x) C (over the parameters and states)."""
+    from .exosystem import error_matrix     # deferred: numpy (an exosystem design only)
     g = d.gain
     D = sp.ImmutableMatrix(d.D)
     xi = [z + p for z, p in zip(d.gain.symbols(len(d.chains))[1], d.estimator.p)]
-    M = ex.error_matrix(g.exo, g.K, D)
+    M = error_matrix(g.exo, g.K, D)
     return {"p": list(d.estimator.p), "l": _rows(d.l), "observer": d.observer, "xi_hat": xi,
             "error_matrix": _rows(M)}
 

@@ -31,6 +31,7 @@ from . import noise
 from .metrics import AFTER_SETTLE_STATS, transient
 from .references import feedforward
 from .result import Measures, Run, SimulationResult, certified_rate
+from .baselines import compare_runs, compared, laws as baseline_laws
 
 
 def tracked(design, refs: list) -> ca.SX:
@@ -71,12 +72,12 @@ class _Model:
         self._fns: dict = {}
         #: the measurement noise at the output samples (samples × states), zeros without
         self.noise_values = noise.samples(scenario, self.grid.size, nx)
-        self.nz = sig.nz               # q, or S for an exosystem observer (#22)
-        z = ca.SX.sym("z", self.nz) if sig.vector or self.nz != 1 else ca.SX.sym("z")
+        z = ca.SX.sym("z", sig.nz) if sig.vector or sig.nz != 1 else ca.SX.sym("z")  # nz: #22
         p_plant = ca.SX.sym("p_plant", self.n_par)
         p_ctrl = ca.SX.sym("p_ctrl", len(design.param_symbols))
         xs = dict(zip(sys_.states, ca.vertsplit(x)))
         nz = ca.SX.sym("n", nx)            # the measurement noise: the observer and law read
+        self._noise_symbol = nz
         xm = dict(zip(sys_.states, ca.vertsplit(x + nz))) if scenario.noise else xs  # x + n
         design_params = dict(zip(design.param_symbols, ca.vertsplit(p_ctrl)))
         zs = dict(zip(sig.z, ca.vertsplit(z)))
@@ -104,12 +105,16 @@ class _Model:
             return translate(tz, sig, sig.z_dot, "z_dot")
 
         self.nx = nx
+        # the symbols a compared law (:mod:`.baselines`) closes its own loop over
+        self.sx = {"t": t, "x": x, "p_plant": p_plant, "p_ctrl": p_ctrl, "w": w, "y": y,
+                   "y_ref": y_ref, "nz": nz}
         self.integrators = {}
         self._daes = {}
         grid = self.grid
         p = ca.vertcat(p_plant, p_ctrl)
         opts = {"reltol": scenario.rtol, "abstol": scenario.atol, "max_num_steps": 5000,
                 "disable_internal_warnings": True, "show_eval_warnings": False}
+        self.sx["opts"] = opts
         outputs = {}
         for tag, u in (("dobc", u_dobc), ("baseline", alpha)):
             ode = ca.vertcat(plant_rhs(tp, sys_, sig, u, w), zdot(u))
@@ -130,7 +135,6 @@ class _Model:
         self.signals_fn = ca.Function(f"{design.name}_signals", [t, p_ctrl], [y_ref, w])
         self.n_params = p.numel()
         self.w_fn = ca.Function("w", [t, p_ctrl], [w])
-        # ξ̂ = 0 at the start of an exosystem observer: z0 = −p(x0) (#22)
         self.p_fn = ca.Function("p", [x, p_ctrl, nz], [translate(tc, sig, sig.p, "p")])
 
     def reached(self, tag: str, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -155,14 +159,10 @@ class _Model:
         return out
 
     def initial_state(self, p: np.ndarray) -> np.ndarray:
-        """[x0, z0] with z0 = -p(x0): the observer starts with w_hat = 0."""
-        x0 = np.concatenate([np.asarray(self.scenario.x0, float), np.zeros(self.nz)])
-        if self.nz != self.q:     # an exosystem observer (#22): ξ̂ = z + p = 0
-            x0[self.nx:] = -np.array(self.p_fn(x0[:self.nx], p[self.n_par:],
-                                               self.noise_values[0])).ravel()
-            return x0
-        x0[self.nx:] = -np.array(self.outputs["dobc"](0.0, x0[:self.nx], np.zeros(self.q),
-                                                      p, self.noise_values[0])[1]).ravel()
+        """[x0, z0] with z0 = -p(x0) (measured): ŵ = 0 at the start (ξ̂ = z + p = 0, #22)."""
+        x0 = np.concatenate([np.asarray(self.scenario.x0, float), np.zeros(self.sig.nz)])
+        x0[self.nx:] = -np.array(self.p_fn(x0[:self.nx], p[self.n_par:],
+                                           self.noise_values[0])).ravel()
         return x0
 
     def observed_map(self) -> ca.Function:
@@ -175,11 +175,11 @@ class _Model:
             if N <= EXPAND_SAMPLES:
                 # expanded into one SX Function: a serial map's per-call cost is most of its time
                 X, Z, p = (ca.SX.sym(k, *shape) for k, shape in
-                           (("X", (self.nx, N)), ("Z", (self.nz, N)),
+                           (("X", (self.nx, N)), ("Z", (self.sig.nz, N)),
                             ("p", (self.n_params, 1))))
             else:
                 X, Z, p = (ca.MX.sym(k, *shape) for k, shape in
-                           (("X", (self.nx, N)), ("Z", (self.nz, N)),
+                           (("X", (self.nx, N)), ("Z", (self.sig.nz, N)),
                             ("p", (self.n_params, 1))))
             mapped = ca.Function(mapped.name(), [X, Z, p], mapped(X, Z, p, noise_dm))
             self._fns["observed"] = mapped   # else a long grid: expanding costs more than it saves
@@ -201,16 +201,35 @@ class _Model:
             self._fns[key] = reduce_fn(self, settle, est_settle)
         return self._fns[key]
 
-    def run_fn(self, tag: str, settle: float, est_settle: float) -> ca.Function:
+    def run_fn(self, tag: str, settle: float, est_settle: float, stop=None) -> ca.Function:
         """(x0, p) -> the measures of one run (:func:`.measure.reduce_fn`), all inside CasADi
-        (mapped over threads by a batch); built on first use."""
-        key = (tag, settle, est_settle)
+        (mapped over threads by a batch); built on first use.  ``stop`` (one bound per state,
+        or None) freezes a run once some |x_i| passes its bound (:meth:`stopping`)."""
+        key = (tag, settle, est_settle, None if stop is None else tuple(stop))
         if key not in self._fns:
-            x0s, ps = ca.MX.sym("x0", self.nx + self.nz), ca.MX.sym("p", self.n_params)
-            traj = self.integrators[tag](x0=x0s, p=ps)["xf"]
+            x0s, ps = ca.MX.sym("x0", self.nx + self.sig.nz), ca.MX.sym("p", self.n_params)
+            integrator = self.integrators[tag] if stop is None else self.stopping(tag, stop)
+            traj = integrator(x0=x0s, p=ps)["xf"]
             out = self.measure_fn(settle, est_settle)(traj[:self.nx, :], traj[self.nx:, :], ps)
             self._fns[key] = ca.Function(f"{self.design.name}_{tag}_run", [x0s, ps], out)
         return self._fns[key]
+
+    def stopping(self, tag: str, stop) -> ca.Function:
+        """The integrator of ``tag`` whose right-hand side is 0 once some |x_i| > stop_i: a
+        diverging run of a batch stops growing there (CVODES would otherwise grind to its
+        step limit: 30 ms against 2.5 ms a run on Duffing) and then costs next to nothing.
+        Below the bounds the right-hand side is the same expression, so a run that stays
+        below them gives the same numbers."""
+        dae, opts = self._daes[tag]
+        x = dae["x"][:self.nx]
+        beyond = ca.mmax(ca.fabs(x) / ca.DM(list(stop))) > 1
+        frozen = dict(dae, ode=ca.if_else(beyond, ca.SX.zeros(dae["ode"].shape), dae["ode"]))
+        if self.scenario.noise:           # held noise: one integration per sample interval
+            return noise.held_integrator(f"{self.design.name}_{tag}_stopping", frozen,
+                                         self._noise_symbol, self.grid, opts,
+                                         self.noise_values)[0]
+        return ca.integrator(f"{self.design.name}_{tag}_stopping", "cvodes", frozen,
+                             float(self.grid[0]), self.grid, opts)
 
     def settle_times(self, p_ctrl: np.ndarray, settle: float | None) -> tuple[float, float]:
         """(the output error's settling time: ``settle``, else when the initial-condition
@@ -385,7 +404,7 @@ def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
         z = traj[nx:].T.copy()
     else:
         w, w_hat, u, e = (np.array(o).ravel() for o in out)
-        z = traj[-1].copy() if model.nz == 1 else traj[nx:].T.copy()
+        z = traj[-1].copy() if model.sig.nz == 1 else traj[nx:].T.copy()
     return Run(t=grid, x=traj[:nx].T.copy(), z=z, w=w, w_hat=w_hat, u=u, error=e)
 
 
@@ -418,9 +437,12 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     takes; an output step dt above the estimate's time constant is refused
     (:func:`check_output_step`).  ``plant_params`` (every value in the model's [parameters]
     order, or a mapping {name: value}) perturbs the true plant while the design keeps its
-    values.  ``settle_time`` (default: the initial-condition transient's 2 % settling time,
-    :func:`~dobc_sym.sim.metrics.transient`) starts the after-settling error measures; a grid above ``max_samples`` is refused before
-    anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
+    values.  ``compare`` (a list of "baseline", "pid", "ladrc") adds the runs of a PID and of a
+    linear ADRC tuned to the baseline's bandwidth (:mod:`.baselines`), and ``ladrc`` (a
+    table: observer_bandwidth, controller_bandwidth, b0) the ADRC's tuning.
+    ``settle_time`` (default: the initial-condition transient's 2 % settling time,
+    :func:`~dobc_sym.sim.metrics.transient`) starts the after-settling error measures; a grid
+    above ``max_samples`` is refused before anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
     its nominal peak) or leaves the [domain] box is returned with a
     :class:`~dobc_sym.sim.measure.DivergenceWarning` or ``DomainWarning``
     (:func:`~dobc_sym.sim.measure.divergence_scale` says what the peak is judged against).
@@ -432,6 +454,7 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     check_output_step(design, scenario)
     factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
+    laws = _laws(model)          # the compared laws, tuned (or refused) before any run
     p_plant, p_ctrl = _param_vectors(design, plant_params)
     p = np.concatenate([p_plant, p_ctrl])
     runs = {"dobc": _run(model, "dobc", p), "baseline": _run(model, "baseline", p)}
@@ -460,4 +483,18 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
                               settle, model.sig.vector)
     return SimulationResult(design, scenario, runs["dobc"], runs["baseline"],
                             model.disturbance_rate(p_ctrl), est_settle, settle, per_run,
-                            model.settle_rule(p_ctrl, settle_time), noisy)
+                            model.settle_rule(p_ctrl, settle_time), noisy,
+                            compared=_compare(model, laws, p, settle, est_settle, scale, factor))
+
+
+def _compare(model: _Model, laws: list, *args) -> dict | None:
+    """The runs of ``laws`` (:func:`.baselines.compare_runs`), None without any."""
+    return compare_runs(model, laws, *args) if laws else None
+
+
+def _laws(model: _Model) -> list:
+    """The scenario's ``compare`` laws beyond α alone (:mod:`.baselines`), tuned; none when
+    it lists none (the summary is then what it always was)."""
+    if not compared(model.scenario):
+        return []
+    return baseline_laws(model.design, model.scenario)

@@ -103,7 +103,7 @@ def reduce_fn(model, settle_time: float, estimation_settle_time: float) -> ca.Fu
     -> (the :data:`STATS` of the run, its output error at :func:`envelope_index` (a column; a
     vector model's ‖h(x) − r‖₂ per sample), max_t |x_i| per state), in CasADi."""
     grid, nx = model.grid, model.nx
-    X, Z = ca.MX.sym("X", nx, grid.size), ca.MX.sym("Z", model.nz, grid.size)   # nz: #22
+    X, Z = ca.MX.sym("X", nx, grid.size), ca.MX.sym("Z", model.sig.nz, grid.size)   # nz: #22
     p = ca.MX.sym("p", model.n_params)
     y_ref, w = (ca.DM(v) if model.sig.vector else ca.DM(v).T for v in model.signals())
     y, w_hat = model.observed_map()(X, Z, p)

@@ -103,6 +103,7 @@ class SimulationResult:
     measures: Mapping | None = None        # "dobc" and "baseline": Measures
     settle_rule: Mapping | None = None     # how the default settle time was found (metrics)
     measurement_noise: Mapping | None = None   # what the noise costs (:func:`.noise.figures`)
+    compared: Mapping | None = None        # the ``compare`` laws: tag -> baselines.Compared
 
     def plot(self, batch=None, *, dpi: int = 120):
         """The figure (a matplotlib ``Figure``: one panel per disturbance with its estimate,
@@ -150,7 +151,10 @@ class SimulationResult:
             out[f"diverged_{which}"] = self.measures[tag].diverged
             out[f"left_domain_{which}"] = self.measures[tag].left_domain
         out.update(self._windowed())
-        return {k: _finite(v) for k, v in out.items()}
+        out = {k: _finite(v) for k, v in out.items()}
+        if self.compared:      # the compared laws (#24 item 7): a key of its own, only then
+            out["compare"] = {tag: c.record() for tag, c in self.compared.items()}
+        return out
 
     def _windowed(self) -> dict:
         """The figures of #24 item 5 (IAE, ISE and steady-state error of the output error, the
@@ -214,7 +218,8 @@ class SimulationResult:
         """Every column of the CSV, by header name: t, each disturbance, then per run
         ("dobc", "baseline") the states, the observer's states, the estimates, the inputs and
         the output errors, each suffixed with the run; a scalar model's legacy columns are
-        followed by the model's names of its signals (:func:`_named_columns`)."""
+        followed by the model's names of its signals (:func:`_named_columns`), then those of
+        the ``compare`` laws (:meth:`_compared_columns`)."""
         design = self.design
         t, dist, zs, ests, inputs, errors = _csv_names(design)
         a = self.with_observer
@@ -226,7 +231,21 @@ class SimulationResult:
             for names, values in ((zs, run.z), (ests, run.w_hat), (inputs, run.u),
                                   (errors, run.error)):
                 cols.update((f"{n}_{tag}", v) for n, v in zip(names, _columns(values).T))
-        return _named_columns(self, cols) if not signals(design).vector else cols
+        cols = _named_columns(self, cols) if not signals(design).vector else cols
+        return {**cols, **{k: v for k, v in self._compared_columns().items() if k not in cols}}
+
+    def _compared_columns(self) -> dict:
+        """Per law of the scenario's ``compare`` (#24 item 7; one input and one output): its
+        states, input and output error, suffixed with the law (``x1_pid``, ``u_ladrc``)."""
+        if not self.compared:
+            return {}
+        states = self.design.system.states
+        _, _, _, _, (u,), (error,) = _csv_names(self.design)
+        cols = {}
+        for tag, c in (self.compared or {}).items():
+            cols.update((f"{s.name}_{tag}", c.run.x[:, i]) for i, s in enumerate(states))
+            cols.update({f"{u}_{tag}": c.run.u, f"{error}_{tag}": c.run.error})
+        return cols
 
     def to_csv(self) -> bytes:
         """The CSV as bytes, built a block of rows at a time (no list of every row's text)."""

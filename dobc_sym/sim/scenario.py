@@ -38,6 +38,15 @@ class Disturbance:
 
 
 @dataclass(frozen=True)
+class LadrcOptions:
+    """[simulation] ladrc: the linear ADRC's tuning (None: the default, :mod:`~.baselines`)."""
+
+    observer_bandwidth: float | None = None
+    controller_bandwidth: float | None = None
+    b0: float | None = None
+
+
+@dataclass(frozen=True)
 class Scenario:
     t_final: float = 10.0
     x0: tuple = ()
@@ -48,6 +57,8 @@ class Scenario:
     atol: float = 1e-10
     noise: tuple = ()                      # measurement noise: one std per state, () for none
     seed: int = 0                          # the measurement noise's seed (:mod:`.noise`)
+    compare: tuple = ()                    # the laws compared with the DOBC (#24 item 7)
+    ladrc: LadrcOptions = field(default_factory=LadrcOptions)
 
 
 # the grid of a run is held whole (states, estimate, input, error of both runs, and the CSV):
@@ -55,6 +66,9 @@ class Scenario:
 DEFAULT_MAX_SAMPLES = 200_000
 
 FIELDS = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol", "noise", "seed")
+FIELDS += ("compare", "ladrc")             # the baselines of #24 item 7 (:func:`_compare`)
+#: the laws ``compare`` may list (α alone is always run: the summary's *_without_observer)
+LAWS = ("baseline", "pid", "ladrc")
 
 
 class _Where:
@@ -99,9 +113,10 @@ def scenario_from_table(system, table: Mapping | None) -> Scenario:
 def scenario_for(design, scenario: Scenario | None = None, overrides: Mapping | None = None
                  ) -> Scenario:
     """``scenario``, else the model's [simulation] table, with single fields replaced by
-    ``overrides`` (t_final, x0, dt, references, disturbance, rtol, atol), each in a form the
-    [simulation] table takes (``disturbance`` also a :class:`Disturbance`, expressions also
-    sympy expressions of ``t``) and validated like it; errors name the argument (``x0=``).
+    ``overrides`` (t_final, x0, dt, references, disturbance, rtol, atol, compare, ladrc), each
+    in a form the [simulation] table takes (``disturbance`` also a :class:`Disturbance`,
+    expressions also sympy expressions of ``t``) and validated like it; errors name the
+    argument (``x0=``).
     A vector model's ``disturbance`` is a table {t, one list or expression per disturbance
     name, noise_std, noise_dt, seed} or a tuple of one :class:`Disturbance` per disturbance."""
     if scenario is None:
@@ -185,6 +200,39 @@ def _fields(system, table: Mapping, where: _Where, *, defaults: bool) -> dict:
         else:
             kw["disturbance"] = raw if isinstance(raw, Disturbance) else _disturbance(
                 raw, names, where, system.disturbance.name)
+    kw.update(_compare(table, where))
+    return kw
+
+
+def _compare(table: Mapping, where: _Where) -> dict:
+    """``compare`` (a list of :data:`LAWS`, each once) and ``ladrc`` (a table of positive
+    observer_bandwidth and controller_bandwidth, a non-zero b0), those given."""
+    kw: dict[str, Any] = {}
+    if "compare" in table:
+        at, raw = where.top("compare"), _plain(table["compare"])
+        if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence):
+            raise ModelError(f"must be a list of laws ({', '.join(LAWS)})", field=at)
+        for i, law in enumerate(raw):
+            if not isinstance(law, str) or law not in LAWS:
+                raise ModelError(f"{law!r} is not a law to compare (known: {', '.join(LAWS)})",
+                                 field=where.sub(at, i))
+            if law in raw[:i]:
+                raise ModelError(f"{law!r} is listed twice", field=where.sub(at, i))
+        kw["compare"] = tuple(raw)
+    if "ladrc" in table:
+        at, raw = where.top("ladrc"), _plain(table["ladrc"])
+        keys = ("observer_bandwidth", "controller_bandwidth", "b0")
+        if not isinstance(raw, Mapping):
+            raise ModelError(f"must be a table with {', '.join(keys)}", field=at)
+        for k in raw:
+            if k not in keys:
+                raise ModelError(f"unknown key {k!r} (known: {', '.join(keys)})", field=at)
+        opts = {k: _positive(_plain(raw[k]), where.sub(at, k)) for k in keys[:2] if k in raw}
+        if "b0" in raw:     # u = (u0 − ẑ_(r+1))/b0
+            opts["b0"] = float(number(_plain(raw["b0"]), what=where.sub(at, "b0")))
+            if opts["b0"] == 0:
+                raise ModelError("must not be zero", field=where.sub(at, "b0"))
+        kw["ladrc"] = LadrcOptions(**opts)
     return kw
 
 
