@@ -11,6 +11,7 @@ import sympy as sp
 from ..budget import limited
 from ..symbolic.graph import Graph
 from ..symbolic.internal import design_spellings, printed_subs, renamed, shown
+from . import exo_printing
 
 #: JSON and text print an expression in full up to this many operations (as a tree); beyond it
 #: the printed quantities share common subexpressions ``_s1, _s2, ...``
@@ -53,6 +54,8 @@ def expressions(d) -> dict[str, Any]:
     tree = {key: _tree(getattr(d, key)) for key in EXPRESSIONS}
     if d.gain.scalar:
         tree["l"] = list(d.l)
+    if d.exosystem is not None:          # #22: l as rows, ξ̂ and A − K D C
+        tree.update(exo_printing.expressions(d))
     return tree
 
 
@@ -68,9 +71,9 @@ _VALUES = {
     "parameters": lambda d, e: {s.name: _num(v) for s, v in d.system.parameters.items()},
     "references": lambda d, e: [r.name for r in d.system.references],
     "controller_kind": lambda d, e: d.system.controller_kind,
-    "p0": lambda d, e: _num(d.p0) if d.gain.scalar else [
+    "p0": lambda d, e: _num(d.p0) if d.gain.scalar or d.p0 is None else [
         [_num(v) if v.is_number else sp.sstr(v) for v in row] for row in _tree(d.p0)],
-    "p0_symbols": lambda d, e: [[str(v) for v in row] for row in _tree(
+    "p0_symbols": lambda d, e: None if d.p0 is None else [[str(v) for v in row] for row in _tree(
         shown(d.p0_symbol, renamed(design_spellings(d))))],
     "input_relative_degree": lambda d, e: _tree(d.input_relative_degree),
     "input_gain_method": lambda d, e: d.controller.decoupling_method,
@@ -88,12 +91,38 @@ def to_dict(d) -> dict[str, Any]:
     keys = SCALAR_KEYS if d.gain.scalar else VECTOR_KEYS
     out = {key: exprs[key] if key in exprs else
            _VALUES[key](d, exprs) if key in _VALUES else getattr(d, key) for key in keys}
+    if d.exosystem is not None:          # #22: the exosystem observer's own keys
+        out.update(exo_printing.json_keys(d, exprs))
     return _closing(out, d, exprs, subexpressions)
 
 
 def to_text(d) -> str:
     """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints)."""
+    if d.exosystem is not None:
+        return _exo_text(d)
     return _scalar_text(d) if d.gain.scalar else _vector_text(d)
+
+
+def _exo_text(d) -> str:
+    """The text of an exosystem observer (#22): the output chain, the observer's rows
+    (:func:`.exo_printing.text_rows`), then the shape's rows after the observer."""
+    data = to_dict(d)
+    signals = ((f"input: {data['input']}  disturbance: {data['disturbance']}") if d.gain.scalar
+               else (f"inputs: {', '.join(data['inputs'])}  disturbances: "
+                     f"{', '.join(data['disturbances'])}"))
+    lines = [f"model: {data['name']}  states: {', '.join(data['states'])}  {signals}"]
+    lines += [f"  {s[0]} = {s[1]}" for s in data.get("subexpressions", [])]
+    rhos, phis = (([data["relative_degree"]], [data["output_derivative"]]) if d.gain.scalar
+                  else (data["relative_degree"], data["output_derivative"]))
+    rows = []
+    for j, (rho, phi) in enumerate(zip(rhos, phis)):
+        rows += [(f"rho_{j + 1} (w to h_{j + 1})", rho), (f"L_f^(rho-1) h_{j + 1}", phi)]
+    rows += ([("n = L_g2 L_f^(rho-1) h", data["n"]),
+              ("n0 = min |n|", f"{data['n0']}  ({data['n0_method']})")] if d.gain.scalar else
+             [(f"D row {j + 1}", ", ".join(r)) for j, r in enumerate(data["n"])])
+    rows += exo_printing.text_rows(d, data)
+    tail = _scalar_tail(d, data) if d.gain.scalar else _vector_tail(d, data)
+    return _layout(lines, rows + tail, d.warnings, data)
 
 
 def _scalar_text(d) -> str:
@@ -115,8 +144,13 @@ def _scalar_text(d) -> str:
     rows += [
         ("z_dot  (3)", data["observer"]["z_dot"]),
         ("w_hat  (3)", data["observer"]["w_hat"]),
-        ("matched  (11)", f"{data['matched']}  ({d.matching_reason})"),
     ]
+    return _layout(lines, rows + _scalar_tail(d, data), d.warnings, data)
+
+
+def _scalar_tail(d, data: dict) -> list:
+    """The scalar text's rows after the observer: matching, the controller, the bound."""
+    rows = [("matched  (11)", f"{data['matched']}  ({d.matching_reason})")]
     if data["input_relative_degree"] is not None:
         rows += [("relative degree r (u to h)", data["input_relative_degree"]),
                  ("L_g1 L_f^(r-1) h", data["input_gain"])]
@@ -134,8 +168,9 @@ def _scalar_text(d) -> str:
         rows += [("alpha (baseline)", data["alpha"]), ("u = alpha + beta w_hat  (8)", data["control"])]
     rows += _limit_rows(data, [data["input"]])
     if data["estimation_error_bound"] is not None:
-        rows += [("|w - w_hat| bound wd/(p0 n0)  (7)", data["estimation_error_bound"])]
-    return _layout(lines, rows, d.warnings, data)
+        rows += [(_bound_label(d, "|w - w_hat| bound wd/(p0 n0)  (7)"),
+                  data["estimation_error_bound"])]
+    return rows
 
 
 def _vector_text(d) -> str:
@@ -155,7 +190,12 @@ def _vector_text(d) -> str:
     rows += [(f"l row {j + 1} = dp_{j + 1}/dx", ", ".join(r)) for j, r in enumerate(data["l"])]
     rows += [(f"z_dot_{j + 1}", e) for j, e in enumerate(data["observer"]["z_dot"])]
     rows += [(f"w_hat_{j + 1}", e) for j, e in enumerate(data["observer"]["w_hat"])]
-    rows += [("matched  (11)", f"{data['matched']}  ({data['matching_reason']})")]
+    return _layout(lines, rows + _vector_tail(d, data), d.warnings, data)
+
+
+def _vector_tail(d, data: dict) -> list:
+    """The vector text's rows after the observer: matching, the controller, the bound."""
+    rows = [("matched  (11)", f"{data['matched']}  ({data['matching_reason']})")]
     if data["matched"]:
         rows += [(f"G0 row {j + 1}", ", ".join(r)) for j, r in enumerate(data["g0"])]
         rows += [(f"beta = -G0 row {j + 1}", ", ".join(r)) for j, r in enumerate(data["beta"])]
@@ -173,8 +213,14 @@ def _vector_text(d) -> str:
                  for k, e in enumerate(data["control"])]
     rows += _limit_rows(data, data["inputs"])
     if data["estimation_error_bound"] is not None:
-        rows += [("|w - w_hat| bound wd/lambda0", data["estimation_error_bound"])]
-    return _layout(lines, rows, d.warnings, data)
+        rows += [(_bound_label(d, "|w - w_hat| bound wd/lambda0"),
+                  data["estimation_error_bound"])]
+    return rows
+
+
+def _bound_label(d, label: str) -> str:
+    """The bound's row: ``label``, or the exosystem observer's bound (#22)."""
+    return label if d.exosystem is None else "|w - w_hat| bound |C| sqrt(kappa(P)) wd/lambda0"
 
 
 def _closing(out: dict, d, exprs: dict, subexpressions: list) -> dict:

@@ -26,6 +26,7 @@ class Signals:
     g1: tuple                 # its m columns, each n expressions
     g2: tuple                 # its q columns
     h: tuple                  # the q outputs
+    p: tuple = ()             # p(x) = P0 φ (q), or K φ of an exosystem observer (#22: S)
 
     @property
     def m(self) -> int:
@@ -34,6 +35,11 @@ class Signals:
     @property
     def q(self) -> int:
         return len(self.disturbances)
+
+    @property
+    def nz(self) -> int:
+        """The observer's states: q, or S for an exosystem observer (#22)."""
+        return len(self.z)
 
     def estimate_names(self) -> list[str]:
         """The estimates' names: ``w_hat`` for a scalar model, ``d1_hat``, ... (after each
@@ -72,7 +78,7 @@ def signals(design) -> Signals:
         z=z, w_hat_symbols=w_hat_symbols, z_dot=design.estimator.z_dot,
         w_hat=design.estimator.w_hat, control=_tuple(design.control), alpha=_tuple(design.alpha),
         g1=_columns(sys_.g1), g2=_columns(sys_.g2),
-        h=sys_.outputs)
+        h=sys_.outputs, p=design.estimator.p)
 
 
 __all__ = ["Signals", "signals"]

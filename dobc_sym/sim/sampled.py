@@ -12,6 +12,7 @@ import numpy as np
 from ..casadi_design import plant_rhs, to_casadi
 from ..codegen.casadi import Translator, bind_all
 from ..design.discrete import discretization, observer_update, step_limit, vector_step_limit
+from ..design.exo_gain import require_bounded_rate
 from ..errors import DerivationError, ModelError
 from ..model.controller import clipped
 from .continuous import Run, _Model
@@ -36,6 +37,7 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
     more than ``max_samples`` samples (at ``dt``, or at the scenario's output dt) is refused.
     ``law`` = "pid" or "ladrc" runs that compared law instead (:mod:`.baselines`: its state
     by its exact zero-order-hold discretization; ``method`` and ``feedback`` then unused)."""
+    require_bounded_rate(design, "the sampled simulation")       # #22
     scenario = scenario_for(design, scenario, overrides)
     if not dt > 0:
         raise ModelError(f"dt must be positive, not {dt}")
