@@ -11,6 +11,7 @@ import sympy as sp
 from ..budget import limited
 from ..symbolic.graph import Graph
 from ..symbolic.internal import design_spellings, printed_subs, renamed, shown
+from ..symbolic.share import ORDER, common_subexpressions
 
 #: JSON and text print an expression in full up to this many operations (as a tree); beyond it
 #: the printed quantities share common subexpressions ``_s1, _s2, ...``
@@ -276,13 +277,13 @@ def _rebuild(tree: Any, values: list) -> Any:
 def shared(flat: list, limit: int = PRINT_LIMIT) -> tuple[list, list]:
     """``flat`` unchanged and no subexpressions when every expression has at most ``limit``
     operations (as a tree); else the expressions over common subexpressions ``_s1, _s2, ...``
-    and those subexpressions, in order, as (symbol, expression) pairs."""
+    and those subexpressions, in order, as (symbol, expression) pairs: each node of the
+    expressions' shared graph referred to from two places, found in one pass over the graph
+    (:func:`~..symbolic.share.common_subexpressions`; ``sympy.cse`` walks the trees)."""
     graph = Graph()
     if max((graph.tree_ops(e) for e in flat), default=0) <= limit:
         return list(flat), []
-    symbols = sp.numbered_symbols("_s", start=1)
-    replacements, reduced = sp.cse(flat, symbols=symbols, optimizations=None, order="none")
-    return list(reduced), list(replacements)
+    return common_subexpressions(flat, sp.numbered_symbols("_s", start=1))
 
 
 def _printable(tree: dict, d) -> tuple[dict, list]:
@@ -294,5 +295,6 @@ def _printable(tree: dict, d) -> tuple[dict, list]:
     subs = printed_subs(d)
     flat = [shown(e, subs) for e in flat]
     reduced, replacements = shared(flat)
-    subs = [[str(s), sp.sstr(e)] for s, e in replacements]
-    return _rebuild(tree, [sp.sstr(e) for e in reduced]), subs
+    order = ORDER if replacements else None
+    subs = [[str(s), sp.sstr(e, order=order)] for s, e in replacements]
+    return _rebuild(tree, [sp.sstr(e, order=order) for e in reduced]), subs
