@@ -10,6 +10,7 @@ from sympy import Pow, S
 from ..budget import limited
 from .. import functions
 from ..errors import DerivationError
+from .adjoint import reverse_gradient
 from .enclosure import point_enclosure
 from .expansion import MAX_TERMS, expanded_terms
 from .graph import CANONICAL_LIMIT, Graph, add, canonical, fold, mul, substitute
@@ -79,7 +80,11 @@ def lie_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[
 
 
 def gradient(expr: sp.Expr, states: Sequence[sp.Symbol], graph: Graph) -> tuple[sp.Expr, ...]:
-    """∂expr/∂x as a row, one entry per state."""
+    """∂expr/∂x as a row, one entry per state: by forward mode, once per state, for an
+    expression small enough to be made canonical; by one reverse pass over a larger one's graph
+    (:func:`~.adjoint.reverse_gradient`: linear in the graph, not n times it)."""
+    if graph.tree_ops(expr) > CANONICAL_LIMIT:
+        return reverse_gradient(expr, states, graph)
     out = []
     for i in range(len(states)):
         unit = [S.Zero] * len(states)

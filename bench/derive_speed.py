@@ -1,0 +1,102 @@
+"""`derive` at CasADi's pace (#25 item 2): the chain benchmark (ρ = n) at n = 12, 16, 20.
+
+For each n, in one run:
+
+* in process: ``dobc_sym.derive`` (every certificate included) in a fresh process, imports done
+  first and not counted, against a CasADi SX peer computing the same quantities — L_f^(ρ−1)h by
+  ``jtimes`` (``casadi.cse`` after each step: without it the SX graph explodes, 44 s at n = 16),
+  n = L_g2 L_f^(ρ−1)h, p = p0·φ, l = ∇p (``gradient``), ż = −p0 n (z + p) − p0 L_(f+g1 u) φ,
+  ŵ = z + p, all through one final ``casadi.cse`` (target: within 1.5×);
+* the text of the design (``Derivation.to_text``, what ``dobc-sym derive`` prints) in the same
+  process, and its size;
+* the command ``dobc-sym derive chainN.toml`` (wall, interpreter start, certification and
+  printing included) against the in-process derive + text (target: within 2×).
+
+Run: python bench/derive_speed.py [n ...]
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]   # tests/support/chain.py
+
+
+def casadi_peer(n: int) -> float:
+    """Seconds for the design's quantities in CasADi SX with ``casadi.cse``."""
+    import casadi as ca
+    t = time.perf_counter()
+    x, u, z, p0 = ca.SX.sym("x", n), ca.SX.sym("u"), ca.SX.sym("z"), ca.SX.sym("p0")
+    f = ca.vertcat(*[x[i + 1] + ca.sin(x[i]) * (x[i - 1] if i > 0 else 1) for i in range(n - 1)],
+                   -sum(x[i] ** 3 for i in range(n)))
+    g = ca.DM.zeros(n)
+    g[n - 1] = 1
+    phi = x[0]
+    for _ in range(n - 1):
+        phi = ca.cse(ca.jtimes(phi, x, f))
+    nn = ca.jtimes(phi, x, g)
+    p = p0 * phi
+    out = ca.cse([phi, nn, p, ca.gradient(p, x), -p0 * nn * (z + p) - p0 * ca.jtimes(phi, x, f + g * u),
+                  z + p])
+    seconds = time.perf_counter() - t
+    assert len(out) == 6
+    return seconds
+
+
+def _one(n: int) -> None:
+    """In a fresh process: the derive and the text of chain-n, imports first (not counted)."""
+    import scipy.linalg  # noqa: F401  (imported by the zero dynamics: not the design's time)
+
+    import dobc_sym
+    from support.chain import chain_system
+    system = chain_system(n)
+    t0 = time.perf_counter()
+    design = dobc_sym.derive(system)
+    t1 = time.perf_counter()
+    text = design.to_text()
+    t2 = time.perf_counter()
+    assert design.relative_degree == n
+    print(t1 - t0, t2 - t1, len(text))
+
+
+def in_process(n: int) -> tuple[float, float, int]:
+    out = subprocess.run([sys.executable, __file__, "--one", str(n)], check=True, cwd=ROOT,
+                         capture_output=True, text=True).stdout.split()
+    return float(out[-3]), float(out[-2]), int(out[-1])
+
+
+def command(n: int, folder: Path) -> float:
+    """Wall seconds of ``dobc-sym derive chainN.toml``."""
+    from support.chain import chain_system
+
+    from dobc_sym.model.write import to_toml
+    path = folder / f"chain{n}.toml"
+    path.write_text(to_toml(chain_system(n)))
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "dobc_sym", "derive", str(path)], check=True, cwd=ROOT,
+                   stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t
+
+
+def main(sizes: list[int]) -> None:
+    print(f"{'n':>3} {'derive s':>9} {'CasADi s':>9} {'ratio':>6} {'text s':>7} {'text kB':>8} "
+          f"{'command s':>10} {'cmd/(derive+text)':>18}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            derive, text, size = in_process(n)
+            peer = casadi_peer(n)
+            cmd = command(n, Path(tmp))
+            print(f"{n:3d} {derive:9.3f} {peer:9.3f} {derive / peer:5.2f}x {text:7.3f} "
+                  f"{size / 1000:8.0f} {cmd:10.3f} {cmd / (derive + text):17.2f}x", flush=True)
+    print("targets: derive within 1.5x of CasADi; the command within 2x of the in-process time")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 3 and sys.argv[1] == "--one":
+        _one(int(sys.argv[2]))
+    else:
+        main([int(a) for a in sys.argv[1:]] or [12, 16, 20])

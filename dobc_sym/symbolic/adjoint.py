@@ -1,0 +1,89 @@
+"""The gradient of one large expression by reverse mode on its shared graph (#25 item 2).
+
+Forward mode (:func:`~.lie.directional_derivative`, once per state) costs n passes over the graph
+and builds n derivative graphs: on the chain benchmark (ρ = n) the gradient l = ∂p/∂x was most
+of the derivation and most of what was printed.  Reverse mode propagates one adjoint per node,
+from the root to the leaves, once: its cost and the size of what it builds are linear in the
+graph, as CasADi's ``gradient``.  It gives the same derivative, written differently (grouped by
+the path from the root instead of from the leaf), so it is used only above the size at which
+expressions are left as graphs anyway (:data:`~.graph.CANONICAL_LIMIT`): every smaller design
+keeps the forward-mode expressions it always printed.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import sympy as sp
+from sympy import Pow, S
+
+from .. import functions
+from ..errors import DerivationError
+from .graph import Graph, add, mul
+
+
+def _order(expr: sp.Basic, moved: frozenset, graph: Graph) -> list:
+    """The nodes under ``expr`` that depend on a state of ``moved``, each after its arguments
+    (post-order, once per distinct node)."""
+    seen: set[int] = set()
+    out: list = []
+    stack = [(expr, False)]
+    while stack:
+        node, ready = stack.pop()
+        if ready:
+            out.append(node)
+            continue
+        if id(node) in seen or not (graph.symbols(node) & moved):
+            continue
+        seen.add(id(node))
+        stack.append((node, True))
+        stack.extend((a, False) for a in reversed(node.args))
+    return out
+
+
+def _partials(e: sp.Basic, graph: Graph, moved: frozenset) -> list:
+    """(argument, ∂e/∂argument) for each argument of ``e`` that depends on a moved state."""
+    args = e.args
+    live = [i for i, a in enumerate(args) if graph.symbols(a) & moved]
+    if e.is_Add:
+        return [(args[i], S.One) for i in live]
+    if e.is_Mul:
+        return [(args[i], mul(graph, list(args[:i] + args[i + 1:]))) for i in live]
+    if e.is_Pow:
+        base, ex = args
+        out = []
+        if graph.symbols(base) & moved:
+            out.append((base, mul(graph, [ex, graph.adopt(Pow(base, ex - 1))])))
+        if graph.symbols(ex) & moved:    # ∂(b**e)/∂e = b**e log b
+            out.append((ex, mul(graph, [e, graph.adopt(sp.log(base))])))
+        return out
+    spec = functions.of(e)
+    if spec is None:
+        raise DerivationError(f"cannot differentiate {type(e).__name__} ({e})")
+    out = []
+    for i in live:
+        try:
+            partial = spec.partial(e, i)
+        except (sp.ArgumentIndexError, NotImplementedError, TypeError, ValueError):
+            raise DerivationError(f"cannot differentiate {type(e).__name__}") from None
+        if partial.has(sp.Derivative, sp.Subs, sp.DiracDelta):
+            raise DerivationError(f"cannot differentiate {e} in closed form")
+        out.append((args[i], graph.adopt(partial)))
+    return out
+
+
+def reverse_gradient(expr: sp.Expr, states: Sequence[sp.Symbol], graph: Graph
+                     ) -> tuple[sp.Expr, ...]:
+    """∂expr/∂x, one entry per state, in one reverse pass over ``expr``'s graph."""
+    moved = frozenset(states)
+    contributions: dict[int, list] = {id(expr): [S.One]}
+    grad: dict[sp.Basic, sp.Expr] = {}
+    for node in reversed(_order(expr, moved, graph)):
+        bar = add(graph, contributions.pop(id(node), []))
+        if bar is S.Zero:
+            continue
+        if node.is_Symbol:
+            grad[node] = bar
+            continue
+        for arg, partial in _partials(node, graph, moved):
+            contributions.setdefault(id(arg), []).append(mul(graph, [bar, partial]))
+    return tuple(grad.get(x, S.Zero) for x in states)
