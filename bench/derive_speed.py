@@ -5,8 +5,8 @@ For each n, in one run:
 * in process: ``dobc_sym.derive`` (every certificate included) in a fresh process, imports done
   first and not counted, against a CasADi SX peer computing the same quantities — L_f^(ρ−1)h by
   ``jtimes`` (``casadi.cse`` after each step: without it the SX graph explodes, 44 s at n = 16),
-  n = L_g2 L_f^(ρ−1)h, p = p0·φ, l = ∇p (``gradient``), ż = −p0 n (z + p) − p0 L_(f+g1 u) φ,
-  ŵ = z + p, all through one final ``casadi.cse`` (target: within 1.5×);
+  n = L_g2 L_f^(ρ−1)h, p = p0·φ, l = ∇p (``gradient``),
+  ż = −p0 n (z + p) − p0 L_(f+g1 u) φ, ŵ = z + p, all through one final ``casadi.cse`` (target: within 1.5×);
 * the text of the design (``Derivation.to_text``, what ``dobc-sym derive`` prints) in the same
   process, and its size;
 * the command ``dobc-sym derive chainN.toml`` (wall, interpreter start, certification and
@@ -40,8 +40,8 @@ def casadi_peer(n: int) -> float:
         phi = ca.cse(ca.jtimes(phi, x, f))
     nn = ca.jtimes(phi, x, g)
     p = p0 * phi
-    out = ca.cse([phi, nn, p, ca.gradient(p, x), -p0 * nn * (z + p) - p0 * ca.jtimes(phi, x, f + g * u),
-                  z + p])
+    z_dot = -p0 * nn * (z + p) - p0 * ca.jtimes(phi, x, f + g * u)
+    out = ca.cse([phi, nn, p, ca.gradient(p, x), z_dot, z + p])
     seconds = time.perf_counter() - t
     assert len(out) == 6
     return seconds

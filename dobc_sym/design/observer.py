@@ -23,7 +23,7 @@ from ..budget import limited, stage
 from ..errors import DerivationError
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.expansion import MAX_TERMS, expanded_terms
-from ..symbolic.graph import Graph, finish
+from ..symbolic.graph import Graph, add, finish, matmul, mul
 from ..symbolic.internal import Internal
 from ..symbolic.lie import (Undecided, constant_value, gradient, is_identically_zero,
                              lie_derivative, state_dependence)
@@ -236,11 +236,14 @@ def observer(system, chains, D, symbols, graph: Graph) -> Observer:
     phi = sp.Matrix([c.output_derivative for c in chains])
     grads = sp.Matrix([list(gradient(e, system.states, graph)) for e in phi])
     l_drift = sp.Matrix(drift_derivatives(system, phi, graph))
-    p = P0s * phi
-    z_dot = -P0s * D * (Zs + p) - P0s * l_drift
-    l = sp.ImmutableMatrix((P0s * grads).applyfunc(lambda e: finish(e, graph)))
+    p = matmul(graph, P0s, phi)     # the products over the graph (matmul), in sympy's nesting
+    w_hat = sp.ImmutableMatrix([add(graph, [z, e]) for z, e in zip(Zs, p)])
+    rate = matmul(graph, matmul(graph, -P0s, D), w_hat)
+    z_dot = [add(graph, [a, mul(graph, [S.NegativeOne, b])])
+             for a, b in zip(rate, matmul(graph, P0s, l_drift))]
+    l = sp.ImmutableMatrix(matmul(graph, P0s, grads).applyfunc(lambda e: finish(e, graph)))
     p, z_dot, drift, w_hat = (tuple(finish(e, graph) for e in v)
-                              for v in (p, z_dot, l_drift, Zs + p))
+                              for v in (p, z_dot, l_drift, w_hat))
     return Observer(p, l, z_dot, drift, w_hat)
 
 

@@ -59,16 +59,19 @@ def _partials(e: sp.Basic, graph: Graph, moved: frozenset) -> list:
     spec = functions.of(e)
     if spec is None:
         raise DerivationError(f"cannot differentiate {type(e).__name__} ({e})")
-    out = []
-    for i in live:
-        try:
-            partial = spec.partial(e, i)
-        except (sp.ArgumentIndexError, NotImplementedError, TypeError, ValueError):
-            raise DerivationError(f"cannot differentiate {type(e).__name__}") from None
-        if partial.has(sp.Derivative, sp.Subs, sp.DiracDelta):
-            raise DerivationError(f"cannot differentiate {e} in closed form")
-        out.append((args[i], graph.adopt(partial)))
-    return out
+    return [(args[i], function_partial(spec, e, i, graph)) for i in live]
+
+
+def function_partial(spec, e: sp.Basic, i: int, graph: Graph) -> sp.Expr:
+    """∂e/∂(argument i) of a function of the table (``spec``), in closed form, as the graph's
+    own node; a clear error where the table's rule gives none."""
+    try:
+        partial = spec.partial(e, i)
+    except (sp.ArgumentIndexError, NotImplementedError, TypeError, ValueError):
+        raise DerivationError(f"cannot differentiate {type(e).__name__}") from None
+    if partial.has(sp.Derivative, sp.Subs, sp.DiracDelta):
+        raise DerivationError(f"cannot differentiate {e} in closed form")
+    return graph.adopt(partial)
 
 
 def reverse_gradient(expr: sp.Expr, states: Sequence[sp.Symbol], graph: Graph

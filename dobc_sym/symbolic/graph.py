@@ -177,3 +177,12 @@ def finish(expr: sp.Expr, graph: Graph, limit: int = CANONICAL_LIMIT) -> sp.Expr
     if graph.tree_ops(expr) <= limit:
         return fold(expr, {}, lambda e, args: pythagorean(e.func(*args)) if e.args else e)
     return expr
+
+
+def matmul(graph: Graph, A, B) -> sp.ImmutableMatrix:
+    """The matrix product A·B over the graph, Σ_k a_ik·b_kj with :func:`add` and :func:`mul`.
+    sympy's own product evaluates each entry, and its assumptions (is the product zero?) walk
+    a large entry as a tree: 30 of 35 s of the chain-12 design (#25 item 2).  :func:`finish`
+    makes a small result what sympy's product would have given."""
+    return sp.ImmutableMatrix(A.rows, B.cols, lambda i, j: add(
+        graph, [mul(graph, [A[i, k], B[k, j]]) for k in range(A.cols)]))

@@ -10,7 +10,7 @@ from sympy import Pow, S
 from ..budget import limited
 from .. import functions
 from ..errors import DerivationError
-from .adjoint import reverse_gradient
+from .adjoint import function_partial, reverse_gradient
 from .enclosure import point_enclosure
 from .expansion import MAX_TERMS, expanded_terms
 from .graph import CANONICAL_LIMIT, Graph, add, canonical, fold, mul, substitute
@@ -59,13 +59,7 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
             for i, a in enumerate(e.args):
                 da = d(a)
                 if da is not S.Zero:
-                    try:
-                        partial = spec.partial(e, i)
-                    except (sp.ArgumentIndexError, NotImplementedError, TypeError, ValueError):
-                        raise DerivationError(f"cannot differentiate {type(e).__name__}") from None
-                    if partial.has(sp.Derivative, sp.Subs, sp.DiracDelta):
-                        raise DerivationError(f"cannot differentiate {e} in closed form")
-                    terms.append(mul(graph, [graph.adopt(partial), da]))
+                    terms.append(mul(graph, [function_partial(spec, e, i, graph), da]))
             return add(graph, terms)
         raise DerivationError(f"cannot differentiate {type(e).__name__} ({e})")
 
