@@ -30,3 +30,13 @@ def test_a_shared_node_gets_the_sum_of_its_adjoints():
     f = g.node(sp.Mul, [s, g.node(sp.Add, [s, sp.Integer(0)])])
     dx, dy = (sp.expand(canonical(v)) for v in reverse_gradient(f, (x, y), g))
     assert dx == 2 * x + 2 * y and dy == 2 * x + 2 * y
+
+
+def test_the_matrix_product_over_the_graph_is_sympys_once_finished():
+    # by hand: [[a, b], [0, c]]·[x, y]ᵀ = [a x + b y, c y]; the zero entry adds no term
+    from dobc_sym.symbolic.graph import finish, matmul
+    a, b, c = sp.symbols("a b c")
+    g = Graph()
+    out = matmul(g, sp.Matrix([[a, b], [0, c]]), sp.Matrix([x, y]))
+    assert [finish(e, g) for e in out] == [a * x + b * y, c * y]
+    assert out[1] is g.node(sp.Mul, [c, y])      # built on the graph, not by sympy's product
