@@ -31,6 +31,7 @@ from . import noise
 from .metrics import AFTER_SETTLE_STATS, transient
 from .references import feedforward
 from .result import Measures, Run, SimulationResult, certified_rate
+from .baselines import compare_runs, compared, laws as baseline_laws
 
 
 def tracked(design, refs: list) -> ca.SX:
@@ -76,6 +77,7 @@ class _Model:
         p_ctrl = ca.SX.sym("p_ctrl", len(design.param_symbols))
         xs = dict(zip(sys_.states, ca.vertsplit(x)))
         nz = ca.SX.sym("n", nx)            # the measurement noise: the observer and law read
+        self._noise_symbol = nz
         xm = dict(zip(sys_.states, ca.vertsplit(x + nz))) if scenario.noise else xs  # x + n
         design_params = dict(zip(design.param_symbols, ca.vertsplit(p_ctrl)))
         zs = dict(zip(sig.z, ca.vertsplit(z)))
@@ -103,12 +105,16 @@ class _Model:
             return translate(tz, sig, sig.z_dot, "z_dot")
 
         self.nx = nx
+        # the symbols a compared law (:mod:`.baselines`) closes its own loop over
+        self.sx = {"t": t, "x": x, "p_plant": p_plant, "p_ctrl": p_ctrl, "w": w, "y": y,
+                   "y_ref": y_ref, "nz": nz}
         self.integrators = {}
         self._daes = {}
         grid = self.grid
         p = ca.vertcat(p_plant, p_ctrl)
         opts = {"reltol": scenario.rtol, "abstol": scenario.atol, "max_num_steps": 5000,
                 "disable_internal_warnings": True, "show_eval_warnings": False}
+        self.sx["opts"] = opts
         outputs = {}
         for tag, u in (("dobc", u_dobc), ("baseline", alpha)):
             ode = ca.vertcat(plant_rhs(tp, sys_, sig, u, w), zdot(u))
@@ -194,16 +200,35 @@ class _Model:
             self._fns[key] = reduce_fn(self, settle, est_settle)
         return self._fns[key]
 
-    def run_fn(self, tag: str, settle: float, est_settle: float) -> ca.Function:
+    def run_fn(self, tag: str, settle: float, est_settle: float, stop=None) -> ca.Function:
         """(x0, p) -> the measures of one run (:func:`.measure.reduce_fn`), all inside CasADi
-        (mapped over threads by a batch); built on first use."""
-        key = (tag, settle, est_settle)
+        (mapped over threads by a batch); built on first use.  ``stop`` (one bound per state,
+        or None) freezes a run once some |x_i| passes its bound (:meth:`stopping`)."""
+        key = (tag, settle, est_settle, None if stop is None else tuple(stop))
         if key not in self._fns:
             x0s, ps = ca.MX.sym("x0", self.nx + self.q), ca.MX.sym("p", self.n_params)
-            traj = self.integrators[tag](x0=x0s, p=ps)["xf"]
+            integrator = self.integrators[tag] if stop is None else self.stopping(tag, stop)
+            traj = integrator(x0=x0s, p=ps)["xf"]
             out = self.measure_fn(settle, est_settle)(traj[:self.nx, :], traj[self.nx:, :], ps)
             self._fns[key] = ca.Function(f"{self.design.name}_{tag}_run", [x0s, ps], out)
         return self._fns[key]
+
+    def stopping(self, tag: str, stop) -> ca.Function:
+        """The integrator of ``tag`` whose right-hand side is 0 once some |x_i| > stop_i: a
+        diverging run of a batch stops growing there (CVODES would otherwise grind to its
+        step limit: 30 ms against 2.5 ms a run on Duffing) and then costs next to nothing.
+        Below the bounds the right-hand side is the same expression, so a run that stays
+        below them gives the same numbers."""
+        dae, opts = self._daes[tag]
+        x = dae["x"][:self.nx]
+        beyond = ca.mmax(ca.fabs(x) / ca.DM(list(stop))) > 1
+        frozen = dict(dae, ode=ca.if_else(beyond, ca.SX.zeros(dae["ode"].shape), dae["ode"]))
+        if self.scenario.noise:           # held noise: one integration per sample interval
+            return noise.held_integrator(f"{self.design.name}_{tag}_stopping", frozen,
+                                         self._noise_symbol, self.grid, opts,
+                                         self.noise_values)[0]
+        return ca.integrator(f"{self.design.name}_{tag}_stopping", "cvodes", frozen,
+                             float(self.grid[0]), self.grid, opts)
 
     def settle_times(self, p_ctrl: np.ndarray, settle: float | None) -> tuple[float, float]:
         """(the output error's settling time: ``settle``, else when the initial-condition
@@ -411,9 +436,12 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     takes; an output step dt above the estimate's time constant is refused
     (:func:`check_output_step`).  ``plant_params`` (every value in the model's [parameters]
     order, or a mapping {name: value}) perturbs the true plant while the design keeps its
-    values.  ``settle_time`` (default: the initial-condition transient's 2 % settling time,
-    :func:`~dobc_sym.sim.metrics.transient`) starts the after-settling error measures; a grid above ``max_samples`` is refused before
-    anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
+    values.  ``compare`` (a list of "baseline", "pid", "ladrc") adds the runs of a PID and of a
+    linear ADRC tuned to the baseline's bandwidth (:mod:`.baselines`), and ``ladrc`` (a
+    table: observer_bandwidth, controller_bandwidth, b0) the ADRC's tuning.
+    ``settle_time`` (default: the initial-condition transient's 2 % settling time,
+    :func:`~dobc_sym.sim.metrics.transient`) starts the after-settling error measures; a grid
+    above ``max_samples`` is refused before anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
     its nominal peak) or leaves the [domain] box is returned with a
     :class:`~dobc_sym.sim.measure.DivergenceWarning` or ``DomainWarning``
     (:func:`~dobc_sym.sim.measure.divergence_scale` says what the peak is judged against).
@@ -425,6 +453,7 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     check_output_step(design, scenario)
     factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
+    laws = _laws(model)          # the compared laws, tuned (or refused) before any run
     p_plant, p_ctrl = _param_vectors(design, plant_params)
     p = np.concatenate([p_plant, p_ctrl])
     runs = {"dobc": _run(model, "dobc", p), "baseline": _run(model, "baseline", p)}
@@ -453,4 +482,18 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
                               settle, model.sig.vector)
     return SimulationResult(design, scenario, runs["dobc"], runs["baseline"],
                             model.disturbance_rate(p_ctrl), est_settle, settle, per_run,
-                            model.settle_rule(p_ctrl, settle_time), noisy)
+                            model.settle_rule(p_ctrl, settle_time), noisy,
+                            compared=_compare(model, laws, p, settle, est_settle, scale, factor))
+
+
+def _compare(model: _Model, laws: list, *args) -> dict | None:
+    """The runs of ``laws`` (:func:`.baselines.compare_runs`), None without any."""
+    return compare_runs(model, laws, *args) if laws else None
+
+
+def _laws(model: _Model) -> list:
+    """The scenario's ``compare`` laws beyond α alone (:mod:`.baselines`), tuned; none when
+    it lists none (the summary is then what it always was)."""
+    if not compared(model.scenario):
+        return []
+    return baseline_laws(model.design, model.scenario)

@@ -15,6 +15,7 @@ from typing import Sequence
 
 import sympy as sp
 from sympy import Pow, S
+from sympy.core.function import ArgumentIndexError
 
 from .. import functions
 from ..errors import DerivationError
@@ -67,7 +68,7 @@ def function_partial(spec, e: sp.Basic, i: int, graph: Graph) -> sp.Expr:
     own node; a clear error where the table's rule gives none."""
     try:
         partial = spec.partial(e, i)
-    except (sp.ArgumentIndexError, NotImplementedError, TypeError, ValueError):
+    except (ArgumentIndexError, NotImplementedError, TypeError, ValueError):
         raise DerivationError(f"cannot differentiate {type(e).__name__}") from None
     if partial.has(sp.Derivative, sp.Subs, sp.DiracDelta):
         raise DerivationError(f"cannot differentiate {e} in closed form")
