@@ -116,3 +116,23 @@ def test_bad_noise_in_the_file_exits_2(tmp_path, capsys):
     assert main(["simulate", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "simulation.noise" in err and "negative" in err
+
+
+def test_each_monte_carlo_run_draws_its_own_noise(linear):
+    # Two runs of the same plant (no parameter): before #24's leftover 1 they read the same
+    # noise, so their measures were equal to the last digit.  ŵ's noise has a standard
+    # deviation of P σ sqrt(2/(1 + e^-0.1)) = 0.0102 (test_the_noise_on_w_hat_by_hand), and
+    # w = 0: once settled the estimation error is that noise, whose peak over ~500 samples
+    # (1000, correlated over 10) lies between 2 and 6 standard deviations.
+    kw = dict(t_final=10.0, progress=False)
+    one = simulate_batch(linear, np.zeros((4, 0)), jobs=1, **kw)
+    peaks = one.measures["dobc"]["peak_estimation_error"]
+    sigma = 10 * 1e-3 * math.sqrt(2 / (1 + math.exp(-0.1)))
+    assert len(set(map(float, peaks))) == 4
+    assert all(2 * sigma < v < 6 * sigma for v in peaks)
+    again = simulate_batch(linear, np.zeros((4, 0)), jobs=1, **kw)
+    two = simulate_batch(linear, np.zeros((4, 0)), jobs=2, **kw)
+    for other in (again, two):
+        assert np.array_equal(other.measures["dobc"]["peak_estimation_error"], peaks)
+    seeded = simulate_batch(linear, np.zeros((4, 0)), jobs=1, seed=1, **kw)
+    assert not np.array_equal(seeded.measures["dobc"]["peak_estimation_error"], peaks)

@@ -16,7 +16,7 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import ModelError
-from . import vary
+from . import noise, vary
 from .continuous import _Model, _param_vectors, check_output_step, nominal_peaks, plant_vector
 from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, STATS, DivergenceWarning,
                       check_factor, diverged, divergence_scale, envelope_index)
@@ -211,13 +211,16 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
     # size it is said to diverge at: it has diverged by then, and grinding on would cost
     # CVODES its step limit (continuous._Model.stopping)
     stop = STOP * factor * scale
-    fns = {tag: model.run_fn(tag, settle, est_settle, stop) for tag in CONFIGS}
+    per_run = bool(scenario.noise)             # each run draws its own measurement noise
+    fns = {tag: model.run_fn(tag, settle, est_settle, stop, per_run) for tag in CONFIGS}
     chunk = max(1, min(CHUNK, -(-runs // jobs)))
     starts = range(0, runs, chunk)
 
     def task(i):
         part = samples[i:i + chunk]
         ctrl = np.tile(p_ctrl, (part.shape[0], 1)) if designs is None else designs[i:i + chunk]
+        if per_run:
+            return _noisy_task(model, scenario, i, part, ctrl, p_ctrl[:n_par])
         X0 = np.column_stack([x0 if designs is None else
                               model.initial_state(np.concatenate([p_ctrl[:n_par], c]))
                               for c in ctrl])
@@ -248,6 +251,19 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
         for m in result.measures.values():
             m.update(dict.fromkeys(AFTER_SETTLE_STATS))
     return replace(result, windows=win)
+
+
+def _noisy_task(model, scenario, first: int, part: np.ndarray, ctrl: np.ndarray,
+                p_nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(X0, P) of runs first, first+1, ... with measurement noise: each run's own realisation
+    (:func:`.noise.samples` of its index, so the same seed gives the same runs however the
+    chunks are spread), its first sample in z0, all of it after the parameters in P."""
+    X0, P = [], []
+    for j in range(part.shape[0]):
+        n = noise.samples(scenario, model.grid.size, model.nx, run=first + j)
+        X0.append(model.initial_state(np.concatenate([p_nominal, ctrl[j]]), n[0]))
+        P.append(np.concatenate([part[j], ctrl[j], n.ravel()]))
+    return np.column_stack(X0), np.column_stack(P)
 
 
 def _design_rows(design, scenario, design_samples, runs: int, p_ctrl: np.ndarray

@@ -159,20 +159,22 @@ class _Model:
         out[:, :lo] = good[:, :lo]
         return out
 
-    def initial_state(self, p: np.ndarray) -> np.ndarray:
-        """[x0, z0] with z0 = -p(x0) (measured): ŵ = 0 at the start (ξ̂ = z + p = 0, #22)."""
+    def initial_state(self, p: np.ndarray, n0: np.ndarray | None = None) -> np.ndarray:
+        """[x0, z0] with z0 = -p(x0) (measured, with the noise ``n0``: the run's first sample,
+        the single run's by default): ŵ = 0 at the start (ξ̂ = z + p = 0, #22)."""
         x0 = np.concatenate([np.asarray(self.scenario.x0, float), np.zeros(self.sig.nz)])
-        x0[self.nx:] = -np.array(self.p_fn(x0[:self.nx], p[self.n_par:],
-                                           self.noise_values[0])).ravel()
+        n0 = self.noise_values[0] if n0 is None else n0
+        x0[self.nx:] = -np.array(self.p_fn(x0[:self.nx], p[self.n_par:], n0)).ravel()
         return x0
 
-    def observed_map(self) -> ca.Function:
+    def observed_map(self, per_run: bool = False) -> ca.Function:
         """h(x) and w_hat over the output grid (X: nx×N, Z: 1×N, p shared; w_hat reads the
-        measured states, the noise a constant), for the batch's measures; built on first use."""
-        if "observed" not in self._fns:
+        measured states, the noise a constant, or with ``per_run`` a fourth input: nx×N, the
+        run's own), for the batch's measures; built on first use."""
+        key = ("observed", per_run)
+        if key not in self._fns:
             N = self.grid.size
             mapped = self.observed.map(f"{self.design.name}_observed_map", "serial", N, [2], [])
-            noise_dm = ca.DM(self.noise_values.T)
             if N <= EXPAND_SAMPLES:
                 # expanded into one SX Function: a serial map's per-call cost is most of its time
                 X, Z, p = (ca.SX.sym(k, *shape) for k, shape in
@@ -182,9 +184,12 @@ class _Model:
                 X, Z, p = (ca.MX.sym(k, *shape) for k, shape in
                            (("X", (self.nx, N)), ("Z", (self.sig.nz, N)),
                             ("p", (self.n_params, 1))))
-            mapped = ca.Function(mapped.name(), [X, Z, p], mapped(X, Z, p, noise_dm))
-            self._fns["observed"] = mapped   # else a long grid: expanding costs more than it saves
-        return self._fns["observed"]
+            noise_in = [type(X).sym("n", self.nx, N)] if per_run else []
+            noise_dm = noise_in[0] if per_run else ca.DM(self.noise_values.T)
+            mapped = ca.Function(mapped.name(), [X, Z, p, *noise_in],
+                                 mapped(X, Z, p, noise_dm))
+            self._fns[key] = mapped   # else a long grid: expanding costs more than it saves
+        return self._fns[key]
 
     def signals(self) -> tuple[np.ndarray, np.ndarray]:
         """The reference y_ref(t) and w(t) on the output grid, at the design's parameters (as
@@ -196,26 +201,39 @@ class _Model:
                                          for v in out)
         return self._fns["signals"]
 
-    def measure_fn(self, settle: float, est_settle: float) -> ca.Function:
-        key = ("measure", settle, est_settle)
+    def measure_fn(self, settle: float, est_settle: float, per_run: bool = False
+                   ) -> ca.Function:
+        key = ("measure", settle, est_settle, per_run)
         if key not in self._fns:
-            self._fns[key] = reduce_fn(self, settle, est_settle)
+            self._fns[key] = reduce_fn(self, settle, est_settle, per_run)
         return self._fns[key]
 
-    def run_fn(self, tag: str, settle: float, est_settle: float, stop=None) -> ca.Function:
+    def run_fn(self, tag: str, settle: float, est_settle: float, stop=None,
+               per_run: bool = False) -> ca.Function:
         """(x0, p) -> the measures of one run (:func:`.measure.reduce_fn`), all inside CasADi
         (mapped over threads by a batch); built on first use.  ``stop`` (one bound per state,
-        or None) freezes a run once some |x_i| passes its bound (:meth:`stopping`)."""
-        key = (tag, settle, est_settle, None if stop is None else tuple(stop))
+        or None) freezes a run once some |x_i| passes its bound (:meth:`stopping`).  With
+        ``per_run`` (measurement noise in a Monte Carlo) p is followed by the run's own noise,
+        its samples × states values row by row (:func:`.noise.samples` raveled)."""
+        key = (tag, settle, est_settle, None if stop is None else tuple(stop), per_run)
         if key not in self._fns:
-            x0s, ps = ca.MX.sym("x0", self.nx + self.sig.nz), ca.MX.sym("p", self.n_params)
-            integrator = self.integrators[tag] if stop is None else self.stopping(tag, stop)
-            traj = integrator(x0=x0s, p=ps)["xf"]
-            out = self.measure_fn(settle, est_settle)(traj[:self.nx, :], traj[self.nx:, :], ps)
-            self._fns[key] = ca.Function(f"{self.design.name}_{tag}_run", [x0s, ps], out)
+            N = self.grid.size
+            x0s = ca.MX.sym("x0", self.nx + self.sig.nz)
+            pe = ca.MX.sym("p", self.n_params + (self.nx * N if per_run else 0))
+            ps, extra = pe[:self.n_params], []
+            if per_run:
+                extra = [ca.reshape(pe[self.n_params:], self.nx, N)]
+                traj = self.stopping(tag, stop, per_run=True)(x0s, ps, *extra)
+            elif stop is None:
+                traj = self.integrators[tag](x0=x0s, p=ps)["xf"]
+            else:
+                traj = self.stopping(tag, stop)(x0=x0s, p=ps)["xf"]
+            out = self.measure_fn(settle, est_settle, per_run)(
+                traj[:self.nx, :], traj[self.nx:, :], ps, *extra)
+            self._fns[key] = ca.Function(f"{self.design.name}_{tag}_run", [x0s, pe], out)
         return self._fns[key]
 
-    def stopping(self, tag: str, stop) -> ca.Function:
+    def stopping(self, tag: str, stop, per_run: bool = False) -> ca.Function:
         """The integrator of ``tag`` whose right-hand side is 0 once some |x_i| > stop_i: a
         diverging run of a batch stops growing there (CVODES would otherwise grind to its
         step limit: 30 ms against 2.5 ms a run on Duffing) and then costs next to nothing.
@@ -223,12 +241,15 @@ class _Model:
         below them gives the same numbers."""
         dae, opts = self._daes[tag]
         x = dae["x"][:self.nx]
-        beyond = ca.mmax(ca.fabs(x) / ca.DM(list(stop))) > 1
-        frozen = dict(dae, ode=ca.if_else(beyond, ca.SX.zeros(dae["ode"].shape), dae["ode"]))
+        frozen = dae
+        if stop is not None:
+            beyond = ca.mmax(ca.fabs(x) / ca.DM(list(stop))) > 1
+            frozen = dict(dae, ode=ca.if_else(beyond, ca.SX.zeros(dae["ode"].shape),
+                                              dae["ode"]))
         if self.scenario.noise:           # held noise: one integration per sample interval
             return noise.held_integrator(f"{self.design.name}_{tag}_stopping", frozen,
                                          self._noise_symbol, self.grid, opts,
-                                         self.noise_values)[0]
+                                         None if per_run else self.noise_values)[0]
         return ca.integrator(f"{self.design.name}_{tag}_stopping", "cvodes", frozen,
                              float(self.grid[0]), self.grid, opts)
 

@@ -98,15 +98,18 @@ def measures(ops: _Ops, design, grid: np.ndarray, err, est, X, settle_time: floa
     return stats, [ops.max(ops.abs(X[i, :])) for i in range(X.shape[0])]
 
 
-def reduce_fn(model, settle_time: float, estimation_settle_time: float) -> ca.Function:
-    """(X: nx×N states, Z: nz×N observer state (q, or S of an exosystem observer: #22), p)
-    -> (the :data:`STATS` of the run, its output error at :func:`envelope_index` (a column; a
-    vector model's ‖h(x) − r‖₂ per sample), max_t |x_i| per state), in CasADi."""
+def reduce_fn(model, settle_time: float, estimation_settle_time: float,
+              per_run: bool = False) -> ca.Function:
+    """(X: nx×N states, Z: nz×N observer state (q, or S of an exosystem observer: #22), p
+    [, the run's measurement noise nx×N with ``per_run``]) -> (the :data:`STATS` of the run,
+    its output error at :func:`envelope_index` (a column; a vector model's ‖h(x) − r‖₂ per
+    sample), max_t |x_i| per state), in CasADi."""
     grid, nx = model.grid, model.nx
     X, Z = ca.MX.sym("X", nx, grid.size), ca.MX.sym("Z", model.sig.nz, grid.size)   # nz: #22
     p = ca.MX.sym("p", model.n_params)
+    extra = [ca.MX.sym("n", nx, grid.size)] if per_run else []
     y_ref, w = (ca.DM(v) if model.sig.vector else ca.DM(v).T for v in model.signals())
-    y, w_hat = model.observed_map()(X, Z, p)
+    y, w_hat = model.observed_map(per_run)(X, Z, p, *extra)
     err = y - y_ref
     est = w - w_hat
     if model.sig.vector:
@@ -117,7 +120,7 @@ def reduce_fn(model, settle_time: float, estimation_settle_time: float) -> ca.Fu
     if model.sig.vector:
         env = ca.sqrt(ca.sum1(env ** 2))         # ‖h(x) − r‖₂ per sample
     env = env.T   # a column: a map stacks runs side by side
-    return ca.Function(f"{model.design.name}_measure", [X, Z, p],
+    return ca.Function(f"{model.design.name}_measure", [X, Z, p, *extra],
                        [ca.vertcat(*stats), env, ca.vertcat(*peaks)])
 
 

@@ -15,25 +15,31 @@ import casadi as ca
 import numpy as np
 
 TAG = 0x6E6F69             # the measurement noise's part of each generator's seed ("noi")
+RUN_TAG = 0x72756E         # a Monte-Carlo run's part of it ("run"), before the run's index
 
 
-def samples(scenario, count: int, states: int) -> np.ndarray:
+def samples(scenario, count: int, states: int, run: int | None = None) -> np.ndarray:
     """(count, states) values of the noise, one row per sample (zeros on a state without, and
-    everywhere without noise)."""
+    everywhere without noise).  ``run`` (a Monte-Carlo run's index) draws that run's own
+    realisation, seeded (scenario.seed, i, TAG, RUN_TAG, run): it depends on the seed and the
+    index only, not on where or when the run is computed; None is the single run's."""
     std = np.asarray(scenario.noise or [0.0] * states, float)
     out = np.zeros((count, states))
+    tail = [] if run is None else [RUN_TAG, int(run)]
     for i, s in enumerate(std):
         if s > 0:
-            out[:, i] = s * np.random.default_rng([scenario.seed, i, TAG]).standard_normal(count)
+            rng = np.random.default_rng([scenario.seed, i, TAG, *tail])
+            out[:, i] = s * rng.standard_normal(count)
     return out
 
 
 def held_integrator(name: str, dae: dict, nz: ca.SX, grid: np.ndarray, opts: dict,
-                    values: np.ndarray) -> tuple[ca.Function, ca.Function]:
+                    values: np.ndarray | None) -> tuple[ca.Function, ca.Function]:
     """((x0, p) -> xf, the whole trajectory on ``grid`` as CasADi's integrator gives it; the
     one-interval step) for a loop whose measurement noise ``nz`` (a symbol of ``dae``) is held
     at ``values[k]`` over [t_k, t_(k+1)): one CVODES integration per interval (a jump restarts
-    it), accumulated by a ``mapaccum`` (the batch maps it like an integrator)."""
+    it), accumulated by a ``mapaccum`` (the batch maps it like an integrator).  ``values``
+    None: the noise is a third input ``n`` (states × samples), a Monte-Carlo run's own."""
     t, tau, t0 = dae["t"], ca.SX.sym("tau"), ca.SX.sym("t0")
     step_dae = {"x": dae["x"], "p": ca.vertcat(dae["p"], nz, t0), "t": tau,
                 "ode": ca.substitute(dae["ode"], t, t0 + tau)}
@@ -41,8 +47,12 @@ def held_integrator(name: str, dae: dict, nz: ca.SX, grid: np.ndarray, opts: dic
                          opts)
     n = grid.size - 1
     x0, p = ca.MX.sym("x0", dae["x"].numel()), ca.MX.sym("p", dae["p"].numel())
-    held = ca.vertcat(ca.repmat(p, 1, n), ca.DM(values[:-1].T), ca.DM(grid[:-1]).T)
+    given = ca.MX.sym("n", nz.numel(), grid.size) if values is None else ca.DM(values.T)
+    held = ca.vertcat(ca.repmat(p, 1, n), given[:, :-1], ca.DM(grid[:-1]).T)
     xf = step.mapaccum(f"{name}_held", n)(x0=x0, p=held)["xf"]
+    if values is None:
+        return ca.Function(name, [x0, p, given], [ca.horzcat(x0, xf)], ["x0", "p", "n"],
+                           ["xf"]), step
     return ca.Function(name, [x0, p], [ca.horzcat(x0, xf)], ["x0", "p"], ["xf"]), step
 
 
