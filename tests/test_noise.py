@@ -1,6 +1,9 @@
 """Measurement noise (#24 item 3): the observer and the controller read x + n, n white Gaussian
 noise held at the sample period, seeded; its cost on ŵ and u is reported."""
+import json
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -136,3 +139,53 @@ def test_each_monte_carlo_run_draws_its_own_noise(linear):
         assert np.array_equal(other.measures["dobc"]["peak_estimation_error"], peaks)
     seeded = simulate_batch(linear, np.zeros((4, 0)), jobs=1, seed=1, **kw)
     assert not np.array_equal(seeded.measures["dobc"]["peak_estimation_error"], peaks)
+
+
+ESCAPE = 'name = "esc"\n' + INTEGRATOR.replace('f = ["0"]', 'f = ["x**2"]') + """\
+[controller]
+alpha = "0"
+[simulation]
+t_final = 2.0
+dt = 0.01
+x0 = [1.0]
+noise = { x = 1e-3 }
+"""
+
+
+def test_a_noisy_run_that_escapes_is_reported_diverged_where_it_stopped(tmp_path):
+    # x' = x² from x(0) = 1 (alpha = 0 reads no noise): x = 1/(1 − t) escapes at t = 1.  The
+    # noisy run integrates interval by interval (noise.reached): the samples before t = 1 are
+    # the run (x(0.98) = 50, x(0.99) = 100), from t = 1 on NaN; both loops are said to have
+    # diverged (the DOBC's u = −ŵ does not cancel x², the model's f).
+    from dobc_sym.sim import DivergenceWarning
+    design = derive_text(tmp_path, ESCAPE)
+    with pytest.warns(DivergenceWarning, match="diverged: its integration failed"):
+        r = dobc_sym.simulate(design)
+    s = r.summary()
+    assert s["diverged_without_observer"] is True and s["diverged_with_observer"] is True
+    x = r.without_observer.x[:, 0]
+    k = int(np.isfinite(x).sum())
+    assert r.without_observer.t[k - 1] == pytest.approx(0.99) and np.isnan(x[k:]).all()
+    assert x[k - 2:k] == pytest.approx([50.0, 100.0], rel=1e-3)
+    noisy = s["measurement_noise"]
+    assert noisy["std"] == {"x": 1e-3} and noisy["w_hat_std_with_observer"] is None
+    assert noisy["u_std_without_observer"] == 0.0           # alpha = 0: u is 0 throughout
+    json.dumps(s, allow_nan=False)                           # valid JSON: its NaN are null
+
+
+def test_a_noisy_run_that_escapes_prints_only_the_warnings(tmp_path):
+    # the command on the model above: exit 0, the two warnings and nothing else on stderr
+    # (CasADi printed the inputs of every nested Function the failing interval passed through;
+    # in a separate process: CasADi writes through Python's sys.stderr, which pytest replaces)
+    import subprocess
+    import sys
+    (tmp_path / "esc.toml").write_text(ESCAPE)
+    done = subprocess.run([sys.executable, "-m", "dobc_sym", "simulate", "esc.toml", "--json",
+                           "s.json"], cwd=tmp_path, capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(Path(dobc_sym.__file__).parents[1])})
+    assert done.returncode == 0
+    lines = done.stderr.splitlines()
+    assert len(lines) == 2 and all(line.startswith("warning: esc.toml: the closed loop ")
+                                   and "diverged" in line for line in lines)
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert s["diverged_with_observer"] is True and s["diverged_without_observer"] is True

@@ -29,6 +29,7 @@ from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size
                        scenario_for)
 from . import noise
 from .metrics import AFTER_SETTLE_STATS, transient
+from .parallel import quiet_native
 from .references import feedforward
 from .result import Measures, Run, SimulationResult, certified_rate
 from .baselines import compare_runs, compared, laws as baseline_laws
@@ -414,10 +415,11 @@ def check_output_step(design, scenario: Scenario) -> None:
 
 def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
     x0 = model.initial_state(p)
-    try:
-        traj = model.integrators[tag](x0=x0, p=p)["xf"].full()      # (nx+q, samples)
-    except RuntimeError:     # the closed loop diverged (README): the samples up to it, then NaN
-        traj = model.reached(tag, x0, p)
+    with quiet_native():     # a failing noisy run's nested Functions print their inputs in C
+        try:
+            traj = model.integrators[tag](x0=x0, p=p)["xf"].full()      # (nx+q, samples)
+        except RuntimeError:  # the closed loop diverged (README): the samples up to it, NaN after
+            traj = model.reached(tag, x0, p)
     grid, nx = model.grid, model.nx
     out = model.outputs[tag].map(grid.size)(grid.reshape(1, -1), traj[:nx], traj[nx:], p,
                                             model.noise_values.T)

@@ -73,7 +73,8 @@ def reached(step: ca.Function, x0: np.ndarray, p: np.ndarray, grid: np.ndarray,
 
 def figures(scenario, names, noisy: dict, clean: dict, settle: float, vector: bool) -> dict:
     """The summary's ``measurement_noise``: what was added, and per run the standard deviation
-    of the noise on ŵ and on u (the run minus the same run without noise) over t ≥ ``settle``."""
+    of the noise on ŵ and on u (the run minus the same run without noise) over t ≥ ``settle``,
+    None where either diverged."""
     out = {"std": dict(zip(names, map(float, scenario.noise))),
            "seed": scenario.seed, "hold_period": float(scenario.dt),
            "window": [float(settle), float(scenario.t_final)]}
@@ -82,6 +83,8 @@ def figures(scenario, names, noisy: dict, clean: dict, settle: float, vector: bo
         after = a.t >= settle
         for key, signal in (("w_hat", "w_hat"), ("u", "u")):
             d = (getattr(a, signal) - getattr(b, signal)).reshape(a.t.size, -1)[after]
-            std = [float(v) for v in np.std(d, axis=0)] if d.size else None
+            # a diverged run's (NaN after its last sample) is null: JSON has no NaN
+            std = [float(v) if np.isfinite(v) else None for v in np.std(d, axis=0)
+                   ] if d.size else None
             out[f"{key}_std_{which}"] = std if vector or std is None else std[0]
     return out
