@@ -18,6 +18,7 @@ from conftest import EXAMPLES
 
 import dobc_sym
 from dobc_sym.backends.c import DISCRETIZATIONS
+from dobc_sym.design.cache import from_cache
 
 MODELS = sorted(p.stem for p in EXAMPLES.glob("*.toml"))
 #: (label, target, options): the C for each discretization, the FMU's sources, both CasADi forms
@@ -28,13 +29,18 @@ TARGETS = ([(f"c-{d}", "c", {"discretization": d}) for d in DISCRETIZATIONS]
 
 
 def _round() -> dict:
-    """{(model, label): {file: sha256}} of every example and target, each derived anew."""
+    """{(model, label): {file: sha256}} of every example and target, each derived anew, and
+    its design cache ("cache": the text of the design, and that of the design read back)."""
     out = {}
     for model in MODELS:
-        design = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / f"{model}.toml"))
+        system = dobc_sym.load_model(EXAMPLES / f"{model}.toml")
+        design = dobc_sym.derive(system)
         for label, target, options in TARGETS:
             files = dobc_sym.generate(design, target, **options)
             out[model, label] = {k: hashlib.sha256(v).hexdigest() for k, v in files.items()}
+        text = design.to_cache()
+        out[model, "cache"] = {k: hashlib.sha256(v.encode()).hexdigest() for k, v in
+                               (("saved", text), ("loaded", from_cache(system, text).to_cache()))}
     return out
 
 
@@ -47,13 +53,21 @@ def rounds() -> list:
     return [first, again, cleared]
 
 
-@pytest.mark.parametrize("label", [t[0] for t in TARGETS])
+@pytest.mark.parametrize("label", [t[0] for t in TARGETS] + ["cache"])
 @pytest.mark.parametrize("model", MODELS)
 def test_the_same_bytes_in_any_process_state(rounds, model, label):
     first, again, cleared = (r[model, label] for r in rounds)
     assert first, "no files"
     assert again == first, "differs after deriving the other examples"
     assert cleared == first, "differs after sympy's cache was cleared"
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_loaded_design_saves_the_same_cache(rounds, model):
+    """save -> load_design -> save: the same bytes (the node table by structure, not by which
+    subexpressions sympy's cache made one object; arm2_angles' differed in node order)."""
+    for r in rounds:
+        assert r[model, "cache"]["loaded"] == r[model, "cache"]["saved"]
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -92,3 +92,15 @@ def test_a_function_without_a_partial_is_a_derivation_error(monkeypatch):
     with pytest.raises(dobc_sym.DerivationError, match="cannot differentiate sin"):
         lie_derivative(sp.sin(x), [x], [sp.Integer(1)], Graph())
     assert spec is not None
+
+
+def test_distinct_ops_counts_equal_subexpressions_once_whatever_their_identity():
+    """x*y built twice as two objects (what sympy's cache does or does not share depends on
+    what the process derived before): x*y + x*y unevaluated is one Mul and one Add, 2
+    operations, as when both terms are one object (it counted 3)."""
+    x, y = sp.symbols("x y")
+    a, b = sp.Mul._from_args((x, y)), sp.Mul._from_args((x, y))
+    assert a is not b and a == b
+    assert distinct_ops([sp.Add._from_args((a, b))]) == 2 == \
+        distinct_ops([sp.Add._from_args((a, a))])
+    assert distinct_ops([a, b]) == 1 and distinct_ops([a, x + y]) == 2

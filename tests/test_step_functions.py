@@ -277,8 +277,7 @@ def test_a_saved_design_keeps_the_step_functions():
     back = from_cache(system, text)
     assert back.z_dot == design.z_dot and back.control == design.control
     assert back.z_dot.has(sp.Heaviside, sp.Min, sp.Max)
-    again = from_cache(system, back.to_cache())
-    assert again.z_dot == design.z_dot and again.control == design.control
+    assert back.to_cache() == text       # the node table by structure: the same bytes
 
 
 def test_the_report_shows_a_step_as_theta_of_its_argument():

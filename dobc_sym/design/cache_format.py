@@ -109,13 +109,18 @@ def _part(design, key: str):
 # --------------------------------------------------------------------------- writing
 
 class _Encoder:
-    """The node table of the expressions, one entry per distinct node (memoised by identity)."""
+    """The node table of the expressions, one entry per distinct node by structure: the walk is
+    memoised by identity (fast), and an entry equal to one already in the table (the same
+    operation on the same entries) is that entry (hash-consing).  Which equal subexpressions
+    sympy's cache made one object depends on what the process derived before; the table, in
+    the order of first appearance in the walk, depends on the expressions' structure only."""
 
     def __init__(self, names: Mapping[str, sp.Symbol], internals, parts=PARTS):
         self.names, self.parts = names, parts
         self.internals = {s: s.name for s in internals}
         self.nodes: list = []
         self.memo: dict = {}
+        self.index: dict[str, int] = {}      # an entry's JSON -> its number in the table
 
     def expr(self, e: Any, where: str) -> int:
         if not isinstance(e, sp.Basic):
@@ -126,8 +131,12 @@ class _Encoder:
             raise CodegenError(f"the design cannot be cached: {where}: {exc}") from None
 
     def _node(self, node: sp.Basic, args: list[int]) -> int:
-        self.nodes.append(self._entry(node, args))
-        return len(self.nodes) - 1
+        entry = self._entry(node, args)
+        key = json.dumps(entry, separators=(",", ":"))
+        if key not in self.index:
+            self.index[key] = len(self.nodes)
+            self.nodes.append(entry)
+        return self.index[key]
 
     def _entry(self, node: sp.Basic, args: list[int]):
         if node in self.internals:

@@ -113,19 +113,26 @@ class Graph:
 
 
 def distinct_ops(exprs: Iterable[sp.Basic]) -> int:
-    """Operations counted once per distinct node (what a graph evaluation costs)."""
-    seen: set[int] = set()
-    keep = []
+    """Operations counted once per distinct node by structure (what a graph evaluation costs):
+    two equal subexpressions count once whether or not sympy's cache made them one object, so
+    the count depends on the expressions only, not on what the process derived before.  Each
+    node gets a number from its operation and its arguments' numbers (hash-consing), linear in
+    the distinct objects (never a comparison of trees)."""
+    numbers: dict = {}
     total = 0
-    stack = list(exprs)
-    while stack:
-        node = stack.pop()
-        if id(node) in seen or not node.args:
-            continue
-        seen.add(id(node))
-        keep.append(node)
-        total += len(node.args) - 1 if (node.is_Add or node.is_Mul) else 1
-        stack.extend(node.args)
+
+    def number(node: sp.Basic, args: list[int]) -> int:
+        nonlocal total
+        key = (type(node), node) if not node.args else (node.func, tuple(args))
+        if key not in numbers:
+            numbers[key] = len(numbers)
+            if node.args:
+                total += len(node.args) - 1 if (node.is_Add or node.is_Mul) else 1
+        return numbers[key]
+
+    memo: dict = {}
+    for e in exprs:
+        fold(e, memo, number)
     return total
 
 
