@@ -355,3 +355,26 @@ def test_a_nan_law_stays_nan_through_the_clamp(tmp_path):
     xs, r = (ctypes.c_double * 2)(0.0, 0.0), (ctypes.c_double * 1)(0.0)
     assert np.isnan(c_lib.duffing_control(xs, float("nan"), r, params))
     assert c_lib.duffing_control(xs, 60.0, r, params) == -30.0
+
+
+def test_the_report_lists_the_limits_in_the_control_law_section(tmp_path):
+    """The composite control law section lists each input's interval (an open side left out),
+    in every format, the input's name escaped as every model name is; none without limits."""
+    design = dobc_sym.derive(duffing_with("u_min = -30.0\nu_max = 25.5\n", tmp_path))
+    md = dobc_sym.report(design, "md", simulation=False)
+    law = md[md.index("The composite control law"):]
+    assert "-30 ≤ u ≤ 25.5: the plant receives the saturated input" in law
+    tex = dobc_sym.report(design, "tex", simulation=False)
+    assert r"-30 $\le$ u $\le$ 25.5" in tex
+    plain = dobc_sym.derive(duffing_with("", tmp_path, "plain.toml"))
+    assert "actuator limits" not in dobc_sym.report(plain, "md", simulation=False)
+    x1, x2, d1, d2 = sp.symbols("x1 x2 d1 d2", real=True)
+    ua, ub = sp.Symbol("u_a", real=True), sp.Symbol("u_b", real=True)
+    vector = dobc_sym.derive(dobc_sym.ControlAffineSystem(
+        states=[x1, x2], f=[-x1, -x2], g1=sp.eye(2), g2=sp.eye(2), h=[x1, x2],
+        inputs=[ua, ub], disturbances=[d1, d2], p0=sp.Matrix([[2, 0], [0, 3]]),
+        alpha=[-x1, -2 * x2], name="two", u_max=[1.0, 2.0], u_min=[-0.5, -np.inf]))
+    tex = dobc_sym.report(vector, "tex", simulation=False)
+    assert r"-0.5 $\le$ u\_a $\le$ 1; u\_b $\le$ 2: the plant" in tex
+    html = dobc_sym.report(vector, "html", simulation=False)
+    assert "-0.5 ≤ u_a ≤ 1; u_b ≤ 2: the plant" in html

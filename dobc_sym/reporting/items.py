@@ -9,6 +9,7 @@ escapes the text for each format.
 from __future__ import annotations
 
 import hashlib
+import math
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -17,6 +18,7 @@ from pathlib import Path, PurePath
 import sympy as sp
 
 from ..errors import OutputError, ReportWarning
+from ..model.controller import bounds as limits
 from ..output import MARKER
 from ..ownership import changed
 from ..provenance import source_date_epoch
@@ -115,6 +117,23 @@ def zero_dynamics_item(design) -> Item:
     return Item("zero_dynamics", "zero dynamics (linearised)", "", None,
                 f"at x = {zd['equilibrium']}: eigenvalues {values} "
                 f"({_stability_words(zd)})")
+
+
+def limits_items(design) -> list:
+    """The actuator limits ``[controller] u_min/u_max`` (#24 item 4) as one item, none for a
+    model without: each input's interval (an open side left out), and what they bound."""
+    s = design.system
+    bounds = limits(s)
+    if not bounds:
+        return []
+    sides = []
+    for name, (lo, hi) in zip((u.name for u in s.inputs), bounds):
+        low = f"{lo:g} ≤ " if math.isfinite(lo) else ""
+        high = f" ≤ {hi:g}" if math.isfinite(hi) else ""
+        sides.append(f"{low}{name}{high}")
+    return [Item("actuator_limits", "actuator limits", "", None,
+                 "; ".join(sides) + ": the plant receives the saturated input, and the "
+                 "observer is fed that applied input")]
 
 
 def _stability_words(zd: dict) -> str:

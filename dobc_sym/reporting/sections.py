@@ -15,7 +15,7 @@ import sympy as sp
 
 from ..design.discrete import DEFAULT, DISCRETIZATIONS, vector_step_limit
 from ..design.gain import nominal_point
-from .items import Item, Section, model_data, zero_dynamics_item
+from .items import Item, Section, limits_items, model_data, zero_dynamics_item
 
 
 # --------------------------------------------------------------------------- a scalar model
@@ -114,6 +114,7 @@ def _control(design, exprs) -> Section:
     else:
         items.append(Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", None,
                           "no [controller]: the observer only"))
+    items += limits_items(design)
     items.append(zero_dynamics_item(design))
     return Section("The composite control law", tuple(items), "Eq. (8), Theorem 3.")
 
@@ -307,6 +308,7 @@ def _vector_control(design, ex) -> Section:
     else:
         items.append(Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", None,
                           "no [controller]: the observer only"))
+    items += limits_items(design)
     if design.input_relative_degree is not None:
         items.append(_vector_zero_dynamics(design))
     return Section("The composite control law", tuple(items), "Eq. (8), Theorem 3.")
