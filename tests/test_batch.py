@@ -278,3 +278,23 @@ def test_plant_parameters_by_name(motor):
         simulate(motor, plant_params={"Rx": 0.8})
     with pytest.raises(dobc_sym.ModelError, match="plant parameters must be numbers"):
         simulate(motor, plant_params={"R": "big"})
+
+
+def test_a_monte_carlo_refuses_compare_rather_than_ignore_it(tmp_path, capsys):
+    """[simulation] compare = ["baseline", "pid"] under --monte-carlo: the PID is not run by
+    a Monte Carlo, so the command says so (exit 2, one line, nothing written) instead of
+    summarising the DOBC and α alone as if nothing had been asked."""
+    from conftest import EXAMPLES
+    text = (EXAMPLES / "duffing.toml").read_text().replace(
+        "[simulation]\n", '[simulation]\ncompare = ["baseline", "pid"]\n', 1)
+    path = tmp_path / "duffing.toml"
+    path.write_text(text)
+    js = tmp_path / "mc.json"
+    assert main(["simulate", str(path), "--monte-carlo", "2", "--json", str(js)]) == 2
+    err = capsys.readouterr().err
+    assert err == (f"error: {path}: simulation.compare: compare is not run in a Monte Carlo "
+                   "(run simulate without --monte-carlo)\n")
+    assert not js.exists()
+    design = dobc_sym.derive(dobc_sym.load_model(path))
+    with pytest.raises(dobc_sym.ModelError, match="compare is not run in a Monte Carlo"):
+        dobc_sym.sim.simulate_batch(design, np.zeros((2, 0)), progress=False)

@@ -191,6 +191,7 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
     samples = _rows(design, params_samples)
     runs = check_runs(samples.shape[0], max_runs)
     scenario = scenario_for(design, scenario, overrides)
+    _refuse_compare(scenario)
     check_size(scenario, max_samples)
     check_output_step(design, scenario)
     factor = check_factor(divergence_factor)
@@ -251,6 +252,14 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
         for m in result.measures.values():
             m.update(dict.fromkeys(AFTER_SETTLE_STATS))
     return replace(result, windows=win)
+
+
+def _refuse_compare(scenario) -> None:
+    """A Monte Carlo runs the DOBC and α alone only: a PID or ADRC it was asked to compare
+    is refused, never silently left out (α alone, "baseline", is run anyway)."""
+    if set(scenario.compare) - {"baseline"}:
+        raise ModelError("compare is not run in a Monte Carlo (run simulate without "
+                         "--monte-carlo)", field="simulation.compare")
 
 
 def _noisy_task(model, scenario, first: int, part: np.ndarray, ctrl: np.ndarray,
