@@ -35,12 +35,18 @@ def _matplotlib():
     return matplotlib, Figure
 
 
-def figure(result, batch=None, *, dpi: int = 120):
+def figure(result, batch=None, *, dpi: int = 120, noise_gain=None):
     """The figure of ``result`` (a SimulationResult) as a matplotlib ``Figure``: one panel per
     disturbance and one per output, and two more with the error envelopes of ``batch`` (a
-    BatchResult) when given.  ``result.plot()`` calls it."""
+    BatchResult) when given; below them, with ``noise_gain`` (the points of
+    :func:`dobc_sym.reporting.noise_gain.sweep`), the noise on the estimate against the
+    observer's rate.  ``result.plot()`` calls it."""
     _, Figure = _matplotlib()
-    return _figure(Figure, result, batch, dpi)
+    if noise_gain is None:
+        return _figure(Figure, result, batch, dpi)
+    from .reporting import noise_gain as ng
+    names = signals(result.design).named_estimates()
+    return _figure(Figure, result, batch, dpi, below=lambda ax: ng.draw(ax, noise_gain, names))
 
 
 def batch_figure(batch, design=None, *, dpi: int = 120):
@@ -72,9 +78,9 @@ def to_bytes(fig, fmt: str = "png") -> bytes:
     return buf.getvalue()
 
 
-def figure_png(result, batch=None, *, dpi: int = 120) -> bytes:
+def figure_png(result, batch=None, *, dpi: int = 120, noise_gain=None) -> bytes:
     """The figure of ``result`` as PNG bytes (:func:`figure`, :func:`to_bytes`)."""
-    return to_bytes(figure(result, batch, dpi=dpi), "png")
+    return to_bytes(figure(result, batch, dpi=dpi, noise_gain=noise_gain), "png")
 
 
 def figure_file(result, batch, name: str) -> bytes:
@@ -85,7 +91,7 @@ def figure_file(result, batch, name: str) -> bytes:
     return to_bytes(figure(result, batch), FORMATS[ending])
 
 
-def _figure(Figure, result, batch, dpi: int):
+def _figure(Figure, result, batch, dpi: int, below=None):
     """The paper's Fig. 3 and Fig. 4 for every shape: one panel per disturbance (w_k and its
     estimate), one per output (its error with and without the observer), and the batch's
     envelopes; the words come from :func:`_texts`."""
@@ -95,8 +101,14 @@ def _figure(Figure, result, batch, dpi: int):
     w, w_hat, error = (v.reshape(v.shape[0], -1) for v in (a.w, a.w_hat, a.error))
     base_error = b.error.reshape(b.error.shape[0], -1)
     rows = 2 * sig.q + (0 if batch is None else 2)
-    fig = Figure(figsize=(8, text["height"] * rows), dpi=dpi, layout="constrained")
-    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    extra = 0 if below is None else 1
+    fig = Figure(figsize=(8, text["height"] * (rows + extra)), dpi=dpi, layout="constrained")
+    if below is not None:     # a panel of its own x axis below the time panels, drawn by below
+        top, bottom = fig.subfigures(2, 1, height_ratios=[rows, 1])
+        axes = top.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+        below(bottom.subplots())
+    else:
+        axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
     scale = max(_peak(w), _peak(w_hat)) or 1.0         # the disturbances' largest value
     for k, (name, hat, title) in enumerate(text["disturbances"]):
         ax = axes[k]

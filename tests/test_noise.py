@@ -116,3 +116,41 @@ def test_bad_noise_in_the_file_exits_2(tmp_path, capsys):
     assert main(["simulate", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "simulation.noise" in err and "negative" in err
+
+
+def test_the_report_shows_the_noise_on_w_hat_against_the_gain(linear):
+    # #24 item 3: the price of a higher p0.  By the hand formula above with P = k·10:
+    # std(k) = kPσ sqrt(2/(1 + e^(-kPΔ))), e.g. 0.0051 at k = 1/2 and 0.0427 at k = 4; the
+    # certified rate is |k p0|·n0 = 10 k
+    from dobc_sym.reporting import noise_gain
+    result = dobc_sym.simulate(linear, t_final=50.0)
+    points = noise_gain.sweep(linear, result)
+    assert [p[0] for p in points] == [0.5, 1.0, 2.0, 4.0]
+    for k, gain, rate, (std,) in points:
+        P = 10 * k
+        hand = P * 1e-3 * math.sqrt(2 / (1 + math.exp(-P * 0.01)))
+        assert rate == pytest.approx(P) and gain == f"p0 = {P:g}"
+        assert std == pytest.approx(hand, rel=0.06)        # 5 000 samples, correlated
+    assert noise_gain.scaled(linear, 2.0).p0 == 2 * linear.p0 and linear.p0 == 10
+    from dobc_sym import plot
+    fig = plot.figure(result, noise_gain=points)
+    panel, = [ax for ax in fig.axes if ax.get_title().startswith("Measurement noise")]
+    assert panel.get_xscale() == "log" and len(panel.lines) == 1
+
+
+def test_the_report_lists_the_noise_at_each_gain(tmp_path):
+    short = derive_text(tmp_path, LINEAR.replace("t_final = 200.0", "t_final = 20.0"))
+    text = dobc_sym.report(short, "md")
+    for gain in ("p0 = 5", "p0 = 10", "p0 = 20", "p0 = 40"):
+        assert f"std of the noise on the estimate at {gain}" in text
+    assert "certified rate 40 1/s" in text
+
+
+def test_a_vector_gain_scales_with_its_certified_rates():
+    # P0 → k·P0: λ_min(sym(k P0 D)) = k λ0 and ‖k P0 D‖ = k ν exactly (k > 0)
+    from conftest import EXAMPLES
+    from dobc_sym.reporting import noise_gain
+    arm = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "arm2_torques.toml"))
+    twice = noise_gain.scaled(arm, 2.0)
+    assert twice.p0 == 2 * arm.p0 and twice.lambda0 == 2 * arm.lambda0
+    assert twice.rate_max == 2 * arm.rate_max

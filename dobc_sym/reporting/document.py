@@ -49,7 +49,12 @@ def _simulation(design, shape: Shape):
     items += [Item(f"summary.{key}", label, "", None, _value(summary[key]))
               for key, label in shape.summary if summary.get(key) is not None]
     items += compared_items(summary)
-    figure, more = simulation_figure(result, design, shape.caption)
+    from . import noise_gain
+    points = noise_gain.sweep(design, result)     # the noise's price of speed (#24 item 3)
+    if points is not None:
+        from ..design.signals import signals
+        items += noise_gain.items(points, signals(design).named_estimates())
+    figure, more = simulation_figure(result, design, shape.caption, points)
     also = ", and with each law of [simulation] compare" if summary.get("compare") else ""
     return Section("Closed-loop simulation", tuple(items),
                    "The plant (1) with the observer (3) and the law (8), and with the baseline α "
@@ -105,21 +110,22 @@ def disturbance_item(key: str, name: str, dist) -> Item:
                 f"piecewise linear through (t, {name}) = {pts}")
 
 
-def simulation_figure(result, design, caption: str) -> tuple:
-    """The run's figure (None without matplotlib) and the note that says why there is none."""
-    figure = _figure(result, design, caption)
+def simulation_figure(result, design, caption: str, noise_gain=None) -> tuple:
+    """The run's figure (None without matplotlib) and the note that says why there is none;
+    with ``noise_gain`` its last panel is the noise on the estimate against the gain."""
+    figure = _figure(result, design, caption, noise_gain)
     if figure is None:
         return None, ("no figure: matplotlib is not installed (pip install 'dobc-sym[plot]')",)
     return figure, ()
 
 
-def _figure(result, design, caption: str) -> Figure | None:
+def _figure(result, design, caption: str, noise_gain=None) -> Figure | None:
     import importlib.util
     if importlib.util.find_spec("matplotlib") is None:
         return None
     from ..plot import figure_png  # deferred: matplotlib is optional and slow to import
     # the name holds only letters, digits and "-": safe in a LaTeX or Markdown file name
-    return Figure(figure_png(result, dpi=96), design.name.replace("_", "-") + "-figure.png",
+    return Figure(figure_png(result, dpi=96, noise_gain=noise_gain), design.name.replace("_", "-") + "-figure.png",
                   caption)
 
 
