@@ -141,15 +141,9 @@ def test_each_monte_carlo_run_draws_its_own_noise(linear):
     assert not np.array_equal(seeded.measures["dobc"]["peak_estimation_error"], peaks)
 
 
-ESCAPE = 'name = "esc"\n' + INTEGRATOR.replace('f = ["0"]', 'f = ["x**2"]') + """\
-[controller]
-alpha = "0"
-[simulation]
-t_final = 2.0
-dt = 0.01
-x0 = [1.0]
-noise = { x = 1e-3 }
-"""
+# the loop above with f = x² from x(0) = 1 over 2 s
+ESCAPE = (LINEAR.replace('name = "lin"', 'name = "esc"').replace('f = ["0"]', 'f = ["x**2"]')
+          .replace("t_final = 200.0", "t_final = 2.0").replace("x0 = [0.0]", "x0 = [1.0]"))
 
 
 def test_a_noisy_run_that_escapes_is_reported_diverged_where_it_stopped(tmp_path):
