@@ -52,7 +52,6 @@ def tracked(design, refs: list) -> ca.SX:
 # --------------------------------------------------------------------------- building
 
 FINE_POINTS = 10_000_000   # the grid on which an expression's |dw/dt| is maximised, at most
-EXPAND_SAMPLES = 20_000    # the measures of a run on a grid up to this long are one SX Function
 
 class _Model:
     """The CasADi pieces of a design for simulation, built once.  A vector model (#14) has z, w,
@@ -167,30 +166,6 @@ class _Model:
         n0 = self.noise_values[0] if n0 is None else n0
         x0[self.nx:] = -np.array(self.p_fn(x0[:self.nx], p[self.n_par:], n0)).ravel()
         return x0
-
-    def observed_map(self, per_run: bool = False) -> ca.Function:
-        """h(x) and w_hat over the output grid (X: nx×N, Z: 1×N, p shared; w_hat reads the
-        measured states, the noise a constant, or with ``per_run`` a fourth input: nx×N, the
-        run's own), for the batch's measures; built on first use."""
-        key = ("observed", per_run)
-        if key not in self._fns:
-            N = self.grid.size
-            mapped = self.observed.map(f"{self.design.name}_observed_map", "serial", N, [2], [])
-            if N <= EXPAND_SAMPLES:
-                # expanded into one SX Function: a serial map's per-call cost is most of its time
-                X, Z, p = (ca.SX.sym(k, *shape) for k, shape in
-                           (("X", (self.nx, N)), ("Z", (self.sig.nz, N)),
-                            ("p", (self.n_params, 1))))
-            else:
-                X, Z, p = (ca.MX.sym(k, *shape) for k, shape in
-                           (("X", (self.nx, N)), ("Z", (self.sig.nz, N)),
-                            ("p", (self.n_params, 1))))
-            noise_in = [type(X).sym("n", self.nx, N)] if per_run else []
-            noise_dm = noise_in[0] if per_run else ca.DM(self.noise_values.T)
-            mapped = ca.Function(mapped.name(), [X, Z, p, *noise_in],
-                                 mapped(X, Z, p, noise_dm))
-            self._fns[key] = mapped   # else a long grid: expanding costs more than it saves
-        return self._fns[key]
 
     def signals(self) -> tuple[np.ndarray, np.ndarray]:
         """The reference y_ref(t) and w(t) on the output grid, at the design's parameters (as

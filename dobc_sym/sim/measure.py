@@ -98,6 +98,35 @@ def measures(ops: _Ops, design, grid: np.ndarray, err, est, X, settle_time: floa
     return stats, [ops.max(ops.abs(X[i, :])) for i in range(X.shape[0])]
 
 
+EXPAND_SAMPLES = 20_000    # the measures of a run on a grid up to this long are one SX Function
+
+
+def observed_map(model, per_run: bool = False) -> ca.Function:
+    """h(x) and w_hat of ``model`` (a continuous._Model) over the output grid (X: nx×N,
+    Z: 1×N, p shared; w_hat reads the measured states, the noise a constant, or with
+    ``per_run`` a fourth input: nx×N, the run's own), for the batch's measures; built on
+    first use."""
+    key = ("observed", per_run)
+    if key not in model._fns:
+        N = model.grid.size
+        mapped = model.observed.map(f"{model.design.name}_observed_map", "serial", N, [2], [])
+        if N <= EXPAND_SAMPLES:
+            # expanded into one SX Function: a serial map's per-call cost is most of its time
+            X, Z, p = (ca.SX.sym(k, *shape) for k, shape in
+                       (("X", (model.nx, N)), ("Z", (model.sig.nz, N)),
+                        ("p", (model.n_params, 1))))
+        else:
+            X, Z, p = (ca.MX.sym(k, *shape) for k, shape in
+                       (("X", (model.nx, N)), ("Z", (model.sig.nz, N)),
+                        ("p", (model.n_params, 1))))
+        noise_in = [type(X).sym("n", model.nx, N)] if per_run else []
+        noise_dm = noise_in[0] if per_run else ca.DM(model.noise_values.T)
+        mapped = ca.Function(mapped.name(), [X, Z, p, *noise_in],
+                             mapped(X, Z, p, noise_dm))
+        model._fns[key] = mapped   # else a long grid: expanding costs more than it saves
+    return model._fns[key]
+
+
 def reduce_fn(model, settle_time: float, estimation_settle_time: float,
               per_run: bool = False) -> ca.Function:
     """(X: nx×N states, Z: nz×N observer state (q, or S of an exosystem observer: #22), p
@@ -109,7 +138,7 @@ def reduce_fn(model, settle_time: float, estimation_settle_time: float,
     p = ca.MX.sym("p", model.n_params)
     extra = [ca.MX.sym("n", nx, grid.size)] if per_run else []
     y_ref, w = (ca.DM(v) if model.sig.vector else ca.DM(v).T for v in model.signals())
-    y, w_hat = model.observed_map(per_run)(X, Z, p, *extra)
+    y, w_hat = observed_map(model, per_run)(X, Z, p, *extra)
     err = y - y_ref
     est = w - w_hat
     if model.sig.vector:

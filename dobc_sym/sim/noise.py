@@ -4,7 +4,9 @@ gives state i, band-limited by a zero-order hold at the sample period: a new val
 ``period`` (the sampled run's dt; the continuous run's output dt, each value held from half a
 period before its sample to half a period after, so every output sample reads its own value).
 Each state draws from its own generator seeded (scenario.seed, i, TAG): adding noise on one
-state never changes another's, nor the disturbance's noise (seeded by its own seed).
+state never changes another's, nor the disturbance's noise (seeded by its own seed).  A Monte
+Carlo run draws its own realisation, seeded (scenario.seed, i, TAG, RUN_TAG, its index): the
+same seed gives the same runs on one core, many or Dask, in any order of completion.
 
 What the noise costs is measured against the same run without it: the standard deviation of
 ŵ − ŵ_clean and u − u_clean over the settled window.
