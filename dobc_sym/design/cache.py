@@ -36,7 +36,9 @@ them as text and parsing them back would rebuild them another way).  An entry is
 
 ``design`` holds each part of the :class:`~dobc_sym.design.derivation.Derivation` under the
 names of its shape's schema (:data:`TOP` and :data:`PARTS`, or :data:`VECTOR_TOP` and
-:data:`VECTOR_PARTS`), with expressions as node numbers.  A cache is untrusted data: nothing in it
+:data:`VECTOR_PARTS`; an exosystem observer's, #22, :data:`.cache_format.EXO_TOP`: K, D̄, the
+certificate, the observer's S-vectors, A and C rebuilt from the model), with expressions as node
+numbers.  A cache is untrusted data: nothing in it
 reaches eval, exec, sympify, parse_expr or lambdify; every value is type-checked.
 """
 from __future__ import annotations
@@ -55,11 +57,13 @@ from ..model.system import ControlAffineSystem
 from ..model.toml import load_model
 from ..budget import limited
 from ..symbolic.graph import Graph
+from ..symbolic.lie import exact_parameter_values
 from .derivation import Derivation
 from .cache_checks import LARGEST, NORMAL, consistent, content_sha256, double_value
-from .cache_format import (FORMAT, MAX_CACHE_BYTES, MAX_DEPTH, MAX_NODES, OPTIONAL_TOP, PARTS,
-                           TOP, VECTOR_PARTS, VECTOR_TOP, VERSION, _names, _optional, _schema,
-                           model_sha256, save_design, to_cache)
+from .cache_format import (EXO_OBSERVER, FORMAT, MAX_CACHE_BYTES, MAX_DEPTH, MAX_NODES,
+                           OPTIONAL_TOP, PARTS, TOP, VECTOR_PARTS, VECTOR_TOP, VERSION, _names,
+                           _optional, _schema, model_sha256, save_design, to_cache)
+from .exo_gain import exosystem_gain, exosystem_symbols
 from .gain import MatrixGain, ScalarGain, shape_of
 from .numbers import check_design
 from .observer import Observer, RelativeDegree, drift_derivatives
@@ -171,6 +175,7 @@ _CHECKS: Mapping[str, tuple[Callable[[Any], bool], str]] = {
     "int": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
     "bool": (lambda v: isinstance(v, bool), "true or false"),
     "str": (lambda v: isinstance(v, str), "a string"),
+    "float": (lambda v: isinstance(v, float) and math.isfinite(v), "a finite number"),
     "strs": (lambda v: isinstance(v, list) and all(isinstance(s, str) for s in v),
              "a list of strings"),
     "exprs": (lambda v: isinstance(v, list), "a list of node numbers"),
@@ -269,9 +274,10 @@ def _from_doc(system: ControlAffineSystem, doc: dict, source: str | None):
     """The design of a cache document whose format, version and model were checked."""
     q = len(system.disturbances)
     shape = shape_of(system)
-    schema, top = _schema(shape)
-    dec = _Decoder(_names(system), [s for group in shape.symbols(q) for s in group], source,
-                   schema)
+    exo = _exosystem(system)
+    schema, top = _schema(shape, exo is not None)
+    symbols = shape.symbols(q) if exo is None else exosystem_symbols(exo.size, q, shape.scalar)
+    dec = _Decoder(_names(system), [s for group in symbols for s in group], source, schema)
     dec.read(doc.get("nodes"))
     body = doc.get("design")
     if not isinstance(body, dict) or not set(top) - OPTIONAL_TOP <= set(body) <= set(top):
@@ -284,6 +290,8 @@ def _from_doc(system: ControlAffineSystem, doc: dict, source: str | None):
                     source)
     common = {k: parts[k] for k in ("matching", "controller", "estimation_error_bound",
                                     "warnings")}
+    if exo is not None:
+        return _exosystem_design(system, exo, parts, common, source)
     if shape.scalar:
         chain, e = parts["chain"], parts["estimator"]
         return Derivation(system, (RelativeDegree(chain.rho, chain.lie_derivatives, (chain.n,)),),
@@ -314,6 +322,38 @@ def _vector_design(system, parts: dict, common: dict, source: str | None) -> Der
     return Derivation(system, chains, MatrixGain(parts["p0"], parts["lambda0"],
                                                  parts["lambda0_method"], parts["rate_max"]),
                       Observer(parts["p"], parts["l"], parts["z_dot"], drift, parts["w_hat"]),
+                      disturbance_rate=system.disturbance_rate, **common)
+
+
+def _exosystem(system: ControlAffineSystem):
+    """The model's exosystem (A, C at the parameter values, #22), None for today's observer."""
+    if system.disturbance_model is None:
+        return None
+    from .exosystem import exosystem      # numpy and scipy: only for an exosystem design
+    return exosystem(system.disturbance_model, exact_parameter_values(system))
+
+
+def _exosystem_design(system, exo, parts: dict, common: dict, source: str | None) -> Derivation:
+    """An exosystem design from its cache parts (:data:`EXO_TOP`), their shapes checked
+    against the model's S, q and n; the poles and frequency response follow from K and D̄."""
+    q, n, S = len(system.disturbances), len(system.states), exo.size
+    sizes = {"K": (S, q), "nominal": (q, q), "l": (S, n),
+             "certificate.P": (S, S)}
+    for key, size in sizes.items():
+        value = parts["certificate"].P if key == "certificate.P" else parts[key]
+        if value.shape != size:
+            raise _fail(f"must be a {size[0]}x{size[1]} matrix", source, f"design.{key}")
+    for key, size in (("p", S), ("z_dot", S), ("drift", q), ("w_hat", q), ("chains", q)):
+        if len(parts[key]) != size:
+            raise _fail(f"must have {size} entries", source, f"design.{key}")
+    if (parts["bounds"] is None) == shape_of(system).scalar:
+        raise _fail("must be the certified bounds of n for a scalar model, null for a vector "
+                    "one", source, "design.bounds")
+    gain = exosystem_gain(exo, parts["K"], parts["K_source"], parts["nominal"],
+                          parts["certificate"], parts["constant"], parts["bounds"],
+                          shape_of(system).scalar)
+    return Derivation(system, parts["chains"], gain,
+                      Observer(*(parts[k] for k in EXO_OBSERVER)),
                       disturbance_rate=system.disturbance_rate, **common)
 
 

@@ -61,5 +61,6 @@ def consistent(design) -> None:
         if len(chain.lie_derivatives) != chain.rho or chain.lie_derivatives[0] != h:
             raise DerivationError(f"{where}.lie_derivatives must be L_f^k h for k = 0.."
                                   f"{chain.rho - 1}, starting at h = {h}")
-    if design.l.shape != (len(design.chains), n):
+    rows = len(design.chains) if design.exosystem is None else design.exosystem.exo.size
+    if design.l.shape != (rows, n):
         raise DerivationError(f"l must have one entry per state ({n})")

@@ -22,7 +22,6 @@ from ..symbolic.graph import MAX_NODES as GRAPH_MAX_NODES, fold
 from ..symbolic.internal import internal_symbols
 from ..version import __version__
 from .cache_checks import content_sha256
-from .exo_gain import require_bounded_rate
 from .control import Controller, InputDegree, Matching
 from .decoupling import VectorController
 from .observer import NBounds, Observer, RelativeDegree
@@ -75,6 +74,32 @@ VECTOR_TOP: Mapping[str, str] = {
 OPTIONAL_TOP = frozenset({"drift_derivative"})
 
 
+def _certificate(**fields):
+    """:class:`.exosystem.Certificate` (imported when an exosystem cache is read: numpy)."""
+    from .exosystem import Certificate
+    return Certificate(**fields)
+
+
+#: an exosystem observer's own parts (#22), either shape: the chains as the vector schema's
+#: (n a row of D), a scalar model's certified bounds of n, the certificate P, λ0, √κ(P)
+EXO_PARTS: Mapping[str, tuple[Any, Mapping[str, str]]] = {
+    "chains": VECTOR_PARTS["chains"], "bounds": PARTS["bounds"],
+    "certificate": (_certificate, {"P": "matrix", "lambda0": "expr", "sqrt_kappa": "float",
+                                   "method": "str"}),
+}
+#: an exosystem design's fields: the gain's (K S×q, how it was chosen, D̄, whether D is
+#: constant, the certificate, the bounds), the observer's (p, l, ż S entries; the drift, ŵ q
+#: entries) and the shape's matching and controller; A and C are the model's, and the poles and
+#: the frequency response of a constant D follow from K and D̄ (computed on loading)
+EXO_GAIN = ("bounds", "K", "K_source", "nominal", "constant", "certificate")
+EXO_OBSERVER = ("p", "l", "z_dot", "drift", "w_hat")
+EXO_TOP: Mapping[str, str] = {
+    "chains": "parts", "bounds": "part?", "K": "matrix", "K_source": "str", "nominal": "matrix",
+    "constant": "bool", "certificate": "part", "p": "exprs", "l": "matrix", "z_dot": "exprs",
+    "drift": "exprs", "w_hat": "exprs", "matching": "part", "controller": "part",
+    "estimation_error_bound": "expr?", "warnings": "strs"}
+
+
 def model_sha256(system: ControlAffineSystem) -> str:
     """The SHA-256 a cache is keyed by: of the model file's bytes, or of ``system.to_toml()``."""
     if system.source_sha256 is not None:
@@ -88,16 +113,23 @@ def _names(system: ControlAffineSystem) -> dict[str, sp.Symbol]:
                                 *system.disturbances, *system.references)}
 
 
-def _schema(shape):
+def _schema(shape, exosystem: bool = False):
     """The parts and top-level keys of the cache of a design of ``shape`` (its gain or the
-    gain's class)."""
-    return (PARTS, TOP) if shape.scalar else (VECTOR_PARTS, VECTOR_TOP)
+    gain's class); an exosystem design's keeps its shape's matching and controller."""
+    parts, top = (PARTS, TOP) if shape.scalar else (VECTOR_PARTS, VECTOR_TOP)
+    if exosystem:
+        return {**parts, **EXO_PARTS}, EXO_TOP
+    return parts, top
 
 
 def _part(design, key: str):
     """The design's part stored under ``key``: each shape's schema is the one of the caches
     written before #21, so a scalar design's chain, bounds and observer are stored squeezed to
     its scalars."""
+    if design.exosystem is not None:
+        owner = (design.gain if key in EXO_GAIN else
+                 design.estimator if key in EXO_OBSERVER else design)
+        return getattr(owner, key)
     if not design.gain.scalar or key not in ("chain", "bounds", "estimator"):
         return getattr(design, key)
     chain, e = design.chains[0], design.estimator
@@ -187,14 +219,14 @@ def _encode(value: Any, kind: str, enc: _Encoder, where: str) -> Any:
                 for i, row in enumerate(value)]
     if kind in ("strs", "ints"):
         return list(value)
+    if kind == "float":
+        return float(value)    # JSON's shortest repr: read back exactly
     return value  # int, bool, str, data: JSON as they are
 
 
 def to_cache(design) -> str:
     """The cache text of ``design`` (see the module docstring)."""
-    require_bounded_rate(design, "saving the design", CodegenError,
-                         "derive it again from the model file")      # #22
-    parts, top = _schema(design.gain)
+    parts, top = _schema(design.gain, design.exosystem is not None)
     enc = _Encoder(_names(design.system), internal_symbols(design), parts)
     body = {k: _encode(_part(design, k), kind, enc, f"design.{k}") for k, kind in top.items()}
     doc = {"format": FORMAT, "version": VERSION, "dobc_sym": __version__,

@@ -94,8 +94,7 @@ class ExosystemGain:
 
     def symbols(self, q: int) -> tuple:
         """(no gain symbols, z_1..z_S, ŵ): ŵ is w_hat for a scalar model, w_hat_k else."""
-        W = (obs.W_HAT,) if self.scalar else tuple(obs.estimate_symbols(q))
-        return sp.ImmutableMatrix(0, 0, []), tuple(obs.state_symbols(self.exo.size)), W
+        return exosystem_symbols(self.exo.size, q, self.scalar)
 
     def error_bound(self, wd: sp.Expr) -> sp.Expr:
         """‖w − ŵ‖₂ ≤ ‖C‖₂·√κ(P)·sup‖δ‖/λ0 with sup‖δ‖ = wd (|w^(r)| for order r)."""
@@ -163,14 +162,7 @@ class ExosystemShape:
             else:
                 cert = _box_certificate(system, exo, K, nominal, D, depends, values, seconds)
         constant = len(ends) == 1 if scalar else not depends
-        poles = response = None
-        if constant:
-            ex = _ex()
-            M = ex.error_matrix(exo, K, nominal)
-            poles, response = tuple(ex.exact_poles(M)), tuple(ex.frequency_response(exo, K,
-                                                                                    nominal))
-        self.gain = ExosystemGain(exo, K, source, sp.ImmutableMatrix(nominal), cert, constant,
-                                  poles, response, bounds, scalar)
+        self.gain = exosystem_gain(exo, K, source, nominal, cert, constant, bounds, scalar)
         return self.gain, ()
 
     def observer(self, system, chains, D, symbols, graph: Graph) -> obs.Observer:
@@ -187,6 +179,26 @@ class ExosystemShape:
         l = sp.ImmutableMatrix((K * grads).applyfunc(lambda e: finish(e, graph)))
         done = lambda m: tuple(finish(e, graph) for e in m)  # noqa: E731
         return obs.Observer(done(p), l, done(z_dot), done(drift), done(C * xi))
+
+
+def exosystem_symbols(size: int, q: int, scalar: bool) -> tuple:
+    """The internal symbols of an exosystem design with S = ``size`` states: (no gain symbols,
+    z_1..z_S, ŵ); read by the design and by the cache, which must know them before the gain."""
+    W = (obs.W_HAT,) if scalar else tuple(obs.estimate_symbols(q))
+    return sp.ImmutableMatrix(0, 0, []), tuple(obs.state_symbols(size)), W
+
+
+def exosystem_gain(exo, K, source: str, nominal, cert, constant: bool, bounds,
+                   scalar: bool) -> ExosystemGain:
+    """The gain with, for a constant D, the exact poles of A − K D C and the frequency response
+    (computed from K and D̄ alone: derive and a loaded cache share this)."""
+    poles = response = None
+    if constant:
+        ex = _ex()
+        M = ex.error_matrix(exo, K, nominal)
+        poles, response = tuple(ex.exact_poles(M)), tuple(ex.frequency_response(exo, K, nominal))
+    return ExosystemGain(exo, sp.ImmutableMatrix(K), source, sp.ImmutableMatrix(nominal), cert,
+                         constant, poles, response, bounds, scalar)
 
 
 def _scalar_range(bounds: obs.NBounds):
@@ -233,7 +245,7 @@ def require_bounded_rate(design, what: str, error=DerivationError,
                          instead: str = "use the casadi or casadi-c target, or the continuous "
                                         "simulation") -> None:
     """The stages that build today's bounded-rate observer only (the C, the FMU, the sampled
-    simulation, the design cache): an exosystem design is a one-line ``error`` there, never
+    simulation): an exosystem design is a one-line ``error`` there, never
     code or data for another observer (#22: the exact e^{A dt} of a sampled update is
     :func:`.exosystem.transition`)."""
     if getattr(design, "exosystem", None) is not None:
@@ -241,4 +253,5 @@ def require_bounded_rate(design, what: str, error=DerivationError,
                     f"yet: {instead}")
 
 
-__all__ = ["ExosystemGain", "ExosystemShape", "require_bounded_rate"]
+__all__ = ["ExosystemGain", "ExosystemShape", "exosystem_gain", "exosystem_symbols",
+           "require_bounded_rate"]
