@@ -159,7 +159,9 @@ def test_c_and_fmu_refuse_in_one_line(harmonic, target):
     with pytest.raises(CodegenError) as got:
         dobc_sym.generate(harmonic, target)
     assert "not implemented yet" in str(got.value) and "\n" not in str(got.value)
-    with pytest.raises(DerivationError, match="sampled simulation of an exosystem observer"):
+    # the sampled simulation runs euler and rk4 (tests/test_exosystem_sampled.py); its
+    # low-pass is not built yet
+    with pytest.raises(dobc_sym.ModelError, match="lowpass discretization of an exosystem"):
         dobc_sym.simulate_sampled(harmonic, 0.01)
 
 

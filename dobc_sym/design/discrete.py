@@ -100,6 +100,8 @@ class Discretization:
 
     def update(self, design):
         """The sympy update of this method for ``design``: an :class:`Update`."""
+        if getattr(design, "exosystem", None) is not None:       # #22: z of size S
+            return _exosystem_update(design, self)
         return _UPDATES[self.kind, design.gain.scalar](design, self)
 
     def dt_limit(self, design) -> sp.Expr | None:
@@ -220,6 +222,23 @@ def _runge_kutta(design, method: Discretization) -> Update:
     prev = previous_symbols(design)
     dt = sp.Dummy("dt", positive=True)
     return _finished(design, method, prev, dt, _stepped(design, method, prev, dt, g), g)
+
+
+def _exosystem_update(design, method: Discretization) -> Update:
+    """An exosystem observer's update (#22): the tableau of ``method`` on its ż (z an
+    S-vector, ŵ_next = C·(z_next + p) q entries); its step limit is the gain's
+    (:meth:`.exo_gain.ExosystemGain.dt_limit`: exact for a constant n).  The low-pass with the
+    exact transition e^{A dt} is not built yet: a one-line error."""
+    if method.kind != RUNGE_KUTTA:
+        raise ModelError(f"the {method.name} discretization of an exosystem observer "
+                         "([disturbance_model]) is not implemented yet: use euler or rk4")
+    g = Graph()
+    prev = previous_symbols(design)
+    dt = sp.Dummy("dt", positive=True)
+    z_next = tuple(finish(zi, g) for zi in _stepped(design, method, prev, dt, g))
+    xi = sp.Matrix([zn + p for zn, p in zip(z_next, design.estimator.p)])
+    w_hat_next = tuple(finish(e, g) for e in design.exosystem.exo.C * xi)
+    return Update(method.name, prev, dt, z_next, w_hat_next)
 
 
 def _lowpass(design, method: Discretization) -> Update:

@@ -244,8 +244,7 @@ def _box_certificate(system, exo, K, nominal, D, depends, values, seconds):
 def require_bounded_rate(design, what: str, error=DerivationError,
                          instead: str = "use the casadi or casadi-c target, or the continuous "
                                         "simulation") -> None:
-    """The stages that build today's bounded-rate observer only (the C, the FMU, the sampled
-    simulation): an exosystem design is a one-line ``error`` there, never
+    """The stages that build today's bounded-rate observer only (the C, the FMU): an exosystem design is a one-line ``error`` there, never
     code or data for another observer (#22: the exact e^{A dt} of a sampled update is
     :func:`.exosystem.transition`)."""
     if getattr(design, "exosystem", None) is not None:

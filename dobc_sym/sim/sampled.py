@@ -12,7 +12,6 @@ import numpy as np
 from ..casadi_design import plant_rhs, to_casadi
 from ..codegen.casadi import Translator, bind_all
 from ..design.discrete import discretization, observer_update, step_limit, vector_step_limit
-from ..design.exo_gain import require_bounded_rate
 from ..errors import DerivationError, ModelError
 from ..model.controller import clipped
 from .continuous import Run, _Model
@@ -37,7 +36,6 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
     more than ``max_samples`` samples (at ``dt``, or at the scenario's output dt) is refused.
     ``law`` = "pid" or "ladrc" runs that compared law instead (:mod:`.baselines`: its state
     by its exact zero-order-hold discretization; ``method`` and ``feedback`` then unused)."""
-    require_bounded_rate(design, "the sampled simulation")       # #22
     scenario = scenario_for(design, scenario, overrides)
     if not dt > 0:
         raise ModelError(f"dt must be positive, not {dt}")
@@ -46,7 +44,7 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
     p = np.asarray(design.default_params() if params is None else params, dtype=float)
     if law is not None:
         return _compared(design, dt, law, scenario, p)
-    if getattr(design.system, "is_vector", False):
+    if getattr(design.system, "is_vector", False) or design.exosystem is not None:
         return _vector(design, dt, method, scenario, feedback, p)
     c = step_limit("euler")
     limit = c / (abs(p[-1]) * float(design.n_max))
@@ -139,19 +137,22 @@ def _compared(design, dt: float, tag: str, scenario: Scenario, p: np.ndarray) ->
 def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
             p: np.ndarray) -> Run:
     """:func:`simulate_sampled` for a vector design (#14): z, ŵ, w of size q, u of size m, the
-    registry's vector update (lowpass: (I + dt·P0·D̄) ŵ_next = rhs solved at each sample)."""
+    registry's vector update (lowpass: (I + dt·P0·D̄) ŵ_next = rhs solved at each sample); and
+    for an exosystem design of either shape (#22), z of size S (euler, rk4)."""
     entry = discretization(method)
+    upd = observer_update(design, method)      # first: a method not built is a one-line error
     limit = vector_step_limit(design, entry)
-    if limit is not None and dt >= limit:
+    if design.exosystem is not None:
+        _exosystem_step_warning(entry, limit, dt)
+    elif limit is not None and dt >= limit:
         warnings.warn(f"{entry.title} on the vector observer is certified to contract only for "
                       f"dt < {entry.disc_radius:g}·2·lambda0/nu^2 = {limit:.6g}; dt = {dt:g}",
                       EulerStepWarning, stacklevel=3)
     model = _Model(design, scenario)      # checks the controller and x0
     sys_, sig = design.system, model.sig
-    upd = observer_update(design, method)
-    nx, q, m = len(sys_.states), sig.q, sig.m
+    nx, q, m, nz = len(sys_.states), sig.q, sig.m, sig.nz
     xs, xp = ca.SX.sym("x", nx), ca.SX.sym("x_prev", nx)
-    z, u, h = ca.SX.sym("z", q), ca.SX.sym("u", m), ca.SX.sym("dt")
+    z, u, h = ca.SX.sym("z", nz), ca.SX.sym("u", m), ca.SX.sym("dt")
     pc = ca.SX.sym("p", p.size)
     tr = Translator({**dict(zip(sys_.states, ca.vertsplit(xs))),
                      **dict(zip(upd.previous, ca.vertsplit(xp))),
@@ -176,11 +177,11 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
                                          if scenario.references else ca.SX(0, 1)])
     steps = max(1, int(round(scenario.t_final / dt)))
     ts = np.arange(steps + 1) * dt
-    X, Z, WH = np.zeros((steps + 1, nx)), np.zeros((steps + 1, q)), np.zeros((steps + 1, q))
+    X, Z, WH = np.zeros((steps + 1, nx)), np.zeros((steps + 1, nz)), np.zeros((steps + 1, q))
     W, U = np.zeros((steps + 1, q)), np.zeros((steps + 1, m))
     x = np.asarray(scenario.x0, float)
     N = noise.samples(scenario, steps + 1, nx)     # what the observer and the law read: x + N
-    zk = -np.array(estimate(x + N[0], np.zeros(q), p)).ravel()
+    zk = -np.array(model.p_fn(x + N[0], p, np.zeros(nx))).ravel()   # ŵ_0 = 0 (ξ̂_0 = 0)
     for k in range(steps + 1):
         X[k], Z[k] = x, zk
         xm = x + N[k]
@@ -204,6 +205,20 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
                                              np.tile(P2.reshape(-1, 1), (1, ts.size)), N.T)
     err = np.array(out[3]).T
     return Run(t=ts, x=X, z=Z, w=W, w_hat=WH, u=U, error=err)
+
+
+def _exosystem_step_warning(entry, limit: float | None, dt: float) -> None:
+    """An exosystem observer's step flagged (#22): above ``disc_radius`` times the exact
+    forward-Euler limit min −2 Re μ/|μ|² over the poles μ of A − K n C (constant n), or always
+    when n depends on the state (no limit computed)."""
+    if limit is None:
+        warnings.warn(f"{entry.title} on the exosystem observer: no step limit is computed when "
+                      f"n depends on the state; dt = {dt:g} is not certified to contract",
+                      EulerStepWarning, stacklevel=4)
+    elif dt >= limit:
+        warnings.warn(f"{entry.title} on the exosystem observer contracts only for dt < "
+                      f"{entry.disc_radius:g}·min(-2 Re mu/|mu|^2) over the poles mu of "
+                      f"A - K n C = {limit:.6g}; dt = {dt:g}", EulerStepWarning, stacklevel=4)
 
 
 def _ff(model: _Model, t: float, x: np.ndarray, p: np.ndarray):
