@@ -14,20 +14,8 @@ import numpy as np
 import pytest
 
 import dobc_sym
-from conftest import EXAMPLES
 from dobc_sym.sim.sampled import EulerStepWarning
-
-MODELS = EXAMPLES / "disturbance_models"
-
-
-@pytest.fixture(scope="module")
-def harmonic():
-    return dobc_sym.derive(dobc_sym.load_model(MODELS / "duffing_harmonic.toml"))
-
-
-@pytest.fixture(scope="module")
-def ramp():
-    return dobc_sym.derive(dobc_sym.load_model(MODELS / "duffing_ramp.toml"))
+from test_exosystem_design import harmonic, ramp  # noqa: F401 (the derived examples)
 
 
 def _gap(design, method: str, dt: float, t: float, **scenario) -> float:
