@@ -13,7 +13,7 @@ import sympy as sp
 
 from ..cnames import C_KEYWORDS, is_c_identifier
 from ..errors import ModelError
-from . import mechanics
+from . import mechanics, uncertain
 from .keys import argument_of, from_file
 from .controller import controller_fields
 from .fields import (check_symbols as _check_symbols, expr as _expr,
@@ -39,7 +39,8 @@ class ControlAffineSystem:
     """ẋ = f(x) + g1(x)·u + g2(x)·w, y = h(x) (eq. 1), with parameter values and design options.
 
     Arguments are sympy objects (numbers are accepted where a constant is meant).  ``parameters``
-    maps each parameter symbol to its numeric value, in order.  ``p0`` is the observer gain, or
+    maps each parameter symbol to its numeric value, in order, or to {"value": v, "range":
+    (lo, hi)} for an uncertain one (the design uses v; kept in ``parameter_ranges``).  ``p0`` is the observer gain, or
     ``disturbance_rate`` (wd of eq. 2) and ``error_bound`` (the wanted |w − ŵ|) choose it, or
     ``bandwidth`` λ (1/s): p0 = sign(n)·λ/n0, so the error decays at least at λ over the domain.
     ``domain`` maps states to (lower, upper) bounds.  ``alpha`` is the baseline control law
@@ -80,6 +81,9 @@ class ControlAffineSystem:
     simulation: Mapping[str, Any] | None = None
     inputs: Any = None          # the m inputs (a tuple after validation; (input,) when m = 1)
     disturbances: Any = None    # the q disturbances ((disturbance,) when q = 1)
+    #: the uncertain parameters' ranges {symbol: (lower, upper)} (#23: a parameter given as
+    #: {"value": v, "range": (lo, hi)} in ``parameters``; :mod:`.uncertain`)
+    parameter_ranges: Mapping[sp.Symbol, tuple] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         try:
@@ -121,8 +125,9 @@ class ControlAffineSystem:
             raise ModelError("at least one state is needed", field="states")
         if len(states) > MAX_STATES:
             raise ModelError(f"more than {MAX_STATES} states", field="states")
-        params = {_symbol(k, "parameter"): _finite_number(v, f"parameter {k}")
-                  for k, v in dict(self.parameters).items()}
+        params, ranges = uncertain.split_all(
+            uncertain.merged(self.parameters, self.parameter_ranges),
+            lambda k: _symbol(k, "parameter"))
         us = self._signals("input", "inputs")
         ws = self._signals("disturbance", "disturbances")
         refs = tuple(_symbol(r, "reference") for r in _sequence(self.references,
@@ -136,6 +141,7 @@ class ControlAffineSystem:
         scalar = len(us) == len(ws) == 1       # the 1×1 case: represented as it always was
         u, w = (us[0], ws[0]) if scalar else (us, ws)
         self._put(states=states, parameters=MappingProxyType(params), input=u, disturbance=w,
+                  parameter_ranges=MappingProxyType(ranges),
                   references=refs, inputs=us, disturbances=ws)
         return seen
 

@@ -18,6 +18,7 @@ import sympy as sp
 from ..errors import ModelError
 from .parse import check_name, number, parse_expression
 from .keys import OBSERVER_KEYS, TOP_KEYS, reading_file
+from . import uncertain
 from .system import ControlAffineSystem, check_definition_name
 
 MAX_FILE_BYTES = 1_000_000
@@ -166,6 +167,15 @@ def _parse(text: Any, where: str, names: Mapping) -> sp.Expr:
         raise (_not_here(exc, names) or exc).located(field=where) from None
 
 
+def _parameter(raw: Any):
+    """A [parameters] entry: a number, or an uncertain parameter's table {value, range}
+    (:mod:`.uncertain` checks it whole, the system again)."""
+    if not isinstance(raw, Mapping):
+        return number(raw, what="value")
+    value, rng = uncertain.split(raw, "")
+    return {"value": value, "range": rng} if rng is not None else value
+
+
 def model_from_dict(doc: Mapping, *, source: str, default_name: str) -> ControlAffineSystem:
     """Build a system from a parsed TOML document (untrusted data)."""
     try:
@@ -199,7 +209,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     for k, v in params_raw.items():
         sym = declare(k, "parameter", f"parameters.{_key(k)}")
         try:
-            params[sym] = number(v, what="value")
+            params[sym] = _parameter(v)
         except ModelError as exc:
             raise exc.located(field=f"parameters.{_key(k)}") from None
     controller = _table(doc, "controller")

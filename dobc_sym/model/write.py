@@ -139,6 +139,16 @@ def _pole(value: sp.Expr, where: str) -> str:
     return toml_string(f"{real}{'-' if im_ < 0 else '+'}{imag}j")
 
 
+def _parameter(system, s, value) -> str:
+    """A [parameters] value: the number, or an uncertain one's {value, range} (#23)."""
+    where = f"parameters.{s.name}"
+    rng = system.parameter_ranges.get(s)
+    if rng is None:
+        return exact_number(value, where)
+    lo, hi = (exact_number(b, where) for b in rng)
+    return f"{{ value = {exact_number(value, where)}, range = [{lo}, {hi}] }}"
+
+
 def to_toml(system) -> str:
     """The model file of ``system`` (see the module docstring); ``load_model`` reads it back
     as the same system."""
@@ -155,8 +165,7 @@ def to_toml(system) -> str:
                   f"disturbance = {toml_string(system.disturbance.name)}"]
     if system.parameters:
         lines += ["", "[parameters]"]
-        lines += [f"{s.name} = {exact_number(v, f'parameters.{s.name}')}"
-                  for s, v in system.parameters.items()]
+        lines += [f"{s.name} = {_parameter(system, s, v)}" for s, v in system.parameters.items()]
     lines += ["", "[dynamics]", f"f = {expr_list('f')}"]
     if system.is_vector:      # g1, g2 as rows, h and P0 as lists (definitions substituted)
         for key in ("g1", "g2"):

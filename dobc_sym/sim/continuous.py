@@ -21,6 +21,7 @@ from ..codegen.casadi import Translator, bind_all
 from ..design.signals import signals
 from ..errors import ModelError
 from ..model.controller import base_references
+from ..model.uncertain import check_plant
 from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, check_factor,
                       check_settle_time, default_settle_time, divergence_scale, measures,
                       reduce_fn, warn_run)
@@ -270,10 +271,14 @@ class _Model:
         return rate
 
 
-def _param_vectors(design, plant: Sequence[float] | Mapping[str, float] | None):
-    """(the plant's parameters: ``plant`` or the model's, the design's whole vector)."""
+def _param_vectors(design, plant: Sequence[float] | Mapping[str, float] | None,
+                   scenario: Scenario | None = None):
+    """(the plant's parameters: ``plant``, else the scenario's ``plant`` table over the model's
+    values, else the model's; the design's whole vector)."""
     nominal = np.array(design.default_params(), dtype=float)
     n_par = len(design.system.parameters)
+    if plant is None and scenario is not None and scenario.plant:
+        plant = dict(scenario.plant)
     return (nominal[:n_par] if plant is None else plant_vector(design, plant)), nominal
 
 
@@ -299,6 +304,7 @@ def plant_vector(design, plant: Sequence[float] | Mapping[str, float]) -> np.nda
         raise ModelError(f"plant parameters: expected {len(names)} values, got {out.size}")
     if not np.isfinite(out).all():
         raise ModelError("plant parameters must be finite numbers")
+    check_plant(design.system, dict(zip(names, out)))    # within the ranges (#23)
     return out
 
 
@@ -363,7 +369,8 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     takes; an output step dt above the estimate's time constant is refused
     (:func:`check_output_step`).  ``plant_params`` (every value in the model's [parameters]
     order, or a mapping {name: value}) perturbs the true plant while the design keeps its
-    values.  ``settle_time`` (default: when the disturbance first changes)
+    values; so does the override ``plant={name: value}`` (the [simulation] table's ``plant``,
+    #23), each value within its parameter's range.  ``settle_time`` (default: when the disturbance first changes)
     starts the after-settling error measures; a grid above ``max_samples`` is refused before
     anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
     its nominal peak) or leaves the [domain] box is returned with a
@@ -377,7 +384,7 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     check_output_step(design, scenario)
     factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
-    p_plant, p_ctrl = _param_vectors(design, plant_params)
+    p_plant, p_ctrl = _param_vectors(design, plant_params, scenario)
     p = np.concatenate([p_plant, p_ctrl])
     runs = {"dobc": _run(model, "dobc", p), "baseline": _run(model, "baseline", p)}
     settle, est_settle = model.settle_times(p_ctrl, settle_time)

@@ -14,6 +14,7 @@ import sympy as sp
 from ..errors import ModelError
 from ..model.parse import number, parse_expression
 from ..model.controller import derivative_name, reference_order
+from ..model.uncertain import plant_entries
 
 #: the time of scenario expressions, whose only other names are the model's parameters: a
 #: parameter named t makes t ambiguous there (:class:`_TimeNames`), never silently one of them
@@ -45,13 +46,14 @@ class Scenario:
     disturbance: Any = field(default_factory=Disturbance)   # a tuple of q for vector models
     rtol: float = 1e-8
     atol: float = 1e-10
+    plant: tuple = ()    # the true plant's parameters that differ: ((name, value), ...) (#23)
 
 
 # the grid of a run is held whole (states, estimate, input, error of both runs, and the CSV):
 # refuse a scenario above this many samples before anything is allocated
 DEFAULT_MAX_SAMPLES = 200_000
 
-FIELDS = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol")
+FIELDS = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol", "plant")
 
 
 class _Where:
@@ -140,6 +142,8 @@ def _fields(system, table: Mapping, where: _Where, *, defaults: bool) -> dict:
     for k in ("t_final", "dt", "rtol", "atol"):
         if k in table:
             kw[k] = _positive(_plain(table[k]), where.top(k))
+    if "plant" in table:
+        kw["plant"] = plant_entries(system, table["plant"], where.top("plant"))
     if "x0" in table or defaults:
         kw["x0"] = _x0(table.get("x0", [0.0] * n), n, where.top("x0"))
     if "references" in table or defaults:
