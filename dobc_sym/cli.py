@@ -71,7 +71,8 @@ def _parser() -> argparse.ArgumentParser:
                         help=_BUDGET)
     common.add_argument("model", metavar="MODEL.toml", help="the model file (see below)")
     for name, add in (("derive", _derive_options), ("generate", _generate_options),
-                      ("simulate", _simulate_options), ("report", _report_options)):
+                      ("simulate", _simulate_options), ("report", _report_options),
+                      ("robust", _robust_options)):
         summary, what = _COMMANDS[name]
         add(sub.add_parser(name, parents=[common], help=summary, formatter_class=raw,
                            description=_paragraphs(summary[0].upper() + summary[1:] + ".", what),
@@ -102,6 +103,16 @@ _COMMANDS = {
         NAME-figure.png; embedded in the .html). It names the model file (base name) and its
         SHA-256, the dobc-sym version and the date (SOURCE_DATE_EPOCH fixes the date). Prints
         one line: `wrote FILE`."""),
+    "robust": ("analyse the design over the model's uncertain parameters", """
+        For the parameters given as `m = { value = 1.0, range = [0.8, 1.2] }`: the local
+        (linearised) certificate (the closed loop linearised at the operating point, Hurwitz
+        for every parameter of the box by interval Routh-Hurwitz conditions, or refuted with a
+        parameter point and its unstable eigenvalue), and the sampled analysis (every corner of
+        the box and --samples seeded Latin-hypercube points, each a run of the [simulation]
+        scenario with that true plant: the worst peak and steady errors, the runs that diverged
+        with their parameters, worst first). Prints a summary, or the JSON with --json;
+        --json FILE, --csv and --plot write them. --find-gain --max-error E also searches the
+        smallest p0 (or bandwidth) keeping every sampled run's peak error within E."""),
 }
 
 
@@ -161,6 +172,43 @@ def _report_options(r: argparse.ArgumentParser) -> None:
                    help="list the files of this generated folder with their SHA-256")
     r.add_argument("--no-simulation", action="store_true",
                    help="skip the [simulation] table (no figure, no summary)")
+
+
+def _robust_options(r: argparse.ArgumentParser) -> None:
+    r.add_argument("--samples", type=int, default=32, metavar="N",
+                   help="Latin-hypercube points beside the box's corners (default 32)")
+    r.add_argument("--seed", type=int, default=0, help="seed of the Latin-hypercube points")
+    r.add_argument("--json", nargs="?", const="-", metavar="FILE",
+                   help="print the JSON (or write it to FILE)")
+    r.add_argument("--csv", metavar="FILE", help="write one row per sampled run")
+    r.add_argument("--plot", metavar="FILE.png", help="write the figure")
+    r.add_argument("--find-gain", action="store_true",
+                   help="search the smallest p0 (or bandwidth) within --max-error")
+    r.add_argument("--max-error", type=float, metavar="E",
+                   help="the wanted peak output error of every sampled run (--find-gain)")
+    r.add_argument("--no-local", action="store_true", help="skip the local certificate")
+
+
+def _robust(args) -> int:
+    from .robustness import robust, summary_text
+    files = {"csv": args.csv, "plot": args.plot, "json": None if args.json == "-" else args.json}
+    check_files(files, inputs=inputs(args.model))                # before the work
+    sim.check_seed(args.seed, "--seed")
+    if args.find_gain != (args.max_error is not None):
+        raise ModelError("--find-gain and --max-error E go together (the gain search keeps "
+                         "every sampled run's peak error within E)")
+    design = derive(_load(args), time_budget=_budget(args))
+    _warn(args, design)
+    with _warnings_to_stderr(args):
+        result = robust(design, samples=args.samples, seed=args.seed, local=not args.no_local,
+                        max_error=args.max_error, find_gain=args.find_gain,
+                        time_budget=_budget(args), progress=False)
+        out = {files["json"]: json.dumps(result.to_dict(), indent=2) + "\n",
+               args.csv: result.to_csv(), args.plot: args.plot and result.figure_png()}
+    write_files({k: v for k, v in out.items() if k}, inputs=inputs(args.model))
+    sys.stdout.write(json.dumps(result.to_dict(), indent=2) + "\n" if args.json == "-" else
+                     "" if args.json else summary_text(result))
+    return 0
 
 
 def _report(args) -> int:
@@ -349,10 +397,10 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     model = getattr(args, "model", "")
     run = {"derive": _derive, "generate": _generate, "simulate": _simulate,
-           "report": _report}[args.command]
+           "report": _report, "robust": _robust}[args.command]
     try:
         source_date_epoch()                 # before scipy's import reads it (numpy's f2py)
-        if args.command == "simulate":      # the budget bounds symbolic work, not the run
+        if args.command in ("simulate", "robust"):   # the budget bounds symbolic work, not runs
             return run(args)
         with scope(_budget(args), f"dobc-sym {args.command}"):
             return run(args)                # derivation, printing, generation: one deadline

@@ -11,6 +11,7 @@ import sympy as sp
 from ..budget import limited
 from ..symbolic.graph import Graph
 from ..symbolic.internal import design_spellings, printed_subs, renamed, shown
+from .lumped import lumped_disturbance
 
 #: JSON and text print an expression in full up to this many operations (as a tree); beyond it
 #: the printed quantities share common subexpressions ``_s1, _s2, ...``
@@ -30,13 +31,19 @@ def expressions(d) -> dict[str, Any]:
 
 def to_dict(d) -> dict[str, Any]:
     """What ``dobc-sym derive --json`` prints for any design (its keys are a contract: extend,
-    never rename): the scalar model's keys, or a vector model's lists and rows."""
-    return _vector_dict(d) if d.system.is_vector else _scalar_dict(d)
+    never rename): the scalar model's keys, or a vector model's lists and rows; a model with
+    parameter ranges adds ``lumped_disturbance`` (:mod:`.lumped`, #23)."""
+    out = _vector_dict(d) if d.system.is_vector else _scalar_dict(d)
+    if (lumped := lumped_disturbance(d)) is not None:
+        out["lumped_disturbance"] = lumped.to_dict()
+    return out
 
 
 def to_text(d) -> str:
     """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints)."""
-    return _vector_text(d) if d.system.is_vector else _scalar_text(d)
+    lumped = lumped_disturbance(d)
+    return ((_vector_text(d) if d.system.is_vector else _scalar_text(d))
+            + ("" if lumped is None else lumped.to_text()))
 
 
 def _scalar_dict(d) -> dict[str, Any]:
