@@ -34,6 +34,8 @@ _LAZY = {
     "to_control": ("dobc_sym.interop", "to_control"),
     "load_design": ("dobc_sym.design.cache", "load_design"),
     "report": ("dobc_sym.reporting", "report"),
+    "robust": ("dobc_sym.robustness", "robust"),
+    "lumped_disturbance": ("dobc_sym.design.lumped", "lumped_disturbance"),
 }
 
 
@@ -57,5 +59,5 @@ __all__ = [
     "CodegenError", "ControlAffineSystem", "Derivation", "DerivationError", "DivergenceWarning",
     "DobcError", "DomainWarning", "EulerStepWarning", "ModelError", "OutputError",
     "SimulationWarning", "default_params", "derive", "generate", "load_design", "load_model",
-    "report", "simulate", "simulate_batch", "simulate_sampled", "to_casadi", "to_control", "__version__",
+    "lumped_disturbance", "report", "robust", "simulate", "simulate_batch", "simulate_sampled", "to_casadi", "to_control", "__version__",
 ]

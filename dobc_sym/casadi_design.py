@@ -19,6 +19,8 @@ entries row by row (p0_11, p0_12, ...; :attr:`VectorDerivation.param_symbols`); 
 is the 1×1 case, its Functions unchanged.  ``closed_loop`` is the
 plant ẋ = f + g1·u + g2·w (eq. 1) driven by the true w, with u = α + β·ŵ (eq. 8) and
 ŵ = z + p(x) the observer's estimate, next to the observer ż of eq. (3) under that u.
+:func:`closed_loop_mismatch` (#23) is the same loop with the true plant's parameters as a sixth
+input ``plant_params``, apart from the design's ``params``.
 
 The expressions are translated by the generic :class:`~dobc_sym.codegen.casadi.Translator`
 (codegen/ knows no designs); this module, above design/, is the one that reads a design
@@ -121,6 +123,44 @@ def to_casadi(design) -> dict[str, ca.Function]:
     return out
 
 
+#: the mismatched closed loop's signature (#23 item 2): ``closed_loop``'s inputs and the true
+#: plant's parameters (the model's [parameters] in file order), kept apart from the design's
+MISMATCH_SIGNATURE = (("x", "z", "r", "w", "params", "plant_params"), ("x_dot", "z_dot"))
+
+
+def closed_loop_mismatch(design) -> ca.Function:
+    """``NAME_closed_loop_mismatch``: ``closed_loop`` with the plant ẋ = f + g1·u + g2·w at
+    ``plant_params`` (the true plant) while the observer and the law u = α + β·ŵ keep
+    ``params`` (the design's vector, p0 last): the run of a nominal design on a true plant.
+    With ``plant_params`` the first entries of ``params`` it is ``closed_loop``.  Not one of
+    :func:`to_casadi`'s Functions (whose set and signatures are a contract): built on its own."""
+    require_design(design)
+    if not has_controller(design):
+        raise DerivationError("model has no controller: 'closed_loop_mismatch' needs a "
+                              "[controller] with alpha (the composite law, eq. 8)")
+    sys_, sig = design.system, signals(design)
+    spelled = design_spellings(design)
+    label = lambda syms: (spelled.get(s, s.name) for s in syms)  # noqa: E731
+    x, z = _column("x", label(sys_.states)), _column("z", label(sig.z))
+    w, r = _column("w", label(sig.disturbances)), _column("r", label(sys_.references))
+    params = _column("params", label(design.param_symbols))
+    plant = ca.SX.sym("plant_params", len(sys_.parameters))
+    base = {**dict(zip(sys_.states, ca.vertsplit(x))), **dict(zip(sig.z, ca.vertsplit(z))),
+            **dict(zip(design.param_symbols, ca.vertsplit(params))),
+            **dict(zip(sys_.references, ca.vertsplit(r)))}
+    t = Translator(base)
+    bind_all(t, sig.w_hat_symbols, translate(t, sig, sig.w_hat, "w_hat"))
+    u_law = translate(t, sig, sig.control, "control")
+    bind_all(t, sig.inputs, u_law)
+    z_dot = translate(t, sig, sig.z_dot, "z_dot")
+    tp = Translator({**dict(zip(sys_.states, ca.vertsplit(x))),
+                     **dict(zip(sys_.parameters, ca.vertsplit(plant)))})
+    x_dot = plant_rhs(tp, sys_, sig, u_law, w)
+    ins, outs = MISMATCH_SIGNATURE
+    return ca.Function(f"{design.name}_closed_loop_mismatch", [x, z, r, w, params, plant],
+                       [x_dot, z_dot], list(ins), list(outs))
+
+
 def translate(t: Translator, sig: Signals, exprs: tuple, what: str) -> ca.SX:
     """The column of ``exprs`` (one of the design's signals); a scalar model's single entry
     is translated as one expression (its errors name ``what`` alone)."""
@@ -153,5 +193,6 @@ def function(design, name: str) -> ca.Function:
     return to_casadi(design)[name]
 
 
-__all__ = ["CONTROLLER_FUNCTIONS", "FUNCTION_NAMES", "SIGNATURES", "function", "has_controller",
-           "plant_rhs", "require_design", "to_casadi", "translate"]
+__all__ = ["CONTROLLER_FUNCTIONS", "FUNCTION_NAMES", "MISMATCH_SIGNATURE", "SIGNATURES",
+           "closed_loop_mismatch", "function", "has_controller", "plant_rhs", "require_design",
+           "to_casadi", "translate"]

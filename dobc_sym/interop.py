@@ -41,6 +41,14 @@ evaluated numerically.  Each block follows python-control's parameter convention
 with ``params`` = {name: value} (the model's [parameters] and ``p0``), and a ``params`` dict that
 python-control passes at run time (``input_output_response(..., params=...)``,
 ``block.dynamics(..., params=...)``) overrides those values by name.
+
+**The true plant (#23).**  A model's name (``m``) sets every block that uses it: the plant, the
+observer and the controller together (a perfect model).  ``plant.m`` sets the plant block's
+``m`` alone, so ``params={"plant.m": 1.5}`` runs the nominal observer and controller on a plant
+whose m is 1.5 (python-control merges parameters by name, and no model name holds a dot, so
+``plant.m`` is never another block's).  ``to_control(design, plant={"m": 1.5})`` builds the
+blocks with that true plant (the plant block's and the closed loop's ``params`` then hold
+``plant.m``); :func:`dobc_sym.simulate` with ``plant={"m": 1.5}`` runs the same loop.
 """
 from __future__ import annotations
 
@@ -119,7 +127,12 @@ class ControlBlocks(Mapping):
         return f"ControlBlocks({', '.join(self)}, closed_loop={self.closed_loop is not None})"
 
 
-def to_control(design, params=None, x0: Sequence[float] | None = None) -> ControlBlocks:
+#: the prefix of the names that set the plant block's parameters alone (``plant.m``)
+PLANT = "plant."
+
+
+def to_control(design, params=None, x0: Sequence[float] | None = None, *,
+               plant: Mapping[str, float] | Sequence[float] | None = None) -> ControlBlocks:
     """The design as python-control systems: see the module docstring for the signals, the
     observer's initial state and the parameters.
 
@@ -127,7 +140,9 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
     vector model) sets each block's default python-control ``params``.  ``x0`` is the plant
     start at which the observer's zero state (python-control's default ``X0``) is ŵ(0) = 0;
     default the model's ``[simulation] x0``, else the origin.  :func:`initial_observer_state`
-    gives z(0) = −p(x0) of eq. (3) itself.
+    gives z(0) = −p(x0) of eq. (3) itself.  ``plant`` ({name: value}, or every parameter in
+    file order) is the true plant's parameters, the plant block's alone (``plant.NAME``
+    entries of its ``params``; the module docstring), each within its range.
     """
     ct = _control()
     fns = to_casadi(design)
@@ -157,7 +172,8 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
         return value if sig.vector else float(value[0])
 
     names = _names(design, sig)
-    plant = _plant(ct, design, vector, names, defaults)
+    true = _true_plant(design, defaults, plant)
+    plant = _plant(ct, design, _plant_vector(vector, defaults), names, {**defaults, **true})
     observer = _observer(ct, design, fns, vector, lambda run: p_at(x0, run), defaults, names)
     controller = loop = None
     if "control" in fns:
@@ -166,9 +182,30 @@ def to_control(design, params=None, x0: Sequence[float] | None = None) -> Contro
         outputs = [*names["y"], *states, *names["w_hat"], *names["u"]]
         loop = ct.interconnect([plant, observer, controller], name="closed_loop",
                                inplist=inputs, inputs=inputs, outlist=outputs, outputs=outputs,
-                               params=dict(defaults))
+                               params={**defaults, **true})
     return ControlBlocks(plant, observer, controller, loop, x0=x0, p_at=p_at,
                          estimate_signals=dict(zip(sig.named_estimates(), names["w_hat"])))
+
+
+def _true_plant(design, defaults: dict, plant) -> dict:
+    """``plant`` as the plant block's ``plant.NAME`` entries (those that differ or were given),
+    checked like :func:`dobc_sym.simulate`'s."""
+    if plant is None:
+        return {}
+    from .sim.continuous import plant_vector    # numpy only; the check of simulate's plant
+    names = [s.name for s in design.system.parameters]
+    given = plant if isinstance(plant, Mapping) else dict(zip(names, plant))
+    values = plant_vector(design, plant)
+    return {PLANT + k: float(v) for k, v in zip(names, values) if k in given}
+
+
+def _plant_vector(vector, defaults: dict):
+    """The plant block's parameter vector: ``plant.NAME`` where given, else ``NAME``."""
+    def plant_vector(run: Mapping | None) -> np.ndarray:
+        if not run:
+            return vector(run)
+        return vector({k: run.get(PLANT + k, run.get(k, v)) for k, v in defaults.items()})
+    return plant_vector
 
 
 def _names(design, sig) -> dict[str, list[str]]:
