@@ -197,3 +197,20 @@ def test_a_model_without_ranges_and_the_model_as_output(tmp_path, capsys):
     before = path.read_bytes()
     assert main(["robust", str(path), "--csv", str(path)]) == 2
     assert path.read_bytes() == before
+
+
+def test_the_report_has_a_robustness_section_only_with_ranges(tmp_path):
+    from dobc_sym.reporting.document import build
+    doc = build(_gain_design(tmp_path, -0.5, 2.0), version="x", simulation=False)
+    robust_section = [s for s in doc.sections if s.title == "Robustness over the parameter box"]
+    assert len(robust_section) == 1
+    items = {i.key: i for i in robust_section[0].items}
+    # the lumped disturbance of the gain model by hand: g2 known, w_eq = w + (b − 1)·u
+    import sympy as sp
+    b, u, w = sp.symbols("b u w", real=True)
+    assert sp.simplify(items["robust.w_eq"].expr - (w + (b - 1) * u)) == 0
+    assert items["robust.local"].text.startswith("refuted at x1 = 0, x2 = 0")
+    assert "b = -0.5" in items["robust.local"].text
+    plain = build(dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "duffing.toml")), version="x",
+                  simulation=False)
+    assert all(s.title != "Robustness over the parameter box" for s in plain.sections)

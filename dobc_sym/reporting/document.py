@@ -12,6 +12,7 @@ import warnings
 
 from .items import (Document, Figure, Item, Section, assemble, code_listing, code_section,
                     large_note, model_data, provenance, warning_section, zero_dynamics_item)
+from . import robustness
 from .math import SIZE_LIMIT, over_subexpressions
 from .sections import Shape, shape_of
 
@@ -25,6 +26,8 @@ def build(design, *, version: str, simulation: bool = True, code=None,
     flat, subs = over_subexpressions(shape.expressions(design), limit)
     exprs = shape.rebuild(design, flat)
     sections = [section(design, exprs) for section in shape.sections]
+    if (robust := robustness.section(design, simulation)) is not None:   # ranges given (#23)
+        sections.append(robust)
     simulated = (_simulation(design, shape) if simulation and design.system.simulation is not None
                  else None)
     return assemble(design, sections, simulated, version=version, code=code, subs=subs,
