@@ -106,9 +106,10 @@ def summary_text(result: RobustResult) -> str:
     lines.append(f"sampled: {d['runs']} runs ({d['corners']} corners, {d['latin_hypercube']} "
                  f"Latin-hypercube points, seed {d['seed']}), {d['diverged']} diverged")
     for key, what in (("worst_peak_error", "worst peak error"),
-                      ("worst_steady_error", "worst steady error")):
+                      ("worst_steady_error", f"worst steady error (after t = "
+                                             f"{d['settle_time']:g})")):
         if d[key] is not None:
-            lines.append(f"  {what} (runs that did not diverge): {d[key]:.6g}")
+            lines.append(f"  {what} of the runs that did not diverge: {d[key]:.6g}")
     if d["within_estimation_error_bound"] is not None:
         lines.append(f"  within the estimation bound {d['estimation_error_bound']:g}: "
                      f"{100 * d['within_estimation_error_bound']:.1f} % of the runs")

@@ -78,6 +78,7 @@ class SampledAnalysis:
         return {"runs": int(self.samples.shape[0]), "corners": self.kinds.count("corner"),
                 "latin_hypercube": self.kinds.count("lhs"), "seed": self.seed,
                 "worst_peak_error": worst(self.peak), "worst_steady_error": worst(self.steady),
+                "settle_time": float(self.batch.settle_time),
                 "diverged": int(self.diverged.sum()),
                 "left_domain": None if self.left is None else int(self.left.sum()),
                 "witnesses": self.witnesses(), "estimation_error_bound": self.bound,
