@@ -214,3 +214,16 @@ def test_the_report_has_a_robustness_section_only_with_ranges(tmp_path):
     plain = build(dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "duffing.toml")), version="x",
                   simulation=False)
     assert all(s.title != "Robustness over the parameter box" for s in plain.sections)
+
+
+def test_an_operating_point_that_moves_with_the_parameters_is_skipped(tmp_path):
+    # x2' = a + u + w: at the origin (u = -x1 - 2 x2 - w_hat = 0) x2' = a, which is 0 only at
+    # a = 0, and the observer (nominal a = 1) sees w_eq = a - 1: w_hat' = p0 (a - 1), 0 only at
+    # a = 1: not an equilibrium for every a in [0.5, 1.5], so no certificate is claimed
+    text = GAIN.format(lo=0.5, hi=2.0).replace('f  = ["x2", "0"]', 'f  = ["x2", "a"]')
+    text = text.replace("[dynamics]", "a = { value = 1.0, range = [0.5, 1.5] }\n[dynamics]")
+    path = tmp_path / "drift.toml"
+    path.write_text(text)
+    cert = certify(dobc_sym.derive(dobc_sym.load_model(path)))
+    assert cert.status == "skipped" and "at x1 = 0, x2 = 0: x2, z move" in cert.reason
+    assert "is an equilibrium" in cert.reason

@@ -17,6 +17,7 @@ import csv
 import io
 from dataclasses import dataclass
 
+from ..budget import BudgetExceeded, time_limit
 from ..errors import ModelError
 from ..model.uncertain import box as parameter_box
 from .gain import GainSearch, search
@@ -66,6 +67,17 @@ def uncertain_box(design) -> dict:
     return box
 
 
+def _certificate(design, seconds: float) -> LocalCertificate:
+    """The local certificate within ``seconds`` of symbolic work, else "undecided"."""
+    try:
+        with time_limit(seconds, "the local certificate"):
+            return certify(design)
+    except BudgetExceeded:
+        return LocalCertificate("undecided", f"the symbolic work (the closed loop's "
+                                f"linearisation and its conditions) took more than the budget "
+                                f"of {seconds:g} s")
+
+
 def robust(design, scenario=None, *, samples: int = 32, seed: int = 0, local: bool = True,
            max_error: float | None = None, find_gain: bool = False,
            time_budget: float = 60.0, **batch_options) -> RobustResult:
@@ -75,13 +87,14 @@ def robust(design, scenario=None, *, samples: int = 32, seed: int = 0, local: bo
     (seeded by ``seed``) run beside the box's corners; ``find_gain`` with ``max_error`` also
     searches the smallest p0 (or bandwidth) keeping every run's peak output error within it.
     ``batch_options`` go to :func:`dobc_sym.sim.batch.simulate_batch` (settle_time, max_runs,
-    max_samples, divergence_factor, progress, ...).
+    max_samples, divergence_factor, progress, ...); ``time_budget`` bounds the certificate's
+    symbolic work and each derivation of the gain search.
     """
     box = uncertain_box(design)
     if find_gain and max_error is None:
         raise ModelError("the gain search needs the wanted peak error: give max_error "
                          "(--max-error)")
-    cert = certify(design) if local else None
+    cert = _certificate(design, time_budget) if local else None
     sampled = analyse(design, box, scenario, samples=samples, seed=seed, **batch_options)
     gain = None
     if find_gain:

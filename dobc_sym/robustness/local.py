@@ -59,14 +59,16 @@ class LocalCertificate:
                 "unstable_eigenvalue": None if eig is None else [eig.real, eig.imag]}
 
 
-def closed_loop(design):
+def closed_loop(design, references: dict | None = None):
     """(the states X = x then z, the right-hand side F(X) with the uncertain parameters as
-    symbols, the design nominal; references and the disturbance 0)."""
+    symbols, the design nominal; the references at ``references`` (default 0), the
+    disturbance 0)."""
     system = design.system
     sig = signals(design)
     nominal = nominal_values(design)
     known = {s: v for s, v in system.parameters.items() if s not in system.parameter_ranges}
-    zero = {**{r: 0 for r in system.references}, **{w: 0 for w in sig.disturbances}}
+    zero = {**{r: 0 for r in system.references}, **(references or {}),
+            **{w: 0 for w in sig.disturbances}}
     w_hat = dict(zip(sig.w_hat_symbols, sig.w_hat))
     u = [c.xreplace(w_hat).xreplace(zero).xreplace(nominal) for c in sig.control]
     inputs = dict(zip(sig.inputs, u))
@@ -77,16 +79,47 @@ def closed_loop(design):
     return (*system.states, *sig.z), [*x_dot, *z_dot]
 
 
-def operating_point(design) -> dict:
-    """x* (the model's equilibrium or the origin) and z* = −p(x*), the observer at ŵ = 0."""
+def operating_points(design) -> list[tuple[dict, dict]]:
+    """The candidate operating points, as (x* and z* = −p(x*), the observer at ŵ = 0; the
+    references there): the model's equilibrium (default the origin) with the references 0,
+    then the [simulation] scenario's x0 with its references at t = 0."""
     system = design.system
-    sig = signals(design)
-    at = dict(zip(system.states, system.equilibrium or [0] * len(system.states)))
-    at = {s: sp.nsimplify(v) if isinstance(v, float) else sp.sympify(v) for s, v in at.items()}
-    nominal = nominal_values(design)
-    for z, wh in zip(sig.z, sig.w_hat):
-        at[z] = -(wh - z).xreplace(at).xreplace(nominal)
-    return at
+    candidates = [(system.equilibrium or [0] * len(system.states), {})]
+    if system.simulation is not None:
+        from ..sim.scenario import T, scenario_for
+        sc = scenario_for(design)
+        refs = {r: e.xreplace({T: 0}) for r, e in zip(system.references, sc.references)}
+        candidates.append((list(sc.x0), refs))
+    out = []
+    for x, refs in candidates:
+        at = {s: sp.Rational(v) if isinstance(v, float) else sp.sympify(v)
+              for s, v in zip(system.states, x)}
+        if all((at, refs) != o for o in out):
+            out.append((at, refs))
+    return [(_observer_at(design, at), refs) for at, refs in out]
+
+
+def _observer_at(design, at: dict) -> dict:
+    """``at`` with each observer state z* = −p(x*), where ŵ = 0."""
+    sig, nominal = signals(design), nominal_values(design)
+    return {**at, **{z: -(wh - z).xreplace(at).xreplace(nominal)
+                     for z, wh in zip(sig.z, sig.w_hat)}}
+
+
+def equilibrium(design) -> tuple:
+    """(states, right-hand side, the operating point, its references) of the first candidate
+    of :func:`operating_points` that is an equilibrium for every parameter of the box (the
+    residual simplifies to 0 exactly), or (..., None, the words of why none is)."""
+    why = []
+    for at, refs in operating_points(design):
+        states, rhs = closed_loop(design, refs)
+        residual = [sp.simplify(e.xreplace(at)) for e in rhs]
+        moving = [str(states[i]) for i, r in enumerate(residual) if r != 0]
+        if not moving:
+            return states, rhs, at, refs
+        shown = ", ".join(f"{s} = {float(at[s]):g}" for s in design.system.states)
+        why.append(f"at {shown}: {', '.join(moving)} move{'s' if len(moving) == 1 else ''}")
+    return None, None, None, "; ".join(why)
 
 
 def hurwitz_conditions(coefficients: list) -> list:
@@ -105,15 +138,11 @@ def certify(design) -> LocalCertificate:
     if design.control is None:
         return LocalCertificate("skipped", "the model has no controller (no closed loop)")
     box = {s: (float(lo), float(hi)) for s, (lo, hi) in system.parameter_ranges.items()}
-    states, rhs = closed_loop(design)
-    at = operating_point(design)
+    states, rhs, at, refs = equilibrium(design)
+    if states is None:
+        return LocalCertificate("skipped", "no operating point tried is an equilibrium of the "
+                                f"closed loop for every parameter in the box ({refs})")
     shown = {s.name: float(at[s]) for s in system.states}
-    residual = [sp.simplify(e.xreplace(at)) for e in rhs]
-    moving = [str(states[i]) for i, r in enumerate(residual) if r != 0]
-    if moving:
-        return LocalCertificate("skipped", f"the operating point {shown} is not an equilibrium "
-                                f"of the closed loop for every parameter in the box ({', '.join(moving)}"
-                                " moves there)", shown)
     jac = sp.Matrix([[sp.diff(e, x).xreplace(at) for x in states] for e in rhs])
     jac = jac.applyfunc(sp.cancel)
     coeffs = [sp.cancel(c) for c in jac.charpoly(S).all_coeffs()[1:]]
@@ -198,5 +227,5 @@ def positive_over(expr: sp.Expr, box: dict, *, max_boxes: int = MAX_BOXES,
     return "certified", {}
 
 
-__all__ = ["LABEL", "LocalCertificate", "certify", "closed_loop", "hurwitz_conditions",
-           "operating_point", "positive_over"]
+__all__ = ["LABEL", "LocalCertificate", "certify", "closed_loop", "equilibrium",
+           "hurwitz_conditions", "operating_points", "positive_over"]
