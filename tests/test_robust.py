@@ -174,8 +174,12 @@ def test_the_command(tmp_path, capsys):
     assert doc["box"] == {"kt": [0.9, 1.0]} and doc["local"]["label"] == "local (linearised)"
     rows = csv_file.read_text().splitlines()
     assert rows[0].startswith("run,kind,kt,peak_error") and len(rows) == 1 + 2 + 3
-    assert main(["robust", str(path), "--samples", "2", "--no-local"]) == 0
+    png = tmp_path / "robust.png"
+    assert main(["robust", str(path), "--samples", "2", "--no-local", "--plot", str(png)]) == 0
     assert "sampled: 4 runs (2 corners, 2 Latin-hypercube points" in capsys.readouterr().out
+    from dobc_sym.ownership import _png_is_ours
+    assert _png_is_ours(png.read_bytes())     # a figure dobc-sym wrote (it may replace it)
+    assert dobc_sym.robust is robust
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -227,3 +231,43 @@ def test_an_operating_point_that_moves_with_the_parameters_is_skipped(tmp_path):
     cert = certify(dobc_sym.derive(dobc_sym.load_model(path)))
     assert cert.status == "skipped" and "at x1 = 0, x2 = 0: x2, z move" in cert.reason
     assert "is an equilibrium" in cert.reason
+
+
+TWO = """name = "two"
+states = ["x1", "x2", "x3", "x4"]
+inputs = ["u1", "u2"]
+disturbances = ["w1", "w2"]
+[parameters]
+b = { value = 1.0, range = [0.5, 2.0] }
+[dynamics]
+f = ["x2", "0", "x4", "0"]
+g1 = [["0", "0"], ["b", "0"], ["0", "0"], ["0", "1"]]
+g2 = [["0", "0"], ["1", "0"], ["0", "0"], ["0", "1"]]
+h = ["x1", "x3"]
+[observer]
+P0 = [[1.0, 0.0], [0.0, 1.0]]
+[controller]
+alpha = ["-x1 - 2*x2", "-x3 - 2*x4"]
+[simulation]
+t_final = 10.0
+disturbance = { t = [0.0, 1.0, 1.01], w1 = [0.0, 0.0, 1.0], w2 = [0.0, 0.0, 1.0] }
+"""
+
+
+def test_a_vector_model_two_copies_of_the_gain_plant(tmp_path):
+    import sympy as sp
+    from dobc_sym.design.lumped import lumped_disturbance
+    path = tmp_path / "two.toml"
+    path.write_text(TWO)
+    design = dobc_sym.derive(dobc_sym.load_model(path))
+    b, u1, w1, w2 = sp.symbols("b u1 w1 w2", real=True)
+    w_eq = lumped_disturbance(design).w_eq       # by hand: channel 1 as GAIN, channel 2 exact
+    assert sp.simplify(w_eq[0] - (w1 + (b - 1) * u1)) == 0 and sp.simplify(w_eq[1] - w2) == 0
+    result = robust(design, samples=2, progress=False)
+    # by hand: (s³ + 3b s² + 3b s + b)(s + 1)³, the two decoupled channels' polynomials
+    s = sp.Symbol("s")
+    want = sp.Poly(sp.expand((s**3 + 3*b*s**2 + 3*b*s + b) * (s + 1) ** 3), s).all_coeffs()[1:]
+    got = [sp.sympify(c, locals={"b": b}) for c in result.local.coefficients]
+    assert [sp.expand(g - w) for g, w in zip(got, want)] == [0] * 6
+    assert result.local.status == "certified"          # b in [0.5, 2] > 1/9
+    assert result.to_dict()["sampled"]["diverged"] == 0
