@@ -120,3 +120,24 @@ def test_the_observer_estimates_the_lumped_disturbance(tmp_path):
     value = float(w_eq.subs({m: 1.2, kt: 1.0, x1: a.x[-1, 0], x2: a.x[-1, 1], u: a.u[-1],
                              w: 10.0}))
     assert a.w_hat[-1] == pytest.approx(value, rel=1e-5)
+
+
+def test_the_casadi_mismatched_loop_integrates_to_simulate(duffing):
+    from scipy.integrate import solve_ivp
+    fn = closed_loop_mismatch(duffing)
+    p = duffing.default_params()
+    plant = list(p[:7])
+    plant[0] = 1.5                                            # the true m
+
+    def rhs(t, s):
+        out = fn(s[:2], s[2], 0.0, 4.0 * t, p, plant)        # w = 4 t, yd = 0
+        return np.concatenate([out[0].full().ravel(), out[1].full().ravel()])
+
+    z0 = -p[-1] * 0.0                                         # z0 = −p0 x2(0) = 0: ŵ(0) = 0
+    T = np.linspace(0.0, 2.0, 201)
+    sol = solve_ivp(rhs, (0.0, 2.0), [0.0, 0.0, z0], t_eval=T, rtol=1e-10, atol=1e-12)
+    run = dobc_sym.simulate(duffing, plant={"m": 1.5}, t_final=2.0,
+                            disturbance={"t": [0.0, 2.0], "w": [0.0, 8.0]})
+    assert np.max(np.abs(sol.y[0] - run.with_observer.x[:, 0])) < 1e-6
+    w_hat = sol.y[2] + 5.0 * sol.y[1]                         # ŵ = z + p0 x2
+    assert np.max(np.abs(w_hat - run.with_observer.w_hat)) < 1e-6

@@ -69,7 +69,8 @@ def nominal_values(design) -> dict:
     p0 = design.p0
     entries = tuple(p0) if isinstance(p0, sp.MatrixBase) else (p0,)
     gains = design.param_symbols[len(values):]
-    values.update({s: sp.sympify(v).xreplace(values) for s, v in zip(gains, entries)})
+    values.update({s: (v if isinstance(v, sp.Basic) else sp.Float(v)).xreplace(values)
+                   for s, v in zip(gains, entries)})
     return values
 
 

@@ -26,8 +26,8 @@ def section(design, simulation: bool) -> Section | None:
     lumped = lumped_disturbance(design)
     if lumped is None:
         return None
-    from ..robustness import uncertain_box
-    from ..robustness.local import certify
+    from ..budget import remaining
+    from ..robustness import certificate, uncertain_box
     box = uncertain_box(design)
     items = [Item("robust.box", "uncertain parameters", "", None,
                   ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in box.items())
@@ -36,7 +36,7 @@ def section(design, simulation: bool) -> Section | None:
     items += [Item(f"robust.w_eq[{k}]" if many else "robust.w_eq",
                    f"lumped disturbance w_eq{f'[{k}]' if many else ''}", "", e,
                    _LUMPED if k == 0 else "") for k, e in enumerate(lumped.w_eq)]
-    cert = certify(design)
+    cert = certificate(design, remaining() or 60.0)    # within the report's budget
     at = ", ".join(f"{k} = {v:g}" for k, v in cert.operating_point.items())
     items.append(Item("robust.local", f"{cert.label} certificate", "", None,
                       f"{cert.status}{f' at {at}' if at else ''}: {cert.reason}" + _eigen(cert)))

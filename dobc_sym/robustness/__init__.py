@@ -67,7 +67,7 @@ def uncertain_box(design) -> dict:
     return box
 
 
-def _certificate(design, seconds: float) -> LocalCertificate:
+def certificate(design, seconds: float) -> LocalCertificate:
     """The local certificate within ``seconds`` of symbolic work, else "undecided"."""
     try:
         with time_limit(seconds, "the local certificate"):
@@ -94,7 +94,7 @@ def robust(design, scenario=None, *, samples: int = 32, seed: int = 0, local: bo
     if find_gain and max_error is None:
         raise ModelError("the gain search needs the wanted peak error: give max_error "
                          "(--max-error)")
-    cert = _certificate(design, time_budget) if local else None
+    cert = certificate(design, time_budget) if local else None
     sampled = analyse(design, box, scenario, samples=samples, seed=seed, **batch_options)
     gain = None
     if find_gain:
@@ -138,4 +138,4 @@ def summary_text(result: RobustResult) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["LABEL", "RobustResult", "robust", "summary_text", "uncertain_box"]
+__all__ = ["LABEL", "RobustResult", "certificate", "robust", "summary_text", "uncertain_box"]

@@ -92,7 +92,7 @@ def operating_points(design) -> list[tuple[dict, dict]]:
         candidates.append((list(sc.x0), refs))
     out = []
     for x, refs in candidates:
-        at = {s: sp.Rational(v) if isinstance(v, float) else sp.sympify(v)
+        at = {s: v if isinstance(v, sp.Basic) else sp.Rational(v)
               for s, v in zip(system.states, x)}
         if all((at, refs) != o for o in out):
             out.append((at, refs))
