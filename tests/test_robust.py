@@ -233,33 +233,26 @@ def test_an_operating_point_that_moves_with_the_parameters_is_skipped(tmp_path):
     assert "is an equilibrium" in cert.reason
 
 
-TWO = """name = "two"
-states = ["x1", "x2", "x3", "x4"]
-inputs = ["u1", "u2"]
-disturbances = ["w1", "w2"]
-[parameters]
-b = { value = 1.0, range = [0.5, 2.0] }
-[dynamics]
-f = ["x2", "0", "x4", "0"]
-g1 = [["0", "0"], ["b", "0"], ["0", "0"], ["0", "1"]]
-g2 = [["0", "0"], ["1", "0"], ["0", "0"], ["0", "1"]]
-h = ["x1", "x3"]
-[observer]
-P0 = [[1.0, 0.0], [0.0, 1.0]]
-[controller]
-alpha = ["-x1 - 2*x2", "-x3 - 2*x4"]
-[simulation]
-t_final = 10.0
-disturbance = { t = [0.0, 1.0, 1.01], w1 = [0.0, 0.0, 1.0], w2 = [0.0, 0.0, 1.0] }
-"""
+def _two():
+    """Two copies of the gain plant side by side (a vector model: m = q = 2), the second with
+    its gain known: x2' = b u1 + w1, x4' = u2 + w2."""
+    import sympy as sp
+    x1, x2, x3, x4, u1, u2, w1, w2, b = sp.symbols("x1 x2 x3 x4 u1 u2 w1 w2 b", real=True)
+    return dobc_sym.ControlAffineSystem(
+        states=[x1, x2, x3, x4], inputs=[u1, u2], disturbances=[w1, w2],
+        parameters={b: {"value": 1.0, "range": (0.5, 2.0)}},
+        f=[x2, 0, x4, 0], g1=sp.Matrix([[0, 0], [b, 0], [0, 0], [0, 1]]),
+        g2=sp.Matrix([[0, 0], [1, 0], [0, 0], [0, 1]]), h=[x1, x3], p0=sp.eye(2),
+        alpha=[-x1 - 2 * x2, -x3 - 2 * x4],
+        simulation={"t_final": 10.0, "disturbance": {"t": [0.0, 1.0, 1.01],
+                                                     "w1": [0.0, 0.0, 1.0],
+                                                     "w2": [0.0, 0.0, 1.0]}})
 
 
 def test_a_vector_model_two_copies_of_the_gain_plant(tmp_path):
     import sympy as sp
     from dobc_sym.design.lumped import lumped_disturbance
-    path = tmp_path / "two.toml"
-    path.write_text(TWO)
-    design = dobc_sym.derive(dobc_sym.load_model(path))
+    design = dobc_sym.derive(_two())
     b, u1, w1, w2 = sp.symbols("b u1 w1 w2", real=True)
     w_eq = lumped_disturbance(design).w_eq       # by hand: channel 1 as GAIN, channel 2 exact
     assert sp.simplify(w_eq[0] - (w1 + (b - 1) * u1)) == 0 and sp.simplify(w_eq[1] - w2) == 0
