@@ -264,3 +264,13 @@ def test_a_vector_model_two_copies_of_the_gain_plant(tmp_path):
     assert [sp.expand(g - w) for g, w in zip(got, want)] == [0] * 6
     assert result.local.status == "certified"          # b in [0.5, 2] > 1/9
     assert result.to_dict()["sampled"]["diverged"] == 0
+
+
+def test_a_range_the_plant_does_not_use_is_said_to_change_nothing(tmp_path):
+    text = GAIN.format(lo=0.5, hi=2.0).replace('alpha = "-x1 - 2*x2"', 'alpha = "-k*x1 - 2*x2"')
+    text = text.replace("[dynamics]", "k = { value = 1.0, range = [0.5, 1.5] }\n[dynamics]")
+    path = tmp_path / "k.toml"
+    path.write_text(text)
+    design = dobc_sym.derive(dobc_sym.load_model(path))
+    with pytest.warns(dobc_sym.SimulationWarning, match="the range of k changes nothing"):
+        robust(design, samples=0, local=False, progress=False)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import io
+import warnings
 from dataclasses import dataclass
 
 from ..budget import BudgetExceeded, time_limit
@@ -67,6 +68,18 @@ def uncertain_box(design) -> dict:
     return box
 
 
+def _warn_unused(design, box: dict) -> None:
+    """A range on a parameter the plant's f, g1, g2 do not use changes no run: say so."""
+    from ..sim.measure import SimulationWarning
+    system = design.system
+    used = set().union(*(e.free_symbols for e in (*system.f, *system.g1, *system.g2)))
+    for s in system.parameter_ranges:
+        if s not in used:
+            warnings.warn(f"the range of {s.name} changes nothing: the plant (f, g1, g2) does "
+                          "not use it (the design keeps its nominal value)", SimulationWarning,
+                          stacklevel=3)
+
+
 def certificate(design, seconds: float) -> LocalCertificate:
     """The local certificate within ``seconds`` of symbolic work, else "undecided"."""
     try:
@@ -91,6 +104,7 @@ def robust(design, scenario=None, *, samples: int = 32, seed: int = 0, local: bo
     symbolic work and each derivation of the gain search.
     """
     box = uncertain_box(design)
+    _warn_unused(design, box)
     if find_gain and max_error is None:
         raise ModelError("the gain search needs the wanted peak error: give max_error "
                          "(--max-error)")
