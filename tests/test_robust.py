@@ -274,3 +274,22 @@ def test_a_range_the_plant_does_not_use_is_said_to_change_nothing(tmp_path):
     design = dobc_sym.derive(dobc_sym.load_model(path))
     with pytest.warns(dobc_sym.SimulationWarning, match="the range of k changes nothing"):
         robust(design, samples=0, local=False, progress=False)
+
+
+def test_the_gain_search_of_a_vector_model_varies_its_bandwidth():
+    import dataclasses
+    import sympy as sp
+    system = _two()
+    with pytest.raises(dobc_sym.ModelError, match="varies its bandwidth"):
+        robust(dobc_sym.derive(system), samples=0, local=False, find_gain=True,
+               max_error=0.5, progress=False)
+    banded = dataclasses.replace(system, p0=None, bandwidth=1.0,
+                                 input=sp.Symbol("u", real=True),
+                                 disturbance=sp.Symbol("w", real=True))
+    g = robust(dobc_sym.derive(banded), samples=0, local=False, find_gain=True, max_error=0.5,
+               progress=False).gain
+    tried = dict((v, ok) for v, _, _, ok in g.tried)
+    assert g.key == "bandwidth" and tried[1.0] is False and tried[g.gain] is True
+    # a faster observer, a smaller peak: the errors tried fall as the bandwidth grows
+    errors = [e for _, e, _, _ in g.tried]
+    assert errors == sorted(errors, reverse=True)

@@ -51,7 +51,14 @@ def gain_of(design) -> tuple[str, float]:
 
 
 def _with_gain(system, key: str, value: float):
+    """The model with this gain alone (p0 or bandwidth), validated again; a vector model's
+    signals are passed back as ``inputs``/``disturbances`` only (its ``input`` and
+    ``disturbance`` hold the same tuples, which validation would read as given twice)."""
     cleared = {"p0": None, "bandwidth": None, "error_bound": None}
+    if system.is_vector:
+        defaults = type(system).__dataclass_fields__
+        cleared.update(input=defaults["input"].default,
+                       disturbance=defaults["disturbance"].default)
     return replace(system, **{**cleared, key: value})
 
 
