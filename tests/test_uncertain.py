@@ -87,6 +87,9 @@ def test_the_scenario_plant_and_plant_by_name(tmp_path):
     positional = dobc_sym.simulate(design, plant_params=[1.5, 1.0])
     nominal = dobc_sym.simulate(design, plant={"m": 1.0})
     assert by_table.scenario.plant == (("m", 1.5),)
+    # the summary names the true plant when it differs (a nominal run has no such key)
+    assert by_name.summary()["plant"] == {"m": 1.5} and positional.scenario.plant == (("m", 1.5),)
+    assert "plant" not in nominal.summary()
     assert by_table.with_observer.x[-1] == pytest.approx(by_name.with_observer.x[-1], abs=0)
     assert by_name.with_observer.x[-1] == pytest.approx(positional.with_observer.x[-1], abs=0)
     # the true plant differs from the nominal one: x2' = (-x1 + u + w)/m is slower at m = 1.5

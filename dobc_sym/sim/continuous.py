@@ -10,6 +10,7 @@ design keeps its nominal values (a robustness study).
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Mapping, Sequence
 
 import casadi as ca
@@ -282,6 +283,13 @@ def _param_vectors(design, plant: Sequence[float] | Mapping[str, float] | None,
     return (nominal[:n_par] if plant is None else plant_vector(design, plant)), nominal
 
 
+def _differing(design, p_plant: np.ndarray) -> tuple:
+    """((name, value), ...) of the plant parameters that differ from the model's values."""
+    names = [s.name for s in design.system.parameters]
+    nominal = design.default_params()[:len(names)]
+    return tuple((k, float(v)) for k, v, n in zip(names, p_plant, nominal) if v != n)
+
+
 def plant_vector(design, plant: Sequence[float] | Mapping[str, float]) -> np.ndarray:
     """The plant's parameter vector (the model's [parameters] order) from ``plant``: a
     sequence of every value, or a mapping {name: value} of those that differ from the model's
@@ -385,6 +393,7 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
     p_plant, p_ctrl = _param_vectors(design, plant_params, scenario)
+    scenario = replace(scenario, plant=_differing(design, p_plant))   # what the summary names
     p = np.concatenate([p_plant, p_ctrl])
     runs = {"dobc": _run(model, "dobc", p), "baseline": _run(model, "baseline", p)}
     settle, est_settle = model.settle_times(p_ctrl, settle_time)

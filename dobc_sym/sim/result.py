@@ -133,6 +133,8 @@ class SimulationResult:
         for tag, which in RUNS:
             out[f"diverged_{which}"] = self.measures[tag].diverged
             out[f"left_domain_{which}"] = self.measures[tag].left_domain
+        if self.scenario.plant:           # the true plant's parameters that differ (#23)
+            out["plant"] = dict(self.scenario.plant)
         return {k: _finite(v) for k, v in out.items()}
 
     def _per_output(self, *keys: str, runs=RUNS) -> dict:
