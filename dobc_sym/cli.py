@@ -187,6 +187,9 @@ def _robust_options(r: argparse.ArgumentParser) -> None:
     r.add_argument("--max-error", type=float, metavar="E",
                    help="the wanted peak output error of every sampled run (--find-gain)")
     r.add_argument("--no-local", action="store_true", help="skip the local certificate")
+    r.add_argument("--map", metavar="NAME,NAME",
+                   help="the two uncertain parameters of --plot's map of the peak error "
+                        "(default the first two)")
     r.add_argument("--settle-time", type=float, metavar="SECONDS",
                    help="the steady error is the peak after this time (default: when the "
                         "disturbance first changes)")
@@ -206,6 +209,7 @@ def _robust(args) -> int:
         result = robust(design, samples=args.samples, seed=args.seed, local=not args.no_local,
                         max_error=args.max_error, find_gain=args.find_gain,
                         time_budget=_budget(args), settle_time=args.settle_time,
+                        map_names=tuple(args.map.split(",")) if args.map else (),
                         progress=False)
         out = {files["json"]: json.dumps(result.to_dict(), indent=2) + "\n",
                args.csv: result.to_csv(), args.plot: args.plot and result.figure_png()}

@@ -183,6 +183,8 @@ def test_the_command(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
+    (["--map", "kt,q"], "'q' is not an uncertain parameter (those with a range: kt)"),
+    (["--map", "kt"], "the map takes two different uncertain parameters"),
     (["--find-gain"], "--find-gain and --max-error E go together"),
     (["--max-error", "0.1"], "--find-gain and --max-error E go together"),
     (["--seed", "-1"], "--seed must be a non-negative integer"),

@@ -36,6 +36,7 @@ class RobustResult:
     sampled: SampledAnalysis
     gain: GainSearch | None
     scenario: object = None
+    map_names: tuple = ()        # the two parameters of the figure's map (default the first two)
 
     def to_dict(self) -> dict:
         """The JSON of ``dobc-sym robust --json``."""
@@ -93,18 +94,20 @@ def certificate(design, seconds: float) -> LocalCertificate:
 
 def robust(design, scenario=None, *, samples: int = 32, seed: int = 0, local: bool = True,
            max_error: float | None = None, find_gain: bool = False,
-           time_budget: float = 60.0, **batch_options) -> RobustResult:
+           time_budget: float = 60.0, map_names=(), **batch_options) -> RobustResult:
     """The robust analysis of ``design`` over its parameter box (the module docstring).
 
     ``scenario`` defaults to the model's [simulation] table; ``samples`` Latin-hypercube points
     (seeded by ``seed``) run beside the box's corners; ``find_gain`` with ``max_error`` also
-    searches the smallest p0 (or bandwidth) keeping every run's peak output error within it.
+    searches the smallest p0 (or bandwidth) keeping every run's peak output error within it;
+    ``map_names`` are the two parameters of the figure's map of the peak error.
     ``batch_options`` go to :func:`dobc_sym.sim.batch.simulate_batch` (settle_time, max_runs,
     max_samples, divergence_factor, progress, ...); ``time_budget`` bounds the certificate's
     symbolic work and each derivation of the gain search.
     """
     box = uncertain_box(design)
     _warn_unused(design, box)
+    map_names = _map_names(box, map_names)
     if find_gain and max_error is None:
         raise ModelError("the gain search needs the wanted peak error: give max_error "
                          "(--max-error)")
@@ -114,7 +117,21 @@ def robust(design, scenario=None, *, samples: int = 32, seed: int = 0, local: bo
     if find_gain:
         gain = search(design, box, scenario, max_error, samples=samples, seed=seed,
                       time_budget=time_budget, **batch_options)
-    return RobustResult(design, box, cert, sampled, gain, scenario)
+    return RobustResult(design, box, cert, sampled, gain, scenario, map_names)
+
+
+def _map_names(box: dict, names) -> tuple:
+    """The figure map's two uncertain parameters: ``names`` (checked), else the first two."""
+    names = tuple(names)
+    if not names:
+        return tuple(box)[:2]
+    if len(names) != 2 or names[0] == names[1]:
+        raise ModelError(f"the map takes two different uncertain parameters, not {names!r}")
+    for n in names:
+        if n not in box:
+            raise ModelError(f"{n!r} is not an uncertain parameter (those with a range: "
+                             f"{', '.join(box)})")
+    return names
 
 
 def summary_text(result: RobustResult) -> str:

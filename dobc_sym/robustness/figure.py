@@ -1,7 +1,7 @@
 """The figure of a robust analysis (#23 item 5): the output-error envelope of the sampled runs
 that did not diverge with the worst run and the nominal one over it, the worst run's estimate
-against its disturbance, and the peak error over the box (a map over the first two uncertain
-parameters; over the parameter itself for one).  matplotlib, no display needed."""
+against its disturbance, and the peak error over the box (a map over two uncertain parameters,
+the first two or those chosen; over the parameter itself for one).  matplotlib, no display needed."""
 from __future__ import annotations
 
 import io
@@ -32,7 +32,7 @@ def figure_png(result, *, dpi: int = 120) -> bytes:
     axes = fig.subplots(3, 1)
     _envelope(axes[0], sampled, runs)
     _estimate(axes[1], runs["worst"], _label(sampled, worst))
-    _map(fig, axes[2], sampled)
+    _map(fig, axes[2], sampled, result.map_names)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", metadata={"Software": FIGURE_SOFTWARE})
     return buf.getvalue()
@@ -48,7 +48,9 @@ def _label(sampled, i: int) -> str:
 
 
 def _norm(v: np.ndarray) -> np.ndarray:
-    return np.abs(v) if v.ndim == 1 else np.sqrt(np.sum(np.square(v), axis=1))
+    """A scalar model's error as it is (the batch's envelope is signed), a vector one's norm
+    (as the batch's envelope is)."""
+    return v if v.ndim == 1 else np.sqrt(np.sum(np.square(v), axis=1))
 
 
 def _envelope(ax, sampled, runs: dict) -> None:
@@ -56,19 +58,20 @@ def _envelope(ax, sampled, runs: dict) -> None:
     total = sampled.samples.shape[0]
     kept = total - int(sampled.diverged.sum())
     if "median" in env:
-        ax.fill_between(env["t"], np.abs(env["min"]), np.abs(env["max"]), color="tab:red",
+        ax.fill_between(env["t"], env["min"], env["max"], color="tab:red",
                         alpha=0.2, lw=0, label=f"{kept} of {total} runs (min to max)")
     worst = runs["worst"].with_observer
     ax.plot(worst.t, _norm(worst.error), color="tab:red", lw=1.2, label="worst run")
     nominal = runs["nominal"].with_observer
     ax.plot(nominal.t, _norm(nominal.error), color="0.2", lw=1.0, ls="--", label="nominal plant")
     if sampled.diverged.any():     # a diverged run would flatten the rest: its rise is cut
-        top = max(np.nanmax(np.abs(env["max"])) if "max" in env else 0.0,
-                  np.nanmax(_norm(nominal.error)))
-        ax.set_ylim(0.0, 2.0 * top if top > 0 else None)
+        top = max(np.nanmax(np.abs([env["min"], env["max"]])) if "max" in env else 0.0,
+                  np.nanmax(np.abs(_norm(nominal.error))))
+        if top > 0:
+            ax.set_ylim(-2.0 * top if worst.error.ndim == 1 else 0.0, 2.0 * top)
     ax.set_title("output error with the observer over the parameter box")
     ax.set_xlabel("t")
-    ax.set_ylabel("|error|")
+    ax.set_ylabel("error" if worst.error.ndim == 1 else "‖error‖")
     ax.legend(loc="best")
     ax.grid(alpha=0.3)
 
@@ -88,26 +91,27 @@ def _estimate(ax, run, label: str) -> None:
     ax.grid(alpha=0.3)
 
 
-def _map(fig, ax, sampled) -> None:
+def _map(fig, ax, sampled, names: tuple) -> None:
     peak = np.where(sampled.diverged, np.nan, sampled.peak)
     bad = sampled.diverged
-    x = sampled.samples[:, 0]
-    if sampled.samples.shape[1] == 1:
+    cols = [sampled.names.index(n) for n in names]
+    x = sampled.samples[:, cols[0]]
+    if len(cols) == 1:
         ax.plot(x[~bad], peak[~bad], "o", color="tab:red", ms=4, label="peak error")
         if bad.any():
             ax.plot(x[bad], np.zeros(int(bad.sum())), "x", color="k", ms=7, label="diverged")
-        ax.set_xlabel(sampled.names[0])
+        ax.set_xlabel(names[0])
         ax.set_ylabel("peak error")
         ax.legend(loc="best")
     else:
-        y = sampled.samples[:, 1]
+        y = sampled.samples[:, cols[1]]
         dots = ax.scatter(x[~bad], y[~bad], c=peak[~bad], cmap="viridis", s=30)
         fig.colorbar(dots, ax=ax, label="peak error")
         if bad.any():
             ax.plot(x[bad], y[bad], "x", color="tab:red", ms=8, label="diverged")
             ax.legend(loc="best")
-        ax.set_xlabel(sampled.names[0])
-        ax.set_ylabel(sampled.names[1])
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(names[1])
     ax.set_title("peak output error over the box (corners and Latin-hypercube points)")
     ax.grid(alpha=0.3)
 
