@@ -141,3 +141,24 @@ def test_the_casadi_mismatched_loop_integrates_to_simulate(duffing):
     assert np.max(np.abs(sol.y[0] - run.with_observer.x[:, 0])) < 1e-6
     w_hat = sol.y[2] + 5.0 * sol.y[1]                         # ŵ = z + p0 x2
     assert np.max(np.abs(w_hat - run.with_observer.w_hat)) < 1e-6
+
+
+def test_the_casadi_target_of_an_uncertain_model_has_the_mismatched_loop(tmp_path):
+    import casadi as ca
+    design = dobc_sym.derive(dobc_sym.load_model(_uncertain_duffing(tmp_path)))
+    files = dobc_sym.generate(design, "casadi")
+    fn = ca.Function.load(str(_saved(tmp_path, files, "duffing_closed_loop_mismatch.casadi")))
+    assert fn.name_in()[-1] == "plant_params"
+    doc = json.loads(files["duffing_params.json"])
+    assert doc["functions"]["closed_loop_mismatch"]["inputs"][-1] == {"name": "plant_params",
+                                                                     "size": 7}
+    # a model without ranges: the four Functions only, as before
+    plain = dobc_sym.generate(dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "duffing.toml")),
+                              "casadi")
+    assert "duffing_closed_loop_mismatch.casadi" not in plain
+
+
+def _saved(tmp_path, files, name):
+    path = tmp_path / name
+    path.write_bytes(files[name])
+    return path

@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 import casadi as ca
 
-from ..casadi_design import require_design, to_casadi
+from ..casadi_design import closed_loop_mismatch, has_controller, require_design, to_casadi
 from ..errors import ModelError
 
 #: the targets of :func:`generate_files`
@@ -58,7 +58,8 @@ def generate_files(design, target: str = "casadi", *, config=None) -> dict[str, 
     """The files of ``--target casadi`` or ``--target casadi-c`` as {file name: content}.
 
     "casadi": NAME_<function>.casadi (``casadi.Function.save``; ``casadi.Function.load`` reads
-    it without dobc-sym) for each Function, and NAME_params.json.
+    it without dobc-sym) for each Function, and NAME_params.json; a model with parameter
+    ranges also gets ``closed_loop_mismatch`` (the true plant's ``plant_params`` apart, #23).
     "casadi-c": NAME_casadi.c and NAME_casadi.h from ``casadi.CodeGenerator`` (with_header)
     holding every Function (C names NAME_<function>), and NAME_params.json.
     Nothing is written to the user's folders: the caller writes the dict.  ``config`` (a
@@ -69,6 +70,8 @@ def generate_files(design, target: str = "casadi", *, config=None) -> dict[str, 
         raise ModelError(f"unknown target {target!r} (known: {', '.join(TARGETS)})")
     require_design(design)
     functions = to_casadi(design)
+    if design.system.parameter_ranges and has_controller(design):    # an uncertain plant (#23)
+        functions["closed_loop_mismatch"] = closed_loop_mismatch(design)
     name = design.name
     files: dict[str, bytes] = {}
     with tempfile.TemporaryDirectory(prefix="dobc-sym-casadi-") as tmp:
