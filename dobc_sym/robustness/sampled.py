@@ -73,8 +73,9 @@ class SampledAnalysis:
         return float(np.mean(ok))
 
     def to_dict(self) -> dict:
-        ok = ~self.diverged & np.isfinite(self.peak)
-        worst = lambda v: float(np.max(v[ok])) if ok.any() else None  # noqa: E731
+        ok = ~self.diverged
+        worst = lambda v: (float(np.max(v[ok & np.isfinite(v)]))  # noqa: E731
+                           if (ok & np.isfinite(v)).any() else None)
         return {"runs": int(self.samples.shape[0]), "corners": self.kinds.count("corner"),
                 "latin_hypercube": self.kinds.count("lhs"), "seed": self.seed,
                 "worst_peak_error": worst(self.peak), "worst_steady_error": worst(self.steady),
@@ -130,6 +131,15 @@ def plant_rows(design, names: tuple, rows: np.ndarray) -> np.ndarray:
     return full
 
 
+def _column(measures, key: str, rows: np.ndarray) -> np.ndarray:
+    """A measure over the runs; NaN for every run where the batch has none (an after-settle
+    figure when the transient outlasts the run)."""
+    value = measures[key]
+    if value is None:
+        return np.full(rows.shape[0], np.nan)
+    return np.asarray(value, float).reshape(rows.shape[0])
+
+
 def analyse(design, box: dict, scenario=None, *, samples: int = 32, seed: int = 0,
             **batch_options) -> SampledAnalysis:
     """Run the corners and ``samples`` Latin-hypercube points of ``box`` ({name: (lo, hi)})
@@ -140,9 +150,9 @@ def analyse(design, box: dict, scenario=None, *, samples: int = 32, seed: int = 
     batch = simulate_batch(design, plant_rows(design, names, rows), scenario, **batch_options)
     m = batch.measures["dobc"]
     est = m["peak_estimation_error"]
-    return SampledAnalysis(names, rows, kinds, np.asarray(m["peak_error"], float),
-                           np.asarray(m["peak_error_after_settle"], float),
-                           None if est is None else np.asarray(est, float),
+    return SampledAnalysis(names, rows, kinds, _column(m, "peak_error", rows),
+                           _column(m, "peak_error_after_settle", rows),
+                           None if est is None else _column(m, "peak_estimation_error", rows),
                            np.asarray(batch.diverged["dobc"], bool),
                            batch.left_domain["dobc"], batch.estimation_error_bound, batch, seed)
 
