@@ -199,25 +199,31 @@ def _report_options(r: argparse.ArgumentParser) -> None:
                    help="skip the [simulation] table (no figure, no summary)")
 
 
+#: the flags of `robust`: (flag, argparse settings)
+_ROBUST_FLAGS = (
+    ("--samples", {"type": int, "default": 32, "metavar": "N",
+                   "help": "Latin-hypercube points beside the box's corners (default 32)"}),
+    ("--seed", {"type": int, "default": 0, "help": "seed of the Latin-hypercube points"}),
+    ("--json", {"nargs": "?", "const": "-", "metavar": "FILE",
+                "help": "print the JSON (or write it to FILE)"}),
+    ("--csv", {"metavar": "FILE", "help": "write one row per sampled run"}),
+    ("--plot", {"metavar": "FILE.png", "help": "write the figure"}),
+    ("--find-gain", {"action": "store_true",
+                     "help": "search the smallest p0 (or bandwidth) within --max-error"}),
+    ("--max-error", {"type": float, "metavar": "E",
+                     "help": "the wanted peak output error of every sampled run (--find-gain)"}),
+    ("--no-local", {"action": "store_true", "help": "skip the local certificate"}),
+    ("--map", {"metavar": "NAME,NAME", "help": "the two uncertain parameters of --plot's map "
+                                                 "of the peak error (default the first two)"}),
+    ("--settle-time", {"type": float, "metavar": "SECONDS",
+                       "help": "the steady error is the peak after this time (default: "
+                               "simulate's settling time)"}),
+)
+
+
 def _robust_options(r: argparse.ArgumentParser) -> None:
-    r.add_argument("--samples", type=int, default=32, metavar="N",
-                   help="Latin-hypercube points beside the box's corners (default 32)")
-    r.add_argument("--seed", type=int, default=0, help="seed of the Latin-hypercube points")
-    r.add_argument("--json", nargs="?", const="-", metavar="FILE",
-                   help="print the JSON (or write it to FILE)")
-    r.add_argument("--csv", metavar="FILE", help="write one row per sampled run")
-    r.add_argument("--plot", metavar="FILE.png", help="write the figure")
-    r.add_argument("--find-gain", action="store_true",
-                   help="search the smallest p0 (or bandwidth) within --max-error")
-    r.add_argument("--max-error", type=float, metavar="E",
-                   help="the wanted peak output error of every sampled run (--find-gain)")
-    r.add_argument("--no-local", action="store_true", help="skip the local certificate")
-    r.add_argument("--map", metavar="NAME,NAME",
-                   help="the two uncertain parameters of --plot's map of the peak error "
-                        "(default the first two)")
-    r.add_argument("--settle-time", type=float, metavar="SECONDS",
-                   help="the steady error is the peak after this time (default: when the "
-                        "disturbance first changes)")
+    for flag, settings in _ROBUST_FLAGS:
+        r.add_argument(flag, **settings)
 
 
 def _robust(args) -> int:

@@ -98,13 +98,14 @@ MODEL_FILE = (
      "`u_min`, `u_max`: actuator limits (one per input), applied by the simulation and the "
      "generated code, the observer fed the applied input"),
     ("[simulation]", ("t_final", "dt", "x0", "references", "disturbance", "rtol", "atol",
-                      "noise", "seed", "compare", "ladrc"),
+                      "noise", "seed", "compare", "ladrc", "plant"),
      "optional scenario of `simulate` (default 10 s from x0 = 0, every reference 0, no "
      "disturbance): end time, output step, start, `references` NAME = expression of t (a "
      "law's derivatives not listed are differentiated exactly), the integrator's "
      "tolerances, `noise` = { STATE = standard deviation } measurement noise held at the "
      "sample period (seeded by `seed`), `compare` = [\"baseline\", \"pid\", \"ladrc\"] the "
-     "laws run beside the DOBC (`ladrc` its tuning)"),
+     "laws run beside the DOBC (`ladrc` its tuning), `plant` = { NAME = value } the true "
+     "plant's parameters (each within its range; the design keeps the model's values)"),
     ("[simulation.disturbance]", ("t", "w (or the disturbance's name)", "expression",
                                   "noise_std", "noise_dt", "seed"),
      "w(t): a piecewise-linear table t = [...], w = [...] (held beyond its ends) or an "
