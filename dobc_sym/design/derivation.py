@@ -29,9 +29,9 @@ from ..symbolic.lie import exact_parameter_values
 from . import cache_format, printing
 from .control import Matching
 from .discrete import discretization
-from .gain import MatrixGain, ScalarGain
+from .gain import MatrixGain, ScalarGain, shape_of
 from .numbers import check_design
-from .observer import Observer
+from .observer import Observer, observer
 
 
 class _From:
@@ -53,7 +53,7 @@ class _From:
 def _shaped(entries, vector=tuple) -> property:
     """A quantity with one entry per output or disturbance (``entries(design)``), as users read
     it: the entry itself for a scalar model, ``vector(entries)`` for a vector one."""
-    return property(lambda self: self._view(entries(self), vector))
+    return property(lambda self: self.squeezed(entries(self), vector))
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,8 +76,9 @@ class Derivation:
     symbols = property(internal.symbols)
 
     @cached_property
-    def _symbols(self) -> tuple:
-        """P0 (q×q), z and ŵ (q each) of the formulas: the shape's internal symbols."""
+    def internals(self) -> tuple:
+        """The design's own symbols as shapes: P0 (q×q: p0_11, ...), z and ŵ (q-tuples); the
+        scalar model's are p0, z and w_hat."""
         return self.gain.symbols(len(self.chains))
 
     @property
@@ -101,9 +102,9 @@ class Derivation:
     z_dot = _shaped(lambda self: self.estimator.z_dot)         # eq. (3)
     w_hat = _shaped(lambda self: self.estimator.w_hat)         # eq. (3)
     drift_derivative = _shaped(lambda self: self.estimator.drift)  # L_(f+g1 u) φ
-    p0_symbol = _shaped(lambda self: self._symbols[0], lambda m: m)  # p0, or p0_11, ...
-    z_symbol = _shaped(lambda self: self._symbols[1], sp.ImmutableMatrix)
-    w_hat_symbol = _shaped(lambda self: self._symbols[2], sp.ImmutableMatrix)
+    p0_symbol = _shaped(lambda self: self.internals[0], lambda m: m)  # p0, or p0_11, ...
+    z_symbol = _shaped(lambda self: self.internals[1], sp.ImmutableMatrix)
+    w_hat_symbol = _shaped(lambda self: self.internals[2], sp.ImmutableMatrix)
     l = _From("estimator")               # ∂p/∂x (eq. 5): q×n (a scalar model's 1×n row)
     p0 = _From("gain")                   # the gain's value: a number, or P0 (q×q)
     p0_source = _From("gain")            # scalar models: how p0 was chosen
@@ -134,24 +135,25 @@ class Derivation:
     @property
     def observer(self) -> dict:
         """{"z_dot": ż, "w_hat": ŵ} of eq. (3)."""
-        return {"z_dot": self._view(self.estimator.z_dot, list),
-                "w_hat": self._view(self.estimator.w_hat, list)}
+        return {"z_dot": self.squeezed(self.estimator.z_dot, list),
+                "w_hat": self.squeezed(self.estimator.w_hat, list)}
 
-    def _view(self, values, vector=tuple):
-        """``values`` (one per output or disturbance) as users read them (:func:`_shaped`)."""
+    def squeezed(self, values, vector=tuple):
+        """``values`` (one per output or disturbance) as users read them: the entry itself for
+        a scalar model, ``vector(values)`` for a vector one."""
         return values[0] if self.gain.scalar else vector(values)
 
     @property
     def param_symbols(self) -> tuple:
         """The parameter vector's symbols: the model's [parameters] in file order, then p0 (P0's
         entries row by row, p0_11, p0_12, ..., p0_qq)."""
-        return (*self.system.parameters, *self._symbols[0])
+        return (*self.system.parameters, *self.internals[0])
 
     def default_params(self) -> list[float]:
         """The parameter vector with the model's values and p0's (given or designed)."""
         values = exact_parameter_values(self.system)
         return ([float(v) for v in self.system.parameters.values()]
-                + [float(sp.sympify(v).xreplace(values)) for v in self.gain.matrix])
+                + [float(v.xreplace(values)) for v in self.gain.matrix])
 
     @property
     def max_euler_step(self) -> sp.Expr:
@@ -237,8 +239,7 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
             check_denominators(system, fields, seconds=time_budget)
         with stage("checking the domains of the model's functions (sqrt, log, ...)"):
             domains = tuple(domain_warnings(system, fields))
-        shape = MatrixGain if system.is_vector else ScalarGain
-        design = _derive(system, shape, domains, time_budget)
+        design = _derive(system, shape_of(system), domains, time_budget)
     check_design(design)   # every number the backends use is a normal double (#20 item 7)
     return design
 
@@ -253,8 +254,8 @@ def _derive(system: ControlAffineSystem, shape, domains: tuple, seconds: float) 
     D = sp.ImmutableMatrix([list(c.n) for c in chains])
     gain, notes = shape.design(system, D, graph, seconds)
     symbols = gain.symbols(len(chains))
-    with stage(shape.observer_stage):
-        estimator = shape.observer(system, chains, D, symbols, graph)
+    with stage("the observer (eqs. 3, 5, 6)"):
+        estimator = observer(system, chains, D, symbols, graph)
     match = shape.matching(system, graph)
     with stage("the controller (eq. 8)"):
         ctrl = shape.controller(system, graph, chains, outputs, match, symbols, seconds)

@@ -29,7 +29,7 @@ from ..symbolic.eigen import max_norm, min_eigenvalue
 from ..symbolic.graph import Graph
 from ..symbolic.lie import constant_value, exact_parameter_values, state_dependence
 from . import control, decoupling, observer as obs
-from .numbers import check_gain, require_double
+from .numbers import check_gain, check_scalar, check_vector, require_double
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,6 @@ class ScalarGain:
 
     scalar: ClassVar[bool] = True
     chain_stage: ClassVar[str] = "the relative degree from the disturbance (L_g2 L_f^k h)"
-    observer_stage: ClassVar[str] = "the observer (eqs. 3, 5, 6)"
 
     @property
     def matrix(self) -> sp.ImmutableMatrix:
@@ -55,7 +54,6 @@ class ScalarGain:
         return sp.ImmutableMatrix([[obs.P0]]), (obs.Z,), (obs.W_HAT,)
 
     chains = staticmethod(obs.scalar_chain)
-    observer = staticmethod(obs.scalar_observer)
     matching = staticmethod(control.matching)
 
     @staticmethod
@@ -71,13 +69,19 @@ class ScalarGain:
         p0, source = obs.choose_p0(system, nb.n0, nb.sign, nb.n_max)
         return cls(nb, p0, source), ()
 
-    @staticmethod
-    def controller(system, graph, chains, outputs, match, symbols, seconds):
-        return control.controller(system, graph, outputs[0], chains[0].rho, match, seconds)
+    controller = staticmethod(control.controller)
 
     def error_bound(self, wd: sp.Expr) -> sp.Expr:
         """|wd/(p0 n0)| (eq. 7)."""
         return abs(wd / (self.p0 * self.bounds.n0))
+
+    def dt_limit(self, method) -> sp.Expr | None:
+        """``step_limit``/(|p0|·n_max): below it ``method`` contracts the error (None: every dt)."""
+        if method.step_limit is None:
+            return None
+        return sp.Rational(repr(method.step_limit)) / (abs(self.p0) * self.bounds.n_max)
+
+    check = staticmethod(check_scalar)
 
     @staticmethod
     def warnings(system, gain: tuple, ctrl: tuple, unused: tuple, domains: tuple) -> tuple:
@@ -100,7 +104,6 @@ class MatrixGain:
 
     scalar: ClassVar[bool] = False
     chain_stage: ClassVar[str] = "the relative degrees from the disturbances (L_g2 L_f^k h_j)"
-    observer_stage: ClassVar[str] = "the vector observer"
 
     @property
     def matrix(self) -> sp.ImmutableMatrix:
@@ -113,7 +116,6 @@ class MatrixGain:
                 tuple(obs.estimate_symbols(q)))
 
     chains = staticmethod(obs.output_chains)
-    observer = staticmethod(obs.vector_observer)
     matching = staticmethod(control.vector_matching)
 
     @staticmethod
@@ -144,14 +146,19 @@ class MatrixGain:
                      "D(x) varies strongly over the domain",)
         return cls(P0, lam0, method, nu), notes
 
-    @staticmethod
-    def controller(system, graph, chains, outputs, match, symbols, seconds):
-        return decoupling.vector_controller(system, graph, chains, outputs, match,
-                                            sp.ImmutableMatrix(symbols[2]), seconds)
+    controller = staticmethod(decoupling.vector_controller)
 
     def error_bound(self, wd: sp.Expr) -> sp.Expr:
         """wd/λ0."""
         return wd / self.lambda0
+
+    def dt_limit(self, method) -> sp.Expr | None:
+        """``disc_radius``·2λ0/ν² (ν = rate_max): the scalar limit when q = 1 (None: every dt)."""
+        if method.disc_radius is None:
+            return None
+        return sp.Rational(repr(method.disc_radius)) * 2 * self.lambda0 / self.rate_max ** 2
+
+    check = staticmethod(check_vector)
 
     @staticmethod
     def warnings(system, gain: tuple, ctrl: tuple, unused: tuple, domains: tuple) -> tuple:
@@ -162,6 +169,12 @@ class MatrixGain:
         return (f"VectorDerivation(name={design.name!r}, relative_degree="
                 f"{design.relative_degree}, lambda0={float(self.lambda0):.6g}, "
                 f"matched={design.matched})")
+
+
+def shape_of(system) -> type:
+    """The gain strategy of ``system``'s shape: :class:`MatrixGain` for several inputs or
+    disturbances, else :class:`ScalarGain` (the one place the shape is decided for a design)."""
+    return MatrixGain if system.is_vector else ScalarGain
 
 
 # --------------------------------------------------------------------------- P0 and its rates
