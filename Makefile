@@ -4,7 +4,8 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 
 # What each target installs: the demo needs only the figure's matplotlib; the tests need
-# every optional part (python-control, fmpy, matplotlib) and pytest with hypothesis.
+# every optional part (python-control, fmpy, matplotlib, dask[distributed]) and pytest with
+# hypothesis.
 EXTRAS_demo := plot
 EXTRAS_test := test,plot,control
 
@@ -57,6 +58,10 @@ docs/report.png: $(VENV)/.installed-demo tools templates/report/report.html.j2 t
 	SOURCE_DATE_EPOCH=1700000000 $(PY) -m dobc_sym report examples/duffing.toml -o out/duffing-report.html
 	$(PY) tests/support/chromium.py out/duffing-report.html docs/report.png 900 1400
 
+# The README's figure of the disturbance models (#22): both observers on the same loads
+docs/disturbance_models.png: $(VENV)/.installed-demo docs/disturbance_models.py
+	$(PY) docs/disturbance_models.py docs/disturbance_models.png
+
 test: $(VENV)/.installed-test tools
 	$(PY) -m pytest -q
 
@@ -67,6 +72,8 @@ bench: $(VENV)/.installed-test
 	$(PY) bench/simulate.py
 	$(PY) bench/c_step.py
 	$(PY) bench/report.py
+	$(PY) bench/sweep.py
+	$(PY) bench/cold_start.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -18,7 +18,10 @@ m inputs, q disturbances) x has n entries, z, w_hat and w q, u m, and ``params``
 entries row by row (p0_11, p0_12, ...; :attr:`Derivation.param_symbols`); a scalar model
 is the 1×1 case, its Functions unchanged.  ``closed_loop`` is the
 plant ẋ = f + g1·u + g2·w (eq. 1) driven by the true w, with u = α + β·ŵ (eq. 8) and
-ŵ = z + p(x) the observer's estimate, next to the observer ż of eq. (3) under that u.
+ŵ = z + p(x) the observer's estimate, next to the observer ż of eq. (3) under that u.  With
+actuator limits (``[controller] u_min``/``u_max``, #24 item 4) "control" returns the applied
+input min(max(u, u_min), u_max), and "closed_loop" feeds that applied u to the plant and to
+the observer (so that ŵ stays right while the input saturates).
 :func:`closed_loop_mismatch` (#23) is the same loop with the true plant's parameters as a sixth
 input ``plant_params``, apart from the design's ``params``.
 
@@ -28,6 +31,7 @@ The expressions are translated by the generic :class:`~dobc_sym.codegen.casadi.T
 """
 from __future__ import annotations
 
+import math
 from typing import Mapping
 
 import casadi as ca
@@ -36,6 +40,7 @@ from .codegen.casadi import Translator, bind_all
 from .design.derivation import Derivation
 from .design.signals import Signals, signals
 from .errors import DerivationError, ModelError
+from .model.controller import bounds, saturated
 from .symbolic.internal import design_spellings
 
 #: the Function names, in the order they are built, saved and generated
@@ -69,13 +74,15 @@ def has_controller(design) -> bool:
     return design.control is not None
 
 
-def to_casadi(design) -> dict[str, ca.Function]:
+def to_casadi(design, *, applied: bool = True) -> dict[str, ca.Function]:
     """The design as CasADi SX Functions (see the module docstring for names and signatures).
 
     "observer_rhs" is ż of eq. (3) and "disturbance_estimate" ŵ = z + p(x) of eq. (3);
     "control" (u = α + β·ŵ, eq. 8) and "closed_loop" are present only when the model has a
     controller.  Each Function is called ``NAME_<key>``.  A vector model (#14) has the same
     Functions with z, w_hat and w of size q and u of size m; a scalar model is its 1×1 case.
+    With actuator limits, ``applied=False`` gives "control" and "closed_loop" the law as
+    commanded, unclamped (what a loop that adds to the law clamps afterwards).
     """
     require_design(design)
     sys_ = design.system
@@ -109,17 +116,33 @@ def to_casadi(design) -> dict[str, ca.Function]:
     if has_controller(design):
         refs = dict(zip(sys_.references, ca.vertsplit(r)))
         t = Translator({**base, **refs, **dict(zip(sig.w_hat_symbols, ca.vertsplit(w_hat)))})
+        law = saturated(sys_, sig.control) if applied else sig.control   # the actuator limits
         out["control"] = make("control", [x, w_hat, r, params],
-                              [translate(t, sig, sig.control, "control")])
+                              [translate(t, sig, law, "control")])
         # the closed loop: u = α + β ŵ with ŵ = z + p(x), plant driven by the true w
         t = Translator({**base, **refs})
         bind_all(t, sig.w_hat_symbols, translate(t, sig, sig.w_hat, "w_hat"))
-        u_law = translate(t, sig, sig.control, "control")
+        u_law = translate(t, sig, law, "control")
         bind_all(t, sig.inputs, u_law)
         x_dot = plant_rhs(t, sys_, sig, u_law, w)
         out["closed_loop"] = make("closed_loop", [x, z, r, w, params],
                                   [x_dot, translate(t, sig, sig.z_dot, "z_dot")])
     return out
+
+
+def clamp(system, u: ca.SX) -> ca.SX:
+    """``u`` (a column of the inputs) clamped to the actuator limits entry by entry, as
+    :func:`~dobc_sym.model.controller.saturated` does in sympy; ``u`` itself without limits."""
+    limits = bounds(system)
+    if not limits:
+        return u
+    parts = ca.vertsplit(u) if u.numel() > 1 else [u]
+    for k, (lo, hi) in enumerate(limits):
+        if math.isfinite(lo):
+            parts[k] = ca.fmax(parts[k], lo)
+        if math.isfinite(hi):
+            parts[k] = ca.fmin(parts[k], hi)
+    return ca.vertcat(*parts)
 
 
 #: the mismatched closed loop's signature (#23 item 2): ``closed_loop``'s inputs and the true
@@ -130,7 +153,8 @@ MISMATCH_SIGNATURE = (("x", "z", "r", "w", "params", "plant_params"), ("x_dot", 
 def closed_loop_mismatch(design) -> ca.Function:
     """``NAME_closed_loop_mismatch``: ``closed_loop`` with the plant ẋ = f + g1·u + g2·w at
     ``plant_params`` (the true plant) while the observer and the law u = α + β·ŵ keep
-    ``params`` (the design's vector, p0 last): the run of a nominal design on a true plant.
+    ``params`` (the design's vector, p0 last): the run of a nominal design on a true plant,
+    the law clamped to the actuator limits as in ``closed_loop``.
     With ``plant_params`` the first entries of ``params`` it is ``closed_loop``.  Not one of
     :func:`to_casadi`'s Functions (whose set and signatures are a contract): built on its own."""
     require_design(design)
@@ -149,7 +173,7 @@ def closed_loop_mismatch(design) -> ca.Function:
             **dict(zip(sys_.references, ca.vertsplit(r)))}
     t = Translator(base)
     bind_all(t, sig.w_hat_symbols, translate(t, sig, sig.w_hat, "w_hat"))
-    u_law = translate(t, sig, sig.control, "control")
+    u_law = translate(t, sig, saturated(sys_, sig.control), "control")   # the applied u
     bind_all(t, sig.inputs, u_law)
     z_dot = translate(t, sig, sig.z_dot, "z_dot")
     tp = Translator({**dict(zip(sys_.states, ca.vertsplit(x))),
@@ -163,7 +187,7 @@ def closed_loop_mismatch(design) -> ca.Function:
 def translate(t: Translator, sig: Signals, exprs: tuple, what: str) -> ca.SX:
     """The column of ``exprs`` (one of the design's signals); a scalar model's single entry
     is translated as one expression (its errors name ``what`` alone)."""
-    return t.vector(exprs, what) if sig.vector else t(exprs[0], what)
+    return t.vector(exprs, what) if sig.vector or len(exprs) != 1 else t(exprs[0], what)
 
 
 
@@ -180,6 +204,17 @@ def plant_rhs(t: Translator, sys_, sig: Signals, u: ca.SX, w: ca.SX) -> ca.SX:
     return acc
 
 
+def offset_function(design) -> ca.Function:
+    """p(x) of the observer, (x, params) -> p: z = −p(x0) starts it at ŵ = 0 (an exosystem
+    observer's p = K φ has S entries, its ŵ = C (z + p): #22)."""
+    sys_, sig = design.system, signals(design)
+    x = _column("x", (s.name for s in sys_.states))
+    params = _column("params", (s.name for s in design.param_symbols))
+    t = Translator({**dict(zip(sys_.states, ca.vertsplit(x))),
+                    **dict(zip(design.param_symbols, ca.vertsplit(params)))})
+    return ca.Function(f"{design.name}_p", [x, params], [translate(t, sig, sig.p, "p")])
+
+
 def function(design, name: str) -> ca.Function:
     """One Function of :func:`to_casadi` by name; a clear error when the model lacks it."""
     if name not in SIGNATURES:
@@ -193,5 +228,5 @@ def function(design, name: str) -> ca.Function:
 
 
 __all__ = ["CONTROLLER_FUNCTIONS", "FUNCTION_NAMES", "MISMATCH_SIGNATURE", "SIGNATURES",
-           "closed_loop_mismatch", "function", "has_controller", "plant_rhs", "require_design",
-           "to_casadi", "translate"]
+           "clamp", "closed_loop_mismatch", "function", "has_controller", "offset_function",
+           "plant_rhs", "require_design", "to_casadi", "translate"]

@@ -376,3 +376,20 @@ def test_a_vector_models_empty_coefficient_row_gets_the_same_message(write_model
     with pytest.raises(ModelError,
                        match=r"controller.coefficients\[1\]: must be a non-empty list of coeff"):
         dobc_sym.load_model(write_model(text))
+
+
+def test_a_vector_system_survives_dataclasses_replace_and_input_beside_inputs_must_agree():
+    # a validated vector system holds its signal tuples in both `input` and `inputs`: passing
+    # them back (dataclasses.replace) is the same declaration, not a second one; by hand,
+    # arm2_torques.toml declares inputs tau1, tau2 and disturbances d1, d2
+    from dataclasses import replace
+    from conftest import EXAMPLES
+    s = dobc_sym.load_model(EXAMPLES / "arm2_torques.toml")
+    again = replace(s, name="arm2_again")
+    assert again.inputs == s.inputs and again.disturbances == s.disturbances
+    assert [u.name for u in again.inputs] == ["tau1", "tau2"]
+    u1, u2 = sp.symbols("u1 u2")
+    x1, x2 = sp.symbols("x1 x2")
+    with pytest.raises(ModelError, match="give input or inputs, not both"):
+        dobc_sym.ControlAffineSystem(states=[x1, x2], f=[x2, 0], g1=[[0, 0], [1, 1]],
+                                     g2=[0, 1], h=x1, p0=1, input=[u1], inputs=[u1, u2])

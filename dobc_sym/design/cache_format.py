@@ -18,12 +18,11 @@ import sympy as sp
 from ..errors import CodegenError
 from ..functions import BY_CLASS
 from ..model.system import ControlAffineSystem
-from ..output import write_files
-from ..ownership import inputs
 from ..symbolic.graph import MAX_NODES as GRAPH_MAX_NODES, fold
 from ..symbolic.internal import internal_symbols
 from ..version import __version__
 from .cache_checks import content_sha256
+from .exo_gain import require_bounded_rate
 from .control import Controller, InputDegree, Matching
 from .decoupling import VectorController
 from .observer import NBounds, Observer, RelativeDegree
@@ -153,7 +152,11 @@ class _Encoder:
         spec = BY_CLASS.get(type(node))
         if spec is None:
             raise CodegenError(f"{type(node).__name__} is not an operation a cache holds")
-        return [spec.name, *args]
+        written = spec.operands(node)      # Heaviside's value at 0 is the function's own
+        if written is None:
+            raise CodegenError(f"{type(node).__name__} with arguments {node.args} is not an "
+                               "operation a cache holds")
+        return [spec.name, *args[:len(written)]]
 
 
 def _optional(fn):
@@ -189,6 +192,8 @@ def _encode(value: Any, kind: str, enc: _Encoder, where: str) -> Any:
 
 def to_cache(design) -> str:
     """The cache text of ``design`` (see the module docstring)."""
+    require_bounded_rate(design, "saving the design", CodegenError,
+                         "derive it again from the model file")      # #22
     parts, top = _schema(design.gain)
     enc = _Encoder(_names(design.system), internal_symbols(design), parts)
     body = {k: _encode(_part(design, k), kind, enc, f"design.{k}") for k, kind in top.items()}
@@ -201,4 +206,6 @@ def to_cache(design) -> str:
 def save_design(design, path: str | os.PathLike) -> None:
     """Write the cache of ``design`` to ``path`` (atomically: all or nothing; never over the
     model file the design was derived from)."""
+    from ..output import write_files   # deferred: `derive` alone writes no file
+    from ..ownership import inputs
     write_files({os.fspath(path): to_cache(design)}, inputs=inputs(design.system))

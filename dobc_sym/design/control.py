@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from .. import functions
 from ..errors import DerivationError
 from ..model.controller import derivative_name
 from ..budget import BudgetExceeded, limited
@@ -269,13 +270,12 @@ def zero_dynamics(system, degrees) -> dict | None:
     and whether they are stable, decided exactly (:mod:`.zero_stability`): ``stable`` only when
     that is certified; ``stability`` ("marginal" or "undecided") and ``reason`` when ``stable``
     alone would not say it (absent, ``stable`` false means unstable)."""
-    import numpy as np  # deferred: scipy.linalg costs 0.2 s of import that most models never need
-    import scipy.linalg
-
     degrees = (degrees,) if isinstance(degrees, int) else tuple(degrees)
     n = len(system.states)
     if sum(degrees) >= n:
         return None
+    import numpy as np  # deferred (after the return above): scipy.linalg costs 0.2 s of import
+    import scipy.linalg  # that a model without zero dynamics never needs
     values = dict(system.parameter_values)
     xe = system.equilibrium or tuple(sp.Integer(0) for _ in system.states)
     at = {**values, **dict(zip(system.states, xe))}
@@ -298,6 +298,11 @@ def zero_dynamics(system, degrees) -> dict | None:
         return {"equilibrium": point, "computed": False,
                 "reason": "the point is not an equilibrium (f + g1 u = 0 has no solution u); "
                           "give [controller] equilibrium"}
+    kink = functions.kink_at([*f, *system.outputs], at, system.states)
+    if kink is not None:
+        return {"equilibrium": point, "computed": False,
+                "reason": f"the model has no linearisation at the equilibrium ({kink} jumps or "
+                          "kinks there)"}
     A = np.array((f + g1 * (ue if m == 1 else sp.Matrix(ue))).jacobian(X).xreplace(at),
                  dtype=float)
     C = np.array(sp.Matrix(system.outputs).jacobian(X).xreplace(at), dtype=float)

@@ -29,6 +29,7 @@ from ..symbolic.lie import exact_parameter_values
 from . import cache_format, printing
 from .control import Matching
 from .discrete import discretization
+from .exo_gain import ExosystemGain, ExosystemShape
 from .gain import MatrixGain, ScalarGain, shape_of
 from .numbers import check_design
 from .observer import Observer, observer
@@ -80,6 +81,12 @@ class Derivation:
         """The design's own symbols as shapes: P0 (q×q: p0_11, ...), z and ŵ (q-tuples); the
         scalar model's are p0, z and w_hat."""
         return self.gain.symbols(len(self.chains))
+
+    @property
+    def exosystem(self) -> ExosystemGain | None:
+        """The exosystem observer's gain and certificate (#22), None for today's bounded-rate
+        observer."""
+        return self.gain if isinstance(self.gain, ExosystemGain) else None
 
     @property
     def name(self) -> str:
@@ -140,8 +147,9 @@ class Derivation:
 
     def squeezed(self, values, vector=tuple):
         """``values`` (one per output or disturbance) as users read them: the entry itself for
-        a scalar model, ``vector(values)`` for a vector one."""
-        return values[0] if self.gain.scalar else vector(values)
+        a scalar model, ``vector(values)`` for a vector one (an exosystem observer's S states of a
+        scalar model, #22, stay a vector)."""
+        return values[0] if self.gain.scalar and len(values) == 1 else vector(values)
 
     @property
     def param_symbols(self) -> tuple:
@@ -239,7 +247,10 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
             check_denominators(system, fields, seconds=time_budget)
         with stage("checking the domains of the model's functions (sqrt, log, ...)"):
             domains = tuple(domain_warnings(system, fields))
-        design = _derive(system, shape_of(system), domains, time_budget)
+        shape = shape_of(system)
+        if system.disturbance_model is not None:      # #22: the exosystem observer
+            shape = ExosystemShape(shape)
+        design = _derive(system, shape, domains, time_budget)
     check_design(design)   # every number the backends use is a normal double (#20 item 7)
     return design
 
@@ -255,7 +266,7 @@ def _derive(system: ControlAffineSystem, shape, domains: tuple, seconds: float) 
     gain, notes = shape.design(system, D, graph, seconds)
     symbols = gain.symbols(len(chains))
     with stage("the observer (eqs. 3, 5, 6)"):
-        estimator = observer(system, chains, D, symbols, graph)
+        estimator = getattr(shape, "observer", observer)(system, chains, D, symbols, graph)
     match = shape.matching(system, graph)
     with stage("the controller (eq. 8)"):
         ctrl = shape.controller(system, graph, chains, outputs, match, symbols, seconds)

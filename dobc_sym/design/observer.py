@@ -21,9 +21,10 @@ from sympy import S
 
 from ..budget import limited, stage
 from ..errors import DerivationError
+from ..functions import NoDerivative
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.expansion import MAX_TERMS, expanded_terms
-from ..symbolic.graph import Graph, finish
+from ..symbolic.graph import Graph, add, finish, matmul, mul
 from ..symbolic.internal import Internal
 from ..symbolic.lie import (Undecided, constant_value, gradient, is_identically_zero,
                              lie_derivative, state_dependence)
@@ -60,8 +61,16 @@ class OutputChain:
         s = self.system
         while len(self._items) <= k:
             with stage(f"computing L_f^{len(self._items)} {self.name}"):
-                self._items.append(lie_derivative(self._items[-1], s.states, s.f, self.graph))
+                self._items.append(self.along(self._items[-1], s.f))
         return self._items[k]
+
+    def along(self, phi: sp.Expr, vector, graph: Graph | None = None) -> sp.Expr:
+        """L_vector phi for an entry phi of the chain; a step or kink it would differentiate
+        (:class:`~dobc_sym.functions.NoDerivative`) is named as this chain's."""
+        try:
+            return lie_derivative(phi, self.system.states, vector, graph or self.graph)
+        except NoDerivative as exc:
+            raise exc.within(f"{self.name}'s chain") from None
 
 
 def relative_degree(system, graph: Graph, chain: OutputChain, vector=None,
@@ -86,7 +95,7 @@ def column_degree(system, graph: Graph, chain: OutputChain, columns, labels,
         phi = chain[k]
         row = []
         for vector, label in zip(columns, labels):
-            c = lie_derivative(phi, states, vector, graph)
+            c = chain.along(phi, vector, graph)
             name = f"L_{label} L_f^{k} {chain.name}" if k else f"L_{label} {chain.name}"
             try:
                 zero = is_identically_zero(c, system, graph, name)
@@ -236,11 +245,14 @@ def observer(system, chains, D, symbols, graph: Graph) -> Observer:
     phi = sp.Matrix([c.output_derivative for c in chains])
     grads = sp.Matrix([list(gradient(e, system.states, graph)) for e in phi])
     l_drift = sp.Matrix(drift_derivatives(system, phi, graph))
-    p = P0s * phi
-    z_dot = -P0s * D * (Zs + p) - P0s * l_drift
-    l = sp.ImmutableMatrix((P0s * grads).applyfunc(lambda e: finish(e, graph)))
+    p = matmul(graph, P0s, phi)     # the products over the graph (matmul), in sympy's nesting
+    w_hat = sp.ImmutableMatrix([add(graph, [z, e]) for z, e in zip(Zs, p)])
+    rate = matmul(graph, matmul(graph, -P0s, D), w_hat)
+    z_dot = [add(graph, [a, mul(graph, [S.NegativeOne, b])])
+             for a, b in zip(rate, matmul(graph, P0s, l_drift))]
+    l = sp.ImmutableMatrix(matmul(graph, P0s, grads).applyfunc(lambda e: finish(e, graph)))
     p, z_dot, drift, w_hat = (tuple(finish(e, graph) for e in v)
-                              for v in (p, z_dot, l_drift, Zs + p))
+                              for v in (p, z_dot, l_drift, w_hat))
     return Observer(p, l, z_dot, drift, w_hat)
 
 

@@ -11,6 +11,8 @@ import sympy as sp
 from ..budget import limited
 from ..symbolic.graph import Graph
 from ..symbolic.internal import design_spellings, printed_subs, renamed, shown
+from ..symbolic.share import ORDER, common_subexpressions
+from . import exo_printing
 from .lumped import lumped_disturbance
 
 #: JSON and text print an expression in full up to this many operations (as a tree); beyond it
@@ -54,6 +56,8 @@ def expressions(d) -> dict[str, Any]:
     tree = {key: _tree(getattr(d, key)) for key in EXPRESSIONS}
     if d.gain.scalar:
         tree["l"] = list(d.l)
+    if d.exosystem is not None:          # #22: l as rows, ξ̂ and A − K D C
+        tree.update(exo_printing.expressions(d))
     return tree
 
 
@@ -69,9 +73,9 @@ _VALUES = {
     "parameters": lambda d, e: {s.name: _num(v) for s, v in d.system.parameters.items()},
     "references": lambda d, e: [r.name for r in d.system.references],
     "controller_kind": lambda d, e: d.system.controller_kind,
-    "p0": lambda d, e: _num(d.p0) if d.gain.scalar else [
+    "p0": lambda d, e: _num(d.p0) if d.gain.scalar or d.p0 is None else [
         [_num(v) if v.is_number else sp.sstr(v) for v in row] for row in _tree(d.p0)],
-    "p0_symbols": lambda d, e: [[str(v) for v in row] for row in _tree(
+    "p0_symbols": lambda d, e: None if d.p0 is None else [[str(v) for v in row] for row in _tree(
         shown(d.p0_symbol, renamed(design_spellings(d))))],
     "input_relative_degree": lambda d, e: _tree(d.input_relative_degree),
     "input_gain_method": lambda d, e: d.controller.decoupling_method,
@@ -90,6 +94,8 @@ def to_dict(d) -> dict[str, Any]:
     keys = SCALAR_KEYS if d.gain.scalar else VECTOR_KEYS
     out = {key: exprs[key] if key in exprs else
            _VALUES[key](d, exprs) if key in _VALUES else getattr(d, key) for key in keys}
+    if d.exosystem is not None:          # #22: the exosystem observer's own keys
+        out.update(exo_printing.json_keys(d, exprs))
     out = _closing(out, d, exprs, subexpressions)
     if (lumped := lumped_disturbance(d)) is not None:
         out["lumped_disturbance"] = lumped.to_dict()
@@ -99,8 +105,33 @@ def to_dict(d) -> dict[str, Any]:
 def to_text(d) -> str:
     """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints)."""
     lumped = lumped_disturbance(d)
-    return ((_scalar_text(d) if d.gain.scalar else _vector_text(d))
-            + ("" if lumped is None else lumped.to_text()))
+    if d.exosystem is not None:
+        body = _exo_text(d)
+    else:
+        body = _scalar_text(d) if d.gain.scalar else _vector_text(d)
+    return body + ("" if lumped is None else lumped.to_text())
+
+
+def _exo_text(d) -> str:
+    """The text of an exosystem observer (#22): the output chain, the observer's rows
+    (:func:`.exo_printing.text_rows`), then the shape's rows after the observer."""
+    data = to_dict(d)
+    signals = ((f"input: {data['input']}  disturbance: {data['disturbance']}") if d.gain.scalar
+               else (f"inputs: {', '.join(data['inputs'])}  disturbances: "
+                     f"{', '.join(data['disturbances'])}"))
+    lines = [f"model: {data['name']}  states: {', '.join(data['states'])}  {signals}"]
+    lines += [f"  {s[0]} = {s[1]}" for s in data.get("subexpressions", [])]
+    rhos, phis = (([data["relative_degree"]], [data["output_derivative"]]) if d.gain.scalar
+                  else (data["relative_degree"], data["output_derivative"]))
+    rows = []
+    for j, (rho, phi) in enumerate(zip(rhos, phis)):
+        rows += [(f"rho_{j + 1} (w to h_{j + 1})", rho), (f"L_f^(rho-1) h_{j + 1}", phi)]
+    rows += ([("n = L_g2 L_f^(rho-1) h", data["n"]),
+              ("n0 = min |n|", f"{data['n0']}  ({data['n0_method']})")] if d.gain.scalar else
+             [(f"D row {j + 1}", ", ".join(r)) for j, r in enumerate(data["n"])])
+    rows += exo_printing.text_rows(d, data)
+    tail = _scalar_tail(d, data) if d.gain.scalar else _vector_tail(d, data)
+    return _layout(lines, rows + tail, d.warnings, data)
 
 
 def _scalar_text(d) -> str:
@@ -122,8 +153,13 @@ def _scalar_text(d) -> str:
     rows += [
         ("z_dot  (3)", data["observer"]["z_dot"]),
         ("w_hat  (3)", data["observer"]["w_hat"]),
-        ("matched  (11)", f"{data['matched']}  ({d.matching_reason})"),
     ]
+    return _layout(lines, rows + _scalar_tail(d, data), d.warnings, data)
+
+
+def _scalar_tail(d, data: dict) -> list:
+    """The scalar text's rows after the observer: matching, the controller, the bound."""
+    rows = [("matched  (11)", f"{data['matched']}  ({d.matching_reason})")]
     if data["input_relative_degree"] is not None:
         rows += [("relative degree r (u to h)", data["input_relative_degree"]),
                  ("L_g1 L_f^(r-1) h", data["input_gain"])]
@@ -139,9 +175,11 @@ def _scalar_text(d) -> str:
         rows += [("closed loop s^r + ... coefficients c0..", ", ".join(data["coefficients"]))]
     if data["alpha"] is not None:
         rows += [("alpha (baseline)", data["alpha"]), ("u = alpha + beta w_hat  (8)", data["control"])]
+    rows += _limit_rows(data, [data["input"]])
     if data["estimation_error_bound"] is not None:
-        rows += [("|w - w_hat| bound wd/(p0 n0)  (7)", data["estimation_error_bound"])]
-    return _layout(lines, rows, d.warnings, data)
+        rows += [(_bound_label(d, "|w - w_hat| bound wd/(p0 n0)  (7)"),
+                  data["estimation_error_bound"])]
+    return rows
 
 
 def _vector_text(d) -> str:
@@ -161,7 +199,12 @@ def _vector_text(d) -> str:
     rows += [(f"l row {j + 1} = dp_{j + 1}/dx", ", ".join(r)) for j, r in enumerate(data["l"])]
     rows += [(f"z_dot_{j + 1}", e) for j, e in enumerate(data["observer"]["z_dot"])]
     rows += [(f"w_hat_{j + 1}", e) for j, e in enumerate(data["observer"]["w_hat"])]
-    rows += [("matched  (11)", f"{data['matched']}  ({data['matching_reason']})")]
+    return _layout(lines, rows + _vector_tail(d, data), d.warnings, data)
+
+
+def _vector_tail(d, data: dict) -> list:
+    """The vector text's rows after the observer: matching, the controller, the bound."""
+    rows = [("matched  (11)", f"{data['matched']}  ({data['matching_reason']})")]
     if data["matched"]:
         rows += [(f"G0 row {j + 1}", ", ".join(r)) for j, r in enumerate(data["g0"])]
         rows += [(f"beta = -G0 row {j + 1}", ", ".join(r)) for j, r in enumerate(data["beta"])]
@@ -177,9 +220,16 @@ def _vector_text(d) -> str:
         rows += [(f"alpha_{k + 1} (baseline)", e) for k, e in enumerate(data["alpha"])]
         rows += [(f"u_{k + 1} = (alpha + beta w_hat)_{k + 1}  (8)", e)
                  for k, e in enumerate(data["control"])]
+    rows += _limit_rows(data, data["inputs"])
     if data["estimation_error_bound"] is not None:
-        rows += [("|w - w_hat| bound wd/lambda0", data["estimation_error_bound"])]
-    return _layout(lines, rows, d.warnings, data)
+        rows += [(_bound_label(d, "|w - w_hat| bound wd/lambda0"),
+                  data["estimation_error_bound"])]
+    return rows
+
+
+def _bound_label(d, label: str) -> str:
+    """The bound's row: ``label``, or the exosystem observer's bound (#22)."""
+    return label if d.exosystem is None else "|w - w_hat| bound |C| sqrt(kappa(P)) wd/lambda0"
 
 
 def _closing(out: dict, d, exprs: dict, subexpressions: list) -> dict:
@@ -189,12 +239,39 @@ def _closing(out: dict, d, exprs: dict, subexpressions: list) -> dict:
     out.update({key: exprs[key] for key in ("g0", "beta", "alpha", "control")})
     out["disturbance_rate"] = _num(d.disturbance_rate)
     out["estimation_error_bound"] = _num(d.estimation_error_bound)
+    out.update(_limits(d.system))
     moved = {s.name: n for s, n in design_spellings(d).items() if n != s.name}
     if moved:   # only when a model name took an internal quantity's spelling
         out["internal_names"] = moved
     if subexpressions:
         out["subexpressions"] = subexpressions
     return out
+
+
+def _limits(system) -> dict:
+    """u_min/u_max when the model gives them (#24 item 4): a number for a scalar model, one
+    entry per input for a vector one, null for an unbounded side."""
+    out = {}
+    for key in ("u_min", "u_max"):
+        values = getattr(system, key)
+        if values is not None:
+            shown = [v if math.isfinite(v) else None for v in values]
+            out[key] = shown if system.is_vector else shown[0]
+    return out
+
+
+def _limit_rows(data: dict, inputs: list) -> list:
+    """The text's rows of the actuator limits: the interval each input is clamped to."""
+    if "u_min" not in data and "u_max" not in data:
+        return []
+
+    def side(key, k, default):
+        v = data.get(key)
+        v = v[k] if isinstance(v, list) else v
+        return default if v is None else f"{v:g}"
+    return [(f"{u} applied: clamped to", f"[{side('u_min', k, '-inf')}, "
+             f"{side('u_max', k, 'inf')}]  (actuator limits; the observer is fed the applied "
+             "input)") for k, u in enumerate(inputs)]
 
 
 def _layout(lines: list, rows: list, warnings, data: dict) -> str:
@@ -244,13 +321,13 @@ def _rebuild(tree: Any, values: list) -> Any:
 def shared(flat: list, limit: int = PRINT_LIMIT) -> tuple[list, list]:
     """``flat`` unchanged and no subexpressions when every expression has at most ``limit``
     operations (as a tree); else the expressions over common subexpressions ``_s1, _s2, ...``
-    and those subexpressions, in order, as (symbol, expression) pairs."""
+    and those subexpressions, in order, as (symbol, expression) pairs: each node of the
+    expressions' shared graph referred to from two places, found in one pass over the graph
+    (:func:`~..symbolic.share.common_subexpressions`; ``sympy.cse`` walks the trees)."""
     graph = Graph()
     if max((graph.tree_ops(e) for e in flat), default=0) <= limit:
         return list(flat), []
-    symbols = sp.numbered_symbols("_s", start=1)
-    replacements, reduced = sp.cse(flat, symbols=symbols, optimizations=None, order="none")
-    return list(reduced), list(replacements)
+    return common_subexpressions(flat, sp.numbered_symbols("_s", start=1))
 
 
 def _printable(tree: dict, d) -> tuple[dict, list]:
@@ -262,5 +339,6 @@ def _printable(tree: dict, d) -> tuple[dict, list]:
     subs = printed_subs(d)
     flat = [shown(e, subs) for e in flat]
     reduced, replacements = shared(flat)
-    subs = [[str(s), sp.sstr(e)] for s, e in replacements]
-    return _rebuild(tree, [sp.sstr(e) for e in reduced]), subs
+    order = ORDER if replacements else None
+    subs = [[str(s), sp.sstr(e, order=order)] for s, e in replacements]
+    return _rebuild(tree, [sp.sstr(e, order=order) for e in reduced]), subs

@@ -32,7 +32,12 @@ from ..functions import CONSTANTS, FUNCTIONS
 #: model name can equal (:mod:`dobc_sym.symbolic.internal`), renamed where they are printed;
 #: a declared ``E`` or ``pi`` is the model's own and shadows the constant in its expressions
 #: (:func:`shadowed_constants`); sympy's one-letter objects (I, S, N, O, Q) are never looked up.
-RESERVED = frozenset(FUNCTIONS)
+#: the function names a model may not declare.  The step-like functions came later (#24 item 2):
+#: a model written before them may name a parameter or state ``step``, ``sat``, ``Min``, ``Max``
+#: or ``Heaviside``, and keeps it — the declared name is the bare name, the call stays the
+#: function (``step*step(t - 1)``), and every printed form reads back the same way
+LATER = frozenset({"Heaviside", "step", "Min", "Max", "sat"})
+RESERVED = frozenset(FUNCTIONS) - LATER
 
 _IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}\Z")
 
@@ -274,18 +279,23 @@ class _Builder:
             if node.keywords:
                 raise self.fail(node, "keyword arguments are not allowed")
             spec = FUNCTIONS[node.func.id]
-            fn, arity = spec.build, spec.arity
-            if len(node.args) != arity:
-                raise self.fail(node, f"{node.func.id} takes {arity} argument(s)")
+            if not spec.takes(len(node.args)):
+                raise self.fail(node, f"{node.func.id} takes {spec.arguments()}")
             if any(isinstance(a, ast.Starred) for a in node.args):
                 raise self.fail(node, "starred arguments are not allowed")
-            out = fn(*[self.build(a) for a in node.args])
+            args = [self.build(a) for a in node.args]
+            try:
+                out = spec.build(*args)
+            except ModelError as exc:           # what the function needs of its arguments
+                raise self.fail(node, exc.message) from None
             if out.has(sp.nan, sp.zoo, sp.oo, -sp.oo):
                 raise self.fail(node, "not defined (not a finite number)")
             if out.is_number and out.is_extended_real is False:
                 raise self.fail(node, "not a real number")
             return out
-        raise self.fail(node, f"{type(node).__name__} is not allowed in an expression")
+        hint = (" (a step is step(x) or Heaviside(x); a limit Min, Max or sat(x, lo, hi))"
+                if isinstance(node, (ast.Compare, ast.IfExp, ast.BoolOp)) else "")
+        raise self.fail(node, f"{type(node).__name__} is not allowed in an expression{hint}")
 
 
 def parse_expression(text: object, names: Mapping[str, sp.Symbol]) -> sp.Expr:

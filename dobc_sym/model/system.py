@@ -16,6 +16,7 @@ from ..errors import ModelError
 from . import mechanics, uncertain
 from .keys import argument_of, from_file
 from .controller import controller_fields
+from .disturbance_model import observer_fields
 from .fields import (check_symbols as _check_symbols, expr as _expr,
                      finite_number as _finite_number, gain_matrix, listed_rows, matrix_rows,
                      sequence as _sequence, signal_list, symbol as _symbol)
@@ -50,7 +51,9 @@ class ControlAffineSystem:
     s^r + c(r-1) s^(r-1) + ... + c0, for tracking the first reference (default ``yd``; its
     derivatives are the references named ``yd_dot``, ``yd_ddot``, ... where listed, else 0).
     ``equilibrium`` (one value per state; default the origin) is where the zero dynamics are
-    linearised.
+    linearised.  ``u_min``/``u_max`` (a number, or one per input; either may be absent) are the
+    actuator limits the simulations and the generated code apply to u, the observer fed the
+    applied input (:mod:`dobc_sym.model.controller`).
     """
 
     states: Sequence[sp.Symbol]
@@ -73,6 +76,8 @@ class ControlAffineSystem:
     poles: Sequence[Any] | None = None
     coefficients: Sequence[Any] | None = None
     equilibrium: Sequence[Any] | None = None
+    u_min: Any = None           # actuator limits: a number, or one per input (#24 item 4)
+    u_max: Any = None
     name: str = "model"
     definitions: Mapping[str, Any] = field(default_factory=dict)   # [definitions], by name
     warnings: tuple = ()                  # what reading the model found worth saying
@@ -84,6 +89,10 @@ class ControlAffineSystem:
     #: the uncertain parameters' ranges {symbol: (lower, upper)} (#23: a parameter given as
     #: {"value": v, "range": (lo, hi)} in ``parameters``; :mod:`.uncertain`)
     parameter_ranges: Mapping[sp.Symbol, tuple] = field(default_factory=dict)
+    #: #22: the exosystem of each disturbance (model/disturbance_model.py; None: bounded rate)
+    disturbance_model: Any = None
+    observer_poles: Any = None  # the exosystem observer's poles (one list per disturbance)
+    observer_gain: Any = None   # or its gain K (S×q)
 
     def __post_init__(self) -> None:
         try:
@@ -147,9 +156,11 @@ class ControlAffineSystem:
 
     def _signals(self, one: str, many: str) -> tuple:
         """The inputs (or disturbances): ``inputs=[...]``, a list-valued ``input``, or one
-        symbol."""
+        symbol.  A list-valued ``input`` beside ``inputs`` is accepted when the two agree, as
+        in a validated vector system, which holds the tuple in both (``dataclasses.replace``)."""
         raw = getattr(self, many)
-        if raw is not None and signal_list(getattr(self, one)) is not None:
+        given = signal_list(getattr(self, one))
+        if raw is not None and given is not None and given != signal_list(raw):
             raise ModelError(f"give {one} or {many}, not both", field=many)
         where = many if raw is not None else one
         items = signal_list(getattr(self, one) if raw is None else raw)
@@ -248,7 +259,17 @@ class ControlAffineSystem:
         return tuple(_expr(e, f"dynamics.h[{j}]") for j, e in enumerate(entries))
 
     def _observer(self) -> None:
-        """p0, or what chooses it: bandwidth, or disturbance_rate with error_bound."""
+        """p0, or what chooses it: bandwidth, or disturbance_rate with error_bound; or the
+        exosystem observer of a disturbance model (:mod:`.disturbance_model`)."""
+        self._put(**observer_fields(self, self.disturbance_model))
+        if self.disturbance_model is not None:
+            self._put(disturbance_rate=None if self.disturbance_rate is None else
+                      _finite_number(self.disturbance_rate, "disturbance_rate", positive=True))
+            if self.is_vector:
+                self._vector_bandwidth()
+            elif self.nominal is not None:
+                raise ModelError("nominal is for vector models", field="observer.nominal")
+            return
         wd = None if self.disturbance_rate is None else _finite_number(
             self.disturbance_rate, "disturbance_rate", positive=True)
         if self.is_vector:

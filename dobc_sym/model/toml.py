@@ -17,7 +17,8 @@ import sympy as sp
 
 from ..errors import ModelError
 from .parse import check_name, number, parse_expression
-from .keys import OBSERVER_KEYS, TOP_KEYS, reading_file
+from .disturbance_model import parsed_tables
+from .keys import EXO_OBSERVER_KEYS, OBSERVER_KEYS, TOP_KEYS, reading_file
 from . import uncertain
 from .system import ControlAffineSystem, check_definition_name
 
@@ -213,7 +214,8 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         except ModelError as exc:
             raise exc.located(field=f"parameters.{_key(k)}") from None
     controller = _table(doc, "controller")
-    known_ctrl = ("references", "alpha", "kind", "poles", "coefficients", "equilibrium")
+    known_ctrl = ("references", "alpha", "kind", "poles", "coefficients", "equilibrium",
+                  "u_min", "u_max")
     for k in controller:
         if k not in known_ctrl:
             raise ModelError(f"unknown key {_key(k)!r} (known: {', '.join(known_ctrl)})",
@@ -256,10 +258,16 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
             raise ModelError("give p0 or P0, not both", field="observer")
         obs = {("p0" if k == "P0" else k): v for k, v in obs.items()}
     for k in obs:
-        if k not in OBSERVER_KEYS:
-            raise ModelError(f"unknown key {_key(k)!r} (known: {', '.join(OBSERVER_KEYS)})",
+        if k not in OBSERVER_KEYS and k not in EXO_OBSERVER_KEYS:
+            raise ModelError(f"unknown key {_key(k)!r} (known: "
+                             f"{', '.join((*OBSERVER_KEYS, *EXO_OBSERVER_KEYS))})",
                              field="observer")
-    opts = {}
+    opts = {arg: obs[k] for k, arg in EXO_OBSERVER_KEYS.items() if k in obs}  # checked later
+    raw_model = _table(doc, "disturbance_model")
+    if raw_model:
+        param_names = plant_names.only({p.name: p for p in params}, PARAMETER_SCOPE)
+        opts["disturbance_model"] = parsed_tables(
+            raw_model, lambda text, where: _parse(text, where, param_names))
     for k in OBSERVER_KEYS:
         if k in obs:
             try:
@@ -306,6 +314,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         fl["poles"] = controller["poles"]
     if "equilibrium" in controller:
         fl["equilibrium"] = controller["equilibrium"]
+    fl.update({k: controller[k] for k in ("u_min", "u_max") if k in controller})
     simulation = doc.get("simulation")
     if simulation is not None and not isinstance(simulation, Mapping):
         raise ModelError("must be a table", field="simulation")

@@ -12,18 +12,16 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import replace
-from typing import Mapping, Sequence
 
 import casadi as ca
 import numpy as np
 import sympy as sp
 
-from ..casadi_design import plant_rhs, translate
+from ..casadi_design import clamp, plant_rhs, translate
 from ..codegen.casadi import Translator, bind_all
 from ..design.signals import signals
 from ..errors import ModelError
 from ..model.controller import base_references
-from ..model.uncertain import check_plant
 from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, SimulationWarning, check_factor,
                       check_settle_time, divergence_scale, measures, reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
@@ -32,6 +30,9 @@ from . import noise
 from .metrics import AFTER_SETTLE_STATS, transient
 from .references import feedforward
 from .result import Measures, Run, SimulationResult, certified_rate
+from .baselines import compare_runs, compared, laws as baseline_laws
+# the true plant's vector (batch and the tests read `_param_vectors`, `plant_vector` here)
+from .plant import differing as _differing, param_vectors as _param_vectors, plant_vector
 
 
 def tracked(design, refs: list) -> ca.SX:
@@ -72,11 +73,12 @@ class _Model:
         self._fns: dict = {}
         #: the measurement noise at the output samples (samples × states), zeros without
         self.noise_values = noise.samples(scenario, self.grid.size, nx)
-        z = ca.SX.sym("z", self.q) if sig.vector else ca.SX.sym("z")
+        z = ca.SX.sym("z", sig.nz) if sig.vector or sig.nz != 1 else ca.SX.sym("z")  # nz: #22
         p_plant = ca.SX.sym("p_plant", self.n_par)
         p_ctrl = ca.SX.sym("p_ctrl", len(design.param_symbols))
         xs = dict(zip(sys_.states, ca.vertsplit(x)))
         nz = ca.SX.sym("n", nx)            # the measurement noise: the observer and law read
+        self._noise_symbol = nz
         xm = dict(zip(sys_.states, ca.vertsplit(x + nz))) if scenario.noise else xs  # x + n
         design_params = dict(zip(design.param_symbols, ca.vertsplit(p_ctrl)))
         zs = dict(zip(sig.z, ca.vertsplit(z)))
@@ -93,6 +95,7 @@ class _Model:
         if ff is not None:
             alpha, u_dobc = alpha + ff, u_dobc + ff
         self.feedforward = None if ff is None else ca.Function("ff", [t, x, p_ctrl], [ff])
+        alpha, u_dobc = clamp(sys_, alpha), clamp(sys_, u_dobc)   # the applied u (limits)
         # the true plant at its own parameters
         tp = Translator({**xs, **dict(zip(sys_.parameters, ca.vertsplit(p_plant)))})
         y = translate(tp, sig, sig.h, "h")
@@ -104,12 +107,16 @@ class _Model:
             return translate(tz, sig, sig.z_dot, "z_dot")
 
         self.nx = nx
+        # the symbols a compared law (:mod:`.baselines`) closes its own loop over
+        self.sx = {"t": t, "x": x, "p_plant": p_plant, "p_ctrl": p_ctrl, "w": w, "y": y,
+                   "y_ref": y_ref, "nz": nz}
         self.integrators = {}
         self._daes = {}
         grid = self.grid
         p = ca.vertcat(p_plant, p_ctrl)
         opts = {"reltol": scenario.rtol, "abstol": scenario.atol, "max_num_steps": 5000,
                 "disable_internal_warnings": True, "show_eval_warnings": False}
+        self.sx["opts"] = opts
         outputs = {}
         for tag, u in (("dobc", u_dobc), ("baseline", alpha)):
             ode = ca.vertcat(plant_rhs(tp, sys_, sig, u, w), zdot(u))
@@ -130,6 +137,7 @@ class _Model:
         self.signals_fn = ca.Function(f"{design.name}_signals", [t, p_ctrl], [y_ref, w])
         self.n_params = p.numel()
         self.w_fn = ca.Function("w", [t, p_ctrl], [w])
+        self.p_fn = ca.Function("p", [x, p_ctrl, nz], [translate(tc, sig, sig.p, "p")])
 
     def reached(self, tag: str, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The trajectory (nx+q, samples) of a run whose integration over the whole grid failed:
@@ -153,10 +161,10 @@ class _Model:
         return out
 
     def initial_state(self, p: np.ndarray) -> np.ndarray:
-        """[x0, z0] with z0 = -p(x0): the observer starts with w_hat = 0."""
-        x0 = np.concatenate([np.asarray(self.scenario.x0, float), np.zeros(self.q)])
-        x0[self.nx:] = -np.array(self.outputs["dobc"](0.0, x0[:self.nx], np.zeros(self.q),
-                                                      p, self.noise_values[0])[1]).ravel()
+        """[x0, z0] with z0 = -p(x0) (measured): ŵ = 0 at the start (ξ̂ = z + p = 0, #22)."""
+        x0 = np.concatenate([np.asarray(self.scenario.x0, float), np.zeros(self.sig.nz)])
+        x0[self.nx:] = -np.array(self.p_fn(x0[:self.nx], p[self.n_par:],
+                                           self.noise_values[0])).ravel()
         return x0
 
     def observed_map(self) -> ca.Function:
@@ -169,11 +177,11 @@ class _Model:
             if N <= EXPAND_SAMPLES:
                 # expanded into one SX Function: a serial map's per-call cost is most of its time
                 X, Z, p = (ca.SX.sym(k, *shape) for k, shape in
-                           (("X", (self.nx, N)), ("Z", (self.q, N)),
+                           (("X", (self.nx, N)), ("Z", (self.sig.nz, N)),
                             ("p", (self.n_params, 1))))
             else:
                 X, Z, p = (ca.MX.sym(k, *shape) for k, shape in
-                           (("X", (self.nx, N)), ("Z", (self.q, N)),
+                           (("X", (self.nx, N)), ("Z", (self.sig.nz, N)),
                             ("p", (self.n_params, 1))))
             mapped = ca.Function(mapped.name(), [X, Z, p], mapped(X, Z, p, noise_dm))
             self._fns["observed"] = mapped   # else a long grid: expanding costs more than it saves
@@ -195,16 +203,35 @@ class _Model:
             self._fns[key] = reduce_fn(self, settle, est_settle)
         return self._fns[key]
 
-    def run_fn(self, tag: str, settle: float, est_settle: float) -> ca.Function:
+    def run_fn(self, tag: str, settle: float, est_settle: float, stop=None) -> ca.Function:
         """(x0, p) -> the measures of one run (:func:`.measure.reduce_fn`), all inside CasADi
-        (mapped over threads by a batch); built on first use."""
-        key = (tag, settle, est_settle)
+        (mapped over threads by a batch); built on first use.  ``stop`` (one bound per state,
+        or None) freezes a run once some |x_i| passes its bound (:meth:`stopping`)."""
+        key = (tag, settle, est_settle, None if stop is None else tuple(stop))
         if key not in self._fns:
-            x0s, ps = ca.MX.sym("x0", self.nx + self.q), ca.MX.sym("p", self.n_params)
-            traj = self.integrators[tag](x0=x0s, p=ps)["xf"]
+            x0s, ps = ca.MX.sym("x0", self.nx + self.sig.nz), ca.MX.sym("p", self.n_params)
+            integrator = self.integrators[tag] if stop is None else self.stopping(tag, stop)
+            traj = integrator(x0=x0s, p=ps)["xf"]
             out = self.measure_fn(settle, est_settle)(traj[:self.nx, :], traj[self.nx:, :], ps)
             self._fns[key] = ca.Function(f"{self.design.name}_{tag}_run", [x0s, ps], out)
         return self._fns[key]
+
+    def stopping(self, tag: str, stop) -> ca.Function:
+        """The integrator of ``tag`` whose right-hand side is 0 once some |x_i| > stop_i: a
+        diverging run of a batch stops growing there (CVODES would otherwise grind to its
+        step limit: 30 ms against 2.5 ms a run on Duffing) and then costs next to nothing.
+        Below the bounds the right-hand side is the same expression, so a run that stays
+        below them gives the same numbers."""
+        dae, opts = self._daes[tag]
+        x = dae["x"][:self.nx]
+        beyond = ca.mmax(ca.fabs(x) / ca.DM(list(stop))) > 1
+        frozen = dict(dae, ode=ca.if_else(beyond, ca.SX.zeros(dae["ode"].shape), dae["ode"]))
+        if self.scenario.noise:           # held noise: one integration per sample interval
+            return noise.held_integrator(f"{self.design.name}_{tag}_stopping", frozen,
+                                         self._noise_symbol, self.grid, opts,
+                                         self.noise_values)[0]
+        return ca.integrator(f"{self.design.name}_{tag}_stopping", "cvodes", frozen,
+                             float(self.grid[0]), self.grid, opts)
 
     def settle_times(self, p_ctrl: np.ndarray, settle: float | None) -> tuple[float, float]:
         """(the output error's settling time: ``settle``, else when the initial-condition
@@ -298,11 +325,11 @@ class _Model:
     def _rate(self, d: Disturbance, p_ctrl: np.ndarray) -> float:
         rate = 0.0
         if d.table_t and len(d.table_t) > 1:
-            tv, wv = np.array(d.table_t), np.array(d.table_w)
-            rate = float(np.max(np.abs(np.diff(wv) / np.diff(tv))))
+            rate = float(np.max(np.abs(np.diff(d.table_w) / np.diff(d.table_t))))
+        elif d.expression is not None and sp.diff(d.expression, T).has(sp.DiracDelta):
+            return float("inf")      # a step (Heaviside): a jump has no finite rate
         elif d.expression is not None:
-            ts = ca.SX.sym("t")
-            pc = ca.SX.sym("p", len(p_ctrl))
+            ts, pc = ca.SX.sym("t"), ca.SX.sym("p", len(p_ctrl))
             tt = Translator({T: ts, **dict(zip(self.design.system.parameters,
                                                 ca.vertsplit(pc)[:self.n_par]))})
             dw = ca.Function("dw", [ts, pc], [tt(sp.diff(d.expression, T), "dw/dt")])
@@ -318,50 +345,6 @@ class _Model:
         return rate
 
 
-def _param_vectors(design, plant: Sequence[float] | Mapping[str, float] | None,
-                   scenario: Scenario | None = None):
-    """(the plant's parameters: ``plant``, else the scenario's ``plant`` table over the model's
-    values, else the model's; the design's whole vector)."""
-    nominal = np.array(design.default_params(), dtype=float)
-    n_par = len(design.system.parameters)
-    if plant is None and scenario is not None and scenario.plant:
-        plant = dict(scenario.plant)
-    return (nominal[:n_par] if plant is None else plant_vector(design, plant)), nominal
-
-
-def _differing(design, p_plant: np.ndarray) -> tuple:
-    """((name, value), ...) of the plant parameters that differ from the model's values."""
-    names = [s.name for s in design.system.parameters]
-    nominal = design.default_params()[:len(names)]
-    return tuple((k, float(v)) for k, v, n in zip(names, p_plant, nominal) if v != n)
-
-
-def plant_vector(design, plant: Sequence[float] | Mapping[str, float]) -> np.ndarray:
-    """The plant's parameter vector (the model's [parameters] order) from ``plant``: a
-    sequence of every value, or a mapping {name: value} of those that differ from the model's
-    (the others keep theirs).  Each value a finite number."""
-    names = [s.name for s in design.system.parameters]
-    if isinstance(plant, Mapping):
-        unknown = [k for k in plant if k not in names]
-        if unknown:
-            raise ModelError(f"plant parameters: {unknown[0]!r} is not a parameter of the model "
-                             f"(its parameters: {', '.join(names) or 'none'})")
-        given = dict(zip(names, design.default_params()[:len(names)]))
-        given.update(plant)
-        plant = [given[k] for k in names]
-    try:
-        out = np.asarray(plant, dtype=float)
-    except (TypeError, ValueError):
-        raise ModelError("plant parameters must be numbers: a sequence in the model's "
-                         "[parameters] order or a mapping {name: value}") from None
-    if out.shape != (len(names),):
-        raise ModelError(f"plant parameters: expected {len(names)} values, got {out.size}")
-    if not np.isfinite(out).all():
-        raise ModelError("plant parameters must be finite numbers")
-    check_plant(design.system, dict(zip(names, out)))    # within the ranges (#23)
-    return out
-
-
 def check_output_step(design, scenario: Scenario) -> None:
     """Refuse an output step that undersamples the run.  Every measure of a run (the peak
     errors, the peak |w − ŵ| against the bound (7), divergence) is taken at the output samples,
@@ -371,7 +354,7 @@ def check_output_step(design, scenario: Scenario) -> None:
     1e-11 would be reported where the true one is 0.008)."""
     settle = 5.0 / certified_rate(design)
     if not scenario.dt <= settle:
-        rate = "λ0" if signals(design).vector else "(|p0| n0)"
+        rate = "λ0" if signals(design).vector or design.exosystem is not None else "(|p0| n0)"
         raise ModelError(f"the output step dt = {scenario.dt:g} undersamples the run: its "
                          f"measures are taken at the samples, and the estimate settles in "
                          f"5/{rate} = {settle:.4g}; give dt <= {settle:.4g}")
@@ -391,7 +374,7 @@ def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
         z = traj[nx:].T.copy()
     else:
         w, w_hat, u, e = (np.array(o).ravel() for o in out)
-        z = traj[-1].copy()
+        z = traj[-1].copy() if model.sig.nz == 1 else traj[nx:].T.copy()
     return Run(t=grid, x=traj[:nx].T.copy(), z=z, w=w, w_hat=w_hat, u=u, error=e)
 
 
@@ -425,10 +408,13 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     (:func:`check_output_step`).  ``plant_params`` (every value in the model's [parameters]
     order, or a mapping {name: value}) perturbs the true plant while the design keeps its
     values; so does the override ``plant={name: value}`` (the [simulation] table's ``plant``,
-    #23), each value within its parameter's range.  ``settle_time`` (default: the
-    initial-condition transient's 2 % settling time, :func:`~dobc_sym.sim.metrics.transient`)
-    starts the after-settling error measures; a grid above ``max_samples`` is refused before
-    anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
+    #23), each value within its parameter's range.  ``compare`` (a list of "baseline", "pid",
+    "ladrc") adds the runs of a PID and of a linear ADRC tuned to the baseline's bandwidth
+    (:mod:`.baselines`), and ``ladrc`` (a table: observer_bandwidth, controller_bandwidth, b0)
+    the ADRC's tuning.  ``settle_time`` (default: the initial-condition transient's 2 % settling
+    time, :func:`~dobc_sym.sim.metrics.transient`) starts the after-settling error measures; a
+    grid above ``max_samples`` is refused before anything is allocated.  A run that diverges
+    (some |x_i| above ``divergence_factor`` times
     its nominal peak) or leaves the [domain] box is returned with a
     :class:`~dobc_sym.sim.measure.DivergenceWarning` or ``DomainWarning``
     (:func:`~dobc_sym.sim.measure.divergence_scale` says what the peak is judged against).
@@ -440,6 +426,7 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     check_output_step(design, scenario)
     factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
+    laws = _laws(model)          # the compared laws, tuned (or refused) before any run
     p_plant, p_ctrl = _param_vectors(design, plant_params, scenario)
     scenario = replace(scenario, plant=_differing(design, p_plant))   # what the summary names
     p = np.concatenate([p_plant, p_ctrl])
@@ -469,4 +456,18 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
                               settle, model.sig.vector)
     return SimulationResult(design, scenario, runs["dobc"], runs["baseline"],
                             model.disturbance_rate(p_ctrl), est_settle, settle, per_run,
-                            model.settle_rule(p_ctrl, settle_time), noisy)
+                            model.settle_rule(p_ctrl, settle_time), noisy,
+                            compared=_compare(model, laws, p, settle, est_settle, scale, factor))
+
+
+def _compare(model: _Model, laws: list, *args) -> dict | None:
+    """The runs of ``laws`` (:func:`.baselines.compare_runs`), None without any."""
+    return compare_runs(model, laws, *args) if laws else None
+
+
+def _laws(model: _Model) -> list:
+    """The scenario's ``compare`` laws beyond α alone (:mod:`.baselines`), tuned; none when
+    it lists none (the summary is then what it always was)."""
+    if not compared(model.scenario):
+        return []
+    return baseline_laws(model.design, model.scenario)

@@ -55,14 +55,18 @@ class Measures:
 def certified_rate(design) -> float:
     """The rate the estimation error is certified to decay at: |p0|·n0 (eq. 7), λ0 for a vector
     model (the smallest eigenvalue of the symmetric part of P0·D over the domain)."""
-    if signals(design).vector:
-        return float(design.lambda0)
+    if signals(design).vector or design.exosystem is not None:
+        return float(design.lambda0)       # (#22: of A − K D C)
     return abs(float(design.p0)) * float(design.n0)
 
 
 def _certificate(design) -> dict:
     """The summary's gain and certified rate: p0 and n0, or P0 as rows and λ0."""
     sig = signals(design)
+    if design.exosystem is not None:       # #22: K and λ0 of A − K D C in place of p0
+        return {"p0": None, "K": [[float(v) for v in design.exosystem.K.row(i)]
+                                  for i in range(design.exosystem.K.rows)],
+                "lambda0": float(design.lambda0)}
     if not sig.vector:
         return {"p0": float(design.p0), "n0": float(design.n0)}
     return {"p0": [[float(design.p0[i, j]) for j in range(sig.q)] for i in range(sig.q)],
@@ -99,6 +103,7 @@ class SimulationResult:
     measures: Mapping | None = None        # "dobc" and "baseline": Measures
     settle_rule: Mapping | None = None     # how the default settle time was found (metrics)
     measurement_noise: Mapping | None = None   # what the noise costs (:func:`.noise.figures`)
+    compared: Mapping | None = None        # the ``compare`` laws: tag -> baselines.Compared
 
     def plot(self, batch=None, *, dpi: int = 120):
         """The figure (a matplotlib ``Figure``: one panel per disturbance with its estimate,
@@ -128,7 +133,8 @@ class SimulationResult:
             "estimation_settle_time": self.estimation_settle_time,
             **_certificate(design),
             "scenario_max_disturbance_rate": self.scenario_max_disturbance_rate,
-            "scenario_error_bound": self.scenario_max_disturbance_rate / certified_rate(design),
+            "scenario_error_bound": None if design.exosystem is not None else   # (#22: δ ≠ ẇ)
+            self.scenario_max_disturbance_rate / certified_rate(design),
             "within_estimation_error_bound": None if bound is None or est is None
             else bool(est <= bound * (1 + BOUND_TOLERANCE)),
             "settle_time": self.settle_time,
@@ -147,7 +153,10 @@ class SimulationResult:
         out.update(self._windowed())
         if self.scenario.plant:           # the true plant's parameters that differ (#23)
             out["plant"] = dict(self.scenario.plant)
-        return {k: _finite(v) for k, v in out.items()}
+        out = {k: _finite(v) for k, v in out.items()}
+        if self.compared:      # the compared laws (#24 item 7): a key of its own, only then
+            out["compare"] = {tag: c.record() for tag, c in self.compared.items()}
+        return out
 
     def _windowed(self) -> dict:
         """The figures of #24 item 5 (IAE, ISE and steady-state error of the output error, the
@@ -211,7 +220,8 @@ class SimulationResult:
         """Every column of the CSV, by header name: t, each disturbance, then per run
         ("dobc", "baseline") the states, the observer's states, the estimates, the inputs and
         the output errors, each suffixed with the run; a scalar model's legacy columns are
-        followed by the model's names of its signals (:func:`_named_columns`)."""
+        followed by the model's names of its signals (:func:`_named_columns`), then those of
+        the ``compare`` laws (:meth:`_compared_columns`)."""
         design = self.design
         t, dist, zs, ests, inputs, errors = _csv_names(design)
         a = self.with_observer
@@ -223,7 +233,21 @@ class SimulationResult:
             for names, values in ((zs, run.z), (ests, run.w_hat), (inputs, run.u),
                                   (errors, run.error)):
                 cols.update((f"{n}_{tag}", v) for n, v in zip(names, _columns(values).T))
-        return _named_columns(self, cols) if not signals(design).vector else cols
+        cols = _named_columns(self, cols) if not signals(design).vector else cols
+        return {**cols, **{k: v for k, v in self._compared_columns().items() if k not in cols}}
+
+    def _compared_columns(self) -> dict:
+        """Per law of the scenario's ``compare`` (#24 item 7; one input and one output): its
+        states, input and output error, suffixed with the law (``x1_pid``, ``u_ladrc``)."""
+        if not self.compared:
+            return {}
+        states = self.design.system.states
+        _, _, _, _, (u,), (error,) = _csv_names(self.design)
+        cols = {}
+        for tag, c in (self.compared or {}).items():
+            cols.update((f"{s.name}_{tag}", c.run.x[:, i]) for i, s in enumerate(states))
+            cols.update({f"{u}_{tag}": c.run.u, f"{error}_{tag}": c.run.error})
+        return cols
 
     def to_csv(self) -> bytes:
         """The CSV as bytes, built a block of rows at a time (no list of every row's text)."""
@@ -244,8 +268,9 @@ def _csv_names(design) -> tuple:
     sig = signals(design)
     states = {s.name for s in design.system.states}
     if not sig.vector:
-        z, w_hat, u, error = own_names(states, ("z", "w_hat", "u", "error"))
-        return "t", ["w"], [z], [w_hat], [u], [error]
+        zs = ["z"] if sig.nz == 1 else [zk.name for zk in sig.z]   # z_1..z_S (#22)
+        *z, w_hat, u, error = own_names(states, (*zs, "w_hat", "u", "error"))
+        return "t", ["w"], z, [w_hat], [u], [error]
     q = sig.q
     t = own_names({w.name for w in sig.disturbances}, ["t"])[0]
     own = own_names(states | {u.name for u in sig.inputs},

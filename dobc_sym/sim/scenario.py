@@ -16,6 +16,8 @@ from ..errors import ModelError
 from ..model.parse import number, parse_expression
 from ..model.controller import derivative_name, reference_order
 from ..model.uncertain import plant_entries
+from .readers import measurement_noise as _measurement_noise, plain as _plain
+from .readers import positive as _positive, seed as _seed
 
 #: the time of scenario expressions, whose only other names are the model's parameters: a
 #: parameter named t makes t ambiguous there (:class:`_TimeNames`), never silently one of them
@@ -39,6 +41,15 @@ class Disturbance:
 
 
 @dataclass(frozen=True)
+class LadrcOptions:
+    """[simulation] ladrc: the linear ADRC's tuning (None: the default, :mod:`~.baselines`)."""
+
+    observer_bandwidth: float | None = None
+    controller_bandwidth: float | None = None
+    b0: float | None = None
+
+
+@dataclass(frozen=True)
 class Scenario:
     t_final: float = 10.0
     x0: tuple = ()
@@ -50,14 +61,19 @@ class Scenario:
     noise: tuple = ()                      # measurement noise: one std per state, () for none
     seed: int = 0                          # the measurement noise's seed (:mod:`.noise`)
     plant: tuple = ()    # the true plant's parameters that differ: ((name, value), ...) (#23)
+    compare: tuple = ()                    # the laws compared with the DOBC (#24 item 7)
+    ladrc: LadrcOptions = field(default_factory=LadrcOptions)
 
 
 # the grid of a run is held whole (states, estimate, input, error of both runs, and the CSV):
 # refuse a scenario above this many samples before anything is allocated
 DEFAULT_MAX_SAMPLES = 200_000
 
-FIELDS = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol", "noise", "seed",
-          "plant")
+FIELDS = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol", "noise", "seed")
+FIELDS += ("compare", "ladrc")             # the baselines of #24 item 7 (:func:`_compare`)
+FIELDS += ("plant",)                       # the true plant's parameters (#23)
+#: the laws ``compare`` may list (α alone is always run: the summary's *_without_observer)
+LAWS = ("baseline", "pid", "ladrc")
 
 
 class _Where:
@@ -80,13 +96,6 @@ class _Where:
 TABLE, API = _Where(False), _Where(True)
 
 
-def _positive(value: Any, where: str) -> float:
-    v = float(number(value, what=where))
-    if not v > 0:
-        raise ModelError(f"must be positive, not {value}", field=where)
-    return v
-
-
 def scenario_from_table(system, table: Mapping | None) -> Scenario:
     """Validate a model's [simulation] table (untrusted data) into a :class:`Scenario`."""
     table = dict(table or {})
@@ -102,9 +111,10 @@ def scenario_from_table(system, table: Mapping | None) -> Scenario:
 def scenario_for(design, scenario: Scenario | None = None, overrides: Mapping | None = None
                  ) -> Scenario:
     """``scenario``, else the model's [simulation] table, with single fields replaced by
-    ``overrides`` (t_final, x0, dt, references, disturbance, rtol, atol), each in a form the
-    [simulation] table takes (``disturbance`` also a :class:`Disturbance`, expressions also
-    sympy expressions of ``t``) and validated like it; errors name the argument (``x0=``).
+    ``overrides`` (t_final, x0, dt, references, disturbance, rtol, atol, compare, ladrc), each
+    in a form the [simulation] table takes (``disturbance`` also a :class:`Disturbance`,
+    expressions also sympy expressions of ``t``) and validated like it; errors name the
+    argument (``x0=``).
     A vector model's ``disturbance`` is a table {t, one list or expression per disturbance
     name, noise_std, noise_dt, seed} or a tuple of one :class:`Disturbance` per disturbance."""
     if scenario is None:
@@ -190,6 +200,39 @@ def _fields(system, table: Mapping, where: _Where, *, defaults: bool) -> dict:
         else:
             kw["disturbance"] = raw if isinstance(raw, Disturbance) else _disturbance(
                 raw, names, where, system.disturbance.name)
+    kw.update(_compare(table, where))
+    return kw
+
+
+def _compare(table: Mapping, where: _Where) -> dict:
+    """``compare`` (a list of :data:`LAWS`, each once) and ``ladrc`` (a table of positive
+    observer_bandwidth and controller_bandwidth, a non-zero b0), those given."""
+    kw: dict[str, Any] = {}
+    if "compare" in table:
+        at, raw = where.top("compare"), _plain(table["compare"])
+        if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence):
+            raise ModelError(f"must be a list of laws ({', '.join(LAWS)})", field=at)
+        for i, law in enumerate(raw):
+            if not isinstance(law, str) or law not in LAWS:
+                raise ModelError(f"{law!r} is not a law to compare (known: {', '.join(LAWS)})",
+                                 field=where.sub(at, i))
+            if law in raw[:i]:
+                raise ModelError(f"{law!r} is listed twice", field=where.sub(at, i))
+        kw["compare"] = tuple(raw)
+    if "ladrc" in table:
+        at, raw = where.top("ladrc"), _plain(table["ladrc"])
+        keys = ("observer_bandwidth", "controller_bandwidth", "b0")
+        if not isinstance(raw, Mapping):
+            raise ModelError(f"must be a table with {', '.join(keys)}", field=at)
+        for k in raw:
+            if k not in keys:
+                raise ModelError(f"unknown key {k!r} (known: {', '.join(keys)})", field=at)
+        opts = {k: _positive(_plain(raw[k]), where.sub(at, k)) for k in keys[:2] if k in raw}
+        if "b0" in raw:     # u = (u0 − ẑ_(r+1))/b0
+            opts["b0"] = float(number(_plain(raw["b0"]), what=where.sub(at, "b0")))
+            if opts["b0"] == 0:
+                raise ModelError("must not be zero", field=where.sub(at, "b0"))
+        kw["ladrc"] = LadrcOptions(**opts)
     return kw
 
 
@@ -215,11 +258,6 @@ def components(scenario: Scenario) -> tuple:
     """The scenario's disturbances, one :class:`Disturbance` each (one for a scalar model)."""
     d = scenario.disturbance
     return d if isinstance(d, tuple) else (d,)
-
-
-def _plain(value: Any) -> Any:
-    """A numpy scalar or array as the Python number or list it holds (the API takes them)."""
-    return value.tolist() if hasattr(value, "tolist") and hasattr(value, "dtype") else value
 
 
 def _references(system, raw: Any, names: Mapping, where: _Where) -> tuple:
@@ -369,35 +407,6 @@ def _table(ts: Any, ws: Any, key: str, where: str, at: _Where) -> tuple[tuple, t
             raise ModelError(f"t is not increasing at entry {i} ({tv[i - 1]} then {tv[i]})",
                              field=at.sub(where, "t"))
     return tuple(tv), tuple(wv)
-
-
-def _measurement_noise(system, raw: Any, where: str) -> tuple:
-    """``noise = { x1 = 1e-3, ... }``: the standard deviation of the noise on each measured
-    signal (the states the observer and the controller read), one per state, 0 where not
-    named; () when every one is 0 (no noise: the run is today's exactly)."""
-    raw = _plain(raw)
-    names = [s.name for s in system.states]
-    if not isinstance(raw, Mapping):
-        raise ModelError("must be a table: measured state = standard deviation", field=where)
-    for k in raw:
-        if k not in names:
-            raise ModelError(f"{k!r} is not a measured signal (the observer and the controller "
-                             f"read the states: {', '.join(names)})", field=where)
-    std = []
-    for name in names:
-        v = float(number(_plain(raw.get(name, 0.0)), what=f"{where.rstrip('=')}.{name}"))
-        if not v >= 0:
-            raise ModelError(f"the standard deviation of {name} must not be negative, not {v}",
-                             field=where)
-        std.append(v)
-    return tuple(std) if any(std) else ()
-
-
-def _seed(raw: Any, where: str) -> int:
-    seed = _plain(raw)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ModelError("must be a non-negative integer", field=where)
-    return seed
 
 
 def _noise(raw: Mapping, where: str, at: _Where) -> dict:

@@ -10,6 +10,7 @@ from sympy import Pow, S
 from ..budget import limited
 from .. import functions
 from ..errors import DerivationError
+from .adjoint import function_partial, reverse_gradient
 from .enclosure import point_enclosure
 from .expansion import MAX_TERMS, expanded_terms
 from .graph import CANONICAL_LIMIT, Graph, add, canonical, fold, mul, substitute
@@ -58,13 +59,7 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
             for i, a in enumerate(e.args):
                 da = d(a)
                 if da is not S.Zero:
-                    try:
-                        partial = spec.partial(e, i)
-                    except (sp.ArgumentIndexError, NotImplementedError, TypeError, ValueError):
-                        raise DerivationError(f"cannot differentiate {type(e).__name__}") from None
-                    if partial.has(sp.Derivative, sp.Subs, sp.DiracDelta):
-                        raise DerivationError(f"cannot differentiate {e} in closed form")
-                    terms.append(mul(graph, [graph.adopt(partial), da]))
+                    terms.append(mul(graph, [function_partial(spec, e, i, graph), da]))
             return add(graph, terms)
         raise DerivationError(f"cannot differentiate {type(e).__name__} ({e})")
 
@@ -79,7 +74,11 @@ def lie_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[
 
 
 def gradient(expr: sp.Expr, states: Sequence[sp.Symbol], graph: Graph) -> tuple[sp.Expr, ...]:
-    """∂expr/∂x as a row, one entry per state."""
+    """∂expr/∂x as a row, one entry per state: by forward mode, once per state, for an
+    expression small enough to be made canonical; by one reverse pass over a larger one's graph
+    (:func:`~.adjoint.reverse_gradient`: linear in the graph, not n times it)."""
+    if graph.tree_ops(expr) > CANONICAL_LIMIT:
+        return reverse_gradient(expr, states, graph)
     out = []
     for i in range(len(states)):
         unit = [S.Zero] * len(states)
@@ -176,7 +175,11 @@ def state_dependence(expr: sp.Expr, system, graph: Graph, what: str) -> list:
             continue
         unit = [S.Zero] * len(system.states)
         unit[i] = S.One
-        partial = directional_derivative(e, system.states, unit, graph)
+        try:
+            partial = directional_derivative(e, system.states, unit, graph)
+        except functions.NoDerivative:      # a step or kink in x: it depends on x (the
+            out.append(x)                   # interval certificates need no derivative)
+            continue
         try:
             if not is_identically_zero(partial, system, graph, f"d({what})/d{x}"):
                 out.append(x)
