@@ -22,6 +22,8 @@ plant ẋ = f + g1·u + g2·w (eq. 1) driven by the true w, with u = α + β·ŵ
 actuator limits (``[controller] u_min``/``u_max``, #24 item 4) "control" returns the applied
 input min(max(u, u_min), u_max), and "closed_loop" feeds that applied u to the plant and to
 the observer (so that ŵ stays right while the input saturates).
+:func:`closed_loop_mismatch` (#23) is the same loop with the true plant's parameters as a sixth
+input ``plant_params``, apart from the design's ``params``.
 
 The expressions are translated by the generic :class:`~dobc_sym.codegen.casadi.Translator`
 (codegen/ knows no designs); this module, above design/, is the one that reads a design
@@ -143,6 +145,45 @@ def clamp(system, u: ca.SX) -> ca.SX:
     return ca.vertcat(*parts)
 
 
+#: the mismatched closed loop's signature (#23 item 2): ``closed_loop``'s inputs and the true
+#: plant's parameters (the model's [parameters] in file order), kept apart from the design's
+MISMATCH_SIGNATURE = (("x", "z", "r", "w", "params", "plant_params"), ("x_dot", "z_dot"))
+
+
+def closed_loop_mismatch(design) -> ca.Function:
+    """``NAME_closed_loop_mismatch``: ``closed_loop`` with the plant ẋ = f + g1·u + g2·w at
+    ``plant_params`` (the true plant) while the observer and the law u = α + β·ŵ keep
+    ``params`` (the design's vector, p0 last): the run of a nominal design on a true plant,
+    the law clamped to the actuator limits as in ``closed_loop``.
+    With ``plant_params`` the first entries of ``params`` it is ``closed_loop``.  Not one of
+    :func:`to_casadi`'s Functions (whose set and signatures are a contract): built on its own."""
+    require_design(design)
+    if not has_controller(design):
+        raise DerivationError("model has no controller: 'closed_loop_mismatch' needs a "
+                              "[controller] with alpha (the composite law, eq. 8)")
+    sys_, sig = design.system, signals(design)
+    spelled = design_spellings(design)
+    label = lambda syms: (spelled.get(s, s.name) for s in syms)  # noqa: E731
+    x, z = _column("x", label(sys_.states)), _column("z", label(sig.z))
+    w, r = _column("w", label(sig.disturbances)), _column("r", label(sys_.references))
+    params = _column("params", label(design.param_symbols))
+    plant = ca.SX.sym("plant_params", len(sys_.parameters))
+    base = {**dict(zip(sys_.states, ca.vertsplit(x))), **dict(zip(sig.z, ca.vertsplit(z))),
+            **dict(zip(design.param_symbols, ca.vertsplit(params))),
+            **dict(zip(sys_.references, ca.vertsplit(r)))}
+    t = Translator(base)
+    bind_all(t, sig.w_hat_symbols, translate(t, sig, sig.w_hat, "w_hat"))
+    u_law = translate(t, sig, saturated(sys_, sig.control), "control")   # the applied u
+    bind_all(t, sig.inputs, u_law)
+    z_dot = translate(t, sig, sig.z_dot, "z_dot")
+    tp = Translator({**dict(zip(sys_.states, ca.vertsplit(x))),
+                     **dict(zip(sys_.parameters, ca.vertsplit(plant)))})
+    x_dot = plant_rhs(tp, sys_, sig, u_law, w)
+    ins, outs = MISMATCH_SIGNATURE
+    return ca.Function(f"{design.name}_closed_loop_mismatch", [x, z, r, w, params, plant],
+                       [x_dot, z_dot], list(ins), list(outs))
+
+
 def translate(t: Translator, sig: Signals, exprs: tuple, what: str) -> ca.SX:
     """The column of ``exprs`` (one of the design's signals); a scalar model's single entry
     is translated as one expression (its errors name ``what`` alone)."""
@@ -186,6 +227,6 @@ def function(design, name: str) -> ca.Function:
     return to_casadi(design)[name]
 
 
-__all__ = ["CONTROLLER_FUNCTIONS", "FUNCTION_NAMES", "SIGNATURES", "clamp", "function",
-           "has_controller", "offset_function",
+__all__ = ["CONTROLLER_FUNCTIONS", "FUNCTION_NAMES", "MISMATCH_SIGNATURE", "SIGNATURES",
+           "clamp", "closed_loop_mismatch", "function", "has_controller", "offset_function",
            "plant_rhs", "require_design", "to_casadi", "translate"]

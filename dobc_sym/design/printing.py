@@ -13,6 +13,7 @@ from ..symbolic.graph import Graph
 from ..symbolic.internal import design_spellings, printed_subs, renamed, shown
 from ..symbolic.share import ORDER, common_subexpressions
 from . import exo_printing
+from .lumped import lumped_disturbance
 
 #: JSON and text print an expression in full up to this many operations (as a tree); beyond it
 #: the printed quantities share common subexpressions ``_s1, _s2, ...``
@@ -86,7 +87,8 @@ _VALUES = {
 def to_dict(d) -> dict[str, Any]:
     """What ``dobc-sym derive --json`` prints for any design (its keys are a contract: extend,
     never rename): the shape's keys (:data:`SCALAR_KEYS` or :data:`VECTOR_KEYS`), then the
-    closing keys every shape shares."""
+    closing keys every shape shares; a model with parameter ranges adds ``lumped_disturbance``
+    (:mod:`.lumped`, #23)."""
     with limited("printing the derivation"):
         exprs, subexpressions = _printable(expressions(d), d)
     keys = SCALAR_KEYS if d.gain.scalar else VECTOR_KEYS
@@ -94,14 +96,20 @@ def to_dict(d) -> dict[str, Any]:
            _VALUES[key](d, exprs) if key in _VALUES else getattr(d, key) for key in keys}
     if d.exosystem is not None:          # #22: the exosystem observer's own keys
         out.update(exo_printing.json_keys(d, exprs))
-    return _closing(out, d, exprs, subexpressions)
+    out = _closing(out, d, exprs, subexpressions)
+    if (lumped := lumped_disturbance(d)) is not None:
+        out["lumped_disturbance"] = lumped.to_dict()
+    return out
 
 
 def to_text(d) -> str:
     """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints)."""
+    lumped = lumped_disturbance(d)
     if d.exosystem is not None:
-        return _exo_text(d)
-    return _scalar_text(d) if d.gain.scalar else _vector_text(d)
+        body = _exo_text(d)
+    else:
+        body = _scalar_text(d) if d.gain.scalar else _vector_text(d)
+    return body + ("" if lumped is None else lumped.to_text())
 
 
 def _exo_text(d) -> str:

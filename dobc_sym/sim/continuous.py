@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import replace
-from typing import Mapping, Sequence
 
 import casadi as ca
 import numpy as np
@@ -32,6 +31,8 @@ from .metrics import AFTER_SETTLE_STATS, transient
 from .references import feedforward
 from .result import Measures, Run, SimulationResult, certified_rate
 from .baselines import compare_runs, compared, laws as baseline_laws
+# the true plant's vector (batch and the tests read `_param_vectors`, `plant_vector` here)
+from .plant import differing as _differing, param_vectors as _param_vectors, plant_vector
 
 
 def tracked(design, refs: list) -> ca.SX:
@@ -344,38 +345,6 @@ class _Model:
         return rate
 
 
-def _param_vectors(design, plant: Sequence[float] | Mapping[str, float] | None):
-    """(the plant's parameters: ``plant`` or the model's, the design's whole vector)."""
-    nominal = np.array(design.default_params(), dtype=float)
-    n_par = len(design.system.parameters)
-    return (nominal[:n_par] if plant is None else plant_vector(design, plant)), nominal
-
-
-def plant_vector(design, plant: Sequence[float] | Mapping[str, float]) -> np.ndarray:
-    """The plant's parameter vector (the model's [parameters] order) from ``plant``: a
-    sequence of every value, or a mapping {name: value} of those that differ from the model's
-    (the others keep theirs).  Each value a finite number."""
-    names = [s.name for s in design.system.parameters]
-    if isinstance(plant, Mapping):
-        unknown = [k for k in plant if k not in names]
-        if unknown:
-            raise ModelError(f"plant parameters: {unknown[0]!r} is not a parameter of the model "
-                             f"(its parameters: {', '.join(names) or 'none'})")
-        given = dict(zip(names, design.default_params()[:len(names)]))
-        given.update(plant)
-        plant = [given[k] for k in names]
-    try:
-        out = np.asarray(plant, dtype=float)
-    except (TypeError, ValueError):
-        raise ModelError("plant parameters must be numbers: a sequence in the model's "
-                         "[parameters] order or a mapping {name: value}") from None
-    if out.shape != (len(names),):
-        raise ModelError(f"plant parameters: expected {len(names)} values, got {out.size}")
-    if not np.isfinite(out).all():
-        raise ModelError("plant parameters must be finite numbers")
-    return out
-
-
 def check_output_step(design, scenario: Scenario) -> None:
     """Refuse an output step that undersamples the run.  Every measure of a run (the peak
     errors, the peak |w − ŵ| against the bound (7), divergence) is taken at the output samples,
@@ -438,12 +407,14 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     takes; an output step dt above the estimate's time constant is refused
     (:func:`check_output_step`).  ``plant_params`` (every value in the model's [parameters]
     order, or a mapping {name: value}) perturbs the true plant while the design keeps its
-    values.  ``compare`` (a list of "baseline", "pid", "ladrc") adds the runs of a PID and of a
-    linear ADRC tuned to the baseline's bandwidth (:mod:`.baselines`), and ``ladrc`` (a
-    table: observer_bandwidth, controller_bandwidth, b0) the ADRC's tuning.
-    ``settle_time`` (default: the initial-condition transient's 2 % settling time,
-    :func:`~dobc_sym.sim.metrics.transient`) starts the after-settling error measures; a grid
-    above ``max_samples`` is refused before anything is allocated.  A run that diverges (some |x_i| above ``divergence_factor`` times
+    values; so does the override ``plant={name: value}`` (the [simulation] table's ``plant``,
+    #23), each value within its parameter's range.  ``compare`` (a list of "baseline", "pid",
+    "ladrc") adds the runs of a PID and of a linear ADRC tuned to the baseline's bandwidth
+    (:mod:`.baselines`), and ``ladrc`` (a table: observer_bandwidth, controller_bandwidth, b0)
+    the ADRC's tuning.  ``settle_time`` (default: the initial-condition transient's 2 % settling
+    time, :func:`~dobc_sym.sim.metrics.transient`) starts the after-settling error measures; a
+    grid above ``max_samples`` is refused before anything is allocated.  A run that diverges
+    (some |x_i| above ``divergence_factor`` times
     its nominal peak) or leaves the [domain] box is returned with a
     :class:`~dobc_sym.sim.measure.DivergenceWarning` or ``DomainWarning``
     (:func:`~dobc_sym.sim.measure.divergence_scale` says what the peak is judged against).
@@ -456,7 +427,8 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     factor = check_factor(divergence_factor)
     model = _Model(design, scenario)
     laws = _laws(model)          # the compared laws, tuned (or refused) before any run
-    p_plant, p_ctrl = _param_vectors(design, plant_params)
+    p_plant, p_ctrl = _param_vectors(design, plant_params, scenario)
+    scenario = replace(scenario, plant=_differing(design, p_plant))   # what the summary names
     p = np.concatenate([p_plant, p_ctrl])
     runs = {"dobc": _run(model, "dobc", p), "baseline": _run(model, "baseline", p)}
     settle, est_settle = model.settle_times(p_ctrl, settle_time)

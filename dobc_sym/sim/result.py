@@ -151,6 +151,8 @@ class SimulationResult:
             out[f"diverged_{which}"] = self.measures[tag].diverged
             out[f"left_domain_{which}"] = self.measures[tag].left_domain
         out.update(self._windowed())
+        if self.scenario.plant:           # the true plant's parameters that differ (#23)
+            out["plant"] = dict(self.scenario.plant)
         out = {k: _finite(v) for k, v in out.items()}
         if self.compared:      # the compared laws (#24 item 7): a key of its own, only then
             out["compare"] = {tag: c.record() for tag, c in self.compared.items()}
