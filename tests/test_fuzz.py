@@ -227,8 +227,11 @@ def test_the_budget_bounds_the_whole_command(in_tmp):
                           "--time-budget", "2"], capture_output=True, text=True, cwd=ROOT)
     wall = time.monotonic() - start
     assert run.returncode == 2 and wall < 2 + 5, (wall, run.stderr)
-    assert "computing L_f^" in run.stderr and "took longer than the time budget of 2 s" \
-        in run.stderr
+    # the stage that was running is named: the Lie derivatives' own limit, or the stage of the
+    # disturbance's relative degree that computes them (the chain is computed inside it)
+    assert ("computing L_f^" in run.stderr or "the relative degree from the disturbance "
+            "(L_g2 L_f^k h) took longer" in run.stderr), run.stderr
+    assert "took longer than the time budget of 2 s" in run.stderr
 
 
 def test_printing_is_inside_the_budget():

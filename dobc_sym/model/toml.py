@@ -186,8 +186,8 @@ def model_from_dict(doc: Mapping, *, source: str, default_name: str) -> ControlA
 
 
 def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
-    # One pass over the tables in the file's order (about 120 lines, on purpose): the names each
-    # table declares are what the expressions of the tables after it may use.
+    # One pass over the tables in the file's order: the names each table declares are what
+    # the expressions of the tables after it may use (each table's reader below).
     unknown = [k for k in doc if k not in TOP_KEYS]
     if unknown:
         raise ModelError(f"unknown key {_key(unknown[0])!r} (known: {', '.join(TOP_KEYS)})")
@@ -205,14 +205,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     states = [declare(s, "state", f"states[{i}]") for i, s in enumerate(raw_states)]
     signals = {one: _signals(doc, one, many, declare) for one, many in
                (("input", "inputs"), ("disturbance", "disturbances"))}
-    params_raw = _table(doc, "parameters")
-    params = {}
-    for k, v in params_raw.items():
-        sym = declare(k, "parameter", f"parameters.{_key(k)}")
-        try:
-            params[sym] = _parameter(v)
-        except ModelError as exc:
-            raise exc.located(field=f"parameters.{_key(k)}") from None
+    params = _parameters(doc, declare)
     controller = _table(doc, "controller")
     known_ctrl = ("references", "alpha", "kind", "poles", "coefficients", "equilibrium",
                   "u_min", "u_max")
@@ -237,11 +230,47 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
                                                                   (*states, *params)}, seen, roles)
     plant_names = _Names({s.name: s for s in (*states, *params)}, definitions, used, roles)
 
+    vecs, h = _dynamics(doc, len(states), plant_names)
+
+    opts = _observer_options(doc, params, plant_names)
+
+    domain = _domain(doc, states, plant_names)
+
+    alpha, fl = _controller_options(controller, refs, params, plant_names)
+    simulation = doc.get("simulation")
+    if simulation is not None and not isinstance(simulation, Mapping):
+        raise ModelError("must be a table", field="simulation")
+
+    with reading_file():
+        return ControlAffineSystem(
+            states=states, f=vecs["f"], g1=vecs["g1"], g2=vecs["g2"], h=h,
+            **{one if len(group) == 1 else one + "s": group[0] if len(group) == 1 else group
+               for one, group in signals.items()},
+            parameters=params, domain=domain, references=refs, alpha=alpha,
+            controller_kind=kind, name=name, simulation=simulation, definitions=definitions,
+                warnings=tuple(f"the definition {k} is not used by any expression"
+                               for k in definitions if k not in used), **fl, **opts)
+
+
+def _parameters(doc: Mapping, declare) -> dict:
+    """[parameters]: each name declared, each value a number or {value, range}."""
+    params_raw = _table(doc, "parameters")
+    params = {}
+    for k, v in params_raw.items():
+        sym = declare(k, "parameter", f"parameters.{_key(k)}")
+        try:
+            params[sym] = _parameter(v)
+        except ModelError as exc:
+            raise exc.located(field=f"parameters.{_key(k)}") from None
+    return params
+
+
+def _dynamics(doc: Mapping, n: int, plant_names) -> tuple:
+    """[dynamics]: f, g1, g2 (n entries each) and h (an expression, or a list: a vector model)."""
     dyn = _table(doc, "dynamics", required=True)
     for k in dyn:
         if k not in ("f", "g1", "g2", "h"):
             raise ModelError(f"unknown key {_key(k)!r} (known: f, g1, g2, h)", field="dynamics")
-    n = len(states)
     vecs = {}
     for key in ("f", "g1", "g2"):
         if key not in dyn:
@@ -251,7 +280,11 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         raise ModelError("missing", field="dynamics.h")
     h = (_expr_list(dyn["h"], len(dyn["h"]), "dynamics.h", plant_names)
          if isinstance(dyn["h"], list) else _parse(dyn["h"], "dynamics.h", plant_names))
+    return vecs, h
 
+
+def _observer_options(doc: Mapping, params: dict, plant_names) -> dict:
+    """[observer] (P0 read as p0) and [disturbance_model]: the system's keyword arguments."""
     obs = _table(doc, "observer")
     if "P0" in obs:          # the matrix gain of a vector model, as the paper writes it
         if "p0" in obs:
@@ -283,7 +316,11 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
                            number(obs[k], what="value"))
             except ModelError as exc:
                 raise exc.located(field=f"observer.{k}") from None
+    return opts
 
+
+def _domain(doc: Mapping, states, plant_names) -> dict:
+    """[domain]: each state's [lower, upper] (checked by the system)."""
     domain_raw = _table(doc, "domain")
     domain = {}
     for k, v in domain_raw.items():
@@ -292,7 +329,11 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
         if not isinstance(v, list) or len(v) != 2:
             raise ModelError("must be [lower, upper]", field=f"domain.{_key(k)}")
         domain[plant_names[k]] = tuple(v)
+    return domain
 
+
+def _controller_options(controller: Mapping, refs, params: dict, plant_names) -> tuple:
+    """[controller]'s alpha (over the references) and the feedback-linearisation and limit keys."""
     alpha = None
     if "alpha" in controller:
         ctrl_names = plant_names.plus({r.name: r for r in refs}, CONTROLLER_SCOPE)
@@ -315,19 +356,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     if "equilibrium" in controller:
         fl["equilibrium"] = controller["equilibrium"]
     fl.update({k: controller[k] for k in ("u_min", "u_max") if k in controller})
-    simulation = doc.get("simulation")
-    if simulation is not None and not isinstance(simulation, Mapping):
-        raise ModelError("must be a table", field="simulation")
-
-    with reading_file():
-        return ControlAffineSystem(
-            states=states, f=vecs["f"], g1=vecs["g1"], g2=vecs["g2"], h=h,
-            **{one if len(group) == 1 else one + "s": group[0] if len(group) == 1 else group
-               for one, group in signals.items()},
-            parameters=params, domain=domain, references=refs, alpha=alpha,
-            controller_kind=kind, name=name, simulation=simulation, definitions=definitions,
-                warnings=tuple(f"the definition {k} is not used by any expression"
-                               for k in definitions if k not in used), **fl, **opts)
+    return alpha, fl
 
 
 def load_model(path: str | os.PathLike) -> ControlAffineSystem:
