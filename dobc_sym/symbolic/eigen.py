@@ -130,37 +130,66 @@ class _Taylor:
         d = len(variables)
         self.corners = np.array(list(itertools.product((-1.0, 1.0), repeat=d)))
 
-    def lower(self, entries, q: int, b: Mapping, fixed: Mapping) -> float | None:
-        """The second-order lower bound on box ``b``, or None where an enclosure fails."""
+    def expand(self, entries, shape: tuple, b: Mapping, fixed: Mapping, symmetric: bool = True):
+        """(S(c), the first derivatives S_k(c), the entrywise remainder R, the half-widths h) on
+        box ``b``, or None where an enclosure fails; ``symmetric``: each entry (i, j) is also
+        (j, i)."""
         xs = self.variables
         centre = {x: 0.5 * (b[x][0] + b[x][1]) for x in xs}
         h = np.array([0.5 * (b[x][1] - b[x][0]) for x in xs])
         d = len(xs)
-        c0, r = np.zeros((q, q)), np.zeros((q, q))
-        ck = np.zeros((d, q, q))
+        c0, r = np.zeros(shape), np.zeros(shape)
+        ck = np.zeros((d,) + shape)
         try:
             for n, (i, j, e) in enumerate(entries):
                 mid, rad = _mid_rad(enclosure(e, {**fixed, **centre}, precision=53))
-                c0[i, j] = c0[j, i] = mid
+                c0[i, j] = mid
                 rem = rad
                 for k in range(d):
                     mid, rad = _mid_rad(enclosure(self.first[n][k], {**fixed, **centre},
                                                   precision=53))
-                    ck[k, i, j] = ck[k, j, i] = mid
+                    ck[k, i, j] = mid
                     rem += rad * h[k]
                 for k in range(d):
                     for m in range(k + 1):
                         got = enclosure(self.second[n][k][m], {**fixed, **b}, precision=53)
                         mag = max(abs(float(got.a)), abs(float(got.b)))
                         rem += (0.5 if k == m else 1.0) * mag * h[k] * h[m]
-                r[i, j] = r[j, i] = rem * (1 + 1e-12)
+                r[i, j] = rem * (1 + 1e-12)
+                if symmetric:
+                    c0[j, i], ck[:, j, i], r[j, i] = c0[i, j], ck[:, i, j], r[i, j]
         except (Undefined, ZeroDivisionError, ValueError, OverflowError):
             return None
+        return c0, ck, r, h
+
+    def _margin(self, c0, ck, h) -> float:
+        """The rounding margin of a floating-point eigenvalue or norm of c0 + Σ ck t_k h_k."""
+        scale = float(np.max(np.abs(c0))) + float(np.sum(np.abs(ck).max(axis=(1, 2)) * h)) + 1.0
+        return _EIG_MARGIN * scale * max(c0.shape)
+
+    def lower(self, entries, q: int, b: Mapping, fixed: Mapping) -> float | None:
+        """The second-order lower bound on box ``b``, or None where an enclosure fails."""
+        got = self.expand(entries, (q, q), b, fixed)
+        if got is None:
+            return None
+        c0, ck, r, h = got
         least = min(float(np.linalg.eigvalsh(c0 + np.tensordot(t * h, ck, axes=1))[0])
                     for t in self.corners)
         spread = float(np.max(np.sum(r, axis=1))) * (1 + 4e-16 * q)
-        scale = float(np.max(np.abs(c0))) + float(np.sum(np.abs(ck).max(axis=(1, 2)) * h)) + 1.0
-        return least - spread - _EIG_MARGIN * scale * q
+        return least - spread - self._margin(c0, ck, h)
+
+    def upper_norm(self, entries, shape: tuple, b: Mapping, fixed: Mapping) -> float | None:
+        """The second-order upper bound of ‖M(x)‖₂ on box ``b`` (None where an enclosure fails):
+        ‖M(c + t)‖₂ ≤ ‖M(c) + Σ_k M_k(c) t_k‖₂ + ‖R‖_F, and the first term is a convex function
+        of t (a norm of an affine function), so its largest value over the box is at a corner."""
+        got = self.expand(entries, shape, b, fixed, symmetric=False)
+        if got is None:
+            return None
+        c0, ck, r, h = got
+        most = max(float(np.linalg.norm(c0 + np.tensordot(t * h, ck, axes=1), 2))
+                   for t in self.corners)
+        return (most * (1 + _EIG_MARGIN) + float(np.sqrt(np.sum(r * r))) * (1 + 1e-12)
+                + self._margin(c0, ck, h))
 
 
 def _mid_rad(got) -> tuple[float, float]:
@@ -260,20 +289,65 @@ def _float(e: sp.Expr, point: Mapping, fixed: Mapping) -> float:
         return math.nan
 
 
+@dataclass(frozen=True)
+class NormBound:
+    """max ‖M(x)‖₂ ≤ upper over the box (rigorous); ``best`` is the largest norm seen at a box
+    centre (a sampling), so the true maximum lies in [best, upper]."""
+
+    upper: float
+    best: float
+    boxes: int
+
+
 def max_norm(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Mapping, *, what: str,
              tolerance: float = 0.01, seconds: float = 30.0, max_boxes: int = 20_000) -> float:
     """A rigorous upper bound of max over ``box`` of the spectral norm ‖M(x)‖₂ (the fastest rate
-    of ė = −M e, which bounds the explicit step sizes).
+    of ė = −M e, which bounds the explicit step sizes): :func:`norm_bound`'s ``upper``."""
+    return norm_bound(matrix, box, fixed, what=what, tolerance=tolerance, seconds=seconds,
+                      max_boxes=max_boxes).upper
 
-    On a box with centre c, ‖M(x)‖₂ ≤ ‖M(c)‖₂ + ‖R‖₂ ≤ ‖M(c)‖₂ + ‖R‖_F, R the entrywise radius of
-    the interval enclosures around M(c); ‖M(c)‖₂ is computed in floating point with a margin.  The
-    box with the largest bound is bisected until the bound is within ``tolerance`` of the largest
-    norm seen at a centre, or the box or time limit is reached (the bound then holds, looser)."""
+
+def _first_order_norm(entries, shape: tuple, b: Mapping, fixed: Mapping, what: str):
+    """(‖M(c)‖₂ at the centre, the bound ‖M(c)‖₂ + ‖R‖_F over box ``b``), R the entrywise
+    radius of the interval enclosures around M(c)."""
+    centre = {x: 0.5 * (lo + hi) for x, (lo, hi) in b.items()}
+    c, r = np.zeros(shape), np.zeros(shape)
+    try:
+        for i, j, e in entries:
+            at = enclosure(e, {**fixed, **centre}, precision=53)
+            over = enclosure(e, {**fixed, **b}, precision=53)
+            mid = 0.5 * (float(at.a) + float(at.b))
+            c[i, j] = mid
+            r[i, j] = max(mid - float(over.a), float(over.b) - mid, float(at.b) - mid)
+    except (Undefined, ZeroDivisionError, ValueError, OverflowError):
+        raise DerivationError(f"{what} could not be enclosed over the box "
+                              f"{format_point(b)}") from None
+    norm = float(np.linalg.norm(c, 2))
+    upper = (norm * (1 + _EIG_MARGIN) + float(np.sqrt(np.sum(r * r))) * (1 + _EIG_MARGIN)
+             + 1e-300)
+    return norm, upper
+
+
+def norm_bound(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Mapping, *, what: str,
+               tolerance: float = 0.01, seconds: float = 30.0,
+               max_boxes: int = 20_000) -> NormBound:
+    """max over ``box`` of ‖M(x)‖₂ bounded from above by branch and bound, with the largest norm
+    sampled at a box centre beside it.
+
+    On each box the bound is the smaller of two rigorous ones: ‖M(c)‖₂ + ‖R‖_F (R the entrywise
+    radius of the interval enclosures around M(c), error linear in the width) and, where at most
+    6 states vary, the second-order bound of :meth:`_Taylor.upper_norm` (error quadratic in the
+    width: interval enclosures of each entry alone overestimate a curved D(x) by a factor that
+    only halves with each bisection).  The box with the largest bound is bisected until the bound
+    is within ``tolerance`` of the largest norm seen at a centre, or the box or time limit is
+    reached (the bound then holds, looser)."""
     rows, cols = matrix.shape
     entries = [(i, j, matrix[i, j]) for i in range(rows) for j in range(cols)]
     variables = sorted(box, key=lambda s: s.name)
     root = {x: (float(box[x][0]), float(box[x][1])) for x in variables}
     widths = {x: (hi - lo) or 1.0 for x, (lo, hi) in root.items()}
+    taylor = (_Taylor(entries, variables)
+              if 0 < len(variables) <= _MAX_TAYLOR_VARIABLES else None)
     deadline = time.monotonic() + seconds
     tick = itertools.count()
     heap: list = []
@@ -282,31 +356,20 @@ def max_norm(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Mapping, 
     def push(b: dict) -> None:
         nonlocal best, count
         count += 1
-        centre = {x: 0.5 * (lo + hi) for x, (lo, hi) in b.items()}
-        c, r = np.zeros((rows, cols)), np.zeros((rows, cols))
-        try:
-            for i, j, e in entries:
-                at = enclosure(e, {**fixed, **centre}, precision=53)
-                over = enclosure(e, {**fixed, **b}, precision=53)
-                mid = 0.5 * (float(at.a) + float(at.b))
-                c[i, j] = mid
-                r[i, j] = max(mid - float(over.a), float(over.b) - mid, float(at.b) - mid)
-        except (Undefined, ZeroDivisionError, ValueError, OverflowError):
-            raise DerivationError(f"{what} could not be enclosed over the box "
-                                  f"{format_point(b)}") from None
-        norm = float(np.linalg.norm(c, 2))
+        norm, upper = _first_order_norm(entries, (rows, cols), b, fixed, what)
+        if taylor is not None and (second := taylor.upper_norm(entries, (rows, cols), b,
+                                                                fixed)) is not None:
+            upper = min(upper, second)
         best = max(best, norm)
-        upper = (norm * (1 + _EIG_MARGIN) + float(np.sqrt(np.sum(r * r))) * (1 + _EIG_MARGIN)
-                 + 1e-300)
         heapq.heappush(heap, (-upper, next(tick), b))
 
     push(root)
     while True:
         upper = -heap[0][0]
         if upper - best <= tolerance * best or not variables:
-            return upper
+            return NormBound(upper, best, count)
         if time.monotonic() > deadline or count > max_boxes:
-            return upper
+            return NormBound(upper, best, count)
         _, _, b = heapq.heappop(heap)
         x = max(variables, key=lambda v: (b[v][1] - b[v][0]) / widths[v])
         lo, hi = b[x]
@@ -315,4 +378,4 @@ def max_norm(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Mapping, 
         push({**b, x: (mid, hi)})
 
 
-__all__ = ["EigenBound", "NotPositive", "max_norm", "min_eigenvalue"]
+__all__ = ["EigenBound", "NotPositive", "NormBound", "max_norm", "min_eigenvalue", "norm_bound"]
