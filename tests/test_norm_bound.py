@@ -63,3 +63,15 @@ def test_the_second_order_norm_bound_holds_on_every_box_of_a_grid():
         D[..., 0, 0], D[..., 1, 0], D[..., 1, 1] = -k, 209.2 * k, 1.0
         most = float(np.linalg.norm(P0 @ D, 2, axis=(-2, -1)).max())
         assert taylor.upper_norm(entries, (2, 2), box, {}) >= most
+
+
+def test_derive_json_reports_the_sampled_rates_beside_the_certified_ones():
+    # arm2_torques: P0·D = 20 M(q2)^-1 with, at cos q2 = 1, trace M = 3 and det M = 4/9 - 1/4,
+    # so the eigenvalues of M are (3 ± sqrt(74)/3)/2: the slowest rate 20/((3 + sqrt(74)/3)/2)
+    # = 6.81728 and the fastest 20/((3 - sqrt(74)/3)/2) = 301.754 (both at q2 = 0)
+    from dobc_sym.design.printing import to_dict
+    out = to_dict(derive(load_model(Path(__file__).parents[1] / "examples" / "arm2_torques.toml")))
+    slow, fast = 20 / ((3 + math.sqrt(74) / 3) / 2), 20 / ((3 - math.sqrt(74) / 3) / 2)
+    assert out["lambda0"] <= slow * (1 - 1e-12) <= out["lambda0_sampled"] <= 1.005 * slow
+    assert 0.995 * fast <= out["rate_max_sampled"] <= fast * (1 + 1e-12) <= out["rate_max"]
+    assert out["rate_max"] <= 1.01 * fast

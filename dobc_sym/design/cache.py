@@ -311,8 +311,9 @@ def _vector_design(system, parts: dict, common: dict, source: str | None) -> Der
     drift = parts.get("drift_derivative")
     if drift is None:       # a cache written before the design stored its drift
         drift = tuple(drift_derivatives(system, [c.output_derivative for c in chains], Graph()))
-    return Derivation(system, chains, MatrixGain(parts["p0"], parts["lambda0"],
-                                                 parts["lambda0_method"], parts["rate_max"]),
+    gain = MatrixGain(parts["p0"], parts["lambda0"], parts["lambda0_method"], parts["rate_max"],
+                      parts.get("lambda0_sampled"), parts.get("rate_max_sampled"))
+    return Derivation(system, chains, gain,
                       Observer(parts["p"], parts["l"], parts["z_dot"], drift, parts["w_hat"]),
                       disturbance_rate=system.disturbance_rate, **common)
 

@@ -70,9 +70,11 @@ VECTOR_TOP: Mapping[str, str] = {
     "chains": "parts", "n": "matrix", "p0": "matrix", "lambda0": "expr", "lambda0_method": "str",
     "rate_max": "expr", "p": "exprs", "l": "matrix", "z_dot": "exprs", "w_hat": "exprs",
     "matching": "part", "controller": "part", "estimation_error_bound": "expr?",
-    "warnings": "strs", "drift_derivative": "exprs"}
-#: keys a cache written by an earlier dobc-sym may lack (the design computes them then)
-OPTIONAL_TOP = frozenset({"drift_derivative"})
+    "warnings": "strs", "drift_derivative": "exprs", "lambda0_sampled": "expr?",
+    "rate_max_sampled": "expr?"}
+#: keys a cache written by an earlier dobc-sym may lack (the design computes the drift then;
+#: the sampled rates of #25 item 4 are None then)
+OPTIONAL_TOP = frozenset({"drift_derivative", "lambda0_sampled", "rate_max_sampled"})
 
 
 def model_sha256(system: ControlAffineSystem) -> str:

@@ -118,6 +118,8 @@ class Derivation:
     lambda0 = _From("gain")              # vector models: the certified rate of P0·D
     lambda0_method = _From("gain")
     rate_max = _From("gain")             # vector models: ν ≥ max ‖P0·D(x)‖₂
+    lambda0_sampled = _From("gain")      # vector models: the sampled values beside them
+    rate_max_sampled = _From("gain")
     matched = _From("matching")
     matching_reason = _From("matching", "reason")
     g0 = _From("matching")

@@ -59,6 +59,8 @@ class ExosystemGain:
     p0 = None                        # the bounded-rate gain: none here
     p0_source = None
     rate_max = None
+    lambda0_sampled = None           # the bounded-rate gain's samples (#25 item 4): none here
+    rate_max_sampled = None
 
     @property
     def lambda0(self) -> sp.Rational:

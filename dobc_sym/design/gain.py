@@ -100,6 +100,11 @@ class MatrixGain:
     lambda0: sp.Expr           # ≤ min λ_min(½(P0 D + (P0 D)ᵀ)) over the domain
     lambda0_method: str
     rate_max: sp.Expr          # ≥ max ‖P0 D(x)‖₂ over the domain (the fastest rate)
+    #: the sampled values beside the certified ones (#25 item 4): the smallest λ_min and the
+    #: largest ‖P0·D‖₂ seen at points of the domain, so the truth lies in [lambda0,
+    #: lambda0_sampled] and [rate_max_sampled, rate_max] (None: a cache written before them)
+    lambda0_sampled: sp.Expr | None = None
+    rate_max_sampled: sp.Expr | None = None
 
     scalar: ClassVar[bool] = False
     chain_stage: ClassVar[str] = "the relative degrees from the disturbances (L_g2 L_f^k h_j)"
@@ -132,18 +137,18 @@ class MatrixGain:
         check_gain(P0, system, "given" if system.p0 is not None else "bandwidth·D(x̄)⁻¹")
         with stage("certifying the rate λ0 of P0·D(x) over the domain"), _in_range(P0, system):
             depends = gain_dependence(system, sp.ImmutableMatrix(P0 * D), graph)
-            lam0, method = rate(system, D, P0, graph, seconds, depends)
+            lam0, method, lam_seen = rate(system, D, P0, graph, seconds, depends)
         if system.error_bound is not None:   # P0 scaled by c > 0: P0·D depends on the same states
-            P0, lam0, method = _scaled_for_bound(system, P0, lam0, method)
+            P0, lam0, method, lam_seen = _scaled_for_bound(system, P0, lam0, method, lam_seen)
         with stage("bounding the fastest rate max ‖P0·D(x)‖₂ over the domain"), \
                 _in_range(P0, system):
-            nu = fastest_rate(system, D, P0, graph, seconds, depends)
+            nu, nu_seen = fastest_rate(system, D, P0, graph, seconds, depends)
         notes = ()
         if system.bandwidth is not None and lam0 < system.bandwidth / 2:
             notes = (f"the certified rate lambda0 = {float(lam0):.6g} 1/s is below half the "
                      f"bandwidth {system.bandwidth} 1/s that designed P0 at the nominal point: "
                      "D(x) varies strongly over the domain",)
-        return cls(P0, lam0, method, nu), notes
+        return cls(P0, lam0, method, nu, lam_seen, nu_seen), notes
 
     controller = staticmethod(decoupling.vector_controller)
 
@@ -178,10 +183,11 @@ def shape_of(system) -> type:
 
 # --------------------------------------------------------------------------- P0 and its rates
 
-def _scaled_for_bound(system, P, lam1, method):
+def _scaled_for_bound(system, P, lam1, method, seen):
     """P0 = c·P for error_bound ε: λ_min(sym(c P D)) = c·λ_min(sym(P D)) ≥ c·λ1 for c > 0, so
     c = wd/(ε λ1) (rounded up) gives wd/λ0 ≤ ε.  P0 is kept exact (the rationals of P's binary
-    entries times c), so the certificate of P holds for it exactly."""
+    entries times c), so the certificate of P holds for it exactly; the sampled λ_min ``seen``
+    scales by c too."""
     wd, eps = system.disturbance_rate, system.error_bound
     exact = sp.Rational(repr(float(wd))) / (sp.Rational(repr(float(eps))) * sp.Rational(lam1))
     require_double("the scale c = wd/(error_bound·lambda0) of P0", exact)
@@ -190,7 +196,8 @@ def _scaled_for_bound(system, P, lam1, method):
     check_gain(P0, system, "scaled for error_bound")
     lam0 = sp.Float(float(c * sp.Rational(lam1)) * (1 - 1e-14), 15)
     return P0, lam0, (f"{method}; P0 = c·D(x̄)⁻¹ scaled by c = {float(c):.6g} so that "
-                      f"wd/lambda0 <= error_bound = {float(eps):g}")
+                      f"wd/lambda0 <= error_bound = {float(eps):g}"), \
+        sp.Float(float(c) * float(seen), 15)
 
 
 @contextmanager
@@ -261,10 +268,12 @@ def state_box(system, depends, what: str, certified: str) -> dict:
 
 
 def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
-         seconds: float, depends: list | None = None) -> tuple[sp.Expr, str]:
-    """λ0: exact when P0·D depends on no state (at the parameter values), else a certified
-    lower bound of min λ_min(½(P0 D + (P0 D)ᵀ)) over the [domain] box.  ``depends``: the
-    states of :func:`gain_dependence`, when known."""
+         seconds: float, depends: list | None = None) -> tuple[sp.Expr, str, sp.Expr]:
+    """(λ0, how it was found, the smallest λ_min sampled): λ0 exact when P0·D depends on no
+    state (at the parameter values; the sample is λ0 itself), else a certified lower bound of
+    min λ_min(½(P0 D + (P0 D)ᵀ)) over the [domain] box, beside the smallest value the branch
+    and bound saw at a point.  ``depends``: the states of :func:`gain_dependence`, when
+    known."""
     M = sp.ImmutableMatrix(P0 * D)
     what = "the symmetric part of P0·D(x)"
     if depends is None:
@@ -281,7 +290,8 @@ def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
             raise DerivationError(f"{what} has smallest eigenvalue {lam0}, not positive: the "
                                   "observer error does not converge"
                                   + ("; D is singular" if singular else ""))
-        return lam0, "exact: P0·D does not depend on the state at the model's parameter values"
+        return (lam0, "exact: P0·D does not depend on the state at the model's parameter values",
+                lam0)
     box = state_box(system, depends, "P0·D(x)", "λ0")
     from ..symbolic.eigen import min_eigenvalue  # deferred: numpy, which a scalar derive skips
     b = min_eigenvalue(M, box, dict(system.parameter_values), what=what, seconds=seconds,
@@ -289,13 +299,14 @@ def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
     where = ", ".join(f"{s.name} in [{lo:g}, {hi:g}]" for s, (lo, hi) in box.items())
     return sp.Float(b.lower, 15), (f"certified by branch and bound (second-order Taylor bounds "
                                    f"and Weyl's inequality on interval enclosures) over {where} "
-                                   f"({b.boxes} boxes)")
+                                   f"({b.boxes} boxes)"), sp.Float(b.best, 15)
 
 
 def fastest_rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
-                 seconds: float, depends: list | None = None) -> sp.Expr:
-    """ν ≥ max over the domain of ‖P0 D(x)‖₂: exact (rounded up) when P0·D depends on no state,
-    else certified by :func:`~dobc_sym.symbolic.eigen.max_norm` over the [domain] box."""
+                 seconds: float, depends: list | None = None) -> tuple[sp.Expr, sp.Expr]:
+    """(ν ≥ max over the domain of ‖P0 D(x)‖₂, the largest norm sampled): exact (rounded up)
+    when P0·D depends on no state, else certified by
+    :func:`~dobc_sym.symbolic.eigen.norm_bound` over the [domain] box."""
     M = sp.ImmutableMatrix(P0 * D)
     if depends is None:
         depends = gain_dependence(system, M, graph)
@@ -304,9 +315,11 @@ def fastest_rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: G
         import numpy as np
         A = np.array([[float(constant_value(M[i, j], system, graph, "P0·D"))
                        for j in range(M.cols)] for i in range(M.rows)])
-        return sp.Float(float(np.linalg.norm(A, 2)) * (1 + 1e-12), 15)
+        norm = float(np.linalg.norm(A, 2))
+        return sp.Float(norm * (1 + 1e-12), 15), sp.Float(norm, 15)
     box = {s: system.domain[s] for s in depends}
-    from ..symbolic.eigen import max_norm         # deferred: numpy (as min_eigenvalue)
-    return sp.Float(max_norm(M, box, values, what="P0·D(x)", seconds=min(seconds, 30.0)), 15)
+    from ..symbolic.eigen import norm_bound       # deferred: numpy (as min_eigenvalue)
+    got = norm_bound(M, box, values, what="P0·D(x)", seconds=min(seconds, 30.0))
+    return sp.Float(got.upper, 15), sp.Float(got.best, 15)
 
 

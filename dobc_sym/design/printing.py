@@ -32,7 +32,7 @@ VECTOR_KEYS = ("name", "states", "inputs", "disturbances", "parameters", "relati
                "p0_symbols", "observer", "rate_max", "max_euler_step", "matched",
                "matching_reason", "references", "controller_kind", "input_relative_degree",
                "input_gain", "input_gain_method", "coefficients", "zero_dynamics", "beta_kind",
-               "beta_reason")
+               "beta_reason", "lambda0_sampled", "rate_max_sampled")
 #: the printed symbolic quantities, in the order their common subexpressions are numbered
 EXPRESSIONS = ("output_derivative", "n", "p", "l", "observer", "g0", "beta", "alpha",
                "control", "input_gain", "coefficients")
@@ -79,7 +79,8 @@ _VALUES = {
     "input_relative_degree": lambda d, e: _tree(d.input_relative_degree),
     "input_gain_method": lambda d, e: d.controller.decoupling_method,
     **{key: (lambda key: lambda d, e: _num(getattr(d, key)))(key)
-       for key in ("n0", "n_max", "max_euler_step", "lambda0", "rate_max")},
+       for key in ("n0", "n_max", "max_euler_step", "lambda0", "rate_max", "lambda0_sampled",
+                   "rate_max_sampled")},
 }
 
 
