@@ -147,3 +147,30 @@ def test_the_size_check_sees_a_long_file(tmp_path):
 def test_no_module_or_template_over_500_lines():
     files = [*PACKAGE.rglob("*.py"), *(PACKAGE.parent / "templates").rglob("*.j2")]
     assert _too_long(files, MODULE_LINES, PACKAGE.parent) == {}
+
+
+#: and no function over 100 lines (#21)
+FUNCTION_LINES = 100
+
+
+def _long_functions(paths, limit: int, root: Path) -> dict[str, int]:
+    """{"path:function": its number of lines} of the functions of ``paths`` over ``limit``."""
+    import ast
+    out = {}
+    for p in paths:
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > limit:
+                    out[f"{p.relative_to(root).as_posix()}:{node.name}"] = n
+    return out
+
+
+def test_the_function_check_sees_a_long_function(tmp_path):
+    body = "    x = 1\n" * 100                       # with the def line: 101 lines, one over
+    (tmp_path / "m.py").write_text("def long():\n" + body + "\n\ndef short():\n    return 1\n")
+    assert _long_functions([tmp_path / "m.py"], FUNCTION_LINES, tmp_path) == {"m.py:long": 101}
+
+
+def test_no_function_over_100_lines():
+    assert _long_functions(sorted(PACKAGE.rglob("*.py")), FUNCTION_LINES, PACKAGE.parent) == {}
