@@ -19,6 +19,7 @@ from .model import load_model
 from .functions import CONSTANTS, FUNCTIONS
 from .model.keys import MODEL_FILE
 from .provenance import source_date_epoch
+from .robustness import command as robust_command
 # the backends' registry, the output machinery and the ownership rules are imported by the
 # commands that write files, not by `derive` (cold start, #25 item 5)
 from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
@@ -93,7 +94,8 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
                         help=_BUDGET)
     common.add_argument("model", metavar="MODEL.toml", help="the model file (see below)")
     for name, add in (("derive", _derive_options), ("generate", _generate_options),
-                      ("simulate", _simulate_options), ("report", _report_options)):
+                      ("simulate", _simulate_options), ("report", _report_options),
+                      ("robust", robust_command.options)):
         summary, what = _COMMANDS[name]
         if command not in (None, name) and name == "generate":
             add = _no_options
@@ -133,6 +135,7 @@ _COMMANDS = {
         NAME-figure.png; embedded in the .html). It names the model file (base name) and its
         SHA-256, the dobc-sym version and the date (SOURCE_DATE_EPOCH fixes the date). Prints
         one line: `wrote FILE`."""),
+    "robust": robust_command.SUMMARY,          # the command of #23 item 5, its own module
 }
 
 
@@ -150,8 +153,7 @@ def _derive_options(d: argparse.ArgumentParser) -> None:
     d.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-#: the --discretization choices, the registry's, its default first
-_DISCRETIZATIONS = CHOICES
+_DISCRETIZATIONS = CHOICES   # the --discretization choices, the registry's, its default first
 
 
 def _generate_options(g: argparse.ArgumentParser) -> None:
@@ -229,8 +231,6 @@ def _report_options(r: argparse.ArgumentParser) -> None:
 
 
 def _report(args) -> int:
-    # imported here, not at the top: this change of cli.py is only the report command's parser
-    # entry, handler and dispatch (other parts of the file are edited elsewhere at the same time)
     from .output import check_files
     from .ownership import inputs
     from .reporting import check_code, format_of, report
@@ -468,10 +468,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     model = getattr(args, "model", "")
     run = {"derive": _derive, "generate": _generate, "simulate": _simulate,
-           "report": _report}[args.command]
+           "report": _report, "robust": robust_command.run}[args.command]
     try:
         source_date_epoch()                 # before scipy's import reads it (numpy's f2py)
-        if args.command == "simulate":      # the budget bounds symbolic work, not the run
+        if args.command in ("simulate", "robust"):   # the budget bounds symbolic work, not runs
             return run(args)
         with scope(_budget(args), f"dobc-sym {args.command}"):
             return run(args)                # derivation, printing, generation: one deadline

@@ -13,6 +13,7 @@ from ..symbolic.graph import Graph
 from ..symbolic.internal import design_spellings, printed_subs, renamed, shown
 from ..symbolic.share import ORDER, common_subexpressions
 from . import exo_printing
+from .lumped import lumped_disturbance
 
 #: JSON and text print an expression in full up to this many operations (as a tree); beyond it
 #: the printed quantities share common subexpressions ``_s1, _s2, ...``
@@ -32,7 +33,7 @@ VECTOR_KEYS = ("name", "states", "inputs", "disturbances", "parameters", "relati
                "p0_symbols", "observer", "rate_max", "max_euler_step", "matched",
                "matching_reason", "references", "controller_kind", "input_relative_degree",
                "input_gain", "input_gain_method", "coefficients", "zero_dynamics", "beta_kind",
-               "beta_reason")
+               "beta_reason", "lambda0_sampled", "rate_max_sampled")
 #: the printed symbolic quantities, in the order their common subexpressions are numbered
 EXPRESSIONS = ("output_derivative", "n", "p", "l", "observer", "g0", "beta", "alpha",
                "control", "input_gain", "coefficients")
@@ -79,14 +80,16 @@ _VALUES = {
     "input_relative_degree": lambda d, e: _tree(d.input_relative_degree),
     "input_gain_method": lambda d, e: d.controller.decoupling_method,
     **{key: (lambda key: lambda d, e: _num(getattr(d, key)))(key)
-       for key in ("n0", "n_max", "max_euler_step", "lambda0", "rate_max")},
+       for key in ("n0", "n_max", "max_euler_step", "lambda0", "rate_max", "lambda0_sampled",
+                   "rate_max_sampled")},
 }
 
 
 def to_dict(d) -> dict[str, Any]:
     """What ``dobc-sym derive --json`` prints for any design (its keys are a contract: extend,
     never rename): the shape's keys (:data:`SCALAR_KEYS` or :data:`VECTOR_KEYS`), then the
-    closing keys every shape shares."""
+    closing keys every shape shares; a model with parameter ranges adds ``lumped_disturbance``
+    (:mod:`.lumped`, #23)."""
     with limited("printing the derivation"):
         exprs, subexpressions = _printable(expressions(d), d)
     keys = SCALAR_KEYS if d.gain.scalar else VECTOR_KEYS
@@ -94,14 +97,20 @@ def to_dict(d) -> dict[str, Any]:
            _VALUES[key](d, exprs) if key in _VALUES else getattr(d, key) for key in keys}
     if d.exosystem is not None:          # #22: the exosystem observer's own keys
         out.update(exo_printing.json_keys(d, exprs))
-    return _closing(out, d, exprs, subexpressions)
+    out = _closing(out, d, exprs, subexpressions)
+    if (lumped := lumped_disturbance(d)) is not None:
+        out["lumped_disturbance"] = lumped.to_dict()
+    return out
 
 
 def to_text(d) -> str:
     """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints)."""
+    lumped = lumped_disturbance(d)
     if d.exosystem is not None:
-        return _exo_text(d)
-    return _scalar_text(d) if d.gain.scalar else _vector_text(d)
+        body = _exo_text(d)
+    else:
+        body = _scalar_text(d) if d.gain.scalar else _vector_text(d)
+    return body + ("" if lumped is None else lumped.to_text())
 
 
 def _exo_text(d) -> str:

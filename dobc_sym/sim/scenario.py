@@ -15,6 +15,9 @@ import sympy as sp
 from ..errors import ModelError
 from ..model.parse import number, parse_expression
 from ..model.controller import derivative_name, reference_order
+from ..model.uncertain import plant_entries
+from .readers import measurement_noise as _measurement_noise, plain as _plain
+from .readers import positive as _positive, seed as _seed
 
 #: the time of scenario expressions, whose only other names are the model's parameters: a
 #: parameter named t makes t ambiguous there (:class:`_TimeNames`), never silently one of them
@@ -57,6 +60,7 @@ class Scenario:
     atol: float = 1e-10
     noise: tuple = ()                      # measurement noise: one std per state, () for none
     seed: int = 0                          # the measurement noise's seed (:mod:`.noise`)
+    plant: tuple = ()    # the true plant's parameters that differ: ((name, value), ...) (#23)
     compare: tuple = ()                    # the laws compared with the DOBC (#24 item 7)
     ladrc: LadrcOptions = field(default_factory=LadrcOptions)
 
@@ -67,6 +71,7 @@ DEFAULT_MAX_SAMPLES = 200_000
 
 FIELDS = ("t_final", "x0", "dt", "references", "disturbance", "rtol", "atol", "noise", "seed")
 FIELDS += ("compare", "ladrc")             # the baselines of #24 item 7 (:func:`_compare`)
+FIELDS += ("plant",)                       # the true plant's parameters (#23)
 #: the laws ``compare`` may list (α alone is always run: the summary's *_without_observer)
 LAWS = ("baseline", "pid", "ladrc")
 
@@ -89,13 +94,6 @@ class _Where:
 
 
 TABLE, API = _Where(False), _Where(True)
-
-
-def _positive(value: Any, where: str) -> float:
-    v = float(number(value, what=where))
-    if not v > 0:
-        raise ModelError(f"must be positive, not {value}", field=where)
-    return v
 
 
 def scenario_from_table(system, table: Mapping | None) -> Scenario:
@@ -185,6 +183,8 @@ def _fields(system, table: Mapping, where: _Where, *, defaults: bool) -> dict:
     for k in ("t_final", "dt", "rtol", "atol"):
         if k in table:
             kw[k] = _positive(_plain(table[k]), where.top(k))
+    if "plant" in table:
+        kw["plant"] = plant_entries(system, table["plant"], where.top("plant"))
     if "x0" in table or defaults:
         kw["x0"] = _x0(table.get("x0", [0.0] * n), n, where.top("x0"))
     if "references" in table or defaults:
@@ -258,11 +258,6 @@ def components(scenario: Scenario) -> tuple:
     """The scenario's disturbances, one :class:`Disturbance` each (one for a scalar model)."""
     d = scenario.disturbance
     return d if isinstance(d, tuple) else (d,)
-
-
-def _plain(value: Any) -> Any:
-    """A numpy scalar or array as the Python number or list it holds (the API takes them)."""
-    return value.tolist() if hasattr(value, "tolist") and hasattr(value, "dtype") else value
 
 
 def _references(system, raw: Any, names: Mapping, where: _Where) -> tuple:
@@ -412,35 +407,6 @@ def _table(ts: Any, ws: Any, key: str, where: str, at: _Where) -> tuple[tuple, t
             raise ModelError(f"t is not increasing at entry {i} ({tv[i - 1]} then {tv[i]})",
                              field=at.sub(where, "t"))
     return tuple(tv), tuple(wv)
-
-
-def _measurement_noise(system, raw: Any, where: str) -> tuple:
-    """``noise = { x1 = 1e-3, ... }``: the standard deviation of the noise on each measured
-    signal (the states the observer and the controller read), one per state, 0 where not
-    named; () when every one is 0 (no noise: the run is today's exactly)."""
-    raw = _plain(raw)
-    names = [s.name for s in system.states]
-    if not isinstance(raw, Mapping):
-        raise ModelError("must be a table: measured state = standard deviation", field=where)
-    for k in raw:
-        if k not in names:
-            raise ModelError(f"{k!r} is not a measured signal (the observer and the controller "
-                             f"read the states: {', '.join(names)})", field=where)
-    std = []
-    for name in names:
-        v = float(number(_plain(raw.get(name, 0.0)), what=f"{where.rstrip('=')}.{name}"))
-        if not v >= 0:
-            raise ModelError(f"the standard deviation of {name} must not be negative, not {v}",
-                             field=where)
-        std.append(v)
-    return tuple(std) if any(std) else ()
-
-
-def _seed(raw: Any, where: str) -> int:
-    seed = _plain(raw)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ModelError("must be a non-negative integer", field=where)
-    return seed
 
 
 def _noise(raw: Mapping, where: str, at: _Where) -> dict:
