@@ -1,6 +1,9 @@
 """Measurement noise (#24 item 3): the observer and the controller read x + n, n white Gaussian
 noise held at the sample period, seeded; its cost on ŵ and u is reported."""
+import json
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -116,6 +119,70 @@ def test_bad_noise_in_the_file_exits_2(tmp_path, capsys):
     assert main(["simulate", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "simulation.noise" in err and "negative" in err
+
+
+def test_each_monte_carlo_run_draws_its_own_noise(linear):
+    # Two runs of the same plant (no parameter): before #24's leftover 1 they read the same
+    # noise, so their measures were equal to the last digit.  ŵ's noise has a standard
+    # deviation of P σ sqrt(2/(1 + e^-0.1)) = 0.0102 (test_the_noise_on_w_hat_by_hand), and
+    # w = 0: once settled the estimation error is that noise, whose peak over ~500 samples
+    # (1000, correlated over 10) lies between 2 and 6 standard deviations.
+    kw = dict(t_final=10.0, progress=False)
+    one = simulate_batch(linear, np.zeros((4, 0)), jobs=1, **kw)
+    peaks = one.measures["dobc"]["peak_estimation_error"]
+    sigma = 10 * 1e-3 * math.sqrt(2 / (1 + math.exp(-0.1)))
+    assert len(set(map(float, peaks))) == 4
+    assert all(2 * sigma < v < 6 * sigma for v in peaks)
+    again = simulate_batch(linear, np.zeros((4, 0)), jobs=1, **kw)
+    two = simulate_batch(linear, np.zeros((4, 0)), jobs=2, **kw)
+    for other in (again, two):
+        assert np.array_equal(other.measures["dobc"]["peak_estimation_error"], peaks)
+    seeded = simulate_batch(linear, np.zeros((4, 0)), jobs=1, seed=1, **kw)
+    assert not np.array_equal(seeded.measures["dobc"]["peak_estimation_error"], peaks)
+
+
+# the loop above with f = x² from x(0) = 1 over 2 s
+ESCAPE = (LINEAR.replace('name = "lin"', 'name = "esc"').replace('f = ["0"]', 'f = ["x**2"]')
+          .replace("t_final = 200.0", "t_final = 2.0").replace("x0 = [0.0]", "x0 = [1.0]"))
+
+
+def test_a_noisy_run_that_escapes_is_reported_diverged_where_it_stopped(tmp_path):
+    # x' = x² from x(0) = 1 (alpha = 0 reads no noise): x = 1/(1 − t) escapes at t = 1.  The
+    # noisy run integrates interval by interval (noise.reached): the samples before t = 1 are
+    # the run (x(0.98) = 50, x(0.99) = 100), from t = 1 on NaN; both loops are said to have
+    # diverged (the DOBC's u = −ŵ does not cancel x², the model's f).
+    from dobc_sym.sim import DivergenceWarning
+    design = derive_text(tmp_path, ESCAPE)
+    with pytest.warns(DivergenceWarning, match="diverged: its integration failed"):
+        r = dobc_sym.simulate(design)
+    s = r.summary()
+    assert s["diverged_without_observer"] is True and s["diverged_with_observer"] is True
+    x = r.without_observer.x[:, 0]
+    k = int(np.isfinite(x).sum())
+    assert r.without_observer.t[k - 1] == pytest.approx(0.99) and np.isnan(x[k:]).all()
+    assert x[k - 2:k] == pytest.approx([50.0, 100.0], rel=1e-3)
+    noisy = s["measurement_noise"]
+    assert noisy["std"] == {"x": 1e-3} and noisy["w_hat_std_with_observer"] is None
+    assert noisy["u_std_without_observer"] == 0.0           # alpha = 0: u is 0 throughout
+    json.dumps(s, allow_nan=False)                           # valid JSON: its NaN are null
+
+
+def test_a_noisy_run_that_escapes_prints_only_the_warnings(tmp_path):
+    # the command on the model above: exit 0, the two warnings and nothing else on stderr
+    # (CasADi printed the inputs of every nested Function the failing interval passed through;
+    # in a separate process: CasADi writes through Python's sys.stderr, which pytest replaces)
+    import subprocess
+    import sys
+    (tmp_path / "esc.toml").write_text(ESCAPE)
+    done = subprocess.run([sys.executable, "-m", "dobc_sym", "simulate", "esc.toml", "--json",
+                           "s.json"], cwd=tmp_path, capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(Path(dobc_sym.__file__).parents[1])})
+    assert done.returncode == 0
+    lines = done.stderr.splitlines()
+    assert len(lines) == 2 and all(line.startswith("warning: esc.toml: the closed loop ")
+                                   and "diverged" in line for line in lines)
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert s["diverged_with_observer"] is True and s["diverged_without_observer"] is True
 
 
 def test_the_report_shows_the_noise_on_w_hat_against_the_gain(linear):

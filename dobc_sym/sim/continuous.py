@@ -28,6 +28,7 @@ from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size
                        scenario_for)
 from . import noise
 from .metrics import AFTER_SETTLE_STATS, transient
+from .parallel import quiet_native
 from .references import feedforward
 from .result import Measures, Run, SimulationResult, certified_rate
 from .baselines import compare_runs, compared, laws as baseline_laws
@@ -52,7 +53,6 @@ def tracked(design, refs: list) -> ca.SX:
 # --------------------------------------------------------------------------- building
 
 FINE_POINTS = 10_000_000   # the grid on which an expression's |dw/dt| is maximised, at most
-EXPAND_SAMPLES = 20_000    # the measures of a run on a grid up to this long are one SX Function
 
 class _Model:
     """The CasADi pieces of a design for simulation, built once.  A vector model (#14) has z, w,
@@ -160,32 +160,13 @@ class _Model:
         out[:, :lo] = good[:, :lo]
         return out
 
-    def initial_state(self, p: np.ndarray) -> np.ndarray:
-        """[x0, z0] with z0 = -p(x0) (measured): ŵ = 0 at the start (ξ̂ = z + p = 0, #22)."""
+    def initial_state(self, p: np.ndarray, n0: np.ndarray | None = None) -> np.ndarray:
+        """[x0, z0] with z0 = -p(x0) (measured, with the noise ``n0``: the run's first sample,
+        the single run's by default): ŵ = 0 at the start (ξ̂ = z + p = 0, #22)."""
         x0 = np.concatenate([np.asarray(self.scenario.x0, float), np.zeros(self.sig.nz)])
-        x0[self.nx:] = -np.array(self.p_fn(x0[:self.nx], p[self.n_par:],
-                                           self.noise_values[0])).ravel()
+        n0 = self.noise_values[0] if n0 is None else n0
+        x0[self.nx:] = -np.array(self.p_fn(x0[:self.nx], p[self.n_par:], n0)).ravel()
         return x0
-
-    def observed_map(self) -> ca.Function:
-        """h(x) and w_hat over the output grid (X: nx×N, Z: 1×N, p shared; w_hat reads the
-        measured states, the noise a constant), for the batch's measures; built on first use."""
-        if "observed" not in self._fns:
-            N = self.grid.size
-            mapped = self.observed.map(f"{self.design.name}_observed_map", "serial", N, [2], [])
-            noise_dm = ca.DM(self.noise_values.T)
-            if N <= EXPAND_SAMPLES:
-                # expanded into one SX Function: a serial map's per-call cost is most of its time
-                X, Z, p = (ca.SX.sym(k, *shape) for k, shape in
-                           (("X", (self.nx, N)), ("Z", (self.sig.nz, N)),
-                            ("p", (self.n_params, 1))))
-            else:
-                X, Z, p = (ca.MX.sym(k, *shape) for k, shape in
-                           (("X", (self.nx, N)), ("Z", (self.sig.nz, N)),
-                            ("p", (self.n_params, 1))))
-            mapped = ca.Function(mapped.name(), [X, Z, p], mapped(X, Z, p, noise_dm))
-            self._fns["observed"] = mapped   # else a long grid: expanding costs more than it saves
-        return self._fns["observed"]
 
     def signals(self) -> tuple[np.ndarray, np.ndarray]:
         """The reference y_ref(t) and w(t) on the output grid, at the design's parameters (as
@@ -197,26 +178,39 @@ class _Model:
                                          for v in out)
         return self._fns["signals"]
 
-    def measure_fn(self, settle: float, est_settle: float) -> ca.Function:
-        key = ("measure", settle, est_settle)
+    def measure_fn(self, settle: float, est_settle: float, per_run: bool = False
+                   ) -> ca.Function:
+        key = ("measure", settle, est_settle, per_run)
         if key not in self._fns:
-            self._fns[key] = reduce_fn(self, settle, est_settle)
+            self._fns[key] = reduce_fn(self, settle, est_settle, per_run)
         return self._fns[key]
 
-    def run_fn(self, tag: str, settle: float, est_settle: float, stop=None) -> ca.Function:
+    def run_fn(self, tag: str, settle: float, est_settle: float, stop=None,
+               per_run: bool = False) -> ca.Function:
         """(x0, p) -> the measures of one run (:func:`.measure.reduce_fn`), all inside CasADi
         (mapped over threads by a batch); built on first use.  ``stop`` (one bound per state,
-        or None) freezes a run once some |x_i| passes its bound (:meth:`stopping`)."""
-        key = (tag, settle, est_settle, None if stop is None else tuple(stop))
+        or None) freezes a run once some |x_i| passes its bound (:meth:`stopping`).  With
+        ``per_run`` (measurement noise in a Monte Carlo) p is followed by the run's own noise,
+        its samples × states values row by row (:func:`.noise.samples` raveled)."""
+        key = (tag, settle, est_settle, None if stop is None else tuple(stop), per_run)
         if key not in self._fns:
-            x0s, ps = ca.MX.sym("x0", self.nx + self.sig.nz), ca.MX.sym("p", self.n_params)
-            integrator = self.integrators[tag] if stop is None else self.stopping(tag, stop)
-            traj = integrator(x0=x0s, p=ps)["xf"]
-            out = self.measure_fn(settle, est_settle)(traj[:self.nx, :], traj[self.nx:, :], ps)
-            self._fns[key] = ca.Function(f"{self.design.name}_{tag}_run", [x0s, ps], out)
+            N = self.grid.size
+            x0s = ca.MX.sym("x0", self.nx + self.sig.nz)
+            pe = ca.MX.sym("p", self.n_params + (self.nx * N if per_run else 0))
+            ps, extra = pe[:self.n_params], []
+            if per_run:
+                extra = [ca.reshape(pe[self.n_params:], self.nx, N)]
+                traj = self.stopping(tag, stop, per_run=True)(x0s, ps, *extra)
+            elif stop is None:
+                traj = self.integrators[tag](x0=x0s, p=ps)["xf"]
+            else:
+                traj = self.stopping(tag, stop)(x0=x0s, p=ps)["xf"]
+            out = self.measure_fn(settle, est_settle, per_run)(
+                traj[:self.nx, :], traj[self.nx:, :], ps, *extra)
+            self._fns[key] = ca.Function(f"{self.design.name}_{tag}_run", [x0s, pe], out)
         return self._fns[key]
 
-    def stopping(self, tag: str, stop) -> ca.Function:
+    def stopping(self, tag: str, stop, per_run: bool = False) -> ca.Function:
         """The integrator of ``tag`` whose right-hand side is 0 once some |x_i| > stop_i: a
         diverging run of a batch stops growing there (CVODES would otherwise grind to its
         step limit: 30 ms against 2.5 ms a run on Duffing) and then costs next to nothing.
@@ -224,12 +218,15 @@ class _Model:
         below them gives the same numbers."""
         dae, opts = self._daes[tag]
         x = dae["x"][:self.nx]
-        beyond = ca.mmax(ca.fabs(x) / ca.DM(list(stop))) > 1
-        frozen = dict(dae, ode=ca.if_else(beyond, ca.SX.zeros(dae["ode"].shape), dae["ode"]))
+        frozen = dae
+        if stop is not None:
+            beyond = ca.mmax(ca.fabs(x) / ca.DM(list(stop))) > 1
+            frozen = dict(dae, ode=ca.if_else(beyond, ca.SX.zeros(dae["ode"].shape),
+                                              dae["ode"]))
         if self.scenario.noise:           # held noise: one integration per sample interval
             return noise.held_integrator(f"{self.design.name}_{tag}_stopping", frozen,
                                          self._noise_symbol, self.grid, opts,
-                                         self.noise_values)[0]
+                                         None if per_run else self.noise_values)[0]
         return ca.integrator(f"{self.design.name}_{tag}_stopping", "cvodes", frozen,
                              float(self.grid[0]), self.grid, opts)
 
@@ -362,10 +359,11 @@ def check_output_step(design, scenario: Scenario) -> None:
 
 def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
     x0 = model.initial_state(p)
-    try:
-        traj = model.integrators[tag](x0=x0, p=p)["xf"].full()      # (nx+q, samples)
-    except RuntimeError:     # the closed loop diverged (README): the samples up to it, then NaN
-        traj = model.reached(tag, x0, p)
+    with quiet_native():     # a failing noisy run's nested Functions print their inputs in C
+        try:
+            traj = model.integrators[tag](x0=x0, p=p)["xf"].full()      # (nx+q, samples)
+        except RuntimeError:  # the closed loop diverged (README): the samples up to it, NaN after
+            traj = model.reached(tag, x0, p)
     grid, nx = model.grid, model.nx
     out = model.outputs[tag].map(grid.size)(grid.reshape(1, -1), traj[:nx], traj[nx:], p,
                                             model.noise_values.T)
