@@ -225,6 +225,17 @@ def test_sampled_simulation_clamps_too(tmp_path):
 
 # ----------------------------------------------------------------- C
 
+def _control(lib):
+    """duffing_control(x, w_hat, r) of the compiled ``lib`` at the default parameters."""
+    c_lib = ctypes.CDLL(str(lib))
+    c_lib.duffing_control.restype = ctypes.c_double
+    c_lib.duffing_control.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p,
+                                      ctypes.c_void_p]
+    params = (ctypes.c_double * 8)()
+    c_lib.duffing_params_default(params)
+    return lambda xs, w_hat, r: c_lib.duffing_control(xs, w_hat, r, params)
+
+
 @needs_gcc
 def test_c_clamps_flags_and_feeds_the_observer_the_applied_input(tmp_path):
     from support.fmu_cosim import run_c
@@ -246,15 +257,10 @@ def test_c_clamps_flags_and_feeds_the_observer_the_applied_input(tmp_path):
     flat = (t >= 19.0) & (t <= 20.0) & at_limit                   # saturated, load flat
     assert flat.any() and np.max(np.abs(w[flat] - w_hat[flat])) < 1e-6
     # the control function clamps the same law
-    c_lib = ctypes.CDLL(str(lib))
-    c_lib.duffing_control.restype = ctypes.c_double
-    c_lib.duffing_control.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p,
-                                      ctypes.c_void_p]
-    params = (ctypes.c_double * 8)()
-    c_lib.duffing_params_default(params)
+    control = _control(lib)
     for x1, x2, wh in ((0.0, 0.0, 60.0), (0.0, 0.0, -45.0), (0.01, -0.2, 3.0)):
         xs, r = (ctypes.c_double * 2)(x1, x2), (ctypes.c_double * 1)(0.0)
-        got = c_lib.duffing_control(xs, wh, r, params)
+        got = control(xs, wh, r)
         assert got == pytest.approx(min(max(_law(x1, x2, wh), -30.0), 30.0), abs=1e-12)
 
 
@@ -346,15 +352,10 @@ def test_a_nan_law_stays_nan_through_the_clamp(tmp_path):
     lib = folder / "libduffing.so"
     subprocess.run([GCC, *STRICT, "-fPIC", "-shared", str(folder / "duffing_dobc.c"),
                     "-o", str(lib), "-lm"], check=True)
-    c_lib = ctypes.CDLL(str(lib))
-    c_lib.duffing_control.restype = ctypes.c_double
-    c_lib.duffing_control.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p,
-                                      ctypes.c_void_p]
-    params = (ctypes.c_double * 8)()
-    c_lib.duffing_params_default(params)
+    control = _control(lib)
     xs, r = (ctypes.c_double * 2)(0.0, 0.0), (ctypes.c_double * 1)(0.0)
-    assert np.isnan(c_lib.duffing_control(xs, float("nan"), r, params))
-    assert c_lib.duffing_control(xs, 60.0, r, params) == -30.0
+    assert np.isnan(control(xs, float("nan"), r))
+    assert control(xs, 60.0, r) == -30.0
 
 
 def test_the_report_lists_the_limits_in_the_control_law_section(tmp_path):

@@ -231,11 +231,8 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     plant_names = _Names({s.name: s for s in (*states, *params)}, definitions, used, roles)
 
     vecs, h = _dynamics(doc, len(states), plant_names)
-
     opts = _observer_options(doc, params, plant_names)
-
     domain = _domain(doc, states, plant_names)
-
     alpha, fl = _controller_options(controller, refs, params, plant_names)
     simulation = doc.get("simulation")
     if simulation is not None and not isinstance(simulation, Mapping):
@@ -248,8 +245,8 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
                for one, group in signals.items()},
             parameters=params, domain=domain, references=refs, alpha=alpha,
             controller_kind=kind, name=name, simulation=simulation, definitions=definitions,
-                warnings=tuple(f"the definition {k} is not used by any expression"
-                               for k in definitions if k not in used), **fl, **opts)
+            warnings=tuple(f"the definition {k} is not used by any expression"
+                           for k in definitions if k not in used), **fl, **opts)
 
 
 def _parameters(doc: Mapping, declare) -> dict:
