@@ -16,8 +16,8 @@ generates, from the same derivation,
 
 compiles each with gcc/g++ -O2 (the same flags; the generated function in its own translation
 unit, called from a C driver), times the step in a loop that feeds z back (many iterations,
-best of several interleaved runs, all in this process through ctypes) and prints ns/step,
-operation counts, dobc-sym's compile time and the ratios.
+thread CPU time, best and median of interleaved runs, all in this process through ctypes) and
+prints ns/step, operation counts, dobc-sym's compile time and the ratios.
 
 The baselines compute the textbook step, z_new = z + dt*z_dot(x_prev, z, u_prev) (eq. 3),
 w_hat = z_new + p(x) (eq. 3, 6), u = alpha + beta*w_hat (eq. 8).  dobc-sym's step keeps the
@@ -29,7 +29,7 @@ Operation counts are each tool's own: CasADi's instructions other than inputs, o
 constants (pow counts 1), SymForce's "Total ops", sympy's count_ops, dobc-sym's "Total ops"
 (x**3 counts 2).
 
-Usage: .venv/bin/python bench/c_step.py [--runs 7] [--keep DIR]
+Usage: .venv/bin/python bench/c_step.py [--runs 31] [--keep DIR]
 """
 from __future__ import annotations
 
@@ -260,12 +260,14 @@ double bench(long iters, double *sink)
 """
 
 
+#: the drivers' clock: the calling thread's CPU time, so that the time the (shared) machine
+#: gives to other processes while a burst runs is not counted
 DRIVER_HEAD = """#define _POSIX_C_SOURCE 199309L
 #include <time.h>
 static double now(void)
 {
     struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
     return (double)ts.tv_sec + 1e-9*(double)ts.tv_nsec;
 }
 """
@@ -281,7 +283,25 @@ def values_for(step: Step, design, x, r) -> dict:
 class Impl:
     def __init__(self, label, lib, ops, compile_s, note=""):
         self.label, self.lib, self.ops, self.compile_s, self.note = label, lib, ops, compile_s, note
-        self.ns = float("inf")
+        self.samples: list[float] = []   # ns/step of each timed burst
+
+    @property
+    def ns(self) -> float:
+        """The best burst's ns/step."""
+        return min(self.samples, default=float("inf"))
+
+    @property
+    def median(self) -> float:
+        """The median burst's ns/step."""
+        s = sorted(self.samples)
+        return (s[(len(s) - 1) // 2] + s[len(s) // 2]) / 2 if s else float("inf")
+
+
+def like_for_like(mine: Impl, theirs: Impl, target: float = 0.8) -> str:
+    """``best b (median m): met`` for mine/theirs, met when both ratios are at most target."""
+    best, med = mine.ns / theirs.ns, mine.median / theirs.median
+    return (f"{best:.2f} (median {med:.2f}; target <= {target:.2f}: "
+            f"{'met' if max(best, med) <= target else 'MISSED'})")
 
 
 def timed(cmd, cwd=None) -> float:
@@ -517,7 +537,9 @@ def build_sympy(step: Step, folder: Path, values, label: str, tag: str, expand: 
 
 # ----------------------------------------------------------------------------- timing
 
-def time_all(impls, runs: int, target_s: float = 0.08):
+def time_all(impls, runs: int, target_s: float = 0.02):
+    """Time each implementation in ``runs`` bursts of about ``target_s`` of CPU time,
+    interleaved (one burst of each in turn), so that a slow spell of the machine hits all."""
     libs = []
     for im in impls:
         lib = ctypes.CDLL(str(im.lib))
@@ -531,12 +553,12 @@ def time_all(impls, runs: int, target_s: float = 0.08):
         iters.append(max(100_000, int(target_s / (ns * 1e-9))))
     for _ in range(runs):
         for im, lib, n in zip(impls, libs, iters):
-            im.ns = min(im.ns, lib.bench(n, ctypes.byref(sink)))
+            im.samples.append(lib.bench(n, ctypes.byref(sink)))
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--runs", type=int, default=31)
     ap.add_argument("--keep", help="keep the generated sources in this folder")
     args = ap.parse_args()
     if CC is None:
@@ -545,7 +567,7 @@ def main():
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="dobc-cstep-"))
     work.mkdir(parents=True, exist_ok=True)
     print(f"gcc -O2 (the same flags for every implementation), Euler step, dt = {DT}, "
-          f"best of {args.runs} interleaved runs")
+          f"thread CPU time, best and median of {args.runs} interleaved runs")
     if sf_skip:
         print(f"SymForce skipped: {sf_skip}")
     summary = []
@@ -577,9 +599,11 @@ def main():
                                       "CasADi rk4, fused", "rk4"))
             time_all(impls, args.runs)
             print(f"\n{name} ({len(design.system.states)} states)")
-            print(f"  {'implementation':<40} {'ns/step':>8} {'ops':>5} {'compile s':>10}")
+            print(f"  {'implementation':<40} {'ns/step':>8} {'median':>8} {'ops':>5} "
+                  f"{'compile s':>10}")
             for im in impls:
-                print(f"  {im.label:<40} {im.ns:8.2f} {im.ops:5d} {im.compile_s:10.3f}")
+                print(f"  {im.label:<40} {im.ns:8.2f} {im.median:8.2f} {im.ops:5d} "
+                      f"{im.compile_s:10.3f}")
             ours = impls[0]
             rivals = [im for im in impls if im.label in ("CasADi SX codegen", "SymForce C++")]
             best = min(rivals, key=lambda im: im.ns)
@@ -600,9 +624,7 @@ def main():
             for mine, theirs in (("dobc-sym lowpass", "CasADi lowpass, the pole kept"),
                                  ("dobc-sym", "CasADi, fused (dobc-sym's algorithm)"),
                                  ("dobc-sym rk4", "CasADi rk4, fused")):
-                ratio_ = by[mine].ns / by[theirs].ns
-                print(f"    {mine} / {theirs}: {ratio_:.2f}  "
-                      f"({'met' if ratio_ <= 0.8 else 'MISSED'})")
+                print(f"    {mine} / {theirs}: {like_for_like(by[mine], by[theirs])}")
             summary.append((name, ratio <= 0.9, ours.ops <= cas.ops, ours.compile_s < 0.2))
     finally:
         if not args.keep:

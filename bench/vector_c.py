@@ -14,11 +14,11 @@ From the same derivation this generates
   expressions translated to casadi SX (memoised, then ``casadi.cse``), ``CodeGenerator``,
 
 compiles each with gcc -O2 (the same flags; each function in its own translation unit, called
-from a C driver that feeds the state back), times the step in a loop (best of several
-interleaved runs, through ctypes, as bench/c_step.py does) and prints ns/step, operation counts
-and the ratios (target <= 0.80 each).
+from a C driver that feeds the state back), times the step in a loop (thread CPU time, best
+and median of interleaved runs, through ctypes, as bench/c_step.py does) and prints ns/step,
+operation counts and the ratios (target <= 0.80 each, best and median).
 
-Usage: PYTHONPATH=. .venv/bin/python bench/vector_c.py [--runs 7] [--keep DIR]
+Usage: PYTHONPATH=. .venv/bin/python bench/vector_c.py [--runs 31] [--keep DIR]
 """
 from __future__ import annotations
 
@@ -190,7 +190,7 @@ def values(design, step: c_step.Step) -> dict:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--runs", type=int, default=31)
     ap.add_argument("--keep", help="keep the generated sources in this folder")
     args = ap.parse_args()
     if c_step.CC is None:
@@ -213,15 +213,16 @@ def main():
                                                  f"CasADi {label}", f"v_{disc}"))
             c_step.time_all(impls, args.runs)
             print(f"{name} (4 states, 2 inputs, 2 disturbances): observer_update, dt = {DT}, "
-                  f"gcc -O2, best of {args.runs} interleaved runs")
-            print(f"  {'implementation':<32} {'ns/step':>8} {'ops':>5} {'compile s':>10}")
+                  f"gcc -O2, thread CPU time, best and median of {args.runs} interleaved runs")
+            print(f"  {'implementation':<32} {'ns/step':>8} {'median':>8} {'ops':>5} "
+                  f"{'compile s':>10}")
             for im in impls:
-                print(f"  {im.label:<32} {im.ns:8.2f} {im.ops:5d} {im.compile_s:10.3f}")
+                print(f"  {im.label:<32} {im.ns:8.2f} {im.median:8.2f} {im.ops:5d} "
+                      f"{im.compile_s:10.3f}")
             for k in range(0, len(impls), 2):
                 ours, cas = impls[k], impls[k + 1]
-                ratio = ours.ns / cas.ns
-                print(f"  {ours.label} / {cas.label}: {ratio:.2f}  (#25 item 3 target <= 0.80: "
-                      f"{'met' if ratio <= 0.8 else 'MISSED'})")
+                print(f"  {ours.label} / {cas.label} (#25 item 3): "
+                      f"{c_step.like_for_like(ours, cas)}")
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
