@@ -311,10 +311,13 @@ def test_files_and_header_contract(duffing):
     assert "pow(" not in c                           # small powers are multiplications
     ops = re.findall(r"/\* Total ops: \d+(?:; return flags: (\d+) comparisons)? \*/", c)
     assert len(ops) == 6
-    # the int functions: the domain test (4), the inputs' isfinite (x and u_prev or r: 3) and
-    # the new values' before the stores (observer_update: w_est, the pole's neg_q, decay and
-    # ratio, n_x, D split in u: 7; dobc_step: those and u_new: 8)
-    assert [n for n in ops if n] == ["14", "15"]
+    # the int functions (#25 item 3): the domain test (2: fabs(x1) <= 0.5, fabs(x2) <= 5), the
+    # new values' isfinite before the stores, of those the others' NaN or inf would reach
+    # through + - * (observer_update: w_est = decay w_prev + p0 ratio (...) carries decay,
+    # ratio, n_x and D, and neg_q: 2; dobc_step: u_new = alpha + beta w_est carries w_est, and
+    # neg_q: 2) and, where that test fails, one test of x and u_prev or r (1): every one is
+    # read by + - * only, so it is tested there rather than first
+    assert [n for n in ops if n] == ["5", "5"]
     assert "(3)" in c and "(6)" in c and "(8)" in c  # the paper's equations are named
     step = c.split("int duffing_dobc_step(")[1].split("\n}\n")[0]
     # lowpass: phi = x2 is p/p0; n = 1/m and the drift's 1/m are one division per sample
@@ -349,9 +352,11 @@ def test_euler_and_rk4_structure(duffing):
         assert f"--discretization {disc}" in readme and f"dt·\\|p0·n(x)\\| >= {limit}" in readme
     # the benchmark's function: the flags cost one multiplication and fabs(p0 n) per sample
     c = cgen.generate_files(duffing, "euler")["duffing_dobc.c"]
-    # comparisons: WSTEP 1, domain 4, isfinite of x and r 3 and of the six new values
-    # (z_new, rate_0, rate_u, lam, u_new, w_est) before the stores 6
-    assert re.search(r"int duffing_dobc_step\(.*?Total ops: 37; return flags: 14 comparisons",
+    # comparisons (#25 item 3): WSTEP 1, domain 2 (fabs), isfinite of the new values rate_0,
+    # rate_u, lam and u_new (u_new = -(t5 + t4 w_est) carries w_est and z_new) 4, and where
+    # that fails one test of x and r 1; operations: the 37 of the step and the flags, and the
+    # five of that test, (x[0] - x[0]) + (x[1] - x[1]) + (r[0] - r[0])
+    assert re.search(r"int duffing_dobc_step\(.*?Total ops: 42; return flags: 8 comparisons",
                      c, re.S)
 
 

@@ -89,6 +89,9 @@ class Block:
     ops: int
     text: dict
     held: list = None       # with ``hold``: the locals that hold the outputs' computed values
+    finite: list = None     # with ``hold``: the fewest of ``held`` whose finiteness implies all
+    covers: frozenset = frozenset()  # with ``hold``: the leaves whose NaN or inf a held one keeps
+    weak: frozenset = frozenset()    # the leaves a denominator or a libm call's argument reads
     stores: int = 0         # with ``hold``: the index in ``lines`` where the stores begin
 
 
@@ -119,7 +122,8 @@ def emit(dag: Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set
     argument i; see :data:`EXPRESSIONS`); comments are wrapped to ``width`` columns.  With
     ``hold`` every computed output is held in a local before the stores, which come last
     (``Block.held`` names those locals, ``Block.stores`` says where the stores begin), so the
-    caller can check the values before anything is stored.
+    caller can check the values before anything is stored (``Block.finite``: the held locals
+    whose finiteness implies every held one's, :func:`_reached`).
     """
     templates = dict(EXPRESSIONS)
     templates.update(expressions or {})
@@ -143,15 +147,64 @@ def emit(dag: Dag, outputs: Sequence[Output], named: Sequence[Named], taken: set
     for nm, lr in zip(named, named_roots):
         if lr in text:
             texts[nm.name] = text[lr] if prec.get(lr, 0) >= 9 else f"({text[lr]})"
-    held: list[str] = []
+    held: dict[int, str] = {}
     for r in out_roots if hold else ():
         if low.op[r] == "neg" and prec[low.args[r][0]] >= 9:   # -t is finite where t is
             r = low.args[r][0]
-        if low.op[r] not in ("leaf", "const") and text[r] not in held:
-            held.append(text[r])
+        if low.op[r] not in ("leaf", "const") and text[r] not in held.values():
+            held[r] = text[r]
     ops = sum(1 for n in order if low.op[n] not in ("leaf", "const"))
-    return Block(lines=decl + lines, ops=ops, text=texts, held=held,
+    covered = _reached(low, list(held), _keeps_nonfinite)
+    # a libm call's arguments (a call's args are its name, then them) and a denominator
+    weak = {k for n in order if low.op[n] in ("call", "div") for k in low.args[n][1:]}
+    return Block(lines=decl + lines, ops=ops, text=texts, held=list(held.values()),
+                 finite=[held[r] for r in held if r not in covered],
+                 covers=_leaves(low, covered),
+                 weak=_leaves(low, weak | _reached(low, list(weak), low_kids)),
                  stores=len(decl) + stores)
+
+
+#: the libm calls whose value is a NaN or an infinity whenever their argument is one (C99
+#: Annex F: sin, cos and tan of an infinity, sqrt and log below 0, asin and acos outside
+#: [-1, 1] are NaN; fabs, sinh, cosh, sqrt and log of +infinity are infinite)
+_KEEP_NONFINITE = frozenset({"sin", "cos", "tan", "sqrt", "log", "fabs", "sinh", "cosh",
+                             "asin", "acos"})
+
+
+def _keeps_nonfinite(low, n: int) -> tuple:
+    """The arguments of lowered node n whose NaN or infinity makes n's value one: both of
+    + - * (an infinity times 0 or minus an infinity is NaN), the negated value, a quotient's
+    numerator (not its denominator: 1/inf = 0), the argument of a :data:`_KEEP_NONFINITE`
+    call; none of any other call (exp(-inf) = 0, atan, tanh, pow, the comparisons)."""
+    op, args = low.op[n], low.args[n]
+    if op in ("add", "sub", "mul", "neg"):
+        return args
+    if op == "div":
+        return args[:1]
+    if op == "call" and args[0] in _KEEP_NONFINITE:
+        return args[1:]
+    return ()
+
+
+def _reached(low, nodes: Sequence[int], kids) -> set[int]:
+    """The nodes reached from ``nodes`` through ``kids`` (``nodes`` themselves only where one
+    reaches another).  Through :func:`_keeps_nonfinite` from the held nodes: the held nodes not
+    reached are finite exactly when every held node is (a NaN or an infinity in a node reached
+    so makes the node reaching it one), one finite test of those is the same test as one of all
+    of them, with fewer operations."""
+    reached: set[int] = set()
+    stack = [k for n in nodes for k in kids(low, n)]
+    while stack:
+        n = stack.pop()
+        if n not in reached:
+            reached.add(n)
+            stack.extend(kids(low, n))
+    return reached
+
+
+def _leaves(low, nodes) -> frozenset:
+    """The C lvalues of the leaves among ``nodes``."""
+    return frozenset(low.args[n][0] for n in nodes if low.op[n] == "leaf")
 
 
 def _named_nodes(dag: Dag, low, named: Sequence[Named], named_roots: Sequence[int],

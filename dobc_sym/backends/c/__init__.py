@@ -16,9 +16,12 @@ Discretizations of ``NAME_observer_update``/``NAME_dobc_step``
 * ``euler`` and ``rk4`` on eq. (3), with the fused rate below.
 
 Return values of the int functions: the errors ``NAME_EDT`` (−1: dt < 0, infinite or NaN),
-``NAME_EINPUT`` (−2: x, r or u_prev not finite, checked before any work) and ``NAME_ERANGE``
-(−3: a new value not finite, checked after the work and before any store: the new state is
-computed into locals and stored only when every value is finite), with which nothing changes;
+``NAME_EINPUT`` (−2: x, r or u_prev not finite: checked before any work, or, for a value that
+only sums, differences and products read, where the new values are, :func:`.flags.folded`) and
+``NAME_ERANGE`` (−3: a new value not finite, checked after the work and before any store: the
+new state is computed into locals and stored only when every value is finite; one test of the
+values whose finiteness implies the others', :attr:`~dobc_sym.codegen.cprint.Block.finite`),
+with which nothing changes;
 else 0 or the warning bits ``NAME_WDOMAIN`` (1: x outside the [domain] box) and ``NAME_WSTEP``
 (2: euler/rk4 with dt·|p0·n(x)| at or past the stability limit of the registry,
 :mod:`dobc_sym.design.discrete`, at the samples the step used); the results are computed and stored all the same.

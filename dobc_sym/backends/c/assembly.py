@@ -23,8 +23,8 @@ from ...model.controller import saturated
 from ...symbolic.graph import Graph
 from ...symbolic.internal import design_spellings
 from .config import CConfig
-from .flags import (all_finite, array_input_check, condition, erange_comment, finite_arrays,
-                    flag_code, limit_flags, listed)
+from .flags import (all_finite, array_input_check, array_inputs, condition, erange_comment,
+                    finite_arrays, flag_code, input_tests, limit_flags)
 from .signatures import function_specs
 
 #: the return values of the int functions: the negative ones are errors (nothing changed), the
@@ -347,17 +347,16 @@ class Assembly:
         check_store_order(blk.lines)
         if not flags:
             return CFunction(blk.lines, blk.ops)
-        name = self.design.system.name
-        pro = comment("", f"{name}_EINPUT: a NaN or an infinity in {listed(inputs)}; nothing "
-                          "is computed or changed", cfg.flag_comment_width)
-        pro += condition([f"!isfinite({v})" for v in inputs], f"return {name}_EINPUT;")
-        check = erange_comment(self) + ["    " + line for line in condition([f"!isfinite({v})" for v in blk.held],
-                                                      f"return {name}_ERANGE;", 88)]
+        tests = input_tests(self.design, blk, inputs, cfg.flag_comment_width, cfg.comment_width,
+                            all_in_one=False)
+        check = erange_comment(self) + ["    " + line for line in condition(
+            [f"!isfinite({v})" for v in blk.finite], tests.then, 88)]
         more, epi, ops, cmp = flag_code(self.design, self.method, blk.text,
-                                        cfg.flag_comment_width, self.applied(step))
+                                        cfg.flag_comment_width, self.applied(step),
+                                        tests.box_first)
         body = blk.lines[:blk.stores] + check + blk.lines[blk.stores:]
-        return CFunction(body, blk.ops + ops, pro + more, epi,
-                         cmp + len(inputs) + len(blk.held))
+        return CFunction(body, blk.ops + ops + tests.ops, tests.prologue + more, epi,
+                         cmp + tests.comparisons + len(blk.finite))
 
     def applied(self, step: bool) -> list[str]:
         """The C lvalues dobc_step stores the applied inputs in (none for observer_update)."""
@@ -376,13 +375,17 @@ class Assembly:
 
     def held(self, block, step: bool) -> CFunction:
         """An int function of a vector design's block printed with ``hold``: the input check,
-        the block's values, one check that every held value is finite, the stores, the flags."""
-        pro, in_ops = array_input_check(self, step)
-        fpro, epi, cmp = limit_flags(self, block.text, self.applied(step))
-        lines, ops = all_finite(block.held, f"return {self.design.system.name}_ERANGE;")
+        the block's values, one check that every held value is finite (of those that imply the
+        rest, ``block.finite``), the stores, the flags."""
+        tests = input_tests(self.design, block, array_inputs(self, step),
+                            self.config.flag_comment_width, self.config.comment_width,
+                            all_in_one=True)
+        fpro, epi, cmp = limit_flags(self, block.text, self.applied(step), tests.box_first)
+        lines, ops = all_finite(block.finite, tests.then)
         check = erange_comment(self) + ["    " + line for line in lines]
         body = block.lines[:block.stores] + check + block.lines[block.stores:]
-        return CFunction(body, block.ops + in_ops + ops, pro + fpro, epi, cmp + 2)
+        return CFunction(body, block.ops + tests.ops + ops, tests.prologue + fpro, epi,
+                         cmp + tests.comparisons + 1)
 
     def drift(self, b: Builder, xs) -> tuple[list[int], list[list[int]]]:
         """A vector design's L_(f+g1 u) phi_j at ``xs`` split in the inputs: (drift_0[j],

@@ -6,6 +6,7 @@ limits, NAME_WSAT when dobc_step's applied input is at one."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import sympy as sp
@@ -27,8 +28,9 @@ def listed(items: Sequence[str]) -> str:
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
 
 
-def condition(conds: Sequence[str], then: str, width: int = 92) -> list[str]:
-    """``if (c1 || c2 || ...) { then }``, the conditions wrapped at ``width`` columns."""
+def condition(conds: Sequence[str], then, width: int = 92) -> list[str]:
+    """``if (c1 || c2 || ...) { then }``, the conditions wrapped at ``width`` columns; ``then``
+    is a line or a list of lines."""
     line = "if (" + conds[0]
     lines = []
     for cond in conds[1:]:
@@ -37,24 +39,30 @@ def condition(conds: Sequence[str], then: str, width: int = 92) -> list[str]:
             line = "    " + cond
         else:
             line += " || " + cond
-    return [*lines, line + ") {", f"    {then}", "}"]
+    return [*lines, line + ") {", *_body(then), "}"]
+
+
+def _body(then) -> list[str]:
+    """The lines of an if's body: ``then`` (a line or a list of lines), indented."""
+    return [f"    {line}" for line in ([then] if isinstance(then, str) else then)]
 
 
 def flag_code(design, method, text: Mapping[str, str], width: int,
-              applied: Sequence[str] = ()) -> tuple[list, list, int, int]:
+              applied: Sequence[str] = (), box_first: bool = False) -> tuple[list, list, int, int]:
     """The return flags of an int function: (prologue, epilogue, operations, comparisons).
 
     ``NAME_WSTEP`` for a method with a step limit when dt·|p0 n(x)| reaches it at the samples
     the step uses (the previous one, kept in ``s->lam``, and the new one if a stage is there);
     ``NAME_WDOMAIN`` when x is outside the [domain] box (x is finite here).  The prologue
     runs before the body, while ``s`` still holds the previous sample.  ``text`` holds the C
-    text of the body's named values (``lam``, ``x[i]``).
+    text of the body's named values (``lam``, ``x[i]``).  With ``box_first`` the box was tested
+    before (:func:`box_first`), which declared ``flags``.
     """
     name = design.system.name
     pro: list[str] = []
     epi: list[str] = []
     ops = comparisons = 0
-    var = False
+    var = box_first
     if method.step_limit is not None:
         lim = c_number(method.step_limit)
         at_new = method.tableau is not None and method.tableau.uses_new_sample
@@ -62,7 +70,8 @@ def flag_code(design, method, text: Mapping[str, str], width: int,
                  if at_new else "the previous one, its |p0 n| kept in s->lam")
         pro += comment("", f"{name}_WSTEP: {method.title} on eq. (3) is stable only for dt "
                            f"|p0 n(x)| < {lim} at the samples it uses ({where})", width)
-        pro.append(f"int flags = dt*s->lam >= {lim} ? {name}_WSTEP : 0;")
+        pro.append(f"{'flags |=' if var else 'int flags ='} dt*s->lam >= {lim} ? "
+                   f"{name}_WSTEP : 0;")
         ops += 1
         comparisons += 1
         var = True
@@ -71,39 +80,72 @@ def flag_code(design, method, text: Mapping[str, str], width: int,
             epi += [f"if (dt*{text['lam']} >= {lim}) {{", f"    flags |= {name}_WSTEP;", "}"]
             ops += 1
             comparisons += 1
-    epi_domain, cmp_domain = domain_flag(design, text, width, var, applied=applied)
+    epi_domain, cmp_domain = domain_flag(design, text, width, var, fabs_symmetric=True,
+                                         applied=applied, box=not box_first)
     return pro, epi + epi_domain, ops, comparisons + cmp_domain
 
 
 def domain_flag(design, text: Mapping[str, str], width: int, var: bool,
-                fabs_symmetric: bool = False, applied: Sequence[str] = ()) -> tuple[list[str], int]:
+                fabs_symmetric: bool = False, applied: Sequence[str] = (),
+                box: bool = True) -> tuple[list[str], int]:
     """The end of an int function, for every shape: ``NAME_WSAT`` when an input just stored in
     ``applied`` (dobc_step's ``*u`` or ``u[k]``) is at an actuator limit, then ``NAME_WDOMAIN``
     when x is outside the [domain] box (``text`` maps ``x[i]`` to the local holding it), OR-ed
     into ``flags`` if ``var`` (a WSTEP test declared it) or returned, then the return; and its
     comparisons.  With ``fabs_symmetric`` a box [-c, c] is tested as ``!(fabs(v) <= c)``, one
-    comparison (the same test: fabs is exact)."""
+    comparison (the same test: fabs is exact).  Without ``box`` the box was tested first
+    (:func:`box_first`)."""
     name = design.system.name
     epi, cmp = saturation_flag(design, applied, width, var)
     var = var or bool(epi)
-    box = domain_box(design)
-    if box:
-        conds = []
-        for i, _x, lo, hi in box:
-            v = text.get(f"x[{i}]", f"x[{i}]")
-            if fabs_symmetric and lo == -hi:
-                conds.append(f"!(fabs({v}) <= {c_number(hi)})")
-                cmp += 1
-            else:
-                conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
-                cmp += 2
-        where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
+    conds, where, box_cmp = box_conditions(design, text, fabs_symmetric)
+    if conds and box:
         epi += comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}); the "
                            "results above are computed and stored all the same", width)
         epi += condition(conds, f"flags |= {name}_WDOMAIN;" if var
                          else f"return {name}_WDOMAIN;")
+        cmp += box_cmp
     epi.append("return flags;" if var else "return 0;")
     return epi, cmp
+
+
+def box_conditions(design, text: Mapping[str, str],
+                   fabs_symmetric: bool) -> tuple[list[str], str, int]:
+    """The conditions that x is outside the [domain] box, one per state with bounds (``text``
+    maps ``x[i]`` to its local), the box as the comments say it, and the comparisons."""
+    conds, cmp = [], 0
+    box = domain_box(design)
+    for i, _x, lo, hi in box:
+        v = text.get(f"x[{i}]", f"x[{i}]")
+        if fabs_symmetric and lo == -hi:
+            conds.append(f"!(fabs({v}) <= {c_number(hi)})")
+            cmp += 1
+        else:
+            conds.append(f"!({v} >= {c_number(lo)} && {v} <= {c_number(hi)})")
+            cmp += 2
+    where = ", ".join(f"{x.name} in [{c_number(lo)}, {c_number(hi)}]" for _, x, lo, hi in box)
+    return conds, where, cmp
+
+
+def box_first(design, early: Sequence[str], width: int) -> tuple[list[str], list[str], int, int]:
+    """NAME_WDOMAIN tested before any work, when some of the inputs tested there (``early``)
+    are states with [domain] bounds: inside the box they are finite, so only outside it are
+    they tested for NAME_EINPUT (one test less on the common path).  (lines, the inputs it
+    tests, operations, comparisons); it declares ``flags``.  Nothing without such inputs."""
+    boxed = {f"x[{i}]" for i, *_ in domain_box(design)}
+    tested = [v for v in early if v in boxed]
+    if not tested:
+        return [], [], 0, 0
+    name = design.system.name
+    conds, where, cmp = box_conditions(design, {}, True)
+    lines = comment("", f"{name}_WDOMAIN: x outside the model's [domain] box ({where}), tested "
+                        "first (the results are computed and stored all the same); "
+                        f"{name}_EINPUT outside it if {listed(tested)} holds a NaN or an "
+                        "infinity (inside it they are finite; nothing is computed or changed)",
+                    width)
+    test, ops = all_finite(tested, f"return {name}_EINPUT;")
+    return [*lines, "int flags = 0;", *condition(conds, [*test, f"flags = {name}_WDOMAIN;"])], \
+        tested, ops, cmp + 1
 
 
 def limits_text(system) -> str | None:
@@ -159,7 +201,82 @@ def all_finite(values: Sequence[str], then: str) -> tuple[list[str], int]:
             line = "        " + piece
         else:
             line += " + " + piece
-    return [*lines, line + ") {", f"    {then}", "}"], 2 * len(values) - 1
+    return [*lines, line + ") {", *_body(then), "}"], 2 * len(values) - 1
+
+
+def folded(block, inputs: Sequence[str]) -> list[str]:
+    """The caller's values among ``inputs`` that the finite test of ``block``'s held values
+    (NAME_ERANGE) tests as well, so that they need no test before the work: a NaN or an
+    infinity in one makes a held value one (``block.covers``), and only + - * and numerators
+    read it (not ``block.weak``: no libm call sees it, which could set errno, and no
+    denominator, which 1/inf would make 0).  They are tested where that test fails, to return
+    NAME_EINPUT rather than NAME_ERANGE: the same return values, and still nothing stored."""
+    return [v for v in inputs if v in block.covers and v not in block.weak]
+
+
+def input_check(name: str, inputs: Sequence[str], skip: Sequence[str], width: int,
+                all_in_one: bool) -> tuple[list[str], int, int]:
+    """NAME_EINPUT on the caller's ``inputs`` but those tested elsewhere (``skip``: late,
+    :func:`folded`, or with the box, :func:`box_first`), before any work: (lines, operations,
+    comparisons); one test of all (:func:`all_finite`) with ``all_in_one``, else one isfinite
+    each."""
+    first = [v for v in inputs if v not in skip]
+    if not first:
+        return [], 0, 0
+    pro = comment("", f"{name}_EINPUT: a NaN or an infinity in {listed(first)}; nothing is "
+                      "computed or changed", width)
+    if all_in_one:
+        lines, ops = all_finite(first, f"return {name}_EINPUT;")
+        return pro + lines, ops, 1
+    return pro + condition([f"!isfinite({v})" for v in first], f"return {name}_EINPUT;"), 0, \
+        len(first)
+
+
+def erange_then(name: str, late: Sequence[str], width: int) -> tuple[list[str], int, int]:
+    """The body of the NAME_ERANGE test of the new values, its operations and comparisons:
+    NAME_EINPUT if one of the inputs tested ``late`` (:func:`folded`) is not finite, else
+    NAME_ERANGE."""
+    if not late:
+        return [f"return {name}_ERANGE;"], 0, 0
+    lines = comment("", f"{name}_EINPUT if the cause is a NaN or an infinity in {listed(late)} "
+                        "(tested here, not first: only sums, differences and products read "
+                        "them, so a new value is not finite then either)", width - 8)
+    test, ops = all_finite(late, f"return {name}_EINPUT;")
+    return [*lines, *test, f"return {name}_ERANGE;"], ops, 1
+
+
+@dataclass
+class InputTests:
+    """How an int function tests the caller's values (:func:`input_tests`)."""
+    prologue: list      # before any work: the box first (if it tests some), NAME_EINPUT on the rest
+    then: list          # the body of the NAME_ERANGE test of the new values
+    ops: int
+    comparisons: int
+    box_first: bool     # the prologue tested the box and declared ``flags``
+
+
+def input_tests(design, block, inputs: Sequence[str], width: int, comment_width: int,
+                all_in_one: bool) -> InputTests:
+    """The tests of the caller's ``inputs`` of an int function whose new values are ``block``'s
+    held ones: those the NAME_ERANGE test tests as well (:func:`folded`) there, the states the
+    [domain] box bounds with the box, first (:func:`box_first`), the rest before any work
+    (:func:`input_check`)."""
+    name = design.system.name
+    late = folded(block, inputs)
+    box, boxed, box_ops, box_cmp = box_first(design, [v for v in inputs if v not in late], width)
+    pro, in_ops, in_cmp = input_check(name, inputs, late + boxed, width, all_in_one)
+    then, late_ops, late_cmp = erange_then(name, late, comment_width)
+    return InputTests(box + pro, then, box_ops + in_ops + late_ops, box_cmp + in_cmp + late_cmp,
+                      bool(box))
+
+
+def array_inputs(asm, step: bool) -> list[str]:
+    """The caller's values an int function of a vector design tests: x, and u_prev
+    (observer_update) or r (dobc_step)."""
+    values = [f"x[{i}]" for i in range(asm.nx)]
+    if step:
+        return values + [f"r[{i}]" for i in range(len(asm.design.system.references))]
+    return values + [f"u_prev[{k}]" for k in range(asm.m)]
 
 
 def array_input_check(asm, step: bool) -> tuple[list[str], int]:
@@ -170,12 +287,7 @@ def array_input_check(asm, step: bool) -> tuple[list[str], int]:
     pro = comment("", f"{name}_EINPUT: a NaN or an infinity in x or "
                       f"{'r' if step else 'u_prev'}; nothing is computed or changed",
                   asm.config.flag_comment_width)
-    values = [f"x[{i}]" for i in range(asm.nx)]
-    if step:
-        values += [f"r[{i}]" for i in range(len(system.references))]
-    else:
-        values += [f"u_prev[{k}]" for k in range(asm.m)]
-    lines, ops = all_finite(values, f"return {name}_EINPUT;")
+    lines, ops = all_finite(array_inputs(asm, step), f"return {name}_EINPUT;")
     return pro + lines, ops
 
 
@@ -206,26 +318,28 @@ def finite_arrays(asm, arrays: Sequence[tuple[str, str]]) -> list[str]:
     return lines
 
 
-def limit_flags(asm, text, applied: Sequence[str] = ()) -> tuple[list[str], list[str], int]:
+def limit_flags(asm, text, applied: Sequence[str] = (),
+                box_first: bool = False) -> tuple[list[str], list[str], int]:
     """(prologue, epilogue, comparisons) of NAME_WSTEP against the vector observer's constant
     certified limit (``asm.limit``) and NAME_WDOMAIN; ``text`` maps ``x[i]`` to the local that
-    holds it."""
+    holds it; with ``box_first`` the box was tested before (:func:`box_first`)."""
     name = asm.design.system.name
     width = asm.config.flag_comment_width
     method = asm.method
     pro = []
     cmp = 0
-    var = asm.limit is not None
-    if var:
+    var = box_first
+    if asm.limit is not None:
         lim = c_number(asm.limit)
         r = c_number(method.disc_radius)
         pro += comment("", f"{name}_WSTEP: {method.title} on the vector observer "
                            f"contracts for dt < {r}*2*lambda0/nu^2 = {lim} s (lambda0, nu: "
                            "the certified bounds of P0 D(x) over the domain, for the model "
                            "file's P0)", width)
-        pro.append(f"int flags = dt >= {lim} ? {name}_WSTEP : 0;")
+        pro.append(f"{'flags |=' if var else 'int flags ='} dt >= {lim} ? {name}_WSTEP : 0;")
         cmp += 1
+        var = True
     epi, box_cmp = domain_flag(asm.design, text, width, var, fabs_symmetric=True,
-                               applied=applied)
+                               applied=applied, box=not box_first)
     return pro, epi, cmp + box_cmp
 

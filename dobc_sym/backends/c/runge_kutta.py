@@ -408,4 +408,5 @@ def calls_first(asm, b, outs) -> Block:
                     taken=frozenset(declared), hold=True)
     text = {**rest.text, **first.text}
     return Block(lines=lines + rest.lines, ops=first.ops + rest.ops, text=text,
-                 held=rest.held, stores=len(lines) + rest.stores)
+                 held=rest.held, finite=rest.finite, covers=rest.covers,
+                 weak=first.weak | rest.weak, stores=len(lines) + rest.stores)

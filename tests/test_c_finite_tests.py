@@ -1,0 +1,92 @@
+"""The return-flag tests of the generated step, in fewer operations (#25 item 3).
+
+Before, the sampled functions tested every caller's value for a NaN or an infinity before any
+work (NAME_EINPUT) and every new value before the stores (NAME_ERANGE): about a fifth of the
+Duffing Euler step.  Now the ERANGE test is of the new values that no other new value reaches
+through + - * (a NaN or an infinity in a value reached so makes the value reaching it one: the
+same test), an input that only sums, differences and products read is tested where that test
+fails (it cannot pass then), and a state the [domain] box bounds is tested with the box, first
+(inside the box it is finite).  The return values are those of before in every case: the
+existing tests (tests/test_c_nonfinite.py, tests/test_c.py, tests/test_c_hardening.py) check
+them for every example and discretization; these tests check which values each test reads.
+"""
+from __future__ import annotations
+
+import re
+
+from conftest import EXAMPLES
+
+import dobc_sym
+from dobc_sym.backends import c as cgen
+from dobc_sym.codegen.cprint import Output, emit
+from dobc_sym.codegen.ir import Dag
+
+
+def _held_block():
+    """a = x + y, b = 2 a, c = exp(a), d = 1/y, e = sin(x), each stored (held)."""
+    dag = Dag()
+    x, y = dag.leaf("x[0]", "x1", 0), dag.leaf("x[1]", "x2", 1)
+    a = dag.add(x, y)
+    b = dag.scale(a, 2.0)
+    c = dag.call("exp", [a])
+    d = dag.mul([(y, -1)])
+    e = dag.call("sin", [x])
+    outs = [Output(f"s->v[{i}] = {{}};", n) for i, n in enumerate((a, b, c, d, e))]
+    return emit(dag, outs, [], set(), hold=True)
+
+
+def test_the_finite_test_reads_the_values_no_other_reaches():
+    blk = _held_block()
+    text = dict(re.findall(r"s->v\[(\d)\] = (\w+);", "\n".join(blk.lines)))
+    a, b, c, d, e = (text[str(i)] for i in range(5))
+    assert blk.held == [a, b, c, d, e]
+    # by hand: b = 2 a, so a NaN or an infinity in a makes b one (2*inf = inf, 2*NaN = NaN):
+    # a is not tested; exp(-inf) = 0 and 1/inf = 0, so c does not test a and d does not test
+    # y; e = sin(x) is reached by no other value
+    assert blk.finite == [b, c, d, e]
+
+
+def test_the_inputs_a_finite_test_carries():
+    blk = _held_block()
+    # b = 2 (x + y) is finite only where x and y are (+ and * keep a NaN or an infinity)
+    assert blk.covers == {"x[0]", "x[1]"}
+    # x reaches exp (through a) and sin, y exp and a denominator: neither is tested late (a libm
+    # call on inf may set errno; 1/y of an infinite y is 0, a division by 0 after)
+    assert blk.weak == {"x[0]", "x[1]"}
+
+
+def _function(c_text: str, fn: str) -> str:
+    return c_text.split(f"int {fn}(")[1].split("\n}\n")[0]
+
+
+def test_duffing_tests_its_inputs_where_it_tests_the_new_values():
+    design = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "duffing.toml"))
+    c = cgen.generate_files(design, "euler")["duffing_dobc.c"]
+    step = _function(c, "duffing_dobc_step")
+    # x1 and x2 enter f3 x1^3 + f1 x1 + c x2 and r[0] = yd enters k1 (yd - x1): products and
+    # sums only, and all reach u_new = -(t5 + t4 w_est): no test before the work
+    before, after = step.split("const double x1 = x[0];")
+    assert "isfinite" not in before
+    assert ("if (!isfinite(t6) || !isfinite(t7) || !isfinite(lam) || !isfinite(u_new)) {"
+            in after)
+    assert "if (!isfinite(((x[0] - x[0]) + (x[1] - x[1])) + (r[0] - r[0]))) {" in after
+    # the box test stays after the stores, one comparison a state: [-0.5, 0.5] and [-5, 5]
+    assert "if (!(fabs(x1) <= 0.5) || !(fabs(x2) <= 5.0)) {" in after
+
+
+def test_the_arm_tests_the_angles_with_the_box_first():
+    design = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "arm2_torques.toml"))
+    for disc in cgen.DISCRETIZATIONS:
+        c = cgen.generate_files(design, disc)["arm2_torques_dobc.c"]
+        upd = _function(c, "arm2_torques_observer_update")
+        before, after = upd.split("const double q1 = x[0];")
+        # q1 and q2 go through cos and sin: tested before any call, but only outside the box
+        # (|q1|, |q2| <= 3.2 and |q1d|, |q2d| <= 5 are finite)
+        box = before.index("if (!(fabs(x[0]) <= 3.2) || !(fabs(x[1]) <= 3.2) || "
+                           "!(fabs(x[2]) <= 5.0) ||")
+        einput = before.index("if (!isfinite((x[0] - x[0]) + (x[1] - x[1]))) {")
+        assert box < einput < before.index("flags = arm2_torques_WDOMAIN;")
+        # the rates and u_prev enter by + - * only: tested where the new values fail
+        assert ("if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + ((u_prev[0] - u_prev[0]) +"
+                in after)
+        assert "fabs(q1)" not in after and "WDOMAIN" not in after      # the box is tested once
