@@ -10,6 +10,16 @@
 
 #include "arm2_dobc.h"
 
+/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
+   parallel chains of the sampled functions (a vector design's two-component estimates) into
+   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
+   off for those functions */
+#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
+#define arm2_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
+#else
+#define arm2_NO_SLP
+#endif
+
 void arm2_params_default(arm2_params *restrict p)
 {
     p->a = 1.6666666666666667;
@@ -64,23 +74,30 @@ void arm2_init(arm2_state *restrict s, const double x0[restrict arm2_NX],
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
+arm2_NO_SLP
 int arm2_observer_update(arm2_state *restrict s,
     const double x[restrict arm2_NX], double u_prev, double dt,
     const arm2_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 53; return flags: 18 comparisons */
+    /* Total ops: 61; return flags: 10 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
     }
-    /* arm2_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or u_prev; nothing is computed
-       or changed */
-    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
-        !isfinite(u_prev)) {
-        return arm2_EINPUT;
+    /* arm2_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2, 3.2], p1
+       in [-5.0, 5.0], p2 in [-5.0, 5.0]), tested first (the results are computed and stored all
+       the same); arm2_EINPUT outside it if x[0] or x[1] holds a NaN or an infinity (inside it
+       they are finite; nothing is computed or changed) */
+    int flags = 0;
+    if (!(fabs(x[0]) <= 3.2) || !(fabs(x[1]) <= 3.2) || !(fabs(x[2]) <= 5.0) ||
+        !(fabs(x[3]) <= 5.0)) {
+        if (!isfinite((x[0] - x[0]) + (x[1] - x[1]))) {
+            return arm2_EINPUT;
+        }
+        flags = arm2_WDOMAIN;
     }
     /* arm2_WSTEP: forward Euler on eq. (3) is stable only for dt |p0 n(x)| < 2.0 at the samples
        it uses (the previous one, its |p0 n| kept in s->lam) */
-    int flags = dt*s->lam >= 2.0 ? arm2_WSTEP : 0;
+    flags |= dt*s->lam >= 2.0 ? arm2_WSTEP : 0;
     const double q1 = x[0];
     const double q2 = x[1];
     const double p1 = x[2];
@@ -108,7 +125,13 @@ int arm2_observer_update(arm2_state *restrict s,
     const double w_est = z_new + p_x;
     /* arm2_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
        where the formulas are not finite); nothing is stored */
-    if (!isfinite(z_new) || !isfinite(t6) || !isfinite(lam) || !isfinite(w_est)) {
+    if (!isfinite(t6) || !isfinite(lam) || !isfinite(w_est)) {
+        /* arm2_EINPUT if the cause is a NaN or an infinity in x[2], x[3] or u_prev (tested here,
+           not first: only sums, differences and products read them, so a new value is not finite
+           then either) */
+        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + (u_prev - u_prev))) {
+            return arm2_EINPUT;
+        }
         return arm2_ERANGE;
     }
     s->z = z_new;
@@ -123,33 +146,34 @@ int arm2_observer_update(arm2_state *restrict s,
     s->x[2] = p1;
     s->x[3] = p2;
     *w_hat = w_est;
-    /* arm2_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2, 3.2], p1
-       in [-5.0, 5.0], p2 in [-5.0, 5.0]); the results above are computed and stored all the same */
-    if (!(q1 >= -3.2 && q1 <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) || !(p1 >= -5.0 && p1 <= 5.0) ||
-        !(p2 >= -5.0 && p2 <= 5.0)) {
-        flags |= arm2_WDOMAIN;
-    }
     return flags;
 }
 
 /* one control period: the observer update with the last u, then eq. (8) */
+arm2_NO_SLP
 int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double r[restrict arm2_NR], double dt, const arm2_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 57; return flags: 19 comparisons */
+    /* Total ops: 65; return flags: 10 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
     }
-    /* arm2_EINPUT: a NaN or an infinity in x[0], x[1], x[2], x[3] or r[0]; nothing is computed
-       or changed */
-    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) ||
-        !isfinite(r[0])) {
-        return arm2_EINPUT;
+    /* arm2_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2, 3.2], p1
+       in [-5.0, 5.0], p2 in [-5.0, 5.0]), tested first (the results are computed and stored all
+       the same); arm2_EINPUT outside it if x[0] or x[1] holds a NaN or an infinity (inside it
+       they are finite; nothing is computed or changed) */
+    int flags = 0;
+    if (!(fabs(x[0]) <= 3.2) || !(fabs(x[1]) <= 3.2) || !(fabs(x[2]) <= 5.0) ||
+        !(fabs(x[3]) <= 5.0)) {
+        if (!isfinite((x[0] - x[0]) + (x[1] - x[1]))) {
+            return arm2_EINPUT;
+        }
+        flags = arm2_WDOMAIN;
     }
     /* arm2_WSTEP: forward Euler on eq. (3) is stable only for dt |p0 n(x)| < 2.0 at the samples
        it uses (the previous one, its |p0 n| kept in s->lam) */
-    int flags = dt*s->lam >= 2.0 ? arm2_WSTEP : 0;
+    flags |= dt*s->lam >= 2.0 ? arm2_WSTEP : 0;
     const double q1 = x[0];
     const double q2 = x[1];
     const double p1 = x[2];
@@ -186,8 +210,13 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double u_new = t9 - w_est;
     /* arm2_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
        where the formulas are not finite); nothing is stored */
-    if (!isfinite(z_new) || !isfinite(t10) || !isfinite(lam) || !isfinite(u_new) ||
-        !isfinite(w_est)) {
+    if (!isfinite(t10) || !isfinite(lam) || !isfinite(u_new)) {
+        /* arm2_EINPUT if the cause is a NaN or an infinity in x[2], x[3] or r[0] (tested here,
+           not first: only sums, differences and products read them, so a new value is not finite
+           then either) */
+        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + (r[0] - r[0]))) {
+            return arm2_EINPUT;
+        }
         return arm2_ERANGE;
     }
     s->z = z_new;
@@ -204,12 +233,6 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     s->u = u_new;
     *u = u_new;
     *w_hat = w_est;
-    /* arm2_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2, 3.2], p1
-       in [-5.0, 5.0], p2 in [-5.0, 5.0]); the results above are computed and stored all the same */
-    if (!(q1 >= -3.2 && q1 <= 3.2) || !(q2 >= -3.2 && q2 <= 3.2) || !(p1 >= -5.0 && p1 <= 5.0) ||
-        !(p2 >= -5.0 && p2 <= 5.0)) {
-        flags |= arm2_WDOMAIN;
-    }
     return flags;
 }
 

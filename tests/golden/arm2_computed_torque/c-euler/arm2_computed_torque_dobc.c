@@ -10,6 +10,16 @@
 
 #include "arm2_computed_torque_dobc.h"
 
+/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
+   parallel chains of the sampled functions (a vector design's two-component estimates) into
+   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
+   off for those functions */
+#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
+#define arm2_computed_torque_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
+#else
+#define arm2_computed_torque_NO_SLP
+#endif
+
 void arm2_computed_torque_params_default(arm2_computed_torque_params *restrict p)
 {
     p->a = 1.6666666666666667;
@@ -69,25 +79,32 @@ void arm2_computed_torque_init(arm2_computed_torque_state *restrict s,
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
+arm2_computed_torque_NO_SLP
 int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
     const double x[restrict arm2_computed_torque_NX],
     const double u_prev[restrict arm2_computed_torque_NU], double dt,
     const arm2_computed_torque_params *restrict p, double w_hat[restrict arm2_computed_torque_NW])
 {
-    /* Total ops: 108; return flags: 7 comparisons */
+    /* Total ops: 93; return flags: 8 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_computed_torque_EDT;
     }
-    /* arm2_computed_torque_EINPUT: a NaN or an infinity in x or u_prev; nothing is computed or
-       changed */
-    if (!isfinite((((x[0] - x[0]) + (x[1] - x[1])) + ((x[2] - x[2]) + (x[3] - x[3]))) +
-            ((u_prev[0] - u_prev[0]) + (u_prev[1] - u_prev[1])))) {
-        return arm2_computed_torque_EINPUT;
+    /* arm2_computed_torque_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in
+       [-3.2, 3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]), tested first (the results are
+       computed and stored all the same); arm2_computed_torque_EINPUT outside it if x[0] or x[1]
+       holds a NaN or an infinity (inside it they are finite; nothing is computed or changed) */
+    int flags = 0;
+    if (!(fabs(x[0]) <= 3.2) || !(fabs(x[1]) <= 3.2) || !(fabs(x[2]) <= 5.0) ||
+        !(fabs(x[3]) <= 5.0)) {
+        if (!isfinite((x[0] - x[0]) + (x[1] - x[1]))) {
+            return arm2_computed_torque_EINPUT;
+        }
+        flags = arm2_computed_torque_WDOMAIN;
     }
     /* arm2_computed_torque_WSTEP: forward Euler on the vector observer contracts for dt <
        1.0*2*lambda0/nu^2 = 0.00014864461196766453 s (lambda0, nu: the certified bounds of P0
        D(x) over the domain, for the model file's P0) */
-    int flags = dt >= 0.00014864461196766453 ? arm2_computed_torque_WSTEP : 0;
+    flags |= dt >= 0.00014864461196766453 ? arm2_computed_torque_WSTEP : 0;
     const double q1 = x[0];
     const double q2 = x[1];
     const double t1 = sin(q2);
@@ -125,8 +142,14 @@ int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
     const double t22 = -(t18*t15 - t10*t13*t20 - t16*t18 + t17*t21);
     /* arm2_computed_torque_ERANGE: a new value is not finite (a dt so large that the update
        overflows, or an x where the formulas are not finite); nothing is stored */
-    if (!isfinite(((((t7 - t7) + (t8 - t8)) + ((t19 - t19) + (t22 - t22))) + (((t14 - t14) +
-            (t18 - t18)) + ((t21 - t21) + (t16 - t16)))) + (t17 - t17))) {
+    if (!isfinite((t19 - t19) + (t22 - t22))) {
+        /* arm2_computed_torque_EINPUT if the cause is a NaN or an infinity in x[2], x[3],
+           u_prev[0] or u_prev[1] (tested here, not first: only sums, differences and products
+           read them, so a new value is not finite then either) */
+        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + ((u_prev[0] - u_prev[0]) +
+                (u_prev[1] - u_prev[1])))) {
+            return arm2_computed_torque_EINPUT;
+        }
         return arm2_computed_torque_ERANGE;
     }
     /* forward Euler on z_dot = -P0 (D(x) (z + p(x)) + L_(f+g1 u) phi(x)), x linear between the
@@ -144,36 +167,37 @@ int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
     /* w_hat = z + p(x) */
     w_hat[0] = t16;
     w_hat[1] = t17;
-    /* arm2_computed_torque_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in
-       [-3.2, 3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and
-       stored all the same */
-    if (!(fabs(q1) <= 3.2) || !(fabs(q2) <= 3.2) || !(fabs(q1d) <= 5.0) || !(fabs(q2d) <= 5.0)) {
-        flags |= arm2_computed_torque_WDOMAIN;
-    }
     return flags;
 }
 
 /* one control period: the observer update with the last u, then eq. (8) */
+arm2_computed_torque_NO_SLP
 int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     const double x[restrict arm2_computed_torque_NX],
     const double r[restrict arm2_computed_torque_NR], double dt,
     const arm2_computed_torque_params *restrict p, double u[restrict arm2_computed_torque_NU],
     double w_hat[restrict arm2_computed_torque_NW])
 {
-    /* Total ops: 178; return flags: 7 comparisons */
+    /* Total ops: 163; return flags: 8 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_computed_torque_EDT;
     }
-    /* arm2_computed_torque_EINPUT: a NaN or an infinity in x or r; nothing is computed or
-       changed */
-    if (!isfinite((((x[0] - x[0]) + (x[1] - x[1])) + ((x[2] - x[2]) + (x[3] - x[3]))) +
-            ((r[0] - r[0]) + (r[1] - r[1])))) {
-        return arm2_computed_torque_EINPUT;
+    /* arm2_computed_torque_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in
+       [-3.2, 3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]), tested first (the results are
+       computed and stored all the same); arm2_computed_torque_EINPUT outside it if x[0] or x[1]
+       holds a NaN or an infinity (inside it they are finite; nothing is computed or changed) */
+    int flags = 0;
+    if (!(fabs(x[0]) <= 3.2) || !(fabs(x[1]) <= 3.2) || !(fabs(x[2]) <= 5.0) ||
+        !(fabs(x[3]) <= 5.0)) {
+        if (!isfinite((x[0] - x[0]) + (x[1] - x[1]))) {
+            return arm2_computed_torque_EINPUT;
+        }
+        flags = arm2_computed_torque_WDOMAIN;
     }
     /* arm2_computed_torque_WSTEP: forward Euler on the vector observer contracts for dt <
        1.0*2*lambda0/nu^2 = 0.00014864461196766453 s (lambda0, nu: the certified bounds of P0
        D(x) over the domain, for the model file's P0) */
-    int flags = dt >= 0.00014864461196766453 ? arm2_computed_torque_WSTEP : 0;
+    flags |= dt >= 0.00014864461196766453 ? arm2_computed_torque_WSTEP : 0;
     const double q1 = x[0];
     const double q2 = x[1];
     const double t1 = sin(q2);
@@ -228,9 +252,13 @@ int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     const double t37 = t36 - 16.0*(q1d*d) - 64.0*(q1*d);
     /* arm2_computed_torque_ERANGE: a new value is not finite (a dt so large that the update
        overflows, or an x where the formulas are not finite); nothing is stored */
-    if (!isfinite(((((t7 - t7) + (t8 - t8)) + ((t22 - t22) + (t25 - t25))) + (((t14 - t14) +
-            (t21 - t21)) + ((t24 - t24) + (t35 - t35)))) + (((t37 - t37) + (t19 - t19)) +
-            (t20 - t20)))) {
+    if (!isfinite(((t22 - t22) + (t25 - t25)) + ((t35 - t35) + (t37 - t37)))) {
+        /* arm2_computed_torque_EINPUT if the cause is a NaN or an infinity in x[2], x[3], r[0]
+           or r[1] (tested here, not first: only sums, differences and products read them, so a
+           new value is not finite then either) */
+        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + ((r[0] - r[0]) + (r[1] - r[1])))) {
+            return arm2_computed_torque_EINPUT;
+        }
         return arm2_computed_torque_ERANGE;
     }
     /* forward Euler on z_dot = -P0 (D(x) (z + p(x)) + L_(f+g1 u) phi(x)), x linear between the
@@ -253,12 +281,6 @@ int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     /* w_hat = z + p(x) */
     w_hat[0] = t19;
     w_hat[1] = t20;
-    /* arm2_computed_torque_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in
-       [-3.2, 3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and
-       stored all the same */
-    if (!(fabs(q1) <= 3.2) || !(fabs(q2) <= 3.2) || !(fabs(q1d) <= 5.0) || !(fabs(q2d) <= 5.0)) {
-        flags |= arm2_computed_torque_WDOMAIN;
-    }
     return flags;
 }
 

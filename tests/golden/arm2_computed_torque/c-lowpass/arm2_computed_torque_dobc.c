@@ -10,6 +10,16 @@
 
 #include "arm2_computed_torque_dobc.h"
 
+/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
+   parallel chains of the sampled functions (a vector design's two-component estimates) into
+   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
+   off for those functions */
+#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
+#define arm2_computed_torque_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
+#else
+#define arm2_computed_torque_NO_SLP
+#endif
+
 void arm2_computed_torque_params_default(arm2_computed_torque_params *restrict p)
 {
     p->a = 1.6666666666666667;
@@ -75,20 +85,27 @@ void arm2_computed_torque_init(arm2_computed_torque_state *restrict s,
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
+arm2_computed_torque_NO_SLP
 int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
     const double x[restrict arm2_computed_torque_NX],
     const double u_prev[restrict arm2_computed_torque_NU], double dt,
     const arm2_computed_torque_params *restrict p, double w_hat[restrict arm2_computed_torque_NW])
 {
-    /* Total ops: 140; return flags: 6 comparisons */
+    /* Total ops: 129; return flags: 7 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_computed_torque_EDT;
     }
-    /* arm2_computed_torque_EINPUT: a NaN or an infinity in x or u_prev; nothing is computed or
-       changed */
-    if (!isfinite((((x[0] - x[0]) + (x[1] - x[1])) + ((x[2] - x[2]) + (x[3] - x[3]))) +
-            ((u_prev[0] - u_prev[0]) + (u_prev[1] - u_prev[1])))) {
-        return arm2_computed_torque_EINPUT;
+    /* arm2_computed_torque_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in
+       [-3.2, 3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]), tested first (the results are
+       computed and stored all the same); arm2_computed_torque_EINPUT outside it if x[0] or x[1]
+       holds a NaN or an infinity (inside it they are finite; nothing is computed or changed) */
+    int flags = 0;
+    if (!(fabs(x[0]) <= 3.2) || !(fabs(x[1]) <= 3.2) || !(fabs(x[2]) <= 5.0) ||
+        !(fabs(x[3]) <= 5.0)) {
+        if (!isfinite((x[0] - x[0]) + (x[1] - x[1]))) {
+            return arm2_computed_torque_EINPUT;
+        }
+        flags = arm2_computed_torque_WDOMAIN;
     }
     const double q1 = x[0];
     const double q2 = x[1];
@@ -140,8 +157,14 @@ int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
     const double t35 = -t15;
     /* arm2_computed_torque_ERANGE: a new value is not finite (a dt so large that the update
        overflows, or an x where the formulas are not finite); nothing is stored */
-    if (!isfinite((((t32 - t32) + (t33 - t33)) + ((t7 - t7) + (t10 - t10))) + (((t15 - t15) +
-            (t24 - t24)) + (t27 - t27)))) {
+    if (!isfinite((t32 - t32) + (t33 - t33))) {
+        /* arm2_computed_torque_EINPUT if the cause is a NaN or an infinity in x[2], x[3],
+           u_prev[0] or u_prev[1] (tested here, not first: only sums, differences and products
+           read them, so a new value is not finite then either) */
+        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + ((u_prev[0] - u_prev[0]) +
+                (u_prev[1] - u_prev[1])))) {
+            return arm2_computed_torque_EINPUT;
+        }
         return arm2_computed_torque_ERANGE;
     }
     /* w_hat of the backward-Euler low-pass, (I + dt P0 D_bar) w_hat = w_hat_prev + P0 (phi(x) -
@@ -164,31 +187,32 @@ int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
     s->drift_u[1][1] = t35;
     w_hat[0] = t32;
     w_hat[1] = t33;
-    /* arm2_computed_torque_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in
-       [-3.2, 3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and
-       stored all the same */
-    if (!(fabs(q1) <= 3.2) || !(fabs(q2) <= 3.2) || !(fabs(q1d) <= 5.0) || !(fabs(q2d) <= 5.0)) {
-        return arm2_computed_torque_WDOMAIN;
-    }
-    return 0;
+    return flags;
 }
 
 /* one control period: the observer update with the last u, then eq. (8) */
+arm2_computed_torque_NO_SLP
 int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     const double x[restrict arm2_computed_torque_NX],
     const double r[restrict arm2_computed_torque_NR], double dt,
     const arm2_computed_torque_params *restrict p, double u[restrict arm2_computed_torque_NU],
     double w_hat[restrict arm2_computed_torque_NW])
 {
-    /* Total ops: 209; return flags: 6 comparisons */
+    /* Total ops: 194; return flags: 7 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_computed_torque_EDT;
     }
-    /* arm2_computed_torque_EINPUT: a NaN or an infinity in x or r; nothing is computed or
-       changed */
-    if (!isfinite((((x[0] - x[0]) + (x[1] - x[1])) + ((x[2] - x[2]) + (x[3] - x[3]))) +
-            ((r[0] - r[0]) + (r[1] - r[1])))) {
-        return arm2_computed_torque_EINPUT;
+    /* arm2_computed_torque_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in
+       [-3.2, 3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]), tested first (the results are
+       computed and stored all the same); arm2_computed_torque_EINPUT outside it if x[0] or x[1]
+       holds a NaN or an infinity (inside it they are finite; nothing is computed or changed) */
+    int flags = 0;
+    if (!(fabs(x[0]) <= 3.2) || !(fabs(x[1]) <= 3.2) || !(fabs(x[2]) <= 5.0) ||
+        !(fabs(x[3]) <= 5.0)) {
+        if (!isfinite((x[0] - x[0]) + (x[1] - x[1]))) {
+            return arm2_computed_torque_EINPUT;
+        }
+        flags = arm2_computed_torque_WDOMAIN;
     }
     const double q1 = x[0];
     const double q2 = x[1];
@@ -256,8 +280,13 @@ int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     const double t49 = t48 - 16.0*(d*q1d) - 64.0*(d*q1);
     /* arm2_computed_torque_ERANGE: a new value is not finite (a dt so large that the update
        overflows, or an x where the formulas are not finite); nothing is stored */
-    if (!isfinite(((((t35 - t35) + (t36 - t36)) + ((t7 - t7) + (t10 - t10))) + (((t15 - t15) +
-            (t27 - t27)) + ((t30 - t30) + (t47 - t47)))) + (t49 - t49))) {
+    if (!isfinite((t47 - t47) + (t49 - t49))) {
+        /* arm2_computed_torque_EINPUT if the cause is a NaN or an infinity in x[2], x[3], r[0]
+           or r[1] (tested here, not first: only sums, differences and products read them, so a
+           new value is not finite then either) */
+        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + ((r[0] - r[0]) + (r[1] - r[1])))) {
+            return arm2_computed_torque_EINPUT;
+        }
         return arm2_computed_torque_ERANGE;
     }
     /* w_hat of the backward-Euler low-pass, (I + dt P0 D_bar) w_hat = w_hat_prev + P0 (phi(x) -
@@ -285,13 +314,7 @@ int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     u[1] = t49;
     w_hat[0] = t35;
     w_hat[1] = t36;
-    /* arm2_computed_torque_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in
-       [-3.2, 3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and
-       stored all the same */
-    if (!(fabs(q1) <= 3.2) || !(fabs(q2) <= 3.2) || !(fabs(q1d) <= 5.0) || !(fabs(q2d) <= 5.0)) {
-        return arm2_computed_torque_WDOMAIN;
-    }
-    return 0;
+    return flags;
 }
 
 /* dz/dt of the observer, eq. (3) */

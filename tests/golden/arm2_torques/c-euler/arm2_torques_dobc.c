@@ -10,6 +10,16 @@
 
 #include "arm2_torques_dobc.h"
 
+/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
+   parallel chains of the sampled functions (a vector design's two-component estimates) into
+   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
+   off for those functions */
+#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
+#define arm2_torques_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
+#else
+#define arm2_torques_NO_SLP
+#endif
+
 void arm2_torques_params_default(arm2_torques_params *restrict p)
 {
     p->a = 1.6666666666666667;
@@ -66,23 +76,31 @@ void arm2_torques_init(arm2_torques_state *restrict s, const double x0[restrict 
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
+arm2_torques_NO_SLP
 int arm2_torques_observer_update(arm2_torques_state *restrict s,
     const double x[restrict arm2_torques_NX], const double u_prev[restrict arm2_torques_NU],
     double dt, const arm2_torques_params *restrict p, double w_hat[restrict arm2_torques_NW])
 {
-    /* Total ops: 108; return flags: 7 comparisons */
+    /* Total ops: 93; return flags: 8 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_torques_EDT;
     }
-    /* arm2_torques_EINPUT: a NaN or an infinity in x or u_prev; nothing is computed or changed */
-    if (!isfinite((((x[0] - x[0]) + (x[1] - x[1])) + ((x[2] - x[2]) + (x[3] - x[3]))) +
-            ((u_prev[0] - u_prev[0]) + (u_prev[1] - u_prev[1])))) {
-        return arm2_torques_EINPUT;
+    /* arm2_torques_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2,
+       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]), tested first (the results are computed and
+       stored all the same); arm2_torques_EINPUT outside it if x[0] or x[1] holds a NaN or an
+       infinity (inside it they are finite; nothing is computed or changed) */
+    int flags = 0;
+    if (!(fabs(x[0]) <= 3.2) || !(fabs(x[1]) <= 3.2) || !(fabs(x[2]) <= 5.0) ||
+        !(fabs(x[3]) <= 5.0)) {
+        if (!isfinite((x[0] - x[0]) + (x[1] - x[1]))) {
+            return arm2_torques_EINPUT;
+        }
+        flags = arm2_torques_WDOMAIN;
     }
     /* arm2_torques_WSTEP: forward Euler on the vector observer contracts for dt <
        1.0*2*lambda0/nu^2 = 0.00014864461196766453 s (lambda0, nu: the certified bounds of P0
        D(x) over the domain, for the model file's P0) */
-    int flags = dt >= 0.00014864461196766453 ? arm2_torques_WSTEP : 0;
+    flags |= dt >= 0.00014864461196766453 ? arm2_torques_WSTEP : 0;
     const double q1 = x[0];
     const double q2 = x[1];
     const double t1 = sin(q2);
@@ -120,8 +138,14 @@ int arm2_torques_observer_update(arm2_torques_state *restrict s,
     const double t22 = -(t18*t15 - t10*t13*t20 - t16*t18 + t17*t21);
     /* arm2_torques_ERANGE: a new value is not finite (a dt so large that the update overflows,
        or an x where the formulas are not finite); nothing is stored */
-    if (!isfinite(((((t7 - t7) + (t8 - t8)) + ((t19 - t19) + (t22 - t22))) + (((t14 - t14) +
-            (t18 - t18)) + ((t21 - t21) + (t16 - t16)))) + (t17 - t17))) {
+    if (!isfinite((t19 - t19) + (t22 - t22))) {
+        /* arm2_torques_EINPUT if the cause is a NaN or an infinity in x[2], x[3], u_prev[0] or
+           u_prev[1] (tested here, not first: only sums, differences and products read them, so a
+           new value is not finite then either) */
+        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + ((u_prev[0] - u_prev[0]) +
+                (u_prev[1] - u_prev[1])))) {
+            return arm2_torques_EINPUT;
+        }
         return arm2_torques_ERANGE;
     }
     /* forward Euler on z_dot = -P0 (D(x) (z + p(x)) + L_(f+g1 u) phi(x)), x linear between the
@@ -139,12 +163,6 @@ int arm2_torques_observer_update(arm2_torques_state *restrict s,
     /* w_hat = z + p(x) */
     w_hat[0] = t16;
     w_hat[1] = t17;
-    /* arm2_torques_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2,
-       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and stored
-       all the same */
-    if (!(fabs(q1) <= 3.2) || !(fabs(q2) <= 3.2) || !(fabs(q1d) <= 5.0) || !(fabs(q2d) <= 5.0)) {
-        flags |= arm2_torques_WDOMAIN;
-    }
     return flags;
 }
 

@@ -10,6 +10,16 @@
 
 #include "arm2_torques_dobc.h"
 
+/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
+   parallel chains of the sampled functions (a vector design's two-component estimates) into
+   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
+   off for those functions */
+#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
+#define arm2_torques_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
+#else
+#define arm2_torques_NO_SLP
+#endif
+
 void arm2_torques_params_default(arm2_torques_params *restrict p)
 {
     p->a = 1.6666666666666667;
@@ -74,18 +84,26 @@ void arm2_torques_init(arm2_torques_state *restrict s, const double x0[restrict 
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
+arm2_torques_NO_SLP
 int arm2_torques_observer_update(arm2_torques_state *restrict s,
     const double x[restrict arm2_torques_NX], const double u_prev[restrict arm2_torques_NU],
     double dt, const arm2_torques_params *restrict p, double w_hat[restrict arm2_torques_NW])
 {
-    /* Total ops: 140; return flags: 6 comparisons */
+    /* Total ops: 129; return flags: 7 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_torques_EDT;
     }
-    /* arm2_torques_EINPUT: a NaN or an infinity in x or u_prev; nothing is computed or changed */
-    if (!isfinite((((x[0] - x[0]) + (x[1] - x[1])) + ((x[2] - x[2]) + (x[3] - x[3]))) +
-            ((u_prev[0] - u_prev[0]) + (u_prev[1] - u_prev[1])))) {
-        return arm2_torques_EINPUT;
+    /* arm2_torques_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2,
+       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]), tested first (the results are computed and
+       stored all the same); arm2_torques_EINPUT outside it if x[0] or x[1] holds a NaN or an
+       infinity (inside it they are finite; nothing is computed or changed) */
+    int flags = 0;
+    if (!(fabs(x[0]) <= 3.2) || !(fabs(x[1]) <= 3.2) || !(fabs(x[2]) <= 5.0) ||
+        !(fabs(x[3]) <= 5.0)) {
+        if (!isfinite((x[0] - x[0]) + (x[1] - x[1]))) {
+            return arm2_torques_EINPUT;
+        }
+        flags = arm2_torques_WDOMAIN;
     }
     const double q1 = x[0];
     const double q2 = x[1];
@@ -137,8 +155,14 @@ int arm2_torques_observer_update(arm2_torques_state *restrict s,
     const double t35 = -t15;
     /* arm2_torques_ERANGE: a new value is not finite (a dt so large that the update overflows,
        or an x where the formulas are not finite); nothing is stored */
-    if (!isfinite((((t32 - t32) + (t33 - t33)) + ((t7 - t7) + (t10 - t10))) + (((t15 - t15) +
-            (t24 - t24)) + (t27 - t27)))) {
+    if (!isfinite((t32 - t32) + (t33 - t33))) {
+        /* arm2_torques_EINPUT if the cause is a NaN or an infinity in x[2], x[3], u_prev[0] or
+           u_prev[1] (tested here, not first: only sums, differences and products read them, so a
+           new value is not finite then either) */
+        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + ((u_prev[0] - u_prev[0]) +
+                (u_prev[1] - u_prev[1])))) {
+            return arm2_torques_EINPUT;
+        }
         return arm2_torques_ERANGE;
     }
     /* w_hat of the backward-Euler low-pass, (I + dt P0 D_bar) w_hat = w_hat_prev + P0 (phi(x) -
@@ -161,13 +185,7 @@ int arm2_torques_observer_update(arm2_torques_state *restrict s,
     s->drift_u[1][1] = t35;
     w_hat[0] = t32;
     w_hat[1] = t33;
-    /* arm2_torques_WDOMAIN: x outside the model's [domain] box (q1 in [-3.2, 3.2], q2 in [-3.2,
-       3.2], q1d in [-5.0, 5.0], q2d in [-5.0, 5.0]); the results above are computed and stored
-       all the same */
-    if (!(fabs(q1) <= 3.2) || !(fabs(q2) <= 3.2) || !(fabs(q1d) <= 5.0) || !(fabs(q2d) <= 5.0)) {
-        return arm2_torques_WDOMAIN;
-    }
-    return 0;
+    return flags;
 }
 
 /* dz/dt of the observer, eq. (3) */

@@ -10,6 +10,16 @@
 
 #include "duffing_dobc.h"
 
+/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
+   parallel chains of the sampled functions (a vector design's two-component estimates) into
+   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
+   off for those functions */
+#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
+#define duffing_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
+#else
+#define duffing_NO_SLP
+#endif
+
 void duffing_params_default(duffing_params *restrict p)
 {
     p->m = 1.0;
@@ -53,18 +63,14 @@ void duffing_init(duffing_state *restrict s, const double x0[restrict duffing_NX
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
+duffing_NO_SLP
 int duffing_observer_update(duffing_state *restrict s,
     const double x[restrict duffing_NX], double u_prev, double dt,
     const duffing_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 30; return flags: 14 comparisons */
+    /* Total ops: 35; return flags: 5 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_EDT;
-    }
-    /* duffing_EINPUT: a NaN or an infinity in x[0], x[1] or u_prev; nothing is computed or
-       changed */
-    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(u_prev)) {
-        return duffing_EINPUT;
     }
     const double x1 = x[0];
     const double x2 = x[1];
@@ -101,8 +107,13 @@ int duffing_observer_update(duffing_state *restrict s,
     const double w_est = decay*s->w_hat + gain*(x2 - s->phi + 0.5*(dt*neg_drift_sum));
     /* duffing_ERANGE: a new value is not finite (a dt so large that the update overflows, or an
        x where the formulas are not finite); nothing is stored */
-    if (!isfinite(w_est) || !isfinite(neg_q) || !isfinite(decay) || !isfinite(ratio) ||
-        !isfinite(n_x) || !isfinite(t1) || !isfinite(t2)) {
+    if (!isfinite(w_est) || !isfinite(neg_q)) {
+        /* duffing_EINPUT if the cause is a NaN or an infinity in x[0], x[1] or u_prev (tested
+           here, not first: only sums, differences and products read them, so a new value is not
+           finite then either) */
+        if (!isfinite(((x[0] - x[0]) + (x[1] - x[1])) + (u_prev - u_prev))) {
+            return duffing_EINPUT;
+        }
         return duffing_ERANGE;
     }
     s->w_hat = w_est;
@@ -119,24 +130,21 @@ int duffing_observer_update(duffing_state *restrict s,
     *w_hat = w_est;
     /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0,
        5.0]); the results above are computed and stored all the same */
-    if (!(x1 >= -0.5 && x1 <= 0.5) || !(x2 >= -5.0 && x2 <= 5.0)) {
+    if (!(fabs(x1) <= 0.5) || !(fabs(x2) <= 5.0)) {
         return duffing_WDOMAIN;
     }
     return 0;
 }
 
 /* one control period: the observer update with the last u, then eq. (8) */
+duffing_NO_SLP
 int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing_NX],
     const double r[restrict duffing_NR], double dt, const duffing_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 42; return flags: 15 comparisons */
+    /* Total ops: 47; return flags: 5 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_EDT;
-    }
-    /* duffing_EINPUT: a NaN or an infinity in x[0], x[1] or r[0]; nothing is computed or changed */
-    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(r[0])) {
-        return duffing_EINPUT;
     }
     const double x1 = x[0];
     const double x2 = x[1];
@@ -180,8 +188,13 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double u_new = -(m*t4*(k0*x2 - k1*(yd - x1)) + t4*w_est - t4*t1);
     /* duffing_ERANGE: a new value is not finite (a dt so large that the update overflows, or an
        x where the formulas are not finite); nothing is stored */
-    if (!isfinite(w_est) || !isfinite(neg_q) || !isfinite(decay) || !isfinite(ratio) ||
-        !isfinite(n_x) || !isfinite(t2) || !isfinite(t3) || !isfinite(u_new)) {
+    if (!isfinite(neg_q) || !isfinite(u_new)) {
+        /* duffing_EINPUT if the cause is a NaN or an infinity in x[0], x[1] or r[0] (tested
+           here, not first: only sums, differences and products read them, so a new value is not
+           finite then either) */
+        if (!isfinite(((x[0] - x[0]) + (x[1] - x[1])) + (r[0] - r[0]))) {
+            return duffing_EINPUT;
+        }
         return duffing_ERANGE;
     }
     s->w_hat = w_est;
@@ -200,7 +213,7 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     *w_hat = w_est;
     /* duffing_WDOMAIN: x outside the model's [domain] box (x1 in [-0.5, 0.5], x2 in [-5.0,
        5.0]); the results above are computed and stored all the same */
-    if (!(x1 >= -0.5 && x1 <= 0.5) || !(x2 >= -5.0 && x2 <= 5.0)) {
+    if (!(fabs(x1) <= 0.5) || !(fabs(x2) <= 5.0)) {
         return duffing_WDOMAIN;
     }
     return 0;

@@ -10,6 +10,16 @@
 
 #include "maglev_dobc.h"
 
+/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
+   parallel chains of the sampled functions (a vector design's two-component estimates) into
+   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
+   off for those functions */
+#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
+#define maglev_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
+#else
+#define maglev_NO_SLP
+#endif
+
 void maglev_params_default(maglev_params *restrict p)
 {
     p->m = 0.05;
@@ -53,22 +63,30 @@ void maglev_init(maglev_state *restrict s, const double x0[restrict maglev_NX],
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
+maglev_NO_SLP
 int maglev_observer_update(maglev_state *restrict s,
     const double x[restrict maglev_NX], double u_prev, double dt,
     const maglev_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 25; return flags: 16 comparisons */
+    /* Total ops: 30; return flags: 11 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
     }
-    /* maglev_EINPUT: a NaN or an infinity in x[0], x[1], x[2] or u_prev; nothing is computed or
-       changed */
-    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(u_prev)) {
-        return maglev_EINPUT;
+    /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
+       1.0], x3 in [0.2, 4.0]), tested first (the results are computed and stored all the same);
+       maglev_EINPUT outside it if x[0] holds a NaN or an infinity (inside it they are finite;
+       nothing is computed or changed) */
+    int flags = 0;
+    if (!(x[0] >= 0.004 && x[0] <= 0.03) || !(fabs(x[1]) <= 1.0) ||
+        !(x[2] >= 0.2 && x[2] <= 4.0)) {
+        if (!isfinite(x[0])) {
+            return maglev_EINPUT;
+        }
+        flags = maglev_WDOMAIN;
     }
     /* maglev_WSTEP: forward Euler on eq. (3) is stable only for dt |p0 n(x)| < 2.0 at the
        samples it uses (the previous one, its |p0 n| kept in s->lam) */
-    int flags = dt*s->lam >= 2.0 ? maglev_WSTEP : 0;
+    flags |= dt*s->lam >= 2.0 ? maglev_WSTEP : 0;
     const double x1 = x[0];
     const double x2 = x[1];
     const double x3 = x[2];
@@ -91,8 +109,13 @@ int maglev_observer_update(maglev_state *restrict s,
     const double w_est = z_new + p_x;
     /* maglev_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
        where the formulas are not finite); nothing is stored */
-    if (!isfinite(z_new) || !isfinite(t2) || !isfinite(t3) || !isfinite(lam) ||
-        !isfinite(w_est)) {
+    if (!isfinite(t3) || !isfinite(lam) || !isfinite(w_est)) {
+        /* maglev_EINPUT if the cause is a NaN or an infinity in x[1], x[2] or u_prev (tested
+           here, not first: only sums, differences and products read them, so a new value is not
+           finite then either) */
+        if (!isfinite(((x[1] - x[1]) + (x[2] - x[2])) + (u_prev - u_prev))) {
+            return maglev_EINPUT;
+        }
         return maglev_ERANGE;
     }
     s->z = z_new;
@@ -106,31 +129,34 @@ int maglev_observer_update(maglev_state *restrict s,
     s->x[1] = x2;
     s->x[2] = x3;
     *w_hat = w_est;
-    /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
-       1.0], x3 in [0.2, 4.0]); the results above are computed and stored all the same */
-    if (!(x1 >= 0.004 && x1 <= 0.03) || !(x2 >= -1.0 && x2 <= 1.0) || !(x3 >= 0.2 && x3 <= 4.0)) {
-        flags |= maglev_WDOMAIN;
-    }
     return flags;
 }
 
 /* one control period: the observer update with the last u, then eq. (8) */
+maglev_NO_SLP
 int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX],
     const double r[restrict maglev_NR], double dt, const maglev_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 58; return flags: 17 comparisons */
+    /* Total ops: 64; return flags: 11 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
     }
-    /* maglev_EINPUT: a NaN or an infinity in x[0], x[1], x[2] or r[0]; nothing is computed or
-       changed */
-    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(r[0])) {
-        return maglev_EINPUT;
+    /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
+       1.0], x3 in [0.2, 4.0]), tested first (the results are computed and stored all the same);
+       maglev_EINPUT outside it if x[0] or x[2] holds a NaN or an infinity (inside it they are
+       finite; nothing is computed or changed) */
+    int flags = 0;
+    if (!(x[0] >= 0.004 && x[0] <= 0.03) || !(fabs(x[1]) <= 1.0) ||
+        !(x[2] >= 0.2 && x[2] <= 4.0)) {
+        if (!isfinite((x[0] - x[0]) + (x[2] - x[2]))) {
+            return maglev_EINPUT;
+        }
+        flags = maglev_WDOMAIN;
     }
     /* maglev_WSTEP: forward Euler on eq. (3) is stable only for dt |p0 n(x)| < 2.0 at the
        samples it uses (the previous one, its |p0 n| kept in s->lam) */
-    int flags = dt*s->lam >= 2.0 ? maglev_WSTEP : 0;
+    flags |= dt*s->lam >= 2.0 ? maglev_WSTEP : 0;
     const double x1 = x[0];
     const double x2 = x[1];
     const double x3 = x[2];
@@ -168,8 +194,13 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double u_new = 0.5*(m*t10*L*t11*t12*(t13 + 2.0*(R*t8/L))) + 45.0*(t10*L*t11*t12*w_est);
     /* maglev_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
        where the formulas are not finite); nothing is stored */
-    if (!isfinite(z_new) || !isfinite(t2) || !isfinite(t9) || !isfinite(lam) ||
-        !isfinite(u_new) || !isfinite(w_est)) {
+    if (!isfinite(t9) || !isfinite(lam) || !isfinite(u_new)) {
+        /* maglev_EINPUT if the cause is a NaN or an infinity in x[1] or r[0] (tested here, not
+           first: only sums, differences and products read them, so a new value is not finite
+           then either) */
+        if (!isfinite((x[1] - x[1]) + (r[0] - r[0]))) {
+            return maglev_EINPUT;
+        }
         return maglev_ERANGE;
     }
     s->z = z_new;
@@ -185,11 +216,6 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     s->u = u_new;
     *u = u_new;
     *w_hat = w_est;
-    /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
-       1.0], x3 in [0.2, 4.0]); the results above are computed and stored all the same */
-    if (!(x1 >= 0.004 && x1 <= 0.03) || !(x2 >= -1.0 && x2 <= 1.0) || !(x3 >= 0.2 && x3 <= 4.0)) {
-        flags |= maglev_WDOMAIN;
-    }
     return flags;
 }
 

@@ -10,6 +10,16 @@
 
 #include "maglev_dobc.h"
 
+/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
+   parallel chains of the sampled functions (a vector design's two-component estimates) into
+   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
+   off for those functions */
+#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
+#define maglev_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
+#else
+#define maglev_NO_SLP
+#endif
+
 void maglev_params_default(maglev_params *restrict p)
 {
     p->m = 0.05;
@@ -50,17 +60,29 @@ void maglev_init(maglev_state *restrict s, const double x0[restrict maglev_NX],
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
+maglev_NO_SLP
 int maglev_observer_update(maglev_state *restrict s,
     const double x[restrict maglev_NX], double u_prev, double dt,
     const maglev_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 23; return flags: 16 comparisons */
+    /* Total ops: 26; return flags: 10 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
     }
-    /* maglev_EINPUT: a NaN or an infinity in x[0], x[1], x[2] or u_prev; nothing is computed or
-       changed */
-    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(u_prev)) {
+    /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
+       1.0], x3 in [0.2, 4.0]), tested first (the results are computed and stored all the same);
+       maglev_EINPUT outside it if x[0] holds a NaN or an infinity (inside it they are finite;
+       nothing is computed or changed) */
+    int flags = 0;
+    if (!(x[0] >= 0.004 && x[0] <= 0.03) || !(fabs(x[1]) <= 1.0) ||
+        !(x[2] >= 0.2 && x[2] <= 4.0)) {
+        if (!isfinite(x[0])) {
+            return maglev_EINPUT;
+        }
+        flags = maglev_WDOMAIN;
+    }
+    /* maglev_EINPUT: a NaN or an infinity in u_prev; nothing is computed or changed */
+    if (!isfinite(u_prev)) {
         return maglev_EINPUT;
     }
     const double x1 = x[0];
@@ -95,8 +117,13 @@ int maglev_observer_update(maglev_state *restrict s,
     const double w_est = decay*s->w_hat + gain*(x2 - s->phi - 0.5*(dt*drift_sum));
     /* maglev_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
        where the formulas are not finite); nothing is stored */
-    if (!isfinite(w_est) || !isfinite(neg_q) || !isfinite(decay) || !isfinite(ratio) ||
-        !isfinite(n_x) || !isfinite(t1)) {
+    if (!isfinite(w_est) || !isfinite(neg_q)) {
+        /* maglev_EINPUT if the cause is a NaN or an infinity in x[1] or x[2] (tested here, not
+           first: only sums, differences and products read them, so a new value is not finite
+           then either) */
+        if (!isfinite((x[1] - x[1]) + (x[2] - x[2]))) {
+            return maglev_EINPUT;
+        }
         return maglev_ERANGE;
     }
     s->w_hat = w_est;
@@ -111,27 +138,30 @@ int maglev_observer_update(maglev_state *restrict s,
     s->drift_0 = t1;
     s->drift_u = 0.0;
     *w_hat = w_est;
-    /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
-       1.0], x3 in [0.2, 4.0]); the results above are computed and stored all the same */
-    if (!(x1 >= 0.004 && x1 <= 0.03) || !(x2 >= -1.0 && x2 <= 1.0) || !(x3 >= 0.2 && x3 <= 4.0)) {
-        return maglev_WDOMAIN;
-    }
-    return 0;
+    return flags;
 }
 
 /* one control period: the observer update with the last u, then eq. (8) */
+maglev_NO_SLP
 int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX],
     const double r[restrict maglev_NR], double dt, const maglev_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 59; return flags: 17 comparisons */
+    /* Total ops: 65; return flags: 9 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
     }
-    /* maglev_EINPUT: a NaN or an infinity in x[0], x[1], x[2] or r[0]; nothing is computed or
-       changed */
-    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(r[0])) {
-        return maglev_EINPUT;
+    /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
+       1.0], x3 in [0.2, 4.0]), tested first (the results are computed and stored all the same);
+       maglev_EINPUT outside it if x[0] or x[2] holds a NaN or an infinity (inside it they are
+       finite; nothing is computed or changed) */
+    int flags = 0;
+    if (!(x[0] >= 0.004 && x[0] <= 0.03) || !(fabs(x[1]) <= 1.0) ||
+        !(x[2] >= 0.2 && x[2] <= 4.0)) {
+        if (!isfinite((x[0] - x[0]) + (x[2] - x[2]))) {
+            return maglev_EINPUT;
+        }
+        flags = maglev_WDOMAIN;
     }
     const double x1 = x[0];
     const double x2 = x[1];
@@ -180,8 +210,13 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double u_new = 0.5*(m*t8*L*t9*t10*(t11 + 2.0*(R*t6/L))) + 45.0*(t8*L*t9*t10*w_est);
     /* maglev_ERANGE: a new value is not finite (a dt so large that the update overflows, or an x
        where the formulas are not finite); nothing is stored */
-    if (!isfinite(w_est) || !isfinite(neg_q) || !isfinite(decay) || !isfinite(ratio) ||
-        !isfinite(n_x) || !isfinite(t7) || !isfinite(u_new)) {
+    if (!isfinite(neg_q) || !isfinite(u_new)) {
+        /* maglev_EINPUT if the cause is a NaN or an infinity in x[1] or r[0] (tested here, not
+           first: only sums, differences and products read them, so a new value is not finite
+           then either) */
+        if (!isfinite((x[1] - x[1]) + (r[0] - r[0]))) {
+            return maglev_EINPUT;
+        }
         return maglev_ERANGE;
     }
     s->w_hat = w_est;
@@ -198,12 +233,7 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     s->u = u_new;
     *u = u_new;
     *w_hat = w_est;
-    /* maglev_WDOMAIN: x outside the model's [domain] box (x1 in [0.004, 0.03], x2 in [-1.0,
-       1.0], x3 in [0.2, 4.0]); the results above are computed and stored all the same */
-    if (!(x1 >= 0.004 && x1 <= 0.03) || !(x2 >= -1.0 && x2 <= 1.0) || !(x3 >= 0.2 && x3 <= 4.0)) {
-        return maglev_WDOMAIN;
-    }
-    return 0;
+    return flags;
 }
 
 /* dz/dt of the observer, eq. (3) */
