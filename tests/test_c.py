@@ -315,9 +315,9 @@ def test_files_and_header_contract(duffing):
     # new values' isfinite before the stores, of those the others' NaN or inf would reach
     # through + - * (observer_update: w_est = decay w_prev + p0 ratio (...) carries decay,
     # ratio, n_x and D, and neg_q: 2; dobc_step: u_new = alpha + beta w_est carries w_est, and
-    # neg_q: 2) and, where that test fails, one test of x and u_prev or r (1): every one is
-    # read by + - * only, so it is tested there rather than first
-    assert [n for n in ops if n] == ["5", "5"]
+    # neg_q: 2) and, where that test fails, isfinite of x[0], x[1] and u_prev or r[0] (3):
+    # every one is read by + - * only, so it is tested there rather than first
+    assert [n for n in ops if n] == ["7", "7"]
     assert "(3)" in c and "(6)" in c and "(8)" in c  # the paper's equations are named
     step = c.split("int duffing_dobc_step(")[1].split("\n}\n")[0]
     # lowpass: phi = x2 is p/p0; n = 1/m and the drift's 1/m are one division per sample
@@ -354,9 +354,8 @@ def test_euler_and_rk4_structure(duffing):
     c = cgen.generate_files(duffing, "euler")["duffing_dobc.c"]
     # comparisons (#25 item 3): WSTEP 1, domain 2 (fabs), isfinite of the new values rate_0,
     # rate_u, lam and u_new (u_new = -(t5 + t4 w_est) carries w_est and z_new) 4, and where
-    # that fails one test of x and r 1; operations: the 37 of the step and the flags, and the
-    # five of that test, (x[0] - x[0]) + (x[1] - x[1]) + (r[0] - r[0])
-    assert re.search(r"int duffing_dobc_step\(.*?Total ops: 42; return flags: 8 comparisons",
+    # that fails isfinite of x[0], x[1] and r[0] 3; operations as before, 37
+    assert re.search(r"int duffing_dobc_step\(.*?Total ops: 37; return flags: 10 comparisons",
                      c, re.S)
 
 

@@ -69,7 +69,7 @@ def test_duffing_tests_its_inputs_where_it_tests_the_new_values():
     assert "isfinite" not in before
     assert ("if (!isfinite(t6) || !isfinite(t7) || !isfinite(lam) || !isfinite(u_new)) {"
             in after)
-    assert "if (!isfinite(((x[0] - x[0]) + (x[1] - x[1])) + (r[0] - r[0]))) {" in after
+    assert "if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(r[0])) {" in after
     # the box test stays after the stores, one comparison a state: [-0.5, 0.5] and [-5, 5]
     assert "if (!(fabs(x1) <= 0.5) || !(fabs(x2) <= 5.0)) {" in after
 

@@ -232,17 +232,21 @@ def input_check(name: str, inputs: Sequence[str], skip: Sequence[str], width: in
         len(first)
 
 
-def erange_then(name: str, late: Sequence[str], width: int) -> tuple[list[str], int, int]:
+def erange_then(name: str, late: Sequence[str], width: int,
+                all_in_one: bool) -> tuple[list[str], int, int]:
     """The body of the NAME_ERANGE test of the new values, its operations and comparisons:
-    NAME_EINPUT if one of the inputs tested ``late`` (:func:`folded`) is not finite, else
-    NAME_ERANGE."""
+    NAME_EINPUT if one of the inputs tested ``late`` (:func:`folded`) is not finite (one test of
+    all with ``all_in_one``, as :func:`input_check`), else NAME_ERANGE."""
     if not late:
         return [f"return {name}_ERANGE;"], 0, 0
     lines = comment("", f"{name}_EINPUT if the cause is a NaN or an infinity in {listed(late)} "
                         "(tested here, not first: only sums, differences and products read "
                         "them, so a new value is not finite then either)", width - 8)
-    test, ops = all_finite(late, f"return {name}_EINPUT;")
-    return [*lines, *test, f"return {name}_ERANGE;"], ops, 1
+    if all_in_one:
+        test, ops = all_finite(late, f"return {name}_EINPUT;")
+        return [*lines, *test, f"return {name}_ERANGE;"], ops, 1
+    test = condition([f"!isfinite({v})" for v in late], f"return {name}_EINPUT;", width - 12)
+    return [*lines, *test, f"return {name}_ERANGE;"], 0, len(late)
 
 
 @dataclass
@@ -265,7 +269,7 @@ def input_tests(design, block, inputs: Sequence[str], width: int, comment_width:
     late = folded(block, inputs)
     box, boxed, box_ops, box_cmp = box_first(design, [v for v in inputs if v not in late], width)
     pro, in_ops, in_cmp = input_check(name, inputs, late + boxed, width, all_in_one)
-    then, late_ops, late_cmp = erange_then(name, late, comment_width)
+    then, late_ops, late_cmp = erange_then(name, late, comment_width, all_in_one)
     return InputTests(box + pro, then, box_ops + in_ops + late_ops, box_cmp + in_cmp + late_cmp,
                       bool(box))
 
