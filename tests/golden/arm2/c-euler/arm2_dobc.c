@@ -79,7 +79,7 @@ int arm2_observer_update(arm2_state *restrict s,
     const double x[restrict arm2_NX], double u_prev, double dt,
     const arm2_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 61; return flags: 10 comparisons */
+    /* Total ops: 56; return flags: 12 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
     }
@@ -129,7 +129,7 @@ int arm2_observer_update(arm2_state *restrict s,
         /* arm2_EINPUT if the cause is a NaN or an infinity in x[2], x[3] or u_prev (tested here,
            not first: only sums, differences and products read them, so a new value is not finite
            then either) */
-        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + (u_prev - u_prev))) {
+        if (!isfinite(x[2]) || !isfinite(x[3]) || !isfinite(u_prev)) {
             return arm2_EINPUT;
         }
         return arm2_ERANGE;
@@ -155,7 +155,7 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double r[restrict arm2_NR], double dt, const arm2_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 65; return flags: 10 comparisons */
+    /* Total ops: 60; return flags: 12 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
     }
@@ -214,7 +214,7 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
         /* arm2_EINPUT if the cause is a NaN or an infinity in x[2], x[3] or r[0] (tested here,
            not first: only sums, differences and products read them, so a new value is not finite
            then either) */
-        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + (r[0] - r[0]))) {
+        if (!isfinite(x[2]) || !isfinite(x[3]) || !isfinite(r[0])) {
             return arm2_EINPUT;
         }
         return arm2_ERANGE;

@@ -79,7 +79,7 @@ int arm2_observer_update(arm2_state *restrict s,
     const double x[restrict arm2_NX], double u_prev, double dt,
     const arm2_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 134; return flags: 11 comparisons */
+    /* Total ops: 129; return flags: 13 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
     }
@@ -153,7 +153,7 @@ int arm2_observer_update(arm2_state *restrict s,
         /* arm2_EINPUT if the cause is a NaN or an infinity in x[2], x[3] or u_prev (tested here,
            not first: only sums, differences and products read them, so a new value is not finite
            then either) */
-        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + (u_prev - u_prev))) {
+        if (!isfinite(x[2]) || !isfinite(x[3]) || !isfinite(u_prev)) {
             return arm2_EINPUT;
         }
         return arm2_ERANGE;
@@ -183,7 +183,7 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double r[restrict arm2_NR], double dt, const arm2_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 138; return flags: 11 comparisons */
+    /* Total ops: 133; return flags: 13 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_EDT;
     }
@@ -264,7 +264,7 @@ int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
         /* arm2_EINPUT if the cause is a NaN or an infinity in x[2], x[3] or r[0] (tested here,
            not first: only sums, differences and products read them, so a new value is not finite
            then either) */
-        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + (r[0] - r[0]))) {
+        if (!isfinite(x[2]) || !isfinite(x[3]) || !isfinite(r[0])) {
             return arm2_EINPUT;
         }
         return arm2_ERANGE;

@@ -68,7 +68,7 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
     const double x[restrict arm2_angles_NX], double u_prev, double dt,
     const arm2_angles_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 56; return flags: 8 comparisons */
+    /* Total ops: 51; return flags: 10 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_angles_EDT;
     }
@@ -126,7 +126,7 @@ int arm2_angles_observer_update(arm2_angles_state *restrict s,
         /* arm2_angles_EINPUT if the cause is a NaN or an infinity in x[2], x[3] or u_prev
            (tested here, not first: only sums, differences and products read them, so a new value
            is not finite then either) */
-        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + (u_prev - u_prev))) {
+        if (!isfinite(x[2]) || !isfinite(x[3]) || !isfinite(u_prev)) {
             return arm2_angles_EINPUT;
         }
         return arm2_angles_ERANGE;
@@ -152,7 +152,7 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
     const double r[restrict arm2_angles_NR], double dt, const arm2_angles_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 66; return flags: 8 comparisons */
+    /* Total ops: 61; return flags: 10 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_angles_EDT;
     }
@@ -214,7 +214,7 @@ int arm2_angles_dobc_step(arm2_angles_state *restrict s, const double x[restrict
         /* arm2_angles_EINPUT if the cause is a NaN or an infinity in x[2], x[3] or r[0] (tested
            here, not first: only sums, differences and products read them, so a new value is not
            finite then either) */
-        if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + (r[0] - r[0]))) {
+        if (!isfinite(x[2]) || !isfinite(x[3]) || !isfinite(r[0])) {
             return arm2_angles_EINPUT;
         }
         return arm2_angles_ERANGE;

@@ -70,7 +70,7 @@ int duffing_observer_update(duffing_state *restrict s,
     const double x[restrict duffing_NX], double u_prev, double dt,
     const duffing_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 36; return flags: 8 comparisons */
+    /* Total ops: 31; return flags: 10 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_EDT;
     }
@@ -106,7 +106,7 @@ int duffing_observer_update(duffing_state *restrict s,
         /* duffing_EINPUT if the cause is a NaN or an infinity in x[0], x[1] or u_prev (tested
            here, not first: only sums, differences and products read them, so a new value is not
            finite then either) */
-        if (!isfinite(((x[0] - x[0]) + (x[1] - x[1])) + (u_prev - u_prev))) {
+        if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(u_prev)) {
             return duffing_EINPUT;
         }
         return duffing_ERANGE;
@@ -135,7 +135,7 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
     const double r[restrict duffing_NR], double dt, const duffing_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 42; return flags: 8 comparisons */
+    /* Total ops: 37; return flags: 10 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_EDT;
     }
@@ -178,7 +178,7 @@ int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing
         /* duffing_EINPUT if the cause is a NaN or an infinity in x[0], x[1] or r[0] (tested
            here, not first: only sums, differences and products read them, so a new value is not
            finite then either) */
-        if (!isfinite(((x[0] - x[0]) + (x[1] - x[1])) + (r[0] - r[0]))) {
+        if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(r[0])) {
             return duffing_EINPUT;
         }
         return duffing_ERANGE;

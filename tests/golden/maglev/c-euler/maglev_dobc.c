@@ -68,7 +68,7 @@ int maglev_observer_update(maglev_state *restrict s,
     const double x[restrict maglev_NX], double u_prev, double dt,
     const maglev_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 30; return flags: 11 comparisons */
+    /* Total ops: 25; return flags: 13 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
     }
@@ -113,7 +113,7 @@ int maglev_observer_update(maglev_state *restrict s,
         /* maglev_EINPUT if the cause is a NaN or an infinity in x[1], x[2] or u_prev (tested
            here, not first: only sums, differences and products read them, so a new value is not
            finite then either) */
-        if (!isfinite(((x[1] - x[1]) + (x[2] - x[2])) + (u_prev - u_prev))) {
+        if (!isfinite(x[1]) || !isfinite(x[2]) || !isfinite(u_prev)) {
             return maglev_EINPUT;
         }
         return maglev_ERANGE;
@@ -138,7 +138,7 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double r[restrict maglev_NR], double dt, const maglev_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 64; return flags: 11 comparisons */
+    /* Total ops: 61; return flags: 12 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
     }
@@ -198,7 +198,7 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
         /* maglev_EINPUT if the cause is a NaN or an infinity in x[1] or r[0] (tested here, not
            first: only sums, differences and products read them, so a new value is not finite
            then either) */
-        if (!isfinite((x[1] - x[1]) + (r[0] - r[0]))) {
+        if (!isfinite(x[1]) || !isfinite(r[0])) {
             return maglev_EINPUT;
         }
         return maglev_ERANGE;

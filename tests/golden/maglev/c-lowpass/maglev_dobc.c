@@ -65,7 +65,7 @@ int maglev_observer_update(maglev_state *restrict s,
     const double x[restrict maglev_NX], double u_prev, double dt,
     const maglev_params *restrict p, double *restrict w_hat)
 {
-    /* Total ops: 26; return flags: 10 comparisons */
+    /* Total ops: 23; return flags: 11 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
     }
@@ -121,7 +121,7 @@ int maglev_observer_update(maglev_state *restrict s,
         /* maglev_EINPUT if the cause is a NaN or an infinity in x[1] or x[2] (tested here, not
            first: only sums, differences and products read them, so a new value is not finite
            then either) */
-        if (!isfinite((x[1] - x[1]) + (x[2] - x[2]))) {
+        if (!isfinite(x[1]) || !isfinite(x[2])) {
             return maglev_EINPUT;
         }
         return maglev_ERANGE;
@@ -147,7 +147,7 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
     const double r[restrict maglev_NR], double dt, const maglev_params *restrict p,
     double *restrict u, double *restrict w_hat)
 {
-    /* Total ops: 65; return flags: 9 comparisons */
+    /* Total ops: 62; return flags: 10 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return maglev_EDT;
     }
@@ -214,7 +214,7 @@ int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX
         /* maglev_EINPUT if the cause is a NaN or an infinity in x[1] or r[0] (tested here, not
            first: only sums, differences and products read them, so a new value is not finite
            then either) */
-        if (!isfinite((x[1] - x[1]) + (r[0] - r[0]))) {
+        if (!isfinite(x[1]) || !isfinite(r[0])) {
             return maglev_EINPUT;
         }
         return maglev_ERANGE;
