@@ -10,6 +10,11 @@ import warnings
 from contextlib import contextmanager
 from dataclasses import replace
 
+from . import heap
+
+#: the imports below (sympy's ~85 000 objects, alive until exit) run with the cyclic collector
+#: paused and are then kept out of its passes (:mod:`.heap`; cold start, #25 item 5)
+_COLLECTOR_WAS_ON = heap.hold()
 from . import __version__
 from .budget import scope
 from .design.derivation import derive
@@ -24,6 +29,8 @@ from .robustness import command as robust_command
 # commands that write files, not by `derive` (cold start, #25 item 5)
 from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
 from .sim.scenario import check_size, defaults_note, scenario_from_table
+
+heap.release(_COLLECTOR_WAS_ON)
 
 
 class _Parser(argparse.ArgumentParser):

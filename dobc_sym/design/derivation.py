@@ -20,6 +20,7 @@ from typing import Any
 import sympy as sp
 
 from ..budget import scope, stage
+from ..heap import paused
 from ..model.system import ControlAffineSystem
 from ..symbolic import internal
 from ..symbolic.certify import check_denominators
@@ -243,6 +244,12 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
     ``time_budget`` (seconds) bounds the whole derivation (one deadline for every stage); past
     it the derivation stops with a BudgetExceeded (a DerivationError) naming the stage.
     """
+    with paused():                   # no cycles made: no collector passes (heap.py)
+        return _checked(system, time_budget)
+
+
+def _checked(system: ControlAffineSystem, time_budget: float) -> Derivation:
+    """:func:`derive`'s work: the model's checks, the pipeline, the numbers' check."""
     with scope(time_budget):
         fields = _model_fields(system)
         with stage("checking the model's denominators over the domain"):

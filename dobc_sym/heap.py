@@ -1,0 +1,49 @@
+"""The cyclic garbage collector around dobc-sym's work (#25 items 2 and 5).
+
+CPython's cyclic collector runs a full pass, which visits every tracked object of the process,
+once enough new objects have survived.  sympy's import leaves ~85 000 of them (numpy, scipy and
+CasADi more), so one full pass costs 25-40 ms on this machine; `import sympy` alone spends
+~45 ms of its ~330 ms in passes that free nothing, and a derivation of the 12-state chain met one
+such pass (40 of its 160 ms).  The symbolic work makes few reference cycles: reference counting
+frees nearly all it drops (``gc.collect()`` after a paused derivation finds nothing for the
+chains, 43 objects for Duffing, 3 739 for arm2_torques: sympy's polynomial rings and
+self-referring closures), and the first pass after the block frees those.
+
+* :func:`paused`: a block run with the collector off, the caller's setting restored after
+  (``derive`` runs in one).
+* :func:`hold` / :func:`release`: the command's start-up.  The imports run with the collector
+  off; what they made (modules, classes, sympy's caches: alive until the process exits) is then
+  moved out of the collector's sight (``gc.freeze``), so no later pass, nor the one at exit,
+  visits it again.  Nothing is collected differently: those objects were never garbage.
+"""
+from __future__ import annotations
+
+import gc
+from contextlib import contextmanager
+
+
+@contextmanager
+def paused():
+    """Run the block with the cyclic collector off; back on after only if it was on."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+def hold() -> bool:
+    """Turn the collector off for the imports that follow; whether it was on (for release)."""
+    was = gc.isenabled()
+    gc.disable()
+    return was
+
+
+def release(was: bool) -> None:
+    """After the imports: keep what they made out of every later pass, the collector back on
+    if it was on."""
+    gc.freeze()
+    if was:
+        gc.enable()
