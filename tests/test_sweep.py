@@ -121,7 +121,7 @@ class _Counting:
     """A run Function that counts its calls (and its mapped calls)."""
 
     def __init__(self, fn):
-        self.fn, self.calls, self.maps = fn, 0, 0
+        self.fn, self.calls, self.maps, self.buffered = fn, 0, 0, 0
 
     def __call__(self, *args):
         self.calls += 1
@@ -131,11 +131,17 @@ class _Counting:
         self.maps += 1
         return self.fn.map(*args)
 
-    def size_out(self, i):
-        return self.fn.size_out(i)
+    def buffer(self):          # a run through the Function's buffer (parallel._runner)
+        buf, run = self.fn.buffer()
 
-    def n_out(self):
-        return self.fn.n_out()
+        def counted():
+            self.calls += 1
+            self.buffered += 1
+            run()
+        return buf, counted
+
+    def __getattr__(self, name):        # its sizes and sparsities: the Function's
+        return getattr(self.fn, name)
 
 
 def test_a_failed_run_costs_its_own_call_not_its_chunks(motor):
@@ -158,6 +164,33 @@ def test_a_failed_run_costs_its_own_call_not_its_chunks(motor):
     # fail, 0-3 fail and 4-7 pass, 0-1 pass and 2-3 fail, then runs 2 and 3 one call each
     assert fn2.maps == 5 and fn2.calls == 2
     assert np.array_equal(out2[0], stats, equal_nan=True)
+
+
+def test_a_chunk_runs_through_one_buffer_with_the_numbers_of_single_calls(motor):
+    # the work vectors of a run are allocated once a chunk (#25 item 6): every run through the
+    # Function's buffer, none by a call, and each output the bytes a call of that run gives
+    from dobc_sym.sim.continuous import _Model, _param_vectors
+    from dobc_sym.sim.scenario import scenario_from_table
+    model = _Model(motor, scenario_from_table(motor.system, motor.system.simulation))
+    _, ctrl = _param_vectors(motor, None)
+    fn = _Counting(model.run_fn("baseline", 1.0, 1.0))
+    P = np.tile(np.concatenate([NOMINAL, ctrl]).reshape(-1, 1), (1, 6))
+    P[0] *= [1.0, 0.8, 1.2, 1.0, 0.95, 1.1]        # R varies: each run its own numbers
+    P[0, 3] = -50.0                                # and run 3 fails (NaN)
+    X0 = np.tile(model.initial_state(P[:, 0]).reshape(-1, 1), (1, 6))
+    out = parallel.evaluate(fn, X0, P)
+    assert fn.buffered == 6 and fn.calls == 6
+    for j in (0, 1, 2, 4, 5):
+        for got, want in zip(out, fn.fn(X0[:, j], P[:, j])):
+            assert np.array_equal(got[:, j], np.array(want)[:, 0])
+    assert np.isnan(out[0][:, 3]).all() and not np.array_equal(out[0][:, 1], out[0][:, 2])
+    # an output with a structural zero: no buffer (it holds nonzeros only), calls as before
+    import casadi as ca
+    x, p = ca.MX.sym("x", 2), ca.MX.sym("p", 1)
+    sparse = ca.Function("f", [x, p], [ca.vertcat(x[0] * p, ca.MX(1, 1)), x[1] + p])
+    got = parallel.evaluate(sparse, np.array([[1.0, 2.0], [0.5, 0.0]]), np.array([[3.0, 5.0]]))
+    assert np.array_equal(got[0], [[3.0, 10.0], [0.0, 0.0]])      # x_1 p and the zero
+    assert np.array_equal(got[1], [[3.5, 5.0]])                    # x_2 + p
 
 
 def test_the_progress_bar_says_the_time_left():

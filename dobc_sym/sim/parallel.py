@@ -5,8 +5,9 @@ A chunk is a block of columns (x0, p) of the batch; its result depends on those 
 so the same runs give the same numbers whatever executes them and in whatever order the chunks
 finish (:func:`ordered` hands them back in run order).  The run Functions travel as CasADi's
 serialised bytes, deserialised once per worker process (:func:`_function`).  Each run of a
-chunk is one call: a run whose integration fails (the closed loop diverged) costs its own call
-and gives NaN, the others of its chunk are not computed again.
+chunk is one evaluation (through one buffer a chunk, :func:`_runner`): a run whose integration
+fails (the closed loop diverged) costs its own evaluation and gives NaN, the others of its
+chunk are not computed again.
 """
 from __future__ import annotations
 
@@ -112,13 +113,37 @@ def evaluate(fn: ca.Function, X0: np.ndarray, P: np.ndarray, threads: int = 1
                 halves = (evaluate(fn, X0[:, :h], P[:, :h], threads),
                           evaluate(fn, X0[:, h:], P[:, h:], threads))
                 return [np.hstack(pair) for pair in zip(*halves)]
-        cols = []
+        run, cols = _runner(fn), []
         for j in range(k):
             try:
-                cols.append([np.array(o) for o in fn(X0[:, j], P[:, j])])
+                cols.append(run(X0[:, j], P[:, j]))
             except RuntimeError:
                 cols.append([np.full(fn.size_out(i), np.nan) for i in range(fn.n_out())])
     return [np.hstack([c[i] for c in cols]) for i in range(fn.n_out())]
+
+
+def _runner(fn: ca.Function) -> Callable:
+    """(x0, p) -> the outputs of one run of ``fn`` (dense arrays).  Through one CasADi
+    FunctionBuffer when every input and output is dense: its work vectors are then allocated
+    once a chunk, not once a run (0.2 ms of the 2.5 ms of a Duffing run); the same numbers,
+    and a failing run raises the same RuntimeError."""
+    ins, outs = range(fn.n_in()), range(fn.n_out())
+    if not all(fn.sparsity_in(i).is_dense() for i in ins) or \
+            not all(fn.sparsity_out(i).is_dense() for i in outs):
+        return lambda x0, p: [np.array(o) for o in fn(x0, p)]
+    buf, evaluate_buffer = fn.buffer()
+    args = [np.zeros(fn.size_in(i), order="F") for i in ins]
+    res = [np.zeros(fn.size_out(i), order="F") for i in outs]
+    for i in ins:
+        buf.set_arg(i, memoryview(args[i]))
+    for i in outs:
+        buf.set_res(i, memoryview(res[i]))
+
+    def run(x0, p, buf=buf):        # the buffer lives as long as this function
+        args[0][:, 0], args[1][:, 0] = x0, p
+        evaluate_buffer()
+        return [r.copy() for r in res]
+    return run
 
 
 def run_chunk(fns: dict, X0: np.ndarray, P: np.ndarray, threads: int = 1) -> dict:
