@@ -5,6 +5,10 @@ interleaved so that the machine's load falls on both alike; best and median of k
 Target: derive within 1.2x of `import sympy`.  A third line measures the floor every sympy
 program pays beyond the import: the first sum of three terms makes sympy import its tensor and
 combinatorics modules (sympy.core.add.Add.flatten imports sympy.tensor.tensor on first use).
+A fourth, `import sympy` with the cyclic collector paused over it and its objects frozen after
+(what the command does at start, dobc_sym/heap.py: ~1/3 of a plain `import sympy` is passes of
+the collector, and the one at exit, that free nothing), and the ratio of derive to it: the
+part of the command's time that is dobc-sym's own.
 Every process runs with bytecode caches, as an installed package does.
 Run: python bench/cold_start.py [--rounds K]
 """
@@ -23,6 +27,10 @@ COMMANDS = {
     "import sympy": [sys.executable, "-c", "import sympy"],
     "import sympy + first sum": [sys.executable, "-c",
                                  "import sympy; x, y = sympy.symbols('x y'); x + y + 1"],
+    # what the command does at start (dobc_sym/heap.py): the import with the cyclic collector
+    # paused, its objects then frozen out of later passes and of the one at exit
+    "import sympy, collector paused": [sys.executable, "-c", "import gc; gc.disable(); "
+                                       "import sympy; gc.freeze(); gc.enable()"],
 }
 
 
@@ -48,8 +56,11 @@ def main() -> None:
     base = min(times["import sympy"])
     print(f"cold start, {rounds} interleaved rounds (wall clock of a fresh process)")
     for name, ts in times.items():
-        print(f"  {name:26s} best {min(ts):.3f} s  median {statistics.median(ts):.3f} s  "
+        print(f"  {name:31s} best {min(ts):.3f} s  median {statistics.median(ts):.3f} s  "
               f"ratio to import sympy (best) {min(ts) / base:.2f}x")
+    paused = min(times["import sympy, collector paused"])
+    print(f"  derive against import sympy with the collector paused as the command does: "
+          f"{min(times['dobc-sym derive duffing']) / paused:.2f}x")
     print("target: derive within 1.20x of import sympy")
 
 

@@ -54,8 +54,9 @@ def _one(n: int) -> None:
     import dobc_sym
     from support.chain import chain_system
     system = chain_system(n)
+    derive = dobc_sym.derive     # the package's lazy name: its import (~25 ms) not the time
     t0 = time.perf_counter()
-    design = dobc_sym.derive(system)
+    design = derive(system)
     t1 = time.perf_counter()
     text = design.to_text()
     t2 = time.perf_counter()

@@ -101,10 +101,20 @@ int main(int argc, char **argv) {   /* samples.bin start count: peak errors of b
 """
 
 
+#: system CPU seconds of this process's batches on 1 core, by size: on this kernel nearly all of
+#: it is the clock() CasADi calls around every right-hand side and Jacobian CVODES evaluates
+#: (OracleFunction::calc_function times each one, unconditionally in CasADi 3.7: print_time
+#: and record_time do not turn it off), CLOCK_PROCESS_CPUTIME_ID having no vDSO fast path
+SYSTEM: dict = {}
+
+
 def timed_batch(design, samples, **kw) -> tuple[float, float, object]:
     """(wall seconds, CPU seconds of this process, the batch)."""
     t, c = time.perf_counter(), time.process_time()
+    s = resource.getrusage(resource.RUSAGE_SELF).ru_stime
     batch = simulate_batch(design, samples, progress=False, **kw)
+    if kw.get("jobs") == 1:
+        SYSTEM[samples.shape[0]] = resource.getrusage(resource.RUSAGE_SELF).ru_stime - s
     return time.perf_counter() - t, time.process_time() - c, batch
 
 
@@ -207,6 +217,10 @@ def main() -> None:
     per_ref = ref["cpu"] / big
     print(f"  CPU per run on 1 core: Monte Carlo {marginal * 1e3:.2f} ms (beyond the set-up), "
           f"reference {per_ref * 1e3:.2f} ms: ratio of throughputs {per_ref / marginal:.3f}")
+    system = (SYSTEM[big] - SYSTEM[sizes[0]]) / (big - sizes[0])
+    print(f"  of the Monte Carlo's CPU per run, system time {system * 1e3:.2f} ms "
+          f"({system / marginal:.0%}: CasADi's clock() around each evaluation CVODES asks for); "
+          f"without it the ratio would be {per_ref / (marginal - system):.3f}")
     b = mc["batch"]
     ok = ~b.diverged["dobc"] & np.isfinite(ref["peaks"][:, 0])
     rel = np.abs(ref["peaks"][ok, 0] / b.measures["dobc"]["peak_error"][ok] - 1)
