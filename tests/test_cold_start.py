@@ -9,7 +9,19 @@ import sys
 from conftest import EXAMPLES, ROOT
 
 HEAVY = ("numpy", "scipy", "casadi", "jinja2", "matplotlib", "dobc_sym.backends",
-         "dobc_sym.output", "dobc_sym.ownership", "dobc_sym.sim.batch", "dobc_sym.reporting")
+         "dobc_sym.output", "dobc_sym.ownership", "dobc_sym.sim.batch", "dobc_sym.reporting",
+         # what derive does not need either (#25 item 5): the code printers, the CasADi
+         # Functions, python-control, the plots and templates, the design cache's reader, the
+         # eigenvalue bound of a matrix gain, the simulators, the robustness analysis, Dask
+         "dobc_sym.codegen", "dobc_sym.casadi_design", "dobc_sym.interop", "control",
+         "dobc_sym.plot", "dobc_sym.templating", "dobc_sym.design.cache",
+         "dobc_sym.symbolic.eigen", "dobc_sym.sim.continuous", "dobc_sym.sim.parallel",
+         "dobc_sym.robustness.analysis", "dobc_sym.robustness.local", "dask")
+
+
+def heavy(module: str) -> bool:
+    """``module`` is one of :data:`HEAVY` or inside one."""
+    return any(module == h or module.startswith(h + ".") for h in HEAVY)
 
 
 def loaded(code: str) -> set[str]:
@@ -21,7 +33,7 @@ def loaded(code: str) -> set[str]:
 
 def test_import_dobc_sym_loads_neither_sympy_nor_the_machinery():
     mods = loaded("import dobc_sym")
-    assert "sympy" not in mods and not any(m.startswith(HEAVY) for m in mods)
+    assert "sympy" not in mods and not any(heavy(m) for m in mods)
 
 
 def test_derive_loads_no_backend_numpy_or_output_machinery():
@@ -31,7 +43,7 @@ def test_derive_loads_no_backend_numpy_or_output_machinery():
                   "with contextlib.redirect_stdout(io.StringIO()):\n"
                   f"    assert main(['derive', {str(EXAMPLES / 'duffing.toml')!r}]) == 0")
     assert "dobc_sym.design.derivation" in mods
-    assert sorted(m for m in mods if m.startswith(HEAVY)) == []
+    assert sorted(m for m in mods if heavy(m)) == []
 
 
 def test_every_public_name_is_there_on_first_use():
