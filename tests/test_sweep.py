@@ -193,6 +193,25 @@ def test_a_chunk_runs_through_one_buffer_with_the_numbers_of_single_calls(motor)
     assert np.array_equal(got[1], [[3.5, 5.0]])                    # x_2 + p
 
 
+def test_forked_workers_get_the_functions_without_serialising_them(motor, monkeypatch):
+    # #25 item 6: serialising the two run Functions and deserialising them in each worker cost
+    # ~0.1 s each on Duffing; a forked worker inherits them, so nothing is serialised
+    import multiprocessing
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("no fork on this platform: the workers get CasADi's bytes")
+    samples = parameter_samples(motor, 8, SPREAD, seed=1)
+    kw = dict(progress=False, t_final=2.0)
+    one = simulate_batch(motor, samples, jobs=1, **kw)
+
+    def refused(fns):
+        raise AssertionError("serialised")
+    monkeypatch.setattr(parallel, "payload", refused)
+    two = simulate_batch(motor, samples, jobs=2, **kw)
+    for tag in ("dobc", "baseline"):
+        for k, v in two.measures[tag].items():
+            assert np.array_equal(v, one.measures[tag][k], equal_nan=True), k
+
+
 def test_the_progress_bar_says_the_time_left():
     stream = io.StringIO()
     bar = parallel.Progress(40, True, stream)

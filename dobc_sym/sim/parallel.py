@@ -4,7 +4,8 @@ by default) or on a Dask cluster, always chunk by chunk in run order.
 A chunk is a block of columns (x0, p) of the batch; its result depends on those columns only,
 so the same runs give the same numbers whatever executes them and in whatever order the chunks
 finish (:func:`ordered` hands them back in run order).  The run Functions travel as CasADi's
-serialised bytes, deserialised once per worker process (:func:`_function`).  Each run of a
+serialised bytes, deserialised once per worker process (:func:`_function`), to a Dask worker
+or a spawned process; a forked worker has them already.  Each run of a
 chunk is one evaluation (through one buffer a chunk, :func:`_runner`): a run whose integration
 fails (the closed loop diverged) costs its own evaluation and gives NaN, the others of its
 chunk are not computed again.
@@ -203,10 +204,12 @@ def executor(fns: dict, *, jobs: int, chunks: int, scheduler=None, threads: int 
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
-    methods = multiprocessing.get_all_start_methods()
-    context = multiprocessing.get_context("fork" if "fork" in methods else None)
+    forked = "fork" in multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if forked else None)
+    # forked workers inherit the Functions themselves (no serialising, ~0.1 s, and no
+    # deserialising in each worker, as long again, on Duffing); others get CasADi's bytes
     with ProcessPoolExecutor(min(jobs, chunks), mp_context=context, initializer=_start_worker,
-                             initargs=(payload(fns),)) as pool:
+                             initargs=(fns if forked else payload(fns),)) as pool:
         try:
             yield (lambda t: pool.submit(_pool_chunk, *t, threads)), IN_FLIGHT * jobs
         except BaseException:        # an error or Ctrl-C: the chunks not started are dropped
