@@ -39,20 +39,28 @@ def test_paused_turns_the_collector_off_and_gives_the_callers_setting_back(befor
         (gc.enable if was else gc.disable)()
 
 
-def test_a_derivation_triggers_no_collector_pass(collector_on):
+def test_a_derivation_triggers_no_collector_pass(collector_on, monkeypatch):
     # the 8-state chain allocates far more than the 700 new objects that start a pass of the
     # youngest generation (CPython's default threshold): before, 39 passes and one full one at
-    # n = 12; now none inside, the collector on before and after
-    system, derive = chain_system(8), dobc_sym.derive    # imported first: not the derivation
-    passes = []       # the generation of each pass started
-    gc.callbacks.append(lambda phase, info: phase == "start" and passes.append(info["generation"]))
+    # n = 12; now none while the pipeline works (the one pass that may follow when the
+    # collector is back on, over what the derivation keeps, is not the derivation's)
+    from dobc_sym.design import derivation
+    system, derive, pipeline = chain_system(8), dobc_sym.derive, derivation._derive
+    passes, inside = [], [False]
+
+    def watched(*args):
+        inside[0] = True
+        try:
+            return pipeline(*args)
+        finally:
+            inside[0] = False
+    monkeypatch.setattr(derivation, "_derive", watched)
+    gc.callbacks.append(lambda phase, info: inside[0] and passes.append(info["generation"]))
     try:
         design = derive(system)
     finally:
         gc.callbacks.pop()
-    # at most the one pass of the youngest generation when the collector is back on (over what
-    # the derivation keeps), never a full one
-    assert design.relative_degree == 8 and passes in ([], [0]) and gc.isenabled()
+    assert design.relative_degree == 8 and passes == [] and gc.isenabled()
 
 
 def _fresh(code: str) -> dict:
