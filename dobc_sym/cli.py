@@ -10,12 +10,8 @@ import warnings
 from contextlib import contextmanager
 from dataclasses import replace
 
-from . import heap
-
-#: the imports below (sympy's ~85 000 objects, alive until exit) run with the cyclic collector
-#: paused and are then kept out of its passes (:mod:`.heap`; cold start, #25 item 5)
-_COLLECTOR_WAS_ON = heap.hold()
-from . import __version__
+from . import __version__, heap
+_GC_ON = heap.hold()   # the imports below: the cyclic collector paused, then frozen (heap.py)
 from .budget import scope
 from .design.derivation import derive
 from .design.discrete import CHOICES, discretization
@@ -25,12 +21,9 @@ from .functions import CONSTANTS, FUNCTIONS
 from .model.keys import MODEL_FILE
 from .provenance import source_date_epoch
 from .robustness import command as robust_command
-# the backends' registry, the output machinery and the ownership rules are imported by the
-# commands that write files, not by `derive` (cold start, #25 item 5)
 from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
 from .sim.scenario import check_size, defaults_note, scenario_from_table
-
-heap.release(_COLLECTOR_WAS_ON)
+heap.release(_GC_ON)   # the backends, output, ownership rules: imported by commands writing files
 
 
 class _Parser(argparse.ArgumentParser):
