@@ -154,15 +154,11 @@ def test_casadi_functions_and_python_control(harmonic):
     assert (w - estimate)[1000] == pytest.approx(20 * math.exp(-5), rel=1e-3)     # t = 1
 
 
-@pytest.mark.parametrize("target", ["c", "fmu"])
-def test_c_and_fmu_refuse_in_one_line(harmonic, target):
+def test_fmu_refuses_in_one_line(harmonic):
+    # the C target builds the exosystem observer (tests/test_exosystem_c.py); the FMU not yet
     with pytest.raises(CodegenError) as got:
-        dobc_sym.generate(harmonic, target)
+        dobc_sym.generate(harmonic, "fmu")
     assert "not implemented yet" in str(got.value) and "\n" not in str(got.value)
-    # the sampled simulation runs euler and rk4 (tests/test_exosystem_sampled.py); its
-    # low-pass is not built yet
-    with pytest.raises(dobc_sym.ModelError, match="lowpass discretization of an exosystem"):
-        dobc_sym.simulate_sampled(harmonic, 0.01)
 
 
 def test_report_has_the_exosystem_section(harmonic, tmp_path):

@@ -1,11 +1,11 @@
-"""The sampled exosystem observer (#22, dobc_sym.simulate_sampled): euler and rk4 on its ż
-(z an S-vector), checked against the continuous observer's error computed by hand.
+"""The sampled exosystem observer (#22, dobc_sym.simulate_sampled): euler (the exosystem kept
+exact) and rk4 on its ż (z an S-vector), checked against the continuous observer's error computed
+by hand (the low-pass: tests/test_exosystem_discrete.py).
 
 With n = 1/m = 1 constant the error of the continuous observer obeys ė = (A − K C) e exactly,
 whatever the plant does (tests/test_exosystem_design.py's docstring): for duffing_harmonic.toml
 (ω = 2, poles −5, −5) and w = 10 sin 2t, w − ŵ = 20 t e^{−5t}; for duffing_ramp.toml and
 w = 4t, w − ŵ = 4 t e^{−5t}.  A discretization of order k leaves an error O(dt^k) beside it.
-Forward Euler on ė = M e is stable for dt < min −2 Re μ/|μ|² = 2·5/25 = 0.4 s (μ = −5).
 """
 import math
 import warnings
@@ -52,12 +52,13 @@ def test_harmonic_estimate_converges_at_the_rate_of_its_poles(harmonic):
     assert e[200] / e[100] == pytest.approx(2 * math.exp(-2.5), rel=1e-3)
 
 
-def test_euler_step_limit_and_the_lowpass_refusal(harmonic):
-    with pytest.warns(EulerStepWarning, match=r"dt < 1·min.*= 0\.4; dt = 0\.4"):
-        dobc_sym.simulate_sampled(harmonic, 0.4, "euler", t_final=0.8)
+def test_euler_step_limit(harmonic):
+    # the euler update keeps e^{A dt} exact (dobc_sym.design.exo_discrete): its certified limit
+    # is where ‖e^{A dt} − K n C Γ_A‖_P reaches 1, 0.19 s here (tests/test_exosystem_discrete.py
+    # checks it against the closed form); the forward-Euler 0.4 of max_euler_step is no longer
+    # what it runs
+    with pytest.warns(EulerStepWarning, match=r"dt < 0\.1936.*; dt = 0\.2"):
+        dobc_sym.simulate_sampled(harmonic, 0.2, "euler", t_final=0.8)
     with warnings.catch_warnings():
         warnings.simplefilter("error", EulerStepWarning)
-        dobc_sym.simulate_sampled(harmonic, 0.39, "euler", t_final=0.78)
-    with pytest.raises(dobc_sym.ModelError, match="lowpass discretization of an exosystem "
-                                                  "observer.*not implemented yet: use euler"):
-        dobc_sym.simulate_sampled(harmonic, 0.01)
+        dobc_sym.simulate_sampled(harmonic, 0.19, "euler", t_final=0.76)

@@ -172,6 +172,11 @@ class Update:
     w_hat_next: sp.Expr | tuple
     matrix: sp.ImmutableMatrix | None = None
     rhs: sp.ImmutableMatrix | None = None
+    #: an exosystem observer's low-pass (#22, :mod:`.exo_discrete`): [ξ̂_next; 1] = e^G·[ξ̂_k; 1]
+    #: with G = ``exponent`` ((S+1)×(S+1)) and ξ̂_k = ``xi`` (over z and x_k); z_next and
+    #: w_hat_next are then None (z_next = ξ̂_next − K φ(x), computed by the numeric caller)
+    exponent: sp.ImmutableMatrix | None = None
+    xi: tuple | None = None
 
 
 #: the update of a vector design before #21 (one type for every shape): kept one release
@@ -225,16 +230,18 @@ def _runge_kutta(design, method: Discretization) -> Update:
 
 
 def _exosystem_update(design, method: Discretization) -> Update:
-    """An exosystem observer's update (#22): the tableau of ``method`` on its ż (z an
-    S-vector, ŵ_next = C·(z_next + p) q entries); its step limit is the gain's
-    (:meth:`.exo_gain.ExosystemGain.dt_limit`: exact for a constant n).  The low-pass with the
-    exact transition e^{A dt} is not built yet: a one-line error."""
-    if method.kind != RUNGE_KUTTA:
-        raise ModelError(f"the {method.name} discretization of an exosystem observer "
-                         "([disturbance_model]) is not implemented yet: use euler or rk4")
-    g = Graph()
+    """An exosystem observer's update (#22, :mod:`.exo_discrete`: each method's derivation and
+    stability region): the low-pass as the exponent of its exact zero-order hold, euler with
+    e^{A dt} exact, rk4 the tableau on its ż (z an S-vector, ŵ_next = C·(z_next + p))."""
+    from . import exo_discrete
     prev = previous_symbols(design)
     dt = sp.Dummy("dt", positive=True)
+    if method.kind == LOWPASS:
+        G, xi = exo_discrete.lowpass(design, prev, dt)
+        return Update(method.name, prev, dt, None, None, exponent=G, xi=xi)
+    if method.name == "euler":
+        return Update(method.name, prev, dt, *exo_discrete.euler(design, prev, dt))
+    g = Graph()
     z_next = tuple(finish(zi, g) for zi in _stepped(design, method, prev, dt, g))
     xi = sp.Matrix([zn + p for zn, p in zip(z_next, design.estimator.p)])
     w_hat_next = tuple(finish(e, g) for e in design.exosystem.exo.C * xi)

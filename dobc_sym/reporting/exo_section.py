@@ -41,7 +41,7 @@ def exo_shape(base):
 
     sections = list(base.sections)
     sections[2] = _observer
-    sections[4] = lambda design, ex: _sampled()
+    sections[4] = lambda design, ex: _sampled(design)
     labels = {"estimation_error_bound": "bound ‖C‖·√κ(P)·wd/λ0",
               "estimation_settle_time": "estimation settle time 5/λ0"}
     summary = tuple((k, labels.get(k, label)) for k, label in base.summary
@@ -98,12 +98,19 @@ def _observer(design, ex) -> Section:
                    "Thm. 3.1). S(s) = 1 − Ŵ/W = det(sI − A)/det(sI − A + nKC) for constant n.")
 
 
-def _sampled() -> Section:
-    return Section("Sampled-time limits", (
-        Item("sampled", "sampled-time updates", "", None,
-             "not available for an exosystem observer yet (the C, the FMU and the sampled "
-             "simulation refuse it): use the continuous simulation or the CasADi Functions"),),
-        "The observer run at a sample time dt.")
+def _sampled(design) -> Section:
+    """Each discretization's certified largest dt (:func:`~..design.exo_discrete.step_limit`)."""
+    from ..design.discrete import DISCRETIZATIONS
+    from ..design.exo_discrete import step_limit
+    items = []
+    for method in DISCRETIZATIONS.values():
+        limit, why = step_limit(design, method)
+        items.append(Item(f"max_step.{method.name}", f"largest dt, {method.title}", "",
+                          None if limit is None else sp.Float(limit, 6),
+                          ("none: stable for every dt > 0, " if limit is None else "") + why))
+    return Section("Sampled-time limits", tuple(items),
+                   "The observer run at a sample time dt (the C target and the sampled "
+                   "simulation run the same updates).")
 
 
 def notebook_rows(d) -> list:

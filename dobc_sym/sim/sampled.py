@@ -138,13 +138,12 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
             p: np.ndarray) -> Run:
     """:func:`simulate_sampled` for a vector design (#14): z, ŵ, w of size q, u of size m, the
     registry's vector update (lowpass: (I + dt·P0·D̄) ŵ_next = rhs solved at each sample); and
-    for an exosystem design of either shape (#22), z of size S (euler, rk4)."""
+    for an exosystem design of either shape (#22), z of size S (lowpass by e^G, euler, rk4)."""
     entry = discretization(method)
     upd = observer_update(design, method)      # first: a method not built is a one-line error
-    limit = vector_step_limit(design, entry)
     if design.exosystem is not None:
-        _exosystem_step_warning(entry, limit, dt)
-    elif limit is not None and dt >= limit:
+        _exosystem_step_warning(design, entry, dt)
+    elif (limit := vector_step_limit(design, entry)) is not None and dt >= limit:
         warnings.warn(f"{entry.title} on the vector observer is certified to contract only for "
                       f"dt < {entry.disc_radius:g}·2·lambda0/nu^2 = {limit:.6g}; dt = {dt:g}",
                       EulerStepWarning, stacklevel=3)
@@ -159,14 +158,16 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
                      **dict(zip(design.param_symbols, ca.vertsplit(pc))),
                      **dict(zip(sig.z, ca.vertsplit(z))), upd.dt: h})
     bind_all(tr, sig.inputs, u)
-    if upd.matrix is not None:           # lowpass: solve (I + dt M) w_hat_next = rhs
+    if upd.exponent is not None:         # the exosystem's low-pass: e^G at each sample
+        step = _exponential_step(design, upd, tr, [xp, xs, z, u, h, pc])
+    elif upd.matrix is not None:         # lowpass: solve (I + dt M) w_hat_next = rhs
         A = ca.vertcat(*[ca.horzcat(*[tr(upd.matrix[i, j]) for j in range(q)])
                          for i in range(q)])
         w_next = ca.solve(A, tr.vector(tuple(upd.rhs), "the low-pass right-hand side"))
         z_next = w_next - tr.vector(tuple(design.p), "p")
+        step = ca.Function("step", [xp, xs, z, u, h, pc], [z_next])
     else:
-        z_next = tr.vector(upd.z_next, "z_next")
-    step = ca.Function("step", [xp, xs, z, u, h, pc], [z_next])
+        step = ca.Function("step", [xp, xs, z, u, h, pc], [tr.vector(upd.z_next, "z_next")])
     fns = to_casadi(design, applied=False)    # the law as commanded: clamped below, after ff
     law, estimate = fns["control"], fns["disturbance_estimate"]
     n_par = len(sys_.parameters)
@@ -207,18 +208,30 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
     return Run(t=ts, x=X, z=Z, w=W, w_hat=WH, u=U, error=err)
 
 
-def _exosystem_step_warning(entry, limit: float | None, dt: float) -> None:
-    """An exosystem observer's step flagged (#22): above ``disc_radius`` times the exact
-    forward-Euler limit min −2 Re μ/|μ|² over the poles μ of A − K n C (constant n), or always
-    when n depends on the state (no limit computed)."""
-    if limit is None:
-        warnings.warn(f"{entry.title} on the exosystem observer: no step limit is computed when "
-                      f"n depends on the state; dt = {dt:g} is not certified to contract",
-                      EulerStepWarning, stacklevel=4)
-    elif dt >= limit:
-        warnings.warn(f"{entry.title} on the exosystem observer contracts only for dt < "
-                      f"{entry.disc_radius:g}·min(-2 Re mu/|mu|^2) over the poles mu of "
-                      f"A - K n C = {limit:.6g}; dt = {dt:g}", EulerStepWarning, stacklevel=4)
+def _exponential_step(design, upd, tr, args):
+    """The exosystem low-pass step (:mod:`dobc_sym.design.exo_discrete`): G, ξ̂_k and K φ(x)
+    by CasADi, then ξ̂_next from e^G (scipy) and z_next = ξ̂_next − K φ(x); called as the
+    CasADi step is, returning z_next."""
+    from ..design.exo_discrete import lowpass_next
+    S = len(upd.xi)
+    G = ca.vertcat(*[tr(e) for e in upd.exponent])          # row by row
+    parts = ca.Function("exo_lowpass", args, [G, tr.vector(upd.xi, "xi"),
+                                              tr.vector(tuple(design.p), "p")])
+
+    def step(*values):
+        g, xi, px = (np.array(v).ravel() for v in parts(*values))
+        return lowpass_next(g.reshape(S + 1, S + 1), xi) - px
+    return step
+
+
+def _exosystem_step_warning(design, entry, dt: float) -> None:
+    """An exosystem observer's step flagged (#22) at or past its certified limit
+    (:func:`dobc_sym.design.exo_discrete.step_limit`; lowpass has none)."""
+    from ..design.exo_discrete import step_limit as exo_limit
+    limit, why = exo_limit(design, entry)
+    if limit is not None and dt >= limit:
+        warnings.warn(f"{entry.title} on the exosystem observer is certified to contract only for "
+                      f"dt < {limit:.6g} ({why}); dt = {dt:g}", EulerStepWarning, stacklevel=4)
 
 
 def _ff(model: _Model, t: float, x: np.ndarray, p: np.ndarray):

@@ -184,6 +184,10 @@ def generate_files(design, discretization: str = c_target.DEFAULT_DISCRETIZATION
     here (:func:`.build.missing`) is a CodegenWarning and the FMU has sources only; a compiler
     that fails is a CodegenError.  Nothing is written here.
     """
+    from ...design.exo_gain import require_bounded_rate
+    from ...errors import CodegenError
+    require_bounded_rate(design, "the FMU target", CodegenError,
+                         "use the c, casadi or casadi-c target")   # #22: the C target builds it
     if config is None:
         config = FmuConfig(discretization=discretization, source_only=source_only)
     discretization, source_only = config.discretization, config.source_only
