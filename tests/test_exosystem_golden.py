@@ -46,7 +46,7 @@ def test_generated_files(model, target, in_root, tmp_path, update_golden):
         _check(folder / name, (out / name).read_bytes(), update_golden)
 
 
-@pytest.mark.parametrize("target", ["c", "fmu"])
+@pytest.mark.parametrize("target", ["fmu"])
 def test_c_targets_refuse_in_one_line(target, in_root, tmp_path):
     out = tmp_path / "out"
     run = subprocess.run([sys.executable, "-m", "dobc_sym", "generate",

@@ -61,7 +61,6 @@ from ...codegen.cprint import Block, Named, Output, c_number, emit
 from ...codegen.ir import Dag
 from ...codegen.lower import count_ops
 from ...design import discrete
-from ...design.exo_gain import require_bounded_rate
 from ...errors import CodegenError
 from .assembly import FIXED_NAMES
 from .flags import domain_box
@@ -91,11 +90,14 @@ def generate_files(design, discretization: str = DEFAULT_DISCRETIZATION, *,
     options give byte-identical files.  Nothing is written here.  An unknown discretization is
     a CodegenError without a field (the caller says where the name came from).
     """
-    require_bounded_rate(design, "the C target", CodegenError)   # #22
     if config is None:
         config = CConfig(discretization=discretization)
     config.method  # an unknown discretization fails here, before any work
-    return render(context(design, config, __version__ if version is None else version))
+    version = __version__ if version is None else version
+    if design.exosystem is not None:               # #22: the exosystem observer's own C
+        from .exo_files import generate
+        return generate(design, config, version)
+    return render(context(design, config, version))
 
 
 #: the backend protocol's entry point (:mod:`dobc_sym.backends.base`)

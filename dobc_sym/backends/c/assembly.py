@@ -66,33 +66,39 @@ VECTOR_NAMES = frozenset("""sys w_new z_new u_new phi_new n_new lie0_new lieu_ne
 rate_0_new rate_u_new drift_0_new drift_u_new piv row col k i j f acc swap w0""".split())
 
 
+#: an exosystem observer's own locals and parameters (#22, :mod:`.exo`) besides the vector ones
+EXO_NAMES = frozenset("xi_hat xi xi_new gen".split())
+
+
 def is_vector(design) -> bool:
     """The shape of ``design``'s C: arrays of NAME_NU inputs and NAME_NW estimates (a vector
     model, #14), or the scalar's single values."""
     return bool(getattr(design.system, "is_vector", False))
 
 
-def generated_names(name: str, vector: bool = False) -> frozenset[str]:
+def generated_names(name: str, vector: bool = False, exo: bool = False) -> frozenset[str]:
     """Every identifier the C target declares for the model ``name``: its macros (sizes, return
     codes, the include guard), its types and its functions (a ``vector`` model's also the sizes
-    NU and NW)."""
-    macros = ("NX", "NR", *(("NU", "NW") if vector else ()), *RETURN_CODES)
+    NU and NW, an ``exo`` design's also NU, NW, NS, NE and its NAME_expm)."""
+    macros = ("NX", "NR", *(("NU", "NW") if vector or exo else ()),
+              *(("NS", "NE", "expm") if exo else ()), *RETURN_CODES)
     specs = function_specs(name, 1, True, "", vector=vector)
     return frozenset({f"{name}_{m}" for m in macros} | {f"{name}_params", f"{name}_state"}
                      | {spec.c_name for spec in specs.values()} | {f"{name.upper()}_DOBC_H"})
 
 
-def fixed_names(vector: bool) -> frozenset[str]:
-    """The generated functions' own parameters and locals, for the shape ``vector``."""
-    return FIXED_NAMES | VECTOR_NAMES if vector else FIXED_NAMES
+def fixed_names(vector: bool, exo: bool = False) -> frozenset[str]:
+    """The generated functions' own parameters and locals, for the shape ``vector`` (``exo``:
+    also :data:`EXO_NAMES`)."""
+    return FIXED_NAMES | (VECTOR_NAMES | EXO_NAMES if exo else VECTOR_NAMES if vector else set())
 
 
 def taken_names(design, names: "CNames") -> frozenset[str]:
     """What the printer may not name a temporary: C's and the generated names, <math.h>, the
     functions' own names and the model's locals."""
-    vector = is_vector(design)
-    return (RESERVED | generated_names(design.system.name, vector) | MATH_H
-            | fixed_names(vector) | frozenset(names.locals.values()))
+    vector, exo = is_vector(design), getattr(design, "exosystem", None) is not None
+    return (RESERVED | generated_names(design.system.name, vector, exo) | MATH_H
+            | fixed_names(vector, exo) | frozenset(names.locals.values()))
 
 
 def c_names(design) -> CNames:
@@ -101,9 +107,9 @@ def c_names(design) -> CNames:
     (``design.param_symbols``: the model's parameters, then p0 or P0's entries) avoid C and C++
     keywords, object-like macros and the generated names; locals also <math.h>, the functions'
     own names and the temporaries ``tN``.  The FMU names its parameters' fields by this too."""
-    vector = is_vector(design)
+    vector, exo = is_vector(design), getattr(design, "exosystem", None) is not None
     return symbol_names(design, design.param_symbols,
-                        generated_names(design.system.name, vector), fixed_names(vector))
+                        generated_names(design.system.name, vector, exo), fixed_names(vector, exo))
 
 
 def param_fields(design) -> list[str]:
