@@ -1,8 +1,7 @@
 """The disturbance-model examples (#22, examples/disturbance_models/) byte for byte: derive's
-text and JSON, the CasADi targets and the simulation summary, like tests/test_golden.py does
-for examples/*.toml.  They live in a folder of their own because the C and FMU targets do not
-build an exosystem observer yet: for them the command must stop with one line, exit 2, and
-write nothing."""
+text and JSON, the C (each discretization) and CasADi targets and the simulation summary, like
+tests/test_golden.py does for examples/*.toml.  The FMU does not build an exosystem observer
+yet: the command must stop with one line, exit 2, and write nothing."""
 import subprocess
 import sys
 
@@ -10,7 +9,7 @@ import pytest
 
 from conftest import EXAMPLES
 from dobc_sym.cli import main
-from test_golden import GOLDEN, _check
+from test_golden import GOLDEN, TARGETS, _check
 
 MODELS = sorted(p.stem for p in (EXAMPLES / "disturbance_models").glob("*.toml"))
 FOLDER = "examples/disturbance_models"
@@ -28,12 +27,12 @@ def test_derive_output(model, in_root, capsys, update_golden):
         _check(GOLDEN / model / kind, capsys.readouterr().out.encode(), update_golden)
 
 
-@pytest.mark.parametrize("target", ["casadi", "casadi-c"])
+@pytest.mark.parametrize("target, flags", TARGETS, ids=[t for t, _ in TARGETS])
 @pytest.mark.parametrize("model", MODELS)
-def test_generated_files(model, target, in_root, tmp_path, update_golden):
+def test_generated_files(model, target, flags, in_root, tmp_path, update_golden):
     out = tmp_path / "out"
     run = subprocess.run([sys.executable, "-m", "dobc_sym", "generate", f"{FOLDER}/{model}.toml",
-                          "--target", target, "--out", str(out)], capture_output=True, text=True)
+                          *flags, "--out", str(out)], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     folder = GOLDEN / model / target
     written = sorted(p.name for p in out.iterdir())

@@ -166,7 +166,8 @@ def _flags(ex: ExoAssembly, step: bool, text) -> tuple[list[str], list[str], int
     pro += lines
     var = ex.limit is not None
     if var:
-        pro += comment("", f"{name}_WSTEP: {ex.method.title} on the exosystem observer is "
+        title = "euler (e^(A dt) exact)" if ex.method.name == "euler" else ex.method.title
+        pro += comment("", f"{name}_WSTEP: {title} on the exosystem observer is "
                            f"certified to contract for dt < {c_number(ex.limit)} s only: "
                            f"{ex.limit_why}", width)
         pro.append(f"int flags = dt >= {c_number(ex.limit)} ? {name}_WSTEP : 0;")

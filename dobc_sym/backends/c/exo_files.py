@@ -102,6 +102,7 @@ def context(design, config, version: str) -> dict:
         "name": name, "vector": ex.sig.vector, "guard": f"{name.upper()}_DOBC_H",
         "version": version, "source": origin.text, "source_sha256": origin.sha256,
         "discretization": ex.method.name, "discretization_text": SUMMARY[ex.method.name],
+        "update_doc": _header_lines(f"{SUMMARY[ex.method.name]}."),
         "nx": len(states), "nr": n_refs, "nu": ex.m, "nw": ex.q, "ns": ex.S,
         "lowpass": ex.method.kind == LOWPASS,
         "state_list": ", ".join(f"x[{i}] = {s}" for i, s in enumerate(states)),
@@ -121,7 +122,8 @@ def context(design, config, version: str) -> dict:
         "functions": rows, "formulas": _formulas(ex), "state_fields": _state_fields(ex),
         "beta_doc": _header_lines(beta_text(design)) if has_ctrl else [],
         "codes": RETURN_CODES, "wdomain_doc": comment("", domain_doc(design, "P and lambda0")),
-        "wstep_doc": comment("", _wstep_doc(ex)), "wstep_text": _wstep_doc(ex),
+        "wstep_doc": comment("", _wstep_doc(ex)),
+        "wstep_text": _wstep_doc(ex).removeprefix("warning bit: ").replace("|", "\\|"),
         "step_limit": c_number(ex.limit) if ex.limit is not None else None,
         "domain": [{"state": x.name, "lo": c_number(lo), "hi": c_number(hi)}
                    for _, x, lo, hi in domain_box(design)],
