@@ -1,6 +1,6 @@
 """The README's figure of the disturbance models (#22): the load and its estimate by today's
 bounded-rate observer (examples/duffing.toml, p0 = 5) and by the exosystem observer
-(examples/disturbance_models/, poles at −5), on a sinusoid and on the Fig. 3 ramps.
+(examples/duffing_harmonic.toml, examples/duffing_ramp.toml, poles at −5), on a sinusoid and on the Fig. 3 ramps.
 
     python docs/disturbance_models.py docs/disturbance_models.png
     (or: make docs/disturbance_models.png)
@@ -22,7 +22,7 @@ EXAMPLES = ROOT / "examples"
 def runs(model: str, **scenario):
     """(today's run, the exosystem observer's run) on ``model``'s load, with the observer."""
     today = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "duffing.toml"))
-    exo = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / "disturbance_models" / f"{model}.toml"))
+    exo = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / f"{model}.toml"))
     return [dobc_sym.simulate(d, **scenario).with_observer for d in (today, exo)]
 
 

@@ -8,11 +8,13 @@ EXAMPLES = ROOT / "examples"
 
 
 def scalar_examples() -> list:
-    """The examples with one input and one disturbance, sorted: what the tests of the scalar C
-    API run over (tests/test_c.py checks the vector C the same ways)."""
+    """The examples with one input and one bounded-rate disturbance, sorted: what the tests of
+    the scalar C API run over (tests/test_c.py checks the vector C the same ways; the exosystem
+    observer's C, tests/test_exosystem_c.py)."""
     import tomllib
     return sorted(p for p in EXAMPLES.glob("*.toml")
-                  if not {"inputs", "disturbances"} & set(tomllib.loads(p.read_text())))
+                  if not {"inputs", "disturbances", "disturbance_model"}
+                  & set(tomllib.loads(p.read_text())))
 
 
 @pytest.fixture

@@ -181,7 +181,7 @@ def test_vector_model_c_agrees_with_the_python_sampled_update(tmp_path):
 def test_the_c_own_names_stay_off_the_model(tmp_path):
     # duffing_harmonic with its states named like the exosystem C's locals (xi, gen) and a
     # parameter named xi_new: the C compiles clean and equals the Python update as above
-    text = (EXAMPLES / "disturbance_models" / "duffing_harmonic.toml").read_text()
+    text = (EXAMPLES / "duffing_harmonic.toml").read_text()
     text = re.sub(r"\bx1\b", "xi", re.sub(r"\bx2\b", "gen", re.sub(r"\bk0\b", "xi_new", text)))
     d = dobc_sym.derive(model_from_dict(tomllib.loads(text), source="n", default_name="n"))
     run = dobc_sym.simulate_sampled(d, 0.05, "lowpass", t_final=1.0)

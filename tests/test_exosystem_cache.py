@@ -19,7 +19,7 @@ from conftest import EXAMPLES
 from dobc_sym.design.cache_checks import content_sha256
 from dobc_sym.model.toml import model_from_dict
 
-MODELS = EXAMPLES / "disturbance_models"
+MODELS = EXAMPLES
 
 
 def _vector_system():

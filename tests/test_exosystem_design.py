@@ -28,7 +28,7 @@ from conftest import EXAMPLES
 from dobc_sym.errors import CodegenError, DerivationError
 from dobc_sym.model.toml import model_from_dict
 
-MODELS = EXAMPLES / "disturbance_models"
+MODELS = EXAMPLES
 
 
 def load(name: str, **replace):
