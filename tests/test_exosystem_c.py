@@ -140,6 +140,9 @@ def test_c_flags_euler_past_its_limit_and_lowpass_never(harmonic, tmp_path):
     run = dobc_sym.simulate_sampled(harmonic, 0.5, "lowpass", t_final=20.0)
     low, _ = _feed(_build(harmonic, "lowpass", tmp_path / "lp"), run, 0.5)
     assert not (low[:, 0].astype(int) & 2).any() and np.max(np.abs(low[:, 1])) < 10
+    # |G|_1 > 1/2 at this dt: the C's scaling and squaring, equal to scipy's expm to rounding
+    w_py = np.ravel(run.w_hat)[1:]
+    assert np.all(np.abs(low[:, 1] - w_py) <= 1e-12 * (1 + np.abs(w_py)))
     eul, _ = _feed(_build(harmonic, "euler", tmp_path / "eu"), run, 0.5)
     assert np.all(eul[:, 0].astype(int) & 2)
     header = (tmp_path / "eu" / "duffing_harmonic_dobc.h").read_text()

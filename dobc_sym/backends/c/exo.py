@@ -210,20 +210,40 @@ class _Named:
 
 
 class ExpmOps:
-    """The arithmetic of ``NAME_expm`` without its squarings (each adds 2·NE³)."""
+    """The arithmetic of ``NAME_expm`` at its largest degree, without its squarings (each adds
+    2·NS·NE² operations): an upper bound, the degree follows |G/2^s|_1."""
 
     DEGREE = 18
 
     @classmethod
     def fixed(cls, S: int) -> int:
         n = S + 1
-        return 2 * n * n + n * n + cls.DEGREE * (2 * n ** 3 + n * n + n)
+        return 3 * n * n + 3 * cls.DEGREE + cls.DEGREE * (2 * S * n * n + S * n + 1)
+
+
+def _loop(ne: str, rows: str, inner: list[str]) -> list[str]:
+    """``for i < rows, for j < ne: inner`` at the indent of a function body."""
+    return [f"    for (int i = 0; i < {rows}; ++i) {{", f"        for (int j = 0; j < {ne}; ++j) {{",
+            *(f"            {line}" for line in inner), "        }", "    }"]
+
+
+def _product(ne: str, ns: str, a: str, b: str, store: str, k_loop: str | None = None) -> list[str]:
+    """w = a·b over the first NS rows (the last row of G, X and T is fixed), then t = w."""
+    body = [f"for (int i = 0; i < {ns}; ++i) {{", f"    for (int j = 0; j < {ne}; ++j) {{",
+            "        double acc = 0.0;", f"        for (int l = 0; l < {ne}; ++l) {{",
+            f"            acc += {a}[i][l]*{b}[l][j];", "        }", f"        w[i][j] = {store};",
+            "    }", "}", f"for (int i = 0; i < {ns}; ++i) {{",
+            f"    for (int j = 0; j < {ne}; ++j) {{", "        t[i][j] = w[i][j];", "    }", "}"]
+    return [f"    for ({k_loop}) {{"] + [f"        {line}" for line in body] + ["    }"]
 
 
 def expm_function(name: str, S: int) -> dict:
     """The row of the static ``NAME_expm`` in the .c's function list (the template prints it
-    like the others)."""
-    ne = f"{name}_NE"
+    like the others): e^G of a G whose last row is zero, by scaling and squaring.  With
+    ν = |G/2^s|_1 ≤ 1/2 the Taylor polynomial of degree N leaves at most
+    Σ_(k>N) ν^k/k! ≤ 2 ν^(N+1)/(N+1)! (ν/(N+2) ≤ 1/2), so N is the smallest degree with that
+    below 2^-53 (at most 14 at ν = 1/2; 18 caps it); the last rows of X, T and e^G are e_S."""
+    ne, ns = f"{name}_NE", f"{name}_NS"
     d = ExpmOps.DEGREE
     body = [
         f"    double x[{ne}][{ne}], t[{ne}][{ne}], w[{ne}][{ne}];",
@@ -237,42 +257,30 @@ def expm_function(name: str, S: int) -> dict:
         "        norm = col > norm ? col : norm;", "    }",
         "    /* s with |G/2^s|_1 <= 1/2: norm = f 2^e, f in [0.5, 1), so s = e + 1 */",
         "    if (norm > 0.5) {", "        (void)frexp(norm, &s);", "        s += 1;", "    }",
-        f"    for (int i = 0; i < {ne}; ++i) {{",
-        f"        for (int j = 0; j < {ne}; ++j) {{",
-        "            x[i][j] = ldexp(g[i][j], -s);",
-        f"            t[i][j] = (i == j ? 1.0 : 0.0) + x[i][j]/{d}.0;", "        }", "    }",
-        f"    /* Horner: T = I + X T/k for k = {d - 1}, ..., 1 (the Taylor polynomial of degree "
-        f"{d}) */",
-        f"    for (int k = {d - 1}; k >= 1; --k) {{",
-        f"        for (int i = 0; i < {ne}; ++i) {{",
-        f"            for (int j = 0; j < {ne}; ++j) {{",
-        "                double acc = 0.0;",
-        f"                for (int l = 0; l < {ne}; ++l) {{",
-        "                    acc += x[i][l]*t[l][j];", "                }",
-        "                w[i][j] = (i == j ? 1.0 : 0.0) + acc/(double)k;",
-        "            }", "        }",
-        f"        for (int i = 0; i < {ne}; ++i) {{",
-        f"            for (int j = 0; j < {ne}; ++j) {{",
-        "                t[i][j] = w[i][j];", "            }", "        }", "    }",
+        "    /* 1/k, k = 1 ... 18: no division below */",
+        f"    static const double inv[{d + 1}] = {{0.0, "
+        + ", ".join(c_number(1.0 / k) for k in range(1, d + 1)) + "};",
+        "    const double scale = ldexp(1.0, -s);    /* a power of 2: exact products */",
+        "    const double nu = norm*scale;",
+        f"    /* the degree n: the smallest with 2 nu^(n+1)/(n+1)! <= 2^-53 (at most {d}) */",
+        "    int n = 1;",
+        "    double term = nu;",
+        f"    while (n < {d} && 2.0*term*nu*inv[n + 1] > 0x1p-53) {{",
+        "        term *= nu*inv[n + 1];", "        n += 1;", "    }",
+        *_loop(ne, ne, ["x[i][j] = g[i][j]*scale;",
+                        "t[i][j] = (i == j ? 1.0 : 0.0) + x[i][j]*inv[n];"]),
+        "    /* Horner: T = I + X T/k for k = n - 1, ..., 1 */",
+        *_product(ne, ns, "x", "t", "(i == j ? 1.0 : 0.0) + inv[k]*acc",
+                  "int k = n - 1; k >= 1; --k"),
         "    /* undo the scaling: e^G = (e^(G/2^s))^(2^s) */",
-        "    for (int k = 0; k < s; ++k) {",
-        f"        for (int i = 0; i < {ne}; ++i) {{",
-        f"            for (int j = 0; j < {ne}; ++j) {{",
-        "                double acc = 0.0;",
-        f"                for (int l = 0; l < {ne}; ++l) {{",
-        "                    acc += t[i][l]*t[l][j];", "                }",
-        "                w[i][j] = acc;", "            }", "        }",
-        f"        for (int i = 0; i < {ne}; ++i) {{",
-        f"            for (int j = 0; j < {ne}; ++j) {{",
-        "                t[i][j] = w[i][j];", "            }", "        }", "    }",
-        f"    for (int i = 0; i < {ne}; ++i) {{",
-        f"        for (int j = 0; j < {ne}; ++j) {{",
-        "            g[i][j] = t[i][j];", "        }", "    }",
+        *_product(ne, ns, "t", "t", "acc", "int k = 0; k < s; ++k"),
+        *_loop(ne, ne, ["g[i][j] = t[i][j];"]),
     ]
     return {"name": f"{name}_expm", "key": "expm",
             "signature": f"static void {name}_expm(double g[{ne}][{ne}])",
-            "doc": (f"g = e^g by scaling and squaring (a Taylor polynomial of degree {d} at "
-                    f"|g/2^s|_1 <= 1/2; each squaring adds 2*{ne}^3 operations)"),
+            "doc": (f"g = e^g for a g whose last row is zero, by scaling and squaring (a Taylor "
+                    f"polynomial of degree at most {d} at |g/2^s|_1 <= 1/2, exact to double "
+                    f"precision; ops at degree {d}, each squaring adds 2*{ns}*{ne}^2)"),
             "ops": ExpmOps.fixed(S), "comparisons": 0, "prologue": [], "body": body,
             "epilogue": [], "cse": "graph"}
 
