@@ -21,10 +21,10 @@ void duffing_harmonic_params_default(duffing_harmonic_params *restrict p)
     p->k1 = 99.0;
 }
 
-/* g = e^g by scaling and squaring (a Taylor polynomial of degree 18 at |g/2^s|_1 <= 1/2; each squaring adds 2*duffing_harmonic_NE^3 operations) */
+/* g = e^g for a g whose last row is zero, by scaling and squaring (a Taylor polynomial of degree at most 18 at |g/2^s|_1 <= 1/2, exact to double precision; ops at degree 18, each squaring adds 2*duffing_harmonic_NS*duffing_harmonic_NE^2) */
 static void duffing_harmonic_expm(double g[duffing_harmonic_NE][duffing_harmonic_NE])
 {
-    /* Total ops: 1215 */
+    /* Total ops: 855 */
     double x[duffing_harmonic_NE][duffing_harmonic_NE], t[duffing_harmonic_NE][duffing_harmonic_NE], w[duffing_harmonic_NE][duffing_harmonic_NE];
     double norm = 0.0;
     int s = 0;
@@ -41,24 +41,35 @@ static void duffing_harmonic_expm(double g[duffing_harmonic_NE][duffing_harmonic
         (void)frexp(norm, &s);
         s += 1;
     }
+    /* 1/k, k = 1 ... 18: no division below */
+    static const double inv[19] = {0.0, 1.0, 0.5, 0.3333333333333333, 0.25, 0.2, 0.16666666666666666, 0.14285714285714285, 0.125, 0.1111111111111111, 0.1, 0.09090909090909091, 0.08333333333333333, 0.07692307692307693, 0.07142857142857142, 0.06666666666666667, 0.0625, 0.058823529411764705, 0.05555555555555555};
+    const double scale = ldexp(1.0, -s);    /* a power of 2: exact products */
+    const double nu = norm*scale;
+    /* the degree n: the smallest with 2 nu^(n+1)/(n+1)! <= 2^-53 (at most 18) */
+    int n = 1;
+    double term = nu;
+    while (n < 18 && 2.0*term*nu*inv[n + 1] > 0x1p-53) {
+        term *= nu*inv[n + 1];
+        n += 1;
+    }
     for (int i = 0; i < duffing_harmonic_NE; ++i) {
         for (int j = 0; j < duffing_harmonic_NE; ++j) {
-            x[i][j] = ldexp(g[i][j], -s);
-            t[i][j] = (i == j ? 1.0 : 0.0) + x[i][j]/18.0;
+            x[i][j] = g[i][j]*scale;
+            t[i][j] = (i == j ? 1.0 : 0.0) + x[i][j]*inv[n];
         }
     }
-    /* Horner: T = I + X T/k for k = 17, ..., 1 (the Taylor polynomial of degree 18) */
-    for (int k = 17; k >= 1; --k) {
-        for (int i = 0; i < duffing_harmonic_NE; ++i) {
+    /* Horner: T = I + X T/k for k = n - 1, ..., 1 */
+    for (int k = n - 1; k >= 1; --k) {
+        for (int i = 0; i < duffing_harmonic_NS; ++i) {
             for (int j = 0; j < duffing_harmonic_NE; ++j) {
                 double acc = 0.0;
                 for (int l = 0; l < duffing_harmonic_NE; ++l) {
                     acc += x[i][l]*t[l][j];
                 }
-                w[i][j] = (i == j ? 1.0 : 0.0) + acc/(double)k;
+                w[i][j] = (i == j ? 1.0 : 0.0) + inv[k]*acc;
             }
         }
-        for (int i = 0; i < duffing_harmonic_NE; ++i) {
+        for (int i = 0; i < duffing_harmonic_NS; ++i) {
             for (int j = 0; j < duffing_harmonic_NE; ++j) {
                 t[i][j] = w[i][j];
             }
@@ -66,7 +77,7 @@ static void duffing_harmonic_expm(double g[duffing_harmonic_NE][duffing_harmonic
     }
     /* undo the scaling: e^G = (e^(G/2^s))^(2^s) */
     for (int k = 0; k < s; ++k) {
-        for (int i = 0; i < duffing_harmonic_NE; ++i) {
+        for (int i = 0; i < duffing_harmonic_NS; ++i) {
             for (int j = 0; j < duffing_harmonic_NE; ++j) {
                 double acc = 0.0;
                 for (int l = 0; l < duffing_harmonic_NE; ++l) {
@@ -75,7 +86,7 @@ static void duffing_harmonic_expm(double g[duffing_harmonic_NE][duffing_harmonic
                 w[i][j] = acc;
             }
         }
-        for (int i = 0; i < duffing_harmonic_NE; ++i) {
+        for (int i = 0; i < duffing_harmonic_NS; ++i) {
             for (int j = 0; j < duffing_harmonic_NE; ++j) {
                 t[i][j] = w[i][j];
             }
@@ -112,7 +123,7 @@ int duffing_harmonic_observer_update(duffing_harmonic_state *restrict s,
     const duffing_harmonic_params *restrict p, double *restrict w_hat,
     double xi_hat[restrict duffing_harmonic_NS])
 {
-    /* Total ops: 1264; return flags: 5 comparisons */
+    /* Total ops: 904; return flags: 5 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_harmonic_EDT;
     }
@@ -195,7 +206,7 @@ int duffing_harmonic_dobc_step(duffing_harmonic_state *restrict s,
     double dt, const duffing_harmonic_params *restrict p, double *restrict u,
     double *restrict w_hat, double xi_hat[restrict duffing_harmonic_NS])
 {
-    /* Total ops: 1285; return flags: 5 comparisons */
+    /* Total ops: 925; return flags: 5 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return duffing_harmonic_EDT;
     }
