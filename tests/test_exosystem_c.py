@@ -191,3 +191,46 @@ def test_the_c_own_names_stay_off_the_model(tmp_path):
     rows, _ = _feed(_build(d, "lowpass", tmp_path), run, 0.05)
     w_py = np.ravel(run.w_hat)[1:]
     assert np.all(np.abs(rows[:, 1] - w_py) <= 1e-12 * (1 + np.abs(w_py)))
+
+
+ERRORS = textwrap.dedent("""
+    #include <math.h>
+    #include <stdio.h>
+    #include <string.h>
+    #include "duffing_harmonic_dobc.h"
+    int main(void)
+    {
+        duffing_harmonic_params p;
+        duffing_harmonic_state s, kept;
+        double x[2] = {0.1, 0.2}, bad[2] = {NAN, 0.0}, huge[2] = {0.0, 1e308};
+        double w = 7.0, xi[2] = {7.0, 7.0};
+        duffing_harmonic_params_default(&p);
+        duffing_harmonic_init(&s, x, &p);
+        kept = s;
+        int e1 = duffing_harmonic_observer_update(&s, x, 0.0, -1.0, &p, &w, xi);
+        int e2 = duffing_harmonic_observer_update(&s, bad, 0.0, 0.01, &p, &w, xi);
+        int e3 = duffing_harmonic_observer_update(&s, huge, 0.0, 0.01, &p, &w, xi);
+        int same = memcmp(&s, &kept, sizeof s) == 0 && w == 7.0 && xi[0] == 7.0;
+        int ok = duffing_harmonic_observer_update(&s, x, 0.0, 0.0, &p, &w, xi);
+        printf("%d %d %d %d %d %.17g\\n", e1, e2, e3, same, ok, w);
+        return 0;
+    }
+""")
+
+
+@pytest.mark.parametrize("method", ["lowpass", "euler", "rk4"])
+def test_c_errors_change_nothing(harmonic, method, tmp_path):
+    # EDT (-1) for dt < 0, EINPUT (-2) for a NaN in x, ERANGE (-3) where K phi(x) overflows
+    # (x2 = 1e308: 10 x2 is infinite): the state and the outputs untouched; then dt = 0 at the first sample
+    # leaves xi_hat = 0 (z unchanged, x the same): w_hat = 0, flags 0
+    folder = tmp_path
+    _build(harmonic, method, folder)                 # writes the files (and its own driver)
+    (folder / "errors.c").write_text(ERRORS)
+    exe = folder / "errors"
+    res = subprocess.run([GCC, *STRICT, *SANITIZE, "-I", str(folder),
+                          str(folder / "duffing_harmonic_dobc.c"), str(folder / "errors.c"),
+                          "-o", str(exe), "-lm"], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    out = subprocess.run([str(exe)], capture_output=True, text=True, env=sanitizer_env())
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["-1", "-2", "-3", "1", "0", "0"]
