@@ -83,8 +83,9 @@ class ExosystemGain:
     def dt_limit(self, method) -> sp.Expr | None:
         """``disc_radius`` times the forward-Euler limit: dt·μ then lies in the disc D(−r, r) for
         every pole μ (|1 + dt μ/r| ≤ 1), inside the method's stability region; None when the
-        method has no such disc or D depends on the state (not computed: the sampled stages
-        refuse an exosystem design)."""
+        method has no such disc or D depends on the state.  Forward Euler on ė = M e is what
+        the JSON's ``max_euler_step`` reports; the sampled updates' own certified limits are
+        :func:`.exo_discrete.step_limit`'s (rk4's is this one for a constant D)."""
         if method.disc_radius is None or self.euler_limit is None:
             return None
         return sp.Rational(repr(method.disc_radius)) * self.euler_limit
@@ -246,9 +247,9 @@ def _box_certificate(system, exo, K, nominal, D, depends, values, seconds):
 def require_bounded_rate(design, what: str, error=DerivationError,
                          instead: str = "use the casadi or casadi-c target, or the continuous "
                                         "simulation") -> None:
-    """The stages that build today's bounded-rate observer only (the C, the FMU): an exosystem design is a one-line ``error`` there, never
-    code or data for another observer (#22: the exact e^{A dt} of a sampled update is
-    :func:`.exosystem.transition`)."""
+    """The stages that build today's bounded-rate observer only (the FMU): an exosystem
+    design is a one-line ``error`` there, never code or data for another observer (#22; the
+    C target builds it, :mod:`dobc_sym.backends.c.exo`)."""
     if getattr(design, "exosystem", None) is not None:
         raise error(f"{what} of an exosystem observer ([disturbance_model]) is not implemented "
                     f"yet: {instead}")
