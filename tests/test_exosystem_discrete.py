@@ -118,3 +118,16 @@ def test_lowpass_has_no_limit_and_rk4_keeps_the_poles_disc(harmonic):
     assert exo_discrete.step_limit(harmonic, discretization("lowpass"))[0] is None
     # rk4: 1.39 times forward Euler's 2·5/25 = 0.4 on the poles −5, −5
     assert exo_discrete.step_limit(harmonic, discretization("rk4"))[0] == pytest.approx(0.556)
+
+
+def test_derive_json_states_each_discretizations_region(harmonic):
+    """``sampled_step_limits``: the region of each sampled update, as the C flags it (#22 item
+    4): lowpass every dt (null), rk4 1.39·0.4 = 0.556 (by hand, above), euler the certified
+    0.15–0.2 of the test above; ``max_euler_step`` keeps forward Euler on ė = M e: 2·5/25."""
+    data = harmonic.to_dict()
+    limits = data["sampled_step_limits"]
+    assert sorted(limits) == ["euler", "lowpass", "rk4"]
+    assert limits["lowpass"]["dt_max"] is None
+    assert limits["rk4"]["dt_max"] == pytest.approx(0.556)
+    assert 0.15 < limits["euler"]["dt_max"] < 0.2
+    assert data["max_euler_step"] == pytest.approx(0.4)

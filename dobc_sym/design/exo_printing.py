@@ -70,7 +70,22 @@ def json_keys(d, exprs: dict) -> dict:
         "frequency_response": response,
         "xi_hat": exprs["xi_hat"],
         "error_matrix": exprs["error_matrix"],
+        "sampled_step_limits": step_limits(d),
     }
+
+
+def step_limits(d) -> dict:
+    """Each discretization's certified stability region (#22 item 4): ``dt_max`` the largest
+    certified sample period (null: every dt) and ``why`` what the certificate is.  The key
+    ``max_euler_step`` keeps its meaning (forward Euler on the error dynamics at constant n),
+    which is not the ``euler`` update of an exosystem observer (e^{A dt} kept exact)."""
+    from .discrete import DISCRETIZATIONS       # deferred: the registry imports the design
+    from .exo_discrete import step_limit
+    out = {}
+    for name in sorted(DISCRETIZATIONS):
+        limit, why = step_limit(d, DISCRETIZATIONS[name])
+        out[name] = {"dt_max": None if limit is None else float(limit), "why": why}
+    return out
 
 
 def describe(model) -> str:
@@ -102,6 +117,9 @@ def text_rows(d, data: dict) -> list:
     rows += [("lambda0 (P: (A-KDC)'P + P(A-KDC) <= -2 lambda0 P)",
               f"{data['lambda0']:.6g}  ({data['lambda0_method']})"),
              ("sqrt(kappa(P))", f"{data['sqrt_kappa']:.6g}")]
+    rows += [(f"sampled {name} stable for dt", "every dt" if lim["dt_max"] is None else
+              f"< {lim['dt_max']:.6g}" if lim["dt_max"] > 0 else "not certified")
+             for name, lim in data["sampled_step_limits"].items()]
     rows += [(f"p_{i + 1} = (K phi)_{i + 1}", e) for i, e in enumerate(data["p"])]
     rows += [(f"l row {i + 1} = dp_{i + 1}/dx", ", ".join(r)) for i, r in enumerate(data["l"])]
     rows += [(f"xi_hat_{i + 1} = z_{i + 1} + p_{i + 1}", e)
