@@ -70,6 +70,8 @@ def vector_matching(system, graph: Graph) -> Matching:
     g1, g2 = sp.Matrix(system.g1), sp.Matrix(system.g2)
     if g1.rows != g2.rows or g1.cols == 0:
         return Matching(False, None, "g1 has no columns")
+    if (G0 := _copied_columns(g1, g2)) is not None:
+        return Matching(True, G0, "G0 solves g1·G0 = g2 exactly")
     G0 = _square_solve(system, graph, g1, g2)
     if G0 is None:
         try:
@@ -93,6 +95,20 @@ def vector_matching(system, graph: Graph) -> Matching:
                 return Matching(False, None, f"g1·G0 = g2 has no solution: entry "
                                                    f"[{i}][{j}] leaves {residual[i, j]}")
     return Matching(True, sp.ImmutableMatrix(G0), "G0 solves g1·G0 = g2 exactly")
+
+
+def _copied_columns(g1: sp.Matrix, g2: sp.Matrix) -> sp.ImmutableMatrix | None:
+    """G0 of unit columns when every column of g2 is (structurally) a column of g1 — g1 = g2
+    for torques entering beside the inputs: g1·e_k = g2_c holds by construction, so no solve,
+    cancel or zero test is needed (a 3-link arm's M⁻¹ took minutes there).  None otherwise."""
+    cols = [list(g1.col(k)) for k in range(g1.cols)]
+    G0 = sp.zeros(g1.cols, g2.cols)
+    for c in range(g2.cols):
+        column = list(g2.col(c))
+        if column not in cols:
+            return None
+        G0[cols.index(column), c] = 1
+    return sp.ImmutableMatrix(G0)
 
 
 def _square_solve(system, graph: Graph, g1: sp.Matrix, g2: sp.Matrix) -> sp.Matrix | None:

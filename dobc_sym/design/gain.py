@@ -297,8 +297,7 @@ def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,
     b = min_eigenvalue(M, box, dict(system.parameter_values), what=what, seconds=seconds,
                        singular=D)
     where = ", ".join(f"{s.name} in [{lo:g}, {hi:g}]" for s, (lo, hi) in box.items())
-    return sp.Float(b.lower, 15), (f"certified by branch and bound (second-order Taylor bounds "
-                                   f"and Weyl's inequality on interval enclosures) over {where} "
+    return sp.Float(b.lower, 15), (f"certified by branch and bound ({b.method}) over {where} "
                                    f"({b.boxes} boxes)"), sp.Float(b.best, 15)
 
 

@@ -145,7 +145,7 @@ def output_chains(system, graph: Graph, outputs) -> tuple:
             raise DerivationError(
                 f"no disturbance reaches h_{j + 1} = {h}: L_g2 L_f^k h_{j + 1} is identically "
                 f"zero for every k below {len(system.states)} (Assumption 1 fails)")
-        row = tuple(simplest(finish(c, graph), graph, "D(x)") for c in rd.n)
+        row = tuple(simplest(finish(c, graph), graph, "D(x)", D_SIMPLIFY_OPS) for c in rd.n)
         chains.append(RelativeDegree(rd.rho, tuple(finish(e, graph)
                                                    for e in rd.lie_derivatives), row))
     return tuple(chains)
@@ -256,10 +256,18 @@ def observer(system, chains, D, symbols, graph: Graph) -> Observer:
     return Observer(p, l, z_dot, drift, w_hat)
 
 
-def simplest(e: sp.Expr, graph: Graph, what: str = "n(x)") -> sp.Expr:
-    """``e`` simplified when it is small enough for sympy's simplify and that makes it shorter
-    (simplify costs a noticeable fraction of a second: only where it can decide something)."""
-    if graph.tree_ops(e) > 400 or expanded_terms([e]) > MAX_TERMS:
+#: the largest entry of D(x) (tree operations) that is simplified: simplify takes 1.2–2 s on
+#: each of the q² entries of a 3-link arm's M⁻¹ (120–150 operations) and more with each link;
+#: a larger entry keeps the form the Lie derivatives produced (its zero tests and certificates
+#: read the graph, not the printed form)
+D_SIMPLIFY_OPS = 100
+
+
+def simplest(e: sp.Expr, graph: Graph, what: str = "n(x)", limit: int = 400) -> sp.Expr:
+    """``e`` simplified when it is small enough for sympy's simplify (at most ``limit`` tree
+    operations) and that makes it shorter (simplify costs a noticeable fraction of a second:
+    only where it can decide something)."""
+    if graph.tree_ops(e) > limit or expanded_terms([e]) > MAX_TERMS:
         return e    # simplify would multiply a power of a sum out (symbolic/expansion.py)
     with limited(f"simplifying {what}"):
         s = sp.simplify(e)

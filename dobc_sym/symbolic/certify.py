@@ -20,6 +20,7 @@ import sympy as sp
 
 from .. import functions
 from ..errors import DerivationError
+from .batch_sign import keeps_sign
 from .enclosure import Undefined, enclosure, point_enclosure
 from .zeros import (certified_sign, exact, exact_zero, format_point, place, segment_zero, short,
                     sign_change, undefined_reason)
@@ -217,10 +218,14 @@ def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 6
     that depends on no state is non-zero at the parameter values (m = 0 in 1/m).
 
     A denominator over states without a domain is not checked (nothing to check it over).
+    Each denominator is certified once, first by the fast double-interval branch and bound of
+    :func:`~.batch_sign.keeps_sign`, then (what that cannot certify) by :func:`bound_abs`, whose
+    witnesses word the failure.
     Raises :class:`Vanishes` naming the field, the expression and a point where it is zero.
     """
     states = set(system.states)
     values = dict(system.parameter_values)
+    certified: set = set()      # each denominator once (det M(q) divides every entry of M⁻¹)
     for name, expr in fields.items():
         where = None                     # "field = expression", printed only for a message
         for den in denominators(expr):
@@ -235,6 +240,9 @@ def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 6
             if any(s not in system.domain for s in over):
                 continue
             box = {s: system.domain[s] for s in over}
+            if den in certified or keeps_sign(den, box, values, seconds=seconds / 2):
+                certified.add(den)
+                continue
             try:
                 bound_abs(den, box, values, what=f"the denominator {den} of {where}",
                           tolerance=1e9, need_upper=False, seconds=seconds)
@@ -247,3 +255,4 @@ def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 6
                 else:
                     text = f"{exc} ({where} divides by it)"
                 raise Vanishes(text, exc.point) from None
+            certified.add(den)

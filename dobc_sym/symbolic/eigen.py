@@ -10,6 +10,8 @@ rigorous λ0 by branch and bound, not by sampling:
   computed in floating point with a margin for its rounding;
 * where at most 6 states vary, the second-order bound of :class:`_Taylor` (error quadratic in the
   width) is used too, whichever is higher;
+* a large matrix (:func:`.batch_eigen.large`) is certified over batches of boxes in double
+  interval arithmetic instead (:mod:`.batch_eigen`);
 * the box with the weakest bound is bisected until the certified bound is within ``tolerance``
   (relative) of the smallest eigenvalue seen at a box centre, which brackets the true minimum.
 
@@ -30,6 +32,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import DerivationError
+from . import batch_eigen
 from .enclosure import Undefined, enclosure
 from .zeros import format_point
 
@@ -47,6 +50,8 @@ class EigenBound:
     best: float
     best_at: dict
     boxes: int
+    #: how the bound was found, in words (derive's method text)
+    method: str = "second-order Taylor bounds and Weyl's inequality on interval enclosures"
 
 
 class NotPositive(DerivationError):
@@ -207,6 +212,12 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
     q = matrix.rows
     sym = (matrix + matrix.T) / 2
     entries = _entries(sym)
+    if batch_eigen.large([e for _, _, e in entries], sp.count_ops):
+        try:
+            return _batched_min(entries, q, box, fixed, what, tolerance, seconds, max_boxes,
+                                lambda at: _failure(sym, singular, at, fixed, what))
+        except batch_eigen.Unsupported:
+            pass                    # a node without a double-interval rule: mpmath's below
     variables = sorted(box, key=lambda s: s.name)
     root = {x: (float(box[x][0]), float(box[x][1])) for x in variables}
     widths = {x: hi - lo for x, (lo, hi) in root.items()}
@@ -222,9 +233,9 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
         nonlocal best, best_at, count
         count += 1
         got = _box_matrices(entries, q, b, fixed)
-        if got is None:
-            raise NotPositive(f"{what} could not be enclosed over the box {format_point(b)} (an "
-                              "entry is undefined there, or its interval overestimates)", b)
+        if got is None:     # an entry's interval overestimates (a divisor holding 0): split
+            heapq.heappush(heap, (-math.inf, next(tick), b))
+            return
         centre, c, r = got
         lower, at_centre = _lower(c, r)
         if jumps and (other := _interval_lower(entries, q, b, fixed)) is not None:
@@ -256,6 +267,15 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
         mid = 0.5 * (lo + hi)
         push({**b, x: (lo, mid)})
         push({**b, x: (mid, hi)})
+
+
+def _batched_min(entries, q, box, fixed, what, tolerance, seconds, max_boxes, fail):
+    """:func:`min_eigenvalue` of a large matrix by :func:`.batch_eigen.lambda_min`."""
+    lower, best, at, count = batch_eigen.lambda_min(
+        entries, q, box, fixed, tolerance=tolerance, seconds=seconds,
+        max_boxes=max(max_boxes, 2_000_000), fail=fail)
+    return EigenBound(lower, best, at, count, "Weyl's inequality on centred double-interval "
+                      "enclosures")
 
 
 def _failure(sym: sp.Matrix, singular: sp.Matrix | None, point: Mapping, fixed: Mapping,
@@ -320,8 +340,8 @@ def _first_order_norm(entries, shape: tuple, b: Mapping, fixed: Mapping, what: s
             c[i, j] = mid
             r[i, j] = max(mid - float(over.a), float(over.b) - mid, float(at.b) - mid)
     except (Undefined, ZeroDivisionError, ValueError, OverflowError):
-        raise DerivationError(f"{what} could not be enclosed over the box "
-                              f"{format_point(b)}") from None
+        where = ", ".join(f"{x} in [{lo:.6g}, {hi:.6g}]" for x, (lo, hi) in b.items())
+        raise DerivationError(f"{what} could not be enclosed over the box {where}") from None
     norm = float(np.linalg.norm(c, 2))
     upper = (norm * (1 + _EIG_MARGIN) + float(np.sqrt(np.sum(r * r))) * (1 + _EIG_MARGIN)
              + 1e-300)
@@ -343,6 +363,13 @@ def norm_bound(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Mapping
     reached (the bound then holds, looser)."""
     rows, cols = matrix.shape
     entries = [(i, j, matrix[i, j]) for i in range(rows) for j in range(cols)]
+    if batch_eigen.large([e for _, _, e in entries], sp.count_ops):
+        try:
+            return NormBound(*batch_eigen.norm_max(entries, (rows, cols), box, fixed,
+                                                   tolerance=tolerance, seconds=seconds,
+                                                   max_boxes=max(max_boxes, 1_000_000)))
+        except batch_eigen.Unsupported:
+            pass
     variables = sorted(box, key=lambda s: s.name)
     root = {x: (float(box[x][0]), float(box[x][1])) for x in variables}
     widths = {x: (hi - lo) or 1.0 for x, (lo, hi) in root.items()}
