@@ -25,6 +25,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import DerivationError
+from .fourier import trigonometric_form
 from .interval_float import Unsupported, add, compile_exprs, mul, reciprocal, up
 
 #: boxes evaluated together
@@ -47,7 +48,8 @@ class _Entries:
     def __init__(self, entries, shape, variables, fixed, symmetric: bool):
         self.index = [(i, j) for i, j, _ in entries]
         self.shape, self.symmetric, self.d = shape, symmetric, len(variables)
-        parts = [p for _, _, e in entries for p in sp.fraction(sp.together(e))]
+        parts = [trigonometric_form(p, variables, fixed) or p
+                 for _, _, e in entries for p in sp.fraction(sp.together(e))]
         grads = [sp.diff(p, x) for p in parts for x in variables]
         self.program = compile_exprs(parts + grads, variables, fixed)
 

@@ -20,6 +20,7 @@ from typing import Mapping
 import numpy as np
 import sympy as sp
 
+from .fourier import trigonometric_form
 from .interval_float import Unsupported, add, compile_exprs, mul
 
 #: boxes evaluated together (numpy's per-call cost is amortised over them)
@@ -50,6 +51,7 @@ def keeps_sign(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.
     (a centre of the other sign or without a certain sign, a box down to 1e-9 of the domain's
     widths, or the time or box limit) or has a node without a double-interval rule."""
     variables = sorted(box, key=lambda s: s.name)
+    expr = trigonometric_form(expr, variables, fixed) or expr
     try:
         program = compile_exprs([expr, *(sp.diff(expr, x) for x in variables)], variables, fixed)
     except Unsupported:
