@@ -45,11 +45,14 @@ class _Entries:
     """The entries (i, j, e) of a matrix, each as numerator and denominator compiled with their
     gradients, enclosed over boxes."""
 
-    def __init__(self, entries, shape, variables, fixed, symmetric: bool):
+    def __init__(self, entries, shape, variables, fixed, symmetric: bool, split: bool = True):
         self.index = [(i, j) for i, j, _ in entries]
         self.shape, self.symmetric, self.d = shape, symmetric, len(variables)
-        parts = [trigonometric_form(p, variables, fixed) or p
-                 for _, _, e in entries for p in sp.fraction(sp.together(e))]
+        if split:           # numerator and denominator, each in its normal form when it has one
+            parts = [trigonometric_form(p, variables, fixed) or p
+                     for _, _, e in entries for p in sp.fraction(sp.together(e))]
+        else:
+            parts = [p for _, _, e in entries for p in (e, sp.Integer(1))]
         grads = [sp.diff(p, x) for p in parts for x in variables]
         self.program = compile_exprs(parts + grads, variables, fixed)
 
@@ -107,13 +110,28 @@ def _root(box, variables):
     return lo, hi, np.where(hi[0] > lo[0], hi[0] - lo[0], 1.0)
 
 
-def lambda_min(entries, q: int, box: Mapping, fixed: Mapping, *, tolerance: float,
-               seconds: float, max_boxes: int, fail):
-    """(certified lower bound, smallest λ_min at a centre, that centre, boxes) of the symmetric
-    matrix with upper-triangle ``entries``; ``fail(point)`` builds the exception raised where
-    λ_min is not positive at a centre or a box shrinks to 1e-9 of the domain undecided."""
-    variables = sorted(box, key=lambda s: s.name)
+def weyl_bounds(entries, q: int, variables, fixed):
+    """bounds(lo, hi) -> (lower bound of λ_min(sym M) on each box by Weyl's inequality, λ_min
+    at each centre) for the upper-triangle ``entries`` of a symmetric matrix."""
     ents = _Entries(entries, (q, q), variables, fixed, True)
+
+    def bounds(lo, hi, best):
+        mid, rad, val = ents.matrices(lo, hi)
+        lower = np.linalg.eigvalsh(np.nan_to_num(mid))[:, 0] - rad.sum(axis=2).max(axis=1) * \
+            (1 + 4e-16 * q) - _margin(np.nan_to_num(mid))
+        lower = np.where(np.isnan(rad).any(axis=(1, 2)), -np.inf, lower)
+        return lower, np.linalg.eigvalsh(np.nan_to_num(val, nan=-1.0))[:, 0]
+    return bounds
+
+
+def lambda_min(bounds, variables, box: Mapping, *, tolerance: float, seconds: float,
+               max_boxes: int, fail, what: str):
+    """(certified lower bound, smallest value at a centre, that centre, boxes) of a function
+    whose per-box bounds ``bounds(lo, hi, best)`` gives (lower bounds, values at the centres;
+    ``best`` the least centre value so far), by
+    halving every box whose bound is not within ``tolerance`` of the smallest centre value;
+    ``fail(point)`` builds the exception raised where a centre value is not positive or a box
+    shrinks to 1e-9 of the domain undecided."""
     lo, hi, widths = _root(box, variables)
     deadline = time.monotonic() + seconds
     kept_lo, kept_hi, kept = lo[:0], hi[:0], np.zeros(0)
@@ -122,11 +140,7 @@ def lambda_min(entries, q: int, box: Mapping, fixed: Mapping, *, tolerance: floa
     while True:
         lo, hi = pending
         count += len(lo)
-        mid, rad, val = ents.matrices(lo, hi)
-        lower = np.linalg.eigvalsh(np.nan_to_num(mid))[:, 0] - rad.sum(axis=2).max(axis=1) * \
-            (1 + 4e-16 * q) - _margin(np.nan_to_num(mid))
-        lower = np.where(np.isnan(rad).any(axis=(1, 2)), -np.inf, lower)
-        centre = np.linalg.eigvalsh(np.nan_to_num(val, nan=-1.0))[:, 0]
+        lower, centre = bounds(lo, hi, best)
         k = int(np.argmin(centre))
         if centre[k] < best:
             best, best_at = float(centre[k]), dict(zip(variables, 0.5 * (lo[k] + hi[k])))
@@ -139,8 +153,8 @@ def lambda_min(entries, q: int, box: Mapping, fixed: Mapping, *, tolerance: floa
             return float(kept.min()), best, best_at, count
         if time.monotonic() > deadline or count > max_boxes:
             raise DerivationError(
-                f"could not certify the symmetric part of P0·D(x) over the domain within the "
-                f"budget ({count} boxes, {seconds:g} s); best bound so far {kept.min():.6g}")
+                f"could not certify {what} over the domain within the budget ({count} boxes, "
+                f"{seconds:g} s); best bound so far {kept.min():.6g}")
         order = np.argsort(np.where(weak, kept, np.inf))[:BATCH // 2]
         order = order[weak[order]]
         lo2, hi2, rel = _split(kept_lo[order], kept_hi[order], widths)

@@ -214,8 +214,8 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
     entries = _entries(sym)
     if batch_eigen.large([e for _, _, e in entries], sp.count_ops):
         try:
-            return _batched_min(entries, q, box, fixed, what, tolerance, seconds, max_boxes,
-                                lambda at: _failure(sym, singular, at, fixed, what))
+            return _batched_min(matrix, entries, box, fixed, what, tolerance, seconds,
+                                max_boxes, lambda at: _failure(sym, singular, at, fixed, what))
         except batch_eigen.Unsupported:
             pass                    # a node without a double-interval rule: mpmath's below
     variables = sorted(box, key=lambda s: s.name)
@@ -269,13 +269,22 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
         push({**b, x: (mid, hi)})
 
 
-def _batched_min(entries, q, box, fixed, what, tolerance, seconds, max_boxes, fail):
-    """:func:`min_eigenvalue` of a large matrix by :func:`.batch_eigen.lambda_min`."""
+def _batched_min(matrix, entries, box, fixed, what, tolerance, seconds, max_boxes, fail):
+    """:func:`min_eigenvalue` of a large matrix over batches of boxes: on the congruent pencil
+    of :mod:`.pencil` when the matrix is N/δ in trigonometric polynomials, else by Weyl's
+    inequality on its entries (:mod:`.batch_eigen`)."""
+    from .pencil import pencil_bounds
+    variables = sorted(box, key=lambda s: s.name)
+    bounds = pencil_bounds(sp.Matrix(matrix), box, fixed, tolerance)
+    method = ("first-order Taylor bounds and Weyl's inequality on double-interval enclosures "
+              "of the congruent pencil adj(N)ᵀ·(sym(P0·D) − t·I)·adj(N), P0·D = N/δ")
+    if bounds is None:
+        bounds = batch_eigen.weyl_bounds(entries, matrix.rows, variables, fixed)
+        method = "Weyl's inequality on centred double-interval enclosures"
     lower, best, at, count = batch_eigen.lambda_min(
-        entries, q, box, fixed, tolerance=tolerance, seconds=seconds,
-        max_boxes=max(max_boxes, 2_000_000), fail=fail)
-    return EigenBound(lower, best, at, count, "Weyl's inequality on centred double-interval "
-                      "enclosures")
+        bounds, variables, box, tolerance=tolerance, seconds=seconds,
+        max_boxes=max(max_boxes, 2_000_000), fail=fail, what=what)
+    return EigenBound(lower, best, at, count, method)
 
 
 def _failure(sym: sp.Matrix, singular: sp.Matrix | None, point: Mapping, fixed: Mapping,

@@ -29,11 +29,16 @@ class NotTrigonometric(Exception):
     """The expression is not a trigonometric polynomial of the variables (or too large)."""
 
 
+def scale(p: dict, c: Fraction) -> dict:
+    """c·p for a rational c."""
+    return {k: (v[0] * c, v[1] * c) for k, v in p.items()} if c else {}
+
+
 def _cmul(a: _Coeff, b: _Coeff) -> _Coeff:
     return a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0]
 
 
-def _add(p: dict, q: dict) -> dict:
+def add(p: dict, q: dict) -> dict:
     out = dict(p)
     for k, v in q.items():
         w = out.get(k)
@@ -45,7 +50,7 @@ def _add(p: dict, q: dict) -> dict:
     return out
 
 
-def _mul(p: dict, q: dict) -> dict:
+def mul(p: dict, q: dict) -> dict:
     out: dict = {}
     for ka, va in p.items():
         for kb, vb in q.items():
@@ -56,6 +61,36 @@ def _mul(p: dict, q: dict) -> dict:
     out = {k: v for k, v in out.items() if v[0] or v[1]}
     if len(out) > MAX_TERMS:
         raise NotTrigonometric("too many terms")
+    return out
+
+
+def divide(p: dict, d: dict) -> dict | None:
+    """p/d when it is again a trigonometric polynomial (exact division of Laurent polynomials
+    in z_k = e^{i x_k}, sympy's Poly over the Gaussian rationals), else None."""
+    from sympy.polys.domains import QQ, QQ_I
+    from sympy.polys.polyerrors import ExactQuotientFailed
+    if not d or not p:
+        return None if not d else {}
+    n = len(next(iter(d)))
+    low = [min(min(k[v] for k in d), min(k[v] for k in p)) for v in range(n)]
+    width = [max(k[v] for k in d) - min(k[v] for k in d) for v in range(n)]
+    gens = sp.symbols(f"z0:{n}") if n else ()
+
+    def poly(form, shift):
+        return sp.Poly.from_dict({tuple(k[v] - low[v] + shift[v] for v in range(n)):
+                                  QQ_I(QQ(c[0].numerator, c[0].denominator),
+                                       QQ(c[1].numerator, c[1].denominator))
+                                  for k, c in form.items()}, gens, domain=QQ_I)
+    try:
+        quotient = poly(p, width).exquo(poly(d, [0] * n))
+    except ExactQuotientFailed:
+        return None
+    out = {}
+    for k, c in quotient.as_dict().items():
+        re, im = QQ_I.convert(c).x, QQ_I.convert(c).y
+        out[tuple(k[v] - width[v] for v in range(n))] = (
+            Fraction(int(re.numerator), int(re.denominator)),
+            Fraction(int(im.numerator), int(im.denominator)))
     return out
 
 
@@ -95,23 +130,23 @@ def normal_form(expr: sp.Expr, variables: Sequence[sp.Symbol],
         elif e.is_Add:
             got = {}
             for a in e.args:
-                got = _add(got, walk(a))
+                got = add(got, walk(a))
         elif e.is_Mul:
             got = {zero: (Fraction(1), Fraction(0))}
             for a in e.args:
-                got = _mul(got, walk(a))
+                got = mul(got, walk(a))
         elif e.is_Pow and e.args[1].is_Integer and e.args[1] >= 0:
             got, base = {zero: (Fraction(1), Fraction(0))}, walk(e.args[0])
             for _ in range(int(e.args[1])):
-                got = _mul(got, base)
+                got = mul(got, base)
         elif (spec := functions.of(e)) is not None and spec.name in ("sin", "cos"):
             a = _frequency(e.args[0], variables)
             minus = tuple(-k for k in a)
             half = Fraction(1, 2)
             if spec.name == "cos":
-                got = _add({a: (half, Fraction(0))}, {minus: (half, Fraction(0))})
+                got = add({a: (half, Fraction(0))}, {minus: (half, Fraction(0))})
             else:
-                got = _add({a: (Fraction(0), -half)}, {minus: (Fraction(0), half)})
+                got = add({a: (Fraction(0), -half)}, {minus: (Fraction(0), half)})
         else:
             raise NotTrigonometric(type(e).__name__)
         memo[e] = got
@@ -152,4 +187,5 @@ def trigonometric_form(expr: sp.Expr, variables: Sequence[sp.Symbol],
         return None
 
 
-__all__ = ["MAX_TERMS", "NotTrigonometric", "as_expression", "normal_form", "trigonometric_form"]
+__all__ = ["MAX_TERMS", "NotTrigonometric", "add", "divide", "as_expression", "mul", "normal_form", "scale",
+           "trigonometric_form"]
