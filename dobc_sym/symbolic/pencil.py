@@ -114,24 +114,32 @@ def _reduced(forms: list, delta: dict, most: int) -> tuple[list, int]:
     return forms, k
 
 
-def pencil(N: list, delta: dict, variables: Sequence[sp.Symbol], sign: int):
-    """The entries (upper triangles) of the pencil (A, B) for K = N/δ (``sign`` = sign δ over
-    the box), as expressions.  With X = adj N = δ^k X̃ and det N = δ^j ρ (the largest powers
-    that divide exactly: X̃ = M·adj P0 and ρ = det P0 for K = P0·M⁻¹ = P0·adj M/det M),
-    X̃ᵀ (sym K − t I) X̃ = δ^e ρ sym X̃ − t X̃ᵀX̃ with e = j − 1 − k; for e < 0 both sides are
-    multiplied by s·δ^(−e) > 0."""
+def _power(form: dict, e: int, variables) -> dict:
+    out = {tuple(0 for _ in variables): (Fraction(1), Fraction(0))}
+    for _ in range(e):
+        out = F.mul(out, form)
+    return out
+
+
+def _factors(N: list, delta: dict):
+    """(X̃, ρ, e): adj N = δ^k X̃ and det N = δ^j ρ with the largest powers that divide exactly
+    (X̃ = M·adj P0 and ρ = det P0 for K = P0·M⁻¹ = P0·adj M/det M), e = j − 1 − k; then
+    K·X̃ = δ^e ρ·I (N·adj N = det N·I)."""
     q = len(N)
     X, detN = _adjugate(N)
     flat, k = _reduced([X[i][j] for i in range(q) for j in range(q)], delta, max(q - 2, 0))
-    X = [flat[i * q:(i + 1) * q] for i in range(q)]
     (rho,), j = _reduced([detN], delta, q - 1)
-    e = j - 1 - k
-    one = {tuple(0 for _ in variables): (Fraction(1), Fraction(0))}
-    power = one
-    for _ in range(abs(e)):
-        power = F.mul(power, delta)
+    return [flat[i * q:(i + 1) * q] for i in range(q)], rho, j - 1 - k
+
+
+def pencil(X: list, rho: dict, e: int, delta: dict, variables: Sequence[sp.Symbol],
+           sign: int):
+    """The upper triangles of A = δ^e ρ sym X̃ and B = X̃ᵀX̃ (for e < 0 both multiplied by
+    s·δ^(−e) > 0, ``sign`` = s = sign δ over the box): X̃ᵀ (sym K − t I) X̃ = A − t B."""
+    q = len(X)
+    power = _power(delta, abs(e), variables)
     a_factor = F.mul(rho, power) if e >= 0 else F.scale(rho, Fraction(sign))
-    b_factor = one if e >= 0 else F.scale(power, Fraction(sign))
+    b_factor = _power(delta, 0, variables) if e >= 0 else F.scale(power, Fraction(sign))
     A, B = [], []
     for i in range(q):
         for jj in range(i, q):
@@ -142,6 +150,21 @@ def pencil(N: list, delta: dict, variables: Sequence[sp.Symbol], sign: int):
                 gram = F.add(gram, F.mul(X[m][i], X[m][jj]))
             B.append((i, jj, F.as_expression(F.mul(b_factor, gram), variables)))
     return A, B
+
+
+def inverse_pencil(X: list, rho: dict, e: int, delta: dict, variables: Sequence[sp.Symbol]):
+    """For a symmetric K ≻ 0: K⁻¹ = P/c with P = X̃·δ^(−e), c = ρ (e < 0) or P = X̃, c = ρ·δ^e,
+    so K − tI ≻ 0 ⟺ I − t K⁻¹ ≻ 0 ⟺ |c|·I − t·s_c·P ≻ 0 (s_c = sign c): the pencil
+    (A, B) = (|c|·I, s_c·P) is tight where K's smallest eigenvalue is (1 − t/λ_i(K) in each
+    direction), far better conditioned than X̃ᵀ(K − tI)X̃ when K is.  Returns (c, the entries
+    of P) as expressions; the caller certifies c's sign, K ≻ 0 at a point and det K ≠ 0 (the
+    inertia is then constant over the box)."""
+    q = len(X)
+    scale = _power(delta, abs(e), variables)
+    P = [[F.mul(X[i][j], scale) if e < 0 else X[i][j] for j in range(q)] for i in range(q)]
+    c = rho if e < 0 else F.mul(rho, scale)
+    return F.as_expression(c, variables), [(i, j, F.as_expression(P[i][j], variables))
+                                           for i in range(q) for j in range(i, q)]
 
 
 class _Linear:
@@ -214,32 +237,58 @@ def centre_values(a_val: np.ndarray, b_val: np.ndarray) -> np.ndarray:
     return out
 
 
-def pencil_bounds(K: sp.Matrix, box: Mapping, fixed: Mapping, tolerance: float):
-    """bounds(lo, hi, best) -> (lower bounds of λ_min(sym K) on each box, its values at the
-    centres) through the pencil (A, B), for :func:`.batch_eigen.lambda_min`: a box is certified
-    at τ = (1 − tolerance)·(the least centre value so far), the bound it gets (−inf: not
-    certified, to be halved).  B = X̃ᵀX̃ ⪰ 0, so a box certified at τ stays so at any smaller
-    τ.  None when K is not of the form N/δ or δ is not certified non-zero over the box."""
-    variables = sorted(box, key=lambda s: s.name)
+def _positive_at(P: "_Linear", point: np.ndarray) -> bool:
+    """P ≻ 0 certified at one point (its enclosure there, Weyl's inequality)."""
+    c0, _, rem, _ = P.expand(point, point)
+    margin = _EIG_MARGIN * (np.abs(c0).max() + 1.0) * c0.shape[1]
+    return bool(np.linalg.eigvalsh(c0)[0, 0] - rem.sum(axis=2).max() - margin > 0)
+
+
+def _pair(K: sp.Matrix, box: Mapping, fixed: Mapping, variables):
+    """(A, B) entries with λ_min(sym K(x)) > t ⟺ A(x) − t B(x) ≻ 0 over the box, or None."""
     got = common_form(K, variables, fixed)
     if got is None:
         return None
-    delta = F.as_expression(got[1], variables)
+    N, delta = got
     centre = {x: sp.Rational((float(lo) + float(hi)) / 2) for x, (lo, hi) in box.items()}
-    at = delta.xreplace(centre)
-    if at == 0 or not keeps_sign(delta, box, {}):
+    delta_expr = F.as_expression(delta, variables)
+    at = delta_expr.xreplace(centre)
+    if at == 0 or not keeps_sign(delta_expr, box, {}):
         return None
-    A, B = pencil(*got, variables, 1 if at > 0 else -1)
+    X, rho, e = _factors(N, delta)
     q = K.rows
-    parts = [_Linear(E, q, variables) for E in (A, B)]
+    symmetric = all(N[i][j] == N[j][i] for i in range(q) for j in range(i))
+    if symmetric:
+        c, P = inverse_pencil(X, rho, e, delta, variables)
+        s = 1 if c.xreplace(centre) > 0 else -1
+        rho_expr = F.as_expression(rho, variables)
+        B = [(i, j, s * p) for i, j, p in P]
+        point = np.array([[float(v) for v in (centre[x] for x in variables)]])
+        if keeps_sign(c, box, {}) and (rho_expr.is_number or keeps_sign(rho_expr, box, {})) \
+                and _positive_at(_Linear(B, q, variables), point):
+            return [(i, j, s * c if i == j else sp.Integer(0)) for i, j, _ in P], B
+    return pencil(X, rho, e, delta, variables, 1 if at > 0 else -1)
+
+
+def pencil_bounds(K: sp.Matrix, box: Mapping, fixed: Mapping, tolerance: float):
+    """bounds(lo, hi, best) -> (lower bounds of λ_min(sym K) on each box, its values at the
+    centres) through the pencil (A, B) of :func:`inverse_pencil` (K symmetric) or
+    :func:`pencil`, for :func:`.batch_eigen.lambda_min`: a box is certified at
+    τ = (1 − tolerance)·(the least centre value so far), the bound it gets (−inf: not certified,
+    to be halved).  B ⪰ 0 on the box, so a box certified at τ stays so at any smaller τ.  None
+    when K is not of the form N/δ or δ is not certified non-zero over the box."""
+    variables = sorted(box, key=lambda s: s.name)
+    got = _pair(K, box, fixed, variables)
+    if got is None:
+        return None
+    parts = [_Linear(E, K.rows, variables) for E in got]
 
     def bounds(lo, hi, best):
         a, b = (p.expand(lo, hi) for p in parts)
         values = centre_values(a[0], b[0])
-        tau = (1 - tolerance) * min(best, float(np.min(values)))
-        tau = np.full(len(lo), tau)
+        tau = np.full(len(lo), (1 - tolerance) * min(best, float(np.min(values))))
         return np.where(holds(a, b, tau), tau, -np.inf), values
     return bounds
 
 
-__all__ = ["centre_values", "common_form", "holds", "pencil", "pencil_bounds"]
+__all__ = ["centre_values", "common_form", "holds", "inverse_pencil", "pencil", "pencil_bounds"]
