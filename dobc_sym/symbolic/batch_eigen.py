@@ -25,7 +25,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import DerivationError
-from .fourier import trigonometric_form
+from .fourier import fraction, trigonometric_form
 from .interval_float import Unsupported, add, compile_exprs, mul, reciprocal, up
 
 #: boxes evaluated together
@@ -50,7 +50,7 @@ class _Entries:
         self.shape, self.symmetric, self.d = shape, symmetric, len(variables)
         if split:           # numerator and denominator, each in its normal form when it has one
             parts = [trigonometric_form(p, variables, fixed) or p
-                     for _, _, e in entries for p in sp.fraction(sp.together(e))]
+                     for _, _, e in entries for p in fraction(e)]
         else:
             parts = [p for _, _, e in entries for p in (e, sp.Integer(1))]
         grads = [sp.diff(p, x) for p in parts for x in variables]

@@ -227,14 +227,12 @@ def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 6
     values = dict(system.parameter_values)
     certified: set = set()      # each denominator once (det M(q) divides every entry of M⁻¹)
     for name, expr in fields.items():
-        where = None                     # "field = expression", printed only for a message
         for den in denominators(expr):
-            where = where or f"{name} = {expr}"
             over = sorted((s for s in den.free_symbols if s in states), key=lambda s: s.name)
             if not over:
                 at = {k: exact(v) for k, v in values.items() if k in den.free_symbols}
                 if sp.simplify(den.xreplace(at)) == 0:
-                    raise Vanishes(f"{where} divides by {den}, which is 0 at the model's "
+                    raise Vanishes(f"{name} = {expr} divides by {den}, which is 0 at the model's "
                                    f"parameter values ({format_point(at)})", {})
                 continue
             if any(s not in system.domain for s in over):
@@ -243,6 +241,7 @@ def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 6
             if den in certified or keeps_sign(den, box, values, seconds=seconds / 2):
                 certified.add(den)
                 continue
+            where = f"{name} = {expr}"   # printed only here: a large field prints slowly
             try:
                 bound_abs(den, box, values, what=f"the denominator {den} of {where}",
                           tolerance=1e9, need_upper=False, seconds=seconds)

@@ -50,15 +50,28 @@ def add(p: dict, q: dict) -> dict:
     return out
 
 
+def _real(p: dict) -> bool:
+    return all(not v[1] for v in p.values())
+
+
 def mul(p: dict, q: dict) -> dict:
+    zero = Fraction(0)
     out: dict = {}
-    for ka, va in p.items():
-        for kb, vb in q.items():
-            k = tuple(x + y for x, y in zip(ka, kb))
-            c = _cmul(va, vb)
-            w = out.get(k)
-            out[k] = c if w is None else (w[0] + c[0], w[1] + c[1])
-    out = {k: v for k, v in out.items() if v[0] or v[1]}
+    if _real(p) and _real(q):               # cos-only forms: one product per pair of terms
+        for ka, va in p.items():
+            a = va[0]
+            for kb, vb in q.items():
+                k = tuple(x + y for x, y in zip(ka, kb))
+                out[k] = out.get(k, zero) + a * vb[0]
+        out = {k: (v, zero) for k, v in out.items() if v}
+    else:
+        for ka, va in p.items():
+            for kb, vb in q.items():
+                k = tuple(x + y for x, y in zip(ka, kb))
+                c = _cmul(va, vb)
+                w = out.get(k)
+                out[k] = c if w is None else (w[0] + c[0], w[1] + c[1])
+        out = {k: v for k, v in out.items() if v[0] or v[1]}
     if len(out) > MAX_TERMS:
         raise NotTrigonometric("too many terms")
     return out
@@ -66,31 +79,29 @@ def mul(p: dict, q: dict) -> dict:
 
 def divide(p: dict, d: dict) -> dict | None:
     """p/d when it is again a trigonometric polynomial (exact division of Laurent polynomials
-    in z_k = e^{i x_k}, sympy's Poly over the Gaussian rationals), else None."""
+    in z_k = e^{i x_k}: sympy's sparse polynomials over the Gaussian rationals), else None."""
     from sympy.polys.domains import QQ, QQ_I
-    from sympy.polys.polyerrors import ExactQuotientFailed
+    from sympy.polys.rings import ring
     if not d or not p:
         return None if not d else {}
     n = len(next(iter(d)))
     low = [min(min(k[v] for k in d), min(k[v] for k in p)) for v in range(n)]
     width = [max(k[v] for k in d) - min(k[v] for k in d) for v in range(n)]
-    gens = sp.symbols(f"z0:{n}") if n else ()
+    R = ring([f"z{v}" for v in range(max(n, 1))], QQ_I)[0]
 
     def poly(form, shift):
-        return sp.Poly.from_dict({tuple(k[v] - low[v] + shift[v] for v in range(n)):
-                                  QQ_I(QQ(c[0].numerator, c[0].denominator),
-                                       QQ(c[1].numerator, c[1].denominator))
-                                  for k, c in form.items()}, gens, domain=QQ_I)
-    try:
-        quotient = poly(p, width).exquo(poly(d, [0] * n))
-    except ExactQuotientFailed:
+        return R.from_dict({tuple(k[v] - low[v] + shift[v] for v in range(n)) or (0,):
+                            QQ_I(QQ(c[0].numerator, c[0].denominator),
+                                 QQ(c[1].numerator, c[1].denominator))
+                            for k, c in form.items()})
+    quotient, remainder = poly(p, width).div(poly(d, [0] * n))
+    if remainder:
         return None
     out = {}
-    for k, c in quotient.as_dict().items():
-        re, im = QQ_I.convert(c).x, QQ_I.convert(c).y
+    for k, c in quotient.items():
         out[tuple(k[v] - width[v] for v in range(n))] = (
-            Fraction(int(re.numerator), int(re.denominator)),
-            Fraction(int(im.numerator), int(im.denominator)))
+            Fraction(int(c.x.numerator), int(c.x.denominator)),
+            Fraction(int(c.y.numerator), int(c.y.denominator)))
     return out
 
 
@@ -115,11 +126,12 @@ def _number(v) -> Fraction:
 
 
 def normal_form(expr: sp.Expr, variables: Sequence[sp.Symbol],
-                fixed: Mapping[sp.Symbol, object]) -> dict:
+                fixed: Mapping[sp.Symbol, object], memo: dict | None = None) -> dict:
     """{frequency vector: (Re, Im) coefficient} of ``expr`` = Σ_a c_a e^{i a·x}, the ``fixed``
-    symbols at their exact values; NotTrigonometric when ``expr`` is not such a polynomial."""
+    symbols at their exact values; NotTrigonometric when ``expr`` is not such a polynomial.
+    ``memo`` (node -> form) may be shared between calls over the same variables and values."""
     zero = tuple(0 for _ in variables)
-    memo: dict = {}
+    memo = {} if memo is None else memo
 
     def walk(e) -> dict:
         if e in memo:
@@ -155,6 +167,15 @@ def normal_form(expr: sp.Expr, variables: Sequence[sp.Symbol],
     return walk(expr)
 
 
+def fraction(e: sp.Expr) -> tuple:
+    """(numerator, denominator) of ``e``: sympy's ``fraction`` of a product (P0·adj M/det M),
+    ``together`` first only where a sum holds fractions."""
+    n, d = sp.fraction(e)
+    if any(p.is_Pow and p.exp.is_negative for p in sp.preorder_traversal(n)):
+        n, d = sp.fraction(sp.together(e))
+    return n, d
+
+
 def as_expression(form: dict, variables: Sequence[sp.Symbol]) -> sp.Expr:
     """The real expression c_0 + Σ_a (2 Re c_a cos(a·x) − 2 Im c_a sin(a·x)), one term per pair
     ±a (a's first non-zero entry positive).  The form must be real (c_−a = conj c_a)."""
@@ -187,5 +208,5 @@ def trigonometric_form(expr: sp.Expr, variables: Sequence[sp.Symbol],
         return None
 
 
-__all__ = ["MAX_TERMS", "NotTrigonometric", "add", "divide", "as_expression", "mul", "normal_form", "scale",
+__all__ = ["MAX_TERMS", "NotTrigonometric", "add", "divide", "fraction", "as_expression", "mul", "normal_form", "scale",
            "trigonometric_form"]

@@ -79,11 +79,10 @@ def common_form(K: sp.Matrix, variables: Sequence[sp.Symbol], fixed: Mapping):
     zero = tuple(0 for _ in variables)
     if K.rows < 2:
         return None                 # a 1×1 K is its own bound (bound_abs)
-    parts = []
+    parts, memo = [], {}
     try:
         for e in K:
-            n, d = sp.fraction(sp.together(e))
-            parts.append((F.normal_form(n, variables, fixed), F.normal_form(d, variables, fixed)))
+            parts.append(tuple(F.normal_form(p, variables, fixed, memo) for p in F.fraction(e)))
     except (F.NotTrigonometric, sp.PolynomialError):
         return None
     delta = next((d for _, d in parts if set(d) != {zero}), None)
