@@ -15,14 +15,13 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 
 import numpy as np
 import sympy as sp
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-sys.path[:0] = [ROOT, os.path.join(ROOT, "tests")]   # tests/support/arm.py
+sys.path[:0] = [ROOT, HERE, os.path.join(ROOT, "tests")]   # tests/support/arm.py
 
 import dobc_sym  # noqa: E402
 
@@ -54,16 +53,9 @@ def arm_system(domain=True, p0=20.0):
 
 def _one(path: str) -> None:
     """In a fresh process: derive, C, CasADi seconds, λ0 and the branch and bound's sample."""
-    import dobc_sym.backends.c  # noqa: F401  (the imports are not the design's time)
-    import dobc_sym.backends.casadi  # noqa: F401
-    t0 = time.perf_counter()
-    design = dobc_sym.derive(dobc_sym.load_model(path))
-    t1 = time.perf_counter()
-    dobc_sym.generate(design, "c")
-    t2 = time.perf_counter()
-    dobc_sym.generate(design, "casadi")
-    t3 = time.perf_counter()
-    print(t1 - t0, t2 - t1, t3 - t2, float(design.lambda0), float(design.gain.lambda0_sampled))
+    from vector import timed_design
+    design, *seconds = timed_design(path)
+    print(*seconds, float(design.lambda0), float(design.gain.lambda0_sampled))
 
 
 def dense_minimum(n: int) -> float:

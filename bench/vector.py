@@ -43,6 +43,11 @@ def full_design(path: Path) -> tuple[float, float, float]:
 
 
 def _one(path: Path) -> tuple[float, float, float]:
+    return timed_design(path)[1:]
+
+
+def timed_design(path) -> tuple:
+    """(the design, seconds to derive, to generate C, to generate CasADi) in this process."""
     import dobc_sym.backends.c  # noqa: F401  (the imports are not the design's time)
     import dobc_sym.backends.casadi  # noqa: F401
     t0 = time.perf_counter()
@@ -52,7 +57,7 @@ def _one(path: Path) -> tuple[float, float, float]:
     t2 = time.perf_counter()
     dobc_sym.generate(design, "casadi")
     t3 = time.perf_counter()
-    return t1 - t0, t2 - t1, t3 - t2
+    return design, t1 - t0, t2 - t1, t3 - t2
 
 
 def cli_seconds(path: Path) -> float:
