@@ -164,8 +164,8 @@ def test_three_link_lambda0_on_the_pencil():
     box = {s: (-3.2, 3.2) for s in q[1:]}
     M0 = np.array(M.xreplace({s: 0 for s in q}), dtype=float)
     truth = float(np.linalg.eigvalsh(20 * np.linalg.inv(M0))[0])
-    bounds = pencil_bounds(K, box, {}, 0.005)
-    assert bounds is not None
+    bounds, words = pencil_bounds(K, box, {}, 0.005)
+    assert words.startswith("the pencil |c|·I")        # K symmetric: through K⁻¹ = P/c
     lower, best, at, _ = batch_eigen.lambda_min(bounds, sorted(box, key=str), box,
                                                 tolerance=0.005, seconds=60, max_boxes=10**6,
                                                 fail=AssertionError, what="K")

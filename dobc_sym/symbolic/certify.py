@@ -20,7 +20,6 @@ import sympy as sp
 
 from .. import functions
 from ..errors import DerivationError
-from .batch_sign import keeps_sign
 from .enclosure import Undefined, enclosure, point_enclosure
 from .zeros import (certified_sign, exact, exact_zero, format_point, place, segment_zero, short,
                     sign_change, undefined_reason)
@@ -238,6 +237,7 @@ def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 6
             if any(s not in system.domain for s in over):
                 continue
             box = {s: system.domain[s] for s in over}
+            from .batch_sign import keeps_sign   # deferred: numpy, which a scalar derive skips
             if den in certified or keeps_sign(den, box, values, seconds=seconds / 2):
                 certified.add(den)
                 continue

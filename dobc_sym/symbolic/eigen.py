@@ -34,6 +34,7 @@ import sympy as sp
 from ..errors import DerivationError
 from . import batch_eigen
 from .enclosure import Undefined, enclosure
+from .pencil import pencil_bounds
 from .zeros import format_point
 
 #: relative rounding margin of a floating-point eigenvalue (LAPACK's backward error is a small
@@ -273,12 +274,13 @@ def _batched_min(matrix, entries, box, fixed, what, tolerance, seconds, max_boxe
     """:func:`min_eigenvalue` of a large matrix over batches of boxes: on the congruent pencil
     of :mod:`.pencil` when the matrix is N/δ in trigonometric polynomials, else by Weyl's
     inequality on its entries (:mod:`.batch_eigen`)."""
-    from .pencil import pencil_bounds
     variables = sorted(box, key=lambda s: s.name)
-    bounds = pencil_bounds(sp.Matrix(matrix), box, fixed, tolerance)
-    method = ("first-order Taylor bounds and Weyl's inequality on double-interval enclosures "
-              "of the congruent pencil adj(N)ᵀ·(sym(P0·D) − t·I)·adj(N), P0·D = N/δ")
-    if bounds is None:
+    got = pencil_bounds(sp.Matrix(matrix), box, fixed, tolerance)
+    if got is not None:
+        bounds, pencil = got
+        method = ("first-order Taylor bounds and Weyl's inequality on double-interval "
+                  f"enclosures of {pencil}")
+    else:
         bounds = batch_eigen.weyl_bounds(entries, matrix.rows, variables, fixed)
         method = "Weyl's inequality on centred double-interval enclosures"
     lower, best, at, count = batch_eigen.lambda_min(

@@ -55,6 +55,8 @@ def _real(p: dict) -> bool:
 
 
 def mul(p: dict, q: dict) -> dict:
+    if len(p) * len(q) > 50 * MAX_TERMS:
+        raise NotTrigonometric("too many terms")
     zero = Fraction(0)
     out: dict = {}
     if _real(p) and _real(q):               # cos-only forms: one product per pair of terms

@@ -244,7 +244,8 @@ def _positive_at(P: "_Linear", point: np.ndarray) -> bool:
 
 
 def _pair(K: sp.Matrix, box: Mapping, fixed: Mapping, variables):
-    """(A, B) entries with λ_min(sym K(x)) > t ⟺ A(x) − t B(x) ≻ 0 over the box, or None."""
+    """(A, B entries, their name in words) with λ_min(sym K(x)) > t ⟺ A(x) − t B(x) ≻ 0
+    over the box, or None."""
     got = common_form(K, variables, fixed)
     if got is None:
         return None
@@ -265,13 +266,15 @@ def _pair(K: sp.Matrix, box: Mapping, fixed: Mapping, variables):
         point = np.array([[float(v) for v in (centre[x] for x in variables)]])
         if keeps_sign(c, box, {}) and (rho_expr.is_number or keeps_sign(rho_expr, box, {})) \
                 and _positive_at(_Linear(B, q, variables), point):
-            return [(i, j, s * c if i == j else sp.Integer(0)) for i, j, _ in P], B
-    return pencil(X, rho, e, delta, variables, 1 if at > 0 else -1)
+            return ([(i, j, s * c if i == j else sp.Integer(0)) for i, j, _ in P], B,
+                    "the pencil |c|·I − t·s·P of K⁻¹ = P/c, K = P0·D symmetric")
+    return (*pencil(X, rho, e, delta, variables, 1 if at > 0 else -1),
+            "the congruent pencil adj(N)ᵀ·(sym K − t·I)·adj(N), K = P0·D = N/δ")
 
 
 def pencil_bounds(K: sp.Matrix, box: Mapping, fixed: Mapping, tolerance: float):
-    """bounds(lo, hi, best) -> (lower bounds of λ_min(sym K) on each box, its values at the
-    centres) through the pencil (A, B) of :func:`inverse_pencil` (K symmetric) or
+    """(bounds, words): bounds(lo, hi, best) -> (lower bounds of λ_min(sym K) on each box, its
+    values at the centres) through the pencil (A, B) of :func:`inverse_pencil` (K symmetric) or
     :func:`pencil`, for :func:`.batch_eigen.lambda_min`: a box is certified at
     τ = (1 − tolerance)·(the least centre value so far), the bound it gets (−inf: not certified,
     to be halved).  B ⪰ 0 on the box, so a box certified at τ stays so at any smaller τ.  None
@@ -280,14 +283,14 @@ def pencil_bounds(K: sp.Matrix, box: Mapping, fixed: Mapping, tolerance: float):
     got = _pair(K, box, fixed, variables)
     if got is None:
         return None
-    parts = [_Linear(E, K.rows, variables) for E in got]
+    parts = [_Linear(E, K.rows, variables) for E in got[:2]]
 
     def bounds(lo, hi, best):
         a, b = (p.expand(lo, hi) for p in parts)
         values = centre_values(a[0], b[0])
         tau = np.full(len(lo), (1 - tolerance) * min(best, float(np.min(values))))
         return np.where(holds(a, b, tau), tau, -np.inf), values
-    return bounds
+    return bounds, got[2]
 
 
 __all__ = ["centre_values", "common_form", "holds", "inverse_pencil", "pencil", "pencil_bounds"]
