@@ -217,24 +217,31 @@ def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 6
     that depends on no state is non-zero at the parameter values (m = 0 in 1/m).
 
     A denominator over states without a domain is not checked (nothing to check it over).
+    Each denominator is certified once, first by the fast double-interval branch and bound of
+    :func:`~.batch_sign.keeps_sign`, then (what that cannot certify) by :func:`bound_abs`, whose
+    witnesses word the failure.
     Raises :class:`Vanishes` naming the field, the expression and a point where it is zero.
     """
     states = set(system.states)
     values = dict(system.parameter_values)
+    certified: set = set()      # each denominator once (det M(q) divides every entry of M⁻¹)
     for name, expr in fields.items():
-        where = None                     # "field = expression", printed only for a message
         for den in denominators(expr):
-            where = where or f"{name} = {expr}"
             over = sorted((s for s in den.free_symbols if s in states), key=lambda s: s.name)
             if not over:
                 at = {k: exact(v) for k, v in values.items() if k in den.free_symbols}
                 if sp.simplify(den.xreplace(at)) == 0:
-                    raise Vanishes(f"{where} divides by {den}, which is 0 at the model's "
+                    raise Vanishes(f"{name} = {expr} divides by {den}, which is 0 at the model's "
                                    f"parameter values ({format_point(at)})", {})
                 continue
             if any(s not in system.domain for s in over):
                 continue
             box = {s: system.domain[s] for s in over}
+            from .batch_sign import keeps_sign   # deferred: numpy, which a scalar derive skips
+            if den in certified or keeps_sign(den, box, values, seconds=seconds / 2):
+                certified.add(den)
+                continue
+            where = f"{name} = {expr}"   # printed only here: a large field prints slowly
             try:
                 bound_abs(den, box, values, what=f"the denominator {den} of {where}",
                           tolerance=1e9, need_upper=False, seconds=seconds)
@@ -247,3 +254,4 @@ def check_denominators(system, fields: Mapping[str, sp.Expr], seconds: float = 6
                 else:
                     text = f"{exc} ({where} divides by it)"
                 raise Vanishes(text, exc.point) from None
+            certified.add(den)
