@@ -215,25 +215,26 @@ class Derivation:
 VectorDerivation = Derivation
 
 
+def _entries(key: str, value) -> dict[str, sp.Expr]:
+    """A model field's expressions under their names in the model file: ``key[i][j]`` for a
+    matrix (g1, g2 of a vector model), ``key[i]`` for a list (f, a vector model's h and alpha),
+    ``key`` for one expression, nothing when absent."""
+    if value is None:
+        return {}
+    if isinstance(value, sp.MatrixBase):
+        return {f"{key}[{i}][{j}]": value[i, j] for i in range(value.rows)
+                for j in range(value.cols)}
+    if isinstance(value, (tuple, list)):
+        return {f"{key}[{i}]": e for i, e in enumerate(value)}
+    return {key: value}
+
+
 def _model_fields(system: ControlAffineSystem) -> dict[str, sp.Expr]:
+    """Every expression of the plant and the controller, by its field name."""
     fields = {}
-    for key in ("f", "g1", "g2"):
-        value = getattr(system, key)
-        if isinstance(value, sp.MatrixBase):     # g1, g2 of a vector model
-            for i in range(value.rows):
-                for j in range(value.cols):
-                    fields[f"dynamics.{key}[{i}][{j}]"] = value[i, j]
-            continue
-        for i, e in enumerate(value):
-            fields[f"dynamics.{key}[{i}]"] = e
-    if system.is_vector:
-        fields.update({f"dynamics.h[{j}]": e for j, e in enumerate(system.h)})
-    else:
-        fields["dynamics.h"] = system.h
-    if isinstance(system.alpha, tuple):          # a vector model's: one per input
-        fields.update({f"controller.alpha[{k}]": a for k, a in enumerate(system.alpha)})
-    elif system.alpha is not None:
-        fields["controller.alpha"] = system.alpha
+    for key in ("f", "g1", "g2", "h"):
+        fields.update(_entries(f"dynamics.{key}", getattr(system, key)))
+    fields.update(_entries("controller.alpha", system.alpha))
     return fields
 
 

@@ -35,10 +35,6 @@ class Internal(sp.Symbol):
 Internal.__name__ = "Symbol"
 
 
-def is_internal(s: sp.Basic) -> bool:
-    return isinstance(s, Internal)
-
-
 def spelling(name: str, taken: set) -> str:
     """``name``, or with underscores appended until it is not in ``taken``."""
     while name in taken:
