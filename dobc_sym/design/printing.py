@@ -104,58 +104,57 @@ def to_dict(d) -> dict[str, Any]:
 
 
 def to_text(d) -> str:
-    """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints)."""
+    """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints): the
+    header, the observer's rows, the rows after the observer (the shape's tail), the warnings
+    and the lumped disturbance (if any)."""
     lumped = lumped_disturbance(d)
-    if d.exosystem is not None:
-        body = _exo_text(d)
-    else:
-        body = _scalar_text(d) if d.gain.scalar else _vector_text(d)
+    data = to_dict(d)
+    rows = _observer_rows(d, data)
+    rows += _scalar_tail(d, data) if d.gain.scalar else _vector_tail(d, data)
+    body = _layout(_header(d, data), rows, d.warnings, data)
     return body + ("" if lumped is None else lumped.to_text())
 
 
-def _exo_text(d) -> str:
-    """The text of an exosystem observer (#22): the output chain, the observer's rows
-    (:func:`.exo_printing.text_rows`), then the shape's rows after the observer."""
-    data = to_dict(d)
+def _header(d, data: dict) -> list:
+    """The model's line (its signals as the shape names them), then the shared
+    subexpressions."""
     signals = ((f"input: {data['input']}  disturbance: {data['disturbance']}") if d.gain.scalar
                else (f"inputs: {', '.join(data['inputs'])}  disturbances: "
                      f"{', '.join(data['disturbances'])}"))
     lines = [f"model: {data['name']}  states: {', '.join(data['states'])}  {signals}"]
-    lines += [f"  {s[0]} = {s[1]}" for s in data.get("subexpressions", [])]
-    rhos, phis = (([data["relative_degree"]], [data["output_derivative"]]) if d.gain.scalar
-                  else (data["relative_degree"], data["output_derivative"]))
-    rows = []
-    for j, (rho, phi) in enumerate(zip(rhos, phis)):
-        rows += [(f"rho_{j + 1} (w to h_{j + 1})", rho), (f"L_f^(rho-1) h_{j + 1}", phi)]
-    rows += ([("n = L_g2 L_f^(rho-1) h", data["n"]),
-              ("n0 = min |n|", f"{data['n0']}  ({data['n0_method']})")] if d.gain.scalar else
-             [(f"D row {j + 1}", ", ".join(r)) for j, r in enumerate(data["n"])])
-    rows += exo_printing.text_rows(d, data)
-    tail = _scalar_tail(d, data) if d.gain.scalar else _vector_tail(d, data)
-    return _layout(lines, rows + tail, d.warnings, data)
+    return lines + [f"  {s[0]} = {s[1]}" for s in data.get("subexpressions", [])]
 
 
-def _scalar_text(d) -> str:
-    """The text of a scalar design."""
-    data = to_dict(d)
-    lines = [f"model: {data['name']}  states: {', '.join(data['states'])}  input: {data['input']}  "
-             f"disturbance: {data['disturbance']}"]
-    for s in data.get("subexpressions", []):
-        lines.append(f"  {s[0]} = {s[1]}")
-    rows = [
-        ("relative degree rho (w to h)", data["relative_degree"]),
-        ("L_f^(rho-1) h", data["output_derivative"]),
-        ("n = L_g2 L_f^(rho-1) h", data["n"]),
-        ("n0 = min |n|", f"{data['n0']}  ({data['n0_method']})"),
-        ("p0", f"{data['p0']}  ({data['p0_source']})"),
-        ("p = p0 L_f^(rho-1) h  (6)", data["p"]),
-    ]
+def _observer_rows(d, data: dict) -> list:
+    """The output chains, n(x) with n0 or the rows of D(x), then the observer: a scalar
+    design's p0 and (3), a vector design's P0, λ0 and rows, or the exosystem observer's rows
+    (#22, :func:`.exo_printing.text_rows`; its chains always numbered)."""
+    if d.gain.scalar and d.exosystem is None:
+        rows = [("relative degree rho (w to h)", data["relative_degree"]),
+                ("L_f^(rho-1) h", data["output_derivative"])]
+    else:
+        rhos, phis = (([data["relative_degree"]], [data["output_derivative"]]) if d.gain.scalar
+                      else (data["relative_degree"], data["output_derivative"]))
+        rows = []
+        for j, (rho, phi) in enumerate(zip(rhos, phis)):
+            rows += [(f"rho_{j + 1} (w to h_{j + 1})", rho), (f"L_f^(rho-1) h_{j + 1}", phi)]
+    if d.gain.scalar:
+        rows += [("n = L_g2 L_f^(rho-1) h", data["n"]),
+                 ("n0 = min |n|", f"{data['n0']}  ({data['n0_method']})")]
+    else:
+        rows += [(f"D row {j + 1}", ", ".join(r)) for j, r in enumerate(data["n"])]
+    if d.exosystem is not None:
+        return rows + exo_printing.text_rows(d, data)
+    return rows + (_scalar_observer(data) if d.gain.scalar else _vector_observer(data))
+
+
+def _scalar_observer(data: dict) -> list:
+    """A scalar design's observer rows: p0, p (6), l (5), z_dot and w_hat (3)."""
+    rows = [("p0", f"{data['p0']}  ({data['p0_source']})"),
+            ("p = p0 L_f^(rho-1) h  (6)", data["p"])]
     rows += [(f"l[{i}] = dp/d{s}  (5)", e) for i, (s, e) in enumerate(zip(data["states"], data["l"]))]
-    rows += [
-        ("z_dot  (3)", data["observer"]["z_dot"]),
-        ("w_hat  (3)", data["observer"]["w_hat"]),
-    ]
-    return _layout(lines, rows + _scalar_tail(d, data), d.warnings, data)
+    return rows + [("z_dot  (3)", data["observer"]["z_dot"]),
+                   ("w_hat  (3)", data["observer"]["w_hat"])]
 
 
 def _scalar_tail(d, data: dict) -> list:
@@ -183,24 +182,15 @@ def _scalar_tail(d, data: dict) -> list:
     return rows
 
 
-def _vector_text(d) -> str:
-    """The text of a vector design, one quantity a line (an output's or a row's)."""
-    data = to_dict(d)
-    lines = [f"model: {data['name']}  states: {', '.join(data['states'])}  inputs: "
-             f"{', '.join(data['inputs'])}  disturbances: {', '.join(data['disturbances'])}"]
-    lines += [f"  {s[0]} = {s[1]}" for s in data.get("subexpressions", [])]
-    rows = []
-    for j, (rho, phi) in enumerate(zip(data["relative_degree"], data["output_derivative"])):
-        rows += [(f"rho_{j + 1} (w to h_{j + 1})", rho), (f"L_f^(rho-1) h_{j + 1}", phi)]
-    rows += [(f"D row {j + 1}", ", ".join(r)) for j, r in enumerate(data["n"])]
-    rows += [(f"P0 row {j + 1}", ", ".join(map(str, r))) for j, r in enumerate(data["p0"])]
+def _vector_observer(data: dict) -> list:
+    """A vector design's observer rows: P0, λ0, then p, l, z_dot and w_hat row by row."""
+    rows = [(f"P0 row {j + 1}", ", ".join(map(str, r))) for j, r in enumerate(data["p0"])]
     rows += [("lambda0 = min lambda_min(sym(P0 D))", f"{data['lambda0']}  "
                                                      f"({data['lambda0_method']})")]
     rows += [(f"p_{j + 1} = (P0 phi)_{j + 1}", e) for j, e in enumerate(data["p"])]
     rows += [(f"l row {j + 1} = dp_{j + 1}/dx", ", ".join(r)) for j, r in enumerate(data["l"])]
     rows += [(f"z_dot_{j + 1}", e) for j, e in enumerate(data["observer"]["z_dot"])]
-    rows += [(f"w_hat_{j + 1}", e) for j, e in enumerate(data["observer"]["w_hat"])]
-    return _layout(lines, rows + _vector_tail(d, data), d.warnings, data)
+    return rows + [(f"w_hat_{j + 1}", e) for j, e in enumerate(data["observer"]["w_hat"])]
 
 
 def _vector_tail(d, data: dict) -> list:
@@ -240,7 +230,7 @@ def _closing(out: dict, d, exprs: dict, subexpressions: list) -> dict:
     out.update({key: exprs[key] for key in ("g0", "beta", "alpha", "control")})
     out["disturbance_rate"] = _num(d.disturbance_rate)
     out["estimation_error_bound"] = _num(d.estimation_error_bound)
-    out.update(_limits(d.system))
+    out.update(_limits(d))
     moved = {s.name: n for s, n in design_spellings(d).items() if n != s.name}
     if moved:   # only when a model name took an internal quantity's spelling
         out["internal_names"] = moved
@@ -249,15 +239,14 @@ def _closing(out: dict, d, exprs: dict, subexpressions: list) -> dict:
     return out
 
 
-def _limits(system) -> dict:
-    """u_min/u_max when the model gives them (#24 item 4): a number for a scalar model, one
-    entry per input for a vector one, null for an unbounded side."""
+def _limits(d) -> dict:
+    """u_min/u_max when the model gives them (#24 item 4): one entry per input, squeezed to a
+    number for a scalar model, null for an unbounded side."""
     out = {}
     for key in ("u_min", "u_max"):
-        values = getattr(system, key)
+        values = getattr(d.system, key)
         if values is not None:
-            shown = [v if math.isfinite(v) else None for v in values]
-            out[key] = shown if system.is_vector else shown[0]
+            out[key] = d.squeezed([v if math.isfinite(v) else None for v in values], list)
     return out
 
 
