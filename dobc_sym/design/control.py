@@ -27,6 +27,14 @@ class Matching:
 
 
 
+def _vanishes(expr, system, graph: Graph, what: str) -> bool:
+    """The zero test of the matching condition (11): an undecided test is its error."""
+    try:
+        return is_identically_zero(expr, system, graph, what)
+    except Undecided as exc:
+        raise DerivationError(f"matching condition (11): {exc}") from None
+
+
 def matching(system, graph: Graph) -> Matching:
     """Solve g1(x)·g0(x) = g2(x) (eq. 11) for a scalar g0, exactly.
 
@@ -34,14 +42,8 @@ def matching(system, graph: Graph) -> Matching:
     when g1_j·g0 − g2_j is identically zero for every j.
     """
     g1, g2 = system.g1, system.g2
-    pivot = None
-    for i, gi in enumerate(g1):
-        try:
-            if not is_identically_zero(gi, system, graph, f"g1[{i}]"):
-                pivot = i
-                break
-        except Undecided as exc:
-            raise DerivationError(f"matching condition (11): {exc}") from None
+    pivot = next((i for i, gi in enumerate(g1) if not _vanishes(gi, system, graph, f"g1[{i}]")),
+                 None)
     if pivot is None:
         return Matching(False, None, "g1 is zero: the input does not enter the plant")
     with limited("solving the matching condition (11)"):
@@ -51,11 +53,7 @@ def matching(system, graph: Graph) -> Matching:
             continue
         with limited("solving the matching condition (11)"):
             residual = canonical(sp.cancel(bounded(g1[j] * g0 - g2[j])))
-        try:
-            zero = is_identically_zero(residual, system, graph, f"g1[{j}]·g0 − g2[{j}]")
-        except Undecided as exc:
-            raise DerivationError(f"matching condition (11): {exc}") from None
-        if not zero:
+        if not _vanishes(residual, system, graph, f"g1[{j}]·g0 − g2[{j}]"):
             return Matching(False, None,
                             f"g1·g0 = g2 has no solution: with g0 = {g0} from entry {pivot}, "
                             f"entry {j} leaves {residual}")
@@ -82,16 +80,10 @@ def vector_matching(system, graph: Graph) -> Matching:
     with limited("solving the matching condition g1·G0 = g2"):
         G0 = G0.applyfunc(lambda e: sp.factor(sp.cancel(bounded(e))))
         residual = (g1 * G0 - g2).applyfunc(lambda e: canonical(sp.cancel(bounded(e))))
-    for i in range(residual.rows):
-        for j in range(residual.cols):
-            try:
-                zero = is_identically_zero(residual[i, j], system, graph,
-                                           f"(g1·G0 − g2)[{i}][{j}]")
-            except Undecided as exc:
-                raise DerivationError(f"matching condition (11): {exc}") from None
-            if not zero:
-                return Matching(False, None, f"g1·G0 = g2 has no solution: entry "
-                                                   f"[{i}][{j}] leaves {residual[i, j]}")
+    for i, j in itertools.product(range(residual.rows), range(residual.cols)):
+        if not _vanishes(residual[i, j], system, graph, f"(g1·G0 − g2)[{i}][{j}]"):
+            return Matching(False, None, f"g1·G0 = g2 has no solution: entry "
+                                         f"[{i}][{j}] leaves {residual[i, j]}")
     return Matching(True, sp.ImmutableMatrix(G0), "G0 solves g1·G0 = g2 exactly")
 
 

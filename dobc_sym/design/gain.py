@@ -29,6 +29,7 @@ from ..symbolic.graph import Graph
 from ..symbolic.lie import constant_value, exact_parameter_values, state_dependence
 from . import control, decoupling, observer as obs
 from .numbers import check_gain, check_scalar, check_vector, require_double
+from .observer import state_box  # the domain box of a certificate (exo_gain reads it here)
 
 
 @dataclass(frozen=True)
@@ -253,18 +254,6 @@ def gain_dependence(system, M: sp.ImmutableMatrix, graph: Graph) -> list:
             if x not in depends:
                 depends.append(x)
     return depends
-
-
-def state_box(system, depends, what: str, certified: str) -> dict:
-    """The [domain] box of the states ``depends`` that ``what`` depends on (``certified`` is
-    certified over it), or the error naming the states the model gives no bounds for."""
-    missing = [s.name for s in depends if s not in system.domain]
-    if missing:
-        raise DerivationError(
-            f"{what} depends on the state ({', '.join(s.name for s in depends)}): {certified} "
-            "is certified over a box; add a [domain] table with "
-            + ", ".join(f"{m} = [lower, upper]" for m in missing))
-    return {s: system.domain[s] for s in depends}
 
 
 def rate(system, D: sp.ImmutableMatrix, P0: sp.ImmutableMatrix, graph: Graph,

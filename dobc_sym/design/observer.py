@@ -151,6 +151,18 @@ def output_chains(system, graph: Graph, outputs) -> tuple:
     return tuple(chains)
 
 
+def state_box(system, depends, what: str, certified: str) -> dict:
+    """The [domain] box of the states ``depends`` that ``what`` depends on (``certified`` is
+    certified over it), or the error naming the states the model gives no bounds for."""
+    missing = [s.name for s in depends if s not in system.domain]
+    if missing:
+        raise DerivationError(
+            f"{what} depends on the state ({', '.join(s.name for s in depends)}): {certified} "
+            "is certified over a box; add a [domain] table with "
+            + ", ".join(f"{m} = [lower, upper]" for m in missing))
+    return {s: system.domain[s] for s in depends}
+
+
 @dataclass(frozen=True)
 class NBounds:
     n0: sp.Expr         # min |n(x)| (exact) or a certified lower bound of it
@@ -178,13 +190,7 @@ def n_bounds(system, n: sp.Expr, graph: Graph, seconds: float = 60.0) -> NBounds
         method = ("exact: n does not depend on the state" if not (graph.symbols(n) & set(system.states))
                   else "exact: n does not depend on the state at the model's parameter values")
         return NBounds(abs(value), abs(value), sign, True, method)
-    missing = [s.name for s in depends if s not in system.domain]
-    if missing:
-        raise DerivationError(
-            f"n(x) = {shown} depends on the state ({', '.join(s.name for s in depends)}): "
-            f"n0 = min |n(x)| is certified over a box; add a [domain] table with "
-            + ", ".join(f"{m} = [lower, upper]" for m in missing))
-    box = {s: system.domain[s] for s in depends}
+    box = state_box(system, depends, f"n(x) = {shown}", "n0 = min |n(x)|")
     try:
         b = bound_abs(n, box, values, what=f"n(x) = {shown}", seconds=seconds)
     except Vanishes as exc:
