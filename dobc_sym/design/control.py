@@ -176,13 +176,9 @@ def input_relative_degree(system, graph: Graph, chain, *, required: bool,
     return InputDegree(rd.rho, gain, True, "certified non-zero over the domain")
 
 
-def closed_loop_coefficients(system, r: int) -> tuple:
-    """[c0, ..., c(r−1)] of s^r + c(r−1) s^(r−1) + ... + c0: given, or from the poles."""
-    return coefficients_for(system, system.poles, system.coefficients, r)
-
-
 def coefficients_for(system, poles, coefficients, r: int, which: str = "") -> tuple:
-    """The coefficients of one output's closed loop (``which`` names the output in errors)."""
+    """[c0, ..., c(r−1)] of one output's closed loop s^r + c(r−1) s^(r−1) + ... + c0: given, or
+    from the poles (``which`` names the output in errors)."""
     if coefficients is not None:
         c = tuple(coefficients)
         if len(c) != r:
@@ -404,7 +400,7 @@ def controller(system, graph: Graph, chains, outputs, match: Matching, symbols,
     inp = input_relative_degree(system, graph, chain, required=fl, seconds=seconds)
     coeffs = alpha = None
     if fl:
-        coeffs = closed_loop_coefficients(system, inp.r)
+        coeffs = coefficients_for(system, system.poles, system.coefficients, inp.r)
         alpha = feedback_linearization(system, chain, inp.gain, coeffs, graph)
     elif system.alpha is not None:
         alpha = system.alpha

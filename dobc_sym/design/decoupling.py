@@ -102,9 +102,8 @@ def vector_controller(system, graph: Graph, chains, outputs, matching, symbols,
                         "so the control law is the baseline alpha alone and w_hat is not used; "
                         "use kind = \"feedback_linearization\" for a mismatched beta")
     if beta is not None:           # β divides by the state: certified defined, as the scalar's
-        for (k, j), e in ((kj, beta[kj]) for kj in itertools.product(range(beta.rows),
-                                                                     range(beta.cols))):
-            note = _defined_over_domain(system, graph, f"beta[{k}][{j}]", e, seconds)
+        for k, j in itertools.product(range(beta.rows), range(beta.cols)):
+            note = _defined_over_domain(system, graph, f"beta[{k}][{j}]", beta[k, j], seconds)
             if note:
                 warnings.append(note + "; the composite law u = alpha + beta w_hat (8) is not "
                                        "defined there")

@@ -109,22 +109,16 @@ def column_degree(system, graph: Graph, chain: OutputChain, columns, labels,
     return None
 
 
-def disturbance_relative_degree(system, graph: Graph, chain: OutputChain) -> RelativeDegree:
-    """ρ from w to h, or the error of Assumption 1."""
-    rd = relative_degree(system, graph, chain)
+def scalar_chain(system, graph: Graph, outputs) -> tuple:
+    """ρ, L_f^k h and n of a scalar model (Assumption 1) as the one chain of every shape (n: its
+    1-entry row of D), or the error of Assumption 1; n simplified when it depends on the state
+    (it may be constant in disguise, sin² + cos²)."""
+    rd = relative_degree(system, graph, outputs[0])
     if rd is None:
         raise DerivationError(
             f"the disturbance {system.disturbance} never reaches h: L_g2 L_f^k h is "
             f"identically zero for every k below {len(system.states)}, so the relative degree "
             f"from {system.disturbance} to h is not defined (Assumption 1 fails)")
-    return rd
-
-
-def scalar_chain(system, graph: Graph, outputs) -> tuple:
-    """ρ, L_f^k h and n of a scalar model (Assumption 1) as the one chain of every shape (n: its
-    1-entry row of D); n simplified when it depends on the state (it may be constant in disguise,
-    sin² + cos²)."""
-    rd = disturbance_relative_degree(system, graph, outputs[0])
     lie_derivatives = tuple(finish(e, graph) for e in rd.lie_derivatives)
     n = finish(rd.n, graph)
     if graph.symbols(n) & set(system.states):
