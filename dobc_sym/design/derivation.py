@@ -97,11 +97,7 @@ class Derivation:
         """D(x), q×q: row j is L_g2 L_f^(ρ_j−1) h_j (a scalar model's 1×1 n(x))."""
         return sp.ImmutableMatrix([list(c.n) for c in self.chains])
 
-    @property
-    def n(self) -> sp.Expr | sp.ImmutableMatrix:
-        """n(x) = L_g2 L_f^(ρ−1) h (Assumption 1); D(x) for a vector model."""
-        return self.D[0, 0] if self.gain.scalar else self.D
-
+    n = _shaped(lambda self: self.D, lambda m: m)    # n(x) (Assumption 1), or D(x)
     relative_degree = _shaped(lambda self: [c.rho for c in self.chains], list)
     output_derivative = _shaped(lambda self: [c.output_derivative for c in self.chains], list)
     lie_derivatives = _shaped(lambda self: [c.lie_derivatives for c in self.chains])

@@ -66,11 +66,9 @@ def nominal_values(design) -> dict:
     nominal value, exactly."""
     system = design.system
     values = dict(system.parameters)
-    p0 = design.p0
-    entries = tuple(p0) if isinstance(p0, sp.MatrixBase) else (p0,)
     gains = design.param_symbols[len(values):]
     values.update({s: (v if isinstance(v, sp.Basic) else sp.Float(v)).xreplace(values)
-                   for s, v in zip(gains, entries)})
+                   for s, v in zip(gains, design.gain.matrix)})
     return values
 
 
