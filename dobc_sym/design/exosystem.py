@@ -233,13 +233,15 @@ def _candidates(nominal: np.ndarray, ends: list) -> list:
     return sorted(out, key=lambda c: c[0])
 
 
-def _not_hurwitz(ends: list, labels: Sequence[str]) -> str | None:
-    """The first end whose A − K D C has an eigenvalue with Re ≥ 0 (then no P exists)."""
+def _require_hurwitz(ends: list, labels: Sequence[str]) -> None:
+    """The error at the first end whose A − K D C has an eigenvalue with Re ≥ 0 (then no P
+    exists)."""
     for M, label in zip(ends, labels):
         worst = max(np.linalg.eigvals(M).real)
         if worst >= 0:
-            return f"A - K D C has an eigenvalue with real part {worst:.6g} >= 0 at {label}"
-    return None
+            raise DerivationError(f"no Lyapunov certificate exists: A - K D C has an eigenvalue "
+                                  f"with real part {worst:.6g} >= 0 at {label}, so the "
+                                  "estimate diverges there")
 
 
 def certify(exo: Exosystem, K: sp.MatrixBase, nominal: sp.MatrixBase, ends: Sequence,
@@ -249,10 +251,7 @@ def certify(exo: Exosystem, K: sp.MatrixBase, nominal: sp.MatrixBase, ends: Sequ
     every D in their convex hull: the condition is affine in D."""
     exact = [error_matrix(exo, K, D).applyfunc(_rational) for D in ends]
     floats = [_floats(M) for M in exact]
-    why = _not_hurwitz(floats, labels)
-    if why:
-        raise DerivationError(f"no Lyapunov certificate exists: {why}, so the estimate "
-                              "diverges there")
+    _require_hurwitz(floats, labels)
     for _, P_float, lam in _candidates(_floats(error_matrix(exo, K, nominal)), floats):
         P = _as_rational(P_float)
         lam0 = sp.Rational(Fraction(lam * (1 - _LAMBDA_MARGIN)))
@@ -280,10 +279,7 @@ def certify_over_box(exo: Exosystem, K: sp.MatrixBase, nominal: sp.MatrixBase,
     ends = [sp.Matrix(D).xreplace({**fixed, **pt}) for pt in samples]
     labels = [", ".join(f"{k} = {v:g}" for k, v in pt.items()) for pt in samples]
     floats = [_floats(error_matrix(exo, K, E)) for E in ends]
-    why = _not_hurwitz(floats, labels)
-    if why:
-        raise DerivationError(f"no Lyapunov certificate exists: {why}, so the estimate "
-                              "diverges there")
+    _require_hurwitz(floats, labels)
     best = _candidates(_floats(error_matrix(exo, K, nominal)), floats)
     if not best:
         raise DerivationError("no common Lyapunov matrix P found for A - K D(x) C at the "
