@@ -273,14 +273,11 @@ def zero_dynamics(system, degrees) -> dict | None:
     f0 = np.array(f.xreplace(at), dtype=float).ravel()
     B = np.array(g1.xreplace(at), dtype=float).reshape(n, -1)
     m = B.shape[1]
-    # the input that holds xe: least squares of g1(xe) u = -f(xe)
-    if m == 1:
-        b = B.ravel()
-        ue = float(-(b @ f0) / (b @ b)) if b @ b > 0 else 0.0
-        residual = np.abs(f0 + b * ue).max()
-    else:
-        ue = np.linalg.lstsq(B, -f0, rcond=None)[0]
-        residual = np.abs(f0 + B @ ue).max()
+    # the input that holds xe: least squares of g1(xe) u = -f(xe) (one input's in closed form)
+    b = B[:, 0]
+    ue = (np.array([-(b @ f0) / (b @ b) if b @ b > 0 else 0.0]) if m == 1
+          else np.linalg.lstsq(B, -f0, rcond=None)[0])
+    residual = np.abs(f0 + B @ ue).max()
     point = [float(v) for v in xe]
     if residual > 1e-9 * max(1.0, np.abs(f0).max()):
         return {"equilibrium": point, "computed": False,
@@ -291,14 +288,12 @@ def zero_dynamics(system, degrees) -> dict | None:
         return {"equilibrium": point, "computed": False,
                 "reason": f"the model has no linearisation at the equilibrium ({kink} jumps or "
                           "kinks there)"}
-    A = np.array((f + g1 * (ue if m == 1 else sp.Matrix(ue))).jacobian(X).xreplace(at),
-                 dtype=float)
+    A = np.array((f + g1 * sp.Matrix(ue)).jacobian(X).xreplace(at), dtype=float)
     C = np.array(sp.Matrix(system.outputs).jacobian(X).xreplace(at), dtype=float)
     q = C.shape[0]
     M = np.block([[A, B], [C, np.zeros((q, m))]])
     N = np.block([[np.eye(n), np.zeros((n, m))], [np.zeros((q, n + m))]])
-    if m != 1:
-        ue = [float(v) for v in ue]
+    ue = float(ue[0]) if m == 1 else [float(v) for v in ue]    # one input's as a number
     ev = scipy.linalg.eigvals(M, N)
     verdict = exact_verdict(system, degrees)
     zeros = sorted((_on_axis(complex(z), verdict.axis) for z in ev if np.isfinite(z)),
