@@ -212,15 +212,11 @@ class Dag:
             if n == leaf:
                 memo[n] = (zero, self.const(1.0))
                 continue
-            if k == "lin":
-                children = [c for c, _ in self.data[n][1]]
-            elif k == "mul":
-                children = [c for c, _ in self.data[n]]
-            else:
+            if k not in ("lin", "mul"):
                 raise NotAffine("a function of it appears")
             if not ready:
                 stack.append((n, True))
-                stack.extend((c, False) for c in children if c not in memo)
+                stack.extend((c, False) for c in self.kids(n) if c not in memo)
                 continue
             if k == "lin":
                 c0, terms = self.data[n]
