@@ -57,16 +57,12 @@ def require_double(field: str, value, *, zero: bool = False, why: str = "") -> N
 def check_scalar(design) -> None:
     """The rule on a scalar design: p0, n0, n_max, the fastest rate |p0|·n_max, each step limit
     c/(|p0|·n_max) and wd/(p0 n0)."""
-    p0, n0, n_max = design.p0, design.n0, design.n_max
-    require_double("p0", p0)
-    require_double("n0", n0)
-    require_double("n_max", n_max)
-    rate = abs(p0) * n_max
-    require_double("|p0| n_max", rate, why="the fastest rate of the observer error")
-    _step_limits(design, lambda method: f"{method.step_limit}/(|p0| n_max)")
-    if design.estimation_error_bound is not None:
-        require_double("estimation_error_bound", design.estimation_error_bound,
-                       why="wd/(p0 n0), eq. 7")
+    for field in ("p0", "n0", "n_max"):
+        require_double(field, getattr(design, field))
+    require_double("|p0| n_max", abs(design.p0) * design.n_max,
+                   why="the fastest rate of the observer error")
+    _limits_and_bound(design, lambda method: f"{method.step_limit}/(|p0| n_max)",
+                      "wd/(p0 n0), eq. 7")
 
 
 def check_gain(P0, system, why: str = "") -> None:
@@ -86,19 +82,19 @@ def check_vector(design) -> None:
     require_double("lambda0", lam0, why="the certified rate of P0·D(x)")
     require_double("nu", nu, why="the bound of max ‖P0·D(x)‖₂")
     require_double("nu²", nu ** 2, why="in the step limit 2·lambda0/nu²")
-    _step_limits(design, lambda method: f"{method.disc_radius}·2·lambda0/nu²")
-    if design.estimation_error_bound is not None:
-        require_double("estimation_error_bound", design.estimation_error_bound,
-                       why="wd/lambda0")
+    _limits_and_bound(design, lambda method: f"{method.disc_radius}·2·lambda0/nu²", "wd/lambda0")
 
 
-def _step_limits(design, rule) -> None:
-    """Each finite step limit of the registry (:meth:`~.discrete.Discretization.dt_limit`) is a
-    normal double; ``rule(method)`` says how it is computed, for the message."""
+def _limits_and_bound(design, rule, bound: str) -> None:
+    """Each finite step limit of the registry (:meth:`~.discrete.Discretization.dt_limit`) and
+    the error bound are normal doubles; ``rule(method)`` and ``bound`` say how they are
+    computed, for the message."""
     for method in DISCRETIZATIONS.values():
         limit = method.dt_limit(design)
         if limit is not None:
             require_double(f"the {method.name} step limit", limit, why=rule(method))
+    if design.estimation_error_bound is not None:
+        require_double("estimation_error_bound", design.estimation_error_bound, why=bound)
 
 
 def check_design(design) -> None:
