@@ -212,21 +212,22 @@ def _check_hurwitz(system, c) -> None:
             + ", ".join(f"{z:.4g}" for z in roots) + " are not all in the open left half-plane")
 
 
-def reference_derivatives(system, r: int, yd: sp.Symbol | None = None) -> list:
-    """y_d, y_d', ..., y_d^(r): the reference ``yd`` (default the first) and the references
-    named after its derivatives (yd_dot, yd_ddot, yd_dddot, yd_d4, ...), 0 where not listed."""
+def outer_loop(system, chain, coeffs: tuple, yd: sp.Symbol | None = None) -> sp.Expr:
+    """v = y_d^(r) − Σ_(i<r) c_i (L_f^i h − y_d^(i)), r = len(coeffs), for one output's chain:
+    y_d is the reference ``yd`` (default the first), its derivatives the references named after
+    them (yd_dot, yd_ddot, yd_dddot, yd_d4, ...), 0 where not listed."""
+    r = len(coeffs)
     yd = system.references[0] if yd is None else yd
     names = {s.name: s for s in system.references}
-    return [yd] + [names.get(derivative_name(yd.name, i), sp.Integer(0)) for i in range(1, r + 1)]
+    ref = [yd] + [names.get(derivative_name(yd.name, i), sp.Integer(0)) for i in range(1, r + 1)]
+    return ref[r] - sp.Add(*[coeffs[i] * (chain[i] - ref[i]) for i in range(r)])
 
 
 def feedback_linearization(system, chain, gain: sp.Expr, coeffs: tuple, graph: Graph):
-    """α = (v − L_f^r h)/(L_g1 L_f^(r−1) h),
-    v = y_d^(r) − Σ_(i<r) c_i (L_f^i h − y_d^(i))  (input-output linearisation)."""
-    r = len(coeffs)
-    yd = reference_derivatives(system, r)
-    v = yd[r] - sp.Add(*[coeffs[i] * (chain[i] - yd[i]) for i in range(r)])
-    return finish(sp.Mul(v - chain[r], sp.Pow(gain, -1)), graph)
+    """α = (v − L_f^r h)/(L_g1 L_f^(r−1) h), v the :func:`outer_loop` (input-output
+    linearisation)."""
+    v = outer_loop(system, chain, coeffs)
+    return finish(sp.Mul(v - chain[len(coeffs)], sp.Pow(gain, -1)), graph)
 
 
 def disturbance_gain(system, chain, rho: int, r: int | None, gain, coeffs, match: Matching,

@@ -28,7 +28,7 @@ from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, finish
 from ..symbolic.lie import constant_value, lie_derivative, state_dependence
-from .control import (_defined_over_domain, coefficients_for, reference_derivatives,
+from .control import (_defined_over_domain, coefficients_for, outer_loop,
                       zero_dynamics, zero_dynamics_warning)
 from .observer import column_degree
 
@@ -171,11 +171,7 @@ def _certify_decoupling(system, graph: Graph, A: sp.ImmutableMatrix, seconds: fl
 def _linearising_law(system, A, b, outs, coeffs, graph: Graph) -> tuple:
     """α = A⁻¹(v − b), simplified (for an arm: M v + C q̇ + G)."""
     refs = base_references(system.references)
-    v = []
-    for j, (chain, c) in enumerate(zip(outs, coeffs)):
-        r = len(c)
-        yd = reference_derivatives(system, r, refs[j])
-        v.append(yd[r] - sp.Add(*[c[i] * (chain[i] - yd[i]) for i in range(r)]))
+    v = [outer_loop(system, chain, c, refs[j]) for j, (chain, c) in enumerate(zip(outs, coeffs))]
     with limited("solving A(x) alpha = v - b"):
         inverse = A.inv(method="ADJ").applyfunc(lambda e: sp.factor(sp.cancel(bounded(e))))
         rhs = sp.Matrix([vj - bj for vj, bj in zip(v, b)])
