@@ -230,6 +230,14 @@ def feedback_linearization(system, chain, gain: sp.Expr, coeffs: tuple, graph: G
     return finish(sp.Mul(v - chain[len(coeffs)], sp.Pow(gain, -1)), graph)
 
 
+def offset_gain(system, chain, coeffs: tuple, rho: int, column, graph: Graph) -> sp.Expr:
+    """Σ_(i=ρ..r) c_i L_column L_f^(i−1) h (c_r = 1, r = len(coeffs)) of one output's chain:
+    the numerator of the mismatched β, scalar or one entry of E."""
+    c = list(coeffs) + [sp.Integer(1)]
+    return sp.Add(*[c[i] * lie_derivative(chain[i - 1], system.states, column, graph)
+                    for i in range(rho, len(c))])
+
+
 def disturbance_gain(system, chain, rho: int, r: int | None, gain, coeffs, match: Matching,
                      graph: Graph) -> tuple[sp.Expr | None, str, str]:
     """β and its kind: −g0 when matched (Theorem 3); for a feedback-linearising baseline with an
@@ -243,10 +251,7 @@ def disturbance_gain(system, chain, rho: int, r: int | None, gain, coeffs, match
         return sp.Integer(0), "none", (
             f"not matched, and the disturbance reaches h later than the input (rho = {rho} > "
             f"r = {r}): no static gain beta cancels it at the output, beta = 0")
-    c = list(coeffs) + [sp.Integer(1)]
-    terms = [c[i] * lie_derivative(chain[i - 1], system.states, system.g2, graph)
-             for i in range(rho, r + 1)]
-    beta = finish(-sp.Add(*terms) / gain, graph)
+    beta = finish(-offset_gain(system, chain, coeffs, rho, system.g2, graph) / gain, graph)
     return beta, "mismatched", (
         "not matched: beta = -(sum_{i=rho..r} c_i L_g2 L_f^(i-1) h)/(L_g1 L_f^(r-1) h) removes "
         "the steady output offset of a constant disturbance (Yang, Chen & Li 2011)")

@@ -27,8 +27,8 @@ from ..model.controller import base_references
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, finish
-from ..symbolic.lie import constant_value, lie_derivative, state_dependence
-from .control import (_defined_over_domain, coefficients_for, outer_loop,
+from ..symbolic.lie import constant_value, state_dependence
+from .control import (_defined_over_domain, coefficients_for, offset_gain, outer_loop,
                       zero_dynamics, zero_dynamics_warning)
 from .observer import column_degree
 
@@ -187,10 +187,8 @@ def _mismatched_gain(system, graph, chains, degrees, A, outs, coeffs) -> sp.Immu
     for j, (rho, r) in enumerate(zip((c.rho for c in chains), degrees)):
         if rho > r:
             continue
-        c = list(coeffs[j]) + [S.One]
         for k, col in enumerate(columns):
-            E[j, k] = sp.Add(*[c[i] * lie_derivative(outs[j][i - 1], system.states, col, graph)
-                               for i in range(rho, r + 1)])
+            E[j, k] = offset_gain(system, outs[j], coeffs[j], rho, col, graph)
     with limited("solving A(x) beta = -E"):
         beta = (-A.inv(method="ADJ") * E).applyfunc(lambda e: sp.factor(sp.cancel(bounded(e))))
     return sp.ImmutableMatrix(beta.applyfunc(lambda e: finish(e, graph)))
