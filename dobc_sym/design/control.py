@@ -27,6 +27,14 @@ class Matching:
 
 
 
+def _vanishes(expr, system, graph: Graph, what: str) -> bool:
+    """The zero test of the matching condition (11): an undecided test is its error."""
+    try:
+        return is_identically_zero(expr, system, graph, what)
+    except Undecided as exc:
+        raise DerivationError(f"matching condition (11): {exc}") from None
+
+
 def matching(system, graph: Graph) -> Matching:
     """Solve g1(x)·g0(x) = g2(x) (eq. 11) for a scalar g0, exactly.
 
@@ -34,14 +42,8 @@ def matching(system, graph: Graph) -> Matching:
     when g1_j·g0 − g2_j is identically zero for every j.
     """
     g1, g2 = system.g1, system.g2
-    pivot = None
-    for i, gi in enumerate(g1):
-        try:
-            if not is_identically_zero(gi, system, graph, f"g1[{i}]"):
-                pivot = i
-                break
-        except Undecided as exc:
-            raise DerivationError(f"matching condition (11): {exc}") from None
+    pivot = next((i for i, gi in enumerate(g1) if not _vanishes(gi, system, graph, f"g1[{i}]")),
+                 None)
     if pivot is None:
         return Matching(False, None, "g1 is zero: the input does not enter the plant")
     with limited("solving the matching condition (11)"):
@@ -51,11 +53,7 @@ def matching(system, graph: Graph) -> Matching:
             continue
         with limited("solving the matching condition (11)"):
             residual = canonical(sp.cancel(bounded(g1[j] * g0 - g2[j])))
-        try:
-            zero = is_identically_zero(residual, system, graph, f"g1[{j}]·g0 − g2[{j}]")
-        except Undecided as exc:
-            raise DerivationError(f"matching condition (11): {exc}") from None
-        if not zero:
+        if not _vanishes(residual, system, graph, f"g1[{j}]·g0 − g2[{j}]"):
             return Matching(False, None,
                             f"g1·g0 = g2 has no solution: with g0 = {g0} from entry {pivot}, "
                             f"entry {j} leaves {residual}")
@@ -84,16 +82,10 @@ def vector_matching(system, graph: Graph) -> Matching:
     with limited("solving the matching condition g1·G0 = g2"):
         G0 = G0.applyfunc(lambda e: sp.factor(sp.cancel(bounded(e))))
         residual = (g1 * G0 - g2).applyfunc(lambda e: canonical(sp.cancel(bounded(e))))
-    for i in range(residual.rows):
-        for j in range(residual.cols):
-            try:
-                zero = is_identically_zero(residual[i, j], system, graph,
-                                           f"(g1·G0 − g2)[{i}][{j}]")
-            except Undecided as exc:
-                raise DerivationError(f"matching condition (11): {exc}") from None
-            if not zero:
-                return Matching(False, None, f"g1·G0 = g2 has no solution: entry "
-                                                   f"[{i}][{j}] leaves {residual[i, j]}")
+    for i, j in itertools.product(range(residual.rows), range(residual.cols)):
+        if not _vanishes(residual[i, j], system, graph, f"(g1·G0 − g2)[{i}][{j}]"):
+            return Matching(False, None, f"g1·G0 = g2 has no solution: entry "
+                                         f"[{i}][{j}] leaves {residual[i, j]}")
     return Matching(True, sp.ImmutableMatrix(G0), "G0 solves g1·G0 = g2 exactly")
 
 
@@ -200,13 +192,9 @@ def input_relative_degree(system, graph: Graph, chain, *, required: bool,
     return InputDegree(rd.rho, gain, True, "certified non-zero over the domain")
 
 
-def closed_loop_coefficients(system, r: int) -> tuple:
-    """[c0, ..., c(r−1)] of s^r + c(r−1) s^(r−1) + ... + c0: given, or from the poles."""
-    return coefficients_for(system, system.poles, system.coefficients, r)
-
-
 def coefficients_for(system, poles, coefficients, r: int, which: str = "") -> tuple:
-    """The coefficients of one output's closed loop (``which`` names the output in errors)."""
+    """[c0, ..., c(r−1)] of one output's closed loop s^r + c(r−1) s^(r−1) + ... + c0: given, or
+    from the poles (``which`` names the output in errors)."""
     if coefficients is not None:
         c = tuple(coefficients)
         if len(c) != r:
@@ -240,21 +228,30 @@ def _check_hurwitz(system, c) -> None:
             + ", ".join(f"{z:.4g}" for z in roots) + " are not all in the open left half-plane")
 
 
-def reference_derivatives(system, r: int, yd: sp.Symbol | None = None) -> list:
-    """y_d, y_d', ..., y_d^(r): the reference ``yd`` (default the first) and the references
-    named after its derivatives (yd_dot, yd_ddot, yd_dddot, yd_d4, ...), 0 where not listed."""
+def outer_loop(system, chain, coeffs: tuple, yd: sp.Symbol | None = None) -> sp.Expr:
+    """v = y_d^(r) − Σ_(i<r) c_i (L_f^i h − y_d^(i)), r = len(coeffs), for one output's chain:
+    y_d is the reference ``yd`` (default the first), its derivatives the references named after
+    them (yd_dot, yd_ddot, yd_dddot, yd_d4, ...), 0 where not listed."""
+    r = len(coeffs)
     yd = system.references[0] if yd is None else yd
     names = {s.name: s for s in system.references}
-    return [yd] + [names.get(derivative_name(yd.name, i), sp.Integer(0)) for i in range(1, r + 1)]
+    ref = [yd] + [names.get(derivative_name(yd.name, i), sp.Integer(0)) for i in range(1, r + 1)]
+    return ref[r] - sp.Add(*[coeffs[i] * (chain[i] - ref[i]) for i in range(r)])
 
 
 def feedback_linearization(system, chain, gain: sp.Expr, coeffs: tuple, graph: Graph):
-    """α = (v − L_f^r h)/(L_g1 L_f^(r−1) h),
-    v = y_d^(r) − Σ_(i<r) c_i (L_f^i h − y_d^(i))  (input-output linearisation)."""
-    r = len(coeffs)
-    yd = reference_derivatives(system, r)
-    v = yd[r] - sp.Add(*[coeffs[i] * (chain[i] - yd[i]) for i in range(r)])
-    return finish(sp.Mul(v - chain[r], sp.Pow(gain, -1)), graph)
+    """α = (v − L_f^r h)/(L_g1 L_f^(r−1) h), v the :func:`outer_loop` (input-output
+    linearisation)."""
+    v = outer_loop(system, chain, coeffs)
+    return finish(sp.Mul(v - chain[len(coeffs)], sp.Pow(gain, -1)), graph)
+
+
+def offset_gain(system, chain, coeffs: tuple, rho: int, column, graph: Graph) -> sp.Expr:
+    """Σ_(i=ρ..r) c_i L_column L_f^(i−1) h (c_r = 1, r = len(coeffs)) of one output's chain:
+    the numerator of the mismatched β, scalar or one entry of E."""
+    c = list(coeffs) + [sp.Integer(1)]
+    return sp.Add(*[c[i] * lie_derivative(chain[i - 1], system.states, column, graph)
+                    for i in range(rho, len(c))])
 
 
 def disturbance_gain(system, chain, rho: int, r: int | None, gain, coeffs, match: Matching,
@@ -270,10 +267,7 @@ def disturbance_gain(system, chain, rho: int, r: int | None, gain, coeffs, match
         return sp.Integer(0), "none", (
             f"not matched, and the disturbance reaches h later than the input (rho = {rho} > "
             f"r = {r}): no static gain beta cancels it at the output, beta = 0")
-    c = list(coeffs) + [sp.Integer(1)]
-    terms = [c[i] * lie_derivative(chain[i - 1], system.states, system.g2, graph)
-             for i in range(rho, r + 1)]
-    beta = finish(-sp.Add(*terms) / gain, graph)
+    beta = finish(-offset_gain(system, chain, coeffs, rho, system.g2, graph) / gain, graph)
     return beta, "mismatched", (
         "not matched: beta = -(sum_{i=rho..r} c_i L_g2 L_f^(i-1) h)/(L_g1 L_f^(r-1) h) removes "
         "the steady output offset of a constant disturbance (Yang, Chen & Li 2011)")
@@ -301,14 +295,11 @@ def zero_dynamics(system, degrees) -> dict | None:
     f0 = np.array(f.xreplace(at), dtype=float).ravel()
     B = np.array(g1.xreplace(at), dtype=float).reshape(n, -1)
     m = B.shape[1]
-    # the input that holds xe: least squares of g1(xe) u = -f(xe)
-    if m == 1:
-        b = B.ravel()
-        ue = float(-(b @ f0) / (b @ b)) if b @ b > 0 else 0.0
-        residual = np.abs(f0 + b * ue).max()
-    else:
-        ue = np.linalg.lstsq(B, -f0, rcond=None)[0]
-        residual = np.abs(f0 + B @ ue).max()
+    # the input that holds xe: least squares of g1(xe) u = -f(xe) (one input's in closed form)
+    b = B[:, 0]
+    ue = (np.array([-(b @ f0) / (b @ b) if b @ b > 0 else 0.0]) if m == 1
+          else np.linalg.lstsq(B, -f0, rcond=None)[0])
+    residual = np.abs(f0 + B @ ue).max()
     point = [float(v) for v in xe]
     if residual > 1e-9 * max(1.0, np.abs(f0).max()):
         return {"equilibrium": point, "computed": False,
@@ -319,14 +310,12 @@ def zero_dynamics(system, degrees) -> dict | None:
         return {"equilibrium": point, "computed": False,
                 "reason": f"the model has no linearisation at the equilibrium ({kink} jumps or "
                           "kinks there)"}
-    A = np.array((f + g1 * (ue if m == 1 else sp.Matrix(ue))).jacobian(X).xreplace(at),
-                 dtype=float)
+    A = np.array((f + g1 * sp.Matrix(ue)).jacobian(X).xreplace(at), dtype=float)
     C = np.array(sp.Matrix(system.outputs).jacobian(X).xreplace(at), dtype=float)
     q = C.shape[0]
     M = np.block([[A, B], [C, np.zeros((q, m))]])
     N = np.block([[np.eye(n), np.zeros((n, m))], [np.zeros((q, n + m))]])
-    if m != 1:
-        ue = [float(v) for v in ue]
+    ue = float(ue[0]) if m == 1 else [float(v) for v in ue]    # one input's as a number
     ev = scipy.linalg.eigvals(M, N)
     verdict = exact_verdict(system, degrees)
     zeros = sorted((_on_axis(complex(z), verdict.axis) for z in ev if np.isfinite(z)),
@@ -428,7 +417,7 @@ def controller(system, graph: Graph, chains, outputs, match: Matching, symbols,
     inp = input_relative_degree(system, graph, chain, required=fl, seconds=seconds)
     coeffs = alpha = None
     if fl:
-        coeffs = closed_loop_coefficients(system, inp.r)
+        coeffs = coefficients_for(system, system.poles, system.coefficients, inp.r)
         alpha = feedback_linearization(system, chain, inp.gain, coeffs, graph)
     elif system.alpha is not None:
         alpha = system.alpha

@@ -27,8 +27,8 @@ from ..model.controller import base_references
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, finish
-from ..symbolic.lie import constant_value, lie_derivative, state_dependence
-from .control import (_defined_over_domain, coefficients_for, reference_derivatives,
+from ..symbolic.lie import constant_value, state_dependence
+from .control import (_defined_over_domain, coefficients_for, offset_gain, outer_loop,
                       zero_dynamics, zero_dynamics_warning)
 from .observer import column_degree
 
@@ -102,9 +102,8 @@ def vector_controller(system, graph: Graph, chains, outputs, matching, symbols,
                         "so the control law is the baseline alpha alone and w_hat is not used; "
                         "use kind = \"feedback_linearization\" for a mismatched beta")
     if beta is not None:           # β divides by the state: certified defined, as the scalar's
-        for (k, j), e in ((kj, beta[kj]) for kj in itertools.product(range(beta.rows),
-                                                                     range(beta.cols))):
-            note = _defined_over_domain(system, graph, f"beta[{k}][{j}]", e, seconds)
+        for k, j in itertools.product(range(beta.rows), range(beta.cols)):
+            note = _defined_over_domain(system, graph, f"beta[{k}][{j}]", beta[k, j], seconds)
             if note:
                 warnings.append(note + "; the composite law u = alpha + beta w_hat (8) is not "
                                        "defined there")
@@ -172,11 +171,7 @@ def _certify_decoupling(system, graph: Graph, A: sp.ImmutableMatrix, seconds: fl
 def _linearising_law(system, A, b, outs, coeffs, graph: Graph) -> tuple:
     """α = A⁻¹(v − b), simplified (for an arm: M v + C q̇ + G)."""
     refs = base_references(system.references)
-    v = []
-    for j, (chain, c) in enumerate(zip(outs, coeffs)):
-        r = len(c)
-        yd = reference_derivatives(system, r, refs[j])
-        v.append(yd[r] - sp.Add(*[c[i] * (chain[i] - yd[i]) for i in range(r)]))
+    v = [outer_loop(system, chain, c, refs[j]) for j, (chain, c) in enumerate(zip(outs, coeffs))]
     with limited("solving A(x) alpha = v - b"):
         inverse = A.inv(method="ADJ").applyfunc(lambda e: sp.factor(sp.cancel(bounded(e))))
         rhs = sp.Matrix([vj - bj for vj, bj in zip(v, b)])
@@ -192,10 +187,8 @@ def _mismatched_gain(system, graph, chains, degrees, A, outs, coeffs) -> sp.Immu
     for j, (rho, r) in enumerate(zip((c.rho for c in chains), degrees)):
         if rho > r:
             continue
-        c = list(coeffs[j]) + [S.One]
         for k, col in enumerate(columns):
-            E[j, k] = sp.Add(*[c[i] * lie_derivative(outs[j][i - 1], system.states, col, graph)
-                               for i in range(rho, r + 1)])
+            E[j, k] = offset_gain(system, outs[j], coeffs[j], rho, col, graph)
     with limited("solving A(x) beta = -E"):
         beta = (-A.inv(method="ADJ") * E).applyfunc(lambda e: sp.factor(sp.cancel(bounded(e))))
     return sp.ImmutableMatrix(beta.applyfunc(lambda e: finish(e, graph)))
