@@ -210,9 +210,11 @@ ERRORS = textwrap.dedent("""
         int e1 = duffing_harmonic_observer_update(&s, x, 0.0, -1.0, &p, &w, xi);
         int e2 = duffing_harmonic_observer_update(&s, bad, 0.0, 0.01, &p, &w, xi);
         int e3 = duffing_harmonic_observer_update(&s, huge, 0.0, 0.01, &p, &w, xi);
+        /* a finite dt whose (A - K n C) dt overflows: |G|_1 infinite in e^G */
+        int e4 = duffing_harmonic_observer_update(&s, x, 0.0, 1e308, &p, &w, xi);
         int same = memcmp(&s, &kept, sizeof s) == 0 && w == 7.0 && xi[0] == 7.0;
         int ok = duffing_harmonic_observer_update(&s, x, 0.0, 0.0, &p, &w, xi);
-        printf("%d %d %d %d %d %.17g\\n", e1, e2, e3, same, ok, w);
+        printf("%d %d %d %d %d %d %.17g\\n", e1, e2, e3, e4, same, ok, w);
         return 0;
     }
 """)
@@ -221,7 +223,7 @@ ERRORS = textwrap.dedent("""
 @pytest.mark.parametrize("method", ["lowpass", "euler", "rk4"])
 def test_c_errors_change_nothing(harmonic, method, tmp_path):
     # EDT (-1) for dt < 0, EINPUT (-2) for a NaN in x, ERANGE (-3) where K phi(x) overflows
-    # (x2 = 1e308: 10 x2 is infinite): the state and the outputs untouched; then dt = 0 at the first sample
+    # (x2 = 1e308: 10 x2 is infinite) and where dt = 1e308 overflows -10 n dt: the state and the outputs untouched; then dt = 0 at the first sample
     # leaves xi_hat = 0 (z unchanged, x the same): w_hat = 0, flags 0
     folder = tmp_path
     _build(harmonic, method, folder)                 # writes the files (and its own driver)
@@ -233,4 +235,4 @@ def test_c_errors_change_nothing(harmonic, method, tmp_path):
     assert res.returncode == 0, res.stderr
     out = subprocess.run([str(exe)], capture_output=True, text=True, env=sanitizer_env())
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["-1", "-2", "-3", "1", "0", "0"]
+    assert out.stdout.split() == ["-1", "-2", "-3", "-3", "1", "0", "0"]

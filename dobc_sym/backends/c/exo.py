@@ -255,8 +255,10 @@ def expm_function(name: str, S: int) -> dict:
         f"        for (int i = 0; i < {ne}; ++i) {{",
         "            col += fabs(g[i][j]);", "        }",
         "        norm = col > norm ? col : norm;", "    }",
-        "    /* s with |G/2^s|_1 <= 1/2: norm = f 2^e, f in [0.5, 1), so s = e + 1 */",
-        "    if (norm > 0.5) {", "        (void)frexp(norm, &s);", "        s += 1;", "    }",
+        "    /* s with |G/2^s|_1 <= 1/2: norm = f 2^e, f in [0.5, 1), so s = e + 1 (an infinite",
+        "       norm keeps s = 0: frexp's exponent of an infinity is unspecified; the result is",
+        "       then not finite, which the caller's range check reports) */",
+        "    if (norm > 0.5 && norm < HUGE_VAL) {", "        (void)frexp(norm, &s);", "        s += 1;", "    }",
         "    /* 1/k, k = 1 ... 18: no division below */",
         f"    static const double inv[{d + 1}] = {{0.0, "
         + ", ".join(c_number(1.0 / k) for k in range(1, d + 1)) + "};",
