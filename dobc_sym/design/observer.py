@@ -109,22 +109,16 @@ def column_degree(system, graph: Graph, chain: OutputChain, columns, labels,
     return None
 
 
-def disturbance_relative_degree(system, graph: Graph, chain: OutputChain) -> RelativeDegree:
-    """ρ from w to h, or the error of Assumption 1."""
-    rd = relative_degree(system, graph, chain)
+def scalar_chain(system, graph: Graph, outputs) -> tuple:
+    """ρ, L_f^k h and n of a scalar model (Assumption 1) as the one chain of every shape (n: its
+    1-entry row of D), or the error of Assumption 1; n simplified when it depends on the state
+    (it may be constant in disguise, sin² + cos²)."""
+    rd = relative_degree(system, graph, outputs[0])
     if rd is None:
         raise DerivationError(
             f"the disturbance {system.disturbance} never reaches h: L_g2 L_f^k h is "
             f"identically zero for every k below {len(system.states)}, so the relative degree "
             f"from {system.disturbance} to h is not defined (Assumption 1 fails)")
-    return rd
-
-
-def scalar_chain(system, graph: Graph, outputs) -> tuple:
-    """ρ, L_f^k h and n of a scalar model (Assumption 1) as the one chain of every shape (n: its
-    1-entry row of D); n simplified when it depends on the state (it may be constant in disguise,
-    sin² + cos²)."""
-    rd = disturbance_relative_degree(system, graph, outputs[0])
     lie_derivatives = tuple(finish(e, graph) for e in rd.lie_derivatives)
     n = finish(rd.n, graph)
     if graph.symbols(n) & set(system.states):
@@ -149,6 +143,18 @@ def output_chains(system, graph: Graph, outputs) -> tuple:
         chains.append(RelativeDegree(rd.rho, tuple(finish(e, graph)
                                                    for e in rd.lie_derivatives), row))
     return tuple(chains)
+
+
+def state_box(system, depends, what: str, certified: str) -> dict:
+    """The [domain] box of the states ``depends`` that ``what`` depends on (``certified`` is
+    certified over it), or the error naming the states the model gives no bounds for."""
+    missing = [s.name for s in depends if s not in system.domain]
+    if missing:
+        raise DerivationError(
+            f"{what} depends on the state ({', '.join(s.name for s in depends)}): {certified} "
+            "is certified over a box; add a [domain] table with "
+            + ", ".join(f"{m} = [lower, upper]" for m in missing))
+    return {s: system.domain[s] for s in depends}
 
 
 @dataclass(frozen=True)
@@ -178,13 +184,7 @@ def n_bounds(system, n: sp.Expr, graph: Graph, seconds: float = 60.0) -> NBounds
         method = ("exact: n does not depend on the state" if not (graph.symbols(n) & set(system.states))
                   else "exact: n does not depend on the state at the model's parameter values")
         return NBounds(abs(value), abs(value), sign, True, method)
-    missing = [s.name for s in depends if s not in system.domain]
-    if missing:
-        raise DerivationError(
-            f"n(x) = {shown} depends on the state ({', '.join(s.name for s in depends)}): "
-            f"n0 = min |n(x)| is certified over a box; add a [domain] table with "
-            + ", ".join(f"{m} = [lower, upper]" for m in missing))
-    box = {s: system.domain[s] for s in depends}
+    box = state_box(system, depends, f"n(x) = {shown}", "n0 = min |n(x)|")
     try:
         b = bound_abs(n, box, values, what=f"n(x) = {shown}", seconds=seconds)
     except Vanishes as exc:
