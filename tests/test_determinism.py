@@ -36,20 +36,12 @@ def _round() -> dict:
         system = dobc_sym.load_model(EXAMPLES / f"{model}.toml")
         design = dobc_sym.derive(system)
         for label, target, options in TARGETS:
-            if not _built(design, target):
-                continue
             files = dobc_sym.generate(design, target, **options)
             out[model, label] = {k: hashlib.sha256(v).hexdigest() for k, v in files.items()}
         text = design.to_cache()
         out[model, "cache"] = {k: hashlib.sha256(v.encode()).hexdigest() for k, v in
                                (("saved", text), ("loaded", from_cache(system, text).to_cache()))}
     return out
-
-
-def _built(design, target: str) -> bool:
-    """Whether ``target`` builds ``design``: the FMU does not build an exosystem observer yet
-    (#22; tests/test_exosystem_golden.py checks that it refuses in one line)."""
-    return not (target == "fmu" and design.exosystem is not None)
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +56,6 @@ def rounds() -> list:
 @pytest.mark.parametrize("label", [t[0] for t in TARGETS] + ["cache"])
 @pytest.mark.parametrize("model", MODELS)
 def test_the_same_bytes_in_any_process_state(rounds, model, label):
-    if (model, label) not in rounds[0]:
-        pytest.skip(f"{label} does not build {model} (an exosystem observer's FMU, #22)")
     first, again, cleared = (r[model, label] for r in rounds)
     assert first, "no files"
     assert again == first, "differs after deriving the other examples"

@@ -25,7 +25,7 @@ import sympy as sp
 
 import dobc_sym
 from conftest import EXAMPLES
-from dobc_sym.errors import CodegenError, DerivationError
+from dobc_sym.errors import DerivationError
 from dobc_sym.model.toml import model_from_dict
 
 MODELS = EXAMPLES
@@ -152,13 +152,6 @@ def test_casadi_functions_and_python_control(harmonic):
                                       solve_ivp_kwargs={"rtol": 1e-9, "atol": 1e-9})
     estimate = r.outputs[blocks.closed_loop.output_labels.index("w_hat")]
     assert (w - estimate)[1000] == pytest.approx(20 * math.exp(-5), rel=1e-3)     # t = 1
-
-
-def test_fmu_refuses_in_one_line(harmonic):
-    # the C target builds the exosystem observer (tests/test_exosystem_c.py); the FMU not yet
-    with pytest.raises(CodegenError) as got:
-        dobc_sym.generate(harmonic, "fmu")
-    assert "not implemented yet" in str(got.value) and "\n" not in str(got.value)
 
 
 def test_report_has_the_exosystem_section(harmonic, tmp_path):

@@ -244,16 +244,4 @@ def _box_certificate(system, exo, K, nominal, D, depends, values, seconds):
                                seconds)
 
 
-def require_bounded_rate(design, what: str, error=DerivationError,
-                         instead: str = "use the casadi or casadi-c target, or the continuous "
-                                        "simulation") -> None:
-    """The stages that build today's bounded-rate observer only (the FMU): an exosystem
-    design is a one-line ``error`` there, never code or data for another observer (#22; the
-    C target builds it, :mod:`dobc_sym.backends.c.exo`)."""
-    if getattr(design, "exosystem", None) is not None:
-        raise error(f"{what} of an exosystem observer ([disturbance_model]) is not implemented "
-                    f"yet: {instead}")
-
-
-__all__ = ["ExosystemGain", "ExosystemShape", "exosystem_gain", "exosystem_symbols",
-           "require_bounded_rate"]
+__all__ = ["ExosystemGain", "ExosystemShape", "exosystem_gain", "exosystem_symbols"]

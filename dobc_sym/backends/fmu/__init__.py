@@ -17,6 +17,9 @@
   bytes as ``--target c``) and ``NAME_fmi2.c`` (``templates/fmu/NAME_fmi2.c.j2``), the FMI
   functions around ``NAME_dobc_step`` (``NAME_observer_update`` without a controller), listed
   in ``<SourceFiles>``;
+* for an exosystem observer (#22, ``[disturbance_model]``) the same around the exosystem C
+  (:mod:`dobc_sym.backends.c.exo`), with ξ̂ also output as ``xi_hat_1`` ... ``xi_hat_S``
+  (:func:`.variables.xi_names`), read from the C's ``xi_hat`` argument;
 * ``binaries/linux64/NAME.so`` (``darwin64``/``.dylib`` on a Mac): built here with the
   system C compiler against FMPy's FMI 2.0 headers, unless ``source_only``; where that is not
   possible (no compiler, no FMPy, a platform FMI 2.0 does not name) a
@@ -70,7 +73,8 @@ def _experiment(system) -> list[tuple[str, str]]:
 
 
 #: the wrapper's macro prefix of each kind of Real (``VR_X_q1``, ``VR_P_a``, ...)
-PREFIX = {"state": "X", "reference": "R", "input": "U", "estimate": "W", "parameter": "P"}
+PREFIX = {"state": "X", "reference": "R", "input": "U", "estimate": "W", "parameter": "P",
+          "exosystem": "XI"}
 
 
 def _macro(v, vector: bool) -> str:
@@ -95,11 +99,22 @@ def _sample_code(reals: list[dict], vector: bool, has_ctrl: bool) -> dict:
     estimates = [v for v in reals if v["role"] == "estimate"]
     stores = [(v["macro"], ref("u", k)) for k, v in enumerate(inputs) if has_ctrl]
     stores += [(v["macro"], ref("w_hat", k)) for k, v in enumerate(estimates)]
+    stores += [(v["macro"], f"xi_hat[{i}]")
+               for i, v in enumerate(v for v in reals if v["role"] == "exosystem")]
     holds = [] if has_ctrl else [(ref("u_held", k), v["macro"]) for k, v in enumerate(inputs)]
     return {
         "vector": vector, "stores": stores, "holds": holds,
         "u_arg": "u" if vector else "&u", "w_arg": "w_hat" if vector else "&w_hat",
+        "exosystem": any(v["role"] == "exosystem" for v in reals),
     }
+
+
+def _method(design) -> str:
+    """The observer's one-line name in the FMU's description."""
+    if design.exosystem is None:
+        return "Nonlinear disturbance observer (Chen and Guo 2004)"
+    return (f"Exosystem disturbance observer (Chen 2004; "
+            f"{', '.join(m.kind for m in design.exosystem.exo.models)})")
 
 
 def _context(design, discretization: str) -> dict:
@@ -126,7 +141,7 @@ def _context(design, discretization: str) -> dict:
         "structure": structure(rows), "experiment": _experiment(system),
         "sources": [f"{name}_dobc.c", f"{name}_fmi2.c"],
         "step_function": f"{name}_dobc_step" if has_ctrl else f"{name}_observer_update",
-        "description": (f"Nonlinear disturbance observer (Chen and Guo 2004)"
+        "description": (f"{_method(design)}"
                         f"{' and DOBC law' if has_ctrl else ''} of the model {name}, from "
                         f"{origin.text}{sha}; discretization {discretization}; one "
                         f"communication point is one sample"),
@@ -184,10 +199,6 @@ def generate_files(design, discretization: str = c_target.DEFAULT_DISCRETIZATION
     here (:func:`.build.missing`) is a CodegenWarning and the FMU has sources only; a compiler
     that fails is a CodegenError.  Nothing is written here.
     """
-    from ...design.exo_gain import require_bounded_rate
-    from ...errors import CodegenError
-    require_bounded_rate(design, "the FMU target", CodegenError,
-                         "use the c, casadi or casadi-c target")   # #22: the C target builds it
     if config is None:
         config = FmuConfig(discretization=discretization, source_only=source_only)
     discretization, source_only = config.discretization, config.source_only

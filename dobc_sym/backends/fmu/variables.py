@@ -14,6 +14,10 @@ is named after its disturbance: ``d1_hat``, ``d2_hat``, ... (``NAME_hat``, :data
 the order of the C's ``w_hat`` array.  As for ``w_hat``, a model name that is also one of
 these outputs (a parameter ``d1_hat``, a state ``status``) is a CodegenError naming it: the
 model is renamed, the FMU never renames.
+
+An exosystem observer (#22, ``[disturbance_model]``) also outputs ξ̂, the estimate of the
+exosystem's state, as ``xi_hat_1`` ... ``xi_hat_S`` (:func:`xi_names`: the C's ``xi_hat``
+array in order, after the estimates; each spelled off the model's names as the estimates are).
 """
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ from dataclasses import dataclass
 from ...errors import CodegenError
 from ...symbolic.internal import design_spellings, model_names, spelling
 from ...model.controller import has_limits
+from ...design.signals import signals
 from ..c.assembly import param_fields
 
 #: the FMU's own outputs besides the control input, and what they say
@@ -75,6 +80,29 @@ def estimate_names(system) -> list[str]:
         out.append(spelling(n, taken))
         taken.add(out[-1])
     return out
+
+
+def xi_names(design) -> list[str]:
+    """The FMU's names of ξ̂'s entries (#22): ``xi_hat_1`` ... ``xi_hat_S`` (the derivation's
+    ``xi_hat_i = z_i + p_i``), each with ``_`` appended while it is a model's name or an
+    estimate's; none without an exosystem."""
+    if getattr(design, "exosystem", None) is None:
+        return []
+    taken = {*model_names(design.system), *estimate_names(design.system)}
+    out = []
+    for i in range(signals(design).nz):
+        out.append(spelling(f"xi_hat_{i + 1}", taken))
+        taken.add(out[-1])
+    return out
+
+
+def _exosystem(design, add) -> None:
+    """ξ̂'s entries after the estimates, in the order of the C's ``xi_hat`` array."""
+    for i, name in enumerate(xi_names(design)):
+        add(name, "Real", "output", "discrete",
+            f"estimate of the exosystem state xi[{i}] (xi_hat[{i}] = z[{i}] + (K phi(x))[{i}]; "
+            f"w_hat = C xi_hat) at this communication point", initial="calculated",
+            role="exosystem")
 
 
 def _signals(design, add) -> None:
@@ -136,6 +164,7 @@ def variables(design) -> list[Variable]:
         rows.append(Variable(name, len(rows), type_, causality, variability, text, **kw))
 
     _signals(design, add)
+    _exosystem(design, add)
     fields = param_fields(design)
     params = list(zip(design.param_symbols, design.default_params()))
     n_file = len(system.parameters)
@@ -161,7 +190,7 @@ def variables(design) -> list[Variable]:
         add(SATURATION, "Boolean", "output", "discrete",
             "the input applied is at an actuator limit u_min/u_max (warning bit 4)",
             initial="calculated", role="flag")
-    _check_unique(rows, estimate_names(system))
+    _check_unique(rows, [*estimate_names(system), *xi_names(design)])
     return rows
 
 
@@ -185,4 +214,4 @@ def structure(rows: list[Variable]) -> dict:
 
 
 __all__ = ["FLAGS", "HAT", "SATURATION", "W_HAT", "Variable", "estimate_names", "structure",
-           "variables"]
+           "variables", "xi_names"]
