@@ -26,7 +26,7 @@ from dobc_sym.backends.c import DISCRETIZATIONS
 from dobc_sym.backends.fmu.variables import variables
 from dobc_sym.design.signals import signals
 from dobc_sym.model.toml import model_from_dict
-from support.compilers import CC
+from support.compilers import CC, GCC, STRICT
 
 fmpy = pytest.importorskip("fmpy")
 from fmpy import read_model_description  # noqa: E402
@@ -169,6 +169,21 @@ def test_every_discretization_validates(harmonic, vector, method, tmp_path):
         fmu, _ = _unzip(design, tmp_path / design.system.name, discretization=method,
                         source_only=True)
         assert validate_fmu(str(fmu)) == []
+
+
+@pytest.mark.skipif(GCC is None, reason="gcc is not installed")
+@pytest.mark.parametrize("method", DISCRETIZATIONS)
+def test_the_wrappers_compile_with_strict_flags(harmonic, vector, method, tmp_path):
+    # the wrapper and the exosystem C together, under the tests' strict flags (-Werror)
+    headers = fmu_target.build.fmi_headers()
+    for design in (harmonic, vector):
+        name = design.system.name
+        _, unzip = _unzip(design, tmp_path / name, discretization=method, source_only=True)
+        src = unzip / "sources"
+        res = subprocess.run([GCC, *STRICT, "-O2", "-I", str(headers), "-I", str(src), "-c",
+                              str(src / f"{name}_fmi2.c"), "-o", str(tmp_path / "w.o")],
+                             capture_output=True, text=True)
+        assert res.returncode == 0, res.stderr
 
 
 def test_the_outputs_are_u_w_hat_and_xi_hat(harmonic, vector):
