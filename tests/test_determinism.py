@@ -76,7 +76,5 @@ def test_one_design_generated_twice_gives_the_same_bytes(model):
     generate cell)."""
     design = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / f"{model}.toml"))
     for _, target, options in TARGETS:
-        if not _built(design, target):
-            continue
         assert dobc_sym.generate(design, target, **options) == \
             dobc_sym.generate(design, target, **options), target
