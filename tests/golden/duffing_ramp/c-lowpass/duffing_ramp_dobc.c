@@ -36,8 +36,10 @@ static void duffing_ramp_expm(double g[duffing_ramp_NE][duffing_ramp_NE])
         }
         norm = col > norm ? col : norm;
     }
-    /* s with |G/2^s|_1 <= 1/2: norm = f 2^e, f in [0.5, 1), so s = e + 1 */
-    if (norm > 0.5) {
+    /* s with |G/2^s|_1 <= 1/2: norm = f 2^e, f in [0.5, 1), so s = e + 1 (an infinite
+       norm keeps s = 0: frexp's exponent of an infinity is unspecified; the result is
+       then not finite, which the caller's range check reports) */
+    if (norm > 0.5 && norm < HUGE_VAL) {
         (void)frexp(norm, &s);
         s += 1;
     }
