@@ -312,19 +312,16 @@ def _simulate(args) -> int:
     _warn(args, design)
     system = design.system
     scenario = scenario_from_table(system, system.simulation)
-    note = defaults_note(system, {k for k in ("t_final", "dt", "x0")
-                                  if getattr(args, k) is not None}, _FLAGS)
+    note = defaults_note(system, {k for k in _FLAGS if getattr(args, k) is not None}, _FLAGS)
     if note:                               # the run's defaults, said (#24 item 8)
         print(f"warning: {args.model}: {note}", file=sys.stderr)
     over = {}
-    if args.t_final is not None:
-        if not args.t_final > 0:
-            raise ModelError(f"--t-final must be positive, not {args.t_final}")
-        over["t_final"] = args.t_final
-    if args.dt is not None:
-        if not args.dt > 0:
-            raise ModelError(f"--dt must be positive, not {args.dt}")
-        over["dt"] = args.dt
+    for key in ("t_final", "dt"):
+        value = getattr(args, key)
+        if value is not None and not value > 0:
+            raise ModelError(f"{_FLAGS[key]} must be positive, not {value}")
+        if value is not None:
+            over[key] = value
     if args.x0 is not None:
         try:
             x0 = tuple(float(v) for v in args.x0.split(","))

@@ -249,19 +249,15 @@ def _controller(system, names: Mapping[str, sp.Symbol]) -> list[str]:
             lines.append(f"alpha = {_expression(system.alpha, with_refs, 'controller.alpha')}")
         return lines + _equilibrium(system) + _limits(system)
     lines.append(f"kind = {toml_string(system.controller_kind)}")
-    per_output = system.is_vector       # poles and coefficients: one list per output
-    if system.poles is not None:
-        rows = system.poles if per_output else (system.poles,)
-        poles = [_array([_pole(p, f"controller.poles{f'[{j}]' if per_output else ''}[{i}]")
-                         for i, p in enumerate(row)]) for j, row in enumerate(rows)]
-        lines.append(f"poles = {_array(poles) if per_output else poles[0]}")
-    if system.coefficients is not None:
-        params = {p.name: p for p in system.parameters}
-        rows = system.coefficients if per_output else (system.coefficients,)
-        coeffs = [_array([_expression(c, params, f"controller.coefficients"
-                                                 f"{f'[{j}]' if per_output else ''}[{i}]")
-                          for i, c in enumerate(row)]) for j, row in enumerate(rows)]
-        lines.append(f"coefficients = {_array(coeffs) if per_output else coeffs[0]}")
+    vector = system.is_vector       # poles and coefficients: one list per output
+    params = {p.name: p for p in system.parameters}
+    for key, entry in (("poles", _pole),
+                       ("coefficients", lambda c, at: _expression(c, params, at))):
+        if getattr(system, key) is not None:
+            rows = getattr(system, key) if vector else (getattr(system, key),)
+            lists = [_array([entry(v, f"controller.{key}{f'[{j}]' if vector else ''}[{i}]")
+                             for i, v in enumerate(row)]) for j, row in enumerate(rows)]
+            lines.append(f"{key} = {_array(lists) if vector else lists[0]}")
     return lines + _equilibrium(system) + _limits(system)
 
 

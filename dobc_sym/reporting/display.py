@@ -74,21 +74,16 @@ def _rows_vector_derivation(d) -> list[tuple[str, str, str, object]]:
 
 
 def _rows_system(s) -> list[tuple[str, str, str, object]]:
+    """x (u, w of a vector model), f, g1 (n×m), g2 (n×q), h (q outputs) and the parameters."""
     column = sp.ImmutableMatrix
-    if s.is_vector:        # g1 (n×m) and g2 (n×q) are matrices, h a list of q outputs
-        rows = [(r"x", "x", "states", column(list(s.states))),
-                (r"u", "u", "inputs", column(list(s.inputs))),
-                (r"w", "w", "disturbances", column(list(s.disturbances))),
-                (r"f(x)", "f(x)", "eq. 1", column(list(s.f))),
-                (r"g_1(x)", "g1(x)", "eq. 1", s.g1),
-                (r"g_2(x)", "g2(x)", "eq. 1", s.g2),
-                (r"h(x)", "h(x)", "eq. 1", column(list(s.h)))]
-    else:
-        rows = [(r"x", "x", "states", column(list(s.states))),
-                (r"f(x)", "f(x)", "eq. 1", column(list(s.f))),
-                (r"g_1(x)", "g1(x)", "eq. 1", column(list(s.g1))),
-                (r"g_2(x)", "g2(x)", "eq. 1", column(list(s.g2))),
-                (r"h(x)", "h(x)", "eq. 1", s.h)]
+    rows = [(r"x", "x", "states", column(list(s.states)))]
+    if s.is_vector:
+        rows += [(r"u", "u", "inputs", column(list(s.inputs))),
+                 (r"w", "w", "disturbances", column(list(s.disturbances)))]
+    rows += [(r"f(x)", "f(x)", "eq. 1", column(list(s.f))),
+             (r"g_1(x)", "g1(x)", "eq. 1", column(s.g1)),
+             (r"g_2(x)", "g2(x)", "eq. 1", column(s.g2)),
+             (r"h(x)", "h(x)", "eq. 1", column(list(s.h)) if s.is_vector else s.h)]
     rows += [(names.latex(p.name), p.name, "parameter", v) for p, v in s.parameters.items()]
     return rows
 
@@ -134,8 +129,7 @@ def _rows(d) -> list:
             list(d.control) if isinstance(d.control, tuple) else [d.control])
         return notebook_rows(d) + _law_rows(d, (r"g_0", "g0"), control, (
             r"\|w - \hat w\|_2 \le", "bound on ‖w − ŵ‖₂", "‖C‖·√κ(P)·wd/λ0"))
-    vector = getattr(d.system, "is_vector", False)
-    return _rows_vector_derivation(d) if vector else _rows_derivation(d)
+    return _rows_vector_derivation(d) if d.system.is_vector else _rows_derivation(d)
 
 
 def derivation_html(d) -> str:
@@ -148,13 +142,11 @@ def derivation_latex(d) -> str:
 
 
 def system_html(s) -> str:
-    if s.is_vector:
-        signals = (f"u = ({', '.join(u.name for u in s.inputs)}), "
-                   f"w = ({', '.join(w.name for w in s.disturbances)})")
-        return _html(f"{s.name}: ẋ = f(x) + g1(x)·u + g2(x)·w, {signals}, y = h(x)",
-                     _rows_system(s), Printer())
-    return _html(f"{s.name}: ẋ = f(x) + g1(x)·{s.input.name} + g2(x)·{s.disturbance.name}, "
-                 "y = h(x)", _rows_system(s), Printer())
+    u, w = ("u", "w") if s.is_vector else (s.input.name, s.disturbance.name)
+    signals = (f"u = ({', '.join(v.name for v in s.inputs)}), "
+               f"w = ({', '.join(v.name for v in s.disturbances)}), " if s.is_vector else "")
+    return _html(f"{s.name}: ẋ = f(x) + g1(x)·{u} + g2(x)·{w}, {signals}y = h(x)",
+                 _rows_system(s), Printer())
 
 
 def system_latex(s) -> str:

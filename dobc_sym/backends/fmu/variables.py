@@ -18,6 +18,7 @@ model is renamed, the FMU never renames.
 from __future__ import annotations
 
 import math
+from itertools import cycle
 from dataclasses import dataclass
 
 from ...errors import CodegenError
@@ -62,7 +63,7 @@ def estimate_names(system) -> list[str]:
     name, whatever the disturbance is called), ``NAME_hat`` for each disturbance of a vector
     model (d1_hat, d2_hat, ...), in the order of the C's ``w_hat`` array; each with ``_``
     appended while it is a model's name (a state named w_hat leaves the estimate ``w_hat_``)."""
-    if not getattr(system, "is_vector", False):
+    if not system.is_vector:
         named = f"{system.disturbance.name}{HAT}"
         taken = {s.name for s in (*system.states, *system.parameters, *system.references,
                                   system.input)}
@@ -82,10 +83,8 @@ def _signals(design, add) -> None:
     in the order of the ``real`` array (the wrapper passes the states, the references and, for
     a vector model without a controller, the inputs as slices of it)."""
     system = design.system
-    vector = getattr(system, "is_vector", False)
+    vector = system.is_vector
     has_ctrl = design.control is not None
-    inputs = system.inputs if vector else (system.input,)
-    dists = system.disturbances if vector else (system.disturbance,)
     for i, x in enumerate(system.states):
         add(x.name, "Real", "input", "continuous",
             f"measured state {x.name} (x[{i}]) at this communication point", start="0.0",
@@ -95,7 +94,7 @@ def _signals(design, add) -> None:
             add(r.name, "Real", "input", "continuous",
                 f"reference {r.name} (r[{i}]) of the controller at this communication point",
                 start="0.0", role="reference")
-    for k, u in enumerate(inputs):
+    for k, u in enumerate(system.inputs):
         which = f" (u[{k}])" if vector else ""
         if has_ctrl:
             add(u.name, "Real", "output", "discrete",
@@ -106,7 +105,7 @@ def _signals(design, add) -> None:
                 f"input {u.name}{which} applied from this communication point on (held over "
                 f"the step)", start="0.0", role="input")
     names = estimate_names(system)
-    for k, (w, est) in enumerate(zip(dists * len(names) if not vector else dists, names)):
+    for k, (w, est) in enumerate(zip(cycle(system.disturbances), names)):
         which = (f" (w_hat[{k}] = z[{k}] + p[{k}])" if vector else " (eq. 3)" if k == 0 else
                  f" (eq. 3; the output {W_HAT} under the disturbance's name)")
         add(est, "Real", "output", "discrete",
@@ -116,7 +115,7 @@ def _signals(design, add) -> None:
 
 def _gain_text(design, index: int) -> str:
     """The description of the observer gain's entry at ``index`` of the parameter vector."""
-    if not getattr(design.system, "is_vector", False):
+    if not design.system.is_vector:
         return f"observer gain p0 of eqs. (5)-(6), {design.p0_source}"
     q = len(design.p0_symbol.tolist())
     i, j = divmod(index - len(design.system.parameters), q)
