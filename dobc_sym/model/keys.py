@@ -5,6 +5,8 @@ from __future__ import annotations
 import contextlib
 import contextvars
 
+from ..errors import ModelError
+
 #: the keys of [observer], in the order files write them
 OBSERVER_KEYS = ("p0", "bandwidth", "nominal", "disturbance_rate", "error_bound")
 #: the keys of [observer] for an exosystem observer (#22): the Python arguments that carry them
@@ -117,3 +119,12 @@ MODEL_FILE = (
      "expression of t; seeded Gaussian noise on it; a vector model names each disturbance "
      "(a list per t or an expression)"),
 )
+
+
+def check_keys(table, known, field: str | None = None, shown=lambda key: key) -> None:
+    """Refuse the first key of ``table`` that is not ``known``, naming it as ``shown`` spells it
+    (a model file shortens a long one) and listing the known keys."""
+    for key in table:
+        if key not in known:
+            raise ModelError(f"unknown key {shown(key)!r} (known: {', '.join(known)})",
+                             field=field)

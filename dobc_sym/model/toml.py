@@ -18,7 +18,7 @@ import sympy as sp
 from ..errors import ModelError
 from .parse import check_name, number, parse_expression
 from .disturbance_model import parsed_tables
-from .keys import EXO_OBSERVER_KEYS, OBSERVER_KEYS, TOP_KEYS, reading_file
+from .keys import EXO_OBSERVER_KEYS, OBSERVER_KEYS, TOP_KEYS, check_keys, reading_file
 from . import uncertain
 from .system import ControlAffineSystem, check_definition_name
 
@@ -188,9 +188,7 @@ def model_from_dict(doc: Mapping, *, source: str, default_name: str) -> ControlA
 def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     # One pass over the tables in the file's order: the names each table declares are what
     # the expressions of the tables after it may use (each table's reader below).
-    unknown = [k for k in doc if k not in TOP_KEYS]
-    if unknown:
-        raise ModelError(f"unknown key {_key(unknown[0])!r} (known: {', '.join(TOP_KEYS)})")
+    check_keys(doc, TOP_KEYS, shown=_key)
     name = _string(doc.get("name", default_name), "name")
     raw_states = doc.get("states")
     if not isinstance(raw_states, list) or not raw_states:
@@ -209,10 +207,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     controller = _table(doc, "controller")
     known_ctrl = ("references", "alpha", "kind", "poles", "coefficients", "equilibrium",
                   "u_min", "u_max")
-    for k in controller:
-        if k not in known_ctrl:
-            raise ModelError(f"unknown key {_key(k)!r} (known: {', '.join(known_ctrl)})",
-                             field="controller")
+    check_keys(controller, known_ctrl, "controller", _key)
     kind = controller.get("kind", "expression" if controller else None)  # checked by the system
     refs_raw = controller.get("references", [])
     if not isinstance(refs_raw, list):
@@ -265,9 +260,7 @@ def _parameters(doc: Mapping, declare) -> dict:
 def _dynamics(doc: Mapping, n: int, plant_names) -> tuple:
     """[dynamics]: f, g1, g2 (n entries each) and h (an expression, or a list: a vector model)."""
     dyn = _table(doc, "dynamics", required=True)
-    for k in dyn:
-        if k not in ("f", "g1", "g2", "h"):
-            raise ModelError(f"unknown key {_key(k)!r} (known: f, g1, g2, h)", field="dynamics")
+    check_keys(dyn, ("f", "g1", "g2", "h"), "dynamics", _key)
     vecs = {}
     for key in ("f", "g1", "g2"):
         if key not in dyn:
@@ -287,11 +280,7 @@ def _observer_options(doc: Mapping, params: dict, plant_names) -> dict:
         if "p0" in obs:
             raise ModelError("give p0 or P0, not both", field="observer")
         obs = {("p0" if k == "P0" else k): v for k, v in obs.items()}
-    for k in obs:
-        if k not in OBSERVER_KEYS and k not in EXO_OBSERVER_KEYS:
-            raise ModelError(f"unknown key {_key(k)!r} (known: "
-                             f"{', '.join((*OBSERVER_KEYS, *EXO_OBSERVER_KEYS))})",
-                             field="observer")
+    check_keys(obs, (*OBSERVER_KEYS, *EXO_OBSERVER_KEYS), "observer", _key)
     opts = {arg: obs[k] for k, arg in EXO_OBSERVER_KEYS.items() if k in obs}  # checked later
     raw_model = _table(doc, "disturbance_model")
     if raw_model:

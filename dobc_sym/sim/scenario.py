@@ -15,6 +15,7 @@ import sympy as sp
 from ..errors import ModelError
 from ..model.parse import number, parse_expression
 from ..model.controller import derivative_name, reference_order
+from ..model.keys import check_keys
 from ..model.uncertain import plant_entries
 from .readers import measurement_noise as _measurement_noise, plain as _plain
 from .readers import positive as _positive, seed as _seed
@@ -99,9 +100,7 @@ TABLE, API = _Where(False), _Where(True)
 def scenario_from_table(system, table: Mapping | None) -> Scenario:
     """Validate a model's [simulation] table (untrusted data) into a :class:`Scenario`."""
     table = dict(table or {})
-    for k in table:
-        if k not in FIELDS:
-            raise ModelError(f"unknown key {k!r} (known: {', '.join(FIELDS)})", field="simulation")
+    check_keys(table, FIELDS, "simulation")
     try:
         return Scenario(**_fields(system, table, TABLE, defaults=True))
     except ModelError as exc:
@@ -224,9 +223,7 @@ def _compare(table: Mapping, where: _Where) -> dict:
         keys = ("observer_bandwidth", "controller_bandwidth", "b0")
         if not isinstance(raw, Mapping):
             raise ModelError(f"must be a table with {', '.join(keys)}", field=at)
-        for k in raw:
-            if k not in keys:
-                raise ModelError(f"unknown key {k!r} (known: {', '.join(keys)})", field=at)
+        check_keys(raw, keys, at)
         opts = {k: _positive(_plain(raw[k]), where.sub(at, k)) for k in keys[:2] if k in raw}
         if "b0" in raw:     # u = (u0 − ẑ_(r+1))/b0
             opts["b0"] = float(number(_plain(raw["b0"]), what=where.sub(at, "b0")))
@@ -374,9 +371,7 @@ def _disturbance(raw: Any, names: Mapping, at: _Where, name: str = "w") -> Distu
                          field=where)
     known = tuple(dict.fromkeys(("t", "w", name, "expression", "noise_std", "noise_dt",
                                  "seed")))
-    for k in raw:
-        if k not in known:
-            raise ModelError(f"unknown key {k!r} (known: {', '.join(known)})", field=where)
+    check_keys(raw, known, where)
     key = _value_key(raw, name, where)
     kw: dict[str, Any] = {}
     value = _plain(raw.get(key))
@@ -440,9 +435,7 @@ def _vector_disturbance(system, raw: Any, names: Mapping, at: _Where) -> tuple:
         raise ModelError(f"must be a table: t = [...] and one list or expression of t per "
                          f"disturbance ({', '.join(ws)})", field=where)
     known = ("t", *ws, "noise_std", "noise_dt", "seed")
-    for k in raw:
-        if k not in known:
-            raise ModelError(f"unknown key {k!r} (known: {', '.join(known)})", field=where)
+    check_keys(raw, known, where)
     lists = [k for k in ws if isinstance(_plain(raw.get(k)), (list, tuple))]
     if "t" in raw and not lists:
         raise ModelError(f"t is given but no disturbance has a list ({', '.join(ws)})",
