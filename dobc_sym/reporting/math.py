@@ -85,10 +85,9 @@ def _hat(w: sp.Symbol) -> Shown:
     return Shown(rf"\hat{{{names.latex(w.name)}}}", f'<mover accent="true">{wm}<mo>^</mo></mover>')
 
 
-def _vector_symbols(design) -> dict[sp.Symbol, Shown]:
-    """A vector design's own symbols: the estimates w_hat_k as each disturbance with a hat, P0's
-    entries p0_jk as p_{0,jk} (sympy would print "p_{0 11}")."""
-    shown = {e: _hat(w) for e, w in zip(design.w_hat_symbol, design.system.disturbances)}
+def _gain_symbols(design) -> dict[sp.Symbol, Shown]:
+    """A vector design's P0 entries p0_jk as p_{0,jk} (sympy would print "p_{0 11}")."""
+    shown = {}
     for s in design.p0_symbol:
         jk = s.name[len("p0_"):]
         shown[s] = Shown(rf"p_{{0,{jk}}}",
@@ -104,10 +103,9 @@ def renamed_internals(design) -> list:
 def printer_for(design, subexpressions=()) -> Printer:
     """The printer of ``design``: ŵ for its w_hat symbol (each disturbance with a hat for a
     vector design, and P0's entries as p_{0,jk}), σ_k for each subexpression symbol."""
-    if getattr(design.system, "is_vector", False):
-        shown = _vector_symbols(design)
-    else:
-        shown = {design.w_hat_symbol: _hat(design.system.disturbance)}
+    shown = {e: _hat(w) for e, w in zip(design.internals[2], design.system.disturbances)}
+    if design.system.is_vector:
+        shown.update(_gain_symbols(design))
     for s in renamed_internals(design):   # a model name took its spelling: primed, z′
         base = shown.get(s) or Shown(sp.latex(s), sp.mathml(s, printer="presentation"))
         shown[s] = Shown(f"{{{base.latex}}}'", f"<msup><mrow>{base.mathml}</mrow><mo>&#8242;</mo>"

@@ -174,8 +174,7 @@ class _Model:
         if "signals" not in self._fns:
             p_ctrl = np.array(self.design.default_params(), dtype=float)
             out = self.signals_fn.map(self.grid.size)(self.grid.reshape(1, -1), p_ctrl)
-            self._fns["signals"] = tuple(np.array(v) if self.sig.vector else np.array(v).ravel()
-                                         for v in out)
+            self._fns["signals"] = tuple(np.array(v) for v in out)   # (outputs, samples)
         return self._fns["signals"]
 
     def measure_fn(self, settle: float, est_settle: float, per_run: bool = False
@@ -278,10 +277,9 @@ class _Model:
         return tn, rng.normal(0.0, d.noise_std, tn.size)
 
     def _disturbance(self, t, tt):
-        """w(t): the scalar's SX, or the column of a vector model's disturbances."""
-        if not self.sig.vector:
-            return self._component(self.scenario.disturbance, t, tt, "simulation.disturbance")
-        return ca.vertcat(*[self._component(d, t, tt, f"simulation.disturbance.{w.name}")
+        """w(t): the column of the disturbances (a scalar model's one SX)."""
+        return ca.vertcat(*[self._component(d, t, tt, "simulation.disturbance"
+                                            + (f".{w.name}" if self.sig.vector else ""))
                             for d, w in zip(components(self.scenario), self.sig.disturbances)])
 
     def _component(self, d: Disturbance, t, tt, where: str):

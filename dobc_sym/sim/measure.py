@@ -110,20 +110,16 @@ def observed_map(model, per_run: bool = False) -> ca.Function:
     if key not in model._fns:
         N = model.grid.size
         mapped = model.observed.map(f"{model.design.name}_observed_map", "serial", N, [2], [])
-        if N <= EXPAND_SAMPLES:
-            # expanded into one SX Function: a serial map's per-call cost is most of its time
-            X, Z, p = (ca.SX.sym(k, *shape) for k, shape in
-                       (("X", (model.nx, N)), ("Z", (model.sig.nz, N)),
-                        ("p", (model.n_params, 1))))
-        else:
-            X, Z, p = (ca.MX.sym(k, *shape) for k, shape in
-                       (("X", (model.nx, N)), ("Z", (model.sig.nz, N)),
-                        ("p", (model.n_params, 1))))
-        noise_in = [type(X).sym("n", model.nx, N)] if per_run else []
+        # one SX Function up to EXPAND_SAMPLES (a serial map's per-call cost is most of its
+        # time); MX above (expanding a long grid costs more than it saves)
+        sym = ca.SX if N <= EXPAND_SAMPLES else ca.MX
+        X, Z, p = (sym.sym(k, *shape) for k, shape in
+                   (("X", (model.nx, N)), ("Z", (model.sig.nz, N)), ("p", (model.n_params, 1))))
+        noise_in = [sym.sym("n", model.nx, N)] if per_run else []
         noise_dm = noise_in[0] if per_run else ca.DM(model.noise_values.T)
         mapped = ca.Function(mapped.name(), [X, Z, p, *noise_in],
                              mapped(X, Z, p, noise_dm))
-        model._fns[key] = mapped   # else a long grid: expanding costs more than it saves
+        model._fns[key] = mapped
     return model._fns[key]
 
 
@@ -137,7 +133,7 @@ def reduce_fn(model, settle_time: float, estimation_settle_time: float,
     X, Z = ca.MX.sym("X", nx, grid.size), ca.MX.sym("Z", model.sig.nz, grid.size)   # nz: #22
     p = ca.MX.sym("p", model.n_params)
     extra = [ca.MX.sym("n", nx, grid.size)] if per_run else []
-    y_ref, w = (ca.DM(v) if model.sig.vector else ca.DM(v).T for v in model.signals())
+    y_ref, w = (ca.DM(v) for v in model.signals())
     y, w_hat = observed_map(model, per_run)(X, Z, p, *extra)
     err = y - y_ref
     est = w - w_hat

@@ -90,12 +90,9 @@ def held_at_nominal(design, names) -> dict[str, list[str]]:
     gain p0 (P0) is a design parameter of its own and keeps its value."""
     n = getattr(design, "n", None)
     in_n = {s.name for s in getattr(n, "free_symbols", ())}
-    certified = (["lambda0", "nu (rate_max)"] if signals(design).vector else ["n0"])
-    out = {}
-    for name in names:
-        out[name] = (certified + ["the estimation error bound (7)",
-                                  "the estimate's settling time"]) if name in in_n else []
-    return out
+    held = (["lambda0", "nu (rate_max)"] if signals(design).vector else ["n0"]) + [
+        "the estimation error bound (7)", "the estimate's settling time"]
+    return {name: list(held) if name in in_n else [] for name in names}
 
 
 def described(design, plant: Mapping[str, float], design_spread: Mapping[str, float]) -> dict:
