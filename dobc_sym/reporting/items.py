@@ -105,10 +105,12 @@ def model_data(s, certified: str) -> list:
     return items
 
 
-def zero_dynamics_item(design) -> Item:
+def zero_dynamics_item(design, none: str = "none: r = n") -> Item:
+    """The linearised zero dynamics' eigenvalues and verdict; ``none`` says why there are none
+    (the relative degree is n: ``Σ r_j = n`` for a vector model)."""
     zd = design.zero_dynamics
     if zd is None:
-        why = ("none: r = n" if design.input_relative_degree is not None
+        why = (none if design.input_relative_degree is not None
                else "not computed: no input relative degree")
         return Item("zero_dynamics", "zero dynamics", "", None, why)
     if not zd["computed"]:

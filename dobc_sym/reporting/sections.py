@@ -310,7 +310,7 @@ def _vector_control(design, ex) -> Section:
                           "no [controller]: the observer only"))
     items += limits_items(design)
     if design.input_relative_degree is not None:
-        items.append(_vector_zero_dynamics(design))
+        items.append(zero_dynamics_item(design, "none: Σ r_j = n"))
     return Section("The composite control law", tuple(items), "Eq. (8), Theorem 3.")
 
 
@@ -329,12 +329,6 @@ def _vector_linearisation(design, ex) -> list:
         items.append(Item(f"coefficients[{j}]", f"closed-loop coefficients of output {j + 1} "
                           f"(c_{j + 1},0, c_{j + 1},1, …)", "", sp.ImmutableMatrix([list(c)])))
     return items
-
-
-def _vector_zero_dynamics(design) -> Item:
-    if design.zero_dynamics is None:
-        return Item("zero_dynamics", "zero dynamics", "", None, "none: Σ r_j = n")
-    return zero_dynamics_item(design)
 
 
 def _vector_sampled(design) -> Section:
