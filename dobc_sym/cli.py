@@ -442,10 +442,9 @@ def _spread(items: list[str], design, default=None, flag="--vary") -> dict[str, 
     if not items and default is not None:
         return default
     if not items:
-        plant = set()
-        for e in (*design.system.f, *design.system.g1, *design.system.g2):
-            plant |= e.free_symbols
-        return {s.name: 0.2 for s in design.system.parameters if s in plant}
+        system = design.system
+        plant = set().union(*(e.free_symbols for e in (*system.f, *system.g1, *system.g2)))
+        return {s.name: 0.2 for s in system.parameters if s in plant}
     out = {}
     for item in items:
         name, sep, frac = item.partition("=")

@@ -262,16 +262,15 @@ class ControlAffineSystem:
         """p0, or what chooses it: bandwidth, or disturbance_rate with error_bound; or the
         exosystem observer of a disturbance model (:mod:`.disturbance_model`)."""
         self._put(**observer_fields(self, self.disturbance_model))
+        wd = None if self.disturbance_rate is None else _finite_number(
+            self.disturbance_rate, "disturbance_rate", positive=True)
         if self.disturbance_model is not None:
-            self._put(disturbance_rate=None if self.disturbance_rate is None else
-                      _finite_number(self.disturbance_rate, "disturbance_rate", positive=True))
+            self._put(disturbance_rate=wd)
             if self.is_vector:
                 self._vector_bandwidth()
             elif self.nominal is not None:
                 raise ModelError("nominal is for vector models", field="observer.nominal")
             return
-        wd = None if self.disturbance_rate is None else _finite_number(
-            self.disturbance_rate, "disturbance_rate", positive=True)
         if self.is_vector:
             self._put(p0=self._gain(), disturbance_rate=wd, bandwidth=self._vector_bandwidth())
             return
