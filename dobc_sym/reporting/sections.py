@@ -338,22 +338,17 @@ def _vector_sampled(design) -> Section:
     for method in DISCRETIZATIONS.values():
         limit = vector_step_limit(design, method)
         if limit is None:
-            items.append(Item(f"max_step.{method.name}", f"largest dt, {method.title}", "", None,
-                              "none: a contraction for every dt > 0 (‖(I + dt·P0·D̄)⁻¹‖₂ ≤ "
-                              "1/(1 + dt·λ0))"))
+            text = ("none: a contraction for every dt > 0 (‖(I + dt·P0·D̄)⁻¹‖₂ ≤ 1/(1 + "
+                    "dt·λ0))")
         elif method.disc_radius == 1:
-            items.append(Item(f"max_step.{method.name}", f"largest dt, {method.title}", "",
-                              sp.Float(limit, 6),
-                              "= 2·λ0/ν²: forward Euler on ė = −P0·D·e contracts for dt below "
-                              "it, since ‖I − dt·P0·D‖² ≤ 1 − 2·dt·λ0 + dt²·ν² (the scalar "
-                              "2/(|p0|·n_max) when q = 1)"))
+            text = ("= 2·λ0/ν²: forward Euler on ė = −P0·D·e contracts for dt below it, since "
+                    "‖I − dt·P0·D‖² ≤ 1 − 2·dt·λ0 + dt²·ν² (the scalar 2/(|p0|·n_max) when q = 1)")
         else:
-            items.append(Item(f"max_step.{method.name}", f"largest dt, {method.title}", "",
-                              sp.Float(limit, 6),
-                              f"= {method.disc_radius:g}·2·λ0/ν²: the disc D(−r, r), r = "
-                              f"{method.disc_radius:g}, lies in the method's stability region, "
-                              "so by von Neumann's inequality it contracts while ‖I − "
-                              "(dt/r)·P0·D‖ ≤ 1"))
+            text = (f"= {method.disc_radius:g}·2·λ0/ν²: the disc D(−r, r), r = "
+                    f"{method.disc_radius:g}, lies in the method's stability region, so by von "
+                    "Neumann's inequality it contracts while ‖I − (dt/r)·P0·D‖ ≤ 1")
+        items.append(Item(f"max_step.{method.name}", f"largest dt, {method.title}", "",
+                          None if limit is None else sp.Float(limit, 6), text))
     return Section("Sampled-time limits", tuple(items),
                    "The observer (3) run at a sample time dt (docs/vector.md, sampled-time "
                    "update).")
