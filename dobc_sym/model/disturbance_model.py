@@ -273,7 +273,6 @@ def check_observable(model: DisturbanceModel, parameters: Mapping, where: str) -
                          "could not estimate every mode of the exosystem", field=where)
 
 
-
 def parsed_tables(raw: Mapping, parse) -> Mapping:
     """A model file's [disturbance_model] with the entries of each exosystem's A and C parsed
     by ``parse(text, where)`` (the model's whitelist parser over the parameters); every other

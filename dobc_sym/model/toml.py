@@ -41,7 +41,6 @@ def _not_here(exc: ModelError, names: Mapping) -> ModelError | None:
                       f"use {names.scope})")
 
 
-
 class _Names(Mapping):
     """The names an expression may use: declared symbols, and the [definitions] (each name
     stands for its expression); records which definitions were used.  ``roles`` (name -> what

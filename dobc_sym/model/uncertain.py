@@ -83,8 +83,6 @@ def check_plant(system, values: Mapping[str, float], prefix: str = "plant parame
                              f"[{float(rng[0]):g}, {float(rng[1]):g}]")
 
 
-
-
 def merged(parameters: Mapping, ranges: Mapping) -> dict:
     """``parameters`` with ``ranges`` (a system's ``parameter_ranges``: {parameter: (lower,
     upper)}, as ``dataclasses.replace`` passes it back) folded in as {value, range} entries."""

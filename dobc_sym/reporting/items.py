@@ -24,7 +24,6 @@ from ..ownership import changed
 from ..provenance import source_date_epoch
 
 
-
 @dataclass(frozen=True)
 class Item:
     """One quantity: what it is, the paper's reference, its value as a formula and/or text."""
