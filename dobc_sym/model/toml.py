@@ -225,9 +225,10 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     plant_names = _Names({s.name: s for s in (*states, *params)}, definitions, used, roles)
 
     vecs, h = _dynamics(doc, len(states), plant_names)
-    opts = _observer_options(doc, params, plant_names)
+    param_names = plant_names.only({p.name: p for p in params}, PARAMETER_SCOPE)
+    opts = _observer_options(doc, param_names)
     domain = _domain(doc, states, plant_names)
-    alpha, fl = _controller_options(controller, refs, params, plant_names)
+    alpha, fl = _controller_options(controller, refs, param_names, plant_names)
     simulation = doc.get("simulation")
     if simulation is not None and not isinstance(simulation, Mapping):
         raise ModelError("must be a table", field="simulation")
@@ -272,8 +273,9 @@ def _dynamics(doc: Mapping, n: int, plant_names) -> tuple:
     return vecs, h
 
 
-def _observer_options(doc: Mapping, params: dict, plant_names) -> dict:
-    """[observer] (P0 read as p0) and [disturbance_model]: the system's keyword arguments."""
+def _observer_options(doc: Mapping, param_names) -> dict:
+    """[observer] (P0 read as p0) and [disturbance_model]: the system's keyword arguments
+    (expressions over ``param_names``: the parameters and the definitions over them)."""
     obs = _table(doc, "observer")
     if "P0" in obs:          # the matrix gain of a vector model, as the paper writes it
         if "p0" in obs:
@@ -283,7 +285,6 @@ def _observer_options(doc: Mapping, params: dict, plant_names) -> dict:
     opts = {arg: obs[k] for k, arg in EXO_OBSERVER_KEYS.items() if k in obs}  # checked later
     raw_model = _table(doc, "disturbance_model")
     if raw_model:
-        param_names = plant_names.only({p.name: p for p in params}, PARAMETER_SCOPE)
         opts["disturbance_model"] = parsed_tables(
             raw_model, lambda text, where: _parse(text, where, param_names))
     for k in OBSERVER_KEYS:
@@ -294,9 +295,7 @@ def _observer_options(doc: Mapping, params: dict, plant_names) -> dict:
                         raise ModelError("must be a list of numbers, one per state")
                     opts[k] = [number(v, what=f"entry {i}") for i, v in enumerate(obs[k])]
                     continue
-                opts[k] = (_expr_list(obs[k], len(obs[k]), "observer.p0",
-                                      plant_names.only({p.name: p for p in params},
-                                                       PARAMETER_SCOPE))
+                opts[k] = (_expr_list(obs[k], len(obs[k]), "observer.p0", param_names)
                            if k == "p0" and isinstance(obs[k], list) else
                            number(obs[k], what="value"))
             except ModelError as exc:
@@ -317,7 +316,7 @@ def _domain(doc: Mapping, states, plant_names) -> dict:
     return domain
 
 
-def _controller_options(controller: Mapping, refs, params: dict, plant_names) -> tuple:
+def _controller_options(controller: Mapping, refs, param_names, plant_names) -> tuple:
     """[controller]'s alpha (over the references) and the feedback-linearisation and limit keys."""
     alpha = None
     if "alpha" in controller:
@@ -330,7 +329,6 @@ def _controller_options(controller: Mapping, refs, params: dict, plant_names) ->
         raw = controller["coefficients"]
         if not isinstance(raw, list):
             raise ModelError("must be a list", field="controller.coefficients")
-        param_names = plant_names.only({p.name: p for p in params}, PARAMETER_SCOPE)
         fl["coefficients"] = [   # a vector model's: one list per output
             [_parse(c, f"controller.coefficients[{i}][{k}]", param_names)
              for k, c in enumerate(row)] if isinstance(row, list) else
