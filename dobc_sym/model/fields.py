@@ -95,11 +95,7 @@ def finite_number(value: Any, what: str, *, positive: bool = False, nonzero: boo
 def signal_list(raw: Any) -> list | None:
     """The symbols of ``inputs=``/``disturbances=`` (or a list-valued ``input``), or None for a
     single symbol."""
-    if isinstance(raw, sp.MatrixBase):
-        return list(raw)
-    if isinstance(raw, (list, tuple)):
-        return list(raw)
-    return None
+    return list(raw) if isinstance(raw, (sp.MatrixBase, list, tuple)) else None
 
 
 def matrix_rows(raw: Any, n: int, cols: int, where: str) -> sp.ImmutableMatrix:
