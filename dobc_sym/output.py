@@ -445,10 +445,7 @@ def write_files(files: Mapping[str | os.PathLike, str | bytes], *,
         raise OutputError(f"cannot write output: {exc.strerror or exc}") from None
     finally:
         for tmp, _ in staged:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
+            _unlink(tmp)
 
 
 @contextmanager
