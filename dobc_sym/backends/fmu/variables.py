@@ -22,8 +22,8 @@ array in order, after the estimates; each spelled off the model's names as the e
 from __future__ import annotations
 
 import math
-from itertools import cycle
 from dataclasses import dataclass
+from itertools import cycle
 
 from ...errors import CodegenError
 from ...symbolic.internal import design_spellings, model_names, spelling
