@@ -18,7 +18,7 @@ import sympy as sp
 from ..errors import ModelError
 from .parse import check_name, number, parse_expression
 from .disturbance_model import parsed_tables
-from .keys import EXO_OBSERVER_KEYS, OBSERVER_KEYS, TOP_KEYS, reading_file
+from .keys import EXO_OBSERVER_KEYS, OBSERVER_KEYS, TOP_KEYS, check_keys, reading_file
 from . import uncertain
 from .system import ControlAffineSystem, check_definition_name
 
@@ -39,7 +39,6 @@ def _not_here(exc: ModelError, names: Mapping) -> ModelError | None:
         return None
     return ModelError(f"{m[1]!r} is the model's {role}, which this field may not use (it may "
                       f"use {names.scope})")
-
 
 
 class _Names(Mapping):
@@ -188,9 +187,7 @@ def model_from_dict(doc: Mapping, *, source: str, default_name: str) -> ControlA
 def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     # One pass over the tables in the file's order: the names each table declares are what
     # the expressions of the tables after it may use (each table's reader below).
-    unknown = [k for k in doc if k not in TOP_KEYS]
-    if unknown:
-        raise ModelError(f"unknown key {_key(unknown[0])!r} (known: {', '.join(TOP_KEYS)})")
+    check_keys(doc, TOP_KEYS, shown=_key)
     name = _string(doc.get("name", default_name), "name")
     raw_states = doc.get("states")
     if not isinstance(raw_states, list) or not raw_states:
@@ -209,10 +206,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     controller = _table(doc, "controller")
     known_ctrl = ("references", "alpha", "kind", "poles", "coefficients", "equilibrium",
                   "u_min", "u_max")
-    for k in controller:
-        if k not in known_ctrl:
-            raise ModelError(f"unknown key {_key(k)!r} (known: {', '.join(known_ctrl)})",
-                             field="controller")
+    check_keys(controller, known_ctrl, "controller", _key)
     kind = controller.get("kind", "expression" if controller else None)  # checked by the system
     refs_raw = controller.get("references", [])
     if not isinstance(refs_raw, list):
@@ -231,9 +225,10 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     plant_names = _Names({s.name: s for s in (*states, *params)}, definitions, used, roles)
 
     vecs, h = _dynamics(doc, len(states), plant_names)
-    opts = _observer_options(doc, params, plant_names)
+    param_names = plant_names.only({p.name: p for p in params}, PARAMETER_SCOPE)
+    opts = _observer_options(doc, param_names)
     domain = _domain(doc, states, plant_names)
-    alpha, fl = _controller_options(controller, refs, params, plant_names)
+    alpha, fl = _controller_options(controller, refs, param_names, plant_names)
     simulation = doc.get("simulation")
     if simulation is not None and not isinstance(simulation, Mapping):
         raise ModelError("must be a table", field="simulation")
@@ -265,9 +260,7 @@ def _parameters(doc: Mapping, declare) -> dict:
 def _dynamics(doc: Mapping, n: int, plant_names) -> tuple:
     """[dynamics]: f, g1, g2 (n entries each) and h (an expression, or a list: a vector model)."""
     dyn = _table(doc, "dynamics", required=True)
-    for k in dyn:
-        if k not in ("f", "g1", "g2", "h"):
-            raise ModelError(f"unknown key {_key(k)!r} (known: f, g1, g2, h)", field="dynamics")
+    check_keys(dyn, ("f", "g1", "g2", "h"), "dynamics", _key)
     vecs = {}
     for key in ("f", "g1", "g2"):
         if key not in dyn:
@@ -280,22 +273,18 @@ def _dynamics(doc: Mapping, n: int, plant_names) -> tuple:
     return vecs, h
 
 
-def _observer_options(doc: Mapping, params: dict, plant_names) -> dict:
-    """[observer] (P0 read as p0) and [disturbance_model]: the system's keyword arguments."""
+def _observer_options(doc: Mapping, param_names) -> dict:
+    """[observer] (P0 read as p0) and [disturbance_model]: the system's keyword arguments
+    (expressions over ``param_names``: the parameters and the definitions over them)."""
     obs = _table(doc, "observer")
     if "P0" in obs:          # the matrix gain of a vector model, as the paper writes it
         if "p0" in obs:
             raise ModelError("give p0 or P0, not both", field="observer")
         obs = {("p0" if k == "P0" else k): v for k, v in obs.items()}
-    for k in obs:
-        if k not in OBSERVER_KEYS and k not in EXO_OBSERVER_KEYS:
-            raise ModelError(f"unknown key {_key(k)!r} (known: "
-                             f"{', '.join((*OBSERVER_KEYS, *EXO_OBSERVER_KEYS))})",
-                             field="observer")
+    check_keys(obs, (*OBSERVER_KEYS, *EXO_OBSERVER_KEYS), "observer", _key)
     opts = {arg: obs[k] for k, arg in EXO_OBSERVER_KEYS.items() if k in obs}  # checked later
     raw_model = _table(doc, "disturbance_model")
     if raw_model:
-        param_names = plant_names.only({p.name: p for p in params}, PARAMETER_SCOPE)
         opts["disturbance_model"] = parsed_tables(
             raw_model, lambda text, where: _parse(text, where, param_names))
     for k in OBSERVER_KEYS:
@@ -306,9 +295,7 @@ def _observer_options(doc: Mapping, params: dict, plant_names) -> dict:
                         raise ModelError("must be a list of numbers, one per state")
                     opts[k] = [number(v, what=f"entry {i}") for i, v in enumerate(obs[k])]
                     continue
-                opts[k] = (_expr_list(obs[k], len(obs[k]), "observer.p0",
-                                      plant_names.only({p.name: p for p in params},
-                                                       PARAMETER_SCOPE))
+                opts[k] = (_expr_list(obs[k], len(obs[k]), "observer.p0", param_names)
                            if k == "p0" and isinstance(obs[k], list) else
                            number(obs[k], what="value"))
             except ModelError as exc:
@@ -329,7 +316,7 @@ def _domain(doc: Mapping, states, plant_names) -> dict:
     return domain
 
 
-def _controller_options(controller: Mapping, refs, params: dict, plant_names) -> tuple:
+def _controller_options(controller: Mapping, refs, param_names, plant_names) -> tuple:
     """[controller]'s alpha (over the references) and the feedback-linearisation and limit keys."""
     alpha = None
     if "alpha" in controller:
@@ -342,7 +329,6 @@ def _controller_options(controller: Mapping, refs, params: dict, plant_names) ->
         raw = controller["coefficients"]
         if not isinstance(raw, list):
             raise ModelError("must be a list", field="controller.coefficients")
-        param_names = plant_names.only({p.name: p for p in params}, PARAMETER_SCOPE)
         fl["coefficients"] = [   # a vector model's: one list per output
             [_parse(c, f"controller.coefficients[{i}][{k}]", param_names)
              for k, c in enumerate(row)] if isinstance(row, list) else
