@@ -194,6 +194,16 @@ def test_the_outputs_are_u_w_hat_and_xi_hat(harmonic, vector):
                                 "xi_hat_3"]
 
 
+def test_the_estimates_description_is_c_xi_hat(harmonic, vector):
+    # an exosystem observer's estimate is w_hat = C xi_hat, not eq. (3)'s z + p
+    def text(design, name):
+        (v,) = [v for v in variables(design) if v.name == name]
+        return v.description
+    assert "(w_hat = C xi_hat)" in text(harmonic, "w_hat")
+    assert "eq. 3" not in text(harmonic, "w_hat")
+    assert "(w_hat[1] = (C xi_hat)[1])" in text(vector, "d2_hat")
+
+
 def test_xi_names_stay_off_the_model(tmp_path):
     # a parameter named xi_hat_1 keeps its name; the FMU's output becomes xi_hat_1_
     text = HARMONIC.read_text().replace("k0", "xi_hat_1")

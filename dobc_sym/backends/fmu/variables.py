@@ -134,11 +134,18 @@ def _signals(design, add) -> None:
                 f"the step)", start="0.0", role="input")
     names = estimate_names(system)
     for k, (w, est) in enumerate(zip(cycle(system.disturbances), names)):
-        which = (f" (w_hat[{k}] = z[{k}] + p[{k}])" if vector else " (eq. 3)" if k == 0 else
-                 f" (eq. 3; the output {W_HAT} under the disturbance's name)")
+        which = _estimate_text(design, k, vector)
         add(est, "Real", "output", "discrete",
             f"estimate of the disturbance {w.name}{which} at this communication point",
             initial="calculated", role="estimate")
+
+
+def _estimate_text(design, k: int, vector: bool) -> str:
+    """How estimate ``k`` is computed: eq. (3)'s z + p, or C ξ̂ of an exosystem observer (#22)."""
+    if design.exosystem is not None:
+        return f" (w_hat[{k}] = (C xi_hat)[{k}])" if vector else " (w_hat = C xi_hat)"
+    return (f" (w_hat[{k}] = z[{k}] + p[{k}])" if vector else " (eq. 3)" if k == 0 else
+            f" (eq. 3; the output {W_HAT} under the disturbance's name)")
 
 
 def _gain_text(design, index: int) -> str:
