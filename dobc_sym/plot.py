@@ -35,15 +35,21 @@ def _matplotlib():
     return matplotlib, Figure
 
 
-def figure(result, batch=None, *, dpi: int = 120, noise_gain=None):
+def figure(result, batch=None, *, dpi: int = 120, noise_gain=None, response=None):
     """The figure of ``result`` (a SimulationResult) as a matplotlib ``Figure``: one panel per
     disturbance and one per output, and two more with the error envelopes of ``batch`` (a
     BatchResult) when given; below them, with ``noise_gain`` (the points of
     :func:`dobc_sym.reporting.noise_gain.sweep`), the noise on the estimate against the
-    observer's rate.  ``result.plot()`` calls it."""
+    observer's rate, or with ``response`` (:func:`dobc_sym.reporting.exo_section.response_curve`)
+    an exosystem observer's |S(jω)|.  ``result.plot()`` calls it."""
     _, Figure = _matplotlib()
-    if noise_gain is None:
+    if noise_gain is None and response is None:
         return _figure(Figure, result, batch, dpi)
+    names = [w.name for w in result.design.system.disturbances]
+    if noise_gain is None:
+        from .reporting.exo_section import draw_response
+        return _figure(Figure, result, batch, dpi,
+                       below=lambda ax: draw_response(ax, response, names))
     from .reporting import noise_gain as ng
     names = signals(result.design).named_estimates()
     return _figure(Figure, result, batch, dpi, below=lambda ax: ng.draw(ax, noise_gain, names))
@@ -78,9 +84,10 @@ def to_bytes(fig, fmt: str = "png") -> bytes:
     return buf.getvalue()
 
 
-def figure_png(result, batch=None, *, dpi: int = 120, noise_gain=None) -> bytes:
+def figure_png(result, batch=None, *, dpi: int = 120, noise_gain=None, response=None) -> bytes:
     """The figure of ``result`` as PNG bytes (:func:`figure`, :func:`to_bytes`)."""
-    return to_bytes(figure(result, batch, dpi=dpi, noise_gain=noise_gain), "png")
+    return to_bytes(figure(result, batch, dpi=dpi, noise_gain=noise_gain, response=response),
+                    "png")
 
 
 def figure_file(result, batch, name: str) -> bytes:

@@ -123,13 +123,19 @@ def simulation_figure(result, design, caption: str, noise_gain=None) -> tuple:
 
 
 def _figure(result, design, caption: str, noise_gain=None) -> Figure | None:
+    """The PNG of the run; an exosystem observer's (which has no noise sweep: its gain is
+    placed) ends with the panel of |S(jω)| (#22 item 3)."""
     import importlib.util
     if importlib.util.find_spec("matplotlib") is None:
         return None
     from ..plot import figure_png  # deferred: matplotlib is optional and slow to import
+    response = None
+    if noise_gain is None and design.exosystem is not None:
+        from .exo_section import response_curve
+        response = response_curve(design)
+    png = figure_png(result, dpi=96, noise_gain=noise_gain, response=response)
     # the name holds only letters, digits and "-": safe in a LaTeX or Markdown file name
-    return Figure(figure_png(result, dpi=96, noise_gain=noise_gain), design.name.replace("_", "-") + "-figure.png",
-                  caption)
+    return Figure(png, design.name.replace("_", "-") + "-figure.png", caption)
 
 
 __all__ = ["Document", "Figure", "Item", "Section", "assemble", "build", "code_listing",

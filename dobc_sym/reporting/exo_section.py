@@ -1,7 +1,8 @@
 """The report of an exosystem observer (#22): the shape's document (:mod:`.sections`) with the
 observer's section replaced by the exosystem's (its model, A, C, K, the poles, the certificate
 P, λ0, √κ(P), p, l, ξ̂, ż, ŵ, the bound and |S(jω)| at the modelled frequencies) and the
-sampled-time section saying that the sampled stages are not available for it."""
+sampled-time section with each discretization's certified largest dt; the report's figure gains
+the panel of ‖S(jω) e_k‖₂ over frequency (:func:`response_curve`, :func:`draw_response`)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -46,8 +47,10 @@ def exo_shape(base):
               "estimation_settle_time": "estimation settle time 5/λ0"}
     summary = tuple((k, labels.get(k, label)) for k, label in base.summary
                     if k not in ("scenario_error_bound", "within_estimation_error_bound"))
+    caption = base.caption + (" The last panel: the residual fraction |S(jω)| of a sinusoid "
+                              "against its frequency (zero at the modelled frequencies).")
     return replace(base, expressions=expressions, rebuild=rebuild, sections=tuple(sections),
-                   summary=summary)
+                   summary=summary, caption=caption)
 
 
 def _describe(g, names) -> list:
@@ -111,6 +114,41 @@ def _sampled(design) -> Section:
     return Section("Sampled-time limits", tuple(items),
                    "The observer run at a sample time dt (the C target and the sampled "
                    "simulation run the same updates).")
+
+
+def response_curve(design, points: int = 400):
+    """(ω, one row per disturbance k of ‖S(jω) e_k‖₂, the modelled frequencies) over a log grid
+    from a tenth of the slowest scale (the smallest modelled ω > 0 or pole modulus) to ten times
+    the fastest: the residual fraction of a sinusoid of each frequency, zero at the modes; None
+    for an exosystem observer whose D depends on the state (no constant-n response)."""
+    g = design.exosystem
+    if g is None or g.response is None:
+        return None
+    import numpy as np                  # deferred: the report's figure only
+    from ..design.exosystem import sensitivity
+    modes = sorted({row["frequency"] for row in g.response if row["frequency"] > 0})
+    scales = modes + [abs(complex(p)) for p in g.poles or ()]
+    scales = [v for v in scales if v > 0] or [1.0]
+    omega = np.logspace(np.log10(min(scales) / 10), np.log10(max(scales) * 10), points)
+    rows = np.array([[np.linalg.norm(sensitivity(g.exo, g.K, g.nominal, 1j * w)[:, k])
+                      for w in omega] for k in range(g.exo.C.rows)])
+    return omega, rows, modes
+
+
+def draw_response(ax, curve, names) -> None:
+    """The residual fraction ‖S(jω) e_k‖₂ of each disturbance against ω (log ω), the modelled
+    frequencies marked: where the observer estimates a sinusoid exactly and how fast the
+    residual grows off them."""
+    omega, rows, modes = curve
+    for name, row in zip(names, rows):
+        ax.semilogx(omega, row, label=f"{name}: |S(jω)|, the residual fraction of a sinusoid")
+    for w in modes:
+        ax.axvline(w, color="0.5", ls=":", lw=1.0)
+    ax.set_xlabel("frequency ω [rad/s] (dotted: the modelled frequencies)")
+    ax.set_ylabel("|S(jω)|")
+    ax.set_title("Frequency response of the estimate: S(s) = 1 − Ŵ/W")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc="best", fontsize="small")
 
 
 def notebook_rows(d) -> list:
