@@ -284,7 +284,7 @@ def expm_function(name: str, S: int) -> dict:
                     f"polynomial of degree at most {d} at |g/2^s|_1 <= 1/2, exact to double "
                     f"precision; ops at degree {d}, each squaring adds 2*{ns}*{ne}^2)"),
             "ops": ExpmOps.fixed(S), "comparisons": 0, "prologue": [], "body": body,
-            "epilogue": [], "cse": "graph", "sampled": False}
+            "epilogue": [], "cse": "graph"}
 
 
 def init_function(ex: ExoAssembly) -> CFunction:

@@ -162,7 +162,7 @@ def _function_rows(name: str, specs: dict[str, FunctionSpec], fns: dict[str, CFu
         rows.append({"name": spec.c_name, "key": key, "signature": spec.definition,
                      "doc": spec.doc, "ops": fn.ops, "comparisons": fn.comparisons,
                      "prologue": prologue, "body": fn.body, "epilogue": epilogue,
-                     "cse": how[key], "sampled": key in _SAMPLED})
+                     "cse": how[key]})
     return rows
 
 
