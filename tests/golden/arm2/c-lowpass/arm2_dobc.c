@@ -10,16 +10,6 @@
 
 #include "arm2_dobc.h"
 
-/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
-   parallel chains of the sampled functions (a vector design's two-component estimates) into
-   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
-   off for those functions */
-#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
-#define arm2_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
-#else
-#define arm2_NO_SLP
-#endif
-
 void arm2_params_default(arm2_params *restrict p)
 {
     p->a = 1.6666666666666667;
@@ -70,7 +60,6 @@ void arm2_init(arm2_state *restrict s, const double x0[restrict arm2_NX],
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
-arm2_NO_SLP
 int arm2_observer_update(arm2_state *restrict s,
     const double x[restrict arm2_NX], double u_prev, double dt,
     const arm2_params *restrict p, double *restrict w_hat)
@@ -153,7 +142,6 @@ int arm2_observer_update(arm2_state *restrict s,
 }
 
 /* one control period: the observer update with the last u, then eq. (8) */
-arm2_NO_SLP
 int arm2_dobc_step(arm2_state *restrict s, const double x[restrict arm2_NX],
     const double r[restrict arm2_NR], double dt, const arm2_params *restrict p,
     double *restrict u, double *restrict w_hat)

@@ -10,16 +10,6 @@
 
 #include "arm2_computed_torque_dobc.h"
 
-/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
-   parallel chains of the sampled functions (a vector design's two-component estimates) into
-   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
-   off for those functions */
-#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
-#define arm2_computed_torque_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
-#else
-#define arm2_computed_torque_NO_SLP
-#endif
-
 void arm2_computed_torque_params_default(arm2_computed_torque_params *restrict p)
 {
     p->a = 1.6666666666666667;
@@ -85,7 +75,6 @@ void arm2_computed_torque_init(arm2_computed_torque_state *restrict s,
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
-arm2_computed_torque_NO_SLP
 int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
     const double x[restrict arm2_computed_torque_NX],
     const double u_prev[restrict arm2_computed_torque_NU], double dt,
@@ -191,7 +180,6 @@ int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
 }
 
 /* one control period: the observer update with the last u, then eq. (8) */
-arm2_computed_torque_NO_SLP
 int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     const double x[restrict arm2_computed_torque_NX],
     const double r[restrict arm2_computed_torque_NR], double dt,

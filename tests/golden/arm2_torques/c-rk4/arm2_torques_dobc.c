@@ -10,16 +10,6 @@
 
 #include "arm2_torques_dobc.h"
 
-/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
-   parallel chains of the sampled functions (a vector design's two-component estimates) into
-   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
-   off for those functions */
-#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
-#define arm2_torques_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
-#else
-#define arm2_torques_NO_SLP
-#endif
-
 void arm2_torques_params_default(arm2_torques_params *restrict p)
 {
     p->a = 1.6666666666666667;
@@ -80,7 +70,6 @@ void arm2_torques_init(arm2_torques_state *restrict s, const double x0[restrict 
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
-arm2_torques_NO_SLP
 int arm2_torques_observer_update(arm2_torques_state *restrict s,
     const double x[restrict arm2_torques_NX], const double u_prev[restrict arm2_torques_NU],
     double dt, const arm2_torques_params *restrict p, double w_hat[restrict arm2_torques_NW])

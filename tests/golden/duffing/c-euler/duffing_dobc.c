@@ -10,16 +10,6 @@
 
 #include "duffing_dobc.h"
 
-/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
-   parallel chains of the sampled functions (a vector design's two-component estimates) into
-   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
-   off for those functions */
-#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
-#define duffing_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
-#else
-#define duffing_NO_SLP
-#endif
-
 void duffing_params_default(duffing_params *restrict p)
 {
     p->m = 1.0;
@@ -65,7 +55,6 @@ void duffing_init(duffing_state *restrict s, const double x0[restrict duffing_NX
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
-duffing_NO_SLP
 int duffing_observer_update(duffing_state *restrict s,
     const double x[restrict duffing_NX], double u_prev, double dt,
     const duffing_params *restrict p, double *restrict w_hat)
@@ -130,7 +119,6 @@ int duffing_observer_update(duffing_state *restrict s,
 }
 
 /* one control period: the observer update with the last u, then eq. (8) */
-duffing_NO_SLP
 int duffing_dobc_step(duffing_state *restrict s, const double x[restrict duffing_NX],
     const double r[restrict duffing_NR], double dt, const duffing_params *restrict p,
     double *restrict u, double *restrict w_hat)

@@ -10,16 +10,6 @@
 
 #include "duffing_harmonic_dobc.h"
 
-/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
-   parallel chains of the sampled functions (a vector design's two-component estimates) into
-   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
-   off for those functions */
-#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
-#define duffing_harmonic_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
-#else
-#define duffing_harmonic_NO_SLP
-#endif
-
 void duffing_harmonic_params_default(duffing_harmonic_params *restrict p)
 {
     p->m = 1.0;
@@ -50,7 +40,6 @@ void duffing_harmonic_init(duffing_harmonic_state *restrict s,
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
-duffing_harmonic_NO_SLP
 int duffing_harmonic_observer_update(duffing_harmonic_state *restrict s,
     const double x[restrict duffing_harmonic_NX], double u_prev, double dt,
     const duffing_harmonic_params *restrict p, double *restrict w_hat,
@@ -146,7 +135,6 @@ int duffing_harmonic_observer_update(duffing_harmonic_state *restrict s,
 }
 
 /* one control period: the observer update with the last u, then the law */
-duffing_harmonic_NO_SLP
 int duffing_harmonic_dobc_step(duffing_harmonic_state *restrict s,
     const double x[restrict duffing_harmonic_NX], const double r[restrict duffing_harmonic_NR],
     double dt, const duffing_harmonic_params *restrict p, double *restrict u,

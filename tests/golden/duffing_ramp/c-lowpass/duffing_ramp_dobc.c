@@ -10,16 +10,6 @@
 
 #include "duffing_ramp_dobc.h"
 
-/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
-   parallel chains of the sampled functions (a vector design's two-component estimates) into
-   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
-   off for those functions */
-#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
-#define duffing_ramp_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
-#else
-#define duffing_ramp_NO_SLP
-#endif
-
 void duffing_ramp_params_default(duffing_ramp_params *restrict p)
 {
     p->m = 1.0;
@@ -130,7 +120,6 @@ void duffing_ramp_init(duffing_ramp_state *restrict s, const double x0[restrict 
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
-duffing_ramp_NO_SLP
 int duffing_ramp_observer_update(duffing_ramp_state *restrict s,
     const double x[restrict duffing_ramp_NX], double u_prev, double dt,
     const duffing_ramp_params *restrict p, double *restrict w_hat,
@@ -214,7 +203,6 @@ int duffing_ramp_observer_update(duffing_ramp_state *restrict s,
 }
 
 /* one control period: the observer update with the last u, then the law */
-duffing_ramp_NO_SLP
 int duffing_ramp_dobc_step(duffing_ramp_state *restrict s,
     const double x[restrict duffing_ramp_NX], const double r[restrict duffing_ramp_NR], double dt,
     const duffing_ramp_params *restrict p, double *restrict u, double *restrict w_hat,

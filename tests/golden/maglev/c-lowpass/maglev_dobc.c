@@ -10,16 +10,6 @@
 
 #include "maglev_dobc.h"
 
-/* gcc's basic-block vectorizer (-ftree-slp-vectorize, on at -O2 from gcc 12) packs the
-   parallel chains of the sampled functions (a vector design's two-component estimates) into
-   SSE pairs whose shuffles cost more than they save: measured up to 10 % slower with it, it is
-   off for those functions */
-#if defined(__GNUC__) && !defined(__clang__) && !defined(__INTEL_COMPILER)
-#define maglev_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
-#else
-#define maglev_NO_SLP
-#endif
-
 void maglev_params_default(maglev_params *restrict p)
 {
     p->m = 0.05;
@@ -60,7 +50,6 @@ void maglev_init(maglev_state *restrict s, const double x0[restrict maglev_NX],
 }
 
 /* one sample of the observer: from the previous sample to x under u_prev */
-maglev_NO_SLP
 int maglev_observer_update(maglev_state *restrict s,
     const double x[restrict maglev_NX], double u_prev, double dt,
     const maglev_params *restrict p, double *restrict w_hat)
@@ -142,7 +131,6 @@ int maglev_observer_update(maglev_state *restrict s,
 }
 
 /* one control period: the observer update with the last u, then eq. (8) */
-maglev_NO_SLP
 int maglev_dobc_step(maglev_state *restrict s, const double x[restrict maglev_NX],
     const double r[restrict maglev_NR], double dt, const maglev_params *restrict p,
     double *restrict u, double *restrict w_hat)
