@@ -82,6 +82,18 @@ def _u_leaves(ex: ExoAssembly, b: Builder, step: bool) -> list[int]:
     return [b.leaf(f"u_prev[{k}]") for k in range(ex.m)]
 
 
+def _basic(e) -> sp.Basic:
+    """A design's entry as a sympy object: a plain int or float of a matrix built in Python
+    becomes a sympy number (the entries are the design's, never text: no sympify)."""
+    if isinstance(e, sp.Basic):
+        return e
+    if isinstance(e, int):
+        return sp.Integer(e)
+    if isinstance(e, float):
+        return sp.Float(e)
+    raise TypeError(f"not a sympy expression: {type(e).__name__}")
+
+
 def _update_block(ex: ExoAssembly, step: bool):
     """The first block of a sample: p_x = K φ(x) and xi_new (euler, rk4) or gen and xi
     (lowpass), with the lines after it that finish xi_new."""
@@ -91,7 +103,7 @@ def _update_block(ex: ExoAssembly, step: bool):
     prev = b.states("s->x", local=False)
     z = [b.leaf(f"s->z[{i}]") for i in range(ex.S)]
     names = ex.symbols(b, xs, z=z, u=_u_leaves(ex, b, step), prev=prev, dt=b.leaf("dt"))
-    node = lambda e: d.from_sympy(sp.sympify(e), names)  # noqa: E731
+    node = lambda e: d.from_sympy(_basic(e), names)  # noqa: E731
     px = [node(e) for e in ex.sig.p]
     outs = entries("p_x", px, "p(x) = K phi(x) at the new sample")
     upd, S = ex.update, ex.S
@@ -292,7 +304,7 @@ def init_function(ex: ExoAssembly) -> CFunction:
     b = ex.builder()
     xs = b.states("x0")
     names = ex.symbols(b, xs)
-    px = [b.dag.from_sympy(sp.sympify(e), names) for e in ex.sig.p]
+    px = [b.dag.from_sympy(_basic(e), names) for e in ex.sig.p]
     outs = entries("s->z", [b.dag.scale(p, -1.0) for p in px],
                    "xi_hat = z + K phi(x0) = 0: z = -K phi(x0)")
     outs += entries("s->x", xs, "the previous sample")
