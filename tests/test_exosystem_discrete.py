@@ -114,20 +114,43 @@ def test_the_euler_limit_is_a_contraction_below_it(harmonic):
         dobc_sym.simulate_sampled(harmonic, limit * 0.99, "euler", t_final=1.0)
 
 
-def test_lowpass_has_no_limit_and_rk4_keeps_the_poles_disc(harmonic):
+def _rk4(X: np.ndarray) -> np.ndarray:
+    """R(X) = I + X + X²/2 + X³/6 + X⁴/24, the classic RK4 step of ė = M e, X = dt M."""
+    I = np.eye(len(X))
+    return I + X @ (I + X @ (I + X @ (I + X / 4) / 3) / 2)
+
+
+def test_lowpass_has_no_limit_and_rk4_contracts_below_its_limit(harmonic):
     assert exo_discrete.step_limit(harmonic, discretization("lowpass"))[0] is None
-    # rk4: 1.39 times forward Euler's 2·5/25 = 0.4 on the poles −5, −5
-    assert exo_discrete.step_limit(harmonic, discretization("rk4"))[0] == pytest.approx(0.556)
+    limit, why = exo_discrete.step_limit(harmonic, discretization("rk4"))
+    P = np.array(harmonic.exosystem.certificate.P.evalf(17), dtype=float)
+    lam0 = float(harmonic.exosystem.lambda0)
+    # M = A − K n C with n = 1/m = 1, K = [10, 21/2], C = [1, 0], A = [[0, 2], [−2, 0]]
+    M = np.array([[-10.0, 2.0], [-12.5, 0.0]])
+    # the limit is r·2λ0/‖M‖_P² (r = 1.39, RK4's disc D(−r, r)): ‖I + (dt/r)M‖_P ≤ 1 below it
+    # (taken 1e-6 below: the norms are floating point)
+    exact = 1.39 * 2 * lam0 / _p_norm(P, M) ** 2
+    assert exact * (1 - 2e-6) < limit < exact
+    assert "von Neumann" in why
+    # below it every step, and so every power, is a P-norm contraction
+    for dt in np.linspace(1e-3, limit, 50):
+        R = _rk4(dt * M)
+        assert _p_norm(P, R) <= 1 + 1e-12
+    # the poles' disc (1.39·2·5/25 = 0.556 at the double pole −5) is not a limit of the norm:
+    # at dt = 0.5, inside it, one step grows the error in the P-norm (M is not normal)
+    assert max(abs(np.linalg.eigvals(_rk4(0.5 * M)))) < 1 < _p_norm(P, _rk4(0.5 * M))
+    assert limit < 0.5
 
 
 def test_derive_json_states_each_discretizations_region(harmonic):
     """``sampled_step_limits``: the region of each sampled update, as the C flags it (#22 item
-    4): lowpass every dt (null), rk4 1.39·0.4 = 0.556 (by hand, above), euler the certified
+    4): lowpass every dt (null), rk4 the P-norm limit of the test above, euler the certified
     0.15–0.2 of the test above; ``max_euler_step`` keeps forward Euler on ė = M e: 2·5/25."""
     data = harmonic.to_dict()
     limits = data["sampled_step_limits"]
     assert sorted(limits) == ["euler", "lowpass", "rk4"]
     assert limits["lowpass"]["dt_max"] is None
-    assert limits["rk4"]["dt_max"] == pytest.approx(0.556)
+    assert limits["rk4"]["dt_max"] == pytest.approx(
+        exo_discrete.step_limit(harmonic, discretization("rk4"))[0])
     assert 0.15 < limits["euler"]["dt_max"] < 0.2
     assert data["max_euler_step"] == pytest.approx(0.4)

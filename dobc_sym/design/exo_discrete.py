@@ -40,7 +40,7 @@ D_k = D(x_k) and a_k = a(x_k, u_k) are held at the previous sample, Δφ = φ(x_
 * ``rk4``: the registry's tableau on ż with x linear between the samples and u held (the
   exosystem is not kept exact: a rotation is approximated by R(dt A), |R(jωdt)| < 1 for
   0 < ω dt < 2√2, so it does not drift outward; its error is second order in dt here, the
-  samples giving x only at their ends); its limit is the gain's (:meth:`.exo_gain.ExosystemGain.dt_limit`).
+  samples giving x only at their ends); its limit is :func:`step_limit`'s P-norm bound.
 
 The forward-Euler limit of the JSON's ``max_euler_step`` keeps its meaning (forward Euler on
 ė = M e at constant n, min −2 Re μ/|μ|² over the poles μ); the ``euler`` update above has its own
@@ -275,10 +275,11 @@ def step_limit(design, method) -> tuple[float | None, str]:
       Below the limit the error contracts in the P-norm at every sample whose D lies in the
       certified range (D frozen over the sample; the norms in double precision, the limit taken
       1e-6 below); 0 when no limit is certified (a vector D(x) over the state: no dt is).
-    * rk4: the gain's limit (``disc_radius`` × the forward-Euler limit of the poles, constant D),
-      else (a scalar n over its range) ``disc_radius``·2λ0/μ²: ‖I + (dt/r) M‖_P ≤ 1 there, and
-      von Neumann's inequality bounds ‖R(dt M)‖_P by max |R| over the disc D(−r, r), D frozen over
-      the sample; 0 when not certified.
+    * rk4: ``disc_radius``·2λ0/μ² (μ = max ‖M‖_P over the ends of D): ‖I + (dt/r) M‖_P ≤ 1
+      there, and von Neumann's inequality bounds ‖R(dt M)‖_P by max |R| ≤ 1 over the disc
+      D(−r, r), D frozen over the sample: every step a P-norm contraction; 0 when not certified.
+      (The poles' disc, dt·μ in D(−r, r) for every pole μ, is not used: it bounds only the
+      spectral radius, and with repeated poles R(dt M)^k can grow by orders of magnitude first.)
     """
     if method.name == "lowpass":
         return None, ("the exact zero-order hold of the frozen observer: "
@@ -289,10 +290,9 @@ def step_limit(design, method) -> tuple[float | None, str]:
             return 0.0, "no step of euler is certified when D depends on the state"
         return limit, ("|e^(A dt) - K D C Gamma_A|_P < 1 for every D of the certified range and "
                        "every smaller dt")
-    limit = design.exosystem.dt_limit(method)
-    if limit is not None:
-        return float(limit), (f"dt mu lies in the disc D(-r, r), r = {method.disc_radius:g}, "
-                              "for every pole mu of A - K n C (n constant)")
+    # not the poles' disc: dt·μ in D(−r, r) for every pole bounds only the spectral radius of
+    # R(dt M), and M (repeated poles) is far from normal, so R^k may grow a great deal first;
+    # the P-norm bound below makes every step a contraction
     ends = _ends(design)
     if ends is None or method.disc_radius is None:
         return 0.0, f"no step of {method.name} is certified when D depends on the state"
@@ -300,8 +300,9 @@ def step_limit(design, method) -> tuple[float | None, str]:
     P, A, K, C = _floats(gain)
     mu = max(_p_norm(P, A - K @ D @ C) for D in ends)
     return (method.disc_radius * 2 * float(gain.lambda0) / mu ** 2 * (1 - _MARGIN),
-            f"r 2 lambda0/mu^2, r = {method.disc_radius:g}: |I + (dt/r) M|_P <= 1 at both ends "
-            "of n (n frozen over the sample)")
+            f"r 2 lambda0/mu^2, r = {method.disc_radius:g}: |I + (dt/r) M|_P <= 1 for every D "
+            "of the certified range (D frozen over the sample), so |R(dt M)|_P <= 1 "
+            "(von Neumann)")
 
 
 __all__ = ["Pieces", "euler", "euler_limit", "lowpass", "lowpass_next", "pieces", "step_limit",
