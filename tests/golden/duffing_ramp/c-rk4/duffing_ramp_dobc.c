@@ -53,10 +53,10 @@ int duffing_ramp_observer_update(duffing_ramp_state *restrict s,
     if (!isfinite(((x[0] - x[0]) + (x[1] - x[1])) + (u_prev - u_prev))) {
         return duffing_ramp_EINPUT;
     }
-    /* duffing_ramp_WSTEP: RK4 on the exosystem observer is certified to contract for dt < 0.556
-       s only: dt mu lies in the disc D(-r, r), r = 1.39, for every pole mu of A - K n C (n
-       constant) */
-    int flags = dt >= 0.556 ? duffing_ramp_WSTEP : 0;
+    /* duffing_ramp_WSTEP: RK4 on the exosystem observer is certified to contract for dt <
+       0.10985396117607767 s only: r 2 lambda0/mu^2, r = 1.39: |I + (dt/r) M|_P <= 1 for every D
+       of the certified range (D frozen over the sample), so |R(dt M)|_P <= 1 (von Neumann) */
+    int flags = dt >= 0.10985396117607767 ? duffing_ramp_WSTEP : 0;
     double p_x[duffing_ramp_NS];
     double xi_new[duffing_ramp_NS];
     double z_new[duffing_ramp_NS];
@@ -139,10 +139,10 @@ int duffing_ramp_dobc_step(duffing_ramp_state *restrict s,
     if (!isfinite(((x[0] - x[0]) + (x[1] - x[1])) + (r[0] - r[0]))) {
         return duffing_ramp_EINPUT;
     }
-    /* duffing_ramp_WSTEP: RK4 on the exosystem observer is certified to contract for dt < 0.556
-       s only: dt mu lies in the disc D(-r, r), r = 1.39, for every pole mu of A - K n C (n
-       constant) */
-    int flags = dt >= 0.556 ? duffing_ramp_WSTEP : 0;
+    /* duffing_ramp_WSTEP: RK4 on the exosystem observer is certified to contract for dt <
+       0.10985396117607767 s only: r 2 lambda0/mu^2, r = 1.39: |I + (dt/r) M|_P <= 1 for every D
+       of the certified range (D frozen over the sample), so |R(dt M)|_P <= 1 (von Neumann) */
+    int flags = dt >= 0.10985396117607767 ? duffing_ramp_WSTEP : 0;
     double p_x[duffing_ramp_NS];
     double xi_new[duffing_ramp_NS];
     double z_new[duffing_ramp_NS];

@@ -51,8 +51,9 @@ extern "C" {
 /* warning bit: x lies outside the model's [domain] box, over which P and lambda0 are certified:
    x1 in [-0.5, 0.5], x2 in [-5.0, 5.0] */
 #define duffing_ramp_WDOMAIN 1
-/* warning bit: dt >= 0.556 s, the certified stability limit of rk4 (dt mu lies in the disc D(-r,
-   r), r = 1.39, for every pole mu of A - K n C (n constant)): the estimate may diverge */
+/* warning bit: dt >= 0.10985396117607767 s, the certified stability limit of rk4 (r 2
+   lambda0/mu^2, r = 1.39: |I + (dt/r) M|_P <= 1 for every D of the certified range (D frozen
+   over the sample), so |R(dt M)|_P <= 1 (von Neumann)): the estimate may diverge */
 #define duffing_ramp_WSTEP 2
 
 /* Parameters: the model file's [parameters] in file order (K is exact, in the code). */
