@@ -29,6 +29,7 @@ from dobc_sym.casadi_design import SIGNATURES, function, to_casadi
 from dobc_sym.codegen.casadi import Translator
 from dobc_sym.model.parse import CONSTANTS, FUNCTIONS, parse_expression
 from conftest import EXAMPLES
+from test_derivation import THREE_INPUTS
 from dobc_sym.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -661,20 +662,7 @@ def test_a_non_diagonal_p0_is_read_from_params(arm):
 
 def test_three_inputs_and_two_disturbances(write_model):
     # m = 3 inputs, q = 2 disturbances: u has 3 entries, z and w_hat 2 (test_derivation.py's model)
-    text = """
-    states = ["x1", "x2", "x3", "x4"]
-    inputs = ["u1", "u2", "u3"]
-    disturbances = ["w1", "w2"]
-    [parameters]
-    k = 2.0
-    [dynamics]
-    f = ["x2", "-x1", "x4", "-x3"]
-    g1 = [["0", "0", "0"], ["1", "0", "1"], ["0", "0", "0"], ["0", "1", "0"]]
-    g2 = [["0", "0"], ["k", "0"], ["0", "0"], ["0", "1"]]
-    h = ["x1", "x3"]
-    [observer]
-    P0 = [[4.0, 0.0], [0.0, "k"]]
-    """
+    text = THREE_INPUTS.replace("G2", '[["0", "0"], ["k", "0"], ["0", "0"], ["0", "1"]]')
     d = dobc_sym.derive(dobc_sym.load_model(write_model(text)))
     rhs = to_casadi(d)["observer_rhs"]
     assert [rhs.size1_in(i) for i in range(4)] == [4, 2, 3, 5]

@@ -51,16 +51,23 @@ def formula_items(design, simulation=True):
     return doc, [i for s in doc.sections for i in s.items if i.expr is not None]
 
 
-# ------------------------------------------------------------------------------ Markdown
-
-def test_markdown_shows_every_quantity_as_a_formula(duffing, duffing_md):
-    text = duffing_md["r.md"].decode()
-    doc, items = formula_items(duffing)
-    printer = printer_for(duffing)
+def markdown_formulas(design, text: str) -> list:
+    """``design``'s formula items, after checking that the Markdown ``text`` shows each of them,
+    in order, as one $$ block of its LaTeX."""
+    _doc, items = formula_items(design)
+    printer = printer_for(design)
     blocks = re.findall(r"^\$\$(.*)\$\$$", text, flags=re.M)
     assert len(blocks) == len(items)
     for item, block in zip(items, blocks):
         assert block == one_line(printer.latex(item.expr)), item.key
+    return items
+
+
+# ------------------------------------------------------------------------------ Markdown
+
+def test_markdown_shows_every_quantity_as_a_formula(duffing, duffing_md):
+    text = duffing_md["r.md"].decode()
+    items = markdown_formulas(duffing, text)
     keys = {i.key for i in items}
     assert {"relative_degree", "output_derivative", "n", "n0", "p0", "p", "l", "z_dot", "w_hat",
             "g0", "beta", "alpha", "control", "estimation_error_bound", "max_step.euler",
@@ -452,12 +459,7 @@ def number_after(text: str, words: str) -> float:
 
 def test_markdown_shows_every_quantity_of_the_vector_design(arm, arm_md):
     text = arm_md
-    doc, items = formula_items(arm)
-    printer = printer_for(arm)
-    blocks = re.findall(r"^\$\$(.*)\$\$$", text, flags=re.M)
-    assert len(blocks) == len(items)
-    for item, block in zip(items, blocks):
-        assert block == one_line(printer.latex(item.expr)), item.key
+    items = markdown_formulas(arm, text)
     keys = {i.key for i in items}
     assert {"states", "inputs", "disturbances", "f", "g1", "g2", "h", "parameters", "domain",
             "definition.det", "definition.i22", "relative_degree[0]", "relative_degree[1]",
