@@ -12,10 +12,16 @@ For each n, in one run:
 * the command ``dobc-sym derive chainN.toml`` (wall, interpreter start, certification and
   printing included) against the in-process derive + text (target: within 2×).
 
-Run: python bench/derive_speed.py [n ...]
+Each figure is the best of ``--rounds`` (default 3) fresh processes, the in-process run and the
+command interleaved so that the machine's load falls on both alike (the median ratio is printed
+too); every process runs with bytecode caches, as an installed package does (bench/cold_start.py).
+
+Run: python bench/derive_speed.py [--rounds K] [n ...]
 """
 from __future__ import annotations
 
+import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -24,6 +30,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]   # tests/support/chain.py
+
+#: as a user runs it: with bytecode caches (the warm-up run writes them here), whatever this
+#: shell's PYTHONDONTWRITEBYTECODE says
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 
 def casadi_peer(n: int) -> float:
@@ -66,33 +76,56 @@ def _one(n: int) -> None:
 
 def in_process(n: int) -> tuple[float, float, int]:
     out = subprocess.run([sys.executable, __file__, "--one", str(n)], check=True, cwd=ROOT,
-                         capture_output=True, text=True).stdout.split()
+                         capture_output=True, text=True, env=ENV).stdout.split()
     return float(out[-3]), float(out[-2]), int(out[-1])
 
 
-def command(n: int, folder: Path) -> float:
-    """Wall seconds of ``dobc-sym derive chainN.toml``."""
+def model_file(n: int, folder: Path) -> Path:
+    """chainN.toml in ``folder``, written from tests/support/chain.py's system."""
     from support.chain import chain_system
 
     from dobc_sym.model.write import to_toml
     path = folder / f"chain{n}.toml"
     path.write_text(to_toml(chain_system(n)))
+    return path
+
+
+def command(path: Path) -> float:
+    """Wall seconds of ``dobc-sym derive chainN.toml``."""
     t = time.perf_counter()
     subprocess.run([sys.executable, "-m", "dobc_sym", "derive", str(path)], check=True, cwd=ROOT,
-                   stdout=subprocess.DEVNULL)
+                   stdout=subprocess.DEVNULL, env=ENV)
     return time.perf_counter() - t
 
 
-def main(sizes: list[int]) -> None:
+def measure(n: int, folder: Path, rounds: int) -> dict[str, list[float]]:
+    """``rounds`` interleaved rounds of the in-process run, the CasADi peer and the command."""
+    path = model_file(n, folder)
+    command(path)                                   # warm-up: file cache, bytecode caches
+    runs: dict[str, list[float]] = {"derive": [], "text": [], "peer": [], "command": [],
+                                    "ratio": []}
+    for _ in range(rounds):
+        derive, text, size = in_process(n)
+        cmd = command(path)
+        for key, value in (("derive", derive), ("text", text), ("peer", casadi_peer(n)),
+                           ("command", cmd), ("ratio", cmd / (derive + text))):
+            runs[key].append(value)
+    runs["size"] = [size]
+    return runs
+
+
+def main(sizes: list[int], rounds: int) -> None:
+    print(f"best of {rounds} interleaved rounds (fresh processes, wall clock)")
     print(f"{'n':>3} {'derive s':>9} {'CasADi s':>9} {'ratio':>6} {'text s':>7} {'text kB':>8} "
-          f"{'command s':>10} {'cmd/(derive+text)':>18}")
+          f"{'command s':>10} {'cmd/(derive+text)':>18} {'median':>7}")
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
-            derive, text, size = in_process(n)
-            peer = casadi_peer(n)
-            cmd = command(n, Path(tmp))
+            runs = measure(n, Path(tmp), rounds)
+            derive, peer, text, cmd = (min(runs[k]) for k in ("derive", "peer", "text",
+                                                                "command"))
             print(f"{n:3d} {derive:9.3f} {peer:9.3f} {derive / peer:5.2f}x {text:7.3f} "
-                  f"{size / 1000:8.0f} {cmd:10.3f} {cmd / (derive + text):17.2f}x", flush=True)
+                  f"{runs['size'][0] / 1000:8.0f} {cmd:10.3f} {cmd / (derive + text):17.2f}x "
+                  f"{statistics.median(runs['ratio']):6.2f}x", flush=True)
     print("targets: derive within 1.5x of CasADi; the command within 2x of the in-process time")
 
 
@@ -100,4 +133,10 @@ if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "--one":
         _one(int(sys.argv[2]))
     else:
-        main([int(a) for a in sys.argv[1:]] or [12, 16, 20])
+        args = sys.argv[1:]
+        rounds = 3
+        if "--rounds" in args:
+            i = args.index("--rounds")
+            rounds = int(args[i + 1])
+            del args[i:i + 2]
+        main([int(a) for a in args] or [12, 16, 20], rounds)

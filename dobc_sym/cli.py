@@ -1,6 +1,8 @@
 """The ``dobc-sym`` command: thin — parse flags, call the API, map errors to exit status 2."""
 from __future__ import annotations
 
+from . import heap
+_GC_ON = heap.hold()   # every import below: the cyclic collector paused, then frozen (heap.py)
 import argparse
 import json
 import math
@@ -10,8 +12,7 @@ import warnings
 from contextlib import contextmanager
 from dataclasses import replace
 
-from . import __version__, heap
-_GC_ON = heap.hold()   # the imports below: the cyclic collector paused, then frozen (heap.py)
+from . import __version__
 from .budget import scope
 from .design.derivation import derive
 from .design.discrete import CHOICES, discretization
@@ -22,7 +23,6 @@ from .model.keys import MODEL_FILE
 from .provenance import source_date_epoch
 from .robustness import command as robust_command
 from . import sim  # lazy: the simulators load numpy and CasADi only when a command runs one
-from .sim.scenario import check_size, defaults_note, scenario_from_table
 heap.release(_GC_ON)   # the backends, output, ownership rules: imported by commands writing files
 
 
@@ -252,13 +252,15 @@ def _load(args):
     command, not only by simulate."""
     system = load_model(args.model)
     if system.simulation is not None:
-        scenario_from_table(system, system.simulation)
+        sim.scenario_from_table(system, system.simulation)
     return system
 
 
 def _derive(args) -> int:
-    design = derive(_load(args), time_budget=_budget(args))
-    sys.stdout.write(design.to_json() + "\n" if args.json else design.to_text())
+    with heap.paused():   # the printing, like the derivation, makes next to no cycles
+        design = derive(_load(args), time_budget=_budget(args))
+        out = design.to_json() + "\n" if args.json else design.to_text()
+    sys.stdout.write(out)
     if args.json:  # the text output lists them itself
         _warn(args, design)
     return 0
@@ -304,6 +306,7 @@ def _generate(args) -> int:
 def _simulate(args) -> int:
     from .output import check_files, streamed_file
     from .ownership import inputs
+    from .sim.scenario import defaults_note, scenario_from_table
     read = inputs(args.model)
     check_files({"csv": args.csv, "json": args.json, "plot": args.plot,  # before the work
                  "runs-csv": args.runs_csv}, inputs=read)
@@ -404,6 +407,7 @@ def _limits(args, scenario) -> dict:
     if args.settle_time is not None and not 0 <= args.settle_time < scenario.t_final:
         raise ModelError(f"--settle-time must be in [0, t_final = {scenario.t_final:g}), "
                          f"not {args.settle_time}")
+    from .sim.scenario import check_size
     check_size(scenario, out["max_samples"])
     if args.monte_carlo is not None:
         if args.monte_carlo < 1:
@@ -447,13 +451,11 @@ def _spread(items: list[str], design, default=None, flag="--vary") -> dict[str, 
         return {s.name: 0.2 for s in system.parameters if s in plant}
     out = {}
     for item in items:
-        name, sep, frac = item.partition("=")
-        try:
+        name, _, frac = item.partition("=")
+        try:                  # no '=': frac is '', not a number either
             out[name.strip()] = float(frac)
         except ValueError:
             raise ModelError(f"{flag} takes NAME=FRACTION, not {item!r}") from None
-        if not sep:
-            raise ModelError(f"{flag} takes NAME=FRACTION, not {item!r}")
     return out
 
 

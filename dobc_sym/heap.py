@@ -1,4 +1,4 @@
-"""The cyclic garbage collector around dobc-sym's work (#25 items 2 and 5).
+"""The cyclic garbage collector around dobc-sym's work, and the command's exit (#25 items 2 and 5).
 
 CPython's cyclic collector runs a full pass, which visits every tracked object of the process,
 once enough new objects have survived.  sympy's import leaves ~85 000 of them (numpy, scipy and
@@ -15,11 +15,20 @@ self-referring closures), and the first pass after the block frees those.
   off; what they made (modules, classes, sympy's caches: alive until the process exits) is then
   moved out of the collector's sight (``gc.freeze``), so no later pass, nor the one at exit,
   visits it again.  Nothing is collected differently: those objects were never garbage.
+* :func:`end`: the command's exit.  After the atexit handlers, the threads' join and the
+  standard streams' flush, CPython's exit frees the heap object by object: 15-20 ms after
+  `dobc-sym derive` on the 12-state chain (sympy's ~110 000 objects and the design's), work no
+  one sees.  When nothing else is left to do, the streams are flushed and the process ends.
 """
 from __future__ import annotations
 
+import atexit
 import gc
+import os
+import sys
+import threading
 from contextlib import contextmanager
+from typing import NoReturn
 
 
 @contextmanager
@@ -47,3 +56,20 @@ def release(was: bool) -> None:
     gc.freeze()
     if was:
         gc.enable()
+
+
+def end(status: int) -> NoReturn:
+    """End the command's process with exit ``status``.  With an atexit handler registered,
+    another thread running, a profiler or a tracer watching (all of which the usual exit serves),
+    or a standard stream that cannot be flushed (a closed pipe: the usual exit reports it), the
+    process exits as usual; otherwise, its output flushed, it ends without freeing its heap."""
+    handlers = getattr(atexit, "_ncallbacks", None)     # CPython's count of atexit handlers
+    if (handlers is None or handlers() or threading.active_count() > 1
+            or sys.getprofile() is not None or sys.gettrace() is not None):
+        sys.exit(status)
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        sys.exit(status)
+    os._exit(status)

@@ -58,6 +58,13 @@ def test_errors_are_one_line_exit_2(duffing_path, tmp_path, capsys, edit, words)
     assert cap.err.count("\n") == 1
 
 
+@pytest.mark.parametrize("item", ["m", "m=", "m=much", "=0.1x"])
+def test_a_vary_item_that_is_not_name_equals_fraction_is_refused(duffing_path, capsys, item):
+    assert main(["simulate", str(duffing_path), "--monte-carlo", "2", "--vary", item]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {duffing_path}: --vary takes NAME=FRACTION, not {item!r}\n"
+
+
 def test_usage_errors_exit_2(capsys):
     with pytest.raises(SystemExit) as ex:
         main(["frobnicate"])
