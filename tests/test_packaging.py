@@ -29,6 +29,10 @@ def test_pip_install_dot_works(tmp_path):
     assert res.returncode == 0, res.stderr       # the report's templates are installed too
     assert "<math" in (tmp_path / "r.html").read_text()
     assert (target / "bin" / "dobc-sym").exists()
+    res = subprocess.run([sys.executable, str(target / "bin" / "dobc-sym"), "derive",  # its entry
+                          str(ROOT / "examples" / "duffing.toml")],
+                         capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert res.returncode == 0 and "relative degree rho (w to h)      : 2" in res.stdout
     res = subprocess.run([sys.executable, "-m", "dobc_sym", "generate",
                           str(ROOT / "examples" / "duffing.toml"), "--target", "fmu",
                           "--source-only", "--out", str(tmp_path / "fmu")],
