@@ -14,6 +14,7 @@ import pytest
 import sympy as sp
 
 import dobc_sym
+from conftest import EXAMPLES
 from dobc_sym.design import exo_discrete
 from dobc_sym.design.discrete import discretization, observer_update
 from dobc_sym.design.exosystem import transition
@@ -154,3 +155,26 @@ def test_derive_json_states_each_discretizations_region(harmonic):
         exo_discrete.step_limit(harmonic, discretization("rk4"))[0])
     assert 0.15 < limits["euler"]["dt_max"] < 0.2
     assert data["max_euler_step"] == pytest.approx(0.4)
+
+
+def test_the_step_limits_are_computed_once_per_design(monkeypatch):
+    """The certified euler limit (a bisection and a norm walk) is computed once per design
+    (#21): derive's JSON and text, the report, the C and the sampled simulation all state it
+    and read one memo; a second design of the same model computes its own, the same value."""
+    calls = []
+    real = exo_discrete.euler_limit
+    monkeypatch.setattr(exo_discrete, "euler_limit", lambda d: calls.append(d) or real(d))
+    model = dobc_sym.load_model(EXAMPLES / "duffing_harmonic.toml")
+    first = dobc_sym.derive(model)
+    json_limit = first.to_dict()["sampled_step_limits"]["euler"]["dt_max"]
+    assert "sampled euler stable for dt" in first.to_text()
+    assert "largest dt, forward Euler" in dobc_sym.report(first, "md", simulation=False)
+    for method in ("euler", "rk4", "lowpass"):
+        dobc_sym.generate(first, "c", discretization=method)
+    with pytest.warns(EulerStepWarning):
+        dobc_sym.simulate_sampled(first, 0.2, "euler", t_final=0.4)
+    assert calls == [first]
+    second = dobc_sym.derive(model)
+    assert second.to_dict()["sampled_step_limits"]["euler"]["dt_max"] == json_limit
+    assert calls == [first, second]
+    assert 0.15 < json_limit < 0.2          # the certified 0.19 s of the tests above

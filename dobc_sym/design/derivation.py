@@ -83,6 +83,13 @@ class Derivation:
         scalar model's are p0, z and w_hat."""
         return self.gain.symbols(len(self.chains))
 
+    @cached_property
+    def step_limits(self) -> dict:
+        """The memo of :func:`.exo_discrete.step_limit`, method -> (limit, why): an exosystem
+        observer's certified step limits, computed on first use and kept with this design
+        only (they depend on it alone)."""
+        return {}
+
     @property
     def exosystem(self) -> ExosystemGain | None:
         """The exosystem observer's gain and certificate (#22), None for today's bounded-rate

@@ -261,7 +261,19 @@ def euler_limit(design) -> float | None:
 
 def step_limit(design, method) -> tuple[float | None, str]:
     """(the largest certified dt of ``method`` on ``design``'s exosystem observer, or None for
-    every dt; what it means).
+    every dt; what it means), computed once per design and method: every stage that states it
+    (derive's JSON and text, the report, the C, the sampled simulation) reads the design's
+    :attr:`~.derivation.Derivation.step_limits` memo (the euler limit is a bisection and a
+    norm walk, ~13 ms), which lives and dies with the design.
+    """
+    memo = design.step_limits
+    if method not in memo:
+        memo[method] = _certified_limit(design, method)
+    return memo[method]
+
+
+def _certified_limit(design, method) -> tuple[float | None, str]:
+    """:func:`step_limit`'s computation, by method:
 
     * lowpass: None (‖e^{M dt}‖_P ≤ e^{−λ0 dt} for every dt).
     * euler: E = e^{A dt} − K D C Γ_A = I + dt M + Σ_(k≥2) dt^k/k! (A^k − K D C A^(k−1)), so
