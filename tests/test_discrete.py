@@ -82,3 +82,31 @@ def test_methods_and_errors(duffing):
     assert up.z_next.has(up.dt) and all(up.z_next.has(s) for s in up.previous[1:])
     with pytest.raises(ModelError, match="unknown discretization 'tustin'"):
         observer_update(duffing, "tustin")
+
+
+@pytest.mark.parametrize("model, dt, said, shape", [
+    # duffing: 2/(|p0| n_max) = 2/(5·1) = 0.4 s; one disturbance: one number per sample
+    ("duffing.toml", 0.5, "forward Euler on the observer is unstable for dt >= 2/(|p0| n_max)",
+     (3,)),
+    # two arm joints: 2·lambda0/nu^2 with the certified lambda0 ≈ 6.8 and nu ≈ 302 is
+    # ≈ 0.15 ms; two disturbances, two numbers per sample
+    ("arm2_computed_torque.toml", 0.001,
+     "forward Euler on the vector observer is certified to contract only for dt < 1·2·lambda0",
+     (3, 2)),
+    # w = 10 sin 2t in one disturbance, through an S = 2 exosystem: the certified 0.19 s
+    ("duffing_harmonic.toml", 0.5,
+     "forward Euler on the exosystem observer is certified to contract only for dt < 0.1936",
+     (3, 1)),
+])
+def test_one_sampled_loop_for_every_shape(model, dt, said, shape):
+    """The sampled simulation is one loop (#21): each shape's Euler limit warns at the caller's
+    line, and a scalar model's run holds one number per sample, a vector or exosystem design's
+    one row of q."""
+    from conftest import EXAMPLES
+    design = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / model))
+    with pytest.warns(EulerStepWarning) as got:
+        run = simulate_sampled(design, dt, "euler", t_final=2 * dt)
+    warned = [w for w in got if w.category is EulerStepWarning]
+    assert len(warned) == 1 and str(warned[0].message).startswith(said)
+    assert warned[0].filename == __file__
+    assert run.w.shape == run.w_hat.shape == shape

@@ -151,11 +151,6 @@ def discretization(name: str) -> Discretization:
             from None
 
 
-def step_limit(name: str) -> float | None:
-    """The stability limit of dt·|p0·n(x)| of the method ``name``, None if it has none."""
-    return discretization(name).step_limit
-
-
 @dataclass(frozen=True)
 class Update:
     """z_next and w_hat_next over the symbols: the states (the new sample), ``previous``
@@ -183,8 +178,11 @@ class Update:
 VectorUpdate = Update
 
 
-def previous_symbols(design) -> tuple:
-    return tuple(sp.Dummy(f"{x.name}_prev", real=True) for x in design.system.states)
+def _frame(design) -> tuple:
+    """(a graph, the symbols of x_k, one per state, and dt): what every update is built over,
+    fresh for each update."""
+    prev = tuple(sp.Dummy(f"{x.name}_prev", real=True) for x in design.system.states)
+    return Graph(), prev, sp.Dummy("dt", positive=True)
 
 
 def observer_update(design, method: str) -> Update:
@@ -223,9 +221,7 @@ def _stepped(design, method: Discretization, prev, dt, g: Graph) -> tuple:
 
 def _runge_kutta(design, method: Discretization) -> Update:
     """The tableau of ``method`` on ż (each stage a q-vector; the scalar design's q = 1)."""
-    g = Graph()
-    prev = previous_symbols(design)
-    dt = sp.Dummy("dt", positive=True)
+    g, prev, dt = _frame(design)
     return _finished(design, method, prev, dt, _stepped(design, method, prev, dt, g), g)
 
 
@@ -234,14 +230,12 @@ def _exosystem_update(design, method: Discretization) -> Update:
     stability region): the low-pass as the exponent of its exact zero-order hold, euler with
     e^{A dt} exact, rk4 the tableau on its ż (z an S-vector, ŵ_next = C·(z_next + p))."""
     from . import exo_discrete
-    prev = previous_symbols(design)
-    dt = sp.Dummy("dt", positive=True)
+    g, prev, dt = _frame(design)
     if method.kind == LOWPASS:
         G, xi = exo_discrete.lowpass(design, prev, dt)
         return Update(method.name, prev, dt, None, None, exponent=G, xi=xi)
     if method.name == "euler":
         return Update(method.name, prev, dt, *exo_discrete.euler(design, prev, dt))
-    g = Graph()
     z_next = tuple(finish(zi, g) for zi in _stepped(design, method, prev, dt, g))
     xi = sp.Matrix([zn + p for zn, p in zip(z_next, design.estimator.p)])
     w_hat_next = tuple(finish(e, g) for e in design.exosystem.exo.C * xi)
@@ -249,9 +243,7 @@ def _exosystem_update(design, method: Discretization) -> Update:
 
 
 def _lowpass(design, method: Discretization) -> Update:
-    g = Graph()
-    prev = previous_symbols(design)
-    dt = sp.Dummy("dt", positive=True)
+    g, prev, dt = _frame(design)
     z = design.z_symbol
     at_prev = dict(zip(design.system.states, prev))
     phi, n, drift, p = (design.output_derivative, design.n, design.drift_derivative, design.p)
@@ -274,9 +266,7 @@ def _finished(design, method: Discretization, prev, dt, z_next: tuple, g: Graph)
 
 def _vector_lowpass(design, method: Discretization) -> Update:
     """The backward-Euler low-pass of the module docstring, over the design's stored drift."""
-    g = Graph()
-    prev = previous_symbols(design)
-    dt = sp.Dummy("dt", positive=True)
+    g, prev, dt = _frame(design)
     at_prev = dict(zip(design.system.states, prev))
     q = len(design.z_symbol)
     P0 = sp.Matrix(design.p0_symbol)

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..casadi_design import plant_rhs, to_casadi
 from ..codegen.casadi import Translator, bind_all
-from ..design.discrete import discretization, observer_update, step_limit, vector_step_limit
+from ..design.discrete import discretization, observer_update, vector_step_limit
 from ..errors import DerivationError, ModelError
 from ..model.controller import clipped
 from .continuous import Run, _Model
@@ -44,71 +44,7 @@ def simulate_sampled(design, dt: float, method: str = "lowpass", scenario: Scena
     p = np.asarray(design.default_params() if params is None else params, dtype=float)
     if law is not None:
         return _compared(design, dt, law, scenario, p)
-    if getattr(design.system, "is_vector", False) or design.exosystem is not None:
-        return _vector(design, dt, method, scenario, feedback, p)
-    c = step_limit("euler")
-    limit = c / (abs(p[-1]) * float(design.n_max))
-    if method == "euler" and dt >= limit:
-        warnings.warn(f"forward Euler on the observer is unstable for dt >= {c:g}/(|p0| n_max) = "
-                      f"{limit:.6g}; dt = {dt:g}", EulerStepWarning, stacklevel=2)
-    model = _Model(design, scenario)      # checks the controller and x0
-    sys_ = design.system
-    upd = observer_update(design, method)
-    nx = len(sys_.states)
-    xs, xp = ca.SX.sym("x", nx), ca.SX.sym("x_prev", nx)
-    z, u, h = ca.SX.sym("z"), ca.SX.sym("u"), ca.SX.sym("dt")
-    pc = ca.SX.sym("p", p.size)
-    tr = Translator({**dict(zip(sys_.states, ca.vertsplit(xs))),
-                     **dict(zip(upd.previous, ca.vertsplit(xp))),
-                     **dict(zip(design.param_symbols, ca.vertsplit(pc))),
-                     design.z_symbol: z, sys_.input: u, upd.dt: h})
-    step = ca.Function("step", [xp, xs, z, u, h, pc], [tr(upd.z_next), tr(upd.w_hat_next)])
-    fns = to_casadi(design, applied=False)    # the law as commanded: clamped below, after ff
-    law, estimate = fns["control"], fns["disturbance_estimate"]
-    # the plant over one sample interval, u held, w(t0 + tau)
-    tau, t0 = ca.SX.sym("tau"), ca.SX.sym("t0")
-    tp = Translator({**dict(zip(sys_.states, ca.vertsplit(xs))),
-                     **dict(zip(sys_.parameters, ca.vertsplit(pc)[:-1]))})
-    f, g1, g2 = (tp.vector(getattr(sys_, k), k) for k in ("f", "g1", "g2"))
-    w_of_t = model.w_fn(t0 + tau, pc)
-    dae = {"x": xs, "p": ca.vertcat(u, t0, pc), "t": tau, "ode": f + g1 * u + g2 * w_of_t}
-    plant = ca.integrator("plant_step", "cvodes", dae, 0.0, dt,
-                          {"reltol": scenario.rtol, "abstol": scenario.atol,
-                           "disable_internal_warnings": True, "show_eval_warnings": False})
-    tr_ref = Translator({T: t0, **dict(zip(sys_.parameters, ca.vertsplit(pc)[:-1]))})
-    ref_fn = ca.Function("r", [t0, pc], [ca.vertcat(*[tr_ref(r) for r in scenario.references])
-                                         if scenario.references else ca.SX(0, 1)])
-    steps = max(1, int(round(scenario.t_final / dt)))
-    ts = np.arange(steps + 1) * dt
-    X = np.zeros((steps + 1, nx))
-    Z, WH, U, W = (np.zeros(steps + 1) for _ in range(4))
-    x = np.asarray(scenario.x0, float)
-    N = noise.samples(scenario, steps + 1, nx)     # what the observer and the law read: x + N
-    zk = -float(estimate(x + N[0], 0.0, p))
-    P2 = np.concatenate([p[:-1], p])
-    for k in range(steps + 1):
-        X[k], Z[k] = x, zk
-        xm = x + N[k]
-        WH[k] = float(estimate(xm, zk, p))
-        W[k] = float(model.w_fn(ts[k], p))
-        r = np.array(ref_fn(ts[k], p)).ravel()
-        uk = clipped(sys_, float(law(xm, WH[k] if feedback else 0.0, r, p))
-                     + _ff(model, ts[k], xm, p))
-        U[k] = uk
-        if k == steps:
-            break
-        try:
-            x_new = plant(x0=x, p=np.concatenate([[uk, ts[k]], p]))["xf"].full().ravel()
-        except RuntimeError:
-            raise DerivationError(f"the plant diverged at t = {ts[k]:g}") from None
-        zk = float(step(xm, x_new + N[k + 1], zk, uk, dt, p)[0])
-        x = x_new
-        if not (np.all(np.isfinite(x)) and np.isfinite(zk)):
-            raise DerivationError(f"the sampled loop diverged at t = {ts[k + 1]:g}")
-    out = model.outputs["dobc"].map(ts.size)(ts.reshape(1, -1), X.T, Z.reshape(1, -1),
-                                             np.tile(P2.reshape(-1, 1), (1, ts.size)), N.T)
-    err = np.array(out[3]).ravel()
-    return Run(t=ts, x=X, z=Z, w=W, w_hat=WH, u=U, error=err)
+    return _loop(design, dt, method, scenario, feedback, p)
 
 
 def _plant_step(model: _Model, dt: float, n_params: int) -> ca.Function:
@@ -134,19 +70,37 @@ def _compared(design, dt: float, tag: str, scenario: Scenario, p: np.ndarray) ->
     return sampled_run(model, law, dt, _plant_step(model, dt, p.size), p)
 
 
-def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
-            p: np.ndarray) -> Run:
-    """:func:`simulate_sampled` for a vector design (#14): z, ŵ, w of size q, u of size m, the
-    registry's vector update (lowpass: (I + dt·P0·D̄) ŵ_next = rhs solved at each sample); and
-    for an exosystem design of either shape (#22), z of size S (lowpass by e^G, euler, rk4)."""
-    entry = discretization(method)
-    upd = observer_update(design, method)      # first: a method not built is a one-line error
+def _step_warning(design, entry, dt: float, p: np.ndarray) -> None:
+    """An EulerStepWarning when ``dt`` is at or past the step limit of ``entry`` on ``design``:
+    a scalar observer's forward Euler c/(|p0|·n_max) (p0 the run's, the last of ``p``), a
+    vector observer's certified ``disc_radius``·2λ0/ν², an exosystem observer's (#22)
+    :func:`dobc_sym.design.exo_discrete.step_limit` (lowpass has none)."""
     if design.exosystem is not None:
-        _exosystem_step_warning(design, entry, dt)
-    elif (limit := vector_step_limit(design, entry)) is not None and dt >= limit:
-        warnings.warn(f"{entry.title} on the vector observer is certified to contract only for "
-                      f"dt < {entry.disc_radius:g}·2·lambda0/nu^2 = {limit:.6g}; dt = {dt:g}",
-                      EulerStepWarning, stacklevel=3)
+        from ..design.exo_discrete import step_limit as exo_limit
+        limit, why = exo_limit(design, entry)
+        said = (lambda: f"{entry.title} on the exosystem observer is certified to contract only "
+                        f"for dt < {limit:.6g} ({why})")
+    elif design.gain.scalar:
+        c = entry.step_limit if entry.name == "euler" else None
+        limit = None if c is None else c / (abs(p[-1]) * float(design.n_max))
+        said = (lambda: f"forward Euler on the observer is unstable for dt >= {c:g}/(|p0| n_max) "
+                        f"= {limit:.6g}")
+    else:
+        limit = vector_step_limit(design, entry)
+        said = (lambda: f"{entry.title} on the vector observer is certified to contract only for "
+                        f"dt < {entry.disc_radius:g}·2·lambda0/nu^2 = {limit:.6g}")
+    if limit is not None and dt >= limit:
+        warnings.warn(f"{said()}; dt = {dt:g}", EulerStepWarning, stacklevel=4)
+
+
+def _loop(design, dt: float, method: str, scenario: Scenario, feedback: bool,
+          p: np.ndarray) -> Run:
+    """:func:`simulate_sampled`'s loop for every shape: z of size q (S for an exosystem design,
+    #22), ŵ and w of size q, u of size m, the registry's update (a vector lowpass solves
+    (I + dt·P0·D̄) ŵ_next = rhs at each sample, an exosystem lowpass forms e^G); a scalar
+    design's run holds one number per sample (its q = m = 1 squeezed)."""
+    upd = observer_update(design, method)      # first: a method not built is a one-line error
+    _step_warning(design, discretization(method), dt, p)
     model = _Model(design, scenario)      # checks the controller and x0
     sys_, sig = design.system, model.sig
     nx, q, m, nz = len(sys_.states), sig.q, sig.m, sig.nz
@@ -167,7 +121,8 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
         z_next = w_next - tr.vector(tuple(design.p), "p")
         step = ca.Function("step", [xp, xs, z, u, h, pc], [z_next])
     else:
-        step = ca.Function("step", [xp, xs, z, u, h, pc], [tr.vector(upd.z_next, "z_next")])
+        z_next = upd.z_next if isinstance(upd.z_next, tuple) else (upd.z_next,)
+        step = ca.Function("step", [xp, xs, z, u, h, pc], [tr.vector(z_next, "z_next")])
     fns = to_casadi(design, applied=False)    # the law as commanded: clamped below, after ff
     law, estimate = fns["control"], fns["disturbance_estimate"]
     n_par = len(sys_.parameters)
@@ -205,6 +160,8 @@ def _vector(design, dt: float, method: str, scenario: Scenario, feedback: bool,
     out = model.outputs["dobc"].map(ts.size)(ts.reshape(1, -1), X.T, Z.T,
                                              np.tile(P2.reshape(-1, 1), (1, ts.size)), N.T)
     err = np.array(out[3]).T
+    if design.exosystem is None and design.gain.scalar:    # one number per sample
+        Z, W, WH, U, err = (a.ravel() for a in (Z, W, WH, U, err))
     return Run(t=ts, x=X, z=Z, w=W, w_hat=WH, u=U, error=err)
 
 
@@ -222,16 +179,6 @@ def _exponential_step(design, upd, tr, args):
         g, xi, px = (np.array(v).ravel() for v in parts(*values))
         return lowpass_next(g.reshape(S + 1, S + 1), xi) - px
     return step
-
-
-def _exosystem_step_warning(design, entry, dt: float) -> None:
-    """An exosystem observer's step flagged (#22) at or past its certified limit
-    (:func:`dobc_sym.design.exo_discrete.step_limit`; lowpass has none)."""
-    from ..design.exo_discrete import step_limit as exo_limit
-    limit, why = exo_limit(design, entry)
-    if limit is not None and dt >= limit:
-        warnings.warn(f"{entry.title} on the exosystem observer is certified to contract only for "
-                      f"dt < {limit:.6g} ({why}); dt = {dt:g}", EulerStepWarning, stacklevel=4)
 
 
 def _ff(model: _Model, t: float, x: np.ndarray, p: np.ndarray):
