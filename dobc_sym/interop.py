@@ -164,12 +164,10 @@ def to_control(design, params=None, x0: Sequence[float] | None = None, *,
             return p
         return np.array([float(run.get(k, v)) for k, v in defaults.items()])
 
-    estimate = fns["disturbance_estimate"] if sig.nz == sig.q else offset_function(design)
-    z_zero = np.zeros(sig.q)
+    offset = offset_function(design)
 
-    def p_at(x, run):   # p(x) = ŵ at z = 0: a float, an array of q for a vector model
-        value = np.array(estimate(x, z_zero, vector(run)) if sig.nz == sig.q else
-                         estimate(x, vector(run))).ravel()     # #22: p (S entries)
+    def p_at(x, run):   # p(x): a float, an array of q for a vector model (#22: of S entries)
+        value = np.array(offset(x, vector(run))).ravel()
         return value if sig.vector or sig.nz != 1 else float(value[0])
 
     names = _names(design, sig)
@@ -303,8 +301,7 @@ def initial_observer_state(design, x0, params=None):
     :func:`to_control` is shifted (see the module docstring): use
     :meth:`ControlBlocks.observer_state` for it."""
     p = design.default_params() if params is None else params
-    q, sig = len(design.system.disturbances), signals(design)
-    if sig.nz != q:                      # an exosystem observer (#22): z0 = −p(x0), S entries
-        return [-float(v) for v in np.array(offset_function(design)(x0, p)).ravel()]
-    value = -np.array(to_casadi(design)["disturbance_estimate"](x0, np.zeros(q), p)).ravel()
-    return [float(v) for v in value] if design.system.is_vector else float(value[0])
+    sig = signals(design)
+    value = [-float(v) for v in np.array(offset_function(design)(x0, p)).ravel()]
+    # a list of S for an exosystem observer (#22), of q for a vector model
+    return value if sig.vector or sig.nz != sig.q else value[0]
