@@ -125,7 +125,7 @@ def _loop(design, dt: float, method: str, scenario: Scenario, feedback: bool,
         step = ca.Function("step", [xp, xs, z, u, h, pc], [tr.vector(z_next, "z_next")])
     fns = to_casadi(design, applied=False)    # the law as commanded: clamped below, after ff
     law, estimate = fns["control"], fns["disturbance_estimate"]
-    n_par = len(sys_.parameters)
+    n_par = model.n_par
     t0 = ca.SX.sym("t0")
     plant = _plant_step(model, dt, p.size)
     tr_ref = Translator({T: t0, **dict(zip(sys_.parameters, ca.vertsplit(pc)[:n_par]))})
@@ -183,8 +183,7 @@ def _exponential_step(design, upd, tr, args):
 
 def _ff(model: _Model, t: float, x: np.ndarray, p: np.ndarray):
     """What the reference derivatives the model does not list add to the law at (t, x)
-    (:mod:`.references`), 0 when none is missing."""
+    (:mod:`.references`), one per input (0 when none is missing)."""
     if model.feedforward is None:
         return 0.0
-    return np.array(model.feedforward(t, x, p)).ravel() if model.sig.vector else float(
-        model.feedforward(t, x, p))
+    return np.array(model.feedforward(t, x, p)).ravel()
