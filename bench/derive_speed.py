@@ -15,12 +15,15 @@ For each n, in one run:
 Each figure is the best of ``--rounds`` (default 3) fresh processes, the in-process run and the
 command interleaved so that the machine's load falls on both alike (the median ratio is printed
 too); every process runs with bytecode caches, as an installed package does (bench/cold_start.py).
+The last column is the same ratio in CPU time (the command's process against the in-process
+derive + text), which other work on a shared machine inflates far less than the wall clock.
 
 Run: python bench/derive_speed.py [--rounds K] [n ...]
 """
 from __future__ import annotations
 
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -65,19 +68,20 @@ def _one(n: int) -> None:
     from support.chain import chain_system
     system = chain_system(n)
     derive = dobc_sym.derive     # the package's lazy name: its import (~25 ms) not the time
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     design = derive(system)
     t1 = time.perf_counter()
     text = design.to_text()
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     assert design.relative_degree == n
-    print(t1 - t0, t2 - t1, len(text))
+    print(t1 - t0, t2 - t1, c2 - c0, len(text))
 
 
-def in_process(n: int) -> tuple[float, float, int]:
+def in_process(n: int) -> tuple[float, float, float, int]:
+    """Wall seconds of the derive and of the text, their CPU seconds, the text's size."""
     out = subprocess.run([sys.executable, __file__, "--one", str(n)], check=True, cwd=ROOT,
                          capture_output=True, text=True, env=ENV).stdout.split()
-    return float(out[-3]), float(out[-2]), int(out[-1])
+    return float(out[-4]), float(out[-3]), float(out[-2]), int(out[-1])
 
 
 def model_file(n: int, folder: Path) -> Path:
@@ -90,25 +94,28 @@ def model_file(n: int, folder: Path) -> Path:
     return path
 
 
-def command(path: Path) -> float:
-    """Wall seconds of ``dobc-sym derive chainN.toml``."""
+def command(path: Path) -> tuple[float, float]:
+    """Wall and CPU seconds of ``dobc-sym derive chainN.toml`` (its whole process)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     subprocess.run([sys.executable, "-m", "dobc_sym", "derive", str(path)], check=True, cwd=ROOT,
                    stdout=subprocess.DEVNULL, env=ENV)
-    return time.perf_counter() - t
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def measure(n: int, folder: Path, rounds: int) -> dict[str, list[float]]:
     """``rounds`` interleaved rounds of the in-process run, the CasADi peer and the command."""
     path = model_file(n, folder)
     command(path)                                   # warm-up: file cache, bytecode caches
-    runs: dict[str, list[float]] = {"derive": [], "text": [], "peer": [], "command": [],
-                                    "ratio": []}
+    keys = ("derive", "text", "cpu", "peer", "command", "command cpu", "ratio")
+    runs: dict[str, list[float]] = {key: [] for key in keys}
     for _ in range(rounds):
-        derive, text, size = in_process(n)
-        cmd = command(path)
-        for key, value in (("derive", derive), ("text", text), ("peer", casadi_peer(n)),
-                           ("command", cmd), ("ratio", cmd / (derive + text))):
+        derive, text, cpu, size = in_process(n)
+        cmd, cmd_cpu = command(path)
+        for key, value in zip(keys, (derive, text, cpu, casadi_peer(n), cmd, cmd_cpu,
+                                     cmd / (derive + text))):
             runs[key].append(value)
     runs["size"] = [size]
     return runs
@@ -117,7 +124,7 @@ def measure(n: int, folder: Path, rounds: int) -> dict[str, list[float]]:
 def main(sizes: list[int], rounds: int) -> None:
     print(f"best of {rounds} interleaved rounds (fresh processes, wall clock)")
     print(f"{'n':>3} {'derive s':>9} {'CasADi s':>9} {'ratio':>6} {'text s':>7} {'text kB':>8} "
-          f"{'command s':>10} {'cmd/(derive+text)':>18} {'median':>7}")
+          f"{'command s':>10} {'cmd/(derive+text)':>18} {'median':>7} {'CPU':>6}")
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
             runs = measure(n, Path(tmp), rounds)
@@ -125,7 +132,8 @@ def main(sizes: list[int], rounds: int) -> None:
                                                                 "command"))
             print(f"{n:3d} {derive:9.3f} {peer:9.3f} {derive / peer:5.2f}x {text:7.3f} "
                   f"{runs['size'][0] / 1000:8.0f} {cmd:10.3f} {cmd / (derive + text):17.2f}x "
-                  f"{statistics.median(runs['ratio']):6.2f}x", flush=True)
+                  f"{statistics.median(runs['ratio']):6.2f}x "
+                  f"{min(runs['command cpu']) / min(runs['cpu']):5.2f}x", flush=True)
     print("targets: derive within 1.5x of CasADi; the command within 2x of the in-process time")
 
 
