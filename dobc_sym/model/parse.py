@@ -194,6 +194,10 @@ def _check_enclosure(source: str) -> None:
             raise SyntaxError("unbalanced parentheses")
 
 
+#: the chains of one precedence (:meth:`_Builder._chain`): their operators, how terms combine
+_CHAINS = (((ast.Add, ast.Sub), sp.Add), ((ast.Mult, ast.Div), sp.Mul))
+
+
 class _Builder:
     def __init__(self, names: Mapping[str, sp.Symbol], source: str, text: str):
         self.names = names
@@ -221,6 +225,20 @@ class _Builder:
             _finite_constant(out, self.segment(node))
         return out
 
+    def _chain(self, node: ast.BinOp, ops: tuple, combine) -> sp.Expr:
+        """A sum (or product) of one precedence: a long one is a left-nested chain, walked
+        iteratively (it is not nesting depth); a − b adds −b, a / b multiplies by 1/b."""
+        terms, whole = [], node
+        while isinstance(node, ast.BinOp) and isinstance(node.op, ops):
+            right = self.build(node.right)
+            if isinstance(node.op, ast.Div) and right == 0:
+                raise self.fail(node, "division by zero")
+            terms.append(-right if isinstance(node.op, ast.Sub) else
+                         1 / right if isinstance(node.op, ast.Div) else right)
+            node = node.left
+        terms.append(self.build(node))
+        return _folded(combine(*reversed(terms)), self.segment(whole))
+
     def _build(self, node: ast.AST) -> sp.Expr:
         if isinstance(node, ast.Constant):
             return _literal(node.value, self.segment(node))
@@ -238,27 +256,9 @@ class _Builder:
             if isinstance(node.op, ast.UAdd):
                 return self.build(node.operand)
             raise self.fail(node, "operator not allowed")
-        if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub)):
-            # a long sum is a left-nested chain: walk it iteratively, it is not nesting depth
-            terms, whole = [], node
-            while isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub)):
-                right = self.build(node.right)
-                terms.append(right if isinstance(node.op, ast.Add) else -right)
-                node = node.left
-            terms.append(self.build(node))
-            return _folded(sp.Add(*reversed(terms)), self.segment(whole))
-        if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Mult, ast.Div)):
-            factors, whole = [], node
-            while isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Mult, ast.Div)):
-                right = self.build(node.right)
-                if isinstance(node.op, ast.Div):
-                    if right == 0:
-                        raise self.fail(node, "division by zero")
-                    right = 1 / right
-                factors.append(right)
-                node = node.left
-            factors.append(self.build(node))
-            return _folded(sp.Mul(*reversed(factors)), self.segment(whole))
+        for ops, combine in _CHAINS:
+            if isinstance(node, ast.BinOp) and isinstance(node.op, ops):
+                return self._chain(node, ops, combine)
         if isinstance(node, ast.BinOp):
             if not isinstance(node.op, ast.Pow):
                 hint = " (a power is written **, not ^)" if isinstance(node.op, ast.BitXor) else ""

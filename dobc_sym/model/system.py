@@ -211,52 +211,49 @@ class ControlAffineSystem:
     def _dynamics(self) -> None:
         """f, g1 (n×m), g2 (n×q) and h (q outputs), over the states and parameters only; the
         scalar model (m = q = 1) keeps g1, g2 as vectors and h as one expression."""
-        n, m, q = len(self.states), len(self.inputs), len(self.disturbances)
-        raw = {"f": self.f, "g1": self.g1, "g2": self.g2}
-        if not self.is_vector:       # the 1×1 case given as matrices: its single column
-            for key in ("g1", "g2"):
-                if listed_rows(raw[key]):
-                    raw[key] = list(matrix_rows(raw[key], n, 1, f"dynamics.{key}"))
-        vectors = {}
-        for key, cols in (("f", None), ("g1", m), ("g2", q)):
-            if cols is not None and self.is_vector:
-                vectors[key] = matrix_rows(raw[key], n, cols, f"dynamics.{key}")
-                continue
-            entries = _sequence(raw[key], f"dynamics.{key}", n)
-            vectors[key] = tuple(_expr(e, f"dynamics.{key}[{i}]") for i, e in enumerate(entries))
+        n, q, vector = len(self.states), len(self.disturbances), self.is_vector
+        vectors = {"f": self._entries("f", self.f)}
+        for key, cols in (("g1", len(self.inputs)), ("g2", q)):
+            raw = getattr(self, key)
+            if vector or listed_rows(raw):     # the 1×1 case given as a matrix: its column
+                g = matrix_rows(raw, n, cols, f"dynamics.{key}")
+                vectors[key] = g if vector else tuple(g)
+            else:
+                vectors[key] = self._entries(key, raw)
         h = self._outputs(q)
         allowed = set(self.states) | set(self.parameters)
         for key, vec in vectors.items():
             for i, e in enumerate(vec):
                 _check_symbols(e, allowed, f"dynamics.{key}[{i}]", self._signal_set())
-        for j, e in enumerate(h if self.is_vector else (h,)):
-            _check_symbols(e, allowed, f"dynamics.h[{j}]" if self.is_vector else "dynamics.h",
+        for j, e in enumerate(h if vector else (h,)):
+            _check_symbols(e, allowed, f"dynamics.h[{j}]" if vector else "dynamics.h",
                            self._signal_set())
         g2 = vectors["g2"]
         for k, wk in enumerate(self.disturbances):
-            column = g2[:, k] if self.is_vector else g2
+            column = g2[:, k] if vector else g2
             if all(e.is_zero for e in column):
-                raise ModelError(f"g2 is zero{f' in column {k}' if self.is_vector else ''}: the "
-                                 f"disturbance{f' {wk}' if self.is_vector else ''} does not "
+                raise ModelError(f"g2 is zero{f' in column {k}' if vector else ''}: the "
+                                 f"disturbance{f' {wk}' if vector else ''} does not "
                                  "enter the plant", field="dynamics.g2")
         self._put(h=h, **vectors)
 
+    def _entries(self, key: str, raw) -> tuple:
+        """The n expressions of a vector field (f; a scalar model's g1, g2)."""
+        entries = _sequence(raw, f"dynamics.{key}", len(self.states))
+        return tuple(_expr(e, f"dynamics.{key}[{i}]") for i, e in enumerate(entries))
+
     def _outputs(self, q: int):
-        """h: one expression, or (vector models) a list of q, one per disturbance."""
+        """h: q expressions, one per disturbance (a list, or one expression when q = 1); the
+        scalar model's one expression as it is."""
         listed = isinstance(self.h, (list, tuple, sp.MatrixBase))
-        if not self.is_vector:
-            if listed:
-                entries = _sequence(self.h, "dynamics.h", kind="expressions")
-                if len(entries) != 1:
-                    raise ModelError(f"has {len(entries)} outputs, expected 1 (one per "
-                                     "disturbance)", field="dynamics.h")
-                return _expr(entries[0], "dynamics.h[0]")
-            return _expr(self.h, "dynamics.h")
         entries = _sequence(self.h, "dynamics.h", kind="expressions") if listed else [self.h]
         if len(entries) != q:
             raise ModelError(f"has {len(entries)} outputs, expected {q} (one per disturbance)",
                              field="dynamics.h")
-        return tuple(_expr(e, f"dynamics.h[{j}]") for j, e in enumerate(entries))
+        indexed = listed or self.is_vector
+        h = tuple(_expr(e, f"dynamics.h[{j}]" if indexed else "dynamics.h")
+                  for j, e in enumerate(entries))
+        return h if self.is_vector else h[0]
 
     def _observer(self) -> None:
         """p0, or what chooses it: bandwidth, or disturbance_rate with error_bound; or the

@@ -141,9 +141,16 @@ def _expr_list(raw: Any, n: int, where: str, names: Mapping) -> list:
         raise ModelError(f"must be a list of {n} expressions", field=where)
     if len(raw) != n:
         raise ModelError(f"has {len(raw)} entries, expected {n} (one per state)", field=where)
-    return [[_parse(e, f"{where}[{i}][{j}]", names) for j, e in enumerate(item)]
-            if isinstance(item, list) else _parse(item, f"{where}[{i}]", names)
-            for i, item in enumerate(raw)]
+    return _parsed(raw, where, names)
+
+
+def _parsed(raw: Any, where: str, names: Mapping, depth: int = 2):
+    """An expression, or a list of them (``depth`` 2: a list of rows too), each parsed and
+    located by its index (``where[i]``, ``where[i][j]``): one reader for the scalar's single
+    expression and the vector model's lists (h, alpha, coefficients, P0, g1, g2)."""
+    if depth and isinstance(raw, list):
+        return [_parsed(item, f"{where}[{i}]", names, depth - 1) for i, item in enumerate(raw)]
+    return _parse(raw, where, names)
 
 
 def _signals(doc: Mapping, one: str, many: str, declare) -> list:
@@ -268,9 +275,7 @@ def _dynamics(doc: Mapping, n: int, plant_names) -> tuple:
         vecs[key] = _expr_list(dyn[key], n, f"dynamics.{key}", plant_names)
     if "h" not in dyn:
         raise ModelError("missing", field="dynamics.h")
-    h = (_expr_list(dyn["h"], len(dyn["h"]), "dynamics.h", plant_names)
-         if isinstance(dyn["h"], list) else _parse(dyn["h"], "dynamics.h", plant_names))
-    return vecs, h
+    return vecs, _parsed(dyn["h"], "dynamics.h", plant_names)
 
 
 def _observer_options(doc: Mapping, param_names) -> dict:
@@ -295,7 +300,7 @@ def _observer_options(doc: Mapping, param_names) -> dict:
                         raise ModelError("must be a list of numbers, one per state")
                     opts[k] = [number(v, what=f"entry {i}") for i, v in enumerate(obs[k])]
                     continue
-                opts[k] = (_expr_list(obs[k], len(obs[k]), "observer.p0", param_names)
+                opts[k] = (_parsed(obs[k], "observer.p0", param_names)
                            if k == "p0" and isinstance(obs[k], list) else
                            number(obs[k], what="value"))
             except ModelError as exc:
@@ -321,19 +326,14 @@ def _controller_options(controller: Mapping, refs, param_names, plant_names) -> 
     alpha = None
     if "alpha" in controller:
         ctrl_names = plant_names.plus({r.name: r for r in refs}, CONTROLLER_SCOPE)
-        raw = controller["alpha"]
-        alpha = ([_parse(a, f"controller.alpha[{i}]", ctrl_names) for i, a in enumerate(raw)]
-                 if isinstance(raw, list) else _parse(raw, "controller.alpha", ctrl_names))
+        alpha = _parsed(controller["alpha"], "controller.alpha", ctrl_names, depth=1)
     fl = {}
     if "coefficients" in controller:
         raw = controller["coefficients"]
         if not isinstance(raw, list):
             raise ModelError("must be a list", field="controller.coefficients")
-        fl["coefficients"] = [   # a vector model's: one list per output
-            [_parse(c, f"controller.coefficients[{i}][{k}]", param_names)
-             for k, c in enumerate(row)] if isinstance(row, list) else
-            _parse(row, f"controller.coefficients[{i}]", param_names)
-            for i, row in enumerate(raw)]
+        # one list, or a vector model's one list per output
+        fl["coefficients"] = _parsed(raw, "controller.coefficients", param_names)
     if "poles" in controller:
         fl["poles"] = controller["poles"]
     if "equilibrium" in controller:

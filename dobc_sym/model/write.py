@@ -100,6 +100,17 @@ def _array(items: list[str]) -> str:
     return "[\n" + "".join(f"  {item},\n" for item in items) + "]"
 
 
+def _shaped(items: list[str], vector: bool) -> str:
+    """The entries of a vector model's list as an array; the scalar model (the 1×1 case) writes
+    its one entry as itself (``input = "u"``, ``h = "x1"``, ``u_max = 2.0``)."""
+    return _array(items) if vector else items[0]
+
+
+def _index(j: int, vector: bool) -> str:
+    """Where the ``j``-th entry of a list field is (``[j]``); the scalar model's one is the field."""
+    return f"[{j}]" if vector else ""
+
+
 def _expression(e: sp.Expr, names: Mapping[str, sp.Symbol], where: str) -> str:
     """``e`` in sympy syntax, checked to read back as ``e`` through the model parser."""
     if e.has(sp.Float):
@@ -156,30 +167,26 @@ def to_toml(system) -> str:
     expr_list = lambda key: _array([_expression(e, names, f"dynamics.{key}[{i}]")  # noqa: E731
                                     for i, e in enumerate(getattr(system, key))])
     strings = lambda symbols: _array([toml_string(s.name) for s in symbols])  # noqa: E731
+    vector = system.is_vector
     lines = [f"name = {toml_string(system.name)}", f"states = {strings(system.states)}"]
-    if system.is_vector:
-        lines += [f"inputs = {strings(system.inputs)}",
-                  f"disturbances = {strings(system.disturbances)}"]
-    else:
-        lines += [f"input = {toml_string(system.input.name)}",
-                  f"disturbance = {toml_string(system.disturbance.name)}"]
+    lines += [f"{one}{'s' if vector else ''} = "           # input = "u", inputs = ["u1", ...]
+              + _shaped([toml_string(s.name) for s in group], vector)
+              for one, group in (("input", system.inputs), ("disturbance", system.disturbances))]
     if system.parameters:
         lines += ["", "[parameters]"]
         lines += [f"{s.name} = {_parameter(system, s, v)}" for s, v in system.parameters.items()]
     lines += ["", "[dynamics]", f"f = {expr_list('f')}"]
-    if system.is_vector:      # g1, g2 as rows, h and P0 as lists (definitions substituted)
-        for key in ("g1", "g2"):
-            lines.append(f"{key} = {_matrix(getattr(system, key), names, f'dynamics.{key}')}")
-        lines.append(f"h = {_array([_expression(e, names, f'dynamics.h[{j}]') for j, e in enumerate(system.h)])}")
-    else:
-        lines += [f"{k} = {expr_list(k)}" for k in ("g1", "g2")]
-        lines.append(f"h = {_expression(system.h, names, 'dynamics.h')}")
+    # a vector model's g1, g2 as rows, h (and P0) as lists (definitions substituted)
+    lines += [f"{k} = " + (_matrix(getattr(system, k), names, f"dynamics.{k}") if vector
+                           else expr_list(k)) for k in ("g1", "g2")]
+    lines.append("h = " + _shaped([_expression(e, names, f"dynamics.h{_index(j, vector)}")
+                                   for j, e in enumerate(system.outputs)], vector))
     lines += ["", "[observer]"]
     for key in OBSERVER_KEYS:
         value = getattr(system, key)
         if value is None:
             continue
-        if key == "p0" and system.is_vector:
+        if key == "p0" and vector:
             params = {p.name: p for p in system.parameters}
             lines.append(f"P0 = {_matrix(value, params, 'observer.p0', numbers=True)}")
         elif key == "nominal":
@@ -207,7 +214,7 @@ def _disturbance_models(system) -> list[str]:
     if system.observer_poles is not None:
         rows = [_array([_pole(p, f"observer.poles[{k}][{i}]") for i, p in enumerate(row)])
                 for k, row in enumerate(system.observer_poles)]
-        lines.append(f"poles = {_array(rows) if vector else rows[0]}")
+        lines.append(f"poles = {_shaped(rows, vector)}")
     if system.observer_gain is not None:
         K = system.observer_gain
         entries = [exact_number(v, f"observer.K[{i}]") for i, v in enumerate(K)]
@@ -240,24 +247,23 @@ def _controller(system, names: Mapping[str, sp.Symbol]) -> list[str]:
     lines = []
     if system.references:
         lines.append(f"references = {_array([toml_string(r.name) for r in system.references])}")
+    vector = system.is_vector       # alpha one per input; poles and coefficients per output
     if system.controller_kind == "expression":
         with_refs = {**names, **{r.name: r for r in system.references}}
-        if isinstance(system.alpha, tuple):          # a vector model's: one per input
-            lines.append("alpha = " + _array([_expression(a, with_refs, f"controller.alpha[{k}]")
-                                              for k, a in enumerate(system.alpha)]))
-        else:
-            lines.append(f"alpha = {_expression(system.alpha, with_refs, 'controller.alpha')}")
+        alpha = system.alpha if vector else (system.alpha,)
+        lines.append("alpha = " + _shaped([_expression(
+            a, with_refs, f"controller.alpha{_index(k, vector)}") for k, a in enumerate(alpha)],
+            vector))
         return lines + _equilibrium(system) + _limits(system)
     lines.append(f"kind = {toml_string(system.controller_kind)}")
-    vector = system.is_vector       # poles and coefficients: one list per output
     params = {p.name: p for p in system.parameters}
     for key, entry in (("poles", _pole),
                        ("coefficients", lambda c, at: _expression(c, params, at))):
         if getattr(system, key) is not None:
             rows = getattr(system, key) if vector else (getattr(system, key),)
-            lists = [_array([entry(v, f"controller.{key}{f'[{j}]' if vector else ''}[{i}]")
+            lists = [_array([entry(v, f"controller.{key}{_index(j, vector)}[{i}]")
                              for i, v in enumerate(row)]) for j, row in enumerate(rows)]
-            lines.append(f"{key} = {_array(lists) if vector else lists[0]}")
+            lines.append(f"{key} = {_shaped(lists, vector)}")
     return lines + _equilibrium(system) + _limits(system)
 
 
@@ -269,8 +275,7 @@ def _limits(system) -> list[str]:
     for key in ("u_min", "u_max"):
         values = getattr(system, key)
         if values is not None:
-            shown = _array([text(v) for v in values]) if system.is_vector else text(values[0])
-            lines.append(f"{key} = {shown}")
+            lines.append(f"{key} = {_shaped([text(v) for v in values], system.is_vector)}")
     return lines
 
 
