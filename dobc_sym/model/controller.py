@@ -83,23 +83,20 @@ def _check(system, e, allowed: set, where: str) -> None:
 
 def _alpha(system, refs):
     """alpha of kind "expression": one expression per input over the states, parameters and
-    references (the scalar model: one expression)."""
-    raw, m = system.alpha, len(system.inputs)
+    references (the scalar model: its one expression, never a list)."""
+    raw, m, vector = system.alpha, len(system.inputs), system.is_vector
     if raw is None:
         raise ModelError("kind 'expression' needs alpha", field="controller")
-    if not system.is_vector:
-        entries, where = [raw], ["controller.alpha"]
-    else:
-        entries = list(raw) if isinstance(raw, (sp.MatrixBase, list, tuple)) else [raw]
-        if len(entries) != m:
-            raise ModelError(f"must be a list of {m} expressions, one per input "
-                             f"({', '.join(u.name for u in system.inputs)})",
-                             field="controller.alpha")
-        where = [f"controller.alpha[{k}]" for k in range(m)]
+    entries = list(raw) if vector and isinstance(raw, (sp.MatrixBase, list, tuple)) else [raw]
+    if len(entries) != m:
+        raise ModelError(f"must be a list of {m} expressions, one per input "
+                         f"({', '.join(u.name for u in system.inputs)})",
+                         field="controller.alpha")
+    where = [f"controller.alpha[{k}]" if vector else "controller.alpha" for k in range(m)]
     alpha = tuple(expr(a, w) for a, w in zip(entries, where))
     for a, w in zip(alpha, where):
         _check(system, a, _allowed(system) | set(refs), w)
-    return alpha if system.is_vector else alpha[0]
+    return alpha if vector else alpha[0]
 
 
 def _linearization(system, seen: set[str]) -> dict:

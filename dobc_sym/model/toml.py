@@ -243,8 +243,7 @@ def _from_dict(doc: Mapping, default_name: str) -> ControlAffineSystem:
     with reading_file():
         return ControlAffineSystem(
             states=states, f=vecs["f"], g1=vecs["g1"], g2=vecs["g2"], h=h,
-            **{one if len(group) == 1 else one + "s": group[0] if len(group) == 1 else group
-               for one, group in signals.items()},
+            inputs=signals["input"], disturbances=signals["disturbance"],  # 1: the scalar
             parameters=params, domain=domain, references=refs, alpha=alpha,
             controller_kind=kind, name=name, simulation=simulation, definitions=definitions,
             warnings=tuple(f"the definition {k} is not used by any expression"
