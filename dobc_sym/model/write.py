@@ -107,7 +107,7 @@ def _shaped(items: list[str], vector: bool) -> str:
 
 
 def _index(j: int, vector: bool) -> str:
-    """Where the ``j``-th entry of a list field is (``[j]``); the scalar model's one is the field."""
+    """Where the ``j``-th entry of a list field is (``[j]``); a scalar model's one is the field."""
     return f"[{j}]" if vector else ""
 
 
@@ -164,8 +164,6 @@ def to_toml(system) -> str:
     """The model file of ``system`` (see the module docstring); ``load_model`` reads it back
     as the same system."""
     names = {s.name: s for s in (*system.states, *system.parameters)}
-    expr_list = lambda key: _array([_expression(e, names, f"dynamics.{key}[{i}]")  # noqa: E731
-                                    for i, e in enumerate(getattr(system, key))])
     strings = lambda symbols: _array([toml_string(s.name) for s in symbols])  # noqa: E731
     vector = system.is_vector
     lines = [f"name = {toml_string(system.name)}", f"states = {strings(system.states)}"]
@@ -175,10 +173,11 @@ def to_toml(system) -> str:
     if system.parameters:
         lines += ["", "[parameters]"]
         lines += [f"{s.name} = {_parameter(system, s, v)}" for s, v in system.parameters.items()]
-    lines += ["", "[dynamics]", f"f = {expr_list('f')}"]
-    # a vector model's g1, g2 as rows, h (and P0) as lists (definitions substituted)
-    lines += [f"{k} = " + (_matrix(getattr(system, k), names, f"dynamics.{k}") if vector
-                           else expr_list(k)) for k in ("g1", "g2")]
+    f = _array([_expression(e, names, f"dynamics.f[{i}]") for i, e in enumerate(system.f)])
+    lines += ["", "[dynamics]", f"f = {f}"]
+    # g1, g2 as rows (a scalar model's as its column), h and P0 as lists (definitions substituted)
+    lines += [f"{k} = " + _matrix(sp.Matrix(getattr(system, k)), names, f"dynamics.{k}",
+                                  vector=vector) for k in ("g1", "g2")]
     lines.append("h = " + _shaped([_expression(e, names, f"dynamics.h{_index(j, vector)}")
                                    for j, e in enumerate(system.outputs)], vector))
     lines += ["", "[observer]"]
@@ -216,10 +215,8 @@ def _disturbance_models(system) -> list[str]:
                 for k, row in enumerate(system.observer_poles)]
         lines.append(f"poles = {_shaped(rows, vector)}")
     if system.observer_gain is not None:
-        K = system.observer_gain
-        entries = [exact_number(v, f"observer.K[{i}]") for i, v in enumerate(K)]
-        lines.append(f"K = {_matrix(K, {}, 'observer.K', numbers=True)}" if vector else
-                     f"K = {_array(entries)}")
+        K = _matrix(system.observer_gain, {}, "observer.K", numbers=True, vector=vector)
+        lines.append(f"K = {K}")
     params = {p.name: p for p in system.parameters}
     for w, model in zip(system.disturbances, system.disturbance_model):
         if model.kind == "bounded_rate":
@@ -235,12 +232,13 @@ def _disturbance_models(system) -> list[str]:
 
 
 def _matrix(m: sp.MatrixBase, names: Mapping[str, sp.Symbol], where: str,
-            numbers: bool = False) -> str:
-    """A matrix as rows of expressions (``numbers``: a number as a TOML number)."""
+            numbers: bool = False, vector: bool = True) -> str:
+    """A matrix as rows of expressions (``numbers``: a number as a TOML number); a scalar
+    model's column (not ``vector``: g1, g2, K) as the list of its entries."""
     def entry(e, at):
         return exact_number(e, at) if numbers and e.is_number else _expression(e, names, at)
-    return _array([_array([entry(m[i, j], f"{where}[{i}][{j}]") for j in range(m.cols)])
-                   for i in range(m.rows)])
+    return _array([_shaped([entry(m[i, j], f"{where}[{i}]{_index(j, vector)}")
+                            for j in range(m.cols)], vector) for i in range(m.rows)])
 
 
 def _controller(system, names: Mapping[str, sp.Symbol]) -> list[str]:

@@ -68,12 +68,12 @@ def feedforward(design, scenario, tt, tx) -> ca.SX | None:
         "the law their exact time derivatives (the generated code takes them as 0; list them "
         "in [controller] references to make them inputs)", ReferenceDerivativeWarning,
         stacklevel=4)
-    gain = design.input_gain
-    if not isinstance(gain, sp.MatrixBase):          # the scalar model: Δv / L_g1 L_f^(r−1) h
-        return tt(terms[0][1], "a reference derivative") / tx(gain, "the input gain")
+    gain, what = design.input_gain, "A(x)"
+    if not isinstance(gain, sp.MatrixBase):   # the scalar model: A = L_g1 L_f^(r−1) h, 1×1
+        gain, what = sp.Matrix([[gain]]), "the input gain"
     by_base = {base: dv for base, dv, _ in terms}
     dv = ca.vertcat(*[tt(by_base.get(b.name, sp.Integer(0)), "a reference derivative")
-                      for b in base_references(list(design.system.references))])
-    A = ca.vertcat(*[ca.horzcat(*[tx(gain[i, j], "A(x)") for j in range(gain.cols)])
+                      for b in base_references(list(design.system.references))[:gain.rows]])
+    A = ca.vertcat(*[ca.horzcat(*[tx(gain[i, j], what) for j in range(gain.cols)])
                      for i in range(gain.rows)])
-    return ca.solve(A, dv)
+    return ca.solve(A, dv)        # a 1×1 A: Δv / A, the same expression
