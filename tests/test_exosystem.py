@@ -281,6 +281,24 @@ def test_vector_model_file_per_disturbance(tmp_path):
                         source="v.toml", default_name="v")
 
 
+def test_gain_written_in_the_shape_it_is_given():
+    # one K writer for both shapes (#21 item 2): the scalar's S×1 K is the list of its S entries
+    # (as written in the file), a vector model's the S rows of q; each reads back as itself
+    scalar = duffing("K = [10, 10.5]", 'kind = "polynomial"\norder = 2')
+    assert scalar.observer_gain == sp.Matrix([10, sp.Rational(21, 2)])
+    assert "\nK = [10, 10.5]\n" in scalar.to_toml()
+    # arm2_torques with a ramp on d1 (S = 2 + 1 = 3 exosystem states, q = 2 disturbances)
+    text = (EXAMPLES / "arm2_torques.toml").read_text().replace(
+        "P0 = [[20.0, 0.0], [0.0, 20.0]]", "K = [[10, 0], [25, 0], [0, 5]]")
+    text += '\n[disturbance_model.d1]\nkind = "polynomial"\norder = 2\n'
+    vector = model_from_dict(tomllib.loads(text), source="v.toml", default_name="v")
+    assert vector.observer_gain == sp.Matrix([[10, 0], [25, 0], [0, 5]])
+    written = vector.to_toml()
+    assert "\nK = [[10, 0], [25, 0], [0, 5]]\n" in written
+    again = model_from_dict(tomllib.loads(written), source="v.toml", default_name="v")
+    assert again.observer_gain == vector.observer_gain and again.to_toml() == written
+
+
 def test_order_one_takes_one_gain():
     # K = [5] is p0 = 5: giving p0 too is two gains
     with pytest.raises(ModelError, match=r"observer: give one of p0, bandwidth, poles and K, "
