@@ -109,8 +109,7 @@ def to_text(d) -> str:
     and the lumped disturbance (if any)."""
     lumped = lumped_disturbance(d)
     data = to_dict(d)
-    rows = _observer_rows(d, data)
-    rows += _scalar_tail(d, data) if d.gain.scalar else _vector_tail(d, data)
+    rows = _observer_rows(d, data) + _tail(d, data)
     body = _layout(_header(d, data), rows, d.warnings, data)
     return body + ("" if lumped is None else lumped.to_text())
 
@@ -145,77 +144,117 @@ def _observer_rows(d, data: dict) -> list:
         rows += [(f"D row {j + 1}", ", ".join(r)) for j, r in enumerate(data["n"])]
     if d.exosystem is not None:
         return rows + exo_printing.text_rows(d, data)
-    return rows + (_scalar_observer(data) if d.gain.scalar else _vector_observer(data))
+    return rows + _gain_rows(d, data) + _observed(d, data)
 
 
-def _scalar_observer(data: dict) -> list:
-    """A scalar design's observer rows: p0, p (6), l (5), z_dot and w_hat (3)."""
-    rows = [("p0", f"{data['p0']}  ({data['p0_source']})"),
-            ("p = p0 L_f^(rho-1) h  (6)", data["p"])]
-    rows += [(f"l[{i}] = dp/d{s}  (5)", e) for i, (s, e) in enumerate(zip(data["states"], data["l"]))]
-    return rows + [("z_dot  (3)", data["observer"]["z_dot"]),
-                   ("w_hat  (3)", data["observer"]["w_hat"])]
+#: the text's label of each quantity, (a scalar design's, a vector design's): ``{j}`` numbers
+#: an entry or a row from 1, ``{i}`` from 0, ``{state}`` is the state of a scalar l's entry
+_LABELS = {
+    "p": ("p = p0 L_f^(rho-1) h  (6)", "p_{j} = (P0 phi)_{j}"),
+    "l": ("l[{i}] = dp/d{state}  (5)", "l row {j} = dp_{j}/dx"),
+    "z_dot": ("z_dot  (3)", "z_dot_{j}"),
+    "w_hat": ("w_hat  (3)", "w_hat_{j}"),
+    "g0": ("g0", "G0 row {j}"),
+    "matched_beta": ("beta = -g0  (Theorem 3)", "beta = -G0 row {j}"),
+    "beta": ("beta ({kind})", "beta ({kind}) row {j}"),
+    "input_relative_degree": ("relative degree r (u to h)", "relative degrees r_j (u to h_j)"),
+    "input_gain": ("L_g1 L_f^(r-1) h", "A row {j} = L_g1 L_f^(r_j-1) h_{j}"),
+    "alpha": ("alpha (baseline)", "alpha_{j} (baseline)"),
+    "control": ("u = alpha + beta w_hat  (8)", "u_{j} = (alpha + beta w_hat)_{j}  (8)"),
+    "estimation_error_bound": ("|w - w_hat| bound wd/(p0 n0)  (7)",
+                               "|w - w_hat| bound wd/lambda0"),
+}
 
 
-def _scalar_tail(d, data: dict) -> list:
-    """The scalar text's rows after the observer: matching, the controller, the bound."""
+def _label(d, key: str) -> str:
+    """The label of ``key`` in the text of ``d``'s shape (:data:`_LABELS`)."""
+    return _LABELS[key][0 if d.gain.scalar else 1]
+
+
+def _each(d, key: str, value, kind: str = "", states: list = ()) -> list:
+    """The rows of one quantity under its label (:data:`_LABELS`, with β's ``kind`` and the
+    state of each of a scalar l's entries filled in): one row of a scalar's expression, one per
+    entry of a list, one per row of a matrix (its entries joined by commas)."""
+    label = _label(d, key)
+    if not isinstance(value, list):
+        return [(label.format(kind=kind), value)]
+    return [(label.format(i=i, j=i + 1, kind=kind, state=states[i] if i < len(states) else ""),
+             ", ".join(map(str, e)) if isinstance(e, list) else e)
+            for i, e in enumerate(value)]
+
+
+def _gain_rows(d, data: dict) -> list:
+    """The gain's rows: a scalar design's p0 (how it was chosen), a vector design's P0 by rows
+    and its certified rate λ0."""
+    if d.gain.scalar:
+        return [("p0", f"{data['p0']}  ({data['p0_source']})")]
+    return [(f"P0 row {j + 1}", ", ".join(map(str, r))) for j, r in enumerate(data["p0"])] + [
+        ("lambda0 = min lambda_min(sym(P0 D))", f"{data['lambda0']}  ({data['lambda0_method']})")]
+
+
+def _observed(d, data: dict) -> list:
+    """The observer's rows after the gain: p (6), l (5), z_dot and w_hat (3)."""
+    return (_each(d, "p", data["p"]) + _each(d, "l", data["l"], states=data["states"])
+            + _each(d, "z_dot", data["observer"]["z_dot"])
+            + _each(d, "w_hat", data["observer"]["w_hat"]))
+
+
+def _tail(d, data: dict) -> list:
+    """The rows after the observer: matching, the controller's parts in the shape's order
+    (:data:`_TAIL`), the baseline α and the law, the actuator limits, the bound."""
     rows = [("matched  (11)", f"{data['matched']}  ({d.matching_reason})")]
-    if data["input_relative_degree"] is not None:
-        rows += [("relative degree r (u to h)", data["input_relative_degree"]),
-                 ("L_g1 L_f^(r-1) h", data["input_gain"])]
-    if data["zero_dynamics"] is not None:
-        zd = data["zero_dynamics"]
-        rows += [("zero dynamics", ", ".join(f"{complex(a, b):.4g}" for a, b in zd["eigenvalues"])
-                  if zd["computed"] else zd["reason"])]
-    if data["matched"]:
-        rows += [("g0", data["g0"]), ("beta = -g0  (Theorem 3)", data["beta"])]
-    elif data["beta"] is not None:
-        rows += [(f"beta ({data['beta_kind']})", f"{data['beta']}  ({d.beta_reason})")]
-    if data["coefficients"] is not None:
-        rows += [("closed loop s^r + ... coefficients c0..", ", ".join(data["coefficients"]))]
+    for part in _TAIL[d.gain.scalar]:
+        rows += part(d, data)
     if data["alpha"] is not None:
-        rows += [("alpha (baseline)", data["alpha"]), ("u = alpha + beta w_hat  (8)", data["control"])]
-    rows += _limit_rows(data, [data["input"]])
+        rows += _each(d, "alpha", data["alpha"]) + _each(d, "control", data["control"])
+    rows += _limit_rows(data, data["inputs"] if "inputs" in data else [data["input"]])
     if data["estimation_error_bound"] is not None:
-        rows += [(_bound_label(d, "|w - w_hat| bound wd/(p0 n0)  (7)"),
+        rows += [(_bound_label(d, _label(d, "estimation_error_bound")),
                   data["estimation_error_bound"])]
     return rows
 
 
-def _vector_observer(data: dict) -> list:
-    """A vector design's observer rows: P0, λ0, then p, l, z_dot and w_hat row by row."""
-    rows = [(f"P0 row {j + 1}", ", ".join(map(str, r))) for j, r in enumerate(data["p0"])]
-    rows += [("lambda0 = min lambda_min(sym(P0 D))", f"{data['lambda0']}  "
-                                                     f"({data['lambda0_method']})")]
-    rows += [(f"p_{j + 1} = (P0 phi)_{j + 1}", e) for j, e in enumerate(data["p"])]
-    rows += [(f"l row {j + 1} = dp_{j + 1}/dx", ", ".join(r)) for j, r in enumerate(data["l"])]
-    rows += [(f"z_dot_{j + 1}", e) for j, e in enumerate(data["observer"]["z_dot"])]
-    return rows + [(f"w_hat_{j + 1}", e) for j, e in enumerate(data["observer"]["w_hat"])]
-
-
-def _vector_tail(d, data: dict) -> list:
-    """The vector text's rows after the observer: matching, the controller, the bound."""
-    rows = [("matched  (11)", f"{data['matched']}  ({data['matching_reason']})")]
+def _beta_rows(d, data: dict) -> list:
+    """g0 and β = −g0 of a matched design, the mismatched β (with its reason, for a scalar's
+    one row) otherwise."""
     if data["matched"]:
-        rows += [(f"G0 row {j + 1}", ", ".join(r)) for j, r in enumerate(data["g0"])]
-        rows += [(f"beta = -G0 row {j + 1}", ", ".join(r)) for j, r in enumerate(data["beta"])]
-    elif data["beta"] is not None:
-        rows += [(f"beta ({data['beta_kind']}) row {j + 1}", ", ".join(r))
-                 for j, r in enumerate(data["beta"])]
-    if data["input_relative_degree"] is not None:
-        rows += [("relative degrees r_j (u to h_j)", data["input_relative_degree"])]
-        rows += [(f"A row {j + 1} = L_g1 L_f^(r_j-1) h_{j + 1}", ", ".join(r))
-                 for j, r in enumerate(data["input_gain"])]
-        rows += [("det A(x) != 0", data["input_gain_method"])]
-    if data["alpha"] is not None:
-        rows += [(f"alpha_{k + 1} (baseline)", e) for k, e in enumerate(data["alpha"])]
-        rows += [(f"u_{k + 1} = (alpha + beta w_hat)_{k + 1}  (8)", e)
-                 for k, e in enumerate(data["control"])]
-    rows += _limit_rows(data, data["inputs"])
-    if data["estimation_error_bound"] is not None:
-        rows += [(_bound_label(d, "|w - w_hat| bound wd/lambda0"),
-                  data["estimation_error_bound"])]
-    return rows
+        return _each(d, "g0", data["g0"]) + _each(d, "matched_beta", data["beta"])
+    if data["beta"] is None:
+        return []
+    beta = data["beta"] if isinstance(data["beta"], list) else f"{data['beta']}  ({d.beta_reason})"
+    return _each(d, "beta", beta, kind=data["beta_kind"])
+
+
+def _input_rows(d, data: dict) -> list:
+    """The relative degree from u, L_g1 L_f^(r−1) h (or A(x) by rows and its certificate)."""
+    if data["input_relative_degree"] is None:
+        return []
+    rows = [(_label(d, "input_relative_degree"), data["input_relative_degree"])]
+    rows += _each(d, "input_gain", data["input_gain"])
+    return rows + ([("det A(x) != 0", data["input_gain_method"])]
+                   if "input_gain_method" in data else [])
+
+
+def _zero_rows(d, data: dict) -> list:
+    """The linearised zero dynamics' eigenvalues, or why there are none."""
+    zd = data["zero_dynamics"]
+    if zd is None:
+        return []
+    return [("zero dynamics", ", ".join(f"{complex(a, b):.4g}" for a, b in zd["eigenvalues"])
+             if zd["computed"] else zd["reason"])]
+
+
+def _coefficient_rows(d, data: dict) -> list:
+    """The closed loop's coefficients."""
+    if data["coefficients"] is None:
+        return []
+    return [("closed loop s^r + ... coefficients c0..", ", ".join(data["coefficients"]))]
+
+
+#: the controller's parts of the text after the matching row, by shape (scalar or not): the
+#: scalar text has the zero dynamics and the coefficients, the vector text A's certificate
+_TAIL = {True: (_input_rows, _zero_rows, _beta_rows, _coefficient_rows),
+         False: (_beta_rows, _input_rows)}
 
 
 def _bound_label(d, label: str) -> str:

@@ -26,7 +26,10 @@ def _shaped(design) -> dict:
 def exo_shape(base):
     """``base`` (the model's :class:`~.sections.Shape`) for an exosystem observer."""
     def expressions(design) -> dict:
-        flat = {k: v for k, v in base.expressions(design).items() if k not in ("p", "z_dot")}
+        # a scalar model's p and ż give way to exo.p and exo.z_dot (a vector model's entries
+        # stay: they number the σ_k of its report)
+        flat = {k: v for k, v in base.expressions(design).items()
+                if not (design.gain.scalar and k.split(".")[0] in ("p", "z_dot"))}
         for key, value in _shaped(design).items():
             flat.update({f"exo.{key}.{i}": e for i, e in enumerate(value)})
         return flat

@@ -1,10 +1,13 @@
-"""The design's sections of a report, by shape where the content differs: a scalar model's
-n(x), n0 and p0 (Theorem 1), a vector model's (#14) relative degrees ρ_j, the decoupling matrix
-D(x), P0 with its certified rate λ0 and the fastest rate ν, G0 and the computed-torque parts
-(docs/vector.md).  Each shape is a :class:`Shape`, the strategy :mod:`.document`'s one build
-path reads: the expressions it shows (flattened, so that a large design is shown over common
-subexpressions of them all, and rebuilt in their shapes), its sections and its simulation's
-words.
+"""The design's sections of a report, one function each for every shape: a scalar model's
+n(x), n0 and p0 (Theorem 1) are the 1×1 case of a vector model's (#14) relative degrees ρ_j,
+the decoupling matrix D(x), P0 with its certified rate λ0 and the fastest rate ν, G0 and the
+computed-torque parts (docs/vector.md).  What differs by shape in words (h or h_j, |w − ŵ| or
+‖w − ŵ‖₂, the order of the controller's parts) is a :class:`Words` table; what differs for real
+reasons (the gain p0 with its certified n0, or P0 with its certified λ0; their step limits) is a
+strategy the table names.  Each shape is a :class:`Shape`, the strategy :mod:`.document`'s one
+build path reads: the expressions it shows (flattened, so that a large design is shown over
+common subexpressions of them all, and rebuilt in their shapes), its sections and its
+simulation's words.
 """
 from __future__ import annotations
 
@@ -13,17 +16,195 @@ from typing import Callable
 
 import sympy as sp
 
-from ..design.discrete import DEFAULT, DISCRETIZATIONS, vector_step_limit
+from ..design.discrete import DEFAULT, DISCRETIZATIONS
 from ..design.gain import nominal_point
 from .items import Item, Section, limits_items, model_data, zero_dynamics_item
-
-
-# --------------------------------------------------------------------------- a scalar model
 
 
 def _entries(v) -> sp.ImmutableMatrix:
     """The entries of ``v`` as a column."""
     return sp.ImmutableMatrix(list(v))
+
+
+def _names(symbols) -> str:
+    return ", ".join(x.name for x in symbols)
+
+
+def _size(m) -> str:
+    return f"{m.rows}×{m.cols}"
+
+
+@dataclass(frozen=True)
+class Words:
+    """What a document of one shape says where the logic is the same for every shape: the
+    templates' ``{j}`` is an output's or an entry's subscript (empty for a scalar model), and
+    the strategies where the content differs (``gain``, ``decoupling``, ``step``)."""
+
+    vector: bool              # outputs numbered (h_1, key[0]) and quantities sized (", 2×2")
+    expressions: tuple        # the flattening order of the formulas: it numbers their σ_k
+    chain: tuple              # the chain section's title and intro
+    phi: str                  # the label of L_f^(ρ−1) h
+    columns: tuple            # what "≡ 0" and "≢ 0" of the relative degree hold for
+    decoupling: Callable      # (design, ex) -> the items of n(x) or D(x)
+    gain: Callable            # design -> the items of the gain and its rates
+    p: str                    # the label of p(x)
+    z_dot: str                # the text of ż
+    norm: str                 # the norm of the estimation error
+    bound: tuple              # the bound (7), why it holds, the rate bound it needs
+    observer: str             # the observer section's intro
+    parts: tuple              # the controller's parts before α, in the shape's order
+    input_gain: tuple         # the label and text of L_g1 L_f^(r−1) h (templates)
+    coefficients: tuple       # the coefficients' label and how a row of them is shown
+    beta: tuple               # the mismatched β's reference and the text without a β
+    control: str              # the text of u
+    zero_dynamics: tuple      # why there are none at r = n; shown without an r?
+    step: Callable            # (method, design) -> the sampled-time item's label and text
+    sampled: str              # where the sampled-time section comes from
+
+
+def _words(design) -> Words:
+    return VECTOR_WORDS if getattr(design.system, "is_vector", False) else SCALAR_WORDS
+
+
+def _sub(w: Words, j: int) -> str:
+    """The subscript of output (or entry) ``j``: none for a scalar model."""
+    return f"_{j + 1}" if w.vector else ""
+
+
+def _at(w: Words, j: int) -> str:
+    """The key suffix of output (or entry) ``j``: none for a scalar model."""
+    return f"[{j}]" if w.vector else ""
+
+
+def _sized(w: Words, label: str, m) -> str:
+    return f"{label}, {_size(m)}" if w.vector else label
+
+
+def _listed(v) -> list:
+    """A squeezed quantity's entries: ``v`` itself when a vector, else ``[v]``."""
+    return list(v) if isinstance(v, (tuple, list)) else [v]
+
+
+# --------------------------------------------------------------------------- the sections
+
+
+def _chain(design, ex) -> Section:
+    w = _words(design)
+    every, some = w.columns
+    items = []
+    for j, chain in enumerate(design.chains):
+        out, at, rho = "h" + _sub(w, j), _at(w, j), chain.rho
+        items += [Item(f"lie_derivatives{at}[{k}]", f"L_f^{k} {out}", "", ex[f"lie[{j}][{k}]"])
+                  for k in range(rho)]
+        zeros = ", ".join(f"L_g2 L_f^{k} {out} ≡ 0" for k in range(rho - 1))
+        items += [
+            Item(f"relative_degree{at}", f"relative degree ρ{_sub(w, j)} from w to {out}",
+                 "Assumption 1", sp.Integer(rho),
+                 (zeros + f"{every}; " if zeros else "") + f"L_g2 L_f^{rho - 1} {out} ≢ 0{some}"),
+            Item(f"output_derivative{at}", w.phi.format(j=_sub(w, j)), "eqs. 5, 6",
+                 ex[f"phi[{j}]"])]
+    items += w.decoupling(design, ex)
+    title, intro = w.chain
+    return Section(title, tuple(items), intro)
+
+
+def _observer(design, ex) -> Section:
+    w = _words(design)
+    items = w.gain(design) + [
+        Item("p", w.p, "eq. 6", ex["p"]),
+        Item("l", _sized(w, "l(x) = ∂p/∂x", design.l), "eq. 5", ex["l"]),
+        Item("z_dot", "ż = −l g2 (z + p) − l (f + g1 u)", "eq. 3", ex["z_dot"], w.z_dot),
+        Item("w_hat", "ŵ = z + p", "eq. 3", ex["w_hat"]),
+        _bound(design, w)]
+    return Section("The disturbance observer", tuple(items), w.observer)
+
+
+def _bound(design, w: Words) -> Item:
+    """The bound (7) on the estimation error, or what it needs: the disturbance rate wd."""
+    bound, (formula, why, rate) = design.estimation_error_bound, w.bound
+    if bound is None:
+        return Item("estimation_error_bound", f"bound on {w.norm}", "eq. 7", None,
+                    f"no disturbance_rate given: {formula} for a rate bound {rate}")
+    return Item("estimation_error_bound", f"bound on {w.norm}: {formula}", "eq. 7", bound,
+                f"= {float(bound):.6g}, with the disturbance rate wd = "
+                f"{design.disturbance_rate}: the steady estimation error is at most this ({why})")
+
+
+def _control(design, ex) -> Section:
+    w = _words(design)
+    m, q = len(design.system.inputs), len(design.system.disturbances)
+    g0 = "G0" if w.vector else "g0"
+    holds = "holds" if design.matched else "does not hold"
+    items = [Item("matched", f"matching condition g1·{g0} = g2" + (f", G0 {m}×{q}" if w.vector
+                                                                    else ""), "eq. 11", None,
+                  f"{holds}: {design.matching_reason}")]
+    if ex.get("g0") is not None:
+        items.append(Item("g0", f"{g0}(x)", "eq. 11", ex["g0"]))
+    for part in w.parts:
+        items += part(design, ex, w)
+    if ex.get("alpha") is not None:
+        items += [Item("alpha", "baseline α(x)" + (f", {m} entries" if w.vector else ""),
+                       "eq. 8", ex["alpha"]),
+                  Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", ex["control"], w.control)]
+    else:
+        items.append(Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", None,
+                          "no [controller]: the observer only"))
+    items += limits_items(design)
+    none, always = w.zero_dynamics
+    if always or design.input_relative_degree is not None:
+        items.append(zero_dynamics_item(design, none))
+    return Section("The composite control law", tuple(items), "Eq. (8), Theorem 3.")
+
+
+def _input_degrees(design, ex, w: Words) -> list:
+    """The relative degree r (r_j of each output) from u, and L_g1 L_f^(r−1) h or A(x)."""
+    degrees = design.input_relative_degree
+    if degrees is None:
+        return []
+    items = [Item(f"input_relative_degree{_at(w, j)}",
+                  f"relative degree r{_sub(w, j)} from u to h{_sub(w, j)}", "", sp.Integer(r))
+             for j, r in enumerate(_listed(degrees))]
+    label, text = w.input_gain
+    method = getattr(design.controller, "decoupling_method", None) or ""
+    size = _size(ex["input_gain"]) if w.vector else ""
+    return items + [Item("input_gain", label.format(size=size), "", ex["input_gain"],
+                         text.format(method=method))]
+
+
+def _coefficients(design, ex, w: Words) -> list:
+    """The closed loop's coefficients (each output's, of a vector model)."""
+    label, shown = w.coefficients
+    rows = design.coefficients if w.vector else [design.coefficients]
+    return [Item(f"coefficients{_at(w, j)}", label.format(j=j + 1), "", shown(c))
+            for j, c in enumerate(rows or ()) if c is not None]
+
+
+def _beta(design, ex, w: Words) -> list:
+    """β of the law: −g0 (Theorem 3) or the mismatched β, or why there is none."""
+    ref, none = w.beta
+    if ex.get("beta") is None:
+        return [Item("beta", "β(x)", "", None, none.format(reason=design.beta_reason))]
+    kind = design.beta_kind
+    label = f"β(x) ({kind})" + (f", {_size(ex['beta'])}" if w.vector else "")
+    return [Item("beta", label, "Theorem 3" if kind == "matched" else ref, ex["beta"],
+                 design.beta_reason)]
+
+
+def _sampled(design) -> Section:
+    """The largest dt of each method of the registry (its ``dt_limit`` for this design), and
+    those stable for every dt."""
+    w = _words(design)
+    items = []
+    for method in DISCRETIZATIONS.values():
+        limit = method.dt_limit(design)
+        label, text = w.step(method, design)
+        items.append(Item(f"max_step.{method.name}", label, "",
+                          None if limit is None else sp.Float(float(limit), 6), text))
+    return Section("Sampled-time limits", tuple(items),
+                   f"The observer (3) run at a sample time dt ({w.sampled}).")
+
+
+# ------------------------------------------------------------------- a scalar model's parts
 
 
 def _model(design, exprs) -> Section:
@@ -48,124 +229,31 @@ def _model(design, exprs) -> Section:
                    "ẋ = f(x) + g1(x)·u + g2(x)·w, y = h(x) (eq. 1), as read from the model file.")
 
 
-def _chain(design, exprs) -> Section:
-    rho = design.relative_degree
-    items = [Item(f"lie_derivatives[{k}]", f"L_f^{k} h", "", e)
-             for k, e in enumerate(exprs["lie_derivatives"])]
-    zeros = ", ".join(f"L_g2 L_f^{k} h ≡ 0" for k in range(rho - 1))
-    items += [
-        Item("relative_degree", "relative degree ρ from w to h", "Assumption 1", sp.Integer(rho),
-             (zeros + "; " if zeros else "") + f"L_g2 L_f^{rho - 1} h ≢ 0"),
-        Item("output_derivative", "L_f^(ρ−1) h", "eqs. 5, 6", exprs["output_derivative"]),
-        Item("n", "n(x) = L_g2 L_f^(ρ−1) h", "Assumption 1", exprs["n"]),
+def _scalar_decoupling(design, ex) -> list:
+    """n(x) and its certified bounds n0 (the sign p0 takes) and n_max (Assumption 1)."""
+    return [
+        Item("n", "n(x) = L_g2 L_f^(ρ−1) h", "Assumption 1", ex["n"]),
         Item("n0", "n0 = min |n(x)|", "Assumption 1", design.n0,
              f"{design.n0_method}; sign of n: {'+' if design.n_sign > 0 else '−'}"),
         Item("n_max", "n_max = max |n(x)|", "", design.n_max,
-             "the fastest error rate is |p0|·n_max"),
-    ]
-    return Section("Relative degree and n(x)", tuple(items),
-                   "The Lie-derivative chain L_f^k h, k = 0 … ρ−1, and the first L_g2 L_f^k h "
-                   "that is not identically zero.")
+             "the fastest error rate is |p0|·n_max")]
 
 
-def _observer(design, exprs) -> Section:
-    items = [
-        Item("p0", "p0, the observer gain", "Remark 2", design.p0,
-             f"{design.p0_source}; it has the sign of n(x)"),
-        Item("p", "p(x) = p0·L_f^(ρ−1) h", "eq. 6", exprs["p"]),
-        Item("l", "l(x) = ∂p/∂x", "eq. 5", sp.ImmutableMatrix([exprs["l"]])),
-        Item("z_dot", "ż = −l g2 (z + p) − l (f + g1 u)", "eq. 3", exprs["z_dot"]),
-        Item("w_hat", "ŵ = z + p", "eq. 3", exprs["w_hat"]),
-    ]
-    if design.estimation_error_bound is not None:
-        items.append(Item("estimation_error_bound", "bound on |w − ŵ|: |wd/(p0·n0)|", "eq. 7",
-                          design.estimation_error_bound,
-                          f"= {float(design.estimation_error_bound):.6g}, with the disturbance "
-                          f"rate wd = {design.disturbance_rate}: the "
-                          "steady estimation error is at most this (e = w − ŵ obeys "
-                          "ė = ẇ − p0·n(x)·e, eq. 10)"))
-    else:
-        items.append(Item("estimation_error_bound", "bound on |w − ŵ|", "eq. 7", None,
-                          "no disturbance_rate given: |wd/(p0·n0)| for a rate bound wd"))
-    return Section("The disturbance observer", tuple(items), "Theorem 1.")
+def _scalar_gain(design) -> list:
+    return [Item("p0", "p0, the observer gain", "Remark 2", design.p0,
+                 f"{design.p0_source}; it has the sign of n(x)")]
 
 
-def _control(design, exprs) -> Section:
-    items = [Item("matched", "matching condition g1·g0 = g2", "eq. 11", None,
-                  f"{'holds' if design.matched else 'does not hold'}: {design.matching_reason}")]
-    if design.g0 is not None:
-        items.append(Item("g0", "g0(x)", "eq. 11", exprs["g0"]))
-    if design.input_relative_degree is not None:
-        items += [Item("input_relative_degree", "relative degree r from u to h", "",
-                       sp.Integer(design.input_relative_degree)),
-                  Item("input_gain", "L_g1 L_f^(r−1) h", "", exprs["input_gain"])]
-    if design.beta is not None:
-        ref = "Theorem 3" if design.beta_kind == "matched" else "Yang, Chen & Li 2011"
-        items.append(Item("beta", f"β(x) ({design.beta_kind})", ref, exprs["beta"],
-                          design.beta_reason))
-    else:
-        items.append(Item("beta", "β(x)", "", None, design.beta_reason))
-    if design.coefficients is not None:
-        items.append(Item("coefficients", "closed loop s^r + … coefficients c0 …", "",
-                          _entries(design.coefficients)))
-    if design.alpha is not None:
-        items += [Item("alpha", "baseline α(x)", "eq. 8", exprs["alpha"]),
-                  Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", exprs["control"])]
-    else:
-        items.append(Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", None,
-                          "no [controller]: the observer only"))
-    items += limits_items(design)
-    items.append(zero_dynamics_item(design))
-    return Section("The composite control law", tuple(items), "Eq. (8), Theorem 3.")
+def _scalar_step(method, design) -> tuple:
+    """A method's label and text: its summary and its limit c/(|p0|·n_max) (Remark 2)."""
+    default = " (the default)" if method.name == DEFAULT else ""
+    if method.step_limit is None:
+        return f"{method.title}{default}", method.summary
+    return (f"largest dt, {method.title}{default}", f"{method.summary}: stable only for "
+            f"dt < {method.step_limit:g}/(|p0|·n_max)")
 
 
-def _sampled(design) -> Section:
-    items = []
-    for d in DISCRETIZATIONS.values():
-        default = " (the default)" if d.name == DEFAULT else ""
-        if d.step_limit is None:
-            items.append(Item(f"max_step.{d.name}", f"{d.title}{default}", "", None,
-                              d.summary))
-        else:
-            limit = sp.Float(d.step_limit, 15) / (abs(design.p0) * design.n_max)
-            items.append(Item(f"max_step.{d.name}", f"largest dt, {d.title}{default}", "",
-                              sp.Float(limit, 6), f"{d.summary}: stable only for "
-                              f"dt < {d.step_limit:g}/(|p0|·n_max)"))
-    return Section("Sampled-time limits", tuple(items),
-                   "The observer (3) run at a sample time dt (dobc-sym generate --discretization).")
-
-
-#: the derived expressions a report shows (with l and L_f^k h, entry by entry)
-_EXPRESSIONS = ("output_derivative", "n", "p", "z_dot", "w_hat", "g0", "beta", "alpha", "control",
-                "input_gain")
-
-
-def _scalar_expressions(design) -> dict:
-    """Every formula a scalar document shows, l and L_f^k h entry by entry."""
-    exprs = {k: getattr(design, k) for k in _EXPRESSIONS}
-    exprs.update({f"l[{i}]": e for i, e in enumerate(design.l)})
-    exprs.update({f"lie[{k}]": e for k, e in enumerate(design.lie_derivatives)})
-    return exprs
-
-
-def _scalar_rebuild(design, exprs: dict) -> dict:
-    """l and the Lie derivatives back as lists."""
-    exprs = dict(exprs)
-    exprs["l"] = [exprs.pop(f"l[{i}]") for i in range(len(design.l))]
-    exprs["lie_derivatives"] = [exprs.pop(f"lie[{k}]")
-                                for k in range(len(design.lie_derivatives))]
-    return exprs
-
-
-# --------------------------------------------------------------------------- a vector model
-
-
-def _names(symbols) -> str:
-    return ", ".join(x.name for x in symbols)
-
-
-def _size(m) -> str:
-    return f"{m.rows}×{m.cols}"
+# ------------------------------------------------------------------- a vector model's parts
 
 
 def _vector_model(design, ex) -> Section:
@@ -205,26 +293,10 @@ def _vector_poles(s) -> str:
                                        for j, row in enumerate(rows))
 
 
-def _vector_chain(design, ex) -> Section:
-    items = []
-    for j, chain in enumerate(design.chains):
-        out = f"h_{j + 1}"
-        items += [Item(f"lie_derivatives[{j}][{k}]", f"L_f^{k} {out}", "", e)
-                  for k, e in enumerate(ex[f"lie[{j}][{k}]"] for k in range(chain.rho))]
-        zeros = ", ".join(f"L_g2 L_f^{k} {out} ≡ 0" for k in range(chain.rho - 1))
-        items += [
-            Item(f"relative_degree[{j}]", f"relative degree ρ_{j + 1} from w to {out}",
-                 "Assumption 1", sp.Integer(chain.rho),
-                 (zeros + " (every column of g2); " if zeros else "")
-                 + f"L_g2 L_f^{chain.rho - 1} {out} ≢ 0 (some column)"),
-            Item(f"output_derivative[{j}]", f"φ_{j + 1} = L_f^(ρ_{j + 1}−1) {out}",
-                 "eqs. 5, 6", ex[f"phi[{j}]"])]
-    items.append(Item("n", f"decoupling matrix D(x), {_size(design.n)}", "Assumption 1",
-                      ex["n"], "D_jk = L_(g2,k) L_f^(ρ_j−1) h_j: row j is output j, column k "
-                      "disturbance k; the scalar n(x) is its 1×1 case"))
-    return Section("Relative degrees and the decoupling matrix D(x)", tuple(items),
-                   "For each output h_j the Lie-derivative chain L_f^k h_j, k = 0 … ρ_j−1, and "
-                   "the first L_g2 L_f^k h_j that is not identically zero.")
+def _vector_decoupling(design, ex) -> list:
+    return [Item("n", f"decoupling matrix D(x), {_size(design.n)}", "Assumption 1",
+                 ex["n"], "D_jk = L_(g2,k) L_f^(ρ_j−1) h_j: row j is output j, column k "
+                 "disturbance k; the scalar n(x) is its 1×1 case")]
 
 
 def _vector_nominal(s) -> str:
@@ -267,122 +339,64 @@ def _vector_rates(design) -> list:
              "sample time)")]
 
 
-def _vector_observer(design, ex) -> Section:
-    items = _vector_gain(design) + _vector_rates(design) + [
-        Item("p", "p(x) = P0·φ(x)", "eq. 6", ex["p"]),
-        Item("l", f"l(x) = ∂p/∂x, {_size(design.l)}", "eq. 5", ex["l"]),
-        Item("z_dot", "ż = −l g2 (z + p) − l (f + g1 u)", "eq. 3", ex["z_dot"],
-             "l·g2 = P0·D(x): ż = −P0·D(x)·(z + p) − P0·L_(f+g1 u) φ"),
-        Item("w_hat", "ŵ = z + p", "eq. 3", ex["w_hat"])]
-    bound = design.estimation_error_bound
-    if bound is not None:
-        items.append(Item("estimation_error_bound", "bound on ‖w − ŵ‖₂: wd/λ0", "eq. 7", bound,
-                          f"= {float(bound):.6g}, with the disturbance rate wd = "
-                          f"{design.disturbance_rate}: the steady estimation error is at most "
-                          "this (from d‖e‖/dt ≤ −λ0‖e‖ + ‖ẇ‖)"))
+def _vector_step(method, design) -> tuple:
+    """A method's label and the proof of its limit r·2λ0/ν² (r the radius of the largest disc
+    D(−r, r) in its stability region), or why it is stable for every dt."""
+    if method.disc_radius is None:
+        text = ("none: a contraction for every dt > 0 (‖(I + dt·P0·D̄)⁻¹‖₂ ≤ 1/(1 + "
+                "dt·λ0))")
+    elif method.disc_radius == 1:
+        text = ("= 2·λ0/ν²: forward Euler on ė = −P0·D·e contracts for dt below it, since "
+                "‖I − dt·P0·D‖² ≤ 1 − 2·dt·λ0 + dt²·ν² (the scalar 2/(|p0|·n_max) when q = 1)")
     else:
-        items.append(Item("estimation_error_bound", "bound on ‖w − ŵ‖₂", "eq. 7", None,
-                          "no disturbance_rate given: wd/λ0 for a rate bound ‖ẇ‖₂ ≤ wd"))
-    return Section("The disturbance observer", tuple(items),
-                   "Theorem 1 with vectors: z and ŵ have q entries, P0 is q×q.")
+        text = (f"= {method.disc_radius:g}·2·λ0/ν²: the disc D(−r, r), r = "
+                f"{method.disc_radius:g}, lies in the method's stability region, so by von "
+                "Neumann's inequality it contracts while ‖I − (dt/r)·P0·D‖ ≤ 1")
+    return f"largest dt, {method.title}", text
 
 
-def _vector_control(design, ex) -> Section:
-    m, q = len(design.system.inputs), len(design.system.disturbances)
-    items = [Item("matched", f"matching condition g1·G0 = g2, G0 {m}×{q}", "eq. 11", None,
-                  f"{'holds' if design.matched else 'does not hold'}: {design.matching_reason}")]
-    if design.g0 is not None:
-        items.append(Item("g0", "G0(x)", "eq. 11", ex["g0"]))
-    items += _vector_linearisation(design, ex)
-    if ex.get("beta") is not None:
-        kind = design.beta_kind
-        ref = "Theorem 3" if kind == "matched" else "Yang, Chen & Li 2011, row by row"
-        items.append(Item("beta", f"β(x) ({kind}), {m}×{q}", ref, ex["beta"],
-                          design.beta_reason))
-    else:
-        items.append(Item("beta", "β(x)", "", None, f"none: {design.beta_reason}"))
-    if ex.get("alpha") is not None:
-        items += [Item("alpha", f"baseline α(x), {m} entries", "eq. 8", ex["alpha"]),
-                  Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", ex["control"],
-                       "over the states, the parameters, the references and ŵ")]
-    else:
-        items.append(Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", None,
-                          "no [controller]: the observer only"))
-    items += limits_items(design)
-    if design.input_relative_degree is not None:
-        items.append(zero_dynamics_item(design, "none: Σ r_j = n"))
-    return Section("The composite control law", tuple(items), "Eq. (8), Theorem 3.")
+# --------------------------------------------------------------------------- the formulas
 
 
-def _vector_linearisation(design, ex) -> list:
-    """The computed-torque baseline's parts: r_j, A(x) and its certificate, the coefficients."""
-    degrees = design.input_relative_degree
-    if degrees is None:
-        return []
-    items = [Item(f"input_relative_degree[{j}]", f"relative degree r_{j + 1} from u to h_{j + 1}",
-                  "", sp.Integer(r)) for j, r in enumerate(degrees)]
-    method = getattr(design.controller, "decoupling_method", None) or ""
-    items.append(Item("input_gain", f"input decoupling matrix A(x), {_size(ex['input_gain'])}",
-                      "", ex["input_gain"], "A_jk = L_(g1,k) L_f^(r_j−1) h_j; α = A(x)⁻¹(v − b), "
-                      f"b_j = L_f^(r_j) h_j; det A(x) ≠ 0: {method}"))
-    for j, c in enumerate(design.coefficients or ()):
-        items.append(Item(f"coefficients[{j}]", f"closed-loop coefficients of output {j + 1} "
-                          f"(c_{j + 1},0, c_{j + 1},1, …)", "", sp.ImmutableMatrix([list(c)])))
-    return items
+def _valued(design, key: str):
+    """The quantity ``key`` of the design (the model's given α as ``alpha_given``)."""
+    return design.system.alpha if key == "alpha_given" else getattr(design, key, None)
 
 
-def _vector_sampled(design) -> Section:
-    """The largest dt of each method of the registry that has one (r·2λ0/ν², r the radius of
-    the largest disc D(−r, r) in its stability region), and those stable for every dt."""
-    items = []
-    for method in DISCRETIZATIONS.values():
-        limit = vector_step_limit(design, method)
-        if limit is None:
-            text = ("none: a contraction for every dt > 0 (‖(I + dt·P0·D̄)⁻¹‖₂ ≤ 1/(1 + "
-                    "dt·λ0))")
-        elif method.disc_radius == 1:
-            text = ("= 2·λ0/ν²: forward Euler on ė = −P0·D·e contracts for dt below it, since "
-                    "‖I − dt·P0·D‖² ≤ 1 − 2·dt·λ0 + dt²·ν² (the scalar 2/(|p0|·n_max) when q = 1)")
-        else:
-            text = (f"= {method.disc_radius:g}·2·λ0/ν²: the disc D(−r, r), r = "
-                    f"{method.disc_radius:g}, lies in the method's stability region, so by von "
-                    "Neumann's inequality it contracts while ‖I − (dt/r)·P0·D‖ ≤ 1")
-        items.append(Item(f"max_step.{method.name}", f"largest dt, {method.title}", "",
-                          None if limit is None else sp.Float(limit, 6), text))
-    return Section("Sampled-time limits", tuple(items),
-                   "The observer (3) run at a sample time dt (docs/vector.md, sampled-time "
-                   "update).")
-
-
-#: the vectors and matrices a document shows, by attribute of the design
-_VECTOR_SHAPED = ("n", "p", "l", "z_dot", "w_hat", "g0", "input_gain", "beta", "alpha", "control")
-
-
-def _vector_shaped(design) -> dict:
-    """key -> the vector (tuple) or matrix of each shaped quantity the design has, and the
-    model's given α as ``alpha_given``."""
-    out = {key: getattr(design, key, None) for key in _VECTOR_SHAPED}
-    out["alpha_given"] = design.system.alpha
-    return {k: v for k, v in out.items() if v is not None}
-
-
-def _vector_expressions(design) -> dict:
-    """Every formula the document shows, entry by entry (so that a large design is shown over
-    common subexpressions of them all)."""
+def _chains(design, keys: tuple) -> dict:
+    """The output chains' formulas: ``lie[j][k]`` (L_f^k h_j) and/or ``phi[j]``."""
     out = {}
     for j, chain in enumerate(design.chains):
-        for k in range(chain.rho):
-            out[f"lie[{j}][{k}]"] = chain.lie_derivatives[k]
-        out[f"phi[{j}]"] = chain.output_derivative
-    for key, value in _vector_shaped(design).items():
-        out.update({f"{key}.{i}": e for i, e in enumerate(value)})
+        if "lie" in keys:
+            out.update({f"lie[{j}][{k}]": chain.lie_derivatives[k] for k in range(chain.rho)})
+        if "phi" in keys:
+            out[f"phi[{j}]"] = chain.output_derivative
     return out
 
 
-def _vector_rebuild(design, flat: dict) -> dict:
-    """The reduced expressions back in their shapes: matrices as matrices, vectors as columns."""
+def _expressions(design) -> dict:
+    """Every formula the document shows, entry by entry (so that a large design is shown over
+    common subexpressions of them all), in the shape's order: the output chains, and each
+    quantity as itself, or a vector or matrix as its entries ``KEY.i``."""
+    out = {}
+    for key in _words(design).expressions:
+        if isinstance(key, tuple):
+            out.update(_chains(design, key))
+            continue
+        value = _valued(design, key)
+        if isinstance(value, (tuple, list, sp.MatrixBase)):
+            out.update({f"{key}.{i}": e for i, e in enumerate(value)})
+        elif value is not None:
+            out[key] = value
+    return out
+
+
+def _rebuild(design, flat: dict) -> dict:
+    """The reduced expressions back in their shapes: matrices as matrices, vectors as
+    columns."""
     ex = {k: v for k, v in flat.items() if "." not in k}
-    for key, value in _vector_shaped(design).items():
+    for key in dict.fromkeys(k.split(".")[0] for k in flat if "." in k):
+        value = _valued(design, key)
         entries = [flat[f"{key}.{i}"] for i in range(len(value))]
         shape = value.shape if isinstance(value, sp.MatrixBase) else (len(entries), 1)
         ex[key] = sp.ImmutableMatrix(*shape, entries)
@@ -390,6 +404,49 @@ def _vector_rebuild(design, flat: dict) -> dict:
 
 
 # --------------------------------------------------------------------------- the layouts
+
+
+SCALAR_WORDS = Words(
+    vector=False,
+    expressions=(("phi",), "n", "p", "z_dot", "w_hat", "g0", "beta", "alpha", "control",
+                 "input_gain", "l", ("lie",)),
+    chain=("Relative degree and n(x)", "The Lie-derivative chain L_f^k h, k = 0 … ρ−1, and the "
+           "first L_g2 L_f^k h that is not identically zero."),
+    phi="L_f^(ρ−1) h", columns=("", ""), decoupling=_scalar_decoupling, gain=_scalar_gain,
+    p="p(x) = p0·L_f^(ρ−1) h", z_dot="", norm="|w − ŵ|",
+    bound=("|wd/(p0·n0)|", "e = w − ŵ obeys ė = ẇ − p0·n(x)·e, eq. 10", "wd"),
+    observer="Theorem 1.",
+    parts=(_input_degrees, _beta, _coefficients),
+    input_gain=("L_g1 L_f^(r−1) h", ""),
+    coefficients=("closed loop s^r + … coefficients c0 …", _entries),
+    beta=("Yang, Chen & Li 2011", "{reason}"), control="",
+    zero_dynamics=("none: r = n", True),
+    step=_scalar_step, sampled="dobc-sym generate --discretization")
+
+VECTOR_WORDS = Words(
+    vector=True,
+    expressions=(("lie", "phi"), "n", "p", "l", "z_dot", "w_hat", "g0", "input_gain", "beta",
+                 "alpha", "control", "alpha_given"),
+    chain=("Relative degrees and the decoupling matrix D(x)", "For each output h_j the "
+           "Lie-derivative chain L_f^k h_j, k = 0 … ρ_j−1, and the first L_g2 L_f^k h_j that is "
+           "not identically zero."),
+    phi="φ{j} = L_f^(ρ{j}−1) h{j}", columns=(" (every column of g2)", " (some column)"),
+    decoupling=_vector_decoupling, gain=lambda design: _vector_gain(design) + _vector_rates(
+        design),
+    p="p(x) = P0·φ(x)", z_dot="l·g2 = P0·D(x): ż = −P0·D(x)·(z + p) − P0·L_(f+g1 u) φ",
+    norm="‖w − ŵ‖₂",
+    bound=("wd/λ0", "from d‖e‖/dt ≤ −λ0‖e‖ + ‖ẇ‖", "‖ẇ‖₂ ≤ wd"),
+    observer="Theorem 1 with vectors: z and ŵ have q entries, P0 is q×q.",
+    parts=(_input_degrees, _coefficients, _beta),
+    input_gain=("input decoupling matrix A(x), {size}", "A_jk = L_(g1,k) L_f^(r_j−1) h_j; "
+                "α = A(x)⁻¹(v − b), b_j = L_f^(r_j) h_j; det A(x) ≠ 0: {method}"),
+    coefficients=("closed-loop coefficients of output {j} (c_{j},0, c_{j},1, …)",
+                  lambda c: sp.ImmutableMatrix([list(c)])),
+    beta=("Yang, Chen & Li 2011, row by row", "none: {reason}"),
+    control="over the states, the parameters, the references and ŵ",
+    zero_dynamics=("none: Σ r_j = n", False),
+    step=_vector_step, sampled="docs/vector.md, sampled-time update")
+
 
 @dataclass(frozen=True)
 class Shape:
@@ -406,8 +463,10 @@ class Shape:
     disturbance_key: Callable
 
 
-SCALAR = Shape(_scalar_expressions, _scalar_rebuild,
-                (_model, _chain, _observer, _control, lambda design, ex: _sampled(design)), (
+#: the sections after the model's, the same for every shape
+_SECTIONS = (_chain, _observer, _control, lambda design, ex: _sampled(design))
+
+SCALAR = Shape(_expressions, _rebuild, (_model, *_SECTIONS), (
     ("peak_error_with_observer", "peak |h(x) − reference| with the observer"),
     ("peak_error_without_observer", "peak |h(x) − reference| without the observer"),
     ("final_error_with_observer", "final |h(x) − reference| with the observer"),
@@ -421,9 +480,7 @@ SCALAR = Shape(_scalar_expressions, _scalar_rebuild,
 ), "The disturbance and its estimate ŵ; the output error with and without the observer.",
     lambda name: "disturbance")
 
-VECTOR = Shape(_vector_expressions, _vector_rebuild,
-                (_vector_model, _vector_chain, _vector_observer, _vector_control,
-                 lambda design, ex: _vector_sampled(design)), (
+VECTOR = Shape(_expressions, _rebuild, (_vector_model, *_SECTIONS), (
     ("peak_error_with_observer", "peak |h_j(x) − reference_j| with the observer, per output"),
     ("peak_error_without_observer", "peak |h_j(x) − reference_j| without the observer"),
     ("final_error_with_observer", "final |h_j(x) − reference_j| with the observer"),
