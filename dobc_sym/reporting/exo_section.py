@@ -11,16 +11,15 @@ import sympy as sp
 
 from ..design import exo_printing
 from .items import Item, Section
-
-#: the observer's quantities of the design, flattened entry by entry as "exo.KEY.i"
-_SHAPED = ("p", "z_dot", "w_hat", "xi_hat")
+from .math import flattened, reshaped
 
 
 def _shaped(design) -> dict:
+    """The observer's quantities of the design, by key ``exo.KEY`` (flattened entry by entry)."""
     xi = exo_printing.expressions(design)["xi_hat"]
-    return {"p": tuple(design.estimator.p), "z_dot": tuple(design.estimator.z_dot),
-            "w_hat": tuple(design.estimator.w_hat), "xi_hat": tuple(xi),
-            "l": design.estimator.l}
+    return {"exo.p": tuple(design.estimator.p), "exo.z_dot": tuple(design.estimator.z_dot),
+            "exo.w_hat": tuple(design.estimator.w_hat), "exo.xi_hat": tuple(xi),
+            "exo.l": design.estimator.l}
 
 
 def exo_shape(base):
@@ -30,18 +29,11 @@ def exo_shape(base):
         # stay: they number the σ_k of its report)
         flat = {k: v for k, v in base.expressions(design).items()
                 if not (design.gain.scalar and k.split(".")[0] in ("p", "z_dot"))}
-        for key, value in _shaped(design).items():
-            flat.update({f"exo.{key}.{i}": e for i, e in enumerate(value)})
-        return flat
+        return flat | flattened(_shaped(design))
 
     def rebuild(design, flat: dict) -> dict:
-        shaped = _shaped(design)
         ex = base.rebuild(design, {k: v for k, v in flat.items() if not k.startswith("exo.")})
-        for key, value in shaped.items():
-            entries = [flat[f"exo.{key}.{i}"] for i in range(len(value))]
-            shape = value.shape if isinstance(value, sp.MatrixBase) else (len(entries), 1)
-            ex[f"exo.{key}"] = sp.ImmutableMatrix(*shape, entries)
-        return ex
+        return ex | reshaped(flat, _shaped(design))
 
     sections = list(base.sections)
     sections[2] = _observer

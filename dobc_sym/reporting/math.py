@@ -126,6 +126,32 @@ def over_subexpressions(exprs: dict, limit: int = SIZE_LIMIT) -> tuple[dict, lis
     return out, subs
 
 
+def flattened(values: dict) -> dict:
+    """Each quantity of ``values`` (key -> value) entry by entry, as :func:`over_subexpressions`
+    takes them: an expression as itself, a vector or matrix as its entries ``KEY.i`` (row by
+    row), None left out."""
+    out = {}
+    for key, value in values.items():
+        if isinstance(value, (tuple, list, sp.MatrixBase)):
+            out.update({f"{key}.{i}": e for i, e in enumerate(value)})
+        elif value is not None:
+            out[key] = value
+    return out
+
+
+def reshaped(flat: dict, values: dict) -> dict:
+    """The entries ``KEY.i`` of ``flat`` back in the shape of ``values[KEY]`` (the inverse of
+    :func:`flattened`): a matrix as a matrix, a vector as a column; a key without entries in
+    ``flat`` is left out."""
+    out = {}
+    for key, value in values.items():
+        if isinstance(value, (tuple, list, sp.MatrixBase)) and f"{key}.0" in flat:
+            entries = [flat[f"{key}.{i}"] for i in range(len(value))]
+            shape = value.shape if isinstance(value, sp.MatrixBase) else (len(entries), 1)
+            out[key] = sp.ImmutableMatrix(*shape, entries)
+    return out
+
+
 _SPACES = re.compile(r"\s+")
 
 

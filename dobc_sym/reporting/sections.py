@@ -1,13 +1,13 @@
 """The design's sections of a report, one function each for every shape: a scalar model's
 n(x), n0 and p0 (Theorem 1) are the 1×1 case of a vector model's (#14) relative degrees ρ_j,
 the decoupling matrix D(x), P0 with its certified rate λ0 and the fastest rate ν, G0 and the
-computed-torque parts (docs/vector.md).  What differs by shape in words (h or h_j, |w − ŵ| or
-‖w − ŵ‖₂, the order of the controller's parts) is a :class:`Words` table; what differs for real
-reasons (the gain p0 with its certified n0, or P0 with its certified λ0; their step limits) is a
-strategy the table names.  Each shape is a :class:`Shape`, the strategy :mod:`.document`'s one
-build path reads: the expressions it shows (flattened, so that a large design is shown over
-common subexpressions of them all, and rebuilt in their shapes), its sections and its
-simulation's words.
+computed-torque parts (docs/vector.md).  Each shape is a :class:`Shape`, the table
+:mod:`.document`'s one build path reads: the expressions it shows (flattened, so that a large
+design is shown over common subexpressions of them all, and rebuilt in their shapes), its
+sections and its simulation's words; what differs by shape only in words (h or h_j, |w − ŵ| or
+‖w − ŵ‖₂, the order of the controller's parts) is a field of it, and what differs for real
+reasons (the gain p0 with its certified n0, or P0 with its certified λ0; their step limits) a
+strategy it names.  The model's section is the one left per shape: its items differ.
 """
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ import sympy as sp
 from ..design.discrete import DEFAULT, DISCRETIZATIONS
 from ..design.gain import nominal_point
 from .items import Item, Section, limits_items, model_data, zero_dynamics_item
+from .math import flattened, reshaped
 
 
 def _entries(v) -> sp.ImmutableMatrix:
@@ -34,50 +35,25 @@ def _size(m) -> str:
     return f"{m.rows}×{m.cols}"
 
 
-@dataclass(frozen=True)
-class Words:
-    """What a document of one shape says where the logic is the same for every shape: the
-    templates' ``{j}`` is an output's or an entry's subscript (empty for a scalar model), and
-    the strategies where the content differs (``gain``, ``decoupling``, ``step``)."""
-
-    vector: bool              # outputs numbered (h_1, key[0]) and quantities sized (", 2×2")
-    expressions: tuple        # the flattening order of the formulas: it numbers their σ_k
-    chain: tuple              # the chain section's title and intro
-    phi: str                  # the label of L_f^(ρ−1) h
-    columns: tuple            # what "≡ 0" and "≢ 0" of the relative degree hold for
-    decoupling: Callable      # (design, ex) -> the items of n(x) or D(x)
-    gain: Callable            # design -> the items of the gain and its rates
-    p: str                    # the label of p(x)
-    z_dot: str                # the text of ż
-    norm: str                 # the norm of the estimation error
-    bound: tuple              # the bound (7), why it holds, the rate bound it needs
-    observer: str             # the observer section's intro
-    parts: tuple              # the controller's parts before α, in the shape's order
-    input_gain: tuple         # the label and text of L_g1 L_f^(r−1) h (templates)
-    coefficients: tuple       # the coefficients' label and how a row of them is shown
-    beta: tuple               # the mismatched β's reference and the text without a β
-    control: str              # the text of u
-    zero_dynamics: tuple      # why there are none at r = n; shown without an r?
-    step: Callable            # (method, design) -> the sampled-time item's label and text
-    sampled: str              # where the sampled-time section comes from
+def _words(design) -> dict:
+    """The words of the model's shape (:data:`_WORDS`; an exosystem observer's too)."""
+    vector = bool(getattr(design.system, "is_vector", False))
+    return {key: pair[vector] for key, pair in _WORDS.items()}
 
 
-def _words(design) -> Words:
-    return VECTOR_WORDS if getattr(design.system, "is_vector", False) else SCALAR_WORDS
-
-
-def _sub(w: Words, j: int) -> str:
+def _sub(w: dict, j: int) -> str:
     """The subscript of output (or entry) ``j``: none for a scalar model."""
-    return f"_{j + 1}" if w.vector else ""
+    return f"_{j + 1}" if w["vector"] else ""
 
 
-def _at(w: Words, j: int) -> str:
+def _at(w: dict, j: int) -> str:
     """The key suffix of output (or entry) ``j``: none for a scalar model."""
-    return f"[{j}]" if w.vector else ""
+    return f"[{j}]" if w["vector"] else ""
 
 
-def _sized(w: Words, label: str, m) -> str:
-    return f"{label}, {_size(m)}" if w.vector else label
+def _sized(w: dict, label: str, m) -> str:
+    """``label`` with the size of the matrix ``m`` (a vector model's)."""
+    return f"{label}, {_size(m)}" if w["vector"] else label
 
 
 def _listed(v) -> list:
@@ -90,7 +66,7 @@ def _listed(v) -> list:
 
 def _chain(design, ex) -> Section:
     w = _words(design)
-    every, some = w.columns
+    every, some = w["columns"]
     items = []
     for j, chain in enumerate(design.chains):
         out, at, rho = "h" + _sub(w, j), _at(w, j), chain.rho
@@ -101,31 +77,31 @@ def _chain(design, ex) -> Section:
             Item(f"relative_degree{at}", f"relative degree ρ{_sub(w, j)} from w to {out}",
                  "Assumption 1", sp.Integer(rho),
                  (zeros + f"{every}; " if zeros else "") + f"L_g2 L_f^{rho - 1} {out} ≢ 0{some}"),
-            Item(f"output_derivative{at}", w.phi.format(j=_sub(w, j)), "eqs. 5, 6",
+            Item(f"output_derivative{at}", w["phi"].format(j=_sub(w, j)), "eqs. 5, 6",
                  ex[f"phi[{j}]"])]
-    items += w.decoupling(design, ex)
-    title, intro = w.chain
+    items += w["decoupling"](design, ex)
+    title, intro = w["chain"]
     return Section(title, tuple(items), intro)
 
 
 def _observer(design, ex) -> Section:
     w = _words(design)
-    items = w.gain(design) + [
-        Item("p", w.p, "eq. 6", ex["p"]),
+    items = w["gain"](design) + [
+        Item("p", w["p"], "eq. 6", ex["p"]),
         Item("l", _sized(w, "l(x) = ∂p/∂x", design.l), "eq. 5", ex["l"]),
-        Item("z_dot", "ż = −l g2 (z + p) − l (f + g1 u)", "eq. 3", ex["z_dot"], w.z_dot),
+        Item("z_dot", "ż = −l g2 (z + p) − l (f + g1 u)", "eq. 3", ex["z_dot"], w["z_dot"]),
         Item("w_hat", "ŵ = z + p", "eq. 3", ex["w_hat"]),
         _bound(design, w)]
-    return Section("The disturbance observer", tuple(items), w.observer)
+    return Section("The disturbance observer", tuple(items), w["observer"])
 
 
-def _bound(design, w: Words) -> Item:
+def _bound(design, w: dict) -> Item:
     """The bound (7) on the estimation error, or what it needs: the disturbance rate wd."""
-    bound, (formula, why, rate) = design.estimation_error_bound, w.bound
+    bound, norm, (formula, why, rate) = design.estimation_error_bound, w["norm"], w["bound"]
     if bound is None:
-        return Item("estimation_error_bound", f"bound on {w.norm}", "eq. 7", None,
+        return Item("estimation_error_bound", f"bound on {norm}", "eq. 7", None,
                     f"no disturbance_rate given: {formula} for a rate bound {rate}")
-    return Item("estimation_error_bound", f"bound on {w.norm}: {formula}", "eq. 7", bound,
+    return Item("estimation_error_bound", f"bound on {norm}: {formula}", "eq. 7", bound,
                 f"= {float(bound):.6g}, with the disturbance rate wd = "
                 f"{design.disturbance_rate}: the steady estimation error is at most this ({why})")
 
@@ -133,30 +109,30 @@ def _bound(design, w: Words) -> Item:
 def _control(design, ex) -> Section:
     w = _words(design)
     m, q = len(design.system.inputs), len(design.system.disturbances)
-    g0 = "G0" if w.vector else "g0"
+    g0 = "G0" if w["vector"] else "g0"
     holds = "holds" if design.matched else "does not hold"
-    items = [Item("matched", f"matching condition g1·{g0} = g2" + (f", G0 {m}×{q}" if w.vector
+    items = [Item("matched", f"matching condition g1·{g0} = g2" + (f", G0 {m}×{q}" if w["vector"]
                                                                     else ""), "eq. 11", None,
                   f"{holds}: {design.matching_reason}")]
     if ex.get("g0") is not None:
         items.append(Item("g0", f"{g0}(x)", "eq. 11", ex["g0"]))
-    for part in w.parts:
+    for part in w["parts"]:
         items += part(design, ex, w)
     if ex.get("alpha") is not None:
-        items += [Item("alpha", "baseline α(x)" + (f", {m} entries" if w.vector else ""),
+        items += [Item("alpha", "baseline α(x)" + (f", {m} entries" if w["vector"] else ""),
                        "eq. 8", ex["alpha"]),
-                  Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", ex["control"], w.control)]
+                  Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", ex["control"], w["control"])]
     else:
         items.append(Item("control", "u = α(x) + β(x)·ŵ", "eq. 8", None,
                           "no [controller]: the observer only"))
     items += limits_items(design)
-    none, always = w.zero_dynamics
+    none, always = w["zero_dynamics"]
     if always or design.input_relative_degree is not None:
         items.append(zero_dynamics_item(design, none))
     return Section("The composite control law", tuple(items), "Eq. (8), Theorem 3.")
 
 
-def _input_degrees(design, ex, w: Words) -> list:
+def _input_degrees(design, ex, w: dict) -> list:
     """The relative degree r (r_j of each output) from u, and L_g1 L_f^(r−1) h or A(x)."""
     degrees = design.input_relative_degree
     if degrees is None:
@@ -164,30 +140,28 @@ def _input_degrees(design, ex, w: Words) -> list:
     items = [Item(f"input_relative_degree{_at(w, j)}",
                   f"relative degree r{_sub(w, j)} from u to h{_sub(w, j)}", "", sp.Integer(r))
              for j, r in enumerate(_listed(degrees))]
-    label, text = w.input_gain
+    label, text = w["input_gain"]
     method = getattr(design.controller, "decoupling_method", None) or ""
-    size = _size(ex["input_gain"]) if w.vector else ""
-    return items + [Item("input_gain", label.format(size=size), "", ex["input_gain"],
+    return items + [Item("input_gain", _sized(w, label, ex["input_gain"]), "", ex["input_gain"],
                          text.format(method=method))]
 
 
-def _coefficients(design, ex, w: Words) -> list:
+def _coefficients(design, ex, w: dict) -> list:
     """The closed loop's coefficients (each output's, of a vector model)."""
-    label, shown = w.coefficients
-    rows = design.coefficients if w.vector else [design.coefficients]
+    label, shown = w["coefficients"]
+    rows = design.coefficients if w["vector"] else [design.coefficients]
     return [Item(f"coefficients{_at(w, j)}", label.format(j=j + 1), "", shown(c))
             for j, c in enumerate(rows or ()) if c is not None]
 
 
-def _beta(design, ex, w: Words) -> list:
+def _beta(design, ex, w: dict) -> list:
     """β of the law: −g0 (Theorem 3) or the mismatched β, or why there is none."""
-    ref, none = w.beta
+    ref, none = w["beta"]
     if ex.get("beta") is None:
         return [Item("beta", "β(x)", "", None, none.format(reason=design.beta_reason))]
     kind = design.beta_kind
-    label = f"β(x) ({kind})" + (f", {_size(ex['beta'])}" if w.vector else "")
-    return [Item("beta", label, "Theorem 3" if kind == "matched" else ref, ex["beta"],
-                 design.beta_reason)]
+    return [Item("beta", _sized(w, f"β(x) ({kind})", ex["beta"]),
+                 "Theorem 3" if kind == "matched" else ref, ex["beta"], design.beta_reason)]
 
 
 def _sampled(design) -> Section:
@@ -197,11 +171,11 @@ def _sampled(design) -> Section:
     items = []
     for method in DISCRETIZATIONS.values():
         limit = method.dt_limit(design)
-        label, text = w.step(method, design)
+        label, text = w["step"](method, design)
         items.append(Item(f"max_step.{method.name}", label, "",
                           None if limit is None else sp.Float(float(limit), 6), text))
     return Section("Sampled-time limits", tuple(items),
-                   f"The observer (3) run at a sample time dt ({w.sampled}).")
+                   f"The observer (3) run at a sample time dt ({w['sampled']}).")
 
 
 # ------------------------------------------------------------------- a scalar model's parts
@@ -321,7 +295,8 @@ def _vector_gain(design) -> list:
     q = design.p0.rows
     names = ", ".join(str(e) for e in list(design.p0_symbol)[:min(2, q * q)])
     return [Item("p0", f"P0, the observer gain, {_size(design.p0)}", "Remark 2", design.p0,
-                 f"{source}; in the formulas its entries are {names}, … (row, column)")]
+                 f"{source}; in the formulas its entries are {names}, … (row, column)")
+            ] + _vector_rates(design)
 
 
 def _vector_rates(design) -> list:
@@ -358,36 +333,26 @@ def _vector_step(method, design) -> tuple:
 # --------------------------------------------------------------------------- the formulas
 
 
-def _valued(design, key: str):
-    """The quantity ``key`` of the design (the model's given α as ``alpha_given``)."""
-    return design.system.alpha if key == "alpha_given" else getattr(design, key, None)
-
-
-def _chains(design, keys: tuple) -> dict:
-    """The output chains' formulas: ``lie[j][k]`` (L_f^k h_j) and/or ``phi[j]``."""
-    out = {}
-    for j, chain in enumerate(design.chains):
-        if "lie" in keys:
-            out.update({f"lie[{j}][{k}]": chain.lie_derivatives[k] for k in range(chain.rho)})
-        if "phi" in keys:
-            out[f"phi[{j}]"] = chain.output_derivative
-    return out
+def _quantities(design) -> dict:
+    """The shape's quantities by key in its order (the model's given α as ``alpha_given``)."""
+    return {key: design.system.alpha if key == "alpha_given" else getattr(design, key, None)
+            for key in _words(design)["order"] if isinstance(key, str)}
 
 
 def _expressions(design) -> dict:
     """Every formula the document shows, entry by entry (so that a large design is shown over
-    common subexpressions of them all), in the shape's order: the output chains, and each
-    quantity as itself, or a vector or matrix as its entries ``KEY.i``."""
-    out = {}
-    for key in _words(design).expressions:
-        if isinstance(key, tuple):
-            out.update(_chains(design, key))
+    common subexpressions of them all), in the shape's order: the output chains' L_f^k h_j
+    (``lie[j][k]``) and φ_j (``phi[j]``), and each quantity (:func:`.math.flattened`)."""
+    values, out = _quantities(design), {}
+    for key in _words(design)["order"]:
+        if isinstance(key, str):
+            out.update(flattened({key: values[key]}))
             continue
-        value = _valued(design, key)
-        if isinstance(value, (tuple, list, sp.MatrixBase)):
-            out.update({f"{key}.{i}": e for i, e in enumerate(value)})
-        elif value is not None:
-            out[key] = value
+        for j, chain in enumerate(design.chains):
+            if "lie" in key:
+                out.update({f"lie[{j}][{k}]": chain.lie_derivatives[k] for k in range(chain.rho)})
+            if "phi" in key:
+                out[f"phi[{j}]"] = chain.output_derivative
     return out
 
 
@@ -395,57 +360,51 @@ def _rebuild(design, flat: dict) -> dict:
     """The reduced expressions back in their shapes: matrices as matrices, vectors as
     columns."""
     ex = {k: v for k, v in flat.items() if "." not in k}
-    for key in dict.fromkeys(k.split(".")[0] for k in flat if "." in k):
-        value = _valued(design, key)
-        entries = [flat[f"{key}.{i}"] for i in range(len(value))]
-        shape = value.shape if isinstance(value, sp.MatrixBase) else (len(entries), 1)
-        ex[key] = sp.ImmutableMatrix(*shape, entries)
-    return ex
+    return ex | reshaped(flat, _quantities(design))
 
 
 # --------------------------------------------------------------------------- the layouts
 
-
-SCALAR_WORDS = Words(
-    vector=False,
-    expressions=(("phi",), "n", "p", "z_dot", "w_hat", "g0", "beta", "alpha", "control",
-                 "input_gain", "l", ("lie",)),
-    chain=("Relative degree and n(x)", "The Lie-derivative chain L_f^k h, k = 0 … ρ−1, and the "
-           "first L_g2 L_f^k h that is not identically zero."),
-    phi="L_f^(ρ−1) h", columns=("", ""), decoupling=_scalar_decoupling, gain=_scalar_gain,
-    p="p(x) = p0·L_f^(ρ−1) h", z_dot="", norm="|w − ŵ|",
-    bound=("|wd/(p0·n0)|", "e = w − ŵ obeys ė = ẇ − p0·n(x)·e, eq. 10", "wd"),
-    observer="Theorem 1.",
-    parts=(_input_degrees, _beta, _coefficients),
-    input_gain=("L_g1 L_f^(r−1) h", ""),
-    coefficients=("closed loop s^r + … coefficients c0 …", _entries),
-    beta=("Yang, Chen & Li 2011", "{reason}"), control="",
-    zero_dynamics=("none: r = n", True),
-    step=_scalar_step, sampled="dobc-sym generate --discretization")
-
-VECTOR_WORDS = Words(
-    vector=True,
-    expressions=(("lie", "phi"), "n", "p", "l", "z_dot", "w_hat", "g0", "input_gain", "beta",
-                 "alpha", "control", "alpha_given"),
-    chain=("Relative degrees and the decoupling matrix D(x)", "For each output h_j the "
-           "Lie-derivative chain L_f^k h_j, k = 0 … ρ_j−1, and the first L_g2 L_f^k h_j that is "
-           "not identically zero."),
-    phi="φ{j} = L_f^(ρ{j}−1) h{j}", columns=(" (every column of g2)", " (some column)"),
-    decoupling=_vector_decoupling, gain=lambda design: _vector_gain(design) + _vector_rates(
-        design),
-    p="p(x) = P0·φ(x)", z_dot="l·g2 = P0·D(x): ż = −P0·D(x)·(z + p) − P0·L_(f+g1 u) φ",
-    norm="‖w − ŵ‖₂",
-    bound=("wd/λ0", "from d‖e‖/dt ≤ −λ0‖e‖ + ‖ẇ‖", "‖ẇ‖₂ ≤ wd"),
-    observer="Theorem 1 with vectors: z and ŵ have q entries, P0 is q×q.",
-    parts=(_input_degrees, _coefficients, _beta),
-    input_gain=("input decoupling matrix A(x), {size}", "A_jk = L_(g1,k) L_f^(r_j−1) h_j; "
-                "α = A(x)⁻¹(v − b), b_j = L_f^(r_j) h_j; det A(x) ≠ 0: {method}"),
-    coefficients=("closed-loop coefficients of output {j} (c_{j},0, c_{j},1, …)",
-                  lambda c: sp.ImmutableMatrix([list(c)])),
-    beta=("Yang, Chen & Li 2011, row by row", "none: {reason}"),
-    control="over the states, the parameters, the references and ŵ",
-    zero_dynamics=("none: Σ r_j = n", False),
-    step=_vector_step, sampled="docs/vector.md, sampled-time update")
+#: what the sections every shape shares say, (a scalar model's, a vector model's): templates
+#: whose ``{j}`` is an output's subscript (none for a scalar model), and the strategies where
+#: the content differs
+_WORDS = {
+    "vector": (False, True),     # outputs numbered (h_1, key[0]) and quantities sized (, 2×2)
+    "order": (                   # the flattening order of the formulas: it numbers their σ_k
+        (("phi",), "n", "p", "z_dot", "w_hat", "g0", "beta", "alpha", "control", "input_gain",
+         "l", ("lie",)),
+        (("lie", "phi"), "n", "p", "l", "z_dot", "w_hat", "g0", "input_gain", "beta", "alpha",
+         "control", "alpha_given")),
+    "chain": (("Relative degree and n(x)", "The Lie-derivative chain L_f^k h, k = 0 … ρ−1, and "
+               "the first L_g2 L_f^k h that is not identically zero."),
+              ("Relative degrees and the decoupling matrix D(x)", "For each output h_j the "
+               "Lie-derivative chain L_f^k h_j, k = 0 … ρ_j−1, and the first L_g2 L_f^k h_j "
+               "that is not identically zero.")),
+    "phi": ("L_f^(ρ−1) h", "φ{j} = L_f^(ρ{j}−1) h{j}"),
+    "columns": (("", ""), (" (every column of g2)", " (some column)")),   # of ≡ 0 and ≢ 0
+    "decoupling": (_scalar_decoupling, _vector_decoupling),     # (design, ex) -> n(x) or D(x)
+    "gain": (_scalar_gain, _vector_gain),                       # design -> the gain's items
+    "p": ("p(x) = p0·L_f^(ρ−1) h", "p(x) = P0·φ(x)"),
+    "z_dot": ("", "l·g2 = P0·D(x): ż = −P0·D(x)·(z + p) − P0·L_(f+g1 u) φ"),
+    "norm": ("|w − ŵ|", "‖w − ŵ‖₂"),
+    "bound": (("|wd/(p0·n0)|", "e = w − ŵ obeys ė = ẇ − p0·n(x)·e, eq. 10", "wd"),  # (7), why,
+              ("wd/λ0", "from d‖e‖/dt ≤ −λ0‖e‖ + ‖ẇ‖", "‖ẇ‖₂ ≤ wd")),          # the rate
+    "observer": ("Theorem 1.", "Theorem 1 with vectors: z and ŵ have q entries, P0 is q×q."),
+    "parts": ((_input_degrees, _beta, _coefficients),    # the controller's parts before α
+              (_input_degrees, _coefficients, _beta)),
+    "input_gain": (("L_g1 L_f^(r−1) h", ""),
+                   ("input decoupling matrix A(x)", "A_jk = L_(g1,k) L_f^(r_j−1) h_j; "
+                    "α = A(x)⁻¹(v − b), b_j = L_f^(r_j) h_j; det A(x) ≠ 0: {method}")),
+    "coefficients": (("closed loop s^r + … coefficients c0 …", _entries),   # label, a row shown
+                     ("closed-loop coefficients of output {j} (c_{j},0, c_{j},1, …)",
+                      lambda c: sp.ImmutableMatrix([list(c)]))),
+    "beta": (("Yang, Chen & Li 2011", "{reason}"),       # the mismatched β's reference; no β
+             ("Yang, Chen & Li 2011, row by row", "none: {reason}")),
+    "control": ("", "over the states, the parameters, the references and ŵ"),
+    "zero_dynamics": (("none: r = n", True), ("none: Σ r_j = n", False)),  # shown without r?
+    "step": (_scalar_step, _vector_step),      # (method, design) -> the item's label and text
+    "sampled": ("dobc-sym generate --discretization", "docs/vector.md, sampled-time update"),
+}
 
 
 @dataclass(frozen=True)
