@@ -214,6 +214,7 @@ def _scalar_decoupling(design, ex) -> list:
 
 
 def _scalar_gain(design) -> list:
+    """p0 (Remark 2): how it was chosen."""
     return [Item("p0", "p0, the observer gain", "Remark 2", design.p0,
                  f"{design.p0_source}; it has the sign of n(x)")]
 
@@ -387,8 +388,8 @@ _WORDS = {
     "p": ("p(x) = p0·L_f^(ρ−1) h", "p(x) = P0·φ(x)"),
     "z_dot": ("", "l·g2 = P0·D(x): ż = −P0·D(x)·(z + p) − P0·L_(f+g1 u) φ"),
     "norm": ("|w − ŵ|", "‖w − ŵ‖₂"),
-    "bound": (("|wd/(p0·n0)|", "e = w − ŵ obeys ė = ẇ − p0·n(x)·e, eq. 10", "wd"),  # (7), why,
-              ("wd/λ0", "from d‖e‖/dt ≤ −λ0‖e‖ + ‖ẇ‖", "‖ẇ‖₂ ≤ wd")),          # the rate
+    "bound": (("|wd/(p0·n0)|", "e = w − ŵ obeys ė = ẇ − p0·n(x)·e, eq. 10", "wd"),  # (7), why
+              ("wd/λ0", "from d‖e‖/dt ≤ −λ0‖e‖ + ‖ẇ‖", "‖ẇ‖₂ ≤ wd")),   # it holds, the rate bound
     "observer": ("Theorem 1.", "Theorem 1 with vectors: z and ŵ have q entries, P0 is q×q."),
     "parts": ((_input_degrees, _beta, _coefficients),    # the controller's parts before α
               (_input_degrees, _coefficients, _beta)),
