@@ -29,7 +29,7 @@ Operation counts are each tool's own: CasADi's instructions other than inputs, o
 constants (pow counts 1), SymForce's "Total ops", sympy's count_ops, dobc-sym's "Total ops"
 (x**3 counts 2).
 
-Usage: .venv/bin/python bench/c_step.py [--runs 31] [--keep DIR]
+Usage: .venv/bin/python bench/c_step.py [--runs 31] [--keep DIR] [--cflags FLAGS]
 """
 from __future__ import annotations
 
@@ -556,17 +556,33 @@ def time_all(impls, runs: int, target_s: float = 0.02):
             im.samples.append(lib.bench(n, ctypes.byref(sink)))
 
 
+def add_cflags_option(ap: argparse.ArgumentParser) -> None:
+    """``--cflags``: extra compiler flags for every implementation alike (appended to CFLAGS),
+    so that a code-generation effect (e.g. ``-fno-tree-slp-vectorize``, gcc's straight-line
+    vectorizer, on at -O2 since gcc 12) is measured on both sides in one run."""
+    ap.add_argument("--cflags", default="", help="extra flags for every compile, the same for "
+                    "all implementations (appended to -O2 -fPIC)")
+
+
+def apply_cflags(args) -> str:
+    """Append ``--cflags`` to CFLAGS (in place: every importer sees them); the flags used."""
+    CFLAGS.extend(args.cflags.split())
+    return " ".join(CFLAGS)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=31)
     ap.add_argument("--keep", help="keep the generated sources in this folder")
+    add_cflags_option(ap)
     args = ap.parse_args()
+    flags = apply_cflags(args)
     if CC is None:
         sys.exit("gcc is not installed")
     sf_skip = symforce_available()
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="dobc-cstep-"))
     work.mkdir(parents=True, exist_ok=True)
-    print(f"gcc -O2 (the same flags for every implementation), Euler step, dt = {DT}, "
+    print(f"gcc {flags} (the same flags for every implementation), Euler step, dt = {DT}, "
           f"thread CPU time, best and median of {args.runs} interleaved runs")
     if sf_skip:
         print(f"SymForce skipped: {sf_skip}")

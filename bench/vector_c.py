@@ -5,8 +5,9 @@ against CasADi-generated C of the same update, like for like.
 From the same derivation this generates
 
 * dobc-sym's C ``NAME_observer_update`` with the default ``lowpass`` (the backward-Euler
-  low-pass: the 2×2 system scaled by 1/(1 + dt) and solved by Cramer's rule, one finite test
-  of all the new values; the state keeps φ, D and L at the previous sample), with ``euler`` and
+  low-pass: the 2×2 system scaled by 1/(1 + dt) and solved by Cramer's rule, the finite test
+  of the new values split at the first entry, which keeps gcc -O2 from packing the two entries
+  into vectors; the state keeps φ, D and L at the previous sample), with ``euler`` and
   with ``rk4`` (stage 1 from the rate kept at the previous sample before P0 and the input,
   -P0 (rate_0 + drift_u u), the input entering when it is applied); their return flags
   included (the finite tests, the [domain] box, WSTEP);
@@ -19,6 +20,7 @@ and median of interleaved runs, through ctypes, as bench/c_step.py does) and pri
 operation counts and the ratios (target <= 0.80 each, best and median).
 
 Usage: PYTHONPATH=. .venv/bin/python bench/vector_c.py [--runs 31] [--keep DIR]
+       [--cflags FLAGS]  (e.g. --cflags=-fno-tree-slp-vectorize, for every side)
 """
 from __future__ import annotations
 
@@ -192,7 +194,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=31)
     ap.add_argument("--keep", help="keep the generated sources in this folder")
+    c_step.add_cflags_option(ap)
     args = ap.parse_args()
+    flags = c_step.apply_cflags(args)
     if c_step.CC is None:
         sys.exit("gcc is not installed")
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="dobc-vstep-"))
@@ -213,7 +217,7 @@ def main():
                                                  f"CasADi {label}", f"v_{disc}"))
             c_step.time_all(impls, args.runs)
             print(f"{name} (4 states, 2 inputs, 2 disturbances): observer_update, dt = {DT}, "
-                  f"gcc -O2, thread CPU time, best and median of {args.runs} interleaved runs")
+                  f"gcc {flags}, thread CPU time, best and median of {args.runs} interleaved runs")
             print(f"  {'implementation':<32} {'ns/step':>8} {'median':>8} {'ops':>5} "
                   f"{'compile s':>10}")
             for im in impls:
