@@ -90,3 +90,58 @@ def test_the_arm_tests_the_angles_with_the_box_first():
         assert ("if (!isfinite(((x[2] - x[2]) + (x[3] - x[3])) + ((u_prev[0] - u_prev[0]) +"
                 in after)
         assert "fabs(q1)" not in after and "WDOMAIN" not in after      # the box is tested once
+
+
+def _held_pair(second_calls: bool):
+    """s->v[0] = x + y and s->v[1] = x*y (or exp(x*y)), then s->v[2] = (x + y)*(x*y): held."""
+    dag = Dag()
+    x, y = dag.leaf("x[0]", "x1", 0), dag.leaf("x[1]", "x2", 1)
+    a, b = dag.add(x, y), dag.times(x, y)
+    second = dag.call("exp", [b]) if second_calls else b
+    outs = [Output(f"s->v[{i}] = {{}};", n)
+            for i, n in enumerate((a, second, dag.times(a, second)))]
+    return emit(dag, outs, [], set(), hold=True)
+
+
+def test_the_first_entry_is_tested_before_the_second_is_computed():
+    from dobc_sym.backends.c.flags import _early_point
+    blk = _held_pair(second_calls=False)
+    first = blk.held[0]
+    at = _early_point(blk)
+    # by hand: the first held value x + y is computed on the line before index ``at``, the
+    # second, x*y, after it; the test where the stores begin keeps (x + y)*(x*y), which both
+    # reach through *
+    assert blk.lines[at - 1].strip().startswith(f"const double {first} = ")
+    assert any(line.strip().startswith(f"const double {blk.held[1]} = ")
+               for line in blk.lines[at:blk.stores])
+    # with exp(x*y) after the split, an early return would skip a call that may set errno
+    assert _early_point(_held_pair(second_calls=True)) is None
+
+
+def _stored(fn: str, target: str) -> str:
+    return re.search(rf"{re.escape(target)} = (\w+);", fn).group(1)
+
+
+def test_the_vector_steps_test_their_first_entry_in_a_block_of_its_own():
+    """The entries of a vector update are the same operations on other data, which gcc's
+    straight-line vectorizer packs into 2-wide registers, slower here (bench/vector_c.py); it
+    packs one basic block only: the first entry's test puts entry 0 and entry 1 in two."""
+    for example, fns in (("arm2_torques", ["observer_update"]),
+                         ("arm2_computed_torque", ["observer_update", "dobc_step"])):
+        design = dobc_sym.derive(dobc_sym.load_model(EXAMPLES / f"{example}.toml"))
+        for disc in cgen.DISCRETIZATIONS:
+            c = cgen.generate_files(design, disc)[f"{example}_dobc.c"]
+            for fn in fns:
+                body = _function(c, f"{example}_{fn}")
+                array = "s->w_hat" if disc == "lowpass" else "s->z"
+                v0, v1 = _stored(body, f"{array}[0]"), _stored(body, f"{array}[1]")
+                test = body.index(f"if (isnan({v0} - {v0})) {{\n        goto nonfinite;")
+                assert body.index(f"const double {v0} = ") < test
+                assert test < body.index(f"const double {v1} = ")
+                # the jump lands in the body of the test where the stores begin, once
+                final = body.index("nonfinite:;")
+                assert test < final < body.index(f"{array}[0] = {v0};")
+                assert body.count("nonfinite") == 2
+                if disc == "lowpass" and fn == "observer_update":
+                    # w_hat[0] is one of the values that test reads: tested once, first
+                    assert f"if (!isfinite({v1})) {{\n        nonfinite:;" in body

@@ -6,7 +6,8 @@ limits, NAME_WSAT when dobc_step's applied input is at one."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, replace
 from typing import Mapping, Sequence
 
 import sympy as sp
@@ -272,6 +273,78 @@ def input_tests(design, block, inputs: Sequence[str], width: int, comment_width:
     then, late_ops, late_cmp = erange_then(name, late, comment_width, all_in_one)
     return InputTests(box + pro, then, box_ops + in_ops + late_ops, box_cmp + in_cmp + late_cmp,
                       bool(box))
+
+
+#: the calls of the function table's C expressions and of libm that never set errno
+_NO_ERRNO = frozenset({"isnan", "isfinite", "fmin", "fmax", "fabs"})
+
+
+def _defined(lines: Sequence[str], local: str) -> int | None:
+    """The index of the line that ends the statement declaring ``local``, if any."""
+    start = next((i for i, line in enumerate(lines)
+                  if line.lstrip().startswith(f"const double {local} = ")), None)
+    if start is None:
+        return None
+    return next(i for i in range(start, len(lines)) if lines[i].endswith(";"))
+
+
+def _early_point(block) -> int | None:
+    """Where :func:`first_tested_early` tests the first held value: after the statement that
+    computes it, when the second is computed after that, some of ``block.finite`` is left for
+    the test where the stores begin, and no call between there and the stores could set errno
+    (the early return skips it, where the test below returned after it)."""
+    held, finite = block.held or [], block.finite or []
+    if len(held) < 2 or not [v for v in finite if v != held[0]]:
+        return None
+    end, second = _defined(block.lines, held[0]), _defined(block.lines, held[1])
+    if end is None or second is None or not end < second < block.stores:
+        return None
+    later = "\n".join(block.lines[end + 1:block.stores])
+    if set(re.findall(r"\b([A-Za-z_]\w*)\(", later)) - _NO_ERRNO:
+        return None
+    return end + 1
+
+
+#: the label of the body of the NAME_ERANGE test that :func:`held_split`'s first test jumps to
+#: (labels are a name space of their own in C: no model name can clash with it)
+NONFINITE = "nonfinite"
+
+
+def held_split(asm, block, step: bool):
+    """``asm.held`` (:class:`~dobc_sym.backends.c.assembly.Assembly`) of ``block``, with its
+    NAME_ERANGE test split in two: one of the first held value (the first entry of the first
+    array stored: s->w_hat[0], s->z[0]) as soon as it is computed, before the second, which
+    jumps to the body of the other, of the rest of ``block.finite`` where the stores begin
+    (:func:`_early_point`; else the one test).  The same return values: the first value is one
+    of ``block.finite`` (then tested once, there) or a NaN or an infinity in it makes one of
+    those one, and both run the same body (which reads only the caller's values).
+    Why: the entries of a vector update (row i of P0 times the same vectors) are the same
+    operations on other data, which a straight-line vectorizer (gcc's at -O2 since gcc 12)
+    packs into 2-wide registers whose shuffles cost more than they save here
+    (bench/vector_c.py); it packs the values of one basic block only, and the test puts the
+    first entry and the second in two."""
+    at = _early_point(block)
+    if at is None:
+        return asm.held(block, step)
+    first = block.held[0]
+    # isnan(v - v), not !isfinite(v) (the same test): gcc moved the latter above the libm
+    # calls, where every value it reads is spilled across them (measured slower)
+    lines = comment("    ", f"{asm.design.system.name}_ERANGE as below, tested as soon as "
+                           f"{first} is computed (a NaN or an infinity in it makes a value "
+                           "tested below one too)", asm.config.comment_width)
+    lines += ["    " + line for line in condition([f"isnan({first} - {first})"],
+                                                  f"goto {NONFINITE};")]
+    split = replace(block, lines=block.lines[:at] + lines + block.lines[at:],
+                    stores=block.stores + len(lines),
+                    finite=[v for v in block.finite if v != first])
+    fn = asm.held(split, step)
+    test = split.stores + len(erange_comment(asm))    # held: the stores' test, then the stores
+    opened = next(i for i in range(test, len(fn.body)) if fn.body[i].endswith("{"))
+    assert fn.body[test].startswith("    if (") and opened < test + 4, fn.body[test]
+    fn.body.insert(opened + 1, f"        {NONFINITE}:;")
+    fn.ops += 1
+    fn.comparisons += 1
+    return fn
 
 
 def array_inputs(asm, step: bool) -> list[str]:

@@ -19,6 +19,7 @@ from typing import Sequence
 from ...codegen.cprint import Named, Output, comment
 from .assembly import (U_COMMENT, Assembly, Builder, CFunction, array_input_text,
                        check_store_order, entries, sampled)
+from .flags import held_split
 from .runge_kutta import calls_first
 
 DRIFT_COMMENT = ("D = L_(f+g1 u) L_f^(rho-1) h at this sample, affine in the input: "
@@ -368,8 +369,9 @@ W_SOLVED = ("w_hat of the backward-Euler low-pass, (I + dt P0 D_bar) w_hat = w_h
 def _vector_step(asm: Assembly, step: bool) -> CFunction:
     """observer_update (``step`` False) or dobc_step of the vector low-pass (:func:`_system`):
     for q ≤ 2 solved in the DAG (:func:`_solve_small`), every new value held in a local and
-    tested finite at once (a singular system gives a non-finite w_hat), then stored; for q ≥ 3
-    by :func:`_vector_step_pivoting`."""
+    tested finite (a singular system gives a non-finite w_hat; w_hat[0] as soon as it is
+    computed, :func:`~dobc_sym.backends.c.flags.held_split`), then stored; for q ≥ 3 by
+    :func:`_vector_step_pivoting`."""
     q, m = asm.q, asm.m
     if q > 2:
         return _vector_step_pivoting(asm, step)
@@ -390,7 +392,7 @@ def _vector_step(asm: Assembly, step: bool) -> CFunction:
     outs += entries("w_hat", w_new)
     blk = calls_first(asm, b, outs)
     check_store_order(blk.lines)
-    return asm.held(blk, step)
+    return held_split(asm, blk, step)
 
 
 def _vector_step_pivoting(asm: Assembly, step: bool) -> CFunction:

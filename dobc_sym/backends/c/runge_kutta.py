@@ -25,6 +25,7 @@ from ...codegen.ir import Dag
 from ...codegen.lower import postorder
 from .assembly import (LAM_COMMENT, U_COMMENT, Assembly, Builder, CFunction, array_input_text,
                        at_fraction, check_store_order, entries, sampled)
+from .flags import held_split
 
 RATE_COMMENT = ("the observer's rate over the next interval, eq. (3) at this sample: "
                 "z_dot = rate_z*z + rate_0 + rate_u*(u_applied - s->u)")
@@ -303,7 +304,8 @@ def _vector_z_new(asm, b, xs, z, dt, u_in) -> list[int]:
 
 def _vector_step(asm: Assembly, step: bool) -> CFunction:
     """observer_update (``step`` False) or dobc_step of a Runge-Kutta method on the vector ż:
-    every new value held in a local, one finite check of them all, then the stores."""
+    every new value held in a local, checked finite (z[0] as soon as it is computed,
+    :func:`~dobc_sym.backends.c.flags.held_split`), then the stores."""
     q, m = asm.q, asm.m
     b = asm.builder()
     d = b.dag
@@ -329,7 +331,7 @@ def _vector_step(asm: Assembly, step: bool) -> CFunction:
     outs += entries("w_hat", w_new, W_COMMENT)
     blk = calls_first(asm, b, outs)
     check_store_order(blk.lines)
-    return asm.held(blk, step)
+    return held_split(asm, blk, step)
 
 
 #: the function table's comparisons (Min, Max, sign, Heaviside): cheap, not libm calls that
