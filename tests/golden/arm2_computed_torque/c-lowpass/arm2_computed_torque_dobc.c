@@ -80,7 +80,7 @@ int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
     const double u_prev[restrict arm2_computed_torque_NU], double dt,
     const arm2_computed_torque_params *restrict p, double w_hat[restrict arm2_computed_torque_NW])
 {
-    /* Total ops: 129; return flags: 7 comparisons */
+    /* Total ops: 127; return flags: 8 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_computed_torque_EDT;
     }
@@ -141,12 +141,18 @@ int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
     const double t30 = s->w_hat[0] + p0_11*t26 + p0_12*t29;
     const double t31 = s->w_hat[1] + p0_21*t26 + p0_22*t29;
     const double t32 = t20*(t17*t30 - 0.5*(t18*t31));
+    /* arm2_computed_torque_ERANGE as below, tested as soon as t32 is computed (a NaN or an
+       infinity in it makes a value tested below one too) */
+    if (isnan(t32 - t32)) {
+        goto nonfinite;
+    }
     const double t33 = t20*(t13*t31 + 0.5*(t19*t30));
     const double t34 = -t7;
     const double t35 = -t15;
     /* arm2_computed_torque_ERANGE: a new value is not finite (a dt so large that the update
        overflows, or an x where the formulas are not finite); nothing is stored */
-    if (!isfinite((t32 - t32) + (t33 - t33))) {
+    if (!isfinite(t33)) {
+        nonfinite:;
         /* arm2_computed_torque_EINPUT if the cause is a NaN or an infinity in x[2], x[3],
            u_prev[0] or u_prev[1] (tested here, not first: only sums, differences and products
            read them, so a new value is not finite then either) */
@@ -186,7 +192,7 @@ int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     const arm2_computed_torque_params *restrict p, double u[restrict arm2_computed_torque_NU],
     double w_hat[restrict arm2_computed_torque_NW])
 {
-    /* Total ops: 194; return flags: 7 comparisons */
+    /* Total ops: 195; return flags: 8 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_computed_torque_EDT;
     }
@@ -252,6 +258,11 @@ int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     const double t33 = s->w_hat[0] + p0_11*t29 + p0_12*t32;
     const double t34 = s->w_hat[1] + p0_21*t29 + p0_22*t32;
     const double t35 = t20*(t17*t33 - 0.5*(t18*t34));
+    /* arm2_computed_torque_ERANGE as below, tested as soon as t35 is computed (a NaN or an
+       infinity in it makes a value tested below one too) */
+    if (isnan(t35 - t35)) {
+        goto nonfinite;
+    }
     const double t36 = t20*(t13*t34 + 0.5*(t19*t33));
     const double t37 = -t7;
     const double t38 = -t15;
@@ -269,6 +280,7 @@ int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     /* arm2_computed_torque_ERANGE: a new value is not finite (a dt so large that the update
        overflows, or an x where the formulas are not finite); nothing is stored */
     if (!isfinite((t47 - t47) + (t49 - t49))) {
+        nonfinite:;
         /* arm2_computed_torque_EINPUT if the cause is a NaN or an infinity in x[2], x[3], r[0]
            or r[1] (tested here, not first: only sums, differences and products read them, so a
            new value is not finite then either) */

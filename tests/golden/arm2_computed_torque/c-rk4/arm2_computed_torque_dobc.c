@@ -78,7 +78,7 @@ int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
     const double u_prev[restrict arm2_computed_torque_NU], double dt,
     const arm2_computed_torque_params *restrict p, double w_hat[restrict arm2_computed_torque_NW])
 {
-    /* Total ops: 254; return flags: 8 comparisons */
+    /* Total ops: 255; return flags: 9 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_computed_torque_EDT;
     }
@@ -179,6 +179,11 @@ int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
     const double t66 = s->z[1] + t64 + dt*t65;
     const double t67 = p0_11*t57 + p0_12*t61 + t63*(p0_11*t53 - p0_12*t56) - t66*(p0_11*t56 - p0_12*t60);
     const double t68 = s->z[0] - 0.16666666666666666*(dt*(t13 - 2.0*t40 - 2.0*t47 + t67));
+    /* arm2_computed_torque_ERANGE as below, tested as soon as t68 is computed (a NaN or an
+       infinity in it makes a value tested below one too) */
+    if (isnan(t68 - t68)) {
+        goto nonfinite;
+    }
     const double t69 = p0_21*t57 + p0_22*t61 + t63*(p0_21*t53 - p0_22*t56) - t66*(p0_21*t56 - p0_22*t60);
     const double t70 = s->z[1] - 0.16666666666666666*(dt*(t37 - 2.0*t45 - 2.0*t65 + t69));
     const double t71 = t62 + t68;
@@ -189,6 +194,7 @@ int arm2_computed_torque_observer_update(arm2_computed_torque_state *restrict s,
     /* arm2_computed_torque_ERANGE: a new value is not finite (a dt so large that the update
        overflows, or an x where the formulas are not finite); nothing is stored */
     if (!isfinite((t73 - t73) + (t74 - t74))) {
+        nonfinite:;
         /* arm2_computed_torque_EINPUT if the cause is a NaN or an infinity in x[2], x[3],
            u_prev[0] or u_prev[1] (tested here, not first: only sums, differences and products
            read them, so a new value is not finite then either) */
@@ -227,7 +233,7 @@ int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     const arm2_computed_torque_params *restrict p, double u[restrict arm2_computed_torque_NU],
     double w_hat[restrict arm2_computed_torque_NW])
 {
-    /* Total ops: 326; return flags: 8 comparisons */
+    /* Total ops: 327; return flags: 9 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_computed_torque_EDT;
     }
@@ -332,6 +338,11 @@ int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     const double t68 = s->z[1] + t66 + dt*t67;
     const double t69 = p0_11*t59 + p0_12*t63 + t65*(p0_11*t53 - p0_12*t58) - t68*(p0_11*t58 - p0_12*t62);
     const double t70 = s->z[0] - 0.16666666666666666*(dt*(t13 - 2.0*t40 - 2.0*t47 + t69));
+    /* arm2_computed_torque_ERANGE as below, tested as soon as t70 is computed (a NaN or an
+       infinity in it makes a value tested below one too) */
+    if (isnan(t70 - t70)) {
+        goto nonfinite;
+    }
     const double t71 = p0_21*t59 + p0_22*t63 + t65*(p0_21*t53 - p0_22*t58) - t68*(p0_21*t58 - p0_22*t62);
     const double t72 = s->z[1] - 0.16666666666666666*(dt*(t37 - 2.0*t45 - 2.0*t67 + t71));
     const double t73 = t64 + t70;
@@ -354,6 +365,7 @@ int arm2_computed_torque_dobc_step(arm2_computed_torque_state *restrict s,
     /* arm2_computed_torque_ERANGE: a new value is not finite (a dt so large that the update
        overflows, or an x where the formulas are not finite); nothing is stored */
     if (!isfinite(((t75 - t75) + (t76 - t76)) + ((t87 - t87) + (t89 - t89)))) {
+        nonfinite:;
         /* arm2_computed_torque_EINPUT if the cause is a NaN or an infinity in x[2], x[3], r[0]
            or r[1] (tested here, not first: only sums, differences and products read them, so a
            new value is not finite then either) */

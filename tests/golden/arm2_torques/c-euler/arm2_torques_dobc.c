@@ -70,7 +70,7 @@ int arm2_torques_observer_update(arm2_torques_state *restrict s,
     const double x[restrict arm2_torques_NX], const double u_prev[restrict arm2_torques_NU],
     double dt, const arm2_torques_params *restrict p, double w_hat[restrict arm2_torques_NW])
 {
-    /* Total ops: 93; return flags: 8 comparisons */
+    /* Total ops: 94; return flags: 9 comparisons */
     if (!(dt >= 0.0 && dt < HUGE_VAL)) {
         return arm2_torques_EDT;
     }
@@ -110,6 +110,11 @@ int arm2_torques_observer_update(arm2_torques_state *restrict s,
     const double t5 = s->rate_0[0] + u_prev[0]*s->drift_u[0][0] + u_prev[1]*s->drift_u[0][1];
     const double t6 = s->rate_0[1] + u_prev[0]*s->drift_u[1][0] + u_prev[1]*s->drift_u[1][1];
     const double t7 = s->z[0] - dt*(p0_11*t5 + p0_12*t6);
+    /* arm2_torques_ERANGE as below, tested as soon as t7 is computed (a NaN or an infinity in it
+       makes a value tested below one too) */
+    if (isnan(t7 - t7)) {
+        goto nonfinite;
+    }
     const double t8 = s->z[1] - dt*(t5*p0_21 + t6*p0_22);
     const double t9 = gb*t2;
     const double t10 = b*(q1d*q1d)*t1 + t9;
@@ -128,6 +133,7 @@ int arm2_torques_observer_update(arm2_torques_state *restrict s,
     /* arm2_torques_ERANGE: a new value is not finite (a dt so large that the update overflows,
        or an x where the formulas are not finite); nothing is stored */
     if (!isfinite((t19 - t19) + (t22 - t22))) {
+        nonfinite:;
         /* arm2_torques_EINPUT if the cause is a NaN or an infinity in x[2], x[3], u_prev[0] or
            u_prev[1] (tested here, not first: only sums, differences and products read them, so a
            new value is not finite then either) */
