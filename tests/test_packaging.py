@@ -123,3 +123,16 @@ def test_make_reinstalls_when_a_source_or_template_changes(tmp_path):
         os.utime(changed, (now + 10, now + 10))
         assert not up_to_date(), changed
         os.utime(changed, (past, past))
+
+
+def test_every_template_is_package_data():
+    """Each file under templates/ is matched by a package-data glob of pyproject.toml, so `pip
+    install .` ships it (the exosystem header and README once lived in templates/c/exo/, which
+    the glob c/*.j2 does not reach: an installed package could not render an exosystem's C)."""
+    import tomllib
+    globs = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "package-data"]["dobc_sym.templates"]
+    root = ROOT / "templates"
+    shipped = {p for g in globs for p in root.glob(g)}
+    files = {p for p in root.rglob("*") if p.is_file() and "__pycache__" not in p.parts}
+    assert files and files <= shipped, sorted(str(p.relative_to(root)) for p in files - shipped)

@@ -139,8 +139,13 @@ def _state_fields(design, method) -> list[dict]:
     kept = tuple(f for f, _, _ in rows if f not in POLE_CACHE)
     if strategy.registry_state and kept != method.state:
         raise AssertionError(f"NAME_state of {method.name} does not hold {method.state}")
-    width = max(len(d) for _, d, _ in rows) + 2
-    return [{"decl": d, "pad": " " * (width - len(d)), "comment": c} for _, d, c in rows]
+    return field_rows([(d, c) for _, d, c in rows])
+
+
+def field_rows(rows: list[tuple[str, str]]) -> list[dict]:
+    """The (declaration, comment) fields of NAME_state, their comments aligned."""
+    width = max(len(d) for d, _ in rows) + 2
+    return [{"decl": d, "pad": " " * (width - len(d)), "comment": c} for d, c in rows]
 
 
 def _function_rows(name: str, specs: dict[str, FunctionSpec], fns: dict[str, CFunction],
@@ -210,24 +215,21 @@ def domain_doc(design, certified: str) -> str:
             f"are certified: {where}" + (f" ({', '.join(free)} unbounded)" if free else ""))
 
 
-def _warning_docs(design, method, limit, vector: bool) -> tuple[str, str]:
-    """The header's texts of NAME_WDOMAIN and NAME_WSTEP: the scalar's limit on dt·|p0 n(x)|
-    at the samples, the vector's certified limit on dt (``limit``, None: stable for every dt)."""
-    wdomain = domain_doc(design, "lambda0 and nu" if vector else "n0 and n_max")
+def _wstep_text(method, limit, vector: bool) -> str:
+    """The header's text of NAME_WSTEP: the scalar's limit on dt·|p0 n(x)| at the samples, the
+    vector's certified limit on dt (``limit``, None: stable for every dt)."""
     if limit is None:
-        wstep = (f"warning bit: dt past the discretization's stability limit; never set by "
-                 f"{method.name}, which is stable for every dt > 0")
-    elif vector:
-        wstep = (f"warning bit: dt >= {c_number(limit)} s = {c_number(method.disc_radius)}"
-                 f"*2*lambda0/nu^2, the certified stability limit of {method.name} for the "
-                 "model file's P0: the estimate may diverge")
-    else:
-        used = ("at the previous or the new sample" if method.tableau.uses_new_sample
-                else "at the previous sample, whose rate the step takes")
-        wstep = (f"warning bit: dt |p0 n(x)| >= {c_number(limit)}, the stability "
-                 f"limit of {method.name} on the error dynamics (eq. 10), {used}: the estimate "
-                 f"may diverge")
-    return wdomain, wstep
+        return (f"warning bit: dt past the discretization's stability limit; never set by "
+                f"{method.name}, which is stable for every dt > 0")
+    if vector:
+        return (f"warning bit: dt >= {c_number(limit)} s = {c_number(method.disc_radius)}"
+                f"*2*lambda0/nu^2, the certified stability limit of {method.name} for the "
+                "model file's P0: the estimate may diverge")
+    used = ("at the previous or the new sample" if method.tableau.uses_new_sample
+            else "at the previous sample, whose rate the step takes")
+    return (f"warning bit: dt |p0 n(x)| >= {c_number(limit)}, the stability "
+            f"limit of {method.name} on the error dynamics (eq. 10), {used}: the estimate "
+            f"may diverge")
 
 
 def _vector_gain_text(design):
@@ -236,18 +238,24 @@ def _vector_gain_text(design):
     return lambda k, v: f"P0[{k // q}][{k % q}] of the observer gain, default {v}"
 
 
+def array_formula_rows(phi, middle: list, gain: str, p, z_dot, w_hat, control
+                       ) -> list[tuple[str, str]]:
+    """The README's formulas of a design in arrays (a vector or an exosystem one): phi, the
+    ``middle`` rows (label, expression), p = ``gain`` phi, dz/dt, w_hat and (unless None) u."""
+    rows = [(f"phi[{j}] = L_f^(rho-1) h[{j}]", e) for j, e in enumerate(phi)] + middle
+    rows += [(f"p[{j}] = ({gain} phi)[{j}]", e) for j, e in enumerate(p)]
+    rows += [(f"dz/dt[{j}]", e) for j, e in enumerate(z_dot)]
+    rows += [(f"w_hat[{j}]", e) for j, e in enumerate(w_hat)]
+    rows += [(f"u[{k}]", e) for k, e in enumerate(control if control is not None else ())]
+    return [(k, _code_span(formula_text(v), cell=True)) for k, v in rows]
+
+
 def _vector_formula_rows(design) -> list[tuple[str, str]]:
-    show = formula_text
+    """A vector design's formulas: :func:`array_formula_rows` with D's entries and P0."""
     q = len(design.z_symbol)
-    rows = [(f"phi[{j}] = L_f^(rho-1) h[{j}]", show(e))
-            for j, e in enumerate(design.output_derivative)]
-    rows += [(f"D[{i}][{j}]", show(design.n[i, j])) for i in range(q) for j in range(q)]
-    rows += [(f"p[{j}] = (P0 phi)[{j}]", show(e)) for j, e in enumerate(design.p)]
-    rows += [(f"dz/dt[{j}]", show(e)) for j, e in enumerate(design.z_dot)]
-    rows += [(f"w_hat[{j}]", show(e)) for j, e in enumerate(design.w_hat)]
-    if design.control is not None:
-        rows += [(f"u[{k}]", show(e)) for k, e in enumerate(design.control)]
-    return [(k, _code_span(v, cell=True)) for k, v in rows]
+    d_rows = [(f"D[{i}][{j}]", design.n[i, j]) for i in range(q) for j in range(q)]
+    return array_formula_rows(design.output_derivative, d_rows, "P0", design.p, design.z_dot,
+                              design.w_hat, design.control)
 
 
 def _scalar_keys(design, method) -> dict:
@@ -258,16 +266,13 @@ def _scalar_keys(design, method) -> dict:
     n0, n_max = _finite(design.n0), _finite(design.n_max)
     max_euler = _finite(design.max_euler_step) if n_max else None
     limit = method.step_limit
-    wdomain, wstep = _warning_docs(design, method, limit, vector=False)
     return {
-        "discretization_text": _summary(design, method), "limit": limit,
+        "limit": limit, "wstep": _wstep_text(method, limit, vector=False),
         "gain": lambda k, v: f"observer gain of eq. (6), default {v} ({design.p0_source})",
-        "wdomain": wdomain, "wstep": wstep,
         "input_name": system.input.name, "disturbance_name": system.disturbance.name,
         "rho": design.relative_degree, "formulas": _formula_rows(design),
         "dt_bound": (f"{limit / (p0 * n_max):.6g}" if limit is not None and n_max and p0
                      else None),
-        "state_fields": _state_fields(design, method),
         "step_at_new_sample": method.tableau is not None and method.tableau.uses_new_sample,
         "n0": f"{n0:.6g}" if n0 is not None else None,
         "n_max": f"{n_max:.6g}" if n_max is not None else None,
@@ -282,19 +287,13 @@ def _vector_keys(design, method) -> dict:
     disturbances, P0, lambda0 and nu, the certified step limit in dt."""
     system = design.system
     limit = vector_step_limit(design, method)
-    wdomain, wstep = _warning_docs(design, method, limit, vector=True)
-    inputs = [u.name for u in system.inputs]
-    dists = [w.name for w in system.disturbances]
     lam0, nu = float(design.lambda0), float(design.rate_max)
     return {
-        "discretization_text": _summary(design, method), "limit": limit,
-        "gain": _vector_gain_text(design), "wdomain": wdomain, "wstep": wstep,
-        "nu": len(inputs), "nw": len(dists),
-        "input_list": ", ".join(f"u[{i}] = {u}" for i, u in enumerate(inputs)),
-        "disturbance_list": ", ".join(f"w_hat[{i}] = {w}" for i, w in enumerate(dists)),
-        "input_names": ", ".join(inputs), "disturbance_names": ", ".join(dists),
+        "limit": limit, "wstep": _wstep_text(method, limit, vector=True),
+        "gain": _vector_gain_text(design),
+        "input_names": ", ".join(u.name for u in system.inputs),
+        "disturbance_names": ", ".join(w.name for w in system.disturbances),
         "rho": list(design.relative_degree), "formulas": _vector_formula_rows(design),
-        "state_fields": _state_fields(design, method),
         "disc_radius": c_number(method.disc_radius) if method.disc_radius else None,
         "lambda0": f"{lam0:.6g}", "rate_max": f"{nu:.6g}",
         "lambda0_method": _markdown_text(design.lambda0_method),
@@ -302,43 +301,100 @@ def _vector_keys(design, method) -> dict:
     }
 
 
-def context(design, config: CConfig, version: str) -> dict:
-    """The template variables of the three files, for every shape: what both shapes share,
-    and the shape's own (``vector``: :func:`_vector_keys`, else :func:`_scalar_keys`)."""
-    method = config.method
+#: what the header and the README say differently by the kind of design (one template for
+#: every kind): the observer's name, the sizes after the model's name, eq. (8)'s number, the
+#: tails of the parameters' and params_default's comments, what NAME_NW counts, what the
+#: [domain] box certifies, whether the update solves a linear system (whose singularity is an
+#: ERANGE), and the README's words on the .c, the gain's fields, init, observer_update, the
+#: errors and the saturation bit.  ``{nw}``, ``{nu}``, ``{ns}`` and the plurals ``{nw_s}``,
+#: ``{nu_s}`` are filled in by :func:`words`
+WORDS = {
+    "scalar": {"observer": "nonlinear", "sizes": "", "law_eq": " (eq. 8)",
+               "params": ", then the observer gain p0", "defaults": " (and the derived p0)",
+               "nw": "", "certified": "n0 and n_max", "solve": False,
+               "title": "a nonlinear", "c_file": "straight-line C99", "readme_gain": "`p0`",
+               "start": "w_hat = 0 (z = -p(x0))", "held": "the input `u_prev`",
+               "writes": "returns w_hat", "unchanged": "changed",
+               "erange": " (a dt so large that the update overflows, or an x where the formulas "
+                         "are not finite)",
+               "clamped": ": the law asked for more and was clamped; the observer is fed the "
+                          "applied (clamped) input, so w_hat stays right"},
+    "vector": {"observer": "nonlinear", "sizes": " ({nw} disturbances, {nu} inputs)",
+               "law_eq": "", "params": ", then P0's entries row by row", "defaults": " (and P0)",
+               "nw": "and observer states z, estimates w_hat", "certified": "lambda0 and nu",
+               "solve": True, "title": "a vector nonlinear", "c_file": "C99",
+               "readme_gain": "P0's entries row by row", "start": "w_hat = 0 (z = -p(x0))",
+               "held": "the inputs `u_prev` ({nu} values)",
+               "writes": "writes the {nw} estimates w_hat", "unchanged": "changed",
+               "erange": " (a dt so large that the update overflows, an x where the formulas are "
+                         "not finite, or a singular low-pass system)",
+               "clamped": ": the law asked for more and was clamped; the observer is fed the "
+                          "applied (clamped) input, so w_hat stays right"},
+    "exo": {"observer": "exosystem",
+            "sizes": " ({nw} disturbance{nw_s}, {nu} input{nu_s}, {ns} exosystem states)",
+            "law_eq": "", "params": " (K is exact, in the code)", "defaults": "",
+            "nw": "estimates w_hat", "certified": "P and lambda0", "solve": False,
+            "title": "an exosystem", "c_file": "C99", "readme_gain": "",
+            "start": "xi_hat = 0, w_hat = 0 (z = -K phi(x0))", "held": "the input",
+            "writes": "writes w_hat and xi_hat", "unchanged": "computed or changed", "erange": "",
+            "clamped": ""},
+}
+
+
+def words(kind: str, nw: int, nu: int, ns: int = 0) -> dict:
+    """:data:`WORDS` of ``kind``, its sizes filled in."""
+    fill = {"nw": nw, "nu": nu, "ns": ns, "nw_s": "s" if nw > 1 else "",
+            "nu_s": "s" if nu > 1 else ""}
+    return {k: v.format(**fill) if isinstance(v, str) else v for k, v in WORDS[kind].items()}
+
+
+def checked_name(system) -> str:
+    """The model's name, which prefixes every C identifier: a ModelError unless it is one."""
+    if not is_c_identifier(system.name):
+        raise ModelError(f"the model name {system.name!r} is not a C identifier", field="name")
+    return system.name
+
+
+def design_specs(design, update_text: str, vector: bool) -> dict:
+    """The function specs of ``design`` (:func:`.signatures.function_specs`), clamped to the
+    actuator limits where the controller has them."""
+    system = design.system
+    has_ctrl = design.control is not None
+    specs = function_specs(system.name, len(system.references) if has_ctrl else 0, has_ctrl,
+                           update_text, vector=vector)
+    return clamped(specs, limits_text(system)) if has_ctrl and limits_text(system) else specs
+
+
+def frame(design, kind: str, specs: dict, version: str, discretization: str, limit,
+          wstep: str, sizes: dict) -> dict:
+    """The template variables every kind of design shares (``kind``: a key of :data:`WORDS`;
+    ``sizes``: nw, nu and an exosystem's ns): the model, its sizes and names, the functions'
+    specs, the return codes and the texts of the warning bits (NAME_WSTEP's is ``wstep``, for
+    the step limit ``limit``)."""
     system = design.system
     name = system.name
-    if not is_c_identifier(name):
-        raise ModelError(f"the model name {name!r} is not a C identifier", field="name")
-    vector = is_vector(design)
-    names = c_names(design)
-    fns, how = choose(design, config, names)
     has_ctrl = design.control is not None
-    n_refs = len(system.references) if has_ctrl else 0
-    own = (_vector_keys if vector else _scalar_keys)(design, method)
-    limit, gain = own.pop("limit"), own.pop("gain")
-    specs = function_specs(name, n_refs, has_ctrl, own["discretization_text"], vector=vector)
-    if has_ctrl and limits_text(system):
-        specs = clamped(specs, limits_text(system))
     origin = provenance(system)
     states = [x.name for x in system.states]
-    refs = [r.name for r in system.references]
+    said = words(kind, **sizes)
     return {
-        "name": name, "vector": vector, "guard": f"{name.upper()}_DOBC_H", "version": version,
-        "source": origin.text, "source_sha256": origin.sha256, "discretization": method.name,
-        "nx": len(states), "nr": n_refs,
+        "name": name, "guard": f"{name.upper()}_DOBC_H", "version": version,
+        "source": origin.text, "source_sha256": origin.sha256, "discretization": discretization,
+        "exo": kind == "exo", "arrays": kind != "scalar", "words": said, **sizes,
+        "nx": len(states), "nr": len(system.references) if has_ctrl else 0,
         "state_list": ", ".join(f"x[{i}] = {s}" for i, s in enumerate(states)),
-        "ref_list": ", ".join(f"r[{i}] = {r}" for i, r in enumerate(refs)),
-        "state_names": ", ".join(states), "has_control": has_ctrl,
-        "params": param_rows(design, names, gain), "renamed": names.renamed, "specs": specs,
+        "ref_list": ", ".join(f"r[{i}] = {r.name}" for i, r in enumerate(system.references)),
+        "input_list": ", ".join(f"u[{i}] = {u.name}" for i, u in enumerate(system.inputs)),
+        "disturbance_list": ", ".join(f"w_hat[{i}] = {w.name}"
+                                      for i, w in enumerate(system.disturbances)),
+        "state_names": ", ".join(states), "has_control": has_ctrl, "specs": specs,
         "api": [specs[k] for k in ("init", *_SAMPLED) if k in specs],
         "pieces": [specs[k] for k in ("observer_rhs", "disturbance_estimate", "control")
                    if k in specs],
-        "functions": _function_rows(name, specs, fns, how),
         "beta_doc": _header_lines(beta_text(design)) if has_ctrl else [],
         "beta_md": _code_span(beta_text(design)) if has_ctrl else None,
-        "codes": RETURN_CODES, "wdomain_doc": comment("", own.pop("wdomain")),
-        "wstep_doc": comment("", own.pop("wstep")),
+        "codes": RETURN_CODES, "wdomain_doc": comment("", domain_doc(design, said["certified"])),
+        "wstep_doc": comment("", wstep),
         "step_limit": c_number(limit) if limit is not None else None,
         "domain": [{"state": x.name, "index": i, "lo": c_number(lo), "hi": c_number(hi)}
                    for i, x, lo, hi in domain_box(design)],
@@ -347,7 +403,29 @@ def context(design, config: CConfig, version: str) -> dict:
         "wsat_doc": comment("", f"warning bit (dobc_step): the input applied is at an actuator "
                                 f"limit ({limits_text(system)}): the law was clamped, and the "
                                 "observer is fed the applied input"),
-        **own,
+    }
+
+
+def context(design, config: CConfig, version: str) -> dict:
+    """The template variables of the three files, for every shape: what every design shares
+    (:func:`frame`), and the shape's own (``vector``: :func:`_vector_keys`, else
+    :func:`_scalar_keys`)."""
+    method = config.method
+    name = checked_name(design.system)
+    vector = is_vector(design)
+    names = c_names(design)
+    fns, how = choose(design, config, names)
+    own = (_vector_keys if vector else _scalar_keys)(design, method)
+    limit, gain, wstep = own.pop("limit"), own.pop("gain"), own.pop("wstep")
+    text = _summary(design, method)
+    specs = design_specs(design, text, vector)
+    sizes = {"nw": len(design.system.disturbances), "nu": len(design.system.inputs)}
+    return {
+        **frame(design, "vector" if vector else "scalar", specs, version, method.name, limit,
+                wstep, sizes),
+        "vector": vector, "discretization_text": text,
+        "state_fields": _state_fields(design, method), "params": param_rows(design, names, gain),
+        "renamed": names.renamed, "functions": _function_rows(name, specs, fns, how), **own,
     }
 
 
@@ -375,8 +453,8 @@ OUTPUTS = (("NAME_dobc.h.j2", "{name}_dobc.h"), ("NAME_dobc.c.j2", "{name}_dobc.
            ("README.md.j2", "README.md"))
 
 
-def render(ctx: dict) -> dict[str, str]:
-    """The files of :data:`OUTPUTS` for the template context ``ctx``, as text."""
+def render(ctx: dict, outputs=OUTPUTS) -> dict[str, str]:
+    """The files of ``outputs`` (template, output) for the template context ``ctx``, as text."""
     env = template_env()
     return {out.format(name=ctx["name"]): env.get_template(template).render(**ctx)
-            for template, out in OUTPUTS}
+            for template, out in outputs}
