@@ -73,7 +73,7 @@ EXO_NAMES = frozenset("xi_hat xi xi_new gen".split())
 def is_vector(design) -> bool:
     """The shape of ``design``'s C: arrays of NAME_NU inputs and NAME_NW estimates (a vector
     model, #14), or the scalar's single values."""
-    return bool(getattr(design.system, "is_vector", False))
+    return bool(design.system.is_vector)
 
 
 def generated_names(name: str, vector: bool = False, exo: bool = False) -> frozenset[str]:
@@ -96,7 +96,7 @@ def fixed_names(vector: bool, exo: bool = False) -> frozenset[str]:
 def taken_names(design, names: "CNames") -> frozenset[str]:
     """What the printer may not name a temporary: C's and the generated names, <math.h>, the
     functions' own names and the model's locals."""
-    vector, exo = is_vector(design), getattr(design, "exosystem", None) is not None
+    vector, exo = is_vector(design), design.exosystem is not None
     return (RESERVED | generated_names(design.system.name, vector, exo) | MATH_H
             | fixed_names(vector, exo) | frozenset(names.locals.values()))
 
@@ -107,7 +107,7 @@ def c_names(design) -> CNames:
     (``design.param_symbols``: the model's parameters, then p0 or P0's entries) avoid C and C++
     keywords, object-like macros and the generated names; locals also <math.h>, the functions'
     own names and the temporaries ``tN``.  The FMU names its parameters' fields by this too."""
-    vector, exo = is_vector(design), getattr(design, "exosystem", None) is not None
+    vector, exo = is_vector(design), design.exosystem is not None
     return symbol_names(design, design.param_symbols,
                         generated_names(design.system.name, vector, exo), fixed_names(vector, exo))
 

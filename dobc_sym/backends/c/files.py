@@ -35,14 +35,10 @@ def _variant(design, config: CConfig, names, use_cse: bool) -> dict[str, CFuncti
 def choose(design, config: CConfig, names) -> tuple[dict[str, CFunction], dict]:
     """Per function, the fewer operations of the graph-only and the sympy.cse variants (a
     vector design: the graph variant of its builder)."""
-    if is_vector(design):
-        asm = Assembly(design, config, names)
-        fns = {**asm.pieces(), **sampled_functions(asm)}
-        return fns, {k: "graph" for k in fns}
     graph = _variant(design, config, names, False)
     chosen = dict(graph)
     how = {k: "graph" for k in graph}
-    if small(design, config):
+    if not is_vector(design) and small(design, config):
         cse = _variant(design, config, names, True)
         for k, fn in cse.items():
             if fn.ops < graph[k].ops:
@@ -309,27 +305,21 @@ def _vector_keys(design, method) -> dict:
 #: errors and the saturation bit.  ``{nw}``, ``{nu}``, ``{ns}`` and the plurals ``{nw_s}``,
 #: ``{nu_s}`` are filled in by :func:`words`
 WORDS = {
-    "scalar": {"observer": "nonlinear", "sizes": "", "law_eq": " (eq. 8)",
-               "params": ", then the observer gain p0", "defaults": " (and the derived p0)",
-               "nw": "", "certified": "n0 and n_max", "solve": False,
-               "title": "a nonlinear", "c_file": "straight-line C99", "readme_gain": "`p0`",
-               "start": "w_hat = 0 (z = -p(x0))", "held": "the input `u_prev`",
-               "writes": "returns w_hat", "unchanged": "changed",
+    "scalar": {"sizes": "", "law_eq": " (eq. 8)", "params": ", then the observer gain p0",
+               "defaults": " (and the derived p0)", "nw": "", "certified": "n0 and n_max",
+               "solve": False, "title": "a nonlinear", "c_file": "straight-line C99",
+               "readme_gain": "`p0`", "held": "the input `u_prev`", "writes": "returns w_hat",
                "erange": " (a dt so large that the update overflows, or an x where the formulas "
-                         "are not finite)",
-               "clamped": ": the law asked for more and was clamped; the observer is fed the "
-                          "applied (clamped) input, so w_hat stays right"},
-    "vector": {"observer": "nonlinear", "sizes": " ({nw} disturbances, {nu} inputs)",
-               "law_eq": "", "params": ", then P0's entries row by row", "defaults": " (and P0)",
+                         "are not finite)"},
+    "vector": {"sizes": " ({nw} disturbances, {nu} inputs)", "law_eq": "",
+               "params": ", then P0's entries row by row", "defaults": " (and P0)",
                "nw": "and observer states z, estimates w_hat", "certified": "lambda0 and nu",
                "solve": True, "title": "a vector nonlinear", "c_file": "C99",
-               "readme_gain": "P0's entries row by row", "start": "w_hat = 0 (z = -p(x0))",
+               "readme_gain": "P0's entries row by row",
                "held": "the inputs `u_prev` ({nu} values)",
-               "writes": "writes the {nw} estimates w_hat", "unchanged": "changed",
+               "writes": "writes the {nw} estimates w_hat",
                "erange": " (a dt so large that the update overflows, an x where the formulas are "
-                         "not finite, or a singular low-pass system)",
-               "clamped": ": the law asked for more and was clamped; the observer is fed the "
-                          "applied (clamped) input, so w_hat stays right"},
+                         "not finite, or a singular low-pass system)"},
     "exo": {"observer": "exosystem",
             "sizes": " ({nw} disturbance{nw_s}, {nu} input{nu_s}, {ns} exosystem states)",
             "law_eq": "", "params": " (K is exact, in the code)", "defaults": "",
@@ -339,6 +329,12 @@ WORDS = {
             "writes": "writes w_hat and xi_hat", "unchanged": "computed or changed", "erange": "",
             "clamped": ""},
 }
+#: the words both shapes of Chen & Guo's observer share (the exosystem's are its own)
+_CHEN_GUO = {"observer": "nonlinear", "start": "w_hat = 0 (z = -p(x0))", "unchanged": "changed",
+             "clamped": ": the law asked for more and was clamped; the observer is fed the "
+                        "applied (clamped) input, so w_hat stays right"}
+WORDS["scalar"].update(_CHEN_GUO)
+WORDS["vector"].update(_CHEN_GUO)
 
 
 def words(kind: str, nw: int, nu: int, ns: int = 0) -> dict:

@@ -120,7 +120,7 @@ def _method(design) -> str:
 def _context(design, discretization: str) -> dict:
     system = design.system
     name = system.name
-    vector = bool(getattr(system, "is_vector", False))
+    vector = system.is_vector
     rows = variables(design)
     origin = provenance(system)
     has_ctrl = design.control is not None
