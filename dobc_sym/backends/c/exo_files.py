@@ -8,8 +8,8 @@ from ...codegen.cprint import c_number
 from ...design.discrete import LOWPASS
 from .exo import ExoAssembly, expm_function, exo_specs, init_function, piece_functions, \
     sampled_function
-from .files import _function_rows, _header_lines, array_formula_rows, checked_name, \
-    design_specs, field_rows, frame, param_rows, render
+from .files import array_formula_rows, checked_name, design_specs, field_rows, frame, \
+    function_rows, header_lines, param_rows, render
 
 #: observer_update's line on each discretization
 SUMMARY = {
@@ -64,7 +64,7 @@ def context(design, config, version: str) -> dict:
            **piece_functions(ex)}
     if design.control is not None:
         fns["dobc_step"] = sampled_function(ex, True)
-    rows = _function_rows(name, specs, fns, {k: "graph" for k in fns})
+    rows = function_rows(name, specs, fns, {k: "graph" for k in fns})
     if ex.method.kind == LOWPASS:
         rows.insert(0, expm_function(name, ex.S))
     gain = design.exosystem
@@ -72,7 +72,7 @@ def context(design, config, version: str) -> dict:
         **frame(design, "exo", specs, version, ex.method.name, ex.limit, _wstep_doc(ex),
                 {"nw": ex.q, "nu": ex.m, "ns": ex.S}),
         "vector": ex.sig.vector, "discretization_text": summary,
-        "update_doc": _header_lines(f"{summary}."), "lowpass": ex.method.kind == LOWPASS,
+        "update_doc": header_lines(f"{summary}."), "lowpass": ex.method.kind == LOWPASS,
         "A": _matrix(gain.exo.A), "C": _matrix(gain.exo.C), "K": _matrix(gain.K),
         "kinds": ", ".join(m.kind for m in gain.exo.models),
         "lambda0": f"{float(gain.lambda0):.6g}", "lambda0_method": gain.lambda0_method,

@@ -87,7 +87,7 @@ def _formula_rows(design) -> list[tuple[str, str]]:
     return [(k, _code_span(v, cell=True)) for k, v in rows]
 
 
-def _header_lines(text: str, width: int = 96) -> list[str]:
+def header_lines(text: str, width: int = 96) -> list[str]:
     """``text`` as indented lines of the header's opening comment (C-comment safe)."""
     return [f" *     {line}" for line in textwrap.wrap(comment_text(text), width - 7)]
 
@@ -144,7 +144,7 @@ def field_rows(rows: list[tuple[str, str]]) -> list[dict]:
     return [{"decl": d, "pad": " " * (width - len(d)), "comment": c} for d, c in rows]
 
 
-def _function_rows(name: str, specs: dict[str, FunctionSpec], fns: dict[str, CFunction],
+def function_rows(name: str, specs: dict[str, FunctionSpec], fns: dict[str, CFunction],
                    how: dict) -> list[dict]:
     """The definitions of the .c, in file order (params_default is the template's own)."""
     rows = []
@@ -387,7 +387,7 @@ def frame(design, kind: str, specs: dict, version: str, discretization: str, lim
         "api": [specs[k] for k in ("init", *_SAMPLED) if k in specs],
         "pieces": [specs[k] for k in ("observer_rhs", "disturbance_estimate", "control")
                    if k in specs],
-        "beta_doc": _header_lines(beta_text(design)) if has_ctrl else [],
+        "beta_doc": header_lines(beta_text(design)) if has_ctrl else [],
         "beta_md": _code_span(beta_text(design)) if has_ctrl else None,
         "codes": RETURN_CODES, "wdomain_doc": comment("", domain_doc(design, said["certified"])),
         "wstep_doc": comment("", wstep),
@@ -421,7 +421,7 @@ def context(design, config: CConfig, version: str) -> dict:
                 wstep, sizes),
         "vector": vector, "discretization_text": text,
         "state_fields": _state_fields(design, method), "params": param_rows(design, names, gain),
-        "renamed": names.renamed, "functions": _function_rows(name, specs, fns, how), **own,
+        "renamed": names.renamed, "functions": function_rows(name, specs, fns, how), **own,
     }
 
 
