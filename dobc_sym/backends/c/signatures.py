@@ -124,8 +124,7 @@ def function_specs(name: str, n_refs: int, has_control: bool,
     specs = [
         FunctionSpec("params_default", f"{name}_params_default", "void",
                      (Param("p", prm, "out: the model file's values", pointer=True),),
-                     "the model file's values (and P0)" if vector else
-                     "the model file's values (and the derived p0)"),
+                     "the model file's values and the observer gain"),
         FunctionSpec(
             "init", f"{name}_init", "void",
             (s, Param("x0", "const double", "the first sample", size=nx), p),
