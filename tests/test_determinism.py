@@ -78,3 +78,108 @@ def test_one_design_generated_twice_gives_the_same_bytes(model):
     for _, target, options in TARGETS:
         assert dobc_sym.generate(design, target, **options) == \
             dobc_sym.generate(design, target, **options), target
+
+
+# -- a design large enough to print over shared subexpressions (#21 item 7) --------------------
+#
+# chain-8 (tests/support/chain.py) read from its TOML file: its quantities stay graphs (no
+# canonical sympy form), so every output reads the graph's own order of terms and factors.  After
+# ``derive(chain_system(6))`` in the same process (the same state names, built through the API)
+# sympy's cache hands the file's design objects built for chain-6: its derive text differed on
+# 36 lines from a fresh process's (``_s188 = p0*_s187`` against ``_s187*p0``: the graph ordered
+# a product's factors as it first met the objects), after deriving the examples on 226 (a
+# product named once or written out twice: the reverse-mode gradient merged equal
+# subexpressions only when they were one object), and so did its JSON, C and its README, the
+# design cache and the report in every format.
+
+#: chain-8's outputs: derive text and JSON, the design cache, C (its README lists the formulas
+#: over subexpressions), CasADi, CasADi C, and the report in each format (its σ_k)
+CHAIN_OUTPUTS = ("text", "json", "cache", "c", "casadi", "casadi-c", "md", "html", "tex")
+
+
+def _chain_outputs(path) -> dict:
+    """{output: {file: sha256}} of the design of the chain model at ``path``, derived anew."""
+    from dobc_sym.reporting import report_files
+    design = dobc_sym.derive(dobc_sym.load_model(path))
+    texts = {"text": {"": design.to_text().encode()}, "json": {"": design.to_json().encode()},
+             "cache": {"": design.to_cache().encode()}}
+    for target in ("c", "casadi", "casadi-c"):
+        texts[target] = dobc_sym.generate(design, target)
+    for fmt in ("md", "html", "tex"):
+        texts[fmt] = report_files(design, fmt, simulation=False)
+    return {k: {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
+            for k, files in texts.items()}
+
+
+@pytest.fixture(scope="module")
+def chain_rounds(tmp_path_factory) -> dict:
+    from support.chain import chain_system
+    from dobc_sym.model.write import to_toml
+    path = tmp_path_factory.mktemp("chain") / "chain8.toml"
+    path.write_text(to_toml(chain_system(8)))
+    sympy.core.cache.clear_cache()
+    rounds = {"cleared": _chain_outputs(path)}
+    for n in (6, 10):
+        dobc_sym.derive(chain_system(n))
+    for model in MODELS:
+        dobc_sym.derive(dobc_sym.load_model(EXAMPLES / f"{model}.toml"))
+    rounds["after other models"] = _chain_outputs(path)
+    rounds["again"] = _chain_outputs(path)
+    return rounds
+
+
+def test_the_chain_prints_over_shared_subexpressions(tmp_path):
+    """The check below is about a design whose outputs go through the subexpression sharing."""
+    from support.chain import chain_system
+    design = dobc_sym.derive(chain_system(8))
+    assert "\n  _s1 = " in design.to_text()
+    from dobc_sym.reporting import report
+    assert r"\sigma_{1}" in report(design, "tex", simulation=False)
+
+
+@pytest.mark.parametrize("output", CHAIN_OUTPUTS)
+def test_a_large_design_gives_the_same_bytes_in_any_process_state(chain_rounds, output):
+    cleared = chain_rounds["cleared"][output]
+    assert cleared, "no files"
+    assert chain_rounds["after other models"][output] == cleared, \
+        "differs after deriving other models"
+    assert chain_rounds["again"][output] == cleared, "differs when derived a second time"
+
+
+# -- the graph orders and merges by structure, never by object identity ----------------------
+
+def test_a_graph_node_orders_its_arguments_by_their_structure():
+    """``a + b`` built from (a, b) or (b, a), in a graph that saw b first or not at all, holds
+    its terms in one order; before, the order was that in which the graph first met the objects
+    (which sympy's cache decides: an equal object handed back from an earlier design)."""
+    from dobc_sym.symbolic.graph import Graph
+    x, y = sympy.symbols("x y")
+    a, b = sympy.sin(x) * y, sympy.cos(y) + x
+    seen_b = Graph()
+    seen_b.node(sympy.Mul, [b, x])
+    orders = {Graph().node(sympy.Add, [a, b]).args, Graph().node(sympy.Add, [b, a]).args,
+              seen_b.node(sympy.Add, [a, b]).args}
+    assert len(orders) == 1
+
+
+def test_equal_subexpressions_get_one_adjoint_whether_or_not_they_are_one_object():
+    """f = s·t + s'·t with s and s' equal but distinct objects: the reverse pass gives the
+    gradient of the same structure as when s' is s (one adjoint for s, t + t = 2t by hand)."""
+    from dobc_sym.symbolic.adjoint import reverse_gradient
+    from dobc_sym.symbolic.graph import Graph, canonical
+    from dobc_sym.symbolic.share import common_subexpressions
+    x, y = sympy.symbols("x y")
+    t = sympy.exp(y)
+
+    def gradient_text(distinct: bool) -> str:
+        g = Graph()
+        s = sympy.Add._from_args((x, sympy.sin(x)))
+        s2 = sympy.Add._from_args((x, sympy.sin(x))) if distinct else s
+        assert (s2 is s) is not distinct and s2 == s
+        f = g.node(sympy.Add, [g.node(sympy.Mul, [s, t]), g.node(sympy.Mul, [s2, t])])
+        dx = reverse_gradient(f, (x,), g)[0]
+        assert sympy.simplify(canonical(dx) - 2 * t * (1 + sympy.cos(x))) == 0
+        exprs, pairs = common_subexpressions([dx], sympy.numbered_symbols("_s"))
+        return str((exprs, pairs))
+
+    assert gradient_text(distinct=True) == gradient_text(distinct=False)

@@ -24,7 +24,9 @@ from .graph import Graph, add, mul
 
 def _order(expr: sp.Basic, moved: frozenset, graph: Graph) -> list:
     """The nodes under ``expr`` that depend on a state of ``moved``, each after its arguments
-    (post-order, once per distinct node)."""
+    (post-order, once per distinct subexpression: equal ones are one node of the pass whether or
+    not sympy's cache made them one object, so the gradient's structure depends on ``expr``
+    only, #21 item 7)."""
     seen: set[int] = set()
     out: list = []
     stack = [(expr, False)]
@@ -33,9 +35,9 @@ def _order(expr: sp.Basic, moved: frozenset, graph: Graph) -> list:
         if ready:
             out.append(node)
             continue
-        if id(node) in seen or not (graph.symbols(node) & moved):
+        if graph.number(node) in seen or not (graph.symbols(node) & moved):
             continue
-        seen.add(id(node))
+        seen.add(graph.number(node))
         stack.append((node, True))
         stack.extend((a, False) for a in reversed(node.args))
     return out
@@ -79,15 +81,15 @@ def reverse_gradient(expr: sp.Expr, states: Sequence[sp.Symbol], graph: Graph
                      ) -> tuple[sp.Expr, ...]:
     """∂expr/∂x, one entry per state, in one reverse pass over ``expr``'s graph."""
     moved = frozenset(states)
-    contributions: dict[int, list] = {id(expr): [S.One]}
+    contributions: dict[int, list] = {graph.number(expr): [S.One]}
     grad: dict[sp.Basic, sp.Expr] = {}
     for node in reversed(_order(expr, moved, graph)):
-        bar = add(graph, contributions.pop(id(node), []))
+        bar = add(graph, contributions.pop(graph.number(node), []))
         if bar is S.Zero:
             continue
         if node.is_Symbol:
             grad[node] = bar
             continue
         for arg, partial in _partials(node, graph, moved):
-            contributions.setdefault(id(arg), []).append(mul(graph, [bar, partial]))
+            contributions.setdefault(graph.number(arg), []).append(mul(graph, [bar, partial]))
     return tuple(grad.get(x, S.Zero) for x in states)

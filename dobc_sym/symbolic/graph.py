@@ -10,6 +10,8 @@ ordinary sympy expressions.
 """
 from __future__ import annotations
 
+import hashlib
+import struct
 from typing import Iterable, Mapping
 
 import sympy as sp
@@ -28,6 +30,43 @@ MAX_NODES = 2_000_000
 
 class GraphTooLarge(DerivationError):
     """The expressions of a stage grew past :data:`MAX_NODES` distinct operations."""
+
+
+def _stable(data: bytes) -> int:
+    """A 64-bit number of ``data``, the same in every process and on every platform (``hash``
+    of a string is salted per process, PYTHONHASHSEED, and that of a tuple depends on the
+    platform's word size)."""
+    return int.from_bytes(hashlib.blake2b(data, digest_size=8).digest(), "big")
+
+
+def _leaf_key(node: sp.Basic) -> int:
+    """The structural key of an atom: its class and content (a Dummy by its name and
+    assumptions, not by the process-wide counter that tells Dummies apart)."""
+    content = ((node.name, *sorted(node.assumptions0.items())) if isinstance(node, sp.Dummy)
+               else node._hashable_content())
+    return _stable(f"{type(node).__module__}.{type(node).__qualname__}:{content!r}".encode())
+
+
+#: class -> its stable number (for the keys of operations)
+_CLASS_KEYS: dict[type, int] = {}
+
+
+def _operation_key(cls: type, keys: list[int]) -> int:
+    """The structural key of an operation ``cls`` over arguments with keys ``keys`` (sorted
+    for a sum or a product: ``a + b`` and ``b + a`` are one structure)."""
+    code = _CLASS_KEYS.get(cls)
+    if code is None:
+        code = _CLASS_KEYS[cls] = _stable(f"{cls.__module__}.{cls.__qualname__}".encode())
+    return _stable(struct.pack(f">{len(keys) + 1}Q", code, *keys))
+
+
+def structural_key(node: sp.Basic, args: list[int]) -> int:
+    """:func:`fold`'s combine for structural keys: a number of a subexpression's structure only
+    (equal for equal expressions whichever objects hold them, the same in every process), 64
+    bits, so two distinct structures meet with odds of about n²/2⁶⁴."""
+    if not node.args:
+        return _leaf_key(node)
+    return _operation_key(type(node), sorted(args) if (node.is_Add or node.is_Mul) else args)
 
 
 def fold(root: sp.Basic, memo: dict, combine, shortcut=None):
@@ -66,7 +105,9 @@ class Graph:
         self._deps: dict[int, tuple[frozenset, sp.Basic]] = {}
         self._ops: dict[int, tuple[int, sp.Basic]] = {}
         self._nodes: dict[tuple, sp.Basic] = {}
-        self._serial: dict[int, tuple[int, sp.Basic]] = {}
+        self._keys: dict[int, tuple[int, sp.Basic]] = {}
+        self._numbers: dict[int, tuple[int, sp.Basic]] = {}
+        self._structures: dict[tuple, int] = {}
         self._adopted: dict[sp.Basic, sp.Basic] = {}
 
     def adopt(self, e: sp.Basic) -> sp.Basic:
@@ -74,19 +115,36 @@ class Graph:
         power): equal expressions become one object, so what is built on them is shared too."""
         return self._adopted.setdefault(e, e)
 
-    def serial(self, e: sp.Basic) -> int:
-        """A number for each distinct node, in the (deterministic) order nodes are first seen."""
-        hit = self._serial.get(id(e))
-        if hit is None:
-            hit = self._serial[id(e)] = (len(self._serial), e)
-        return hit[0]
+    def key(self, e: sp.Basic) -> int:
+        """The structural key of ``e`` (:func:`structural_key`), once per distinct node."""
+        hit = self._keys.get(id(e))
+        return hit[0] if hit is not None else fold(e, self._keys, structural_key)
+
+    def number(self, e: sp.Basic) -> int:
+        """A number for the structure of ``e``, exact: two subexpressions get one number if and
+        only if they are equal (a sum's or a product's arguments in any order), whether or not
+        sympy's cache made them one object.  What an algorithm that merges work per node keys
+        on (:func:`~.adjoint.reverse_gradient`), so that its result has one structure."""
+        hit = self._numbers.get(id(e))
+        return hit[0] if hit is not None else fold(e, self._numbers, self._structure)
+
+    def _structure(self, node: sp.Basic, args: list[int]) -> int:
+        if not node.args:
+            key = (type(node), node)
+        else:
+            key = (type(node), *(sorted(args) if (node.is_Add or node.is_Mul) else args))
+        return self._structures.setdefault(key, len(self._structures))
 
     def node(self, cls, args: list) -> sp.Basic:
         """An unevaluated ``cls(*args)``, hash-consed: the same operation on the same argument
         objects gives the same object, so equal subgraphs stay shared.  Built with
         ``_from_args`` (no flattening, and no trip through sympy's cache, whose look-ups
         compare large equal-but-distinct graphs node by node as trees)."""
-        args = sorted(args, key=self.serial)  # Add and Mul commute: one order for one node
+        # Add and Mul commute: their arguments in the order of their structure, so that the
+        # order (what every printer and translator reads) depends on the expression only, not
+        # on which equal subexpressions sympy's cache made one object (#21 item 7)
+        keyed = sorted((self.key(a), k) for k, a in enumerate(args))
+        args = [args[k] for _, k in keyed]
         key = (cls, *map(id, args))
         hit = self._nodes.get(key)
         if hit is None:
@@ -96,6 +154,7 @@ class Graph:
                     "operations; the model is too large for an exact symbolic design (fewer "
                     "states, or a lower relative degree, keep it in bounds)")
             hit = self._nodes[key] = cls._from_args(args)
+            self._keys[id(hit)] = (_operation_key(cls, [k for k, _ in keyed]), hit)
         return hit
 
     def symbols(self, e: sp.Basic) -> frozenset:

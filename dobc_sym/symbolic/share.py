@@ -74,7 +74,9 @@ def _rebuilt(node: sp.Basic, args: list) -> sp.Basic:
     """``node`` over the printed forms of its arguments: sums and products unevaluated (as the
     graph holds them, an inline sum within a sum spliced in, as a product within a product; a
     product's numbers first, a sum's last, the rest in the node's order: what :data:`ORDER`
-    prints), any other operation through its constructor."""
+    prints), any other operation through its constructor.  The node's order is one of its
+    structure (sympy's canonical order, or :meth:`~.graph.Graph.node`'s by structural keys),
+    never of which equal objects sympy's cache handed back (#21 item 7)."""
     if not (node.is_Add or node.is_Mul):
         return node.func(*args)
     cls = type(node)
