@@ -17,7 +17,7 @@ from markupsafe import escape
 
 from ..budget import limited
 from ..design.printing import PRINT_LIMIT, shared
-from ..symbolic.internal import design_spellings
+from ..symbolic.internal import design_spellings, renamed, shown as spelled
 from . import names
 from .mathml import operators, presentation
 
@@ -35,16 +35,23 @@ class Shown:
 
 
 class Printer:
-    """Prints the formulas of one design: its display symbols, in each language."""
+    """Prints the formulas of one design: its display symbols, in each language.
 
-    def __init__(self, shown: dict[sp.Symbol, Shown] | None = None):
+    ``subs`` (:func:`~..symbolic.internal.renamed`) first gives each internal symbol whose
+    spelling a model name took its printed spelling (``w_hat_1_``), the key it has in ``shown``:
+    sympy orders terms by name, and an estimate and a model's parameter both named ``w_hat_1``
+    would tie, their order then following the process's hash seed."""
+
+    def __init__(self, shown: dict[sp.Symbol, Shown] | None = None, subs: dict | None = None):
         self.shown = dict(shown or {})
+        self.subs = dict(subs or {})
         # MathML: each shown symbol is printed as a placeholder name, then replaced
         self._slots = {s: sp.Symbol(f"DobcSlot{i}X") for i, s in enumerate(self.shown)}
         self._markup = {f"<mi>{p.name}</mi>": self.shown[s].mathml for s, p in self._slots.items()}
 
     def latex(self, e: sp.Basic) -> str:
         """The LaTeX of ``e``: the model's names as :mod:`.names` shows them."""
+        e = spelled(e, self.subs)
         shown = {s: names.latex(s.name) for s in e.free_symbols
                  if isinstance(s, sp.Symbol) and s not in self.shown}
         shown.update((s, v.latex) for s, v in self.shown.items())
@@ -55,6 +62,7 @@ class Printer:
         """The presentation MathML of ``e`` (minus as U+2212, products spaced:
         :func:`.mathml.operators`); escaped text in ``<mtext>`` if sympy's output is not
         well-formed XML."""
+        e = spelled(e, self.subs)
         with limited("printing the report's formulas"):
             body = presentation(e.xreplace(self._slots) if self._slots else e)
         for slot, markup in self._markup.items():
@@ -112,7 +120,8 @@ def printer_for(design, subexpressions=()) -> Printer:
                                               "</msup>")
     for k, (s, _) in enumerate(subexpressions, start=1):
         shown[s] = Shown(rf"\sigma_{{{k}}}", f"<msub><mi>&#963;</mi><mn>{k}</mn></msub>")
-    return Printer(shown)
+    subs = renamed(design_spellings(design))
+    return Printer({subs.get(s, s): v for s, v in shown.items()}, subs)
 
 
 def over_subexpressions(exprs: dict, limit: int = SIZE_LIMIT) -> tuple[dict, list]:

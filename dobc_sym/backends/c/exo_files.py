@@ -6,6 +6,7 @@ import sympy as sp
 
 from ...codegen.cprint import c_number
 from ...design.discrete import LOWPASS
+from ...symbolic.internal import printed_subs
 from .exo import ExoAssembly, expm_function, exo_specs, init_function, piece_functions, \
     sampled_function
 from .files import array_formula_rows, checked_name, design_specs, field_rows, frame, \
@@ -78,7 +79,8 @@ def context(design, config, version: str) -> dict:
         "lambda0": f"{float(gain.lambda0):.6g}", "lambda0_method": gain.lambda0_method,
         "params": param_rows(design, ex.names, lambda k, v: f"default {v}"),
         "renamed": ex.names.renamed, "functions": rows, "formulas": array_formula_rows(
-            _phi(design), [], "K", ex.sig.p, ex.sig.z_dot, ex.sig.w_hat, ex.sig.control),
+            _phi(design), [], "K", ex.sig.p, ex.sig.z_dot, ex.sig.w_hat, ex.sig.control,
+            printed_subs(design)),
         "state_fields": _state_fields(ex),
         "wstep_text": _wstep_doc(ex).removeprefix("warning bit: ").replace("|", "\\|"),
     }

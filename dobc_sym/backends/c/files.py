@@ -15,6 +15,7 @@ from ...design.discrete import vector_step_limit
 from ...errors import ModelError
 from ...provenance import provenance
 from ...symbolic.graph import Graph, distinct_ops
+from ...symbolic.internal import design_spellings, printed_subs, shown
 from ...templating import environment
 from .assembly import RETURN_CODES, Assembly, CFunction, beta_text, c_names, is_vector, small
 from .config import CConfig
@@ -62,17 +63,26 @@ def _uses(body: list[str], ident: str) -> bool:
     return pat.search(code) is not None
 
 
-def formula_text(e) -> str:
-    """A formula of the README's table: in full up to 400 operations (as a tree), else its size."""
+def formula_text(e, subs=None) -> str:
+    """A formula of the README's table: in full up to 400 operations (as a tree), else its size.
+    ``subs`` (the design's :func:`~...symbolic.internal.printed_subs`) prints the internal
+    symbols under their spellings, as derive and the report do: ``w_hat_1_`` for the estimate in
+    a model with a parameter ``w_hat_1``, never two different things spelled alike (whose terms
+    sympy would order by hash, so the text would depend on the process)."""
     if e is None:
         return "-"
+    e = shown(e, subs)
     if Graph().tree_ops(e) <= 400:
         return sp.sstr(e)
     return f"(a shared graph of {distinct_ops([e])} operations)"
 
 
 def _formula_rows(design) -> list[tuple[str, str]]:
-    show = formula_text
+    """A scalar design's formulas, each under the printed spellings (:func:`formula_text`)."""
+    subs = printed_subs(design)
+
+    def show(e):
+        return formula_text(e, subs)
     rows = [("L_f^(rho-1) h", show(design.output_derivative)),
             ("n = L_g2 L_f^(rho-1) h", show(design.n)),
             ("p0", c_number(float(design.p0))),
@@ -234,16 +244,17 @@ def _vector_gain_text(design):
     return lambda k, v: f"P0[{k // q}][{k % q}] of the observer gain, default {v}"
 
 
-def array_formula_rows(phi, middle: list, gain: str, p, z_dot, w_hat, control
+def array_formula_rows(phi, middle: list, gain: str, p, z_dot, w_hat, control, subs
                        ) -> list[tuple[str, str]]:
     """The README's formulas of a design in arrays (a vector or an exosystem one): phi, the
-    ``middle`` rows (label, expression), p = ``gain`` phi, dz/dt, w_hat and (unless None) u."""
+    ``middle`` rows (label, expression), p = ``gain`` phi, dz/dt, w_hat and (unless None) u,
+    each under the printed spellings ``subs`` (:func:`formula_text`)."""
     rows = [(f"phi[{j}] = L_f^(rho-1) h[{j}]", e) for j, e in enumerate(phi)] + middle
     rows += [(f"p[{j}] = ({gain} phi)[{j}]", e) for j, e in enumerate(p)]
     rows += [(f"dz/dt[{j}]", e) for j, e in enumerate(z_dot)]
     rows += [(f"w_hat[{j}]", e) for j, e in enumerate(w_hat)]
     rows += [(f"u[{k}]", e) for k, e in enumerate(control if control is not None else ())]
-    return [(k, _code_span(formula_text(v), cell=True)) for k, v in rows]
+    return [(k, _code_span(formula_text(v, subs), cell=True)) for k, v in rows]
 
 
 def _vector_formula_rows(design) -> list[tuple[str, str]]:
@@ -251,7 +262,7 @@ def _vector_formula_rows(design) -> list[tuple[str, str]]:
     q = len(design.z_symbol)
     d_rows = [(f"D[{i}][{j}]", design.n[i, j]) for i in range(q) for j in range(q)]
     return array_formula_rows(design.output_derivative, d_rows, "P0", design.p, design.z_dot,
-                              design.w_hat, design.control)
+                              design.w_hat, design.control, printed_subs(design))
 
 
 def _scalar_keys(design, method) -> dict:
@@ -389,6 +400,8 @@ def frame(design, kind: str, specs: dict, version: str, discretization: str, lim
                    if k in specs],
         "beta_doc": header_lines(beta_text(design)) if has_ctrl else [],
         "beta_md": _code_span(beta_text(design)) if has_ctrl else None,
+        "internal_names": [(s.name, n) for s, n in design_spellings(design).items()
+                           if n != s.name],
         "codes": RETURN_CODES, "wdomain_doc": comment("", domain_doc(design, said["certified"])),
         "wstep_doc": comment("", wstep),
         "step_limit": c_number(limit) if limit is not None else None,
