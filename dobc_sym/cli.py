@@ -71,8 +71,8 @@ _EXPRESSIONS = f"""
 _EXIT = """
     Exit status: 0 success; 2 bad input (a model file, an option or an output path; one line
     `error: FILE: field: what is wrong` on stderr, nothing written); 1 an internal error (a bug
-    of dobc-sym: please report it with the model file); 130 interrupted. `python -m dobc_sym`
-    is the same command.
+    of dobc-sym: please report it with the model file); 130 interrupted; 141 the reader of
+    stdout closed it (`| head`). `python -m dobc_sym` is the same command.
 """
 _BUDGET = ("wall-clock budget of the symbolic work (derivation, certification, printing, code "
            "generation; not the simulation itself): past it the command stops with an error "
@@ -481,6 +481,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:   # the reader of stdout went away (`| head`): not a bug of ours
+        return heap.closed_pipe()
     except Exception as exc:  # a bug of ours: still one line, and a distinct exit status
         print(f"error: {model}: internal error ({type(exc).__name__}: {_one_line(str(exc))[:300]}); "
               "please report it with the model file", file=sys.stderr)

@@ -70,6 +70,26 @@ def end(status: int) -> NoReturn:
     try:
         sys.stdout.flush()
         sys.stderr.flush()
+    except BrokenPipeError:
+        sys.exit(closed_pipe())
     except (OSError, ValueError):
         sys.exit(status)
     os._exit(status)
+
+
+#: the exit status of a command whose standard output was closed by its reader: 128 + SIGPIPE,
+#: what a shell reports for a program the signal ended
+CLOSED_PIPE = 141
+
+
+def closed_pipe() -> int:
+    """After a write to a closed standard output: point it at the null device, so that the
+    exit's own flush of what is still buffered does not fail again, and return
+    :data:`CLOSED_PIPE` (the Python documentation's recipe for SIGPIPE, `signal` module)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
+    return CLOSED_PIPE

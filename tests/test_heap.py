@@ -167,3 +167,16 @@ def test_the_command_as_a_process_prints_all_of_its_output(tmp_path):
                          capture_output=True, text=True)
     assert (res.returncode, usual.returncode) == (0, 0) and len(res.stdout) > 70_000
     assert res.stdout == usual.stdout           # (an error's status 2: tests/test_cli.py)
+
+
+@pytest.mark.parametrize("argv", [["derive", str(EXAMPLES / "arm2_torques.toml")],
+                                  ["derive", "--json", str(EXAMPLES / "duffing.toml")]])
+def test_a_reader_that_closes_the_pipe_is_not_an_internal_error(argv):
+    # `dobc-sym derive MODEL | head`: the reader goes away before the text is written.  That
+    # is no bug of ours: no "internal error" line, no traceback, and the status a shell gives a
+    # program SIGPIPE ended, 128 + 13 = 141 (it was 1 with "internal error (BrokenPipeError)")
+    proc = subprocess.Popen([sys.executable, "-m", "dobc_sym", *argv], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()                     # closed before the first write: EPIPE every time
+    err = proc.stderr.read().decode()
+    assert (proc.wait(timeout=120), err) == (141, "")
