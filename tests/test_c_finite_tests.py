@@ -147,24 +147,14 @@ def test_the_vector_steps_test_their_first_entry_in_a_block_of_its_own():
                     assert f"if (!isfinite({v1})) {{\n        nonfinite:;" in body
 
 
-def _diagonal(q: int) -> dobc_sym.ControlAffineSystem:
-    """q decoupled channels x_i' = -x_i - x_i³ + u_i + w_i, h_i = x_i, P0 = 2·I, α_i = -x_i."""
-    import sympy as sp
-    x = sp.symbols(f"x1:{q + 1}")
-    return dobc_sym.ControlAffineSystem(
-        name=f"diag{q}", states=list(x), inputs=list(sp.symbols(f"u1:{q + 1}")),
-        disturbances=list(sp.symbols(f"w1:{q + 1}")), f=[-v - v**3 for v in x],
-        g1=sp.eye(q), g2=sp.eye(q), h=list(x), p0=2 * sp.eye(q), alpha=[-v for v in x],
-        domain={v: (-1, 1) for v in x})
-
-
 def test_a_test_of_many_values_over_several_lines_takes_the_jump_in_its_body(tmp_path):
     # 10 inputs and 10 disturbances: the test where the stores begin reads more values than
     # one line holds (its condition wraps); the split's label still opens its body (this was
     # an internal error, exit 1: an assertion that the body opens within 4 lines of the test,
     # found in review)
     from support.compilers import CC, STRICT, run
-    design = dobc_sym.derive(_diagonal(10))
+    from support.diagonal import diagonal_system
+    design = dobc_sym.derive(diagonal_system(10))
     for disc in ("euler", "rk4"):
         c = cgen.generate_files(design, disc)["diag10_dobc.c"]
         body = _function(c, "diag10_observer_update")

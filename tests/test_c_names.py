@@ -138,3 +138,28 @@ def test_header_compiles_in_cxx_and_the_defaults_read_back(folder):
     out = _run([folder / "drv"]).stdout.split()
     assert out[0] == "0" and out[2] == "0"          # dt = 0 at x0: success, w_hat = 0
     assert [float(v) for v in out[3:]] == list(PARAMS.values())
+
+
+def test_every_entry_of_a_large_p0_has_its_own_name(tmp_path):
+    # 11 disturbances: written together, P0[0][10] and P0[10][0] were both p0_111, one
+    # symbol for two entries (sympy's equal Internals), and the C header declared the member
+    # twice (gcc: "duplicate member 'p0_111__'"); from q = 10 on the row and the column are
+    # parted: p0_1_11, p0_11_1.  P0 = 2·I with P0[0][10] = 1/2: by hand λ0 = λ_min of
+    # [[2, 1/4], [1/4, 2]] (the symmetric part on rows 1 and 11) = 7/4
+    import sympy as sp
+    from support.compilers import CC, STRICT
+    from support.diagonal import diagonal_system
+    p0 = sp.Matrix(2 * sp.eye(11))
+    p0[0, 10] = sp.Rational(1, 2)
+    design = dobc_sym.derive(diagonal_system(11, p0))
+    names = [s.name for s in design.p0_symbol]
+    assert len(set(names)) == 121 and names[10] == "p0_1_11" and names[110] == "p0_11_1"
+    assert abs(float(design.lambda0) - 1.75) < 1e-9
+    files = cgen.generate_files(design, "euler")
+    header = files["diag11_dobc.h"]
+    assert "double p0_1_11;" in header and "double p0_11_1;" in header
+    assert "P0[0][10] of the observer gain, default 0.5 " in header
+    for name, text in files.items():
+        (tmp_path / name).write_text(text, encoding="utf-8")
+    subprocess.run([CC, *STRICT, "-c", str(tmp_path / "diag11_dobc.c"), "-o",
+                    str(tmp_path / "diag11.o")], check=True, capture_output=True)
