@@ -145,3 +145,25 @@ def test_the_vector_steps_test_their_first_entry_in_a_block_of_its_own():
                 if disc == "lowpass" and fn == "observer_update":
                     # w_hat[0] is one of the values that test reads: tested once, first
                     assert f"if (!isfinite({v1})) {{\n        nonfinite:;" in body
+
+
+def test_a_test_of_many_values_over_several_lines_takes_the_jump_in_its_body(tmp_path):
+    # 10 inputs and 10 disturbances: the test where the stores begin reads more values than
+    # one line holds (its condition wraps); the split's label still opens its body (this was
+    # an internal error, exit 1: an assertion that the body opens within 4 lines of the test,
+    # found in review)
+    from support.compilers import CC, STRICT, run
+    from support.diagonal import diagonal_system
+    design = dobc_sym.derive(diagonal_system(10))
+    for disc in ("euler", "rk4"):
+        c = cgen.generate_files(design, disc)["diag10_dobc.c"]
+        body = _function(c, "diag10_observer_update")
+        test = body.index("if (isnan(")
+        final = body.index("nonfinite:;")
+        opened = body.rindex("{\n", 0, final)
+        assert test < opened < final and body.count("nonfinite") == 2
+        src = tmp_path / f"{disc}.c"
+        src.write_text(c, encoding="utf-8")
+        (tmp_path / "diag10_dobc.h").write_text(
+            cgen.generate_files(design, disc)["diag10_dobc.h"], encoding="utf-8")
+        run([CC, *STRICT, "-c", str(src), "-o", str(tmp_path / f"{disc}.o")])
