@@ -143,8 +143,17 @@ class Graph:
         # Add and Mul commute: their arguments in the order of their structure, so that the
         # order (what every printer and translator reads) depends on the expression only, not
         # on which equal subexpressions sympy's cache made one object (#21 item 7)
-        keyed = sorted((self.key(a), k) for k, a in enumerate(args))
-        args = [args[k] for _, k in keyed]
+        known = self._keys
+        keys = []
+        for a in args:
+            hit = known.get(id(a))
+            keys.append(hit[0] if hit is not None else fold(a, known, structural_key))
+        if len(args) == 2:                  # most nodes: one comparison instead of a sort
+            if keys[1] < keys[0]:
+                args, keys = [args[1], args[0]], [keys[1], keys[0]]
+        else:
+            order = sorted(range(len(args)), key=keys.__getitem__)
+            args, keys = [args[k] for k in order], [keys[k] for k in order]
         key = (cls, *map(id, args))
         hit = self._nodes.get(key)
         if hit is None:
@@ -154,7 +163,7 @@ class Graph:
                     "operations; the model is too large for an exact symbolic design (fewer "
                     "states, or a lower relative degree, keep it in bounds)")
             hit = self._nodes[key] = cls._from_args(args)
-            self._keys[id(hit)] = (_operation_key(cls, [k for k, _ in keyed]), hit)
+            known[id(hit)] = (_operation_key(cls, keys), hit)
         return hit
 
     def symbols(self, e: sp.Basic) -> frozenset:
