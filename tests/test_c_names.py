@@ -143,7 +143,7 @@ def test_header_compiles_in_cxx_and_the_defaults_read_back(folder):
 def test_every_entry_of_a_large_p0_has_its_own_name(tmp_path):
     # 11 disturbances: written together, P0[0][10] and P0[10][0] were both p0_111, one
     # symbol for two entries (sympy's equal Internals), and the C header declared the member
-    # twice (gcc: "duplicate member 'p0_111__'"); from q = 10 on the row and the column are
+    # twice (gcc: "duplicate member 'p0_111__'"); from q = 11 on the row and the column are
     # parted: p0_1_11, p0_11_1.  P0 = 2·I with P0[0][10] = 1/2: by hand λ0 = λ_min of
     # [[2, 1/4], [1/4, 2]] (the symmetric part on rows 1 and 11) = 7/4
     import sympy as sp
@@ -152,6 +152,9 @@ def test_every_entry_of_a_large_p0_has_its_own_name(tmp_path):
     p0 = sp.Matrix(2 * sp.eye(11))
     p0[0, 10] = sp.Rational(1, 2)
     design = dobc_sym.derive(diagonal_system(11, p0))
+    # up to q = 10 the names written together are distinct and stay as they were
+    ten = [s.name for s in dobc_sym.derive(diagonal_system(10)).p0_symbol]
+    assert len(set(ten)) == 100 and ten[9] == "p0_110" and ten[90] == "p0_101"
     names = [s.name for s in design.p0_symbol]
     assert len(set(names)) == 121 and names[10] == "p0_1_11" and names[110] == "p0_11_1"
     assert abs(float(design.lambda0) - 1.75) < 1e-9

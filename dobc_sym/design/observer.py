@@ -279,10 +279,12 @@ def simplest(e: sp.Expr, graph: Graph, what: str = "n(x)", limit: int = 400) -> 
 def gain_symbols(q: int) -> sp.ImmutableMatrix:
     """P0 in formulas: p0_11, p0_12, ... (row, column, from 1), as the scalar formulas use p0;
     like z_k and w_hat_k, :class:`~..symbolic.internal.Internal` symbols, never a model's.
-    From q = 10 on the row and the column are parted by ``_`` (p0_1_11, p0_11_1), so that
+    From q = 11 on the row and the column are parted by ``_`` (p0_1_11, p0_11_1), so that
     every entry has its own name: written together, P0[0][10] and P0[10][0] would both be
-    p0_111, one symbol (equal Internals) for two entries."""
-    sep = "" if q < 10 else "_"
+    p0_111, one symbol (equal Internals) for two entries.  Up to q = 10 the names written
+    together are distinct (no index is 0) and stay what they were (C fields, CasADi
+    parameters)."""
+    sep = "" if q <= 10 else "_"
     return sp.ImmutableMatrix(q, q, lambda i, j: Internal(f"p0_{i + 1}{sep}{j + 1}", real=True))
 
 

@@ -95,7 +95,7 @@ def _hat(w: sp.Symbol) -> Shown:
 
 def _gain_symbols(design) -> dict[sp.Symbol, Shown]:
     """A vector design's P0 entries p0_jk as p_{0,jk} (sympy would print "p_{0 11}"), and
-    from 10 disturbances on p0_j_k as p_{0,j,k}."""
+    from 11 disturbances on p0_j_k as p_{0,j,k}."""
     shown = {}
     for s in design.p0_symbol:
         jk = s.name[len("p0_"):].replace("_", ",")
