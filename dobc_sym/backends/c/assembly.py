@@ -379,15 +379,15 @@ class Assembly:
         body = block.lines + before + finite_arrays(self, arrays) + after
         return CFunction(body, block.ops + extra_ops + in_ops, pro + fpro, epi, cmp + 1)
 
-    def held(self, block, step: bool) -> CFunction:
+    def held(self, block, step: bool, label: str | None = None) -> CFunction:
         """An int function of a vector design's block printed with ``hold``: the input check,
         the block's values, one check that every held value is finite (of those that imply the
-        rest, ``block.finite``), the stores, the flags."""
+        rest, ``block.finite``; its body begins with ``label``, if given), the stores, the flags."""
         tests = input_tests(self.design, block, array_inputs(self, step),
                             self.config.flag_comment_width, self.config.comment_width,
                             all_in_one=True)
         fpro, epi, cmp = limit_flags(self, block.text, self.applied(step), tests.box_first)
-        lines, ops = all_finite(block.finite, tests.then)
+        lines, ops = all_finite(block.finite, [f"{label}:;", *tests.then] if label else tests.then)
         check = erange_comment(self) + ["    " + line for line in lines]
         body = block.lines[:block.stores] + check + block.lines[block.stores:]
         return CFunction(body, block.ops + tests.ops + ops, tests.prologue + fpro, epi,

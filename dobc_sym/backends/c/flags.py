@@ -337,13 +337,7 @@ def held_split(asm, block, step: bool):
     split = replace(block, lines=block.lines[:at] + lines + block.lines[at:],
                     stores=block.stores + len(lines),
                     finite=[v for v in block.finite if v != first])
-    fn = asm.held(split, step)
-    test = split.stores + len(erange_comment(asm))    # held: the stores' test, then the stores
-    # the test's condition takes as many lines as its values need; its body opens on the
-    # first line that ends in "{"
-    opened = next(i for i in range(test, len(fn.body)) if fn.body[i].endswith("{"))
-    assert fn.body[test].startswith("    if ("), fn.body[test]
-    fn.body.insert(opened + 1, f"        {NONFINITE}:;")
+    fn = asm.held(split, step, label=NONFINITE)
     fn.ops += 1
     fn.comparisons += 1
     return fn
