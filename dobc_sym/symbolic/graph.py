@@ -115,11 +115,6 @@ class Graph:
         power): equal expressions become one object, so what is built on them is shared too."""
         return self._adopted.setdefault(e, e)
 
-    def key(self, e: sp.Basic) -> int:
-        """The structural key of ``e`` (:func:`structural_key`), once per distinct node."""
-        hit = self._keys.get(id(e))
-        return hit[0] if hit is not None else fold(e, self._keys, structural_key)
-
     def number(self, e: sp.Basic) -> int:
         """A number for the structure of ``e``, exact: two subexpressions get one number if and
         only if they are equal (a sum's or a product's arguments in any order), whether or not
@@ -143,7 +138,7 @@ class Graph:
         # Add and Mul commute: their arguments in the order of their structure, so that the
         # order (what every printer and translator reads) depends on the expression only, not
         # on which equal subexpressions sympy's cache made one object (#21 item 7)
-        known = self._keys
+        known = self._keys      # id -> (structural key, node): :func:`structural_key` once a node
         keys = []
         for a in args:
             hit = known.get(id(a))
