@@ -10,9 +10,11 @@ of every simplify and on the expression graph still bound it.
 """
 from __future__ import annotations
 
+import contextlib
 import contextvars
 import itertools
 import signal
+import sys
 import threading
 import time
 from contextlib import contextmanager
@@ -106,9 +108,31 @@ def _arm() -> None:
     signal.setitimer(signal.ITIMER_REAL, min(max(left, 1e-3), MAX_TIMER), 0.05)
 
 
+def _alarm_in_hand() -> bool:
+    """Whether an alarm is being handled where the work was interrupted (an except or finally
+    clause, a with statement's exit during its propagation, an exception raised from it)."""
+    exc, seen = sys.exc_info()[1], 0
+    while exc is not None and seen < 100:
+        if isinstance(exc, _Alarm):
+            return True
+        exc, seen = exc.__context__, seen + 1
+    return False
+
+
+def _may_raise(frame) -> bool:
+    """Whether a repeat of the timer may raise where it landed.  Not while an alarm is being
+    handled: the alarm under way would be replaced, and in the exit of a context manager around
+    the limit (``scope``'s, on its way to the limit that catches it) the new one would leave the
+    with statement outside every limit and escape as a traceback.  Not in the exit machinery of
+    a context manager either (contextlib's, this module's): a raise there ends the with statement
+    outside the limit's try.  The timer repeats every 50 ms, so the alarm rings again where the
+    work goes on; one that Python discarded (a garbage-collector callback) is raised again."""
+    return not _alarm_in_hand() and (frame is None or frame.f_code not in _EXIT_CODES)
+
+
 def _ring(signum, frame):
     limits = getattr(_state, "limits", [])
-    if not getattr(_state, "armed", False) or not limits:
+    if not getattr(_state, "armed", False) or not limits or not _may_raise(frame):
         return
     now = time.monotonic()
     expired = [tok for d, tok in limits if d <= now]
@@ -153,3 +177,9 @@ def time_limit(seconds: float | None, what: str, *, stage_names: bool = False):
         at = caught.stage if stage_names else what
         raise BudgetExceeded(f"{at} took longer than the time budget of {seconds:g} s "
                              "(raise it with --time-budget)")
+
+
+#: the code of the context managers' exits, where the timer must not raise (:func:`_may_raise`)
+_EXIT_CODES = frozenset({contextlib._GeneratorContextManager.__exit__.__code__,
+                         time_limit.__wrapped__.__code__, scope.__wrapped__.__code__,
+                         stage.__wrapped__.__code__})
