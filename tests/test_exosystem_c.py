@@ -236,3 +236,60 @@ def test_c_errors_change_nothing(harmonic, method, tmp_path):
     out = subprocess.run([str(exe)], capture_output=True, text=True, env=sanitizer_env())
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["-1", "-2", "-3", "-3", "1", "0", "0"]
+
+
+NO_PARAMETERS = """
+name = "nop"
+states = ["x1"]
+[dynamics]
+f  = ["-x1"]
+g1 = ["1"]
+g2 = ["1"]
+h  = "x1"
+[disturbance_model]
+kind = "polynomial"
+order = 2
+[observer]
+bandwidth = 3.0
+"""
+
+
+def test_a_model_without_parameters_generates_strict_c(tmp_path):
+    """Audit finding 4: an exosystem model with no [parameters] (its gain exact, so NAME_params
+    had no field at all) stopped with "ValueError: max() arg is an empty sequence".  By hand:
+    A = [[0, 1], [0, 0]], C = [1, 0], n = 1, poles −3, −3: s² + k1 s + k2 = (s + 3)², K = [6, 9];
+    x1' = −x1 + 2 from 0 gives x1 = 2 (1 − e^{−t}) and the estimate of w = 2 converges to 2."""
+    from dobc_sym.cli import main
+    model = tmp_path / "nop.toml"
+    model.write_text(NO_PARAMETERS)
+    out = tmp_path / "D"
+    assert main(["generate", str(model), "--target", "c", "--out", str(out)]) == 0
+    assert "unused" in (out / "nop_dobc.h").read_text()
+    assert list(dobc_sym.derive(dobc_sym.load_model(model)).exosystem.K) == [6, 9]
+    (out / "driver.c").write_text(textwrap.dedent("""
+        #include <stdio.h>
+        #include "nop_dobc.h"
+        int main(void)
+        {
+            nop_params p;
+            nop_state s;
+            double x[1] = {0.0}, w = 0.0, xi[2];
+            int flags = 0;
+            nop_params_default(&p);
+            nop_init(&s, x, &p);
+            for (int k = 1; k <= 500; ++k) {
+                x[0] = 2.0 * (1.0 - exp(-0.01 * k));
+                flags |= nop_observer_update(&s, x, 0.0, 0.01, &p, &w, xi);
+            }
+            printf("%d %.17g\\n", flags, w);
+            return 0;
+        }
+    """).replace("#include <stdio.h>", "#include <math.h>\n#include <stdio.h>"))
+    exe = tmp_path / "driver"
+    res = subprocess.run([GCC, *STRICT, "-pedantic", "-I", str(out), str(out / "nop_dobc.c"),
+                          str(out / "driver.c"), "-o", str(exe), "-lm"],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    flags, w = subprocess.run([str(exe)], capture_output=True, text=True,
+                              check=True).stdout.split()
+    assert flags == "0" and abs(float(w) - 2.0) < 1e-3

@@ -272,3 +272,23 @@ def test_observer_fmu_without_a_controller(tmp_path):
     late = rows[:, 0] >= 3.0
     assert np.max(np.abs(10.0 * np.sin(2.0 * rows[late, 0]) - rows[late, 1])) < 1e-2 * 10.0
     assert np.array_equal(rows[:, 1], rows[:, 2])                      # w_hat = xi_hat_1
+
+
+@pytest.mark.skipif(GCC is None, reason="gcc is not installed")
+def test_a_model_without_parameters_builds_an_fmu(tmp_path):
+    """Audit finding 4: `generate nop.toml --target fmu` (no [parameters], an exact gain: no
+    tunable parameter at all) stopped with "ValueError: max() arg is an empty sequence"; now
+    the FMU builds, validates, has no parameter variable, and its wrapper compiles strictly."""
+    from test_exosystem_c import NO_PARAMETERS
+    _binary_or_skip()
+    d = dobc_sym.derive(model_from_dict(tomllib.loads(NO_PARAMETERS), source="n",
+                                        default_name="n"))
+    fmu, unzip = _unzip(d, tmp_path)
+    assert validate_fmu(str(fmu)) == []
+    assert not [v for v in read_model_description(str(fmu)).modelVariables
+                if v.causality == "parameter"]
+    src = unzip / "sources"
+    res = subprocess.run([GCC, *STRICT, "-O2", "-I", str(fmu_target.build.fmi_headers()),
+                          "-I", str(src), "-c", str(src / "nop_fmi2.c"), "-o",
+                          str(tmp_path / "w.o")], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr

@@ -191,7 +191,7 @@ def param_rows(design, names, gain) -> list[dict]:
     rows = []
     syms, values = design.param_symbols, design.default_params()
     n_file = len(design.system.parameters)
-    width = max(len(names.fields[s]) for s in syms)
+    width = max((len(names.fields[s]) for s in syms), default=0)
     for idx, (sym, value) in enumerate(zip(syms, values)):
         field_ = names.fields[sym]
         value_c = c_number(float(value))
