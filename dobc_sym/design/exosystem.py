@@ -169,10 +169,15 @@ def _floats(M: sp.MatrixBase) -> np.ndarray:
 
 
 def _lyapunov(M: np.ndarray, gamma: float) -> np.ndarray | None:
-    """P with (M + γI)ᵀP + P(M + γI) = −I (floating point), or None if not positive definite."""
+    """P with (M + γI)ᵀP + P(M + γI) = −I (floating point), or None if not positive definite.
+    scipy's warning on a nearly singular equation is not shown: every P is checked exactly."""
+    import warnings
+
     from scipy.linalg import solve_continuous_lyapunov
     shifted = M + gamma * np.eye(len(M))
-    P = solve_continuous_lyapunov(shifted.T, -np.eye(len(M)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        P = solve_continuous_lyapunov(shifted.T, -np.eye(len(M)))
     P = 0.5 * (P + P.T)
     return P if np.all(np.isfinite(P)) and np.linalg.eigvalsh(P)[0] > 0 else None
 
@@ -217,31 +222,84 @@ def positive_definite(M: sp.MatrixBase) -> bool:
     return True
 
 
-def _candidates(nominal: np.ndarray, ends: list) -> list:
-    """(bound per unit δ, P, λ0) for each P of :data:`_GAMMAS`, best first (λ0 > 0 only)."""
-    alpha = -max(np.linalg.eigvals(nominal).real)
-    if not alpha > 0:
-        return []
+def _candidates(nominal: np.ndarray, ends: list, alpha: float) -> list:
+    """(bound per unit δ, P, λ0) for each P of :data:`_GAMMAS`, best first (λ0 > 0 only);
+    ``alpha`` is the nominal decay rate −max Re of the poles (from the exact polynomial:
+    numpy's eigenvalues of a defective M, repeated poles, can be off by far more than α)."""
     out = []
     for g in _GAMMAS:
         P = _lyapunov(nominal, g * alpha)
         if P is None:
             continue
         lam = min(_rate(P, M) for M in ends)
-        if lam > 0:
+        if lam > 0 and math.isfinite(_sqrt_kappa(P)):
             out.append((_sqrt_kappa(P) / lam, P, lam))
     return sorted(out, key=lambda c: c[0])
 
 
-def _require_hurwitz(ends: list, labels: Sequence[str]) -> None:
-    """The error at the first end whose A − K D C has an eigenvalue with Re ≥ 0 (then no P
-    exists)."""
-    for M, label in zip(ends, labels):
-        worst = max(np.linalg.eigvals(M).real)
-        if worst >= 0:
+def _char_coefficients(M: sp.MatrixBase) -> list[Fraction]:
+    """The exact characteristic polynomial det(sI − M) of a rational M, highest power first."""
+    from sympy.polys.matrices import DomainMatrix
+    dm = DomainMatrix.from_Matrix(sp.Matrix(M)).convert_to(sp.QQ)
+    return [Fraction(int(c.numerator), int(c.denominator)) for c in dm.charpoly()]
+
+
+def routh_hurwitz(coeffs: Sequence[Fraction]) -> bool:
+    """Every root of the real polynomial (highest power first, leading coefficient > 0) has
+    Re < 0: every entry of the first column of its Routh array is positive, in exact
+    fractions (a zero or a sign change: a root on or right of the imaginary axis)."""
+    if any(c <= 0 for c in coeffs):
+        return False
+    a, b = list(coeffs[0::2]), list(coeffs[1::2])
+    while b:
+        if b[0] <= 0:
+            return False
+        pad = b + [Fraction(0)] * len(a)
+        a, b = b, [a[i + 1] - a[0] / b[0] * pad[i + 1] for i in range(len(a) - 1)]
+    return True
+
+
+def decay_rate(M: sp.MatrixBase) -> float:
+    """−max Re λ over the eigenvalues of the exact rational M, from its exact characteristic
+    polynomial (:func:`exact_poles`)."""
+    return -max(float(sp.re(p)) for p in exact_poles(M))
+
+
+def _require_hurwitz(exact: list, labels: Sequence[str]) -> None:
+    """The error at the first end whose exact A − K D C is not Hurwitz (then no P exists),
+    decided by Routh–Hurwitz on its exact characteristic polynomial (numpy's eigenvalues of
+    a defective matrix, poles placed repeated, can put a stable one in the right half-plane)."""
+    for M, label in zip(exact, labels):
+        if not routh_hurwitz(_char_coefficients(M)):
             raise DerivationError(f"no Lyapunov certificate exists: A - K D C has an eigenvalue "
-                                  f"with real part {worst:.6g} >= 0 at {label}, so the "
-                                  "estimate diverges there")
+                                  f"with real part >= 0 at {label} (Routh-Hurwitz on its exact "
+                                  "characteristic polynomial), so the estimate diverges there")
+
+
+def _require_double(exact: list, labels: Sequence[str]) -> list[np.ndarray]:
+    """The ends as float arrays; a DerivationError saying why when an entry of A − K D C is
+    beyond double precision (the certificate is computed in floating point)."""
+    out = []
+    for M, label in zip(exact, labels):
+        F = _floats(M)
+        top = sp.Float(max(abs(v) for v in M), 3)
+        if not np.all(np.isfinite(F)) or top > 1e150:
+            raise DerivationError(
+                f"A - K D C at {label} is stable (Routh-Hurwitz, exact) but not certifiable in "
+                f"double precision: its largest entry is {sp.sstr(top)} (the "
+                "Lyapunov matrix is computed in floating point); bring the frequencies and the "
+                "observer's poles within a few orders of magnitude of each other")
+        out.append(F)
+    return out
+
+
+def _ill_conditioned(labels: Sequence[str], alpha: float) -> DerivationError:
+    """Why no P was found for a constant D, Hurwitz with decay rate ``alpha``: the floating-
+    point Lyapunov matrix, not D's range (there is none)."""
+    return DerivationError(
+        f"A - K D C at {labels[0]} is stable (Routh-Hurwitz, exact; decay rate {alpha:.6g} 1/s) "
+        "but no Lyapunov matrix P could be certified for it in double precision: it is too "
+        "ill-conditioned (frequencies and observer poles many orders of magnitude apart)")
 
 
 def certify(exo: Exosystem, K: sp.MatrixBase, nominal: sp.MatrixBase, ends: Sequence,
@@ -250,9 +308,11 @@ def certify(exo: Exosystem, K: sp.MatrixBase, nominal: sp.MatrixBase, ends: Sequ
     matrices, each named by ``labels`` in messages), P designed at ``nominal``.  Enough for
     every D in their convex hull: the condition is affine in D."""
     exact = [error_matrix(exo, K, D).applyfunc(_rational) for D in ends]
-    floats = [_floats(M) for M in exact]
-    _require_hurwitz(floats, labels)
-    for _, P_float, lam in _candidates(_floats(error_matrix(exo, K, nominal)), floats):
+    _require_hurwitz(exact, labels)
+    floats = _require_double(exact, labels)
+    centre = error_matrix(exo, K, nominal).applyfunc(_rational)
+    alpha = decay_rate(centre)
+    for _, P_float, lam in _candidates(_floats(centre), floats, alpha):
         P = _as_rational(P_float)
         lam0 = sp.Rational(Fraction(lam * (1 - _LAMBDA_MARGIN)))
         if positive_definite(P) and all(
@@ -262,6 +322,8 @@ def certify(exo: Exosystem, K: sp.MatrixBase, nominal: sp.MatrixBase, ends: Sequ
             return Certificate(P, lam0, _sqrt_kappa(_floats(P)),
                                f"exact: (A - K D C)^T P + P (A - K D C) <= -2 lambda0 P checked "
                                f"in rationals {where}")
+    if len(ends) == 1:
+        raise _ill_conditioned(labels, alpha)
     raise DerivationError(
         "no common Lyapunov matrix P found for A - K D C over the domain (P from the nominal "
         f"point fails at {', '.join(labels)}): D(x) varies too much for this gain; narrow the "
@@ -278,9 +340,11 @@ def certify_over_box(exo: Exosystem, K: sp.MatrixBase, nominal: sp.MatrixBase,
     from ..symbolic.eigen import NotPositive, min_eigenvalue
     ends = [sp.Matrix(D).xreplace({**fixed, **pt}) for pt in samples]
     labels = [", ".join(f"{k} = {v:g}" for k, v in pt.items()) for pt in samples]
-    floats = [_floats(error_matrix(exo, K, E)) for E in ends]
-    _require_hurwitz(floats, labels)
-    best = _candidates(_floats(error_matrix(exo, K, nominal)), floats)
+    exact = [error_matrix(exo, K, E).applyfunc(_rational) for E in ends]
+    _require_hurwitz(exact, labels)
+    floats = _require_double(exact, labels)
+    centre = error_matrix(exo, K, nominal).applyfunc(_rational)
+    best = _candidates(_floats(centre), floats, decay_rate(centre))
     if not best:
         raise DerivationError("no common Lyapunov matrix P found for A - K D(x) C at the "
                               f"sampled points {'; '.join(labels)}")
@@ -373,6 +437,6 @@ def transition(exo: Exosystem, dt: sp.Symbol) -> sp.ImmutableMatrix:
     return sp.ImmutableMatrix(sp.diag(*blocks))
 
 
-__all__ = ["Certificate", "Exosystem", "certify", "certify_over_box", "design_gain",
-           "error_matrix", "exact_poles", "exosystem", "frequency_response", "place",
-           "positive_definite", "sensitivity", "transition"]
+__all__ = ["Certificate", "Exosystem", "certify", "certify_over_box", "decay_rate",
+           "design_gain", "error_matrix", "exact_poles", "exosystem", "frequency_response",
+           "place", "positive_definite", "routh_hurwitz", "sensitivity", "transition"]
