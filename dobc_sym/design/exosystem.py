@@ -260,9 +260,13 @@ def routh_hurwitz(coeffs: Sequence[Fraction]) -> bool:
 
 
 def decay_rate(M: sp.MatrixBase) -> float:
-    """−max Re λ over the eigenvalues of the exact rational M, from its exact characteristic
-    polynomial (:func:`exact_poles`)."""
-    return -max(float(sp.re(p)) for p in exact_poles(M))
+    """α = −max Re λ over the eigenvalues of the exact rational M, what P is designed from
+    (:data:`_GAMMAS`): numpy's value where it agrees with the exact poles' (:func:`exact_poles`)
+    to 1e-9, so that a design's P stays the one it always was to the bit; the exact one where
+    numpy's eigenvalues of a defective M (repeated poles) are off, even in sign."""
+    exact = -max(float(sp.re(p)) for p in exact_poles(M))
+    approx = -float(max(np.linalg.eigvals(_floats(M)).real))
+    return approx if abs(approx - exact) <= 1e-9 * abs(exact) else exact
 
 
 def _require_hurwitz(exact: list, labels: Sequence[str]) -> None:
