@@ -104,3 +104,53 @@ def test_distinct_ops_counts_equal_subexpressions_once_whatever_their_identity()
     assert distinct_ops([sp.Add._from_args((a, b))]) == 2 == \
         distinct_ops([sp.Add._from_args((a, a))])
     assert distinct_ops([a, b]) == 1 and distinct_ops([a, x + y]) == 2
+
+
+def test_the_moved_states_are_those_whose_entry_sympy_does_not_know_to_be_zero():
+    """moved_states decides most entries by a point witness instead of sympy's assumptions,
+    with the same answer: an entry is left out exactly when sympy knows it is zero."""
+    from dobc_sym.symbolic.lie import moved_states
+    zero = sp.Symbol("c", zero=True)           # declared zero: c*x1 + c is zero, sympy knows it
+    k = sp.Symbol("k", integer=True)           # no witness point for it (1/8 is no integer)
+    entries = [sp.S.Zero, sp.Float(0.0), x2 * sp.sin(x1) + x3, zero * x1 + zero,
+               sp.floor(sp.sin(x1)**2 / 4),    # zero for every real x1, but sympy does not know
+               sp.log(x1 - 5),                 # not defined at the witness point
+               k * x1, -(x1**3 + x2**3 + x3**3)]
+    states = sp.symbols("s0:8", real=True)
+    want = {states[i] for i in (2, 4, 5, 6, 7)}
+    assert moved_states(states, entries, Graph()) == want
+    assert want == {s for s, v in zip(states, entries) if v.is_zero is not True}
+
+
+def test_the_moved_states_agree_with_sympy_on_random_entries():
+    import random
+    from dobc_sym.symbolic.lie import moved_states
+    rng = random.Random(25)
+    zero = sp.Symbol("c", zero=True)
+    atoms = [x1, x2, x3, a, zero, sp.Integer(2), sp.Rational(-1, 3)]
+
+    def build(depth):
+        if depth == 0 or rng.random() < 0.3:
+            return rng.choice(atoms)
+        op = rng.choice(["add", "mul", "pow", "sin", "exp", "sub"])
+        l, r = build(depth - 1), build(depth - 1)
+        return {"add": lambda: l + r, "mul": lambda: l * r, "pow": lambda: l ** 2,
+                "sin": lambda: sp.sin(l), "exp": lambda: sp.exp(l) - 1, "sub": lambda: l - r}[op]()
+
+    entries = [build(4) for _ in range(300)]
+    states = sp.symbols("s0:300", real=True)
+    got = moved_states(states, entries, Graph())
+    assert got == {s for s, v in zip(states, entries) if v.is_zero is not True}
+    assert 0 < len(got) < len(entries)          # both answers occur
+
+
+def test_a_witnessed_entry_is_decided_without_sympys_assumptions():
+    """The point witness settles x1**3 - 11 x2**3 + 3/17 (nonzero at x1 = 1/8, x2 = 5/8):
+    sympy's assumptions, which took 10 ms on chain-12's -sum x_i**3, are never asked; each
+    entry is decided once per graph."""
+    from dobc_sym.symbolic.lie import moved_states
+    v = x1**3 - 11 * x2**3 + sp.Rational(3, 17)
+    g = Graph()
+    assert moved_states((x1,), (v,), g) == {x1}
+    assert "zero" not in v._assumptions
+    assert g.nonzero[id(v)][0] is True

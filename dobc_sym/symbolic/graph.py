@@ -109,6 +109,8 @@ class Graph:
         self._numbers: dict[int, tuple[int, sp.Basic]] = {}
         self._structures: dict[tuple, int] = {}
         self._adopted: dict[sp.Basic, sp.Basic] = {}
+        #: whether an entry of a vector may be nonzero (:func:`~.lie.moved_states`), by id
+        self.nonzero: dict[int, tuple[bool, sp.Basic]] = {}
 
     def adopt(self, e: sp.Basic) -> sp.Basic:
         """The graph's own copy of a small expression built by sympy (a partial derivative, a

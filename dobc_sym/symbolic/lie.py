@@ -15,6 +15,55 @@ from .enclosure import point_enclosure
 from .expansion import MAX_TERMS, expanded_terms
 from .graph import CANONICAL_LIMIT, Graph, add, canonical, fold, mul, substitute
 
+
+def _admissible_point(symbols) -> dict | None:
+    """Values for ``symbols`` that each symbol's assumptions admit (1/8, 5/8, 9/8, ...:
+    distinct, positive, never an integer; a symbol declared what its value is not, an integer
+    or a negative one, gives None), in the order of their names."""
+    point = {}
+    for k, s in enumerate(sorted(symbols, key=str)):
+        value = sp.Rational(4 * k + 1, 8)
+        if any(getattr(value, f"is_{fact}", None) is not holds
+               for fact, holds in s.assumptions0.items()):
+            return None
+        point[s] = value
+    return point
+
+
+def moved_states(states: Sequence[sp.Symbol], vector: Sequence[sp.Expr], graph: Graph
+                 ) -> frozenset:
+    """The states whose entry of ``vector`` sympy does not know to be zero (``v.is_zero is not
+    True``), each entry decided once per graph (:attr:`~.graph.Graph.nonzero`)."""
+    known = graph.nonzero
+    point = None
+    moved = []
+    for x, v in zip(states, vector):
+        hit = known.get(id(v))
+        if hit is None:
+            if point is None and not v.is_Number:
+                point = _admissible_point(frozenset().union(
+                    *(graph.symbols(e) for e in vector))) or {}
+            hit = known[id(v)] = (_not_known_zero(v, point), v)
+        if hit[0]:
+            moved.append(x)
+    return frozenset(moved)
+
+
+def _not_known_zero(v: sp.Expr, point: dict | None) -> bool:
+    """``v.is_zero is not True``, decided first by a witness: an entry whose rigorous
+    enclosure at ``point`` (values its symbols' assumptions admit) excludes 0 is not zero for
+    every admissible value, so sympy's assumptions cannot call it zero.  Asking them costs
+    10 ms on chain-12's −Σ x_i³ (8 % of its derivation, #25 item 2); they are asked only
+    where the witness says nothing, so the answer is the same."""
+    if v is S.Zero:
+        return False
+    if point and not v.is_Number:
+        box = point_enclosure(v, point)
+        if box is not None and not box[0] <= 0 <= box[1]:
+            return True
+    return v.is_zero is not True
+
+
 def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[sp.Expr],
                            graph: Graph) -> sp.Expr:
     """L_v expr = (d expr/dx)·v, by forward-mode differentiation on the expression graph.
@@ -23,7 +72,7 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
     of ``vector`` contributes an exact zero, so structure (which states a term depends on) is used
     before any algebra.
     """
-    moved = frozenset(x for x, v in zip(states, vector) if v.is_zero is not True)
+    moved = moved_states(states, vector, graph)
     if not moved:
         return S.Zero
     vmap = dict(zip(states, vector))
