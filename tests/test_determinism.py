@@ -183,3 +183,62 @@ def test_equal_subexpressions_get_one_adjoint_whether_or_not_they_are_one_object
         return str((exprs, pairs))
 
     assert gradient_text(distinct=True) == gradient_text(distinct=False)
+
+
+def test_a_nodes_key_is_its_structures_key_computed_anew():
+    """The key Graph.node records for the node it builds (from its arguments' keys, a pair
+    packed by a shortcut) is the key of the node's structure computed from scratch: equal for
+    equal structures whichever objects and argument orders built them, distinct for distinct
+    ones (random sums, products and applications of a function F of a few atoms, built twice
+    in shuffled orders; F, unlike sin, never rewrites its argument)."""
+    import random
+    from dobc_sym.symbolic.graph import Graph, fold, structural_key
+    rng = random.Random(7)
+    x, y = sympy.symbols("x y")
+    F = sympy.Function("F")
+    atoms = [x, y, sympy.Integer(3), sympy.Rational(1, 2)]
+
+    def build(g, depth, order):
+        if depth == 0:
+            return atoms[order.randrange(len(atoms))]
+        kind = order.choice([sympy.Add, sympy.Mul, F])
+        if kind is F:
+            return F(build(g, depth - 1, order))
+        args = [build(g, depth - 1, order) for _ in range(order.choice([2, 2, 3]))]
+        return g.node(kind, args)
+
+    by_structure: dict = {}
+    for _ in range(400):
+        seed, depth = rng.randrange(10**9), rng.randrange(1, 5)
+        made = []
+        for shuffle in (False, True):
+            g = Graph()
+            e = build(g, depth, random.Random(seed))
+            if shuffle:          # the same structure with every sum's and product's args reversed
+                e = fold(e, {}, lambda n, a: g.node(type(n), a[::-1])
+                         if n.is_Add or n.is_Mul else (n.func(*a) if a else n))
+            recorded = g._keys[id(e)][0] if id(e) in g._keys else None
+            fresh = fold(e, {}, structural_key)
+            assert recorded in (None, fresh)
+            made.append((fresh, e))
+        (k1, e1), (k2, e2) = made
+        assert k1 == k2 and e1 == e2 and str(e1) == str(e2)
+        assert by_structure.setdefault(k1, e1) == e1      # one structure per key
+    assert len(by_structure) > 100
+
+
+def test_a_two_argument_key_is_the_blake2b_of_the_packed_keys():
+    """The pair shortcut packs the same bytes as the general rule: blake2b (8 bytes, big
+    endian) of the class code and the argument keys as 64-bit big-endian words."""
+    import struct
+    from dobc_sym.symbolic.graph import _CLASS_KEYS, _operation_key
+    k1, k2 = 0x0123456789ABCDEF, 0xFEDCBA9876543210
+    got = _operation_key(sympy.Add, (k1, k2))
+    code = _CLASS_KEYS[sympy.Add]
+    want = int.from_bytes(hashlib.blake2b(struct.pack(">QQQ", code, k1, k2),
+                                          digest_size=8).digest(), "big")
+    assert got == want
+    assert code == int.from_bytes(hashlib.blake2b(b"sympy.core.add.Add", digest_size=8)
+                                  .digest(), "big")
+    assert _operation_key(sympy.Add, [k1, k2, 5]) == int.from_bytes(hashlib.blake2b(
+        struct.pack(">QQQQ", code, k1, k2, 5), digest_size=8).digest(), "big")

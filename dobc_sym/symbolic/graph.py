@@ -10,8 +10,8 @@ ordinary sympy expressions.
 """
 from __future__ import annotations
 
-import hashlib
 import struct
+from hashlib import blake2b
 from typing import Iterable, Mapping
 
 import sympy as sp
@@ -36,7 +36,7 @@ def _stable(data: bytes) -> int:
     """A 64-bit number of ``data``, the same in every process and on every platform (``hash``
     of a string is salted per process, PYTHONHASHSEED, and that of a tuple depends on the
     platform's word size)."""
-    return int.from_bytes(hashlib.blake2b(data, digest_size=8).digest(), "big")
+    return int.from_bytes(blake2b(data, digest_size=8).digest(), "big")
 
 
 def _leaf_key(node: sp.Basic) -> int:
@@ -51,13 +51,19 @@ def _leaf_key(node: sp.Basic) -> int:
 _CLASS_KEYS: dict[type, int] = {}
 
 
-def _operation_key(cls: type, keys: list[int]) -> int:
+#: the packing of a two-argument operation's key (most operations): made once
+_PAIR = struct.Struct(">3Q").pack
+
+
+def _operation_key(cls: type, keys) -> int:
     """The structural key of an operation ``cls`` over arguments with keys ``keys`` (sorted
     for a sum or a product: ``a + b`` and ``b + a`` are one structure)."""
     code = _CLASS_KEYS.get(cls)
     if code is None:
         code = _CLASS_KEYS[cls] = _stable(f"{cls.__module__}.{cls.__qualname__}".encode())
-    return _stable(struct.pack(f">{len(keys) + 1}Q", code, *keys))
+    data = _PAIR(code, *keys) if len(keys) == 2 else struct.pack(f">{len(keys) + 1}Q", code,
+                                                                     *keys)
+    return _stable(data)
 
 
 def structural_key(node: sp.Basic, args: list[int]) -> int:
@@ -80,21 +86,29 @@ def fold(root: sp.Basic, memo: dict, combine, shortcut=None):
     hit = memo.get(id(root))
     if hit is not None:
         return hit[0]
-    stack = [(root, False)]
+    # a node on the stack comes with None (not yet visited) or its arguments (they are done):
+    # ``node.args`` is read once per node, and the loop's names are locals (the hot loop of
+    # every pass, #25 item 2)
+    stack = [(root, None)]
+    pop, push = stack.pop, stack.append
     while stack:
-        node, ready = stack.pop()
+        node, args = pop()
         if id(node) in memo:
             continue
-        if not ready:
-            quick = shortcut(node) if shortcut is not None else None
-            if quick is not None:
-                memo[id(node)] = (quick, node)
+        if args is None:
+            if shortcut is not None:
+                quick = shortcut(node)
+                if quick is not None:
+                    memo[id(node)] = (quick, node)
+                    continue
+            args = node.args
+            if args:
+                push((node, args))
+                for a in args:
+                    if id(a) not in memo:
+                        push((a, None))
                 continue
-            if node.args:
-                stack.append((node, True))
-                stack.extend((a, False) for a in node.args if id(a) not in memo)
-                continue
-        memo[id(node)] = (combine(node, [memo[id(a)][0] for a in node.args]), node)
+        memo[id(node)] = (combine(node, [memo[id(a)][0] for a in args]), node)
     return memo[id(root)][0]
 
 
@@ -141,17 +155,22 @@ class Graph:
         # order (what every printer and translator reads) depends on the expression only, not
         # on which equal subexpressions sympy's cache made one object (#21 item 7)
         known = self._keys      # id -> (structural key, node): :func:`structural_key` once a node
-        keys = []
-        for a in args:
-            hit = known.get(id(a))
-            keys.append(hit[0] if hit is not None else fold(a, known, structural_key))
         if len(args) == 2:                  # most nodes: one comparison instead of a sort
-            if keys[1] < keys[0]:
-                args, keys = [args[1], args[0]], [keys[1], keys[0]]
+            a, b = args
+            hit = known.get(id(a))
+            ka = hit[0] if hit is not None else fold(a, known, structural_key)
+            hit = known.get(id(b))
+            kb = hit[0] if hit is not None else fold(b, known, structural_key)
+            if kb < ka:
+                a, b, ka, kb = b, a, kb, ka
+            args, keys = (a, b), (ka, kb)
+            key = (cls, id(a), id(b))
         else:
+            keys = [hit[0] if (hit := known.get(id(a))) is not None
+                    else fold(a, known, structural_key) for a in args]
             order = sorted(range(len(args)), key=keys.__getitem__)
             args, keys = [args[k] for k in order], [keys[k] for k in order]
-        key = (cls, *map(id, args))
+            key = (cls, *map(id, args))
         hit = self._nodes.get(key)
         if hit is None:
             if len(self._nodes) >= MAX_NODES:
@@ -204,14 +223,17 @@ def distinct_ops(exprs: Iterable[sp.Basic]) -> int:
 def _gather(graph: "Graph", op, items: list, unit, absorbing=None) -> sp.Expr:
     """``op`` of ``items`` as one graph node, with the identity ``unit`` dropped, an
     ``absorbing`` element deciding the result, and zero or one item left needing no node."""
-    if absorbing is not None and any(f is absorbing for f in items):
-        return absorbing
-    items = [f for f in items if f is not unit]
-    if not items:
+    kept = []
+    for f in items:
+        if f is absorbing:
+            return absorbing
+        if f is not unit:
+            kept.append(f)
+    if not kept:
         return unit
-    if len(items) == 1:
-        return items[0]
-    return graph.node(op, items)
+    if len(kept) == 1:
+        return kept[0]
+    return graph.node(op, kept)
 
 
 def add(graph: "Graph", terms: list) -> sp.Expr:
