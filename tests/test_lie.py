@@ -154,3 +154,26 @@ def test_a_witnessed_entry_is_decided_without_sympys_assumptions():
     assert moved_states((x1,), (v,), g) == {x1}
     assert "zero" not in v._assumptions
     assert g.nonzero[id(v)][0] is True
+
+
+def test_a_graphs_symbols_are_sympys_free_symbols():
+    """Graph.symbols reuses an argument's set where it holds the others' (no new set per
+    node): on random expressions its answer is still sympy's free_symbols, and a product of a
+    sum with one of the sum's symbols shares the sum's set."""
+    import random
+    rng = random.Random(3)
+    atoms = [x1, x2, x3, a, sp.Integer(2)]
+
+    def build(depth):
+        if depth == 0:
+            return rng.choice(atoms)
+        op = rng.choice([sp.Add, sp.Mul, sp.sin])
+        return sp.sin(build(depth - 1)) if op is sp.sin else op(build(depth - 1),
+                                                               build(depth - 1))
+
+    g = Graph()
+    for _ in range(300):
+        e = build(rng.randrange(5))
+        assert g.symbols(e) == e.free_symbols
+    s = g.node(sp.Add, [x1, sp.sin(x2)])
+    assert g.symbols(g.node(sp.Mul, [s, x2])) is g.symbols(s) == {x1, x2}

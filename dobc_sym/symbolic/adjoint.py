@@ -30,14 +30,16 @@ def _order(expr: sp.Basic, moved: frozenset, graph: Graph) -> list:
     seen: set[int] = set()
     out: list = []
     stack = [(expr, False)]
+    number, symbols = graph.number, graph.symbols
     while stack:
         node, ready = stack.pop()
         if ready:
             out.append(node)
             continue
-        if graph.number(node) in seen or not (graph.symbols(node) & moved):
+        structure = number(node)
+        if structure in seen or moved.isdisjoint(symbols(node)):
             continue
-        seen.add(graph.number(node))
+        seen.add(structure)
         stack.append((node, True))
         stack.extend((a, False) for a in reversed(node.args))
     return out
@@ -46,7 +48,7 @@ def _order(expr: sp.Basic, moved: frozenset, graph: Graph) -> list:
 def _partials(e: sp.Basic, graph: Graph, moved: frozenset) -> list:
     """(argument, ∂e/∂argument) for each argument of ``e`` that depends on a moved state."""
     args = e.args
-    live = [i for i, a in enumerate(args) if graph.symbols(a) & moved]
+    live = [i for i, a in enumerate(args) if not moved.isdisjoint(graph.symbols(a))]
     if e.is_Add:
         return [(args[i], S.One) for i in live]
     if e.is_Mul:
@@ -54,9 +56,9 @@ def _partials(e: sp.Basic, graph: Graph, moved: frozenset) -> list:
     if e.is_Pow:
         base, ex = args
         out = []
-        if graph.symbols(base) & moved:
+        if not moved.isdisjoint(graph.symbols(base)):
             out.append((base, mul(graph, [ex, graph.adopt(Pow(base, ex - 1))])))
-        if graph.symbols(ex) & moved:    # ∂(b**e)/∂e = b**e log b
+        if not moved.isdisjoint(graph.symbols(ex)):    # ∂(b**e)/∂e = b**e log b
             out.append((ex, mul(graph, [e, graph.adopt(sp.log(base))])))
         return out
     spec = functions.of(e)

@@ -112,6 +112,24 @@ def fold(root: sp.Basic, memo: dict, combine, shortcut=None):
     return memo[id(root)][0]
 
 
+def _symbols(node: sp.Basic, args: list[frozenset]) -> frozenset:
+    """:meth:`Graph.symbols`' combine: a node's set is one of its arguments' sets where that one
+    holds the others (most nodes of a Lie derivative), not a new set (sets are never changed,
+    so nodes may share one)."""
+    if node.is_Symbol:
+        return frozenset((node,))
+    if not args:
+        return _NO_SYMBOLS
+    out = max(args, key=len)
+    for a in args:
+        if not a <= out:
+            out = out | a
+    return out
+
+
+_NO_SYMBOLS: frozenset = frozenset()
+
+
 class Graph:
     """Memoised structural facts about expression nodes (keyed by identity, nodes kept alive)."""
 
@@ -184,8 +202,8 @@ class Graph:
 
     def symbols(self, e: sp.Basic) -> frozenset:
         """The free symbols of ``e`` (linear in the number of distinct nodes)."""
-        return fold(e, self._deps, lambda node, args: frozenset((node,)) if node.is_Symbol
-                    else frozenset().union(*args))
+        hit = self._deps.get(id(e))
+        return hit[0] if hit is not None else fold(e, self._deps, _symbols)
 
     def tree_ops(self, e: sp.Basic) -> int:
         """Operations of ``e`` counted as a tree (what printing it would cost)."""
@@ -261,7 +279,7 @@ def substitute(expr: sp.Expr, mapping: Mapping[sp.Basic, sp.Expr], graph: Graph)
             return mapping.get(e, e)
         return graph.node(type(e), args) if (e.is_Add or e.is_Mul) else e.func(*args)
 
-    return fold(expr, {}, combine, lambda e: e if not (graph.symbols(e) & keys) else None)
+    return fold(expr, {}, combine, lambda e: e if keys.isdisjoint(graph.symbols(e)) else None)
 
 
 def finish(expr: sp.Expr, graph: Graph, limit: int = CANONICAL_LIMIT) -> sp.Expr:

@@ -96,7 +96,7 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
             return add(graph, terms)
         if e.is_Pow:
             base, ex = e.args
-            if not (graph.symbols(ex) & moved):
+            if moved.isdisjoint(graph.symbols(ex)):
                 return mul(graph, [ex, graph.adopt(Pow(base, ex - 1)), d(base)])
             # b**e = exp(e log b)
             return mul(graph, [e, add(graph, [mul(graph, [d(ex), graph.adopt(sp.log(base))]),
@@ -113,7 +113,7 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
         raise DerivationError(f"cannot differentiate {type(e).__name__} ({e})")
 
     return fold(expr, memo, lambda e, _args: rule(e),
-                lambda e: S.Zero if not (graph.symbols(e) & moved) else None)
+                lambda e: S.Zero if moved.isdisjoint(graph.symbols(e)) else None)
 
 
 def lie_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[sp.Expr],
