@@ -76,44 +76,38 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
     if not moved:
         return S.Zero
     vmap = dict(zip(states, vector))
-    memo: dict[int, tuple[sp.Expr, sp.Basic]] = {}
 
-    def rule(e: sp.Basic) -> sp.Expr:
-        """L_v e from the memoised derivatives of e's arguments."""
-        def d(a):
-            return memo[id(a)][0]
+    def rule(e: sp.Basic, d: list) -> sp.Expr:
+        """L_v e from the derivatives ``d`` of e's arguments (in their order)."""
         if e.is_Symbol:
             return vmap[e]
         if e.is_Add:
-            return add(graph, [d(a) for a in e.args])
+            return add(graph, d)
         if e.is_Mul:
             args = list(e.args)
             terms = []
-            for j, a in enumerate(args):
-                da = d(a)
+            for j, da in enumerate(d):
                 if da is not S.Zero:
                     terms.append(mul(graph, args[:j] + [da] + args[j + 1:]))
             return add(graph, terms)
         if e.is_Pow:
             base, ex = e.args
             if moved.isdisjoint(graph.symbols(ex)):
-                return mul(graph, [ex, graph.adopt(Pow(base, ex - 1)), d(base)])
+                return mul(graph, [ex, graph.adopt(Pow(base, ex - 1)), d[0]])
             # b**e = exp(e log b)
-            return mul(graph, [e, add(graph, [mul(graph, [d(ex), graph.adopt(sp.log(base))]),
-                                                mul(graph, [ex, d(base),
+            return mul(graph, [e, add(graph, [mul(graph, [d[1], graph.adopt(sp.log(base))]),
+                                                mul(graph, [ex, d[0],
                                                              graph.adopt(Pow(base, -1))])])])
         spec = functions.of(e)
         if spec is not None:
             terms = []
-            for i, a in enumerate(e.args):
-                da = d(a)
+            for i, da in enumerate(d):
                 if da is not S.Zero:
                     terms.append(mul(graph, [function_partial(spec, e, i, graph), da]))
             return add(graph, terms)
         raise DerivationError(f"cannot differentiate {type(e).__name__} ({e})")
 
-    return fold(expr, memo, lambda e, _args: rule(e),
-                lambda e: S.Zero if moved.isdisjoint(graph.symbols(e)) else None)
+    return fold(expr, {}, rule, lambda e: S.Zero if moved.isdisjoint(graph.symbols(e)) else None)
 
 
 def lie_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[sp.Expr],
