@@ -28,7 +28,7 @@ from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size
                        scenario_for)
 from . import noise
 from .metrics import AFTER_SETTLE_STATS, transient
-from .parallel import quiet_native
+from .native import quiet_native
 from .references import feedforward
 from .result import Measures, Run, SimulationResult, certified_rate
 from .baselines import compare_runs, compared, laws as baseline_laws

@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
-import threading
 import time
 from collections import deque
 from contextlib import contextmanager
@@ -26,14 +25,13 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ModelError
+from .native import beside_main, cheap_cpu_clock, quiet_native
 
 CHUNK = 16            # runs per task at most (a task is one submission to a pool or cluster)
 IN_FLIGHT = 4         # tasks per worker submitted ahead of the one awaited
 
 _FUNCTIONS: dict = {}     # digest -> Function, per process
 _PAYLOAD: dict = {}       # what a pool worker was started with (its run Functions)
-_QUIET = threading.Lock()
-_quiet_depth = [0, None]  # (nesting, saved descriptors) of :func:`quiet_native`
 
 
 def cores() -> int:
@@ -69,35 +67,6 @@ def _function(digest: str, blob: str) -> ca.Function:
     return fn
 
 
-@contextmanager
-def quiet_native():
-    """Silence what CasADi and CVODES print from C while runs fail (the failure itself is
-    recorded: the run counts as diverged).  Nested and concurrent uses (threads of one
-    process, as a Dask worker's) share one redirection: the first in redirects, the last out
-    restores."""
-    with _QUIET:
-        if _quiet_depth[0] == 0:
-            sys.stdout.flush()
-            sys.stderr.flush()
-            saved = [os.dup(1), os.dup(2)]
-            with open(os.devnull, "w") as null:
-                os.dup2(null.fileno(), 1)
-                os.dup2(null.fileno(), 2)
-            _quiet_depth[1] = saved
-        _quiet_depth[0] += 1
-    try:
-        yield
-    finally:
-        with _QUIET:
-            _quiet_depth[0] -= 1
-            if _quiet_depth[0] == 0:
-                saved = _quiet_depth[1]
-                os.dup2(saved[0], 1)
-                os.dup2(saved[1], 2)
-                for fd in saved:
-                    os.close(fd)
-
-
 def evaluate(fn: ca.Function, X0: np.ndarray, P: np.ndarray, threads: int = 1
              ) -> list[np.ndarray]:
     """The outputs of ``fn`` for each column of (X0, P), side by side (a column per run); NaN
@@ -114,13 +83,22 @@ def evaluate(fn: ca.Function, X0: np.ndarray, P: np.ndarray, threads: int = 1
                 halves = (evaluate(fn, X0[:, :h], P[:, :h], threads),
                           evaluate(fn, X0[:, h:], P[:, h:], threads))
                 return [np.hstack(pair) for pair in zip(*halves)]
-        run, cols = _runner(fn), []
-        for j in range(k):
-            try:
-                cols.append(run(X0[:, j], P[:, j]))
-            except RuntimeError:
-                cols.append([np.full(fn.size_out(i), np.nan) for i in range(fn.n_out())])
+        cols = beside_main(_serial, fn, X0, P)
     return [np.hstack([c[i] for c in cols]) for i in range(fn.n_out())]
+
+
+def _serial(fn: ca.Function, X0: np.ndarray, P: np.ndarray, stop) -> list:
+    """The outputs of each run (column) in turn, NaN for a failed one; ends early once
+    ``stop`` is set (:func:`.native.beside_main`)."""
+    run, cols = _runner(fn), []
+    for j in range(P.shape[1]):
+        if stop.is_set():
+            break
+        try:
+            cols.append(run(X0[:, j], P[:, j]))
+        except RuntimeError:
+            cols.append([np.full(fn.size_out(i), np.nan) for i in range(fn.n_out())])
+    return cols
 
 
 def _runner(fn: ca.Function) -> Callable:
@@ -150,10 +128,11 @@ def _runner(fn: ca.Function) -> Callable:
 def run_chunk(fns: dict, X0: np.ndarray, P: np.ndarray, threads: int = 1) -> dict:
     """{tag: outputs} of one chunk; ``fns`` {tag: Function or (digest, serialised)}."""
     out = {}
-    for tag, fn in fns.items():
-        if isinstance(fn, tuple):
-            fn = _function(*fn)
-        out[tag] = evaluate(fn, X0, P, threads)
+    with cheap_cpu_clock():
+        for tag, fn in fns.items():
+            if isinstance(fn, tuple):
+                fn = _function(*fn)
+            out[tag] = evaluate(fn, X0, P, threads)
     return out
 
 
