@@ -14,13 +14,14 @@ with kp the controller's value: re-binding the design's kp changes exactly these
 """
 import io
 import json
+import warnings
 
 import numpy as np
 import pytest
 
 import dobc_sym
 from dobc_sym.cli import main
-from dobc_sym.sim import design_parameter_samples, parameter_samples, simulate_batch
+from dobc_sym.sim import design_parameter_samples, parameter_samples, simulate, simulate_batch
 from dobc_sym.sim import parallel, vary
 
 from test_batch import MOTOR, NOMINAL, SPREAD
@@ -304,3 +305,41 @@ def test_a_measure_without_a_sample_in_its_window_is_an_empty_cell(motor):
     assert cell["peak_estimation_error_with_observer"] == ""
     assert cell["peak_error_after_settle_without_observer"] == ""
     assert float(cell["peak_error_with_observer"]) == 10.0     # r - 0 at the start
+
+
+def test_each_run_keeps_its_own_result_whatever_the_chunks_and_workers(motor, monkeypatch):
+    """#25 item 6: the runs of a chunk are computed off the main thread, with the profiling
+    timer armed.  Whatever the chunk size (1, 4: uneven, the default) and wherever the chunks
+    go (this process, two workers, CasADi threads), run i is sample i's: its divergence is the
+    closed form's (test_batch.py: the baseline grows iff R < 0.9 R0 - L b/J), its measures
+    are simulate()'s for that sample, and every configuration gives the same bytes."""
+    import dobc_sym.sim.batch as batch_module
+    from test_batch import baseline_trace
+    samples = parameter_samples(motor, 23, SPREAD, seed=3)
+    trace = baseline_trace(samples)
+    grows = trace > 0
+    assert 0 < grows.sum() < 23 and np.abs(trace / 2).min() * 20.0 > 1.8   # decided by it
+    outs = {}
+    with pytest.warns(dobc_sym.DivergenceWarning):
+        for chunk in (1, 4, parallel.CHUNK):
+            monkeypatch.setattr(batch_module, "CHUNK", chunk)
+            for name, kw in (("one", {"jobs": 1}), ("two", {"jobs": 2}),
+                             ("threads", {"jobs": 1, "threads": 2})):
+                outs[chunk, name] = simulate_batch(motor, samples, progress=False, **kw)
+    ref = outs[parallel.CHUNK, "one"]
+    for key, batch in outs.items():
+        assert np.array_equal(batch.diverged["baseline"], grows), key
+        assert not batch.diverged["dobc"].any(), key
+        for tag in ("dobc", "baseline"):
+            for k, v in batch.measures[tag].items():
+                assert v.tobytes() == ref.measures[tag][k].tobytes(), (key, tag, k)
+    # runs at the chunks' edges (4 | 4 ... | 3, 16 | 7), each the single simulation of its row
+    for i in (0, 3, 4, 15, 16, 22):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", dobc_sym.DivergenceWarning)   # the baseline's
+            one = simulate(motor, plant_params=samples[i]).summary()
+        got = ref.measures["dobc"]["peak_error"][i]
+        assert got == pytest.approx(one["peak_error_with_observer"], rel=1e-9), i
+        if not grows[i]:
+            assert ref.measures["baseline"]["peak_error"][i] == pytest.approx(
+                one["peak_error_without_observer"], rel=1e-9), i

@@ -111,12 +111,13 @@ def beside_main(work: Callable, *args):
         except BaseException as exc:         # handed to the caller's thread
             box.append((False, exc))
     thread = threading.Thread(target=target, name="dobc-sym runs", daemon=True)
-    thread.start()
     try:
+        thread.start()
         thread.join()
     except BaseException:                    # Ctrl-C: the runs stop after the one under way
         stop.set()
-        thread.join()
+        if thread.is_alive():                # (it may not have started: then nothing runs)
+            thread.join()
         raise
     ok, value = box[0]
     if not ok:
