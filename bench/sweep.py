@@ -11,7 +11,8 @@ Printed, all measured in this one run:
 * the physical-limit reference: the generated C step (``dobc-sym generate --target c``, the
   default discretization) driving a compiled fixed-step RK4 plant of Duffing written in C (dt
   1 ms: 30 000 steps a loop, both loops a run, the same samples), in one process and in one
-  process per core; and the ratio of the Monte Carlo's throughput to it (target ≥ 0.5).
+  process per core; and the ratio of the Monte Carlo's throughput to it (target ≥ 0.5),
+  from the best of :data:`ROUNDS` rounds of each on every core, measured in turn.
   Its accuracy is not CVODES's: the median relative difference of the peak errors is printed.
 
 Run: python bench/sweep.py [--large]
@@ -107,6 +108,10 @@ int main(int argc, char **argv) {   /* samples.bin start count: peak errors of b
 #: and record_time do not turn it off), CLOCK_PROCESS_CPUTIME_ID having no vDSO fast path
 SYSTEM: dict = {}
 
+#: rounds of the 2-core figures the ratio is taken from (the Monte Carlo and the reference in
+#: turn, the best of each)
+ROUNDS = 3
+
 
 def timed_batch(design, samples, **kw) -> tuple[float, float, object]:
     """(wall seconds, CPU seconds of this process, the batch)."""
@@ -176,7 +181,24 @@ def reference(design, samples: np.ndarray, tmp: Path) -> dict | None:
 
     one, peaks = go(1)
     many, _ = go(n)
-    return {"1 core": one, f"{n} cores": many, "peaks": peaks, "cpu": cpu_s[1]}
+    return {"1 core": one, f"{n} cores": many, "peaks": peaks, "cpu": cpu_s[1],
+            "again": lambda: go(n)[0]}
+
+
+def rounds(design, samples: np.ndarray, ref: dict, first: float) -> tuple[list, list]:
+    """Seconds of the Monte Carlo and of the reference on every core, each ROUNDS times in
+    turn (the first round the figures already measured): the load that other processes put
+    on the shared cores changes from second to second, and alternating exposes both to it
+    alike."""
+    import warnings
+    n = cores()
+    ours, theirs = [first], [ref[f"{n} cores"]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # the diverging baselines are expected
+        for _ in range(ROUNDS - 1):
+            ours.append(timed_batch(design, samples, max_runs=samples.shape[0])[0])
+            theirs.append(ref["again"]())
+    return ours, theirs
 
 
 def main() -> None:
@@ -201,17 +223,20 @@ def main() -> None:
         print(f"  {name}: {sizes[-1] // sizes[0]}x the runs take {growth:.2f}x the time")
     with tempfile.TemporaryDirectory() as tmp:
         ref = reference(design, mc["samples"], Path(tmp))
-    if ref is None:
-        print("physical-limit reference: no C compiler found (gcc or cc): not measured")
-        return
+        if ref is None:
+            print("physical-limit reference: no C compiler found (gcc or cc): not measured")
+            return
+        ours, theirs = rounds(design, mc["samples"], ref, times[f"{n} cores", big])
     print(f"physical-limit reference: generated C step + compiled RK4 plant (dt 1 ms), "
           f"{big} runs")
     for name in ("1 core", f"{n} cores"):
         print(f"  {name:30s} {ref[name]:7.2f} s {big / ref[name]:9.1f} runs/s")
-    ours = big / times[f"{n} cores", big]
-    limit = big / ref[f"{n} cores"]
-    print(f"  Monte Carlo on {n} cores / reference on {n} cores: {ours / limit:.3f} "
-          f"(target >= 0.5)")
+    print(f"  {ROUNDS} rounds on {n} cores in turn, seconds: Monte Carlo "
+          f"{', '.join(f'{v:.2f}' for v in ours)}; reference "
+          f"{', '.join(f'{v:.2f}' for v in theirs)}")
+    print(f"  Monte Carlo on {n} cores / reference on {n} cores: {min(theirs) / min(ours):.3f} "
+          f"(target >= 0.5; the best round of each; round by round "
+          f"{', '.join(f'{b / a:.3f}' for a, b in zip(ours, theirs))})")
     cpu = mc["cpu"]      # CPU time, not wall: what the load of other processes does not change
     marginal = (cpu["1 core", big] - cpu["1 core", sizes[0]]) / (big - sizes[0])
     per_ref = ref["cpu"] / big

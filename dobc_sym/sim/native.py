@@ -24,9 +24,9 @@ import threading
 from contextlib import contextmanager
 from typing import Callable
 
-#: seconds of process CPU time the profiling timer is armed for: a batch never spends them,
-#: and no more than the C library's timeval holds (as :data:`dobc_sym.budget.MAX_TIMER`)
-CPU_TIMER = 1e8
+#: seconds of process CPU time the profiling timer is armed for, afresh for each chunk (31
+#: years: a chunk never spends them, so SIGPROF never comes); a 32-bit time_t holds them
+CPU_TIMER = 1e9
 
 
 class _Shared:
@@ -79,7 +79,10 @@ def _arm() -> bool:
     """Arm ITIMER_PROF if it is free; whether it was."""
     if not hasattr(signal, "setitimer") or signal.getitimer(signal.ITIMER_PROF) != (0.0, 0.0):
         return False         # not POSIX, or somebody's profiler: theirs, left alone
-    signal.setitimer(signal.ITIMER_PROF, CPU_TIMER)
+    try:
+        signal.setitimer(signal.ITIMER_PROF, CPU_TIMER)
+    except (OverflowError, OSError):     # a platform whose timers hold less: no fast path
+        return False
     return True
 
 
