@@ -343,3 +343,43 @@ def test_each_run_keeps_its_own_result_whatever_the_chunks_and_workers(motor, mo
         if not grows[i]:
             assert ref.measures["baseline"]["peak_error"][i] == pytest.approx(
                 one["peak_error_without_observer"], rel=1e-9), i
+
+
+def test_ctrl_c_stops_a_batch_instead_of_failing_a_run(motor):
+    """Before #25 item 6 the runs went in the main thread, where CasADi answered a Ctrl-C by
+    failing the run under way: it was counted as diverged (NaN) and the batch went on to its
+    end (300 runs: ~5 s).  Now the batch raises KeyboardInterrupt (the CLI: "interrupted")."""
+    import signal
+    import threading
+    samples = parameter_samples(motor, 300, SPREAD, seed=0)
+    main_thread = threading.main_thread().ident
+    threading.Timer(0.5, signal.pthread_kill, (main_thread, signal.SIGINT)).start()
+    with pytest.raises(KeyboardInterrupt), warnings.catch_warnings():
+        warnings.simplefilter("ignore", dobc_sym.DivergenceWarning)
+        simulate_batch(motor, samples, progress=False, jobs=1)
+
+
+def test_ctrl_c_stops_a_chunk_after_the_run_under_way(motor):
+    import signal
+    import threading
+    from dobc_sym.sim.continuous import _Model, _param_vectors
+    from dobc_sym.sim.scenario import scenario_from_table
+    model = _Model(motor, scenario_from_table(motor.system, motor.system.simulation))
+    _, ctrl = _param_vectors(motor, None)
+    fn = _Counting(model.run_fn("dobc", 1.0, 1.0))
+    P = np.tile(np.concatenate([NOMINAL, ctrl]).reshape(-1, 1), (1, 6))
+    X0 = np.tile(model.initial_state(P[:, 0]).reshape(-1, 1), (1, 6))
+    buffer = fn.buffer
+
+    def interrupting():            # the second run is interrupted while it is under way
+        buf, run = buffer()
+
+        def call():
+            if fn.buffered == 1:
+                signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+            run()
+        return buf, call
+    fn.buffer = interrupting
+    with pytest.raises(KeyboardInterrupt):
+        parallel.evaluate(fn, X0, P)
+    assert fn.buffered == 2        # the run under way ended, none after it began
