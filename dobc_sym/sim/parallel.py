@@ -8,7 +8,8 @@ serialised bytes, deserialised once per worker process (:func:`_function`), to a
 or a spawned process; a forked worker has them already.  Each run of a
 chunk is one evaluation (through one buffer a chunk, :func:`_runner`): a run whose integration
 fails (the closed loop diverged) costs its own evaluation and gives NaN, the others of its
-chunk are not computed again.
+chunk are not computed again.  The runs call CasADi as :mod:`.native` says (off the main
+thread, with a cheap process CPU clock): the same numbers, less of CasADi's own overhead.
 """
 from __future__ import annotations
 
@@ -70,7 +71,8 @@ def _function(digest: str, blob: str) -> ca.Function:
 def evaluate(fn: ca.Function, X0: np.ndarray, P: np.ndarray, threads: int = 1
              ) -> list[np.ndarray]:
     """The outputs of ``fn`` for each column of (X0, P), side by side (a column per run); NaN
-    for a run whose integration fails.  ``threads`` > 1 maps the chunk over CasADi threads; a
+    for a run whose integration fails.  One run after the other off the main thread
+    (:func:`.native.beside_main`), or with ``threads`` > 1 mapped over CasADi threads; a
     failing map is split in halves, so a failed run costs about log2(chunk) extra maps, not a
     rerun of its chunk run by run."""
     k = P.shape[1]
