@@ -105,7 +105,8 @@ int main(int argc, char **argv) {   /* samples.bin start count: peak errors of b
 #: system CPU seconds of this process's batches on 1 core, by size: on this kernel nearly all of
 #: it is the clock() CasADi calls around every right-hand side and Jacobian CVODES evaluates
 #: (OracleFunction::calc_function times each one, unconditionally in CasADi 3.7: print_time
-#: and record_time do not turn it off), CLOCK_PROCESS_CPUTIME_ID having no vDSO fast path
+#: and record_time do not turn it off), CLOCK_PROCESS_CPUTIME_ID having no vDSO fast path;
+#: about half as dear per call with the profiling timer armed (dobc_sym/sim/native.py)
 SYSTEM: dict = {}
 
 #: rounds of the 2-core figures the ratio is taken from (the Monte Carlo and the reference in
