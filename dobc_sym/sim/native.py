@@ -4,7 +4,7 @@ run is the same evaluation of the same Function with the same inputs.
 
 Two costs of CasADi's own (3.7, 3.8: ``OracleFunction::calc_function``, unconditionally,
 whatever ``print_time`` and ``record_time`` say) come with every right-hand side and Jacobian
-CVODES evaluates, about 6 000 of them per 30 s Duffing loop:
+CVODES evaluates (1 270 and 1 500 in the two 30 s loops of a nominal Duffing run):
 
 * it reads the process CPU clock (``std::clock``, a system call, no vDSO) before and after.
   Linux answers it by visiting each thread of the process under the scheduler's lock, unless
