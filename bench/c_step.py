@@ -29,7 +29,13 @@ Operation counts are each tool's own: CasADi's instructions other than inputs, o
 constants (pow counts 1), SymForce's "Total ops", sympy's count_ops, dobc-sym's "Total ops"
 (x**3 counts 2).
 
+Every side is compiled with gcc -O2 -fPIC -fno-semantic-interposition (see
+:data:`NO_INTERPOSITION`: without it CasADi's helpers are PLT calls; ``--interposable`` drops it).
+``--split`` also times each like-for-like pair with its sin/cos calls replaced by an inlined
+stand-in, which separates the libm calls' share from the rest of the step.
+
 Usage: .venv/bin/python bench/c_step.py [--runs 31] [--keep DIR] [--cflags FLAGS]
+       [--interposable] [--split]
 """
 from __future__ import annotations
 
@@ -317,14 +323,16 @@ def link(folder: Path, objs, lib: str, cxx=False) -> Path:
 
 
 def build_dobc(design, folder: Path, x, r, disc: str = "euler",
-               label: str = "dobc-sym") -> Impl:
+               label: str = "dobc-sym", libm: bool = True) -> Impl:
     name = design.system.name
-    folder = folder / disc
+    folder = folder / (disc if libm else f"{disc}-no-libm")
     folder.mkdir(exist_ok=True)
     files = cgen.generate_files(design, disc)
     for fname, text in files.items():
         (folder / fname).write_text(text)
     src = folder / f"{name}_dobc.c"
+    if not libm:
+        without_libm(src)
     compile_s = min(timed([CC, "-std=c99", *CFLAGS, "-c", str(src), "-o", str(folder / "dobc.o")])
                     for _ in range(3))
     ops = int(re.search(r"int \w+_dobc_step\(.*?Total ops: (\d+)", files[f"{name}_dobc.c"],
@@ -367,8 +375,11 @@ def casadi_ops(f) -> int:
     return sum(1 for k in range(f.n_instructions()) if f.instruction_id(k) not in skip)
 
 
-def build_casadi(step: Step, folder: Path, values, label: str, tag: str) -> Impl:
+def build_casadi(step: Step, folder: Path, values, label: str, tag: str,
+                 libm: bool = True) -> Impl:
     import casadi as ca
+
+    tag = tag if libm else f"{tag}_nolibm"
 
     env = {}
     ins = []
@@ -387,6 +398,8 @@ def build_casadi(step: Step, folder: Path, values, label: str, tag: str) -> Impl
     gen.add(f)
     gen.generate(str(folder) + os.sep)
     src = folder / f"cas_{tag}.c"
+    if not libm:
+        without_libm(src)
     compile_s = timed([CC, "-std=c99", *CFLAGS, "-c", str(src), "-o", str(folder / f"cas_{tag}.o")])
     sz_w, sz_iw = f.sz_w(), f.sz_iw()
     decls, setargs = [], []
@@ -556,18 +569,67 @@ def time_all(impls, runs: int, target_s: float = 0.02):
             im.samples.append(lib.bench(n, ctypes.byref(sink)))
 
 
+#: added to CFLAGS for every implementation unless ``--interposable``: under -fPIC gcc takes
+#: every function with external linkage as replaceable at load time (ELF interposition), so it
+#: neither inlines nor calls directly CasADi's helpers (``casadi_sq``), which its CodeGenerator
+#: writes with external linkage and has no option to make static (CasADi 3.8's options: verbose,
+#: mex, cpp, main, casadi_real/int, codegen_scalars, with_header/mem/export/import, include_math,
+#: infinity, nan, real_min, indent, avoid_stack, prefix, force_canonical, ...): each sq is a call
+#: through the PLT.  dobc-sym's steps call no function of their own file (their machine code is
+#: the same with and without the flag), so without it the comparison would credit dobc-sym with
+#: CasADi's linkage, not with its code.
+NO_INTERPOSITION = "-fno-semantic-interposition"
+
+
 def add_cflags_option(ap: argparse.ArgumentParser) -> None:
     """``--cflags``: extra compiler flags for every implementation alike (appended to CFLAGS),
     so that a code-generation effect (e.g. ``-fno-tree-slp-vectorize``, gcc's straight-line
-    vectorizer, on at -O2 since gcc 12) is measured on both sides in one run."""
+    vectorizer, on at -O2 since gcc 12) is measured on both sides in one run; ``--interposable``
+    leaves out :data:`NO_INTERPOSITION` (the figures before session 30); ``--split`` also times
+    each like-for-like pair without its libm calls (:func:`without_libm`)."""
     ap.add_argument("--cflags", default="", help="extra flags for every compile, the same for "
-                    "all implementations (appended to -O2 -fPIC)")
+                    f"all implementations (appended to -O2 -fPIC {NO_INTERPOSITION})")
+    ap.add_argument("--interposable", action="store_true", help=f"compile without "
+                    f"{NO_INTERPOSITION} (CasADi's helpers then called through the PLT)")
+    ap.add_argument("--split", action="store_true", help="also time each like-for-like pair "
+                    "with its sin/cos calls replaced by an inlined stand-in: the libm share")
 
 
 def apply_cflags(args) -> str:
-    """Append ``--cflags`` to CFLAGS (in place: every importer sees them); the flags used."""
-    CFLAGS.extend(args.cflags.split())
+    """Append :data:`NO_INTERPOSITION` (unless ``--interposable``) and ``--cflags`` to CFLAGS
+    (in place: every importer sees them); the flags used."""
+    CFLAGS.extend(([] if args.interposable else [NO_INTERPOSITION]) + args.cflags.split())
     return " ".join(CFLAGS)
+
+
+#: the libm calls ``--split`` replaces (the ones the examples' steps make), and their stand-in
+LIBM_CALL = re.compile(r"\b(sin|cos)\(")
+STAND_IN = "static double bench_stand_in(double v) { return 0.25*v + 0.5; }\n"
+
+
+def without_libm(path: Path) -> None:
+    """Rewrite the C file at ``path`` with every sin/cos call replaced by an inlined affine
+    stand-in (``--split``): what is left is the step's own arithmetic, tests and memory traffic,
+    so the libm calls' share of a step is the difference of the two times (the values differ
+    from the real step's; only the time is read)."""
+    path.write_text(STAND_IN + LIBM_CALL.sub("bench_stand_in(", path.read_text()))
+
+
+def print_split(by: dict, pairs) -> None:
+    """For each (mine, theirs) pair timed with and without libm (labels + ", no libm"): the
+    ratio of the arithmetic alone and each side's libm time (best bursts)."""
+    print("  without the libm calls (--split: sin/cos replaced by an inlined stand-in):")
+    for mine, theirs in pairs:
+        a, b = by[f"{mine}, no libm"], by[f"{theirs}, no libm"]
+        print(f"    {mine} / {theirs}: {a.ns / b.ns:.2f} (median {a.median / b.median:.2f}); "
+              f"libm {by[mine].ns - a.ns:.1f} vs {by[theirs].ns - b.ns:.1f} ns/step, "
+              f"the rest {a.ns:.1f} vs {b.ns:.1f}")
+
+
+#: the like-for-like pairs of #25 item 3: dobc-sym's step and CasADi's C of the same update
+PAIRS = {"dobc-sym lowpass": "CasADi lowpass, the pole kept",
+         "dobc-sym": "CasADi, fused (dobc-sym's algorithm)",
+         "dobc-sym rk4": "CasADi rk4, fused"}
 
 
 def main():
@@ -613,11 +675,20 @@ def main():
             rk4 = rk4_fused_step(design)
             impls.append(build_casadi(rk4, folder, values_for(rk4, design, x, r),
                                       "CasADi rk4, fused", "rk4"))
-            time_all(impls, args.runs)
+            split = []      # --split: the like-for-like pairs without their libm calls
+            for disc, label, step, tag in (("lowpass", "lowpass", low, "low"),
+                                           ("euler", "", fused, "fused"),
+                                           ("rk4", "rk4", rk4, "rk4")) if args.split else ():
+                mine = f"dobc-sym {label}".strip()
+                split.append(build_dobc(design, folder, x, r, disc, f"{mine}, no libm",
+                                        libm=False))
+                split.append(build_casadi(step, folder, values_for(step, design, x, r),
+                                          f"{PAIRS[mine]}, no libm", tag, libm=False))
+            time_all(impls + split, args.runs)
             print(f"\n{name} ({len(design.system.states)} states)")
             print(f"  {'implementation':<40} {'ns/step':>8} {'median':>8} {'ops':>5} "
                   f"{'compile s':>10}")
-            for im in impls:
+            for im in impls + split:
                 print(f"  {im.label:<40} {im.ns:8.2f} {im.median:8.2f} {im.ops:5d} "
                       f"{im.compile_s:10.3f}")
             ours = impls[0]
@@ -634,13 +705,13 @@ def main():
             print(f"  operations: dobc-sym {ours.ops}, CasADi {cas.ops}  (target: no more)")
             print(f"  dobc-sym compile (whole design, gcc -O2 -c): {ours.compile_s:.3f} s  "
                   f"(target < 0.2 s)")
-            by = {im.label: im for im in impls}
+            by = {im.label: im for im in impls + split}
             print("  like for like (#25 item 3: each at most 0.80 of CasADi's C of the same "
                   "update):")
-            for mine, theirs in (("dobc-sym lowpass", "CasADi lowpass, the pole kept"),
-                                 ("dobc-sym", "CasADi, fused (dobc-sym's algorithm)"),
-                                 ("dobc-sym rk4", "CasADi rk4, fused")):
+            for mine, theirs in PAIRS.items():
                 print(f"    {mine} / {theirs}: {like_for_like(by[mine], by[theirs])}")
+            if args.split:
+                print_split(by, PAIRS.items())
             summary.append((name, ratio <= 0.9, ours.ops <= cas.ops, ours.compile_s < 0.2))
     finally:
         if not args.keep:

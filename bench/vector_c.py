@@ -19,8 +19,13 @@ from a C driver that feeds the state back), times the step in a loop (thread CPU
 and median of interleaved runs, through ctypes, as bench/c_step.py does) and prints ns/step,
 operation counts and the ratios (target <= 0.80 each, best and median).
 
+Every side is compiled with gcc -O2 -fPIC -fno-semantic-interposition (bench/c_step.py's
+NO_INTERPOSITION: without it CasADi's helpers are PLT calls; ``--interposable`` drops it);
+``--split`` also times each pair with its sin/cos calls replaced by an inlined stand-in.
+
 Usage: PYTHONPATH=. .venv/bin/python bench/vector_c.py [--runs 31] [--keep DIR]
        [--cflags FLAGS]  (e.g. --cflags=-fno-tree-slp-vectorize, for every side)
+       [--interposable] [--split]
 """
 from __future__ import annotations
 
@@ -140,14 +145,16 @@ def casadi_step(design, method: str) -> c_step.Step:
     return c_step.Step(inputs, outputs, feedback)
 
 
-def build_dobc(design, folder: Path, disc: str) -> c_step.Impl:
+def build_dobc(design, folder: Path, disc: str, libm: bool = True) -> c_step.Impl:
     name = design.system.name
-    folder = folder / disc
+    folder = folder / (disc if libm else f"{disc}-no-libm")
     folder.mkdir(exist_ok=True)
     files = cgen.generate_files(design, disc)
     for fname, text in files.items():
         (folder / fname).write_text(text)
     src = folder / f"{name}_dobc.c"
+    if not libm:
+        c_step.without_libm(src)
     cc = c_step.CC
     compile_s = min(c_step.timed([cc, "-std=c99", *c_step.CFLAGS, "-c", str(src), "-o",
                                   str(folder / "dobc.o")]) for _ in range(3))
@@ -179,7 +186,7 @@ double bench(long iters, double *sink)
     (folder / "drv.c").write_text(driver)
     c_step.run([cc, "-std=c99", *c_step.CFLAGS, "-I", str(folder), "-c", str(folder / "drv.c"),
                 "-o", str(folder / "drv.o")])
-    return c_step.Impl(f"dobc-sym {disc}", c_step.link(folder, [folder / "dobc.o",
+    return c_step.Impl(f"dobc-sym {disc}{'' if libm else ', no libm'}", c_step.link(folder, [folder / "dobc.o",
                                                                   folder / "drv.o"],
                                                          "libdobc.so"), ops, compile_s)
 
@@ -208,13 +215,14 @@ def main():
             folder = work / name
             folder.mkdir(exist_ok=True)
             impls = []
-            for disc in ("lowpass", "euler", "rk4"):
-                impls.append(build_dobc(design, folder, disc))
-                step = casadi_step(design, disc)
-                label = {"lowpass": "lowpass, the same state", "euler": "euler, fused",
-                         "rk4": "rk4, fused"}[disc]
-                impls.append(c_step.build_casadi(step, folder, values(design, step),
-                                                 f"CasADi {label}", f"v_{disc}"))
+            for libm in (True, False) if args.split else (True,):
+                for disc in ("lowpass", "euler", "rk4"):
+                    impls.append(build_dobc(design, folder, disc, libm))
+                    step = casadi_step(design, disc)
+                    label = {"lowpass": "lowpass, the same state", "euler": "euler, fused",
+                             "rk4": "rk4, fused"}[disc] + ("" if libm else ", no libm")
+                    impls.append(c_step.build_casadi(step, folder, values(design, step),
+                                                     f"CasADi {label}", f"v_{disc}", libm))
             c_step.time_all(impls, args.runs)
             print(f"{name} (4 states, 2 inputs, 2 disturbances): observer_update, dt = {DT}, "
                   f"gcc {flags}, thread CPU time, best and median of {args.runs} interleaved runs")
@@ -223,10 +231,13 @@ def main():
             for im in impls:
                 print(f"  {im.label:<32} {im.ns:8.2f} {im.median:8.2f} {im.ops:5d} "
                       f"{im.compile_s:10.3f}")
-            for k in range(0, len(impls), 2):
+            for k in range(0, 6, 2):
                 ours, cas = impls[k], impls[k + 1]
                 print(f"  {ours.label} / {cas.label} (#25 item 3): "
                       f"{c_step.like_for_like(ours, cas)}")
+            if args.split:
+                c_step.print_split({im.label: im for im in impls},
+                                   [(impls[k].label, impls[k + 1].label) for k in range(0, 6, 2)])
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
