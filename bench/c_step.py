@@ -585,7 +585,7 @@ def add_cflags_option(ap: argparse.ArgumentParser) -> None:
     """``--cflags``: extra compiler flags for every implementation alike (appended to CFLAGS),
     so that a code-generation effect (e.g. ``-fno-tree-slp-vectorize``, gcc's straight-line
     vectorizer, on at -O2 since gcc 12) is measured on both sides in one run; ``--interposable``
-    leaves out :data:`NO_INTERPOSITION` (the figures before session 30); ``--split`` also times
+    leaves out :data:`NO_INTERPOSITION` (gcc's default under -fPIC); ``--split`` also times
     each like-for-like pair without its libm calls (:func:`without_libm`)."""
     ap.add_argument("--cflags", default="", help="extra flags for every compile, the same for "
                     f"all implementations (appended to -O2 -fPIC {NO_INTERPOSITION})")

@@ -186,9 +186,8 @@ double bench(long iters, double *sink)
     (folder / "drv.c").write_text(driver)
     c_step.run([cc, "-std=c99", *c_step.CFLAGS, "-I", str(folder), "-c", str(folder / "drv.c"),
                 "-o", str(folder / "drv.o")])
-    return c_step.Impl(f"dobc-sym {disc}{'' if libm else ', no libm'}", c_step.link(folder, [folder / "dobc.o",
-                                                                  folder / "drv.o"],
-                                                         "libdobc.so"), ops, compile_s)
+    lib = c_step.link(folder, [folder / "dobc.o", folder / "drv.o"], "libdobc.so")
+    return c_step.Impl(f"dobc-sym {disc}{'' if libm else ', no libm'}", lib, ops, compile_s)
 
 
 def values(design, step: c_step.Step) -> dict:
