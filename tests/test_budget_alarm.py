@@ -15,6 +15,7 @@ import pytest
 
 from dobc_sym import budget
 from dobc_sym.budget import BudgetExceeded, time_limit
+from test_exosystem_numerics import _model
 
 
 def _spin():
@@ -49,15 +50,16 @@ def test_a_tick_in_a_context_managers_exit_raises_nothing():
         got.append("no alarm in the exit")
 
     with pytest.raises(BudgetExceeded, match="the work took longer"):
-        with time_limit(0.05, "the work"):
-            try:
-                with closing():
-                    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
-                    time.sleep(0.2)   # the deadline passes, its signal held back
-            finally:
-                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGALRM})
-            _spin()                   # the alarm rings where the work goes on
-    assert got[-1] == "no alarm in the exit"
+        with time_limit(60.0, "the work"):
+            # the deadline has passed and the timer has not rung yet (the timer's own signal
+            # cannot be held back: another thread, BLAS's, may take it)
+            token = budget._state.limits[-1][1]
+            budget._state.limits[-1] = (time.monotonic() - 1.0, token)
+            with closing():
+                pass
+            budget._ring(signal.SIGALRM, sys._getframe())    # the next tick, in the work
+    assert got == ["no alarm in the exit"]
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
 
 
 def test_an_alarm_swallowed_by_the_work_is_raised_again():
@@ -83,21 +85,7 @@ def test_the_budget_ending_in_the_euler_limit_is_a_one_line_error(monkeypatch, c
     def endless(design):
         _spin()
     monkeypatch.setattr(exo_discrete, "euler_limit", endless)
-    path = write_model("""
-        states = ["x1", "x2"]
-        [parameters]
-        m = 1.0
-        [dynamics]
-        f = ["x2", "-x1"]
-        g1 = ["0", "1/m"]
-        g2 = ["0", "1/m"]
-        h = "x1"
-        [observer]
-        bandwidth = 5.0
-        [disturbance_model]
-        kind = "harmonic"
-        frequencies = [50]
-        """)
+    path = write_model(_model("50"))       # duffing, w harmonic at 50 rad/s, bandwidth 5
     assert main(["derive", str(path), "--time-budget", "1"]) == 2
     out, err = capsys.readouterr()
     assert out == ""
