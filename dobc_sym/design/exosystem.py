@@ -303,7 +303,9 @@ def _ill_conditioned(labels: Sequence[str], alpha: float) -> DerivationError:
     return DerivationError(
         f"A - K D C at {labels[0]} is stable (Routh-Hurwitz, exact; decay rate {alpha:.6g} 1/s) "
         "but no Lyapunov matrix P could be certified for it in double precision: it is too "
-        "ill-conditioned (frequencies and observer poles many orders of magnitude apart)")
+        "ill-conditioned (the floating-point P is not positive definite, fails the exact "
+        "check, or has sqrt(kappa(P)) beyond what double precision bounds, about 1e6; the "
+        "frequencies and the observer poles are many orders of magnitude apart)")
 
 
 def certify(exo: Exosystem, K: sp.MatrixBase, nominal: sp.MatrixBase, ends: Sequence,
