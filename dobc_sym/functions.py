@@ -11,12 +11,17 @@ are handled by every stage as an operation, not as a function.  Likewise ``step`
 ``Heaviside`` (its alias) and ``sat(x, lo, hi)`` builds ``Min(Max(x, lo), hi)``.
 
 The step-like functions (#24 item 2) have a stated value at their jumps and no derivative where
-they jump or kink: ``Heaviside(x)`` (= ``step(x)``) is 0 for x < 0, 1 for x > 0 and 1/2 at
-x = 0 (sympy's, NumPy's ``heaviside(x, 0.5)`` and CasADi's ``heaviside``); ``Min``/``Max`` take
-two or more arguments; ``sat(x, lo, hi)`` is ``min(max(x, lo), hi)`` (so ``hi`` when
-``lo > hi``, which a model may not write with numbers).  Their partial derivatives raise
+they jump or kink: ``sign(x)`` is -1, 0, 1 for x < 0, x = 0, x > 0; ``Heaviside(x)``
+(= ``step(x)``) is 0 for x < 0, 1 for x > 0 and 1/2 at x = 0 (sympy's, NumPy's
+``heaviside(x, 0.5)`` and CasADi's ``heaviside``); ``Min``/``Max`` take two or more arguments;
+``sat(x, lo, hi)`` is ``min(max(x, lo), hi)`` (so ``hi`` when ``lo > hi``, which a model may not
+write with numbers).  Their partial derivatives raise
 :class:`NoDerivative`: a Lie derivative through them does not exist everywhere, and the design
-says where it met one rather than differentiating a step into a Dirac impulse.
+says where it met one rather than differentiating a step into a Dirac impulse.  A zero partial
+would be wrong for the steps: the design reads "every partial is zero" as "does not depend on
+the state" (:func:`~dobc_sym.symbolic.lie.state_dependence`), and sign(x1) is not constant.
+``Abs`` keeps its derivative sign(x): it is continuous, so a zero gradient still means a
+constant, and x·|x| (quadratic drag) stays differentiable at 0.
 """
 from __future__ import annotations
 
@@ -52,10 +57,6 @@ def _partial(e: sp.Function, i: int) -> sp.Expr:
     return e.fdiff(i + 1)
 
 
-def _zero_partial(e: sp.Function, i: int) -> sp.Expr:
-    return sp.S.Zero  # piecewise constant: the derivative is zero wherever it is defined
-
-
 def _no_partial(why: str) -> Callable[[sp.Function, int], sp.Expr]:
     def partial(e: sp.Function, i: int) -> sp.Expr:
         raise NoDerivative(e, why)
@@ -82,6 +83,9 @@ class Function:
     #: sympy's trailing arguments a model does not write (Heaviside's value at 0, 1/2): every
     #: stage reads the written ones (:meth:`operands`) and this value as part of the function
     fixed: tuple = ()
+    #: intervals of the arguments -> whether the function may jump over them (atan2's branch
+    #: cut): a zero derivative there does not make it constant (None: continuous where defined)
+    cut: Callable | None = None
 
     def takes(self, count: int) -> bool:
         """Whether a model may call the function with ``count`` arguments."""
@@ -112,9 +116,14 @@ def _tanh(x):  # tanh(x) = 1 - 2/(exp(2x)+1): one occurrence of x, so a tight en
 def _atan2(y, x):
     if I.contains_zero(x) and I.contains_zero(y):
         raise I.Undefined("atan2 at the origin")
-    if x.a <= 0 and I.contains_zero(y):
+    if _atan2_cut(y, x):
         raise I.Undefined("atan2 across its branch cut")
     return iv.atan2(y, x)
+
+
+def _atan2_cut(y, x) -> bool:
+    """Whether the box reaches atan2's branch cut (y = 0, x <= 0), where it jumps by 2π."""
+    return x.a <= 0 and I.contains_zero(y)
 
 
 def _heaviside(x, at_zero):
@@ -167,9 +176,10 @@ _ENTRIES = (
     Function("acos", sp.acos, 1, sp.acos, lambda x: iv.atan2(I.asin_acos_arg(x), x), "acos",
              "acos"),
     Function("atan", sp.atan, 1, sp.atan, lambda x: iv.atan2(x, iv.mpf(1)), "atan", "atan", "odd"),
-    Function("atan2", sp.atan2, 2, sp.atan2, _atan2, "atan2", "atan2"),
+    Function("atan2", sp.atan2, 2, sp.atan2, _atan2, "atan2", "atan2", cut=_atan2_cut),
     Function("Abs", sp.Abs, 1, sp.Abs, abs, "fabs", "fabs", "even"),
-    Function("sign", sp.sign, 1, sp.sign, I.sign, "sign", "sign", "odd", _zero_partial),
+    Function("sign", sp.sign, 1, sp.sign, I.sign, "sign", "sign", "odd",
+             partial=_no_partial(_STEP)),
     Function("Heaviside", sp.Heaviside, 1, sp.Heaviside, _heaviside, "heaviside", "heaviside",
              partial=_no_partial(_STEP), fixed=(sp.S.Half,)),
     Function("step", sp.Heaviside, 1, None, None, None, None),
@@ -193,22 +203,29 @@ def of(e: sp.Basic) -> Function | None:
     return BY_CLASS.get(type(e))
 
 
+#: the functions that jump where their (first) argument is 0
+_STEPS = (sp.Heaviside, sp.sign)
+#: the table's functions without a derivative where they jump or kink (their partials raise
+#: NoDerivative): the certificates that bound them treat a box across the jump as such
+NO_DERIVATIVE = (*_STEPS, sp.Min, sp.Max)
+
+
 def kink_at(exprs, point: Mapping[sp.Symbol, sp.Expr], states) -> sp.Basic | None:
     """The first step or kink of ``exprs`` that depends on ``states`` and sits exactly at
-    ``point`` (a Heaviside whose argument is 0 there, a Min/Max with two arguments tied at the
-    extreme), or None: where the Jacobian of ``exprs`` does not exist at ``point``, which a
+    ``point`` (a Heaviside or sign whose argument is 0 there, a Min/Max with two arguments tied
+    at the extreme), or None: where the Jacobian of ``exprs`` does not exist at ``point``, which a
     linearisation there must say rather than take sympy's DiracDelta or average slope."""
     moved = set(states)
     for e in exprs:
         for node in sp.preorder_traversal(e) if isinstance(e, sp.Basic) else ():
-            if not isinstance(node, (sp.Heaviside, sp.Min, sp.Max)) or not (
+            if not isinstance(node, (*_STEPS, sp.Min, sp.Max)) or not (
                     node.free_symbols & moved):
                 continue
             values = [a.xreplace(point) for a in
-                      (node.args[:1] if isinstance(node, sp.Heaviside) else node.args)]
+                      (node.args[:1] if isinstance(node, _STEPS) else node.args)]
             if not all(v.is_number for v in values):
                 continue
-            if isinstance(node, sp.Heaviside):
+            if isinstance(node, _STEPS):
                 if values[0] == 0:
                     return node
             else:

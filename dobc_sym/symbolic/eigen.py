@@ -31,6 +31,7 @@ from typing import Mapping
 import numpy as np
 import sympy as sp
 
+from .. import functions
 from ..errors import DerivationError
 from . import batch_eigen
 from .enclosure import Undefined, enclosure
@@ -228,7 +229,7 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
     best, best_at, count = math.inf, {}, 0
     taylor = (_Taylor(entries, variables)
               if 0 < len(variables) <= _MAX_TAYLOR_VARIABLES else None)
-    jumps = any(e.has(sp.Heaviside, sp.Min, sp.Max) for _, _, e in entries)
+    jumps = any(e.has(*functions.NO_DERIVATIVE) for _, _, e in entries)
 
     def push(b: dict) -> None:
         nonlocal best, best_at, count

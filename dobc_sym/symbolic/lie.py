@@ -11,7 +11,7 @@ from ..budget import limited
 from .. import functions
 from ..errors import DerivationError
 from .adjoint import function_partial, reverse_gradient
-from .enclosure import point_enclosure
+from .enclosure import Undefined, enclosure, point_enclosure
 from .expansion import MAX_TERMS, expanded_terms
 from .graph import CANONICAL_LIMIT, Graph, add, canonical, fold, mul, substitute
 
@@ -169,9 +169,13 @@ def state_dependence(expr: sp.Expr, system, graph: Graph, what: str) -> list:
         return []
     e = substitute(expr, exact_parameter_values(system), graph)
     present = graph.symbols(e)
+    jumping = _jumping_states(e, system)
     out = []
     for i, x in enumerate(system.states):
         if x not in candidates or x not in present:
+            continue
+        if x in jumping:                    # a zero partial would not make it constant
+            out.append(x)
             continue
         unit = [S.Zero] * len(system.states)
         unit[i] = S.One
@@ -185,6 +189,29 @@ def state_dependence(expr: sp.Expr, system, graph: Graph, what: str) -> list:
                 out.append(x)
         except Undecided as exc:
             raise DerivationError(f"cannot decide whether {what} depends on {x}: {exc}") from None
+    return out
+
+
+def _jumping_states(expr: sp.Expr, system) -> set:
+    """The states of the table's functions in ``expr`` that may jump over the domain (atan2
+    reaching its branch cut, by the enclosure of its arguments; any, where a state of them has
+    no [domain] bounds): atan2(sin(x1), cos(x1)) − x1 has a zero derivative and is not
+    constant on x1 ∈ [-4, 4]."""
+    states = set(system.states)
+    out = set()
+    for node in sp.preorder_traversal(expr):
+        spec = functions.of(node)
+        moved = node.free_symbols & states if spec is not None and spec.cut else set()
+        if not moved or moved <= out:
+            continue
+        box = {**system.parameter_values, **{x: system.domain[x] for x in moved
+                                             if x in system.domain}}
+        try:
+            if not spec.cut(*(enclosure(a, box) for a in spec.operands(node))):
+                continue
+        except (Undefined, ZeroDivisionError, ValueError, OverflowError):
+            pass                            # not enclosed: it may jump
+        out |= moved
     return out
 
 
