@@ -2,6 +2,7 @@
 and vector models."""
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -490,3 +491,45 @@ def test_python_control_blocks_of_the_arm(arm):
     ours = simulate(arm, t_final=1.5, dt=0.01, disturbance={"d1": 2.0, "d2": -1.0})
     assert w_hat == pytest.approx(ours.with_observer.w_hat[-1], abs=1e-5)
     assert w_hat == pytest.approx([2.0, -1.0], abs=1e-3)
+
+
+# --- a single nominal run that blows up (audit finding 2) ----------------------------------
+
+def _integrator_loop(alpha: str, extra: str = ""):
+    """x1' = x1 + u + w, h = x1, p0 = 5, x0 = 0.01, 60 s (/tmp/audit/div2.toml)."""
+    x1, yd = sp.symbols("x1 yd", real=True)
+    table = {"t_final": 60.0, "dt": 0.1, "x0": [0.01]}
+    if extra:
+        table["disturbance"] = {"expression": extra}
+    system = dobc_sym.ControlAffineSystem(
+        states=[x1], f=[x1], g1=[1], g2=[1], h=x1, p0=5.0, references=[yd],
+        alpha={"-x1/2": -x1 / 2, "-2*x1": -2 * x1}[alpha], simulation=table)
+    return dobc_sym.derive(system)
+
+
+def test_a_single_nominal_run_that_blows_up_is_diverged():
+    # alpha = -x1/2: the closed loop is x1' = x1/2 (w = 0, so w_hat stays 0 with the observer):
+    # x1 = 0.01 e^(t/2), 0.01 e^30 = 1.0686e11 at 60 s, 1e13 times the scale 0.01 (x0, the
+    # largest size the scenario states).  Before, the run was its own scale: never diverged.
+    from dobc_sym.sim import DivergenceWarning
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = simulate(_integrator_loop("-x1/2"))
+    said = [str(w.message) for w in caught if issubclass(w.category, DivergenceWarning)]
+    assert [m[:m.index(" diverged")] for m in said] == [
+        "the closed loop with the observer", "the closed loop under the baseline alone"]
+    assert all("|x1| reached 1.07e+11, more than 100 times its scale 0.01 " in m for m in said)
+    s = r.summary()
+    assert s["diverged_with_observer"] is True and s["diverged_without_observer"] is True
+    for run in (r.with_observer, r.without_observer):
+        assert run.x[-1, 0] == pytest.approx(0.01 * math.exp(30), rel=1e-3)
+
+
+def test_a_stable_run_driven_far_from_x0_by_its_disturbance_is_not_diverged():
+    # alpha = -2 x1: x1' = -x1 + w; under w = 50 the baseline settles at x1 = 50, 5000 times
+    # x0 = 0.01 but the disturbance's own size: not a divergence (the scale is 50)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s = simulate(_integrator_loop("-2*x1", "50")).summary()
+    assert s["diverged_with_observer"] is False and s["diverged_without_observer"] is False
+    assert s["final_error_without_observer"] == pytest.approx(50.0, rel=1e-6)

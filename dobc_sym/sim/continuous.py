@@ -23,7 +23,8 @@ from ..design.signals import signals
 from ..errors import ModelError
 from ..model.controller import base_references
 from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, SimulationWarning, check_factor,
-                      check_settle_time, divergence_scale, measures, reduce_fn, warn_run)
+                      check_settle_time, divergence_scale, measures, perturbed_scale,
+                      problem_size, reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
 from . import noise
@@ -410,10 +411,11 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     the ADRC's tuning.  ``settle_time`` (default: the initial-condition transient's 2 % settling
     time, :func:`~dobc_sym.sim.metrics.transient`) starts the after-settling error measures; a
     grid above ``max_samples`` is refused before anything is allocated.  A run that diverges
-    (some |x_i| above ``divergence_factor`` times
-    its nominal peak) or leaves the [domain] box is returned with a
-    :class:`~dobc_sym.sim.measure.DivergenceWarning` or ``DomainWarning``
-    (:func:`~dobc_sym.sim.measure.divergence_scale` says what the peak is judged against).
+    (some |x_i| above ``divergence_factor`` times its scale: for the nominal plant the largest
+    of x0, the references, the disturbance and the [domain] extents,
+    :func:`~dobc_sym.sim.measure.problem_size`; for a perturbed one the nominal runs' peaks,
+    :func:`~dobc_sym.sim.measure.perturbed_scale`) or leaves the [domain] box is returned with a
+    :class:`~dobc_sym.sim.measure.DivergenceWarning` or ``DomainWarning``.
     """
     scenario = scenario_for(design, scenario, overrides)
     if scenario.t_final <= 0:
@@ -433,9 +435,10 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     peaks = {tag: o[1] for tag, o in out.items()}
     n_par = model.n_par
     nominal = np.array_equal(p_plant, p_ctrl[:n_par])
-    scale = divergence_scale(np.array(list(peaks.values())) if nominal else
-                             nominal_peaks(model, np.concatenate([p_ctrl[:n_par], p_ctrl])),
-                             design)
+    size = problem_size(design, scenario.x0, model.signals())
+    scale = np.full(model.nx, size) if nominal else perturbed_scale(
+        divergence_scale(nominal_peaks(model, np.concatenate([p_ctrl[:n_par], p_ctrl])), design),
+        size, factor)
     per_run = {}
     for tag in runs:
         div, left = warn_run(design, LABELS[tag], stats[tag], peaks[tag], scale, factor)

@@ -15,7 +15,8 @@ from ..errors import ModelError
 from .metrics import error_figures
 
 # a run diverged when its integration failed, a value is not finite, or some |x_i| grew beyond
-# this many times its scale (:func:`divergence_scale`: its nominal peak, or a floor)
+# this many times its scale (:func:`problem_size` for the nominal single simulation,
+# :func:`divergence_scale`, its nominal peak or a floor, for a perturbed plant or a batch)
 DEFAULT_DIVERGENCE_FACTOR = 100.0
 RELATIVE_FLOOR = 0.01          # a state without a [domain] is judged against at least this
                                # fraction of the largest nominal peak (:func:`divergence_scale`)
@@ -172,6 +173,33 @@ def divergence_scale(peaks: np.ndarray, design=None) -> np.ndarray:
     return np.where(np.isfinite(scale), np.maximum(scale, floor), floor)
 
 
+def problem_size(design, x0, signals) -> float:
+    """The size a run's states are judged against when no nominal run can be the yardstick (the
+    nominal single simulation: its runs are the nominal ones, and a run that blows up would be
+    its own scale): the largest of |x0_i|, the references' and the disturbance's magnitudes over
+    the run (``signals``: y_ref(t) and w(t) on the output grid) and the extents
+    max(|lower|, |upper|) of the [domain] intervals; 1 if all are 0.  A generous yardstick on
+    purpose (it mixes units): with the default factor 100, a run is said to diverge once a state
+    is 100 times larger than anything the scenario or the model states, which an unstable loop
+    reaches (x' = x/2 from x0 = 0.01: 0.01·e^(t/2) passes 1 at t = 9.2 s) and a loop that holds
+    its states near the references, the disturbance's size or the domain never does."""
+    domain = design.system.domain
+    parts = [np.abs(np.asarray(x0, float)).ravel(),
+             *(np.abs(np.asarray(v, float)).ravel() for v in signals),
+             np.array([abs(float(b)) for bounds in domain.values() for b in bounds])]
+    values = np.concatenate(parts)
+    values = values[np.isfinite(values)]
+    top = float(values.max()) if values.size else 0.0
+    return top if top > 0 else 1.0
+
+
+def perturbed_scale(nominal_scale: np.ndarray, size: float, factor: float) -> np.ndarray:
+    """The scale of a single run of a perturbed plant: the nominal runs'
+    :func:`divergence_scale`, except for a state the nominal run itself took beyond ``factor``
+    times ``size`` (:func:`problem_size`): that run diverged and is no yardstick, ``size`` is."""
+    return np.where(nominal_scale > factor * size, size, nominal_scale)
+
+
 def diverged(stats: np.ndarray, peaks: np.ndarray, scale: np.ndarray, factor: float
              ) -> np.ndarray:
     """Per run (rows of ``stats`` and ``peaks``): failed (non-finite), or some |x_i| above
@@ -200,8 +228,9 @@ def warn_run(design, label: str, stats: np.ndarray, peaks: np.ndarray, scale: np
     elif div:
         i = int(np.argmax(peaks / scale))
         warnings.warn(f"the closed loop {label} diverged: |{names[i]}| reached {peaks[i]:.3g}, "
-                      f"more than {factor:g} times its scale {scale[i]:.3g} (its nominal peak, or "
-                      "its floor: see divergence_scale)",
+                      f"more than {factor:g} times its scale {scale[i]:.3g} (the largest of x0, the "
+                      "references, the disturbance and the [domain] extents, or for a perturbed "
+                      "plant its nominal peak: see problem_size and divergence_scale)",
                       DivergenceWarning, stacklevel=stacklevel)
     if not design.system.domain:
         return div, None
