@@ -656,3 +656,28 @@ def test_inputs_named_like_p0_jk_and_z_k(write_model):
     P11 = d.p0_symbol[0, 0]
     assert u1 != P11 and {u1, P11} <= d.z_dot[0].free_symbols
     assert {u2, d.z_symbol[1]} <= d.z_dot[1].free_symbols and u2 != d.z_symbol[1]
+
+
+@pytest.mark.parametrize("params, taken, want", [
+    # the model's p0 and p0_ take the gain's first two spellings: it is p0__ (as in the C)
+    ({"p0": 2.0, "p0_": 3.0}, "p0*x1 + p0_*x2", ["p0", "p0_", "p0__"]),
+    # a vector model's parameter p0_11 takes P0[0][0]'s name: p0_11_, the others keep theirs
+    ({"p0_11": 1.0}, "p0_11*x1", ["p0_11", "p0_11_", "p0_12", "p0_21", "p0_22"]),
+])
+def test_casadi_params_json_spells_the_gain_as_the_c_does(params, taken, want, write_model,
+                                                          tmp_path):
+    # audit finding 3: params.json had "p0" twice (s.name instead of the printed name)
+    vector = "p0_11" in params
+    rows = "\n".join(f"{k} = {v}" for k, v in params.items())
+    head = ('states = ["x1", "x2"]\ninputs = ["u1", "u2"]\ndisturbances = ["d1", "d2"]\n'
+            if vector else 'states = ["x1", "x2"]\n')
+    gains = ('g1 = [["1", "0"], ["0", "1"]]\ng2 = [["1", "0"], ["0", "1"]]\nh = ["x1", "x2"]\n'
+             '[observer]\nP0 = 5.0\n' if vector else
+             'g1 = ["0", "1"]\ng2 = ["0", "1"]\nh = "x1"\n[observer]\np0 = 5.0\n')
+    f = f'["-x1 + {taken}", "-x2"]' if vector else f'["x2", "-x1 - {taken}"]'
+    path = write_model(f'name = "pp"\n{head}[parameters]\n{rows}\n[dynamics]\nf = {f}\n{gains}')
+    d = dobc_sym.derive(dobc_sym.load_model(path))
+    files = dobc_sym.generate(d, "casadi")
+    assert json.loads(files["pp_params.json"])["params"] == want
+    header = dobc_sym.generate(d, "c")["pp_dobc.h"].decode()
+    assert [n for n in want if f"double {n};" in header] == want

@@ -16,6 +16,7 @@ import casadi as ca
 
 from ..casadi_design import closed_loop_mismatch, has_controller, require_design, to_casadi
 from ..errors import ModelError
+from ..symbolic.internal import design_spellings
 
 #: the targets of :func:`generate_files`
 TARGETS = ("casadi", "casadi-c")
@@ -25,10 +26,13 @@ TARGETS = ("casadi", "casadi-c")
 
 def params_json(design, functions: Mapping[str, ca.Function] | None = None) -> dict:
     """What NAME_params.json holds: the parameter vector's names, order and default values,
-    and the signature of each Function."""
+    and the signature of each Function.  The observer gain's entries are named as every
+    target prints them (:func:`~dobc_sym.symbolic.internal.design_spellings`: ``p0__`` in a
+    model whose parameters are ``p0`` and ``p0_``), so no two names are the same."""
     require_design(design)
     sys_ = design.system
-    names = [s.name for s in design.param_symbols]
+    printed = design_spellings(design)
+    names = [printed.get(s, s.name) for s in design.param_symbols]
     values = design.default_params()
     doc: dict[str, Any] = {
         "model": design.name,
