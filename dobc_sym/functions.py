@@ -33,6 +33,7 @@ from mpmath import iv
 
 from .errors import DerivationError, ModelError
 from .symbolic import interval as I
+from .symbolic.internal import spoken
 
 
 class NoDerivative(DerivationError):
@@ -40,12 +41,15 @@ class NoDerivative(DerivationError):
     not exist everywhere; ``why`` says so in words.  :meth:`within` names where it appears."""
 
     def __init__(self, node: sp.Basic, why: str, where: str = "the design") -> None:
-        self.node, self.why = node, why
+        self.node, self.why, self.where = node, why, where
         super().__init__(f"{where} differentiates {_shown(node)}: {why}; use it in a "
                          "disturbance or reference only, or in a part that is not differentiated")
 
-    def within(self, where: str) -> "NoDerivative":
-        return NoDerivative(self.node, self.why, where)
+    def within(self, where: str, system=None) -> "NoDerivative":
+        """The same error said of ``where``; with ``system``, its node printed as the model's
+        messages print (:func:`~dobc_sym.symbolic.internal.spoken`)."""
+        return NoDerivative(self.node if system is None else spoken(self.node, system),
+                            self.why, where)
 
 
 def _shown(node: sp.Basic) -> str:

@@ -10,6 +10,8 @@ from the formulas below, never from dobc-sym's output.
 from __future__ import annotations
 
 import json
+import math
+import re
 import shutil
 import subprocess
 import textwrap
@@ -681,3 +683,46 @@ def test_casadi_params_json_spells_the_gain_as_the_c_does(params, taken, want, w
     assert json.loads(files["pp_params.json"])["params"] == want
     header = dobc_sym.generate(d, "c")["pp_dobc.h"].decode()
     assert [n for n in want if f"double {n};" in header] == want
+
+
+def test_messages_print_e_and_pi_apart_from_parameters_named_e_and_pi(write_model):
+    # audit finding 4: with parameters E = 1 and pi = 2, n = E + e x1 + pi_const x2 was said as
+    # "E + E*x1 + pi*x2"; it reads as written now.  By hand n(0, 0) = 1 and
+    # n(-0.5, 0) = 1 - e/2 = -0.359141
+    text = """
+        states = ["x1", "x2"]
+        [parameters]
+        E = 1.0
+        pi = 2.0
+        [dynamics]
+        f = ["x2", "-x1"]
+        g1 = ["0", "1"]
+        g2 = ["0", "E + exp(1)*x1 + acos(-1)*x2"]
+        h = "x1"
+        [observer]
+        p0 = 3.0
+        [domain]
+        x1 = [-1, 1]
+        x2 = [-1, 1]
+        """
+    with pytest.raises(dobc_sym.DerivationError) as info:
+        dobc_sym.derive(dobc_sym.load_model(write_model(textwrap.dedent(text))))
+    assert f"n(x) = E + acos(-1)*x2 + exp(1)*x1 changes sign over the domain: 1 at x1 = 0, " \
+           f"x2 = 0 and {1 - math.e / 2:.6g} at x1 = -0.5, x2 = 0" in str(info.value)
+
+
+def test_a_step_and_a_jacobian_are_said_with_exp_1_beside_a_parameter_e(write_model):
+    # a step at x1 = e in h's chain (f[0] = x2 + step(x1 - e)), and the zero dynamics' exact
+    # test meeting d(e sin x1)/dx1 = e cos 0 = e at the equilibrium: both print e as exp(1)
+    head = 'states = ["x1", "x2", "x3"]\n[parameters]\nE = 2.0\n[dynamics]\n'
+    tail = 'g1 = ["0", "1", "0"]\ng2 = ["0", "1", "0"]\nh = "x1"\n[observer]\np0 = 3.0\n'
+    step = write_model(head + 'f = ["x2 + step(x1 - exp(1))", "-x1", "-x3"]\n' + tail, "s.toml")
+    with pytest.raises(dobc_sym.DerivationError, match=re.escape(
+            "differentiates Heaviside(-exp(1) + x1): a step has no derivative")):
+        dobc_sym.derive(dobc_sym.load_model(step))
+    jac = write_model(head + 'f = ["x2", "-E*x1", "-x3 + exp(1)*sin(x1)"]\n' + tail
+                      + '[controller]\nreferences = ["yd"]\nalpha = "E*x1 - (x1 - yd) - x2"\n',
+                      "j.toml")
+    d = dobc_sym.derive(dobc_sym.load_model(jac))
+    assert "the Jacobian of f + g1 u = exp(1) is not a rational number" in \
+        d.zero_dynamics["reason"]

@@ -13,6 +13,7 @@ from ..budget import BudgetExceeded, limited
 from ..symbolic.certify import Vanishes, bound_abs, check_denominators, denominators
 from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, canonical, finish
+from ..symbolic.internal import spoken
 from ..symbolic.lie import (Undecided, constant_value, is_identically_zero, lie_derivative,
                              state_dependence)
 from .observer import W_HAT, relative_degree
@@ -161,7 +162,8 @@ def input_relative_degree(system, graph: Graph, chain, *, required: bool,
         return InputDegree(None, None, False, "the input does not reach h")
     gain = finish(rd.n, graph)
     what = f"L_g1 L_f^{rd.rho - 1} h"
-    shown = f"{what} = {gain if graph.tree_ops(gain) < 200 else 'L_g1 L_f^(r-1) h'}"
+    shown = f"{what} = " + (sp.sstr(spoken(gain, system)) if graph.tree_ops(gain) < 200 else
+                            "L_g1 L_f^(r-1) h")
 
     def uncertified(note: str, why: str = "") -> InputDegree:
         """Only a feedback-linearising law needs the gain: for anything else, a warning."""
@@ -308,7 +310,8 @@ def zero_dynamics(system, degrees) -> dict | None:
     kink = functions.kink_at([*f, *system.outputs], at, system.states)
     if kink is not None:
         return {"equilibrium": point, "computed": False,
-                "reason": f"the model has no linearisation at the equilibrium ({kink} jumps or "
+                "reason": f"the model has no linearisation at the equilibrium "
+                          f"({spoken(kink, system)} jumps or "
                           "kinks there)"}
     A = np.array((f + g1 * sp.Matrix(ue)).jacobian(X).xreplace(at), dtype=float)
     C = np.array(sp.Matrix(system.outputs).jacobian(X).xreplace(at), dtype=float)

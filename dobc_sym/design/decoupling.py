@@ -27,6 +27,7 @@ from ..model.controller import base_references
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.expansion import bounded
 from ..symbolic.graph import Graph, finish
+from ..symbolic.internal import spoken
 from ..symbolic.lie import constant_value, state_dependence
 from .control import (_defined_over_domain, coefficients_for, offset_gain, outer_loop,
                       zero_dynamics, zero_dynamics_warning)
@@ -128,7 +129,7 @@ def _decoupling(system, graph: Graph, outputs):
         rd = column_degree(system, graph, chain, columns, labels,
                            what="relative degree from the inputs through")
         if rd is None:
-            raise DerivationError(f"no input reaches h_{j + 1} = {h} (L_g1 L_f^k h_{j + 1} is "
+            raise DerivationError(f"no input reaches h_{j + 1} = {spoken(h, system)} (L_g1 L_f^k h_{j + 1} is "
                                   "identically zero for every k): it cannot be "
                                   "feedback-linearised")
         degrees.append(rd.rho)
@@ -142,7 +143,7 @@ def _certify_decoupling(system, graph: Graph, A: sp.ImmutableMatrix, seconds: fl
     """det A(x) ≠ 0: exactly when it depends on no state, else certified over the [domain]."""
     with limited("the determinant of the decoupling matrix A(x)"):
         det = sp.factor(sp.cancel(bounded(A.det())))
-    shown = det if graph.tree_ops(det) < 200 else "det A(x)"
+    shown = spoken(det, system) if graph.tree_ops(det) < 200 else "det A(x)"
     depends = state_dependence(det, system, graph, "det A(x)")
     if not depends:
         if constant_value(det, system, graph, "det A(x)").is_zero:

@@ -20,6 +20,7 @@ from typing import Any
 import sympy as sp
 
 from ..budget import scope, stage
+from ..functions import NoDerivative
 from ..heap import paused
 from ..model.system import ControlAffineSystem
 from ..symbolic import internal
@@ -249,7 +250,10 @@ def derive(system: ControlAffineSystem, *, time_budget: float = 60.0) -> Derivat
     it the derivation stops with a BudgetExceeded (a DerivationError) naming the stage.
     """
     with paused():                   # no cycles made: no collector passes (heap.py)
-        return _checked(system, time_budget)
+        try:
+            return _checked(system, time_budget)
+        except NoDerivative as exc:  # its step printed as the model's messages print
+            raise exc.within(exc.where, system) from None
 
 
 def _checked(system: ControlAffineSystem, time_budget: float) -> Derivation:

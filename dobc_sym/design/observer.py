@@ -25,7 +25,7 @@ from ..functions import NoDerivative
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.expansion import MAX_TERMS, expanded_terms
 from ..symbolic.graph import Graph, add, finish, matmul, mul
-from ..symbolic.internal import Internal
+from ..symbolic.internal import Internal, spoken
 from ..symbolic.lie import (Undecided, constant_value, gradient, is_identically_zero,
                              lie_derivative, state_dependence)
 
@@ -172,7 +172,7 @@ def n_bounds(system, n: sp.Expr, graph: Graph, seconds: float = 60.0) -> NBounds
     Exact when n does not depend on the state once parameter values are substituted; otherwise
     certified over the model's [domain] box by interval branch and bound (tight to 1 %).
     """
-    shown = n if graph.tree_ops(n) < 200 else "L_g2 L_f^(rho-1) h"
+    shown = spoken(n, system) if graph.tree_ops(n) < 200 else "L_g2 L_f^(rho-1) h"
     depends = state_dependence(n, system, graph, "n")   # in the order of the states
     values = dict(system.parameter_values)
     if not depends:

@@ -25,6 +25,7 @@ import sympy as sp
 from .. import functions
 
 from ..budget import limited
+from ..symbolic.internal import spoken
 from ..symbolic.lie import exact_parameter_values
 
 S_ = sp.Symbol("s")
@@ -57,10 +58,10 @@ def exact_verdict(system, degrees: tuple) -> Verdict:
                                     f"exactly: {exc}")
 
 
-def _rational(value: sp.Expr, what: str) -> sp.Rational:
+def _rational(value: sp.Expr, what: str, system) -> sp.Rational:
     value = sp.Rational(value) if value.is_Float else value
     if not value.is_Rational:
-        shown = sp.sstr(value)
+        shown = sp.sstr(spoken(value, system))
         shown = shown if len(shown) <= 120 else shown[:117] + "..."
         raise _Undecided(f"{what} = {shown} is not a rational number at the equilibrium (the "
                          "test is exact in rational arithmetic; from Python an equilibrium "
@@ -81,7 +82,7 @@ def _linearisation(system):
     outputs = sp.Matrix(system.outputs)
 
     def value(M, what):
-        return M.xreplace(at).applyfunc(lambda e: _rational(e, what))
+        return M.xreplace(at).applyfunc(lambda e: _rational(e, what, system))
     f0, B = value(f, "f"), value(g1, "g1")
     ue = (B.T * B).pinv() * B.T * (-f0)
     if f0 + B * ue != sp.zeros(n, 1):
@@ -89,7 +90,8 @@ def _linearisation(system):
                          "solution u)")
     kink = functions.kink_at([*f, *outputs], at, system.states)
     if kink is not None:
-        raise _Undecided(f"the model has no linearisation at the equilibrium: {kink} jumps "
+        raise _Undecided(f"the model has no linearisation at the equilibrium: "
+                         f"{spoken(kink, system)} jumps "
                          "or kinks there")
     A = value((f + g1 * ue).jacobian(X), "the Jacobian of f + g1 u")
     C = value(outputs.jacobian(X), "the Jacobian of h")

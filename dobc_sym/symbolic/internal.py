@@ -92,6 +92,15 @@ def printed_subs(design) -> dict:
             **shadowed_constants(set(model_names(design.system)))}
 
 
+def spoken(e, system):
+    """``e`` as a message prints it: e and π as ``exp(1)`` and ``acos(-1)`` in a model that
+    declares ``E`` or ``pi`` (the spellings of :func:`printed_subs`), so that "E + E*x1" cannot
+    read as the model's own E twice; ``e`` itself (the same object) in any other model."""
+    from ..model.parse import shadowed_constants      # a cycle at module level (printed_subs)
+    subs = shadowed_constants(set(model_names(system)))
+    return shown(e, subs) if subs else e
+
+
 def internal_symbols(design) -> tuple:
     """The internal symbols of a design, in a fixed order: p0 (P0's entries row by row), z,
     ŵ (one per disturbance in a vector design)."""
