@@ -393,3 +393,37 @@ def test_a_vector_system_survives_dataclasses_replace_and_input_beside_inputs_mu
     with pytest.raises(ModelError, match="give input or inputs, not both"):
         dobc_sym.ControlAffineSystem(states=[x1, x2], f=[x2, 0], g1=[[0, 0], [1, 1]],
                                      g2=[0, 1], h=x1, p0=1, input=[u1], inputs=[u1, u2])
+
+
+@pytest.mark.parametrize("entry, words", [
+    # audit finding 5: these reached derive (z_dot = nan) or raised a TypeError; now the rule of
+    # a model file's constants (a finite double, not below the normal range), plus real, names
+    # the entry
+    (sp.nan, r"f\[1\]: 'nan': the constant is not a finite double \(it is not a number\)"),
+    (sp.Float("nan") * sp.Symbol("x1", real=True), r"f\[1\]: 'nan': .*not a number"),
+    (sp.oo * sp.Symbol("x1", real=True), r"f\[1\]: 'oo': .*\(it overflows\)"),
+    (sp.zoo, r"f\[1\]: 'zoo': the constant is not a finite double"),
+    (sp.I * sp.Symbol("x1", real=True), r"f\[1\]: 'I': .*\(it is not real\)"),
+    (sp.Integer(10) ** 400 * sp.Symbol("x1", real=True),
+     r"f\[1\]: '1.000e\+400': the constant is not a finite double \(it overflows\)"),
+    (sp.Symbol("x1", real=True) / sp.Integer(10) ** 400,
+     r"f\[1\]: '1.000e-400': the constant 1.000e-400 is below the range of a normal double"),
+    (sp.exp(1000) + sp.Symbol("x2", real=True), r"f\[1\]: 'exp\(1000\)': .*\(it overflows\)"),
+])
+def test_api_constants_that_are_not_finite_real_doubles(entry, words):
+    x1, x2 = sp.symbols("x1 x2", real=True)
+    with pytest.raises(ModelError, match=words):
+        dobc_sym.ControlAffineSystem(states=(x1, x2), f=(x2, entry), g1=(0, 1), g2=(0, 1),
+                                     h=x1, p0=1)
+
+
+def test_api_a_complex_gain_is_a_model_error_not_a_type_error():
+    # g2 = [0, I] raised "TypeError: Invalid comparison of non-real I" inside derive
+    x1, x2 = sp.symbols("x1 x2", real=True)
+    with pytest.raises(ModelError, match=r"g2\[1\]: 'I': .*\(it is not real\)"):
+        dobc_sym.ControlAffineSystem(states=(x1, x2), f=(x2, -x1), g1=(0, 1), g2=(0, sp.I),
+                                     h=x1, p0=3)
+    # a constant that is a finite double stays as it was: sqrt(2)*exp(3) and 10**300
+    s = dobc_sym.ControlAffineSystem(states=(x1, x2), f=(x2, -sp.sqrt(2) * sp.exp(3) * x1),
+                                     g1=(0, 1), g2=(0, sp.Integer(10) ** 300), h=x1, p0=3)
+    assert s.g2[1] == sp.Integer(10) ** 300

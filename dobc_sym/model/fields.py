@@ -15,7 +15,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..symbolic.internal import Internal
-from .parse import check_name, number
+from .parse import check_name, finite_constant, number
 
 
 def sequence(raw: Any, what: str, n: int | None = None, kind: str = "expressions") -> list:
@@ -43,6 +43,12 @@ def expr(value: Any, what: str) -> sp.Expr:
     if isinstance(value, sp.Basic):
         if not isinstance(value, sp.Expr):
             raise ModelError(f"must be {_AN_EXPRESSION}, not {type(value).__name__}", field=what)
+        for constant in _constants(value):
+            try:
+                text = sp.sstr(constant)
+                finite_constant(constant, text if len(text) <= 40 else sp.sstr(sp.N(constant, 4)))
+            except ModelError as exc:
+                raise exc.located(field=what) from None
         return value
     if isinstance(value, (numbers.Real, Fraction)) and not isinstance(value, bool):
         try:
@@ -53,6 +59,18 @@ def expr(value: Any, what: str) -> sp.Expr:
         raise ModelError("strings are not parsed here; give sympy objects, or use load_model for "
                          "a model file", field=what)
     raise ModelError(f"must be {_AN_EXPRESSION}, not {_kind(value)}", field=what)
+
+
+def _constants(e: sp.Expr):
+    """The largest subexpressions of ``e`` without a symbol (10**400 in 10**400*x1, nan, I,
+    sqrt(2)*exp(3)): what the generated code computes as constants."""
+    stack = [e]
+    while stack:
+        node = stack.pop()
+        if getattr(node, "is_number", False):
+            yield node
+        else:
+            stack.extend(a for a in node.args if isinstance(a, sp.Basic))
 
 
 #: what an expression may be, in words for both kinds of user

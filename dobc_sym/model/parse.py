@@ -104,17 +104,21 @@ def _shown(value: sp.Expr) -> str:
     return text if len(text) <= 24 else f"{float(value):.6g}" if value.is_finite else text[:24]
 
 
-def _finite_constant(value: sp.Expr, text: str) -> None:
-    """One rule for every constant subexpression: it must be a finite double, as the generated
-    code will compute it (exp(710) and sinh(1000) overflow to inf there), and not one that
-    underflows below the normal range (1e-200*1e-200 would be 0 there)."""
+def finite_constant(value: sp.Expr, text: str) -> None:
+    """One rule for every constant subexpression (of a model file's text, and of a sympy
+    expression given from Python): it must be a finite double, as the generated code will
+    compute it (exp(710) and sinh(1000) overflow to inf there), and not one that underflows
+    below the normal range (1e-200*1e-200 would be 0 there); from Python also a real number
+    (not I) and not nan."""
     try:
         as_float = float(value)
         ok = math.isfinite(as_float)
     except (OverflowError, TypeError, ValueError):
         ok = False
     if not ok:
-        raise ModelError(f"{text!r}: the constant is not a finite double (it overflows)")
+        why = ("it is not a number" if value is sp.nan else "it is not real"
+               if value.is_finite and value.is_real is False else "it overflows")
+        raise ModelError(f"{text!r}: the constant is not a finite double ({why})")
     if as_float != 0 and abs(as_float) < sys.float_info.min or as_float == 0 and value != 0:
         raise ModelError(f"{text!r}: the constant {sp.sstr(sp.N(value, 4))} is below the range of a "
                          f"normal double ({sys.float_info.min:.4g} in magnitude): the "
@@ -126,7 +130,7 @@ def _folded(out: sp.Expr, text: str) -> sp.Expr:
     the constant rule (1e308*10*x1 folds to 1e309·x1, which no double holds)."""
     coeff = out.as_coeff_Add()[0] if out.is_Add else out.as_coeff_Mul()[0]
     if coeff.is_Number and not out.is_number:
-        _finite_constant(coeff, text)
+        finite_constant(coeff, text)
     return out
 
 
@@ -222,7 +226,7 @@ class _Builder:
         finally:
             self.depth -= 1
         if out.is_number and not isinstance(node, ast.Constant):
-            _finite_constant(out, self.segment(node))
+            finite_constant(out, self.segment(node))
         return out
 
     def _chain(self, node: ast.BinOp, ops: tuple, combine) -> sp.Expr:
