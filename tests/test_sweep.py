@@ -14,13 +14,14 @@ with kp the controller's value: re-binding the design's kp changes exactly these
 """
 import io
 import json
+import warnings
 
 import numpy as np
 import pytest
 
 import dobc_sym
 from dobc_sym.cli import main
-from dobc_sym.sim import design_parameter_samples, parameter_samples, simulate_batch
+from dobc_sym.sim import design_parameter_samples, parameter_samples, simulate, simulate_batch
 from dobc_sym.sim import parallel, vary
 
 from test_batch import MOTOR, NOMINAL, SPREAD
@@ -304,3 +305,81 @@ def test_a_measure_without_a_sample_in_its_window_is_an_empty_cell(motor):
     assert cell["peak_estimation_error_with_observer"] == ""
     assert cell["peak_error_after_settle_without_observer"] == ""
     assert float(cell["peak_error_with_observer"]) == 10.0     # r - 0 at the start
+
+
+def test_each_run_keeps_its_own_result_whatever_the_chunks_and_workers(motor, monkeypatch):
+    """#25 item 6: the runs of a chunk are computed off the main thread, with the profiling
+    timer armed.  Whatever the chunk size (1, 4: uneven, the default) and wherever the chunks
+    go (this process, two workers, CasADi threads), run i is sample i's: its divergence is the
+    closed form's (test_batch.py: the baseline grows iff R < 0.9 R0 - L b/J), its measures
+    are simulate()'s for that sample, and every configuration gives the same bytes."""
+    import dobc_sym.sim.batch as batch_module
+    from test_batch import baseline_trace
+    samples = parameter_samples(motor, 23, SPREAD, seed=3)
+    trace = baseline_trace(samples)
+    grows = trace > 0
+    assert 0 < grows.sum() < 23 and np.abs(trace / 2).min() * 20.0 > 1.8   # decided by it
+    outs = {}
+    with pytest.warns(dobc_sym.DivergenceWarning):
+        for chunk in (1, 4, parallel.CHUNK):
+            monkeypatch.setattr(batch_module, "CHUNK", chunk)
+            for name, kw in (("one", {"jobs": 1}), ("two", {"jobs": 2}),
+                             ("threads", {"jobs": 1, "threads": 2})):
+                outs[chunk, name] = simulate_batch(motor, samples, progress=False, **kw)
+    ref = outs[parallel.CHUNK, "one"]
+    for key, batch in outs.items():
+        assert np.array_equal(batch.diverged["baseline"], grows), key
+        assert not batch.diverged["dobc"].any(), key
+        for tag in ("dobc", "baseline"):
+            for k, v in batch.measures[tag].items():
+                assert v.tobytes() == ref.measures[tag][k].tobytes(), (key, tag, k)
+    # runs at the chunks' edges (4 | 4 ... | 3, 16 | 7), each the single simulation of its row
+    for i in (0, 3, 4, 15, 16, 22):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", dobc_sym.DivergenceWarning)   # the baseline's
+            one = simulate(motor, plant_params=samples[i]).summary()
+        got = ref.measures["dobc"]["peak_error"][i]
+        assert got == pytest.approx(one["peak_error_with_observer"], rel=1e-9), i
+        if not grows[i]:
+            assert ref.measures["baseline"]["peak_error"][i] == pytest.approx(
+                one["peak_error_without_observer"], rel=1e-9), i
+
+
+def test_ctrl_c_stops_a_batch_instead_of_failing_a_run(motor):
+    """Before #25 item 6 the runs went in the main thread, where CasADi answered a Ctrl-C by
+    failing the run under way: it was counted as diverged (NaN) and the batch went on to its
+    end (300 runs: ~5 s).  Now the batch raises KeyboardInterrupt (the CLI: "interrupted")."""
+    import signal
+    import threading
+    samples = parameter_samples(motor, 300, SPREAD, seed=0)
+    main_thread = threading.main_thread().ident
+    threading.Timer(0.5, signal.pthread_kill, (main_thread, signal.SIGINT)).start()
+    with pytest.raises(KeyboardInterrupt), warnings.catch_warnings():
+        warnings.simplefilter("ignore", dobc_sym.DivergenceWarning)
+        simulate_batch(motor, samples, progress=False, jobs=1)
+
+
+def test_ctrl_c_stops_a_chunk_after_the_run_under_way(motor):
+    import signal
+    import threading
+    from dobc_sym.sim.continuous import _Model, _param_vectors
+    from dobc_sym.sim.scenario import scenario_from_table
+    model = _Model(motor, scenario_from_table(motor.system, motor.system.simulation))
+    _, ctrl = _param_vectors(motor, None)
+    fn = _Counting(model.run_fn("dobc", 1.0, 1.0))
+    P = np.tile(np.concatenate([NOMINAL, ctrl]).reshape(-1, 1), (1, 6))
+    X0 = np.tile(model.initial_state(P[:, 0]).reshape(-1, 1), (1, 6))
+    buffer = fn.buffer
+
+    def interrupting():            # the second run is interrupted while it is under way
+        buf, run = buffer()
+
+        def call():
+            if fn.buffered == 1:
+                signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+            run()
+        return buf, call
+    fn.buffer = interrupting
+    with pytest.raises(KeyboardInterrupt):
+        parallel.evaluate(fn, X0, P)
+    assert fn.buffered == 2        # the run under way ended, none after it began
