@@ -383,3 +383,39 @@ def test_ctrl_c_stops_a_chunk_after_the_run_under_way(motor):
     with pytest.raises(KeyboardInterrupt):
         parallel.evaluate(fn, X0, P)
     assert fn.buffered == 2        # the run under way ended, none after it began
+
+
+UNSTABLE = """
+states = ["x1"]
+[parameters]
+a = 1.0
+[dynamics]
+f  = ["a*x1"]
+g1 = ["1"]
+g2 = ["1"]
+h  = "x1"
+[observer]
+p0 = 5.0
+[controller]
+alpha = "-x1/2"
+[simulation]
+t_final = 60
+dt = 0.1
+x0 = [0.01]
+"""
+
+
+def test_a_batch_whose_nominal_run_blows_up_still_counts_its_diverged_runs(write_model):
+    # x1' = a x1 + u + w, u = -x1/2 - w_hat, w_hat = z + 5 x1, w = 0.  By hand:
+    # w_hat' = -5 w_hat + 5 (a - 1) x1 (the observer sees (a - 1) x1 as its disturbance), so
+    # with the observer the loop is [[a - 1/2, -1], [5 (a - 1), -5]]: a = 1 has the pole +1/2,
+    # a = 0.2 has det = -2.5 < 0, a pole at +0.436: both diverge; without it x1' = (a - 1/2) x1:
+    # a = 1 diverges (0.01 e^30 = 1.07e11 at 60 s), a = 0.2 decays.  The nominal run (a = 1)
+    # blows up, so it is no yardstick: before, its 1e11 peak was every run's scale and nothing
+    # counted as diverged.
+    design = dobc_sym.derive(dobc_sym.load_model(write_model(UNSTABLE)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = simulate_batch(design, [[1.0], [0.2]], jobs=1)
+    assert result.diverged["dobc"].tolist() == [True, True]
+    assert result.diverged["baseline"].tolist() == [True, False]
