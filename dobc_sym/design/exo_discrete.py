@@ -189,35 +189,46 @@ def _ends(design) -> list[np.ndarray] | None:
 
 
 class _EulerNorms:
-    """The P-norms of the euler error matrix E(dt) = e^{A dt} − K D C Γ_A over the ends of D."""
+    """The P-norms of the euler error matrix E(dt) = e^{A dt} − K D C Γ_A over the ends of D,
+    and of its derivative dE/dt = M e^{A dt} (M = A − K D C)."""
 
     def __init__(self, design, ends: list) -> None:
         gain = design.exosystem
         self.P, self.A, K, C = _floats(gain)
         self.lam = float(gain.lambda0)
         self.KDC = [K @ D @ C for D in ends]
-        self.mu = max(_p_norm(self.P, self.A - X) for X in self.KDC)
+        self.M = [self.A - X for X in self.KDC]
+        self.mu = max(_p_norm(self.P, M) for M in self.M)
         self.alpha = _p_norm(self.P, self.A) if np.any(self.A) else 0.0
-        self.beta = max(_p_norm(self.P, X) for X in self.KDC)
+        self.nu = _log_norm(self.P, self.A)
 
     def bound(self, dt: float) -> float:
-        """√(1 − 2λ0 dt + μ² dt²) + r(dt), r(dt) = (e^{α dt} − 1 − α dt)(1 + β/α)."""
+        """√(1 − 2λ0 dt + μ² dt²) + r(dt), r(dt) = μ (e^{α dt} − 1 − α dt)/α."""
         a = self.alpha
-        rest = (math.expm1(a * dt) - a * dt) * (1 + self.beta / a) if a else 0.0
+        if a * dt > 700:
+            return math.inf
+        rest = self.mu * (math.expm1(a * dt) - a * dt) / a if a else 0.0
         return math.sqrt(max(1 - 2 * self.lam * dt + (self.mu * dt) ** 2, 0.0)) + rest
 
-    def norm(self, dt: float) -> float:
-        """max over the ends of ‖E(dt)‖_P, e^{A dt} and Γ_A from e^{[[A, I], [0, 0]] dt}."""
+    def at(self, dt: float) -> tuple[float, float]:
+        """(max over the ends of ‖E(dt)‖_P, max of ‖M e^{A dt}‖_P), e^{A dt} and Γ_A from one
+        e^{[[A, I], [0, 0]] dt}."""
         from scipy.linalg import expm
         S = len(self.A)
         big = np.zeros((2 * S, 2 * S))
         big[:S, :S], big[:S, S:] = self.A * dt, np.eye(S) * dt
         F = expm(big)
-        return max(_p_norm(self.P, F[:S, :S] - X @ F[:S, S:]) for X in self.KDC)
+        return (max(_p_norm(self.P, F[:S, :S] - X @ F[:S, S:]) for X in self.KDC),
+                max(_p_norm(self.P, M @ F[:S, :S]) for M in self.M))
 
-    def slope(self, dt: float) -> float:
-        """A bound on ‖dE/dt‖_P over [0, dt]: dE/dt = M e^{A dt}, so ≤ μ e^{α dt}."""
-        return self.mu * math.exp(self.alpha * dt)
+
+def _log_norm(P: np.ndarray, A: np.ndarray) -> float:
+    """ν = ½ λ_max(AᵀP + PA, P), rounded up: ‖e^{A s}‖_P ≤ e^{ν s} for s ≥ 0 (0 for the
+    rotations of a harmonic model, whatever P)."""
+    from scipy.linalg import eigh
+    Q = A.T @ P + P @ A
+    top = 0.5 * float(eigh(0.5 * (Q + Q.T), P, eigvals_only=True)[-1])
+    return top + 1e-9 * (abs(top) + float(np.linalg.norm(A, 2)))
 
 
 def _first_crossing(bound) -> float:
@@ -238,20 +249,23 @@ def _first_crossing(bound) -> float:
 
 def euler_limit(design) -> float | None:
     """The certified euler limit of :func:`step_limit`, None when D's range has no known
-    vertices.  (0, dt1) from the convex bound, then walked on: at dt with ‖E(dt)‖_P = f < 1,
-    ‖E‖_P < 1 on [dt, dt + h] for h = (1 − f)/(2 μ e^{α (dt + h)}) (the slope bound), until the
-    step falls below 1e-6 of dt."""
+    vertices.  (0, dt1) from the convex bound, then walked on: at dt with ‖E(dt)‖_P = f < 1
+    and g = ‖M e^{A dt}‖_P, ‖E‖_P < 1 on [dt, dt + h] when f + h g e^{ν h} < 1 (‖dE/dτ‖_P =
+    ‖M e^{A dt} e^{A (τ − dt)}‖_P ≤ g e^{ν (τ − dt)}, ν the P-log-norm of A), h = (1 − f)/(2 g)
+    or less, until the step falls below 1e-6 of dt.  The slope is the local one, at dt: the
+    steps do not shrink with the frequency (the bound from 0, ‖M‖_P e^{‖A‖_P dt}, grew as
+    e^{ω dt √κ(P)}: 150 s at ω = 50)."""
     ends = _ends(design)
     if ends is None:
         return None
     e = _EulerNorms(design, ends)
     dt = _first_crossing(e.bound)
     for _ in range(100000):
-        f = e.norm(dt)
+        f, g = e.at(dt)
         if not f < 1:
             break
-        h = (1 - f) / (2 * e.slope(dt))
-        while e.slope(dt + h) * h >= 1 - f:     # the slope grew over the step: shorten it
+        h = (1 - f) / (2 * g)
+        while h * g * math.exp(e.nu * h) >= 1 - f:     # the growth over the step: shorten it
             h /= 2
         if h < 1e-6 * dt:
             break
@@ -264,7 +278,7 @@ def step_limit(design, method) -> tuple[float | None, str]:
     every dt; what it means), computed once per design and method: every stage that states it
     (derive's JSON and text, the report, the C, the sampled simulation) reads the design's
     :attr:`~.derivation.Derivation.step_limits` memo (the euler limit is a bisection and a
-    norm walk, ~13 ms), which lives and dies with the design.
+    norm walk, a few hundred exponentials of 2S×2S), which lives and dies with the design.
     """
     memo = design.step_limits
     if method not in memo:
@@ -276,14 +290,15 @@ def _certified_limit(design, method) -> tuple[float | None, str]:
     """:func:`step_limit`'s computation, by method:
 
     * lowpass: None (‖e^{M dt}‖_P ≤ e^{−λ0 dt} for every dt).
-    * euler: E = e^{A dt} − K D C Γ_A = I + dt M + Σ_(k≥2) dt^k/k! (A^k − K D C A^(k−1)), so
-      ‖E‖_P ≤ √(1 − 2 λ0 dt + μ² dt²) + r(dt) with μ = max ‖M‖_P over the ends of D (convex
-      in D: ‖I + dt M‖_P² ≤ 1 + dt·max vᵀ(MᵀP + PM)v/vᵀPv + dt²‖M‖_P²), α = ‖A‖_P,
-      β = max ‖K D C‖_P and r(dt) = Σ_(k≥2) dt^k/k! (α^k + β α^(k−1)) = (e^{α dt} − 1 − α dt)(1 + β/α).
+    * euler: E = e^{A dt} − K D C Γ_A = I + dt M + Σ_(k≥2) dt^k/k! M A^(k−1) (A^k − K D C
+      A^(k−1) = M A^(k−1)), so ‖E‖_P ≤ √(1 − 2 λ0 dt + μ² dt²) + r(dt) with μ = max ‖M‖_P
+      over the ends of D (convex in D: ‖I + dt M‖_P² ≤ 1 + dt·max vᵀ(MᵀP + PM)v/vᵀPv +
+      dt²‖M‖_P²), α = ‖A‖_P and r(dt) = Σ_(k≥2) dt^k/k! μ α^(k−1) = μ (e^{α dt} − 1 − α dt)/α.
       The bound is convex in dt, 1 at dt = 0 with slope −λ0: below 1 exactly on (0, dt1), found
       by bisection.  It is loose (the triangle inequality), so from dt1 on ‖E(dt)‖_P itself is
       evaluated at the ends of D (convex in D: the maximum over the range is at an end) and
-      walked on with the slope bound ‖dE/dt‖_P = ‖M e^{A dt}‖_P ≤ μ e^{α dt} (:func:`euler_limit`).
+      walked on with the local slope bound ‖dE/dτ‖_P ≤ ‖M e^{A dt}‖_P e^{ν (τ − dt)}
+      (:func:`euler_limit`).
       Below the limit the error contracts in the P-norm at every sample whose D lies in the
       certified range (D frozen over the sample; the norms in double precision, the limit taken
       1e-6 below); 0 when no limit is certified (a vector D(x) over the state: no dt is).
