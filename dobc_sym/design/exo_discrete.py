@@ -224,7 +224,9 @@ class _EulerNorms:
 
 def _log_norm(P: np.ndarray, A: np.ndarray) -> float:
     """ν = ½ λ_max(AᵀP + PA, P), rounded up: ‖e^{A s}‖_P ≤ e^{ν s} for s ≥ 0 (0 for the
-    rotations of a harmonic model, whatever P)."""
+    rotations of a harmonic model, whatever P).  An exosystem's A has its eigenvalues on the
+    imaginary axis, so ν ≥ 0; the walk reads max(ν, 0) all the same, since ∫_0^h e^{ν s} ds ≤
+    h e^{νh} holds only for ν ≥ 0."""
     from scipy.linalg import eigh
     Q = A.T @ P + P @ A
     top = 0.5 * float(eigh(0.5 * (Q + Q.T), P, eigvals_only=True)[-1])
@@ -265,7 +267,7 @@ def euler_limit(design) -> float | None:
         if not f < 1:
             break
         h = (1 - f) / (2 * g)
-        while h * g * math.exp(e.nu * h) >= 1 - f:     # the growth over the step: shorten it
+        while h * g * math.exp(max(e.nu, 0.0) * h) >= 1 - f:   # growth over the step: shorten
             h /= 2
         if h < 1e-6 * dt:
             break
