@@ -20,8 +20,12 @@ write with numbers).  Their partial derivatives raise
 says where it met one rather than differentiating a step into a Dirac impulse.  A zero partial
 would be wrong for the steps: the design reads "every partial is zero" as "does not depend on
 the state" (:func:`~dobc_sym.symbolic.lie.state_dependence`), and sign(x1) is not constant.
-``Abs`` keeps its derivative sign(x): it is continuous, so a zero gradient still means a
-constant, and x·|x| (quadratic drag) stays differentiable at 0.
+``Abs`` keeps its derivative: the design's own step :class:`AbsSlope`, printed and generated as
+sign(x) by every backend but never the ``sign`` a model writes (sympy compares types).  A second
+derivative through it is a Dirac impulse, which the Lie derivatives drop only where a factor
+that vanishes where its argument does multiplies it (x·δ(x) = 0: x·|x|, quadratic drag, stays
+twice differentiable, d²(x·|x|)/dx² = 2 sign(x)) and refuse, naming the model's ``Abs``,
+anywhere else (:mod:`~dobc_sym.symbolic.impulse`).
 """
 from __future__ import annotations
 
@@ -59,6 +63,28 @@ def _shown(node: sp.Basic) -> str:
 
 def _partial(e: sp.Function, i: int) -> sp.Expr:
     return e.fdiff(i + 1)
+
+
+class AbsSlope(sp.sign):
+    """d|a|/da: sign(a) as the design's own object, made only by Abs's partial derivative.  Its
+    class is named ``sign`` so that every printer and backend writes it as sign (its table
+    entry shares sign's interval, C and CasADi spellings); it is never equal to a ``sign`` a
+    model writes, whose derivative is refused outright, while the Lie derivatives drop this
+    one's impulse where a vanishing factor multiplies it (:mod:`~dobc_sym.symbolic.impulse`)."""
+
+
+AbsSlope.__name__ = "sign"          # the printers' spelling; __qualname__ keeps it picklable
+
+
+def _abs_partial(e: sp.Function, i: int) -> sp.Expr:
+    return AbsSlope(e.args[0])
+
+
+def _slope_partial(e: sp.Function, i: int) -> sp.Expr:
+    """A Dirac impulse: refused, and said of the ``Abs`` the model wrote."""
+    a = e.args[0]
+    raise NoDerivative(sp.Abs(a), f"its derivative {_shown(e)} is a step, which has no "
+                       f"derivative where {_shown(a)} = 0")
 
 
 def _no_partial(why: str) -> Callable[[sp.Function, int], sp.Expr]:
@@ -181,7 +207,7 @@ _ENTRIES = (
              "acos"),
     Function("atan", sp.atan, 1, sp.atan, lambda x: iv.atan2(x, iv.mpf(1)), "atan", "atan", "odd"),
     Function("atan2", sp.atan2, 2, sp.atan2, _atan2, "atan2", "atan2", cut=_atan2_cut),
-    Function("Abs", sp.Abs, 1, sp.Abs, abs, "fabs", "fabs", "even"),
+    Function("Abs", sp.Abs, 1, sp.Abs, abs, "fabs", "fabs", "even", _abs_partial),
     Function("sign", sp.sign, 1, sp.sign, I.sign, "sign", "sign", "odd",
              partial=_no_partial(_STEP)),
     Function("Heaviside", sp.Heaviside, 1, sp.Heaviside, _heaviside, "heaviside", "heaviside",
@@ -194,10 +220,20 @@ _ENTRIES = (
     Function("sat", _sat, 3, None, None, None, None),
 )
 
+#: the design's own functions, which no model writes: their names are the design cache's only
+#: (its operation ``"Abs'"``), never the parser's
+_INTERNAL = (
+    Function("Abs'", AbsSlope, 1, AbsSlope, I.sign, "sign", "sign", "odd", _slope_partial,
+             cut=lambda x: I.contains_zero(x)),
+)
+
 #: name in a model file -> entry
 FUNCTIONS: Mapping[str, Function] = {f.name: f for f in _ENTRIES}
+#: the design cache's operation names: the model's functions and the design's own
+OPERATIONS: Mapping[str, Function] = {**FUNCTIONS, **{f.name: f for f in _INTERNAL}}
 #: sympy class -> entry (the functions that are classes of their own: all but sqrt)
-BY_CLASS: Mapping[type, Function] = {f.cls: f for f in _ENTRIES if f.cls is not None}
+BY_CLASS: Mapping[type, Function] = {f.cls: f for f in (*_ENTRIES, *_INTERNAL)
+                                     if f.cls is not None}
 #: named constants a model may use
 CONSTANTS: Mapping[str, sp.Expr] = {"pi": sp.pi, "E": sp.E}
 

@@ -31,7 +31,9 @@ them as text and parsing them back would rebuild them another way).  An entry is
   (:mod:`dobc_sym.symbolic.internal`); ``["constant", "pi"]`` or ``["constant", "E"]``: the
   number, never a model's parameter ``pi`` or ``E``;
 * ``["+", i, j, …]``, ``["*", i, j, …]``, ``["**", base, exponent]`` or ``[function, i, …]``
-  (a name of :data:`dobc_sym.functions.FUNCTIONS`): that operation on earlier entries;
+  (a name of :data:`dobc_sym.functions.FUNCTIONS`, or ``"Abs'"``, the design's own
+  sign(a) that Abs's derivative makes, :class:`dobc_sym.functions.AbsSlope`): that operation
+  on earlier entries;
 * ``["Float", sign, mantissa, exponent, precision]``: a sympy Float, exactly (certified bounds).
 
 ``design`` holds each part of the :class:`~dobc_sym.design.derivation.Derivation` under the
@@ -51,7 +53,7 @@ from typing import Any, Callable, Mapping
 import sympy as sp
 
 from ..errors import DerivationError, ModelError
-from ..functions import CONSTANTS, FUNCTIONS
+from ..functions import CONSTANTS, OPERATIONS
 from ..model.parse import parse_expression
 from ..model.system import ControlAffineSystem
 from ..model.toml import load_model
@@ -142,7 +144,7 @@ class _Decoder:
             if len(args) != 2:
                 raise ModelError("'**' takes 2 arguments")
             return sp.Pow(*args, evaluate=False)
-        spec = FUNCTIONS.get(op)
+        spec = OPERATIONS.get(op)
         if spec is None or spec.cls is None:
             raise ModelError(f"unknown operation {op!r}")
         if not spec.takes(len(args)):

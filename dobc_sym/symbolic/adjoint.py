@@ -19,6 +19,7 @@ from sympy.core.function import ArgumentIndexError
 
 from .. import functions
 from ..errors import DerivationError
+from . import impulse
 from .graph import Graph, add, mul
 
 
@@ -93,5 +94,8 @@ def reverse_gradient(expr: sp.Expr, states: Sequence[sp.Symbol], graph: Graph
             grad[node] = bar
             continue
         for arg, partial in _partials(node, graph, moved):
+            if isinstance(arg, functions.AbsSlope) and impulse.vanishes([bar, partial],
+                                                                        arg.args[0], graph):
+                continue                    # c·δ(a) with c = 0 at a = 0 (:mod:`.impulse`)
             contributions.setdefault(graph.number(arg), []).append(mul(graph, [bar, partial]))
     return tuple(grad.get(x, S.Zero) for x in states)

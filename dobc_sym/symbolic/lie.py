@@ -11,6 +11,7 @@ from ..budget import limited
 from .. import functions
 from ..errors import DerivationError
 from .adjoint import function_partial, reverse_gradient
+from . import impulse
 from .enclosure import Undefined, enclosure, point_enclosure
 from .expansion import MAX_TERMS, expanded_terms
 from .graph import CANONICAL_LIMIT, Graph, add, canonical, fold, mul, substitute
@@ -81,6 +82,10 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
         """L_v e from the derivatives ``d`` of e's arguments (in their order)."""
         if e.is_Symbol:
             return vmap[e]
+        if isinstance(e, functions.AbsSlope):
+            return impulse.step_derivative(e, d[0], graph)
+        if any(isinstance(da, impulse.Impulses) for da in d):
+            return _carrying_impulses(e, d, moved, graph)
         if e.is_Add:
             return add(graph, d)
         if e.is_Mul:
@@ -107,7 +112,27 @@ def directional_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: S
             return add(graph, terms)
         raise DerivationError(f"cannot differentiate {type(e).__name__} ({e})")
 
-    return fold(expr, {}, rule, lambda e: S.Zero if moved.isdisjoint(graph.symbols(e)) else None)
+    return impulse.result(fold(expr, {}, rule,
+                               lambda e: S.Zero if moved.isdisjoint(graph.symbols(e)) else None))
+
+
+def _carrying_impulses(e: sp.Basic, d: list, moved: frozenset, graph: Graph):
+    """:func:`directional_derivative`'s rule where an argument's derivative carries the
+    impulse of a sign(a) that Abs's derivative made (:mod:`.impulse`): each term is the
+    argument's derivative times its cofactors, which may drop the impulse."""
+    args = list(e.args)
+    if e.is_Add:
+        return impulse.total(d, graph)
+    if e.is_Mul:
+        return impulse.total([impulse.scaled(args[:j] + args[j + 1:], da, graph)
+                              for j, da in enumerate(d) if da is not S.Zero], graph)
+    if e.is_Pow and moved.isdisjoint(graph.symbols(args[1])):
+        return impulse.scaled([args[1], graph.adopt(Pow(args[0], args[1] - 1))], d[0], graph)
+    spec = functions.of(e)
+    if spec is None or e.is_Pow:            # an impulse in an exponent: nothing cancels it
+        return impulse.result(next(da for da in d if isinstance(da, impulse.Impulses)))
+    return impulse.total([impulse.scaled([function_partial(spec, e, i, graph)], da, graph)
+                          for i, da in enumerate(d) if da is not S.Zero], graph)
 
 
 def lie_derivative(expr: sp.Expr, states: Sequence[sp.Symbol], vector: Sequence[sp.Expr],
