@@ -533,3 +533,78 @@ def test_a_stable_run_driven_far_from_x0_by_its_disturbance_is_not_diverged():
         s = simulate(_integrator_loop("-2*x1", "50")).summary()
     assert s["diverged_with_observer"] is False and s["diverged_without_observer"] is False
     assert s["final_error_without_observer"] == pytest.approx(50.0, rel=1e-6)
+
+
+
+TRIPLE = """
+states = ["x1", "x2", "x3"]
+[dynamics]
+f  = ["x2", "x3", "0"]
+g1 = ["0", "0", "1"]
+g2 = ["0", "0", "1"]
+h  = "x1"
+[observer]
+p0 = 10.0
+[controller]
+kind = "feedback_linearization"
+poles = [-25, -25, -25]
+references = ["yd"]
+[simulation]
+t_final = 2.0
+dt = 0.001
+x0 = [0.0, 0.0, 0.0]
+references = { yd = "1" }
+"""
+
+SLOW = """
+states = ["x1", "x2"]
+[dynamics]
+f  = ["x2", "0"]
+g1 = ["0", "1"]
+g2 = ["0", "1"]
+h  = "x1"
+[observer]
+p0 = 1.0
+[controller]
+kind = "feedback_linearization"
+poles = [-0.08, -0.1]
+references = ["yd"]
+[simulation]
+t_final = 300.0
+dt = 0.1
+x0 = [0.0, 0.0]
+references = { yd = "0" }
+disturbance = { expression = "1" }
+"""
+
+
+def test_a_fast_loop_whose_acceleration_passes_the_factor_is_not_diverged(write_model):
+    # the review's chain3.toml.  w = 0, so both runs are the loop (d/dt + 25)^3 e = 0 of the
+    # error e = x1 - 1 from rest: e = -(1 + a t + (a t)^2/2) e^(-a t), a = 25, and
+    # x3 = e'' = a^3 t (1 - a t/2) e^(-a t), whose peak (at a t = 2 - sqrt 2) is
+    # 625 * 0.23058 = 144.1: beyond 100 times the scenario's size 1 (x0 = 0, y_ref = 1), but
+    # back near 0 at the end.  A stable loop: with one fixed scale per run both were "diverged".
+    a = 25.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = simulate(dobc_sym.derive(dobc_sym.load_model(write_model(TRIPLE))))
+    s = r.summary()
+    assert s["diverged_with_observer"] is False and s["diverged_without_observer"] is False
+    for run in (r.with_observer, r.without_observer):
+        t = run.t
+        assert run.x[:, 2] == pytest.approx(a ** 3 * t * (1 - a * t / 2) * np.exp(-a * t),
+                                            abs=1e-3)
+        assert np.max(np.abs(run.x[:, 2])) == pytest.approx(144.1, abs=0.1)
+
+
+def test_a_slow_loop_held_far_out_by_its_disturbance_is_not_diverged(write_model):
+    # the review's slow.toml: the baseline alone leaves e'' + 0.18 e' + 0.008 e = w = 1 (poles
+    # -0.08, -0.1), so x1 settles at 1/0.008 = 125, 125 times the scenario's size 1; the DOBC
+    # rejects w and x1 returns to 0.  Neither diverged.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = simulate(dobc_sym.derive(dobc_sym.load_model(write_model(SLOW))))
+    s = r.summary()
+    assert s["diverged_with_observer"] is False and s["diverged_without_observer"] is False
+    assert r.without_observer.x[-1, 0] == pytest.approx(125.0, rel=1e-4)
+    assert abs(r.with_observer.x[-1, 0]) < 1e-3

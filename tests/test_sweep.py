@@ -419,3 +419,40 @@ def test_a_batch_whose_nominal_run_blows_up_still_counts_its_diverged_runs(write
         result = simulate_batch(design, [[1.0], [0.2]], jobs=1)
     assert result.diverged["dobc"].tolist() == [True, True]
     assert result.diverged["baseline"].tolist() == [True, False]
+
+
+
+TRIPLE_B = """
+states = ["x1", "x2", "x3"]
+[parameters]
+b = 1.0
+[dynamics]
+f  = ["x2", "x3", "0"]
+g1 = ["0", "0", "b"]
+g2 = ["0", "0", "1"]
+h  = "x1"
+[observer]
+p0 = 10.0
+[controller]
+kind = "feedback_linearization"
+poles = [-25, -25, -25]
+references = ["yd"]
+[simulation]
+t_final = 2.0
+dt = 0.001
+x0 = [0.0, 0.0, 0.0]
+references = { yd = "1" }
+"""
+
+
+def test_a_stable_batch_whose_states_pass_the_factor_counts_no_divergence(write_model):
+    # the review's chain3b.toml: x3' = b u + w under feedback linearisation with poles -25 (x3)
+    # designed at b = 1.  Nominally x3 = a^3 t (1 - a t/2) e^(-a t) peaks at 144 (a = 25: 100
+    # times the scenario's size 1) and returns to 0.  The baseline at plant b has the
+    # characteristic polynomial s^3 + 75 b s^2 + 1875 b s + 15625 b, Hurwitz for b > 1/9
+    # (75 b * 1875 b > 15625 b): no run diverges.  Before, every run did.
+    design = dobc_sym.derive(dobc_sym.load_model(write_model(TRIPLE_B)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = simulate_batch(design, [[0.95], [1.0], [1.05]], jobs=1)
+    assert not result.diverged["dobc"].any() and not result.diverged["baseline"].any()

@@ -17,10 +17,9 @@ import numpy as np
 
 from ..errors import ModelError
 from . import noise, vary
-from .continuous import _Model, _param_vectors, check_output_step, nominal_peaks, plant_vector
+from .continuous import _Model, _param_vectors, check_output_step, nominal_scale, plant_vector
 from .measure import (BOUND_TOLERANCE, DEFAULT_DIVERGENCE_FACTOR, STATS, DivergenceWarning,
-                      check_factor, diverged, divergence_scale, envelope_index,
-                      perturbed_scale, problem_size)
+                      check_factor, diverged, envelope_index, problem_size)
 from .metrics import AFTER_SETTLE_STATS, windows
 from .parallel import CHUNK, Progress, check_jobs, executor, ordered
 from .scenario import DEFAULT_MAX_SAMPLES, Scenario, check_size, scenario_for
@@ -207,9 +206,8 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
         progress = sys.stderr.isatty()
     settle, est_settle = model.settle_times(p_ctrl, settle_time)
     nominal = np.concatenate([p_ctrl[:n_par], p_ctrl])
-    # the nominal runs' peaks, but not where the nominal run itself diverged (perturbed_scale)
-    scale = perturbed_scale(divergence_scale(nominal_peaks(model, nominal), design),
-                            problem_size(design, scenario.x0, model.signals()), factor)
+    scale = nominal_scale(model, nominal, problem_size(design, scenario.x0, model.signals()),
+                          factor)
     x0 = model.initial_state(nominal)          # z0 = -p(x0) at the design's parameters
     # a run is stopped (its right-hand side set to 0) once some |x_i| passes STOP times the
     # size it is said to diverge at: it has diverged by then, and grinding on would cost

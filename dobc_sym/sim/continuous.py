@@ -23,8 +23,8 @@ from ..design.signals import signals
 from ..errors import ModelError
 from ..model.controller import base_references
 from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, SimulationWarning, check_factor,
-                      check_settle_time, divergence_scale, measures, perturbed_scale,
-                      problem_size, reduce_fn, warn_run)
+                      check_settle_time, measures, nominal_scales, problem_size, reduce_fn,
+                      warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
 from . import noise
@@ -378,10 +378,13 @@ def _run(model: _Model, tag: str, p: np.ndarray) -> Run:
 LABELS = {"dobc": "with the observer", "baseline": "under the baseline alone"}
 
 
-def nominal_peaks(model: _Model, p_nominal: np.ndarray) -> np.ndarray:
-    """max_t |x_i| of the nominal runs (rows: with and without the observer), the scale a
-    perturbed run is said to diverge against."""
-    return np.array([np.max(np.abs(_run(model, tag, p_nominal).x), axis=0) for tag in LABELS])
+def nominal_scale(model: _Model, p_nominal: np.ndarray, size: float, factor: float
+                  ) -> np.ndarray:
+    """The scale a run of a perturbed plant is judged against: that of
+    :func:`.measure.nominal_scales` from the nominal runs (with and without the observer)."""
+    runs = {tag: _run(model, tag, p_nominal).x for tag in LABELS}
+    peaks = np.array([np.max(np.abs(x), axis=0) for x in runs.values()])
+    return nominal_scales(runs, peaks, model.design, size, factor)[1]
 
 
 def _measured(model: _Model, run: Run, settle: float, est_settle: float):
@@ -411,10 +414,10 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     the ADRC's tuning.  ``settle_time`` (default: the initial-condition transient's 2 % settling
     time, :func:`~dobc_sym.sim.metrics.transient`) starts the after-settling error measures; a
     grid above ``max_samples`` is refused before anything is allocated.  A run that diverges
-    (some |x_i| above ``divergence_factor`` times its scale: for the nominal plant the largest
-    of x0, the references, the disturbance and the [domain] extents,
-    :func:`~dobc_sym.sim.measure.problem_size`; for a perturbed one the nominal runs' peaks,
-    :func:`~dobc_sym.sim.measure.perturbed_scale`) or leaves the [domain] box is returned with a
+    (some |x_i| above ``divergence_factor`` times its scale: the nominal runs' peaks, or the
+    largest of x0, the references, the disturbance and the [domain] extents for a state a
+    nominal run blew up, :func:`~dobc_sym.sim.measure.nominal_scales`) or leaves the [domain]
+    box is returned with a
     :class:`~dobc_sym.sim.measure.DivergenceWarning` or ``DomainWarning``.
     """
     scenario = scenario_for(design, scenario, overrides)
@@ -436,12 +439,15 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
     n_par = model.n_par
     nominal = np.array_equal(p_plant, p_ctrl[:n_par])
     size = problem_size(design, scenario.x0, model.signals())
-    scale = np.full(model.nx, size) if nominal else perturbed_scale(
-        divergence_scale(nominal_peaks(model, np.concatenate([p_ctrl[:n_par], p_ctrl])), design),
-        size, factor)
+    if nominal:
+        scales, scale = nominal_scales({tag: r.x for tag, r in runs.items()},
+                                       np.array(list(peaks.values())), design, size, factor)
+    else:
+        scale = nominal_scale(model, np.concatenate([p_ctrl[:n_par], p_ctrl]), size, factor)
+        scales = dict.fromkeys(runs, scale)
     per_run = {}
     for tag in runs:
-        div, left = warn_run(design, LABELS[tag], stats[tag], peaks[tag], scale, factor)
+        div, left = warn_run(design, LABELS[tag], stats[tag], peaks[tag], scales[tag], factor)
         values = dict(zip(STATS, map(float, stats[tag])))
         if est_settle > scenario.t_final:
             values["peak_estimation_error"] = None     # no sample after the estimate settled

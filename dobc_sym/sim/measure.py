@@ -15,8 +15,8 @@ from ..errors import ModelError
 from .metrics import error_figures
 
 # a run diverged when its integration failed, a value is not finite, or some |x_i| grew beyond
-# this many times its scale (:func:`problem_size` for the nominal single simulation,
-# :func:`divergence_scale`, its nominal peak or a floor, for a perturbed plant or a batch)
+# this many times its scale (:func:`nominal_scales`: :func:`divergence_scale`, the nominal peak
+# or a floor, or :func:`problem_size` for a state a nominal run blew up)
 DEFAULT_DIVERGENCE_FACTOR = 100.0
 RELATIVE_FLOOR = 0.01          # a state without a [domain] is judged against at least this
                                # fraction of the largest nominal peak (:func:`divergence_scale`)
@@ -174,15 +174,10 @@ def divergence_scale(peaks: np.ndarray, design=None) -> np.ndarray:
 
 
 def problem_size(design, x0, signals) -> float:
-    """The size a run's states are judged against when no nominal run can be the yardstick (the
-    nominal single simulation: its runs are the nominal ones, and a run that blows up would be
-    its own scale): the largest of |x0_i|, the references' and the disturbance's magnitudes over
-    the run (``signals``: y_ref(t) and w(t) on the output grid) and the extents
-    max(|lower|, |upper|) of the [domain] intervals; 1 if all are 0.  A generous yardstick on
-    purpose (it mixes units): with the default factor 100, a run is said to diverge once a state
-    is 100 times larger than anything the scenario or the model states, which an unstable loop
-    reaches (x' = x/2 from x0 = 0.01: 0.01·e^(t/2) passes 1 at t = 9.2 s) and a loop that holds
-    its states near the references, the disturbance's size or the domain never does."""
+    """The size a state that a nominal run blew up is judged against (:func:`blown_up`; the
+    nominal runs cannot be their own yardstick there): the largest of |x0_i|, the references'
+    and the disturbance's magnitudes over the run (``signals``: y_ref(t) and w(t) on the output
+    grid) and the extents max(|lower|, |upper|) of the [domain] intervals; 1 if all are 0."""
     domain = design.system.domain
     parts = [np.abs(np.asarray(x0, float)).ravel(),
              *(np.abs(np.asarray(v, float)).ravel() for v in signals),
@@ -193,11 +188,33 @@ def problem_size(design, x0, signals) -> float:
     return top if top > 0 else 1.0
 
 
-def perturbed_scale(nominal_scale: np.ndarray, size: float, factor: float) -> np.ndarray:
-    """The scale of a single run of a perturbed plant: the nominal runs'
-    :func:`divergence_scale`, except for a state the nominal run itself took beyond ``factor``
-    times ``size`` (:func:`problem_size`): that run diverged and is no yardstick, ``size`` is."""
-    return np.where(nominal_scale > factor * size, size, nominal_scale)
+def blown_up(x: np.ndarray, size: float, factor: float) -> np.ndarray:
+    """Per state of one run (``x``: samples × states), whether the run blew it up: at the run's
+    end |x_i| is above ``factor`` times ``size`` (:func:`problem_size`) and above twice its
+    largest value over the run's first half, far beyond anything the scenario or the model
+    states and still growing.  x' = x/2 from x0 = 0.01 over 60 s ends at 1.07e11, e^15 times
+    its first half; a stable loop is not blown up however large its states get on the way (a
+    fast triple integrator's acceleration peaks at 144 and ends near 0; a slow loop that a
+    disturbance of 1 holds at x1 = 125 ends where its first half did)."""
+    x = np.abs(np.asarray(x, float))
+    if x.shape[0] < 2:
+        return np.zeros(x.shape[1:], bool)
+    end, first = x[-1], np.max(x[:(x.shape[0] + 1) // 2], axis=0)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(end) & (end > factor * size) & (end > 2 * first)
+
+
+def nominal_scales(runs: dict, peaks: np.ndarray, design, size: float, factor: float
+                   ) -> tuple[dict, np.ndarray]:
+    """The scales of the nominal runs (``runs``: tag -> their trajectories, samples × states;
+    ``peaks``: their max_t |x_i|, one row each): (per nominal run, for every other run).  A
+    state is judged against :func:`divergence_scale` of the nominal peaks, except a state a
+    nominal run blew up (:func:`blown_up`): in that run, and in every other run (a perturbed
+    plant's, a compared law's), it is judged against ``size``, since that run is no yardstick."""
+    base = divergence_scale(peaks, design)
+    blown = {tag: blown_up(x, size, factor) for tag, x in runs.items()}
+    per_run = {tag: np.where(b, size, base) for tag, b in blown.items()}
+    return per_run, np.where(np.any(list(blown.values()), axis=0), size, base)
 
 
 def diverged(stats: np.ndarray, peaks: np.ndarray, scale: np.ndarray, factor: float
@@ -228,9 +245,9 @@ def warn_run(design, label: str, stats: np.ndarray, peaks: np.ndarray, scale: np
     elif div:
         i = int(np.argmax(peaks / scale))
         warnings.warn(f"the closed loop {label} diverged: |{names[i]}| reached {peaks[i]:.3g}, "
-                      f"more than {factor:g} times its scale {scale[i]:.3g} (the largest of x0, the "
-                      "references, the disturbance and the [domain] extents, or for a perturbed "
-                      "plant its nominal peak: see problem_size and divergence_scale)",
+                      f"more than {factor:g} times its scale {scale[i]:.3g} (the nominal runs' peak, or "
+                      "where a nominal run blew it up the largest of x0, the references, the "
+                      "disturbance and the [domain] extents: see nominal_scales)",
                       DivergenceWarning, stacklevel=stacklevel)
     if not design.system.domain:
         return div, None
