@@ -245,9 +245,10 @@ def warn_run(design, label: str, stats: np.ndarray, peaks: np.ndarray, scale: np
     elif div:
         i = int(np.argmax(peaks / scale))
         warnings.warn(f"the closed loop {label} diverged: |{names[i]}| reached {peaks[i]:.3g}, "
-                      f"more than {factor:g} times its scale {scale[i]:.3g} (the nominal runs' peak, or "
-                      "where a nominal run blew it up the largest of x0, the references, the "
-                      "disturbance and the [domain] extents: see nominal_scales)",
+                      f"more than {factor:g} times its scale {scale[i]:.3g} (the nominal runs' "
+                      "peak, or where a nominal run blew it up the largest of x0, the "
+                      "references, the disturbance and the [domain] extents: see "
+                      "nominal_scales)",
                       DivergenceWarning, stacklevel=stacklevel)
     if not design.system.domain:
         return div, None
