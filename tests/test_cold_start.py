@@ -51,3 +51,41 @@ def test_every_public_name_is_there_on_first_use():
                   "assert sorted(dobc_sym.__all__) == sorted(n for n in dir(dobc_sym) "
                   "if n in dobc_sym.__all__)")
     assert "dobc_sym.backends.base" in mods and "dobc_sym.sim.batch" in mods
+
+
+#: what a derivation of a scalar model with a bounded-rate observer, no zero dynamics and no
+#: parameter ranges never runs (#25 item 2: each module was imported, none of its functions
+#: called): the exosystem observer's gain and rows (#22), the lumped disturbance and the
+#: signals it reads (#23), the exact verdict on zero dynamics, the vector controller, the design
+#: cache's format and checks, the model file's writer and the pole reader of [controller]
+NOT_FOR_SCALAR_DERIVE = (
+    "dobc_sym.design.exo_gain", "dobc_sym.design.exo_printing", "dobc_sym.design.lumped",
+    "dobc_sym.design.signals", "dobc_sym.design.zero_stability", "dobc_sym.design.decoupling",
+    "dobc_sym.design.cache_format", "dobc_sym.design.cache_checks", "dobc_sym.model.write",
+    "dobc_sym.model.poles")
+
+
+def test_scalar_derive_loads_none_of_the_other_shapes_parts():
+    # Duffing (read by hand): one input, one disturbance, no [disturbance_model], rho = n = 2,
+    # no parameter ranges, no [controller] poles; the command prints the text, not --json
+    mods = loaded("import io, contextlib\nfrom dobc_sym.cli import main\n"
+                  "with contextlib.redirect_stdout(io.StringIO()):\n"
+                  f"    assert main(['derive', {str(EXAMPLES / 'duffing.toml')!r}]) == 0")
+    assert sorted(m for m in NOT_FOR_SCALAR_DERIVE if m in mods) == []
+
+
+def test_each_part_is_loaded_where_a_design_needs_it(tmp_path):
+    # the other side of the test above: the two-input arm loads the vector controller, the ramp
+    # observer the exosystem gain and rows, Duffing with a mass range the lumped disturbance,
+    # maglev (its [controller] poles) the pole reader
+    code = ("import io, contextlib\nfrom dobc_sym.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    assert main(['derive', {!r}]) == 0")
+    assert "dobc_sym.design.decoupling" in loaded(code.format(str(EXAMPLES / "arm2_torques.toml")))
+    ramp = loaded(code.format(str(EXAMPLES / "duffing_ramp.toml")))
+    assert {"dobc_sym.design.exo_gain", "dobc_sym.design.exo_printing"} <= ramp
+    ranged = tmp_path / "duffing.toml"
+    ranged.write_text((EXAMPLES / "duffing.toml").read_text().replace(
+        "m = 1.0 ", "m = { value = 1.0, range = [0.8, 1.2] } "))
+    assert "dobc_sym.design.lumped" in loaded(code.format(str(ranged)))
+    assert "dobc_sym.model.poles" in loaded(code.format(str(EXAMPLES / "maglev.toml")))

@@ -16,7 +16,6 @@ from ..symbolic.graph import Graph, canonical, finish
 from ..symbolic.lie import (Undecided, constant_value, is_identically_zero, lie_derivative,
                              state_dependence)
 from .observer import W_HAT, relative_degree
-from .zero_stability import exact_verdict
 
 
 @dataclass(frozen=True)
@@ -286,6 +285,7 @@ def zero_dynamics(system, degrees) -> dict | None:
         return None
     import numpy as np  # deferred (after the return above): scipy.linalg costs 0.2 s of import
     import scipy.linalg  # that a model without zero dynamics never needs
+    from .zero_stability import exact_verdict   # (nor this exact verdict on them)
     values = dict(system.parameter_values)
     xe = system.equilibrium or tuple(sp.Integer(0) for _ in system.states)
     at = {**values, **dict(zip(system.states, xe))}

@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import sympy as sp
 
@@ -27,13 +27,15 @@ from ..symbolic.certify import check_denominators
 from ..symbolic.domains import domain_warnings
 from ..symbolic.graph import Graph, distinct_ops
 from ..symbolic.lie import exact_parameter_values
-from . import cache_format, printing
+from . import printing
 from .control import Matching
 from .discrete import discretization
-from .exo_gain import ExosystemGain, ExosystemShape
 from .gain import MatrixGain, ScalarGain, shape_of
 from .numbers import check_design
 from .observer import Observer, observer
+
+if TYPE_CHECKING:   # the exosystem observer's gain (#22): imported by a design that has one
+    from .exo_gain import ExosystemGain
 
 
 class _From:
@@ -94,6 +96,9 @@ class Derivation:
     def exosystem(self) -> ExosystemGain | None:
         """The exosystem observer's gain and certificate (#22), None for today's bounded-rate
         observer."""
+        if isinstance(self.gain, (ScalarGain, MatrixGain)):   # bounded rate: no exo_gain import
+            return None
+        from .exo_gain import ExosystemGain
         return self.gain if isinstance(self.gain, ExosystemGain) else None
 
     @property
@@ -194,11 +199,13 @@ class Derivation:
 
     def to_cache(self) -> str:
         """The design as a cache text (:mod:`dobc_sym.design.cache`), for ``load_design``."""
+        from . import cache_format
         return cache_format.to_cache(self)
 
     def save(self, path) -> None:
         """Write the design's cache to ``path``; ``dobc_sym.load_design(model, path)`` reads it
         back without deriving again (:mod:`dobc_sym.design.cache`)."""
+        from . import cache_format
         cache_format.save_design(self, path)
 
     # notebook display (as sympy objects have): thin calls into dobc_sym.reporting.display,
@@ -262,6 +269,7 @@ def _checked(system: ControlAffineSystem, time_budget: float) -> Derivation:
             domains = tuple(domain_warnings(system, fields))
         shape = shape_of(system)
         if system.disturbance_model is not None:      # #22: the exosystem observer
+            from .exo_gain import ExosystemShape
             shape = ExosystemShape(shape)
         design = _derive(system, shape, domains, time_budget)
     check_design(design)   # every number the backends use is a normal double (#20 item 7)

@@ -27,7 +27,7 @@ from ..budget import limited, stage
 from ..errors import DerivationError
 from ..symbolic.graph import Graph
 from ..symbolic.lie import constant_value, exact_parameter_values, state_dependence
-from . import control, decoupling, observer as obs
+from . import control, observer as obs
 from .numbers import check_gain, check_scalar, check_vector, require_double
 from .observer import state_box  # the domain box of a certificate (exo_gain reads it here)
 
@@ -151,7 +151,11 @@ class MatrixGain:
                      "D(x) varies strongly over the domain",)
         return cls(P0, lam0, method, nu, lam_seen, nu_seen), notes
 
-    controller = staticmethod(decoupling.vector_controller)
+    @staticmethod
+    def controller(*args):
+        """:func:`.decoupling.vector_controller`, imported on first use (no scalar design does)."""
+        from .decoupling import vector_controller
+        return vector_controller(*args)
 
     def error_bound(self, wd: sp.Expr) -> sp.Expr:
         """wd/λ0."""

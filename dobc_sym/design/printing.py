@@ -12,8 +12,6 @@ from ..budget import limited
 from ..symbolic.graph import Graph
 from ..symbolic.internal import design_spellings, printed_subs, renamed, shown
 from ..symbolic.share import ORDER, common_subexpressions
-from . import exo_printing
-from .lumped import lumped_disturbance
 
 #: JSON and text print an expression in full up to this many operations (as a tree); beyond it
 #: the printed quantities share common subexpressions ``_s1, _s2, ...``
@@ -57,6 +55,7 @@ def expressions(d) -> dict[str, Any]:
     if d.gain.scalar:
         tree["l"] = list(d.l)
     if d.exosystem is not None:          # #22: l as rows, ξ̂ and A − K D C
+        from . import exo_printing       # imported by an exosystem design only
         tree.update(exo_printing.expressions(d))
     return tree
 
@@ -96,9 +95,10 @@ def to_dict(d) -> dict[str, Any]:
     out = {key: exprs[key] if key in exprs else
            _VALUES[key](d, exprs) if key in _VALUES else getattr(d, key) for key in keys}
     if d.exosystem is not None:          # #22: the exosystem observer's own keys
+        from . import exo_printing
         out.update(exo_printing.json_keys(d, exprs))
     out = _closing(out, d, exprs, subexpressions)
-    if (lumped := lumped_disturbance(d)) is not None:
+    if (lumped := _lumped(d)) is not None:
         out["lumped_disturbance"] = lumped.to_dict()
     return out
 
@@ -107,11 +107,20 @@ def to_text(d) -> str:
     """A readable derivation, one quantity a line (what ``dobc-sym derive`` prints): the
     header, the observer's rows, the rows after the observer (the shape's tail), the warnings
     and the lumped disturbance (if any)."""
-    lumped = lumped_disturbance(d)
+    lumped = _lumped(d)
     data = to_dict(d)
     rows = _observer_rows(d, data) + _tail(d, data)
     body = _layout(_header(d, data), rows, d.warnings, data)
     return body + ("" if lumped is None else lumped.to_text())
+
+
+def _lumped(d):
+    """:func:`.lumped.lumped_disturbance` of ``d``: None without parameter ranges, and then
+    :mod:`.lumped` is not imported (most designs never need it)."""
+    if not d.system.parameter_ranges:
+        return None
+    from .lumped import lumped_disturbance
+    return lumped_disturbance(d)
 
 
 def _header(d, data: dict) -> list:
@@ -143,6 +152,7 @@ def _observer_rows(d, data: dict) -> list:
     else:
         rows += [(f"D row {j + 1}", ", ".join(r)) for j, r in enumerate(data["n"])]
     if d.exosystem is not None:
+        from . import exo_printing
         return rows + exo_printing.text_rows(d, data)
     return rows + _gain_rows(d, data) + _observed(d, data)
 

@@ -21,7 +21,6 @@ import sympy as sp
 
 from ..errors import ModelError
 from .fields import check_symbols, expr, finite_number, sequence
-from .poles import poles as read_poles
 
 _KINDS = (None, "expression", "feedback_linearization")
 
@@ -113,6 +112,7 @@ def _linearization(system, seen: set[str]) -> dict:
         raise ModelError("give poles or coefficients (one of them)", field="controller")
     refs = _references(system, seen, q)
     if system.poles is not None:
+        from .poles import poles as read_poles   # (a model giving poles: imported by one)
         return {"references": refs, "poles": _rows(
             system, system.poles, "controller.poles", lambda row, where: read_poles(row))}
     return {"references": refs, "coefficients": _rows(

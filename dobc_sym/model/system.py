@@ -21,7 +21,6 @@ from .fields import (check_symbols as _check_symbols, expr as _expr,
                      finite_number as _finite_number, gain_matrix, listed_rows, matrix_rows,
                      sequence as _sequence, signal_list, symbol as _symbol)
 from .parse import check_name
-from .write import to_toml as _to_toml
 
 
 MAX_STATES = 200
@@ -374,7 +373,8 @@ class ControlAffineSystem:
     def to_toml(self) -> str:
         """This system as a model file (:mod:`dobc_sym.model.write`): ``load_model`` reads the
         text back as the same system; a ModelError names what cannot be written exactly."""
-        return _to_toml(self)
+        from .write import to_toml     # the writer: imported by what writes a model only
+        return to_toml(self)
 
     def __repr__(self) -> str:
         return (f"ControlAffineSystem(name={self.name!r}, states={list(self.states)}, "
