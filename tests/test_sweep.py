@@ -25,6 +25,7 @@ from dobc_sym.sim import design_parameter_samples, parameter_samples, simulate, 
 from dobc_sym.sim import parallel, vary
 
 from test_batch import MOTOR, NOMINAL, SPREAD
+from test_simulate import TRIPLE
 
 
 @pytest.fixture(scope="module")
@@ -422,27 +423,9 @@ def test_a_batch_whose_nominal_run_blows_up_still_counts_its_diverged_runs(write
 
 
 
-TRIPLE_B = """
-states = ["x1", "x2", "x3"]
-[parameters]
-b = 1.0
-[dynamics]
-f  = ["x2", "x3", "0"]
-g1 = ["0", "0", "b"]
-g2 = ["0", "0", "1"]
-h  = "x1"
-[observer]
-p0 = 10.0
-[controller]
-kind = "feedback_linearization"
-poles = [-25, -25, -25]
-references = ["yd"]
-[simulation]
-t_final = 2.0
-dt = 0.001
-x0 = [0.0, 0.0, 0.0]
-references = { yd = "1" }
-"""
+#: the review's chain3b.toml: test_simulate's triple integrator with its input gain b
+TRIPLE_B = TRIPLE.replace("[dynamics]", "[parameters]\nb = 1.0\n[dynamics]").replace(
+    'g1 = ["0", "0", "1"]', 'g1 = ["0", "0", "b"]')
 
 
 def test_a_stable_batch_whose_states_pass_the_factor_counts_no_divergence(write_model):
