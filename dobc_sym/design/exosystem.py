@@ -29,6 +29,7 @@ This module is shape-free (a scalar model is q = 1, D = [n]) and knows no design
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from fractions import Fraction
@@ -136,13 +137,20 @@ def error_matrix(exo: Exosystem, K: sp.MatrixBase, D: sp.MatrixBase) -> sp.Matri
 
 def exact_poles(M: sp.MatrixBase) -> list:
     """The eigenvalues of a constant M, exact where sympy finds them in radicals (else
-    numerical to 30 digits), with multiplicity, sorted by real then imaginary part."""
+    numerical to 30 digits), with multiplicity, sorted by real then imaginary part.  Memoised
+    on M's entries: a design asks for the same A − K D̄ C twice (its decay rate, when it is
+    certified, and the poles the gain reports)."""
+    return list(_poles(sp.ImmutableMatrix(M)))
+
+
+@functools.lru_cache(maxsize=32)
+def _poles(M: sp.ImmutableMatrix) -> tuple:
     lam = sp.Symbol("lambda")
-    poly = sp.Poly(sp.Matrix(M).charpoly(lam).as_expr(), lam)
+    poly = sp.Poly(M.charpoly(lam).as_expr(), lam)
     found = sp.roots(poly)
     values = ([r for r, k in found.items() for _ in range(k)]
               if sum(found.values()) == poly.degree() else list(poly.nroots(n=30)))
-    return sorted(values, key=lambda r: (float(sp.re(r)), float(sp.im(r))))
+    return tuple(sorted(values, key=lambda r: (float(sp.re(r)), float(sp.im(r)))))
 
 
 # -- the certificate ------------------------------------------------------------------------
