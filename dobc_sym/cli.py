@@ -187,8 +187,9 @@ def _simulate_options(s: argparse.ArgumentParser) -> None:
     s.add_argument("--monte-carlo", type=int, metavar="N",
                    help="also run N plant-parameter samples (see --vary)")
     s.add_argument("--vary", action="append", default=[], metavar="NAME=FRACTION",
-                   help="uniform relative spread of a plant parameter for --monte-carlo "
-                        "(repeatable; default every parameter of f, g1, g2 at 0.2)")
+                   help="uniform relative spread of a plant parameter about the true plant "
+                        "for --monte-carlo, within its declared range (repeatable; default "
+                        "every parameter of f, g1, g2 at 0.2, narrowed to fit its range)")
     s.add_argument("--seed", type=int, default=0, help="seed of the Monte-Carlo samples")
     s.add_argument("--settle-time", type=float, metavar="SECONDS",
                    help="measure the output error after this time too (default: the 2 %% "
@@ -358,10 +359,12 @@ def _monte_carlo(args, design, scenario, limits):
     them, streaming to a CSV stream, and returns (the batch, its summary)."""
     if args.monte_carlo is None:
         return None
-    spread = _spread(args.vary, design)
-    design_spread = _spread(args.vary_design, design, default={}, flag="--vary-design")
+    from .sim.vary import default_spread, described
+    spread, left_out = ((_spread(args.vary), None) if args.vary
+                        else default_spread(design, scenario))     # about the true plant
+    design_spread = _spread(args.vary_design, "--vary-design")
     samples = sim.parameter_samples(design, args.monte_carlo, spread, seed=args.seed,
-                                    max_runs=limits["max_runs"])
+                                    max_runs=limits["max_runs"], scenario=scenario)
     designs = sim.design_parameter_samples(
         design, args.monte_carlo, design_spread, seed=args.seed, max_runs=limits["max_runs"],
         scenario=scenario) if design_spread else None
@@ -371,9 +374,8 @@ def _monte_carlo(args, design, scenario, limits):
                                    design_samples=designs, jobs=args.jobs,
                                    scheduler=args.scheduler, progress=args.progress or None,
                                    runs_csv=runs_csv, **limits)
-        from .sim.vary import described
         return batch, {"spread": spread, "seed": args.seed, **batch.spread(),
-                       "varied": described(design, spread, design_spread)}
+                       "varied": described(design, spread, design_spread, scenario, left_out)}
     return run
 
 
@@ -440,15 +442,8 @@ def _warnings_to_stderr(args, category=None):
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
 
 
-def _spread(items: list[str], design, default=None, flag="--vary") -> dict[str, float]:
-    """NAME=FRACTION items as {name: fraction}; without any, ``default`` (None: every
-    parameter of f, g1, g2 at 0.2)."""
-    if not items and default is not None:
-        return default
-    if not items:
-        system = design.system
-        plant = set().union(*(e.free_symbols for e in (*system.f, *system.g1, *system.g2)))
-        return {s.name: 0.2 for s in system.parameters if s in plant}
+def _spread(items: list[str], flag="--vary") -> dict[str, float]:
+    """NAME=FRACTION items as {name: fraction}."""
     out = {}
     for item in items:
         name, _, frac = item.partition("=")

@@ -108,20 +108,29 @@ class BatchResult:
 
 
 def parameter_samples(design, runs: int, spread: Mapping[str, float], seed: int = 0, *,
-                      max_runs: int = DEFAULT_MAX_RUNS) -> np.ndarray:
-    """``runs`` plant-parameter vectors, each named parameter uniform within ±spread (relative);
-    more than ``max_runs`` is refused before anything is allocated, and so is a name the true
-    plant (f, g1, g2, h) does not use (varying it would change nothing: :mod:`.vary`)."""
+                      max_runs: int = DEFAULT_MAX_RUNS, scenario=None) -> np.ndarray:
+    """``runs`` plant-parameter vectors, each named parameter uniform within ±spread (relative)
+    of the true plant's value (``scenario``'s ``plant`` over the model's values; None: the
+    model's [simulation] table: :func:`.vary.centre`), the others at it.  Refused before
+    anything is allocated: more than ``max_runs``, a name the true plant (f, g1, g2, h) does
+    not use (varying it would change nothing), a spread of a parameter at 0, and one that
+    reaches outside the parameter's declared range (:func:`.vary.check_within`)."""
     check_runs(runs, max_runs)
     check_seed(seed)
     names = [s.name for s in design.system.parameters]
     spread = vary.check_spread(design, spread, vary.PLANT)
-    nominal = np.array(design.default_params()[:len(names)], dtype=float)
-    rng = np.random.default_rng(seed)
-    out = np.tile(nominal, (runs, 1))
+    centre = vary.centre(design, scenario)
+    vary.check_within(design, spread, dict(zip(names, centre)))
+    return _drawn(np.random.default_rng(seed), centre, names, spread, runs)
+
+
+def _drawn(rng, centre: np.ndarray, names: list, spread: Mapping[str, float], runs: int
+           ) -> np.ndarray:
+    """``runs`` copies of ``centre``, each named entry times 1 + uniform(-v, v), one draw of
+    ``rng`` per name in ``spread``'s order (so a seed gives the same numbers everywhere)."""
+    out = np.tile(centre, (runs, 1))
     for k, v in spread.items():
-        i = names.index(k)
-        out[:, i] *= 1.0 + rng.uniform(-v, v, runs)
+        out[:, names.index(k)] *= 1.0 + rng.uniform(-v, v, runs)
     return out
 
 
@@ -153,11 +162,9 @@ def design_parameter_samples(design, runs: int, spread: Mapping[str, float], see
     check_seed(seed)
     spread = vary.check_spread(design, spread, vary.DESIGN, scenario)
     names = [s.name for s in design.system.parameters]
-    rng = np.random.default_rng([seed, DESIGN_STREAM])
-    out = np.tile(np.array(design.default_params(), dtype=float), (runs, 1))
-    for k, v in spread.items():
-        out[:, names.index(k)] *= 1.0 + rng.uniform(-v, v, runs)
-    return out
+    values = np.array(design.default_params(), dtype=float)
+    vary.check_within(design, spread, dict(zip(names, values)), vary.DESIGN)
+    return _drawn(np.random.default_rng([seed, DESIGN_STREAM]), values, names, spread, runs)
 
 
 def _threads(threads) -> int:

@@ -9,9 +9,18 @@ and controller's CasADi Functions take them as parameters, so each run re-binds 
 is re-derived); what the design derived exactly from the nominal values stays as derived
 (:func:`held_at_nominal` says what).  A name no part of the run uses, or used by another part
 than the one asked, is refused in one line.
+
+Where the plant's samples lie (#31 item 1): centred on the scenario's true plant
+(``[simulation] plant``, else the model's values: :func:`centre`), as the single run is; a
+spread that reaches outside a parameter's declared ``range`` is refused (never clipped), and so
+is a spread of a parameter whose value is 0 (a relative spread of 0 varies nothing).  The
+command's default spread, 20 % of every parameter of f, g1 and g2, is narrowed to what fits in
+a declared range and leaves out a parameter at 0 or at the end of its range
+(:func:`default_spread`), each said in the summary.
 """
 from __future__ import annotations
 
+import math
 from typing import Mapping
 
 import numpy as np
@@ -20,6 +29,9 @@ from ..design.signals import signals
 from ..errors import ModelError
 
 PLANT, DESIGN = "plant", "design"
+DEFAULT_SPREAD = 0.2     # the command's spread of each plant parameter without --vary
+OUTSIDE_RANGE = ("refused: a spread that reaches outside a parameter's declared range is an "
+                 "error, never clipped; the default 20 % is narrowed to fit in it")
 #: what each kind of spread must reach: the parts of a run, and their name in an error
 _PARTS = {PLANT: ({"plant"}, "the true plant (f, g1, g2, h)"),
           DESIGN: ({"observer", "controller"}, "the design (observer or controller)")}
@@ -95,22 +107,136 @@ def held_at_nominal(design, names) -> dict[str, list[str]]:
     return {name: list(held) if name in in_n else [] for name in names}
 
 
-def described(design, plant: Mapping[str, float], design_spread: Mapping[str, float]) -> dict:
-    """The summary's account of what the batch varied and how (the JSON key ``varied``)."""
+def centre(design, scenario=None) -> np.ndarray:
+    """The plant vector a batch's samples are centred on: the scenario's true plant
+    (``plant``; ``scenario`` None: the model's [simulation] table) over the model's values,
+    the plant the single run of the same scenario uses."""
+    from .plant import param_vectors
+    from .scenario import scenario_from_table
+    if scenario is None:
+        scenario = scenario_from_table(design.system, design.system.simulation)
+    return param_vectors(design, None, scenario)[0]
+
+
+def _declared(design) -> dict[str, tuple[float, float]]:
+    """{name: (lower, upper)} of the parameters with a declared range."""
+    return {s.name: (float(r[0]), float(r[1]))
+            for s, r in design.system.parameter_ranges.items()}
+
+
+def _spans(c: float, v: float) -> tuple[float, float]:
+    """[lower, upper] of c·(1 ± v): every sample c·(1 + u), |u| ≤ v, lies in it (the product
+    is monotone in u, rounding included)."""
+    return tuple(sorted((c * (1.0 - v), c * (1.0 + v))))
+
+
+def _fits(c: float, v: float, rng) -> bool:
+    lo, hi = _spans(c, v)
+    return rng is None or rng[0] <= lo and hi <= rng[1]
+
+
+def widest(c: float, rng) -> float:
+    """The largest relative spread v ≤ 1 with c·(1 ± v) inside ``rng`` (c inside it)."""
+    if rng is None:
+        return 1.0
+    v = min(1.0, *(abs(c - end) / abs(c) for end in rng)) if c else 0.0
+    for _ in range(8):                     # an ulp or two of rounding at the end
+        if _fits(c, v, rng):
+            return v
+        v = float(np.nextafter(v, 0.0))
+    return 0.0                             # c outside the range: nothing fits
+
+
+def _floor4(v: float) -> str:
+    """``v`` to four significant digits, rounded down (a spread shown as the widest that fits
+    must fit when typed back)."""
+    if v <= 0:
+        return "0"
+    step = 10.0 ** (math.floor(math.log10(v)) - 3)
+    return f"{math.floor(v / step) * step:.4g}"
+
+
+def check_within(design, spread: Mapping[str, float], at: Mapping[str, float],
+                 kind: str = PLANT) -> None:
+    """Each spread of a non-zero value (``at``: {name: the value it is relative to}) and, for
+    the plant, inside the parameter's declared range: else a one-line error naming the
+    parameter, the spread and the range."""
+    flag, where, hint = (("--vary", "the true plant", "[simulation] plant") if kind == PLANT
+                         else ("--vary-design", "the design", "[parameters]"))
+    ranges = _declared(design) if kind == PLANT else {}
+    for name, v in spread.items():
+        c, rng = float(at[name]), ranges.get(name)
+        if v and c == 0:
+            raise ModelError(f"{flag} {name}={v:g}: {name} is 0 in {where}, and a fraction "
+                             f"of 0 varies nothing (a non-zero {name} in {hint} would)")
+        if not _fits(c, v, rng):
+            lo, hi = _spans(c, v)
+            raise ModelError(
+                f"{flag} {name}={v:g}: {name} = {c:g} ± {100 * v:g} % spans [{lo:g}, {hi:g}], "
+                f"outside its declared range [{rng[0]:g}, {rng[1]:g}] (the widest spread "
+                f"within it: {name}={_floor4(widest(c, rng))})")
+
+
+def default_spread(design, scenario=None) -> tuple[dict[str, float], dict[str, str]]:
+    """The command's spread without ``--vary``: :data:`DEFAULT_SPREAD` of every parameter of
+    f, g1 and g2 about the true plant (:func:`centre`), narrowed to fit in a declared range;
+    and {name: why it is left out} of those it cannot vary (0, or at the end of its range)."""
+    system = design.system
+    used = set().union(*(e.free_symbols for e in (*system.f, *system.g1, *system.g2)))
+    at = dict(zip((s.name for s in system.parameters), centre(design, scenario)))
+    ranges, spread, left_out = _declared(design), {}, {}
+    for s in system.parameters:
+        if s not in used:
+            continue
+        c, rng = at[s.name], ranges.get(s.name)
+        v = min(DEFAULT_SPREAD, widest(c, rng))
+        if c == 0:
+            left_out[s.name] = "its value is 0: a relative spread varies nothing"
+        elif v == 0:
+            left_out[s.name] = (f"its value {c:g} is at the end of its declared range "
+                                f"[{rng[0]:g}, {rng[1]:g}]")
+        else:
+            spread[s.name] = v
+    return spread, left_out
+
+
+def described(design, plant: Mapping[str, float], design_spread: Mapping[str, float],
+              scenario=None, left_out: Mapping[str, str] | None = None) -> dict:
+    """The summary's account of what the batch varied and how (the JSON key ``varied``):
+    each parameter's design value (``nominal``), the value its samples are centred on
+    (``centre``: the true plant's for the plant), the spread and the range it spans, and the
+    declared range; ``left_out`` (the default spread's, else None: the spread was given)."""
     values = dict(zip((s.name for s in design.system.parameters),
                       design.default_params()))
+    true = dict(zip(values, centre(design, scenario)))
+    ranges = _declared(design)
 
-    def entry(name, v):
-        lo, hi = sorted((values[name] * (1 - v), values[name] * (1 + v)))
-        return {"nominal": values[name], "relative_spread": v, "range": [lo, hi],
-                "distribution": "uniform"}
+    def entry(name, v, c, source):
+        rng = ranges.get(name)
+        return {"nominal": values[name], "centre": float(c), "relative_spread": v,
+                "range": list(_spans(c, v)), "distribution": "uniform",
+                "declared_range": None if rng is None else list(rng), "source": source}
 
-    out = {PLANT: {k: entry(k, v) for k, v in plant.items()},
-           DESIGN: {k: entry(k, v) for k, v in design_spread.items()},
+    default = left_out is not None
+    out = {PLANT: {k: entry(k, v, true[k], _source(v, default)) for k, v in plant.items()},
+           DESIGN: {k: entry(k, v, values[k], "--vary-design")
+                    for k, v in design_spread.items()},
            "plant_note": "the true plant's parameters, per run; the observer and controller "
-                         "keep the design's nominal values unless listed under design"}
+                         "keep the design's nominal values unless listed under design",
+           "plant_centre": "the scenario's true plant ([simulation] plant) over the model's "
+                           "values: the plant of the single run",
+           "outside_declared_range": OUTSIDE_RANGE,
+           "plant_left_out": dict(left_out or {})}
     if design_spread:
         out["design_binding"] = ("re-bound per run: the observer's and controller's Functions "
                                  "take the sampled values as parameters (not re-derived)")
         out["held_at_nominal"] = held_at_nominal(design, design_spread)
     return out
+
+
+def _source(v: float, default: bool) -> str:
+    if not default:
+        return "--vary"
+    if v < DEFAULT_SPREAD:
+        return "default, narrowed to fit in the declared range"
+    return "default"
