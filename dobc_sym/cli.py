@@ -435,7 +435,7 @@ def _warnings_to_stderr(args, category=None):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", category)
         yield
-    for w in caught:
+    for w in {(w.category, str(w.message)): w for w in caught}.values():   # each one once
         if issubclass(w.category, category):
             print(f"warning: {args.model}: {_one_line(str(w.message))}", file=sys.stderr)
         else:

@@ -17,6 +17,7 @@ _WHERE = {
     "parameter_samples": "batch", "design_parameter_samples": "batch",
     "simulate_batch": "batch", "SimulationResult": "result", "simulate": "continuous",
     "DivergenceWarning": "measure", "DomainWarning": "measure", "SimulationWarning": "measure",
+    "SettleTimeWarning": "measure",
     "EulerStepWarning": "sampled", "simulate_sampled": "sampled",
     "DEFAULT_MAX_SAMPLES": "scenario", "Disturbance": "scenario", "Scenario": "scenario",
     "DefaultScenarioWarning": "scenario",

@@ -52,6 +52,8 @@ class BatchResult:
     envelope: Mapping = field(default_factory=dict)  # tag -> {"t", "min", "median", "max"}
     windows: Mapping = field(default_factory=dict)   # measure -> [start, end] (as simulate's)
     design_params: np.ndarray | None = None   # the design's vector per run, when it varied
+    #: why the default settle time cannot account for every mode the output sees, else None
+    settle_time_incomplete: str | None = None
 
     def plot(self, design=None, *, dpi: int = 120):
         """The envelopes of the output error over the runs, one panel per configuration (a
@@ -75,7 +77,9 @@ class BatchResult:
         for tag, which in CONFIGS.items():
             ok = ~self.diverged.get(tag, np.zeros(runs, bool))
             out[f"peak_error_{which}"] = stats(getattr(self, f"peak_error_{which}"), ok, True)
-        out.update(settle_time=self.settle_time, divergence_factor=self.divergence_factor,
+        out.update(settle_time=self.settle_time,
+                   settle_time_incomplete=self.settle_time_incomplete,
+                   divergence_factor=self.divergence_factor,
                    estimation_error_bound=self.estimation_error_bound)
         if self.windows:
             out["windows"] = dict(self.windows)
@@ -259,7 +263,8 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
     if not settle < scenario.t_final:          # the transient outlasts the run
         for m in result.measures.values():
             m.update(dict.fromkeys(AFTER_SETTLE_STATS))
-    return replace(result, windows=win)
+    return replace(result, windows=win, settle_time_incomplete=model.settle_rule(
+        p_ctrl, settle_time).get("incomplete"))
 
 
 def _refuse_compare(scenario) -> None:

@@ -22,9 +22,9 @@ from ..codegen.casadi import Translator, bind_all
 from ..design.signals import signals
 from ..errors import ModelError
 from ..model.controller import base_references
-from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, SimulationWarning, check_factor,
-                      check_settle_time, measures, nominal_scales, problem_size, reduce_fn,
-                      warn_run)
+from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, SettleTimeWarning,
+                      SimulationWarning, check_factor, check_settle_time, measures,
+                      nominal_scales, problem_size, reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
 from . import noise
@@ -233,9 +233,14 @@ class _Model:
     def settle_times(self, p_ctrl: np.ndarray, settle: float | None) -> tuple[float, float]:
         """(the output error's settling time: ``settle``, else when the initial-condition
         transient is over (:func:`.metrics.transient`, #24 item 5); the estimate's: five time
-        constants 5/(|p0| n0), 5/λ0 for a vector model)."""
+        constants 5/(|p0| n0), 5/λ0 for a vector model).  A default that cannot account for
+        every mode the output sees warns why (:class:`~.measure.SettleTimeWarning`)."""
         if settle is None:
-            settle = self.settle_rule(p_ctrl, None)["settle_time"]
+            rule = self.settle_rule(p_ctrl, None)
+            settle = rule["settle_time"]
+            if "incomplete" in rule:
+                warnings.warn(f"the default settle time {settle:.3g} s: {rule['incomplete']}",
+                              SettleTimeWarning, stacklevel=3)
         else:
             settle = check_settle_time(settle, self.scenario.t_final)
         return settle, 5.0 / certified_rate(self.design)

@@ -41,6 +41,11 @@ class DomainWarning(SimulationWarning):
     """A run left the [domain] box over which n0 (and so the bound (7)) is certified."""
 
 
+class SettleTimeWarning(SimulationWarning):
+    """The default settle time could not account for every mode the output sees (some do not
+    decay at x0): the figures after it may hold the transient (#31 item 2)."""
+
+
 def check_settle_time(value, t_final: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ModelError(f"settle_time must be a number, not {type(value).__name__}")

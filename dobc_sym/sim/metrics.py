@@ -8,7 +8,10 @@ listed, not counted).  The slowest of these modes, decay rate σ, repeated k tim
 within ``COINCIDE`` of it, the observer's included: a cascade of equal rates responds as
 t^(k−1)·e^(−σt)), sets the default settle time: the 2 % settling time of that response, the s
 with e^(−s)·Σ_(i<k) s^i/i! = ``SETTLED`` over σ (s = ln 50 = 3.91 for a single mode, 5.83 for
-two, 7.52 for three).  The steady-state error is the peak error over the last
+two, 7.52 for three).  Where some mode the output sees does not decay (a saturated input
+at x0 linearises to poles at 0), or the loop has no linearisation at x0, that time accounts for
+the others alone: the rule says so (``incomplete``) and the run warns (``SettleTimeWarning``),
+since the figures after it may then hold the transient.  The steady-state error is the peak error over the last
 ``STEADY_FRACTION`` of the run (never before the settle time).
 """
 from __future__ import annotations
@@ -25,6 +28,7 @@ AFTER_SETTLE_STATS = ("peak_error_after_settle", "rms_error_after_settle", "iae_
                       "ise_after_settle", "steady_state_error")
 STEADY_FRACTION = 0.1
 DECAYING = 1e-9          # a pole decays when Re < -DECAYING·(1 + |λ|)
+SET_IT = "set the settle time with --settle-time SECONDS (settle_time= from Python)"
 
 
 def settling_multiple(k: int, level: float = SETTLED) -> float:
@@ -40,36 +44,84 @@ def settling_multiple(k: int, level: float = SETTLED) -> float:
     return hi
 
 
-def closed_loop_poles(model, p: np.ndarray) -> np.ndarray:
-    """The poles of the baseline closed loop x' = f + g1 α + g2 w linearised at (x0, t = 0):
-    the eigenvalues of its Jacobian at the parameters ``p`` (plant's, then the design's)."""
+def linearised(model, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(A, C) of the baseline closed loop x' = f + g1 α + g2 w, y = h linearised at
+    (x0, t = 0) at the parameters ``p`` (plant's, then the design's): the Jacobians of its
+    right-hand side and of the output by x (NaN or inf where not defined there)."""
     dae = model._daes["baseline"][0]
     jac = ca.Function("closed_loop_jacobian", [dae["t"], dae["x"], dae["p"]],
-                      [ca.jacobian(dae["ode"], dae["x"])])
-    x0 = model.initial_state(p)
-    full = np.array(jac(0.0, x0, p))[:model.nx, :model.nx]
-    if not np.isfinite(full).all():      # not defined at x0: the observer's rate alone rules
-        return np.zeros(0, complex)
-    return np.linalg.eigvals(full)
+                      [ca.jacobian(dae["ode"], dae["x"]),
+                       ca.jacobian(model.sx["y"], dae["x"])])
+    a, c = (np.array(m)[:, :model.nx] for m in jac(0.0, model.initial_state(p), p))
+    return a[:model.nx], c
+
+
+def output_modes(a: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The eigenvalues of A the output y = C x sees: those of A on the quotient by its
+    unobservable subspace (the null space of [C; CA; ...], which A maps into itself), e.g.
+    without the zero dynamics a passive joint leaves at 0."""
+    n = a.shape[0]
+    blocks, row = [], c
+    for _ in range(n):
+        blocks.append(row)
+        row = row @ a
+    obs = np.vstack(blocks)
+    _, sv, vh = np.linalg.svd(obs)
+    rank = int(np.sum(sv > max(obs.shape) * np.finfo(float).eps * 1e3 * (sv[0] if sv.size
+                                                                        else 0.0)))
+    basis = vh[:rank]                    # orthonormal rows spanning the observable part
+    return np.linalg.eigvals(basis @ a @ basis.T) if rank else np.zeros(0, complex)
+
+
+def _decays(poles: np.ndarray) -> np.ndarray:
+    return poles.real < -DECAYING * (1 + np.abs(poles))
+
+
+def incomplete(a: np.ndarray, c: np.ndarray) -> str | None:
+    """Why the default settle time cannot account for every mode the output error sees (the
+    linearisation (A, C) is not finite at x0, or some of those modes do not decay: a saturated
+    input or a marginal loop; the figures after settle then may hold the transient), else
+    None.  Modes the output does not see (zero dynamics) do not count."""
+    if not (np.isfinite(a).all() and np.isfinite(c).all()):
+        return ("the baseline loop's linearisation at x0 is not finite, so the settle time "
+                "counts the observer's rate alone")
+    seen = output_modes(a, c)
+    stuck = sorted(seen[~_decays(seen)], key=lambda v: (v.real, v.imag))
+    if not stuck:
+        return None
+    listed = ", ".join(f"{v.real:.3g}" + (f"{v.imag:+.3g}j" if v.imag else "") for v in stuck)
+    many = len(stuck) > 1
+    return (f"{len(stuck)} mode{'s' if many else ''} of the baseline loop linearised at x0 "
+            f"that the output sees do{'' if many else 'es'} not decay (poles {listed}: a "
+            "saturated input or a marginal loop), so the settle time counts the decaying "
+            "modes alone")
 
 
 def transient(model, p: np.ndarray, observer_rate: float) -> dict:
-    """The default settle time and where it comes from (the summary's ``settle_time_rule``)."""
-    poles = closed_loop_poles(model, p)
-    decaying = poles[poles.real < -DECAYING * (1 + np.abs(poles))]
+    """The default settle time and where it comes from (the summary's ``settle_time_rule``;
+    its ``incomplete``, only when the rule cannot account for every mode the output sees,
+    says why: :func:`incomplete`)."""
+    a, c = linearised(model, p)
+    # not defined at x0: the observer's rate alone rules
+    poles = np.linalg.eigvals(a) if np.isfinite(a).all() else np.zeros(0, complex)
+    decaying = poles[_decays(poles)]
     modes = np.concatenate([decaying, [-float(observer_rate)]])
     slowest = modes[np.argmax(modes.real)]
     k = int(np.sum(np.abs(modes - slowest) <= COINCIDE * abs(slowest)))
     sigma = float(-slowest.real)
-    return {"settle_time": settling_multiple(k) / sigma,
-            "rule": "the 2 % settling time of the slowest mode (decay rate sigma, repeated k "
-                    "times): s/sigma with exp(-s)*sum(s^i/i!, i < k) = 0.02",
-            "observer_rate": float(observer_rate),
-            "slowest_rate": sigma, "slowest_multiplicity": k,
-            "closed_loop_poles": [[float(v.real), float(v.imag)] for v in
-                                  sorted(poles, key=lambda v: (v.real, v.imag))],
-            "closed_loop_poles_at": "the baseline alpha alone, linearised at x0 and t = 0",
-            "not_decaying": int(poles.size - decaying.size)}
+    out = {"settle_time": settling_multiple(k) / sigma,
+           "rule": "the 2 % settling time of the slowest mode (decay rate sigma, repeated k "
+                   "times): s/sigma with exp(-s)*sum(s^i/i!, i < k) = 0.02",
+           "observer_rate": float(observer_rate),
+           "slowest_rate": sigma, "slowest_multiplicity": k,
+           "closed_loop_poles": [[float(v.real), float(v.imag)] for v in
+                                 sorted(poles, key=lambda v: (v.real, v.imag))],
+           "closed_loop_poles_at": "the baseline alpha alone, linearised at x0 and t = 0",
+           "not_decaying": int(poles.size - decaying.size)}
+    why = incomplete(a, c)
+    if why is not None:
+        out["incomplete"] = f"{why}: {SET_IT}"
+    return out
 
 
 def steady_start(grid: np.ndarray, settle_time: float) -> float:
