@@ -24,7 +24,7 @@ from ..errors import ModelError
 from ..model.controller import base_references
 from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, SettleTimeWarning,
                       SimulationWarning, check_factor, check_settle_time, measures,
-                      nominal_scales, problem_size, reduce_fn, warn_run)
+                      nominal_scales, problem_size, quiet_numpy, reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
 from . import noise
@@ -401,6 +401,7 @@ def _measured(model: _Model, run: Run, settle: float, est_settle: float):
     return np.array(stats, dtype=float), np.array(peaks, dtype=float)
 
 
+@quiet_numpy
 def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
              settle_time: float | None = None, max_samples: int = DEFAULT_MAX_SAMPLES,
              divergence_factor: float = DEFAULT_DIVERGENCE_FACTOR, **overrides

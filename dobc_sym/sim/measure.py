@@ -6,6 +6,7 @@ evaluates them inside its threaded map and a single run calls the same Function 
 """
 from __future__ import annotations
 
+import functools
 import warnings
 
 import casadi as ca
@@ -44,6 +45,17 @@ class DomainWarning(SimulationWarning):
 class SettleTimeWarning(SimulationWarning):
     """The default settle time could not account for every mode the output sees (some do not
     decay at x0): the figures after it may hold the transient (#31 item 2)."""
+
+
+def quiet_numpy(fn):
+    """``fn`` with numpy's overflow and invalid-value warnings off: a run that blew up holds
+    inf and NaN, and says so itself (a :class:`DivergenceWarning`, its figures null), not as
+    numpy's RuntimeWarnings with source lines (#31 item 3)."""
+    @functools.wraps(fn)
+    def quiet(*args, **kwargs):
+        with np.errstate(over="ignore", invalid="ignore"):
+            return fn(*args, **kwargs)
+    return quiet
 
 
 def check_settle_time(value, t_final: float) -> float:
