@@ -263,6 +263,7 @@ def simulate_batch(design, params_samples, scenario: Scenario | None = None, *,
     if not settle < scenario.t_final:          # the transient outlasts the run
         for m in result.measures.values():
             m.update(dict.fromkeys(AFTER_SETTLE_STATS))
+    model.warn_settle(p_ctrl, settle_time, not all(d.all() for d in result.diverged.values()))
     return replace(result, windows=win, settle_time_incomplete=model.settle_rule(
         p_ctrl, settle_time).get("incomplete"))
 

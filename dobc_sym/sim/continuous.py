@@ -24,7 +24,7 @@ from ..errors import ModelError
 from ..model.controller import base_references
 from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, SettleTimeWarning,
                       SimulationWarning, check_factor, check_settle_time, measures,
-                      nominal_scales, problem_size, quiet_numpy, reduce_fn, warn_run)
+                      nominal_scales, problem_size, reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
 from . import noise
@@ -233,14 +233,9 @@ class _Model:
     def settle_times(self, p_ctrl: np.ndarray, settle: float | None) -> tuple[float, float]:
         """(the output error's settling time: ``settle``, else when the initial-condition
         transient is over (:func:`.metrics.transient`, #24 item 5); the estimate's: five time
-        constants 5/(|p0| n0), 5/λ0 for a vector model).  A default that cannot account for
-        every mode the output sees warns why (:class:`~.measure.SettleTimeWarning`)."""
+        constants 5/(|p0| n0), 5/λ0 for a vector model)."""
         if settle is None:
-            rule = self.settle_rule(p_ctrl, None)
-            settle = rule["settle_time"]
-            if "incomplete" in rule:
-                warnings.warn(f"the default settle time {settle:.3g} s: {rule['incomplete']}",
-                              SettleTimeWarning, stacklevel=3)
+            settle = self.settle_rule(p_ctrl, None)["settle_time"]
         else:
             settle = check_settle_time(settle, self.scenario.t_final)
         return settle, 5.0 / certified_rate(self.design)
@@ -258,6 +253,15 @@ class _Model:
             self._fns["settle_rule"] = {"source": "default: the initial-condition transient",
                                         **rule}
         return self._fns["settle_rule"]
+
+    def warn_settle(self, p_ctrl: np.ndarray, given: float | None, measured: bool) -> None:
+        """A :class:`~.measure.SettleTimeWarning` when the default settle time cannot account
+        for every mode the output sees and some run was ``measured`` (did not diverge: a
+        diverged run's figures are null, and its warning says why)."""
+        rule = self.settle_rule(p_ctrl, given)
+        if measured and "incomplete" in rule:
+            warnings.warn(f"the default settle time {rule['settle_time']:.3g} s: "
+                          f"{rule['incomplete']}", SettleTimeWarning, stacklevel=3)
 
     def clean(self) -> "_Model":
         """The same model without measurement noise (what the noise costs is measured against
@@ -401,7 +405,6 @@ def _measured(model: _Model, run: Run, settle: float, est_settle: float):
     return np.array(stats, dtype=float), np.array(peaks, dtype=float)
 
 
-@quiet_numpy
 def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
              settle_time: float | None = None, max_samples: int = DEFAULT_MAX_SAMPLES,
              divergence_factor: float = DEFAULT_DIVERGENCE_FACTOR, **overrides
@@ -460,6 +463,7 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
         if settle >= scenario.t_final:                 # the transient outlasts the run
             values.update(dict.fromkeys(AFTER_SETTLE_STATS))
         per_run[tag] = Measures(values, peaks[tag], div, left)
+    model.warn_settle(p_ctrl, settle_time, not all(m.diverged for m in per_run.values()))
     noisy = None
     if scenario.noise:
         clean = {tag: _run(model.clean(), tag, p) for tag in runs}

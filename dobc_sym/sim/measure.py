@@ -50,7 +50,8 @@ class SettleTimeWarning(SimulationWarning):
 def quiet_numpy(fn):
     """``fn`` with numpy's overflow and invalid-value warnings off: a run that blew up holds
     inf and NaN, and says so itself (a :class:`DivergenceWarning`, its figures null), not as
-    numpy's RuntimeWarnings with source lines (#31 item 3)."""
+    numpy's RuntimeWarnings with source lines (#31 item 3).  For what measures a run, never
+    for what warns itself (the frame would move its ``stacklevel``)."""
     @functools.wraps(fn)
     def quiet(*args, **kwargs):
         with np.errstate(over="ignore", invalid="ignore"):
@@ -89,6 +90,7 @@ NUMPY = _Ops(np.max, np.abs, np.sqrt, lambda v: np.sum(np.square(v)), np.maximum
              lambda v: np.sqrt(np.sum(np.square(np.atleast_2d(v)), axis=0)))
 
 
+@quiet_numpy
 def measures(ops: _Ops, design, grid: np.ndarray, err, est, X, settle_time: float,
              estimation_settle_time: float) -> tuple[list, list]:
     """(the :data:`STATS`, max_t |x_i| per state) of one run: ``err`` = h(x) − reference and

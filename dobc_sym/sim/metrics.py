@@ -93,8 +93,8 @@ def incomplete(a: np.ndarray, c: np.ndarray) -> str | None:
     many = len(stuck) > 1
     return (f"{len(stuck)} mode{'s' if many else ''} of the baseline loop linearised at x0 "
             f"that the output sees do{'' if many else 'es'} not decay (poles {listed}: a "
-            "saturated input or a marginal loop), so the settle time counts the decaying "
-            "modes alone")
+            "saturated input, a marginal or an unstable loop), so the settle time counts the "
+            "decaying modes alone")
 
 
 def transient(model, p: np.ndarray, observer_rate: float) -> dict:

@@ -16,6 +16,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from .measure import quiet_numpy
+
 TAG = 0x6E6F69             # the measurement noise's part of each generator's seed ("noi")
 RUN_TAG = 0x72756E         # a Monte-Carlo run's part of it ("run"), before the run's index
 
@@ -73,6 +75,7 @@ def reached(step: ca.Function, x0: np.ndarray, p: np.ndarray, grid: np.ndarray,
     return out
 
 
+@quiet_numpy
 def figures(scenario, names, noisy: dict, clean: dict, settle: float, vector: bool) -> dict:
     """The summary's ``measurement_noise``: what was added, and per run the standard deviation
     of the noise on ŵ and on u (the run minus the same run without noise) over t ≥ ``settle``,
