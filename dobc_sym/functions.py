@@ -243,6 +243,16 @@ def of(e: sp.Basic) -> Function | None:
     return BY_CLASS.get(type(e))
 
 
+def in_table(e: sp.Basic) -> bool:
+    """Whether every node of ``e`` is a number, a symbol, a sum, a product, a power or a
+    function of the table: what every stage (the Lie derivatives, the certificates, the
+    backends) knows.  sympy's simplify may leave the table: sign(x)**2 + 1 becomes
+    Piecewise((1, Eq(x, 0)), (2, True)), whose condition no stage differentiates or prints."""
+    return all(node.is_Add or node.is_Mul or node.is_Pow or of(node) is not None
+               or (node.is_Atom and isinstance(node, sp.Expr))
+               for node in sp.preorder_traversal(e))
+
+
 #: the functions that jump where their (first) argument is 0
 _STEPS = (sp.Heaviside, sp.sign)
 #: the table's functions without a derivative where they jump or kink (their partials raise

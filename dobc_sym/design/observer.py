@@ -21,6 +21,7 @@ from sympy import S
 
 from ..budget import limited, stage
 from ..errors import DerivationError
+from .. import functions
 from ..functions import NoDerivative
 from ..symbolic.certify import Vanishes, bound_abs
 from ..symbolic.expansion import MAX_TERMS, expanded_terms
@@ -266,12 +267,13 @@ D_SIMPLIFY_OPS = 100
 def simplest(e: sp.Expr, graph: Graph, what: str = "n(x)", limit: int = 400) -> sp.Expr:
     """``e`` simplified when it is small enough for sympy's simplify (at most ``limit`` tree
     operations) and that makes it shorter (simplify costs a noticeable fraction of a second:
-    only where it can decide something)."""
+    only where it can decide something), and only in the table's functions
+    (:func:`~dobc_sym.functions.in_table`: never a Piecewise sympy made of sign(x)**2)."""
     if graph.tree_ops(e) > limit or expanded_terms([e]) > MAX_TERMS:
         return e    # simplify would multiply a power of a sum out (symbolic/expansion.py)
     with limited(f"simplifying {what}"):
         s = sp.simplify(e)
-    return s if sp.count_ops(s) < sp.count_ops(e) else e
+    return s if sp.count_ops(s) < sp.count_ops(e) and functions.in_table(s) else e
 
 
 # the vector design's own quantities (#14), as the scalar one's are P0, Z and W_HAT
