@@ -254,10 +254,17 @@ def in_table(e: sp.Basic) -> bool:
 
 
 #: the functions that jump where their (first) argument is 0
-_STEPS = (sp.Heaviside, sp.sign)
+STEPS = (sp.Heaviside, sp.sign)
 #: the table's functions without a derivative where they jump or kink (their partials raise
 #: NoDerivative): the certificates that bound them treat a box across the jump as such
-NO_DERIVATIVE = (*_STEPS, sp.Min, sp.Max)
+NO_DERIVATIVE = (*STEPS, sp.Min, sp.Max)
+
+
+def step_arguments(exprs) -> list[sp.Expr]:
+    """The arguments of the steps (Heaviside, sign) in ``exprs``, each once: where one is 0 its
+    step takes its own value at the jump, which no box centre of a search samples."""
+    return list(dict.fromkeys(node.args[0] for e in exprs for node in sp.preorder_traversal(e)
+                              if isinstance(node, STEPS)))
 
 
 def kink_at(exprs, point: Mapping[sp.Symbol, sp.Expr], states) -> sp.Basic | None:
@@ -268,14 +275,14 @@ def kink_at(exprs, point: Mapping[sp.Symbol, sp.Expr], states) -> sp.Basic | Non
     moved = set(states)
     for e in exprs:
         for node in sp.preorder_traversal(e) if isinstance(e, sp.Basic) else ():
-            if not isinstance(node, (*_STEPS, sp.Min, sp.Max)) or not (
+            if not isinstance(node, (*STEPS, sp.Min, sp.Max)) or not (
                     node.free_symbols & moved):
                 continue
             values = [a.xreplace(point) for a in
-                      (node.args[:1] if isinstance(node, _STEPS) else node.args)]
+                      (node.args[:1] if isinstance(node, STEPS) else node.args)]
             if not all(v.is_number for v in values):
                 continue
-            if isinstance(node, _STEPS):
+            if isinstance(node, STEPS):
                 if values[0] == 0:
                     return node
             else:

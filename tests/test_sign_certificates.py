@@ -85,10 +85,12 @@ def test_a_vector_d_with_sign_is_not_constant():
         f=[X2, -k * X1, x4, -x3], g1=[[0, 0], [1, 0], [0, 0], [0, 1]],
         g2=[[0, 0], [1, HALF], [0, 0], [0, sp.sign(X1 + HALF)]], h=[X1, x3],
         p0=5.0, disturbance_rate=1.0, domain={x: (-1, 1) for x in (X1, X2, x3, x4)})
+    # the witness is the jump itself, exactly (x1 = -1/2, where sign(x1 + 1/2) = 0), found
+    # before the search; D = [[1, 1/2], [0, 0]] is singular there
     with pytest.raises(DerivationError) as info:
         dobc_sym.derive(system)
-    assert f"is not positive at x1 = -0.5: its smallest eigenvalue is " \
-           f"{2.5 - 1.25 * math.sqrt(5):.6g}" in str(info.value)
+    assert f"is not positive at x1 = -1/2: its smallest eigenvalue is " \
+           f"{2.5 - 1.25 * math.sqrt(5):.6g}; D(x) is singular" in str(info.value)
 
 
 def _depends(expr, domain=BOX):

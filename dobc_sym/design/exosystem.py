@@ -351,7 +351,7 @@ def certify_over_box(exo: Exosystem, K: sp.MatrixBase, nominal: sp.MatrixBase,
     from the D at the ``samples`` points (corners, centre), then
     −(MᵀP + PM) − 2λ0 P ≻ 0 certified over the box by :func:`~..symbolic.eigen.min_eigenvalue`
     (halving λ0 up to three times when the bound is too tight)."""
-    from ..symbolic.eigen import NotPositive, min_eigenvalue
+    from ..symbolic.eigen import NotCertified, NotPositive, min_eigenvalue
     ends = [sp.Matrix(D).xreplace({**fixed, **pt}) for pt in samples]
     labels = [", ".join(f"{k} = {v:g}" for k, v in pt.items()) for pt in samples]
     exact = [error_matrix(exo, K, E).applyfunc(_rational) for E in ends]
@@ -374,7 +374,7 @@ def certify_over_box(exo: Exosystem, K: sp.MatrixBase, nominal: sp.MatrixBase,
             return Certificate(P, lam0, _sqrt_kappa(_floats(P)),
                                "certified by branch and bound over the domain "
                                "(symbolic/eigen.py on -(M^T P + P M) - 2 lambda0 P)")
-        except NotPositive as exc:
+        except (NotPositive, NotCertified) as exc:
             failure = exc
             lam0 = lam0 / 2
     raise DerivationError(f"no Lyapunov certificate with P from the nominal point: {failure}")

@@ -21,8 +21,8 @@ import sympy as sp
 from .. import functions
 from ..errors import DerivationError
 from .enclosure import Undefined, enclosure, point_enclosure
-from .zeros import (certified_sign, exact, exact_zero, format_point, place, segment_zero, short,
-                    sign_change, undefined_reason)
+from .zeros import (certified_sign, exact, exact_zero, format_point, is_zero_at, on_jumps, place,
+                    segment_zero, short, sign_change, undefined_reason)
 
 
 # --------------------------------------------------------------------------- branch and bound
@@ -35,7 +35,8 @@ class Bounds:
     sign: int
     lower: float
     upper: float
-    lower_witness: dict     # a point where |e| is within the tolerance of ``lower``
+    lower_witness: dict     # a point where |e| is within the tolerance of ``lower`` (or the
+    #                         best sampled, where a jump kept the bound looser: bound_abs)
     upper_witness: dict
     boxes: int              # boxes evaluated
 
@@ -62,9 +63,12 @@ def diagnose(expr: sp.Expr, box: Mapping, fixed: Mapping, what: str,
                for c in itertools.islice(itertools.product((0, 1), repeat=len(box)), 64)]
     mid = {x: (exact(lo) + exact(hi)) / 2 for x, (lo, hi) in box.items()}
     faces = [{**mid, x: exact(end)} for x in box for end in box[x]]
-    candidates = [*seen, mid, *faces, *corners]
+    jumps = on_jumps([expr], box, fixed)
+    candidates = [*seen, mid, *faces, *corners, *jumps]
     change = sign_change(expr, candidates, fixed)
     zero = exact_zero(expr, box, fixed)
+    if zero is None:        # a value the steps take on their jump alone
+        zero = next((place(p, box) for p in jumps if is_zero_at(expr, p)), None)
     if zero is None and change is not None:
         at = segment_zero(expr, *change, fixed)
         zero = place(at, box) if at is not None else None
@@ -113,6 +117,13 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
     not certified to have the sign of the first is a witness of failure; so is a box that stays
     undecided down to a width of 1e-9 of the domain.  Failures raise :class:`Vanishes` with the
     words of :func:`diagnose`.
+
+    Where ``expr`` has a step (sign, Heaviside), a box across its jump encloses both sides'
+    values however small it is, and the extreme may sit on the jump alone, which no centre
+    samples (sign(x1 - 3/10)**2 + 1 is 1 at x1 = 3/10 only, 2 elsewhere): a box that shrinks
+    to 1e-9 of the domain with its bound still of the certified sign ends that search with the
+    bound, which holds over the whole box, looser than ``tolerance`` (its witness is then only
+    the best point sampled).
     """
     # the closures below share the box, the counters and the witnesses of one search
     variables = sorted(box, key=lambda s: s.name)
@@ -154,6 +165,7 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
     if sign == 0:
         raise diagnose(expr, root, fixed, what, [c0])
     v0, _ = value_at(c0)
+    jumps = bool(functions.step_arguments([expr]))
 
     def fail(point: Mapping, other: Mapping):
         seen.append(dict(point))
@@ -180,8 +192,9 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
                (not lower and math.isfinite(bound) and bound - best_v <= tolerance * best_v):
                 return bound, best_p
             if small(b):
-                c = _centre(b)
-                fail(c, c0)
+                if jumps and (bound > 0 if lower else math.isfinite(bound)):
+                    return bound, best_p        # it holds, looser (see the docstring)
+                fail(_centre(b), c0)
             if time.monotonic() > deadline or count > max_boxes:
                 raise DerivationError(
                     f"could not certify {what} over the domain within the budget "

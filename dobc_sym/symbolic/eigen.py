@@ -15,8 +15,14 @@ rigorous λ0 by branch and bound, not by sampling:
 * the box with the weakest bound is bisected until the certified bound is within ``tolerance``
   (relative) of the smallest eigenvalue seen at a box centre, which brackets the true minimum.
 
+Where an entry jumps (a step, Min, Max) the bounds from the enclosures alone join them
+(:func:`_interval_lower`), and a box across the jump that shrinks to 1e-9 of the domain with a
+positive bound ends the search with that bound (it holds, looser: :func:`_stalled`).
+
 When the minimum is not positive the search stops at a point where λ_min is certified ≤ 0 (the
-enclosure of S at that point bounds the eigenvalue) and says whether the matrix is singular there.
+enclosure of S at that point bounds the eigenvalue) and says whether the matrix is singular there;
+where λ_min is positive at the point the search stopped at, it says that it could not certify
+the bound there (:class:`NotCertified`), never that the matrix comes near zero.
 The scalar case (1×1) is n(x)·p0, certified the same way as :func:`.certify.bound_abs` does.
 """
 from __future__ import annotations
@@ -36,7 +42,8 @@ from ..errors import DerivationError
 from . import batch_eigen
 from .enclosure import Undefined, enclosure
 from .pencil import pencil_bounds
-from .zeros import format_point
+from .step_cases import StepCases
+from .zeros import format_point, on_jumps
 
 #: relative rounding margin of a floating-point eigenvalue (LAPACK's backward error is a small
 #: multiple of machine epsilon times the norm; this is far above it)
@@ -56,12 +63,21 @@ class EigenBound:
     method: str = "second-order Taylor bounds and Weyl's inequality on interval enclosures"
 
 
-class NotPositive(DerivationError):
-    """λ_min(S(x)) is not positive somewhere in the box; ``point`` is the witness."""
+class _AtPoint(DerivationError):
+    """A refusal of the certificate that names a ``point`` of the box."""
 
     def __init__(self, message: str, point: Mapping):
         super().__init__(message)
         self.point = dict(point)
+
+
+class NotPositive(_AtPoint):
+    """λ_min(S(x)) is not positive somewhere in the box; ``point`` is the witness."""
+
+
+class NotCertified(_AtPoint):
+    """λ_min(S(x)) is positive at ``point`` but the search could not bound it above 0 on the
+    boxes around it (a jump there): not a witness of a zero, the refusal of a certificate."""
 
 
 def _entries(matrix: sp.Matrix) -> list[tuple[int, int, sp.Expr]]:
@@ -88,21 +104,35 @@ def _box_matrices(entries, q: int, box: Mapping, fixed: Mapping):
 
 
 def _interval_lower(entries, q: int, box: Mapping, fixed: Mapping) -> float | None:
-    """Weyl's bound about the midpoint of each entry's enclosure over the box (not its value at
-    the centre): λ_min(mid) − max row sum of the half-widths, or None where an entry is not
-    defined.  Used where an entry jumps (a step, Min, Max): there the value at the centre can
-    sit at one end of the enclosure on every box that touches the jump, so the centred bound
-    never tightens, while this one reaches the smaller side's value."""
-    mid, half = np.zeros((q, q)), np.zeros((q, q))
+    """A bound from each entry's enclosure over the box alone (not its value at the centre),
+    or None where an entry is not defined.  Used where an entry jumps (a step, Min, Max): there
+    the value at the centre can sit at one end of the enclosure on every box that touches the
+    jump, so the centred bound never tightens.  The higher of two rigorous bounds:
+
+    * Weyl's about the midpoints: λ_min(mid) − max row sum of the half-widths;
+    * the diagonal at its lower ends: every S(x) on the box is L + Δ + E, L the lower ends on
+      the diagonal and the midpoints off it, Δ ≥ 0 diagonal (it raises every eigenvalue) and
+      |E| ≤ the off-diagonal half-widths, so λ_min(S(x)) ≥ λ_min(L) − max off-diagonal row
+      sum.  Weyl's bound charges half a diagonal jump to every eigenvalue: on a box across
+      x1 = 0, sym(P0 D) = diag(5 (sign(x1) + 2), 5) encloses to diag([5, 15], 5), whose
+      midpoint diag(10, 5) Weyl's bound lowers by 5 to 0 on every such box however small,
+      while the least value, and this bound, is 5."""
+    lo, hi = np.zeros((q, q)), np.zeros((q, q))
     try:
         for i, j, e in entries:
             over = enclosure(e, {**fixed, **box}, precision=53)
-            lo, hi = float(over.a), float(over.b)
-            mid[i, j] = mid[j, i] = 0.5 * (lo + hi)
-            half[i, j] = half[j, i] = max(mid[i, j] - lo, hi - mid[i, j])
+            lo[i, j] = lo[j, i] = float(over.a)
+            hi[i, j] = hi[j, i] = float(over.b)
     except (Undefined, ZeroDivisionError, ValueError, OverflowError):
         return None
-    return _lower(mid, half)[0]
+    mid = 0.5 * (lo + hi)
+    half = np.maximum(mid - lo, hi - mid)
+    diagonal = np.diag_indices(q)
+    low = mid.copy()
+    low[diagonal] = lo[diagonal]
+    off = half.copy()
+    off[diagonal] = 0.0
+    return max(_lower(mid, half)[0], _lower(low, off)[0])
 
 
 def _lower(c: np.ndarray, r: np.ndarray) -> tuple[float, float]:
@@ -199,6 +229,59 @@ class _Taylor:
                 + self._margin(c0, ck, h))
 
 
+class _BoxBound:
+    """The best of the rigorous lower bounds of λ_min over a box for one list of entries:
+    Weyl's about the centre, from the enclosures alone where an entry jumps or kinks
+    (:func:`_interval_lower`), and the second-order one where at most 6 states vary."""
+
+    def __init__(self, entries, q: int, variables, fixed: Mapping):
+        self.entries, self.q, self.fixed = entries, q, fixed
+        self.taylor = (_Taylor(entries, variables)
+                       if 0 < len(variables) <= _MAX_TAYLOR_VARIABLES else None)
+        self.kinks = any(e.has(*functions.NO_DERIVATIVE) for _, _, e in entries)
+
+    def lower(self, b: Mapping, got=None) -> float:
+        """The bound on box ``b`` (``got``: its :func:`_box_matrices` when known); −inf where an
+        entry is not enclosed over it."""
+        got = _box_matrices(self.entries, self.q, b, self.fixed) if got is None else got
+        if got is None:
+            return -math.inf
+        lower = _lower(got[1], got[2])[0]
+        if self.kinks and (other := _interval_lower(self.entries, self.q, b,
+                                                    self.fixed)) is not None:
+            lower = max(lower, other)
+        if self.taylor is not None and (second := self.taylor.lower(self.entries, self.q, b,
+                                                                    self.fixed)) is not None:
+            lower = max(lower, second)
+        return lower
+
+
+class _SplitBound:
+    """The least over the cases of the steps possible on a box of each case's
+    :class:`_BoxBound` (:mod:`.step_cases`: it holds over the box, and tends to the least value
+    near a jump as the box shrinks onto it, where the enclosures of the steps do not)."""
+
+    def __init__(self, entries, q: int, variables, fixed: Mapping):
+        self.steps = StepCases([e for _, _, e in entries])
+        self.index = [(i, j) for i, j, _ in entries]
+        self.shape = (q, variables, fixed)
+        self.bounds: dict[tuple, _BoxBound] = {}
+
+    def lower(self, b: Mapping) -> float | None:
+        """The bound on box ``b``, None where its cases are not split (too many, or an
+        argument not enclosed)."""
+        cases = self.steps.cases(b, self.shape[2])
+        if cases is None:
+            return None
+        return min(self._bound(case).lower(b) for case in cases)
+
+    def _bound(self, case: tuple) -> _BoxBound:
+        if case not in self.bounds:
+            entries = [(i, j, e) for (i, j), e in zip(self.index, self.steps.substituted(case))]
+            self.bounds[case] = _BoxBound(entries, *self.shape)
+        return self.bounds[case]
+
+
 def _mid_rad(got) -> tuple[float, float]:
     a, b = float(got.a), float(got.b)
     mid = 0.5 * (a + b)
@@ -227,9 +310,10 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
     tick = itertools.count()
     heap: list = []
     best, best_at, count = math.inf, {}, 0
-    taylor = (_Taylor(entries, variables)
-              if 0 < len(variables) <= _MAX_TAYLOR_VARIABLES else None)
-    jumps = any(e.has(*functions.NO_DERIVATIVE) for _, _, e in entries)
+    plain = _BoxBound(entries, q, variables, fixed)
+    jumps = plain.kinks
+    split = (_SplitBound(entries, q, variables, fixed)
+             if any(e.has(*functions.STEPS) for _, _, e in entries) else None)
 
     def push(b: dict) -> None:
         nonlocal best, best_at, count
@@ -238,28 +322,31 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
         if got is None:     # an entry's interval overestimates (a divisor holding 0): split
             heapq.heappush(heap, (-math.inf, next(tick), b))
             return
-        centre, c, r = got
-        lower, at_centre = _lower(c, r)
-        if jumps and (other := _interval_lower(entries, q, b, fixed)) is not None:
+        centre, c, _ = got
+        at_centre = float(np.linalg.eigvalsh(c)[0])
+        lower = plain.lower(b, got)
+        if split is not None and (other := split.lower(b)) is not None:
             lower = max(lower, other)
-        if taylor is not None:
-            second = taylor.lower(entries, q, b, fixed)
-            if second is not None:
-                lower = max(lower, second)
         if at_centre < best:
             best, best_at = at_centre, centre
         if at_centre <= 0:
             raise _failure(sym, singular, centre, fixed, what)
         heapq.heappush(heap, (lower, next(tick), b))
 
+    method = EigenBound.method
+    if split is not None:   # the values on the jumps, which no centre samples
+        best, best_at = _on_jumps(sym, singular, root, fixed, what)
+        method += ", the steps split into their cases"
     push(root)
     while True:
         lower, _, b = heapq.heappop(heap)
         if lower > 0 and best - lower <= tolerance * best:
-            return EigenBound(lower, best, best_at, count)
+            return EigenBound(lower, best, best_at, count, method)
         if all((b[x][1] - b[x][0]) <= 1e-9 * widths[x] for x in variables):
-            raise _failure(sym, singular, {x: 0.5 * (lo + hi) for x, (lo, hi) in b.items()},
-                           fixed, what)
+            at = {x: 0.5 * (lo + hi) for x, (lo, hi) in b.items()}
+            if jumps and lower > 0:     # it holds, looser (_stalled)
+                return EigenBound(lower, best, best_at, count, _stalled(method, lower, at))
+            raise _failure(sym, singular, at, fixed, what, bound=lower)
         if time.monotonic() > deadline or count > max_boxes:
             raise DerivationError(f"could not certify {what} over the domain within the budget "
                                   f"({count} boxes, {seconds:g} s); best bound so far "
@@ -290,16 +377,59 @@ def _batched_min(matrix, entries, box, fixed, what, tolerance, seconds, max_boxe
     return EigenBound(lower, best, at, count, method)
 
 
+def _stalled(method: str, lower: float, at: Mapping) -> str:
+    """The method of a bound where a box shrank to 1e-9 of the domain with its bound still short
+    of the tolerance but positive: λ_min ≥ ``lower`` > 0 holds over the whole box (the
+    certificate is true, only looser than the tolerance asks).  Only a jump does this: the least
+    value may sit on the jump alone, where no centre samples it and :func:`_on_jumps` found no
+    exact point (sign(sin(x1) - 3/10)**2 + 1 is 1 at x1 = asin(3/10) only), so the true
+    minimum lies in [lower, best] as always."""
+    return (f"{method}; the bound stays {lower:.6g} on the boxes around {format_point(at)}, "
+            "where the entries jump")
+
+
+def _on_jumps(sym: sp.Matrix, singular: sp.Matrix | None, box: Mapping, fixed: Mapping,
+              what: str) -> tuple[float, dict]:
+    """(the least λ_min at the exact points of ``box`` on the jumps of its steps that
+    :func:`.zeros.on_jumps` finds, that point; inf and {} where none): the values the steps
+    take on their jumps alone (sign(x1 - 3/10)**2 is 0 at x1 = 3/10 only), which no box centre
+    samples.  Where one is not certified positive it is the witness of the failure."""
+    best, best_at = math.inf, {}
+    for at in on_jumps([e for _, _, e in _entries(sym)], box, fixed):
+        got = _box_matrices(_entries(sym.xreplace(at)), sym.rows, {}, fixed)
+        if got is None or _lower(got[1], got[2])[0] <= 0:
+            raise _failure(sym, singular, at, fixed, what)
+        value = float(np.linalg.eigvalsh(got[1])[0])
+        if value < best:
+            best, best_at = value, {x: float(v) for x, v in at.items()}
+    return best, best_at
+
+
 def _failure(sym: sp.Matrix, singular: sp.Matrix | None, point: Mapping, fixed: Mapping,
-             what: str) -> NotPositive:
+             what: str, bound: float | None = None) -> DerivationError:
     """The witness: λ_min at ``point``, certified ≤ 0 when the enclosure says so, and whether the
-    matrix ``singular`` is singular there."""
+    matrix ``singular`` is singular there; where λ_min is certified positive at ``point`` (the
+    search stopped on a box around it whose ``bound`` stayed ≤ 0: an entry jumps there), a
+    :class:`NotCertified` that says so: never a zero that is not there.  An exact ``point``
+    (sympy numbers: on a jump) is substituted exactly first: a step takes its own value there,
+    which an enclosure around the rounded point would blur."""
+    if all(isinstance(v, sp.Basic) for v in point.values()):
+        sym = sym.xreplace(point)
+        singular = None if singular is None else singular.xreplace(point)
     got = _box_matrices(_entries(sym), sym.rows, {x: (v, v) for x, v in point.items()}, fixed)
     where = format_point(point)
     if got is None:
         return NotPositive(f"{what} is not defined at {where}", point)
     _, c, r = got
     lower, value = _lower(c, r)
+    if lower > 0:
+        bounded = "do not bound it above 0" if bound is None else f"bound it only by {bound:.6g}"
+        why = (" (an entry jumps there, and its value on the jump itself may be that low)"
+               if sym.has(*functions.NO_DERIVATIVE) else "")
+        return NotCertified(
+            f"{what} is not certified positive near {where}: its smallest eigenvalue is "
+            f"{value:.6g} at that point, but the interval enclosures over every box around it, "
+            f"down to 1e-9 of the domain, {bounded}{why}", point)
     upper = value + float(np.max(np.sum(r, axis=1))) + _EIG_MARGIN * (np.max(np.abs(c)) + 1)
     claim = "is not positive" if upper <= 0 else "comes within rounding of zero"
     text = f"{what} {claim} at {where}: its smallest eigenvalue is {value:.6g}"
@@ -417,4 +547,5 @@ def norm_bound(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Mapping
         push({**b, x: (mid, hi)})
 
 
-__all__ = ["EigenBound", "NotPositive", "NormBound", "max_norm", "min_eigenvalue", "norm_bound"]
+__all__ = ["EigenBound", "NotCertified", "NotPositive", "NormBound", "max_norm", "min_eigenvalue",
+           "norm_bound"]

@@ -166,6 +166,14 @@ def exact_zero(expr: sp.Expr, box: Mapping, fixed: Mapping = (), *,
     return found[0] if found else None
 
 
+def on_jumps(exprs, box: Mapping, fixed: Mapping = ()) -> list[dict]:
+    """Exact points of the closed ``box`` on the jumps of the steps in ``exprs`` (a zero of each
+    step's argument, found as :func:`exact_zero` finds one): the candidates where a value the
+    steps take only on their jump (sign(x1 - 3/10)**2 is 0 at x1 = 3/10 alone) is witnessed."""
+    found = (exact_zero(a, box, fixed) for a in functions.step_arguments(exprs))
+    return [got.point for got in found if got is not None]
+
+
 def segment_zero(expr: sp.Expr, a: Mapping, b: Mapping, fixed: Mapping = ()) -> dict | None:
     """An exact zero of ``expr`` on the segment from point ``a`` to point ``b`` (a rational
     function's numerator along it is a polynomial in one variable), or None."""
