@@ -8,8 +8,8 @@ rigorous λ0 by branch and bound, not by sampling:
   every x in B, and ‖S(x) − S(c)‖₂ ≤ ‖R‖₂ ≤ max row sum of R, where R bounds |S_ij(x) − S_ij(c)|
   entrywise over B (from the interval enclosure of each entry, :mod:`.enclosure`); λ_min(S(c)) is
   computed in floating point with a margin for its rounding;
-* where at most 6 states vary, the second-order bound of :class:`_Taylor` (error quadratic in the
-  width) is used too, whichever is higher;
+* where at most 6 states vary, the second-order bound of :class:`.taylor.Taylor` (error
+  quadratic in the width) is used too, whichever is higher;
 * a large matrix (:func:`.batch_eigen.large`) is certified over batches of boxes in double
   interval arithmetic instead (:mod:`.batch_eigen`);
 * the box with the weakest bound is bisected until the certified bound is within ``tolerance``
@@ -43,12 +43,9 @@ from . import batch_eigen
 from .enclosure import Undefined, enclosure
 from .pencil import pencil_bounds
 from .step_cases import StepCases
+from .taylor import EIG_MARGIN as _EIG_MARGIN, MAX_VARIABLES as _MAX_TAYLOR_VARIABLES
+from .taylor import Taylor as _Taylor
 from .zeros import format_point, on_jumps
-
-#: relative rounding margin of a floating-point eigenvalue (LAPACK's backward error is a small
-#: multiple of machine epsilon times the norm; this is far above it)
-_EIG_MARGIN = 1e-12
-
 
 @dataclass(frozen=True)
 class EigenBound:
@@ -144,91 +141,6 @@ def _lower(c: np.ndarray, r: np.ndarray) -> tuple[float, float]:
     return at_centre - spread - margin, at_centre
 
 
-#: the second-order bound evaluates λ_min at the 2^d corners of the linearised box: up to d = 6
-_MAX_TAYLOR_VARIABLES = 6
-
-
-class _Taylor:
-    """The second-order bound on a box (tighter than Weyl's where S varies smoothly: its error is
-    quadratic in the width, so far fewer boxes are needed near the minimum).
-
-    On a box with centre c and half-widths h, S(c + t) = S(c) + Σ_k S_k(c) t_k + ½ Σ_kl
-    H_kl(ξ) t_k t_l for |t| ≤ h (Taylor with the Lagrange remainder, entrywise), so by Weyl's
-    inequality λ_min(S(c + t)) ≥ λ_min(S(c) + Σ_k S_k(c) t_k) − ‖R‖₂, R bounding the
-    remainder (and the rounding of S(c), S_k(c)) entrywise.  λ_min is concave on symmetric
-    matrices (a minimum of linear functions vᵀAv), so over the box of t it is smallest at a
-    corner: the bound is the least λ_min over the 2^d corners, minus the row sums of R."""
-
-    def __init__(self, entries, variables):
-        self.variables = variables
-        self.first = [[sp.diff(e, x) for x in variables] for _, _, e in entries]
-        self.second = [[[sp.diff(g, y) for y in variables[:k + 1]] for k, g in enumerate(row)]
-                       for row in self.first]
-        d = len(variables)
-        self.corners = np.array(list(itertools.product((-1.0, 1.0), repeat=d)))
-
-    def expand(self, entries, shape: tuple, b: Mapping, fixed: Mapping, symmetric: bool = True):
-        """(S(c), the first derivatives S_k(c), the entrywise remainder R, the half-widths h) on
-        box ``b``, or None where an enclosure fails; ``symmetric``: each entry (i, j) is also
-        (j, i)."""
-        xs = self.variables
-        centre = {x: 0.5 * (b[x][0] + b[x][1]) for x in xs}
-        h = np.array([0.5 * (b[x][1] - b[x][0]) for x in xs])
-        d = len(xs)
-        c0, r = np.zeros(shape), np.zeros(shape)
-        ck = np.zeros((d,) + shape)
-        try:
-            for n, (i, j, e) in enumerate(entries):
-                mid, rad = _mid_rad(enclosure(e, {**fixed, **centre}, precision=53))
-                c0[i, j] = mid
-                rem = rad
-                for k in range(d):
-                    mid, rad = _mid_rad(enclosure(self.first[n][k], {**fixed, **centre},
-                                                  precision=53))
-                    ck[k, i, j] = mid
-                    rem += rad * h[k]
-                for k in range(d):
-                    for m in range(k + 1):
-                        got = enclosure(self.second[n][k][m], {**fixed, **b}, precision=53)
-                        mag = max(abs(float(got.a)), abs(float(got.b)))
-                        rem += (0.5 if k == m else 1.0) * mag * h[k] * h[m]
-                r[i, j] = rem * (1 + 1e-12)
-                if symmetric:
-                    c0[j, i], ck[:, j, i], r[j, i] = c0[i, j], ck[:, i, j], r[i, j]
-        except (Undefined, ZeroDivisionError, ValueError, OverflowError):
-            return None
-        return c0, ck, r, h
-
-    def _margin(self, c0, ck, h) -> float:
-        """The rounding margin of a floating-point eigenvalue or norm of c0 + Σ ck t_k h_k."""
-        scale = float(np.max(np.abs(c0))) + float(np.sum(np.abs(ck).max(axis=(1, 2)) * h)) + 1.0
-        return _EIG_MARGIN * scale * max(c0.shape)
-
-    def lower(self, entries, q: int, b: Mapping, fixed: Mapping) -> float | None:
-        """The second-order lower bound on box ``b``, or None where an enclosure fails."""
-        got = self.expand(entries, (q, q), b, fixed)
-        if got is None:
-            return None
-        c0, ck, r, h = got
-        least = min(float(np.linalg.eigvalsh(c0 + np.tensordot(t * h, ck, axes=1))[0])
-                    for t in self.corners)
-        spread = float(np.max(np.sum(r, axis=1))) * (1 + 4e-16 * q)
-        return least - spread - self._margin(c0, ck, h)
-
-    def upper_norm(self, entries, shape: tuple, b: Mapping, fixed: Mapping) -> float | None:
-        """The second-order upper bound of ‖M(x)‖₂ on box ``b`` (None where an enclosure fails):
-        ‖M(c + t)‖₂ ≤ ‖M(c) + Σ_k M_k(c) t_k‖₂ + ‖R‖_F, and the first term is a convex function
-        of t (a norm of an affine function), so its largest value over the box is at a corner."""
-        got = self.expand(entries, shape, b, fixed, symmetric=False)
-        if got is None:
-            return None
-        c0, ck, r, h = got
-        most = max(float(np.linalg.norm(c0 + np.tensordot(t * h, ck, axes=1), 2))
-                   for t in self.corners)
-        return (most * (1 + _EIG_MARGIN) + float(np.sqrt(np.sum(r * r))) * (1 + 1e-12)
-                + self._margin(c0, ck, h))
-
-
 class _BoxBound:
     """The best of the rigorous lower bounds of λ_min over a box for one list of entries:
     Weyl's about the centre, from the enclosures alone where an entry jumps or kinks
@@ -280,12 +192,6 @@ class _SplitBound:
             entries = [(i, j, e) for (i, j), e in zip(self.index, self.steps.substituted(case))]
             self.bounds[case] = _BoxBound(entries, *self.shape)
         return self.bounds[case]
-
-
-def _mid_rad(got) -> tuple[float, float]:
-    a, b = float(got.a), float(got.b)
-    mid = 0.5 * (a + b)
-    return mid, max(mid - a, b - mid)
 
 
 def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Mapping, *,
@@ -498,9 +404,9 @@ def norm_bound(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Mapping
 
     On each box the bound is the smaller of two rigorous ones: ‖M(c)‖₂ + ‖R‖_F (R the entrywise
     radius of the interval enclosures around M(c), error linear in the width) and, where at most
-    6 states vary, the second-order bound of :meth:`_Taylor.upper_norm` (error quadratic in the
-    width: interval enclosures of each entry alone overestimate a curved D(x) by a factor that
-    only halves with each bisection).  The box with the largest bound is bisected until the bound
+    6 states vary, the second-order bound of :meth:`.taylor.Taylor.upper_norm` (error quadratic
+    in the width: interval enclosures of each entry alone overestimate a curved D(x) by a factor
+    that only halves with each bisection).  The box with the largest bound is bisected until the bound
     is within ``tolerance`` of the largest norm seen at a centre, or the box or time limit is
     reached (the bound then holds, looser)."""
     rows, cols = matrix.shape
