@@ -15,9 +15,11 @@ rigorous λ0 by branch and bound, not by sampling:
 * the box with the weakest bound is bisected until the certified bound is within ``tolerance``
   (relative) of the smallest eigenvalue seen at a box centre, which brackets the true minimum.
 
-Where an entry jumps (a step, Min, Max) the bounds from the enclosures alone join them
-(:func:`_interval_lower`), and a box across the jump that shrinks to 1e-9 of the domain with a
-positive bound ends the search with that bound (it holds, looser: :func:`_stalled`).
+Where an entry jumps or kinks (a step, Min, Max) the bounds from the enclosures alone join them
+(:func:`_interval_lower`).  A step (sign, Heaviside) is split into its cases on each box across
+its jump (:mod:`.step_cases`), its values on the jump itself are sampled where an exact point
+of it is found (:func:`_on_jumps`), and a box across the jump that shrinks to 1e-9 of the domain
+with a positive bound ends the search with that bound (it holds, looser: :func:`_stalled`).
 
 When the minimum is not positive the search stops at a point where λ_min is certified ≤ 0 (the
 enclosure of S at that point bounds the eigenvalue) and says whether the matrix is singular there;
@@ -217,7 +219,6 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
     heap: list = []
     best, best_at, count = math.inf, {}, 0
     plain = _BoxBound(entries, q, variables, fixed)
-    jumps = plain.kinks
     split = (_SplitBound(entries, q, variables, fixed)
              if any(e.has(*functions.STEPS) for _, _, e in entries) else None)
 
@@ -250,7 +251,7 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
             return EigenBound(lower, best, best_at, count, method)
         if all((b[x][1] - b[x][0]) <= 1e-9 * widths[x] for x in variables):
             at = {x: 0.5 * (lo + hi) for x, (lo, hi) in b.items()}
-            if jumps and lower > 0:     # it holds, looser (_stalled)
+            if split is not None and lower > 0:     # it holds, looser (_stalled)
                 return EigenBound(lower, best, best_at, count, _stalled(method, lower, at))
             raise _failure(sym, singular, at, fixed, what, bound=lower)
         if time.monotonic() > deadline or count > max_boxes:
@@ -331,7 +332,7 @@ def _failure(sym: sp.Matrix, singular: sp.Matrix | None, point: Mapping, fixed: 
     if lower > 0:
         bounded = "do not bound it above 0" if bound is None else f"bound it only by {bound:.6g}"
         why = (" (an entry jumps there, and its value on the jump itself may be that low)"
-               if sym.has(*functions.NO_DERIVATIVE) else "")
+               if sym.has(*functions.STEPS) else "")
         return NotCertified(
             f"{what} is not certified positive near {where}: its smallest eigenvalue is "
             f"{value:.6g} at that point, but the interval enclosures over every box around it, "
