@@ -6,6 +6,13 @@ bounds its magnitude from below and above.  When it cannot, :class:`Vanishes` sa
 from the exact witnesses of :mod:`dobc_sym.symbolic.zeros`: the point where it vanishes, two
 points where it has values of both signs, or the denominator, square root or logarithm that
 leaves its domain and where.  :func:`check_denominators` applies it to the model's denominators.
+
+Where the expression has a step (sign, Heaviside), a box across its jump encloses both sides'
+values however small it is, and the extreme may sit on the jump alone, which no centre samples
+(sign(x1 - 3/10)**2 + 1 is 1 at x1 = 3/10 only, 2 elsewhere): a box that shrinks to 1e-9 of the
+domain with its bound still of the certified sign ends that search of :func:`bound_abs` with
+the bound, which holds over the whole box, looser than the tolerance (its witness is then only
+the best point sampled).  :func:`diagnose` looks for its witnesses on the jumps too.
 """
 from __future__ import annotations
 
@@ -116,14 +123,7 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
     value sampled at box centres, which brackets the true extremum.  A centre where the value is
     not certified to have the sign of the first is a witness of failure; so is a box that stays
     undecided down to a width of 1e-9 of the domain.  Failures raise :class:`Vanishes` with the
-    words of :func:`diagnose`.
-
-    Where ``expr`` has a step (sign, Heaviside), a box across its jump encloses both sides'
-    values however small it is, and the extreme may sit on the jump alone, which no centre
-    samples (sign(x1 - 3/10)**2 + 1 is 1 at x1 = 3/10 only, 2 elsewhere): a box that shrinks
-    to 1e-9 of the domain with its bound still of the certified sign ends that search with the
-    bound, which holds over the whole box, looser than ``tolerance`` (its witness is then only
-    the best point sampled).
+    words of :func:`diagnose`; a box across a step's jump ends the search (the module's text).
     """
     # the closures below share the box, the counters and the witnesses of one search
     variables = sorted(box, key=lambda s: s.name)
@@ -165,7 +165,6 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
     if sign == 0:
         raise diagnose(expr, root, fixed, what, [c0])
     v0, _ = value_at(c0)
-    jumps = bool(functions.step_arguments([expr]))
 
     def fail(point: Mapping, other: Mapping):
         seen.append(dict(point))
@@ -192,7 +191,8 @@ def bound_abs(expr: sp.Expr, box: Mapping[sp.Symbol, tuple], fixed: Mapping[sp.S
                (not lower and math.isfinite(bound) and bound - best_v <= tolerance * best_v):
                 return bound, best_p
             if small(b):
-                if jumps and (bound > 0 if lower else math.isfinite(bound)):
+                if functions.step_arguments([expr]) and (bound > 0 if lower else
+                                                         math.isfinite(bound)):
                     return bound, best_p        # it holds, looser (see the docstring)
                 fail(_centre(b), c0)
             if time.monotonic() > deadline or count > max_boxes:
