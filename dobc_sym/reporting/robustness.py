@@ -58,13 +58,15 @@ def _sampled(design, box: dict) -> list:
     from ..sim import SimulationWarning
     with warnings.catch_warnings():          # the diverged runs are the section's content
         warnings.simplefilter("ignore", SimulationWarning)
-        d = analyse(design, box, samples=REPORT_SAMPLES, seed=0, progress=False).to_dict()
+        sampled = analyse(design, box, samples=REPORT_SAMPLES, seed=0, progress=False)
+    d, note = sampled.to_dict(), sampled.left_out_text()
     worst = ("none of them" if d["worst_peak_error"] is None else
              f"{d['worst_peak_error']:.4g} (steady {d['worst_steady_error']:.4g})")
     items = [Item("robust.sampled", "sampled runs", "", None,
                   f"{d['runs']} runs of the [simulation] scenario ({d['corners']} corners, "
                   f"{d['latin_hypercube']} Latin-hypercube points, seed 0): {d['diverged']} "
-                  f"diverged; worst peak output error of the others {worst}")]
+                  f"diverged; worst peak output error of the others {worst}"
+                  + ("" if note is None else f"; {note}"))]
     for i, w in enumerate(d["witnesses"][:5]):
         values = ", ".join(f"{k} = {w[k]:.6g}" for k in box)
         items.append(Item(f"robust.witness[{i}]", "witness", "", None,

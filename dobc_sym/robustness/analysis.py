@@ -147,6 +147,8 @@ def summary_text(result: RobustResult) -> str:
     if d["within_estimation_error_bound"] is not None:
         lines.append(f"  within the estimation bound {d['estimation_error_bound']:g}: "
                      f"{100 * d['within_estimation_error_bound']:.1f} % of the runs")
+    if (note := result.sampled.left_out_text()) is not None:
+        lines.append(f"  {note}")
     for w in d["witnesses"][:10]:
         values = ", ".join(f"{k} = {w[k]:.6g}" for k in result.box)
         state = "diverged" if w["diverged"] else "left the domain"

@@ -84,12 +84,13 @@ def operating_points(design) -> list[tuple[dict, dict]]:
     references there): the model's equilibrium (default the origin) with the references 0,
     then the [simulation] scenario's x0 with its references at t = 0."""
     system = design.system
-    candidates = [(system.equilibrium or [0] * len(system.states), {})]
+    zero = {r: sp.Integer(0) for r in system.references}
+    candidates = [(system.equilibrium or [0] * len(system.states), zero)]
     if system.simulation is not None:
         from ..sim.scenario import T, scenario_for
         sc = scenario_for(design)
         refs = {r: e.xreplace({T: 0}) for r, e in zip(system.references, sc.references)}
-        candidates.append((list(sc.x0), refs))
+        candidates.append((list(sc.x0), {**zero, **refs}))
     out = []
     for x, refs in candidates:
         at = {s: v if isinstance(v, sp.Basic) else sp.Rational(v)
@@ -100,10 +101,12 @@ def operating_points(design) -> list[tuple[dict, dict]]:
 
 
 def _observer_at(design, at: dict) -> dict:
-    """``at`` with each observer state z* = −p(x*), where ŵ = 0."""
+    """``at`` with each observer state z* = −p(x*): the estimate z + p is 0 there, so ŵ = 0.
+    The observer has one state per entry of p — q of them, or the exosystem's dimension for
+    an exosystem observer, whose ŵ = C_w ξ̂ reads ξ̂ = z + p through C_w (#22) — so z pairs
+    with p, never with ŵ."""
     sig, nominal = signals(design), nominal_values(design)
-    return {**at, **{z: -(wh - z).xreplace(at).xreplace(nominal)
-                     for z, wh in zip(sig.z, sig.w_hat)}}
+    return {**at, **{z: -p.xreplace(at).xreplace(nominal) for z, p in zip(sig.z, sig.p)}}
 
 
 def equilibrium(design) -> tuple:
@@ -117,9 +120,17 @@ def equilibrium(design) -> tuple:
         moving = [str(states[i]) for i, r in enumerate(residual) if r != 0]
         if not moving:
             return states, rhs, at, refs
-        shown = ", ".join(f"{s} = {float(at[s]):g}" for s in design.system.states)
-        why.append(f"at {shown}: {', '.join(moving)} move{'s' if len(moving) == 1 else ''}")
+        why.append(f"at {_point_text(design, at, refs)}: {', '.join(moving)} "
+                   f"move{'s' if len(moving) == 1 else ''}")
     return None, None, None, "; ".join(why)
+
+
+def _point_text(design, at: dict, refs: dict) -> str:
+    """The operating point as the words name it: the states, then the references that are not
+    0 (two candidates at the same state differ in their references)."""
+    words = [f"{s} = {float(at[s]):g}" for s in design.system.states]
+    words += [f"{r} = {float(v):g}" for r, v in refs.items() if v != 0]
+    return ", ".join(words)
 
 
 def hurwitz_conditions(coefficients: list) -> list:

@@ -9,12 +9,14 @@ witnesses, the worst first), and the fraction of runs within the estimation boun
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..errors import ModelError
+from ..sim.baselines import compared
 from ..sim.batch import check_seed, simulate_batch
+from ..sim.scenario import FIELDS, scenario_for
 from ..sim.measure import BOUND_TOLERANCE
 
 #: corners are run for at most this many uncertain parameters (2^10 runs)
@@ -40,6 +42,7 @@ class SampledAnalysis:
     bound: float | None
     batch: object
     seed: int
+    left_out: tuple = ()     # the compared laws ([simulation] compare) the runs leave out
 
     def order(self) -> np.ndarray:
         """The runs worst first: diverged, then out of the domain, then by peak error."""
@@ -83,7 +86,16 @@ class SampledAnalysis:
                 "diverged": int(self.diverged.sum()),
                 "left_domain": None if self.left is None else int(self.left.sum()),
                 "witnesses": self.witnesses(), "estimation_error_bound": self.bound,
-                "within_estimation_error_bound": self.within_bound()}
+                "within_estimation_error_bound": self.within_bound(),
+                "compare_not_sampled": list(self.left_out)}
+
+    def left_out_text(self) -> str | None:
+        """The words saying which compared laws the runs leave out (None: none)."""
+        if not self.left_out:
+            return None
+        return (f"the compared laws ({', '.join(self.left_out)}) are not part of the sampled "
+                "analysis, which runs the DOBC and α alone; simulate runs them at the model's "
+                "plant")
 
     def csv_rows(self) -> list[list]:
         """The CSV's header and one row per run, in run order."""
@@ -147,6 +159,7 @@ def analyse(design, box: dict, scenario=None, *, samples: int = 32, seed: int = 
     settle_time, max_runs, max_samples, divergence_factor, progress, ...)."""
     names = tuple(box)
     rows, kinds = box_samples(box, samples, seed)
+    scenario, left_out = _without_compared(design, scenario, batch_options)
     batch = simulate_batch(design, plant_rows(design, names, rows), scenario, **batch_options)
     m = batch.measures["dobc"]
     est = m["peak_estimation_error"]
@@ -154,7 +167,23 @@ def analyse(design, box: dict, scenario=None, *, samples: int = 32, seed: int = 
                            _column(m, "peak_error_after_settle", rows),
                            None if est is None else _column(m, "peak_estimation_error", rows),
                            np.asarray(batch.diverged["dobc"], bool),
-                           batch.left_domain["dobc"], batch.estimation_error_bound, batch, seed)
+                           batch.left_domain["dobc"], batch.estimation_error_bound, batch, seed,
+                           left_out)
+
+
+def _without_compared(design, scenario, batch_options: dict) -> tuple:
+    """(the scenario with ``compare`` kept to "baseline", the laws taken out): the runs over
+    the box ask how the DOBC (and α alone, run anyway) fare on every true plant; a PID or an
+    ADRC the model compares at its one plant is simulate's, not part of the sampled analysis,
+    and the summary says so.  The scenario's fields among ``batch_options`` (t_final=,
+    compare=, ...) are applied here and taken out of them."""
+    overrides = {k: batch_options.pop(k) for k in list(batch_options) if k in FIELDS}
+    scenario = scenario_for(design, scenario, overrides)
+    left_out = compared(scenario)
+    if left_out:
+        scenario = replace(scenario, compare=tuple(k for k in scenario.compare
+                                                   if k not in left_out))
+    return scenario, left_out
 
 
 __all__ = ["SampledAnalysis", "analyse", "box_samples", "plant_rows"]
