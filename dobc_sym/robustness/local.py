@@ -128,8 +128,9 @@ def equilibrium(design) -> tuple:
 def _point_text(design, at: dict, refs: dict) -> str:
     """The operating point as the words name it: the states, then the references that are not
     0 (two candidates at the same state differ in their references)."""
-    words = [f"{s} = {float(at[s]):g}" for s in design.system.states]
-    words += [f"{r} = {float(v):g}" for r, v in refs.items() if v != 0]
+    shown = lambda v: f"{float(v):g}" if v.is_number else sp.sstr(v)  # noqa: E731
+    words = [f"{s} = {shown(at[s])}" for s in design.system.states]
+    words += [f"{r} = {shown(v)}" for r, v in refs.items() if v != 0]
     return ", ".join(words)
 
 
