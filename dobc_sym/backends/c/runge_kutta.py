@@ -5,8 +5,10 @@ The scalar design: the state carries the observer's rate from the previous sampl
 and in the input: ż = rate_z·z + rate_0 + rate_u·(u − s->u), where s->u is the input the rate
 assumes (the last u of dobc_step, 0 after init).  dobc_step folds its own law u = α + β(z + p)
 into rate_z and rate_0 (eq. 8 into eq. 3), so its next update needs no input at all and z's
-recurrence is one multiply-add (rate_z is 0 when the disturbance is matched).  ``s->lam`` =
-|p0 n(x)| at the previous sample, for the WSTEP flag.
+recurrence is one multiply-add (rate_z is 0 when the disturbance is matched).  A law clamped to
+actuator limits is not affine in ŵ and cannot be folded: dobc_step then keeps the rate at the
+applied u, as observer_update keeps it at s->u and as the vector design does (the input enters
+when it is known).  ``s->lam`` = |p0 n(x)| at the previous sample, for the WSTEP flag.
 
 The vector design: ż = −P0·(D(x)(z + p) + L_(f+g1 u) φ) with P0 kept outside; the state keeps
 z and, at the last sample and that z, rate_0 = D ŵ + L_f φ and drift_u = L_g1 φ, so stage 1 is
@@ -23,6 +25,7 @@ from types import SimpleNamespace
 from ...codegen.cprint import Block, Named, Output
 from ...codegen.ir import Dag
 from ...codegen.lower import postorder
+from ...model.controller import has_limits
 from .assembly import (LAM_COMMENT, U_COMMENT, Assembly, Builder, CFunction, array_input_text,
                        at_fraction, check_store_order, entries, sampled)
 from .flags import held_split
@@ -37,15 +40,17 @@ W_COMMENT = "w_hat = z + p(x)"
 
 # ============================================================================ the scalar design
 
-def _rates(asm: Assembly, b: Builder, xs: list[int], with_control: bool):
-    """(p(x), ŵ-free α, β, rate_z, rate_0, rate_u) at the sample x, for the next interval."""
+def _rates(b: Builder, xs: list[int], z_new: int, step: bool):
+    """(p(x), ŵ, u, rate_z, rate_0, rate_u) at the sample x, for the next interval (u None for
+    observer_update).  dobc_step folds its law u = α + β(z + p) into rate_z and rate_0 (eq. 8
+    into eq. 3); through a clamp to actuator limits the law is not affine in ŵ, and the rate is
+    that of observer_update: ż split in z at the input it assumes (s->u, or this u)."""
     d = b.dag
     px = b.instantiate("p", xs)
     z_next = d.unknown("z")           # z at the start of the next interval
     u_next = d.unknown("u")           # the input over the next interval
     _, rate_u = b.split(b.instantiate("z_dot", xs, z=z_next, u=u_next), u_next)
-    alpha = beta = None
-    if with_control:
+    if step and not has_limits(b.design.system):
         w_hat = d.unknown("w_hat")
         alpha, beta = b.split(b.instantiate("control", xs, w_hat=w_hat), w_hat)
         law = d.add(alpha, d.times(beta, d.add(z_next, px)))
@@ -55,9 +60,13 @@ def _rates(asm: Assembly, b: Builder, xs: list[int], with_control: bool):
         # second term
         at_zero = b.instantiate("z_dot", xs, z=d.scale(px, -1.0), u=alpha)
         rate_0 = d.add(at_zero, d.times(rate_z, px))
-    else:
-        rate_0, rate_z = b.split(b.instantiate("z_dot", xs, z=z_next, u=b.leaf("s->u")), z_next)
-    return px, alpha, beta, rate_z, rate_0, rate_u
+        w_new = d.add(z_new, px)
+        return px, w_new, d.add(alpha, d.times(beta, w_new)), rate_z, rate_0, rate_u
+    w_new = d.add(z_new, px)
+    u_new = b.instantiate("control", xs, w_hat=w_new) if step else None
+    u_at = b.leaf("s->u") if u_new is None else u_new
+    rate_0, rate_z = b.split(b.instantiate("z_dot", xs, z=z_next, u=u_at), z_next)
+    return px, w_new, u_new, rate_z, rate_0, rate_u
 
 
 def _rk_init(asm: Assembly) -> CFunction:
@@ -137,17 +146,17 @@ def _rk_step(asm: Assembly, step: bool) -> CFunction:
         u_in = b.leaf("u_prev")
         du = d.times(b.leaf("s->rate_u"), d.sub(u_in, b.leaf("s->u")))
     z_new, named = _rk_z_new(b, asm.method, z, dt, rz, r0, du, u_in, xs)
-    px, alpha, beta, rate_z, rate_0, rate_u = _rates(asm, b, xs, step)
+    px, w_new, u_new, rate_z, rate_0, rate_u = _rates(b, xs, z_new, step)
     lam = b.lam(xs)
-    w_new = d.add(z_new, px)
     named.insert(0, Named("p_x", px, P_COMMENT))
     named.append(Named("w_est", w_new, "eq. (3): w_hat = z + p(x)"))
     named.append(Named("lam", lam, LAM_COMMENT))
     outputs = [Output("s->z = {};", z_new)]
     if step:
-        u_new = d.add(alpha, d.times(beta, w_new))
         named.append(Named("u_new", u_new, U_COMMENT))
-        comment = RATE_COMMENT + ", with this u = alpha + beta (z + p) folded in (eq. 8)"
+        comment = RATE_COMMENT + (", at this u (clamped to the actuator limits)"
+                                  if has_limits(b.design.system) else
+                                  ", with this u = alpha + beta (z + p) folded in (eq. 8)")
     else:
         comment = RATE_COMMENT
     outputs += [Output("s->rate_z = {};", rate_z, comment),
