@@ -161,3 +161,85 @@ def test_an_exact_equilibrium_from_python_is_decided():
     assert zd(sp.pi)["eigenvalues"] == [pytest.approx([-1.0, 0.0])]
     assert not zd(0)["stable"] and "stability" not in zd(0)
     assert zd(math.pi)["stability"] == "undecided" and "sympy.pi" in zd(math.pi)["reason"]
+
+
+# x1' = x2, x2' = -x1 - x2 + u, h = x1 (r = 2) and a third state the output does not see: the
+# zero dynamics (y ≡ 0: x1 = x2 = 0) are that state's own equation with x1 = 0
+HIDDEN = """
+states = ["x1", "x2", "x3"]
+[dynamics]
+f = ["x2", "-x1 - x2", "{x3}"]
+g1 = ["0", "1", "0"]
+g2 = ["0", "1", "0"]
+h = "x1"
+[observer]
+p0 = 2.0
+[controller]
+kind = "feedback_linearization"
+poles = [-2, -3]
+"""
+
+
+@pytest.mark.parametrize("x3", ["x3**3 + x1", "-x3**3 + x1"])
+def test_cubic_zero_dynamics_are_inconclusive_not_bounded(write_model, x3):
+    """On y ≡ 0 the zero dynamics are x3' = ±x3³, linearised x3' = 0 (eigenvalue 0) either way;
+    yet x3' = x3³ escapes in finite time (x3(t) = x0/sqrt(1 − 2 x0² t)) and x3' = −x3³ is
+    globally asymptotically stable (V = x3², V' = −2 x3⁴): the linearisation decides nothing,
+    and neither "bounded" nor "not asymptotically stable" may be claimed."""
+    path = write_model(HIDDEN.replace("{x3}", x3))
+    d = dobc_sym.derive(dobc_sym.load_model(path))
+    zd = d.zero_dynamics
+    d.save(path.with_suffix(".design"))             # a saved design keeps the verdict
+    assert dobc_sym.load_design(path, path.with_suffix(".design")).zero_dynamics == zd
+    assert zd["computed"] and zd["eigenvalues"] == [[0.0, 0.0]]
+    assert zd["stable"] is False and zd["stability"] == "inconclusive"
+    assert zd["reason"].startswith("inconclusive: the linearisation at x = [0.0, 0.0, 0.0] has "
+                                   "eigenvalues on the imaginary axis (0: the roots of s)")
+    assert "nonlinear terms decide" in zd["reason"] and "bounded" not in zd["reason"]
+    warning, = [w for w in d.warnings if "zero dynamics" in w]
+    assert "inconclusive" in warning and "marginally" not in warning
+    assert "not asymptotically stable" not in warning and "bounded" not in warning
+    text = dobc_sym.report(d, "md", simulation=False)
+    assert "zero dynamics (linearised)" in text and "inconclusive: the linearisation" in text
+    assert "not asymptotically stable" not in text and "marginally stable" not in text
+
+
+def test_a_repeated_axis_zero_of_nonlinear_zero_dynamics_is_inconclusive(write_model):
+    # x3' = x4 + x1, x4' = -x3³: on y ≡ 0, x3'' = -x3³, linearised a double zero at 0 with a
+    # Jordan block (x3'' = 0 grows like t), yet the energy x4²/2 + x3⁴/4 is conserved, so every
+    # solution is bounded: the Jordan block of the linearisation proves no instability here
+    text = HIDDEN.replace('"x1", "x2", "x3"', '"x1", "x2", "x3", "x4"').replace(
+        '"{x3}"', '"x4 + x1", "-x3**3"').replace('"0", "1", "0"', '"0", "1", "0", "0"')
+    zd = dobc_sym.derive(dobc_sym.load_model(write_model(text))).zero_dynamics
+    assert zd["stable"] is False and zd["stability"] == "inconclusive"
+    assert "a repeated eigenvalue on the imaginary axis (0: the roots of s) with a Jordan " \
+           "block" in zd["reason"]
+
+
+def _four_states(x3, x4, x2="-x1 - x2"):
+    return HIDDEN.replace('"x1", "x2", "x3"', '"x1", "x2", "x3", "x4"').replace(
+        '"-x1 - x2", "{x3}"', f'"{x2}", "{x3}", "{x4}"').replace('"0", "1", "0"',
+                                                                  '"0", "1", "0", "0"')
+
+
+def test_linear_zero_dynamics_with_a_simple_pair_are_marginal(write_model):
+    # x3' = x4 + x1, x4' = -9 x3: on y ≡ 0 an undamped oscillator x3'' = -9 x3, eigenvalues ±3j,
+    # semisimple: bounded, not asymptotically stable — exactly linear, so the linearisation
+    # decides.  Nonlinear terms off the zero manifold (x2' = sin(x1) - x2, x4' with x1²) do not
+    # change that: on x1 = x2 = 0 they vanish.
+    for text in (_four_states("x4 + x1", "-9*x3"),
+                 _four_states("x4 + x1**2", "-9*x3 + x1*x3", x2="sin(x1) - x2")):
+        zd = dobc_sym.derive(dobc_sym.load_model(write_model(text))).zero_dynamics
+        assert zd["stable"] is False and zd["stability"] == "marginal"
+        assert zd["eigenvalues"] == [[0.0, pytest.approx(-3.0)], [0.0, pytest.approx(3.0)]]
+        assert "±3j" in zd["reason"] and "bounded" in zd["reason"]
+
+
+def test_linear_zero_dynamics_with_a_jordan_block_are_unbounded(write_model):
+    # x3' = x4 + x1, x4' = x1: on y ≡ 0, x3' = x4, x4' = 0, so x3 = x3(0) + t x4(0) grows: a
+    # double zero at 0 with a Jordan block, exactly linear: unstable (no "stability" key)
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(_four_states("x4 + x1", "x1"))))
+    zd = d.zero_dynamics
+    assert zd["stable"] is False and "stability" not in zd
+    assert zd["eigenvalues"] == [[0.0, 0.0], [0.0, 0.0]]
+    assert any("not asymptotically stable" in w for w in d.warnings)

@@ -209,7 +209,7 @@ def _zero_dynamics(v: Any) -> bool:
                                                  "eigenvalues", "stable", "stability",
                                                  "reason"}:
         return False
-    if v.get("stability", "marginal") not in ("marginal", "undecided"):
+    if v.get("stability", "marginal") not in ("marginal", "inconclusive", "undecided"):
         return False
     return (isinstance(v.get("computed"), bool) and _numbers(v.get("equilibrium", []))
             and (v.get("input") is None or _numbers(v["input"] if isinstance(v["input"], list)

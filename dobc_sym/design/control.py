@@ -279,8 +279,8 @@ def zero_dynamics(system, degrees) -> dict | None:
     r_j per output): the invariant zeros of the linearised plant (A, B, C) — the finite
     generalised eigenvalues of the Rosenbrock pencil [[A, B], [C, 0]] − s·[[I, 0], [0, 0]] —
     and whether they are stable, decided exactly (:mod:`.zero_stability`): ``stable`` only when
-    that is certified; ``stability`` ("marginal" or "undecided") and ``reason`` when ``stable``
-    alone would not say it (absent, ``stable`` false means unstable)."""
+    that is certified; ``stability`` ("marginal", "inconclusive" or "undecided") and ``reason``
+    when ``stable`` alone would not say it (absent, ``stable`` false means unstable)."""
     degrees = (degrees,) if isinstance(degrees, int) else tuple(degrees)
     n = len(system.states)
     if sum(degrees) >= n:
@@ -326,7 +326,7 @@ def zero_dynamics(system, degrees) -> dict | None:
     out = {"equilibrium": point, "input": ue, "computed": True,
            "eigenvalues": [[z.real, z.imag] for z in zeros],
            "stable": verdict.stability == "stable"}
-    if verdict.stability in ("marginal", "undecided"):
+    if verdict.stability in ("marginal", "inconclusive", "undecided"):
         out.update(stability=verdict.stability, reason=verdict.reason)
     return out
 
@@ -352,6 +352,9 @@ def zero_dynamics_warning(zd: dict | None) -> str | None:
                 "act on them")
     if kind == "undecided":
         return f"{zd['reason']} (eigenvalues {shown} in floating point)"
+    if kind == "inconclusive":
+        return (f"the zero dynamics' stability is {zd['reason']} (eigenvalues {shown}); an "
+                "input-output linearising baseline does not act on them")
     return ("the zero dynamics are not asymptotically stable at the equilibrium: eigenvalues "
             f"{shown} are not all in the open left half-plane, and an input-output "
             "linearising baseline does not act on them")

@@ -14,6 +14,12 @@ parameters' and the equilibrium's floats are the rationals they hold), and
 * roots on the axis are marginal when each is semisimple (ker H(Q) = ker H(Q)², H the axis
   factor), and make the linearisation unstable when one has a Jordan block (it grows like t).
 
+Roots on the axis (none in the right half-plane) decide only linear zero dynamics: for
+x3' = ±x3³ the linearisation is x3' = 0 either way, yet x3³ escapes in finite time and −x3³ is
+globally asymptotically stable.  So the axis verdicts stand only where the restricted vector
+field is exactly linear (checked symbolically, :func:`_exactly_linear`); elsewhere the verdict is
+"inconclusive": the nonlinear terms decide.
+
 Whatever cannot be decided so (an irrational entry, a singular D) is "undecided", with the reason.
 """
 from __future__ import annotations
@@ -35,11 +41,15 @@ W_ = sp.Symbol("omega", real=True)
 @dataclass(frozen=True)
 class Verdict:
     """How the zero dynamics' linearisation behaves: ``stability`` is "stable", "marginal",
-    "unstable" or "undecided"; ``axis`` the roots on the imaginary axis as numbers ω (s = jω)."""
+    "unstable", "inconclusive" or "undecided"; ``axis`` the roots on the imaginary axis as
+    numbers ω (s = jω); ``by_axis`` what was found on the axis, in words, when those roots
+    decided it (none in the open right half-plane): that holds for the nonlinear zero dynamics
+    only where they are linear."""
 
     stability: str
     reason: str
     axis: tuple = ()
+    by_axis: str = ""
 
 
 class _Undecided(Exception):
@@ -52,7 +62,10 @@ def exact_verdict(system, degrees: tuple) -> Verdict:
     try:
         with limited("deciding the zero dynamics' stability exactly"):
             Q = _zero_dynamics_matrix(*_linearisation(system), degrees)
-            return _classify(Q)
+            verdict = _classify(Q)
+            if verdict.by_axis and not _exactly_linear(system, degrees):
+                return _inconclusive(verdict, system)
+            return verdict
     except _Undecided as exc:
         return Verdict("undecided", f"the stability of the zero dynamics is not decided "
                                     f"exactly: {exc}")
@@ -140,9 +153,75 @@ def _classify(Q: sp.Matrix) -> Verdict:
     if not _semisimple(Q, axis):
         return Verdict("unstable", f"a repeated zero on the imaginary axis ({shown}) with a "
                                    "Jordan block: the linearised zero dynamics grow like t",
-                       _numbers(omegas))
+                       _numbers(omegas), f"a repeated eigenvalue on the imaginary axis "
+                                         f"({shown}) with a Jordan block")
     return Verdict("marginal", f"zeros on the imaginary axis ({shown}), none in the right "
-                               "half-plane: bounded, not asymptotically stable", _numbers(omegas))
+                               "half-plane: bounded, not asymptotically stable", _numbers(omegas),
+                   f"eigenvalues on the imaginary axis ({shown})")
+
+
+def _inconclusive(linear: Verdict, system) -> Verdict:
+    """The verdict on nonlinear zero dynamics whose linearisation ``linear`` has roots on the
+    imaginary axis and none in the right half-plane: it decides nothing (module docstring)."""
+    point = [float(v) for v in system.equilibrium or tuple(0 for _ in system.states)]
+    return Verdict("inconclusive", f"inconclusive: the linearisation at x = {point} has "
+                                   f"{linear.by_axis} and none in the open right half-plane; "
+                                   "the zero dynamics are not linear, and their nonlinear terms "
+                                   "decide their stability", linear.axis)
+
+
+def _exactly_linear(system, degrees) -> bool:
+    """Whether the zero dynamics are exactly linear: the output-zeroing manifold Z* = {L_f^k h_j
+    = their values at xe, k < r_j} is an affine subspace xe + V·η (each L_f^k h_j affine in x),
+    the decoupling matrix D = [L_g1 L_f^(r_j−1) h_j] is constant on it, and the closed loop
+    f + g1·u*, u* = −D⁻¹[L_f^(r_j) h_j] (the input that holds y constant), is affine in η there.
+    Exact: floats become the rationals they hold; what does not cancel to such a form is not
+    linear (the verdict is then inconclusive, never wrong)."""
+    X = sp.Matrix(system.states)
+    exact = exact_parameter_values(system)
+    f = _exact_numbers(sp.Matrix(system.f).xreplace(exact))
+    g1 = _exact_numbers(sp.Matrix(system.g1).xreplace(exact))
+    zeroed, D, top = [], [], []
+    for h, r in zip(system.outputs, degrees):
+        lie = _exact_numbers(sp.sympify(h).xreplace(exact))
+        for _ in range(r):
+            zeroed.append(lie)
+            grad = sp.Matrix([lie]).jacobian(X)
+            lie = sp.expand((grad * f)[0])
+        D.append(grad * g1)
+        top.append(lie)
+    if not all(_affine(e, X) for e in zeroed):
+        return False
+    V = sp.Matrix(zeroed).jacobian(X).nullspace()
+    if len(V) != len(X) - sum(degrees):
+        return False
+    eta = [sp.Dummy(f"eta{i}") for i in range(len(V))]
+    xe = [sp.Rational(v) if isinstance(v, (float, sp.Float)) else sp.sympify(v)
+          for v in (system.equilibrium or [0] * len(X))]
+    on = dict(zip(X, (sp.Matrix(xe) + sp.Matrix.hstack(*V) * sp.Matrix(eta)
+                      if V else sp.Matrix(xe))))
+    D = sp.Matrix.vstack(*D).xreplace(on).applyfunc(sp.cancel)
+    if any(e.free_symbols & set(eta) for e in D) or D.det() == 0:
+        return False
+    field = (f - g1 * D.LUsolve(sp.Matrix(top))).xreplace(on)
+    return all(_affine(e, eta) for e in field)
+
+
+def _exact_numbers(e):
+    """``e`` with each float replaced by the rational it holds."""
+    return e.xreplace({v: sp.Rational(v) for v in e.atoms(sp.Float)})
+
+
+def _affine(expr, symbols) -> bool:
+    """Whether ``expr`` cancels to a polynomial of degree at most one in ``symbols`` with
+    numeric coefficients (anything else — a function of them, another symbol — is not)."""
+    num, den = sp.fraction(sp.cancel(sp.together(expr)))
+    if (num.free_symbols | den.free_symbols) - set(symbols) or den.free_symbols:
+        return False
+    try:
+        return sp.Poly(num, *symbols).total_degree() <= 1
+    except sp.PolynomialError:
+        return False
 
 
 def _axis_factor(g: sp.Poly) -> sp.Poly:

@@ -141,7 +141,7 @@ def _stability_words(zd: dict) -> str:
     """How the report names the exact verdict (design.zero_stability)."""
     if zd.get("stability") == "marginal":
         return f"marginally stable: {zd['reason']}"
-    if zd.get("stability") == "undecided":
+    if zd.get("stability") in ("undecided", "inconclusive"):
         return zd["reason"]
     return "asymptotically stable" if zd["stable"] else "not asymptotically stable"
 
