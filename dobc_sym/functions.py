@@ -136,7 +136,23 @@ class Function:
 
 
 def _tan(x):
-    return I.div(iv.sin(x), iv.cos(x))
+    """Increasing on each branch, and [x] lies within one where cos does not vanish over it."""
+    I.div(iv.mpf(1), iv.cos(x))                  # raises where [x] reaches a pole
+    return I.monotone(lambda p: I.div(iv.sin(p), iv.cos(p)), x)
+
+
+def _cosh(x):
+    return I.even(lambda p: (iv.exp(p) + iv.exp(-p)) / 2, x)
+
+
+def _asin(x):
+    I.asin_acos_arg(x)                           # raises outside [-1, 1]
+    return I.monotone(lambda p: iv.atan2(p, I.asin_acos_arg(p)), x)
+
+
+def _acos(x):
+    I.asin_acos_arg(x)
+    return I.monotone(lambda p: iv.atan2(I.asin_acos_arg(p), p), x, increasing=False)
 
 
 def _tanh(x):  # tanh(x) = 1 - 2/(exp(2x)+1): one occurrence of x, so a tight enclosure
@@ -199,12 +215,9 @@ _ENTRIES = (
     Function("tanh", sp.tanh, 1, sp.tanh, _tanh, "tanh", "tanh", "odd"),
     Function("sinh", sp.sinh, 1, sp.sinh, lambda x: (iv.exp(x) - iv.exp(-x)) / 2, "sinh", "sinh",
              "odd"),
-    Function("cosh", sp.cosh, 1, sp.cosh, lambda x: (iv.exp(x) + iv.exp(-x)) / 2, "cosh", "cosh",
-             "even"),
-    Function("asin", sp.asin, 1, sp.asin, lambda x: iv.atan2(x, I.asin_acos_arg(x)), "asin",
-             "asin", "odd"),
-    Function("acos", sp.acos, 1, sp.acos, lambda x: iv.atan2(I.asin_acos_arg(x), x), "acos",
-             "acos"),
+    Function("cosh", sp.cosh, 1, sp.cosh, _cosh, "cosh", "cosh", "even"),
+    Function("asin", sp.asin, 1, sp.asin, _asin, "asin", "asin", "odd"),
+    Function("acos", sp.acos, 1, sp.acos, _acos, "acos", "acos"),
     Function("atan", sp.atan, 1, sp.atan, lambda x: iv.atan2(x, iv.mpf(1)), "atan", "atan", "odd"),
     Function("atan2", sp.atan2, 2, sp.atan2, _atan2, "atan2", "atan2", cut=_atan2_cut),
     Function("Abs", sp.Abs, 1, sp.Abs, abs, "fabs", "fabs", "even", _abs_partial),

@@ -95,6 +95,23 @@ def sign(x):
     return iv.mpf([-1, 1])
 
 
+def monotone(fn, x, increasing: bool = True):
+    """A monotone function over [x] from rigorous enclosures of its values at the two ends:
+    tight where ``fn`` applied to the whole interval is not (a formula that holds x twice, as
+    tan = sin/cos or cosh = (e^x + e^−x)/2, overestimates; the ends are exact degenerate
+    intervals, so only the outward rounding of each end value widens the result)."""
+    lo, hi = fn(iv.mpf(x.a)), fn(iv.mpf(x.b))
+    return iv.mpf([lo.a, hi.b]) if increasing else iv.mpf([hi.a, lo.b])
+
+
+def even(fn, x):
+    """An even function increasing in |x| (cosh) over [x]: from its value at the point of [x]
+    nearest 0 (0 itself when [x] holds it: cosh over [−1/2, 1/4] is [1, cosh(1/2)]) to its value
+    at the farthest."""
+    near = 0 if contains_zero(x) else min(abs(x.a), abs(x.b))
+    return monotone(fn, iv.mpf([near, max(abs(x.a), abs(x.b))]))
+
+
 def asin_acos_arg(x):
     if x.a < -1 or x.b > 1:
         raise Undefined("asin/acos argument outside [-1, 1]")
