@@ -434,6 +434,39 @@ def test_bandwidth_designs_p0_at_the_nominal_point(write_model):
     assert 0 < d2.lambda0 <= 10
 
 
+def test_a_nominal_point_outside_the_domain_is_an_error(write_model, capsys):
+    # x2 = 5 where the domain says x2 in [-1, 1]: P0 would be designed where lambda0 is not
+    # certified; one line naming the state, exit 2, nothing derived (audit 31 item 3)
+    text = """
+    name = "m07"
+    states = ["x1", "x2", "x3"]
+    inputs = ["u1", "u2", "u3"]
+    disturbances = ["d1", "d2"]
+    [dynamics]
+    f = ["-x1 + x2*x3", "-x2 + x1", "-2*x3"]
+    g1 = [["1", "0", "0"], ["0", "1", "0"], ["0", "0", "1"]]
+    g2 = [["1 + x2**2", "0"], ["0.5", "2"], ["0", "0"]]
+    h = ["x1", "x2"]
+    [observer]
+    bandwidth = 3.0
+    nominal = [0.0, 5.0, 0.0]
+    [domain]
+    x1 = [-1.0, 1.0]
+    x2 = [-1.0, 1.0]
+    x3 = [-1.0, 1.0]
+    """
+    path = write_model(text)
+    assert main(["derive", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0
+    assert "observer.nominal: x2 = 5 is outside its domain [-1, 1]" in err
+    # on the domain's edge it is inside (the closed box), and x1 has no bound to meet there
+    edge = text.replace("5.0, 0.0]", "1.0, 0.0]").replace('x1 = [-1.0, 1.0]\n', "")
+    assert float(dobc_sym.load_model(write_model(edge, "edge.toml")).nominal[1]) == 1.0
+    free = edge.replace("nominal = [0.0,", "nominal = [7.0,")
+    assert float(dobc_sym.load_model(write_model(free, "free.toml")).nominal[0]) == 7.0
+
+
 def test_error_bound_designs_p0_for_the_arm(write_model):
     # error_bound 0.1 with wd = 2: P0 = c·M(0) (D(x̄)^-1 at the centre q2 = 0) scaled so that
     # wd/lambda0 <= 0.1, i.e. lambda0 >= 20; lambda0 = c·lambda_1 with lambda_1 the certified

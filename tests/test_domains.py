@@ -39,7 +39,7 @@ x2 = [-5.0, 5.0]
     # 4·x1 in [-2, 2]: bisect at 0, the centre -1/4 of [-0.5, 0] gives -1 (inside); the centre
     # -3/8 of [-0.5, -0.25] gives -3/2, outside [-1, 1]
     ("asin(4*x1)", "dynamics.f[1] = asin(4*x1) is not defined at x1 = -3/8 in the domain: asin "
-                   "needs 4*x1 |a| <= 1"),
+                   "needs |4*x1| <= 1, and it is outside [-1, 1] there"),
 ])
 def test_a_function_outside_its_domain_warns_with_a_point(write_model, f, words):
     d = dobc_sym.derive(dobc_sym.load_model(write_model(SCALAR.format(f=f))))

@@ -5,6 +5,7 @@ model file by :func:`dobc_sym.model.toml.load_model`; either way it is validated
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
@@ -112,6 +113,7 @@ class ControlAffineSystem:
         self._dynamics()
         self._observer()
         self._domain()
+        self._nominal_in_domain()
         self._controller(seen)
 
     def _put(self, **fields) -> None:
@@ -346,6 +348,17 @@ class ControlAffineSystem:
                                  field="domain")
             domain[x] = (lo, hi)
         self._put(domain=MappingProxyType(domain))
+
+    def _nominal_in_domain(self) -> None:
+        """The nominal point x̄ where bandwidth designs P0 lies in the [domain] box (a state
+        without a domain interval takes any value): λ0 is certified over the box, so a design
+        point outside it is a mistake in the model, not a design."""
+        for x, v in zip(self.states, self.nominal or ()):
+            lo, hi = self.domain.get(x, (-math.inf, math.inf))
+            if not lo <= float(v) <= hi:
+                raise ModelError(f"{x} = {float(v):g} is outside its domain [{lo:g}, {hi:g}]: "
+                                 "the nominal point where bandwidth designs P0 lies in the "
+                                 "[domain] box", field="observer.nominal")
 
     def _controller(self, seen: set[str]) -> None:
         """The baseline (:mod:`dobc_sym.model.controller`: alpha given, or designed from poles

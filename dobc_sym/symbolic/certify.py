@@ -20,6 +20,7 @@ import sympy as sp
 
 from .. import functions
 from ..errors import DerivationError
+from .domains import outside_domain
 from .enclosure import Undefined, enclosure, point_enclosure
 from .zeros import (certified_sign, exact, exact_zero, format_point, place, segment_zero, short,
                     sign_change, undefined_reason)
@@ -55,7 +56,7 @@ def diagnose(expr: sp.Expr, box: Mapping, fixed: Mapping, what: str,
     undefined or unbounded (the condition that fails, at an exact point), vanishes (at an exact
     point), changes sign (two points whose values have certified opposite signs), or — when no
     witness is found — that it comes too close to zero to be certified."""
-    reason = undefined_reason(expr, box, fixed)
+    reason = undefined_reason(expr, box, fixed) or outside_domain(expr, box, fixed)
     if reason is not None:
         return Vanishes(f"{what} {reason}", {})
     corners = [{x: exact(lo if i == 0 else hi) for x, (lo, hi), i in zip(box, box.values(), c)}

@@ -96,11 +96,36 @@ def domain_warnings(system, fields: Mapping[str, sp.Expr]) -> tuple[str, ...]:
                 continue
             where = f"{name} = {sp.sstr(expr)}"
             if point is not None:
-                out.append(f"{where} is not defined at {format_point(point)} in the domain: "
-                           f"{fn} needs {sp.sstr(arg)} {condition}, and it is "
-                           f"{_WORDS[condition]} there (where the generated code evaluates "
-                           "it, its result is not finite)")
+                out.append(f"{where} {_not_defined(fn, condition, arg, point)} (where the "
+                           "generated code evaluates it, its result is not finite)")
             else:
-                out.append(f"{where}: {fn} needs {sp.sstr(arg)} {condition}, which could not "
+                out.append(f"{where}: {fn} needs {_need(condition, arg)}, which could not "
                            "be certified over the domain")
     return tuple(out)
+
+
+def _not_defined(fn: str, condition: str, arg: sp.Expr, point: Mapping) -> str:
+    """The words for a function whose argument fails its condition at ``point``."""
+    return (f"is not defined at {format_point(point)} in the domain: {fn} needs "
+            f"{_need(condition, arg)}, and it is {_WORDS[condition]} there")
+
+
+def _need(condition: str, arg: sp.Expr) -> str:
+    """The condition on ``arg`` in words: x1 >= 0, |4*x1| <= 1."""
+    shown = sp.sstr(arg)
+    return f"|{shown}| <= 1" if condition == "|a| <= 1" else f"{shown} {condition}"
+
+
+def outside_domain(expr: sp.Expr, box: Mapping, fixed: Mapping) -> str | None:
+    """Why ``expr`` is not defined over ``box``: the first function of it whose argument
+    certifiably fails its condition at a point of the box (sqrt of a negative number, ...), in
+    words naming the function and the point; None when no such point is found."""
+    known = set(box) | set(fixed)
+    for fn, condition, arg in conditions(expr):
+        over = sorted((s for s in arg.free_symbols if s in box), key=lambda s: s.name)
+        if not over or not arg.free_symbols <= known:
+            continue
+        ok, point = holds(arg, condition, {s: box[s] for s in over}, fixed)
+        if point is not None:
+            return _not_defined(fn, condition, arg, point)
+    return None
