@@ -102,25 +102,12 @@ def test_a_removable_singularity_is_not_called_unbounded():
                   "which is 0 there"
 
 
-def test_a_square_root_of_a_negative_number_names_the_function(write_model):
+def test_a_square_root_of_a_negative_number_names_the_function():
     # n = sqrt(x1) + 1 over x1 in [-1, 1]: >= 1 where defined, but sqrt is not real for x1 < 0
     # (the branch and bound's first witness is the centre of [-1, 0], x1 = -1/2): that, not
     # "comes within 1 of zero", is what is wrong (audit 31 item 3)
-    text = """
-    states = ["x1", "x2"]
-    [dynamics]
-    f = ["x2", "-x1"]
-    g1 = ["0", "1"]
-    g2 = ["0", "sqrt(x1) + 1"]
-    h = "x1"
-    [observer]
-    p0 = 2.0
-    [domain]
-    x1 = [-1.0, 1.0]
-    x2 = [-1.0, 1.0]
-    """
     with pytest.raises(DerivationError) as err:
-        dobc_sym.derive(dobc_sym.load_model(write_model(text)))
+        dobc_sym.derive(system(sp.sqrt(x1) + 1, {x1: (-1, 1), x2: (-1, 1)}))
     assert str(err.value).startswith("n(x) = sqrt(x1) + 1 is not defined at x1 = -1/2 in the "
                                      "domain: sqrt needs x1 >= 0, and it is negative there")
     assert "comes within" not in str(err.value)
