@@ -103,7 +103,7 @@ def test_nothing_runs(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("name, words", [
-    ("sin", "function .* ambiguous"), ("atan2", "function .* ambiguous"), ("lambda", "keyword"), ("2x", "not a valid name"), ("x-y", "not a valid name"),
+    ("sin", "function .* ambiguous"), ("atan2", "function .* ambiguous"), ("2x", "not a valid name"), ("x-y", "not a valid name"),
     ("_x", "not a valid name"), ("é", "not a valid name"), ("a" * 65, "not a valid name"),
 ])
 def test_declared_names_are_checked(name, words):

@@ -5,6 +5,12 @@ names, ``+ - * / **``, unary minus/plus, parentheses and the functions of
 :mod:`dobc_sym.functions`.
 Everything else is a :class:`~dobc_sym.errors.ModelError` naming the offending text.  No string
 ever reaches ``eval``, ``exec``, ``sympify``, ``parse_expr`` or ``lambdify``.
+
+Python's keywords are names like any other (a state ``lambda``, a parameter ``in``, an input
+``if``): the language gives none of them a meaning (``and``, ``or``, ``not``, ``if ... else``,
+``in``, ``is`` and ``lambda`` are all refused), so a keyword the model declares is that name
+wherever it stands, read through a placeholder of its length (:func:`_keywords_as_names`); one
+the model does not declare stays a keyword and is refused as before.
 """
 from __future__ import annotations
 
@@ -27,8 +33,8 @@ from ..functions import CONSTANTS, FUNCTIONS
 
 
 #: names a model may not declare: the functions, because a declared ``sin`` would be
-#: ambiguous in the model's own expressions.  Nothing else is reserved: a model's names belong
-#: to the model.  dobc-sym's own quantities (z, w_hat, p0, p0_jk, t, ...) are objects no
+#: ambiguous in the model's own expressions.  Nothing else is reserved (Python's keywords
+#: neither: see the module's docstring): a model's names belong to the model.  dobc-sym's own quantities (z, w_hat, p0, p0_jk, t, ...) are objects no
 #: model name can equal (:mod:`dobc_sym.symbolic.internal`), renamed where they are printed;
 #: a declared ``E`` or ``pi`` is the model's own and shadows the constant in its expressions
 #: (:func:`shadowed_constants`); sympy's one-letter objects (I, S, N, O, Q) are never looked up.
@@ -57,8 +63,6 @@ def check_name(name: object, *, what: str) -> str:
         raise ModelError(
             f"{what} {shown!r} is not a valid name (ASCII letters, digits and _, starting "
             "with a letter, at most 64 characters)")
-    if keyword.iskeyword(name) or keyword.issoftkeyword(name):
-        raise ModelError(f"{what} {name!r} is a Python keyword and cannot be used in expressions")
     if name in RESERVED:
         raise ModelError(f"{what} {name!r} is the name of a function ({name}(...)) in "
                          "expressions: a declared name would be ambiguous there")
@@ -198,13 +202,61 @@ def _check_enclosure(source: str) -> None:
             raise SyntaxError("unbalanced parentheses")
 
 
+#: the second character of a keyword's placeholder (:func:`_keywords_as_names`): letters that
+#: are no digit of any number literal, so that no placeholder continues a number before it
+#: (``0x1_a`` would be a hex literal, ``0x1_g`` is an error as ``0x1if`` is)
+_MARKS = "ghijklmnopqrstuvwxyzGHIJKLMNOPQRSTUVWXYZ"
+
+
+def _is_keyword(word: str) -> bool:
+    return keyword.iskeyword(word) or keyword.issoftkeyword(word)
+
+
+def _keywords_as_names(source: str, names: Mapping) -> tuple[str, dict[str, str]]:
+    """``source`` with each Python keyword the model declares as a name (a state ``lambda``, a
+    parameter ``in``) replaced by a placeholder, and the placeholders {placeholder: keyword}.
+
+    The expression language gives no keyword a meaning (``and``, ``or``, ``not``, ``if``,
+    ``in``, ``is``, ``lambda`` are all refused), so a declared keyword loses nothing: it is the
+    model's name wherever it stands.  A keyword the model does not declare stays a keyword (and
+    is refused as such).  "Declared" is ``names`` or, for a field's scope, every name the model
+    declares (``names.roles``), so that a reference ``in`` used in f is named as the model's
+    reference.  A placeholder is ``_`` + a letter of :data:`_MARKS` + ``_`` padding, exactly as
+    long as its keyword: positions in the rewritten text are positions in the user's, and no
+    model name starts with ``_``, so none can equal one."""
+    roles = getattr(names, "roles", {})
+    try:
+        tokens = list(tokenize.generate_tokens(io.StringIO(source).readline))
+    except (tokenize.TokenError, SyntaxError):
+        return source, {}                   # not tokenizable: ast.parse says why
+    marks: dict[str, str] = {}
+    lines = source.splitlines(keepends=True)
+    for tok in reversed(tokens):
+        word = tok.string
+        if tok.type == tokenize.NAME and _is_keyword(word) and (word in names or word in roles):
+            if word not in marks:
+                marks[word] = "_" + _MARKS[len(marks)] + "_" * (len(word) - 2)
+            (row, col), line = tok.start, lines[tok.start[0] - 1]
+            lines[row - 1] = line[:col] + marks[word] + line[col + len(word):]
+    return "".join(lines), {mark: word for word, mark in marks.items()}
+
+
+def _restored(text: str, aliases: Mapping[str, str]) -> str:
+    """``text`` (a message of Python's parser) with each placeholder back as its keyword."""
+    for mark, word in aliases.items():
+        text = text.replace(mark, word)
+    return text
+
+
 #: the chains of one precedence (:meth:`_Builder._chain`): their operators, how terms combine
 _CHAINS = (((ast.Add, ast.Sub), sp.Add), ((ast.Mult, ast.Div), sp.Mul))
 
 
 class _Builder:
-    def __init__(self, names: Mapping[str, sp.Symbol], source: str, text: str):
+    def __init__(self, names: Mapping[str, sp.Symbol], source: str, text: str,
+                 aliases: Mapping[str, str]):
         self.names = names
+        self.aliases = aliases  # placeholder -> the keyword the model declares as a name
         self.source = source    # what was parsed: positions of the ast refer to it
         self.text = text        # how the expression is quoted in messages
         self.depth = 0
@@ -247,13 +299,14 @@ class _Builder:
         if isinstance(node, ast.Constant):
             return _literal(node.value, self.segment(node))
         if isinstance(node, ast.Name):
-            if node.id in self.names:
-                return self.names[node.id]
-            if node.id in CONSTANTS:
-                return CONSTANTS[node.id]
-            if node.id in FUNCTIONS:
-                raise self.fail(node, f"function {node.id!r} used without arguments")
-            raise self.fail(node, f"unknown name {node.id!r}")
+            ident = self.aliases.get(node.id, node.id)
+            if ident in self.names:
+                return self.names[ident]
+            if ident in CONSTANTS:
+                return CONSTANTS[ident]
+            if ident in FUNCTIONS:
+                raise self.fail(node, f"function {ident!r} used without arguments")
+            raise self.fail(node, f"unknown name {ident!r}")
         if isinstance(node, ast.UnaryOp):
             if isinstance(node.op, ast.USub):
                 return -self.build(node.operand)
@@ -319,14 +372,16 @@ def parse_expression(text: object, names: Mapping[str, sp.Symbol]) -> sp.Expr:
     if not text.isascii() or any(ord(ch) < 32 and ch not in "\t\n\r" for ch in text):
         raise ModelError(f"{text[:60]!r}: only printable ASCII is allowed in expressions")
     source = _enclosed(text)
+    renamed, aliases = _keywords_as_names(source, names)
     text = " ".join(text.split())  # how the expression is quoted in messages
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # SyntaxWarning for text like "1x": an error below
-            tree = ast.parse(source, mode="eval")
-        _check_enclosure(source)
+            tree = ast.parse(renamed, mode="eval")
+        _check_enclosure(renamed)
     except (SyntaxError, ValueError, MemoryError, RecursionError) as exc:
-        msg = getattr(exc, "msg", None) or "too long or nested too deeply to parse"
+        msg = _restored(getattr(exc, "msg", None) or "too long or nested too deeply to parse",
+                        aliases)
         if "Exceeds the limit" in str(exc):
             msg = "a number with more than 4300 digits"
         raise ModelError(f"{text[:80]!r} is not a valid expression ({msg})") from None
@@ -337,7 +392,7 @@ def parse_expression(text: object, names: Mapping[str, sp.Symbol]) -> sp.Expr:
         count += 1
         if count > MAX_NODES:
             raise ModelError(f"{text[:60]!r}...: more than {MAX_NODES} terms")
-    builder = _Builder(names, source, text)
+    builder = _Builder(names, source, text, aliases)
     try:
         expr = builder.build(tree.body)
     except RecursionError:

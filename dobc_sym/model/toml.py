@@ -99,7 +99,10 @@ def _definitions(table: Mapping, symbols: Mapping, seen: Mapping,
         except ModelError as exc:
             raise exc.located(field=where) from None
         try:
-            scope = _Names(symbols, definitions, used, roles)
+            # the definitions not yet read are declared names too (a keyword among them,
+            # a definition ``def``, is then read as that name and said to come later)
+            ahead = {n: "definition" for n in names[i:]}
+            scope = _Names(symbols, definitions, used, {**ahead, **roles})
             definitions[name] = parse_expression(text, scope)
         except ModelError as exc:
             later = [n for n in names[i:] if f"unknown name {n!r}" in exc.message]
