@@ -123,6 +123,14 @@ def test_every_keyword_is_a_name(word):
     assert sp.simplify(got - (2 * s + sp.sin(s) ** 2 - s / (1 + s ** 2))) == 0
 
 
+@pytest.mark.parametrize("text", ["in\r+ lambda", "in +\r\nlambda", "(in\n# lambda\n)+lambda",
+                                  "in\t+\tlambda"])
+def test_keywords_across_lines_and_comments(text):
+    # a lone carriage return ends no line for Python's tokenizer, nor for the placeholders
+    lam, inn = sp.Symbol("lambda"), sp.Symbol("in")
+    assert parse_expression(text, {"lambda": lam, "in": inn}) == lam + inn
+
+
 def test_all_keywords_in_one_expression():
     # more distinct keywords than any other test: each has a placeholder of its own
     names = {w: sp.Symbol(w) for w in ALL}

@@ -230,7 +230,7 @@ def _keywords_as_names(source: str, names: Mapping) -> tuple[str, dict[str, str]
     except (tokenize.TokenError, SyntaxError):
         return source, {}                   # not tokenizable: ast.parse says why
     marks: dict[str, str] = {}
-    lines = source.splitlines(keepends=True)
+    lines = io.StringIO(source).readlines()     # the tokenizer's lines (a lone \r is none)
     for tok in reversed(tokens):
         word = tok.string
         if tok.type == tokenize.NAME and _is_keyword(word) and (word in names or word in roles):
