@@ -65,9 +65,7 @@ _EXPRESSIONS = f"""
     parentheses, the functions {' '.join(FUNCTIONS)} and the constants {' '.join(CONSTANTS)}
     (step = Heaviside: 0 below 0, 1/2 at 0, 1 above; Min, Max: two or more arguments; sat(x,
     lo, hi) = Min(Max(x, lo), hi); never differentiated: a step or kink where the design would
-    differentiate is an error); a # starts a comment to the end of its line. A declared name
-    may be a Python keyword (a state lambda, a parameter in): no keyword has a meaning in an
-    expression, so a declared one is the model's name wherever it stands. The file is
+    differentiate is an error); a # starts a comment to the end of its line. The file is
     data: expressions are parsed against this whitelist, never evaluated.
 """
 _EXIT = """

@@ -34,8 +34,9 @@ from ..functions import CONSTANTS, FUNCTIONS
 
 #: names a model may not declare: the functions, because a declared ``sin`` would be
 #: ambiguous in the model's own expressions.  Nothing else is reserved (Python's keywords
-#: neither: see the module's docstring): a model's names belong to the model.  dobc-sym's own quantities (z, w_hat, p0, p0_jk, t, ...) are objects no
-#: model name can equal (:mod:`dobc_sym.symbolic.internal`), renamed where they are printed;
+#: neither: see the module's docstring): a model's names belong to the model.  dobc-sym's own
+#: quantities (z, w_hat, p0, p0_jk, t, ...) are objects no model name can equal
+#: (:mod:`dobc_sym.symbolic.internal`), renamed where they are printed;
 #: a declared ``E`` or ``pi`` is the model's own and shadows the constant in its expressions
 #: (:func:`shadowed_constants`); sympy's one-letter objects (I, S, N, O, Q) are never looked up.
 #: the function names a model may not declare.  The step-like functions came later (#24 item 2):
@@ -206,6 +207,7 @@ def _check_enclosure(source: str) -> None:
 #: are no digit of any number literal, so that no placeholder continues a number before it
 #: (``0x1_a`` would be a hex literal, ``0x1_g`` is an error as ``0x1if`` is)
 _MARKS = "ghijklmnopqrstuvwxyzGHIJKLMNOPQRSTUVWXYZ"
+_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
 def _is_keyword(word: str) -> bool:
@@ -225,19 +227,20 @@ def _keywords_as_names(source: str, names: Mapping) -> tuple[str, dict[str, str]
     long as its keyword: positions in the rewritten text are positions in the user's, and no
     model name starts with ``_``, so none can equal one."""
     roles = getattr(names, "roles", {})
+    declared = {w for w in _WORD.findall(source)
+                if _is_keyword(w) and (w in names or w in roles)}
+    if not declared:                        # the common case: no tokenizing
+        return source, {}
     try:
         tokens = list(tokenize.generate_tokens(io.StringIO(source).readline))
     except (tokenize.TokenError, SyntaxError):
         return source, {}                   # not tokenizable: ast.parse says why
-    marks: dict[str, str] = {}
+    marks = {w: "_" + _MARKS[k] + "_" * (len(w) - 2) for k, w in enumerate(sorted(declared))}
     lines = io.StringIO(source).readlines()     # the tokenizer's lines (a lone \r is none)
     for tok in reversed(tokens):
-        word = tok.string
-        if tok.type == tokenize.NAME and _is_keyword(word) and (word in names or word in roles):
-            if word not in marks:
-                marks[word] = "_" + _MARKS[len(marks)] + "_" * (len(word) - 2)
-            (row, col), line = tok.start, lines[tok.start[0] - 1]
-            lines[row - 1] = line[:col] + marks[word] + line[col + len(word):]
+        if tok.type == tokenize.NAME and tok.string in marks:
+            (row, col), word = tok.start, tok.string
+            lines[row - 1] = lines[row - 1][:col] + marks[word] + lines[row - 1][col + len(word):]
     return "".join(lines), {mark: word for word, mark in marks.items()}
 
 
