@@ -243,11 +243,28 @@ def of(e: sp.Basic) -> Function | None:
     return BY_CLASS.get(type(e))
 
 
+def in_table(e: sp.Basic) -> bool:
+    """Whether every node of ``e`` is a number, a symbol, a sum, a product, a power or a
+    function of the table: what every stage (the Lie derivatives, the certificates, the
+    backends) knows.  sympy's simplify may leave the table: sign(x)**2 + 1 becomes
+    Piecewise((1, Eq(x, 0)), (2, True)), whose condition no stage differentiates or prints."""
+    return all(node.is_Add or node.is_Mul or node.is_Pow or of(node) is not None
+               or (node.is_Atom and isinstance(node, sp.Expr))
+               for node in sp.preorder_traversal(e))
+
+
 #: the functions that jump where their (first) argument is 0
-_STEPS = (sp.Heaviside, sp.sign)
+STEPS = (sp.Heaviside, sp.sign)
 #: the table's functions without a derivative where they jump or kink (their partials raise
 #: NoDerivative): the certificates that bound them treat a box across the jump as such
-NO_DERIVATIVE = (*_STEPS, sp.Min, sp.Max)
+NO_DERIVATIVE = (*STEPS, sp.Min, sp.Max)
+
+
+def step_arguments(exprs) -> list[sp.Expr]:
+    """The arguments of the steps (Heaviside, sign) in ``exprs``, each once: where one is 0 its
+    step takes its own value at the jump, which no box centre of a search samples."""
+    return list(dict.fromkeys(node.args[0] for e in exprs for node in sp.preorder_traversal(e)
+                              if isinstance(node, STEPS)))
 
 
 def kink_at(exprs, point: Mapping[sp.Symbol, sp.Expr], states) -> sp.Basic | None:
@@ -258,14 +275,14 @@ def kink_at(exprs, point: Mapping[sp.Symbol, sp.Expr], states) -> sp.Basic | Non
     moved = set(states)
     for e in exprs:
         for node in sp.preorder_traversal(e) if isinstance(e, sp.Basic) else ():
-            if not isinstance(node, (*_STEPS, sp.Min, sp.Max)) or not (
+            if not isinstance(node, (*STEPS, sp.Min, sp.Max)) or not (
                     node.free_symbols & moved):
                 continue
             values = [a.xreplace(point) for a in
-                      (node.args[:1] if isinstance(node, _STEPS) else node.args)]
+                      (node.args[:1] if isinstance(node, STEPS) else node.args)]
             if not all(v.is_number for v in values):
                 continue
-            if isinstance(node, _STEPS):
+            if isinstance(node, STEPS):
                 if values[0] == 0:
                     return node
             else:
