@@ -305,3 +305,43 @@ def test_the_report_of_a_model_with_ranges_and_compare(compared, tmp_path, capsy
     text = out.read_text()
     assert "Robustness over the parameter box" in text and "**compared: PID**" in text
     assert "the compared laws (pid, ladrc) are not part of the sampled analysis" in text
+
+
+def test_the_report_of_a_scenario_shorter_than_the_settle_time(tmp_path, capsys):
+    """The naming helper's find: a range, a harmonic disturbance model and a 2 s scenario
+    whose runs end before the settle time had no steady error, and the report's sentence
+    formatted None (exit 1).  Now it says there is none, and why."""
+    path = tmp_path / "brief.toml"
+    path.write_text("""name = "brief"
+states = ["x1", "x2"]
+[parameters]
+a = { value = 2.0, range = [1.5, 2.5] }
+[dynamics]
+f = ["x2", "-a*x1 - 3*x2"]
+g1 = ["0", "1"]
+g2 = ["0", "1 + x1**2/2"]
+h = "x1"
+[observer]
+bandwidth = 4.0
+[domain]
+x1 = [-1.0, 1.0]
+x2 = [-2.0, 2.0]
+[controller]
+references = ["r"]
+alpha = "a*x1 + 3*x2 - 4*(x1 - r) - 4*x2"
+[simulation]
+t_final = 2.0
+dt = 0.01
+x0 = [0.1, 0.0]
+references = { r = "0.5" }
+[disturbance_model]
+kind = "harmonic"
+frequencies = [2.0]
+""")
+    assert main(["robust", str(path), "--samples", "0", "--no-local", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)["sampled"]
+    assert doc["settle_time"] > 2.0 and doc["worst_steady_error"] is None
+    out = tmp_path / "short.md"
+    assert main(["report", str(path), "-o", str(out)]) == 0, capsys.readouterr().err
+    assert ("(no steady error: no run lasts past the settle time t = "
+            f"{doc['settle_time']:.4g})") in out.read_text()

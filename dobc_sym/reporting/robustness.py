@@ -52,6 +52,15 @@ def _eigen(cert) -> str:
     return "" if e is None else f" (eigenvalue {e.real:.4g}{e.imag:+.4g}j there)"
 
 
+def _worst(d: dict) -> str:
+    """The worst peak error, with the worst steady one when a run lasted past the settle time
+    (a scenario shorter than it has none: say so rather than print a number it lacks)."""
+    steady = d["worst_steady_error"]
+    return f"{d['worst_peak_error']:.4g} " + (
+        f"(steady {steady:.4g})" if steady is not None else
+        f"(no steady error: no run lasts past the settle time t = {d['settle_time']:.4g})")
+
+
 def _sampled(design, box: dict) -> list:
     """The sampled runs of ``dobc-sym robust --samples REPORT_SAMPLES`` over the box."""
     from ..robustness.sampled import analyse
@@ -60,8 +69,7 @@ def _sampled(design, box: dict) -> list:
         warnings.simplefilter("ignore", SimulationWarning)
         sampled = analyse(design, box, samples=REPORT_SAMPLES, seed=0, progress=False)
     d, note = sampled.to_dict(), sampled.left_out_text()
-    worst = ("none of them" if d["worst_peak_error"] is None else
-             f"{d['worst_peak_error']:.4g} (steady {d['worst_steady_error']:.4g})")
+    worst = "none of them" if d["worst_peak_error"] is None else _worst(d)
     items = [Item("robust.sampled", "sampled runs", "", None,
                   f"{d['runs']} runs of the [simulation] scenario ({d['corners']} corners, "
                   f"{d['latin_hypercube']} Latin-hypercube points, seed 0): {d['diverged']} "
