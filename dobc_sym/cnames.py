@@ -109,5 +109,11 @@ def c_field_name(name: str) -> str:
 
 def is_c_identifier(name) -> bool:
     """An ASCII identifier that is no C keyword."""
-    return (isinstance(name, str) and name.isidentifier() and name.isascii()
-            and name not in C_KEYWORDS)
+    return is_c_prefix(name) and name not in C_KEYWORDS
+
+
+def is_c_prefix(name) -> bool:
+    """An ASCII identifier: what the model's name must be, since it only ever begins longer C
+    identifiers (``int`` gives ``int_dobc_step``, ``int_params``, ``int_dobc.h``), so a C
+    keyword is as good a name as any other."""
+    return isinstance(name, str) and name.isidentifier() and name.isascii()

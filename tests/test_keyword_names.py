@@ -380,3 +380,26 @@ def test_every_output_is_the_same_under_two_hash_seeds(write_model, tmp_path):
     assert runs[0] == runs[1]
     assert any(k.endswith("kw.toml:fmu-/kw.fmu") for k in runs[0])
     assert any("report/kw-report.tex" in k for k in runs[0])
+
+
+# ------------------------------------------------------------------ the model's own name
+
+@needs_gcc
+@pytest.mark.parametrize("name", ["int", "while", "double"])
+def test_a_model_named_after_a_c_keyword(name, write_model, tmp_path):
+    """The model's name only ever begins longer C identifiers (int_dobc_step, int_params,
+    int_NX, int_dobc.h), so a C keyword is a name like any other: the C computes the hand
+    values of the kw model, and its FMU builds and validates."""
+    text = KEYWORDS.replace('name = "kw"', f'name = "{name}"')
+    d = dobc_sym.derive(dobc_sym.load_model(write_model(text)))
+    assert d.system.name == name
+    driver = SCALAR_DRIVER.replace("kw_", f"{name}_")
+    rows = _run_c(dobc_sym.generate(d, "c"), tmp_path / "c", name, driver)
+    assert rows[0] == pytest.approx(_hand(0.1, 0.2, 0.125, 0.25, 0.5, 0.5), rel=1e-14)
+    validation = pytest.importorskip("fmpy.validation")
+    from dobc_sym.backends import fmu as fmu_target
+    if fmu_target.build.missing() is not None:
+        pytest.skip(f"no FMU binary can be built here: {fmu_target.build.missing()}")
+    fmu = tmp_path / f"{name}.fmu"
+    fmu.write_bytes(dobc_sym.generate(d, "fmu")[f"{name}.fmu"])
+    assert validation.validate_fmu(str(fmu)) == []

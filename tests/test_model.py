@@ -44,7 +44,6 @@ def test_duffing_example_has_the_papers_values(duffing_path):
 
 @pytest.mark.parametrize("change, field, words", [
     (('name = "plant"', 'name = "my-plant"'), "name", "not a C identifier"),
-    (('name = "plant"', 'name = "int"'), "name", "C keyword"),
     (('states = ["x1", "x2"]', 'states = ["x1", "x1"]'), "", "declared twice"),
     (('states = ["x1", "x2"]', 'states = []'), "states", "non-empty"),
     (('states = ["x1", "x2"]', 'states = ["x1", "sin"]'), "states[1]", "would be ambiguous"),

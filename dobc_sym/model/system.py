@@ -12,7 +12,7 @@ from typing import Any, Mapping, Sequence
 
 import sympy as sp
 
-from ..cnames import C_KEYWORDS, is_c_identifier
+from ..cnames import is_c_prefix
 from ..errors import ModelError
 from . import mechanics, uncertain
 from .keys import argument_of, from_file
@@ -121,9 +121,8 @@ class ControlAffineSystem:
             object.__setattr__(self, key, value)
 
     def _check_name(self) -> None:
-        if not is_c_identifier(self.name):
-            what = "is a C keyword" if self.name in C_KEYWORDS else "is not a C identifier"
-            raise ModelError(f"{self.name!r} {what}", field="name")
+        if not is_c_prefix(self.name):
+            raise ModelError(f"{self.name!r} is not a C identifier", field="name")
         if len(self.name) > 48:
             raise ModelError(f"{self.name!r} is longer than 48 characters", field="name")
 

@@ -9,7 +9,7 @@ import textwrap
 
 import sympy as sp
 
-from ...cnames import FMI2_MACROS, is_c_identifier
+from ...cnames import FMI2_MACROS, is_c_prefix
 from ...codegen.cprint import c_number, comment, comment_text
 from ...design.discrete import vector_step_limit
 from ...errors import ModelError
@@ -357,7 +357,7 @@ def words(kind: str, nw: int, nu: int, ns: int = 0) -> dict:
 
 def checked_name(system) -> str:
     """The model's name, which prefixes every C identifier: a ModelError unless it is one."""
-    if not is_c_identifier(system.name):
+    if not is_c_prefix(system.name):
         raise ModelError(f"the model name {system.name!r} is not a C identifier", field="name")
     return system.name
 
