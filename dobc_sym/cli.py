@@ -308,8 +308,8 @@ def _simulate(args) -> int:
     from .ownership import inputs
     from .sim.scenario import defaults_note, scenario_from_table
     read = inputs(args.model)
-    check_files({"csv": args.csv, "json": args.json, "plot": args.plot,  # before the work
-                 "runs-csv": args.runs_csv}, inputs=read)
+    named = check_files({"csv": args.csv, "json": args.json, "plot": args.plot,  # before work
+                         "runs-csv": args.runs_csv}, inputs=read)
     sim.check_seed(args.seed, "--seed")          # with or without --monte-carlo (#20 item 4)
     design = derive(_load(args), time_budget=_budget(args))   # a bad table: before deriving
     _warn(args, design)
@@ -338,15 +338,15 @@ def _simulate(args) -> int:
     if over:
         scenario = replace(scenario, **over)
     limits = _limits(args, scenario)     # before anything is allocated
-    with _warnings_to_stderr(args), streamed_file(args.runs_csv, inputs=read) as runs_csv:
+    with _warnings_to_stderr(args), streamed_file(args.runs_csv, inputs=read, kinds=named) as runs:
         monte_carlo = _monte_carlo(args, design, scenario, limits)   # checked before any run
         result = sim.simulate(design, scenario, settle_time=args.settle_time,
                               max_samples=limits["max_samples"])
         summary = result.summary()
         batch = None
         if monte_carlo is not None:
-            batch, summary["monte_carlo"] = monte_carlo(runs_csv)
-        _write_simulation(args, result, summary, batch, read)
+            batch, summary["monte_carlo"] = monte_carlo(runs)
+        _write_simulation(args, result, summary, batch, read, named)
     if not args.json:
         sys.stdout.write(json.dumps(summary, indent=2) + "\n")
     return 0
@@ -377,7 +377,7 @@ def _monte_carlo(args, design, scenario, limits):
     return run
 
 
-def _write_simulation(args, result, summary, batch, read) -> None:
+def _write_simulation(args, result, summary, batch, read, named) -> None:
     from .output import write_files
     files = {}
     if args.csv:
@@ -387,7 +387,7 @@ def _write_simulation(args, result, summary, batch, read) -> None:
     if args.plot:
         from .plot import figure_file  # deferred: matplotlib is optional and slow to import
         files[args.plot] = figure_file(result, batch, str(args.plot))
-    write_files(files, inputs=read)
+    write_files(files, inputs=read, kinds=named)
 
 
 #: the scenario's fields the command sets by flag (the others only a [simulation] table)

@@ -14,12 +14,12 @@ run finishes the replacement.
 * :func:`check_directory`, :func:`check_files` — the rules of those two, run by the command before
   any derivation or simulation, so a bad output path is refused before the work, not after it.
 
-**What dobc-sym owns.**  The marker ``.dobc-sym.json`` of a generated folder lists the files of
-its run (``files``) and the SHA-256 of every file dobc-sym wrote into the folder (``sha256``, the
-files of an earlier run beside them included).  A file counts as dobc-sym's only while its content
-still has that hash: a file the user wrote, edited since, or that a hand-made marker lists with a
-wrong or no hash is the user's, and is never replaced or deleted (a one-line OutputError names
-it).  A marker without hashes (an older dobc-sym's) owns nothing.
+**What dobc-sym owns.**  In a generated folder, the files its marker ``.dobc-sym.json`` lists
+with a SHA-256 their content still has; a file the user wrote, edited since, or that a hand-made
+or older marker lists with a wrong or no hash is the user's, never replaced or deleted (a
+one-line OutputError names it).  A file the user named (``--csv``, ``-o``, ...) is replaced only
+when it is an earlier output of the same kind, told by its content
+(:data:`dobc_sym.ownership.KINDS`: a CSV's header, a JSON's keys, a figure's or report's mark).
 
 **Inputs are never outputs.**  Every writer takes ``inputs`` ({path: what it is}, made by
 :func:`dobc_sym.ownership.inputs`: the model file, the files of ``report --code DIR``, ...) and
@@ -55,18 +55,21 @@ from pathlib import Path
 from typing import Iterator, Mapping, TextIO
 
 from .errors import OutputError
-from .ownership import Ownership, ownership, refuse_inputs, refuse_unowned, sha256_of
+from .ownership import (Ownership, ownership, refuse_foreign, refuse_inputs, refuse_unowned,
+                        sha256_of)
 
 MARKER = ".dobc-sym.json"
 _STAGED_JOURNAL = ".dobc-sym.swap"    # the journal's name inside the new folder until step 2
 _CRASH_AT = "_DOBC_SYM_CRASH_AT"      # tests only: SIGKILL the process at this named step
 
-#: what each kind of output file of ``simulate`` holds and the endings its name must have
-#: (none: any name, as --csv and --json have always taken)
-FILE_KINDS: Mapping[str, tuple[str, tuple[str, ...]]] = {
-    "csv": ("every sample", ()), "json": ("the summary", ()), "plot": ("a PNG, SVG or PDF file", (".png", ".svg", ".pdf")),
-    "report": ("a report", (".md", ".markdown", ".tex", ".html", ".htm")),
-    "runs-csv": ("one line per run", ())}
+#: what each kind of output file of ``simulate`` (and ``report``) holds, the endings its name
+#: must have (none: any name, as --csv and --json have always taken) and the kind of output
+#: (:data:`~dobc_sym.ownership.KINDS`) an existing file must be to be replaced
+FILE_KINDS: Mapping[str, tuple[str, tuple[str, ...], str]] = {
+    "csv": ("every sample", (), "samples"), "json": ("the summary", (), "summary"),
+    "plot": ("a PNG, SVG or PDF file", (".png", ".svg", ".pdf"), "figure"),
+    "report": ("a report", (".md", ".markdown", ".tex", ".html", ".htm"), "report"),
+    "runs-csv": ("one line per run", (), "runs")}
 
 
 def _step(name: str) -> None:
@@ -390,26 +393,32 @@ def _umask() -> int:
 
 
 def check_files(paths: Mapping[str, str | os.PathLike | None], *,
-                inputs: Mapping[str, str] | None = None) -> None:
+                inputs: Mapping[str, str] | None = None, holds: Mapping | None = None) -> dict:
     """Raise OutputError unless every output file ``{kind: path}`` (kinds of
     :data:`FILE_KINDS`; a None path is not asked for) can be written: its name is not empty and
     ends as its kind needs, its folder exists and is writable, it is not a folder, no two are
-    one file and none is one of ``inputs`` (:func:`~dobc_sym.ownership.inputs`)."""
+    one file, none is one of ``inputs`` (:func:`~dobc_sym.ownership.inputs`) and each is new or
+    an output of its kind dobc-sym wrote (:func:`~dobc_sym.ownership.refuse_foreign`; ``holds``
+    {kind: output kind} where a command's differ from FILE_KINDS').  Returns {path: output
+    kind}, the ``kinds`` of :func:`write_files` and :func:`streamed_file`."""
     seen: dict[str, str] = {}
+    named = {}
     for kind, path in paths.items():
         if path is None:
             continue
         if os.fspath(path) == "":
             raise OutputError(f"--{kind} needs a file name, not an empty one")
-        what, endings = FILE_KINDS[kind]
+        what, endings, _ = FILE_KINDS[kind]
         if endings and not Path(path).name.lower().endswith(endings):
             raise OutputError(f"--{kind} writes {what}: give a name ending in "
                               f"{' or '.join(endings)}")
         real = str(_check_file(Path(path)))
         if real in seen:
             raise OutputError(f"--{seen[real]} and --{kind} must name different files")
-        seen[real] = kind
+        seen[real], named[path] = kind, (holds or {}).get(kind) or FILE_KINDS[kind][2]
     refuse_inputs([p for p in paths.values() if p is not None], inputs)
+    refuse_foreign(named)
+    return named
 
 
 def _check_file(path: Path) -> Path:
@@ -421,14 +430,18 @@ def _check_file(path: Path) -> Path:
 
 
 def write_files(files: Mapping[str | os.PathLike, str | bytes], *,
-                inputs: Mapping[str, str] | None = None, unnamed: tuple = ()) -> None:
+                inputs: Mapping[str, str] | None = None, unnamed: tuple = (),
+                kinds: Mapping | None = None) -> None:
     """Write several files; none is touched unless all could be written to temporary files,
     nor when one of them is one of ``inputs`` (:func:`~dobc_sym.ownership.inputs`), nor when
     one of ``unnamed`` (those of ``files`` the user did not name, as the figure beside a report)
-    holds a file dobc-sym did not write (:func:`~dobc_sym.ownership.refuse_unowned`).
-    A symlink is written through (the file it points to is replaced, the link kept)."""
+    holds a file dobc-sym did not write (:func:`~dobc_sym.ownership.refuse_unowned`), nor when
+    one of ``kinds`` ({path: output kind}, those the user named: :func:`check_files`'s answer)
+    is not dobc-sym's output of that kind (checked again: it may have appeared since).  A
+    symlink is written through (the file it points to is replaced, the link kept)."""
     refuse_inputs(list(files), inputs)
     refuse_unowned({path: _data(files[path]) for path in unnamed})
+    refuse_foreign(kinds, among=files)
     staged: list[tuple[str, Path]] = []
     try:
         for path, content in files.items():
@@ -449,16 +462,18 @@ def write_files(files: Mapping[str | os.PathLike, str | bytes], *,
 
 
 @contextmanager
-def streamed_file(path: str | os.PathLike | None, *,
-                  inputs: Mapping[str, str] | None = None) -> Iterator[TextIO | None]:
+def streamed_file(path: str | os.PathLike | None, *, inputs: Mapping[str, str] | None = None,
+                  kinds: Mapping | None = None) -> Iterator[TextIO | None]:
     """A text stream to ``path`` (None: no file, the block gets None) written to a temporary
     file beside it and moved into place only when the block ends without an error: a long
     output (a Monte-Carlo batch's lines) is streamed, never held whole, and a failed or
-    interrupted command leaves neither a half-written file nor the old one changed."""
+    interrupted command leaves neither a half-written file nor the old one changed.  ``kinds``:
+    as :func:`write_files`, checked before the stream opens and again before the replacement."""
     if path is None:
         yield None
         return
     refuse_inputs([path], inputs)
+    refuse_foreign(kinds, among=[path])
     real = _check_file(_named(path))
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{real.name}.tmp-", dir=real.parent)
@@ -468,6 +483,7 @@ def streamed_file(path: str | os.PathLike | None, *,
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
             yield fh
+        refuse_foreign(kinds, among=[path])
         os.replace(tmp, real)
     except OSError as exc:
         _unlink(tmp)

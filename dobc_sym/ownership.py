@@ -1,7 +1,8 @@
 """Which files an output may replace: the files dobc-sym wrote into a generated folder (its
-marker ``.dobc-sym.json`` records each one's SHA-256) and never a file a command reads.
+marker ``.dobc-sym.json`` records each one's SHA-256), a named file only when it is dobc-sym's
+earlier output of its kind, and never a file a command reads.
 
-:mod:`dobc_sym.output` asks two questions here before it writes anything:
+:mod:`dobc_sym.output` asks these questions here before it writes anything:
 
 * :func:`ownership` — which files of a folder are dobc-sym's: listed in the marker's ``sha256``
   with their content unchanged.  Anything else (a user's file, a generated file the user edited,
@@ -12,6 +13,11 @@ marker ``.dobc-sym.json`` records each one's SHA-256) and never a file a command
   replaced: only when missing, holding the very bytes to be written, or a PNG dobc-sym wrote
   (its ``Software`` text chunk is :data:`FIGURE_SOFTWARE`, which :func:`dobc_sym.plot.figure_png`
   writes into every figure).
+* :func:`refuse_foreign` — may a file the user named (``--csv``, ``--json``, ``--plot``,
+  ``--runs-csv``, ``report -o``, a saved design) be replaced: only when missing or an output of
+  the same kind dobc-sym wrote, told by its content, never by its name (:data:`KINDS`: a CSV's
+  header, a JSON's keys, a figure's mark, a report's line naming dobc-sym), so that a command
+  re-run over its own output replaces it and never a user's file of that name.
 * :func:`refuse_inputs` — is an output one of the command's inputs (:func:`inputs`): the same
   real path or the same file (device and inode, so a hard link is caught too).
 """
@@ -20,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import stat
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -172,6 +179,180 @@ def refuse_unowned(files: Mapping) -> None:
                               f"{_NOT_WRITTEN}; move it away or choose another folder")
 
 
+# --------------------------------------------------------------------------- named files
+
+_PART = 1 << 16       # a file's first and last bytes tell its kind (a header, a figure's metadata)
+_WHOLE = 1 << 26      # a JSON output is parsed whole up to this size (64 MiB)
+
+
+@dataclass(frozen=True)
+class _Parts:
+    """What a regular file's kind is told by: its first and last :data:`_PART` bytes and, for
+    the JSON outputs, the whole text (None when larger than :data:`_WHOLE`)."""
+
+    head: bytes
+    tail: bytes
+    whole: bytes | None
+
+
+def _parts(path) -> _Parts | None:
+    """The :class:`_Parts` of the file ``path`` (a symlink followed: outputs are written
+    through it); None when it is not a regular file (opened without blocking: a FIFO named as
+    an output must not hang the command) or cannot be read."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError:
+        return None
+    try:
+        with os.fdopen(fd, "rb") as fh:
+            size = os.fstat(fd).st_size
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                return None
+            if size <= _WHOLE:
+                whole = fh.read()
+                return _Parts(whole[:_PART], whole[-_PART:], whole)
+            head = fh.read(_PART)
+            fh.seek(size - _PART)
+            return _Parts(head, fh.read(), None)
+    except OSError:
+        return None
+
+
+def _header(parts: _Parts) -> list[str]:
+    """The cells of a CSV's first line (an empty list when there is no complete line)."""
+    line, newline, _ = parts.head.partition(b"\n")
+    try:
+        return line.decode("utf-8").split(",") if newline else []
+    except UnicodeDecodeError:
+        return []
+
+
+def _json(parts: _Parts) -> dict:
+    """The JSON object the file holds, or {} when it holds none."""
+    try:
+        value = json.loads(parts.whole) if parts.whole is not None else None
+    except (ValueError, UnicodeDecodeError):
+        return {}
+    return value if isinstance(value, dict) else {}
+
+
+def _samples(parts: _Parts) -> bool:
+    """simulate --csv: the time (``t``, or ``t_`` ... beside a disturbance named t), the
+    disturbances, then each signal of the run with the observer (``x1_dobc``, ...) followed by
+    the same signals of the baseline run (``x1_baseline``, ...) in the same order."""
+    cells = _header(parts)
+    first = next((i for i, c in enumerate(cells) if c.endswith("_dobc")), 0)
+    end = next((i for i in range(first, len(cells)) if not cells[i].endswith("_dobc")), 0)
+    stems = [c[:-len("_dobc")] for c in cells[first:end]]
+    return (bool(cells) and re.fullmatch(r"t_*", cells[0]) is not None and first >= 2
+            and cells[end:end + len(stems)] == [f"{s}_baseline" for s in stems])
+
+
+#: keys every summary of ``simulate`` has (:meth:`SimulationResult.summary
+#: <dobc_sym.sim.result.SimulationResult.summary>` writes each for every model, scalar or vector)
+SUMMARY_KEYS = frozenset({
+    "model", "t_final", "samples", "peak_error_with_observer", "peak_error_without_observer",
+    "peak_estimation_error", "estimation_error_bound", "settle_time", "diverged_with_observer",
+    "diverged_without_observer", "settle_time_rule", "windows"})
+
+
+def _runs(parts: _Parts) -> bool:
+    """simulate --runs-csv: ``run``, the plant's (``plant.NAME``) and the design's
+    (``design.NAME``) parameters, then the measures of each configuration."""
+    cells = _header(parts)
+    return (cells[:1] == ["run"] and {"diverged_with_observer", "diverged_without_observer"}
+            <= set(cells) and all(re.fullmatch(r"(plant|design)\..+|.+_with(out)?_observer", c)
+                                  for c in cells[1:]))
+
+
+def _robust_runs(parts: _Parts) -> bool:
+    """robust --csv: ``run``, ``kind``, the uncertain parameters, then the run's measures."""
+    cells = _header(parts)
+    return cells[:2] == ["run", "kind"] and cells[-5:] == [
+        "peak_error", "steady_error", "peak_estimation_error", "diverged", "left_domain"]
+
+
+def _robust_summary(parts: _Parts) -> bool:
+    """robust --json FILE: the model, the box, the local certificate and the sampled runs."""
+    value = _json(parts)
+    return {"model", "box", "local", "sampled"} <= set(value) and isinstance(
+        value["sampled"], dict) and "runs" in value["sampled"]
+
+
+_SVG_CREATOR = re.compile(rb"<dc:creator>\s*<cc:Agent>\s*<dc:title>"
+                          + re.escape(FIGURE_SOFTWARE.encode()) + rb"</dc:title>")
+_PDF_INFO = rb"<< /Creator \(%s\) /Producer \(%s\) >>" % ((re.escape(FIGURE_SOFTWARE.encode()),) * 2)
+
+
+def _figure(parts: _Parts) -> bool:
+    """--plot: a PNG, SVG or PDF carrying dobc-sym's mark (:func:`dobc_sym.plot.to_bytes`
+    writes it): a PNG's ``Software`` chunk, an SVG's creator, a PDF's Creator and Producer
+    (its info dictionary, which the trailer names, at the end of the file)."""
+    head = parts.head
+    if head.startswith(b"<?xml"):
+        meta = head[:head.find(b"</metadata>")]
+        return head.find(b"</metadata>") > 0 and _SVG_CREATOR.search(meta) is not None
+    if head.startswith(b"%PDF-"):
+        info = re.search(rb"trailer\s*<<[^>]*/Info (\d+) 0 R", parts.tail)
+        return info is not None and re.search(
+            rb"\n" + info.group(1) + rb" 0 obj\s*" + _PDF_INFO, parts.tail) is not None
+    return _png_is_ours(head)
+
+
+def _report(parts: _Parts) -> bool:
+    """report -o: the line each format carries: a .md's provenance ``- **dobc-sym:** VERSION``
+    below its title, a .tex's first line ``% TITLE: written by dobc-sym; ...``, an .html's
+    ``<meta name="generator" content="dobc-sym">`` in its head."""
+    text = parts.head.decode("utf-8", errors="replace")
+    first = text.partition("\n")[0]
+    if text.startswith("<!DOCTYPE html>"):
+        return '<meta name="generator" content="dobc-sym">' in text.partition("</head>")[0]
+    if first.startswith("% "):
+        return first.endswith(": written by dobc-sym; compile with pdflatex")
+    return first.startswith("# ") and re.search(r"^- \*\*dobc-sym:\*\* \S+$",
+                                                 text.partition("\n## ")[0], re.M) is not None
+
+
+#: what each kind of named output holds, how dobc-sym recognises one it wrote, and what an
+#: error calls it
+KINDS = {
+    "samples": (_samples, "a CSV of samples"),
+    "summary": (lambda parts: SUMMARY_KEYS <= set(_json(parts)), "a simulation summary"),
+    "figure": (_figure, "a figure"),
+    "runs": (_runs, "a CSV of Monte-Carlo runs"),
+    "robust-runs": (_robust_runs, "a CSV of robust-analysis runs"),
+    "robust-summary": (_robust_summary, "a robust-analysis JSON"),
+    "report": (_report, "a report"),
+    "design": (lambda parts: parts.head.startswith(b'{"format":"dobc-sym design cache"'),
+               "a saved design"),
+}
+
+#: what the options of ``robust`` write, where they differ from ``simulate``'s
+ROBUST = {"csv": "robust-runs", "json": "robust-summary"}
+
+
+def holds(path, kind: str) -> bool:
+    """True when the file ``path`` is missing or holds an output of ``kind`` (:data:`KINDS`)
+    that dobc-sym wrote: recognised by its content, never by its name."""
+    if not os.path.exists(path):      # missing, or a symlink to a missing file: written through
+        return True
+    parts = _parts(path)
+    return parts is not None and KINDS[kind][0](parts)
+
+
+def refuse_foreign(named: Mapping | None, among: Iterable | None = None) -> None:
+    """Raise OutputError when one of ``named`` ({path: kind}, files the user named; with
+    ``among``, those of them spelled as one of these paths) exists and is not an output of its
+    kind that dobc-sym wrote (:func:`holds`): nothing a user wrote is ever overwritten."""
+    spelled = None if among is None else {os.fspath(p) for p in among}
+    for path, kind in (named or {}).items():
+        if spelled is not None and os.fspath(path) not in spelled:
+            continue
+        if not holds(path, kind):
+            raise OutputError(f"exists and is not {KINDS[kind][1]} that dobc-sym wrote; remove "
+                              "it or name another file", source=os.fspath(path))
+
+
 # --------------------------------------------------------------------------- inputs
 
 def inputs(model=None, code=None) -> dict[str, str]:
@@ -222,5 +403,6 @@ def refuse_inputs(outputs: Iterable, given: Mapping[str, str] | None) -> None:
                                   + ", which this command reads; name another output")
 
 
-__all__ = ["FIGURE_SOFTWARE", "Ownership", "changed", "inputs", "ownership", "read_marker", "refuse_inputs",
+__all__ = ["FIGURE_SOFTWARE", "KINDS", "ROBUST", "SUMMARY_KEYS", "Ownership", "changed", "holds",
+           "inputs", "ownership", "read_marker", "refuse_foreign", "refuse_inputs",
            "refuse_unowned", "replaceable", "sha256_of"]

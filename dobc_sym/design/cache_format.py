@@ -248,7 +248,8 @@ def to_cache(design) -> str:
 
 def save_design(design, path: str | os.PathLike) -> None:
     """Write the cache of ``design`` to ``path`` (atomically: all or nothing; never over the
-    model file the design was derived from)."""
+    model file the design was derived from, nor over a file that is not a saved design)."""
     from ..output import write_files   # deferred: `derive` alone writes no file
     from ..ownership import inputs
-    write_files({os.fspath(path): to_cache(design)}, inputs=inputs(design.system))
+    write_files({os.fspath(path): to_cache(design)}, inputs=inputs(design.system),
+                kinds={os.fspath(path): "design"})

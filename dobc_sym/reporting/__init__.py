@@ -101,12 +101,12 @@ def report(design, path_or_format: str | os.PathLike, *, simulation: bool = True
     path = Path(path_or_format)
     fmt = format_of(path)
     read = inputs(design.system, code)
-    check_files({"report": path}, inputs=read)
+    named = check_files({"report": path}, inputs=read)
     files = report_files(design, fmt, simulation=simulation, code=code, name=path.name,
                          limit=limit)
     beside = tuple(path.with_name(n) for n in files if n != path.name)   # the figure
     write_files({path.with_name(n): data for n, data in files.items()}, inputs=read,
-                unnamed=beside)
+                unnamed=beside, kinds=named)
     return path
 
 

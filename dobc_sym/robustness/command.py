@@ -56,11 +56,11 @@ def run(args) -> int:
     from ..cli import _budget, _load, _warn, _warnings_to_stderr
     from ..design.derivation import derive
     from ..output import check_files, write_files
-    from ..ownership import inputs
+    from ..ownership import ROBUST, inputs
     from ..sim.batch import check_seed
     from . import robust, summary_text
     files = {"csv": args.csv, "plot": args.plot, "json": None if args.json == "-" else args.json}
-    check_files(files, inputs=inputs(args.model))                # before the work
+    named = check_files(files, inputs=inputs(args.model), holds=ROBUST)     # before the work
     check_seed(args.seed, "--seed")
     if args.find_gain != (args.max_error is not None):
         raise ModelError("--find-gain and --max-error E go together (the gain search keeps "
@@ -75,7 +75,7 @@ def run(args) -> int:
                         progress=False)
         out = {files["json"]: json.dumps(result.to_dict(), indent=2) + "\n",
                args.csv: result.to_csv(), args.plot: args.plot and result.figure_png()}
-    write_files({k: v for k, v in out.items() if k}, inputs=inputs(args.model))
+    write_files({k: v for k, v in out.items() if k}, inputs=inputs(args.model), kinds=named)
     sys.stdout.write(json.dumps(result.to_dict(), indent=2) + "\n" if args.json == "-" else
                      "" if args.json else summary_text(result))
     return 0
