@@ -248,12 +248,12 @@ def _samples(parts: _Parts) -> bool:
             and cells[end:end + len(stems)] == [f"{s}_baseline" for s in stems])
 
 
-#: keys every summary of ``simulate`` has (:meth:`SimulationResult.summary
-#: <dobc_sym.sim.result.SimulationResult.summary>` writes each for every model, scalar or vector)
+#: keys every summary of ``simulate`` has had, scalar or vector model, since its first release
+#: (so that an older dobc-sym's summary is recognised too)
 SUMMARY_KEYS = frozenset({
     "model", "t_final", "samples", "peak_error_with_observer", "peak_error_without_observer",
-    "peak_estimation_error", "estimation_error_bound", "settle_time", "diverged_with_observer",
-    "diverged_without_observer", "settle_time_rule", "windows"})
+    "final_error_with_observer", "final_error_without_observer", "peak_estimation_error",
+    "estimation_error_bound", "disturbance_rate", "estimation_settle_time"})
 
 
 def _runs(parts: _Parts) -> bool:

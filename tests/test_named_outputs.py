@@ -204,6 +204,26 @@ def test_the_golden_outputs_are_recognised_by_their_structure():
     assert not holds(golden / "derive.txt", "report")
 
 
+#: the summary dobc-sym's first release wrote (tests/golden/duffing/simulate.json of 7618b73):
+#: a re-run over an older dobc-sym's output replaces it too
+FIRST_SUMMARY = """{
+  "model": "duffing", "t_final": 30.0, "samples": 3001,
+  "peak_error_with_observer": 0.008080808097960917, "peak_error_without_observer": 0.404,
+  "final_error_with_observer": 1.283856932718235e-11, "final_error_without_observer": 0.202,
+  "peak_estimation_error": 0.8000000099179516, "estimation_error_bound": 0.8,
+  "disturbance_rate": 4.0, "estimation_settle_time": 1.0, "p0": 5.0, "n0": 1.0
+}
+"""
+
+
+def test_an_older_dobc_syms_summary_is_recognised(tmp_path):
+    old = tmp_path / "old.json"
+    old.write_text(FIRST_SUMMARY)
+    assert holds(old, "summary")
+    old.write_text(FIRST_SUMMARY.replace('"samples": 3001,', ""))    # a key missing: not ours
+    assert not holds(old, "summary")
+
+
 @pytest.mark.parametrize("header, ours", [
     # a scalar model's, as README lists it: t, w, then the same signals of each run
     ("t,w,x1_dobc,x2_dobc,z_dobc,w_hat_dobc,u_dobc,error_dobc,x1_baseline,x2_baseline,"
