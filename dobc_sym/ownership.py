@@ -332,12 +332,13 @@ ROBUST = {"csv": "robust-runs", "json": "robust-summary"}
 
 
 def holds(path, kind: str) -> bool:
-    """True when the file ``path`` is missing or holds an output of ``kind`` (:data:`KINDS`)
-    that dobc-sym wrote: recognised by its content, never by its name."""
+    """True when the file ``path`` is missing, empty (nothing to lose: the file ``mktemp``
+    makes) or holds an output of ``kind`` (:data:`KINDS`) that dobc-sym wrote: recognised by its
+    content, never by its name."""
     if not os.path.exists(path):      # missing, or a symlink to a missing file: written through
         return True
     parts = _parts(path)
-    return parts is not None and KINDS[kind][0](parts)
+    return parts is not None and (parts.whole == b"" or KINDS[kind][0](parts))
 
 
 def refuse_foreign(named: Mapping | None, among: Iterable | None = None) -> None:

@@ -16,6 +16,7 @@ from dobc_sym.cli import main
 from dobc_sym.errors import OutputError
 from dobc_sym.output import check_files, streamed_file, write_files
 from dobc_sym.ownership import holds
+from test_output import no_work  # noqa: F401  (the fixture: the model is never read)
 
 DUFFING = EXAMPLES / "duffing.toml"
 SHORT = ["--t-final", "0.3"]          # a short run: the files, not the numbers, are tested
@@ -52,14 +53,6 @@ def _users_file(kind: str) -> bytes:
 def _refused(err: str, path, what: str) -> bool:
     return err == (f"error: {path}: exists and is not {what} that dobc-sym wrote; remove it or "
                    "name another file\n")
-
-
-@pytest.fixture
-def no_work(monkeypatch):
-    """The model is never read: a refusal that comes after the work fails the test."""
-    def load_model(*args, **kwargs):
-        raise AssertionError("the work started before the outputs were checked")
-    monkeypatch.setattr("dobc_sym.cli.load_model", load_model)
 
 
 # --- a user's file is refused, before any work ----------------------------------------------
@@ -282,3 +275,12 @@ def test_a_users_file_made_while_the_command_ran_is_kept(tmp_path):
             runs.write_bytes(USERS["runs-csv"])
     assert path.read_bytes() == USERS["csv"] and runs.read_bytes() == USERS["runs-csv"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "runs.csv"]
+
+
+def test_an_empty_file_is_written(tmp_path, capsys):
+    """An empty file (what `mktemp` makes for a script to name) holds nothing to lose."""
+    empty = tmp_path / "tmp.XXXX"
+    empty.write_bytes(b"")
+    assert main(["simulate", str(DUFFING), *SHORT, "--json", str(empty)]) == 0
+    assert json.loads(empty.read_text())["samples"] == 31      # t = 0, 0.01, ..., 0.3
+
