@@ -205,9 +205,10 @@ def _parts(path) -> _Parts | None:
         return None
     try:
         with os.fdopen(fd, "rb") as fh:
-            size = os.fstat(fd).st_size
-            if not stat.S_ISREG(os.fstat(fd).st_mode):
+            st = os.fstat(fd)
+            if not stat.S_ISREG(st.st_mode):
                 return None
+            size = st.st_size
             if size <= _WHOLE:
                 whole = fh.read()
                 return _Parts(whole[:_PART], whole[-_PART:], whole)
@@ -242,10 +243,11 @@ def _samples(parts: _Parts) -> bool:
     the same signals of the baseline run (``x1_baseline``, ...) in the same order."""
     cells = _header(parts)
     first = next((i for i, c in enumerate(cells) if c.endswith("_dobc")), 0)
-    end = next((i for i in range(first, len(cells)) if not cells[i].endswith("_dobc")), 0)
+    end = next((i for i in range(first, len(cells)) if not cells[i].endswith("_dobc")),
+               len(cells))
     stems = [c[:-len("_dobc")] for c in cells[first:end]]
     return (bool(cells) and re.fullmatch(r"t_*", cells[0]) is not None and first >= 2
-            and cells[end:end + len(stems)] == [f"{s}_baseline" for s in stems])
+            and bool(stems) and cells[end:end + len(stems)] == [f"{s}_baseline" for s in stems])
 
 
 #: keys every summary of ``simulate`` has had, scalar or vector model, since its first release
@@ -281,7 +283,10 @@ def _robust_summary(parts: _Parts) -> bool:
 
 _SVG_CREATOR = re.compile(rb"<dc:creator>\s*<cc:Agent>\s*<dc:title>"
                           + re.escape(FIGURE_SOFTWARE.encode()) + rb"</dc:title>")
-_PDF_INFO = rb"<< /Creator \(%s\) /Producer \(%s\) >>" % ((re.escape(FIGURE_SOFTWARE.encode()),) * 2)
+_PDF_INFO = rb"<< /Creator \(%s\) /Producer \(%s\) >>" % (
+    (re.escape(FIGURE_SOFTWARE.encode()),) * 2)
+#: how a saved design begins (:func:`dobc_sym.design.cache_format.to_cache`: its ``format``)
+_DESIGN = b'{"format":"dobc-sym design cache",'
 
 
 def _figure(parts: _Parts) -> bool:
@@ -323,8 +328,7 @@ KINDS = {
     "robust-runs": (_robust_runs, "a CSV of robust-analysis runs"),
     "robust-summary": (_robust_summary, "a robust-analysis JSON"),
     "report": (_report, "a report"),
-    "design": (lambda parts: parts.head.startswith(b'{"format":"dobc-sym design cache"'),
-               "a saved design"),
+    "design": (lambda parts: parts.head.startswith(_DESIGN), "a saved design"),
 }
 
 #: what the options of ``robust`` write, where they differ from ``simulate``'s

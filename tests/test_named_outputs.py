@@ -227,6 +227,7 @@ def test_an_older_dobc_syms_summary_is_recognised(tmp_path):
      "error_1_baseline", True),
     ("t_,t,x_dobc,x_baseline", True),                 # a disturbance named t: the time is t_
     ("t,w,x1_dobc,x2_dobc,x1_baseline", False),        # the baseline's signals missing
+    ("t,w,x1_dobc,x2_dobc", False),
     ("time,w,x_dobc,x_baseline", False),
     ("t,x_dobc,x_baseline", False),                   # no disturbance column
 ])
