@@ -90,12 +90,17 @@ def figure_png(result, batch=None, *, dpi: int = 120, noise_gain=None, response=
                     "png")
 
 
-def figure_file(result, batch, name: str) -> bytes:
-    """The figure in the format ``name`` ends with (.png, .svg or .pdf), for --plot."""
+def figure_format(name: str) -> str:
+    """The format ``name`` ends with (.png, .svg or .pdf: png, svg, pdf), for --plot."""
     ending = "." + name.rsplit(".", 1)[-1].lower() if "." in name else ""
     if ending not in FORMATS:
         raise ModelError(f"--plot writes .png, .svg or .pdf, not {name!r}")
-    return to_bytes(figure(result, batch), FORMATS[ending])
+    return FORMATS[ending]
+
+
+def figure_file(result, batch, name: str) -> bytes:
+    """The figure in the format ``name`` ends with (.png, .svg or .pdf), for --plot."""
+    return to_bytes(figure(result, batch), figure_format(name))
 
 
 def _figure(Figure, result, batch, dpi: int, below=None):

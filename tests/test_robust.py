@@ -295,3 +295,24 @@ def test_the_gain_search_of_a_vector_model_varies_its_bandwidth():
     # a faster observer, a smaller peak: the errors tried fall as the bandwidth grows
     errors = [e for _, e, _, _ in g.tried]
     assert errors == sorted(errors, reverse=True)
+
+
+@pytest.mark.parametrize("ending, head", [(".svg", b"<?xml"), (".pdf", b"%PDF-")])
+def test_the_figure_is_written_in_the_format_its_name_ends_with(tmp_path, capsys, ending, head):
+    """robust --plot x.svg wrote PNG bytes under that name (found by the ownership helper):
+    the figure is now SVG or PDF by the ending, as simulate's --plot is."""
+    path = _duffing_step(tmp_path, 0.9, 1.0)
+    out = tmp_path / f"robust{ending}"
+    assert main(["robust", str(path), "--samples", "0", "--no-local", "--plot", str(out)]) == 0
+    data = out.read_bytes()
+    assert data.startswith(head) and b"\x89PNG" not in data[:8]
+    assert b"dobc-sym" in data                # dobc-sym's mark, by which it may replace it
+
+
+def test_a_figure_name_of_another_ending_is_refused_before_the_work(tmp_path, capsys):
+    """A guard (it passed before): the ending is checked with the other named files."""
+    path = _duffing_step(tmp_path, 0.9, 1.0)
+    assert main(["robust", str(path), "--plot", str(tmp_path / "robust.txt")]) == 2
+    err = capsys.readouterr().err
+    assert "--plot writes a PNG, SVG or PDF file" in err and err.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]

@@ -48,6 +48,11 @@ class RobustResult:
         from .figure import figure_png      # matplotlib: only when a figure is asked for
         return figure_png(self)
 
+    def figure_file(self, name: str) -> bytes:
+        """The figure in the format ``name`` ends with (.png, .svg or .pdf)."""
+        from .figure import figure_file
+        return figure_file(self, name)
+
 
 def uncertain_box(design) -> dict:
     """{name: (lower, upper)} of the model's uncertain parameters; an error without any."""

@@ -29,7 +29,8 @@ FLAGS = (
     ("--json", {"nargs": "?", "const": "-", "metavar": "FILE",
                 "help": "print the JSON (or write it to FILE)"}),
     ("--csv", {"metavar": "FILE", "help": "write one row per sampled run"}),
-    ("--plot", {"metavar": "FILE.png", "help": "write the figure"}),
+    ("--plot", {"metavar": "FILE.png|.svg|.pdf",
+                "help": "write the figure (PNG, SVG or PDF by the name's ending)"}),
     ("--find-gain", {"action": "store_true",
                      "help": "search the smallest p0 (or bandwidth) within --max-error"}),
     ("--max-error", {"type": float, "metavar": "E",
@@ -74,7 +75,7 @@ def run(args) -> int:
                         map_names=tuple(args.map.split(",")) if args.map else (),
                         progress=False)
         out = {files["json"]: json.dumps(result.to_dict(), indent=2) + "\n",
-               args.csv: result.to_csv(), args.plot: args.plot and result.figure_png()}
+               args.csv: result.to_csv(), args.plot: args.plot and result.figure_file(str(args.plot))}
     write_files({k: v for k, v in out.items() if k}, inputs=inputs(args.model), kinds=named)
     sys.stdout.write(json.dumps(result.to_dict(), indent=2) + "\n" if args.json == "-" else
                      "" if args.json else summary_text(result))

@@ -4,16 +4,21 @@ against its disturbance, and the peak error over the box (a map over two uncerta
 the first two or those chosen; over the parameter itself for one).  matplotlib, no display needed."""
 from __future__ import annotations
 
-import io
-
 import numpy as np
 
 from ..errors import ModelError
-from ..ownership import FIGURE_SOFTWARE
 
 
 def figure_png(result, *, dpi: int = 120) -> bytes:
     """The figure of ``result`` (a :class:`~dobc_sym.robustness.RobustResult`) as PNG bytes."""
+    return figure_file(result, "figure.png", dpi=dpi)
+
+
+def figure_file(result, name: str, *, dpi: int = 120) -> bytes:
+    """The figure of ``result`` in the format ``name`` ends with (.png, .svg or .pdf), for
+    ``robust --plot``: the bytes of :func:`dobc_sym.plot.to_bytes` (no date, dobc-sym's mark)."""
+    from ..plot import figure_format, to_bytes
+    fmt = figure_format(name)
     try:
         import matplotlib
     except ImportError:
@@ -33,9 +38,7 @@ def figure_png(result, *, dpi: int = 120) -> bytes:
     _envelope(axes[0], sampled, runs)
     _estimate(axes[1], runs["worst"], _label(sampled, worst))
     _map(fig, axes[2], sampled, result.map_names)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": FIGURE_SOFTWARE})
-    return buf.getvalue()
+    return to_bytes(fig, fmt)
 
 
 def _full_row(result, i: int) -> dict:
@@ -116,4 +119,4 @@ def _map(fig, ax, sampled, names: tuple) -> None:
     ax.grid(alpha=0.3)
 
 
-__all__ = ["figure_png"]
+__all__ = ["figure_file", "figure_png"]
