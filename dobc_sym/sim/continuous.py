@@ -22,9 +22,9 @@ from ..codegen.casadi import Translator, bind_all
 from ..design.signals import signals
 from ..errors import ModelError
 from ..model.controller import base_references
-from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, SimulationWarning, check_factor,
-                      check_settle_time, measures, nominal_scales, problem_size, reduce_fn,
-                      warn_run)
+from .measure import (DEFAULT_DIVERGENCE_FACTOR, NUMPY, STATS, SettleTimeWarning,
+                      SimulationWarning, check_factor, check_settle_time, measures,
+                      nominal_scales, problem_size, reduce_fn, warn_run)
 from .scenario import (DEFAULT_MAX_SAMPLES, T, Disturbance, Scenario, check_size, components,
                        scenario_for)
 from . import noise
@@ -254,6 +254,15 @@ class _Model:
                                         **rule}
         return self._fns["settle_rule"]
 
+    def warn_settle(self, p_ctrl: np.ndarray, given: float | None, measured: bool) -> None:
+        """A :class:`~.measure.SettleTimeWarning` when the default settle time cannot account
+        for every mode the output sees and some run was ``measured`` (did not diverge: a
+        diverged run's figures are null, and its warning says why)."""
+        rule = self.settle_rule(p_ctrl, given)
+        if measured and "incomplete" in rule:
+            warnings.warn(f"the default settle time {rule['settle_time']:.3g} s: "
+                          f"{rule['incomplete']}", SettleTimeWarning, stacklevel=3)
+
     def clean(self) -> "_Model":
         """The same model without measurement noise (what the noise costs is measured against
         it); built on first use, its warnings already given by this one."""
@@ -454,6 +463,7 @@ def simulate(design, scenario: Scenario | None = None, *, plant_params=None,
         if settle >= scenario.t_final:                 # the transient outlasts the run
             values.update(dict.fromkeys(AFTER_SETTLE_STATS))
         per_run[tag] = Measures(values, peaks[tag], div, left)
+    model.warn_settle(p_ctrl, settle_time, not all(m.diverged for m in per_run.values()))
     noisy = None
     if scenario.noise:
         clean = {tag: _run(model.clean(), tag, p) for tag in runs}

@@ -6,6 +6,7 @@ evaluates them inside its threaded map and a single run calls the same Function 
 """
 from __future__ import annotations
 
+import functools
 import warnings
 
 import casadi as ca
@@ -41,6 +42,23 @@ class DomainWarning(SimulationWarning):
     """A run left the [domain] box over which n0 (and so the bound (7)) is certified."""
 
 
+class SettleTimeWarning(SimulationWarning):
+    """The default settle time could not account for every mode the output sees (some do not
+    decay at x0): the figures after it may hold the transient (#31 item 2)."""
+
+
+def quiet_numpy(fn):
+    """``fn`` with numpy's overflow and invalid-value warnings off: a run that blew up holds
+    inf and NaN, and says so itself (a :class:`DivergenceWarning`, its figures null), not as
+    numpy's RuntimeWarnings with source lines (#31 item 3).  For what measures a run, never
+    for what warns itself (the frame would move its ``stacklevel``)."""
+    @functools.wraps(fn)
+    def quiet(*args, **kwargs):
+        with np.errstate(over="ignore", invalid="ignore"):
+            return fn(*args, **kwargs)
+    return quiet
+
+
 def check_settle_time(value, t_final: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ModelError(f"settle_time must be a number, not {type(value).__name__}")
@@ -72,6 +90,7 @@ NUMPY = _Ops(np.max, np.abs, np.sqrt, lambda v: np.sum(np.square(v)), np.maximum
              lambda v: np.sqrt(np.sum(np.square(np.atleast_2d(v)), axis=0)))
 
 
+@quiet_numpy
 def measures(ops: _Ops, design, grid: np.ndarray, err, est, X, settle_time: float,
              estimation_settle_time: float) -> tuple[list, list]:
     """(the :data:`STATS`, max_t |x_i| per state) of one run: ``err`` = h(x) − reference and
