@@ -15,13 +15,14 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Mapping
 
 import sympy as sp
 
 from ..budget import scope, stage
 from ..functions import NoDerivative
 from ..heap import paused
+from ..model.parse import names_in
 from ..model.system import ControlAffineSystem
 from ..symbolic import internal
 from ..symbolic.certify import check_denominators
@@ -302,13 +303,27 @@ def _derive(system: ControlAffineSystem, shape, domains: tuple, seconds: float) 
 
 
 def _unused_parameters(system: ControlAffineSystem) -> tuple:
-    """A warning for each parameter that no expression of the plant or controller uses (often a
-    typo: k_1 for k1)."""
+    """A warning for each parameter that no expression of the plant, the controller or the
+    [simulation] scenario uses (often a typo: k_1 for k1)."""
     used = set().union(*(e.free_symbols for e in _model_fields(system).values()))
+    spelled = _scenario_names(system.simulation)
+    used |= {p for p in system.parameters if p.name in spelled}
     for c in system.coefficients or ():
         used |= set().union(*(e.free_symbols for e in c)) if isinstance(c, tuple) else c.free_symbols
     return tuple(f"parameter {p} is not used by f, g1, g2, h or the controller (a typo?)"
                  for p in system.parameters if p not in used)
+
+
+def _scenario_names(table) -> frozenset[str]:
+    """The names the strings of a [simulation] table spell (a reference "r0 + sin(t)", a
+    disturbance expression): a parameter only the scenario uses is used."""
+    if isinstance(table, str):
+        return names_in(table)
+    if isinstance(table, Mapping):
+        table = table.values()
+    elif not isinstance(table, (list, tuple)):
+        return frozenset()
+    return frozenset().union(*map(_scenario_names, table))
 
 
 __all__ = ["Derivation", "VectorDerivation", "derive", "distinct_ops"]

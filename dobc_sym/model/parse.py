@@ -244,6 +244,17 @@ def _keywords_as_names(source: str, names: Mapping) -> tuple[str, dict[str, str]
     return "".join(lines), {mark: word for word, mark in marks.items()}
 
 
+def names_in(text: str) -> frozenset[str]:
+    """The names ``text`` spells (its NAME tokens; nothing is parsed or evaluated): which of a
+    model's names a [simulation] string uses, before its scenario is read.  A text that does
+    not tokenize spells none here; reading it says why."""
+    try:
+        return frozenset(t.string for t in tokenize.generate_tokens(io.StringIO(text).readline)
+                         if t.type == tokenize.NAME)
+    except (tokenize.TokenError, SyntaxError):
+        return frozenset()
+
+
 def _restored(text: str, aliases: Mapping[str, str]) -> str:
     """``text`` (a message of Python's parser) with each placeholder back as its keyword."""
     for mark, word in aliases.items():
