@@ -101,13 +101,19 @@ def _p_norm(P, E) -> float:
 
 def test_the_euler_limit_is_a_contraction_below_it(harmonic):
     limit, why = exo_discrete.step_limit(harmonic, discretization("euler"))
-    P = np.array(harmonic.exosystem.certificate.P.evalf(17), dtype=float)
-    # the certificate: ‖E(dt)‖_P < 1 on (0, limit]; a grid of 400 points by the closed form
-    assert all(_p_norm(P, _euler_error_matrix(t)) < 1 for t in np.linspace(1e-4, limit, 400))
-    # and it is not far from the truth: E's spectral radius reaches 1 just above it (0.19–0.2:
-    # 1.034 at dt = 0.2), so the estimate diverges there
+    # n is constant, so the error obeys e_(k+1) = E e_k with one matrix: it contracts exactly
+    # while E's spectral radius is below 1; a grid of 400 points by the closed form
+    assert all(max(abs(np.linalg.eigvals(_euler_error_matrix(t)))) < 1
+               for t in np.linspace(1e-4, limit, 400))
+    # and the error dies out at the limit itself (over 20/(1 − ρ) samples)
+    E = _euler_error_matrix(limit)
+    k = int(20 / (1 - max(abs(np.linalg.eigvals(E)))))
+    assert np.linalg.norm(np.linalg.matrix_power(E, k), 2) < 1e-3
+    # it is within 1 % of the truth (#25 item 4): the radius reaches 1 between 0.197 and 0.198
+    # (1.034 at dt = 0.2), so the estimate diverges there
+    assert max(abs(np.linalg.eigvals(_euler_error_matrix(0.198)))) > 1
     assert max(abs(np.linalg.eigvals(_euler_error_matrix(0.2)))) > 1
-    assert 0.15 < limit < 0.2 and "certified range" in why
+    assert 0.196 < limit < 0.198 and "certified range" in why
     with pytest.warns(EulerStepWarning):
         dobc_sym.simulate_sampled(harmonic, limit * 1.01, "euler", t_final=1.0)
     with warnings.catch_warnings():
@@ -122,25 +128,29 @@ def _rk4(X: np.ndarray) -> np.ndarray:
 
 
 def test_lowpass_has_no_limit_and_rk4_contracts_below_its_limit(harmonic):
+    from scipy.linalg import solve_discrete_lyapunov
     assert exo_discrete.step_limit(harmonic, discretization("lowpass"))[0] is None
     limit, why = exo_discrete.step_limit(harmonic, discretization("rk4"))
-    P = np.array(harmonic.exosystem.certificate.P.evalf(17), dtype=float)
-    lam0 = float(harmonic.exosystem.lambda0)
-    # M = A − K n C with n = 1/m = 1, K = [10, 21/2], C = [1, 0], A = [[0, 2], [−2, 0]]
+    # M = A − K n C with n = 1/m = 1, K = [10, 21/2], C = [1, 0], A = [[0, 2], [−2, 0]]:
+    # trace −10, determinant 25, the double pole −5.  RK4's exact limit on it is where −5 dt
+    # leaves its stability region on the real axis, 2.785293/5 = 0.5571 s; the disc D(−r, r),
+    # r = 1.39, holds −5 dt up to 1.39·2/5 = 0.556 s (#25 item 4: the certificate's P alone
+    # gave 0.118 s)
     M = np.array([[-10.0, 2.0], [-12.5, 0.0]])
-    # the limit is r·2λ0/‖M‖_P² (r = 1.39, RK4's disc D(−r, r)): ‖I + (dt/r)M‖_P ≤ 1 below it
-    # (taken 1e-6 below: the norms are floating point)
-    exact = 1.39 * 2 * lam0 / _p_norm(P, M) ** 2
-    assert exact * (1 - 2e-6) < limit < exact
-    assert "von Neumann" in why
-    # below it every step, and so every power, is a P-norm contraction
+    assert 0.55 < limit < 0.556 and "von Neumann" in why
+    # the norm of the proof, built here: h = limit/r puts I + h M's double eigenvalue 1 − 5h
+    # inside the unit disc; with P from the discrete Lyapunov equation Tᵀ P T − P = −I,
+    # ‖T‖_P < 1, so every step R(dt M), dt ≤ limit, is a P-norm contraction (von Neumann)
+    T = np.eye(2) + limit / 1.39 * M
+    P = solve_discrete_lyapunov(T.T, np.eye(2))
+    assert _p_norm(P, T) < 1
     for dt in np.linspace(1e-3, limit, 50):
-        R = _rk4(dt * M)
-        assert _p_norm(P, R) <= 1 + 1e-12
-    # the poles' disc (1.39·2·5/25 = 0.556 at the double pole −5) is not a limit of the norm:
-    # at dt = 0.5, inside it, one step grows the error in the P-norm (M is not normal)
-    assert max(abs(np.linalg.eigvals(_rk4(0.5 * M)))) < 1 < _p_norm(P, _rk4(0.5 * M))
-    assert limit < 0.5
+        assert _p_norm(P, _rk4(dt * M)) <= 1 + 1e-12
+    assert np.linalg.norm(np.linalg.matrix_power(_rk4(limit * M), 3000), 2) < 1e-3
+    # the continuous certificate's P is not that norm: at dt = 0.5 one step grows the error in
+    # it (M is not normal) while the step's spectral radius is below 1
+    P0 = np.array(harmonic.exosystem.certificate.P.evalf(17), dtype=float)
+    assert max(abs(np.linalg.eigvals(_rk4(0.5 * M)))) < 1 < _p_norm(P0, _rk4(0.5 * M))
 
 
 def test_derive_json_states_each_discretizations_region(harmonic):

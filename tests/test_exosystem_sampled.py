@@ -54,10 +54,10 @@ def test_harmonic_estimate_converges_at_the_rate_of_its_poles(harmonic):
 
 def test_euler_step_limit(harmonic):
     # the euler update keeps e^{A dt} exact (dobc_sym.design.exo_discrete): its certified limit
-    # is where ‖e^{A dt} − K n C Γ_A‖_P reaches 1, 0.19 s here (tests/test_exosystem_discrete.py
-    # checks it against the closed form); the forward-Euler 0.4 of max_euler_step is no longer
-    # what it runs
-    with pytest.warns(EulerStepWarning, match=r"dt < 0\.1936.*; dt = 0\.2"):
+    # is where e^{A dt} − K n C Γ_A stops contracting, 0.197 s here (its spectral radius reaches
+    # 1 at 0.1975 s: tests/test_exosystem_discrete.py checks it against the closed form); the
+    # forward-Euler 0.4 of max_euler_step is no longer what it runs
+    with pytest.warns(EulerStepWarning, match=r"dt < 0\.197.*; dt = 0\.2"):
         dobc_sym.simulate_sampled(harmonic, 0.2, "euler", t_final=0.8)
     with warnings.catch_warnings():
         warnings.simplefilter("error", EulerStepWarning)

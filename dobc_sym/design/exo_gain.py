@@ -85,8 +85,8 @@ class ExosystemGain:
         every pole μ (|1 + dt μ/r| ≤ 1), inside the method's stability region; None when the
         method has no such disc or D depends on the state.  Forward Euler on ė = M e is what
         the JSON's ``max_euler_step`` reports; the sampled updates' own certified limits are
-        :func:`.exo_discrete.step_limit`'s (not this one: the poles' disc bounds only the spectral
-        radius of the step)."""
+        :func:`.exo_discrete.step_limit`'s (rk4's stays below this one: it proves a contraction
+        in one P for every D of the range, which the poles alone do not)."""
         if method.disc_radius is None or self.euler_limit is None:
             return None
         return sp.Rational(repr(method.disc_radius)) * self.euler_limit
