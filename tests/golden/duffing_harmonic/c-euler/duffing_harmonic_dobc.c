@@ -55,9 +55,9 @@ int duffing_harmonic_observer_update(duffing_harmonic_state *restrict s,
         return duffing_harmonic_EINPUT;
     }
     /* duffing_harmonic_WSTEP: euler (e^(A dt) exact) on the exosystem observer is certified to
-       contract for dt < 0.19362405397444538 s only: |e^(A dt) - K D C Gamma_A|_P < 1 for every D
-       of the certified range and every smaller dt */
-    int flags = dt >= 0.19362405397444538 ? duffing_harmonic_WSTEP : 0;
+       contract for dt < 0.1973770872676766 s only: |e^(A dt) - K D C Gamma_A|_P < 1 for every D
+       of the certified range and every smaller dt, in one P per stretch of dt */
+    int flags = dt >= 0.1973770872676766 ? duffing_harmonic_WSTEP : 0;
     double p_x[duffing_harmonic_NS];
     double xi_new[duffing_harmonic_NS];
     double z_new[duffing_harmonic_NS];
@@ -129,9 +129,9 @@ int duffing_harmonic_dobc_step(duffing_harmonic_state *restrict s,
         return duffing_harmonic_EINPUT;
     }
     /* duffing_harmonic_WSTEP: euler (e^(A dt) exact) on the exosystem observer is certified to
-       contract for dt < 0.19362405397444538 s only: |e^(A dt) - K D C Gamma_A|_P < 1 for every D
-       of the certified range and every smaller dt */
-    int flags = dt >= 0.19362405397444538 ? duffing_harmonic_WSTEP : 0;
+       contract for dt < 0.1973770872676766 s only: |e^(A dt) - K D C Gamma_A|_P < 1 for every D
+       of the certified range and every smaller dt, in one P per stretch of dt */
+    int flags = dt >= 0.1973770872676766 ? duffing_harmonic_WSTEP : 0;
     double p_x[duffing_harmonic_NS];
     double xi_new[duffing_harmonic_NS];
     double z_new[duffing_harmonic_NS];

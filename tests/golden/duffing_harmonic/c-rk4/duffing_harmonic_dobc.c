@@ -55,9 +55,10 @@ int duffing_harmonic_observer_update(duffing_harmonic_state *restrict s,
         return duffing_harmonic_EINPUT;
     }
     /* duffing_harmonic_WSTEP: RK4 on the exosystem observer is certified to contract for dt <
-       0.11762568272500183 s only: r 2 lambda0/mu^2, r = 1.39: |I + (dt/r) M|_P <= 1 for every D
-       of the certified range (D frozen over the sample), so |R(dt M)|_P <= 1 (von Neumann) */
-    int flags = dt >= 0.11762568272500183 ? duffing_harmonic_WSTEP : 0;
+       0.5555744761199318 s only: r h, r = 1.39: |I + h M|_P < 1 in one P for every D of the
+       certified range (checked in rationals at its ends), so |R(dt M)|_P <= 1 for dt <= r h (von
+       Neumann), D frozen over the sample */
+    int flags = dt >= 0.5555744761199318 ? duffing_harmonic_WSTEP : 0;
     double p_x[duffing_harmonic_NS];
     double xi_new[duffing_harmonic_NS];
     double z_new[duffing_harmonic_NS];
@@ -149,9 +150,10 @@ int duffing_harmonic_dobc_step(duffing_harmonic_state *restrict s,
         return duffing_harmonic_EINPUT;
     }
     /* duffing_harmonic_WSTEP: RK4 on the exosystem observer is certified to contract for dt <
-       0.11762568272500183 s only: r 2 lambda0/mu^2, r = 1.39: |I + (dt/r) M|_P <= 1 for every D
-       of the certified range (D frozen over the sample), so |R(dt M)|_P <= 1 (von Neumann) */
-    int flags = dt >= 0.11762568272500183 ? duffing_harmonic_WSTEP : 0;
+       0.5555744761199318 s only: r h, r = 1.39: |I + h M|_P < 1 in one P for every D of the
+       certified range (checked in rationals at its ends), so |R(dt M)|_P <= 1 for dt <= r h (von
+       Neumann), D frozen over the sample */
+    int flags = dt >= 0.5555744761199318 ? duffing_harmonic_WSTEP : 0;
     double p_x[duffing_harmonic_NS];
     double xi_new[duffing_harmonic_NS];
     double z_new[duffing_harmonic_NS];

@@ -54,9 +54,9 @@ int duffing_ramp_observer_update(duffing_ramp_state *restrict s,
         return duffing_ramp_EINPUT;
     }
     /* duffing_ramp_WSTEP: euler (e^(A dt) exact) on the exosystem observer is certified to
-       contract for dt < 0.18622797037060712 s only: |e^(A dt) - K D C Gamma_A|_P < 1 for every D
-       of the certified range and every smaller dt */
-    int flags = dt >= 0.18622797037060712 ? duffing_ramp_WSTEP : 0;
+       contract for dt < 0.1999701123198238 s only: |e^(A dt) - K D C Gamma_A|_P < 1 for every D
+       of the certified range and every smaller dt, in one P per stretch of dt */
+    int flags = dt >= 0.1999701123198238 ? duffing_ramp_WSTEP : 0;
     double p_x[duffing_ramp_NS];
     double xi_new[duffing_ramp_NS];
     double z_new[duffing_ramp_NS];
@@ -121,9 +121,9 @@ int duffing_ramp_dobc_step(duffing_ramp_state *restrict s,
         return duffing_ramp_EINPUT;
     }
     /* duffing_ramp_WSTEP: euler (e^(A dt) exact) on the exosystem observer is certified to
-       contract for dt < 0.18622797037060712 s only: |e^(A dt) - K D C Gamma_A|_P < 1 for every D
-       of the certified range and every smaller dt */
-    int flags = dt >= 0.18622797037060712 ? duffing_ramp_WSTEP : 0;
+       contract for dt < 0.1999701123198238 s only: |e^(A dt) - K D C Gamma_A|_P < 1 for every D
+       of the certified range and every smaller dt, in one P per stretch of dt */
+    int flags = dt >= 0.1999701123198238 ? duffing_ramp_WSTEP : 0;
     double p_x[duffing_ramp_NS];
     double xi_new[duffing_ramp_NS];
     double z_new[duffing_ramp_NS];

@@ -52,9 +52,9 @@ extern "C" {
 /* warning bit: x lies outside the model's [domain] box, over which P and lambda0 are certified:
    x1 in [-0.5, 0.5], x2 in [-5.0, 5.0] */
 #define duffing_ramp_WDOMAIN 1
-/* warning bit: dt >= 0.18622797037060712 s, the certified stability limit of euler (|e^(A dt) -
-   K D C Gamma_A|_P < 1 for every D of the certified range and every smaller dt): the estimate
-   may diverge */
+/* warning bit: dt >= 0.1999701123198238 s, the certified stability limit of euler (|e^(A dt) - K
+   D C Gamma_A|_P < 1 for every D of the certified range and every smaller dt, in one P per
+   stretch of dt): the estimate may diverge */
 #define duffing_ramp_WSTEP 2
 
 /* Parameters: the model file's [parameters] in file order (K is exact, in the code). */

@@ -54,9 +54,10 @@ int duffing_ramp_observer_update(duffing_ramp_state *restrict s,
         return duffing_ramp_EINPUT;
     }
     /* duffing_ramp_WSTEP: RK4 on the exosystem observer is certified to contract for dt <
-       0.10985396117607767 s only: r 2 lambda0/mu^2, r = 1.39: |I + (dt/r) M|_P <= 1 for every D
-       of the certified range (D frozen over the sample), so |R(dt M)|_P <= 1 (von Neumann) */
-    int flags = dt >= 0.10985396117607767 ? duffing_ramp_WSTEP : 0;
+       0.5555635701269092 s only: r h, r = 1.39: |I + h M|_P < 1 in one P for every D of the
+       certified range (checked in rationals at its ends), so |R(dt M)|_P <= 1 for dt <= r h (von
+       Neumann), D frozen over the sample */
+    int flags = dt >= 0.5555635701269092 ? duffing_ramp_WSTEP : 0;
     double p_x[duffing_ramp_NS];
     double xi_new[duffing_ramp_NS];
     double z_new[duffing_ramp_NS];
@@ -140,9 +141,10 @@ int duffing_ramp_dobc_step(duffing_ramp_state *restrict s,
         return duffing_ramp_EINPUT;
     }
     /* duffing_ramp_WSTEP: RK4 on the exosystem observer is certified to contract for dt <
-       0.10985396117607767 s only: r 2 lambda0/mu^2, r = 1.39: |I + (dt/r) M|_P <= 1 for every D
-       of the certified range (D frozen over the sample), so |R(dt M)|_P <= 1 (von Neumann) */
-    int flags = dt >= 0.10985396117607767 ? duffing_ramp_WSTEP : 0;
+       0.5555635701269092 s only: r h, r = 1.39: |I + h M|_P < 1 in one P for every D of the
+       certified range (checked in rationals at its ends), so |R(dt M)|_P <= 1 for dt <= r h (von
+       Neumann), D frozen over the sample */
+    int flags = dt >= 0.5555635701269092 ? duffing_ramp_WSTEP : 0;
     double p_x[duffing_ramp_NS];
     double xi_new[duffing_ramp_NS];
     double z_new[duffing_ramp_NS];

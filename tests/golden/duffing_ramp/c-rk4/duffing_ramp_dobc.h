@@ -51,9 +51,10 @@ extern "C" {
 /* warning bit: x lies outside the model's [domain] box, over which P and lambda0 are certified:
    x1 in [-0.5, 0.5], x2 in [-5.0, 5.0] */
 #define duffing_ramp_WDOMAIN 1
-/* warning bit: dt >= 0.10985396117607767 s, the certified stability limit of rk4 (r 2
-   lambda0/mu^2, r = 1.39: |I + (dt/r) M|_P <= 1 for every D of the certified range (D frozen
-   over the sample), so |R(dt M)|_P <= 1 (von Neumann)): the estimate may diverge */
+/* warning bit: dt >= 0.5555635701269092 s, the certified stability limit of rk4 (r h, r = 1.39:
+   |I + h M|_P < 1 in one P for every D of the certified range (checked in rationals at its
+   ends), so |R(dt M)|_P <= 1 for dt <= r h (von Neumann), D frozen over the sample): the
+   estimate may diverge */
 #define duffing_ramp_WSTEP 2
 
 /* Parameters: the model file's [parameters] in file order (K is exact, in the code). */
