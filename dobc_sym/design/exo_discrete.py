@@ -236,8 +236,8 @@ def _common_norms(mats: list, given: list) -> list[np.ndarray]:
     well conditioned as P0 for a step matrix near I + dt M, where −I made it as ill conditioned
     as 1/(1 − ρ(X)²)), and the sum of those, normalised.  Whichever is
     chosen, the caller evaluates every norm it relies on in that P: a candidate is a guess,
-    never part of the proof.  Those whose condition number passes 1e10 are dropped (their
-    norms would not be reliable in double precision)."""
+    never part of the proof.  Those not positive definite in double precision, or whose
+    condition number passes 1e10, are dropped (their norms would not be reliable)."""
     from scipy.linalg import solve_discrete_lyapunov
     own = []
     for X in mats:
@@ -245,7 +245,8 @@ def _common_norms(mats: list, given: list) -> list[np.ndarray]:
             P = solve_discrete_lyapunov(X.T, given[0])
             own.append(0.5 * (P + P.T) / np.trace(P))
     out = [*given, *own, *([sum(own)] if len(own) > 1 else [])]
-    return [P for P in out if np.all(np.isfinite(P)) and np.linalg.cond(P) < 1e10]
+    return [P for P in out if np.all(np.isfinite(P)) and np.linalg.eigvalsh(P)[0] > 0
+            and np.linalg.cond(P) < 1e10]
 
 
 class _EulerNorms:
