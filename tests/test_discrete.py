@@ -93,9 +93,10 @@ def test_methods_and_errors(duffing):
     ("arm2_computed_torque.toml", 0.001,
      "forward Euler on the vector observer is certified to contract only for dt < 1·2·lambda0",
      (3, 2)),
-    # w = 10 sin 2t in one disturbance, through an S = 2 exosystem: the certified 0.19 s
+    # w = 10 sin 2t in one disturbance, through an S = 2 exosystem: the certified 0.197 s (the
+    # step's spectral radius reaches 1 at 0.1975 s: tests/test_exosystem_discrete.py)
     ("duffing_harmonic.toml", 0.5,
-     "forward Euler on the exosystem observer is certified to contract only for dt < 0.1936",
+     "forward Euler on the exosystem observer is certified to contract only for dt < 0.197",
      (3, 1)),
 ])
 def test_one_sampled_loop_for_every_shape(model, dt, said, shape):
