@@ -5,13 +5,14 @@ model file by :func:`dobc_sym.model.toml.load_model`; either way it is validated
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
 import sympy as sp
 
-from ..cnames import C_KEYWORDS, is_c_identifier
+from ..cnames import is_c_prefix
 from ..errors import ModelError
 from . import mechanics, uncertain
 from .keys import argument_of, from_file
@@ -112,6 +113,7 @@ class ControlAffineSystem:
         self._dynamics()
         self._observer()
         self._domain()
+        self._nominal_in_domain()
         self._controller(seen)
 
     def _put(self, **fields) -> None:
@@ -119,9 +121,8 @@ class ControlAffineSystem:
             object.__setattr__(self, key, value)
 
     def _check_name(self) -> None:
-        if not is_c_identifier(self.name):
-            what = "is a C keyword" if self.name in C_KEYWORDS else "is not a C identifier"
-            raise ModelError(f"{self.name!r} {what}", field="name")
+        if not is_c_prefix(self.name):
+            raise ModelError(f"{self.name!r} is not a C identifier", field="name")
         if len(self.name) > 48:
             raise ModelError(f"{self.name!r} is longer than 48 characters", field="name")
 
@@ -346,6 +347,17 @@ class ControlAffineSystem:
                                  field="domain")
             domain[x] = (lo, hi)
         self._put(domain=MappingProxyType(domain))
+
+    def _nominal_in_domain(self) -> None:
+        """The nominal point x̄ where bandwidth designs P0 lies in the [domain] box (a state
+        without a domain interval takes any value): λ0 is certified over the box, so a design
+        point outside it is a mistake in the model, not a design."""
+        for x, v in zip(self.states, self.nominal or ()):
+            lo, hi = self.domain.get(x, (-math.inf, math.inf))
+            if not lo <= float(v) <= hi:
+                raise ModelError(f"{x} = {float(v):g} is outside its domain [{lo:g}, {hi:g}]: "
+                                 "the nominal point where bandwidth designs P0 lies in the "
+                                 "[domain] box", field="observer.nominal")
 
     def _controller(self, seen: set[str]) -> None:
         """The baseline (:mod:`dobc_sym.model.controller`: alpha given, or designed from poles

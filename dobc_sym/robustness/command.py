@@ -29,7 +29,8 @@ FLAGS = (
     ("--json", {"nargs": "?", "const": "-", "metavar": "FILE",
                 "help": "print the JSON (or write it to FILE)"}),
     ("--csv", {"metavar": "FILE", "help": "write one row per sampled run"}),
-    ("--plot", {"metavar": "FILE.png", "help": "write the figure"}),
+    ("--plot", {"metavar": "FILE.png|.svg|.pdf",
+                "help": "write the figure (PNG, SVG or PDF by the name's ending)"}),
     ("--find-gain", {"action": "store_true",
                      "help": "search the smallest p0 (or bandwidth) within --max-error"}),
     ("--max-error", {"type": float, "metavar": "E",
@@ -56,11 +57,11 @@ def run(args) -> int:
     from ..cli import _budget, _load, _warn, _warnings_to_stderr
     from ..design.derivation import derive
     from ..output import check_files, write_files
-    from ..ownership import inputs
+    from ..ownership import ROBUST, inputs
     from ..sim.batch import check_seed
     from . import robust, summary_text
     files = {"csv": args.csv, "plot": args.plot, "json": None if args.json == "-" else args.json}
-    check_files(files, inputs=inputs(args.model))                # before the work
+    named = check_files(files, inputs=inputs(args.model), holds=ROBUST)     # before the work
     check_seed(args.seed, "--seed")
     if args.find_gain != (args.max_error is not None):
         raise ModelError("--find-gain and --max-error E go together (the gain search keeps "
@@ -74,8 +75,8 @@ def run(args) -> int:
                         map_names=tuple(args.map.split(",")) if args.map else (),
                         progress=False)
         out = {files["json"]: json.dumps(result.to_dict(), indent=2) + "\n",
-               args.csv: result.to_csv(), args.plot: args.plot and result.figure_png()}
-    write_files({k: v for k, v in out.items() if k}, inputs=inputs(args.model))
+               args.csv: result.to_csv(), args.plot: args.plot and result.figure_file(str(args.plot))}
+    write_files({k: v for k, v in out.items() if k}, inputs=inputs(args.model), kinds=named)
     sys.stdout.write(json.dumps(result.to_dict(), indent=2) + "\n" if args.json == "-" else
                      "" if args.json else summary_text(result))
     return 0
