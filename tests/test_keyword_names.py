@@ -167,6 +167,16 @@ def test_messages_quote_the_text_as_written(text, words):
         parse_expression(text, {"lambda": sp.Symbol("lambda"), "in": sp.Symbol("in")})
 
 
+@pytest.mark.parametrize("text", ["-x1 - if*x2 + _g", "_g", "if + _g*_h"])
+def test_a_name_spelled_like_a_placeholder_is_unknown(text):
+    """The review's find: with a parameter ``if``, an undeclared ``_g`` (the placeholder ``if``
+    was read through) was taken for ``if``.  A placeholder is never a word of the text."""
+    names = {"if": sp.Symbol("if"), "x1": sp.Symbol("x1"), "x2": sp.Symbol("x2")}
+    with pytest.raises(ModelError, match="unknown name '_[gh]'"):
+        parse_expression(text, names)
+    assert parse_expression("-x1 - if*x2", names) == -names["x1"] - names["if"] * names["x2"]
+
+
 def test_a_keyword_the_field_may_not_use_is_named(write_model):
     text = KEYWORDS.replace('f = ["in", "-def"]', 'f = ["in", "-def + for"]')
     with pytest.raises(ModelError, match="dynamics.f.*'for' is the model's reference"):

@@ -235,7 +235,7 @@ def _keywords_as_names(source: str, names: Mapping) -> tuple[str, dict[str, str]
         tokens = list(tokenize.generate_tokens(io.StringIO(source).readline))
     except (tokenize.TokenError, SyntaxError):
         return source, {}                   # not tokenizable: ast.parse says why
-    marks = {w: "_" + _MARKS[k] + "_" * (len(w) - 2) for k, w in enumerate(sorted(declared))}
+    marks = _placeholders(sorted(declared), set(_WORD.findall(source)))
     lines = io.StringIO(source).readlines()     # the tokenizer's lines (a lone \r is none)
     for tok in reversed(tokens):
         if tok.type == tokenize.NAME and tok.string in marks:
@@ -253,6 +253,22 @@ def names_in(text: str) -> frozenset[str]:
                          if t.type == tokenize.NAME)
     except (tokenize.TokenError, SyntaxError):
         return frozenset()
+
+
+def _placeholders(words: list[str], spelled: set[str]) -> dict[str, str]:
+    """A placeholder for each keyword of ``words``: ``_``, a letter of :data:`_MARKS`, ``_``
+    padding to its length, and none the source spells itself (an undeclared ``_g`` in the text
+    stays the unknown name it is; it is never read as the keyword ``if``)."""
+    marks, taken = {}, set(spelled)
+    for word in words:
+        mark = next((m for m in ("_" + c + "_" * (len(word) - 2) for c in _MARKS)
+                     if m not in taken), None)
+        if mark is None:      # the text spells all 40 placeholders of a two-letter keyword
+            name = sorted(w for w in spelled if w.startswith("_") and len(w) == len(word))[0]
+            raise ModelError(f"unknown name {name!r}")
+        marks[word] = mark
+        taken.add(mark)
+    return marks
 
 
 def _restored(text: str, aliases: Mapping[str, str]) -> str:
