@@ -224,7 +224,7 @@ def test_errors_stay_short_and_plain(write_model, capsys):
 def test_a_parameter_only_the_scenario_uses_is_used(write_model):
     """The robust helper's find: a parameter used only by a [simulation] reference (r = r0 +
     sin(t)) or disturbance was warned about as unused, "a typo?"; one used nowhere still is."""
-    with_k = BASE.replace("a = 2.0", "a = 2.0\nr0 = 0.5\nw0 = 0.1\nk_1 = 3.0") + """
+    with_k = BASE.replace("a = 2.0", "a = 2.0\nr0 = 0.5\nw0 = 0.1\nk_1 = 3.0\npid = 1.0") + """
 [controller]
 references = ["r"]
 alpha = "a*x1 - (x1 - r) - x2"
@@ -233,10 +233,11 @@ t_final = 1.0
 x0 = [0.0, 0.0]
 references = { r = "r0 + sin(t)" }
 disturbance = { expression = "w0*t" }
+compare = ["baseline", "pid"]
 """
     d = dobc_sym.derive(dobc_sym.load_model(write_model(with_k)))
-    assert d.warnings == ("parameter k_1 is not used by f, g1, g2, h or the controller "
-                          "(a typo?)",)
+    assert d.warnings == tuple(f"parameter {p} is not used by f, g1, g2, h or the controller "
+                               "(a typo?)" for p in ("k_1", "pid"))     # a label is no use
 
 
 def test_unused_parameters_and_the_simulation_table_are_checked_by_derive(write_model, capsys):

@@ -306,7 +306,8 @@ def _unused_parameters(system: ControlAffineSystem) -> tuple:
     """A warning for each parameter that no expression of the plant, the controller or the
     [simulation] scenario uses (often a typo: k_1 for k1)."""
     used = set().union(*(e.free_symbols for e in _model_fields(system).values()))
-    spelled = _scenario_names(system.simulation)
+    table = system.simulation or {}
+    spelled = _scenario_names([table.get("references"), table.get("disturbance")])
     used |= {p for p in system.parameters if p.name in spelled}
     for c in system.coefficients or ():
         used |= set().union(*(e.free_symbols for e in c)) if isinstance(c, tuple) else c.free_symbols
@@ -315,8 +316,9 @@ def _unused_parameters(system: ControlAffineSystem) -> tuple:
 
 
 def _scenario_names(table) -> frozenset[str]:
-    """The names the strings of a [simulation] table spell (a reference "r0 + sin(t)", a
-    disturbance expression): a parameter only the scenario uses is used."""
+    """The names the strings of ``table`` spell, at any depth: given the [simulation] table's
+    expressions (its references, "r0 + sin(t)", and its disturbance), a parameter only the
+    scenario uses is used; the labels of ``compare`` are no use of a name."""
     if isinstance(table, str):
         return names_in(table)
     if isinstance(table, Mapping):
