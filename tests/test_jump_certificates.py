@@ -177,3 +177,17 @@ def test_a_scalar_n_on_a_jump_alone():
     for n, at in ((sp.sign(X1) ** 2, "0"), (sp.sign(X1 - sp.Rational(3, 10)) ** 2, "3/10")):
         with pytest.raises(DerivationError, match=rf"vanishes at x1 = {at} \(inside the domain\)"):
             dobc_sym.derive(oscillator(n))
+
+
+def test_an_entry_beyond_a_double_gives_no_bound_and_no_numpy_warning(write_model):
+    """The review's find: D11 = cosh(x1) over x1 in [-1000, 1000] overflows the second-order
+    bound's entries (cosh(1000) > 1.8e308), and numpy's "invalid value encountered in add"
+    leaked.  Such a box has no second-order bound; the search goes on without a warning
+    (here until the budget, a one-line error)."""
+    import warnings
+    text = JUMP.replace("D11", "cosh(x1)").replace("x1 = [-1, 1]", "x1 = [-1000, 1000]")
+    system = dobc_sym.load_model(write_model(text, "wide.toml"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(DerivationError, match="time budget"):
+            dobc_sym.derive(system, time_budget=2.0)

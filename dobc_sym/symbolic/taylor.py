@@ -5,6 +5,7 @@ the entries' enclosures alone is linear."""
 from __future__ import annotations
 
 import itertools
+import math
 from typing import Mapping
 
 import numpy as np
@@ -69,6 +70,8 @@ class Taylor:
                     c0[j, i], ck[:, j, i], r[j, i] = c0[i, j], ck[:, i, j], r[i, j]
         except (Undefined, ZeroDivisionError, ValueError, OverflowError):
             return None
+        if not (np.isfinite(c0).all() and np.isfinite(ck).all() and np.isfinite(r).all()):
+            return None                 # an entry beyond a double (cosh(1000)): no bound here
         return c0, ck, r, h
 
     def _margin(self, c0, ck, h) -> float:
@@ -82,10 +85,12 @@ class Taylor:
         if got is None:
             return None
         c0, ck, r, h = got
-        least = min(float(np.linalg.eigvalsh(c0 + np.tensordot(t * h, ck, axes=1))[0])
-                    for t in self.corners)
-        spread = float(np.max(np.sum(r, axis=1))) * (1 + 4e-16 * q)
-        return least - spread - self._margin(c0, ck, h)
+        with np.errstate(over="ignore", invalid="ignore"):   # a sum past a double: no bound
+            least = min(float(np.linalg.eigvalsh(c0 + np.tensordot(t * h, ck, axes=1))[0])
+                        for t in self.corners)
+            bound = least - float(np.max(np.sum(r, axis=1))) * (1 + 4e-16 * q) \
+                - self._margin(c0, ck, h)
+        return bound if math.isfinite(bound) else None
 
     def upper_norm(self, entries, shape: tuple, b: Mapping, fixed: Mapping) -> float | None:
         """The second-order upper bound of ‖M(x)‖₂ on box ``b`` (None where an enclosure fails):
