@@ -191,3 +191,14 @@ def test_an_entry_beyond_a_double_gives_no_bound_and_no_numpy_warning(write_mode
         warnings.simplefilter("error", RuntimeWarning)
         with pytest.raises(DerivationError, match="time budget"):
             dobc_sym.derive(system, time_budget=2.0)
+
+
+def test_an_entry_outside_its_functions_domain_is_named_first(write_model):
+    """The review's find: D11 = sqrt(x1) + 1 on x1 in [-1, 1] searched 200 001 boxes and said
+    "best bound so far -inf"; the scalar gain names the function.  Now the vector one does too,
+    before any search: P0·D's entry (1, 1) is 5 sqrt(x1) + 5, undefined for x1 < 0."""
+    with pytest.raises(DerivationError) as err:
+        dobc_sym.derive(jump_model(write_model, "sqrt(x1) + 1"))
+    assert str(err.value).endswith("its entry (1, 1) = 5*sqrt(x1) + 5 is not defined at "
+                                   "x1 = -1/2 in the domain: sqrt needs x1 >= 0, and it is "
+                                   "negative there")

@@ -47,6 +47,7 @@ from .pencil import pencil_bounds
 from .step_cases import StepCases
 from .taylor import EIG_MARGIN as _EIG_MARGIN, MAX_VARIABLES as _MAX_TAYLOR_VARIABLES
 from .taylor import Taylor as _Taylor
+from .domains import outside_domain
 from .zeros import format_point, on_jumps
 
 @dataclass(frozen=True)
@@ -205,6 +206,7 @@ def min_eigenvalue(matrix: sp.Matrix, box: Mapping[sp.Symbol, tuple], fixed: Map
     q = matrix.rows
     sym = (matrix + matrix.T) / 2
     entries = _entries(sym)
+    _defined(sym, box, fixed, what)
     if batch_eigen.large([e for _, _, e in entries], sp.count_ops):
         try:
             return _batched_min(matrix, entries, box, fixed, what, tolerance, seconds,
@@ -312,6 +314,19 @@ def _on_jumps(sym: sp.Matrix, singular: sp.Matrix | None, box: Mapping, fixed: M
     return best, best_at
 
 
+def _defined(matrix: sp.Matrix, box: Mapping, fixed: Mapping, what: str) -> None:
+    """Refuse, first, a matrix an entry of which leaves its functions' domain in the box (the
+    sqrt of a negative number), in the words the scalar gain gets: no box search can bound it."""
+    for i, entry in enumerate(matrix):
+        if entry.is_Number:
+            continue
+        reason = outside_domain(entry, box, fixed)
+        if reason is not None:
+            row, col = divmod(i, matrix.cols)
+            raise NotPositive(f"{what}: its entry ({row + 1}, {col + 1}) = {sp.sstr(entry)} "
+                              f"{reason}", {})
+
+
 def _failure(sym: sp.Matrix, singular: sp.Matrix | None, point: Mapping, fixed: Mapping,
              what: str, bound: float | None = None) -> DerivationError:
     """The witness: λ_min at ``point``, certified ≤ 0 when the enclosure says so, and whether the
@@ -330,7 +345,8 @@ def _failure(sym: sp.Matrix, singular: sp.Matrix | None, point: Mapping, fixed: 
     _, c, r = got
     lower, value = _lower(c, r)
     if lower > 0:
-        bounded = "do not bound it above 0" if bound is None else f"bound it only by {bound:.6g}"
+        bounded = ("do not bound it above 0" if bound is None else
+                   f"bound it only by {bound + 0.0:.6g}")      # + 0.0: -0.0 is shown as 0
         why = (" (an entry jumps there, and its value on the jump itself may be that low)"
                if sym.has(*functions.STEPS) else "")
         return NotCertified(
