@@ -354,8 +354,14 @@ def refuse_foreign(named: Mapping | None, among: Iterable | None = None) -> None
         if spelled is not None and os.fspath(path) not in spelled:
             continue
         if not holds(path, kind):
-            raise OutputError(f"exists and is not {KINDS[kind][1]} that dobc-sym wrote; remove "
-                              "it or name another file", source=os.fspath(path))
+            raise OutputError(f"exists and is not {KINDS[kind][1]} that dobc-sym wrote"
+                              f"{UNMARKED.get(kind, '')}; remove it or name another file",
+                              source=os.fspath(path))
+
+
+#: what an error adds for a kind whose older outputs carry no mark to know them by
+UNMARKED = {"figure": " (figures carry dobc-sym's mark since 2026-12-19: an older one has "
+                      "none, and is not replaced)"}
 
 
 # --------------------------------------------------------------------------- inputs

@@ -51,8 +51,11 @@ def _users_file(kind: str) -> bytes:
 
 
 def _refused(err: str, path, what: str) -> bool:
-    return err == (f"error: {path}: exists and is not {what} that dobc-sym wrote; remove it or "
-                   "name another file\n")
+    # a figure's error adds why an older dobc-sym's figure is refused too (it has no mark)
+    older = (" (figures carry dobc-sym's mark since 2026-12-19: an older one has none, and is "
+             "not replaced)") if what == "a figure" else ""
+    return err == (f"error: {path}: exists and is not {what} that dobc-sym wrote{older}; remove "
+                   "it or name another file\n")
 
 
 # --- a user's file is refused, before any work ----------------------------------------------
