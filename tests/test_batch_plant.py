@@ -14,35 +14,9 @@ import pytest
 import dobc_sym
 from dobc_sym.cli import main
 from dobc_sym.sim import parameter_samples
+from support.uncertain import uncertain_model
 
-MODEL = """\
-name = "uncertain"
-states = ["x1", "x2"]
-[parameters]
-m = { value = 1.0, range = [0.7, 1.4] }
-c = { value = 0.5, range = [0.2, 1.0] }
-kt = 2.0
-[dynamics]
-f = ["x2", "(-c*x2 - x1 - x1**3)/m"]
-g1 = ["0", "kt/m"]
-g2 = ["0", "1/m"]
-h = "x1"
-[observer]
-p0 = 5.0
-disturbance_rate = 1.0
-[controller]
-references = ["yd"]
-alpha = "m*(9*(yd - x1) - 6*x2)/kt + (c*x2 + x1 + x1**3)/kt"
-[simulation]
-t_final = 4.0
-dt = 0.01
-x0 = [0.0, 0.0]
-references = { yd = "0.3" }
-plant = { m = 1.3, c = 0.3 }
-[simulation.disturbance]
-t = [0.0, 2.0, 2.1, 4.0]
-w = [0.0, 0.0, 1.0, 1.0]
-"""
+MODEL = uncertain_model("uncertain", 4.0)
 #: a parameter whose value is 0 (the true plant's too): a relative spread of it varies nothing
 ZERO = MODEL.replace('kt = 2.0', 'kt = 2.0\na = { value = 0.0, range = [-1.0, 1.0] }').replace(
     '"(-c*x2 - x1 - x1**3)/m"', '"(-c*x2 - x1 - x1**3 + a*x1)/m"')

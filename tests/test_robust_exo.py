@@ -13,6 +13,7 @@ import sympy as sp
 import dobc_sym
 from dobc_sym.cli import main
 from dobc_sym.robustness.local import certify
+from support.uncertain import uncertain_model
 
 # x1' = x2, x2' = -x1 - x2 + u/m + w/m, y = x1, w a polynomial of order 3 (the audit's m41).
 POLY = """name = "m10"
@@ -234,39 +235,10 @@ references = { r = "0.5" }
 
 
 # the audit's m12: two uncertain parameters, measurement noise, a true plant, and compare
-COMPARED = """name = "m12"
-states = ["x1", "x2"]
-[parameters]
-m = { value = 1.0, range = [0.7, 1.4] }
-c = { value = 0.5, range = [0.2, 1.0] }
-kt = 2.0
-[dynamics]
-f = ["x2", "(-c*x2 - x1 - x1**3)/m"]
-g1 = ["0", "kt/m"]
-g2 = ["0", "1/m"]
-h = "x1"
-[observer]
-p0 = 5.0
-disturbance_rate = 1.0
-[domain]
-x1 = [-1.0, 1.0]
-x2 = [-2.0, 2.0]
-[controller]
-references = ["yd"]
-alpha = "m*(9*(yd - x1) - 6*x2)/kt + (c*x2 + x1 + x1**3)/kt"
-[simulation]
-t_final = 8.0
-dt = 0.01
-x0 = [0.0, 0.0]
-references = { yd = "0.3" }
-plant = { m = 1.3, c = 0.3 }
-compare = ["baseline", "pid", "ladrc"]
-noise = { x1 = 0.001, x2 = 0.01 }
-seed = 7
-[simulation.disturbance]
-t = [0.0, 2.0, 2.1, 8.0]
-w = [0.0, 0.0, 1.0, 1.0]
-"""
+COMPARED = uncertain_model("m12", 8.0, domain=True, more=(
+    'compare = ["baseline", "pid", "ladrc"]\n'
+    'noise = { x1 = 0.001, x2 = 0.01 }\n'
+    'seed = 7\n'))
 
 
 @pytest.fixture
