@@ -82,13 +82,17 @@ def _rational(value: sp.Expr, what: str, system) -> sp.Rational:
     return value
 
 
+def _exact_point(system) -> tuple:
+    """The equilibrium (default the origin), each value the exact number it holds: a float as
+    its rational, a sympy number as it is, an int as a sympy Integer."""
+    xe = system.equilibrium or tuple(0 for _ in system.states)
+    return tuple(sp.Rational(v) if getattr(v, "is_Float", False) or isinstance(v, float)
+                 else v if isinstance(v, sp.Basic) else sp.Integer(v) for v in xe)
+
+
 def _linearisation(system):
     """A, B, C at the equilibrium, with the input that holds it, in rational numbers."""
-    xe = system.equilibrium or tuple(sp.Integer(0) for _ in system.states)
-    at = {**exact_parameter_values(system),
-          **{x: sp.Rational(v) if getattr(v, "is_Float", False) or isinstance(v, float)
-             else v if isinstance(v, sp.Basic) else sp.Integer(v)
-             for x, v in zip(system.states, xe)}}
+    at = {**exact_parameter_values(system), **dict(zip(system.states, _exact_point(system)))}
     X = sp.Matrix(system.states)
     f, g1 = sp.Matrix(system.f), sp.Matrix(system.g1)
     n = len(system.states)
@@ -183,7 +187,7 @@ def _exactly_linear(system, degrees) -> bool:
     g1 = _exact_numbers(sp.Matrix(system.g1).xreplace(exact))
     zeroed, D, top = [], [], []
     for h, r in zip(system.outputs, degrees):
-        lie = _exact_numbers(sp.sympify(h).xreplace(exact))
+        lie = _exact_numbers(h.xreplace(exact))
         for _ in range(r):
             zeroed.append(lie)
             grad = sp.Matrix([lie]).jacobian(X)
@@ -196,8 +200,7 @@ def _exactly_linear(system, degrees) -> bool:
     if len(V) != len(X) - sum(degrees):
         return False
     eta = [sp.Dummy(f"eta{i}") for i in range(len(V))]
-    xe = [sp.Rational(v) if isinstance(v, (float, sp.Float)) else sp.sympify(v)
-          for v in (system.equilibrium or [0] * len(X))]
+    xe = _exact_point(system)
     on = dict(zip(X, (sp.Matrix(xe) + sp.Matrix.hstack(*V) * sp.Matrix(eta)
                       if V else sp.Matrix(xe))))
     D = sp.Matrix.vstack(*D).xreplace(on).applyfunc(sp.cancel)
